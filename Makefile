@@ -1,0 +1,126 @@
+# Lumatrix build.  `make` sets up (deploy/install-deps.sh, idempotent) and
+# builds; `make test` runs the test suite; `make run` renders the built-in
+# Cornell box; `make bench` runs the benchmarks.  SANITIZE=address,undefined
+# builds into build-san/ with the sanitizers.  `make compdb` writes
+# compile_commands.json.
+
+ifdef SANITIZE
+BUILD ?= build-san
+SANFLAGS := -fsanitize=$(SANITIZE) -fno-omit-frame-pointer
+else
+BUILD ?= build
+SANFLAGS :=
+endif
+
+CC  ?= cc
+CXX ?= c++
+PKGS := OpenEXR spng jansson egl osmesa libmicrohttpd hiredis
+
+.PHONY: all deps build test run bench compdb clean scenes
+.DEFAULT_GOAL := all
+
+all: deps
+	@$(MAKE) --no-print-directory build
+
+deps:
+	@bash deploy/install-deps.sh
+
+# Everything below runs after deps, in a sub-make, so pkg-config sees the
+# installed packages.
+ifneq ($(filter build test-only bench-only scenes $(BUILD)/%,$(MAKECMDGOALS)),)
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS))
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS))
+endif
+
+DEFS := -D_GNU_SOURCE -DLM_SHADER_DIR='"$(CURDIR)/shaders"' \
+	-DLM_SCENE_DIR='"$(CURDIR)/$(BUILD)/scenes"' \
+	-DLM_SRCDIR='"$(CURDIR)"' -DLM_BUILDDIR='"$(CURDIR)/$(BUILD)"'
+OPT    ?= -O2 -g
+CFLAGS   := -std=c11 $(OPT) -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
+	-Irenderer $(PKG_CFLAGS)
+CXXFLAGS := -std=c++14 $(OPT) -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
+	-Irenderer $(PKG_CFLAGS)
+LDFLAGS  := -pthread $(SANFLAGS)
+LDLIBS   := $(PKG_LIBS) -lembree3 -ltinygltf -lOpenGL -lopenblas -lstdc++ -lm
+
+LIB_C   := $(wildcard renderer/*.c)
+LIB_CXX := $(wildcard renderer/*.cc)
+LIB_OBJ := $(LIB_C:%.c=$(BUILD)/%.o) $(LIB_CXX:%.cc=$(BUILD)/%.o)
+LIB     := $(BUILD)/liblumatrix.a
+
+SERVER_C   := $(filter-out server/cli.c,$(wildcard server/*.c))
+SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
+
+TEST_C   := $(wildcard tests/*.c)
+TEST_OBJ := $(TEST_C:%.c=$(BUILD)/%.o)
+
+GEN_SRC   := $(wildcard scenes/gen_*.c)
+GEN_BIN   := $(GEN_SRC:scenes/%.c=$(BUILD)/scenes/%)
+GEN_LIB_C := $(filter-out $(GEN_SRC),$(wildcard scenes/*.c))
+GEN_LIB   := $(GEN_LIB_C:%.c=$(BUILD)/%.o)
+SCENE_GLB := $(GEN_SRC:scenes/gen_%.c=$(BUILD)/scenes/%.glb)
+
+BENCH_C   := $(wildcard bench/*.c)
+BENCH_BIN := $(BENCH_C:bench/%.c=$(BUILD)/bench/%)
+
+BINS := $(BUILD)/lumatrix $(BUILD)/tests/run $(BENCH_BIN)
+ifneq ($(SERVER_C),)
+BINS += $(BUILD)/lumatrixd
+endif
+
+build: $(BINS) $(SCENE_GLB)
+scenes: $(SCENE_GLB)
+
+$(BUILD)/%.o: %.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -c $< -o $@
+
+$(BUILD)/%.o: %.cc
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -c $< -o $@
+
+$(LIB): $(LIB_OBJ)
+	@mkdir -p $(dir $@)
+	rm -f $@ && ar rcs $@ $^
+
+$(BUILD)/lumatrix: $(BUILD)/server/cli.o $(LIB)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
+$(BUILD)/lumatrixd: $(SERVER_OBJ) $(LIB)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
+$(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(LIB)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
+$(BUILD)/scenes/gen_%: $(BUILD)/scenes/gen_%.o $(GEN_LIB) $(LIB)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
+$(BUILD)/scenes/%.glb: $(BUILD)/scenes/gen_%
+	$< $@
+
+test: all
+	@$(MAKE) --no-print-directory test-only
+
+test-only: build
+	$(BUILD)/tests/run $(TESTS)
+
+run: all
+	$(BUILD)/lumatrix render cornell -o out.png -o out.exr --stats stats.json
+
+bench: all
+	@$(MAKE) --no-print-directory bench-only
+
+bench-only: build
+	bash bench/run.sh $(BENCH_ARGS)
+
+compdb: deps
+	bear --output compile_commands.json -- $(MAKE) --no-print-directory -B build
+
+clean:
+	rm -rf build build-san compile_commands.json
+
+-include $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
+	$(BUILD)/server/cli.d $(GEN_BIN:=.d) $(BENCH_BIN:=.d)

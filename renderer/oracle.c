@@ -1,0 +1,136 @@
+/* oracle.c -- dispatch to the visibility backends; see oracle.h.
+ * Owns the copies of the gather points and VPLs that backends read. */
+#include "oracle_local.h"
+#include "gbuffer.h"
+#include "util.h"
+
+#include <errno.h>
+#include <stdlib.h>
+#include <string.h>
+
+const char *lm_visibility_name(enum lm_visibility v)
+{
+	return v == LM_VIS_RAYTRACE ? "raytrace" : "shadowmap";
+}
+
+int lm_visibility_parse(const char *s)
+{
+	if (!strcmp(s, "shadowmap"))
+		return LM_VIS_SHADOWMAP;
+	if (!strcmp(s, "raytrace"))
+		return LM_VIS_RAYTRACE;
+	return -1;
+}
+
+struct lm_oracle *lm_oracle_create(const struct lm_oracle_desc *d, char *err, size_t errlen)
+{
+	struct lm_oracle *o = calloc(1, sizeof(*o));
+	if (!o) {
+		lm_seterr(err, errlen, "out of memory");
+		return NULL;
+	}
+	o->desc = *d;
+	if (!o->desc.cube_size)
+		o->desc.cube_size = 512;
+	if (!o->desc.threads)
+		o->desc.threads = lm_default_threads();
+	o->ops = d->visibility == LM_VIS_RAYTRACE ? &lm_oracle_raytrace_ops
+						  : &lm_oracle_shadowmap_ops;
+	if (!d->scene) {
+		lm_seterr(err, errlen, "oracle: no scene");
+		free(o);
+		return NULL;
+	}
+	if (o->ops->init(o, err, errlen) != 0) {
+		free(o);
+		return NULL;
+	}
+	return o;
+}
+
+void lm_oracle_destroy(struct lm_oracle *o)
+{
+	if (!o)
+		return;
+	o->ops->fini(o);
+	free(o->points);
+	free(o->valid);
+	free(o->vpls);
+	free(o);
+}
+
+int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
+{
+	size_t n = (size_t)g->width * g->height;
+	struct lm_gather *p = malloc(n * sizeof(*p));
+	uint8_t *v = malloc(n);
+	if (!p || !v) {
+		free(p);
+		free(v);
+		return -ENOMEM;
+	}
+	memcpy(p, g->points, n * sizeof(*p));
+	memcpy(v, g->valid, n);
+	free(o->points);
+	free(o->valid);
+	o->points = p;
+	o->valid = v;
+	o->width = g->width;
+	o->height = g->height;
+	return o->ops->gbuffer_changed(o);
+}
+
+int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n)
+{
+	struct lm_vpl *c = malloc((n ? n : 1) * sizeof(*c));
+	if (!c)
+		return -ENOMEM;
+	memcpy(c, v, n * sizeof(*c));
+	free(o->vpls);
+	o->vpls = c;
+	o->nvpls = n;
+	return o->ops->vpls_changed(o);
+}
+
+int lm_oracle_clear(struct lm_oracle *o)
+{
+	return o->ops->clear(o);
+}
+
+int lm_oracle_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	if (!o->points || !o->vpls)
+		return -EINVAL;
+	for (size_t k = 0; k < n; k++)
+		if (idx[k] >= o->nvpls)
+			return -ERANGE;
+	int rc = o->ops->add_columns(o, idx, w, n);
+	if (rc == 0)
+		o->stats.columns += n;
+	return rc;
+}
+
+int lm_oracle_read_image(struct lm_oracle *o, float *rgb)
+{
+	if (!o->points)
+		return -EINVAL;
+	return o->ops->read_image(o, rgb);
+}
+
+int lm_oracle_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *out)
+{
+	if (!o->points || !o->vpls)
+		return -EINVAL;
+	for (size_t k = 0; k < n; k++)
+		if (pixel[k] >= (size_t)o->width * o->height)
+			return -ERANGE;
+	int rc = o->ops->rows(o, pixel, n, out);
+	if (rc == 0)
+		o->stats.rows += n;
+	return rc;
+}
+
+void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st)
+{
+	*st = o->stats;
+}

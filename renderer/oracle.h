@@ -1,0 +1,71 @@
+/* oracle.h -- the matrix oracle: columns and rows of A (DESIGN.md 2-3)
+ * from one of two visibility backends behind one fixed set of functions.
+ *
+ *   shadowmap  GL depth cube maps (orthographic maps for directional
+ *              lights), per-face culling of a chunked mesh; needs a GL
+ *              context current on the calling thread, and is used only
+ *              from that thread.
+ *   raytrace   Embree occlusion rays on lm_parallel_for threads.
+ *
+ * A column is one VPL's contribution to every pixel; add_columns
+ * accumulates weighted columns into the oracle's image, read_image reads it
+ * back.  A row is every VPL's contribution to one gather point.  Entry
+ * (i, j) from a row equals entry (i, j) from a column up to visibility
+ * discretisation (shadow maps) -- tests measure the agreement.
+ */
+#ifndef LM_ORACLE_H
+#define LM_ORACLE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+struct lm_scene;
+struct lm_bvh;
+struct lm_gl;
+struct lm_gbuffer;
+struct lm_vpl;
+
+enum lm_visibility { LM_VIS_SHADOWMAP = 0, LM_VIS_RAYTRACE };
+
+struct lm_oracle_desc {
+	enum lm_visibility visibility;
+	const struct lm_scene *scene;
+	const struct lm_bvh *bvh;    /* raytrace */
+	struct lm_gl *gl;            /* shadowmap: current on this thread */
+	const char *shader_dir;      /* NULL: LM_SHADER_DIR */
+	int cube_size;               /* shadow cube face size (0: 512) */
+	int face_culling;            /* shadowmap: cull chunks per face (0: default on, -1: off) */
+	int threads;                 /* raytrace (0: lm_default_threads()) */
+	float dmin;                  /* clamping distance */
+};
+
+struct lm_oracle_stats {
+	size_t columns, rows, shadow_maps;
+	size_t chunks_drawn, chunks_total; /* shadowmap culling */
+};
+
+struct lm_oracle;
+
+struct lm_oracle *lm_oracle_create(const struct lm_oracle_desc *d, char *err, size_t errlen);
+void lm_oracle_destroy(struct lm_oracle *o);
+
+/* The gather points and lights every later call uses (copied or uploaded;
+ * the caller keeps its own). */
+int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g);
+int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n);
+
+/* Zeroes the accumulated image. */
+int lm_oracle_clear(struct lm_oracle *o);
+/* image += sum_k weights[3k..3k+2] * column(vpl_index[k]). */
+int lm_oracle_add_columns(struct lm_oracle *o, const uint32_t *vpl_index,
+			  const float *weights_rgb, size_t count);
+/* Copies the accumulated image (width*height*3 floats). */
+int lm_oracle_read_image(struct lm_oracle *o, float *rgb);
+/* out[k*nvpl*3 + 3j + c] = A(pixel[k], j) channel c. */
+int lm_oracle_rows(struct lm_oracle *o, const uint32_t *pixel, size_t count, float *out);
+
+void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st);
+const char *lm_visibility_name(enum lm_visibility v);
+int lm_visibility_parse(const char *s); /* -1 if unknown */
+
+#endif

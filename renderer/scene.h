@@ -1,0 +1,120 @@
+/* scene.h -- the in-memory scene: world-space triangles, materials,
+ * textures, lights, camera and sky, as loaded from glTF 2.0.
+ *
+ * Layering: scene.c owns the struct and the built-in library lookup;
+ * scene_gltf.cc (the only C++ file) fills it from tinygltf.  Nothing here
+ * touches GL or Embree: see bvh.h and oracle.h for the resident parts.
+ *
+ * Units (stated in the README): KHR_lights_punctual intensities are used as
+ * they are -- 1 cd counts as 1 W/sr for point and spot lights, 1 lux as
+ * 1 W/m^2 for directional lights.  Emissive triangles are area lights with
+ * radiance emissiveFactor * KHR_materials_emissive_strength (W/sr/m^2),
+ * emitting from their front face (the side of the geometric normal).
+ *
+ * Sky and sun: the glTF scene's extras may carry
+ *   "extras": { "lumatrix": {
+ *       "sun": { "direction": [x,y,z],   (towards the sun, world space)
+ *                "irradiance": [r,g,b] },  (W/m^2 on a surface facing it)
+ *       "sky": { "radiance": [r,g,b] },   (uniform sky, W/sr/m^2)
+ *       "exposure": e,                    (PNG exposure in stops, default 0)
+ *       "dmin": d } }                     (default clamping distance)
+ * A job may override these (struct lm_sky).
+ */
+#ifndef LM_SCENE_H
+#define LM_SCENE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+struct lm_texture {
+	int width, height;
+	unsigned char *rgba; /* width*height*4 bytes, as stored (sRGB for colour) */
+};
+
+/* Material model (shade.h evaluates it):
+ *   f = (1 - metallic) * base / pi  +  glossy lobe (see shade.h) */
+struct lm_material {
+	float base_color[4]; /* linear factor */
+	int base_texture;    /* index into scene->textures, or -1 */
+	float metallic, roughness;
+	float emissive[3];   /* factor * strength: radiance of emitted light */
+};
+
+enum lm_light_type { LM_LIGHT_POINT, LM_LIGHT_SPOT, LM_LIGHT_DIRECTIONAL };
+
+struct lm_light {
+	enum lm_light_type type;
+	float position[3];  /* world space (point, spot) */
+	float direction[3]; /* world space, the direction light travels (spot, directional) */
+	float color[3];     /* colour times intensity: W/sr (point, spot) or W/m^2 (directional) */
+	float inner_cone, outer_cone; /* spot, radians */
+};
+
+struct lm_camera {
+	float eye[3], forward[3], up[3]; /* orthonormal forward/up */
+	float yfov;                      /* radians */
+};
+
+struct lm_sky {
+	int has_sun, has_sky;
+	float sun_direction[3];  /* unit, towards the sun */
+	float sun_irradiance[3];
+	float sky_radiance[3];
+};
+
+struct lm_scene {
+	char name[128];
+	size_t nverts, ntris;
+	float *positions; /* nverts*3, world space */
+	float *normals;   /* nverts*3, world space, unit */
+	float *uvs;       /* nverts*2 (zeros where absent) */
+	uint32_t *indices;   /* ntris*3 */
+	uint32_t *tri_material; /* ntris */
+	struct lm_material *materials; size_t nmaterials; /* at least one */
+	struct lm_texture *textures; size_t ntextures;
+	struct lm_light *lights; size_t nlights;
+	uint32_t *emissive_tris; size_t nemissive; /* triangles whose material emits */
+	struct lm_camera camera; int has_camera;
+	struct lm_sky sky;
+	float exposure;   /* stops */
+	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
+	float bounds_min[3], bounds_max[3];
+};
+
+/* Loads a .gltf or .glb file.  Returns a scene the caller frees with
+ * lm_scene_free, or NULL with a one-line message naming the problem in err
+ * (Draco, missing buffers, out-of-range indices, NaN positions, no
+ * triangles, ...). */
+struct lm_scene *lm_scene_load_file(const char *path, char *err, size_t errlen);
+/* The same from a .glb (or .gltf JSON with embedded buffers) in memory. */
+struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
+				      char *err, size_t errlen);
+/* A built-in name (see lm_scene_library) or a file path.  libdir is the
+ * folder holding the built-in .glb files (NULL: LM_SCENE_DIR, set at build). */
+struct lm_scene *lm_scene_open(const char *name_or_path, const char *libdir,
+			       char *err, size_t errlen);
+void lm_scene_free(struct lm_scene *s);
+
+/* The built-in scene names, NULL-terminated. */
+const char *const *lm_scene_library(void);
+
+/* Fills bounds, emissive_tris and a default camera when none was given.
+ * Called by the loader; exposed for generators and tests building scenes
+ * by hand.  Returns 0 or -EINVAL with err set (no triangles, NaN). */
+int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen);
+
+/* Scene diagonal length. */
+float lm_scene_diagonal(const struct lm_scene *s);
+/* The clamping distance used when the job gives none: the scene's own, or
+ * 1/100 of its diagonal... see scene.c for the rule. */
+float lm_scene_default_dmin(const struct lm_scene *s);
+
+/* Linear base colour at a triangle's barycentric point (texture sampled
+ * bilinear-free, nearest, sRGB decoded), alpha dropped. */
+void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);
+/* Interpolated shading normal (unit), world space. */
+void lm_scene_normal(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);
+/* Geometric normal (unit) and area of a triangle. */
+float lm_scene_tri_geometry(const struct lm_scene *s, uint32_t tri, float n[3]);
+
+#endif

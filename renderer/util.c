@@ -1,0 +1,187 @@
+/* util.c -- see util.h. */
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+void lm_seterr(char *err, size_t errlen, const char *fmt, ...)
+{
+	va_list ap;
+	if (!err || !errlen)
+		return;
+	va_start(ap, fmt);
+	vsnprintf(err, errlen, fmt, ap);
+	va_end(ap);
+}
+
+double lm_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+char *lm_read_file(const char *path, size_t *len, char *err, size_t errlen)
+{
+	FILE *f = fopen(path, "rb");
+	char *buf = NULL;
+	long size;
+	if (!f) {
+		lm_seterr(err, errlen, "%s: %s", path, strerror(errno));
+		return NULL;
+	}
+	if (fseek(f, 0, SEEK_END) != 0 || (size = ftell(f)) < 0 || fseek(f, 0, SEEK_SET) != 0) {
+		lm_seterr(err, errlen, "%s: cannot determine size", path);
+		goto out;
+	}
+	buf = malloc((size_t)size + 1);
+	if (!buf) {
+		lm_seterr(err, errlen, "%s: out of memory (%ld bytes)", path, size);
+		goto out;
+	}
+	if (fread(buf, 1, (size_t)size, f) != (size_t)size) {
+		lm_seterr(err, errlen, "%s: read error", path);
+		free(buf);
+		buf = NULL;
+		goto out;
+	}
+	buf[size] = 0;
+	if (len)
+		*len = (size_t)size;
+out:
+	fclose(f);
+	return buf;
+}
+
+/* PCG32 (O'Neill), XSH RR variant. */
+void lm_rng_seed(lm_rng *r, uint64_t seed, uint64_t stream)
+{
+	r->state = 0;
+	r->inc = (stream << 1) | 1u;
+	lm_rng_u32(r);
+	r->state += seed;
+	lm_rng_u32(r);
+}
+
+uint32_t lm_rng_u32(lm_rng *r)
+{
+	uint64_t old = r->state;
+	r->state = old * 6364136223846793005ULL + r->inc;
+	uint32_t xorshifted = (uint32_t)(((old >> 18u) ^ old) >> 27u);
+	uint32_t rot = (uint32_t)(old >> 59u);
+	return (xorshifted >> rot) | (xorshifted << ((-rot) & 31));
+}
+
+float lm_rng_float(lm_rng *r)
+{
+	return (lm_rng_u32(r) >> 8) * (1.0f / 16777216.0f);
+}
+
+double lm_rng_double(lm_rng *r)
+{
+	uint64_t hi = lm_rng_u32(r) >> 5, lo = lm_rng_u32(r) >> 6;
+	return (hi * 67108864.0 + lo) * (1.0 / 9007199254740992.0);
+}
+
+uint32_t lm_rng_below(lm_rng *r, uint32_t n)
+{
+	/* Lemire's nearly divisionless method, with rejection for exactness. */
+	uint64_t m = (uint64_t)lm_rng_u32(r) * n;
+	uint32_t l = (uint32_t)m;
+	if (l < n) {
+		uint32_t t = (-n) % n;
+		while (l < t) {
+			m = (uint64_t)lm_rng_u32(r) * n;
+			l = (uint32_t)m;
+		}
+	}
+	return (uint32_t)(m >> 32);
+}
+
+int lm_default_threads(void)
+{
+	long n = sysconf(_SC_NPROCESSORS_ONLN);
+	if (n < 1)
+		n = 1;
+	if (n > 64)
+		n = 64;
+	return (int)n;
+}
+
+struct pf_task {
+	void (*fn)(void *, size_t, size_t);
+	void *ctx;
+	size_t n, chunk;
+	size_t next; /* guarded by lock */
+	pthread_mutex_t lock;
+};
+
+static void *pf_worker(void *arg)
+{
+	struct pf_task *t = arg;
+	for (;;) {
+		pthread_mutex_lock(&t->lock);
+		size_t b = t->next;
+		t->next = b + t->chunk;
+		pthread_mutex_unlock(&t->lock);
+		if (b >= t->n)
+			break;
+		size_t e = b + t->chunk < t->n ? b + t->chunk : t->n;
+		t->fn(t->ctx, b, e);
+	}
+	return NULL;
+}
+
+void lm_parallel_for(size_t n, int nthreads, void (*fn)(void *, size_t, size_t), void *ctx)
+{
+	if (n == 0)
+		return;
+	if (nthreads <= 0)
+		nthreads = lm_default_threads();
+	if (nthreads == 1 || n == 1) {
+		fn(ctx, 0, n);
+		return;
+	}
+	struct pf_task t = { .fn = fn, .ctx = ctx, .n = n, .next = 0 };
+	/* Several chunks per thread balance uneven work. */
+	t.chunk = n / ((size_t)nthreads * 8);
+	if (t.chunk < 1)
+		t.chunk = 1;
+	pthread_mutex_init(&t.lock, NULL);
+	pthread_t th[64];
+	int started = 0;
+	for (int i = 1; i < nthreads; i++)
+		if (pthread_create(&th[started], NULL, pf_worker, &t) == 0)
+			started++;
+	pf_worker(&t);
+	for (int i = 0; i < started; i++)
+		pthread_join(th[i], NULL);
+	pthread_mutex_destroy(&t.lock);
+}
+
+void lm_normalize(float *v)
+{
+	float l = sqrtf(lm_dot(v, v));
+	if (l > 0) {
+		v[0] /= l;
+		v[1] /= l;
+		v[2] /= l;
+	}
+}
+
+void lm_cross(const float *a, const float *b, float *out)
+{
+	float x = a[1] * b[2] - a[2] * b[1];
+	float y = a[2] * b[0] - a[0] * b[2];
+	float z = a[0] * b[1] - a[1] * b[0];
+	out[0] = x;
+	out[1] = y;
+	out[2] = z;
+}

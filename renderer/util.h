@@ -1,0 +1,46 @@
+/* util.h -- small helpers shared by every renderer module.
+ *
+ * Errors travel in a caller-supplied buffer (err, errlen); lm_seterr writes
+ * into it with printf formatting and tolerates err == NULL.  lm_now() is a
+ * monotonic clock in seconds.  lm_rng is a small, seedable generator
+ * (PCG32) so that every random choice in the renderer is reproducible from
+ * the job's seed.  lm_parallel_for runs a function over [0, n) on a fixed
+ * number of threads (created per call; work items should be coarse).
+ */
+#ifndef LM_UTIL_H
+#define LM_UTIL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+void lm_seterr(char *err, size_t errlen, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+double lm_now(void);
+
+/* Reads a whole file; *len receives its size.  Returns a malloc'd buffer
+ * (one extra NUL byte appended) the caller frees, or NULL with err set. */
+char *lm_read_file(const char *path, size_t *len, char *err, size_t errlen);
+
+typedef struct lm_rng { uint64_t state, inc; } lm_rng;
+void lm_rng_seed(lm_rng *r, uint64_t seed, uint64_t stream);
+uint32_t lm_rng_u32(lm_rng *r);
+float lm_rng_float(lm_rng *r);   /* uniform in [0, 1) */
+double lm_rng_double(lm_rng *r); /* uniform in [0, 1) */
+uint32_t lm_rng_below(lm_rng *r, uint32_t n); /* uniform in [0, n), n > 0 */
+
+/* Number of worker threads used by lm_parallel_for when nthreads == 0. */
+int lm_default_threads(void);
+/* Calls fn(ctx, begin, end) on disjoint chunks covering [0, n), from
+ * nthreads threads (0: lm_default_threads()).  Returns when all are done. */
+void lm_parallel_for(size_t n, int nthreads,
+		     void (*fn)(void *ctx, size_t begin, size_t end), void *ctx);
+
+/* Vector helpers. */
+static inline float lm_dot(const float *a, const float *b)
+{
+	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+void lm_normalize(float *v);
+void lm_cross(const float *a, const float *b, float *out);
+
+#endif

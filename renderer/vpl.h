@@ -1,0 +1,46 @@
+/* vpl.h -- virtual point lights by particle tracing (instant radiosity).
+ *
+ * Direct VPLs: each point and spot light becomes one OMNI VPL, the sun one
+ * DIRECTIONAL VPL, the sky and the area lights share the direct budget
+ * (stratified samples, each carrying an equal share of its light's power).
+ * Indirect VPLs: particles leave the lights in proportion to their power,
+ * deposit an ORIENTED VPL at every surface hit and continue by
+ * cosine-weighted sampling with Russian roulette; fluxes are divided by the
+ * number of particles launched, so the set is an unbiased estimate of the
+ * scene's one-or-more-bounce light.  Same scene, params and seed: same set.
+ */
+#ifndef LM_VPL_H
+#define LM_VPL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "shade.h"
+
+struct lm_scene;
+struct lm_bvh;
+
+struct lm_vpl_params {
+	size_t count;          /* total VPLs (0: 100000) */
+	uint64_t seed;
+	float direct_fraction; /* share of count for area/sky samples (0: 0.25) */
+	int max_bounces;       /* 0: 8 */
+	const struct lm_sky *sky; /* NULL: the scene's sky */
+};
+
+struct lm_vpl_set {
+	struct lm_vpl *vpls;
+	size_t count;
+	size_t ndirect;        /* vpls[0 .. ndirect) are light-source samples */
+	size_t particles;      /* indirect particles launched */
+	double emitted_power;  /* area lights: W; point/spot: W/sr summed; sun/sky: W/m^2 summed */
+};
+
+struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b,
+				const struct lm_vpl_params *p, char *err, size_t errlen);
+void lm_vpl_set_free(struct lm_vpl_set *v);
+
+/* Scalar power of one VPL (mean of its RGB power, times pi for oriented
+ * diffuse VPLs), used to draw VPLs in proportion to power. */
+float lm_vpl_luminous_weight(const struct lm_vpl *v);
+
+#endif

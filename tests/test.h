@@ -1,0 +1,53 @@
+/* test.h -- the house test harness.
+ *
+ * A test file defines tests with LM_TEST(name) { ... }; they register
+ * themselves at start-up and tests/runner.c runs each in a forked child
+ * (so a crash fails one test, not the run), prints "ok NAME" or
+ * "FAIL NAME: why", and ends with "N passed, N failed".  Arguments to the
+ * runner are substrings; only tests whose name contains one of them run.
+ *
+ * LM_CHECK(cond, fmt, ...) fails the test with a message and returns.
+ * LM_NOTE(fmt, ...) prints a figure the test measured (the closing notes
+ * quote them).  Tests must assert real properties: no check that cannot
+ * fail.
+ */
+#ifndef LM_TEST_H
+#define LM_TEST_H
+
+#include <stdio.h>
+#include <stdlib.h>
+
+typedef void (*lm_test_fn)(void);
+void lm_test_register(const char *name, lm_test_fn fn, const char *file);
+void lm_test_fail(const char *file, int line, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+extern int lm_test_failed;
+/* Paths the build passes in: the source tree and the build folder. */
+const char *lm_test_srcdir(void);
+const char *lm_test_builddir(void);
+/* A fresh scratch folder for this test (under the build folder). */
+const char *lm_test_tmpdir(void);
+
+#define LM_TEST(name)                                                        \
+	static void name(void);                                              \
+	__attribute__((constructor)) static void name##_register(void)       \
+	{                                                                    \
+		lm_test_register(#name, name, __FILE__);                     \
+	}                                                                    \
+	static void name(void)
+
+#define LM_CHECK(cond, ...)                                                  \
+	do {                                                                 \
+		if (!(cond)) {                                               \
+			lm_test_fail(__FILE__, __LINE__, __VA_ARGS__);       \
+			return;                                              \
+		}                                                            \
+	} while (0)
+
+#define LM_NOTE(...)                                                         \
+	do {                                                                 \
+		fprintf(stderr, "  note: " __VA_ARGS__);                     \
+		fputc('\n', stderr);                                         \
+	} while (0)
+
+#endif
