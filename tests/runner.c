@@ -1,6 +1,8 @@
 /* runner.c -- runs every registered test in its own child process.
  * See test.h.  Exit status: 0 if all passed, 1 otherwise. */
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include "test.h"
 
 #include <stdarg.h>
@@ -88,7 +90,7 @@ int main(int argc, char **argv)
 		if (!selected(t->name, argc, argv))
 			continue;
 		snprintf(tmpdir, sizeof(tmpdir), "%s/tmp/%s", lm_test_builddir(), t->name);
-		char cmd[1200];
+		char cmd[2200];
 		snprintf(cmd, sizeof(cmd), "rm -rf '%s' && mkdir -p '%s'", tmpdir, tmpdir);
 		if (system(cmd) != 0)
 			fprintf(stderr, "warning: cannot make %s\n", tmpdir);

@@ -1,0 +1,610 @@
+/* oracle_shadowmap.c -- the GL visibility backend (DESIGN.md section 3).
+ *
+ * Owns, in the GL context current on the creating thread: the scene mesh
+ * (one VBO, one EBO whose triangles are sorted along a Morton curve and
+ * cut into chunks of CHUNK_TRIS with bounding boxes), a depth cube map
+ * with one FBO per face, an orthographic depth map for directional VPLs,
+ * the accumulation image (RGBA32F) and the SSBOs of gather points, VPLs
+ * and row results.
+ *
+ * Depth convention: reversed Z with an infinite far plane and
+ * glClipControl(ZERO_TO_ONE) -- a face stores near / m, m the major-axis
+ * distance -- so 32-bit float depth keeps its precision far away and
+ * "nothing drawn" reads 0.  Each face draws only the chunks inside its
+ * frustum and, for an oriented VPL or a gather point, in front of its
+ * surface's plane (nothing behind it can block a segment that starts on
+ * the lit side); faces wholly behind that plane are not drawn at all.
+ * Bias: the query point is moved off its surface by about one texel at its
+ * distance (normal offset) and compared with 1.5 texels of slack.
+ */
+#include "oracle_local.h"
+#include "gl.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define CHUNK_TRIS 1024
+#define ROW_BATCH 16
+#define ORTHO_SIZE 2048
+
+struct chunk {
+	float lo[3], hi[3];
+	GLsizei count;
+	size_t first; /* index into the EBO (in indices) */
+};
+
+struct sm {
+	GLuint vao, vbo, ebo;
+	struct chunk *chunks;
+	size_t nchunks;
+	GLsizei *draw_count;
+	const void **draw_offset;
+	GLuint prog_depth, prog_column, prog_row;
+	GLuint cube_tex, cube_fbo[6];
+	int cube_size;
+	GLuint ortho_tex, ortho_fbo;
+	GLuint accum_tex, accum_fbo;
+	int accum_w, accum_h;
+	GLuint gather_ssbo, vpl_ssbo, row_ssbo;
+	float near, texel;
+	float centre[3], radius;
+	float ortho_matrix[16]; /* column-major, world -> [0,1]^3 */
+	float ortho_texel, ortho_bias;
+	float *readback;
+};
+
+/* The standard cube-face frames (forward, up), in GL's face order. */
+static const float face_fwd[6][3] = { { 1, 0, 0 }, { -1, 0, 0 }, { 0, 1, 0 },
+				      { 0, -1, 0 }, { 0, 0, 1 }, { 0, 0, -1 } };
+static const float face_up[6][3] = { { 0, -1, 0 }, { 0, -1, 0 }, { 0, 0, 1 },
+				     { 0, 0, -1 }, { 0, -1, 0 }, { 0, -1, 0 } };
+
+static uint32_t spread10(uint32_t x)
+{
+	x &= 0x3ff;
+	x = (x | (x << 16)) & 0x030000ff;
+	x = (x | (x << 8)) & 0x0300f00f;
+	x = (x | (x << 4)) & 0x030c30c3;
+	x = (x | (x << 2)) & 0x09249249;
+	return x;
+}
+
+struct keyed { uint32_t key, tri; };
+
+static int cmp_keyed(const void *a, const void *b)
+{
+	const struct keyed *x = a, *y = b;
+	if (x->key != y->key)
+		return x->key < y->key ? -1 : 1;
+	return x->tri < y->tri ? -1 : x->tri > y->tri;
+}
+
+static int upload_mesh(struct sm *m, const struct lm_scene *s, char *err, size_t errlen)
+{
+	struct keyed *k = malloc(s->ntris * sizeof(*k));
+	uint32_t *idx = malloc(s->ntris * 3 * sizeof(*idx));
+	int rc = -ENOMEM;
+	if (!k || !idx) {
+		lm_seterr(err, errlen, "shadowmap: out of memory for %zu triangles", s->ntris);
+		goto out;
+	}
+	float ext[3];
+	for (int a = 0; a < 3; a++) {
+		ext[a] = s->bounds_max[a] - s->bounds_min[a];
+		if (ext[a] <= 0)
+			ext[a] = 1;
+	}
+	for (size_t t = 0; t < s->ntris; t++) {
+		uint32_t code = 0;
+		for (int a = 0; a < 3; a++) {
+			float c = 0;
+			for (int v = 0; v < 3; v++)
+				c += s->positions[3 * s->indices[3 * t + v] + a];
+			float u = (c / 3 - s->bounds_min[a]) / ext[a];
+			uint32_t q = (uint32_t)fminf(fmaxf(u * 1023.0f, 0.0f), 1023.0f);
+			code |= spread10(q) << a;
+		}
+		k[t] = (struct keyed){ code, (uint32_t)t };
+	}
+	qsort(k, s->ntris, sizeof(*k), cmp_keyed);
+	m->nchunks = (s->ntris + CHUNK_TRIS - 1) / CHUNK_TRIS;
+	m->chunks = calloc(m->nchunks, sizeof(*m->chunks));
+	m->draw_count = calloc(m->nchunks, sizeof(*m->draw_count));
+	m->draw_offset = calloc(m->nchunks, sizeof(*m->draw_offset));
+	if (!m->chunks || !m->draw_count || !m->draw_offset) {
+		lm_seterr(err, errlen, "shadowmap: out of memory for chunks");
+		goto out;
+	}
+	for (size_t c = 0; c < m->nchunks; c++) {
+		struct chunk *ch = &m->chunks[c];
+		size_t t0 = c * CHUNK_TRIS, t1 = t0 + CHUNK_TRIS < s->ntris ? t0 + CHUNK_TRIS : s->ntris;
+		for (int a = 0; a < 3; a++) {
+			ch->lo[a] = INFINITY;
+			ch->hi[a] = -INFINITY;
+		}
+		for (size_t t = t0; t < t1; t++)
+			for (int v = 0; v < 3; v++) {
+				uint32_t vi = s->indices[3 * k[t].tri + v];
+				idx[3 * t + v] = vi;
+				for (int a = 0; a < 3; a++) {
+					float p = s->positions[3 * vi + a];
+					ch->lo[a] = fminf(ch->lo[a], p);
+					ch->hi[a] = fmaxf(ch->hi[a], p);
+				}
+			}
+		ch->first = 3 * t0;
+		ch->count = (GLsizei)(3 * (t1 - t0));
+	}
+	glGenVertexArrays(1, &m->vao);
+	glBindVertexArray(m->vao);
+	glGenBuffers(1, &m->vbo);
+	glBindBuffer(GL_ARRAY_BUFFER, m->vbo);
+	glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(s->nverts * 3 * sizeof(float)), s->positions,
+		     GL_STATIC_DRAW);
+	glEnableVertexAttribArray(0);
+	glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 0, NULL);
+	glGenBuffers(1, &m->ebo);
+	glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m->ebo);
+	glBufferData(GL_ELEMENT_ARRAY_BUFFER, (GLsizeiptr)(s->ntris * 3 * sizeof(uint32_t)), idx,
+		     GL_STATIC_DRAW);
+	glBindVertexArray(0);
+	rc = 0;
+out:
+	free(k);
+	free(idx);
+	return rc;
+}
+
+static GLuint depth_texture(GLenum target)
+{
+	GLuint t;
+	glGenTextures(1, &t);
+	glBindTexture(target, t);
+	glTexParameteri(target, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+	glTexParameteri(target, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+	glTexParameteri(target, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+	glTexParameteri(target, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+	glTexParameteri(target, GL_TEXTURE_WRAP_R, GL_CLAMP_TO_EDGE);
+	glTexParameteri(target, GL_TEXTURE_COMPARE_MODE, GL_COMPARE_REF_TO_TEXTURE);
+	glTexParameteri(target, GL_TEXTURE_COMPARE_FUNC,
+			target == GL_TEXTURE_CUBE_MAP ? GL_GEQUAL : GL_LEQUAL);
+	return t;
+}
+
+static int depth_fbo(GLuint tex, GLenum textarget, GLuint *fbo, char *err, size_t errlen)
+{
+	glGenFramebuffers(1, fbo);
+	glBindFramebuffer(GL_FRAMEBUFFER, *fbo);
+	glFramebufferTexture2D(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, textarget, tex, 0);
+	glDrawBuffer(GL_NONE);
+	glReadBuffer(GL_NONE);
+	GLenum st = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+	if (st != GL_FRAMEBUFFER_COMPLETE) {
+		lm_seterr(err, errlen, "shadowmap: depth framebuffer incomplete (0x%x)", st);
+		return -EIO;
+	}
+	return 0;
+}
+
+static void sm_fini(struct lm_oracle *o)
+{
+	struct sm *m = o->impl;
+	if (!m)
+		return;
+	glDeleteProgram(m->prog_depth);
+	glDeleteProgram(m->prog_column);
+	glDeleteProgram(m->prog_row);
+	glDeleteFramebuffers(6, m->cube_fbo);
+	glDeleteFramebuffers(1, &m->ortho_fbo);
+	glDeleteFramebuffers(1, &m->accum_fbo);
+	glDeleteTextures(1, &m->cube_tex);
+	glDeleteTextures(1, &m->ortho_tex);
+	glDeleteTextures(1, &m->accum_tex);
+	GLuint bufs[] = { m->vbo, m->ebo, m->gather_ssbo, m->vpl_ssbo, m->row_ssbo };
+	glDeleteBuffers(5, bufs);
+	glDeleteVertexArrays(1, &m->vao);
+	free(m->chunks);
+	free(m->draw_count);
+	free(m->draw_offset);
+	free(m->readback);
+	free(m);
+	o->impl = NULL;
+}
+
+static int sm_init(struct lm_oracle *o, char *err, size_t errlen)
+{
+	const struct lm_scene *s = o->desc.scene;
+	struct sm *m = calloc(1, sizeof(*m));
+	int rc;
+	if (!o->desc.gl) {
+		lm_seterr(err, errlen, "shadowmap visibility needs a GL context");
+		free(m);
+		return -EINVAL;
+	}
+	if (!m) {
+		lm_seterr(err, errlen, "out of memory");
+		return -ENOMEM;
+	}
+	o->impl = m;
+	m->cube_size = o->desc.cube_size;
+	m->texel = 2.0f / m->cube_size;
+	float diag = lm_scene_diagonal(s);
+	m->near = 1e-5f * diag;
+	for (int a = 0; a < 3; a++)
+		m->centre[a] = 0.5f * (s->bounds_min[a] + s->bounds_max[a]);
+	m->radius = 0.5f * diag * 1.01f + 1e-6f;
+
+	glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE);
+	glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
+	if ((rc = upload_mesh(m, s, err, errlen)) != 0)
+		goto fail;
+	const char *depth[] = { "depth.vert", "depth.frag" };
+	const char *column[] = { "fullscreen.vert", "column.frag" };
+	const char *row[] = { "row.comp" };
+	m->prog_depth = lm_gl_program(o->desc.shader_dir, depth, 2, err, errlen);
+	if (m->prog_depth)
+		m->prog_column = lm_gl_program(o->desc.shader_dir, column, 2, err, errlen);
+	if (m->prog_column)
+		m->prog_row = lm_gl_program(o->desc.shader_dir, row, 1, err, errlen);
+	if (!m->prog_row) {
+		rc = -EINVAL;
+		goto fail;
+	}
+	m->cube_tex = depth_texture(GL_TEXTURE_CUBE_MAP);
+	for (int f = 0; f < 6; f++)
+		glTexImage2D(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f, 0, GL_DEPTH_COMPONENT32F,
+			     m->cube_size, m->cube_size, 0, GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
+	for (int f = 0; f < 6; f++)
+		if ((rc = depth_fbo(m->cube_tex, GL_TEXTURE_CUBE_MAP_POSITIVE_X + f, &m->cube_fbo[f],
+				    err, errlen)) != 0)
+			goto fail;
+	m->ortho_tex = depth_texture(GL_TEXTURE_2D);
+	glTexImage2D(GL_TEXTURE_2D, 0, GL_DEPTH_COMPONENT32F, ORTHO_SIZE, ORTHO_SIZE, 0,
+		     GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
+	if ((rc = depth_fbo(m->ortho_tex, GL_TEXTURE_2D, &m->ortho_fbo, err, errlen)) != 0)
+		goto fail;
+	glGenBuffers(1, &m->gather_ssbo);
+	glGenBuffers(1, &m->vpl_ssbo);
+	glGenBuffers(1, &m->row_ssbo);
+	glBindFramebuffer(GL_FRAMEBUFFER, 0);
+	GLenum e = glGetError();
+	if (e != GL_NO_ERROR) {
+		lm_seterr(err, errlen, "shadowmap: GL error 0x%x during set-up", e);
+		rc = -EIO;
+		goto fail;
+	}
+	return 0;
+fail:
+	sm_fini(o);
+	return rc;
+}
+
+static int sm_gbuffer_changed(struct lm_oracle *o)
+{
+	struct sm *m = o->impl;
+	size_t n = (size_t)o->width * o->height;
+	struct lm_gather *g = malloc(n * sizeof(*g));
+	if (!g)
+		return -ENOMEM;
+	for (size_t i = 0; i < n; i++) {
+		if (o->valid[i])
+			g[i] = o->points[i];
+		else
+			memset(&g[i], 0, sizeof(g[i])); /* zero normal: shades to 0 */
+	}
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->gather_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(n * sizeof(*g)), g, GL_STATIC_DRAW);
+	free(g);
+	if (m->accum_w != o->width || m->accum_h != o->height) {
+		glDeleteFramebuffers(1, &m->accum_fbo);
+		glDeleteTextures(1, &m->accum_tex);
+		glGenTextures(1, &m->accum_tex);
+		glBindTexture(GL_TEXTURE_2D, m->accum_tex);
+		glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA32F, o->width, o->height);
+		glGenFramebuffers(1, &m->accum_fbo);
+		glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
+		glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D,
+				       m->accum_tex, 0);
+		glDrawBuffer(GL_COLOR_ATTACHMENT0);
+		if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+			return -EIO;
+		free(m->readback);
+		m->readback = malloc(n * 4 * sizeof(float));
+		if (!m->readback)
+			return -ENOMEM;
+		m->accum_w = o->width;
+		m->accum_h = o->height;
+	}
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+static int sm_vpls_changed(struct lm_oracle *o)
+{
+	struct sm *m = o->impl;
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->vpl_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER,
+		     (GLsizeiptr)((o->nvpls ? o->nvpls : 1) * sizeof(struct lm_vpl)), o->vpls,
+		     GL_STATIC_DRAW);
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+/* max over the box of dot(corner - c, n) */
+static float box_max_dot(const struct chunk *ch, const float c[3], const float n[3])
+{
+	float s = 0;
+	for (int a = 0; a < 3; a++)
+		s += (n[a] >= 0 ? ch->hi[a] - c[a] : ch->lo[a] - c[a]) * n[a];
+	return s;
+}
+
+/* Renders the cube map centred at c; plane_n (may be NULL) is the normal
+ * of the surface whose front half-space alone matters. */
+static void render_cube(struct lm_oracle *o, const float c[3], const float *plane_n)
+{
+	struct sm *m = o->impl;
+	int cull = o->desc.face_culling >= 0;
+	glUseProgram(m->prog_depth);
+	glBindVertexArray(m->vao);
+	glViewport(0, 0, m->cube_size, m->cube_size);
+	glEnable(GL_DEPTH_TEST);
+	glDepthFunc(GL_GREATER);
+	glDepthMask(GL_TRUE);
+	glDisable(GL_BLEND);
+	glClearDepth(0.0);
+	GLint loc = glGetUniformLocation(m->prog_depth, "mvp");
+	for (int f = 0; f < 6; f++) {
+		glBindFramebuffer(GL_FRAMEBUFFER, m->cube_fbo[f]);
+		glClear(GL_DEPTH_BUFFER_BIT);
+		const float *fw = face_fwd[f], *up = face_up[f];
+		float sx[3];
+		lm_cross(fw, up, sx);
+		lm_normalize(sx);
+		float u[3];
+		lm_cross(sx, fw, u);
+		if (plane_n && cull) {
+			/* Skip a face whose whole frustum lies behind the plane. */
+			int any = 0;
+			for (int k = 0; k < 4 && !any; k++) {
+				float d[3];
+				float ss = (k & 1) ? 1 : -1, us = (k & 2) ? 1 : -1;
+				for (int a = 0; a < 3; a++)
+					d[a] = fw[a] + ss * sx[a] + us * u[a];
+				any = lm_dot(d, plane_n) > 0;
+			}
+			if (!any)
+				continue;
+		}
+		float mvp[16] = { 0 };
+		for (int a = 0; a < 3; a++) {
+			mvp[4 * a + 0] = sx[a];
+			mvp[4 * a + 1] = u[a];
+			mvp[4 * a + 2] = 0;
+			mvp[4 * a + 3] = fw[a];
+		}
+		mvp[12] = -lm_dot(sx, c);
+		mvp[13] = -lm_dot(u, c);
+		mvp[14] = m->near;
+		mvp[15] = -lm_dot(fw, c);
+		glUniformMatrix4fv(loc, 1, GL_FALSE, mvp);
+		float planes[4][3];
+		for (int a = 0; a < 3; a++) {
+			planes[0][a] = fw[a] - sx[a];
+			planes[1][a] = fw[a] + sx[a];
+			planes[2][a] = fw[a] - u[a];
+			planes[3][a] = fw[a] + u[a];
+		}
+		GLsizei nd = 0;
+		for (size_t ci = 0; ci < m->nchunks; ci++) {
+			const struct chunk *ch = &m->chunks[ci];
+			if (cull) {
+				int out = 0;
+				for (int p = 0; p < 4 && !out; p++)
+					out = box_max_dot(ch, c, planes[p]) < 0;
+				if (!out && plane_n)
+					out = box_max_dot(ch, c, plane_n) < 0;
+				if (out)
+					continue;
+			}
+			m->draw_count[nd] = ch->count;
+			m->draw_offset[nd] = (const void *)(ch->first * sizeof(uint32_t));
+			nd++;
+		}
+		o->stats.chunks_drawn += (size_t)nd;
+		o->stats.chunks_total += m->nchunks;
+		if (nd)
+			glMultiDrawElements(GL_TRIANGLES, m->draw_count, GL_UNSIGNED_INT,
+					    m->draw_offset, nd);
+	}
+	o->stats.shadow_maps++;
+}
+
+/* Orthographic map along w (unit, towards the light) over the scene's
+ * bounding sphere. */
+static void render_ortho(struct lm_oracle *o, const float w[3])
+{
+	struct sm *m = o->impl;
+	float sx[3], u[3], helper[3] = { 0, 1, 0 };
+	if (fabsf(w[1]) > 0.9f) {
+		helper[0] = 1;
+		helper[1] = 0;
+	}
+	lm_cross(helper, w, sx);
+	lm_normalize(sx);
+	lm_cross(w, sx, u);
+	float R = m->radius, depth = 2.1f * R;
+	float eye[3];
+	for (int a = 0; a < 3; a++)
+		eye[a] = m->centre[a] + w[a] * 1.05f * R;
+	/* Clip space: x = (p-C).s/R, y = (p-C).u/R, z = (eye-p).w/depth. */
+	float mvp[16] = { 0 };
+	for (int a = 0; a < 3; a++) {
+		mvp[4 * a + 0] = sx[a] / R;
+		mvp[4 * a + 1] = u[a] / R;
+		mvp[4 * a + 2] = -w[a] / depth;
+	}
+	mvp[12] = -lm_dot(sx, m->centre) / R;
+	mvp[13] = -lm_dot(u, m->centre) / R;
+	mvp[14] = lm_dot(eye, w) / depth;
+	mvp[15] = 1;
+	/* Texture space: xy * 0.5 + 0.5. */
+	for (int col = 0; col < 4; col++) {
+		m->ortho_matrix[4 * col + 0] = 0.5f * mvp[4 * col + 0] + (col == 3 ? 0.5f : 0);
+		m->ortho_matrix[4 * col + 1] = 0.5f * mvp[4 * col + 1] + (col == 3 ? 0.5f : 0);
+		m->ortho_matrix[4 * col + 2] = mvp[4 * col + 2];
+		m->ortho_matrix[4 * col + 3] = mvp[4 * col + 3];
+	}
+	m->ortho_texel = 2 * R / ORTHO_SIZE;
+	m->ortho_bias = 1.5f * m->ortho_texel / depth;
+	glUseProgram(m->prog_depth);
+	glBindVertexArray(m->vao);
+	glBindFramebuffer(GL_FRAMEBUFFER, m->ortho_fbo);
+	glViewport(0, 0, ORTHO_SIZE, ORTHO_SIZE);
+	glEnable(GL_DEPTH_TEST);
+	glDepthFunc(GL_LESS);
+	glDepthMask(GL_TRUE);
+	glDisable(GL_BLEND);
+	glClearDepth(1.0);
+	glClear(GL_DEPTH_BUFFER_BIT);
+	glUniformMatrix4fv(glGetUniformLocation(m->prog_depth, "mvp"), 1, GL_FALSE, mvp);
+	glDrawElements(GL_TRIANGLES, (GLsizei)(o->desc.scene->ntris * 3), GL_UNSIGNED_INT, NULL);
+	o->stats.shadow_maps++;
+}
+
+/* Uniforms and textures that shade.glsl's visibility functions read. */
+static void bind_visibility(struct sm *m, GLuint prog)
+{
+	glActiveTexture(GL_TEXTURE0);
+	glBindTexture(GL_TEXTURE_CUBE_MAP, m->cube_tex);
+	glActiveTexture(GL_TEXTURE1);
+	glBindTexture(GL_TEXTURE_2D, m->ortho_tex);
+	glUniform1i(glGetUniformLocation(prog, "cube_map"), 0);
+	glUniform1i(glGetUniformLocation(prog, "ortho_map"), 1);
+	glUniform1f(glGetUniformLocation(prog, "cube_near"), m->near);
+	glUniform1f(glGetUniformLocation(prog, "texel"), m->texel);
+	glUniformMatrix4fv(glGetUniformLocation(prog, "ortho_matrix"), 1, GL_FALSE,
+			   m->ortho_matrix);
+	glUniform1f(glGetUniformLocation(prog, "ortho_texel"), m->ortho_texel);
+	glUniform1f(glGetUniformLocation(prog, "ortho_bias"), m->ortho_bias);
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, m->gather_ssbo);
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, m->vpl_ssbo);
+}
+
+static int sm_clear(struct lm_oracle *o)
+{
+	struct sm *m = o->impl;
+	if (!m->accum_fbo)
+		return -EINVAL;
+	glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
+	glClearColor(0, 0, 0, 0);
+	glClear(GL_COLOR_BUFFER_BIT);
+	return 0;
+}
+
+static int sm_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	struct sm *m = o->impl;
+	for (size_t k = 0; k < n; k++) {
+		const float *wk = &w[3 * k];
+		if (wk[0] == 0 && wk[1] == 0 && wk[2] == 0)
+			continue;
+		const struct lm_vpl *v = &o->vpls[idx[k]];
+		int type = (int)v->type;
+		if (type == LM_VPL_DIRECTIONAL)
+			render_ortho(o, v->nrm);
+		else
+			render_cube(o, v->pos, type == LM_VPL_ORIENTED ? v->nrm : NULL);
+		glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
+		glViewport(0, 0, o->width, o->height);
+		glDisable(GL_DEPTH_TEST);
+		glEnable(GL_BLEND);
+		glBlendFunc(GL_ONE, GL_ONE);
+		GLuint p = m->prog_column;
+		glUseProgram(p);
+		bind_visibility(m, p);
+		glUniform1ui(glGetUniformLocation(p, "vpl_index"), idx[k]);
+		glUniform3f(glGetUniformLocation(p, "weight"), wk[0], wk[1], wk[2]);
+		glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
+		glUniform1i(glGetUniformLocation(p, "width"), o->width);
+		glUniform1i(glGetUniformLocation(p, "height"), o->height);
+		glBindVertexArray(m->vao);
+		glDrawArrays(GL_TRIANGLES, 0, 3);
+		glDisable(GL_BLEND);
+	}
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+static int sm_read_image(struct lm_oracle *o, float *rgb)
+{
+	struct sm *m = o->impl;
+	int w = o->width, h = o->height;
+	glBindFramebuffer(GL_READ_FRAMEBUFFER, m->accum_fbo);
+	glReadBuffer(GL_COLOR_ATTACHMENT0);
+	glPixelStorei(GL_PACK_ALIGNMENT, 4);
+	glReadPixels(0, 0, w, h, GL_RGBA, GL_FLOAT, m->readback);
+	glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+	for (int y = 0; y < h; y++) {
+		const float *src = &m->readback[(size_t)(h - 1 - y) * w * 4];
+		float *dst = &rgb[(size_t)y * w * 3];
+		for (int x = 0; x < w; x++) {
+			dst[3 * x] = src[4 * x];
+			dst[3 * x + 1] = src[4 * x + 1];
+			dst[3 * x + 2] = src[4 * x + 2];
+		}
+	}
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+static int sm_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *out)
+{
+	struct sm *m = o->impl;
+	size_t row_floats = o->nvpls * 3;
+	size_t batch = ROW_BATCH < n ? ROW_BATCH : n;
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->row_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(batch * row_floats * sizeof(float)),
+		     NULL, GL_DYNAMIC_READ);
+	for (size_t b0 = 0; b0 < n; b0 += batch) {
+		size_t b1 = b0 + batch < n ? b0 + batch : n;
+		for (size_t k = b0; k < b1; k++) {
+			uint32_t i = pixel[k];
+			if (!o->valid[i])
+				continue;
+			const struct lm_gather *g = &o->points[i];
+			render_cube(o, g->pos, g->nrm);
+			GLuint p = m->prog_row;
+			glUseProgram(p);
+			bind_visibility(m, p);
+			glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, m->row_ssbo);
+			glUniform1ui(glGetUniformLocation(p, "gather_index"), i);
+			glUniform1ui(glGetUniformLocation(p, "out_offset"),
+				     (GLuint)((k - b0) * row_floats));
+			glUniform1ui(glGetUniformLocation(p, "nvpl"), (GLuint)o->nvpls);
+			glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
+			glDispatchCompute((GLuint)((o->nvpls + 63) / 64), 1, 1);
+		}
+		glMemoryBarrier(GL_BUFFER_UPDATE_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT);
+		glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->row_ssbo);
+		glGetBufferSubData(GL_SHADER_STORAGE_BUFFER, 0,
+				   (GLsizeiptr)((b1 - b0) * row_floats * sizeof(float)),
+				   &out[b0 * row_floats]);
+		for (size_t k = b0; k < b1; k++)
+			if (!o->valid[pixel[k]])
+				memset(&out[k * row_floats], 0, row_floats * sizeof(float));
+	}
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+const struct lm_oracle_ops lm_oracle_shadowmap_ops = {
+	.name = "shadowmap",
+	.init = sm_init,
+	.fini = sm_fini,
+	.gbuffer_changed = sm_gbuffer_changed,
+	.vpls_changed = sm_vpls_changed,
+	.clear = sm_clear,
+	.add_columns = sm_add_columns,
+	.read_image = sm_read_image,
+	.rows = sm_rows,
+};

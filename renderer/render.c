@@ -1,0 +1,249 @@
+/* render.c -- lm_render: VPLs, G-buffer, oracle, then the method; see
+ * render.h.  Owns the per-job state (struct lm_job) and the progressive
+ * image composition shared by every method. */
+#include "method_local.h"
+#include "bvh.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const char *const method_names[LM_METHOD_COUNT] = {
+	[LM_METHOD_REFERENCE] = "reference",
+	[LM_METHOD_MRCS] = "mrcs",
+	[LM_METHOD_IMPORTANCE] = "importance",
+};
+
+const char *lm_method_name(enum lm_method m)
+{
+	return (unsigned)m < LM_METHOD_COUNT ? method_names[m] : "?";
+}
+
+int lm_method_parse(const char *s)
+{
+	for (int m = 0; m < LM_METHOD_COUNT; m++)
+		if (method_names[m] && !strcmp(s, method_names[m]))
+			return m;
+	return -1;
+}
+
+#define LM_MAX_SIDE 16384
+#define LM_MAX_PIXELS (64u << 20)
+#define LM_MAX_VPLS 10000000u
+
+int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
+			     char *err, size_t errlen)
+{
+	if (!p->width)
+		p->width = 512;
+	if (!p->height)
+		p->height = 512;
+	if (!p->vpls)
+		p->vpls = 100000;
+	if (!p->rows)
+		p->rows = 300;
+	if (!p->columns)
+		p->columns = 900;
+	if (!p->passes)
+		p->passes = 1;
+	if (!p->cube_size)
+		p->cube_size = 512;
+	if (p->dmin <= 0 && s)
+		p->dmin = lm_scene_default_dmin(s);
+	if ((unsigned)p->method >= LM_METHOD_COUNT) {
+		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
+		return -EINVAL;
+	}
+	if (p->width < 1 || p->width > LM_MAX_SIDE || p->height < 1 || p->height > LM_MAX_SIDE ||
+	    (size_t)p->width * p->height > LM_MAX_PIXELS) {
+		lm_seterr(err, errlen, "width/height: %dx%d out of range (1..%d per side, %u pixels)",
+			  p->width, p->height, LM_MAX_SIDE, LM_MAX_PIXELS);
+		return -EINVAL;
+	}
+	if (p->vpls > LM_MAX_VPLS) {
+		lm_seterr(err, errlen, "vpls: %zu out of range (1..%u)", p->vpls, LM_MAX_VPLS);
+		return -EINVAL;
+	}
+	if (p->rows < 1 || p->rows > 100000) {
+		lm_seterr(err, errlen, "rows: %d out of range (1..100000)", p->rows);
+		return -EINVAL;
+	}
+	if (p->columns < 1 || p->columns > 10000000) {
+		lm_seterr(err, errlen, "columns: %d out of range (1..10000000)", p->columns);
+		return -EINVAL;
+	}
+	if (p->passes < 1 || p->passes > 100000) {
+		lm_seterr(err, errlen, "passes: %d out of range (1..100000)", p->passes);
+		return -EINVAL;
+	}
+	if (p->cube_size < 16 || p->cube_size > 8192) {
+		lm_seterr(err, errlen, "cube_size: %d out of range (16..8192)", p->cube_size);
+		return -EINVAL;
+	}
+	if (!(p->dmin >= 0) || !isfinite(p->dmin)) {
+		lm_seterr(err, errlen, "dmin: must be a finite number >= 0");
+		return -EINVAL;
+	}
+	if (!(p->time_limit >= 0) || !isfinite(p->time_limit)) {
+		lm_seterr(err, errlen, "time_limit: must be a finite number >= 0");
+		return -EINVAL;
+	}
+	if ((unsigned)p->visibility > LM_VIS_RAYTRACE) {
+		lm_seterr(err, errlen, "visibility: unknown (%d)", (int)p->visibility);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+int lm_job_report(struct lm_job *j, const char *stage, double fraction)
+{
+	if (!j->progress)
+		return 0;
+	struct lm_progress pr = { .stage = stage, .fraction = fraction };
+	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
+}
+
+int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float scale,
+		   int passes_in_image, int pass)
+{
+	size_t n = (size_t)j->gbuf->width * j->gbuf->height * 3;
+	int rc = lm_oracle_read_image(j->oracle, j->scratch);
+	if (rc) {
+		lm_seterr(j->err, j->errlen, "reading the accumulated image failed (%d)", rc);
+		return rc;
+	}
+	double inv = 1.0 / (passes_in_image > 0 ? passes_in_image : 1);
+	for (size_t k = 0; k < n; k++)
+		j->image->rgb[k] = j->gbuf->emission[k] +
+				   (float)((j->pass_sum[k] + (double)scale * j->scratch[k]) * inv);
+	j->stats->progress_updates++;
+	if (!j->progress)
+		return 0;
+	struct lm_progress pr = { .stage = stage, .fraction = fraction, .image = j->image,
+				  .pass = pass };
+	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
+}
+
+int lm_job_end_pass(struct lm_job *j, float scale)
+{
+	size_t n = (size_t)j->gbuf->width * j->gbuf->height * 3;
+	int rc = lm_oracle_read_image(j->oracle, j->scratch);
+	if (rc)
+		return rc;
+	for (size_t k = 0; k < n; k++)
+		j->pass_sum[k] += (double)scale * j->scratch[k];
+	return 0;
+}
+
+typedef int (*method_fn)(struct lm_job *);
+static const method_fn methods[LM_METHOD_COUNT] = {
+	[LM_METHOD_REFERENCE] = lm_method_reference,
+	[LM_METHOD_MRCS] = lm_method_mrcs,
+	[LM_METHOD_IMPORTANCE] = lm_method_importance,
+};
+
+int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
+	      const struct lm_render_params *params, struct lm_image **out,
+	      struct lm_render_stats *stats, lm_progress_fn progress, void *ud,
+	      char *err, size_t errlen)
+{
+	struct lm_render_params p = *params;
+	struct lm_render_stats local_stats;
+	struct lm_vpl_set *own_vpls = NULL;
+	struct lm_gbuffer *gbuf = NULL;
+	struct lm_oracle *oracle = NULL;
+	struct lm_job job = { 0 };
+	int rc;
+	double t0 = lm_now(), t;
+
+	*out = NULL;
+	if (!stats)
+		stats = &local_stats;
+	memset(stats, 0, sizeof(*stats));
+	if ((rc = lm_render_params_resolve(&p, scene, err, errlen)) != 0)
+		return rc;
+	if (p.visibility == LM_VIS_SHADOWMAP && !p.gl) {
+		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
+		return -EINVAL;
+	}
+	stats->dmin = p.dmin;
+	job = (struct lm_job){ .scene = scene, .params = &p, .stats = stats,
+			       .progress = progress, .ud = ud, .err = err, .errlen = errlen };
+
+	if ((rc = lm_job_report(&job, "vpls", 0.0)) != 0)
+		goto out;
+	t = lm_now();
+	if (p.vpl_set) {
+		job.vset = p.vpl_set;
+	} else {
+		struct lm_vpl_params vp = { .count = p.vpls, .seed = p.seed, .sky = p.sky };
+		own_vpls = lm_vpl_trace(scene, bvh, &vp, err, errlen);
+		if (!own_vpls) {
+			rc = -EINVAL;
+			goto out;
+		}
+		job.vset = own_vpls;
+	}
+	stats->t_vpls = lm_now() - t;
+	stats->nvpls = job.vset->count;
+
+	if ((rc = lm_job_report(&job, "gbuffer", 0.02)) != 0)
+		goto out;
+	t = lm_now();
+	gbuf = lm_gbuffer_create(scene, bvh, p.camera, p.sky, p.width, p.height, err, errlen);
+	if (!gbuf) {
+		rc = -EINVAL;
+		goto out;
+	}
+	job.gbuf = gbuf;
+	stats->t_gbuffer = lm_now() - t;
+
+	t = lm_now();
+	struct lm_oracle_desc od = { .visibility = p.visibility, .scene = scene, .bvh = bvh,
+				     .gl = p.gl, .shader_dir = p.shader_dir,
+				     .cube_size = p.cube_size, .threads = p.threads,
+				     .dmin = p.dmin };
+	oracle = lm_oracle_create(&od, err, errlen);
+	if (!oracle) {
+		rc = -EINVAL;
+		goto out;
+	}
+	if ((rc = lm_oracle_set_gbuffer(oracle, gbuf)) != 0 ||
+	    (rc = lm_oracle_set_vpls(oracle, job.vset->vpls, job.vset->count)) != 0 ||
+	    (rc = lm_oracle_clear(oracle)) != 0) {
+		lm_seterr(err, errlen, "uploading gather points and VPLs failed (%d)", rc);
+		goto out;
+	}
+	job.oracle = oracle;
+	stats->t_oracle = lm_now() - t;
+
+	size_t npix = (size_t)p.width * p.height;
+	job.image = lm_image_create(p.width, p.height);
+	job.scratch = malloc(npix * 3 * sizeof(float));
+	job.pass_sum = calloc(npix * 3, sizeof(double));
+	if (!job.image || !job.scratch || !job.pass_sum) {
+		lm_seterr(err, errlen, "out of memory for a %dx%d image", p.width, p.height);
+		rc = -ENOMEM;
+		goto out;
+	}
+	rc = methods[p.method](&job);
+	if (rc == 0) {
+		struct lm_oracle_stats os;
+		lm_oracle_get_stats(oracle, &os);
+		stats->shadow_maps = os.shadow_maps;
+		*out = job.image;
+		job.image = NULL;
+	}
+out:
+	stats->t_total = lm_now() - t0;
+	lm_image_free(job.image);
+	free(job.scratch);
+	free(job.pass_sum);
+	lm_oracle_destroy(oracle);
+	lm_gbuffer_free(gbuf);
+	lm_vpl_set_free(own_vpls);
+	return rc;
+}

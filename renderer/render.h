@@ -1,0 +1,90 @@
+/* render.h -- the renderer's public entry point: one job, one scene, one
+ * method, from VPLs to the final float image.  The CLI and the daemon both
+ * call lm_render; nothing else in renderer/ is needed by a host except
+ * scene.h (loading), bvh.h (the resident BVH), gl.h (contexts) and image.h.
+ *
+ * Threads: lm_render runs on the calling thread; with shadowmap visibility
+ * that thread must have the GL context in params->gl current.  CPU work
+ * (ray oracle, clustering) fans out on lm_parallel_for threads.
+ *
+ * Progress: the callback receives the stage, a fraction 0..1 and, when a
+ * new progressive image is ready, that whole image: its expected value is
+ * the final image (never a dark partial sum).  Returning non-zero from the
+ * callback cancels the render (-ECANCELED) within one batch of columns.
+ */
+#ifndef LM_RENDER_H
+#define LM_RENDER_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "oracle.h"
+#include "scene.h"
+
+struct lm_gl;
+struct lm_bvh;
+struct lm_image;
+struct lm_vpl_set;
+
+enum lm_method {
+	LM_METHOD_REFERENCE = 0,
+	LM_METHOD_MRCS,
+	LM_METHOD_IMPORTANCE,
+	LM_METHOD_COUNT
+};
+
+struct lm_render_params {
+	enum lm_method method;
+	int width, height;         /* 0: 512 x 512 */
+	size_t vpls;               /* 0: 100000 */
+	uint64_t seed;
+	enum lm_visibility visibility;
+	float dmin;                /* 0: lm_scene_default_dmin */
+	int rows;                  /* mrcs (0: 300) */
+	int columns;               /* mrcs, importance (0: 900) */
+	int passes;                /* mrcs: independent passes averaged (0: 1) */
+	double time_limit;         /* seconds; 0: none.  Stops between passes. */
+	int cube_size;             /* 0: 512 */
+	int threads;               /* 0: all cores */
+	const struct lm_camera *camera; /* NULL: the scene's */
+	const struct lm_sky *sky;       /* NULL: the scene's */
+	struct lm_gl *gl;          /* shadowmap: current on this thread */
+	const char *shader_dir;    /* NULL: built-in */
+	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
+};
+
+/* Wall time of each stage, in seconds, and what the method did. */
+struct lm_render_stats {
+	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
+	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
+	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
+	float dmin;
+	size_t progress_updates;
+};
+
+struct lm_progress {
+	const char *stage;         /* "vpls", "gbuffer", "rows", "clustering", "columns" */
+	double fraction;           /* of the whole render, 0..1 */
+	const struct lm_image *image; /* a new progressive image, or NULL */
+	int pass;                  /* 1-based */
+};
+
+typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
+
+/* Renders into *out (allocated, caller frees with lm_image_free).  Returns
+ * 0, -ECANCELED when the callback asked to stop, or another negative errno
+ * with err set.  stats may be NULL. */
+int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
+	      const struct lm_render_params *params, struct lm_image **out,
+	      struct lm_render_stats *stats, lm_progress_fn progress, void *ud,
+	      char *err, size_t errlen);
+
+const char *lm_method_name(enum lm_method m);
+int lm_method_parse(const char *s); /* -1 if unknown */
+
+/* Fills the defaults of a params struct (0 -> default) without touching
+ * the rest; lm_render applies it too.  Returns 0, or -EINVAL with err
+ * naming the out-of-range field. */
+int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
+			     char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,443 @@
+/* cli.c -- `lumatrix`, the command-line renderer.
+ *
+ *   lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...] [--stats F]
+ *   lumatrix compare A.exr B.exr
+ *   lumatrix scenes
+ *
+ * SCENE is a built-in name (lumatrix scenes) or a .gltf/.glb path.  Bad
+ * arguments print one line naming the problem and exit 2; a failed render
+ * exits 1.  Progress goes to stderr.
+ */
+#include "bvh.h"
+#include "gl.h"
+#include "image.h"
+#include "oracle.h"
+#include "render.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <jansson.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#define MAX_OUTPUTS 16
+
+static void usage(FILE *f)
+{
+	fprintf(f,
+		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
+		"       lumatrix compare A.exr REFERENCE.exr\n"
+		"       lumatrix scenes\n"
+		"render options:\n"
+		"  --method reference|mrcs|importance   (default reference)\n"
+		"  --vpls N            virtual point lights (default 100000)\n"
+		"  --width W --height H  image size (default 512x512)\n"
+		"  --seed S            random seed (default 1)\n"
+		"  --visibility shadowmap|raytrace  (default shadowmap)\n"
+		"  --dmin D            clamping distance (default: the scene's)\n"
+		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
+		"  --rows R --columns C --passes P --time-limit SECONDS   (mrcs)\n"
+		"  --cube-size N       shadow cube face size (default 512)\n"
+		"  --threads N         CPU threads (default: all cores)\n"
+		"  --exposure E        PNG exposure in stops (default: the scene's)\n"
+		"  --half              write half-float EXR\n"
+		"  --compression zip|piz|none  EXR compression (default zip)\n"
+		"  --progress-every N  write the outputs at every Nth progressive update\n"
+		"  --stats FILE        write timings and parameters as JSON\n"
+		"  --quiet             no progress on stderr\n");
+}
+
+static int parse_long(const char *opt, const char *s, long lo, long hi, long *out)
+{
+	char *end;
+	errno = 0;
+	long v = strtol(s, &end, 10);
+	if (errno || end == s || *end || v < lo || v > hi) {
+		fprintf(stderr, "lumatrix: %s: expected an integer in %ld..%ld, got '%s'\n", opt,
+			lo, hi, s);
+		return -1;
+	}
+	*out = v;
+	return 0;
+}
+
+static int parse_double(const char *opt, const char *s, double lo, double hi, double *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (errno || end == s || *end || !isfinite(v) || v < lo || v > hi) {
+		fprintf(stderr, "lumatrix: %s: expected a number in %g..%g, got '%s'\n", opt, lo,
+			hi, s);
+		return -1;
+	}
+	*out = v;
+	return 0;
+}
+
+struct cli {
+	const char *outputs[MAX_OUTPUTS];
+	int noutputs;
+	float exposure;
+	struct lm_exr_options exr;
+	long progress_every;
+	int quiet, isatty;
+	double last_print;
+	long updates;
+	int write_failed;
+};
+
+static int write_outputs(struct cli *c, const struct lm_image *img)
+{
+	char err[512];
+	for (int i = 0; i < c->noutputs; i++) {
+		if (lm_image_write(img, c->outputs[i], c->exposure, &c->exr, err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return -1;
+		}
+	}
+	return 0;
+}
+
+static int on_progress(void *ud, const struct lm_progress *p)
+{
+	struct cli *c = ud;
+	double now = lm_now();
+	if (p->image) {
+		c->updates++;
+		if (c->progress_every > 0 && c->updates % c->progress_every == 0 &&
+		    write_outputs(c, p->image) != 0)
+			c->write_failed = 1;
+	}
+	if (!c->quiet && (now - c->last_print > (c->isatty ? 0.2 : 2.0) || p->fraction >= 1.0)) {
+		c->last_print = now;
+		fprintf(stderr, c->isatty ? "\r%-10s %5.1f%%" : "%-10s %5.1f%%\n", p->stage,
+			100.0 * p->fraction);
+		fflush(stderr);
+	}
+	return c->write_failed;
+}
+
+static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
+			  const struct lm_render_params *p, const struct lm_render_stats *st,
+			  const struct lm_gl *gl, double t_load, double t_bvh, double t_encode)
+{
+	json_t *params = json_pack("{s:i, s:i, s:I, s:I}", "width", p->width, "height",
+				   p->height, "vpls", (json_int_t)p->vpls, "seed",
+				   (json_int_t)p->seed);
+	if (p->method == LM_METHOD_MRCS) {
+		json_object_set_new(params, "rows", json_integer(p->rows));
+		json_object_set_new(params, "columns", json_integer(p->columns));
+		json_object_set_new(params, "passes", json_integer(p->passes));
+		json_object_set_new(params, "time_limit", json_real(p->time_limit));
+	} else if (p->method == LM_METHOD_IMPORTANCE) {
+		json_object_set_new(params, "columns", json_integer(p->columns));
+	}
+	if (p->visibility == LM_VIS_SHADOWMAP)
+		json_object_set_new(params, "cube_size", json_integer(p->cube_size));
+	json_t *times = json_pack(
+		"{s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f}", "load", t_load, "bvh", t_bvh,
+		"vpls", st->t_vpls, "gbuffer", st->t_gbuffer, "oracle_setup", st->t_oracle, "rows",
+		st->t_rows, "clustering", st->t_clustering, "columns", st->t_columns, "encode",
+		t_encode);
+	json_object_set_new(times, "render_total", json_real(st->t_total));
+	json_t *glj = gl ? json_pack("{s:s, s:s, s:s}", "platform", lm_gl_platform(gl),
+				     "renderer", lm_gl_renderer(gl), "version", lm_gl_version(gl))
+			 : json_null();
+	return json_pack("{s:s, s:I, s:I, s:s, s:o, s:s, s:f, s:o, s:o, s:{s:I, s:I, s:I, s:I, "
+			 "s:I, s:f, s:I}}",
+			 "scene", scene_name, "triangles", (json_int_t)s->ntris, "vpls",
+			 (json_int_t)st->nvpls, "method", lm_method_name(p->method), "parameters",
+			 params, "visibility", lm_visibility_name(p->visibility), "dmin",
+			 (double)st->dmin, "gl", glj, "seconds", times, "counts", "rows",
+			 (json_int_t)st->rows, "columns", (json_int_t)st->columns, "clusters",
+			 (json_int_t)st->clusters, "passes", (json_int_t)st->passes,
+			 "shadow_maps", (json_int_t)st->shadow_maps, "cluster_cost",
+			 st->cluster_cost, "progress_updates", (json_int_t)st->progress_updates);
+}
+
+static int cmd_render(int argc, char **argv)
+{
+	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
+				      .visibility = LM_VIS_SHADOWMAP };
+	struct cli c = { .exposure = NAN, .isatty = isatty(2) };
+	const char *scene_name = NULL, *stats_path = NULL;
+	int gl_api = LM_GL_AUTO;
+	char err[1024] = "";
+	long v;
+	double d;
+
+	for (int i = 0; i < argc; i++) {
+		const char *a = argv[i];
+		const char *val = i + 1 < argc ? argv[i + 1] : NULL;
+#define NEED_VALUE                                                                   \
+	if (!val) {                                                                  \
+		fprintf(stderr, "lumatrix: %s needs a value\n", a);                  \
+		return 2;                                                            \
+	}                                                                            \
+	i++;
+		if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+			NEED_VALUE
+			if (c.noutputs == MAX_OUTPUTS) {
+				fprintf(stderr, "lumatrix: at most %d outputs\n", MAX_OUTPUTS);
+				return 2;
+			}
+			const char *dot = strrchr(val, '.');
+			if (!dot || (strcasecmp(dot, ".exr") && strcasecmp(dot, ".png"))) {
+				fprintf(stderr, "lumatrix: -o %s: the output must end in .exr or .png\n",
+					val);
+				return 2;
+			}
+			c.outputs[c.noutputs++] = val;
+		} else if (!strcmp(a, "--method")) {
+			NEED_VALUE
+			int m = lm_method_parse(val);
+			if (m < 0) {
+				fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance)\n", val);
+				return 2;
+			}
+			p.method = m;
+		} else if (!strcmp(a, "--vpls")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 10000000, &v))
+				return 2;
+			p.vpls = (size_t)v;
+		} else if (!strcmp(a, "--width") || !strcmp(a, "--height")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 16384, &v))
+				return 2;
+			*(a[2] == 'w' ? &p.width : &p.height) = (int)v;
+		} else if (!strcmp(a, "--seed")) {
+			NEED_VALUE
+			if (parse_long(a, val, 0, 0x7fffffffL, &v))
+				return 2;
+			p.seed = (uint64_t)v;
+		} else if (!strcmp(a, "--visibility")) {
+			NEED_VALUE
+			int vis = lm_visibility_parse(val);
+			if (vis < 0) {
+				fprintf(stderr, "lumatrix: --visibility: expected shadowmap or raytrace, got '%s'\n", val);
+				return 2;
+			}
+			p.visibility = vis;
+		} else if (!strcmp(a, "--dmin")) {
+			NEED_VALUE
+			if (parse_double(a, val, 0, 1e9, &d))
+				return 2;
+			p.dmin = (float)d;
+		} else if (!strcmp(a, "--gl")) {
+			NEED_VALUE
+			gl_api = lm_gl_api_parse(val);
+			if (gl_api < 0) {
+				fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
+				return 2;
+			}
+		} else if (!strcmp(a, "--rows")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 100000, &v))
+				return 2;
+			p.rows = (int)v;
+		} else if (!strcmp(a, "--columns")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 10000000, &v))
+				return 2;
+			p.columns = (int)v;
+		} else if (!strcmp(a, "--passes")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 100000, &v))
+				return 2;
+			p.passes = (int)v;
+		} else if (!strcmp(a, "--time-limit")) {
+			NEED_VALUE
+			if (parse_double(a, val, 0, 1e7, &d))
+				return 2;
+			p.time_limit = d;
+		} else if (!strcmp(a, "--cube-size")) {
+			NEED_VALUE
+			if (parse_long(a, val, 16, 8192, &v))
+				return 2;
+			p.cube_size = (int)v;
+		} else if (!strcmp(a, "--threads")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 64, &v))
+				return 2;
+			p.threads = (int)v;
+		} else if (!strcmp(a, "--exposure")) {
+			NEED_VALUE
+			if (parse_double(a, val, -64, 64, &d))
+				return 2;
+			c.exposure = (float)d;
+		} else if (!strcmp(a, "--half")) {
+			c.exr.half = 1;
+		} else if (!strcmp(a, "--compression")) {
+			NEED_VALUE
+			if (!strcmp(val, "zip"))
+				c.exr.compression = LM_EXR_ZIP;
+			else if (!strcmp(val, "piz"))
+				c.exr.compression = LM_EXR_PIZ;
+			else if (!strcmp(val, "none"))
+				c.exr.compression = LM_EXR_NONE;
+			else {
+				fprintf(stderr, "lumatrix: --compression: expected zip, piz or none, got '%s'\n", val);
+				return 2;
+			}
+		} else if (!strcmp(a, "--progress-every")) {
+			NEED_VALUE
+			if (parse_long(a, val, 1, 1000000, &v))
+				return 2;
+			c.progress_every = v;
+		} else if (!strcmp(a, "--stats")) {
+			NEED_VALUE
+			stats_path = val;
+		} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+			c.quiet = 1;
+		} else if (a[0] == '-' && a[1]) {
+			fprintf(stderr, "lumatrix: unknown option '%s' (lumatrix --help)\n", a);
+			return 2;
+		} else if (!scene_name) {
+			scene_name = a;
+		} else {
+			fprintf(stderr, "lumatrix: unexpected argument '%s' (one scene per render)\n", a);
+			return 2;
+		}
+#undef NEED_VALUE
+	}
+	if (!scene_name) {
+		fprintf(stderr, "lumatrix: render needs a scene (a built-in name or a .glb/.gltf file)\n");
+		return 2;
+	}
+	if (!c.noutputs) {
+		fprintf(stderr, "lumatrix: render needs at least one -o OUT.exr|OUT.png\n");
+		return 2;
+	}
+
+	int rc = 1;
+	struct lm_scene *s = NULL;
+	struct lm_bvh *bvh = NULL;
+	struct lm_gl *gl = NULL;
+	struct lm_image *img = NULL;
+	struct lm_render_stats st;
+	double t = lm_now();
+	s = lm_scene_open(scene_name, NULL, err, sizeof(err));
+	if (!s) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		goto out;
+	}
+	double t_load = lm_now() - t;
+	t = lm_now();
+	bvh = lm_bvh_create(s, err, sizeof(err));
+	if (!bvh) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		goto out;
+	}
+	double t_bvh = lm_now() - t;
+	if (p.visibility == LM_VIS_SHADOWMAP) {
+		gl = lm_gl_create(gl_api, err, sizeof(err));
+		if (!gl) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			goto out;
+		}
+		if (!c.quiet)
+			fprintf(stderr, "lumatrix: GL %s: %s, %s\n", lm_gl_platform(gl),
+				lm_gl_renderer(gl), lm_gl_version(gl));
+		p.gl = gl;
+	}
+	if (isnan(c.exposure))
+		c.exposure = s->exposure;
+	if (!c.quiet)
+		fprintf(stderr, "lumatrix: %s: %zu triangles, %zu lights, %zu emissive triangles\n",
+			scene_name, s->ntris, s->nlights, s->nemissive);
+	int r = lm_render(s, bvh, &p, &img, &st, on_progress, &c, err, sizeof(err));
+	if (!c.quiet && c.isatty)
+		fputc('\n', stderr);
+	if (r) {
+		fprintf(stderr, "lumatrix: render failed: %s\n",
+			r == -ECANCELED ? "cancelled (an output could not be written)" : err);
+		goto out;
+	}
+	t = lm_now();
+	if (write_outputs(&c, img))
+		goto out;
+	double t_encode = lm_now() - t;
+	lm_render_params_resolve(&p, s, NULL, 0);
+	if (!c.quiet)
+		fprintf(stderr, "lumatrix: %s %dx%d, %zu VPLs, %s: %.3f s (vpls %.3f, gbuffer %.3f, rows %.3f, clustering %.3f, columns %.3f)\n",
+			lm_method_name(p.method), p.width, p.height, st.nvpls,
+			lm_visibility_name(p.visibility), st.t_total, st.t_vpls, st.t_gbuffer,
+			st.t_rows, st.t_clustering, st.t_columns);
+	if (stats_path) {
+		json_t *j = stats_json(scene_name, s, &p, &st, gl, t_load, t_bvh, t_encode);
+		if (!j || json_dump_file(j, stats_path, JSON_INDENT(2)) != 0) {
+			fprintf(stderr, "lumatrix: cannot write stats to %s\n", stats_path);
+			json_decref(j);
+			goto out;
+		}
+		json_decref(j);
+	}
+	rc = 0;
+out:
+	lm_image_free(img);
+	lm_gl_destroy(gl);
+	lm_bvh_destroy(bvh);
+	lm_scene_free(s);
+	return rc;
+}
+
+static int cmd_compare(int argc, char **argv)
+{
+	char err[512];
+	if (argc != 2) {
+		fprintf(stderr, "lumatrix: compare needs two EXR files: IMAGE REFERENCE\n");
+		return 2;
+	}
+	struct lm_image *a = lm_image_read_exr(argv[0], err, sizeof(err));
+	if (!a) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 1;
+	}
+	struct lm_image *b = lm_image_read_exr(argv[1], err, sizeof(err));
+	if (!b) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		lm_image_free(a);
+		return 1;
+	}
+	double e = lm_image_rel_rms(a, b);
+	int rc = 0;
+	if (e < 0) {
+		fprintf(stderr, "lumatrix: compare: sizes differ (%dx%d vs %dx%d)\n", a->width,
+			a->height, b->width, b->height);
+		rc = 1;
+	} else {
+		printf("%.6f\n", e);
+	}
+	lm_image_free(a);
+	lm_image_free(b);
+	return rc;
+}
+
+static int cmd_scenes(void)
+{
+	for (const char *const *n = lm_scene_library(); n && *n; n++)
+		printf("%s\n", *n);
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
+		usage(argc < 2 ? stderr : stdout);
+		return argc < 2 ? 2 : 0;
+	}
+	if (!strcmp(argv[1], "render"))
+		return cmd_render(argc - 2, argv + 2);
+	if (!strcmp(argv[1], "compare"))
+		return cmd_compare(argc - 2, argv + 2);
+	if (!strcmp(argv[1], "scenes"))
+		return cmd_scenes();
+	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes)\n", argv[1]);
+	return 2;
+}
