@@ -8,6 +8,8 @@
  *   e = 2 / alpha^2 - 2, alpha = max(roughness, LM_MIN_ROUGHNESS)^2
  * a normalised Blinn-Phong lobe; roughness is clamped from below because a
  * mirror lobe cannot be sampled by point lights without fireflies.
+ * Materials with roughness >= 0.99 get ks = 0 (pure Lambert; see
+ * lm_surface_material in gbuffer.h).
  */
 #ifndef LM_SHADE_H
 #define LM_SHADE_H
@@ -28,7 +30,8 @@ enum lm_vpl_type { LM_VPL_ORIENTED = 0, LM_VPL_OMNI = 1, LM_VPL_DIRECTIONAL = 2 
  *     (direction of travel), cos_outer/cos_inner the cone (cos_outer < -1
  *     for a point light).
  *   DIRECTIONAL (sun, sky sample): nrm = unit direction towards the light,
- *     power = irradiance (W/m^2) on a surface facing it; pos unused. */
+ *     power = irradiance (W/m^2) on a surface facing it; pos unused; pad0 =
+ *     the scene cross-section for lm_vpl_luminous_weight (vpl.h). */
 struct lm_vpl {
 	float pos[3];   float type;
 	float nrm[3];   float exponent;

@@ -39,8 +39,14 @@ struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b
 				const struct lm_vpl_params *p, char *err, size_t errlen);
 void lm_vpl_set_free(struct lm_vpl_set *v);
 
-/* Scalar power of one VPL (mean of its RGB power, times pi for oriented
- * diffuse VPLs), used to draw VPLs in proportion to power. */
+/* Scalar power of one VPL, used to draw VPLs in proportion to power: the
+ * flux (W, mean over RGB) it sends out, comparable between types:
+ *   ORIENTED     mean(power) * (mean(kd) + mean(ks))  (an area sample: power)
+ *   OMNI         mean(power) * 4 pi (point), or * 2 pi (1 - (cos_outer +
+ *                cos_inner) / 2) for a spot (its cone's solid angle)
+ *   DIRECTIONAL  mean(power) * pad0, the scene's cross-section pi R^2 (m^2,
+ *                R = half the diagonal) that lm_vpl_trace stores there;
+ *                pad0 == 0 (VPLs made by hand) counts as 1 m^2. */
 float lm_vpl_luminous_weight(const struct lm_vpl *v);
 
 #endif

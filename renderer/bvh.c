@@ -1,0 +1,169 @@
+/* bvh.c -- the scene's Embree BVH; see bvh.h.
+ *
+ * DESIGN: one Embree device and one scene per lm_bvh, holding a single
+ * triangle geometry whose primitive IDs are the scene's triangle indices
+ * (so lm_hit.tri indexes struct lm_scene directly).  Vertex and index data
+ * are copied into Embree-owned buffers (rtcSetNewGeometryBuffer), which
+ * handles Embree's padding rule and lets the scene's arrays change later
+ * without dangling pointers.  Queries (rtcIntersect1/rtcOccluded1 on the
+ * committed scene) keep all state on the caller's stack, so any number of
+ * threads may query one lm_bvh at once.  Embree errors are collected by the
+ * device error callback into the lm_bvh and reported through err.
+ * Build quality MEDIUM, no ROBUST flag: measured on the 121k-triangle
+ * 2CylinderEngine (2 loaded cores), HIGH built 2-4x slower for no clear
+ * tracing gain, and ROBUST (watertight) traversal halved the ray rate;
+ * every query starts lm_surface_epsilon off its surface, so edge-exactness
+ * is not needed.
+ */
+#include "bvh.h"
+#include "scene.h"
+#include "util.h"
+
+#include <embree3/rtcore.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct lm_bvh {
+	RTCDevice device;
+	RTCScene scene;
+	char error[256]; /* first Embree error during the build */
+};
+
+static void bvh_error(void *user, enum RTCError code, const char *msg)
+{
+	struct lm_bvh *b = user;
+	if (!b->error[0])
+		snprintf(b->error, sizeof(b->error), "embree error %d: %s", (int)code,
+			 msg ? msg : "(no message)");
+}
+
+struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
+{
+	struct lm_bvh *b = calloc(1, sizeof(*b));
+	RTCGeometry geom = NULL;
+	if (!b) {
+		lm_seterr(err, errlen, "bvh: out of memory");
+		return NULL;
+	}
+	if (!s || !s->ntris || !s->nverts || !s->positions || !s->indices) {
+		lm_seterr(err, errlen, "bvh: scene has no triangles");
+		goto fail;
+	}
+	if (s->ntris > 0x7fffffffu || s->nverts > 0x7fffffffu) {
+		lm_seterr(err, errlen, "bvh: scene too large (%zu triangles)", s->ntris);
+		goto fail;
+	}
+	b->device = rtcNewDevice(NULL);
+	if (!b->device) {
+		lm_seterr(err, errlen, "bvh: cannot create Embree device (error %d)",
+			  (int)rtcGetDeviceError(NULL));
+		goto fail;
+	}
+	rtcSetDeviceErrorFunction(b->device, bvh_error, b);
+
+	geom = rtcNewGeometry(b->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+	if (!geom)
+		goto embree_fail;
+	float *v = rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+					   3 * sizeof(float), s->nverts);
+	unsigned *ix = rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+					       3 * sizeof(unsigned), s->ntris);
+	if (!v || !ix)
+		goto embree_fail;
+	memcpy(v, s->positions, s->nverts * 3 * sizeof(float));
+	for (size_t i = 0; i < 3 * s->ntris; i++) {
+		if (s->indices[i] >= s->nverts) {
+			lm_seterr(err, errlen, "bvh: index %u out of range (%zu vertices)",
+				  s->indices[i], s->nverts);
+			goto fail;
+		}
+		ix[i] = s->indices[i];
+	}
+	rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_MEDIUM);
+	rtcCommitGeometry(geom);
+
+	b->scene = rtcNewScene(b->device);
+	if (!b->scene)
+		goto embree_fail;
+	rtcSetSceneBuildQuality(b->scene, RTC_BUILD_QUALITY_MEDIUM);
+	rtcAttachGeometryByID(b->scene, geom, 0);
+	rtcReleaseGeometry(geom);
+	geom = NULL;
+	rtcCommitScene(b->scene);
+	if (b->error[0] || rtcGetDeviceError(b->device) != RTC_ERROR_NONE)
+		goto embree_fail;
+	return b;
+
+embree_fail:
+	lm_seterr(err, errlen, "bvh: %s", b->error[0] ? b->error : "Embree failed");
+fail:
+	if (geom)
+		rtcReleaseGeometry(geom);
+	lm_bvh_destroy(b);
+	return NULL;
+}
+
+void lm_bvh_destroy(struct lm_bvh *b)
+{
+	if (!b)
+		return;
+	if (b->scene)
+		rtcReleaseScene(b->scene);
+	if (b->device)
+		rtcReleaseDevice(b->device);
+	free(b);
+}
+
+static void bvh_ray(struct RTCRay *r, const float org[3], const float dir[3], float tnear,
+		    float tfar)
+{
+	r->org_x = org[0];
+	r->org_y = org[1];
+	r->org_z = org[2];
+	r->tnear = tnear;
+	r->dir_x = dir[0];
+	r->dir_y = dir[1];
+	r->dir_z = dir[2];
+	r->time = 0.0f;
+	r->tfar = tfar;
+	r->mask = 0xffffffffu;
+	r->id = 0;
+	r->flags = 0;
+}
+
+int lm_bvh_intersect(const struct lm_bvh *b, const float org[3], const float dir[3],
+		     float tnear, float tfar, struct lm_hit *hit)
+{
+	struct RTCIntersectContext ctx;
+	struct RTCRayHit rh;
+	if (!(tfar > tnear))
+		return 0;
+	rtcInitIntersectContext(&ctx);
+	bvh_ray(&rh.ray, org, dir, tnear, tfar);
+	rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+	rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
+	rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+	rtcIntersect1(b->scene, &ctx, &rh);
+	if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID)
+		return 0;
+	hit->t = rh.ray.tfar;
+	hit->tri = rh.hit.primID;
+	hit->b1 = rh.hit.u;
+	hit->b2 = rh.hit.v;
+	return 1;
+}
+
+int lm_bvh_occluded(const struct lm_bvh *b, const float org[3], const float dir[3],
+		    float tnear, float tfar)
+{
+	struct RTCIntersectContext ctx;
+	struct RTCRay r;
+	if (!(tfar > tnear))
+		return 0;
+	rtcInitIntersectContext(&ctx);
+	bvh_ray(&r, org, dir, tnear, tfar);
+	rtcOccluded1(b->scene, &ctx, &r);
+	return r.tfar == -INFINITY;
+}

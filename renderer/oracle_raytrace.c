@@ -1,0 +1,182 @@
+/* oracle_raytrace.c -- the Embree visibility backend; see oracle.h.
+ *
+ * DESIGN: matrix entries are lm_shade (shade.h) times one occlusion ray
+ * from the gather point towards the light, over (0, dist * (1 - 1e-4)) for
+ * point-like VPLs (the VPL itself sits lm_surface_epsilon off its surface)
+ * and (0, inf) for directional ones.  Columns accumulate into a double
+ * image, pixel-major: each lm_parallel_for chunk owns a run of pixels and
+ * loops over the requested columns, so no two threads write one pixel.
+ * Rows are split over (pixel, VPL) pairs the same way.  Invalid pixels
+ * give 0.  Uses only the shared, read-only lm_bvh; no GL.
+ */
+#include "oracle_local.h"
+#include "bvh.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define RT_SHORTEN 1e-4f
+
+struct rt_impl {
+	double *accum; /* width*height*3 */
+};
+
+static int rt_init(struct lm_oracle *o, char *err, size_t errlen)
+{
+	if (!o->desc.bvh) {
+		lm_seterr(err, errlen, "raytrace oracle: no BVH");
+		return -EINVAL;
+	}
+	o->impl = calloc(1, sizeof(struct rt_impl));
+	if (!o->impl) {
+		lm_seterr(err, errlen, "raytrace oracle: out of memory");
+		return -ENOMEM;
+	}
+	return 0;
+}
+
+static void rt_fini(struct lm_oracle *o)
+{
+	struct rt_impl *r = o->impl;
+	if (r)
+		free(r->accum);
+	free(r);
+	o->impl = NULL;
+}
+
+static int rt_gbuffer_changed(struct lm_oracle *o)
+{
+	struct rt_impl *r = o->impl;
+	size_t n = (size_t)o->width * o->height * 3;
+	double *a = calloc(n ? n : 1, sizeof(double));
+	if (!a)
+		return -ENOMEM;
+	free(r->accum);
+	r->accum = a;
+	return 0;
+}
+
+static int rt_vpls_changed(struct lm_oracle *o)
+{
+	(void)o;
+	return 0;
+}
+
+static int rt_clear(struct lm_oracle *o)
+{
+	struct rt_impl *r = o->impl;
+	if (r->accum)
+		memset(r->accum, 0, (size_t)o->width * o->height * 3 * sizeof(double));
+	return 0;
+}
+
+/* One matrix entry with visibility; 0 if shade gives nothing or blocked. */
+static int rt_entry(const struct lm_oracle *o, const struct lm_gather *g,
+		    const struct lm_vpl *v, float out[3])
+{
+	float dir[3], dist;
+	if (!lm_shade(g, v, o->desc.dmin, out, dir, &dist))
+		return 0;
+	float tfar = isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
+	if (lm_bvh_occluded(o->desc.bvh, g->pos, dir, 0.0f, tfar)) {
+		out[0] = out[1] = out[2] = 0.0f;
+		return 0;
+	}
+	return 1;
+}
+
+struct rt_cols {
+	const struct lm_oracle *o;
+	const uint32_t *idx;
+	const float *w;
+	size_t n;
+	double *accum;
+};
+
+static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
+{
+	const struct rt_cols *c = ctx;
+	const struct lm_oracle *o = c->o;
+	for (size_t p = begin; p < end; p++) {
+		if (!o->valid[p])
+			continue;
+		const struct lm_gather *g = &o->points[p];
+		double sum[3] = { 0, 0, 0 };
+		for (size_t k = 0; k < c->n; k++) {
+			float val[3];
+			if (!rt_entry(o, g, &o->vpls[c->idx[k]], val))
+				continue;
+			for (int ch = 0; ch < 3; ch++)
+				sum[ch] += (double)c->w[3 * k + ch] * val[ch];
+		}
+		for (int ch = 0; ch < 3; ch++)
+			c->accum[3 * p + ch] += sum[ch];
+	}
+}
+
+static int rt_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	struct rt_impl *r = o->impl;
+	struct rt_cols c = { o, idx, w, n, r->accum };
+	if (!r->accum)
+		return -EINVAL;
+	if (n)
+		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_cols_chunk, &c);
+	return 0;
+}
+
+static int rt_read_image(struct lm_oracle *o, float *rgb)
+{
+	struct rt_impl *r = o->impl;
+	size_t n = (size_t)o->width * o->height * 3;
+	if (!r->accum)
+		return -EINVAL;
+	for (size_t i = 0; i < n; i++)
+		rgb[i] = (float)r->accum[i];
+	return 0;
+}
+
+struct rt_rows {
+	const struct lm_oracle *o;
+	const uint32_t *pixel;
+	float *out;
+};
+
+static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
+{
+	const struct rt_rows *c = ctx;
+	const struct lm_oracle *o = c->o;
+	size_t nv = o->nvpls;
+	for (size_t i = begin; i < end; i++) {
+		size_t k = i / nv, j = i % nv;
+		float *dst = c->out + 3 * i;
+		uint32_t p = c->pixel[k];
+		if (!o->valid[p]) {
+			dst[0] = dst[1] = dst[2] = 0.0f;
+			continue;
+		}
+		rt_entry(o, &o->points[p], &o->vpls[j], dst);
+	}
+}
+
+static int rt_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *out)
+{
+	struct rt_rows c = { o, pixel, out };
+	lm_parallel_for(n * o->nvpls, o->desc.threads, rt_rows_chunk, &c);
+	return 0;
+}
+
+const struct lm_oracle_ops lm_oracle_raytrace_ops = {
+	.name = "raytrace",
+	.init = rt_init,
+	.fini = rt_fini,
+	.gbuffer_changed = rt_gbuffer_changed,
+	.vpls_changed = rt_vpls_changed,
+	.clear = rt_clear,
+	.add_columns = rt_add_columns,
+	.read_image = rt_read_image,
+	.rows = rt_rows,
+};

@@ -1,0 +1,654 @@
+/* vpl.c -- virtual point lights by particle tracing; see vpl.h.
+ *
+ * DESIGN
+ *   Emitters.  Every light becomes an emitter with a scalar power (mean over
+ *   RGB, in W) used to choose particle origins: point 4 pi I, spot
+ *   2 pi (1 - cos_outer) I (the cone it is sampled in), directional/sun
+ *   E pi R^2 and sky L 2 pi pi R^2 through a disk of the bounding sphere's
+ *   radius R, and all emissive triangles together as one emitter of power
+ *   sum pi L A (front faces only), with a CDF over its triangles.
+ *
+ *   Direct budget.  Point/spot lights give one OMNI VPL each, the sun and
+ *   each directional light one DIRECTIONAL VPL.  The area lights and the
+ *   sky share Kd = round(count * direct_fraction) samples (never more than
+ *   count minus the punctual VPLs), split in proportion to their powers
+ *   (each gets at least one when both exist and Kd >= 2).  Area samples are
+ *   stratified along the triangle CDF (one jittered stratum per sample,
+ *   the stratum's fraction and a rotated van der Corput number placing the
+ *   point in its triangle); every sample carries the same scalar power
+ *   P_area / K_area, so the direct set conserves the area power exactly.
+ *   Sky samples are uniform in solid angle over the +Y hemisphere
+ *   (stratified in cos theta, van der Corput in phi), irradiance
+ *   L * 2 pi / K_sky each.
+ *
+ *   Indirect VPLs.  Particle i draws everything from its own stream
+ *   lm_rng_seed(seed, i): emitter, origin, direction.  Every surface hit
+ *   deposits an ORIENTED VPL with the particle's flux (black surfaces end
+ *   the path without one), then the path continues with probability
+ *   q = min(0.95, max_c(kd + ks)) in a cosine-weighted direction, flux *=
+ *   f * pi / q, for at most max_bounces hits.  Particles run in batches on
+ *   lm_parallel_for threads, each writing its own slots, and are assembled
+ *   in particle order until count - ndirect VPLs exist (the last path may
+ *   be cut short) or 50 * count particles have been launched; finally every
+ *   indirect power is divided by the number launched.  So the result
+ *   depends only on the scene, the parameters and the seed, not on the
+ *   thread count or the batch sizes.
+ *
+ *   emitted_power (vpl.h): sum over lights of mean-RGB pi L A (area, W),
+ *   I (point/spot, W/sr), E (sun/directional, W/m^2) and pi L (sky: the
+ *   irradiance it gives a horizontal surface, W/m^2).
+ */
+#include "vpl.h"
+#include "bvh.h"
+#include "gbuffer.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define VPL_PI 3.14159265358979323846
+#define VPL_MAX_COUNT ((size_t)1 << 25)
+#define VPL_PARTICLE_CAP 50
+#define VPL_STREAM_AREA 0xffffffffffff0001ull
+#define VPL_STREAM_SKY 0xffffffffffff0002ull
+
+enum em_kind { EM_POINT, EM_SPOT, EM_DIR, EM_SKY, EM_AREA };
+
+struct emitter {
+	enum em_kind kind;
+	float pos[3];
+	float axis[3]; /* spot: direction of travel; dir: towards the light */
+	float rgb[3];  /* I, E or L */
+	float cos_outer, cos_inner;
+	double power;  /* scalar, W */
+};
+
+struct vpl_ctx {
+	const struct lm_scene *s;
+	const struct lm_bvh *b;
+	struct emitter *em;
+	double *em_cdf; /* cumulative power */
+	size_t nem;
+	uint32_t *atri; /* emissive triangles with power > 0 */
+	double *acdf;   /* cumulative pi * mean(L) * A */
+	size_t natri;
+	float centre[3], radius, eps;
+	int max_bounces;
+	uint64_t seed;
+	/* current batch */
+	uint64_t first;
+	struct lm_vpl *slots; /* max_bounces per particle */
+	int *nslots;
+};
+
+static float mean3(const float v[3])
+{
+	return (v[0] + v[1] + v[2]) * (1.0f / 3.0f);
+}
+
+static float max3(const float v[3])
+{
+	float m = v[0] > v[1] ? v[0] : v[1];
+	return m > v[2] ? m : v[2];
+}
+
+/* First index i with cdf[i] > u (u in [0, cdf[n-1])). */
+static size_t cdf_find(const double *cdf, size_t n, double u)
+{
+	size_t lo = 0, hi = n - 1;
+	while (lo < hi) {
+		size_t mid = lo + (hi - lo) / 2;
+		if (cdf[mid] > u)
+			hi = mid;
+		else
+			lo = mid + 1;
+	}
+	return lo;
+}
+
+static double radical_inverse2(uint32_t i)
+{
+	i = (i << 16) | (i >> 16);
+	i = ((i & 0x00ff00ffu) << 8) | ((i & 0xff00ff00u) >> 8);
+	i = ((i & 0x0f0f0f0fu) << 4) | ((i & 0xf0f0f0f0u) >> 4);
+	i = ((i & 0x33333333u) << 2) | ((i & 0xccccccccu) >> 2);
+	i = ((i & 0x55555555u) << 1) | ((i & 0xaaaaaaaau) >> 1);
+	return i * (1.0 / 4294967296.0);
+}
+
+static void onb(const float n[3], float t1[3], float t2[3])
+{
+	float a[3] = { 1, 0, 0 };
+	if (fabsf(n[0]) > 0.7f) {
+		a[0] = 0;
+		a[1] = 1;
+	}
+	lm_cross(n, a, t1);
+	lm_normalize(t1);
+	lm_cross(n, t1, t2);
+}
+
+/* Direction with cosine cz about n and azimuth phi. */
+static void around(const float n[3], float cz, float phi, float out[3])
+{
+	float t1[3], t2[3];
+	onb(n, t1, t2);
+	float sz = sqrtf(fmaxf(0.0f, 1.0f - cz * cz));
+	float cx = sz * cosf(phi), cy = sz * sinf(phi);
+	for (int k = 0; k < 3; k++)
+		out[k] = cx * t1[k] + cy * t2[k] + cz * n[k];
+	lm_normalize(out);
+}
+
+static void tri_point(const struct lm_scene *s, uint32_t tri, float u1, float u2, float p[3])
+{
+	const uint32_t *ix = s->indices + 3 * (size_t)tri;
+	float su = sqrtf(u1);
+	float w0 = 1.0f - su, w1 = su * (1.0f - u2), w2 = su * u2;
+	for (int k = 0; k < 3; k++)
+		p[k] = w0 * s->positions[3 * ix[0] + k] + w1 * s->positions[3 * ix[1] + k] +
+		       w2 * s->positions[3 * ix[2] + k];
+}
+
+static const float *tri_emission(const struct lm_scene *s, uint32_t tri)
+{
+	return s->materials[s->tri_material ? s->tri_material[tri] : 0].emissive;
+}
+
+static float spot_falloff(const struct emitter *e, const float d[3])
+{
+	float cd = lm_dot(e->axis, d);
+	float scale = 1.0f / fmaxf(0.001f, e->cos_inner - e->cos_outer);
+	float t = (cd - e->cos_outer) * scale;
+	t = t < 0.0f ? 0.0f : t > 1.0f ? 1.0f : t;
+	return t * t;
+}
+
+/* The emitters and the triangle CDF.  Returns 0 or -ENOMEM. */
+static int build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
+{
+	const struct lm_scene *s = c->s;
+	double R2 = VPL_PI * (double)c->radius * c->radius;
+	c->em = calloc(s->nlights + 3, sizeof(*c->em));
+	c->em_cdf = calloc(s->nlights + 3, sizeof(double));
+	c->atri = malloc((s->nemissive ? s->nemissive : 1) * sizeof(uint32_t));
+	c->acdf = malloc((s->nemissive ? s->nemissive : 1) * sizeof(double));
+	if (!c->em || !c->em_cdf || !c->atri || !c->acdf)
+		return -ENOMEM;
+	for (size_t i = 0; i < s->nlights; i++) {
+		const struct lm_light *l = &s->lights[i];
+		struct emitter *e = &c->em[c->nem];
+		memcpy(e->rgb, l->color, sizeof(e->rgb));
+		memcpy(e->pos, l->position, sizeof(e->pos));
+		memcpy(e->axis, l->direction, sizeof(e->axis));
+		lm_normalize(e->axis);
+		if (l->type == LM_LIGHT_POINT) {
+			e->kind = EM_POINT;
+			e->cos_outer = -2.0f;
+			e->cos_inner = -1.0f;
+			e->power = 4.0 * VPL_PI * mean3(e->rgb);
+		} else if (l->type == LM_LIGHT_SPOT) {
+			float outer = l->outer_cone > 0.0f ? fminf(l->outer_cone, (float)VPL_PI) : 1e-3f;
+			float inner = fminf(fmaxf(l->inner_cone, 0.0f), outer);
+			e->kind = EM_SPOT;
+			e->cos_outer = cosf(outer);
+			e->cos_inner = cosf(inner);
+			e->power = 2.0 * VPL_PI * (1.0 - e->cos_outer) * mean3(e->rgb);
+		} else {
+			e->kind = EM_DIR;
+			for (int k = 0; k < 3; k++)
+				e->axis[k] = -e->axis[k];
+			e->power = mean3(e->rgb) * R2;
+		}
+		if (e->power > 0.0 && (e->kind == EM_POINT || lm_dot(e->axis, e->axis) > 0.0f))
+			c->nem++;
+	}
+	if (sky->has_sun) {
+		struct emitter *e = &c->em[c->nem];
+		e->kind = EM_DIR;
+		memcpy(e->axis, sky->sun_direction, sizeof(e->axis));
+		lm_normalize(e->axis);
+		memcpy(e->rgb, sky->sun_irradiance, sizeof(e->rgb));
+		e->power = mean3(e->rgb) * R2;
+		if (e->power > 0.0 && lm_dot(e->axis, e->axis) > 0.0f)
+			c->nem++;
+	}
+	if (sky->has_sky) {
+		struct emitter *e = &c->em[c->nem];
+		e->kind = EM_SKY;
+		memcpy(e->rgb, sky->sky_radiance, sizeof(e->rgb));
+		e->power = mean3(e->rgb) * 2.0 * VPL_PI * R2;
+		if (e->power > 0.0)
+			c->nem++;
+	}
+	double acc = 0.0;
+	for (size_t i = 0; i < s->nemissive; i++) {
+		uint32_t t = s->emissive_tris[i];
+		float n[3];
+		double w = VPL_PI * mean3(tri_emission(s, t)) * lm_scene_tri_geometry(s, t, n);
+		if (!(w > 0.0) || !isfinite(w))
+			continue;
+		acc += w;
+		c->atri[c->natri] = t;
+		c->acdf[c->natri++] = acc;
+	}
+	if (c->natri) {
+		struct emitter *e = &c->em[c->nem++];
+		e->kind = EM_AREA;
+		e->power = acc;
+	}
+	acc = 0.0;
+	for (size_t i = 0; i < c->nem; i++)
+		c->em_cdf[i] = acc += c->em[i].power;
+	return 0;
+}
+
+static double area_power(const struct vpl_ctx *c)
+{
+	return c->natri ? c->acdf[c->natri - 1] : 0.0;
+}
+
+static const struct emitter *find_kind(const struct vpl_ctx *c, enum em_kind k)
+{
+	for (size_t i = 0; i < c->nem; i++)
+		if (c->em[i].kind == k)
+			return &c->em[i];
+	return NULL;
+}
+
+/* K stratified area-light samples into out. */
+static void direct_area(const struct vpl_ctx *c, size_t K, struct lm_vpl *out)
+{
+	const struct lm_scene *s = c->s;
+	double total = area_power(c);
+	lm_rng r;
+	lm_rng_seed(&r, c->seed, VPL_STREAM_AREA);
+	double shift = lm_rng_double(&r);
+	for (size_t k = 0; k < K; k++) {
+		double u = (k + lm_rng_double(&r)) / K * total;
+		size_t i = cdf_find(c->acdf, c->natri, u);
+		double lo = i ? c->acdf[i - 1] : 0.0, w = c->acdf[i] - lo;
+		double f = (u - lo) / w;
+		double g = radical_inverse2((uint32_t)k) + shift;
+		g -= floor(g);
+		uint32_t t = c->atri[i];
+		const float *L = tri_emission(s, t);
+		float n[3], p[3];
+		lm_scene_tri_geometry(s, t, n);
+		tri_point(s, t, (float)fmin(fmax(f, 0.0), 1.0), (float)g, p);
+		struct lm_vpl *v = &out[k];
+		memset(v, 0, sizeof(*v));
+		v->type = LM_VPL_ORIENTED;
+		float scale = (float)(total / K) / mean3(L);
+		for (int q = 0; q < 3; q++) {
+			v->pos[q] = p[q] + c->eps * n[q];
+			v->nrm[q] = n[q];
+			v->wi[q] = n[q];
+			v->power[q] = L[q] * scale;
+			v->kd[q] = 1.0f;
+		}
+	}
+}
+
+static void direct_sky(const struct vpl_ctx *c, const struct emitter *e, size_t K,
+		       struct lm_vpl *out)
+{
+	static const float up[3] = { 0, 1, 0 };
+	lm_rng r;
+	lm_rng_seed(&r, c->seed, VPL_STREAM_SKY);
+	double shift = lm_rng_double(&r);
+	for (size_t k = 0; k < K; k++) {
+		float cz = (float)((k + lm_rng_double(&r)) / K);
+		double g = radical_inverse2((uint32_t)k) + shift;
+		g -= floor(g);
+		struct lm_vpl *v = &out[k];
+		memset(v, 0, sizeof(*v));
+		v->type = LM_VPL_DIRECTIONAL;
+		around(up, cz, (float)(2.0 * VPL_PI * g), v->nrm);
+		for (int q = 0; q < 3; q++)
+			v->power[q] = e->rgb[q] * (float)(2.0 * VPL_PI / K);
+		v->pad0 = (float)(VPL_PI * c->radius * c->radius);
+	}
+}
+
+/* The particle's start: origin, direction, flux (already / p_emitter). */
+static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float d[3],
+			  float flux[3])
+{
+	double total = c->em_cdf[c->nem - 1];
+	size_t ei = cdf_find(c->em_cdf, c->nem, lm_rng_double(r) * total);
+	const struct emitter *e = &c->em[ei];
+	double pe = e->power / total;
+	float u1 = lm_rng_float(r), u2 = lm_rng_float(r);
+	float phi = 2.0f * (float)VPL_PI * u2;
+	double scale = 0.0;
+	switch (e->kind) {
+	case EM_POINT: {
+		static const float z[3] = { 0, 0, 1 };
+		around(z, 1.0f - 2.0f * u1, phi, d);
+		memcpy(o, e->pos, 3 * sizeof(float));
+		scale = 4.0 * VPL_PI / pe;
+		break;
+	}
+	case EM_SPOT:
+		around(e->axis, 1.0f - u1 * (1.0f - e->cos_outer), phi, d);
+		memcpy(o, e->pos, 3 * sizeof(float));
+		scale = 2.0 * VPL_PI * (1.0 - e->cos_outer) * spot_falloff(e, d) / pe;
+		break;
+	case EM_DIR:
+	case EM_SKY: {
+		float w[3], t1[3], t2[3];
+		double R = c->radius;
+		if (e->kind == EM_SKY) {
+			static const float up[3] = { 0, 1, 0 };
+			around(up, lm_rng_float(r), 2.0f * (float)VPL_PI * lm_rng_float(r), w);
+			scale = 2.0 * VPL_PI * VPL_PI * R * R / pe;
+		} else {
+			memcpy(w, e->axis, sizeof(w));
+			scale = VPL_PI * R * R / pe;
+		}
+		onb(w, t1, t2);
+		float rr = (float)R * sqrtf(u1), cx = rr * cosf(phi), cy = rr * sinf(phi);
+		for (int k = 0; k < 3; k++) {
+			o[k] = c->centre[k] + 2.0f * (float)R * w[k] + cx * t1[k] + cy * t2[k];
+			d[k] = -w[k];
+		}
+		break;
+	}
+	case EM_AREA: {
+		double at = area_power(c);
+		size_t i = cdf_find(c->acdf, c->natri, lm_rng_double(r) * at);
+		double w = c->acdf[i] - (i ? c->acdf[i - 1] : 0.0);
+		uint32_t t = c->atri[i];
+		const float *L = tri_emission(c->s, t);
+		float n[3];
+		float area = lm_scene_tri_geometry(c->s, t, n);
+		tri_point(c->s, t, u1, u2, o);
+		for (int k = 0; k < 3; k++)
+			o[k] += c->eps * n[k];
+		around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
+		/* pi L A / (p_tri p_emitter) with p_tri = w / at */
+		for (int k = 0; k < 3; k++)
+			flux[k] = (float)(VPL_PI * L[k] * area * at / w / pe);
+		return 1;
+	}
+	}
+	for (int k = 0; k < 3; k++)
+		flux[k] = (float)(e->rgb[k] * scale);
+	return max3(flux) > 0.0f;
+}
+
+/* Traces particle index i; writes at most max_bounces VPLs to out and
+ * returns how many. */
+static int trace_particle(const struct vpl_ctx *c, uint64_t i, struct lm_vpl *out)
+{
+	const struct lm_scene *s = c->s;
+	lm_rng r;
+	float o[3], d[3], flux[3];
+	int n = 0;
+	lm_rng_seed(&r, c->seed, i);
+	if (!particle_start(c, &r, o, d, flux))
+		return 0;
+	for (int bounce = 0; bounce < c->max_bounces; bounce++) {
+		struct lm_hit h;
+		if (!lm_bvh_intersect(c->b, o, d, 0.0f, INFINITY, &h))
+			break;
+		const uint32_t *ix = s->indices + 3 * (size_t)h.tri;
+		float wi[3] = { -d[0], -d[1], -d[2] };
+		float p[3], ng[3], ns[3], kd[3], ks[3], e;
+		float b0 = 1.0f - h.b1 - h.b2;
+		for (int k = 0; k < 3; k++)
+			p[k] = b0 * s->positions[3 * ix[0] + k] + h.b1 * s->positions[3 * ix[1] + k] +
+			       h.b2 * s->positions[3 * ix[2] + k];
+		lm_scene_tri_geometry(s, h.tri, ng);
+		if (lm_dot(ng, wi) < 0.0f)
+			for (int k = 0; k < 3; k++)
+				ng[k] = -ng[k];
+		lm_scene_normal(s, h.tri, h.b1, h.b2, ns);
+		if (lm_dot(ns, ng) < 0.0f)
+			for (int k = 0; k < 3; k++)
+				ns[k] = -ns[k];
+		if (!(lm_dot(ns, wi) > 0.0f))
+			memcpy(ns, ng, sizeof(ns));
+		lm_surface_material(s, h.tri, h.b1, h.b2, kd, ks, &e);
+		float refl[3] = { kd[0] + ks[0], kd[1] + ks[1], kd[2] + ks[2] };
+		float qmax = max3(refl);
+		if (!(qmax > 0.0f))
+			break;
+		struct lm_vpl *v = &out[n++];
+		memset(v, 0, sizeof(*v));
+		v->type = LM_VPL_ORIENTED;
+		v->exponent = e;
+		for (int k = 0; k < 3; k++) {
+			v->pos[k] = p[k] + c->eps * ng[k];
+			v->nrm[k] = ns[k];
+			v->wi[k] = wi[k];
+			v->power[k] = flux[k];
+			v->kd[k] = kd[k];
+			v->ks[k] = ks[k];
+		}
+		float q = fminf(0.95f, qmax);
+		if (lm_rng_float(&r) >= q)
+			break;
+		float nd[3], f[3];
+		around(ns, sqrtf(lm_rng_float(&r)), 2.0f * (float)VPL_PI * lm_rng_float(&r), nd);
+		if (!(lm_dot(nd, ng) > 0.0f))
+			break;
+		lm_brdf(ns, wi, nd, kd, ks, e, f);
+		for (int k = 0; k < 3; k++) {
+			flux[k] *= f[k] * (float)VPL_PI / q;
+			o[k] = v->pos[k];
+			d[k] = nd[k];
+		}
+		if (!(max3(flux) > 0.0f))
+			break;
+	}
+	return n;
+}
+
+static void trace_batch(void *ctx, size_t begin, size_t end)
+{
+	struct vpl_ctx *c = ctx;
+	for (size_t i = begin; i < end; i++)
+		c->nslots[i] = trace_particle(c, c->first + i, c->slots + i * c->max_bounces);
+}
+
+/* Fills out[0 .. want) with indirect VPLs; returns how many, and the
+ * particles launched in *launched.  -ENOMEM on failure. */
+static long trace_indirect(struct vpl_ctx *c, size_t want, size_t cap, struct lm_vpl *out,
+			   uint64_t *launched)
+{
+	size_t have = 0;
+	uint64_t n = 0;
+	size_t maxbatch = (size_t)262144 / (size_t)c->max_bounces;
+	if (maxbatch < 256)
+		maxbatch = 256;
+	if (maxbatch > 65536)
+		maxbatch = 65536;
+	c->slots = malloc(maxbatch * c->max_bounces * sizeof(struct lm_vpl));
+	c->nslots = malloc(maxbatch * sizeof(int));
+	if (!c->slots || !c->nslots)
+		return -ENOMEM;
+	while (have < want && n < cap) {
+		double yield = n ? (double)have / n : 1.0;
+		if (yield < 0.02)
+			yield = 0.02;
+		double est = (want - have) / yield * 1.05 + 64;
+		size_t batch = est > (double)maxbatch ? maxbatch : (size_t)est;
+		if (batch < 256)
+			batch = 256;
+		if (batch > cap - n)
+			batch = cap - n;
+		c->first = n;
+		lm_parallel_for(batch, 0, trace_batch, c);
+		size_t i;
+		for (i = 0; i < batch && have < want; i++) {
+			size_t take = (size_t)c->nslots[i];
+			if (take > want - have)
+				take = want - have;
+			memcpy(out + have, c->slots + i * c->max_bounces, take * sizeof(*out));
+			have += take;
+		}
+		n += i;
+	}
+	*launched = n;
+	return (long)have;
+}
+
+struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b,
+				const struct lm_vpl_params *p, char *err, size_t errlen)
+{
+	static const struct lm_vpl_params defaults = { 0 };
+	struct vpl_ctx c = { .s = s, .b = b };
+	struct lm_vpl_set *set = NULL;
+	if (!p)
+		p = &defaults;
+	if (!s || !b) {
+		lm_seterr(err, errlen, "vpl: no scene or BVH");
+		return NULL;
+	}
+	size_t count = p->count ? p->count : 100000;
+	double df = p->direct_fraction > 0.0f ? p->direct_fraction : 0.25;
+	c.max_bounces = p->max_bounces ? p->max_bounces : 8;
+	c.seed = p->seed;
+	const struct lm_sky *sky = p->sky ? p->sky : &s->sky;
+	if (count > VPL_MAX_COUNT || !(p->direct_fraction >= 0.0f && p->direct_fraction <= 1.0f) ||
+	    c.max_bounces < 0 || c.max_bounces > 1024) {
+		lm_seterr(err, errlen,
+			  "vpl: bad parameters (count %zu, at most %zu; direct_fraction %g in [0, 1]; "
+			  "max_bounces %d in 0..1024)",
+			  count, VPL_MAX_COUNT, (double)p->direct_fraction, c.max_bounces);
+		return NULL;
+	}
+	for (int k = 0; k < 3; k++)
+		c.centre[k] = 0.5f * (s->bounds_min[k] + s->bounds_max[k]);
+	c.radius = 0.5f * lm_scene_diagonal(s);
+	if (!(c.radius > 0.0f))
+		c.radius = 1.0f;
+	c.eps = lm_surface_epsilon(s);
+	if (build_emitters(&c, sky) != 0)
+		goto oom;
+
+	/* Direct VPLs. */
+	size_t npunct = 0;
+	for (size_t i = 0; i < c.nem; i++)
+		npunct += c.em[i].kind == EM_POINT || c.em[i].kind == EM_SPOT || c.em[i].kind == EM_DIR;
+	const struct emitter *esky = find_kind(&c, EM_SKY);
+	double pa = area_power(&c), ps = esky ? esky->power : 0.0;
+	size_t kd = (size_t)llround(count * df);
+	if (kd > (count > npunct ? count - npunct : 0))
+		kd = count > npunct ? count - npunct : 0;
+	if (pa <= 0.0 && ps <= 0.0)
+		kd = 0;
+	size_t karea = 0, ksky = 0;
+	if (pa > 0.0 && ps > 0.0) {
+		karea = (size_t)llround(kd * pa / (pa + ps));
+		if (kd >= 2 && karea < 1)
+			karea = 1;
+		if (kd >= 2 && karea > kd - 1)
+			karea = kd - 1;
+		ksky = kd - karea;
+	} else if (pa > 0.0) {
+		karea = kd;
+	} else {
+		ksky = kd;
+	}
+	size_t ndirect = npunct + karea + ksky;
+	size_t nind = count > ndirect ? count - ndirect : 0;
+	if (!c.nem || c.max_bounces == 0)
+		nind = 0;
+
+	set = calloc(1, sizeof(*set));
+	if (!set || !(set->vpls = malloc((ndirect + nind + 1) * sizeof(struct lm_vpl))))
+		goto oom;
+	struct lm_vpl *v = set->vpls;
+	double emitted = 0.0;
+	for (size_t i = 0; i < c.nem; i++) {
+		const struct emitter *e = &c.em[i];
+		if (e->kind == EM_SKY) {
+			emitted += VPL_PI * mean3(e->rgb);
+			continue;
+		}
+		if (e->kind == EM_AREA) {
+			emitted += e->power;
+			continue;
+		}
+		emitted += mean3(e->rgb);
+		memset(v, 0, sizeof(*v));
+		memcpy(v->power, e->rgb, sizeof(v->power));
+		memcpy(v->nrm, e->axis, sizeof(v->nrm));
+		if (e->kind == EM_DIR) {
+			v->type = LM_VPL_DIRECTIONAL;
+			v->pad0 = (float)(VPL_PI * c.radius * c.radius);
+		} else {
+			v->type = LM_VPL_OMNI;
+			memcpy(v->pos, e->pos, sizeof(v->pos));
+			v->cos_outer = e->cos_outer;
+			v->cos_inner = e->cos_inner;
+		}
+		v++;
+	}
+	if (karea)
+		direct_area(&c, karea, v);
+	v += karea;
+	if (ksky)
+		direct_sky(&c, esky, ksky, v);
+	v += ksky;
+
+	/* Indirect VPLs. */
+	uint64_t launched = 0;
+	long got = 0;
+	if (nind) {
+		got = trace_indirect(&c, nind, VPL_PARTICLE_CAP * count, v, &launched);
+		if (got < 0)
+			goto oom;
+		double inv = launched ? 1.0 / (double)launched : 0.0;
+		for (long i = 0; i < got; i++)
+			for (int k = 0; k < 3; k++)
+				v[i].power[k] = (float)(v[i].power[k] * inv);
+	}
+	set->ndirect = ndirect;
+	set->count = ndirect + (size_t)got;
+	set->particles = (size_t)launched;
+	set->emitted_power = emitted;
+	goto out;
+
+oom:
+	lm_seterr(err, errlen, "vpl: out of memory");
+	lm_vpl_set_free(set);
+	set = NULL;
+out:
+	free(c.em);
+	free(c.em_cdf);
+	free(c.atri);
+	free(c.acdf);
+	free(c.slots);
+	free(c.nslots);
+	return set;
+}
+
+void lm_vpl_set_free(struct lm_vpl_set *v)
+{
+	if (!v)
+		return;
+	free(v->vpls);
+	free(v);
+}
+
+float lm_vpl_luminous_weight(const struct lm_vpl *v)
+{
+	float p = mean3(v->power);
+	switch ((int)v->type) {
+	case LM_VPL_ORIENTED:
+		return p * (mean3(v->kd) + mean3(v->ks));
+	case LM_VPL_OMNI:
+		if (v->cos_outer < -1.0f)
+			return 4.0f * (float)VPL_PI * p;
+		return 2.0f * (float)VPL_PI * (1.0f - 0.5f * (v->cos_outer + v->cos_inner)) * p;
+	default:
+		return p * (v->pad0 > 0.0f ? v->pad0 : 1.0f);
+	}
+}
