@@ -1,0 +1,322 @@
+/* scene.c -- the scene struct, its finishing step, the built-in scene
+ * library and the per-triangle queries of scene.h.
+ *
+ * DESIGN
+ * scene_gltf.cc fills a struct lm_scene and calls lm_scene_finish; this file
+ * owns everything else.  A scene is immutable once finished, so every query
+ * here may be called from any number of threads.  The library list
+ * (lm_scene_library) is built once, under pthread_once, from the *.glb files
+ * of LM_SCENE_DIR; lm_scene_open looks names up in the folder it is given.
+ *
+ * Rules fixed here:
+ *  - default camera (no camera in the file): on the +Z side of the bounds,
+ *    looking down -Z at their centre, up +Y, yfov 45 degrees, at the
+ *    distance where the bounding sphere fits the vertical field of view;
+ *  - default clamping distance: the scene's dmin when > 0, else 1/100 of
+ *    the bounds' diagonal;
+ *  - base colour: material factor times the nearest texel (wrap: repeat) of
+ *    the base texture at the interpolated uv, sRGB decoded.
+ */
+#include "scene.h"
+#include "util.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#ifndef LM_SCENE_DIR
+#define LM_SCENE_DIR "scenes"
+#endif
+
+void lm_scene_free(struct lm_scene *s)
+{
+	if (!s)
+		return;
+	free(s->positions);
+	free(s->normals);
+	free(s->uvs);
+	free(s->indices);
+	free(s->tri_material);
+	free(s->materials);
+	if (s->textures)
+		for (size_t i = 0; i < s->ntextures; i++)
+			free(s->textures[i].rgba);
+	free(s->textures);
+	free(s->lights);
+	free(s->emissive_tris);
+	free(s);
+}
+
+static int material_emits(const struct lm_material *m)
+{
+	return m->emissive[0] > 0 || m->emissive[1] > 0 || m->emissive[2] > 0;
+}
+
+int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
+{
+	if (!s || s->ntris == 0 || !s->indices || !s->positions) {
+		lm_seterr(err, errlen, "scene has no triangles");
+		return -EINVAL;
+	}
+	if (s->nmaterials == 0 || !s->materials) {
+		lm_seterr(err, errlen, "scene has no materials (at least one is required)");
+		return -EINVAL;
+	}
+	float lo[3] = { INFINITY, INFINITY, INFINITY }, hi[3] = { -INFINITY, -INFINITY, -INFINITY };
+	for (size_t i = 0; i < s->nverts; i++) {
+		const float *p = s->positions + 3 * i;
+		for (int c = 0; c < 3; c++) {
+			if (!isfinite(p[c])) {
+				lm_seterr(err, errlen, "vertex %zu has a non-finite position", i);
+				return -EINVAL;
+			}
+			lo[c] = fminf(lo[c], p[c]);
+			hi[c] = fmaxf(hi[c], p[c]);
+		}
+	}
+	size_t nemit = 0;
+	for (size_t t = 0; t < s->ntris; t++) {
+		for (int k = 0; k < 3; k++)
+			if (s->indices[3 * t + k] >= s->nverts) {
+				lm_seterr(err, errlen, "triangle %zu: vertex index %u out of range (%zu vertices)",
+					  t, s->indices[3 * t + k], s->nverts);
+				return -EINVAL;
+			}
+		uint32_t m = s->tri_material ? s->tri_material[t] : 0;
+		if (m >= s->nmaterials) {
+			lm_seterr(err, errlen, "triangle %zu: material %u out of range", t, m);
+			return -EINVAL;
+		}
+		nemit += material_emits(&s->materials[m]);
+	}
+	memcpy(s->bounds_min, lo, sizeof(lo));
+	memcpy(s->bounds_max, hi, sizeof(hi));
+
+	free(s->emissive_tris);
+	s->emissive_tris = NULL;
+	s->nemissive = 0;
+	if (nemit) {
+		s->emissive_tris = malloc(nemit * sizeof(uint32_t));
+		if (!s->emissive_tris) {
+			lm_seterr(err, errlen, "out of memory (emissive triangle list)");
+			return -ENOMEM;
+		}
+		for (size_t t = 0; t < s->ntris; t++)
+			if (material_emits(&s->materials[s->tri_material ? s->tri_material[t] : 0]))
+				s->emissive_tris[s->nemissive++] = (uint32_t)t;
+	}
+
+	if (!s->has_camera) {
+		float c[3], r = 0.5f * lm_scene_diagonal(s);
+		for (int i = 0; i < 3; i++)
+			c[i] = 0.5f * (lo[i] + hi[i]);
+		if (r <= 0)
+			r = 1;
+		struct lm_camera *cam = &s->camera;
+		cam->yfov = (float)(M_PI / 4);
+		float d = r / sinf(0.5f * cam->yfov);
+		cam->eye[0] = c[0];
+		cam->eye[1] = c[1];
+		cam->eye[2] = c[2] + d;
+		cam->forward[0] = 0, cam->forward[1] = 0, cam->forward[2] = -1;
+		cam->up[0] = 0, cam->up[1] = 1, cam->up[2] = 0;
+		s->has_camera = 1;
+	}
+	return 0;
+}
+
+float lm_scene_diagonal(const struct lm_scene *s)
+{
+	float d[3];
+	for (int i = 0; i < 3; i++)
+		d[i] = s->bounds_max[i] - s->bounds_min[i];
+	return sqrtf(lm_dot(d, d));
+}
+
+float lm_scene_default_dmin(const struct lm_scene *s)
+{
+	if (s->dmin > 0)
+		return s->dmin;
+	return 0.01f * lm_scene_diagonal(s);
+}
+
+/* ---- the built-in library ---- */
+
+static int cmp_str(const void *a, const void *b)
+{
+	return strcmp(*(const char *const *)a, *(const char *const *)b);
+}
+
+/* The NAMEs of the NAME.glb files in dir, sorted, NULL-terminated (NULL on
+ * allocation failure; an unreadable folder gives an empty list).  The caller
+ * frees each name and the array. */
+static char **scan_library(const char *dir)
+{
+	size_t n = 0, cap = 8;
+	char **names = malloc(cap * sizeof(char *));
+	if (!names)
+		return NULL;
+	DIR *d = opendir(dir);
+	struct dirent *e;
+	while (d && (e = readdir(d))) {
+		size_t len = strlen(e->d_name);
+		if (len <= 4 || strcmp(e->d_name + len - 4, ".glb") != 0 || e->d_name[0] == '.')
+			continue;
+		if (n + 2 > cap) {
+			char **nn = realloc(names, 2 * cap * sizeof(char *));
+			if (!nn)
+				break;
+			names = nn;
+			cap *= 2;
+		}
+		names[n] = strndup(e->d_name, len - 4);
+		if (names[n])
+			n++;
+	}
+	if (d)
+		closedir(d);
+	qsort(names, n, sizeof(char *), cmp_str);
+	names[n] = NULL;
+	return names;
+}
+
+static void free_names(char **names)
+{
+	for (size_t i = 0; names && names[i]; i++)
+		free(names[i]);
+	free(names);
+}
+
+static pthread_once_t library_once = PTHREAD_ONCE_INIT;
+static char **library_names;
+static const char *const library_empty[1] = { NULL };
+
+static void library_init(void)
+{
+	library_names = scan_library(LM_SCENE_DIR);
+}
+
+const char *const *lm_scene_library(void)
+{
+	pthread_once(&library_once, library_init);
+	return library_names ? (const char *const *)library_names : library_empty;
+}
+
+static int ends_with(const char *s, const char *suffix)
+{
+	size_t n = strlen(s), m = strlen(suffix);
+	return n >= m && strcmp(s + n - m, suffix) == 0;
+}
+
+struct lm_scene *lm_scene_open(const char *name, const char *libdir, char *err, size_t errlen)
+{
+	if (!name || !*name) {
+		lm_seterr(err, errlen, "no scene name given");
+		return NULL;
+	}
+	if (strchr(name, '/') || ends_with(name, ".gltf") || ends_with(name, ".glb"))
+		return lm_scene_load_file(name, err, errlen);
+	if (!libdir)
+		libdir = LM_SCENE_DIR;
+	char path[4096];
+	struct stat st;
+	snprintf(path, sizeof(path), "%s/%s.glb", libdir, name);
+	if (stat(path, &st) == 0 && S_ISREG(st.st_mode)) {
+		struct lm_scene *s = lm_scene_load_file(path, err, errlen);
+		if (s)
+			snprintf(s->name, sizeof(s->name), "%s", name);
+		return s;
+	}
+	char **names = scan_library(libdir);
+	char list[1024] = "";
+	size_t used = 0;
+	for (size_t i = 0; names && names[i] && used < sizeof(list); i++)
+		used += (size_t)snprintf(list + used, sizeof(list) - used, "%s%s", i ? ", " : "", names[i]);
+	lm_seterr(err, errlen, "unknown scene \"%s\" (built-in: %s)", name, list[0] ? list : "none found");
+	free_names(names);
+	return NULL;
+}
+
+/* ---- per-triangle queries ---- */
+
+static pthread_once_t srgb_once = PTHREAD_ONCE_INIT;
+static float srgb_table[256];
+
+static void srgb_init(void)
+{
+	for (int i = 0; i < 256; i++) {
+		float c = i / 255.0f;
+		srgb_table[i] = c <= 0.04045f ? c / 12.92f : powf((c + 0.055f) / 1.055f, 2.4f);
+	}
+}
+
+void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3])
+{
+	const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[tri] : 0];
+	for (int c = 0; c < 3; c++)
+		out[c] = m->base_color[c];
+	if (m->base_texture < 0 || (size_t)m->base_texture >= s->ntextures)
+		return;
+	const struct lm_texture *t = &s->textures[m->base_texture];
+	if (!t->rgba || t->width <= 0 || t->height <= 0 || !s->uvs)
+		return;
+	const uint32_t *v = s->indices + 3 * (size_t)tri;
+	float b0 = 1 - b1 - b2, uv[2];
+	for (int k = 0; k < 2; k++)
+		uv[k] = b0 * s->uvs[2 * v[0] + k] + b1 * s->uvs[2 * v[1] + k] + b2 * s->uvs[2 * v[2] + k];
+	if (!isfinite(uv[0]) || !isfinite(uv[1]))
+		return;
+	float fu = uv[0] - floorf(uv[0]), fv = uv[1] - floorf(uv[1]);
+	int x = (int)(fu * t->width), y = (int)(fv * t->height);
+	x = x < 0 ? 0 : x >= t->width ? t->width - 1 : x;
+	y = y < 0 ? 0 : y >= t->height ? t->height - 1 : y;
+	const unsigned char *px = t->rgba + 4 * ((size_t)y * t->width + x);
+	pthread_once(&srgb_once, srgb_init);
+	for (int c = 0; c < 3; c++)
+		out[c] *= srgb_table[px[c]];
+}
+
+void lm_scene_normal(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3])
+{
+	const uint32_t *v = s->indices + 3 * (size_t)tri;
+	float b0 = 1 - b1 - b2;
+	if (!s->normals) {
+		lm_scene_tri_geometry(s, tri, out);
+		return;
+	}
+	for (int c = 0; c < 3; c++)
+		out[c] = b0 * s->normals[3 * v[0] + c] + b1 * s->normals[3 * v[1] + c] +
+			 b2 * s->normals[3 * v[2] + c];
+	float l2 = lm_dot(out, out);
+	if (l2 > 0 && isfinite(l2)) {
+		float inv = 1 / sqrtf(l2);
+		for (int c = 0; c < 3; c++)
+			out[c] *= inv;
+	} else {
+		lm_scene_tri_geometry(s, tri, out);
+	}
+}
+
+float lm_scene_tri_geometry(const struct lm_scene *s, uint32_t tri, float n[3])
+{
+	const uint32_t *v = s->indices + 3 * (size_t)tri;
+	const float *p0 = s->positions + 3 * v[0], *p1 = s->positions + 3 * v[1],
+		    *p2 = s->positions + 3 * v[2];
+	float e1[3] = { p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2] };
+	float e2[3] = { p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2] };
+	lm_cross(e1, e2, n);
+	float len = sqrtf(lm_dot(n, n));
+	if (len > 0) {
+		for (int c = 0; c < 3; c++)
+			n[c] /= len;
+	} else {
+		n[0] = n[1] = 0;
+		n[2] = 1;
+	}
+	return 0.5f * len;
+}
