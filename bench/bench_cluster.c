@@ -1,0 +1,112 @@
+/* bench_cluster.c -- time of the MRCS clustering core on synthetic low-rank
+ * data: n columns x R rows (dim 3R) into k clusters, median of 3 runs, per
+ * phase (sampling + assignment, splitting, representatives).
+ *
+ * Usage: bench_cluster [n [rows [clusters [threads]]]]   (100000 300 900 0)
+ * OpenBLAS threads follow the environment, as in the renderer. */
+#include "cluster.h"
+#include "util.h"
+
+#include <cblas.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#define RUNS 3
+#define RANK 8
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+static double median(double *v)
+{
+	qsort(v, RUNS, sizeof(*v), cmp_double);
+	return v[RUNS / 2];
+}
+
+int main(int argc, char **argv)
+{
+	size_t n = argc > 1 ? strtoul(argv[1], NULL, 10) : 100000;
+	size_t rows = argc > 2 ? strtoul(argv[2], NULL, 10) : 300;
+	size_t k = argc > 3 ? strtoul(argv[3], NULL, 10) : 900;
+	int threads = argc > 4 ? atoi(argv[4]) : 0;
+	size_t dim = 3 * rows;
+	float *red = malloc(n * dim * sizeof(float));
+	float *U = malloc(dim * RANK * sizeof(float)), *V = malloc(n * RANK * sizeof(float));
+	float *power = malloc(n * sizeof(float));
+	uint32_t *rep = malloc(k * sizeof(uint32_t));
+	float *weight = malloc(k * sizeof(float));
+	if (!red || !U || !V || !power || !rep || !weight) {
+		fprintf(stderr, "bench_cluster: out of memory\n");
+		return 1;
+	}
+
+	/* Low rank plus noise: column j = s_j * U v_j + noise, 2% unseen. */
+	double t0 = lm_now();
+	lm_rng g;
+	lm_rng_seed(&g, 12345, 0);
+	for (size_t i = 0; i < dim * RANK; i++) {
+		float u = lm_rng_float(&g);
+		U[i] = u * u;
+	}
+	for (size_t j = 0; j < n; j++) {
+		float s = 0.2f + lm_rng_float(&g) * lm_rng_float(&g) * 5;
+		power[j] = s;
+		for (int f = 0; f < RANK; f++)
+			V[j * RANK + f] = s * lm_rng_float(&g) * lm_rng_float(&g);
+	}
+	cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)n, (int)dim, RANK, 1.0f, V, RANK,
+		    U, RANK, 0.0f, red, (int)dim);
+	for (size_t j = 0; j < n; j++) {
+		float *x = red + j * dim;
+		if (lm_rng_below(&g, 50) == 0) {
+			for (size_t d = 0; d < dim; d++)
+				x[d] = 0;
+			continue;
+		}
+		for (size_t d = 0; d < dim; d++)
+			x[d] += 0.05f * power[j] * lm_rng_float(&g);
+	}
+	printf("bench_cluster: n=%zu rows=%zu (dim %zu) clusters=%zu threads=%d (%d default); "
+	       "data made in %.2f s\n", n, rows, dim, k, threads, lm_default_threads(), lm_now() - t0);
+	printf("  %s, %d BLAS threads\n", openblas_get_config(), openblas_get_num_threads());
+
+	double ts[RUNS], tsp[RUNS], tr[RUNS], tt[RUNS];
+	for (int r = 0; r < RUNS; r++) {
+		struct lm_clustering c = LM_CLUSTERING_INIT;
+		char err[256] = "";
+		double a = lm_now();
+		int rc = lm_cluster_mrcs(red, n, dim, k, power, 100 + r, threads, &c, err, sizeof(err));
+		double b = lm_now();
+		if (rc) {
+			fprintf(stderr, "bench_cluster: %s\n", err);
+			return 1;
+		}
+		rc = lm_cluster_representatives(&c, red, dim, power, 200 + r, rep, weight);
+		double e = lm_now();
+		if (rc) {
+			fprintf(stderr, "bench_cluster: representatives: %d\n", rc);
+			return 1;
+		}
+		ts[r] = c.time_sample;
+		tsp[r] = c.time_split;
+		tr[r] = e - b;
+		tt[r] = e - a;
+		printf("  run %d: sampling+assignment %.3f s, splitting %.3f s, representatives %.4f s, "
+		       "total %.3f s (%zu clusters: %zu sampled, %zu splits, %zu median; cost %.4g -> %.4g)\n",
+		       r, ts[r], tsp[r], tr[r], tt[r], c.nclusters, c.nsampled, c.ntrace - 1, c.nmedian,
+		       c.trace[0], c.total_cost);
+		lm_clustering_release(&c);
+	}
+	printf("median: sampling+assignment %.3f s, splitting %.3f s, representatives %.4f s, "
+	       "total %.3f s\n", median(ts), median(tsp), median(tr), median(tt));
+	free(red);
+	free(U);
+	free(V);
+	free(power);
+	free(rep);
+	free(weight);
+	return 0;
+}

@@ -1,0 +1,136 @@
+/* cluster.h -- the CPU clustering core of matrix row-column sampling (MRCS)
+ * and the importance-sampling baseline.  Independent of rendering: input is
+ * a reduced matrix in memory, output is clusters, representatives, weights.
+ *
+ * The reduced matrix has R sampled rows and n columns (lights), 3 channels:
+ * it is stored column-major as floats, column j's dim = 3R values contiguous
+ * at reduced[j * dim] (channel-interleaved per row: r0.R r0.G r0.B r1.R ...).
+ * rho_j is that vector, w_j = |rho_j| its norm, x_j = rho_j / w_j its
+ * direction.
+ *
+ * Cost of a cluster C (DESIGN.md section 4):
+ *     cost(C) = (sum_C w_j)^2 - |sum_C rho_j|^2
+ *             = 1/2 sum_{i,j in C} w_i w_j |x_i - x_j|^2   (the notes' form / 2)
+ * It needs two running sums, so the best split along a line is one sweep,
+ * and cost(L) + cost(R) <= cost(L u R) always (Cauchy-Schwarz), so no split
+ * raises the total.
+ *
+ * lm_cluster_mrcs clusters in two phases:
+ *  1. sampling: about 2/3 of the budget of centres is drawn without
+ *     duplicates in proportion to alpha_j = w_j W - rho_j . S (W, S the sums
+ *     over all columns; alpha_j = sum_k cost({j, k})), by exponential keys
+ *     (Efraimidis-Spirakis).  Every column goes to the centre c maximising
+ *     x_j . x_c, i.e. minimising w_j |x_j - x_c|^2.  Why: cost(C) =
+ *     W_C sum_{j in C} w_j (1 - x_j . m_C) with m_C = S_C / W_C the cluster's
+ *     mean direction; taking the centre's direction for m_C and the same mass
+ *     W_C for every cluster (what sampling by alpha aims at), column j adds
+ *     w_j (1 - x_j . x_c) = w_j |x_j - x_c|^2 / 2 to the total, least for the
+ *     nearest normalised centre.  The scores are one dense product
+ *     (n x dim)(dim x k) by cblas_sgemm, in blocks of columns so that the
+ *     score buffer stays under about 16 MB.  Empty centres are dropped.
+ *  2. divide and conquer: the costliest cluster (max-heap; ties go to the
+ *     larger) is split along a random Gaussian direction: project the
+ *     normalised members, sort, sweep with running sums of norms and vectors
+ *     for the position minimising cost(left) + cost(right).  Where that does
+ *     not lower the cost (a cluster of parallel columns) it is split at the
+ *     median of the projection instead: still unbiased, and finer strata for
+ *     the full matrix, which the reduced one cannot tell apart.  Repeat until
+ *     the budget is reached or every cluster is a single column.
+ *
+ * Zero-norm columns (lights that no sampled row sees) can never be drawn in
+ * proportion to their norm, yet they may light other pixels: they are kept
+ * apart in clusters of their own, flagged by_power, whose representative is
+ * drawn in proportion to `power` (the caller's scalar light power).  They take
+ * their share of the total power in clusters, at least 1 and at most half
+ * the budget (all that is left where every non-zero column already has a
+ * cluster of its own), as contiguous strata of about equal power in order of
+ * decreasing power.  Power is only a proxy for what the rows cannot see; the
+ * share keeps the notes' bad case (local lights, most of them unseen) from
+ * resting on one representative.  With a budget of 1 and both kinds present,
+ * the single cluster holds everything and is drawn by power.  A light of
+ * power 0 in a by_power cluster with some power is never drawn: give every
+ * light that may contribute a power > 0.
+ *
+ * Threads: `threads` (0: lm_default_threads()) run the element-wise loops;
+ * cblas_sgemm uses OpenBLAS's own pool, as configured by the environment of
+ * the process.  Results depend on the seed only, never on either thread count
+ * (reductions run in a fixed order of fixed blocks).
+ *
+ * Errors: functions return 0 or a negative errno code (-EINVAL bad input,
+ * -ENOMEM), with a message in err where they take one; on error nothing is
+ * allocated in *out.
+ */
+#ifndef LM_CLUSTER_H
+#define LM_CLUSTER_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+struct lm_clustering {
+	size_t n;                /* columns clustered */
+	size_t nclusters;
+	uint32_t *offsets;       /* nclusters + 1: cluster c is members[offsets[c] .. offsets[c+1]) */
+	uint32_t *members;       /* n: a permutation of the columns, grouped by cluster */
+	unsigned char *by_power; /* nclusters: 1 where the representative is drawn by power */
+	double *cost;            /* nclusters: cost(C) of each cluster */
+	double total_cost;       /* sum of cost[] */
+	double *norm;            /* n: w_j, as lm_cluster_cost computes it */
+	/* Diagnostics: the total cost after the sampling phase (trace[0]) and
+	 * after each split (trace[1 .. ntrace-1]); never increasing up to
+	 * rounding.  nsampled: clusters left by the sampling phase (non-zero
+	 * columns only); nmedian: splits that fell back to the median. */
+	double *trace;
+	size_t ntrace, nsampled, nmedian;
+	double time_sample, time_split; /* seconds spent in each phase */
+};
+
+#define LM_CLUSTERING_INIT { 0 }
+
+/* Frees what lm_cluster_mrcs allocated in *c and resets it to
+ * LM_CLUSTERING_INIT.  Safe on an initialised or released struct. */
+void lm_clustering_release(struct lm_clustering *c);
+
+/* Clusters the n columns of `reduced` (layout above) into at most nclusters
+ * clusters (exactly min(nclusters, n) unless n == 0).  power (n values >= 0,
+ * may be NULL: all equal) is used for the zero-norm columns only.  *out must
+ * be LM_CLUSTERING_INIT or released; on success the caller owns its arrays
+ * and frees them with lm_clustering_release.  n == 0 gives no clusters;
+ * dim == 0 makes every column zero-norm.  -EINVAL for nclusters == 0 with
+ * n > 0, n >= 2^32, dim > INT_MAX, non-finite entries or negative power. */
+int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters,
+		    const float *power, uint64_t seed, int threads,
+		    struct lm_clustering *out, char *err, size_t errlen);
+
+/* Draws one representative per cluster into rep[c] with weight weight[c]
+ * (both arrays of c->nclusters, owned by the caller):
+ *  - a norm cluster: member j with probability w_j / W_C, weight W_C / w_j;
+ *  - a by_power cluster: probability P_j / P_C, weight P_C / P_j (uniform,
+ *    weight m, where P_C == 0 or power == NULL).
+ * sum_c weight[c] * column(rep[c]) of the FULL matrix is then an unbiased
+ * estimate of the sum of all its columns, for any clustering.  The weight is
+ * one scalar, by the norm, not one per channel: a per-channel weight
+ * W_C,ch / rho_j,ch is unbiased only if the member is drawn with the
+ * per-channel probability rho_j,ch / W_C,ch, i.e. a different draw (and a
+ * different column to render) per channel.  Norms come from c->norm, or from
+ * `reduced` where c->norm is NULL.  The draw of cluster c depends only on
+ * (seed, c).  Returns 0, or -EINVAL on a malformed clustering. */
+int lm_cluster_representatives(const struct lm_clustering *c, const float *reduced,
+			       size_t dim, const float *power, uint64_t seed,
+			       uint32_t *rep, float *weight);
+
+/* The baseline: `count` independent draws of a column in proportion to
+ * power (CDF and binary search; uniform where all power is 0), each of
+ * weight 1 / (count p_j); duplicates are merged by adding their weights.
+ * Writes *nout <= min(count, n) distinct indices in increasing order to idx
+ * and their weights to weight (caller-owned, room for min(count, n)).
+ * Returns 0, -EINVAL (negative or non-finite power, n == 0 with count > 0,
+ * n >= 2^32) or -ENOMEM. */
+int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
+			 uint32_t *idx, float *weight, size_t *nout);
+
+/* cost(C) of the m columns listed in members, computed in double from the
+ * same norms lm_cluster_mrcs uses (clamped at 0 against rounding).  For
+ * tests and diagnostics; returns -1 where memory runs out. */
+double lm_cluster_cost(const float *reduced, size_t dim, const uint32_t *members, size_t m);
+
+#endif

@@ -1,0 +1,650 @@
+/* test_cluster.c -- MRCS clustering, representatives and the importance
+ * baseline on synthetic matrices: a low-rank-plus-noise matrix and the notes'
+ * bad case (local lights).  The reduced matrix is R sampled rows of the full
+ * one; the estimates are of the column sum of the FULL matrix. */
+#include "test.h"
+
+#include "cluster.h"
+#include "util.h"
+
+#include <cblas.h>
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
+/* A full matrix: P pixels x n lights x 3 channels, column j at A[j*P*3]. */
+struct mat {
+	size_t P, n, R;
+	float *A;      /* full */
+	float *red;    /* reduced: R rows, column j at red[j*3R] */
+	float *power;  /* n */
+	double *exact; /* P*3: the sum of all columns */
+	uint32_t *rows;
+	unsigned char *unseen_px; /* P: pixel lit only by lights no row sees */
+};
+
+static void mat_free(struct mat *m)
+{
+	free(m->A);
+	free(m->red);
+	free(m->power);
+	free(m->exact);
+	free(m->rows);
+	free(m->unseen_px);
+	memset(m, 0, sizeof(*m));
+}
+
+static int in_rows(const struct mat *m, size_t i)
+{
+	for (size_t r = 0; r < m->R; r++)
+		if (m->rows[r] == i)
+			return 1;
+	return 0;
+}
+
+/* Stratified rows, then the reduced matrix and the exact sum. */
+static void mat_finish(struct mat *m, lm_rng *g)
+{
+	m->red = calloc(m->n * 3 * m->R, sizeof(float));
+	m->exact = calloc(m->P * 3, sizeof(double));
+	for (size_t j = 0; j < m->n; j++)
+		for (size_t r = 0; r < m->R; r++)
+			for (int ch = 0; ch < 3; ch++)
+				m->red[j * 3 * m->R + 3 * r + ch] = m->A[(j * m->P + m->rows[r]) * 3 + ch];
+	for (size_t j = 0; j < m->n; j++)
+		for (size_t i = 0; i < m->P * 3; i++)
+			m->exact[i] += m->A[j * m->P * 3 + i];
+	(void)g;
+}
+
+static void pick_rows(struct mat *m, lm_rng *g)
+{
+	m->rows = malloc(m->R * sizeof(uint32_t));
+	for (size_t r = 0; r < m->R; r++) {
+		size_t a = r * m->P / m->R, b = (r + 1) * m->P / m->R;
+		m->rows[r] = (uint32_t)(a + lm_rng_below(g, (uint32_t)(b - a)));
+	}
+}
+
+/* Low rank plus noise, nonnegative; the last nzero lights light only a few
+ * pixels that no sampled row contains (zero-norm reduced columns). */
+static void make_lowrank(struct mat *m, size_t P, size_t n, size_t R, size_t nzero, uint64_t seed)
+{
+	enum { RANK = 3 };
+	lm_rng g;
+	lm_rng_seed(&g, seed, 99);
+	memset(m, 0, sizeof(*m));
+	m->P = P, m->n = n, m->R = R;
+	m->A = calloc(P * n * 3, sizeof(float));
+	m->power = malloc(n * sizeof(float));
+	m->unseen_px = calloc(P, 1);
+	pick_rows(m, &g);
+	float *U = malloc(P * RANK * sizeof(float));
+	for (size_t i = 0; i < P * RANK; i++) {
+		float u = lm_rng_float(&g);
+		U[i] = u * u;
+	}
+	for (size_t j = 0; j < n; j++) {
+		float s = expf(1.5f * (lm_rng_float(&g) + lm_rng_float(&g) - 1.0f)); /* strength */
+		float col[3], v[RANK];
+		for (int ch = 0; ch < 3; ch++)
+			col[ch] = 0.3f + 0.7f * lm_rng_float(&g);
+		for (int f = 0; f < RANK; f++)
+			v[f] = lm_rng_float(&g);
+		m->power[j] = s * (0.5f + lm_rng_float(&g)); /* a rough proxy, as in a renderer */
+		float *a = m->A + j * P * 3;
+		if (j >= n - nzero) {
+			/* A light behind a wall: 4 unsampled pixels. */
+			for (int t = 0; t < 4; t++) {
+				size_t i;
+				do
+					i = lm_rng_below(&g, (uint32_t)P);
+				while (in_rows(m, i));
+				m->unseen_px[i] = 1;
+				for (int ch = 0; ch < 3; ch++)
+					a[i * 3 + ch] += 20.0f * s * col[ch];
+			}
+			continue;
+		}
+		for (size_t i = 0; i < P; i++) {
+			float dot = 0;
+			for (int f = 0; f < RANK; f++)
+				dot += U[i * RANK + f] * v[f];
+			for (int ch = 0; ch < 3; ch++)
+				a[i * 3 + ch] = s * col[ch] * dot + 0.05f * s * lm_rng_float(&g);
+		}
+	}
+	free(U);
+	mat_finish(m, &g);
+}
+
+/* The notes' bad case: every light lights a few pixels around it only. */
+static void make_local(struct mat *m, size_t P, size_t n, size_t R, uint64_t seed)
+{
+	lm_rng g;
+	lm_rng_seed(&g, seed, 98);
+	memset(m, 0, sizeof(*m));
+	m->P = P, m->n = n, m->R = R;
+	m->A = calloc(P * n * 3, sizeof(float));
+	m->power = malloc(n * sizeof(float));
+	m->unseen_px = calloc(P, 1);
+	pick_rows(m, &g);
+	for (size_t j = 0; j < n; j++) {
+		float s = 0.5f + lm_rng_float(&g);
+		size_t c = lm_rng_below(&g, (uint32_t)P);
+		m->power[j] = s;
+		float *a = m->A + j * P * 3;
+		for (int d = -3; d <= 3; d++) {
+			long i = (long)c + d;
+			if (i < 0 || i >= (long)P)
+				continue;
+			float f = s / (1.0f + d * d);
+			for (int ch = 0; ch < 3; ch++)
+				a[i * 3 + ch] = f * (ch == 0 ? 1.0f : 0.6f);
+		}
+	}
+	mat_finish(m, &g);
+	/* Pixels that only unseen lights reach. */
+	memset(m->unseen_px, 1, P);
+	for (size_t j = 0; j < n; j++) {
+		int seen = 0;
+		for (size_t d = 0; d < 3 * R; d++)
+			seen |= m->red[j * 3 * R + d] != 0;
+		for (size_t i = 0; i < P && seen; i++)
+			if (m->A[(j * P + i) * 3] != 0)
+				m->unseen_px[i] = 0;
+	}
+}
+
+/* est (P*3) = sum_k w_k column(idx_k). */
+static void estimate(const struct mat *m, const uint32_t *idx, const float *w, size_t k,
+		     double *est)
+{
+	memset(est, 0, m->P * 3 * sizeof(double));
+	for (size_t c = 0; c < k; c++) {
+		const float *a = m->A + (size_t)idx[c] * m->P * 3;
+		for (size_t i = 0; i < m->P * 3; i++)
+			est[i] += (double)w[c] * a[i];
+	}
+}
+
+static double rel_err(const struct mat *m, const double *est)
+{
+	double e = 0, r = 0;
+	for (size_t i = 0; i < m->P * 3; i++) {
+		e += (est[i] - m->exact[i]) * (est[i] - m->exact[i]);
+		r += m->exact[i] * m->exact[i];
+	}
+	return sqrt(e / r);
+}
+
+/* One MRCS estimate; returns 0 or a negative code.  drop_power: zero the
+ * weights of by_power clusters (what dropping zero-norm lights would do). */
+static int mrcs_estimate(const struct mat *m, size_t k, uint64_t seed, int drop_power,
+			 double *est, struct lm_clustering *keep)
+{
+	struct lm_clustering c = LM_CLUSTERING_INIT;
+	char err[256] = "";
+	int rc = lm_cluster_mrcs(m->red, m->n, 3 * m->R, k, m->power, seed, 1, &c, err, sizeof(err));
+	if (rc)
+		return rc;
+	uint32_t *rep = malloc(c.nclusters * sizeof(*rep));
+	float *w = malloc(c.nclusters * sizeof(*w));
+	rc = lm_cluster_representatives(&c, m->red, 3 * m->R, m->power, seed ^ 0x5eed, rep, w);
+	if (!rc) {
+		if (drop_power)
+			for (size_t i = 0; i < c.nclusters; i++)
+				if (c.by_power[i])
+					w[i] = 0;
+		estimate(m, rep, w, c.nclusters, est);
+	}
+	free(rep);
+	free(w);
+	if (keep)
+		*keep = c;
+	else
+		lm_clustering_release(&c);
+	return rc;
+}
+
+static int importance_estimate(const struct mat *m, size_t k, uint64_t seed, double *est)
+{
+	uint32_t *idx = malloc(k * sizeof(*idx));
+	float *w = malloc(k * sizeof(*w));
+	size_t nout = 0;
+	int rc = lm_importance_sample(m->power, m->n, k, seed, idx, w, &nout);
+	if (!rc)
+		estimate(m, idx, w, nout, est);
+	free(idx);
+	free(w);
+	return rc;
+}
+
+/* Statistics of a scalar over trials. */
+struct stat {
+	double sum, sq;
+	int n;
+};
+
+static void stat_add(struct stat *s, double x)
+{
+	s->sum += x;
+	s->sq += x * x;
+	s->n++;
+}
+
+static double stat_z(const struct stat *s, double exact)
+{
+	double mean = s->sum / s->n, var = (s->sq / s->n - mean * mean) * s->n / (s->n - 1);
+	double se = sqrt(var > 0 ? var : 0) / sqrt((double)s->n);
+	return se > 0 ? (mean - exact) / se : (fabs(mean - exact) <= 1e-9 * fabs(exact) ? 0 : INFINITY);
+}
+
+/* Totals over all pixels and over the pixels only unseen lights reach. */
+static void totals(const struct mat *m, const double *v, double *all, double *unseen)
+{
+	*all = *unseen = 0;
+	for (size_t i = 0; i < m->P; i++)
+		for (int ch = 0; ch < 3; ch++) {
+			*all += v[i * 3 + ch];
+			if (m->unseen_px[i])
+				*unseen += v[i * 3 + ch];
+		}
+}
+
+static int count_zero_norm(const struct mat *m)
+{
+	int z = 0;
+	for (size_t j = 0; j < m->n; j++) {
+		int any = 0;
+		for (size_t d = 0; d < 3 * m->R; d++)
+			any |= m->red[j * 3 * m->R + d] != 0;
+		z += !any;
+	}
+	return z;
+}
+
+/* Runs `trials` estimates of one method and checks |z| < 4 on the totals. */
+static int unbiased(const char *what, const struct mat *m, int method, size_t k, int trials,
+		    double *zmax_out, double *zdrop_out)
+{
+	double ex_all, ex_unseen;
+	totals(m, m->exact, &ex_all, &ex_unseen);
+	double *est = malloc(m->P * 3 * sizeof(double));
+	struct stat sa = { 0 }, su = { 0 }, sd = { 0 };
+	for (int t = 0; t < trials; t++) {
+		double a, u;
+		int rc = method == 0 ? mrcs_estimate(m, k, 1000 + t, 0, est, NULL)
+				     : importance_estimate(m, k, 1000 + t, est);
+		if (rc) {
+			free(est);
+			return rc;
+		}
+		totals(m, est, &a, &u);
+		stat_add(&sa, a);
+		stat_add(&su, u);
+		if (method == 0) {
+			mrcs_estimate(m, k, 1000 + t, 1, est, NULL);
+			totals(m, est, &a, &u);
+			stat_add(&sd, a);
+		}
+	}
+	free(est);
+	double za = stat_z(&sa, ex_all), zu = stat_z(&su, ex_unseen);
+	LM_NOTE("%s: %d trials, k=%zu: z(total)=%+.2f z(unseen pixels)=%+.2f, rel. s.d. of total %.3g",
+		what, trials, k, za, zu,
+		sqrt(sa.sq / sa.n - (sa.sum / sa.n) * (sa.sum / sa.n)) / ex_all);
+	if (method == 0)
+		LM_NOTE("%s: dropping the by-power clusters instead: z(total)=%+.1f", what,
+			stat_z(&sd, ex_all));
+	*zmax_out = fmax(fabs(za), fabs(zu));
+	if (zdrop_out)
+		*zdrop_out = method == 0 ? stat_z(&sd, ex_all) : 0;
+	return 0;
+}
+
+LM_TEST(cluster_unbiased_lowrank)
+{
+	struct mat m;
+	make_lowrank(&m, 1500, 800, 40, 40, 7);
+	int nz = count_zero_norm(&m);
+	LM_NOTE("low rank: %zu pixels, %zu lights, %zu rows, %d zero-norm columns", m.P, m.n, m.R, nz);
+	LM_CHECK(nz == 40, "expected 40 zero-norm columns, got %d", nz);
+	double ex_all, ex_unseen;
+	totals(&m, m.exact, &ex_all, &ex_unseen);
+	LM_NOTE("unseen lights' share of the total: %.1f%%", 100 * ex_unseen / ex_all);
+	double z = 0, zd = 0;
+	int rc = unbiased("mrcs", &m, 0, 40, 400, &z, &zd);
+	LM_CHECK(rc == 0, "mrcs failed: %d", rc);
+	LM_CHECK(z < 4, "mrcs biased: |z| = %.2f", z);
+	/* The test can see a dropped cluster: leaving out by-power clusters is far off. */
+	LM_CHECK(fabs(zd) > 10, "dropping zero-norm columns should be detectably biased (z=%.1f)", zd);
+	rc = unbiased("importance", &m, 1, 40, 400, &z, NULL);
+	LM_CHECK(rc == 0, "importance failed: %d", rc);
+	LM_CHECK(z < 4, "importance biased: |z| = %.2f", z);
+	mat_free(&m);
+}
+
+LM_TEST(cluster_unbiased_local_lights)
+{
+	struct mat m;
+	make_local(&m, 2000, 1000, 50, 11);
+	int nz = count_zero_norm(&m);
+	LM_NOTE("local lights: %zu pixels, %zu lights, %zu rows, %d zero-norm columns", m.P, m.n, m.R, nz);
+	LM_CHECK(nz > 500, "the bad case should hide most lights from the rows (%d)", nz);
+	double z = 0, zd = 0;
+	int rc = unbiased("mrcs (local)", &m, 0, 100, 400, &z, &zd);
+	LM_CHECK(rc == 0, "mrcs failed: %d", rc);
+	LM_CHECK(z < 4, "mrcs biased: |z| = %.2f", z);
+	LM_CHECK(fabs(zd) > 10, "dropping zero-norm columns should be detectably biased (z=%.1f)", zd);
+	rc = unbiased("importance (local)", &m, 1, 100, 400, &z, NULL);
+	LM_CHECK(rc == 0, "importance failed: %d", rc);
+	LM_CHECK(z < 4, "importance biased: |z| = %.2f", z);
+	/* Per-pixel error: the bad case is bad for both. */
+	double *est = malloc(m.P * 3 * sizeof(double)), em = 0, ei = 0;
+	for (int t = 0; t < 10; t++) {
+		mrcs_estimate(&m, 100, 300 + t, 0, est, NULL);
+		em += rel_err(&m, est) / 10;
+		importance_estimate(&m, 100, 300 + t, est);
+		ei += rel_err(&m, est) / 10;
+	}
+	free(est);
+	LM_NOTE("local lights, k=100: relative RMS error mrcs %.3f, importance %.3f", em, ei);
+	mat_free(&m);
+}
+
+/* Structure of a clustering: a permutation, non-empty clusters, by_power
+ * exactly where the norms are zero (unless the one-cluster fallback). */
+static const char *check_structure(const struct lm_clustering *c, const float *red, size_t dim)
+{
+	if (c->offsets[0] != 0 || c->offsets[c->nclusters] != c->n)
+		return "offsets do not span the columns";
+	unsigned char *seen = calloc(c->n ? c->n : 1, 1);
+	const char *why = NULL;
+	for (size_t i = 0; i < c->n && !why; i++) {
+		if (c->members[i] >= c->n || seen[c->members[i]])
+			why = "members is not a permutation";
+		else
+			seen[c->members[i]] = 1;
+	}
+	free(seen);
+	for (size_t k = 0; k < c->nclusters && !why; k++) {
+		if (c->offsets[k + 1] <= c->offsets[k])
+			why = "an empty cluster";
+		if (c->nclusters == 1)
+			break;
+		for (uint32_t i = c->offsets[k]; i < c->offsets[k + 1] && !why; i++) {
+			const float *x = red + (size_t)c->members[i] * dim;
+			int zero = 1;
+			for (size_t d = 0; d < dim; d++)
+				zero &= x[d] == 0;
+			if (zero != c->by_power[k])
+				why = "by_power does not match the zero-norm columns";
+		}
+	}
+	return why;
+}
+
+LM_TEST(cluster_cost_never_rises)
+{
+	struct mat m;
+	make_lowrank(&m, 600, 2000, 40, 30, 3);
+	size_t dim = 3 * m.R;
+	double prev_total = INFINITY;
+	size_t ks[] = { 10, 40, 160, 640 };
+	for (size_t q = 0; q < sizeof(ks) / sizeof(ks[0]); q++) {
+		struct lm_clustering c = LM_CLUSTERING_INIT;
+		char err[256] = "";
+		int rc = lm_cluster_mrcs(m.red, m.n, dim, ks[q], m.power, 42, 2, &c, err, sizeof(err));
+		LM_CHECK(rc == 0, "k=%zu: %s", ks[q], err);
+		LM_CHECK(c.nclusters == ks[q], "k=%zu: got %zu clusters", ks[q], c.nclusters);
+		const char *why = check_structure(&c, m.red, dim);
+		LM_CHECK(!why, "k=%zu: %s", ks[q], why);
+		size_t rises = 0;
+		double worst = 0;
+		for (size_t t = 1; t < c.ntrace; t++)
+			if (c.trace[t] > c.trace[t - 1]) {
+				rises++;
+				worst = fmax(worst, (c.trace[t] - c.trace[t - 1]) / c.trace[0]);
+			}
+		LM_CHECK(worst <= 1e-9, "k=%zu: a split raised the cost by %.3g of the total", ks[q], worst);
+		double sum = 0;
+		for (size_t k = 0; k < c.nclusters; k++) {
+			double ck = lm_cluster_cost(m.red, dim, c.members + c.offsets[k],
+						    c.offsets[k + 1] - c.offsets[k]);
+			LM_CHECK(fabs(ck - c.cost[k]) <= 1e-12 * c.trace[0], "k=%zu: cost[%zu] %g != %g",
+				 ks[q], k, c.cost[k], ck);
+			sum += ck;
+		}
+		LM_CHECK(fabs(sum - c.total_cost) <= 1e-9 * sum, "k=%zu: total_cost %.9g != sum %.9g",
+			 ks[q], c.total_cost, sum);
+		LM_CHECK(fabs(c.trace[c.ntrace - 1] - c.total_cost) <= 1e-9 * c.trace[0],
+			 "k=%zu: trace ends at %.9g, total %.9g", ks[q], c.trace[c.ntrace - 1], c.total_cost);
+		LM_CHECK(c.total_cost < prev_total, "k=%zu: total cost %g not below that of fewer clusters %g",
+			 ks[q], c.total_cost, prev_total);
+		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median, %zu tiny rises), cost %.4g -> %.4g",
+			ks[q], c.nsampled, c.ntrace - 1, c.nmedian, rises, c.trace[0], c.total_cost);
+		prev_total = c.total_cost;
+		lm_clustering_release(&c);
+	}
+	uint32_t *all = malloc(m.n * sizeof(uint32_t));
+	for (size_t j = 0; j < m.n; j++)
+		all[j] = (uint32_t)j;
+	LM_NOTE("cost of one cluster of everything: %.4g", lm_cluster_cost(m.red, dim, all, m.n));
+	free(all);
+	mat_free(&m);
+}
+
+LM_TEST(cluster_error_falls_with_k)
+{
+	struct mat m;
+	make_lowrank(&m, 1500, 3000, 60, 0, 5);
+	double *est = malloc(m.P * 3 * sizeof(double));
+	size_t ks[] = { 10, 40, 160 };
+	double prev = INFINITY, em[3], ei[3];
+	for (int q = 0; q < 3; q++) {
+		em[q] = ei[q] = 0;
+		for (int t = 0; t < 8; t++) {
+			int rc = mrcs_estimate(&m, ks[q], 77 + t, 0, est, NULL);
+			LM_CHECK(rc == 0, "mrcs: %d", rc);
+			em[q] += rel_err(&m, est) / 8;
+			rc = importance_estimate(&m, ks[q], 77 + t, est);
+			LM_CHECK(rc == 0, "importance: %d", rc);
+			ei[q] += rel_err(&m, est) / 8;
+		}
+		LM_NOTE("k=%3zu: mean relative RMS error mrcs %.4f, importance %.4f", ks[q], em[q], ei[q]);
+		LM_CHECK(em[q] < prev, "k=%zu: error %.4f not below %.4f", ks[q], em[q], prev);
+		prev = em[q];
+	}
+	LM_CHECK(em[2] < ei[2], "on a low-rank matrix mrcs (%.4f) should beat importance (%.4f) at k=160",
+		 em[2], ei[2]);
+	free(est);
+	mat_free(&m);
+}
+
+LM_TEST(cluster_deterministic)
+{
+	struct mat m;
+	make_lowrank(&m, 300, 3000, 30, 20, 9);
+	size_t dim = 3 * m.R;
+	struct lm_clustering a = LM_CLUSTERING_INIT, b = LM_CLUSTERING_INIT, c = LM_CLUSTERING_INIT;
+	char err[256];
+	LM_CHECK(lm_cluster_mrcs(m.red, m.n, dim, 200, m.power, 1, 1, &a, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(lm_cluster_mrcs(m.red, m.n, dim, 200, m.power, 1, 2, &b, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(lm_cluster_mrcs(m.red, m.n, dim, 200, m.power, 2, 2, &c, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(a.nclusters == b.nclusters && !memcmp(a.members, b.members, m.n * 4) &&
+			 !memcmp(a.offsets, b.offsets, (a.nclusters + 1) * 4) && a.total_cost == b.total_cost,
+		 "1 and 2 threads disagree");
+	LM_CHECK(memcmp(a.members, c.members, m.n * 4) != 0, "another seed gave the same clustering");
+	/* Nor on OpenBLAS's threads (this test runs in its own process). */
+	int blas = openblas_get_num_threads();
+	struct lm_clustering d = LM_CLUSTERING_INIT;
+	openblas_set_num_threads(blas > 1 ? 1 : 2);
+	int rc = lm_cluster_mrcs(m.red, m.n, dim, 200, m.power, 1, 2, &d, err, sizeof(err));
+	openblas_set_num_threads(blas);
+	LM_CHECK(rc == 0, "%s", err);
+	LM_CHECK(!memcmp(a.members, d.members, m.n * 4) && a.total_cost == d.total_cost,
+		 "%d and %d BLAS threads disagree", blas, blas > 1 ? 1 : 2);
+	lm_clustering_release(&d);
+	uint32_t ra[200], rb[200];
+	float wa[200], wb[200];
+	LM_CHECK(lm_cluster_representatives(&a, m.red, dim, m.power, 3, ra, wa) == 0, "reps");
+	LM_CHECK(lm_cluster_representatives(&b, m.red, dim, m.power, 3, rb, wb) == 0, "reps");
+	LM_CHECK(!memcmp(ra, rb, sizeof(ra)) && !memcmp(wa, wb, sizeof(wa)), "representatives differ");
+	/* Without the cached norms the draws are the same. */
+	free(b.norm);
+	b.norm = NULL;
+	LM_CHECK(lm_cluster_representatives(&b, m.red, dim, m.power, 3, rb, wb) == 0, "reps");
+	LM_CHECK(!memcmp(ra, rb, sizeof(ra)) && !memcmp(wa, wb, sizeof(wa)),
+		 "representatives differ without cached norms");
+	lm_clustering_release(&a);
+	lm_clustering_release(&b);
+	lm_clustering_release(&c);
+	mat_free(&m);
+}
+
+LM_TEST(cluster_edge_cases)
+{
+	char err[256];
+	struct lm_clustering c = LM_CLUSTERING_INIT;
+	float red[6 * 4], power[6] = { 1, 2, 3, 4, 5, 6 };
+	uint32_t rep[8];
+	float w[8];
+	lm_rng g;
+	lm_rng_seed(&g, 1, 1);
+	for (int i = 0; i < 24; i++)
+		red[i] = lm_rng_float(&g);
+
+	/* n == 0 */
+	LM_CHECK(lm_cluster_mrcs(NULL, 0, 4, 5, NULL, 1, 1, &c, err, sizeof(err)) == 0, "n=0: %s", err);
+	LM_CHECK(c.nclusters == 0 && c.offsets && c.offsets[0] == 0, "n=0: clusters");
+	LM_CHECK(lm_cluster_representatives(&c, NULL, 4, NULL, 1, rep, w) == 0, "n=0: reps");
+	lm_clustering_release(&c);
+	/* bad input */
+	LM_CHECK(lm_cluster_mrcs(red, 6, 4, 0, NULL, 1, 1, &c, err, sizeof(err)) == -EINVAL, "k=0");
+	float bad[4] = { 1, NAN, 0, 0 };
+	LM_CHECK(lm_cluster_mrcs(bad, 1, 4, 1, NULL, 1, 1, &c, err, sizeof(err)) == -EINVAL, "NaN");
+	LM_NOTE("NaN input: %s", err);
+	float negp[6] = { 1, -1, 1, 1, 1, 1 };
+	LM_CHECK(lm_cluster_mrcs(red, 6, 4, 2, negp, 1, 1, &c, err, sizeof(err)) == -EINVAL, "power<0");
+	LM_CHECK(!c.members && !c.offsets, "nothing allocated on error");
+
+	/* n == 1 and n < k: singletons, weight 1: the estimate is exact. */
+	LM_CHECK(lm_cluster_mrcs(red, 1, 4, 3, power, 1, 1, &c, err, sizeof(err)) == 0, "n=1: %s", err);
+	LM_CHECK(c.nclusters == 1 && c.members[0] == 0 && c.total_cost == 0, "n=1");
+	LM_CHECK(lm_cluster_representatives(&c, red, 4, power, 1, rep, w) == 0 && rep[0] == 0 && w[0] == 1,
+		 "n=1: rep %u weight %g", rep[0], w[0]);
+	lm_clustering_release(&c);
+	red[4 * 2 + 0] = red[4 * 2 + 1] = red[4 * 2 + 2] = red[4 * 2 + 3] = 0; /* column 2: zero */
+	LM_CHECK(lm_cluster_mrcs(red, 6, 4, 8, power, 1, 1, &c, err, sizeof(err)) == 0, "n<k: %s", err);
+	LM_CHECK(c.nclusters == 6, "n<k: %zu clusters", c.nclusters);
+	LM_CHECK(lm_cluster_representatives(&c, red, 4, power, 1, rep, w) == 0, "n<k: reps");
+	for (size_t k = 0; k < 6; k++)
+		LM_CHECK(w[k] == 1 && c.members[c.offsets[k]] == rep[k], "n<k: cluster %zu weight %g", k, w[k]);
+	lm_clustering_release(&c);
+
+	/* k == 1 with a zero-norm column: one cluster, drawn by power. */
+	LM_CHECK(lm_cluster_mrcs(red, 6, 4, 1, power, 1, 1, &c, err, sizeof(err)) == 0, "k=1: %s", err);
+	LM_CHECK(c.nclusters == 1 && c.by_power[0] == 1, "k=1 mixed: one by-power cluster");
+	lm_clustering_release(&c);
+	/* k == 2: the zero column alone. */
+	LM_CHECK(lm_cluster_mrcs(red, 6, 4, 2, power, 1, 1, &c, err, sizeof(err)) == 0, "k=2: %s", err);
+	LM_CHECK(c.nclusters == 2 && c.by_power[1] == 1 && c.offsets[1] == 5 && c.members[5] == 2,
+		 "k=2: the zero-norm column is not alone");
+	lm_clustering_release(&c);
+
+	/* dim == 0 and an all-zero matrix: clusters by power, strata. */
+	LM_CHECK(lm_cluster_mrcs(NULL, 6, 0, 3, power, 1, 1, &c, err, sizeof(err)) == 0, "dim=0: %s", err);
+	LM_CHECK(c.nclusters == 3 && c.by_power[0] && c.by_power[2], "dim=0: %zu clusters", c.nclusters);
+	LM_CHECK(c.members[0] == 5 && c.members[1] == 4, "dim=0: strata not by decreasing power");
+	lm_clustering_release(&c);
+	float zero[6 * 4] = { 0 };
+	LM_CHECK(lm_cluster_mrcs(zero, 6, 4, 2, power, 1, 1, &c, err, sizeof(err)) == 0, "zero: %s", err);
+	LM_CHECK(c.nclusters == 2 && c.total_cost == 0, "all-zero");
+	/* Unbiased by power: the mean of weight * power over draws is sum power. */
+	double mean = 0;
+	for (int t = 0; t < 2000; t++) {
+		LM_CHECK(lm_cluster_representatives(&c, zero, 4, power, t, rep, w) == 0, "zero: reps");
+		mean += (w[0] * power[rep[0]] + w[1] * power[rep[1]]) / 2000;
+		LM_CHECK(fabs(w[0] * power[rep[0]] + w[1] * power[rep[1]] - 21) < 1e-4,
+			 "by power: w * P is the cluster's power");
+	}
+	/* power == NULL: uniform, weight = cluster size. */
+	LM_CHECK(c.offsets[1] == 1 && c.members[0] == 5, "all-zero: strata of equal power: {6}, {5..1}");
+	LM_CHECK(lm_cluster_representatives(&c, zero, 4, NULL, 1, rep, w) == 0 && w[0] == 1 && w[1] == 5,
+		 "uniform weights %g %g", w[0], w[1]);
+	lm_clustering_release(&c);
+
+	/* Identical columns: zero cost, median splits reach the budget, and the
+	 * reduced estimate is exact. */
+	enum { NI = 50 };
+	float same[NI * 4];
+	for (int j = 0; j < NI; j++)
+		for (int d = 0; d < 4; d++)
+			same[j * 4 + d] = 0.25f * (d + 1);
+	LM_CHECK(lm_cluster_mrcs(same, NI, 4, 7, NULL, 1, 1, &c, err, sizeof(err)) == 0, "same: %s", err);
+	LM_CHECK(c.nclusters == 7, "identical: %zu clusters", c.nclusters);
+	LM_CHECK(c.total_cost <= 1e-9, "identical: cost %g", c.total_cost);
+	LM_NOTE("identical columns: %zu clusters, %zu median splits, cost %.3g", c.nclusters, c.nmedian,
+		c.total_cost);
+	uint32_t r7[7];
+	float w7[7];
+	LM_CHECK(lm_cluster_representatives(&c, same, 4, NULL, 1, r7, w7) == 0, "same: reps");
+	double tot = 0;
+	for (int k = 0; k < 7; k++)
+		tot += w7[k];
+	LM_CHECK(fabs(tot - NI) < 1e-4, "identical: weights sum to %g, not %d", tot, NI);
+	lm_clustering_release(&c);
+
+	/* Parallel columns of different norms, many of them: alpha is 0 for all,
+	 * so one cluster leaves the sampling phase and is split (in parallel);
+	 * the estimate of the reduced sum is exact. */
+	enum { NP = 4000, DP = 600 };
+	float *par = malloc(sizeof(float) * NP * DP);
+	double sum0 = 0;
+	for (int j = 0; j < NP; j++) {
+		float s = 0.1f + lm_rng_float(&g);
+		for (int d = 0; d < DP; d++)
+			par[j * DP + d] = s * (1 + d % 7);
+		sum0 += s * (1 + 0 % 7);
+	}
+	LM_CHECK(lm_cluster_mrcs(par, NP, DP, 20, NULL, 1, 2, &c, err, sizeof(err)) == 0, "par: %s", err);
+	LM_CHECK(c.nclusters == 20 && c.nsampled == 1, "parallel: %zu clusters, %zu sampled", c.nclusters,
+		 c.nsampled);
+	const char *why = check_structure(&c, par, DP);
+	LM_CHECK(!why, "parallel: %s", why);
+	uint32_t r20[20];
+	float w20[20];
+	LM_CHECK(lm_cluster_representatives(&c, par, DP, NULL, 5, r20, w20) == 0, "par: reps");
+	double est0 = 0;
+	for (int k = 0; k < 20; k++)
+		est0 += (double)w20[k] * par[(size_t)r20[k] * DP];
+	LM_CHECK(fabs(est0 - sum0) < 1e-5 * sum0, "parallel: estimate %.7g, exact %.7g", est0, sum0);
+	LM_NOTE("parallel columns: cost %.3g of %.3g, %zu median splits", c.total_cost,
+		c.trace[0], c.nmedian);
+	lm_clustering_release(&c);
+	free(par);
+}
+
+LM_TEST(cluster_importance_sample)
+{
+	float power[5] = { 1, 0, 3, 0, 4 };
+	uint32_t idx[100];
+	float w[100];
+	size_t nout = 0;
+	LM_CHECK(lm_importance_sample(power, 5, 100, 1, idx, w, &nout) == 0, "sample");
+	LM_CHECK(nout == 3, "expected the 3 powered lights, got %zu", nout);
+	double s = 0;
+	for (size_t i = 0; i < nout; i++) {
+		LM_CHECK(power[idx[i]] > 0, "a zero-power light was drawn");
+		LM_CHECK(i == 0 || idx[i] > idx[i - 1], "indices not increasing");
+		s += w[i] * power[idx[i]];
+	}
+	LM_CHECK(fabs(s - 8) < 1e-4, "sum of weight * power = %g, not the total power 8", s);
+	LM_CHECK(lm_importance_sample(power, 5, 0, 1, idx, w, &nout) == 0 && nout == 0, "count 0");
+	float zero[3] = { 0 };
+	LM_CHECK(lm_importance_sample(zero, 3, 50, 1, idx, w, &nout) == 0 && nout == 3, "uniform");
+	float neg[2] = { 1, -1 };
+	LM_CHECK(lm_importance_sample(neg, 2, 5, 1, idx, w, &nout) == -EINVAL, "negative power");
+	LM_CHECK(lm_importance_sample(power, 0, 5, 1, idx, w, &nout) == -EINVAL, "n=0");
+}
