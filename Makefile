@@ -124,3 +124,4 @@ clean:
 
 -include $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
 	$(BUILD)/server/cli.d $(GEN_BIN:=.d) $(BENCH_BIN:=.d)
+.SECONDARY:

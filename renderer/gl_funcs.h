@@ -31,6 +31,7 @@
 	X(PFNGLUNIFORM2FPROC, glUniform2f)                                    \
 	X(PFNGLUNIFORM3FPROC, glUniform3f)                                    \
 	X(PFNGLUNIFORM4FPROC, glUniform4f)                                    \
+	X(PFNGLUNIFORM4FVPROC, glUniform4fv)                                  \
 	X(PFNGLUNIFORMMATRIX4FVPROC, glUniformMatrix4fv)                      \
 	X(PFNGLGENBUFFERSPROC, glGenBuffers)                                  \
 	X(PFNGLDELETEBUFFERSPROC, glDeleteBuffers)                            \
@@ -106,6 +107,7 @@ LM_GL_FUNCS(LM_GL_DECLARE)
 #define glUniform2f lm_glUniform2f
 #define glUniform3f lm_glUniform3f
 #define glUniform4f lm_glUniform4f
+#define glUniform4fv lm_glUniform4fv
 #define glUniformMatrix4fv lm_glUniformMatrix4fv
 #define glGenBuffers lm_glGenBuffers
 #define glDeleteBuffers lm_glDeleteBuffers

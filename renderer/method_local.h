@@ -40,6 +40,16 @@ int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float s
 /* Adds the current accumulation (times scale) to pass_sum. */
 int lm_job_end_pass(struct lm_job *j, float scale);
 
+/* One pass of weighted columns: clears the accumulation, renders
+ * idx[0..n) with scalar weights w[0..n) in a random order (from rng), and
+ * publishes progressive images -- the partial sum scaled by n / done, an
+ * unbiased estimate -- at most every 0.5 s, averaged with the passes
+ * already in pass_sum (pass is 1-based).  Progress runs from frac0 to
+ * frac1.  Adds the finished pass to pass_sum.  Returns 0, -ECANCELED or a
+ * negative errno with the job's err set. */
+int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+		   int pass, double frac0, double frac1, uint64_t seed);
+
 int lm_method_reference(struct lm_job *j);
 int lm_method_mrcs(struct lm_job *j);
 int lm_method_importance(struct lm_job *j);

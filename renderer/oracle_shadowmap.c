@@ -49,7 +49,8 @@ struct sm {
 	GLuint ortho_tex, ortho_fbo;
 	GLuint accum_tex, accum_fbo;
 	int accum_w, accum_h;
-	GLuint gather_ssbo, vpl_ssbo, row_ssbo;
+	GLuint gbuf_tex[4]; /* gather points: (pos, e) (nrm, ks.r) (wo, ks.g) (kd, ks.b) */
+	GLuint vpl_ssbo, row_ssbo;
 	float near, texel;
 	float centre[3], radius;
 	float ortho_matrix[16]; /* column-major, world -> [0,1]^3 */
@@ -204,8 +205,9 @@ static void sm_fini(struct lm_oracle *o)
 	glDeleteTextures(1, &m->cube_tex);
 	glDeleteTextures(1, &m->ortho_tex);
 	glDeleteTextures(1, &m->accum_tex);
-	GLuint bufs[] = { m->vbo, m->ebo, m->gather_ssbo, m->vpl_ssbo, m->row_ssbo };
-	glDeleteBuffers(5, bufs);
+	glDeleteTextures(4, m->gbuf_tex);
+	GLuint bufs[] = { m->vbo, m->ebo, m->vpl_ssbo, m->row_ssbo };
+	glDeleteBuffers(4, bufs);
 	glDeleteVertexArrays(1, &m->vao);
 	free(m->chunks);
 	free(m->draw_count);
@@ -267,7 +269,6 @@ static int sm_init(struct lm_oracle *o, char *err, size_t errlen)
 		     GL_DEPTH_COMPONENT, GL_FLOAT, NULL);
 	if ((rc = depth_fbo(m->ortho_tex, GL_TEXTURE_2D, &m->ortho_fbo, err, errlen)) != 0)
 		goto fail;
-	glGenBuffers(1, &m->gather_ssbo);
 	glGenBuffers(1, &m->vpl_ssbo);
 	glGenBuffers(1, &m->row_ssbo);
 	glBindFramebuffer(GL_FRAMEBUFFER, 0);
@@ -283,22 +284,47 @@ fail:
 	return rc;
 }
 
+/* The packing shade.glsl's unpack_gather reads; an invalid pixel packs to
+ * zeros (a zero normal shades to 0). */
+static void pack_gather(const struct lm_gather *g, int valid, float out[16])
+{
+	if (!valid) {
+		memset(out, 0, 16 * sizeof(float));
+		return;
+	}
+	const float *src[4] = { g->pos, g->nrm, g->wo, g->kd };
+	float w[4] = { g->exponent, g->ks[0], g->ks[1], g->ks[2] };
+	for (int k = 0; k < 4; k++) {
+		out[4 * k] = src[k][0];
+		out[4 * k + 1] = src[k][1];
+		out[4 * k + 2] = src[k][2];
+		out[4 * k + 3] = w[k];
+	}
+}
+
 static int sm_gbuffer_changed(struct lm_oracle *o)
 {
 	struct sm *m = o->impl;
 	size_t n = (size_t)o->width * o->height;
-	struct lm_gather *g = malloc(n * sizeof(*g));
-	if (!g)
+	float *planes = malloc(n * 16 * sizeof(float));
+	if (!planes)
 		return -ENOMEM;
 	for (size_t i = 0; i < n; i++) {
-		if (o->valid[i])
-			g[i] = o->points[i];
-		else
-			memset(&g[i], 0, sizeof(g[i])); /* zero normal: shades to 0 */
+		float packed[16];
+		pack_gather(&o->points[i], o->valid[i], packed);
+		for (int k = 0; k < 4; k++)
+			memcpy(&planes[(k * n + i) * 4], &packed[4 * k], 4 * sizeof(float));
 	}
-	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->gather_ssbo);
-	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(n * sizeof(*g)), g, GL_STATIC_DRAW);
-	free(g);
+	glDeleteTextures(4, m->gbuf_tex);
+	glGenTextures(4, m->gbuf_tex);
+	for (int k = 0; k < 4; k++) {
+		glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[k]);
+		glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+		glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+		glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA32F, o->width, o->height, 0, GL_RGBA, GL_FLOAT,
+			     &planes[k * n * 4]);
+	}
+	free(planes);
 	if (m->accum_w != o->width || m->accum_h != o->height) {
 		glDeleteFramebuffers(1, &m->accum_fbo);
 		glDeleteTextures(1, &m->accum_tex);
@@ -489,8 +515,6 @@ static void bind_visibility(struct sm *m, GLuint prog)
 			   m->ortho_matrix);
 	glUniform1f(glGetUniformLocation(prog, "ortho_texel"), m->ortho_texel);
 	glUniform1f(glGetUniformLocation(prog, "ortho_bias"), m->ortho_bias);
-	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, m->gather_ssbo);
-	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, m->vpl_ssbo);
 }
 
 static int sm_clear(struct lm_oracle *o)
@@ -525,10 +549,15 @@ static int sm_add_columns(struct lm_oracle *o, const uint32_t *idx, const float 
 		GLuint p = m->prog_column;
 		glUseProgram(p);
 		bind_visibility(m, p);
-		glUniform1ui(glGetUniformLocation(p, "vpl_index"), idx[k]);
+		glUniform4fv(glGetUniformLocation(p, "vpl_u"), 6, (const float *)v);
+		static const char *const gnames[4] = { "gbuf0", "gbuf1", "gbuf2", "gbuf3" };
+		for (int t = 0; t < 4; t++) {
+			glActiveTexture(GL_TEXTURE2 + t);
+			glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[t]);
+			glUniform1i(glGetUniformLocation(p, gnames[t]), 2 + t);
+		}
 		glUniform3f(glGetUniformLocation(p, "weight"), wk[0], wk[1], wk[2]);
 		glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
-		glUniform1i(glGetUniformLocation(p, "width"), o->width);
 		glUniform1i(glGetUniformLocation(p, "height"), o->height);
 		glBindVertexArray(m->vao);
 		glDrawArrays(GL_TRIANGLES, 0, 3);
@@ -577,8 +606,11 @@ static int sm_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *
 			GLuint p = m->prog_row;
 			glUseProgram(p);
 			bind_visibility(m, p);
+			glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, m->vpl_ssbo);
 			glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 2, m->row_ssbo);
-			glUniform1ui(glGetUniformLocation(p, "gather_index"), i);
+			float packed[16];
+			pack_gather(g, 1, packed);
+			glUniform4fv(glGetUniformLocation(p, "gather_u"), 4, packed);
 			glUniform1ui(glGetUniformLocation(p, "out_offset"),
 				     (GLuint)((k - b0) * row_floats));
 			glUniform1ui(glGetUniformLocation(p, "nvpl"), (GLuint)o->nvpls);

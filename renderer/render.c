@@ -48,7 +48,7 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	if (!p->columns)
 		p->columns = 900;
 	if (!p->passes)
-		p->passes = 1;
+		p->passes = p->time_limit > 0 ? 100000 : 1; /* a time limit alone: until it */
 	if (!p->cube_size)
 		p->cube_size = 512;
 	if (p->dmin <= 0 && s)
@@ -136,6 +136,62 @@ int lm_job_end_pass(struct lm_job *j, float scale)
 	for (size_t k = 0; k < n; k++)
 		j->pass_sum[k] += (double)scale * j->scratch[k];
 	return 0;
+}
+
+#define COLUMN_BATCH 16
+
+int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+		   int pass, double frac0, double frac1, uint64_t seed)
+{
+	uint32_t *order = malloc((n ? n : 1) * sizeof(*order));
+	uint32_t bi[COLUMN_BATCH];
+	float bw[COLUMN_BATCH * 3];
+	int rc = 0;
+	double last = lm_now();
+	lm_rng rng;
+	if (!order) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
+	lm_rng_seed(&rng, seed, 0xc0105u + (uint64_t)pass);
+	for (size_t k = 0; k < n; k++)
+		order[k] = (uint32_t)k;
+	for (size_t k = n; k > 1; k--) {
+		uint32_t r = lm_rng_below(&rng, (uint32_t)k);
+		uint32_t t = order[k - 1];
+		order[k - 1] = order[r];
+		order[r] = t;
+	}
+	if ((rc = lm_oracle_clear(j->oracle)) != 0)
+		goto out;
+	for (size_t done = 0; done < n;) {
+		size_t b = n - done < COLUMN_BATCH ? n - done : COLUMN_BATCH;
+		for (size_t k = 0; k < b; k++) {
+			uint32_t c = order[done + k];
+			bi[k] = idx[c];
+			bw[3 * k] = bw[3 * k + 1] = bw[3 * k + 2] = w[c];
+		}
+		if ((rc = lm_oracle_add_columns(j->oracle, bi, bw, b)) != 0) {
+			lm_seterr(j->err, j->errlen, "rendering columns failed (%d)", rc);
+			goto out;
+		}
+		done += b;
+		j->stats->columns += b;
+		double now = lm_now();
+		double frac = frac0 + (frac1 - frac0) * (double)done / n;
+		if (done < n && now - last > 0.5) {
+			last = now;
+			rc = lm_job_publish(j, "columns", frac, (float)n / done, pass, pass);
+		} else if (done < n) {
+			rc = lm_job_report(j, "columns", frac);
+		}
+		if (rc)
+			goto out;
+	}
+	rc = lm_job_end_pass(j, 1.0f);
+out:
+	free(order);
+	return rc;
 }
 
 typedef int (*method_fn)(struct lm_job *);

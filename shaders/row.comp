@@ -1,12 +1,13 @@
 #version 450 core
-// Every VPL's contribution to one gather point, with visibility from the
-// cube map rendered at that gather point.
+// Every VPL's contribution to one gather point (in uniforms), with
+// visibility from the cube map rendered at that gather point.
 #include "shade.glsl"
 
 layout(local_size_x = 64) in;
+layout(std430, binding = 1) readonly buffer Vpls { vec4 vdata[]; };
 layout(std430, binding = 2) writeonly buffer Rows { float rows[]; };
 
-uniform uint gather_index;
+uniform vec4 gather_u[4];
 uniform uint out_offset;
 uniform uint nvpl;
 uniform float dmin;
@@ -16,8 +17,10 @@ void main()
 	uint j = gl_GlobalInvocationID.x;
 	if (j >= nvpl)
 		return;
-	Gather g = load_gather(gather_index);
-	Vpl v = load_vpl(j);
+	Gather g = unpack_gather(gather_u[0], gather_u[1], gather_u[2], gather_u[3]);
+	uint b = 6u * j;
+	Vpl v = unpack_vpl(vdata[b], vdata[b + 1u], vdata[b + 2u], vdata[b + 3u], vdata[b + 4u],
+			   vdata[b + 5u]);
 	vec3 val, dir;
 	float dist;
 	vec3 res = vec3(0.0);

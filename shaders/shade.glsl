@@ -1,9 +1,5 @@
 // shade.glsl -- the matrix element without visibility; a line-for-line
-// mirror of renderer/shade.c (see shade.h for the model).  Gather points
-// are 16 floats, VPLs 24 floats, as the C structs lay them out.
-
-layout(std430, binding = 0) readonly buffer Gathers { float gdata[]; };
-layout(std430, binding = 1) readonly buffer Vpls { float vdata[]; };
+// mirror of renderer/shade.c (see shade.h for the model).
 
 const float PI = 3.14159265358979323846;
 
@@ -13,27 +9,23 @@ struct Vpl {
 	vec3 kd; float cos_inner; vec3 ks; vec3 wi;
 };
 
-vec3 g3(uint b) { return vec3(gdata[b], gdata[b + 1u], gdata[b + 2u]); }
-vec3 v3(uint b) { return vec3(vdata[b], vdata[b + 1u], vdata[b + 2u]); }
-
-Gather load_gather(uint i)
+// A gather point packed in four vec4s: (pos, e) (nrm, ks.r) (wo, ks.g)
+// (kd, ks.b) -- the G-buffer textures and the row shader's uniform.
+Gather unpack_gather(vec4 a, vec4 b, vec4 c, vec4 d)
 {
-	uint b = i * 16u;
 	Gather g;
-	g.pos = g3(b); g.nrm = g3(b + 3u); g.wo = g3(b + 6u);
-	g.kd = g3(b + 9u); g.ks = g3(b + 12u); g.e = gdata[b + 15u];
+	g.pos = a.xyz; g.e = a.w; g.nrm = b.xyz; g.wo = c.xyz; g.kd = d.xyz;
+	g.ks = vec3(b.w, c.w, d.w);
 	return g;
 }
 
-Vpl load_vpl(uint j)
+// A VPL as the C struct lays it out: six vec4s.
+Vpl unpack_vpl(vec4 a, vec4 b, vec4 c, vec4 d, vec4 e, vec4 f)
 {
-	uint b = j * 24u;
 	Vpl v;
-	v.pos = v3(b); v.type = int(vdata[b + 3u]);
-	v.nrm = v3(b + 4u); v.e = vdata[b + 7u];
-	v.power = v3(b + 8u); v.cos_outer = vdata[b + 11u];
-	v.kd = v3(b + 12u); v.cos_inner = vdata[b + 15u];
-	v.ks = v3(b + 16u); v.wi = v3(b + 20u);
+	v.pos = a.xyz; v.type = int(a.w); v.nrm = b.xyz; v.e = b.w;
+	v.power = c.xyz; v.cos_outer = c.w; v.kd = d.xyz; v.cos_inner = d.w;
+	v.ks = e.xyz; v.wi = f.xyz;
 	return v;
 }
 

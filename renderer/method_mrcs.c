@@ -1,0 +1,245 @@
+/* method_mrcs.c -- matrix row-column sampling (the course notes; DESIGN.md
+ * section 4) and the importance-sampling baseline.
+ *
+ * MRCS, one job:
+ *   1. rows: the image is cut into about `rows` blocks (a grid matching its
+ *      aspect), one random valid pixel per block; each row comes from the
+ *      oracle, in batches, transposed into the reduced matrix (column j's
+ *      3R values contiguous, cluster.h's layout);
+ *   2. clustering (cluster.c: sampling, then divide and conquer) into
+ *      `columns` clusters, zero-norm columns drawn by power;
+ *   3. per pass: one representative per cluster, weighted by
+ *      sum_C|rho| / |rho_j| (unbiased), rendered in a random order with
+ *      progressive images (lm_job_columns); passes 2.. draw new
+ *      representatives from the same clustering and are averaged in, so the
+ *      image keeps converging for as long as passes or the time limit allow.
+ *      New rows per pass would cost another exploration each time and the
+ *      clustering is what they buy; reusing it keeps every pass at the
+ *      price of its columns.
+ * Importance: per pass, `columns` draws in proportion to VPL power, weight
+ * 1 / (count p_j).
+ */
+#include "cluster.h"
+#include "method_local.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define ROW_BATCH 16
+
+static float *vpl_powers(const struct lm_vpl_set *vs)
+{
+	float *p = malloc((vs->count ? vs->count : 1) * sizeof(*p));
+	if (p)
+		for (size_t k = 0; k < vs->count; k++)
+			p[k] = lm_vpl_luminous_weight(&vs->vpls[k]);
+	return p;
+}
+
+/* Stratified row pixels: one random valid pixel per block.  Returns the
+ * count written to pix (room for `rows` + the grid's rounding: 2*rows). */
+static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uint32_t *pix)
+{
+	int W = g->width, H = g->height;
+	int gx = (int)lround(sqrt((double)rows * W / H));
+	if (gx < 1)
+		gx = 1;
+	if (gx > W)
+		gx = W;
+	int gy = (rows + gx - 1) / gx;
+	if (gy > H)
+		gy = H;
+	lm_rng rng;
+	lm_rng_seed(&rng, seed, 0x70f5u);
+	size_t n = 0;
+	for (int by = 0; by < gy; by++)
+		for (int bx = 0; bx < gx && n < (size_t)rows; bx++) {
+			int x0 = bx * W / gx, x1 = (bx + 1) * W / gx;
+			int y0 = by * H / gy, y1 = (by + 1) * H / gy;
+			if (x1 <= x0 || y1 <= y0)
+				continue;
+			/* A few tries for a pixel that sees a surface. */
+			for (int t = 0; t < 16; t++) {
+				int x = x0 + (int)lm_rng_below(&rng, (uint32_t)(x1 - x0));
+				int y = y0 + (int)lm_rng_below(&rng, (uint32_t)(y1 - y0));
+				uint32_t i = (uint32_t)(y * W + x);
+				if (g->valid[i]) {
+					pix[n++] = i;
+					break;
+				}
+			}
+		}
+	return n;
+}
+
+static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
+{
+	size_t n = j->vset->count, dim = 3 * R;
+	float *batch = malloc(ROW_BATCH * n * 3 * sizeof(float));
+	int rc = 0;
+	if (!batch) {
+		lm_seterr(j->err, j->errlen, "out of memory for rows");
+		return -ENOMEM;
+	}
+	for (size_t r0 = 0; r0 < R; r0 += ROW_BATCH) {
+		size_t b = R - r0 < ROW_BATCH ? R - r0 : ROW_BATCH;
+		if ((rc = lm_oracle_rows(j->oracle, &pix[r0], b, batch)) != 0) {
+			lm_seterr(j->err, j->errlen, "computing rows failed (%d)", rc);
+			break;
+		}
+		for (size_t k = 0; k < b; k++) {
+			const float *row = &batch[k * n * 3];
+			size_t off = 3 * (r0 + k);
+			for (size_t c = 0; c < n; c++) {
+				float *dst = &reduced[c * dim + off];
+				dst[0] = row[3 * c];
+				dst[1] = row[3 * c + 1];
+				dst[2] = row[3 * c + 2];
+			}
+		}
+		if ((rc = lm_job_report(j, "rows", 0.05 + 0.25 * (double)(r0 + b) / R)) != 0)
+			break;
+	}
+	free(batch);
+	return rc;
+}
+
+/* Whether another pass fits: the pass count, then the time limit (a pass
+ * is started only if the average pass so far still fits). */
+static int another_pass(const struct lm_job *j, int done, double t0)
+{
+	if (done >= j->params->passes)
+		return 0;
+	if (j->params->time_limit > 0) {
+		double el = lm_now() - t0;
+		return el + el / done <= j->params->time_limit;
+	}
+	return 1;
+}
+
+static double pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
+{
+	double f;
+	if (j->params->time_limit > 0 && j->params->passes > 1)
+		f = fmin(1.0, (lm_now() - t0) / j->params->time_limit);
+	else
+		f = (double)(pass - 1) / j->params->passes;
+	return lo + (1.0 - lo) * f;
+}
+
+int lm_method_mrcs(struct lm_job *j)
+{
+	const struct lm_render_params *p = j->params;
+	size_t n = j->vset->count;
+	struct lm_clustering cl = LM_CLUSTERING_INIT;
+	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
+	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL;
+	uint32_t *rep = NULL;
+	int rc = 0;
+	double t0 = lm_now(), t;
+	if (!pix || !power) {
+		rc = -ENOMEM;
+		goto oom;
+	}
+	size_t R = pick_rows(j->gbuf, p->rows, p->seed, pix);
+	size_t dim = 3 * R;
+	j->stats->rows = R;
+	if (R) {
+		reduced = malloc(n * dim * sizeof(float));
+		if (!reduced) {
+			lm_seterr(j->err, j->errlen,
+				  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", R, n);
+			rc = -ENOMEM;
+			goto out;
+		}
+		t = lm_now();
+		if ((rc = explore(j, pix, R, reduced)) != 0)
+			goto out;
+		j->stats->t_rows = lm_now() - t;
+	}
+	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
+		goto out;
+	t = lm_now();
+	/* With no valid row pixel (a black image) every column is zero-norm
+	 * and the clustering falls back to power. */
+	rc = lm_cluster_mrcs(reduced, n, dim, (size_t)p->columns, power, p->seed, p->threads, &cl,
+			     j->err, j->errlen);
+	if (rc)
+		goto out;
+	j->stats->t_clustering = lm_now() - t;
+	j->stats->clusters = cl.nclusters;
+	j->stats->cluster_cost = cl.total_cost;
+	rep = malloc((cl.nclusters ? cl.nclusters : 1) * sizeof(*rep));
+	w = malloc((cl.nclusters ? cl.nclusters : 1) * sizeof(*w));
+	if (!rep || !w)
+		goto oom;
+	t = lm_now();
+	int pass = 0;
+	double tp = lm_now();
+	do {
+		pass++;
+		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
+		if ((rc = lm_cluster_representatives(&cl, reduced, dim, power, seed, rep, w)) != 0) {
+			lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
+			goto out;
+		}
+		double f0 = pass_fraction(j, pass, tp, 0.35);
+		double f1 = pass_fraction(j, pass + 1, tp, 0.35);
+		if ((rc = lm_job_columns(j, rep, w, cl.nclusters, pass, f0, f1, seed)) != 0)
+			goto out;
+	} while (another_pass(j, pass, tp));
+	j->stats->t_columns = lm_now() - t;
+	j->stats->passes = (size_t)pass;
+	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+	goto out;
+oom:
+	lm_seterr(j->err, j->errlen, "out of memory");
+	rc = -ENOMEM;
+out:
+	(void)t0;
+	lm_clustering_release(&cl);
+	free(pix);
+	free(power);
+	free(reduced);
+	free(rep);
+	free(w);
+	return rc;
+}
+
+int lm_method_importance(struct lm_job *j)
+{
+	const struct lm_render_params *p = j->params;
+	size_t n = j->vset->count, m = (size_t)p->columns < n ? (size_t)p->columns : n;
+	float *power = vpl_powers(j->vset), *w = malloc((m ? m : 1) * sizeof(float));
+	uint32_t *idx = malloc((m ? m : 1) * sizeof(uint32_t));
+	int rc = 0, pass = 0;
+	double t = lm_now();
+	if (!power || !w || !idx) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		rc = -ENOMEM;
+		goto out;
+	}
+	do {
+		pass++;
+		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
+		size_t nout = 0;
+		if ((rc = lm_importance_sample(power, n, (size_t)p->columns, seed, idx, w, &nout)) != 0) {
+			lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
+			goto out;
+		}
+		double f0 = pass_fraction(j, pass, t, 0.05), f1 = pass_fraction(j, pass + 1, t, 0.05);
+		if ((rc = lm_job_columns(j, idx, w, nout, pass, f0, f1, seed)) != 0)
+			goto out;
+	} while (another_pass(j, pass, t));
+	j->stats->t_columns = lm_now() - t;
+	j->stats->passes = (size_t)pass;
+	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+out:
+	free(power);
+	free(w);
+	free(idx);
+	return rc;
+}
