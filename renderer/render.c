@@ -179,7 +179,8 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 		j->stats->columns += b;
 		double now = lm_now();
 		double frac = frac0 + (frac1 - frac0) * (double)done / n;
-		if (done < n && now - last > 0.5) {
+		double every = j->params->progress_interval;
+		if (done < n && (every < 0 || now - last > (every > 0 ? every : 0.5))) {
 			last = now;
 			rc = lm_job_publish(j, "columns", frac, (float)n / done, pass, pass);
 		} else if (done < n) {

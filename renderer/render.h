@@ -50,6 +50,8 @@ struct lm_render_params {
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
+	double progress_interval;  /* seconds between progressive images (0: 0.5;
+				    * < 0: after every batch of columns) */
 };
 
 /* Wall time of each stage, in seconds, and what the method did. */
