@@ -286,6 +286,36 @@ static int cmp_keyed(const void *pa, const void *pb)
 	return a->idx < b->idx ? -1 : a->idx > b->idx;
 }
 
+static void swap_keyed(struct keyed *a, struct keyed *b)
+{
+	struct keyed t = *a;
+	*a = *b;
+	*b = t;
+}
+
+/* Moves the k smallest of v[0..n) (cmp_keyed order, a total order) to the
+ * front, in any order: quickselect (Lomuto partition, middle pivot). */
+static void select_smallest(struct keyed *v, size_t n, size_t k)
+{
+	if (k == 0 || k >= n)
+		return;
+	size_t lo = 0, hi = n, t = k - 1;
+	while (hi - lo > 1) {
+		swap_keyed(&v[lo + (hi - lo) / 2], &v[hi - 1]);
+		size_t store = lo;
+		for (size_t i = lo; i + 1 < hi; i++)
+			if (cmp_keyed(&v[i], &v[hi - 1]) < 0)
+				swap_keyed(&v[i], &v[store++]);
+		swap_keyed(&v[store], &v[hi - 1]);
+		if (store == t)
+			return;
+		if (t < store)
+			hi = store;
+		else
+			lo = store + 1;
+	}
+}
+
 static int cmp_seg_start(const void *pa, const void *pb)
 {
 	const struct seg *a = pa, *b = pb;
@@ -442,8 +472,9 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 		if (alpha[j] > 0)
 			keys[ncand++] = (struct keyed){ -log1p(-u) / alpha[j], (uint32_t)j };
 	}
-	qsort(keys, ncand, sizeof(*keys), cmp_keyed);
 	size_t k = ncand < ks ? ncand : ks;
+	select_smallest(keys, ncand, k);
+	qsort(keys, k, sizeof(*keys), cmp_keyed);
 
 	if (k >= 2) {
 		centres = malloc(k * dim * sizeof(*centres));
