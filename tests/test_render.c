@@ -1,0 +1,282 @@
+/* test_render.c -- whole renders through lm_render and the CLI: the
+ * Cornell box reference end to end, MRCS error against the reference and
+ * its fall with the column budget, progressive updates whose mean is the
+ * reference, importance sampling, and the CLI's handling of bad input. */
+#include "test.h"
+
+#include "bvh.h"
+#include "image.h"
+#include "render.h"
+#include "scene.h"
+#include "util.h"
+#include "vpl.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+
+struct world {
+	struct lm_scene *s;
+	struct lm_bvh *b;
+	struct lm_vpl_set *v;
+};
+
+static int world_open(struct world *w, const char *scene, size_t nvpl, char *err, size_t errlen)
+{
+	memset(w, 0, sizeof(*w));
+	w->s = lm_scene_open(scene, NULL, err, errlen);
+	if (!w->s)
+		return -1;
+	w->b = lm_bvh_create(w->s, err, errlen);
+	if (!w->b)
+		return -1;
+	struct lm_vpl_params vp = { .count = nvpl, .seed = 1 };
+	w->v = lm_vpl_trace(w->s, w->b, &vp, err, errlen);
+	return w->v ? 0 : -1;
+}
+
+static void world_close(struct world *w)
+{
+	lm_vpl_set_free(w->v);
+	lm_bvh_destroy(w->b);
+	lm_scene_free(w->s);
+}
+
+static struct lm_image *render(struct world *w, enum lm_method m, int size, int rows,
+			       int columns, uint64_t seed, char *err, size_t errlen)
+{
+	struct lm_render_params p = { .method = m, .width = size, .height = size,
+				      .seed = seed, .visibility = LM_VIS_RAYTRACE,
+				      .rows = rows, .columns = columns, .vpl_set = w->v,
+				      .vpls = w->v->count };
+	struct lm_image *img = NULL;
+	if (lm_render(w->s, w->b, &p, &img, NULL, NULL, NULL, err, errlen) != 0)
+		return NULL;
+	return img;
+}
+
+static double luminance_at(const struct lm_image *img, int x0, int y0, int x1, int y1)
+{
+	double s = 0;
+	int n = 0;
+	for (int y = y0; y < y1; y++)
+		for (int x = x0; x < x1; x++, n++) {
+			const float *p = &img->rgb[3 * ((size_t)y * img->width + x)];
+			s += 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+		}
+	return n ? s / n : 0;
+}
+
+LM_TEST(render_cornell_reference_end_to_end)
+{
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 3000, err, sizeof(err)) == 0, "%s", err);
+	const int S = 48;
+	struct lm_image *img = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	LM_CHECK(img, "render: %s", err);
+	size_t n = (size_t)S * S, black = 0;
+	for (size_t k = 0; k < n * 3; k++)
+		LM_CHECK(isfinite(img->rgb[k]) && img->rgb[k] >= 0, "pixel value %g", img->rgb[k]);
+	for (size_t k = 0; k < n; k++)
+		black += img->rgb[3 * k] + img->rgb[3 * k + 1] + img->rgb[3 * k + 2] == 0;
+	/* Only the thin frame around the box's opening sees nothing. */
+	LM_CHECK(black < n / 10, "%zu of %zu pixels are black", black, n);
+	/* The light is in the top centre of the view: brighter there than the
+	 * average, and the floor (lit) brighter than the ceiling away from it. */
+	double light = luminance_at(img, S / 2 - 2, 1, S / 2 + 2, 4);
+	double mean = luminance_at(img, 0, 0, S, S);
+	double ceiling_side = luminance_at(img, 4, 1, 10, 4);
+	double floor = luminance_at(img, S / 2 - 4, S - 4, S / 2 + 4, S - 1);
+	LM_NOTE("cornell reference %dx%d, 3000 VPLs: light %.3f, mean %.3f, floor %.3f, ceiling corner %.3f",
+		S, S, light, mean, floor, ceiling_side);
+	LM_CHECK(light > 5 * mean, "the light (%.3f) is not the brightest spot (mean %.3f)", light, mean);
+	LM_CHECK(floor > ceiling_side, "floor %.3f darker than the ceiling corner %.3f", floor, ceiling_side);
+	lm_image_free(img);
+	world_close(&w);
+}
+
+LM_TEST(render_mrcs_cornell_error_falls_with_columns)
+{
+	/* 10k VPLs, 64x64, ray visibility; the reference of the same oracle.
+	 * Bound defended in the closing note: 3 % at 100 rows + 300 columns. */
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 10000, err, sizeof(err)) == 0, "%s", err);
+	const int S = 64;
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	LM_CHECK(ref, "reference: %s", err);
+	const int cols[3] = { 100, 300, 900 };
+	double e[3] = { 0 }, e_imp = 0;
+	const int seeds = 3;
+	for (int c = 0; c < 3; c++)
+		for (int s = 0; s < seeds; s++) {
+			struct lm_image *img = render(&w, LM_METHOD_MRCS, S, 100, cols[c],
+						      (uint64_t)(11 + s), err, sizeof(err));
+			LM_CHECK(img, "mrcs: %s", err);
+			e[c] += lm_image_rel_rms(img, ref) / seeds;
+			lm_image_free(img);
+		}
+	for (int s = 0; s < seeds; s++) {
+		struct lm_image *img = render(&w, LM_METHOD_IMPORTANCE, S, 0, 300,
+					      (uint64_t)(11 + s), err, sizeof(err));
+		LM_CHECK(img, "importance: %s", err);
+		e_imp += lm_image_rel_rms(img, ref) / seeds;
+		lm_image_free(img);
+	}
+	LM_NOTE("cornell 10k VPLs %dx%d, 100 rows: mrcs error %.4f (100 cols), %.4f (300), %.4f (900); importance 300 cols %.4f",
+		S, S, e[0], e[1], e[2], e_imp);
+	LM_CHECK(e[1] < 0.03, "mrcs error %.4f at 100 rows + 300 columns is over 3 %%", e[1]);
+	LM_CHECK(e[0] > e[1] && e[1] > e[2], "error does not fall with columns: %.4f %.4f %.4f",
+		 e[0], e[1], e[2]);
+	LM_CHECK(e_imp > e[1], "importance (%.4f) beats mrcs (%.4f) at 300 columns", e_imp, e[1]);
+	lm_image_free(ref);
+	world_close(&w);
+}
+
+struct first_update {
+	struct lm_image *img;
+	int updates;
+};
+
+static int keep_first(void *ud, const struct lm_progress *p)
+{
+	struct first_update *f = ud;
+	if (!p->image)
+		return 0;
+	f->updates++;
+	if (!f->img) {
+		f->img = lm_image_create(p->image->width, p->image->height);
+		if (f->img)
+			memcpy(f->img->rgb, p->image->rgb,
+			       (size_t)p->image->width * p->image->height * 3 * sizeof(float));
+	}
+	return 0;
+}
+
+LM_TEST(render_progressive_updates_are_unbiased)
+{
+	/* The first progressive image of MRCS (one batch of 16 of its 120
+	 * columns, scaled up) averaged over many seeds converges to the
+	 * reference; a dark partial sum would sit near 1 - 16/120 below it. */
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 2000, err, sizeof(err)) == 0, "%s", err);
+	const int S = 32, N = 40;
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	LM_CHECK(ref, "reference: %s", err);
+	struct lm_image *mean = lm_image_create(S, S);
+	double single = 0;
+	for (int s = 0; s < N; s++) {
+		struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = S, .height = S,
+					      .seed = (uint64_t)(100 + s), .visibility = LM_VIS_RAYTRACE,
+					      .rows = 40, .columns = 120, .vpl_set = w.v,
+					      .vpls = w.v->count, .progress_interval = -1 };
+		struct first_update f = { 0 };
+		struct lm_image *img = NULL;
+		LM_CHECK(lm_render(w.s, w.b, &p, &img, NULL, keep_first, &f, err, sizeof(err)) == 0,
+			 "render: %s", err);
+		LM_CHECK(f.img && f.updates >= 5, "only %d progressive updates", f.updates);
+		single += lm_image_rel_rms(f.img, ref) / N;
+		for (size_t k = 0; k < (size_t)S * S * 3; k++)
+			mean->rgb[k] += f.img->rgb[k] / N;
+		lm_image_free(f.img);
+		lm_image_free(img);
+	}
+	double e = lm_image_rel_rms(mean, ref);
+	LM_NOTE("first progressive update: single error %.4f, mean of %d %.4f (1/sqrt(N) = %.3f of single)",
+		single, N, e, 1 / sqrt((double)N));
+	LM_CHECK(e < 0.4 * single, "mean of first updates %.4f is not converging (single %.4f)", e, single);
+	lm_image_free(mean);
+	lm_image_free(ref);
+	world_close(&w);
+}
+
+static int run_cli(const char *args, char *out, size_t outlen)
+{
+	char cmd[2048];
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
+	FILE *f = popen(cmd, "r");
+	if (!f)
+		return -1;
+	size_t n = fread(out, 1, outlen - 1, f);
+	out[n] = 0;
+	int st = pclose(f);
+	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+LM_TEST(render_cli_writes_outputs_and_stats)
+{
+	char out[8192], args[1024], path[512], err[256];
+	const char *d = lm_test_tmpdir();
+	snprintf(args, sizeof(args),
+		 "render cornell --method mrcs --rows 20 --columns 40 --vpls 1000 --width 40 --height 30 "
+		 "--quiet -o %s/a.exr -o %s/a.png --stats %s/s.json",
+		 d, d, d);
+	int rc = run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
+	snprintf(path, sizeof(path), "%s/a.exr", d);
+	struct lm_image *img = lm_image_read_exr(path, err, sizeof(err));
+	LM_CHECK(img && img->width == 40 && img->height == 30, "EXR: %s", err);
+	lm_image_free(img);
+	snprintf(path, sizeof(path), "%s/s.json", d);
+	json_error_t je;
+	json_t *j = json_load_file(path, 0, &je);
+	LM_CHECK(j, "stats: %s", je.text);
+	const char *keys[] = { "scene", "triangles", "vpls", "method", "parameters", "visibility",
+			       "dmin", "gl", "seconds" };
+	for (size_t k = 0; k < sizeof(keys) / sizeof(keys[0]); k++)
+		LM_CHECK(json_object_get(j, keys[k]), "stats lack '%s'", keys[k]);
+	const char *stages[] = { "load", "bvh", "vpls", "gbuffer", "rows", "clustering",
+				 "columns", "encode" };
+	json_t *sec = json_object_get(j, "seconds");
+	for (size_t k = 0; k < sizeof(stages) / sizeof(stages[0]); k++)
+		LM_CHECK(json_is_number(json_object_get(sec, stages[k])), "no time for '%s'", stages[k]);
+	LM_CHECK(json_integer_value(json_object_get(j, "vpls")) == 1000, "vpls in stats");
+	LM_CHECK(json_integer_value(json_object_get(json_object_get(j, "counts"), "clusters")) == 40,
+		 "clusters in stats");
+	LM_CHECK(json_is_string(json_object_get(json_object_get(j, "gl"), "renderer")), "GL renderer");
+	json_decref(j);
+	/* compare prints 0 for an image against itself. */
+	snprintf(args, sizeof(args), "compare %s/a.exr %s/a.exr", d, d);
+	rc = run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0 && atof(out) == 0.0, "compare: exit %d, '%s'", rc, out);
+}
+
+LM_TEST(render_cli_rejects_bad_arguments)
+{
+	struct {
+		const char *args, *expect;
+	} cases[] = {
+		{ "render cornell", "-o" },
+		{ "render -o x.exr", "scene" },
+		{ "render cornell --method magic -o x.exr", "unknown method" },
+		{ "render cornell --vpls -5 -o x.exr", "--vpls" },
+		{ "render cornell --vpls 12abc -o x.exr", "--vpls" },
+		{ "render cornell --width 0 -o x.exr", "--width" },
+		{ "render cornell --height 99999999 -o x.exr", "--height" },
+		{ "render cornell --visibility lasers -o x.exr", "--visibility" },
+		{ "render cornell --gl vulkan -o x.exr", "--gl" },
+		{ "render cornell --dmin nan -o x.exr", "--dmin" },
+		{ "render cornell -o x.tiff", ".exr or .png" },
+		{ "render cornell --frobnicate -o x.exr", "unknown option" },
+		{ "render no_such_scene -o x.exr", "unknown scene" },
+		{ "render /nonexistent/file.glb -o x.exr", "file.glb" },
+		{ "compare /nonexistent.exr /nonexistent.exr", "nonexistent" },
+		{ "explode", "unknown command" },
+	};
+	char out[8192];
+	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
+		int rc = run_cli(cases[k].args, out, sizeof(out));
+		LM_CHECK(rc != 0 && rc != -1, "'%s' exited %d", cases[k].args, rc);
+		LM_CHECK(strstr(out, cases[k].expect), "'%s' printed '%s', expected '%s'",
+			 cases[k].args, out, cases[k].expect);
+		size_t lines = 0;
+		for (char *c = out; *c; c++)
+			lines += *c == '\n';
+		LM_CHECK(lines == 1, "'%s' printed %zu lines: %s", cases[k].args, lines, out);
+	}
+}
