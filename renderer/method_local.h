@@ -53,5 +53,31 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 int lm_method_reference(struct lm_job *j);
 int lm_method_mrcs(struct lm_job *j);
 int lm_method_importance(struct lm_job *j);
+int lm_method_lightslice(struct lm_job *j);
+int lm_method_visclust(struct lm_job *j);
+int lm_method_clustvis(struct lm_job *j);
+
+/* Shared helpers of the row-based methods (method_mrcs.c). */
+float *lm_job_vpl_powers(const struct lm_job *j);
+/* Stratified row pixels, one random valid pixel per block; pix has room
+ * for 2*rows.  Returns the count written. */
+size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_t *pix);
+/* The rows pix[0..R) into reduced (cluster.h layout, 3R values per VPL),
+ * reporting progress "rows" from 0.05 to 0.3. */
+int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced);
+/* Whether another pass fits (pass count, then time limit), and the
+ * progress fraction of a pass; see method_mrcs.c. */
+int lm_job_another_pass(const struct lm_job *j, int done, double t0);
+double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo);
+
+/* One pass of clusters with shared visibility (visclust, clustvis):
+ * cluster c is members[offsets[c] .. offsets[c+1]), rendered with the
+ * visibility of reps[c*nvis .. c*nvis + nvis) (each with weight 1/nvis:
+ * the average of nvis shadow maps; nvis >= 1).  Clusters go in a random
+ * order with progressive images (partial sum scaled by nclusters / done,
+ * unbiased over the order).  Adds the pass to pass_sum. */
+int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
+			   size_t nclusters, const uint32_t *reps, int nvis, double frac0,
+			   double frac1, uint64_t seed);
 
 #endif

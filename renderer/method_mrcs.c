@@ -243,3 +243,29 @@ out:
 	free(idx);
 	return rc;
 }
+
+/* The helpers above, for the other row-based methods (method_local.h). */
+float *lm_job_vpl_powers(const struct lm_job *j)
+{
+	return vpl_powers(j->vset);
+}
+
+size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_t *pix)
+{
+	return pick_rows(j->gbuf, rows, seed, pix);
+}
+
+int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
+{
+	return explore(j, pix, R, reduced);
+}
+
+int lm_job_another_pass(const struct lm_job *j, int done, double t0)
+{
+	return another_pass(j, done, t0);
+}
+
+double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
+{
+	return pass_fraction(j, pass, t0, lo);
+}

@@ -56,6 +56,7 @@ void lm_oracle_destroy(struct lm_oracle *o)
 	free(o->points);
 	free(o->valid);
 	free(o->vpls);
+	free(o->group);
 	free(o);
 }
 
@@ -71,6 +72,11 @@ int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 	}
 	memcpy(p, g->points, n * sizeof(*p));
 	memcpy(v, g->valid, n);
+	if ((size_t)o->width * o->height != n) { /* groups no longer fit */
+		free(o->group);
+		o->group = NULL;
+		o->ngroups = 0;
+	}
 	free(o->points);
 	free(o->valid);
 	o->points = p;
@@ -127,6 +133,53 @@ int lm_oracle_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *
 	int rc = o->ops->rows(o, pixel, n, out);
 	if (rc == 0)
 		o->stats.rows += n;
+	return rc;
+}
+
+int lm_oracle_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
+				 const float *w, size_t n)
+{
+	if (!o->points || !o->vpls)
+		return -EINVAL;
+	if (rep >= o->nvpls)
+		return -ERANGE;
+	for (size_t k = 0; k < n; k++)
+		if (members[k] >= o->nvpls)
+			return -ERANGE;
+	int rc = o->ops->add_shared_columns(o, rep, members, w, n);
+	if (rc == 0)
+		o->stats.columns += n;
+	return rc;
+}
+
+int lm_oracle_set_pixel_groups(struct lm_oracle *o, const uint32_t *group, size_t ngroups)
+{
+	size_t n = (size_t)o->width * o->height;
+	if (!o->points || !ngroups || ngroups > UINT32_MAX)
+		return -EINVAL;
+	for (size_t i = 0; i < n; i++)
+		if (group[i] >= ngroups)
+			return -ERANGE;
+	uint32_t *c = malloc((n ? n : 1) * sizeof(*c));
+	if (!c)
+		return -ENOMEM;
+	memcpy(c, group, n * sizeof(*c));
+	free(o->group);
+	o->group = c;
+	o->ngroups = ngroups;
+	return o->ops->groups_changed(o);
+}
+
+int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	if (!o->points || !o->vpls || !o->group)
+		return -EINVAL;
+	for (size_t k = 0; k < n; k++)
+		if (idx[k] >= o->nvpls)
+			return -ERANGE;
+	int rc = o->ops->add_group_columns(o, idx, w, n);
+	if (rc == 0)
+		o->stats.columns += n;
 	return rc;
 }
 

@@ -64,6 +64,25 @@ int lm_oracle_read_image(struct lm_oracle *o, float *rgb);
 /* out[k*nvpl*3 + 3j + c] = A(pixel[k], j) channel c. */
 int lm_oracle_rows(struct lm_oracle *o, const uint32_t *pixel, size_t count, float *out);
 
+/* Shared visibility (visclust, clustvis): image += sum_k weights[3k..3k+2]
+ * * S(., members[k]) * V(., rep), i.e. every member's unshadowed column
+ * (shade.h) times the visibility of VPL `rep`: one shadow map rendered at
+ * rep (all six faces, no culling behind its surface, since the members'
+ * surfaces differ; an orthographic map for a directional rep), queried
+ * once per pixel; raytrace: one ray from each gather point towards rep.
+ * Costs one shadow map whatever count is.  Returns 0, -ERANGE for an index
+ * out of range, -ENOMEM, -EIO. */
+int lm_oracle_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
+				 const float *weights_rgb, size_t count);
+/* Pixel groups (lightslice): group[i] in [0, ngroups) for every pixel i
+ * (width*height values, copied).  Replaces earlier groups. */
+int lm_oracle_set_pixel_groups(struct lm_oracle *o, const uint32_t *group, size_t ngroups);
+/* image(i) += sum_k weights[k*ngroups + group(i)] * column(vpl_index[k]):
+ * one shadow map per column serves every group, each with its own scalar
+ * weight (0: the column adds nothing there).  -EINVAL without groups. */
+int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *vpl_index,
+				const float *weights, size_t count);
+
 void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st);
 const char *lm_visibility_name(enum lm_visibility v);
 int lm_visibility_parse(const char *s); /* -1 if unknown */

@@ -22,6 +22,11 @@ struct lm_oracle_ops {
 	int (*add_columns)(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n);
 	int (*read_image)(struct lm_oracle *o, float *rgb);
 	int (*rows)(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *out);
+	int (*add_shared_columns)(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
+				  const float *w, size_t n);
+	/* Called after o->group/ngroups changed. */
+	int (*groups_changed)(struct lm_oracle *o);
+	int (*add_group_columns)(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n);
 };
 
 struct lm_oracle {
@@ -32,6 +37,8 @@ struct lm_oracle {
 	uint8_t *valid;           /* owned copy */
 	struct lm_vpl *vpls;      /* owned copy */
 	size_t nvpls;
+	uint32_t *group;          /* owned copy, width*height, or NULL */
+	size_t ngroups;
 	struct lm_oracle_stats stats;
 	void *impl;
 };

@@ -8,6 +8,9 @@
  * loops over the requested columns, so no two threads write one pixel.
  * Rows are split over (pixel, VPL) pairs the same way.  Invalid pixels
  * give 0.  Uses only the shared, read-only lm_bvh; no GL.
+ * Shared columns trace one ray per pixel towards the representative and
+ * shade every member unshadowed; group columns look the weight up by the
+ * pixel's group.
  */
 #include "oracle_local.h"
 #include "bvh.h"
@@ -169,6 +172,107 @@ static int rt_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *
 	return 0;
 }
 
+/* Shared visibility: one ray per pixel towards the representative, then
+ * the members' unshadowed values. */
+struct rt_shared {
+	const struct lm_oracle *o;
+	const struct lm_vpl *rep;
+	const uint32_t *members;
+	const float *w;
+	size_t n;
+	double *accum;
+};
+
+static void rt_shared_chunk(void *ctx, size_t begin, size_t end)
+{
+	const struct rt_shared *c = ctx;
+	const struct lm_oracle *o = c->o;
+	for (size_t p = begin; p < end; p++) {
+		if (!o->valid[p])
+			continue;
+		const struct lm_gather *g = &o->points[p];
+		float val[3], dir[3], dist;
+		if ((int)c->rep->type == LM_VPL_DIRECTIONAL) {
+			if (lm_dot(g->nrm, c->rep->nrm) <= 0)
+				continue;
+			if (lm_bvh_occluded(o->desc.bvh, g->pos, c->rep->nrm, 0.0f, INFINITY))
+				continue;
+		} else {
+			float d[3] = { c->rep->pos[0] - g->pos[0], c->rep->pos[1] - g->pos[1],
+				       c->rep->pos[2] - g->pos[2] };
+			float len = sqrtf(lm_dot(d, d));
+			if (len <= 0)
+				continue;
+			for (int a = 0; a < 3; a++)
+				d[a] /= len;
+			if (lm_bvh_occluded(o->desc.bvh, g->pos, d, 0.0f, len * (1.0f - RT_SHORTEN)))
+				continue;
+		}
+		double sum[3] = { 0, 0, 0 };
+		for (size_t k = 0; k < c->n; k++) {
+			if (!lm_shade(g, &o->vpls[c->members[k]], o->desc.dmin, val, dir, &dist))
+				continue;
+			for (int ch = 0; ch < 3; ch++)
+				sum[ch] += (double)c->w[3 * k + ch] * val[ch];
+		}
+		for (int ch = 0; ch < 3; ch++)
+			c->accum[3 * p + ch] += sum[ch];
+	}
+}
+
+static int rt_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
+				 const float *w, size_t n)
+{
+	struct rt_impl *r = o->impl;
+	struct rt_shared c = { o, &o->vpls[rep], members, w, n, r->accum };
+	if (!r->accum)
+		return -EINVAL;
+	if (n)
+		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_shared_chunk, &c);
+	return 0;
+}
+
+static int rt_groups_changed(struct lm_oracle *o)
+{
+	(void)o;
+	return 0;
+}
+
+/* Group columns: the weight of column k at pixel p is w[k*ngroups + group[p]]. */
+static void rt_group_chunk(void *ctx, size_t begin, size_t end)
+{
+	const struct rt_cols *c = ctx;
+	const struct lm_oracle *o = c->o;
+	size_t ng = o->ngroups;
+	for (size_t p = begin; p < end; p++) {
+		if (!o->valid[p])
+			continue;
+		const struct lm_gather *g = &o->points[p];
+		uint32_t gid = o->group[p];
+		double sum[3] = { 0, 0, 0 };
+		for (size_t k = 0; k < c->n; k++) {
+			float val[3], wk = c->w[k * ng + gid];
+			if (wk == 0 || !rt_entry(o, g, &o->vpls[c->idx[k]], val))
+				continue;
+			for (int ch = 0; ch < 3; ch++)
+				sum[ch] += (double)wk * val[ch];
+		}
+		for (int ch = 0; ch < 3; ch++)
+			c->accum[3 * p + ch] += sum[ch];
+	}
+}
+
+static int rt_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	struct rt_impl *r = o->impl;
+	struct rt_cols c = { o, idx, w, n, r->accum };
+	if (!r->accum)
+		return -EINVAL;
+	if (n)
+		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_group_chunk, &c);
+	return 0;
+}
+
 const struct lm_oracle_ops lm_oracle_raytrace_ops = {
 	.name = "raytrace",
 	.init = rt_init,
@@ -179,4 +283,7 @@ const struct lm_oracle_ops lm_oracle_raytrace_ops = {
 	.add_columns = rt_add_columns,
 	.read_image = rt_read_image,
 	.rows = rt_rows,
+	.add_shared_columns = rt_add_shared_columns,
+	.groups_changed = rt_groups_changed,
+	.add_group_columns = rt_add_group_columns,
 };

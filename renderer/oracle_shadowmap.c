@@ -14,6 +14,9 @@
  * frustum and, for an oriented VPL or a gather point, in front of its
  * surface's plane (nothing behind it can block a segment that starts on
  * the lit side); faces wholly behind that plane are not drawn at all.
+ * Shared columns (one map at a representative, a pass over the members
+ * from an SSBO) and group columns (a per-pixel group SSBO and a weight
+ * table) serve visclust/clustvis and lightslice.
  * Bias: the query point is moved off its surface by about one texel at its
  * distance (normal offset) and compared with 1.5 texels of slack.
  */
@@ -56,6 +59,9 @@ struct sm {
 	float ortho_matrix[16]; /* column-major, world -> [0,1]^3 */
 	float ortho_texel, ortho_bias;
 	float *readback;
+	/* Shared and group columns (visclust, clustvis, lightslice). */
+	GLuint prog_shared, prog_group;
+	GLuint member_ssbo, weight_ssbo, group_ssbo;
 };
 
 /* The standard cube-face frames (forward, up), in GL's face order. */
@@ -199,6 +205,10 @@ static void sm_fini(struct lm_oracle *o)
 	glDeleteProgram(m->prog_depth);
 	glDeleteProgram(m->prog_column);
 	glDeleteProgram(m->prog_row);
+	glDeleteProgram(m->prog_shared);
+	glDeleteProgram(m->prog_group);
+	GLuint extra[] = { m->member_ssbo, m->weight_ssbo, m->group_ssbo };
+	glDeleteBuffers(3, extra);
 	glDeleteFramebuffers(6, m->cube_fbo);
 	glDeleteFramebuffers(1, &m->ortho_fbo);
 	glDeleteFramebuffers(1, &m->accum_fbo);
@@ -252,7 +262,13 @@ static int sm_init(struct lm_oracle *o, char *err, size_t errlen)
 		m->prog_column = lm_gl_program(o->desc.shader_dir, column, 2, err, errlen);
 	if (m->prog_column)
 		m->prog_row = lm_gl_program(o->desc.shader_dir, row, 1, err, errlen);
-	if (!m->prog_row) {
+	const char *shared[] = { "fullscreen.vert", "shared.frag" };
+	const char *group[] = { "fullscreen.vert", "group.frag" };
+	if (m->prog_row)
+		m->prog_shared = lm_gl_program(o->desc.shader_dir, shared, 2, err, errlen);
+	if (m->prog_shared)
+		m->prog_group = lm_gl_program(o->desc.shader_dir, group, 2, err, errlen);
+	if (!m->prog_group) {
 		rc = -EINVAL;
 		goto fail;
 	}
@@ -271,6 +287,9 @@ static int sm_init(struct lm_oracle *o, char *err, size_t errlen)
 		goto fail;
 	glGenBuffers(1, &m->vpl_ssbo);
 	glGenBuffers(1, &m->row_ssbo);
+	glGenBuffers(1, &m->member_ssbo);
+	glGenBuffers(1, &m->weight_ssbo);
+	glGenBuffers(1, &m->group_ssbo);
 	glBindFramebuffer(GL_FRAMEBUFFER, 0);
 	GLenum e = glGetError();
 	if (e != GL_NO_ERROR) {
@@ -629,6 +648,114 @@ static int sm_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *
 	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
 }
 
+/* Binds the G-buffer textures to units 2..5 of program p. */
+static void bind_gbuffer(struct sm *m, GLuint p)
+{
+	static const char *const gnames[4] = { "gbuf0", "gbuf1", "gbuf2", "gbuf3" };
+	for (int t = 0; t < 4; t++) {
+		glActiveTexture(GL_TEXTURE2 + t);
+		glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[t]);
+		glUniform1i(glGetUniformLocation(p, gnames[t]), 2 + t);
+	}
+}
+
+/* Blending full-screen pass into the accumulation image with program p. */
+static void begin_accum_pass(struct lm_oracle *o, GLuint p)
+{
+	struct sm *m = o->impl;
+	glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
+	glViewport(0, 0, o->width, o->height);
+	glDisable(GL_DEPTH_TEST);
+	glEnable(GL_BLEND);
+	glBlendFunc(GL_ONE, GL_ONE);
+	glUseProgram(p);
+	bind_visibility(m, p);
+	bind_gbuffer(m, p);
+	glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
+	glUniform1i(glGetUniformLocation(p, "width"), o->width);
+	glUniform1i(glGetUniformLocation(p, "height"), o->height);
+	glBindVertexArray(m->vao);
+}
+
+/* One shadow map at rep (all faces: the members' surfaces differ from
+ * rep's), then one pass shading the members from an SSBO. */
+static int sm_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
+				 const float *w, size_t n)
+{
+	struct sm *m = o->impl;
+	if (!n)
+		return 0;
+	float *packed = malloc(n * 4 * sizeof(float));
+	if (!packed)
+		return -ENOMEM;
+	for (size_t k = 0; k < n; k++) {
+		memcpy(&packed[4 * k], &members[k], sizeof(uint32_t));
+		memcpy(&packed[4 * k + 1], &w[3 * k], 3 * sizeof(float));
+	}
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->member_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(n * 4 * sizeof(float)), packed,
+		     GL_STREAM_DRAW);
+	free(packed);
+	const struct lm_vpl *v = &o->vpls[rep];
+	if ((int)v->type == LM_VPL_DIRECTIONAL)
+		render_ortho(o, v->nrm);
+	else
+		render_cube(o, v->pos, NULL);
+	GLuint p = m->prog_shared;
+	begin_accum_pass(o, p);
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, m->vpl_ssbo);
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, m->member_ssbo);
+	glUniform4fv(glGetUniformLocation(p, "rep_u"), 6, (const float *)v);
+	glUniform1ui(glGetUniformLocation(p, "member_count"), (GLuint)n);
+	glDrawArrays(GL_TRIANGLES, 0, 3);
+	glDisable(GL_BLEND);
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+static int sm_groups_changed(struct lm_oracle *o)
+{
+	struct sm *m = o->impl;
+	size_t n = (size_t)o->width * o->height;
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->group_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)((n ? n : 1) * sizeof(uint32_t)),
+		     o->group, GL_STATIC_DRAW);
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
+/* The weight table of the call goes up once; each column reads its row. */
+static int sm_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	struct sm *m = o->impl;
+	size_t ng = o->ngroups;
+	if (!n)
+		return 0;
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->weight_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(n * ng * sizeof(float)), w,
+		     GL_STREAM_DRAW);
+	for (size_t k = 0; k < n; k++) {
+		int any = 0;
+		for (size_t g = 0; g < ng && !any; g++)
+			any = w[k * ng + g] != 0;
+		if (!any)
+			continue;
+		const struct lm_vpl *v = &o->vpls[idx[k]];
+		int type = (int)v->type;
+		if (type == LM_VPL_DIRECTIONAL)
+			render_ortho(o, v->nrm);
+		else
+			render_cube(o, v->pos, type == LM_VPL_ORIENTED ? v->nrm : NULL);
+		GLuint p = m->prog_group;
+		begin_accum_pass(o, p);
+		glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, m->weight_ssbo);
+		glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 4, m->group_ssbo);
+		glUniform4fv(glGetUniformLocation(p, "vpl_u"), 6, (const float *)v);
+		glUniform1ui(glGetUniformLocation(p, "weight_offset"), (GLuint)(k * ng));
+		glDrawArrays(GL_TRIANGLES, 0, 3);
+		glDisable(GL_BLEND);
+	}
+	return glGetError() == GL_NO_ERROR ? 0 : -EIO;
+}
+
 const struct lm_oracle_ops lm_oracle_shadowmap_ops = {
 	.name = "shadowmap",
 	.init = sm_init,
@@ -639,4 +766,7 @@ const struct lm_oracle_ops lm_oracle_shadowmap_ops = {
 	.add_columns = sm_add_columns,
 	.read_image = sm_read_image,
 	.rows = sm_rows,
+	.add_shared_columns = sm_add_shared_columns,
+	.groups_changed = sm_groups_changed,
+	.add_group_columns = sm_add_group_columns,
 };

@@ -15,6 +15,9 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_REFERENCE] = "reference",
 	[LM_METHOD_MRCS] = "mrcs",
 	[LM_METHOD_IMPORTANCE] = "importance",
+	[LM_METHOD_LIGHTSLICE] = "lightslice",
+	[LM_METHOD_VISCLUST] = "visclust",
+	[LM_METHOD_CLUSTVIS] = "clustvis",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -51,6 +54,14 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		p->passes = p->time_limit > 0 ? 100000 : 1; /* a time limit alone: until it */
 	if (!p->cube_size)
 		p->cube_size = 512;
+	if (!p->slices)
+		p->slices = 300;
+	if (!p->neighbours)
+		p->neighbours = 8;
+	if (!p->shadowmaps)
+		p->shadowmaps = 300;
+	if (!p->clusters)
+		p->clusters = 100;
 	if (p->dmin <= 0 && s)
 		p->dmin = lm_scene_default_dmin(s);
 	if ((unsigned)p->method >= LM_METHOD_COUNT) {
@@ -77,6 +88,22 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	}
 	if (p->passes < 1 || p->passes > 100000) {
 		lm_seterr(err, errlen, "passes: %d out of range (1..100000)", p->passes);
+		return -EINVAL;
+	}
+	if (p->slices < 1 || p->slices > 100000) {
+		lm_seterr(err, errlen, "slices: %d out of range (1..100000)", p->slices);
+		return -EINVAL;
+	}
+	if (p->neighbours < 0 || p->neighbours > 1000) { /* the method uses at most slices - 1 */
+		lm_seterr(err, errlen, "neighbours: %d out of range (0..1000)", p->neighbours);
+		return -EINVAL;
+	}
+	if (p->shadowmaps < 1 || p->shadowmaps > 10000000) {
+		lm_seterr(err, errlen, "shadowmaps: %d out of range (1..10000000)", p->shadowmaps);
+		return -EINVAL;
+	}
+	if (p->clusters < 1 || p->clusters > 1000000) {
+		lm_seterr(err, errlen, "clusters: %d out of range (1..1000000)", p->clusters);
 		return -EINVAL;
 	}
 	if (p->cube_size < 16 || p->cube_size > 8192) {
@@ -200,6 +227,9 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_REFERENCE] = lm_method_reference,
 	[LM_METHOD_MRCS] = lm_method_mrcs,
 	[LM_METHOD_IMPORTANCE] = lm_method_importance,
+	[LM_METHOD_LIGHTSLICE] = lm_method_lightslice,
+	[LM_METHOD_VISCLUST] = lm_method_visclust,
+	[LM_METHOD_CLUSTVIS] = lm_method_clustvis,
 };
 
 int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,

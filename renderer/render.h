@@ -30,6 +30,9 @@ enum lm_method {
 	LM_METHOD_MRCS,
 	LM_METHOD_IMPORTANCE,
 	LM_METHOD_COUNT
+	LM_METHOD_LIGHTSLICE,
+	LM_METHOD_VISCLUST,
+	LM_METHOD_CLUSTVIS,
 };
 
 struct lm_render_params {
@@ -43,6 +46,10 @@ struct lm_render_params {
 	int columns;               /* mrcs, importance (0: 900) */
 	int passes;                /* mrcs: independent passes averaged (0: 1) */
 	double time_limit;         /* seconds; 0: none.  Stops between passes. */
+	int slices;                /* lightslice: gather-point slices, one row each (0: 300) */
+	int neighbours;            /* lightslice: nearest slices whose rows refine a slice (0: 8) */
+	int shadowmaps;            /* visclust: visibility clusters (0: 300) */
+	int clusters;              /* clustvis: k-means clusters (0: 100) */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
 	const struct lm_camera *camera; /* NULL: the scene's */

@@ -33,7 +33,7 @@ static void usage(FILE *f)
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
 		"render options:\n"
-		"  --method reference|mrcs|importance   (default reference)\n"
+		"  --method reference|mrcs|importance|lightslice|visclust|clustvis  (default reference)\n"
 		"  --vpls N            virtual point lights (default 100000)\n"
 		"  --width W --height H  image size (default 512x512)\n"
 		"  --seed S            random seed (default 1)\n"
@@ -41,6 +41,9 @@ static void usage(FILE *f)
 		"  --dmin D            clamping distance (default: the scene's)\n"
 		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
 		"  --rows R --columns C --passes P --time-limit SECONDS   (mrcs)\n"
+		"  --slices S --columns C --neighbours K   (lightslice; C per slice)\n"
+		"  --rows R --shadowmaps M   (visclust)\n"
+		"  --clusters K        (clustvis)\n"
 		"  --cube-size N       shadow cube face size (default 512)\n"
 		"  --threads N         CPU threads (default: all cores)\n"
 		"  --exposure E        PNG exposure in stops (default: the scene's)\n"
@@ -136,6 +139,17 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 		json_object_set_new(params, "time_limit", json_real(p->time_limit));
 	} else if (p->method == LM_METHOD_IMPORTANCE) {
 		json_object_set_new(params, "columns", json_integer(p->columns));
+	} else if (p->method == LM_METHOD_LIGHTSLICE) {
+		json_object_set_new(params, "slices", json_integer(p->slices));
+		json_object_set_new(params, "columns", json_integer(p->columns));
+		json_object_set_new(params, "neighbours", json_integer(p->neighbours));
+		json_object_set_new(params, "passes", json_integer(p->passes));
+		json_object_set_new(params, "time_limit", json_real(p->time_limit));
+	} else if (p->method == LM_METHOD_VISCLUST) {
+		json_object_set_new(params, "rows", json_integer(p->rows));
+		json_object_set_new(params, "shadowmaps", json_integer(p->shadowmaps));
+	} else if (p->method == LM_METHOD_CLUSTVIS) {
+		json_object_set_new(params, "clusters", json_integer(p->clusters));
 	}
 	if (p->visibility == LM_VIS_SHADOWMAP)
 		json_object_set_new(params, "cube_size", json_integer(p->cube_size));
@@ -197,7 +211,7 @@ static int cmd_render(int argc, char **argv)
 			NEED_VALUE
 			int m = lm_method_parse(val);
 			if (m < 0) {
-				fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance)\n", val);
+				fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis)\n", val);
 				return 2;
 			}
 			p.method = m;
@@ -246,6 +260,15 @@ static int cmd_render(int argc, char **argv)
 			if (parse_long(a, val, 1, 10000000, &v))
 				return 2;
 			p.columns = (int)v;
+		} else if (!strcmp(a, "--slices") || !strcmp(a, "--shadowmaps") ||
+			   !strcmp(a, "--clusters") || !strcmp(a, "--neighbours")) {
+			NEED_VALUE
+			int nb = !strcmp(a, "--neighbours");
+			if (parse_long(a, val, nb ? 0 : 1, nb ? 1000 : 10000000, &v))
+				return 2;
+			int *dst = nb ? &p.neighbours : !strcmp(a, "--slices") ? &p.slices
+				   : !strcmp(a, "--shadowmaps") ? &p.shadowmaps : &p.clusters;
+			*dst = (int)v;
 		} else if (!strcmp(a, "--passes")) {
 			NEED_VALUE
 			if (parse_long(a, val, 1, 100000, &v))
