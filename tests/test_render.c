@@ -85,16 +85,29 @@ LM_TEST(render_cornell_reference_end_to_end)
 		black += img->rgb[3 * k] + img->rgb[3 * k + 1] + img->rgb[3 * k + 2] == 0;
 	/* Only the thin frame around the box's opening sees nothing. */
 	LM_CHECK(black < n / 10, "%zu of %zu pixels are black", black, n);
-	/* The light is in the top centre of the view: brighter there than the
-	 * average, and the floor (lit) brighter than the ceiling away from it. */
-	double light = luminance_at(img, S / 2 - 2, 1, S / 2 + 2, 4);
+	/* The brightest pixel is the light, in the top centre of the view,
+	 * far above the mean; the floor (lit) is brighter than the ceiling's
+	 * corners, which only bounce light reaches. */
+	int bx = 0, by = 0;
+	double best = -1;
+	for (int y = 0; y < S; y++)
+		for (int x = 0; x < S; x++) {
+			double l = luminance_at(img, x, y, x + 1, y + 1);
+			if (l > best) {
+				best = l;
+				bx = x;
+				by = y;
+			}
+		}
 	double mean = luminance_at(img, 0, 0, S, S);
-	double ceiling_side = luminance_at(img, 4, 1, 10, 4);
-	double floor = luminance_at(img, S / 2 - 4, S - 4, S / 2 + 4, S - 1);
-	LM_NOTE("cornell reference %dx%d, 3000 VPLs: light %.3f, mean %.3f, floor %.3f, ceiling corner %.3f",
-		S, S, light, mean, floor, ceiling_side);
-	LM_CHECK(light > 5 * mean, "the light (%.3f) is not the brightest spot (mean %.3f)", light, mean);
-	LM_CHECK(floor > ceiling_side, "floor %.3f darker than the ceiling corner %.3f", floor, ceiling_side);
+	double ceiling_corner = luminance_at(img, 3, 1, 8, 4);
+	double floor = luminance_at(img, S / 2 - 4, S - 6, S / 2 + 4, S - 3);
+	LM_NOTE("cornell reference %dx%d, 3000 VPLs: brightest %.3f at (%d, %d), mean %.3f, floor %.3f, ceiling corner %.3f",
+		S, S, best, bx, by, mean, floor, ceiling_corner);
+	LM_CHECK(by < S / 4 && abs(bx - S / 2) < S / 6, "brightest pixel at (%d, %d)", bx, by);
+	LM_CHECK(best > 10 * mean, "the light (%.3f) is not far above the mean (%.3f)", best, mean);
+	LM_CHECK(floor > ceiling_corner, "floor %.3f darker than the ceiling corner %.3f", floor,
+		 ceiling_corner);
 	lm_image_free(img);
 	world_close(&w);
 }
