@@ -293,7 +293,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 				     .gl = p.gl, .shader_dir = p.shader_dir,
 				     .cube_size = p.cube_size, .threads = p.threads,
 				     .dmin = p.dmin };
-	oracle = lm_oracle_create(&od, err, errlen);
+	oracle = p.oracle ? p.oracle : lm_oracle_create(&od, err, errlen);
 	if (!oracle) {
 		rc = -EINVAL;
 		goto out;
@@ -305,6 +305,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		goto out;
 	}
 	job.oracle = oracle;
+	struct lm_oracle_stats os0;
+	lm_oracle_get_stats(oracle, &os0); /* a resident oracle counts across jobs */
 	stats->t_oracle = lm_now() - t;
 
 	size_t npix = (size_t)p.width * p.height;
@@ -320,7 +322,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if (rc == 0) {
 		struct lm_oracle_stats os;
 		lm_oracle_get_stats(oracle, &os);
-		stats->shadow_maps = os.shadow_maps;
+		stats->shadow_maps = os.shadow_maps - os0.shadow_maps;
 		*out = job.image;
 		job.image = NULL;
 	}
@@ -329,7 +331,8 @@ out:
 	lm_image_free(job.image);
 	free(job.scratch);
 	free(job.pass_sum);
-	lm_oracle_destroy(oracle);
+	if (oracle != p.oracle)
+		lm_oracle_destroy(oracle);
 	lm_gbuffer_free(gbuf);
 	lm_vpl_set_free(own_vpls);
 	return rc;

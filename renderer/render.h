@@ -24,15 +24,16 @@ struct lm_gl;
 struct lm_bvh;
 struct lm_image;
 struct lm_vpl_set;
+struct lm_oracle;
 
 enum lm_method {
 	LM_METHOD_REFERENCE = 0,
 	LM_METHOD_MRCS,
 	LM_METHOD_IMPORTANCE,
-	LM_METHOD_COUNT
 	LM_METHOD_LIGHTSLICE,
 	LM_METHOD_VISCLUST,
 	LM_METHOD_CLUSTVIS,
+	LM_METHOD_COUNT
 };
 
 struct lm_render_params {
@@ -45,11 +46,11 @@ struct lm_render_params {
 	int rows;                  /* mrcs (0: 300) */
 	int columns;               /* mrcs, importance (0: 900) */
 	int passes;                /* mrcs: independent passes averaged (0: 1) */
-	double time_limit;         /* seconds; 0: none.  Stops between passes. */
 	int slices;                /* lightslice: gather-point slices, one row each (0: 300) */
 	int neighbours;            /* lightslice: nearest slices whose rows refine a slice (0: 8) */
 	int shadowmaps;            /* visclust: visibility clusters (0: 300) */
 	int clusters;              /* clustvis: k-means clusters (0: 100) */
+	double time_limit;         /* seconds; 0: none.  Stops between passes. */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
 	const struct lm_camera *camera; /* NULL: the scene's */
@@ -57,6 +58,12 @@ struct lm_render_params {
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
+	/* optional resident oracle for this scene (the daemon keeps one per
+	 * render thread and scene): created by the caller with this scene,
+	 * bvh, gl, visibility, shader_dir, cube_size, threads and the resolved
+	 * dmin; lm_render only sets its gather points and VPLs, and never
+	 * destroys it.  NULL: one is created and destroyed per call. */
+	struct lm_oracle *oracle;
 	double progress_interval;  /* seconds between progressive images (0: 0.5;
 				    * < 0: after every batch of columns) */
 };

@@ -1,0 +1,650 @@
+/* http.c -- routes of the daemon's HTTP API; see http.h.
+ *
+ *   GET    /                          the web page
+ *   GET    /healthz                   {"status": "ok"}
+ *   GET    /metrics                   Prometheus text
+ *   GET    /v1/scenes                 the library and uploads
+ *   POST   /v1/scenes[?name=N]        a .glb body -> 201 {"id"}
+ *   DELETE /v1/scenes/{id}            an upload
+ *   POST   /v1/jobs                   JSON job -> 202 {job}, Location
+ *   GET    /v1/jobs                   every job kept
+ *   GET    /v1/jobs/{id}              the job
+ *   DELETE /v1/jobs/{id}              cancel
+ *   GET    /v1/jobs/{id}/image.png    latest version; ?after=V long-polls
+ *   GET    /v1/jobs/{id}/image.exr    the same as EXR
+ *   GET    /v1/jobs/{id}/stream       multipart/x-mixed-replace PNGs
+ *   GET    /v1/jobs/{id}/events       Server-Sent Events
+ *
+ * Errors are JSON {"error": "...", "field": "..."} with a 4xx status.
+ * Owns: the MHD daemon, per-request state (struct req) and the stream and
+ * SSE reader states, each holding a job reference until MHD frees them.
+ */
+#include "http.h"
+#include "jobs.h"
+#include "job_parse.h"
+#include "queue.h"
+#include "render_worker.h"
+#include "scenes.h"
+#include "log.h"
+#include "util.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <microhttpd.h>
+#include <stdarg.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct lmd_http {
+	struct lmd_http_config c;
+	struct MHD_Daemon *d;
+	atomic_int draining;
+	atomic_ulong requests;
+	double started;
+};
+
+struct req {
+	char *body;
+	size_t len, cap, limit;
+	int too_big, rejected;
+};
+
+/* --- responses --- */
+
+static enum MHD_Result send_buf(struct MHD_Connection *conn, unsigned status, const char *type,
+				void *buf, size_t len, enum MHD_ResponseMemoryMode mode,
+				const char *const *headers)
+{
+	struct MHD_Response *r = MHD_create_response_from_buffer(len, buf, mode);
+	if (!r)
+		return MHD_NO;
+	MHD_add_response_header(r, "Content-Type", type);
+	MHD_add_response_header(r, "Cache-Control", "no-store");
+	for (; headers && headers[0]; headers += 2)
+		MHD_add_response_header(r, headers[0], headers[1]);
+	enum MHD_Result ret = MHD_queue_response(conn, status, r);
+	MHD_destroy_response(r);
+	return ret;
+}
+
+/* Sends j (takes the reference). */
+static enum MHD_Result send_json(struct MHD_Connection *conn, unsigned status, json_t *j,
+				 const char *const *headers)
+{
+	char *s = json_dumps(j, JSON_COMPACT);
+	json_decref(j);
+	if (!s)
+		return MHD_NO;
+	size_t n = strlen(s);
+	return send_buf(conn, status, "application/json", s, n, MHD_RESPMEM_MUST_FREE, headers);
+}
+
+static enum MHD_Result send_error(struct MHD_Connection *conn, unsigned status,
+				  const char *field, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+static enum MHD_Result send_error(struct MHD_Connection *conn, unsigned status,
+				  const char *field, const char *fmt, ...)
+{
+	char msg[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof(msg), fmt, ap);
+	va_end(ap);
+	json_t *j = json_pack("{s:s}", "error", msg);
+	if (field)
+		json_object_set_new(j, "field", json_string(field));
+	return send_json(conn, status, j, NULL);
+}
+
+/* --- /metrics --- */
+
+static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *conn)
+{
+	size_t counts[LMD_NSTATES], bytes, resident, evictions;
+	struct lmd_worker_metrics m;
+	char *buf = NULL;
+	size_t len = 0;
+	FILE *f = open_memstream(&buf, &len);
+	if (!f)
+		return MHD_NO;
+	lmd_jobs_counts(h->c.jobs, counts);
+	lmd_workers_metrics(h->c.workers, &m);
+	lmd_scenes_stats(h->c.scenes, &bytes, &resident, &evictions);
+	fprintf(f, "# HELP lumatrix_jobs Jobs kept by the daemon, by state.\n"
+		   "# TYPE lumatrix_jobs gauge\n");
+	for (int s = 0; s < LMD_NSTATES; s++)
+		fprintf(f, "lumatrix_jobs{state=\"%s\"} %zu\n", lmd_job_state_name(s), counts[s]);
+	fprintf(f, "# HELP lumatrix_queue_length Jobs waiting for a render thread.\n"
+		   "# TYPE lumatrix_queue_length gauge\nlumatrix_queue_length %zu\n",
+		lmd_queue_length(h->c.queue));
+	fprintf(f, "# TYPE lumatrix_render_threads gauge\nlumatrix_render_threads %zu\n"
+		   "# TYPE lumatrix_render_threads_busy gauge\nlumatrix_render_threads_busy %zu\n"
+		   "# TYPE lumatrix_render_threads_gl gauge\nlumatrix_render_threads_gl %zu\n",
+		m.threads, m.busy, m.gl_ready);
+	fprintf(f, "# HELP lumatrix_stage_seconds Time spent in each render stage by finished jobs.\n"
+		   "# TYPE lumatrix_stage_seconds summary\n");
+	for (int k = 0; k < LMD_METRIC_STAGES; k++)
+		fprintf(f, "lumatrix_stage_seconds_sum{stage=\"%s\"} %.6f\n"
+			   "lumatrix_stage_seconds_count{stage=\"%s\"} %zu\n",
+			lmd_metric_stage_names[k], m.stage_seconds[k], lmd_metric_stage_names[k],
+			m.stage_count);
+	fprintf(f, "# TYPE lumatrix_columns_rendered_total counter\nlumatrix_columns_rendered_total %zu\n"
+		   "# TYPE lumatrix_column_seconds_total counter\nlumatrix_column_seconds_total %.6f\n"
+		   "# HELP lumatrix_columns_per_second Columns rendered per second of column stage.\n"
+		   "# TYPE lumatrix_columns_per_second gauge\nlumatrix_columns_per_second %.3f\n",
+		m.columns, m.column_seconds, m.column_seconds > 0 ? m.columns / m.column_seconds : 0.0);
+	fprintf(f, "# TYPE lumatrix_scene_resident_bytes gauge\nlumatrix_scene_resident_bytes %zu\n"
+		   "# TYPE lumatrix_scenes_resident gauge\nlumatrix_scenes_resident %zu\n"
+		   "# TYPE lumatrix_scene_evictions_total counter\nlumatrix_scene_evictions_total %zu\n",
+		bytes, resident, evictions);
+	fprintf(f, "# TYPE lumatrix_vpl_cache_hits_total counter\nlumatrix_vpl_cache_hits_total %zu\n"
+		   "# TYPE lumatrix_vpl_cache_misses_total counter\nlumatrix_vpl_cache_misses_total %zu\n",
+		m.vpl_cache_hits, m.vpl_cache_misses);
+	fprintf(f, "# TYPE lumatrix_http_requests_total counter\nlumatrix_http_requests_total %lu\n"
+		   "# TYPE lumatrix_uptime_seconds gauge\nlumatrix_uptime_seconds %.3f\n",
+		(unsigned long)atomic_load(&h->requests), lm_now() - h->started);
+	fclose(f);
+	return send_buf(conn, MHD_HTTP_OK, "text/plain; version=0.0.4", buf, len,
+			MHD_RESPMEM_MUST_FREE, NULL);
+}
+
+/* --- scenes --- */
+
+static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *conn,
+				  struct req *rq)
+{
+	const char *name = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "name");
+	char id[64], err[1024];
+	if (!rq->len)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body", "expected a .glb body");
+	if (!name || !*name || strlen(name) > 100)
+		name = "upload";
+	int rc = lmd_scenes_upload(h->c.scenes, rq->body, rq->len, name, id, sizeof(id), err,
+				   sizeof(err));
+	if (rc == -ENOSPC)
+		return send_error(conn, 507, NULL, "%s", err);
+	if (rc)
+		return send_error(conn, rc == -EINVAL ? MHD_HTTP_UNPROCESSABLE_CONTENT
+						      : MHD_HTTP_INTERNAL_SERVER_ERROR,
+				  "body", "%s", err);
+	char loc[128];
+	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
+	const char *hdr[] = { "Location", loc, NULL };
+	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
+	return send_json(conn, MHD_HTTP_CREATED, json_pack("{s:s, s:s}", "id", id, "name", name),
+			 hdr);
+}
+
+static enum MHD_Result delete_scene(struct lmd_http *h, struct MHD_Connection *conn,
+				    const char *id)
+{
+	int rc = lmd_scenes_delete(h->c.scenes, id);
+	if (rc == -ENOENT)
+		return send_error(conn, MHD_HTTP_NOT_FOUND, "id", "no scene '%s'", id);
+	if (rc == -EPERM)
+		return send_error(conn, MHD_HTTP_FORBIDDEN, "id",
+				  "'%s' is a built-in scene and cannot be deleted", id);
+	return send_json(conn, MHD_HTTP_OK, json_pack("{s:s, s:b}", "id", id, "deleted", 1), NULL);
+}
+
+/* --- jobs --- */
+
+static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
+				struct req *rq)
+{
+	struct lm_jobspec spec;
+	char field[64], err[512];
+	if (atomic_load(&h->draining))
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
+			     sizeof(err)))
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, *field ? field : NULL, "%s", err);
+	if (!lmd_scenes_exists(h->c.scenes, spec.scene))
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
+				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
+	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
+	if (!j)
+		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
+	int rc = lmd_queue_push(h->c.queue, j);
+	if (rc) {
+		lmd_jobs_remove(h->c.jobs, j);
+		lmd_job_put(j);
+		if (rc == -EAGAIN)
+			return send_error(conn, MHD_HTTP_TOO_MANY_REQUESTS, NULL,
+					  "the queue is full (%zu jobs waiting); retry later",
+					  lmd_queue_length(h->c.queue));
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	}
+	lmd_log(LMD_LOG_INFO, "job queued", "job=%s scene=%s method=%s width=%d height=%d",
+		j->id, spec.scene, lm_method_name(spec.params.method), spec.params.width,
+		spec.params.height);
+	char loc[96];
+	snprintf(loc, sizeof(loc), "/v1/jobs/%s", j->id);
+	const char *hdr[] = { "Location", loc, NULL };
+	enum MHD_Result ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
+	lmd_job_put(j);
+	return ret;
+}
+
+/* GET image.png / image.exr, optionally long-polling with ?after=V. */
+static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn,
+				 struct lmd_job *j, int exr)
+{
+	const char *after_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "after");
+	const char *tmo_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "timeout");
+	struct lmd_frame *f;
+	char err[512], *end;
+	if (after_s) {
+		errno = 0;
+		unsigned long long after = strtoull(after_s, &end, 10);
+		if (errno || end == after_s || *end)
+			return send_error(conn, MHD_HTTP_BAD_REQUEST, "after",
+					  "after: expected a version number");
+		double tmo = h->c.longpoll_max;
+		if (tmo_s) {
+			double t = strtod(tmo_s, &end);
+			if (end == tmo_s || *end || !(t >= 0))
+				return send_error(conn, MHD_HTTP_BAD_REQUEST, "timeout",
+						  "timeout: expected seconds >= 0");
+			if (t < tmo)
+				tmo = t;
+		}
+		f = lmd_job_wait_frame(j, after, tmo);
+		if (!f || f->version <= after) {
+			char v[32];
+			snprintf(v, sizeof(v), "%llu", (unsigned long long)(f ? f->version : 0));
+			const char *hdr[] = { "X-Image-Version", v, NULL };
+			lmd_frame_put(f);
+			return send_buf(conn, MHD_HTTP_NOT_MODIFIED, "text/plain", "", 0,
+					MHD_RESPMEM_PERSISTENT, hdr);
+		}
+	} else {
+		f = lmd_job_frame(j);
+		if (!f)
+			return send_error(conn, MHD_HTTP_NOT_FOUND, NULL,
+					  "no image yet (job %s is %s); retry or use ?after=0",
+					  j->id, lmd_job_state_name(j->state));
+	}
+	char etag[96], ver[32];
+	snprintf(etag, sizeof(etag), "\"%s-v%llu-%s\"", j->id, (unsigned long long)f->version,
+		 exr ? "exr" : "png");
+	snprintf(ver, sizeof(ver), "%llu", (unsigned long long)f->version);
+	const char *inm = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "If-None-Match");
+	const char *hdr[] = { "ETag", etag, "X-Image-Version", ver, "X-Image-Final",
+			      f->final ? "1" : "0", exr ? "Content-Disposition" : NULL,
+			      "attachment; filename=\"lumatrix.exr\"", NULL };
+	enum MHD_Result ret;
+	if (inm && !strcmp(inm, etag)) {
+		ret = send_buf(conn, MHD_HTTP_NOT_MODIFIED, "text/plain", "", 0,
+			       MHD_RESPMEM_PERSISTENT, hdr);
+	} else {
+		size_t len;
+		const void *data = exr ? lmd_frame_exr(f, &len, err, sizeof(err))
+				       : lmd_frame_png(f, &len, err, sizeof(err));
+		if (!data)
+			ret = send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL,
+					 "encoding failed: %s", err);
+		else /* copied: the frame may be dropped before MHD sends */
+			ret = send_buf(conn, MHD_HTTP_OK, exr ? "image/x-exr" : "image/png",
+				       (void *)data, len, MHD_RESPMEM_MUST_COPY, hdr);
+	}
+	lmd_frame_put(f);
+	return ret;
+}
+
+/* A streaming reader: a multipart PNG stream or an SSE feed.  Runs on the
+ * connection's own thread; blocks at most 1 s per call in a wait. */
+struct reader {
+	struct lmd_http *h;
+	struct lmd_job *job;
+	int sse;
+	char *buf;       /* pending bytes */
+	size_t len, off;
+	uint64_t last;   /* version sent (stream) or seq seen (sse) */
+	double last_write;
+	int done;
+};
+
+static void reader_free(void *cls)
+{
+	struct reader *r = cls;
+	lmd_job_put(r->job);
+	free(r->buf);
+	free(r);
+}
+
+static void reader_set(struct reader *r, char *buf, size_t len)
+{
+	free(r->buf);
+	r->buf = buf;
+	r->len = len;
+	r->off = 0;
+}
+
+/* Fills r->buf with the next multipart part, or marks the end. */
+static void stream_next(struct reader *r)
+{
+	struct lmd_frame *f = lmd_job_wait_frame(r->job, r->last, 1.0);
+	int finished = lmd_job_finished(r->job);
+	if (f && f->version > r->last) {
+		char err[256];
+		size_t plen;
+		const void *png = lmd_frame_png(f, &plen, err, sizeof(err));
+		if (png) {
+			char head[256];
+			int hn = snprintf(head, sizeof(head),
+					  "--lmframe\r\nContent-Type: image/png\r\n"
+					  "Content-Length: %zu\r\nX-Image-Version: %llu\r\n\r\n",
+					  plen, (unsigned long long)f->version);
+			char *b = malloc((size_t)hn + plen + 2);
+			if (b) {
+				memcpy(b, head, (size_t)hn);
+				memcpy(b + hn, png, plen);
+				memcpy(b + hn + plen, "\r\n", 2);
+				reader_set(r, b, (size_t)hn + plen + 2);
+			}
+		}
+		r->last = f->version;
+	} else if (finished || atomic_load(&r->h->draining)) {
+		char *b = strdup("--lmframe--\r\n");
+		if (b)
+			reader_set(r, b, strlen(b));
+		r->done = 1;
+	}
+	lmd_frame_put(f);
+}
+
+static void sse_next(struct reader *r)
+{
+	uint64_t seq = lmd_job_wait_change(r->job, r->last, 1.0);
+	int finished = lmd_job_finished(r->job);
+	if (seq != r->last || finished || r->last == 0) {
+		r->last = seq ? seq : 1;
+		json_t *j = lmd_job_json(r->job);
+		char *s = json_dumps(j, JSON_COMPACT);
+		json_decref(j);
+		char *b = NULL;
+		if (s && asprintf(&b, "event: %s\ndata: %s\n\n", finished ? "end" : "progress", s) < 0)
+			b = NULL;
+		free(s);
+		if (b)
+			reader_set(r, b, strlen(b));
+		r->done = finished;
+	} else if (atomic_load(&r->h->draining)) {
+		r->done = 1;
+	} else if (lm_now() - r->last_write > 15) {
+		char *b = strdup(": keep-alive\n\n");
+		if (b)
+			reader_set(r, b, strlen(b));
+	}
+}
+
+static ssize_t reader_cb(void *cls, uint64_t pos, char *buf, size_t max)
+{
+	struct reader *r = cls;
+	(void)pos;
+	for (int tries = 0; r->off >= r->len; tries++) {
+		if (r->done)
+			return MHD_CONTENT_READER_END_OF_STREAM;
+		if (tries == 2)
+			return 0; /* nothing new yet: MHD calls again (thread per connection) */
+		if (r->sse)
+			sse_next(r);
+		else
+			stream_next(r);
+	}
+	size_t n = r->len - r->off < max ? r->len - r->off : max;
+	memcpy(buf, r->buf + r->off, n);
+	r->off += n;
+	r->last_write = lm_now();
+	return (ssize_t)n;
+}
+
+static enum MHD_Result start_reader(struct lmd_http *h, struct MHD_Connection *conn,
+				    struct lmd_job *j, int sse)
+{
+	struct reader *r = calloc(1, sizeof(*r));
+	if (!r)
+		return MHD_NO;
+	r->h = h;
+	r->job = j;
+	lmd_job_get(j);
+	r->sse = sse;
+	r->last_write = lm_now();
+	struct MHD_Response *resp =
+		MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, 64 * 1024, reader_cb, r,
+						  reader_free);
+	if (!resp) {
+		reader_free(r);
+		return MHD_NO;
+	}
+	MHD_add_response_header(resp, "Content-Type",
+				sse ? "text/event-stream"
+				    : "multipart/x-mixed-replace; boundary=lmframe");
+	MHD_add_response_header(resp, "Cache-Control", "no-store");
+	enum MHD_Result ret = MHD_queue_response(conn, MHD_HTTP_OK, resp);
+	MHD_destroy_response(resp);
+	return ret;
+}
+
+static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn,
+				 const char *method, const char *rest)
+{
+	char id[40];
+	const char *slash = strchr(rest, '/');
+	size_t idlen = slash ? (size_t)(slash - rest) : strlen(rest);
+	const char *sub = slash ? slash + 1 : "";
+	if (idlen == 0 || idlen >= sizeof(id))
+		return send_error(conn, MHD_HTTP_NOT_FOUND, "id", "no such job");
+	memcpy(id, rest, idlen);
+	id[idlen] = 0;
+	struct lmd_job *j = lmd_jobs_get(h->c.jobs, id);
+	if (!j)
+		return send_error(conn, MHD_HTTP_NOT_FOUND, "id", "no job '%s'", id);
+	enum MHD_Result ret;
+	int get = !strcmp(method, "GET");
+	if (!*sub && get) {
+		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
+	} else if (!*sub && !strcmp(method, "DELETE")) {
+		lmd_job_cancel(j);
+		lmd_log(LMD_LOG_INFO, "job cancel requested", "job=%s", j->id);
+		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
+	} else if (get && !strcmp(sub, "image.png")) {
+		ret = get_image(h, conn, j, 0);
+	} else if (get && !strcmp(sub, "image.exr")) {
+		ret = get_image(h, conn, j, 1);
+	} else if (get && !strcmp(sub, "stream")) {
+		ret = start_reader(h, conn, j, 0);
+	} else if (get && !strcmp(sub, "events")) {
+		ret = start_reader(h, conn, j, 1);
+	} else if (!*sub || !strcmp(sub, "image.png") || !strcmp(sub, "image.exr") ||
+		   !strcmp(sub, "stream") || !strcmp(sub, "events")) {
+		ret = send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "%s not allowed here",
+				 method);
+	} else {
+		ret = send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route /v1/jobs/%s", rest);
+	}
+	lmd_job_put(j);
+	return ret;
+}
+
+static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, const char *url,
+			     const char *method, struct req *rq)
+{
+	int get = !strcmp(method, "GET") || !strcmp(method, "HEAD");
+	int post = !strcmp(method, "POST");
+	if (!strcmp(url, "/") || !strcmp(url, "/index.html")) {
+		if (!get)
+			return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET only");
+		return send_buf(conn, MHD_HTTP_OK, "text/html; charset=utf-8",
+				(void *)h->c.index_html, h->c.index_len, MHD_RESPMEM_PERSISTENT,
+				NULL);
+	}
+	if (!strcmp(url, "/healthz")) {
+		int d = atomic_load(&h->draining);
+		return send_json(conn, d ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK,
+				 json_pack("{s:s, s:f}", "status", d ? "draining" : "ok",
+					   "uptime", lm_now() - h->started),
+				 NULL);
+	}
+	if (!strcmp(url, "/metrics"))
+		return send_metrics(h, conn);
+	if (!strcmp(url, "/v1/scenes")) {
+		if (get)
+			return send_json(conn, MHD_HTTP_OK,
+					 json_pack("{s:o}", "scenes", lmd_scenes_list(h->c.scenes)),
+					 NULL);
+		if (post)
+			return post_scene(h, conn, rq);
+		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET or POST");
+	}
+	if (!strncmp(url, "/v1/scenes/", 11)) {
+		if (!strcmp(method, "DELETE"))
+			return delete_scene(h, conn, url + 11);
+		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "DELETE only");
+	}
+	if (!strcmp(url, "/v1/jobs")) {
+		if (get) {
+			lmd_jobs_reap(h->c.jobs);
+			return send_json(conn, MHD_HTTP_OK,
+					 json_pack("{s:o}", "jobs", lmd_jobs_list(h->c.jobs)), NULL);
+		}
+		if (post)
+			return post_job(h, conn, rq);
+		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET or POST");
+	}
+	if (!strncmp(url, "/v1/jobs/", 9))
+		return job_route(h, conn, method, url + 9);
+	return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route %s", url);
+}
+
+static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const char *url,
+				  const char *method, const char *version,
+				  const char *upload_data, size_t *upload_data_size,
+				  void **con_cls)
+{
+	struct lmd_http *h = cls;
+	struct req *rq = *con_cls;
+	(void)version;
+	if (!rq) {
+		rq = calloc(1, sizeof(*rq));
+		if (!rq)
+			return MHD_NO;
+		*con_cls = rq;
+		atomic_fetch_add(&h->requests, 1);
+		rq->limit = !strcmp(url, "/v1/scenes") ? h->c.max_upload : h->c.max_body;
+		const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND,
+							     MHD_HTTP_HEADER_CONTENT_LENGTH);
+		if (cl && strtoull(cl, NULL, 10) > rq->limit) {
+			rq->rejected = 1; /* answer now; MHD closes after it */
+			return send_error(conn, MHD_HTTP_CONTENT_TOO_LARGE, "body",
+					  "body of %s bytes is over the limit of %zu", cl,
+					  rq->limit);
+		}
+		return MHD_YES;
+	}
+	if (rq->rejected)
+		return MHD_YES;
+	if (*upload_data_size) {
+		size_t n = *upload_data_size;
+		*upload_data_size = 0;
+		if (rq->too_big || rq->len + n > rq->limit) {
+			rq->too_big = 1;
+			return MHD_YES;
+		}
+		if (rq->len + n + 1 > rq->cap) {
+			size_t cap = rq->cap ? rq->cap : 4096;
+			while (cap < rq->len + n + 1)
+				cap *= 2;
+			char *b = realloc(rq->body, cap);
+			if (!b)
+				return MHD_NO;
+			rq->body = b;
+			rq->cap = cap;
+		}
+		memcpy(rq->body + rq->len, upload_data, n);
+		rq->len += n;
+		rq->body[rq->len] = 0;
+		return MHD_YES;
+	}
+	if (rq->too_big)
+		return send_error(conn, MHD_HTTP_CONTENT_TOO_LARGE, "body",
+				  "body is over the limit of %zu bytes", rq->limit);
+	return route(h, conn, url, method, rq);
+}
+
+static void on_completed(void *cls, struct MHD_Connection *conn, void **con_cls,
+			 enum MHD_RequestTerminationCode toe)
+{
+	struct req *rq = *con_cls;
+	(void)cls;
+	(void)conn;
+	(void)toe;
+	if (rq) {
+		free(rq->body);
+		free(rq);
+	}
+	*con_cls = NULL;
+}
+
+static void on_mhd_log(void *cls, const char *fmt, va_list ap)
+{
+	char msg[512];
+	(void)cls;
+	vsnprintf(msg, sizeof(msg), fmt, ap);
+	msg[strcspn(msg, "\n")] = 0;
+	lmd_log(LMD_LOG_WARN, "http", "detail=\"%s\"", msg);
+}
+
+struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size_t errlen)
+{
+	struct lmd_http *h = calloc(1, sizeof(*h));
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)c->port) };
+	if (!h) {
+		lm_seterr(err, errlen, "out of memory");
+		return NULL;
+	}
+	if (inet_pton(AF_INET, c->host, &sa.sin_addr) != 1) {
+		lm_seterr(err, errlen, "--listen: '%s' is not an IPv4 address", c->host);
+		free(h);
+		return NULL;
+	}
+	h->c = *c;
+	if (!h->c.max_body)
+		h->c.max_body = 64 * 1024;
+	if (!h->c.max_upload)
+		h->c.max_upload = 64u << 20;
+	if (!(h->c.longpoll_max > 0))
+		h->c.longpoll_max = 30;
+	h->started = lm_now();
+	h->d = MHD_start_daemon(MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_THREAD_PER_CONNECTION |
+					MHD_USE_ERROR_LOG,
+				(uint16_t)c->port, NULL, NULL, on_request, h,
+				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
+				MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
+				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+				MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)120,
+				MHD_OPTION_END);
+	if (!h->d) {
+		lm_seterr(err, errlen, "cannot listen on %s:%d (in use, or no permission)",
+			  c->host, c->port);
+		free(h);
+		return NULL;
+	}
+	return h;
+}
+
+void lmd_http_drain(struct lmd_http *h)
+{
+	atomic_store(&h->draining, 1);
+}
+
+void lmd_http_stop(struct lmd_http *h)
+{
+	if (!h)
+		return;
+	MHD_stop_daemon(h->d);
+	free(h);
+}

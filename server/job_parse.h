@@ -1,0 +1,39 @@
+/* job_parse.h -- a job request's JSON body into render parameters.
+ *
+ *   {"scene": "cornell", "method": "mrcs", "rows": 300, "columns": 900,
+ *    "vpls": 100000, "width": 512, "height": 512, "seed": 1,
+ *    "visibility": "shadowmap", "dmin": 0.01, "passes": 1,
+ *    "time_limit": 0, "cube_size": 512, "exposure": 0}
+ *
+ * Only "scene" is required; absent fields take lm_render's defaults (the
+ * CLI's, so the same request renders the same image as `lumatrix render`).
+ * Parsing goes through jansson.  Unknown fields, wrong types and
+ * out-of-range values are rejected with the field's name, so the HTTP
+ * layer can answer 400 {"error": ..., "field": ...}.  Whether the scene
+ * exists is the caller's question (scenes.h).  Pure: no I/O, no state, safe
+ * from any thread; the libFuzzer target tests/fuzz/fuzz_job.c drives it.
+ */
+#ifndef LM_JOB_PARSE_H
+#define LM_JOB_PARSE_H
+
+#include <stddef.h>
+#include "render.h"
+
+#define LM_JOBSPEC_NAME 128
+
+struct lm_jobspec {
+	char scene[LM_JOBSPEC_NAME];
+	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
+	float exposure;                 /* PNG stops; NAN: the scene's */
+};
+
+/* Server-side limits, tighter than the renderer's. */
+#define LM_JOB_MAX_SIDE 4096
+#define LM_JOB_MAX_VPLS 2000000
+
+/* Parses body[0..len).  Returns 0, or -EINVAL with field set to the
+ * offending field ("" for the body as a whole) and a message in err. */
+int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char *field,
+		     size_t fieldlen, char *err, size_t errlen);
+
+#endif

@@ -1,0 +1,450 @@
+/* jobs.c -- the job table and job lifecycle; see jobs.h.
+ *
+ * Locks: t->mu guards the table list and id counter; j->mu guards a job's
+ * mutable fields.  t->mu is never taken while holding a j->mu except in
+ * lmd_jobs_list/counts/reap, which take j->mu inside t->mu (the only order
+ * used).  Frames are immutable after creation except their cached
+ * encodings (f->mu).
+ */
+#include "jobs.h"
+#include "image.h"
+#include "log.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static const char *const state_names[LMD_NSTATES] = { "queued", "running", "done", "failed",
+						     "cancelled" };
+static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer", "rows",
+						     "clustering", "columns", "encode" };
+
+const char *lmd_job_state_name(enum lmd_job_state s)
+{
+	return (unsigned)s < LMD_NSTATES ? state_names[s] : "?";
+}
+
+struct lmd_jobs {
+	pthread_mutex_t mu;
+	struct lmd_job *head;
+	uint64_t next_id;
+	double retention;
+};
+
+/* --- frames --- */
+
+const void *lmd_frame_png(struct lmd_frame *f, size_t *len, char *err, size_t errlen)
+{
+	pthread_mutex_lock(&f->mu);
+	if (!f->png &&
+	    lm_image_encode_png(f->img, f->exposure, 1, &f->png, &f->png_len, err, errlen))
+		f->png = NULL;
+	*len = f->png_len;
+	const void *p = f->png;
+	pthread_mutex_unlock(&f->mu);
+	return p;
+}
+
+const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t errlen)
+{
+	pthread_mutex_lock(&f->mu);
+	if (!f->exr && lm_image_encode_exr(f->img, NULL, &f->exr, &f->exr_len, err, errlen))
+		f->exr = NULL;
+	*len = f->exr_len;
+	const void *p = f->exr;
+	pthread_mutex_unlock(&f->mu);
+	return p;
+}
+
+void lmd_frame_put(struct lmd_frame *f)
+{
+	if (!f || atomic_fetch_sub(&f->refs, 1) != 1)
+		return;
+	lm_image_free(f->img);
+	free(f->png);
+	free(f->exr);
+	pthread_mutex_destroy(&f->mu);
+	free(f);
+}
+
+/* --- jobs --- */
+
+void lmd_job_get(struct lmd_job *j)
+{
+	atomic_fetch_add(&j->refs, 1);
+}
+
+void lmd_job_put(struct lmd_job *j)
+{
+	if (!j || atomic_fetch_sub(&j->refs, 1) != 1)
+		return;
+	lmd_frame_put(j->frame);
+	pthread_mutex_destroy(&j->mu);
+	pthread_cond_destroy(&j->cv);
+	free(j);
+}
+
+struct lmd_jobs *lmd_jobs_create(double retention)
+{
+	struct lmd_jobs *t = calloc(1, sizeof(*t));
+	if (!t)
+		return NULL;
+	pthread_mutex_init(&t->mu, NULL);
+	t->next_id = 1;
+	t->retention = retention;
+	return t;
+}
+
+void lmd_jobs_destroy(struct lmd_jobs *t)
+{
+	if (!t)
+		return;
+	while (t->head) {
+		struct lmd_job *j = t->head;
+		t->head = j->next;
+		lmd_job_put(j);
+	}
+	pthread_mutex_destroy(&t->mu);
+	free(t);
+}
+
+struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
+{
+	struct lmd_job *j = calloc(1, sizeof(*j));
+	if (!j)
+		return NULL;
+	atomic_init(&j->refs, 2);
+	atomic_init(&j->cancel, 0);
+	j->spec = *spec;
+	pthread_mutex_init(&j->mu, NULL);
+	pthread_condattr_t ca;
+	pthread_condattr_init(&ca);
+	pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
+	pthread_cond_init(&j->cv, &ca);
+	pthread_condattr_destroy(&ca);
+	j->state = LMD_QUEUED;
+	snprintf(j->stage, sizeof(j->stage), "queued");
+	j->created = (double)time(NULL);
+	j->t_submit = lm_now();
+	pthread_mutex_lock(&t->mu);
+	snprintf(j->id, sizeof(j->id), "j-%llu", (unsigned long long)t->next_id++);
+	j->next = t->head;
+	t->head = j;
+	pthread_mutex_unlock(&t->mu);
+	return j;
+}
+
+struct lmd_job *lmd_jobs_get(struct lmd_jobs *t, const char *id)
+{
+	pthread_mutex_lock(&t->mu);
+	struct lmd_job *j = t->head;
+	while (j && strcmp(j->id, id))
+		j = j->next;
+	if (j)
+		lmd_job_get(j);
+	pthread_mutex_unlock(&t->mu);
+	return j;
+}
+
+void lmd_jobs_remove(struct lmd_jobs *t, struct lmd_job *j)
+{
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job **l = &t->head; *l; l = &(*l)->next)
+		if (*l == j) {
+			*l = j->next;
+			lmd_job_put(j);
+			break;
+		}
+	pthread_mutex_unlock(&t->mu);
+}
+
+json_t *lmd_jobs_list(struct lmd_jobs *t)
+{
+	json_t *a = json_array();
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next)
+		json_array_append_new(a, lmd_job_json(j));
+	pthread_mutex_unlock(&t->mu);
+	return a;
+}
+
+static int finished_locked(const struct lmd_job *j)
+{
+	return j->state >= LMD_DONE;
+}
+
+int lmd_job_finished(struct lmd_job *j)
+{
+	pthread_mutex_lock(&j->mu);
+	int r = finished_locked(j);
+	pthread_mutex_unlock(&j->mu);
+	return r;
+}
+
+int lmd_jobs_reap(struct lmd_jobs *t)
+{
+	double now = lm_now();
+	int n = 0;
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job **l = &t->head; *l;) {
+		struct lmd_job *j = *l;
+		pthread_mutex_lock(&j->mu);
+		int old = finished_locked(j) && now - j->t_end > t->retention;
+		pthread_mutex_unlock(&j->mu);
+		if (old) {
+			*l = j->next;
+			lmd_job_put(j);
+			n++;
+		} else {
+			l = &j->next;
+		}
+	}
+	pthread_mutex_unlock(&t->mu);
+	return n;
+}
+
+void lmd_jobs_counts(struct lmd_jobs *t, size_t counts[LMD_NSTATES])
+{
+	memset(counts, 0, LMD_NSTATES * sizeof(counts[0]));
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next) {
+		pthread_mutex_lock(&j->mu);
+		counts[j->state]++;
+		pthread_mutex_unlock(&j->mu);
+	}
+	pthread_mutex_unlock(&t->mu);
+}
+
+void lmd_jobs_cancel_running(struct lmd_jobs *t)
+{
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next) {
+		pthread_mutex_lock(&j->mu);
+		if (j->state == LMD_RUNNING)
+			atomic_store(&j->cancel, 1);
+		j->seq++;
+		pthread_cond_broadcast(&j->cv);
+		pthread_mutex_unlock(&j->mu);
+	}
+	pthread_mutex_unlock(&t->mu);
+}
+
+static json_t *seconds_json(struct lmd_job *j)
+{
+	json_t *o = json_object();
+	if (j->has_stats) {
+		const struct lm_render_stats *s = &j->stats;
+		json_object_set_new(o, "load", json_real(j->stage_seconds[0]));
+		json_object_set_new(o, "vpls", json_real(j->stage_seconds[1] + s->t_vpls));
+		json_object_set_new(o, "gbuffer", json_real(s->t_gbuffer));
+		json_object_set_new(o, "oracle_setup", json_real(s->t_oracle));
+		json_object_set_new(o, "rows", json_real(s->t_rows));
+		json_object_set_new(o, "clustering", json_real(s->t_clustering));
+		json_object_set_new(o, "columns", json_real(s->t_columns));
+		json_object_set_new(o, "render_total", json_real(s->t_total));
+	} else {
+		for (int k = 0; k < LMD_NSTAGES; k++) {
+			double v = j->stage_seconds[k];
+			if (j->state == LMD_RUNNING && !strcmp(j->stage, stage_names[k]))
+				v += lm_now() - j->t_stage_start;
+			if (v > 0)
+				json_object_set_new(o, stage_names[k], json_real(v));
+		}
+	}
+	double end = j->t_end ? j->t_end : lm_now();
+	json_object_set_new(o, "queued", json_real((j->t_start ? j->t_start : end) - j->t_submit));
+	if (j->t_start)
+		json_object_set_new(o, "running", json_real(end - j->t_start));
+	if (j->first_image > 0)
+		json_object_set_new(o, "first_image", json_real(j->first_image));
+	return o;
+}
+
+json_t *lmd_job_json(struct lmd_job *j)
+{
+	const struct lm_render_params *p = &j->spec.params;
+	pthread_mutex_lock(&j->mu);
+	json_t *o = json_pack("{s:s, s:s, s:s, s:s, s:f, s:I, s:o, s:f}", "id", j->id, "state",
+			      lmd_job_state_name(j->state), "stage", j->stage, "scene",
+			      j->spec.scene, "progress", j->progress, "version",
+			      (json_int_t)(j->frame ? j->frame->version : 0), "seconds",
+			      seconds_json(j), "created", j->created);
+	json_t *params = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I}", "method",
+				   lm_method_name(p->method), "visibility",
+				   lm_visibility_name(p->visibility), "width", p->width, "height",
+				   p->height, "vpls", (json_int_t)p->vpls, "seed", (json_int_t)p->seed);
+	json_object_set_new(params, "rows", json_integer(p->rows));
+	json_object_set_new(params, "columns", json_integer(p->columns));
+	json_object_set_new(params, "passes", json_integer(p->passes));
+	json_object_set_new(params, "time_limit", json_real(p->time_limit));
+	json_object_set_new(o, "params", params);
+	if (j->state == LMD_FAILED)
+		json_object_set_new(o, "error", json_string(j->error));
+	if (atomic_load(&j->cancel) && j->state == LMD_RUNNING)
+		json_object_set_new(o, "cancel_requested", json_true());
+	if (j->has_stats)
+		json_object_set_new(o, "counts",
+				    json_pack("{s:I, s:I, s:I, s:I, s:I}", "vpls",
+					      (json_int_t)j->stats.nvpls, "columns",
+					      (json_int_t)j->stats.columns, "clusters",
+					      (json_int_t)j->stats.clusters, "passes",
+					      (json_int_t)j->stats.passes, "progress_updates",
+					      (json_int_t)j->stats.progress_updates));
+	pthread_mutex_unlock(&j->mu);
+	return o;
+}
+
+/* Closes the current stage's clock and opens stage (j->mu held). */
+static void enter_stage(struct lmd_job *j, const char *stage)
+{
+	double now = lm_now();
+	if (!strcmp(j->stage, stage))
+		return;
+	for (int k = 0; k < LMD_NSTAGES; k++)
+		if (!strcmp(j->stage, stage_names[k]))
+			j->stage_seconds[k] += now - j->t_stage_start;
+	snprintf(j->stage, sizeof(j->stage), "%s", stage);
+	j->t_stage_start = now;
+}
+
+void lmd_job_start(struct lmd_job *j)
+{
+	pthread_mutex_lock(&j->mu);
+	j->state = LMD_RUNNING;
+	j->t_start = j->t_stage_start = lm_now();
+	snprintf(j->stage, sizeof(j->stage), "load");
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
+{
+	pthread_mutex_lock(&j->mu);
+	enter_stage(j, stage);
+	if (progress > j->progress)
+		j->progress = progress < 1 ? progress : 1;
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
+{
+	struct lmd_frame *f = calloc(1, sizeof(*f));
+	struct lm_image *copy = f ? lm_image_create(img->width, img->height) : NULL;
+	if (!copy) {
+		free(f);
+		return; /* a skipped progressive version is harmless */
+	}
+	memcpy(copy->rgb, img->rgb, (size_t)img->width * img->height * 3 * sizeof(float));
+	atomic_init(&f->refs, 1);
+	pthread_mutex_init(&f->mu, NULL);
+	f->img = copy;
+	f->final = final;
+	pthread_mutex_lock(&j->mu);
+	f->exposure = j->spec.exposure;
+	f->version = j->frame ? j->frame->version + 1 : 1;
+	if (f->version == 1)
+		j->first_image = lm_now() - j->t_submit;
+	struct lmd_frame *old = j->frame;
+	j->frame = f;
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+	lmd_frame_put(old);
+}
+
+void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
+		    const struct lm_render_stats *st)
+{
+	pthread_mutex_lock(&j->mu);
+	if (!finished_locked(j)) {
+		enter_stage(j, lmd_job_state_name(s));
+		j->state = s;
+		j->t_end = lm_now();
+		if (s == LMD_DONE)
+			j->progress = 1;
+		if (error)
+			snprintf(j->error, sizeof(j->error), "%s", error);
+		if (st) {
+			j->stats = *st;
+			j->has_stats = 1;
+		}
+	}
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+}
+
+int lmd_job_cancel(struct lmd_job *j)
+{
+	int r = 0;
+	pthread_mutex_lock(&j->mu);
+	atomic_store(&j->cancel, 1);
+	if (j->state == LMD_QUEUED) {
+		pthread_mutex_unlock(&j->mu);
+		lmd_job_finish(j, LMD_CANCELLED, NULL, NULL);
+		return 1;
+	}
+	r = j->state == LMD_RUNNING;
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+	return r;
+}
+
+struct lmd_frame *lmd_job_frame(struct lmd_job *j)
+{
+	pthread_mutex_lock(&j->mu);
+	struct lmd_frame *f = j->frame;
+	if (f)
+		atomic_fetch_add(&f->refs, 1);
+	pthread_mutex_unlock(&j->mu);
+	return f;
+}
+
+static struct timespec deadline(double timeout)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	double s = floor(timeout);
+	ts.tv_sec += (time_t)s;
+	ts.tv_nsec += (long)((timeout - s) * 1e9);
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	return ts;
+}
+
+struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double timeout)
+{
+	struct timespec ts = deadline(timeout);
+	pthread_mutex_lock(&j->mu);
+	while (!finished_locked(j) &&
+	       (!j->frame || j->frame->version <= after))
+		if (pthread_cond_timedwait(&j->cv, &j->mu, &ts) == ETIMEDOUT)
+			break;
+	struct lmd_frame *f = j->frame;
+	if (f)
+		atomic_fetch_add(&f->refs, 1);
+	pthread_mutex_unlock(&j->mu);
+	return f;
+}
+
+uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout)
+{
+	struct timespec ts = deadline(timeout);
+	pthread_mutex_lock(&j->mu);
+	while (j->seq == seq)
+		if (pthread_cond_timedwait(&j->cv, &j->mu, &ts) == ETIMEDOUT)
+			break;
+	uint64_t s = j->seq;
+	pthread_mutex_unlock(&j->mu);
+	return s;
+}

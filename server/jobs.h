@@ -1,0 +1,123 @@
+/* jobs.h -- the job table: jobs, their states, progress and versions of
+ * the progressive image.
+ *
+ * A job is reference-counted: the table holds one reference, and anyone
+ * who finds it (the queue, a render thread, an HTTP handler) holds another
+ * until lmd_job_put.  Everything mutable in a job is guarded by its own
+ * mutex; its condition variable is broadcast on every change (state,
+ * stage, progress, a new image version), which is what long-polls, the
+ * multipart stream and the SSE feed wait on.  lmd_jobs_reap drops finished
+ * jobs older than the retention time from the table.
+ *
+ * States: queued -> running -> done | failed | cancelled, or queued ->
+ * cancelled.  A cancel of a running job sets job->cancel, which the render
+ * thread's progress callback returns to lm_render.
+ */
+#ifndef LMD_JOBS_H
+#define LMD_JOBS_H
+
+#include <jansson.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdint.h>
+#include "job_parse.h"
+#include "render.h"
+
+enum lmd_job_state {
+	LMD_QUEUED = 0, LMD_RUNNING, LMD_DONE, LMD_FAILED, LMD_CANCELLED, LMD_NSTATES
+};
+const char *lmd_job_state_name(enum lmd_job_state s);
+
+/* One version of a job's image: immutable pixels; PNG and EXR encodings
+ * made on first request and cached.  Refcounted; lmd_frame_put frees. */
+struct lmd_frame {
+	atomic_int refs;
+	uint64_t version;
+	int final;
+	float exposure;
+	struct lm_image *img;
+	pthread_mutex_t mu;
+	void *png, *exr;
+	size_t png_len, exr_len;
+};
+/* The encoding (owned by the frame, valid while a reference is held), or
+ * NULL with err set. */
+const void *lmd_frame_png(struct lmd_frame *f, size_t *len, char *err, size_t errlen);
+const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t errlen);
+void lmd_frame_put(struct lmd_frame *f);
+
+#define LMD_NSTAGES 7 /* load vpls gbuffer rows clustering columns encode */
+
+struct lmd_job {
+	atomic_int refs;
+	atomic_int cancel;
+	char id[32];
+	struct lm_jobspec spec;
+	double created;             /* wall clock, seconds since the epoch */
+	/* under mu: */
+	pthread_mutex_t mu;
+	pthread_cond_t cv;
+	enum lmd_job_state state;
+	char stage[16];
+	double progress;
+	double t_start, t_end;      /* monotonic; 0 until it happens */
+	double t_stage_start;
+	double stage_seconds[LMD_NSTAGES];
+	double first_image;         /* seconds from submission to version 1, 0 until then */
+	double t_submit;            /* monotonic */
+	char error[512];
+	struct lm_render_stats stats;
+	int has_stats;
+	struct lmd_frame *frame;    /* latest version, or NULL */
+	uint64_t seq;               /* bumped on every change */
+	struct lmd_job *next;       /* table list, under the table's lock */
+};
+
+struct lmd_jobs;
+
+/* retention: seconds a finished job stays listed. */
+struct lmd_jobs *lmd_jobs_create(double retention);
+/* Drops the table's references. */
+void lmd_jobs_destroy(struct lmd_jobs *t);
+
+/* A new queued job with a reference for the caller (and one for the
+ * table); NULL when out of memory. */
+struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec);
+/* Takes j out of the table (a submission the queue refused). */
+void lmd_jobs_remove(struct lmd_jobs *t, struct lmd_job *j);
+/* A new reference to the job, or NULL. */
+struct lmd_job *lmd_jobs_get(struct lmd_jobs *t, const char *id);
+void lmd_job_get(struct lmd_job *j);
+void lmd_job_put(struct lmd_job *j);
+/* [{job}, ...] newest first; a new reference. */
+json_t *lmd_jobs_list(struct lmd_jobs *t);
+/* Removes finished jobs older than the retention time; returns how many. */
+int lmd_jobs_reap(struct lmd_jobs *t);
+/* counts[state] over the table. */
+void lmd_jobs_counts(struct lmd_jobs *t, size_t counts[LMD_NSTATES]);
+/* Asks every running job to stop and wakes every waiter (shutdown). */
+void lmd_jobs_cancel_running(struct lmd_jobs *t);
+
+/* The job as JSON (id, state, stage, progress, seconds, error, ...). */
+json_t *lmd_job_json(struct lmd_job *j);
+/* Transitions; each broadcasts.  lmd_job_finish takes the stats (may be
+ * NULL) and, for done, the final image (ownership passes to the job). */
+void lmd_job_start(struct lmd_job *j);
+void lmd_job_stage(struct lmd_job *j, const char *stage, double progress);
+void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final);
+void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
+		    const struct lm_render_stats *st);
+/* Cancels: a queued job becomes cancelled at once, a running one is asked
+ * to stop.  Returns 1 if the job was still queued or running. */
+int lmd_job_cancel(struct lmd_job *j);
+/* The latest frame (a new reference) or NULL. */
+struct lmd_frame *lmd_job_frame(struct lmd_job *j);
+/* Waits until the job's latest version is newer than after, the job has
+ * finished, or timeout seconds pass.  Returns the latest frame (a new
+ * reference) or NULL if there is none. */
+struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double timeout);
+/* Waits until j->seq differs from seq or timeout passes; returns the new seq. */
+uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout);
+int lmd_job_finished(struct lmd_job *j);
+
+#endif

@@ -1,0 +1,269 @@
+/* main.c -- `lumatrixd`, the render service: options, signals, logs,
+ * start-up and graceful shutdown.
+ *
+ *   lumatrixd [--listen 127.0.0.1:8080] [--render-threads N]
+ *             [--max-queued N] [--memory-budget BYTES[k|M|G]]
+ *             [--retention SECONDS] [--gl auto|egl|osmesa]
+ *             [--scene-dir DIR] [--web-dir DIR] [--max-upload BYTES]
+ *             [--threads N] [--log-level debug|info|warn|error]
+ *
+ * Threads: main blocks SIGTERM/SIGINT/SIGPIPE before starting anything, so
+ * every thread inherits the mask, and then waits for a signal with
+ * sigtimedwait, reaping expired jobs once a second.  Shutdown on SIGTERM:
+ * refuse new jobs, close the queue, report every still-queued job
+ * cancelled, ask running jobs to stop (they end within one batch of
+ * columns), join the render threads, then stop HTTP (streams end once
+ * their job has ended).  The daemon writes no files, so nothing can be
+ * left half-written.  Only main reads the environment (none so far).
+ */
+#include "gl.h"
+#include "http.h"
+#include "jobs.h"
+#include "log.h"
+#include "queue.h"
+#include "render_worker.h"
+#include "scenes.h"
+#include "util.h"
+
+#include <errno.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#ifndef LM_SRCDIR
+#define LM_SRCDIR "."
+#endif
+
+struct options {
+	char host[64];
+	int port;
+	int render_threads, cpu_threads;
+	size_t max_queued, memory_budget, max_upload;
+	double retention;
+	int gl_api;
+	const char *scene_dir, *web_dir;
+	int log_level;
+};
+
+static void usage(FILE *f)
+{
+	fprintf(f,
+		"usage: lumatrixd [options]\n"
+		"  --listen HOST:PORT     address to serve on (default 127.0.0.1:8080)\n"
+		"  --render-threads N     render threads, one GL context each (default 1)\n"
+		"  --threads N            CPU threads per render (default: all cores)\n"
+		"  --max-queued N         queued jobs before 429 (default 64)\n"
+		"  --memory-budget B      resident scene memory, bytes, k/M/G suffix (default 2G)\n"
+		"  --retention SECONDS    how long finished jobs stay listed (default 3600)\n"
+		"  --max-upload B         largest .glb upload (default 64M)\n"
+		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
+		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
+		"  --web-dir DIR          folder holding index.html (default: the source's server/web)\n"
+		"  --log-level debug|info|warn|error  (default info)\n");
+}
+
+static int parse_size(const char *s, size_t *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (errno || end == s || v < 0)
+		return -1;
+	if (*end == 'k' || *end == 'K')
+		v *= 1024, end++;
+	else if (*end == 'M' || *end == 'm')
+		v *= 1024 * 1024, end++;
+	else if (*end == 'G' || *end == 'g')
+		v *= 1024.0 * 1024 * 1024, end++;
+	if (*end)
+		return -1;
+	*out = (size_t)v;
+	return 0;
+}
+
+static int parse_int(const char *s, long lo, long hi, long *out)
+{
+	char *end;
+	errno = 0;
+	long v = strtol(s, &end, 10);
+	if (errno || end == s || *end || v < lo || v > hi)
+		return -1;
+	*out = v;
+	return 0;
+}
+
+static int parse_options(int argc, char **argv, struct options *o)
+{
+	*o = (struct options){ .host = "127.0.0.1", .port = 8080, .render_threads = 1,
+			       .max_queued = 64, .memory_budget = (size_t)2 << 30,
+			       .max_upload = 64u << 20, .retention = 3600,
+			       .gl_api = LM_GL_AUTO, .log_level = LMD_LOG_INFO };
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		long n;
+		if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+			usage(stdout);
+			exit(0);
+		}
+		if (!v) {
+			fprintf(stderr, "lumatrixd: %s needs a value (lumatrixd --help)\n", a);
+			return -1;
+		}
+		i++;
+		if (!strcmp(a, "--listen")) {
+			const char *colon = strrchr(v, ':');
+			if (!colon || colon == v || (size_t)(colon - v) >= sizeof(o->host) ||
+			    parse_int(colon + 1, 0, 65535, &n)) {
+				fprintf(stderr, "lumatrixd: --listen: expected HOST:PORT, got '%s'\n", v);
+				return -1;
+			}
+			memcpy(o->host, v, (size_t)(colon - v));
+			o->host[colon - v] = 0;
+			o->port = (int)n;
+		} else if (!strcmp(a, "--render-threads") || !strcmp(a, "--threads")) {
+			if (parse_int(v, a[2] == 'r' ? 1 : 0, 64, &n)) {
+				fprintf(stderr, "lumatrixd: %s: expected 1..64, got '%s'\n", a, v);
+				return -1;
+			}
+			*(a[2] == 'r' ? &o->render_threads : &o->cpu_threads) = (int)n;
+		} else if (!strcmp(a, "--max-queued")) {
+			if (parse_int(v, 1, 1000000, &n)) {
+				fprintf(stderr, "lumatrixd: --max-queued: expected 1..1000000, got '%s'\n", v);
+				return -1;
+			}
+			o->max_queued = (size_t)n;
+		} else if (!strcmp(a, "--memory-budget") || !strcmp(a, "--max-upload")) {
+			if (parse_size(v, a[2] == 'm' && a[3] == 'e' ? &o->memory_budget
+								     : &o->max_upload)) {
+				fprintf(stderr, "lumatrixd: %s: expected bytes (k, M, G suffix), got '%s'\n", a, v);
+				return -1;
+			}
+		} else if (!strcmp(a, "--retention")) {
+			char *end;
+			o->retention = strtod(v, &end);
+			if (end == v || *end || !(o->retention >= 0)) {
+				fprintf(stderr, "lumatrixd: --retention: expected seconds, got '%s'\n", v);
+				return -1;
+			}
+		} else if (!strcmp(a, "--gl")) {
+			o->gl_api = lm_gl_api_parse(v);
+			if (o->gl_api < 0) {
+				fprintf(stderr, "lumatrixd: --gl: expected auto, egl or osmesa, got '%s'\n", v);
+				return -1;
+			}
+		} else if (!strcmp(a, "--scene-dir")) {
+			o->scene_dir = v;
+		} else if (!strcmp(a, "--web-dir")) {
+			o->web_dir = v;
+		} else if (!strcmp(a, "--log-level")) {
+			static const char *const lv[] = { "debug", "info", "warn", "error" };
+			o->log_level = -1;
+			for (int k = 0; k < 4; k++)
+				if (!strcmp(v, lv[k]))
+					o->log_level = k;
+			if (o->log_level < 0) {
+				fprintf(stderr, "lumatrixd: --log-level: expected debug, info, warn or error\n");
+				return -1;
+			}
+		} else {
+			fprintf(stderr, "lumatrixd: unknown option '%s' (lumatrixd --help)\n", a);
+			return -1;
+		}
+	}
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	struct options o;
+	struct lmd_queue queue = { 0 };
+	struct lmd_scenes *scenes = NULL;
+	struct lmd_jobs *jobs = NULL;
+	struct lmd_workers *workers = NULL;
+	struct lmd_http *http = NULL;
+	char *index_html = NULL, path[2048], err[1024];
+	size_t index_len = 0;
+	sigset_t sigs;
+	int rc = 1;
+
+	if (parse_options(argc, argv, &o))
+		return 2;
+	lmd_log_set_level(o.log_level);
+
+	sigemptyset(&sigs);
+	sigaddset(&sigs, SIGTERM);
+	sigaddset(&sigs, SIGINT);
+	sigaddset(&sigs, SIGPIPE);
+	pthread_sigmask(SIG_BLOCK, &sigs, NULL);
+
+	snprintf(path, sizeof(path), "%s/index.html",
+		 o.web_dir ? o.web_dir : LM_SRCDIR "/server/web");
+	index_html = lm_read_file(path, &index_len, err, sizeof(err));
+	if (!index_html) {
+		lmd_log(LMD_LOG_WARN, "no web page", "path=%s error=\"%s\"", path, err);
+		index_html = strdup("<!doctype html><title>lumatrixd</title><p>The web page was not found; the API is under /v1.\n");
+		index_len = strlen(index_html);
+	}
+	struct lmd_scenes_config sc = { .libdir = o.scene_dir, .memory_budget = o.memory_budget };
+	scenes = lmd_scenes_create(&sc);
+	jobs = lmd_jobs_create(o.retention);
+	if (!scenes || !jobs || lmd_queue_local_init(&queue, o.max_queued)) {
+		lmd_log(LMD_LOG_ERROR, "out of memory", NULL);
+		goto out;
+	}
+	struct lmd_workers_config wc = { .threads = o.render_threads, .gl_api = o.gl_api,
+					 .cpu_threads = o.cpu_threads, .queue = &queue,
+					 .scenes = scenes };
+	workers = lmd_workers_start(&wc, err, sizeof(err));
+	if (!workers) {
+		lmd_log(LMD_LOG_ERROR, "cannot start render threads", "error=\"%s\"", err);
+		goto out;
+	}
+	struct lmd_http_config hc = { .host = o.host, .port = o.port,
+				      .max_upload = o.max_upload, .index_html = index_html,
+				      .index_len = index_len, .jobs = jobs, .queue = &queue,
+				      .scenes = scenes, .workers = workers };
+	http = lmd_http_start(&hc, err, sizeof(err));
+	if (!http) {
+		lmd_log(LMD_LOG_ERROR, "cannot start HTTP", "error=\"%s\"", err);
+		goto stop_workers;
+	}
+	lmd_log(LMD_LOG_INFO, "listening",
+		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu queue=%s",
+		o.host, o.port, o.render_threads, o.max_queued, o.memory_budget,
+		queue.ops->name);
+
+	for (;;) {
+		struct timespec one = { 1, 0 };
+		int sig = sigtimedwait(&sigs, NULL, &one);
+		if (sig == SIGTERM || sig == SIGINT) {
+			lmd_log(LMD_LOG_INFO, "shutting down", "signal=%s",
+				sig == SIGTERM ? "TERM" : "INT");
+			break;
+		}
+		lmd_jobs_reap(jobs);
+	}
+	rc = 0;
+	lmd_http_drain(http);
+stop_workers:
+	lmd_queue_close(&queue);
+	for (struct lmd_job *j; (j = lmd_queue_drain(&queue)) != NULL;) {
+		if (!lmd_job_finished(j)) {
+			lmd_job_finish(j, LMD_CANCELLED, "the daemon shut down", NULL);
+			lmd_log(LMD_LOG_INFO, "job cancelled by shutdown", "job=%s", j->id);
+		}
+		lmd_job_put(j);
+	}
+	lmd_jobs_cancel_running(jobs);
+	lmd_workers_stop(workers);
+	lmd_http_stop(http);
+	lmd_log(LMD_LOG_INFO, "stopped", NULL);
+out:
+	lmd_queue_release(&queue);
+	lmd_jobs_destroy(jobs);
+	lmd_scenes_destroy(scenes);
+	free(index_html);
+	return rc;
+}

@@ -1,0 +1,70 @@
+/* queue.h -- where submitted jobs wait for a render thread.
+ *
+ * One fixed set of operations behind struct lmd_queue, so the daemon runs
+ * the same over different backends: queue_local.c (in-process FIFO,
+ * bounded) now, a Redis stream consumer group for the farm later.  The
+ * queue holds a job reference from push until pop hands it over.
+ *
+ * Threads: every operation is thread-safe; pop blocks the calling render
+ * thread until a job arrives or the queue is closed.
+ */
+#ifndef LMD_QUEUE_H
+#define LMD_QUEUE_H
+
+#include <stddef.h>
+
+struct lmd_job;
+
+struct lmd_queue_ops {
+	const char *name;
+	/* Takes a reference to j.  0, -EAGAIN when full, -ESHUTDOWN when closed. */
+	int (*push)(void *impl, struct lmd_job *j);
+	/* The next job (the caller owns the reference), or NULL once closed. */
+	struct lmd_job *(*pop)(void *impl);
+	size_t (*length)(void *impl);
+	/* Wakes every pop with NULL; later pushes fail. */
+	void (*close)(void *impl);
+	/* After close: the jobs still waiting, one at a time (caller owns it);
+	 * NULL when empty. */
+	struct lmd_job *(*drain)(void *impl);
+	void (*destroy)(void *impl);
+};
+
+struct lmd_queue {
+	const struct lmd_queue_ops *ops;
+	void *impl;
+};
+
+/* The in-process backend holding at most max_queued jobs (0: 1000).
+ * Returns 0 and fills *q, or -ENOMEM. */
+int lmd_queue_local_init(struct lmd_queue *q, size_t max_queued);
+
+static inline int lmd_queue_push(struct lmd_queue *q, struct lmd_job *j)
+{
+	return q->ops->push(q->impl, j);
+}
+static inline struct lmd_job *lmd_queue_pop(struct lmd_queue *q)
+{
+	return q->ops->pop(q->impl);
+}
+static inline size_t lmd_queue_length(struct lmd_queue *q)
+{
+	return q->ops->length(q->impl);
+}
+static inline void lmd_queue_close(struct lmd_queue *q)
+{
+	q->ops->close(q->impl);
+}
+static inline struct lmd_job *lmd_queue_drain(struct lmd_queue *q)
+{
+	return q->ops->drain(q->impl);
+}
+static inline void lmd_queue_release(struct lmd_queue *q)
+{
+	if (q->ops)
+		q->ops->destroy(q->impl);
+	q->ops = NULL;
+	q->impl = NULL;
+}
+
+#endif

@@ -1,0 +1,481 @@
+/* scenes.c -- the resident scene registry; see scenes.h.
+ *
+ * Owns: the entry list (library names and uploads), each entry's lm_scene,
+ * lm_bvh and VPL sets.  Locks: s->mu guards the list, refcounts, byte
+ * totals and LRU stamps; e->load_mu serialises loading one entry and
+ * tracing its VPL sets (never taken while holding s->mu, which is taken
+ * inside it).  Eviction runs under s->mu and only frees unreferenced parts.
+ */
+#include "scenes.h"
+#include "bvh.h"
+#include "log.h"
+#include "scene.h"
+#include "util.h"
+#include "vpl.h"
+
+#include <errno.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct vpl_entry {
+	struct vpl_entry *next;
+	size_t count;
+	uint64_t seed;
+	struct lm_vpl_set *set;
+	int refs;
+	uint64_t last_used;
+	size_t bytes;
+};
+
+struct entry {
+	struct entry *next;
+	char id[64], name[128];
+	int upload, deleted;
+	void *glb;           /* uploads: the file, kept for reloads */
+	size_t glb_len;
+	pthread_mutex_t load_mu;
+	/* under s->mu: */
+	struct lm_scene *scene;
+	struct lm_bvh *bvh;
+	size_t bytes;        /* scene + BVH estimate */
+	size_t ntris;
+	uint64_t generation;
+	int refs;            /* refs from lmd_scene_ref */
+	uint64_t last_used;
+	struct vpl_entry *vpls;
+};
+
+struct lmd_scene_ref {
+	struct entry *e;
+	struct vpl_entry *v;
+};
+
+struct lmd_scenes {
+	pthread_mutex_t mu;
+	struct entry *entries;
+	char libdir[1024];
+	int has_libdir;
+	size_t budget, max_uploads, nuploads;
+	size_t bytes, evictions;
+	uint64_t clock, next_generation, next_upload;
+};
+
+static size_t scene_bytes(const struct lm_scene *sc)
+{
+	size_t b = sizeof(*sc) + sc->nverts * 8 * sizeof(float) + sc->ntris * 4 * sizeof(uint32_t) +
+		   sc->nmaterials * sizeof(struct lm_material) +
+		   sc->nlights * sizeof(struct lm_light) + sc->nemissive * sizeof(uint32_t);
+	for (size_t i = 0; i < sc->ntextures; i++)
+		b += (size_t)sc->textures[i].width * sc->textures[i].height * 4;
+	return b + sc->ntris * 64; /* Embree BVH: roughly 64 bytes a triangle */
+}
+
+static struct entry *entry_new(const char *id, const char *name)
+{
+	struct entry *e = calloc(1, sizeof(*e));
+	if (!e)
+		return NULL;
+	snprintf(e->id, sizeof(e->id), "%s", id);
+	snprintf(e->name, sizeof(e->name), "%s", name);
+	pthread_mutex_init(&e->load_mu, NULL);
+	return e;
+}
+
+static void vpl_free_all(struct lmd_scenes *s, struct entry *e)
+{
+	while (e->vpls) {
+		struct vpl_entry *v = e->vpls;
+		e->vpls = v->next;
+		s->bytes -= v->bytes;
+		lm_vpl_set_free(v->set);
+		free(v);
+	}
+}
+
+/* Drops the resident parts of e (s->mu held, e unreferenced). */
+static void unload(struct lmd_scenes *s, struct entry *e)
+{
+	vpl_free_all(s, e);
+	lm_bvh_destroy(e->bvh);
+	lm_scene_free(e->scene);
+	e->bvh = NULL;
+	e->scene = NULL;
+	s->bytes -= e->bytes;
+	e->bytes = 0;
+	e->generation = 0;
+}
+
+static void entry_free(struct lmd_scenes *s, struct entry *e)
+{
+	unload(s, e);
+	pthread_mutex_destroy(&e->load_mu);
+	free(e->glb);
+	free(e);
+}
+
+/* Frees least recently used unreferenced parts until the budget fits
+ * (s->mu held). */
+static void evict(struct lmd_scenes *s)
+{
+	while (s->budget && s->bytes > s->budget) {
+		struct entry *best_e = NULL;
+		struct vpl_entry *best_v = NULL, **best_link = NULL;
+		uint64_t best = UINT64_MAX;
+		for (struct entry *e = s->entries; e; e = e->next) {
+			if (!e->scene)
+				continue;
+			if (e->refs == 0 && e->last_used < best) {
+				best = e->last_used;
+				best_e = e;
+				best_v = NULL;
+			}
+			for (struct vpl_entry **l = &e->vpls; *l; l = &(*l)->next)
+				if ((*l)->refs == 0 && (*l)->last_used < best) {
+					best = (*l)->last_used;
+					best_e = NULL;
+					best_v = *l;
+					best_link = l;
+				}
+		}
+		if (best_v) {
+			*best_link = best_v->next;
+			s->bytes -= best_v->bytes;
+			lm_vpl_set_free(best_v->set);
+			free(best_v);
+		} else if (best_e) {
+			lmd_log(LMD_LOG_INFO, "scene evicted", "scene=%s bytes=%zu", best_e->id,
+				best_e->bytes);
+			unload(s, best_e);
+		} else {
+			break; /* everything left is in use */
+		}
+		s->evictions++;
+	}
+}
+
+struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c)
+{
+	struct lmd_scenes *s = calloc(1, sizeof(*s));
+	if (!s)
+		return NULL;
+	pthread_mutex_init(&s->mu, NULL);
+	if (c->libdir) {
+		snprintf(s->libdir, sizeof(s->libdir), "%s", c->libdir);
+		s->has_libdir = 1;
+	}
+	s->budget = c->memory_budget;
+	s->max_uploads = c->max_uploads ? c->max_uploads : 64;
+	s->next_generation = 1;
+	s->next_upload = 1;
+	struct entry **tail = &s->entries;
+	for (const char *const *n = lm_scene_library(); n && *n; n++) {
+		struct entry *e = entry_new(*n, *n);
+		if (!e)
+			continue;
+		*tail = e;
+		tail = &e->next;
+	}
+	return s;
+}
+
+void lmd_scenes_destroy(struct lmd_scenes *s)
+{
+	if (!s)
+		return;
+	while (s->entries) {
+		struct entry *e = s->entries;
+		s->entries = e->next;
+		entry_free(s, e);
+	}
+	pthread_mutex_destroy(&s->mu);
+	free(s);
+}
+
+static struct entry *find(struct lmd_scenes *s, const char *id)
+{
+	for (struct entry *e = s->entries; e; e = e->next)
+		if (!strcmp(e->id, id))
+			return e;
+	return NULL;
+}
+
+int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
+		      char *id, size_t idlen, char *err, size_t errlen)
+{
+	struct lm_scene *sc = NULL;
+	struct lm_bvh *bvh = NULL;
+	struct entry *e = NULL;
+	char ebuf[512];
+
+	pthread_mutex_lock(&s->mu);
+	int full = s->nuploads >= s->max_uploads;
+	pthread_mutex_unlock(&s->mu);
+	if (full) {
+		lm_seterr(err, errlen, "at most %zu uploaded scenes are stored", s->max_uploads);
+		return -ENOSPC;
+	}
+	sc = lm_scene_load_memory(glb, len, name, ebuf, sizeof(ebuf));
+	if (!sc) {
+		lm_seterr(err, errlen, "invalid glTF: %s", ebuf);
+		return -EINVAL;
+	}
+	bvh = lm_bvh_create(sc, ebuf, sizeof(ebuf));
+	if (!bvh) {
+		lm_seterr(err, errlen, "BVH: %s", ebuf);
+		lm_scene_free(sc);
+		return -EINVAL;
+	}
+	e = entry_new("", name);
+	if (e)
+		e->glb = malloc(len ? len : 1);
+	if (!e || !e->glb) {
+		if (e)
+			entry_free(s, e);
+		lm_bvh_destroy(bvh);
+		lm_scene_free(sc);
+		lm_seterr(err, errlen, "out of memory");
+		return -ENOMEM;
+	}
+	memcpy(e->glb, glb, len);
+	e->glb_len = len;
+	e->upload = 1;
+	e->scene = sc;
+	e->bvh = bvh;
+	e->ntris = sc->ntris;
+	e->bytes = scene_bytes(sc);
+
+	pthread_mutex_lock(&s->mu);
+	snprintf(e->id, sizeof(e->id), "u-%llu", (unsigned long long)s->next_upload++);
+	e->generation = s->next_generation++;
+	e->last_used = ++s->clock;
+	s->bytes += e->bytes;
+	s->nuploads++;
+	struct entry **tail = &s->entries;
+	while (*tail)
+		tail = &(*tail)->next;
+	*tail = e;
+	snprintf(id, idlen, "%s", e->id);
+	evict(s);
+	pthread_mutex_unlock(&s->mu);
+	return 0;
+}
+
+int lmd_scenes_delete(struct lmd_scenes *s, const char *id)
+{
+	int rc = 0;
+	pthread_mutex_lock(&s->mu);
+	struct entry **l = &s->entries;
+	while (*l && strcmp((*l)->id, id))
+		l = &(*l)->next;
+	struct entry *e = *l;
+	if (!e) {
+		rc = -ENOENT;
+	} else if (!e->upload) {
+		rc = -EPERM;
+	} else {
+		*l = e->next;
+		s->nuploads--;
+		e->deleted = 1;
+		if (e->refs == 0)
+			entry_free(s, e);
+	}
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+int lmd_scenes_exists(struct lmd_scenes *s, const char *id)
+{
+	pthread_mutex_lock(&s->mu);
+	int r = find(s, id) != NULL;
+	pthread_mutex_unlock(&s->mu);
+	return r;
+}
+
+/* Loads e's scene and BVH if not resident (e->load_mu held). */
+static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_t errlen)
+{
+	pthread_mutex_lock(&s->mu);
+	int resident = e->scene != NULL;
+	pthread_mutex_unlock(&s->mu);
+	if (resident)
+		return 0;
+	double t = lm_now();
+	struct lm_scene *sc =
+		e->upload ? lm_scene_load_memory(e->glb, e->glb_len, e->name, err, errlen)
+			  : lm_scene_open(e->id, s->has_libdir ? s->libdir : NULL, err, errlen);
+	if (!sc)
+		return -EINVAL;
+	struct lm_bvh *bvh = lm_bvh_create(sc, err, errlen);
+	if (!bvh) {
+		lm_scene_free(sc);
+		return -EINVAL;
+	}
+	pthread_mutex_lock(&s->mu);
+	e->scene = sc;
+	e->bvh = bvh;
+	e->ntris = sc->ntris;
+	e->bytes = scene_bytes(sc);
+	e->generation = s->next_generation++;
+	s->bytes += e->bytes;
+	pthread_mutex_unlock(&s->mu);
+	lmd_log(LMD_LOG_INFO, "scene loaded", "scene=%s triangles=%zu bytes=%zu seconds=%.3f",
+		e->id, sc->ntris, e->bytes, lm_now() - t);
+	return 0;
+}
+
+struct lmd_scene_ref *lmd_scenes_acquire(struct lmd_scenes *s, const char *id, char *err,
+					 size_t errlen)
+{
+	struct lmd_scene_ref *r = calloc(1, sizeof(*r));
+	if (!r) {
+		lm_seterr(err, errlen, "out of memory");
+		return NULL;
+	}
+	pthread_mutex_lock(&s->mu);
+	struct entry *e = find(s, id);
+	if (e) {
+		e->refs++; /* pins it: evict() and delete leave it alone */
+		e->last_used = ++s->clock;
+	}
+	pthread_mutex_unlock(&s->mu);
+	if (!e) {
+		lm_seterr(err, errlen, "scene: unknown scene '%s'", id);
+		free(r);
+		return NULL;
+	}
+	r->e = e;
+	pthread_mutex_lock(&e->load_mu);
+	int rc = ensure_loaded(s, e, err, errlen);
+	pthread_mutex_unlock(&e->load_mu);
+	if (rc) {
+		lmd_scenes_release(s, r);
+		return NULL;
+	}
+	pthread_mutex_lock(&s->mu);
+	evict(s);
+	pthread_mutex_unlock(&s->mu);
+	return r;
+}
+
+const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r)
+{
+	return r->e->scene;
+}
+
+const struct lm_bvh *lmd_scene_ref_bvh(const struct lmd_scene_ref *r)
+{
+	return r->e->bvh;
+}
+
+uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r)
+{
+	return r->e->generation;
+}
+
+const struct lm_vpl_set *lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r,
+					    size_t count, uint64_t seed, int *cached,
+					    char *err, size_t errlen)
+{
+	struct entry *e = r->e;
+	struct vpl_entry *v = NULL;
+	if (r->v)
+		return r->v->set;
+	*cached = 1;
+	pthread_mutex_lock(&e->load_mu);
+	pthread_mutex_lock(&s->mu);
+	for (v = e->vpls; v; v = v->next)
+		if (v->count == count && v->seed == seed)
+			break;
+	if (v) {
+		v->refs++;
+		v->last_used = ++s->clock;
+	}
+	pthread_mutex_unlock(&s->mu);
+	if (!v) {
+		*cached = 0;
+		struct lm_vpl_params vp = { .count = count, .seed = seed };
+		struct lm_vpl_set *set = lm_vpl_trace(e->scene, e->bvh, &vp, err, errlen);
+		if (set)
+			v = calloc(1, sizeof(*v));
+		if (!v) {
+			if (set)
+				lm_seterr(err, errlen, "out of memory");
+			lm_vpl_set_free(set);
+			pthread_mutex_unlock(&e->load_mu);
+			return NULL;
+		}
+		v->count = count;
+		v->seed = seed;
+		v->set = set;
+		v->refs = 1;
+		v->bytes = sizeof(*set) + set->count * sizeof(set->vpls[0]);
+		pthread_mutex_lock(&s->mu);
+		v->last_used = ++s->clock;
+		v->next = e->vpls;
+		e->vpls = v;
+		s->bytes += v->bytes;
+		evict(s);
+		pthread_mutex_unlock(&s->mu);
+	}
+	pthread_mutex_unlock(&e->load_mu);
+	r->v = v;
+	return v->set;
+}
+
+void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r)
+{
+	if (!r)
+		return;
+	pthread_mutex_lock(&s->mu);
+	if (r->v)
+		r->v->refs--;
+	struct entry *e = r->e;
+	if (--e->refs == 0 && e->deleted)
+		entry_free(s, e);
+	else
+		evict(s);
+	pthread_mutex_unlock(&s->mu);
+	free(r);
+}
+
+int lmd_scenes_current(struct lmd_scenes *s, uint64_t generation)
+{
+	int r = 0;
+	pthread_mutex_lock(&s->mu);
+	for (struct entry *e = s->entries; e && !r; e = e->next)
+		r = e->scene && e->generation == generation;
+	pthread_mutex_unlock(&s->mu);
+	return r;
+}
+
+json_t *lmd_scenes_list(struct lmd_scenes *s)
+{
+	json_t *a = json_array();
+	pthread_mutex_lock(&s->mu);
+	for (struct entry *e = s->entries; e; e = e->next) {
+		size_t nv = 0, bytes = e->bytes;
+		for (struct vpl_entry *v = e->vpls; v; v = v->next)
+			nv++, bytes += v->bytes;
+		json_array_append_new(
+			a, json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i}", "id", e->id,
+				     "name", e->name, "source", e->upload ? "upload" : "library",
+				     "resident", e->scene != NULL, "bytes", (json_int_t)bytes,
+				     "triangles", (json_int_t)e->ntris, "vpl_sets",
+				     (json_int_t)nv, "in_use", e->refs));
+	}
+	pthread_mutex_unlock(&s->mu);
+	return a;
+}
+
+void lmd_scenes_stats(struct lmd_scenes *s, size_t *bytes, size_t *resident, size_t *evictions)
+{
+	pthread_mutex_lock(&s->mu);
+	*bytes = s->bytes;
+	*resident = 0;
+	for (struct entry *e = s->entries; e; e = e->next)
+		*resident += e->scene != NULL;
+	*evictions = s->evictions;
+	pthread_mutex_unlock(&s->mu);
+}

@@ -1,0 +1,79 @@
+/* scenes.h -- the daemon's resident scene registry.
+ *
+ * Entries: the built-in library (id = the name, loaded from libdir on first
+ * use) and uploads (.glb bodies, id "u-N", validated by loading them on
+ * upload; the bytes stay so an evicted upload can be reloaded).  A resident
+ * entry holds the lm_scene, its Embree BVH and a cache of VPL sets keyed by
+ * (count, seed).  Render threads keep their own GL oracles per scene and
+ * ask lmd_scenes_current() whether a scene generation is still resident.
+ *
+ * Memory: every resident part is counted (lmd_scene_bytes); after each
+ * load or VPL trace the least recently used unreferenced parts (whole
+ * scenes, or VPL sets) are dropped until the total fits the budget.  A
+ * scene or VPL set a job has acquired is never dropped, so the total may
+ * exceed the budget while jobs hold more than it.
+ *
+ * Threads: every function is thread-safe.  Loads and VPL traces run with
+ * the registry lock released (an entry's own lock serialises loads of it).
+ */
+#ifndef LMD_SCENES_H
+#define LMD_SCENES_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <jansson.h>
+
+struct lm_scene;
+struct lm_bvh;
+struct lm_vpl_set;
+struct lmd_scenes;
+struct lmd_scene_ref;
+
+struct lmd_scenes_config {
+	const char *libdir;     /* NULL: the build's scene folder */
+	size_t memory_budget;   /* bytes; 0: unlimited */
+	size_t max_uploads;     /* 0: 64 */
+};
+
+struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c);
+/* Frees everything; no ref may be outstanding. */
+void lmd_scenes_destroy(struct lmd_scenes *s);
+
+/* Loads a .glb from memory.  On success writes the new id into id and
+ * returns 0; on a bad file returns -EINVAL with the loader's message in
+ * err; -ENOSPC when max_uploads are stored. */
+int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
+		      char *id, size_t idlen, char *err, size_t errlen);
+/* Removes an upload (it is freed when the last job using it ends).
+ * Returns 0, -ENOENT, or -EPERM for a library scene. */
+int lmd_scenes_delete(struct lmd_scenes *s, const char *id);
+/* 1 if id names a library scene or a stored upload. */
+int lmd_scenes_exists(struct lmd_scenes *s, const char *id);
+
+/* Pins the scene (loading it and building the BVH if needed).  Returns a
+ * ref the caller ends with lmd_scenes_release, or NULL with err set. */
+struct lmd_scene_ref *lmd_scenes_acquire(struct lmd_scenes *s, const char *id, char *err,
+					 size_t errlen);
+const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r);
+const struct lm_bvh *lmd_scene_ref_bvh(const struct lmd_scene_ref *r);
+/* A number unique to this load of the scene (changes when reloaded). */
+uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r);
+/* The VPL set for (count, seed) with the scene's own sky, traced on first
+ * use and pinned by this ref (one set per ref).  NULL with err set on
+ * failure.  *cached says whether it came from the cache. */
+const struct lm_vpl_set *lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r,
+					    size_t count, uint64_t seed, int *cached,
+					    char *err, size_t errlen);
+void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r);
+
+/* 1 while the scene load numbered generation is resident. */
+int lmd_scenes_current(struct lmd_scenes *s, uint64_t generation);
+
+/* [{"id", "name", "source": "library"|"upload", "resident", "bytes",
+ *   "triangles", "vpl_sets", "in_use"}, ...]; a new reference. */
+json_t *lmd_scenes_list(struct lmd_scenes *s);
+/* Resident bytes, resident scene count, evictions so far. */
+void lmd_scenes_stats(struct lmd_scenes *s, size_t *bytes, size_t *resident,
+		      size_t *evictions);
+
+#endif
