@@ -108,7 +108,7 @@ test-only: build
 	$(BUILD)/tests/run $(TESTS)
 
 run: all
-	$(BUILD)/lumatrix render cornell -o out.png -o out.exr --stats stats.json
+	$(BUILD)/lumatrix render cornell --method mrcs --rows 300 --columns 900 -o out.png -o out.exr --stats stats.json
 
 bench: all
 	@$(MAKE) --no-print-directory bench-only
