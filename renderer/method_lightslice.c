@@ -1,8 +1,555 @@
+/* method_lightslice.c -- LightSlice (Ou and Pellacini 2011; the course
+ * notes; DESIGN.md section 4): a global clustering of the lights, refined
+ * differently in every slice of the gather points.
+ *
+ *   1. slices: the valid pixels are cut by a kd-tree over (position /
+ *      scene diagonal, NORMAL_SCALE * normal), always splitting the most
+ *      populous leaf at the median of its widest dimension, into `slices`
+ *      leaves;
+ *   2. rows: one random pixel per slice (the reduced matrix has one row
+ *      per slice, cluster.h's layout);
+ *   3. global clustering: lm_cluster_mrcs into columns / 2 clusters;
+ *   4. per slice (lm_parallel_for over slices): the rows of the slice and
+ *      of its `neighbours` nearest slices (by centroid) form the local
+ *      reduced columns -- one row alone is too little to cluster, as the
+ *      notes say.  The costliest cluster under the MRCS cost of the local
+ *      columns is split along a random direction at the best sweep
+ *      position (median where no position lowers the cost) until the slice
+ *      has `columns` clusters or no cluster has local cost;
+ *   5. representatives: in slice s, member j of cluster C is drawn with
+ *      probability q_j / Q_C, q_j = 0.8 wL_j / WL_C + 0.2 g_j / G_C (wL the
+ *      local norm, g the global norm, or the power where the cluster has
+ *      no global norm), weight Q_C / q_j: unbiased per slice, and no
+ *      member is left out where the few local rows miss it.  The draw is
+ *      an exponential race with ONE random number per light and pass
+ *      shared by every slice (key E_j / q_j, E_j ~ Exp(1)): each slice
+ *      still draws with its own probabilities, but slices with similar
+ *      ones pick the same light, and a light picked by several slices is
+ *      one shadow map (lm_oracle_add_group_columns, a weight per slice);
+ *   6. passes as in MRCS: new races over the same slices and rows.
+ */
+#include "cluster.h"
 #include "method_local.h"
+#include "scene.h"
 #include "util.h"
+
 #include <errno.h>
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define NORMAL_SCALE 0.3f
+#define GROUP_BATCH 16
+
+/* ---- slicing ---------------------------------------------------------- */
+
+static int cmp_by_dim(const void *a, const void *b, void *ctx)
+{
+	const float *feat = ctx; /* pre-offset by the dimension */
+	float x = feat[6 * *(const uint32_t *)a], y = feat[6 * *(const uint32_t *)b];
+	return x < y ? -1 : x > y;
+}
+
+/* Cuts the valid pixels into at most S slices; group[i] the slice of pixel
+ * i (0 for invalid ones), centroids (6 floats per slice).  Returns the
+ * slice count, or -ENOMEM. */
+static long make_slices(const struct lm_job *j, int S, uint32_t *group, float **cent_out,
+			uint32_t **pix_out, uint32_t **start_out)
+{
+	const struct lm_gbuffer *g = j->gbuf;
+	size_t npix = (size_t)g->width * g->height, nv = 0;
+	float diag = lm_scene_diagonal(j->scene);
+	if (!(diag > 0))
+		diag = 1;
+	float *feat = malloc(npix * 6 * sizeof(float));
+	uint32_t *pix = malloc((npix ? npix : 1) * sizeof(uint32_t));
+	uint32_t *start = malloc(((size_t)S + 1) * sizeof(uint32_t));
+	float *cent = calloc((size_t)S * 6, sizeof(float));
+	if (!feat || !pix || !start || !cent) {
+		free(feat);
+		free(pix);
+		free(start);
+		free(cent);
+		return -ENOMEM;
+	}
+	for (size_t i = 0; i < npix; i++) {
+		group[i] = 0;
+		if (!g->valid[i])
+			continue;
+		for (int a = 0; a < 3; a++) {
+			feat[6 * i + a] = g->points[i].pos[a] / diag;
+			feat[6 * i + 3 + a] = NORMAL_SCALE * g->points[i].nrm[a];
+		}
+		pix[nv++] = (uint32_t)i;
+	}
+	/* Leaves are runs [start[s], start[s+1]) of pix. */
+	long ns = nv ? 1 : 0;
+	start[0] = 0;
+	start[1] = (uint32_t)nv;
+	while (ns < S) {
+		long best = -1;
+		for (long s = 0; s < ns; s++)
+			if (start[s + 1] - start[s] >= 2 &&
+			    (best < 0 || start[s + 1] - start[s] > start[best + 1] - start[best]))
+				best = s;
+		if (best < 0)
+			break;
+		uint32_t b = start[best], e = start[best + 1];
+		float lo[6], hi[6];
+		for (int d = 0; d < 6; d++)
+			lo[d] = FLT_MAX, hi[d] = -FLT_MAX;
+		for (uint32_t k = b; k < e; k++)
+			for (int d = 0; d < 6; d++) {
+				float x = feat[6 * pix[k] + d];
+				lo[d] = fminf(lo[d], x);
+				hi[d] = fmaxf(hi[d], x);
+			}
+		int dim = 0;
+		for (int d = 1; d < 6; d++)
+			if (hi[d] - lo[d] > hi[dim] - lo[dim])
+				dim = d;
+		qsort_r(&pix[b], e - b, sizeof(uint32_t), cmp_by_dim, feat + dim);
+		memmove(&start[best + 2], &start[best + 1], (size_t)(ns - best) * sizeof(uint32_t));
+		start[best + 1] = b + (e - b) / 2;
+		ns++;
+	}
+	for (long s = 0; s < ns; s++) {
+		for (uint32_t k = start[s]; k < start[s + 1]; k++) {
+			group[pix[k]] = (uint32_t)s;
+			for (int d = 0; d < 6; d++)
+				cent[6 * s + d] += feat[6 * pix[k] + d];
+		}
+		for (int d = 0; d < 6; d++)
+			cent[6 * s + d] /= (float)(start[s + 1] - start[s]);
+	}
+	free(feat);
+	*cent_out = cent;
+	*pix_out = pix;
+	*start_out = start;
+	return ns;
+}
+
+/* ---- per-slice refinement -------------------------------------------- */
+
+struct ls {
+	const struct lm_clustering *cl;
+	const float *reduced;  /* n x dim */
+	size_t n, dim, nslices;
+	const uint32_t *nbr;   /* per slice: L row indices (itself first) */
+	size_t L;              /* rows per slice */
+	size_t budget;         /* clusters per slice */
+	const float *power;
+	const float *race;     /* n: E_j ~ Exp(1), this pass */
+	uint64_t seed;
+	uint32_t *out_rep;     /* nslices x budget (UINT32_MAX: none) */
+	float *out_w;
+	int failed;
+};
+
+struct lc { uint32_t b, e, global; double cost; };
+
+struct scratch {
+	uint32_t *perm;
+	float *loc;    /* n x D local columns */
+	double *wl;    /* n local norms */
+	struct { float key; uint32_t j; } *kv;
+	double *sum;
+	struct lc *cls;
+	float *dir;
+};
+
+static double local_cost(const struct scratch *s, size_t D, uint32_t b, uint32_t e, double *sum)
+{
+	double W = 0, n2 = 0;
+	memset(sum, 0, D * sizeof(double));
+	for (uint32_t k = b; k < e; k++) {
+		uint32_t j = s->perm[k];
+		W += s->wl[j];
+		for (size_t d = 0; d < D; d++)
+			sum[d] += s->loc[(size_t)j * D + d];
+	}
+	for (size_t d = 0; d < D; d++)
+		n2 += sum[d] * sum[d];
+	double c = W * W - n2;
+	return c > 0 ? c : 0;
+}
+
+static int cmp_kv(const void *a, const void *b)
+{
+	float x = *(const float *)a, y = *(const float *)b;
+	return x < y ? -1 : x > y;
+}
+
+/* Splits cls[c] (cost > 0, >= 2 members) into cls[c] and cls[nc]. */
+static void split_local(struct scratch *s, size_t D, struct lc *cls, size_t c, size_t nc,
+			lm_rng *rng)
+{
+	uint32_t b = cls[c].b, e = cls[c].e, m = e - b;
+	for (size_t d = 0; d < D; d++) { /* Gaussian direction (Box-Muller) */
+		double u1 = lm_rng_double(rng) + 1e-12, u2 = lm_rng_double(rng);
+		s->dir[d] = (float)(sqrt(-2 * log(u1)) * cos(2 * M_PI * u2));
+	}
+	for (uint32_t k = 0; k < m; k++) {
+		uint32_t j = s->perm[b + k];
+		double pr = 0;
+		for (size_t d = 0; d < D; d++)
+			pr += s->loc[(size_t)j * D + d] * s->dir[d];
+		s->kv[k].key = s->wl[j] > 0 ? (float)(pr / s->wl[j]) : 0;
+		s->kv[k].j = j;
+	}
+	qsort(s->kv, m, sizeof(*s->kv), cmp_kv);
+	for (uint32_t k = 0; k < m; k++)
+		s->perm[b + k] = s->kv[k].j;
+	/* Sweep: left sums grow, right = total - left. */
+	double *tot = s->sum, *left = s->sum + D;
+	double Wt = 0, best = cls[c].cost, Wl = 0;
+	uint32_t cut = 0;
+	for (uint32_t k = b; k < e; k++)
+		Wt += s->wl[s->perm[k]];
+	local_cost(s, D, b, e, tot);
+	memset(left, 0, D * sizeof(double));
+	for (uint32_t k = 1; k < m; k++) {
+		uint32_t j = s->perm[b + k - 1];
+		Wl += s->wl[j];
+		double nl = 0, nr = 0;
+		for (size_t d = 0; d < D; d++) {
+			left[d] += s->loc[(size_t)j * D + d];
+			double r = tot[d] - left[d];
+			nl += left[d] * left[d];
+			nr += r * r;
+		}
+		double cst = (Wl * Wl - nl) + ((Wt - Wl) * (Wt - Wl) - nr);
+		if (cst < best) {
+			best = cst;
+			cut = k;
+		}
+	}
+	if (!cut)
+		cut = m / 2;
+	cls[nc] = (struct lc){ b + cut, e, cls[c].global, 0 };
+	cls[c].e = b + cut;
+	cls[c].cost = local_cost(s, D, cls[c].b, cls[c].e, s->sum);
+	cls[nc].cost = local_cost(s, D, cls[nc].b, cls[nc].e, s->sum);
+}
+
+static void refine_slice(const struct ls *x, struct scratch *s, size_t sl)
+{
+	const struct lm_clustering *cl = x->cl;
+	size_t D = 3 * x->L, n = x->n;
+	const uint32_t *rows = &x->nbr[sl * x->L];
+	for (size_t j = 0; j < n; j++) {
+		double w2 = 0;
+		for (size_t l = 0; l < x->L; l++)
+			for (int ch = 0; ch < 3; ch++) {
+				float v = x->reduced[j * x->dim + 3 * rows[l] + ch];
+				s->loc[j * D + 3 * l + ch] = v;
+				w2 += (double)v * v;
+			}
+		s->wl[j] = sqrt(w2);
+	}
+	memcpy(s->perm, cl->members, n * sizeof(uint32_t));
+	size_t nc = cl->nclusters;
+	for (size_t c = 0; c < nc; c++) {
+		s->cls[c] = (struct lc){ cl->offsets[c], cl->offsets[c + 1], (uint32_t)c, 0 };
+		s->cls[c].cost = local_cost(s, D, s->cls[c].b, s->cls[c].e, s->sum);
+	}
+	lm_rng rng;
+	lm_rng_seed(&rng, x->seed, 0x511ceu + sl);
+	while (nc < x->budget) {
+		long best = -1;
+		for (size_t c = 0; c < nc; c++)
+			if (s->cls[c].cost > 0 && s->cls[c].e - s->cls[c].b >= 2 &&
+			    (best < 0 || s->cls[c].cost > s->cls[best].cost))
+				best = (long)c;
+		if (best < 0)
+			break;
+		split_local(s, D, s->cls, (size_t)best, nc, &rng);
+		nc++;
+	}
+	/* Representatives: the shared exponential race. */
+	uint32_t *orep = &x->out_rep[sl * x->budget];
+	float *ow = &x->out_w[sl * x->budget];
+	for (size_t c = 0; c < x->budget; c++)
+		orep[c] = UINT32_MAX, ow[c] = 0;
+	for (size_t c = 0; c < nc; c++) {
+		uint32_t b = s->cls[c].b, e = s->cls[c].e;
+		double WL = 0, G = 0, P = 0;
+		for (uint32_t k = b; k < e; k++) {
+			uint32_t j = s->perm[k];
+			WL += s->wl[j];
+			G += cl->norm ? cl->norm[j] : 0;
+			P += x->power ? x->power[j] : 1;
+		}
+		int use_g = G > 0;
+		double Gs = use_g ? G : P;
+		double best = INFINITY, qbest = 0, Q = 0;
+		uint32_t rep = UINT32_MAX;
+		for (uint32_t k = b; k < e; k++) {
+			uint32_t j = s->perm[k];
+			double gj = use_g ? cl->norm[j] : (x->power ? x->power[j] : 1);
+			double q = (WL > 0 ? 0.8 * s->wl[j] / WL : 0) +
+				   (Gs > 0 ? (WL > 0 ? 0.2 : 1.0) * gj / Gs : 0);
+			if (WL <= 0 && Gs <= 0)
+				q = 1;
+			Q += q;
+			if (q > 0 && x->race[j] / q < best) {
+				best = x->race[j] / q;
+				qbest = q;
+				rep = j;
+			}
+		}
+		if (rep != UINT32_MAX) {
+			orep[c] = rep;
+			ow[c] = (float)(Q / qbest);
+		}
+	}
+}
+
+static void refine_chunk(void *ctx, size_t begin, size_t end)
+{
+	struct ls *x = ctx;
+	size_t n = x->n, D = 3 * x->L;
+	struct scratch s = { 0 };
+	s.perm = malloc(n * sizeof(uint32_t));
+	s.loc = malloc(n * D * sizeof(float));
+	s.wl = malloc(n * sizeof(double));
+	s.kv = malloc(n * sizeof(*s.kv));
+	s.sum = malloc(2 * D * sizeof(double));
+	s.cls = malloc((x->budget + x->cl->nclusters + 1) * sizeof(struct lc));
+	s.dir = malloc(D * sizeof(float));
+	if (!s.perm || !s.loc || !s.wl || !s.kv || !s.sum || !s.cls || !s.dir)
+		x->failed = 1;
+	else
+		for (size_t sl = begin; sl < end; sl++)
+			refine_slice(x, &s, sl);
+	free(s.perm);
+	free(s.loc);
+	free(s.wl);
+	free(s.kv);
+	free(s.sum);
+	free(s.cls);
+	free(s.dir);
+}
+
+/* ---- the method ------------------------------------------------------- */
+
+struct pair { uint32_t rep, slice; float w; };
+
+static int cmp_pair(const void *a, const void *b)
+{
+	const struct pair *x = a, *y = b;
+	if (x->rep != y->rep)
+		return x->rep < y->rep ? -1 : 1;
+	return x->slice < y->slice ? -1 : x->slice > y->slice;
+}
+
+/* Renders the pairs (sorted by rep) as distinct columns in a random
+ * order, GROUP_BATCH at a time, publishing progressive images. */
+static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size_t ns, int pass,
+			double f0, double f1, uint64_t seed, size_t *ndistinct)
+{
+	size_t nd = 0;
+	uint32_t *first = malloc((np + 1) * sizeof(uint32_t));
+	float *w = malloc(GROUP_BATCH * ns * sizeof(float));
+	uint32_t idx[GROUP_BATCH];
+	int rc = 0;
+	double last = lm_now();
+	if (!first || !w) {
+		rc = -ENOMEM;
+		lm_seterr(j->err, j->errlen, "out of memory");
+		goto out;
+	}
+	for (size_t k = 0; k < np; k++)
+		if (!k || pr[k].rep != pr[k - 1].rep)
+			first[nd++] = (uint32_t)k;
+	first[nd] = (uint32_t)np;
+	*ndistinct = nd;
+	/* Shuffle the distinct columns (their run starts move together). */
+	uint32_t *order = malloc((nd ? nd : 1) * sizeof(uint32_t));
+	if (!order) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	lm_rng rng;
+	lm_rng_seed(&rng, seed, 0x0de5u);
+	for (size_t k = 0; k < nd; k++)
+		order[k] = (uint32_t)k;
+	for (size_t k = nd; k > 1; k--) {
+		uint32_t r = lm_rng_below(&rng, (uint32_t)k), t = order[k - 1];
+		order[k - 1] = order[r];
+		order[r] = t;
+	}
+	if ((rc = lm_oracle_clear(j->oracle)) != 0)
+		goto out2;
+	for (size_t done = 0; done < nd;) {
+		size_t b = nd - done < GROUP_BATCH ? nd - done : GROUP_BATCH;
+		memset(w, 0, b * ns * sizeof(float));
+		for (size_t k = 0; k < b; k++) {
+			uint32_t d = order[done + k];
+			idx[k] = pr[first[d]].rep;
+			for (uint32_t q = first[d]; q < first[d + 1]; q++)
+				w[k * ns + pr[q].slice] += pr[q].w;
+		}
+		if ((rc = lm_oracle_add_group_columns(j->oracle, idx, w, b)) != 0) {
+			lm_seterr(j->err, j->errlen, "rendering slice columns failed (%d)", rc);
+			goto out2;
+		}
+		done += b;
+		j->stats->columns += b;
+		double now = lm_now(), every = j->params->progress_interval;
+		double frac = f0 + (f1 - f0) * (double)done / nd;
+		if (done < nd && (every < 0 || now - last > (every > 0 ? every : 0.5))) {
+			last = now;
+			rc = lm_job_publish(j, "columns", frac, (float)nd / done, pass, pass);
+		} else if (done < nd) {
+			rc = lm_job_report(j, "columns", frac);
+		}
+		if (rc)
+			goto out2;
+	}
+	rc = lm_job_end_pass(j, 1.0f);
+out2:
+	free(order);
+out:
+	free(first);
+	free(w);
+	return rc;
+}
+
 int lm_method_lightslice(struct lm_job *j)
 {
-	lm_seterr(j->err, j->errlen, "lightslice: not yet");
-	return -ENOSYS;
+	const struct lm_render_params *p = j->params;
+	size_t n = j->vset->count, npix = (size_t)j->gbuf->width * j->gbuf->height;
+	struct lm_clustering cl = LM_CLUSTERING_INIT;
+	uint32_t *group = malloc(npix * sizeof(uint32_t)), *spix = NULL, *start = NULL;
+	uint32_t *rowpix = NULL, *nbr = NULL, *orep = NULL;
+	float *cent = NULL, *reduced = NULL, *power = lm_job_vpl_powers(j), *race = NULL;
+	float *ow = NULL;
+	struct pair *pairs = NULL;
+	int rc = 0;
+	double t = lm_now();
+	if (!group || !power)
+		goto oom;
+	long ns = make_slices(j, p->slices, group, &cent, &spix, &start);
+	if (ns < 0)
+		goto oom;
+	if ((rc = lm_oracle_set_pixel_groups(j->oracle, group, ns ? (size_t)ns : 1)) != 0) {
+		lm_seterr(j->err, j->errlen, "setting the slices failed (%d)", rc);
+		goto out;
+	}
+	/* One random pixel per slice; the K nearest slices by centroid. */
+	size_t S = (size_t)ns, K = (size_t)p->neighbours < S ? (size_t)p->neighbours : (S ? S - 1 : 0);
+	size_t L = K + 1, dim = 3 * S;
+	rowpix = malloc((S ? S : 1) * sizeof(uint32_t));
+	nbr = malloc((S ? S : 1) * L * sizeof(uint32_t));
+	if (!rowpix || !nbr)
+		goto oom;
+	lm_rng rng;
+	lm_rng_seed(&rng, p->seed, 0x511c3u);
+	for (size_t s = 0; s < S; s++)
+		rowpix[s] = spix[start[s] + lm_rng_below(&rng, start[s + 1] - start[s])];
+	for (size_t s = 0; s < S; s++) {
+		uint32_t *nb = &nbr[s * L];
+		float *dist = malloc(S * sizeof(float));
+		if (!dist)
+			goto oom;
+		for (size_t q = 0; q < S; q++) {
+			float d = 0;
+			for (int a = 0; a < 6; a++)
+				d += (cent[6 * s + a] - cent[6 * q + a]) * (cent[6 * s + a] - cent[6 * q + a]);
+			dist[q] = q == s ? -1 : d;
+		}
+		for (size_t l = 0; l < L; l++) { /* L smallest, itself first */
+			size_t bi = 0;
+			for (size_t q = 1; q < S; q++)
+				if (dist[q] < dist[bi])
+					bi = q;
+			nb[l] = (uint32_t)bi;
+			dist[bi] = FLT_MAX;
+		}
+		free(dist);
+	}
+	j->stats->rows = S;
+	reduced = malloc((n * dim > 0 ? n * dim : 1) * sizeof(float));
+	if (!reduced)
+		goto oom;
+	double tr = lm_now();
+	if (S && (rc = lm_job_explore(j, rowpix, S, reduced)) != 0)
+		goto out;
+	j->stats->t_rows = lm_now() - tr;
+	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
+		goto out;
+	double tc = lm_now();
+	size_t budget = (size_t)p->columns, gbudget = budget / 2 ? budget / 2 : 1;
+	rc = lm_cluster_mrcs(reduced, n, dim, gbudget, power, p->seed, p->threads, &cl, j->err,
+			     j->errlen);
+	if (rc)
+		goto out;
+	if (budget < cl.nclusters)
+		budget = cl.nclusters;
+	j->stats->cluster_cost = cl.total_cost;
+	orep = malloc((S ? S : 1) * budget * sizeof(uint32_t));
+	ow = malloc((S ? S : 1) * budget * sizeof(float));
+	race = malloc((n ? n : 1) * sizeof(float));
+	pairs = malloc((S ? S : 1) * budget * sizeof(*pairs));
+	if (!orep || !ow || !race || !pairs)
+		goto oom;
+	j->stats->t_clustering = lm_now() - tc;
+	double tp = lm_now(), tcol = 0;
+	int pass = 0;
+	do {
+		pass++;
+		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
+		lm_rng rr;
+		lm_rng_seed(&rr, seed, 0x7ace5u);
+		for (size_t k = 0; k < n; k++)
+			race[k] = (float)-log1p(-lm_rng_double(&rr));
+		tc = lm_now();
+		struct ls x = { .cl = &cl, .reduced = reduced, .n = n, .dim = dim, .nslices = S,
+				.nbr = nbr, .L = L, .budget = budget, .power = power, .race = race,
+				.seed = seed, .out_rep = orep, .out_w = ow };
+		lm_parallel_for(S, p->threads, refine_chunk, &x);
+		if (x.failed)
+			goto oom;
+		size_t np = 0;
+		for (size_t s = 0; s < S; s++)
+			for (size_t c = 0; c < budget; c++)
+				if (orep[s * budget + c] != UINT32_MAX)
+					pairs[np++] = (struct pair){ orep[s * budget + c], (uint32_t)s,
+								     ow[s * budget + c] };
+		qsort(pairs, np, sizeof(*pairs), cmp_pair);
+		j->stats->t_clustering += lm_now() - tc;
+		double f0 = lm_job_pass_fraction(j, pass, tp, 0.35);
+		double f1 = lm_job_pass_fraction(j, pass + 1, tp, 0.35);
+		size_t nd = 0;
+		double t0 = lm_now();
+		if ((rc = render_pairs(j, pairs, np, S ? S : 1, pass, f0, f1, seed, &nd)) != 0)
+			goto out;
+		tcol += lm_now() - t0;
+		j->stats->clusters = nd; /* distinct columns (shadow maps) of the last pass */
+	} while (lm_job_another_pass(j, pass, tp));
+	j->stats->t_columns = tcol;
+	j->stats->passes = (size_t)pass;
+	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+	goto out;
+oom:
+	lm_seterr(j->err, j->errlen, "out of memory");
+	rc = -ENOMEM;
+out:
+	(void)t;
+	lm_clustering_release(&cl);
+	free(group);
+	free(spix);
+	free(start);
+	free(cent);
+	free(rowpix);
+	free(nbr);
+	free(reduced);
+	free(power);
+	free(race);
+	free(orep);
+	free(ow);
+	free(pairs);
+	return rc;
 }
