@@ -68,6 +68,30 @@ ifneq ($(SERVER_C),)
 BINS += $(BUILD)/lumatrixd
 endif
 
+# libFuzzer targets (clang): the daemon's job parser and the glTF loader,
+# their own sources instrumented, the rest from $(LIB); tests/test_daemon.c
+# runs each for a bounded time over its corpus in tests/fuzz/.
+FUZZ_CC   ?= clang
+FUZZ_CXX  ?= clang++
+FUZZ_FLAGS := -g -O1 -fno-omit-frame-pointer -pthread $(DEFS) -Irenderer -Iserver $(PKG_CFLAGS)
+FUZZ_BIN  := $(BUILD)/fuzz/fuzz_job $(BUILD)/fuzz/fuzz_gltf
+BINS += $(FUZZ_BIN)
+
+$(BUILD)/fuzz/%.fo: %.c
+	@mkdir -p $(dir $@)
+	$(FUZZ_CC) -std=c11 $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link,address -c $< -o $@
+
+$(BUILD)/fuzz/%.fo: %.cc
+	@mkdir -p $(dir $@)
+	$(FUZZ_CXX) -std=c++14 $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link,address -c $< -o $@
+
+$(BUILD)/fuzz/fuzz_job: $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo $(LIB)
+	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
+
+$(BUILD)/fuzz/fuzz_gltf: $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \
+		$(BUILD)/fuzz/renderer/scene_gltf.fo $(LIB)
+	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
+
 build: $(BINS) $(SCENE_GLB)
 scenes: $(SCENE_GLB)
 

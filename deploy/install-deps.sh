@@ -18,7 +18,21 @@ PKGS=(
   libegl-dev libgl-dev libosmesa6-dev libegl-mesa0 libgl1-mesa-dri mesa-common-dev
   libopenblas-dev          # clustering's dense products
   assimp-testmodels        # real third-party glTF models for the loader tests
+  chromium                 # the daemon's browser test (headless, driven by playwright-core)
 )
+# node and npm for the browser test; a nodesource nodejs already carries npm
+command -v node >/dev/null 2>&1 || PKGS+=(nodejs)
+command -v npm >/dev/null 2>&1 || PKGS+=(npm)
+
+# The browser test's one npm package (pinned in tests/browser/package-lock.json).
+browser_modules() {
+  local dir
+  dir="$(cd "$(dirname "$0")/.." && pwd)/tests/browser"
+  if [ ! -d "$dir/node_modules/playwright-core" ]; then
+    echo "install-deps: npm ci in tests/browser" >&2
+    npm ci --prefix "$dir" --no-audit --no-fund >&2
+  fi
+}
 
 missing=()
 for p in "${PKGS[@]}"; do
@@ -26,10 +40,14 @@ for p in "${PKGS[@]}"; do
     missing+=("$p")
   fi
 done
-[ ${#missing[@]} -eq 0 ] && exit 0
+if [ ${#missing[@]} -eq 0 ]; then
+  browser_modules
+  exit 0
+fi
 
 echo "install-deps: installing ${missing[*]}" >&2
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 $SUDO apt-get update
 DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+browser_modules

@@ -1,0 +1,24 @@
+/* fuzz_gltf.c -- libFuzzer target for the glTF loader behind scene.h
+ * (lm_scene_load_memory: tinygltf plus our own bounds checks), the code an
+ * uploaded .glb reaches.  A scene that loads must be internally consistent
+ * (indices in range).  Built with clang -fsanitize=fuzzer,address (the
+ * loader's sources instrumented) into $(BUILD)/fuzz/ and run by
+ * tests/test_daemon.c over tests/fuzz/corpus_gltf. */
+#include "scene.h"
+
+#include <assert.h>
+#include <stdint.h>
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+	char err[512];
+	struct lm_scene *s = lm_scene_load_memory(data, size, "fuzz", err, sizeof(err));
+	if (s) {
+		for (size_t i = 0; i < s->ntris * 3; i++)
+			assert(s->indices[i] < s->nverts);
+		for (size_t t = 0; t < s->ntris; t++)
+			assert(s->tri_material[t] < s->nmaterials);
+		lm_scene_free(s);
+	}
+	return 0;
+}

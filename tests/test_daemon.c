@@ -1,0 +1,877 @@
+/* test_daemon.c -- end-to-end tests of lumatrixd: each test starts the real
+ * daemon (build/lumatrixd) on a free loopback port and talks HTTP to it
+ * over plain sockets, as a client would: submit, poll, long-poll, stream,
+ * SSE, cancel, concurrent clients, bad input, scene uploads and eviction,
+ * SIGTERM; the final image is compared with the CLI's for the same job.
+ * Also runs the libFuzzer targets (job parser, glTF loader) for a bounded
+ * time and the headless-Chromium test of the web page.  Jobs are small
+ * (64x64, few VPLs, 64-texel cube maps) so the suite stays short.
+ */
+#include "test.h"
+#include "image.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <math.h>
+#include <netinet/in.h>
+#include <pthread.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <string.h>
+#include <sys/prctl.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/time.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+/* --- a tiny HTTP/1.1 client (Connection: close) --- */
+
+struct resp {
+	int status;
+	char *head;   /* raw header block */
+	char *body;
+	size_t len;
+};
+
+static void resp_free(struct resp *r)
+{
+	free(r->head);
+	free(r->body);
+	memset(r, 0, sizeof(*r));
+}
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static int dial(int port, double timeout)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
+	struct timeval tv = { (time_t)timeout, (long)((timeout - floor(timeout)) * 1e6) };
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
+	if (connect(fd, (struct sockaddr *)&sa, sizeof(sa))) {
+		close(fd);
+		return -1;
+	}
+	return fd;
+}
+
+static int send_all(int fd, const void *p, size_t n)
+{
+	const char *c = p;
+	while (n) {
+		ssize_t w = send(fd, c, n, MSG_NOSIGNAL);
+		if (w <= 0)
+			return -1;
+		c += w;
+		n -= (size_t)w;
+	}
+	return 0;
+}
+
+/* Sends a request; extra is more header lines ("K: V\r\n..."), or NULL.
+ * Reads the whole response (until close).  Returns 0 or -1. */
+static int http(int port, const char *method, const char *path, const void *body, size_t blen,
+		const char *extra, double timeout, struct resp *r)
+{
+	char head[2048];
+	memset(r, 0, sizeof(*r));
+	int fd = dial(port, timeout);
+	if (fd < 0)
+		return -1;
+	int hn = snprintf(head, sizeof(head),
+			  "%s %s HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n%s"
+			  "Content-Length: %zu\r\n\r\n",
+			  method, path, extra ? extra : "", blen);
+	if (send_all(fd, head, (size_t)hn) || (blen && send_all(fd, body, blen))) {
+		/* a 413 may close while we send: read what came back */
+	}
+	size_t cap = 65536, len = 0;
+	char *buf = malloc(cap);
+	for (;;) {
+		if (len + 4096 > cap)
+			buf = realloc(buf, cap *= 2);
+		ssize_t n = recv(fd, buf + len, cap - len - 1, 0);
+		if (n <= 0)
+			break;
+		len += (size_t)n;
+	}
+	close(fd);
+	buf[len] = 0;
+	char *sep = strstr(buf, "\r\n\r\n");
+	if (!sep || sscanf(buf, "HTTP/1.%*d %d", &r->status) != 1) {
+		free(buf);
+		return -1;
+	}
+	size_t hl = (size_t)(sep - buf);
+	r->head = strndup(buf, hl);
+	/* de-chunk if needed */
+	char *b = sep + 4;
+	size_t bl = len - hl - 4;
+	if (strcasestr(r->head, "Transfer-Encoding: chunked")) {
+		char *out = malloc(bl + 1);
+		size_t ol = 0;
+		char *p = b;
+		while (p < b + bl) {
+			unsigned long n = strtoul(p, &p, 16);
+			p = strstr(p, "\r\n");
+			if (!p || n == 0)
+				break;
+			p += 2;
+			memcpy(out + ol, p, n);
+			ol += n;
+			p += n + 2;
+		}
+		r->body = out;
+		r->len = ol;
+		out[ol] = 0;
+	} else {
+		r->body = malloc(bl + 1);
+		memcpy(r->body, b, bl);
+		r->body[bl] = 0;
+		r->len = bl;
+	}
+	free(buf);
+	return 0;
+}
+
+/* The value of header name in r (a static buffer), or NULL. */
+static const char *header(const struct resp *r, const char *name)
+{
+	static __thread char v[256];
+	char key[128];
+	snprintf(key, sizeof(key), "\r\n%s:", name);
+	const char *p = strcasestr(r->head, key);
+	if (!p)
+		return NULL;
+	p += strlen(key);
+	while (*p == ' ')
+		p++;
+	size_t n = strcspn(p, "\r\n");
+	if (n >= sizeof(v))
+		n = sizeof(v) - 1;
+	memcpy(v, p, n);
+	v[n] = 0;
+	return v;
+}
+
+/* --- the daemon under test --- */
+
+struct daemon {
+	pid_t pid;
+	int port;
+	char log[1024];
+};
+
+static int free_port(void)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET };
+	socklen_t sl = sizeof(sa);
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	bind(fd, (struct sockaddr *)&sa, sizeof(sa));
+	getsockname(fd, (struct sockaddr *)&sa, &sl);
+	close(fd);
+	return ntohs(sa.sin_port);
+}
+
+/* Starts lumatrixd with extra options (NULL-terminated) and waits for
+ * /healthz.  Returns 0 or -1. */
+static int daemon_start(struct daemon *d, ...)
+{
+	char bin[1024], listen[64];
+	const char *argv[32];
+	int n = 0;
+	va_list ap;
+	d->port = free_port();
+	snprintf(bin, sizeof(bin), "%s/lumatrixd", lm_test_builddir());
+	snprintf(listen, sizeof(listen), "127.0.0.1:%d", d->port);
+	snprintf(d->log, sizeof(d->log), "%s/daemon.log", lm_test_tmpdir());
+	argv[n++] = bin;
+	argv[n++] = "--listen";
+	argv[n++] = listen;
+	va_start(ap, d);
+	for (const char *a; n < 30 && (a = va_arg(ap, const char *)) != NULL;)
+		argv[n++] = a;
+	va_end(ap);
+	argv[n] = NULL;
+	d->pid = fork();
+	if (d->pid == 0) {
+		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves no daemon behind */
+		FILE *f = freopen(d->log, "w", stderr);
+		(void)f;
+		execv(bin, (char *const *)argv);
+		_exit(127);
+	}
+	for (int i = 0; i < 200; i++) {
+		struct resp r;
+		if (http(d->port, "GET", "/healthz", NULL, 0, NULL, 2, &r) == 0) {
+			int ok = r.status == 200;
+			resp_free(&r);
+			if (ok)
+				return 0;
+		}
+		if (waitpid(d->pid, NULL, WNOHANG) == d->pid)
+			return -1;
+		usleep(50000);
+	}
+	return -1;
+}
+
+/* SIGTERM and wait; returns the exit status, or -1 if it did not exit
+ * within timeout seconds (then it is killed). */
+static int daemon_stop(struct daemon *d, double timeout)
+{
+	int st;
+	if (d->pid <= 0)
+		return -1;
+	kill(d->pid, SIGTERM);
+	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(20000))
+		if (waitpid(d->pid, &st, WNOHANG) == d->pid) {
+			d->pid = 0;
+			return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+		}
+	kill(d->pid, SIGKILL);
+	waitpid(d->pid, &st, 0);
+	d->pid = 0;
+	return -1;
+}
+
+static int post_job(struct daemon *d, const char *json, char *id, size_t idlen)
+{
+	struct resp r;
+	if (http(d->port, "POST", "/v1/jobs", json, strlen(json),
+		 "Content-Type: application/json\r\n", 10, &r))
+		return -1;
+	int st = r.status;
+	const char *p = strstr(r.body, "\"id\":\"");
+	if (st == 202 && p && id)
+		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	return st;
+}
+
+/* Polls until the job leaves queued/running; returns its final state
+ * in state (or "timeout"). */
+static void wait_job(struct daemon *d, const char *id, double timeout, char *state, size_t n)
+{
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	snprintf(state, n, "timeout");
+	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(30000)) {
+		struct resp r;
+		if (http(d->port, "GET", path, NULL, 0, NULL, 10, &r))
+			continue;
+		const char *p = strstr(r.body, "\"state\":\"");
+		int fin = p && (!strncmp(p + 9, "done", 4) || !strncmp(p + 9, "failed", 6) ||
+				!strncmp(p + 9, "cancelled", 9));
+		if (fin)
+			snprintf(state, n, "%.*s", (int)strcspn(p + 9, "\""), p + 9);
+		if (fin && !strncmp(p + 9, "failed", 6))
+			LM_NOTE("job %s failed: %s", id, r.body);
+		resp_free(&r);
+		if (fin)
+			return;
+	}
+}
+
+static int is_png(const struct resp *r)
+{
+	return r->len > 8 && !memcmp(r->body, "\x89PNG\r\n\x1a\n", 8);
+}
+
+#define SMALL_RT_BASE "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		      "\"vpls\":2000,\"rows\":50,\"columns\":100,\"visibility\":\"raytrace\""
+#define SMALL_RT SMALL_RT_BASE ",\"seed\":7"
+#define SMALL_SM "\"scene\":\"cornell\",\"method\":\"reference\",\"width\":64,\"height\":64," \
+		 "\"vpls\":500,\"cube_size\":64,\"seed\":3"
+/* a few seconds of columns: long enough to watch, poll and cancel */
+#define LONG_BASE "\"scene\":\"cornell\",\"method\":\"reference\",\"width\":96,\"height\":96," \
+		  "\"cube_size\":64"
+#define LONG_SM LONG_BASE ",\"vpls\":6000,\"seed\":5"
+#define HUGE_SM LONG_BASE ",\"vpls\":200000,\"seed\":5"
+
+LM_TEST(daemon_submit_poll_images)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], state[32], path[128];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "POST", "/v1/jobs", "{" SMALL_RT "}", strlen("{" SMALL_RT "}"), NULL,
+		      10, &r) == 0, "no answer");
+	LM_CHECK(r.status == 202, "POST /v1/jobs: %d %s", r.status, r.body);
+	const char *loc = header(&r, "Location");
+	LM_CHECK(loc && !strncmp(loc, "/v1/jobs/j-", 11), "Location: %s", loc ? loc : "(none)");
+	snprintf(id, sizeof(id), "%s", loc + 9);
+	resp_free(&r);
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s ended %s", id, state);
+
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "GET job");
+	LM_CHECK(strstr(r.body, "\"progress\":1") && strstr(r.body, "\"clustering\":") &&
+		 strstr(r.body, "\"columns\":"), "job JSON lacks progress/timings: %s", r.body);
+	resp_free(&r);
+
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET png");
+	LM_CHECK(r.status == 200 && is_png(&r), "image.png: %d, %zu bytes", r.status, r.len);
+	const char *ver = header(&r, "X-Image-Version");
+	LM_CHECK(ver && atoi(ver) >= 1, "X-Image-Version: %s", ver ? ver : "(none)");
+	char etag[128], inm[192];
+	snprintf(etag, sizeof(etag), "%s", header(&r, "ETag") ? header(&r, "ETag") : "");
+	LM_CHECK(etag[0] == '"', "no ETag");
+	resp_free(&r);
+	snprintf(inm, sizeof(inm), "If-None-Match: %s\r\n", etag);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, inm, 10, &r) == 0 && r.status == 304,
+		 "If-None-Match: %d", r.status);
+	resp_free(&r);
+
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET exr");
+	LM_CHECK(r.status == 200 && r.len > 4 && !memcmp(r.body, "\x76\x2f\x31\x01", 4),
+		 "image.exr: %d, %zu bytes", r.status, r.len);
+	resp_free(&r);
+
+	LM_CHECK(http(d.port, "GET", "/v1/jobs", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(r.body, id), "GET /v1/jobs lacks %s", id);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* Renders the job with the CLI and through the daemon; compares the EXRs. */
+static double compare_with_cli(struct daemon *d, const char *json, const char *cli_args,
+			       int repeat, char *why, size_t whylen)
+{
+	char cmd[2048], path[256], cli_exr[512], d_exr[512], err[256], id[32], state[32];
+	double worst = -1;
+	snprintf(cli_exr, sizeof(cli_exr), "%s/cli.exr", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix render cornell %s --quiet -o %s", lm_test_builddir(),
+		 cli_args, cli_exr);
+	if (system(cmd) != 0) {
+		snprintf(why, whylen, "CLI failed: %.400s", cmd);
+		return -1;
+	}
+	struct lm_image *ref = lm_image_read_exr(cli_exr, err, sizeof(err));
+	if (!ref) {
+		snprintf(why, whylen, "%s", err);
+		return -1;
+	}
+	for (int k = 0; k < repeat; k++) { /* the second run reuses the resident oracle and VPLs */
+		if (post_job(d, json, id, sizeof(id)) != 202) {
+			snprintf(why, whylen, "POST failed");
+			worst = -1;
+			break;
+		}
+		wait_job(d, id, 60, state, sizeof(state));
+		struct resp r;
+		snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
+		if (strcmp(state, "done") || http(d->port, "GET", path, NULL, 0, NULL, 10, &r) ||
+		    r.status != 200) {
+			snprintf(why, whylen, "job %s: %s", id, state);
+			worst = -1;
+			break;
+		}
+		snprintf(d_exr, sizeof(d_exr), "%s/daemon%d.exr", lm_test_tmpdir(), k);
+		FILE *f = fopen(d_exr, "wb");
+		fwrite(r.body, 1, r.len, f);
+		fclose(f);
+		resp_free(&r);
+		struct lm_image *img = lm_image_read_exr(d_exr, err, sizeof(err));
+		if (!img || img->width != ref->width || img->height != ref->height) {
+			snprintf(why, whylen, "daemon EXR unreadable or wrong size");
+			lm_image_free(img);
+			worst = -1;
+			break;
+		}
+		double m = 0;
+		for (size_t i = 0; i < (size_t)img->width * img->height * 3; i++) {
+			double a = img->rgb[i], b = ref->rgb[i];
+			double e = fabs(a - b) / fmax(fabs(b), 1e-30);
+			if (a != b && e > m)
+				m = e;
+		}
+		worst = fmax(worst, m);
+		lm_image_free(img);
+	}
+	lm_image_free(ref);
+	return worst;
+}
+
+LM_TEST(daemon_image_equals_cli)
+{
+	struct daemon d;
+	char why[512] = "";
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	double e1 = compare_with_cli(&d, "{" SMALL_RT "}",
+				     "--method mrcs --width 64 --height 64 --vpls 2000 --rows 50 "
+				     "--columns 100 --visibility raytrace --seed 7",
+				     2, why, sizeof(why));
+	LM_CHECK(e1 >= 0, "mrcs/raytrace: %s", why);
+	LM_NOTE("mrcs raytrace 64x64: max relative pixel difference daemon vs CLI %.3g", e1);
+	LM_CHECK(e1 <= 1e-6, "mrcs/raytrace differs from the CLI by %.3g", e1);
+	double e2 = compare_with_cli(&d, "{" SMALL_SM "}",
+				     "--method reference --width 64 --height 64 --vpls 500 "
+				     "--cube-size 64 --seed 3",
+				     2, why, sizeof(why));
+	LM_CHECK(e2 >= 0, "reference/shadowmap: %s", why);
+	LM_NOTE("reference shadowmap 64x64: max relative pixel difference daemon vs CLI %.3g", e2);
+	LM_CHECK(e2 <= 1e-6, "reference/shadowmap differs from the CLI by %.3g", e2);
+	daemon_stop(&d, 10);
+}
+
+LM_TEST(daemon_longpoll)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], path[160], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id, sizeof(id)) == 202, "POST");
+	/* no image yet: ?after=0 waits for version 1 */
+	double t0 = now_s();
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=60", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 70, &r) == 0, "long-poll");
+	LM_CHECK(r.status == 200 && is_png(&r), "after=0: %d", r.status);
+	int v1 = atoi(header(&r, "X-Image-Version") ? header(&r, "X-Image-Version") : "0");
+	LM_NOTE("long-poll for version 1 answered after %.2f s with version %d", now_s() - t0, v1);
+	resp_free(&r);
+	LM_CHECK(v1 >= 1, "version %d", v1);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=%d&timeout=60", id, v1);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 70, &r) == 0, "long-poll 2");
+	int v2 = atoi(header(&r, "X-Image-Version") ? header(&r, "X-Image-Version") : "0");
+	LM_CHECK(r.status == 200 && v2 > v1, "after=%d: %d, version %d", v1, r.status, v2);
+	resp_free(&r);
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job ended %s", state);
+	/* nothing newer will come: a bounded wait answers 304 */
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=1000000&timeout=0.5", id);
+	t0 = now_s();
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 304,
+		 "after the end: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(now_s() - t0 < 3, "the bounded wait took %.2f s", now_s() - t0);
+	daemon_stop(&d, 10);
+}
+
+LM_TEST(daemon_stream_and_events)
+{
+	struct daemon d;
+	struct resp r, e;
+	char id[32], path[160];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id, sizeof(id)) == 202, "POST");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/stream", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 120, &r) == 0, "stream");
+	LM_CHECK(r.status == 200 && strstr(header(&r, "Content-Type"), "multipart/x-mixed-replace"),
+		 "stream: %d", r.status);
+	int parts = 0;
+	for (const char *p = r.body; (p = memmem(p, r.len - (size_t)(p - r.body),
+						 "Content-Type: image/png", 23)) != NULL; p++)
+		parts++;
+	int pngs = 0;
+	for (const char *p = r.body; (p = memmem(p, r.len - (size_t)(p - r.body), "\x89PNG", 4)) != NULL;
+	     p++)
+		pngs++;
+	LM_NOTE("multipart stream: %d PNG parts", parts);
+	LM_CHECK(parts >= 2 && pngs == parts, "%d parts, %d PNGs", parts, pngs);
+	LM_CHECK(memmem(r.body, r.len, "--lmframe--", 11) != NULL, "no closing boundary");
+	resp_free(&r);
+	/* the job is done: the event feed sends the final state and ends */
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 30, &e) == 0, "events");
+	LM_CHECK(e.status == 200 && strstr(header(&e, "Content-Type"), "text/event-stream") &&
+			 strstr(e.body, "event: end") && strstr(e.body, "\"state\":\"done\""),
+		 "events: %d %s", e.status, e.body);
+	resp_free(&e);
+	/* a live feed on a running job: progress events before the end */
+	LM_CHECK(post_job(&d, "{" LONG_BASE ",\"vpls\":6000,\"seed\":9}", id, sizeof(id)) == 202, "POST 2");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 120, &e) == 0, "events 2");
+	int nprog = 0;
+	for (const char *p = e.body; (p = strstr(p, "event: progress")) != NULL; p++)
+		nprog++;
+	LM_NOTE("SSE feed: %d progress events", nprog);
+	LM_CHECK(nprog >= 3 && strstr(e.body, "event: end"), "%d progress events", nprog);
+	resp_free(&e);
+	daemon_stop(&d, 10);
+}
+
+LM_TEST(daemon_cancel)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], id2[32], path[160], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST");
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id2, sizeof(id2)) == 202, "POST 2");
+	/* wait until the first renders columns */
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
+		LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET");
+		int cols = strstr(r.body, "\"stage\":\"columns\"") != NULL;
+		resp_free(&r);
+		if (cols)
+			break;
+	}
+	/* the queued one is cancelled at once */
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id2);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(r.body, "\"state\":\"cancelled\""), "cancel queued: %s", r.body);
+	resp_free(&r);
+	double t0 = now_s();
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "cancel running");
+	resp_free(&r);
+	wait_job(&d, id, 30, state, sizeof(state));
+	double dt = now_s() - t0;
+	LM_NOTE("a running job was cancelled %.3f s after DELETE", dt);
+	LM_CHECK(!strcmp(state, "cancelled"), "job ended %s", state);
+	LM_CHECK(dt < 2.0, "cancel took %.2f s", dt);
+	LM_CHECK(http(d.port, "DELETE", "/v1/jobs/j-999", NULL, 0, NULL, 10, &r) == 0 &&
+			 r.status == 404, "unknown job: %d", r.status);
+	resp_free(&r);
+	/* the daemon still renders */
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST 3");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job after cancel ended %s", state);
+	daemon_stop(&d, 10);
+}
+
+struct client {
+	struct daemon *d;
+	int n, ok;
+	double latency;
+};
+
+static void *client_main(void *arg)
+{
+	struct client *c = arg;
+	char json[512], id[32], state[64];
+	snprintf(json, sizeof(json), "{" SMALL_RT_BASE ",\"seed\":%d}", 100 + c->n);
+	double t0 = now_s();
+	if (post_job(c->d, json, id, sizeof(id)) != 202)
+		return NULL;
+	for (double t1 = now_s(); now_s() - t1 < 120; usleep(20000)) {
+		char path[128];
+		struct resp r;
+		snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+		if (http(c->d->port, "GET", path, NULL, 0, NULL, 10, &r))
+			continue;
+		int done = strstr(r.body, "\"state\":\"done\"") != NULL;
+		int bad = strstr(r.body, "\"state\":\"failed\"") || strstr(r.body, "\"state\":\"cancelled\"");
+		resp_free(&r);
+		if (bad)
+			return NULL;
+		if (done)
+			break;
+	}
+	snprintf(state, sizeof(state), "/v1/jobs/%s/image.png", id);
+	struct resp r;
+	if (http(c->d->port, "GET", state, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 && is_png(&r))
+		c->ok = 1;
+	resp_free(&r);
+	c->latency = now_s() - t0;
+	return NULL;
+}
+
+LM_TEST(daemon_concurrent_clients)
+{
+	struct daemon d;
+	struct client c[8];
+	pthread_t t[8];
+	LM_CHECK(daemon_start(&d, "--render-threads", "2", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
+	double t0 = now_s();
+	for (int i = 0; i < 8; i++) {
+		c[i] = (struct client){ .d = &d, .n = i };
+		pthread_create(&t[i], NULL, client_main, &c[i]);
+	}
+	int ok = 0;
+	double worst = 0;
+	for (int i = 0; i < 8; i++) {
+		pthread_join(t[i], NULL);
+		ok += c[i].ok;
+		worst = fmax(worst, c[i].latency);
+	}
+	LM_NOTE("8 concurrent clients: %d ok in %.2f s, worst latency %.2f s", ok, now_s() - t0, worst);
+	LM_CHECK(ok == 8, "%d of 8 clients got their image", ok);
+	daemon_stop(&d, 10);
+}
+
+struct bad {
+	const char *body, *field;
+};
+
+LM_TEST(daemon_bad_input)
+{
+	static const struct bad bads[] = {
+		{ "{\"scene\":\"cornell\",", "" },                       /* malformed */
+		{ "[1,2]", "" },                                          /* not an object */
+		{ "{}", "scene" },                                        /* missing */
+		{ "{\"scene\":\"nowhere\"}", "scene" },
+		{ "{\"scene\":7}", "scene" },
+		{ "{\"scene\":\"cornell\",\"colour\":1}", "colour" },     /* unknown field */
+		{ "{\"scene\":\"cornell\",\"method\":\"magic\"}", "method" },
+		{ "{\"scene\":\"cornell\",\"method\":3}", "method" },
+		{ "{\"scene\":\"cornell\",\"rows\":0}", "rows" },
+		{ "{\"scene\":\"cornell\",\"rows\":\"300\"}", "rows" },
+		{ "{\"scene\":\"cornell\",\"columns\":-4}", "columns" },
+		{ "{\"scene\":\"cornell\",\"columns\":1.5}", "columns" },
+		{ "{\"scene\":\"cornell\",\"width\":100000}", "width" },
+		{ "{\"scene\":\"cornell\",\"height\":0}", "height" },
+		{ "{\"scene\":\"cornell\",\"vpls\":1e12}", "vpls" },
+		{ "{\"scene\":\"cornell\",\"dmin\":-1}", "dmin" },
+		{ "{\"scene\":\"cornell\",\"visibility\":\"xray\"}", "visibility" },
+		{ "{\"scene\":\"cornell\",\"seed\":null}", "seed" },
+		{ "{\"scene\":\"cornell\",\"seed\":1,\"seed\":2}", "" },  /* duplicate key */
+	};
+	struct daemon d;
+	struct resp r;
+	char id[32];
+	LM_CHECK(daemon_start(&d, "--max-queued", "2", "--max-upload", "1M", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	for (size_t i = 0; i < sizeof(bads) / sizeof(bads[0]); i++) {
+		LM_CHECK(http(d.port, "POST", "/v1/jobs", bads[i].body, strlen(bads[i].body), NULL, 10,
+			      &r) == 0, "no answer to %s", bads[i].body);
+		char want[64];
+		snprintf(want, sizeof(want), "\"field\":\"%s\"", bads[i].field);
+		LM_CHECK(r.status == 400 && strstr(r.body, "\"error\":") &&
+				 (!*bads[i].field || strstr(r.body, want)),
+			 "%s -> %d %s (want 400 naming '%s')", bads[i].body, r.status, r.body,
+			 bads[i].field);
+		resp_free(&r);
+	}
+	/* oversize bodies: 413, announced and chunked */
+	size_t big = 200000;
+	char *blob = malloc(big);
+	memset(blob, ' ', big);
+	LM_CHECK(http(d.port, "POST", "/v1/jobs", blob, big, NULL, 10, &r) == 0 && r.status == 413,
+		 "oversize job body: %d", r.status);
+	resp_free(&r);
+	free(blob);
+	int fd = dial(d.port, 10);
+	const char *chunked = "POST /v1/jobs HTTP/1.1\r\nHost: x\r\nConnection: close\r\n"
+			      "Transfer-Encoding: chunked\r\n\r\n";
+	send_all(fd, chunked, strlen(chunked));
+	char chunk[8200];
+	memset(chunk, ' ', sizeof(chunk));
+	memcpy(chunk, "2000\r\n", 6);
+	memcpy(chunk + 6 + 0x2000, "\r\n", 2);
+	for (int i = 0; i < 10; i++)
+		send_all(fd, chunk, 6 + 0x2000 + 2);
+	send_all(fd, "0\r\n\r\n", 5);
+	char got[512] = "";
+	ssize_t gn = recv(fd, got, sizeof(got) - 1, MSG_WAITALL);
+	close(fd);
+	LM_CHECK(gn > 12 && !strncmp(got + 9, "413", 3), "chunked oversize: %.40s", got);
+	/* invalid .glb uploads: 422 naming the body */
+	static const char *const glbs[] = { "not a glb at all", "glTF\x02\0\0\0\xff\xff\xff\x7f", "" };
+	for (int i = 0; i < 3; i++) {
+		size_t n = i == 1 ? 12 : strlen(glbs[i]);
+		LM_CHECK(http(d.port, "POST", "/v1/scenes", glbs[i], n, NULL, 10, &r) == 0, "upload");
+		LM_CHECK((r.status == 422 || r.status == 400) && strstr(r.body, "\"field\":\"body\""),
+			 "bad glb %d -> %d %s", i, r.status, r.body);
+		resp_free(&r);
+	}
+	blob = calloc(1, 2u << 20);
+	LM_CHECK(http(d.port, "POST", "/v1/scenes", blob, 2u << 20, NULL, 10, &r) == 0 &&
+			 r.status == 413, "oversize upload: %d", r.status);
+	resp_free(&r);
+	free(blob);
+	/* a full queue: 429 */
+	int got429 = 0;
+	for (int i = 0; i < 6 && !got429; i++)
+		got429 = post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 429;
+	LM_CHECK(got429, "no 429 with --max-queued 2");
+	LM_CHECK(http(d.port, "GET", "/v1/jobs/j-1/nothing", NULL, 0, NULL, 10, &r) == 0 &&
+			 r.status == 404, "unknown route: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "PUT", "/v1/jobs", "x", 1, NULL, 10, &r) == 0 && r.status == 405,
+		 "PUT: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/healthz", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "healthz after bad input: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly after bad input");
+}
+
+LM_TEST(daemon_scenes_upload_evict)
+{
+	struct daemon d;
+	struct resp r;
+	char path[1024], id[32], state[32], sid[32];
+	size_t len;
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	FILE *f = fopen(path, "rb");
+	LM_CHECK(f, "no %s", path);
+	fseek(f, 0, SEEK_END);
+	len = (size_t)ftell(f);
+	rewind(f);
+	char *glb = malloc(len);
+	LM_CHECK(fread(glb, 1, len, f) == len, "read");
+	fclose(f);
+	/* a 1-byte budget: every scene is evicted as soon as no job uses it */
+	LM_CHECK(daemon_start(&d, "--memory-budget", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
+	LM_CHECK(http(d.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
+			 r.status == 201, "upload: %d %s", r.status, r.body);
+	const char *p = strstr(r.body, "\"id\":\"");
+	LM_CHECK(p, "no id");
+	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	free(glb);
+	LM_CHECK(http(d.port, "GET", "/v1/scenes", NULL, 0, NULL, 10, &r) == 0 && strstr(r.body, sid) &&
+			 strstr(r.body, "\"id\":\"cornell\""), "list: %s", r.body);
+	resp_free(&r);
+	char json[512];
+	snprintf(json, sizeof(json), "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+		 "\"vpls\":2000,\"rows\":50,\"columns\":100,\"visibility\":\"raytrace\"}", sid);
+	LM_CHECK(post_job(&d, json, id, sizeof(id)) == 202, "POST on upload");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job on the upload ended %s", state);
+	/* and again: reloaded from the kept bytes after eviction */
+	LM_CHECK(post_job(&d, json, id, sizeof(id)) == 202, "POST again");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "second job ended %s", state);
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+	p = strstr(r.body, "\nlumatrix_scene_evictions_total ");
+	LM_CHECK(p && atoi(p + 32) >= 2, "evictions: %s", p ? p : "(none)");
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/v1/scenes", NULL, 0, NULL, 10, &r) == 0 &&
+			 !strstr(r.body, "\"resident\":true"), "still resident: %s", r.body);
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/scenes/%s", sid);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "delete");
+	resp_free(&r);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 404, "delete twice");
+	resp_free(&r);
+	LM_CHECK(http(d.port, "DELETE", "/v1/scenes/cornell", NULL, 0, NULL, 10, &r) == 0 &&
+			 r.status == 403, "delete a library scene: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(post_job(&d, json, id, sizeof(id)) == 400, "a job on a deleted scene");
+	daemon_stop(&d, 10);
+}
+
+LM_TEST(daemon_metrics_health)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "metrics");
+	static const char *const names[] = {
+		"lumatrix_jobs{state=\"done\"} 1", "lumatrix_queue_length 0",
+		"lumatrix_stage_seconds_sum{stage=\"clustering\"}", "lumatrix_columns_per_second",
+		"lumatrix_scene_resident_bytes", "# TYPE lumatrix_jobs gauge"
+	};
+	for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++)
+		LM_CHECK(strstr(r.body, names[i]), "metrics lack '%s'", names[i]);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(r.body, "<html"), "GET /: %d", r.status);
+	resp_free(&r);
+	daemon_stop(&d, 10);
+	/* structured logs: logfmt lines with the job's id */
+	FILE *f = fopen(d.log, "r");
+	char line[2048];
+	int found = 0;
+	while (f && fgets(line, sizeof(line), f))
+		found += strstr(line, "level=info msg=\"job finished\"") && strstr(line, id) &&
+			 !strncmp(line, "ts=", 3);
+	if (f)
+		fclose(f);
+	LM_CHECK(found == 1, "no structured 'job finished' log line for %s", id);
+}
+
+LM_TEST(daemon_sigterm_graceful)
+{
+	struct daemon d;
+	char id[32], id2[32];
+	struct resp r;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST");
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id2, sizeof(id2)) == 202, "POST 2");
+	/* a stream is open while the daemon stops */
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=30", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 60, &r) == 0 && r.status == 200, "first image");
+	resp_free(&r);
+	double t0 = now_s();
+	int st = daemon_stop(&d, 15);
+	LM_NOTE("SIGTERM with a job running and one queued: exit %d after %.2f s", st, now_s() - t0);
+	LM_CHECK(st == 0, "exit status %d", st);
+	FILE *f = fopen(d.log, "r");
+	char line[2048];
+	int queued_cancelled = 0, running_cancelled = 0, stopped = 0;
+	while (f && fgets(line, sizeof(line), f)) {
+		queued_cancelled += strstr(line, "cancelled by shutdown") && strstr(line, id2);
+		running_cancelled += strstr(line, "job finished") && strstr(line, id) &&
+				     strstr(line, "state=cancelled");
+		stopped += strstr(line, "msg=\"stopped\"") != NULL;
+	}
+	if (f)
+		fclose(f);
+	LM_CHECK(queued_cancelled == 1 && running_cancelled == 1 && stopped == 1,
+		 "log: queued cancelled %d, running cancelled %d, stopped %d", queued_cancelled,
+		 running_cancelled, stopped);
+}
+
+/* --- fuzzers and the browser --- */
+
+static void run_fuzzer(const char *name, const char *corpus, int seconds)
+{
+	char cmd[4096], bin[1024];
+	snprintf(bin, sizeof(bin), "%s/fuzz/%s", lm_test_builddir(), name);
+	LM_CHECK(access(bin, X_OK) == 0, "%s not built (make builds it with clang)", bin);
+	snprintf(cmd, sizeof(cmd),
+		 "mkdir -p %s/new && %s -max_total_time=%d -timeout=10 -rss_limit_mb=2048 "
+		 "-print_final_stats=1 %s/new %s/tests/fuzz/%s > %s/fuzz.log 2>&1",
+		 lm_test_tmpdir(), bin, seconds, lm_test_tmpdir(), lm_test_srcdir(), corpus,
+		 lm_test_tmpdir());
+	int rc = system(cmd);
+	snprintf(cmd, sizeof(cmd), "grep -E 'stat::number_of_executed_units|ERROR' %s/fuzz.log >&2",
+		 lm_test_tmpdir());
+	if (system(cmd)) {
+	}
+	LM_CHECK(rc == 0, "%s found a crash (see %s/fuzz.log)", name, lm_test_tmpdir());
+}
+
+LM_TEST(daemon_fuzz_job_parser)
+{
+	run_fuzzer("fuzz_job", "corpus_job", 20);
+}
+
+LM_TEST(daemon_fuzz_gltf_loader)
+{
+	run_fuzzer("fuzz_gltf", "corpus_gltf", 20);
+}
+
+LM_TEST(daemon_browser_page)
+{
+	struct daemon d;
+	char cmd[4096], shot[1024];
+	struct stat st;
+	LM_CHECK(access("/usr/bin/chromium", X_OK) == 0, "no /usr/bin/chromium (deploy/install-deps.sh)");
+	snprintf(cmd, sizeof(cmd), "%s/tests/browser/node_modules/playwright-core", lm_test_srcdir());
+	LM_CHECK(access(cmd, R_OK) == 0, "no %s (npm ci --prefix tests/browser)", cmd);
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	snprintf(shot, sizeof(shot), "%s/running.png", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd), "node %s/tests/browser/run.js http://127.0.0.1:%d/ %s %s >&2",
+		 lm_test_srcdir(), d.port, shot, lm_test_tmpdir());
+	int rc = system(cmd);
+	daemon_stop(&d, 10);
+	LM_CHECK(rc == 0, "browser test failed (exit %d)", rc);
+	LM_CHECK(stat(shot, &st) == 0 && st.st_size > 1000, "no screenshot at %s", shot);
+	LM_NOTE("screenshot of the page while a job ran: %s (%lld bytes)", shot, (long long)st.st_size);
+}
