@@ -373,13 +373,7 @@ static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size
 	}
 	lm_rng rng;
 	lm_rng_seed(&rng, seed, 0x0de5u);
-	for (size_t k = 0; k < nd; k++)
-		order[k] = (uint32_t)k;
-	for (size_t k = nd; k > 1; k--) {
-		uint32_t r = lm_rng_below(&rng, (uint32_t)k), t = order[k - 1];
-		order[k - 1] = order[r];
-		order[r] = t;
-	}
+	lm_rng_permutation(&rng, order, nd);
 	if ((rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out2;
 	for (size_t done = 0; done < nd;) {

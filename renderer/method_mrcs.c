@@ -109,7 +109,7 @@ static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduc
 
 /* Whether another pass fits: the pass count, then the time limit (a pass
  * is started only if the average pass so far still fits). */
-static int another_pass(const struct lm_job *j, int done, double t0)
+int lm_job_another_pass(const struct lm_job *j, int done, double t0)
 {
 	if (done >= j->params->passes)
 		return 0;
@@ -120,7 +120,7 @@ static int another_pass(const struct lm_job *j, int done, double t0)
 	return 1;
 }
 
-static double pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
+double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
 {
 	double f;
 	if (j->params->time_limit > 0 && j->params->passes > 1)
@@ -186,11 +186,11 @@ int lm_method_mrcs(struct lm_job *j)
 			lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
 			goto out;
 		}
-		double f0 = pass_fraction(j, pass, tp, 0.35);
-		double f1 = pass_fraction(j, pass + 1, tp, 0.35);
+		double f0 = lm_job_pass_fraction(j, pass, tp, 0.35);
+		double f1 = lm_job_pass_fraction(j, pass + 1, tp, 0.35);
 		if ((rc = lm_job_columns(j, rep, w, cl.nclusters, pass, f0, f1, seed)) != 0)
 			goto out;
-	} while (another_pass(j, pass, tp));
+	} while (lm_job_another_pass(j, pass, tp));
 	j->stats->t_columns = lm_now() - t;
 	j->stats->passes = (size_t)pass;
 	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
@@ -230,10 +230,10 @@ int lm_method_importance(struct lm_job *j)
 			lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
 			goto out;
 		}
-		double f0 = pass_fraction(j, pass, t, 0.05), f1 = pass_fraction(j, pass + 1, t, 0.05);
+		double f0 = lm_job_pass_fraction(j, pass, t, 0.05), f1 = lm_job_pass_fraction(j, pass + 1, t, 0.05);
 		if ((rc = lm_job_columns(j, idx, w, nout, pass, f0, f1, seed)) != 0)
 			goto out;
-	} while (another_pass(j, pass, t));
+	} while (lm_job_another_pass(j, pass, t));
 	j->stats->t_columns = lm_now() - t;
 	j->stats->passes = (size_t)pass;
 	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
@@ -258,14 +258,4 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
 {
 	return explore(j, pix, R, reduced);
-}
-
-int lm_job_another_pass(const struct lm_job *j, int done, double t0)
-{
-	return another_pass(j, done, t0);
-}
-
-double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
-{
-	return pass_fraction(j, pass, t0, lo);
 }

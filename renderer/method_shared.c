@@ -27,14 +27,7 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 		goto out;
 	}
 	lm_rng_seed(&rng, seed, 0x5a4edu);
-	for (size_t k = 0; k < nclusters; k++)
-		order[k] = (uint32_t)k;
-	for (size_t k = nclusters; k > 1; k--) {
-		uint32_t r = lm_rng_below(&rng, (uint32_t)k);
-		uint32_t t = order[k - 1];
-		order[k - 1] = order[r];
-		order[r] = t;
-	}
+	lm_rng_permutation(&rng, order, nclusters);
 	if ((rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out;
 	for (size_t done = 0; done < nclusters;) {

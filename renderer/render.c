@@ -181,14 +181,7 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 		return -ENOMEM;
 	}
 	lm_rng_seed(&rng, seed, 0xc0105u + (uint64_t)pass);
-	for (size_t k = 0; k < n; k++)
-		order[k] = (uint32_t)k;
-	for (size_t k = n; k > 1; k--) {
-		uint32_t r = lm_rng_below(&rng, (uint32_t)k);
-		uint32_t t = order[k - 1];
-		order[k - 1] = order[r];
-		order[r] = t;
-	}
+	lm_rng_permutation(&rng, order, n);
 	if ((rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out;
 	for (size_t done = 0; done < n;) {

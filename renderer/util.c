@@ -105,6 +105,18 @@ uint32_t lm_rng_below(lm_rng *r, uint32_t n)
 	return (uint32_t)(m >> 32);
 }
 
+void lm_rng_permutation(lm_rng *r, uint32_t *order, size_t n)
+{
+	for (size_t k = 0; k < n; k++)
+		order[k] = (uint32_t)k;
+	for (size_t k = n; k > 1; k--) {
+		uint32_t i = lm_rng_below(r, (uint32_t)k);
+		uint32_t t = order[k - 1];
+		order[k - 1] = order[i];
+		order[i] = t;
+	}
+}
+
 int lm_default_threads(void)
 {
 	long n = sysconf(_SC_NPROCESSORS_ONLN);

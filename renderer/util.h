@@ -27,6 +27,8 @@ uint32_t lm_rng_u32(lm_rng *r);
 float lm_rng_float(lm_rng *r);   /* uniform in [0, 1) */
 double lm_rng_double(lm_rng *r); /* uniform in [0, 1) */
 uint32_t lm_rng_below(lm_rng *r, uint32_t n); /* uniform in [0, n), n > 0 */
+/* order[0..n) = a uniformly random permutation of 0..n-1 (Fisher-Yates). */
+void lm_rng_permutation(lm_rng *r, uint32_t *order, size_t n);
 
 /* Number of worker threads used by lm_parallel_for when nthreads == 0. */
 int lm_default_threads(void);
