@@ -28,6 +28,11 @@
  * pass from the reference's time per column), so its total time matches
  * the method's; the table prints the ratio importance error / method error.
  *
+ * Quick mode (minutes): 160x120, 5000 VPLs, raytrace visibility unless
+ * --visibility says otherwise (llvmpipe's cube maps cost 28x the rays on
+ * the 730k-triangle temple), the smaller budgets of quick_configs, and a
+ * scene whose reference is skipped runs no methods.
+ *
  * Outputs under --out (default build/bench-out): per scene and method
  * EXR + PNG, a side-by-side PNG (reference | method | |difference| x 5,
  * tone mapped with the scene's exposure), and bench_table.json with every
@@ -157,9 +162,10 @@ static void usage(FILE *f)
 		"                   [--methods m1,m2] [--visibility shadowmap|raytrace]\n"
 		"                   [--max-reference-seconds S] [--width W --height H] [--vpls N]\n"
 		"                   [--cube-size N] [--seed S] [--scene-dir DIR]\n"
-		"Full mode: 640x480, 100000 VPLs, cube 512; --quick: 160x120, 5000 VPLs,\n"
-		"cube 256, references over 120 s skipped.  Methods: mrcs, importance,\n"
-		"lightslice, visclust, clustvis (the reference always runs).\n");
+		"Full mode: 640x480, 100000 VPLs, shadowmap, cube 512, no reference limit;\n"
+		"--quick: 160x120, 5000 VPLs, raytrace, cube 256, references estimated over\n"
+		"120 s skipped (with their scene).  Methods: mrcs, importance, lightslice,\n"
+		"visclust, clustvis (the reference always runs).\n");
 }
 
 static int parse_number(const char *opt, const char *s, double lo, double hi, double *out)
