@@ -19,7 +19,7 @@
 #include <unistd.h>
 
 struct gltfw {
-	json_t *accessors, *views, *meshes, *nodes, *materials, *lights, *cameras, *roots;
+	json_t *accessors, *views, *meshes, *nodes, *materials, *lights, *cameras, *roots, *anims;
 	json_t *extras; /* the scene's extras, or NULL */
 	int used_strength;
 	unsigned char *bin;
@@ -39,8 +39,9 @@ struct gltfw *gltfw_create(void)
 	w->lights = json_array();
 	w->cameras = json_array();
 	w->roots = json_array();
+	w->anims = json_array();
 	if (!w->accessors || !w->views || !w->meshes || !w->nodes || !w->materials || !w->lights ||
-	    !w->cameras || !w->roots) {
+	    !w->cameras || !w->roots || !w->anims) {
 		gltfw_destroy(w);
 		return NULL;
 	}
@@ -59,6 +60,7 @@ void gltfw_destroy(struct gltfw *w)
 	json_decref(w->lights);
 	json_decref(w->cameras);
 	json_decref(w->roots);
+	json_decref(w->anims);
 	json_decref(w->extras);
 	free(w->bin);
 	free(w);
@@ -453,9 +455,69 @@ int gltfw_set_extras(struct gltfw *w, const struct gltfw_extras *x)
 		json_object_set_new(lx, "exposure", jfloat(x->exposure));
 	if (x->dmin > 0)
 		json_object_set_new(lx, "dmin", jfloat(x->dmin));
+	if (x->frames > 0 && x->sun_path) {
+		json_t *path = json_array();
+		for (int f = 0; f < x->frames; f++)
+			json_array_append_new(path, jvec(x->sun_path + 3 * f, 3));
+		json_object_set_new(lx, "frames", json_integer(x->frames));
+		json_object_set_new(lx, "sun_path", path);
+	}
 	json_decref(w->extras);
 	w->extras = json_pack("{s:o}", "lumatrix", lx);
 	return w->extras ? 0 : -ENOMEM;
+}
+
+int gltfw_look_rotation(const float direction[3], float q[4])
+{
+	return look_rotation(direction, NULL, q);
+}
+
+int gltfw_add_animation(struct gltfw *w, const char *name, const struct gltfw_channel *ch,
+			size_t nch)
+{
+	json_t *samplers = json_array(), *channels = json_array();
+	int rc = -ENOMEM;
+	if (!samplers || !channels)
+		goto fail;
+	for (size_t c = 0; c < nch; c++) {
+		int ncomp = !strcmp(ch[c].path, "rotation") ? 4 : 3;
+		if ((strcmp(ch[c].path, "translation") && strcmp(ch[c].path, "rotation") &&
+		     strcmp(ch[c].path, "scale")) || ch[c].ntimes == 0 || ch[c].node < 0 ||
+		    ch[c].node >= (int)json_array_size(w->nodes)) {
+			rc = -EINVAL;
+			goto fail;
+		}
+		int v = add_view(w, ch[c].times, ch[c].ntimes * 4, 0, NULL);
+		int ti = v < 0 ? v : add_accessor(w, v, 5126, ch[c].ntimes, "SCALAR");
+		if (ti < 0) {
+			rc = ti;
+			goto fail;
+		}
+		json_t *acc = json_array_get(w->accessors, ti); /* input accessors need min/max */
+		json_object_set_new(acc, "min", json_pack("[o]", jfloat(ch[c].times[0])));
+		json_object_set_new(acc, "max", json_pack("[o]", jfloat(ch[c].times[ch[c].ntimes - 1])));
+		v = add_view(w, ch[c].values, ch[c].ntimes * 4 * ncomp, 0, NULL);
+		int vi = v < 0 ? v : add_accessor(w, v, 5126, ch[c].ntimes, ncomp == 4 ? "VEC4" : "VEC3");
+		if (vi < 0) {
+			rc = vi;
+			goto fail;
+		}
+		json_array_append_new(samplers, json_pack("{s:i, s:i, s:s}", "input", ti, "output", vi,
+							  "interpolation", "LINEAR"));
+		json_array_append_new(channels, json_pack("{s:i, s:{s:i, s:s}}", "sampler", (int)c,
+							  "target", "node", ch[c].node, "path", ch[c].path));
+	}
+	json_t *a = json_pack("{s:o, s:o}", "samplers", samplers, "channels", channels);
+	if (!a)
+		return -ENOMEM;
+	if (name)
+		json_object_set_new(a, "name", json_string(name));
+	json_array_append_new(w->anims, a);
+	return arr_index(w->anims);
+fail:
+	json_decref(samplers);
+	json_decref(channels);
+	return rc;
 }
 
 int gltfw_pack_glb(const char *json, size_t jsonlen, const void *bin, size_t binlen, void **out,
@@ -514,6 +576,8 @@ int gltfw_write_memory(struct gltfw *w, void **data, size_t *len, char *err, siz
 		json_object_set(root, "materials", w->materials);
 	if (json_array_size(w->cameras))
 		json_object_set(root, "cameras", w->cameras);
+	if (json_array_size(w->anims))
+		json_object_set(root, "animations", w->anims);
 	if (json_array_size(w->lights))
 		json_object_set_new(root, "extensions",
 				    json_pack("{s:{s:O}}", "KHR_lights_punctual", "lights", w->lights));

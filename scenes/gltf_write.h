@@ -101,6 +101,19 @@ struct gltfw_extras {
 	float sky_radiance[3];
 	float exposure;
 	float dmin;
+	int frames;             /* > 0: written as "frames" with "sun_path" */
+	const float *sun_path;  /* frames * 3: per-frame direction towards the sun */
+};
+
+/* One animation channel: node TRS keyframes (LINEAR interpolation).
+ * path: "translation", "rotation" (quaternions x y z w) or "scale";
+ * values holds ntimes * (4 for rotation, else 3) floats. */
+struct gltfw_channel {
+	int node;
+	const char *path;
+	const float *times; /* seconds, increasing */
+	size_t ntimes;
+	const float *values;
 };
 
 /* Returns a new, empty writer, or NULL when out of memory. */
@@ -121,6 +134,13 @@ int gltfw_add_light(struct gltfw *w, const struct gltfw_light *l);
 int gltfw_add_camera(struct gltfw *w, const struct gltfw_camera *c);
 /* Sets (replaces) the scene's lumatrix extras; returns 0 or -EINVAL. */
 int gltfw_set_extras(struct gltfw *w, const struct gltfw_extras *x);
+
+/* Adds an animation of nch channels (data copied); returns its index. */
+int gltfw_add_animation(struct gltfw *w, const char *name, const struct gltfw_channel *ch,
+			size_t nch);
+/* The rotation (quaternion x y z w) that takes -Z to direction (a light's
+ * or camera's node rotation); returns 0 or -EINVAL. */
+int gltfw_look_rotation(const float direction[3], float q[4]);
 
 /* Writes the .glb into a malloc'd buffer the caller frees.  Returns 0, or a
  * negative code with err set; the writer stays usable either way. */
