@@ -46,6 +46,7 @@ struct sm {
 	size_t nchunks;
 	GLsizei *draw_count;
 	const void **draw_offset;
+	struct near_chunk *by_depth; /* scratch: the visible chunks of a face, by depth */
 	GLuint prog_depth, prog_column, prog_row;
 	GLuint cube_tex, cube_fbo[6];
 	int cube_size;
@@ -81,6 +82,17 @@ static uint32_t spread10(uint32_t x)
 }
 
 struct keyed { uint32_t key, tri; };
+
+/* A visible chunk and its depth along a face's axis. */
+struct near_chunk { float depth; uint32_t chunk; };
+
+static int cmp_near(const void *a, const void *b)
+{
+	const struct near_chunk *x = a, *y = b;
+	if (x->depth != y->depth)
+		return x->depth < y->depth ? -1 : 1;
+	return x->chunk < y->chunk ? -1 : x->chunk > y->chunk;
+}
 
 static int cmp_keyed(const void *a, const void *b)
 {
@@ -122,7 +134,8 @@ static int upload_mesh(struct sm *m, const struct lm_scene *s, char *err, size_t
 	m->chunks = calloc(m->nchunks, sizeof(*m->chunks));
 	m->draw_count = calloc(m->nchunks, sizeof(*m->draw_count));
 	m->draw_offset = calloc(m->nchunks, sizeof(*m->draw_offset));
-	if (!m->chunks || !m->draw_count || !m->draw_offset) {
+	m->by_depth = calloc(m->nchunks, sizeof(*m->by_depth));
+	if (!m->chunks || !m->draw_count || !m->draw_offset || !m->by_depth) {
 		lm_seterr(err, errlen, "shadowmap: out of memory for chunks");
 		goto out;
 	}
@@ -222,6 +235,7 @@ static void sm_fini(struct lm_oracle *o)
 	free(m->chunks);
 	free(m->draw_count);
 	free(m->draw_offset);
+	free(m->by_depth);
 	free(m->readback);
 	free(m);
 	o->impl = NULL;
@@ -454,9 +468,17 @@ static void render_cube(struct lm_oracle *o, const float c[3], const float *plan
 				if (out)
 					continue;
 			}
-			m->draw_count[nd] = ch->count;
-			m->draw_offset[nd] = (const void *)(ch->first * sizeof(uint32_t));
-			nd++;
+			float mid[3];
+			for (int a = 0; a < 3; a++)
+				mid[a] = 0.5f * (ch->lo[a] + ch->hi[a]) - c[a];
+			m->by_depth[nd++] = (struct near_chunk){ lm_dot(mid, fw), (uint32_t)ci };
+		}
+		/* Front to back, so early depth tests reject hidden fragments. */
+		qsort(m->by_depth, (size_t)nd, sizeof(*m->by_depth), cmp_near);
+		for (GLsizei k = 0; k < nd; k++) {
+			const struct chunk *ch = &m->chunks[m->by_depth[k].chunk];
+			m->draw_count[k] = ch->count;
+			m->draw_offset[k] = (const void *)(ch->first * sizeof(uint32_t));
 		}
 		o->stats.chunks_drawn += (size_t)nd;
 		o->stats.chunks_total += m->nchunks;
