@@ -37,5 +37,7 @@ if [ $QUICK = 0 ]; then
 fi
 if [ -x $B/bench/bench_table ]; then
   echo "== scenes x methods"
-  $B/bench/bench_table $([ $QUICK = 1 ] && echo --quick) --out $OUT
+  # Full mode: references over an hour (estimated from their first 1 %) are
+  # skipped and marked "no reference"; cached ones are reused.
+  $B/bench/bench_table $([ $QUICK = 1 ] && echo --quick || echo --max-reference-seconds 3600) --out $OUT
 fi
