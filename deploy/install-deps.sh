@@ -19,6 +19,7 @@ PKGS=(
   libopenblas-dev          # clustering's dense products
   assimp-testmodels        # real third-party glTF models for the loader tests
   chromium                 # the daemon's browser test (headless, driven by playwright-core)
+  curl bc                  # bench/daemon.sh
 )
 # node and npm for the browser test; a nodesource nodejs already carries npm
 command -v node >/dev/null 2>&1 || PKGS+=(nodejs)
