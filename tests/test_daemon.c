@@ -835,9 +835,9 @@ static void run_fuzzer(const char *name, const char *corpus, int seconds)
 	snprintf(bin, sizeof(bin), "%s/fuzz/%s", lm_test_builddir(), name);
 	LM_CHECK(access(bin, X_OK) == 0, "%s not built (make builds it with clang)", bin);
 	snprintf(cmd, sizeof(cmd),
-		 "mkdir -p %s/new && %s -max_total_time=%d -timeout=10 -rss_limit_mb=2048 "
+		 "mkdir -p %s/new && %s -max_total_time=%d -timeout=10 -rss_limit_mb=2048 -artifact_prefix=%s/ "
 		 "-print_final_stats=1 %s/new %s/tests/fuzz/%s > %s/fuzz.log 2>&1",
-		 lm_test_tmpdir(), bin, seconds, lm_test_tmpdir(), lm_test_srcdir(), corpus,
+		 lm_test_tmpdir(), bin, seconds, lm_test_tmpdir(), lm_test_tmpdir(), lm_test_srcdir(), corpus,
 		 lm_test_tmpdir());
 	int rc = system(cmd);
 	snprintf(cmd, sizeof(cmd), "grep -E 'stat::number_of_executed_units|ERROR' %s/fuzz.log >&2",
