@@ -14,7 +14,7 @@ endif
 
 CC  ?= cc
 CXX ?= c++
-PKGS := OpenEXR spng jansson egl osmesa libmicrohttpd hiredis
+PKGS := OpenEXR spng libturbojpeg jansson egl osmesa libmicrohttpd hiredis
 
 .PHONY: all deps build test run bench compdb clean scenes
 .DEFAULT_GOAL := all
@@ -73,8 +73,11 @@ endif
 # runs each for a bounded time over its corpus in tests/fuzz/.
 FUZZ_CC   ?= clang
 FUZZ_CXX  ?= clang++
-FUZZ_FLAGS := -g -O1 -fno-omit-frame-pointer -pthread $(DEFS) -Irenderer -Iserver $(PKG_CFLAGS)
+FUZZ_FLAGS := -g -O1 -fno-omit-frame-pointer -pthread -MMD -MP $(DEFS) -Irenderer -Iserver $(PKG_CFLAGS)
 FUZZ_BIN  := $(BUILD)/fuzz/fuzz_job $(BUILD)/fuzz/fuzz_gltf
+FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
+	$(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \
+	$(BUILD)/fuzz/renderer/scene_gltf.fo
 BINS += $(FUZZ_BIN)
 
 $(BUILD)/fuzz/%.fo: %.c
@@ -147,5 +150,6 @@ clean:
 	rm -rf build build-san compile_commands.json
 
 -include $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
-	$(BUILD)/server/cli.d $(GEN_BIN:=.d) $(BENCH_BIN:=.d)
+	$(BUILD)/server/cli.d $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
+	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

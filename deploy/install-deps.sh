@@ -11,7 +11,8 @@ PKGS=(
   libembree-dev            # Embree 3: BVH, occlusion rays, VPL tracing
   libtinygltf-dev          # glTF 2.0 loader (C++ behind scene.h)
   libopenexr-dev openexr   # EXR through the C API; exrheader for tests
-  libspng-dev              # PNG
+  libspng-dev              # PNG (images out, and glTF PNG textures in)
+  libturbojpeg0-dev        # glTF JPEG textures (not stb_image: see scene_gltf.cc)
   libjansson-dev           # JSON (stats, jobs)
   libmicrohttpd-dev        # the daemon's HTTP
   libhiredis-dev           # the farm queue

@@ -45,6 +45,8 @@
 #include <tiny_gltf.h>
 
 #include <jansson.h>
+#include <spng.h>
+#include <turbojpeg.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -300,13 +302,93 @@ bool fs_write(std::string *err, const std::string &path, const std::vector<unsig
 	return tinygltf::WriteWholeFile(err, path, data, nullptr);
 }
 
-/* Image loader: tinygltf's own (stb_image), except that an image it cannot
- * decode is left empty instead of failing the whole file. */
+/* Image loader.  Not tinygltf's own: Debian's stb_image overflows its heap
+ * on a crafted PNG (the glTF fuzzer found one: tests/fuzz/crashes/), and a
+ * daemon decodes uploads.  glTF allows PNG and JPEG only; they are decoded
+ * by libspng and libjpeg-turbo, with size limits, to RGBA8.  An image that
+ * cannot be decoded is left empty (the material keeps its factor) instead
+ * of failing the whole file. */
+const int LM_MAX_TEXTURE_SIDE = 16384;
+const size_t LM_MAX_TEXTURE_BYTES = (size_t)256 << 20;
+
+bool decode_png(const unsigned char *bytes, int size, tinygltf::Image *img, std::string *e)
+{
+	spng_ctx *ctx = spng_ctx_new(0);
+	struct spng_ihdr ihdr;
+	size_t len = 0;
+	int rc;
+	if (!ctx) {
+		*e = "out of memory";
+		return false;
+	}
+	spng_set_image_limits(ctx, LM_MAX_TEXTURE_SIDE, LM_MAX_TEXTURE_SIDE);
+	spng_set_chunk_limits(ctx, 1 << 24, 1 << 26);
+	if ((rc = spng_set_png_buffer(ctx, bytes, (size_t)size)) == 0 &&
+	    (rc = spng_get_ihdr(ctx, &ihdr)) == 0 &&
+	    (rc = spng_decoded_image_size(ctx, SPNG_FMT_RGBA8, &len)) == 0) {
+		if (len > LM_MAX_TEXTURE_BYTES) {
+			*e = fmt("PNG of %ux%u is too large", ihdr.width, ihdr.height);
+			spng_ctx_free(ctx);
+			return false;
+		}
+		img->image.resize(len);
+		rc = spng_decode_image(ctx, img->image.data(), len, SPNG_FMT_RGBA8, SPNG_DECODE_TRNS);
+	}
+	spng_ctx_free(ctx);
+	if (rc) {
+		*e = fmt("PNG: %s", spng_strerror(rc));
+		return false;
+	}
+	img->width = (int)ihdr.width;
+	img->height = (int)ihdr.height;
+	return true;
+}
+
+bool decode_jpeg(const unsigned char *bytes, int size, tinygltf::Image *img, std::string *e)
+{
+	tjhandle tj = tjInitDecompress();
+	int w = 0, h = 0, sub = 0, cs = 0;
+	bool ok = false;
+	if (!tj) {
+		*e = "out of memory";
+		return false;
+	}
+	if (tjDecompressHeader3(tj, bytes, (unsigned long)size, &w, &h, &sub, &cs) != 0) {
+		*e = fmt("JPEG: %s", tjGetErrorStr2(tj));
+	} else if (w <= 0 || h <= 0 || w > LM_MAX_TEXTURE_SIDE || h > LM_MAX_TEXTURE_SIDE ||
+		   (size_t)w * h * 4 > LM_MAX_TEXTURE_BYTES) {
+		*e = fmt("JPEG of %dx%d is too large", w, h);
+	} else {
+		img->image.resize((size_t)w * h * 4);
+		if (tjDecompress2(tj, bytes, (unsigned long)size, img->image.data(), w, 0, h,
+				  TJPF_RGBA, 0) != 0) {
+			*e = fmt("JPEG: %s", tjGetErrorStr2(tj));
+		} else {
+			img->width = w;
+			img->height = h;
+			ok = true;
+		}
+	}
+	tjDestroy(tj);
+	return ok;
+}
+
 bool load_image(tinygltf::Image *img, const int idx, std::string *err, std::string *warn,
-		int w, int h, const unsigned char *bytes, int size, void *user)
+		int, int, const unsigned char *bytes, int size, void *)
 {
 	std::string e;
-	if (!tinygltf::LoadImageData(img, idx, &e, warn, w, h, bytes, size, user)) {
+	bool ok = false;
+	if (size >= 8 && !memcmp(bytes, "\x89PNG\r\n\x1a\n", 8))
+		ok = decode_png(bytes, size, img, &e);
+	else if (size >= 3 && bytes[0] == 0xff && bytes[1] == 0xd8 && bytes[2] == 0xff)
+		ok = decode_jpeg(bytes, size, img, &e);
+	else
+		e = "neither PNG nor JPEG";
+	if (ok) {
+		img->component = 4;
+		img->bits = 8;
+		img->pixel_type = TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE;
+	} else {
 		img->image.clear();
 		img->width = img->height = -1;
 		if (warn)
