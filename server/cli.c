@@ -13,6 +13,7 @@
 #include "image.h"
 #include "oracle.h"
 #include "render.h"
+#include "render_json.h"
 #include "scene.h"
 #include "util.h"
 
@@ -129,30 +130,7 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 			  const struct lm_render_params *p, const struct lm_render_stats *st,
 			  const struct lm_gl *gl, double t_load, double t_bvh, double t_encode)
 {
-	json_t *params = json_pack("{s:i, s:i, s:I, s:I}", "width", p->width, "height",
-				   p->height, "vpls", (json_int_t)p->vpls, "seed",
-				   (json_int_t)p->seed);
-	if (p->method == LM_METHOD_MRCS) {
-		json_object_set_new(params, "rows", json_integer(p->rows));
-		json_object_set_new(params, "columns", json_integer(p->columns));
-		json_object_set_new(params, "passes", json_integer(p->passes));
-		json_object_set_new(params, "time_limit", json_real(p->time_limit));
-	} else if (p->method == LM_METHOD_IMPORTANCE) {
-		json_object_set_new(params, "columns", json_integer(p->columns));
-	} else if (p->method == LM_METHOD_LIGHTSLICE) {
-		json_object_set_new(params, "slices", json_integer(p->slices));
-		json_object_set_new(params, "columns", json_integer(p->columns));
-		json_object_set_new(params, "neighbours", json_integer(p->neighbours));
-		json_object_set_new(params, "passes", json_integer(p->passes));
-		json_object_set_new(params, "time_limit", json_real(p->time_limit));
-	} else if (p->method == LM_METHOD_VISCLUST) {
-		json_object_set_new(params, "rows", json_integer(p->rows));
-		json_object_set_new(params, "shadowmaps", json_integer(p->shadowmaps));
-	} else if (p->method == LM_METHOD_CLUSTVIS) {
-		json_object_set_new(params, "clusters", json_integer(p->clusters));
-	}
-	if (p->visibility == LM_VIS_SHADOWMAP)
-		json_object_set_new(params, "cube_size", json_integer(p->cube_size));
+	json_t *params = lm_render_params_json(p);
 	json_t *times = json_pack(
 		"{s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f}", "load", t_load, "bvh", t_bvh,
 		"vpls", st->t_vpls, "gbuffer", st->t_gbuffer, "oracle_setup", st->t_oracle, "rows",

@@ -31,6 +31,10 @@ static const struct field fields[] = {
 	{ "seed", F_INT, 0, 0x7fffffff },
 	{ "passes", F_INT, 1, 100000 },
 	{ "cube_size", F_INT, 16, 8192 },
+	{ "slices", F_INT, 1, 100000 },
+	{ "neighbours", F_INT, 0, 1000 },
+	{ "shadowmaps", F_INT, 1, 1000000 },
+	{ "clusters", F_INT, 1, 1000000 },
 	{ "dmin", F_NUM, 0, 1e9 },
 	{ "time_limit", F_NUM, 0, 1e7 },
 	{ "exposure", F_NUM, -64, 64 },
@@ -154,6 +158,14 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			p->passes = (int)num;
 		} else if (!strcmp(key, "cube_size")) {
 			p->cube_size = (int)num;
+		} else if (!strcmp(key, "slices")) {
+			p->slices = (int)num;
+		} else if (!strcmp(key, "neighbours")) {
+			p->neighbours = (int)num;
+		} else if (!strcmp(key, "shadowmaps")) {
+			p->shadowmaps = (int)num;
+		} else if (!strcmp(key, "clusters")) {
+			p->clusters = (int)num;
 		} else if (!strcmp(key, "dmin")) {
 			p->dmin = (float)num;
 		} else if (!strcmp(key, "time_limit")) {

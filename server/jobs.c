@@ -8,6 +8,7 @@
  */
 #include "jobs.h"
 #include "image.h"
+#include "render_json.h"
 #include "log.h"
 #include "util.h"
 
@@ -273,14 +274,7 @@ json_t *lmd_job_json(struct lmd_job *j)
 			      j->spec.scene, "progress", j->progress, "version",
 			      (json_int_t)(j->frame ? j->frame->version : 0), "seconds",
 			      seconds_json(j), "created", j->created);
-	json_t *params = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I}", "method",
-				   lm_method_name(p->method), "visibility",
-				   lm_visibility_name(p->visibility), "width", p->width, "height",
-				   p->height, "vpls", (json_int_t)p->vpls, "seed", (json_int_t)p->seed);
-	json_object_set_new(params, "rows", json_integer(p->rows));
-	json_object_set_new(params, "columns", json_integer(p->columns));
-	json_object_set_new(params, "passes", json_integer(p->passes));
-	json_object_set_new(params, "time_limit", json_real(p->time_limit));
+	json_t *params = lm_render_params_json(p);
 	json_object_set_new(o, "params", params);
 	if (j->state == LMD_FAILED)
 		json_object_set_new(o, "error", json_string(j->error));

@@ -633,6 +633,10 @@ LM_TEST(daemon_bad_input)
 		{ "{\"scene\":\"cornell\",\"visibility\":\"xray\"}", "visibility" },
 		{ "{\"scene\":\"cornell\",\"seed\":null}", "seed" },
 		{ "{\"scene\":\"cornell\",\"seed\":1,\"seed\":2}", "" },  /* duplicate key */
+		{ "{\"scene\":\"cornell\",\"method\":\"lightslice\",\"slices\":0}", "slices" },
+		{ "{\"scene\":\"cornell\",\"neighbours\":\"8\"}", "neighbours" },
+		{ "{\"scene\":\"cornell\",\"method\":\"visclust\",\"shadowmaps\":-3}", "shadowmaps" },
+		{ "{\"scene\":\"cornell\",\"method\":\"clustvis\",\"clusters\":2.5}", "clusters" },
 	};
 	struct daemon d;
 	struct resp r;

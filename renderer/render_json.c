@@ -1,0 +1,49 @@
+/* render_json.c -- see render_json.h. */
+#include "render_json.h"
+
+static void set_int(json_t *o, const char *k, long long v)
+{
+	json_object_set_new(o, k, json_integer(v));
+}
+
+json_t *lm_render_params_json(const struct lm_render_params *p)
+{
+	json_t *o = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I}", "method",
+			      lm_method_name(p->method), "visibility",
+			      lm_visibility_name(p->visibility), "width", p->width, "height",
+			      p->height, "vpls", (json_int_t)p->vpls, "seed", (json_int_t)p->seed);
+	if (!o)
+		return NULL;
+	switch (p->method) {
+	case LM_METHOD_MRCS:
+		set_int(o, "rows", p->rows);
+		set_int(o, "columns", p->columns);
+		break;
+	case LM_METHOD_IMPORTANCE:
+		set_int(o, "columns", p->columns);
+		break;
+	case LM_METHOD_LIGHTSLICE:
+		set_int(o, "slices", p->slices);
+		set_int(o, "columns", p->columns);
+		set_int(o, "neighbours", p->neighbours);
+		break;
+	case LM_METHOD_VISCLUST:
+		set_int(o, "rows", p->rows);
+		set_int(o, "shadowmaps", p->shadowmaps);
+		break;
+	case LM_METHOD_CLUSTVIS:
+		set_int(o, "clusters", p->clusters);
+		break;
+	default:
+		break;
+	}
+	if (p->method == LM_METHOD_MRCS || p->method == LM_METHOD_IMPORTANCE ||
+	    p->method == LM_METHOD_LIGHTSLICE) {
+		set_int(o, "passes", p->passes);
+		json_object_set_new(o, "time_limit", json_real(p->time_limit));
+	}
+	if (p->visibility == LM_VIS_SHADOWMAP)
+		set_int(o, "cube_size", p->cube_size);
+	json_object_set_new(o, "dmin", json_real(p->dmin));
+	return o;
+}

@@ -1,0 +1,14 @@
+/* render_json.h -- a job's parameters as JSON (jansson), one description
+ * shared by the CLI's stats file and the daemon's job documents. */
+#ifndef LM_RENDER_JSON_H
+#define LM_RENDER_JSON_H
+
+#include <jansson.h>
+#include "render.h"
+
+/* A new object (the caller owns the reference): method, visibility, size,
+ * VPLs, seed, then the method's own budget (rows, columns, slices, ...)
+ * and, for shadow maps, the cube size.  NULL when out of memory. */
+json_t *lm_render_params_json(const struct lm_render_params *p);
+
+#endif
