@@ -1,6 +1,6 @@
 # Lumatrix build.  `make` sets up (deploy/install-deps.sh, idempotent) and
-# builds; `make test` runs the test suite; `make run` renders the built-in
-# Cornell box; `make bench` runs the benchmarks.  SANITIZE=address,undefined
+# builds; `make test` runs the test suite; `make run` starts the render
+# daemon on 127.0.0.1:8080 with the built-in scenes; `make bench` runs the benchmarks.  SANITIZE=address,undefined
 # builds into build-san/ with the sanitizers.  `make compdb` writes
 # compile_commands.json.
 
@@ -135,7 +135,7 @@ test-only: build
 	$(BUILD)/tests/run $(TESTS)
 
 run: all
-	$(BUILD)/lumatrix render cornell --method mrcs --rows 300 --columns 900 -o out.png -o out.exr --stats stats.json
+	$(BUILD)/lumatrixd --listen 127.0.0.1:8080
 
 bench: all
 	@$(MAKE) --no-print-directory bench-only
