@@ -354,7 +354,7 @@ static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size
 	float *w = malloc(GROUP_BATCH * ns * sizeof(float));
 	uint32_t idx[GROUP_BATCH];
 	int rc = 0;
-	double last = lm_now();
+	double last = -INFINITY; /* the first batch publishes at once: a first image early */
 	if (!first || !w) {
 		rc = -ENOMEM;
 		lm_seterr(j->err, j->errlen, "out of memory");

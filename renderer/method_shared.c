@@ -6,6 +6,7 @@
 #include "util.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdlib.h>
 
 int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
@@ -19,7 +20,7 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 	uint32_t *order = malloc((nclusters ? nclusters : 1) * sizeof(*order));
 	float *w = malloc(maxm * 3 * sizeof(*w));
 	int rc = 0;
-	double last = lm_now();
+	double last = -INFINITY; /* the first batch publishes at once: a first image early */
 	lm_rng rng;
 	if (!order || !w) {
 		lm_seterr(j->err, j->errlen, "out of memory");

@@ -174,7 +174,7 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 	uint32_t bi[COLUMN_BATCH];
 	float bw[COLUMN_BATCH * 3];
 	int rc = 0;
-	double last = lm_now();
+	double last = -INFINITY; /* the first batch publishes at once: a first image early */
 	lm_rng rng;
 	if (!order) {
 		lm_seterr(j->err, j->errlen, "out of memory");
