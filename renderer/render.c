@@ -34,7 +34,8 @@ int lm_method_parse(const char *s)
 }
 
 #define LM_MAX_SIDE 16384
-#define LM_MAX_PIXELS (64u << 20)
+#define LM_MAX_PIXELS (16u << 20) /* ~300 bytes a pixel in flight: about 5 GB */
+#define LM_MAX_REDUCED ((size_t)4 << 30) /* bytes of rows x VPLs x RGB floats */
 #define LM_MAX_VPLS 10000000u
 
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
@@ -84,6 +85,19 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	}
 	if (p->columns < 1 || p->columns > 10000000) {
 		lm_seterr(err, errlen, "columns: %d out of range (1..10000000)", p->columns);
+		return -EINVAL;
+	}
+	/* The reduced matrix of the row-based methods lives in memory; refuse
+	 * one that cannot, rather than be killed touching it. */
+	int nrows = p->method == LM_METHOD_LIGHTSLICE ? p->slices : p->rows;
+	int uses_rows = p->method == LM_METHOD_MRCS || p->method == LM_METHOD_VISCLUST ||
+			p->method == LM_METHOD_LIGHTSLICE;
+	if (uses_rows && (size_t)nrows * p->vpls * 3 * sizeof(float) > LM_MAX_REDUCED) {
+		lm_seterr(err, errlen,
+			  "%s: %d %s x %zu VPLs is a %.1f GB reduced matrix (limit %.0f GB)",
+			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", nrows,
+			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", p->vpls,
+			  (double)nrows * p->vpls * 12 / 1e9, (double)LM_MAX_REDUCED / 1e9);
 		return -EINVAL;
 	}
 	if (p->passes < 1 || p->passes > 100000) {

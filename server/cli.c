@@ -316,6 +316,14 @@ static int cmd_render(int argc, char **argv)
 		return 2;
 	}
 
+	/* The renderer's own limits (pixels, reduced-matrix size), before any
+	 * loading: a copy, since defaults that depend on the scene come later. */
+	struct lm_render_params check = p;
+	if (lm_render_params_resolve(&check, NULL, err, sizeof(err)) != 0) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 2;
+	}
+
 	int rc = 1;
 	struct lm_scene *s = NULL;
 	struct lm_bvh *bvh = NULL;
