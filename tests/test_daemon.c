@@ -637,6 +637,7 @@ LM_TEST(daemon_bad_input)
 		{ "{\"scene\":\"cornell\",\"neighbours\":\"8\"}", "neighbours" },
 		{ "{\"scene\":\"cornell\",\"method\":\"visclust\",\"shadowmaps\":-3}", "shadowmaps" },
 		{ "{\"scene\":\"cornell\",\"method\":\"clustvis\",\"clusters\":2.5}", "clusters" },
+		{ "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"rows\":20000,\"vpls\":100000}", "rows" },
 	};
 	struct daemon d;
 	struct resp r;
