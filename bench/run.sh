@@ -35,6 +35,9 @@ if [ $QUICK = 0 ]; then
   done
   echo "reference: $(grep -m1 render_total $OUT/cornell-ref.json)"
 fi
+echo "== lumatrixd: first image, overhead against the CLI, 8 concurrent clients (bench/daemon.sh)"
+bash bench/daemon.sh "$B"
+
 if [ -x $B/bench/bench_table ]; then
   echo "== scenes x methods"
   # Full mode: references over an hour (estimated from their first 1 %) are
