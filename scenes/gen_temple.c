@@ -16,8 +16,11 @@
  * blue sky; most of what the camera sees is lit indirectly.  The camera
  * stands in the east ambulatory, between the cella wall and the columns,
  * looking down the portico along -z, so most of the scene is out of view.
- * dmin is 0.3 m (the default, 1/100 of a 160 m diagonal, is too coarse for
- * a 4 m column spacing).  Units: metres.  Deterministic (fixed seed).
+ * dmin is 1 m (the default, 1/100 of a 165 m diagonal, is too coarse for
+ * a 4 m column spacing; 0.3 m left bounce VPLs on the column bases and
+ * coffers as splotches: MRCS at 100 rows + 300 columns over 3000 VPLs had
+ * 43 % error against its own reference at 0.3 m, 12 % at 1 m, 7 % at 2 m).
+ * Units: metres.  Deterministic (fixed seed).
  */
 #include "gltf_write.h"
 #include "mesh_build.h"
@@ -227,7 +230,7 @@ static int temple_build(struct gltfw *w)
 		.sun_direction = { sd[0], sd[1], sd[2] },
 		.sun_irradiance = { 10.0f, 8.8f, 7.0f },
 		.sky_radiance = { 0.30f, 0.42f, 0.62f },
-		.exposure = -1.0f, .dmin = 0.3f,
+		.exposure = -1.0f, .dmin = 1.0f,
 	};
 	rc = gltfw_set_extras(w, &x);
 out:
