@@ -72,6 +72,13 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 				}
 			}
 		}
+	/* Blocks that see only sky give their rows to random valid pixels
+	 * elsewhere, so the budget is spent (a pixel may then repeat). */
+	for (size_t t = 0; n < (size_t)rows && t < 64 * (size_t)rows; t++) {
+		uint32_t i = lm_rng_below(&rng, (uint32_t)(W * H));
+		if (g->valid[i])
+			pix[n++] = i;
+	}
 	return n;
 }
 
