@@ -302,9 +302,9 @@ bool fs_write(std::string *err, const std::string &path, const std::vector<unsig
 	return tinygltf::WriteWholeFile(err, path, data, nullptr);
 }
 
-/* Image loader.  Not tinygltf's own: Debian's stb_image overflows its heap
- * on a crafted PNG (the glTF fuzzer found one: tests/fuzz/crashes/), and a
- * daemon decodes uploads.  glTF allows PNG and JPEG only; they are decoded
+/* Image loader.  Not tinygltf's own path: the glTF fuzzer found it handing
+ * the image decoder bufferView bytes past the end of their buffer
+ * (tests/fuzz/corpus_gltf/*-crash-*.glb), and a daemon decodes uploads.  glTF allows PNG and JPEG only; they are decoded
  * by libspng and libjpeg-turbo, with size limits, to RGBA8.  An image that
  * cannot be decoded is left empty (the material keeps its factor) instead
  * of failing the whole file. */
@@ -373,15 +373,17 @@ bool decode_jpeg(const unsigned char *bytes, int size, tinygltf::Image *img, std
 	return ok;
 }
 
-bool load_image(tinygltf::Image *img, const int idx, std::string *err, std::string *warn,
-		int, int, const unsigned char *bytes, int size, void *)
+void decode_into(tinygltf::Image *img, size_t idx, const unsigned char *bytes, size_t size,
+		 std::string *warn)
 {
 	std::string e;
 	bool ok = false;
-	if (size >= 8 && !memcmp(bytes, "\x89PNG\r\n\x1a\n", 8))
-		ok = decode_png(bytes, size, img, &e);
+	if (size > (size_t)1 << 30)
+		e = "larger than 1 GB";
+	else if (size >= 8 && !memcmp(bytes, "\x89PNG\r\n\x1a\n", 8))
+		ok = decode_png(bytes, (int)size, img, &e);
 	else if (size >= 3 && bytes[0] == 0xff && bytes[1] == 0xd8 && bytes[2] == 0xff)
-		ok = decode_jpeg(bytes, size, img, &e);
+		ok = decode_jpeg(bytes, (int)size, img, &e);
 	else
 		e = "neither PNG nor JPEG";
 	if (ok) {
@@ -392,10 +394,51 @@ bool load_image(tinygltf::Image *img, const int idx, std::string *err, std::stri
 		img->image.clear();
 		img->width = img->height = -1;
 		if (warn)
-			*warn += fmt("image %d not decoded: %s\n", idx, e.c_str());
+			*warn += fmt("image %zu not decoded: %s\n", idx, e.c_str());
 	}
-	(void)err;
+}
+
+/* tinygltf's image hook.  An image in a bufferView is left for
+ * decode_buffer_images: tinygltf hands over bufferView bytes without
+ * checking them against the buffer's size (the fuzzer read past a buffer
+ * that way).  Images from URIs arrive as their own, correctly sized data. */
+bool load_image(tinygltf::Image *img, const int idx, std::string *, std::string *warn, int, int,
+		const unsigned char *bytes, int size, void *)
+{
+	if (img->bufferView >= 0) {
+		img->image.clear();
+		return true;
+	}
+	decode_into(img, (size_t)idx, bytes, size > 0 ? (size_t)size : 0, warn);
 	return true;
+}
+
+/* Decodes the images stored in bufferViews, after checking each view lies
+ * inside its buffer. */
+void decode_buffer_images(tinygltf::Model &m, std::string *warn)
+{
+	for (size_t i = 0; i < m.images.size(); i++) {
+		tinygltf::Image &im = m.images[i];
+		if (im.bufferView < 0 || !im.image.empty())
+			continue;
+		im.width = im.height = -1;
+		if ((size_t)im.bufferView >= m.bufferViews.size()) {
+			*warn += fmt("image %zu: bufferView %d does not exist\n", i, im.bufferView);
+			continue;
+		}
+		const tinygltf::BufferView &bv = m.bufferViews[(size_t)im.bufferView];
+		if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size()) {
+			*warn += fmt("image %zu: buffer %d does not exist\n", i, bv.buffer);
+			continue;
+		}
+		const std::vector<unsigned char> &buf = m.buffers[(size_t)bv.buffer].data;
+		if (bv.byteOffset > buf.size() || bv.byteLength > buf.size() - bv.byteOffset) {
+			*warn += fmt("image %zu: bufferView %d runs past the end of its buffer\n", i,
+				     im.bufferView);
+			continue;
+		}
+		decode_into(&im, i, buf.data() + bv.byteOffset, bv.byteLength, warn);
+	}
 }
 
 std::string first_line(const std::string &s)
@@ -1045,6 +1088,8 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 			*err = "glTF parse error: " + first_line(terr.empty() ? twarn : terr);
 		return nullptr;
 	}
+
+	decode_buffer_images(model, &twarn);
 
 	/* Draco first: its accessors have no data, which would be misreported. */
 	for (const tinygltf::Mesh &mesh : model.meshes)
