@@ -304,7 +304,7 @@ bool fs_write(std::string *err, const std::string &path, const std::vector<unsig
 
 /* Image loader.  Not tinygltf's own path: the glTF fuzzer found it handing
  * the image decoder bufferView bytes past the end of their buffer
- * (tests/fuzz/corpus_gltf/*-crash-*.glb), and a daemon decodes uploads.  glTF allows PNG and JPEG only; they are decoded
+ * (the crash inputs in tests/fuzz/corpus_gltf), and a daemon decodes uploads.  glTF allows PNG and JPEG only; they are decoded
  * by libspng and libjpeg-turbo, with size limits, to RGBA8.  An image that
  * cannot be decoded is left empty (the material keeps its factor) instead
  * of failing the whole file. */
