@@ -834,15 +834,18 @@ LM_TEST(daemon_sigterm_graceful)
 
 /* --- fuzzers and the browser --- */
 
-static void run_fuzzer(const char *name, const char *corpus, int seconds)
+/* A fixed seed and run count: the same inputs on every run, so a red test
+ * means a change broke something, not that the dice found something new
+ * (longer, unseeded runs belong outside the test suite). */
+static void run_fuzzer(const char *name, const char *corpus, int runs)
 {
 	char cmd[4096], bin[1024];
 	snprintf(bin, sizeof(bin), "%s/fuzz/%s", lm_test_builddir(), name);
 	LM_CHECK(access(bin, X_OK) == 0, "%s not built (make builds it with clang)", bin);
 	snprintf(cmd, sizeof(cmd),
-		 "mkdir -p %s/new && %s -max_total_time=%d -timeout=10 -rss_limit_mb=2048 -artifact_prefix=%s/ "
+		 "mkdir -p %s/new && %s -seed=1 -runs=%d -max_total_time=300 -timeout=10 -rss_limit_mb=2048 -artifact_prefix=%s/ "
 		 "-print_final_stats=1 %s/new %s/tests/fuzz/%s > %s/fuzz.log 2>&1",
-		 lm_test_tmpdir(), bin, seconds, lm_test_tmpdir(), lm_test_tmpdir(), lm_test_srcdir(), corpus,
+		 lm_test_tmpdir(), bin, runs, lm_test_tmpdir(), lm_test_tmpdir(), lm_test_srcdir(), corpus,
 		 lm_test_tmpdir());
 	int rc = system(cmd);
 	snprintf(cmd, sizeof(cmd), "grep -E 'stat::number_of_executed_units|ERROR' %s/fuzz.log >&2",
@@ -854,12 +857,12 @@ static void run_fuzzer(const char *name, const char *corpus, int seconds)
 
 LM_TEST(daemon_fuzz_job_parser)
 {
-	run_fuzzer("fuzz_job", "corpus_job", 20);
+	run_fuzzer("fuzz_job", "corpus_job", 2000000);
 }
 
 LM_TEST(daemon_fuzz_gltf_loader)
 {
-	run_fuzzer("fuzz_gltf", "corpus_gltf", 20);
+	run_fuzzer("fuzz_gltf", "corpus_gltf", 150000);
 }
 
 LM_TEST(daemon_browser_page)
