@@ -24,6 +24,7 @@
  * file with LM_GEN_NO_MAIN defined to call cornell_build() directly.
  */
 #include "gltf_write.h"
+#include "mesh_build.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -163,26 +164,6 @@ static int cornell_build(struct gltfw *w)
 #ifndef LM_GEN_NO_MAIN
 int main(int argc, char **argv)
 {
-	char err[256] = "";
-	if (argc != 2) {
-		fprintf(stderr, "usage: %s OUT.glb\n", argv[0]);
-		return 2;
-	}
-	struct gltfw *w = gltfw_create();
-	if (!w) {
-		fprintf(stderr, "gen_cornell: out of memory\n");
-		return 1;
-	}
-	int rc = cornell_build(w);
-	if (rc < 0)
-		snprintf(err, sizeof(err), "building the scene failed (code %d)", rc);
-	else
-		rc = gltfw_write_file(w, argv[1], err, sizeof(err));
-	gltfw_destroy(w);
-	if (rc < 0) {
-		fprintf(stderr, "gen_cornell: %s\n", err);
-		return 1;
-	}
-	return 0;
+	return mb_main(argc, argv, "cornell", cornell_build);
 }
 #endif

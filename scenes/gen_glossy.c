@@ -16,22 +16,6 @@
 #include <math.h>
 #include <stdio.h>
 
-struct blob {
-	float c[3], r[3];
-	float disp;
-	uint32_t seed;
-};
-
-static void blob_fn(void *ctx, float u, float v, float p[3])
-{
-	const struct blob *B = ctx;
-	float th = 2 * (float)M_PI * u, ph = (float)M_PI * v;
-	float dir[3] = { sinf(ph) * cosf(th), -cosf(ph), -sinf(ph) * sinf(th) };
-	float k = 1 + B->disp * mb_noise3(dir[0] * 4, dir[1] * 4, dir[2] * 4, B->seed);
-	for (int i = 0; i < 3; i++)
-		p[i] = B->c[i] + k * B->r[i] * dir[i];
-}
-
 /* A room wall: quad corners counter-clockwise seen from inside. */
 static void wall(struct mb *m, float x0, float y0, float z0, float x1, float y1, float z1, int axis)
 {
@@ -79,20 +63,20 @@ static int glossy_build(struct gltfw *w)
 		      c[3] = { 0.75f, H - 0.01f, 0.75f }, d[3] = { -0.75f, H - 0.01f, 0.75f };
 		mb_quad(&light, a, b, c, d); /* counter-clockwise seen from below */
 	}
-	struct blob parts[] = {
-		{ { 0, 0.25f, 0 }, { 1.1f, 0.25f, 0.9f }, 0.03f, 21 },        /* pedestal */
-		{ { 0, 0.62f, 0.1f }, { 0.95f, 0.2f, 0.6f }, 0.06f, 22 },     /* crossed legs */
-		{ { 0, 1.25f, -0.05f }, { 0.55f, 0.65f, 0.4f }, 0.05f, 23 },  /* body */
-		{ { 0.55f, 1.2f, 0.05f }, { 0.16f, 0.5f, 0.18f }, 0.08f, 24 }, /* arms */
-		{ { -0.55f, 1.2f, 0.05f }, { 0.16f, 0.5f, 0.18f }, 0.08f, 25 },
-		{ { 0, 0.85f, 0.38f }, { 0.35f, 0.12f, 0.18f }, 0.06f, 26 },  /* hands in lap */
-		{ { 0, 2.18f, 0 }, { 0.3f, 0.36f, 0.3f }, 0.04f, 27 },        /* head */
-		{ { 0, 2.58f, -0.02f }, { 0.12f, 0.14f, 0.12f }, 0.15f, 28 }, /* topknot */
-		{ { 0.31f, 2.1f, 0 }, { 0.05f, 0.18f, 0.07f }, 0.05f, 29 },  /* ears */
-		{ { -0.31f, 2.1f, 0 }, { 0.05f, 0.18f, 0.07f }, 0.05f, 30 },
+	struct mb_blob parts[] = {
+		{ { 0, 0.25f, 0 }, { 1.1f, 0.25f, 0.9f }, 0.03f, 21, 4 },        /* pedestal */
+		{ { 0, 0.62f, 0.1f }, { 0.95f, 0.2f, 0.6f }, 0.06f, 22, 4 },     /* crossed legs */
+		{ { 0, 1.25f, -0.05f }, { 0.55f, 0.65f, 0.4f }, 0.05f, 23, 4 },  /* body */
+		{ { 0.55f, 1.2f, 0.05f }, { 0.16f, 0.5f, 0.18f }, 0.08f, 24, 4 }, /* arms */
+		{ { -0.55f, 1.2f, 0.05f }, { 0.16f, 0.5f, 0.18f }, 0.08f, 25, 4 },
+		{ { 0, 0.85f, 0.38f }, { 0.35f, 0.12f, 0.18f }, 0.06f, 26, 4 },  /* hands in lap */
+		{ { 0, 2.18f, 0 }, { 0.3f, 0.36f, 0.3f }, 0.04f, 27, 4 },        /* head */
+		{ { 0, 2.58f, -0.02f }, { 0.12f, 0.14f, 0.12f }, 0.15f, 28, 4 }, /* topknot */
+		{ { 0.31f, 2.1f, 0 }, { 0.05f, 0.18f, 0.07f }, 0.05f, 29, 4 },  /* ears */
+		{ { -0.31f, 2.1f, 0 }, { 0.05f, 0.18f, 0.07f }, 0.05f, 30, 4 },
 	};
 	for (size_t i = 0; i < sizeof(parts) / sizeof(parts[0]); i++)
-		mb_surface(&statue, 128, 64, 1, 0, blob_fn, &parts[i]);
+		mb_surface(&statue, 128, 64, 1, 0, mb_blob_fn, &parts[i]);
 	if ((rc = mb_emit(&floor, w, "floor", mat[0])) < 0 || (rc = mb_emit(&walls, w, "walls", mat[1])) < 0 ||
 	    (rc = mb_emit(&red, w, "red_wall", mat[4])) < 0 || (rc = mb_emit(&statue, w, "statue", mat[2])) < 0 ||
 	    (rc = mb_emit(&light, w, "area_light", mat[3])) < 0)

@@ -94,22 +94,6 @@ static void branch(struct mb *wood, struct mb *leaves, struct mb_rng *rng, const
 	}
 }
 
-struct blob {
-	float c[3], r[3];
-	float disp;
-	uint32_t seed;
-};
-
-static void blob_fn(void *ctx, float u, float v, float p[3])
-{
-	const struct blob *B = ctx;
-	float th = 2 * (float)M_PI * u, ph = (float)M_PI * v;
-	float dir[3] = { sinf(ph) * cosf(th), -cosf(ph), -sinf(ph) * sinf(th) };
-	float k = 1 + B->disp * mb_noise3(dir[0] * 2.5f, dir[1] * 2.5f, dir[2] * 2.5f, B->seed);
-	for (int i = 0; i < 3; i++)
-		p[i] = B->c[i] + k * B->r[i] * dir[i];
-}
-
 static int trees_build(struct gltfw *w)
 {
 	static const struct gltfw_material mats[] = {
@@ -134,17 +118,17 @@ static int trees_build(struct gltfw *w)
 	}
 	/* the bunny, facing +x, at the origin */
 	float gy = ground_h(0, 0);
-	struct blob parts[] = {
-		{ { 0, gy + 0.42f, 0 }, { 0.55f, 0.42f, 0.42f }, 0.12f, 11 },       /* body */
-		{ { 0.5f, gy + 0.75f, 0 }, { 0.24f, 0.22f, 0.2f }, 0.08f, 12 },     /* head */
-		{ { 0.45f, gy + 1.15f, 0.09f }, { 0.06f, 0.26f, 0.04f }, 0.05f, 13 }, /* ears */
-		{ { 0.45f, gy + 1.15f, -0.09f }, { 0.06f, 0.26f, 0.04f }, 0.05f, 14 },
-		{ { -0.55f, gy + 0.45f, 0 }, { 0.1f, 0.1f, 0.1f }, 0.1f, 15 },      /* tail */
-		{ { 0.25f, gy + 0.1f, 0.22f }, { 0.18f, 0.1f, 0.09f }, 0.05f, 16 }, /* paws */
-		{ { 0.25f, gy + 0.1f, -0.22f }, { 0.18f, 0.1f, 0.09f }, 0.05f, 17 },
+	struct mb_blob parts[] = {
+		{ { 0, gy + 0.42f, 0 }, { 0.55f, 0.42f, 0.42f }, 0.12f, 11, 2.5f },       /* body */
+		{ { 0.5f, gy + 0.75f, 0 }, { 0.24f, 0.22f, 0.2f }, 0.08f, 12, 2.5f },     /* head */
+		{ { 0.45f, gy + 1.15f, 0.09f }, { 0.06f, 0.26f, 0.04f }, 0.05f, 13, 2.5f }, /* ears */
+		{ { 0.45f, gy + 1.15f, -0.09f }, { 0.06f, 0.26f, 0.04f }, 0.05f, 14, 2.5f },
+		{ { -0.55f, gy + 0.45f, 0 }, { 0.1f, 0.1f, 0.1f }, 0.1f, 15, 2.5f },      /* tail */
+		{ { 0.25f, gy + 0.1f, 0.22f }, { 0.18f, 0.1f, 0.09f }, 0.05f, 16, 2.5f }, /* paws */
+		{ { 0.25f, gy + 0.1f, -0.22f }, { 0.18f, 0.1f, 0.09f }, 0.05f, 17, 2.5f },
 	};
 	for (size_t i = 0; i < sizeof(parts) / sizeof(parts[0]); i++)
-		mb_surface(&bunny, 96, 48, 1, 0, blob_fn, &parts[i]);
+		mb_surface(&bunny, 96, 48, 1, 0, mb_blob_fn, &parts[i]);
 	if ((rc = mb_emit(&ground, w, "ground", mat[0])) < 0 || (rc = mb_emit(&wood, w, "branches", mat[1])) < 0 ||
 	    (rc = mb_emit(&leaves, w, "leaves", mat[2])) < 0 || (rc = mb_emit(&bunny, w, "bunny", mat[3])) < 0)
 		goto out;

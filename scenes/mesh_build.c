@@ -265,6 +265,17 @@ float mb_noise3(float x, float y, float z, uint32_t seed)
 	return r;
 }
 
+void mb_blob_fn(void *ctx, float u, float v, float p[3])
+{
+	const struct mb_blob *B = ctx;
+	float th = 2 * (float)M_PI * u, ph = (float)M_PI * v;
+	float dir[3] = { sinf(ph) * cosf(th), -cosf(ph), -sinf(ph) * sinf(th) };
+	float f = B->freq;
+	float k = 1 + B->disp * mb_noise3(dir[0] * f, dir[1] * f, dir[2] * f, B->seed);
+	for (int i = 0; i < 3; i++)
+		p[i] = B->c[i] + k * B->r[i] * dir[i];
+}
+
 int mb_main(int argc, char **argv, const char *name, int (*build)(struct gltfw *w))
 {
 	char err[256] = "";

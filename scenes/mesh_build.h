@@ -52,6 +52,15 @@ void mb_obox(struct mb *m, const float c[3], const float ax[3], const float ay[3
  * when wrap_u), so the front face is the side that cross product points to.
  * flip reverses the facing. */
 typedef void (*mb_surface_fn)(void *ctx, float u, float v, float p[3]);
+/* A noise-displaced ellipsoid for mb_surface: centre c, radii r, the radius
+ * scaled by 1 + disp * noise(freq * direction, seed). */
+struct mb_blob {
+	float c[3], r[3];
+	float disp;
+	uint32_t seed;
+	float freq;
+};
+void mb_blob_fn(void *ctx, float u, float v, float p[3]);
 void mb_surface(struct mb *m, int nu, int nv, int wrap_u, int flip, mb_surface_fn f, void *ctx);
 
 /* Adds the mesh with material mat as a root node; returns the node index
