@@ -29,6 +29,28 @@ static const struct lm_material *tri_mat(const struct lm_scene *s, uint32_t tri)
 	return &s->materials[s->tri_material ? s->tri_material[tri] : 0];
 }
 
+int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const float towards[3],
+		     float pos[3], float ng[3], float ns[3])
+{
+	const uint32_t *ix = s->indices + 3 * (size_t)h->tri;
+	float b0 = 1.0f - h->b1 - h->b2;
+	for (int k = 0; k < 3; k++)
+		pos[k] = b0 * s->positions[3 * ix[0] + k] + h->b1 * s->positions[3 * ix[1] + k] +
+			 h->b2 * s->positions[3 * ix[2] + k];
+	lm_scene_tri_geometry(s, h->tri, ng);
+	int front = lm_dot(ng, towards) > 0.0f;
+	if (!front)
+		for (int k = 0; k < 3; k++)
+			ng[k] = -ng[k];
+	lm_scene_normal(s, h->tri, h->b1, h->b2, ns);
+	if (lm_dot(ns, ng) < 0.0f)
+		for (int k = 0; k < 3; k++)
+			ns[k] = -ns[k];
+	if (!(lm_dot(ns, towards) > 0.0f))
+		memcpy(ns, ng, 3 * sizeof(float));
+	return front;
+}
+
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
 			 float kd[3], float ks[3], float *exponent)
 {
@@ -77,24 +99,9 @@ static void gb_pixel(const struct gb_job *j, int x, int y)
 		return;
 	}
 	const struct lm_scene *s = j->s;
-	const uint32_t *ix = s->indices + 3 * (size_t)h.tri;
 	float wo[3] = { -dir[0], -dir[1], -dir[2] };
 	float ng[3], ns[3], pos[3];
-	float b0 = 1.0f - h.b1 - h.b2;
-	for (int k = 0; k < 3; k++)
-		pos[k] = b0 * s->positions[3 * ix[0] + k] + h.b1 * s->positions[3 * ix[1] + k] +
-			 h.b2 * s->positions[3 * ix[2] + k];
-	lm_scene_tri_geometry(s, h.tri, ng);
-	int front = lm_dot(ng, wo) > 0.0f;
-	if (!front)
-		for (int k = 0; k < 3; k++)
-			ng[k] = -ng[k];
-	lm_scene_normal(s, h.tri, h.b1, h.b2, ns);
-	if (lm_dot(ns, ng) < 0.0f)
-		for (int k = 0; k < 3; k++)
-			ns[k] = -ns[k];
-	if (!(lm_dot(ns, wo) > 0.0f))
-		memcpy(ns, ng, sizeof(ns));
+	int front = lm_surface_frame(s, &h, wo, pos, ng, ns);
 	for (int k = 0; k < 3; k++) {
 		p->pos[k] = pos[k] + j->eps * ng[k];
 		p->nrm[k] = ns[k];

@@ -47,6 +47,15 @@ float lm_surface_epsilon(const struct lm_scene *s);
 
 #define LM_LAMBERT_ROUGHNESS 0.99f
 
+struct lm_hit;
+/* The hit point of h and its normals turned to the side of `towards`
+ * (unit): ng the geometric normal, ns the interpolated one, or ng where
+ * that faces away from `towards`.  Returns 1 when `towards` is on the
+ * triangle's front side (its winding), 0 otherwise.  Shared by the
+ * G-buffer and the VPL tracer so gather points and bounces agree. */
+int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const float towards[3],
+		     float pos[3], float ng[3], float ns[3]);
+
 /* The BRDF parameters of triangle tri at barycentrics (b1, b2), by the
  * rule above. */
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,

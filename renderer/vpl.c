@@ -396,23 +396,9 @@ static int trace_particle(const struct vpl_ctx *c, uint64_t i, struct lm_vpl *ou
 		struct lm_hit h;
 		if (!lm_bvh_intersect(c->b, o, d, 0.0f, INFINITY, &h))
 			break;
-		const uint32_t *ix = s->indices + 3 * (size_t)h.tri;
 		float wi[3] = { -d[0], -d[1], -d[2] };
 		float p[3], ng[3], ns[3], kd[3], ks[3], e;
-		float b0 = 1.0f - h.b1 - h.b2;
-		for (int k = 0; k < 3; k++)
-			p[k] = b0 * s->positions[3 * ix[0] + k] + h.b1 * s->positions[3 * ix[1] + k] +
-			       h.b2 * s->positions[3 * ix[2] + k];
-		lm_scene_tri_geometry(s, h.tri, ng);
-		if (lm_dot(ng, wi) < 0.0f)
-			for (int k = 0; k < 3; k++)
-				ng[k] = -ng[k];
-		lm_scene_normal(s, h.tri, h.b1, h.b2, ns);
-		if (lm_dot(ns, ng) < 0.0f)
-			for (int k = 0; k < 3; k++)
-				ns[k] = -ns[k];
-		if (!(lm_dot(ns, wi) > 0.0f))
-			memcpy(ns, ng, sizeof(ns));
+		lm_surface_frame(s, &h, wi, p, ng, ns);
 		lm_surface_material(s, h.tri, h.b1, h.b2, kd, ks, &e);
 		float refl[3] = { kd[0] + ks[0], kd[1] + ks[1], kd[2] + ks[2] };
 		float qmax = max3(refl);
