@@ -137,6 +137,41 @@ double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double 
 	return lo + (1.0 - lo) * f;
 }
 
+/* The first image, before exploration (which takes seconds with 100k VPLs
+ * on a CPU): a few columns drawn in proportion to power, an unbiased
+ * estimate of the reference like every later image, only noisier.  Its
+ * shadow maps count in the stats; its columns do not. */
+static int preview(struct lm_job *j, const float *power)
+{
+	const struct lm_render_params *p = j->params;
+	size_t count = p->preview_columns > 0 ? (size_t)p->preview_columns : 16;
+	size_t n = j->vset->count, m = count < n ? count : n, nout = 0;
+	uint32_t *idx = malloc((m ? m : 1) * sizeof(*idx));
+	float *w = malloc((m ? m : 1) * sizeof(*w)), *w3 = malloc((m ? m : 1) * 3 * sizeof(*w3));
+	int rc = -ENOMEM;
+	if (!idx || !w || !w3) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		goto out;
+	}
+	if ((rc = lm_importance_sample(power, n, count, p->seed ^ 0x9e7ee5u, idx, w, &nout)) != 0) {
+		lm_seterr(j->err, j->errlen, "preview sampling failed (%d)", rc);
+		goto out;
+	}
+	for (size_t k = 0; k < nout; k++)
+		w3[3 * k] = w3[3 * k + 1] = w3[3 * k + 2] = w[k];
+	if ((rc = lm_oracle_clear(j->oracle)) != 0 ||
+	    (rc = lm_oracle_add_columns(j->oracle, idx, w3, nout)) != 0) {
+		lm_seterr(j->err, j->errlen, "rendering the preview failed (%d)", rc);
+		goto out;
+	}
+	rc = lm_job_publish(j, "preview", 0.05, 1.0f, 1, 0);
+out:
+	free(idx);
+	free(w);
+	free(w3);
+	return rc;
+}
+
 int lm_method_mrcs(struct lm_job *j)
 {
 	const struct lm_render_params *p = j->params;
@@ -151,6 +186,8 @@ int lm_method_mrcs(struct lm_job *j)
 		rc = -ENOMEM;
 		goto oom;
 	}
+	if (j->progress && p->preview_columns >= 0 && (rc = preview(j, power)) != 0)
+		goto out;
 	size_t R = pick_rows(j->gbuf, p->rows, p->seed, pix);
 	size_t dim = 3 * R;
 	j->stats->rows = R;

@@ -64,6 +64,8 @@ struct lm_render_params {
 	 * dmin; lm_render only sets its gather points and VPLs, and never
 	 * destroys it.  NULL: one is created and destroyed per call. */
 	struct lm_oracle *oracle;
+	int preview_columns;       /* mrcs: power-sampled columns shown as the first
+				    * image, before the rows (0: 16; < 0: none) */
 	double progress_interval;  /* seconds between progressive images (0: 0.5;
 				    * < 0: after every batch of columns) */
 };
@@ -81,7 +83,7 @@ struct lm_progress {
 	const char *stage;         /* "vpls", "gbuffer", "rows", "clustering", "columns" */
 	double fraction;           /* of the whole render, 0..1 */
 	const struct lm_image *image; /* a new progressive image, or NULL */
-	int pass;                  /* 1-based */
+	int pass;                  /* 1-based; 0 for an mrcs preview */
 };
 
 typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);

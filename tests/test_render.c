@@ -153,6 +153,7 @@ LM_TEST(render_mrcs_cornell_error_falls_with_columns)
 struct first_update {
 	struct lm_image *img;
 	int updates;
+	char stage[32];
 };
 
 static int keep_first(void *ud, const struct lm_progress *p)
@@ -162,6 +163,7 @@ static int keep_first(void *ud, const struct lm_progress *p)
 		return 0;
 	f->updates++;
 	if (!f->img) {
+		snprintf(f->stage, sizeof(f->stage), "%s", p->stage);
 		f->img = lm_image_create(p->image->width, p->image->height);
 		if (f->img)
 			memcpy(f->img->rgb, p->image->rgb,
@@ -170,11 +172,10 @@ static int keep_first(void *ud, const struct lm_progress *p)
 	return 0;
 }
 
-LM_TEST(render_progressive_updates_are_unbiased)
+/* The mean over N seeds of the first progressive image against the
+ * reference, against the mean error of one image. */
+static void first_image_mean(int preview, const char *want_stage)
 {
-	/* The first progressive image of MRCS (one batch of 16 of its 120
-	 * columns, scaled up) averaged over many seeds converges to the
-	 * reference; a dark partial sum would sit near 1 - 16/120 below it. */
 	char err[512] = "";
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 2000, err, sizeof(err)) == 0, "%s", err);
@@ -187,12 +188,15 @@ LM_TEST(render_progressive_updates_are_unbiased)
 		struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = S, .height = S,
 					      .seed = (uint64_t)(100 + s), .visibility = LM_VIS_RAYTRACE,
 					      .rows = 40, .columns = 120, .vpl_set = w.v,
-					      .vpls = w.v->count, .progress_interval = -1 };
+					      .vpls = w.v->count, .progress_interval = -1,
+					      .preview_columns = preview };
 		struct first_update f = { 0 };
 		struct lm_image *img = NULL;
 		LM_CHECK(lm_render(w.s, w.b, &p, &img, NULL, keep_first, &f, err, sizeof(err)) == 0,
 			 "render: %s", err);
 		LM_CHECK(f.img && f.updates >= 5, "only %d progressive updates", f.updates);
+		LM_CHECK(!strcmp(f.stage, want_stage), "first image from stage '%s', not '%s'",
+			 f.stage, want_stage);
 		single += lm_image_rel_rms(f.img, ref) / N;
 		for (size_t k = 0; k < (size_t)S * S * 3; k++)
 			mean->rgb[k] += f.img->rgb[k] / N;
@@ -200,12 +204,27 @@ LM_TEST(render_progressive_updates_are_unbiased)
 		lm_image_free(img);
 	}
 	double e = lm_image_rel_rms(mean, ref);
-	LM_NOTE("first progressive update: single error %.4f, mean of %d %.4f (1/sqrt(N) = %.3f of single)",
-		single, N, e, 1 / sqrt((double)N));
-	LM_CHECK(e < 0.4 * single, "mean of first updates %.4f is not converging (single %.4f)", e, single);
+	LM_NOTE("first progressive image (%s): single error %.4f, mean of %d %.4f (1/sqrt(N) = %.3f of single)",
+		want_stage, single, N, e, 1 / sqrt((double)N));
+	LM_CHECK(e < 0.4 * single, "mean of first images %.4f is not converging (single %.4f)", e, single);
 	lm_image_free(mean);
 	lm_image_free(ref);
 	world_close(&w);
+}
+
+LM_TEST(render_progressive_updates_are_unbiased)
+{
+	/* The first image of MRCS proper (one batch of 16 of its 120 columns,
+	 * scaled up) averaged over many seeds converges to the reference; a
+	 * dark partial sum would sit near 1 - 16/120 below it. */
+	first_image_mean(-1, "columns");
+}
+
+LM_TEST(render_preview_is_first_and_unbiased)
+{
+	/* With the preview on (the default), the first image comes before the
+	 * rows, from 16 power-sampled columns, and is unbiased too. */
+	first_image_mean(0, "preview");
 }
 
 static int run_cli(const char *args, char *out, size_t outlen)
