@@ -897,15 +897,7 @@ int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t se
 		} else {
 			/* First j with cdf[j] > u: never a zero-power column. */
 			double u = lm_rng_double(&r) * total;
-			size_t lo = 0, hi = n - 1;
-			while (lo < hi) {
-				size_t mid = lo + (hi - lo) / 2;
-				if (cdf[mid] > u)
-					hi = mid;
-				else
-					lo = mid + 1;
-			}
-			j = lo;
+			j = lm_cdf_find(cdf, n, u);
 			while (j > 0 && power && power[j] == 0)
 				j--; /* only if u rounded onto the top */
 		}

@@ -391,15 +391,7 @@ static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size
 		}
 		done += b;
 		j->stats->columns += b;
-		double now = lm_now(), every = j->params->progress_interval;
-		double frac = f0 + (f1 - f0) * (double)done / nd;
-		if (done < nd && (every < 0 || now - last > (every > 0 ? every : 0.5))) {
-			last = now;
-			rc = lm_job_publish(j, "columns", frac, (float)nd / done, pass, pass);
-		} else if (done < nd) {
-			rc = lm_job_report(j, "columns", frac);
-		}
-		if (rc)
+		if ((rc = lm_job_column_progress(j, done, nd, pass, f0, f1, &last)) != 0)
 			goto out2;
 	}
 	rc = lm_job_end_pass(j, 1.0f);

@@ -40,6 +40,14 @@ int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float s
 /* Adds the current accumulation (times scale) to pass_sum. */
 int lm_job_end_pass(struct lm_job *j, float scale);
 
+/* After done of n columns of a pass (1-based) whose progress runs from
+ * frac0 to frac1: publishes the partial sum scaled by n / done when the
+ * progress interval has passed since *last (the first call always does),
+ * else reports progress.  Nothing when done == n: the pass ends with
+ * lm_job_end_pass.  Returns 0 or -ECANCELED. */
+int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, double frac0,
+			   double frac1, double *last);
+
 /* One pass of weighted columns: clears the accumulation, renders
  * idx[0..n) with scalar weights w[0..n) in a random order (from rng), and
  * publishes progressive images -- the partial sum scaled by n / done, an

@@ -51,15 +51,7 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 			j->stats->columns++;
 		}
 		done++;
-		double now = lm_now(), every = j->params->progress_interval;
-		double frac = frac0 + (frac1 - frac0) * (double)done / nclusters;
-		if (done < nclusters && (every < 0 || now - last > (every > 0 ? every : 0.5))) {
-			last = now;
-			rc = lm_job_publish(j, "columns", frac, (float)nclusters / done, 1, 1);
-		} else if (done < nclusters) {
-			rc = lm_job_report(j, "columns", frac);
-		}
-		if (rc)
+		if ((rc = lm_job_column_progress(j, done, nclusters, 1, frac0, frac1, &last)) != 0)
 			goto out;
 	}
 	rc = lm_job_end_pass(j, 1.0f);

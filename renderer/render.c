@@ -181,6 +181,20 @@ int lm_job_end_pass(struct lm_job *j, float scale)
 
 #define COLUMN_BATCH 16
 
+int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, double frac0,
+			   double frac1, double *last)
+{
+	if (done >= n)
+		return 0;
+	double now = lm_now(), every = j->params->progress_interval;
+	double frac = frac0 + (frac1 - frac0) * (double)done / n;
+	if (every < 0 || now - *last > (every > 0 ? every : 0.5)) {
+		*last = now;
+		return lm_job_publish(j, "columns", frac, (float)n / done, pass, pass);
+	}
+	return lm_job_report(j, "columns", frac);
+}
+
 int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
 		   int pass, double frac0, double frac1, uint64_t seed)
 {
@@ -211,16 +225,7 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 		}
 		done += b;
 		j->stats->columns += b;
-		double now = lm_now();
-		double frac = frac0 + (frac1 - frac0) * (double)done / n;
-		double every = j->params->progress_interval;
-		if (done < n && (every < 0 || now - last > (every > 0 ? every : 0.5))) {
-			last = now;
-			rc = lm_job_publish(j, "columns", frac, (float)n / done, pass, pass);
-		} else if (done < n) {
-			rc = lm_job_report(j, "columns", frac);
-		}
-		if (rc)
+		if ((rc = lm_job_column_progress(j, done, n, pass, frac0, frac1, &last)) != 0)
 			goto out;
 	}
 	rc = lm_job_end_pass(j, 1.0f);

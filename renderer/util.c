@@ -117,6 +117,19 @@ void lm_rng_permutation(lm_rng *r, uint32_t *order, size_t n)
 	}
 }
 
+size_t lm_cdf_find(const double *cdf, size_t n, double u)
+{
+	size_t lo = 0, hi = n - 1;
+	while (lo < hi) {
+		size_t mid = lo + (hi - lo) / 2;
+		if (cdf[mid] > u)
+			hi = mid;
+		else
+			lo = mid + 1;
+	}
+	return lo;
+}
+
 int lm_default_threads(void)
 {
 	long n = sysconf(_SC_NPROCESSORS_ONLN);

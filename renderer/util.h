@@ -30,6 +30,10 @@ uint32_t lm_rng_below(lm_rng *r, uint32_t n); /* uniform in [0, n), n > 0 */
 /* order[0..n) = a uniformly random permutation of 0..n-1 (Fisher-Yates). */
 void lm_rng_permutation(lm_rng *r, uint32_t *order, size_t n);
 
+/* The first i in [0, n) with cdf[i] > u, for a non-decreasing cdf and
+ * u in [0, cdf[n-1]); n - 1 if none (n > 0). */
+size_t lm_cdf_find(const double *cdf, size_t n, double u);
+
 /* Number of worker threads used by lm_parallel_for when nthreads == 0. */
 int lm_default_threads(void);
 /* Calls fn(ctx, begin, end) on disjoint chunks covering [0, n), from

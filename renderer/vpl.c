@@ -95,20 +95,6 @@ static float max3(const float v[3])
 	return m > v[2] ? m : v[2];
 }
 
-/* First index i with cdf[i] > u (u in [0, cdf[n-1])). */
-static size_t cdf_find(const double *cdf, size_t n, double u)
-{
-	size_t lo = 0, hi = n - 1;
-	while (lo < hi) {
-		size_t mid = lo + (hi - lo) / 2;
-		if (cdf[mid] > u)
-			hi = mid;
-		else
-			lo = mid + 1;
-	}
-	return lo;
-}
-
 static double radical_inverse2(uint32_t i)
 {
 	i = (i << 16) | (i >> 16);
@@ -269,7 +255,7 @@ static void direct_area(const struct vpl_ctx *c, size_t K, struct lm_vpl *out)
 	double shift = lm_rng_double(&r);
 	for (size_t k = 0; k < K; k++) {
 		double u = (k + lm_rng_double(&r)) / K * total;
-		size_t i = cdf_find(c->acdf, c->natri, u);
+		size_t i = lm_cdf_find(c->acdf, c->natri, u);
 		double lo = i ? c->acdf[i - 1] : 0.0, w = c->acdf[i] - lo;
 		double f = (u - lo) / w;
 		double g = radical_inverse2((uint32_t)k) + shift;
@@ -319,7 +305,7 @@ static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float 
 			  float flux[3])
 {
 	double total = c->em_cdf[c->nem - 1];
-	size_t ei = cdf_find(c->em_cdf, c->nem, lm_rng_double(r) * total);
+	size_t ei = lm_cdf_find(c->em_cdf, c->nem, lm_rng_double(r) * total);
 	const struct emitter *e = &c->em[ei];
 	double pe = e->power / total;
 	float u1 = lm_rng_float(r), u2 = lm_rng_float(r);
@@ -360,7 +346,7 @@ static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float 
 	}
 	case EM_AREA: {
 		double at = area_power(c);
-		size_t i = cdf_find(c->acdf, c->natri, lm_rng_double(r) * at);
+		size_t i = lm_cdf_find(c->acdf, c->natri, lm_rng_double(r) * at);
 		double w = c->acdf[i] - (i ? c->acdf[i - 1] : 0.0);
 		uint32_t t = c->atri[i];
 		const float *L = tri_emission(c->s, t);
