@@ -250,6 +250,30 @@ void lm_gl_destroy(struct lm_gl *gl)
 	free(gl);
 }
 
+int lm_gl_make_current(struct lm_gl *gl, char *err, size_t errlen)
+{
+	if (gl->osmesa) {
+		if (!OSMesaMakeCurrent(gl->osmesa, gl->osmesa_buf, GL_UNSIGNED_BYTE, 4, 4)) {
+			lm_seterr(err, errlen, "osmesa: OSMesaMakeCurrent failed");
+			return -EIO;
+		}
+		return 0;
+	}
+	if (!eglMakeCurrent(gl->dpy, EGL_NO_SURFACE, EGL_NO_SURFACE, gl->ctx)) {
+		lm_seterr(err, errlen, "eglMakeCurrent: %s", egl_errstr());
+		return -EIO;
+	}
+	return 0;
+}
+
+void lm_gl_release(struct lm_gl *gl)
+{
+	if (gl->osmesa)
+		OSMesaMakeCurrent(NULL, NULL, 0, 0, 0);
+	else
+		eglMakeCurrent(gl->dpy, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
+}
+
 const char *lm_gl_platform(const struct lm_gl *gl) { return gl->platform; }
 const char *lm_gl_renderer(const struct lm_gl *gl) { return gl->renderer; }
 const char *lm_gl_version(const struct lm_gl *gl) { return gl->version; }

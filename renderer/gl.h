@@ -4,8 +4,10 @@
  *   egl-device       EGL_EXT_platform_device on a hardware driver (NVIDIA, ...)
  *   egl-surfaceless  Mesa's EGL_PLATFORM_SURFACELESS_MESA (llvmpipe here)
  *   osmesa           libOSMesa, the fallback
- * A context is created on, made current on, and only ever used by the
- * calling thread.  Entry points are loaded through the platform's
+ * A context is created current on the calling thread and is current on
+ * one thread at a time: lm_gl_release on the thread that has it, then
+ * lm_gl_make_current on another, moves it (the daemon lends its contexts
+ * to the job that renders).  Entry points are loaded through the platform's
  * proc-address function (libOSMesa does not export everything).
  *
  * Shader programs: lm_gl_program builds one from files in the shader
@@ -25,6 +27,13 @@ struct lm_gl;
  * platforms were tried and why each failed). */
 struct lm_gl *lm_gl_create(enum lm_gl_api api, char *err, size_t errlen);
 void lm_gl_destroy(struct lm_gl *gl);
+
+/* Makes gl current on the calling thread (it must not be current on
+ * another).  Returns 0, or -EIO with err set. */
+int lm_gl_make_current(struct lm_gl *gl, char *err, size_t errlen);
+/* Leaves the calling thread without a current context (gl was current on
+ * it). */
+void lm_gl_release(struct lm_gl *gl);
 
 const char *lm_gl_platform(const struct lm_gl *gl); /* "egl-device", ... */
 const char *lm_gl_renderer(const struct lm_gl *gl); /* GL_RENDERER */

@@ -157,7 +157,7 @@ int lm_method_clustvis(struct lm_job *j)
 			f[6] = 0;
 		}
 	}
-	if ((rc = lm_job_report(j, "clustering", 0.05)) != 0)
+	if ((rc = lm_job_cpu_stage(j, "clustering", 0.05)) != 0)
 		goto out;
 	long kk = n ? kmeans(x, n, k, p->seed, p->threads, label, cen) : 0;
 	if (kk < 0) {

@@ -345,9 +345,12 @@ static int cmp_pair(const void *a, const void *b)
 }
 
 /* Renders the pairs (sorted by rep) as distinct columns in a random
- * order, GROUP_BATCH at a time, publishing progressive images. */
-static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size_t ns, int pass,
-			double f0, double f1, uint64_t seed, size_t *ndistinct)
+ * order, GROUP_BATCH at a time, publishing progressive images.  The slices
+ * (group) are set on the oracle here, after taking the device: a leased one
+ * may have served another job since the rows. */
+static int render_pairs(struct lm_job *j, const uint32_t *group, const struct pair *pr,
+			size_t np, size_t ns, int pass, double f0, double f1, uint64_t seed,
+			size_t *ndistinct)
 {
 	size_t nd = 0;
 	uint32_t *first = malloc((np + 1) * sizeof(uint32_t));
@@ -374,6 +377,12 @@ static int render_pairs(struct lm_job *j, const struct pair *pr, size_t np, size
 	lm_rng rng;
 	lm_rng_seed(&rng, seed, 0x0de5u);
 	lm_rng_permutation(&rng, order, nd);
+	if ((rc = lm_job_device_acquire(j)) != 0)
+		goto out2;
+	if ((rc = lm_oracle_set_pixel_groups(j->oracle, group, ns ? ns : 1)) != 0) {
+		lm_seterr(j->err, j->errlen, "setting the slices failed (%d)", rc);
+		goto out2;
+	}
 	if ((rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out2;
 	for (size_t done = 0; done < nd;) {
@@ -420,10 +429,6 @@ int lm_method_lightslice(struct lm_job *j)
 	long ns = make_slices(j, p->slices, group, &cent, &spix, &start);
 	if (ns < 0)
 		goto oom;
-	if ((rc = lm_oracle_set_pixel_groups(j->oracle, group, ns ? (size_t)ns : 1)) != 0) {
-		lm_seterr(j->err, j->errlen, "setting the slices failed (%d)", rc);
-		goto out;
-	}
 	/* One random pixel per slice; the K nearest slices by centroid. */
 	size_t S = (size_t)ns, K = (size_t)p->neighbours < S ? (size_t)p->neighbours : (S ? S - 1 : 0);
 	size_t L = K + 1, dim = 3 * S;
@@ -464,7 +469,7 @@ int lm_method_lightslice(struct lm_job *j)
 	if (S && (rc = lm_job_explore(j, rowpix, S, reduced)) != 0)
 		goto out;
 	j->stats->t_rows = lm_now() - tr;
-	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
+	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	double tc = lm_now();
 	size_t budget = (size_t)p->columns, gbudget = budget / 2 ? budget / 2 : 1;
@@ -510,7 +515,7 @@ int lm_method_lightslice(struct lm_job *j)
 		double f1 = lm_job_pass_fraction(j, pass + 1, tp, 0.35);
 		size_t nd = 0;
 		double t0 = lm_now();
-		if ((rc = render_pairs(j, pairs, np, S ? S : 1, pass, f0, f1, seed, &nd)) != 0)
+		if ((rc = render_pairs(j, group, pairs, np, S ? S : 1, pass, f0, f1, seed, &nd)) != 0)
 			goto out;
 		tcol += lm_now() - t0;
 		j->stats->clusters = nd; /* distinct columns (shadow maps) of the last pass */

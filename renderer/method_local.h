@@ -18,7 +18,10 @@ struct lm_job {
 	const struct lm_render_params *params; /* resolved */
 	const struct lm_vpl_set *vset;
 	const struct lm_gbuffer *gbuf;
-	struct lm_oracle *oracle;
+	struct lm_oracle *oracle;  /* NULL while a lease is given back */
+	int held;                 /* the oracle is this job's now */
+	int uploaded;             /* without a lease: gather points and VPLs are set */
+	struct lm_oracle_stats os0; /* the oracle's counters when last taken */
 	struct lm_render_stats *stats;
 	lm_progress_fn progress;
 	void *ud;
@@ -28,6 +31,16 @@ struct lm_job {
 	char *err;
 	size_t errlen;
 };
+
+/* The device: lm_job_device_acquire (re)takes the oracle, uploading the
+ * gather points and VPLs where it is fresh, and does nothing while it is
+ * held; lm_job_cpu_stage reports a stage that needs no device and, with a
+ * lease, gives it back meanwhile (call it only between a published image
+ * and the next clear of the accumulation).  Both return 0, -ECANCELED or
+ * a negative errno with err set.  The column helpers below acquire by
+ * themselves. */
+int lm_job_device_acquire(struct lm_job *j);
+int lm_job_cpu_stage(struct lm_job *j, const char *stage, double fraction);
 
 /* Reports progress without an image.  Returns -ECANCELED if asked to stop. */
 int lm_job_report(struct lm_job *j, const char *stage, double fraction);

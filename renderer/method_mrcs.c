@@ -204,7 +204,7 @@ int lm_method_mrcs(struct lm_job *j)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
-	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
+	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	t = lm_now();
 	/* With no valid row pixel (a black image) every column is zero-norm

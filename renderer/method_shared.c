@@ -29,7 +29,7 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 	}
 	lm_rng_seed(&rng, seed, 0x5a4edu);
 	lm_rng_permutation(&rng, order, nclusters);
-	if ((rc = lm_oracle_clear(j->oracle)) != 0)
+	if ((rc = lm_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out;
 	for (size_t done = 0; done < nclusters;) {
 		size_t c = order[done];

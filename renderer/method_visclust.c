@@ -242,7 +242,7 @@ int lm_method_visclust(struct lm_job *j)
 	v.vis = vis;
 	v.s2 = s2;
 	j->stats->t_rows = lm_now() - t;
-	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
+	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	t = lm_now();
 	lm_rng_seed(&v.rng, p->seed, 0x715c1u);

@@ -139,6 +139,62 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	return 0;
 }
 
+static int device_upload(struct lm_job *j)
+{
+	int rc;
+	if ((rc = lm_oracle_set_gbuffer(j->oracle, j->gbuf)) != 0 ||
+	    (rc = lm_oracle_set_vpls(j->oracle, j->vset->vpls, j->vset->count)) != 0 ||
+	    (rc = lm_oracle_clear(j->oracle)) != 0)
+		lm_seterr(j->err, j->errlen, "uploading gather points and VPLs failed (%d)", rc);
+	return rc;
+}
+
+int lm_job_device_acquire(struct lm_job *j)
+{
+	const struct lm_device_lease *l = j->params->lease;
+	int fresh = !j->uploaded, rc;
+	if (j->held)
+		return 0;
+	if (l) {
+		struct lm_oracle *o = NULL;
+		double t = lm_now();
+		rc = l->acquire(l->ud, &o, &fresh, j->err, j->errlen);
+		j->stats->t_device_wait += lm_now() - t;
+		if (rc)
+			return rc;
+		j->oracle = o;
+	}
+	j->held = 1; /* from here lm_render's end gives it back, whatever happens */
+	lm_oracle_get_stats(j->oracle, &j->os0);
+	if (fresh && (rc = device_upload(j)) != 0)
+		return rc;
+	j->uploaded = 1;
+	return 0;
+}
+
+/* Counts the oracle's shadow maps since it was taken and, with a lease,
+ * gives it back. */
+static void device_release(struct lm_job *j)
+{
+	struct lm_oracle_stats os;
+	if (!j->held)
+		return;
+	lm_oracle_get_stats(j->oracle, &os);
+	j->stats->shadow_maps += os.shadow_maps - j->os0.shadow_maps;
+	j->held = 0;
+	if (j->params->lease) {
+		j->params->lease->release(j->params->lease->ud);
+		j->oracle = NULL;
+	}
+}
+
+int lm_job_cpu_stage(struct lm_job *j, const char *stage, double fraction)
+{
+	if (j->params->lease)
+		device_release(j);
+	return lm_job_report(j, stage, fraction);
+}
+
 int lm_job_report(struct lm_job *j, const char *stage, double fraction)
 {
 	if (!j->progress)
@@ -210,7 +266,7 @@ int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t
 	}
 	lm_rng_seed(&rng, seed, 0xc0105u + (uint64_t)pass);
 	lm_rng_permutation(&rng, order, n);
-	if ((rc = lm_oracle_clear(j->oracle)) != 0)
+	if ((rc = lm_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out;
 	for (size_t done = 0; done < n;) {
 		size_t b = n - done < COLUMN_BATCH ? n - done : COLUMN_BATCH;
@@ -264,7 +320,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	memset(stats, 0, sizeof(*stats));
 	if ((rc = lm_render_params_resolve(&p, scene, err, errlen)) != 0)
 		return rc;
-	if (p.visibility == LM_VIS_SHADOWMAP && !p.gl) {
+	if (p.visibility == LM_VIS_SHADOWMAP && !p.gl && !p.oracle && !p.lease) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
 		return -EINVAL;
 	}
@@ -301,24 +357,20 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	stats->t_gbuffer = lm_now() - t;
 
 	t = lm_now();
-	struct lm_oracle_desc od = { .visibility = p.visibility, .scene = scene, .bvh = bvh,
-				     .gl = p.gl, .shader_dir = p.shader_dir,
-				     .cube_size = p.cube_size, .threads = p.threads,
-				     .dmin = p.dmin };
-	oracle = p.oracle ? p.oracle : lm_oracle_create(&od, err, errlen);
-	if (!oracle) {
-		rc = -EINVAL;
-		goto out;
+	if (!p.lease) {
+		struct lm_oracle_desc od = { .visibility = p.visibility, .scene = scene, .bvh = bvh,
+					     .gl = p.gl, .shader_dir = p.shader_dir,
+					     .cube_size = p.cube_size, .threads = p.threads,
+					     .dmin = p.dmin };
+		oracle = p.oracle ? p.oracle : lm_oracle_create(&od, err, errlen);
+		if (!oracle) {
+			rc = -EINVAL;
+			goto out;
+		}
+		job.oracle = oracle;
 	}
-	if ((rc = lm_oracle_set_gbuffer(oracle, gbuf)) != 0 ||
-	    (rc = lm_oracle_set_vpls(oracle, job.vset->vpls, job.vset->count)) != 0 ||
-	    (rc = lm_oracle_clear(oracle)) != 0) {
-		lm_seterr(err, errlen, "uploading gather points and VPLs failed (%d)", rc);
+	if ((rc = lm_job_device_acquire(&job)) != 0)
 		goto out;
-	}
-	job.oracle = oracle;
-	struct lm_oracle_stats os0;
-	lm_oracle_get_stats(oracle, &os0); /* a resident oracle counts across jobs */
 	stats->t_oracle = lm_now() - t;
 
 	size_t npix = (size_t)p.width * p.height;
@@ -332,18 +384,16 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	}
 	rc = methods[p.method](&job);
 	if (rc == 0) {
-		struct lm_oracle_stats os;
-		lm_oracle_get_stats(oracle, &os);
-		stats->shadow_maps = os.shadow_maps - os0.shadow_maps;
 		*out = job.image;
 		job.image = NULL;
 	}
 out:
+	device_release(&job);
 	stats->t_total = lm_now() - t0;
 	lm_image_free(job.image);
 	free(job.scratch);
 	free(job.pass_sum);
-	if (oracle != p.oracle)
+	if (oracle && oracle != p.oracle)
 		lm_oracle_destroy(oracle);
 	lm_gbuffer_free(gbuf);
 	lm_vpl_set_free(own_vpls);

@@ -4,7 +4,8 @@
  * scene.h (loading), bvh.h (the resident BVH), gl.h (contexts) and image.h.
  *
  * Threads: lm_render runs on the calling thread; with shadowmap visibility
- * that thread must have the GL context in params->gl current.  CPU work
+ * that thread must have the GL context in params->gl current, or the
+ * params' lease makes one current while the render holds it.  CPU work
  * (ray oracle, clustering) fans out on lm_parallel_for threads.
  *
  * Progress: the callback receives the stage, a fraction 0..1 and, when a
@@ -36,6 +37,28 @@ enum lm_method {
 	LM_METHOD_COUNT
 };
 
+/* A render device lent by the host (the daemon's render contexts): with
+ * one, lm_render holds an oracle only for the stages that use it -- from
+ * the oracle upload through the rows, and again for the columns -- and
+ * gives it back for CPU-only stages (clustering), so another job can
+ * render on that context meanwhile.
+ *   acquire  blocks until a device is free, makes its GL context (if any)
+ *            current on the calling thread and sets *oracle to its
+ *            resident oracle for this job's scene and settings; *fresh is
+ *            non-zero when that oracle may hold someone else's gather
+ *            points and VPLs (lm_render uploads its own again).  Returns 0,
+ *            -ECANCELED (the job was cancelled while it waited) or another
+ *            negative errno with err set.
+ *   release  gives it back, on the thread that acquired it.
+ * The accumulation image is never carried across a release: methods give
+ * the device back only between a published image and the next clear. */
+struct lm_device_lease {
+	int (*acquire)(void *ud, struct lm_oracle **oracle, int *fresh, char *err,
+		       size_t errlen);
+	void (*release)(void *ud);
+	void *ud;
+};
+
 struct lm_render_params {
 	enum lm_method method;
 	int width, height;         /* 0: 512 x 512 */
@@ -64,6 +87,8 @@ struct lm_render_params {
 	 * dmin; lm_render only sets its gather points and VPLs, and never
 	 * destroys it.  NULL: one is created and destroyed per call. */
 	struct lm_oracle *oracle;
+	/* optional device lease (above); when set, gl and oracle are unused. */
+	const struct lm_device_lease *lease;
 	int preview_columns;       /* mrcs: power-sampled columns shown as the first
 				    * image, before the rows (0: 16; < 0: none) */
 	double progress_interval;  /* seconds between progressive images (0: 0.5;
@@ -73,6 +98,7 @@ struct lm_render_params {
 /* Wall time of each stage, in seconds, and what the method did. */
 struct lm_render_stats {
 	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
+	double t_device_wait;      /* of those, waiting for a leased device */
 	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
 	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
 	float dmin;

@@ -119,10 +119,20 @@ static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *c
 	fprintf(f, "# HELP lumatrix_queue_length Jobs waiting for a render thread.\n"
 		   "# TYPE lumatrix_queue_length gauge\nlumatrix_queue_length %zu\n",
 		lmd_queue_length(h->c.queue));
-	fprintf(f, "# TYPE lumatrix_render_threads gauge\nlumatrix_render_threads %zu\n"
+	fprintf(f, "# HELP lumatrix_render_threads Render contexts (GL), lent to one job at a time.\n"
+		   "# TYPE lumatrix_render_threads gauge\nlumatrix_render_threads %zu\n"
 		   "# TYPE lumatrix_render_threads_busy gauge\nlumatrix_render_threads_busy %zu\n"
-		   "# TYPE lumatrix_render_threads_gl gauge\nlumatrix_render_threads_gl %zu\n",
-		m.threads, m.busy, m.gl_ready);
+		   "# TYPE lumatrix_render_threads_gl gauge\nlumatrix_render_threads_gl %zu\n"
+		   "# TYPE lumatrix_render_leases_total counter\nlumatrix_render_leases_total %zu\n"
+		   "# HELP lumatrix_render_wait_seconds_total Time jobs waited for a render context.\n"
+		   "# TYPE lumatrix_render_wait_seconds_total counter\nlumatrix_render_wait_seconds_total %.6f\n"
+		   "# HELP lumatrix_job_threads Job threads (the CPU stages: VPLs, G-buffer, clustering).\n"
+		   "# TYPE lumatrix_job_threads gauge\nlumatrix_job_threads %zu\n"
+		   "# TYPE lumatrix_jobs_running gauge\nlumatrix_jobs_running %zu\n"
+		   "# TYPE lumatrix_encodes_pending gauge\nlumatrix_encodes_pending %zu\n"
+		   "# TYPE lumatrix_encodes_total counter\nlumatrix_encodes_total %zu\n",
+		m.threads, m.busy, m.gl_ready, m.leases, m.device_wait_seconds, m.job_threads,
+		m.jobs_running, m.encodes_pending, m.encodes_done);
 	fprintf(f, "# HELP lumatrix_stage_seconds Time spent in each render stage by finished jobs.\n"
 		   "# TYPE lumatrix_stage_seconds summary\n");
 	for (int k = 0; k < LMD_METRIC_STAGES; k++)
@@ -452,10 +462,12 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		lmd_log(LMD_LOG_INFO, "job cancel requested", "job=%s", j->id);
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (get && !strcmp(sub, "image.png")) {
+		atomic_store(&j->watched, 1); /* from now on its PNGs are encoded ahead */
 		ret = get_image(h, conn, j, 0);
 	} else if (get && !strcmp(sub, "image.exr")) {
 		ret = get_image(h, conn, j, 1);
 	} else if (get && !strcmp(sub, "stream")) {
+		atomic_store(&j->watched, 1);
 		ret = start_reader(h, conn, j, 0);
 	} else if (get && !strcmp(sub, "events")) {
 		ret = start_reader(h, conn, j, 1);

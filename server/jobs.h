@@ -51,6 +51,7 @@ void lmd_frame_put(struct lmd_frame *f);
 struct lmd_job {
 	atomic_int refs;
 	atomic_int cancel;
+	atomic_int watched;         /* someone asked for its image or stream */
 	char id[32];
 	struct lm_jobspec spec;
 	double created;             /* wall clock, seconds since the epoch */

@@ -1,7 +1,8 @@
 /* main.c -- `lumatrixd`, the render service: options, signals, logs,
  * start-up and graceful shutdown.
  *
- *   lumatrixd [--listen 127.0.0.1:8080] [--render-threads N]
+ *   lumatrixd [--listen 127.0.0.1:8080] [--render-threads N] [--job-threads N]
+ *             [--encode-threads N]
  *             [--max-queued N] [--memory-budget BYTES[k|M|G]]
  *             [--retention SECONDS] [--gl auto|egl|osmesa]
  *             [--scene-dir DIR] [--web-dir DIR] [--max-upload BYTES]
@@ -39,7 +40,7 @@
 struct options {
 	char host[64];
 	int port;
-	int render_threads, cpu_threads;
+	int render_threads, cpu_threads, job_threads, encode_threads;
 	size_t max_queued, memory_budget, max_upload;
 	double retention;
 	int gl_api;
@@ -52,7 +53,10 @@ static void usage(FILE *f)
 	fprintf(f,
 		"usage: lumatrixd [options]\n"
 		"  --listen HOST:PORT     address to serve on (default 127.0.0.1:8080)\n"
-		"  --render-threads N     render threads, one GL context each (default 1)\n"
+		"  --render-threads N     render contexts (GL), each lent to one job at a time (default 1)\n"
+		"  --job-threads N        jobs run at once; a job gives its context back while it\n"
+		"                         clusters (default: render threads + 1)\n"
+		"  --encode-threads N     threads encoding progressive PNG/EXR (default 1)\n"
 		"  --threads N            CPU threads per render (default: all cores)\n"
 		"  --max-queued N         queued jobs before 429 (default 64)\n"
 		"  --memory-budget B      resident scene memory, bytes, k/M/G suffix (default 2G)\n"
@@ -128,6 +132,12 @@ static int parse_options(int argc, char **argv, struct options *o)
 				return -1;
 			}
 			*(a[2] == 'r' ? &o->render_threads : &o->cpu_threads) = (int)n;
+		} else if (!strcmp(a, "--job-threads") || !strcmp(a, "--encode-threads")) {
+			if (parse_int(v, 1, 64, &n)) {
+				fprintf(stderr, "lumatrixd: %s: expected 1..64, got '%s'\n", a, v);
+				return -1;
+			}
+			*(a[2] == 'j' ? &o->job_threads : &o->encode_threads) = (int)n;
 		} else if (!strcmp(a, "--max-queued")) {
 			if (parse_int(v, 1, 1000000, &n)) {
 				fprintf(stderr, "lumatrixd: --max-queued: expected 1..1000000, got '%s'\n", v);
@@ -213,7 +223,9 @@ int main(int argc, char **argv)
 		lmd_log(LMD_LOG_ERROR, "out of memory", NULL);
 		goto out;
 	}
-	struct lmd_workers_config wc = { .threads = o.render_threads, .gl_api = o.gl_api,
+	struct lmd_workers_config wc = { .threads = o.render_threads,
+					 .job_threads = o.job_threads,
+					 .encode_threads = o.encode_threads, .gl_api = o.gl_api,
 					 .cpu_threads = o.cpu_threads, .queue = &queue,
 					 .scenes = scenes };
 	workers = lmd_workers_start(&wc, err, sizeof(err));

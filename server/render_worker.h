@@ -1,14 +1,25 @@
-/* render_worker.h -- the render threads.
+/* render_worker.h -- job threads, render contexts and the encoder.
  *
- * Each thread creates its own GL context (lm_gl_create on that thread; it
- * never moves), then pops jobs from the queue and runs them: pins the
- * scene (scenes.h), takes the cached VPL set, reuses its own resident
- * oracle for (scene load, visibility, cube size, dmin) so the mesh is
- * uploaded to its context once, and calls lm_render with a progress
- * callback that publishes every progressive image as a new version of the
- * job and returns the job's cancel flag.  Clustering inside lm_render fans
- * out on lm_parallel_for threads, so with two or more render threads one
- * job clusters on the CPU while another renders columns on its context.
+ * Render contexts (--render-threads): each a GL context made at start (on
+ * the starting thread, then current nowhere) with a small cache of
+ * resident oracles, one per (scene load, visibility, cube size, dmin), so
+ * the mesh is uploaded to a context once.  Job threads (--job-threads,
+ * default one more than the contexts) pop jobs from the queue and run
+ * them: pin the scene (scenes.h), take the cached VPL set, and call
+ * lm_render with a device lease (render.h).  A job holds a context only
+ * while it renders -- oracle upload, preview and rows, then its columns --
+ * and gives it back for clustering, which runs on the job's own thread
+ * (fanning out on lm_parallel_for threads): so one job clusters on the CPU
+ * while another renders on the context.  A job waiting for a context
+ * looks at its cancel flag 10 times a second.  A context prefers the job
+ * that held it last (its gather points are still uploaded), else a job
+ * whose scene is resident there.
+ *
+ * Progressive images are published as new versions of the job from the
+ * progress callback; their PNG (once anyone has asked for the job's image
+ * or stream) and, for the final version, the EXR too, are encoded on the
+ * encoder pool (pool.h), so neither the render nor the HTTP handlers wait
+ * for it; a version replaced before its turn is skipped.
  *
  * Metrics (counters since start) are kept here and read by the HTTP
  * layer's /metrics.
@@ -24,7 +35,9 @@ struct lmd_scenes;
 struct lmd_workers;
 
 struct lmd_workers_config {
-	int threads;              /* render threads (0: 1) */
+	int threads;              /* render contexts (0: 1) */
+	int job_threads;          /* jobs run at once (0: threads + 1) */
+	int encode_threads;       /* encoder pool (0: 1) */
 	enum lm_gl_api gl_api;
 	const char *shader_dir;   /* NULL: built-in */
 	int cpu_threads;          /* lm_render's threads (0: all cores) */
@@ -40,8 +53,12 @@ struct lmd_worker_metrics {
 	size_t stage_count;       /* jobs whose stages were summed */
 	size_t columns;           /* columns rendered */
 	double column_seconds;    /* time spent in the columns stage */
-	size_t busy;              /* threads running a job now */
-	size_t threads, gl_ready; /* threads, and how many got a GL context */
+	size_t busy;              /* contexts lent to a job now */
+	size_t threads, gl_ready; /* contexts, and how many got GL */
+	size_t job_threads, jobs_running;
+	size_t leases;            /* times a context was lent */
+	double device_wait_seconds; /* jobs' time waiting for a context */
+	size_t encodes_pending, encodes_done;
 	size_t vpl_cache_hits, vpl_cache_misses;
 };
 

@@ -347,60 +347,80 @@ LM_TEST(daemon_submit_poll_images)
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
 
-/* Renders the job with the CLI and through the daemon; compares the EXRs. */
-static double compare_with_cli(struct daemon *d, const char *json, const char *cli_args,
-			       int repeat, char *why, size_t whylen)
+/* The CLI's image for these arguments (cornell), or NULL with why set. */
+static struct lm_image *cli_image(const char *cli_args, char *why, size_t whylen)
 {
-	char cmd[2048], path[256], cli_exr[512], d_exr[512], err[256], id[32], state[32];
-	double worst = -1;
+	char cmd[2048], cli_exr[512], err[256];
 	snprintf(cli_exr, sizeof(cli_exr), "%s/cli.exr", lm_test_tmpdir());
 	snprintf(cmd, sizeof(cmd), "%s/lumatrix render cornell %s --quiet -o %s", lm_test_builddir(),
 		 cli_args, cli_exr);
 	if (system(cmd) != 0) {
 		snprintf(why, whylen, "CLI failed: %.400s", cmd);
-		return -1;
+		return NULL;
 	}
 	struct lm_image *ref = lm_image_read_exr(cli_exr, err, sizeof(err));
-	if (!ref) {
+	if (!ref)
 		snprintf(why, whylen, "%s", err);
+	return ref;
+}
+
+/* Waits for job id, fetches its EXR and returns the largest relative
+ * pixel difference from ref, or -1 with why set. */
+static double job_vs_image(struct daemon *d, const char *id, const struct lm_image *ref,
+			   char *why, size_t whylen)
+{
+	char path[256], d_exr[512], err[256], state[32];
+	struct resp r;
+	wait_job(d, id, 60, state, sizeof(state));
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
+	if (strcmp(state, "done") || http(d->port, "GET", path, NULL, 0, NULL, 10, &r) ||
+	    r.status != 200) {
+		snprintf(why, whylen, "job %s: %s", id, state);
 		return -1;
 	}
+	snprintf(d_exr, sizeof(d_exr), "%s/daemon-%s.exr", lm_test_tmpdir(), id);
+	FILE *f = fopen(d_exr, "wb");
+	fwrite(r.body, 1, r.len, f);
+	fclose(f);
+	resp_free(&r);
+	struct lm_image *img = lm_image_read_exr(d_exr, err, sizeof(err));
+	if (!img || img->width != ref->width || img->height != ref->height) {
+		snprintf(why, whylen, "daemon EXR unreadable or wrong size");
+		lm_image_free(img);
+		return -1;
+	}
+	double m = 0;
+	for (size_t i = 0; i < (size_t)img->width * img->height * 3; i++) {
+		double a = img->rgb[i], b = ref->rgb[i];
+		double e = fabs(a - b) / fmax(fabs(b), 1e-30);
+		if (a != b && e > m)
+			m = e;
+	}
+	lm_image_free(img);
+	return m;
+}
+
+/* Renders the job with the CLI and through the daemon; compares the EXRs. */
+static double compare_with_cli(struct daemon *d, const char *json, const char *cli_args,
+			       int repeat, char *why, size_t whylen)
+{
+	char id[32];
+	double worst = -1;
+	struct lm_image *ref = cli_image(cli_args, why, whylen);
+	if (!ref)
+		return -1;
 	for (int k = 0; k < repeat; k++) { /* the second run reuses the resident oracle and VPLs */
 		if (post_job(d, json, id, sizeof(id)) != 202) {
 			snprintf(why, whylen, "POST failed");
 			worst = -1;
 			break;
 		}
-		wait_job(d, id, 60, state, sizeof(state));
-		struct resp r;
-		snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
-		if (strcmp(state, "done") || http(d->port, "GET", path, NULL, 0, NULL, 10, &r) ||
-		    r.status != 200) {
-			snprintf(why, whylen, "job %s: %s", id, state);
+		double m = job_vs_image(d, id, ref, why, whylen);
+		if (m < 0) {
 			worst = -1;
 			break;
-		}
-		snprintf(d_exr, sizeof(d_exr), "%s/daemon%d.exr", lm_test_tmpdir(), k);
-		FILE *f = fopen(d_exr, "wb");
-		fwrite(r.body, 1, r.len, f);
-		fclose(f);
-		resp_free(&r);
-		struct lm_image *img = lm_image_read_exr(d_exr, err, sizeof(err));
-		if (!img || img->width != ref->width || img->height != ref->height) {
-			snprintf(why, whylen, "daemon EXR unreadable or wrong size");
-			lm_image_free(img);
-			worst = -1;
-			break;
-		}
-		double m = 0;
-		for (size_t i = 0; i < (size_t)img->width * img->height * 3; i++) {
-			double a = img->rgb[i], b = ref->rgb[i];
-			double e = fabs(a - b) / fmax(fabs(b), 1e-30);
-			if (a != b && e > m)
-				m = e;
 		}
 		worst = fmax(worst, m);
-		lm_image_free(img);
 	}
 	lm_image_free(ref);
 	return worst;
@@ -426,6 +446,66 @@ LM_TEST(daemon_image_equals_cli)
 	LM_NOTE("reference shadowmap 64x64: max relative pixel difference daemon vs CLI %.3g", e2);
 	LM_CHECK(e2 <= 1e-6, "reference/shadowmap differs from the CLI by %.3g", e2);
 	daemon_stop(&d, 10);
+}
+
+/* Two MRCS jobs, one render context, two job threads: the first gives the
+ * context back while it clusters and the second renders on it meanwhile
+ * (the daemon's debug log records every loan in order); both images
+ * equal the CLI's, though the context's oracle served the other job's
+ * gather points in between. */
+#define LEND_BASE "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		  "\"vpls\":20000,\"rows\":300,\"columns\":600,\"cube_size\":64"
+#define LEND_CLI "--method mrcs --width 64 --height 64 --vpls 20000 --rows 300 --columns 600 " \
+		 "--cube-size 64"
+
+LM_TEST(daemon_clusters_while_another_renders)
+{
+	struct daemon d;
+	char id[2][32], why[512] = "";
+	struct lm_image *ref[2];
+	ref[0] = cli_image(LEND_CLI " --seed 11", why, sizeof(why));
+	ref[1] = cli_image(LEND_CLI " --seed 12", why, sizeof(why));
+	LM_CHECK(ref[0] && ref[1], "CLI: %s", why);
+	LM_CHECK(daemon_start(&d, "--render-threads", "1", "--job-threads", "2", "--log-level",
+			      "debug", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" LEND_BASE ",\"seed\":11}", id[0], sizeof(id[0])) == 202, "POST");
+	LM_CHECK(post_job(&d, "{" LEND_BASE ",\"seed\":12}", id[1], sizeof(id[1])) == 202, "POST 2");
+	for (int k = 0; k < 2; k++) {
+		double m = job_vs_image(&d, id[k], ref[k], why, sizeof(why));
+		LM_CHECK(m >= 0, "job %d: %s", k, why);
+		LM_NOTE("job %s: max relative pixel difference from the CLI %.3g", id[k], m);
+		LM_CHECK(m <= 1e-6, "job %s differs from the CLI by %.3g", id[k], m);
+		lm_image_free(ref[k]);
+	}
+	daemon_stop(&d, 10);
+	/* The loans in log order: some job's context went to the other job
+	 * between that job's two loans (rows, then columns after clustering). */
+	FILE *f = fopen(d.log, "r");
+	char line[2048], seq[64];
+	int n = 0, loans[2] = { 0, 0 }, refreshed = 0;
+	while (f && fgets(line, sizeof(line), f) && n < (int)sizeof(seq))
+		for (int k = 0; k < 2; k++) {
+			char key[48];
+			snprintf(key, sizeof(key), "job=%s ", id[k]);
+			if (!strstr(line, key))
+				continue;
+			if (strstr(line, "msg=\"context lent\"")) {
+				seq[n++] = (char)('A' + k);
+				loans[k]++;
+				refreshed += loans[k] > 1 && strstr(line, "fresh=1") != NULL;
+			}
+		}
+	if (f)
+		fclose(f);
+	seq[n] = 0;
+	LM_NOTE("loans in order: %s (A = %s, B = %s); %d came back to a context another job had used",
+		seq, id[0], id[1], refreshed);
+	LM_CHECK(loans[0] == 2 && loans[1] == 2, "loans: %d and %d (expected 2 each)", loans[0],
+		 loans[1]);
+	LM_CHECK(strstr(seq, "ABA") || strstr(seq, "BAB"),
+		 "no job rendered while the other clustered: loans %s", seq);
+	LM_CHECK(refreshed >= 1, "no job found its context used by the other in between");
 }
 
 LM_TEST(daemon_longpoll)
@@ -509,7 +589,9 @@ LM_TEST(daemon_cancel)
 	struct daemon d;
 	struct resp r;
 	char id[32], id2[32], path[160], state[32];
-	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	/* one job at a time, so the second one waits in the queue */
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
 	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST");
 	LM_CHECK(post_job(&d, "{" LONG_SM "}", id2, sizeof(id2)) == 202, "POST 2");
 	/* wait until the first renders columns */
@@ -778,11 +860,22 @@ LM_TEST(daemon_metrics_health)
 	static const char *const names[] = {
 		"lumatrix_jobs{state=\"done\"} 1", "lumatrix_queue_length 0",
 		"lumatrix_stage_seconds_sum{stage=\"clustering\"}", "lumatrix_columns_per_second",
-		"lumatrix_scene_resident_bytes", "# TYPE lumatrix_jobs gauge"
+		"lumatrix_scene_resident_bytes", "# TYPE lumatrix_jobs gauge",
+		/* mrcs takes the context twice: rows, then columns after clustering */
+		"lumatrix_render_leases_total 2", "lumatrix_job_threads 2", "lumatrix_jobs_running 0"
 	};
 	for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++)
 		LM_CHECK(strstr(r.body, names[i]), "metrics lack '%s'", names[i]);
 	resp_free(&r);
+	/* the final version's encodings are made on the encoder pool */
+	int encoded = 0;
+	for (double t0 = now_s(); !encoded && now_s() - t0 < 5; usleep(50000)) {
+		LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+		const char *e = strstr(r.body, "\nlumatrix_encodes_total ");
+		encoded = e && atoi(e + strlen("\nlumatrix_encodes_total ")) >= 1;
+		resp_free(&r);
+	}
+	LM_CHECK(encoded, "the encoder pool ran no task for the finished job");
 	LM_CHECK(http(d.port, "GET", "/", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
 			 strstr(r.body, "<html"), "GET /: %d", r.status);
 	resp_free(&r);
@@ -804,7 +897,8 @@ LM_TEST(daemon_sigterm_graceful)
 	struct daemon d;
 	char id[32], id2[32];
 	struct resp r;
-	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
 	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST");
 	LM_CHECK(post_job(&d, "{" LONG_SM "}", id2, sizeof(id2)) == 202, "POST 2");
 	/* a stream is open while the daemon stops */

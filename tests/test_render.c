@@ -6,11 +6,13 @@
 
 #include "bvh.h"
 #include "image.h"
+#include "oracle.h"
 #include "render.h"
 #include "scene.h"
 #include "util.h"
 #include "vpl.h"
 
+#include <errno.h>
 #include <jansson.h>
 #include <math.h>
 #include <stdio.h>
@@ -225,6 +227,101 @@ LM_TEST(render_preview_is_first_and_unbiased)
 	/* With the preview on (the default), the first image comes before the
 	 * rows, from 16 power-sampled columns, and is unbiased too. */
 	first_image_mean(0, "preview");
+}
+
+/* A lease over two oracles that takes turns: every acquire hands over
+ * the other one, marked fresh, as a daemon's context would after serving
+ * another job. */
+struct two_oracles {
+	struct lm_oracle *o[2];
+	int acquires, releases, held, turn;
+	int held_in_clustering, stages_clustering;
+};
+
+static int two_acquire(void *ud, struct lm_oracle **oracle, int *fresh, char *err, size_t errlen)
+{
+	struct two_oracles *t = ud;
+	(void)err;
+	(void)errlen;
+	if (t->held)
+		return -EBUSY; /* acquired twice without a release */
+	t->held = 1;
+	t->acquires++;
+	*oracle = t->o[t->turn];
+	t->turn ^= 1;
+	*fresh = 1;
+	return 0;
+}
+
+static void two_release(void *ud)
+{
+	struct two_oracles *t = ud;
+	t->held = 0;
+	t->releases++;
+}
+
+static int watch_clustering(void *ud, const struct lm_progress *p)
+{
+	struct two_oracles *t = ud;
+	if (!strcmp(p->stage, "clustering")) {
+		t->stages_clustering++;
+		t->held_in_clustering += t->held;
+	}
+	return 0;
+}
+
+LM_TEST(render_lease_gives_device_back_for_clustering)
+{
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 3000, err, sizeof(err)) == 0, "%s", err);
+	static const enum lm_method ms[] = { LM_METHOD_MRCS, LM_METHOD_LIGHTSLICE,
+					     LM_METHOD_VISCLUST, LM_METHOD_CLUSTVIS,
+					     LM_METHOD_IMPORTANCE };
+	for (size_t k = 0; k < sizeof(ms) / sizeof(ms[0]); k++) {
+		struct lm_render_params p = { .method = ms[k], .width = 40, .height = 40, .seed = 3,
+					      .visibility = LM_VIS_RAYTRACE, .rows = 60,
+					      .columns = 120, .slices = 30, .shadowmaps = 60,
+					      .clusters = 40, .vpl_set = w.v, .vpls = w.v->count };
+		struct lm_image *plain = NULL, *leased = NULL;
+		LM_CHECK(lm_render(w.s, w.b, &p, &plain, NULL, NULL, NULL, err, sizeof(err)) == 0,
+			 "%s: %s", lm_method_name(ms[k]), err);
+		struct lm_render_params rp = p;
+		LM_CHECK(lm_render_params_resolve(&rp, w.s, err, sizeof(err)) == 0, "%s", err);
+		struct two_oracles t = { 0 };
+		for (int i = 0; i < 2; i++) {
+			struct lm_oracle_desc d = { .visibility = LM_VIS_RAYTRACE, .scene = w.s,
+						    .bvh = w.b, .dmin = rp.dmin };
+			t.o[i] = lm_oracle_create(&d, err, sizeof(err));
+			LM_CHECK(t.o[i], "oracle: %s", err);
+		}
+		struct lm_device_lease l = { two_acquire, two_release, &t };
+		p.lease = &l;
+		LM_CHECK(lm_render(w.s, w.b, &p, &leased, NULL, watch_clustering, &t, err,
+				   sizeof(err)) == 0, "%s with a lease: %s", lm_method_name(ms[k]), err);
+		size_t n = (size_t)40 * 40 * 3, diff = 0;
+		for (size_t i = 0; i < n; i++)
+			diff += plain->rgb[i] != leased->rgb[i];
+		LM_NOTE("%s: %d acquires, %d releases, held in %d of %d clustering reports, %zu of %zu values differ",
+			lm_method_name(ms[k]), t.acquires, t.releases, t.held_in_clustering,
+			t.stages_clustering, diff, n);
+		LM_CHECK(diff == 0, "%s: the leased render differs in %zu values", lm_method_name(ms[k]),
+			 diff);
+		LM_CHECK(t.acquires == t.releases && !t.held, "%s: %d acquires, %d releases",
+			 lm_method_name(ms[k]), t.acquires, t.releases);
+		if (ms[k] != LM_METHOD_IMPORTANCE) {
+			LM_CHECK(t.acquires >= 2 && t.stages_clustering >= 1 && !t.held_in_clustering,
+				 "%s: the device was not given back while clustering",
+				 lm_method_name(ms[k]));
+		} else {
+			LM_CHECK(t.acquires == 1, "importance: %d acquires", t.acquires);
+		}
+		lm_oracle_destroy(t.o[0]);
+		lm_oracle_destroy(t.o[1]);
+		lm_image_free(plain);
+		lm_image_free(leased);
+	}
+	world_close(&w);
 }
 
 static int run_cli(const char *args, char *out, size_t outlen)
