@@ -3,6 +3,9 @@
 #   1. POST to the first progressive image on a resident Cornell box
 #   2. the daemon's POST-to-final time against the CLI's wall time, same job
 #   3. throughput and latency with 8 concurrent clients on small jobs
+#   4. one render context: 4 MRCS jobs submitted at once, with one job
+#      thread (each job holds the context through its clustering) and with
+#      two (a job clusters while another renders); time to the last image
 # usage: bench/daemon.sh [BUILD_DIR] [JOB_JSON_EXTRA]
 #   BUILD_DIR defaults to build; JOB_JSON_EXTRA (e.g. '"vpls":20000') is
 #   added to the big job.  Prints one line per figure.
@@ -67,3 +70,29 @@ n=$(wc -l < "$LAT")
 echo "8 clients x 4 small jobs (64x64 mrcs raytrace, 2000 VPLs): $n jobs in $(echo "$t1 - $t0" | bc) s = $(echo "scale=2; $n / ($t1 - $t0)" | bc) jobs/s"
 sort -n "$LAT" | awk '{a[NR]=$1} END {printf "  latency: median %.3f s, p90 %.3f s, max %.3f s\n", a[int((NR+1)/2)], a[int(NR*0.9+0.5)], a[NR]}'
 rm -f "$LAT"
+
+# 4. clustering beside rendering: one context, 1 vs 2 job threads
+OVER='{"scene":"cornell","method":"mrcs","width":256,"height":256,"vpls":50000,"rows":300,"columns":900,"cube_size":128'
+batch() {
+  local port=$((PORT + $1 + 1)) log t0 t1 ids=() st
+  log=$(mktemp)
+  "$B/lumatrixd" --listen 127.0.0.1:$port --render-threads 1 --job-threads "$1" 2>"$log" &
+  local pid=$!
+  for _ in $(seq 100); do curl -sf http://127.0.0.1:$port/healthz >/dev/null && break; sleep 0.1; done
+  # resident scene, VPLs and oracle first
+  local w; w=$(curl -s -X POST -d "$OVER,\"seed\":1}" http://127.0.0.1:$port/v1/jobs | id_of)
+  until curl -s http://127.0.0.1:$port/v1/jobs/$w | grep -q '"state":"done"'; do sleep 0.5; done
+  t0=$(now)
+  for k in 1 2 3 4; do
+    ids+=("$(curl -s -X POST -d "$OVER,\"seed\":1}" http://127.0.0.1:$port/v1/jobs | id_of)")
+  done
+  for j in "${ids[@]}"; do
+    until st=$(curl -s http://127.0.0.1:$port/v1/jobs/$j); echo "$st" | grep -q '"state":"\(done\|failed\|cancelled\)"'; do sleep 0.25; done
+  done
+  t1=$(now)
+  local wait_s; wait_s=$(curl -s http://127.0.0.1:$port/metrics | sed -n 's/^lumatrix_render_wait_seconds_total //p')
+  kill $pid; wait $pid 2>/dev/null || true; rm -f "$log"
+  echo "4 jobs (cornell 256x256 mrcs shadowmap, 50k VPLs, 300+900), 1 context, $1 job thread(s): $(echo "$t1 - $t0" | bc) s (jobs waited $wait_s s for the context)"
+}
+batch 1
+batch 2
