@@ -16,8 +16,9 @@
  *
  * Reference: the sum of all columns with the same oracle (DESIGN.md 2),
  * cached as an EXR plus a JSON sidecar (its timings) under the cache
- * folder; the file name is the key: scene, scene file mtime and size,
- * VPLs, seed, size, oracle (and cube size for shadow maps).  Before a
+ * folder; the file name is the key: scene, scene file content hash
+ * (64-bit FNV-1a) and size, VPLs, seed, size, oracle (and cube size for
+ * shadow maps).  Before a
  * reference is rendered in full its time is estimated from its first 1 %
  * of columns (the progress callback); over --max-reference-seconds it is
  * cancelled and the scene's rows say "no reference".
@@ -53,6 +54,7 @@
 #include <errno.h>
 #include <jansson.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -447,19 +449,46 @@ static int on_reference_progress(void *ud, const struct lm_progress *p)
 	return 0;
 }
 
-/* The cache file name (without extension) for a scene's reference. */
+/* 64-bit FNV-1a of a file's bytes into *hash.  Returns 0 or -errno. */
+static int file_fnv1a(const char *file, uint64_t *hash)
+{
+	unsigned char buf[1 << 16];
+	uint64_t h = 0xcbf29ce484222325ull;
+	size_t got;
+	FILE *f = fopen(file, "rb");
+	if (!f)
+		return -errno;
+	while ((got = fread(buf, 1, sizeof(buf), f)) > 0)
+		for (size_t i = 0; i < got; i++)
+			h = (h ^ buf[i]) * 0x100000001b3ull;
+	int bad = ferror(f);
+	fclose(f);
+	if (bad)
+		return -EIO;
+	*hash = h;
+	return 0;
+}
+
+/* The cache file name (without extension) for a scene's reference.  The
+ * scene file enters by content (FNV-1a hash and size), not by mtime: the
+ * generators are deterministic, so a rebuilt scene file keeps its
+ * references. */
 static int reference_key(const struct bench *b, const char *scene, const char *file,
 			 size_t nvpls, char *out, size_t len)
 {
 	struct stat st;
+	uint64_t hash = 0;
 	char cube[32] = "";
 	const char *base = strrchr(scene, '/') ? strrchr(scene, '/') + 1 : scene;
 	if (stat(file, &st))
 		return -errno;
+	int rc = file_fnv1a(file, &hash);
+	if (rc)
+		return rc;
 	if (b->set.vis == LM_VIS_SHADOWMAP)
 		snprintf(cube, sizeof(cube), "-cube%d", b->set.cube_size);
-	snprintf(out, len, "%s/%.*s-m%lld-b%lld-v%zu-s%llu-%dx%d-%s%s", b->set.cache,
-		 (int)strcspn(base, "."), base, (long long)st.st_mtime, (long long)st.st_size,
+	snprintf(out, len, "%s/%.*s-h%016llx-b%lld-v%zu-s%llu-%dx%d-%s%s", b->set.cache,
+		 (int)strcspn(base, "."), base, (unsigned long long)hash, (long long)st.st_size,
 		 nvpls, (unsigned long long)b->set.seed, b->set.width, b->set.height,
 		 lm_visibility_name(b->set.vis), cube);
 	return 0;
