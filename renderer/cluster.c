@@ -111,22 +111,26 @@ static double col_norm(const float *x, size_t dim)
 }
 
 /* cost(C) of members[0..m), with norms from norm[] or computed; S is dim
- * doubles of scratch and receives sum_C rho_j.  *Wout receives sum_C w_j. */
+ * doubles of scratch and receives sum_C rho_j.  *Wout receives sum_C w_j.
+ * With pn (the prior's private norms, cluster.h) norm[] must hold the
+ * augmented norms sqrt(w_j^2 + pn_j^2) and the cost is cost'(C). */
 static double cost_of(const float *reduced, size_t dim, const uint32_t *members, size_t m,
-		      const double *norm, double *S, double *Wout)
+		      const double *norm, const double *pn, double *S, double *Wout)
 {
-	double W = 0, ss = 0;
+	double W = 0, ss = 0, q = 0;
 	memset(S, 0, dim * sizeof(*S));
 	for (size_t i = 0; i < m; i++) {
 		const float *x = reduced + (size_t)members[i] * dim;
 		W += norm ? norm[members[i]] : col_norm(x, dim);
+		if (pn)
+			q += pn[members[i]] * pn[members[i]];
 		add_df(S, x, dim);
 	}
 	for (size_t d = 0; d < dim; d++)
 		ss += S[d] * S[d];
 	if (Wout)
 		*Wout = W;
-	double c = W * W - ss;
+	double c = W * W - ss - q;
 	return c > 0 ? c : 0;
 }
 
@@ -135,7 +139,7 @@ double lm_cluster_cost(const float *reduced, size_t dim, const uint32_t *members
 	double *S = malloc((dim ? dim : 1) * sizeof(*S));
 	if (!S)
 		return -1;
-	double c = cost_of(reduced, dim, members, m, NULL, S, NULL);
+	double c = cost_of(reduced, dim, members, m, NULL, NULL, S, NULL);
 	free(S);
 	return c;
 }
@@ -147,6 +151,7 @@ void lm_clustering_release(struct lm_clustering *c)
 	free(c->by_power);
 	free(c->cost);
 	free(c->norm);
+	free(c->prior);
 	free(c->trace);
 	*c = (struct lm_clustering)LM_CLUSTERING_INIT;
 }
@@ -157,6 +162,7 @@ struct pass {
 	const float *reduced;
 	size_t dim, n;
 	double *norm;
+	const double *anorm;  /* augmented norms, for alpha */
 	double *partial;      /* per block: dim doubles of sum rho */
 	const double *S;      /* total sum, for alpha */
 	double W;
@@ -184,7 +190,7 @@ static void pass_alpha(void *ctx, size_t j0, size_t j1)
 {
 	struct pass *p = ctx;
 	for (size_t j = j0; j < j1; j++) {
-		double a = 0, scale = p->norm[j] * p->W;
+		double a = 0, scale = p->anorm[j] * p->W;
 		if (p->norm[j] > 0)
 			a = scale - dot_df(p->S, p->reduced + j * p->dim, p->dim);
 		p->alpha[j] = a > 1e-9 * scale ? a : 0; /* below: parallel to S up to rounding */
@@ -326,7 +332,9 @@ static int cmp_seg_start(const void *pa, const void *pb)
 
 struct splitter {
 	const float *reduced;
-	const double *norm;
+	const double *norm;   /* w_j */
+	const double *anorm;  /* sqrt(w_j^2 + pn_j^2) */
+	const double *pn;     /* the prior */
 	size_t dim;
 	int threads;
 	lm_rng rng;
@@ -349,7 +357,7 @@ static void pass_project(void *ctx, size_t i0, size_t i1)
 	for (size_t i = i0; i < i1; i++) {
 		uint32_t j = p->mem[i];
 		float v = dot_ff(sp->reduced + (size_t)j * sp->dim, sp->dir, sp->dim);
-		sp->keys[i].key = v / sp->norm[j];
+		sp->keys[i].key = v / sp->anorm[j];
 		sp->keys[i].idx = j;
 	}
 }
@@ -371,10 +379,12 @@ static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 {
 	size_t m = s->count, dim = sp->dim;
 	uint32_t *mem = sp->perm + s->start;
-	double W = 0, Ssq = 0;
-	cost_of(sp->reduced, dim, mem, m, sp->norm, sp->S, &W);
+	double W = 0, Ssq = 0, Q = 0;
+	cost_of(sp->reduced, dim, mem, m, sp->anorm, sp->pn, sp->S, &W);
 	for (size_t d = 0; d < dim; d++)
 		Ssq += sp->S[d] * sp->S[d];
+	for (size_t i = 0; i < m; i++)
+		Q += sp->pn[mem[i]] * sp->pn[mem[i]];
 
 	gaussian_dir(&sp->rng, sp->dir, dim);
 	struct proj pj = { sp, mem };
@@ -385,7 +395,7 @@ static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 	qsort(sp->keys, m, sizeof(*sp->keys), cmp_keyed);
 
 	/* The sweep: left = the first t sorted members. */
-	double WL = 0, SLsq = 0, SSL = 0, best = INFINITY;
+	double WL = 0, SLsq = 0, SSL = 0, QL = 0, best = INFINITY;
 	size_t bt = 0;
 	memset(sp->SL, 0, dim * sizeof(*sp->SL));
 	for (size_t t = 0; t + 1 < m; t++) {
@@ -394,9 +404,10 @@ static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 		sweep_step(sp->SL, sp->S, sp->reduced + (size_t)j * dim, dim, &a, &b);
 		SLsq += 2 * a + w * w;
 		SSL += b;
-		WL += w;
+		WL += sp->anorm[j];
+		QL += sp->pn[j] * sp->pn[j];
 		double WR = W - WL;
-		double cl = WL * WL - SLsq, cr = WR * WR - (Ssq - 2 * SSL + SLsq);
+		double cl = WL * WL - SLsq - QL, cr = WR * WR - (Ssq - 2 * SSL + SLsq) - (Q - QL);
 		if (cl + cr < best) {
 			best = cl + cr;
 			bt = t + 1;
@@ -411,15 +422,61 @@ static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 		mem[i] = sp->keys[i].idx;
 	*right = (struct seg){ .start = s->start + (uint32_t)bt, .count = (uint32_t)(m - bt) };
 	s->count = (uint32_t)bt;
-	s->cost = cost_of(sp->reduced, dim, mem, bt, sp->norm, sp->S, NULL);
-	right->cost = cost_of(sp->reduced, dim, mem + bt, m - bt, sp->norm, sp->S, NULL);
+	s->cost = cost_of(sp->reduced, dim, mem, bt, sp->anorm, sp->pn, sp->S, NULL);
+	right->cost = cost_of(sp->reduced, dim, mem + bt, m - bt, sp->anorm, sp->pn, sp->S, NULL);
+}
+
+/* cost' of a segment of zero-norm columns: (sum pn)^2 - sum pn^2. */
+static double zero_cost(const uint32_t *mem, size_t m, const double *pn)
+{
+	double a = 0, q = 0;
+	for (size_t i = 0; i < m; i++) {
+		a += pn[mem[i]];
+		q += pn[mem[i]] * pn[mem[i]];
+	}
+	double c = a * a - q;
+	return c > 0 ? c : 0;
+}
+
+/* Splits a segment of zero-norm columns (count >= 2, in order of
+ * decreasing power) into two contiguous strata at the position of least
+ * cost'(left) + cost'(right); at the median of the count where the prior
+ * is 0 throughout. */
+static void split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right)
+{
+	size_t m = s->count, bt = 0;
+	uint32_t *mem = sp->perm + s->start;
+	double A = 0, Q = 0, AL = 0, QL = 0, best = INFINITY;
+	for (size_t i = 0; i < m; i++) {
+		A += sp->pn[mem[i]];
+		Q += sp->pn[mem[i]] * sp->pn[mem[i]];
+	}
+	for (size_t t = 0; t + 1 < m; t++) {
+		double x = sp->pn[mem[t]];
+		AL += x;
+		QL += x * x;
+		double AR = A - AL, c = (AL * AL - QL) + (AR * AR - (Q - QL));
+		if (c < best) {
+			best = c;
+			bt = t + 1;
+		}
+	}
+	if (!(s->cost - best > 1e-9 * s->cost) || bt == 0) {
+		bt = m / 2;
+		sp->nmedian++;
+	}
+	*right = (struct seg){ .start = s->start + (uint32_t)bt, .count = (uint32_t)(m - bt),
+			       .by_power = 1 };
+	s->count = (uint32_t)bt;
+	s->cost = zero_cost(mem, bt, sp->pn);
+	right->cost = zero_cost(mem + bt, m - bt, sp->pn);
 }
 
 /* ---- the clustering ---- */
 
 struct seg_costs {
 	const float *reduced;
-	const double *norm;
+	const double *norm, *pn;
 	size_t dim;
 	const uint32_t *perm;
 	struct seg *segs;
@@ -436,7 +493,7 @@ static void pass_seg_costs(void *ctx, size_t s0, size_t s1)
 	}
 	for (size_t s = s0; s < s1; s++)
 		p->segs[s].cost = cost_of(p->reduced, p->dim, p->perm + p->segs[s].start,
-					  p->segs[s].count, p->norm, S, NULL);
+					  p->segs[s].count, p->norm, p->pn, S, NULL);
 	free(S);
 }
 
@@ -444,8 +501,9 @@ static void pass_seg_costs(void *ctx, size_t s0, size_t s1)
  * ks centres' clusters, returns the number of segments or a negative errno.
  * S, W: the sums of all columns and norms. */
 static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
-			 const double *S, double W, uint64_t seed, int threads,
-			 double *norm, uint32_t *perm, struct seg *segs, char *err, size_t errlen)
+			 const double *S, double W, uint64_t seed, int threads, double *norm,
+			 const double *anorm, const double *pn, uint32_t *perm, struct seg *segs,
+			 char *err, size_t errlen)
 {
 	double *alpha = malloc(n * sizeof(*alpha));
 	struct keyed *keys = malloc(n * sizeof(*keys));
@@ -458,9 +516,9 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 		goto out;
 	}
 
-	/* alpha_j = w_j W - rho_j . S = sum_k cost({j, k}). */
-	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .S = S, .W = W,
-			  .alpha = alpha };
+	/* alpha_j = w'_j W' - rho_j . S = sum_k cost'({j, k}) / 2 (W' = sum w'). */
+	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
+			  .S = S, .W = W, .alpha = alpha };
 	lm_parallel_for(n, threads, pass_alpha, &p);
 
 	/* Centres: ks smallest exponential keys E_j / alpha_j. */
@@ -487,7 +545,7 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 		}
 		for (size_t c = 0; c < k; c++) {
 			const float *x = reduced + (size_t)keys[c].idx * dim;
-			double inv = 1.0 / norm[keys[c].idx];
+			double inv = 1.0 / anorm[keys[c].idx];
 			for (size_t d = 0; d < dim; d++)
 				centres[c * dim + d] = (float)(x[d] * inv);
 		}
@@ -519,7 +577,7 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 	for (size_t j = 0; j < n; j++)
 		if (norm[j] > 0)
 			perm[count[label[j]]++] = (uint32_t)j;
-	struct seg_costs sc = { reduced, norm, dim, perm, segs };
+	struct seg_costs sc = { reduced, anorm, pn, dim, perm, segs };
 	lm_parallel_for((size_t)nseg, threads, pass_seg_costs, &sc);
 	for (long s = 0; s < nseg; s++)
 		if (isnan(segs[s].cost)) {
@@ -545,7 +603,7 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 	struct seg *segs = NULL;
 	struct heap hp = { 0 };
 	struct splitter sp = { 0 };
-	double *S = NULL;
+	double *S = NULL, *anorm = NULL;
 	int ret = -ENOMEM;
 	double t0 = lm_now();
 
@@ -605,37 +663,42 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 	}
 	size_t nz = n - nn;
 
-	/* The budget: kn clusters for the non-zero columns, kz for the others. */
-	size_t kn, kz, nseg = 0;
+	/* The prior (cluster.h): pn_j = beta P_j, beta = gamma W / sum P, and
+	 * the augmented norms w'_j = sqrt(w_j^2 + pn_j^2). */
+	c.prior = malloc(n * sizeof(*c.prior));
+	anorm = malloc(n * sizeof(*anorm));
+	if (!c.prior || !anorm)
+		goto out;
+	double ptot = 0, Wa = 0;
+	for (size_t j = 0; j < n; j++)
+		ptot += power ? power[j] : 1.0;
+	double beta = !(ptot > 0) ? 0 : W > 0 ? LM_CLUSTER_PRIOR * W / ptot : 1.0 / ptot;
+	for (size_t j = 0; j < n; j++) {
+		c.prior[j] = beta * (power ? power[j] : 1.0);
+		anorm[j] = sqrt(c.norm[j] * c.norm[j] + c.prior[j] * c.prior[j]);
+		if (c.norm[j] > 0)
+			Wa += anorm[j];
+	}
+
+	/* The budget: the sampling phase gets about two thirds of an estimate of
+	 * the non-zero columns' share kn (the rest is decided by cost'). */
+	size_t kn, nseg = 0;
 	int all_by_power = 0;
-	if (k == n) {
-		kn = nn;
-		kz = nz;
-	} else if (nz == 0) {
+	if (k == n || nz == 0) {
 		kn = k;
-		kz = 0;
 	} else if (nn == 0) {
 		kn = 0;
-		kz = k;
 	} else if (k == 1) {
-		kn = kz = 0;
+		kn = 0;
 		all_by_power = 1;
 	} else {
-		/* Their share of the power, at least 1, at most half. */
-		double pz = 0, pall = 0;
-		for (size_t j = 0; j < n; j++) {
-			double pj = power ? power[j] : 1.0;
-			pall += pj;
-			pz += c.norm[j] > 0 ? 0 : pj;
-		}
-		kz = pall > 0 ? (size_t)llround((double)k * pz / pall) : 1;
+		/* The zero columns' share of the power, at least 1, at most half. */
+		double pz = 0;
+		for (size_t j = 0; j < n; j++)
+			pz += c.norm[j] > 0 ? 0 : power ? power[j] : 1.0;
+		size_t kz = ptot > 0 ? (size_t)llround((double)k * pz / ptot) : 1;
 		kz = kz < 1 ? 1 : kz > k / 2 ? k / 2 : kz;
-		kz = kz > nz ? nz : kz;
 		kn = k - kz;
-		if (kn >= nn) {
-			kn = nn;
-			kz = k - nn;
-		}
 	}
 
 	if (all_by_power) {
@@ -645,7 +708,7 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 		segs[0].cost = lm_cluster_cost(reduced, dim, c.members, n);
 		if (segs[0].cost < 0)
 			goto out;
-	} else if (kn == nn) {
+	} else if (kn >= nn) {
 		size_t i = 0;
 		for (size_t j = 0; j < n; j++)
 			if (c.norm[j] > 0) {
@@ -654,8 +717,8 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 			}
 	} else {
 		size_t ks = (2 * kn + 2) / 3;
-		long r = sample_phase(reduced, n, dim, ks, S, W, seed, threads, c.norm, c.members,
-				      segs, err, errlen);
+		long r = sample_phase(reduced, n, dim, ks, S, Wa, seed, threads, c.norm, anorm,
+				      c.prior, c.members, segs, err, errlen);
 		if (r < 0) {
 			ret = (int)r;
 			goto out;
@@ -663,28 +726,48 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 		nseg = (size_t)r;
 	}
 	c.nsampled = nseg;
+	/* The zero-norm columns: one segment after the others, in order of
+	 * decreasing power, split into contiguous strata below. */
+	if (nz > 0 && !all_by_power) {
+		uint32_t *zm = c.members + nn;
+		struct keyed *zk = malloc(nz * sizeof(*zk));
+		if (!zk)
+			goto out;
+		size_t i = 0;
+		for (size_t j = 0; j < n; j++)
+			if (!(c.norm[j] > 0))
+				zk[i++] = (struct keyed){ -(power ? (double)power[j] : 1.0), (uint32_t)j };
+		qsort(zk, nz, sizeof(*zk), cmp_keyed);
+		for (i = 0; i < nz; i++)
+			zm[i] = zk[i].idx;
+		free(zk);
+		segs[nseg] = (struct seg){ .start = (uint32_t)nn, .count = (uint32_t)nz, .by_power = 1 };
+		segs[nseg].cost = zero_cost(zm, nz, c.prior);
+		nseg++;
+	}
 	c.time_sample = lm_now() - t0;
 
-	/* Phase 2: split the costliest until kn non-zero clusters. */
+	/* Phase 2: split the costliest (by cost') until k clusters. */
 	double t1 = lm_now(), total = 0;
 	for (size_t s = 0; s < nseg; s++)
 		total += segs[s].cost;
-	size_t cap_trace = (kn > nseg ? kn - nseg : 0) + 1;
+	size_t cap_trace = (k > nseg ? k - nseg : 0) + 1;
 	c.trace = malloc(cap_trace * sizeof(*c.trace));
 	if (!c.trace)
 		goto out;
 	c.trace[c.ntrace++] = total;
-	if (nseg < kn) {
+	if (nseg < k) {
 		size_t maxm = 0;
 		for (size_t s = 0; s < nseg; s++)
 			maxm = segs[s].count > maxm ? segs[s].count : maxm;
-		hp.h = malloc(kn * sizeof(*hp.h));
+		hp.h = malloc(k * sizeof(*hp.h));
 		hp.segs = segs;
-		sp = (struct splitter){ .reduced = reduced, .norm = c.norm, .dim = dim,
-					.threads = threads, .perm = c.members };
+		sp = (struct splitter){ .reduced = reduced, .norm = c.norm, .anorm = anorm,
+					.pn = c.prior, .dim = dim, .threads = threads,
+					.perm = c.members };
 		lm_rng_seed(&sp.rng, seed, STREAM_SPLIT);
-		sp.S = malloc(dim * sizeof(*sp.S));
-		sp.SL = malloc(dim * sizeof(*sp.SL));
+		sp.S = malloc((dim ? dim : 1) * sizeof(*sp.S));
+		sp.SL = malloc((dim ? dim : 1) * sizeof(*sp.SL));
 		sp.dir = malloc((dim + 1) * sizeof(*sp.dir));
 		sp.keys = malloc(maxm * sizeof(*sp.keys));
 		if (!hp.h || !sp.S || !sp.SL || !sp.dir || !sp.keys) {
@@ -693,12 +776,15 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 		}
 		for (size_t s = 0; s < nseg; s++)
 			heap_push(&hp, (uint32_t)s);
-		while (nseg < kn) {
+		while (nseg < k) {
 			uint32_t s = heap_pop(&hp);
 			if (segs[s].count < 2)
 				break; /* every cluster is a single column */
 			double before = segs[s].cost;
-			split_seg(&sp, &segs[s], &segs[nseg]);
+			if (segs[s].by_power)
+				split_zero_seg(&sp, &segs[s], &segs[nseg]);
+			else
+				split_seg(&sp, &segs[s], &segs[nseg]);
 			total += segs[s].cost + segs[nseg].cost - before;
 			c.trace[c.ntrace++] = total;
 			heap_push(&hp, s);
@@ -706,46 +792,6 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 			nseg++;
 		}
 		c.nmedian = sp.nmedian;
-	}
-
-	/* The zero-norm columns: after the others, kz strata of decreasing power. */
-	if (kz > 0) {
-		uint32_t *zm = c.members + nn;
-		size_t i = 0;
-		for (size_t j = 0; j < n; j++)
-			if (!(c.norm[j] > 0))
-				zm[i++] = (uint32_t)j;
-		double pz = 0;
-		for (i = 0; i < nz && power; i++)
-			pz += power[zm[i]];
-		int by_count = !(pz > 0);
-		if (kz > 1 && !by_count) {
-			struct keyed *zk = malloc(nz * sizeof(*zk));
-			if (!zk)
-				goto out;
-			for (i = 0; i < nz; i++)
-				zk[i] = (struct keyed){ -(double)power[zm[i]], zm[i] };
-			qsort(zk, nz, sizeof(*zk), cmp_keyed);
-			for (i = 0; i < nz; i++)
-				zm[i] = zk[i].idx;
-			free(zk);
-		}
-		/* Contiguous strata of about pz / kz power each (or equal counts). */
-		double cum = 0, target = by_count ? (double)nz : pz;
-		for (size_t g = 0, a = 0; g < kz; g++) {
-			size_t b = nz;
-			if (g + 1 < kz) {
-				double goal = (double)(g + 1) * target / kz;
-				b = a + 1;
-				cum += by_count ? 1.0 : power[zm[a]];
-				while (b < nz - (kz - g - 1) &&
-				       cum + (by_count ? 1.0 : power[zm[b]]) <= goal)
-					cum += by_count ? 1.0 : power[zm[b++]];
-			}
-			segs[nseg++] = (struct seg){ .start = (uint32_t)(nn + a), .count = (uint32_t)(b - a),
-						     .cost = 0, .by_power = 1 };
-			a = b;
-		}
 	}
 	c.time_split = lm_now() - t1;
 
@@ -757,8 +803,13 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 	c.cost = malloc((nseg ? nseg : 1) * sizeof(*c.cost));
 	if (!c.offsets || !c.by_power || !c.cost)
 		goto out;
+	/* cost[] and total_cost report cost(C) of the reduced columns alone. */
+	struct seg_costs sc = { reduced, c.norm, NULL, dim, c.members, segs };
+	lm_parallel_for(nseg, threads, pass_seg_costs, &sc);
 	c.total_cost = 0;
 	for (size_t s = 0; s < nseg; s++) {
+		if (isnan(segs[s].cost))
+			goto out;
 		c.offsets[s] = segs[s].start;
 		c.by_power[s] = segs[s].by_power;
 		c.cost[s] = segs[s].cost;
@@ -768,6 +819,7 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 	ret = 0;
 out:
 	free(S);
+	free(anorm);
 	free(segs);
 	free(hp.h);
 	free(sp.S);
@@ -786,31 +838,91 @@ out:
 
 /* ---- representatives ---- */
 
-/* Draws index i of m with probability v[i] / sum v (uniform where v is NULL
- * or sums to 0); returns i and sets *w to 1 / probability. */
-static size_t draw_member(lm_rng *r, const double *v, size_t m, float *w)
+/* The clustering's shape: offsets cover [0, n) with no empty cluster and
+ * members are in range.  Sets *maxm to the largest cluster.  0 or -EINVAL. */
+static int check_clustering(const struct lm_clustering *c, size_t *maxm)
 {
-	double sum = 0;
-	if (v)
-		for (size_t i = 0; i < m; i++)
-			sum += v[i];
-	if (!(sum > 0)) {
-		*w = (float)m;
-		return lm_rng_below(r, (uint32_t)m);
+	*maxm = 0;
+	if (!c->offsets || !c->members || c->offsets[0] != 0 || c->offsets[c->nclusters] != c->n)
+		return -EINVAL;
+	for (size_t k = 0; k < c->nclusters; k++) {
+		if (c->offsets[k + 1] <= c->offsets[k])
+			return -EINVAL;
+		size_t m = c->offsets[k + 1] - c->offsets[k];
+		*maxm = m > *maxm ? m : *maxm;
 	}
-	double u = lm_rng_double(r) * sum, cum = 0;
+	for (size_t i = 0; i < c->n; i++)
+		if (c->members[i] >= c->n)
+			return -EINVAL;
+	return 0;
+}
+
+/* The draw probabilities of cluster k's m members into v[0..m), summing
+ * to 1 (cluster.h, lm_cluster_probabilities). */
+static void cluster_probs(const struct lm_clustering *c, size_t k, const float *reduced,
+			  size_t dim, const float *power, double *v)
+{
+	const uint32_t *mem = c->members + c->offsets[k];
+	size_t m = c->offsets[k + 1] - c->offsets[k];
+	int by_power = c->by_power && c->by_power[k];
+	double W = 0, P = 0;
+	if (!by_power)
+		for (size_t i = 0; i < m; i++) {
+			double w = c->norm ? c->norm[mem[i]]
+					   : dim ? col_norm(reduced + (size_t)mem[i] * dim, dim) : 0;
+			double q = c->prior && w > 0 ? c->prior[mem[i]] : 0;
+			v[i] = q > 0 ? sqrt(w * w + q * q) : w;
+			W += v[i];
+		}
+	if (by_power || !(W > 0)) {
+		for (size_t i = 0; i < m; i++)
+			P += v[i] = power ? power[mem[i]] : 0;
+		W = P;
+	}
+	for (size_t i = 0; i < m; i++)
+		v[i] = W > 0 ? v[i] / W : 1.0 / (double)m;
+}
+
+int lm_cluster_probabilities(const struct lm_clustering *c, const float *reduced, size_t dim,
+			     const float *power, double *prob)
+{
+	size_t maxm;
+	if (!c || (c->nclusters && !prob))
+		return -EINVAL;
+	if (c->nclusters == 0)
+		return 0;
+	if ((!c->norm && dim && !reduced) || check_clustering(c, &maxm))
+		return -EINVAL;
+	double *v = malloc(maxm * sizeof(*v));
+	if (!v)
+		return -ENOMEM;
+	for (size_t k = 0; k < c->nclusters; k++) {
+		const uint32_t *mem = c->members + c->offsets[k];
+		cluster_probs(c, k, reduced, dim, power, v);
+		for (size_t i = 0; i < c->offsets[k + 1] - c->offsets[k]; i++)
+			prob[mem[i]] = v[i];
+	}
+	free(v);
+	return 0;
+}
+
+/* Draws index i of m with probability p[i] (summing to 1); returns i and
+ * sets *w to 1 / p[i].  Never returns an i with p[i] == 0. */
+static size_t draw_member(lm_rng *r, const double *p, size_t m, float *w)
+{
+	double u = lm_rng_double(r), cum = 0;
 	size_t pick = m, last = m;
 	for (size_t i = 0; i < m && pick == m; i++) {
-		if (!(v[i] > 0))
+		if (!(p[i] > 0))
 			continue;
 		last = i;
-		cum += v[i];
+		cum += p[i];
 		if (u < cum)
 			pick = i;
 	}
 	if (pick == m)
 		pick = last; /* u landed on the rounding at the end */
-	*w = (float)(sum / v[pick]);
+	*w = (float)(1.0 / p[pick]);
 	return pick;
 }
 
@@ -818,44 +930,22 @@ int lm_cluster_representatives(const struct lm_clustering *c, const float *reduc
 			       size_t dim, const float *power, uint64_t seed,
 			       uint32_t *rep, float *weight)
 {
-	if (!c || (c->nclusters && (!c->offsets || !c->members || !rep || !weight)))
+	size_t maxm;
+	if (!c || (c->nclusters && (!rep || !weight)))
 		return -EINVAL;
 	if (c->nclusters == 0)
 		return 0;
-	if (!c->norm && dim && !reduced)
+	if ((!c->norm && dim && !reduced) || check_clustering(c, &maxm))
 		return -EINVAL;
-	if (c->offsets[0] != 0 || c->offsets[c->nclusters] != c->n)
-		return -EINVAL;
-	size_t maxm = 0;
-	for (size_t k = 0; k < c->nclusters; k++) {
-		if (c->offsets[k + 1] <= c->offsets[k])
-			return -EINVAL;
-		size_t m = c->offsets[k + 1] - c->offsets[k];
-		maxm = m > maxm ? m : maxm;
-	}
-	for (size_t i = 0; i < c->n; i++)
-		if (c->members[i] >= c->n)
-			return -EINVAL;
 	double *v = malloc(maxm * sizeof(*v));
 	if (!v)
 		return -ENOMEM;
 	for (size_t k = 0; k < c->nclusters; k++) {
 		const uint32_t *mem = c->members + c->offsets[k];
 		size_t m = c->offsets[k + 1] - c->offsets[k];
-		int by_power = c->by_power && c->by_power[k];
-		double W = 0;
 		lm_rng r;
 		lm_rng_seed(&r, seed, STREAM_REPS + k);
-		if (!by_power) {
-			for (size_t i = 0; i < m; i++) {
-				v[i] = c->norm ? c->norm[mem[i]]
-					       : dim ? col_norm(reduced + (size_t)mem[i] * dim, dim) : 0;
-				W += v[i];
-			}
-		}
-		if (by_power || !(W > 0))
-			for (size_t i = 0; i < m; i++)
-				v[i] = power ? power[mem[i]] : 0; /* all 0: uniform */
+		cluster_probs(c, k, reduced, dim, power, v);
 		rep[k] = mem[draw_member(&r, v, m, &weight[k])];
 	}
 	free(v);

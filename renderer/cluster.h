@@ -18,7 +18,8 @@
  * lm_cluster_mrcs clusters in two phases:
  *  1. sampling: about 2/3 of the budget of centres is drawn without
  *     duplicates in proportion to alpha_j = w_j W - rho_j . S (W, S the sums
- *     over all columns; alpha_j = sum_k cost({j, k})), by exponential keys
+ *     over all columns; alpha_j = sum_k cost({j, k}); with the prior below,
+ *     w'_j and W' = sum w'_j), by exponential keys
  *     (Efraimidis-Spirakis).  Every column goes to the centre c maximising
  *     x_j . x_c, i.e. minimising w_j |x_j - x_c|^2.  Why: cost(C) =
  *     W_C sum_{j in C} w_j (1 - x_j . m_C) with m_C = S_C / W_C the cluster's
@@ -37,19 +38,38 @@
  *     the full matrix, which the reduced one cannot tell apart.  Repeat until
  *     the budget is reached or every cluster is a single column.
  *
- * Zero-norm columns (lights that no sampled row sees) can never be drawn in
- * proportion to their norm, yet they may light other pixels: they are kept
- * apart in clusters of their own, flagged by_power, whose representative is
- * drawn in proportion to `power` (the caller's scalar light power).  They take
- * their share of the total power in clusters, at least 1 and at most half
- * the budget (all that is left where every non-zero column already has a
- * cluster of its own), as contiguous strata of about equal power in order of
- * decreasing power.  Power is only a proxy for what the rows cannot see; the
- * share keeps the notes' bad case (local lights, most of them unseen) from
- * resting on one representative.  With a budget of 1 and both kinds present,
- * the single cluster holds everything and is drawn by power.  A light of
- * power 0 in a by_power cluster with some power is never drawn: give every
- * light that may contribute a power > 0.
+ * The prior: the rows see a light's global part, not light local to pixels
+ * no row hit; such a column has a small or zero reduced norm, is drawn with
+ * a tiny probability and a huge weight (splotches), and a cluster of many
+ * of them costs almost nothing, so it is never split.  Each column is
+ * therefore given a private component of norm pn_j = beta power_j,
+ * orthogonal to every other column (its unseen part, assumed independent),
+ * beta = LM_CLUSTER_PRIOR sum_j w_j / sum_j power_j.  The clustering
+ * minimises the augmented cost
+ *     cost'(C) = (sum_C w'_j)^2 - |sum_C rho_j|^2 - sum_C pn_j^2,
+ *     w'_j = sqrt(w_j^2 + pn_j^2),
+ * (cost of the augmented vectors: still two running sums, and no split
+ * raises it), centres are normalised by w'_j, and representatives of
+ * non-zero clusters are drawn in proportion to w'_j: a defensive draw whose
+ * weight W'_C / w'_j is bounded by the light's power.  `power` is whatever
+ * scalar the caller has for a light's importance beyond the rows (its
+ * power, or a probe of its local light: method_mrcs.c).
+ *
+ * Zero-norm columns (lights that no sampled row sees) never share a cluster
+ * with the others: they start as one segment flagged by_power, in order of
+ * decreasing power, which the phase-2 heap splits like any cluster (by
+ * cost' = (sum pn)^2 - sum pn^2, at the best position of the order: strata
+ * of contiguous power), so their budget is set by the same objective; the
+ * sampling phase's budget is two thirds of the non-zero columns' share
+ * estimated by power (zero-norm share at least 1, at most half the
+ * budget).  A by_power representative is drawn in proportion to `power`.
+ * With a budget of 1 and both kinds present, the single cluster holds
+ * everything and is drawn by power.  A light of power 0 in a by_power
+ * cluster with some power is never drawn: give every light that may
+ * contribute a power > 0.
+ *
+ * cost[] and total_cost report cost(C) of the reduced columns alone;
+ * trace[] is the augmented total cost' the splits minimise.
  *
  * Threads: `threads` (0: lm_default_threads()) run the element-wise loops;
  * cblas_sgemm uses OpenBLAS's own pool, as configured by the environment of
@@ -75,9 +95,10 @@ struct lm_clustering {
 	double *cost;            /* nclusters: cost(C) of each cluster */
 	double total_cost;       /* sum of cost[] */
 	double *norm;            /* n: w_j, as lm_cluster_cost computes it */
-	/* Diagnostics: the total cost after the sampling phase (trace[0]) and
-	 * after each split (trace[1 .. ntrace-1]); never increasing up to
-	 * rounding.  nsampled: clusters left by the sampling phase (non-zero
+	double *prior;           /* n: pn_j, the prior's private norm of column j */
+	/* Diagnostics: the total augmented cost' after the sampling phase
+	 * (trace[0]) and after each split (trace[1 .. ntrace-1]); never
+	 * increasing up to rounding.  nsampled: clusters left by the sampling phase (non-zero
 	 * columns only); nmedian: splits that fell back to the median. */
 	double *trace;
 	size_t ntrace, nsampled, nmedian;
@@ -85,6 +106,10 @@ struct lm_clustering {
 };
 
 #define LM_CLUSTERING_INIT { 0 }
+
+/* gamma of the prior: sum_j pn_j = gamma sum_j w_j (cluster.h, "The
+ * prior"); 1 measured best on the temple (0.1 .. 3 tried). */
+#define LM_CLUSTER_PRIOR 1.0
 
 /* Frees what lm_cluster_mrcs allocated in *c and resets it to
  * LM_CLUSTERING_INIT.  Safe on an initialised or released struct. */
@@ -103,7 +128,8 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 
 /* Draws one representative per cluster into rep[c] with weight weight[c]
  * (both arrays of c->nclusters, owned by the caller):
- *  - a norm cluster: member j with probability w_j / W_C, weight W_C / w_j;
+ *  - a norm cluster: member j with probability w'_j / W'_C, weight
+ *    W'_C / w'_j (w' the augmented norm; w where c->prior is NULL);
  *  - a by_power cluster: probability P_j / P_C, weight P_C / P_j (uniform,
  *    weight m, where P_C == 0 or power == NULL).
  * sum_c weight[c] * column(rep[c]) of the FULL matrix is then an unbiased
@@ -117,6 +143,15 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 int lm_cluster_representatives(const struct lm_clustering *c, const float *reduced,
 			       size_t dim, const float *power, uint64_t seed,
 			       uint32_t *rep, float *weight);
+
+/* The probability with which lm_cluster_representatives draws each column
+ * as its cluster's representative, into prob[j] for column j (c->n values,
+ * caller-owned); they sum to 1 over each cluster.  For tests and for an
+ * estimator's exact variance: sum_C (sum_{j in C} |col_j|^2 / p_j -
+ * |sum_C col_j|^2).  Returns 0, -EINVAL on a malformed clustering, or
+ * -ENOMEM. */
+int lm_cluster_probabilities(const struct lm_clustering *c, const float *reduced, size_t dim,
+			     const float *power, double *prob);
 
 /* The baseline: `count` independent draws of a column in proportion to
  * power (CDF and binary search; uniform where all power is 0), each of

@@ -6,8 +6,11 @@
  *      aspect), one random valid pixel per block; each row comes from the
  *      oracle, in batches, transposed into the reduced matrix (column j's
  *      3R values contiguous, cluster.h's layout);
- *   2. clustering (cluster.c: sampling, then divide and conquer) into
- *      `columns` clusters, zero-norm columns drawn by power;
+ *   2. the light probe (probe_lights): each light's unshadowed light at its
+ *      nearest gather points, what the rows miss of local lights, mixed
+ *      into the clustering's light weights; clustering (cluster.c:
+ *      sampling, then divide and conquer, with the prior those weights
+ *      set) into `columns` clusters, zero-norm columns drawn by them;
  *   3. per pass: one representative per cluster, weighted by
  *      sum_C|rho| / |rho_j| (unbiased), rendered in a random order with
  *      progressive images (lm_job_columns); passes 2.. draw new
@@ -20,7 +23,9 @@
  * 1 / (count p_j).
  */
 #include "cluster.h"
+#include "kdtree.h"
 #include "method_local.h"
+#include "shade.h"
 #include "util.h"
 
 #include <errno.h>
@@ -29,6 +34,8 @@
 #include <string.h>
 
 #define ROW_BATCH 16
+#define PROBE_NEIGHBOURS 8   /* gather points the light probe evaluates per light */
+#define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
 
 static float *vpl_powers(const struct lm_vpl_set *vs)
 {
@@ -80,6 +87,91 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 			pix[n++] = i;
 	}
 	return n;
+}
+
+struct probe {
+	const struct lm_vpl *vpls;
+	const struct lm_gbuffer *g;
+	const struct lm_kdtree *tree;
+	const uint32_t *pixel;   /* tree index -> pixel */
+	float dmin;
+	double *h;
+};
+
+static void pass_probe(void *ctx, size_t v0, size_t v1)
+{
+	struct probe *pr = ctx;
+	uint32_t idx[PROBE_NEIGHBOURS];
+	float d2[PROBE_NEIGHBOURS];
+	for (size_t v = v0; v < v1; v++) {
+		const struct lm_vpl *l = &pr->vpls[v];
+		double sq = 0;
+		if ((int)l->type != LM_VPL_DIRECTIONAL) {
+			size_t m = lm_kdtree_knn(pr->tree, l->pos, PROBE_NEIGHBOURS, idx, d2);
+			for (size_t k = 0; k < m; k++) {
+				float out[3], dir[3], dist;
+				if (lm_shade(&pr->g->points[pr->pixel[idx[k]]], l, pr->dmin, out, dir, &dist))
+					sq += (double)out[0] * out[0] + (double)out[1] * out[1] +
+					      (double)out[2] * out[2];
+			}
+		}
+		pr->h[v] = sqrt(sq);
+	}
+}
+
+/* The light probe, for what the rows cannot see: a light whose light is
+ * local (a VPL close to a surface, a lamp in a recess) lights pixels no
+ * sampled row hits, so its reduced column is zero or small and it is drawn
+ * with a tiny probability and a huge weight (splotches).  Its strongest
+ * pixels are the gather points nearest to it, so h_j = the norm of its
+ * unshadowed contributions (no rays) at its PROBE_NEIGHBOURS nearest
+ * gather points (0 for directional lights) measures that local part.  The
+ * clustering's light weights (cluster.h's `power`: the prior, the strata
+ * and the draws of the zero-norm columns) become
+ *     power'_j = sum P ((1 - s) P_j / sum P + s h_j / sum h),  s = PROBE_SHARE;
+ * every light keeps a share of its power, so every light that may
+ * contribute can still be drawn: the estimate stays unbiased whatever h is.
+ * Returns 0 or -ENOMEM (power unchanged). */
+static int probe_lights(struct lm_job *j, float *power)
+{
+	const struct lm_gbuffer *g = j->gbuf;
+	size_t n = j->vset->count, npix = (size_t)g->width * g->height, nv = 0;
+	float *pos = malloc((npix ? npix : 1) * 3 * sizeof(*pos));
+	uint32_t *pixel = malloc((npix ? npix : 1) * sizeof(*pixel));
+	double *h = malloc((n ? n : 1) * sizeof(*h));
+	struct lm_kdtree *tree = NULL;
+	int rc = -ENOMEM;
+	if (!pos || !pixel || !h)
+		goto out;
+	for (size_t i = 0; i < npix; i++)
+		if (g->valid[i]) {
+			memcpy(pos + 3 * nv, g->points[i].pos, 3 * sizeof(float));
+			pixel[nv++] = (uint32_t)i;
+		}
+	rc = 0;
+	if (nv == 0)
+		goto out;
+	if (!(tree = lm_kdtree_create(pos, nv, 3))) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	struct probe pr = { j->vset->vpls, g, tree, pixel, j->params->dmin, h };
+	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
+	double hs = 0, ps = 0;
+	for (size_t v = 0; v < n; v++) {
+		hs += h[v];
+		ps += power[v];
+	}
+	if (hs > 0 && isfinite(hs) && ps > 0)
+		for (size_t v = 0; v < n; v++)
+			power[v] = (float)(ps * ((1 - PROBE_SHARE) * power[v] / ps +
+						 PROBE_SHARE * h[v] / hs));
+out:
+	lm_kdtree_destroy(tree);
+	free(pos);
+	free(pixel);
+	free(h);
+	return rc;
 }
 
 static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
@@ -203,6 +295,8 @@ int lm_method_mrcs(struct lm_job *j)
 		if ((rc = explore(j, pix, R, reduced)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
+		if ((rc = probe_lights(j, power)) != 0)
+			goto oom;
 	}
 	if ((rc = lm_job_report(j, "clustering", 0.3)) != 0)
 		goto out;

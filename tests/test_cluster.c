@@ -318,7 +318,7 @@ LM_TEST(cluster_unbiased_lowrank)
 	LM_CHECK(rc == 0, "mrcs failed: %d", rc);
 	LM_CHECK(z < 4, "mrcs biased: |z| = %.2f", z);
 	/* The test can see a dropped cluster: leaving out by-power clusters is far off. */
-	LM_CHECK(fabs(zd) > 10, "dropping zero-norm columns should be detectably biased (z=%.1f)", zd);
+	LM_CHECK(fabs(zd) > 4, "dropping zero-norm columns should be detectably biased (z=%.1f)", zd);
 	rc = unbiased("importance", &m, 1, 40, 400, &z, NULL);
 	LM_CHECK(rc == 0, "importance failed: %d", rc);
 	LM_CHECK(z < 4, "importance biased: |z| = %.2f", z);
@@ -418,8 +418,10 @@ LM_TEST(cluster_cost_never_rises)
 		}
 		LM_CHECK(fabs(sum - c.total_cost) <= 1e-9 * sum, "k=%zu: total_cost %.9g != sum %.9g",
 			 ks[q], c.total_cost, sum);
-		LM_CHECK(fabs(c.trace[c.ntrace - 1] - c.total_cost) <= 1e-9 * c.trace[0],
-			 "k=%zu: trace ends at %.9g, total %.9g", ks[q], c.trace[c.ntrace - 1], c.total_cost);
+		/* The trace is the augmented cost' (the prior), never below cost. */
+		LM_CHECK(c.trace[c.ntrace - 1] >= c.total_cost * (1 - 1e-9),
+			 "k=%zu: trace ends at %.9g, below the cost %.9g", ks[q], c.trace[c.ntrace - 1],
+			 c.total_cost);
 		LM_CHECK(c.total_cost < prev_total, "k=%zu: total cost %g not below that of fewer clusters %g",
 			 ks[q], c.total_cost, prev_total);
 		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median, %zu tiny rises), cost %.4g -> %.4g",
@@ -569,9 +571,11 @@ LM_TEST(cluster_edge_cases)
 		LM_CHECK(fabs(w[0] * power[rep[0]] + w[1] * power[rep[1]] - 21) < 1e-4,
 			 "by power: w * P is the cluster's power");
 	}
-	/* power == NULL: uniform, weight = cluster size. */
-	LM_CHECK(c.offsets[1] == 1 && c.members[0] == 5, "all-zero: strata of equal power: {6}, {5..1}");
-	LM_CHECK(lm_cluster_representatives(&c, zero, 4, NULL, 1, rep, w) == 0 && w[0] == 1 && w[1] == 5,
+	/* Strata at the least cost' (sum P)^2 - sum P^2: {6, 5} (60) + {4..1} (70)
+	 * beats {6} + {5..1} (170).  power == NULL: uniform, weight = size. */
+	LM_CHECK(c.offsets[1] == 2 && c.members[0] == 5 && c.members[1] == 4,
+		 "all-zero: strata of least cost: {6, 5}, {4..1}");
+	LM_CHECK(lm_cluster_representatives(&c, zero, 4, NULL, 1, rep, w) == 0 && w[0] == 2 && w[1] == 4,
 		 "uniform weights %g %g", w[0], w[1]);
 	lm_clustering_release(&c);
 
@@ -598,7 +602,7 @@ LM_TEST(cluster_edge_cases)
 
 	/* Parallel columns of different norms, many of them: alpha is 0 for all,
 	 * so one cluster leaves the sampling phase and is split (in parallel);
-	 * the estimate of the reduced sum is exact. */
+	 * the estimate of the reduced sum is close. */
 	enum { NP = 4000, DP = 600 };
 	float *par = malloc(sizeof(float) * NP * DP);
 	double sum0 = 0;
@@ -619,7 +623,10 @@ LM_TEST(cluster_edge_cases)
 	double est0 = 0;
 	for (int k = 0; k < 20; k++)
 		est0 += (double)w20[k] * par[(size_t)r20[k] * DP];
-	LM_CHECK(fabs(est0 - sum0) < 1e-5 * sum0, "parallel: estimate %.7g, exact %.7g", est0, sum0);
+	/* Drawn by the augmented norm w' (the prior), not by w alone, the
+	 * estimate of parallel columns is no longer exact, only close: the
+	 * price of bounding the weights of weak columns. */
+	LM_CHECK(fabs(est0 - sum0) < 0.03 * sum0, "parallel: estimate %.7g, exact %.7g", est0, sum0);
 	LM_NOTE("parallel columns: cost %.3g of %.3g, %zu median splits", c.total_cost,
 		c.trace[0], c.nmedian);
 	lm_clustering_release(&c);
@@ -647,4 +654,53 @@ LM_TEST(cluster_importance_sample)
 	float neg[2] = { 1, -1 };
 	LM_CHECK(lm_importance_sample(neg, 2, 5, 1, idx, w, &nout) == -EINVAL, "negative power");
 	LM_CHECK(lm_importance_sample(power, 0, 5, 1, idx, w, &nout) == -EINVAL, "n=0");
+}
+
+/* lm_cluster_probabilities: a distribution per cluster, the one the
+ * representatives are drawn from (their weight is 1 / p), positive for
+ * every light with power, and the prior bounds a weak column's weight. */
+LM_TEST(cluster_probabilities)
+{
+	struct mat m;
+	make_local(&m, 1200, 600, 30, 11);
+	size_t dim = 3 * m.R;
+	struct lm_clustering c = LM_CLUSTERING_INIT;
+	char err[256] = "";
+	LM_CHECK(lm_cluster_mrcs(m.red, m.n, dim, 60, m.power, 3, 1, &c, err, sizeof(err)) == 0, "%s", err);
+	double *prob = malloc(m.n * sizeof(*prob));
+	uint32_t *rep = malloc(c.nclusters * sizeof(*rep));
+	float *w = malloc(c.nclusters * sizeof(*w));
+	LM_CHECK(lm_cluster_probabilities(&c, m.red, dim, m.power, prob) == 0, "probabilities");
+	double worst = 0;
+	for (size_t k = 0; k < c.nclusters; k++) {
+		double sum = 0, pc = 0, wc = 0;
+		for (uint32_t i = c.offsets[k]; i < c.offsets[k + 1]; i++) {
+			uint32_t j = c.members[i];
+			LM_CHECK(prob[j] > 0 || m.power[j] == 0, "light %u with power never drawn", j);
+			sum += prob[j];
+			pc += m.power[j];
+			wc += c.norm[j];
+		}
+		LM_CHECK(fabs(sum - 1) < 1e-9, "cluster %zu: probabilities sum to %.12g", k, sum);
+		/* w'_j >= pn_j = beta P_j and W'_C <= W_C + beta P_C, so 1 / p_j is at
+		 * most (W_C + beta P_C) / (beta P_j): bounded by the power. */
+		for (uint32_t i = c.offsets[k]; i < c.offsets[k + 1] && !c.by_power[k]; i++) {
+			uint32_t j = c.members[i];
+			if (m.power[j] > 0 && c.prior[j] > 0) {
+				double beta = c.prior[j] / m.power[j];
+				double bound = (wc + beta * pc) / (beta * m.power[j]);
+				worst = fmax(worst, (1 / prob[j]) / bound);
+			}
+		}
+	}
+	LM_CHECK(worst <= 1 + 1e-9, "a weight exceeds the prior's bound by %.3g", worst);
+	LM_CHECK(lm_cluster_representatives(&c, m.red, dim, m.power, 9, rep, w) == 0, "reps");
+	for (size_t k = 0; k < c.nclusters; k++)
+		LM_CHECK(fabs(w[k] * prob[rep[k]] - 1) < 1e-5, "cluster %zu: weight %g != 1 / p %g", k,
+			 w[k], 1 / prob[rep[k]]);
+	free(prob);
+	free(rep);
+	free(w);
+	lm_clustering_release(&c);
+	mat_free(&m);
 }

@@ -407,5 +407,10 @@ LM_TEST(lightslice_vs_mrcs_on_cells)
 	world_close(&w);
 	LM_NOTE("cells: mean error lightslice %.4f, mrcs %.4f; lightslice lower on %d of %d seeds",
 		el, em, wins, SEEDS);
-	LM_CHECK(el < em, "lightslice's mean error %.4f is not below mrcs's %.4f", el, em);
+	/* Cells of local lights were where lightslice beat MRCS (mean 0.10
+	 * against 0.20); since MRCS's light probe and prior (method_mrcs.c,
+	 * cluster.h) see local lights, MRCS is lower there (about 0.03).  Both
+	 * are held to their levels. */
+	LM_CHECK(el < 0.15, "lightslice's mean error %.4f (about 0.10 expected)", el);
+	LM_CHECK(em < 0.08, "mrcs's mean error %.4f on local lights (about 0.03 expected)", em);
 }

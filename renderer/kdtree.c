@@ -1,0 +1,173 @@
+/* kdtree.c -- a static kd-tree for k nearest neighbours (kdtree.h).
+ *
+ * DESIGN: an implicit balanced tree over a permutation of the points: the
+ * range [lo, hi) has its node at mid = (lo + hi) / 2, split along the axis
+ * of largest extent (axis[mid]), with [lo, mid) on the low side and
+ * (mid, hi) on the high side; the build is quickselect by the coordinate,
+ * recursively.  A query descends the near side first and visits a far side
+ * only while the splitting plane is closer than the k-th best so far (a
+ * sorted list of k candidates, k being small).
+ */
+#include "kdtree.h"
+
+#include <float.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct lm_kdtree {
+	size_t n;
+	float *p;         /* n x 3, in tree order */
+	uint32_t *id;     /* n: original index of each tree slot */
+	unsigned char *axis;
+};
+
+static void swap_slot(struct lm_kdtree *t, size_t a, size_t b)
+{
+	float q[3];
+	memcpy(q, t->p + 3 * a, sizeof(q));
+	memcpy(t->p + 3 * a, t->p + 3 * b, sizeof(q));
+	memcpy(t->p + 3 * b, q, sizeof(q));
+	uint32_t i = t->id[a];
+	t->id[a] = t->id[b];
+	t->id[b] = i;
+}
+
+/* (coordinate, index) order, a total order. */
+static int slot_less(const struct lm_kdtree *t, size_t a, size_t b, int ax)
+{
+	float x = t->p[3 * a + ax], y = t->p[3 * b + ax];
+	return x < y || (x == y && t->id[a] < t->id[b]);
+}
+
+/* Puts the element of rank k - lo of [lo, hi) at k: quickselect. */
+static void select_slot(struct lm_kdtree *t, size_t lo, size_t hi, size_t k, int ax)
+{
+	while (hi - lo > 1) {
+		swap_slot(t, lo + (hi - lo) / 2, hi - 1);
+		size_t store = lo;
+		for (size_t i = lo; i + 1 < hi; i++)
+			if (slot_less(t, i, hi - 1, ax))
+				swap_slot(t, i, store++);
+		swap_slot(t, store, hi - 1);
+		if (store == k)
+			return;
+		if (k < store)
+			hi = store;
+		else
+			lo = store + 1;
+	}
+}
+
+static void build(struct lm_kdtree *t, size_t lo, size_t hi)
+{
+	while (hi - lo > 1) {
+		float mn[3] = { FLT_MAX, FLT_MAX, FLT_MAX }, mx[3] = { -FLT_MAX, -FLT_MAX, -FLT_MAX };
+		for (size_t i = lo; i < hi; i++)
+			for (int a = 0; a < 3; a++) {
+				float v = t->p[3 * i + a];
+				mn[a] = v < mn[a] ? v : mn[a];
+				mx[a] = v > mx[a] ? v : mx[a];
+			}
+		int ax = 0;
+		for (int a = 1; a < 3; a++)
+			if (mx[a] - mn[a] > mx[ax] - mn[ax])
+				ax = a;
+		size_t mid = lo + (hi - lo) / 2;
+		select_slot(t, lo, hi, mid, ax);
+		t->axis[mid] = (unsigned char)ax;
+		build(t, lo, mid);
+		lo = mid + 1; /* the high side, iteratively */
+	}
+}
+
+struct lm_kdtree *lm_kdtree_create(const float *pos, size_t n, size_t stride)
+{
+	if (n >= UINT32_MAX || stride < 3)
+		return NULL;
+	struct lm_kdtree *t = calloc(1, sizeof(*t));
+	if (!t)
+		return NULL;
+	t->n = n;
+	t->p = malloc((n ? n : 1) * 3 * sizeof(*t->p));
+	t->id = malloc((n ? n : 1) * sizeof(*t->id));
+	t->axis = calloc(n ? n : 1, 1);
+	if (!t->p || !t->id || !t->axis) {
+		lm_kdtree_destroy(t);
+		return NULL;
+	}
+	for (size_t i = 0; i < n; i++) {
+		memcpy(t->p + 3 * i, pos + stride * i, 3 * sizeof(float));
+		t->id[i] = (uint32_t)i;
+	}
+	build(t, 0, n);
+	return t;
+}
+
+void lm_kdtree_destroy(struct lm_kdtree *t)
+{
+	if (!t)
+		return;
+	free(t->p);
+	free(t->id);
+	free(t->axis);
+	free(t);
+}
+
+struct query {
+	const struct lm_kdtree *t;
+	float q[3];
+	size_t k, m;      /* wanted, found so far */
+	uint32_t *idx;
+	float *d2;
+};
+
+/* Inserts slot s into the sorted candidates if it is among the k best. */
+static void offer(struct query *qu, size_t s)
+{
+	const float *p = qu->t->p + 3 * s;
+	float dx = p[0] - qu->q[0], dy = p[1] - qu->q[1], dz = p[2] - qu->q[2];
+	float d = dx * dx + dy * dy + dz * dz;
+	uint32_t id = qu->t->id[s];
+	if (qu->m == qu->k &&
+	    (d > qu->d2[qu->m - 1] || (d == qu->d2[qu->m - 1] && id > qu->idx[qu->m - 1])))
+		return;
+	size_t i = qu->m < qu->k ? qu->m++ : qu->m - 1;
+	while (i > 0 && (qu->d2[i - 1] > d || (qu->d2[i - 1] == d && qu->idx[i - 1] > id))) {
+		qu->d2[i] = qu->d2[i - 1];
+		qu->idx[i] = qu->idx[i - 1];
+		i--;
+	}
+	qu->d2[i] = d;
+	qu->idx[i] = id;
+}
+
+static void search(struct query *qu, size_t lo, size_t hi)
+{
+	while (hi > lo) {
+		size_t mid = lo + (hi - lo) / 2;
+		int ax = qu->t->axis[mid];
+		offer(qu, mid);
+		float diff = qu->q[ax] - qu->t->p[3 * mid + ax];
+		size_t nlo = lo, nhi = mid, flo = mid + 1, fhi = hi;
+		if (diff >= 0) {
+			nlo = mid + 1, nhi = hi, flo = lo, fhi = mid;
+		}
+		search(qu, nlo, nhi);
+		/* the far side, only where the plane is within the k-th best */
+		if (qu->m == qu->k && diff * diff > qu->d2[qu->m - 1])
+			return;
+		lo = flo;
+		hi = fhi;
+	}
+}
+
+size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint32_t *idx,
+		     float *d2)
+{
+	if (!t || k == 0 || t->n == 0)
+		return 0;
+	struct query qu = { .t = t, .q = { q[0], q[1], q[2] }, .k = k < t->n ? k : t->n,
+			    .idx = idx, .d2 = d2 };
+	search(&qu, 0, t->n);
+	return qu.m;
+}
