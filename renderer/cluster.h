@@ -108,8 +108,12 @@ struct lm_clustering {
 #define LM_CLUSTERING_INIT { 0 }
 
 /* gamma of the prior: sum_j pn_j = gamma sum_j w_j (cluster.h, "The
- * prior"); 1 measured best on the temple (0.1 .. 3 tried). */
-#define LM_CLUSTER_PRIOR 1.0
+ * prior").  Measured with bench_seeds (4 method seeds, one VPL set, 300
+ * rows + 900 columns, probe on), median error: temple 320x240 100k VPLs
+ * 5.8 % at 1, 4.1 % at 0.3, 3.6 % at 0.1, 3.7 % at 0.05, 4.3 % without;
+ * grandcentral 160x120 5k VPLs 3.6 %, 4.5 %, 6.9 %, 12 %, 101 %.  0.1 is
+ * the compromise (importance sampling at equal time: 141 % there). */
+#define LM_CLUSTER_PRIOR 0.1
 
 /* Frees what lm_cluster_mrcs allocated in *c and resets it to
  * LM_CLUSTERING_INIT.  Safe on an initialised or released struct. */

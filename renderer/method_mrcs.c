@@ -34,7 +34,8 @@
 #include <string.h>
 
 #define ROW_BATCH 16
-#define PROBE_NEIGHBOURS 8   /* gather points the light probe evaluates per light */
+#define PROBE_NEIGHBOURS 32  /* gather points the light probe evaluates per light
+			      * (temple 320x240: median error 3.6 % at 8, 3.0 % at 32) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
 
 static float *vpl_powers(const struct lm_vpl_set *vs)

@@ -295,7 +295,10 @@ static void error_falls(enum lm_method m, int small, int big)
 		world_close(&w);
 		LM_CHECK(0, "set-up: %s", err);
 	}
-	for (uint64_t seed = 1; seed <= 2; seed++) {
+	/* Single errors are heavy-tailed: compare the means over four seeds. */
+	double mean[2] = { 0, 0 };
+	const int S = 4;
+	for (uint64_t seed = 1; seed <= (uint64_t)S; seed++) {
 		double e[2];
 		size_t maps[2];
 		for (int k = 0; k < 2; k++) {
@@ -308,6 +311,7 @@ static void error_falls(enum lm_method m, int small, int big)
 			maps[k] = st.clusters;
 			if (e[k] < 0)
 				break;
+			mean[k] += e[k] / S;
 		}
 		LM_NOTE("%s seed %d: budget %d -> error %.4f (%zu shadow maps), budget %d -> %.4f (%zu)",
 			lm_method_name(m), (int)seed, small, e[0], maps[0], big, e[1], maps[1]);
@@ -315,10 +319,12 @@ static void error_falls(enum lm_method m, int small, int big)
 			world_close(&w);
 			LM_CHECK(0, "render: %s", err);
 		}
-		if (!(e[1] < e[0])) {
-			world_close(&w);
-			LM_CHECK(0, "seed %d: error did not fall (%.4f -> %.4f)", (int)seed, e[0], e[1]);
-		}
+	}
+	LM_NOTE("%s: mean error over %d seeds %.4f at budget %d, %.4f at %d", lm_method_name(m), S,
+		mean[0], small, mean[1], big);
+	if (!(mean[1] < 0.7 * mean[0])) {
+		world_close(&w);
+		LM_CHECK(0, "mean error did not fall by 30 %% (%.4f -> %.4f)", mean[0], mean[1]);
 	}
 	world_close(&w);
 }
