@@ -36,6 +36,7 @@
 #define ROW_BATCH 16
 #define PROBE_NEIGHBOURS 32  /* gather points the light probe evaluates per light
 			      * (temple 320x240: median error 3.6 % at 8, 3.0 % at 32) */
+#define PROBE_PIXELS 76800  /* gather points the probe chooses among (320x240) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
 
 static float *vpl_powers(const struct lm_vpl_set *vs)
@@ -144,8 +145,17 @@ static int probe_lights(struct lm_job *j, float *power)
 	int rc = -ENOMEM;
 	if (!pos || !pixel || !h)
 		goto out;
-	for (size_t i = 0; i < npix; i++)
-		if (g->valid[i]) {
+	/* Every step-th pixel in x and y, so the probe sees about as many
+	 * gather points at any image size (its neighbours cover the same part
+	 * of the image) and costs about as much. */
+	int step = (int)lround(sqrt((double)npix / PROBE_PIXELS));
+	if (step < 1)
+		step = 1;
+	for (int y = 0; y < g->height; y += step)
+		for (int x = 0; x < g->width; x += step) {
+			size_t i = (size_t)y * g->width + x;
+			if (!g->valid[i])
+				continue;
 			memcpy(pos + 3 * nv, g->points[i].pos, 3 * sizeof(float));
 			pixel[nv++] = (uint32_t)i;
 		}
@@ -296,12 +306,14 @@ int lm_method_mrcs(struct lm_job *j)
 		if ((rc = explore(j, pix, R, reduced)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
-		if ((rc = probe_lights(j, power)) != 0)
-			goto oom;
 	}
 	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	t = lm_now();
+	/* The probe needs no device: it runs with the clustering (and counts
+	 * in its time). */
+	if (R && (rc = probe_lights(j, power)) != 0)
+		goto oom;
 	/* With no valid row pixel (a black image) every column is zero-norm
 	 * and the clustering falls back to power. */
 	rc = lm_cluster_mrcs(reduced, n, dim, (size_t)p->columns, power, p->seed, p->threads, &cl,
