@@ -5,7 +5,11 @@
 #   3. throughput and latency with 8 concurrent clients on small jobs
 #   4. one render context: 4 MRCS jobs submitted at once, with one job
 #      thread (each job holds the context through its clustering) and with
-#      two (a job clusters while another renders); time to the last image
+#      two (a job clusters while another renders); time to the last image.
+#      Run twice: as is (llvmpipe and the clustering both take every core,
+#      so on a CPU-only machine overlapping them gains little), and with
+#      llvmpipe and the job's CPU work on one core each (LP_NUM_THREADS=1,
+#      --threads 1): a stand-in for a GPU beside the CPU.
 # usage: bench/daemon.sh [BUILD_DIR] [JOB_JSON_EXTRA]
 #   BUILD_DIR defaults to build; JOB_JSON_EXTRA (e.g. '"vpls":20000') is
 #   added to the big job.  Prints one line per figure.
@@ -74,9 +78,9 @@ rm -f "$LAT"
 # 4. clustering beside rendering: one context, 1 vs 2 job threads
 OVER='{"scene":"cornell","method":"mrcs","width":256,"height":256,"vpls":50000,"rows":300,"columns":900,"cube_size":128'
 batch() {
-  local port=$((PORT + $1 + 1)) log t0 t1 ids=() st
+  local port=$((PORT + $1 + 1 + ${#2})) log t0 t1 ids=() st
   log=$(mktemp)
-  "$B/lumatrixd" --listen 127.0.0.1:$port --render-threads 1 --job-threads "$1" 2>"$log" &
+  env $2 "$B/lumatrixd" --listen 127.0.0.1:$port --render-threads 1 --job-threads "$1" $3 2>"$log" &
   local pid=$!
   for _ in $(seq 100); do curl -sf http://127.0.0.1:$port/healthz >/dev/null && break; sleep 0.1; done
   # resident scene, VPLs and oracle first
@@ -92,7 +96,9 @@ batch() {
   t1=$(now)
   local wait_s; wait_s=$(curl -s http://127.0.0.1:$port/metrics | sed -n 's/^lumatrix_render_wait_seconds_total //p')
   kill $pid; wait $pid 2>/dev/null || true; rm -f "$log"
-  echo "4 jobs (cornell 256x256 mrcs shadowmap, 50k VPLs, 300+900), 1 context, $1 job thread(s): $(echo "$t1 - $t0" | bc) s (jobs waited $wait_s s for the context)"
+  echo "4 jobs (cornell 256x256 mrcs shadowmap, 50k VPLs, 300+900), 1 context, $1 job thread(s)${2:+, $2 $3}: $(echo "$t1 - $t0" | bc) s (jobs waited $wait_s s for the context)"
 }
-batch 1
-batch 2
+batch 1 "" ""
+batch 2 "" ""
+batch 1 LP_NUM_THREADS=1 "--threads 1"
+batch 2 LP_NUM_THREADS=1 "--threads 1"
