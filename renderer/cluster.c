@@ -883,19 +883,34 @@ static void cluster_probs(const struct lm_clustering *c, size_t k, const float *
 		v[i] = W > 0 ? v[i] / W : 1.0 / (double)m;
 }
 
+/* The argument checks both per-member functions share: a scratch of room
+ * for the largest cluster, or NULL with *rc set (0: no clusters, nothing
+ * to do). */
+static double *member_scratch(const struct lm_clustering *c, const float *reduced, size_t dim,
+			      int out_ok, int *rc)
+{
+	size_t maxm;
+	*rc = -EINVAL;
+	if (!c || (c->nclusters && !out_ok))
+		return NULL;
+	*rc = 0;
+	if (c->nclusters == 0)
+		return NULL;
+	*rc = -EINVAL;
+	if ((!c->norm && dim && !reduced) || check_clustering(c, &maxm))
+		return NULL;
+	double *v = malloc(maxm * sizeof(*v));
+	*rc = v ? 0 : -ENOMEM;
+	return v;
+}
+
 int lm_cluster_probabilities(const struct lm_clustering *c, const float *reduced, size_t dim,
 			     const float *power, double *prob)
 {
-	size_t maxm;
-	if (!c || (c->nclusters && !prob))
-		return -EINVAL;
-	if (c->nclusters == 0)
-		return 0;
-	if ((!c->norm && dim && !reduced) || check_clustering(c, &maxm))
-		return -EINVAL;
-	double *v = malloc(maxm * sizeof(*v));
+	int rc;
+	double *v = member_scratch(c, reduced, dim, prob != NULL, &rc);
 	if (!v)
-		return -ENOMEM;
+		return rc;
 	for (size_t k = 0; k < c->nclusters; k++) {
 		const uint32_t *mem = c->members + c->offsets[k];
 		cluster_probs(c, k, reduced, dim, power, v);
@@ -930,16 +945,10 @@ int lm_cluster_representatives(const struct lm_clustering *c, const float *reduc
 			       size_t dim, const float *power, uint64_t seed,
 			       uint32_t *rep, float *weight)
 {
-	size_t maxm;
-	if (!c || (c->nclusters && (!rep || !weight)))
-		return -EINVAL;
-	if (c->nclusters == 0)
-		return 0;
-	if ((!c->norm && dim && !reduced) || check_clustering(c, &maxm))
-		return -EINVAL;
-	double *v = malloc(maxm * sizeof(*v));
+	int rc;
+	double *v = member_scratch(c, reduced, dim, rep && weight, &rc);
 	if (!v)
-		return -ENOMEM;
+		return rc;
 	for (size_t k = 0; k < c->nclusters; k++) {
 		const uint32_t *mem = c->members + c->offsets[k];
 		size_t m = c->offsets[k + 1] - c->offsets[k];
