@@ -423,7 +423,6 @@ int lm_method_lightslice(struct lm_job *j)
 	float *ow = NULL;
 	struct pair *pairs = NULL;
 	int rc = 0;
-	double t = lm_now();
 	if (!group || !power)
 		goto oom;
 	long ns = make_slices(j, p->slices, group, &cent, &spix, &start);
@@ -528,7 +527,6 @@ oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
 	rc = -ENOMEM;
 out:
-	(void)t;
 	lm_clustering_release(&cl);
 	free(group);
 	free(spix);

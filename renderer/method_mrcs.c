@@ -284,7 +284,7 @@ int lm_method_mrcs(struct lm_job *j)
 	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL;
 	uint32_t *rep = NULL;
 	int rc = 0;
-	double t0 = lm_now(), t;
+	double t;
 	if (!pix || !power) {
 		rc = -ENOMEM;
 		goto oom;
@@ -350,7 +350,6 @@ oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
 	rc = -ENOMEM;
 out:
-	(void)t0;
 	lm_clustering_release(&cl);
 	free(pix);
 	free(power);

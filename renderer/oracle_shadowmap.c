@@ -569,6 +569,46 @@ static int sm_clear(struct lm_oracle *o)
 	return 0;
 }
 
+static void bind_gbuffer(struct sm *m, GLuint p)
+{
+	static const char *const gnames[4] = { "gbuf0", "gbuf1", "gbuf2", "gbuf3" };
+	for (int t = 0; t < 4; t++) {
+		glActiveTexture(GL_TEXTURE2 + t);
+		glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[t]);
+		glUniform1i(glGetUniformLocation(p, gnames[t]), 2 + t);
+	}
+}
+
+/* Blending full-screen pass into the accumulation image with program p. */
+static void begin_accum_pass(struct lm_oracle *o, GLuint p)
+{
+	struct sm *m = o->impl;
+	glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
+	glViewport(0, 0, o->width, o->height);
+	glDisable(GL_DEPTH_TEST);
+	glEnable(GL_BLEND);
+	glBlendFunc(GL_ONE, GL_ONE);
+	glUseProgram(p);
+	bind_visibility(m, p);
+	bind_gbuffer(m, p);
+	glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
+	glUniform1i(glGetUniformLocation(p, "width"), o->width);
+	glUniform1i(glGetUniformLocation(p, "height"), o->height);
+	glBindVertexArray(m->vao);
+}
+
+/* VPL v's shadow map: orthographic for a directional light, else a cube
+ * map, with the faces behind an oriented light's surface culled when
+ * cull_behind (a shared map serves members facing elsewhere: all faces). */
+static void render_vpl_map(struct lm_oracle *o, const struct lm_vpl *v, int cull_behind)
+{
+	int type = (int)v->type;
+	if (type == LM_VPL_DIRECTIONAL)
+		render_ortho(o, v->nrm);
+	else
+		render_cube(o, v->pos, cull_behind && type == LM_VPL_ORIENTED ? v->nrm : NULL);
+}
+
 static int sm_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
 {
 	struct sm *m = o->impl;
@@ -577,30 +617,11 @@ static int sm_add_columns(struct lm_oracle *o, const uint32_t *idx, const float 
 		if (wk[0] == 0 && wk[1] == 0 && wk[2] == 0)
 			continue;
 		const struct lm_vpl *v = &o->vpls[idx[k]];
-		int type = (int)v->type;
-		if (type == LM_VPL_DIRECTIONAL)
-			render_ortho(o, v->nrm);
-		else
-			render_cube(o, v->pos, type == LM_VPL_ORIENTED ? v->nrm : NULL);
-		glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
-		glViewport(0, 0, o->width, o->height);
-		glDisable(GL_DEPTH_TEST);
-		glEnable(GL_BLEND);
-		glBlendFunc(GL_ONE, GL_ONE);
+		render_vpl_map(o, v, 1);
 		GLuint p = m->prog_column;
-		glUseProgram(p);
-		bind_visibility(m, p);
+		begin_accum_pass(o, p);
 		glUniform4fv(glGetUniformLocation(p, "vpl_u"), 6, (const float *)v);
-		static const char *const gnames[4] = { "gbuf0", "gbuf1", "gbuf2", "gbuf3" };
-		for (int t = 0; t < 4; t++) {
-			glActiveTexture(GL_TEXTURE2 + t);
-			glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[t]);
-			glUniform1i(glGetUniformLocation(p, gnames[t]), 2 + t);
-		}
 		glUniform3f(glGetUniformLocation(p, "weight"), wk[0], wk[1], wk[2]);
-		glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
-		glUniform1i(glGetUniformLocation(p, "height"), o->height);
-		glBindVertexArray(m->vao);
 		glDrawArrays(GL_TRIANGLES, 0, 3);
 		glDisable(GL_BLEND);
 	}
@@ -671,34 +692,6 @@ static int sm_rows(struct lm_oracle *o, const uint32_t *pixel, size_t n, float *
 }
 
 /* Binds the G-buffer textures to units 2..5 of program p. */
-static void bind_gbuffer(struct sm *m, GLuint p)
-{
-	static const char *const gnames[4] = { "gbuf0", "gbuf1", "gbuf2", "gbuf3" };
-	for (int t = 0; t < 4; t++) {
-		glActiveTexture(GL_TEXTURE2 + t);
-		glBindTexture(GL_TEXTURE_2D, m->gbuf_tex[t]);
-		glUniform1i(glGetUniformLocation(p, gnames[t]), 2 + t);
-	}
-}
-
-/* Blending full-screen pass into the accumulation image with program p. */
-static void begin_accum_pass(struct lm_oracle *o, GLuint p)
-{
-	struct sm *m = o->impl;
-	glBindFramebuffer(GL_FRAMEBUFFER, m->accum_fbo);
-	glViewport(0, 0, o->width, o->height);
-	glDisable(GL_DEPTH_TEST);
-	glEnable(GL_BLEND);
-	glBlendFunc(GL_ONE, GL_ONE);
-	glUseProgram(p);
-	bind_visibility(m, p);
-	bind_gbuffer(m, p);
-	glUniform1f(glGetUniformLocation(p, "dmin"), o->desc.dmin);
-	glUniform1i(glGetUniformLocation(p, "width"), o->width);
-	glUniform1i(glGetUniformLocation(p, "height"), o->height);
-	glBindVertexArray(m->vao);
-}
-
 /* One shadow map at rep (all faces: the members' surfaces differ from
  * rep's), then one pass shading the members from an SSBO. */
 static int sm_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32_t *members,
@@ -719,10 +712,7 @@ static int sm_add_shared_columns(struct lm_oracle *o, uint32_t rep, const uint32
 		     GL_STREAM_DRAW);
 	free(packed);
 	const struct lm_vpl *v = &o->vpls[rep];
-	if ((int)v->type == LM_VPL_DIRECTIONAL)
-		render_ortho(o, v->nrm);
-	else
-		render_cube(o, v->pos, NULL);
+	render_vpl_map(o, v, 0);
 	GLuint p = m->prog_shared;
 	begin_accum_pass(o, p);
 	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, m->vpl_ssbo);
@@ -761,11 +751,7 @@ static int sm_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const 
 		if (!any)
 			continue;
 		const struct lm_vpl *v = &o->vpls[idx[k]];
-		int type = (int)v->type;
-		if (type == LM_VPL_DIRECTIONAL)
-			render_ortho(o, v->nrm);
-		else
-			render_cube(o, v->pos, type == LM_VPL_ORIENTED ? v->nrm : NULL);
+		render_vpl_map(o, v, 1);
 		GLuint p = m->prog_group;
 		begin_accum_pass(o, p);
 		glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 3, m->weight_ssbo);
