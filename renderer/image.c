@@ -235,6 +235,27 @@ out:
 	return rv;
 }
 
+/* Start, header and pixels, finish: the whole write to name (a path, or a
+ * label where init writes through its own function).  *stage names the
+ * step that failed; the context is always finished. */
+static exr_result_t exr_write_whole(const char *name, exr_default_write_mode_t mode,
+				    const exr_context_initializer_t *init,
+				    const struct lm_image *img, const struct lm_exr_options *opts,
+				    const char **stage)
+{
+	exr_context_t ctxt = NULL;
+	exr_result_t rv = exr_start_write(&ctxt, name, mode, init);
+	if (rv == EXR_ERR_SUCCESS)
+		rv = exr_write_image(ctxt, img, opts, stage);
+	if (rv == EXR_ERR_SUCCESS) {
+		*stage = "closing";
+		return exr_finish(&ctxt);
+	}
+	if (ctxt)
+		exr_finish(&ctxt);
+	return rv;
+}
+
 /* Writes img to path (via a temporary file renamed into place, so a reader
  * never sees half a file).  opts NULL: float, ZIP.  Returns 0, or a negative
  * code with err set; on error path is left as it was. */
@@ -242,24 +263,10 @@ int lm_image_write_exr(const struct lm_image *img, const char *path,
 		       const struct lm_exr_options *opts, char *err, size_t errlen)
 {
 	exr_context_initializer_t init = exr_init();
-	exr_context_t ctxt = NULL;
 	const char *stage = "opening";
-	exr_result_t rv;
-
-	rv = exr_start_write(&ctxt, path, EXR_INTERMEDIATE_TEMP_FILE, &init);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	rv = exr_write_image(ctxt, img, opts, &stage);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	stage = "closing";
-	rv = exr_finish(&ctxt);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	return 0;
-fail:
-	if (ctxt)
-		exr_finish(&ctxt);
+	exr_result_t rv = exr_write_whole(path, EXR_INTERMEDIATE_TEMP_FILE, &init, img, opts, &stage);
+	if (rv == EXR_ERR_SUCCESS)
+		return 0;
 	{
 		char what[512];
 		snprintf(what, sizeof(what), "%s: EXR %s", path, stage);
@@ -275,30 +282,19 @@ int lm_image_encode_exr(const struct lm_image *img, const struct lm_exr_options 
 {
 	exr_context_initializer_t init = exr_init();
 	struct exr_membuf mb = { 0 };
-	exr_context_t ctxt = NULL;
 	const char *stage = "opening";
-	exr_result_t rv;
 
 	*data = NULL;
 	*len = 0;
 	init.user_data = &mb;
 	init.write_fn = exr_mem_write;
-	rv = exr_start_write(&ctxt, "<memory>", EXR_WRITE_FILE_DIRECTLY, &init);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	rv = exr_write_image(ctxt, img, opts, &stage);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	stage = "closing";
-	rv = exr_finish(&ctxt);
-	if (rv != EXR_ERR_SUCCESS)
-		goto fail;
-	*data = mb.data;
-	*len = mb.len;
-	return 0;
-fail:
-	if (ctxt)
-		exr_finish(&ctxt);
+	exr_result_t rv = exr_write_whole("<memory>", EXR_WRITE_FILE_DIRECTLY, &init, img, opts,
+					  &stage);
+	if (rv == EXR_ERR_SUCCESS) {
+		*data = mb.data;
+		*len = mb.len;
+		return 0;
+	}
 	free(mb.data);
 	{
 		char what[64];
