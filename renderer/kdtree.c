@@ -19,6 +19,7 @@ struct lm_kdtree {
 	float *p;         /* n x 3, in tree order */
 	uint32_t *id;     /* n: original index of each tree slot */
 	unsigned char *axis;
+	float lo[3], hi[3]; /* the points' bounding box */
 };
 
 static void swap_slot(struct lm_kdtree *t, size_t a, size_t b)
@@ -99,6 +100,16 @@ struct lm_kdtree *lm_kdtree_create(const float *pos, size_t n, size_t stride)
 		memcpy(t->p + 3 * i, pos + stride * i, 3 * sizeof(float));
 		t->id[i] = (uint32_t)i;
 	}
+	for (int a = 0; a < 3; a++) {
+		t->lo[a] = n ? FLT_MAX : 0.0f;
+		t->hi[a] = n ? -FLT_MAX : 0.0f;
+	}
+	for (size_t i = 0; i < n; i++)
+		for (int a = 0; a < 3; a++) {
+			float v = t->p[3 * i + a];
+			t->lo[a] = v < t->lo[a] ? v : t->lo[a];
+			t->hi[a] = v > t->hi[a] ? v : t->hi[a];
+		}
 	build(t, 0, n);
 	return t;
 }
@@ -141,7 +152,13 @@ static void offer(struct query *qu, size_t s)
 	qu->idx[i] = id;
 }
 
-static void search(struct query *qu, size_t lo, size_t hi)
+/* rd: a lower bound on the squared distance from the query to every point
+ * of [lo, hi), the sum of off[a]^2, off[a] the query's offset from the
+ * cell's bounding plane along axis a (0 inside): the far side's bound
+ * replaces the offset along the splitting axis (incremental distance,
+ * Arya and Mount), so queries far from every point prune whole subtrees
+ * instead of visiting every node whose single plane is near. */
+static void search(struct query *qu, size_t lo, size_t hi, float rd, float off[3])
 {
 	while (hi > lo) {
 		size_t mid = lo + (hi - lo) / 2;
@@ -152,10 +169,15 @@ static void search(struct query *qu, size_t lo, size_t hi)
 		if (diff >= 0) {
 			nlo = mid + 1, nhi = hi, flo = lo, fhi = mid;
 		}
-		search(qu, nlo, nhi);
-		/* the far side, only where the plane is within the k-th best */
-		if (qu->m == qu->k && diff * diff > qu->d2[qu->m - 1])
+		float near_off[3] = { off[0], off[1], off[2] };
+		search(qu, nlo, nhi, rd, near_off);
+		/* the far side, only where its cell is within the k-th best (with
+		 * a margin for the rounding of rd) */
+		float far_rd = rd - off[ax] * off[ax] + diff * diff;
+		if (qu->m == qu->k && far_rd > qu->d2[qu->m - 1] * (1.0f + 1e-5f))
 			return;
+		rd = far_rd;
+		off[ax] = diff;
 		lo = flo;
 		hi = fhi;
 	}
@@ -168,6 +190,9 @@ size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint
 		return 0;
 	struct query qu = { .t = t, .q = { q[0], q[1], q[2] }, .k = k < t->n ? k : t->n,
 			    .idx = idx, .d2 = d2 };
-	search(&qu, 0, t->n);
+	float off[3];
+	for (int a = 0; a < 3; a++)
+		off[a] = q[a] < t->lo[a] ? t->lo[a] - q[a] : q[a] > t->hi[a] ? q[a] - t->hi[a] : 0.0f;
+	search(&qu, 0, t->n, off[0] * off[0] + off[1] * off[1] + off[2] * off[2], off);
 	return qu.m;
 }

@@ -25,6 +25,9 @@ LM_TEST(kdtree_matches_brute_force)
 		if (q < 30)
 			for (int a = 0; a < 3; a++)
 				x[a] = p[3 * q + a];
+		if (q >= Q - 60) /* far outside the cloud (a light far from view) */
+			for (int a = 0; a < 3; a++)
+				x[a] = x[a] * 11.0f - 5.0f;
 		size_t m = lm_kdtree_knn(t, x, K, idx, d2);
 		LM_CHECK(m == K, "query %d: %zu found", q, m);
 		/* brute force: the K smallest (d2, index) pairs, in order */
