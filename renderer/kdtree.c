@@ -5,8 +5,8 @@
  * of largest extent (axis[mid]), with [lo, mid) on the low side and
  * (mid, hi) on the high side; the build is quickselect by the coordinate,
  * recursively.  A query descends the near side first and visits a far side
- * only while the splitting plane is closer than the k-th best so far (a
- * sorted list of k candidates, k being small).
+ * only while its cell is closer than the k-th best so far (a max-heap of
+ * the k candidates, sorted when the query ends).
  */
 #include "kdtree.h"
 
@@ -132,24 +132,76 @@ struct query {
 	float *d2;
 };
 
-/* Inserts slot s into the sorted candidates if it is among the k best. */
+/* (d, id) before (e, jd): the order of the results. */
+static int cand_less(float d, uint32_t id, float e, uint32_t jd)
+{
+	return d < e || (d == e && id < jd);
+}
+
+/* The candidates are a max-heap on (d2, id) while the query runs (the k-th
+ * best at d2[0]); offer is O(log k), which matters for the light probe's
+ * hundreds of neighbours. */
 static void offer(struct query *qu, size_t s)
 {
 	const float *p = qu->t->p + 3 * s;
 	float dx = p[0] - qu->q[0], dy = p[1] - qu->q[1], dz = p[2] - qu->q[2];
 	float d = dx * dx + dy * dy + dz * dz;
 	uint32_t id = qu->t->id[s];
-	if (qu->m == qu->k &&
-	    (d > qu->d2[qu->m - 1] || (d == qu->d2[qu->m - 1] && id > qu->idx[qu->m - 1])))
-		return;
-	size_t i = qu->m < qu->k ? qu->m++ : qu->m - 1;
-	while (i > 0 && (qu->d2[i - 1] > d || (qu->d2[i - 1] == d && qu->idx[i - 1] > id))) {
-		qu->d2[i] = qu->d2[i - 1];
-		qu->idx[i] = qu->idx[i - 1];
-		i--;
+	size_t i;
+	if (qu->m < qu->k) {
+		/* sift up */
+		for (i = qu->m++; i > 0; i = (i - 1) / 2) {
+			size_t up = (i - 1) / 2;
+			if (!cand_less(qu->d2[up], qu->idx[up], d, id))
+				break;
+			qu->d2[i] = qu->d2[up];
+			qu->idx[i] = qu->idx[up];
+		}
+	} else {
+		if (!cand_less(d, id, qu->d2[0], qu->idx[0]))
+			return;
+		/* replace the worst, sift down */
+		for (i = 0;;) {
+			size_t c = 2 * i + 1;
+			if (c >= qu->m)
+				break;
+			if (c + 1 < qu->m && cand_less(qu->d2[c], qu->idx[c], qu->d2[c + 1], qu->idx[c + 1]))
+				c++;
+			if (!cand_less(d, id, qu->d2[c], qu->idx[c]))
+				break;
+			qu->d2[i] = qu->d2[c];
+			qu->idx[i] = qu->idx[c];
+			i = c;
+		}
 	}
 	qu->d2[i] = d;
 	qu->idx[i] = id;
+}
+
+/* Heap to ascending order, in place. */
+static void sort_heap_out(struct query *qu)
+{
+	for (size_t end = qu->m; end > 1; end--) {
+		float d = qu->d2[end - 1];
+		uint32_t id = qu->idx[end - 1];
+		qu->d2[end - 1] = qu->d2[0];
+		qu->idx[end - 1] = qu->idx[0];
+		size_t i = 0, m = end - 1;
+		for (;;) {
+			size_t c = 2 * i + 1;
+			if (c >= m)
+				break;
+			if (c + 1 < m && cand_less(qu->d2[c], qu->idx[c], qu->d2[c + 1], qu->idx[c + 1]))
+				c++;
+			if (!cand_less(d, id, qu->d2[c], qu->idx[c]))
+				break;
+			qu->d2[i] = qu->d2[c];
+			qu->idx[i] = qu->idx[c];
+			i = c;
+		}
+		qu->d2[i] = d;
+		qu->idx[i] = id;
+	}
 }
 
 /* rd: a lower bound on the squared distance from the query to every point
@@ -174,7 +226,7 @@ static void search(struct query *qu, size_t lo, size_t hi, float rd, float off[3
 		/* the far side, only where its cell is within the k-th best (with
 		 * a margin for the rounding of rd) */
 		float far_rd = rd - off[ax] * off[ax] + diff * diff;
-		if (qu->m == qu->k && far_rd > qu->d2[qu->m - 1] * (1.0f + 1e-5f))
+		if (qu->m == qu->k && far_rd > qu->d2[0] * (1.0f + 1e-5f))
 			return;
 		rd = far_rd;
 		off[ax] = diff;
@@ -194,5 +246,6 @@ size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint
 	for (int a = 0; a < 3; a++)
 		off[a] = q[a] < t->lo[a] ? t->lo[a] - q[a] : q[a] > t->hi[a] ? q[a] - t->hi[a] : 0.0f;
 	search(&qu, 0, t->n, off[0] * off[0] + off[1] * off[1] + off[2] * off[2], off);
+	sort_heap_out(&qu);
 	return qu.m;
 }

@@ -7,7 +7,7 @@
 
 LM_TEST(kdtree_matches_brute_force)
 {
-	enum { N = 3000, K = 8, Q = 300 };
+	enum { N = 3000, KMAX = 100, Q = 300 };
 	float *p = malloc(N * 3 * sizeof(*p));
 	lm_rng g;
 	lm_rng_seed(&g, 7, 1);
@@ -18,9 +18,10 @@ LM_TEST(kdtree_matches_brute_force)
 			p[3 * (N - 1 - i) + a] = p[3 * i + a];
 	struct lm_kdtree *t = lm_kdtree_create(p, N, 3);
 	LM_CHECK(t != NULL, "create");
-	uint32_t idx[K];
-	float d2[K];
+	uint32_t idx[KMAX];
+	float d2[KMAX];
 	for (int q = 0; q < Q && t; q++) {
+		size_t K = q % 3 ? 8 : KMAX; /* few, and many (the probe's) */
 		float x[3] = { lm_rng_float(&g), lm_rng_float(&g) * 0.1f, lm_rng_float(&g) };
 		if (q < 30)
 			for (int a = 0; a < 3; a++)
@@ -31,8 +32,8 @@ LM_TEST(kdtree_matches_brute_force)
 		size_t m = lm_kdtree_knn(t, x, K, idx, d2);
 		LM_CHECK(m == K, "query %d: %zu found", q, m);
 		/* brute force: the K smallest (d2, index) pairs, in order */
-		uint32_t bi[K];
-		float bd[K];
+		uint32_t bi[KMAX];
+		float bd[KMAX];
 		size_t bm = 0;
 		for (uint32_t i = 0; i < N; i++) {
 			float dx = p[3 * i] - x[0], dy = p[3 * i + 1] - x[1], dz = p[3 * i + 2] - x[2];
@@ -55,10 +56,10 @@ LM_TEST(kdtree_matches_brute_force)
 	LM_CHECK(lm_kdtree_knn(t, p, 0, idx, d2) == 0, "k = 0");
 	lm_kdtree_destroy(t);
 	struct lm_kdtree *one = lm_kdtree_create(p, 1, 3);
-	LM_CHECK(one && lm_kdtree_knn(one, p + 3, K, idx, d2) == 1 && idx[0] == 0, "one point");
+	LM_CHECK(one && lm_kdtree_knn(one, p + 3, 8, idx, d2) == 1 && idx[0] == 0, "one point");
 	lm_kdtree_destroy(one);
 	struct lm_kdtree *none = lm_kdtree_create(p, 0, 3);
-	LM_CHECK(none && lm_kdtree_knn(none, p, K, idx, d2) == 0, "no points");
+	LM_CHECK(none && lm_kdtree_knn(none, p, 8, idx, d2) == 0, "no points");
 	lm_kdtree_destroy(none);
 	free(p);
 }
