@@ -599,6 +599,14 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 		    const float *power, uint64_t seed, int threads,
 		    struct lm_clustering *out, char *err, size_t errlen)
 {
+	return lm_cluster_mrcs_local(reduced, n, dim, nclusters, power, NULL, seed, threads, out,
+				     err, errlen);
+}
+
+int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t nclusters,
+			  const float *power, const float *local, uint64_t seed, int threads,
+			  struct lm_clustering *out, char *err, size_t errlen)
+{
 	struct lm_clustering c = LM_CLUSTERING_INIT;
 	struct seg *segs = NULL;
 	struct heap hp = { 0 };
@@ -624,6 +632,13 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 			if (!(power[j] >= 0) || !isfinite(power[j])) {
 				lm_seterr(err, errlen, "cluster: power[%zu] = %g is not a finite value >= 0",
 					  j, (double)power[j]);
+				return -EINVAL;
+			}
+	if (local)
+		for (size_t j = 0; j < n; j++)
+			if (!(local[j] >= 0) || !isfinite(local[j])) {
+				lm_seterr(err, errlen, "cluster: local[%zu] = %g is not a finite value >= 0",
+					  j, (double)local[j]);
 				return -EINVAL;
 			}
 	size_t k = nclusters < n ? nclusters : n;
@@ -663,8 +678,9 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 	}
 	size_t nz = n - nn;
 
-	/* The prior (cluster.h): pn_j = beta P_j, beta = gamma W / sum P, and
-	 * the augmented norms w'_j = sqrt(w_j^2 + pn_j^2). */
+	/* The prior (cluster.h): pn_j = sqrt((beta P_j)^2 + local_j^2),
+	 * beta = gamma W / sum P, and the augmented norms
+	 * w'_j = sqrt(w_j^2 + pn_j^2). */
 	c.prior = malloc(n * sizeof(*c.prior));
 	anorm = malloc(n * sizeof(*anorm));
 	if (!c.prior || !anorm)
@@ -674,7 +690,8 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 		ptot += power ? power[j] : 1.0;
 	double beta = !(ptot > 0) ? 0 : W > 0 ? LM_CLUSTER_PRIOR * W / ptot : 1.0 / ptot;
 	for (size_t j = 0; j < n; j++) {
-		c.prior[j] = beta * (power ? power[j] : 1.0);
+		double pl = beta * (power ? power[j] : 1.0), lo = local ? local[j] : 0.0;
+		c.prior[j] = sqrt(pl * pl + lo * lo);
 		anorm[j] = sqrt(c.norm[j] * c.norm[j] + c.prior[j] * c.prior[j]);
 		if (c.norm[j] > 0)
 			Wa += anorm[j];

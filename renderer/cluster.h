@@ -55,6 +55,17 @@
  * scalar the caller has for a light's importance beyond the rows (its
  * power, or a probe of its local light: method_mrcs.c).
  *
+ * The local part: beta P_j is the same share of every light's power
+ * whatever its light does; a light close to a surface lights a small
+ * patch brightly, which the rows miss but the image does not (one such
+ * light drawn with a large weight is a splotch).  Where the caller has
+ * measured that part (local_j: the norm its local light would have in the
+ * reduced matrix, lm_cluster_mrcs_local), the private norm becomes
+ *     pn_j = sqrt((beta P_j)^2 + local_j^2),
+ * so such a light costs what it would cost if the rows had seen it: it is
+ * split from clusters of other light and, where it shares one, drawn with
+ * a weight bounded by W'_C / local_j.  Unbiased like any w' > 0.
+ *
  * Zero-norm columns (lights that no sampled row sees) never share a cluster
  * with the others: they start as one segment flagged by_power, in order of
  * decreasing power, which the phase-2 heap splits like any cluster (by
@@ -129,6 +140,14 @@ void lm_clustering_release(struct lm_clustering *c);
 int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters,
 		    const float *power, uint64_t seed, int threads,
 		    struct lm_clustering *out, char *err, size_t errlen);
+
+/* lm_cluster_mrcs with the prior's measured local part (cluster.h, "The
+ * local part"): local (n values >= 0, in the units of the reduced columns'
+ * norms; NULL: none) joins each column's private norm.  -EINVAL also for a
+ * negative or non-finite local value. */
+int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t nclusters,
+			  const float *power, const float *local, uint64_t seed, int threads,
+			  struct lm_clustering *out, char *err, size_t errlen);
 
 /* Draws one representative per cluster into rep[c] with weight weight[c]
  * (both arrays of c->nclusters, owned by the caller):

@@ -8,7 +8,8 @@
  *      3R values contiguous, cluster.h's layout);
  *   2. the light probe (probe_lights): each light's unshadowed light at its
  *      nearest gather points, what the rows miss of local lights, mixed
- *      into the clustering's light weights; clustering (cluster.c:
+ *      into the clustering's light weights and given to the prior as its
+ *      local part; clustering (cluster.c:
  *      sampling, then divide and conquer, with the prior those weights
  *      set) into `columns` clusters, zero-norm columns drawn by them;
  *   3. per pass: one representative per cluster, weighted by
@@ -34,9 +35,16 @@
 #include <string.h>
 
 #define ROW_BATCH 16
-#define PROBE_NEIGHBOURS 32  /* gather points the light probe evaluates per light
-			      * (temple 320x240: median error 3.6 % at 8, 3.0 % at 32) */
-#define PROBE_PIXELS 76800  /* gather points the probe chooses among (320x240) */
+#define PROBE_NEIGHBOURS 256 /* gather points the light probe evaluates per light
+			      * (temple 320x240: median error 3.6 % at 8, 3.0 % at 32;
+			      * 640x480 with the local part, bench_seeds, 6 seeds: mean
+			      * 2.9 % (max 3.6 %) at 128, 2.8 % (3.1 %) at 256, where
+			      * the probe takes 2.7 s of a 16 s render) */
+#define PROBE_LOCAL 0.5      /* kappa: the local part of the prior, in units of the
+			      * probe's expected reduced norm (0.25 .. 2 measured) */
+#define PROBE_PIXELS 76800  /* gather points the probe chooses among (320x240;
+			      * 19200 with 64 or 128 neighbours: faster, but mean
+			      * 3.1 % and 3.6 %, one seed in six at 5.5 %) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
 
 static float *vpl_powers(const struct lm_vpl_set *vs)
@@ -133,8 +141,15 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
  *     power'_j = sum P ((1 - s) P_j / sum P + s h_j / sum h),  s = PROBE_SHARE;
  * every light keeps a share of its power, so every light that may
  * contribute can still be drawn: the estimate stays unbiased whatever h is.
+ * The prior's local part (cluster.h): h_j^2 is the light's energy over k
+ * of the probe's nv gather points; R rows spread over the same view would
+ * see about R / nv of it, so local_j = kappa h_j sqrt(R / nv) is the norm
+ * the rows would give that light's local part on average (kappa =
+ * PROBE_LOCAL).  Temple 640x480, 300 rows + 900 columns, 6 method seeds:
+ * without it (32 neighbours) median 3.4 %, mean 3.9 %, max 5.6 %; with it
+ * (256) 2.8 %, 2.8 %, 3.1 %: the splotches of the worst seeds go.
  * Returns 0 or -ENOMEM (power unchanged). */
-static int probe_lights(struct lm_job *j, float *power)
+static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 {
 	const struct lm_gbuffer *g = j->gbuf;
 	size_t n = j->vset->count, npix = (size_t)g->width * g->height, nv = 0;
@@ -168,6 +183,8 @@ static int probe_lights(struct lm_job *j, float *power)
 	}
 	struct probe pr = { j->vset->vpls, g, tree, pixel, j->params->dmin, h };
 	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
+	for (size_t v = 0; v < n; v++)
+		local[v] = (float)(PROBE_LOCAL * h[v] * sqrt((double)R / nv));
 	double hs = 0, ps = 0;
 	for (size_t v = 0; v < n; v++) {
 		hs += h[v];
@@ -281,7 +298,7 @@ int lm_method_mrcs(struct lm_job *j)
 	size_t n = j->vset->count;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
-	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL;
+	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL, *local = NULL;
 	uint32_t *rep = NULL;
 	int rc = 0;
 	double t;
@@ -312,12 +329,13 @@ int lm_method_mrcs(struct lm_job *j)
 	t = lm_now();
 	/* The probe needs no device: it runs with the clustering (and counts
 	 * in its time). */
-	if (R && (rc = probe_lights(j, power)) != 0)
+	if (R && (!(local = calloc(n ? n : 1, sizeof(*local))) ||
+		  (rc = probe_lights(j, R, power, local)) != 0))
 		goto oom;
 	/* With no valid row pixel (a black image) every column is zero-norm
 	 * and the clustering falls back to power. */
-	rc = lm_cluster_mrcs(reduced, n, dim, (size_t)p->columns, power, p->seed, p->threads, &cl,
-			     j->err, j->errlen);
+	rc = lm_cluster_mrcs_local(reduced, n, dim, (size_t)p->columns, power, local, p->seed,
+				   p->threads, &cl, j->err, j->errlen);
 	if (rc)
 		goto out;
 	j->stats->t_clustering = lm_now() - t;
@@ -354,6 +372,7 @@ out:
 	free(pix);
 	free(power);
 	free(reduced);
+	free(local);
 	free(rep);
 	free(w);
 	return rc;

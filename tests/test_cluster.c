@@ -18,6 +18,7 @@ struct mat {
 	float *A;      /* full */
 	float *red;    /* reduced: R rows, column j at red[j*3R] */
 	float *power;  /* n */
+	float *local;  /* n or NULL: the prior's local part (lm_cluster_mrcs_local) */
 	double *exact; /* P*3: the sum of all columns */
 	uint32_t *rows;
 	unsigned char *unseen_px; /* P: pixel lit only by lights no row sees */
@@ -28,6 +29,7 @@ static void mat_free(struct mat *m)
 	free(m->A);
 	free(m->red);
 	free(m->power);
+	free(m->local);
 	free(m->exact);
 	free(m->rows);
 	free(m->unseen_px);
@@ -185,7 +187,8 @@ static int mrcs_estimate(const struct mat *m, size_t k, uint64_t seed, int drop_
 {
 	struct lm_clustering c = LM_CLUSTERING_INIT;
 	char err[256] = "";
-	int rc = lm_cluster_mrcs(m->red, m->n, 3 * m->R, k, m->power, seed, 1, &c, err, sizeof(err));
+	int rc = lm_cluster_mrcs_local(m->red, m->n, 3 * m->R, k, m->power, m->local, seed, 1, &c, err,
+				       sizeof(err));
 	if (rc)
 		return rc;
 	uint32_t *rep = malloc(c.nclusters * sizeof(*rep));
@@ -350,6 +353,112 @@ LM_TEST(cluster_unbiased_local_lights)
 	}
 	free(est);
 	LM_NOTE("local lights, k=100: relative RMS error mrcs %.3f, importance %.3f", em, ei);
+	mat_free(&m);
+}
+
+/* Lights of equal power: the first half light every pixel smoothly, the
+ * second half light 7 pixels each, 40 times brighter per pixel (VPLs close
+ * to a surface); power says nothing about which is which. */
+static void make_mixed(struct mat *m, size_t P, size_t n, size_t R, uint64_t seed)
+{
+	lm_rng g;
+	lm_rng_seed(&g, seed, 99);
+	memset(m, 0, sizeof(*m));
+	m->P = P, m->n = n, m->R = R;
+	m->A = calloc(P * n * 3, sizeof(float));
+	m->power = malloc(n * sizeof(float));
+	m->unseen_px = calloc(P, 1);
+	pick_rows(m, &g);
+	for (size_t j = 0; j < n; j++) {
+		float *a = m->A + j * P * 3, tint = 0.4f + 0.6f * lm_rng_float(&g);
+		m->power[j] = 1.0f;
+		if (j < n / 2) {
+			float f = 1.0f + 3.0f * lm_rng_float(&g), ph = 6.3f * lm_rng_float(&g);
+			for (size_t i = 0; i < P; i++) {
+				float v = 0.01f * (1.2f + sinf(f * (float)i / P * 6.3f + ph));
+				a[3 * i] = v, a[3 * i + 1] = v * tint, a[3 * i + 2] = v * (1.4f - tint);
+			}
+			continue;
+		}
+		size_t c = lm_rng_below(&g, (uint32_t)P);
+		for (int d = -3; d <= 3; d++) {
+			long i = (long)c + d;
+			if (i < 0 || i >= (long)P)
+				continue;
+			float v = 0.4f / (1.0f + d * d);
+			a[3 * i] = v, a[3 * i + 1] = v * tint, a[3 * i + 2] = v * (1.4f - tint);
+		}
+	}
+	mat_finish(m, &g);
+}
+
+/* The probe a renderer can only estimate, exactly: each column's full norm
+ * scaled to the rows, sqrt(R / P) |A_j|. */
+static float *ideal_local(const struct mat *m, float kappa)
+{
+	float *l = malloc(m->n * sizeof(*l));
+	for (size_t j = 0; j < m->n; j++) {
+		double q = 0;
+		for (size_t i = 0; i < m->P * 3; i++)
+			q += (double)m->A[j * m->P * 3 + i] * m->A[j * m->P * 3 + i];
+		l[j] = (float)(kappa * sqrt(q * m->R / m->P));
+	}
+	return l;
+}
+
+/* The prior's local part: unbiased, the private norms it says, lower
+ * error where power cannot tell local lights from global ones. */
+LM_TEST(cluster_local_part)
+{
+	struct mat m;
+	make_mixed(&m, 1500, 600, 40, 5);
+	size_t dim = 3 * m.R;
+	float *local = ideal_local(&m, 1.0f);
+	double *est = malloc(m.P * 3 * sizeof(double)), e0 = 0, e1 = 0;
+	enum { T = 12 };
+	for (int t = 0; t < T; t++) {
+		LM_CHECK(mrcs_estimate(&m, 60, 500 + t, 0, est, NULL) == 0, "mrcs");
+		e0 += rel_err(&m, est) / T;
+		m.local = local;
+		LM_CHECK(mrcs_estimate(&m, 60, 500 + t, 0, est, NULL) == 0, "mrcs, local");
+		e1 += rel_err(&m, est) / T;
+		m.local = NULL;
+	}
+	LM_NOTE("mixed lights, k=60, %d seeds: mean relative RMS error %.3f without the local part, %.3f with it",
+		T, e0, e1);
+	LM_CHECK(e1 < 0.8 * e0, "the local part should lower the error: %.3f vs %.3f", e1, e0);
+
+	/* pn_j^2 = (beta P_j)^2 + local_j^2 */
+	struct lm_clustering a = LM_CLUSTERING_INIT, b = LM_CLUSTERING_INIT;
+	char err[256] = "";
+	LM_CHECK(lm_cluster_mrcs(m.red, m.n, dim, 60, m.power, 3, 1, &a, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(lm_cluster_mrcs_local(m.red, m.n, dim, 60, m.power, local, 3, 1, &b, err, sizeof(err)) == 0,
+		 "%s", err);
+	double worst = 0;
+	for (size_t j = 0; j < m.n && a.prior && b.prior; j++) {
+		double want = sqrt(a.prior[j] * a.prior[j] + (double)local[j] * local[j]);
+		worst = fmax(worst, fabs(b.prior[j] - want) / want);
+	}
+	LM_CHECK(worst < 1e-9, "private norms off by %.3g", worst);
+	lm_clustering_release(&a);
+	lm_clustering_release(&b);
+
+	m.local = local;
+	double z = 0, zd = 0;
+	LM_CHECK(unbiased("mrcs (local part)", &m, 0, 60, 400, &z, &zd) == 0, "mrcs failed");
+	LM_CHECK(z < 4, "mrcs with the local part biased: |z| = %.2f", z);
+	m.local = NULL;
+
+	local[7] = -1.0f;
+	LM_CHECK(lm_cluster_mrcs_local(m.red, m.n, dim, 60, m.power, local, 3, 1, &a, err, sizeof(err)) ==
+			 -EINVAL && strstr(err, "local[7]"),
+		 "a negative local part: %s", err);
+	local[7] = NAN;
+	LM_CHECK(lm_cluster_mrcs_local(m.red, m.n, dim, 60, m.power, local, 3, 1, &a, err, sizeof(err)) ==
+			 -EINVAL,
+		 "a NaN local part");
+	free(local);
+	free(est);
 	mat_free(&m);
 }
 
