@@ -6,6 +6,7 @@
  *               [--methods m1,m2] [--visibility shadowmap|raytrace]
  *               [--max-reference-seconds S] [--width W --height H]
  *               [--vpls N] [--cube-size N] [--seed S] [--scene-dir DIR]
+ *               [--method-seeds K]
  *
  * DESIGN
  * One process, one thread (lm_render fans out on its own workers), one GL
@@ -28,6 +29,13 @@
  * G-buffer, oracle), in passes of about 1/20 of that budget (columns per
  * pass from the reference's time per column), so its total time matches
  * the method's; the table prints the ratio importance error / method error.
+ *
+ * Method seeds: MRCS's single errors are heavy-tailed, so one render
+ * (the method seeded with --seed, like the VPLs) can flatter or wrong it.
+ * With --method-seeds K > 1 each configuration is rendered again with
+ * method seeds seed+1 .. seed+K-1 (same VPL set, same reference) and the
+ * row also reports the median, mean and maximum error over the K; the
+ * images, time, speedup and equal-time ratio stay those of the first.
  *
  * Quick mode (minutes): 160x120, 5000 VPLs, raytrace visibility unless
  * --visibility says otherwise (llvmpipe's cube maps cost 28x the rays on
@@ -108,6 +116,7 @@ struct settings {
 	uint64_t seed;
 	enum lm_visibility vis;
 	double max_ref_s;            /* < 0: no limit */
+	int method_seeds;            /* renders per configuration (>= 1) */
 	const char *out, *cache, *scene_dir;
 	const char *scene_list;      /* comma-separated, or NULL: the library */
 	unsigned method_mask;        /* bit per enum lm_method; 0: all */
@@ -135,6 +144,10 @@ struct row {
 	double error, speedup;
 	double imp_error, imp_seconds, ratio;
 	size_t imp_columns, imp_passes;
+	int nseeds;                  /* errors over method seeds, > 1 with --method-seeds */
+	double err_median, err_mean, err_max;
+	double *seed_errors;         /* nseeds, owned */
+	uint64_t seed0;              /* the first method seed */
 };
 
 /* Everything a run owns, released at the end of main. */
@@ -164,6 +177,7 @@ static void usage(FILE *f)
 		"                   [--methods m1,m2] [--visibility shadowmap|raytrace]\n"
 		"                   [--max-reference-seconds S] [--width W --height H] [--vpls N]\n"
 		"                   [--cube-size N] [--seed S] [--scene-dir DIR]\n"
+		"                   [--method-seeds K]\n"
 		"Full mode: 640x480, 100000 VPLs, shadowmap, cube 512, no reference limit;\n"
 		"--quick: 160x120, 5000 VPLs, raytrace, cube 256, references estimated over\n"
 		"120 s skipped (with their scene).  Methods: mrcs, importance, lightslice,\n"
@@ -207,7 +221,7 @@ static int parse_args(int argc, char **argv, struct settings *s)
 	int w = 0, h = 0, cube = 0;
 	int vis = -1;
 	double vpls = 0, max_ref = NAN;
-	*s = (struct settings){ .seed = 1, .out = "build/bench-out" };
+	*s = (struct settings){ .seed = 1, .out = "build/bench-out", .method_seeds = 1 };
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
 		if (!strcmp(a, "--quick")) {
@@ -253,6 +267,10 @@ static int parse_args(int argc, char **argv, struct settings *s)
 		} else if (!strcmp(a, "--vpls")) {
 			if (parse_number(a, val, 1, 10000000, &vpls))
 				return 2;
+		} else if (!strcmp(a, "--method-seeds")) {
+			if (parse_number(a, val, 1, 1000, &v))
+				return 2;
+			s->method_seeds = (int)v;
 		} else if (!strcmp(a, "--seed")) {
 			if (parse_number(a, val, 0, 2147483647.0, &v))
 				return 2;
@@ -627,6 +645,54 @@ static int run_equal_time(struct bench *b, const struct lm_scene *s, const struc
 	return 0;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+/* The other method seeds of a configuration (see DESIGN above): fills the
+ * row's seed_errors and their summary.  A failed render ends the series. */
+static void run_method_seeds(struct bench *b, const struct lm_scene *s, const struct lm_bvh *bvh,
+			     const struct lm_vpl_set *v, const struct reference *ref,
+			     const struct config *c, struct row *row)
+{
+	int K = b->set.method_seeds;
+	row->seed_errors = malloc(K * sizeof(double));
+	if (!row->seed_errors)
+		return;
+	row->seed_errors[0] = row->error;
+	row->nseeds = 1;
+	row->seed0 = b->set.seed;
+	for (int k = 1; k < K; k++) {
+		char err[1024] = "";
+		struct lm_image *img = NULL;
+		struct lm_render_stats st;
+		struct lm_render_params p = config_params(b, v, c);
+		p.seed = b->set.seed + (uint64_t)k;
+		if (lm_render(s, bvh, &p, &img, &st, NULL, NULL, err, sizeof(err))) {
+			fprintf(stderr, "bench_table: %s: method seed %llu: %s\n", row->scene,
+				(unsigned long long)p.seed, err);
+			b->failures++;
+			break;
+		}
+		row->seed_errors[row->nseeds++] = lm_image_rel_rms(img, ref->img);
+		lm_image_free(img);
+	}
+	double *sorted = malloc(row->nseeds * sizeof(double));
+	if (!sorted)
+		return;
+	memcpy(sorted, row->seed_errors, row->nseeds * sizeof(double));
+	qsort(sorted, row->nseeds, sizeof(double), cmp_double);
+	int m = row->nseeds;
+	row->err_median = m % 2 ? sorted[m / 2] : 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]);
+	row->err_max = sorted[m - 1];
+	row->err_mean = 0;
+	for (int k = 0; k < m; k++)
+		row->err_mean += sorted[k] / m;
+	free(sorted);
+}
+
 /* Renders one configuration: image, error, side-by-side, equal time. */
 static void run_config(struct bench *b, const char *scene, const char *dir,
 		       const struct lm_scene *s, const struct lm_bvh *bvh,
@@ -657,6 +723,8 @@ static void run_config(struct bench *b, const char *scene, const char *dir,
 			snprintf(base, sizeof(base), "%s/%s-eqtime-importance", dir, label);
 			run_equal_time(b, s, bvh, v, ref, row, base);
 		}
+		if (b->set.method_seeds > 1)
+			run_method_seeds(b, s, bvh, v, ref, c, row);
 	}
 	lm_image_free(img);
 }
@@ -695,6 +763,16 @@ static json_t *row_json(const struct row *r)
 				  r->imp_error, "columns", (json_int_t)r->imp_columns, "passes",
 				  (json_int_t)r->imp_passes, "error_ratio",
 				  json_number_or_null(1, r->ratio)));
+	if (r->nseeds > 1) {
+		json_t *e = json_array();
+		for (int k = 0; k < r->nseeds; k++)
+			json_array_append_new(e, json_real(r->seed_errors[k]));
+		json_object_set_new(j, "method_seeds",
+				    json_pack("{s:I, s:I, s:o, s:f, s:f, s:f}", "first",
+					      (json_int_t)r->seed0, "count", (json_int_t)r->nseeds,
+					      "rel_rms", e, "median", r->err_median, "mean",
+					      r->err_mean, "max", r->err_max));
+	}
 	if (r->note[0])
 		json_object_set_new(j, "note", json_string(r->note));
 	return j;
@@ -870,6 +948,9 @@ static void print_table(const struct bench *b)
 		       time, maps, err, speed, imp_t, imp, ratio);
 		if (r->note[0] && (!r->has_error || r->is_reference))
 			printf("%-12s   (%s)\n", "", r->note);
+		if (r->nseeds > 1)
+			printf("%-12s   (rel_rms over %d method seeds: median %.4f, mean %.4f, max %.4f)\n",
+			       "", r->nseeds, r->err_median, r->err_mean, r->err_max);
 	}
 }
 
@@ -934,6 +1015,10 @@ int main(int argc, char **argv)
 	printf("settings: %s, %dx%d, %zu VPLs, %s visibility, seed %llu\n",
 	       b->set.quick ? "quick" : "full", b->set.width, b->set.height, b->set.vpls,
 	       lm_visibility_name(b->set.vis), (unsigned long long)b->set.seed);
+	if (b->set.method_seeds > 1)
+		printf("method seeds: %llu .. %llu per configuration (error summary under each row)\n",
+		       (unsigned long long)b->set.seed,
+		       (unsigned long long)(b->set.seed + b->set.method_seeds - 1));
 	if (b->set.vis == LM_VIS_SHADOWMAP)
 		printf("          shadow cube faces %d px\n", b->set.cube_size);
 	if (b->set.max_ref_s >= 0)
@@ -965,14 +1050,15 @@ int main(int argc, char **argv)
 	print_stages(b);
 
 	json_t *root = json_pack(
-		"{s:{s:s, s:I, s:s, s:s, s:s}, s:{s:b, s:i, s:i, s:I, s:s, s:i, s:I, s:f}, s:s, s:o}",
+		"{s:{s:s, s:I, s:s, s:s, s:s}, s:{s:b, s:i, s:i, s:I, s:s, s:i, s:I, s:i, s:f}, s:s, s:o}",
 		"machine", "cpu", cpu, "cores", (json_int_t)sysconf(_SC_NPROCESSORS_ONLN),
 		"gl_platform", b->gl ? lm_gl_platform(b->gl) : "none", "gl_renderer",
 		b->gl ? lm_gl_renderer(b->gl) : "none", "gl_version",
 		b->gl ? lm_gl_version(b->gl) : "none", "settings", "quick", b->set.quick, "width",
 		b->set.width, "height", b->set.height, "vpls", (json_int_t)b->set.vpls,
 		"visibility", lm_visibility_name(b->set.vis), "cube_size", b->set.cube_size,
-		"seed", (json_int_t)b->set.seed, "max_reference_seconds", b->set.max_ref_s,
+		"seed", (json_int_t)b->set.seed, "method_seeds", b->set.method_seeds,
+		"max_reference_seconds", b->set.max_ref_s,
 		"equal_time",
 		"importance, passes unbounded, time_limit = method time - (vpls + gbuffer + oracle "
 		"setup); error_ratio = importance rel_rms / method rel_rms",
@@ -988,6 +1074,8 @@ int main(int argc, char **argv)
 	json_decref(root);
 	rc = b->failures ? 1 : 0;
 out:
+	for (int k = 0; k < b->nrows; k++)
+		free(b->rows[k].seed_errors);
 	json_decref(b->json_scenes);
 	lm_gl_destroy(b->gl);
 	free(b);

@@ -42,5 +42,7 @@ if [ -x $B/bench/bench_table ]; then
   echo "== scenes x methods"
   # Full mode: references over an hour (estimated from their first 1 %) are
   # skipped and marked "no reference"; cached ones are reused.
-  $B/bench/bench_table $([ $QUICK = 1 ] && echo --quick || echo --max-reference-seconds 3600) --out $OUT
+  # Three method seeds per configuration: single MRCS errors are heavy-tailed.
+  $B/bench/bench_table $([ $QUICK = 1 ] && echo --quick || echo --max-reference-seconds 3600) \
+    --method-seeds 3 --out $OUT
 fi
