@@ -101,11 +101,11 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 
 struct probe {
 	const struct lm_vpl *vpls;
-	const struct lm_gbuffer *g;
 	const struct lm_kdtree *tree;
-	const uint32_t *pixel;   /* tree index -> pixel */
+	const struct lm_gather *pts; /* tree index -> its gather point (a compact copy) */
 	float dmin;
 	double *h;
+	const uint32_t *order; /* lights in the order to probe them */
 };
 
 static void pass_probe(void *ctx, size_t v0, size_t v1)
@@ -113,14 +113,15 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
 	struct probe *pr = ctx;
 	uint32_t idx[PROBE_NEIGHBOURS];
 	float d2[PROBE_NEIGHBOURS];
-	for (size_t v = v0; v < v1; v++) {
+	for (size_t o = v0; o < v1; o++) {
+		size_t v = pr->order[o];
 		const struct lm_vpl *l = &pr->vpls[v];
 		double sq = 0;
 		if ((int)l->type != LM_VPL_DIRECTIONAL) {
 			size_t m = lm_kdtree_knn(pr->tree, l->pos, PROBE_NEIGHBOURS, idx, d2);
 			for (size_t k = 0; k < m; k++) {
 				float out[3], dir[3], dist;
-				if (lm_shade(&pr->g->points[pr->pixel[idx[k]]], l, pr->dmin, out, dir, &dist))
+				if (lm_shade(&pr->pts[idx[k]], l, pr->dmin, out, dir, &dist))
 					sq += (double)out[0] * out[0] + (double)out[1] * out[1] +
 					      (double)out[2] * out[2];
 			}
@@ -154,11 +155,12 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 	const struct lm_gbuffer *g = j->gbuf;
 	size_t n = j->vset->count, npix = (size_t)g->width * g->height, nv = 0;
 	float *pos = malloc((npix ? npix : 1) * 3 * sizeof(*pos));
-	uint32_t *pixel = malloc((npix ? npix : 1) * sizeof(*pixel));
+	struct lm_gather *pts = malloc((npix ? npix : 1) * sizeof(*pts));
 	double *h = malloc((n ? n : 1) * sizeof(*h));
 	struct lm_kdtree *tree = NULL;
+	uint32_t *order = NULL;
 	int rc = -ENOMEM;
-	if (!pos || !pixel || !h)
+	if (!pos || !pts || !h)
 		goto out;
 	/* Every step-th pixel in x and y, so the probe sees about as many
 	 * gather points at any image size (its neighbours cover the same part
@@ -172,7 +174,7 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 			if (!g->valid[i])
 				continue;
 			memcpy(pos + 3 * nv, g->points[i].pos, 3 * sizeof(float));
-			pixel[nv++] = (uint32_t)i;
+			pts[nv++] = g->points[i];
 		}
 	rc = 0;
 	if (nv == 0)
@@ -181,7 +183,14 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 		rc = -ENOMEM;
 		goto out;
 	}
-	struct probe pr = { j->vset->vpls, g, tree, pixel, j->params->dmin, h };
+	order = malloc(n * sizeof(*order));
+	if (!order || lm_vpl_spatial_order(j->vset, order) != 0) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	/* Lights along a Morton curve: consecutive queries touch the same part
+	 * of the tree and the same gather points (temple 640x480: 2.4 -> 2.0 s). */
+	struct probe pr = { j->vset->vpls, tree, pts, j->params->dmin, h, order };
 	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
 	for (size_t v = 0; v < n; v++)
 		local[v] = (float)(PROBE_LOCAL * h[v] * sqrt((double)R / nv));
@@ -196,8 +205,9 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 						 PROBE_SHARE * h[v] / hs));
 out:
 	lm_kdtree_destroy(tree);
+	free(order);
 	free(pos);
-	free(pixel);
+	free(pts);
 	free(h);
 	return rc;
 }

@@ -71,16 +71,6 @@ static const float face_fwd[6][3] = { { 1, 0, 0 }, { -1, 0, 0 }, { 0, 1, 0 },
 static const float face_up[6][3] = { { 0, -1, 0 }, { 0, -1, 0 }, { 0, 0, 1 },
 				     { 0, 0, -1 }, { 0, -1, 0 }, { 0, -1, 0 } };
 
-static uint32_t spread10(uint32_t x)
-{
-	x &= 0x3ff;
-	x = (x | (x << 16)) & 0x030000ff;
-	x = (x | (x << 8)) & 0x0300f00f;
-	x = (x | (x << 4)) & 0x030c30c3;
-	x = (x | (x << 2)) & 0x09249249;
-	return x;
-}
-
 struct keyed { uint32_t key, tri; };
 
 /* A visible chunk and its depth along a face's axis. */
@@ -118,16 +108,13 @@ static int upload_mesh(struct sm *m, const struct lm_scene *s, char *err, size_t
 			ext[a] = 1;
 	}
 	for (size_t t = 0; t < s->ntris; t++) {
-		uint32_t code = 0;
+		float c[3] = { 0, 0, 0 };
 		for (int a = 0; a < 3; a++) {
-			float c = 0;
 			for (int v = 0; v < 3; v++)
-				c += s->positions[3 * s->indices[3 * t + v] + a];
-			float u = (c / 3 - s->bounds_min[a]) / ext[a];
-			uint32_t q = (uint32_t)fminf(fmaxf(u * 1023.0f, 0.0f), 1023.0f);
-			code |= spread10(q) << a;
+				c[a] += s->positions[3 * s->indices[3 * t + v] + a];
+			c[a] /= 3;
 		}
-		k[t] = (struct keyed){ code, (uint32_t)t };
+		k[t] = (struct keyed){ lm_morton3(c, s->bounds_min, ext), (uint32_t)t };
 	}
 	qsort(k, s->ntris, sizeof(*k), cmp_keyed);
 	m->nchunks = (s->ntris + CHUNK_TRIS - 1) / CHUNK_TRIS;

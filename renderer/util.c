@@ -210,3 +210,24 @@ void lm_cross(const float *a, const float *b, float *out)
 	out[1] = y;
 	out[2] = z;
 }
+
+static uint32_t spread10(uint32_t x)
+{
+	x &= 0x3ff;
+	x = (x | (x << 16)) & 0x030000ff;
+	x = (x | (x << 8)) & 0x0300f00f;
+	x = (x | (x << 4)) & 0x030c30c3;
+	x = (x | (x << 2)) & 0x09249249;
+	return x;
+}
+
+uint32_t lm_morton3(const float p[3], const float lo[3], const float ext[3])
+{
+	uint32_t code = 0;
+	for (int a = 0; a < 3; a++) {
+		float u = (p[a] - lo[a]) / (ext[a] > 0 ? ext[a] : 1.0f);
+		uint32_t q = (uint32_t)fminf(fmaxf(u * 1023.0f, 0.0f), 1023.0f);
+		code |= spread10(q) << a;
+	}
+	return code;
+}

@@ -624,3 +624,38 @@ float lm_vpl_luminous_weight(const struct lm_vpl *v)
 		return p * (v->pad0 > 0.0f ? v->pad0 : 1.0f);
 	}
 }
+
+static int cmp_u64(const void *a, const void *b)
+{
+	uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+	return x < y ? -1 : x > y;
+}
+
+int lm_vpl_spatial_order(const struct lm_vpl_set *v, uint32_t *order)
+{
+	size_t n = v->count;
+	uint64_t *key = malloc((n ? n : 1) * sizeof(*key));
+	if (!key)
+		return -ENOMEM;
+	float lo[3] = { INFINITY, INFINITY, INFINITY }, hi[3] = { -INFINITY, -INFINITY, -INFINITY };
+	for (size_t k = 0; k < n; k++)
+		if ((int)v->vpls[k].type != LM_VPL_DIRECTIONAL)
+			for (int a = 0; a < 3; a++) {
+				lo[a] = fminf(lo[a], v->vpls[k].pos[a]);
+				hi[a] = fmaxf(hi[a], v->vpls[k].pos[a]);
+			}
+	float ext[3];
+	for (int a = 0; a < 3; a++)
+		ext[a] = hi[a] > lo[a] ? hi[a] - lo[a] : 1.0f;
+	for (size_t k = 0; k < n; k++) {
+		uint64_t code = (int)v->vpls[k].type == LM_VPL_DIRECTIONAL
+					? UINT32_MAX
+					: lm_morton3(v->vpls[k].pos, lo, ext);
+		key[k] = code << 32 | (uint64_t)k;
+	}
+	qsort(key, n, sizeof(*key), cmp_u64);
+	for (size_t k = 0; k < n; k++)
+		order[k] = (uint32_t)key[k];
+	free(key);
+	return 0;
+}

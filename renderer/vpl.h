@@ -49,4 +49,10 @@ void lm_vpl_set_free(struct lm_vpl_set *v);
  *                pad0 == 0 (VPLs made by hand) counts as 1 m^2. */
 float lm_vpl_luminous_weight(const struct lm_vpl *v);
 
+/* The set's indices along a Morton curve of the VPLs' positions, the
+ * directional ones (no position) last, ties in index order: consecutive
+ * lights are near each other, for loops whose work touches what is near
+ * each light.  order has room for v->count.  Returns 0 or -ENOMEM. */
+int lm_vpl_spatial_order(const struct lm_vpl_set *v, uint32_t *order);
+
 #endif

@@ -12,6 +12,7 @@
 #include "vpl.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define PI 3.14159265358979323846
@@ -243,4 +244,51 @@ LM_TEST(vpl_rejects_bad_params)
 	LM_CHECK(!lm_vpl_trace(s, b, &p, err, sizeof(err)), "max_bounces -1 accepted");
 	lm_bvh_destroy(b);
 	lm_scene_free(s);
+}
+
+/* The Morton order: a permutation, directional lights last in index order,
+ * and consecutive lights much closer than in trace order. */
+LM_TEST(vpl_spatial_order)
+{
+	enum { N = 4000, ND = 100 };
+	struct lm_vpl *vp = calloc(N, sizeof(*vp));
+	uint32_t *order = malloc(N * sizeof(*order));
+	unsigned char *seen = calloc(N, 1);
+	lm_rng g;
+	lm_rng_seed(&g, 3, 5);
+	for (int k = 0; k < N; k++) {
+		vp[k].type = k % (N / ND) == 7 ? LM_VPL_DIRECTIONAL : LM_VPL_OMNI;
+		for (int a = 0; a < 3; a++)
+			vp[k].pos[a] = lm_rng_float(&g) * (a == 1 ? 2.0f : 10.0f) - 3.0f;
+	}
+	struct lm_vpl_set set = { .vpls = vp, .count = N };
+	LM_CHECK(lm_vpl_spatial_order(&set, order) == 0, "order");
+	int perm = 1, tail = 1;
+	for (int k = 0; k < N; k++) {
+		perm &= order[k] < N && !seen[order[k]];
+		if (order[k] < N)
+			seen[order[k]] = 1;
+		if (k >= N - ND)
+			tail &= (int)vp[order[k]].type == LM_VPL_DIRECTIONAL &&
+				(k == N - ND || order[k] > order[k - 1]);
+	}
+	LM_CHECK(perm, "not a permutation");
+	LM_CHECK(tail, "the directional lights are not last, in index order");
+	double dn = 0, dm = 0;
+	for (int k = 1; k < N - ND; k++) {
+		float a[3], b[3];
+		for (int c = 0; c < 3; c++) {
+			a[c] = vp[order[k]].pos[c] - vp[order[k - 1]].pos[c];
+			b[c] = vp[k].pos[c] - vp[k - 1].pos[c];
+		}
+		dm += sqrt(lm_dot(a, a));
+		dn += sqrt(lm_dot(b, b));
+	}
+	LM_NOTE("mean step between consecutive lights: %.3f in Morton order, %.3f in index order", dm / (N - ND - 1), dn / (N - ND - 1));
+	LM_CHECK(dm < 0.25 * dn, "Morton order should keep neighbours together (%.3f vs %.3f)", dm, dn);
+	struct lm_vpl_set none = { .vpls = vp, .count = 0 };
+	LM_CHECK(lm_vpl_spatial_order(&none, order) == 0, "an empty set");
+	free(vp);
+	free(order);
+	free(seen);
 }
