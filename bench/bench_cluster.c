@@ -14,18 +14,6 @@
 #define RUNS 3
 #define RANK 8
 
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
-
-static double median(double *v)
-{
-	qsort(v, RUNS, sizeof(*v), cmp_double);
-	return v[RUNS / 2];
-}
-
 int main(int argc, char **argv)
 {
 	size_t n = argc > 1 ? strtoul(argv[1], NULL, 10) : 100000;
@@ -101,7 +89,8 @@ int main(int argc, char **argv)
 		lm_clustering_release(&c);
 	}
 	printf("median: sampling+assignment %.3f s, splitting %.3f s, representatives %.4f s, "
-	       "total %.3f s\n", median(ts), median(tsp), median(tr), median(tt));
+	       "total %.3f s\n", lm_sort_median(ts, RUNS), lm_sort_median(tsp, RUNS),
+	       lm_sort_median(tr, RUNS), lm_sort_median(tt, RUNS));
 	free(red);
 	free(U);
 	free(V);

@@ -22,18 +22,6 @@
 #define NCOL 32
 #define NROW 16
 
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
-
-static double median3(double *v)
-{
-	qsort(v, RUNS, sizeof(*v), cmp_double);
-	return v[RUNS / 2];
-}
-
 static struct lm_oracle *make(enum lm_visibility vis, int culling, const struct lm_scene *s,
 			      const struct lm_bvh *b, struct lm_gl *gl,
 			      const struct lm_gbuffer *g, const struct lm_vpl_set *v)
@@ -82,7 +70,7 @@ static double time_columns(struct lm_oracle *o, const struct lm_vpl_set *v, size
 		t[r] = (lm_now() - t0) / NCOL;
 	}
 	free(img);
-	return median3(t);
+	return lm_sort_median(t, RUNS);
 }
 
 static double time_rows(struct lm_oracle *o, const struct lm_gbuffer *g,
@@ -102,7 +90,7 @@ static double time_rows(struct lm_oracle *o, const struct lm_gbuffer *g,
 		t[r] = (lm_now() - t0) / NROW;
 	}
 	free(out);
-	return median3(t);
+	return lm_sort_median(t, RUNS);
 }
 
 int main(int argc, char **argv)

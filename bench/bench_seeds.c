@@ -33,11 +33,6 @@
 #include <string.h>
 #include <sys/stat.h>
 
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
 
 static int usage(void)
 {
@@ -155,8 +150,7 @@ int main(int argc, char **argv)
 	double mean = 0, avg_err = lm_image_rel_rms(sum, ref);
 	for (int k = 0; k < seeds; k++)
 		mean += errs[k] / seeds;
-	qsort(errs, (size_t)seeds, sizeof(*errs), cmp_double);
-	double median = seeds % 2 ? errs[seeds / 2] : 0.5 * (errs[seeds / 2 - 1] + errs[seeds / 2]);
+	double median = lm_sort_median(errs, (size_t)seeds);
 	printf("%s %s rows %d columns %d, %zu VPLs, %dx%d, %d seeds: median %.4f mean %.4f "
 	       "min %.4f max %.4f; average image %.4f; %.2f s per render\n",
 	       scene, lm_method_name(p.method), p.rows, p.columns, vs->count, p.width, p.height, seeds,

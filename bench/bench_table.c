@@ -645,12 +645,6 @@ static int run_equal_time(struct bench *b, const struct lm_scene *s, const struc
 	return 0;
 }
 
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
-
 /* The other method seeds of a configuration (see DESIGN above): fills the
  * row's seed_errors and their summary.  A failed render ends the series. */
 static void run_method_seeds(struct bench *b, const struct lm_scene *s, const struct lm_bvh *bvh,
@@ -683,9 +677,8 @@ static void run_method_seeds(struct bench *b, const struct lm_scene *s, const st
 	if (!sorted)
 		return;
 	memcpy(sorted, row->seed_errors, row->nseeds * sizeof(double));
-	qsort(sorted, row->nseeds, sizeof(double), cmp_double);
 	int m = row->nseeds;
-	row->err_median = m % 2 ? sorted[m / 2] : 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]);
+	row->err_median = lm_sort_median(sorted, (size_t)m);
 	row->err_max = sorted[m - 1];
 	row->err_mean = 0;
 	for (int k = 0; k < m; k++)

@@ -595,6 +595,19 @@ out:
 	return ret;
 }
 
+/* Whether a (n values, NULL: none) is finite and >= 0; else err names the
+ * first bad value as name[j]. */
+static int finite_nonneg(const float *a, size_t n, const char *name, char *err, size_t errlen)
+{
+	for (size_t j = 0; a && j < n; j++)
+		if (!(a[j] >= 0) || !isfinite(a[j])) {
+			lm_seterr(err, errlen, "cluster: %s[%zu] = %g is not a finite value >= 0", name, j,
+				  (double)a[j]);
+			return 0;
+		}
+	return 1;
+}
+
 int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters,
 		    const float *power, uint64_t seed, int threads,
 		    struct lm_clustering *out, char *err, size_t errlen)
@@ -627,20 +640,9 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		lm_seterr(err, errlen, "cluster: bad arguments (n=%zu, nclusters=%zu)", n, nclusters);
 		return -EINVAL;
 	}
-	if (power)
-		for (size_t j = 0; j < n; j++)
-			if (!(power[j] >= 0) || !isfinite(power[j])) {
-				lm_seterr(err, errlen, "cluster: power[%zu] = %g is not a finite value >= 0",
-					  j, (double)power[j]);
-				return -EINVAL;
-			}
-	if (local)
-		for (size_t j = 0; j < n; j++)
-			if (!(local[j] >= 0) || !isfinite(local[j])) {
-				lm_seterr(err, errlen, "cluster: local[%zu] = %g is not a finite value >= 0",
-					  j, (double)local[j]);
-				return -EINVAL;
-			}
+	if (!finite_nonneg(power, n, "power", err, errlen) ||
+	    !finite_nonneg(local, n, "local", err, errlen))
+		return -EINVAL;
 	size_t k = nclusters < n ? nclusters : n;
 	c.n = n;
 	c.norm = malloc(n * sizeof(*c.norm));

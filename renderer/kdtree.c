@@ -138,6 +138,26 @@ static int cand_less(float d, uint32_t id, float e, uint32_t jd)
 	return d < e || (d == e && id < jd);
 }
 
+/* Puts (d, id) into the max-heap d2/idx of m entries at the hole i, moving
+ * larger children up until it fits. */
+static void sift_down(float *d2, uint32_t *idx, size_t m, size_t i, float d, uint32_t id)
+{
+	for (;;) {
+		size_t c = 2 * i + 1;
+		if (c >= m)
+			break;
+		if (c + 1 < m && cand_less(d2[c], idx[c], d2[c + 1], idx[c + 1]))
+			c++;
+		if (!cand_less(d, id, d2[c], idx[c]))
+			break;
+		d2[i] = d2[c];
+		idx[i] = idx[c];
+		i = c;
+	}
+	d2[i] = d;
+	idx[i] = id;
+}
+
 /* The candidates are a max-heap on (d2, id) while the query runs (the k-th
  * best at d2[0]); offer is O(log k), which matters for the light probe's
  * hundreds of neighbours. */
@@ -147,38 +167,25 @@ static void offer(struct query *qu, size_t s)
 	float dx = p[0] - qu->q[0], dy = p[1] - qu->q[1], dz = p[2] - qu->q[2];
 	float d = dx * dx + dy * dy + dz * dz;
 	uint32_t id = qu->t->id[s];
+	if (qu->m == qu->k) {
+		/* replace the worst */
+		if (cand_less(d, id, qu->d2[0], qu->idx[0]))
+			sift_down(qu->d2, qu->idx, qu->m, 0, d, id);
+		return;
+	}
 	size_t i;
-	if (qu->m < qu->k) {
-		/* sift up */
-		for (i = qu->m++; i > 0; i = (i - 1) / 2) {
-			size_t up = (i - 1) / 2;
-			if (!cand_less(qu->d2[up], qu->idx[up], d, id))
-				break;
-			qu->d2[i] = qu->d2[up];
-			qu->idx[i] = qu->idx[up];
-		}
-	} else {
-		if (!cand_less(d, id, qu->d2[0], qu->idx[0]))
-			return;
-		/* replace the worst, sift down */
-		for (i = 0;;) {
-			size_t c = 2 * i + 1;
-			if (c >= qu->m)
-				break;
-			if (c + 1 < qu->m && cand_less(qu->d2[c], qu->idx[c], qu->d2[c + 1], qu->idx[c + 1]))
-				c++;
-			if (!cand_less(d, id, qu->d2[c], qu->idx[c]))
-				break;
-			qu->d2[i] = qu->d2[c];
-			qu->idx[i] = qu->idx[c];
-			i = c;
-		}
+	for (i = qu->m++; i > 0; i = (i - 1) / 2) { /* sift up */
+		size_t up = (i - 1) / 2;
+		if (!cand_less(qu->d2[up], qu->idx[up], d, id))
+			break;
+		qu->d2[i] = qu->d2[up];
+		qu->idx[i] = qu->idx[up];
 	}
 	qu->d2[i] = d;
 	qu->idx[i] = id;
 }
 
-/* Heap to ascending order, in place. */
+/* Heap to ascending order, in place: the largest goes to the end. */
 static void sort_heap_out(struct query *qu)
 {
 	for (size_t end = qu->m; end > 1; end--) {
@@ -186,21 +193,7 @@ static void sort_heap_out(struct query *qu)
 		uint32_t id = qu->idx[end - 1];
 		qu->d2[end - 1] = qu->d2[0];
 		qu->idx[end - 1] = qu->idx[0];
-		size_t i = 0, m = end - 1;
-		for (;;) {
-			size_t c = 2 * i + 1;
-			if (c >= m)
-				break;
-			if (c + 1 < m && cand_less(qu->d2[c], qu->idx[c], qu->d2[c + 1], qu->idx[c + 1]))
-				c++;
-			if (!cand_less(d, id, qu->d2[c], qu->idx[c]))
-				break;
-			qu->d2[i] = qu->d2[c];
-			qu->idx[i] = qu->idx[c];
-			i = c;
-		}
-		qu->d2[i] = d;
-		qu->idx[i] = id;
+		sift_down(qu->d2, qu->idx, end - 1, 0, d, id);
 	}
 }
 

@@ -30,6 +30,7 @@
 #include "util.h"
 
 #include <errno.h>
+#include <stddef.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -154,13 +155,12 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 {
 	const struct lm_gbuffer *g = j->gbuf;
 	size_t n = j->vset->count, npix = (size_t)g->width * g->height, nv = 0;
-	float *pos = malloc((npix ? npix : 1) * 3 * sizeof(*pos));
 	struct lm_gather *pts = malloc((npix ? npix : 1) * sizeof(*pts));
 	double *h = malloc((n ? n : 1) * sizeof(*h));
 	struct lm_kdtree *tree = NULL;
 	uint32_t *order = NULL;
 	int rc = -ENOMEM;
-	if (!pos || !pts || !h)
+	if (!pts || !h)
 		goto out;
 	/* Every step-th pixel in x and y, so the probe sees about as many
 	 * gather points at any image size (its neighbours cover the same part
@@ -173,13 +173,18 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 			size_t i = (size_t)y * g->width + x;
 			if (!g->valid[i])
 				continue;
-			memcpy(pos + 3 * nv, g->points[i].pos, 3 * sizeof(float));
 			pts[nv++] = g->points[i];
 		}
 	rc = 0;
 	if (nv == 0)
 		goto out;
-	if (!(tree = lm_kdtree_create(pos, nv, 3))) {
+	/* The tree reads the positions out of the gather points (floats only,
+	 * pos first). */
+	_Static_assert(offsetof(struct lm_gather, pos) == 0 &&
+			       sizeof(struct lm_gather) % sizeof(float) == 0,
+		       "lm_gather as a float array");
+	if (!(tree = lm_kdtree_create((const float *)pts, nv,
+				      sizeof(struct lm_gather) / sizeof(float)))) {
 		rc = -ENOMEM;
 		goto out;
 	}
@@ -192,8 +197,9 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 	 * of the tree and the same gather points (temple 640x480: 2.4 -> 2.0 s). */
 	struct probe pr = { j->vset->vpls, tree, pts, j->params->dmin, h, order };
 	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
+	double to_rows = sqrt((double)R / nv);
 	for (size_t v = 0; v < n; v++)
-		local[v] = (float)(PROBE_LOCAL * h[v] * sqrt((double)R / nv));
+		local[v] = (float)(PROBE_LOCAL * h[v] * to_rows);
 	double hs = 0, ps = 0;
 	for (size_t v = 0; v < n; v++) {
 		hs += h[v];
@@ -206,7 +212,6 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 out:
 	lm_kdtree_destroy(tree);
 	free(order);
-	free(pos);
 	free(pts);
 	free(h);
 	return rc;

@@ -42,6 +42,10 @@ void lm_parallel_for(size_t n, int nthreads,
 		     void (*fn)(void *ctx, size_t begin, size_t end), void *ctx);
 
 /* Vector helpers. */
+/* Sorts v (n values) ascending and returns their median (the mean of the
+ * middle two for even n, 0 for n == 0). */
+double lm_sort_median(double *v, size_t n);
+
 /* The 30-bit Morton code of p in the box lo + [0, ext] (10 bits per axis,
  * clamped; ext <= 0 counts as 1): nearby points get nearby codes. */
 uint32_t lm_morton3(const float p[3], const float lo[3], const float ext[3]);

@@ -68,19 +68,26 @@ static void pick_rows(struct mat *m, lm_rng *g)
 	}
 }
 
+/* A P x n matrix of zeros, its rows picked, g seeded (seed, stream). */
+static void mat_start(struct mat *m, size_t P, size_t n, size_t R, uint64_t seed, uint64_t stream,
+		      lm_rng *g)
+{
+	lm_rng_seed(g, seed, stream);
+	memset(m, 0, sizeof(*m));
+	m->P = P, m->n = n, m->R = R;
+	m->A = calloc(P * n * 3, sizeof(float));
+	m->power = malloc(n * sizeof(float));
+	m->unseen_px = calloc(P, 1);
+	pick_rows(m, g);
+}
+
 /* Low rank plus noise, nonnegative; the last nzero lights light only a few
  * pixels that no sampled row contains (zero-norm reduced columns). */
 static void make_lowrank(struct mat *m, size_t P, size_t n, size_t R, size_t nzero, uint64_t seed)
 {
 	enum { RANK = 3 };
 	lm_rng g;
-	lm_rng_seed(&g, seed, 99);
-	memset(m, 0, sizeof(*m));
-	m->P = P, m->n = n, m->R = R;
-	m->A = calloc(P * n * 3, sizeof(float));
-	m->power = malloc(n * sizeof(float));
-	m->unseen_px = calloc(P, 1);
-	pick_rows(m, &g);
+	mat_start(m, P, n, R, seed, 99, &g);
 	float *U = malloc(P * RANK * sizeof(float));
 	for (size_t i = 0; i < P * RANK; i++) {
 		float u = lm_rng_float(&g);
@@ -124,13 +131,7 @@ static void make_lowrank(struct mat *m, size_t P, size_t n, size_t R, size_t nze
 static void make_local(struct mat *m, size_t P, size_t n, size_t R, uint64_t seed)
 {
 	lm_rng g;
-	lm_rng_seed(&g, seed, 98);
-	memset(m, 0, sizeof(*m));
-	m->P = P, m->n = n, m->R = R;
-	m->A = calloc(P * n * 3, sizeof(float));
-	m->power = malloc(n * sizeof(float));
-	m->unseen_px = calloc(P, 1);
-	pick_rows(m, &g);
+	mat_start(m, P, n, R, seed, 98, &g);
 	for (size_t j = 0; j < n; j++) {
 		float s = 0.5f + lm_rng_float(&g);
 		size_t c = lm_rng_below(&g, (uint32_t)P);
@@ -362,13 +363,7 @@ LM_TEST(cluster_unbiased_local_lights)
 static void make_mixed(struct mat *m, size_t P, size_t n, size_t R, uint64_t seed)
 {
 	lm_rng g;
-	lm_rng_seed(&g, seed, 99);
-	memset(m, 0, sizeof(*m));
-	m->P = P, m->n = n, m->R = R;
-	m->A = calloc(P * n * 3, sizeof(float));
-	m->power = malloc(n * sizeof(float));
-	m->unseen_px = calloc(P, 1);
-	pick_rows(m, &g);
+	mat_start(m, P, n, R, seed, 99, &g);
 	for (size_t j = 0; j < n; j++) {
 		float *a = m->A + j * P * 3, tint = 0.4f + 0.6f * lm_rng_float(&g);
 		m->power[j] = 1.0f;
