@@ -25,6 +25,8 @@
 #define BLOCK_COLS 1024                 /* columns per block of a reduction */
 #define SCORE_FLOATS (4u << 20)         /* bound of the gemm score buffer */
 #define SPLIT_PAR_WORK (1u << 21)       /* m * dim above which a projection runs in parallel */
+#define SPLIT_POWER_ITERS 2             /* power iterations from the random direction
+					 * towards the principal one (cluster.h) */
 
 /* Rng streams, one per use, so that phases do not shift each other. */
 enum { STREAM_CENTRES = 1, STREAM_SPLIT = 2, STREAM_IMPORTANCE = 3, STREAM_REPS = 16 };
@@ -373,6 +375,40 @@ static void gaussian_dir(lm_rng *r, float *d, size_t dim)
 	}
 }
 
+/* Turns sp->dir (a random start) towards the principal direction of the
+ * segment's normalised columns y_j = rho_j / w'_j, weighted by w'_j, with
+ * mean m = S / W: SPLIT_POWER_ITERS steps of
+ *     v <- sum_j w'_j (y_j - m)(y_j - m) . v
+ *        = sum_j rho_j (rho_j . v) / w'_j - S (S . v) / W,
+ * normalised.  acc: dim doubles of scratch.  Keeps the direction where the
+ * spread vanishes (all members parallel). */
+static void principal_dir(struct splitter *sp, const uint32_t *mem, size_t m, double W,
+			  double *acc)
+{
+	size_t dim = sp->dim;
+	for (int it = 0; it < SPLIT_POWER_ITERS; it++) {
+		double sv = 0, q = 0;
+		for (size_t d = 0; d < dim; d++)
+			sv += sp->S[d] * sp->dir[d];
+		memset(acc, 0, dim * sizeof(*acc));
+		for (size_t i = 0; i < m; i++) {
+			const float *x = sp->reduced + (size_t)mem[i] * dim;
+			double t = dot_ff(x, sp->dir, dim) / sp->anorm[mem[i]];
+			for (size_t d = 0; d < dim; d++)
+				acc[d] += t * x[d];
+		}
+		for (size_t d = 0; d < dim; d++) {
+			acc[d] -= sp->S[d] * sv / W;
+			q += acc[d] * acc[d];
+		}
+		if (!(q > 0) || !isfinite(q))
+			return;
+		q = 1 / sqrt(q);
+		for (size_t d = 0; d < dim; d++)
+			sp->dir[d] = (float)(acc[d] * q);
+	}
+}
+
 /* Splits segment *s (count >= 2) in place into *s (left) and *right, with
  * their costs. */
 static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
@@ -387,6 +423,8 @@ static void split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 		Q += sp->pn[mem[i]] * sp->pn[mem[i]];
 
 	gaussian_dir(&sp->rng, sp->dir, dim);
+	if (W > 0)
+		principal_dir(sp, mem, m, W, sp->SL);
 	struct proj pj = { sp, mem };
 	if (m * dim > SPLIT_PAR_WORK)
 		lm_parallel_for(m, sp->threads, pass_project, &pj);

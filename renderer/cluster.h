@@ -30,7 +30,12 @@
  *     (n x dim)(dim x k) by cblas_sgemm, in blocks of columns so that the
  *     score buffer stays under about 16 MB.  Empty centres are dropped.
  *  2. divide and conquer: the costliest cluster (max-heap; ties go to the
- *     larger) is split along a random Gaussian direction: project the
+ *     larger) is split along a direction that starts random (Gaussian) and
+ *     is turned towards the members' principal direction by two power
+ *     iterations (their normalised columns weighted by norm, about their
+ *     mean; temple 100k VPLs, 300 rows + 900 clusters: final cost 5 %
+ *     lower, mean error over 12 method seeds 2.79 -> 2.73 % at 640x480 and
+ *     2.84 -> 2.59 % at 320x240, splitting 0.2 -> 0.3 s): project the
  *     normalised members, sort, sweep with running sums of norms and vectors
  *     for the position minimising cost(left) + cost(right).  Where that does
  *     not lower the cost (a cluster of parallel columns) it is split at the

@@ -808,3 +808,45 @@ LM_TEST(cluster_probabilities)
 	lm_clustering_release(&c);
 	mat_free(&m);
 }
+
+/* Split quality: groups of columns with a common direction each, noisy
+ * enough that a random projection in 300 dimensions often cuts through a
+ * group or leaves two together.  Over 8 seeds, 32 clusters of 8 groups:
+ * splitting along the principal direction (SPLIT_POWER_ITERS 2) leaves 26
+ * clusters holding more than one group, random directions alone (0) 59.
+ * The bound sits between the two. */
+LM_TEST(cluster_splits_separate_groups)
+{
+	enum { G = 8, PER = 60, R = 100, DIM = 3 * R, K = 32 };
+	const float noise = 1.0f;
+	size_t n = G * PER, mixed = 0;
+	float *red = malloc(n * DIM * sizeof(float)), base[G][DIM];
+	lm_rng g;
+	lm_rng_seed(&g, 7, 1);
+	for (int k = 0; k < G; k++)
+		for (int d = 0; d < DIM; d++)
+			base[k][d] = 0.2f + 3.0f * lm_rng_float(&g);
+	for (size_t j = 0; j < n; j++)
+		for (int d = 0; d < DIM; d++) {
+			float e = base[j / PER][d] + noise * (2.0f * lm_rng_float(&g) - 1.0f);
+			red[j * DIM + d] = e > 0 ? e : 0;
+		}
+	for (uint64_t seed = 1; seed <= 8; seed++) {
+		struct lm_clustering c = LM_CLUSTERING_INIT;
+		char err[256] = "";
+		int rc = lm_cluster_mrcs(red, n, DIM, K, NULL, seed, 2, &c, err, sizeof(err));
+		LM_CHECK(rc == 0, "seed %llu: %s", (unsigned long long)seed, err);
+		for (size_t k = 0; k < c.nclusters; k++) {
+			uint32_t first = c.members[c.offsets[k]] / PER;
+			for (size_t i = c.offsets[k] + 1; i < c.offsets[k + 1]; i++)
+				if (c.members[i] / PER != first) {
+					mixed++;
+					break;
+				}
+		}
+		lm_clustering_release(&c);
+	}
+	LM_NOTE("%zu of 8 x %d clusters hold more than one group", mixed, K);
+	LM_CHECK(mixed < 40, "%zu clusters mix groups (random split directions: 59)", mixed);
+	free(red);
+}
