@@ -167,3 +167,36 @@ int lm_bvh_occluded(const struct lm_bvh *b, const float org[3], const float dir[
 	rtcOccluded1(b->scene, &ctx, &r);
 	return r.tfar == -INFINITY;
 }
+
+void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
+			    const float org[][3], const float dir[][3], const float *tfar,
+			    unsigned char *blocked)
+{
+	struct RTCIntersectContext ctx;
+	struct RTCRay8 r;
+	int valid[8];
+	int any = 0;
+	rtcInitIntersectContext(&ctx);
+	ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+	for (size_t k = 0; k < 8; k++) {
+		int on = k < n && tfar[k] > 0;
+		valid[k] = on ? -1 : 0;
+		any |= on;
+		r.org_x[k] = on ? org[k][0] : 0.0f;
+		r.org_y[k] = on ? org[k][1] : 0.0f;
+		r.org_z[k] = on ? org[k][2] : 0.0f;
+		r.dir_x[k] = on ? dir[k][0] : 0.0f;
+		r.dir_y[k] = on ? dir[k][1] : 0.0f;
+		r.dir_z[k] = on ? dir[k][2] : 1.0f;
+		r.tnear[k] = 0.0f;
+		r.tfar[k] = on ? tfar[k] : 0.0f;
+		r.time[k] = 0.0f;
+		r.mask[k] = 0xffffffffu;
+		r.id[k] = 0;
+		r.flags[k] = 0;
+	}
+	if (any)
+		rtcOccluded8(valid, b->scene, &ctx, &r);
+	for (size_t k = 0; k < n; k++)
+		blocked[k] = valid[k] && r.tfar[k] == -INFINITY;
+}

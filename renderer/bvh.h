@@ -31,4 +31,14 @@ int lm_bvh_intersect(const struct lm_bvh *b, const float org[3], const float dir
 int lm_bvh_occluded(const struct lm_bvh *b, const float org[3], const float dir[3],
 		    float tnear, float tfar);
 
+/* Up to LM_BVH_PACKET occlusion rays traced together (an Embree packet:
+ * faster where they are coherent, e.g. neighbouring pixels towards one
+ * light).  Ray k is org[k] + t dir[k], t in (0, tfar[k]); rays with
+ * tfar[k] <= 0 are inactive.  blocked[k] = 1 if anything blocks ray k,
+ * else 0 (0 for inactive rays).  Same answers as lm_bvh_occluded. */
+#define LM_BVH_PACKET 8
+void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
+			    const float org[][3], const float dir[][3], const float *tfar,
+			    unsigned char *blocked);
+
 #endif

@@ -99,24 +99,48 @@ struct rt_cols {
 	double *accum;
 };
 
+/* Neighbouring pixels (a run of LM_BVH_PACKET in the chunk) towards one
+ * light at a time, their rays as one packet: coherent rays, so Embree's
+ * packet traversal pays (temple 640x480, random lights: see the bench). */
 static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_cols *c = ctx;
 	const struct lm_oracle *o = c->o;
-	for (size_t p = begin; p < end; p++) {
-		if (!o->valid[p])
-			continue;
-		const struct lm_gather *g = &o->points[p];
-		double sum[3] = { 0, 0, 0 };
+	for (size_t p0 = begin; p0 < end; p0 += LM_BVH_PACKET) {
+		size_t m = end - p0 < LM_BVH_PACKET ? end - p0 : LM_BVH_PACKET;
+		double sum[LM_BVH_PACKET][3] = { { 0 } };
+		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
+		float val[LM_BVH_PACKET][3];
+		unsigned char blocked[LM_BVH_PACKET], lit[LM_BVH_PACKET];
 		for (size_t k = 0; k < c->n; k++) {
-			float val[3];
-			if (!rt_entry(o, g, &o->vpls[c->idx[k]], val))
+			const struct lm_vpl *v = &o->vpls[c->idx[k]];
+			int any = 0;
+			for (size_t q = 0; q < m; q++) {
+				const struct lm_gather *g = &o->points[p0 + q];
+				float dist;
+				tfar[q] = 0; /* inactive: no ray (rt_entry: nothing blocks it) */
+				lit[q] = o->valid[p0 + q] &&
+					 lm_shade(g, v, o->desc.dmin, val[q], dir[q], &dist);
+				if (!lit[q])
+					continue;
+				memcpy(org[q], g->pos, sizeof(org[q]));
+				tfar[q] = isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
+				any = 1;
+			}
+			if (!any)
 				continue;
-			for (int ch = 0; ch < 3; ch++)
-				sum[ch] += (double)c->w[3 * k + ch] * val[ch];
+			lm_bvh_occluded_packet(o->desc.bvh, m, (const float(*)[3])org,
+					       (const float(*)[3])dir, tfar, blocked);
+			for (size_t q = 0; q < m; q++) {
+				if (!lit[q] || blocked[q])
+					continue;
+				for (int ch = 0; ch < 3; ch++)
+					sum[q][ch] += (double)c->w[3 * k + ch] * val[q][ch];
+			}
 		}
-		for (int ch = 0; ch < 3; ch++)
-			c->accum[3 * p + ch] += sum[ch];
+		for (size_t q = 0; q < m; q++)
+			for (int ch = 0; ch < 3; ch++)
+				c->accum[3 * (p0 + q) + ch] += sum[q][ch];
 	}
 }
 

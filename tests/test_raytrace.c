@@ -129,6 +129,52 @@ LM_TEST(rt_occluder_blocks)
 	lm_scene_free(s);
 }
 
+/* Packets answer like single rays: random rays in the Cornell box (walls
+ * and blocks), packets of 1 .. 8 with some rays inactive, some ending
+ * before the first wall, some infinite. */
+LM_TEST(rt_packet_matches_single_rays)
+{
+	char err[256] = "";
+	struct lm_scene *s = lm_fix_box(0.5f, 10.0f, 0.0f, err, sizeof(err));
+	LM_CHECK(s, "scene: %s", err);
+	struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
+	LM_CHECK(b, "bvh: %s", err);
+	lm_rng g;
+	lm_rng_seed(&g, 5, 3);
+	size_t rays = 0, blocked_n = 0, differ = 0;
+	for (int t = 0; t < 2000; t++) {
+		size_t n = 1 + lm_rng_below(&g, LM_BVH_PACKET);
+		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
+		unsigned char blocked[LM_BVH_PACKET];
+		for (size_t k = 0; k < n; k++) {
+			float len = 0;
+			for (int a = 0; a < 3; a++) {
+				org[k][a] = 0.9f * (2 * lm_rng_float(&g) - 1);
+				dir[k][a] = 2 * lm_rng_float(&g) - 1;
+				len += dir[k][a] * dir[k][a];
+			}
+			for (int a = 0; a < 3; a++)
+				dir[k][a] /= sqrtf(len);
+			uint32_t kind = lm_rng_below(&g, 8);
+			tfar[k] = kind == 0 ? 0.0f : kind == 1 ? INFINITY : 0.05f + 2 * lm_rng_float(&g);
+		}
+		lm_bvh_occluded_packet(b, n, (const float(*)[3])org, (const float(*)[3])dir, tfar,
+				       blocked);
+		for (size_t k = 0; k < n; k++) {
+			int one = tfar[k] > 0 && lm_bvh_occluded(b, org[k], dir[k], 0.0f, tfar[k]);
+			differ += one != blocked[k];
+			blocked_n += one;
+			rays += tfar[k] > 0;
+		}
+	}
+	LM_NOTE("%zu active rays, %zu blocked, %zu answered differently", rays, blocked_n, differ);
+	LM_CHECK(blocked_n > rays / 10 && blocked_n < rays, "rays must both hit and miss (%zu of %zu)",
+		 blocked_n, rays);
+	LM_CHECK(differ == 0, "%zu packet answers differ from single rays", differ);
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
+}
+
 /* Irradiance at x (normal +Y) from a polygon of radiance L: Lambert's
  * formula E = L/2 |sum_i theta_i n . unit(r_i x r_i+1)|. */
 static double polygon_irradiance(const double (*poly)[3], int n, const double x[3], double L)
