@@ -217,6 +217,29 @@ out:
 	return rc;
 }
 
+/* A batch of rows into the reduced matrix: light by light, so each light's
+ * 3b values are written together (row by row, every write would touch a
+ * new cache line: 100k lights x 300 rows of misses, seconds). */
+struct transpose {
+	const float *batch;
+	float *reduced;
+	size_t n, dim, r0, b;
+};
+
+static void pass_transpose(void *ctx, size_t c0, size_t c1)
+{
+	const struct transpose *t = ctx;
+	for (size_t c = c0; c < c1; c++) {
+		float *dst = &t->reduced[c * t->dim + 3 * t->r0];
+		for (size_t k = 0; k < t->b; k++) {
+			const float *src = &t->batch[(k * t->n + c) * 3];
+			dst[3 * k] = src[0];
+			dst[3 * k + 1] = src[1];
+			dst[3 * k + 2] = src[2];
+		}
+	}
+}
+
 static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
 {
 	size_t n = j->vset->count, dim = 3 * R;
@@ -232,16 +255,8 @@ static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduc
 			lm_seterr(j->err, j->errlen, "computing rows failed (%d)", rc);
 			break;
 		}
-		for (size_t k = 0; k < b; k++) {
-			const float *row = &batch[k * n * 3];
-			size_t off = 3 * (r0 + k);
-			for (size_t c = 0; c < n; c++) {
-				float *dst = &reduced[c * dim + off];
-				dst[0] = row[3 * c];
-				dst[1] = row[3 * c + 1];
-				dst[2] = row[3 * c + 2];
-			}
-		}
+		struct transpose tr = { batch, reduced, n, dim, r0, b };
+		lm_parallel_for(n, j->params->threads, pass_transpose, &tr);
 		if ((rc = lm_job_report(j, "rows", 0.05 + 0.25 * (double)(r0 + b) / R)) != 0)
 			break;
 	}
