@@ -490,7 +490,11 @@ static int file_fnv1a(const char *file, uint64_t *hash)
 /* The cache file name (without extension) for a scene's reference.  The
  * scene file enters by content (FNV-1a hash and size), not by mtime: the
  * generators are deterministic, so a rebuilt scene file keeps its
- * references. */
+ * references.  ORACLE_REVISION goes up when an oracle's speed changes
+ * (2: raytrace columns as packets, 1.4x), so that a cached reference's
+ * time compares with this build's methods. */
+#define ORACLE_REVISION 2
+
 static int reference_key(const struct bench *b, const char *scene, const char *file,
 			 size_t nvpls, char *out, size_t len)
 {
@@ -505,10 +509,10 @@ static int reference_key(const struct bench *b, const char *scene, const char *f
 		return rc;
 	if (b->set.vis == LM_VIS_SHADOWMAP)
 		snprintf(cube, sizeof(cube), "-cube%d", b->set.cube_size);
-	snprintf(out, len, "%s/%.*s-h%016llx-b%lld-v%zu-s%llu-%dx%d-%s%s", b->set.cache,
+	snprintf(out, len, "%s/%.*s-h%016llx-b%lld-v%zu-s%llu-%dx%d-%s%s-r%d", b->set.cache,
 		 (int)strcspn(base, "."), base, (unsigned long long)hash, (long long)st.st_size,
 		 nvpls, (unsigned long long)b->set.seed, b->set.width, b->set.height,
-		 lm_visibility_name(b->set.vis), cube);
+		 lm_visibility_name(b->set.vis), cube, ORACLE_REVISION);
 	return 0;
 }
 
