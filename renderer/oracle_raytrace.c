@@ -97,31 +97,44 @@ struct rt_cols {
 	const float *w;
 	size_t n;
 	double *accum;
+	int grouped; /* w is per (column, pixel group): w[k * ngroups + group[p]] */
 };
 
 /* Neighbouring pixels (a run of LM_BVH_PACKET in the chunk) towards one
  * light at a time, their rays as one packet: coherent rays, so Embree's
- * packet traversal pays (temple 640x480, random lights: see the bench). */
+ * packet traversal pays (temple 640x480, random lights: 1.4x for point
+ * lights, 1.7x for directional ones).  Plain columns weigh column k by
+ * w[3k + ch]; group columns by w[k * ngroups + group[p]] (0: no ray). */
 static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_cols *c = ctx;
 	const struct lm_oracle *o = c->o;
+	size_t ng = o->ngroups;
 	for (size_t p0 = begin; p0 < end; p0 += LM_BVH_PACKET) {
 		size_t m = end - p0 < LM_BVH_PACKET ? end - p0 : LM_BVH_PACKET;
 		double sum[LM_BVH_PACKET][3] = { { 0 } };
 		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
-		float val[LM_BVH_PACKET][3];
+		float val[LM_BVH_PACKET][3], wq[LM_BVH_PACKET][3];
 		unsigned char blocked[LM_BVH_PACKET], lit[LM_BVH_PACKET];
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
 			int any = 0;
 			for (size_t q = 0; q < m; q++) {
-				const struct lm_gather *g = &o->points[p0 + q];
+				size_t p = p0 + q;
+				const struct lm_gather *g = &o->points[p];
 				float dist;
 				tfar[q] = 0; /* inactive: no ray (rt_entry: nothing blocks it) */
-				lit[q] = o->valid[p0 + q] &&
-					 lm_shade(g, v, o->desc.dmin, val[q], dir[q], &dist);
-				if (!lit[q])
+				lit[q] = 0;
+				if (!o->valid[p])
+					continue;
+				if (c->grouped) {
+					wq[q][0] = wq[q][1] = wq[q][2] = c->w[k * ng + o->group[p]];
+					if (wq[q][0] == 0)
+						continue;
+				} else {
+					memcpy(wq[q], &c->w[3 * k], sizeof(wq[q]));
+				}
+				if (!(lit[q] = lm_shade(g, v, o->desc.dmin, val[q], dir[q], &dist)))
 					continue;
 				memcpy(org[q], g->pos, sizeof(org[q]));
 				tfar[q] = isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
@@ -135,7 +148,7 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 				if (!lit[q] || blocked[q])
 					continue;
 				for (int ch = 0; ch < 3; ch++)
-					sum[q][ch] += (double)c->w[3 * k + ch] * val[q][ch];
+					sum[q][ch] += (double)wq[q][ch] * val[q][ch];
 			}
 		}
 		for (size_t q = 0; q < m; q++)
@@ -147,7 +160,7 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 static int rt_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
 {
 	struct rt_impl *r = o->impl;
-	struct rt_cols c = { o, idx, w, n, r->accum };
+	struct rt_cols c = { o, idx, w, n, r->accum, 0 };
 	if (!r->accum)
 		return -EINVAL;
 	if (n)
@@ -262,38 +275,14 @@ static int rt_groups_changed(struct lm_oracle *o)
 	return 0;
 }
 
-/* Group columns: the weight of column k at pixel p is w[k*ngroups + group[p]]. */
-static void rt_group_chunk(void *ctx, size_t begin, size_t end)
-{
-	const struct rt_cols *c = ctx;
-	const struct lm_oracle *o = c->o;
-	size_t ng = o->ngroups;
-	for (size_t p = begin; p < end; p++) {
-		if (!o->valid[p])
-			continue;
-		const struct lm_gather *g = &o->points[p];
-		uint32_t gid = o->group[p];
-		double sum[3] = { 0, 0, 0 };
-		for (size_t k = 0; k < c->n; k++) {
-			float val[3], wk = c->w[k * ng + gid];
-			if (wk == 0 || !rt_entry(o, g, &o->vpls[c->idx[k]], val))
-				continue;
-			for (int ch = 0; ch < 3; ch++)
-				sum[ch] += (double)wk * val[ch];
-		}
-		for (int ch = 0; ch < 3; ch++)
-			c->accum[3 * p + ch] += sum[ch];
-	}
-}
-
 static int rt_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
 {
 	struct rt_impl *r = o->impl;
-	struct rt_cols c = { o, idx, w, n, r->accum };
+	struct rt_cols c = { o, idx, w, n, r->accum, 1 };
 	if (!r->accum)
 		return -EINVAL;
 	if (n)
-		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_group_chunk, &c);
+		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_cols_chunk, &c);
 	return 0;
 }
 
