@@ -174,11 +174,12 @@ void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
 {
 	struct RTCIntersectContext ctx;
 	struct RTCRay8 r;
-	int valid[8];
+	_Static_assert(LM_BVH_PACKET == 8, "lm_bvh_occluded_packet traces RTCRay8");
+	int valid[LM_BVH_PACKET];
 	int any = 0;
 	rtcInitIntersectContext(&ctx);
 	ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-	for (size_t k = 0; k < 8; k++) {
+	for (size_t k = 0; k < LM_BVH_PACKET; k++) {
 		int on = k < n && tfar[k] > 0;
 		valid[k] = on ? -1 : 0;
 		any |= on;

@@ -76,6 +76,12 @@ static int rt_clear(struct lm_oracle *o)
 	return 0;
 }
 
+/* The end of the shadow ray towards a light lm_shade put at dist. */
+static float rt_tfar(float dist)
+{
+	return isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
+}
+
 /* One matrix entry with visibility; 0 if shade gives nothing or blocked. */
 static int rt_entry(const struct lm_oracle *o, const struct lm_gather *g,
 		    const struct lm_vpl *v, float out[3])
@@ -83,8 +89,7 @@ static int rt_entry(const struct lm_oracle *o, const struct lm_gather *g,
 	float dir[3], dist;
 	if (!lm_shade(g, v, o->desc.dmin, out, dir, &dist))
 		return 0;
-	float tfar = isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
-	if (lm_bvh_occluded(o->desc.bvh, g->pos, dir, 0.0f, tfar)) {
+	if (lm_bvh_occluded(o->desc.bvh, g->pos, dir, 0.0f, rt_tfar(dist))) {
 		out[0] = out[1] = out[2] = 0.0f;
 		return 0;
 	}
@@ -114,7 +119,7 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 		size_t m = end - p0 < LM_BVH_PACKET ? end - p0 : LM_BVH_PACKET;
 		double sum[LM_BVH_PACKET][3] = { { 0 } };
 		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
-		float val[LM_BVH_PACKET][3], wq[LM_BVH_PACKET][3];
+		float val[LM_BVH_PACKET][3], wg[LM_BVH_PACKET];
 		unsigned char blocked[LM_BVH_PACKET], lit[LM_BVH_PACKET];
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
@@ -127,17 +132,12 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 				lit[q] = 0;
 				if (!o->valid[p])
 					continue;
-				if (c->grouped) {
-					wq[q][0] = wq[q][1] = wq[q][2] = c->w[k * ng + o->group[p]];
-					if (wq[q][0] == 0)
-						continue;
-				} else {
-					memcpy(wq[q], &c->w[3 * k], sizeof(wq[q]));
-				}
+				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p]]) == 0)
+					continue;
 				if (!(lit[q] = lm_shade(g, v, o->desc.dmin, val[q], dir[q], &dist)))
 					continue;
 				memcpy(org[q], g->pos, sizeof(org[q]));
-				tfar[q] = isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
+				tfar[q] = rt_tfar(dist);
 				any = 1;
 			}
 			if (!any)
@@ -148,7 +148,8 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 				if (!lit[q] || blocked[q])
 					continue;
 				for (int ch = 0; ch < 3; ch++)
-					sum[q][ch] += (double)wq[q][ch] * val[q][ch];
+					sum[q][ch] += (double)(c->grouped ? wg[q] : c->w[3 * k + ch]) *
+						      val[q][ch];
 			}
 		}
 		for (size_t q = 0; q < m; q++)
@@ -157,15 +158,21 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 	}
 }
 
-static int rt_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+static int rt_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n,
+		      int grouped)
 {
 	struct rt_impl *r = o->impl;
-	struct rt_cols c = { o, idx, w, n, r->accum, 0 };
+	struct rt_cols c = { o, idx, w, n, r->accum, grouped };
 	if (!r->accum)
 		return -EINVAL;
 	if (n)
 		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_cols_chunk, &c);
 	return 0;
+}
+
+static int rt_add_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
+{
+	return rt_columns(o, idx, w, n, 0);
 }
 
 static int rt_read_image(struct lm_oracle *o, float *rgb)
@@ -277,13 +284,7 @@ static int rt_groups_changed(struct lm_oracle *o)
 
 static int rt_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n)
 {
-	struct rt_impl *r = o->impl;
-	struct rt_cols c = { o, idx, w, n, r->accum, 1 };
-	if (!r->accum)
-		return -EINVAL;
-	if (n)
-		lm_parallel_for((size_t)o->width * o->height, o->desc.threads, rt_cols_chunk, &c);
-	return 0;
+	return rt_columns(o, idx, w, n, 1);
 }
 
 const struct lm_oracle_ops lm_oracle_raytrace_ops = {

@@ -147,14 +147,11 @@ LM_TEST(rt_packet_matches_single_rays)
 		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
 		unsigned char blocked[LM_BVH_PACKET];
 		for (size_t k = 0; k < n; k++) {
-			float len = 0;
 			for (int a = 0; a < 3; a++) {
 				org[k][a] = 0.9f * (2 * lm_rng_float(&g) - 1);
 				dir[k][a] = 2 * lm_rng_float(&g) - 1;
-				len += dir[k][a] * dir[k][a];
 			}
-			for (int a = 0; a < 3; a++)
-				dir[k][a] /= sqrtf(len);
+			lm_normalize(dir[k]);
 			uint32_t kind = lm_rng_below(&g, 8);
 			tfar[k] = kind == 0 ? 0.0f : kind == 1 ? INFINITY : 0.05f + 2 * lm_rng_float(&g);
 		}
