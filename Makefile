@@ -36,7 +36,9 @@ DEFS := -D_GNU_SOURCE -DLM_SHADER_DIR='"$(CURDIR)/shaders"' \
 	-DLM_SCENE_DIR='"$(CURDIR)/$(BUILD)/scenes"' \
 	-DLM_SRCDIR='"$(CURDIR)"' -DLM_BUILDDIR='"$(CURDIR)/$(BUILD)"'
 OPT    ?= -O2 -g
-CFLAGS   := -std=c11 $(OPT) -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
+# -fno-math-errno: nothing reads errno after libm, and without it every
+# sqrtf in the shading keeps a call to libm for the errno case.
+CFLAGS   := -std=c11 $(OPT) -fno-math-errno -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
 	-Irenderer $(PKG_CFLAGS)
 CXXFLAGS := -std=c++14 $(OPT) -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
 	-Irenderer $(PKG_CFLAGS)

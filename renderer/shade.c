@@ -14,8 +14,10 @@ float lm_roughness_exponent(float roughness)
 	return e < 0.0f ? 0.0f : e;
 }
 
-void lm_brdf(const float n[3], const float wi[3], const float wo[3],
-	     const float kd[3], const float ks[3], float exponent, float out[3])
+/* The BRDF, inlined into lm_shade (its hot path: every matrix entry
+ * evaluates it twice for a bounce VPL). */
+static inline void brdf(const float n[3], const float wi[3], const float wo[3],
+			const float kd[3], const float ks[3], float exponent, float out[3])
 {
 	float lobe = 0.0f;
 	if (ks[0] > 0.0f || ks[1] > 0.0f || ks[2] > 0.0f) {
@@ -27,6 +29,12 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
 	}
 	for (int c = 0; c < 3; c++)
 		out[c] = kd[c] / LM_PI + ks[c] * lobe;
+}
+
+void lm_brdf(const float n[3], const float wi[3], const float wo[3],
+	     const float kd[3], const float ks[3], float exponent, float out[3])
+{
+	brdf(n, wi, wo, kd, ks, exponent, out);
 }
 
 int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
@@ -43,7 +51,7 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		float cx = lm_dot(g->nrm, dir);
 		if (cx <= 0.0f)
 			return 0;
-		lm_brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
+		brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
 		for (int c = 0; c < 3; c++)
 			out[c] = f[c] * v->power[c] * cx;
 		return 1;
@@ -65,7 +73,8 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		float att = 1.0f;
 		if (v->cos_outer >= -1.0f) {
 			float cd = lm_dot(v->nrm, wl);
-			float scale = 1.0f / fmaxf(0.001f, v->cos_inner - v->cos_outer);
+			float span = v->cos_inner - v->cos_outer;
+			float scale = 1.0f / (span > 0.001f ? span : 0.001f);
 			float t = (cd - v->cos_outer) * scale;
 			t = t < 0.0f ? 0.0f : t > 1.0f ? 1.0f : t;
 			att = t * t;
@@ -79,12 +88,13 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		if (cy <= 0.0f)
 			return 0;
 		float fy[3];
-		lm_brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->exponent, fy);
+		brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->exponent, fy);
 		for (int c = 0; c < 3; c++)
 			inten[c] = v->power[c] * fy[c] * cy;
 	}
-	lm_brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
-	geo = cx / fmaxf(d2, dmin * dmin);
+	brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
+	float d2c = dmin * dmin; /* ternaries, not fmaxf: a libm call at -O2 */
+	geo = cx / (d2 > d2c ? d2 : d2c);
 	for (int c = 0; c < 3; c++)
 		out[c] = f[c] * inten[c] * geo;
 	return 1;

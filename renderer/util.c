@@ -191,16 +191,6 @@ void lm_parallel_for(size_t n, int nthreads, void (*fn)(void *, size_t, size_t),
 	pthread_mutex_destroy(&t.lock);
 }
 
-void lm_normalize(float *v)
-{
-	float l = sqrtf(lm_dot(v, v));
-	if (l > 0) {
-		v[0] /= l;
-		v[1] /= l;
-		v[2] /= l;
-	}
-}
-
 void lm_cross(const float *a, const float *b, float *out)
 {
 	float x = a[1] * b[2] - a[2] * b[1];

@@ -10,6 +10,7 @@
 #ifndef LM_UTIL_H
 #define LM_UTIL_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -54,7 +55,16 @@ static inline float lm_dot(const float *a, const float *b)
 {
 	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
-void lm_normalize(float *v);
+/* v /= |v| (unchanged when zero); inline: the shading's hot path. */
+static inline void lm_normalize(float *v)
+{
+	float l = sqrtf(lm_dot(v, v));
+	if (l > 0) {
+		v[0] /= l;
+		v[1] /= l;
+		v[2] /= l;
+	}
+}
 void lm_cross(const float *a, const float *b, float *out);
 
 #endif
