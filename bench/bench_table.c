@@ -491,9 +491,10 @@ static int file_fnv1a(const char *file, uint64_t *hash)
  * scene file enters by content (FNV-1a hash and size), not by mtime: the
  * generators are deterministic, so a rebuilt scene file keeps its
  * references.  ORACLE_REVISION goes up when an oracle's speed changes
- * (2: raytrace columns as packets, 1.4x), so that a cached reference's
+ * (2: raytrace columns as packets, 1.4x; 3: the shading inlined, about
+ * 1.1-1.3x), so that a cached reference's
  * time compares with this build's methods. */
-#define ORACLE_REVISION 2
+#define ORACLE_REVISION 3
 
 static int reference_key(const struct bench *b, const char *scene, const char *file,
 			 size_t nvpls, char *out, size_t len)

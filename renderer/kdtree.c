@@ -6,13 +6,22 @@
  * (mid, hi) on the high side; the build is quickselect by the coordinate,
  * recursively.  A query descends the near side first and visits a far side
  * only while its cell is closer than the k-th best so far (a max-heap of
- * the k candidates, sorted when the query ends).
+ * the k candidates, sorted when the query ends).  A bounded query
+ * (lm_kdtree_knn_within) prunes by its bound from the start and never puts
+ * a point beyond it on the heap: with a tight bound it visits the bound's
+ * ball and little else, where an unbounded one starts with an empty heap
+ * and offers every point on its way down.
  */
 #include "kdtree.h"
 
 #include <float.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
+
+#define LEAF 16      /* points per bucket: ranges this small are scanned, not split
+			* (the probe's 256-neighbour queries: 1.45 s -> 1.16 s at 1 -> 16) */
+#define COLLECT 4096 /* candidates a bounded query gathers before it falls back to the heap */
 
 struct lm_kdtree {
 	size_t n;
@@ -61,7 +70,7 @@ static void select_slot(struct lm_kdtree *t, size_t lo, size_t hi, size_t k, int
 
 static void build(struct lm_kdtree *t, size_t lo, size_t hi)
 {
-	while (hi - lo > 1) {
+	while (hi - lo > LEAF) {
 		float mn[3] = { FLT_MAX, FLT_MAX, FLT_MAX }, mx[3] = { -FLT_MAX, -FLT_MAX, -FLT_MAX };
 		for (size_t i = lo; i < hi; i++)
 			for (int a = 0; a < 3; a++) {
@@ -128,8 +137,12 @@ struct query {
 	const struct lm_kdtree *t;
 	float q[3];
 	size_t k, m;      /* wanted, found so far */
+	float bound;      /* only points with d^2 <= bound count (INFINITY: all) */
 	uint32_t *idx;
 	float *d2;
+	size_t cap;       /* > 0: collect every point within the bound into idx/d2
+			   * (room for cap), no heap; overflow when more */
+	int overflow;
 };
 
 /* (d, id) before (e, jd): the order of the results. */
@@ -166,7 +179,18 @@ static void offer(struct query *qu, size_t s)
 	const float *p = qu->t->p + 3 * s;
 	float dx = p[0] - qu->q[0], dy = p[1] - qu->q[1], dz = p[2] - qu->q[2];
 	float d = dx * dx + dy * dy + dz * dz;
+	if (d > qu->bound)
+		return;
 	uint32_t id = qu->t->id[s];
+	if (qu->cap) {
+		if (qu->m == qu->cap) {
+			qu->overflow = 1;
+			return;
+		}
+		qu->d2[qu->m] = d;
+		qu->idx[qu->m++] = id;
+		return;
+	}
 	if (qu->m == qu->k) {
 		/* replace the worst */
 		if (cand_less(d, id, qu->d2[0], qu->idx[0]))
@@ -206,6 +230,11 @@ static void sort_heap_out(struct query *qu)
 static void search(struct query *qu, size_t lo, size_t hi, float rd, float off[3])
 {
 	while (hi > lo) {
+		if (hi - lo <= LEAF) { /* a bucket: its points in a row */
+			for (size_t s = lo; s < hi; s++)
+				offer(qu, s);
+			return;
+		}
 		size_t mid = lo + (hi - lo) / 2;
 		int ax = qu->t->axis[mid];
 		offer(qu, mid);
@@ -216,10 +245,11 @@ static void search(struct query *qu, size_t lo, size_t hi, float rd, float off[3
 		}
 		float near_off[3] = { off[0], off[1], off[2] };
 		search(qu, nlo, nhi, rd, near_off);
-		/* the far side, only where its cell is within the k-th best (with
-		 * a margin for the rounding of rd) */
+		/* the far side, only where its cell is within the k-th best and
+		 * the bound (with a margin for the rounding of rd) */
 		float far_rd = rd - off[ax] * off[ax] + diff * diff;
-		if (qu->m == qu->k && far_rd > qu->d2[0] * (1.0f + 1e-5f))
+		float lim = !qu->cap && qu->m == qu->k && qu->d2[0] < qu->bound ? qu->d2[0] : qu->bound;
+		if (far_rd > lim * (1.0f + 1e-5f))
 			return;
 		rd = far_rd;
 		off[ax] = diff;
@@ -228,17 +258,80 @@ static void search(struct query *qu, size_t lo, size_t hi, float rd, float off[3
 	}
 }
 
-size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint32_t *idx,
-		     float *d2)
+static size_t knn(const struct lm_kdtree *t, const float q[3], size_t k, float bound2,
+		  size_t cap, uint32_t *idx, float *d2, int *overflow)
 {
 	if (!t || k == 0 || t->n == 0)
 		return 0;
 	struct query qu = { .t = t, .q = { q[0], q[1], q[2] }, .k = k < t->n ? k : t->n,
-			    .idx = idx, .d2 = d2 };
+			    .bound = bound2, .idx = idx, .d2 = d2, .cap = cap };
 	float off[3];
 	for (int a = 0; a < 3; a++)
 		off[a] = q[a] < t->lo[a] ? t->lo[a] - q[a] : q[a] > t->hi[a] ? q[a] - t->hi[a] : 0.0f;
 	search(&qu, 0, t->n, off[0] * off[0] + off[1] * off[1] + off[2] * off[2], off);
-	sort_heap_out(&qu);
+	if (!cap)
+		sort_heap_out(&qu);
+	if (overflow)
+		*overflow = qu.overflow;
 	return qu.m;
+}
+
+size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint32_t *idx,
+		     float *d2)
+{
+	return knn(t, q, k, INFINITY, 0, idx, d2, NULL);
+}
+
+static void swap_cand(float *d, uint32_t *id, size_t a, size_t b)
+{
+	float x = d[a];
+	d[a] = d[b];
+	d[b] = x;
+	uint32_t i = id[a];
+	id[a] = id[b];
+	id[b] = i;
+}
+
+/* Reorders (d, id)[0..m) so that its k smallest come first: quickselect. */
+static void select_smallest(float *d, uint32_t *id, size_t m, size_t k)
+{
+	size_t lo = 0, hi = m;
+	while (hi - lo > 1) {
+		swap_cand(d, id, lo + (hi - lo) / 2, hi - 1);
+		size_t store = lo;
+		for (size_t i = lo; i + 1 < hi; i++)
+			if (cand_less(d[i], id[i], d[hi - 1], id[hi - 1]))
+				swap_cand(d, id, i, store++);
+		swap_cand(d, id, store, hi - 1);
+		if (store + 1 == k || store == k)
+			return;
+		if (k < store)
+			hi = store;
+		else
+			lo = store + 1;
+	}
+}
+
+/* Every point within the bound into a buffer, then the k smallest by
+ * quickselect: no heap, whose sift per accepted point costs more than the
+ * whole selection; a bound that takes in more than COLLECT points falls
+ * back to the heap (same answer, in order). */
+size_t lm_kdtree_knn_within(const struct lm_kdtree *t, const float q[3], size_t k, float bound2,
+			    uint32_t *idx, float *d2)
+{
+	uint32_t bi[COLLECT];
+	float bd[COLLECT];
+	int overflow = 0;
+	if (!(bound2 >= 0))
+		bound2 = 0;
+	size_t m = knn(t, q, k, bound2, COLLECT, bi, bd, &overflow);
+	if (overflow)
+		return knn(t, q, k, bound2, 0, idx, d2, NULL);
+	if (m > k) {
+		select_smallest(bd, bi, m, k);
+		m = k;
+	}
+	memcpy(idx, bi, m * sizeof(*idx));
+	memcpy(d2, bd, m * sizeof(*d2));
+	return m;
 }

@@ -25,4 +25,12 @@ void lm_kdtree_destroy(struct lm_kdtree *t);
 size_t lm_kdtree_knn(const struct lm_kdtree *t, const float q[3], size_t k, uint32_t *idx,
 		     float *d2);
 
+/* The same among the points within sqrt(bound2) of q only (d^2 <= bound2):
+ * the min(k, that many) nearest (ties to the lower index), in NO
+ * particular order.  With a bound at or above the k-th distance (known
+ * from a nearby query: d_k(q) <= d_k(p) + |q - p|) the set is
+ * lm_kdtree_knn's, found faster. */
+size_t lm_kdtree_knn_within(const struct lm_kdtree *t, const float q[3], size_t k, float bound2,
+			    uint32_t *idx, float *d2);
+
 #endif

@@ -3,6 +3,7 @@
 #include "test.h"
 #include "util.h"
 
+#include <math.h>
 #include <stdlib.h>
 
 LM_TEST(kdtree_matches_brute_force)
@@ -61,5 +62,81 @@ LM_TEST(kdtree_matches_brute_force)
 	struct lm_kdtree *none = lm_kdtree_create(p, 0, 3);
 	LM_CHECK(none && lm_kdtree_knn(none, p, 8, idx, d2) == 0, "no points");
 	lm_kdtree_destroy(none);
+	free(p);
+}
+
+/* The k nearest among the points within a bound, as a set: brute force. */
+static int within_matches(const float *p, size_t n, const float x[3], size_t k, float bound2,
+			  const uint32_t *idx, const float *d2, size_t m)
+{
+	size_t want = 0;
+	unsigned char *in = calloc(n, 1);
+	float *d = malloc(n * sizeof(*d));
+	int ok = in && d;
+	for (size_t i = 0; ok && i < n; i++) {
+		float dx = p[3 * i] - x[0], dy = p[3 * i + 1] - x[1], dz = p[3 * i + 2] - x[2];
+		d[i] = dx * dx + dy * dy + dz * dz;
+	}
+	/* the rank of each point within the bound by (d, index) */
+	for (size_t i = 0; ok && i < n; i++) {
+		if (!(d[i] <= bound2))
+			continue;
+		size_t rank = 0;
+		for (size_t j = 0; j < n && rank < k; j++)
+			rank += d[j] <= bound2 && (d[j] < d[i] || (d[j] == d[i] && j < i));
+		if (rank < k) {
+			in[i] = 1;
+			want++;
+		}
+	}
+	ok = ok && m == want;
+	for (size_t q = 0; ok && q < m; q++) {
+		ok = idx[q] < n && in[idx[q]] && d2[q] == d[idx[q]];
+		if (ok)
+			in[idx[q]] = 0; /* each once */
+	}
+	free(in);
+	free(d);
+	return ok;
+}
+
+LM_TEST(kdtree_within_bound)
+{
+	/* More points than a bounded query collects (4096), so a loose bound
+	 * takes the heap's path too. */
+	enum { N = 6000, K = 64, Q = 200 };
+	float *p = malloc(N * 3 * sizeof(*p));
+	lm_rng g;
+	lm_rng_seed(&g, 11, 2);
+	for (int i = 0; i < N * 3; i++)
+		p[i] = lm_rng_float(&g);
+	for (int i = 0; i < 20; i++) /* duplicates: ties to the lower index */
+		for (int a = 0; a < 3; a++)
+			p[3 * (N - 1 - i) + a] = p[3 * i + a];
+	struct lm_kdtree *t = lm_kdtree_create(p, N, 3);
+	LM_CHECK(t != NULL, "create");
+	uint32_t idx[K], ref[K];
+	float d2[K], rd[K];
+	for (int q = 0; q < Q && t; q++) {
+		float x[3] = { lm_rng_float(&g), lm_rng_float(&g), lm_rng_float(&g) };
+		if (q < 20)
+			for (int a = 0; a < 3; a++)
+				x[a] = p[3 * q + a];
+		size_t rm = lm_kdtree_knn(t, x, K, ref, rd);
+		/* the bounds: exactly the k-th distance (the set of knn), a
+		 * loose one, one that holds fewer than k points, none, infinity */
+		float bounds[] = { rd[rm - 1], rd[rm - 1] * 1.7f, rd[rm / 3], 0.0f, INFINITY };
+		for (int b = 0; b < 5; b++) {
+			size_t m = lm_kdtree_knn_within(t, x, K, bounds[b], idx, d2);
+			LM_CHECK(within_matches(p, N, x, K, bounds[b], idx, d2, m),
+				 "query %d, bound %d (%g): %zu found", q, b, bounds[b], m);
+			if (b == 0 || b == 4)
+				LM_CHECK(m == rm, "query %d, bound %d: %zu of %zu", q, b, m, rm);
+		}
+	}
+	float nan = NAN;
+	/* point 0 and its duplicate, the only points at distance 0 */
+	LM_CHECK(lm_kdtree_knn_within(t, p, K, nan, idx, d2) == 2, "a NaN bound counts as 0");
+	lm_kdtree_destroy(t);
 	free(p);
 }
