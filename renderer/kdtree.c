@@ -4,13 +4,15 @@
  * range [lo, hi) has its node at mid = (lo + hi) / 2, split along the axis
  * of largest extent (axis[mid]), with [lo, mid) on the low side and
  * (mid, hi) on the high side; the build is quickselect by the coordinate,
- * recursively.  A query descends the near side first and visits a far side
- * only while its cell is closer than the k-th best so far (a max-heap of
- * the k candidates, sorted when the query ends).  A bounded query
- * (lm_kdtree_knn_within) prunes by its bound from the start and never puts
- * a point beyond it on the heap: with a tight bound it visits the bound's
- * ball and little else, where an unbounded one starts with an empty heap
- * and offers every point on its way down.
+ * recursively, down to buckets of at most LEAF points, which queries scan.
+ * A query descends the near side first and visits a far side only while
+ * its cell is closer than the k-th best so far (a max-heap of the k
+ * candidates, sorted when the query ends).  A bounded query
+ * (lm_kdtree_knn_within) prunes by its bound from the start and collects
+ * every point within it into a buffer, then quickselects the k nearest:
+ * with a tight bound it visits the bound's ball and little else, where an
+ * unbounded one starts with an empty heap and sifts every point on its way
+ * down into it.
  */
 #include "kdtree.h"
 
