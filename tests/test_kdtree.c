@@ -6,17 +6,26 @@
 #include <math.h>
 #include <stdlib.h>
 
+/* n random points in the unit box, y scaled by ys, the last dups of them
+ * copies of the first (ties go to the lower index); *g is left seeded for
+ * the queries. */
+static float *cloud(size_t n, uint64_t seed, uint64_t stream, float ys, size_t dups, lm_rng *g)
+{
+	float *p = malloc(n * 3 * sizeof(*p));
+	lm_rng_seed(g, seed, stream);
+	for (size_t i = 0; p && i < n * 3; i++)
+		p[i] = lm_rng_float(g) * (i % 3 == 1 ? ys : 1.0f);
+	for (size_t i = 0; p && i < dups; i++)
+		for (int a = 0; a < 3; a++)
+			p[3 * (n - 1 - i) + a] = p[3 * i + a];
+	return p;
+}
+
 LM_TEST(kdtree_matches_brute_force)
 {
 	enum { N = 3000, KMAX = 100, Q = 300 };
-	float *p = malloc(N * 3 * sizeof(*p));
 	lm_rng g;
-	lm_rng_seed(&g, 7, 1);
-	for (int i = 0; i < N * 3; i++)
-		p[i] = lm_rng_float(&g) * (i % 3 == 1 ? 0.1f : 1.0f); /* flat cloud */
-	for (int i = 0; i < 30; i++) /* duplicates: ties go to the lower index */
-		for (int a = 0; a < 3; a++)
-			p[3 * (N - 1 - i) + a] = p[3 * i + a];
+	float *p = cloud(N, 7, 1, 0.1f, 30, &g); /* flat */
 	struct lm_kdtree *t = lm_kdtree_create(p, N, 3);
 	LM_CHECK(t != NULL, "create");
 	uint32_t idx[KMAX];
@@ -105,14 +114,8 @@ LM_TEST(kdtree_within_bound)
 	/* More points than a bounded query collects (4096), so a loose bound
 	 * takes the heap's path too. */
 	enum { N = 6000, K = 64, Q = 200 };
-	float *p = malloc(N * 3 * sizeof(*p));
 	lm_rng g;
-	lm_rng_seed(&g, 11, 2);
-	for (int i = 0; i < N * 3; i++)
-		p[i] = lm_rng_float(&g);
-	for (int i = 0; i < 20; i++) /* duplicates: ties to the lower index */
-		for (int a = 0; a < 3; a++)
-			p[3 * (N - 1 - i) + a] = p[3 * i + a];
+	float *p = cloud(N, 11, 2, 1.0f, 20, &g);
 	struct lm_kdtree *t = lm_kdtree_create(p, N, 3);
 	LM_CHECK(t != NULL, "create");
 	uint32_t idx[K], ref[K];
