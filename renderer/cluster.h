@@ -70,6 +70,9 @@
  * so such a light costs what it would cost if the rows had seen it: it is
  * split from clusters of other light and, where it shares one, drawn with
  * a weight bounded by W'_C / local_j.  Unbiased like any w' > 0.
+ * (method_mrcs.c no longer passes local_j: its probe sketches each light's
+ * local light into extra pseudo-rows of the reduced matrix instead, which
+ * also tells lights that light the same pixels from lights that do not.)
  *
  * Zero-norm columns (lights that no sampled row sees) never share a cluster
  * with the others: they start as one segment flagged by_power, in order of

@@ -71,6 +71,10 @@ int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, do
 int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
 		   int pass, double frac0, double frac1, uint64_t seed);
 
+/* Pseudo-rows the MRCS light probe appends to the reduced matrix (its
+ * sketch of each light's local light, method_mrcs.c). */
+#define LM_PROBE_SKETCH 64
+
 int lm_method_reference(struct lm_job *j);
 int lm_method_mrcs(struct lm_job *j);
 int lm_method_importance(struct lm_job *j);

@@ -5,11 +5,11 @@
  *   1. rows: the image is cut into about `rows` blocks (a grid matching its
  *      aspect), one random valid pixel per block; each row comes from the
  *      oracle, in batches, transposed into the reduced matrix (column j's
- *      3R values contiguous, cluster.h's layout);
+ *      3 (R + LM_PROBE_SKETCH) values contiguous, cluster.h's layout);
  *   2. the light probe (probe_lights): each light's unshadowed light at its
  *      nearest gather points, what the rows miss of local lights, mixed
- *      into the clustering's light weights and given to the prior as its
- *      local part; clustering (cluster.c:
+ *      into the clustering's light weights and sketched into 64 more
+ *      pseudo-rows of the reduced matrix; clustering (cluster.c:
  *      sampling, then divide and conquer, with the prior those weights
  *      set) into `columns` clusters, zero-norm columns drawn by them;
  *   3. per pass: one representative per cluster, weighted by
@@ -41,12 +41,17 @@
 			      * 640x480 with the local part, bench_seeds, 6 seeds: mean
 			      * 2.9 % (max 3.6 %) at 128, 2.8 % (3.1 %) at 256, where
 			      * the probe takes 2.7 s of a 16 s render) */
-#define PROBE_LOCAL 0.5      /* kappa: the local part of the prior, in units of the
-			      * probe's expected reduced norm (0.25 .. 2 measured) */
+#define PROBE_LOCAL 1.0      /* kappa: the sketch's norm, in units of the probe's
+			      * expected reduced norm (temple 640x480, 6 seeds, median
+			      * error: 2.5 % at 0.5 and 1, 2.8 % at 2; grandcentral,
+			      * 2 seeds: 27 % at both 0.5 and 1) */
 #define PROBE_PIXELS 76800  /* gather points the probe chooses among (320x240;
 			      * 19200 with 64 or 128 neighbours: faster, but mean
 			      * 3.1 % and 3.6 %, one seed in six at 5.5 %) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
+#define PROBE_FINE 16        /* nearest probe points whose blocks are probed pixel
+			      * by pixel (probe_lights) */
+#define SKETCH_HASHES 4      /* buckets each probed pixel adds into (probe_lights) */
 
 static float *vpl_powers(const struct lm_vpl_set *vs)
 {
@@ -100,52 +105,202 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 	return n;
 }
 
+/* The probe's gather points: the valid pixels on a grid of `step`, with a
+ * kd-tree over their positions. */
+struct probe_set {
+	struct lm_gather *pts; /* tree index -> its gather point (a compact copy) */
+	uint32_t *pix;         /* tree index -> its pixel */
+	size_t nv;
+	struct lm_kdtree *tree;
+};
+
+static void probe_set_free(struct probe_set *ps)
+{
+	lm_kdtree_destroy(ps->tree);
+	free(ps->pts);
+	free(ps->pix);
+}
+
+/* 0, or -ENOMEM (*ps freed).  A black image gives nv == 0 and no tree. */
+static int probe_set_build(const struct lm_gbuffer *g, int step, struct probe_set *ps)
+{
+	size_t npix = (size_t)g->width * g->height;
+	*ps = (struct probe_set){ 0 };
+	ps->pts = malloc((npix ? npix : 1) * sizeof(*ps->pts));
+	ps->pix = malloc((npix ? npix : 1) * sizeof(*ps->pix));
+	if (!ps->pts || !ps->pix)
+		goto oom;
+	for (int y = 0; y < g->height; y += step)
+		for (int x = 0; x < g->width; x += step) {
+			size_t i = (size_t)y * g->width + x;
+			if (!g->valid[i])
+				continue;
+			ps->pix[ps->nv] = (uint32_t)i;
+			ps->pts[ps->nv++] = g->points[i];
+		}
+	/* The tree reads the positions out of the gather points (floats only,
+	 * pos first). */
+	_Static_assert(offsetof(struct lm_gather, pos) == 0 &&
+			       sizeof(struct lm_gather) % sizeof(float) == 0,
+		       "lm_gather as a float array");
+	if (ps->nv && !(ps->tree = lm_kdtree_create((const float *)ps->pts, ps->nv,
+						    sizeof(struct lm_gather) / sizeof(float))))
+		goto oom;
+	return 0;
+oom:
+	probe_set_free(ps);
+	return -ENOMEM;
+}
+
 struct probe {
 	const struct lm_vpl *vpls;
-	const struct lm_kdtree *tree;
-	const struct lm_gather *pts; /* tree index -> its gather point (a compact copy) */
+	const struct probe_set *set;
+	const struct lm_gbuffer *g;
+	int step;              /* of the set's grid */
 	float dmin;
-	double *h;
 	const uint32_t *order; /* lights in the order to probe them */
+	double *h;             /* out: h[v], the norm of light v's probed light */
+	float *sketch;         /* NULL, or light v's sketch at sketch[v * stride] (3 D floats) */
+	size_t stride, D;
+	double w;              /* pixels each probe point stands for */
+	double skscale;        /* of a sketch entry, per unit of sqrt(weight) */
 };
+
+/* The sketch's hash of (pixel, k): 64-bit multiply and xorshifts (splitmix64's
+ * finaliser), so that nearby pixels get unrelated buckets and signs. */
+static inline uint32_t sketch_hash(uint32_t pixel, uint32_t k)
+{
+	uint64_t z = ((uint64_t)pixel << 8 | k) * 0x9e3779b97f4a7c15ull;
+	z ^= z >> 31;
+	z *= 0xbf58476d1ce4e5b9ull;
+	z ^= z >> 29;
+	return (uint32_t)(z >> 32);
+}
+
+/* The k nearest points of ps to q into idx/d2, bounded by the previous
+ * light's neighbours where there were k of them (*prev_m): all k lie
+ * within max_i |q - x_i| of q, so the k nearest to q do too, and a search
+ * bounded by that radius returns the same neighbours, faster (kdtree.h).
+ * Consecutive lights are close on the Morton curve, so the bound is tight;
+ * after a jump of the curve it is loose, and the search falls back to the
+ * heap on its own. */
+static size_t probe_knn(const struct probe_set *ps, const float q[3], size_t k, size_t *prev_m,
+			uint32_t *idx, float *d2)
+{
+	size_t m = 0;
+	if (*prev_m == k) {
+		float b2 = 0;
+		for (size_t i = 0; i < k; i++) {
+			const float *x = ps->pts[idx[i]].pos;
+			float dd[3] = { x[0] - q[0], x[1] - q[1], x[2] - q[2] };
+			float e = lm_dot(dd, dd);
+			b2 = e > b2 ? e : b2;
+		}
+		m = lm_kdtree_knn_within(ps->tree, q, k, b2 * (1.0f + 1e-4f), idx, d2);
+	}
+	if (m < k)
+		m = lm_kdtree_knn(ps->tree, q, k, idx, d2);
+	*prev_m = m;
+	return m;
+}
+
+/* Adds light l's unshadowed contribution at gather point x (pixel pixel),
+ * standing for w pixels, to *sq and to the sketch sk (NULL: none). */
+static void probe_add(const struct probe *pr, const struct lm_vpl *l, const struct lm_gather *x,
+		      uint32_t pixel, double w, double *sq, float *sk)
+{
+	float out[3], dir[3], dist;
+	if (!lm_shade(x, l, pr->dmin, out, dir, &dist))
+		return;
+	*sq += w * ((double)out[0] * out[0] + (double)out[1] * out[1] + (double)out[2] * out[2]);
+	if (!sk)
+		return;
+	float sc = (float)(pr->skscale * sqrt(w));
+	for (uint32_t s = 0; s < SKETCH_HASHES; s++) {
+		uint32_t hh = sketch_hash(pixel, s);
+		float *e = sk + 3 * ((size_t)(hh >> 1) % pr->D);
+		float sg = (hh & 1) ? sc : -sc;
+		e[0] += sg * out[0];
+		e[1] += sg * out[1];
+		e[2] += sg * out[2];
+	}
+}
+
+/* The k-th smallest of a[0 .. n) (1 <= k <= n), reordering a. */
+static float kth_smallest(float *a, size_t n, size_t k)
+{
+	size_t lo = 0, hi = n - 1, t = k - 1;
+	while (lo < hi) {
+		float piv = a[lo + (hi - lo) / 2];
+		size_t i = lo, j = hi;
+		while (i <= j) {
+			while (a[i] < piv)
+				i++;
+			while (a[j] > piv)
+				j--;
+			if (i <= j) {
+				float x = a[i];
+				a[i] = a[j];
+				a[j] = x;
+				i++;
+				if (j == 0)
+					break;
+				j--;
+			}
+		}
+		if (t <= j)
+			hi = j;
+		else if (t >= i)
+			lo = i;
+		else
+			break;
+	}
+	return a[t];
+}
 
 static void pass_probe(void *ctx, size_t v0, size_t v1)
 {
 	struct probe *pr = ctx;
+	const struct probe_set *ps = pr->set;
+	const struct lm_gbuffer *g = pr->g;
 	uint32_t idx[PROBE_NEIGHBOURS];
-	float d2[PROBE_NEIGHBOURS];
-	/* The previous light's neighbours bound this one's: all k of them lie
-	 * within max_i |q - x_i| of q, so the k nearest to q do too, and a
-	 * search bounded by that radius returns the same neighbours, faster
-	 * (kdtree.h).  Consecutive lights are close on the Morton curve, so
-	 * the bound is tight; after a jump of the curve it is loose, and the
-	 * search falls back to the heap on its own. */
+	float d2[PROBE_NEIGHBOURS], tmp[PROBE_NEIGHBOURS];
 	size_t prev_m = 0;
 	for (size_t o = v0; o < v1; o++) {
 		size_t v = pr->order[o];
 		const struct lm_vpl *l = &pr->vpls[v];
 		double sq = 0;
+		float *sk = pr->sketch ? pr->sketch + v * pr->stride : NULL;
 		if ((int)l->type != LM_VPL_DIRECTIONAL) {
-			size_t m = 0;
-			if (prev_m == PROBE_NEIGHBOURS) {
-				float b2 = 0;
-				for (size_t k = 0; k < prev_m; k++) {
-					const float *x = pr->pts[idx[k]].pos;
-					float dd[3] = { x[0] - l->pos[0], x[1] - l->pos[1], x[2] - l->pos[2] };
-					float e = lm_dot(dd, dd);
-					b2 = e > b2 ? e : b2;
-				}
-				m = lm_kdtree_knn_within(pr->tree, l->pos, PROBE_NEIGHBOURS,
-							 b2 * (1.0f + 1e-4f), idx, d2);
+			size_t m = probe_knn(ps, l->pos, PROBE_NEIGHBOURS, &prev_m, idx, d2);
+			/* The PROBE_FINE nearest grid points stand for their whole
+			 * step x step blocks, pixel by pixel; the rest for
+			 * themselves. */
+			float r2 = -1.0f;
+			if (pr->step > 1 && m > 0) {
+				memcpy(tmp, d2, m * sizeof(*tmp));
+				r2 = kth_smallest(tmp, m, m < PROBE_FINE ? m : PROBE_FINE);
 			}
-			if (m < PROBE_NEIGHBOURS)
-				m = lm_kdtree_knn(pr->tree, l->pos, PROBE_NEIGHBOURS, idx, d2);
-			prev_m = m;
 			for (size_t k = 0; k < m; k++) {
-				float out[3], dir[3], dist;
-				if (lm_shade(&pr->pts[idx[k]], l, pr->dmin, out, dir, &dist))
-					sq += (double)out[0] * out[0] + (double)out[1] * out[1] +
-					      (double)out[2] * out[2];
+				uint32_t p0 = ps->pix[idx[k]];
+				if (d2[k] > r2) {
+					probe_add(pr, l, &ps->pts[idx[k]], p0, pr->w, &sq, sk);
+					continue;
+				}
+				int x0 = (int)(p0 % (uint32_t)g->width), y0 = (int)(p0 / (uint32_t)g->width);
+				int x1 = x0 + pr->step < g->width ? x0 + pr->step : g->width;
+				int y1 = y0 + pr->step < g->height ? y0 + pr->step : g->height;
+				int b = 0;
+				for (int y = y0; y < y1; y++)
+					for (int x = x0; x < x1; x++)
+						b += g->valid[(size_t)y * g->width + x] != 0;
+				for (int y = y0; y < y1; y++)
+					for (int x = x0; x < x1; x++) {
+						size_t i = (size_t)y * g->width + x;
+						if (g->valid[i])
+							probe_add(pr, l, &g->points[i], (uint32_t)i,
+								  pr->w / b, &sq, sk);
+					}
 			}
 		}
 		pr->h[v] = sqrt(sq);
@@ -155,33 +310,59 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
 /* The light probe, for what the rows cannot see: a light whose light is
  * local (a VPL close to a surface, a lamp in a recess) lights pixels no
  * sampled row hits, so its reduced column is zero or small and it is drawn
- * with a tiny probability and a huge weight (splotches).  Its strongest
- * pixels are the gather points nearest to it, so h_j = the norm of its
- * unshadowed contributions (no rays) at its PROBE_NEIGHBOURS nearest
- * gather points (0 for directional lights) measures that local part.  The
- * clustering's light weights (cluster.h's `power`: the prior, the strata
- * and the draws of the zero-norm columns) become
- *     power'_j = sum P ((1 - s) P_j / sum P + s h_j / sum h),  s = PROBE_SHARE;
- * every light keeps a share of its power, so every light that may
- * contribute can still be drawn: the estimate stays unbiased whatever h is.
- * The prior's local part (cluster.h): h_j^2 is the light's energy over k
- * of the probe's nv gather points; R rows spread over the same view would
- * see about R / nv of it, so local_j = kappa h_j sqrt(R / nv) is the norm
- * the rows would give that light's local part on average (kappa =
- * PROBE_LOCAL).  Temple 640x480, 300 rows + 900 columns, 6 method seeds:
- * without it (32 neighbours) median 3.4 %, mean 3.9 %, max 5.6 %; with it
- * (256) 2.8 %, 2.8 %, 3.1 %: the splotches of the worst seeds go.
+ * with a tiny probability and a huge weight (splotches), or shares a
+ * cluster with lights that light other pixels.  Its strongest pixels are
+ * the gather points nearest to it, so its unshadowed contributions (no
+ * rays) there measure that local part: at its PROBE_NEIGHBOURS nearest
+ * points of a grid of about PROBE_PIXELS pixels (none for directional
+ * lights), where the PROBE_FINE nearest of them stand for every pixel of
+ * their grid block.  The grid covers a wide neighbourhood for little work;
+ * the blocks resolve what is closest, where a lamp in a joint lights one
+ * or two pixels from centimetres, which a grid point sees one time in
+ * four (grandcentral 640x480 at one grid point per 2x2 pixels: 112 %
+ * error; every pixel for every light, 256 neighbours: 27 %, but temple
+ * 2.5 -> 2.7-3.0 %, its neighbourhoods four times smaller; the blocks:
+ * 27 % and 2.5 %, for 0.1 s more than the grid alone).
+ *
+ * The clustering's light weights (cluster.h's `power`: the prior, the
+ * strata and the draws of the zero-norm columns) become
+ *     power'_j = sum P ((1 - s) P_j / sum P + s h_j / sum h),  s = PROBE_SHARE,
+ * h_j the norm of those contributions, each weighted by the pixels its
+ * point stands for; every light keeps a share of its power, so every
+ * light that may contribute can still be drawn: the estimate stays
+ * unbiased whatever h is.
+ *
+ * The local part goes into the reduced matrix itself, as LM_PROBE_SKETCH
+ * pseudo-rows (3 channels each) after the R real ones: light j's
+ * contribution at a probe point is added, with a random sign, into
+ * SKETCH_HASHES of them chosen by hashing the point's pixel (a sparse
+ * random projection, the count sketch), scaled so that the sketch's norm
+ * is on average kappa (PROBE_LOCAL) times the norm R rows would see of
+ * those contributions.  Dot products survive the projection on average:
+ * two lights that light the same pixels (a lamp and the bounces in its
+ * joint) get parallel sketches and may share a cluster; two that light
+ * different pixels (lamps in different joints, which no row sees) get
+ * nearly orthogonal ones, so clustering them together costs about what
+ * mixing their true columns would, and the clustering splits them.  The
+ * earlier local part, a private component orthogonal to every other
+ * column (cluster.h's local_j), could not tell the two cases apart.  The
+ * clustering, the representatives and their weights see the sketch as
+ * rows like any other, so the estimate stays unbiased.  Measured, 300
+ * rows + 900 columns, 100k VPLs, 640x480, bench_seeds: temple median
+ * error (6 method seeds) 2.80 -> 2.47 %, grandcentral (3 seeds) 239 ->
+ * 27.6 %; 64 pseudo-rows make the reduced matrix 21 % larger.
  * Returns 0 or -ENOMEM (power unchanged). */
-static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
+static int probe_lights(struct lm_job *j, size_t R, float *power, float *sketch, size_t stride,
+			size_t D)
 {
 	const struct lm_gbuffer *g = j->gbuf;
-	size_t n = j->vset->count, npix = (size_t)g->width * g->height, nv = 0;
-	struct lm_gather *pts = malloc((npix ? npix : 1) * sizeof(*pts));
-	double *h = malloc((n ? n : 1) * sizeof(*h));
-	struct lm_kdtree *tree = NULL;
-	uint32_t *order = NULL;
+	const struct lm_vpl_set *vs = j->vset;
+	size_t n = vs->count, npix = (size_t)g->width * g->height;
+	struct probe_set coarse = { 0 };
+	double *h = calloc(n ? n : 1, sizeof(*h));
+	uint32_t *order = malloc((n ? n : 1) * sizeof(*order));
 	int rc = -ENOMEM;
-	if (!pts || !h)
+	if (!h || !order || lm_vpl_spatial_order(vs, order) != 0)
 		goto out;
 	/* Every step-th pixel in x and y, so the probe sees about as many
 	 * gather points at any image size (its neighbours cover the same part
@@ -189,41 +370,20 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 	int step = (int)lround(sqrt((double)npix / PROBE_PIXELS));
 	if (step < 1)
 		step = 1;
-	for (int y = 0; y < g->height; y += step)
-		for (int x = 0; x < g->width; x += step) {
-			size_t i = (size_t)y * g->width + x;
-			if (!g->valid[i])
-				continue;
-			pts[nv++] = g->points[i];
-		}
+	if (probe_set_build(g, step, &coarse) != 0)
+		goto out;
 	rc = 0;
-	if (nv == 0)
+	if (!coarse.nv)
 		goto out;
-	/* The tree reads the positions out of the gather points (floats only,
-	 * pos first). */
-	_Static_assert(offsetof(struct lm_gather, pos) == 0 &&
-			       sizeof(struct lm_gather) % sizeof(float) == 0,
-		       "lm_gather as a float array");
-	if (!(tree = lm_kdtree_create((const float *)pts, nv,
-				      sizeof(struct lm_gather) / sizeof(float)))) {
-		rc = -ENOMEM;
-		goto out;
-	}
-	order = malloc(n * sizeof(*order));
-	if (!order || lm_vpl_spatial_order(j->vset, order) != 0) {
-		rc = -ENOMEM;
-		goto out;
-	}
 	/* Lights along a Morton curve: consecutive queries touch the same part
 	 * of the tree and the same gather points (temple 640x480: 2.4 -> 2.0 s),
-	 * and each bounds the next (pass_probe; with the tree's buckets, the
+	 * and each bounds the next (probe_knn; with the tree's buckets, the
 	 * probe's 74k searches take 0.4 s instead of 1.6 s, the whole probe
 	 * 0.7 s). */
-	struct probe pr = { j->vset->vpls, tree, pts, j->params->dmin, h, order };
+	struct probe pr = { vs->vpls, &coarse, g, step, j->params->dmin, order, h, sketch, stride, D,
+			    (double)npix / coarse.nv,
+			    PROBE_LOCAL * sqrt((double)R / npix) / sqrt((double)SKETCH_HASHES) };
 	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
-	double to_rows = sqrt((double)R / nv);
-	for (size_t v = 0; v < n; v++)
-		local[v] = (float)(PROBE_LOCAL * h[v] * to_rows);
 	double hs = 0, ps = 0;
 	for (size_t v = 0; v < n; v++) {
 		hs += h[v];
@@ -234,9 +394,8 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *local)
 			power[v] = (float)(ps * ((1 - PROBE_SHARE) * power[v] / ps +
 						 PROBE_SHARE * h[v] / hs));
 out:
-	lm_kdtree_destroy(tree);
+	probe_set_free(&coarse);
 	free(order);
-	free(pts);
 	free(h);
 	return rc;
 }
@@ -264,9 +423,10 @@ static void pass_transpose(void *ctx, size_t c0, size_t c1)
 	}
 }
 
-static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
+static int explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+			  size_t dim)
 {
-	size_t n = j->vset->count, dim = 3 * R;
+	size_t n = j->vset->count;
 	float *batch = malloc(ROW_BATCH * n * 3 * sizeof(float));
 	int rc = 0;
 	if (!batch) {
@@ -286,6 +446,11 @@ static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduc
 	}
 	free(batch);
 	return rc;
+}
+
+static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
+{
+	return explore_stride(j, pix, R, reduced, 3 * R);
 }
 
 /* Whether another pass fits: the pass count, then the time limit (a pass
@@ -352,7 +517,7 @@ int lm_method_mrcs(struct lm_job *j)
 	size_t n = j->vset->count;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
-	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL, *local = NULL;
+	float *power = vpl_powers(j->vset), *reduced = NULL, *w = NULL;
 	uint32_t *rep = NULL;
 	int rc = 0;
 	double t;
@@ -363,10 +528,11 @@ int lm_method_mrcs(struct lm_job *j)
 	if (j->progress && p->preview_columns >= 0 && (rc = preview(j, power)) != 0)
 		goto out;
 	size_t R = pick_rows(j->gbuf, p->rows, p->seed, pix);
-	size_t dim = 3 * R;
+	size_t D = R ? LM_PROBE_SKETCH : 0;
+	size_t dim = 3 * (R + D);
 	j->stats->rows = R;
 	if (R) {
-		reduced = malloc(n * dim * sizeof(float));
+		reduced = calloc(n * dim, sizeof(float));
 		if (!reduced) {
 			lm_seterr(j->err, j->errlen,
 				  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", R, n);
@@ -374,7 +540,7 @@ int lm_method_mrcs(struct lm_job *j)
 			goto out;
 		}
 		t = lm_now();
-		if ((rc = explore(j, pix, R, reduced)) != 0)
+		if ((rc = explore_stride(j, pix, R, reduced, dim)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
@@ -383,12 +549,11 @@ int lm_method_mrcs(struct lm_job *j)
 	t = lm_now();
 	/* The probe needs no device: it runs with the clustering (and counts
 	 * in its time). */
-	if (R && (!(local = calloc(n ? n : 1, sizeof(*local))) ||
-		  (rc = probe_lights(j, R, power, local)) != 0))
+	if (R && (rc = probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D)) != 0)
 		goto oom;
 	/* With no valid row pixel (a black image) every column is zero-norm
 	 * and the clustering falls back to power. */
-	rc = lm_cluster_mrcs_local(reduced, n, dim, (size_t)p->columns, power, local, p->seed,
+	rc = lm_cluster_mrcs(reduced, n, dim, (size_t)p->columns, power, p->seed,
 				   p->threads, &cl, j->err, j->errlen);
 	if (rc)
 		goto out;
@@ -426,7 +591,6 @@ out:
 	free(pix);
 	free(power);
 	free(reduced);
-	free(local);
 	free(rep);
 	free(w);
 	return rc;

@@ -92,12 +92,14 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	int nrows = p->method == LM_METHOD_LIGHTSLICE ? p->slices : p->rows;
 	int uses_rows = p->method == LM_METHOD_MRCS || p->method == LM_METHOD_VISCLUST ||
 			p->method == LM_METHOD_LIGHTSLICE;
-	if (uses_rows && (size_t)nrows * p->vpls * 3 * sizeof(float) > LM_MAX_REDUCED) {
+	/* MRCS's probe adds its sketch's pseudo-rows. */
+	size_t all = (size_t)nrows + (p->method == LM_METHOD_MRCS ? LM_PROBE_SKETCH : 0);
+	if (uses_rows && all * p->vpls * 3 * sizeof(float) > LM_MAX_REDUCED) {
 		lm_seterr(err, errlen,
 			  "%s: %d %s x %zu VPLs is a %.1f GB reduced matrix (limit %.0f GB)",
 			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", nrows,
 			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", p->vpls,
-			  (double)nrows * p->vpls * 12 / 1e9, (double)LM_MAX_REDUCED / 1e9);
+			  (double)all * p->vpls * 12 / 1e9, (double)LM_MAX_REDUCED / 1e9);
 		return -EINVAL;
 	}
 	if (p->passes < 1 || p->passes > 100000) {
