@@ -152,6 +152,44 @@ LM_TEST(render_mrcs_cornell_error_falls_with_columns)
 	world_close(&w);
 }
 
+LM_TEST(render_mrcs_unbiased_with_probe_blocks)
+{
+	/* At 416x416 the light probe's grid takes every second pixel and its
+	 * nearest blocks pixel by pixel (method_mrcs.c), and its sketch rides
+	 * in the reduced matrix: the mean of many seeds still converges to
+	 * the reference.  The probe only shapes the clustering; what this
+	 * guards is that the representatives' weights stay unbiased with the
+	 * sketch's pseudo-rows in the norms.  Measured: mean/single 0.28
+	 * (1/sqrt(20) = 0.22); weights of clusters of two or more raised by 3 %
+	 * give 0.34 and fail. */
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 400, err, sizeof(err)) == 0, "%s", err);
+	const int S = 416, N = 20;
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	LM_CHECK(ref, "reference: %s", err);
+	struct lm_image *mean = lm_image_create(S, S);
+	LM_CHECK(mean, "out of memory");
+	double single = 0;
+	for (int s = 0; s < N; s++) {
+		struct lm_image *img = render(&w, LM_METHOD_MRCS, S, 40, 60, (uint64_t)(300 + s), err,
+					      sizeof(err));
+		LM_CHECK(img, "mrcs: %s", err);
+		single += lm_image_rel_rms(img, ref) / N;
+		for (size_t k = 0; k < (size_t)S * S * 3; k++)
+			mean->rgb[k] += img->rgb[k] / N;
+		lm_image_free(img);
+	}
+	double e = lm_image_rel_rms(mean, ref);
+	LM_NOTE("cornell 400 VPLs %dx%d, 40 rows + 60 columns: single error %.4f, mean of %d %.4f "
+		"(1/sqrt(N) = %.3f of single)", S, S, single, N, e, 1 / sqrt((double)N));
+	LM_CHECK(e < 0.32 * single, "mean of %d MRCS images %.4f is not converging (single %.4f)", N, e,
+		 single);
+	lm_image_free(mean);
+	lm_image_free(ref);
+	world_close(&w);
+}
+
 struct first_update {
 	struct lm_image *img;
 	int updates;
