@@ -133,7 +133,10 @@ int main(int argc, char **argv)
 		if (outdir) {
 			char path[4096];
 			snprintf(path, sizeof(path), "%s/seed%d.exr", outdir, first + k);
-			lm_image_write_exr(img, path, NULL, err, sizeof(err));
+			if (lm_image_write_exr(img, path, NULL, err, sizeof(err)) != 0) {
+				lm_image_free(img);
+				goto fail;
+			}
 		}
 		if (!sum) {
 			sum = img;
