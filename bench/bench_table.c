@@ -36,6 +36,10 @@
  * method seeds seed+1 .. seed+K-1 (same VPL set, same reference) and the
  * row also reports the median, mean and maximum error over the K; the
  * images, time, speedup and equal-time ratio stay those of the first.
+ * Each seed also gets its own equal-time importance render (seeded alike,
+ * at that seed's time), and the row reports the ratio of the medians,
+ * median importance error / median method error: importance's single
+ * errors are heavy-tailed too (grandcentral 640x480: 1.49 to 1.80).
  *
  * Quick mode (minutes): 160x120, 5000 VPLs, raytrace visibility unless
  * --visibility says otherwise (llvmpipe's cube maps cost 28x the rays on
@@ -147,6 +151,9 @@ struct row {
 	int nseeds;                  /* errors over method seeds, > 1 with --method-seeds */
 	double err_median, err_mean, err_max;
 	double *seed_errors;         /* nseeds, owned */
+	int nimp;                    /* equal-time importance errors, one per method seed */
+	double *imp_errors;          /* nimp, owned */
+	double imp_median, ratio_median; /* median importance error / median method error */
 	uint64_t seed0;              /* the first method seed */
 };
 
@@ -617,28 +624,45 @@ static struct lm_render_params config_params(const struct bench *b, const struct
 	return p;
 }
 
-/* Importance sampling at the method's time (see DESIGN above).  Fills the
- * row's imp_* fields and writes its images under base.  Returns 0 or -1. */
-static int run_equal_time(struct bench *b, const struct lm_scene *s, const struct lm_bvh *bvh,
-			  const struct lm_vpl_set *v, const struct reference *ref,
-			  struct row *row, const char *base)
+/* Importance sampling (seed `seed`) at the time the method took in m (see
+ * DESIGN above).  Returns its image (the caller frees it) with its stats
+ * in *st, or NULL with a message. */
+static struct lm_image *equal_time_image(const struct bench *b, const struct lm_scene *s,
+					 const struct lm_bvh *bvh, const struct lm_vpl_set *v,
+					 const struct reference *ref,
+					 const struct lm_render_stats *m, uint64_t seed,
+					 const char *scene, struct lm_render_stats *st)
 {
 	char err[1024] = "";
-	struct lm_render_stats st;
 	struct lm_image *img = NULL;
-	const struct lm_render_stats *m = &row->st;
 	double setup = m->t_vpls + m->t_gbuffer + m->t_oracle;
 	double budget = m->t_total - setup;
 	double per_column = ref->columns ? ref->t_columns / ref->columns : 0.01;
 	double chunk = budget / EQUAL_TIME_PASSES / (per_column > 0 ? per_column : 0.01);
 	struct lm_render_params p = base_params(b, v);
 	p.method = LM_METHOD_IMPORTANCE;
+	p.seed = seed;
 	p.columns = (int)fmax(16, fmin(chunk, 1e6));
 	p.time_limit = fmax(budget, 1e-3);
-	if (lm_render(s, bvh, &p, &img, &st, NULL, NULL, err, sizeof(err))) {
-		fprintf(stderr, "bench_table: %s: equal-time importance: %s\n", row->scene, err);
-		return -1;
+	if (lm_render(s, bvh, &p, &img, st, NULL, NULL, err, sizeof(err))) {
+		fprintf(stderr, "bench_table: %s: equal-time importance (seed %llu): %s\n", scene,
+			(unsigned long long)seed, err);
+		return NULL;
 	}
+	return img;
+}
+
+/* The first seed's equal-time importance: fills the row's imp_* fields and
+ * writes its images under base.  Returns 0 or -1. */
+static int run_equal_time(struct bench *b, const struct lm_scene *s, const struct lm_bvh *bvh,
+			  const struct lm_vpl_set *v, const struct reference *ref,
+			  struct row *row, const char *base)
+{
+	struct lm_render_stats st;
+	struct lm_image *img = equal_time_image(b, s, bvh, v, ref, &row->st, b->set.seed,
+						row->scene, &st);
+	if (!img)
+		return -1;
 	row->has_equal_time = 1;
 	row->imp_error = lm_image_rel_rms(img, ref->img);
 	row->imp_seconds = st.t_total;
@@ -663,6 +687,11 @@ static void run_method_seeds(struct bench *b, const struct lm_scene *s, const st
 	row->seed_errors[0] = row->error;
 	row->nseeds = 1;
 	row->seed0 = b->set.seed;
+	/* Equal time per seed too, where the first seed had it: importance's
+	 * single errors are heavy-tailed like MRCS's, so the ratio of the
+	 * medians is the figure to trust. */
+	if (row->has_equal_time && (row->imp_errors = malloc(K * sizeof(double))) != NULL)
+		row->imp_errors[row->nimp++] = row->imp_error;
 	for (int k = 1; k < K; k++) {
 		char err[1024] = "";
 		struct lm_image *img = NULL;
@@ -677,6 +706,17 @@ static void run_method_seeds(struct bench *b, const struct lm_scene *s, const st
 		}
 		row->seed_errors[row->nseeds++] = lm_image_rel_rms(img, ref->img);
 		lm_image_free(img);
+		if (row->imp_errors) {
+			struct lm_render_stats ist;
+			struct lm_image *imp = equal_time_image(b, s, bvh, v, ref, &st, p.seed,
+								row->scene, &ist);
+			if (!imp) {
+				b->failures++;
+				break;
+			}
+			row->imp_errors[row->nimp++] = lm_image_rel_rms(imp, ref->img);
+			lm_image_free(imp);
+		}
 	}
 	double *sorted = malloc(row->nseeds * sizeof(double));
 	if (!sorted)
@@ -689,6 +729,15 @@ static void run_method_seeds(struct bench *b, const struct lm_scene *s, const st
 	for (int k = 0; k < m; k++)
 		row->err_mean += sorted[k] / m;
 	free(sorted);
+	if (row->nimp == row->nseeds && row->nimp > 1) {
+		double *si = malloc(row->nimp * sizeof(double));
+		if (!si)
+			return;
+		memcpy(si, row->imp_errors, row->nimp * sizeof(double));
+		row->imp_median = lm_sort_median(si, (size_t)row->nimp);
+		row->ratio_median = row->err_median > 0 ? row->imp_median / row->err_median : INFINITY;
+		free(si);
+	}
 }
 
 /* Renders one configuration: image, error, side-by-side, equal time. */
@@ -761,6 +810,15 @@ static json_t *row_json(const struct row *r)
 				  r->imp_error, "columns", (json_int_t)r->imp_columns, "passes",
 				  (json_int_t)r->imp_passes, "error_ratio",
 				  json_number_or_null(1, r->ratio)));
+	if (r->has_equal_time && r->nimp > 1 && r->nimp == r->nseeds) {
+		json_t *e = json_array();
+		for (int k = 0; k < r->nimp; k++)
+			json_array_append_new(e, json_real(r->imp_errors[k]));
+		json_object_set_new(json_object_get(j, "equal_time_importance"), "seeds",
+				    json_pack("{s:o, s:f, s:o}", "rel_rms", e, "median", r->imp_median,
+					      "error_ratio_of_medians",
+					      json_number_or_null(1, r->ratio_median)));
+	}
 	if (r->nseeds > 1) {
 		json_t *e = json_array();
 		for (int k = 0; k < r->nseeds; k++)
@@ -949,6 +1007,9 @@ static void print_table(const struct bench *b)
 		if (r->nseeds > 1)
 			printf("%-12s   (rel_rms over %d method seeds: median %.4f, mean %.4f, max %.4f)\n",
 			       "", r->nseeds, r->err_median, r->err_mean, r->err_max);
+		if (r->has_equal_time && r->nimp > 1 && r->nimp == r->nseeds)
+			printf("%-12s   (equal time over %d seeds: importance median %.4f, ratio of medians %.2fx)\n",
+			       "", r->nimp, r->imp_median, r->ratio_median);
 	}
 }
 
@@ -1072,8 +1133,10 @@ int main(int argc, char **argv)
 	json_decref(root);
 	rc = b->failures ? 1 : 0;
 out:
-	for (int k = 0; k < b->nrows; k++)
+	for (int k = 0; k < b->nrows; k++) {
 		free(b->rows[k].seed_errors);
+		free(b->rows[k].imp_errors);
+	}
 	json_decref(b->json_scenes);
 	lm_gl_destroy(b->gl);
 	free(b);
