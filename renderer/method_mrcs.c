@@ -322,7 +322,8 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
  * four (grandcentral 640x480 at one grid point per 2x2 pixels: 112 %
  * error; every pixel for every light, 256 neighbours: 27 %, but temple
  * 2.5 -> 2.7-3.0 %, its neighbourhoods four times smaller; the blocks:
- * 27 % and 2.5 %, for 0.1 s more than the grid alone).
+ * 27 % and 2.5 %, the whole probe still 0.7 s, where a second kd-tree over
+ * every pixel, 64 neighbours in it, made it 1.5 s).
  *
  * The clustering's light weights (cluster.h's `power`: the prior, the
  * strata and the draws of the zero-norm columns) become
