@@ -674,6 +674,12 @@ static int run_equal_time(struct bench *b, const struct lm_scene *s, const struc
 	return 0;
 }
 
+/* Whether the row has an equal-time importance error for every method seed. */
+static int has_imp_seeds(const struct row *r)
+{
+	return r->has_equal_time && r->nimp > 1 && r->nimp == r->nseeds;
+}
+
 /* The other method seeds of a configuration (see DESIGN above): fills the
  * row's seed_errors and their summary.  A failed render ends the series. */
 static void run_method_seeds(struct bench *b, const struct lm_scene *s, const struct lm_bvh *bvh,
@@ -729,7 +735,7 @@ static void run_method_seeds(struct bench *b, const struct lm_scene *s, const st
 	for (int k = 0; k < m; k++)
 		row->err_mean += sorted[k] / m;
 	free(sorted);
-	if (row->nimp == row->nseeds && row->nimp > 1) {
+	if (has_imp_seeds(row)) {
 		double *si = malloc(row->nimp * sizeof(double));
 		if (!si)
 			return;
@@ -810,7 +816,7 @@ static json_t *row_json(const struct row *r)
 				  r->imp_error, "columns", (json_int_t)r->imp_columns, "passes",
 				  (json_int_t)r->imp_passes, "error_ratio",
 				  json_number_or_null(1, r->ratio)));
-	if (r->has_equal_time && r->nimp > 1 && r->nimp == r->nseeds) {
+	if (has_imp_seeds(r)) {
 		json_t *e = json_array();
 		for (int k = 0; k < r->nimp; k++)
 			json_array_append_new(e, json_real(r->imp_errors[k]));
@@ -1007,7 +1013,7 @@ static void print_table(const struct bench *b)
 		if (r->nseeds > 1)
 			printf("%-12s   (rel_rms over %d method seeds: median %.4f, mean %.4f, max %.4f)\n",
 			       "", r->nseeds, r->err_median, r->err_mean, r->err_max);
-		if (r->has_equal_time && r->nimp > 1 && r->nimp == r->nseeds)
+		if (has_imp_seeds(r))
 			printf("%-12s   (equal time over %d seeds: importance median %.4f, ratio of medians %.2fx)\n",
 			       "", r->nimp, r->imp_median, r->ratio_median);
 	}

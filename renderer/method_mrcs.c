@@ -424,6 +424,8 @@ static void pass_transpose(void *ctx, size_t c0, size_t c1)
 	}
 }
 
+/* The R rows into the first 3R values of each column of reduced, whose
+ * columns are dim floats apart (MRCS: the probe's sketch follows). */
 static int explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
 			  size_t dim)
 {
@@ -533,6 +535,7 @@ int lm_method_mrcs(struct lm_job *j)
 	size_t dim = 3 * (R + D);
 	j->stats->rows = R;
 	if (R) {
+		/* Zeroed: the probe adds into the sketch's pseudo-rows. */
 		reduced = calloc(n * dim, sizeof(float));
 		if (!reduced) {
 			lm_seterr(j->err, j->errlen,

@@ -152,6 +152,15 @@ LM_TEST(render_mrcs_cornell_error_falls_with_columns)
 	world_close(&w);
 }
 
+/* mean += img / n (same size); returns img's error against ref, / n. */
+static double add_to_mean(struct lm_image *mean, const struct lm_image *img,
+			  const struct lm_image *ref, int n)
+{
+	for (size_t k = 0; k < (size_t)img->width * img->height * 3; k++)
+		mean->rgb[k] += img->rgb[k] / n;
+	return lm_image_rel_rms(img, ref) / n;
+}
+
 LM_TEST(render_mrcs_unbiased_with_probe_blocks)
 {
 	/* At 416x416 the light probe's grid takes every second pixel and its
@@ -175,9 +184,7 @@ LM_TEST(render_mrcs_unbiased_with_probe_blocks)
 		struct lm_image *img = render(&w, LM_METHOD_MRCS, S, 40, 60, (uint64_t)(300 + s), err,
 					      sizeof(err));
 		LM_CHECK(img, "mrcs: %s", err);
-		single += lm_image_rel_rms(img, ref) / N;
-		for (size_t k = 0; k < (size_t)S * S * 3; k++)
-			mean->rgb[k] += img->rgb[k] / N;
+		single += add_to_mean(mean, img, ref, N);
 		lm_image_free(img);
 	}
 	double e = lm_image_rel_rms(mean, ref);
@@ -237,9 +244,7 @@ static void first_image_mean(int preview, const char *want_stage)
 		LM_CHECK(f.img && f.updates >= 5, "only %d progressive updates", f.updates);
 		LM_CHECK(!strcmp(f.stage, want_stage), "first image from stage '%s', not '%s'",
 			 f.stage, want_stage);
-		single += lm_image_rel_rms(f.img, ref) / N;
-		for (size_t k = 0; k < (size_t)S * S * 3; k++)
-			mean->rgb[k] += f.img->rgb[k] / N;
+		single += add_to_mean(mean, f.img, ref, N);
 		lm_image_free(f.img);
 		lm_image_free(img);
 	}
