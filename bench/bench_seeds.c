@@ -128,7 +128,8 @@ int main(int argc, char **argv)
 			goto fail;
 		errs[k] = lm_image_rel_rms(img, ref);
 		tsum += rs.t_total;
-		printf("seed %d: %.4f  (%.2f s)\n", first + k, errs[k], rs.t_total);
+		printf("seed %d: %.4f  (%.2f s: rows %.2f, clustering %.2f, columns %.2f)\n",
+		       first + k, errs[k], rs.t_total, rs.t_rows, rs.t_clustering, rs.t_columns);
 		fflush(stdout);
 		if (outdir) {
 			char path[4096];
