@@ -25,6 +25,8 @@
 #define BLOCK_COLS 1024                 /* columns per block of a reduction */
 #define SCORE_FLOATS (4u << 20)         /* bound of the gemm score buffer */
 #define SPLIT_PAR_WORK (1u << 21)       /* m * dim above which a projection runs in parallel */
+#define MERGE_SPLIT_SHARE 4   /* phase 3: at most nclusters / 4 rounds */
+#define MERGE_SPLIT_MAX 4096  /* phase 3 only up to this many clusters (G: 128 MB) */
 #define SPLIT_POWER_ITERS 2             /* power iterations from the random direction
 					 * towards the principal one (cluster.h) */
 
@@ -47,6 +49,19 @@ static float dot_ff(const float *a, const float *b, size_t n)
 }
 
 static double dot_df(const double *a, const float *b, size_t n)
+{
+	double s[4] = { 0 };
+	size_t i = 0;
+	for (; i + 4 <= n; i += 4)
+		for (int k = 0; k < 4; k++)
+			s[k] += a[i + k] * b[i + k];
+	double t = (s[0] + s[1]) + (s[2] + s[3]);
+	for (; i < n; i++)
+		t += a[i] * b[i];
+	return t;
+}
+
+static double dot_dd(const double *a, const double *b, size_t n)
 {
 	double s[4] = { 0 };
 	size_t i = 0;
@@ -510,6 +525,128 @@ static void split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right
 	right->cost = zero_cost(mem + bt, m - bt, sp->pn);
 }
 
+/* ---- phase 3: merge and split ---- */
+
+/* Moves segment b's members to right after segment a's in perm, shifting
+ * what lies between (whose segments' starts follow), so that a and b are
+ * one contiguous range, segs[a]; segs[b] is left stale for the caller.
+ * tmp: room for b's members. */
+static void seg_join(uint32_t *perm, struct seg *segs, size_t nseg, size_t a, size_t b,
+		     uint32_t *tmp)
+{
+	struct seg A = segs[a], B = segs[b];
+	memcpy(tmp, perm + B.start, B.count * sizeof(*tmp));
+	if (B.start > A.start) { /* [end of a, b) moves right by |b| */
+		uint32_t e = A.start + A.count;
+		memmove(perm + e + B.count, perm + e, (B.start - e) * sizeof(*perm));
+		memcpy(perm + e, tmp, B.count * sizeof(*tmp));
+		for (size_t s = 0; s < nseg; s++)
+			if (s != a && s != b && segs[s].start >= e && segs[s].start < B.start)
+				segs[s].start += B.count;
+	} else { /* [end of b, a) moves left by |b|, b goes just before a */
+		uint32_t e = B.start + B.count;
+		memmove(perm + B.start, perm + e, (A.start - e) * sizeof(*perm));
+		for (size_t s = 0; s < nseg; s++)
+			if (s != a && s != b && segs[s].start >= e && segs[s].start < A.start)
+				segs[s].start -= B.count;
+		segs[a].start -= B.count;
+		memcpy(perm + segs[a].start, tmp, B.count * sizeof(*tmp));
+	}
+	segs[a].count += B.count;
+}
+
+/* S_s = sum rho_j and W'_s = sum w'_j over segment s. */
+static void seg_sums(const struct splitter *sp, const struct seg *s, double *S, double *W)
+{
+	memset(S, 0, sp->dim * sizeof(*S));
+	*W = 0;
+	for (uint32_t i = 0; i < s->count; i++) {
+		uint32_t j = sp->perm[s->start + i];
+		add_df(S, sp->reduced + (size_t)j * sp->dim, sp->dim);
+		*W += sp->anorm[j];
+	}
+}
+
+/* Phase 3 (cluster.h): while the cheapest merge of two non-zero clusters
+ * costs less than the split of the costliest gains, do both.  G holds
+ * S_a . S_b for every pair, kept up to date for the three clusters each
+ * round changes.  Appends the total cost' to c->trace after each round.
+ * 0 or -ENOMEM. */
+static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
+		       struct lm_clustering *c, double *total)
+{
+	size_t dim = sp->dim, rounds = nseg / MERGE_SPLIT_SHARE, maxm = 0;
+	if (nseg < 3 || nseg > MERGE_SPLIT_MAX || rounds == 0)
+		return 0;
+	for (size_t s = 0; s < nseg; s++)
+		maxm = segs[s].count > maxm ? segs[s].count : maxm;
+	double *S = malloc(nseg * dim * sizeof(*S)), *W = malloc(nseg * sizeof(*W));
+	double *G = malloc(nseg * nseg * sizeof(*G));
+	uint32_t *tmp = malloc(maxm * sizeof(*tmp));
+	int ret = -ENOMEM;
+	if (!S || !W || !G || !tmp)
+		goto out;
+	for (size_t s = 0; s < nseg; s++)
+		seg_sums(sp, &segs[s], S + s * dim, &W[s]);
+	cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)nseg, (int)nseg, (int)dim, 1.0,
+		    S, (int)dim, S, (int)dim, 0.0, G, (int)nseg);
+	for (size_t r = 0; r < rounds; r++) {
+		size_t s = nseg; /* the costliest splittable cluster */
+		for (size_t t = 0; t < nseg; t++)
+			if (!segs[t].by_power && segs[t].count >= 2 &&
+			    (s == nseg || seg_before(&segs[t], &segs[s])))
+				s = t;
+		if (s == nseg)
+			break;
+		double best = INFINITY; /* the cheapest merge without s */
+		size_t ma = 0, mb = 0;
+		for (size_t a = 0; a < nseg; a++) {
+			if (a == s || segs[a].by_power)
+				continue;
+			for (size_t b = a + 1; b < nseg; b++) {
+				if (b == s || segs[b].by_power)
+					continue;
+				double d = 2 * (W[a] * W[b] - G[a * nseg + b]);
+				if (d < best) {
+					best = d;
+					ma = a;
+					mb = b;
+				}
+			}
+		}
+		struct seg whole = segs[s], right;
+		split_seg(sp, &segs[s], &right);
+		double gain = whole.cost - segs[s].cost - right.cost;
+		if (!(best < gain)) {
+			segs[s] = whole; /* the same members, reordered */
+			break;
+		}
+		double merged = segs[ma].cost + segs[mb].cost + best;
+		uint32_t off = right.start - whole.start;
+		seg_join(sp->perm, segs, nseg, ma, mb, tmp);
+		segs[ma].cost = merged > 0 ? merged : 0;
+		right.start = segs[s].start + off; /* s may have moved */
+		segs[mb] = right;
+		*total += best - gain;
+		c->trace[c->ntrace++] = *total;
+		c->nmerged++;
+		size_t ch[3] = { ma, mb, s };
+		for (int k = 0; k < 3; k++)
+			seg_sums(sp, &segs[ch[k]], S + ch[k] * dim, &W[ch[k]]);
+		for (int k = 0; k < 3; k++)
+			for (size_t t = 0; t < nseg; t++)
+				G[ch[k] * nseg + t] = G[t * nseg + ch[k]] =
+					dot_dd(S + ch[k] * dim, S + t * dim, dim);
+	}
+	ret = 0;
+out:
+	free(S);
+	free(W);
+	free(G);
+	free(tmp);
+	return ret;
+}
+
 /* ---- the clustering ---- */
 
 struct seg_costs {
@@ -808,7 +945,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 	double t1 = lm_now(), total = 0;
 	for (size_t s = 0; s < nseg; s++)
 		total += segs[s].cost;
-	size_t cap_trace = (k > nseg ? k - nseg : 0) + 1;
+	size_t cap_trace = (k > nseg ? k - nseg : 0) + 1 + k / MERGE_SPLIT_SHARE;
 	c.trace = malloc(cap_trace * sizeof(*c.trace));
 	if (!c.trace)
 		goto out;
@@ -849,6 +986,9 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 			nseg++;
 		}
 		c.nmedian = sp.nmedian;
+		if ((ret = merge_split(&sp, segs, nseg, &c, &total)) != 0)
+			goto out;
+		ret = -ENOMEM;
 	}
 	c.time_split = lm_now() - t1;
 

@@ -511,7 +511,7 @@ LM_TEST(cluster_cost_never_rises)
 				rises++;
 				worst = fmax(worst, (c.trace[t] - c.trace[t - 1]) / c.trace[0]);
 			}
-		LM_CHECK(worst <= 1e-9, "k=%zu: a split raised the cost by %.3g of the total", ks[q], worst);
+		LM_CHECK(worst <= 1e-9, "k=%zu: a split or merge-and-split raised the cost by %.3g of the total", ks[q], worst);
 		double sum = 0;
 		for (size_t k = 0; k < c.nclusters; k++) {
 			double ck = lm_cluster_cost(m.red, dim, c.members + c.offsets[k],
@@ -528,8 +528,10 @@ LM_TEST(cluster_cost_never_rises)
 			 c.total_cost);
 		LM_CHECK(c.total_cost < prev_total, "k=%zu: total cost %g not below that of fewer clusters %g",
 			 ks[q], c.total_cost, prev_total);
-		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median, %zu tiny rises), cost %.4g -> %.4g",
-			ks[q], c.nsampled, c.ntrace - 1, c.nmedian, rises, c.trace[0], c.total_cost);
+		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median) + %zu merge-and-splits, %zu tiny "
+			"rises, cost %.4g -> %.4g",
+			ks[q], c.nsampled, c.ntrace - 1 - c.nmerged, c.nmedian, c.nmerged, rises,
+			c.trace[0], c.total_cost);
 		prev_total = c.total_cost;
 		lm_clustering_release(&c);
 	}
@@ -848,5 +850,49 @@ LM_TEST(cluster_splits_separate_groups)
 	}
 	LM_NOTE("%zu of 8 x %d clusters hold more than one group", mixed, K);
 	LM_CHECK(mixed < 40, "%zu clusters mix groups (random split directions: 59)", mixed);
+	free(red);
+}
+
+/* Phase 3 (cluster.h): tight groups that the sampling phase gives several
+ * centres each, beside one group of random directions whose splits gain
+ * more than merging those duplicates costs.  Merge-and-split rounds must
+ * run, keep the structure and the count, and lower the total cost'. */
+LM_TEST(cluster_merge_split_lowers_cost)
+{
+	enum { G = 6, PER = 80, SPREAD = 300, R = 60, DIM = 3 * R, K = 40 };
+	size_t n = G * PER + SPREAD;
+	float *red = malloc(n * DIM * sizeof(float)), base[G][DIM];
+	lm_rng g;
+	lm_rng_seed(&g, 11, 1);
+	for (int k = 0; k < G; k++)
+		for (int d = 0; d < DIM; d++)
+			base[k][d] = 0.2f + 3.0f * lm_rng_float(&g);
+	for (size_t j = 0; j < n; j++)
+		for (int d = 0; d < DIM; d++)
+			red[j * DIM + d] = j < (size_t)G * PER
+						   ? base[j / PER][d] * (1.0f + 0.01f * lm_rng_float(&g))
+						   : 4.0f * lm_rng_float(&g) * lm_rng_float(&g);
+	size_t runs = 0;
+	for (uint64_t seed = 1; seed <= 6; seed++) {
+		struct lm_clustering c = LM_CLUSTERING_INIT;
+		char err[256] = "";
+		int rc = lm_cluster_mrcs(red, n, DIM, K, NULL, seed, 2, &c, err, sizeof(err));
+		LM_CHECK(rc == 0, "seed %llu: %s", (unsigned long long)seed, err);
+		LM_CHECK(c.nclusters == K, "seed %llu: %zu clusters", (unsigned long long)seed,
+			 c.nclusters);
+		const char *why = check_structure(&c, red, DIM);
+		LM_CHECK(!why, "seed %llu: %s", (unsigned long long)seed, why);
+		LM_CHECK(c.ntrace > c.nmerged, "seed %llu: trace too short", (unsigned long long)seed);
+		double before = c.trace[c.ntrace - 1 - c.nmerged], after = c.trace[c.ntrace - 1];
+		if (c.nmerged > 0) {
+			runs++;
+			LM_CHECK(after < before, "seed %llu: %zu rounds left cost' at %.6g (was %.6g)",
+				 (unsigned long long)seed, c.nmerged, after, before);
+		}
+		LM_NOTE("seed %llu: %zu merge-and-split rounds, cost' %.4g -> %.4g",
+			(unsigned long long)seed, c.nmerged, before, after);
+		lm_clustering_release(&c);
+	}
+	LM_CHECK(runs >= 4, "phase 3 ran for only %zu of 6 seeds", runs);
 	free(red);
 }
