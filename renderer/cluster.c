@@ -61,19 +61,6 @@ static double dot_df(const double *a, const float *b, size_t n)
 	return t;
 }
 
-static double dot_dd(const double *a, const double *b, size_t n)
-{
-	double s[4] = { 0 };
-	size_t i = 0;
-	for (; i + 4 <= n; i += 4)
-		for (int k = 0; k < 4; k++)
-			s[k] += a[i + k] * b[i + k];
-	double t = (s[0] + s[1]) + (s[2] + s[3]);
-	for (; i < n; i++)
-		t += a[i] * b[i];
-	return t;
-}
-
 /* S += x, unrolled so that the compiler vectorises it. */
 static void add_df(double *S, const float *x, size_t n)
 {
@@ -567,6 +554,19 @@ static void seg_sums(const struct splitter *sp, const struct seg *s, double *S, 
 	}
 }
 
+struct sums_pass {
+	const struct splitter *sp;
+	const struct seg *segs;
+	double *S, *W;
+};
+
+static void pass_seg_sums(void *ctx, size_t s0, size_t s1)
+{
+	const struct sums_pass *p = ctx;
+	for (size_t s = s0; s < s1; s++)
+		seg_sums(p->sp, &p->segs[s], p->S + s * p->sp->dim, &p->W[s]);
+}
+
 /* Phase 3 (cluster.h): while the cheapest merge of two non-zero clusters
  * costs less than the split of the costliest gains, do both.  G holds
  * S_a . S_b for every pair, kept up to date for the three clusters each
@@ -586,8 +586,8 @@ static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 	int ret = -ENOMEM;
 	if (!S || !W || !G || !tmp)
 		goto out;
-	for (size_t s = 0; s < nseg; s++)
-		seg_sums(sp, &segs[s], S + s * dim, &W[s]);
+	struct sums_pass ps = { sp, segs, S, W };
+	lm_parallel_for(nseg, sp->threads, pass_seg_sums, &ps);
 	cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)nseg, (int)nseg, (int)dim, 1.0,
 		    S, (int)dim, S, (int)dim, 0.0, G, (int)nseg);
 	for (size_t r = 0; r < rounds; r++) {
@@ -633,10 +633,13 @@ static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		size_t ch[3] = { ma, mb, s };
 		for (int k = 0; k < 3; k++)
 			seg_sums(sp, &segs[ch[k]], S + ch[k] * dim, &W[ch[k]]);
-		for (int k = 0; k < 3; k++)
+		for (int k = 0; k < 3; k++) {
+			double *row = G + ch[k] * nseg;
+			cblas_dgemv(CblasRowMajor, CblasNoTrans, (int)nseg, (int)dim, 1.0, S, (int)dim,
+				    S + ch[k] * dim, 1, 0.0, row, 1);
 			for (size_t t = 0; t < nseg; t++)
-				G[ch[k] * nseg + t] = G[t * nseg + ch[k]] =
-					dot_dd(S + ch[k] * dim, S + t * dim, dim);
+				G[t * nseg + ch[k]] = row[t];
+		}
 	}
 	ret = 0;
 out:
