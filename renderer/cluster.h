@@ -50,10 +50,11 @@
  *     costs less than splitting the costliest gains, both are done, and the
  *     count stays the budget; at most nclusters / 4 rounds, and only up to
  *     4096 clusters (the pairs' products S_a . S_b are one cblas_dgemm,
- *     then three rows of it per round).  Temple 640x480, 100k VPLs, 300
- *     rows + 900 clusters: about 100 rounds, cost' 11 % lower, error over
- *     6 method seeds median 2.47 -> 2.40 %, mean 2.52 -> 2.36 %, max 2.86
- *     -> 2.45 %; clustering 1.9 -> 2.4 s.
+ *     then three rows of it per round).  640x480, 100k VPLs, 300 rows +
+ *     900 clusters, 6 method seeds: temple about 100 rounds, cost' 10 %
+ *     lower, error median 2.47 -> 2.40 %, mean 2.52 -> 2.36 %, max 2.86 ->
+ *     2.45 %; grandcentral 81 rounds, median 29.0 -> 27.9 %, mean 29.8 ->
+ *     28.5 %; about 0.3-0.5 s more clustering.
  *
  * The prior: the rows see a light's global part, not light local to pixels
  * no row hit; such a column has a small or zero reduced norm, is drawn with
