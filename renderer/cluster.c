@@ -575,16 +575,23 @@ static void pass_seg_sums(void *ctx, size_t s0, size_t s1)
 static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		       struct lm_clustering *c, double *total)
 {
-	size_t dim = sp->dim, rounds = nseg / MERGE_SPLIT_SHARE, maxm = 0;
+	size_t dim = sp->dim, rounds = nseg / MERGE_SPLIT_SHARE, room = 0;
 	if (nseg < 3 || nseg > MERGE_SPLIT_MAX || rounds == 0)
 		return 0;
+	/* Merged clusters outgrow phase 2's largest: the split's keys and the
+	 * join's scratch get room for all non-zero columns. */
 	for (size_t s = 0; s < nseg; s++)
-		maxm = segs[s].count > maxm ? segs[s].count : maxm;
+		room += segs[s].by_power ? 0 : segs[s].count;
+	if (room < 3)
+		return 0;
 	double *S = malloc(nseg * dim * sizeof(*S)), *W = malloc(nseg * sizeof(*W));
 	double *G = malloc(nseg * nseg * sizeof(*G));
-	uint32_t *tmp = malloc(maxm * sizeof(*tmp));
+	uint32_t *tmp = malloc(room * sizeof(*tmp));
+	struct keyed *keys = realloc(sp->keys, room * sizeof(*keys));
 	int ret = -ENOMEM;
-	if (!S || !W || !G || !tmp)
+	if (keys)
+		sp->keys = keys;
+	if (!S || !W || !G || !tmp || !keys)
 		goto out;
 	struct sums_pass ps = { sp, segs, S, W };
 	lm_parallel_for(nseg, sp->threads, pass_seg_sums, &ps);
@@ -617,7 +624,8 @@ static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		struct seg whole = segs[s], right;
 		split_seg(sp, &segs[s], &right);
 		double gain = whole.cost - segs[s].cost - right.cost;
-		if (!(best < gain)) {
+		/* A net gain below the rounding of the total is none. */
+		if (!(gain - best > 1e-9 * *total)) {
 			segs[s] = whole; /* the same members, reordered */
 			break;
 		}
