@@ -10,8 +10,9 @@
  *      nearest gather points, what the rows miss of local lights, mixed
  *      into the clustering's light weights and sketched into 64 more
  *      pseudo-rows of the reduced matrix; clustering (cluster.c:
- *      sampling, then divide and conquer, with the prior those weights
- *      set) into `columns` clusters, zero-norm columns drawn by them;
+ *      sampling, divide and conquer, then merge and split, with the prior
+ *      those weights set) into `columns` clusters, zero-norm columns drawn
+ *      by them;
  *   3. per pass: one representative per cluster, weighted by
  *      sum_C|rho| / |rho_j| (unbiased), rendered in a random order with
  *      progressive images (lm_job_columns); passes 2.. draw new
