@@ -999,7 +999,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		c.nmedian = sp.nmedian;
 		if ((ret = merge_split(&sp, segs, nseg, &c, &total)) != 0)
 			goto out;
-		ret = -ENOMEM;
+		ret = -ENOMEM; /* again the default of the failures below */
 	}
 	c.time_split = lm_now() - t1;
 

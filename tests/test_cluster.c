@@ -811,6 +811,17 @@ LM_TEST(cluster_probabilities)
 	mat_free(&m);
 }
 
+/* Seeds g and draws `groups` base columns of dim positive values into
+ * base (groups x dim), the centres the grouped tests scatter columns
+ * around; g goes on to draw the scatter. */
+static void group_bases(lm_rng *g, uint64_t seed, int groups, int dim, float *base)
+{
+	lm_rng_seed(g, seed, 1);
+	for (int k = 0; k < groups; k++)
+		for (int d = 0; d < dim; d++)
+			base[k * dim + d] = 0.2f + 3.0f * lm_rng_float(g);
+}
+
 /* Split quality: groups of columns with a common direction each, noisy
  * enough that a random projection in 300 dimensions often cuts through a
  * group or leaves two together.  Over 8 seeds, 32 clusters of 8 groups:
@@ -824,10 +835,7 @@ LM_TEST(cluster_splits_separate_groups)
 	size_t n = G * PER, mixed = 0;
 	float *red = malloc(n * DIM * sizeof(float)), base[G][DIM];
 	lm_rng g;
-	lm_rng_seed(&g, 7, 1);
-	for (int k = 0; k < G; k++)
-		for (int d = 0; d < DIM; d++)
-			base[k][d] = 0.2f + 3.0f * lm_rng_float(&g);
+	group_bases(&g, 7, G, DIM, &base[0][0]);
 	for (size_t j = 0; j < n; j++)
 		for (int d = 0; d < DIM; d++) {
 			float e = base[j / PER][d] + noise * (2.0f * lm_rng_float(&g) - 1.0f);
@@ -863,10 +871,7 @@ LM_TEST(cluster_merge_split_lowers_cost)
 	size_t n = G * PER + SPREAD;
 	float *red = malloc(n * DIM * sizeof(float)), base[G][DIM];
 	lm_rng g;
-	lm_rng_seed(&g, 11, 1);
-	for (int k = 0; k < G; k++)
-		for (int d = 0; d < DIM; d++)
-			base[k][d] = 0.2f + 3.0f * lm_rng_float(&g);
+	group_bases(&g, 11, G, DIM, &base[0][0]);
 	for (size_t j = 0; j < n; j++)
 		for (int d = 0; d < DIM; d++)
 			red[j * DIM + d] = j < (size_t)G * PER
