@@ -27,6 +27,10 @@
 #define SPLIT_PAR_WORK (1u << 21)       /* m * dim above which a projection runs in parallel */
 #define MERGE_SPLIT_SHARE 4   /* phase 3: at most nclusters / 4 rounds */
 #define MERGE_SPLIT_MAX 4096  /* phase 3 only up to this many clusters (G: 128 MB) */
+#define LOCAL_NBRS 8          /* phase 4: candidate clusters of each cluster */
+#define LOCAL_SWEEPS 8        /* phase 4: at most this many sweeps */
+#define LOCAL_STOP 1000       /* phase 4: no further sweep after one that moved
+			       * under 1 / LOCAL_STOP of the columns */
 #define SPLIT_POWER_ITERS 2             /* power iterations from the random direction
 					 * towards the principal one (cluster.h) */
 
@@ -658,6 +662,193 @@ out:
 	return ret;
 }
 
+/* ---- phase 4: single-column moves ---- */
+
+/* Moving column j (rho_j = x, w'_j, pn_j) from cluster A to B changes cost'
+ * by 2 (f_B - a_A), with f_C = w'_j W'_C - S_C . x and a_A the same for A
+ * without j: w'_j W'_A - S_A . x - pn_j^2. */
+
+#define LOCAL_CAND (LOCAL_NBRS + 1) /* a column's own cluster and its candidates */
+
+typedef float v4sf __attribute__((vector_size(16)));
+
+/* out[k] = rows[k] . x in float, x loaded once for all LOCAL_CAND rows. */
+static void cand_dots(const float *const rows[LOCAL_CAND], const float *x, size_t n,
+		      const float *next, float out[LOCAL_CAND])
+{
+	v4sf acc[LOCAL_CAND] = { 0 };
+	size_t i = 0;
+	for (; i + 4 <= n; i += 4) {
+		v4sf xv;
+		if ((i & 15) == 0)
+			__builtin_prefetch(next + i);
+		memcpy(&xv, x + i, sizeof(xv));
+#pragma GCC unroll 16
+		for (int k = 0; k < LOCAL_CAND; k++) {
+			v4sf r;
+			memcpy(&r, rows[k] + i, sizeof(r));
+			acc[k] += r * xv;
+		}
+	}
+	for (int k = 0; k < LOCAL_CAND; k++) {
+		float t = (acc[k][0] + acc[k][1]) + (acc[k][2] + acc[k][3]);
+		for (size_t d = i; d < n; d++)
+			t += rows[k][d] * x[d];
+		out[k] = t;
+	}
+}
+
+/* Candidates of cluster a: the LOCAL_NBRS clusters c with the smallest
+ * W'_c - S_c . S_a / |S_a| (f_c of a column along a's centroid, per w'),
+ * padded with a itself where there are fewer. */
+static void cluster_neighbours(const double *G, const double *W, size_t ne, uint32_t *nbr,
+			       struct keyed *tmp)
+{
+	size_t L = ne - 1 < LOCAL_NBRS ? ne - 1 : LOCAL_NBRS;
+	for (size_t a = 0; a < ne; a++) {
+		double inv = G[a * ne + a] > 0 ? 1.0 / sqrt(G[a * ne + a]) : 0;
+		for (size_t c = 0; c < ne; c++)
+			tmp[c] = (struct keyed){ c == a ? INFINITY : W[c] - G[a * ne + c] * inv,
+						 (uint32_t)c };
+		select_smallest(tmp, ne, L);
+		for (size_t k = 0; k < LOCAL_NBRS; k++)
+			nbr[a * LOCAL_NBRS + k] = k < L ? tmp[k].idx : (uint32_t)a;
+	}
+}
+
+/* Phase 4 (cluster.h): sweeps of single-column moves between the non-zero
+ * clusters, in perm order.  Each column goes to the candidate of its cluster
+ * that lowers cost' most, found in float against a float copy of the sums
+ * and checked in double against the sums themselves, so cost' never rises.
+ * The non-zero clusters must tile perm[0, nn); the result does too, each
+ * cluster's members in column order.  Appends the total cost' to c->trace
+ * after each sweep.  0 or -ENOMEM. */
+static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
+		       struct lm_clustering *c, double *total)
+{
+	size_t dim = sp->dim, ne = 0, nn = 0;
+	for (size_t s = 0; s < nseg; s++)
+		if (!segs[s].by_power) {
+			ne++;
+			nn += segs[s].count;
+		}
+	for (size_t s = 0; s < nseg; s++)
+		if (!segs[s].by_power && segs[s].start + segs[s].count > nn)
+			return 0; /* not a tiling of [0, nn) */
+	if (ne < 2 || ne > MERGE_SPLIT_MAX || dim == 0)
+		return 0;
+	int ret = -ENOMEM;
+	uint32_t *sid = malloc(ne * sizeof(*sid)), *label = malloc(n * sizeof(*label));
+	uint32_t *count = malloc(ne * sizeof(*count)), *nbr = malloc(ne * LOCAL_NBRS * sizeof(*nbr));
+	double *S = malloc(ne * dim * sizeof(*S)), *W = malloc(ne * sizeof(*W));
+	double *G = malloc(ne * ne * sizeof(*G));
+	float *Sf = malloc(ne * dim * sizeof(*Sf));
+	struct keyed *tmp = malloc(ne * sizeof(*tmp));
+	struct seg *es = malloc(ne * sizeof(*es));
+	if (!sid || !label || !count || !nbr || !S || !W || !G || !Sf || !tmp || !es)
+		goto out;
+	for (size_t j = 0; j < n; j++)
+		label[j] = UINT32_MAX;
+	for (size_t s = 0, e = 0; s < nseg; s++) {
+		if (segs[s].by_power)
+			continue;
+		sid[e] = (uint32_t)s;
+		es[e] = segs[s];
+		count[e] = segs[s].count;
+		for (uint32_t i = 0; i < segs[s].count; i++)
+			label[sp->perm[segs[s].start + i]] = (uint32_t)e;
+		e++;
+	}
+	struct sums_pass ps = { sp, es, S, W };
+	lm_parallel_for(ne, sp->threads, pass_seg_sums, &ps);
+	size_t moved_total = 0;
+	for (int sweep = 0; sweep < LOCAL_SWEEPS; sweep++) {
+		cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)ne, (int)ne, (int)dim, 1.0,
+			    S, (int)dim, S, (int)dim, 0.0, G, (int)ne);
+		cluster_neighbours(G, W, ne, nbr, tmp);
+		for (size_t i = 0; i < ne * dim; i++)
+			Sf[i] = (float)S[i];
+		size_t moved = 0;
+		for (size_t i = 0; i < nn; i++) {
+			size_t j = sp->perm[i];
+			uint32_t A = label[j];
+			if (count[A] < 2)
+				continue;
+			const float *x = sp->reduced + j * dim, *rows[LOCAL_CAND];
+			float dots[LOCAL_CAND];
+			rows[0] = Sf + (size_t)A * dim;
+			for (int k = 0; k < LOCAL_NBRS; k++)
+				rows[k + 1] = Sf + (size_t)nbr[(size_t)A * LOCAL_NBRS + k] * dim;
+			cand_dots(rows, x, dim, sp->reduced + (size_t)sp->perm[i + 1 < nn ? i + 1 : i] * dim, dots);
+			double w = sp->anorm[j], pn = sp->pn[j], tol = 1e-9 * w * W[A];
+			double best = w * W[A] - dots[0] - pn * pn - tol;
+			uint32_t B = UINT32_MAX;
+			for (int k = 0; k < LOCAL_NBRS; k++) {
+				uint32_t b = nbr[(size_t)A * LOCAL_NBRS + k];
+				double f = w * W[b] - dots[k + 1];
+				if (b != A && f < best) {
+					best = f;
+					B = b;
+				}
+			}
+			if (B == UINT32_MAX)
+				continue;
+			double *SA = S + (size_t)A * dim, *SB = S + (size_t)B * dim;
+			double aA = w * W[A] - dot_df(SA, x, dim) - pn * pn;
+			double fB = w * W[B] - dot_df(SB, x, dim);
+			if (!(aA - fB > tol))
+				continue;
+			float *FA = Sf + (size_t)A * dim, *FB = Sf + (size_t)B * dim;
+			for (size_t d = 0; d < dim; d++) {
+				SA[d] -= x[d];
+				SB[d] += x[d];
+				FA[d] = (float)SA[d];
+				FB[d] = (float)SB[d];
+			}
+			W[A] -= w;
+			W[B] += w;
+			count[A]--;
+			count[B]++;
+			label[j] = B;
+			*total += 2 * (fB - aA);
+			moved++;
+		}
+		c->trace[c->ntrace++] = *total;
+		c->nsweeps++;
+		moved_total += moved;
+		if (moved * LOCAL_STOP < nn)
+			break;
+	}
+	c->nmoved = moved_total;
+	if (moved_total > 0) {
+		/* The new tiling: clusters in their old order, members in column order. */
+		uint32_t start = 0;
+		for (size_t e = 0; e < ne; e++) {
+			uint32_t m = count[e];
+			count[e] = start;
+			segs[sid[e]].start = start;
+			segs[sid[e]].count = m;
+			start += m;
+		}
+		for (size_t j = 0; j < n; j++)
+			if (label[j] != UINT32_MAX)
+				sp->perm[count[label[j]]++] = (uint32_t)j;
+	}
+	ret = 0;
+out:
+	free(sid);
+	free(label);
+	free(count);
+	free(nbr);
+	free(S);
+	free(W);
+	free(G);
+	free(Sf);
+	free(tmp);
+	free(es);
+	return ret;
+}
+
 /* ---- the clustering ---- */
 
 struct seg_costs {
@@ -956,7 +1147,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 	double t1 = lm_now(), total = 0;
 	for (size_t s = 0; s < nseg; s++)
 		total += segs[s].cost;
-	size_t cap_trace = (k > nseg ? k - nseg : 0) + 1 + k / MERGE_SPLIT_SHARE;
+	size_t cap_trace = (k > nseg ? k - nseg : 0) + 1 + k / MERGE_SPLIT_SHARE + LOCAL_SWEEPS;
 	c.trace = malloc(cap_trace * sizeof(*c.trace));
 	if (!c.trace)
 		goto out;
@@ -998,6 +1189,8 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		}
 		c.nmedian = sp.nmedian;
 		if ((ret = merge_split(&sp, segs, nseg, &c, &total)) != 0)
+			goto out;
+		if ((ret = local_moves(&sp, segs, nseg, n, &c, &total)) != 0)
 			goto out;
 		ret = -ENOMEM; /* again the default of the failures below */
 	}

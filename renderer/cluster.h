@@ -15,7 +15,7 @@
  * and cost(L) + cost(R) <= cost(L u R) always (Cauchy-Schwarz), so no split
  * raises the total.
  *
- * lm_cluster_mrcs clusters in two phases:
+ * lm_cluster_mrcs clusters in four phases:
  *  1. sampling: about 2/3 of the budget of centres is drawn without
  *     duplicates in proportion to alpha_j = w_j W - rho_j . S (W, S the sums
  *     over all columns; alpha_j = sum_k cost({j, k}); with the prior below,
@@ -55,6 +55,25 @@
  *     lower, error median 2.47 -> 2.40 %, mean 2.52 -> 2.36 %, max 2.86 ->
  *     2.45 %; grandcentral 81 rounds, median 29.0 -> 27.9 %, mean 29.8 ->
  *     28.5 %; about 0.3-0.5 s more clustering.
+ *  4. single-column moves: the phases above never move a column once its
+ *     cluster is split, so a column can sit on the wrong side of a cut.
+ *     Moving column j from A to B changes cost' by 2 (f_B - a_A), with
+ *     f_C = w'_j W'_C - S_C . rho_j and a_A the same for A without j
+ *     (w'_j (W'_A - w'_j) - (S_A - rho_j) . rho_j).  Each sweep visits the
+ *     non-zero columns cluster by cluster and moves each to whichever of
+ *     its cluster's 8 candidates lowers cost' most, if any does; the
+ *     candidates of A are the clusters c with the smallest
+ *     W'_c - S_c . S_A / |S_A| (f_c of a column along A's mean, S_a . S_c
+ *     again one cblas_dgemm per sweep).  The sums change after every
+ *     move, so the sweep is sequential: moves decided at once from the
+ *     same sums pile into the same few clusters and can raise the total
+ *     (a Lloyd-style reassignment diverges here).  The search is in float
+ *     against a float copy of the sums, each move checked in double; no
+ *     cluster is emptied.  At most 8 sweeps, fewer once one moves under
+ *     1/1000 of the columns, and only up to 4096 clusters.  640x480, 100k
+ *     VPLs, 300 rows + 900 clusters: temple cost' 22 % lower, error
+ *     median of 6 method seeds 2.40 -> 2.14 %; grandcentral cost' 21 %
+ *     lower, median of 12 seeds 27.9 -> 25.5 %; about 0.1 s a sweep.
  *
  * The prior: the rows see a light's global part, not light local to pixels
  * no row hit; such a column has a small or zero reduced norm, is drawn with
@@ -129,13 +148,15 @@ struct lm_clustering {
 	double *norm;            /* n: w_j, as lm_cluster_cost computes it */
 	double *prior;           /* n: pn_j, the prior's private norm of column j */
 	/* Diagnostics: the total augmented cost' after the sampling phase
-	 * (trace[0]) and after each split (trace[1 .. ntrace-1]); never
-	 * increasing up to rounding), then after each merge-and-split round.
+	 * (trace[0]), then after each split, each merge-and-split round and
+	 * each sweep of moves (trace[1 .. ntrace-1]); never increasing up to
+	 * rounding.
 	 * nsampled: clusters left by the sampling phase (non-zero columns
 	 * only); nmedian: splits that fell back to the median; nmerged: rounds
-	 * of phase 3. */
+	 * of phase 3; nsweeps: sweeps of phase 4 (after phase 3's rounds in
+	 * trace); nmoved: the columns they moved. */
 	double *trace;
-	size_t ntrace, nsampled, nmedian, nmerged;
+	size_t ntrace, nsampled, nmedian, nmerged, nsweeps, nmoved;
 	double time_sample, time_split; /* seconds spent in each phase */
 };
 

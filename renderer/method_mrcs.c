@@ -10,7 +10,8 @@
  *      nearest gather points, what the rows miss of local lights, mixed
  *      into the clustering's light weights and sketched into 64 more
  *      pseudo-rows of the reduced matrix; clustering (cluster.c:
- *      sampling, divide and conquer, then merge and split, with the prior
+ *      sampling, divide and conquer, merge and split, then single-column
+ *      moves, with the prior
  *      those weights set) into `columns` clusters, zero-norm columns drawn
  *      by them;
  *   3. per pass: one representative per cluster, weighted by

@@ -489,6 +489,30 @@ static const char *check_structure(const struct lm_clustering *c, const float *r
 	return why;
 }
 
+/* cost' of the final clustering, from scratch (cluster.h): per cluster
+ * (sum w'_j)^2 - |sum rho_j|^2 - sum pn_j^2, w'_j = sqrt(w_j^2 + pn_j^2). */
+static double cost_prime(const struct lm_clustering *c, const float *red, size_t dim)
+{
+	double total = 0, *S = malloc(dim * sizeof(*S));
+	for (size_t k = 0; k < c->nclusters; k++) {
+		double W = 0, q = 0, ss = 0;
+		memset(S, 0, dim * sizeof(*S));
+		for (uint32_t i = c->offsets[k]; i < c->offsets[k + 1]; i++) {
+			uint32_t j = c->members[i];
+			double pn = c->prior[j];
+			W += sqrt(c->norm[j] * c->norm[j] + pn * pn);
+			q += pn * pn;
+			for (size_t d = 0; d < dim; d++)
+				S[d] += red[(size_t)j * dim + d];
+		}
+		for (size_t d = 0; d < dim; d++)
+			ss += S[d] * S[d];
+		total += W * W - ss - q;
+	}
+	free(S);
+	return total;
+}
+
 LM_TEST(cluster_cost_never_rises)
 {
 	struct mat m;
@@ -522,16 +546,21 @@ LM_TEST(cluster_cost_never_rises)
 		}
 		LM_CHECK(fabs(sum - c.total_cost) <= 1e-9 * sum, "k=%zu: total_cost %.9g != sum %.9g",
 			 ks[q], c.total_cost, sum);
+		/* The trace follows every split, merge and move exactly. */
+		double cp = cost_prime(&c, m.red, dim);
+		LM_CHECK(fabs(cp - c.trace[c.ntrace - 1]) <= 1e-9 * c.trace[0],
+			 "k=%zu: the trace ends at %.9g, the clusters' cost' is %.9g", ks[q],
+			 c.trace[c.ntrace - 1], cp);
 		/* The trace is the augmented cost' (the prior), never below cost. */
 		LM_CHECK(c.trace[c.ntrace - 1] >= c.total_cost * (1 - 1e-9),
 			 "k=%zu: trace ends at %.9g, below the cost %.9g", ks[q], c.trace[c.ntrace - 1],
 			 c.total_cost);
 		LM_CHECK(c.total_cost < prev_total, "k=%zu: total cost %g not below that of fewer clusters %g",
 			 ks[q], c.total_cost, prev_total);
-		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median) + %zu merge-and-splits, %zu tiny "
-			"rises, cost %.4g -> %.4g",
-			ks[q], c.nsampled, c.ntrace - 1 - c.nmerged, c.nmedian, c.nmerged, rises,
-			c.trace[0], c.total_cost);
+		LM_NOTE("k=%4zu: %zu sampled + %zu splits (%zu median) + %zu merge-and-splits + %zu "
+			"sweeps (%zu moves), %zu tiny rises, cost %.4g -> %.4g",
+			ks[q], c.nsampled, c.ntrace - 1 - c.nmerged - c.nsweeps, c.nmedian, c.nmerged,
+			c.nsweeps, c.nmoved, rises, c.trace[0], c.total_cost);
 		prev_total = c.total_cost;
 		lm_clustering_release(&c);
 	}
@@ -826,8 +855,9 @@ static void group_bases(lm_rng *g, uint64_t seed, int groups, int dim, float *ba
  * enough that a random projection in 300 dimensions often cuts through a
  * group or leaves two together.  Over 8 seeds, 32 clusters of 8 groups:
  * splitting along the principal direction (SPLIT_POWER_ITERS 2) leaves 26
- * clusters holding more than one group, random directions alone (0) 59.
- * The bound sits between the two. */
+ * clusters holding more than one group, random directions alone (0) 59;
+ * with phase 3's merges 19, and phase 4's moves put all but about one
+ * column's stray back: 1. */
 LM_TEST(cluster_splits_separate_groups)
 {
 	enum { G = 8, PER = 60, R = 100, DIM = 3 * R, K = 32 };
@@ -857,7 +887,8 @@ LM_TEST(cluster_splits_separate_groups)
 		lm_clustering_release(&c);
 	}
 	LM_NOTE("%zu of 8 x %d clusters hold more than one group", mixed, K);
-	LM_CHECK(mixed < 40, "%zu clusters mix groups (random split directions: 59)", mixed);
+	LM_CHECK(mixed < 8, "%zu clusters mix groups (random split directions: 59, principal "
+		 "ones without the moves of phase 4: 19)", mixed);
 	free(red);
 }
 
@@ -887,8 +918,10 @@ LM_TEST(cluster_merge_split_lowers_cost)
 			 c.nclusters);
 		const char *why = check_structure(&c, red, DIM);
 		LM_CHECK(!why, "seed %llu: %s", (unsigned long long)seed, why);
-		LM_CHECK(c.ntrace > c.nmerged, "seed %llu: trace too short", (unsigned long long)seed);
-		double before = c.trace[c.ntrace - 1 - c.nmerged], after = c.trace[c.ntrace - 1];
+		LM_CHECK(c.ntrace > c.nmerged + c.nsweeps, "seed %llu: trace too short",
+			 (unsigned long long)seed);
+		double before = c.trace[c.ntrace - 1 - c.nsweeps - c.nmerged];
+		double after = c.trace[c.ntrace - 1 - c.nsweeps];
 		if (c.nmerged > 0) {
 			runs++;
 			LM_CHECK(after < before, "seed %llu: %zu rounds left cost' at %.6g (was %.6g)",
@@ -900,4 +933,39 @@ LM_TEST(cluster_merge_split_lowers_cost)
 	}
 	LM_CHECK(runs >= 4, "phase 3 ran for only %zu of 6 seeds", runs);
 	free(red);
+}
+
+/* Phase 4 (cluster.h): on a low-rank matrix the sweeps must run and move
+ * columns, lower cost' below where phases 1-3 left it, and (through the
+ * trace) never raise it; the result keeps its structure and count, and
+ * its cost' from scratch is where the trace ends. */
+LM_TEST(cluster_moves_lower_cost)
+{
+	for (uint64_t seed = 1; seed <= 4; seed++) {
+		struct mat m;
+		make_lowrank(&m, 600, 2000, 40, 30, seed);
+		size_t dim = 3 * m.R, k = 160;
+		struct lm_clustering c = LM_CLUSTERING_INIT;
+		char err[256] = "";
+		int rc = lm_cluster_mrcs(m.red, m.n, dim, k, m.power, seed, 2, &c, err, sizeof(err));
+		LM_CHECK(rc == 0, "seed %llu: %s", (unsigned long long)seed, err);
+		LM_CHECK(c.nclusters == k, "seed %llu: %zu clusters", (unsigned long long)seed,
+			 c.nclusters);
+		const char *why = check_structure(&c, m.red, dim);
+		LM_CHECK(!why, "seed %llu: %s", (unsigned long long)seed, why);
+		LM_CHECK(c.nsweeps >= 1 && c.nmoved > 0, "seed %llu: %zu sweeps moved %zu columns",
+			 (unsigned long long)seed, c.nsweeps, c.nmoved);
+		double before = c.trace[c.ntrace - 1 - c.nsweeps], after = c.trace[c.ntrace - 1];
+		for (size_t t = c.ntrace - c.nsweeps; t < c.ntrace; t++)
+			LM_CHECK(c.trace[t] < c.trace[t - 1], "seed %llu: sweep %zu did not lower cost'",
+				 (unsigned long long)seed, t - (c.ntrace - c.nsweeps));
+		double cp = cost_prime(&c, m.red, dim);
+		LM_CHECK(fabs(cp - after) <= 1e-9 * before, "seed %llu: cost' %.9g, trace %.9g",
+			 (unsigned long long)seed, cp, after);
+		LM_NOTE("seed %llu: %zu sweeps, %zu moves, cost' %.4g -> %.4g (%.1f %% lower)",
+			(unsigned long long)seed, c.nsweeps, c.nmoved, before, after,
+			100 * (1 - after / before));
+		lm_clustering_release(&c);
+		mat_free(&m);
+	}
 }
