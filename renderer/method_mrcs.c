@@ -11,9 +11,8 @@
  *      into the clustering's light weights and sketched into 64 more
  *      pseudo-rows of the reduced matrix; clustering (cluster.c:
  *      sampling, divide and conquer, merge and split, then single-column
- *      moves, with the prior
- *      those weights set) into `columns` clusters, zero-norm columns drawn
- *      by them;
+ *      moves, with the prior those weights set) into `columns` clusters,
+ *      zero-norm columns drawn by them;
  *   3. per pass: one representative per cluster, weighted by
  *      sum_C|rho| / |rho_j| (unbiased), rendered in a random order with
  *      progressive images (lm_job_columns); passes 2.. draw new
