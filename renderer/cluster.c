@@ -722,7 +722,8 @@ static void cluster_neighbours(const double *G, const double *W, size_t ne, uint
  * and checked in double against the sums themselves, so cost' never rises.
  * The non-zero clusters must tile perm[0, nn); the result does too, each
  * cluster's members in column order.  Appends the total cost' to c->trace
- * after each sweep.  0 or -ENOMEM. */
+ * after each sweep; the segments' cost fields are left stale (the caller
+ * recomputes the costs it reports).  0 or -ENOMEM. */
 static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
 		       struct lm_clustering *c, double *total)
 {
@@ -779,7 +780,8 @@ static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_
 			rows[0] = Sf + (size_t)A * dim;
 			for (int k = 0; k < LOCAL_NBRS; k++)
 				rows[k + 1] = Sf + (size_t)nbr[(size_t)A * LOCAL_NBRS + k] * dim;
-			cand_dots(rows, x, dim, sp->reduced + (size_t)sp->perm[i + 1 < nn ? i + 1 : i] * dim, dots);
+			size_t next = sp->perm[i + 1 < nn ? i + 1 : i];
+			cand_dots(rows, x, dim, sp->reduced + next * dim, dots);
 			double w = sp->anorm[j], pn = sp->pn[j], tol = 1e-9 * w * W[A];
 			double best = w * W[A] - dots[0] - pn * pn - tol;
 			uint32_t B = UINT32_MAX;
