@@ -701,15 +701,17 @@ static void cand_dots(const float *const rows[LOCAL_CAND], const float *x, size_
 /* Candidates of cluster a: the LOCAL_NBRS clusters c with the smallest
  * W'_c - S_c . S_a / |S_a| (f_c of a column along a's centroid, per w'),
  * padded with a itself where there are fewer. */
-static void cluster_neighbours(const double *G, const double *W, size_t ne, uint32_t *nbr,
+static void cluster_neighbours(const float *G, const double *W, size_t ne, uint32_t *nbr,
 			       struct keyed *tmp)
 {
 	size_t L = ne - 1 < LOCAL_NBRS ? ne - 1 : LOCAL_NBRS;
 	for (size_t a = 0; a < ne; a++) {
 		double inv = G[a * ne + a] > 0 ? 1.0 / sqrt(G[a * ne + a]) : 0;
-		for (size_t c = 0; c < ne; c++)
-			tmp[c] = (struct keyed){ c == a ? INFINITY : W[c] - G[a * ne + c] * inv,
-						 (uint32_t)c };
+		for (size_t c = 0; c < ne; c++) {
+			/* G holds the upper triangle (ssyrk). */
+			double g = c >= a ? G[a * ne + c] : G[c * ne + a];
+			tmp[c] = (struct keyed){ c == a ? INFINITY : W[c] - g * inv, (uint32_t)c };
+		}
 		select_smallest(tmp, ne, L);
 		for (size_t k = 0; k < LOCAL_NBRS; k++)
 			nbr[a * LOCAL_NBRS + k] = k < L ? tmp[k].idx : (uint32_t)a;
@@ -742,8 +744,7 @@ static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_
 	uint32_t *sid = malloc(ne * sizeof(*sid)), *label = malloc(n * sizeof(*label));
 	uint32_t *count = malloc(ne * sizeof(*count)), *nbr = malloc(ne * LOCAL_NBRS * sizeof(*nbr));
 	double *S = malloc(ne * dim * sizeof(*S)), *W = malloc(ne * sizeof(*W));
-	double *G = malloc(ne * ne * sizeof(*G));
-	float *Sf = malloc(ne * dim * sizeof(*Sf));
+	float *G = malloc(ne * ne * sizeof(*G)), *Sf = malloc(ne * dim * sizeof(*Sf));
 	struct keyed *tmp = malloc(ne * sizeof(*tmp));
 	struct seg *es = malloc(ne * sizeof(*es));
 	if (!sid || !label || !count || !nbr || !S || !W || !G || !Sf || !tmp || !es)
@@ -764,11 +765,11 @@ static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_
 	lm_parallel_for(ne, sp->threads, pass_seg_sums, &ps);
 	size_t moved_total = 0;
 	for (int sweep = 0; sweep < LOCAL_SWEEPS; sweep++) {
-		cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)ne, (int)ne, (int)dim, 1.0,
-			    S, (int)dim, S, (int)dim, 0.0, G, (int)ne);
-		cluster_neighbours(G, W, ne, nbr, tmp);
 		for (size_t i = 0; i < ne * dim; i++)
 			Sf[i] = (float)S[i];
+		cblas_ssyrk(CblasRowMajor, CblasUpper, CblasNoTrans, (int)ne, (int)dim, 1.0f, Sf,
+			    (int)dim, 0.0f, G, (int)ne);
+		cluster_neighbours(G, W, ne, nbr, tmp);
 		size_t moved = 0;
 		for (size_t i = 0; i < nn; i++) {
 			size_t j = sp->perm[i];

@@ -63,8 +63,8 @@
  *     non-zero columns cluster by cluster and moves each to whichever of
  *     its cluster's 8 candidates lowers cost' most, if any does; the
  *     candidates of A are the clusters c with the smallest
- *     W'_c - S_c . S_A / |S_A| (f_c of a column along A's mean, S_a . S_c
- *     again one cblas_dgemm per sweep).  The sums change after every
+ *     W'_c - S_c . S_A / |S_A| (f_c of a column along A's mean; S_a . S_c
+ *     from one cblas_ssyrk of the sums in float per sweep).  The sums change after every
  *     move, so the sweep is sequential: moves decided at once from the
  *     same sums pile into the same few clusters and can raise the total
  *     (a Lloyd-style reassignment diverges here).  The search is in float
