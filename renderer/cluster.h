@@ -71,9 +71,13 @@
  *     against a float copy of the sums, each move checked in double; no
  *     cluster is emptied.  At most 8 sweeps, fewer once one moves under
  *     1/1000 of the columns, and only up to 4096 clusters.  640x480, 100k
- *     VPLs, 300 rows + 900 clusters: temple cost' 22 % lower, error
- *     median of 6 method seeds 2.40 -> 2.14 %; grandcentral cost' 21 %
- *     lower, median of 12 seeds 27.9 -> 25.5 %; about 0.1 s a sweep.
+ *     VPLs, 300 rows + 900 clusters: temple cost' 22 % lower, error over
+ *     6 method seeds median 2.40 -> 2.17 %, mean 2.36 -> 2.25 %;
+ *     grandcentral cost' 21 % lower, median of 12 seeds 27.9 -> 25.5 %;
+ *     about 0.1 s a sweep.  More sweeps or candidates barely lower cost'
+ *     further (temple seed 1: 0.1373 at 8 sweeps of 8, 0.1354 with 16
+ *     candidates, 0.1357 at 16 sweeps; neither another phase 3 after it
+ *     nor a sampling share of 1/2 or 0.85 moves it off about 0.137).
  *
  * The prior: the rows see a light's global part, not light local to pixels
  * no row hit; such a column has a small or zero reduced norm, is drawn with
