@@ -82,9 +82,12 @@ int main(int argc, char **argv)
 		tsp[r] = c.time_split;
 		tr[r] = e - b;
 		tt[r] = e - a;
-		printf("  run %d: sampling+assignment %.3f s, splitting %.3f s, representatives %.4f s, "
-		       "total %.3f s (%zu clusters: %zu sampled, %zu splits, %zu median; cost %.4g -> %.4g)\n",
-		       r, ts[r], tsp[r], tr[r], tt[r], c.nclusters, c.nsampled, c.ntrace - 1, c.nmedian,
+		printf("  run %d: sampling+assignment %.3f s, splitting (phases 2-4) %.3f s, "
+		       "representatives %.4f s, total %.3f s (%zu clusters: %zu sampled, %zu splits, "
+		       "%zu median, %zu merge-and-splits, %zu sweeps moving %zu columns; cost %.4g -> "
+		       "%.4g)\n",
+		       r, ts[r], tsp[r], tr[r], tt[r], c.nclusters, c.nsampled,
+		       c.ntrace - 1 - c.nmerged - c.nsweeps, c.nmedian, c.nmerged, c.nsweeps, c.nmoved,
 		       c.trace[0], c.total_cost);
 		lm_clustering_release(&c);
 	}

@@ -855,9 +855,8 @@ static void group_bases(lm_rng *g, uint64_t seed, int groups, int dim, float *ba
  * enough that a random projection in 300 dimensions often cuts through a
  * group or leaves two together.  Over 8 seeds, 32 clusters of 8 groups:
  * splitting along the principal direction (SPLIT_POWER_ITERS 2) leaves 26
- * clusters holding more than one group, random directions alone (0) 59;
- * with phase 3's merges 19, and phase 4's moves put all but about one
- * column's stray back: 1. */
+ * clusters holding more than one group, random directions alone (0) 59,
+ * with phase 3's merges 19, and with phase 4's moves 1. */
 LM_TEST(cluster_splits_separate_groups)
 {
 	enum { G = 8, PER = 60, R = 100, DIM = 3 * R, K = 32 };
@@ -936,9 +935,9 @@ LM_TEST(cluster_merge_split_lowers_cost)
 }
 
 /* Phase 4 (cluster.h): on a low-rank matrix the sweeps must run and move
- * columns, lower cost' below where phases 1-3 left it, and (through the
- * trace) never raise it; the result keeps its structure and count, and
- * its cost' from scratch is where the trace ends. */
+ * columns, each sweep must lower cost', together by at least 5 % of where
+ * phases 1-3 left it (15-18 % measured); the result keeps its structure
+ * and count, and its cost' from scratch is where the trace ends. */
 LM_TEST(cluster_moves_lower_cost)
 {
 	for (uint64_t seed = 1; seed <= 4; seed++) {
@@ -959,6 +958,8 @@ LM_TEST(cluster_moves_lower_cost)
 		for (size_t t = c.ntrace - c.nsweeps; t < c.ntrace; t++)
 			LM_CHECK(c.trace[t] < c.trace[t - 1], "seed %llu: sweep %zu did not lower cost'",
 				 (unsigned long long)seed, t - (c.ntrace - c.nsweeps));
+		LM_CHECK(after < 0.95 * before, "seed %llu: the sweeps lowered cost' only from %.6g to %.6g",
+			 (unsigned long long)seed, before, after);
 		double cp = cost_prime(&c, m.red, dim);
 		LM_CHECK(fabs(cp - after) <= 1e-9 * before, "seed %llu: cost' %.9g, trace %.9g",
 			 (unsigned long long)seed, cp, after);
