@@ -31,11 +31,17 @@
 #define LOCAL_SWEEPS 8        /* phase 4: at most this many sweeps */
 #define LOCAL_STOP 1000       /* phase 4: no further sweep after one that moved
 			       * under 1 / LOCAL_STOP of the columns */
+#define SAMPLE_BASIS 128     /* phase 1: dimensions of the centres' subspace */
+#define SAMPLE_BASIS_ITERS 4 /* phase 1: subspace iterations for it */
+#define SAMPLE_REFINE 4      /* phase 1: best centres scored again in full */
+#define SAMPLE_SLACK 1e-4    /* phase 1: margin of the subspace's bound, per unit
+			      * of |rho_j| (the float products' rounding) */
 #define SPLIT_POWER_ITERS 2             /* power iterations from the random direction
 					 * towards the principal one (cluster.h) */
 
 /* Rng streams, one per use, so that phases do not shift each other. */
-enum { STREAM_CENTRES = 1, STREAM_SPLIT = 2, STREAM_IMPORTANCE = 3, STREAM_REPS = 16 };
+enum { STREAM_CENTRES = 1, STREAM_SPLIT = 2, STREAM_IMPORTANCE = 3, STREAM_BASIS = 4,
+       STREAM_REPS = 16 };
 
 /* ---- small kernels ---- */
 
@@ -877,6 +883,201 @@ static void pass_seg_costs(void *ctx, size_t s0, size_t s1)
 	free(S);
 }
 
+/* ---- phase 1's scores in a subspace ---- */
+
+/* Q (q x dim, orthonormal rows) spanning about the top q right singular
+ * vectors of the k centres C (k x dim): SAMPLE_BASIS_ITERS steps of
+ * subspace iteration Q <- orth(C^T C Q^T)^T from a Gaussian start, each
+ * orthonormalised by modified Gram-Schmidt in double.  Z: k x q floats of
+ * scratch; on return it holds C Q^T, the centres in the basis.  Returns 0
+ * or -ENOMEM. */
+static int centre_basis(const float *C, size_t k, size_t dim, size_t q, lm_rng *r, float *Q,
+			float *Z)
+{
+	double *Y = malloc(q * dim * sizeof(*Y));
+	if (!Y)
+		return -ENOMEM;
+	for (size_t i = 0; i < q; i++)
+		gaussian_dir(r, Q + i * dim, dim);
+	for (int it = 0; it < SAMPLE_BASIS_ITERS; it++) {
+		cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)k, (int)q, (int)dim, 1.0f,
+			    C, (int)dim, Q, (int)dim, 0.0f, Z, (int)q);
+		cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, (int)q, (int)dim, (int)k, 1.0f,
+			    Z, (int)q, C, (int)dim, 0.0f, Q, (int)dim);
+		for (size_t i = 0; i < q; i++) {
+			double *y = Y + i * dim;
+			for (size_t d = 0; d < dim; d++)
+				y[d] = Q[i * dim + d];
+			for (size_t l = 0; l < i; l++) {
+				const double *b = Y + l * dim;
+				double t = 0;
+				for (size_t d = 0; d < dim; d++)
+					t += y[d] * b[d];
+				for (size_t d = 0; d < dim; d++)
+					y[d] -= t * b[d];
+			}
+			double nn = 0;
+			for (size_t d = 0; d < dim; d++)
+				nn += y[d] * y[d];
+			/* A direction the centres lack (rank below q) stays zero. */
+			double inv = nn > 1e-24 ? 1.0 / sqrt(nn) : 0.0;
+			for (size_t d = 0; d < dim; d++) {
+				y[d] *= inv;
+				Q[i * dim + d] = (float)y[d];
+			}
+		}
+	}
+	cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)k, (int)q, (int)dim, 1.0f, C,
+		    (int)dim, Q, (int)dim, 0.0f, Z, (int)q);
+	free(Y);
+	return 0;
+}
+
+/* pass_argmax on scores from the subspace, made exact: with Q the basis,
+ * rho . c = (Q rho) . (Q c) + rho_perp . c_perp, and the second term is at
+ * most |rho_perp| |c_perp| (both known: |rho_perp|^2 = |rho|^2 - |Q rho|^2).
+ * The SAMPLE_REFINE best centres by subspace score are scored in full;
+ * then every other centre whose subspace score plus that bound (and a
+ * margin for the float products) still beats the best so far is too.  So
+ * the label is the exact argmax up to rounding, at the price of a few
+ * full products where the subspace holds the columns (low rank) and of
+ * more where it does not. */
+struct refine {
+	const float *score;   /* rows x k, in the subspace */
+	const float *proj;    /* rows x q: the columns in the basis */
+	const float *reduced, *centres;
+	const float *cperp;   /* k: |c_perp| */
+	const double *norm;
+	size_t k, q, dim, j0;
+	uint32_t *label;
+};
+
+static void pass_argmax_refine(void *ctx, size_t r0, size_t r1)
+{
+	struct refine *a = ctx;
+	for (size_t r = r0; r < r1; r++) {
+		size_t j = a->j0 + r;
+		if (!(a->norm[j] > 0))
+			continue;
+		const float *s = a->score + r * a->k;
+		uint32_t top[SAMPLE_REFINE] = { 0 };
+		size_t nt = 0;
+		for (size_t c = 0; c < a->k; c++) {
+			if (nt == SAMPLE_REFINE && !(s[c] > s[top[nt - 1]]))
+				continue;
+			size_t i = nt < SAMPLE_REFINE ? nt++ : nt - 1;
+			for (; i > 0 && s[c] > s[top[i - 1]]; i--)
+				top[i] = top[i - 1];
+			top[i] = (uint32_t)c;
+		}
+		const float *x = a->reduced + j * a->dim;
+		size_t best = top[0];
+		float bs = dot_ff(x, a->centres + (size_t)top[0] * a->dim, a->dim);
+		for (size_t i = 1; i < nt; i++) {
+			float v = dot_ff(x, a->centres + (size_t)top[i] * a->dim, a->dim);
+			if (v > bs || (v == bs && top[i] < best)) {
+				bs = v;
+				best = top[i];
+			}
+		}
+		double w = a->norm[j], pp = dot_ff(a->proj + r * a->q, a->proj + r * a->q, a->q);
+		float xperp = (float)sqrt(fmax(0.0, w * w - pp)), slack = (float)(SAMPLE_SLACK * w);
+		for (size_t c = 0; c < a->k; c++) {
+			if (!(s[c] + xperp * a->cperp[c] + slack >= bs))
+				continue;
+			int done = 0;
+			for (size_t i = 0; i < nt; i++)
+				done |= top[i] == c;
+			if (done)
+				continue;
+			float v = dot_ff(x, a->centres + c * a->dim, a->dim);
+			if (v > bs || (v == bs && c < best)) {
+				bs = v;
+				best = c;
+			}
+		}
+		a->label[j] = (uint32_t)best;
+	}
+}
+
+/* label[j] = argmax_c rho_j . centres_c (ties: the lower c) for every j
+ * with norm[j] > 0 (the others are left alone): one dense product
+ * (n x dim)(dim x k) by cblas_sgemm in blocks whose score buffer stays
+ * under SCORE_FLOATS.  With k >= 2 q and dim >= 2 q (q = SAMPLE_BASIS) it
+ * scores in the centres' top q-dimensional subspace instead (centre_basis:
+ * n x dim x q + n x q x k instead of n x dim x k) and scores the
+ * SAMPLE_REFINE best of those again in full.  Returns 0 or -ENOMEM. */
+static int assign_centres(const float *reduced, size_t n, size_t dim, const float *centres,
+			  size_t k, const double *norm, int threads, uint64_t seed, uint32_t *label)
+{
+	size_t rows = SCORE_FLOATS / k;
+	rows = rows < 16 ? 16 : rows > 4096 ? 4096 : rows;
+	size_t q = SAMPLE_BASIS;
+	int sub = k >= 2 * q && dim >= 2 * q, rc = -ENOMEM;
+	float *score = malloc(rows * k * sizeof(*score)), *basis = NULL, *cq = NULL, *proj = NULL;
+	float *cperp = NULL;
+	if (!score)
+		goto out;
+	if (sub) {
+		lm_rng r;
+		lm_rng_seed(&r, seed, STREAM_BASIS);
+		basis = malloc(q * dim * sizeof(*basis));
+		cq = malloc(k * q * sizeof(*cq));
+		proj = malloc(rows * q * sizeof(*proj));
+		cperp = malloc(k * sizeof(*cperp));
+		if (!basis || !cq || !proj || !cperp ||
+		    centre_basis(centres, k, dim, q, &r, basis, cq) != 0)
+			goto out;
+		for (size_t c = 0; c < k; c++) {
+			double cc = dot_ff(centres + c * dim, centres + c * dim, dim);
+			double pc = dot_ff(cq + c * q, cq + c * q, q);
+			cperp[c] = (float)sqrt(fmax(0.0, cc - pc));
+		}
+	}
+	for (size_t j0 = 0; j0 < n; j0 += rows) {
+		size_t m = n - j0 < rows ? n - j0 : rows;
+		if (!sub) {
+			cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)k, (int)dim,
+				    1.0f, reduced + j0 * dim, (int)dim, centres, (int)dim, 0.0f,
+				    score, (int)k);
+			struct assign a = { score, norm, k, j0, label };
+			lm_parallel_for(m, threads, pass_argmax, &a);
+			continue;
+		}
+		cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)q, (int)dim, 1.0f,
+			    reduced + j0 * dim, (int)dim, basis, (int)dim, 0.0f, proj, (int)q);
+		cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)k, (int)q, 1.0f,
+			    proj, (int)q, cq, (int)q, 0.0f, score, (int)k);
+		struct refine a = { score, proj, reduced, centres, cperp, norm, k, q, dim, j0, label };
+		lm_parallel_for(m, threads, pass_argmax_refine, &a);
+	}
+	rc = 0;
+out:
+	free(score);
+	free(basis);
+	free(cq);
+	free(proj);
+	free(cperp);
+	return rc;
+}
+
+int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *centres, size_t k,
+		      int threads, uint32_t *label)
+{
+	if (!k || (n && !label) || k > UINT32_MAX || dim > INT_MAX || n >= ((size_t)1 << 32))
+		return -EINVAL;
+	double *norm = malloc((n ? n : 1) * sizeof(*norm));
+	if (!norm)
+		return -ENOMEM;
+	for (size_t j = 0; j < n; j++) {
+		norm[j] = col_norm(reduced + j * dim, dim);
+		label[j] = 0;
+	}
+	int rc = n ? assign_centres(reduced, n, dim, centres, k, norm, threads, 0, label) : 0;
+	free(norm);
+	return rc;
+}
+
 /* Phase 1 for the non-zero columns: fills the start of perm and segs with
  * ks centres' clusters, returns the number of segments or a negative errno.
  * S, W: the sums of all columns and norms. */
@@ -889,7 +1090,7 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 	struct keyed *keys = malloc(n * sizeof(*keys));
 	uint32_t *label = calloc(n, sizeof(*label));
 	uint32_t *count = NULL;
-	float *centres = NULL, *score = NULL;
+	float *centres = NULL;
 	long ret = -ENOMEM, nseg = 0;
 	if (!alpha || !keys || !label) {
 		lm_seterr(err, errlen, "cluster: out of memory (n=%zu)", n);
@@ -916,10 +1117,7 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 
 	if (k >= 2) {
 		centres = malloc(k * dim * sizeof(*centres));
-		size_t rows = SCORE_FLOATS / k;
-		rows = rows < 16 ? 16 : rows > 4096 ? 4096 : rows;
-		score = malloc(rows * k * sizeof(*score));
-		if (!centres || !score) {
+		if (!centres) {
 			lm_seterr(err, errlen, "cluster: out of memory (%zu centres)", k);
 			goto out;
 		}
@@ -929,14 +1127,9 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			for (size_t d = 0; d < dim; d++)
 				centres[c * dim + d] = (float)(x[d] * inv);
 		}
-		/* score = rho_j . x_c; argmax over c is argmax of x_j . x_c. */
-		for (size_t j0 = 0; j0 < n; j0 += rows) {
-			size_t m = n - j0 < rows ? n - j0 : rows;
-			cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)k, (int)dim,
-				    1.0f, reduced + j0 * dim, (int)dim, centres, (int)dim, 0.0f,
-				    score, (int)k);
-			struct assign a = { score, norm, k, j0, label };
-			lm_parallel_for(m, threads, pass_argmax, &a);
+		if (assign_centres(reduced, n, dim, centres, k, norm, threads, seed, label) != 0) {
+			lm_seterr(err, errlen, "cluster: out of memory (%zu centres)", k);
+			goto out;
 		}
 	} else {
 		k = 1; /* every label stays 0 */
@@ -971,7 +1164,6 @@ out:
 	free(label);
 	free(count);
 	free(centres);
-	free(score);
 	return ret;
 }
 

@@ -28,7 +28,17 @@
  *     w_j (1 - x_j . x_c) = w_j |x_j - x_c|^2 / 2 to the total, least for the
  *     nearest normalised centre.  The scores are one dense product
  *     (n x dim)(dim x k) by cblas_sgemm, in blocks of columns so that the
- *     score buffer stays under about 16 MB.  Empty centres are dropped.
+ *     score buffer stays under about 16 MB; with k and dim both at least
+ *     256, they are taken in the centres' top 128-dimensional subspace
+ *     first (four steps of subspace iteration on C^T C, C the centres:
+ *     n x dim x 128 + n x 128 x k instead of n x dim x k), and then made
+ *     exact: the 4 best centres by those scores, and every other whose
+ *     score plus the bound |rho_perp| |c_perp| on what the subspace misses
+ *     could still win, are scored again in full (lm_cluster_assign).
+ *     Temple and grandcentral, 100k VPLs, 300 rows + 900 clusters (dim
+ *     1092, about 600 centres): the same clustering and cost', phase 1 in
+ *     0.57-0.65 s instead of 0.79-1.07 s.
+ *     Empty centres are dropped.
  *  2. divide and conquer: the costliest cluster (max-heap; ties go to the
  *     larger) is split along a direction that starts random (Gaussian) and
  *     is turned towards the members' principal direction by two power
@@ -196,6 +206,15 @@ int lm_cluster_mrcs(const float *reduced, size_t n, size_t dim, size_t nclusters
 int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t nclusters,
 			  const float *power, const float *local, uint64_t seed, int threads,
 			  struct lm_clustering *out, char *err, size_t errlen);
+
+/* Phase 1's assignment on its own: label[j] (n values) = the c of the k
+ * centres (k x dim floats, row c at centres[c * dim]) maximising
+ * rho_j . centre_c, ties to the lower c, as cluster.h's phase 1 computes
+ * it (through the centres' subspace when k and dim are both at least 256,
+ * exact up to float rounding either way); 0 for zero columns.  Returns 0, -EINVAL
+ * (k == 0, sizes out of range) or -ENOMEM. */
+int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *centres, size_t k,
+		      int threads, uint32_t *label);
 
 /* Draws one representative per cluster into rep[c] with weight weight[c]
  * (both arrays of c->nclusters, owned by the caller):

@@ -970,3 +970,85 @@ LM_TEST(cluster_moves_lower_cost)
 		mat_free(&m);
 	}
 }
+
+/* Phase 1's assignment (lm_cluster_assign) against the argmax in double,
+ * with 400 centres of 300 dimensions: low rank (20 directions plus 2 %
+ * noise) and full rank (uniform entries: every column nearly parallel to
+ * the others, the differences outside any 128-dimensional subspace).  With
+ * k and dim at least 256 the scores come from the centres' subspace, and
+ * the bound on what it misses decides which centres are scored again in
+ * full; without that bound (the 4 best by subspace score only), 957 of
+ * 4000 such full-rank labels were wrong, by up to 3.4 % of the score.  Every
+ * label must be the argmax up to float rounding (1e-4 of the score). */
+static void assign_case(int full_rank, size_t k, size_t *differ, double *worst)
+{
+	enum { N = 2000, DIM = 300, RANK = 20 };
+	float *red = malloc((size_t)N * DIM * sizeof(float));
+	float *cen = malloc(k * DIM * sizeof(float)), *basis = malloc(RANK * DIM * sizeof(float));
+	uint32_t *label = malloc(N * sizeof(uint32_t));
+	lm_rng g;
+	lm_rng_seed(&g, 21 + (uint64_t)full_rank, 3);
+	for (size_t i = 0; i < (size_t)RANK * DIM; i++)
+		basis[i] = lm_rng_float(&g);
+	for (size_t j = 0; j < N; j++)
+		for (int d = 0; d < DIM; d++) {
+			float v = lm_rng_float(&g);
+			if (!full_rank) {
+				v = 0.02f * v;
+				for (int f = 0; f < 3; f++)
+					v += basis[(size_t)((j * 7 + f * 5) % RANK) * DIM + d] *
+					     (0.5f + (float)((j * 13 + f) % 11) / 11.0f);
+			}
+			red[j * DIM + d] = v;
+		}
+	for (size_t c = 0; c < k; c++) {
+		const float *x = red + c * (N / k) * DIM;
+		double nn = 0;
+		for (int d = 0; d < DIM; d++)
+			nn += (double)x[d] * x[d];
+		for (int d = 0; d < DIM; d++)
+			cen[c * DIM + d] = (float)(x[d] / sqrt(nn));
+	}
+	int rc = lm_cluster_assign(red, N, DIM, cen, k, 2, label);
+	LM_CHECK(rc == 0, "lm_cluster_assign: %d", rc);
+	*differ = 0;
+	*worst = 0;
+	for (size_t j = 0; rc == 0 && j < N; j++) {
+		double best = -INFINITY, got = 0;
+		for (size_t c = 0; c < k; c++) {
+			double s = 0;
+			for (int d = 0; d < DIM; d++)
+				s += (double)red[j * DIM + d] * cen[c * DIM + d];
+			best = s > best ? s : best;
+			if (c == label[j])
+				got = s;
+		}
+		LM_CHECK(label[j] < k, "column %zu: label %u of %zu", j, label[j], k);
+		if (got < best) {
+			double shortfall = (best - got) / best;
+			*worst = shortfall > *worst ? shortfall : *worst;
+			*differ += shortfall > 1e-4; /* beyond float rounding */
+		}
+	}
+	free(red);
+	free(cen);
+	free(basis);
+	free(label);
+}
+
+LM_TEST(cluster_assign_subspace)
+{
+	size_t differ;
+	double worst;
+	assign_case(0, 400, &differ, &worst);
+	LM_NOTE("low rank: worst shortfall %.2g", worst);
+	LM_CHECK(differ == 0, "low rank: %zu labels wrong (worst %.3g)", differ, worst);
+	assign_case(1, 400, &differ, &worst);
+	LM_NOTE("full rank: worst shortfall %.2g", worst);
+	LM_CHECK(differ == 0, "full rank: %zu labels wrong (worst %.3g)", differ, worst);
+	/* Below 256 centres: the plain product. */
+	assign_case(1, 200, &differ, &worst);
+	LM_CHECK(differ == 0, "200 centres: %zu labels wrong (worst %.3g)", differ, worst);
+	uint32_t l;
+	LM_CHECK(lm_cluster_assign(NULL, 0, 3, NULL, 0, 1, &l) == -EINVAL, "k == 0 accepted");
+}
