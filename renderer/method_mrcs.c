@@ -425,6 +425,19 @@ static void pass_transpose(void *ctx, size_t c0, size_t c1)
 	}
 }
 
+/* Zeroes values from..dim of every column (the sketch's part). */
+struct zero_sketch {
+	float *reduced;
+	size_t dim, from;
+};
+
+static void pass_zero_sketch(void *ctx, size_t c0, size_t c1)
+{
+	const struct zero_sketch *z = ctx;
+	for (size_t c = c0; c < c1; c++)
+		memset(z->reduced + c * z->dim + z->from, 0, (z->dim - z->from) * sizeof(float));
+}
+
 /* The R rows into the first 3R values of each column of reduced, whose
  * columns are dim floats apart (MRCS: the probe's sketch follows). */
 static int explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
@@ -536,8 +549,10 @@ int lm_method_mrcs(struct lm_job *j)
 	size_t dim = 3 * (R + D);
 	j->stats->rows = R;
 	if (R) {
-		/* Zeroed: the probe adds into the sketch's pseudo-rows. */
-		reduced = calloc(n * dim, sizeof(float));
+		/* Kept between jobs (util.h, lm_scratch_alloc): the rows
+		 * overwrite their part; the sketch's pseudo-rows are zeroed,
+		 * as the probe adds into them. */
+		reduced = lm_scratch_alloc(n * dim * sizeof(float));
 		if (!reduced) {
 			lm_seterr(j->err, j->errlen,
 				  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", R, n);
@@ -545,6 +560,8 @@ int lm_method_mrcs(struct lm_job *j)
 			goto out;
 		}
 		t = lm_now();
+		struct zero_sketch zs = { reduced, dim, 3 * R };
+		lm_parallel_for(n, p->threads, pass_zero_sketch, &zs);
 		if ((rc = explore_stride(j, pix, R, reduced, dim)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
@@ -595,7 +612,7 @@ out:
 	lm_clustering_release(&cl);
 	free(pix);
 	free(power);
-	free(reduced);
+	lm_scratch_free(reduced);
 	free(rep);
 	free(w);
 	return rc;

@@ -152,6 +152,54 @@ LM_TEST(render_mrcs_cornell_error_falls_with_columns)
 	world_close(&w);
 }
 
+/* The scratch buffers (util.h) a process keeps between jobs: a freed
+ * buffer is handed to the next request it fits, a larger request gets a
+ * new one, and an MRCS job run on a kept buffer full of garbage (all bits
+ * set: NaNs) gives the same image, bit for bit, as on a fresh one. */
+LM_TEST(render_mrcs_on_a_dirty_scratch_buffer)
+{
+	lm_scratch_release();
+	unsigned char *a = lm_scratch_alloc(1000);
+	LM_CHECK(a, "lm_scratch_alloc failed");
+	lm_scratch_free(a);
+	unsigned char *b = lm_scratch_alloc(600);
+	LM_CHECK(b == a, "a kept buffer of 1000 bytes was not reused for 600");
+	unsigned char *c = lm_scratch_alloc(2000);
+	LM_CHECK(c && c != b, "a request of 2000 bytes got the 1000-byte buffer");
+	lm_scratch_free(b);
+	lm_scratch_free(c); /* the larger is kept, the other freed */
+	unsigned char *d = lm_scratch_alloc(1500);
+	LM_CHECK(d == c, "the larger buffer was not the one kept");
+	lm_scratch_free(d);
+	lm_scratch_release();
+
+	char err[512] = "";
+	struct world w;
+	LM_CHECK(world_open(&w, "cornell", 10000, err, sizeof(err)) == 0, "%s", err);
+	struct lm_image *fresh = render(&w, LM_METHOD_MRCS, 48, 100, 300, 5, err, sizeof(err));
+	LM_CHECK(fresh, "mrcs: %s", err);
+	/* The job's reduced matrix: 10k VPLs x 3 (100 rows + 64 sketch rows)
+	 * floats, 19.7 MB; a dirty 32 MB buffer takes its place. */
+	size_t big = (size_t)32 << 20;
+	lm_scratch_release();
+	unsigned char *g = lm_scratch_alloc(big);
+	LM_CHECK(g, "lm_scratch_alloc(32 MB) failed");
+	memset(g, 0xff, big);
+	lm_scratch_free(g);
+	struct lm_image *dirty = render(&w, LM_METHOD_MRCS, 48, 100, 300, 5, err, sizeof(err));
+	LM_CHECK(dirty, "mrcs: %s", err);
+	unsigned char *again = lm_scratch_alloc(big);
+	LM_CHECK(again == g, "the job did not run on the kept buffer (or did not give it back)");
+	lm_scratch_free(again);
+	LM_CHECK(dirty->width == fresh->width && dirty->height == fresh->height, "sizes differ");
+	LM_CHECK(memcmp(dirty->rgb, fresh->rgb, (size_t)48 * 48 * 3 * sizeof(float)) == 0,
+		 "the image depends on what the scratch buffer held before");
+	lm_image_free(fresh);
+	lm_image_free(dirty);
+	lm_scratch_release();
+	world_close(&w);
+}
+
 /* mean += img / n (same size); returns img's error against ref, / n. */
 static double add_to_mean(struct lm_image *mean, const struct lm_image *img,
 			  const struct lm_image *ref, int n)
