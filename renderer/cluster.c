@@ -35,7 +35,7 @@
 #define SAMPLE_BASIS_ITERS 4 /* phase 1: subspace iterations for it */
 #define SAMPLE_REFINE 4      /* phase 1: best centres scored again in full */
 #define SAMPLE_SLACK 1e-4    /* phase 1: margin of the subspace's bound, per unit
-			      * of |rho_j| (the float products' rounding) */
+			      * of |rho_j| |c| (the float products' rounding) */
 #define SPLIT_POWER_ITERS 2             /* power iterations from the random direction
 					 * towards the principal one (cluster.h) */
 
@@ -947,6 +947,7 @@ struct refine {
 	const float *proj;    /* rows x q: the columns in the basis */
 	const float *reduced, *centres;
 	const float *cperp;   /* k: |c_perp| */
+	const float *cnorm;   /* k: |c| */
 	const double *norm;
 	size_t k, q, dim, j0;
 	uint32_t *label;
@@ -983,7 +984,7 @@ static void pass_argmax_refine(void *ctx, size_t r0, size_t r1)
 		double w = a->norm[j], pp = dot_ff(a->proj + r * a->q, a->proj + r * a->q, a->q);
 		float xperp = (float)sqrt(fmax(0.0, w * w - pp)), slack = (float)(SAMPLE_SLACK * w);
 		for (size_t c = 0; c < a->k; c++) {
-			if (!(s[c] + xperp * a->cperp[c] + slack >= bs))
+			if (!(s[c] + xperp * a->cperp[c] + slack * a->cnorm[c] >= bs))
 				continue;
 			int done = 0;
 			for (size_t i = 0; i < nt; i++)
@@ -1024,7 +1025,7 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 		basis = malloc(q * dim * sizeof(*basis));
 		cq = malloc(k * q * sizeof(*cq));
 		proj = malloc(rows * q * sizeof(*proj));
-		cperp = malloc(k * sizeof(*cperp));
+		cperp = malloc(2 * k * sizeof(*cperp)); /* |c_perp|, then |c| */
 		if (!basis || !cq || !proj || !cperp ||
 		    centre_basis(centres, k, dim, q, &r, basis, cq) != 0)
 			goto out;
@@ -1032,6 +1033,7 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 			double cc = dot_ff(centres + c * dim, centres + c * dim, dim);
 			double pc = dot_ff(cq + c * q, cq + c * q, q);
 			cperp[c] = (float)sqrt(fmax(0.0, cc - pc));
+			cperp[k + c] = (float)sqrt(cc);
 		}
 	}
 	for (size_t j0 = 0; j0 < n; j0 += rows) {
@@ -1048,7 +1050,8 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 			    reduced + j0 * dim, (int)dim, basis, (int)dim, 0.0f, proj, (int)q);
 		cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)k, (int)q, 1.0f,
 			    proj, (int)q, cq, (int)q, 0.0f, score, (int)k);
-		struct refine a = { score, proj, reduced, centres, cperp, norm, k, q, dim, j0, label };
+		struct refine a = { score, proj, reduced, centres, cperp, cperp + k, norm, k, q, dim, j0,
+				    label };
 		lm_parallel_for(m, threads, pass_argmax_refine, &a);
 	}
 	rc = 0;

@@ -977,10 +977,10 @@ LM_TEST(cluster_moves_lower_cost)
  * the others, the differences outside any 128-dimensional subspace).  With
  * k and dim at least 256 the scores come from the centres' subspace, and
  * the bound on what it misses decides which centres are scored again in
- * full; without that bound (the 4 best by subspace score only), 957 of
+ * full (also with centres of lengths 1 to 19, not only unit ones); without that bound (the 4 best by subspace score only), 957 of
  * 4000 such full-rank labels were wrong, by up to 3.4 % of the score.  Every
  * label must be the argmax up to float rounding (1e-4 of the score). */
-static void assign_case(int full_rank, size_t k, size_t *differ, double *worst)
+static void assign_case(int full_rank, size_t k, int scaled, size_t *differ, double *worst)
 {
 	enum { N = 2000, DIM = 300, RANK = 20 };
 	float *red = malloc((size_t)N * DIM * sizeof(float));
@@ -1006,8 +1006,9 @@ static void assign_case(int full_rank, size_t k, size_t *differ, double *worst)
 		double nn = 0;
 		for (int d = 0; d < DIM; d++)
 			nn += (double)x[d] * x[d];
+		double len = scaled ? 1.0 + (double)(c % 7) * 3.0 : 1.0; /* |centre| */
 		for (int d = 0; d < DIM; d++)
-			cen[c * DIM + d] = (float)(x[d] / sqrt(nn));
+			cen[c * DIM + d] = (float)(len * x[d] / sqrt(nn));
 	}
 	int rc = lm_cluster_assign(red, N, DIM, cen, k, 2, label);
 	LM_CHECK(rc == 0, "lm_cluster_assign: %d", rc);
@@ -1040,14 +1041,18 @@ LM_TEST(cluster_assign_subspace)
 {
 	size_t differ;
 	double worst;
-	assign_case(0, 400, &differ, &worst);
+	assign_case(0, 400, 0, &differ, &worst);
 	LM_NOTE("low rank: worst shortfall %.2g", worst);
 	LM_CHECK(differ == 0, "low rank: %zu labels wrong (worst %.3g)", differ, worst);
-	assign_case(1, 400, &differ, &worst);
+	assign_case(1, 400, 0, &differ, &worst);
 	LM_NOTE("full rank: worst shortfall %.2g", worst);
 	LM_CHECK(differ == 0, "full rank: %zu labels wrong (worst %.3g)", differ, worst);
+	/* Centres of lengths 1 to 19: the bound's margin scales with |c|. */
+	assign_case(1, 400, 1, &differ, &worst);
+	LM_CHECK(differ == 0, "full rank, scaled centres: %zu labels wrong (worst %.3g)", differ,
+		 worst);
 	/* Below 256 centres: the plain product. */
-	assign_case(1, 200, &differ, &worst);
+	assign_case(1, 200, 0, &differ, &worst);
 	LM_CHECK(differ == 0, "200 centres: %zu labels wrong (worst %.3g)", differ, worst);
 	uint32_t l;
 	LM_CHECK(lm_cluster_assign(NULL, 0, 3, NULL, 0, 1, &l) == -EINVAL, "k == 0 accepted");
