@@ -973,6 +973,12 @@ LM_TEST(daemon_browser_page)
 		 lm_test_srcdir(), d.port, shot, lm_test_tmpdir());
 	int rc = system(cmd);
 	daemon_stop(&d, 10);
+	if (rc != 0) {
+		/* The daemon's side of a failure, on the test's stderr. */
+		snprintf(cmd, sizeof(cmd), "tail -n 40 %s >&2", d.log);
+		if (system(cmd) != 0)
+			fprintf(stderr, "  (no daemon log at %s)\n", d.log);
+	}
 	LM_CHECK(rc == 0, "browser test failed (exit %d)", rc);
 	LM_CHECK(stat(shot, &st) == 0 && st.st_size > 1000, "no screenshot at %s", shot);
 	LM_NOTE("screenshot of the page while a job ran: %s (%lld bytes)", shot, (long long)st.st_size);

@@ -30,8 +30,9 @@ function fail(msg) {
            "--disable-background-networking", "--disable-component-update", "--disable-sync"],
     viewport: { width: 800, height: 900 },
   });
+  let page = null;
   try {
-    const page = ctx.pages()[0] || await ctx.newPage();
+    page = ctx.pages()[0] || await ctx.newPage();
     page.on("pageerror", (e) => fail("page error: " + e.message));
     await page.goto(url, { waitUntil: "load", timeout: 30000 });
     await page.waitForSelector("#scene option[value=cornell]", { state: "attached", timeout: 10000 });
@@ -73,7 +74,21 @@ function fail(msg) {
     if (end.status !== 200 || end.magic.join() !== "118,47,49,1") fail("EXR download: " + JSON.stringify(end));
     console.error(`browser test: done, EXR ${end.bytes} bytes`);
   } catch (e) {
-    fail(e.message);
+    // What the page and the daemon last knew, to tell a stuck job from a
+    // page that missed its end.
+    let seen = "";
+    try {
+      seen = JSON.stringify(await page.evaluate(async () => {
+        const id = document.getElementById("jobid").textContent;
+        let job = null;
+        if (id) job = await (await fetch("/v1/jobs/" + id)).json();
+        return { page_state: document.body.dataset.state,
+                 pct: document.getElementById("pct").textContent, job };
+      }));
+    } catch (e2) {
+      seen = "(page not readable: " + e2.message + ")";
+    }
+    fail(e.message + "\nbrowser test: at the failure: " + seen);
   } finally {
     await ctx.close();
   }
