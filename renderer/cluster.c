@@ -1004,10 +1004,11 @@ static void pass_argmax_refine(void *ctx, size_t r0, size_t r1)
 /* label[j] = argmax_c rho_j . centres_c (ties: the lower c) for every j
  * with norm[j] > 0 (the others are left alone): one dense product
  * (n x dim)(dim x k) by cblas_sgemm in blocks whose score buffer stays
- * under SCORE_FLOATS.  With k >= 2 q and dim >= 2 q (q = SAMPLE_BASIS) it
- * scores in the centres' top q-dimensional subspace instead (centre_basis:
- * n x dim x q + n x q x k instead of n x dim x k) and scores the
- * SAMPLE_REFINE best of those again in full.  Returns 0 or -ENOMEM. */
+ * under SCORE_FLOATS (with unit centres, the argmax of x_j . c too).  With
+ * k >= 2 q and dim >= 2 q (q = SAMPLE_BASIS) it scores in the centres' top
+ * q-dimensional subspace instead (centre_basis: n x dim x q + n x q x k
+ * instead of n x dim x k), then in full the centres that could still win
+ * (pass_argmax_refine).  Returns 0 or -ENOMEM. */
 static int assign_centres(const float *reduced, size_t n, size_t dim, const float *centres,
 			  size_t k, const double *norm, int threads, uint64_t seed, uint32_t *label)
 {
@@ -1067,7 +1068,8 @@ out:
 int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *centres, size_t k,
 		      int threads, uint32_t *label)
 {
-	if (!k || (n && !label) || k > UINT32_MAX || dim > INT_MAX || n >= ((size_t)1 << 32))
+	if (!k || !centres || (n && (!label || !reduced)) || k > UINT32_MAX || dim > INT_MAX ||
+	    n >= ((size_t)1 << 32))
 		return -EINVAL;
 	double *norm = malloc((n ? n : 1) * sizeof(*norm));
 	if (!norm)

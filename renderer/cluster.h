@@ -212,7 +212,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
  * rho_j . centre_c, ties to the lower c, as cluster.h's phase 1 computes
  * it (through the centres' subspace when k and dim are both at least 256,
  * exact up to float rounding either way); 0 for zero columns.  Returns 0, -EINVAL
- * (k == 0, sizes out of range) or -ENOMEM. */
+ * (k == 0, a NULL array, sizes out of range) or -ENOMEM. */
 int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *centres, size_t k,
 		      int threads, uint32_t *label);
 
