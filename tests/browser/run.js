@@ -57,7 +57,9 @@ function fail(msg) {
     }));
     await page.screenshot({ path: shot });
     console.error(`browser test: screenshot while ${during.state} at ${(100 * during.progress).toFixed(1)}%, preview ${during.width} px wide`);
-    await page.waitForSelector("body[data-state=done]", { timeout: 120000 });
+    // 5-15 s here; the one failure seen (a fresh clone's first run) sat at 14 % past
+    // 120 s, so the limit is generous and a failure prints what each side knew.
+    await page.waitForSelector("body[data-state=done]", { timeout: 300000 });
     const end = await page.evaluate(async () => {
       const a = document.getElementById("exr");
       const r = await fetch(a.href);
