@@ -977,8 +977,9 @@ LM_TEST(cluster_moves_lower_cost)
  * the others, the differences outside any 128-dimensional subspace).  With
  * k and dim at least 256 the scores come from the centres' subspace, and
  * the bound on what it misses decides which centres are scored again in
- * full (also with centres of lengths 1 to 19, not only unit ones); without that bound (the 4 best by subspace score only), 957 of
- * 4000 such full-rank labels were wrong, by up to 3.4 % of the score.  Every
+ * full (also with centres of lengths 1 to 19, not only unit ones).
+ * Without that bound (the 4 best by subspace score only), 957 of 4000
+ * such full-rank labels were wrong, by up to 3.4 % of the score.  Every
  * label must be the argmax up to float rounding (1e-4 of the score). */
 static void assign_case(int full_rank, size_t k, int scaled, size_t *differ, double *worst)
 {
