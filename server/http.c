@@ -1,8 +1,10 @@
 /* http.c -- routes of the daemon's HTTP API; see http.h.
  *
  *   GET    /                          the web page
+ *   GET    /NAME.js, /NAME.css        the page's other files, from the web folder
  *   GET    /healthz                   {"status": "ok"}
  *   GET    /metrics                   Prometheus text
+ *   GET    /v1/params                 each method's fields, defaults and ranges
  *   GET    /v1/scenes                 the library and uploads
  *   POST   /v1/scenes[?name=N]        a .glb body -> 201 {"id"}
  *   DELETE /v1/scenes/{id}            an upload
@@ -10,9 +12,12 @@
  *   GET    /v1/jobs                   every job kept
  *   GET    /v1/jobs/{id}              the job
  *   DELETE /v1/jobs/{id}              cancel
- *   GET    /v1/jobs/{id}/image.png    latest version; ?after=V long-polls
+ *   GET    /v1/jobs/{id}/image.png    latest version; ?after=V long-polls,
+ *                                     ?exposure=E (stops) instead of the job's
  *   GET    /v1/jobs/{id}/image.exr    the same as EXR
- *   GET    /v1/jobs/{id}/stream       multipart/x-mixed-replace PNGs
+ *   GET    /v1/jobs/{id}/image.f32    the same as raw float32 RGB (X-Image-Width, -Height)
+ *   GET    /v1/jobs/{id}/stats.json   the job document as a download
+ *   GET    /v1/jobs/{id}/stream       multipart/x-mixed-replace PNGs; ?exposure=E
  *   GET    /v1/jobs/{id}/events       Server-Sent Events
  *
  * Errors are JSON {"error": "...", "field": "..."} with a 4xx status.
@@ -20,6 +25,7 @@
  * SSE reader states, each holding a job reference until MHD frees them.
  */
 #include "http.h"
+#include "image.h"
 #include "jobs.h"
 #include "job_parse.h"
 #include "queue.h"
@@ -238,10 +244,60 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	return ret;
 }
 
-/* GET image.png / image.exr, optionally long-polling with ?after=V. */
-static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn,
-				 struct lmd_job *j, int exr)
+enum image_kind { IMAGE_PNG, IMAGE_EXR, IMAGE_F32 };
+
+/* ?exposure=E: 0 and *e set, 1 when absent, -1 when malformed. */
+static int query_exposure(struct MHD_Connection *conn, float *e)
 {
+	const char *s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "exposure");
+	char *end;
+	if (!s)
+		return 1;
+	double v = strtod(s, &end);
+	if (end == s || *end || !(v >= -64 && v <= 64))
+		return -1;
+	*e = (float)v;
+	return 0;
+}
+
+/* The frame's PNG at exposure e (when has_e), else its cached encoding.
+ * *owned is set when the caller must free the result.  NULL with err set. */
+static const void *frame_png(struct lmd_frame *f, int has_e, float e, size_t *len, int *owned,
+			     char *err, size_t errlen)
+{
+	void *data;
+	*owned = 0;
+	if (!has_e || e == f->exposure)
+		return lmd_frame_png(f, len, err, errlen);
+	if (lm_image_encode_png(f->img, e, 1, &data, len, err, errlen))
+		return NULL;
+	*owned = 1;
+	return data;
+}
+
+/* The frame's pixels as little-endian float32 RGB, rows top to bottom (a
+ * copy the caller frees); NULL when out of memory. */
+static void *frame_f32(const struct lmd_frame *f, size_t *len)
+{
+	*len = (size_t)f->img->width * f->img->height * 3 * sizeof(float);
+	void *b = malloc(*len ? *len : 1);
+	if (b)
+		memcpy(b, f->img->rgb, *len); /* the hosts we build for are little-endian */
+	return b;
+}
+
+/* GET image.png / image.exr / image.f32, optionally long-polling with
+ * ?after=V; image.png takes ?exposure=E. */
+static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn,
+				 struct lmd_job *j, enum image_kind kind)
+{
+	int exr = kind == IMAGE_EXR;
+	float expo = 0;
+	int has_e = kind == IMAGE_PNG ? query_exposure(conn, &expo) : 1;
+	if (has_e < 0)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "exposure",
+				  "exposure: expected stops in -64..64");
+	has_e = !has_e;
 	const char *after_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "after");
 	const char *tmo_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "timeout");
 	struct lmd_frame *f;
@@ -277,25 +333,43 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 					  "no image yet (job %s is %s); retry or use ?after=0",
 					  j->id, lmd_job_state_name(j->state));
 	}
-	char etag[96], ver[32];
-	snprintf(etag, sizeof(etag), "\"%s-v%llu-%s\"", j->id, (unsigned long long)f->version,
-		 exr ? "exr" : "png");
+	static const char *const kinds[] = { "png", "exr", "f32" };
+	char etag[128], ver[32], w[16], hgt[16];
+	if (has_e)
+		snprintf(etag, sizeof(etag), "\"%s-v%llu-png-e%g\"", j->id,
+			 (unsigned long long)f->version, expo);
+	else
+		snprintf(etag, sizeof(etag), "\"%s-v%llu-%s\"", j->id,
+			 (unsigned long long)f->version, kinds[kind]);
 	snprintf(ver, sizeof(ver), "%llu", (unsigned long long)f->version);
+	snprintf(w, sizeof(w), "%d", f->img->width);
+	snprintf(hgt, sizeof(hgt), "%d", f->img->height);
 	const char *inm = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "If-None-Match");
 	const char *hdr[] = { "ETag", etag, "X-Image-Version", ver, "X-Image-Final",
-			      f->final ? "1" : "0", exr ? "Content-Disposition" : NULL,
+			      f->final ? "1" : "0", "X-Image-Width", w, "X-Image-Height", hgt,
+			      exr ? "Content-Disposition" : NULL,
 			      "attachment; filename=\"lumatrix.exr\"", NULL };
 	enum MHD_Result ret;
 	if (inm && !strcmp(inm, etag)) {
 		ret = send_buf(conn, MHD_HTTP_NOT_MODIFIED, "text/plain", "", 0,
 			       MHD_RESPMEM_PERSISTENT, hdr);
+	} else if (kind == IMAGE_F32) {
+		size_t len;
+		void *data = frame_f32(f, &len);
+		ret = data ? send_buf(conn, MHD_HTTP_OK, "application/octet-stream", data, len,
+				      MHD_RESPMEM_MUST_FREE, hdr)
+			   : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
 	} else {
 		size_t len;
+		int owned = 0;
 		const void *data = exr ? lmd_frame_exr(f, &len, err, sizeof(err))
-				       : lmd_frame_png(f, &len, err, sizeof(err));
+				       : frame_png(f, has_e, expo, &len, &owned, err, sizeof(err));
 		if (!data)
 			ret = send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL,
 					 "encoding failed: %s", err);
+		else if (owned)
+			ret = send_buf(conn, MHD_HTTP_OK, "image/png", (void *)data, len,
+				       MHD_RESPMEM_MUST_FREE, hdr);
 		else /* copied: the frame may be dropped before MHD sends */
 			ret = send_buf(conn, MHD_HTTP_OK, exr ? "image/x-exr" : "image/png",
 				       (void *)data, len, MHD_RESPMEM_MUST_COPY, hdr);
@@ -315,6 +389,9 @@ struct reader {
 	uint64_t last;   /* version sent (stream) or seq seen (sse) */
 	double last_write;
 	int done;
+	int opened;      /* stream: a part's headers are out, its body not yet */
+	int has_e;       /* stream: ?exposure= given */
+	float exposure;
 };
 
 static void reader_free(void *cls)
@@ -333,7 +410,18 @@ static void reader_set(struct reader *r, char *buf, size_t len)
 	r->off = 0;
 }
 
-/* Fills r->buf with the next multipart part, or marks the end. */
+/* Fills r->buf with the next multipart part, or marks the end.
+ *
+ * A browser shows a part of multipart/x-mixed-replace only once the next
+ * part's headers arrive (Chromium's parser hands a part over when it has
+ * parsed the headers after its boundary), so each PNG goes out followed at
+ * once by the boundary and the headers of the part after it, not with its
+ * own headers in front: the first version is on screen as soon as it is
+ * sent, not when the second one exists.  Part headers therefore carry only
+ * Content-Type (lengths and versions are not known ahead); the stream ends
+ * with an empty last part and the closing boundary. */
+#define PART_HEAD "Content-Type: image/png\r\n\r\n"
+#define PART_NEXT "\r\n--lmframe\r\n" PART_HEAD
 static void stream_next(struct reader *r)
 {
 	struct lmd_frame *f = lmd_job_wait_frame(r->job, r->last, 1.0);
@@ -341,24 +429,26 @@ static void stream_next(struct reader *r)
 	if (f && f->version > r->last) {
 		char err[256];
 		size_t plen;
-		const void *png = lmd_frame_png(f, &plen, err, sizeof(err));
+		int owned;
+		const void *png = frame_png(f, r->has_e, r->exposure, &plen, &owned, err,
+					    sizeof(err));
 		if (png) {
-			char head[256];
-			int hn = snprintf(head, sizeof(head),
-					  "--lmframe\r\nContent-Type: image/png\r\n"
-					  "Content-Length: %zu\r\nX-Image-Version: %llu\r\n\r\n",
-					  plen, (unsigned long long)f->version);
-			char *b = malloc((size_t)hn + plen + 2);
+			const char *head = r->opened ? "" : "--lmframe\r\n" PART_HEAD;
+			size_t hn = strlen(head), tn = strlen(PART_NEXT);
+			char *b = malloc(hn + plen + tn);
 			if (b) {
-				memcpy(b, head, (size_t)hn);
+				memcpy(b, head, hn);
 				memcpy(b + hn, png, plen);
-				memcpy(b + hn + plen, "\r\n", 2);
-				reader_set(r, b, (size_t)hn + plen + 2);
+				memcpy(b + hn + plen, PART_NEXT, tn);
+				reader_set(r, b, hn + plen + tn);
+				r->opened = 1;
 			}
+			if (owned)
+				free((void *)png);
 		}
 		r->last = f->version;
 	} else if (finished || atomic_load(&r->h->draining)) {
-		char *b = strdup("--lmframe--\r\n");
+		char *b = strdup(r->opened ? "\r\n--lmframe--\r\n" : "--lmframe--\r\n");
 		if (b)
 			reader_set(r, b, strlen(b));
 		r->done = 1;
@@ -415,9 +505,16 @@ static ssize_t reader_cb(void *cls, uint64_t pos, char *buf, size_t max)
 static enum MHD_Result start_reader(struct lmd_http *h, struct MHD_Connection *conn,
 				    struct lmd_job *j, int sse)
 {
+	float expo = 0;
+	int has_e = sse ? 1 : query_exposure(conn, &expo);
+	if (has_e < 0)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "exposure",
+				  "exposure: expected stops in -64..64");
 	struct reader *r = calloc(1, sizeof(*r));
 	if (!r)
 		return MHD_NO;
+	r->has_e = !has_e;
+	r->exposure = expo;
 	r->h = h;
 	r->job = j;
 	lmd_job_get(j);
@@ -463,15 +560,23 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (get && !strcmp(sub, "image.png")) {
 		atomic_store(&j->watched, 1); /* from now on its PNGs are encoded ahead */
-		ret = get_image(h, conn, j, 0);
+		ret = get_image(h, conn, j, IMAGE_PNG);
 	} else if (get && !strcmp(sub, "image.exr")) {
-		ret = get_image(h, conn, j, 1);
+		ret = get_image(h, conn, j, IMAGE_EXR);
+	} else if (get && !strcmp(sub, "image.f32")) {
+		ret = get_image(h, conn, j, IMAGE_F32);
+	} else if (get && !strcmp(sub, "stats.json")) {
+		char cd[96];
+		snprintf(cd, sizeof(cd), "attachment; filename=\"%s-stats.json\"", j->id);
+		const char *hdr[] = { "Content-Disposition", cd, NULL };
+		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), hdr);
 	} else if (get && !strcmp(sub, "stream")) {
 		atomic_store(&j->watched, 1);
 		ret = start_reader(h, conn, j, 0);
 	} else if (get && !strcmp(sub, "events")) {
 		ret = start_reader(h, conn, j, 1);
 	} else if (!*sub || !strcmp(sub, "image.png") || !strcmp(sub, "image.exr") ||
+		   !strcmp(sub, "image.f32") || !strcmp(sub, "stats.json") ||
 		   !strcmp(sub, "stream") || !strcmp(sub, "events")) {
 		ret = send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "%s not allowed here",
 				 method);
@@ -480,6 +585,28 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	}
 	lmd_job_put(j);
 	return ret;
+}
+
+/* GET /NAME.js or /NAME.css: a file of the web folder, read per request
+ * (NAME is letters, digits, '-' and '_' only, so nothing outside it). */
+static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *conn,
+				     const char *url)
+{
+	const char *name = url + 1, *dot = strrchr(name, '.');
+	size_t n = dot ? (size_t)(dot - name) : 0;
+	const char *type = !dot ? NULL : !strcmp(dot, ".js") ? "text/javascript; charset=utf-8"
+				 : !strcmp(dot, ".css") ? "text/css; charset=utf-8" : NULL;
+	char path[2048], err[512];
+	if (!type || !n || n > 64 || strspn(name, "abcdefghijklmnopqrstuvwxyz"
+						  "ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_") != n ||
+	    !h->c.web_dir)
+		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route %s", url);
+	snprintf(path, sizeof(path), "%s/%s", h->c.web_dir, name);
+	size_t len;
+	char *data = lm_read_file(path, &len, err, sizeof(err));
+	if (!data)
+		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no file %s", url);
+	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, NULL);
 }
 
 static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, const char *url,
@@ -503,6 +630,15 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	}
 	if (!strcmp(url, "/metrics"))
 		return send_metrics(h, conn);
+	if (!strcmp(url, "/v1/params")) {
+		if (!get)
+			return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET only");
+		json_t *d = lm_jobspec_describe();
+		return d ? send_json(conn, MHD_HTTP_OK, d, NULL)
+			 : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
+	}
+	if (get && !strchr(url + 1, '/') && (strstr(url, ".js") || strstr(url, ".css")))
+		return send_web_file(h, conn, url);
 	if (!strcmp(url, "/v1/scenes")) {
 		if (get)
 			return send_json(conn, MHD_HTTP_OK,

@@ -27,6 +27,7 @@ struct lmd_http_config {
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
 	const char *index_html;   /* the page at / (caller keeps it alive) */
 	size_t index_len;
+	const char *web_dir;      /* the page's .js and .css files, read per request (NULL: none) */
 	struct lmd_jobs *jobs;
 	struct lmd_queue *queue;
 	struct lmd_scenes *scenes;

@@ -3,6 +3,7 @@
  * unknown-field check and the range checks cannot drift apart. */
 #include "job_parse.h"
 #include "oracle.h"
+#include "render_json.h"
 #include "util.h"
 
 #include <errno.h>
@@ -197,4 +198,88 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 out:
 	json_decref(root);
 	return rc;
+}
+
+static const struct field *field_named(const char *name)
+{
+	for (size_t i = 0; i < sizeof(fields) / sizeof(fields[0]); i++)
+		if (!strcmp(name, fields[i].name))
+			return &fields[i];
+	return NULL;
+}
+
+/* {"type", "default", "min", "max"} for a numeric field of the table. */
+static json_t *describe_field(const char *name, json_t *def)
+{
+	const struct field *f = field_named(name);
+	json_t *o = json_pack("{s:s, s:o}", "type", f && f->type == F_INT ? "int" : "number",
+			      "default", def ? def : json_null());
+	if (f && o) {
+		json_object_set_new(o, "min", f->type == F_INT ? json_integer((json_int_t)f->lo)
+							       : json_real(f->lo));
+		json_object_set_new(o, "max", f->type == F_INT ? json_integer((json_int_t)f->hi)
+							       : json_real(f->hi));
+	}
+	return o;
+}
+
+json_t *lm_jobspec_describe(void)
+{
+	static const char *const common[] = { "width", "height", "vpls", "seed", "cube_size" };
+	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
+				      .visibility = LM_VIS_SHADOWMAP };
+	json_t *out = json_object(), *c = json_object(), *methods = json_array(), *d = NULL;
+	if (!out || !c || !methods || lm_render_params_resolve(&p, NULL, NULL, 0))
+		goto fail;
+	/* What lm_render_params_json reports for a method is its own budget:
+	 * the same function decides the fields of stats files and job
+	 * documents, so the form shows exactly those. */
+	d = lm_render_params_json(&p);
+	if (!d)
+		goto fail;
+	json_object_set_new(out, "default_method", json_string(lm_method_name(p.method)));
+	json_object_set_new(c, "visibility",
+			    json_pack("{s:s, s:[s, s], s:s}", "type", "enum", "values",
+				      lm_visibility_name(LM_VIS_SHADOWMAP),
+				      lm_visibility_name(LM_VIS_RAYTRACE), "default",
+				      lm_visibility_name(p.visibility)));
+	for (size_t i = 0; i < sizeof(common) / sizeof(common[0]); i++)
+		json_object_set_new(c, common[i],
+				    describe_field(common[i], json_incref(json_object_get(d, common[i]))));
+	json_object_set_new(json_object_get(c, "cube_size"), "visibility",
+			    json_string(lm_visibility_name(LM_VIS_SHADOWMAP)));
+	json_object_set_new(c, "dmin", describe_field("dmin", NULL));
+	json_object_set_new(c, "exposure", describe_field("exposure", NULL));
+	json_decref(d);
+	d = NULL;
+	for (int m = 0; m < LM_METHOD_COUNT; m++) {
+		struct lm_render_params q = { .method = m, .seed = 1,
+					      .visibility = LM_VIS_RAYTRACE };
+		const char *key;
+		json_t *v, *mp = json_object();
+		if (!mp || lm_render_params_resolve(&q, NULL, NULL, 0) ||
+		    !(d = lm_render_params_json(&q))) {
+			json_decref(mp);
+			goto fail;
+		}
+		json_object_foreach(d, key, v) {
+			const struct field *f = field_named(key);
+			if (!f || f->type == F_STR || json_object_get(c, key))
+				continue; /* method, visibility, the common fields */
+			json_object_set_new(mp, key, describe_field(key, json_incref(v)));
+		}
+		json_decref(d);
+		d = NULL;
+		json_array_append_new(methods, json_pack("{s:s, s:o}", "name", lm_method_name(m),
+							 "params", mp));
+	}
+	json_object_set_new(out, "common", c);
+	json_object_set_new(out, "methods", methods);
+	return out;
+fail:
+	json_decref(d);
+	json_decref(c);
+	json_decref(methods);
+	json_decref(out);
+	return NULL;
 }

@@ -17,6 +17,7 @@
 #define LM_JOB_PARSE_H
 
 #include <stddef.h>
+#include <jansson.h>
 #include "render.h"
 
 #define LM_JOBSPEC_NAME 128
@@ -35,5 +36,17 @@ struct lm_jobspec {
  * offending field ("" for the body as a whole) and a message in err. */
 int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char *field,
 		     size_t fieldlen, char *err, size_t errlen);
+
+/* What a job may say, for forms (GET /v1/params): a new object the caller
+ * owns, or NULL when out of memory:
+ *   {"default_method": "reference",
+ *    "common":  {"width": {"type": "int", "default": 512, "min": 1, "max": 4096}, ...},
+ *    "methods": [{"name": "mrcs", "params": {"rows": {...}, ...}}, ...]}
+ * Types are "int", "number" or "enum" (with "values"); a "default" of null
+ * means the scene's (dmin, exposure).  "common" fields apply to every
+ * method, except that cube_size says "visibility": "shadowmap".  The
+ * defaults are lm_render_params_resolve's and the ranges this parser's, so
+ * a form built from it submits what the CLI would render. */
+json_t *lm_jobspec_describe(void);
 
 #endif

@@ -276,6 +276,14 @@ json_t *lmd_job_json(struct lmd_job *j)
 			      seconds_json(j), "created", j->created);
 	json_t *params = lm_render_params_json(p);
 	json_object_set_new(o, "params", params);
+	if (!isnan(j->spec.exposure))
+		json_object_set_new(o, "exposure", json_real(j->spec.exposure));
+	json_t *tl = json_array();
+	for (int k = 0; k < j->ntimeline; k++)
+		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,
+						    (double)j->timeline[k].progress,
+						    (json_int_t)j->timeline[k].version));
+	json_object_set_new(o, "timeline", tl);
 	if (j->state == LMD_FAILED)
 		json_object_set_new(o, "error", json_string(j->error));
 	if (atomic_load(&j->cancel) && j->state == LMD_RUNNING)
@@ -290,6 +298,28 @@ json_t *lmd_job_json(struct lmd_job *j)
 					      (json_int_t)j->stats.progress_updates));
 	pthread_mutex_unlock(&j->mu);
 	return o;
+}
+
+/* Adds a timeline point unless the last is under the gap old (j->mu
+ * held); force: the job's end, always kept as the last point. */
+static void timeline_note(struct lmd_job *j, int force)
+{
+	double t = lm_now() - j->t_submit;
+	uint32_t v = j->frame ? (uint32_t)j->frame->version : 0;
+	int n = j->ntimeline;
+	if (n && !force && t - j->timeline[n - 1].t < j->timeline_gap &&
+	    v == j->timeline[n - 1].version)
+		return;
+	if (n == LMD_TIMELINE) {
+		for (int k = 1; 2 * k < n; k++)
+			j->timeline[k] = j->timeline[2 * k];
+		n = j->ntimeline = n / 2;
+		j->timeline_gap = j->timeline_gap > 0 ? 2 * j->timeline_gap : 0.05;
+	}
+	j->timeline[n].t = (float)t;
+	j->timeline[n].progress = (float)j->progress;
+	j->timeline[n].version = v;
+	j->ntimeline = n + 1;
 }
 
 /* Closes the current stage's clock and opens stage (j->mu held). */
@@ -311,6 +341,7 @@ void lmd_job_start(struct lmd_job *j)
 	j->state = LMD_RUNNING;
 	j->t_start = j->t_stage_start = lm_now();
 	snprintf(j->stage, sizeof(j->stage), "load");
+	timeline_note(j, 1);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
@@ -322,6 +353,7 @@ void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
 	enter_stage(j, stage);
 	if (progress > j->progress)
 		j->progress = progress < 1 ? progress : 1;
+	timeline_note(j, 0);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
@@ -347,6 +379,7 @@ void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
 		j->first_image = lm_now() - j->t_submit;
 	struct lmd_frame *old = j->frame;
 	j->frame = f;
+	timeline_note(j, 0);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
@@ -369,6 +402,7 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 			j->stats = *st;
 			j->has_stats = 1;
 		}
+		timeline_note(j, 1);
 	}
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);

@@ -47,6 +47,7 @@ const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t er
 void lmd_frame_put(struct lmd_frame *f);
 
 #define LMD_NSTAGES 7 /* load vpls gbuffer rows clustering columns encode */
+#define LMD_TIMELINE 96
 
 struct lmd_job {
 	atomic_int refs;
@@ -70,6 +71,12 @@ struct lmd_job {
 	struct lm_render_stats stats;
 	int has_stats;
 	struct lmd_frame *frame;    /* latest version, or NULL */
+	/* progress over time for plots: (seconds since submission, progress,
+	 * image version), at least timeline_gap apart; when full, every
+	 * other point goes and the gap doubles */
+	struct { float t, progress; uint32_t version; } timeline[LMD_TIMELINE];
+	int ntimeline;
+	double timeline_gap;
 	uint64_t seq;               /* bumped on every change */
 	struct lmd_job *next;       /* table list, under the table's lock */
 };
@@ -99,7 +106,8 @@ void lmd_jobs_counts(struct lmd_jobs *t, size_t counts[LMD_NSTATES]);
 /* Asks every running job to stop and wakes every waiter (shutdown). */
 void lmd_jobs_cancel_running(struct lmd_jobs *t);
 
-/* The job as JSON (id, state, stage, progress, seconds, error, ...). */
+/* The job as JSON (id, state, stage, progress, seconds, error, exposure,
+ * timeline [[t, progress, version], ...], ...). */
 json_t *lmd_job_json(struct lmd_job *j);
 /* Transitions; each broadcasts.  lmd_job_finish takes the stats (may be
  * NULL) and, for done, the final image (ownership passes to the job). */

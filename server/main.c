@@ -235,7 +235,9 @@ int main(int argc, char **argv)
 	}
 	struct lmd_http_config hc = { .host = o.host, .port = o.port,
 				      .max_upload = o.max_upload, .index_html = index_html,
-				      .index_len = index_len, .jobs = jobs, .queue = &queue,
+				      .index_len = index_len,
+				      .web_dir = o.web_dir ? o.web_dir : LM_SRCDIR "/server/web",
+				      .jobs = jobs, .queue = &queue,
 				      .scenes = scenes, .workers = workers };
 	http = lmd_http_start(&hc, err, sizeof(err));
 	if (!http) {

@@ -41,6 +41,7 @@ struct entry {
 	struct lm_bvh *bvh;
 	size_t bytes;        /* scene + BVH estimate */
 	size_t ntris;
+	json_t *lights;      /* what lights it, kept from its first load (NULL before) */
 	uint64_t generation;
 	int refs;            /* refs from lmd_scene_ref */
 	uint64_t last_used;
@@ -61,6 +62,20 @@ struct lmd_scenes {
 	size_t bytes, evictions;
 	uint64_t clock, next_generation, next_upload;
 };
+
+/* {"point", "spot", "directional", "emissive_triangles", "sun", "sky"}:
+ * the counts a scenes list shows; NULL when out of memory. */
+static json_t *lights_json(const struct lm_scene *sc)
+{
+	json_int_t n[3] = { 0, 0, 0 };
+	for (size_t i = 0; i < sc->nlights; i++)
+		if ((unsigned)sc->lights[i].type < 3)
+			n[sc->lights[i].type]++;
+	return json_pack("{s:I, s:I, s:I, s:I, s:b, s:b}", "point", n[LM_LIGHT_POINT], "spot",
+			 n[LM_LIGHT_SPOT], "directional", n[LM_LIGHT_DIRECTIONAL],
+			 "emissive_triangles", (json_int_t)sc->nemissive, "sun", sc->sky.has_sun,
+			 "sky", sc->sky.has_sky);
+}
 
 static size_t scene_bytes(const struct lm_scene *sc)
 {
@@ -111,6 +126,7 @@ static void entry_free(struct lmd_scenes *s, struct entry *e)
 {
 	unload(s, e);
 	pthread_mutex_destroy(&e->load_mu);
+	json_decref(e->lights);
 	free(e->glb);
 	free(e);
 }
@@ -244,6 +260,7 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 	e->scene = sc;
 	e->bvh = bvh;
 	e->ntris = sc->ntris;
+	e->lights = lights_json(sc);
 	e->bytes = scene_bytes(sc);
 
 	pthread_mutex_lock(&s->mu);
@@ -316,6 +333,8 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 	e->scene = sc;
 	e->bvh = bvh;
 	e->ntris = sc->ntris;
+	if (!e->lights)
+		e->lights = lights_json(sc);
 	e->bytes = scene_bytes(sc);
 	e->generation = s->next_generation++;
 	s->bytes += e->bytes;
@@ -458,12 +477,14 @@ json_t *lmd_scenes_list(struct lmd_scenes *s)
 		size_t nv = 0, bytes = e->bytes;
 		for (struct vpl_entry *v = e->vpls; v; v = v->next)
 			nv++, bytes += v->bytes;
-		json_array_append_new(
-			a, json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i}", "id", e->id,
-				     "name", e->name, "source", e->upload ? "upload" : "library",
-				     "resident", e->scene != NULL, "bytes", (json_int_t)bytes,
-				     "triangles", (json_int_t)e->ntris, "vpl_sets",
-				     (json_int_t)nv, "in_use", e->refs));
+		json_t *o = json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i}", "id", e->id,
+				      "name", e->name, "source", e->upload ? "upload" : "library",
+				      "resident", e->scene != NULL, "bytes", (json_int_t)bytes,
+				      "triangles", (json_int_t)e->ntris, "vpl_sets",
+				      (json_int_t)nv, "in_use", e->refs);
+		if (o && e->lights)
+			json_object_set(o, "lights", e->lights);
+		json_array_append_new(a, o);
 	}
 	pthread_mutex_unlock(&s->mu);
 	return a;

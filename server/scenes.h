@@ -70,7 +70,10 @@ void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r);
 int lmd_scenes_current(struct lmd_scenes *s, uint64_t generation);
 
 /* [{"id", "name", "source": "library"|"upload", "resident", "bytes",
- *   "triangles", "vpl_sets", "in_use"}, ...]; a new reference. */
+ *   "triangles", "vpl_sets", "in_use", "lights": {"point", "spot",
+ *   "directional", "emissive_triangles", "sun", "sky"}}, ...]; a new
+ * reference.  triangles is 0 and lights absent until the scene's first
+ * load. */
 json_t *lmd_scenes_list(struct lmd_scenes *s);
 /* Resident bytes, resident scene count, evictions so far. */
 void lmd_scenes_stats(struct lmd_scenes *s, size_t *bytes, size_t *resident,

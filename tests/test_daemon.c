@@ -9,6 +9,9 @@
  */
 #include "test.h"
 #include "image.h"
+#include "render.h"
+
+#include <jansson.h>
 
 #include <arpa/inet.h>
 #include <errno.h>
@@ -347,6 +350,93 @@ LM_TEST(daemon_submit_poll_images)
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
 
+/* What the web console reads: the served defaults, the float image, PNGs
+ * at another exposure, the stats download, scene lights, the page's files. */
+LM_TEST(daemon_console_endpoints)
+{
+	struct daemon d;
+	struct resp r, e;
+	char id[32], state[32], path[160], err[256];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "GET", "/v1/params", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "GET /v1/params");
+	json_t *pj = json_loadb(r.body, r.len, 0, NULL);
+	json_t *mrcs = NULL, *ref = NULL, *v;
+	size_t k;
+	json_array_foreach(json_object_get(pj, "methods"), k, v) {
+		const char *n = json_string_value(json_object_get(v, "name"));
+		if (n && !strcmp(n, "mrcs"))
+			mrcs = json_object_get(v, "params");
+		if (n && !strcmp(n, "reference"))
+			ref = json_object_get(v, "params");
+	}
+	LM_CHECK(json_array_size(json_object_get(pj, "methods")) == LM_METHOD_COUNT,
+		 "methods: %s", r.body);
+	LM_CHECK(mrcs && json_integer_value(json_object_get(json_object_get(mrcs, "rows"),
+							     "default")) == 300 &&
+			 json_integer_value(json_object_get(json_object_get(mrcs, "columns"),
+							    "default")) == 900,
+		 "mrcs defaults: %s", r.body);
+	LM_CHECK(ref && json_object_size(ref) == 0, "reference has no parameters of its own");
+	LM_CHECK(json_integer_value(json_object_get(json_object_get(json_object_get(pj, "common"),
+								     "cube_size"), "default")) == 512,
+		 "cube_size default: %s", r.body);
+	json_decref(pj);
+	resp_free(&r);
+
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s ended %s", id, state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.f32", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "f32");
+	LM_CHECK(r.len == 64 * 64 * 12 && header(&r, "X-Image-Width") &&
+			 atoi(header(&r, "X-Image-Width")) == 64,
+		 "image.f32: %zu bytes", r.len);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &e) == 0 && e.status == 200, "exr");
+	char exr[512];
+	snprintf(exr, sizeof(exr), "%s/console.exr", lm_test_tmpdir());
+	FILE *f = fopen(exr, "wb");
+	LM_CHECK(f && fwrite(e.body, 1, e.len, f) == e.len && fclose(f) == 0, "write %s", exr);
+	struct lm_image *img = lm_image_read_exr(exr, err, sizeof(err));
+	LM_CHECK(img, "%s", err);
+	LM_CHECK(!memcmp(img->rgb, r.body, r.len), "image.f32 differs from the EXR's pixels");
+	lm_image_free(img);
+	resp_free(&r);
+	resp_free(&e);
+
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && is_png(&r), "png");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?exposure=2", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &e) == 0 && is_png(&e), "png +2");
+	LM_CHECK(r.len != e.len || memcmp(r.body, e.body, r.len), "exposure=2 changed nothing");
+	char tag1[256];
+	snprintf(tag1, sizeof(tag1), "%s", header(&r, "ETag") ? header(&r, "ETag") : "");
+	LM_CHECK(header(&e, "ETag") && strcmp(tag1, header(&e, "ETag")),
+		 "same ETag at two exposures");
+	resp_free(&r);
+	resp_free(&e);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?exposure=x", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 400 &&
+			 strstr(r.body, "\"field\":\"exposure\""), "exposure=x: %d", r.status);
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/stats.json", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 header(&r, "Content-Disposition") && strstr(r.body, "\"timeline\":[[") &&
+			 strstr(r.body, "\"render_total\""), "stats.json: %d %s", r.status, r.body);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/v1/scenes", NULL, 0, NULL, 10, &r) == 0 &&
+			 strstr(r.body, "\"emissive_triangles\":2"), "scene lights: %s", r.body);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/app.js", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(header(&r, "Content-Type"), "javascript"), "app.js: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/..%2fMakefile.js", NULL, 0, NULL, 10, &r) == 0 &&
+			 r.status == 404, "a name outside the web folder: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
 /* The CLI's image for these arguments (cornell), or NULL with why set. */
 static struct lm_image *cli_image(const char *cli_args, char *why, size_t whylen)
 {
@@ -560,9 +650,19 @@ LM_TEST(daemon_stream_and_events)
 	for (const char *p = r.body; (p = memmem(p, r.len - (size_t)(p - r.body), "\x89PNG", 4)) != NULL;
 	     p++)
 		pngs++;
-	LM_NOTE("multipart stream: %d PNG parts", parts);
-	LM_CHECK(parts >= 2 && pngs == parts, "%d parts, %d PNGs", parts, pngs);
-	LM_CHECK(memmem(r.body, r.len, "--lmframe--", 11) != NULL, "no closing boundary");
+	LM_NOTE("multipart stream: %d PNG parts", pngs);
+	/* every PNG is closed at once by the next boundary and that part's
+	 * headers (the browser shows a part when it sees them); the last,
+	 * empty part ends the stream */
+	LM_CHECK(pngs >= 2 && parts == pngs + 1, "%d parts, %d PNGs", parts, pngs);
+	static const char iend[] = "IEND\xae\x42\x60\x82\r\n--lmframe\r\nContent-Type: image/png\r\n\r\n";
+	int closed = 0;
+	for (const char *p = r.body; (p = memmem(p, r.len - (size_t)(p - r.body), iend,
+						 sizeof(iend) - 1)) != NULL; p++)
+		closed++;
+	LM_CHECK(closed == pngs, "%d of %d PNGs closed by the next part's headers", closed, pngs);
+	LM_CHECK(r.len > 15 && !memcmp(r.body + r.len - 15, "\r\n--lmframe--\r\n", 15),
+		 "no closing boundary at the end");
 	resp_free(&r);
 	/* the job is done: the event feed sends the final state and ends */
 	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
