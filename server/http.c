@@ -25,6 +25,8 @@
  * SSE reader states, each holding a job reference until MHD frees them.
  */
 #include "http.h"
+#include "http_gate.h"
+#include "http_park.h"
 #include "image.h"
 #include "jobs.h"
 #include "job_parse.h"
@@ -42,11 +44,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 struct lmd_http {
 	struct lmd_http_config c;
 	struct MHD_Daemon *d;
-	atomic_int draining;
+	struct lmd_gate *gate;
+	struct lmd_park *park;
+	atomic_int draining;     /* no new jobs; long-polls and streams end */
+	atomic_int stopping;     /* SSE feeds send their last event and end */
+	atomic_int readers;      /* streams and feeds not yet freed by MHD */
 	atomic_ulong requests;
 	double started;
 };
@@ -55,6 +62,8 @@ struct req {
 	char *body;
 	size_t len, cap, limit;
 	int too_big, rejected;
+	double body_deadline;    /* monotonic: the body must be in by then */
+	double wait_deadline;    /* a long-poll's end, 0 until it first waits */
 };
 
 /* --- responses --- */
@@ -68,6 +77,9 @@ static enum MHD_Result send_buf(struct MHD_Connection *conn, unsigned status, co
 		return MHD_NO;
 	MHD_add_response_header(r, "Content-Type", type);
 	MHD_add_response_header(r, "Cache-Control", "no-store");
+	/* Every request passes the gate's checks (http_gate.h): none rides
+	 * on a kept-alive connection past them. */
+	MHD_add_response_header(r, MHD_HTTP_HEADER_CONNECTION, "close");
 	for (; headers && headers[0]; headers += 2)
 		MHD_add_response_header(r, headers[0], headers[1]);
 	enum MHD_Result ret = MHD_queue_response(conn, status, r);
@@ -158,6 +170,19 @@ static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *c
 	fprintf(f, "# TYPE lumatrix_vpl_cache_hits_total counter\nlumatrix_vpl_cache_hits_total %zu\n"
 		   "# TYPE lumatrix_vpl_cache_misses_total counter\nlumatrix_vpl_cache_misses_total %zu\n",
 		m.vpl_cache_hits, m.vpl_cache_misses);
+	struct lmd_gate_stats gs;
+	lmd_gate_stats(h->gate, &gs);
+	fprintf(f, "# HELP lumatrix_http_connections_pending Connections still sending their headers.\n"
+		   "# TYPE lumatrix_http_connections_pending gauge\nlumatrix_http_connections_pending %zu\n"
+		   "# TYPE lumatrix_http_connections_accepted_total counter\nlumatrix_http_connections_accepted_total %zu\n"
+		   "# HELP lumatrix_http_connections_refused_total Connections closed by the gate, by reason.\n"
+		   "# TYPE lumatrix_http_connections_refused_total counter\n"
+		   "lumatrix_http_connections_refused_total{reason=\"limit\"} %zu\n"
+		   "lumatrix_http_connections_refused_total{reason=\"framing\"} %zu\n"
+		   "lumatrix_http_connections_refused_total{reason=\"header_timeout\"} %zu\n"
+		   "# TYPE lumatrix_http_requests_waiting gauge\nlumatrix_http_requests_waiting %zu\n",
+		gs.pending, gs.accepted, gs.refused_limit, gs.refused_framing, gs.timed_out,
+		lmd_park_count(h->park));
 	fprintf(f, "# TYPE lumatrix_http_requests_total counter\nlumatrix_http_requests_total %lu\n"
 		   "# TYPE lumatrix_uptime_seconds gauge\nlumatrix_uptime_seconds %.3f\n",
 		(unsigned long)atomic_load(&h->requests), lm_now() - h->started);
@@ -286,10 +311,28 @@ static void *frame_f32(const struct lmd_frame *f, size_t *len)
 	return b;
 }
 
+/* A version number: decimal digits only (strtoull would read "-1" as
+ * 2^64 - 1 and skip leading spaces). */
+static int parse_version(const char *s, uint64_t *out)
+{
+	uint64_t v = 0;
+	if (!*s)
+		return -1;
+	for (; *s; s++) {
+		if (*s < '0' || *s > '9' || v > (UINT64_MAX - (uint64_t)(*s - '0')) / 10)
+			return -1;
+		v = v * 10 + (uint64_t)(*s - '0');
+	}
+	*out = v;
+	return 0;
+}
+
 /* GET image.png / image.exr / image.f32, optionally long-polling with
- * ?after=V; image.png takes ?exposure=E. */
+ * ?after=V; image.png takes ?exposure=E.  While nothing newer exists a
+ * long-poll's connection is parked (http_park.h) and this runs again at
+ * each change of the job, until the wait's deadline. */
 static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn,
-				 struct lmd_job *j, enum image_kind kind)
+				 struct req *rq, struct lmd_job *j, enum image_kind kind)
 {
 	int exr = kind == IMAGE_EXR;
 	float expo = 0;
@@ -303,11 +346,10 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 	struct lmd_frame *f;
 	char err[512], *end;
 	if (after_s) {
-		errno = 0;
-		unsigned long long after = strtoull(after_s, &end, 10);
-		if (errno || end == after_s || *end)
+		uint64_t after;
+		if (parse_version(after_s, &after))
 			return send_error(conn, MHD_HTTP_BAD_REQUEST, "after",
-					  "after: expected a version number");
+					  "after: expected a version number (0 or more)");
 		double tmo = h->c.longpoll_max;
 		if (tmo_s) {
 			double t = strtod(tmo_s, &end);
@@ -317,7 +359,17 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 			if (t < tmo)
 				tmo = t;
 		}
-		f = lmd_job_wait_frame(j, after, tmo);
+		double now = lm_now();
+		if (!rq->wait_deadline)
+			rq->wait_deadline = now + tmo;
+		uint64_t seq = lmd_job_seq(j); /* before looking: no change is missed */
+		f = lmd_job_frame(j);
+		if ((!f || f->version <= after) && !lmd_job_finished(j) &&
+		    now < rq->wait_deadline && !atomic_load(&h->draining)) {
+			lmd_frame_put(f);
+			lmd_park_add(h->park, conn, j, seq, rq->wait_deadline);
+			return MHD_YES;
+		}
 		if (!f || f->version <= after) {
 			char v[32];
 			snprintf(v, sizeof(v), "%llu", (unsigned long long)(f ? f->version : 0));
@@ -378,11 +430,13 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 	return ret;
 }
 
-/* A streaming reader: a multipart PNG stream or an SSE feed.  Runs on the
- * connection's own thread; blocks at most 1 s per call in a wait. */
+/* A streaming reader: a multipart PNG stream or an SSE feed.  Runs on an
+ * MHD pool thread and never blocks: when there is nothing to send it
+ * parks the connection until the job changes or a keep-alive is due. */
 struct reader {
 	struct lmd_http *h;
 	struct lmd_job *job;
+	struct MHD_Connection *conn;
 	int sse;
 	char *buf;       /* pending bytes */
 	size_t len, off;
@@ -394,9 +448,12 @@ struct reader {
 	float exposure;
 };
 
+#define SSE_KEEPALIVE 15.0 /* seconds of silence before a comment line */
+
 static void reader_free(void *cls)
 {
 	struct reader *r = cls;
+	atomic_fetch_sub(&r->h->readers, 1);
 	lmd_job_put(r->job);
 	free(r->buf);
 	free(r);
@@ -419,13 +476,14 @@ static void reader_set(struct reader *r, char *buf, size_t len)
  * own headers in front: the first version is on screen as soon as it is
  * sent, not when the second one exists.  Part headers therefore carry only
  * Content-Type (lengths and versions are not known ahead); the stream ends
- * with an empty last part and the closing boundary. */
+ * with an empty last part and the closing boundary.  Returns 0 when there
+ * is nothing new (the caller parks). */
 #define PART_HEAD "Content-Type: image/png\r\n\r\n"
 #define PART_NEXT "\r\n--lmframe\r\n" PART_HEAD
-static void stream_next(struct reader *r)
+static int stream_next(struct reader *r)
 {
-	struct lmd_frame *f = lmd_job_wait_frame(r->job, r->last, 1.0);
-	int finished = lmd_job_finished(r->job);
+	struct lmd_frame *f = lmd_job_frame(r->job);
+	int finished = lmd_job_finished(r->job), made = 1;
 	if (f && f->version > r->last) {
 		char err[256];
 		size_t plen;
@@ -452,48 +510,61 @@ static void stream_next(struct reader *r)
 		if (b)
 			reader_set(r, b, strlen(b));
 		r->done = 1;
+	} else {
+		made = 0;
 	}
 	lmd_frame_put(f);
+	return made;
 }
 
-static void sse_next(struct reader *r)
+/* The job as one SSE event: "end" once it has finished (or the daemon
+ * stops: the last word a watcher gets), else "progress". */
+static void sse_event(struct reader *r, int end)
 {
-	uint64_t seq = lmd_job_wait_change(r->job, r->last, 1.0);
+	json_t *j = lmd_job_json(r->job);
+	char *s = j ? json_dumps(j, JSON_COMPACT) : NULL;
+	json_decref(j);
+	char *b = NULL;
+	if (s && asprintf(&b, "event: %s\ndata: %s\n\n", end ? "end" : "progress", s) < 0)
+		b = NULL;
+	free(s);
+	if (b)
+		reader_set(r, b, strlen(b));
+	r->done = end;
+}
+
+static int sse_next(struct reader *r, uint64_t seq)
+{
 	int finished = lmd_job_finished(r->job);
 	if (seq != r->last || finished || r->last == 0) {
 		r->last = seq ? seq : 1;
-		json_t *j = lmd_job_json(r->job);
-		char *s = json_dumps(j, JSON_COMPACT);
-		json_decref(j);
-		char *b = NULL;
-		if (s && asprintf(&b, "event: %s\ndata: %s\n\n", finished ? "end" : "progress", s) < 0)
-			b = NULL;
-		free(s);
-		if (b)
-			reader_set(r, b, strlen(b));
-		r->done = finished;
-	} else if (atomic_load(&r->h->draining)) {
-		r->done = 1;
-	} else if (lm_now() - r->last_write > 15) {
+		sse_event(r, finished);
+	} else if (atomic_load(&r->h->stopping)) {
+		sse_event(r, 1);
+	} else if (lm_now() - r->last_write >= SSE_KEEPALIVE) {
 		char *b = strdup(": keep-alive\n\n");
 		if (b)
 			reader_set(r, b, strlen(b));
+		r->last_write = lm_now();
+	} else {
+		return 0;
 	}
+	return 1;
 }
 
 static ssize_t reader_cb(void *cls, uint64_t pos, char *buf, size_t max)
 {
 	struct reader *r = cls;
 	(void)pos;
-	for (int tries = 0; r->off >= r->len; tries++) {
+	while (r->off >= r->len) {
 		if (r->done)
 			return MHD_CONTENT_READER_END_OF_STREAM;
-		if (tries == 2)
-			return 0; /* nothing new yet: MHD calls again (thread per connection) */
-		if (r->sse)
-			sse_next(r);
-		else
-			stream_next(r);
+		uint64_t seq = lmd_job_seq(r->job); /* before looking: no change is missed */
+		if (!(r->sse ? sse_next(r, seq) : stream_next(r))) {
+			double wake = r->sse ? r->last_write + SSE_KEEPALIVE : lm_now() + 60;
+			lmd_park_add(r->h->park, r->conn, r->job, seq, wake);
+			return 0; /* MHD calls again once resumed */
+		}
 	}
 	size_t n = r->len - r->off < max ? r->len - r->off : max;
 	memcpy(buf, r->buf + r->off, n);
@@ -517,7 +588,9 @@ static enum MHD_Result start_reader(struct lmd_http *h, struct MHD_Connection *c
 	r->exposure = expo;
 	r->h = h;
 	r->job = j;
+	r->conn = conn;
 	lmd_job_get(j);
+	atomic_fetch_add(&h->readers, 1);
 	r->sse = sse;
 	r->last_write = lm_now();
 	struct MHD_Response *resp =
@@ -531,13 +604,14 @@ static enum MHD_Result start_reader(struct lmd_http *h, struct MHD_Connection *c
 				sse ? "text/event-stream"
 				    : "multipart/x-mixed-replace; boundary=lmframe");
 	MHD_add_response_header(resp, "Cache-Control", "no-store");
+	MHD_add_response_header(resp, MHD_HTTP_HEADER_CONNECTION, "close");
 	enum MHD_Result ret = MHD_queue_response(conn, MHD_HTTP_OK, resp);
 	MHD_destroy_response(resp);
 	return ret;
 }
 
 static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn,
-				 const char *method, const char *rest)
+				 const char *method, const char *rest, struct req *rq)
 {
 	char id[40];
 	const char *slash = strchr(rest, '/');
@@ -560,11 +634,11 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (get && !strcmp(sub, "image.png")) {
 		atomic_store(&j->watched, 1); /* from now on its PNGs are encoded ahead */
-		ret = get_image(h, conn, j, IMAGE_PNG);
+		ret = get_image(h, conn, rq, j, IMAGE_PNG);
 	} else if (get && !strcmp(sub, "image.exr")) {
-		ret = get_image(h, conn, j, IMAGE_EXR);
+		ret = get_image(h, conn, rq, j, IMAGE_EXR);
 	} else if (get && !strcmp(sub, "image.f32")) {
-		ret = get_image(h, conn, j, IMAGE_F32);
+		ret = get_image(h, conn, rq, j, IMAGE_F32);
 	} else if (get && !strcmp(sub, "stats.json")) {
 		char cd[96];
 		snprintf(cd, sizeof(cd), "attachment; filename=\"%s-stats.json\"", j->id);
@@ -664,7 +738,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET or POST");
 	}
 	if (!strncmp(url, "/v1/jobs/", 9))
-		return job_route(h, conn, method, url + 9);
+		return job_route(h, conn, method, url + 9, rq);
 	return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route %s", url);
 }
 
@@ -682,6 +756,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
 			return MHD_NO;
 		*con_cls = rq;
 		atomic_fetch_add(&h->requests, 1);
+		rq->body_deadline = lm_now() + h->c.body_timeout;
 		rq->limit = !strcmp(url, "/v1/scenes") ? h->c.max_upload : h->c.max_body;
 		const char *cl = MHD_lookup_connection_value(conn, MHD_HEADER_KIND,
 							     MHD_HTTP_HEADER_CONTENT_LENGTH);
@@ -698,6 +773,12 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *conn, const 
 	if (*upload_data_size) {
 		size_t n = *upload_data_size;
 		*upload_data_size = 0;
+		/* MHD's timeout restarts with every byte; this one does not. */
+		if (lm_now() > rq->body_deadline) {
+			lmd_log(LMD_LOG_INFO, "request body too slow", "url=%s bytes=%zu", url,
+				rq->len);
+			return MHD_NO; /* closes the connection */
+		}
 		if (rq->too_big || rq->len + n > rq->limit) {
 			rq->too_big = 1;
 			return MHD_YES;
@@ -746,17 +827,18 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
 	lmd_log(LMD_LOG_WARN, "http", "detail=\"%s\"", msg);
 }
 
+static int hand_off(void *ud, int fd, const struct sockaddr *sa, socklen_t len)
+{
+	struct lmd_http *h = ud;
+	/* MHD closes fd itself when it cannot take it (its limits) */
+	return MHD_add_connection(h->d, fd, sa, len) == MHD_YES ? 0 : -1;
+}
+
 struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size_t errlen)
 {
 	struct lmd_http *h = calloc(1, sizeof(*h));
-	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)c->port) };
 	if (!h) {
 		lm_seterr(err, errlen, "out of memory");
-		return NULL;
-	}
-	if (inet_pton(AF_INET, c->host, &sa.sin_addr) != 1) {
-		lm_seterr(err, errlen, "--listen: '%s' is not an IPv4 address", c->host);
-		free(h);
 		return NULL;
 	}
 	h->c = *c;
@@ -766,33 +848,77 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 		h->c.max_upload = 64u << 20;
 	if (!(h->c.longpoll_max > 0))
 		h->c.longpoll_max = 30;
+	if (h->c.threads <= 0)
+		h->c.threads = 4;
+	if (!h->c.max_connections)
+		h->c.max_connections = 4096;
+	if (!h->c.max_per_ip)
+		h->c.max_per_ip = 256;
+	if (!(h->c.body_timeout > 0))
+		h->c.body_timeout = 60;
+	if (!(h->c.idle_timeout > 0))
+		h->c.idle_timeout = 30;
 	h->started = lm_now();
-	h->d = MHD_start_daemon(MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_THREAD_PER_CONNECTION |
-					MHD_USE_ERROR_LOG,
-				(uint16_t)c->port, NULL, NULL, on_request, h,
-				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
-				MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&sa,
-				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
-				MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)120,
-				MHD_OPTION_END);
-	if (!h->d) {
-		lm_seterr(err, errlen, "cannot listen on %s:%d (in use, or no permission)",
-			  c->host, c->port);
+	if (!(h->park = lmd_park_start(err, errlen))) {
 		free(h);
 		return NULL;
 	}
+	/* The gate owns the listening socket; MHD only gets sockets whose
+	 * headers have arrived and passed its checks. */
+	h->d = MHD_start_daemon(MHD_USE_EPOLL_INTERNAL_THREAD | MHD_USE_NO_LISTEN_SOCKET |
+					MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG,
+				0, NULL, NULL, on_request, h,
+				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
+				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+				MHD_OPTION_THREAD_POOL_SIZE, (unsigned)h->c.threads,
+				MHD_OPTION_CONNECTION_LIMIT, (unsigned)h->c.max_connections,
+				MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)h->c.max_per_ip,
+				MHD_OPTION_CONNECTION_TIMEOUT,
+				(unsigned)(h->c.idle_timeout + 0.999),
+				MHD_OPTION_END);
+	if (!h->d) {
+		lm_seterr(err, errlen, "cannot start libmicrohttpd");
+		lmd_park_stop(h->park);
+		free(h);
+		return NULL;
+	}
+	struct lmd_gate_config gc = { .host = c->host, .port = c->port,
+				      .max_pending = h->c.max_connections,
+				      .max_per_ip = h->c.max_per_ip,
+				      .header_timeout = h->c.header_timeout,
+				      .hand_off = hand_off, .ud = h };
+	if (!(h->gate = lmd_gate_start(&gc, err, errlen))) {
+		MHD_stop_daemon(h->d);
+		lmd_park_stop(h->park);
+		free(h);
+		return NULL;
+	}
+	lmd_jobs_set_notify(h->c.jobs, lmd_park_kick, h->park);
 	return h;
 }
 
 void lmd_http_drain(struct lmd_http *h)
 {
 	atomic_store(&h->draining, 1);
+	lmd_park_flush(h->park);
 }
 
 void lmd_http_stop(struct lmd_http *h)
 {
 	if (!h)
 		return;
+	atomic_store(&h->draining, 1);
+	atomic_store(&h->stopping, 1);
+	lmd_park_close(h->park);
+	/* Give every stream and feed time to send its last bytes: MHD closes
+	 * the sockets of whatever is left. */
+	for (double t0 = lm_now(); atomic_load(&h->readers) > 0 && lm_now() - t0 < 3;) {
+		struct timespec ts = { 0, 10 * 1000 * 1000 };
+		nanosleep(&ts, NULL);
+	}
+	lmd_gate_stop(h->gate);
+	lmd_jobs_set_notify(h->c.jobs, NULL, NULL);
 	MHD_stop_daemon(h->d);
+	lmd_park_stop(h->park);
 	free(h);
 }

@@ -1,12 +1,17 @@
 /* http.h -- the daemon's HTTP API on libmicrohttpd (routes in http.c).
  *
- * Threads: MHD runs a listening thread and one thread per connection
- * (MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_THREAD_PER_CONNECTION), so a
- * long-poll, a multipart stream or an SSE feed blocks only its own
- * connection.  Handlers never wait on a render: they read job state and
- * the latest image version, and wait (bounded) on a job's condition
- * variable at most.  Per-request state is allocated on the first call of
- * the access handler and freed in the completion callback.
+ * Threads: the gate (http_gate.h) accepts connections and holds them
+ * until their headers are in and well framed, then hands them to MHD,
+ * which serves them from a pool of epoll threads (MHD_USE_EPOLL_INTERNAL_
+ * THREAD with MHD_OPTION_THREAD_POOL_SIZE), each thread many connections.
+ * So no handler blocks: they read job state and the latest image version,
+ * and a long-poll, a multipart stream or an SSE feed with nothing to send
+ * suspends its connection until the job changes (http_park.h).  Limits:
+ * connections in MHD in total and per client address, an idle timeout,
+ * and a deadline for each request's body counted from its headers.
+ * Per-request state is allocated on the first call of the access handler
+ * and freed in the completion callback.  Every response closes its
+ * connection, so every request meets the gate.
  */
 #ifndef LMD_HTTP_H
 #define LMD_HTTP_H
@@ -25,6 +30,12 @@ struct lmd_http_config {
 	size_t max_body;          /* job request bodies (0: 64 KiB) */
 	size_t max_upload;        /* .glb uploads (0: 64 MiB) */
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
+	int threads;              /* MHD pool threads (0: 4) */
+	size_t max_connections;   /* held by the gate plus served by MHD, each (0: 4096) */
+	size_t max_per_ip;        /* connections from one client address, each (0: 256) */
+	double header_timeout;    /* seconds for a request's line and headers (0: 10) */
+	double body_timeout;      /* seconds for its body, from the headers' end (0: 60) */
+	double idle_timeout;      /* seconds of silence before MHD closes (0: 30) */
 	const char *index_html;   /* the page at / (caller keeps it alive) */
 	size_t index_len;
 	const char *web_dir;      /* the page's .js and .css files, read per request (NULL: none) */
@@ -37,9 +48,13 @@ struct lmd_http_config {
 /* Binds and starts serving.  Returns NULL with err set (address in use,
  * ...). */
 struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size_t errlen);
-/* Refuses new jobs from now on (503) and ends streams at their next wake. */
+/* Refuses new jobs from now on (503), answers waiting long-polls and ends
+ * multipart streams; SSE feeds keep going until their job ends (shutdown
+ * cancels every job), so each watcher gets the final event. */
 void lmd_http_drain(struct lmd_http *h);
-/* Stops MHD (joins its threads) and frees h. */
+/* Sends every SSE feed still open its last event and waits (up to 3 s)
+ * for the streams to end, then stops the gate and MHD (joining their
+ * threads) and frees h. */
 void lmd_http_stop(struct lmd_http *h);
 
 #endif

@@ -17,7 +17,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/random.h>
 #include <time.h>
+#include <unistd.h>
 
 static const char *const state_names[LMD_NSTATES] = { "queued", "running", "done", "failed",
 						     "cancelled" };
@@ -33,8 +35,27 @@ struct lmd_jobs {
 	pthread_mutex_t mu;
 	struct lmd_job *head;
 	uint64_t next_id;
+	char id_prefix[16];         /* this run's random part of every id */
 	double retention;
+	pthread_mutex_t notify_mu;  /* guards notify, notify_ud */
+	void (*notify)(void *);
+	void *notify_ud;
 };
+
+/* Tells the table's listener that a job changed (no job's mu held). */
+static void notify_table(struct lmd_jobs *t)
+{
+	pthread_mutex_lock(&t->notify_mu);
+	if (t->notify)
+		t->notify(t->notify_ud);
+	pthread_mutex_unlock(&t->notify_mu);
+}
+
+static void notify(struct lmd_job *j)
+{
+	if (j->table)
+		notify_table(j->table);
+}
 
 /* --- frames --- */
 
@@ -95,8 +116,21 @@ struct lmd_jobs *lmd_jobs_create(double retention)
 	if (!t)
 		return NULL;
 	pthread_mutex_init(&t->mu, NULL);
+	pthread_mutex_init(&t->notify_mu, NULL);
 	t->next_id = 1;
 	t->retention = retention;
+	/* Ids must not repeat across restarts (an old link would show another
+	 * job's image): each run draws 40 random bits, falling back on the
+	 * clock and pid where getrandom fails. */
+	unsigned char r[5];
+	if (getrandom(r, sizeof(r), 0) != (ssize_t)sizeof(r)) {
+		uint64_t x = (uint64_t)time(NULL) * 1000003u ^ (uint64_t)getpid() << 20 ^
+			     (uint64_t)(lm_now() * 1e6);
+		for (int i = 0; i < 5; i++)
+			r[i] = (unsigned char)(x >> (8 * i));
+	}
+	snprintf(t->id_prefix, sizeof(t->id_prefix), "%02x%02x%02x%02x%02x", r[0], r[1], r[2],
+		 r[3], r[4]);
 	return t;
 }
 
@@ -110,7 +144,21 @@ void lmd_jobs_destroy(struct lmd_jobs *t)
 		lmd_job_put(j);
 	}
 	pthread_mutex_destroy(&t->mu);
+	pthread_mutex_destroy(&t->notify_mu);
 	free(t);
+}
+
+void lmd_jobs_set_notify(struct lmd_jobs *t, void (*fn)(void *), void *ud)
+{
+	pthread_mutex_lock(&t->notify_mu);
+	t->notify = fn;
+	t->notify_ud = ud;
+	pthread_mutex_unlock(&t->notify_mu);
+}
+
+const char *lmd_jobs_id_prefix(struct lmd_jobs *t)
+{
+	return t->id_prefix;
 }
 
 struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
@@ -132,7 +180,9 @@ struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
 	j->created = (double)time(NULL);
 	j->t_submit = lm_now();
 	pthread_mutex_lock(&t->mu);
-	snprintf(j->id, sizeof(j->id), "j-%llu", (unsigned long long)t->next_id++);
+	snprintf(j->id, sizeof(j->id), "j-%s-%llu", t->id_prefix,
+		 (unsigned long long)t->next_id++);
+	j->table = t;
 	j->next = t->head;
 	t->head = j;
 	pthread_mutex_unlock(&t->mu);
@@ -232,6 +282,7 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 		pthread_mutex_unlock(&j->mu);
 	}
 	pthread_mutex_unlock(&t->mu);
+	notify_table(t);
 }
 
 static json_t *seconds_json(struct lmd_job *j)
@@ -345,6 +396,7 @@ void lmd_job_start(struct lmd_job *j)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
+	notify(j);
 }
 
 void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
@@ -357,6 +409,7 @@ void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
+	notify(j);
 }
 
 void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
@@ -383,6 +436,7 @@ void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
+	notify(j);
 	lmd_frame_put(old);
 }
 
@@ -407,6 +461,7 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
+	notify(j);
 }
 
 int lmd_job_cancel(struct lmd_job *j)
@@ -423,6 +478,7 @@ int lmd_job_cancel(struct lmd_job *j)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
+	notify(j);
 	return r;
 }
 
@@ -463,6 +519,14 @@ struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double t
 		atomic_fetch_add(&f->refs, 1);
 	pthread_mutex_unlock(&j->mu);
 	return f;
+}
+
+uint64_t lmd_job_seq(struct lmd_job *j)
+{
+	pthread_mutex_lock(&j->mu);
+	uint64_t s = j->seq;
+	pthread_mutex_unlock(&j->mu);
+	return s;
 }
 
 uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout)

@@ -79,6 +79,7 @@ struct lmd_job {
 	double timeline_gap;
 	uint64_t seq;               /* bumped on every change */
 	struct lmd_job *next;       /* table list, under the table's lock */
+	struct lmd_jobs *table;     /* told of every change (lmd_jobs_set_notify) */
 };
 
 struct lmd_jobs;
@@ -87,6 +88,12 @@ struct lmd_jobs;
 struct lmd_jobs *lmd_jobs_create(double retention);
 /* Drops the table's references. */
 void lmd_jobs_destroy(struct lmd_jobs *t);
+/* fn(ud) is called after every change of any job (state, stage, progress,
+ * image, cancel), from the thread that made it, with no job lock held;
+ * it must be quick.  NULL: none.  Returns after any call in progress. */
+void lmd_jobs_set_notify(struct lmd_jobs *t, void (*fn)(void *), void *ud);
+/* The random part of this run's ids ("j-PREFIX-N"), 10 hex digits. */
+const char *lmd_jobs_id_prefix(struct lmd_jobs *t);
 
 /* A new queued job with a reference for the caller (and one for the
  * table); NULL when out of memory. */
@@ -125,6 +132,8 @@ struct lmd_frame *lmd_job_frame(struct lmd_job *j);
  * finished, or timeout seconds pass.  Returns the latest frame (a new
  * reference) or NULL if there is none. */
 struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double timeout);
+/* j->seq now. */
+uint64_t lmd_job_seq(struct lmd_job *j);
 /* Waits until j->seq differs from seq or timeout passes; returns the new seq. */
 uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout);
 int lmd_job_finished(struct lmd_job *j);

@@ -7,6 +7,8 @@
  *             [--retention SECONDS] [--gl auto|egl|osmesa]
  *             [--scene-dir DIR] [--web-dir DIR] [--max-upload BYTES]
  *             [--threads N] [--log-level debug|info|warn|error]
+ *             [--http-threads N] [--max-connections N]
+ *             [--max-connections-per-ip N] [--header-timeout SECONDS]
  *
  * Threads: main blocks SIGTERM/SIGINT/SIGPIPE before starting anything, so
  * every thread inherits the mask, and then waits for a signal with
@@ -16,6 +18,9 @@
  * columns), join the render threads, then stop HTTP (streams end once
  * their job has ended).  The daemon writes no files, so nothing can be
  * left half-written.  Only main reads the environment (none so far).
+ * At start it raises its descriptor limit to the hard limit: every
+ * connection is one, and --max-connections counts twice (the gate's and
+ * MHD's).
  */
 #include "gl.h"
 #include "http.h"
@@ -31,6 +36,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <time.h>
 
 #ifndef LM_SRCDIR
@@ -42,6 +48,9 @@ struct options {
 	int port;
 	int render_threads, cpu_threads, job_threads, encode_threads;
 	size_t max_queued, memory_budget, max_upload;
+	int http_threads;
+	size_t max_connections, max_per_ip;
+	double header_timeout;
 	double retention;
 	int gl_api;
 	const char *scene_dir, *web_dir;
@@ -65,7 +74,11 @@ static void usage(FILE *f)
 		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
 		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
 		"  --web-dir DIR          folder holding index.html (default: the source's server/web)\n"
-		"  --log-level debug|info|warn|error  (default info)\n");
+		"  --log-level debug|info|warn|error  (default info)\n"
+		"  --http-threads N       HTTP threads, each serving many connections (default 4)\n"
+		"  --max-connections N    connections sending headers, and connections served (default 4096 each)\n"
+		"  --max-connections-per-ip N  of those, from one client address (default 256 each)\n"
+		"  --header-timeout S     seconds a request's line and headers may take (default 10)\n");
 }
 
 static int parse_size(const char *s, size_t *out)
@@ -150,6 +163,26 @@ static int parse_options(int argc, char **argv, struct options *o)
 				fprintf(stderr, "lumatrixd: %s: expected bytes (k, M, G suffix), got '%s'\n", a, v);
 				return -1;
 			}
+		} else if (!strcmp(a, "--http-threads")) {
+			if (parse_int(v, 1, 256, &n)) {
+				fprintf(stderr, "lumatrixd: --http-threads: expected 1..256, got '%s'\n", v);
+				return -1;
+			}
+			o->http_threads = (int)n;
+		} else if (!strcmp(a, "--max-connections") ||
+			   !strcmp(a, "--max-connections-per-ip")) {
+			if (parse_int(v, 1, 1000000, &n)) {
+				fprintf(stderr, "lumatrixd: %s: expected 1..1000000, got '%s'\n", a, v);
+				return -1;
+			}
+			*(strlen(a) > 17 ? &o->max_per_ip : &o->max_connections) = (size_t)n;
+		} else if (!strcmp(a, "--header-timeout")) {
+			char *end;
+			o->header_timeout = strtod(v, &end);
+			if (end == v || *end || !(o->header_timeout > 0) || o->header_timeout > 3600) {
+				fprintf(stderr, "lumatrixd: --header-timeout: expected seconds in (0, 3600], got '%s'\n", v);
+				return -1;
+			}
 		} else if (!strcmp(a, "--retention")) {
 			char *end;
 			o->retention = strtod(v, &end);
@@ -201,6 +234,13 @@ int main(int argc, char **argv)
 	if (parse_options(argc, argv, &o))
 		return 2;
 	lmd_log_set_level(o.log_level);
+	struct rlimit nofile;
+	if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur < nofile.rlim_max) {
+		nofile.rlim_cur = nofile.rlim_max;
+		if (setrlimit(RLIMIT_NOFILE, &nofile))
+			lmd_log(LMD_LOG_WARN, "cannot raise the descriptor limit", "error=\"%s\"",
+				strerror(errno));
+	}
 
 	sigemptyset(&sigs);
 	sigaddset(&sigs, SIGTERM);
@@ -238,7 +278,11 @@ int main(int argc, char **argv)
 				      .index_len = index_len,
 				      .web_dir = o.web_dir ? o.web_dir : LM_SRCDIR "/server/web",
 				      .jobs = jobs, .queue = &queue,
-				      .scenes = scenes, .workers = workers };
+				      .scenes = scenes, .workers = workers,
+				      .threads = o.http_threads,
+				      .max_connections = o.max_connections,
+				      .max_per_ip = o.max_per_ip,
+				      .header_timeout = o.header_timeout };
 	http = lmd_http_start(&hc, err, sizeof(err));
 	if (!http) {
 		lmd_log(LMD_LOG_ERROR, "cannot start HTTP", "error=\"%s\"", err);

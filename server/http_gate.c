@@ -1,0 +1,491 @@
+/* http_gate.c -- accepting connections, the header deadline, connection
+ * limits and the framing check; see http_gate.h.
+ *
+ * Owns: the listening socket, the epoll set, every held connection (struct
+ * held) and the per-address counts.  Everything is touched by the gate
+ * thread only, except the statistics (g->mu) and g->stop.  Held sockets
+ * are edge-triggered: the gate only peeks at their bytes, so with level
+ * triggering a partial header would wake it forever.  Deadlines are the
+ * same length for all, so the list in accept order is also in deadline
+ * order and the sweep stops at the first one not yet due.
+ */
+#include "http_gate.h"
+#include "log.h"
+#include "util.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/epoll.h>
+#include <unistd.h>
+
+#define IP_BUCKETS 1024
+#define LINGER_SECONDS 1.0 /* draining a refused request before closing */
+
+struct held {
+	struct held *prev, *next;   /* accept order */
+	int fd;
+	int closing;                /* answered; draining until EOF or deadline */
+	double deadline;
+	struct sockaddr_in sa;
+	struct ip_count *ip;
+};
+
+struct ip_count {
+	struct ip_count *next;
+	uint32_t addr;
+	size_t n;
+};
+
+struct lmd_gate {
+	struct lmd_gate_config c;
+	int lfd, ep;
+	pthread_t tid;
+	atomic_int stop;
+	struct held *head, *tail;   /* waiting for headers, in deadline order */
+	struct held *closing;       /* answered and draining (unordered) */
+	struct ip_count *ips[IP_BUCKETS];
+	char *buf;                  /* peek buffer, max_header + 1 */
+	double accept_paused;       /* out of descriptors: accept again after this */
+	pthread_mutex_t mu;         /* guards st */
+	struct lmd_gate_stats st;
+};
+
+/* --- the framing check --- */
+
+static int is_tchar(unsigned char c)
+{
+	return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+	       (c && strchr("!#$%&'*+-.^_`|~", c));
+}
+
+/* One header's value without the optional whitespace around it. */
+static void trim(const char **v, size_t *n)
+{
+	while (*n && (**v == ' ' || **v == '\t'))
+		(*v)++, (*n)--;
+	while (*n && ((*v)[*n - 1] == ' ' || (*v)[*n - 1] == '\t'))
+		(*n)--;
+}
+
+static int fail(char *err, size_t errlen, const char *msg)
+{
+	lm_seterr(err, errlen, "%s", msg);
+	return -EINVAL;
+}
+
+/* The request line: METHOD SP target SP HTTP/1.x, the target in visible
+ * ASCII from '/' (or "*"), with no %00. */
+static int check_request_line(const char *p, size_t n, char *err, size_t errlen)
+{
+	size_t i = 0;
+	while (i < n && is_tchar((unsigned char)p[i]))
+		i++;
+	if (i == 0 || i >= n || p[i] != ' ')
+		return fail(err, errlen, "malformed request line (expected METHOD /path HTTP/1.1)");
+	size_t t0 = ++i;
+	while (i < n && p[i] != ' ') {
+		unsigned char c = (unsigned char)p[i];
+		if (c <= 0x20 || c >= 0x7f)
+			return fail(err, errlen, "the request target holds a control, space or non-ASCII byte (percent-encode it)");
+		if (c == '%' && i + 2 < n && p[i + 1] == '0' && p[i + 2] == '0')
+			return fail(err, errlen, "NUL (%00) in the request target");
+		i++;
+	}
+	if (i == t0 || i >= n || (p[t0] != '/' && !(i - t0 == 1 && p[t0] == '*')))
+		return fail(err, errlen, "malformed request line (expected METHOD /path HTTP/1.1)");
+	i++;
+	if (n - i != 8 || memcmp(p + i, "HTTP/1.", 7) || (p[i + 7] != '0' && p[i + 7] != '1'))
+		return fail(err, errlen, "unsupported HTTP version (HTTP/1.0 or HTTP/1.1)");
+	return 0;
+}
+
+int lmd_gate_check(const char *buf, size_t len, char *err, size_t errlen)
+{
+	int have_cl = 0, have_te = 0;
+	uint64_t cl = 0;
+	/* Every line ends in CRLF; no CR or LF elsewhere. */
+	for (size_t i = 0; i < len; i++) {
+		if (buf[i] == '\n' && (i == 0 || buf[i - 1] != '\r'))
+			return fail(err, errlen, "bare LF in the request head (lines end in CRLF)");
+		if (buf[i] == '\r' && (i + 1 >= len || buf[i + 1] != '\n'))
+			return fail(err, errlen, "bare CR in the request head");
+	}
+	if (len < 4 || memcmp(buf + len - 4, "\r\n\r\n", 4))
+		return fail(err, errlen, "incomplete request head");
+	const char *p = buf, *end = buf + len - 2; /* end: the blank line */
+	const char *eol = memchr(p, '\r', (size_t)(end - p));
+	if (check_request_line(p, (size_t)(eol - p), err, errlen))
+		return -EINVAL;
+	for (p = eol + 2; p < end; p = eol + 2) {
+		eol = memchr(p, '\r', (size_t)(end - p));
+		size_t n = (size_t)(eol - p), k = 0;
+		if (p[0] == ' ' || p[0] == '\t')
+			return fail(err, errlen, "folded header line (obsolete line folding is refused)");
+		while (k < n && is_tchar((unsigned char)p[k]))
+			k++;
+		if (k == 0 || k >= n || p[k] != ':')
+			return fail(err, errlen, "malformed header line (expected Name: value)");
+		const char *v = p + k + 1;
+		size_t vn = n - k - 1;
+		for (size_t i = 0; i < vn; i++) {
+			unsigned char c = (unsigned char)v[i];
+			if ((c < 0x20 && c != '\t') || c == 0x7f)
+				return fail(err, errlen, "control byte in a header value");
+		}
+		trim(&v, &vn);
+		if (k == 14 && !strncasecmp(p, "Content-Length", 14)) {
+			uint64_t x = 0;
+			if (vn == 0)
+				return fail(err, errlen, "empty Content-Length");
+			for (size_t i = 0; i < vn; i++) {
+				if (v[i] < '0' || v[i] > '9')
+					return fail(err, errlen, "Content-Length is not a decimal number of bytes");
+				unsigned d = (unsigned)(v[i] - '0');
+				if (x > (UINT64_MAX - d) / 10)
+					return fail(err, errlen, "Content-Length is 2^64 or more");
+				x = x * 10 + d;
+			}
+			if (have_cl && x != cl)
+				return fail(err, errlen, "two different Content-Length headers");
+			have_cl = 1;
+			cl = x;
+		} else if (k == 17 && !strncasecmp(p, "Transfer-Encoding", 17)) {
+			if (have_te)
+				return fail(err, errlen, "more than one Transfer-Encoding header");
+			if (vn != 7 || strncasecmp(v, "chunked", 7))
+				return fail(err, errlen, "Transfer-Encoding other than chunked");
+			have_te = 1;
+		}
+	}
+	if (have_cl && have_te)
+		return fail(err, errlen, "Content-Length together with Transfer-Encoding");
+	return 0;
+}
+
+/* --- held connections --- */
+
+static struct ip_count *ip_get(struct lmd_gate *g, uint32_t addr, int create)
+{
+	struct ip_count **l = &g->ips[(addr * 2654435761u) % IP_BUCKETS];
+	for (struct ip_count *c = *l; c; c = c->next)
+		if (c->addr == addr)
+			return c;
+	if (!create)
+		return NULL;
+	struct ip_count *c = calloc(1, sizeof(*c));
+	if (c) {
+		c->addr = addr;
+		c->next = *l;
+		*l = c;
+	}
+	return c;
+}
+
+static void ip_put(struct lmd_gate *g, struct ip_count *c)
+{
+	if (!c || --c->n)
+		return;
+	struct ip_count **l = &g->ips[(c->addr * 2654435761u) % IP_BUCKETS];
+	while (*l != c)
+		l = &(*l)->next;
+	*l = c->next;
+	free(c);
+}
+
+static void unlink_held(struct lmd_gate *g, struct held *h)
+{
+	struct held **head = h->closing ? &g->closing : &g->head;
+	if (h->prev)
+		h->prev->next = h->next;
+	else
+		*head = h->next;
+	if (h->next)
+		h->next->prev = h->prev;
+	else if (!h->closing)
+		g->tail = h->prev;
+	h->prev = h->next = NULL;
+}
+
+/* Forgets h; closes its socket unless it was handed off. */
+static void drop(struct lmd_gate *g, struct held *h, int close_fd)
+{
+	unlink_held(g, h);
+	epoll_ctl(g->ep, EPOLL_CTL_DEL, h->fd, NULL);
+	if (close_fd)
+		close(h->fd);
+	ip_put(g, h->ip);
+	pthread_mutex_lock(&g->mu);
+	g->st.pending--;
+	pthread_mutex_unlock(&g->mu);
+	free(h);
+}
+
+/* Writes a small JSON error (best effort: the socket is non-blocking and
+ * the reply fits a fresh send buffer) and ends the writing side. */
+static void reply(int fd, int status, const char *reason, const char *msg)
+{
+	char body[512], out[1024];
+	int bn = snprintf(body, sizeof(body), "{\"error\":\"%s\",\"field\":\"request\"}", msg);
+	int n = snprintf(out, sizeof(out),
+			 "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\n"
+			 "Cache-Control: no-store\r\nConnection: close\r\nContent-Length: %d\r\n\r\n%s",
+			 status, reason, bn, body);
+	if (n > 0 && send(fd, out, (size_t)n, MSG_NOSIGNAL | MSG_DONTWAIT) < 0) {
+		/* the client is gone or not reading: nothing more to do */
+	}
+	shutdown(fd, SHUT_WR);
+}
+
+/* Answers h and moves it to the draining list. */
+static void refuse(struct lmd_gate *g, struct held *h, int status, const char *reason,
+		   const char *msg)
+{
+	reply(h->fd, status, reason, msg);
+	unlink_held(g, h);
+	h->closing = 1;
+	h->deadline = lm_now() + LINGER_SECONDS;
+	h->next = g->closing;
+	if (g->closing)
+		g->closing->prev = h;
+	g->closing = h;
+}
+
+static void count(struct lmd_gate *g, size_t *field)
+{
+	pthread_mutex_lock(&g->mu);
+	(*field)++;
+	pthread_mutex_unlock(&g->mu);
+}
+
+/* Reads what a draining socket sent (discarding it); closes at EOF. */
+static void drain(struct lmd_gate *g, struct held *h)
+{
+	for (;;) {
+		ssize_t n = recv(h->fd, g->buf, g->c.max_header + 1, 0);
+		if (n > 0)
+			continue;
+		if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR))
+			return;
+		drop(g, h, 1);
+		return;
+	}
+}
+
+/* Peeks at h's bytes: hands it off once its head is complete and sound. */
+static void inspect(struct lmd_gate *g, struct held *h)
+{
+	char why[160];
+	ssize_t n = recv(h->fd, g->buf, g->c.max_header + 1, MSG_PEEK);
+	if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR))
+		return;
+	if (n <= 0) {
+		drop(g, h, 1); /* closed before a whole request */
+		return;
+	}
+	/* Leading blank lines before a request are allowed (RFC 9112 2.2),
+	 * but nothing in this API sends them: treat them as malformed. */
+	const char *e = memmem(g->buf, (size_t)n, "\r\n\r\n", 4);
+	if (!e) {
+		if ((size_t)n > g->c.max_header) {
+			count(g, &g->st.refused_framing);
+			refuse(g, h, 431, "Request Header Fields Too Large",
+			       "the request line and headers are over the limit");
+		}
+		return;
+	}
+	size_t hl = (size_t)(e - g->buf) + 4;
+	if (lmd_gate_check(g->buf, hl, why, sizeof(why))) {
+		count(g, &g->st.refused_framing);
+		lmd_log(LMD_LOG_INFO, "request refused", "reason=\"%s\" client=%s", why,
+			inet_ntoa(h->sa.sin_addr));
+		refuse(g, h, 400, "Bad Request", why);
+		return;
+	}
+	int fd = h->fd;
+	struct sockaddr_in sa = h->sa;
+	drop(g, h, 0);
+	count(g, &g->st.handed);
+	g->c.hand_off(g->c.ud, fd, (const struct sockaddr *)&sa, sizeof(sa));
+}
+
+static void accept_all(struct lmd_gate *g)
+{
+	for (;;) {
+		struct sockaddr_in sa;
+		socklen_t sl = sizeof(sa);
+		int fd = accept4(g->lfd, (struct sockaddr *)&sa, &sl, SOCK_NONBLOCK | SOCK_CLOEXEC);
+		if (fd < 0) {
+			if (errno == EMFILE || errno == ENFILE || errno == ENOBUFS ||
+			    errno == ENOMEM) {
+				/* The listening socket stays readable: stop watching
+				 * it for a moment rather than spin. */
+				struct epoll_event ev = { .events = 0, .data.ptr = NULL };
+				epoll_ctl(g->ep, EPOLL_CTL_MOD, g->lfd, &ev);
+				g->accept_paused = lm_now() + 0.1;
+				lmd_log(LMD_LOG_WARN, "accept failed", "error=\"%s\"",
+					strerror(errno));
+			}
+			return;
+		}
+		count(g, &g->st.accepted);
+		struct ip_count *ip = ip_get(g, sa.sin_addr.s_addr, 1);
+		pthread_mutex_lock(&g->mu);
+		int full = g->st.pending >= g->c.max_pending;
+		pthread_mutex_unlock(&g->mu);
+		struct held *h = NULL;
+		if (ip && !full && ip->n < g->c.max_per_ip)
+			h = calloc(1, sizeof(*h));
+		if (!h) {
+			count(g, &g->st.refused_limit);
+			reply(fd, 503, "Service Unavailable", "too many connections; retry later");
+			close(fd);
+			if (ip && !ip->n) {
+				ip->n = 1;
+				ip_put(g, ip);
+			}
+			continue;
+		}
+		ip->n++;
+		h->fd = fd;
+		h->sa = sa;
+		h->ip = ip;
+		h->deadline = lm_now() + g->c.header_timeout;
+		h->prev = g->tail;
+		if (g->tail)
+			g->tail->next = h;
+		else
+			g->head = h;
+		g->tail = h;
+		pthread_mutex_lock(&g->mu);
+		g->st.pending++;
+		pthread_mutex_unlock(&g->mu);
+		struct epoll_event ev = { .events = EPOLLIN | EPOLLRDHUP | EPOLLET, .data.ptr = h };
+		if (epoll_ctl(g->ep, EPOLL_CTL_ADD, fd, &ev))
+			drop(g, h, 1);
+		/* an edge for bytes already there comes with the ADD */
+	}
+}
+
+static void sweep(struct lmd_gate *g)
+{
+	double now = lm_now();
+	if (g->accept_paused > 0 && now >= g->accept_paused) {
+		struct epoll_event ev = { .events = EPOLLIN, .data.ptr = NULL };
+		epoll_ctl(g->ep, EPOLL_CTL_MOD, g->lfd, &ev);
+		g->accept_paused = 0;
+	}
+	while (g->head && g->head->deadline <= now) {
+		count(g, &g->st.timed_out);
+		refuse(g, g->head, 408, "Request Timeout",
+		       "the request line and headers did not arrive in time");
+	}
+	for (struct held *h = g->closing, *next; h; h = next) {
+		next = h->next;
+		if (h->deadline <= now)
+			drop(g, h, 1);
+	}
+}
+
+static void *gate_main(void *arg)
+{
+	struct lmd_gate *g = arg;
+	struct epoll_event evs[64];
+	while (!atomic_load(&g->stop)) {
+		int n = epoll_wait(g->ep, evs, 64, 100);
+		for (int i = 0; i < n; i++) {
+			struct held *h = evs[i].data.ptr;
+			if (!h)
+				accept_all(g);
+			else if (h->closing)
+				drain(g, h);
+			else
+				inspect(g, h);
+		}
+		sweep(g);
+	}
+	return NULL;
+}
+
+struct lmd_gate *lmd_gate_start(const struct lmd_gate_config *c, char *err, size_t errlen)
+{
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)c->port) };
+	struct lmd_gate *g = calloc(1, sizeof(*g));
+	if (!g) {
+		lm_seterr(err, errlen, "out of memory");
+		return NULL;
+	}
+	g->c = *c;
+	if (!g->c.max_pending)
+		g->c.max_pending = 4096;
+	if (!g->c.max_per_ip)
+		g->c.max_per_ip = 256;
+	if (!(g->c.header_timeout > 0))
+		g->c.header_timeout = 10;
+	if (!g->c.max_header)
+		g->c.max_header = 16 * 1024;
+	g->lfd = g->ep = -1;
+	pthread_mutex_init(&g->mu, NULL);
+	if (inet_pton(AF_INET, c->host, &sa.sin_addr) != 1) {
+		lm_seterr(err, errlen, "--listen: '%s' is not an IPv4 address", c->host);
+		goto fail;
+	}
+	g->buf = malloc(g->c.max_header + 1);
+	g->lfd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+	g->ep = epoll_create1(EPOLL_CLOEXEC);
+	int one = 1;
+	if (!g->buf || g->lfd < 0 || g->ep < 0 ||
+	    setsockopt(g->lfd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one)) ||
+	    bind(g->lfd, (struct sockaddr *)&sa, sizeof(sa)) || listen(g->lfd, 4096)) {
+		lm_seterr(err, errlen, "cannot listen on %s:%d: %s", c->host, c->port,
+			  strerror(errno));
+		goto fail;
+	}
+	struct epoll_event ev = { .events = EPOLLIN, .data.ptr = NULL };
+	if (epoll_ctl(g->ep, EPOLL_CTL_ADD, g->lfd, &ev) ||
+	    pthread_create(&g->tid, NULL, gate_main, g)) {
+		lm_seterr(err, errlen, "cannot start the accept thread");
+		goto fail;
+	}
+	return g;
+fail:
+	if (g->lfd >= 0)
+		close(g->lfd);
+	if (g->ep >= 0)
+		close(g->ep);
+	free(g->buf);
+	pthread_mutex_destroy(&g->mu);
+	free(g);
+	return NULL;
+}
+
+void lmd_gate_stop(struct lmd_gate *g)
+{
+	if (!g)
+		return;
+	atomic_store(&g->stop, 1);
+	pthread_join(g->tid, NULL);
+	while (g->head)
+		drop(g, g->head, 1);
+	while (g->closing)
+		drop(g, g->closing, 1);
+	close(g->lfd);
+	close(g->ep);
+	free(g->buf);
+	pthread_mutex_destroy(&g->mu);
+	free(g);
+}
+
+void lmd_gate_stats(struct lmd_gate *g, struct lmd_gate_stats *s)
+{
+	pthread_mutex_lock(&g->mu);
+	*s = g->st;
+	pthread_mutex_unlock(&g->mu);
+}

@@ -1,0 +1,65 @@
+/* http_gate.h -- the daemon's listening socket and the first thing every
+ * connection meets, before libmicrohttpd sees it.
+ *
+ * The gate accepts connections on its own epoll thread and holds each one
+ * until its request line and headers have arrived (it peeks, so nothing is
+ * consumed), then checks the request's framing and hands the socket to
+ * libmicrohttpd (the hand_off callback, MHD_add_connection).  What it
+ * guarantees, and why it is not left to libmicrohttpd 0.9.75:
+ *   - a deadline for the headers counted from accept, which more bytes do
+ *     not extend (MHD's connection timeout restarts on every byte, so a
+ *     client sending one header byte at a time held a connection forever);
+ *   - a total and a per-client-address limit on connections still sending
+ *     their headers, so a flood of slow clients cannot starve the rest;
+ *   - framing that a proxy and this server could read differently is
+ *     refused with 400 before MHD parses it: a Content-Length that is not
+ *     a decimal number below 2^64 (MHD answers those itself, sending its
+ *     error response's headers twice), two different Content-Lengths (MHD
+ *     takes the first), Content-Length together with Transfer-Encoding,
+ *     a Transfer-Encoding other than chunked, folded or malformed header
+ *     lines, bare CR or LF, control bytes, and NUL (%00) in the target.
+ * Refusals are answered with a small JSON error (Connection: close) and
+ * the socket is drained briefly before closing, so the reply is not lost
+ * to a reset.  IPv4 only, like --listen.
+ *
+ * Threads: one gate thread owns every held socket; start and stop are
+ * called from one thread.  lmd_gate_check is pure and thread-safe (the
+ * HTTP fuzzer calls it).
+ */
+#ifndef LMD_HTTP_GATE_H
+#define LMD_HTTP_GATE_H
+
+#include <stddef.h>
+#include <sys/socket.h>
+
+struct lmd_gate;
+
+struct lmd_gate_config {
+	const char *host;        /* numeric IPv4 address */
+	int port;
+	size_t max_pending;      /* connections still sending headers (0: 4096) */
+	size_t max_per_ip;       /* of those, from one client address (0: 256) */
+	double header_timeout;   /* seconds from accept to the headers' end (0: 10) */
+	size_t max_header;       /* bytes of request line and headers (0: 16 KiB) */
+	/* Takes the socket (closing it on failure).  Returns 0 or -1. */
+	int (*hand_off)(void *ud, int fd, const struct sockaddr *sa, socklen_t len);
+	void *ud;
+};
+
+struct lmd_gate_stats {
+	size_t pending;          /* held now */
+	size_t accepted, handed, refused_limit, refused_framing, timed_out;
+};
+
+/* Binds, listens and starts the thread.  NULL with err set on failure. */
+struct lmd_gate *lmd_gate_start(const struct lmd_gate_config *c, char *err, size_t errlen);
+/* Closes the listening socket and every held connection, joins. */
+void lmd_gate_stop(struct lmd_gate *g);
+void lmd_gate_stats(struct lmd_gate *g, struct lmd_gate_stats *s);
+
+/* Checks the framing of a request head: buf[0..len) holds the request
+ * line and header lines up to and including the blank line's CRLF.
+ * Returns 0, or -EINVAL with why in err (plain ASCII). */
+int lmd_gate_check(const char *buf, size_t len, char *err, size_t errlen);
+
+#endif
