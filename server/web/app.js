@@ -1,69 +1,796 @@
-// app.js -- the lumatrixd web page's script; see index.html.
+// app.js -- the lumatrixd web console (see index.html).
+//
+// One hash route per view: #/jobs (every job, live), #/job/ID (one job:
+// live image, exposure, zoom, pixel inspector, parameters, stage times,
+// progress plot, downloads), #/compare?a=ID&b=ID (two images, their scaled
+// difference and relative RMS error), #/new[?from=ID] (the submit form,
+// built from GET /v1/params: the daemon's defaults and ranges, none kept
+// here), #/scenes (library and uploads, previews, upload).
+//
+// A view owns its connections (EventSource feeds, the multipart <img>,
+// timers) and lists how to close them in `view.cleanups`; leaving the view
+// closes them all, so the browser's six connections per host are never
+// used up by views no longer shown.  Radiance values (the inspector, the
+// compare view's error) come from the float image (image.f32), never from
+// the 8-bit PNG.
 "use strict";
-const $ = (id) => document.getElementById(id);
-let events = null, job = null;
 
-async function loadScenes() {
-  const r = await fetch("/v1/scenes");
-  const j = await r.json();
-  $("scene").innerHTML = "";
-  for (const s of j.scenes) {
-    const o = document.createElement("option");
-    o.value = s.id; o.textContent = s.name + (s.source === "upload" ? " (" + s.id + ")" : "");
-    $("scene").appendChild(o);
+const $ = (sel, root) => (root || document).querySelector(sel);
+const FINISHED = ["done", "failed", "cancelled"];
+const STAGES = ["vpls", "gbuffer", "oracle_setup", "rows", "clustering", "columns"];
+const STAGE_COLOURS = { load: "#8c8c8c", vpls: "#b07aa1", gbuffer: "#9c755f", oracle_setup: "#bab0ac",
+                        rows: "#f28e2b", clustering: "#e15759", columns: "#4e79a7" };
+const LABELS = {
+  scene: "Scene", method: "Method", width: "Width (px)", height: "Height (px)", vpls: "VPLs",
+  seed: "Seed", visibility: "Visibility", cube_size: "Shadow cube size (px)",
+  dmin: "Clamping distance dmin", exposure: "PNG exposure (stops)", rows: "Rows",
+  columns: "Columns", passes: "Passes", time_limit: "Time limit (s)", slices: "Slices",
+  neighbours: "Neighbour slices", shadowmaps: "Shadow maps", clusters: "Clusters",
+};
+const HINTS = {
+  reference: "every VPL, brute force", mrcs: "matrix row-column sampling",
+  importance: "VPLs drawn in proportion to power", lightslice: "Ou and Pellacini 2011",
+  visclust: "Davidovic et al. 2010", clustvis: "Dong et al. 2009",
+  time_limit: "0: none", dmin: "empty: the scene's", exposure: "empty: the scene's",
+  rows: "exploration rows", columns: "clusters (importance: draws)",
+  passes: "independent passes averaged", vpls: "virtual point lights",
+};
+const TRANSPARENT = "data:image/gif;base64,R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7";
+
+let view = { cleanups: [] };
+let paramsDesc = null;
+
+// --- small helpers ---
+
+function h(tag, attrs, ...kids) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k === "class") e.className = v;
+    else if (k === "text") e.textContent = v;
+    else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+    else e.setAttribute(k, v === true ? "" : v);
   }
+  for (const c of kids.flat()) if (c !== null && c !== undefined && c !== false)
+    e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  return e;
 }
 
-function show(j) {
-  $("state").textContent = j.state;
-  $("stage").textContent = j.state === "running" ? "(" + j.stage + ")" : "";
-  $("progress").value = j.progress;
-  $("pct").textContent = Math.round(j.progress * 100) + "%";
-  if (j.error) $("error").textContent = j.error;
-  const fin = ["done", "failed", "cancelled"].includes(j.state);
-  $("cancel").hidden = fin;
-  if (j.state === "done") {
-    $("exr").href = "/v1/jobs/" + j.id + "/image.exr";
-    $("exr").hidden = false;
-    /* the stream has ended: show the final image by its version */
-    $("preview").src = "/v1/jobs/" + j.id + "/image.png?v=" + j.version;
-  }
-  document.body.dataset.state = j.state;
+function secs(s) {
+  if (s === undefined || s === null) return "-";
+  if (s < 1) return (s * 1000).toFixed(0) + " ms";
+  if (s < 120) return s.toFixed(s < 10 ? 2 : 1) + " s";
+  return Math.floor(s / 60) + " min " + Math.round(s % 60) + " s";
 }
 
-$("job").addEventListener("submit", async (ev) => {
-  ev.preventDefault();
-  $("error").textContent = "";
-  $("exr").hidden = true;
-  if (events) events.close();
-  const side = parseInt($("size").value, 10);
-  const body = {
-    scene: $("scene").value, method: $("method").value,
-    rows: parseInt($("rows").value, 10), columns: parseInt($("columns").value, 10),
-    vpls: parseInt($("vpls").value, 10), width: side, height: side,
-    visibility: $("visibility").value, cube_size: parseInt($("cube").value, 10),
+function elapsed(j) {
+  const s = j.seconds || {};
+  return s.running !== undefined ? s.running : s.queued;
+}
+
+function jobImage(j, exposure, extra) {
+  let u = "/v1/jobs/" + j.id + "/image.png?v=" + j.version;
+  if (exposure !== undefined && exposure !== null) u += "&exposure=" + exposure;
+  return u + (extra || "");
+}
+
+async function getJSON(url, opts) {
+  const r = await fetch(url, opts);
+  let body = null;
+  try { body = await r.json(); } catch (e) { body = { error: "not JSON (" + r.status + ")" }; }
+  return { status: r.status, ok: r.ok, body };
+}
+
+async function loadFloat(id) {
+  const r = await fetch("/v1/jobs/" + id + "/image.f32");
+  if (!r.ok) return null;
+  return { width: +r.headers.get("X-Image-Width"), height: +r.headers.get("X-Image-Height"),
+           version: +r.headers.get("X-Image-Version"), rgb: new Float32Array(await r.arrayBuffer()) };
+}
+
+async function loadParams() {
+  if (!paramsDesc) {
+    const r = await getJSON("/v1/params");
+    if (!r.ok) throw new Error("GET /v1/params: " + r.status);
+    paramsDesc = r.body;
+  }
+  return paramsDesc;
+}
+
+function stateCell(j) {
+  return h("span", { class: "state " + j.state, text: j.state + (j.state === "running" ? " (" + j.stage + ")" : "") +
+                     (j.cancel_requested ? ", cancelling" : "") });
+}
+
+// Words for a job's end, or "" while it runs.
+function endWords(j) {
+  if (j.state === "failed") return "This job failed: " + (j.error || "no reason given") + ".";
+  if (j.state === "cancelled") return j.error ? "Cancelled: " + j.error + "." : "Cancelled before it finished.";
+  return "";
+}
+
+// Coalesces bursts of updates (SSE sends one per batch of columns) into one
+// render per animation frame.
+function throttle(fn) {
+  let pending = null;
+  return (arg) => {
+    const first = pending === null;
+    pending = arg;
+    if (first) requestAnimationFrame(() => { const a = pending; pending = null; fn(a); });
   };
-  if (body.method !== "mrcs") delete body.rows;
-  if (body.method === "reference") delete body.columns;
-  const r = await fetch("/v1/jobs", { method: "POST", body: JSON.stringify(body),
-                                     headers: { "Content-Type": "application/json" } });
-  const j = await r.json();
-  if (r.status !== 202) {
-    $("error").textContent = (j.field ? j.field + ": " : "") + j.error;
+}
+
+function watchJob(id, onJob) {
+  const es = new EventSource("/v1/jobs/" + id + "/events");
+  const on = (e) => onJob(JSON.parse(e.data));
+  es.addEventListener("progress", on);
+  es.addEventListener("end", (e) => { on(e); es.close(); });
+  view.cleanups.push(() => es.close());
+  return es;
+}
+
+async function cancelJob(id) {
+  await fetch("/v1/jobs/" + id, { method: "DELETE" });
+}
+
+// --- the jobs view ---
+
+async function viewJobs(main) {
+  main.append(h("h2", { text: "Jobs" }));
+  const bar = h("div", { class: "toolbar" },
+    h("a", { class: "button primary", href: "#/new", text: "New job" }),
+    h("button", { type: "button", id: "compare-selected", disabled: true, text: "Compare selected",
+                  onclick: () => { const ids = selected(); location.hash = "#/compare?a=" + ids[0] + "&b=" + ids[1]; } }),
+    h("span", { class: "muted", id: "compare-hint", text: "Tick two finished jobs to compare them." }));
+  const box = h("div", { class: "card", id: "jobs" });
+  main.append(bar, box);
+  const rows = new Map(); // id -> { tr, job, thumbAt }
+  const feeds = new Map();
+  const sel = new Set();
+  const selected = () => [...sel];
+  const updateSel = () => {
+    const b = $("#compare-selected");
+    b.disabled = sel.size !== 2;
+    $("#compare-hint").textContent = sel.size === 2 ? "The second ticked job is the reference." :
+      "Tick two finished jobs to compare them.";
+  };
+
+  function row(j) {
+    const fin = FINISHED.includes(j.state);
+    const thumb = j.version > 0 ? h("img", { class: "thumb", alt: "image of " + j.id, src: jobImage(j) })
+                                : h("div", { class: "thumb none", text: j.state === "queued" ? "queued" : "no image" });
+    const tick = h("input", { type: "checkbox", "aria-label": "select " + j.id + " to compare",
+                              disabled: j.state !== "done", checked: sel.has(j.id),
+                              onchange: (e) => { e.target.checked ? sel.add(j.id) : sel.delete(j.id); updateSel(); } });
+    return h("tr", { "data-id": j.id, "data-state": j.state },
+      h("td", {}, tick),
+      h("td", {}, thumb),
+      h("td", {}, h("a", { href: "#/job/" + j.id, text: j.id })),
+      h("td", { text: j.scene }),
+      h("td", { text: j.params.method }),
+      h("td", {}, stateCell(j)),
+      h("td", {}, h("progress", { max: 1, value: j.progress, "aria-label": "progress of " + j.id }),
+        h("span", { text: " " + Math.round(j.progress * 100) + "%" })),
+      h("td", { class: "num", text: secs(elapsed(j)) }),
+      h("td", {},
+        fin ? null : h("button", { type: "button", class: "cancel", text: "Cancel", "aria-label": "cancel " + j.id,
+                                   onclick: () => cancelJob(j.id) }), " ",
+        h("a", { class: "button again", href: "#/new?from=" + j.id, text: "Again…",
+                 "aria-label": "submit " + j.id + " again with changes" })));
+  }
+
+  // A row is rebuilt when its job changes state; in between, its cells are
+  // updated in place, so its buttons stay put under the pointer and focus.
+  function put(j) {
+    const old = rows.get(j.id);
+    const now = performance.now();
+    if (old && old.job.state === j.state && old.job.version > 0 === j.version > 0) {
+      const c = old.tr.children;
+      c[5].replaceChildren(stateCell(j));
+      c[6].firstChild.value = j.progress;
+      c[6].lastChild.textContent = " " + Math.round(j.progress * 100) + "%";
+      c[7].textContent = secs(elapsed(j));
+      // a new thumbnail at most every 2 s while versions stream in
+      const img = c[1].firstChild;
+      if (j.version !== old.job.version && now - old.thumbAt >= 2000 && img.tagName === "IMG") {
+        img.src = jobImage(j);
+        old.thumbAt = now;
+      }
+      old.job = j;
+      return old.tr;
+    }
+    const tr = row(j);
+    rows.set(j.id, { tr, job: j, thumbAt: now });
+    if (old) old.tr.replaceWith(tr);
+    return tr;
+  }
+
+  function follow(j) {
+    if (FINISHED.includes(j.state) || feeds.has(j.id) || feeds.size >= 3) return;
+    const update = throttle(put);
+    const es = watchJob(j.id, (nj) => { update(nj); if (FINISHED.includes(nj.state)) { feeds.delete(nj.id); refresh(); } });
+    feeds.set(j.id, es);
+  }
+
+  async function refresh() {
+    const r = await getJSON("/v1/jobs");
+    if (!r.ok) return;
+    const jobs = r.body.jobs;
+    if (!jobs.length) {
+      box.replaceChildren(h("div", { class: "empty", id: "jobs-empty" },
+        h("p", { text: "No jobs yet." }),
+        h("p", {}, "Render one from ", h("a", { href: "#/new", text: "New job" }),
+          ", or look at the ", h("a", { href: "#/scenes", text: "scenes" }), " first.")));
+      return;
+    }
+    let table = $("table", box);
+    if (!table) {
+      table = h("table", {}, h("thead", {}, h("tr", {},
+        h("th", {}, h("span", { class: "sr-only", text: "select" })), h("th", { text: "image" }), h("th", { text: "job" }),
+        h("th", { text: "scene" }), h("th", { text: "method" }), h("th", { text: "state" }),
+        h("th", { text: "progress" }), h("th", { class: "num", text: "elapsed" }), h("th", { text: "actions" }))),
+        h("tbody"));
+      box.replaceChildren(table);
+    }
+    const tbody = $("tbody", table);
+    const live = new Set(jobs.map((j) => j.id));
+    for (const [id, r] of rows) if (!live.has(id)) { r.tr.remove(); rows.delete(id); sel.delete(id); }
+    jobs.forEach((j, i) => {
+      const tr = put(j);
+      if (tbody.children[i] !== tr) tbody.insertBefore(tr, tbody.children[i] || null);
+      follow(j);
+    });
+    updateSel();
+  }
+  await refresh();
+  const t = setInterval(refresh, 5000); // jobs submitted elsewhere
+  view.cleanups.push(() => clearInterval(t));
+}
+
+// --- the job view ---
+
+function stageBar(j) {
+  const s = j.seconds || {};
+  const parts = [];
+  if (s.load) parts.push(["load", s.load]);
+  for (const k of STAGES) if (s[k] > 0) parts.push([k, s[k]]);
+  const total = parts.reduce((a, p) => a + p[1], 0);
+  if (!total) return h("p", { class: "muted", text: "No stage has finished yet." });
+  const bar = h("div", { class: "stagebar", role: "img",
+                         "aria-label": parts.map((p) => p[0] + " " + secs(p[1])).join(", ") });
+  for (const [k, v] of parts)
+    bar.append(h("span", { title: k + ": " + secs(v), style: "width:" + (100 * v / total) + "%;background:" + STAGE_COLOURS[k] }));
+  const legend = h("div", { class: "legend" },
+    parts.map(([k, v]) => h("span", {}, h("i", { style: "background:" + STAGE_COLOURS[k] }),
+                                  k + " " + secs(v) + " (" + Math.round(100 * v / total) + "%)")));
+  return h("div", {}, bar, legend);
+}
+
+// Progress over time from the job's timeline ([t, progress, version]), with
+// a tick where each new image version arrived.
+function progressPlot(j) {
+  const tl = j.timeline || [];
+  const W = 320, H = 150, L = 34, B = 22, T = 8, R = 8;
+  const ns = "http://www.w3.org/2000/svg";
+  const s = (tag, a) => { const e = document.createElementNS(ns, tag); for (const k in a) e.setAttribute(k, a[k]); return e; };
+  const svg = s("svg", { class: "plot", viewBox: "0 0 " + W + " " + H, role: "img" });
+  const tmax = Math.max(0.001, ...tl.map((p) => p[0]));
+  const x = (t) => L + (W - L - R) * t / tmax, y = (p) => T + (H - T - B) * (1 - p);
+  svg.append(s("rect", { x: L, y: T, width: W - L - R, height: H - T - B, fill: "none", stroke: "#d7dbe0" }));
+  for (const p of [0, 0.5, 1]) {
+    const t = s("text", { x: L - 4, y: y(p) + 3, "text-anchor": "end" }); t.textContent = Math.round(p * 100) + "%"; svg.append(t);
+  }
+  for (const f of [0, 0.5, 1]) {
+    const t = s("text", { x: x(f * tmax), y: H - 6, "text-anchor": f === 0 ? "start" : f === 1 ? "end" : "middle" });
+    t.textContent = secs(f * tmax); svg.append(t);
+  }
+  let prev = 0;
+  for (const p of tl) if (p[2] !== prev) {
+    prev = p[2];
+    svg.append(s("line", { x1: x(p[0]), x2: x(p[0]), y1: T, y2: H - B, stroke: "#cfd8e6" }));
+  }
+  if (tl.length) svg.append(s("polyline", { fill: "none", stroke: "#2456a6", "stroke-width": 2,
+    points: tl.map((p) => x(p[0]).toFixed(1) + "," + y(p[1]).toFixed(1)).join(" ") }));
+  svg.setAttribute("aria-label", "progress over time: " + (tl.length ? Math.round(100 * tl[tl.length - 1][1]) +
+                   "% after " + secs(tmax) : "no points yet") + "; vertical lines: new images");
+  return svg;
+}
+
+async function viewJob(main, id) {
+  let r = await getJSON("/v1/jobs/" + id);
+  if (!r.ok) {
+    main.append(h("h2", { text: "Job " + id }), h("p", { class: "error", text: r.body.error || "no such job" }),
+                h("p", {}, h("a", { href: "#/jobs", text: "Back to the jobs" })));
     return;
   }
-  job = j.id;
-  $("jobid").textContent = job;
-  show(j);
-  $("preview").src = "/v1/jobs/" + job + "/stream";
-  events = new EventSource("/v1/jobs/" + job + "/events");
-  const onEvent = (e) => show(JSON.parse(e.data));
-  events.addEventListener("progress", onEvent);
-  events.addEventListener("end", (e) => { onEvent(e); events.close(); });
-});
+  let job = r.body;
+  let exposure = job.exposure !== undefined ? job.exposure : 0;
+  let zoom = "fit";
+  let streaming = false, shownVersion = 0, floatImg = null, floatLoading = null;
 
-$("cancel").addEventListener("click", () => {
-  if (job) fetch("/v1/jobs/" + job, { method: "DELETE" });
-});
+  const img = h("img", { id: "live", alt: "the image of " + id, hidden: true });
+  const placeholder = h("div", { class: "placeholder", id: "waiting", text: "Waiting for the first image…" });
+  const viewer = h("div", { class: "viewer fit", id: "viewer" }, placeholder, img);
+  const expoRange = h("input", { type: "range", id: "exposure", min: -10, max: 10, step: 0.25, value: exposure });
+  const expoNum = h("input", { type: "number", id: "exposure-num", min: -64, max: 64, step: 0.25, value: exposure,
+                               style: "width:5em", "aria-label": "exposure in stops" });
+  const zoomFit = h("button", { type: "button", id: "zoom-fit", "aria-pressed": "true", text: "Fit" });
+  const zoom11 = h("button", { type: "button", id: "zoom-1", "aria-pressed": "false", text: "1:1" });
+  const ix = h("input", { type: "number", id: "inspect-x", min: 0, style: "width:5em" });
+  const iy = h("input", { type: "number", id: "inspect-y", min: 0, style: "width:5em" });
+  const inspector = h("div", { class: "inspector", id: "inspector", "aria-live": "polite" },
+                      "Hover the image, or type a pixel's x and y.");
+  const head = h("div", {});
+  const endBox = h("div", { id: "job-error" });
+  const paramsBox = h("div"), stagesBox = h("div"), plotBox = h("div");
+  const side = h("div", {}, h("h3", { text: "Parameters" }), paramsBox, h("h3", { text: "Stage times" }), stagesBox,
+                 h("h3", { text: "Progress over time" }), plotBox);
+  const downloads = h("div", { class: "toolbar" });
+  main.append(h("h2", {}, "Job ", h("span", { id: "job-id", text: id })), head, endBox,
+    h("div", { class: "grid2" },
+      h("div", {},
+        h("div", { class: "toolbar" },
+          h("label", { for: "exposure", text: "Exposure" }), expoRange, expoNum, h("span", { class: "muted", text: "stops" }),
+          h("span", { role: "group", "aria-label": "zoom" }, zoomFit, " ", zoom11)),
+        viewer,
+        h("div", { class: "toolbar" },
+          h("label", { for: "inspect-x", text: "Pixel x" }), ix, h("label", { for: "inspect-y", text: "y" }), iy, inspector),
+        downloads),
+      side));
 
-loadScenes();
+  function setSrc() {
+    if (!FINISHED.includes(job.state)) {
+      if (!streaming || img.dataset.exposure !== String(exposure)) {
+        img.src = "/v1/jobs/" + id + "/stream?exposure=" + exposure;
+        img.dataset.exposure = String(exposure);
+        streaming = true;
+      }
+    } else if (job.version > 0) {
+      const u = jobImage(job, exposure);
+      if (img.getAttribute("src") !== u) img.src = u;
+      img.dataset.exposure = String(exposure);
+      streaming = false;
+    }
+  }
+  img.addEventListener("load", () => {
+    img.hidden = false;
+    placeholder.hidden = true;
+    img.classList.toggle("small", img.naturalWidth < 320);
+    shownVersion = Math.max(shownVersion, job.version);
+    if (!document.body.dataset.firstImage) document.body.dataset.firstImage = String(performance.now());
+  });
+  view.cleanups.push(() => { img.src = TRANSPARENT; });
+
+  function setExposure(v) {
+    v = Math.max(-64, Math.min(64, +v));
+    if (!isFinite(v)) return;
+    exposure = v;
+    expoRange.value = v;
+    expoNum.value = v;
+    streaming = false; // the stream restarts at the new exposure
+    setSrc();
+    renderDownloads();
+  }
+  expoRange.addEventListener("input", () => setExposure(expoRange.value));
+  expoNum.addEventListener("change", () => setExposure(expoNum.value));
+  const setZoom = (z) => {
+    zoom = z;
+    viewer.classList.toggle("fit", z === "fit");
+    zoomFit.setAttribute("aria-pressed", String(z === "fit"));
+    zoom11.setAttribute("aria-pressed", String(z !== "fit"));
+  };
+  zoomFit.addEventListener("click", () => setZoom("fit"));
+  zoom11.addEventListener("click", () => setZoom("1"));
+
+  async function floatImage() {
+    if (floatImg && floatImg.version >= job.version) return floatImg;
+    if (!floatLoading) floatLoading = loadFloat(id).then((f) => { floatImg = f || floatImg; floatLoading = null; return floatImg; });
+    return floatLoading;
+  }
+  async function inspect(x, y) {
+    const f = await floatImage();
+    if (!f) { inspector.textContent = "No image yet."; return; }
+    if (!(x >= 0 && y >= 0 && x < f.width && y < f.height)) {
+      inspector.textContent = "Outside the image (" + f.width + " x " + f.height + ").";
+      return;
+    }
+    const k = 3 * (y * f.width + x), v = [f.rgb[k], f.rgb[k + 1], f.rgb[k + 2]];
+    const scale = Math.pow(2, exposure);
+    const srgb = (c) => { c = Math.max(0, Math.min(1, c * scale)); return Math.round(255 * (c <= 0.0031308 ? 12.92 * c : 1.055 * Math.pow(c, 1 / 2.4) - 0.055)); };
+    inspector.replaceChildren(
+      h("span", { class: "swatch", style: "background:rgb(" + v.map(srgb).join(",") + ")" }), " ",
+      h("span", { id: "inspect-value", "data-x": x, "data-y": y, "data-version": f.version,
+                  "data-rgb": v.map((c) => c.toPrecision(9)).join(" ") },
+        "(" + x + ", " + y + "): R " + v[0].toPrecision(5) + "  G " + v[1].toPrecision(5) + "  B " + v[2].toPrecision(5)),
+      h("span", { class: "muted", text: " W/sr/m² (image v" + f.version + ")" }));
+  }
+  img.addEventListener("mousemove", (e) => {
+    const x = Math.floor(e.offsetX * img.naturalWidth / img.clientWidth);
+    const y = Math.floor(e.offsetY * img.naturalHeight / img.clientHeight);
+    ix.value = x; iy.value = y;
+    inspect(x, y);
+  });
+  const typed = () => { if (ix.value !== "" && iy.value !== "") inspect(+ix.value, +iy.value); };
+  ix.addEventListener("input", typed);
+  iy.addEventListener("input", typed);
+
+  let downloadsShown = "";
+  function renderDownloads() {
+    const done = job.version > 0;
+    const key = done + " " + exposure + " " + (FINISHED.includes(job.state) ? job.version : "");
+    if (key === downloadsShown) return;
+    downloadsShown = key;
+    downloads.replaceChildren(h("span", { class: "muted", text: "Download:" }),
+      done ? h("a", { class: "button", id: "dl-exr", href: "/v1/jobs/" + id + "/image.exr", download: id + ".exr", text: "EXR" }) : null,
+      done ? h("a", { class: "button", id: "dl-png", href: jobImage(job, exposure), download: id + ".png", text: "PNG" }) : null,
+      h("a", { class: "button", id: "dl-stats", href: "/v1/jobs/" + id + "/stats.json", download: id + "-stats.json", text: "stats JSON" }));
+  }
+
+  // the head is built once and updated in place (its buttons stay put)
+  const stateBox = h("span"), progress = h("progress", { id: "progress", max: 1, "aria-label": "progress" });
+  const pct = h("span", { id: "pct" }), times = h("span", { class: "muted" });
+  const cancelBtn = h("button", { type: "button", id: "cancel", text: "Cancel", onclick: () => cancelJob(id) });
+  const compareLink = h("a", { class: "button", href: "#/compare?a=" + id, text: "Compare…" });
+  head.append(h("div", { class: "toolbar" }, stateBox, progress, pct, times, cancelBtn,
+    h("a", { class: "button", id: "again", href: "#/new?from=" + id, text: "Submit again with changes" }), compareLink));
+  let paramsShown = "";
+
+  function render() {
+    const fin = FINISHED.includes(job.state);
+    document.body.dataset.state = job.state;
+    stateBox.replaceChildren(stateCell(job));
+    progress.value = job.progress;
+    pct.textContent = Math.round(job.progress * 100) + "%";
+    times.textContent = secs(elapsed(job)) + (job.seconds.first_image ? ", first image after " + secs(job.seconds.first_image) : "");
+    cancelBtn.hidden = fin;
+    compareLink.hidden = job.state !== "done";
+    const words = endWords(job);
+    if (endBox.textContent !== words)
+      endBox.replaceChildren(words ? h("p", { class: "error", role: "alert", text: words }) : "");
+    const p = job.params;
+    const kv = h("dl", { class: "kv", id: "params" }, h("dt", { text: "scene" }), h("dd", {}, h("a", { href: "#/scenes", text: job.scene })));
+    for (const [k, v] of Object.entries(p)) {
+      let s = typeof v === "number" && !Number.isInteger(v) ? v.toPrecision(4) : String(v);
+      if ((k === "dmin" || k === "passes") && !v) s = "(not resolved yet)";
+      kv.append(h("dt", { text: k }), h("dd", { text: s }));
+    }
+    if (job.exposure !== undefined) kv.append(h("dt", { text: "exposure" }), h("dd", { text: job.exposure }));
+    if (job.counts) for (const [k, v] of Object.entries(job.counts)) kv.append(h("dt", { text: k + " (done)" }), h("dd", { text: v }));
+    const key = JSON.stringify([p, job.exposure, job.counts]);
+    if (key !== paramsShown) {
+      paramsShown = key;
+      paramsBox.replaceChildren(kv);
+    }
+    stagesBox.replaceChildren(stageBar(job));
+    plotBox.replaceChildren(progressPlot(job));
+    if (fin && job.version === 0 && !words) placeholder.textContent = "This job made no image.";
+    else if (fin && job.version === 0) placeholder.textContent = "No image.";
+    renderDownloads();
+    setSrc();
+  }
+  render();
+  if (!FINISHED.includes(job.state)) {
+    const update = throttle((nj) => { job = nj; render(); });
+    watchJob(id, update);
+  }
+}
+
+// --- the compare view ---
+
+function drawDiff(canvas, a, b, scale, exposure) {
+  canvas.width = a.width; canvas.height = a.height;
+  const ctx = canvas.getContext("2d");
+  const im = ctx.createImageData(a.width, a.height);
+  const k = Math.pow(2, exposure) * scale;
+  const enc = (c) => { c = Math.max(0, Math.min(1, c * k)); return 255 * (c <= 0.0031308 ? 12.92 * c : 1.055 * Math.pow(c, 1 / 2.4) - 0.055); };
+  for (let i = 0, n = a.width * a.height; i < n; i++) {
+    for (let c = 0; c < 3; c++) im.data[4 * i + c] = enc(Math.abs(a.rgb[3 * i + c] - b.rgb[3 * i + c]));
+    im.data[4 * i + 3] = 255;
+  }
+  ctx.putImageData(im, 0, 0);
+}
+
+// sqrt(sum (I - R)^2) / sqrt(sum R^2) over pixels and channels, as
+// `lumatrix compare` (lm_image_rel_rms) computes it.
+function relRms(a, ref) {
+  let num = 0, den = 0;
+  for (let i = 0; i < a.rgb.length; i++) {
+    const d = a.rgb[i] - ref.rgb[i];
+    num += d * d;
+    den += ref.rgb[i] * ref.rgb[i];
+  }
+  return den === 0 ? (num === 0 ? 0 : Infinity) : Math.sqrt(num) / Math.sqrt(den);
+}
+
+async function viewCompare(main, q) {
+  main.append(h("h2", { text: "Compare" }));
+  const r = await getJSON("/v1/jobs");
+  const done = (r.ok ? r.body.jobs : []).filter((j) => j.state === "done");
+  if (done.length < 2) {
+    main.append(h("div", { class: "card empty", id: "compare-empty" },
+      h("p", { text: "Comparing needs two finished jobs of the same size; there " + (done.length === 1 ? "is one" : "are none") + " yet." }),
+      h("p", {}, h("a", { href: "#/new", text: "Submit a job" }), ", for instance a fast method and a reference of the same scene.")));
+    return;
+  }
+  const label = (j) => j.id + " - " + j.scene + ", " + j.params.method + ", " + j.params.width + "x" + j.params.height;
+  const pick = (idn, val) => h("select", { id: idn }, done.map((j) => h("option", { value: j.id, selected: j.id === val, text: label(j) })));
+  // defaults: the newest fast render against the newest reference of its size
+  const a = q.get("a") || (done.find((j) => j.params.method !== "reference") || done[0]).id;
+  const ja0 = done.find((j) => j.id === a) || done[0];
+  const same = (j) => j.id !== a && j.params.width === ja0.params.width && j.params.height === ja0.params.height;
+  const b = q.get("b") || (done.find((j) => same(j) && j.params.method === "reference") || done.find(same) ||
+                           done.find((j) => j.id !== a)).id;
+  const selA = pick("cmp-a", a), selB = pick("cmp-b", b);
+  const scale = h("input", { type: "number", id: "diff-scale", min: 1, max: 1000, step: 1, value: 4, style: "width:5em" });
+  const result = h("div", { class: "card", id: "compare-result" });
+  main.append(h("div", { class: "card toolbar" },
+    h("label", { for: "cmp-a", text: "Image" }), selA, h("label", { for: "cmp-b", text: "Reference" }), selB,
+    h("label", { for: "diff-scale", text: "Difference ×" }), scale), result);
+  let imgs = null;
+  async function run() {
+    const ja = done.find((j) => j.id === selA.value), jb = done.find((j) => j.id === selB.value);
+    history.replaceState(null, "", "#/compare?a=" + ja.id + "&b=" + jb.id);
+    result.replaceChildren(h("p", { class: "muted", text: "Loading the float images…" }));
+    const [fa, fb] = await Promise.all([loadFloat(ja.id), loadFloat(jb.id)]);
+    if (!fa || !fb) { result.replaceChildren(h("p", { class: "error", text: "An image could not be read." })); return; }
+    if (fa.width !== fb.width || fa.height !== fb.height) {
+      result.replaceChildren(h("p", { class: "error", id: "compare-error",
+        text: "The sizes differ (" + fa.width + "x" + fa.height + " and " + fb.width + "x" + fb.height + "): only images of the same size compare." }));
+      return;
+    }
+    imgs = { fa, fb, ja, jb };
+    const e = relRms(fa, fb);
+    const canvas = h("canvas", { id: "diff", role: "img", "aria-label": "difference image" });
+    const speed = ja.seconds.render_total && jb.seconds.render_total ? jb.seconds.render_total / ja.seconds.render_total : null;
+    result.replaceChildren(
+      h("p", {}, "Relative RMS error of ", h("a", { href: "#/job/" + ja.id, text: ja.id }), " against ",
+        h("a", { href: "#/job/" + jb.id, text: jb.id }), ": ",
+        h("strong", { id: "rel-rms", "data-value": String(e), text: e.toFixed(6) + " (" + (100 * e).toFixed(2) + " %)" }),
+        speed ? h("span", { class: "muted", text: " - render time " + secs(ja.seconds.render_total) + " against " + secs(jb.seconds.render_total) + " (" + speed.toFixed(1) + "x)" }) : null),
+      h("div", { class: "side" },
+        h("figure", {}, h("figcaption", { text: "Image: " + ja.id + ", " + ja.params.method }), h("img", { src: jobImage(ja), alt: "image " + ja.id })),
+        h("figure", {}, h("figcaption", { text: "Reference: " + jb.id + ", " + jb.params.method }), h("img", { src: jobImage(jb), alt: "reference " + jb.id })),
+        h("figure", {}, h("figcaption", { id: "diff-caption", text: "|difference| × " + scale.value }), canvas)));
+    drawDiff(canvas, fa, fb, +scale.value, jb.exposure || 0);
+  }
+  selA.addEventListener("change", run);
+  selB.addEventListener("change", run);
+  scale.addEventListener("change", () => {
+    if (!imgs) return;
+    drawDiff($("#diff"), imgs.fa, imgs.fb, +scale.value || 1, imgs.jb.exposure || 0);
+    $("#diff-caption").textContent = "|difference| × " + scale.value;
+  });
+  await run();
+}
+
+// --- the submit form ---
+
+function field(name, d, value, onInput) {
+  const id = "f-" + name;
+  let input;
+  if (d.type === "enum") {
+    input = h("select", { id, name }, d.values.map((v) => h("option", { value: v, selected: v === value, text: v })));
+  } else {
+    input = h("input", { id, name, type: "number", min: d.min, max: d.max, step: d.type === "int" ? 1 : "any",
+                         value: value === null || value === undefined ? "" : value,
+                         placeholder: d.default === null ? "the scene's" : null, "aria-describedby": id + "-hint" });
+  }
+  input.addEventListener("input", () => onInput(name, input.value));
+  const hint = [HINTS[name], d.default !== null && d.default !== undefined ? "default " + d.default : null,
+                d.min !== undefined ? "range " + d.min + "…" + d.max : null].filter(Boolean).join("; ");
+  return [h("label", { for: id, text: LABELS[name] || name }), input, h("span", { class: "hint", id: id + "-hint", text: hint })];
+}
+
+async function viewNew(main, q) {
+  main.append(h("h2", { text: "New job" }));
+  const [desc, sc] = await Promise.all([loadParams(), getJSON("/v1/scenes")]);
+  const scenes = sc.ok ? sc.body.scenes : [];
+  let from = null;
+  if (q.get("from")) {
+    const r = await getJSON("/v1/jobs/" + q.get("from"));
+    if (r.ok) from = r.body;
+  }
+  const user = {}; // values the user typed (or took from a job), by field
+  if (from) {
+    for (const [k, v] of Object.entries(from.params))
+      if (k !== "method" && k !== "visibility" && v && !(k === "passes" && from.params.time_limit > 0)) user[k] = String(v);
+    if (from.exposure !== undefined && q.get("keep_exposure")) user.exposure = String(from.exposure);
+  }
+  const methods = desc.methods.map((m) => m.name);
+  const pickedScene = q.get("scene") || (from && from.scene) || (scenes.find((s) => s.id === "cornell") || scenes[0] || {}).id;
+  const form = h("form", { class: "job card", id: "job-form", novalidate: true });
+  const sceneSel = h("select", { id: "f-scene", name: "scene" },
+    scenes.map((s) => h("option", { value: s.id, selected: s.id === pickedScene, text: s.name + (s.source === "upload" ? " (" + s.id + ")" : "") })));
+  const methodSel = h("select", { id: "f-method", name: "method" },
+    methods.map((m) => h("option", { value: m, selected: m === ((from && from.params.method) || desc.default_method), text: m })));
+  const methodHint = h("span", { class: "hint", id: "f-method-hint" });
+  const methodBox = h("fieldset", { id: "method-params" });
+  const common = desc.common;
+  const onInput = (k, v) => { user[k] = v; if (k === "visibility") showCube(); };
+  const commonOrder = ["width", "height", "vpls", "seed", "visibility", "cube_size", "dmin", "exposure"];
+  const commonBox = h("fieldset", { id: "common-params" });
+  const val = (k, d) => user[k] !== undefined ? user[k] : (k === "visibility" && from ? from.params.visibility : d.default);
+  for (const k of commonOrder) if (common[k]) commonBox.append(...field(k, common[k], val(k, common[k]), onInput));
+  const err = h("div", { id: "form-error", role: "alert" });
+  form.append(h("label", { for: "f-scene", text: "Scene" }), sceneSel, h("span", { class: "hint", text: scenes.length ? "" : "no scenes" }),
+              h("label", { for: "f-method", text: "Method" }), methodSel, methodHint,
+              methodBox, h("div", { class: "sep" }), commonBox, h("div", { class: "sep" }),
+              h("span"), h("button", { type: "submit", class: "primary", id: "submit", text: "Render" }), err);
+  if (from) main.append(h("p", { class: "muted", id: "from-note" }, "Starting from ", h("a", { href: "#/job/" + from.id, text: from.id }),
+                          "'s parameters; change what you like and render."));
+  main.append(form);
+
+  function showMethod() {
+    const m = desc.methods.find((x) => x.name === methodSel.value);
+    methodHint.textContent = HINTS[m.name] || "";
+    const kids = [];
+    for (const [k, d] of Object.entries(m.params)) kids.push(...field(k, d, val(k, d), onInput));
+    if (!kids.length) kids.push(h("span"), h("span", { class: "hint", id: "no-method-params", text: "This method has no parameters of its own." }), h("span"));
+    methodBox.replaceChildren(...kids);
+  }
+  function showCube() {
+    const sm = $("#f-visibility").value === (common.cube_size.visibility || "shadowmap");
+    for (const e of [$("#f-cube_size"), $("label[for=f-cube_size]"), $("#f-cube_size-hint")]) e.hidden = !sm;
+  }
+  methodSel.addEventListener("change", showMethod);
+  showMethod();
+  showCube();
+
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    err.replaceChildren();
+    for (const e of form.querySelectorAll("[aria-invalid]")) e.removeAttribute("aria-invalid");
+    const m = desc.methods.find((x) => x.name === methodSel.value);
+    const body = { scene: sceneSel.value, method: m.name };
+    // a field goes out when typed or taken from a job, or when it differs
+    // from the served default (which the daemon applies anyway: passes
+    // must stay unset for a time limit to add passes)
+    const add = (k, d) => {
+      const e = $("#f-" + k);
+      if (!e || e.hidden || e.value === "") return;
+      if (user[k] === undefined && e.value === String(d.default)) return;
+      if (d.type === "enum") { body[k] = e.value; return; }
+      body[k] = d.type === "int" ? parseInt(e.value, 10) : parseFloat(e.value);
+    };
+    for (const [k, d] of Object.entries(m.params)) add(k, d);
+    for (const k of commonOrder) if (common[k]) add(k, common[k]);
+    const btn = $("#submit"); btn.disabled = true;
+    const r = await getJSON("/v1/jobs", { method: "POST", body: JSON.stringify(body), headers: { "Content-Type": "application/json" } });
+    btn.disabled = false;
+    if (r.status !== 202) {
+      err.replaceChildren(h("p", { class: "error", text: "Not submitted: " + (r.body.error || "status " + r.status) }));
+      const bad = r.body.field && $("#f-" + (r.body.field === "body" ? "scene" : r.body.field));
+      if (bad) { bad.setAttribute("aria-invalid", "true"); bad.focus(); }
+      return;
+    }
+    location.hash = "#/job/" + r.body.id;
+  });
+}
+
+// --- the scenes view ---
+
+function lightWords(l) {
+  if (!l) return "lights: known once loaded";
+  const w = [];
+  if (l.point) w.push(l.point + " point");
+  if (l.spot) w.push(l.spot + " spot");
+  if (l.directional) w.push(l.directional + " directional");
+  if (l.emissive_triangles) w.push(l.emissive_triangles + " emissive triangles");
+  if (l.sun) w.push("sun");
+  if (l.sky) w.push("sky");
+  return "lights: " + (w.length ? w.join(", ") : "none");
+}
+
+async function viewScenes(main) {
+  main.append(h("h2", { text: "Scenes" }));
+  const status = h("p", { id: "upload-status", role: "status" });
+  const file = h("input", { type: "file", id: "upload-file", accept: ".glb,model/gltf-binary" });
+  const name = h("input", { type: "text", id: "upload-name", placeholder: "the file's name", maxlength: 100 });
+  const drop = h("div", { class: "drop card", id: "drop" },
+    h("p", {}, h("label", { for: "upload-file", text: "Upload a .glb scene" }), " ", file),
+    h("p", {}, h("label", { for: "upload-name", text: "Name" }), " ", name),
+    h("p", { class: "muted", text: "or drop a .glb file here. It is checked by loading it; a preview renders after." }), status);
+  const grid = h("div", { class: "scenes", id: "scene-list" });
+  main.append(drop, grid);
+
+  async function upload(f) {
+    if (!f) return;
+    status.textContent = "Uploading " + f.name + " (" + Math.round(f.size / 1024) + " KiB)…";
+    const nm = name.value.trim() || f.name.replace(/\.glb$/i, "");
+    const r = await getJSON("/v1/scenes?name=" + encodeURIComponent(nm), { method: "POST", body: f });
+    if (r.status !== 201) {
+      status.replaceChildren(h("span", { class: "error", text: "Not uploaded: " + (r.body.error || "status " + r.status) }));
+      return;
+    }
+    status.textContent = "Uploaded as " + r.body.id + "; rendering a preview.";
+    file.value = "";
+    await preview(r.body.id, (j) => {
+      status.textContent = "Uploaded as " + r.body.id + "; preview " + j.id + " " + j.state + "." + (j.error ? " " + j.error : "");
+    });
+  }
+  file.addEventListener("change", () => upload(file.files[0]));
+  drop.addEventListener("dragover", (e) => { e.preventDefault(); drop.classList.add("over"); });
+  drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+  drop.addEventListener("drop", (e) => { e.preventDefault(); drop.classList.remove("over"); upload(e.dataTransfer.files[0]); });
+
+  // A small, quick render: Embree rays, few VPLs, power-sampled columns.
+  async function preview(sceneId, onEnd) {
+    const body = { scene: sceneId, method: "importance", width: 128, height: 128, vpls: 4000, columns: 300,
+                   visibility: "raytrace" };
+    const r = await getJSON("/v1/jobs", { method: "POST", body: JSON.stringify(body), headers: { "Content-Type": "application/json" } });
+    if (r.status !== 202) { status.replaceChildren(h("span", { class: "error", text: "Preview not submitted: " + r.body.error })); return; }
+    watchJob(r.body.id, throttle((j) => { if (FINISHED.includes(j.state)) { refresh(); if (onEnd) onEnd(j); } }));
+    refresh();
+  }
+
+  async function refresh() {
+    const [s, jr] = await Promise.all([getJSON("/v1/scenes"), getJSON("/v1/jobs")]);
+    if (!s.ok) return;
+    const jobs = jr.ok ? jr.body.jobs : [];
+    grid.replaceChildren(...s.body.scenes.map((sc) => {
+      const mine = jobs.filter((j) => j.scene === sc.id);
+      const shown = mine.find((j) => j.state === "done");
+      const busy = mine.find((j) => !FINISHED.includes(j.state));
+      const pic = shown ? h("img", { src: jobImage(shown), alt: "preview of " + sc.name, class: "preview" })
+                        : h("div", { class: "noprev", text: busy ? "rendering " + busy.id + "…" : "no render yet" });
+      return h("div", { class: "scene card", "data-id": sc.id },
+        shown ? h("a", { href: "#/job/" + shown.id, "aria-label": "job " + shown.id }, pic) : pic,
+        h("h3", { text: sc.name + (sc.source === "upload" ? " (" + sc.id + ")" : "") }),
+        h("div", { class: "muted", text: sc.source + (sc.resident ? ", resident" : ", not loaded") }),
+        h("div", { class: "tris", text: sc.triangles ? sc.triangles.toLocaleString("en") + " triangles" : "triangles: known once loaded" }),
+        h("div", { class: "lights", text: lightWords(sc.lights) }),
+        h("div", { class: "toolbar" },
+          h("button", { type: "button", class: "render-preview", disabled: !!busy, text: "Render preview",
+                        "aria-label": "render a preview of " + sc.name, onclick: () => preview(sc.id) }),
+          h("a", { class: "button", href: "#/new?scene=" + encodeURIComponent(sc.id), text: "New job…" }),
+          sc.source === "upload" ? h("button", { type: "button", text: "Delete", "aria-label": "delete " + sc.id,
+            onclick: async () => { await fetch("/v1/scenes/" + sc.id, { method: "DELETE" }); refresh(); } }) : null));
+    }));
+  }
+  await refresh();
+}
+
+// --- routing ---
+
+async function route() {
+  for (const c of view.cleanups) try { c(); } catch (e) { /* already closed */ }
+  view = { cleanups: [] };
+  delete document.body.dataset.state;
+  delete document.body.dataset.firstImage;
+  // a fresh container: a view still loading when the route changed writes
+  // into a detached one
+  const main = h("div", { class: "view" });
+  $("#main").replaceChildren(main);
+  const hash = location.hash.replace(/^#\/?/, "");
+  const [path, query] = hash.split("?");
+  const q = new URLSearchParams(query || "");
+  const parts = path.split("/");
+  const name = parts[0] || "jobs";
+  for (const a of document.querySelectorAll("nav a"))
+    if (a.dataset.view === (name === "job" ? "jobs" : name)) a.setAttribute("aria-current", "page"); else a.removeAttribute("aria-current");
+  document.body.dataset.view = "loading";
+  try {
+    if (name === "job" && parts[1]) await viewJob(main, parts[1]);
+    else if (name === "compare") await viewCompare(main, q);
+    else if (name === "new") await viewNew(main, q);
+    else if (name === "scenes") await viewScenes(main);
+    else await viewJobs(main);
+  } catch (e) {
+    main.append(h("p", { class: "error", text: "This view failed: " + e.message }));
+  }
+  document.body.dataset.view = name;
+}
+
+async function health() {
+  try {
+    const r = await getJSON("/healthz");
+    $("#health").textContent = r.ok ? "daemon up " + secs(r.body.uptime) : "daemon " + (r.body.status || r.status);
+  } catch (e) {
+    $("#health").textContent = "daemon unreachable";
+  }
+}
+
+window.addEventListener("hashchange", route);
+route();
+health();
+setInterval(health, 30000);
