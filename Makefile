@@ -118,7 +118,7 @@ $(BUILD)/lumatrix: $(BUILD)/server/cli.o $(LIB)
 $(BUILD)/lumatrixd: $(SERVER_OBJ) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
-$(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(LIB)
+$(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)

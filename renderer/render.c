@@ -3,6 +3,7 @@
  * image composition shared by every method. */
 #include "method_local.h"
 #include "bvh.h"
+#include "params.h"
 #include "scene.h"
 #include "util.h"
 
@@ -33,58 +34,40 @@ int lm_method_parse(const char *s)
 	return -1;
 }
 
-#define LM_MAX_SIDE 16384
 #define LM_MAX_PIXELS (16u << 20) /* ~300 bytes a pixel in flight: about 5 GB */
 #define LM_MAX_REDUCED ((size_t)4 << 30) /* bytes of rows x VPLs x RGB floats */
-#define LM_MAX_VPLS 10000000u
 
+/* Defaults and per-value ranges come from params.h's table; what depends
+ * on several values (pixels, the reduced matrix) is checked here. */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
 			     char *err, size_t errlen)
 {
-	if (!p->width)
-		p->width = 512;
-	if (!p->height)
-		p->height = 512;
-	if (!p->vpls)
-		p->vpls = 100000;
-	if (!p->rows)
-		p->rows = 300;
-	if (!p->columns)
-		p->columns = 900;
+	size_t nq;
+	const struct lm_param *q = lm_params(&nq);
+
 	if (!p->passes)
 		p->passes = p->time_limit > 0 ? 100000 : 1; /* a time limit alone: until it */
-	if (!p->cube_size)
-		p->cube_size = 512;
-	if (!p->slices)
-		p->slices = 300;
-	if (!p->neighbours)
-		p->neighbours = 8;
-	if (!p->shadowmaps)
-		p->shadowmaps = 300;
-	if (!p->clusters)
-		p->clusters = 100;
 	if (p->dmin <= 0 && s)
 		p->dmin = lm_scene_default_dmin(s);
 	if ((unsigned)p->method >= LM_METHOD_COUNT) {
 		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
 		return -EINVAL;
 	}
-	if (p->width < 1 || p->width > LM_MAX_SIDE || p->height < 1 || p->height > LM_MAX_SIDE ||
-	    (size_t)p->width * p->height > LM_MAX_PIXELS) {
-		lm_seterr(err, errlen, "width/height: %dx%d out of range (1..%d per side, %u pixels)",
-			  p->width, p->height, LM_MAX_SIDE, LM_MAX_PIXELS);
-		return -EINVAL;
+	for (size_t i = 0; i < nq; i++) {
+		if (q[i].store == LM_STORE_NONE)
+			continue;
+		double v = lm_param_get(p, &q[i]);
+		if (v == 0 && q[i].min > 0) { /* 0: the default */
+			if (q[i].def == 0)
+				continue; /* decided where it is used (threads: all cores) */
+			lm_param_set(p, &q[i], v = q[i].def);
+		}
+		if (lm_param_check(&q[i], v, NULL, err, errlen))
+			return -EINVAL;
 	}
-	if (p->vpls > LM_MAX_VPLS) {
-		lm_seterr(err, errlen, "vpls: %zu out of range (1..%u)", p->vpls, LM_MAX_VPLS);
-		return -EINVAL;
-	}
-	if (p->rows < 1 || p->rows > 100000) {
-		lm_seterr(err, errlen, "rows: %d out of range (1..100000)", p->rows);
-		return -EINVAL;
-	}
-	if (p->columns < 1 || p->columns > 10000000) {
-		lm_seterr(err, errlen, "columns: %d out of range (1..10000000)", p->columns);
+	if ((size_t)p->width * p->height > LM_MAX_PIXELS) {
+		lm_seterr(err, errlen, "width/height: %dx%d is over %u pixels", p->width, p->height,
+			  LM_MAX_PIXELS);
 		return -EINVAL;
 	}
 	/* The reduced matrix of the row-based methods lives in memory; refuse
@@ -100,38 +83,6 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", nrows,
 			  p->method == LM_METHOD_LIGHTSLICE ? "slices" : "rows", p->vpls,
 			  (double)all * p->vpls * 12 / 1e9, (double)LM_MAX_REDUCED / 1e9);
-		return -EINVAL;
-	}
-	if (p->passes < 1 || p->passes > 100000) {
-		lm_seterr(err, errlen, "passes: %d out of range (1..100000)", p->passes);
-		return -EINVAL;
-	}
-	if (p->slices < 1 || p->slices > 100000) {
-		lm_seterr(err, errlen, "slices: %d out of range (1..100000)", p->slices);
-		return -EINVAL;
-	}
-	if (p->neighbours < 0 || p->neighbours > 1000) { /* the method uses at most slices - 1 */
-		lm_seterr(err, errlen, "neighbours: %d out of range (0..1000)", p->neighbours);
-		return -EINVAL;
-	}
-	if (p->shadowmaps < 1 || p->shadowmaps > 10000000) {
-		lm_seterr(err, errlen, "shadowmaps: %d out of range (1..10000000)", p->shadowmaps);
-		return -EINVAL;
-	}
-	if (p->clusters < 1 || p->clusters > 1000000) {
-		lm_seterr(err, errlen, "clusters: %d out of range (1..1000000)", p->clusters);
-		return -EINVAL;
-	}
-	if (p->cube_size < 16 || p->cube_size > 8192) {
-		lm_seterr(err, errlen, "cube_size: %d out of range (16..8192)", p->cube_size);
-		return -EINVAL;
-	}
-	if (!(p->dmin >= 0) || !isfinite(p->dmin)) {
-		lm_seterr(err, errlen, "dmin: must be a finite number >= 0");
-		return -EINVAL;
-	}
-	if (!(p->time_limit >= 0) || !isfinite(p->time_limit)) {
-		lm_seterr(err, errlen, "time_limit: must be a finite number >= 0");
 		return -EINVAL;
 	}
 	if ((unsigned)p->visibility > LM_VIS_RAYTRACE) {

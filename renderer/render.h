@@ -59,6 +59,8 @@ struct lm_device_lease {
 	void *ud;
 };
 
+/* The numeric fields' defaults and ranges are params.h's table (the CLI
+ * and the daemon read it too); the defaults noted here are its. */
 struct lm_render_params {
 	enum lm_method method;
 	int width, height;         /* 0: 512 x 512 */
@@ -127,7 +129,8 @@ int lm_method_parse(const char *s); /* -1 if unknown */
 
 /* Fills the defaults of a params struct (0 -> default) without touching
  * the rest; lm_render applies it too.  Returns 0, or -EINVAL with err
- * naming the out-of-range field. */
+ * naming the out-of-range field first ("vpls: 3000000 out of range
+ * (1..2000000)", params.h). */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
 			     char *err, size_t errlen);
 

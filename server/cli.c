@@ -12,6 +12,7 @@
 #include "gl.h"
 #include "image.h"
 #include "oracle.h"
+#include "params.h"
 #include "render.h"
 #include "render_json.h"
 #include "scene.h"
@@ -27,32 +28,37 @@
 
 #define MAX_OUTPUTS 16
 
+/* The numeric options come from params.h's table, with their ranges and
+ * defaults, so --help says what the parser accepts. */
 static void usage(FILE *f)
 {
+	size_t n;
+	const struct lm_param *q = lm_params(&n);
 	fprintf(f,
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
 		"render options:\n"
 		"  --method reference|mrcs|importance|lightslice|visclust|clustvis  (default reference)\n"
-		"  --vpls N            virtual point lights (default 100000)\n"
-		"  --width W --height H  image size (default 512x512)\n"
-		"  --seed S            random seed (default 1)\n"
 		"  --visibility shadowmap|raytrace  (default shadowmap)\n"
-		"  --dmin D            clamping distance (default: the scene's)\n"
-		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
-		"  --rows R --columns C --passes P --time-limit SECONDS   (mrcs)\n"
-		"  --slices S --columns C --neighbours K   (lightslice; C per slice)\n"
-		"  --rows R --shadowmaps M   (visclust)\n"
-		"  --clusters K        (clustvis)\n"
-		"  --cube-size N       shadow cube face size (default 512)\n"
-		"  --threads N         CPU threads (default: all cores)\n"
-		"  --exposure E        PNG exposure in stops (default: the scene's)\n"
+		"  --gl auto|egl|osmesa  GL platform (default auto)\n");
+	for (size_t i = 0; i < n; i++) {
+		char opt[64], range[72], def[32];
+		if (!(q[i].flags & LM_PARAM_CLI))
+			continue;
+		lm_param_option(&q[i], opt, sizeof(opt));
+		lm_param_range(&q[i], range, sizeof(range));
+		snprintf(def, sizeof(def), "%g", q[i].def);
+		fprintf(f, "  %s %s  %s (%s; default %s)\n", opt,
+			q[i].type == LM_PARAM_INT ? "N" : "X", q[i].help, range,
+			q[i].def_text ? q[i].def_text : def);
+	}
+	fprintf(f,
 		"  --half              write half-float EXR\n"
 		"  --compression zip|piz|none  EXR compression (default zip)\n"
 		"  --progress-every N  write the outputs at every Nth progressive update\n"
 		"  --stats FILE        write timings and parameters as JSON\n"
-		"  --quiet             no progress on stderr\n");
+		"  --quiet, -q         no progress on stderr\n");
 }
 
 static int parse_long(const char *opt, const char *s, long lo, long hi, long *out)
@@ -63,20 +69,6 @@ static int parse_long(const char *opt, const char *s, long lo, long hi, long *ou
 	if (errno || end == s || *end || v < lo || v > hi) {
 		fprintf(stderr, "lumatrix: %s: expected an integer in %ld..%ld, got '%s'\n", opt,
 			lo, hi, s);
-		return -1;
-	}
-	*out = v;
-	return 0;
-}
-
-static int parse_double(const char *opt, const char *s, double lo, double hi, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (errno || end == s || *end || !isfinite(v) || v < lo || v > hi) {
-		fprintf(stderr, "lumatrix: %s: expected a number in %g..%g, got '%s'\n", opt, lo,
-			hi, s);
 		return -1;
 	}
 	*out = v;
@@ -159,6 +151,7 @@ static int cmd_render(int argc, char **argv)
 	struct cli c = { .exposure = NAN, .isatty = isatty(2) };
 	const char *scene_name = NULL, *stats_path = NULL;
 	int gl_api = LM_GL_AUTO;
+	const struct lm_param *q;
 	char err[1024] = "";
 	long v;
 	double d;
@@ -185,6 +178,16 @@ static int cmd_render(int argc, char **argv)
 				return 2;
 			}
 			c.outputs[c.noutputs++] = val;
+		} else if ((q = lm_param_find_option(a)) != NULL) {
+			NEED_VALUE
+			if (lm_param_parse(q, val, a, &d, err, sizeof(err))) {
+				fprintf(stderr, "lumatrix: %s\n", err);
+				return 2;
+			}
+			if (!strcmp(q->name, "exposure"))
+				c.exposure = (float)d;
+			else
+				lm_param_set(&p, q, d);
 		} else if (!strcmp(a, "--method")) {
 			NEED_VALUE
 			int m = lm_method_parse(val);
@@ -193,21 +196,6 @@ static int cmd_render(int argc, char **argv)
 				return 2;
 			}
 			p.method = m;
-		} else if (!strcmp(a, "--vpls")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 10000000, &v))
-				return 2;
-			p.vpls = (size_t)v;
-		} else if (!strcmp(a, "--width") || !strcmp(a, "--height")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 16384, &v))
-				return 2;
-			*(a[2] == 'w' ? &p.width : &p.height) = (int)v;
-		} else if (!strcmp(a, "--seed")) {
-			NEED_VALUE
-			if (parse_long(a, val, 0, 0x7fffffffL, &v))
-				return 2;
-			p.seed = (uint64_t)v;
 		} else if (!strcmp(a, "--visibility")) {
 			NEED_VALUE
 			int vis = lm_visibility_parse(val);
@@ -216,11 +204,6 @@ static int cmd_render(int argc, char **argv)
 				return 2;
 			}
 			p.visibility = vis;
-		} else if (!strcmp(a, "--dmin")) {
-			NEED_VALUE
-			if (parse_double(a, val, 0, 1e9, &d))
-				return 2;
-			p.dmin = (float)d;
 		} else if (!strcmp(a, "--gl")) {
 			NEED_VALUE
 			gl_api = lm_gl_api_parse(val);
@@ -228,50 +211,6 @@ static int cmd_render(int argc, char **argv)
 				fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
 				return 2;
 			}
-		} else if (!strcmp(a, "--rows")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 100000, &v))
-				return 2;
-			p.rows = (int)v;
-		} else if (!strcmp(a, "--columns")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 10000000, &v))
-				return 2;
-			p.columns = (int)v;
-		} else if (!strcmp(a, "--slices") || !strcmp(a, "--shadowmaps") ||
-			   !strcmp(a, "--clusters") || !strcmp(a, "--neighbours")) {
-			NEED_VALUE
-			int nb = !strcmp(a, "--neighbours");
-			if (parse_long(a, val, nb ? 0 : 1, nb ? 1000 : 10000000, &v))
-				return 2;
-			int *dst = nb ? &p.neighbours : !strcmp(a, "--slices") ? &p.slices
-				   : !strcmp(a, "--shadowmaps") ? &p.shadowmaps : &p.clusters;
-			*dst = (int)v;
-		} else if (!strcmp(a, "--passes")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 100000, &v))
-				return 2;
-			p.passes = (int)v;
-		} else if (!strcmp(a, "--time-limit")) {
-			NEED_VALUE
-			if (parse_double(a, val, 0, 1e7, &d))
-				return 2;
-			p.time_limit = d;
-		} else if (!strcmp(a, "--cube-size")) {
-			NEED_VALUE
-			if (parse_long(a, val, 16, 8192, &v))
-				return 2;
-			p.cube_size = (int)v;
-		} else if (!strcmp(a, "--threads")) {
-			NEED_VALUE
-			if (parse_long(a, val, 1, 64, &v))
-				return 2;
-			p.threads = (int)v;
-		} else if (!strcmp(a, "--exposure")) {
-			NEED_VALUE
-			if (parse_double(a, val, -64, 64, &d))
-				return 2;
-			c.exposure = (float)d;
 		} else if (!strcmp(a, "--half")) {
 			c.exr.half = 1;
 		} else if (!strcmp(a, "--compression")) {

@@ -1,8 +1,9 @@
 /* job_parse.c -- JSON job requests through jansson; see job_parse.h.
- * One table lists every accepted field with its type and range, so the
- * unknown-field check and the range checks cannot drift apart. */
+ * The numeric fields, their types and ranges are params.h's table (the
+ * CLI's and the renderer's too); the word-valued fields are listed here. */
 #include "job_parse.h"
 #include "oracle.h"
+#include "params.h"
 #include "render_json.h"
 #include "util.h"
 
@@ -12,68 +13,49 @@
 #include <stdio.h>
 #include <string.h>
 
-enum ftype { F_INT, F_NUM, F_STR };
+static const char *const word_fields[] = { "scene", "method", "visibility" };
 
-struct field {
-	const char *name;
-	enum ftype type;
-	double lo, hi;
-};
+static int is_word_field(const char *name)
+{
+	for (size_t i = 0; i < sizeof(word_fields) / sizeof(word_fields[0]); i++)
+		if (!strcmp(name, word_fields[i]))
+			return 1;
+	return 0;
+}
 
-static const struct field fields[] = {
-	{ "scene", F_STR, 0, 0 },
-	{ "method", F_STR, 0, 0 },
-	{ "visibility", F_STR, 0, 0 },
-	{ "rows", F_INT, 1, 100000 },
-	{ "columns", F_INT, 1, 10000000 },
-	{ "vpls", F_INT, 1, LM_JOB_MAX_VPLS },
-	{ "width", F_INT, 1, LM_JOB_MAX_SIDE },
-	{ "height", F_INT, 1, LM_JOB_MAX_SIDE },
-	{ "seed", F_INT, 0, 0x7fffffff },
-	{ "passes", F_INT, 1, 100000 },
-	{ "cube_size", F_INT, 16, 8192 },
-	{ "slices", F_INT, 1, 100000 },
-	{ "neighbours", F_INT, 0, 1000 },
-	{ "shadowmaps", F_INT, 1, 1000000 },
-	{ "clusters", F_INT, 1, 1000000 },
-	{ "dmin", F_NUM, 0, 1e9 },
-	{ "time_limit", F_NUM, 0, 1e7 },
-	{ "exposure", F_NUM, -64, 64 },
-};
+/* A job field of the table, or NULL. */
+static const struct lm_param *job_param(const char *name)
+{
+	const struct lm_param *q = lm_param_find(name);
+	return q && (q->flags & LM_PARAM_JOB) ? q : NULL;
+}
 
+/* Sets field to name and err to msg (which names the field itself when
+ * it should: messages from params.h do). */
 static int fail(char *field, size_t fieldlen, const char *name, char *err, size_t errlen,
 		const char *msg)
 {
 	if (field && fieldlen)
 		snprintf(field, fieldlen, "%s", name);
-	lm_seterr(err, errlen, "%s%s%s", name, *name ? ": " : "", msg);
+	lm_seterr(err, errlen, "%s", msg);
 	return -EINVAL;
 }
 
-/* Checks one value against its table entry; *num receives it. */
-static int check(const struct field *f, json_t *v, double *num, char *msg, size_t msglen)
+/* Checks a numeric value against its table entry; *num receives it. */
+static int check(const struct lm_param *q, json_t *v, double *num, char *msg, size_t msglen)
 {
-	if (f->type == F_STR) {
-		if (!json_is_string(v)) {
-			snprintf(msg, msglen, "expected a string");
-			return -1;
-		}
-		return 0;
-	}
-	if (f->type == F_INT && !json_is_integer(v)) {
-		snprintf(msg, msglen, "expected an integer in %.0f..%.0f", f->lo, f->hi);
+	char range[72];
+	lm_param_range(q, range, sizeof(range));
+	if (q->type == LM_PARAM_INT && !json_is_integer(v)) {
+		snprintf(msg, msglen, "%s: expected an integer in %s", q->name, range);
 		return -1;
 	}
-	if (f->type == F_NUM && !json_is_number(v)) {
-		snprintf(msg, msglen, "expected a number in %g..%g", f->lo, f->hi);
+	if (!json_is_number(v)) {
+		snprintf(msg, msglen, "%s: expected a number in %s", q->name, range);
 		return -1;
 	}
 	*num = json_number_value(v);
-	if (!isfinite(*num) || *num < f->lo || *num > f->hi) {
-		snprintf(msg, msglen, "%g out of range (%g..%g)", *num, f->lo, f->hi);
-		return -1;
-	}
-	return 0;
+	return lm_param_check(q, *num, NULL, msg, msglen) ? -1 : 0;
 }
 
 int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char *field,
@@ -104,32 +86,42 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 		goto out;
 	}
 	json_object_foreach(root, key, v) {
-		const struct field *f = NULL;
+		struct lm_render_params *p = &out->params;
+		const struct lm_param *q = job_param(key);
 		double num = 0;
-		for (size_t i = 0; i < sizeof(fields) / sizeof(fields[0]); i++)
-			if (!strcmp(key, fields[i].name))
-				f = &fields[i];
-		if (!f) {
-			rc = fail(field, fieldlen, key, err, errlen, "unknown field");
-			goto out;
+		if (q) {
+			if (check(q, v, &num, msg, sizeof(msg))) {
+				rc = fail(field, fieldlen, key, err, errlen, msg);
+				goto out;
+			}
+			if (!strcmp(key, "exposure"))
+				out->exposure = (float)num;
+			else
+				lm_param_set(p, q, num);
+			continue;
 		}
-		if (check(f, v, &num, msg, sizeof(msg))) {
+		if (!is_word_field(key)) {
+			snprintf(msg, sizeof(msg), "%.60s: unknown field", key);
 			rc = fail(field, fieldlen, key, err, errlen, msg);
 			goto out;
 		}
-		struct lm_render_params *p = &out->params;
+		if (!json_is_string(v)) {
+			snprintf(msg, sizeof(msg), "%s: expected a string", key);
+			rc = fail(field, fieldlen, key, err, errlen, msg);
+			goto out;
+		}
 		if (!strcmp(key, "scene")) {
 			const char *s = json_string_value(v);
 			if (!*s || strlen(s) >= sizeof(out->scene)) {
 				rc = fail(field, fieldlen, key, err, errlen,
-					  "expected a scene name of 1..127 characters");
+					  "scene: expected a scene name of 1..127 characters");
 				goto out;
 			}
 			memcpy(out->scene, s, strlen(s) + 1);
 		} else if (!strcmp(key, "method")) {
 			int m = lm_method_parse(json_string_value(v));
 			if (m < 0) {
-				snprintf(msg, sizeof(msg), "unknown method '%.60s'",
+				snprintf(msg, sizeof(msg), "method: unknown method '%.60s'",
 					 json_string_value(v));
 				rc = fail(field, fieldlen, key, err, errlen, msg);
 				goto out;
@@ -139,48 +131,19 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			int vis = lm_visibility_parse(json_string_value(v));
 			if (vis < 0) {
 				rc = fail(field, fieldlen, key, err, errlen,
-					  "expected shadowmap or raytrace");
+					  "visibility: expected shadowmap or raytrace");
 				goto out;
 			}
 			p->visibility = vis;
-		} else if (!strcmp(key, "rows")) {
-			p->rows = (int)num;
-		} else if (!strcmp(key, "columns")) {
-			p->columns = (int)num;
-		} else if (!strcmp(key, "vpls")) {
-			p->vpls = (size_t)num;
-		} else if (!strcmp(key, "width")) {
-			p->width = (int)num;
-		} else if (!strcmp(key, "height")) {
-			p->height = (int)num;
-		} else if (!strcmp(key, "seed")) {
-			p->seed = (uint64_t)num;
-		} else if (!strcmp(key, "passes")) {
-			p->passes = (int)num;
-		} else if (!strcmp(key, "cube_size")) {
-			p->cube_size = (int)num;
-		} else if (!strcmp(key, "slices")) {
-			p->slices = (int)num;
-		} else if (!strcmp(key, "neighbours")) {
-			p->neighbours = (int)num;
-		} else if (!strcmp(key, "shadowmaps")) {
-			p->shadowmaps = (int)num;
-		} else if (!strcmp(key, "clusters")) {
-			p->clusters = (int)num;
-		} else if (!strcmp(key, "dmin")) {
-			p->dmin = (float)num;
-		} else if (!strcmp(key, "time_limit")) {
-			p->time_limit = num;
-		} else if (!strcmp(key, "exposure")) {
-			out->exposure = (float)num;
 		}
 	}
 	if (!out->scene[0]) {
-		rc = fail(field, fieldlen, "scene", err, errlen, "required");
+		rc = fail(field, fieldlen, "scene", err, errlen, "scene: required");
 		goto out;
 	}
 	/* The renderer's own checks (pixel count, ...) on a copy: it fills
-	 * defaults, which the job keeps unresolved until the scene is known. */
+	 * defaults, which the job keeps unresolved until the scene is known.
+	 * Its message names the field first ("rows: ..."). */
 	struct lm_render_params r = out->params;
 	char rerr[256];
 	if (lm_render_params_resolve(&r, NULL, rerr, sizeof(rerr))) {
@@ -190,8 +153,7 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			memcpy(name, rerr, (size_t)(colon - rerr)), name[colon - rerr] = 0;
 		if (!strcmp(name, "width/height"))
 			strcpy(name, "width");
-		rc = fail(field, fieldlen, name, err, errlen,
-			  colon ? colon + 2 : rerr);
+		rc = fail(field, fieldlen, name, err, errlen, rerr);
 		goto out;
 	}
 	rc = 0;
@@ -200,25 +162,17 @@ out:
 	return rc;
 }
 
-static const struct field *field_named(const char *name)
-{
-	for (size_t i = 0; i < sizeof(fields) / sizeof(fields[0]); i++)
-		if (!strcmp(name, fields[i].name))
-			return &fields[i];
-	return NULL;
-}
-
 /* {"type", "default", "min", "max"} for a numeric field of the table. */
 static json_t *describe_field(const char *name, json_t *def)
 {
-	const struct field *f = field_named(name);
-	json_t *o = json_pack("{s:s, s:o}", "type", f && f->type == F_INT ? "int" : "number",
+	const struct lm_param *f = job_param(name);
+	json_t *o = json_pack("{s:s, s:o}", "type", f && f->type == LM_PARAM_INT ? "int" : "number",
 			      "default", def ? def : json_null());
 	if (f && o) {
-		json_object_set_new(o, "min", f->type == F_INT ? json_integer((json_int_t)f->lo)
-							       : json_real(f->lo));
-		json_object_set_new(o, "max", f->type == F_INT ? json_integer((json_int_t)f->hi)
-							       : json_real(f->hi));
+		int i = f->type == LM_PARAM_INT;
+		json_object_set_new(o, "min", i ? json_integer((json_int_t)f->min) : json_real(f->min));
+		json_object_set_new(o, "max", i ? json_integer((json_int_t)f->max) : json_real(f->max));
+		json_object_set_new(o, "help", json_string(f->help));
 	}
 	return o;
 }
@@ -263,8 +217,7 @@ json_t *lm_jobspec_describe(void)
 			goto fail;
 		}
 		json_object_foreach(d, key, v) {
-			const struct field *f = field_named(key);
-			if (!f || f->type == F_STR || json_object_get(c, key))
+			if (!job_param(key) || json_object_get(c, key))
 				continue; /* method, visibility, the common fields */
 			json_object_set_new(mp, key, describe_field(key, json_incref(v)));
 		}

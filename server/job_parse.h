@@ -7,8 +7,9 @@
  *
  * Only "scene" is required; absent fields take lm_render's defaults (the
  * CLI's, so the same request renders the same image as `lumatrix render`).
- * Parsing goes through jansson.  Unknown fields, wrong types and
- * out-of-range values are rejected with the field's name, so the HTTP
+ * Parsing goes through jansson.  The numeric fields and their ranges are
+ * params.h's table, shared with the CLI and the renderer.  Unknown fields,
+ * wrong types and out-of-range values are rejected with the field's name, so the HTTP
  * layer can answer 400 {"error": ..., "field": ...}.  Whether the scene
  * exists is the caller's question (scenes.h).  Pure: no I/O, no state, safe
  * from any thread; the libFuzzer target tests/fuzz/fuzz_job.c drives it.
@@ -27,10 +28,6 @@ struct lm_jobspec {
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
 };
-
-/* Server-side limits, tighter than the renderer's. */
-#define LM_JOB_MAX_SIDE 4096
-#define LM_JOB_MAX_VPLS 2000000
 
 /* Parses body[0..len).  Returns 0, or -EINVAL with field set to the
  * offending field ("" for the body as a whole) and a message in err. */

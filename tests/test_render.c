@@ -482,7 +482,7 @@ LM_TEST(render_cli_rejects_bad_arguments)
 		{ "render cornell --gl vulkan -o x.exr", "--gl" },
 		{ "render cornell --dmin nan -o x.exr", "--dmin" },
 		{ "render cornell -o x.tiff", ".exr or .png" },
-		{ "render cornell --width 8000 --height 8000 -o x.exr", "out of range" },
+		{ "render cornell --width 8000 --height 8000 -o x.exr", "pixels" },
 		{ "render cornell --method mrcs --rows 20000 --vpls 100000 -o x.exr", "reduced matrix" },
 		{ "render cornell --frobnicate -o x.exr", "unknown option" },
 		{ "render no_such_scene -o x.exr", "unknown scene" },

@@ -4,6 +4,7 @@
  * Makefile with clang -fsanitize=fuzzer,address into $(BUILD)/fuzz/ and run
  * for a bounded time by tests/test_daemon.c over tests/fuzz/corpus_job. */
 #include "job_parse.h"
+#include "params.h"
 
 #include <assert.h>
 #include <stdint.h>
@@ -17,8 +18,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 				  sizeof(err));
 	if (rc == 0) {
 		assert(spec.scene[0] && strlen(spec.scene) < sizeof(spec.scene));
-		assert(spec.params.width >= 0 && spec.params.width <= LM_JOB_MAX_SIDE);
-		assert(spec.params.height >= 0 && spec.params.height <= LM_JOB_MAX_SIDE);
+		assert(spec.params.width >= 0 && spec.params.width <= lm_param_find("width")->max);
+		assert(spec.params.height >= 0 &&
+		       spec.params.height <= lm_param_find("height")->max);
 	} else {
 		assert(err[0] && strlen(field) < sizeof(field));
 	}

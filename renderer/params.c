@@ -1,0 +1,206 @@
+/* params.c -- the parameter table and its checks; see params.h.
+ *
+ * The limits: counts of VPLs or of groups of them (columns, shadow maps,
+ * clusters) stop at the VPL limit, since every method caps them at the
+ * VPL count anyway; 2M VPLs is what a reduced matrix of a few hundred
+ * rows still holds in memory (render.c refuses larger matrices by size).
+ * A side stops at 8192 (the pixel count has its own limit, render.c). */
+#include "params.h"
+#include "util.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define LM_VPL_LIMIT 2000000
+
+#define AT(f) LM_STORE_INT, offsetof(struct lm_render_params, f)
+#define BOTH (LM_PARAM_CLI | LM_PARAM_JOB)
+
+static const struct lm_param table[] = {
+	{ "width", LM_PARAM_INT, 1, 8192, 512, NULL, BOTH, AT(width),
+	  "image width in pixels" },
+	{ "height", LM_PARAM_INT, 1, 8192, 512, NULL, BOTH, AT(height),
+	  "image height in pixels" },
+	{ "vpls", LM_PARAM_INT, 1, LM_VPL_LIMIT, 100000, NULL, BOTH, LM_STORE_SIZE,
+	  offsetof(struct lm_render_params, vpls), "virtual point lights" },
+	{ "seed", LM_PARAM_INT, 0, 2147483647, 1, NULL, BOTH, LM_STORE_U64,
+	  offsetof(struct lm_render_params, seed),
+	  "the seed of every random choice (VPLs, rows, representatives)" },
+	{ "rows", LM_PARAM_INT, 1, 100000, 300, NULL, BOTH, AT(rows),
+	  "mrcs, visclust: exploration rows" },
+	{ "columns", LM_PARAM_INT, 1, LM_VPL_LIMIT, 900, NULL, BOTH, AT(columns),
+	  "mrcs: clusters; importance: draws; lightslice: clusters per slice" },
+	{ "passes", LM_PARAM_INT, 1, 100000, 1, "1, or as many as fit in time_limit", BOTH,
+	  AT(passes), "mrcs, importance, lightslice: independent passes averaged" },
+	{ "slices", LM_PARAM_INT, 1, 100000, 300, NULL, BOTH, AT(slices),
+	  "lightslice: gather-point slices, one row each" },
+	{ "neighbours", LM_PARAM_INT, 1, 1000, 8, NULL, BOTH, AT(neighbours),
+	  "lightslice: neighbour slices whose rows refine a slice" },
+	{ "shadowmaps", LM_PARAM_INT, 1, LM_VPL_LIMIT, 300, NULL, BOTH, AT(shadowmaps),
+	  "visclust: shadow maps shared by all VPLs" },
+	{ "clusters", LM_PARAM_INT, 1, LM_VPL_LIMIT, 100, NULL, BOTH, AT(clusters),
+	  "clustvis: k-means VPL clusters" },
+	{ "cube_size", LM_PARAM_INT, 16, 8192, 512, NULL, BOTH, AT(cube_size),
+	  "shadowmap: cube face size in texels" },
+	{ "threads", LM_PARAM_INT, 1, 64, 0, "all cores", LM_PARAM_CLI, AT(threads),
+	  "CPU threads" },
+	{ "dmin", LM_PARAM_REAL, 0, 1e6, 0, "the scene's, else 1/100 of its diagonal", BOTH,
+	  LM_STORE_FLOAT, offsetof(struct lm_render_params, dmin),
+	  "clamping distance of 1/d^2" },
+	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0, "none", BOTH, LM_STORE_DOUBLE,
+	  offsetof(struct lm_render_params, time_limit),
+	  "seconds: add passes while the next one fits (at most passes if given)" },
+	{ "exposure", LM_PARAM_REAL, -64, 64, 0, "the scene's", BOTH, LM_STORE_NONE, 0,
+	  "PNG exposure in stops" },
+};
+
+const struct lm_param *lm_params(size_t *n)
+{
+	*n = sizeof(table) / sizeof(table[0]);
+	return table;
+}
+
+const struct lm_param *lm_param_find(const char *name)
+{
+	for (size_t i = 0; name && i < sizeof(table) / sizeof(table[0]); i++)
+		if (!strcmp(table[i].name, name))
+			return &table[i];
+	return NULL;
+}
+
+void lm_param_option(const struct lm_param *q, char *buf, size_t len)
+{
+	snprintf(buf, len, "--%s", q->name);
+	for (char *c = buf; *c; c++)
+		if (*c == '_')
+			*c = '-';
+}
+
+const struct lm_param *lm_param_find_option(const char *opt)
+{
+	char o[64];
+	for (size_t i = 0; opt && i < sizeof(table) / sizeof(table[0]); i++) {
+		lm_param_option(&table[i], o, sizeof(o));
+		if ((table[i].flags & LM_PARAM_CLI) && !strcmp(o, opt))
+			return &table[i];
+	}
+	return NULL;
+}
+
+/* Whole numbers as whole numbers (2000000, not 2e+06). */
+static void fmt_num(double v, char *buf, size_t len)
+{
+	if (v == floor(v) && fabs(v) < 1e15)
+		snprintf(buf, len, "%.0f", v);
+	else
+		snprintf(buf, len, "%g", v);
+}
+
+void lm_param_range(const struct lm_param *q, char *buf, size_t len)
+{
+	char lo[32], hi[32];
+	fmt_num(q->min, lo, sizeof(lo));
+	fmt_num(q->max, hi, sizeof(hi));
+	snprintf(buf, len, "%s..%s", lo, hi);
+}
+
+int lm_param_check(const struct lm_param *q, double v, const char *label, char *err,
+		   size_t errlen)
+{
+	char range[72], val[40];
+	lm_param_range(q, range, sizeof(range));
+	fmt_num(v, val, sizeof(val));
+	if (!label)
+		label = q->name;
+	if (!isfinite(v)) {
+		lm_seterr(err, errlen, "%s: expected a finite number in %s", label, range);
+		return -EINVAL;
+	}
+	if (q->type == LM_PARAM_INT && v != floor(v)) {
+		lm_seterr(err, errlen, "%s: expected an integer in %s, got %s", label, range, val);
+		return -EINVAL;
+	}
+	if (!(v >= q->min && v <= q->max)) {
+		lm_seterr(err, errlen, "%s: %s out of range (%s)", label, val, range);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+int lm_param_parse(const struct lm_param *q, const char *text, const char *label, double *v,
+		   char *err, size_t errlen)
+{
+	char range[72], *end;
+	double d;
+	lm_param_range(q, range, sizeof(range));
+	if (!label)
+		label = q->name;
+	errno = 0;
+	if (q->type == LM_PARAM_INT) {
+		long long n = strtoll(text, &end, 10);
+		d = (double)n;
+	} else {
+		d = strtod(text, &end);
+	}
+	if (end == text || *end || (errno && errno != ERANGE)) {
+		lm_seterr(err, errlen, "%s: expected %s in %s, got '%.40s'", label,
+			  q->type == LM_PARAM_INT ? "an integer" : "a number", range, text);
+		return -EINVAL;
+	}
+	if (errno == ERANGE) {
+		lm_seterr(err, errlen, "%s: %.40s out of range (%s)", label, text, range);
+		return -EINVAL;
+	}
+	if (lm_param_check(q, d, label, err, errlen))
+		return -EINVAL;
+	*v = d;
+	return 0;
+}
+
+double lm_param_get(const struct lm_render_params *p, const struct lm_param *q)
+{
+	const char *b = (const char *)p + q->offset;
+	switch (q->store) {
+	case LM_STORE_INT:
+		return *(const int *)b;
+	case LM_STORE_SIZE:
+		return (double)*(const size_t *)b;
+	case LM_STORE_U64:
+		return (double)*(const uint64_t *)b;
+	case LM_STORE_FLOAT:
+		return *(const float *)b;
+	case LM_STORE_DOUBLE:
+		return *(const double *)b;
+	case LM_STORE_NONE:
+		break;
+	}
+	return 0;
+}
+
+void lm_param_set(struct lm_render_params *p, const struct lm_param *q, double v)
+{
+	char *b = (char *)p + q->offset;
+	switch (q->store) {
+	case LM_STORE_INT:
+		*(int *)b = (int)v;
+		break;
+	case LM_STORE_SIZE:
+		*(size_t *)b = (size_t)v;
+		break;
+	case LM_STORE_U64:
+		*(uint64_t *)b = (uint64_t)v;
+		break;
+	case LM_STORE_FLOAT:
+		*(float *)b = (float)v;
+		break;
+	case LM_STORE_DOUBLE:
+		*(double *)b = v;
+		break;
+	case LM_STORE_NONE:
+		break;
+	}
+}

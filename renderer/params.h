@@ -1,0 +1,86 @@
+/* params.h -- the one table of a render's numeric parameters: name, type,
+ * range, default and help.  Three readers take their limits from it, so
+ * they cannot disagree:
+ *   - the CLI's options (`--NAME`, with '-' for '_': `--cube-size`),
+ *   - the daemon's job JSON (server/job_parse.c, the field NAME),
+ *   - lm_render_params_resolve (render.h), which fills the defaults and
+ *     refuses what is out of range.
+ * Checks beyond one value (pixel count, the reduced matrix's size) stay in
+ * lm_render_params_resolve.  Names that take words (method, visibility,
+ * gl) are parsed by their own modules.
+ *
+ * Errors read the same from all three: "NAME: V out of range (MIN..MAX)",
+ * integers printed as integers.  A value of 0 in struct lm_render_params
+ * means "the default" for every parameter whose range excludes 0.
+ *
+ * Adding a parameter: one row in params.c (and the struct field it names);
+ * the CLI, the job parser, GET /v1/params and the validation follow.
+ * Pure data and pure functions: safe from any thread.
+ */
+#ifndef LM_PARAMS_H
+#define LM_PARAMS_H
+
+#include <stddef.h>
+#include "render.h"
+
+enum lm_param_type {
+	LM_PARAM_INT,  /* whole numbers only: "1.5" and 1.5 are refused */
+	LM_PARAM_REAL
+};
+
+/* Where a parameter lives in struct lm_render_params (NONE: a host-only
+ * setting, such as the PNG exposure). */
+enum lm_param_store {
+	LM_STORE_NONE,
+	LM_STORE_INT,
+	LM_STORE_SIZE,
+	LM_STORE_U64,
+	LM_STORE_FLOAT,
+	LM_STORE_DOUBLE
+};
+
+/* Who accepts it. */
+#define LM_PARAM_CLI 1u  /* lumatrix render --NAME */
+#define LM_PARAM_JOB 2u  /* a job field of lumatrixd */
+
+struct lm_param {
+	const char *name;          /* job field; the CLI's option is --name with '-' for '_' */
+	enum lm_param_type type;
+	double min, max;           /* inclusive */
+	double def;                /* the default (0 with def_text: decided elsewhere) */
+	const char *def_text;      /* the default in words, or NULL: def is the default */
+	unsigned flags;            /* LM_PARAM_CLI | LM_PARAM_JOB */
+	enum lm_param_store store;
+	size_t offset;             /* in struct lm_render_params */
+	const char *help;          /* one line for --help and forms */
+};
+
+/* The table: *n receives its length.  Never NULL. */
+const struct lm_param *lm_params(size_t *n);
+/* The parameter named name (a job field, "cube_size"), or NULL. */
+const struct lm_param *lm_param_find(const char *name);
+/* The parameter of a CLI option ("--cube-size"), or NULL. */
+const struct lm_param *lm_param_find_option(const char *opt);
+
+/* The range as text, "1..2000000" or "-64..64", into buf. */
+void lm_param_range(const struct lm_param *q, char *buf, size_t len);
+/* The CLI option, "--cube-size", into buf. */
+void lm_param_option(const struct lm_param *q, char *buf, size_t len);
+
+/* Checks v against q's type and range.  Returns 0, or -EINVAL with err
+ * "LABEL: V out of range (MIN..MAX)" (or "LABEL: V is not an integer"),
+ * where LABEL is label, or q->name when label is NULL. */
+int lm_param_check(const struct lm_param *q, double v, const char *label, char *err,
+		   size_t errlen);
+/* Parses a CLI argument and checks it.  Returns 0 with *v set, or -EINVAL
+ * with err as lm_param_check's, or "LABEL: expected an integer in
+ * MIN..MAX, got 'TEXT'" when text is not a number of q's type. */
+int lm_param_parse(const struct lm_param *q, const char *text, const char *label, double *v,
+		   char *err, size_t errlen);
+
+/* The value of q in p (0 for LM_STORE_NONE). */
+double lm_param_get(const struct lm_render_params *p, const struct lm_param *q);
+/* Stores v (already checked) into p; nothing for LM_STORE_NONE. */
+void lm_param_set(struct lm_render_params *p, const struct lm_param *q, double v);
+
+#endif

@@ -1,0 +1,139 @@
+/* test_params.c -- the one parameter table (renderer/params.h): for every
+ * parameter, the library (lm_render_params_resolve), the daemon's job
+ * parser (server/job_parse.c) and the CLI (`lumatrix render --NAME`) all
+ * accept its maximum and refuse maximum + 1 with the same range text, and
+ * limits print as integers ("1..2000000", not "1..2e+06"). */
+#include "test.h"
+
+#include "params.h"
+#include "render.h"
+#include "../server/job_parse.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/wait.h>
+
+/* Runs build/lumatrix with args; its stderr+stdout in out.  Returns the
+ * exit status, or -1. */
+static int run_cli(const char *args, char *out, size_t outlen)
+{
+	char cmd[2048];
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
+	FILE *f = popen(cmd, "r");
+	if (!f)
+		return -1;
+	size_t n = fread(out, 1, outlen - 1, f);
+	out[n] = 0;
+	int st = pclose(f);
+	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+static void fmt(double v, char *buf, size_t len)
+{
+	snprintf(buf, len, "%.0f", v); /* every limit of the table is whole */
+}
+
+LM_TEST(params_limits_agree)
+{
+	size_t n;
+	const struct lm_param *q = lm_params(&n);
+	char err[512], range[80], want[128], body[256], field[64], val[40], args[512], out[4096];
+	LM_CHECK(n >= 15, "only %zu parameters in the table", n);
+	for (size_t i = 0; i < n; i++) {
+		lm_param_range(&q[i], range, sizeof(range));
+		LM_CHECK(!strchr(range, 'e'), "%s: range '%s' not printed as integers", q[i].name,
+			 range);
+		snprintf(want, sizeof(want), "(%s)", range);
+		for (int over = 0; over < 2; over++) {
+			double v = q[i].max + over;
+			fmt(v, val, sizeof(val));
+			/* the library */
+			if (q[i].store != LM_STORE_NONE) {
+				struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
+							      .visibility = LM_VIS_RAYTRACE };
+				lm_param_set(&p, &q[i], v);
+				err[0] = 0;
+				int rc = lm_render_params_resolve(&p, NULL, err, sizeof(err));
+				LM_CHECK(over ? rc == -EINVAL : rc == 0,
+					 "library, %s = %s: rc %d (%s)", q[i].name, val, rc, err);
+				if (over)
+					LM_CHECK(strstr(err, want) && !strncmp(err, q[i].name,
+									       strlen(q[i].name)),
+						 "library, %s = %s: '%s' lacks '%s'", q[i].name, val,
+						 err, want);
+			}
+			/* the job parser */
+			if (q[i].flags & LM_PARAM_JOB) {
+				struct lm_jobspec spec;
+				snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"%s\":%s}",
+					 q[i].name, val);
+				err[0] = field[0] = 0;
+				int rc = lm_jobspec_parse(body, strlen(body), &spec, field,
+							  sizeof(field), err, sizeof(err));
+				LM_CHECK(over ? rc == -EINVAL : rc == 0, "job %s: rc %d (%s)", body,
+					 rc, err);
+				if (over) {
+					LM_CHECK(!strcmp(field, q[i].name), "job %s: field '%s'", body,
+						 field);
+					LM_CHECK(strstr(err, want), "job %s: '%s' lacks '%s'", body, err,
+						 want);
+					/* the field's name once */
+					LM_CHECK(!strstr(err + strlen(q[i].name), q[i].name),
+						 "job %s: '%s' names the field twice", body, err);
+				}
+			}
+			/* the CLI: a scene that does not exist, so that an accepted value
+			 * ends in the scene's error and nothing renders */
+			if (q[i].flags & LM_PARAM_CLI) {
+				char opt[64];
+				lm_param_option(&q[i], opt, sizeof(opt));
+				snprintf(args, sizeof(args),
+					 "render %s/no-such.glb %s %s --quiet -o %s/x.png",
+					 lm_test_tmpdir(), opt, val, lm_test_tmpdir());
+				int rc = run_cli(args, out, sizeof(out));
+				LM_CHECK(rc == 1 || rc == 2, "lumatrix %s: exit %d", args, rc);
+				if (over) {
+					snprintf(body, sizeof(body), "%s: %s out of range %s", opt, val,
+						 want);
+					LM_CHECK(strstr(out, body), "lumatrix %s printed '%s', not '%s'",
+						 args, out, body);
+				} else {
+					LM_CHECK(strstr(out, "no-such.glb") && !strstr(out, opt),
+						 "lumatrix %s refused the maximum: '%s'", args, out);
+				}
+			}
+		}
+	}
+}
+
+/* Integers in messages print as integers, the field's name once. */
+LM_TEST(params_error_text)
+{
+	char err[256];
+	const struct lm_param *v = lm_param_find("vpls");
+	LM_CHECK(v, "no vpls parameter");
+	LM_CHECK(lm_param_check(v, 3e6, NULL, err, sizeof(err)) == -EINVAL, "3e6 accepted");
+	LM_CHECK(!strcmp(err, "vpls: 3000000 out of range (1..2000000)"), "'%s'", err);
+	LM_CHECK(lm_param_check(v, 2.5, NULL, err, sizeof(err)) == -EINVAL, "2.5 accepted");
+	LM_CHECK(strstr(err, "integer"), "'%s'", err);
+	double d;
+	LM_CHECK(lm_param_parse(v, "12abc", "--vpls", &d, err, sizeof(err)) == -EINVAL &&
+			 !strcmp(err, "--vpls: expected an integer in 1..2000000, got '12abc'"),
+		 "'%s'", err);
+	struct lm_jobspec spec;
+	char field[64];
+	const char *body = "{\"scene\":\"cornell\",\"vpls\":3000000}";
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == -EINVAL, "accepted");
+	LM_CHECK(!strcmp(err, "vpls: 3000000 out of range (1..2000000)"), "job: '%s'", err);
+	body = "{\"scene\":\"cornell\",\"vpls\":2.5}";
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == -EINVAL, "accepted");
+	LM_CHECK(!strcmp(err, "vpls: expected an integer in 1..2000000"), "job: '%s'", err);
+	body = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"rows\":20000,\"vpls\":1000000}";
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == -EINVAL, "accepted");
+	LM_CHECK(!strcmp(field, "rows") && !strncmp(err, "rows: ", 6) && !strstr(err + 6, "rows:"),
+		 "job: field '%s', '%s'", field, err);
+}
