@@ -67,7 +67,7 @@ async function submit(fields, method) {
   }
   const t0 = await page.evaluate(() => performance.now());
   await page.click("#submit");
-  await page.waitForURL(/#\/job\/j-\d+$/, { timeout: 15000 });
+  await page.waitForURL(/#\/job\/j-[\w-]+$/, { timeout: 15000 });
   return { id: page.url().split("/").pop(), t0 };
 }
 async function waitState(state, timeout) {
@@ -215,7 +215,7 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
       fail("the form did not take " + b.id + "'s parameters");
     await page.fill("#f-rows", "48");
     await page.click("#submit");
-    await page.waitForURL(/#\/job\/j-\d+$/, { timeout: 15000 });
+    await page.waitForURL(/#\/job\/j-[\w-]+$/, { timeout: 15000 });
     const again = await job(page.url().split("/").pop());
     if (again.params.rows !== 48 || again.params.columns !== 64 || again.params.seed !== 2)
       fail("submitted again with " + JSON.stringify(again.params));
