@@ -1,21 +1,33 @@
 /* gbuffer.c -- gather points from camera rays; see gbuffer.h.
  *
- * DESIGN: one closest-hit ray per pixel centre through the shared lm_bvh,
- * rows split over lm_parallel_for threads (each row writes only its own
- * slice, so no locking).  The returned buffers belong to the caller
- * (lm_gbuffer_free).
+ * DESIGN: one closest-hit ray per sample through the shared lm_bvh, in
+ * three passes over image rows split over lm_parallel_for threads: the
+ * pixel centres, then (spp > 1) each pixel's edge test against its
+ * neighbours' centres, then the edge pixels' jittered samples, into slots
+ * fixed beforehand by a prefix sum.  Every pass writes only its own rows'
+ * pixels and slots, so no locking.  The returned buffers belong to the
+ * caller (lm_gbuffer_free).
  */
 #include "gbuffer.h"
 #include "bvh.h"
+#include "render.h"
 #include "scene.h"
 #include "util.h"
 
+#include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define GB_MAX_SIDE 16384
 #define GB_MAX_PIXELS (64u * 1024u * 1024u)
+#define GB_MAX_POINTS (64u * 1024u * 1024u)
+
+/* The edge test (gbuffer.h): neighbours differ when their shading normals
+ * are more than acos(GB_EDGE_COS) apart, or one lies more than
+ * GB_EDGE_DEPTH pixel footprints off the other's tangent plane. */
+#define GB_EDGE_COS 0.9f
+#define GB_EDGE_DEPTH 2.0f
 
 float lm_surface_epsilon(const struct lm_scene *s)
 {
@@ -73,15 +85,20 @@ struct gb_job {
 	const struct lm_sky *sky;
 	struct lm_gbuffer *g;
 	float fwd[3], up[3], right[3], tx, ty, eps;
+	int spp;
+	uint32_t *mat;  /* per pixel: 1 + the centre sample's material, 0 for a miss */
+	uint8_t *edge;  /* per pixel: the edge test's verdict */
 };
 
-static void gb_pixel(const struct gb_job *j, int x, int y)
+/* Shoots the camera ray through image position (fx, fy) (pixels, (0, 0)
+ * the top left corner) into point slot i; returns 1 + the hit's material
+ * index, or 0 for a miss. */
+static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 {
 	struct lm_gbuffer *g = j->g;
-	size_t i = (size_t)y * g->width + x;
 	const struct lm_camera *c = j->cam;
-	float sx = (2.0f * (x + 0.5f) / g->width - 1.0f) * j->tx;
-	float sy = (1.0f - 2.0f * (y + 0.5f) / g->height) * j->ty;
+	float sx = (2.0f * fx / g->width - 1.0f) * j->tx;
+	float sy = (1.0f - 2.0f * fy / g->height) * j->ty;
 	float dir[3];
 	for (int k = 0; k < 3; k++)
 		dir[k] = j->fwd[k] + sx * j->right[k] + sy * j->up[k];
@@ -96,7 +113,7 @@ static void gb_pixel(const struct gb_job *j, int x, int y)
 	if (!lm_bvh_intersect(j->b, c->eye, dir, 0.0f, INFINITY, &h)) {
 		if (j->sky->has_sky)
 			memcpy(em, j->sky->sky_radiance, 3 * sizeof(float));
-		return;
+		return 0;
 	}
 	const struct lm_scene *s = j->s;
 	float wo[3] = { -dir[0], -dir[1], -dir[2] };
@@ -111,25 +128,130 @@ static void gb_pixel(const struct gb_job *j, int x, int y)
 	if (front)
 		memcpy(em, tri_mat(s, h.tri)->emissive, 3 * sizeof(float));
 	g->valid[i] = 1;
+	return 1 + (s->tri_material ? s->tri_material[h.tri] : 0);
 }
 
+/* Pass 1: the pixel centres. */
 static void gb_rows(void *ctx, size_t begin, size_t end)
 {
 	const struct gb_job *j = ctx;
+	int W = j->g->width;
 	for (size_t y = begin; y < end; y++)
-		for (int x = 0; x < j->g->width; x++)
-			gb_pixel(j, x, (int)y);
+		for (int x = 0; x < W; x++) {
+			size_t i = y * W + x;
+			uint32_t m = gb_sample(j, x + 0.5f, y + 0.5f, i);
+			if (j->mat)
+				j->mat[i] = m;
+		}
+}
+
+/* Whether pixel a's centre sample and its neighbour b's differ (gbuffer.h). */
+static int gb_differ(const struct gb_job *j, size_t a, size_t b)
+{
+	const struct lm_gbuffer *g = j->g;
+	if (j->mat[a] != j->mat[b])
+		return 1;
+	if (!j->mat[a])
+		return 0; /* both misses */
+	const struct lm_gather *pa = &g->points[a], *pb = &g->points[b];
+	if (lm_dot(pa->nrm, pb->nrm) < GB_EDGE_COS)
+		return 1;
+	float d[3], ea[3], eb[3];
+	for (int k = 0; k < 3; k++) {
+		d[k] = pb->pos[k] - pa->pos[k];
+		ea[k] = pa->pos[k] - j->cam->eye[k];
+		eb[k] = pb->pos[k] - j->cam->eye[k];
+	}
+	/* A pixel's footprint at distance t is about t * 2 ty / height. */
+	float foot = 2.0f * j->ty / g->height * GB_EDGE_DEPTH;
+	float ta = sqrtf(lm_dot(ea, ea)), tb = sqrtf(lm_dot(eb, eb));
+	return fabsf(lm_dot(d, pa->nrm)) > foot * ta || fabsf(lm_dot(d, pb->nrm)) > foot * tb;
+}
+
+/* Pass 2: the edge test of every pixel against its 4 neighbours. */
+static void gb_edges(void *ctx, size_t begin, size_t end)
+{
+	const struct gb_job *j = ctx;
+	int W = j->g->width, H = j->g->height;
+	for (size_t y = begin; y < end; y++)
+		for (int x = 0; x < W; x++) {
+			size_t i = y * W + x;
+			j->edge[i] = (x > 0 && gb_differ(j, i, i - 1)) ||
+				     (x + 1 < W && gb_differ(j, i, i + 1)) ||
+				     (y > 0 && gb_differ(j, i, i - W)) ||
+				     (y + 1 < (size_t)H && gb_differ(j, i, i + W));
+		}
+}
+
+/* Pass 3: an edge pixel's spp samples by N-rooks sampling, the first into
+ * the pixel's own slot, the rest into its extra slots; weights 1/spp. */
+static void gb_supersample(void *ctx, size_t begin, size_t end)
+{
+	const struct gb_job *j = ctx;
+	struct lm_gbuffer *g = j->g;
+	int W = g->width, n = j->spp;
+	uint32_t perm[LM_MAX_SPP];
+	for (size_t y = begin; y < end; y++)
+		for (int x = 0; x < W; x++) {
+			size_t i = y * W + x;
+			if (!j->edge[i])
+				continue;
+			lm_rng rng;
+			lm_rng_seed(&rng, 0x5a3b1e, i); /* fixed jitter (gbuffer.h) */
+			lm_rng_permutation(&rng, perm, (size_t)n);
+			for (int k = 0; k < n; k++) {
+				size_t slot = k ? g->extra[i] + (size_t)(k - 1) : i;
+				float fx = x + (perm[k] + lm_rng_float(&rng)) / n;
+				float fy = y + (k + lm_rng_float(&rng)) / n;
+				gb_sample(j, fx, fy, slot);
+				g->pixel[slot] = (uint32_t)i;
+				g->weight[slot] = 1.0f / n;
+			}
+		}
+}
+
+/* Grows the point arrays from width*height to count slots (the new ones
+ * invalid padding until pass 3 fills them).  Returns 0 or -ENOMEM. */
+static int gb_grow(struct lm_gbuffer *g, size_t npix)
+{
+	size_t n = g->count;
+	struct lm_gather *p = realloc(g->points, n * sizeof(*p));
+	if (p)
+		g->points = p;
+	uint8_t *v = realloc(g->valid, n);
+	if (v)
+		g->valid = v;
+	float *e = realloc(g->emission, n * 3 * sizeof(float));
+	if (e)
+		g->emission = e;
+	if (!p || !v || !e)
+		return -ENOMEM;
+	memset(p + npix, 0, (n - npix) * sizeof(*p));
+	memset(v + npix, 0, n - npix);
+	memset(e + 3 * npix, 0, (n - npix) * 3 * sizeof(float));
+	return 0;
 }
 
 struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_bvh *b,
 				     const struct lm_camera *camera, const struct lm_sky *sky,
 				     int width, int height, char *err, size_t errlen)
 {
+	return lm_gbuffer_create_spp(s, b, camera, sky, width, height, 1, err, errlen);
+}
+
+struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
+					 const struct lm_camera *camera, const struct lm_sky *sky,
+					 int width, int height, int spp, char *err, size_t errlen)
+{
 	if (width < 1 || height < 1 || width > GB_MAX_SIDE || height > GB_MAX_SIDE ||
 	    (size_t)width * (size_t)height > GB_MAX_PIXELS) {
 		lm_seterr(err, errlen,
 			  "gbuffer: bad image size %dx%d (each side 1..%d, at most %u pixels)",
 			  width, height, GB_MAX_SIDE, GB_MAX_PIXELS);
+		return NULL;
+	}
+	if (spp < 1 || spp > LM_MAX_SPP) {
+		lm_seterr(err, errlen, "gbuffer: spp %d out of range (1..%d)", spp, LM_MAX_SPP);
 		return NULL;
 	}
 	if (!s || !b) {
@@ -141,7 +263,7 @@ struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_b
 		lm_seterr(err, errlen, "gbuffer: camera yfov %g outside (0, pi)", (double)cam->yfov);
 		return NULL;
 	}
-	struct gb_job j = { .s = s, .b = b, .cam = cam, .sky = sky ? sky : &s->sky };
+	struct gb_job j = { .s = s, .b = b, .cam = cam, .sky = sky ? sky : &s->sky, .spp = spp };
 	/* Re-orthonormalise: forward wins, up is made perpendicular to it. */
 	memcpy(j.fwd, cam->forward, sizeof(j.fwd));
 	lm_normalize(j.fwd);
@@ -161,18 +283,94 @@ struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_b
 	if (g) {
 		g->width = width;
 		g->height = height;
+		g->grid_height = height;
+		g->count = n;
 		g->points = malloc(n * sizeof(*g->points));
 		g->valid = malloc(n);
 		g->emission = malloc(n * 3 * sizeof(float));
+		g->extra = malloc((n + 1) * sizeof(*g->extra));
 	}
-	if (!g || !g->points || !g->valid || !g->emission) {
-		lm_gbuffer_free(g);
-		lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", width, height);
-		return NULL;
+	if (spp > 1) {
+		j.mat = malloc(n * sizeof(*j.mat));
+		j.edge = malloc(n);
 	}
+	if (!g || !g->points || !g->valid || !g->emission || !g->extra ||
+	    (spp > 1 && (!j.mat || !j.edge)))
+		goto oom;
 	j.g = g;
 	lm_parallel_for((size_t)height, 0, gb_rows, &j);
+	size_t total = n;
+	g->extra[0] = (uint32_t)n;
+	if (spp > 1) {
+		lm_parallel_for((size_t)height, 0, gb_edges, &j);
+		for (size_t i = 0; i < n; i++) {
+			if (j.edge[i]) {
+				g->edge_pixels++;
+				total += (size_t)spp - 1;
+			}
+			if (total > GB_MAX_POINTS) {
+				lm_seterr(err, errlen,
+					  "gbuffer: %dx%d at spp %d needs more than %u gather points",
+					  width, height, spp, GB_MAX_POINTS);
+				goto fail;
+			}
+			g->extra[i + 1] = (uint32_t)total;
+		}
+	} else {
+		for (size_t i = 0; i < n; i++)
+			g->extra[i + 1] = (uint32_t)n;
+	}
+	size_t gh = (total + width - 1) / width;
+	if (gh > GB_MAX_SIDE) {
+		lm_seterr(err, errlen, "gbuffer: %zu gather points do not fit a %dx%d grid", total,
+			  width, GB_MAX_SIDE);
+		goto fail;
+	}
+	g->grid_height = (int)gh;
+	g->count = (size_t)width * gh;
+	g->samples = total;
+	g->pixel = malloc(g->count * sizeof(*g->pixel));
+	g->weight = malloc(g->count * sizeof(*g->weight));
+	if (!g->pixel || !g->weight || (g->count > n && gb_grow(g, n) != 0))
+		goto oom;
+	for (size_t i = 0; i < g->count; i++) {
+		g->pixel[i] = i < n ? (uint32_t)i : 0;
+		g->weight[i] = i < n ? 1.0f : 0.0f;
+	}
+	if (g->edge_pixels)
+		lm_parallel_for((size_t)height, 0, gb_supersample, &j);
+	free(j.mat);
+	free(j.edge);
 	return g;
+oom:
+	lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", width, height);
+fail:
+	free(j.mat);
+	free(j.edge);
+	lm_gbuffer_free(g);
+	return NULL;
+}
+
+void lm_gbuffer_resolve(const struct lm_gbuffer *g, const float *src, float *dst)
+{
+	size_t npix = (size_t)g->width * g->height;
+	for (size_t i = 0; i < npix; i++) {
+		uint32_t e0 = g->extra[i], e1 = g->extra[i + 1];
+		float w = g->weight[i];
+		if (e0 == e1) {
+			for (int c = 0; c < 3; c++)
+				dst[3 * i + c] = w * src[3 * i + c];
+			continue;
+		}
+		double acc[3];
+		for (int c = 0; c < 3; c++)
+			acc[c] = (double)w * src[3 * i + c];
+		for (uint32_t k = e0; k < e1; k++)
+			for (int c = 0; c < 3; c++)
+				acc[c] += (double)g->weight[k] * src[3 * (size_t)k + c];
+		for (int c = 0; c < 3; c++)
+			dst[3 * i + c] = (float)acc[c];
+	}
 }
 
 void lm_gbuffer_free(struct lm_gbuffer *g)
@@ -182,5 +380,8 @@ void lm_gbuffer_free(struct lm_gbuffer *g)
 	free(g->points);
 	free(g->valid);
 	free(g->emission);
+	free(g->pixel);
+	free(g->weight);
+	free(g->extra);
 	free(g);
 }

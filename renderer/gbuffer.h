@@ -1,8 +1,34 @@
-/* gbuffer.h -- one gather point per pixel, from camera rays through the
- * pixel centres (Embree).  Pixels that see no surface have valid = 0 and
- * shade to zero; emission[] holds what the pixel sees directly (emissive
- * surfaces seen from their front face, the sky for misses), added to every
- * method's image.
+/* gbuffer.h -- the gather points: camera rays (Embree), one through every
+ * pixel centre, and with spp > 1 several jittered ones in the pixels where
+ * those first samples show an edge.  Points that see no surface have
+ * valid = 0 and shade to zero; emission[] holds what a point sees directly
+ * (emissive surfaces seen from their front face, the sky for misses),
+ * added to every method's image.
+ *
+ * The points are a list, each with its pixel and filter weight; the image
+ * is resolved from them (lm_gbuffer_resolve): pixel p = sum of weight *
+ * value over p's points.  The filter is a box: a pixel's samples weigh
+ * 1/n each and never reach a neighbour, so a pixel without an edge keeps
+ * its one centre sample (weight 1) and is exactly its spp-1 value.
+ *
+ * Adaptive supersampling (spp > 1): the centre samples are shot first; a
+ * pixel is an edge pixel when it differs from one of its 4 neighbours in
+ * coverage (surface against miss), material, shading normal (more than
+ * about 25 degrees) or depth (the neighbour lies more than two pixel
+ * footprints off its tangent plane).  Edge pixels get spp samples placed
+ * by N-rooks sampling (sample k in row stratum k and a permuted column
+ * stratum, each jittered), the first replacing the centre sample; every
+ * other pixel keeps one.  The jitter is fixed, the same for every render
+ * (no seed): renders of one view at one size and spp share their gather
+ * points, so a method's image at any seed compares with one reference
+ * (samples moving between seeds would add edge noise to every error).
+ *
+ * Layout: the oracle sees the points as a grid of width x grid_height
+ * (count = width * grid_height slots): points [0, width*height) are the
+ * pixels' first samples in pixel order (point i belongs to pixel i), then
+ * the extra samples pixel by pixel (pixel i's are points extra[i] ..
+ * extra[i+1]), then invalid padding of weight 0 up to count.  With spp 1
+ * that is exactly one point per pixel and grid_height = height.
  *
  * Camera: pinhole at camera->eye, right = forward x up, vertical field of
  * view yfov, aspect width/height; pixel (x, y) shoots through its centre,
@@ -29,17 +55,36 @@ struct lm_camera;
 struct lm_sky;
 
 struct lm_gbuffer {
-	int width, height;
-	struct lm_gather *points; /* width*height, row 0 at the top */
-	uint8_t *valid;
-	float *emission;          /* width*height*3 */
+	int width, height;        /* the image, row 0 at the top */
+	int grid_height;          /* rows of the point grid (width points each) */
+	size_t count;             /* point slots: width * grid_height */
+	struct lm_gather *points; /* count */
+	uint8_t *valid;           /* count */
+	float *emission;          /* count*3 */
+	uint32_t *pixel;          /* count: the pixel of each point (0 for padding) */
+	float *weight;            /* count: its filter weight (0 for padding) */
+	uint32_t *extra;          /* width*height + 1: see Layout above */
+	size_t edge_pixels;       /* pixels given more than one sample */
+	size_t samples;           /* valid or not, padding excluded */
 };
 
-/* camera NULL: the scene's camera; sky NULL: the scene's sky. */
+/* camera NULL: the scene's camera; sky NULL: the scene's sky.  spp
+ * 1..LM_MAX_SPP (render.h) samples in edge pixels (1: one per pixel
+ * centre).  Returns NULL with err set on a bad size or spp, or when out of
+ * memory. */
+struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
+					 const struct lm_camera *camera, const struct lm_sky *sky,
+					 int width, int height, int spp, char *err, size_t errlen);
+/* The same with spp 1. */
 struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_bvh *b,
 				     const struct lm_camera *camera, const struct lm_sky *sky,
 				     int width, int height, char *err, size_t errlen);
 void lm_gbuffer_free(struct lm_gbuffer *g);
+
+/* Resolves per-point values src (count*3) into pixels dst (width*height*3):
+ * dst[p] = sum over p's points of weight * src.  With one point of weight
+ * 1 a pixel's value is copied exactly. */
+void lm_gbuffer_resolve(const struct lm_gbuffer *g, const float *src, float *dst);
 
 /* The world-space offset used to lift points off surfaces:
  * 1e-4 times the scene diagonal (1e-4 for a degenerate scene). */

@@ -58,7 +58,7 @@ static long make_slices(const struct lm_job *j, int S, uint32_t *group, float **
 			uint32_t **pix_out, uint32_t **start_out)
 {
 	const struct lm_gbuffer *g = j->gbuf;
-	size_t npix = (size_t)g->width * g->height, nv = 0;
+	size_t npix = g->count, nv = 0; /* every gather point (gbuffer.h), not only pixels */
 	float diag = lm_scene_diagonal(j->scene);
 	if (!(diag > 0))
 		diag = 1;
@@ -415,7 +415,7 @@ out:
 int lm_method_lightslice(struct lm_job *j)
 {
 	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count, npix = (size_t)j->gbuf->width * j->gbuf->height;
+	size_t n = j->vset->count, npix = j->gbuf->count; /* gather points */
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	uint32_t *group = malloc(npix * sizeof(uint32_t)), *spix = NULL, *start = NULL;
 	uint32_t *rowpix = NULL, *nbr = NULL, *orep = NULL;

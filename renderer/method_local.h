@@ -26,8 +26,10 @@ struct lm_job {
 	lm_progress_fn progress;
 	void *ud;
 	struct lm_image *image;   /* the published / final image */
-	float *scratch;           /* width*height*3 */
-	double *pass_sum;         /* sum of finished passes' images */
+	float *scratch;           /* the oracle's accumulation: gbuf->count*3 */
+	float *resolved;          /* scratch resolved into pixels: width*height*3 */
+	float *emission;          /* the gather points' emission, resolved likewise */
+	double *pass_sum;         /* sum of finished passes' images (pixels) */
 	char *err;
 	size_t errlen;
 };

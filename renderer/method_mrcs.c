@@ -3,7 +3,9 @@
  *
  * MRCS, one job:
  *   1. rows: the image is cut into about `rows` blocks (a grid matching its
- *      aspect), one random valid pixel per block; each row comes from the
+ *      aspect), one random valid gather point per block (a random pixel,
+ *      then one of its samples: rows stand for pixels alike whatever
+ *      their sample counts); each row comes from the
  *      oracle, in batches, transposed into the reduced matrix (column j's
  *      3 (R + LM_PROBE_SKETCH) values contiguous, cluster.h's layout);
  *   2. the light probe (probe_lights): each light's unshadowed light at its
@@ -63,8 +65,21 @@ static float *vpl_powers(const struct lm_vpl_set *vs)
 	return p;
 }
 
-/* Stratified row pixels: one random valid pixel per block.  Returns the
- * count written to pix (room for `rows` + the grid's rounding: 2*rows). */
+/* One of pixel i's samples, uniformly (its filter weights are equal):
+ * the pixel's own point when it has one sample, drawing nothing, so an
+ * spp-1 G-buffer picks the rows it always did. */
+static uint32_t pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
+{
+	uint32_t e = g->extra[i + 1] - g->extra[i];
+	if (!e)
+		return i;
+	uint32_t k = lm_rng_below(rng, e + 1);
+	return k ? g->extra[i] + k - 1 : i;
+}
+
+/* Stratified rows: one random valid gather point per block of pixels (a
+ * random pixel, then one of its samples).  Returns the count written to
+ * pix (room for `rows` + the grid's rounding: 2*rows). */
 static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uint32_t *pix)
 {
 	int W = g->width, H = g->height;
@@ -89,7 +104,7 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 			for (int t = 0; t < 16; t++) {
 				int x = x0 + (int)lm_rng_below(&rng, (uint32_t)(x1 - x0));
 				int y = y0 + (int)lm_rng_below(&rng, (uint32_t)(y1 - y0));
-				uint32_t i = (uint32_t)(y * W + x);
+				uint32_t i = pick_sample(g, (uint32_t)(y * W + x), &rng);
 				if (g->valid[i]) {
 					pix[n++] = i;
 					break;
@@ -99,7 +114,7 @@ static size_t pick_rows(const struct lm_gbuffer *g, int rows, uint64_t seed, uin
 	/* Blocks that see only sky give their rows to random valid pixels
 	 * elsewhere, so the budget is spent (a pixel may then repeat). */
 	for (size_t t = 0; n < (size_t)rows && t < 64 * (size_t)rows; t++) {
-		uint32_t i = lm_rng_below(&rng, (uint32_t)(W * H));
+		uint32_t i = pick_sample(g, lm_rng_below(&rng, (uint32_t)(W * H)), &rng);
 		if (g->valid[i])
 			pix[n++] = i;
 	}

@@ -62,7 +62,7 @@ void lm_oracle_destroy(struct lm_oracle *o)
 
 int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 {
-	size_t n = (size_t)g->width * g->height;
+	size_t n = (size_t)g->width * g->grid_height;
 	struct lm_gather *p = malloc(n * sizeof(*p));
 	uint8_t *v = malloc(n);
 	if (!p || !v) {
@@ -82,7 +82,7 @@ int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 	o->points = p;
 	o->valid = v;
 	o->width = g->width;
-	o->height = g->height;
+	o->height = g->grid_height;
 	return o->ops->gbuffer_changed(o);
 }
 

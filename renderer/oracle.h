@@ -7,9 +7,13 @@
  *              from that thread.
  *   raytrace   Embree occlusion rays on lm_parallel_for threads.
  *
- * A column is one VPL's contribution to every pixel; add_columns
- * accumulates weighted columns into the oracle's image, read_image reads it
- * back.  A row is every VPL's contribution to one gather point.  Entry
+ * The oracle's "pixels" are the G-buffer's gather points, its grid of
+ * width x grid_height slots (gbuffer.h; one per image pixel at spp 1):
+ * the "image" it accumulates is per point, resolved into the image's
+ * pixels by the caller.  A column is one VPL's contribution to every
+ * gather point; add_columns accumulates weighted columns into the
+ * oracle's image, read_image reads it back.  A row is every VPL's
+ * contribution to one gather point.  Entry
  * (i, j) from a row equals entry (i, j) from a column up to visibility
  * discretisation (shadow maps) -- tests measure the agreement.
  */
@@ -59,7 +63,7 @@ int lm_oracle_clear(struct lm_oracle *o);
 /* image += sum_k weights[3k..3k+2] * column(vpl_index[k]). */
 int lm_oracle_add_columns(struct lm_oracle *o, const uint32_t *vpl_index,
 			  const float *weights_rgb, size_t count);
-/* Copies the accumulated image (width*height*3 floats). */
+/* Copies the accumulated image (width*grid_height*3 floats: per point). */
 int lm_oracle_read_image(struct lm_oracle *o, float *rgb);
 /* out[k*nvpl*3 + 3j + c] = A(pixel[k], j) channel c. */
 int lm_oracle_rows(struct lm_oracle *o, const uint32_t *pixel, size_t count, float *out);

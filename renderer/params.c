@@ -25,6 +25,8 @@ static const struct lm_param table[] = {
 	  "image width in pixels" },
 	{ "height", LM_PARAM_INT, 1, 8192, 512, NULL, BOTH, AT(height),
 	  "image height in pixels" },
+	{ "spp", LM_PARAM_INT, 1, LM_MAX_SPP, 4, NULL, BOTH, AT(spp),
+	  "antialiasing: samples in each pixel at an edge (1: one per pixel)" },
 	{ "vpls", LM_PARAM_INT, 1, LM_VPL_LIMIT, 100000, NULL, BOTH, LM_STORE_SIZE,
 	  offsetof(struct lm_render_params, vpls), "virtual point lights" },
 	{ "seed", LM_PARAM_INT, 0, 2147483647, 1, NULL, BOTH, LM_STORE_U64,

@@ -165,10 +165,11 @@ int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float s
 		lm_seterr(j->err, j->errlen, "reading the accumulated image failed (%d)", rc);
 		return rc;
 	}
+	lm_gbuffer_resolve(j->gbuf, j->scratch, j->resolved);
 	double inv = 1.0 / (passes_in_image > 0 ? passes_in_image : 1);
 	for (size_t k = 0; k < n; k++)
-		j->image->rgb[k] = j->gbuf->emission[k] +
-				   (float)((j->pass_sum[k] + (double)scale * j->scratch[k]) * inv);
+		j->image->rgb[k] = j->emission[k] +
+				   (float)((j->pass_sum[k] + (double)scale * j->resolved[k]) * inv);
 	j->stats->progress_updates++;
 	if (!j->progress)
 		return 0;
@@ -183,8 +184,9 @@ int lm_job_end_pass(struct lm_job *j, float scale)
 	int rc = lm_oracle_read_image(j->oracle, j->scratch);
 	if (rc)
 		return rc;
+	lm_gbuffer_resolve(j->gbuf, j->scratch, j->resolved);
 	for (size_t k = 0; k < n; k++)
-		j->pass_sum[k] += (double)scale * j->scratch[k];
+		j->pass_sum[k] += (double)scale * j->resolved[k];
 	return 0;
 }
 
@@ -301,13 +303,16 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if ((rc = lm_job_report(&job, "gbuffer", 0.02)) != 0)
 		goto out;
 	t = lm_now();
-	gbuf = lm_gbuffer_create(scene, bvh, p.camera, p.sky, p.width, p.height, err, errlen);
+	gbuf = lm_gbuffer_create_spp(scene, bvh, p.camera, p.sky, p.width, p.height, p.spp, err,
+				     errlen);
 	if (!gbuf) {
 		rc = -EINVAL;
 		goto out;
 	}
 	job.gbuf = gbuf;
 	stats->t_gbuffer = lm_now() - t;
+	stats->gather_points = gbuf->samples;
+	stats->edge_pixels = gbuf->edge_pixels;
 
 	t = lm_now();
 	if (!p.lease) {
@@ -328,13 +333,16 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 
 	size_t npix = (size_t)p.width * p.height;
 	job.image = lm_image_create(p.width, p.height);
-	job.scratch = malloc(npix * 3 * sizeof(float));
+	job.scratch = malloc(gbuf->count * 3 * sizeof(float));
+	job.resolved = malloc(npix * 3 * sizeof(float));
+	job.emission = malloc(npix * 3 * sizeof(float));
 	job.pass_sum = calloc(npix * 3, sizeof(double));
-	if (!job.image || !job.scratch || !job.pass_sum) {
+	if (!job.image || !job.scratch || !job.resolved || !job.emission || !job.pass_sum) {
 		lm_seterr(err, errlen, "out of memory for a %dx%d image", p.width, p.height);
 		rc = -ENOMEM;
 		goto out;
 	}
+	lm_gbuffer_resolve(gbuf, gbuf->emission, job.emission);
 	rc = methods[p.method](&job);
 	if (rc == 0) {
 		*out = job.image;
@@ -345,6 +353,8 @@ out:
 	stats->t_total = lm_now() - t0;
 	lm_image_free(job.image);
 	free(job.scratch);
+	free(job.resolved);
+	free(job.emission);
 	free(job.pass_sum);
 	if (oracle && oracle != p.oracle)
 		lm_oracle_destroy(oracle);

@@ -27,6 +27,9 @@ struct lm_image;
 struct lm_vpl_set;
 struct lm_oracle;
 
+/* The most samples a pixel may get (lm_render_params.spp). */
+#define LM_MAX_SPP 64
+
 enum lm_method {
 	LM_METHOD_REFERENCE = 0,
 	LM_METHOD_MRCS,
@@ -64,6 +67,8 @@ struct lm_device_lease {
 struct lm_render_params {
 	enum lm_method method;
 	int width, height;         /* 0: 512 x 512 */
+	int spp;                   /* samples in edge pixels, 1..LM_MAX_SPP (0: 4;
+				    * gbuffer.h: every other pixel keeps one) */
 	size_t vpls;               /* 0: 100000 */
 	uint64_t seed;
 	enum lm_visibility visibility;
@@ -102,6 +107,7 @@ struct lm_render_stats {
 	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
 	double t_device_wait;      /* of those, waiting for a leased device */
 	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
+	size_t gather_points, edge_pixels; /* the G-buffer's samples and supersampled pixels */
 	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
 	float dmin;
 	size_t progress_updates;

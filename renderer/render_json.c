@@ -14,6 +14,7 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 			      p->height, "vpls", (json_int_t)p->vpls, "seed", (json_int_t)p->seed);
 	if (!o)
 		return NULL;
+	set_int(o, "spp", p->spp);
 	switch (p->method) {
 	case LM_METHOD_MRCS:
 		set_int(o, "rows", p->rows);

@@ -133,7 +133,7 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 				     "renderer", lm_gl_renderer(gl), "version", lm_gl_version(gl))
 			 : json_null();
 	return json_pack("{s:s, s:I, s:I, s:s, s:o, s:s, s:f, s:o, s:o, s:{s:I, s:I, s:I, s:I, "
-			 "s:I, s:f, s:I}}",
+			 "s:I, s:f, s:I, s:I, s:I}}",
 			 "scene", scene_name, "triangles", (json_int_t)s->ntris, "vpls",
 			 (json_int_t)st->nvpls, "method", lm_method_name(p->method), "parameters",
 			 params, "visibility", lm_visibility_name(p->visibility), "dmin",
@@ -141,7 +141,9 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 			 (json_int_t)st->rows, "columns", (json_int_t)st->columns, "clusters",
 			 (json_int_t)st->clusters, "passes", (json_int_t)st->passes,
 			 "shadow_maps", (json_int_t)st->shadow_maps, "cluster_cost",
-			 st->cluster_cost, "progress_updates", (json_int_t)st->progress_updates);
+			 st->cluster_cost, "progress_updates", (json_int_t)st->progress_updates,
+			 "gather_points", (json_int_t)st->gather_points, "edge_pixels",
+			 (json_int_t)st->edge_pixels);
 }
 
 static int cmd_render(int argc, char **argv)
@@ -313,8 +315,8 @@ static int cmd_render(int argc, char **argv)
 	double t_encode = lm_now() - t;
 	lm_render_params_resolve(&p, s, NULL, 0);
 	if (!c.quiet)
-		fprintf(stderr, "lumatrix: %s %dx%d, %zu VPLs, %s: %.3f s (vpls %.3f, gbuffer %.3f, rows %.3f, clustering %.3f, columns %.3f)\n",
-			lm_method_name(p.method), p.width, p.height, st.nvpls,
+		fprintf(stderr, "lumatrix: %s %dx%d, spp %d (%zu gather points), %zu VPLs, %s: %.3f s (vpls %.3f, gbuffer %.3f, rows %.3f, clustering %.3f, columns %.3f)\n",
+			lm_method_name(p.method), p.width, p.height, p.spp, st.gather_points, st.nvpls,
 			lm_visibility_name(p.visibility), st.t_total, st.t_vpls, st.t_gbuffer,
 			st.t_rows, st.t_clustering, st.t_columns);
 	if (stats_path) {

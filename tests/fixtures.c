@@ -237,15 +237,25 @@ struct lm_gbuffer *lm_fix_gbuffer(const struct lm_gather *points, size_t n)
 	if (!g)
 		return NULL;
 	g->width = (int)n;
-	g->height = 1;
+	g->height = g->grid_height = 1;
+	g->count = g->samples = n;
 	g->points = malloc(n * sizeof(*points));
 	g->valid = malloc(n);
 	g->emission = calloc(n * 3, sizeof(float));
-	if (!g->points || !g->valid || !g->emission) {
+	g->pixel = malloc(n * sizeof(*g->pixel));
+	g->weight = malloc(n * sizeof(*g->weight));
+	g->extra = malloc((n + 1) * sizeof(*g->extra));
+	if (!g->points || !g->valid || !g->emission || !g->pixel || !g->weight || !g->extra) {
 		lm_gbuffer_free(g);
 		return NULL;
 	}
 	memcpy(g->points, points, n * sizeof(*points));
 	memset(g->valid, 1, n);
+	for (size_t i = 0; i < n; i++) { /* one point per pixel (gbuffer.h's layout) */
+		g->pixel[i] = (uint32_t)i;
+		g->weight[i] = 1.0f;
+		g->extra[i] = (uint32_t)n;
+	}
+	g->extra[n] = (uint32_t)n;
 	return g;
 }

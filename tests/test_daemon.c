@@ -536,6 +536,13 @@ LM_TEST(daemon_image_equals_cli)
 	LM_CHECK(e2 >= 0, "reference/shadowmap: %s", why);
 	LM_NOTE("reference shadowmap 64x64: max relative pixel difference daemon vs CLI %.3g", e2);
 	LM_CHECK(e2 <= 1e-6, "reference/shadowmap differs from the CLI by %.3g", e2);
+	/* Both above at the default spp (4); the field reaches the render. */
+	double e3 = compare_with_cli(&d, "{" SMALL_RT ",\"spp\":1}",
+				     "--method mrcs --width 64 --height 64 --vpls 2000 --rows 50 "
+				     "--columns 100 --visibility raytrace --seed 7 --spp 1",
+				     2, why, sizeof(why));
+	LM_CHECK(e3 >= 0, "mrcs/raytrace spp 1: %s", why);
+	LM_CHECK(e3 <= 1e-6, "mrcs/raytrace at spp 1 differs from the CLI by %.3g", e3);
 	daemon_stop(&d, 10);
 }
 
@@ -811,6 +818,9 @@ LM_TEST(daemon_bad_input)
 		{ "{\"scene\":\"cornell\",\"columns\":1.5}", "columns" },
 		{ "{\"scene\":\"cornell\",\"width\":100000}", "width" },
 		{ "{\"scene\":\"cornell\",\"height\":0}", "height" },
+		{ "{\"scene\":\"cornell\",\"spp\":0}", "spp" },
+		{ "{\"scene\":\"cornell\",\"spp\":65}", "spp" },
+		{ "{\"scene\":\"cornell\",\"spp\":2.5}", "spp" },
 		{ "{\"scene\":\"cornell\",\"vpls\":1e12}", "vpls" },
 		{ "{\"scene\":\"cornell\",\"dmin\":-1}", "dmin" },
 		{ "{\"scene\":\"cornell\",\"visibility\":\"xray\"}", "visibility" },

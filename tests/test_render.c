@@ -47,10 +47,11 @@ static void world_close(struct world *w)
 	lm_scene_free(w->s);
 }
 
-static struct lm_image *render(struct world *w, enum lm_method m, int size, int rows,
+/* spp 0: the default (4). */
+static struct lm_image *render(struct world *w, enum lm_method m, int size, int spp, int rows,
 			       int columns, uint64_t seed, char *err, size_t errlen)
 {
-	struct lm_render_params p = { .method = m, .width = size, .height = size,
+	struct lm_render_params p = { .method = m, .width = size, .height = size, .spp = spp,
 				      .seed = seed, .visibility = LM_VIS_RAYTRACE,
 				      .rows = rows, .columns = columns, .vpl_set = w->v,
 				      .vpls = w->v->count };
@@ -78,7 +79,7 @@ LM_TEST(render_cornell_reference_end_to_end)
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 3000, err, sizeof(err)) == 0, "%s", err);
 	const int S = 48;
-	struct lm_image *img = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	struct lm_image *img = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 0, 1, err, sizeof(err));
 	LM_CHECK(img, "render: %s", err);
 	size_t n = (size_t)S * S, black = 0;
 	for (size_t k = 0; k < n * 3; k++)
@@ -114,42 +115,55 @@ LM_TEST(render_cornell_reference_end_to_end)
 	world_close(&w);
 }
 
-LM_TEST(render_mrcs_cornell_error_falls_with_columns)
+/* MRCS against the reference of the same oracle and spp: 10k VPLs,
+ * 64x64, ray visibility.  Bound defended in the closing note: 3 % at 100
+ * rows + 300 columns, at spp 1 and with supersampled edges alike. */
+static void mrcs_error_falls(int spp)
 {
-	/* 10k VPLs, 64x64, ray visibility; the reference of the same oracle.
-	 * Bound defended in the closing note: 3 % at 100 rows + 300 columns. */
 	char err[512] = "";
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 10000, err, sizeof(err)) == 0, "%s", err);
 	const int S = 64;
-	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, spp, 0, 0, 1, err, sizeof(err));
 	LM_CHECK(ref, "reference: %s", err);
 	const int cols[3] = { 100, 300, 900 };
 	double e[3] = { 0 }, e_imp = 0;
 	const int seeds = 3;
 	for (int c = 0; c < 3; c++)
 		for (int s = 0; s < seeds; s++) {
-			struct lm_image *img = render(&w, LM_METHOD_MRCS, S, 100, cols[c],
+			struct lm_image *img = render(&w, LM_METHOD_MRCS, S, spp, 100, cols[c],
 						      (uint64_t)(11 + s), err, sizeof(err));
 			LM_CHECK(img, "mrcs: %s", err);
 			e[c] += lm_image_rel_rms(img, ref) / seeds;
 			lm_image_free(img);
 		}
 	for (int s = 0; s < seeds; s++) {
-		struct lm_image *img = render(&w, LM_METHOD_IMPORTANCE, S, 0, 300,
+		struct lm_image *img = render(&w, LM_METHOD_IMPORTANCE, S, spp, 0, 300,
 					      (uint64_t)(11 + s), err, sizeof(err));
 		LM_CHECK(img, "importance: %s", err);
 		e_imp += lm_image_rel_rms(img, ref) / seeds;
 		lm_image_free(img);
 	}
-	LM_NOTE("cornell 10k VPLs %dx%d, 100 rows: mrcs error %.4f (100 cols), %.4f (300), %.4f (900); importance 300 cols %.4f",
-		S, S, e[0], e[1], e[2], e_imp);
+	LM_NOTE("cornell 10k VPLs %dx%d spp %d, 100 rows: mrcs error %.4f (100 cols), %.4f (300), %.4f (900); importance 300 cols %.4f",
+		S, S, spp, e[0], e[1], e[2], e_imp);
 	LM_CHECK(e[1] < 0.03, "mrcs error %.4f at 100 rows + 300 columns is over 3 %%", e[1]);
 	LM_CHECK(e[0] > e[1] && e[1] > e[2], "error does not fall with columns: %.4f %.4f %.4f",
 		 e[0], e[1], e[2]);
 	LM_CHECK(e_imp > e[1], "importance (%.4f) beats mrcs (%.4f) at 300 columns", e_imp, e[1]);
 	lm_image_free(ref);
 	world_close(&w);
+}
+
+LM_TEST(render_mrcs_cornell_error_falls_with_columns)
+{
+	mrcs_error_falls(1);
+}
+
+LM_TEST(render_mrcs_cornell_error_falls_with_columns_spp4)
+{
+	/* Edge pixels' extra gather points are rows to choose among and
+	 * points every column shades. */
+	mrcs_error_falls(4);
 }
 
 /* The scratch buffers (util.h) a process keeps between jobs: a freed
@@ -176,7 +190,7 @@ LM_TEST(render_mrcs_on_a_dirty_scratch_buffer)
 	char err[512] = "";
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 10000, err, sizeof(err)) == 0, "%s", err);
-	struct lm_image *fresh = render(&w, LM_METHOD_MRCS, 48, 100, 300, 5, err, sizeof(err));
+	struct lm_image *fresh = render(&w, LM_METHOD_MRCS, 48, 0, 100, 300, 5, err, sizeof(err));
 	LM_CHECK(fresh, "mrcs: %s", err);
 	/* The job's reduced matrix: 10k VPLs x 3 (100 rows + 64 sketch rows)
 	 * floats, 19.7 MB; a dirty 32 MB buffer takes its place. */
@@ -186,7 +200,7 @@ LM_TEST(render_mrcs_on_a_dirty_scratch_buffer)
 	LM_CHECK(g, "lm_scratch_alloc(32 MB) failed");
 	memset(g, 0xff, big);
 	lm_scratch_free(g);
-	struct lm_image *dirty = render(&w, LM_METHOD_MRCS, 48, 100, 300, 5, err, sizeof(err));
+	struct lm_image *dirty = render(&w, LM_METHOD_MRCS, 48, 0, 100, 300, 5, err, sizeof(err));
 	LM_CHECK(dirty, "mrcs: %s", err);
 	unsigned char *again = lm_scratch_alloc(big);
 	LM_CHECK(again == g, "the job did not run on the kept buffer (or did not give it back)");
@@ -209,40 +223,51 @@ static double add_to_mean(struct lm_image *mean, const struct lm_image *img,
 	return lm_image_rel_rms(img, ref) / n;
 }
 
-LM_TEST(render_mrcs_unbiased_with_probe_blocks)
+/* At 416x416 the light probe's grid takes every second pixel and its
+ * nearest blocks pixel by pixel (method_mrcs.c), and its sketch rides in
+ * the reduced matrix: the mean of many seeds still converges to the
+ * reference (of the same spp).  The probe only shapes the clustering;
+ * what this guards is that the representatives' weights stay unbiased with
+ * the sketch's pseudo-rows in the norms, and, with spp > 1, with rows and
+ * columns over the edge pixels' extra gather points.  Measured: mean/single
+ * 0.28 (1/sqrt(20) = 0.22); weights of clusters of two or more raised by
+ * 3 % give 0.34 and fail. */
+static void mrcs_unbiased(int spp)
 {
-	/* At 416x416 the light probe's grid takes every second pixel and its
-	 * nearest blocks pixel by pixel (method_mrcs.c), and its sketch rides
-	 * in the reduced matrix: the mean of many seeds still converges to
-	 * the reference.  The probe only shapes the clustering; what this
-	 * guards is that the representatives' weights stay unbiased with the
-	 * sketch's pseudo-rows in the norms.  Measured: mean/single 0.28
-	 * (1/sqrt(20) = 0.22); weights of clusters of two or more raised by 3 %
-	 * give 0.34 and fail. */
 	char err[512] = "";
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 400, err, sizeof(err)) == 0, "%s", err);
 	const int S = 416, N = 20;
-	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, spp, 0, 0, 1, err, sizeof(err));
 	LM_CHECK(ref, "reference: %s", err);
 	struct lm_image *mean = lm_image_create(S, S);
 	LM_CHECK(mean, "out of memory");
 	double single = 0;
 	for (int s = 0; s < N; s++) {
-		struct lm_image *img = render(&w, LM_METHOD_MRCS, S, 40, 60, (uint64_t)(300 + s), err,
-					      sizeof(err));
+		struct lm_image *img = render(&w, LM_METHOD_MRCS, S, spp, 40, 60, (uint64_t)(300 + s),
+					      err, sizeof(err));
 		LM_CHECK(img, "mrcs: %s", err);
 		single += add_to_mean(mean, img, ref, N);
 		lm_image_free(img);
 	}
 	double e = lm_image_rel_rms(mean, ref);
-	LM_NOTE("cornell 400 VPLs %dx%d, 40 rows + 60 columns: single error %.4f, mean of %d %.4f "
-		"(1/sqrt(N) = %.3f of single)", S, S, single, N, e, 1 / sqrt((double)N));
+	LM_NOTE("cornell 400 VPLs %dx%d spp %d, 40 rows + 60 columns: single error %.4f, mean of %d %.4f "
+		"(1/sqrt(N) = %.3f of single)", S, S, spp, single, N, e, 1 / sqrt((double)N));
 	LM_CHECK(e < 0.32 * single, "mean of %d MRCS images %.4f is not converging (single %.4f)", N, e,
 		 single);
 	lm_image_free(mean);
 	lm_image_free(ref);
 	world_close(&w);
+}
+
+LM_TEST(render_mrcs_unbiased_with_probe_blocks)
+{
+	mrcs_unbiased(1);
+}
+
+LM_TEST(render_mrcs_unbiased_with_probe_blocks_spp4)
+{
+	mrcs_unbiased(4);
 }
 
 struct first_update {
@@ -275,7 +300,7 @@ static void first_image_mean(int preview, const char *want_stage)
 	struct world w;
 	LM_CHECK(world_open(&w, "cornell", 2000, err, sizeof(err)) == 0, "%s", err);
 	const int S = 32, N = 40;
-	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 1, err, sizeof(err));
+	struct lm_image *ref = render(&w, LM_METHOD_REFERENCE, S, 0, 0, 0, 1, err, sizeof(err));
 	LM_CHECK(ref, "reference: %s", err);
 	struct lm_image *mean = lm_image_create(S, S);
 	double single = 0;
@@ -456,6 +481,13 @@ LM_TEST(render_cli_writes_outputs_and_stats)
 	for (size_t k = 0; k < sizeof(stages) / sizeof(stages[0]); k++)
 		LM_CHECK(json_is_number(json_object_get(sec, stages[k])), "no time for '%s'", stages[k]);
 	LM_CHECK(json_integer_value(json_object_get(j, "vpls")) == 1000, "vpls in stats");
+	LM_CHECK(json_integer_value(json_object_get(json_object_get(j, "parameters"), "spp")) == 4,
+		 "spp in stats (the default, 4)");
+	json_t *counts = json_object_get(j, "counts");
+	json_int_t gp = json_integer_value(json_object_get(counts, "gather_points"));
+	json_int_t ep = json_integer_value(json_object_get(counts, "edge_pixels"));
+	LM_CHECK(ep > 0 && gp == 40 * 30 + 3 * ep, "%lld gather points, %lld edge pixels",
+		 (long long)gp, (long long)ep);
 	LM_CHECK(json_integer_value(json_object_get(json_object_get(j, "counts"), "clusters")) == 40,
 		 "clusters in stats");
 	LM_CHECK(json_is_string(json_object_get(json_object_get(j, "gl"), "renderer")), "GL renderer");
@@ -478,6 +510,8 @@ LM_TEST(render_cli_rejects_bad_arguments)
 		{ "render cornell --vpls 12abc -o x.exr", "--vpls" },
 		{ "render cornell --width 0 -o x.exr", "--width" },
 		{ "render cornell --height 99999999 -o x.exr", "--height" },
+		{ "render cornell --spp 0 -o x.exr", "--spp" },
+		{ "render cornell --spp 65 -o x.exr", "--spp" },
 		{ "render cornell --visibility lasers -o x.exr", "--visibility" },
 		{ "render cornell --gl vulkan -o x.exr", "--gl" },
 		{ "render cornell --dmin nan -o x.exr", "--dmin" },
