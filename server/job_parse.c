@@ -179,7 +179,8 @@ static json_t *describe_field(const char *name, json_t *def)
 
 json_t *lm_jobspec_describe(void)
 {
-	static const char *const common[] = { "width", "height", "vpls", "seed", "cube_size" };
+	static const char *const common[] = { "width", "height", "spp", "vpls", "seed",
+					      "cube_size" };
 	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
 				      .visibility = LM_VIS_SHADOWMAP };
 	json_t *out = json_object(), *c = json_object(), *methods = json_array(), *d = NULL;

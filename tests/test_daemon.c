@@ -382,6 +382,10 @@ LM_TEST(daemon_console_endpoints)
 	LM_CHECK(json_integer_value(json_object_get(json_object_get(json_object_get(pj, "common"),
 								     "cube_size"), "default")) == 512,
 		 "cube_size default: %s", r.body);
+	json_t *spp = json_object_get(json_object_get(pj, "common"), "spp");
+	LM_CHECK(json_integer_value(json_object_get(spp, "default")) == 4 &&
+			 json_integer_value(json_object_get(spp, "max")) == LM_MAX_SPP,
+		 "spp: %s", r.body);
 	json_decref(pj);
 	resp_free(&r);
 

@@ -607,7 +607,7 @@ async function viewNew(main, q) {
   const methodBox = h("fieldset", { id: "method-params" });
   const common = desc.common;
   const onInput = (k, v) => { user[k] = v; if (k === "visibility") showCube(); };
-  const commonOrder = ["width", "height", "vpls", "seed", "visibility", "cube_size", "dmin", "exposure"];
+  const commonOrder = ["width", "height", "spp", "vpls", "seed", "visibility", "cube_size", "dmin", "exposure"];
   const commonBox = h("fieldset", { id: "common-params" });
   const val = (k, d) => user[k] !== undefined ? user[k] : (k === "visibility" && from ? from.params.visibility : d.default);
   for (const k of commonOrder) if (common[k]) commonBox.append(...field(k, common[k], val(k, common[k]), onInput));
