@@ -173,6 +173,8 @@ static json_t *describe_field(const char *name, json_t *def)
 		json_object_set_new(o, "min", i ? json_integer((json_int_t)f->min) : json_real(f->min));
 		json_object_set_new(o, "max", i ? json_integer((json_int_t)f->max) : json_real(f->max));
 		json_object_set_new(o, "help", json_string(f->help));
+		if (f->def_text)
+			json_object_set_new(o, "default_text", json_string(f->def_text));
 	}
 	return o;
 }

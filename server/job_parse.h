@@ -39,8 +39,9 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
  *   {"default_method": "reference",
  *    "common":  {"width": {"type": "int", "default": 512, "min": 1, "max": 4096}, ...},
  *    "methods": [{"name": "mrcs", "params": {"rows": {...}, ...}}, ...]}
- * Types are "int", "number" or "enum" (with "values"); a "default" of null
- * means the scene's (dmin, exposure).  "common" fields apply to every
+ * Types are "int", "number" or "enum" (with "values"); numeric fields add
+ * params.h's "help" and, where the default is decided elsewhere, its
+ * "default_text"; a "default" of null means the scene's (dmin, exposure).  "common" fields apply to every
  * method, except that cube_size says "visibility": "shadowmap".  The
  * defaults are lm_render_params_resolve's and the ranges this parser's, so
  * a form built from it submits what the CLI would render. */

@@ -27,13 +27,11 @@ const LABELS = {
   columns: "Columns", passes: "Passes", time_limit: "Time limit (s)", slices: "Slices",
   neighbours: "Neighbour slices", shadowmaps: "Shadow maps", clusters: "Clusters",
 };
+// what each method is (the fields' help and defaults come from the daemon)
 const HINTS = {
   reference: "every VPL, brute force", mrcs: "matrix row-column sampling",
   importance: "VPLs drawn in proportion to power", lightslice: "Ou and Pellacini 2011",
   visclust: "Davidovic et al. 2010", clustvis: "Dong et al. 2009",
-  time_limit: "0: none", dmin: "empty: the scene's", exposure: "empty: the scene's",
-  rows: "exploration rows", columns: "clusters (importance: draws)",
-  passes: "independent passes averaged", vpls: "virtual point lights",
 };
 const TRANSPARENT = "data:image/gif;base64,R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7";
 
@@ -576,7 +574,8 @@ function field(name, d, value, onInput) {
                          placeholder: d.default === null ? "the scene's" : null, "aria-describedby": id + "-hint" });
   }
   input.addEventListener("input", () => onInput(name, input.value));
-  const hint = [HINTS[name], d.default !== null && d.default !== undefined ? "default " + d.default : null,
+  const def = d.default_text || (d.default !== null && d.default !== undefined ? String(d.default) : null);
+  const hint = [d.help, def ? "default " + def : null,
                 d.min !== undefined ? "range " + d.min + "…" + d.max : null].filter(Boolean).join("; ");
   return [h("label", { for: id, text: LABELS[name] || name }), input, h("span", { class: "hint", id: id + "-hint", text: hint })];
 }
