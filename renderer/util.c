@@ -1,5 +1,6 @@
 /* util.c -- see util.h. */
 #include "util.h"
+#include "utf8.h"
 
 #include <errno.h>
 #include <math.h>
@@ -17,8 +18,10 @@ void lm_seterr(char *err, size_t errlen, const char *fmt, ...)
 	if (!err || !errlen)
 		return;
 	va_start(ap, fmt);
-	vsnprintf(err, errlen, fmt, ap);
+	int n = vsnprintf(err, errlen, fmt, ap);
 	va_end(ap);
+	if (n >= 0 && (size_t)n >= errlen)
+		lm_utf8_trim(err); /* cut on a character boundary */
 }
 
 double lm_now(void)

@@ -35,6 +35,7 @@
 #include "scenes.h"
 #include "log.h"
 #include "util.h"
+#include "utf8.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
@@ -87,16 +88,48 @@ static enum MHD_Result send_buf(struct MHD_Connection *conn, unsigned status, co
 	return ret;
 }
 
-/* Sends j (takes the reference). */
+/* Sends j (takes the reference).  Always answers: when j is NULL or
+ * cannot be serialised (jansson refuses strings that are not UTF-8), the
+ * client gets a fixed 500 rather than a closed connection. */
 static enum MHD_Result send_json(struct MHD_Connection *conn, unsigned status, json_t *j,
 				 const char *const *headers)
 {
-	char *s = json_dumps(j, JSON_COMPACT);
+	static const char broken[] = "{\"error\":\"internal error: the reply could not be built\"}";
+	char *s = j ? json_dumps(j, JSON_COMPACT) : NULL;
 	json_decref(j);
-	if (!s)
-		return MHD_NO;
+	if (!s) {
+		lmd_log(LMD_LOG_WARN, "reply not built", "status=%u", status);
+		return send_buf(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, "application/json",
+				(void *)broken, sizeof(broken) - 1, MHD_RESPMEM_PERSISTENT, NULL);
+	}
 	size_t n = strlen(s);
 	return send_buf(conn, status, "application/json", s, n, MHD_RESPMEM_MUST_FREE, headers);
+}
+
+/* A JSON string of any text: bytes that are not UTF-8 become \xHH
+ * (utf8.h), so the reply can always be built.  NULL only out of memory. */
+static json_t *text_json(const char *s)
+{
+	char clean[2048];
+	lm_utf8_clean(clean, sizeof(clean), s);
+	return json_string(clean);
+}
+
+/* {"error": message, "field": field} with status and extra headers (NULL
+ * or name, value, ..., NULL); message and field may hold any bytes. */
+static enum MHD_Result send_error_v(struct MHD_Connection *conn, unsigned status,
+				    const char *field, const char *const *headers,
+				    const char *fmt, va_list ap)
+{
+	char msg[1024];
+	vsnprintf(msg, sizeof(msg), fmt, ap);
+	json_t *j = json_object();
+	if (j) {
+		json_object_set_new(j, "error", text_json(msg));
+		if (field)
+			json_object_set_new(j, "field", text_json(field));
+	}
+	return send_json(conn, status, j, headers);
 }
 
 static enum MHD_Result send_error(struct MHD_Connection *conn, unsigned status,
@@ -105,15 +138,34 @@ static enum MHD_Result send_error(struct MHD_Connection *conn, unsigned status,
 static enum MHD_Result send_error(struct MHD_Connection *conn, unsigned status,
 				  const char *field, const char *fmt, ...)
 {
-	char msg[1024];
 	va_list ap;
 	va_start(ap, fmt);
-	vsnprintf(msg, sizeof(msg), fmt, ap);
+	enum MHD_Result r = send_error_v(conn, status, field, NULL, fmt, ap);
 	va_end(ap);
-	json_t *j = json_pack("{s:s}", "error", msg);
-	if (field)
-		json_object_set_new(j, "field", json_string(field));
-	return send_json(conn, status, j, NULL);
+	return r;
+}
+
+static enum MHD_Result send_error_hdr(struct MHD_Connection *conn, unsigned status,
+				      const char *field, const char *const *headers,
+				      const char *fmt, ...) __attribute__((format(printf, 5, 6)));
+static enum MHD_Result send_error_hdr(struct MHD_Connection *conn, unsigned status,
+				      const char *field, const char *const *headers,
+				      const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	enum MHD_Result r = send_error_v(conn, status, field, headers, fmt, ap);
+	va_end(ap);
+	return r;
+}
+
+/* 405 with the Allow header RFC 9110 requires. */
+static enum MHD_Result send_405(struct MHD_Connection *conn, const char *method,
+				const char *allow)
+{
+	const char *hdr[] = { "Allow", allow, NULL };
+	return send_error_hdr(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, hdr,
+			      "%s is not allowed here (allowed: %s)", method, allow);
 }
 
 /* --- /metrics --- */
@@ -196,12 +248,14 @@ static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *c
 static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *conn,
 				  struct req *rq)
 {
-	const char *name = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "name");
-	char id[64], err[1024];
+	const char *arg = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "name");
+	char id[64], err[1024], name[128];
 	if (!rq->len)
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body", "expected a .glb body");
-	if (!name || !*name || strlen(name) > 100)
-		name = "upload";
+	/* the name is echoed in JSON: bytes that are not UTF-8 become \xHH */
+	if (!arg || !*arg || strlen(arg) > 100)
+		arg = "upload";
+	lm_utf8_clean(name, sizeof(name), arg);
 	int rc = lmd_scenes_upload(h->c.scenes, rq->body, rq->len, name, id, sizeof(id), err,
 				   sizeof(err));
 	if (rc == -ENOSPC)
@@ -213,9 +267,14 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
+	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED,
+					json_pack("{s:s, s:s}", "id", id, "name", name), hdr);
+	if (ret != MHD_YES) { /* no reply queued: leave nothing behind */
+		lmd_scenes_delete(h->c.scenes, id);
+		return ret;
+	}
 	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
-	return send_json(conn, MHD_HTTP_CREATED, json_pack("{s:s, s:s}", "id", id, "name", name),
-			 hdr);
+	return ret;
 }
 
 static enum MHD_Result delete_scene(struct lmd_http *h, struct MHD_Connection *conn,
@@ -241,7 +300,7 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
 	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
 			     sizeof(err)))
-		return send_error(conn, MHD_HTTP_BAD_REQUEST, *field ? field : NULL, "%s", err);
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, field, "%s", err);
 	if (!lmd_scenes_exists(h->c.scenes, spec.scene))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
@@ -265,6 +324,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	snprintf(loc, sizeof(loc), "/v1/jobs/%s", j->id);
 	const char *hdr[] = { "Location", loc, NULL };
 	enum MHD_Result ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
+	if (ret != MHD_YES) { /* no reply queued: nobody knows the id, drop the job */
+		lmd_job_cancel(j);
+		lmd_jobs_remove(h->c.jobs, j);
+	}
 	lmd_job_put(j);
 	return ret;
 }
@@ -625,8 +688,15 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	if (!j)
 		return send_error(conn, MHD_HTTP_NOT_FOUND, "id", "no job '%s'", id);
 	enum MHD_Result ret;
-	int get = !strcmp(method, "GET");
-	if (!*sub && get) {
+	int get = !strcmp(method, "GET") || !strcmp(method, "HEAD");
+	int head = !strcmp(method, "HEAD");
+	if (head && (!strcmp(sub, "stream") || !strcmp(sub, "events"))) {
+		/* the headers a GET would get, without starting the stream */
+		ret = send_buf(conn, MHD_HTTP_OK,
+			       !strcmp(sub, "events") ? "text/event-stream"
+						      : "multipart/x-mixed-replace; boundary=lmframe",
+			       "", 0, MHD_RESPMEM_PERSISTENT, NULL);
+	} else if (!*sub && get) {
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (!*sub && !strcmp(method, "DELETE")) {
 		lmd_job_cancel(j);
@@ -652,8 +722,7 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	} else if (!*sub || !strcmp(sub, "image.png") || !strcmp(sub, "image.exr") ||
 		   !strcmp(sub, "image.f32") || !strcmp(sub, "stats.json") ||
 		   !strcmp(sub, "stream") || !strcmp(sub, "events")) {
-		ret = send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "%s not allowed here",
-				 method);
+		ret = send_405(conn, method, *sub ? "GET, HEAD" : "GET, HEAD, DELETE");
 	} else {
 		ret = send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route /v1/jobs/%s", rest);
 	}
@@ -690,12 +759,14 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	int post = !strcmp(method, "POST");
 	if (!strcmp(url, "/") || !strcmp(url, "/index.html")) {
 		if (!get)
-			return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET only");
+			return send_405(conn, method, "GET, HEAD");
 		return send_buf(conn, MHD_HTTP_OK, "text/html; charset=utf-8",
 				(void *)h->c.index_html, h->c.index_len, MHD_RESPMEM_PERSISTENT,
 				NULL);
 	}
 	if (!strcmp(url, "/healthz")) {
+		if (!get)
+			return send_405(conn, method, "GET, HEAD");
 		int d = atomic_load(&h->draining);
 		return send_json(conn, d ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK,
 				 json_pack("{s:s, s:f}", "status", d ? "draining" : "ok",
@@ -703,10 +774,10 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 				 NULL);
 	}
 	if (!strcmp(url, "/metrics"))
-		return send_metrics(h, conn);
+		return get ? send_metrics(h, conn) : send_405(conn, method, "GET, HEAD");
 	if (!strcmp(url, "/v1/params")) {
 		if (!get)
-			return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET only");
+			return send_405(conn, method, "GET, HEAD");
 		json_t *d = lm_jobspec_describe();
 		return d ? send_json(conn, MHD_HTTP_OK, d, NULL)
 			 : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
@@ -720,12 +791,12 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 					 NULL);
 		if (post)
 			return post_scene(h, conn, rq);
-		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET or POST");
+		return send_405(conn, method, "GET, HEAD, POST");
 	}
 	if (!strncmp(url, "/v1/scenes/", 11)) {
 		if (!strcmp(method, "DELETE"))
 			return delete_scene(h, conn, url + 11);
-		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "DELETE only");
+		return send_405(conn, method, "DELETE");
 	}
 	if (!strcmp(url, "/v1/jobs")) {
 		if (get) {
@@ -735,7 +806,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 		}
 		if (post)
 			return post_job(h, conn, rq);
-		return send_error(conn, MHD_HTTP_METHOD_NOT_ALLOWED, NULL, "GET or POST");
+		return send_405(conn, method, "GET, HEAD, POST");
 	}
 	if (!strncmp(url, "/v1/jobs/", 9))
 		return job_route(h, conn, method, url + 9, rq);

@@ -76,13 +76,32 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 		field[0] = 0;
 
 	root = json_loadb(body, len, JSON_REJECT_DUPLICATES, &je);
+	if (!root && json_error_code(&je) == json_error_duplicate_key) {
+		/* jansson names the key only in its "near" text: the key's
+		 * JSON token, decoded here */
+		const char *t = strstr(je.text, "near '");
+		size_t n = t ? strlen(t + 6) : 0;
+		json_t *k = n > 1 ? json_loadb(t + 6, n - 1, JSON_DECODE_ANY, NULL) : NULL;
+		if (json_is_string(k)) {
+			snprintf(msg, sizeof(msg), "duplicate field %s", json_string_value(k));
+			rc = fail(field, fieldlen, json_string_value(k), err, errlen, msg);
+			json_decref(k);
+			return rc;
+		}
+		json_decref(k);
+	}
 	if (!root) {
 		snprintf(msg, sizeof(msg), "malformed JSON at line %d column %d: %s", je.line,
 			 je.column, je.text);
-		return fail(field, fieldlen, "", err, errlen, msg);
+		return fail(field, fieldlen, "body", err, errlen, msg);
 	}
 	if (!json_is_object(root)) {
-		rc = fail(field, fieldlen, "", err, errlen, "expected a JSON object");
+		static const char *const types[] = { "an object", "an array", "a string",
+						     "an integer", "a number", "true", "false",
+						     "null" };
+		snprintf(msg, sizeof(msg), "expected a JSON object, got %s",
+			 types[json_typeof(root)]);
+		rc = fail(field, fieldlen, "body", err, errlen, msg);
 		goto out;
 	}
 	json_object_foreach(root, key, v) {
@@ -101,7 +120,10 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			continue;
 		}
 		if (!is_word_field(key)) {
-			snprintf(msg, sizeof(msg), "%.60s: unknown field", key);
+			if (*key)
+				snprintf(msg, sizeof(msg), "%.60s: unknown field", key);
+			else
+				snprintf(msg, sizeof(msg), "unknown field \"\" (an empty name)");
 			rc = fail(field, fieldlen, key, err, errlen, msg);
 			goto out;
 		}

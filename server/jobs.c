@@ -11,6 +11,7 @@
 #include "render_json.h"
 #include "log.h"
 #include "util.h"
+#include "utf8.h"
 
 #include <errno.h>
 #include <math.h>
@@ -450,8 +451,8 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 		j->t_end = lm_now();
 		if (s == LMD_DONE)
 			j->progress = 1;
-		if (error)
-			snprintf(j->error, sizeof(j->error), "%s", error);
+		if (error) /* shown in JSON: must be UTF-8 whatever it quotes */
+			lm_utf8_clean(j->error, sizeof(j->error), error);
 		if (st) {
 			j->stats = *st;
 			j->has_stats = 1;

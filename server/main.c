@@ -256,9 +256,10 @@ int main(int argc, char **argv)
 		index_html = strdup("<!doctype html><title>lumatrixd</title><p>The web page was not found; the API is under /v1.\n");
 		index_len = strlen(index_html);
 	}
-	struct lmd_scenes_config sc = { .libdir = o.scene_dir, .memory_budget = o.memory_budget };
-	scenes = lmd_scenes_create(&sc);
 	jobs = lmd_jobs_create(o.retention);
+	struct lmd_scenes_config sc = { .libdir = o.scene_dir, .memory_budget = o.memory_budget,
+					.id_prefix = jobs ? lmd_jobs_id_prefix(jobs) : NULL };
+	scenes = lmd_scenes_create(&sc);
 	if (!scenes || !jobs || lmd_queue_local_init(&queue, o.max_queued)) {
 		lmd_log(LMD_LOG_ERROR, "out of memory", NULL);
 		goto out;

@@ -1,6 +1,10 @@
 /* queue_local.c -- the in-process queue backend: a bounded FIFO under a
- * mutex and condition variable (see queue.h).  Cancelled jobs stay in the
- * FIFO until popped; the render thread skips them. */
+ * mutex and condition variable (see queue.h).  A job cancelled while
+ * queued is taken out of the FIFO the next time anyone pushes or asks the
+ * length, so it frees its slot at once (with --max-queued 20, cancelling
+ * the 20 waiting jobs used to leave the queue full until a running job
+ * ended); the render thread still skips one popped meanwhile.  Locks:
+ * q->mu, then a job's own lock (lmd_job_finished) inside it. */
 #include "queue.h"
 #include "jobs.h"
 
@@ -21,6 +25,25 @@ struct local {
 	int closed;
 };
 
+/* Unlinks every finished (cancelled) job (q->mu held). */
+static void purge(struct local *q)
+{
+	struct node *prev = NULL;
+	for (struct node **l = &q->head; *l;) {
+		struct node *n = *l;
+		if (lmd_job_finished(n->job)) {
+			*l = n->next;
+			q->len--;
+			lmd_job_put(n->job);
+			free(n);
+		} else {
+			prev = n;
+			l = &n->next;
+		}
+	}
+	q->tail = prev;
+}
+
 static int local_push(void *impl, struct lmd_job *j)
 {
 	struct local *q = impl;
@@ -30,6 +53,7 @@ static int local_push(void *impl, struct lmd_job *j)
 	n->next = NULL;
 	n->job = j;
 	pthread_mutex_lock(&q->mu);
+	purge(q);
 	int rc = q->closed ? -ESHUTDOWN : q->len >= q->max ? -EAGAIN : 0;
 	if (rc == 0) {
 		lmd_job_get(j);
@@ -77,6 +101,7 @@ static size_t local_length(void *impl)
 {
 	struct local *q = impl;
 	pthread_mutex_lock(&q->mu);
+	purge(q);
 	size_t n = q->len;
 	pthread_mutex_unlock(&q->mu);
 	return n;

@@ -61,6 +61,7 @@ struct lmd_scenes {
 	size_t budget, max_uploads, nuploads;
 	size_t bytes, evictions;
 	uint64_t clock, next_generation, next_upload;
+	char id_prefix[24];     /* "PREFIX-" or "" */
 };
 
 /* {"point", "spot", "directional", "emissive_triangles", "sun", "sky"}:
@@ -185,6 +186,8 @@ struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c)
 	s->max_uploads = c->max_uploads ? c->max_uploads : 64;
 	s->next_generation = 1;
 	s->next_upload = 1;
+	if (c->id_prefix)
+		snprintf(s->id_prefix, sizeof(s->id_prefix), "%.16s-", c->id_prefix);
 	struct entry **tail = &s->entries;
 	for (const char *const *n = lm_scene_library(); n && *n; n++) {
 		struct entry *e = entry_new(*n, *n);
@@ -264,7 +267,8 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 	e->bytes = scene_bytes(sc);
 
 	pthread_mutex_lock(&s->mu);
-	snprintf(e->id, sizeof(e->id), "u-%llu", (unsigned long long)s->next_upload++);
+	snprintf(e->id, sizeof(e->id), "u-%s%llu", s->id_prefix,
+		 (unsigned long long)s->next_upload++);
 	e->generation = s->next_generation++;
 	e->last_used = ++s->clock;
 	s->bytes += e->bytes;

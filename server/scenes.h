@@ -33,6 +33,8 @@ struct lmd_scenes_config {
 	const char *libdir;     /* NULL: the build's scene folder */
 	size_t memory_budget;   /* bytes; 0: unlimited */
 	size_t max_uploads;     /* 0: 64 */
+	const char *id_prefix;  /* uploads are "u-PREFIX-N" (a run's random part,
+				 * so ids never repeat across restarts); NULL: "u-N" */
 };
 
 struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c);

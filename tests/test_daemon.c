@@ -1236,6 +1236,214 @@ LM_TEST(daemon_http_framing)
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
 
+/* A .glb holding only the JSON chunk json (padded with spaces); the
+ * caller frees it. */
+static char *glb_of_json(const char *json, size_t *len)
+{
+	size_t jn = strlen(json), pad = (4 - jn % 4) % 4, total = 12 + 8 + jn + pad;
+	char *b = malloc(total);
+	uint32_t h[5] = { 0x46546c67, 2, (uint32_t)total, (uint32_t)(jn + pad), 0x4e4f534a };
+	memcpy(b, h, sizeof(h));
+	memcpy(b + 20, json, jn);
+	memset(b + 20 + jn, ' ', pad);
+	*len = total;
+	return b;
+}
+
+/* The reply is JSON whose every string is UTF-8 (jansson checks). */
+static int reply_is_json(const struct resp *r)
+{
+	json_t *j = json_loadb(r->body, r->len, 0, NULL);
+	int ok = j != NULL;
+	json_decref(j);
+	return ok;
+}
+
+/* Error texts that quote bytes which are not UTF-8, or cut a multibyte
+ * character, still make a JSON reply (before, jansson refused the string
+ * and the client got a closed connection); an upload whose name is not
+ * UTF-8 is answered and listed (it used to be stored without a reply and
+ * left out of the list). */
+LM_TEST(daemon_utf8_errors)
+{
+	struct daemon d;
+	struct resp r;
+	char body[1024], path[1200], sid[64];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	/* 'unknown method' quotes the value cut to 60 bytes: mid-character here */
+	strcpy(body, "{\"scene\":\"cornell\",\"method\":\"a");
+	for (int i = 0; i < 40; i++)
+		strcat(body, "\xc3\xa9");
+	strcat(body, "\"}");
+	static const char *const bodies[] = {
+		NULL,                              /* the one above */
+		"[\"\\\xf0\x9f\x8c\x80\"]",        /* JSONTestSuite n_string_escaped_emoji */
+		"{\"scene\":\"\xff\xfe\"}",        /* bytes that are not UTF-8 at all */
+		"{\"scene\":\"cornell\",\"\xe6\x97\xa5\xe6\x9c\xac\":1}",
+	};
+	for (size_t i = 0; i < sizeof(bodies) / sizeof(bodies[0]); i++) {
+		const char *b = bodies[i] ? bodies[i] : body;
+		LM_CHECK(http(d.port, "POST", "/v1/jobs", b, strlen(b), NULL, 10, &r) == 0,
+			 "no reply to body %zu", i);
+		LM_CHECK(r.status == 400 && reply_is_json(&r), "body %zu -> %d %s", i, r.status, r.body);
+		resp_free(&r);
+	}
+	LM_CHECK(http(d.port, "GET", "/v1/jobs/%ff%fe", NULL, 0, NULL, 10, &r) == 0 &&
+			 r.status == 404 && reply_is_json(&r), "GET /v1/jobs/%%ff%%fe: %d %s", r.status,
+		 r.body ? r.body : "");
+	resp_free(&r);
+	/* a glTF URI error, its message cut at 200 bytes mid-character */
+	char json[1024] = "{\"asset\":{\"version\":\"2.0\"},\"buffers\":[{\"byteLength\":4,\"uri\":\"a";
+	for (int i = 0; i < 150; i++)
+		strcat(json, "\xc3\xa9");
+	strcat(json, ".bin\"}]}");
+	size_t glen;
+	char *glb = glb_of_json(json, &glen);
+	LM_CHECK(http(d.port, "POST", "/v1/scenes", glb, glen, NULL, 10, &r) == 0, "no reply to the glTF");
+	free(glb);
+	LM_CHECK((r.status == 422 || r.status == 400) && reply_is_json(&r), "glTF URI: %d %s",
+		 r.status, r.body);
+	resp_free(&r);
+	/* an upload named %ff: answered, listed, deletable */
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	FILE *f = fopen(path, "rb");
+	LM_CHECK(f, "no %s", path);
+	static char cornell[1 << 20];
+	size_t clen = fread(cornell, 1, sizeof(cornell), f);
+	fclose(f);
+	LM_CHECK(http(d.port, "POST", "/v1/scenes?name=%ff", cornell, clen, NULL, 10, &r) == 0,
+		 "no reply to the upload named %%ff");
+	LM_CHECK(r.status == 201 && reply_is_json(&r), "upload named %%ff: %d %s", r.status, r.body);
+	const char *p = strstr(r.body, "\"id\":\"");
+	LM_CHECK(p, "no id");
+	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/v1/scenes", NULL, 0, NULL, 10, &r) == 0 && reply_is_json(&r) &&
+			 strstr(r.body, sid), "the list lacks %s: %s", sid, r.body);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* Cancelling queued jobs frees their queue slots at once. */
+LM_TEST(daemon_cancelled_frees_queue)
+{
+	struct daemon d;
+	struct resp r;
+	char run[64], q[3][64], id[64], path[128];
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", "--max-queued", "3", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", run, sizeof(run)) == 202, "POST running");
+	/* wait until it leaves the queue */
+	snprintf(path, sizeof(path), "/v1/jobs/%s", run);
+	for (double t0 = now_s(); now_s() - t0 < 30; usleep(20000)) {
+		LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET");
+		int running = strstr(r.body, "\"state\":\"running\"") != NULL;
+		resp_free(&r);
+		if (running)
+			break;
+	}
+	for (int i = 0; i < 3; i++)
+		LM_CHECK(post_job(&d, "{" LONG_SM "}", q[i], sizeof(q[i])) == 202, "POST queued %d", i);
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id, sizeof(id)) == 429, "a full queue takes a 4th job");
+	for (int i = 0; i < 3; i++) {
+		snprintf(path, sizeof(path), "/v1/jobs/%s", q[i]);
+		LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+			 "DELETE %s", q[i]);
+		resp_free(&r);
+	}
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+	int qlen = strstr(r.body, "\nlumatrix_queue_length 0\n") != NULL;
+	resp_free(&r);
+	LM_CHECK(qlen, "the queue is not empty after cancelling every queued job");
+	for (int i = 0; i < 3; i++)
+		LM_CHECK(post_job(&d, "{" LONG_SM "}", id, sizeof(id)) == 202,
+			 "job %d after the cancels refused", i);
+	daemon_stop(&d, 10);
+}
+
+/* A job id or upload id from before a restart names nothing after it. */
+LM_TEST(daemon_ids_unique_across_restarts)
+{
+	struct daemon d;
+	struct resp r;
+	char id[2][64], path[160];
+	for (int k = 0; k < 2; k++) {
+		LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+		LM_CHECK(post_job(&d, "{" SMALL_RT "}", id[k], sizeof(id[k])) == 202, "POST");
+		if (k == 1) {
+			snprintf(path, sizeof(path), "/v1/jobs/%s", id[0]);
+			LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 &&
+					 r.status == 404, "the old id %s answers %d after a restart",
+				 id[0], r.status);
+			resp_free(&r);
+		}
+		LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+	}
+	LM_NOTE("the first job's id before and after a restart: %s, %s", id[0], id[1]);
+	LM_CHECK(strcmp(id[0], id[1]), "the same id %s after a restart", id[0]);
+}
+
+/* Bodies that are JSON but not a job name where the problem is;
+ * duplicate keys name the key; HEAD answers wherever GET does, with no
+ * body; 405 says what is allowed. */
+LM_TEST(daemon_api_consistency)
+{
+	static const struct bad bads[] = {
+		{ "[1]", "body" }, { "\"cornell\"", "body" }, { "7", "body" }, { "null", "body" },
+		{ "true", "body" }, { "{\"\":0}", "" },
+		{ "{\"scene\":\"cornell\",\"seed\":1,\"seed\":2}", "seed" },
+	};
+	struct daemon d;
+	struct resp r, g;
+	char id[64], path[160], want[64];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	for (size_t i = 0; i < sizeof(bads) / sizeof(bads[0]); i++) {
+		LM_CHECK(http(d.port, "POST", "/v1/jobs", bads[i].body, strlen(bads[i].body), NULL, 10,
+			      &r) == 0, "no answer to %s", bads[i].body);
+		snprintf(want, sizeof(want), "\"field\":\"%s\"", bads[i].field);
+		LM_CHECK(r.status == 400 && strstr(r.body, want), "%s -> %d %s (want 400 naming '%s')",
+			 bads[i].body, r.status, r.body, bads[i].field);
+		LM_CHECK(i != 6 || strstr(r.body, "duplicate field seed"), "duplicate: %s", r.body);
+		resp_free(&r);
+	}
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
+	char state[32];
+	wait_job(&d, id, 60, state, sizeof(state));
+	const char *gets[] = { "/", "/healthz", "/metrics", "/v1/scenes", "/v1/jobs", "/v1/params",
+			       "/v1/jobs/%s", "/v1/jobs/%s/image.png", "/v1/jobs/%s/image.exr",
+			       "/v1/jobs/%s/events", "/v1/jobs/%s/stream" };
+	for (size_t i = 0; i < sizeof(gets) / sizeof(gets[0]); i++) {
+		snprintf(path, sizeof(path), gets[i], id);
+		LM_CHECK(http(d.port, "HEAD", path, NULL, 0, NULL, 10, &r) == 0, "HEAD %s", path);
+		LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &g) == 0, "GET %s", path);
+		const char *ht = header(&r, "Content-Type");
+		char htype[256];
+		snprintf(htype, sizeof(htype), "%s", ht ? ht : "");
+		const char *gt = header(&g, "Content-Type");
+		LM_CHECK(r.status == g.status && r.status == 200 && r.len == 0 && gt &&
+				 !strcmp(htype, gt), "HEAD %s: %d, %zu body bytes, %s (GET: %d, %s)",
+			 path, r.status, r.len, htype, g.status, gt ? gt : "");
+		resp_free(&r);
+		resp_free(&g);
+	}
+	static const char *const nots[][3] = {
+		{ "PUT", "/v1/jobs", "GET, HEAD, POST" }, { "DELETE", "/healthz", "GET, HEAD" },
+		{ "POST", "/v1/jobs/%s", "GET, HEAD, DELETE" },
+		{ "POST", "/v1/jobs/%s/image.png", "GET, HEAD" }, { "GET", "/v1/scenes/cornell", "DELETE" },
+		{ "PATCH", "/metrics", "GET, HEAD" },
+	};
+	for (size_t i = 0; i < sizeof(nots) / sizeof(nots[0]); i++) {
+		snprintf(path, sizeof(path), nots[i][1], id);
+		LM_CHECK(http(d.port, nots[i][0], path, NULL, 0, NULL, 10, &r) == 0, "%s %s",
+			 nots[i][0], path);
+		const char *allow = header(&r, "Allow");
+		LM_CHECK(r.status == 405 && allow && !strcmp(allow, nots[i][2]),
+			 "%s %s: %d, Allow: %s", nots[i][0], path, r.status, allow ? allow : "(none)");
+		resp_free(&r);
+	}
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
 /* --- fuzzers and the browser --- */
 
 /* A fixed seed and run count: the same inputs on every run, so a red test
