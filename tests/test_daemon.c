@@ -1329,7 +1329,7 @@ LM_TEST(daemon_cancelled_frees_queue)
 {
 	struct daemon d;
 	struct resp r;
-	char run[64], q[3][64], id[64], path[128];
+	char run[64], q[3][64], id[64], path[160];
 	LM_CHECK(daemon_start(&d, "--job-threads", "1", "--max-queued", "3", NULL) == 0,
 		 "daemon did not start (see %s)", d.log);
 	LM_CHECK(post_job(&d, "{" HUGE_SM "}", run, sizeof(run)) == 202, "POST running");
