@@ -425,6 +425,14 @@ LM_TEST(daemon_console_endpoints)
 	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 400 &&
 			 strstr(r.body, "\"field\":\"exposure\""), "exposure=x: %d", r.status);
 	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/stream?exposure=-1", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 memmem(r.body, r.len, "\x89PNG", 4), "stream?exposure=-1: %d", r.status);
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/stream?exposure=99", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 400,
+		 "stream?exposure=99: %d", r.status);
+	resp_free(&r);
 	snprintf(path, sizeof(path), "/v1/jobs/%s/stats.json", id);
 	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
 			 header(&r, "Content-Disposition") && strstr(r.body, "\"timeline\":[[") &&

@@ -544,7 +544,9 @@ async function viewCompare(main, q) {
       h("p", {}, "Relative RMS error of ", h("a", { href: "#/job/" + ja.id, text: ja.id }), " against ",
         h("a", { href: "#/job/" + jb.id, text: jb.id }), ": ",
         h("strong", { id: "rel-rms", "data-value": String(e), text: e.toFixed(6) + " (" + (100 * e).toFixed(2) + " %)" }),
-        speed ? h("span", { class: "muted", text: " - render time " + secs(ja.seconds.render_total) + " against " + secs(jb.seconds.render_total) + " (" + speed.toFixed(1) + "x)" }) : null),
+        // render_total includes waiting for a render context behind other jobs
+        speed ? h("span", { class: "muted", text: " - render time " + secs(ja.seconds.render_total) + ", the reference's " +
+                            secs(jb.seconds.render_total) + " (both with any wait for a render context)" }) : null),
       h("div", { class: "side" },
         h("figure", {}, h("figcaption", { text: "Image: " + ja.id + ", " + ja.params.method }), h("img", { src: jobImage(ja), alt: "image " + ja.id })),
         h("figure", {}, h("figcaption", { text: "Reference: " + jb.id + ", " + jb.params.method }), h("img", { src: jobImage(jb), alt: "reference " + jb.id })),
