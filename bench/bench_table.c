@@ -500,8 +500,10 @@ static int file_fnv1a(const char *file, uint64_t *hash)
  * references.  ORACLE_REVISION goes up when an oracle's speed changes
  * (2: raytrace columns as packets, 1.4x; 3: the shading inlined, about
  * 1.1-1.3x), so that a cached reference's
- * time compares with this build's methods. */
-#define ORACLE_REVISION 3
+ * time compares with this build's methods, and when the gather points
+ * change (4: watertight camera rays, lifts that stop short of a
+ * neighbouring surface), so that it is still the image they converge to. */
+#define ORACLE_REVISION 4
 
 static int reference_key(const struct bench *b, const char *scene, const char *file,
 			 size_t nvpls, char *out, size_t len)

@@ -1,19 +1,27 @@
 /* bvh.c -- the scene's Embree BVH; see bvh.h.
  *
- * DESIGN: one Embree device and one scene per lm_bvh, holding a single
+ * DESIGN: one Embree device per lm_bvh and a single
  * triangle geometry whose primitive IDs are the scene's triangle indices
  * (so lm_hit.tri indexes struct lm_scene directly).  Vertex and index data
  * are copied into Embree-owned buffers (rtcSetNewGeometryBuffer), which
  * handles Embree's padding rule and lets the scene's arrays change later
- * without dangling pointers.  Queries (rtcIntersect1/rtcOccluded1 on the
- * committed scene) keep all state on the caller's stack, so any number of
+ * without dangling pointers.  Queries (rtcIntersect1/rtcOccluded1 on
+ * committed scenes) keep all state on the caller's stack, so any number of
  * threads may query one lm_bvh at once.  Embree errors are collected by the
  * device error callback into the lm_bvh and reported through err.
- * Build quality MEDIUM, no ROBUST flag: measured on the 121k-triangle
- * 2CylinderEngine (2 loaded cores), HIGH built 2-4x slower for no clear
- * tracing gain, and ROBUST (watertight) traversal halved the ray rate;
- * every query starts lm_surface_epsilon off its surface, so edge-exactness
- * is not needed.
+ * Two Embree scenes share that one geometry (its buffers are held once):
+ *   - `closest`, for lm_bvh_intersect (camera rays, particle paths), is
+ *     built with RTC_SCENE_FLAG_ROBUST (watertight traversal).  Without
+ *     it a ray through a shared edge can miss both triangles: a camera ray
+ *     then sees what lies behind the surface -- the inside of a closed
+ *     mesh, the sky, nothing -- and the pixel goes black (issue 18: the
+ *     diagonal of BoxTextured, a plane of thin triangles);
+ *   - `occlusion`, for the shadow rays of the oracle, is not robust: it
+ *     traces about twice as fast, and a shadow ray that slips through an
+ *     edge only lets one VPL through to one pixel, a speck among
+ *     thousands of lights.
+ * Build quality MEDIUM: measured on the 121k-triangle 2CylinderEngine (2
+ * loaded cores), HIGH built 2-4x slower for no clear tracing gain.
  */
 #include "bvh.h"
 #include "scene.h"
@@ -27,7 +35,8 @@
 
 struct lm_bvh {
 	RTCDevice device;
-	RTCScene scene;
+	RTCScene closest;   /* robust: lm_bvh_intersect */
+	RTCScene occlusion; /* fast: lm_bvh_occluded, lm_bvh_occluded_packet */
 	char error[256]; /* first Embree error during the build */
 };
 
@@ -84,14 +93,19 @@ struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
 	rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_MEDIUM);
 	rtcCommitGeometry(geom);
 
-	b->scene = rtcNewScene(b->device);
-	if (!b->scene)
+	b->closest = rtcNewScene(b->device);
+	b->occlusion = rtcNewScene(b->device);
+	if (!b->closest || !b->occlusion)
 		goto embree_fail;
-	rtcSetSceneBuildQuality(b->scene, RTC_BUILD_QUALITY_MEDIUM);
-	rtcAttachGeometryByID(b->scene, geom, 0);
+	rtcSetSceneFlags(b->closest, RTC_SCENE_FLAG_ROBUST);
+	rtcSetSceneBuildQuality(b->closest, RTC_BUILD_QUALITY_MEDIUM);
+	rtcSetSceneBuildQuality(b->occlusion, RTC_BUILD_QUALITY_MEDIUM);
+	rtcAttachGeometryByID(b->closest, geom, 0);
+	rtcAttachGeometryByID(b->occlusion, geom, 0);
 	rtcReleaseGeometry(geom);
 	geom = NULL;
-	rtcCommitScene(b->scene);
+	rtcCommitScene(b->closest);
+	rtcCommitScene(b->occlusion);
 	if (b->error[0] || rtcGetDeviceError(b->device) != RTC_ERROR_NONE)
 		goto embree_fail;
 	return b;
@@ -109,8 +123,10 @@ void lm_bvh_destroy(struct lm_bvh *b)
 {
 	if (!b)
 		return;
-	if (b->scene)
-		rtcReleaseScene(b->scene);
+	if (b->closest)
+		rtcReleaseScene(b->closest);
+	if (b->occlusion)
+		rtcReleaseScene(b->occlusion);
 	if (b->device)
 		rtcReleaseDevice(b->device);
 	free(b);
@@ -145,7 +161,7 @@ int lm_bvh_intersect(const struct lm_bvh *b, const float org[3], const float dir
 	rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
 	rh.hit.primID = RTC_INVALID_GEOMETRY_ID;
 	rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-	rtcIntersect1(b->scene, &ctx, &rh);
+	rtcIntersect1(b->closest, &ctx, &rh);
 	if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID)
 		return 0;
 	hit->t = rh.ray.tfar;
@@ -164,7 +180,7 @@ int lm_bvh_occluded(const struct lm_bvh *b, const float org[3], const float dir[
 		return 0;
 	rtcInitIntersectContext(&ctx);
 	bvh_ray(&r, org, dir, tnear, tfar);
-	rtcOccluded1(b->scene, &ctx, &r);
+	rtcOccluded1(b->occlusion, &ctx, &r);
 	return r.tfar == -INFINITY;
 }
 
@@ -197,7 +213,7 @@ void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
 		r.flags[k] = 0;
 	}
 	if (any)
-		rtcOccluded8(valid, b->scene, &ctx, &r);
+		rtcOccluded8(valid, b->occlusion, &ctx, &r);
 	for (size_t k = 0; k < n; k++)
 		blocked[k] = valid[k] && r.tfar[k] == -INFINITY;
 }

@@ -24,7 +24,8 @@ struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
 void lm_bvh_destroy(struct lm_bvh *b);
 
 /* Closest hit along org + t*dir for t in (tnear, tfar).  Returns 1 on a hit
- * (filling *hit), 0 on a miss. */
+ * (filling *hit), 0 on a miss.  Watertight: a ray through an edge shared
+ * by two triangles hits one of them. */
 int lm_bvh_intersect(const struct lm_bvh *b, const float org[3], const float dir[3],
 		     float tnear, float tfar, struct lm_hit *hit);
 /* 1 if anything blocks org + t*dir for t in (tnear, tfar). */

@@ -35,6 +35,21 @@ float lm_surface_epsilon(const struct lm_scene *s)
 	return d > 0.0f && isfinite(d) ? 1e-4f * d : 1e-4f;
 }
 
+/* The closest surface nearer than this fraction of the lift is taken to be
+ * the point's own (float error of a ray starting on it), not a neighbour. */
+#define LIFT_SELF 0.01f
+
+void lm_surface_lift(const struct lm_bvh *b, const float pos[3], const float ng[3], float eps,
+		     float out[3])
+{
+	struct lm_hit h;
+	float d = eps;
+	if (lm_bvh_intersect(b, pos, ng, LIFT_SELF * eps, eps, &h))
+		d = 0.5f * h.t;
+	for (int k = 0; k < 3; k++)
+		out[k] = pos[k] + d * ng[k];
+}
+
 /* The material of a triangle (scenes without tri_material use material 0). */
 static const struct lm_material *tri_mat(const struct lm_scene *s, uint32_t tri)
 {
@@ -119,8 +134,8 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 	float wo[3] = { -dir[0], -dir[1], -dir[2] };
 	float ng[3], ns[3], pos[3];
 	int front = lm_surface_frame(s, &h, wo, pos, ng, ns);
+	lm_surface_lift(j->b, pos, ng, j->eps, p->pos);
 	for (int k = 0; k < 3; k++) {
-		p->pos[k] = pos[k] + j->eps * ng[k];
 		p->nrm[k] = ns[k];
 		p->wo[k] = wo[k];
 	}

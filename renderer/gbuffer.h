@@ -33,7 +33,8 @@
  * Camera: pinhole at camera->eye, right = forward x up, vertical field of
  * view yfov, aspect width/height; pixel (x, y) shoots through its centre,
  * row 0 at the top.  A gather point sits lm_surface_epsilon off the hit
- * along the geometric normal turned to the camera's side; its shading
+ * along the geometric normal turned to the camera's side (less near
+ * another surface: lm_surface_lift); its shading
  * normal is the interpolated one turned to that side, or the geometric one
  * where the interpolated normal faces away from wo.
  *
@@ -100,6 +101,15 @@ struct lm_hit;
  * G-buffer and the VPL tracer so gather points and bounces agree. */
 int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const float towards[3],
 		     float pos[3], float ng[3], float ns[3]);
+
+/* pos (on a surface) lifted along ng (unit, the side it is seen from) by
+ * eps, or by half the distance to the first other surface that way when
+ * that is nearer: a fixed lift near a corner (a moulding meeting a floor)
+ * crosses the other surface and leaves the point inside it, where every
+ * light is blocked and the pixel is black.  Used for gather points and
+ * VPLs.  out may alias pos. */
+void lm_surface_lift(const struct lm_bvh *b, const float pos[3], const float ng[3], float eps,
+		     float out[3]);
 
 /* The BRDF parameters of triangle tri at barycentrics (b1, b2), by the
  * rule above. */

@@ -269,8 +269,8 @@ static void direct_area(const struct vpl_ctx *c, size_t K, struct lm_vpl *out)
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_ORIENTED;
 		float scale = (float)(total / K) / mean3(L);
+		lm_surface_lift(c->b, p, n, c->eps, v->pos);
 		for (int q = 0; q < 3; q++) {
-			v->pos[q] = p[q] + c->eps * n[q];
 			v->nrm[q] = n[q];
 			v->wi[q] = n[q];
 			v->power[q] = L[q] * scale;
@@ -353,8 +353,7 @@ static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float 
 		float n[3];
 		float area = lm_scene_tri_geometry(c->s, t, n);
 		tri_point(c->s, t, u1, u2, o);
-		for (int k = 0; k < 3; k++)
-			o[k] += c->eps * n[k];
+		lm_surface_lift(c->b, o, n, c->eps, o);
 		around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
 		/* pi L A / (p_tri p_emitter) with p_tri = w / at */
 		for (int k = 0; k < 3; k++)
@@ -394,8 +393,8 @@ static int trace_particle(const struct vpl_ctx *c, uint64_t i, struct lm_vpl *ou
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_ORIENTED;
 		v->exponent = e;
+		lm_surface_lift(c->b, p, ng, c->eps, v->pos);
 		for (int k = 0; k < 3; k++) {
-			v->pos[k] = p[k] + c->eps * ng[k];
 			v->nrm[k] = ns[k];
 			v->wi[k] = wi[k];
 			v->power[k] = flux[k];

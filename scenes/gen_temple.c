@@ -42,17 +42,28 @@ struct revolve {
 	float bulge;   /* added radius * sin(pi v) (torus-like profiles) */
 	int flutes;    /* 0: smooth */
 	float depth;   /* flute depth, fraction of the radius */
+	float fade;    /* fraction of the height over which the flutes fade
+			* in at each end, so the end rings are smooth circles
+			* that meet the base and the echinus without a crack */
 };
 
+/* The surface of revolution at (u, v) in [0, 1]^2.  The end rings are
+ * exactly the circles of radius r0 at y0 and r1 at y1 (weights 1 - v and
+ * v, the seam at u = 1 repeats u = 0), so stacked pieces share their
+ * vertices bit for bit and leave no gap for a ray to see inside through. */
 static void revolve_fn(void *ctx, float u, float v, float p[3])
 {
 	const struct revolve *R = ctx;
-	float th = 2 * (float)M_PI * u;
-	float r = R->r0 + (R->r1 - R->r0) * v + R->bulge * sinf((float)M_PI * v);
-	if (R->flutes)
-		r *= 1 - R->depth * (0.5f + 0.5f * cosf(R->flutes * th));
+	float th = u >= 1.0f ? 0.0f : 2 * (float)M_PI * u;
+	float r = R->r0 * (1 - v) + R->r1 * v;
+	if (R->bulge != 0 && v > 0 && v < 1)
+		r += R->bulge * sinf((float)M_PI * v);
+	if (R->flutes) {
+		float f = R->fade > 0 ? fminf(1.0f, fminf(v, 1 - v) / R->fade) : 1.0f;
+		r *= 1 - f * R->depth * (0.5f + 0.5f * cosf(R->flutes * th));
+	}
 	p[0] = R->cx + r * cosf(th);
-	p[1] = R->y0 + (R->y1 - R->y0) * v;
+	p[1] = R->y0 * (1 - v) + R->y1 * v;
 	p[2] = R->cz - r * sinf(th);
 }
 
@@ -64,13 +75,13 @@ static void column(struct mb *m, float x, float y0, float z, float h, float r)
 	float lo[3] = { x - 1.25f * r, y, z - 1.25f * r }, hi[3] = { x + 1.25f * r, y + 0.25f * s, z + 1.25f * r };
 	mb_box(m, lo, hi, 1);
 	y += 0.25f * s;
-	struct revolve base = { x, z, y, y + 0.35f * s, 1.15f * r, r, 0.12f * r, 0, 0 };
+	struct revolve base = { x, z, y, y + 0.35f * s, 1.15f * r, r, 0.12f * r, 0, 0, 0 };
 	mb_surface(m, 80, 12, 1, 0, revolve_fn, &base);
 	y += 0.35f * s;
 	float ys = y + 8.6f * s;
-	struct revolve shaft = { x, z, y, ys, r, 0.82f * r, 0, 20, 0.06f };
+	struct revolve shaft = { x, z, y, ys, r, 0.82f * r, 0, 20, 0.06f, 1.0f / 48 };
 	mb_surface(m, 80, 48, 1, 0, revolve_fn, &shaft);
-	struct revolve ech = { x, z, ys, ys + 0.5f * s, 0.82f * r, 1.2f * r, 0.12f * r, 0, 0 };
+	struct revolve ech = { x, z, ys, ys + 0.5f * s, 0.82f * r, 1.2f * r, 0.12f * r, 0, 0, 0 };
 	mb_surface(m, 80, 12, 1, 0, revolve_fn, &ech);
 	float alo[3] = { x - 1.3f * r, ys + 0.5f * s, z - 1.3f * r }, ahi[3] = { x + 1.3f * r, y0 + h, z + 1.3f * r };
 	mb_box(m, alo, ahi, 0);

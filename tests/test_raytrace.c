@@ -6,7 +6,9 @@
 
 #include "bvh.h"
 #include "gbuffer.h"
+#include "image.h"
 #include "oracle.h"
+#include "render.h"
 #include "util.h"
 #include "vpl.h"
 
@@ -410,4 +412,62 @@ LM_TEST(gbuffer_rejects_bad_sizes)
 	LM_CHECK(!g && strstr(err, "parallel"), "degenerate camera accepted");
 	lm_bvh_destroy(b);
 	lm_scene_free(s);
+}
+
+/* Defect 1 of issue 18: camera rays slipped through the shared edges of
+ * triangles (Embree's fast, non-watertight traversal) and the pixel went
+ * black.  A plane of 192 thin strips, each two slivers, seen from above
+ * so that every pixel centre lies on a strip's edge, under a sun and no
+ * sky (a miss is black): every pixel must see the plane, and a reference
+ * render must have no exactly-zero pixel. */
+LM_TEST(gbuffer_thin_triangles_no_holes)
+{
+	char err[256] = "";
+	enum { W = 64, STRIPS = 192 };
+	const float half = 1.5f, h = 2.5f; /* camera at 0.4 h = 1 sees |X|, |Z| < 1 */
+	struct lm_scene *s = lm_fix_scene_new("thin-strips");
+	float grey[3] = { 0.5f, 0.5f, 0.5f };
+	int m = s ? lm_fix_material(s, grey, 0.0f, 1.0f, NULL) : -1;
+	for (int k = 0; m >= 0 && k < STRIPS; k++) {
+		float w = 2.0f * half / STRIPS;
+		float c[3] = { -half + (k + 0.5f) * w, 0, 0 }, u[3] = { 0.5f * w, 0, 0 },
+		      v[3] = { 0, 0, half };
+		if (lm_fix_quad(s, c, u, v, m))
+			m = -1;
+	}
+	LM_CHECK(m >= 0, "fixture: out of memory");
+	float eye[3] = { 0, LM_FIX_CAM_FRAC * h, 0 }, fwd[3] = { 0, -1, 0 }, up[3] = { 0, 0, -1 };
+	lm_fix_camera(s, eye, fwd, up, 0.5f * (float)PI);
+	s->sky.has_sun = 1;
+	float sun[3] = { 0.3f, 1.0f, 0.2f };
+	lm_normalize(sun);
+	memcpy(s->sky.sun_direction, sun, sizeof(sun));
+	s->sky.sun_irradiance[0] = s->sky.sun_irradiance[1] = s->sky.sun_irradiance[2] = 1.0f;
+	s = lm_fix_finish(s, err, sizeof(err));
+	LM_CHECK(s, "scene: %s", err);
+	struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
+	LM_CHECK(b, "bvh: %s", err);
+	struct lm_gbuffer *g = lm_gbuffer_create(s, b, NULL, NULL, W, W, err, sizeof(err));
+	LM_CHECK(g, "gbuffer: %s", err);
+	size_t holes = 0, first = 0;
+	for (size_t i = 0; i < (size_t)W * W; i++)
+		if (!g->valid[i] && !holes++)
+			first = i;
+	lm_gbuffer_free(g);
+	LM_CHECK(holes == 0, "%zu of %d camera rays missed the plane (first: pixel %zu, %zu)",
+		 holes, W * W, first % W, first / W);
+
+	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .width = W, .height = W,
+				      .vpls = 64, .seed = 1, .visibility = LM_VIS_RAYTRACE };
+	struct lm_image *img = NULL;
+	int rc = lm_render(s, b, &p, &img, NULL, NULL, NULL, err, sizeof(err));
+	LM_CHECK(rc == 0, "render: %s", err);
+	size_t zeros = 0;
+	for (size_t i = 0; i < (size_t)W * W; i++)
+		zeros += img->rgb[3 * i] == 0.0f && img->rgb[3 * i + 1] == 0.0f &&
+			 img->rgb[3 * i + 2] == 0.0f;
+	lm_image_free(img);
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
+	LM_CHECK(zeros == 0, "%zu zero pixels under the sun", zeros);
 }

@@ -536,3 +536,64 @@ LM_TEST(render_cli_rejects_bad_arguments)
 		LM_CHECK(lines == 1, "'%s' printed %zu lines: %s", cases[k].args, lines, out);
 	}
 }
+
+static size_t zero_pixels(const struct lm_image *img, int *fx, int *fy)
+{
+	size_t n = 0;
+	for (int y = 0; y < img->height; y++)
+		for (int x = 0; x < img->width; x++) {
+			const float *p = &img->rgb[3 * ((size_t)y * img->width + x)];
+			if (p[0] == 0.0f && p[1] == 0.0f && p[2] == 0.0f && !n++) {
+				*fx = x;
+				*fy = y;
+			}
+		}
+	return n;
+}
+
+/* Defect 1 of issue 18: exactly-zero pixels along triangle edges.
+ * BoxTextured under a sun and sky (its diagonal: camera rays slipped
+ * through the shared edge into the box), temple (gather points lifted
+ * through the floor beside the column bases, and camera rays into the
+ * columns through the crack between base and fluted shaft) and
+ * grandcentral, at the sizes the issue names, ray visibility. */
+LM_TEST(render_no_black_pixels_on_edges)
+{
+	static const struct {
+		const char *scene;
+		enum lm_method method;
+		int w, h;
+		size_t vpls;
+	} cases[] = {
+		{ "/usr/share/assimp/models/glTF2/BoxTextured-glTF/BoxTextured.gltf", LM_METHOD_MRCS,
+		  128, 128, 5000 },
+		{ "temple", LM_METHOD_REFERENCE, 160, 120, 2000 },
+		{ "grandcentral", LM_METHOD_REFERENCE, 160, 120, 2000 },
+	};
+	const struct lm_sky sky = { .has_sun = 1, .has_sky = 1,
+				    .sun_direction = { 0.3f / 0.9695f, 0.9f / 0.9695f, 0.2f / 0.9695f },
+				    .sun_irradiance = { 3, 3, 2.8f },
+				    .sky_radiance = { 0.3f, 0.35f, 0.45f } };
+	for (size_t c = 0; c < sizeof(cases) / sizeof(cases[0]); c++) {
+		char err[512] = "";
+		struct world w = { 0 };
+		w.s = lm_scene_open(cases[c].scene, NULL, err, sizeof(err));
+		LM_CHECK(w.s, "%s: %s (package assimp-testmodels)", cases[c].scene, err);
+		w.b = lm_bvh_create(w.s, err, sizeof(err));
+		LM_CHECK(w.b, "%s: %s", cases[c].scene, err);
+		struct lm_render_params p = { .method = cases[c].method, .width = cases[c].w,
+					      .height = cases[c].h, .vpls = cases[c].vpls,
+					      .seed = 1, .visibility = LM_VIS_RAYTRACE,
+					      .rows = 100, .columns = 300,
+					      .sky = c == 0 ? &sky : NULL };
+		struct lm_image *img = NULL;
+		int rc = lm_render(w.s, w.b, &p, &img, NULL, NULL, NULL, err, sizeof(err));
+		LM_CHECK(rc == 0, "%s: %s", cases[c].scene, err);
+		int fx = 0, fy = 0;
+		size_t z = zero_pixels(img, &fx, &fy);
+		lm_image_free(img);
+		world_close(&w);
+		LM_CHECK(z == 0, "%s: %zu zero pixels, the first at (%d, %d)", cases[c].scene, z,
+			 fx, fy);
+	}
+}
