@@ -1337,7 +1337,7 @@ LM_TEST(daemon_cancelled_frees_queue)
 {
 	struct daemon d;
 	struct resp r;
-	char run[64], q[3][64], id[64], path[160];
+	char run[64], q[3][64], id[64], path[256];
 	LM_CHECK(daemon_start(&d, "--job-threads", "1", "--max-queued", "3", NULL) == 0,
 		 "daemon did not start (see %s)", d.log);
 	LM_CHECK(post_job(&d, "{" HUGE_SM "}", run, sizeof(run)) == 202, "POST running");
@@ -1450,6 +1450,102 @@ LM_TEST(daemon_api_consistency)
 		resp_free(&r);
 	}
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* Opens an SSE feed on job id: the socket, with the request sent. */
+static int open_events(struct daemon *d, const char *id)
+{
+	char req[256];
+	int fd = dial(d->port, 30);
+	if (fd < 0)
+		return -1;
+	int n = snprintf(req, sizeof(req), "GET /v1/jobs/%s/events HTTP/1.1\r\nHost: x\r\n\r\n", id);
+	send_all(fd, req, (size_t)n);
+	return fd;
+}
+
+/* Reads fd until the server closes it (at most timeout seconds); the
+ * bytes go to a malloc'd string. */
+static char *read_to_close(int fd, double timeout)
+{
+	size_t cap = 1 << 16, len = 0;
+	char *b = malloc(cap);
+	struct timeval tv = { 1, 0 };
+	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	for (double t0 = now_s(); now_s() - t0 < timeout;) {
+		if (len + 4096 > cap)
+			b = realloc(b, cap *= 2);
+		ssize_t n = recv(fd, b + len, cap - len - 1, 0);
+		if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR))
+			break;
+		if (n > 0)
+			len += (size_t)n;
+	}
+	b[len] = 0;
+	close(fd);
+	return b;
+}
+
+/* The last SSE event in feed is "end" and shows state. */
+static int ends_with_state(const char *feed, const char *state)
+{
+	const char *last = NULL;
+	for (const char *p = feed; (p = strstr(p, "event: ")) != NULL; p++)
+		last = p;
+	char want[64];
+	snprintf(want, sizeof(want), "\"state\":\"%s\"", state);
+	return last && !strncmp(last, "event: end\n", 11) && strstr(last, want);
+}
+
+/* Every SSE watcher gets its job's final event: when a queued job is
+ * cancelled, and when SIGTERM stops the daemon with a job running (its
+ * feeds used to be closed without one). */
+LM_TEST(daemon_sse_final_event)
+{
+	struct daemon d;
+	struct resp r;
+	char run[64], queued[64], path[160];
+	int fr[3], fq[2];
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", run, sizeof(run)) == 202, "POST");
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", queued, sizeof(queued)) == 202, "POST 2");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=30", run);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 60, &r) == 0 && r.status == 200,
+		 "first image");
+	resp_free(&r);
+	for (int i = 0; i < 3; i++)
+		LM_CHECK((fr[i] = open_events(&d, run)) >= 0, "events");
+	for (int i = 0; i < 2; i++)
+		LM_CHECK((fq[i] = open_events(&d, queued)) >= 0, "events 2");
+	usleep(300000);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", queued);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "DELETE");
+	resp_free(&r);
+	for (int i = 0; i < 2; i++) {
+		char *feed = read_to_close(fq[i], 10);
+		int ok = ends_with_state(feed, "cancelled");
+		LM_CHECK(ok, "the cancelled job's feed %d did not end with its cancelled state: %.300s", i,
+			 feed + (strlen(feed) > 300 ? strlen(feed) - 300 : 0));
+		free(feed);
+	}
+	double t0 = now_s();
+	kill(d.pid, SIGTERM);
+	for (int i = 0; i < 3; i++) {
+		char *feed = read_to_close(fr[i], 30);
+		int ok = ends_with_state(feed, "cancelled");
+		LM_CHECK(ok, "after SIGTERM feed %d did not end with the cancelled state: %.300s", i,
+			 feed + (strlen(feed) > 300 ? strlen(feed) - 300 : 0));
+		free(feed);
+	}
+	LM_NOTE("SIGTERM: 3 SSE watchers got their job's cancelled end event within %.2f s",
+		now_s() - t0);
+	int st = -1;
+	for (double t1 = now_s(); now_s() - t1 < 15 && d.pid; usleep(20000))
+		if (waitpid(d.pid, &st, WNOHANG) == d.pid)
+			d.pid = 0;
+	LM_CHECK(!d.pid && WIFEXITED(st) && WEXITSTATUS(st) == 0,
+		 "daemon did not exit cleanly after SIGTERM (status %d)", st);
 }
 
 /* --- fuzzers and the browser --- */
