@@ -655,6 +655,21 @@ async function viewNew(main, q) {
     };
     for (const [k, d] of Object.entries(m.params)) add(k, d);
     for (const k of commonOrder) if (common[k]) add(k, common[k]);
+    // the served ranges, checked here first (the daemon checks them again)
+    const all = { ...common, ...m.params };
+    for (const [k, v] of Object.entries(body)) {
+      const d = all[k];
+      if (!d || d.type === "enum") continue;
+      const why = !isFinite(v) ? "expected a number" : d.type === "int" && !Number.isInteger(v) ? "expected a whole number" :
+                  v < d.min || v > d.max ? v + " out of range (" + d.min + "…" + d.max + ")" : "";
+      if (why) {
+        err.replaceChildren(h("p", { class: "error", text: "Not submitted: " + (LABELS[k] || k) + ": " + why + "." }));
+        const e = $("#f-" + k);
+        e.setAttribute("aria-invalid", "true");
+        e.focus();
+        return;
+      }
+    }
     const btn = $("#submit"); btn.disabled = true;
     const r = await getJSON("/v1/jobs", { method: "POST", body: JSON.stringify(body), headers: { "Content-Type": "application/json" } });
     btn.disabled = false;

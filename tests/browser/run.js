@@ -128,6 +128,12 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     await page.selectOption("#f-visibility", "raytrace");
     if (await page.isVisible("#f-cube_size")) fail("cube size shown for ray-traced visibility");
     await page.selectOption("#f-visibility", "shadowmap");
+    // a value out of the served range is refused in words, without a request
+    await page.fill("#f-rows", "0");
+    await page.click("#submit");
+    await page.waitForSelector("#f-rows[aria-invalid=true]", { timeout: 5000 });
+    if (!/Rows: 0 out of range \(1…100000\)/.test(await page.textContent("#form-error"))) fail("no words for rows 0");
+    await page.fill("#f-rows", String(mdef("mrcs", "rows")));
     await shot("new-job.png");
 
     // A: a reference, which also makes the scene resident
@@ -231,6 +237,17 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     if (!/^\d[\d,]* triangles$/.test(up.tris) || !/lights: \w/.test(up.lights)) fail("upload's card: " + JSON.stringify(up));
     log(`uploaded ${up.id}: ${up.tris}, ${up.lights}, preview rendered`);
     await shot("scenes.png");
+    // and by dropping a file on the drop zone
+    const bytes = fs.readFileSync(glb).toString("base64");
+    await page.evaluate(async (b64) => {
+      const bin = Uint8Array.from(atob(b64), (c) => c.charCodeAt(0));
+      const dt = new DataTransfer();
+      dt.items.add(new File([bin], "dropped.glb", { type: "model/gltf-binary" }));
+      document.getElementById("drop").dispatchEvent(new DragEvent("drop", { dataTransfer: dt, bubbles: true, cancelable: true }));
+    }, bytes);
+    const dropped = await (await page.waitForFunction(() => [...document.querySelectorAll("#scene-list .scene h3")]
+      .map((e) => e.textContent).find((t) => /^dropped \(u-[\w-]+\)$/.test(t)), null, { timeout: 30000 })).jsonValue();
+    log("dropped a .glb: " + dropped);
 
     if (errors.length) fail("console errors:\n  " + errors.join("\n  "));
   } catch (e) {
