@@ -21,7 +21,7 @@
 
 #define GB_MAX_SIDE 16384
 #define GB_MAX_PIXELS (64u * 1024u * 1024u)
-#define GB_MAX_POINTS (64u * 1024u * 1024u)
+#define GB_MAX_POINTS (32u * 1024u * 1024u) /* twice render.c's pixel limit */
 
 /* The edge test (gbuffer.h): neighbours differ when their shading normals
  * are more than acos(GB_EDGE_COS) apart, or one lies more than

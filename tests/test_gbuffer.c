@@ -12,6 +12,7 @@
 
 #include "bvh.h"
 #include "gbuffer.h"
+#include "gl.h"
 #include "image.h"
 #include "render.h"
 #include "scene.h"
@@ -226,6 +227,39 @@ LM_TEST(render_spp_plain_pixels_equal_spp1_on_cornell)
 	lm_image_free(i1);
 	lm_image_free(i4);
 	lm_gbuffer_free(g4);
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
+}
+
+LM_TEST(render_spp_shadowmap_matches_raytrace)
+{
+	/* The shadow-map oracle takes the gather points as a texture of
+	 * width x grid_height; at spp 4 its reference agrees with the ray
+	 * oracle's as at spp 1 (oracles_agree_on_cornell_box: 99.8 % of
+	 * entries). */
+	char err[512] = "";
+	struct lm_scene *s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	LM_CHECK(s, "scene: %s", err);
+	struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
+	LM_CHECK(b, "bvh: %s", err);
+	struct lm_gl *gl = lm_gl_create(LM_GL_AUTO, err, sizeof(err));
+	LM_CHECK(gl, "GL: %s", err);
+	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .width = 48, .height = 40,
+				      .spp = 4, .seed = 1, .visibility = LM_VIS_RAYTRACE,
+				      .vpls = 500, .cube_size = 256 };
+	struct lm_image *rt = NULL, *sm = NULL;
+	struct lm_render_stats st;
+	LM_CHECK(lm_render(s, b, &p, &rt, NULL, NULL, NULL, err, sizeof(err)) == 0, "rt: %s", err);
+	p.visibility = LM_VIS_SHADOWMAP;
+	p.gl = gl;
+	LM_CHECK(lm_render(s, b, &p, &sm, &st, NULL, NULL, err, sizeof(err)) == 0, "sm: %s", err);
+	double e = lm_image_rel_rms(sm, rt);
+	LM_NOTE("cornell 48x40 spp 4 (%zu gather points), 500 VPLs: shadowmap vs raytrace %.4f",
+		st.gather_points, e);
+	LM_CHECK(st.gather_points > 48 * 40 && e < 0.03, "shadowmap vs raytrace at spp 4: %.4f", e);
+	lm_image_free(rt);
+	lm_image_free(sm);
+	lm_gl_destroy(gl);
 	lm_bvh_destroy(b);
 	lm_scene_free(s);
 }
