@@ -5,8 +5,9 @@
  *   lumatrix scenes
  *
  * SCENE is a built-in name (lumatrix scenes) or a .gltf/.glb path.  Bad
- * arguments print one line naming the problem and exit 2; a failed render
- * exits 1.  Progress goes to stderr.
+ * arguments print one line naming the problem and exit 2, before any work:
+ * options out of range, a scene that names nothing, an output that cannot
+ * be written.  A failed render exits 1.  Progress goes to stderr.
  */
 #include "bvh.h"
 #include "gl.h"
@@ -19,11 +20,14 @@
 #include "util.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <jansson.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #define MAX_OUTPUTS 16
@@ -146,6 +150,69 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 			 (json_int_t)st->edge_pixels);
 }
 
+/* Whether path can be written, before any work: an existing file must be
+ * writable and not a folder; a new one is created and removed again (so
+ * every reason the system has -- no such folder, no permission, a
+ * read-only file system -- is found).  Returns 0, or -1 with err naming
+ * the path and the reason. */
+static int check_writable(const char *opt, const char *path, char *err, size_t errlen)
+{
+	struct stat st;
+	if (stat(path, &st) == 0) {
+		if (S_ISDIR(st.st_mode)) {
+			snprintf(err, errlen, "%s %s: is a folder, not a file", opt, path);
+			return -1;
+		}
+		if (access(path, W_OK) != 0) {
+			snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path,
+				 strerror(errno));
+			return -1;
+		}
+		return 0;
+	}
+	int fd = open(path, O_WRONLY | O_CREAT | O_EXCL, 0644);
+	if (fd < 0) {
+		snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path, strerror(errno));
+		return -1;
+	}
+	close(fd);
+	unlink(path);
+	return 0;
+}
+
+/* A scene argument that names nothing is a bad argument (exit 2), found
+ * before loading: a path that does not exist or cannot be read, or a name
+ * not in the library.  A file that exists but does not load is a failed
+ * render (exit 1).  Returns 0, or -1 with err set. */
+static int check_scene_arg(const char *name, char *err, size_t errlen)
+{
+	size_t n = strlen(name);
+	int path = strchr(name, '/') || (n > 5 && !strcasecmp(name + n - 5, ".gltf")) ||
+		   (n > 4 && !strcasecmp(name + n - 4, ".glb"));
+	if (path) {
+		struct stat st;
+		if (stat(name, &st) != 0 || access(name, R_OK) != 0) {
+			snprintf(err, errlen, "%s: %s", name, strerror(errno));
+			return -1;
+		}
+		if (!S_ISREG(st.st_mode)) {
+			snprintf(err, errlen, "%s: not a .gltf or .glb file", name);
+			return -1;
+		}
+		return 0;
+	}
+	for (const char *const *l = lm_scene_library(); l && *l; l++)
+		if (!strcmp(*l, name))
+			return 0;
+	/* lm_scene_open's own message lists the library; it loads nothing for
+	 * an unknown name. */
+	struct lm_scene *s = lm_scene_open(name, NULL, err, errlen);
+	if (!s)
+		return -1;
+	lm_scene_free(s);
+	return 0;
+}
+
 static int cmd_render(int argc, char **argv)
 {
 	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
@@ -261,6 +328,19 @@ static int cmd_render(int argc, char **argv)
 	 * loading: a copy, since defaults that depend on the scene come later. */
 	struct lm_render_params check = p;
 	if (lm_render_params_resolve(&check, NULL, err, sizeof(err)) != 0) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 2;
+	}
+	if (check_scene_arg(scene_name, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 2;
+	}
+	for (int i = 0; i < c.noutputs; i++)
+		if (check_writable("-o", c.outputs[i], err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return 2;
+		}
+	if (stats_path && check_writable("--stats", stats_path, err, sizeof(err))) {
 		fprintf(stderr, "lumatrix: %s\n", err);
 		return 2;
 	}
