@@ -25,10 +25,12 @@
  * cancelled and the scene's rows say "no reference".
  *
  * Equal time: importance sampling runs with an unbounded pass count and
- * time_limit = the method's render time minus the setup both share (VPLs,
- * G-buffer, oracle), in passes of about 1/20 of that budget (columns per
- * pass from the reference's time per column), so its total time matches
- * the method's; the table prints the ratio importance error / method error.
+ * time_limit = the method's render time (a time limit counts from
+ * lm_render's start, so its own G-buffer and oracle set-up spend it too),
+ * in passes of about 1/20 of the budget after the setup both share (VPLs,
+ * G-buffer, oracle; columns per pass from the reference's time per
+ * column), so its total time matches the method's; the table prints the
+ * ratio importance error / method error.
  *
  * Method seeds: MRCS's single errors are heavy-tailed, so one render
  * (the method seeded with --seed, like the VPLs) can flatter or wrong it.
@@ -645,7 +647,7 @@ static struct lm_image *equal_time_image(const struct bench *b, const struct lm_
 	p.method = LM_METHOD_IMPORTANCE;
 	p.seed = seed;
 	p.columns = (int)fmax(16, fmin(chunk, 1e6));
-	p.time_limit = fmax(budget, 1e-3);
+	p.time_limit = fmax(m->t_total, 1e-3);
 	if (lm_render(s, bvh, &p, &img, st, NULL, NULL, err, sizeof(err))) {
 		fprintf(stderr, "bench_table: %s: equal-time importance (seed %llu): %s\n", scene,
 			(unsigned long long)seed, err);

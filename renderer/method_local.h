@@ -32,6 +32,7 @@ struct lm_job {
 	double *pass_sum;         /* sum of finished passes' images (pixels) */
 	char *err;
 	size_t errlen;
+	double t_origin;          /* lm_now() from which params->time_limit counts */
 };
 
 /* The device: lm_job_device_acquire (re)takes the oracle, uploading the

@@ -485,26 +485,32 @@ static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduc
 	return explore_stride(j, pix, R, reduced, 3 * R);
 }
 
-/* Whether another pass fits: the pass count, then the time limit (a pass
- * is started only if the average pass so far still fits). */
+/* Whether another pass fits: the pass count, then the time limit, which
+ * counts from the job's origin (so rows and clustering spend it too): a
+ * pass starts only if it ends by the deadline at the average pace of the
+ * passes so far (t0: when they began). */
 int lm_job_another_pass(const struct lm_job *j, int done, double t0)
 {
 	if (done >= j->params->passes)
 		return 0;
 	if (j->params->time_limit > 0) {
-		double el = lm_now() - t0;
-		return el + el / done <= j->params->time_limit;
+		double now = lm_now(), per = (now - t0) / done;
+		return now + per <= j->t_origin + j->params->time_limit;
 	}
 	return 1;
 }
 
+/* Progress at the start of pass (1-based): lo + (1 - lo) times the share
+ * of the pass budget or of the time from t0 to the deadline. */
 double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
 {
 	double f;
-	if (j->params->time_limit > 0 && j->params->passes > 1)
-		f = fmin(1.0, (lm_now() - t0) / j->params->time_limit);
-	else
+	if (j->params->time_limit > 0 && j->params->passes > 1) {
+		double left = j->t_origin + j->params->time_limit - t0;
+		f = left > 0 ? fmin(1.0, (lm_now() - t0) / left) : 1.0;
+	} else {
 		f = (double)(pass - 1) / j->params->passes;
+	}
 	return lo + (1.0 - lo) * f;
 }
 

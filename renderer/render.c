@@ -281,7 +281,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	}
 	stats->dmin = p.dmin;
 	job = (struct lm_job){ .scene = scene, .params = &p, .stats = stats,
-			       .progress = progress, .ud = ud, .err = err, .errlen = errlen };
+			       .progress = progress, .ud = ud, .err = err, .errlen = errlen,
+			       .t_origin = p.t_origin > 0 ? p.t_origin : t0 };
 
 	if ((rc = lm_job_report(&job, "vpls", 0.0)) != 0)
 		goto out;
@@ -314,6 +315,10 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	stats->gather_points = gbuf->samples;
 	stats->edge_pixels = gbuf->edge_pixels;
 
+	/* Its own stage, so a wait for a leased device is not booked to the
+	 * G-buffer by hosts that time stages from these reports. */
+	if ((rc = lm_job_report(&job, "oracle_setup", 0.03)) != 0)
+		goto out;
 	t = lm_now();
 	if (!p.lease) {
 		struct lm_oracle_desc od = { .visibility = p.visibility, .scene = scene, .bvh = bvh,
@@ -351,6 +356,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 out:
 	device_release(&job);
 	stats->t_total = lm_now() - t0;
+	if (p.time_limit > 0)
+		stats->time_overshoot = lm_now() - (job.t_origin + p.time_limit);
 	lm_image_free(job.image);
 	free(job.scratch);
 	free(job.resolved);

@@ -80,7 +80,13 @@ struct lm_render_params {
 	int neighbours;            /* lightslice: nearest slices whose rows refine a slice (0: 8) */
 	int shadowmaps;            /* visclust: visibility clusters (0: 300) */
 	int clusters;              /* clustvis: k-means clusters (0: 100) */
-	double time_limit;         /* seconds; 0: none.  Stops between passes. */
+	double time_limit;         /* seconds; 0: none.  Counted from t_origin; a
+				    * pass starts only if, at the average pace
+				    * of the passes so far, it ends in time */
+	double t_origin;           /* lm_now() when the host's clock for
+				    * time_limit started (the CLI: before loading
+				    * the scene; the daemon: the job's start);
+				    * 0: lm_render's own start */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
 	const struct lm_camera *camera; /* NULL: the scene's */
@@ -111,10 +117,13 @@ struct lm_render_stats {
 	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
 	float dmin;
 	size_t progress_updates;
+	double time_overshoot;     /* with a time limit: seconds past it at the
+				    * end (negative: finished early); else 0 */
 };
 
 struct lm_progress {
-	const char *stage;         /* "vpls", "gbuffer", "rows", "clustering", "columns" */
+	const char *stage;         /* "vpls", "gbuffer", "oracle_setup", "preview",
+				    * "rows", "clustering", "columns", "done" */
 	double fraction;           /* of the whole render, 0..1 */
 	const struct lm_image *image; /* a new progressive image, or NULL */
 	int pass;                  /* 1-based; 0 for an mrcs preview */

@@ -133,6 +133,8 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 		st->t_rows, "clustering", st->t_clustering, "columns", st->t_columns, "encode",
 		t_encode);
 	json_object_set_new(times, "render_total", json_real(st->t_total));
+	if (p->time_limit > 0)
+		json_object_set_new(times, "time_limit_overshoot", json_real(st->time_overshoot));
 	json_t *glj = gl ? json_pack("{s:s, s:s, s:s}", "platform", lm_gl_platform(gl),
 				     "renderer", lm_gl_renderer(gl), "version", lm_gl_version(gl))
 			 : json_null();
@@ -352,6 +354,7 @@ static int cmd_render(int argc, char **argv)
 	struct lm_image *img = NULL;
 	struct lm_render_stats st;
 	double t = lm_now();
+	p.t_origin = t; /* --time-limit counts from here: loading is part of the wait */
 	s = lm_scene_open(scene_name, NULL, err, sizeof(err));
 	if (!s) {
 		fprintf(stderr, "lumatrix: %s\n", err);
@@ -399,6 +402,10 @@ static int cmd_render(int argc, char **argv)
 			lm_method_name(p.method), p.width, p.height, p.spp, st.gather_points, st.nvpls,
 			lm_visibility_name(p.visibility), st.t_total, st.t_vpls, st.t_gbuffer,
 			st.t_rows, st.t_clustering, st.t_columns);
+	if (!c.quiet && p.time_limit > 0)
+		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
+			p.time_limit, st.passes, fabs(st.time_overshoot),
+			st.time_overshoot > 0 ? "after" : "before");
 	if (stats_path) {
 		json_t *j = stats_json(scene_name, s, &p, &st, gl, t_load, t_bvh, t_encode);
 		if (!j || json_dump_file(j, stats_path, JSON_INDENT(2)) != 0) {

@@ -304,6 +304,12 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	if (!lmd_scenes_exists(h->c.scenes, spec.scene))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
+	/* The job shows what will run from its submission: lm_render's
+	 * defaults, and the scene's dmin once the scene has been loaded (the
+	 * job thread resolves the same way, so nothing changes at its start). */
+	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	if (spec.params.dmin <= 0)
+		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");

@@ -24,8 +24,12 @@
 
 static const char *const state_names[LMD_NSTATES] = { "queued", "running", "done", "failed",
 						     "cancelled" };
-static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer", "rows",
-						     "clustering", "columns", "encode" };
+/* The job's stage clock: each stage runs from the progress report that
+ * names it to the next report naming another.  While a job runs and after
+ * it ends, its document shows these figures, so they only grow. */
+static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer", "oracle_setup",
+						     "preview", "rows", "clustering", "columns",
+						     "encode" };
 
 const char *lmd_job_state_name(enum lmd_job_state s)
 {
@@ -289,24 +293,19 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 static json_t *seconds_json(struct lmd_job *j)
 {
 	json_t *o = json_object();
+	for (int k = 0; k < LMD_NSTAGES; k++) {
+		double v = j->stage_seconds[k];
+		if (j->state == LMD_RUNNING && !strcmp(j->stage, stage_names[k]))
+			v += lm_now() - j->t_stage_start;
+		if (v > 0)
+			json_object_set_new(o, stage_names[k], json_real(v));
+	}
 	if (j->has_stats) {
 		const struct lm_render_stats *s = &j->stats;
-		json_object_set_new(o, "load", json_real(j->stage_seconds[0]));
-		json_object_set_new(o, "vpls", json_real(j->stage_seconds[1] + s->t_vpls));
-		json_object_set_new(o, "gbuffer", json_real(s->t_gbuffer));
-		json_object_set_new(o, "oracle_setup", json_real(s->t_oracle));
-		json_object_set_new(o, "rows", json_real(s->t_rows));
-		json_object_set_new(o, "clustering", json_real(s->t_clustering));
-		json_object_set_new(o, "columns", json_real(s->t_columns));
 		json_object_set_new(o, "render_total", json_real(s->t_total));
-	} else {
-		for (int k = 0; k < LMD_NSTAGES; k++) {
-			double v = j->stage_seconds[k];
-			if (j->state == LMD_RUNNING && !strcmp(j->stage, stage_names[k]))
-				v += lm_now() - j->t_stage_start;
-			if (v > 0)
-				json_object_set_new(o, stage_names[k], json_real(v));
-		}
+		json_object_set_new(o, "device_wait", json_real(s->t_device_wait));
+		if (j->spec.params.time_limit > 0)
+			json_object_set_new(o, "time_limit_overshoot", json_real(s->time_overshoot));
 	}
 	double end = j->t_end ? j->t_end : lm_now();
 	json_object_set_new(o, "queued", json_real((j->t_start ? j->t_start : end) - j->t_submit));
@@ -327,6 +326,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 			      (json_int_t)(j->frame ? j->frame->version : 0), "seconds",
 			      seconds_json(j), "created", j->created);
 	json_t *params = lm_render_params_json(p);
+	if (params && p->dmin <= 0) /* the scene's, not known before its first load */
+		json_object_set_new(params, "dmin", json_null());
 	json_object_set_new(o, "params", params);
 	if (!isnan(j->spec.exposure))
 		json_object_set_new(o, "exposure", json_real(j->spec.exposure));
@@ -540,4 +541,18 @@ uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout)
 	uint64_t s = j->seq;
 	pthread_mutex_unlock(&j->mu);
 	return s;
+}
+
+double lmd_job_stage_seconds(struct lmd_job *j, const char *stage)
+{
+	double v = 0;
+	pthread_mutex_lock(&j->mu);
+	for (int k = 0; k < LMD_NSTAGES; k++)
+		if (!strcmp(stage, stage_names[k])) {
+			v = j->stage_seconds[k];
+			if (j->state == LMD_RUNNING && !strcmp(j->stage, stage))
+				v += lm_now() - j->t_stage_start;
+		}
+	pthread_mutex_unlock(&j->mu);
+	return v;
 }

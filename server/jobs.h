@@ -46,7 +46,7 @@ const void *lmd_frame_png(struct lmd_frame *f, size_t *len, char *err, size_t er
 const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t errlen);
 void lmd_frame_put(struct lmd_frame *f);
 
-#define LMD_NSTAGES 7 /* load vpls gbuffer rows clustering columns encode */
+#define LMD_NSTAGES 9 /* load vpls gbuffer oracle_setup preview rows clustering columns encode */
 #define LMD_TIMELINE 96
 
 struct lmd_job {
@@ -137,5 +137,9 @@ uint64_t lmd_job_seq(struct lmd_job *j);
 /* Waits until j->seq differs from seq or timeout passes; returns the new seq. */
 uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout);
 int lmd_job_finished(struct lmd_job *j);
+/* Seconds the job has spent in stage (one of the names above) by its own
+ * stage clock -- the measure its document shows, running or finished --
+ * or 0 for a stage it never entered. */
+double lmd_job_stage_seconds(struct lmd_job *j, const char *stage);
 
 #endif

@@ -321,10 +321,19 @@ static int on_progress(void *ud, const struct lm_progress *p)
 	return atomic_load(&c->job->cancel);
 }
 
-static void count_metrics(struct lmd_workers *w, const struct lm_render_stats *st)
+/* The stage metrics add up what the finished jobs' documents show: their
+ * stage clocks (jobs.h), which include the VPLs the daemon traces before
+ * lm_render (its own t_vpls is 0 for a cached or pre-traced set). */
+static void count_metrics(struct lmd_workers *w, struct lmd_job *j,
+			  const struct lm_render_stats *st)
 {
-	double v[LMD_METRIC_STAGES] = { st->t_vpls, st->t_gbuffer, st->t_oracle, st->t_rows,
-					st->t_clustering, st->t_columns, st->t_total };
+	static const char *const job_stage[LMD_METRIC_STAGES - 1] = {
+		"vpls", "gbuffer", "oracle_setup", "rows", "clustering", "columns"
+	};
+	double v[LMD_METRIC_STAGES];
+	for (int k = 0; k < LMD_METRIC_STAGES - 1; k++)
+		v[k] = lmd_job_stage_seconds(j, job_stage[k]);
+	v[LMD_METRIC_STAGES - 1] = st->t_total;
 	pthread_mutex_lock(&w->mu);
 	for (int k = 0; k < LMD_METRIC_STAGES; k++)
 		w->m.stage_seconds[k] += v[k];
@@ -364,6 +373,7 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	pthread_mutex_unlock(&j->mu);
 	p.shader_dir = w->c.shader_dir;
 	p.threads = w->c.cpu_threads;
+	p.t_origin = j->t_start; /* a time limit counts from the job's start, loading included */
 	if (isnan(j->spec.exposure))
 		j->spec.exposure = scene->exposure; /* only this thread writes it */
 	lmd_job_stage(j, "vpls", 0);
@@ -393,12 +403,12 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	if (rc == 0) {
 		lmd_job_publish(j, img, 1);
 		encode_latest(w, j, 1);
-		count_metrics(w, &st);
 	}
 out:
-	if (rc == 0)
+	if (rc == 0) {
 		lmd_job_finish(j, LMD_DONE, NULL, &st);
-	else if (rc == -ECANCELED)
+		count_metrics(w, j, &st); /* after finish: its stage clock is closed */
+	} else if (rc == -ECANCELED)
 		lmd_job_finish(j, LMD_CANCELLED, NULL, NULL);
 	else
 		lmd_job_finish(j, LMD_FAILED, err, NULL);

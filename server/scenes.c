@@ -42,6 +42,7 @@ struct entry {
 	size_t bytes;        /* scene + BVH estimate */
 	size_t ntris;
 	json_t *lights;      /* what lights it, kept from its first load (NULL before) */
+	float dmin;          /* its default clamping distance, from its first load (0 before) */
 	uint64_t generation;
 	int refs;            /* refs from lmd_scene_ref */
 	uint64_t last_used;
@@ -264,6 +265,7 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 	e->bvh = bvh;
 	e->ntris = sc->ntris;
 	e->lights = lights_json(sc);
+	e->dmin = lm_scene_default_dmin(sc);
 	e->bytes = scene_bytes(sc);
 
 	pthread_mutex_lock(&s->mu);
@@ -314,6 +316,15 @@ int lmd_scenes_exists(struct lmd_scenes *s, const char *id)
 	return r;
 }
 
+float lmd_scenes_default_dmin(struct lmd_scenes *s, const char *id)
+{
+	pthread_mutex_lock(&s->mu);
+	struct entry *e = find(s, id);
+	float d = e ? e->dmin : 0;
+	pthread_mutex_unlock(&s->mu);
+	return d;
+}
+
 /* Loads e's scene and BVH if not resident (e->load_mu held). */
 static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_t errlen)
 {
@@ -339,6 +350,7 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 	e->ntris = sc->ntris;
 	if (!e->lights)
 		e->lights = lights_json(sc);
+	e->dmin = lm_scene_default_dmin(sc);
 	e->bytes = scene_bytes(sc);
 	e->generation = s->next_generation++;
 	s->bytes += e->bytes;

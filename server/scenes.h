@@ -51,6 +51,10 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 int lmd_scenes_delete(struct lmd_scenes *s, const char *id);
 /* 1 if id names a library scene or a stored upload. */
 int lmd_scenes_exists(struct lmd_scenes *s, const char *id);
+/* The scene's default clamping distance (lm_scene_default_dmin) once it
+ * has been loaded, even if evicted since; 0 before its first load or for
+ * an unknown id. */
+float lmd_scenes_default_dmin(struct lmd_scenes *s, const char *id);
 
 /* Pins the scene (loading it and building the BVH if needed).  Returns a
  * ref the caller ends with lmd_scenes_release, or NULL with err set. */

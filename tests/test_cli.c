@@ -2,8 +2,12 @@
  * work: outputs that cannot be written and scenes that name nothing are
  * bad arguments (exit 2, one line naming the path and the reason), found
  * at once rather than after the render; a file that exists but does not
- * load is a failed render (exit 1). */
+ * load is a failed render (exit 1).  And --time-limit: kept from the
+ * start, with the overshoot in the stats. */
 #include "test.h"
+
+#include <jansson.h>
+#include <math.h>
 
 #include <stdio.h>
 #include <string.h>
@@ -105,4 +109,35 @@ LM_TEST(cli_bad_scene_exits_2)
 	snprintf(args, sizeof(args), "render %s --quiet -o %s/x.png", path, t);
 	int rc = run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 1, "junk.glb exited %d: %s", rc, out);
+}
+
+/* --time-limit counts from before the scene loads, and a pass starts only
+ * if it fits at the pace of the passes so far. */
+LM_TEST(cli_time_limit_kept)
+{
+	char args[1024], out[8192], path[600];
+	const double limit = 1.5;
+	const char *t = lm_test_tmpdir();
+	snprintf(path, sizeof(path), "%s/s.json", t);
+	snprintf(args, sizeof(args),
+		 "render cornell --method mrcs --width 64 --height 64 --vpls 2000 --rows 50 "
+		 "--columns 100 --visibility raytrace --time-limit %g --quiet -o %s/x.exr --stats %s",
+		 limit, t, path);
+	double t0 = now_s();
+	int rc = run_cli(args, out, sizeof(out));
+	double wall = now_s() - t0;
+	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
+	json_t *j = json_load_file(path, 0, NULL), *sec = json_object_get(j, "seconds");
+	json_t *over = json_object_get(sec, "time_limit_overshoot");
+	long long passes = json_integer_value(json_object_get(json_object_get(j, "counts"), "passes"));
+	double per = passes ? json_real_value(json_object_get(sec, "columns")) / passes : 0;
+	double o = over ? json_real_value(over) : NAN;
+	json_decref(j);
+	LM_NOTE("--time-limit %.1f: %.3f s wall, %lld passes of %.3f s, overshoot %.3f s", limit,
+		wall, passes, per, o);
+	LM_CHECK(over, "the stats lack seconds.time_limit_overshoot");
+	LM_CHECK(passes >= 2, "only %lld passes", passes);
+	LM_CHECK(o < per + 0.1 && o > -2 * per - 0.1, "overshoot %.3f s with passes of %.3f s", o, per);
+	/* process start-up and the final encode come on top */
+	LM_CHECK(wall < limit + per + 0.4, "%.3f s wall for a %.1f s limit", wall, limit);
 }

@@ -1015,6 +1015,175 @@ LM_TEST(daemon_metrics_health)
 	LM_CHECK(found == 1, "no structured 'job finished' log line for %s", id);
 }
 
+/* --- bookkeeping: what a job's document and /metrics say (issue 18) --- */
+
+/* The job's document, parsed (the caller frees), or NULL. */
+static json_t *get_job(struct daemon *d, const char *id)
+{
+	char path[128];
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	if (http(d->port, "GET", path, NULL, 0, NULL, 10, &r))
+		return NULL;
+	json_t *j = r.status == 200 ? json_loadb(r.body, r.len, 0, NULL) : NULL;
+	resp_free(&r);
+	return j;
+}
+
+static double metric(const char *body, const char *name)
+{
+	const char *p = strstr(body, name);
+	return p ? atof(p + strlen(name)) : -1;
+}
+
+/* A queued job shows the defaults it will run with (and the scene's dmin
+ * once the scene has been loaded); the VPL stage's metric adds up what
+ * the jobs report. */
+LM_TEST(daemon_queued_params_and_vpl_metric)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], id2[32], id3[32], state[32];
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job ended %s", state);
+	json_t *j = get_job(&d, id);
+	double vpls = json_real_value(json_object_get(json_object_get(j, "seconds"), "vpls"));
+	json_decref(j);
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+	double m = metric(r.body, "lumatrix_stage_seconds_sum{stage=\"vpls\"} ");
+	resp_free(&r);
+	LM_NOTE("vpls: job %.4f s, metric %.4f s", vpls, m);
+	LM_CHECK(vpls > 0 && fabs(m - vpls) < 1e-5, "vpls metric %.6f, job says %.6f", m, vpls);
+
+	/* one job thread: the second job waits behind the first */
+	LM_CHECK(post_job(&d, "{" LONG_SM "}", id2, sizeof(id2)) == 202, "POST long");
+	LM_CHECK(post_job(&d, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"vpls\":2000}", id3,
+			  sizeof(id3)) == 202, "POST queued");
+	j = get_job(&d, id3);
+	json_t *p = json_object_get(j, "params");
+	LM_CHECK(!strcmp(json_string_value(json_object_get(j, "state")), "queued"),
+		 "the second job is not queued");
+	static const struct { const char *k; long long v; } want[] = {
+		{ "rows", 300 }, { "columns", 900 }, { "passes", 1 }, { "cube_size", 512 },
+		{ "width", 512 }, { "height", 512 }, { "vpls", 2000 }, { "seed", 1 }
+	};
+	for (size_t k = 0; k < sizeof(want) / sizeof(want[0]); k++)
+		LM_CHECK(json_integer_value(json_object_get(p, want[k].k)) == want[k].v,
+			 "queued job's %s is %lld, not %lld", want[k].k,
+			 json_integer_value(json_object_get(p, want[k].k)), want[k].v);
+	double dmin = json_real_value(json_object_get(p, "dmin"));
+	json_decref(j);
+	snprintf(state, sizeof(state), "/v1/jobs/%s", id3);
+	LM_CHECK(http(d.port, "DELETE", state, NULL, 0, NULL, 10, &r) == 0, "cancel");
+	resp_free(&r);
+	snprintf(state, sizeof(state), "/v1/jobs/%s", id2);
+	LM_CHECK(http(d.port, "DELETE", state, NULL, 0, NULL, 10, &r) == 0, "cancel");
+	resp_free(&r);
+	/* cornell was loaded by the first job: its dmin is known at submission,
+	 * and is the one the job renders with */
+	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
+	wait_job(&d, id, 60, state, sizeof(state));
+	j = get_job(&d, id);
+	double dmin_run = json_real_value(json_object_get(json_object_get(j, "params"), "dmin"));
+	json_decref(j);
+	LM_CHECK(dmin > 0 && fabs(dmin - dmin_run) < 1e-7, "queued dmin %g, rendered with %g", dmin,
+		 dmin_run);
+	daemon_stop(&d, 10);
+}
+
+/* Every stage's time only grows from poll to poll, the final document
+ * included (it used to switch to another measure at the end). */
+LM_TEST(daemon_stage_seconds_only_grow)
+{
+	struct daemon d;
+	char id[32];
+	const char *jobs[] = { "{" SMALL_SM "}", "{" SMALL_RT "}" };
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	for (size_t k = 0; k < 2; k++) {
+		json_t *last = NULL;
+		int polls = 0, fin = 0;
+		LM_CHECK(post_job(&d, jobs[k], id, sizeof(id)) == 202, "POST");
+		for (double t0 = now_s(); !fin && now_s() - t0 < 60; usleep(5000)) {
+			json_t *j = get_job(&d, id);
+			if (!j)
+				continue;
+			const char *st = json_string_value(json_object_get(j, "state"));
+			fin = st && strcmp(st, "queued") && strcmp(st, "running");
+			json_t *sec = json_object_get(j, "seconds"), *v;
+			const char *key;
+			polls++;
+			json_object_foreach(json_object_get(last, "seconds"), key, v) {
+				if (!strcmp(key, "queued"))
+					continue;
+				double a = json_real_value(v), b = json_real_value(json_object_get(sec, key));
+				if (b < a - 1e-9) {
+					json_decref(last);
+					json_decref(j);
+					LM_CHECK(0, "%s: %s fell from %.4f to %.4f s (%s)", jobs[k], key, a,
+						 b, fin ? "final" : "running");
+				}
+			}
+			json_decref(last);
+			last = j;
+		}
+		LM_CHECK(fin && !strcmp(json_string_value(json_object_get(last, "state")), "done"),
+			 "%s did not finish", jobs[k]);
+		json_t *sec = json_object_get(last, "seconds");
+		LM_CHECK(json_real_value(json_object_get(sec, "gbuffer")) > 0 &&
+				 json_real_value(json_object_get(sec, "columns")) > 0,
+			 "%s: final seconds lack gbuffer or columns", jobs[k]);
+		LM_NOTE("%s: %d polls, final gbuffer %.3f oracle_setup %.3f columns %.3f s", jobs[k],
+			polls, json_real_value(json_object_get(sec, "gbuffer")),
+			json_real_value(json_object_get(sec, "oracle_setup")),
+			json_real_value(json_object_get(sec, "columns")));
+		json_decref(last);
+	}
+	daemon_stop(&d, 10);
+}
+
+/* time_limit counts from the job's start and a pass starts only if it
+ * fits at the pace so far: a job with cheap passes ends close to the
+ * limit, and says by how much it missed it. */
+LM_TEST(daemon_time_limit_kept)
+{
+	struct daemon d;
+	char id[32], state[32];
+	const double limit = 1.5;
+	char job[512];
+	snprintf(job, sizeof(job),
+		 "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+		 "\"vpls\":2000,\"rows\":50,\"columns\":100,\"visibility\":\"raytrace\","
+		 "\"time_limit\":%g}", limit);
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	/* the first job loads the scene; both count */
+	for (int k = 0; k < 2; k++) {
+		LM_CHECK(post_job(&d, job, id, sizeof(id)) == 202, "POST");
+		wait_job(&d, id, 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "job ended %s", state);
+		json_t *j = get_job(&d, id), *sec = json_object_get(j, "seconds");
+		double running = json_real_value(json_object_get(sec, "running"));
+		double cols = json_real_value(json_object_get(sec, "columns"));
+		json_t *over = json_object_get(sec, "time_limit_overshoot");
+		long long passes = json_integer_value(json_object_get(json_object_get(j, "counts"),
+								       "passes"));
+		double per = passes ? cols / passes : 0;
+		json_decref(j);
+		LM_NOTE("time_limit %.1f s: ran %.3f s, %lld passes of %.3f s, overshoot %.3f s", limit,
+			running, passes, per, over ? json_real_value(over) : NAN);
+		LM_CHECK(over, "no time_limit_overshoot in the job's seconds");
+		LM_CHECK(passes >= 2, "only %lld passes", passes);
+		/* ends before the limit plus one pass's time (noise) and the
+		 * final encode's margin */
+		LM_CHECK(running < limit + per + 0.1, "ran %.3f s for a %.1f s limit (passes of %.3f s)",
+			 running, limit, per);
+		LM_CHECK(running > limit - 2 * per - 0.1, "stopped early: %.3f s", running);
+	}
+	daemon_stop(&d, 10);
+}
+
 LM_TEST(daemon_sigterm_graceful)
 {
 	struct daemon d;
