@@ -970,6 +970,10 @@ size_t check_glb(const unsigned char *d, size_t len, bool *has_bin, std::string 
 		return 0;
 	}
 	memcpy(h, d, 12);
+	if (h[1] == 1) {
+		*err = "glTF 1.0 is not supported (.glb container version 1; need glTF 2.0)";
+		return 0;
+	}
 	if (h[1] != 2) {
 		*err = fmt("unsupported .glb container version %u (need 2)", h[1]);
 		return 0;
@@ -1034,6 +1038,40 @@ bool find_draco(const unsigned char *json, size_t len, std::string *err)
 	return found;
 }
 
+/* A glTF 1.0 file (asset.version "1.x" or 1, or no asset and an object of
+ * meshes, as the oldest exporters wrote) parses badly or not at all as
+ * 2.0: tinygltf says "asset" object not found, or finds no meshes.  Tell
+ * the user what the file is instead.  Returns true with err set for a
+ * file that is not glTF 2.x; version is tinygltf's asset.version when it
+ * parsed the file, else NULL (then the JSON is read with jansson). */
+bool not_gltf2(const unsigned char *json, size_t len, const std::string *version, std::string *err)
+{
+	if (version) {
+		if (!version->empty() && (*version)[0] == '2' &&
+		    (version->size() == 1 || (*version)[1] == '.'))
+			return false;
+		*err = fmt("glTF %.20s is not supported (asset.version \"%.20s\"; need 2.0)",
+			   version->c_str(), version->c_str());
+		return true;
+	}
+	json_t *root = json_loadb((const char *)json, len, 0, nullptr);
+	json_t *v = json_object_get(json_object_get(root, "asset"), "version");
+	bool old = false;
+	if (json_is_string(v) && json_string_value(v)[0] != '2') {
+		*err = fmt("glTF %.20s is not supported (asset.version \"%.20s\"; need 2.0)",
+			   json_string_value(v), json_string_value(v));
+		old = true;
+	} else if (json_is_number(v) && json_number_value(v) < 2) {
+		*err = fmt("glTF 1.0 is not supported (asset.version %g; need 2.0)", json_number_value(v));
+		old = true;
+	} else if (!v && json_is_object(json_object_get(root, "meshes"))) {
+		*err = "glTF 1.0 is not supported (no asset.version, meshes as an object; need 2.0)";
+		old = true;
+	}
+	json_decref(root);
+	return old;
+}
+
 /* base_dir NULL: loaded from memory, external files refused. */
 lm_scene *load(const unsigned char *data, size_t len, const char *name, const char *base_dir,
 	       std::string *err)
@@ -1076,6 +1114,10 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	std::string terr, twarn;
 	bool ok = binary ? tg.LoadBinaryFromMemory(&model, &terr, &twarn, data, (unsigned)len, dir)
 			 : tg.LoadASCIIFromString(&model, &terr, &twarn, (const char *)data, (unsigned)len, dir);
+	const unsigned char *json = binary ? data + 20 : data;
+	size_t json_len = binary ? jlen : len;
+	if (not_gltf2(json, json_len, ok ? &model.asset.version : nullptr, err))
+		return nullptr;
 	if (!ok) {
 		if (!fst.missing.empty() && !fst.allow_files)
 			*err = fmt("external file \"%.200s\" referenced: a scene loaded from memory must embed "

@@ -626,6 +626,39 @@ LM_TEST(scene_broken_thirdparty)
 	}
 }
 
+/* Defect 3 of issue 18: glTF 1.0 files said "no triangles" or '"asset"
+ * object not found'; they say what they are.  Every 1.0 file of
+ * assimp-testmodels (text, embedded, binary container version 1, and
+ * CesiumMilkTruck's numeric asset.version 1), and one made by hand with
+ * neither asset nor mesh arrays. */
+LM_TEST(scene_gltf1_refused_by_name)
+{
+	static const char *const files[] = {
+		"BoxTextured-glTF/BoxTextured.gltf", "BoxTextured-glTF-Embedded/BoxTextured.gltf",
+		"BoxTextured-glTF-MaterialsCommon/BoxTextured.gltf",
+		"BoxTextured-glTF-Binary/BoxTextured.glb", "CesiumMilkTruck/CesiumMilkTruck.gltf",
+		"IncorrectVertexArrays/Cube_v1.gltf", "TwoBoxes/TwoBoxes.gltf",
+	};
+	char err[256], path[512];
+	for (size_t i = 0; i < sizeof(files) / sizeof(files[0]); i++) {
+		snprintf(path, sizeof(path), "/usr/share/assimp/models/glTF/%s", files[i]);
+		err[0] = 0;
+		struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+		lm_scene_free(s);
+		LM_CHECK(!s, "%s loaded", path);
+		LM_CHECK(strstr(err, "glTF 1.0 is not supported ("), "%s: %s", files[i], err);
+	}
+	static const char old[] = "{\"meshes\": {\"m\": {\"primitives\": []}}, \"scene\": \"s\"}";
+	err[0] = 0;
+	struct lm_scene *s = lm_scene_load_memory(old, sizeof(old) - 1, "old.gltf", err, sizeof(err));
+	lm_scene_free(s);
+	LM_CHECK(!s && strstr(err, "glTF 1.0 is not supported"), "no asset, meshes object: %s", err);
+	static const char v3[] = "{\"asset\": {\"version\": \"3.0\"}}";
+	s = lm_scene_load_memory(v3, sizeof(v3) - 1, "v3.gltf", err, sizeof(err));
+	lm_scene_free(s);
+	LM_CHECK(!s && strstr(err, "glTF 3.0 is not supported"), "version 3.0: %s", err);
+}
+
 LM_TEST(scene_open_library)
 {
 	size_t len;
