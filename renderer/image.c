@@ -436,6 +436,33 @@ static int exr_check_channels(exr_context_t ctxt, const char *path, char *err, s
  * releases with lm_image_free, or NULL with err naming the problem (missing
  * file, not an EXR, truncated or corrupt data, deep or subsampled data,
  * missing R/G/B channels, an image too large). */
+/* Reads the first bytes of path: 0 when they are OpenEXR's magic number,
+ * else -1 with err saying in words what the file is (missing, empty, a
+ * PNG, a JPEG, text, ...), where OpenEXR would print its magic number. */
+static int exr_check_magic(const char *path, char *err, size_t errlen)
+{
+	static const unsigned char exr[4] = { 0x76, 0x2f, 0x31, 0x01 };
+	unsigned char m[8] = { 0 };
+	FILE *f = fopen(path, "rb");
+	if (!f) {
+		lm_seterr(err, errlen, "%s: cannot open: %s", path, strerror(errno));
+		return -1;
+	}
+	size_t n = fread(m, 1, sizeof(m), f);
+	fclose(f);
+	if (n >= 4 && !memcmp(m, exr, 4))
+		return 0;
+	const char *what = n == 0				     ? "an empty file"
+			   : n >= 8 && !memcmp(m, "\x89PNG\r\n\x1a\n", 8) ? "a PNG image"
+			   : n >= 3 && !memcmp(m, "\xff\xd8\xff", 3)	     ? "a JPEG image"
+			   : n >= 4 && !memcmp(m, "glTF", 4)		     ? "a glTF binary"
+			   : m[0] == '{' || m[0] == '<' || (m[0] >= 0x20 && m[0] < 0x7f)
+				   ? "text"
+				   : "not an image format this reads";
+	lm_seterr(err, errlen, "%s is not an OpenEXR file (it is %s)", path, what);
+	return -1;
+}
+
 struct lm_image *lm_image_read_exr(const char *path, char *err, size_t errlen)
 {
 	exr_context_initializer_t init = exr_init();
@@ -446,6 +473,8 @@ struct lm_image *lm_image_read_exr(const char *path, char *err, size_t errlen)
 	exr_result_t rv;
 
 	init.flags = EXR_CONTEXT_FLAG_DISABLE_CHUNK_RECONSTRUCTION;
+	if (exr_check_magic(path, err, errlen) != 0)
+		goto out;
 	rv = exr_start_read(&r.ctxt, path, &init);
 	if (rv != EXR_ERR_SUCCESS) {
 		exr_fail(err, errlen, path, rv);

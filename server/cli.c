@@ -433,12 +433,12 @@ static int cmd_compare(int argc, char **argv)
 	}
 	struct lm_image *a = lm_image_read_exr(argv[0], err, sizeof(err));
 	if (!a) {
-		fprintf(stderr, "lumatrix: %s\n", err);
+		fprintf(stderr, "lumatrix: compare: %s\n", err);
 		return 1;
 	}
 	struct lm_image *b = lm_image_read_exr(argv[1], err, sizeof(err));
 	if (!b) {
-		fprintf(stderr, "lumatrix: %s\n", err);
+		fprintf(stderr, "lumatrix: compare: %s\n", err);
 		lm_image_free(a);
 		return 1;
 	}

@@ -633,3 +633,35 @@ LM_TEST(image_write_dispatch)
 	LM_CHECK(err[0], "no message for a missing extension");
 	lm_image_free(img);
 }
+
+/* Defect 5 of issue 18: `lumatrix compare` on a PNG printed OpenEXR's
+ * "File is not an OpenEXR file: magic 0x474E5089 ...".  The reader says
+ * in words what the file is instead. */
+LM_TEST(image_read_exr_names_what_it_got)
+{
+	char err[512], png[512], txt[512], empty[512];
+	struct lm_image *img = lm_image_create(4, 4);
+	LM_CHECK(img, "out of memory");
+	snprintf(png, sizeof(png), "%s/a.png", lm_test_tmpdir());
+	snprintf(txt, sizeof(txt), "%s/a.txt", lm_test_tmpdir());
+	snprintf(empty, sizeof(empty), "%s/empty.exr", lm_test_tmpdir());
+	int rc = lm_image_write_png(img, png, 0.0f, err, sizeof(err));
+	lm_image_free(img);
+	LM_CHECK(rc == 0, "png: %s", err);
+	FILE *f = fopen(txt, "w");
+	LM_CHECK(f && fputs("hello\n", f) >= 0 && fclose(f) == 0, "text file");
+	f = fopen(empty, "w");
+	LM_CHECK(f && fclose(f) == 0, "empty file");
+	static const char *const want[] = { "is not an OpenEXR file (it is a PNG image)",
+					    "is not an OpenEXR file (it is text)",
+					    "is not an OpenEXR file (it is an empty file)",
+					    "cannot open: No such file" };
+	const char *paths[] = { png, txt, empty, "/nonexistent/x.exr" };
+	for (int k = 0; k < 4; k++) {
+		err[0] = 0;
+		struct lm_image *r = lm_image_read_exr(paths[k], err, sizeof(err));
+		lm_image_free(r);
+		LM_CHECK(!r, "%s read as an EXR", paths[k]);
+		LM_CHECK(strstr(err, want[k]) && !strstr(err, "magic"), "%s: %s", paths[k], err);
+	}
+}
