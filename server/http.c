@@ -222,6 +222,10 @@ static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *c
 	fprintf(f, "# TYPE lumatrix_vpl_cache_hits_total counter\nlumatrix_vpl_cache_hits_total %zu\n"
 		   "# TYPE lumatrix_vpl_cache_misses_total counter\nlumatrix_vpl_cache_misses_total %zu\n",
 		m.vpl_cache_hits, m.vpl_cache_misses);
+	fprintf(f, "# HELP lumatrix_result_bytes Bytes of job images (pixels and encodings) held.\n"
+		   "# TYPE lumatrix_result_bytes gauge\nlumatrix_result_bytes %zu\n"
+		   "# TYPE lumatrix_result_budget_bytes gauge\nlumatrix_result_budget_bytes %zu\n",
+		lmd_jobs_enforce_budget(h->c.jobs), lmd_jobs_result_budget(h->c.jobs));
 	struct lmd_gate_stats gs;
 	lmd_gate_stats(h->gate, &gs);
 	fprintf(f, "# HELP lumatrix_http_connections_pending Connections still sending their headers.\n"
@@ -310,6 +314,19 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
+	/* Admission: a job that would need more than the result budget on
+	 * its own is refused, with the estimate. */
+	const struct lm_render_params *rp = &spec.params;
+	size_t budget = lmd_jobs_result_budget(h->c.jobs);
+	if (budget && lmd_job_estimate(rp) > (double)budget) {
+		double need = lmd_job_estimate(rp);
+		return send_error(conn, 507, NULL,
+				  "this job would need about %.3g %s while it runs (%dx%d pixels, "
+				  "%zu VPLs), over the result budget of %.3g %s (--result-budget)",
+				  need >= 1e9 ? need / 1e9 : need / 1e6, need >= 1e9 ? "GB" : "MB",
+				  rp->width, rp->height, rp->vpls,
+				  budget >= 1e9 ? budget / 1e9 : budget / 1e6, budget >= 1e9 ? "GB" : "MB");
+	}
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
@@ -449,6 +466,10 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 		}
 	} else {
 		f = lmd_job_frame(j);
+		if (!f && j->dropped)
+			return send_error(conn, MHD_HTTP_GONE, NULL,
+					  "the image of job %s was dropped to keep finished jobs' "
+					  "images within --result-budget", j->id);
 		if (!f)
 			return send_error(conn, MHD_HTTP_NOT_FOUND, NULL,
 					  "no image yet (job %s is %s); retry or use ?after=0",
@@ -705,9 +726,14 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	} else if (!*sub && get) {
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (!*sub && !strcmp(method, "DELETE")) {
-		lmd_job_cancel(j);
-		lmd_log(LMD_LOG_INFO, "job cancel requested", "job=%s", j->id);
-		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
+		if (lmd_jobs_delete(h->c.jobs, j)) { /* finished: gone, images freed */
+			lmd_log(LMD_LOG_INFO, "job deleted", "job=%s", j->id);
+			ret = send_json(conn, MHD_HTTP_OK,
+					json_pack("{s:s, s:b}", "id", j->id, "deleted", 1), NULL);
+		} else {
+			lmd_log(LMD_LOG_INFO, "job cancel requested", "job=%s", j->id);
+			ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
+		}
 	} else if (get && !strcmp(sub, "image.png")) {
 		atomic_store(&j->watched, 1); /* from now on its PNGs are encoded ahead */
 		ret = get_image(h, conn, rq, j, IMAGE_PNG);

@@ -12,6 +12,7 @@
 #include "log.h"
 #include "util.h"
 #include "utf8.h"
+#include "vpl.h"
 
 #include <errno.h>
 #include <math.h>
@@ -42,6 +43,7 @@ struct lmd_jobs {
 	uint64_t next_id;
 	char id_prefix[16];         /* this run's random part of every id */
 	double retention;
+	size_t result_budget;       /* 0: unlimited */
 	pthread_mutex_t notify_mu;  /* guards notify, notify_ud */
 	void (*notify)(void *);
 	void *notify_ud;
@@ -85,6 +87,15 @@ const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t er
 	const void *p = f->exr;
 	pthread_mutex_unlock(&f->mu);
 	return p;
+}
+
+size_t lmd_frame_bytes(struct lmd_frame *f)
+{
+	pthread_mutex_lock(&f->mu);
+	size_t b = sizeof(*f) + (size_t)f->img->width * f->img->height * 3 * sizeof(float) +
+		   f->png_len + f->exr_len;
+	pthread_mutex_unlock(&f->mu);
+	return b;
 }
 
 void lmd_frame_put(struct lmd_frame *f)
@@ -241,6 +252,82 @@ int lmd_job_finished(struct lmd_job *j)
 	return r;
 }
 
+void lmd_jobs_set_result_budget(struct lmd_jobs *t, size_t bytes)
+{
+	pthread_mutex_lock(&t->mu);
+	t->result_budget = bytes;
+	pthread_mutex_unlock(&t->mu);
+}
+
+size_t lmd_jobs_result_budget(struct lmd_jobs *t)
+{
+	pthread_mutex_lock(&t->mu);
+	size_t b = t->result_budget;
+	pthread_mutex_unlock(&t->mu);
+	return b;
+}
+
+size_t lmd_jobs_enforce_budget(struct lmd_jobs *t)
+{
+	size_t total = 0, freed = 0;
+	int dropped = 0;
+	pthread_mutex_lock(&t->mu);
+	/* newest first: running jobs' images, then finished ones until the
+	 * budget is full; every older finished image is dropped */
+	for (int pass = 0; pass < 2; pass++)
+		for (struct lmd_job *j = t->head; j; j = j->next) {
+			pthread_mutex_lock(&j->mu);
+			struct lmd_frame *f = NULL;
+			if (j->frame && finished_locked(j) == pass) {
+				size_t b = lmd_frame_bytes(j->frame);
+				if (pass && t->result_budget && total + b > t->result_budget) {
+					f = j->frame;
+					j->dropped = f->version;
+					j->frame = NULL;
+					j->seq++;
+					freed += b;
+					dropped++;
+				} else {
+					total += b;
+				}
+			}
+			pthread_mutex_unlock(&j->mu);
+			lmd_frame_put(f);
+		}
+	pthread_mutex_unlock(&t->mu);
+	if (dropped)
+		lmd_log(LMD_LOG_INFO, "images dropped", "jobs=%d bytes=%zu kept=%zu budget=%zu",
+			dropped, freed, total, t->result_budget);
+	return total;
+}
+
+int lmd_jobs_delete(struct lmd_jobs *t, struct lmd_job *j)
+{
+	if (!lmd_job_finished(j)) {
+		lmd_job_cancel(j);
+		return 0;
+	}
+	lmd_jobs_remove(t, j);
+	return 1;
+}
+
+double lmd_job_estimate(const struct lm_render_params *p)
+{
+	/* Per pixel, what a 1024x1024 importance job on the CLI peaks at over
+	 * a 64x64 one (the gather points and their copy in the oracle, the
+	 * accumulators, the progressive copies, the final image and both
+	 * encodings); the row-based methods add their reduced matrix (float
+	 * RGB per row and VPL, MRCS's probe sketch included). */
+	double px = (double)p->width * p->height, rows = 0;
+	if (p->method == LM_METHOD_MRCS)
+		rows = p->rows + 64; /* the probe's sketch rows (LM_PROBE_SKETCH) */
+	else if (p->method == LM_METHOD_VISCLUST)
+		rows = p->rows;
+	else if (p->method == LM_METHOD_LIGHTSLICE)
+		rows = p->slices;
+	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl);
+}
+
 int lmd_jobs_reap(struct lmd_jobs *t)
 {
 	double now = lm_now();
@@ -339,6 +426,12 @@ json_t *lmd_job_json(struct lmd_job *j)
 	json_object_set_new(o, "timeline", tl);
 	if (j->state == LMD_FAILED)
 		json_object_set_new(o, "error", json_string(j->error));
+	if (j->dropped) {
+		json_object_set_new(o, "version", json_integer((json_int_t)j->dropped));
+		json_object_set_new(o, "note", json_string("image dropped: finished jobs' images "
+							   "are kept within --result-budget, "
+							   "oldest first out"));
+	}
 	if (atomic_load(&j->cancel) && j->state == LMD_RUNNING)
 		json_object_set_new(o, "cancel_requested", json_true());
 	if (j->has_stats)
@@ -464,6 +557,8 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
 	notify(j);
+	if (j->table) /* the final image may push older ones out */
+		lmd_jobs_enforce_budget(j->table);
 }
 
 int lmd_job_cancel(struct lmd_job *j)

@@ -45,6 +45,8 @@ struct lmd_frame {
 const void *lmd_frame_png(struct lmd_frame *f, size_t *len, char *err, size_t errlen);
 const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t errlen);
 void lmd_frame_put(struct lmd_frame *f);
+/* Bytes the frame holds: its float pixels and the encodings made so far. */
+size_t lmd_frame_bytes(struct lmd_frame *f);
 
 #define LMD_NSTAGES 9 /* load vpls gbuffer oracle_setup preview rows clustering columns encode */
 #define LMD_TIMELINE 96
@@ -71,6 +73,7 @@ struct lmd_job {
 	struct lm_render_stats stats;
 	int has_stats;
 	struct lmd_frame *frame;    /* latest version, or NULL */
+	uint64_t dropped;           /* version whose image the result budget dropped, or 0 */
 	/* progress over time for plots: (seconds since submission, progress,
 	 * image version), at least timeline_gap apart; when full, every
 	 * other point goes and the gap doubles */
@@ -92,6 +95,22 @@ void lmd_jobs_destroy(struct lmd_jobs *t);
  * image, cancel), from the thread that made it, with no job lock held;
  * it must be quick.  NULL: none.  Returns after any call in progress. */
 void lmd_jobs_set_notify(struct lmd_jobs *t, void (*fn)(void *), void *ud);
+/* The result budget: bytes of images (pixels and encodings) the table's
+ * jobs may hold.  When finished jobs' images exceed it, the oldest
+ * finished jobs' images are dropped (their documents stay, with a note);
+ * a running job's latest image always stays.  0: unlimited. */
+void lmd_jobs_set_result_budget(struct lmd_jobs *t, size_t bytes);
+size_t lmd_jobs_result_budget(struct lmd_jobs *t);
+/* Drops images as above; returns the bytes the table's images hold after. */
+size_t lmd_jobs_enforce_budget(struct lmd_jobs *t);
+/* DELETE: a finished job is taken out of the table (its images are freed
+ * with the last reference) and 1 returned; otherwise it is cancelled
+ * (lmd_job_cancel) and 0 returned. */
+int lmd_jobs_delete(struct lmd_jobs *t, struct lmd_job *j);
+/* Bytes a job with these parameters needs while it runs, roughly (its
+ * gather points, oracle buffers, accumulators, images and encodings, and
+ * the reduced matrix of the row-based methods). */
+double lmd_job_estimate(const struct lm_render_params *p);
 /* The random part of this run's ids ("j-PREFIX-N"), 10 hex digits. */
 const char *lmd_jobs_id_prefix(struct lmd_jobs *t);
 

@@ -4,7 +4,8 @@
  *   lumatrixd [--listen 127.0.0.1:8080] [--render-threads N] [--job-threads N]
  *             [--encode-threads N]
  *             [--max-queued N] [--memory-budget BYTES[k|M|G]]
- *             [--retention SECONDS] [--gl auto|egl|osmesa]
+ *             [--retention SECONDS] [--result-budget BYTES[k|M|G]]
+ *             [--gl auto|egl|osmesa]
  *             [--scene-dir DIR] [--web-dir DIR] [--max-upload BYTES]
  *             [--threads N] [--log-level debug|info|warn|error]
  *             [--http-threads N] [--max-connections N]
@@ -38,6 +39,7 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <time.h>
+#include <unistd.h>
 
 #ifndef LM_SRCDIR
 #define LM_SRCDIR "."
@@ -47,7 +49,7 @@ struct options {
 	char host[64];
 	int port;
 	int render_threads, cpu_threads, job_threads, encode_threads;
-	size_t max_queued, memory_budget, max_upload;
+	size_t max_queued, memory_budget, max_upload, result_budget;
 	int http_threads;
 	size_t max_connections, max_per_ip;
 	double header_timeout;
@@ -70,6 +72,8 @@ static void usage(FILE *f)
 		"  --max-queued N         queued jobs before 429 (default 64)\n"
 		"  --memory-budget B      resident scene memory, bytes, k/M/G suffix (default 2G)\n"
 		"  --retention SECONDS    how long finished jobs stay listed (default 3600)\n"
+		"  --result-budget B      bytes of job images kept (oldest finished dropped first); a job\n"
+		"                         needing more while it runs is refused 507 (default: 1/4 of RAM)\n"
 		"  --max-upload B         largest .glb upload (default 64M)\n"
 		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
 		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
@@ -157,6 +161,11 @@ static int parse_options(int argc, char **argv, struct options *o)
 				return -1;
 			}
 			o->max_queued = (size_t)n;
+		} else if (!strcmp(a, "--result-budget")) {
+			if (parse_size(v, &o->result_budget) || !o->result_budget) {
+				fprintf(stderr, "lumatrixd: --result-budget: expected bytes (k, M, G suffix), got '%s'\n", v);
+				return -1;
+			}
 		} else if (!strcmp(a, "--memory-budget") || !strcmp(a, "--max-upload")) {
 			if (parse_size(v, a[2] == 'm' && a[3] == 'e' ? &o->memory_budget
 								     : &o->max_upload)) {
@@ -257,6 +266,13 @@ int main(int argc, char **argv)
 		index_len = strlen(index_html);
 	}
 	jobs = lmd_jobs_create(o.retention);
+	if (!o.result_budget) { /* a quarter of the machine's memory */
+		long pages = sysconf(_SC_PHYS_PAGES), psize = sysconf(_SC_PAGESIZE);
+		o.result_budget = pages > 0 && psize > 0 ? (size_t)pages * (size_t)psize / 4
+							 : (size_t)2 << 30;
+	}
+	if (jobs)
+		lmd_jobs_set_result_budget(jobs, o.result_budget);
 	struct lmd_scenes_config sc = { .libdir = o.scene_dir, .memory_budget = o.memory_budget,
 					.id_prefix = jobs ? lmd_jobs_id_prefix(jobs) : NULL };
 	scenes = lmd_scenes_create(&sc);
@@ -290,9 +306,10 @@ int main(int argc, char **argv)
 		goto stop_workers;
 	}
 	lmd_log(LMD_LOG_INFO, "listening",
-		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu queue=%s",
+		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
+		"result_budget=%zu queue=%s",
 		o.host, o.port, o.render_threads, o.max_queued, o.memory_budget,
-		queue.ops->name);
+		o.result_budget, queue.ops->name);
 
 	for (;;) {
 		struct timespec one = { 1, 0 };
@@ -303,6 +320,7 @@ int main(int argc, char **argv)
 			break;
 		}
 		lmd_jobs_reap(jobs);
+		lmd_jobs_enforce_budget(jobs); /* encodings made since count too */
 	}
 	rc = 0;
 	lmd_http_drain(http);

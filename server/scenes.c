@@ -61,6 +61,7 @@ struct lmd_scenes {
 	int has_libdir;
 	size_t budget, max_uploads, nuploads;
 	size_t bytes, evictions;
+	size_t upload_bytes;    /* stored .glb files, counted in bytes too */
 	uint64_t clock, next_generation, next_upload;
 	char id_prefix[24];     /* "PREFIX-" or "" */
 };
@@ -127,6 +128,10 @@ static void unload(struct lmd_scenes *s, struct entry *e)
 static void entry_free(struct lmd_scenes *s, struct entry *e)
 {
 	unload(s, e);
+	if (e->upload && e->glb) {
+		s->bytes -= e->glb_len;
+		s->upload_bytes -= e->glb_len;
+	}
 	pthread_mutex_destroy(&e->load_mu);
 	json_decref(e->lights);
 	free(e->glb);
@@ -231,9 +236,18 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 
 	pthread_mutex_lock(&s->mu);
 	int full = s->nuploads >= s->max_uploads;
+	size_t stored = s->upload_bytes;
 	pthread_mutex_unlock(&s->mu);
 	if (full) {
 		lm_seterr(err, errlen, "at most %zu uploaded scenes are stored", s->max_uploads);
+		return -ENOSPC;
+	}
+	/* the stored files cannot be evicted: they count in the budget */
+	if (s->budget && stored + len > s->budget) {
+		lm_seterr(err, errlen,
+			  "storing %zu more bytes would put uploads at %zu bytes, over the memory "
+			  "budget of %zu (--memory-budget); delete an upload first",
+			  len, stored + len, s->budget);
 		return -ENOSPC;
 	}
 	sc = lm_scene_load_memory(glb, len, name, ebuf, sizeof(ebuf));
@@ -273,7 +287,8 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 		 (unsigned long long)s->next_upload++);
 	e->generation = s->next_generation++;
 	e->last_used = ++s->clock;
-	s->bytes += e->bytes;
+	s->bytes += e->bytes + len;
+	s->upload_bytes += len;
 	s->nuploads++;
 	struct entry **tail = &s->entries;
 	while (*tail)

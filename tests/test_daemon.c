@@ -929,8 +929,9 @@ LM_TEST(daemon_scenes_upload_evict)
 	char *glb = malloc(len);
 	LM_CHECK(fread(glb, 1, len, f) == len, "read");
 	fclose(f);
-	/* a 1-byte budget: every scene is evicted as soon as no job uses it */
-	LM_CHECK(daemon_start(&d, "--memory-budget", "1", NULL) == 0, "daemon did not start (see %s)",
+	/* an 8 KiB budget: room for the stored upload (5 KB), so every scene
+	 * is evicted as soon as no job uses it */
+	LM_CHECK(daemon_start(&d, "--memory-budget", "8k", NULL) == 0, "daemon did not start (see %s)",
 		 d.log);
 	LM_CHECK(http(d.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
 			 r.status == 201, "upload: %d %s", r.status, r.body);
@@ -1715,6 +1716,98 @@ LM_TEST(daemon_sse_final_event)
 			d.pid = 0;
 	LM_CHECK(!d.pid && WIFEXITED(st) && WEXITSTATUS(st) == 0,
 		 "daemon did not exit cleanly after SIGTERM (status %d)", st);
+}
+
+/* Finished jobs' images stay within --result-budget (oldest dropped
+ * first, their documents kept with a note, their images 410); a job that
+ * would need more than the budget while it runs is refused 507 with the
+ * estimate; DELETE of a finished job removes it and frees its images;
+ * stored uploads count in --memory-budget. */
+#define TINY_JOB "{\"scene\":\"cornell\",\"method\":\"reference\",\"width\":64,\"height\":64," \
+		 "\"vpls\":300,\"visibility\":\"raytrace\",\"seed\":%d}"
+
+LM_TEST(daemon_result_budget)
+{
+	struct daemon d;
+	struct resp r;
+	char ids[16][64], json[256], path[192], state[32];
+	LM_CHECK(daemon_start(&d, "--result-budget", "1100k", "--memory-budget", "12k", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	const char *big = "{\"scene\":\"cornell\",\"method\":\"importance\",\"columns\":10,\"vpls\":100,"
+			  "\"width\":4096,\"height\":4096,\"visibility\":\"raytrace\"}";
+	LM_CHECK(http(d.port, "POST", "/v1/jobs", big, strlen(big), NULL, 10, &r) == 0, "POST big");
+	LM_NOTE("a 4096x4096 job under a 1100 KiB budget: %d %s", r.status, r.body);
+	LM_CHECK(r.status == 507 && strstr(r.body, "would need about 4.29 GB"),
+		 "4096x4096 under a 1100k budget: %d %s", r.status, r.body);
+	resp_free(&r);
+	for (int i = 0; i < 16; i++) {
+		snprintf(json, sizeof(json), TINY_JOB, 20 + i);
+		LM_CHECK(post_job(&d, json, ids[i], sizeof(ids[i])) == 202, "POST %d", i);
+	}
+	for (int i = 0; i < 16; i++) {
+		wait_job(&d, ids[i], 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "job %d ended %s", i, state);
+	}
+	double held = -1, budget = -1;
+	for (double t0 = now_s(); now_s() - t0 < 5; usleep(100000)) { /* the encodings land */
+		LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+		held = metric(r.body, "\nlumatrix_result_bytes ");
+		budget = metric(r.body, "\nlumatrix_result_budget_bytes ");
+		int idle = metric(r.body, "\nlumatrix_encodes_pending ") == 0;
+		resp_free(&r);
+		if (idle)
+			break;
+	}
+	snprintf(path, sizeof(path), "/v1/jobs/%s", ids[0]);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "GET old");
+	int noted = strstr(r.body, "\"note\":") != NULL;
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png", ids[0]);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET old image");
+	int gone = r.status;
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png", ids[15]);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 && is_png(&r),
+		 "the newest image: %d", r.status);
+	resp_free(&r);
+	LM_NOTE("16 finished 64x64 jobs hold %.0f bytes of images under a budget of %.0f; the oldest's "
+		"image.png answers %d", held, budget, gone);
+	LM_CHECK(held > 0 && held <= budget, "images hold %.0f bytes, budget %.0f", held, budget);
+	LM_CHECK(noted && gone == 410, "the oldest job: note %d, image.png %d", noted, gone);
+	/* DELETE of a finished job: gone from the table, its bytes freed */
+	snprintf(path, sizeof(path), "/v1/jobs/%s", ids[15]);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(r.body, "\"deleted\":true"), "DELETE finished: %d %s", r.status, r.body);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 404,
+		 "a deleted job answers %d", r.status);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/v1/jobs", NULL, 0, NULL, 10, &r) == 0 && !strstr(r.body, ids[15]),
+		 "a deleted job is still listed");
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0, "metrics");
+	double after = metric(r.body, "\nlumatrix_result_bytes ");
+	resp_free(&r);
+	LM_CHECK(after < held, "DELETE freed nothing (%.0f then %.0f bytes)", held, after);
+	/* uploads: two cornell.glb (5 KB each) fit 12k, a third does not */
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	FILE *f = fopen(path, "rb");
+	LM_CHECK(f, "no %s", path);
+	static char glb[1 << 16];
+	size_t glen = fread(glb, 1, sizeof(glb), f);
+	fclose(f);
+	int st[3];
+	for (int i = 0; i < 3; i++) {
+		LM_CHECK(http(d.port, "POST", "/v1/scenes", glb, glen, NULL, 10, &r) == 0, "upload %d", i);
+		st[i] = r.status;
+		if (i == 2)
+			LM_NOTE("a third upload of %zu bytes under a 12k memory budget: %d %s", glen,
+				r.status, r.body);
+		resp_free(&r);
+	}
+	LM_CHECK(st[0] == 201 && st[1] == 201 && st[2] == 507, "uploads: %d %d %d", st[0], st[1],
+		 st[2]);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
 
 /* --- fuzzers and the browser --- */
