@@ -25,6 +25,14 @@
 #define BLOCK_COLS 1024                 /* columns per block of a reduction */
 #define SCORE_FLOATS (4u << 20)         /* bound of the gemm score buffer */
 #define SPLIT_PAR_WORK (1u << 21)       /* m * dim above which a projection runs in parallel */
+/* Rough shares of the clustering's time at which each phase starts, for
+ * the poll's fraction (cluster.h): norms, sampling (alpha, then the
+ * assignment, the longest part), splits, merges, moves. */
+#define NORM_FRACTION 0.05
+#define ASSIGN_FRACTION 0.10
+#define SPLIT_FRACTION 0.45
+#define MERGE_FRACTION 0.65
+#define MOVE_FRACTION 0.80
 #define MERGE_SPLIT_SHARE 4   /* phase 3: at most nclusters / 4 rounds */
 #define MERGE_SPLIT_MAX 4096  /* phase 3 only up to this many clusters (G: 128 MB) */
 #define LOCAL_NBRS 8          /* phase 4: candidate clusters of each cluster */
@@ -344,6 +352,35 @@ static int cmp_seg_start(const void *pa, const void *pb)
 
 /* ---- the split ---- */
 
+/* The caller's poll (cluster.h, lm_cluster_mrcs_poll), called from the
+ * calling thread only, between parallel passes and inside the long
+ * sequential loops, at most every POLL_EVERY seconds: the fraction it is
+ * told is a rough share of the work done.  Once it asks to stop, every
+ * later check says stop too. */
+#define POLL_EVERY 0.02
+
+struct poller {
+	const struct lm_cluster_poll *p;
+	double last;
+	int stop;
+};
+
+/* Non-zero when the clustering should stop (-ECANCELED). */
+static int poll_now(struct poller *pl, double fraction)
+{
+	if (!pl || !pl->p || !pl->p->fn)
+		return 0;
+	if (pl->stop)
+		return 1;
+	double now = lm_now();
+	if (now - pl->last < POLL_EVERY)
+		return 0;
+	pl->last = now;
+	if (pl->p->fn(pl->p->ud, fraction < 0 ? 0 : fraction > 1 ? 1 : fraction))
+		pl->stop = 1;
+	return pl->stop;
+}
+
 struct splitter {
 	const float *reduced;
 	const double *norm;   /* w_j */
@@ -357,6 +394,7 @@ struct splitter {
 	struct keyed *keys;   /* room for the largest segment */
 	uint32_t *perm;
 	size_t nmedian;
+	struct poller *poll;  /* NULL: none */
 };
 
 struct proj {
@@ -608,6 +646,10 @@ static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 	cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)nseg, (int)nseg, (int)dim, 1.0,
 		    S, (int)dim, S, (int)dim, 0.0, G, (int)nseg);
 	for (size_t r = 0; r < rounds; r++) {
+		if (poll_now(sp->poll, MERGE_FRACTION + (MOVE_FRACTION - MERGE_FRACTION) * r / rounds)) {
+			ret = -ECANCELED;
+			goto out;
+		}
 		size_t s = nseg; /* the costliest splittable cluster */
 		for (size_t t = 0; t < nseg; t++)
 			if (!segs[t].by_power && segs[t].count >= 2 &&
@@ -778,6 +820,12 @@ static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_
 		cluster_neighbours(G, W, ne, nbr, tmp);
 		size_t moved = 0;
 		for (size_t i = 0; i < nn; i++) {
+			if ((i & 255) == 0 &&
+			    poll_now(sp->poll, MOVE_FRACTION + (1 - MOVE_FRACTION) *
+						  (sweep + (double)i / nn) / LOCAL_SWEEPS)) {
+				ret = -ECANCELED;
+				goto out;
+			}
 			size_t j = sp->perm[i];
 			uint32_t A = label[j];
 			if (count[A] < 2)
@@ -1010,7 +1058,8 @@ static void pass_argmax_refine(void *ctx, size_t r0, size_t r1)
  * instead of n x dim x k), then in full the centres that could still win
  * (pass_argmax_refine).  Returns 0 or -ENOMEM. */
 static int assign_centres(const float *reduced, size_t n, size_t dim, const float *centres,
-			  size_t k, const double *norm, int threads, uint64_t seed, uint32_t *label)
+			  size_t k, const double *norm, int threads, uint64_t seed, uint32_t *label,
+			  struct poller *poll)
 {
 	size_t rows = SCORE_FLOATS / k;
 	rows = rows < 16 ? 16 : rows > 4096 ? 4096 : rows;
@@ -1039,6 +1088,11 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 	}
 	for (size_t j0 = 0; j0 < n; j0 += rows) {
 		size_t m = n - j0 < rows ? n - j0 : rows;
+		if (poll_now(poll, ASSIGN_FRACTION +
+					   (SPLIT_FRACTION - ASSIGN_FRACTION) * (double)j0 / n)) {
+			rc = -ECANCELED;
+			goto out;
+		}
 		if (!sub) {
 			cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)k, (int)dim,
 				    1.0f, reduced + j0 * dim, (int)dim, centres, (int)dim, 0.0f,
@@ -1078,7 +1132,7 @@ int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *c
 		norm[j] = col_norm(reduced + j * dim, dim);
 		label[j] = 0;
 	}
-	int rc = n ? assign_centres(reduced, n, dim, centres, k, norm, threads, 0, label) : 0;
+	int rc = n ? assign_centres(reduced, n, dim, centres, k, norm, threads, 0, label, NULL) : 0;
 	free(norm);
 	return rc;
 }
@@ -1089,7 +1143,7 @@ int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *c
 static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			 const double *S, double W, uint64_t seed, int threads, double *norm,
 			 const double *anorm, const double *pn, uint32_t *perm, struct seg *segs,
-			 char *err, size_t errlen)
+			 struct poller *poll, char *err, size_t errlen)
 {
 	double *alpha = malloc(n * sizeof(*alpha));
 	struct keyed *keys = malloc(n * sizeof(*keys));
@@ -1106,6 +1160,10 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
 			  .S = S, .W = W, .alpha = alpha };
 	lm_parallel_for(n, threads, pass_alpha, &p);
+	if (poll_now(poll, ASSIGN_FRACTION)) {
+		ret = -ECANCELED;
+		goto out;
+	}
 
 	/* Centres: ks smallest exponential keys E_j / alpha_j. */
 	lm_rng r;
@@ -1132,7 +1190,13 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			for (size_t d = 0; d < dim; d++)
 				centres[c * dim + d] = (float)(x[d] * inv);
 		}
-		if (assign_centres(reduced, n, dim, centres, k, norm, threads, seed, label) != 0) {
+		int rc = assign_centres(reduced, n, dim, centres, k, norm, threads, seed, label,
+					poll);
+		if (rc == -ECANCELED) {
+			ret = rc;
+			goto out;
+		}
+		if (rc != 0) {
 			lm_seterr(err, errlen, "cluster: out of memory (%zu centres)", k);
 			goto out;
 		}
@@ -1197,6 +1261,16 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 			  const float *power, const float *local, uint64_t seed, int threads,
 			  struct lm_clustering *out, char *err, size_t errlen)
 {
+	return lm_cluster_mrcs_poll(reduced, n, dim, nclusters, power, local, seed, threads, NULL,
+				    out, err, errlen);
+}
+
+int lm_cluster_mrcs_poll(const float *reduced, size_t n, size_t dim, size_t nclusters,
+			 const float *power, const float *local, uint64_t seed, int threads,
+			 const struct lm_cluster_poll *poll, struct lm_clustering *out, char *err,
+			 size_t errlen)
+{
+	struct poller pl = { .p = poll, .last = -INFINITY };
 	struct lm_clustering c = LM_CLUSTERING_INIT;
 	struct seg *segs = NULL;
 	struct heap hp = { 0 };
@@ -1244,6 +1318,10 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		for (size_t d = 0; d < dim; d++)
 			S[d] += partial[b * dim + d];
 	free(partial);
+	if (poll_now(&pl, NORM_FRACTION)) {
+		ret = -ECANCELED;
+		goto out;
+	}
 	size_t nn = 0;
 	double W = 0;
 	for (size_t j = 0; j < n; j++) {
@@ -1314,7 +1392,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 	} else {
 		size_t ks = (2 * kn + 2) / 3;
 		long r = sample_phase(reduced, n, dim, ks, S, Wa, seed, threads, c.norm, anorm,
-				      c.prior, c.members, segs, err, errlen);
+				      c.prior, c.members, segs, &pl, err, errlen);
 		if (r < 0) {
 			ret = (int)r;
 			goto out;
@@ -1360,7 +1438,7 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		hp.segs = segs;
 		sp = (struct splitter){ .reduced = reduced, .norm = c.norm, .anorm = anorm,
 					.pn = c.prior, .dim = dim, .threads = threads,
-					.perm = c.members };
+					.perm = c.members, .poll = &pl };
 		lm_rng_seed(&sp.rng, seed, STREAM_SPLIT);
 		sp.S = malloc((dim ? dim : 1) * sizeof(*sp.S));
 		sp.SL = malloc((dim ? dim : 1) * sizeof(*sp.SL));
@@ -1372,7 +1450,13 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 		}
 		for (size_t s = 0; s < nseg; s++)
 			heap_push(&hp, (uint32_t)s);
+		size_t nseg0 = nseg;
 		while (nseg < k) {
+			if (poll_now(&pl, SPLIT_FRACTION + (MERGE_FRACTION - SPLIT_FRACTION) *
+							       (double)(nseg - nseg0) / (k - nseg0))) {
+				ret = -ECANCELED;
+				goto out;
+			}
 			uint32_t s = heap_pop(&hp);
 			if (segs[s].count < 2)
 				break; /* every cluster is a single column */
@@ -1432,6 +1516,8 @@ out:
 	} else {
 		if (ret == -ENOMEM && err && !err[0])
 			lm_seterr(err, errlen, "cluster: out of memory");
+		if (ret == -ECANCELED)
+			lm_seterr(err, errlen, "cluster: cancelled");
 		lm_clustering_release(&c);
 	}
 	return ret;

@@ -207,6 +207,25 @@ int lm_cluster_mrcs_local(const float *reduced, size_t n, size_t dim, size_t ncl
 			  const float *power, const float *local, uint64_t seed, int threads,
 			  struct lm_clustering *out, char *err, size_t errlen);
 
+/* Progress and cancellation from inside lm_cluster_mrcs_poll: fn(ud,
+ * fraction) is called on the calling thread (never from a worker) at most
+ * every 20 ms while the clustering runs -- between its parallel passes, per
+ * block of the assignment, per split, merge round and few hundred moved
+ * columns, so never more than a block's work apart (tens of ms for 100k
+ * VPLs) -- with a rough share 0..1 of the work done, non-decreasing.
+ * Returning non-zero stops the clustering: it returns -ECANCELED and
+ * nothing is allocated in *out.  The poll never changes the result. */
+struct lm_cluster_poll {
+	int (*fn)(void *ud, double fraction);
+	void *ud;
+};
+
+/* lm_cluster_mrcs_local with a poll (NULL: none); also -ECANCELED. */
+int lm_cluster_mrcs_poll(const float *reduced, size_t n, size_t dim, size_t nclusters,
+			 const float *power, const float *local, uint64_t seed, int threads,
+			 const struct lm_cluster_poll *poll, struct lm_clustering *out, char *err,
+			 size_t errlen);
+
 /* Phase 1's assignment on its own: label[j] (n values) = the c of the k
  * centres (k x dim floats, row c at centres[c * dim]) maximising
  * rho_j . centre_c, ties to the lower c, as cluster.h's phase 1 computes

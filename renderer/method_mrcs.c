@@ -52,6 +52,12 @@
 			      * 19200 with 64 or 128 neighbours: faster, but mean
 			      * 3.1 % and 3.6 %, one seed in six at 5.5 %) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
+#define PROBE_CHUNK 8192     /* lights the probe takes between progress reports */
+/* The clustering stage's share of the job's progress, and the probe's
+ * share of that stage (it takes about a quarter of it). */
+#define CLUSTER_FRAC0 0.30
+#define CLUSTER_FRAC1 0.45
+#define PROBE_SHARE_OF_STAGE 0.25
 #define PROBE_FINE 16        /* nearest probe points whose blocks are probed pixel
 			      * by pixel (probe_lights) */
 #define SKETCH_HASHES 4      /* buckets each probed pixel adds into (probe_lights) */
@@ -323,6 +329,28 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
 	}
 }
 
+/* pass_probe over lights off .. off + n of the Morton order. */
+struct probe_chunk {
+	struct probe *pr;
+	size_t off;
+};
+
+static void pass_probe_chunk(void *ctx, size_t b, size_t e)
+{
+	const struct probe_chunk *c = ctx;
+	pass_probe(c->pr, c->off + b, c->off + e);
+}
+
+/* The clustering's poll (cluster.h): the job's progress across the rest of
+ * the clustering stage, and its cancel. */
+static int poll_clustering(void *ud, double fraction)
+{
+	struct lm_job *j = ud;
+	double lo = CLUSTER_FRAC0 + PROBE_SHARE_OF_STAGE * (CLUSTER_FRAC1 - CLUSTER_FRAC0);
+	return lm_job_report(j, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
+}
+
+
 /* The light probe, for what the rows cannot see: a light whose light is
  * local (a VPL close to a surface, a lamp in a recess) lights pixels no
  * sampled row hits, so its reduced column is zero or small and it is drawn
@@ -368,7 +396,7 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
  * rows + 900 columns, 100k VPLs, 640x480, bench_seeds: temple median
  * error (6 method seeds) 2.80 -> 2.47 %, grandcentral (3 seeds) 239 ->
  * 27.6 %; 64 pseudo-rows make the reduced matrix 21 % larger.
- * Returns 0 or -ENOMEM (power unchanged). */
+ * Returns 0, -ECANCELED or -ENOMEM (power unchanged). */
 static int probe_lights(struct lm_job *j, size_t R, float *power, float *sketch, size_t stride,
 			size_t D)
 {
@@ -400,7 +428,18 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *sketch,
 	struct probe pr = { vs->vpls, &coarse, g, step, j->params->dmin, order, h, sketch, stride, D,
 			    (double)npix / coarse.nv,
 			    PROBE_LOCAL * sqrt((double)R / npix) / sqrt((double)SKETCH_HASHES) };
-	lm_parallel_for(n, j->params->threads, pass_probe, &pr);
+	/* In chunks of lights, reporting between them: the job's progress
+	 * moves and a cancel is heard within a chunk (tens of ms). */
+	for (size_t o0 = 0; o0 < n; o0 += PROBE_CHUNK) {
+		struct probe_chunk pc = { &pr, o0 };
+		lm_parallel_for(n - o0 < PROBE_CHUNK ? n - o0 : PROBE_CHUNK, j->params->threads,
+				pass_probe_chunk, &pc);
+		if ((rc = lm_job_report(j, "clustering",
+					CLUSTER_FRAC0 + PROBE_SHARE_OF_STAGE *
+								(CLUSTER_FRAC1 - CLUSTER_FRAC0) *
+								(double)(o0 + PROBE_CHUNK) / n)) != 0)
+			goto out;
+	}
 	double hs = 0, ps = 0;
 	for (size_t v = 0; v < n; v++) {
 		hs += h[v];
@@ -587,17 +626,21 @@ int lm_method_mrcs(struct lm_job *j)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
-	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
+	if ((rc = lm_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
 		goto out;
 	t = lm_now();
 	/* The probe needs no device: it runs with the clustering (and counts
 	 * in its time). */
-	if (R && (rc = probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D)) != 0)
+	if (R && (rc = probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D)) != 0) {
+		if (rc == -ECANCELED)
+			goto out;
 		goto oom;
+	}
 	/* With no valid row pixel (a black image) every column is zero-norm
 	 * and the clustering falls back to power. */
-	rc = lm_cluster_mrcs(reduced, n, dim, (size_t)p->columns, power, p->seed,
-				   p->threads, &cl, j->err, j->errlen);
+	struct lm_cluster_poll poll = { poll_clustering, j };
+	rc = lm_cluster_mrcs_poll(reduced, n, dim, (size_t)p->columns, power, NULL, p->seed,
+				  p->threads, j->progress ? &poll : NULL, &cl, j->err, j->errlen);
 	if (rc)
 		goto out;
 	j->stats->t_clustering = lm_now() - t;
@@ -617,8 +660,8 @@ int lm_method_mrcs(struct lm_job *j)
 			lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
 			goto out;
 		}
-		double f0 = lm_job_pass_fraction(j, pass, tp, 0.35);
-		double f1 = lm_job_pass_fraction(j, pass + 1, tp, 0.35);
+		double f0 = lm_job_pass_fraction(j, pass, tp, CLUSTER_FRAC1);
+		double f1 = lm_job_pass_fraction(j, pass + 1, tp, CLUSTER_FRAC1);
 		if ((rc = lm_job_columns(j, rep, w, cl.nclusters, pass, f0, f1, seed)) != 0)
 			goto out;
 	} while (lm_job_another_pass(j, pass, tp));

@@ -1185,6 +1185,62 @@ LM_TEST(daemon_time_limit_kept)
 	daemon_stop(&d, 10);
 }
 
+/* Clustering reports progress and hears a cancel (cluster.h's poll): the
+ * job's progress moves while it clusters, and a DELETE then ends the job
+ * within a second (it used to wait for the whole clustering). */
+LM_TEST(daemon_clustering_progress_and_cancel)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], path[96], state[32];
+	double seen[64];
+	int nseen = 0;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+			      "\"vpls\":100000,\"rows\":100,\"columns\":900,\"visibility\":\"raytrace\"}",
+			  id, sizeof(id)) == 202, "POST");
+	double t_clu = 0;
+	for (double t0 = now_s(); now_s() - t0 < 120; usleep(30000)) {
+		json_t *j = get_job(&d, id);
+		const char *st = json_string_value(json_object_get(j, "stage"));
+		const char *s = json_string_value(json_object_get(j, "state"));
+		double pr = json_real_value(json_object_get(j, "progress"));
+		int clu = st && !strcmp(st, "clustering"), fin = s && strcmp(s, "running") &&
+								  strcmp(s, "queued");
+		json_decref(j);
+		LM_CHECK(!fin, "the job ended (%s) before it was cancelled", s);
+		if (!clu)
+			continue;
+		if (!t_clu)
+			t_clu = now_s();
+		if (nseen < 64 && (!nseen || pr != seen[nseen - 1]))
+			seen[nseen++] = pr;
+		if (nseen >= 3 && now_s() - t_clu > 0.5)
+			break;
+	}
+	LM_CHECK(t_clu > 0, "never saw the clustering stage");
+	LM_NOTE("progress during clustering: %d values, %.3f .. %.3f", nseen, seen[0],
+		seen[nseen - 1]);
+	LM_CHECK(nseen >= 3 && seen[nseen - 1] > seen[0], "progress frozen at %.3f while clustering",
+		 seen[0]);
+	double t0 = now_s();
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "DELETE");
+	resp_free(&r);
+	json_t *j = get_job(&d, id);
+	const char *stage_then = json_string_value(json_object_get(j, "stage"));
+	int still = stage_then && !strcmp(stage_then, "clustering");
+	json_decref(j);
+	wait_job(&d, id, 60, state, sizeof(state));
+	double dt = now_s() - t0;
+	LM_NOTE("cancelled during clustering: ended %.3f s after DELETE", dt);
+	LM_CHECK(still, "the job had left the clustering when the DELETE came");
+	LM_CHECK(!strcmp(state, "cancelled"), "job ended %s", state);
+	LM_CHECK(dt < 1.0, "cancel during clustering took %.2f s", dt);
+	daemon_stop(&d, 10);
+}
+
 LM_TEST(daemon_sigterm_graceful)
 {
 	struct daemon d;
