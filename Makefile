@@ -78,8 +78,9 @@ FUZZ_CXX  ?= clang++
 FUZZ_FLAGS := -g -O1 -fno-omit-frame-pointer -pthread -MMD -MP $(DEFS) -Irenderer -Iserver $(PKG_CFLAGS)
 FUZZ_BIN  := $(BUILD)/fuzz/fuzz_job $(BUILD)/fuzz/fuzz_gltf
 FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
+	$(BUILD)/fuzz/renderer/params.fo \
 	$(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \
-	$(BUILD)/fuzz/renderer/scene_gltf.fo
+	$(BUILD)/fuzz/renderer/scene_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo
 BINS += $(FUZZ_BIN)
 
 $(BUILD)/fuzz/%.fo: %.c
@@ -90,11 +91,19 @@ $(BUILD)/fuzz/%.fo: %.cc
 	@mkdir -p $(dir $@)
 	$(FUZZ_CXX) -std=c++14 $(FUZZ_FLAGS) -fsanitize=fuzzer-no-link,address -c $< -o $@
 
-$(BUILD)/fuzz/fuzz_job: $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo $(LIB)
+# tinygltf's implementation, from Debian's header (tests/fuzz/tinygltf_impl.cc)
+$(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo: tests/fuzz/tinygltf_impl.cc
+	@mkdir -p $(dir $@)
+	$(FUZZ_CXX) -std=c++14 $(FUZZ_FLAGS) -I/usr/include/stb -w \
+		-fsanitize=fuzzer-no-link,address -c $< -o $@
+
+# The job parser with the parameter table it checks against (params.c).
+$(BUILD)/fuzz/fuzz_job: $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
+		$(BUILD)/fuzz/renderer/params.fo $(LIB)
 	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
 
 $(BUILD)/fuzz/fuzz_gltf: $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \
-		$(BUILD)/fuzz/renderer/scene_gltf.fo $(LIB)
+		$(BUILD)/fuzz/renderer/scene_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo $(LIB)
 	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
 
 build: $(BINS) $(SCENE_GLB)

@@ -10,6 +10,7 @@ PKGS=(
   build-essential pkg-config clang
   libembree-dev            # Embree 3: BVH, occlusion rays, VPL tracing
   libtinygltf-dev          # glTF 2.0 loader (C++ behind scene.h)
+  nlohmann-json3-dev libstb-dev  # tinygltf's own code compiled into the glTF fuzz target
   libopenexr-dev openexr   # EXR through the C API; exrheader for tests
   libspng-dev              # PNG (images out, and glTF PNG textures in)
   libturbojpeg0-dev        # glTF JPEG textures (not stb_image: see scene_gltf.cc)

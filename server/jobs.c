@@ -15,6 +15,7 @@
 #include "vpl.h"
 
 #include <errno.h>
+#include <malloc.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -102,11 +103,16 @@ void lmd_frame_put(struct lmd_frame *f)
 {
 	if (!f || atomic_fetch_sub(&f->refs, 1) != 1)
 		return;
+	/* a large image freed (a dropped or deleted result): hand the memory
+	 * back to the kernel, which glibc's arenas would keep */
+	int big = (size_t)f->img->width * f->img->height >= (size_t)1 << 20;
 	lm_image_free(f->img);
 	free(f->png);
 	free(f->exr);
 	pthread_mutex_destroy(&f->mu);
 	free(f);
+	if (big)
+		malloc_trim(0);
 }
 
 /* --- jobs --- */

@@ -23,6 +23,7 @@
 #include "util.h"
 
 #include <errno.h>
+#include <malloc.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdatomic.h>
@@ -418,6 +419,10 @@ out:
 		cached ? "hit" : "miss", rc && rc != -ECANCELED ? err : "");
 	lm_image_free(img);
 	lmd_scenes_release(w->c.scenes, ref);
+	/* Give the job's working set back to the kernel: glibc keeps freed
+	 * memory in its arenas (a 4096x4096 job left 1.6 GB resident after
+	 * its images were freed). */
+	malloc_trim(0);
 }
 
 static void *runner_main(void *arg)
