@@ -260,7 +260,9 @@ function stageBar(j) {
     bar.append(h("span", { title: k + ": " + secs(v), style: "width:" + (100 * v / total) + "%;background:" + STAGE_COLOURS[k] }));
   const legend = h("div", { class: "legend" },
     parts.map(([k, v]) => h("span", {}, h("i", { style: "background:" + STAGE_COLOURS[k] }),
-                                  k + " " + secs(v) + " (" + Math.round(100 * v / total) + "%)")));
+                                  k + " " + secs(v) + " (" + Math.round(100 * v / total) + "%)")),
+    s.device_wait > 0.01 ? h("span", { class: "muted", id: "device-wait",
+      text: "of which " + secs(s.device_wait) + " waiting for a render context (other jobs held it)" }) : null);
   return h("div", {}, bar, legend);
 }
 
