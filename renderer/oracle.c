@@ -10,7 +10,7 @@
 
 const char *lm_visibility_name(enum lm_visibility v)
 {
-	return v == LM_VIS_RAYTRACE ? "raytrace" : "shadowmap";
+	return v == LM_VIS_RAYTRACE ? "raytrace" : v == LM_VIS_AUTO ? "auto" : "shadowmap";
 }
 
 int lm_visibility_parse(const char *s)
@@ -19,7 +19,29 @@ int lm_visibility_parse(const char *s)
 		return LM_VIS_SHADOWMAP;
 	if (!strcmp(s, "raytrace"))
 		return LM_VIS_RAYTRACE;
+	if (!strcmp(s, "auto"))
+		return LM_VIS_AUTO;
 	return -1;
+}
+
+enum lm_visibility lm_visibility_choose(const char *gl_renderer, char *why, size_t whylen)
+{
+	static const char *const software[] = { "llvmpipe", "softpipe", "swrast",
+						"software rasterizer", "swiftshader" };
+	if (!gl_renderer || !*gl_renderer) {
+		lm_seterr(why, whylen, "raytrace: no GL context");
+		return LM_VIS_RAYTRACE;
+	}
+	for (size_t i = 0; i < sizeof(software) / sizeof(software[0]); i++)
+		if (strcasestr(gl_renderer, software[i])) {
+			lm_seterr(why, whylen,
+				  "raytrace: the GL renderer (%.80s) is software, whose cube maps are "
+				  "10-25x slower than rays on the CPU",
+				  gl_renderer);
+			return LM_VIS_RAYTRACE;
+		}
+	lm_seterr(why, whylen, "shadowmap: the GL renderer (%.80s) is hardware", gl_renderer);
+	return LM_VIS_SHADOWMAP;
 }
 
 struct lm_oracle *lm_oracle_create(const struct lm_oracle_desc *d, char *err, size_t errlen)

@@ -29,7 +29,9 @@ struct lm_gl;
 struct lm_gbuffer;
 struct lm_vpl;
 
-enum lm_visibility { LM_VIS_SHADOWMAP = 0, LM_VIS_RAYTRACE };
+/* LM_VIS_AUTO is a request, never an oracle's backend: lm_render (or the
+ * host, which knows its GL renderer) replaces it by lm_visibility_choose. */
+enum lm_visibility { LM_VIS_SHADOWMAP = 0, LM_VIS_RAYTRACE, LM_VIS_AUTO };
 
 struct lm_oracle_desc {
 	enum lm_visibility visibility;
@@ -89,6 +91,12 @@ int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *vpl_index,
 
 void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st);
 const char *lm_visibility_name(enum lm_visibility v);
-int lm_visibility_parse(const char *s); /* -1 if unknown */
+int lm_visibility_parse(const char *s); /* "shadowmap", "raytrace", "auto"; -1 if unknown */
+/* What LM_VIS_AUTO means with this GL renderer (GL_RENDERER, or NULL when
+ * there is no GL context): shadow maps on a hardware GPU; Embree rays on a
+ * software rasteriser (llvmpipe, softpipe, swrast, SwiftShader), whose
+ * cube maps are 10-25x slower than rays on the same CPU, and without GL.
+ * why (may be NULL) receives the reason in one line. */
+enum lm_visibility lm_visibility_choose(const char *gl_renderer, char *why, size_t whylen);
 
 #endif

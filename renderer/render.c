@@ -3,6 +3,7 @@
  * image composition shared by every method. */
 #include "method_local.h"
 #include "bvh.h"
+#include "gl.h"
 #include "params.h"
 #include "scene.h"
 #include "util.h"
@@ -85,8 +86,12 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  (double)all * p->vpls * 12 / 1e9, (double)LM_MAX_REDUCED / 1e9);
 		return -EINVAL;
 	}
-	if ((unsigned)p->visibility > LM_VIS_RAYTRACE) {
+	if ((unsigned)p->visibility > LM_VIS_AUTO) {
 		lm_seterr(err, errlen, "visibility: unknown (%d)", (int)p->visibility);
+		return -EINVAL;
+	}
+	if (s && p->no_default_light && !lm_scene_has_light(s, p->sky)) {
+		lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
 		return -EINVAL;
 	}
 	return 0;
@@ -275,6 +280,17 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	memset(stats, 0, sizeof(*stats));
 	if ((rc = lm_render_params_resolve(&p, scene, err, errlen)) != 0)
 		return rc;
+	struct lm_sky env;
+	if (!lm_scene_has_light(scene, p.sky)) { /* resolve refused it if not allowed */
+		lm_scene_default_sky(scene, &env);
+		p.sky = &env;
+		stats->default_light = 1;
+	}
+	if (p.visibility == LM_VIS_AUTO)
+		p.visibility = lm_visibility_choose(p.gl ? lm_gl_renderer(p.gl) : NULL,
+						    stats->visibility_why,
+						    sizeof(stats->visibility_why));
+	stats->visibility = p.visibility;
 	if (p.visibility == LM_VIS_SHADOWMAP && !p.gl && !p.oracle && !p.lease) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
 		return -EINVAL;

@@ -91,6 +91,9 @@ struct lm_render_params {
 	int threads;               /* 0: all cores */
 	const struct lm_camera *camera; /* NULL: the scene's */
 	const struct lm_sky *sky;       /* NULL: the scene's */
+	int no_default_light;      /* 0: a scene with no light is lit by
+				    * lm_scene_default_sky (stats.default_light);
+				    * 1: it fails with LM_NO_LIGHT_MESSAGE */
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
@@ -119,6 +122,11 @@ struct lm_render_stats {
 	size_t progress_updates;
 	double time_overshoot;     /* with a time limit: seconds past it at the
 				    * end (negative: finished early); else 0 */
+	int default_light;         /* 1: the scene had no light; lit by
+				    * lm_scene_default_sky */
+	enum lm_visibility visibility; /* the oracle used (LM_VIS_AUTO resolved) */
+	char visibility_why[160];  /* for LM_VIS_AUTO: lm_visibility_choose's
+				    * reason; else empty */
 };
 
 struct lm_progress {

@@ -43,7 +43,7 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "passes", p->passes);
 		json_object_set_new(o, "time_limit", json_real(p->time_limit));
 	}
-	if (p->visibility == LM_VIS_SHADOWMAP)
+	if (p->visibility != LM_VIS_RAYTRACE) /* shadowmap, or auto: it may choose them */
 		set_int(o, "cube_size", p->cube_size);
 	json_object_set_new(o, "dmin", json_real(p->dmin));
 	return o;

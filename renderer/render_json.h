@@ -8,7 +8,8 @@
 
 /* A new object (the caller owns the reference): method, visibility, size,
  * VPLs, seed, then the method's own budget (rows, columns, slices, ...)
- * and, for shadow maps, the cube size.  NULL when out of memory. */
+ * and, for shadow maps (or "auto", which may pick them), the cube size.
+ * NULL when out of memory. */
 json_t *lm_render_params_json(const struct lm_render_params *p);
 
 #endif

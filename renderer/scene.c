@@ -145,6 +145,43 @@ float lm_scene_default_dmin(const struct lm_scene *s)
 	return 0.01f * lm_scene_diagonal(s);
 }
 
+static int positive3(const float v[3])
+{
+	return v[0] > 0.0f || v[1] > 0.0f || v[2] > 0.0f;
+}
+
+int lm_scene_has_light(const struct lm_scene *s, const struct lm_sky *sky)
+{
+	if (!sky)
+		sky = &s->sky;
+	return s->nlights > 0 || s->nemissive > 0 ||
+	       (sky->has_sun && positive3(sky->sun_irradiance)) ||
+	       (sky->has_sky && positive3(sky->sky_radiance));
+}
+
+void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out)
+{
+	const struct lm_camera *c = &s->camera;
+	float fwd[3], right[3], up[3], d[3];
+	memcpy(fwd, c->forward, sizeof(fwd));
+	lm_normalize(fwd);
+	lm_cross(fwd, c->up, right);
+	if (!(lm_dot(right, right) > 1e-12f)) /* degenerate camera: the sun straight up */
+		right[0] = 1, right[1] = right[2] = 0;
+	lm_normalize(right);
+	lm_cross(right, fwd, up);
+	for (int k = 0; k < 3; k++)
+		d[k] = up[k] - 0.5f * fwd[k] - 0.4f * right[k];
+	if (!(lm_dot(d, d) > 1e-12f))
+		d[0] = 0, d[1] = 1, d[2] = 0;
+	lm_normalize(d);
+	memset(out, 0, sizeof(*out));
+	out->has_sun = out->has_sky = 1;
+	memcpy(out->sun_direction, d, sizeof(d));
+	out->sun_irradiance[0] = 3.0f, out->sun_irradiance[1] = 3.0f, out->sun_irradiance[2] = 2.8f;
+	out->sky_radiance[0] = 0.3f, out->sky_radiance[1] = 0.35f, out->sky_radiance[2] = 0.45f;
+}
+
 /* ---- the built-in library ---- */
 
 static int cmp_str(const void *a, const void *b)

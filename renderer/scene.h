@@ -109,6 +109,21 @@ float lm_scene_diagonal(const struct lm_scene *s);
  * 1/100 of its diagonal... see scene.c for the rule. */
 float lm_scene_default_dmin(const struct lm_scene *s);
 
+/* Whether anything lights the scene: a KHR_lights_punctual light, an
+ * emissive triangle, or a sun or sky of non-zero power in sky (NULL: the
+ * scene's own). */
+int lm_scene_has_light(const struct lm_scene *s, const struct lm_sky *sky);
+/* The default environment of a scene that has no light, as model viewers
+ * light a model: a pale blue uniform sky over the upper (+Y) hemisphere
+ * and a white sun over the camera's shoulder (up, behind and to the left
+ * of the scene's camera), the values of the README's extras example. */
+void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out);
+/* What every method says when a scene has no light and the default
+ * environment is turned off. */
+#define LM_NO_LIGHT_MESSAGE                                                    \
+	"the scene has no light; add KHR_lights_punctual, an emissive material, " \
+	"or extras.lumatrix sun/sky"
+
 /* Linear base colour at a triangle's barycentric point (texture sampled
  * bilinear-free, nearest, sRGB decoded), alpha dropped. */
 void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);

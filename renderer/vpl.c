@@ -486,6 +486,15 @@ struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b
 	c.max_bounces = p->max_bounces ? p->max_bounces : 8;
 	c.seed = p->seed;
 	const struct lm_sky *sky = p->sky ? p->sky : &s->sky;
+	struct lm_sky dflt;
+	if (!lm_scene_has_light(s, sky)) {
+		if (p->no_default_light) {
+			lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
+			return NULL;
+		}
+		lm_scene_default_sky(s, &dflt);
+		sky = &dflt;
+	}
 	if (count > VPL_MAX_COUNT || !(p->direct_fraction >= 0.0f && p->direct_fraction <= 1.0f) ||
 	    c.max_bounces < 0 || c.max_bounces > 1024) {
 		lm_seterr(err, errlen,

@@ -25,6 +25,8 @@ struct lm_vpl_params {
 	float direct_fraction; /* share of count for area/sky samples (0: 0.25) */
 	int max_bounces;       /* 0: 8 */
 	const struct lm_sky *sky; /* NULL: the scene's sky */
+	int no_default_light;  /* 0: a scene with no light (lm_scene_has_light)
+				* is lit by lm_scene_default_sky; 1: it fails */
 };
 
 struct lm_vpl_set {

@@ -44,7 +44,8 @@ static void usage(FILE *f)
 		"       lumatrix scenes\n"
 		"render options:\n"
 		"  --method reference|mrcs|importance|lightslice|visclust|clustvis  (default reference)\n"
-		"  --visibility shadowmap|raytrace  (default shadowmap)\n"
+		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
+		"                      rays on a software GL renderer such as llvmpipe)\n"
 		"  --gl auto|egl|osmesa  GL platform (default auto)\n");
 	for (size_t i = 0; i < n; i++) {
 		char opt[64], range[72], def[32];
@@ -61,6 +62,8 @@ static void usage(FILE *f)
 		"  --half              write half-float EXR\n"
 		"  --compression zip|piz|none  EXR compression (default zip)\n"
 		"  --progress-every N  write the outputs at every Nth progressive update\n"
+		"  --no-default-light  fail on a scene with no light (default: light it with a sky\n"
+		"                      and a sun over the camera's shoulder)\n"
 		"  --stats FILE        write timings and parameters as JSON\n"
 		"  --quiet, -q         no progress on stderr\n");
 }
@@ -218,7 +221,7 @@ static int check_scene_arg(const char *name, char *err, size_t errlen)
 static int cmd_render(int argc, char **argv)
 {
 	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
-				      .visibility = LM_VIS_SHADOWMAP };
+				      .visibility = LM_VIS_AUTO };
 	struct cli c = { .exposure = NAN, .isatty = isatty(2) };
 	const char *scene_name = NULL, *stats_path = NULL;
 	int gl_api = LM_GL_AUTO;
@@ -271,7 +274,7 @@ static int cmd_render(int argc, char **argv)
 			NEED_VALUE
 			int vis = lm_visibility_parse(val);
 			if (vis < 0) {
-				fprintf(stderr, "lumatrix: --visibility: expected shadowmap or raytrace, got '%s'\n", val);
+				fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", val);
 				return 2;
 			}
 			p.visibility = vis;
@@ -282,6 +285,8 @@ static int cmd_render(int argc, char **argv)
 				fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
 				return 2;
 			}
+		} else if (!strcmp(a, "--no-default-light")) {
+			p.no_default_light = 1;
 		} else if (!strcmp(a, "--half")) {
 			c.exr.half = 1;
 		} else if (!strcmp(a, "--compression")) {
@@ -368,22 +373,40 @@ static int cmd_render(int argc, char **argv)
 		goto out;
 	}
 	double t_bvh = lm_now() - t;
-	if (p.visibility == LM_VIS_SHADOWMAP) {
+	char vis_why[160] = "";
+	if (p.visibility != LM_VIS_RAYTRACE) {
 		gl = lm_gl_create(gl_api, err, sizeof(err));
-		if (!gl) {
+		if (!gl && p.visibility == LM_VIS_SHADOWMAP) {
 			fprintf(stderr, "lumatrix: %s\n", err);
 			goto out;
 		}
-		if (!c.quiet)
+		if (gl && !c.quiet)
 			fprintf(stderr, "lumatrix: GL %s: %s, %s\n", lm_gl_platform(gl),
 				lm_gl_renderer(gl), lm_gl_version(gl));
-		p.gl = gl;
+		if (p.visibility == LM_VIS_AUTO) {
+			p.visibility = lm_visibility_choose(gl ? lm_gl_renderer(gl) : NULL, vis_why,
+							    sizeof(vis_why));
+			if (!c.quiet)
+				fprintf(stderr, "lumatrix: visibility auto: %s\n", vis_why);
+		}
+		p.gl = p.visibility == LM_VIS_SHADOWMAP ? gl : NULL;
 	}
 	if (isnan(c.exposure))
 		c.exposure = s->exposure;
 	if (!c.quiet)
-		fprintf(stderr, "lumatrix: %s: %zu triangles, %zu lights, %zu emissive triangles\n",
-			scene_name, s->ntris, s->nlights, s->nemissive);
+		fprintf(stderr, "lumatrix: %s: %zu triangles, %zu lights%s%s, %zu emissive triangles\n",
+			scene_name, s->ntris, s->nlights + !!s->sky.has_sun + !!s->sky.has_sky,
+			s->sky.has_sun ? " (sun" : s->sky.has_sky ? " (sky" : "",
+			s->sky.has_sun && s->sky.has_sky ? " and sky)" : s->sky.has_sun || s->sky.has_sky ? ")" : "",
+			s->nemissive);
+	if (!lm_scene_has_light(s, NULL)) {
+		if (p.no_default_light) {
+			fprintf(stderr, "lumatrix: %s\n", LM_NO_LIGHT_MESSAGE);
+			goto out;
+		}
+		fprintf(stderr, "lumatrix: the scene has no light: lit by a default sky and a sun over "
+				"the camera's shoulder (--no-default-light to refuse instead)\n");
+	}
 	int r = lm_render(s, bvh, &p, &img, &st, on_progress, &c, err, sizeof(err));
 	if (!c.quiet && c.isatty)
 		fputc('\n', stderr);
@@ -408,6 +431,9 @@ static int cmd_render(int argc, char **argv)
 			st.time_overshoot > 0 ? "after" : "before");
 	if (stats_path) {
 		json_t *j = stats_json(scene_name, s, &p, &st, gl, t_load, t_bvh, t_encode);
+		json_object_set_new(j, "default_light", json_boolean(st.default_light));
+		if (vis_why[0])
+			json_object_set_new(j, "visibility_why", json_string(vis_why));
 		if (!j || json_dump_file(j, stats_path, JSON_INDENT(2)) != 0) {
 			fprintf(stderr, "lumatrix: cannot write stats to %s\n", stats_path);
 			json_decref(j);

@@ -2,7 +2,7 @@
  *
  *   GET    /                          the web page
  *   GET    /NAME.js, /NAME.css        the page's other files, from the web folder
- *   GET    /healthz                   {"status": "ok"}
+ *   GET    /healthz                   {"status": "ok", "visibility_auto": {...}}
  *   GET    /metrics                   Prometheus text
  *   GET    /v1/params                 each method's fields, defaults and ranges
  *   GET    /v1/scenes                 the library and uploads
@@ -800,9 +800,12 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 		if (!get)
 			return send_405(conn, method, "GET, HEAD");
 		int d = atomic_load(&h->draining);
+		const char *why = "";
+		enum lm_visibility vis = lmd_workers_visibility_auto(h->c.workers, &why);
 		return send_json(conn, d ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK,
-				 json_pack("{s:s, s:f}", "status", d ? "draining" : "ok",
-					   "uptime", lm_now() - h->started),
+				 json_pack("{s:s, s:f, s:{s:s, s:s}}", "status", d ? "draining" : "ok",
+					   "uptime", lm_now() - h->started, "visibility_auto",
+					   "chosen", lm_visibility_name(vis), "why", why),
 				 NULL);
 	}
 	if (!strcmp(url, "/metrics"))

@@ -70,7 +70,7 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 	memset(out, 0, sizeof(*out));
 	out->params.method = LM_METHOD_REFERENCE;
 	out->params.seed = 1;
-	out->params.visibility = LM_VIS_SHADOWMAP;
+	out->params.visibility = LM_VIS_AUTO;
 	out->exposure = NAN;
 	if (field && fieldlen)
 		field[0] = 0;
@@ -119,6 +119,15 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 				lm_param_set(p, q, num);
 			continue;
 		}
+		if (!strcmp(key, "default_light")) {
+			if (!json_is_boolean(v)) {
+				rc = fail(field, fieldlen, key, err, errlen,
+					  "default_light: expected true or false");
+				goto out;
+			}
+			p->no_default_light = !json_is_true(v);
+			continue;
+		}
 		if (!is_word_field(key)) {
 			if (*key)
 				snprintf(msg, sizeof(msg), "%.60s: unknown field", key);
@@ -153,7 +162,7 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			int vis = lm_visibility_parse(json_string_value(v));
 			if (vis < 0) {
 				rc = fail(field, fieldlen, key, err, errlen,
-					  "visibility: expected shadowmap or raytrace");
+					  "visibility: expected auto, shadowmap or raytrace");
 				goto out;
 			}
 			p->visibility = vis;
@@ -206,7 +215,7 @@ json_t *lm_jobspec_describe(void)
 	static const char *const common[] = { "width", "height", "spp", "vpls", "seed",
 					      "cube_size" };
 	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
-				      .visibility = LM_VIS_SHADOWMAP };
+				      .visibility = LM_VIS_AUTO };
 	json_t *out = json_object(), *c = json_object(), *methods = json_array(), *d = NULL;
 	if (!out || !c || !methods || lm_render_params_resolve(&p, NULL, NULL, 0))
 		goto fail;
@@ -218,10 +227,15 @@ json_t *lm_jobspec_describe(void)
 		goto fail;
 	json_object_set_new(out, "default_method", json_string(lm_method_name(p.method)));
 	json_object_set_new(c, "visibility",
-			    json_pack("{s:s, s:[s, s], s:s}", "type", "enum", "values",
+			    json_pack("{s:s, s:[s, s, s], s:s}", "type", "enum", "values",
+				      lm_visibility_name(LM_VIS_AUTO),
 				      lm_visibility_name(LM_VIS_SHADOWMAP),
 				      lm_visibility_name(LM_VIS_RAYTRACE), "default",
 				      lm_visibility_name(p.visibility)));
+	json_object_set_new(c, "default_light",
+			    json_pack("{s:s, s:b, s:s}", "type", "bool", "default", 1, "help",
+				      "light a scene that has none with a sky and a sun over the "
+				      "camera's shoulder (false: such a scene fails)"));
 	for (size_t i = 0; i < sizeof(common) / sizeof(common[0]); i++)
 		json_object_set_new(c, common[i],
 				    describe_field(common[i], json_incref(json_object_get(d, common[i]))));

@@ -27,6 +27,9 @@ struct lm_jobspec {
 	char scene[LM_JOBSPEC_NAME];
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
+	/* Set when the job starts: */
+	char visibility_why[160];       /* visibility "auto": what it chose, why */
+	int default_light;              /* the scene had no light: lm_scene_default_sky */
 };
 
 /* Parses body[0..len).  Returns 0, or -EINVAL with field set to the

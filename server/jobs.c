@@ -424,6 +424,12 @@ json_t *lmd_job_json(struct lmd_job *j)
 	json_object_set_new(o, "params", params);
 	if (!isnan(j->spec.exposure))
 		json_object_set_new(o, "exposure", json_real(j->spec.exposure));
+	if (j->spec.visibility_why[0])
+		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
+	if (p->no_default_light)
+		json_object_set_new(params, "default_light", json_false());
+	if (j->spec.default_light)
+		json_object_set_new(o, "default_light", json_true());
 	json_t *tl = json_array();
 	for (int k = 0; k < j->ntimeline; k++)
 		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,

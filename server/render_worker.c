@@ -74,6 +74,8 @@ struct lmd_workers {
 	struct runner *runners;
 	struct lmd_pool *encoder;
 	uint64_t next_token;
+	enum lm_visibility vis_auto; /* what "auto" means here, from the GL renderer */
+	char vis_why[160];           /* and why (lm_visibility_choose) */
 };
 
 /* One job's claim on the contexts (lm_device_lease's ud). */
@@ -369,7 +371,12 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	const struct lm_scene *scene = lmd_scene_ref_scene(ref);
 	if (lm_render_params_resolve(&p, scene, err, sizeof(err)))
 		goto out;
+	if (p.visibility == LM_VIS_AUTO)
+		p.visibility = w->vis_auto;
 	pthread_mutex_lock(&j->mu); /* GET /v1/jobs/{id} shows the resolved values */
+	if (j->spec.params.visibility == LM_VIS_AUTO)
+		snprintf(j->spec.visibility_why, sizeof(j->spec.visibility_why), "%s", w->vis_why);
+	j->spec.default_light = !lm_scene_has_light(scene, p.sky);
 	j->spec.params = p;
 	pthread_mutex_unlock(&j->mu);
 	p.shader_dir = w->c.shader_dir;
@@ -503,6 +510,10 @@ struct lmd_workers *lmd_workers_start(const struct lmd_workers_config *c, char *
 	if (!(w->encoder = lmd_pool_start(c->encode_threads, err, errlen)))
 		goto fail;
 	create_contexts(w);
+	w->vis_auto = lm_visibility_choose(w->ncontexts && w->contexts[0].gl
+						   ? lm_gl_renderer(w->contexts[0].gl)
+						   : NULL,
+					   w->vis_why, sizeof(w->vis_why));
 	for (int i = 0; i < w->nrunners; i++) {
 		struct runner *r = &w->runners[i];
 		r->w = w;
@@ -539,6 +550,16 @@ void lmd_workers_stop(struct lmd_workers *w)
 	free(w->contexts);
 	free(w->runners);
 	free(w);
+}
+
+enum lm_visibility lmd_workers_visibility_auto(const struct lmd_workers *w, const char **why)
+{
+	if (!w) {
+		*why = "raytrace: no render contexts";
+		return LM_VIS_RAYTRACE;
+	}
+	*why = w->vis_why;
+	return w->vis_auto;
 }
 
 void lmd_workers_metrics(struct lmd_workers *w, struct lmd_worker_metrics *m)

@@ -29,6 +29,7 @@
 
 #include <stddef.h>
 #include "gl.h"
+#include "oracle.h"
 
 struct lmd_queue;
 struct lmd_scenes;
@@ -69,5 +70,9 @@ struct lmd_workers *lmd_workers_start(const struct lmd_workers_config *c, char *
  * asked to cancel (lmd_jobs_cancel_running) for a prompt return. */
 void lmd_workers_stop(struct lmd_workers *w);
 void lmd_workers_metrics(struct lmd_workers *w, struct lmd_worker_metrics *m);
+/* What a job's visibility "auto" becomes here (decided once at start from
+ * the first context's GL renderer: lm_visibility_choose), and why
+ * (*why: owned by w, valid until lmd_workers_stop). */
+enum lm_visibility lmd_workers_visibility_auto(const struct lmd_workers *w, const char **why);
 
 #endif

@@ -10,6 +10,8 @@
 #include "test.h"
 #include "image.h"
 #include "render.h"
+#include "scene.h"
+#include "util.h"
 
 #include <jansson.h>
 
@@ -296,10 +298,10 @@ static int is_png(const struct resp *r)
 		      "\"vpls\":2000,\"rows\":50,\"columns\":100,\"visibility\":\"raytrace\""
 #define SMALL_RT SMALL_RT_BASE ",\"seed\":7"
 #define SMALL_SM "\"scene\":\"cornell\",\"method\":\"reference\",\"width\":64,\"height\":64," \
-		 "\"vpls\":500,\"cube_size\":64,\"seed\":3"
+		 "\"vpls\":500,\"cube_size\":64,\"seed\":3,\"visibility\":\"shadowmap\""
 /* a few seconds of columns: long enough to watch, poll and cancel */
 #define LONG_BASE "\"scene\":\"cornell\",\"method\":\"reference\",\"width\":96,\"height\":96," \
-		  "\"cube_size\":64"
+		  "\"cube_size\":64,\"visibility\":\"shadowmap\""
 #define LONG_SM LONG_BASE ",\"vpls\":6000,\"seed\":5"
 #define HUGE_SM LONG_BASE ",\"vpls\":200000,\"seed\":5"
 
@@ -543,7 +545,7 @@ LM_TEST(daemon_image_equals_cli)
 	LM_CHECK(e1 <= 1e-6, "mrcs/raytrace differs from the CLI by %.3g", e1);
 	double e2 = compare_with_cli(&d, "{" SMALL_SM "}",
 				     "--method reference --width 64 --height 64 --vpls 500 "
-				     "--cube-size 64 --seed 3",
+				     "--cube-size 64 --seed 3 --visibility shadowmap",
 				     2, why, sizeof(why));
 	LM_CHECK(e2 >= 0, "reference/shadowmap: %s", why);
 	LM_NOTE("reference shadowmap 64x64: max relative pixel difference daemon vs CLI %.3g", e2);
@@ -564,9 +566,10 @@ LM_TEST(daemon_image_equals_cli)
  * equal the CLI's, though the context's oracle served the other job's
  * gather points in between. */
 #define LEND_BASE "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
-		  "\"vpls\":20000,\"rows\":300,\"columns\":600,\"cube_size\":64"
+		  "\"vpls\":20000,\"rows\":300,\"columns\":600,\"cube_size\":64," \
+		  "\"visibility\":\"shadowmap\""
 #define LEND_CLI "--method mrcs --width 64 --height 64 --vpls 20000 --rows 300 --columns 600 " \
-		 "--cube-size 64"
+		 "--cube-size 64 --visibility shadowmap"
 
 LM_TEST(daemon_clusters_while_another_renders)
 {
@@ -1969,4 +1972,78 @@ LM_TEST(daemon_browser_page)
 	LM_CHECK(stat(cmd, &st) == 0 && st.st_size > 1000, "no screenshot at %s", cmd);
 	LM_NOTE("screenshots of the views: %s/{jobs-empty,new-job,job-running,job,jobs,compare,scenes}.png",
 		lm_test_tmpdir());
+}
+
+/* Issue 18: visibility "auto" is the default; /healthz and the job say
+ * what it chose and why; a scene with no light gets the default sky and
+ * sun ("default_light": true in the job), or fails in words with
+ * "default_light": false. */
+LM_TEST(daemon_visibility_auto_and_default_light)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "GET", "/healthz", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "healthz");
+	json_t *h = json_loadb(r.body, r.len, 0, NULL);
+	resp_free(&r);
+	const char *chosen = json_string_value(json_object_get(json_object_get(h, "visibility_auto"), "chosen"));
+	const char *why = json_string_value(json_object_get(json_object_get(h, "visibility_auto"), "why"));
+	LM_CHECK(chosen && why && (!strcmp(chosen, "raytrace") || !strcmp(chosen, "shadowmap")) &&
+			 !strncmp(why, chosen, strlen(chosen)),
+		 "healthz visibility_auto: %s / %s", chosen ? chosen : "-", why ? why : "-");
+	LM_NOTE("auto here: %s", why);
+	char want[32];
+	snprintf(want, sizeof(want), "%s", chosen);
+	json_decref(h);
+
+	static const char job[] = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":32,"
+				  "\"height\":32,\"vpls\":500,\"rows\":20,\"columns\":40,"
+				  "\"cube_size\":64}";
+	LM_CHECK(post_job(&d, job, id, sizeof(id)) == 202, "submit");
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s ended %s", id, state);
+	json_t *j = get_job(&d, id);
+	const char *vis = json_string_value(json_object_get(json_object_get(j, "params"), "visibility"));
+	const char *jwhy = json_string_value(json_object_get(j, "visibility_why"));
+	LM_CHECK(vis && !strcmp(vis, want) && jwhy && !strncmp(jwhy, want, strlen(want)),
+		 "job visibility %s (%s), healthz %s", vis ? vis : "-", jwhy ? jwhy : "-", want);
+	LM_CHECK(!json_object_get(j, "default_light"), "cornell got the default light");
+	json_decref(j);
+
+	/* an unlit upload: lit by default, or refused */
+	size_t len = 0;
+	char *glb = lm_read_file("/usr/share/assimp/models/glTF2/BoxTextured-glTF-Binary/BoxTextured.glb",
+				 &len, NULL, 0);
+	LM_CHECK(glb, "BoxTextured.glb (package assimp-testmodels)");
+	int ok = http(d.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
+		 r.status == 201;
+	free(glb);
+	json_t *up = ok ? json_loadb(r.body, r.len, 0, NULL) : NULL;
+	resp_free(&r);
+	LM_CHECK(up, "upload");
+	char body[512], sid[64];
+	snprintf(sid, sizeof(sid), "%s", json_string_value(json_object_get(up, "id")));
+	json_decref(up);
+	for (int off = 0; off < 2; off++) {
+		snprintf(body, sizeof(body),
+			 "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":16,\"height\":16,"
+			 "\"vpls\":500,\"rows\":20,\"columns\":40%s}",
+			 sid, off ? ",\"default_light\":false" : "");
+		LM_CHECK(post_job(&d, body, id, sizeof(id)) == 202, "submit %s", body);
+		wait_job(&d, id, 60, state, sizeof(state));
+		j = get_job(&d, id);
+		const char *e = json_string_value(json_object_get(j, "error"));
+		if (!off)
+			LM_CHECK(!strcmp(state, "done") && json_is_true(json_object_get(j, "default_light")),
+				 "default light: %s, %s", state, e ? e : "");
+		else
+			LM_CHECK(!strcmp(state, "failed") && e && strstr(e, LM_NO_LIGHT_MESSAGE) &&
+					 json_is_false(json_object_get(json_object_get(j, "params"),
+								      "default_light")),
+				 "no default light: %s, %s", state, e ? e : "");
+		json_decref(j);
+	}
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }

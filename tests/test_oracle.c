@@ -282,3 +282,37 @@ LM_TEST(oracles_agree_on_cornell_box)
 	lm_gl_destroy(sm.gl);
 	teardown(&rt);
 }
+
+/* Feature 2 of issue 18: visibility "auto" picks shadow maps on a
+ * hardware GL renderer and rays on a software one or without GL. */
+LM_TEST(oracle_visibility_auto_choice)
+{
+	static const struct {
+		const char *renderer;
+		enum lm_visibility want;
+	} cases[] = {
+		{ "llvmpipe (LLVM 15.0.6, 256 bits)", LM_VIS_RAYTRACE },
+		{ "softpipe", LM_VIS_RAYTRACE },
+		{ "Mesa OffScreen (swrast)", LM_VIS_RAYTRACE },
+		{ "Google SwiftShader", LM_VIS_RAYTRACE },
+		{ NULL, LM_VIS_RAYTRACE },
+		{ "", LM_VIS_RAYTRACE },
+		{ "NVIDIA GeForce RTX 4090/PCIe/SSE2", LM_VIS_SHADOWMAP },
+		{ "AMD Radeon RX 7900 XTX (radeonsi, navi31, LLVM 15.0.7, DRM 3.54)", LM_VIS_SHADOWMAP },
+		{ "Mesa Intel(R) UHD Graphics 630 (CFL GT2)", LM_VIS_SHADOWMAP },
+	};
+	char why[160];
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		why[0] = 0;
+		enum lm_visibility v = lm_visibility_choose(cases[i].renderer, why, sizeof(why));
+		LM_CHECK(v == cases[i].want, "%s: chose %s", cases[i].renderer ? cases[i].renderer : "(no GL)",
+			 lm_visibility_name(v));
+		LM_CHECK(!strncmp(why, lm_visibility_name(v), strlen(lm_visibility_name(v))) &&
+				 strlen(why) > 12,
+			 "reason '%s'", why);
+	}
+	LM_CHECK(lm_visibility_parse("auto") == LM_VIS_AUTO &&
+			 !strcmp(lm_visibility_name(LM_VIS_AUTO), "auto") &&
+			 lm_visibility_parse("Auto") < 0,
+		 "parse auto");
+}

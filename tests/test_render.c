@@ -597,3 +597,101 @@ LM_TEST(render_no_black_pixels_on_edges)
 			 fx, fy);
 	}
 }
+
+#define UNLIT_BOX "/usr/share/assimp/models/glTF2/BoxTextured-glTF/BoxTextured.gltf"
+
+/* Defect 2 of issue 18: a scene with no light (BoxTextured: no
+ * KHR_lights_punctual, no emission, no extras) failed in mrcs and
+ * importance with "preview sampling failed (-22)" and rendered black in
+ * reference and lightslice.  Every method now renders it under the
+ * default sky and sun (stats.default_light, a lit image), and with
+ * no_default_light every method fails with the same sentence. */
+LM_TEST(render_default_light_when_the_scene_has_none)
+{
+	char err[512] = "";
+	struct world w = { 0 };
+	w.s = lm_scene_open(UNLIT_BOX, NULL, err, sizeof(err));
+	LM_CHECK(w.s, "%s (package assimp-testmodels)", err);
+	w.b = lm_bvh_create(w.s, err, sizeof(err));
+	LM_CHECK(w.b, "%s", err);
+	LM_CHECK(!lm_scene_has_light(w.s, NULL), "BoxTextured has a light");
+	struct lm_sky sky;
+	lm_scene_default_sky(w.s, &sky);
+	LM_CHECK(sky.has_sun && sky.has_sky && lm_scene_has_light(w.s, &sky), "default sky unlit");
+	/* over the camera's shoulder: towards the camera's up, behind it */
+	LM_CHECK(lm_dot(sky.sun_direction, w.s->camera.up) > 0.5f &&
+			 lm_dot(sky.sun_direction, w.s->camera.forward) < 0.0f,
+		 "sun direction %g %g %g", sky.sun_direction[0], sky.sun_direction[1],
+		 sky.sun_direction[2]);
+	for (int m = 0; m < LM_METHOD_COUNT; m++) {
+		struct lm_render_params p = { .method = m, .width = 24, .height = 24, .spp = 1,
+					      .vpls = 500, .seed = 1, .rows = 20, .columns = 40,
+					      .slices = 20, .shadowmaps = 20, .clusters = 10,
+					      .visibility = LM_VIS_RAYTRACE };
+		struct lm_render_stats st;
+		struct lm_image *img = NULL;
+		int rc = lm_render(w.s, w.b, &p, &img, &st, NULL, NULL, err, sizeof(err));
+		LM_CHECK(rc == 0, "%s: %s", lm_method_name(m), err);
+		int fx, fy;
+		/* the box's centre pixel is lit, not black */
+		const float *c = &img->rgb[3 * (12 * 24 + 12)];
+		size_t z = zero_pixels(img, &fx, &fy);
+		lm_image_free(img);
+		LM_CHECK(st.default_light == 1, "%s: stats.default_light %d", lm_method_name(m),
+			 st.default_light);
+		LM_CHECK(c[0] + c[1] + c[2] > 0.0f && z == 0, "%s: centre %g, %zu black pixels",
+			 lm_method_name(m), (double)(c[0] + c[1] + c[2]), z);
+		p.no_default_light = 1;
+		err[0] = 0;
+		rc = lm_render(w.s, w.b, &p, &img, &st, NULL, NULL, err, sizeof(err));
+		lm_image_free(img);
+		LM_CHECK(rc == -EINVAL && !strcmp(err, LM_NO_LIGHT_MESSAGE), "%s without default: %d '%s'",
+			 lm_method_name(m), rc, err);
+	}
+	struct lm_vpl_params vp = { .count = 100, .seed = 1, .no_default_light = 1 };
+	struct lm_vpl_set *v = lm_vpl_trace(w.s, w.b, &vp, err, sizeof(err));
+	lm_vpl_set_free(v);
+	LM_CHECK(!v && !strcmp(err, LM_NO_LIGHT_MESSAGE), "VPLs without default: '%s'", err);
+	world_close(&w);
+	/* A lit scene is left alone. */
+	LM_CHECK(world_open(&w, "cornell", 500, err, sizeof(err)) == 0, "%s", err);
+	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .width = 8, .height = 8,
+				      .vpl_set = w.v, .vpls = w.v->count, .seed = 1,
+				      .visibility = LM_VIS_RAYTRACE, .no_default_light = 1 };
+	struct lm_render_stats st;
+	struct lm_image *img = NULL;
+	int rc = lm_render(w.s, w.b, &p, &img, &st, NULL, NULL, err, sizeof(err));
+	lm_image_free(img);
+	world_close(&w);
+	LM_CHECK(rc == 0 && st.default_light == 0, "cornell: %d %s", rc, err);
+}
+
+/* The CLI says in one line that it lit an unlit scene (and the stats file
+ * says default_light), refuses with --no-default-light, and counts a sun
+ * and a sky as lights (temple printed "0 lights"). */
+LM_TEST(render_cli_default_light_and_light_count)
+{
+	char out[8192], args[1024], path[512];
+	const char *d = lm_test_tmpdir();
+	snprintf(args, sizeof(args),
+		 "render " UNLIT_BOX " --method mrcs --rows 20 --columns 40 --vpls 500 --width 16 "
+		 "--height 16 --visibility raytrace -o %s/b.exr --stats %s/b.json", d, d);
+	int rc = run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
+	LM_CHECK(strstr(out, "the scene has no light: lit by a default sky and a sun"), "%s", out);
+	snprintf(path, sizeof(path), "%s/b.json", d);
+	json_t *j = json_load_file(path, 0, NULL);
+	LM_CHECK(j && json_is_true(json_object_get(j, "default_light")), "stats: default_light");
+	json_decref(j);
+	snprintf(args, sizeof(args),
+		 "render " UNLIT_BOX " --method mrcs --vpls 500 --width 16 --height 16 "
+		 "--no-default-light -o %s/c.exr", d);
+	rc = run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 1 && strstr(out, LM_NO_LIGHT_MESSAGE), "--no-default-light: exit %d: %s", rc,
+		 out);
+	snprintf(args, sizeof(args),
+		 "render temple --method reference --vpls 50 --width 8 --height 8 --spp 1 "
+		 "--visibility raytrace -o %s/t.exr", d);
+	rc = run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0 && strstr(out, "2 lights (sun and sky)"), "temple: exit %d: %s", rc, out);
+}
