@@ -56,7 +56,7 @@ async function saveExr(id, name) {
   return p;
 }
 // Fills the form and submits; returns the new job's id (the page moves to its view).
-async function submit(fields, method) {
+async function submit(fields, method, byKeyboard) {
   await go("#/new", "#f-method");
   await page.selectOption("#f-scene", fields.scene || "cornell");
   await page.selectOption("#f-method", method);
@@ -66,7 +66,8 @@ async function submit(fields, method) {
     else await page.fill("#f-" + k, String(v));
   }
   const t0 = await page.evaluate(() => performance.now());
-  await page.click("#submit");
+  if (byKeyboard) await page.press("#f-seed", "Enter"); // a labelled form submits from any field
+  else await page.click("#submit");
   await page.waitForURL(/#\/job\/j-[\w-]+$/, { timeout: 15000 });
   return { id: page.url().split("/").pop(), t0 };
 }
@@ -166,7 +167,7 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     log(`cancelled ${c.id} ${((Date.now() - tc) / 1000).toFixed(2)} s after the click: ${words.trim()}`);
 
     // B: MRCS against A
-    const b = await submit({ ...SMALL, rows: 32, columns: 64, seed: 2 }, "mrcs");
+    const b = await submit({ ...SMALL, rows: 32, columns: 64, seed: 2 }, "mrcs", true);
     await waitState("done");
     await page.waitForFunction(() => { const i = document.getElementById("live"); return i && !i.hidden && i.complete && i.naturalWidth === 64 &&
                                        !i.getAttribute("src").includes("/stream"); }, null, { timeout: 15000 });
