@@ -70,17 +70,22 @@ ifneq ($(SERVER_C),)
 BINS += $(BUILD)/lumatrixd
 endif
 
-# libFuzzer targets (clang): the daemon's job parser and the glTF loader,
+# libFuzzer targets (clang): the daemon's job parser, the glTF loader and HTTP,
 # their own sources instrumented, the rest from $(LIB); tests/test_daemon.c
 # runs each for a bounded time over its corpus in tests/fuzz/.
 FUZZ_CC   ?= clang
 FUZZ_CXX  ?= clang++
 FUZZ_FLAGS := -g -O1 -fno-omit-frame-pointer -pthread -MMD -MP $(DEFS) -Irenderer -Iserver $(PKG_CFLAGS)
-FUZZ_BIN  := $(BUILD)/fuzz/fuzz_job $(BUILD)/fuzz/fuzz_gltf
+FUZZ_BIN  := $(BUILD)/fuzz/fuzz_job $(BUILD)/fuzz/fuzz_gltf $(BUILD)/fuzz/fuzz_http
+# the HTTP target: the daemon's own sources (main aside) instrumented
+FUZZ_HTTP_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_http.fo \
+	$(patsubst %.c,$(BUILD)/fuzz/%.fo,$(filter-out server/main.c,$(SERVER_C)) \
+		renderer/utf8.c renderer/params.c)
 FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
 	$(BUILD)/fuzz/renderer/params.fo \
 	$(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \
-	$(BUILD)/fuzz/renderer/scene_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo
+	$(BUILD)/fuzz/renderer/scene_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo \
+	$(FUZZ_HTTP_OBJ)
 BINS += $(FUZZ_BIN)
 
 $(BUILD)/fuzz/%.fo: %.c
@@ -100,6 +105,9 @@ $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo: tests/fuzz/tinygltf_impl.cc
 # The job parser with the parameter table it checks against (params.c).
 $(BUILD)/fuzz/fuzz_job: $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
 		$(BUILD)/fuzz/renderer/params.fo $(LIB)
+	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
+
+$(BUILD)/fuzz/fuzz_http: $(FUZZ_HTTP_OBJ) $(LIB)
 	$(FUZZ_CXX) -fsanitize=fuzzer,address -pthread $^ -o $@ $(LDLIBS)
 
 $(BUILD)/fuzz/fuzz_gltf: $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/renderer/scene.fo \

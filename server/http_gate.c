@@ -279,8 +279,10 @@ static void drain(struct lmd_gate *g, struct held *h)
 	}
 }
 
-/* Peeks at h's bytes: hands it off once its head is complete and sound. */
-static void inspect(struct lmd_gate *g, struct held *h)
+/* Peeks at h's bytes: hands it off once its head is complete and sound.
+ * hup: the client has shut its sending side (EPOLLRDHUP), so a head not
+ * complete now never will be. */
+static void inspect(struct lmd_gate *g, struct held *h, int hup)
 {
 	char why[160];
 	ssize_t n = recv(h->fd, g->buf, g->c.max_header + 1, MSG_PEEK);
@@ -298,6 +300,10 @@ static void inspect(struct lmd_gate *g, struct held *h)
 			count(g, &g->st.refused_framing);
 			refuse(g, h, 431, "Request Header Fields Too Large",
 			       "the request line and headers are over the limit");
+		} else if (hup) {
+			count(g, &g->st.refused_framing);
+			refuse(g, h, 400, "Bad Request",
+			       "the connection was shut before the headers ended");
 		}
 		return;
 	}
@@ -407,7 +413,7 @@ static void *gate_main(void *arg)
 			else if (h->closing)
 				drain(g, h);
 			else
-				inspect(g, h);
+				inspect(g, h, (evs[i].events & (EPOLLRDHUP | EPOLLHUP)) != 0);
 		}
 		sweep(g);
 	}

@@ -564,6 +564,10 @@ enum lm_visibility lmd_workers_visibility_auto(const struct lmd_workers *w, cons
 
 void lmd_workers_metrics(struct lmd_workers *w, struct lmd_worker_metrics *m)
 {
+	if (!w) { /* no render threads (the HTTP fuzzer): all zero */
+		memset(m, 0, sizeof(*m));
+		return;
+	}
 	pthread_mutex_lock(&w->mu);
 	*m = w->m;
 	pthread_mutex_unlock(&w->mu);

@@ -69,6 +69,7 @@ struct lmd_workers *lmd_workers_start(const struct lmd_workers_config *c, char *
 /* Joins the threads: the queue must be closed first, and running jobs
  * asked to cancel (lmd_jobs_cancel_running) for a prompt return. */
 void lmd_workers_stop(struct lmd_workers *w);
+/* w NULL: all zero. */
 void lmd_workers_metrics(struct lmd_workers *w, struct lmd_worker_metrics *m);
 /* What a job's visibility "auto" becomes here (decided once at start from
  * the first context's GL renderer: lm_visibility_choose), and why
