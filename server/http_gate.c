@@ -343,12 +343,28 @@ static void accept_all(struct lmd_gate *g)
 		}
 		count(g, &g->st.accepted);
 		struct ip_count *ip = ip_get(g, sa.sin_addr.s_addr, 1);
-		pthread_mutex_lock(&g->mu);
-		int full = g->st.pending >= g->c.max_pending;
-		pthread_mutex_unlock(&g->mu);
 		struct held *h = NULL;
-		if (ip && !full && ip->n < g->c.max_per_ip)
-			h = calloc(1, sizeof(*h));
+		if (ip && ip->n < g->c.max_per_ip) {
+			/* Full: the oldest held connection goes (408), not the new
+			 * one, so slow clients spread over many addresses cannot
+			 * lock out a client whose headers come at once. */
+			pthread_mutex_lock(&g->mu);
+			int full = g->st.pending >= g->c.max_pending;
+			pthread_mutex_unlock(&g->mu);
+			if (full && (g->closing || g->head)) {
+				struct held *old = g->closing ? g->closing : g->head;
+				if (!old->closing) {
+					count(g, &g->st.timed_out);
+					reply(old->fd, 408, "Request Timeout",
+					      "too many connections are sending headers; this one "
+					      "was the oldest");
+				}
+				drop(g, old, 1);
+				full = 0;
+			}
+			if (!full)
+				h = calloc(1, sizeof(*h));
+		}
 		if (!h) {
 			count(g, &g->st.refused_limit);
 			reply(fd, 503, "Service Unavailable", "too many connections; retry later");

@@ -10,7 +10,9 @@
  *     not extend (MHD's connection timeout restarts on every byte, so a
  *     client sending one header byte at a time held a connection forever);
  *   - a total and a per-client-address limit on connections still sending
- *     their headers, so a flood of slow clients cannot starve the rest;
+ *     their headers, so a flood of slow clients cannot starve the rest
+ *     (past the per-address limit a new connection is refused with 503;
+ *     past the total, the oldest held one is closed to make room);
  *   - framing that a proxy and this server could read differently is
  *     refused with 400 before MHD parses it: a Content-Length that is not
  *     a decimal number below 2^64 (MHD answers those itself, sending its
