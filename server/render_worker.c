@@ -259,6 +259,41 @@ static void lease_suspect(struct lease *l)
 		atomic_store(&l->last_entry->suspect, 1);
 }
 
+/* After a job of at least SHED_PIXELS pixels, the oracle it used last is
+ * destroyed rather than cached: a cached oracle keeps the job's gather
+ * points and per-pixel buffers (a 4096x4096 job's held 1.5 GB after its
+ * images were deleted), worth keeping for the next job on the scene only
+ * while they are small.  The context is borrowed for it if free (GL must
+ * be current to destroy a shadow-map oracle); if another job has it, or
+ * has replaced the entry, nothing is done. */
+#define SHED_PIXELS ((size_t)1 << 22)
+
+static void shed_oracle(struct lease *l)
+{
+	struct lmd_workers *w = l->w;
+	struct context *t = l->last;
+	struct cached_oracle *e = l->last_entry;
+	char err[256];
+	if (!t || !e)
+		return;
+	pthread_mutex_lock(&w->mu);
+	int mine = !t->busy && e->o && e->holder == l->token;
+	if (mine)
+		t->busy = 1;
+	pthread_mutex_unlock(&w->mu);
+	if (!mine)
+		return;
+	if (!t->gl || lm_gl_make_current(t->gl, err, sizeof(err)) == 0) {
+		drop_oracle(e);
+		if (t->gl)
+			lm_gl_release(t->gl);
+	}
+	pthread_mutex_lock(&w->mu);
+	t->busy = 0;
+	pthread_cond_signal(&w->freed);
+	pthread_mutex_unlock(&w->mu);
+}
+
 /* --- encoding on the pool --- */
 
 struct encode_task {
@@ -424,6 +459,8 @@ out:
 		"job=%s state=%s seconds=%.3f vpl_cache=%s error=\"%s\"", j->id,
 		rc == 0 ? "done" : rc == -ECANCELED ? "cancelled" : "failed", lm_now() - t0,
 		cached ? "hit" : "miss", rc && rc != -ECANCELED ? err : "");
+	if ((size_t)p.width * p.height >= SHED_PIXELS)
+		shed_oracle(&l);
 	lm_image_free(img);
 	lmd_scenes_release(w->c.scenes, ref);
 	/* Give the job's working set back to the kernel: glibc keeps freed
