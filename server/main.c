@@ -33,6 +33,7 @@
 #include "util.h"
 
 #include <errno.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -58,6 +59,13 @@ struct options {
 	const char *scene_dir, *web_dir;
 	int log_level;
 };
+
+static pthread_t main_thread;
+
+static void forward_signal(int sig)
+{
+	pthread_kill(main_thread, sig); /* async-signal-safe in glibc */
+}
 
 static void usage(FILE *f)
 {
@@ -256,6 +264,16 @@ int main(int argc, char **argv)
 	sigaddset(&sigs, SIGINT);
 	sigaddset(&sigs, SIGPIPE);
 	pthread_sigmask(SIG_BLOCK, &sigs, NULL);
+	/* Some library threads (TBB's, under Embree) run with every signal
+	 * unblocked, so a SIGTERM arriving while main is not in sigtimedwait
+	 * (during shutdown, say) went to one of them and killed the process
+	 * at once.  Any thread that catches one passes it to main, where it
+	 * stays blocked until sigtimedwait takes it. */
+	main_thread = pthread_self();
+	struct sigaction fwd = { .sa_handler = forward_signal };
+	sigemptyset(&fwd.sa_mask);
+	sigaction(SIGTERM, &fwd, NULL);
+	sigaction(SIGINT, &fwd, NULL);
 
 	snprintf(path, sizeof(path), "%s/index.html",
 		 o.web_dir ? o.web_dir : LM_SRCDIR "/server/web");

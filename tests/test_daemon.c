@@ -1760,6 +1760,8 @@ LM_TEST(daemon_sse_final_event)
 	}
 	double t0 = now_s();
 	kill(d.pid, SIGTERM);
+	usleep(20000);
+	kill(d.pid, SIGTERM); /* a second one while it stops must not kill it */
 	for (int i = 0; i < 3; i++) {
 		char *feed = read_to_close(fr[i], 30);
 		int ok = ends_with_state(feed, "cancelled");
