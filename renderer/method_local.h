@@ -13,8 +13,11 @@
 #include "render.h"
 #include "vpl.h"
 
+struct lm_bvh;
+
 struct lm_job {
 	const struct lm_scene *scene;
+	const struct lm_bvh *bvh;   /* the scene's (lightcuts traces its own rays) */
 	const struct lm_render_params *params; /* resolved */
 	const struct lm_vpl_set *vset;
 	const struct lm_gbuffer *gbuf;
@@ -84,6 +87,7 @@ int lm_method_importance(struct lm_job *j);
 int lm_method_lightslice(struct lm_job *j);
 int lm_method_visclust(struct lm_job *j);
 int lm_method_clustvis(struct lm_job *j);
+int lm_method_lightcuts(struct lm_job *j);
 
 /* Shared helpers of the row-based methods (method_mrcs.c). */
 float *lm_job_vpl_powers(const struct lm_job *j);

@@ -56,6 +56,12 @@ static const struct lm_param table[] = {
 	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0, "none", BOTH, LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, time_limit),
 	  "seconds: add passes while the next one fits (at most passes if given)" },
+	{ "cut_error", LM_PARAM_REAL, 0, 1, 0.02, NULL, BOTH, LM_STORE_FLOAT,
+	  offsetof(struct lm_render_params, cut_error),
+	  "lightcuts: refine a cut node while its error bound is at least this times "
+	  "the point's estimate (0: every leaf)" },
+	{ "max_cut", LM_PARAM_INT, 1, LM_VPL_LIMIT, 1000, NULL, BOTH, AT(max_cut),
+	  "lightcuts: most nodes in one gather point's cut" },
 	{ "exposure", LM_PARAM_REAL, -64, 64, 0, "the scene's", BOTH, LM_STORE_NONE, 0,
 	  "PNG exposure in stops" },
 };
@@ -186,6 +192,8 @@ double lm_param_get(const struct lm_render_params *p, const struct lm_param *q)
 void lm_param_set(struct lm_render_params *p, const struct lm_param *q, double v)
 {
 	char *b = (char *)p + q->offset;
+	if (q->store != LM_STORE_NONE && q->offset == offsetof(struct lm_render_params, cut_error))
+		p->cut_error_set = 1;
 	switch (q->store) {
 	case LM_STORE_INT:
 		*(int *)b = (int)v;
@@ -205,4 +213,11 @@ void lm_param_set(struct lm_render_params *p, const struct lm_param *q, double v
 	case LM_STORE_NONE:
 		break;
 	}
+}
+
+int lm_param_unset_zero(const struct lm_render_params *p, const struct lm_param *q)
+{
+	if (q->store == LM_STORE_NONE || q->offset != offsetof(struct lm_render_params, cut_error))
+		return 0;
+	return p->cut_error == 0 && !p->cut_error_set;
 }

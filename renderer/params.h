@@ -80,7 +80,15 @@ int lm_param_parse(const struct lm_param *q, const char *text, const char *label
 
 /* The value of q in p (0 for LM_STORE_NONE). */
 double lm_param_get(const struct lm_render_params *p, const struct lm_param *q);
-/* Stores v (already checked) into p; nothing for LM_STORE_NONE. */
+/* Stores v (already checked) into p; nothing for LM_STORE_NONE.  For a
+ * parameter whose 0 is a value but not its default (cut_error: 0 is
+ * "every leaf", the default 0.02) it also marks the value stored
+ * (lm_render_params.cut_error_set). */
 void lm_param_set(struct lm_render_params *p, const struct lm_param *q, double v);
+/* Whether q's value in p is an unset 0 that stands for the default: a 0
+ * in the range and not marked stored by lm_param_set (for the others,
+ * lm_render_params_resolve's rule applies: 0 is the default where the
+ * range excludes it). */
+int lm_param_unset_zero(const struct lm_render_params *p, const struct lm_param *q);
 
 #endif

@@ -20,6 +20,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTSLICE] = "lightslice",
 	[LM_METHOD_VISCLUST] = "visclust",
 	[LM_METHOD_CLUSTVIS] = "clustvis",
+	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -58,7 +59,9 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		if (q[i].store == LM_STORE_NONE)
 			continue;
 		double v = lm_param_get(p, &q[i]);
-		if (v == 0 && q[i].min > 0) { /* 0: the default */
+		if (lm_param_unset_zero(p, &q[i])) {
+			lm_param_set(p, &q[i], v = q[i].def); /* 0 not stored: the default */
+		} else if (v == 0 && q[i].min > 0) { /* 0: the default */
 			if (q[i].def == 0)
 				continue; /* decided where it is used (threads: all cores) */
 			lm_param_set(p, &q[i], v = q[i].def);
@@ -258,6 +261,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTSLICE] = lm_method_lightslice,
 	[LM_METHOD_VISCLUST] = lm_method_visclust,
 	[LM_METHOD_CLUSTVIS] = lm_method_clustvis,
+	[LM_METHOD_LIGHTCUTS] = lm_method_lightcuts,
 };
 
 int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
@@ -290,13 +294,19 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		p.visibility = lm_visibility_choose(p.gl ? lm_gl_renderer(p.gl) : NULL,
 						    stats->visibility_why,
 						    sizeof(stats->visibility_why));
+	if (p.method == LM_METHOD_LIGHTCUTS && p.visibility != LM_VIS_RAYTRACE) {
+		/* One ray per cut node and gather point: no shadow map serves that. */
+		p.visibility = LM_VIS_RAYTRACE;
+		lm_seterr(stats->visibility_why, sizeof(stats->visibility_why),
+			  "lightcuts traces one occlusion ray per cut node (Embree)");
+	}
 	stats->visibility = p.visibility;
 	if (p.visibility == LM_VIS_SHADOWMAP && !p.gl && !p.oracle && !p.lease) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
 		return -EINVAL;
 	}
 	stats->dmin = p.dmin;
-	job = (struct lm_job){ .scene = scene, .params = &p, .stats = stats,
+	job = (struct lm_job){ .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
 			       .progress = progress, .ud = ud, .err = err, .errlen = errlen,
 			       .t_origin = p.t_origin > 0 ? p.t_origin : t0 };
 

@@ -37,6 +37,7 @@ enum lm_method {
 	LM_METHOD_LIGHTSLICE,
 	LM_METHOD_VISCLUST,
 	LM_METHOD_CLUSTVIS,
+	LM_METHOD_LIGHTCUTS,
 	LM_METHOD_COUNT
 };
 
@@ -80,6 +81,13 @@ struct lm_render_params {
 	int neighbours;            /* lightslice: nearest slices whose rows refine a slice (0: 8) */
 	int shadowmaps;            /* visclust: visibility clusters (0: 300) */
 	int clusters;              /* clustvis: k-means clusters (0: 100) */
+	float cut_error;           /* lightcuts: a cut node is refined while its error
+				    * bound is at least this times the gather point's
+				    * total estimate (0: 0.02 unless cut_error_set;
+				    * then 0: every leaf, the reference) */
+	int max_cut;               /* lightcuts: most nodes in one cut (0: 1000) */
+	int cut_error_set;         /* non-zero: a cut_error of 0 is meant (every leaf),
+				    * not the default; lm_param_set sets it */
 	double time_limit;         /* seconds; 0: none.  Counted from t_origin; a
 				    * pass starts only if, at the average pace
 				    * of the passes so far, it ends in time */
@@ -118,6 +126,9 @@ struct lm_render_stats {
 	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
 	size_t gather_points, edge_pixels; /* the G-buffer's samples and supersampled pixels */
 	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
+	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
+	size_t cut_max;            /* lightcuts: largest cut */
+	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
 	float dmin;
 	size_t progress_updates;
 	double time_overshoot;     /* with a time limit: seconds past it at the

@@ -35,6 +35,10 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 	case LM_METHOD_CLUSTVIS:
 		set_int(o, "clusters", p->clusters);
 		break;
+	case LM_METHOD_LIGHTCUTS:
+		json_object_set_new(o, "cut_error", json_real(p->cut_error));
+		set_int(o, "max_cut", p->max_cut);
+		break;
 	default:
 		break;
 	}

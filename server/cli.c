@@ -43,7 +43,7 @@ static void usage(FILE *f)
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
 		"render options:\n"
-		"  --method reference|mrcs|importance|lightslice|visclust|clustvis  (default reference)\n"
+		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts  (default reference)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"
 		"  --gl auto|egl|osmesa  GL platform (default auto)\n");
@@ -266,7 +266,7 @@ static int cmd_render(int argc, char **argv)
 			NEED_VALUE
 			int m = lm_method_parse(val);
 			if (m < 0) {
-				fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis)\n", val);
+				fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts)\n", val);
 				return 2;
 			}
 			p.method = m;
@@ -374,6 +374,13 @@ static int cmd_render(int argc, char **argv)
 	}
 	double t_bvh = lm_now() - t;
 	char vis_why[160] = "";
+	if (p.method == LM_METHOD_LIGHTCUTS && p.visibility != LM_VIS_RAYTRACE) {
+		p.visibility = LM_VIS_RAYTRACE; /* as lm_render does */
+		snprintf(vis_why, sizeof(vis_why),
+			 "lightcuts traces one occlusion ray per cut node (Embree)");
+		if (!c.quiet)
+			fprintf(stderr, "lumatrix: visibility: %s\n", vis_why);
+	}
 	if (p.visibility != LM_VIS_RAYTRACE) {
 		gl = lm_gl_create(gl_api, err, sizeof(err));
 		if (!gl && p.visibility == LM_VIS_SHADOWMAP) {
@@ -425,6 +432,9 @@ static int cmd_render(int argc, char **argv)
 			lm_method_name(p.method), p.width, p.height, p.spp, st.gather_points, st.nvpls,
 			lm_visibility_name(p.visibility), st.t_total, st.t_vpls, st.t_gbuffer,
 			st.t_rows, st.t_clustering, st.t_columns);
+	if (!c.quiet && p.method == LM_METHOD_LIGHTCUTS)
+		fprintf(stderr, "lumatrix: lightcuts: cut size mean %.1f, max %zu; %.1f rays per pixel\n",
+			st.cut_mean, st.cut_max, st.rays_per_pixel);
 	if (!c.quiet && p.time_limit > 0)
 		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
 			p.time_limit, st.passes, fabs(st.time_overshoot),
@@ -432,6 +442,11 @@ static int cmd_render(int argc, char **argv)
 	if (stats_path) {
 		json_t *j = stats_json(scene_name, s, &p, &st, gl, t_load, t_bvh, t_encode);
 		json_object_set_new(j, "default_light", json_boolean(st.default_light));
+		if (p.method == LM_METHOD_LIGHTCUTS)
+			json_object_set_new(j, "lightcuts",
+					    json_pack("{s:f, s:I, s:f}", "cut_mean", st.cut_mean,
+						      "cut_max", (json_int_t)st.cut_max,
+						      "rays_per_pixel", st.rays_per_pixel));
 		if (vis_why[0])
 			json_object_set_new(j, "visibility_why", json_string(vis_why));
 		if (!j || json_dump_file(j, stats_path, JSON_INDENT(2)) != 0) {

@@ -409,8 +409,13 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	if (p.visibility == LM_VIS_AUTO)
 		p.visibility = w->vis_auto;
 	pthread_mutex_lock(&j->mu); /* GET /v1/jobs/{id} shows the resolved values */
-	if (j->spec.params.visibility == LM_VIS_AUTO)
+	if (p.method == LM_METHOD_LIGHTCUTS && p.visibility != LM_VIS_RAYTRACE) {
+		p.visibility = LM_VIS_RAYTRACE; /* as lm_render does: one ray per cut node */
+		snprintf(j->spec.visibility_why, sizeof(j->spec.visibility_why),
+			 "lightcuts traces one occlusion ray per cut node (Embree)");
+	} else if (j->spec.params.visibility == LM_VIS_AUTO) {
 		snprintf(j->spec.visibility_why, sizeof(j->spec.visibility_why), "%s", w->vis_why);
+	}
 	j->spec.default_light = !lm_scene_has_light(scene, p.sky);
 	j->spec.params = p;
 	pthread_mutex_unlock(&j->mu);
