@@ -1,6 +1,15 @@
 /* render_json.c -- see render_json.h. */
 #include "render_json.h"
 
+#include <stdio.h>
+#include <stdlib.h>
+
+static const char *buf_g(float v, char b[32])
+{
+	snprintf(b, 32, "%.7g", (double)v);
+	return b;
+}
+
 static void set_int(json_t *o, const char *k, long long v)
 {
 	json_object_set_new(o, k, json_integer(v));
@@ -8,6 +17,7 @@ static void set_int(json_t *o, const char *k, long long v)
 
 json_t *lm_render_params_json(const struct lm_render_params *p)
 {
+	char b[32];
 	json_t *o = json_pack("{s:s, s:s, s:i, s:i, s:I, s:I}", "method",
 			      lm_method_name(p->method), "visibility",
 			      lm_visibility_name(p->visibility), "width", p->width, "height",
@@ -36,7 +46,8 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "clusters", p->clusters);
 		break;
 	case LM_METHOD_LIGHTCUTS:
-		json_object_set_new(o, "cut_error", json_real(p->cut_error));
+		/* the float's shortest decimal (0.02, not 0.0199999996) */
+		json_object_set_new(o, "cut_error", json_real(strtod(buf_g(p->cut_error, b), NULL)));
 		set_int(o, "max_cut", p->max_cut);
 		break;
 	default:
