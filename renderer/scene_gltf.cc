@@ -269,15 +269,26 @@ std::string fmt(const char *f, ...)
 /* Records the first file tinygltf failed to find, so that a missing
  * external buffer gets a clear message.  A scene loaded from memory (an
  * upload) may not reach into the file system at all: allow_files false. */
+/* External files: only under the glTF file's folder.  tinygltf looks for
+ * an external uri in the base folder and then in ".", so a buffer missing
+ * beside the file was taken from whatever folder the process ran in (the
+ * same file loaded or not depending on the caller's cwd). */
 struct fs_state {
 	bool allow_files = true;
+	std::string base; /* the file's folder; "" for one in the cwd */
 	std::string missing;
 };
+
+bool fs_allowed(const fs_state *st, const std::string &path)
+{
+	return st->allow_files &&
+	       (st->base.empty() || path.compare(0, st->base.size(), st->base) == 0);
+}
 
 bool fs_exists(const std::string &path, void *user)
 {
 	fs_state *st = static_cast<fs_state *>(user);
-	bool ok = st->allow_files && tinygltf::FileExists(path, nullptr);
+	bool ok = fs_allowed(st, path) && tinygltf::FileExists(path, nullptr);
 	if (!ok && st->missing.empty())
 		st->missing = path;
 	return ok;
@@ -291,7 +302,7 @@ std::string fs_expand(const std::string &path, void *)
 bool fs_read(std::vector<unsigned char> *out, std::string *err, const std::string &path, void *user)
 {
 	fs_state *st = static_cast<fs_state *>(user);
-	bool ok = st->allow_files && tinygltf::ReadWholeFile(out, err, path, nullptr);
+	bool ok = fs_allowed(st, path) && tinygltf::ReadWholeFile(out, err, path, nullptr);
 	if (!ok && st->missing.empty())
 		st->missing = path;
 	return ok;
@@ -1108,6 +1119,7 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	fs_state fst;
 	fst.allow_files = base_dir != nullptr;
 	std::string dir = base_dir ? base_dir : "";
+	fst.base = dir;
 	tinygltf::FsCallbacks cb = { fs_exists, fs_expand, fs_read, fs_write, &fst };
 	tg.SetFsCallbacks(cb);
 	tg.SetImageLoader(load_image, nullptr);

@@ -16,6 +16,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #define ENGINE_GLB "/usr/share/assimp/models/glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb"
 #define DRACO_GLTF "/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf"
@@ -657,6 +659,27 @@ LM_TEST(scene_gltf1_refused_by_name)
 	s = lm_scene_load_memory(v3, sizeof(v3) - 1, "v3.gltf", err, sizeof(err));
 	lm_scene_free(s);
 	LM_CHECK(!s && strstr(err, "glTF 3.0 is not supported"), "version 3.0: %s", err);
+}
+
+/* A buffer missing beside its .gltf was read from the process's working
+ * folder (tinygltf also searches "."): the assimp sweep's
+ * SchemaFailures/sceneWrongType.gltf loaded or not depending on the cwd. */
+LM_TEST(scene_external_files_only_beside_the_gltf)
+{
+	char dir[512], path[600], err[256] = "";
+	snprintf(dir, sizeof(dir), "%s/sub", lm_test_tmpdir());
+	LM_CHECK(mkdir(dir, 0755) == 0, "mkdir %s", dir);
+	LM_CHECK(chdir(lm_test_tmpdir()) == 0, "chdir");
+	static const char bin[4] = { 0 };
+	static const char gltf[] = "{\"asset\": {\"version\": \"2.0\"}, "
+				   "\"buffers\": [{\"uri\": \"cwd_only.bin\", \"byteLength\": 4}]}";
+	LM_CHECK(write_bytes("cwd_only.bin", bin, sizeof(bin)) == 0, "write bin");
+	snprintf(path, sizeof(path), "%s/x.gltf", dir);
+	LM_CHECK(write_bytes(path, gltf, sizeof(gltf) - 1) == 0, "write gltf");
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	lm_scene_free(s);
+	LM_CHECK(!s && strstr(err, "external file not found") && strstr(err, "sub/cwd_only.bin"),
+		 "%s", err);
 }
 
 LM_TEST(scene_open_library)
