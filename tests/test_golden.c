@@ -1,0 +1,181 @@
+/* test_golden.c -- bit-exactness of every method against checksums
+ * recorded before the issue-19 restructure (main at c3b7392).
+ *
+ * For fixed seeds, each method renders cornell and temple small (48x36,
+ * 2000 VPLs, ray-traced visibility so no GL driver enters the result,
+ * threads pinned) and the FNV-1a hash of the float pixels must equal the
+ * recorded one; the CLI's EXR of two renders is read back and hashed the
+ * same way.  A refactoring that changes a single bit of any image fails
+ * here.  A deliberate change of the images records new values: the failure
+ * message prints the hash it got.
+ */
+#include "test.h"
+
+#include "bvh.h"
+#include "image.h"
+#include "render.h"
+#include "scene.h"
+#include "vpl.h"
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+
+/* FNV-1a over the float pixels' bytes. */
+static uint64_t golden_hash(const struct lm_image *img)
+{
+	const unsigned char *p = (const unsigned char *)img->rgb;
+	size_t n = (size_t)img->width * img->height * 3 * sizeof(float);
+	uint64_t h = 14695981039346656037ull;
+	for (size_t i = 0; i < n; i++) {
+		h ^= p[i];
+		h *= 1099511628211ull;
+	}
+	return h;
+}
+
+struct golden_case {
+	const char *scene;
+	enum lm_method method;
+	uint64_t hash;
+};
+
+/* Recorded at c3b7392 with golden_params below. */
+static const struct golden_case golden_cases[] = {
+	{ "cornell", LM_METHOD_REFERENCE, 0x2c5da40c999ba72cull },
+	{ "cornell", LM_METHOD_MRCS, 0xef5609364f0b487aull },
+	{ "cornell", LM_METHOD_IMPORTANCE, 0xa2001007070c03d4ull },
+	{ "cornell", LM_METHOD_LIGHTSLICE, 0x1ef066022a2c82a5ull },
+	{ "cornell", LM_METHOD_VISCLUST, 0x02814a669b2d68bbull },
+	{ "cornell", LM_METHOD_CLUSTVIS, 0x498f36506000b5dbull },
+	{ "temple", LM_METHOD_REFERENCE, 0xc8fdbdd83393e40bull },
+	{ "temple", LM_METHOD_MRCS, 0xb0af42f40ad0b28aull },
+	{ "temple", LM_METHOD_IMPORTANCE, 0x76e2dbdc4a85f1afull },
+	{ "temple", LM_METHOD_LIGHTSLICE, 0xdb2c8b6caa5e6e76ull },
+	{ "temple", LM_METHOD_VISCLUST, 0x48ee991762ff3022ull },
+	{ "temple", LM_METHOD_CLUSTVIS, 0x1303c726c4867f84ull },
+};
+
+static struct lm_render_params golden_params(enum lm_method m, const struct lm_vpl_set *v,
+					     int threads)
+{
+	struct lm_render_params p = {
+		.method = m, .width = 48, .height = 36, .seed = 7,
+		.visibility = LM_VIS_RAYTRACE, .rows = 40, .columns = 60,
+		.passes = 2, .slices = 24, .neighbours = 4, .shadowmaps = 30,
+		.clusters = 20, .threads = threads, .vpl_set = v, .vpls = v->count,
+	};
+	return p;
+}
+
+/* Renders every case of one scene with the given thread count; got[i] for
+ * the cases of that scene.  Returns 0, or -1 with err set. */
+static int golden_render_scene(const char *scene, int threads, uint64_t *got, char *err,
+			       size_t errlen)
+{
+	int rc = -1;
+	struct lm_scene *s = lm_scene_open(scene, NULL, err, errlen);
+	struct lm_bvh *b = s ? lm_bvh_create(s, err, errlen) : NULL;
+	struct lm_vpl_params vp = { .count = 2000, .seed = 3 };
+	struct lm_vpl_set *v = b ? lm_vpl_trace(s, b, &vp, err, errlen) : NULL;
+	if (!v)
+		goto out;
+	for (size_t i = 0; i < sizeof(golden_cases) / sizeof(golden_cases[0]); i++) {
+		if (strcmp(golden_cases[i].scene, scene))
+			continue;
+		struct lm_render_params p = golden_params(golden_cases[i].method, v, threads);
+		struct lm_image *img = NULL;
+		if (lm_render(s, b, &p, &img, NULL, NULL, NULL, err, errlen) != 0)
+			goto out;
+		got[i] = golden_hash(img);
+		lm_image_free(img);
+	}
+	rc = 0;
+out:
+	lm_vpl_set_free(v);
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
+	return rc;
+}
+
+static void golden_check_scene(const char *scene)
+{
+	char err[512] = "";
+	uint64_t got[sizeof(golden_cases) / sizeof(golden_cases[0])] = { 0 };
+	LM_CHECK(golden_render_scene(scene, 2, got, err, sizeof(err)) == 0, "%s", err);
+	int bad = 0;
+	for (size_t i = 0; i < sizeof(golden_cases) / sizeof(golden_cases[0]); i++) {
+		if (strcmp(golden_cases[i].scene, scene))
+			continue;
+		if (got[i] != golden_cases[i].hash) {
+			fprintf(stderr, "  golden %s %s: got 0x%016llxull, recorded 0x%016llxull\n",
+				scene, lm_method_name(golden_cases[i].method),
+				(unsigned long long)got[i],
+				(unsigned long long)golden_cases[i].hash);
+			bad++;
+		}
+	}
+	LM_CHECK(bad == 0, "%d of %s's images differ from the recorded ones", bad, scene);
+}
+
+LM_TEST(golden_cornell_every_method_bit_exact)
+{
+	golden_check_scene("cornell");
+}
+
+LM_TEST(golden_temple_every_method_bit_exact)
+{
+	golden_check_scene("temple");
+}
+
+/* The same image with one thread and with three: the hashes above do not
+ * depend on the machine's core count. */
+LM_TEST(golden_independent_of_thread_count)
+{
+	char err[512] = "";
+	uint64_t a[sizeof(golden_cases) / sizeof(golden_cases[0])] = { 0 };
+	uint64_t b[sizeof(golden_cases) / sizeof(golden_cases[0])] = { 0 };
+	LM_CHECK(golden_render_scene("cornell", 1, a, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(golden_render_scene("cornell", 3, b, err, sizeof(err)) == 0, "%s", err);
+	for (size_t i = 0; i < sizeof(golden_cases) / sizeof(golden_cases[0]); i++)
+		LM_CHECK(a[i] == b[i], "%s %s: 1 thread 0x%016llx, 3 threads 0x%016llx",
+			 golden_cases[i].scene, lm_method_name(golden_cases[i].method),
+			 (unsigned long long)a[i], (unsigned long long)b[i]);
+}
+
+/* The CLI end to end: its float EXR read back hashes as recorded. */
+static const struct {
+	const char *args;
+	uint64_t hash;
+} golden_cli[] = {
+	{ "cornell --method mrcs --rows 40 --columns 60 --passes 2", 0x97ad112e3096f468ull },
+	{ "temple --method lightslice --slices 24 --neighbours 4 --columns 60", 0x7b9ee45498b71c01ull },
+};
+
+LM_TEST(golden_cli_exr_bit_exact)
+{
+	char cmd[1024], path[512], err[512] = "";
+	int bad = 0;
+	for (size_t i = 0; i < sizeof(golden_cli) / sizeof(golden_cli[0]); i++) {
+		snprintf(path, sizeof(path), "%s/g%zu.exr", lm_test_tmpdir(), i);
+		snprintf(cmd, sizeof(cmd),
+			 "%s/lumatrix render %s --width 48 --height 36 --vpls 2000 --seed 7 "
+			 "--visibility raytrace --threads 2 -o %s 2>/dev/null",
+			 lm_test_builddir(), golden_cli[i].args, path);
+		int st = system(cmd);
+		LM_CHECK(WIFEXITED(st) && WEXITSTATUS(st) == 0, "%s: exit %d", cmd, st);
+		struct lm_image *img = lm_image_read_exr(path, err, sizeof(err));
+		LM_CHECK(img, "%s", err);
+		uint64_t h = golden_hash(img);
+		lm_image_free(img);
+		if (h != golden_cli[i].hash) {
+			fprintf(stderr, "  golden cli '%s': got 0x%016llxull, recorded 0x%016llxull\n",
+				golden_cli[i].args, (unsigned long long)h,
+				(unsigned long long)golden_cli[i].hash);
+			bad++;
+		}
+	}
+	LM_CHECK(bad == 0, "%d CLI images differ from the recorded ones", bad);
+}
