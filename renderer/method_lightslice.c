@@ -412,6 +412,13 @@ out:
 	return rc;
 }
 
+/* The global clustering's poll (cluster.h): progress across 0.30-0.35 of
+ * the job, and its cancel. */
+static int poll_global(void *ud, double fraction)
+{
+	return lm_job_report(ud, "clustering", 0.30 + 0.05 * fraction) != 0;
+}
+
 int lm_method_lightslice(struct lm_job *j)
 {
 	const struct lm_render_params *p = j->params;
@@ -472,8 +479,9 @@ int lm_method_lightslice(struct lm_job *j)
 		goto out;
 	double tc = lm_now();
 	size_t budget = (size_t)p->columns, gbudget = budget / 2 ? budget / 2 : 1;
-	rc = lm_cluster_mrcs(reduced, n, dim, gbudget, power, p->seed, p->threads, &cl, j->err,
-			     j->errlen);
+	struct lm_cluster_poll poll = { poll_global, j };
+	rc = lm_cluster_mrcs_poll(reduced, n, dim, gbudget, power, NULL, p->seed, p->threads,
+				  j->progress ? &poll : NULL, &cl, j->err, j->errlen);
 	if (rc)
 		goto out;
 	if (budget < cl.nclusters)

@@ -141,3 +141,22 @@ LM_TEST(cli_time_limit_kept)
 	/* process start-up and the final encode come on top */
 	LM_CHECK(wall < limit + per + 0.4, "%.3f s wall for a %.1f s limit", wall, limit);
 }
+
+/* `lumatrix scenes` names each built-in scene with its triangles and what
+ * lights it (the README shows this output). */
+LM_TEST(cli_scenes_lists_triangles_and_lights)
+{
+	char out[8192];
+	int rc = run_cli("scenes", out, sizeof(out));
+	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
+	static const char *const want[] = {
+		"scene           triangles  lights\n",
+		"\ncornell                32  2 emissive triangles\n",
+		"416 point lights\n",
+		"\ntemple ",
+		"sun, sky\n",
+		"1 spot light, 2 emissive triangles\n",
+	};
+	for (size_t k = 0; k < sizeof(want) / sizeof(want[0]); k++)
+		LM_CHECK(strstr(out, want[k]), "'lumatrix scenes' lacks '%s':\n%s", want[k], out);
+}
