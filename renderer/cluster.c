@@ -381,6 +381,40 @@ static int poll_now(struct poller *pl, double fraction)
 	return pl->stop;
 }
 
+/* lm_parallel_for over [0, n) in chunks of at most `chunk` items, polling
+ * between them at fractions f0 .. f1: a pass over the whole reduced matrix
+ * (hundreds of ms at 300k VPLs) never keeps the poll waiting.  The same
+ * items go to fn as in one call, so results do not change.  Returns 0, or
+ * -ECANCELED (some chunks not run) when the poll asks to stop. */
+struct offset_for {
+	void (*fn)(void *, size_t, size_t);
+	void *ctx;
+	size_t off;
+};
+
+static void offset_pass(void *ctx, size_t b, size_t e)
+{
+	const struct offset_for *o = ctx;
+	o->fn(o->ctx, o->off + b, o->off + e);
+}
+
+static int polled_for(size_t n, size_t chunk, int threads, void (*fn)(void *, size_t, size_t),
+		      void *ctx, struct poller *pl, double f0, double f1)
+{
+	for (size_t b = 0; b < n; b += chunk) {
+		if (poll_now(pl, f0 + (f1 - f0) * (double)b / n))
+			return -ECANCELED;
+		struct offset_for o = { fn, ctx, b };
+		lm_parallel_for(n - b < chunk ? n - b : chunk, threads, offset_pass, &o);
+	}
+	return poll_now(pl, f1) ? -ECANCELED : 0;
+}
+
+/* Chunks for polled_for: columns, blocks of BLOCK_COLS columns, clusters
+ * (a cluster pass touches every member column once). */
+#define POLL_COLUMNS 16384
+#define POLL_SEGS 128
+
 struct splitter {
 	const float *reduced;
 	const double *norm;   /* w_j */
@@ -642,9 +676,22 @@ static int merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 	if (!S || !W || !G || !tmp || !keys)
 		goto out;
 	struct sums_pass ps = { sp, segs, S, W };
-	lm_parallel_for(nseg, sp->threads, pass_seg_sums, &ps);
-	cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)nseg, (int)nseg, (int)dim, 1.0,
-		    S, (int)dim, S, (int)dim, 0.0, G, (int)nseg);
+	if (polled_for(nseg, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll,
+		       MERGE_FRACTION, MERGE_FRACTION)) {
+		ret = -ECANCELED;
+		goto out;
+	}
+	/* G = S S^T by blocks of rows, polling between them (one product of
+	 * 2000 clusters x 642 values took 1.8 s on a busy machine). */
+	for (size_t r0 = 0; r0 < nseg; r0 += POLL_SEGS) {
+		size_t m = nseg - r0 < POLL_SEGS ? nseg - r0 : POLL_SEGS;
+		if (poll_now(sp->poll, MERGE_FRACTION)) {
+			ret = -ECANCELED;
+			goto out;
+		}
+		cblas_dgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)m, (int)nseg, (int)dim, 1.0,
+			    S + r0 * dim, (int)dim, S, (int)dim, 0.0, G + r0 * nseg, (int)nseg);
+	}
 	for (size_t r = 0; r < rounds; r++) {
 		if (poll_now(sp->poll, MERGE_FRACTION + (MOVE_FRACTION - MERGE_FRACTION) * r / rounds)) {
 			ret = -ECANCELED;
@@ -810,13 +857,26 @@ static int local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_
 		e++;
 	}
 	struct sums_pass ps = { sp, es, S, W };
-	lm_parallel_for(ne, sp->threads, pass_seg_sums, &ps);
+	if (polled_for(ne, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll, MOVE_FRACTION,
+		       MOVE_FRACTION)) {
+		ret = -ECANCELED;
+		goto out;
+	}
 	size_t moved_total = 0;
 	for (int sweep = 0; sweep < LOCAL_SWEEPS; sweep++) {
+		double fs = MOVE_FRACTION + (1 - MOVE_FRACTION) * sweep / LOCAL_SWEEPS;
 		for (size_t i = 0; i < ne * dim; i++)
 			Sf[i] = (float)S[i];
+		if (poll_now(sp->poll, fs)) {
+			ret = -ECANCELED;
+			goto out;
+		}
 		cblas_ssyrk(CblasRowMajor, CblasUpper, CblasNoTrans, (int)ne, (int)dim, 1.0f, Sf,
 			    (int)dim, 0.0f, G, (int)ne);
+		if (poll_now(sp->poll, fs)) {
+			ret = -ECANCELED;
+			goto out;
+		}
 		cluster_neighbours(G, W, ne, nbr, tmp);
 		size_t moved = 0;
 		for (size_t i = 0; i < nn; i++) {
@@ -940,7 +1000,7 @@ static void pass_seg_costs(void *ctx, size_t s0, size_t s1)
  * scratch; on return it holds C Q^T, the centres in the basis.  Returns 0
  * or -ENOMEM. */
 static int centre_basis(const float *C, size_t k, size_t dim, size_t q, lm_rng *r, float *Q,
-			float *Z)
+			float *Z, struct poller *poll)
 {
 	double *Y = malloc(q * dim * sizeof(*Y));
 	if (!Y)
@@ -948,6 +1008,10 @@ static int centre_basis(const float *C, size_t k, size_t dim, size_t q, lm_rng *
 	for (size_t i = 0; i < q; i++)
 		gaussian_dir(r, Q + i * dim, dim);
 	for (int it = 0; it < SAMPLE_BASIS_ITERS; it++) {
+		if (poll_now(poll, ASSIGN_FRACTION)) {
+			free(Y);
+			return -ECANCELED;
+		}
 		cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, (int)k, (int)q, (int)dim, 1.0f,
 			    C, (int)dim, Q, (int)dim, 0.0f, Z, (int)q);
 		cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, (int)q, (int)dim, (int)k, 1.0f,
@@ -1061,8 +1125,10 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 			  size_t k, const double *norm, int threads, uint64_t seed, uint32_t *label,
 			  struct poller *poll)
 {
+	/* At most 1024 columns a block: the poll comes between blocks, and a
+	 * block of 3000 columns x 1333 centres took 0.3 s on a busy machine. */
 	size_t rows = SCORE_FLOATS / k;
-	rows = rows < 16 ? 16 : rows > 4096 ? 4096 : rows;
+	rows = rows < 16 ? 16 : rows > 1024 ? 1024 : rows;
 	size_t q = SAMPLE_BASIS;
 	int sub = k >= 2 * q && dim >= 2 * q, rc = -ENOMEM;
 	float *score = malloc(rows * k * sizeof(*score)), *basis = NULL, *cq = NULL, *proj = NULL;
@@ -1077,8 +1143,10 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 		proj = malloc(rows * q * sizeof(*proj));
 		cperp = malloc(2 * k * sizeof(*cperp)); /* |c_perp|, then |c| */
 		if (!basis || !cq || !proj || !cperp ||
-		    centre_basis(centres, k, dim, q, &r, basis, cq) != 0)
+		    (rc = centre_basis(centres, k, dim, q, &r, basis, cq, poll)) != 0) {
+			rc = rc == -ECANCELED ? rc : -ENOMEM;
 			goto out;
+		}
 		for (size_t c = 0; c < k; c++) {
 			double cc = dot_ff(centres + c * dim, centres + c * dim, dim);
 			double pc = dot_ff(cq + c * q, cq + c * q, q);
@@ -1159,8 +1227,8 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 	/* alpha_j = w'_j W' - rho_j . S = sum_k cost'({j, k}) / 2 (W' = sum w'). */
 	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
 			  .S = S, .W = W, .alpha = alpha };
-	lm_parallel_for(n, threads, pass_alpha, &p);
-	if (poll_now(poll, ASSIGN_FRACTION)) {
+	if (polled_for(n, POLL_COLUMNS, threads, pass_alpha, &p, poll, NORM_FRACTION,
+		       ASSIGN_FRACTION)) {
 		ret = -ECANCELED;
 		goto out;
 	}
@@ -1220,7 +1288,11 @@ static long sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 		if (norm[j] > 0)
 			perm[count[label[j]]++] = (uint32_t)j;
 	struct seg_costs sc = { reduced, anorm, pn, dim, perm, segs };
-	lm_parallel_for((size_t)nseg, threads, pass_seg_costs, &sc);
+	if (polled_for((size_t)nseg, POLL_SEGS, threads, pass_seg_costs, &sc, poll, SPLIT_FRACTION,
+		       SPLIT_FRACTION)) {
+		ret = -ECANCELED;
+		goto out;
+	}
 	for (long s = 0; s < nseg; s++)
 		if (isnan(segs[s].cost)) {
 			lm_seterr(err, errlen, "cluster: out of memory");
@@ -1313,7 +1385,12 @@ int lm_cluster_mrcs_poll(const float *reduced, size_t n, size_t dim, size_t nclu
 		goto out;
 	}
 	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = c.norm, .partial = partial };
-	lm_parallel_for(nblocks, threads, pass_norms, &p);
+	if (polled_for(nblocks, POLL_COLUMNS / BLOCK_COLS ? POLL_COLUMNS / BLOCK_COLS : 1, threads,
+		       pass_norms, &p, &pl, 0, NORM_FRACTION)) {
+		free(partial);
+		ret = -ECANCELED;
+		goto out;
+	}
 	for (size_t b = 0; b < nblocks; b++)
 		for (size_t d = 0; d < dim; d++)
 			S[d] += partial[b * dim + d];
@@ -1490,7 +1567,10 @@ int lm_cluster_mrcs_poll(const float *reduced, size_t n, size_t dim, size_t nclu
 		goto out;
 	/* cost[] and total_cost report cost(C) of the reduced columns alone. */
 	struct seg_costs sc = { reduced, c.norm, NULL, dim, c.members, segs };
-	lm_parallel_for(nseg, threads, pass_seg_costs, &sc);
+	if (polled_for(nseg, POLL_SEGS, threads, pass_seg_costs, &sc, &pl, 1, 1)) {
+		ret = -ECANCELED;
+		goto out;
+	}
 	c.total_cost = 0;
 	for (size_t s = 0; s < nseg; s++) {
 		if (isnan(segs[s].cost))
