@@ -35,6 +35,8 @@ float lm_lighttree_intensity(const struct lm_vpl *v)
 	return (m[0] + m[1] + m[2]) / 3.0f;
 }
 
+static void make_frame(const float a[3], float f[3][3]);
+
 struct build {
 	const struct lm_vpl *vpls;
 	struct lm_lt_node *nodes;
@@ -120,6 +122,7 @@ static void merge(struct build *b, int type, struct lm_lt_node *n, const struct 
 	float hr = angle_between(n->axis, r->axis) + acosf(r->cos_half);
 	float h = (hl > hr ? hl : hr) + LT_CONE_SLACK;
 	n->cos_half = h >= LT_PI ? -1.0f : cosf(h);
+	make_frame(n->axis, n->frame);
 }
 
 /* Builds the subtree over idx[0..n) (n > 0) and returns its node. */
@@ -134,6 +137,7 @@ static uint32_t build_rec(struct build *b, int type, uint32_t *idx, size_t n)
 		memcpy(node->hi, p, sizeof(node->hi));
 		memcpy(node->axis, v->nrm, sizeof(node->axis));
 		node->cos_half = type == LM_VPL_ORIENTED ? 1.0f : -1.0f;
+		make_frame(node->axis, node->frame);
 		vpl_imax(v, node->imax);
 		node->intensity = (node->imax[0] + node->imax[1] + node->imax[2]) / 3.0f;
 		node->rep = idx[0];
@@ -202,27 +206,38 @@ void lm_lighttree_free(struct lm_lighttree *t)
 	free(t);
 }
 
-/* An upper bound of a.v / |v| over v in the box [lo, hi] (a unit): the
- * box turned into a frame whose z is a, then the largest z against the
- * smallest distance from the z axis (the paper's cosine bound). */
-static float cos_bound_box(const float a[3], const float lo[3], const float hi[3])
+/* An orthonormal frame whose third axis is a (unit): f[0], f[1], f[2] = a. */
+static void make_frame(const float a[3], float f[3][3])
 {
-	float t[3], s[3], h[3] = { 1.0f, 0.0f, 0.0f };
+	float h[3] = { 1.0f, 0.0f, 0.0f };
 	if (fabsf(a[0]) > 0.9f)
 		h[0] = 0.0f, h[1] = 1.0f;
-	lm_cross(a, h, t);
-	lm_normalize(t);
-	lm_cross(a, t, s);
-	float xlo = INFINITY, xhi = -INFINITY, ylo = INFINITY, yhi = -INFINITY;
-	float zlo = INFINITY, zhi = -INFINITY;
-	for (int c = 0; c < 8; c++) {
-		float p[3] = { c & 1 ? hi[0] : lo[0], c & 2 ? hi[1] : lo[1], c & 4 ? hi[2] : lo[2] };
-		float x = lm_dot(p, t), y = lm_dot(p, s), z = lm_dot(p, a);
-		xlo = x < xlo ? x : xlo, xhi = x > xhi ? x : xhi;
-		ylo = y < ylo ? y : ylo, yhi = y > yhi ? y : yhi;
-		zlo = z < zlo ? z : zlo, zhi = z > zhi ? z : zhi;
+	lm_cross(a, h, f[0]);
+	lm_normalize(f[0]);
+	lm_cross(a, f[0], f[1]);
+	memcpy(f[2], a, sizeof(f[2]));
+}
+
+/* An upper bound of a.v / |v| over v in the box [lo, hi], a = f[2]: the
+ * box turned into the frame f, then the largest z against the smallest
+ * distance from the z axis (the paper's cosine bound). */
+static float cos_bound_box(const float f[3][3], const float lo[3], const float hi[3])
+{
+	/* the turned box's extent: centre and half-size through |R| */
+	float cen[3], half[3], c[3], h[3];
+	for (int k = 0; k < 3; k++) {
+		cen[k] = 0.5f * (lo[k] + hi[k]);
+		half[k] = 0.5f * (hi[k] - lo[k]);
 	}
-	(void)zlo;
+	for (int r = 0; r < 3; r++) {
+		c[r] = lm_dot(cen, f[r]);
+		h[r] = fabsf(f[r][0]) * half[0] + fabsf(f[r][1]) * half[1] + fabsf(f[r][2]) * half[2];
+	}
+	/* widened by a rounding's worth of the box's size */
+	float eps = 1e-6f * (fabsf(c[0]) + fabsf(c[1]) + fabsf(c[2]) + h[0] + h[1] + h[2]);
+	float xlo = c[0] - h[0] - eps, xhi = c[0] + h[0] + eps;
+	float ylo = c[1] - h[1] - eps, yhi = c[1] + h[1] + eps;
+	float zhi = c[2] + h[2] + eps;
 	float xmin = xlo > 0 ? xlo : xhi < 0 ? -xhi : 0.0f;
 	float ymin = ylo > 0 ? ylo : yhi < 0 ? -yhi : 0.0f;
 	float rmin2 = xmin * xmin + ymin * ymin;
@@ -253,10 +268,21 @@ static void brdf_bound(const struct lm_gather *g, float cx, float wiwo, float f[
 		f[c] = g->kd[c] / LT_PI + g->ks[c] * lobe;
 }
 
-void lm_lighttree_bound(const struct lm_lighttree *t, uint32_t n, int type,
-			const struct lm_gather *g, float dmin, float out[3])
+void lm_lighttree_query_init(struct lm_lt_query *q, const struct lm_gather *g, float dmin)
+{
+	float wo_neg[3] = { -g->wo[0], -g->wo[1], -g->wo[2] };
+	q->g = g;
+	q->dmin = dmin;
+	q->glossy = g->ks[0] > 0.0f || g->ks[1] > 0.0f || g->ks[2] > 0.0f;
+	make_frame(g->nrm, q->nframe);
+	make_frame(wo_neg, q->woframe);
+}
+
+void lm_lighttree_bound_q(const struct lm_lighttree *t, uint32_t n, int type,
+			  const struct lm_lt_query *q, float out[3])
 {
 	const struct lm_lt_node *node = &t->nodes[n];
+	const struct lm_gather *g = q->g;
 	float f[3], cx, geo;
 	out[0] = out[1] = out[2] = 0.0f;
 	if (type == LM_VPL_DIRECTIONAL) {
@@ -274,34 +300,51 @@ void lm_lighttree_bound(const struct lm_lighttree *t, uint32_t n, int type,
 		brdf_bound(g, cx, wmin - LT_SLACK, f);
 		geo = cx;
 	} else {
-		float vlo[3], vhi[3], nlo[3], nhi[3], d2 = 0.0f;
+		float vlo[3], vhi[3], d2 = 0.0f;
 		for (int k = 0; k < 3; k++) {
 			vlo[k] = node->lo[k] - g->pos[k];
 			vhi[k] = node->hi[k] - g->pos[k];
-			nlo[k] = -vhi[k];
-			nhi[k] = -vlo[k];
 			float e = vlo[k] > 0 ? vlo[k] : vhi[k] < 0 ? -vhi[k] : 0.0f;
 			d2 += e * e;
 		}
-		cx = cos_bound_box(g->nrm, vlo, vhi);
+		cx = cos_bound_box(q->nframe, vlo, vhi);
 		if (cx <= 0.0f)
 			return;
 		cx = cx > 1.0f ? 1.0f : cx;
 		float cy = 1.0f;
 		if (type == LM_VPL_ORIENTED && node->cos_half > -1.0f) {
-			float c = cos_bound_box(node->axis, nlo, nhi);
+			/* cos(phi - theta) for the smallest angle phi between the
+			 * axis and the directions from the box to the point
+			 * (cos phi <= c), theta the cone's half-angle; 1 once
+			 * phi <= theta, 0 past 90 degrees */
+			float nlo[3] = { -vhi[0], -vhi[1], -vhi[2] };
+			float nhi[3] = { -vlo[0], -vlo[1], -vlo[2] };
+			float c = cos_bound_box(node->frame, nlo, nhi);
 			c = c > 1.0f ? 1.0f : c < -1.0f ? -1.0f : c;
-			float phi = acosf(c) - acosf(node->cos_half);
-			cy = phi <= 0.0f ? 1.0f : phi >= LT_PI / 2 ? 0.0f : cosf(phi) + LT_SLACK;
-			if (cy <= 0.0f)
-				return;
+			float ct = node->cos_half, st = sqrtf(fmaxf(0.0f, 1.0f - ct * ct));
+			float sp = sqrtf(fmaxf(0.0f, 1.0f - c * c));
+			if (c < ct) {
+				cy = c * ct + sp * st;
+				if (cy <= 0.0f)
+					return;
+				cy += LT_SLACK;
+			}
 		}
-		float wo_neg[3] = { -g->wo[0], -g->wo[1], -g->wo[2] };
-		float wiwo = -cos_bound_box(wo_neg, vlo, vhi);
+		float wiwo = -1.0f; /* only the lobe needs it */
+		if (q->glossy)
+			wiwo = -cos_bound_box(q->woframe, vlo, vhi);
 		brdf_bound(g, cx, wiwo, f);
-		float d2c = dmin * dmin;
+		float d2c = q->dmin * q->dmin;
 		geo = cx * cy / (d2 > d2c ? d2 : d2c);
 	}
 	for (int c = 0; c < 3; c++)
 		out[c] = node->imax[c] * f[c] * geo * (1.0f + LT_SLACK);
+}
+
+void lm_lighttree_bound(const struct lm_lighttree *t, uint32_t n, int type,
+			const struct lm_gather *g, float dmin, float out[3])
+{
+	struct lm_lt_query q;
+	lm_lighttree_query_init(&q, g, dmin);
+	lm_lighttree_bound_q(t, n, type, &q, out);
 }

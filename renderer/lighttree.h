@@ -49,6 +49,7 @@ struct lm_lt_node {
 	float lo[3], hi[3];  /* positions (directional: unit directions) */
 	float axis[3];       /* oriented: the normals' cone axis */
 	float cos_half;      /* oriented: cos of the cone's half-angle (-1: any) */
+	float frame[3][3];   /* oriented: a frame whose third axis is axis */
 	float imax[3];       /* sum of the members' Imax, per channel */
 	float intensity;     /* sum of the members' scalar intensities */
 	uint32_t rep;        /* the representative VPL (index into the set) */
@@ -78,5 +79,17 @@ float lm_lighttree_intensity(const struct lm_vpl *v);
 /* The bound of node n (of type type) at g, per channel, into out. */
 void lm_lighttree_bound(const struct lm_lighttree *t, uint32_t n, int type,
 			const struct lm_gather *g, float dmin, float out[3]);
+
+/* The same with what depends only on the gather point computed once (g
+ * must outlive q): for the many nodes of one cut. */
+struct lm_lt_query {
+	const struct lm_gather *g;
+	float dmin;
+	int glossy;
+	float nframe[3][3], woframe[3][3];
+};
+void lm_lighttree_query_init(struct lm_lt_query *q, const struct lm_gather *g, float dmin);
+void lm_lighttree_bound_q(const struct lm_lighttree *t, uint32_t n, int type,
+			  const struct lm_lt_query *q, float out[3]);
 
 #endif

@@ -97,9 +97,10 @@ static void heap_pop(struct cut_entry *h, size_t *n, struct cut_entry *top)
 
 /* The entry of node n at g: its bound and its estimate, tracing a ray
  * unless vis (the parent's, same representative) is known. */
-static void make_entry(const struct lc_ctx *c, const struct lm_gather *g, uint32_t n, int type,
+static void make_entry(const struct lc_ctx *c, const struct lm_lt_query *q, uint32_t n, int type,
 		       int vis, struct cut_entry *e, uint32_t *rays)
 {
+	const struct lm_gather *g = q->g;
 	const struct lm_lt_node *node = &c->tree->nodes[n];
 	const struct lm_vpl *rep = &c->tree->vpls[node->rep];
 	float b[3], out[3], dir[3], dist;
@@ -110,7 +111,7 @@ static void make_entry(const struct lc_ctx *c, const struct lm_gather *g, uint32
 	if (node->left == LM_LT_LEAF) {
 		e->bound = 0.0f;
 	} else {
-		lm_lighttree_bound(c->tree, n, type, g, c->j->params->dmin, b);
+		lm_lighttree_bound_q(c->tree, n, type, q, b);
 		e->bound = b[0] + b[1] + b[2];
 	}
 	if (!lm_shade(g, rep, c->j->params->dmin, out, dir, &dist))
@@ -141,12 +142,14 @@ static void cut_point(const struct lc_ctx *c, const struct lm_gather *g, struct 
 	size_t n = 0, cut = 0;
 	struct cut_entry e, top;
 	int exact = c->cut_error <= 0.0f;
+	struct lm_lt_query q;
+	lm_lighttree_query_init(&q, g, c->j->params->dmin);
 	*rays = 0;
 	for (int type = 0; type < 3; type++) {
 		uint32_t r = c->tree->root[type];
 		if (r == LM_LT_LEAF)
 			continue;
-		make_entry(c, g, r, type, 2, &e, rays);
+		make_entry(c, &q, r, type, 2, &e, rays);
 		for (int k = 0; k < 3; k++)
 			total[k] += e.est[k];
 		cut++;
@@ -168,7 +171,7 @@ static void cut_point(const struct lc_ctx *c, const struct lm_gather *g, struct 
 		for (int s = 0; s < 2; s++) {
 			const struct lm_lt_node *kid = &c->tree->nodes[kids[s]];
 			int vis = kid->rep == node->rep ? top.vis : 2;
-			make_entry(c, g, kids[s], top.type, vis, &e, rays);
+			make_entry(c, &q, kids[s], top.type, vis, &e, rays);
 			for (int k = 0; k < 3; k++)
 				total[k] += e.est[k];
 			if (kid->left == LM_LT_LEAF)
