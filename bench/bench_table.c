@@ -93,6 +93,8 @@
 struct config {
 	enum lm_method method;
 	int rows, columns, slices, neighbours, shadowmaps, clusters;
+	float cut_error;             /* lightcuts (0: its default, 2 %) */
+	int max_cut;
 };
 
 /* The issue's settings: 640x480, 100k VPLs, MRCS 300+900 and 100+300,
@@ -104,6 +106,7 @@ static const struct config full_configs[] = {
 	{ LM_METHOD_LIGHTSLICE, .slices = 300, .columns = 100, .neighbours = 8 },
 	{ LM_METHOD_VISCLUST, .rows = 300, .shadowmaps = 900 },
 	{ LM_METHOD_CLUSTVIS, .clusters = 300 },
+	{ LM_METHOD_LIGHTCUTS, .cut_error = 0.02f, .max_cut = 1000 },
 };
 
 static const struct config quick_configs[] = {
@@ -113,6 +116,7 @@ static const struct config quick_configs[] = {
 	{ LM_METHOD_LIGHTSLICE, .slices = 100, .columns = 50, .neighbours = 8 },
 	{ LM_METHOD_VISCLUST, .rows = 100, .shadowmaps = 300 },
 	{ LM_METHOD_CLUSTVIS, .clusters = 100 },
+	{ LM_METHOD_LIGHTCUTS, .cut_error = 0.02f, .max_cut = 1000 },
 };
 
 struct settings {
@@ -190,7 +194,7 @@ static void usage(FILE *f)
 		"Full mode: 640x480, 100000 VPLs, shadowmap, cube 512, no reference limit;\n"
 		"--quick: 160x120, 5000 VPLs, raytrace, cube 256, references estimated over\n"
 		"120 s skipped (with their scene).  Methods: mrcs, importance, lightslice,\n"
-		"visclust, clustvis (the reference always runs).\n");
+		"visclust, clustvis, lightcuts (the reference always runs).\n");
 }
 
 static int parse_number(const char *opt, const char *s, double lo, double hi, double *out)
@@ -358,6 +362,9 @@ static void config_budget(const struct config *c, char *out, size_t len)
 	case LM_METHOD_CLUSTVIS:
 		snprintf(out, len, "%d clust", c->clusters);
 		break;
+	case LM_METHOD_LIGHTCUTS:
+		snprintf(out, len, "%g%% cut", 100.0 * c->cut_error);
+		break;
 	default:
 		snprintf(out, len, "all");
 	}
@@ -382,6 +389,9 @@ static void config_label(const struct config *c, char *out, size_t len)
 		break;
 	case LM_METHOD_CLUSTVIS:
 		snprintf(out, len, "%s-%d", m, c->clusters);
+		break;
+	case LM_METHOD_LIGHTCUTS:
+		snprintf(out, len, "%s-%g-%d", m, 100.0 * c->cut_error, c->max_cut);
 		break;
 	default:
 		snprintf(out, len, "%s", m);
@@ -625,6 +635,8 @@ static struct lm_render_params config_params(const struct bench *b, const struct
 	p.neighbours = c->neighbours;
 	p.shadowmaps = c->shadowmaps;
 	p.clusters = c->clusters;
+	p.cut_error = c->cut_error;
+	p.max_cut = c->max_cut;
 	return p;
 }
 
@@ -811,6 +823,13 @@ static json_t *row_json(const struct row *r)
 		"vpls", st->t_vpls, "gbuffer", st->t_gbuffer, "oracle", st->t_oracle, "rows",
 		st->t_rows, "clustering", st->t_clustering, "columns", st->t_columns, "total",
 		st->t_total, "dmin", (double)st->dmin);
+	if (!r->is_reference && r->cfg.method == LM_METHOD_LIGHTCUTS)
+		json_object_set_new(j, "lightcuts",
+				    json_pack("{s:f, s:i, s:f, s:I, s:f}", "cut_error",
+					      (double)r->cfg.cut_error, "max_cut", r->cfg.max_cut,
+					      "cut_mean", st->cut_mean, "cut_max",
+					      (json_int_t)st->cut_max, "rays_per_pixel",
+					      st->rays_per_pixel));
 	json_object_set_new(j, "rel_rms", json_number_or_null(r->has_error, r->error));
 	json_object_set_new(j, "speedup", json_number_or_null(r->has_error, r->speedup));
 	if (r->has_equal_time)
@@ -998,6 +1017,8 @@ static void print_table(const struct bench *b)
 			config_budget(&r->cfg, cols, sizeof(cols));
 		snprintf(time, sizeof(time), "%.2f", r->st.t_total);
 		snprintf(maps, sizeof(maps), "%zu", r->st.shadow_maps);
+		if (!r->is_reference && r->cfg.method == LM_METHOD_LIGHTCUTS) /* rays, not maps */
+			snprintf(maps, sizeof(maps), "%.0fr/px", r->st.rays_per_pixel);
 		if (r->has_error) {
 			snprintf(err, sizeof(err), "%.4f", r->is_reference ? 0.0 : r->error);
 			snprintf(speed, sizeof(speed), "%.1fx", r->speedup);

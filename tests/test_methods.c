@@ -334,6 +334,53 @@ LM_TEST(lightslice_error_falls_with_columns)
 	error_falls(LM_METHOD_LIGHTSLICE, 4, 100);
 }
 
+/* Issue 25: LightSlice's error falls as slices and columns per slice grow
+ * together (16 slices x 4 columns, then 64 x 16), over the mean of four
+ * seeds, on the Cornell box and on the scene of separate cells. */
+static int slices_columns_fall(struct lm_scene *scene, const char *name, char *err, size_t errlen)
+{
+	struct world w;
+	int rc = world_setup(&w, scene, 3000, err, errlen), bad = 0;
+	if (rc) {
+		world_close(&w);
+		return -1;
+	}
+	const int S = 4, sl[2] = { 16, 64 }, co[2] = { 4, 16 };
+	double mean[2] = { 0, 0 };
+	for (uint64_t seed = 1; seed <= (uint64_t)S && !bad; seed++)
+		for (int k = 0; k < 2; k++) {
+			struct lm_render_params p = { .method = LM_METHOD_LIGHTSLICE, .seed = seed,
+						      .slices = sl[k], .columns = co[k],
+						      .neighbours = 4 };
+			double e = error_of(&w, p, NULL, err, errlen);
+			if (e < 0) {
+				bad = 1;
+				break;
+			}
+			mean[k] += e / S;
+		}
+	world_close(&w);
+	if (bad)
+		return -1;
+	LM_NOTE("%s: lightslice mean error over %d seeds %.4f at %d slices x %d columns, "
+		"%.4f at %d x %d", name, S, mean[0], sl[0], co[0], mean[1], sl[1], co[1]);
+	if (!(mean[1] < 0.7 * mean[0])) {
+		snprintf(err, errlen, "%s: mean error did not fall by 30 %% (%.4f -> %.4f)", name,
+			 mean[0], mean[1]);
+		return -1;
+	}
+	return 0;
+}
+
+LM_TEST(lightslice_error_falls_with_slices_and_columns)
+{
+	char err[512] = "";
+	LM_CHECK(slices_columns_fall(lm_scene_open("cornell", NULL, err, sizeof(err)), "cornell",
+				     err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(slices_columns_fall(cells_scene(err, sizeof(err)), "cells", err, sizeof(err)) == 0,
+		 "%s", err);
+}
+
 LM_TEST(visclust_error_falls_with_shadowmaps)
 {
 	error_falls(LM_METHOD_VISCLUST, 4, 200);
