@@ -1737,12 +1737,22 @@ LM_TEST(daemon_sse_final_event)
 	int fr[3], fq[2];
 	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
 		 d.log);
-	LM_CHECK(post_job(&d, "{" HUGE_SM "}", run, sizeof(run)) == 202, "POST");
+	/* SIGTERM during a long clustering (100k VPLs x 364 rows into 900
+	 * clusters: seconds, with no progress to report): feeds used to be
+	 * closed a second into draining, without the end event */
+	LM_CHECK(post_job(&d, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,"
+			      "\"height\":64,\"vpls\":100000,\"rows\":300,\"columns\":900,"
+			      "\"visibility\":\"raytrace\",\"seed\":5}", run, sizeof(run)) == 202,
+		 "POST");
 	LM_CHECK(post_job(&d, "{" LONG_SM "}", queued, sizeof(queued)) == 202, "POST 2");
-	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=30", run);
-	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 60, &r) == 0 && r.status == 200,
-		 "first image");
-	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", run);
+	int tracing = 0;
+	for (double t0 = now_s(); !tracing && now_s() - t0 < 30; usleep(20000)) {
+		LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET");
+		tracing = strstr(r.body, "\"stage\":\"clustering\"") != NULL;
+		resp_free(&r);
+	}
+	LM_CHECK(tracing, "the job never reached its clustering");
 	for (int i = 0; i < 3; i++)
 		LM_CHECK((fr[i] = open_events(&d, run)) >= 0, "events");
 	for (int i = 0; i < 2; i++)
