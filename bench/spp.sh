@@ -4,7 +4,7 @@
 # 1-spp median; with the edge pixels' share and the gather points.
 #
 #   bash bench/spp.sh [BUILD]          (BUILD: the build folder, default build)
-#   env: SCENES ("cornell temple trees"), SIZES ("320x240 640x480"),
+#   env: SCENES ("cornell temple trees": names or .glb paths), SIZES ("320x240 640x480"),
 #        SPPS ("1 2 4 8"), RUNS (3), METHOD (mrcs), VIS (raytrace),
 #        ARGS (further render options)
 #
@@ -45,7 +45,7 @@ for scene in $SCENES; do
 			done | sort -g | sed -n "$(((RUNS + 1) / 2))p")
 			read -r tot rows clu cols edge pts <<<"$line"
 			[ -z "$base" ] && base=$tot
-			awk -v s="$scene" -v z="$size" -v p="$spp" -v e="$edge" -v n="$((w * h))" \
+			awk -v s="$(basename "$scene" .glb)" -v z="$size" -v p="$spp" -v e="$edge" -v n="$((w * h))" \
 				-v g="$pts" -v t="$tot" -v a="$rows" -v c="$clu" -v k="$cols" -v b="$base" \
 				'BEGIN { printf "%-8s %-8s %4d %7.1f%% %8d %8.2f %7.2f %7.2f %7.2f %5.2fx\n",
 					s, z, p, 100 * e / n, g, t, a, c, k, t / b }'
