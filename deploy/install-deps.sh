@@ -17,6 +17,7 @@ PKGS=(
   libjansson-dev           # JSON (stats, jobs)
   libmicrohttpd-dev        # the daemon's HTTP
   libhiredis-dev           # the farm queue
+  redis-server             # the farm's engine; tests start their own on loopback
   libegl-dev libgl-dev libosmesa6-dev libegl-mesa0 libgl1-mesa-dri mesa-common-dev
   libopenblas-dev          # clustering's dense products
   assimp-testmodels        # real third-party glTF models for the loader tests

@@ -726,7 +726,9 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	} else if (!*sub && get) {
 		ret = send_json(conn, MHD_HTTP_OK, lmd_job_json(j), NULL);
 	} else if (!*sub && !strcmp(method, "DELETE")) {
-		if (lmd_jobs_delete(h->c.jobs, j)) { /* finished: gone, images freed */
+		int removed = lmd_jobs_delete(h->c.jobs, j);
+		lmd_queue_deleted(h->c.queue, j, removed);
+		if (removed) { /* finished: gone, images freed */
 			lmd_log(LMD_LOG_INFO, "job deleted", "job=%s", j->id);
 			ret = send_json(conn, MHD_HTTP_OK,
 					json_pack("{s:s, s:b}", "id", j->id, "deleted", 1), NULL);

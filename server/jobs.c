@@ -185,6 +185,12 @@ const char *lmd_jobs_id_prefix(struct lmd_jobs *t)
 
 struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
 {
+	return lmd_jobs_add_as(t, spec, NULL);
+}
+
+struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spec,
+				const char *id)
+{
 	struct lmd_job *j = calloc(1, sizeof(*j));
 	if (!j)
 		return NULL;
@@ -202,8 +208,11 @@ struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
 	j->created = (double)time(NULL);
 	j->t_submit = lm_now();
 	pthread_mutex_lock(&t->mu);
-	snprintf(j->id, sizeof(j->id), "j-%s-%llu", t->id_prefix,
-		 (unsigned long long)t->next_id++);
+	if (id)
+		snprintf(j->id, sizeof(j->id), "%s", id);
+	else
+		snprintf(j->id, sizeof(j->id), "j-%s-%llu", t->id_prefix,
+			 (unsigned long long)t->next_id++);
 	j->table = t;
 	j->next = t->head;
 	t->head = j;

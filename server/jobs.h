@@ -117,6 +117,10 @@ const char *lmd_jobs_id_prefix(struct lmd_jobs *t);
 /* A new queued job with a reference for the caller (and one for the
  * table); NULL when out of memory. */
 struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec);
+/* The same with a given id (the farm: a job another node created), at
+ * most 31 bytes. */
+struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spec,
+				const char *id);
 /* Takes j out of the table (a submission the queue refused). */
 void lmd_jobs_remove(struct lmd_jobs *t, struct lmd_job *j);
 /* A new reference to the job, or NULL. */

@@ -10,6 +10,13 @@
  *             [--threads N] [--log-level debug|info|warn|error]
  *             [--http-threads N] [--max-connections N]
  *             [--max-connections-per-ip N] [--header-timeout SECONDS]
+ *             [--redis URL [--role api|worker|all] [--claim-after SECONDS]
+ *              [--max-deliveries N]]
+ *
+ * With --redis the node is part of a farm (farm.h): an api node queues
+ * jobs into the Redis stream and serves every job from Redis; a worker
+ * node takes them from the stream and renders them; all does both.
+ * Without it nothing changes: one process, the in-process queue.
  *
  * Threads: main blocks SIGTERM/SIGINT/SIGPIPE before starting anything, so
  * every thread inherits the mask, and then waits for a signal with
@@ -23,6 +30,7 @@
  * connection is one, and --max-connections counts twice (the gate's and
  * MHD's).
  */
+#include "farm.h"
 #include "gl.h"
 #include "http.h"
 #include "jobs.h"
@@ -58,6 +66,11 @@ struct options {
 	int gl_api;
 	const char *scene_dir, *web_dir;
 	int log_level;
+	const char *redis;          /* NULL: embedded */
+	struct lmd_redis_url redis_url;
+	int role_api, role_worker;
+	double claim_after;
+	int max_deliveries;
 };
 
 static pthread_t main_thread;
@@ -90,7 +103,11 @@ static void usage(FILE *f)
 		"  --http-threads N       HTTP threads, each serving many connections (default 4)\n"
 		"  --max-connections N    connections sending headers, and connections served (default 4096 each)\n"
 		"  --max-connections-per-ip N  of those, from one client address (default 256 each)\n"
-		"  --header-timeout S     seconds a request's line and headers may take (default 10)\n");
+		"  --header-timeout S     seconds a request's line and headers may take (default 10)\n"
+		"  --redis URL            join a farm: redis://[user:password@]host:port[/db] or a socket path\n"
+		"  --role api|worker|all  with --redis: serve the API, render, or both (default all)\n"
+		"  --claim-after S        with --redis: a silent worker's job is taken over after S (default 30)\n"
+		"  --max-deliveries N     with --redis: a job delivered more often ends failed (default 3)\n");
 }
 
 static int parse_size(const char *s, size_t *out)
@@ -128,7 +145,9 @@ static int parse_options(int argc, char **argv, struct options *o)
 	*o = (struct options){ .host = "127.0.0.1", .port = 8080, .render_threads = 1,
 			       .max_queued = 64, .memory_budget = (size_t)2 << 30,
 			       .max_upload = 64u << 20, .retention = 3600,
-			       .gl_api = LM_GL_AUTO, .log_level = LMD_LOG_INFO };
+			       .gl_api = LM_GL_AUTO, .log_level = LMD_LOG_INFO,
+			       .role_api = 1, .role_worker = 1, .claim_after = 30,
+			       .max_deliveries = 3 };
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		long n;
@@ -213,6 +232,33 @@ static int parse_options(int argc, char **argv, struct options *o)
 				fprintf(stderr, "lumatrixd: --gl: expected auto, egl or osmesa, got '%s'\n", v);
 				return -1;
 			}
+		} else if (!strcmp(a, "--redis")) {
+			char err[512];
+			if (lmd_redis_url_parse(v, &o->redis_url, err, sizeof(err))) {
+				fprintf(stderr, "lumatrixd: --redis: %s\n", err);
+				return -1;
+			}
+			o->redis = v;
+		} else if (!strcmp(a, "--role")) {
+			o->role_api = !strcmp(v, "api") || !strcmp(v, "all");
+			o->role_worker = !strcmp(v, "worker") || !strcmp(v, "all");
+			if (!o->role_api && !o->role_worker) {
+				fprintf(stderr, "lumatrixd: --role: expected api, worker or all, got '%s'\n", v);
+				return -1;
+			}
+		} else if (!strcmp(a, "--claim-after")) {
+			char *end;
+			o->claim_after = strtod(v, &end);
+			if (end == v || *end || !(o->claim_after > 0) || o->claim_after > 86400) {
+				fprintf(stderr, "lumatrixd: --claim-after: expected seconds in (0, 86400], got '%s'\n", v);
+				return -1;
+			}
+		} else if (!strcmp(a, "--max-deliveries")) {
+			if (parse_int(v, 1, 1000, &n)) {
+				fprintf(stderr, "lumatrixd: --max-deliveries: expected 1..1000, got '%s'\n", v);
+				return -1;
+			}
+			o->max_deliveries = (int)n;
 		} else if (!strcmp(a, "--scene-dir")) {
 			o->scene_dir = v;
 		} else if (!strcmp(a, "--web-dir")) {
@@ -238,9 +284,10 @@ static int parse_options(int argc, char **argv, struct options *o)
 int main(int argc, char **argv)
 {
 	struct options o;
-	struct lmd_queue queue = { 0 };
+	struct lmd_queue queue = { 0 }, wqueue = { 0 }; /* wqueue: a farm worker's own */
 	struct lmd_scenes *scenes = NULL;
-	struct lmd_jobs *jobs = NULL;
+	struct lmd_jobs *jobs = NULL, *wjobs = NULL;    /* wjobs: a farm worker's own */
+	struct lmd_farm_worker *farm = NULL;
 	struct lmd_workers *workers = NULL;
 	struct lmd_http *http = NULL;
 	char *index_html = NULL, path[2048], err[1024];
@@ -294,25 +341,53 @@ int main(int argc, char **argv)
 	struct lmd_scenes_config sc = { .libdir = o.scene_dir, .memory_budget = o.memory_budget,
 					.id_prefix = jobs ? lmd_jobs_id_prefix(jobs) : NULL };
 	scenes = lmd_scenes_create(&sc);
-	if (!scenes || !jobs || lmd_queue_local_init(&queue, o.max_queued)) {
+	if (!scenes || !jobs || (!o.redis && lmd_queue_local_init(&queue, o.max_queued))) {
 		lmd_log(LMD_LOG_ERROR, "out of memory", NULL);
 		goto out;
 	}
-	struct lmd_workers_config wc = { .threads = o.render_threads,
-					 .job_threads = o.job_threads,
-					 .encode_threads = o.encode_threads, .gl_api = o.gl_api,
-					 .cpu_threads = o.cpu_threads, .queue = &queue,
-					 .scenes = scenes };
-	workers = lmd_workers_start(&wc, err, sizeof(err));
-	if (!workers) {
-		lmd_log(LMD_LOG_ERROR, "cannot start render threads", "error=\"%s\"", err);
+	if (o.redis && o.role_api &&
+	    lmd_queue_redis_init(&queue, &o.redis_url, jobs, err, sizeof(err))) {
+		lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s error=\"%s\"", o.redis, err);
 		goto out;
 	}
+	if (o.redis && o.role_worker &&
+	    (!(wjobs = lmd_jobs_create(o.retention)) || lmd_queue_local_init(&wqueue, 1))) {
+		lmd_log(LMD_LOG_ERROR, "out of memory", NULL);
+		goto out;
+	}
+	if (!o.redis || o.role_worker) {
+		struct lmd_workers_config wc = { .threads = o.render_threads,
+						 .job_threads = o.job_threads,
+						 .encode_threads = o.encode_threads,
+						 .gl_api = o.gl_api, .cpu_threads = o.cpu_threads,
+						 .queue = o.redis ? &wqueue : &queue,
+						 .scenes = scenes };
+		workers = lmd_workers_start(&wc, err, sizeof(err));
+		if (!workers) {
+			lmd_log(LMD_LOG_ERROR, "cannot start render threads", "error=\"%s\"", err);
+			goto out;
+		}
+	}
+	if (o.redis && o.role_worker) {
+		struct lmd_farm_worker_config fc = { .url = &o.redis_url, .jobs = wjobs,
+						     .queue = &wqueue,
+						     .claim_after = o.claim_after,
+						     .max_deliveries = o.max_deliveries,
+						     .retention = o.retention };
+		farm = lmd_farm_worker_start(&fc, err, sizeof(err));
+		if (!farm) {
+			lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s error=\"%s\"",
+				o.redis, err);
+			goto stop_workers;
+		}
+	}
+	/* a worker-only node serves its own table (healthz, metrics, its job) */
+	int own = o.redis && !o.role_api;
 	struct lmd_http_config hc = { .host = o.host, .port = o.port,
 				      .max_upload = o.max_upload, .index_html = index_html,
 				      .index_len = index_len,
 				      .web_dir = o.web_dir ? o.web_dir : LM_SRCDIR "/server/web",
-				      .jobs = jobs, .queue = &queue,
+				      .jobs = own ? wjobs : jobs, .queue = own ? &wqueue : &queue,
 				      .scenes = scenes, .workers = workers,
 				      .threads = o.http_threads,
 				      .max_connections = o.max_connections,
@@ -327,7 +402,7 @@ int main(int argc, char **argv)
 		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
 		"result_budget=%zu queue=%s",
 		o.host, o.port, o.render_threads, o.max_queued, o.memory_budget,
-		o.result_budget, queue.ops->name);
+		o.result_budget, own ? "redis (worker)" : queue.ops->name);
 
 	for (;;) {
 		struct timespec one = { 1, 0 };
@@ -343,21 +418,32 @@ int main(int argc, char **argv)
 	rc = 0;
 	lmd_http_drain(http);
 stop_workers:
-	lmd_queue_close(&queue);
-	for (struct lmd_job *j; (j = lmd_queue_drain(&queue)) != NULL;) {
-		if (!lmd_job_finished(j)) {
-			lmd_job_finish(j, LMD_CANCELLED, "the daemon shut down", NULL);
-			lmd_log(LMD_LOG_INFO, "job cancelled by shutdown", "job=%s", j->id);
+	lmd_farm_worker_stop(farm); /* its job is left pending for another worker */
+	for (int k = 0; k < 2; k++) {
+		struct lmd_queue *q = k ? &wqueue : &queue;
+		if (!q->ops)
+			continue;
+		lmd_queue_close(q);
+		for (struct lmd_job *j; (j = lmd_queue_drain(q)) != NULL;) {
+			if (!lmd_job_finished(j)) {
+				lmd_job_finish(j, LMD_CANCELLED, "the daemon shut down", NULL);
+				lmd_log(LMD_LOG_INFO, "job cancelled by shutdown", "job=%s", j->id);
+			}
+			lmd_job_put(j);
 		}
-		lmd_job_put(j);
 	}
 	lmd_jobs_cancel_running(jobs);
+	if (wjobs)
+		lmd_jobs_cancel_running(wjobs);
 	lmd_workers_stop(workers);
 	lmd_http_stop(http);
 	lmd_log(LMD_LOG_INFO, "stopped", NULL);
 out:
 	lmd_queue_release(&queue);
+	lmd_queue_release(&wqueue);
 	lmd_jobs_destroy(jobs);
+	if (wjobs)
+		lmd_jobs_destroy(wjobs);
 	lmd_scenes_destroy(scenes);
 	free(index_html);
 	return rc;

@@ -2,7 +2,7 @@
  *
  * One fixed set of operations behind struct lmd_queue, so the daemon runs
  * the same over different backends: queue_local.c (in-process FIFO,
- * bounded) now, a Redis stream consumer group for the farm later.  The
+ * bounded) and queue_redis.c (the farm: a Redis stream consumer group).  The
  * queue holds a job reference from push until pop hands it over.
  *
  * Threads: every operation is thread-safe; pop blocks the calling render
@@ -28,6 +28,11 @@ struct lmd_queue_ops {
 	 * NULL when empty. */
 	struct lmd_job *(*drain)(void *impl);
 	void (*destroy)(void *impl);
+	/* Optional (NULL: nothing to do): DELETE of j went through
+	 * lmd_jobs_delete here; removed says the finished job was taken out
+	 * of the table, else it was cancelled.  The farm backend tells the
+	 * other nodes. */
+	void (*deleted)(void *impl, struct lmd_job *j, int removed);
 };
 
 struct lmd_queue {
@@ -58,6 +63,11 @@ static inline void lmd_queue_close(struct lmd_queue *q)
 static inline struct lmd_job *lmd_queue_drain(struct lmd_queue *q)
 {
 	return q->ops->drain(q->impl);
+}
+static inline void lmd_queue_deleted(struct lmd_queue *q, struct lmd_job *j, int removed)
+{
+	if (q->ops->deleted)
+		q->ops->deleted(q->impl, j, removed);
 }
 static inline void lmd_queue_release(struct lmd_queue *q)
 {

@@ -1,0 +1,72 @@
+/* farm.h -- lumatrixd as a farm node behind Redis (--redis URL --role).
+ *
+ * The keys (one schema, shared by both halves):
+ *   lm:stream            the job stream; consumer group lm:workers; an
+ *                        entry is {id: JOB}
+ *   lm:job:JOB           hash: spec (struct lm_jobspec, the same build on
+ *                        every node), state, stage, progress, error, stats
+ *                        (struct lm_render_stats), worker, version (of the
+ *                        latest image), deliveries, renders (final images
+ *                        stored: 1 for a done job), cancel, created
+ *   lm:job:JOB:f32       the latest image: int32 width, height, then float RGB
+ *   lm:job:JOB:exr       the final EXR
+ *   lm:jobs              sorted set of job ids by creation time
+ *   channel lm:job       JOB, published after every change of that job
+ *   channel lm:cancel    JOB, published by DELETE of a running job
+ * A finished job's keys expire after the retention time.
+ *
+ * The api half (queue_redis.c) is a queue backend (queue.h): push writes
+ * the job's hash and XADDs it; a sync thread subscribed to lm:job keeps
+ * the node's job table a mirror of Redis (creating the jobs other nodes
+ * took, applying state, stage, progress, images), so the unchanged HTTP
+ * layer serves every job, and its long-polls, streams and event feeds wake
+ * on Redis pub/sub.  DELETE goes to Redis (lmd_queue_deleted).
+ *
+ * The worker half (farm_worker.c) takes entries with XAUTOCLAIM (entries
+ * idle longer than claim_after) or XREADGROUP, renders each through the
+ * node's own job table, local queue and render threads, writes progress
+ * and images to Redis as they come, keeps its entry claimed (XCLAIM of
+ * its own entry every claim_after / 3), and XACKs only after the final
+ * image and state are stored.  A finished job is never rendered again; an
+ * entry delivered more than max_deliveries times ends failed.
+ */
+#ifndef LMD_FARM_H
+#define LMD_FARM_H
+
+#include <stddef.h>
+#include "redis_conn.h"
+
+struct lmd_jobs;
+struct lmd_queue;
+
+/* The api backend over table jobs (the mirror).  Returns 0 and fills *q,
+ * or a negative errno with err set (Redis unreachable at start). */
+int lmd_queue_redis_init(struct lmd_queue *q, const struct lmd_redis_url *url,
+			 struct lmd_jobs *jobs, char *err, size_t errlen);
+
+struct lmd_farm_worker_config {
+	const struct lmd_redis_url *url;
+	struct lmd_jobs *jobs;     /* this node's own table (not the mirror) */
+	struct lmd_queue *queue;   /* the local queue the render threads pop */
+	double claim_after;        /* seconds (0: 30) */
+	int max_deliveries;        /* (0: 3) */
+	double retention;          /* seconds a finished job's keys live */
+};
+
+struct lmd_farm_metrics {
+	long jobs_taken, jobs_done, jobs_failed, claims, deliveries_exceeded;
+};
+
+struct lmd_farm_worker;
+/* Starts the worker threads.  NULL with err set. */
+struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_config *c, char *err,
+					      size_t errlen);
+/* Stops taking entries; a job still rendering is cancelled here and left
+ * pending in the stream for another worker.  Joins the threads, frees. */
+void lmd_farm_worker_stop(struct lmd_farm_worker *w);
+void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics *m);
+
+#define LMD_FARM_STREAM "lm:stream"
+#define LMD_FARM_GROUP "lm:workers"
+
+#endif

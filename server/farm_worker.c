@@ -1,0 +1,417 @@
+/* farm_worker.c -- the farm's worker half (farm.h): takes job entries
+ * from the Redis stream, renders each through this node's job table,
+ * local queue and render threads, and stores its progress, images and
+ * final state in Redis before acknowledging the entry.
+ *
+ * Threads: the take thread owns one connection (XAUTOCLAIM, XREADGROUP
+ * blocking at most 1 s so a stop is seen, then the job's writes while it
+ * watches the job with lmd_job_wait_change); the cancel thread owns one
+ * subscribed to lm:cancel and cancels the named job if it runs here.  One
+ * job at a time per node.  The consumer name is host:pid.
+ *
+ * Guarantees: XACK only after the final image (f32 and EXR) and state are
+ * stored; a crash before leaves the entry pending, and another worker
+ * takes it over after claim_after seconds of silence (the take thread
+ * re-claims its own entry every claim_after / 3).  A job whose stored
+ * state is already final is acknowledged and not rendered; the final
+ * write is one script that stores only if no other worker stored first,
+ * so a job ends done once even if a slow worker was presumed dead.
+ */
+#include "farm.h"
+#include "image.h"
+#include "jobs.h"
+#include "log.h"
+#include "queue.h"
+#include "util.h"
+
+#include <errno.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+struct lmd_farm_worker {
+	struct lmd_farm_worker_config c;
+	struct lmd_redis_url url;
+	struct lmd_redis r, sub;
+	char me[300];
+	atomic_int stop;
+	pthread_t take, cancel;
+	int take_started, cancel_started;
+	atomic_long taken, done, failed, claims, exceeded;
+};
+
+static const char *str_of(const redisReply *r)
+{
+	return r && r->type == REDIS_REPLY_STRING ? r->str : NULL;
+}
+
+static void reply_free(redisReply *r)
+{
+	if (r)
+		freeReplyObject(r);
+}
+
+static void publish(struct lmd_farm_worker *w, const char *id)
+{
+	reply_free(lmd_redis_cmd(&w->r, "PUBLISH lm:job %s", id));
+}
+
+/* Stores a job's end that never rendered (cancelled before, or over its
+ * deliveries) unless one is stored already. */
+static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char *state,
+			   const char *error)
+{
+	static const char lua[] =
+		"local s = redis.call('HGET', KEYS[1], 'state') "
+		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
+		"redis.call('EXPIRE', KEYS[1], ARGV[3]) return 1";
+	char ttl[32];
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	char key[96];
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
+	publish(w, id);
+}
+
+static void ack(struct lmd_farm_worker *w, const char *entry)
+{
+	reply_free(lmd_redis_cmd(&w->r, "XACK " LMD_FARM_STREAM " " LMD_FARM_GROUP " %s", entry));
+}
+
+static void store_image(struct lmd_farm_worker *w, const char *id, const struct lm_image *img,
+			unsigned long long version)
+{
+	size_t n = (size_t)img->width * img->height * 3 * sizeof(float);
+	char *buf = malloc(8 + n);
+	if (!buf)
+		return; /* a skipped progressive version is harmless */
+	int32_t wh[2] = { img->width, img->height };
+	memcpy(buf, wh, 8);
+	memcpy(buf + 8, img->rgb, n);
+	reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:f32 %b", id, buf, 8 + n));
+	reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s version %llu", id, version));
+	free(buf);
+}
+
+/* Renders job id of entry here; stores everything, then XACKs.  Returns
+ * with the entry unacknowledged when stopping. */
+static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
+		   const struct lm_jobspec *spec, unsigned long long base)
+{
+	struct lmd_job *j = lmd_jobs_add_as(w->c.jobs, spec, id);
+	if (!j)
+		return;
+	if (lmd_queue_push(w->c.queue, j)) {
+		lmd_jobs_remove(w->c.jobs, j);
+		lmd_job_put(j);
+		return;
+	}
+	reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s state running stage load progress 0 "
+					"worker %s error %s",
+				 id, w->me, ""));
+	publish(w, id);
+	lmd_log(LMD_LOG_INFO, "farm job taken", "job=%s entry=%s worker=%s", id, entry, w->me);
+	double claim = w->c.claim_after > 0 ? w->c.claim_after : 30, last_claim = lm_now();
+	uint64_t seq = 0, last_v = 0;
+	char stage[16] = "";
+	double progress = -1;
+	int stopped = 0;
+	for (;;) {
+		seq = lmd_job_wait_change(j, seq, 0.25);
+		if (atomic_load(&w->stop) && !stopped) {
+			stopped = 1;
+			lmd_job_cancel(j);
+		}
+		pthread_mutex_lock(&j->mu);
+		int fin = j->state >= LMD_DONE;
+		int changed = strcmp(stage, j->stage) || j->progress != progress;
+		snprintf(stage, sizeof(stage), "%s", j->stage);
+		progress = j->progress;
+		pthread_mutex_unlock(&j->mu);
+		if (stopped) {
+			if (fin)
+				break;
+			continue;
+		}
+		struct lmd_frame *f = lmd_job_frame(j);
+		if (f && f->version > last_v && !fin) {
+			store_image(w, id, f->img, base + f->version);
+			last_v = f->version;
+			changed = 1;
+		}
+		lmd_frame_put(f);
+		if (fin)
+			break;
+		if (changed) {
+			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s stage %s progress %.6f", id,
+						 stage, progress));
+			publish(w, id);
+		}
+		if (lm_now() - last_claim > claim / 3) {
+			/* resets the entry's idle time: nobody takes it over */
+			reply_free(lmd_redis_cmd(&w->r, "XCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
+							" %s 0 %s JUSTID",
+						 w->me, entry));
+			redisReply *c = lmd_redis_cmd(&w->r, "HGET lm:job:%s cancel", id);
+			if (str_of(c) && !strcmp(c->str, "1"))
+				lmd_job_cancel(j);
+			reply_free(c);
+			last_claim = lm_now();
+		}
+	}
+	if (stopped) { /* left pending: another worker renders it */
+		lmd_log(LMD_LOG_INFO, "farm job left for another worker", "job=%s", id);
+		goto out;
+	}
+	/* the end: the final image, then the state, then XACK */
+	pthread_mutex_lock(&j->mu);
+	enum lmd_job_state s = j->state;
+	char error[512];
+	snprintf(error, sizeof(error), "%s", j->error);
+	struct lm_render_stats st = j->stats;
+	int has_stats = j->has_stats;
+	pthread_mutex_unlock(&j->mu);
+	struct lmd_frame *f = lmd_job_frame(j);
+	unsigned long long v = base + (f ? f->version : 0);
+	if (f && s == LMD_DONE) {
+		char err[256];
+		size_t len = 0;
+		const void *exr = lmd_frame_exr(f, &len, err, sizeof(err));
+		store_image(w, id, f->img, v);
+		if (exr)
+			reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:exr %b", id, exr, len));
+	}
+	lmd_frame_put(f);
+	static const char lua[] =
+		"local s = redis.call('HGET', KEYS[1], 'state') "
+		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2], "
+		"  'stats', ARGV[3], 'version', ARGV[4], 'progress', ARGV[5]) "
+		"if ARGV[1] == 'done' then redis.call('HINCRBY', KEYS[1], 'renders', 1) end "
+		"redis.call('EXPIRE', KEYS[1], ARGV[6]) "
+		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) "
+		"redis.call('EXPIRE', KEYS[1] .. ':exr', ARGV[6]) return 1";
+	char key[96], vs[32], ttl[32], ps[32];
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	snprintf(vs, sizeof(vs), "%llu", v);
+	snprintf(ps, sizeof(ps), "%.6f", s == LMD_DONE ? 1.0 : progress);
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	const char *argv[] = { "EVAL", lua, "1", key, lmd_job_state_name(s), error,
+			       (const char *)&st, vs, ps, ttl };
+	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(argv[4]), strlen(error),
+			  has_stats ? sizeof(st) : 0, strlen(vs), strlen(ps), strlen(ttl) };
+	redisReply *r = lmd_redis_cmdv(&w->r, 10, argv, lens);
+	int stored = r && r->type == REDIS_REPLY_INTEGER && r->integer == 1;
+	reply_free(r);
+	publish(w, id);
+	ack(w, entry);
+	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
+	lmd_log(LMD_LOG_INFO, "farm job ended", "job=%s state=%s stored=%d", id,
+		lmd_job_state_name(s), stored);
+out:
+	lmd_jobs_remove(w->c.jobs, j);
+	lmd_job_put(j);
+}
+
+/* One entry (stream id entry, job id): decides whether to render it. */
+static void handle(struct lmd_farm_worker *w, const char *entry, const char *id)
+{
+	atomic_fetch_add(&w->taken, 1);
+	redisReply *r = lmd_redis_cmd(&w->r, "HMGET lm:job:%s state cancel spec version", id);
+	if (!r)
+		return; /* stopping */
+	const char *state = r->type == REDIS_REPLY_ARRAY && r->elements == 4
+				    ? str_of(r->element[0]) : NULL;
+	if (!state || !strcmp(state, "done") || !strcmp(state, "failed") ||
+	    !strcmp(state, "cancelled")) {
+		/* gone, or finished already: never rendered twice */
+		ack(w, entry);
+		goto out;
+	}
+	redisReply *d = lmd_redis_cmd(&w->r, "HINCRBY lm:job:%s deliveries 1", id);
+	long long n = d && d->type == REDIS_REPLY_INTEGER ? d->integer : 0;
+	reply_free(d);
+	int max = w->c.max_deliveries > 0 ? w->c.max_deliveries : 3;
+	const char *cancel = str_of(r->element[1]), *spec = str_of(r->element[2]);
+	if (cancel && !strcmp(cancel, "1")) {
+		end_unrendered(w, id, "cancelled", "");
+	} else if (n > max) {
+		char why[160];
+		snprintf(why, sizeof(why),
+			 "delivered %lld times, over --max-deliveries %d (its workers kept dying)",
+			 n, max);
+		atomic_fetch_add(&w->exceeded, 1);
+		end_unrendered(w, id, "failed", why);
+		lmd_log(LMD_LOG_WARN, "farm job over its deliveries", "job=%s deliveries=%lld", id, n);
+	} else if (!spec || r->element[2]->len != sizeof(struct lm_jobspec)) {
+		end_unrendered(w, id, "failed", "the job's spec is from another build of lumatrixd");
+	} else {
+		struct lm_jobspec js;
+		memcpy(&js, spec, sizeof(js));
+		const char *vs = str_of(r->element[3]);
+		render(w, entry, id, &js, vs ? strtoull(vs, NULL, 10) : 0);
+		goto out;
+	}
+	ack(w, entry);
+out:
+	reply_free(r);
+}
+
+/* The first entry of a list [[id, [k, v, ...]], ...] with field id, or 0. */
+static int first_entry(const redisReply *list, char *entry, size_t elen, char *id, size_t idlen)
+{
+	if (!list || list->type != REDIS_REPLY_ARRAY || !list->elements)
+		return 0;
+	const redisReply *e = list->element[0];
+	if (e->type != REDIS_REPLY_ARRAY || e->elements != 2 || !str_of(e->element[0]))
+		return 0;
+	snprintf(entry, elen, "%s", e->element[0]->str);
+	const redisReply *kv = e->element[1];
+	id[0] = 0;
+	if (kv->type == REDIS_REPLY_ARRAY)
+		for (size_t i = 0; i + 1 < kv->elements; i += 2)
+			if (str_of(kv->element[i]) && !strcmp(kv->element[i]->str, "id") &&
+			    str_of(kv->element[i + 1]))
+				snprintf(id, idlen, "%s", kv->element[i + 1]->str);
+	return 1;
+}
+
+static void *take_main(void *arg)
+{
+	struct lmd_farm_worker *w = arg;
+	long long idle_ms = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
+	char entry[64], id[64];
+	while (!atomic_load(&w->stop)) {
+		int got = 0;
+		redisReply *r = lmd_redis_cmd(&w->r, "XAUTOCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
+						     " %s %lld 0-0 COUNT 1",
+					      w->me, idle_ms);
+		if (!r)
+			break;
+		if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 &&
+		    first_entry(r->element[1], entry, sizeof(entry), id, sizeof(id))) {
+			got = 1;
+			atomic_fetch_add(&w->claims, 1);
+			lmd_log(LMD_LOG_INFO, "farm entry taken over", "entry=%s job=%s", entry, id);
+		} else if (r->type == REDIS_REPLY_ERROR && strstr(r->str, "NOGROUP")) {
+			reply_free(lmd_redis_cmd(&w->r, "XGROUP CREATE " LMD_FARM_STREAM
+							" " LMD_FARM_GROUP " 0 MKSTREAM"));
+		}
+		reply_free(r);
+		if (!got) {
+			r = lmd_redis_cmd(&w->r, "XREADGROUP GROUP " LMD_FARM_GROUP " %s COUNT 1 "
+						 "BLOCK 1000 STREAMS " LMD_FARM_STREAM " >",
+					  w->me);
+			if (!r)
+				break;
+			if (r->type == REDIS_REPLY_ARRAY && r->elements == 1 &&
+			    r->element[0]->type == REDIS_REPLY_ARRAY && r->element[0]->elements == 2)
+				got = first_entry(r->element[0]->element[1], entry, sizeof(entry), id,
+						  sizeof(id));
+			else if (r->type == REDIS_REPLY_ERROR)
+				lmd_redis_backoff(4); /* NOGROUP after a restart: made above */
+			reply_free(r);
+		}
+		if (got && id[0])
+			handle(w, entry, id);
+		else if (got) /* an entry with no job id: nothing to render */
+			ack(w, entry);
+	}
+	return NULL;
+}
+
+static void *cancel_main(void *arg)
+{
+	struct lmd_farm_worker *w = arg;
+	while (!atomic_load(&w->stop)) {
+		redisReply *r = lmd_redis_cmd(&w->sub, "SUBSCRIBE lm:cancel");
+		if (!r)
+			break;
+		reply_free(r);
+		while ((r = lmd_redis_read(&w->sub)) != NULL) {
+			if (r->type == REDIS_REPLY_ARRAY && r->elements == 3 && str_of(r->element[2])) {
+				struct lmd_job *j = lmd_jobs_get(w->c.jobs, r->element[2]->str);
+				if (j) {
+					lmd_job_cancel(j);
+					lmd_log(LMD_LOG_INFO, "farm job cancelled", "job=%s", j->id);
+					lmd_job_put(j);
+				}
+			}
+			reply_free(r);
+			if (atomic_load(&w->stop))
+				break;
+		}
+	}
+	return NULL;
+}
+
+struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_config *c, char *err,
+					      size_t errlen)
+{
+	struct lmd_farm_worker *w = calloc(1, sizeof(*w));
+	if (!w) {
+		snprintf(err, errlen, "out of memory");
+		return NULL;
+	}
+	w->c = *c;
+	w->url = *c->url;
+	w->c.url = &w->url;
+	char host[256] = "localhost";
+	gethostname(host, sizeof(host) - 1);
+	snprintf(w->me, sizeof(w->me), "%s:%ld", host, (long)getpid());
+	lmd_redis_init(&w->r, &w->url, &w->stop);
+	lmd_redis_init(&w->sub, &w->url, &w->stop);
+	if (lmd_redis_connect(&w->r, err, errlen))
+		goto fail;
+	redisReply *r = redisCommand(w->r.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
+					     " 0 MKSTREAM");
+	reply_free(r);
+	if (pthread_create(&w->take, NULL, take_main, w))
+		goto fail_thread;
+	w->take_started = 1;
+	if (pthread_create(&w->cancel, NULL, cancel_main, w))
+		goto fail_thread;
+	w->cancel_started = 1;
+	return w;
+fail_thread:
+	snprintf(err, errlen, "cannot start the farm threads");
+fail:
+	lmd_farm_worker_stop(w);
+	return NULL;
+}
+
+void lmd_farm_worker_stop(struct lmd_farm_worker *w)
+{
+	if (!w)
+		return;
+	atomic_store(&w->stop, 1);
+	if (w->cancel_started) { /* a message wakes the subscriber */
+		struct lmd_redis p;
+		lmd_redis_init(&p, &w->url, NULL);
+		reply_free(lmd_redis_cmd_once(&p, "PUBLISH lm:cancel %s", ""));
+		lmd_redis_close(&p);
+	}
+	if (w->take_started)
+		pthread_join(w->take, NULL);
+	if (w->cancel_started)
+		pthread_join(w->cancel, NULL);
+	lmd_redis_close(&w->r);
+	lmd_redis_close(&w->sub);
+	free(w);
+}
+
+void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics *m)
+{
+	memset(m, 0, sizeof(*m));
+	if (!w)
+		return;
+	m->jobs_taken = atomic_load(&w->taken);
+	m->jobs_done = atomic_load(&w->done);
+	m->jobs_failed = atomic_load(&w->failed);
+	m->claims = atomic_load(&w->claims);
+	m->deliveries_exceeded = atomic_load(&w->exceeded);
+}

@@ -1,0 +1,323 @@
+/* queue_redis.c -- the farm's api backend (farm.h): submissions into the
+ * Redis stream, and the node's job table kept a mirror of Redis.
+ *
+ * Threads: HTTP threads call push and deleted, sharing one connection
+ * under q->mu, one attempt each (a handler never waits out a Redis
+ * restart: the submission gets 503).  The sync thread owns two more
+ * connections: one subscribed to lm:job, one for reading jobs.  It is
+ * woken by messages only (never polls); after every (re)subscription it
+ * reads every job in lm:jobs once, so changes published while it was
+ * disconnected are not missed.
+ */
+#include "farm.h"
+#include "image.h"
+#include "jobs.h"
+#include "log.h"
+#include "queue.h"
+
+#include <errno.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+struct seen {
+	char id[32];
+	unsigned long long version;
+};
+
+struct rq {
+	struct lmd_jobs *jobs;
+	pthread_mutex_t mu;         /* guards cmd */
+	struct lmd_redis cmd;
+	struct lmd_redis sub, rd;   /* the sync thread's */
+	atomic_int stop;
+	pthread_t thread;
+	int started;
+	struct seen *seen;          /* image version applied per job (sync thread only) */
+	size_t nseen, capseen;
+};
+
+static struct seen *seen_of(struct rq *q, const char *id)
+{
+	for (size_t i = 0; i < q->nseen; i++)
+		if (!strcmp(q->seen[i].id, id))
+			return &q->seen[i];
+	if (q->nseen == q->capseen) {
+		size_t cap = q->capseen ? q->capseen * 2 : 64;
+		struct seen *s = realloc(q->seen, cap * sizeof(*s));
+		if (!s)
+			return NULL;
+		q->seen = s;
+		q->capseen = cap;
+	}
+	struct seen *s = &q->seen[q->nseen++];
+	snprintf(s->id, sizeof(s->id), "%s", id);
+	s->version = 0;
+	return s;
+}
+
+static enum lmd_job_state state_parse(const char *s)
+{
+	for (int i = 0; i < LMD_NSTATES; i++)
+		if (!strcmp(s, lmd_job_state_name((enum lmd_job_state)i)))
+			return (enum lmd_job_state)i;
+	return LMD_QUEUED;
+}
+
+static const char *str_of(const redisReply *r)
+{
+	return r && r->type == REDIS_REPLY_STRING ? r->str : NULL;
+}
+
+/* Applies lm:job:ID to the mirror, creating the job if this node has not
+ * seen it. */
+static void sync_one(struct rq *q, const char *id)
+{
+	redisReply *r = lmd_redis_cmd(&q->rd,
+				      "HMGET lm:job:%s spec state stage progress error version stats",
+				      id);
+	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 7)
+		goto out;
+	redisReply **e = r->element;
+	const char *state_s = str_of(e[1]);
+	if (!state_s || !str_of(e[0]) || e[0]->len != sizeof(struct lm_jobspec))
+		goto out; /* gone (expired, deleted) or from another build */
+	struct lmd_job *j = lmd_jobs_get(q->jobs, id);
+	if (!j) {
+		struct lm_jobspec spec;
+		memcpy(&spec, e[0]->str, sizeof(spec));
+		j = lmd_jobs_add_as(q->jobs, &spec, id);
+		if (!j)
+			goto out;
+	}
+	enum lmd_job_state s = state_parse(state_s);
+	pthread_mutex_lock(&j->mu);
+	enum lmd_job_state mine = j->state;
+	double mine_progress = j->progress;
+	char mine_stage[16];
+	snprintf(mine_stage, sizeof(mine_stage), "%s", j->stage);
+	pthread_mutex_unlock(&j->mu);
+	if (mine >= LMD_DONE)
+		goto put; /* finished here already */
+	if (s != LMD_QUEUED && s != LMD_CANCELLED && mine == LMD_QUEUED)
+		lmd_job_start(j);
+	const char *stage = str_of(e[2]);
+	double progress = str_of(e[3]) ? atof(e[3]->str) : 0;
+	if (s == LMD_RUNNING && stage && (strcmp(stage, mine_stage) || progress > mine_progress))
+		lmd_job_stage(j, stage, progress);
+	unsigned long long v = str_of(e[5]) ? strtoull(e[5]->str, NULL, 10) : 0;
+	struct seen *sn = seen_of(q, id);
+	if (sn && v > sn->version) {
+		redisReply *f = lmd_redis_cmd(&q->rd, "GET lm:job:%s:f32", id);
+		if (f && f->type == REDIS_REPLY_STRING && f->len >= 8) {
+			int32_t wh[2];
+			memcpy(wh, f->str, 8);
+			struct lm_image img = { .width = wh[0], .height = wh[1] };
+			if (wh[0] > 0 && wh[1] > 0 &&
+			    f->len == 8 + (size_t)wh[0] * wh[1] * 3 * sizeof(float)) {
+				img.rgb = (float *)(void *)(f->str + 8);
+				lmd_job_publish(j, &img, s == LMD_DONE);
+				sn->version = v;
+			}
+		}
+		if (f)
+			freeReplyObject(f);
+	}
+	if (s >= LMD_DONE) {
+		struct lm_render_stats st;
+		int has = str_of(e[6]) && e[6]->len == sizeof(st);
+		if (has)
+			memcpy(&st, e[6]->str, sizeof(st));
+		const char *err = str_of(e[4]);
+		lmd_job_finish(j, s, err && *err ? err : NULL, has ? &st : NULL);
+	}
+put:
+	lmd_job_put(j);
+out:
+	if (r)
+		freeReplyObject(r);
+}
+
+static void sync_all(struct rq *q)
+{
+	redisReply *r = lmd_redis_cmd(&q->rd, "ZRANGE lm:jobs 0 -1");
+	if (r && r->type == REDIS_REPLY_ARRAY)
+		for (size_t i = 0; i < r->elements && !atomic_load(&q->stop); i++)
+			if (str_of(r->element[i]))
+				sync_one(q, r->element[i]->str);
+	if (r)
+		freeReplyObject(r);
+}
+
+static void *sync_main(void *arg)
+{
+	struct rq *q = arg;
+	while (!atomic_load(&q->stop)) {
+		redisReply *r = lmd_redis_cmd(&q->sub, "SUBSCRIBE lm:job");
+		if (!r)
+			break; /* stopping */
+		freeReplyObject(r);
+		sync_all(q);
+		while ((r = lmd_redis_read(&q->sub)) != NULL) {
+			if (r->type == REDIS_REPLY_ARRAY && r->elements == 3 &&
+			    str_of(r->element[2]) && r->element[2]->str[0])
+				sync_one(q, r->element[2]->str);
+			freeReplyObject(r);
+			if (atomic_load(&q->stop))
+				break;
+		}
+		if (!atomic_load(&q->stop))
+			lmd_log(LMD_LOG_WARN, "redis subscription lost; reconnecting", NULL);
+	}
+	return NULL;
+}
+
+static int rq_push(void *impl, struct lmd_job *j)
+{
+	struct rq *q = impl;
+	int rc = -EIO;
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = lmd_redis_cmd_once(&q->cmd, "HSET lm:job:%s spec %b state queued stage queued "
+						    "created %.3f",
+					   j->id, (const char *)&j->spec, sizeof(j->spec),
+					   j->created);
+	if (!r || r->type == REDIS_REPLY_ERROR)
+		goto out;
+	freeReplyObject(r);
+	r = lmd_redis_cmd_once(&q->cmd, "ZADD lm:jobs %.3f %s", j->created, j->id);
+	if (!r)
+		goto out;
+	freeReplyObject(r);
+	r = lmd_redis_cmd_once(&q->cmd, "XADD " LMD_FARM_STREAM " * id %s", j->id);
+	if (!r || r->type == REDIS_REPLY_ERROR)
+		goto out;
+	freeReplyObject(r);
+	r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", j->id);
+	rc = 0;
+out:
+	if (r)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+	if (rc)
+		lmd_log(LMD_LOG_WARN, "cannot queue the job in redis", "job=%s", j->id);
+	return rc;
+}
+
+/* DELETE: a removed (finished) job's keys go; a cancelled one is marked
+ * (a still-queued one ends cancelled at once, atomically against a worker
+ * taking it) and every worker told. */
+static void rq_deleted(void *impl, struct lmd_job *j, int removed)
+{
+	struct rq *q = impl;
+	static const char cancel_lua[] =
+		"redis.call('HSET', KEYS[1], 'cancel', '1') "
+		"if redis.call('HGET', KEYS[1], 'state') == 'queued' then "
+		"  redis.call('HSET', KEYS[1], 'state', 'cancelled', 'stage', 'cancelled') end "
+		"redis.call('PUBLISH', 'lm:cancel', ARGV[1]) "
+		"redis.call('PUBLISH', 'lm:job', ARGV[1]) return 1";
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = removed ? lmd_redis_cmd_once(&q->cmd, "DEL lm:job:%s lm:job:%s:f32 "
+							      "lm:job:%s:exr",
+						     j->id, j->id, j->id)
+				: lmd_redis_cmd_once(&q->cmd, "EVAL %s 1 lm:job:%s %s", cancel_lua,
+						     j->id, j->id);
+	if (r)
+		freeReplyObject(r);
+	if (removed && (r = lmd_redis_cmd_once(&q->cmd, "ZREM lm:jobs %s", j->id)) != NULL)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+}
+
+static struct lmd_job *rq_pop(void *impl)
+{
+	(void)impl; /* an api node renders nothing */
+	return NULL;
+}
+
+static size_t rq_length(void *impl)
+{
+	struct rq *q = impl;
+	size_t n = 0;
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = lmd_redis_cmd_once(&q->cmd, "XLEN " LMD_FARM_STREAM);
+	if (r && r->type == REDIS_REPLY_INTEGER)
+		n = (size_t)r->integer;
+	if (r)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+	return n;
+}
+
+static void rq_close(void *impl)
+{
+	struct rq *q = impl;
+	atomic_store(&q->stop, 1);
+	pthread_mutex_lock(&q->mu); /* wakes the subscriber */
+	redisReply *r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", "");
+	if (r)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+}
+
+static struct lmd_job *rq_drain(void *impl)
+{
+	(void)impl; /* queued jobs stay in Redis for the workers */
+	return NULL;
+}
+
+static void rq_destroy(void *impl)
+{
+	struct rq *q = impl;
+	if (q->started) {
+		rq_close(q);
+		if (q->sub.c) /* unblocks a read when Redis is unreachable */
+			redisFree(q->sub.c), q->sub.c = NULL;
+		pthread_join(q->thread, NULL);
+	}
+	lmd_redis_close(&q->cmd);
+	lmd_redis_close(&q->sub);
+	lmd_redis_close(&q->rd);
+	pthread_mutex_destroy(&q->mu);
+	free(q->seen);
+	free(q);
+}
+
+static const struct lmd_queue_ops redis_ops = {
+	.name = "redis", .push = rq_push, .pop = rq_pop, .length = rq_length,
+	.close = rq_close, .drain = rq_drain, .destroy = rq_destroy, .deleted = rq_deleted,
+};
+
+int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
+			 struct lmd_jobs *jobs, char *err, size_t errlen)
+{
+	struct rq *q = calloc(1, sizeof(*q));
+	if (!q) {
+		snprintf(err, errlen, "out of memory");
+		return -ENOMEM;
+	}
+	q->jobs = jobs;
+	pthread_mutex_init(&q->mu, NULL);
+	lmd_redis_init(&q->cmd, url, NULL);
+	lmd_redis_init(&q->sub, url, &q->stop);
+	lmd_redis_init(&q->rd, url, &q->stop);
+	if (lmd_redis_connect(&q->cmd, err, errlen)) {
+		rq_destroy(q);
+		return -EIO;
+	}
+	/* the group exists before the first entry, so no worker misses one */
+	redisReply *r = redisCommand(q->cmd.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
+						" 0 MKSTREAM");
+	if (r)
+		freeReplyObject(r);
+	if (pthread_create(&q->thread, NULL, sync_main, q)) {
+		snprintf(err, errlen, "cannot start the sync thread");
+		rq_destroy(q);
+		return -EAGAIN;
+	}
+	q->started = 1;
+	out->ops = &redis_ops;
+	out->impl = q;
+	return 0;
+}

@@ -1,0 +1,218 @@
+/* redis_conn.c -- see redis_conn.h. */
+#include "redis_conn.h"
+#include "log.h"
+
+#include <errno.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+atomic_long lmd_redis_reconnects;
+atomic_int lmd_redis_up = 1;
+
+int lmd_redis_url_parse(const char *url, struct lmd_redis_url *out, char *err, size_t errlen)
+{
+	memset(out, 0, sizeof(*out));
+	out->port = 6379;
+	if (url[0] == '/') {
+		if (strlen(url) >= sizeof(out->host))
+			goto bad;
+		out->unix_socket = 1;
+		snprintf(out->host, sizeof(out->host), "%s", url);
+		return 0;
+	}
+	if (strncmp(url, "redis://", 8))
+		goto bad;
+	const char *p = url + 8, *at = strrchr(p, '@');
+	if (at) {
+		const char *colon = memchr(p, ':', (size_t)(at - p));
+		if (!colon) { /* redis://password@host */
+			if ((size_t)(at - p) >= sizeof(out->password))
+				goto bad;
+			memcpy(out->password, p, (size_t)(at - p));
+		} else {
+			if ((size_t)(colon - p) >= sizeof(out->user) ||
+			    (size_t)(at - colon - 1) >= sizeof(out->password))
+				goto bad;
+			memcpy(out->user, p, (size_t)(colon - p));
+			memcpy(out->password, colon + 1, (size_t)(at - colon - 1));
+		}
+		p = at + 1;
+	}
+	const char *slash = strchr(p, '/'), *end = slash ? slash : p + strlen(p);
+	const char *colon = memchr(p, ':', (size_t)(end - p));
+	const char *hend = colon ? colon : end;
+	if (hend == p || (size_t)(hend - p) >= sizeof(out->host))
+		goto bad;
+	memcpy(out->host, p, (size_t)(hend - p));
+	if (colon) {
+		char *e;
+		long port = strtol(colon + 1, &e, 10);
+		if (e != end || port < 1 || port > 65535)
+			goto bad;
+		out->port = (int)port;
+	}
+	if (slash && slash[1]) {
+		char *e;
+		long db = strtol(slash + 1, &e, 10);
+		if (*e || db < 0 || db > 1000000)
+			goto bad;
+		out->db = (int)db;
+	}
+	return 0;
+bad:
+	snprintf(err, errlen,
+		 "expected redis://[user:password@]host:port[/db] or a socket path, got '%s'", url);
+	return -EINVAL;
+}
+
+void lmd_redis_init(struct lmd_redis *r, const struct lmd_redis_url *url, const atomic_int *stop)
+{
+	memset(r, 0, sizeof(*r));
+	r->url = *url;
+	r->stop = stop;
+}
+
+void lmd_redis_close(struct lmd_redis *r)
+{
+	if (r->c)
+		redisFree(r->c);
+	r->c = NULL;
+}
+
+int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen)
+{
+	if (r->c)
+		return 0;
+	struct timeval tv = { 2, 0 };
+	redisContext *c = r->url.unix_socket ? redisConnectUnixWithTimeout(r->url.host, tv)
+					     : redisConnectWithTimeout(r->url.host, r->url.port, tv);
+	if (!c || c->err) {
+		snprintf(err, errlen, "cannot reach redis at %s:%d: %s", r->url.host, r->url.port,
+			 c ? c->errstr : "out of memory");
+		goto fail;
+	}
+	redisReply *rep = NULL;
+	if (r->url.password[0]) {
+		rep = r->url.user[0] ? redisCommand(c, "AUTH %s %s", r->url.user, r->url.password)
+				     : redisCommand(c, "AUTH %s", r->url.password);
+		if (!rep || rep->type == REDIS_REPLY_ERROR) {
+			snprintf(err, errlen, "redis AUTH: %s", rep ? rep->str : c->errstr);
+			goto fail_reply;
+		}
+		freeReplyObject(rep);
+	}
+	if (r->url.db) {
+		rep = redisCommand(c, "SELECT %d", r->url.db);
+		if (!rep || rep->type == REDIS_REPLY_ERROR) {
+			snprintf(err, errlen, "redis SELECT: %s", rep ? rep->str : c->errstr);
+			goto fail_reply;
+		}
+		freeReplyObject(rep);
+	}
+	r->c = c;
+	atomic_store(&lmd_redis_up, 1);
+	return 0;
+fail_reply:
+	if (rep)
+		freeReplyObject(rep);
+fail:
+	if (c)
+		redisFree(c);
+	atomic_store(&lmd_redis_up, 0);
+	return -EIO;
+}
+
+void lmd_redis_backoff(int attempt)
+{
+	long ms = 50L << (attempt < 6 ? attempt : 6);
+	if (ms > 2000)
+		ms = 2000;
+	struct timespec ts = { ms / 1000, (ms % 1000) * 1000000L };
+	nanosleep(&ts, NULL);
+}
+
+/* One attempt: connect if needed, send, read.  NULL on I/O failure (the
+ * connection is then closed). */
+static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int argc,
+			   const char **argv, const size_t *lens)
+{
+	char err[256];
+	int was_down = !r->c;
+	if (lmd_redis_connect(r, err, sizeof(err)))
+		return NULL;
+	if (was_down)
+		atomic_fetch_add(&lmd_redis_reconnects, 1);
+	redisReply *rep = fmt ? redisvCommand(r->c, fmt, ap)
+			      : redisCommandArgv(r->c, argc, argv, lens);
+	if (!rep) {
+		atomic_store(&lmd_redis_up, 0);
+		lmd_redis_close(r);
+	}
+	return rep;
+}
+
+static redisReply *retrying(struct lmd_redis *r, const char *fmt, va_list ap, int argc,
+			    const char **argv, const size_t *lens)
+{
+	for (int n = 0;; n++) {
+		va_list aq;
+		if (fmt)
+			va_copy(aq, ap);
+		redisReply *rep = attempt(r, fmt, aq, argc, argv, lens);
+		if (fmt)
+			va_end(aq);
+		if (rep)
+			return rep;
+		if (r->stop && atomic_load(r->stop))
+			return NULL;
+		if (n == 0)
+			lmd_log(LMD_LOG_WARN, "redis unreachable; retrying with backoff", NULL);
+		lmd_redis_backoff(n);
+		if (r->stop && atomic_load(r->stop))
+			return NULL;
+	}
+}
+
+redisReply *lmd_redis_cmd(struct lmd_redis *r, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	redisReply *rep = retrying(r, fmt, ap, 0, NULL, NULL);
+	va_end(ap);
+	return rep;
+}
+
+redisReply *lmd_redis_cmdv(struct lmd_redis *r, int argc, const char **argv, const size_t *lens)
+{
+	va_list ap;
+	memset(&ap, 0, sizeof(ap));
+	return retrying(r, NULL, ap, argc, argv, lens);
+}
+
+redisReply *lmd_redis_cmd_once(struct lmd_redis *r, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	redisReply *rep = attempt(r, fmt, ap, 0, NULL, NULL);
+	va_end(ap);
+	if (!rep) { /* a connection dropped since the last command: one more try */
+		va_start(ap, fmt);
+		rep = attempt(r, fmt, ap, 0, NULL, NULL);
+		va_end(ap);
+	}
+	return rep;
+}
+
+redisReply *lmd_redis_read(struct lmd_redis *r)
+{
+	void *rep = NULL;
+	if (!r->c || redisGetReply(r->c, &rep) != REDIS_OK) {
+		atomic_store(&lmd_redis_up, 0);
+		lmd_redis_close(r);
+		return NULL;
+	}
+	return rep;
+}

@@ -1,0 +1,60 @@
+/* redis_conn.h -- one blocking hiredis connection to the farm's Redis,
+ * with its URL, reconnection and backoff.
+ *
+ * URL: redis://[user:password@]host:port[/db], or a unix socket path
+ * (anything starting with '/').  A connection belongs to one thread at a
+ * time (callers that share one hold their own mutex).  When a command
+ * fails on I/O (Redis restarted, network gone) the connection is dropped
+ * and made again: lmd_redis_cmd retries, sleeping 50 ms doubling up to 2 s
+ * between attempts (never spinning), until it gets a reply or the stop
+ * flag it was given is set; lmd_redis_cmd_once tries one reconnect at
+ * most, for callers that must not wait (HTTP handlers).  Every reply is
+ * the caller's, freed with freeReplyObject.  The process-wide counters
+ * (reconnects, and whether the last attempt anywhere reached Redis) feed
+ * /healthz and /metrics.
+ */
+#ifndef LMD_REDIS_CONN_H
+#define LMD_REDIS_CONN_H
+
+#include <hiredis/hiredis.h>
+#include <stdatomic.h>
+#include <stddef.h>
+
+struct lmd_redis_url {
+	char host[256];     /* or the socket path when unix */
+	int port, db, unix_socket;
+	char user[128], password[256];
+};
+
+/* Parses url.  0, or -EINVAL with err set. */
+int lmd_redis_url_parse(const char *url, struct lmd_redis_url *out, char *err, size_t errlen);
+
+struct lmd_redis {
+	struct lmd_redis_url url;
+	redisContext *c;           /* NULL while disconnected */
+	const atomic_int *stop;    /* lmd_redis_cmd gives up once *stop (may be NULL) */
+};
+
+/* Process-wide: reconnections made, and 1 while the last connection
+ * attempt or command anywhere reached Redis. */
+extern atomic_long lmd_redis_reconnects;
+extern atomic_int lmd_redis_up;
+
+void lmd_redis_init(struct lmd_redis *r, const struct lmd_redis_url *url, const atomic_int *stop);
+/* Connects (AUTH, SELECT) if not connected.  0, or -EIO with err set. */
+int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen);
+void lmd_redis_close(struct lmd_redis *r);
+/* A reply (caller frees), retrying with backoff across reconnections
+ * until one comes or *stop; NULL only when stopping.  An error reply
+ * (REDIS_REPLY_ERROR) is a reply. */
+redisReply *lmd_redis_cmdv(struct lmd_redis *r, int argc, const char **argv, const size_t *lens);
+redisReply *lmd_redis_cmd(struct lmd_redis *r, const char *fmt, ...);
+/* One attempt (reconnecting first if needed); NULL on failure. */
+redisReply *lmd_redis_cmd_once(struct lmd_redis *r, const char *fmt, ...);
+/* Waits for the next reply on a subscribed connection; NULL on I/O error
+ * (the connection is then closed: subscribe again). */
+redisReply *lmd_redis_read(struct lmd_redis *r);
+/* The backoff sleep before attempt n (0-based): 50 ms doubling, at most 2 s. */
+void lmd_redis_backoff(int attempt);
+
+#endif

@@ -1,0 +1,346 @@
+/* test_farm.c -- the farm end to end: a real redis-server on a free
+ * loopback port in a scratch folder (appendonly, no snapshots), real
+ * lumatrixd processes in their roles, talked to over HTTP as clients
+ * would, and Redis read directly to count deliveries and renders. */
+#include "image.h"
+#include "test.h"
+#include "util.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <hiredis/hiredis.h>
+#include <math.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <string.h>
+#include <sys/prctl.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static int free_port(void)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET };
+	socklen_t sl = sizeof(sa);
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	bind(fd, (struct sockaddr *)&sa, sizeof(sa));
+	getsockname(fd, (struct sockaddr *)&sa, &sl);
+	close(fd);
+	return ntohs(sa.sin_port);
+}
+
+struct resp {
+	int status;
+	char *body;     /* after the headers, NUL-terminated */
+	size_t len;
+	char head[4096];
+};
+
+/* One request (Connection: close); reads to close.  0 or -1. */
+static int http(int port, const char *method, const char *path, const char *body, double timeout,
+		struct resp *r)
+{
+	memset(r, 0, sizeof(*r));
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	struct timeval tv = { (time_t)timeout, (suseconds_t)((timeout - (time_t)timeout) * 1e6) };
+	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	if (connect(fd, (struct sockaddr *)&sa, sizeof(sa))) {
+		close(fd);
+		return -1;
+	}
+	char head[1024];
+	size_t blen = body ? strlen(body) : 0;
+	int hn = snprintf(head, sizeof(head),
+			  "%s %s HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n"
+			  "Content-Length: %zu\r\n\r\n",
+			  method, path, blen);
+	if (send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||
+	    (blen && send(fd, body, blen, MSG_NOSIGNAL) != (ssize_t)blen)) {
+		close(fd);
+		return -1;
+	}
+	size_t cap = 1 << 16, len = 0;
+	char *buf = malloc(cap);
+	for (;;) {
+		if (len + 4096 > cap)
+			buf = realloc(buf, cap *= 2);
+		ssize_t n = recv(fd, buf + len, cap - len - 1, 0);
+		if (n <= 0)
+			break;
+		len += (size_t)n;
+	}
+	close(fd);
+	buf[len] = 0;
+	char *sep = strstr(buf, "\r\n\r\n");
+	if (!sep || sscanf(buf, "HTTP/1.%*d %d", &r->status) != 1) {
+		free(buf);
+		return -1;
+	}
+	snprintf(r->head, sizeof(r->head), "%.*s", (int)(sep - buf), buf);
+	r->len = len - (size_t)(sep + 4 - buf);
+	r->body = malloc(r->len + 1);
+	memcpy(r->body, sep + 4, r->len);
+	r->body[r->len] = 0;
+	free(buf);
+	return 0;
+}
+
+static void resp_free(struct resp *r)
+{
+	free(r->body);
+	r->body = NULL;
+}
+
+struct proc {
+	pid_t pid;
+	int port;
+};
+
+static pid_t spawn(const char *log, const char *const *argv)
+{
+	pid_t pid = fork();
+	if (pid == 0) {
+		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves nothing behind */
+		FILE *f = freopen(log, "w", stderr);
+		f = freopen(log, "a", stdout);
+		(void)f;
+		execvp(argv[0], (char *const *)argv);
+		_exit(127);
+	}
+	return pid;
+}
+
+static void proc_kill(struct proc *p, int sig)
+{
+	if (p->pid > 0) {
+		kill(p->pid, sig);
+		waitpid(p->pid, NULL, 0);
+	}
+	p->pid = 0;
+}
+
+/* redis-server on a free port in the test's scratch folder; waits for PING. */
+static int redis_start(struct proc *p, int port)
+{
+	char ports[16], log[512];
+	p->port = port ? port : free_port();
+	snprintf(ports, sizeof(ports), "%d", p->port);
+	snprintf(log, sizeof(log), "%s/redis.log", lm_test_tmpdir());
+	const char *argv[] = { "redis-server", "--port", ports, "--bind", "127.0.0.1",
+			       "--save", "", "--appendonly", "yes", "--dir", lm_test_tmpdir(),
+			       NULL };
+	p->pid = spawn(log, argv);
+	for (int i = 0; i < 200; i++, usleep(25000)) {
+		redisContext *c = redisConnect("127.0.0.1", p->port);
+		redisReply *r = c && !c->err ? redisCommand(c, "PING") : NULL;
+		int ok = r && r->type == REDIS_REPLY_STATUS;
+		if (r)
+			freeReplyObject(r);
+		if (c)
+			redisFree(c);
+		if (ok)
+			return 0;
+	}
+	return -1;
+}
+
+/* lumatrixd --role ROLE against redis; waits for /healthz. */
+static int node_start(struct proc *p, const struct proc *redis, const char *role, const char *name,
+		      const char *extra)
+{
+	char bin[1024], listen[64], url[64], log[512];
+	p->port = free_port();
+	snprintf(bin, sizeof(bin), "%s/lumatrixd", lm_test_builddir());
+	snprintf(listen, sizeof(listen), "127.0.0.1:%d", p->port);
+	snprintf(url, sizeof(url), "redis://127.0.0.1:%d", redis->port);
+	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
+	const char *argv[16] = { bin, "--listen", listen, "--redis", url, "--role", role,
+				 "--claim-after", "1", "--render-threads", "1", "--threads", "1" };
+	int n = 13;
+	if (extra)
+		argv[n++] = "--max-deliveries", argv[n++] = extra;
+	argv[n] = NULL;
+	p->pid = spawn(log, argv);
+	for (int i = 0; i < 200; i++, usleep(50000)) {
+		struct resp r;
+		if (http(p->port, "GET", "/healthz", NULL, 2, &r) == 0) {
+			int ok = r.status == 200;
+			resp_free(&r);
+			if (ok)
+				return 0;
+		}
+		if (waitpid(p->pid, NULL, WNOHANG) == p->pid)
+			return -1;
+	}
+	return -1;
+}
+
+static int post_job(int port, const char *json, char *id, size_t idlen)
+{
+	struct resp r;
+	if (http(port, "POST", "/v1/jobs", json, 10, &r))
+		return -1;
+	const char *p = strstr(r.body, "\"id\":\"");
+	if (r.status == 202 && p)
+		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	int st = r.status;
+	resp_free(&r);
+	return st;
+}
+
+/* The job's state as one api node reports it, waiting up to timeout
+ * seconds for it to finish. */
+static void wait_job(int port, const char *id, double timeout, char *state, size_t n)
+{
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%.100s", id);
+	snprintf(state, n, "timeout");
+	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(30000)) {
+		struct resp r;
+		if (http(port, "GET", path, NULL, 5, &r))
+			continue;
+		const char *p = strstr(r.body, "\"state\":\"");
+		int fin = p && (!strncmp(p + 9, "done", 4) || !strncmp(p + 9, "failed", 6) ||
+				!strncmp(p + 9, "cancelled", 9));
+		if (fin) {
+			snprintf(state, n, "%.*s", (int)strcspn(p + 9, "\""), p + 9);
+			if (strcmp(state, "done"))
+				LM_NOTE("job %s: %s", id, r.body);
+		}
+		resp_free(&r);
+		if (fin)
+			return;
+	}
+}
+
+/* HGET lm:job:ID field as a number (-1 when absent). */
+static long long job_field(const struct proc *redis, const char *id, const char *field,
+			   char *str, size_t slen)
+{
+	redisContext *c = redisConnect("127.0.0.1", redis->port);
+	redisReply *r = c && !c->err ? redisCommand(c, "HGET lm:job:%s %s", id, field) : NULL;
+	long long v = -1;
+	if (r && r->type == REDIS_REPLY_STRING) {
+		v = atoll(r->str);
+		if (str)
+			snprintf(str, slen, "%s", r->str);
+	}
+	if (r)
+		freeReplyObject(r);
+	if (c)
+		redisFree(c);
+	return v;
+}
+
+/* Fetches the job's EXR from an api node and compares it byte for byte
+ * with the CLI's for cli_args.  0 equal, else -1 with why. */
+static int same_as_cli(int port, const char *id, const char *cli_args, char *why, size_t wl)
+{
+	char cmd[2048], exr[512], path[128];
+	snprintf(exr, sizeof(exr), "%s/cli-%s.exr", lm_test_tmpdir(), id);
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix render cornell %s --quiet -o %s", lm_test_builddir(),
+		 cli_args, exr);
+	if (system(cmd) != 0) {
+		snprintf(why, wl, "CLI failed: %.400s", cmd);
+		return -1;
+	}
+	size_t n = 0;
+	char err[256];
+	char *cli = lm_read_file(exr, &n, err, sizeof(err));
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id);
+	int rc = -1;
+	if (!cli)
+		snprintf(why, wl, "%s", err);
+	else if (http(port, "GET", path, NULL, 10, &r) || r.status != 200)
+		snprintf(why, wl, "GET %s failed", path);
+	else if (r.len != n || memcmp(r.body, cli, n))
+		snprintf(why, wl, "job %s: its EXR (%zu bytes) differs from the CLI's (%zu)", id,
+			 r.len, n);
+	else
+		rc = 0;
+	if (r.body)
+		resp_free(&r);
+	free(cli);
+	return rc;
+}
+
+#define FARM_SMALL "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":32,\"height\":32," \
+		   "\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\""
+#define FARM_SMALL_CLI "--method mrcs --width 32 --height 32 --vpls 1000 --rows 30 --columns 60 " \
+		       "--visibility raytrace"
+#define FARM_SLOW "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		  "\"vpls\":4000,\"rows\":50,\"columns\":100,\"passes\":8,\"seed\":5," \
+		  "\"visibility\":\"raytrace\"}"
+#define FARM_SLOW_CLI "--method mrcs --width 64 --height 64 --vpls 4000 --rows 50 --columns 100 " \
+		      "--passes 8 --seed 5 --visibility raytrace"
+
+/* One api, two workers, 20 jobs; the worker rendering the slow one is
+ * SIGKILLed mid-job: the other takes it over after --claim-after, every
+ * job ends done exactly once, and the images are the CLI's. */
+LM_TEST(farm_worker_killed_mid_job)
+{
+	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
+	char why[512], ids[20][32], state[32], worker[300];
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
+	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
+	LM_CHECK(post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow job");
+	for (int i = 1; i < 20; i++) {
+		char body[512];
+		snprintf(body, sizeof(body), "{" FARM_SMALL ",\"seed\":%d}", i);
+		LM_CHECK(post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST job %d", i);
+	}
+	/* the slow job's worker, once it has published an image (mid-job) */
+	pid_t victim = 0;
+	for (double t0 = now_s(); !victim && now_s() - t0 < 30; usleep(10000))
+		if (job_field(&redis, ids[0], "version", NULL, 0) >= 1 &&
+		    job_field(&redis, ids[0], "worker", worker, sizeof(worker)) >= 0) {
+			char state0[32] = "";
+			job_field(&redis, ids[0], "state", state0, sizeof(state0));
+			const char *colon = strrchr(worker, ':');
+			if (!strcmp(state0, "running") && colon)
+				victim = (pid_t)atol(colon + 1);
+		}
+	LM_CHECK(victim == w[0].pid || victim == w[1].pid, "no worker seen rendering the slow job");
+	struct proc *dead = victim == w[0].pid ? &w[0] : &w[1];
+	proc_kill(dead, SIGKILL);
+	for (int i = 0; i < 20; i++) {
+		wait_job(api.port, ids[i], 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "job %d (%s): %s", i, ids[i], state);
+		LM_CHECK(job_field(&redis, ids[i], "renders", NULL, 0) == 1,
+			 "job %s stored %lld final images", ids[i],
+			 job_field(&redis, ids[i], "renders", NULL, 0));
+	}
+	LM_CHECK(job_field(&redis, ids[0], "deliveries", NULL, 0) == 2,
+		 "the slow job was delivered %lld times, expected 2 (killed once)",
+		 job_field(&redis, ids[0], "deliveries", NULL, 0));
+	LM_CHECK(same_as_cli(api.port, ids[0], FARM_SLOW_CLI, why, sizeof(why)) == 0, "%s", why);
+	char cli[256];
+	snprintf(cli, sizeof(cli), FARM_SMALL_CLI " --seed %d", 7);
+	LM_CHECK(same_as_cli(api.port, ids[7], cli, why, sizeof(why)) == 0, "%s", why);
+	/* nothing left pending: every entry acknowledged */
+	redisContext *c = redisConnect("127.0.0.1", redis.port);
+	redisReply *r = redisCommand(c, "XPENDING lm:stream lm:workers");
+	LM_CHECK(r && r->type == REDIS_REPLY_ARRAY && r->element[0]->integer == 0,
+		 "entries still pending");
+	freeReplyObject(r);
+	redisFree(c);
+	for (int i = 0; i < 2; i++)
+		proc_kill(&w[i], SIGTERM);
+	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
