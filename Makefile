@@ -50,8 +50,12 @@ LIB_CXX := $(wildcard renderer/*.cc)
 LIB_OBJ := $(LIB_C:%.c=$(BUILD)/%.o) $(LIB_CXX:%.cc=$(BUILD)/%.o)
 LIB     := $(BUILD)/liblumatrix.a
 
-SERVER_C   := $(filter-out server/cli.c,$(wildcard server/*.c))
+SERVER_C   := $(wildcard server/*.c)
 SERVER_OBJ := $(SERVER_C:%.c=$(BUILD)/%.o)
+
+# `lumatrix`, the command-line renderer (cli/)
+CLI_C   := $(wildcard cli/*.c)
+CLI_OBJ := $(CLI_C:%.c=$(BUILD)/%.o)
 
 TEST_C   := $(wildcard tests/*.c)
 TEST_OBJ := $(TEST_C:%.c=$(BUILD)/%.o)
@@ -129,7 +133,7 @@ $(LIB): $(LIB_OBJ)
 	@mkdir -p $(dir $@)
 	rm -f $@ && ar rcs $@ $^
 
-$(BUILD)/lumatrix: $(BUILD)/server/cli.o $(LIB)
+$(BUILD)/lumatrix: $(CLI_OBJ) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 $(BUILD)/lumatrixd: $(SERVER_OBJ) $(LIB)
@@ -169,6 +173,6 @@ clean:
 	rm -rf build build-san compile_commands.json
 
 -include $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
-	$(BUILD)/server/cli.d $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
+	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
 	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

@@ -1,0 +1,25 @@
+/* cli_args.c -- number parsing shared by the command-line programs.
+ *
+ * DESIGN: stateless; the only output besides *out is the refusal line on
+ * stderr, so every program words a bad number the same way.
+ */
+#include "cli_args.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo, long hi,
+		      long *out)
+{
+	char *end;
+	errno = 0;
+	long v = strtol(s, &end, 10);
+	if (errno || end == s || *end || v < lo || v > hi) {
+		fprintf(stderr, "%s: %s: expected an integer in %ld..%ld, got '%s'\n", prog, opt, lo,
+			hi, s);
+		return -1;
+	}
+	*out = v;
+	return 0;
+}

@@ -1,0 +1,14 @@
+/* cli_args.h -- number parsing shared by the command-line programs
+ * (`lumatrix` and the benchmarks): one definition of what an integer
+ * option accepts and of the line that refuses it.
+ */
+#ifndef LM_CLI_ARGS_H
+#define LM_CLI_ARGS_H
+
+/* Parses s as a base-10 integer in lo..hi into *out.  Returns 0, or -1
+ * after printing "PROG: OPT: expected an integer in LO..HI, got 'S'" on
+ * stderr (*out untouched). */
+int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo, long hi,
+		      long *out);
+
+#endif

@@ -1,0 +1,490 @@
+/* cli_render.c -- `lumatrix render SCENE [options] -o OUT [-o ...]`.
+ *
+ * DESIGN: one render on the calling thread, in four steps: parse the
+ * options (params.h's table for the numeric ones), check everything that
+ * can be checked before any work (the renderer's limits, the scene
+ * argument, every output path), load the scene and pick the visibility,
+ * then render and write the outputs and the --stats JSON.  A bad argument
+ * exits 2 before loading anything; a failed render exits 1.  The outputs
+ * are written again at every --progress-every'th progressive image, from
+ * lm_render's progress callback.  Owns every object it creates and frees
+ * them at the one out: label of lm_cli_render.
+ */
+#include "bvh.h"
+#include "cli_args.h"
+#include "cli_local.h"
+#include "gl.h"
+#include "image.h"
+#include "oracle.h"
+#include "params.h"
+#include "render.h"
+#include "render_json.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <jansson.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#define MAX_OUTPUTS 16
+
+struct cli {
+	const char *outputs[MAX_OUTPUTS];
+	int noutputs;
+	float exposure;
+	struct lm_exr_options exr;
+	long progress_every;
+	int quiet, isatty;
+	double last_print;
+	long updates;
+	int write_failed;
+};
+
+static int write_outputs(struct cli *c, const struct lm_image *img)
+{
+	char err[512];
+	for (int i = 0; i < c->noutputs; i++) {
+		if (lm_image_write(img, c->outputs[i], c->exposure, &c->exr, err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return -1;
+		}
+	}
+	return 0;
+}
+
+static int on_progress(void *ud, const struct lm_progress *p)
+{
+	struct cli *c = ud;
+	double now = lm_now();
+	if (p->image) {
+		c->updates++;
+		if (c->progress_every > 0 && c->updates % c->progress_every == 0 &&
+		    write_outputs(c, p->image) != 0)
+			c->write_failed = 1;
+	}
+	if (!c->quiet && (now - c->last_print > (c->isatty ? 0.2 : 2.0) || p->fraction >= 1.0)) {
+		c->last_print = now;
+		fprintf(stderr, c->isatty ? "\r%-10s %5.1f%%" : "%-10s %5.1f%%\n", p->stage,
+			100.0 * p->fraction);
+		fflush(stderr);
+	}
+	return c->write_failed;
+}
+
+static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
+			  const struct lm_render_params *p, const struct lm_render_stats *st,
+			  const struct lm_gl *gl, double t_load, double t_bvh, double t_encode)
+{
+	json_t *params = lm_render_params_json(p);
+	json_t *times = json_pack(
+		"{s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f}", "load", t_load, "bvh", t_bvh,
+		"vpls", st->t_vpls, "gbuffer", st->t_gbuffer, "oracle_setup", st->t_oracle, "rows",
+		st->t_rows, "clustering", st->t_clustering, "columns", st->t_columns, "encode",
+		t_encode);
+	json_object_set_new(times, "render_total", json_real(st->t_total));
+	if (p->time_limit > 0)
+		json_object_set_new(times, "time_limit_overshoot", json_real(st->time_overshoot));
+	json_t *glj = gl ? json_pack("{s:s, s:s, s:s}", "platform", lm_gl_platform(gl),
+				     "renderer", lm_gl_renderer(gl), "version", lm_gl_version(gl))
+			 : json_null();
+	return json_pack("{s:s, s:I, s:I, s:s, s:o, s:s, s:f, s:o, s:o, s:{s:I, s:I, s:I, s:I, "
+			 "s:I, s:f, s:I, s:I, s:I}}",
+			 "scene", scene_name, "triangles", (json_int_t)s->ntris, "vpls",
+			 (json_int_t)st->nvpls, "method", lm_method_name(p->method), "parameters",
+			 params, "visibility", lm_visibility_name(p->visibility), "dmin",
+			 (double)st->dmin, "gl", glj, "seconds", times, "counts", "rows",
+			 (json_int_t)st->rows, "columns", (json_int_t)st->columns, "clusters",
+			 (json_int_t)st->clusters, "passes", (json_int_t)st->passes,
+			 "shadow_maps", (json_int_t)st->shadow_maps, "cluster_cost",
+			 st->cluster_cost, "progress_updates", (json_int_t)st->progress_updates,
+			 "gather_points", (json_int_t)st->gather_points, "edge_pixels",
+			 (json_int_t)st->edge_pixels);
+}
+
+/* Whether path can be written, before any work: an existing file must be
+ * writable and not a folder; a new one is created and removed again (so
+ * every reason the system has -- no such folder, no permission, a
+ * read-only file system -- is found).  Returns 0, or -1 with err naming
+ * the path and the reason. */
+static int check_writable(const char *opt, const char *path, char *err, size_t errlen)
+{
+	struct stat st;
+	if (stat(path, &st) == 0) {
+		if (S_ISDIR(st.st_mode)) {
+			snprintf(err, errlen, "%s %s: is a folder, not a file", opt, path);
+			return -1;
+		}
+		if (access(path, W_OK) != 0) {
+			snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path,
+				 strerror(errno));
+			return -1;
+		}
+		return 0;
+	}
+	int fd = open(path, O_WRONLY | O_CREAT | O_EXCL, 0644);
+	if (fd < 0) {
+		snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path, strerror(errno));
+		return -1;
+	}
+	close(fd);
+	unlink(path);
+	return 0;
+}
+
+/* A scene argument that names nothing is a bad argument (exit 2), found
+ * before loading: a path that does not exist or cannot be read, or a name
+ * not in the library.  A file that exists but does not load is a failed
+ * render (exit 1).  Returns 0, or -1 with err set. */
+static int check_scene_arg(const char *name, char *err, size_t errlen)
+{
+	size_t n = strlen(name);
+	int path = strchr(name, '/') || (n > 5 && !strcasecmp(name + n - 5, ".gltf")) ||
+		   (n > 4 && !strcasecmp(name + n - 4, ".glb"));
+	if (path) {
+		struct stat st;
+		if (stat(name, &st) != 0 || access(name, R_OK) != 0) {
+			snprintf(err, errlen, "%s: %s", name, strerror(errno));
+			return -1;
+		}
+		if (!S_ISREG(st.st_mode)) {
+			snprintf(err, errlen, "%s: not a .gltf or .glb file", name);
+			return -1;
+		}
+		return 0;
+	}
+	for (const char *const *l = lm_scene_library(); l && *l; l++)
+		if (!strcmp(*l, name))
+			return 0;
+	/* lm_scene_open's own message lists the library; it loads nothing for
+	 * an unknown name. */
+	struct lm_scene *s = lm_scene_open(name, NULL, err, errlen);
+	if (!s)
+		return -1;
+	lm_scene_free(s);
+	return 0;
+}
+
+/* One render command: its options, and what the steps pass on. */
+struct render_cmd {
+	struct lm_render_params p;
+	struct cli c;
+	const char *scene_name, *stats_path;
+	int gl_api;
+	char vis_why[160];       /* why the visibility was chosen; empty if given */
+	double t_load, t_bvh, t_encode;
+};
+
+/* An option that takes no value, or a choice among words.  Returns 1 if
+ * argv[*i] is one of them (0 done, 2 in *status for a bad value), else 0. */
+static int render_option_word(struct render_cmd *r, const char *a, const char *val, int *i,
+			      int *status)
+{
+	*status = 0;
+	if (!strcmp(a, "--no-default-light")) {
+		r->p.no_default_light = 1;
+	} else if (!strcmp(a, "--half")) {
+		r->c.exr.half = 1;
+	} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+		r->c.quiet = 1;
+	} else if (!strcmp(a, "--method") || !strcmp(a, "--visibility") || !strcmp(a, "--gl") ||
+		   !strcmp(a, "--compression")) {
+		if (!val) {
+			fprintf(stderr, "lumatrix: %s needs a value\n", a);
+			*status = 2;
+			return 1;
+		}
+		(*i)++;
+		int m = 0;
+		if (!strcmp(a, "--method") && (m = lm_method_parse(val)) < 0) {
+			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts)\n", val);
+			*status = 2;
+		} else if (!strcmp(a, "--method")) {
+			r->p.method = m;
+		} else if (!strcmp(a, "--visibility") && (m = lm_visibility_parse(val)) < 0) {
+			fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", val);
+			*status = 2;
+		} else if (!strcmp(a, "--visibility")) {
+			r->p.visibility = m;
+		} else if (!strcmp(a, "--gl") && (r->gl_api = lm_gl_api_parse(val)) < 0) {
+			fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
+			*status = 2;
+		} else if (!strcmp(a, "--compression")) {
+			if (!strcmp(val, "zip"))
+				r->c.exr.compression = LM_EXR_ZIP;
+			else if (!strcmp(val, "piz"))
+				r->c.exr.compression = LM_EXR_PIZ;
+			else if (!strcmp(val, "none"))
+				r->c.exr.compression = LM_EXR_NONE;
+			else {
+				fprintf(stderr, "lumatrix: --compression: expected zip, piz or none, got '%s'\n", val);
+				*status = 2;
+			}
+		}
+	} else {
+		return 0;
+	}
+	return 1;
+}
+
+/* argv[*i] and, if it takes one, its value (then *i moves past it).
+ * Returns 0, or 2 after printing why. */
+static int render_option(struct render_cmd *r, int argc, char **argv, int *i)
+{
+	const char *a = argv[*i];
+	const char *val = *i + 1 < argc ? argv[*i + 1] : NULL;
+	const struct lm_param *q = NULL;
+	char err[1024] = "";
+	int status;
+	long v;
+	double d;
+
+	if (render_option_word(r, a, val, i, &status))
+		return status;
+	int takes_value = !strcmp(a, "-o") || !strcmp(a, "--output") ||
+			  !strcmp(a, "--progress-every") || !strcmp(a, "--stats") ||
+			  (q = lm_param_find_option(a)) != NULL;
+	if (takes_value && !val) {
+		fprintf(stderr, "lumatrix: %s needs a value\n", a);
+		return 2;
+	}
+	if (takes_value)
+		(*i)++;
+	if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+		if (r->c.noutputs == MAX_OUTPUTS) {
+			fprintf(stderr, "lumatrix: at most %d outputs\n", MAX_OUTPUTS);
+			return 2;
+		}
+		const char *dot = strrchr(val, '.');
+		if (!dot || (strcasecmp(dot, ".exr") && strcasecmp(dot, ".png"))) {
+			fprintf(stderr, "lumatrix: -o %s: the output must end in .exr or .png\n", val);
+			return 2;
+		}
+		r->c.outputs[r->c.noutputs++] = val;
+	} else if (!strcmp(a, "--progress-every")) {
+		if (lm_cli_parse_long("lumatrix", a, val, 1, 1000000, &v))
+			return 2;
+		r->c.progress_every = v;
+	} else if (!strcmp(a, "--stats")) {
+		r->stats_path = val;
+	} else if (takes_value) {
+		if (lm_param_parse(q, val, a, &d, err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return 2;
+		}
+		if (!strcmp(q->name, "exposure"))
+			r->c.exposure = (float)d;
+		else
+			lm_param_set(&r->p, q, d);
+	} else if (a[0] == '-' && a[1]) {
+		fprintf(stderr, "lumatrix: unknown option '%s' (lumatrix --help)\n", a);
+		return 2;
+	} else if (!r->scene_name) {
+		r->scene_name = a;
+	} else {
+		fprintf(stderr, "lumatrix: unexpected argument '%s' (one scene per render)\n", a);
+		return 2;
+	}
+	return 0;
+}
+
+/* Everything that can be refused before any work.  Returns 0, or 2 after
+ * printing why. */
+static int render_check(struct render_cmd *r)
+{
+	char err[1024] = "";
+	if (!r->scene_name) {
+		fprintf(stderr, "lumatrix: render needs a scene (a built-in name or a .glb/.gltf file)\n");
+		return 2;
+	}
+	if (!r->c.noutputs) {
+		fprintf(stderr, "lumatrix: render needs at least one -o OUT.exr|OUT.png\n");
+		return 2;
+	}
+	/* The renderer's own limits (pixels, reduced-matrix size), before any
+	 * loading: a copy, since defaults that depend on the scene come later. */
+	struct lm_render_params check = r->p;
+	if (lm_render_params_resolve(&check, NULL, err, sizeof(err)) != 0 ||
+	    check_scene_arg(r->scene_name, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 2;
+	}
+	for (int i = 0; i < r->c.noutputs; i++)
+		if (check_writable("-o", r->c.outputs[i], err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return 2;
+		}
+	if (r->stats_path && check_writable("--stats", r->stats_path, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 2;
+	}
+	return 0;
+}
+
+/* The visibility the render uses, and the GL context for shadow maps:
+ * lightcuts always traces rays; auto asks lm_visibility_choose.  *gl is
+ * the caller's to destroy.  Returns 0, or -1 after printing why. */
+static int render_visibility(struct render_cmd *r, struct lm_gl **gl)
+{
+	char err[1024] = "";
+	if (r->p.method == LM_METHOD_LIGHTCUTS && r->p.visibility != LM_VIS_RAYTRACE) {
+		r->p.visibility = LM_VIS_RAYTRACE; /* as lm_render does */
+		snprintf(r->vis_why, sizeof(r->vis_why),
+			 "lightcuts traces one occlusion ray per cut node (Embree)");
+		if (!r->c.quiet)
+			fprintf(stderr, "lumatrix: visibility: %s\n", r->vis_why);
+	}
+	if (r->p.visibility == LM_VIS_RAYTRACE)
+		return 0;
+	*gl = lm_gl_create(r->gl_api, err, sizeof(err));
+	if (!*gl && r->p.visibility == LM_VIS_SHADOWMAP) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return -1;
+	}
+	if (*gl && !r->c.quiet)
+		fprintf(stderr, "lumatrix: GL %s: %s, %s\n", lm_gl_platform(*gl),
+			lm_gl_renderer(*gl), lm_gl_version(*gl));
+	if (r->p.visibility == LM_VIS_AUTO) {
+		r->p.visibility = lm_visibility_choose(*gl ? lm_gl_renderer(*gl) : NULL, r->vis_why,
+						       sizeof(r->vis_why));
+		if (!r->c.quiet)
+			fprintf(stderr, "lumatrix: visibility auto: %s\n", r->vis_why);
+	}
+	r->p.gl = r->p.visibility == LM_VIS_SHADOWMAP ? *gl : NULL;
+	return 0;
+}
+
+/* The scene's summary line, and the default light (or the refusal of a
+ * scene without one).  Returns 0, or -1 after printing why. */
+static int render_scene_lights(const struct render_cmd *r, const struct lm_scene *s)
+{
+	if (!r->c.quiet)
+		fprintf(stderr, "lumatrix: %s: %zu triangles, %zu lights%s%s, %zu emissive triangles\n",
+			r->scene_name, s->ntris, s->nlights + !!s->sky.has_sun + !!s->sky.has_sky,
+			s->sky.has_sun ? " (sun" : s->sky.has_sky ? " (sky" : "",
+			s->sky.has_sun && s->sky.has_sky ? " and sky)" : s->sky.has_sun || s->sky.has_sky ? ")" : "",
+			s->nemissive);
+	if (!lm_scene_has_light(s, NULL)) {
+		if (r->p.no_default_light) {
+			fprintf(stderr, "lumatrix: %s\n", LM_NO_LIGHT_MESSAGE);
+			return -1;
+		}
+		fprintf(stderr, "lumatrix: the scene has no light: lit by a default sky and a sun over "
+				"the camera's shoulder (--no-default-light to refuse instead)\n");
+	}
+	return 0;
+}
+
+/* The closing lines on stderr: what ran and how long each stage took. */
+static void render_report(const struct render_cmd *r, const struct lm_render_stats *st)
+{
+	const struct lm_render_params *p = &r->p;
+	if (r->c.quiet)
+		return;
+	fprintf(stderr, "lumatrix: %s %dx%d, spp %d (%zu gather points), %zu VPLs, %s: %.3f s (vpls %.3f, gbuffer %.3f, rows %.3f, clustering %.3f, columns %.3f)\n",
+		lm_method_name(p->method), p->width, p->height, p->spp, st->gather_points, st->nvpls,
+		lm_visibility_name(p->visibility), st->t_total, st->t_vpls, st->t_gbuffer,
+		st->t_rows, st->t_clustering, st->t_columns);
+	if (p->method == LM_METHOD_LIGHTCUTS)
+		fprintf(stderr, "lumatrix: lightcuts: cut size mean %.1f, max %zu; %.1f rays per pixel\n",
+			st->cut_mean, st->cut_max, st->rays_per_pixel);
+	if (p->time_limit > 0)
+		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
+			p->time_limit, st->passes, fabs(st->time_overshoot),
+			st->time_overshoot > 0 ? "after" : "before");
+}
+
+/* --stats: the job's parameters, timings and counts as JSON.  Returns 0,
+ * or -1 after printing why. */
+static int render_write_stats(const struct render_cmd *r, const struct lm_scene *s,
+			      const struct lm_render_stats *st, const struct lm_gl *gl)
+{
+	json_t *j = stats_json(r->scene_name, s, &r->p, st, gl, r->t_load, r->t_bvh, r->t_encode);
+	json_object_set_new(j, "default_light", json_boolean(st->default_light));
+	if (r->p.method == LM_METHOD_LIGHTCUTS)
+		json_object_set_new(j, "lightcuts",
+				    json_pack("{s:f, s:I, s:f}", "cut_mean", st->cut_mean,
+					      "cut_max", (json_int_t)st->cut_max,
+					      "rays_per_pixel", st->rays_per_pixel));
+	if (r->vis_why[0])
+		json_object_set_new(j, "visibility_why", json_string(r->vis_why));
+	if (!j || json_dump_file(j, r->stats_path, JSON_INDENT(2)) != 0) {
+		fprintf(stderr, "lumatrix: cannot write stats to %s\n", r->stats_path);
+		json_decref(j);
+		return -1;
+	}
+	json_decref(j);
+	return 0;
+}
+
+int lm_cli_render(int argc, char **argv)
+{
+	struct render_cmd r = {
+		.p = { .method = LM_METHOD_REFERENCE, .seed = 1, .visibility = LM_VIS_AUTO },
+		.c = { .exposure = NAN, .isatty = isatty(2) },
+		.gl_api = LM_GL_AUTO,
+	};
+	for (int i = 0; i < argc; i++)
+		if (render_option(&r, argc, argv, &i))
+			return 2;
+	if (render_check(&r))
+		return 2;
+
+	int rc = 1;
+	struct lm_scene *s = NULL;
+	struct lm_bvh *bvh = NULL;
+	struct lm_gl *gl = NULL;
+	struct lm_image *img = NULL;
+	struct lm_render_stats st;
+	char err[1024] = "";
+	double t = lm_now();
+	r.p.t_origin = t; /* --time-limit counts from here: loading is part of the wait */
+	s = lm_scene_open(r.scene_name, NULL, err, sizeof(err));
+	if (!s) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		goto out;
+	}
+	r.t_load = lm_now() - t;
+	t = lm_now();
+	bvh = lm_bvh_create(s, err, sizeof(err));
+	if (!bvh) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		goto out;
+	}
+	r.t_bvh = lm_now() - t;
+	if (render_visibility(&r, &gl))
+		goto out;
+	if (isnan(r.c.exposure))
+		r.c.exposure = s->exposure;
+	if (render_scene_lights(&r, s))
+		goto out;
+	int ret = lm_render(s, bvh, &r.p, &img, &st, on_progress, &r.c, err, sizeof(err));
+	if (!r.c.quiet && r.c.isatty)
+		fputc('\n', stderr);
+	if (ret) {
+		fprintf(stderr, "lumatrix: render failed: %s\n",
+			ret == -ECANCELED ? "cancelled (an output could not be written)" : err);
+		goto out;
+	}
+	t = lm_now();
+	if (write_outputs(&r.c, img))
+		goto out;
+	r.t_encode = lm_now() - t;
+	lm_render_params_resolve(&r.p, s, NULL, 0);
+	render_report(&r, &st);
+	if (r.stats_path && render_write_stats(&r, s, &st, gl))
+		goto out;
+	rc = 0;
+out:
+	lm_image_free(img);
+	lm_gl_destroy(gl);
+	lm_bvh_destroy(bvh);
+	lm_scene_free(s);
+	return rc;
+}
