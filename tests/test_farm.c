@@ -277,6 +277,12 @@ static int same_as_cli(int port, const char *id, const char *cli_args, char *why
 	return rc;
 }
 
+static char *why_buf(void)
+{
+	static char why[512];
+	return why;
+}
+
 #define FARM_SMALL "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":32,\"height\":32," \
 		   "\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\""
 #define FARM_SMALL_CLI "--method mrcs --width 32 --height 32 --vpls 1000 --rows 30 --columns 60 " \
@@ -342,5 +348,73 @@ LM_TEST(farm_worker_killed_mid_job)
 	for (int i = 0; i < 2; i++)
 		proc_kill(&w[i], SIGTERM);
 	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
+
+/* Two api nodes and a worker: a job submitted to one is watched from the
+ * other (long-poll, /events, /stream), and a DELETE on the other cancels
+ * it where it runs. */
+LM_TEST(farm_two_api_nodes_watch_and_cancel)
+{
+	struct proc redis = { 0 }, a = { 0 }, b = { 0 }, w = { 0 };
+	char id[32], id2[32], path[160], state[32];
+	struct resp r;
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&a, &redis, "api", "api-a", NULL) == 0, "api a did not start");
+	LM_CHECK(node_start(&b, &redis, "api", "api-b", NULL) == 0, "api b did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	LM_CHECK(post_job(a.port, FARM_SLOW, id, sizeof(id)) == 202, "POST on a");
+	/* long-poll on b: answered by the first image, not the timeout */
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=20", id);
+	double t0 = now_s();
+	LM_CHECK(http(b.port, "GET", path, NULL, 30, &r) == 0, "long-poll on b");
+	double waited = now_s() - t0;
+	LM_CHECK(r.status == 200 && r.len > 8 && !memcmp(r.body, "\x89PNG", 4),
+		 "long-poll on b: %d", r.status);
+	LM_CHECK(strstr(r.head, "X-Image-Version:") != NULL, "no version header");
+	resp_free(&r);
+	LM_NOTE("long-poll on the other api node answered after %.2f s", waited);
+	LM_CHECK(waited < 15, "long-poll waited %.1f s", waited);
+	/* the event feed from b ends with the job's end */
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	LM_CHECK(http(b.port, "GET", path, NULL, 30, &r) == 0 && r.status == 200, "events on b");
+	LM_CHECK(strstr(r.body, "event: progress") && strstr(r.body, "event: end") &&
+			 strstr(r.body, "\"done\""),
+		 "events on b: %.300s", r.body);
+	int progress = 0;
+	for (const char *p = r.body; (p = strstr(p, "event: progress")); p++)
+		progress++;
+	resp_free(&r);
+	LM_NOTE("SSE feed from the other api node: %d progress events", progress);
+	wait_job(a.port, id, 30, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job on a: %s", state);
+	wait_job(b.port, id, 30, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job on b: %s", state);
+	LM_CHECK(same_as_cli(b.port, id, FARM_SLOW_CLI, why_buf(), 512) == 0, "%s", why_buf());
+	/* cancel across nodes: submitted on a, running on w, DELETE on b */
+	LM_CHECK(post_job(a.port, FARM_SLOW, id2, sizeof(id2)) == 202, "POST on a");
+	for (t0 = now_s(); now_s() - t0 < 20; usleep(10000)) {
+		job_field(&redis, id2, "state", state, sizeof(state));
+		if (!strcmp(state, "running") && job_field(&redis, id2, "version", NULL, 0) >= 1)
+			break;
+	}
+	LM_CHECK(!strcmp(state, "running"), "second job never ran: %s", state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id2);
+	LM_CHECK(http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "DELETE on b");
+	resp_free(&r);
+	t0 = now_s();
+	wait_job(a.port, id2, 20, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "cancelled job on a: %s", state);
+	LM_NOTE("cancel from the other api node took %.2f s", now_s() - t0);
+	wait_job(b.port, id2, 20, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "cancelled job on b: %s", state);
+	/* a finished job deleted on b is gone from a too (Redis keys removed) */
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id2);
+	LM_CHECK(http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "2nd DELETE");
+	resp_free(&r);
+	LM_CHECK(job_field(&redis, id2, "state", NULL, 0) == -1, "keys of a deleted job remain");
+	proc_kill(&w, SIGTERM);
+	proc_kill(&a, SIGTERM);
+	proc_kill(&b, SIGTERM);
 	proc_kill(&redis, SIGTERM);
 }
