@@ -22,6 +22,7 @@
 #include "jobs.h"
 #include "log.h"
 #include "queue.h"
+#include "scenes.h"
 #include "util.h"
 
 #include <errno.h>
@@ -217,6 +218,39 @@ out:
 	lmd_job_put(j);
 }
 
+/* Makes an uploaded scene another node took resident here (first use).
+ * 0, or -1 with err set. */
+static int fetch_scene(struct lmd_farm_worker *w, const char *scene, char *err, size_t errlen)
+{
+	if (lmd_scenes_exists(w->c.scenes, scene))
+		return 0;
+	int rc = -1;
+	redisReply *m = lmd_redis_cmd(&w->r, "HMGET lm:scene:%s blob name", scene), *b = NULL;
+	const char *blob = m && m->type == REDIS_REPLY_ARRAY && m->elements == 2
+				   ? str_of(m->element[0]) : NULL;
+	if (blob)
+		b = lmd_redis_cmd(&w->r, "GET lm:blob:%s", blob);
+	if (!str_of(b)) {
+		snprintf(err, errlen, "scene '%s' is neither in the library nor uploaded to the farm",
+			 scene);
+		goto out;
+	}
+	char id[64], lerr[512];
+	const char *name = str_of(m->element[1]) ? m->element[1]->str : "upload";
+	int r = lmd_scenes_upload_as(w->c.scenes, b->str, b->len, name, scene, id, sizeof(id),
+				     lerr, sizeof(lerr));
+	if (r && !lmd_scenes_exists(w->c.scenes, scene)) {
+		snprintf(err, errlen, "scene '%s' from the farm: %.400s", scene, lerr);
+		goto out;
+	}
+	lmd_log(LMD_LOG_INFO, "farm scene loaded", "scene=%s blob=%s bytes=%zu", scene, blob, b->len);
+	rc = 0;
+out:
+	reply_free(m);
+	reply_free(b);
+	return rc;
+}
+
 /* One entry (stream id entry, job id): decides whether to render it. */
 static void handle(struct lmd_farm_worker *w, const char *entry, const char *id)
 {
@@ -251,11 +285,17 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id)
 		end_unrendered(w, id, "failed", "the job's spec is from another build of lumatrixd");
 	} else {
 		struct lm_jobspec js;
+		char err[600];
 		memcpy(&js, spec, sizeof(js));
+		if (fetch_scene(w, js.scene, err, sizeof(err))) {
+			end_unrendered(w, id, "failed", err);
+			goto acked;
+		}
 		const char *vs = str_of(r->element[3]);
 		render(w, entry, id, &js, vs ? strtoull(vs, NULL, 10) : 0);
 		goto out;
 	}
+acked:
 	ack(w, entry);
 out:
 	reply_free(r);

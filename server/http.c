@@ -277,6 +277,7 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
 	}
+	lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len);
 	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
 	return ret;
 }

@@ -370,7 +370,7 @@ int main(int argc, char **argv)
 	}
 	if (o.redis && o.role_worker) {
 		struct lmd_farm_worker_config fc = { .url = &o.redis_url, .jobs = wjobs,
-						     .queue = &wqueue,
+						     .queue = &wqueue, .scenes = scenes,
 						     .claim_after = o.claim_after,
 						     .max_deliveries = o.max_deliveries,
 						     .retention = o.retention };

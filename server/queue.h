@@ -33,6 +33,10 @@ struct lmd_queue_ops {
 	 * of the table, else it was cancelled.  The farm backend tells the
 	 * other nodes. */
 	void (*deleted)(void *impl, struct lmd_job *j, int removed);
+	/* Optional: a scene was uploaded here as id (the farm stores it for
+	 * its workers). */
+	void (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
+			 size_t len);
 };
 
 struct lmd_queue {
@@ -68,6 +72,12 @@ static inline void lmd_queue_deleted(struct lmd_queue *q, struct lmd_job *j, int
 {
 	if (q->ops->deleted)
 		q->ops->deleted(q->impl, j, removed);
+}
+static inline void lmd_queue_uploaded(struct lmd_queue *q, const char *id, const char *name,
+				      const void *glb, size_t len)
+{
+	if (q->ops->uploaded)
+		q->ops->uploaded(q->impl, id, name, glb, len);
 }
 static inline void lmd_queue_release(struct lmd_queue *q)
 {

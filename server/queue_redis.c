@@ -230,6 +230,37 @@ static void rq_deleted(void *impl, struct lmd_job *j, int removed)
 	pthread_mutex_unlock(&q->mu);
 }
 
+/* An upload: its bytes once under their SHA-1 (Redis computes it), and
+ * the id naming them, for workers to load on first use. */
+static void rq_uploaded(void *impl, const char *id, const char *name, const void *glb, size_t len)
+{
+	struct rq *q = impl;
+	static const char lua[] =
+		"local h = redis.sha1hex(ARGV[1]) "
+		"redis.call('SET', 'lm:blob:' .. h, ARGV[1], 'NX') "
+		"redis.call('HSET', KEYS[1], 'blob', h, 'name', ARGV[2]) return h";
+	char key[128];
+	snprintf(key, sizeof(key), "lm:scene:%s", id);
+	const char *argv[] = { "EVAL", lua, "1", key, glb, name };
+	size_t lens[] = { 4, strlen(lua), 1, strlen(key), len, strlen(name) };
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = NULL;
+	for (int i = 0; i < 2 && !r; i++) { /* one reconnect, as for the other commands */
+		char err[256];
+		if (lmd_redis_connect(&q->cmd, err, sizeof(err)))
+			break;
+		r = redisCommandArgv(q->cmd.c, 6, argv, lens);
+		if (!r)
+			lmd_redis_close(&q->cmd);
+	}
+	if (!r || r->type == REDIS_REPLY_ERROR)
+		lmd_log(LMD_LOG_WARN, "cannot store the upload in redis", "scene=%s error=\"%s\"",
+			id, r ? r->str : "unreachable");
+	if (r)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+}
+
 static struct lmd_job *rq_pop(void *impl)
 {
 	(void)impl; /* an api node renders nothing */
@@ -287,6 +318,7 @@ static void rq_destroy(void *impl)
 static const struct lmd_queue_ops redis_ops = {
 	.name = "redis", .push = rq_push, .pop = rq_pop, .length = rq_length,
 	.close = rq_close, .drain = rq_drain, .destroy = rq_destroy, .deleted = rq_deleted,
+	.uploaded = rq_uploaded,
 };
 
 int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,

@@ -229,6 +229,12 @@ static struct entry *find(struct lmd_scenes *s, const char *id)
 int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
 		      char *id, size_t idlen, char *err, size_t errlen)
 {
+	return lmd_scenes_upload_as(s, glb, len, name, NULL, id, idlen, err, errlen);
+}
+
+int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
+			 const char *want_id, char *id, size_t idlen, char *err, size_t errlen)
+{
 	struct lm_scene *sc = NULL;
 	struct lm_bvh *bvh = NULL;
 	struct entry *e = NULL;
@@ -283,8 +289,11 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 	e->bytes = scene_bytes(sc);
 
 	pthread_mutex_lock(&s->mu);
-	snprintf(e->id, sizeof(e->id), "u-%s%llu", s->id_prefix,
-		 (unsigned long long)s->next_upload++);
+	if (want_id)
+		snprintf(e->id, sizeof(e->id), "%s", want_id);
+	else
+		snprintf(e->id, sizeof(e->id), "u-%s%llu", s->id_prefix,
+			 (unsigned long long)s->next_upload++);
 	e->generation = s->next_generation++;
 	e->last_used = ++s->clock;
 	s->bytes += e->bytes + len;

@@ -46,6 +46,9 @@ void lmd_scenes_destroy(struct lmd_scenes *s);
  * err; -ENOSPC when max_uploads are stored. */
 int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
 		      char *id, size_t idlen, char *err, size_t errlen);
+/* The same with a given id (the farm: an upload another node took). */
+int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
+			 const char *want_id, char *id, size_t idlen, char *err, size_t errlen);
 /* Removes an upload (it is freed when the last job using it ends).
  * Returns 0, -ENOENT, or -EPERM for a library scene. */
 int lmd_scenes_delete(struct lmd_scenes *s, const char *id);

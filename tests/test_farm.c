@@ -46,9 +46,10 @@ struct resp {
 	char head[4096];
 };
 
-/* One request (Connection: close); reads to close.  0 or -1. */
-static int http(int port, const char *method, const char *path, const char *body, double timeout,
-		struct resp *r)
+/* One request (Connection: close) with a body of blen bytes; reads to
+ * close.  0 or -1. */
+static int http_len(int port, const char *method, const char *path, const char *body,
+		    size_t blen, double timeout, struct resp *r)
 {
 	memset(r, 0, sizeof(*r));
 	int fd = socket(AF_INET, SOCK_STREAM, 0);
@@ -61,7 +62,6 @@ static int http(int port, const char *method, const char *path, const char *body
 		return -1;
 	}
 	char head[1024];
-	size_t blen = body ? strlen(body) : 0;
 	int hn = snprintf(head, sizeof(head),
 			  "%s %s HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n"
 			  "Content-Length: %zu\r\n\r\n",
@@ -95,6 +95,12 @@ static int http(int port, const char *method, const char *path, const char *body
 	r->body[r->len] = 0;
 	free(buf);
 	return 0;
+}
+
+static int http(int port, const char *method, const char *path, const char *body, double timeout,
+		struct resp *r)
+{
+	return http_len(port, method, path, body, body ? strlen(body) : 0, timeout, r);
 }
 
 static void resp_free(struct resp *r)
@@ -416,5 +422,54 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	proc_kill(&w, SIGTERM);
 	proc_kill(&a, SIGTERM);
 	proc_kill(&b, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
+
+/* An upload on the api node is stored once in Redis under its hash, and
+ * a worker that never saw it loads it on first use and renders it. */
+LM_TEST(farm_upload_rendered_by_worker)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char path[512], err[256], sid[64] = "", sid2[64] = "", id[32], state[32], body[512];
+	struct resp r;
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	size_t len = 0;
+	char *glb = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(glb, "%s", err);
+	for (int k = 0; k < 2; k++) {
+		char *out = k ? sid2 : sid;
+		LM_CHECK(http_len(api.port, "POST", "/v1/scenes?name=box", glb, len, 10, &r) == 0 &&
+				 r.status == 201,
+			 "upload %d: %d", k, r.status);
+		const char *p = strstr(r.body, "\"id\":\"");
+		LM_CHECK(p, "no id: %s", r.body);
+		snprintf(out, 64, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+		resp_free(&r);
+	}
+	free(glb);
+	redisContext *c = redisConnect("127.0.0.1", redis.port);
+	redisReply *rep = redisCommand(c, "KEYS lm:blob:*");
+	LM_CHECK(rep && rep->type == REDIS_REPLY_ARRAY && rep->elements == 1,
+		 "two uploads of the same bytes: %zu blobs", rep ? rep->elements : 0);
+	freeReplyObject(rep);
+	redisFree(c);
+	snprintf(body, sizeof(body),
+		 "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":32,\"height\":32,"
+		 "\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\",\"seed\":4}",
+		 sid2);
+	LM_CHECK(post_job(api.port, body, id, sizeof(id)) == 202, "POST on the upload");
+	wait_job(api.port, id, 30, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job on the upload: %s", state);
+	LM_CHECK(same_as_cli(api.port, id, FARM_SMALL_CLI " --seed 4", why_buf(), 512) == 0, "%s",
+		 why_buf());
+	snprintf(path, sizeof(path), "%s/w.log", lm_test_tmpdir());
+	char *log = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(log && strstr(log, "farm scene loaded"), "the worker did not load it from Redis");
+	free(log);
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api, SIGTERM);
 	proc_kill(&redis, SIGTERM);
 }
