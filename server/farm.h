@@ -34,6 +34,7 @@
 #define LMD_FARM_H
 
 #include <stddef.h>
+#include <stdio.h>
 #include "redis_conn.h"
 
 struct lmd_jobs;
@@ -66,6 +67,13 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
  * pending in the stream for another worker.  Joins the threads, frees. */
 void lmd_farm_worker_stop(struct lmd_farm_worker *w);
 void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics *m);
+
+/* 1 while Redis answers (process-wide: the last attempt of any thread). */
+int lmd_farm_up(void *unused);
+/* Appends the farm's /metrics lines to f: stream length and pending
+ * entries (asked of Redis, one attempt), reconnections, and, from Redis,
+ * jobs done per worker; with w (a worker node) its own counters. */
+void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_worker *w, FILE *f);
 
 #define LMD_FARM_STREAM "lm:stream"
 #define LMD_FARM_GROUP "lm:workers"

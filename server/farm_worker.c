@@ -211,6 +211,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	publish(w, id);
 	ack(w, entry);
 	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
+	if (s == LMD_DONE)
+		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
 	lmd_log(LMD_LOG_INFO, "farm job ended", "job=%s state=%s stored=%d", id,
 		lmd_job_state_name(s), stored);
 out:
@@ -454,4 +456,59 @@ void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics 
 	m->jobs_failed = atomic_load(&w->failed);
 	m->claims = atomic_load(&w->claims);
 	m->deliveries_exceeded = atomic_load(&w->exceeded);
+}
+
+int lmd_farm_up(void *unused)
+{
+	(void)unused;
+	return atomic_load(&lmd_redis_up);
+}
+
+void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_worker *w, FILE *f)
+{
+	struct lmd_redis r;
+	lmd_redis_init(&r, url, NULL);
+	fprintf(f, "# HELP lumatrix_farm_redis_up 1 while Redis answers this node.\n"
+		   "# TYPE lumatrix_farm_redis_up gauge\nlumatrix_farm_redis_up %d\n"
+		   "# TYPE lumatrix_farm_reconnects_total counter\n"
+		   "lumatrix_farm_reconnects_total %ld\n",
+		atomic_load(&lmd_redis_up), atomic_load(&lmd_redis_reconnects));
+	redisReply *x = lmd_redis_cmd_once(&r, "XLEN " LMD_FARM_STREAM);
+	redisReply *p = x ? lmd_redis_cmd_once(&r, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP)
+			  : NULL;
+	redisReply *per = p ? lmd_redis_cmd_once(&r, "HGETALL lm:worker-jobs") : NULL;
+	if (x && x->type == REDIS_REPLY_INTEGER)
+		fprintf(f, "# HELP lumatrix_farm_stream_length Entries in the job stream (acknowledged ones too).\n"
+			   "# TYPE lumatrix_farm_stream_length gauge\nlumatrix_farm_stream_length %lld\n",
+			x->integer);
+	if (p && p->type == REDIS_REPLY_ARRAY && p->elements >= 1 &&
+	    p->element[0]->type == REDIS_REPLY_INTEGER)
+		fprintf(f, "# HELP lumatrix_farm_pending Entries delivered to a worker and not yet acknowledged.\n"
+			   "# TYPE lumatrix_farm_pending gauge\nlumatrix_farm_pending %lld\n",
+			p->element[0]->integer);
+	if (per && per->type == REDIS_REPLY_ARRAY && per->elements) {
+		fprintf(f, "# HELP lumatrix_farm_worker_jobs_total Jobs each worker rendered to done.\n"
+			   "# TYPE lumatrix_farm_worker_jobs_total counter\n");
+		for (size_t i = 0; i + 1 < per->elements; i += 2)
+			if (str_of(per->element[i]) && str_of(per->element[i + 1]))
+				fprintf(f, "lumatrix_farm_worker_jobs_total{worker=\"%s\"} %s\n",
+					per->element[i]->str, per->element[i + 1]->str);
+	}
+	reply_free(x);
+	reply_free(p);
+	reply_free(per);
+	lmd_redis_close(&r);
+	if (!w)
+		return;
+	struct lmd_farm_metrics m;
+	lmd_farm_worker_metrics(w, &m);
+	fprintf(f, "# HELP lumatrix_farm_deliveries_total Entries this worker took (first deliveries and take-overs).\n"
+		   "# TYPE lumatrix_farm_deliveries_total counter\nlumatrix_farm_deliveries_total %ld\n"
+		   "# HELP lumatrix_farm_claims_total Entries this worker took over from a silent worker.\n"
+		   "# TYPE lumatrix_farm_claims_total counter\nlumatrix_farm_claims_total %ld\n"
+		   "# TYPE lumatrix_farm_jobs_total counter\n"
+		   "lumatrix_farm_jobs_total{state=\"done\"} %ld\n"
+		   "lumatrix_farm_jobs_total{state=\"failed\"} %ld\n"
+		   "lumatrix_farm_jobs_total{state=\"over_deliveries\"} %ld\n",
+		m.jobs_taken, m.claims, m.jobs_done, m.jobs_failed, m.deliveries_exceeded);
 }

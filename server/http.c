@@ -242,6 +242,8 @@ static enum MHD_Result send_metrics(struct lmd_http *h, struct MHD_Connection *c
 	fprintf(f, "# TYPE lumatrix_http_requests_total counter\nlumatrix_http_requests_total %lu\n"
 		   "# TYPE lumatrix_uptime_seconds gauge\nlumatrix_uptime_seconds %.3f\n",
 		(unsigned long)atomic_load(&h->requests), lm_now() - h->started);
+	if (h->c.farm_metrics)
+		h->c.farm_metrics(h->c.farm_ud, f);
 	fclose(f);
 	return send_buf(conn, MHD_HTTP_OK, "text/plain; version=0.0.4", buf, len,
 			MHD_RESPMEM_MUST_FREE, NULL);
@@ -805,10 +807,14 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 		int d = atomic_load(&h->draining);
 		const char *why = "";
 		enum lm_visibility vis = lmd_workers_visibility_auto(h->c.workers, &why);
-		return send_json(conn, d ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK,
-				 json_pack("{s:s, s:f, s:{s:s, s:s}}", "status", d ? "draining" : "ok",
-					   "uptime", lm_now() - h->started, "visibility_auto",
-					   "chosen", lm_visibility_name(vis), "why", why),
+		int down = h->c.farm_up && !h->c.farm_up(h->c.farm_ud);
+		json_t *o = json_pack("{s:s, s:f, s:{s:s, s:s}}",
+				      "status", d ? "draining" : down ? "redis down" : "ok",
+				      "uptime", lm_now() - h->started, "visibility_auto",
+				      "chosen", lm_visibility_name(vis), "why", why);
+		if (o && h->c.farm_up)
+			json_object_set_new(o, "redis", json_string(down ? "down" : "up"));
+		return send_json(conn, d || down ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK, o,
 				 NULL);
 	}
 	if (!strcmp(url, "/metrics"))

@@ -17,6 +17,7 @@
 #define LMD_HTTP_H
 
 #include <stddef.h>
+#include <stdio.h>
 
 struct lmd_jobs;
 struct lmd_queue;
@@ -43,6 +44,12 @@ struct lmd_http_config {
 	struct lmd_queue *queue;
 	struct lmd_scenes *scenes;
 	struct lmd_workers *workers;
+	/* The farm (all NULL: embedded): farm_up(farm_ud) is 1 while Redis
+	 * answers (else /healthz says "redis": "down" with 503), and
+	 * farm_metrics(farm_ud, f) appends its /metrics lines. */
+	int (*farm_up)(void *ud);
+	void (*farm_metrics)(void *ud, FILE *f);
+	void *farm_ud;
 };
 
 /* Binds and starts serving.  Returns NULL with err set (address in use,

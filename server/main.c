@@ -75,6 +75,17 @@ struct options {
 
 static pthread_t main_thread;
 
+/* /metrics of a farm node: what farm.h writes. */
+struct farm_ctx {
+	const struct lmd_redis_url *url;
+	struct lmd_farm_worker *worker;
+};
+static void farm_metrics(void *ud, FILE *f)
+{
+	struct farm_ctx *c = ud;
+	lmd_farm_write_metrics(c->url, c->worker, f);
+}
+
 static void forward_signal(int sig)
 {
 	pthread_kill(main_thread, sig); /* async-signal-safe in glibc */
@@ -393,6 +404,12 @@ int main(int argc, char **argv)
 				      .max_connections = o.max_connections,
 				      .max_per_ip = o.max_per_ip,
 				      .header_timeout = o.header_timeout };
+	struct farm_ctx fctx = { .url = &o.redis_url, .worker = farm };
+	if (o.redis) {
+		hc.farm_up = lmd_farm_up;
+		hc.farm_metrics = farm_metrics;
+		hc.farm_ud = &fctx;
+	}
 	http = lmd_http_start(&hc, err, sizeof(err));
 	if (!http) {
 		lmd_log(LMD_LOG_ERROR, "cannot start HTTP", "error=\"%s\"", err);

@@ -143,13 +143,15 @@ static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int
 	int was_down = !r->c;
 	if (lmd_redis_connect(r, err, sizeof(err)))
 		return NULL;
-	if (was_down)
+	if (was_down && r->lost)
 		atomic_fetch_add(&lmd_redis_reconnects, 1);
+	r->lost = 0;
 	redisReply *rep = fmt ? redisvCommand(r->c, fmt, ap)
 			      : redisCommandArgv(r->c, argc, argv, lens);
 	if (!rep) {
 		atomic_store(&lmd_redis_up, 0);
 		lmd_redis_close(r);
+		r->lost = 1;
 	}
 	return rep;
 }
@@ -212,6 +214,7 @@ redisReply *lmd_redis_read(struct lmd_redis *r)
 	if (!r->c || redisGetReply(r->c, &rep) != REDIS_OK) {
 		atomic_store(&lmd_redis_up, 0);
 		lmd_redis_close(r);
+		r->lost = 1;
 		return NULL;
 	}
 	return rep;

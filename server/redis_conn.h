@@ -33,6 +33,7 @@ struct lmd_redis {
 	struct lmd_redis_url url;
 	redisContext *c;           /* NULL while disconnected */
 	const atomic_int *stop;    /* lmd_redis_cmd gives up once *stop (may be NULL) */
+	int lost;                  /* the last connection failed: the next one is a reconnection */
 };
 
 /* Process-wide: reconnections made, and 1 while the last connection

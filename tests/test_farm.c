@@ -143,10 +143,11 @@ static int redis_start(struct proc *p, int port)
 	char ports[16], log[512];
 	p->port = port ? port : free_port();
 	snprintf(ports, sizeof(ports), "%d", p->port);
-	snprintf(log, sizeof(log), "%s/redis.log", lm_test_tmpdir());
+	static int runs;
+	snprintf(log, sizeof(log), "%s/redis-%d.log", lm_test_tmpdir(), runs++);
 	const char *argv[] = { "redis-server", "--port", ports, "--bind", "127.0.0.1",
-			       "--save", "", "--appendonly", "yes", "--dir", lm_test_tmpdir(),
-			       NULL };
+			       "--save", "", "--appendonly", "yes", "--appendfsync", "always",
+			       "--dir", lm_test_tmpdir(), NULL };
 	p->pid = spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(25000)) {
 		redisContext *c = redisConnect("127.0.0.1", p->port);
@@ -469,6 +470,72 @@ LM_TEST(farm_upload_rendered_by_worker)
 	char *log = lm_read_file(path, &len, err, sizeof(err));
 	LM_CHECK(log && strstr(log, "farm scene loaded"), "the worker did not load it from Redis");
 	free(log);
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
+
+/* Redis SIGKILLed while a worker renders and started again on the same
+ * port from its append-only file: /healthz says redis down (503)
+ * meanwhile, a submission is refused rather than lost, and afterwards
+ * every accepted job ends done. */
+LM_TEST(farm_redis_restart_mid_run)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char ids[6][32], state[32];
+	struct resp r;
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	LM_CHECK(post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow");
+	for (int i = 1; i < 6; i++) {
+		char body[512];
+		snprintf(body, sizeof(body), "{" FARM_SMALL ",\"seed\":%d}", 20 + i);
+		LM_CHECK(post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST %d", i);
+	}
+	for (double t0 = now_s(); now_s() - t0 < 20; usleep(10000)) {
+		job_field(&redis, ids[0], "state", state, sizeof(state));
+		if (!strcmp(state, "running") && job_field(&redis, ids[0], "version", NULL, 0) >= 1)
+			break;
+	}
+	LM_CHECK(!strcmp(state, "running"), "slow job never ran: %s", state);
+	int port = redis.port;
+	proc_kill(&redis, SIGKILL);
+	int down = 0;
+	for (double t0 = now_s(); !down && now_s() - t0 < 5; usleep(50000)) {
+		if (http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
+			down = r.status == 503 && strstr(r.body, "\"redis\":\"down\"");
+			resp_free(&r);
+		}
+	}
+	LM_CHECK(down, "api /healthz never said redis down");
+	char extra[32];
+	LM_CHECK(post_job(api.port, "{" FARM_SMALL "}", extra, sizeof(extra)) == 503,
+		 "a submission while Redis is down was not refused");
+	usleep(500000);
+	LM_CHECK(redis_start(&redis, port) == 0, "redis-server did not restart");
+	for (int i = 0; i < 6; i++) {
+		wait_job(api.port, ids[i], 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "job %d (%s) after the restart: %s", i, ids[i], state);
+		LM_CHECK(job_field(&redis, ids[i], "renders", NULL, 0) == 1, "job %s stored %lld times",
+			 ids[i], job_field(&redis, ids[i], "renders", NULL, 0));
+	}
+	LM_CHECK(same_as_cli(api.port, ids[0], FARM_SLOW_CLI, why_buf(), 512) == 0, "%s", why_buf());
+	int up = 0;
+	for (double t0 = now_s(); !up && now_s() - t0 < 5; usleep(50000))
+		if (http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
+			up = r.status == 200 && strstr(r.body, "\"redis\":\"up\"");
+			resp_free(&r);
+		}
+	LM_CHECK(up, "api /healthz did not recover");
+	LM_CHECK(http(w.port, "GET", "/metrics", NULL, 5, &r) == 0 && r.status == 200, "metrics");
+	const char *m = strstr(r.body, "\nlumatrix_farm_reconnects_total ");
+	LM_CHECK(m && atol(m + 32) >= 1, "worker reconnects: %.40s", m ? m : "absent");
+	LM_CHECK(strstr(r.body, "lumatrix_farm_pending 0") && strstr(r.body, "lumatrix_farm_stream_length") &&
+			 strstr(r.body, "lumatrix_farm_worker_jobs_total{worker="),
+		 "farm metrics missing");
+	LM_NOTE("worker reconnected %ld times", atol(m + 32));
+	resp_free(&r);
 	proc_kill(&w, SIGTERM);
 	proc_kill(&api, SIGTERM);
 	proc_kill(&redis, SIGTERM);
