@@ -71,7 +71,7 @@ BENCH_BIN := $(BENCH_C:bench/%.c=$(BUILD)/bench/%)
 
 BINS := $(BUILD)/lumatrix $(BUILD)/tests/run $(BENCH_BIN)
 ifneq ($(SERVER_C),)
-BINS += $(BUILD)/lumatrixd
+BINS += $(BUILD)/lumatrixd $(BUILD)/tests/lumatrixd-hooks
 endif
 
 # libFuzzer targets (clang): the daemon's job parser, the glTF loader and HTTP,
@@ -139,6 +139,17 @@ $(BUILD)/lumatrix: $(CLI_OBJ) $(LIB)
 $(BUILD)/lumatrixd: $(SERVER_OBJ) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
+# The daemon with its test-only fault hooks (LM_TEST_HOOKS: the farm's
+# poison job), for tests/test_farm.c only; lumatrixd itself has none.
+$(BUILD)/hooks/server/%.o: server/%.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -DLM_TEST_HOOKS -c $< -o $@
+
+$(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SERVER_OBJ)) \
+		$(BUILD)/hooks/server/farm_worker.o $(LIB)
+	@mkdir -p $(dir $@)
+	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+
 $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
@@ -172,7 +183,7 @@ compdb: deps
 clean:
 	rm -rf build build-san compile_commands.json
 
--include $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
+-include $(BUILD)/hooks/server/farm_worker.d $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
 	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
 	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

@@ -26,6 +26,7 @@
 #include "util.h"
 
 #include <errno.h>
+#include <signal.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -289,6 +290,12 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id)
 		struct lm_jobspec js;
 		char err[600];
 		memcpy(&js, spec, sizeof(js));
+#ifdef LM_TEST_HOOKS
+		/* test build only: the poison job (seed 57005) kills its worker
+		 * every time it is delivered, as a crashing render would */
+		if (js.params.seed == 57005)
+			kill(getpid(), SIGKILL);
+#endif
 		if (fetch_scene(w, js.scene, err, sizeof(err))) {
 			end_unrendered(w, id, "failed", err);
 			goto acked;

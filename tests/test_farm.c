@@ -163,13 +163,16 @@ static int redis_start(struct proc *p, int port)
 	return -1;
 }
 
+/* The daemon binary node_start runs, under the build folder. */
+static const char *node_bin = "lumatrixd";
+
 /* lumatrixd --role ROLE against redis; waits for /healthz. */
 static int node_start(struct proc *p, const struct proc *redis, const char *role, const char *name,
 		      const char *extra)
 {
 	char bin[1024], listen[64], url[64], log[512];
 	p->port = free_port();
-	snprintf(bin, sizeof(bin), "%s/lumatrixd", lm_test_builddir());
+	snprintf(bin, sizeof(bin), "%s/%s", lm_test_builddir(), node_bin);
 	snprintf(listen, sizeof(listen), "127.0.0.1:%d", p->port);
 	snprintf(url, sizeof(url), "redis://127.0.0.1:%d", redis->port);
 	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
@@ -536,6 +539,56 @@ LM_TEST(farm_redis_restart_mid_run)
 		 "farm metrics missing");
 	LM_NOTE("worker reconnected %ld times", atol(m + 32));
 	resp_free(&r);
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
+
+/* A poison job (the test build's fault hook: seed 57005 kills its worker
+ * each time it is delivered) ends failed after --max-deliveries, with
+ * that reason in its document; the worker restarted after each crash
+ * goes on with the next job. */
+LM_TEST(farm_poison_job_fails_after_max_deliveries)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char id[32], ok_id[32], state[32], path[128];
+	struct resp r;
+	node_bin = "tests/lumatrixd-hooks";
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"seed\":57005}", id, sizeof(id)) == 202,
+		 "POST poison");
+	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"seed\":8}", ok_id, sizeof(ok_id)) == 202,
+		 "POST healthy");
+	int crashes = 0;
+	double t0 = now_s();
+	for (; now_s() - t0 < 40; usleep(50000)) {
+		if (w.pid > 0 && waitpid(w.pid, NULL, WNOHANG) == w.pid) {
+			w.pid = 0;
+			crashes++;
+		}
+		/* a crashed worker comes back, as a supervisor would bring it; it
+		 * may die again before its /healthz answers */
+		if (w.pid <= 0 && node_start(&w, &redis, "worker", "w", "2") != 0) {
+			w.pid = 0;
+			crashes++;
+		}
+		job_field(&redis, id, "state", state, sizeof(state));
+		if (!strcmp(state, "failed"))
+			break;
+	}
+	LM_CHECK(!strcmp(state, "failed"), "poison job: %s after %d crashes", state, crashes);
+	LM_NOTE("poison job failed after %d worker crashes, %.1f s", crashes, now_s() - t0);
+	LM_CHECK(crashes == 2, "%d crashes with --max-deliveries 2", crashes);
+	wait_job(api.port, id, 10, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "failed"), "poison job on the api node: %s", state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(api.port, "GET", path, NULL, 5, &r) == 0 && strstr(r.body, "--max-deliveries 2"),
+		 "its document does not say why: %s", r.body ? r.body : "");
+	resp_free(&r);
+	wait_job(api.port, ok_id, 30, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the job after the poison one: %s", state);
+	node_bin = "lumatrixd";
 	proc_kill(&w, SIGTERM);
 	proc_kill(&api, SIGTERM);
 	proc_kill(&redis, SIGTERM);
