@@ -23,6 +23,7 @@ PKGS=(
   assimp-testmodels        # real third-party glTF models for the loader tests
   chromium                 # the daemon's browser test (headless, driven by playwright-core)
   curl bc                  # bench/daemon.sh
+  bear                     # make compdb: compile_commands.json for editors
 )
 # node and npm for the browser test; a nodesource nodejs already carries npm
 command -v node >/dev/null 2>&1 || PKGS+=(nodejs)

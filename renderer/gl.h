@@ -6,8 +6,11 @@
  *   osmesa           libOSMesa, the fallback
  * A context is created current on the calling thread and is current on
  * one thread at a time: lm_gl_release on the thread that has it, then
- * lm_gl_make_current on another, moves it (the daemon lends its contexts
- * to the job that renders).  Entry points are loaded through the platform's
+ * lm_gl_make_current on another, moves it.  The daemon lends a context to
+ * a job thread with a lease (server/render_worker.h): the holder makes it
+ * current, releases it before handing the lease back, and nothing else
+ * touches the context, its GL objects or the oracles cached on it
+ * meanwhile.  Entry points are loaded through the platform's
  * proc-address function (libOSMesa does not export everything).
  *
  * Shader programs: lm_gl_program builds one from files in the shader

@@ -3,8 +3,12 @@
  *
  *   shadowmap  GL depth cube maps (orthographic maps for directional
  *              lights), per-face culling of a chunked mesh; needs a GL
- *              context current on the calling thread, and is used only
- *              from that thread.
+ *              context current on the calling thread.  Its GL objects
+ *              belong to that context, so it follows the context's rule
+ *              (gl.h): it is used only on the one thread where its
+ *              context is current, and moves to another thread with the
+ *              context (the daemon's render lease hands over both), never
+ *              used from two threads at once.
  *   raytrace   Embree occlusion rays on lm_parallel_for threads.
  *
  * The oracle's "pixels" are the G-buffer's gather points, its grid of
