@@ -262,16 +262,6 @@ int lm_cluster_representatives(const struct lm_clustering *c, const float *reduc
 int lm_cluster_probabilities(const struct lm_clustering *c, const float *reduced, size_t dim,
 			     const float *power, double *prob);
 
-/* The baseline: `count` independent draws of a column in proportion to
- * power (CDF and binary search; uniform where all power is 0), each of
- * weight 1 / (count p_j); duplicates are merged by adding their weights.
- * Writes *nout <= min(count, n) distinct indices in increasing order to idx
- * and their weights to weight (caller-owned, room for min(count, n)).
- * Returns 0, -EINVAL (negative or non-finite power, n == 0 with count > 0,
- * n >= 2^32) or -ENOMEM. */
-int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
-			 uint32_t *idx, float *weight, size_t *nout);
-
 /* cost(C) of the m columns listed in members, computed in double from the
  * same norms lm_cluster_mrcs uses (clamped at 0 against rounding).  For
  * tests and diagnostics; returns -1 where memory runs out. */

@@ -112,4 +112,16 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 			   size_t nclusters, const uint32_t *reps, int nvis, double frac0,
 			   double frac1, uint64_t seed);
 
+/* The importance baseline's sampler (method_importance.c), also the mrcs
+ * preview's. */
+/* `count` independent draws of a column in proportion to
+ * power (CDF and binary search; uniform where all power is 0), each of
+ * weight 1 / (count p_j); duplicates are merged by adding their weights.
+ * Writes *nout <= min(count, n) distinct indices in increasing order to idx
+ * and their weights to weight (caller-owned, room for min(count, n)).
+ * Returns 0, -EINVAL (negative or non-finite power, n == 0 with count > 0,
+ * n >= 2^32) or -ENOMEM. */
+int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
+			 uint32_t *idx, float *weight, size_t *nout);
+
 #endif

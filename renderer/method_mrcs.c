@@ -1,5 +1,5 @@
 /* method_mrcs.c -- matrix row-column sampling (the course notes; DESIGN.md
- * section 4) and the importance-sampling baseline.
+ * section 4).
  *
  * MRCS, one job:
  *   1. rows: the image is cut into about `rows` blocks (a grid matching its
@@ -23,8 +23,6 @@
  *      New rows per pass would cost another exploration each time and the
  *      clustering is what they buy; reusing it keeps every pass at the
  *      price of its columns.
- * Importance: per pass, `columns` draws in proportion to VPL power, weight
- * 1 / (count p_j).
  */
 #include "cluster.h"
 #include "kdtree.h"
@@ -679,41 +677,6 @@ out:
 	lm_scratch_free(reduced);
 	free(rep);
 	free(w);
-	return rc;
-}
-
-int lm_method_importance(struct lm_job *j)
-{
-	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count, m = (size_t)p->columns < n ? (size_t)p->columns : n;
-	float *power = vpl_powers(j->vset), *w = malloc((m ? m : 1) * sizeof(float));
-	uint32_t *idx = malloc((m ? m : 1) * sizeof(uint32_t));
-	int rc = 0, pass = 0;
-	double t = lm_now();
-	if (!power || !w || !idx) {
-		lm_seterr(j->err, j->errlen, "out of memory");
-		rc = -ENOMEM;
-		goto out;
-	}
-	do {
-		pass++;
-		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
-		size_t nout = 0;
-		if ((rc = lm_importance_sample(power, n, (size_t)p->columns, seed, idx, w, &nout)) != 0) {
-			lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
-			goto out;
-		}
-		double f0 = lm_job_pass_fraction(j, pass, t, 0.05), f1 = lm_job_pass_fraction(j, pass + 1, t, 0.05);
-		if ((rc = lm_job_columns(j, idx, w, nout, pass, f0, f1, seed)) != 0)
-			goto out;
-	} while (lm_job_another_pass(j, pass, t));
-	j->stats->t_columns = lm_now() - t;
-	j->stats->passes = (size_t)pass;
-	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
-out:
-	free(power);
-	free(w);
-	free(idx);
 	return rc;
 }
 

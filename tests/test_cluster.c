@@ -5,6 +5,7 @@
 #include "test.h"
 
 #include "cluster.h"
+#include "method_local.h" /* lm_importance_sample */
 #include "util.h"
 
 #include <cblas.h>
