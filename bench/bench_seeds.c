@@ -1,6 +1,7 @@
 /* bench_seeds.c -- a method's error over many seeds, with one VPL set.
  *
  *   bench_seeds SCENE [--method mrcs] [--rows R] [--columns C] [--vpls N]
+ *               [--slices S --neighbours K]
  *               [--width W --height H] [--seeds K] [--first S] [--dmin D]
  *               [--visibility raytrace|shadowmap] [--ref PATH.exr]
  *               [--out DIR]
@@ -37,6 +38,7 @@
 static int usage(void)
 {
 	fprintf(stderr, "usage: bench_seeds SCENE [--method M] [--rows R] [--columns C] [--vpls N]\n"
+			"       [--slices S --neighbours K]\n"
 			"       [--width W --height H] [--seeds K] [--first S] [--dmin D] [--ref PATH.exr]\n"
 			"       [--out DIR]\n");
 	return 2;
@@ -68,6 +70,10 @@ int main(int argc, char **argv)
 			p.rows = atoi(v);
 		} else if (!strcmp(a, "--columns")) {
 			p.columns = atoi(v);
+		} else if (!strcmp(a, "--slices")) {
+			p.slices = atoi(v);
+		} else if (!strcmp(a, "--neighbours")) {
+			p.neighbours = atoi(v);
 		} else if (!strcmp(a, "--vpls")) {
 			p.vpls = (size_t)atol(v);
 		} else if (!strcmp(a, "--width")) {
@@ -128,8 +134,10 @@ int main(int argc, char **argv)
 			goto fail;
 		errs[k] = lm_image_rel_rms(img, ref);
 		tsum += rs.t_total;
-		printf("seed %d: %.4f  (%.2f s: rows %.2f, clustering %.2f, columns %.2f)\n",
-		       first + k, errs[k], rs.t_total, rs.t_rows, rs.t_clustering, rs.t_columns);
+		printf("seed %d: %.4f  (%.2f s: rows %.2f, clustering %.2f, columns %.2f; "
+		       "%zu distinct columns)\n",
+		       first + k, errs[k], rs.t_total, rs.t_rows, rs.t_clustering, rs.t_columns,
+		       rs.clusters);
 		fflush(stdout);
 		if (outdir) {
 			char path[4096];
