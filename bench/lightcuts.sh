@@ -38,5 +38,10 @@ for s in $SCENES; do
 						s, le, t, lt, t / lt } }'
 		fi
 		prev="$me $mt"
+		best="$me $mt $rc"
 	done
+	read -r be bt brc <<< "$best"
+	awk -v be="$be" -v le="$le" 'BEGIN { exit !(be > le) }' &&
+		echo "$s: MRCS does not reach lightcuts' median error $le on the ladder" \
+			"(at $brc: $be in $bt s; lightcuts $lt s)"
 done
