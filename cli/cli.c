@@ -3,6 +3,8 @@
  *   lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...] [--stats F]
  *   lumatrix compare A.exr B.exr
  *   lumatrix scenes
+ *   lumatrix submit --server URL SCENE [options] -o OUT [-o ...]
+ *   lumatrix jobs --server URL
  *
  * DESIGN: this file owns the command table and the usage text; each
  * command lives in its own file (cli_render.c, cli_compare.c,
@@ -29,6 +31,9 @@ void lm_cli_usage(FILE *f)
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
+		"       lumatrix submit --server http://HOST:PORT SCENE [render options] -o OUT [-o ...]\n"
+		"                (a daemon or farm renders it; Ctrl-C cancels the job)\n"
+		"       lumatrix jobs --server http://HOST:PORT\n"
 		"render options:\n"
 		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts  (default reference)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
@@ -67,6 +72,10 @@ int main(int argc, char **argv)
 		return lm_cli_compare(argc - 2, argv + 2);
 	if (!strcmp(argv[1], "scenes"))
 		return lm_cli_scenes();
-	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes)\n", argv[1]);
+	if (!strcmp(argv[1], "submit"))
+		return lm_cli_submit(argc - 2, argv + 2);
+	if (!strcmp(argv[1], "jobs"))
+		return lm_cli_jobs(argc - 2, argv + 2);
+	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes, submit, jobs)\n", argv[1]);
 	return 2;
 }

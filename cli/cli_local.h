@@ -14,5 +14,7 @@ void lm_cli_usage(FILE *f);
 int lm_cli_render(int argc, char **argv);   /* cli_render.c */
 int lm_cli_compare(int argc, char **argv);  /* cli_compare.c */
 int lm_cli_scenes(void);                    /* cli_scenes.c */
+int lm_cli_submit(int argc, char **argv);   /* cli_submit.c: a daemon's or farm's client */
+int lm_cli_jobs(int argc, char **argv);     /* cli_submit.c */
 
 #endif

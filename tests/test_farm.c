@@ -593,3 +593,73 @@ LM_TEST(farm_poison_job_fails_after_max_deliveries)
 	proc_kill(&api, SIGTERM);
 	proc_kill(&redis, SIGTERM);
 }
+
+/* `lumatrix submit` against the farm writes the CLI's own image (a .glb
+ * path is uploaded first), `lumatrix jobs` lists the jobs, and Ctrl-C
+ * cancels the job it submitted. */
+LM_TEST(farm_cli_submit_and_jobs)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char cmd[2048], out[512], ref[512], err[256], url[64], state[32];
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	snprintf(url, sizeof(url), "http://127.0.0.1:%d", api.port);
+	snprintf(out, sizeof(out), "%s/submit.exr", lm_test_tmpdir());
+	snprintf(ref, sizeof(ref), "%s/render.exr", lm_test_tmpdir());
+	const char *bd = lm_test_builddir();
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix submit --server %s %s/scenes/cornell.glb "
+		 FARM_SMALL_CLI " --seed 9 -o %s -o %s/submit.png --quiet", bd, url, bd, out,
+		 lm_test_tmpdir());
+	LM_CHECK(system(cmd) == 0, "submit failed: %s", cmd);
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix render cornell " FARM_SMALL_CLI " --seed 9 "
+		 "--quiet -o %s", bd, ref);
+	LM_CHECK(system(cmd) == 0, "render failed");
+	size_t na = 0, nb = 0;
+	char *a = lm_read_file(out, &na, err, sizeof(err)), *b = lm_read_file(ref, &nb, err,
+									  sizeof(err));
+	LM_CHECK(a && b && na == nb && !memcmp(a, b, na), "submit's EXR differs from render's");
+	free(a);
+	free(b);
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix jobs --server %s > %s/jobs.txt", bd, url,
+		 lm_test_tmpdir());
+	LM_CHECK(system(cmd) == 0, "jobs failed");
+	snprintf(out, sizeof(out), "%s/jobs.txt", lm_test_tmpdir());
+	char *list = lm_read_file(out, &na, err, sizeof(err));
+	LM_CHECK(list && strstr(list, " done ") && strstr(list, "mrcs"), "jobs: %s", list ? list : err);
+	free(list);
+	/* Ctrl-C: the job is cancelled on the farm, the client exits 130 */
+	snprintf(out, sizeof(out), "%s/slow.exr", lm_test_tmpdir());
+	char bin[600];
+	snprintf(bin, sizeof(bin), "%s/lumatrix", bd);
+	const char *argv[] = { bin, "submit", "--server", url, "cornell", "--method", "mrcs",
+			       "--width", "64", "--height", "64", "--vpls", "4000", "--rows", "50",
+			       "--columns", "100", "--passes", "8", "--seed", "5", "--visibility",
+			       "raytrace", "-o", out, "--quiet", NULL };
+	snprintf(err, sizeof(err), "%s/submit.log", lm_test_tmpdir());
+	pid_t pid = spawn(err, argv);
+	char id[64] = "";
+	for (double t0 = now_s(); now_s() - t0 < 20 && !id[0]; usleep(10000)) {
+		redisContext *c = redisConnect("127.0.0.1", redis.port);
+		redisReply *r = redisCommand(c, "ZRANGE lm:jobs -1 -1");
+		if (r && r->type == REDIS_REPLY_ARRAY && r->elements == 1) {
+			char st[32] = "";
+			job_field(&redis, r->element[0]->str, "state", st, sizeof(st));
+			if (!strcmp(st, "running") &&
+			    job_field(&redis, r->element[0]->str, "version", NULL, 0) >= 1)
+				snprintf(id, sizeof(id), "%s", r->element[0]->str);
+		}
+		freeReplyObject(r);
+		redisFree(c);
+	}
+	LM_CHECK(id[0], "the slow job never ran");
+	kill(pid, SIGINT);
+	int status = 0;
+	waitpid(pid, &status, 0);
+	LM_CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 130, "submit after SIGINT: %d", status);
+	wait_job(api.port, id, 20, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "the interrupted job: %s", state);
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
