@@ -715,6 +715,8 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 	memcpy(id, rest, idlen);
 	id[idlen] = 0;
 	struct lmd_job *j = lmd_jobs_get(h->c.jobs, id);
+	if (!j && lmd_queue_lookup(h->c.queue, id)) /* the farm: another node's, not seen yet */
+		j = lmd_jobs_get(h->c.jobs, id);
 	if (!j)
 		return send_error(conn, MHD_HTTP_NOT_FOUND, "id", "no job '%s'", id);
 	enum MHD_Result ret;

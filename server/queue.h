@@ -37,6 +37,10 @@ struct lmd_queue_ops {
 	 * its workers). */
 	void (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
 			 size_t len);
+	/* Optional: a job id the table does not know; returns 1 if the
+	 * backend added it to the table (the farm: a job another api node
+	 * took, before this node's mirror heard of it). */
+	int (*lookup)(void *impl, const char *id);
 };
 
 struct lmd_queue {
@@ -78,6 +82,10 @@ static inline void lmd_queue_uploaded(struct lmd_queue *q, const char *id, const
 {
 	if (q->ops->uploaded)
 		q->ops->uploaded(q->impl, id, name, glb, len);
+}
+static inline int lmd_queue_lookup(struct lmd_queue *q, const char *id)
+{
+	return q->ops->lookup ? q->ops->lookup(q->impl, id) : 0;
 }
 static inline void lmd_queue_release(struct lmd_queue *q)
 {

@@ -35,7 +35,8 @@ struct rq {
 	atomic_int stop;
 	pthread_t thread;
 	int started;
-	struct seen *seen;          /* image version applied per job (sync thread only) */
+	pthread_mutex_t sync_mu;    /* serialises sync_one (sync thread, lookups); after mu */
+	struct seen *seen;          /* image version applied per job (under sync_mu) */
 	size_t nseen, capseen;
 };
 
@@ -71,11 +72,11 @@ static const char *str_of(const redisReply *r)
 	return r && r->type == REDIS_REPLY_STRING ? r->str : NULL;
 }
 
-/* Applies lm:job:ID to the mirror, creating the job if this node has not
- * seen it. */
-static void sync_one(struct rq *q, const char *id)
+/* Applies lm:job:ID to the mirror over connection c, creating the job if
+ * this node has not seen it.  sync_mu held. */
+static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 {
-	redisReply *r = lmd_redis_cmd(&q->rd,
+	redisReply *r = lmd_redis_cmd(c,
 				      "HMGET lm:job:%s spec state stage progress error version stats",
 				      id);
 	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 7)
@@ -110,7 +111,7 @@ static void sync_one(struct rq *q, const char *id)
 	unsigned long long v = str_of(e[5]) ? strtoull(e[5]->str, NULL, 10) : 0;
 	struct seen *sn = seen_of(q, id);
 	if (sn && v > sn->version) {
-		redisReply *f = lmd_redis_cmd(&q->rd, "GET lm:job:%s:f32", id);
+		redisReply *f = lmd_redis_cmd(c, "GET lm:job:%s:f32", id);
 		if (f && f->type == REDIS_REPLY_STRING && f->len >= 8) {
 			int32_t wh[2];
 			memcpy(wh, f->str, 8);
@@ -138,6 +139,35 @@ put:
 out:
 	if (r)
 		freeReplyObject(r);
+}
+
+static void sync_one(struct rq *q, const char *id)
+{
+	pthread_mutex_lock(&q->sync_mu);
+	sync_locked(q, &q->rd, id);
+	pthread_mutex_unlock(&q->sync_mu);
+}
+
+/* An HTTP thread's unknown id: one attempt to find it in Redis. */
+static int rq_lookup(void *impl, const char *id)
+{
+	struct rq *q = impl;
+	int found = 0;
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = lmd_redis_cmd_once(&q->cmd, "EXISTS lm:job:%s", id);
+	if (r && r->type == REDIS_REPLY_INTEGER && r->integer == 1) {
+		pthread_mutex_lock(&q->sync_mu);
+		sync_locked(q, &q->cmd, id);
+		pthread_mutex_unlock(&q->sync_mu);
+		struct lmd_job *j = lmd_jobs_get(q->jobs, id);
+		found = j != NULL;
+		if (j)
+			lmd_job_put(j);
+	}
+	if (r)
+		freeReplyObject(r);
+	pthread_mutex_unlock(&q->mu);
+	return found;
 }
 
 static void sync_all(struct rq *q)
@@ -311,6 +341,7 @@ static void rq_destroy(void *impl)
 	lmd_redis_close(&q->sub);
 	lmd_redis_close(&q->rd);
 	pthread_mutex_destroy(&q->mu);
+	pthread_mutex_destroy(&q->sync_mu);
 	free(q->seen);
 	free(q);
 }
@@ -318,7 +349,7 @@ static void rq_destroy(void *impl)
 static const struct lmd_queue_ops redis_ops = {
 	.name = "redis", .push = rq_push, .pop = rq_pop, .length = rq_length,
 	.close = rq_close, .drain = rq_drain, .destroy = rq_destroy, .deleted = rq_deleted,
-	.uploaded = rq_uploaded,
+	.uploaded = rq_uploaded, .lookup = rq_lookup,
 };
 
 int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
@@ -331,6 +362,7 @@ int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
 	}
 	q->jobs = jobs;
 	pthread_mutex_init(&q->mu, NULL);
+	pthread_mutex_init(&q->sync_mu, NULL);
 	lmd_redis_init(&q->cmd, url, NULL);
 	lmd_redis_init(&q->sub, url, &q->stop);
 	lmd_redis_init(&q->rd, url, &q->stop);
