@@ -1,5 +1,5 @@
-/* cluster.h -- the CPU clustering core of matrix row-column sampling (MRCS)
- * and the importance-sampling baseline.  Independent of rendering: input is
+/* cluster.h -- the CPU clustering core of matrix row-column sampling (MRCS).
+ * Independent of rendering: input is
  * a reduced matrix in memory, output is clusters, representatives, weights.
  *
  * The reduced matrix has R sampled rows and n columns (lights), 3 channels:
@@ -34,18 +34,15 @@
  *     n x dim x 128 + n x 128 x k instead of n x dim x k), and then made
  *     exact: the 4 best centres by those scores, and every other whose
  *     score plus the bound |rho_perp| |c_perp| on what the subspace misses
- *     could still win, are scored again in full (lm_cluster_assign).
- *     Temple and grandcentral, 100k VPLs, 300 rows + 900 clusters (dim
- *     1092, about 600 centres): the same clustering and cost', phase 1 in
- *     0.57-0.65 s instead of 0.79-1.07 s.
+ *     could still win, are scored again in full (lm_cluster_assign):
+ *     the same clustering, in less time (bench/TUNING.md).
  *     Empty centres are dropped.
  *  2. divide and conquer: the costliest cluster (max-heap; ties go to the
  *     larger) is split along a direction that starts random (Gaussian) and
  *     is turned towards the members' principal direction by two power
  *     iterations (their normalised columns weighted by norm, about their
- *     mean; temple 100k VPLs, 300 rows + 900 clusters: final cost 5 %
- *     lower, mean error over 12 method seeds 2.79 -> 2.73 % at 640x480 and
- *     2.84 -> 2.59 % at 320x240, splitting 0.2 -> 0.3 s): project the
+ *     mean: a lower final cost and error than a random direction alone,
+ *     bench/TUNING.md): project the
  *     normalised members, sort, sweep with running sums of norms and vectors
  *     for the position minimising cost(left) + cost(right).  Where that does
  *     not lower the cost (a cluster of parallel columns) it is split at the
@@ -60,11 +57,7 @@
  *     costs less than splitting the costliest gains, both are done, and the
  *     count stays the budget; at most nclusters / 4 rounds, and only up to
  *     4096 clusters (the pairs' products S_a . S_b are one cblas_dgemm,
- *     then three rows of it per round).  640x480, 100k VPLs, 300 rows +
- *     900 clusters, 6 method seeds: temple about 100 rounds, cost' 10 %
- *     lower, error median 2.47 -> 2.40 %, mean 2.52 -> 2.36 %, max 2.86 ->
- *     2.45 %; grandcentral 81 rounds, median 29.0 -> 27.9 %, mean 29.8 ->
- *     28.5 %; about 0.3-0.5 s more clustering.
+ *     then three rows of it per round).  What it gains: bench/TUNING.md.
  *  4. single-column moves: the phases above never move a column once its
  *     cluster is split, so a column can sit on the wrong side of a cut.
  *     Moving column j from A to B changes cost' by 2 (f_B - a_A), with
@@ -80,14 +73,8 @@
  *     (a Lloyd-style reassignment diverges here).  The search is in float
  *     against a float copy of the sums, each move checked in double; no
  *     cluster is emptied.  At most 8 sweeps, fewer once one moves under
- *     1/1000 of the columns, and only up to 4096 clusters.  640x480, 100k
- *     VPLs, 300 rows + 900 clusters: temple cost' 22 % lower, error over
- *     6 method seeds median 2.40 -> 2.17 %, mean 2.36 -> 2.25 %;
- *     grandcentral cost' 21 % lower, median of 12 seeds 27.9 -> 25.5 %;
- *     about 0.1 s a sweep.  More sweeps or candidates barely lower cost'
- *     further (temple seed 1: 0.1373 at 8 sweeps of 8, 0.1354 with 16
- *     candidates, 0.1357 at 16 sweeps; neither another phase 3 after it
- *     nor a sampling share of 1/2 or 0.85 moves it off about 0.137).
+ *     1/1000 of the columns, and only up to 4096 clusters (what it gains,
+ *     and why not more sweeps or candidates: bench/TUNING.md).
  *
  * The prior: the rows see a light's global part, not light local to pixels
  * no row hit; such a column has a small or zero reduced norm, is drawn with
@@ -177,11 +164,9 @@ struct lm_clustering {
 #define LM_CLUSTERING_INIT { 0 }
 
 /* gamma of the prior: sum_j pn_j = gamma sum_j w_j (cluster.h, "The
- * prior").  Measured with bench_seeds (4 method seeds, one VPL set, 300
- * rows + 900 columns, probe on), median error: temple 320x240 100k VPLs
- * 5.8 % at 1, 4.1 % at 0.3, 3.6 % at 0.1, 3.7 % at 0.05, 4.3 % without;
- * grandcentral 160x120 5k VPLs 3.6 %, 4.5 %, 6.9 %, 12 %, 101 %.  0.1 is
- * the compromise (importance sampling at equal time: 141 % there). */
+ * prior").  Too large and the prior outweighs what the rows saw; too small
+ * and unseen local light splotches: 0.1 is the compromise between temple
+ * and grandcentral (the sweep: bench/TUNING.md). */
 #define LM_CLUSTER_PRIOR 0.1
 
 /* Frees what lm_cluster_mrcs allocated in *c and resets it to

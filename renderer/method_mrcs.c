@@ -37,18 +37,12 @@
 #include <string.h>
 
 #define ROW_BATCH 16
-#define PROBE_NEIGHBOURS 256 /* gather points the light probe evaluates per light
-			      * (temple 320x240: median error 3.6 % at 8, 3.0 % at 32;
-			      * 640x480 with the local part, bench_seeds, 6 seeds: mean
-			      * 2.9 % (max 3.6 %) at 128, 2.8 % (3.1 %) at 256, where
-			      * the probe takes 2.7 s of a 16 s render) */
+/* The light probe's settings; the errors behind each: bench/TUNING.md. */
+#define PROBE_NEIGHBOURS 256 /* gather points the light probe evaluates per light */
 #define PROBE_LOCAL 1.0      /* kappa: the sketch's norm, in units of the probe's
-			      * expected reduced norm (temple 640x480, 6 seeds, median
-			      * error: 2.5 % at 0.5 and 1, 2.8 % at 2; grandcentral,
-			      * 2 seeds: 27 % at both 0.5 and 1) */
-#define PROBE_PIXELS 76800  /* gather points the probe chooses among (320x240;
-			      * 19200 with 64 or 128 neighbours: faster, but mean
-			      * 3.1 % and 3.6 %, one seed in six at 5.5 %) */
+			      * expected reduced norm */
+#define PROBE_PIXELS 76800   /* gather points the probe chooses among (320x240;
+			      * fewer is faster but less accurate) */
 #define PROBE_SHARE 0.75     /* the probe's share of the lights' clustering weights */
 #define PROBE_CHUNK 8192     /* lights the probe takes between progress reports */
 /* The clustering stage's share of the job's progress, and the probe's
@@ -361,11 +355,8 @@ static int poll_clustering(void *ud, double fraction)
  * their grid block.  The grid covers a wide neighbourhood for little work;
  * the blocks resolve what is closest, where a lamp in a joint lights one
  * or two pixels from centimetres, which a grid point sees one time in
- * four (grandcentral 640x480 at one grid point per 2x2 pixels: 112 %
- * error; every pixel for every light, 256 neighbours: 27 %, but temple
- * 2.5 -> 2.7-3.0 %, its neighbourhoods four times smaller; the blocks:
- * 27 % and 2.5 %, the whole probe still 0.7 s, where a second kd-tree over
- * every pixel, 64 neighbours in it, made it 1.5 s).
+ * four (the grid alone, every pixel, and the blocks compared:
+ * bench/TUNING.md).
  *
  * The clustering's light weights (cluster.h's `power`: the prior, the
  * strata and the draws of the zero-norm columns) become
@@ -390,10 +381,8 @@ static int poll_clustering(void *ud, double fraction)
  * earlier local part, a private component orthogonal to every other
  * column (cluster.h's local_j), could not tell the two cases apart.  The
  * clustering, the representatives and their weights see the sketch as
- * rows like any other, so the estimate stays unbiased.  Measured, 300
- * rows + 900 columns, 100k VPLs, 640x480, bench_seeds: temple median
- * error (6 method seeds) 2.80 -> 2.47 %, grandcentral (3 seeds) 239 ->
- * 27.6 %; 64 pseudo-rows make the reduced matrix 21 % larger.
+ * rows like any other, so the estimate stays unbiased (what the sketch
+ * gained, and what it costs in memory: bench/TUNING.md).
  * Returns 0, -ECANCELED or -ENOMEM (power unchanged). */
 static int probe_lights(struct lm_job *j, size_t R, float *power, float *sketch, size_t stride,
 			size_t D)
@@ -419,10 +408,8 @@ static int probe_lights(struct lm_job *j, size_t R, float *power, float *sketch,
 	if (!coarse.nv)
 		goto out;
 	/* Lights along a Morton curve: consecutive queries touch the same part
-	 * of the tree and the same gather points (temple 640x480: 2.4 -> 2.0 s),
-	 * and each bounds the next (probe_knn; with the tree's buckets, the
-	 * probe's 74k searches take 0.4 s instead of 1.6 s, the whole probe
-	 * 0.7 s). */
+	 * of the tree and the same gather points, and each bounds the next
+	 * (probe_knn; timings: bench/TUNING.md). */
 	struct probe pr = { vs->vpls, &coarse, g, step, j->params->dmin, order, h, sketch, stride, D,
 			    (double)npix / coarse.nv,
 			    PROBE_LOCAL * sqrt((double)R / npix) / sqrt((double)SKETCH_HASHES) };
