@@ -76,35 +76,42 @@ out:
 	return ret;
 }
 
+/* One pass: `columns` draws in proportion to power, from the pass's seed. */
+struct importance_pass {
+	const float *power;
+	size_t n;
+	uint32_t *idx;
+	float *w;
+};
+
+static int importance_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+			   double f1)
+{
+	struct importance_pass *ip = ud;
+	size_t nout = 0;
+	int rc = lm_importance_sample(ip->power, ip->n, (size_t)j->params->columns, seed, ip->idx,
+				      ip->w, &nout);
+	if (rc != 0) {
+		lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
+		return rc;
+	}
+	return lm_job_columns(j, ip->idx, ip->w, nout, pass, f0, f1, seed);
+}
+
 int lm_method_importance(struct lm_job *j)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, m = (size_t)p->columns < n ? (size_t)p->columns : n;
 	float *power = lm_job_vpl_powers(j), *w = malloc((m ? m : 1) * sizeof(float));
 	uint32_t *idx = malloc((m ? m : 1) * sizeof(uint32_t));
-	int rc = 0, pass = 0;
-	double t = lm_now();
+	int rc;
 	if (!power || !w || !idx) {
 		lm_seterr(j->err, j->errlen, "out of memory");
 		rc = -ENOMEM;
-		goto out;
+	} else {
+		struct importance_pass ip = { power, n, idx, w };
+		rc = lm_job_passes(j, 0.05, importance_pass, &ip, NULL);
 	}
-	do {
-		pass++;
-		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
-		size_t nout = 0;
-		if ((rc = lm_importance_sample(power, n, (size_t)p->columns, seed, idx, w, &nout)) != 0) {
-			lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
-			goto out;
-		}
-		double f0 = lm_job_pass_fraction(j, pass, t, 0.05), f1 = lm_job_pass_fraction(j, pass + 1, t, 0.05);
-		if ((rc = lm_job_columns(j, idx, w, nout, pass, f0, f1, seed)) != 0)
-			goto out;
-	} while (lm_job_another_pass(j, pass, t));
-	j->stats->t_columns = lm_now() - t;
-	j->stats->passes = (size_t)pass;
-	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
-out:
 	free(power);
 	free(w);
 	free(idx);

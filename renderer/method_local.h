@@ -98,9 +98,22 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
  * reporting progress "rows" from 0.05 to 0.3. */
 int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced);
 /* Whether another pass fits (pass count, then time limit), and the
- * progress fraction of a pass; see method_mrcs.c. */
+ * progress fraction of a pass; see job_passes.c. */
 int lm_job_another_pass(const struct lm_job *j, int done, double t0);
 double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo);
+
+/* One pass of a method: render pass `pass` (1-based) with its seed,
+ * its progress running from f0 to f1.  0, or a negative errno with
+ * j->err set (-ECANCELED: asked to stop). */
+typedef int (*lm_job_pass_fn)(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+			      double f1);
+/* The pass loop (job_passes.c): passes while lm_job_another_pass allows,
+ * progress from lo to 1, pass seeds seed * 0x9e3779b97f4a7c15 + pass; then
+ * stats->t_columns (*t_columns if given, else the loop's wall time) and
+ * stats->passes, and the final image published ("done").  Returns fn's
+ * first error, or lm_job_publish's result. */
+int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
+		  const double *t_columns);
 
 /* One pass of clusters with shared visibility (visclust, clustvis):
  * cluster c is members[offsets[c] .. offsets[c+1]), rendered with the

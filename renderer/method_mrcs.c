@@ -509,35 +509,6 @@ static int explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduc
 	return explore_stride(j, pix, R, reduced, 3 * R);
 }
 
-/* Whether another pass fits: the pass count, then the time limit, which
- * counts from the job's origin (so rows and clustering spend it too): a
- * pass starts only if it ends by the deadline at the average pace of the
- * passes so far (t0: when they began). */
-int lm_job_another_pass(const struct lm_job *j, int done, double t0)
-{
-	if (done >= j->params->passes)
-		return 0;
-	if (j->params->time_limit > 0) {
-		double now = lm_now(), per = (now - t0) / done;
-		return now + per <= j->t_origin + j->params->time_limit;
-	}
-	return 1;
-}
-
-/* Progress at the start of pass (1-based): lo + (1 - lo) times the share
- * of the pass budget or of the time from t0 to the deadline. */
-double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
-{
-	double f;
-	if (j->params->time_limit > 0 && j->params->passes > 1) {
-		double left = j->t_origin + j->params->time_limit - t0;
-		f = left > 0 ? fmin(1.0, (lm_now() - t0) / left) : 1.0;
-	} else {
-		f = (double)(pass - 1) / j->params->passes;
-	}
-	return lo + (1.0 - lo) * f;
-}
-
 /* The first image, before exploration (which takes seconds with 100k VPLs
  * on a CPU): a few columns drawn in proportion to power, an unbiased
  * estimate of the reference like every later image, only noisier.  Its
@@ -571,6 +542,28 @@ out:
 	free(w);
 	free(w3);
 	return rc;
+}
+
+/* One pass: a representative per cluster, drawn from the pass's seed,
+ * rendered as weighted columns. */
+struct mrcs_pass {
+	const struct lm_clustering *cl;
+	const float *reduced;
+	size_t dim;
+	const float *power;
+	uint32_t *rep;
+	float *w;
+};
+
+static int mrcs_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0, double f1)
+{
+	struct mrcs_pass *m = ud;
+	int rc = lm_cluster_representatives(m->cl, m->reduced, m->dim, m->power, seed, m->rep, m->w);
+	if (rc != 0) {
+		lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
+		return rc;
+	}
+	return lm_job_columns(j, m->rep, m->w, m->cl->nclusters, pass, f0, f1, seed);
 }
 
 int lm_method_mrcs(struct lm_job *j)
@@ -635,24 +628,8 @@ int lm_method_mrcs(struct lm_job *j)
 	w = malloc((cl.nclusters ? cl.nclusters : 1) * sizeof(*w));
 	if (!rep || !w)
 		goto oom;
-	t = lm_now();
-	int pass = 0;
-	double tp = lm_now();
-	do {
-		pass++;
-		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
-		if ((rc = lm_cluster_representatives(&cl, reduced, dim, power, seed, rep, w)) != 0) {
-			lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
-			goto out;
-		}
-		double f0 = lm_job_pass_fraction(j, pass, tp, CLUSTER_FRAC1);
-		double f1 = lm_job_pass_fraction(j, pass + 1, tp, CLUSTER_FRAC1);
-		if ((rc = lm_job_columns(j, rep, w, cl.nclusters, pass, f0, f1, seed)) != 0)
-			goto out;
-	} while (lm_job_another_pass(j, pass, tp));
-	j->stats->t_columns = lm_now() - t;
-	j->stats->passes = (size_t)pass;
-	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+	struct mrcs_pass mp = { &cl, reduced, dim, power, rep, w };
+	rc = lm_job_passes(j, CLUSTER_FRAC1, mrcs_pass, &mp, NULL);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
