@@ -463,6 +463,11 @@ json_t *lmd_job_json(struct lmd_job *j)
 					      (json_int_t)j->stats.clusters, "passes",
 					      (json_int_t)j->stats.passes, "progress_updates",
 					      (json_int_t)j->stats.progress_updates));
+	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)
+		json_object_set_new(o, "lightcuts",
+				    json_pack("{s:f, s:I, s:f}", "cut_mean", j->stats.cut_mean,
+					      "cut_max", (json_int_t)j->stats.cut_max,
+					      "rays_per_pixel", j->stats.rays_per_pixel));
 	pthread_mutex_unlock(&j->mu);
 	return o;
 }
