@@ -419,6 +419,54 @@ static int poll_global(void *ud, double fraction)
 	return lm_job_report(ud, "clustering", 0.30 + 0.05 * fraction) != 0;
 }
 
+/* One pass: a fresh race of the lights (the pass's seed), each slice's
+ * clusters refined from its neighbours' rows, then the (light, slice)
+ * pairs rendered.  Its refinement time adds to t_clustering, its
+ * rendering to tcol. */
+struct ls_pass {
+	struct ls x;           /* the pass-independent part */
+	const uint32_t *group;
+	struct pair *pairs;
+	float *race;
+	double tcol;
+};
+
+static int lightslice_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+			   double f1)
+{
+	struct ls_pass *lp = ud;
+	size_t S = lp->x.nslices, budget = lp->x.budget;
+	lm_rng rr;
+	lm_rng_seed(&rr, seed, 0x7ace5u);
+	for (size_t k = 0; k < lp->x.n; k++)
+		lp->race[k] = (float)-log1p(-lm_rng_double(&rr));
+	double tc = lm_now();
+	struct ls x = lp->x;
+	x.race = lp->race;
+	x.seed = seed;
+	lm_parallel_for(S, j->params->threads, refine_chunk, &x);
+	if (x.failed) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
+	size_t np = 0;
+	for (size_t s = 0; s < S; s++)
+		for (size_t c = 0; c < budget; c++)
+			if (x.out_rep[s * budget + c] != UINT32_MAX)
+				lp->pairs[np++] = (struct pair){ x.out_rep[s * budget + c], (uint32_t)s,
+								 x.out_w[s * budget + c] };
+	qsort(lp->pairs, np, sizeof(*lp->pairs), cmp_pair);
+	j->stats->t_clustering += lm_now() - tc;
+	size_t nd = 0;
+	double t0 = lm_now();
+	int rc = render_pairs(j, lp->group, lp->pairs, np, S ? S : 1, pass, f0, f1, seed, &nd);
+	if (rc != 0)
+		return rc;
+	lp->tcol += lm_now() - t0;
+	j->stats->clusters = nd; /* distinct columns (shadow maps) of the last pass */
+	return 0;
+}
+
 int lm_method_lightslice(struct lm_job *j)
 {
 	const struct lm_render_params *p = j->params;
@@ -494,42 +542,11 @@ int lm_method_lightslice(struct lm_job *j)
 	if (!orep || !ow || !race || !pairs)
 		goto oom;
 	j->stats->t_clustering = lm_now() - tc;
-	double tp = lm_now(), tcol = 0;
-	int pass = 0;
-	do {
-		pass++;
-		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
-		lm_rng rr;
-		lm_rng_seed(&rr, seed, 0x7ace5u);
-		for (size_t k = 0; k < n; k++)
-			race[k] = (float)-log1p(-lm_rng_double(&rr));
-		tc = lm_now();
-		struct ls x = { .cl = &cl, .reduced = reduced, .n = n, .dim = dim, .nslices = S,
-				.nbr = nbr, .L = L, .budget = budget, .power = power, .race = race,
-				.seed = seed, .out_rep = orep, .out_w = ow };
-		lm_parallel_for(S, p->threads, refine_chunk, &x);
-		if (x.failed)
-			goto oom;
-		size_t np = 0;
-		for (size_t s = 0; s < S; s++)
-			for (size_t c = 0; c < budget; c++)
-				if (orep[s * budget + c] != UINT32_MAX)
-					pairs[np++] = (struct pair){ orep[s * budget + c], (uint32_t)s,
-								     ow[s * budget + c] };
-		qsort(pairs, np, sizeof(*pairs), cmp_pair);
-		j->stats->t_clustering += lm_now() - tc;
-		double f0 = lm_job_pass_fraction(j, pass, tp, 0.35);
-		double f1 = lm_job_pass_fraction(j, pass + 1, tp, 0.35);
-		size_t nd = 0;
-		double t0 = lm_now();
-		if ((rc = render_pairs(j, group, pairs, np, S ? S : 1, pass, f0, f1, seed, &nd)) != 0)
-			goto out;
-		tcol += lm_now() - t0;
-		j->stats->clusters = nd; /* distinct columns (shadow maps) of the last pass */
-	} while (lm_job_another_pass(j, pass, tp));
-	j->stats->t_columns = tcol;
-	j->stats->passes = (size_t)pass;
-	rc = lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+	struct ls_pass lp = { .x = { .cl = &cl, .reduced = reduced, .n = n, .dim = dim,
+				     .nslices = S, .nbr = nbr, .L = L, .budget = budget,
+				     .power = power, .out_rep = orep, .out_w = ow },
+			      .group = group, .pairs = pairs, .race = race };
+	rc = lm_job_passes(j, 0.35, lightslice_pass, &lp, &lp.tcol);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
