@@ -39,7 +39,7 @@ OPT    ?= -O2 -g
 # -fno-math-errno: nothing reads errno after libm, and without it every
 # sqrtf in the shading keeps a call to libm for the errno case.
 CFLAGS   := -std=c11 $(OPT) -fno-math-errno -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
-	-Irenderer $(PKG_CFLAGS)
+	-Irenderer -Icli $(PKG_CFLAGS)
 CXXFLAGS := -std=c++14 $(OPT) -Wall -Wextra -MMD -MP -pthread $(DEFS) $(SANFLAGS) \
 	-Irenderer $(PKG_CFLAGS)
 LDFLAGS  := -pthread $(SANFLAGS)
@@ -153,7 +153,8 @@ $(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SER
 $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
-$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIB)
+# the benchmarks share the CLI's number parsing (cli/cli_args.c)
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(BUILD)/cli/cli_args.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 $(BUILD)/scenes/gen_%: $(BUILD)/scenes/gen_%.o $(GEN_LIB) $(LIB)

@@ -56,6 +56,7 @@
  * arguments.
  */
 #include "bvh.h"
+#include "cli_args.h"
 #include "gl.h"
 #include "image.h"
 #include "oracle.h"
@@ -199,16 +200,7 @@ static void usage(FILE *f)
 
 static int parse_number(const char *opt, const char *s, double lo, double hi, double *out)
 {
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (errno || end == s || *end || !isfinite(v) || v < lo || v > hi) {
-		fprintf(stderr, "bench_table: %s: expected a number in %g..%g, got '%s'\n", opt, lo,
-			hi, s);
-		return -1;
-	}
-	*out = v;
-	return 0;
+	return lm_cli_parse_number("bench_table", opt, s, lo, hi, out);
 }
 
 static int parse_methods(const char *list, unsigned *mask)

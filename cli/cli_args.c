@@ -6,6 +6,7 @@
 #include "cli_args.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -18,6 +19,21 @@ int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo,
 	if (errno || end == s || *end || v < lo || v > hi) {
 		fprintf(stderr, "%s: %s: expected an integer in %ld..%ld, got '%s'\n", prog, opt, lo,
 			hi, s);
+		return -1;
+	}
+	*out = v;
+	return 0;
+}
+
+int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double lo, double hi,
+			double *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (errno || end == s || *end || !isfinite(v) || v < lo || v > hi) {
+		fprintf(stderr, "%s: %s: expected a number in %g..%g, got '%s'\n", prog, opt, lo, hi,
+			s);
 		return -1;
 	}
 	*out = v;

@@ -11,4 +11,9 @@
 int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo, long hi,
 		      long *out);
 
+/* The same for a finite floating-point number in lo..hi: "PROG: OPT:
+ * expected a number in LO..HI, got 'S'". */
+int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double lo, double hi,
+			double *out);
+
 #endif
