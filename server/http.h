@@ -24,6 +24,7 @@ struct lmd_queue;
 struct lmd_scenes;
 struct lmd_workers;
 struct lmd_http;
+struct lmd_auth;
 
 struct lmd_http_config {
 	const char *host;         /* numeric IPv4 address to bind */
@@ -50,6 +51,18 @@ struct lmd_http_config {
 	int (*farm_up)(void *ud);
 	void (*farm_metrics)(void *ud, FILE *f);
 	void *farm_ud;
+	/* Access control (auth.h; NULL: every request is served).  With a
+	 * table, every route but /healthz and the page's own files (/, *.js,
+	 * *.css: they hold no data, and the page asks for the token) needs
+	 * "Authorization: Bearer TOKEN", else 401 with WWW-Authenticate; a
+	 * read token gets 403 for anything but GET and HEAD.  The URLs an
+	 * EventSource, <img> or download link loads (/v1/jobs/ID/stream,
+	 * /events, /image.*, /stats.json) also take ?access_token=TOKEN,
+	 * since those cannot send headers.
+	 * The caller keeps the table alive until lmd_http_stop. */
+	const struct lmd_auth *auth;
+	/* 1: serve only /healthz and /metrics, with no token (--metrics-listen) */
+	int metrics_only;
 };
 
 /* Binds and starts serving.  Returns NULL with err set (address in use,

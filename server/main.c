@@ -33,6 +33,7 @@
 #include "farm.h"
 #include "gl.h"
 #include "http.h"
+#include "auth.h"
 #include "jobs.h"
 #include "log.h"
 #include "queue.h"
@@ -71,6 +72,11 @@ struct options {
 	int role_api, role_worker;
 	double claim_after;
 	int max_deliveries;
+	const char *token_file;     /* NULL: no access control */
+	int insecure;               /* serve a public address without tokens */
+	char metrics_host[64];      /* "": /metrics only on --listen, with a token */
+	int metrics_port;
+	const char *redis_password_file;
 };
 
 static pthread_t main_thread;
@@ -118,7 +124,13 @@ static void usage(FILE *f)
 		"  --redis URL            join a farm: redis://[user:password@]host:port[/db] or a socket path\n"
 		"  --role api|worker|all  with --redis: serve the API, render, or both (default all)\n"
 		"  --claim-after S        with --redis: a silent worker's job is taken over after S (default 30)\n"
-		"  --max-deliveries N     with --redis: a job delivered more often ends failed (default 3)\n");
+		"  --max-deliveries N     with --redis: a job delivered more often ends failed (default 3)\n"
+		"  --redis-password-file F  with --redis: the Redis password (first line of F), kept off\n"
+		"                         the command line\n"
+		"  --token-file F         clients and their tokens, lines NAME submit|read TOKEN; requests\n"
+		"                         need Authorization: Bearer TOKEN (all but /healthz and the page)\n"
+		"  --metrics-listen HOST:PORT  also serve /healthz and /metrics here, without a token\n"
+		"  --insecure             allow a non-loopback --listen without --token-file\n");
 }
 
 static int parse_size(const char *s, size_t *out)
@@ -165,6 +177,10 @@ static int parse_options(int argc, char **argv, struct options *o)
 		if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
 			usage(stdout);
 			exit(0);
+		}
+		if (!strcmp(a, "--insecure")) {
+			o->insecure = 1;
+			continue;
 		}
 		if (!v) {
 			fprintf(stderr, "lumatrixd: %s needs a value (lumatrixd --help)\n", a);
@@ -270,6 +286,20 @@ static int parse_options(int argc, char **argv, struct options *o)
 				return -1;
 			}
 			o->max_deliveries = (int)n;
+		} else if (!strcmp(a, "--token-file")) {
+			o->token_file = v;
+		} else if (!strcmp(a, "--redis-password-file")) {
+			o->redis_password_file = v;
+		} else if (!strcmp(a, "--metrics-listen")) {
+			const char *colon = strrchr(v, ':');
+			if (!colon || colon == v || (size_t)(colon - v) >= sizeof(o->metrics_host) ||
+			    parse_int(colon + 1, 1, 65535, &n)) {
+				fprintf(stderr, "lumatrixd: --metrics-listen: expected HOST:PORT, got '%s'\n", v);
+				return -1;
+			}
+			memcpy(o->metrics_host, v, (size_t)(colon - v));
+			o->metrics_host[colon - v] = 0;
+			o->metrics_port = (int)n;
 		} else if (!strcmp(a, "--scene-dir")) {
 			o->scene_dir = v;
 		} else if (!strcmp(a, "--web-dir")) {
@@ -289,6 +319,35 @@ static int parse_options(int argc, char **argv, struct options *o)
 			return -1;
 		}
 	}
+	if (o->redis_password_file) {
+		char err[512];
+		size_t len;
+		char *pw = lm_read_file(o->redis_password_file, &len, err, sizeof(err));
+		if (!pw) {
+			fprintf(stderr, "lumatrixd: --redis-password-file: %s\n", err);
+			return -1;
+		}
+		pw[strcspn(pw, "\r\n")] = 0;
+		if (!pw[0] || strlen(pw) >= sizeof(o->redis_url.password)) {
+			fprintf(stderr, "lumatrixd: --redis-password-file: %s: expected a password of "
+				"1..%zu characters on its first line\n", o->redis_password_file,
+				sizeof(o->redis_url.password) - 1);
+			free(pw);
+			return -1;
+		}
+		snprintf(o->redis_url.password, sizeof(o->redis_url.password), "%s", pw);
+		memset(pw, 0, len);
+		free(pw);
+	}
+	/* Anyone who can reach a public address could submit jobs and read
+	 * every image: that takes tokens, or saying --insecure. */
+	int loopback = !strncmp(o->host, "127.", 4) || !strcmp(o->host, "localhost");
+	if (!loopback && !o->token_file && !o->insecure) {
+		fprintf(stderr, "lumatrixd: --listen %s is not a loopback address and there is no "
+			"--token-file: anyone who reaches it could submit jobs and read images; give "
+			"--token-file FILE, or --insecure to serve it open anyway\n", o->host);
+		return -1;
+	}
 	return 0;
 }
 
@@ -300,7 +359,8 @@ int main(int argc, char **argv)
 	struct lmd_jobs *jobs = NULL, *wjobs = NULL;    /* wjobs: a farm worker's own */
 	struct lmd_farm_worker *farm = NULL;
 	struct lmd_workers *workers = NULL;
-	struct lmd_http *http = NULL;
+	struct lmd_http *http = NULL, *mhttp = NULL; /* mhttp: --metrics-listen */
+	struct lmd_auth *auth = NULL;
 	char *index_html = NULL, path[2048], err[1024];
 	size_t index_len = 0;
 	sigset_t sigs;
@@ -309,6 +369,10 @@ int main(int argc, char **argv)
 	if (parse_options(argc, argv, &o))
 		return 2;
 	lmd_log_set_level(o.log_level);
+	if (o.token_file && !(auth = lmd_auth_load(o.token_file, err, sizeof(err)))) {
+		fprintf(stderr, "lumatrixd: --token-file: %s\n", err);
+		return 2;
+	}
 	struct rlimit nofile;
 	if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur < nofile.rlim_max) {
 		nofile.rlim_cur = nofile.rlim_max;
@@ -358,7 +422,7 @@ int main(int argc, char **argv)
 	}
 	if (o.redis && o.role_api &&
 	    lmd_queue_redis_init(&queue, &o.redis_url, jobs, err, sizeof(err))) {
-		lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s error=\"%s\"", o.redis, err);
+		lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s:%d error=\"%s\"", o.redis_url.host, o.redis_url.port, err);
 		goto out;
 	}
 	if (o.redis && o.role_worker &&
@@ -387,8 +451,8 @@ int main(int argc, char **argv)
 						     .retention = o.retention };
 		farm = lmd_farm_worker_start(&fc, err, sizeof(err));
 		if (!farm) {
-			lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s error=\"%s\"",
-				o.redis, err);
+			lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s:%d error=\"%s\"",
+				o.redis_url.host, o.redis_url.port, err);
 			goto stop_workers;
 		}
 	}
@@ -410,11 +474,27 @@ int main(int argc, char **argv)
 		hc.farm_metrics = farm_metrics;
 		hc.farm_ud = &fctx;
 	}
+	hc.auth = auth;
 	http = lmd_http_start(&hc, err, sizeof(err));
 	if (!http) {
 		lmd_log(LMD_LOG_ERROR, "cannot start HTTP", "error=\"%s\"", err);
 		goto stop_workers;
 	}
+	if (o.metrics_port) {
+		struct lmd_http_config mc = hc;
+		mc.host = o.metrics_host;
+		mc.port = o.metrics_port;
+		mc.threads = 1;
+		mc.auth = NULL;
+		mc.metrics_only = 1;
+		if (!(mhttp = lmd_http_start(&mc, err, sizeof(err)))) {
+			lmd_log(LMD_LOG_ERROR, "cannot start --metrics-listen", "error=\"%s\"", err);
+			goto stop_workers;
+		}
+	}
+	if (auth)
+		lmd_log(LMD_LOG_INFO, "access control", "tokens=%zu file=%s", lmd_auth_count(auth),
+			o.token_file);
 	lmd_log(LMD_LOG_INFO, "listening",
 		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
 		"result_budget=%zu queue=%s",
@@ -434,6 +514,8 @@ int main(int argc, char **argv)
 	}
 	rc = 0;
 	lmd_http_drain(http);
+	if (mhttp)
+		lmd_http_drain(mhttp);
 stop_workers:
 	lmd_farm_worker_stop(farm); /* its job is left pending for another worker */
 	for (int k = 0; k < 2; k++) {
@@ -453,7 +535,10 @@ stop_workers:
 	if (wjobs)
 		lmd_jobs_cancel_running(wjobs);
 	lmd_workers_stop(workers);
-	lmd_http_stop(http);
+	if (mhttp)
+		lmd_http_stop(mhttp);
+	if (http)
+		lmd_http_stop(http);
 	lmd_log(LMD_LOG_INFO, "stopped", NULL);
 out:
 	lmd_queue_release(&queue);
@@ -463,5 +548,6 @@ out:
 		lmd_jobs_destroy(wjobs);
 	lmd_scenes_destroy(scenes);
 	free(index_html);
+	lmd_auth_destroy(auth);
 	return rc;
 }

@@ -66,21 +66,48 @@ function elapsed(j) {
   return s.running !== undefined ? s.running : s.queued;
 }
 
+// Access control: a daemon started with --token-file answers 401 without
+// "Authorization: Bearer TOKEN".  The page then asks for the token once
+// and keeps it in sessionStorage (this tab only, gone when it closes).
+// api() sends it on every fetch; what the browser loads by itself
+// (EventSource, <img>, download links) cannot send headers, so those
+// URLs carry it as ?access_token= (the daemon takes it only on
+// /stream, /events, /image.* and /stats.json).
+const TOKEN_KEY = "lumatrix-token";
+function token() { return sessionStorage.getItem(TOKEN_KEY) || ""; }
+async function api(url, opts) {
+  for (let tries = 0; ; tries++) {
+    const o = Object.assign({}, opts || {});
+    o.headers = Object.assign({}, o.headers || {});
+    if (token()) o.headers["Authorization"] = "Bearer " + token();
+    const r = await fetch(url, o);
+    if (r.status !== 401 || tries > 1) return r;
+    const t = window.prompt(tries ? "That token was refused. Token:" :
+                            "This daemon needs an access token (its --token-file). Token:");
+    if (!t) return r;
+    sessionStorage.setItem(TOKEN_KEY, t.trim());
+  }
+}
+function withToken(u) {
+  const t = token();
+  return t ? u + (u.includes("?") ? "&" : "?") + "access_token=" + encodeURIComponent(t) : u;
+}
+
 function jobImage(j, exposure, extra) {
   let u = "/v1/jobs/" + j.id + "/image.png?v=" + j.version;
   if (exposure !== undefined && exposure !== null) u += "&exposure=" + exposure;
-  return u + (extra || "");
+  return withToken(u + (extra || ""));
 }
 
 async function getJSON(url, opts) {
-  const r = await fetch(url, opts);
+  const r = await api(url, opts);
   let body = null;
   try { body = await r.json(); } catch (e) { body = { error: "not JSON (" + r.status + ")" }; }
   return { status: r.status, ok: r.ok, body };
 }
 
 async function loadFloat(id) {
-  const r = await fetch("/v1/jobs/" + id + "/image.f32");
+  const r = await api("/v1/jobs/" + id + "/image.f32");
   if (!r.ok) return null;
   return { width: +r.headers.get("X-Image-Width"), height: +r.headers.get("X-Image-Height"),
            version: +r.headers.get("X-Image-Version"), rgb: new Float32Array(await r.arrayBuffer()) };
@@ -119,7 +146,7 @@ function throttle(fn) {
 }
 
 function watchJob(id, onJob) {
-  const es = new EventSource("/v1/jobs/" + id + "/events");
+  const es = new EventSource(withToken("/v1/jobs/" + id + "/events"));
   const on = (e) => onJob(JSON.parse(e.data));
   es.addEventListener("progress", on);
   es.addEventListener("end", (e) => { on(e); es.close(); });
@@ -128,7 +155,7 @@ function watchJob(id, onJob) {
 }
 
 async function cancelJob(id) {
-  await fetch("/v1/jobs/" + id, { method: "DELETE" });
+  await api("/v1/jobs/" + id, { method: "DELETE" });
 }
 
 // --- the jobs view ---
@@ -341,7 +368,7 @@ async function viewJob(main, id) {
   function setSrc() {
     if (!FINISHED.includes(job.state)) {
       if (!streaming || img.dataset.exposure !== String(exposure)) {
-        img.src = "/v1/jobs/" + id + "/stream?exposure=" + exposure;
+        img.src = withToken("/v1/jobs/" + id + "/stream?exposure=" + exposure);
         img.dataset.exposure = String(exposure);
         streaming = true;
       }
@@ -421,9 +448,9 @@ async function viewJob(main, id) {
     if (key === downloadsShown) return;
     downloadsShown = key;
     downloads.replaceChildren(h("span", { class: "muted", text: "Download:" }),
-      done ? h("a", { class: "button", id: "dl-exr", href: "/v1/jobs/" + id + "/image.exr", download: id + ".exr", text: "EXR" }) : null,
+      done ? h("a", { class: "button", id: "dl-exr", href: withToken("/v1/jobs/" + id + "/image.exr"), download: id + ".exr", text: "EXR" }) : null,
       done ? h("a", { class: "button", id: "dl-png", href: jobImage(job, exposure), download: id + ".png", text: "PNG" }) : null,
-      h("a", { class: "button", id: "dl-stats", href: "/v1/jobs/" + id + "/stats.json", download: id + "-stats.json", text: "stats JSON" }));
+      h("a", { class: "button", id: "dl-stats", href: withToken("/v1/jobs/" + id + "/stats.json"), download: id + "-stats.json", text: "stats JSON" }));
   }
 
   // the head is built once and updated in place (its buttons stay put)
@@ -762,7 +789,7 @@ async function viewScenes(main) {
                         "aria-label": "render a preview of " + sc.name, onclick: () => preview(sc.id) }),
           h("a", { class: "button", href: "#/new?scene=" + encodeURIComponent(sc.id), text: "New job…" }),
           sc.source === "upload" ? h("button", { type: "button", text: "Delete", "aria-label": "delete " + sc.id,
-            onclick: async () => { await fetch("/v1/scenes/" + sc.id, { method: "DELETE" }); refresh(); } }) : null));
+            onclick: async () => { await api("/v1/scenes/" + sc.id, { method: "DELETE" }); refresh(); } }) : null));
     }));
   }
   await refresh();
