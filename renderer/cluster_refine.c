@@ -230,6 +230,91 @@ static void cluster_neighbours(const float *G, const double *W, size_t ne, uint3
 	}
 }
 
+/* A sweep's state: the non-zero clusters' sums in double (S, W) and in
+ * float (Sf), their sizes, each column's cluster and each cluster's
+ * candidates. */
+struct moves {
+	struct splitter *sp;
+	double *S, *W;
+	float *Sf;
+	uint32_t *count, *label;
+	const uint32_t *nbr;
+};
+
+/* Column perm[i] (of nn) to whichever candidate cluster lowers cost'
+ * most, if any does by more than the tolerance, its sums updated and
+ * *total lowered.  Returns 1 if it moved, else 0. */
+static size_t move_column(struct moves *mv, size_t i, size_t nn, double *total)
+{
+	struct splitter *sp = mv->sp;
+	size_t dim = sp->dim;
+	double *S = mv->S, *W = mv->W;
+	float *Sf = mv->Sf;
+	uint32_t *count = mv->count, *label = mv->label;
+	const uint32_t *nbr = mv->nbr;
+	size_t j = sp->perm[i];
+	uint32_t A = label[j];
+	if (count[A] < 2)
+		return 0;
+	const float *x = sp->reduced + j * dim, *rows[LOCAL_CAND];
+	float dots[LOCAL_CAND];
+	rows[0] = Sf + (size_t)A * dim;
+	for (int k = 0; k < LOCAL_NBRS; k++)
+		rows[k + 1] = Sf + (size_t)nbr[(size_t)A * LOCAL_NBRS + k] * dim;
+	size_t next = sp->perm[i + 1 < nn ? i + 1 : i];
+	cand_dots(rows, x, dim, sp->reduced + next * dim, dots);
+	double w = sp->anorm[j], pn = sp->pn[j], tol = 1e-9 * w * W[A];
+	double best = w * W[A] - dots[0] - pn * pn - tol;
+	uint32_t B = UINT32_MAX;
+	for (int k = 0; k < LOCAL_NBRS; k++) {
+		uint32_t b = nbr[(size_t)A * LOCAL_NBRS + k];
+		double f = w * W[b] - dots[k + 1];
+		if (b != A && f < best) {
+			best = f;
+			B = b;
+		}
+	}
+	if (B == UINT32_MAX)
+		return 0;
+	double *SA = S + (size_t)A * dim, *SB = S + (size_t)B * dim;
+	double aA = w * W[A] - dot_df(SA, x, dim) - pn * pn;
+	double fB = w * W[B] - dot_df(SB, x, dim);
+	if (!(aA - fB > tol))
+		return 0;
+	float *FA = Sf + (size_t)A * dim, *FB = Sf + (size_t)B * dim;
+	for (size_t d = 0; d < dim; d++) {
+		SA[d] -= x[d];
+		SB[d] += x[d];
+		FA[d] = (float)SA[d];
+		FB[d] = (float)SB[d];
+	}
+	W[A] -= w;
+	W[B] += w;
+	count[A]--;
+	count[B]++;
+	label[j] = B;
+	*total += 2 * (fB - aA);
+	return 1;
+}
+
+/* The new tiling after moves: clusters in their old order, members in
+ * column order.  count[] is reused for the running starts. */
+static void retile(uint32_t *perm, struct seg *segs, const uint32_t *sid, size_t ne,
+		   uint32_t *count, const uint32_t *label, size_t n)
+{
+	uint32_t start = 0;
+	for (size_t e = 0; e < ne; e++) {
+		uint32_t m = count[e];
+		count[e] = start;
+		segs[sid[e]].start = start;
+		segs[sid[e]].count = m;
+		start += m;
+	}
+	for (size_t j = 0; j < n; j++)
+		if (label[j] != UINT32_MAX)
+			perm[count[label[j]]++] = (uint32_t)j;
+}
+
 /* Phase 4 (cluster.h): sweeps of single-column moves between the non-zero
  * clusters, in perm order.  Each column goes to the candidate of its cluster
  * that lowers cost' most, found in float against a float copy of the sums
@@ -295,6 +380,8 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 			goto out;
 		}
 		cluster_neighbours(G, W, ne, nbr, tmp);
+		struct moves mv = { .sp = sp, .S = S, .W = W, .Sf = Sf, .count = count,
+				    .label = label, .nbr = nbr };
 		size_t moved = 0;
 		for (size_t i = 0; i < nn; i++) {
 			if ((i & 255) == 0 &&
@@ -303,49 +390,7 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 				ret = -ECANCELED;
 				goto out;
 			}
-			size_t j = sp->perm[i];
-			uint32_t A = label[j];
-			if (count[A] < 2)
-				continue;
-			const float *x = sp->reduced + j * dim, *rows[LOCAL_CAND];
-			float dots[LOCAL_CAND];
-			rows[0] = Sf + (size_t)A * dim;
-			for (int k = 0; k < LOCAL_NBRS; k++)
-				rows[k + 1] = Sf + (size_t)nbr[(size_t)A * LOCAL_NBRS + k] * dim;
-			size_t next = sp->perm[i + 1 < nn ? i + 1 : i];
-			cand_dots(rows, x, dim, sp->reduced + next * dim, dots);
-			double w = sp->anorm[j], pn = sp->pn[j], tol = 1e-9 * w * W[A];
-			double best = w * W[A] - dots[0] - pn * pn - tol;
-			uint32_t B = UINT32_MAX;
-			for (int k = 0; k < LOCAL_NBRS; k++) {
-				uint32_t b = nbr[(size_t)A * LOCAL_NBRS + k];
-				double f = w * W[b] - dots[k + 1];
-				if (b != A && f < best) {
-					best = f;
-					B = b;
-				}
-			}
-			if (B == UINT32_MAX)
-				continue;
-			double *SA = S + (size_t)A * dim, *SB = S + (size_t)B * dim;
-			double aA = w * W[A] - dot_df(SA, x, dim) - pn * pn;
-			double fB = w * W[B] - dot_df(SB, x, dim);
-			if (!(aA - fB > tol))
-				continue;
-			float *FA = Sf + (size_t)A * dim, *FB = Sf + (size_t)B * dim;
-			for (size_t d = 0; d < dim; d++) {
-				SA[d] -= x[d];
-				SB[d] += x[d];
-				FA[d] = (float)SA[d];
-				FB[d] = (float)SB[d];
-			}
-			W[A] -= w;
-			W[B] += w;
-			count[A]--;
-			count[B]++;
-			label[j] = B;
-			*total += 2 * (fB - aA);
-			moved++;
+			moved += move_column(&mv, i, nn, total);
 		}
 		c->trace[c->ntrace++] = *total;
 		c->nsweeps++;
@@ -354,20 +399,8 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 			break;
 	}
 	c->nmoved = moved_total;
-	if (moved_total > 0) {
-		/* The new tiling: clusters in their old order, members in column order. */
-		uint32_t start = 0;
-		for (size_t e = 0; e < ne; e++) {
-			uint32_t m = count[e];
-			count[e] = start;
-			segs[sid[e]].start = start;
-			segs[sid[e]].count = m;
-			start += m;
-		}
-		for (size_t j = 0; j < n; j++)
-			if (label[j] != UINT32_MAX)
-				sp->perm[count[label[j]]++] = (uint32_t)j;
-	}
+	if (moved_total > 0)
+		retile(sp->perm, segs, sid, ne, count, label, n);
 	ret = 0;
 out:
 	free(sid);
