@@ -16,7 +16,7 @@ CC  ?= cc
 CXX ?= c++
 PKGS := OpenEXR spng libturbojpeg jansson egl osmesa libmicrohttpd hiredis
 
-.PHONY: all deps build test run bench compdb clean scenes
+.PHONY: all deps build test run bench compdb clean scenes install
 .DEFAULT_GOAL := all
 
 all: deps
@@ -24,6 +24,20 @@ all: deps
 
 deps:
 	@bash deploy/install-deps.sh
+
+# make install [PREFIX=/usr/local] [DESTDIR=DIR]: copies a finished build
+# where deploy/systemd/ and deploy/Containerfile expect it: the binaries,
+# the web page, the built-in scenes.  Shaders are still read from this
+# source tree (LM_SHADER_DIR), so keep it where the daemon can read it.
+PREFIX ?= /usr/local
+install:
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/lumatrix/web \
+		$(DESTDIR)$(PREFIX)/share/lumatrix/scenes $(DESTDIR)$(PREFIX)/share/doc/lumatrix
+	install -m 755 $(BUILD)/lumatrixd $(BUILD)/lumatrix $(DESTDIR)$(PREFIX)/bin/
+	install -m 644 server/web/index.html server/web/app.js server/web/app.css \
+		$(DESTDIR)$(PREFIX)/share/lumatrix/web/
+	install -m 644 $(BUILD)/scenes/*.glb $(DESTDIR)$(PREFIX)/share/lumatrix/scenes/
+	install -m 644 README.md $(DESTDIR)$(PREFIX)/share/doc/lumatrix/
 
 # Everything below runs after deps, in a sub-make, so pkg-config sees the
 # installed packages.
