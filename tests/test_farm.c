@@ -137,20 +137,46 @@ static void proc_kill(struct proc *p, int sig)
 	p->pid = 0;
 }
 
-/* redis-server on a free port in the test's scratch folder; waits for PING. */
+/* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
+#define REDIS_USER "lumatrix"
+#define REDIS_PASSWORD "farm-test-password-0123456789"
+
+/* A connection to redis at port, signed in as the farm's user; NULL (or a
+ * context with err set) when it cannot be. */
+static redisContext *redis_connect(int port)
+{
+	redisContext *c = redisConnect("127.0.0.1", port);
+	if (c && !c->err) {
+		redisReply *r = redisCommand(c, "AUTH " REDIS_USER " " REDIS_PASSWORD);
+		if (r)
+			freeReplyObject(r);
+	}
+	return c;
+}
+
+/* redis-server on a free port in the test's scratch folder, with
+ * deploy/redis/lumatrix.conf (its port, dir and password replaced, and
+ * fsync on every write so a killed server loses nothing); waits for PING
+ * as the farm's user. */
 static int redis_start(struct proc *p, int port)
 {
-	char ports[16], log[512];
+	char ports[16], log[512], conf[1024], cmd[4096];
 	p->port = port ? port : free_port();
 	snprintf(ports, sizeof(ports), "%d", p->port);
 	static int runs;
 	snprintf(log, sizeof(log), "%s/redis-%d.log", lm_test_tmpdir(), runs++);
-	const char *argv[] = { "redis-server", "--port", ports, "--bind", "127.0.0.1",
-			       "--save", "", "--appendonly", "yes", "--appendfsync", "always",
-			       "--dir", lm_test_tmpdir(), NULL };
+	snprintf(conf, sizeof(conf), "%s/redis.conf", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd),
+		 "sed -e 's|^port .*|port %d|' -e 's|^dir .*|dir %s|' "
+		 "-e 's|CHANGE-ME-redis-password|" REDIS_PASSWORD "|' "
+		 "-e 's|^appendfsync .*|appendfsync always|' %s/deploy/redis/lumatrix.conf > %s",
+		 p->port, lm_test_tmpdir(), lm_test_srcdir(), conf);
+	if (system(cmd) != 0)
+		return -1;
+	const char *argv[] = { "redis-server", conf, NULL };
 	p->pid = spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(25000)) {
-		redisContext *c = redisConnect("127.0.0.1", p->port);
+		redisContext *c = redis_connect(p->port);
 		redisReply *r = c && !c->err ? redisCommand(c, "PING") : NULL;
 		int ok = r && r->type == REDIS_REPLY_STATUS;
 		if (r)
@@ -170,15 +196,23 @@ static const char *node_bin = "lumatrixd";
 static int node_start(struct proc *p, const struct proc *redis, const char *role, const char *name,
 		      const char *extra)
 {
-	char bin[1024], listen[64], url[64], log[512];
+	char bin[1024], listen[64], url[64], log[512], pw[512];
 	p->port = free_port();
+	snprintf(pw, sizeof(pw), "%s/redis-password", lm_test_tmpdir());
+	FILE *pf = fopen(pw, "w");
+	if (!pf)
+		return -1;
+	fputs(REDIS_PASSWORD "\n", pf);
+	fclose(pf);
 	snprintf(bin, sizeof(bin), "%s/%s", lm_test_builddir(), node_bin);
 	snprintf(listen, sizeof(listen), "127.0.0.1:%d", p->port);
-	snprintf(url, sizeof(url), "redis://127.0.0.1:%d", redis->port);
+	/* the user in the URL, the password from a file (not in ps) */
+	snprintf(url, sizeof(url), "redis://" REDIS_USER ":@127.0.0.1:%d", redis->port);
 	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
-	const char *argv[16] = { bin, "--listen", listen, "--redis", url, "--role", role,
-				 "--claim-after", "1", "--render-threads", "1", "--threads", "1" };
-	int n = 13;
+	const char *argv[18] = { bin, "--listen", listen, "--redis", url, "--role", role,
+				 "--claim-after", "1", "--render-threads", "1", "--threads", "1",
+				 "--redis-password-file", pw };
+	int n = 15;
 	if (extra)
 		argv[n++] = "--max-deliveries", argv[n++] = extra;
 	argv[n] = NULL;
@@ -239,7 +273,7 @@ static void wait_job(int port, const char *id, double timeout, char *state, size
 static long long job_field(const struct proc *redis, const char *id, const char *field,
 			   char *str, size_t slen)
 {
-	redisContext *c = redisConnect("127.0.0.1", redis->port);
+	redisContext *c = redis_connect(redis->port);
 	redisReply *r = c && !c->err ? redisCommand(c, "HGET lm:job:%s %s", id, field) : NULL;
 	long long v = -1;
 	if (r && r->type == REDIS_REPLY_STRING) {
@@ -349,7 +383,7 @@ LM_TEST(farm_worker_killed_mid_job)
 	snprintf(cli, sizeof(cli), FARM_SMALL_CLI " --seed %d", 7);
 	LM_CHECK(same_as_cli(api.port, ids[7], cli, why, sizeof(why)) == 0, "%s", why);
 	/* nothing left pending: every entry acknowledged */
-	redisContext *c = redisConnect("127.0.0.1", redis.port);
+	redisContext *c = redis_connect(redis.port);
 	redisReply *r = redisCommand(c, "XPENDING lm:stream lm:workers");
 	LM_CHECK(r && r->type == REDIS_REPLY_ARRAY && r->element[0]->integer == 0,
 		 "entries still pending");
@@ -454,10 +488,14 @@ LM_TEST(farm_upload_rendered_by_worker)
 		resp_free(&r);
 	}
 	free(glb);
-	redisContext *c = redisConnect("127.0.0.1", redis.port);
-	redisReply *rep = redisCommand(c, "KEYS lm:blob:*");
-	LM_CHECK(rep && rep->type == REDIS_REPLY_ARRAY && rep->elements == 1,
-		 "two uploads of the same bytes: %zu blobs", rep ? rep->elements : 0);
+	redisContext *c = redis_connect(redis.port);
+	/* SCAN, not KEYS: the farm's ACL user has no @dangerous commands */
+	redisReply *rep = redisCommand(c, "SCAN 0 MATCH lm:blob:* COUNT 100000");
+	LM_CHECK(rep && rep->type == REDIS_REPLY_ARRAY && rep->elements == 2 &&
+			 rep->element[1]->elements == 1,
+		 "two uploads of the same bytes: %zu blobs (%s)",
+		 rep && rep->elements == 2 ? rep->element[1]->elements : 0,
+		 rep && rep->type == REDIS_REPLY_ERROR ? rep->str : "");
 	freeReplyObject(rep);
 	redisFree(c);
 	snprintf(body, sizeof(body),
@@ -640,7 +678,7 @@ LM_TEST(farm_cli_submit_and_jobs)
 	pid_t pid = spawn(err, argv);
 	char id[64] = "";
 	for (double t0 = now_s(); now_s() - t0 < 20 && !id[0]; usleep(10000)) {
-		redisContext *c = redisConnect("127.0.0.1", redis.port);
+		redisContext *c = redis_connect(redis.port);
 		redisReply *r = redisCommand(c, "ZRANGE lm:jobs -1 -1");
 		if (r && r->type == REDIS_REPLY_ARRAY && r->elements == 1) {
 			char st[32] = "";
@@ -662,4 +700,50 @@ LM_TEST(farm_cli_submit_and_jobs)
 	proc_kill(&w, SIGTERM);
 	proc_kill(&api, SIGTERM);
 	proc_kill(&redis, SIGTERM);
+}
+
+/* deploy/redis/lumatrix.conf as the farm tests run it: append-only, no
+ * eviction, the default user off, and the farm's user held to lm: keys
+ * and away from admin commands. */
+LM_TEST(farm_redis_conf_acl)
+{
+	struct proc redis = { 0 };
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start with the deploy conf");
+	redisContext *anon = redisConnect("127.0.0.1", redis.port);
+	redisReply *r = anon && !anon->err ? redisCommand(anon, "GET lm:jobs") : NULL;
+	int refused = r && r->type == REDIS_REPLY_ERROR;
+	if (r)
+		freeReplyObject(r);
+	if (anon)
+		redisFree(anon);
+	redisContext *c = redis_connect(redis.port);
+	struct { const char *cmd; int ok; } tries[] = {
+		{ "SET lm:acl-test 1", 1 }, { "GET lm:acl-test", 1 },
+		{ "SET other:acl-test 1", 0 }, { "GET other", 0 },
+		{ "CONFIG SET maxmemory-policy allkeys-lru", 0 }, { "FLUSHALL", 0 },
+		{ "KEYS *", 0 }, { "SHUTDOWN NOSAVE", 0 },
+	};
+	char info[8192] = "";
+	int bad = -1;
+	for (size_t i = 0; c && !c->err && i < sizeof(tries) / sizeof(tries[0]); i++) {
+		r = redisCommand(c, tries[i].cmd);
+		int ok = r && r->type != REDIS_REPLY_ERROR;
+		if (r)
+			freeReplyObject(r);
+		if (ok != tries[i].ok && bad < 0)
+			bad = (int)i;
+	}
+	r = c && !c->err ? redisCommand(c, "INFO") : NULL;
+	if (r && r->type == REDIS_REPLY_STRING)
+		snprintf(info, sizeof(info), "%s", r->str);
+	if (r)
+		freeReplyObject(r);
+	if (c)
+		redisFree(c);
+	proc_kill(&redis, SIGKILL);
+	LM_CHECK(refused, "the default user was let in");
+	LM_CHECK(bad < 0, "as the farm's user, '%s' %s", bad >= 0 ? tries[bad].cmd : "",
+		 bad >= 0 && tries[bad].ok ? "was refused" : "was allowed");
+	LM_CHECK(strstr(info, "aof_enabled:1"), "append-only is off");
+	LM_CHECK(strstr(info, "maxmemory_policy:noeviction"), "maxmemory policy is not noeviction");
 }
