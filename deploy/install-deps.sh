@@ -18,6 +18,7 @@ PKGS=(
   libmicrohttpd-dev        # the daemon's HTTP
   libhiredis-dev           # the farm queue
   redis-server             # the farm's engine; tests start their own on loopback
+  nginx-light              # deploy/nginx/lumatrix.conf: a test runs it in front of two api nodes
   libegl-dev libgl-dev libosmesa6-dev libegl-mesa0 libgl1-mesa-dri mesa-common-dev
   libopenblas-dev          # clustering's dense products
   assimp-testmodels        # real third-party glTF models for the loader tests

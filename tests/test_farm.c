@@ -747,3 +747,151 @@ LM_TEST(farm_redis_conf_acl)
 	LM_CHECK(strstr(info, "aof_enabled:1"), "append-only is off");
 	LM_CHECK(strstr(info, "maxmemory_policy:noeviction"), "maxmemory policy is not noeviction");
 }
+
+/* --- nginx in front (deploy/nginx/lumatrix.conf) --- */
+
+/* Connects to port and sends GET path; the socket, or -1. */
+static int open_get(int port, const char *path)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	struct timeval tv = { 0, 200000 };
+	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	char head[512];
+	int hn = snprintf(head, sizeof(head), "GET %s HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", path);
+	if (connect(fd, (struct sockaddr *)&sa, sizeof(sa)) ||
+	    send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn) {
+		close(fd);
+		return -1;
+	}
+	return fd;
+}
+
+/* Reads fd until needle has arrived (binary-safe) or timeout seconds
+ * pass; 1 if it came. */
+static int read_until(int fd, const char *needle, size_t nlen, double timeout)
+{
+	size_t cap = 1 << 20, len = 0;
+	char *buf = malloc(cap);
+	int found = 0;
+	for (double t0 = now_s(); !found && now_s() - t0 < timeout && len < cap;) {
+		ssize_t n = recv(fd, buf + len, cap - len, 0);
+		if (n == 0)
+			break;
+		if (n > 0)
+			len += (size_t)n;
+		found = memmem(buf, len, needle, nlen) != NULL;
+	}
+	free(buf);
+	return found;
+}
+
+static int job_finished(int port, const char *id)
+{
+	char path[128];
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	if (http(port, "GET", path, NULL, 10, &r))
+		return -1;
+	int done = strstr(r.body, "\"state\":\"done\"") || strstr(r.body, "\"state\":\"failed\"") ||
+		   strstr(r.body, "\"state\":\"cancelled\"");
+	resp_free(&r);
+	return done;
+}
+
+/* Debian's nginx, as a normal user (nobody, when the tests run as root),
+ * with the committed conf in front of two api nodes: only the upstream's
+ * ports, the log folder and the TLS lines (listen 443 ssl, certificates)
+ * are replaced.  The first multipart part and the first SSE event come
+ * through before the job ends (no buffering on those routes), and a .glb
+ * upload passes. */
+LM_TEST(farm_behind_nginx)
+{
+	struct proc redis = { 0 }, api[2] = { { 0 } }, w = { 0 }, ngx = { 0 };
+	char dir[1024], cmd[8192], id[32], path[1100], err[256];
+	struct resp r;
+	if (access("/usr/sbin/nginx", X_OK)) {
+		LM_NOTE("no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light): skipped");
+		return;
+	}
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api[0], &redis, "api", "api0", NULL) == 0, "api node 0 did not start");
+	LM_CHECK(node_start(&api[1], &redis, "api", "api1", NULL) == 0, "api node 1 did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	ngx.port = free_port();
+	int redirect_port = free_port();
+	snprintf(dir, sizeof(dir), "%s/nginx", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd),
+		 "set -e; mkdir -p %s; chmod 777 %s; "
+		 "sed -e 's|server 127.0.0.1:8080;|server 127.0.0.1:%d;|' "
+		 "-e 's|server 127.0.0.1:8081;|server 127.0.0.1:%d;|' "
+		 "-e 's|/var/log/nginx|%s|' -e '/ssl_/d' -e '/listen \\[::\\]/d' "
+		 "-e 's|listen 443 ssl http2;|listen 127.0.0.1:%d;|' "
+		 "-e 's|listen 80;|listen 127.0.0.1:%d;|' %s/deploy/nginx/lumatrix.conf > %s/site.conf; "
+		 "grep -q 'listen 127.0.0.1:%d;' %s/site.conf; "
+		 "printf '%%s\\n' 'daemon off;' 'master_process off;' 'pid %s/nginx.pid;' "
+		 "'error_log %s/error.log info;' 'events { worker_connections 256; }' 'http {' "
+		 "'access_log %s/access.log;' 'client_body_temp_path %s/body;' "
+		 "'proxy_temp_path %s/proxy;' 'fastcgi_temp_path %s/fastcgi;' "
+		 "'uwsgi_temp_path %s/uwsgi;' 'scgi_temp_path %s/scgi;' 'include %s/site.conf;' '}' "
+		 "> %s/nginx.conf",
+		 dir, dir, api[0].port, api[1].port, dir, ngx.port, redirect_port, lm_test_srcdir(),
+		 dir, ngx.port, dir, dir, dir, dir, dir, dir, dir, dir, dir, dir, dir);
+	LM_CHECK(system(cmd) == 0, "could not derive the nginx conf: %s", cmd);
+	char conf[1100], elog[1100];
+	snprintf(conf, sizeof(conf), "%s/nginx.conf", dir);
+	snprintf(elog, sizeof(elog), "%s/error.log", dir);
+	snprintf(path, sizeof(path), "%s/nginx.out", lm_test_tmpdir());
+	const char *as_root[] = { "setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
+				  "/usr/sbin/nginx", "-p", dir, "-c", conf, "-e", elog, NULL };
+	ngx.pid = spawn(path, geteuid() == 0 ? as_root : as_root + 4);
+	int up = 0;
+	for (int i = 0; i < 100 && !up; i++, usleep(50000))
+		if (http(ngx.port, "GET", "/healthz", NULL, 2, &r) == 0) {
+			up = r.status == 200;
+			resp_free(&r);
+		}
+	LM_CHECK(up, "nginx did not answer /healthz (see %s, %s)", path, elog);
+
+	LM_CHECK(post_job(ngx.port, FARM_SLOW, id, sizeof(id)) == 202, "POST through nginx");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/stream", id);
+	int fd = open_get(ngx.port, path);
+	LM_CHECK(fd >= 0, "no stream");
+	double t0 = now_s();
+	int part = read_until(fd, "IEND", 4, 60);
+	close(fd);
+	double t_part = now_s() - t0;
+	int finished = job_finished(api[1].port, id);
+	LM_CHECK(part, "no PNG part came through nginx");
+	LM_CHECK(finished == 0, "the job had ended when the first part came (%.2f s)", t_part);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	fd = open_get(ngx.port, path);
+	LM_CHECK(fd >= 0, "no event feed");
+	int ev = read_until(fd, "event: progress", 15, 60);
+	close(fd);
+	finished = job_finished(api[1].port, id);
+	LM_CHECK(ev, "no SSE event came through nginx");
+	LM_CHECK(finished == 0, "the job had ended when the first event came");
+	LM_NOTE("through nginx: first multipart part %.2f s after the stream opened, before the job ended",
+		t_part);
+	char state[32];
+	wait_job(ngx.port, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s through nginx ended %s", id, state);
+
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	size_t len = 0;
+	char *glb = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(glb, "%s", err);
+	int st = http_len(ngx.port, "POST", "/v1/scenes?name=viaproxy", glb, len, 20, &r) == 0
+			 ? r.status : -1;
+	if (st >= 0)
+		resp_free(&r);
+	free(glb);
+	LM_CHECK(st == 201, "upload of %zu bytes through nginx: %d", len, st);
+	proc_kill(&ngx, SIGTERM);
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api[0], SIGTERM);
+	proc_kill(&api[1], SIGTERM);
+	proc_kill(&redis, SIGKILL);
+}
