@@ -66,6 +66,58 @@ static void pass_seg_sums(void *ctx, size_t s0, size_t s1)
 		seg_sums(p->sp, &p->segs[s], p->S + s * p->sp->dim, &p->W[s]);
 }
 
+/* The costliest splittable non-zero cluster, or nseg if none. */
+static size_t costliest_splittable(const struct seg *segs, size_t nseg)
+{
+	size_t s = nseg;
+	for (size_t t = 0; t < nseg; t++)
+		if (!segs[t].by_power && segs[t].count >= 2 &&
+		    (s == nseg || seg_before(&segs[t], &segs[s])))
+			s = t;
+	return s;
+}
+
+/* The cheapest merge of two non-zero clusters other than s: returns the
+ * rise of cost', 2 (W_a W_b - S_a . S_b), and the pair in *ma < *mb
+ * (INFINITY and untouched when there is none). */
+static double cheapest_merge(const struct seg *segs, size_t nseg, size_t s, const double *W,
+			     const double *G, size_t *ma, size_t *mb)
+{
+	double best = INFINITY;
+	for (size_t a = 0; a < nseg; a++) {
+		if (a == s || segs[a].by_power)
+			continue;
+		for (size_t b = a + 1; b < nseg; b++) {
+			if (b == s || segs[b].by_power)
+				continue;
+			double d = 2 * (W[a] * W[b] - G[a * nseg + b]);
+			if (d < best) {
+				best = d;
+				*ma = a;
+				*mb = b;
+			}
+		}
+	}
+	return best;
+}
+
+/* The sums of the three clusters a round changed, and their rows and
+ * columns of G. */
+static void update_sums(struct splitter *sp, const struct seg *segs, size_t nseg,
+			const size_t ch[3], double *S, double *W, double *G)
+{
+	size_t dim = sp->dim;
+	for (int k = 0; k < 3; k++)
+		seg_sums(sp, &segs[ch[k]], S + ch[k] * dim, &W[ch[k]]);
+	for (int k = 0; k < 3; k++) {
+		double *row = G + ch[k] * nseg;
+		cblas_dgemv(CblasRowMajor, CblasNoTrans, (int)nseg, (int)dim, 1.0, S, (int)dim,
+			    S + ch[k] * dim, 1, 0.0, row, 1);
+		for (size_t t = 0; t < nseg; t++)
+			G[t * nseg + ch[k]] = row[t];
+	}
+}
+
 /* Phase 3 (cluster.h): while the cheapest merge of two non-zero clusters
  * costs less than the split of the costliest gains, do both.  G holds
  * S_a . S_b for every pair, kept up to date for the three clusters each
@@ -114,29 +166,10 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 			ret = -ECANCELED;
 			goto out;
 		}
-		size_t s = nseg; /* the costliest splittable cluster */
-		for (size_t t = 0; t < nseg; t++)
-			if (!segs[t].by_power && segs[t].count >= 2 &&
-			    (s == nseg || seg_before(&segs[t], &segs[s])))
-				s = t;
+		size_t s = costliest_splittable(segs, nseg), ma = 0, mb = 0;
 		if (s == nseg)
 			break;
-		double best = INFINITY; /* the cheapest merge without s */
-		size_t ma = 0, mb = 0;
-		for (size_t a = 0; a < nseg; a++) {
-			if (a == s || segs[a].by_power)
-				continue;
-			for (size_t b = a + 1; b < nseg; b++) {
-				if (b == s || segs[b].by_power)
-					continue;
-				double d = 2 * (W[a] * W[b] - G[a * nseg + b]);
-				if (d < best) {
-					best = d;
-					ma = a;
-					mb = b;
-				}
-			}
-		}
+		double best = cheapest_merge(segs, nseg, s, W, G, &ma, &mb);
 		struct seg whole = segs[s], right;
 		cluster_split_seg(sp, &segs[s], &right);
 		double gain = whole.cost - segs[s].cost - right.cost;
@@ -155,15 +188,7 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		c->trace[c->ntrace++] = *total;
 		c->nmerged++;
 		size_t ch[3] = { ma, mb, s };
-		for (int k = 0; k < 3; k++)
-			seg_sums(sp, &segs[ch[k]], S + ch[k] * dim, &W[ch[k]]);
-		for (int k = 0; k < 3; k++) {
-			double *row = G + ch[k] * nseg;
-			cblas_dgemv(CblasRowMajor, CblasNoTrans, (int)nseg, (int)dim, 1.0, S, (int)dim,
-				    S + ch[k] * dim, 1, 0.0, row, 1);
-			for (size_t t = 0; t < nseg; t++)
-				G[t * nseg + ch[k]] = row[t];
-		}
+		update_sums(sp, segs, nseg, ch, S, W, G);
 	}
 	ret = 0;
 out:
