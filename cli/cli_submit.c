@@ -39,6 +39,7 @@
 
 struct server {
 	char host[256], port[16];
+	char token[300]; /* "" or the bearer token, from $LUMATRIX_TOKEN */
 };
 
 struct reply {
@@ -55,8 +56,13 @@ static void on_signal(int sig)
 	interrupted = 1;
 }
 
+/* Parses http://HOST[:PORT]; the token comes from $LUMATRIX_TOKEN (an
+ * environment variable rather than an option, so that it is not in ps),
+ * for a daemon started with --token-file. */
 static int server_parse(const char *url, struct server *s)
 {
+	const char *tok = getenv("LUMATRIX_TOKEN");
+	snprintf(s->token, sizeof(s->token), "%s", tok ? tok : "");
 	if (!strncmp(url, "http://", 7))
 		url += 7;
 	const char *colon = strrchr(url, ':'), *slash = strchr(url, '/');
@@ -122,11 +128,14 @@ static int request(const struct server *s, const char *method, const char *path,
 		fprintf(stderr, "lumatrix: cannot reach %s:%s: %s\n", s->host, s->port, strerror(errno));
 		return -1;
 	}
-	char head[1024];
+	char head[1536], auth[340] = "";
+	if (s->token[0])
+		snprintf(auth, sizeof(auth), "Authorization: Bearer %s\r\n", s->token);
 	int hn = snprintf(head, sizeof(head),
-			  "%s %s HTTP/1.1\r\nHost: %s:%s\r\nConnection: close\r\n"
+			  "%s %s HTTP/1.1\r\nHost: %s:%s\r\nConnection: close\r\n%s"
 			  "Content-Type: %s\r\nContent-Length: %zu\r\n\r\n",
-			  method, path, s->host, s->port, ctype ? ctype : "application/json", blen);
+			  method, path, s->host, s->port, auth, ctype ? ctype : "application/json",
+			  blen);
 	size_t cap = 1 << 16, len = 0;
 	char *buf = malloc(cap);
 	if (!buf || send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||

@@ -2221,6 +2221,17 @@ LM_TEST(daemon_tokens_every_route)
 		 "DELETE with a submit token: %d %s", r.status, r.body);
 	resp_free(&r);
 
+	/* lumatrix jobs sends $LUMATRIX_TOKEN */
+	char cli[2048];
+	snprintf(cli, sizeof(cli), "LUMATRIX_TOKEN=%s %s/lumatrix jobs --server http://127.0.0.1:%d "
+		 ">/dev/null 2>&1", TOK_BOB, lm_test_builddir(), d.port);
+	int with = system(cli);
+	snprintf(cli, sizeof(cli), "env -u LUMATRIX_TOKEN %s/lumatrix jobs --server "
+		 "http://127.0.0.1:%d >/dev/null 2>&1", lm_test_builddir(), d.port);
+	int without = system(cli);
+	LM_CHECK(with == 0 && without != 0, "lumatrix jobs: %d with $LUMATRIX_TOKEN, %d without",
+		 with, without);
+
 	/* --metrics-listen: /metrics open there, nothing else served */
 	LM_CHECK(http(mport, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
 			 strstr(r.body, "lumatrix_"), "/metrics on --metrics-listen: %d", r.status);
