@@ -2278,3 +2278,24 @@ LM_TEST(daemon_refuses_public_listen)
 		 "--insecure did not start (see %s)", d.log);
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
+
+/* The web console behind --token-file (tests/browser/token.js): one prompt
+ * on the first 401, the token kept in sessionStorage, the live image
+ * loaded with ?access_token=. */
+LM_TEST(daemon_browser_token)
+{
+	struct daemon d;
+	char cmd[4096], tokens[1024];
+	LM_CHECK(access("/usr/bin/chromium", X_OK) == 0, "no /usr/bin/chromium (deploy/install-deps.sh)");
+	snprintf(cmd, sizeof(cmd), "%s/tests/browser/node_modules/playwright-core", lm_test_srcdir());
+	LM_CHECK(access(cmd, R_OK) == 0, "no %s (npm ci --prefix tests/browser)", cmd);
+	snprintf(tokens, sizeof(tokens), "%s/tokens", lm_test_tmpdir());
+	LM_CHECK(write_text(tokens, "alice submit " TOK_ALICE "\n") == 0, "write %s", tokens);
+	LM_CHECK(daemon_start(&d, "--token-file", tokens, NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	snprintf(cmd, sizeof(cmd), "node %s/tests/browser/token.js http://127.0.0.1:%d/ %s %s >&2",
+		 lm_test_srcdir(), d.port, TOK_ALICE, lm_test_tmpdir());
+	int rc = system(cmd);
+	daemon_stop(&d, 10);
+	LM_CHECK(rc == 0, "browser token test failed (exit %d; daemon log %s)", rc, d.log);
+}

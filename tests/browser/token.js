@@ -1,0 +1,59 @@
+// token.js -- the web console against a daemon started with --token-file,
+// in headless Chromium (tests/test_daemon.c, daemon_browser_token):
+//   node token.js URL TOKEN SCRATCH_DIR
+// The page meets a 401, asks for the token (a prompt, answered here), keeps
+// it in sessionStorage and lists the jobs; the job view's live image (an
+// <img> on the multipart stream, which cannot send headers) loads with the
+// token in ?access_token=.  Exit 0 on success, 1 with a message.
+"use strict";
+const { chromium } = require("playwright-core");
+const fs = require("fs");
+const path = require("path");
+
+const [url, token, scratch] = process.argv.slice(2);
+if (!url || !token || !scratch) {
+  console.error("usage: node token.js URL TOKEN SCRATCH_DIR");
+  process.exit(2);
+}
+
+(async () => {
+  // a job to look at, submitted as a client would
+  const r = await fetch(url + "v1/jobs", {
+    method: "POST", headers: { "Authorization": "Bearer " + token },
+    body: JSON.stringify({ scene: "cornell", method: "mrcs", width: 64, height: 64, vpls: 2000,
+                           rows: 50, columns: 100, passes: 20, visibility: "raytrace" }) });
+  if (r.status !== 202) throw new Error("POST /v1/jobs with the token: " + r.status);
+  const id = (await r.json()).id;
+  const profile = fs.mkdtempSync(path.join(scratch, "chromium-"));
+  const ctx = await chromium.launchPersistentContext(profile, {
+    executablePath: "/usr/bin/chromium", headless: true,
+    args: ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+  });
+  let rc = 0;
+  try {
+    const page = ctx.pages()[0] || await ctx.newPage();
+    let prompts = 0;
+    page.on("dialog", (d) => { prompts++; d.accept(token); });
+    await page.goto(url, { waitUntil: "load", timeout: 30000 });
+    await page.waitForSelector("a[href='#/job/" + id + "']", { timeout: 20000 });
+    if (prompts !== 1) throw new Error("asked for the token " + prompts + " times");
+    const kept = await page.evaluate(() => sessionStorage.getItem("lumatrix-token"));
+    if (kept !== token) throw new Error("the token is not in sessionStorage");
+    await page.evaluate((h) => { location.hash = h; }, "#/job/" + id);
+    await page.waitForFunction(() => {
+      const i = document.getElementById("live");
+      return i && i.naturalWidth > 0;
+    }, null, { timeout: 30000 });
+    const src = await page.getAttribute("#live", "src");
+    if (!/access_token=/.test(src)) throw new Error("the live image has no access_token: " + src);
+    if (prompts !== 1) throw new Error("asked again: " + prompts + " prompts");
+    console.log("token: one prompt, kept in sessionStorage, live image " + src.replace(/access_token=[^&]*/, "access_token=..."));
+  } catch (e) {
+    console.error("token.js: " + e.message);
+    rc = 1;
+  } finally {
+    await ctx.close();
+  }
+  process.exit(rc);
+})().catch((e) => { console.error("token.js: " + e.message); process.exit(1); });
