@@ -59,6 +59,19 @@ const char *lm_test_builddir(void)
 #endif
 }
 
+int lm_test_run_cli(const char *args, char *out, size_t outlen)
+{
+	char cmd[2048];
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
+	FILE *f = popen(cmd, "r");
+	if (!f)
+		return -1;
+	size_t n = fread(out, 1, outlen - 1, f);
+	out[n] = 0;
+	int st = pclose(f);
+	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
 const char *lm_test_tmpdir(void)
 {
 	return tmpdir;

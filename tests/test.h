@@ -27,6 +27,10 @@ const char *lm_test_srcdir(void);
 const char *lm_test_builddir(void);
 /* A fresh scratch folder for this test (under the build folder). */
 const char *lm_test_tmpdir(void);
+/* Runs the build's lumatrix with args (a shell word list); its stdout and
+ * stderr, cut to outlen - 1 bytes, in out.  Returns the exit status, or -1
+ * when it could not be started or did not exit. */
+int lm_test_run_cli(const char *args, char *out, size_t outlen);
 
 #define LM_TEST(name)                                                        \
 	static void name(void);                                              \

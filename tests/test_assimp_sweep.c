@@ -47,20 +47,6 @@ static void find_models(const char *dir, char files[][512], int *n)
 		closedir(d);
 }
 
-/* Runs the CLI; stdout and stderr into out.  Returns the exit status. */
-static int run_cli(const char *args, char *out, size_t outlen)
-{
-	char cmd[2048];
-	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
-	FILE *f = popen(cmd, "r");
-	if (!f)
-		return -1;
-	size_t n = fread(out, 1, outlen - 1, f);
-	out[n] = 0;
-	int st = pclose(f);
-	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 LM_TEST(assimp_sweep_renders_or_refuses_in_one_line)
 {
 	static char files[MAX_FILES][512];
@@ -76,7 +62,7 @@ LM_TEST(assimp_sweep_renders_or_refuses_in_one_line)
 			 "render '%s' --method mrcs --vpls 500 --rows 20 --columns 50 --width 32 "
 			 "--height 32 --spp 1 --visibility raytrace --quiet -o %s",
 			 files[i], exr);
-		int rc = run_cli(args, out, sizeof(out));
+		int rc = lm_test_run_cli(args, out, sizeof(out));
 		const char *name = files[i] + strlen(MODELS) + 1;
 		if (rc == 0) {
 			struct lm_image *img = lm_image_read_exr(exr, err, sizeof(err));

@@ -22,21 +22,6 @@ static double now_s(void)
 	return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-/* Runs build/lumatrix with args; stdout and stderr in out.  Returns the
- * exit status, or -1. */
-static int run_cli(const char *args, char *out, size_t outlen)
-{
-	char cmd[2048];
-	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
-	FILE *f = popen(cmd, "r");
-	if (!f)
-		return -1;
-	size_t n = fread(out, 1, outlen - 1, f);
-	out[n] = 0;
-	int st = pclose(f);
-	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 static size_t lines(const char *s)
 {
 	size_t n = 0;
@@ -68,7 +53,7 @@ LM_TEST(cli_checks_outputs_before_rendering)
 		snprintf(opts, sizeof(opts), cases[k].opts, t);
 		snprintf(args, sizeof(args), SLOW " %s", opts);
 		double t0 = now_s();
-		int rc = run_cli(args, out, sizeof(out));
+		int rc = lm_test_run_cli(args, out, sizeof(out));
 		double dt = now_s() - t0;
 		LM_CHECK(rc == 2, "'%s' exited %d: %s", opts, rc, out);
 		LM_CHECK(strstr(out, cases[k].expect) && lines(out) == 1,
@@ -95,7 +80,7 @@ LM_TEST(cli_bad_scene_exits_2)
 	};
 	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
 		snprintf(args, sizeof(args), "render %s -o %s/x.png", cases[k].scene, t);
-		int rc = run_cli(args, out, sizeof(out));
+		int rc = lm_test_run_cli(args, out, sizeof(out));
 		LM_CHECK(rc == 2, "'%s' exited %d: %s", cases[k].scene, rc, out);
 		LM_CHECK(strstr(out, cases[k].expect) && lines(out) == 1,
 			 "'%s' printed '%s', expected '%s'", cases[k].scene, out, cases[k].expect);
@@ -107,7 +92,7 @@ LM_TEST(cli_bad_scene_exits_2)
 	fputs("this is not a glb file", f);
 	fclose(f);
 	snprintf(args, sizeof(args), "render %s --quiet -o %s/x.png", path, t);
-	int rc = run_cli(args, out, sizeof(out));
+	int rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 1, "junk.glb exited %d: %s", rc, out);
 }
 
@@ -124,7 +109,7 @@ LM_TEST(cli_time_limit_kept)
 		 "--columns 100 --visibility raytrace --time-limit %g --quiet -o %s/x.exr --stats %s",
 		 limit, t, path);
 	double t0 = now_s();
-	int rc = run_cli(args, out, sizeof(out));
+	int rc = lm_test_run_cli(args, out, sizeof(out));
 	double wall = now_s() - t0;
 	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
 	json_t *j = json_load_file(path, 0, NULL), *sec = json_object_get(j, "seconds");
@@ -147,7 +132,7 @@ LM_TEST(cli_time_limit_kept)
 LM_TEST(cli_scenes_lists_triangles_and_lights)
 {
 	char out[8192];
-	int rc = run_cli("scenes", out, sizeof(out));
+	int rc = lm_test_run_cli("scenes", out, sizeof(out));
 	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
 	static const char *const want[] = {
 		"scene           triangles  lights\n",

@@ -14,21 +14,6 @@
 #include <string.h>
 #include <sys/wait.h>
 
-/* Runs build/lumatrix with args; its stderr+stdout in out.  Returns the
- * exit status, or -1. */
-static int run_cli(const char *args, char *out, size_t outlen)
-{
-	char cmd[2048];
-	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
-	FILE *f = popen(cmd, "r");
-	if (!f)
-		return -1;
-	size_t n = fread(out, 1, outlen - 1, f);
-	out[n] = 0;
-	int st = pclose(f);
-	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 static void fmt(double v, char *buf, size_t len)
 {
 	snprintf(buf, len, "%.0f", v); /* every limit of the table is whole */
@@ -91,7 +76,7 @@ LM_TEST(params_limits_agree)
 				snprintf(args, sizeof(args),
 					 "render %s/no-such.glb %s %s --quiet -o %s/x.png",
 					 lm_test_tmpdir(), opt, val, lm_test_tmpdir());
-				int rc = run_cli(args, out, sizeof(out));
+				int rc = lm_test_run_cli(args, out, sizeof(out));
 				LM_CHECK(rc == 1 || rc == 2, "lumatrix %s: exit %d", args, rc);
 				if (over) {
 					snprintf(body, sizeof(body), "%s: %s out of range %s", opt, val,

@@ -440,19 +440,6 @@ LM_TEST(render_lease_gives_device_back_for_clustering)
 	world_close(&w);
 }
 
-static int run_cli(const char *args, char *out, size_t outlen)
-{
-	char cmd[2048];
-	snprintf(cmd, sizeof(cmd), "%s/lumatrix %s 2>&1", lm_test_builddir(), args);
-	FILE *f = popen(cmd, "r");
-	if (!f)
-		return -1;
-	size_t n = fread(out, 1, outlen - 1, f);
-	out[n] = 0;
-	int st = pclose(f);
-	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-}
-
 LM_TEST(render_cli_writes_outputs_and_stats)
 {
 	char out[8192], args[1024], path[512], err[256];
@@ -461,7 +448,7 @@ LM_TEST(render_cli_writes_outputs_and_stats)
 		 "render cornell --method mrcs --rows 20 --columns 40 --vpls 1000 --width 40 --height 30 "
 		 "--quiet -o %s/a.exr -o %s/a.png --stats %s/s.json",
 		 d, d, d);
-	int rc = run_cli(args, out, sizeof(out));
+	int rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
 	snprintf(path, sizeof(path), "%s/a.exr", d);
 	struct lm_image *img = lm_image_read_exr(path, err, sizeof(err));
@@ -494,7 +481,7 @@ LM_TEST(render_cli_writes_outputs_and_stats)
 	json_decref(j);
 	/* compare prints 0 for an image against itself. */
 	snprintf(args, sizeof(args), "compare %s/a.exr %s/a.exr", d, d);
-	rc = run_cli(args, out, sizeof(out));
+	rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 0 && atof(out) == 0.0, "compare: exit %d, '%s'", rc, out);
 }
 
@@ -526,7 +513,7 @@ LM_TEST(render_cli_rejects_bad_arguments)
 	};
 	char out[8192];
 	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
-		int rc = run_cli(cases[k].args, out, sizeof(out));
+		int rc = lm_test_run_cli(cases[k].args, out, sizeof(out));
 		LM_CHECK(rc != 0 && rc != -1, "'%s' exited %d", cases[k].args, rc);
 		LM_CHECK(strstr(out, cases[k].expect), "'%s' printed '%s', expected '%s'",
 			 cases[k].args, out, cases[k].expect);
@@ -676,7 +663,7 @@ LM_TEST(render_cli_default_light_and_light_count)
 	snprintf(args, sizeof(args),
 		 "render " UNLIT_BOX " --method mrcs --rows 20 --columns 40 --vpls 500 --width 16 "
 		 "--height 16 --visibility raytrace -o %s/b.exr --stats %s/b.json", d, d);
-	int rc = run_cli(args, out, sizeof(out));
+	int rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
 	LM_CHECK(strstr(out, "the scene has no light: lit by a default sky and a sun"), "%s", out);
 	snprintf(path, sizeof(path), "%s/b.json", d);
@@ -686,12 +673,12 @@ LM_TEST(render_cli_default_light_and_light_count)
 	snprintf(args, sizeof(args),
 		 "render " UNLIT_BOX " --method mrcs --vpls 500 --width 16 --height 16 "
 		 "--no-default-light -o %s/c.exr", d);
-	rc = run_cli(args, out, sizeof(out));
+	rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 1 && strstr(out, LM_NO_LIGHT_MESSAGE), "--no-default-light: exit %d: %s", rc,
 		 out);
 	snprintf(args, sizeof(args),
 		 "render temple --method reference --vpls 50 --width 8 --height 8 --spp 1 "
 		 "--visibility raytrace -o %s/t.exr", d);
-	rc = run_cli(args, out, sizeof(out));
+	rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 0 && strstr(out, "2 lights (sun and sky)"), "temple: exit %d: %s", rc, out);
 }
