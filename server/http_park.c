@@ -143,9 +143,13 @@ void lmd_park_kick(void *arg)
 	pthread_mutex_unlock(&p->mu);
 }
 
-void lmd_park_flush(struct lmd_park *p)
+/* Takes every waiter off the list (marking the park closed when asked) and
+ * resumes them outside the lock. */
+static void park_release_all(struct lmd_park *p, int close)
 {
 	pthread_mutex_lock(&p->mu);
+	if (close)
+		p->closed = 1;
 	struct waiter *all = p->head;
 	p->head = NULL;
 	p->n = 0;
@@ -153,15 +157,14 @@ void lmd_park_flush(struct lmd_park *p)
 	resume_list(all);
 }
 
+void lmd_park_flush(struct lmd_park *p)
+{
+	park_release_all(p, 0);
+}
+
 void lmd_park_close(struct lmd_park *p)
 {
-	pthread_mutex_lock(&p->mu);
-	p->closed = 1;
-	struct waiter *all = p->head;
-	p->head = NULL;
-	p->n = 0;
-	pthread_mutex_unlock(&p->mu);
-	resume_list(all);
+	park_release_all(p, 1);
 }
 
 size_t lmd_park_count(struct lmd_park *p)

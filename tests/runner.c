@@ -5,6 +5,10 @@
 #endif
 #include "test.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
 #include <stdarg.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -57,6 +61,18 @@ const char *lm_test_builddir(void)
 #else
 	return "build";
 #endif
+}
+
+int lm_test_free_port(void)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET };
+	socklen_t sl = sizeof(sa);
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	bind(fd, (struct sockaddr *)&sa, sizeof(sa));
+	getsockname(fd, (struct sockaddr *)&sa, &sl);
+	close(fd);
+	return ntohs(sa.sin_port);
 }
 
 int lm_test_run_cli(const char *args, char *out, size_t outlen)

@@ -31,6 +31,8 @@ const char *lm_test_tmpdir(void);
  * stderr, cut to outlen - 1 bytes, in out.  Returns the exit status, or -1
  * when it could not be started or did not exit. */
 int lm_test_run_cli(const char *args, char *out, size_t outlen);
+/* A loopback TCP port that was free a moment ago (bound, read, closed). */
+int lm_test_free_port(void);
 
 #define LM_TEST(name)                                                        \
 	static void name(void);                                              \

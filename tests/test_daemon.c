@@ -177,18 +177,6 @@ struct daemon {
 	char log[1024];
 };
 
-static int free_port(void)
-{
-	int fd = socket(AF_INET, SOCK_STREAM, 0);
-	struct sockaddr_in sa = { .sin_family = AF_INET };
-	socklen_t sl = sizeof(sa);
-	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-	bind(fd, (struct sockaddr *)&sa, sizeof(sa));
-	getsockname(fd, (struct sockaddr *)&sa, &sl);
-	close(fd);
-	return ntohs(sa.sin_port);
-}
-
 /* Starts lumatrixd with extra options (NULL-terminated) and waits for
  * /healthz.  Returns 0 or -1. */
 static int daemon_start_va(struct daemon *d, const char *host, va_list ap)
@@ -196,7 +184,7 @@ static int daemon_start_va(struct daemon *d, const char *host, va_list ap)
 	char bin[1024], listen[64];
 	const char *argv[32];
 	int n = 0;
-	d->port = free_port();
+	d->port = lm_test_free_port();
 	snprintf(bin, sizeof(bin), "%s/lumatrixd", lm_test_builddir());
 	snprintf(listen, sizeof(listen), "%s:%d", host, d->port);
 	snprintf(d->log, sizeof(d->log), "%s/daemon.log", lm_test_tmpdir());
@@ -2149,7 +2137,7 @@ LM_TEST(daemon_tokens_every_route)
 	snprintf(tokens, sizeof(tokens), "%s/tokens", lm_test_tmpdir());
 	LM_CHECK(write_text(tokens, "# who may call\nalice submit " TOK_ALICE "\n"
 			    "bob read " TOK_BOB "  # dashboards\n") == 0, "write %s", tokens);
-	int mport = free_port();
+	int mport = lm_test_free_port();
 	snprintf(mlisten, sizeof(mlisten), "127.0.0.1:%d", mport);
 	LM_CHECK(daemon_start(&d, "--token-file", tokens, "--metrics-listen", mlisten,
 			      "--log-level", "debug", NULL) == 0,

@@ -27,18 +27,6 @@ static double now_s(void)
 	return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-static int free_port(void)
-{
-	int fd = socket(AF_INET, SOCK_STREAM, 0);
-	struct sockaddr_in sa = { .sin_family = AF_INET };
-	socklen_t sl = sizeof(sa);
-	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-	bind(fd, (struct sockaddr *)&sa, sizeof(sa));
-	getsockname(fd, (struct sockaddr *)&sa, &sl);
-	close(fd);
-	return ntohs(sa.sin_port);
-}
-
 struct resp {
 	int status;
 	char *body;     /* after the headers, NUL-terminated */
@@ -161,7 +149,7 @@ static redisContext *redis_connect(int port)
 static int redis_start(struct proc *p, int port)
 {
 	char ports[16], log[512], conf[1024], cmd[4096];
-	p->port = port ? port : free_port();
+	p->port = port ? port : lm_test_free_port();
 	snprintf(ports, sizeof(ports), "%d", p->port);
 	static int runs;
 	snprintf(log, sizeof(log), "%s/redis-%d.log", lm_test_tmpdir(), runs++);
@@ -197,7 +185,7 @@ static int node_start(struct proc *p, const struct proc *redis, const char *role
 		      const char *extra)
 {
 	char bin[1024], listen[64], url[64], log[512], pw[512];
-	p->port = free_port();
+	p->port = lm_test_free_port();
 	snprintf(pw, sizeof(pw), "%s/redis-password", lm_test_tmpdir());
 	FILE *pf = fopen(pw, "w");
 	if (!pf)
@@ -819,8 +807,8 @@ LM_TEST(farm_behind_nginx)
 	LM_CHECK(node_start(&api[0], &redis, "api", "api0", NULL) == 0, "api node 0 did not start");
 	LM_CHECK(node_start(&api[1], &redis, "api", "api1", NULL) == 0, "api node 1 did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
-	ngx.port = free_port();
-	int redirect_port = free_port();
+	ngx.port = lm_test_free_port();
+	int redirect_port = lm_test_free_port();
 	snprintf(dir, sizeof(dir), "%s/nginx", lm_test_tmpdir());
 	snprintf(cmd, sizeof(cmd),
 		 "set -e; mkdir -p %s; chmod 777 %s; "
