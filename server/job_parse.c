@@ -222,6 +222,13 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 	}
 	if (!rc && !out->scene[0])
 		rc = fail(field, fieldlen, "scene", err, errlen, "scene: required");
+	out->frames = json_object_get(root, "frame_start") || json_object_get(root, "frame_end");
+	if (!rc && out->params.frame_end >= 0 && out->params.frame_end_set &&
+	    out->params.frame_end < out->params.frame_start) {
+		snprintf(msg, sizeof(msg), "frame_end: %d is before frame_start %d (the range is "
+			 "inclusive)", out->params.frame_end, out->params.frame_start);
+		rc = fail(field, fieldlen, "frame_end", err, errlen, msg);
+	}
 	/* A scene and a target error are a whole job: MRCS with passes. */
 	if (!rc && !json_object_get(root, "method") && out->params.target_error > 0)
 		out->params.method = LM_METHOD_MRCS;

@@ -29,6 +29,9 @@ struct lm_jobspec {
 	char scene[LM_JOBSPEC_NAME];
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
+	int frames;                     /* "frame_start" or "frame_end" named: a frames
+					 * job (jobs.h, animation frames), as is any
+					 * job of method tensor */
 	/* Set when the job starts: */
 	char visibility_why[160];       /* visibility "auto": what it chose, why */
 	int default_light;              /* the scene had no light: lm_scene_default_sky */

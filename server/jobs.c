@@ -6,7 +6,7 @@
  * used).  Frames are immutable after creation except their cached
  * encodings (f->mu).
  */
-#include "jobs.h"
+#include "jobs_local.h"
 #include "image.h"
 #include "render_json.h"
 #include "log.h"
@@ -59,7 +59,7 @@ static void notify_table(struct lmd_jobs *t)
 	pthread_mutex_unlock(&t->notify_mu);
 }
 
-static void notify(struct lmd_job *j)
+void lmd_job_notify(struct lmd_job *j)
 {
 	if (j->table)
 		notify_table(j->table);
@@ -140,6 +140,7 @@ void lmd_job_put(struct lmd_job *j)
 	if (!j || atomic_fetch_sub(&j->refs, 1) != 1)
 		return;
 	lmd_frame_put(j->frame);
+	lmd_job_anim_free(j);
 	pthread_mutex_destroy(&j->mu);
 	pthread_cond_destroy(&j->cv);
 	free(j);
@@ -341,12 +342,14 @@ size_t lmd_jobs_enforce_budget(struct lmd_jobs *t)
 		for (struct lmd_job *j = t->head; j; j = j->next) {
 			pthread_mutex_lock(&j->mu);
 			struct lmd_frame *f = NULL;
-			if (j->frame && finished_locked(j) == pass) {
-				size_t b = lmd_frame_bytes(j->frame);
+			size_t anim = lmd_job_anim_bytes_locked(j);
+			if ((j->frame || anim) && finished_locked(j) == pass) {
+				size_t b = (j->frame ? lmd_frame_bytes(j->frame) : 0) + anim;
 				if (pass && t->result_budget && total + b > t->result_budget) {
-					f = j->frame;
-					j->dropped = f->version;
+					if ((f = j->frame) != NULL)
+						j->dropped = f->version;
 					j->frame = NULL;
+					lmd_job_anim_drop_locked(j);
 					j->seq++;
 					freed += b;
 					dropped++;
@@ -479,6 +482,10 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
 	if (p->no_default_light)
 		json_object_set_new(params, "default_light", json_false());
+	if (j->spec.frames && params) { /* as asked, until the job's range is known */
+		json_object_set_new(params, "frame_start", json_integer(p->frame_start));
+		json_object_set_new(params, "frame_end", json_integer(p->frame_end_set ? p->frame_end : -1));
+	}
 	if (j->spec.split > 1)
 		json_object_set_new(params, "split", json_integer(j->spec.split));
 	if (j->spec.default_light)
@@ -491,6 +498,7 @@ json_t *lmd_job_json(struct lmd_job *j)
 	json_object_set_new(o, "timeline", tl);
 	if (j->state == LMD_FAILED)
 		json_object_set_new(o, "error", json_string(j->error));
+	lmd_job_anim_json_locked(j, o);
 	if (j->dropped) {
 		json_object_set_new(o, "version", json_integer((json_int_t)j->dropped));
 		json_object_set_new(o, "note", json_string("image dropped: finished jobs' images "
@@ -567,7 +575,7 @@ double lmd_job_start(struct lmd_job *j)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
-	notify(j);
+	lmd_job_notify(j);
 	return t;
 }
 
@@ -610,25 +618,28 @@ void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
-	notify(j);
+	lmd_job_notify(j);
 }
 
-void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
+struct lmd_frame *lmd_frame_new(const struct lm_image *img, int final)
 {
 	struct lmd_frame *f = calloc(1, sizeof(*f));
 	struct lm_image *copy = f ? lm_image_create(img->width, img->height) : NULL;
 	if (!copy) {
 		free(f);
-		return; /* a skipped progressive version is harmless */
+		return NULL;
 	}
 	memcpy(copy->rgb, img->rgb, (size_t)img->width * img->height * 3 * sizeof(float));
 	atomic_init(&f->refs, 1);
 	pthread_mutex_init(&f->mu, NULL);
 	f->img = copy;
 	f->final = final;
-	pthread_mutex_lock(&j->mu);
-	f->exposure = j->spec.exposure;
-	f->version = j->frame ? j->frame->version + 1 : 1;
+	return f;
+}
+
+struct lmd_frame *lmd_job_set_main_locked(struct lmd_job *j, struct lmd_frame *f)
+{
+	f->version = j->frame ? j->frame->version + 1 : j->dropped + 1;
 	if (f->version == 1)
 		j->first_image = lm_now() - j->t_submit;
 	struct lmd_frame *old = j->frame;
@@ -636,8 +647,19 @@ void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
 	timeline_note(j, 0);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
+	return old;
+}
+
+void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
+{
+	struct lmd_frame *f = lmd_frame_new(img, final);
+	if (!f)
+		return; /* a skipped progressive version is harmless */
+	pthread_mutex_lock(&j->mu);
+	f->exposure = j->spec.exposure;
+	struct lmd_frame *old = lmd_job_set_main_locked(j, f);
 	pthread_mutex_unlock(&j->mu);
-	notify(j);
+	lmd_job_notify(j);
 	lmd_frame_put(old);
 }
 
@@ -665,7 +687,7 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
-	notify(j);
+	lmd_job_notify(j);
 	if (j->table) /* the final image may push older ones out */
 		lmd_jobs_enforce_budget(j->table);
 }
@@ -684,7 +706,7 @@ int lmd_job_cancel(struct lmd_job *j)
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
-	notify(j);
+	lmd_job_notify(j);
 	return r;
 }
 
@@ -698,7 +720,7 @@ struct lmd_frame *lmd_job_frame(struct lmd_job *j)
 	return f;
 }
 
-static struct timespec deadline(double timeout)
+struct timespec lmd_job_deadline(double timeout)
 {
 	struct timespec ts;
 	clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -714,7 +736,7 @@ static struct timespec deadline(double timeout)
 
 struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double timeout)
 {
-	struct timespec ts = deadline(timeout);
+	struct timespec ts = lmd_job_deadline(timeout);
 	pthread_mutex_lock(&j->mu);
 	while (!finished_locked(j) &&
 	       (!j->frame || j->frame->version <= after))
@@ -737,7 +759,7 @@ uint64_t lmd_job_seq(struct lmd_job *j)
 
 uint64_t lmd_job_wait_change(struct lmd_job *j, uint64_t seq, double timeout)
 {
-	struct timespec ts = deadline(timeout);
+	struct timespec ts = lmd_job_deadline(timeout);
 	pthread_mutex_lock(&j->mu);
 	while (j->seq == seq)
 		if (pthread_cond_timedwait(&j->cv, &j->mu, &ts) == ETIMEDOUT)

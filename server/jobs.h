@@ -28,8 +28,10 @@ enum lmd_job_state {
 };
 const char *lmd_job_state_name(enum lmd_job_state s);
 
-/* One version of a job's image: immutable pixels; PNG and EXR encodings
- * made on first request and cached.  Refcounted; lmd_frame_put frees. */
+/* One version of a job's image (an image version, not an animation
+ * frame: those are struct lmd_anim_slot below, each with its own chain of
+ * these): immutable pixels; PNG and EXR encodings made on first request
+ * and cached.  Refcounted; lmd_frame_put frees. */
 struct lmd_frame {
 	atomic_int refs;
 	uint64_t version;
@@ -52,6 +54,21 @@ const void *lmd_frame_png_at(struct lmd_frame *f, int has_e, float e, size_t *le
 void lmd_frame_put(struct lmd_frame *f);
 /* Bytes the frame holds: its float pixels and the encodings made so far. */
 size_t lmd_frame_bytes(struct lmd_frame *f);
+
+/* One animation frame of a frames job (a frame range or method tensor,
+ * frames.h): the state of that frame and its own chain of image versions,
+ * numbered from 1 per animation frame.  Held in the job, under its mu. */
+enum lmd_anim_state { LMD_ANIM_PENDING = 0, LMD_ANIM_RENDERING, LMD_ANIM_DONE };
+const char *lmd_anim_state_name(enum lmd_anim_state s);
+struct lmd_anim_slot {
+	enum lmd_anim_state state;
+	struct lmd_frame *image;    /* latest image version, or NULL */
+	uint64_t dropped;           /* version the result budget dropped, or 0 */
+	double estimated_error;     /* if has_estimate */
+	int has_estimate;
+	struct lm_render_stats stats; /* the final version's, if has_stats */
+	int has_stats;
+};
 
 #define LMD_NSTAGES 9 /* load vpls gbuffer oracle_setup preview rows clustering columns encode */
 #define LMD_TIMELINE 96
@@ -87,6 +104,11 @@ struct lmd_job {
 	struct { float t, progress; uint32_t version; } timeline[LMD_TIMELINE];
 	int ntimeline;
 	double timeline_gap;
+	/* animation frames (lmd_job_anim_*): anim_count 0 for a one-image job */
+	int anim_first, anim_count; /* the scene's frame numbers anim_first .. + count - 1 */
+	int anim_current;           /* the frame last reported or published, or -1 */
+	int anim_done;              /* frames whose final version is in */
+	struct lmd_anim_slot *anim; /* anim_count slots, frame anim_first + k at k */
 	uint64_t seq;               /* bumped on every change */
 	struct lmd_job *next;       /* table list, under the table's lock */
 	struct lmd_jobs *table;     /* told of every change (lmd_jobs_set_notify) */
@@ -203,5 +225,49 @@ int lmd_job_cancel_requested(struct lmd_job *j);
  * stage clock -- the measure its document shows, running or finished --
  * or 0 for a stage it never entered. */
 double lmd_job_stage_seconds(struct lmd_job *j, const char *stage);
+
+/* --- animation frames of a frames job (job_anim.c) ---
+ * A frames job renders the scene's frames first .. first + count - 1
+ * (frame_start..frame_end, or method tensor).  Each animation frame n has
+ * its own chain of image versions (struct lmd_frame, versions from 1 per
+ * frame) besides the job's main chain: every version published for a
+ * frame is also published as a new version of the main image, so the
+ * main image shows the frame rendered last (while running: the frame in
+ * progress; once done: the range's last frame).  "n" below is always the
+ * scene's frame number, never an index into the range. */
+
+/* Makes j a frames job over first .. first + count - 1 (all pending);
+ * once, before any lmd_job_anim_publish (the render thread at the job's
+ * start; a farm api node when it mirrors such a job).  0, -EINVAL (count
+ * < 1, or already set to another range) or -ENOMEM. */
+int lmd_job_anim_range(struct lmd_job *j, int first, int count);
+/* 1 with *first and *count set for a frames job; 0 (both untouched)
+ * for a one-image job or one whose range is not known yet. */
+int lmd_job_anim_get_range(struct lmd_job *j, int *first, int *count);
+/* Frame n is being rendered (state pending -> rendering; the document's
+ * frame_current becomes n).  Out of range: ignored. */
+void lmd_job_anim_begin(struct lmd_job *j, int n);
+/* A new version of frame n's image (a copy of img is kept), and of the
+ * job's main image.  final: n's last version (state done); st (may be
+ * NULL) is then its stats.  estimated_error < 0: none.  Returns 0,
+ * -ERANGE (n outside the range, or not a frames job) or -ENOMEM (a
+ * progressive version skipped; a final one is retried by the caller). */
+int lmd_job_anim_publish(struct lmd_job *j, int n, const struct lm_image *img, int final,
+			 double estimated_error, const struct lm_render_stats *st);
+/* Frame n's latest image version (a new reference) or NULL; *state
+ * (may be NULL) its state and *dropped (may be NULL) the version the
+ * result budget dropped, 0 if none.  Returns NULL with *state
+ * untouched and -ERANGE in *rc (may be NULL) when n is outside the
+ * range; else *rc 0. */
+struct lmd_frame *lmd_job_anim_image(struct lmd_job *j, int n, enum lmd_anim_state *state,
+				     uint64_t *dropped, int *rc);
+/* Waits until frame n has a version newer than after, the job has
+ * finished, or timeout seconds pass; returns its latest version (a new
+ * reference) or NULL (none, or n out of range). */
+struct lmd_frame *lmd_job_anim_wait(struct lmd_job *j, int n, uint64_t after, double timeout);
+/* Bytes a frames job of count frames with p needs: lmd_job_estimate's
+ * working set, plus the frames' VPL sets, plus every frame's final image
+ * kept with its encodings (float RGB, PNG and EXR). */
+double lmd_job_estimate_frames(const struct lm_render_params *p, int count);
 
 #endif

@@ -40,6 +40,9 @@ static void write_workers(FILE *f, const struct lmd_worker_metrics *m)
 		   "# TYPE lumatrix_encodes_total counter\nlumatrix_encodes_total %zu\n",
 		m->threads, m->busy, m->gl_ready, m->leases, m->device_wait_seconds, m->job_threads,
 		m->jobs_running, m->encodes_pending, m->encodes_done);
+	fprintf(f, "# HELP lumatrix_anim_frames_total Animation frames finished by frames jobs.\n"
+		   "# TYPE lumatrix_anim_frames_total counter\nlumatrix_anim_frames_total %zu\n",
+		m->anim_frames);
 }
 
 static void write_stages(FILE *f, const struct lmd_worker_metrics *m)

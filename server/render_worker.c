@@ -7,6 +7,7 @@
  */
 #include "render_worker.h"
 #include "bvh.h"
+#include "frames.h"
 #include "image.h"
 #include "jobs.h"
 #include "log.h"
@@ -101,17 +102,44 @@ static void encode_latest(struct lmd_workers *w, struct lmd_job *j, int final)
 struct progress_ctx {
 	struct lmd_workers *w;
 	struct lmd_job *job;
+	int frames;               /* a frames job: images go to their animation frame */
+	double worst_error;       /* the frames' largest estimated error so far, -1: none */
+	int unestimated;          /* frames finished without an estimate */
 };
 
 static int on_progress(void *ud, const struct lm_progress *p)
 {
 	struct progress_ctx *c = ud;
 	lmd_job_error_estimate(c->job, p->estimated_error);
+	if (c->frames)
+		lmd_job_anim_begin(c->job, p->frame);
 	lmd_job_stage(c->job, p->stage, p->fraction);
 	if (p->image) {
-		lmd_job_publish(c->job, p->image, 0);
+		if (c->frames)
+			lmd_job_anim_publish(c->job, p->frame, p->image, 0, p->estimated_error, NULL);
+		else
+			lmd_job_publish(c->job, p->image, 0);
 		encode_latest(c->w, c->job, 0);
 	}
+	return lmd_job_cancel_requested(c->job);
+}
+
+/* lm_render_frames' final image of one animation frame: kept in the job
+ * (a copy), the main image's encodings queued.  A frame that cannot be
+ * kept (out of memory) fails the job rather than going missing. */
+static int on_anim_frame(void *ud, const struct lm_frame_out *f)
+{
+	struct progress_ctx *c = ud;
+	if (lmd_job_anim_publish(c->job, f->frame, f->image, 1, -1, f->stats) != 0)
+		return 1;
+	if (f->stats->estimated_error < 0)
+		c->unestimated++;
+	else if (f->stats->estimated_error > c->worst_error)
+		c->worst_error = f->stats->estimated_error;
+	pthread_mutex_lock(&c->w->mu);
+	c->w->m.anim_frames++;
+	pthread_mutex_unlock(&c->w->mu);
+	encode_latest(c->w, c->job, f->index == f->count - 1);
 	return lmd_job_cancel_requested(c->job);
 }
 
@@ -143,19 +171,31 @@ static void count_metrics(struct lmd_workers *w, struct lmd_job *j,
  * render's own settings (shaders, threads, clock) added after.  0, or
  * -EINVAL with err set. */
 static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm_scene *scene,
-		       double t_start, struct lm_render_params *p, char *err, size_t errlen)
+		       double t_start, int frames, struct lm_render_params *p, char *err,
+		       size_t errlen)
 {
 	const char *why = NULL, *auto_why;
 	enum lm_visibility vis_auto = lmd_contexts_visibility_auto(w->contexts, &auto_why);
 	if (lm_render_params_resolve(p, scene, err, errlen))
 		return -EINVAL;
-	if (p->visibility == LM_VIS_AUTO)
+	if (frames && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen, "visibility: shadowmap is not available for a frames job "
+			  "(frame_start/frame_end or method tensor): each frame is a posed scene "
+			  "with its own oracle, and the render contexts hold shadow maps of the "
+			  "scene at rest; use visibility raytrace or auto");
+		return -EINVAL;
+	}
+	if (frames && p->visibility == LM_VIS_AUTO) {
+		p->visibility = LM_VIS_RAYTRACE;
+		why = "a frames job renders each posed frame with its own ray oracle (the render "
+		      "contexts hold oracles of the scene at rest)";
+	} else if (p->visibility == LM_VIS_AUTO) {
 		p->visibility = vis_auto;
+		why = auto_why;
+	}
 	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
 		p->visibility = LM_VIS_RAYTRACE; /* as lm_render does: one ray per cut node */
 		why = "lightcuts traces one occlusion ray per cut node (Embree)";
-	} else if (lmd_job_spec(j)->params.visibility == LM_VIS_AUTO) {
-		why = auto_why;
 	}
 	lmd_job_resolve(j, p, why, !lm_scene_has_light(scene, p->sky), scene->exposure);
 	p->shader_dir = w->c.shader_dir;
@@ -200,20 +240,95 @@ static void end_job(struct lmd_workers *w, struct lmd_job *j, int rc, const char
 		cached ? "hit" : "miss", rc && rc != -ECANCELED ? err : "");
 }
 
+/* A frames job's range on this scene, kept in the job (all frames
+ * pending), after the memory check: its frames' images stay until the job
+ * is dropped, so a range whose images cannot fit the result budget is
+ * refused with the figures.  0, or -EINVAL / -ENOMEM with err set. */
+static int frames_setup(struct lmd_job *j, const struct lm_scene *scene,
+			const struct lm_render_params *p, char *err, size_t errlen)
+{
+	int first, last;
+	if (lm_frames_range(scene, p, &first, &last, err, errlen))
+		return -EINVAL;
+	int n = last - first + 1;
+	double need = lmd_job_estimate_frames(p, n);
+	size_t budget = lmd_jobs_result_budget(j->table);
+	if (budget && need > (double)budget) {
+		lm_seterr(err, errlen, "frames %d..%d: %d frames of %dx%d would need about %.1f MB "
+			  "(each frame's final image kept, %.2f MB), over the result budget of "
+			  "%.1f MB (--result-budget); render fewer frames or smaller images",
+			  first, last, n, p->width, p->height, need / 1e6,
+			  (need - lmd_job_estimate(p)) / n / 1e6, (double)budget / 1e6);
+		return -EINVAL;
+	}
+	if (lmd_job_anim_range(j, first, n)) {
+		lm_seterr(err, errlen, "out of memory for %d frames", n);
+		return -ENOMEM;
+	}
+	return 0;
+}
+
+/* A frames job: lm_render_frames traces each frame's VPLs and makes each
+ * posed frame's oracle itself (raytrace, resolve_job), so it takes
+ * neither the scene's cached VPLs nor a render context. */
+static int run_frames(struct lmd_job *j, const struct lm_scene *scene,
+		      struct lm_render_params *p, struct progress_ctx *pc,
+		      struct lm_render_stats *st, char *err, size_t errlen)
+{
+	int rc = frames_setup(j, scene, p, err, errlen);
+	if (rc)
+		return rc;
+	lmd_job_stage(j, "vpls", 0);
+	p->vpl_set = NULL;
+	p->lease = NULL;
+	pc->worst_error = -1;
+	rc = lm_render_frames(scene, p, on_anim_frame, on_progress, pc, st, err, errlen);
+	/* the job's estimate: its worst frame's, when every frame has one */
+	st->estimated_error = pc->unestimated ? -1 : pc->worst_error;
+	return rc;
+}
+
+/* One image: the scene's cached VPL set, a leased render context. */
+static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_ref *ref,
+		     struct lm_render_params *p, struct progress_ctx *pc,
+		     struct lmd_contexts_lease *l, struct lm_render_stats *st, int *cached,
+		     char *err, size_t errlen)
+{
+	struct lm_image *img = NULL;
+	lmd_job_stage(j, "vpls", 0);
+	if (!(p->vpl_set = job_vpls(w, ref, p, cached, err, errlen)))
+		return -EINVAL;
+	if (lmd_job_cancel_requested(j))
+		return -ECANCELED;
+	lmd_contexts_lease_begin(w->contexts, l, j, ref, p);
+	p->lease = &l->device;
+	int rc = lm_render(lmd_scene_ref_scene(ref), lmd_scene_ref_bvh(ref), p, &img, st,
+			   on_progress, pc, err, errlen);
+	if (rc && rc != -ECANCELED)
+		lmd_contexts_lease_failed(l);
+	if (rc == 0) {
+		lmd_job_publish(j, img, 1);
+		encode_latest(w, j, 1);
+	}
+	lm_image_free(img);
+	return rc;
+}
+
 static void run_job(struct runner *r, struct lmd_job *j)
 {
 	struct lmd_workers *w = r->w;
 	struct lmd_scene_ref *ref = NULL;
-	struct lm_image *img = NULL;
 	struct lm_render_stats st;
 	const struct lm_jobspec *spec = lmd_job_spec(j);
 	struct lm_render_params p = spec->params;
 	struct lmd_contexts_lease l = LMD_CONTEXTS_LEASE_INIT;
-	struct progress_ctx pc = { .w = w, .job = j };
+	int frames = spec->frames || p.method == LM_METHOD_TENSOR;
+	struct progress_ctx pc = { .w = w, .job = j, .frames = frames };
 	char err[1024] = "";
 	int rc = -EINVAL, cached = 0;
 	double t0 = lm_now();
 
+	memset(&st, 0, sizeof(st));
 	double t_start = lmd_job_start(j);
 	lmd_log(LMD_LOG_INFO, "job started", "job=%s thread=%d scene=%s method=%s",
 		lmd_job_id(j), r->index, spec->scene, lm_method_name(p.method));
@@ -221,30 +336,15 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	if (!ref)
 		goto out;
 	const struct lm_scene *scene = lmd_scene_ref_scene(ref);
-	if ((rc = resolve_job(w, j, scene, t_start, &p, err, sizeof(err))) != 0)
+	if ((rc = resolve_job(w, j, scene, t_start, frames, &p, err, sizeof(err))) != 0)
 		goto out;
-	rc = -EINVAL;
-	lmd_job_stage(j, "vpls", 0);
-	if (!(p.vpl_set = job_vpls(w, ref, &p, &cached, err, sizeof(err))))
-		goto out;
-	if (lmd_job_cancel_requested(j)) {
-		rc = -ECANCELED;
-		goto out;
-	}
-	lmd_contexts_lease_begin(w->contexts, &l, j, ref, &p);
-	p.lease = &l.device;
-	rc = lm_render(scene, lmd_scene_ref_bvh(ref), &p, &img, &st, on_progress, &pc, err,
-		       sizeof(err));
-	if (rc && rc != -ECANCELED)
-		lmd_contexts_lease_failed(&l);
-	if (rc == 0) {
-		lmd_job_publish(j, img, 1);
-		encode_latest(w, j, 1);
-	}
+	if (frames)
+		rc = run_frames(j, scene, &p, &pc, &st, err, sizeof(err));
+	else
+		rc = run_image(w, j, ref, &p, &pc, &l, &st, &cached, err, sizeof(err));
 out:
 	end_job(w, j, rc, err, &st, cached, t0);
 	lmd_contexts_lease_end(&l);
-	lm_image_free(img);
 	lmd_scenes_release(w->c.scenes, ref);
 	/* Give the job's working set back to the kernel: glibc keeps freed
 	 * memory in its arenas (a 4096x4096 job left 1.6 GB resident after

@@ -55,6 +55,7 @@ struct lmd_worker_metrics {
 	double device_wait_seconds; /* jobs' time waiting for a context */
 	size_t encodes_pending, encodes_done;
 	size_t vpl_cache_hits, vpl_cache_misses;
+	size_t anim_frames;       /* animation frames finished by frames jobs */
 };
 
 /* Starts the threads.  Returns NULL with err set on failure. */

@@ -7,6 +7,7 @@
  * inside it).  Eviction runs under s->mu and only frees unreferenced parts.
  */
 #include "scenes.h"
+#include "anim.h"
 #include "bvh.h"
 #include "log.h"
 #include "scene.h"
@@ -43,6 +44,7 @@ struct entry {
 	size_t ntris;
 	json_t *lights;      /* what lights it, kept from its first load (NULL before) */
 	float dmin;          /* its default clamping distance, from its first load (0 before) */
+	int frames;          /* its animation's frames (1: none), from its first load (0 before) */
 	uint64_t generation;
 	int refs;            /* refs from lmd_scene_ref */
 	uint64_t last_used;
@@ -286,6 +288,7 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 	e->ntris = sc->ntris;
 	e->lights = lights_json(sc);
 	e->dmin = lm_scene_default_dmin(sc);
+	e->frames = sc->anim ? sc->anim->frames : 1;
 	e->bytes = scene_bytes(sc);
 
 	pthread_mutex_lock(&s->mu);
@@ -349,6 +352,15 @@ float lmd_scenes_default_dmin(struct lmd_scenes *s, const char *id)
 	return d;
 }
 
+int lmd_scenes_frames(struct lmd_scenes *s, const char *id)
+{
+	pthread_mutex_lock(&s->mu);
+	struct entry *e = find(s, id);
+	int n = e ? e->frames : 0;
+	pthread_mutex_unlock(&s->mu);
+	return n;
+}
+
 /* Loads e's scene and BVH if not resident (e->load_mu held). */
 static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_t errlen)
 {
@@ -375,6 +387,7 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 	if (!e->lights)
 		e->lights = lights_json(sc);
 	e->dmin = lm_scene_default_dmin(sc);
+	e->frames = sc->anim ? sc->anim->frames : 1;
 	e->bytes = scene_bytes(sc);
 	e->generation = s->next_generation++;
 	s->bytes += e->bytes;

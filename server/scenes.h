@@ -58,6 +58,10 @@ int lmd_scenes_exists(struct lmd_scenes *s, const char *id);
  * has been loaded, even if evicted since; 0 before its first load or for
  * an unknown id. */
 float lmd_scenes_default_dmin(struct lmd_scenes *s, const char *id);
+/* The scene's animation frames (1 for a still scene) once it has been
+ * loaded, even if evicted since; 0 before its first load or for an
+ * unknown id. */
+int lmd_scenes_frames(struct lmd_scenes *s, const char *id);
 
 /* Pins the scene (loading it and building the BVH if needed).  Returns a
  * ref the caller ends with lmd_scenes_release, or NULL with err set. */
