@@ -44,6 +44,9 @@ struct frames {
 	int first, count;
 	struct lm_vpl_set **vsets;  /* count, aligned */
 	size_t nvpls;
+	/* the particles' start frame over the animation (vpl.h) */
+	struct lm_vpl_anchor anchor;
+	struct lm_vpl_dir_anchor *dir; /* nlights + 1 */
 	lm_frame_fn on_frame;
 	lm_progress_fn progress;
 	void *ud;
@@ -54,7 +57,25 @@ struct frames {
 	 * f to lo + span * (index + f) / count */
 	double lo, span;
 	int index, opens;
-	/* the open frame (tensor) */
+	/* the pose of the frame at hand (VPLs, per-frame methods) */
+	struct lm_anim_frame frame;
+	/* the kept BVH: shared by every frame whose posed positions equal
+	 * kpos (nothing moved the geometry), users counting who holds it */
+	struct lm_bvh *kbvh;
+	float *kpos;
+	size_t knverts;
+	int kusers;
+	/* tensor: each frame's job, open from its rows visit to its columns
+	 * visit where the cache's budget allows (cache_bytes of cache_limit) */
+	struct fslot *slots;
+	size_t cache_bytes, cache_limit;
+	double t_open;
+	const struct lm_render_stats *cs; /* the tensor's: its clustering time */
+};
+
+struct fslot {
+	int open;
+	size_t bytes;              /* estimated, counted in cache_bytes */
 	struct lm_anim_frame frame;
 	struct lm_bvh *bvh;
 	struct lm_gbuffer *gbuf;
@@ -62,19 +83,52 @@ struct frames {
 	struct lm_job job;
 };
 
-/* The scene of frame `index` of the range in f->frame (the rest scene
- * when there is no animation) and its BVH in *bvh. */
-static int frame_pose(struct frames *f, int index, const struct lm_scene **s, struct lm_bvh **bvh)
+/* A BVH of s: the kept one where s's positions are those it was built
+ * from, else a new one (kept in its place when no one holds the old). */
+static struct lm_bvh *frame_bvh(struct frames *f, const struct lm_scene *s)
+{
+	size_t bytes = s->nverts * 3 * sizeof(float);
+	if (f->kbvh && s->nverts == f->knverts && !memcmp(s->positions, f->kpos, bytes)) {
+		f->kusers++;
+		return f->kbvh;
+	}
+	struct lm_bvh *b = lm_bvh_create(s, f->err, f->errlen);
+	if (!b || f->kusers)
+		return b;
+	float *kp = realloc(f->kpos, bytes + 1);
+	if (!kp)
+		return b; /* not kept: its user frees it */
+	lm_bvh_destroy(f->kbvh);
+	memcpy(kp, s->positions, bytes);
+	f->kpos = kp;
+	f->knverts = s->nverts;
+	f->kbvh = b;
+	f->kusers = 1;
+	return b;
+}
+
+static void frame_bvh_release(struct frames *f, struct lm_bvh *b)
+{
+	if (b && b == f->kbvh)
+		f->kusers--;
+	else
+		lm_bvh_destroy(b);
+}
+
+/* The scene of frame `index` of the range posed in *fr (the rest scene
+ * when there is no animation) and its BVH in *bvh (frame_bvh_release). */
+static int frame_pose(struct frames *f, int index, struct lm_anim_frame *fr,
+		      const struct lm_scene **s, struct lm_bvh **bvh)
 {
 	const struct lm_anim *a = f->rest->anim;
 	*s = f->rest;
 	if (a) {
 		float t = lm_anim_frame_time(a, f->first + index);
-		if (lm_anim_pose(a, f->rest, t, &f->frame, f->err, f->errlen))
+		if (lm_anim_pose(a, f->rest, t, fr, f->err, f->errlen))
 			return -EINVAL;
-		*s = &f->frame.scene;
+		*s = &fr->scene;
 	}
-	*bvh = lm_bvh_create(*s, f->err, f->errlen);
+	*bvh = frame_bvh(f, *s);
 	return *bvh ? 0 : -EINVAL;
 }
 
@@ -143,26 +197,141 @@ static int ids_ascend(const struct lm_vpl_set *v)
 	return 1;
 }
 
+/* ---- the particles' start frame, fixed over the animation ---- */
+
+#define ANCHOR_MIN_COS 0.05f
+
+/* Towards directional light k (scene->lights' index; nlights: the sun)
+ * in scene s, or zero where there is none. */
+static void light_towards(const struct frames *f, const struct lm_scene *s, size_t k, float w[3])
+{
+	const struct lm_sky *sky = f->p.sky ? f->p.sky : &s->sky;
+	w[0] = w[1] = w[2] = 0;
+	if (k < s->nlights && s->lights[k].type == LM_LIGHT_DIRECTIONAL) {
+		for (int q = 0; q < 3; q++)
+			w[q] = -s->lights[k].direction[q];
+	} else if (k == s->nlights && sky->has_sun) {
+		memcpy(w, sky->sun_direction, 3 * sizeof(float));
+	}
+	if (lm_dot(w, w) > 0)
+		lm_normalize(w);
+}
+
+/* Light k's disk from its directions over the frames (wk: count x 3).
+ * Where the light stays above the horizon (+y, the sky's up) in every
+ * frame: the plane of the scene's floor (the bounds' lowest y), so that
+ * a path's hits on the ground stay put while the light moves (higher up
+ * they move with the light's slope); else the plane through the
+ * sphere's centre perpendicular to the directions' mean.  The radius
+ * covers the sphere's shadow along each direction (vpl.h); none where a
+ * direction is missing or grazes the plane (cos < ANCHOR_MIN_COS). */
+static void anchor_light(struct frames *f, const float *wk, float floor_y,
+			 struct lm_vpl_dir_anchor *d)
+{
+	float a[3] = { 0, 0, 0 }, up_min = 1;
+	memset(d, 0, sizeof(*d));
+	for (int i = 0; i < f->count; i++) {
+		if (!(lm_dot(wk + 3 * i, wk + 3 * i) > 0))
+			return;
+		for (int q = 0; q < 3; q++)
+			a[q] += wk[3 * i + q];
+		up_min = fminf(up_min, wk[3 * i + 1]);
+	}
+	if (!(lm_dot(a, a) > 0))
+		return;
+	lm_normalize(a);
+	float h = 0;
+	if (up_min >= ANCHOR_MIN_COS) {
+		a[0] = a[2] = 0;
+		a[1] = 1;
+		h = f->anchor.centre[1] - floor_y;
+	}
+	float rad = 0, csum = 0;
+	for (int i = 0; i < f->count; i++) {
+		float cw = lm_dot(a, wk + 3 * i);
+		if (!(cw >= ANCHOR_MIN_COS))
+			return;
+		rad = fmaxf(rad, f->anchor.radius / cw + h * sqrtf(fmaxf(0, 1 - cw * cw)) / cw);
+		csum += cw;
+	}
+	memcpy(d->axis, a, sizeof(a));
+	d->offset = h;
+	d->radius = rad;
+	d->cos_sel = csum / f->count;
+}
+
+/* Poses every frame once for the union of their bounds and their
+ * directional lights' directions; fills f->anchor.  An animation only:
+ * a still scene keeps vpl.c's own start (lm_render's images). */
+static int frames_anchor(struct frames *f)
+{
+	const struct lm_scene *rest = f->rest;
+	size_t nd = rest->nlights + 1;
+	float lo[3] = { INFINITY, INFINITY, INFINITY }, hi[3] = { -INFINITY, -INFINITY, -INFINITY };
+	if (!rest->anim)
+		return 0;
+	float *w = calloc(nd * (size_t)f->count * 3 + 1, sizeof(float));
+	if (!w || !(f->dir = calloc(nd, sizeof(*f->dir)))) {
+		free(w);
+		return -ENOMEM;
+	}
+	for (int i = 0; i < f->count; i++) {
+		float t = lm_anim_frame_time(rest->anim, f->first + i);
+		if (lm_anim_pose(rest->anim, rest, t, &f->frame, f->err, f->errlen)) {
+			free(w);
+			return -EINVAL;
+		}
+		const struct lm_scene *s = &f->frame.scene;
+		for (int q = 0; q < 3; q++) {
+			lo[q] = fminf(lo[q], s->bounds_min[q]);
+			hi[q] = fmaxf(hi[q], s->bounds_max[q]);
+		}
+		for (size_t k = 0; k < nd; k++)
+			light_towards(f, s, k, w + 3 * (k * (size_t)f->count + (size_t)i));
+	}
+	float dg[3];
+	for (int q = 0; q < 3; q++) {
+		f->anchor.centre[q] = 0.5f * (lo[q] + hi[q]);
+		dg[q] = hi[q] - lo[q];
+	}
+	f->anchor.radius = 0.5f * sqrtf(lm_dot(dg, dg));
+	if (!(f->anchor.radius > 0))
+		f->anchor.radius = 1;
+	for (size_t k = 0; k < nd; k++)
+		anchor_light(f, w + 3 * k * (size_t)f->count, lo[1], &f->dir[k]);
+	f->anchor.dir = f->dir;
+	f->anchor.ndir = nd;
+	free(w);
+	return 0;
+}
+
 static int frames_vpls(struct frames *f)
 {
 	struct lm_vpl_set **traced = calloc((size_t)f->count, sizeof(*traced));
 	int rc = 0;
 	if (!traced)
 		return -ENOMEM;
+	if ((rc = frames_anchor(f)) != 0) {
+		if (rc == -ENOMEM)
+			lm_seterr(f->err, f->errlen, "out of memory for the frames' lights");
+		free(traced);
+		return rc;
+	}
 	for (int i = 0; i < f->count && !rc; i++) {
 		const struct lm_scene *s;
 		struct lm_bvh *bvh = NULL;
-		if ((rc = frame_pose(f, i, &s, &bvh)) == 0) {
+		if ((rc = frame_pose(f, i, &f->frame, &s, &bvh)) == 0) {
 			struct lm_vpl_params vp = { .count = f->p.vpls,
 						    .seed = f->p.vpl_seed ? f->p.vpl_seed : f->p.seed, .sky = f->p.sky,
-						    .no_default_light = f->p.no_default_light };
+						    .no_default_light = f->p.no_default_light,
+						    .anchor = f->rest->anim ? &f->anchor : NULL };
 			traced[i] = lm_vpl_trace(s, bvh, &vp, f->err, f->errlen);
 			if (!traced[i])
 				rc = -EINVAL;
 			else if (!traced[i]->ids || !ids_ascend(traced[i]))
 				rc = -EINVAL, lm_seterr(f->err, f->errlen, "vpl: path ids out of order");
 		}
-		lm_bvh_destroy(bvh);
+		frame_bvh_release(f, bvh);
 	}
 	if (!rc && (rc = vpls_align(f, traced)) != 0)
 		lm_seterr(f->err, f->errlen, "out of memory aligning the frames' VPLs");
@@ -229,7 +398,7 @@ static int frames_each(struct frames *f)
 		struct lm_bvh *bvh = NULL;
 		struct lm_image *img = NULL;
 		f->index = i;
-		if ((rc = frame_pose(f, i, &s, &bvh)) == 0) {
+		if ((rc = frame_pose(f, i, &f->frame, &s, &bvh)) == 0) {
 			struct lm_render_params q = f->p;
 			q.vpl_set = f->vsets[i];
 			rc = lm_render(s, bvh, &q, &img, &f->fstats[i], frames_progress, f, f->err,
@@ -238,29 +407,69 @@ static int frames_each(struct frames *f)
 		if (!rc)
 			rc = frame_hand(f, i, img);
 		lm_image_free(img);
-		lm_bvh_destroy(bvh);
+		frame_bvh_release(f, bvh);
 	}
 	return rc;
 }
 
 /* ---- tensor: the frames' jobs ---- */
 
+static void slot_free(struct frames *f, struct fslot *sl)
+{
+	lm_job_device_release(&sl->job);
+	lm_job_buffers_free(&sl->job);
+	if (sl->oracle && sl->oracle != f->p.oracle)
+		lm_oracle_destroy(sl->oracle);
+	lm_gbuffer_free(sl->gbuf);
+	frame_bvh_release(f, sl->bvh);
+	lm_anim_frame_release(&sl->frame);
+	f->cache_bytes -= sl->bytes;
+	memset(sl, 0, sizeof(*sl));
+}
+
+/* What an open frame holds, roughly: its pose (positions, normals), its
+ * own BVH where the geometry moved (Embree's, about 64 bytes a triangle
+ * with its vertex copy), the G-buffer and the job's buffers. */
+static size_t slot_bytes(const struct frames *f, const struct fslot *sl)
+{
+	const struct lm_scene *s = sl->job.scene;
+	size_t npix = (size_t)sl->gbuf->width * sl->gbuf->height, n = sl->gbuf->count;
+	size_t b = f->rest->anim ? s->nverts * 6 * sizeof(float) : 0;
+	if (sl->bvh != f->kbvh)
+		b += s->ntris * 64 + s->nverts * 12;
+	b += n * (sizeof(struct lm_gather) + 1 + 5 * sizeof(float)) + npix * 4;
+	return b + npix * 3 * (3 * sizeof(float) + sizeof(double)) + n * 3 * sizeof(float);
+}
+
+/* The job of a slot whose pose, BVH, G-buffer and oracle are made: fresh
+ * buffers and counters every visit. */
+static int slot_job(struct frames *f, struct fslot *sl, int index, double t)
+{
+	lm_job_device_release(&sl->job);
+	lm_job_buffers_free(&sl->job);
+	const struct lm_scene *s = sl->job.scene;
+	sl->job = (struct lm_job){ .scene = s, .bvh = sl->bvh, .params = &f->p,
+				   .vset = f->vsets[index], .gbuf = sl->gbuf, .oracle = sl->oracle,
+				   .stats = &f->fstats[index], .progress = frames_progress, .ud = f,
+				   .err = f->err, .errlen = f->errlen,
+				   .t_origin = f->p.t_origin > 0 ? f->p.t_origin : t };
+	return lm_job_buffers(&sl->job);
+}
+
 static void frame_close(void *ud, int index, struct lm_job *j)
 {
 	struct frames *f = ud;
-	(void)index;
-	if (j) {
-		lm_job_device_release(j);
-		lm_job_buffers_free(j);
+	struct fslot *sl = &f->slots[index];
+	(void)j;
+	f->fstats[index].t_total += lm_now() - f->t_open;
+	if (!sl->open)
+		return;
+	/* kept for the columns' visit where the budget allows */
+	if (f->opens <= f->count && sl->bytes) {
+		lm_job_device_release(&sl->job);
+		return;
 	}
-	if (f->oracle && f->oracle != f->p.oracle)
-		lm_oracle_destroy(f->oracle);
-	f->oracle = NULL;
-	lm_gbuffer_free(f->gbuf);
-	f->gbuf = NULL;
-	lm_bvh_destroy(f->bvh);
-	f->bvh = NULL;
-	memset(&f->job, 0, sizeof(f->job));
+	slot_free(f, sl);
 }
 
 static int frame_open(void *ud, int index, struct lm_job **out)
@@ -268,53 +477,68 @@ static int frame_open(void *ud, int index, struct lm_job **out)
 	struct frames *f = ud;
 	const struct lm_render_params *p = &f->p;
 	struct lm_render_stats *st = &f->fstats[index];
+	struct fslot *sl = &f->slots[index];
 	const struct lm_scene *s;
 	int rc;
-	double t = lm_now();
+	double t = f->t_open = lm_now();
 	f->index = index;
 	/* the rows' visit maps to 0 .. 0.4 of the sequence, the columns' to 0.45 .. 1 */
 	f->opens++;
 	f->lo = f->opens <= f->count ? 0 : 0.45;
 	f->span = f->opens <= f->count ? 0.4 : 0.55;
-	if ((rc = frame_pose(f, index, &s, &f->bvh)) != 0)
+	if (sl->open) {
+		if ((rc = slot_job(f, sl, index, t)) != 0)
+			goto fail;
+		*out = &sl->job;
+		return 0;
+	}
+	sl->open = 1;
+	if ((rc = frame_pose(f, index, &sl->frame, &s, &sl->bvh)) != 0)
 		goto fail;
-	f->gbuf = lm_gbuffer_create_spp(s, f->bvh, p->camera, p->sky, p->width, p->height, p->spp,
-					f->err, f->errlen);
-	if (!f->gbuf) {
+	sl->gbuf = lm_gbuffer_create_spp(s, sl->bvh, p->camera, p->sky, p->width, p->height,
+					 p->spp, f->err, f->errlen);
+	if (!sl->gbuf) {
 		rc = -EINVAL;
 		goto fail;
 	}
 	st->t_gbuffer += lm_now() - t;
-	st->gather_points = f->gbuf->samples;
-	st->edge_pixels = f->gbuf->edge_pixels;
+	st->gather_points = sl->gbuf->samples;
+	st->edge_pixels = sl->gbuf->edge_pixels;
 	st->nvpls = f->nvpls;
 	st->dmin = p->dmin;
 	st->visibility = p->visibility;
-	t = lm_now();
-	struct lm_oracle_desc od = { .visibility = p->visibility, .scene = s, .bvh = f->bvh,
+	double to = lm_now();
+	struct lm_oracle_desc od = { .visibility = p->visibility, .scene = s, .bvh = sl->bvh,
 				     .gl = p->gl, .shader_dir = p->shader_dir,
 				     .cube_size = p->cube_size, .threads = p->threads,
 				     .dmin = p->dmin };
-	if (!(f->oracle = lm_oracle_create(&od, f->err, f->errlen))) {
+	if (!(sl->oracle = lm_oracle_create(&od, f->err, f->errlen))) {
 		rc = -EINVAL;
 		goto fail;
 	}
-	f->job = (struct lm_job){ .scene = s, .bvh = f->bvh, .params = p, .vset = f->vsets[index],
-				  .gbuf = f->gbuf, .oracle = f->oracle, .stats = st,
-				  .progress = frames_progress, .ud = f, .err = f->err,
-				  .errlen = f->errlen, .t_origin = p->t_origin > 0 ? p->t_origin : t };
-	if ((rc = lm_job_buffers(&f->job)) != 0)
+	sl->job.scene = s;
+	if ((rc = slot_job(f, sl, index, t)) != 0)
 		goto fail;
-	st->t_oracle += lm_now() - t;
-	*out = &f->job;
+	st->t_oracle += lm_now() - to;
+	size_t b = slot_bytes(f, sl);
+	if (f->opens <= f->count && f->count > 1 && f->cache_bytes + b <= f->cache_limit) {
+		sl->bytes = b;
+		f->cache_bytes += b;
+	}
+	*out = &sl->job;
 	return 0;
 fail:
-	frame_close(f, index, NULL);
+	slot_free(f, sl);
 	return rc;
 }
 
 static int frame_done(void *ud, int index, struct lm_job *j)
 {
+	struct frames *f = ud;
+	/* the frame's time: both its visits and its share of the clustering */
+	double t = lm_now();
+	f->fstats[index].t_total += t - f->t_open + f->cs->t_clustering / f->count;
+	f->t_open = t;
 	return frame_hand(ud, index, j->image);
 }
 
@@ -334,15 +558,25 @@ static int frames_tensor(struct frames *f, struct lm_render_stats *total)
 		lm_seterr(f->err, f->errlen, "tensor: a job with a device lease is not supported yet");
 		return -EINVAL;
 	}
+	long mb = f->p.frames_cache_mb ? f->p.frames_cache_mb : LM_FRAMES_CACHE_MB;
+	f->cache_limit = mb > 0 ? (size_t)mb << 20 : 0;
+	if (!(f->slots = calloc((size_t)f->count, sizeof(*f->slots)))) {
+		lm_seterr(f->err, f->errlen, "out of memory for %d frames", f->count);
+		return -ENOMEM;
+	}
 	struct lm_render_stats cs = { 0 };
 	struct lm_tensor_src src = { .count = f->count, .open = frame_open, .close = frame_close,
 				     .done = frame_done, .ud = f, .params = &f->p, .nvpls = f->nvpls,
 				     .err = f->err, .errlen = f->errlen, .stats = &cs };
+	f->cs = &cs;
 	int rc = lm_tensor_run(&src);
-	if (total) {
-		total->clusters = cs.clusters;
-		total->cluster_cost = cs.cluster_cost;
-	}
+	total->clusters = cs.clusters;
+	total->cluster_cost = cs.cluster_cost;
+	for (int i = 0; i < f->count; i++)
+		if (f->slots[i].open) /* a visit cut short */
+			slot_free(f, &f->slots[i]);
+	free(f->slots);
+	f->slots = NULL;
 	return rc;
 }
 
@@ -391,10 +625,13 @@ int lm_render_frames(const struct lm_scene *scene, const struct lm_render_params
 out:
 	total->t_total = lm_now() - t0;
 	lm_anim_frame_release(&f.frame);
+	lm_bvh_destroy(f.kbvh);
+	free(f.kpos);
 	for (int i = 0; f.vsets && i < f.count; i++)
 		lm_vpl_set_free(f.vsets[i]);
 	free(f.vsets);
 	free(f.fstats);
+	free(f.dir);
 	return rc;
 }
 

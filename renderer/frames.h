@@ -25,6 +25,10 @@
 
 #include "render.h"
 
+/* The tensor's frames kept open between its two visits (MB), unless
+ * p->frames_cache_mb says otherwise. */
+#define LM_FRAMES_CACHE_MB 2048
+
 struct lm_frame_out {
 	int frame;                 /* the animation's frame number */
 	int index, count;          /* position in the job's range, 0-based, and its length */

@@ -77,6 +77,10 @@ struct lm_render_params {
 	uint64_t vpl_seed;         /* lm_render_frames: the VPLs' seed (0: seed), so
 				    * that seeds of the sampling can vary over one
 				    * set of lights (tests, benchmarks) */
+	long frames_cache_mb;      /* lm_render_frames, method tensor: MB of frames
+				    * (pose, G-buffer, oracle) kept open between
+				    * its rows and columns visits (0: frames.h's
+				    * LM_FRAMES_CACHE_MB; < 0: none, rebuilt) */
 	enum lm_visibility visibility;
 	float dmin;                /* 0: lm_scene_default_dmin */
 	int rows;                  /* mrcs (0: 300) */

@@ -65,6 +65,7 @@ struct emitter {
 	float rgb[3];  /* I, E or L */
 	float cos_outer, cos_inner;
 	double power;  /* scalar, W */
+	const struct lm_vpl_dir_anchor *anchor; /* dir: a disk fixed over an animation, or NULL */
 };
 
 struct vpl_ctx {
@@ -79,6 +80,7 @@ struct vpl_ctx {
 	float centre[3], radius, eps;
 	int max_bounces;
 	uint64_t seed;
+	const struct lm_vpl_anchor *anchor;
 	/* current batch */
 	uint64_t first;
 	struct lm_vpl *slots; /* max_bounces per particle */
@@ -154,6 +156,20 @@ static float spot_falloff(const struct emitter *e, const float d[3])
 	return t * t;
 }
 
+/* Directional light `index` (scene->lights' index, nlights: the sky's
+ * sun) anchored over an animation: e gets its disk and its choice power. */
+static void dir_anchor(const struct vpl_ctx *c, size_t index, struct emitter *e)
+{
+	const struct lm_vpl_anchor *an = c->anchor;
+	if (!an || index >= an->ndir)
+		return;
+	const struct lm_vpl_dir_anchor *d = &an->dir[index];
+	if (!(lm_dot(d->axis, d->axis) > 0.0f) || !(d->radius > 0.0f) || !(d->cos_sel > 0.0f))
+		return;
+	e->anchor = d;
+	e->power = mean3(e->rgb) * VPL_PI * (double)d->radius * d->radius * d->cos_sel;
+}
+
 /* The emitters and the triangle CDF.  Returns 0 or -ENOMEM. */
 static int build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 {
@@ -189,6 +205,7 @@ static int build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 			for (int k = 0; k < 3; k++)
 				e->axis[k] = -e->axis[k];
 			e->power = mean3(e->rgb) * R2;
+			dir_anchor(c, i, e);
 		}
 		if (e->power > 0.0 && (e->kind == EM_POINT || lm_dot(e->axis, e->axis) > 0.0f))
 			c->nem++;
@@ -200,6 +217,7 @@ static int build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 		lm_normalize(e->axis);
 		memcpy(e->rgb, sky->sun_irradiance, sizeof(e->rgb));
 		e->power = mean3(e->rgb) * R2;
+		dir_anchor(c, s->nlights, e);
 		if (e->power > 0.0 && lm_dot(e->axis, e->axis) > 0.0f)
 			c->nem++;
 	}
@@ -301,6 +319,30 @@ static void direct_sky(const struct vpl_ctx *c, const struct emitter *e, size_t 
 	}
 }
 
+/* A directional light's particle from its animation disk (vpl.h,
+ * lm_vpl_dir_anchor): the disk point q over the fixed plane, the start
+ * above the sphere on the line through q along w; returns the flux
+ * scale E-less: pi radius^2 (axis . w) / pe, 0 where the light is at or
+ * below the disk's plane. */
+static double dir_anchored(const struct vpl_ctx *c, const struct emitter *e, float u1, float phi,
+			   double pe, float o[3], float d[3])
+{
+	const struct lm_vpl_dir_anchor *an = e->anchor;
+	const float *w = e->axis;
+	float cw = lm_dot(an->axis, w), t1[3], t2[3];
+	if (!(cw > 1e-4f))
+		return 0.0;
+	onb(an->axis, t1, t2);
+	float rr = an->radius * sqrtf(u1), cx = rr * cosf(phi), cy = rr * sinf(phi);
+	float up = (c->radius + an->offset) / cw;
+	for (int k = 0; k < 3; k++) {
+		float q = c->centre[k] - an->offset * an->axis[k] + cx * t1[k] + cy * t2[k];
+		o[k] = q + up * w[k];
+		d[k] = -w[k];
+	}
+	return VPL_PI * (double)an->radius * an->radius * cw / pe;
+}
+
 /* The particle's start: origin, direction, flux (already / p_emitter). */
 static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float d[3],
 			  float flux[3])
@@ -326,6 +368,11 @@ static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float 
 		scale = 2.0 * VPL_PI * (1.0 - e->cos_outer) * spot_falloff(e, d) / pe;
 		break;
 	case EM_DIR:
+		if (e->anchor) {
+			scale = dir_anchored(c, e, u1, phi, pe, o, d);
+			break;
+		}
+		/* fall through */
 	case EM_SKY: {
 		float w[3], t1[3], t2[3];
 		double R = c->radius;
@@ -489,6 +536,7 @@ static int trace_params(const struct lm_scene *s, const struct lm_bvh *b,
 	*df = p->direct_fraction > 0.0f ? p->direct_fraction : 0.25;
 	c->max_bounces = p->max_bounces ? p->max_bounces : 8;
 	c->seed = p->seed;
+	c->anchor = p->anchor;
 	*sky = p->sky ? p->sky : &s->sky;
 	if (!lm_scene_has_light(s, *sky)) {
 		if (p->no_default_light) {
@@ -519,6 +567,10 @@ static void trace_frame(struct vpl_ctx *c)
 	if (!(c->radius > 0.0f))
 		c->radius = 1.0f;
 	c->eps = lm_surface_epsilon(s);
+	if (c->anchor && c->anchor->radius > 0.0f) {
+		memcpy(c->centre, c->anchor->centre, sizeof(c->centre));
+		c->radius = c->anchor->radius;
+	}
 }
 
 /* How count VPLs divide: one per punctual light (point, spot,

@@ -20,6 +20,30 @@ struct lm_scene;
 struct lm_bvh;
 struct lm_lighttree;
 
+/* An animation's fixed start frame for particles (frames.c), so that a
+ * light path's hits move only as the scene and the light do: the sun and
+ * sky start from this bounding sphere (every frame's), not the frame's,
+ * and a directional light with an axis (dir[i] for scene->lights[i],
+ * dir[nlights] for the sky's sun; axis zero: none) starts its particles
+ * on a disk fixed over the animation instead of one facing the light:
+ * the disk lies in the plane perpendicular to axis (unit, towards the
+ * light) through centre - offset * axis, centred on centre's foot there,
+ * of radius `radius` (the caller makes it cover the sphere's shadow along
+ * every direction w of the animation: radius >= R / (axis . w) +
+ * offset * tan(axis, w)).  A particle starts above the sphere on the line
+ * through its disk point along w, with flux E pi radius^2 (axis . w) / p;
+ * the light is chosen with power E pi radius^2 cos_sel (fixed over the
+ * animation, so particle i picks the same light in every frame). */
+struct lm_vpl_dir_anchor {
+	float axis[3];
+	float offset, radius, cos_sel;
+};
+struct lm_vpl_anchor {
+	float centre[3], radius;
+	size_t ndir;                       /* entries of dir (nlights + 1, or 0) */
+	const struct lm_vpl_dir_anchor *dir;
+};
+
 struct lm_vpl_params {
 	size_t count;          /* total VPLs (0: 100000) */
 	uint64_t seed;
@@ -28,6 +52,7 @@ struct lm_vpl_params {
 	const struct lm_sky *sky; /* NULL: the scene's sky */
 	int no_default_light;  /* 0: a scene with no light (lm_scene_has_light)
 				* is lit by lm_scene_default_sky; 1: it fails */
+	const struct lm_vpl_anchor *anchor; /* NULL: the frame's own sphere, disks facing the lights */
 };
 
 struct lm_vpl_set {

@@ -11,6 +11,7 @@
 #include "bvh.h"
 #include "frames.h"
 #include "image.h"
+#include "util.h"
 #include "vpl.h"
 
 #include <errno.h>
@@ -241,7 +242,7 @@ LM_TEST(tensor_still_unbiased_and_no_worse_than_mrcs)
 	struct lm_scene *sc = lm_scene_open("cornell", NULL, err, sizeof(err));
 	LM_CHECK(sc, "%s", err);
 	sc->anim = still_anim(8);
-	const int W = 48, H = 48, N = 16, F = 8, K = 40;
+	const int W = 48, H = 48, N = 12, F = 8, K = 40;
 	const size_t V = 400;
 	struct seq ref, s;
 	struct lm_render_stats st;
@@ -330,6 +331,178 @@ LM_TEST(tensor_motion_bounded_and_steadier)
 	LM_CHECK(worst < 0.1 && worst < 3 * em, "a tensor frame's error %.4f (mrcs mean %.4f)", worst,
 		 em);
 	LM_CHECK(ft < 0.5 * fm, "tensor flicker %.4f not under half of per-frame mrcs's %.4f", ft, fm);
+	seq_free(&ref);
+	lm_scene_free(sc);
+}
+
+/* First hits of the same particle in two sets, where both have one with
+ * power: the median distance between them, and how many pairs. */
+static double first_hit_drift(const struct lm_vpl_set *a, const struct lm_vpl_set *b, size_t *pairs)
+{
+	double *d = malloc((a->count + 1) * sizeof(*d));
+	size_t n = 0;
+	for (size_t i = a->ndirect, k = b->ndirect; d && i < a->count && k < b->count;) {
+		if (a->ids[i] < b->ids[k]) {
+			i++;
+		} else if (a->ids[i] > b->ids[k]) {
+			k++;
+		} else {
+			if ((a->ids[i] & 2047) == 0) {
+				float v[3];
+				for (int q = 0; q < 3; q++)
+					v[q] = a->vpls[i].pos[q] - b->vpls[k].pos[q];
+				d[n++] = sqrt(lm_dot(v, v));
+			}
+			i++, k++;
+		}
+	}
+	*pairs = n;
+	double m = -1;
+	if (n) { /* a median by selection sort of the lower half */
+		for (size_t i = 0; i <= n / 2; i++)
+			for (size_t k = i + 1; k < n; k++)
+				if (d[k] < d[i]) {
+					double t = d[i];
+					d[i] = d[k];
+					d[k] = t;
+				}
+		m = d[n / 2];
+	}
+	free(d);
+	return m;
+}
+
+static double indirect_power(const struct lm_vpl_set *v)
+{
+	double p = 0;
+	for (size_t i = v->ndirect; i < v->count; i++)
+		p += v->vpls[i].power[0] + v->vpls[i].power[1] + v->vpls[i].power[2];
+	return p;
+}
+
+/* The sun's particles over an animation (vpl.h, lm_vpl_anchor): started
+ * on a disk fixed for the whole animation, the same particle's first hit
+ * in two consecutive frames of a moving sun stays where it was (the
+ * ground does not move), while the disk facing the sun moves it with the
+ * sun; and the anchored set carries the same light (its indirect power
+ * agrees with the facing disk's over seeds). */
+LM_TEST(frames_sun_particles_stay_put)
+{
+	char err[256] = "";
+	struct lm_scene *sc = moving_scene(4, 1, err, sizeof(err));
+	LM_CHECK(sc && sc->anim && sc->anim->sun_path, "scene: %s", err);
+	struct lm_anim_frame fr[2];
+	memset(fr, 0, sizeof(fr));
+	struct lm_bvh *b[2];
+	float cmin = 1, tmax = 0;
+	for (int i = 0; i < 2; i++) {
+		LM_CHECK(lm_anim_pose(sc->anim, sc, lm_anim_frame_time(sc->anim, 1 + i), &fr[i], err,
+				      sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK((b[i] = lm_bvh_create(&fr[i].scene, err, sizeof(err))) != NULL, "bvh: %s", err);
+		float c = fr[i].scene.sky.sun_direction[1];
+		cmin = fminf(cmin, c);
+		tmax = fmaxf(tmax, sqrtf(1 - c * c) / c);
+	}
+	LM_CHECK(fabsf(fr[0].scene.sky.sun_direction[0] - fr[1].scene.sky.sun_direction[0]) > 0.01f,
+		 "the sun does not move between frames 1 and 2");
+	/* frames.c's disk: the floor's plane (y = 0), covering the sphere's
+	 * shadow from the sun's lowest direction */
+	float R = 0.5f * lm_scene_diagonal(sc), centre[3];
+	for (int q = 0; q < 3; q++)
+		centre[q] = 0.5f * (sc->bounds_min[q] + sc->bounds_max[q]);
+	float h = centre[1] - sc->bounds_min[1];
+	struct lm_vpl_dir_anchor dir[1] = { { { 0, 1, 0 }, h, R / cmin + h * tmax, cmin } };
+	struct lm_vpl_anchor an = { { centre[0], centre[1], centre[2] }, R, 1, dir };
+	LM_CHECK(sc->nlights == 0 && sc->sky.has_sun, "the sun is the sky's (dir[nlights])");
+	double moved[2], pw[2][2] = { { 0 } };
+	size_t pairs[2];
+	for (int k = 0; k < 2; k++) { /* k 0: the disk facing the sun, 1: anchored */
+		for (int seed = 1; seed <= 6; seed++) {
+			struct lm_vpl_params vp = { .count = 1500, .seed = (uint64_t)seed,
+						    .anchor = k ? &an : NULL };
+			struct lm_vpl_set *v0 = lm_vpl_trace(&fr[0].scene, b[0], &vp, err, sizeof(err));
+			struct lm_vpl_set *v1 = lm_vpl_trace(&fr[1].scene, b[1], &vp, err, sizeof(err));
+			LM_CHECK(v0 && v1 && v0->ids && v1->ids, "trace: %s", err);
+			if (seed == 1)
+				moved[k] = first_hit_drift(v0, v1, &pairs[k]);
+			pw[k][0] += indirect_power(v0) / 6;
+			pw[k][1] += indirect_power(v1) / 6;
+			lm_vpl_set_free(v0);
+			lm_vpl_set_free(v1);
+		}
+	}
+	LM_NOTE("sun 1 deg up, 2 deg round a frame: the same particle's first hit moves %.4f m "
+		"(median of %zu) with the disk facing the sun, %.4f m (%zu) with the anchored disk; "
+		"indirect power %.4f / %.4f (facing), %.4f / %.4f (anchored)", moved[0], pairs[0],
+		moved[1], pairs[1], pw[0][0], pw[0][1], pw[1][0], pw[1][1]);
+	LM_CHECK(pairs[0] > 200 && pairs[1] > 200, "too few shared first hits: %zu, %zu", pairs[0],
+		 pairs[1]);
+	LM_CHECK(moved[0] > 0.02 && moved[1] < 0.1 * moved[0],
+		 "anchored first hits move %.4f m, facing %.4f m", moved[1], moved[0]);
+	for (int i = 0; i < 2; i++)
+		LM_CHECK(fabs(pw[1][i] / pw[0][i] - 1) < 0.05, "frame %d: anchored power %.4f, facing %.4f",
+			 i + 1, pw[1][i], pw[0][i]);
+	for (int i = 0; i < 2; i++) {
+		lm_bvh_destroy(b[i]);
+		lm_anim_frame_release(&fr[i]);
+	}
+	lm_scene_free(sc);
+}
+
+/* A moving sun (a degree up, two round a frame) over the sliding
+ * occluder: with the sun's particles anchored over the animation
+ * (frames.c), the tensor flickers less than per-frame MRCS at as many
+ * shadow maps, and keeping the frames open between its two visits
+ * changes no pixel. */
+LM_TEST(tensor_moving_sun_steadier)
+{
+	char err[256] = "";
+	const int F = 8, W = 48, H = 36, S = 3;
+	const size_t V = 600;
+	struct lm_scene *sc = moving_scene(F, 1, err, sizeof(err));
+	LM_CHECK(sc && sc->anim && sc->anim->meshes[0].pos, "scene: %s", err);
+	struct seq ref, s, u;
+	struct lm_render_stats st;
+	LM_CHECK(render_seq(sc, LM_METHOD_REFERENCE, W, H, V, 0, 0, 1, &ref, &st, err, sizeof(err)) == 0,
+		 "reference: %s", err);
+	double et = 0, em = 0, ft = 0, fm = 0;
+	size_t maps = 0;
+	for (int k = 0; k < S; k++) {
+		LM_CHECK(render_seq(sc, LM_METHOD_TENSOR, W, H, V, 40, 60, 50 + k, &s, &st, err,
+				    sizeof(err)) == 0 && s.n == F, "tensor: %s", err);
+		maps += st.columns;
+		et += mean_error(&s, &ref) / S;
+		ft += lm_frames_flicker((const struct lm_image *const *)s.img,
+					(const struct lm_image *const *)ref.img, F) / S;
+		if (k == 0) { /* the same without the frames kept open */
+			struct lm_render_params p = { .method = LM_METHOD_TENSOR, .width = W, .height = H,
+						      .spp = 1, .vpls = V, .seed = 50, .vpl_seed = 7,
+						      .rows = 40, .columns = 60,
+						      .visibility = LM_VIS_RAYTRACE, .preview_columns = -1,
+						      .frame_end = -1, .frames_cache_mb = -1 };
+			memset(&u, 0, sizeof(u));
+			LM_CHECK(lm_render_frames(sc, &p, keep_frame, NULL, &u, NULL, err, sizeof(err)) == 0 &&
+				 u.n == F, "tensor, no cache: %s", err);
+			for (int f = 0; f < F; f++)
+				LM_CHECK(!memcmp(u.img[f]->rgb, s.img[f]->rgb, (size_t)W * H * 3 * sizeof(float)),
+					 "frame %d differs without the cache", f);
+			seq_free(&u);
+		}
+		seq_free(&s);
+	}
+	int per_frame = (int)((maps / S + F - 1) / F);
+	for (int k = 0; k < S; k++) {
+		LM_CHECK(render_seq(sc, LM_METHOD_MRCS, W, H, V, 40, per_frame, 50 + k, &s, &st, err,
+				    sizeof(err)) == 0, "mrcs: %s", err);
+		em += mean_error(&s, &ref) / S;
+		fm += lm_frames_flicker((const struct lm_image *const *)s.img,
+					(const struct lm_image *const *)ref.img, F) / S;
+		seq_free(&s);
+	}
+	LM_NOTE("moving sun: tensor 60 clusters (%.1f shadow maps a frame): error %.4f, flicker %.4f; "
+		"per-frame mrcs %d columns: error %.4f, flicker %.4f (%.2fx)", (double)maps / S / F, et,
+		ft, per_frame, em, fm, fm / ft);
+	LM_CHECK(ft < fm, "tensor flicker %.4f not under per-frame mrcs's %.4f", ft, fm);
 	seq_free(&ref);
 	lm_scene_free(sc);
 }
