@@ -6,8 +6,10 @@
  * varies): the reference (method reference, every VPL, once), the tensor
  * at K clusters, per-frame MRCS with as many shadow maps (the tensor's
  * columns over the frames, per frame), and per-frame MRCS at equal time
- * (its columns scaled until its time per frame matches the tensor's, two
- * steps of the secant on time against columns).  Prints, per method, the
+ * (time per frame fitted as a + b columns through the equal-maps run and
+ * one at 4x its columns, solved for the tensor's time: a secant on close
+ * columns was ill-conditioned where per-frame work that does not scale
+ * with columns dominates).  Prints, per method, the
  * time per frame, the mean and worst per-frame error (relative RMS
  * against the frame's reference) and the flicker (lm_frames_flicker),
  * medians over the seeds, and the ratios the issue's targets name.
@@ -148,6 +150,7 @@ int main(int argc, char **argv)
 				      .frame_end = (int)fb, .frame_end_set = 1 };
 	struct seq ref = { 0 };
 	struct run rr, rt[64], rm[64], rq[64];
+	double fit_a[64], fit_b[64];
 	p.method = LM_METHOD_REFERENCE;
 	if (run_one(sc, p, NULL, &rr, &ref))
 		return 1;
@@ -164,23 +167,32 @@ int main(int argc, char **argv)
 		p.columns = (int)((rt[s].maps + F - 1) / F);
 		if (run_one(sc, p, &ref, &rm[s], NULL))
 			return 1;
-		/* equal time: columns against time per frame, secant steps */
-		double c0 = p.columns, t0 = rm[s].t_frame, c1 = c0 * 1.5;
-		rq[s] = rm[s];
-		for (int it = 0; it < 2; it++) {
-			p.columns = (int)fmax(1, fmin(c1, (double)vpls));
-			if (run_one(sc, p, &ref, &rq[s], NULL))
-				return 1;
-			double t1 = rq[s].t_frame;
-			double c2 = t1 != t0 ? c1 + (rt[s].t_frame - t1) * (c1 - c0) / (t1 - t0) : c1;
-			c0 = c1, t0 = t1, c1 = fmax(1, c2);
-		}
+		/* equal time: time per frame = a + b columns, fitted through the
+		 * equal-maps run and one at 4x its columns (a: the per-frame work
+		 * that does not scale with columns -- pose, BVH, G-buffer, rows),
+		 * solved for the tensor's time; clamped to 1 .. the VPLs */
+		double c0 = p.columns, t0 = rm[s].t_frame, c1 = fmin(4 * c0, (double)vpls);
+		p.columns = (int)c1;
+		struct run r4;
+		if (run_one(sc, p, &ref, &r4, NULL))
+			return 1;
+		double b = c1 > c0 ? (r4.t_frame - t0) / (c1 - c0) : 0, a = t0 - b * c0;
+		double ceq = b > 0 ? (rt[s].t_frame - a) / b : c1;
+		fit_a[s] = a, fit_b[s] = b;
+		p.columns = (int)fmax(1, fmin(ceq, (double)vpls));
+		if (run_one(sc, p, &ref, &rq[s], NULL))
+			return 1;
+		fprintf(stderr, "seed %d: mrcs time/frame = %.3f + %.5f columns (%g: %.3f s, %g: %.3f s); "
+				"tensor %.3f s -> %d columns, %.3f s\n", s + 1, a, b, c0, t0, c1, r4.t_frame,
+			rt[s].t_frame, p.columns, rq[s].t_frame);
 		fprintf(stderr, "seed %d done\n", s + 1);
 	}
 	report("reference (brute force)", &rr, 1);
 	report("tensor", rt, (int)seeds);
 	report("mrcs, equal shadow maps", rm, (int)seeds);
 	report("mrcs, equal time", rq, (int)seeds);
+	printf("mrcs time per frame fitted as a + b columns: a %.3f s, b %.3f ms a column (medians)\n",
+	       med(fit_a, (int)seeds), 1e3 * med(fit_b, (int)seeds));
 	double et[64], em[64], eq[64], ft[64], fm[64], fq[64];
 	for (int s = 0; s < seeds; s++)
 		et[s] = rt[s].err, em[s] = rm[s].err, eq[s] = rq[s].err, ft[s] = rt[s].flicker,
