@@ -241,11 +241,48 @@ static enum MHD_Result delete_scene(struct lmd_http *h, struct MHD_Connection *c
 
 /* --- jobs --- */
 
+/* A frames job's checks at submission (the render thread repeats the
+ * range's at its start, when the scene was never loaded here): visibility
+ * shadowmap is refused (the render contexts hold the scene at rest), and
+ * a range outside the scene's frames once the scene has been loaded.
+ * Returns 1 with the 400 in *ret, else 0 with *nframes the range's length
+ * (0: not a frames job, or not known yet). */
+static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
+			  const struct lm_jobspec *spec, int *nframes, enum MHD_Result *ret)
+{
+	const struct lm_render_params *p = &spec->params;
+	*nframes = 0;
+	if (!spec->frames && p->method != LM_METHOD_TENSOR)
+		return 0;
+	if (p->visibility == LM_VIS_SHADOWMAP) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
+				  "visibility: shadowmap is not available for a frames job "
+				  "(frame_start/frame_end or method tensor): each frame is a posed "
+				  "scene with its own oracle; use raytrace or auto");
+		return 1;
+	}
+	int n = lmd_scenes_frames(h->c.scenes, spec->scene);
+	int last = p->frame_end >= 0 && p->frame_end_set ? p->frame_end : n - 1;
+	if (n <= 0)
+		return 0;
+	if (p->frame_start >= n || last >= n) {
+		int bad_start = p->frame_start >= n;
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, bad_start ? "frame_start" : "frame_end",
+				  "%s: frame %d is outside scene %s's frames 0..%d",
+				  bad_start ? "frame_start" : "frame_end",
+				  bad_start ? p->frame_start : last, spec->scene, n - 1);
+		return 1;
+	}
+	*nframes = last - p->frame_start + 1;
+	return 0;
+}
+
 static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				struct req *rq)
 {
 	struct lm_jobspec spec;
 	char field[64], err[512];
+	enum MHD_Result ret;
 	if (atomic_load(&h->draining))
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
 	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
@@ -261,10 +298,22 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
+	const struct lm_render_params *rp = &spec.params;
+	int nframes = 0;
+	if (frames_refused(h, conn, &spec, &nframes, &ret))
+		return ret;
 	/* Admission: a job that would need more than the result budget on
 	 * its own is refused, with the estimate. */
-	const struct lm_render_params *rp = &spec.params;
 	size_t budget = lmd_jobs_result_budget(h->c.jobs);
+	if (budget && nframes && lmd_job_estimate_frames(rp, nframes) > (double)budget) {
+		double need = lmd_job_estimate_frames(rp, nframes);
+		return send_error(conn, 507, "frame_end",
+				  "%d frames of %dx%d would need about %.1f MB (each frame's final "
+				  "image kept, %.2f MB), over the result budget of %.1f MB "
+				  "(--result-budget); render fewer frames or smaller images",
+				  nframes, rp->width, rp->height, need / 1e6,
+				  (need - lmd_job_estimate(rp)) / nframes / 1e6, (double)budget / 1e6);
+	}
 	if (budget && lmd_job_estimate(rp) > (double)budget) {
 		double need = lmd_job_estimate(rp);
 		return send_error(conn, 507, NULL,
@@ -298,7 +347,7 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	char loc[96];
 	snprintf(loc, sizeof(loc), "/v1/jobs/%s", lmd_job_id(j));
 	const char *hdr[] = { "Location", loc, NULL };
-	enum MHD_Result ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
+	ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
 	if (ret != MHD_YES) { /* no reply queued: nobody knows the id, drop the job */
 		lmd_job_cancel(j);
 		lmd_jobs_remove(h->c.jobs, j);
@@ -350,12 +399,19 @@ static int parse_version(const char *s, uint64_t *out)
 	return 0;
 }
 
+/* The latest image version of job j's main image (anim < 0) or of its
+ * animation frame anim (a new reference), or NULL. */
+static struct lmd_frame *job_image(struct lmd_job *j, int anim)
+{
+	return anim < 0 ? lmd_job_frame(j) : lmd_job_anim_image(j, anim, NULL, NULL, NULL);
+}
+
 /* ?after=V[&timeout=S]: the frame newer than V in *f (0), or the
  * request parked or answered (1, with *ret).  While nothing newer exists
  * the connection is parked (http_park.h) and the handler runs again at
  * each change of the job, until the wait's deadline; then 304. */
 static int longpoll_frame(struct lmd_http *h, struct MHD_Connection *conn, struct req *rq,
-			  struct lmd_job *j, const char *after_s, struct lmd_frame **f,
+			  struct lmd_job *j, int anim, const char *after_s, struct lmd_frame **f,
 			  enum MHD_Result *ret)
 {
 	const char *tmo_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "timeout");
@@ -381,7 +437,7 @@ static int longpoll_frame(struct lmd_http *h, struct MHD_Connection *conn, struc
 	if (!rq->wait_deadline)
 		rq->wait_deadline = now + tmo;
 	uint64_t seq = lmd_job_seq(j); /* before looking: no change is missed */
-	*f = lmd_job_frame(j);
+	*f = job_image(j, anim);
 	if (*f && (*f)->version > after)
 		return 0;
 	if (!lmd_job_finished(j) && now < rq->wait_deadline && !atomic_load(&h->draining)) {
@@ -399,18 +455,29 @@ static int longpoll_frame(struct lmd_http *h, struct MHD_Connection *conn, struc
 }
 
 /* The latest frame in *f (0), or 410 (dropped by the result budget) or
- * 404 (none yet) answered (1, with *ret). */
-static int latest_frame(struct MHD_Connection *conn, struct lmd_job *j, struct lmd_frame **f,
-			enum MHD_Result *ret)
+ * 404 (none yet) answered (1, with *ret).  anim >= 0: that animation
+ * frame's (its range checked by the caller). */
+static int latest_frame(struct MHD_Connection *conn, struct lmd_job *j, int anim,
+			struct lmd_frame **f, enum MHD_Result *ret)
 {
-	uint64_t dropped;
-	if ((*f = lmd_job_frame(j)) != NULL)
+	uint64_t dropped = 0;
+	enum lmd_anim_state as = LMD_ANIM_PENDING;
+	if (anim < 0 ? (*f = lmd_job_frame(j)) != NULL
+		     : (*f = lmd_job_anim_image(j, anim, &as, &dropped, NULL)) != NULL)
 		return 0;
-	enum lmd_job_state st = lmd_job_state(j, &dropped);
+	uint64_t jdropped;
+	enum lmd_job_state st = lmd_job_state(j, &jdropped);
+	if (anim < 0)
+		dropped = jdropped;
 	if (dropped)
 		*ret = send_error(conn, MHD_HTTP_GONE, NULL,
 				  "the image of job %s was dropped to keep finished jobs' "
 				  "images within --result-budget", lmd_job_id(j));
+	else if (anim >= 0)
+		*ret = send_error(conn, MHD_HTTP_NOT_FOUND, "frame",
+				  "frame %d not rendered yet (frame %s, job %s is %s); retry or "
+				  "use ?after=0", anim, lmd_anim_state_name(as), lmd_job_id(j),
+				  lmd_job_state_name(st));
 	else
 		*ret = send_error(conn, MHD_HTTP_NOT_FOUND, NULL,
 				  "no image yet (job %s is %s); retry or use ?after=0",
@@ -445,37 +512,43 @@ static enum MHD_Result send_frame_body(struct MHD_Connection *conn, struct lmd_f
 			MHD_RESPMEM_MUST_COPY, hdr);
 }
 
-/* Frame f of job j as kind: its ETag (304 when If-None-Match has it),
- * version, finality and size in the headers. */
-static enum MHD_Result send_frame(struct MHD_Connection *conn, struct lmd_job *j,
+/* Frame f of job j (anim >= 0: of that animation frame) as kind: its
+ * ETag (304 when If-None-Match has it), version, finality and size in the
+ * headers. */
+static enum MHD_Result send_frame(struct MHD_Connection *conn, struct lmd_job *j, int anim,
 				  struct lmd_frame *f, enum image_kind kind, int has_e, float expo)
 {
 	static const char *const kinds[] = { "png", "exr", "f32" };
-	char etag[128], ver[32], w[16], hgt[16];
+	char etag[160], ver[32], w[16], hgt[16], tag[48] = "", cd[80], num[16] = "";
+	if (anim >= 0) {
+		snprintf(tag, sizeof(tag), "-f%d", anim);
+		snprintf(num, sizeof(num), "_%04d", anim);
+	}
 	if (has_e)
-		snprintf(etag, sizeof(etag), "\"%s-v%llu-png-e%g\"", lmd_job_id(j),
+		snprintf(etag, sizeof(etag), "\"%s%s-v%llu-png-e%g\"", lmd_job_id(j), tag,
 			 (unsigned long long)f->version, expo);
 	else
-		snprintf(etag, sizeof(etag), "\"%s-v%llu-%s\"", lmd_job_id(j),
+		snprintf(etag, sizeof(etag), "\"%s%s-v%llu-%s\"", lmd_job_id(j), tag,
 			 (unsigned long long)f->version, kinds[kind]);
+	snprintf(cd, sizeof(cd), "attachment; filename=\"lumatrix%s.exr\"", num);
 	snprintf(ver, sizeof(ver), "%llu", (unsigned long long)f->version);
 	snprintf(w, sizeof(w), "%d", f->img->width);
 	snprintf(hgt, sizeof(hgt), "%d", f->img->height);
 	const char *inm = MHD_lookup_connection_value(conn, MHD_HEADER_KIND, "If-None-Match");
 	const char *hdr[] = { "ETag", etag, "X-Image-Version", ver, "X-Image-Final",
 			      f->final ? "1" : "0", "X-Image-Width", w, "X-Image-Height", hgt,
-			      kind == IMAGE_EXR ? "Content-Disposition" : NULL,
-			      "attachment; filename=\"lumatrix.exr\"", NULL };
+			      kind == IMAGE_EXR ? "Content-Disposition" : NULL, cd, NULL };
 	if (inm && !strcmp(inm, etag))
 		return send_buf(conn, MHD_HTTP_NOT_MODIFIED, "text/plain", "", 0,
 				MHD_RESPMEM_PERSISTENT, hdr);
 	return send_frame_body(conn, f, kind, has_e, expo, hdr);
 }
 
-/* GET image.png / image.exr / image.f32, optionally long-polling with
- * ?after=V; image.png takes ?exposure=E. */
+/* GET image.png / image.exr / image.f32 (of the job, or anim >= 0: of
+ * that animation frame), optionally long-polling with ?after=V;
+ * image.png takes ?exposure=E. */
 static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn,
-				 struct req *rq, struct lmd_job *j, enum image_kind kind)
+				 struct req *rq, struct lmd_job *j, int anim, enum image_kind kind)
 {
 	float expo = 0;
 	int has_e = kind == IMAGE_PNG ? query_exposure(conn, &expo) : 1;
@@ -486,12 +559,47 @@ static enum MHD_Result get_image(struct lmd_http *h, struct MHD_Connection *conn
 	const char *after_s = MHD_lookup_connection_value(conn, MHD_GET_ARGUMENT_KIND, "after");
 	struct lmd_frame *f;
 	enum MHD_Result ret;
-	if (after_s ? longpoll_frame(h, conn, rq, j, after_s, &f, &ret)
-		    : latest_frame(conn, j, &f, &ret))
+	if (after_s ? longpoll_frame(h, conn, rq, j, anim, after_s, &f, &ret)
+		    : latest_frame(conn, j, anim, &f, &ret))
 		return ret;
-	ret = send_frame(conn, j, f, kind, has_e, expo);
+	ret = send_frame(conn, j, anim, f, kind, has_e, expo);
 	lmd_frame_put(f);
 	return ret;
+}
+
+/* GET frames/N/image.png|exr|f32 (sub is what follows "frames/"): N is
+ * the scene's frame number, inside the job's range; a job that renders
+ * one image, or a frame outside the range, is 404 with the reason. */
+static enum MHD_Result get_anim_image(struct lmd_http *h, struct MHD_Connection *conn,
+				      struct req *rq, struct lmd_job *j, const char *sub)
+{
+	size_t nd = strspn(sub, "0123456789");
+	const char *file = sub + nd;
+	enum image_kind kind = !strcmp(file, "/image.png")   ? IMAGE_PNG
+			       : !strcmp(file, "/image.exr") ? IMAGE_EXR
+			       : !strcmp(file, "/image.f32") ? IMAGE_F32 : (enum image_kind)-1;
+	if (!nd || nd > 6 || (int)kind < 0)
+		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL,
+				  "no route /v1/jobs/%s/frames/%s (frames/N/image.png, "
+				  "image.exr or image.f32, N a frame number)", lmd_job_id(j), sub);
+	int n = atoi(sub), first, count;
+	if (!lmd_job_is_frames(j))
+		return send_error(conn, MHD_HTTP_NOT_FOUND, "frame",
+				  "job %s renders one image, not frames (a job with frame_start "
+				  "or frame_end, or method tensor, renders frames)", lmd_job_id(j));
+	if (lmd_job_anim_get_range(j, &first, &count)) {
+		if (n < first || n >= first + count)
+			return send_error(conn, MHD_HTTP_NOT_FOUND, "frame",
+					  "frame %d is outside job %s's frames %d..%d", n,
+					  lmd_job_id(j), first, first + count - 1);
+	} else if (lmd_job_finished(j)) {
+		return send_error(conn, MHD_HTTP_NOT_FOUND, "frame",
+				  "job %s ended before its frames were known (%s)", lmd_job_id(j),
+				  lmd_job_state_name(lmd_job_state(j, NULL)));
+	}
+	if (kind == IMAGE_PNG)
+		lmd_job_watch(j);
+	return get_image(h, conn, rq, j, n, kind);
 }
 
 /* GET stream or events: ?exposure= checked here, the rest is
@@ -547,11 +655,11 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		}
 	} else if (get && !strcmp(sub, "image.png")) {
 		lmd_job_watch(j); /* from now on its PNGs are encoded ahead */
-		ret = get_image(h, conn, rq, j, IMAGE_PNG);
+		ret = get_image(h, conn, rq, j, -1, IMAGE_PNG);
 	} else if (get && !strcmp(sub, "image.exr")) {
-		ret = get_image(h, conn, rq, j, IMAGE_EXR);
+		ret = get_image(h, conn, rq, j, -1, IMAGE_EXR);
 	} else if (get && !strcmp(sub, "image.f32")) {
-		ret = get_image(h, conn, rq, j, IMAGE_F32);
+		ret = get_image(h, conn, rq, j, -1, IMAGE_F32);
 	} else if (get && !strcmp(sub, "stats.json")) {
 		char cd[96];
 		snprintf(cd, sizeof(cd), "attachment; filename=\"%s-stats.json\"", lmd_job_id(j));
@@ -562,6 +670,10 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		ret = start_reader(h, conn, j, 0);
 	} else if (get && !strcmp(sub, "events")) {
 		ret = start_reader(h, conn, j, 1);
+	} else if (get && !strncmp(sub, "frames/", 7)) {
+		ret = get_anim_image(h, conn, rq, j, sub + 7);
+	} else if (!strncmp(sub, "frames/", 7)) {
+		ret = send_405(conn, method, "GET, HEAD");
 	} else if (!*sub || !strcmp(sub, "image.png") || !strcmp(sub, "image.exr") ||
 		   !strcmp(sub, "image.f32") || !strcmp(sub, "stats.json") ||
 		   !strcmp(sub, "stream") || !strcmp(sub, "events")) {

@@ -53,6 +53,14 @@ int lmd_job_anim_range(struct lmd_job *j, int first, int count)
 	return rc;
 }
 
+int lmd_job_is_frames(struct lmd_job *j)
+{
+	pthread_mutex_lock(&j->mu);
+	int r = j->spec.frames || j->spec.params.method == LM_METHOD_TENSOR;
+	pthread_mutex_unlock(&j->mu);
+	return r;
+}
+
 int lmd_job_anim_get_range(struct lmd_job *j, int *first, int *count)
 {
 	pthread_mutex_lock(&j->mu);

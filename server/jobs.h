@@ -241,6 +241,9 @@ double lmd_job_stage_seconds(struct lmd_job *j, const char *stage);
  * start; a farm api node when it mirrors such a job).  0, -EINVAL (count
  * < 1, or already set to another range) or -ENOMEM. */
 int lmd_job_anim_range(struct lmd_job *j, int first, int count);
+/* 1 for a frames job (frame_start or frame_end in its request, or method
+ * tensor), known from its submission on. */
+int lmd_job_is_frames(struct lmd_job *j);
 /* 1 with *first and *count set for a frames job; 0 (both untouched)
  * for a one-image job or one whose range is not known yet. */
 int lmd_job_anim_get_range(struct lmd_job *j, int *first, int *count);
