@@ -1,18 +1,27 @@
 /* gltf_anim.cc -- the model's animations into the scene's struct lm_anim
- * (anim.h), after the walk: nodes with their rest TRS and parents, every
- * animation's translation, rotation and scale channels (LINEAR, STEP,
- * CUBICSPLINE), the vertex runs under animated nodes in mesh space, the
- * light and camera nodes, and extras.lumatrix's "frames", "fps" and
- * "sun_path".
+ * (anim.h), after the walk: nodes with their rest TRS, parents and morph
+ * weights, every animation's translation, rotation, scale and weights
+ * channels (LINEAR, STEP, CUBICSPLINE), the vertex runs under animated
+ * nodes in mesh space, the light and camera nodes, and extras.lumatrix's
+ * "frames", "fps" and "sun_path".
  *
  * What moves: a run of the flattened scene's vertices (one node's mesh)
- * moves when its node or an ancestor is a channel's target; its
- * mesh-space positions are the world ones through the inverse of the
- * world matrix the walk used, normals through its transpose.  All
- * animations play together from time 0.  Skipped, as the walk keeps no
- * morph targets: "weights" channels (anim.c evaluates weights where a
- * caller provides targets).  Skipped, as the spec forbids them: channels
- * on a node given by "matrix".
+ * moves when its node or an ancestor is a channel's target.  A run
+ * without morph targets gets its mesh-space positions from the world ones
+ * through the inverse of the world matrix the walk used, normals through
+ * its transpose; a run with targets takes the rest vertices and deltas
+ * the walk recorded (gltf_mesh.cc).  All animations play together from
+ * time 0.
+ *
+ * Refused, each with the animation, its name, the channel and the
+ * problem: a path other than translation/rotation/scale/weights, a
+ * target node that does not exist, TRS channels on a node given by
+ * "matrix" (the spec forbids them; weights there are fine), a channel on
+ * a joint of a skin that a mesh node uses (skins are not supported),
+ * weights on a node without morph targets, a missing sampler, an unknown
+ * interpolation, input times not finite and strictly increasing, an
+ * output of the wrong type or count, non-finite values, and a bad sparse
+ * accessor (sparse ones are read, gltf_mesh.cc).
  *
  * Memory: everything is allocated into s->anim as it is built, so a
  * failure (false with err, or std::bad_alloc) leaves it for lm_scene_free.
@@ -92,48 +101,108 @@ bool path_of(const std::string &s, lm_anim_path *out)
 		*out = LM_ANIM_ROTATION;
 	else if (s == "scale")
 		*out = LM_ANIM_SCALE;
+	else if (s == "weights")
+		*out = LM_ANIM_WEIGHTS;
 	else
-		return false; /* weights, or an extension's path */
+		return false; /* an extension's path */
 	return true;
 }
 
 } /* namespace */
 
-/* The accessor's components as floats (normalised integers mapped). */
+/* The accessor's components as floats (normalised integers mapped,
+ * sparse accessors expanded). */
 bool loader::anim_floats(int ai, int comps, const char *what, const std::string &where,
 			 std::vector<float> *out)
 {
-	view v;
-	if (!get_view(ai, what, where, &v))
-		return false;
-	if (v.ncomp != comps) {
-		err = fmt("%s: %s accessor %d has %d components, not %d", where.c_str(), what, ai,
-			  v.ncomp, comps);
+	return read_floats(ai, comps, what, where, out);
+}
+
+/* The channel's path and node into *c, refusing what cannot play: a path
+ * other than the four of the spec, a node that does not exist, TRS on a
+ * node given by "matrix" (the spec forbids it), a joint of a skin (skins
+ * are not supported: the skinned mesh would stay in its bind pose), and
+ * weights on a node without morph targets. */
+bool loader::anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
+			 lm_anim *a, lm_anim_channel *c)
+{
+	if (!path_of(ch.target_path, &c->path)) {
+		err = fmt("%s: path \"%.40s\" is not supported (translation, rotation, scale and "
+			  "weights are)", where.c_str(), ch.target_path.c_str());
 		return false;
 	}
-	out->resize(v.count * (size_t)comps);
-	for (size_t i = 0; i < v.count; i++)
-		for (int c = 0; c < comps; c++)
-			(*out)[i * comps + c] = view_get(v, i, c);
+	int ni = ch.target_node;
+	if (ni < 0 || (size_t)ni >= a->nnodes) {
+		err = fmt("%s: target node %d does not exist (%zu nodes)", where.c_str(), ni, a->nnodes);
+		return false;
+	}
+	if (c->path != LM_ANIM_WEIGHTS && a->nodes[ni].has_matrix) {
+		err = fmt("%s: %s of node %d, which is given by a matrix (an animated node must use "
+			  "translation, rotation and scale)", where.c_str(), ch.target_path.c_str(), ni);
+		return false;
+	}
+	if ((size_t)ni < joint_skin.size() && joint_skin[ni] >= 0) {
+		err = fmt("%s: node %d is a joint of skin %d; skinned animation is not supported",
+			  where.c_str(), ni, joint_skin[ni]);
+		return false;
+	}
+	if (c->path == LM_ANIM_WEIGHTS && a->nodes[ni].nweights == 0) {
+		err = fmt("%s: weights of node %d, which has no mesh with morph targets", where.c_str(),
+			  ni);
+		return false;
+	}
+	c->node = ni;
 	return true;
 }
 
-/* Channel ci of animation ai into a->channels[a->nchannels] (nothing for
- * a skipped one); *tmax grows to its last key. */
+/* The sampler's key times (finite, strictly increasing) and output values
+ * for channel c (its path and interpolation set): VEC3 for translation
+ * and scale, VEC4 for rotation, and for weights SCALAR, nweights per key
+ * (CUBICSPLINE: in-tangents, values, out-tangents of all targets per key). */
+bool loader::anim_keys(const std::string &where, const tinygltf::AnimationSampler &sm,
+		       int nweights, lm_anim_channel *c, std::vector<float> *t, std::vector<float> *v)
+{
+	int nc = c->path == LM_ANIM_ROTATION ? 4 : c->path == LM_ANIM_WEIGHTS ? nweights : 3;
+	if (!anim_floats(sm.input, 1, "input", where, t))
+		return false;
+	for (size_t k = 0; k < t->size(); k++)
+		if (!std::isfinite((*t)[k]) || (k && !((*t)[k] > (*t)[k - 1]))) {
+			err = fmt("%s: input key times must be finite and strictly increasing (key %zu: %g "
+				  "after %g)", where.c_str(), k, (double)(*t)[k], k ? (double)(*t)[k - 1] : 0.0);
+			return false;
+		}
+	if (!anim_floats(sm.output, c->path == LM_ANIM_WEIGHTS ? 1 : nc, "output", where, v))
+		return false;
+	size_t per = c->s.interp == LM_ANIM_CUBIC ? 3 : 1;
+	if (t->empty() || v->size() != t->size() * per * (size_t)nc) {
+		err = fmt("%s: %zu key times but %zu output values of %d component(s) (want %zu%s%s)",
+			  where.c_str(), t->size(), v->size() / (size_t)nc, nc, t->size() * per,
+			  per == 3 ? ": in-tangent, value, out-tangent per key" : "",
+			  c->path == LM_ANIM_WEIGHTS ? ", one component per morph target" : "");
+		return false;
+	}
+	for (size_t k = 0; k < v->size(); k++)
+		if (!std::isfinite((*v)[k])) {
+			err = fmt("%s: output value %zu is not finite", where.c_str(), k);
+			return false;
+		}
+	c->s.ncomp = nc;
+	return true;
+}
+
+/* Channel ci of animation ai into a->channels[a->nchannels]; *tmax grows
+ * to its last key.  Every problem is refused, naming the animation (and
+ * its name), the channel and what is wrong. */
 bool loader::anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax)
 {
 	const tinygltf::Animation &an = m.animations[ai];
 	const tinygltf::AnimationChannel &ch = an.channels[ci];
-	std::string where = fmt("animation %zu channel %zu", ai, ci);
+	std::string where = an.name.empty()
+				    ? fmt("animation %zu channel %zu", ai, ci)
+				    : fmt("animation %zu (\"%.80s\") channel %zu", ai, an.name.c_str(), ci);
 	lm_anim_channel c{};
-	if (!path_of(ch.target_path, &c.path))
-		return true;
-	if (ch.target_node < 0 || (size_t)ch.target_node >= a->nnodes) {
-		err = fmt("%s: target node %d does not exist", where.c_str(), ch.target_node);
+	if (!anim_target(where, ch, a, &c))
 		return false;
-	}
-	if (a->nodes[ch.target_node].has_matrix)
-		return true;
 	if (ch.sampler < 0 || (size_t)ch.sampler >= an.samplers.size()) {
 		err = fmt("%s: sampler %d does not exist", where.c_str(), ch.sampler);
 		return false;
@@ -143,25 +212,10 @@ bool loader::anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax)
 		err = fmt("%s: unknown interpolation '%s'", where.c_str(), sm.interpolation.c_str());
 		return false;
 	}
-	int nc = c.path == LM_ANIM_ROTATION ? 4 : 3;
 	std::vector<float> t, v;
-	if (!anim_floats(sm.input, 1, "input", where, &t) ||
-	    !anim_floats(sm.output, nc, "output", where, &v))
+	if (!anim_keys(where, sm, a->nodes[c.node].nweights, &c, &t, &v))
 		return false;
-	size_t per = c.s.interp == LM_ANIM_CUBIC ? 3 : 1;
-	if (t.empty() || v.size() != t.size() * per * (size_t)nc) {
-		err = fmt("%s: %zu key times but %zu output values (want %zu)", where.c_str(), t.size(),
-			  v.size() / (size_t)nc, t.size() * per);
-		return false;
-	}
-	for (size_t k = 0; k < t.size(); k++)
-		if (!std::isfinite(t[k]) || (k && !(t[k] > t[k - 1]))) {
-			err = fmt("%s: key times must increase (key %zu)", where.c_str(), k);
-			return false;
-		}
-	c.node = ch.target_node;
 	c.s.nkeys = t.size();
-	c.s.ncomp = nc;
 	*tmax = std::fmax(*tmax, t.back());
 	c.s.times = c_floats(t);
 	lm_anim_channel &dst = a->channels[a->nchannels++];
@@ -170,8 +224,9 @@ bool loader::anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax)
 	return true;
 }
 
-/* Every node's rest TRS (or matrix) and parent; light and camera nodes. */
-void loader::anim_nodes(lm_anim *a)
+/* Every node's rest TRS (or matrix), parent and morph weights; light and
+ * camera nodes; which nodes are joints of a used skin. */
+bool loader::anim_nodes(lm_anim *a)
 {
 	a->nnodes = m.nodes.size();
 	a->nodes = (lm_anim_node *)c_zeroed(a->nnodes, sizeof(lm_anim_node));
@@ -193,6 +248,11 @@ void loader::anim_nodes(lm_anim *a)
 			d.r[k] = (float)n.rotation[k];
 		for (size_t k = 0; k < 3 && n.scale.size() == 3; k++)
 			d.s[k] = (float)n.scale[k];
+		std::vector<float> w;
+		if (!node_weights((int)i, &w))
+			return false;
+		d.nweights = (int)w.size();
+		d.weights = c_floats(w);
 	}
 	for (size_t i = 0; i < a->nnodes; i++)
 		for (int c : m.nodes[i].children)
@@ -202,6 +262,34 @@ void loader::anim_nodes(lm_anim *a)
 		a->nodes[ln.second].light = ln.first;
 	if (camera_node >= 0)
 		a->nodes[camera_node].camera = 1;
+	joint_skin.assign(a->nnodes, -1);
+	for (const tinygltf::Node &n : m.nodes)
+		if (n.skin >= 0 && (size_t)n.skin < m.skins.size() && n.mesh >= 0)
+			for (int j : m.skins[n.skin].joints)
+				if (j >= 0 && (size_t)j < a->nnodes)
+					joint_skin[j] = n.skin;
+	return true;
+}
+
+/* A run with morph targets: its rest mesh-space vertices and every
+ * target's deltas, as the walk recorded them (no inverse needed). */
+void loader::anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d)
+{
+	d->node = r.node;
+	d->vfirst = r.vfirst;
+	d->vcount = r.vcount;
+	d->pos = c_floats(r.mpos);
+	d->nrm = c_floats(r.mnrm);
+	d->ntargets = r.ntargets;
+	size_t n = r.vcount * 3;
+	d->dpos = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
+	if (r.any_dnrm)
+		d->dnrm = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
+	for (int k = 0; k < r.ntargets; k++) {
+		memcpy(d->dpos + k * n, r.dpos[k].data(), n * sizeof(float));
+		if (d->dnrm)
+			memcpy(d->dnrm + k * n, r.dnrm[k].data(), n * sizeof(float));
+	}
 }
 
 /* Runs of vertices under an animated node, in mesh space. */
@@ -218,7 +306,13 @@ void loader::anim_meshes(lm_anim *a, const lm_scene *s)
 	a->meshes = (lm_anim_mesh *)c_zeroed(runs.size(), sizeof(lm_anim_mesh));
 	for (const mesh_run &r : runs) {
 		mat4 inv;
-		if (!moves[r.node] || !r.vcount || !mat_inverse(r.world, &inv))
+		if (!moves[r.node] || !r.vcount)
+			continue;
+		if (r.ntargets) {
+			anim_morph_mesh(r, &a->meshes[a->nmeshes++]);
+			continue;
+		}
+		if (!mat_inverse(r.world, &inv))
 			continue; /* a node flattened to a plane cannot be unflattened */
 		lm_anim_mesh &d = a->meshes[a->nmeshes++];
 		d.node = r.node;
@@ -310,7 +404,8 @@ bool loader::animation(const tinygltf::Value &extras, lm_scene *s)
 		return true;
 	lm_anim *a = (lm_anim *)c_zeroed(1, sizeof(lm_anim));
 	s->anim = a; /* lm_scene_free frees what is built, whatever happens */
-	anim_nodes(a);
+	if (!anim_nodes(a))
+		return false;
 	size_t nch = 0;
 	for (const tinygltf::Animation &an : m.animations)
 		nch += an.channels.size();

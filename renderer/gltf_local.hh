@@ -80,10 +80,19 @@ struct loader {
 		int node;
 		size_t vfirst, vcount;
 		mat4 world;
+		/* a mesh with morph targets: per vertex of the run, its
+		 * mesh-space rest position and normal (before any weight) and
+		 * each target's deltas (dpos[k], dnrm[k]: vcount * 3) */
+		int ntargets;
+		bool any_dnrm;
+		std::vector<float> mpos, mnrm;
+		std::vector<std::vector<float>> dpos, dnrm;
 	};
 	std::vector<mesh_run> runs;
 	std::vector<std::pair<int, int>> light_nodes; /* (index in lights, node) */
 	int camera_node = -1;
+	/* per node: the skin (used by a mesh node) it is a joint of, or -1 */
+	std::vector<int> joint_skin;
 
 	explicit loader(const Model &model) : m(model) {}
 
@@ -99,13 +108,29 @@ struct loader {
 	bool get_view(int ai, const char *what, const std::string &where, view *v);
 	bool view_bytes(int ai, const char *what, const std::string &where,
 			const unsigned char **bytes, size_t *len);
-	bool primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world);
+	bool dense_view(int ai, const char *what, const std::string &where, view *v);
+	bool read_floats(int ai, int comps, const char *what, const std::string &where,
+			 std::vector<float> *out);
+	bool sparse_floats(int ai, int comps, const char *what, const std::string &where,
+			   std::vector<float> *out);
+	bool sparse_part(int bvi, size_t off, size_t len, const char *what, const std::string &where,
+			 const unsigned char **p);
+	bool primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world,
+		       const std::vector<float> &weights);
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
+	bool prim_targets(const tinygltf::Primitive &p, prim &q);
 	bool prim_positions(const prim &q);
 	bool prim_corners(const tinygltf::Primitive &p, prim &q);
 	int material_slot(int mat);
 	bool emit(const prim &q, const mat4 &world);
 	void put_vertex(const prim &q, const xform &x, size_t dst, size_t src);
+	void morph_record(const prim &q, size_t src);
+	void morph_flat_normals(size_t base, size_t nv, const mat4 &world);
+	/* morph targets (gltf_mesh.cc): the number of a mesh's targets (the
+	 * same in every primitive), a node's weights (node.weights, else
+	 * mesh.weights, else zeros; one per target) */
+	bool mesh_targets(int mi, int *n);
+	bool node_weights(int ni, std::vector<float> *w);
 	void flat_normals(size_t base, size_t nv, size_t ibase, size_t ntri, bool has_n);
 
 	/* gltf_anim.cc: the animations into s->anim (none: left NULL), from
@@ -115,8 +140,13 @@ struct loader {
 	bool anim_floats(int ai, int comps, const char *what, const std::string &where,
 			 std::vector<float> *out);
 	bool anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax);
-	void anim_nodes(lm_anim *a);
+	bool anim_keys(const std::string &where, const tinygltf::AnimationSampler &sm, int nweights,
+		       lm_anim_channel *c, std::vector<float> *t, std::vector<float> *v);
+	bool anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
+			 lm_anim *a, lm_anim_channel *c);
+	bool anim_nodes(lm_anim *a);
 	void anim_meshes(lm_anim *a, const lm_scene *s);
+	void anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d);
 	bool anim_extras(const tinygltf::Value &ex, lm_anim *a, float tmax);
 };
 

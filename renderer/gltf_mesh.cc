@@ -1,8 +1,10 @@
 /* gltf_mesh.cc -- glTF accessors and primitives (see gltf_local.hh).
  *
- * Every accessor is checked before use: it exists and is not sparse, its
- * bufferView lies inside its buffer, count * stride lies inside the
- * bufferView.  Every index is below the vertex count and every position
+ * Every accessor is checked before use: it exists, its bufferView lies
+ * inside its buffer, count * stride lies inside the bufferView.  Sparse
+ * accessors are read (read_floats: the base view or zeros, then the
+ * substitutions, their indices increasing and below the count) for
+ * animation samplers and morph targets only; elsewhere they are refused.  Every index is below the vertex count and every position
  * finite.  TRIANGLES primitives (indexed with uint8/16/32 or not) are
  * taken; other modes are skipped (counted in skipped_prims).  Positions go
  * to world space, normals by the inverse transpose; a mirroring transform
@@ -10,6 +12,15 @@
  * NORMAL every triangle gets its own three vertices, with flat normals.
  * The texture coordinates are the set the material's base colour texture
  * names (TEXCOORD_0 by default), float or normalised integers.
+ *
+ * Morph targets: every primitive of a mesh has the same number (at most
+ * 256); a target's POSITION and NORMAL deltas (VEC3, one per vertex) are
+ * read, TANGENT and other attributes ignored.  The flattened scene is the
+ * mesh under the node's weights (node.weights, else mesh.weights, else
+ * zeros).  For the animation, the node's run keeps each vertex's
+ * mesh-space rest position and normal and each target's deltas.  A
+ * primitive without NORMAL gets flat normals of the shape under the
+ * default weights; they do not follow animated weights.
  */
 #include "gltf_local.hh"
 
@@ -30,6 +41,11 @@ struct prim {
 	bool has_n = false, has_t = false;
 	int mat = -1;
 	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
+	/* morph targets: the node's weights (one per target), each target's
+	 * POSITION and NORMAL deltas (vp.count * 3, empty where absent) */
+	const std::vector<float> *weights = nullptr;
+	std::vector<std::vector<float>> tpos, tnrm;
+	bool record = false; /* the node's run keeps them (a mesh with targets) */
 };
 
 /* A primitive's world matrix w, its normal matrix nm, and whether it
@@ -166,11 +182,6 @@ bool loader::view_bytes(int ai, const char *what, const std::string &where,
 		return false;
 	}
 	const tinygltf::Accessor &a = m.accessors[ai];
-	if (a.sparse.isSparse) {
-		err = fmt("%s: %s accessor %d is sparse (sparse accessors are not supported)",
-			  where.c_str(), what, ai);
-		return false;
-	}
 	if (a.bufferView < 0 || (size_t)a.bufferView >= m.bufferViews.size()) {
 		err = fmt("%s: %s accessor %d has no bufferView", where.c_str(), what, ai);
 		return false;
@@ -198,7 +209,20 @@ bool loader::view_bytes(int ai, const char *what, const std::string &where,
 	return true;
 }
 
+/* A dense accessor; a sparse one is refused (only animation samplers and
+ * morph targets read sparse accessors, through read_floats). */
 bool loader::get_view(int ai, const char *what, const std::string &where, view *v)
+{
+	if (ai >= 0 && (size_t)ai < m.accessors.size() && m.accessors[ai].sparse.isSparse) {
+		err = fmt("%s: %s accessor %d is sparse (sparse accessors are supported only for "
+			  "animation samplers and morph targets)", where.c_str(), what, ai);
+		return false;
+	}
+	return dense_view(ai, what, where, v);
+}
+
+/* The accessor's own bufferView, checked, whether or not it is sparse. */
+bool loader::dense_view(int ai, const char *what, const std::string &where, view *v)
 {
 	const unsigned char *bytes;
 	size_t len;
@@ -232,6 +256,106 @@ bool loader::get_view(int ai, const char *what, const std::string &where, view *
 	v->ncomp = nc;
 	v->ctype = a.componentType;
 	v->normalized = a.normalized;
+	return true;
+}
+
+/* The accessor's elements as floats, comps components each (normalised
+ * integers mapped); a sparse accessor is expanded: its bufferView (or
+ * zeros without one), then the substituted elements. */
+bool loader::read_floats(int ai, int comps, const char *what, const std::string &where,
+			 std::vector<float> *out)
+{
+	if (ai < 0 || (size_t)ai >= m.accessors.size()) {
+		err = fmt("%s: %s accessor %d does not exist", where.c_str(), what, ai);
+		return false;
+	}
+	const tinygltf::Accessor &a = m.accessors[ai];
+	if (type_comps(a.type) != comps) {
+		err = fmt("%s: %s accessor %d has %d components, not %d", where.c_str(), what, ai,
+			  type_comps(a.type), comps);
+		return false;
+	}
+	if (a.sparse.isSparse)
+		return sparse_floats(ai, comps, what, where, out);
+	view v;
+	if (!dense_view(ai, what, where, &v))
+		return false;
+	out->resize(v.count * (size_t)comps);
+	for (size_t i = 0; i < v.count; i++)
+		for (int c = 0; c < comps; c++)
+			(*out)[i * comps + c] = view_get(v, i, c);
+	return true;
+}
+
+/* len bytes at off in bufferView bvi, checked against the view and its
+ * buffer (a sparse accessor's indices or values). */
+bool loader::sparse_part(int bvi, size_t off, size_t len, const char *what,
+			 const std::string &where, const unsigned char **p)
+{
+	if (bvi < 0 || (size_t)bvi >= m.bufferViews.size()) {
+		err = fmt("%s: %s: bufferView %d does not exist", where.c_str(), what, bvi);
+		return false;
+	}
+	const tinygltf::BufferView &bv = m.bufferViews[bvi];
+	if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size() ||
+	    bv.byteOffset > m.buffers[bv.buffer].data.size() ||
+	    bv.byteLength > m.buffers[bv.buffer].data.size() - bv.byteOffset) {
+		err = fmt("%s: %s: bufferView %d lies outside its buffer", where.c_str(), what, bvi);
+		return false;
+	}
+	if (off > bv.byteLength || len > bv.byteLength - off) {
+		err = fmt("%s: %s run past the end of bufferView %d (offset %zu + %zu bytes > %zu)",
+			  where.c_str(), what, bvi, off, len, bv.byteLength);
+		return false;
+	}
+	*p = m.buffers[bv.buffer].data.data() + bv.byteOffset + off;
+	return true;
+}
+
+bool loader::sparse_floats(int ai, int comps, const char *what, const std::string &where,
+			   std::vector<float> *out)
+{
+	const tinygltf::Accessor &a = m.accessors[ai];
+	std::string w = fmt("%s: %s accessor %d (sparse)", where.c_str(), what, ai);
+	int cs = comp_size(a.componentType), ics = comp_size(a.sparse.indices.componentType);
+	size_t n = (size_t)a.sparse.count;
+	if (!cs || a.sparse.count < 1 || n > a.count || a.count > (1u << 24) ||
+	    a.sparse.indices.byteOffset < 0 || a.sparse.values.byteOffset < 0 ||
+	    (a.sparse.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE &&
+	     a.sparse.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT &&
+	     a.sparse.indices.componentType != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)) {
+		err = w + fmt(": %d substitutions of %zu elements with index type %d: need 1..count "
+			      "(count at most 2^24) and unsigned byte, short or int indices",
+			      a.sparse.count, a.count, a.sparse.indices.componentType);
+		return false;
+	}
+	out->assign(a.count * (size_t)comps, 0.0f);
+	if (a.bufferView >= 0) {
+		view base;
+		if (!dense_view(ai, what, where, &base))
+			return false;
+		for (size_t i = 0; i < base.count; i++)
+			for (int c = 0; c < comps; c++)
+				(*out)[i * comps + c] = view_get(base, i, c);
+	}
+	const unsigned char *ip, *vp;
+	if (!sparse_part(a.sparse.indices.bufferView, (size_t)a.sparse.indices.byteOffset,
+			 n * (size_t)ics, "sparse indices", w, &ip) ||
+	    !sparse_part(a.sparse.values.bufferView, (size_t)a.sparse.values.byteOffset,
+			 n * (size_t)cs * (size_t)comps, "sparse values", w, &vp))
+		return false;
+	view iv{ ip, (size_t)ics, n, 1, a.sparse.indices.componentType, false };
+	view vv{ vp, (size_t)cs * (size_t)comps, n, comps, a.componentType, a.normalized };
+	for (size_t k = 0; k < n; k++) {
+		uint32_t e = view_index(iv, k);
+		if (e >= a.count || (k && e <= view_index(iv, k - 1))) {
+			err = w + fmt(": sparse index %zu is %u (indices must increase and stay below "
+				      "the count %zu)", k, e, a.count);
+			return false;
+		}
+		for (int c = 0; c < comps; c++)
+			(*out)[(size_t)e * comps + c] = view_get(vv, k, c);
+	}
 	return true;
 }
 
@@ -276,6 +400,39 @@ bool loader::prim_attributes(const tinygltf::Primitive &p, prim &q)
 		}
 		q.has_t = true;
 	}
+	return true;
+}
+
+/* Each morph target's POSITION and NORMAL deltas (VEC3, one per vertex,
+ * finite; sparse accepted); TANGENT and the other attributes a target may
+ * carry are not morphed here and are ignored. */
+bool loader::prim_targets(const tinygltf::Primitive &p, prim &q)
+{
+	q.tpos.assign(p.targets.size(), {});
+	q.tnrm.assign(p.targets.size(), {});
+	for (size_t k = 0; k < p.targets.size(); k++)
+		for (const auto &att : p.targets[k]) {
+			bool is_pos = att.first == "POSITION";
+			if (!is_pos && att.first != "NORMAL")
+				continue;
+			std::vector<float> &d = is_pos ? q.tpos[k] : q.tnrm[k];
+			std::string where = fmt("%s morph target %zu", q.where.c_str(), k);
+			if (!read_floats(att.second, 3, att.first.c_str(), where, &d))
+				return false;
+			if (d.size() != q.vp.count * 3) {
+				err = fmt("%s: %s has %zu elements, the primitive %zu vertices", where.c_str(),
+					  att.first.c_str(), d.size() / 3, q.vp.count);
+				return false;
+			}
+			for (size_t i = 0; i < d.size(); i++)
+				if (!std::isfinite(d[i])) {
+					err = fmt("%s: %s delta of vertex %zu is not finite", where.c_str(),
+						  att.first.c_str(), i / 3);
+					return false;
+				}
+			if (!q.has_n)
+				q.tnrm[k].clear(); /* no normals to morph: flat ones are made */
+		}
 	return true;
 }
 
@@ -340,9 +497,23 @@ int loader::material_slot(int mat)
 void loader::put_vertex(const prim &q, const xform &x, size_t dst, size_t src)
 {
 	const double *w = x.w;
-	double px = view_get(q.vp, src, 0), py = view_get(q.vp, src, 1), pz = view_get(q.vp, src, 2);
+	double mp[3], mn[3] = { 0, 0, 0 };
+	for (int c = 0; c < 3; c++) {
+		mp[c] = view_get(q.vp, src, c);
+		mn[c] = q.has_n ? view_get(q.vn, src, c) : 0.0;
+	}
+	for (size_t k = 0; k < q.tpos.size(); k++) { /* the node's default weights */
+		double wk = (*q.weights)[k];
+		for (int c = 0; c < 3 && wk != 0; c++) {
+			mp[c] += q.tpos[k].empty() ? 0.0 : wk * q.tpos[k][3 * src + c];
+			mn[c] += q.tnrm[k].empty() ? 0.0 : wk * q.tnrm[k][3 * src + c];
+		}
+	}
+	double px = mp[0], py = mp[1], pz = mp[2];
 	for (int r = 0; r < 3; r++)
 		pos[dst * 3 + r] = (float)(w[r] * px + w[4 + r] * py + w[8 + r] * pz + w[12 + r]);
+	if (q.record)
+		morph_record(q, src);
 	if (q.has_t) {
 		uv[dst * 2] = view_get(q.vt, src, 0);
 		uv[dst * 2 + 1] = view_get(q.vt, src, 1);
@@ -352,7 +523,7 @@ void loader::put_vertex(const prim &q, const xform &x, size_t dst, size_t src)
 	if (!q.has_n)
 		return;
 	const double *nm = x.nm;
-	double a = view_get(q.vn, src, 0), b = view_get(q.vn, src, 1), c = view_get(q.vn, src, 2);
+	double a = mn[0], b = mn[1], c = mn[2];
 	double o[3], l2 = 0;
 	for (int r = 0; r < 3; r++) {
 		o[r] = nm[r] * a + nm[3 + r] * b + nm[6 + r] * c;
@@ -403,6 +574,94 @@ bool loader::emit(const prim &q, const mat4 &world)
 		}
 	}
 	flat_normals(base, out_nv, ibase, ntri, q.has_n);
+	if (q.record && !q.has_n)
+		morph_flat_normals(base, out_nv, world);
+	return true;
+}
+
+/* Vertex src's rest (unweighted) mesh-space position, normal and target
+ * deltas onto the node's run (gltf_anim.cc hands them to anim.c). */
+void loader::morph_record(const prim &q, size_t src)
+{
+	mesh_run &r = runs.back();
+	for (int c = 0; c < 3; c++) {
+		r.mpos.push_back(view_get(q.vp, src, c));
+		r.mnrm.push_back(q.has_n ? view_get(q.vn, src, c) : 0.0f);
+	}
+	for (size_t k = 0; k < q.tpos.size(); k++)
+		for (int c = 0; c < 3; c++) {
+			r.dpos[k].push_back(q.tpos[k].empty() ? 0.0f : q.tpos[k][3 * src + c]);
+			r.dnrm[k].push_back(q.tnrm[k].empty() ? 0.0f : q.tnrm[k][3 * src + c]);
+			r.any_dnrm = r.any_dnrm || !q.tnrm[k].empty();
+		}
+}
+
+/* A primitive without NORMAL: its flat world normals (of the shape under
+ * the default weights) back to mesh space (n_mesh ~ M^T n_world) as the
+ * run's rest normals; they do not follow the weights. */
+void loader::morph_flat_normals(size_t base, size_t nv, const mat4 &world)
+{
+	mesh_run &r = runs.back();
+	const double *w = world.m;
+	for (size_t i = 0; i < nv; i++) {
+		const float *n = &nrm[(base + i) * 3];
+		float *o = &r.mnrm[(base - r.vfirst + i) * 3];
+		for (int k = 0; k < 3; k++)
+			o[k] = (float)(w[4 * k] * n[0] + w[4 * k + 1] * n[1] + w[4 * k + 2] * n[2]);
+		lm_normalize(o);
+	}
+}
+
+/* The number of morph targets of mesh mi: the same in every primitive
+ * (the spec's rule), at most 256. */
+bool loader::mesh_targets(int mi, int *n)
+{
+	const tinygltf::Mesh &mesh = m.meshes[mi];
+	*n = 0;
+	for (size_t pi = 0; pi < mesh.primitives.size(); pi++) {
+		size_t t = mesh.primitives[pi].targets.size();
+		if (t > 256) {
+			err = fmt("mesh \"%s\" primitive %zu has %zu morph targets (at most 256 are supported)",
+				  mesh.name.c_str(), pi, t);
+			return false;
+		}
+		if (pi && t != (size_t)*n) {
+			err = fmt("mesh \"%s\": primitive %zu has %zu morph targets, primitive 0 has %d "
+				  "(all primitives must have the same number)", mesh.name.c_str(), pi, t, *n);
+			return false;
+		}
+		*n = (int)t;
+	}
+	return true;
+}
+
+bool loader::node_weights(int ni, std::vector<float> *w)
+{
+	const tinygltf::Node &n = m.nodes[ni];
+	w->clear();
+	int nt = 0;
+	if (n.mesh < 0 || (size_t)n.mesh >= m.meshes.size())
+		return true;
+	if (!mesh_targets(n.mesh, &nt))
+		return false;
+	const tinygltf::Mesh &mesh = m.meshes[n.mesh];
+	const std::vector<double> &src = n.weights.empty() ? mesh.weights : n.weights;
+	if (!src.empty() && src.size() != (size_t)nt) {
+		err = n.weights.empty()
+			      ? fmt("mesh \"%s\": \"weights\" holds %zu numbers but the mesh has %d morph "
+				    "targets", mesh.name.c_str(), src.size(), nt)
+			      : fmt("node %d: \"weights\" holds %zu numbers but its mesh \"%s\" has %d "
+				    "morph targets", ni, src.size(), mesh.name.c_str(), nt);
+		return false;
+	}
+	w->assign((size_t)nt, 0.0f);
+	for (size_t k = 0; k < src.size(); k++) {
+		(*w)[k] = (float)src[k];
+		if (!std::isfinite((*w)[k])) {
+			err = fmt("node %d: morph weight %zu is not finite", ni, k);
+			return false;
+		}
+	}
 	return true;
 }
 
@@ -454,7 +713,8 @@ void loader::flat_normals(size_t base, size_t nv, size_t ibase, size_t ntri, boo
 /* A TRIANGLES primitive with positions is read, checked and appended; any
  * other (a mode other than triangles, no POSITION, no whole triangle) is
  * skipped. */
-bool loader::primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world)
+bool loader::primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world,
+		       const std::vector<float> &weights)
 {
 	const tinygltf::Primitive &p = mesh.primitives[pi];
 	if ((p.mode != -1 && p.mode != TINYGLTF_MODE_TRIANGLES) || !p.attributes.count("POSITION")) {
@@ -463,7 +723,10 @@ bool loader::primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world)
 	}
 	prim q;
 	q.where = fmt("mesh \"%s\" primitive %zu", mesh.name.c_str(), pi);
-	if (!prim_attributes(p, q) || !prim_positions(q) || !prim_corners(p, q))
+	q.weights = &weights;
+	q.record = !weights.empty();
+	if (!prim_attributes(p, q) || !prim_positions(q) || !prim_targets(p, q) ||
+	    !prim_corners(p, q))
 		return false;
 	if (q.corners.empty()) {
 		skipped_prims++;

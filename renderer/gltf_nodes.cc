@@ -154,11 +154,21 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 		return false;
 	}
 	const tinygltf::Mesh &mesh = m.meshes[n.mesh];
-	size_t v0 = pos.size() / 3;
+	std::vector<float> w;
+	if (!node_weights(ni, &w))
+		return false;
+	mesh_run r{};
+	r.node = ni;
+	r.vfirst = pos.size() / 3;
+	r.world = world;
+	r.ntargets = (int)w.size();
+	r.dpos.resize(w.size());
+	r.dnrm.resize(w.size());
+	runs.push_back(std::move(r));
 	for (size_t pi = 0; pi < mesh.primitives.size(); pi++)
-		if (!primitive(mesh, pi, world))
+		if (!primitive(mesh, pi, world, w))
 			return false;
-	runs.push_back(mesh_run{ ni, v0, pos.size() / 3 - v0, world });
+	runs.back().vcount = pos.size() / 3 - runs.back().vfirst;
 	return true;
 }
 

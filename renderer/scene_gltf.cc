@@ -40,10 +40,13 @@
  *  - "extras": {"lumatrix": {...}} (see scene.h), read from the glTF scene's
  *    extras, or, when the scene has none, from the asset's extras.
  * Not supported (refused with an error): Draco-compressed meshes, sparse
- * accessors, accessors without a bufferView, and -- from memory, where the
- * data may be an upload -- any reference to an external file.  Skins, morph
- * targets are ignored (the bind pose is loaded); animations go to
- * s->anim (gltf_anim.cc).
+ * accessors (but in animation samplers and morph targets), accessors
+ * without a bufferView (the same exception), and -- from memory, where
+ * the data may be an upload -- any reference to an external file.  Morph
+ * targets are applied with the node's default weights (gltf_mesh.cc);
+ * animations, morph weights included, go to s->anim (gltf_anim.cc).
+ * Skins are ignored (the mesh is loaded as written) unless an animation
+ * moves a joint: that file is refused.
  */
 #include "gltf_local.hh"
 

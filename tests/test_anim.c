@@ -6,6 +6,7 @@
 #include "fixtures.h"
 
 #include "anim.h"
+#include "util.h"
 
 #include <errno.h>
 #include <math.h>
@@ -324,4 +325,277 @@ LM_TEST(anim_loader_anim_scene)
 		 fr.scene.sky.sun_direction[1], fr.scene.sky.sun_direction[2]);
 	lm_anim_frame_release(&fr);
 	lm_scene_free(s);
+}
+
+/* ---- morph targets from a file (gltf_mesh.cc, gltf_anim.cc) ----
+ * tests/data/morph_anim.gltf, written by hand (its asset.extras.buffer
+ * lists the buffer's numbers): mesh "tri" (3 vertices with normals, mesh
+ * weights 0.5 0) with target 0 = v0 + (0,0,1), normal of v2 + (1,0,0),
+ * and target 1 = v1 + (0,0,2) (a sparse accessor); mesh "quad" (4
+ * vertices, no normals, indexed 0 1 2 0 2 3) with target 0 = v2 +
+ * (0,0,1).  Nodes, in walk order (3 vertices each, the quad 6):
+ *   0 "linear" LINEAR weights, keys t = 0 (0 0), t = 1 (1 0.5);
+ *   1 "cubic" at x + 5, CUBICSPLINE keys t = 0, 2: in-tangents, values,
+ *     out-tangents (9 9)(1 0)(2 0) and (-1 4)(3 1)(9 9);
+ *   2 "still" at y + 5, node weights 0 1, no channel;
+ *   3 "step" at y - 5, STEP keys t = 0 (0 0), t = 1 (1 1);
+ *   4 "quad" at x + 10, LINEAR keys t = 0 (0), t = 1 (1).
+ * fps 4: frame f is at f / 4 s, 9 frames (the last key, 2 s, and 0). */
+
+static char *morph_file_text(size_t *len)
+{
+	char path[1024], err[256];
+	snprintf(path, sizeof(path), "%s/tests/data/morph_anim.gltf", lm_test_srcdir());
+	return lm_read_file(path, len, err, sizeof(err));
+}
+
+/* Vertex v of the (posed) scene s equals (x, y, z) within tol. */
+static int vert_is(const struct lm_scene *s, size_t v, float x, float y, float z, float tol)
+{
+	return v < s->nverts && near3(s->positions + 3 * v, x, y, z, tol);
+}
+
+#define VERT_CHECK(s, v, x, y, z, what)                                                          \
+	LM_CHECK(vert_is(s, v, x, y, z, 1e-5f), "%s: vertex %d is %g %g %g, want %g %g %g", what, \
+		 (int)(v), (s)->positions[3 * (v)], (s)->positions[3 * (v) + 1],                  \
+		 (s)->positions[3 * (v) + 2], (double)(x), (double)(y), (double)(z))
+
+static struct lm_scene *morph_load(char *err, size_t errlen)
+{
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/tests/data/morph_anim.gltf", lm_test_srcdir());
+	return lm_scene_load_file(path, err, errlen);
+}
+
+LM_TEST(anim_morph_file_rest_pose)
+{
+	char err[512] = "";
+	struct lm_scene *s = morph_load(err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(s->nverts == 18 && s->anim && s->anim->frames == 9 && s->anim->fps == 4 &&
+			 s->anim->nchannels == 4 && s->anim->nmeshes == 4,
+		 "%zu vertices, anim %p: %d frames, %zu channels, %zu moving meshes", s->nverts,
+		 (void *)s->anim, s->anim ? s->anim->frames : 0, s->anim ? s->anim->nchannels : 0,
+		 s->anim ? s->anim->nmeshes : 0);
+	/* the scene as loaded: the mesh's default weights 0.5 0 ... */
+	VERT_CHECK(s, 0, 0, 0, 0.5f, "linear at rest");
+	VERT_CHECK(s, 1, 1, 0, 0, "linear at rest");
+	VERT_CHECK(s, 3, 5, 0, 0.5f, "cubic at rest");
+	/* (0,0,1) + 0.5 (1,0,0) = (0.5,0,1), normalised */
+	LM_CHECK(near3(s->normals + 6, 0.44721360f, 0, 0.89442719f, 1e-5f),
+		 "linear's v2 normal at rest: %g %g %g", s->normals[6], s->normals[7], s->normals[8]);
+	/* ... the still node's own weights 0 1 (target 1, the sparse accessor) */
+	VERT_CHECK(s, 6, 0, 5, 0, "still");
+	VERT_CHECK(s, 7, 1, 5, 2, "still");
+	VERT_CHECK(s, 8, 0, 6, 0, "still");
+	const struct lm_anim *a = s->anim;
+	LM_CHECK(a->nodes[2].nweights == 2 && a->nodes[2].weights[1] == 1 &&
+			 a->nodes[0].nweights == 2 && a->nodes[0].weights[0] == 0.5f &&
+			 a->nodes[4].nweights == 1 && a->nodes[4].weights[0] == 0 &&
+			 a->nodes[5].nweights == 0,
+		 "node weights: %d %d %d %d", a->nodes[0].nweights, a->nodes[2].nweights,
+		 a->nodes[4].nweights, a->nodes[5].nweights);
+	for (size_t i = 0; i < a->nmeshes; i++)
+		LM_CHECK(a->meshes[i].node != 2, "the still node is posed as if it moved");
+	/* a frame leaves the still node where it was */
+	struct lm_anim_frame f = { 0 };
+	LM_CHECK(lm_anim_pose(a, s, lm_anim_frame_time(a, 4), &f, err, sizeof(err)) == 0, "pose: %s",
+		 err);
+	VERT_CHECK(&f.scene, 7, 1, 5, 2, "still at frame 4");
+	lm_anim_frame_release(&f);
+	lm_scene_free(s);
+}
+
+/* Posed at frames 1, 2 and 4 (t = 0.25, 0.5, 1):
+ *   linear: w = (t, t/2): v0 z = t, v1 z = 2 * t/2;
+ *   cubic (td = 2): u = 1/4: h00 0.84375, h10 0.140625, h01 0.15625,
+ *     h11 -0.046875: w0 = 0.84375 + 2 (0.140625 * 2) + 3 * 0.15625 +
+ *     2 (-0.046875 * -1) = 1.96875, w1 = 0.15625 + 2 (-0.046875 * 4) =
+ *     -0.21875; u = 1/2: w0 = 2.75, w1 = 0.5 - 1 = -0.5;
+ *   step: (0 0) before t = 1, (1 1) at it;
+ *   quad: w = t on the de-indexed vertices 2 and 4 (both its v2). */
+LM_TEST(anim_morph_file_frames)
+{
+	char err[512] = "";
+	struct lm_scene *s = morph_load(err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	const struct lm_anim *a = s->anim;
+	struct lm_anim_frame f = { 0 };
+	const struct lm_scene *p = &f.scene;
+	LM_CHECK(lm_anim_pose(a, s, lm_anim_frame_time(a, 1), &f, err, sizeof(err)) == 0, "%s", err);
+	VERT_CHECK(p, 0, 0, 0, 0.25f, "linear, frame 1");
+	VERT_CHECK(p, 1, 1, 0, 0.25f, "linear, frame 1");
+	LM_CHECK(near3(p->normals + 6, 0.24253563f, 0, 0.97014250f, 1e-5f),
+		 "linear's v2 normal at frame 1 (want (0.25,0,1) normalised): %g %g %g",
+		 p->normals[6], p->normals[7], p->normals[8]);
+	LM_CHECK(lm_anim_pose(a, s, lm_anim_frame_time(a, 2), &f, err, sizeof(err)) == 0, "%s", err);
+	VERT_CHECK(p, 3, 5, 0, 1.96875f, "cubic, frame 2");
+	VERT_CHECK(p, 4, 6, 0, -0.4375f, "cubic, frame 2");
+	VERT_CHECK(p, 9, 0, -5, 0, "step, frame 2");
+	VERT_CHECK(p, 10, 1, -5, 0, "step, frame 2");
+	VERT_CHECK(p, 12 + 2, 11, 1, 0.5f, "quad, frame 2");
+	VERT_CHECK(p, 12 + 4, 11, 1, 0.5f, "quad, frame 2");
+	VERT_CHECK(p, 12 + 5, 10, 1, 0, "quad, frame 2");
+	LM_CHECK(lm_anim_pose(a, s, lm_anim_frame_time(a, 4), &f, err, sizeof(err)) == 0, "%s", err);
+	VERT_CHECK(p, 0, 0, 0, 1, "linear, frame 4");
+	VERT_CHECK(p, 1, 1, 0, 1, "linear, frame 4");
+	VERT_CHECK(p, 3, 5, 0, 2.75f, "cubic, frame 4");
+	VERT_CHECK(p, 4, 6, 0, -1, "cubic, frame 4");
+	VERT_CHECK(p, 9, 0, -5, 1, "step, frame 4");
+	VERT_CHECK(p, 10, 1, -5, 2, "step, frame 4");
+	VERT_CHECK(p, 12 + 2, 11, 1, 1, "quad, frame 4");
+	/* frame 8 (t = 2): cubic at its last key, the value (3 1), not a tangent */
+	LM_CHECK(lm_anim_pose(a, s, lm_anim_frame_time(a, 8), &f, err, sizeof(err)) == 0, "%s", err);
+	VERT_CHECK(p, 3, 5, 0, 3, "cubic, frame 8");
+	VERT_CHECK(p, 4, 6, 0, 2, "cubic, frame 8");
+	lm_anim_frame_release(&f);
+	lm_scene_free(s);
+}
+
+/* The same file through the memory path (an upload) loads the same
+ * scene. */
+LM_TEST(anim_morph_file_from_memory)
+{
+	char err[512] = "";
+	size_t len = 0;
+	char *text = morph_file_text(&len);
+	LM_CHECK(text, "cannot read tests/data/morph_anim.gltf");
+	struct lm_scene *m = lm_scene_load_memory(text, len, "morph", err, sizeof(err));
+	free(text);
+	LM_CHECK(m, "from memory: %s", err);
+	struct lm_scene *s = morph_load(err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(m->nverts == s->nverts && m->anim && m->anim->nchannels == s->anim->nchannels &&
+			 !memcmp(m->positions, s->positions, s->nverts * 3 * sizeof(float)),
+		 "memory and file loads differ");
+	struct lm_anim_frame f = { 0 };
+	LM_CHECK(lm_anim_pose(m->anim, m, lm_anim_frame_time(m->anim, 2), &f, err, sizeof(err)) == 0,
+		 "%s", err);
+	VERT_CHECK(&f.scene, 3, 5, 0, 1.96875f, "cubic, frame 2, from memory");
+	lm_anim_frame_release(&f);
+	lm_scene_free(m);
+	lm_scene_free(s);
+}
+
+/* text with from (which must occur exactly once) replaced by to; NULL
+ * with err set otherwise.  Frees text. */
+static char *substitute(char *text, size_t *len, const char *from, const char *to, char *err,
+			size_t errlen)
+{
+	char *at = text ? strstr(text, from) : NULL;
+	if (!at || strstr(at + 1, from)) {
+		snprintf(err, errlen, "test bug: \"%s\" is not in the file exactly once", from);
+		free(text);
+		return NULL;
+	}
+	size_t fl = strlen(from), tl = strlen(to), pre = (size_t)(at - text);
+	char *out = malloc(*len - fl + tl + 1);
+	if (out) {
+		memcpy(out, text, pre);
+		memcpy(out + pre, to, tl);
+		memcpy(out + pre + tl, at + fl, *len - pre - fl);
+		*len = *len - fl + tl;
+		out[*len] = 0;
+	}
+	free(text);
+	return out;
+}
+
+/* The file with one or two substitutions (from2 may be NULL), loaded
+ * from memory: the scene, or NULL with the message in err. */
+static struct lm_scene *morph_variant(const char *from, const char *to, const char *from2,
+				      const char *to2, char *err, size_t errlen)
+{
+	size_t len = 0;
+	char *text = substitute(morph_file_text(&len), &len, from, to, err, errlen);
+	if (text && from2)
+		text = substitute(text, &len, from2, to2, err, errlen);
+	if (!text)
+		return NULL;
+	struct lm_scene *s = lm_scene_load_memory(text, len, "variant", err, errlen);
+	free(text);
+	return s;
+}
+
+#define CH2 "{\"node\": 3, \"path\": \"weights\"}"
+#define CH3 "{\"node\": 4, \"path\": \"weights\"}"
+#define S0 "{\"input\": 8, \"output\": 9, \"interpolation\": \"LINEAR\"}"
+#define SCENE "\"scene\": 0,"
+#define QUAD "{\"name\": \"quad\", \"mesh\": 1,"
+#define STEP_T "\"translation\": [0, -5, 0]}"
+#define STEP_M "\"matrix\": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, -5, 0, 1]}"
+#define WHERE(ch) "animation 0 (\"morph\") channel " #ch ": "
+
+/* Every sampler and path combination the loader refuses, each by one or
+ * two edits of the file, with the message it gives; and the neighbouring
+ * cases it accepts (want NULL). */
+LM_TEST(anim_morph_file_refusals)
+{
+	static const struct {
+		const char *from, *to, *from2, *to2, *want;
+	} cases[] = {
+		{ CH2, "{\"node\": 42, \"path\": \"weights\"}", NULL, NULL,
+		  WHERE(2) "target node 42 does not exist (6 nodes)" },
+		{ CH3, "{\"node\": 5, \"path\": \"weights\"}", NULL, NULL,
+		  WHERE(3) "weights of node 5, which has no mesh with morph targets" },
+		{ CH3, "{\"node\": 4, \"path\": \"pointer\"}", NULL, NULL,
+		  WHERE(3) "path \"pointer\" is not supported (translation, rotation, scale and "
+			   "weights are)" },
+		{ "{\"sampler\": 3,", "{\"sampler\": 7,", NULL, NULL,
+		  WHERE(3) "sampler 7 does not exist" },
+		{ S0, "{\"input\": 8, \"output\": 9, \"interpolation\": \"SMOOTH\"}", NULL, NULL,
+		  WHERE(0) "unknown interpolation 'SMOOTH'" },
+		{ S0, "{\"input\": 14, \"output\": 9, \"interpolation\": \"LINEAR\"}", NULL, NULL,
+		  WHERE(0) "input key times must be finite and strictly increasing (key 2: 0.5 after "
+			   "0.5)" },
+		{ S0, "{\"input\": 8, \"output\": 13, \"interpolation\": \"LINEAR\"}", NULL, NULL,
+		  WHERE(0) "2 key times but 1 output values of 2 component(s) (want 2, one component "
+			   "per morph target)" },
+		{ S0, "{\"input\": 8, \"output\": 9, \"interpolation\": \"CUBICSPLINE\"}", NULL, NULL,
+		  WHERE(0) "2 key times but 2 output values of 2 component(s) (want 6: in-tangent, "
+			   "value, out-tangent per key, one component per morph target)" },
+		{ S0, "{\"input\": 8, \"output\": 0, \"interpolation\": \"LINEAR\"}", NULL, NULL,
+		  WHERE(0) "output accessor 0 has 3 components, not 1" },
+		{ CH2, "{\"node\": 3, \"path\": \"translation\"}", NULL, NULL,
+		  WHERE(2) "output accessor 12 has 1 components, not 3" },
+		{ CH2, "{\"node\": 3, \"path\": \"translation\"}", STEP_T, STEP_M,
+		  WHERE(2) "translation of node 3, which is given by a matrix (an animated node must "
+			   "use translation, rotation and scale)" },
+		{ STEP_T, STEP_M, NULL, NULL, NULL /* weights of a node given by a matrix: fine */ },
+		{ SCENE, SCENE " \"skins\": [{\"joints\": [0]}],", QUAD, QUAD " \"skin\": 0,",
+		  WHERE(0) "node 0 is a joint of skin 0; skinned animation is not supported" },
+		{ SCENE, SCENE " \"skins\": [{\"joints\": [5]}],", QUAD, QUAD " \"skin\": 0,",
+		  NULL /* a skin whose joints nothing animates: the bind pose */ },
+		{ "\"weights\": [0, 1]}", "\"weights\": [0, 1, 0]}", NULL, NULL,
+		  "node 2: \"weights\" holds 3 numbers but its mesh \"tri\" has 2 morph targets" },
+		{ "\"weights\": [0.5, 0],", "\"weights\": [0.5],", NULL, NULL,
+		  "mesh \"tri\": \"weights\" holds 1 numbers but the mesh has 2 morph targets" },
+		{ "\"POSITION\": 0, \"NORMAL\": 1}", "\"POSITION\": 4, \"NORMAL\": 1}", NULL, NULL,
+		  "mesh \"tri\" primitive 0: POSITION accessor 4 is sparse (sparse accessors are "
+		  "supported only for animation samplers and morph targets)" },
+		{ "\"byteOffset\": 356,", "\"byteOffset\": 270,", NULL, NULL,
+		  "mesh \"tri\" primitive 0 morph target 1: POSITION accessor 4 (sparse): sparse index 0 "
+		  "is 16256 (indices must increase and stay below the count 3)" },
+		{ "\"byteOffset\": 360}", "\"byteOffset\": 380}", NULL, NULL,
+		  "mesh \"tri\" primitive 0 morph target 1: POSITION accessor 4 (sparse): sparse values "
+		  "run past the end of bufferView 0 (offset 380 + 12 bytes > 384)" },
+		{ "\"byteOffset\": 204, \"componentType\": 5126, \"count\": 4,",
+		  "\"byteOffset\": 204, \"componentType\": 5126, \"count\": 3,", NULL, NULL,
+		  "mesh \"quad\" primitive 0 morph target 0: POSITION has 3 elements, the primitive 4 "
+		  "vertices" },
+	};
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		char err[512] = "";
+		struct lm_scene *s = morph_variant(cases[i].from, cases[i].to, cases[i].from2,
+						   cases[i].to2, err, sizeof(err));
+		LM_CHECK(!strstr(err, "test bug"), "case %zu: %s", i, err);
+		if (!cases[i].want) {
+			LM_CHECK(s, "case %zu (%s) should load: %s", i, cases[i].to, err);
+			lm_scene_free(s);
+			continue;
+		}
+		if (getenv("LM_TEST_SHOW")) LM_NOTE("case %zu: %s", i, err);
+		LM_CHECK(!s && strstr(err, cases[i].want), "case %zu (%s): %s, want \"%s\"", i,
+			 cases[i].to, s ? "loaded" : err, cases[i].want);
+	}
 }
