@@ -5,8 +5,8 @@
  * sees them.  The .glb container is 12 bytes of header (magic "glTF",
  * version 2, total length), then chunks of (length, type, data): JSON
  * first, an optional BIN chunk after it; every length is checked against
- * what is present.  JSON is read with jansson only for the two questions
- * tinygltf answers badly (Draco, glTF 1.0).
+ * what is present.  JSON is read with jansson only for the questions
+ * tinygltf answers badly (Draco, glTF 1.0, animation channels it drops).
  *
  * Threads: none; every function may run on any thread.
  */
@@ -141,6 +141,54 @@ int lm_gltf_check_draco(const unsigned char *json, size_t len, char *err, size_t
 				rc = -ENOTSUP;
 				break;
 			}
+		}
+		if (rc)
+			break;
+	}
+	json_decref(root);
+	return rc;
+}
+
+/* Channel k of animation an (number i): a sampler, a target node, a path. */
+static int check_channel(json_t *an, size_t i, size_t k, json_t *ch, char *err, size_t errlen)
+{
+	const char *name = json_string_value(json_object_get(an, "name"));
+	char where[160];
+	if (name)
+		snprintf(where, sizeof(where), "animation %zu (\"%.80s\") channel %zu", i, name, k);
+	else
+		snprintf(where, sizeof(where), "animation %zu channel %zu", i, k);
+	json_t *target = json_object_get(ch, "target");
+	json_t *path = json_object_get(target, "path");
+	if (!json_is_integer(json_object_get(ch, "sampler"))) {
+		lm_seterr(err, errlen, "%s has no sampler", where);
+	} else if (!json_is_object(target)) {
+		lm_seterr(err, errlen, "%s has no target", where);
+	} else if (!json_is_integer(json_object_get(target, "node"))) {
+		lm_seterr(err, errlen, "%s: no target node (path \"%.40s\"; channels without a node, "
+			  "as KHR_animation_pointer writes them, are not supported)", where,
+			  json_is_string(path) ? json_string_value(path) : "");
+	} else if (!json_is_string(path)) {
+		lm_seterr(err, errlen, "%s: the target has no path", where);
+	} else {
+		return 0;
+	}
+	return -ENOTSUP;
+}
+
+int lm_gltf_check_channels(const unsigned char *json, size_t len, char *err, size_t errlen)
+{
+	static const char key[] = "\"animations\"";
+	if (!memmem(json, len, key, sizeof(key) - 1))
+		return 0;
+	json_t *root = json_loadb((const char *)json, len, 0, NULL);
+	int rc = 0;
+	size_t i, k;
+	json_t *an, *ch;
+	json_array_foreach(json_object_get(root, "animations"), i, an) {
+		json_array_foreach(json_object_get(an, "channels"), k, ch) {
+			if ((rc = check_channel(an, i, k, ch, err, errlen)) != 0)
+				break;
 		}
 		if (rc)
 			break;

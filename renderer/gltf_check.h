@@ -1,6 +1,7 @@
 /* gltf_check.h -- the checks on a glTF file's bytes before tinygltf parses
  * them: the size, the framing (a .glb container or a JSON object), the glTF
- * version, and Draco-compressed meshes.  Private to the glTF loader
+ * version, Draco-compressed meshes, and animation channels tinygltf would
+ * drop.  Private to the glTF loader
  * (scene_gltf.cc).
  *
  * Each check returns 0 when the file passes, or a negative errno-style
@@ -36,6 +37,15 @@ int lm_gltf_check_frame(const unsigned char *data, size_t len, struct lm_gltf_fr
  * jansson only when the text names the extension).  -ENOTSUP when a mesh
  * primitive uses KHR_draco_mesh_compression. */
 int lm_gltf_check_draco(const unsigned char *json, size_t len, char *err, size_t errlen);
+
+/* tinygltf drops an animation channel without a sampler or a target
+ * node (KHR_animation_pointer's channels name none) without a word, and
+ * numbers the rest as if it were not there; so the JSON's channels are
+ * checked first (read with jansson only when the text has "animations"):
+ * each needs an integer "sampler" and a "target" with an integer "node"
+ * and a string "path".  -ENOTSUP with the animation (and its name) and
+ * the channel named. */
+int lm_gltf_check_channels(const unsigned char *json, size_t len, char *err, size_t errlen);
 
 /* A glTF 1.0 file parses badly or not at all as 2.0 (tinygltf says the
  * "asset" object is missing, or finds no meshes); this names what the file

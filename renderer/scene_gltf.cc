@@ -521,7 +521,8 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	lm_gltf_frame f;
 	char e[512] = "";
 	if (lm_gltf_check_frame(data, len, &f, e, sizeof(e)) != 0 ||
-	    lm_gltf_check_draco(f.json, f.json_len, e, sizeof(e)) != 0) {
+	    lm_gltf_check_draco(f.json, f.json_len, e, sizeof(e)) != 0 ||
+	    lm_gltf_check_channels(f.json, f.json_len, e, sizeof(e)) != 0) {
 		*err = e;
 		return nullptr;
 	}

@@ -536,6 +536,13 @@ LM_TEST(anim_morph_file_refusals)
 	} cases[] = {
 		{ CH2, "{\"node\": 42, \"path\": \"weights\"}", NULL, NULL,
 		  WHERE(2) "target node 42 does not exist (6 nodes)" },
+		{ CH2, "{\"path\": \"pointer\", \"extensions\": {\"KHR_animation_pointer\": "
+		       "{\"pointer\": \"/nodes/3/weights\"}}}", NULL, NULL,
+		  WHERE(2) "no target node (path \"pointer\"; channels without a node, as "
+			   "KHR_animation_pointer writes them, are not supported)" },
+		{ "{\"sampler\": 2, \"target\"", "{\"target\"", NULL, NULL, "animation 0 (\"morph\") channel 2 has no sampler" },
+		{ "{\"sampler\": 2, \"target\": " CH2 "}", "{\"sampler\": 2}", NULL, NULL,
+		  "animation 0 (\"morph\") channel 2 has no target" },
 		{ CH3, "{\"node\": 5, \"path\": \"weights\"}", NULL, NULL,
 		  WHERE(3) "weights of node 5, which has no mesh with morph targets" },
 		{ CH3, "{\"node\": 4, \"path\": \"pointer\"}", NULL, NULL,
