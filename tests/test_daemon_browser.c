@@ -72,7 +72,7 @@ LM_TEST(daemon_browser_page)
 	check_browser_results(lm_test_tmpdir());
 	snprintf(cmd, sizeof(cmd), "%s/job.png", lm_test_tmpdir());
 	LM_CHECK(stat(cmd, &st) == 0 && st.st_size > 1000, "no screenshot at %s", cmd);
-	LM_NOTE("screenshots of the views: %s/{jobs-empty,new-job,job-running,job,jobs,compare,scenes}.png",
+	LM_NOTE("screenshots of the views: %s/{jobs-empty,new-job,job-running,job,jobs,compare,scenes,frames}.png",
 		lm_test_tmpdir());
 }
 

@@ -75,7 +75,8 @@ function estText(j) {
 
 function pctText(j) {
   const e = estText(j);
-  return " " + Math.round(j.progress * 100) + "%" + (e ? " · " + e : "");
+  const f = j.frames ? " · frames " + j.frames_done + "/" + j.frames.length : "";
+  return " " + Math.round(j.progress * 100) + "%" + f + (e ? " · " + e : "");
 }
 
 function elapsed(j) {
@@ -123,8 +124,9 @@ async function getJSON(url, opts) {
   return { status: r.status, ok: r.ok, body };
 }
 
-async function loadFloat(id) {
-  const r = await api("/v1/jobs/" + id + "/image.f32");
+// the job's float image, or (frame a number) that animation frame's
+async function loadFloat(id, frame) {
+  const r = await api("/v1/jobs/" + id + (frame === undefined || frame === null ? "" : "/frames/" + frame) + "/image.f32");
   if (!r.ok) return null;
   return { width: +r.headers.get("X-Image-Width"), height: +r.headers.get("X-Image-Height"),
            version: +r.headers.get("X-Image-Version"), rgb: new Float32Array(await r.arrayBuffer()) };
@@ -351,6 +353,10 @@ async function viewJob(main, id) {
   let exposure = job.exposure !== undefined ? job.exposure : 0;
   let zoom = "fit";
   let streaming = false, shownVersion = 0, floatImg = null, floatLoading = null;
+  // a frames job: the animation frame shown (null: the job's image, the frame rendered last)
+  let selFrame = null;
+  const frameOf = (n) => (job.frames || []).find((f) => f.frame === n);
+  const frameBase = () => "/v1/jobs/" + id + (selFrame === null ? "" : "/frames/" + selFrame);
 
   const img = h("img", { id: "live", alt: "the image of " + id, hidden: true });
   const placeholder = h("div", { class: "placeholder", id: "waiting", text: "Waiting for the first image…" });
@@ -370,19 +376,35 @@ async function viewJob(main, id) {
   const side = h("div", {}, h("h3", { text: "Parameters" }), paramsBox, h("h3", { text: "Stage times" }), stagesBox,
                  h("h3", { text: "Progress over time" }), plotBox);
   const downloads = h("div", { class: "toolbar" });
+  const framesBox = h("div", { class: "toolbar frames", id: "frames", role: "group", "aria-label": "animation frames", hidden: true });
   main.append(h("h2", {}, "Job ", h("span", { id: "job-id", text: id })), head, endBox,
     h("div", { class: "grid2" },
       h("div", {},
         h("div", { class: "toolbar" },
           h("label", { for: "exposure", text: "Exposure" }), expoRange, expoNum, h("span", { class: "muted", text: "stops" }),
           h("span", { role: "group", "aria-label": "zoom" }, zoomFit, " ", zoom11)),
-        viewer,
+        framesBox, viewer,
         h("div", { class: "toolbar" },
           h("label", { for: "inspect-x", text: "Pixel x" }), ix, h("label", { for: "inspect-y", text: "y" }), iy, inspector),
         downloads),
       side));
 
   function setSrc() {
+    if (selFrame !== null) { // one animation frame: its latest version, refreshed as versions come
+      const f = frameOf(selFrame);
+      streaming = false;
+      if (!f || !f.version) {
+        img.hidden = true;
+        placeholder.hidden = false;
+        placeholder.textContent = "Frame " + selFrame + " is not rendered yet (" + (f ? f.state : "?") + ").";
+        img.removeAttribute("src");
+        return;
+      }
+      const u = withToken(frameBase() + "/image.png?v=" + f.version + "&exposure=" + exposure);
+      if (img.getAttribute("src") !== u) img.src = u;
+      img.dataset.exposure = String(exposure);
+      return;
+    }
     if (!FINISHED.includes(job.state)) {
       if (!streaming || img.dataset.exposure !== String(exposure)) {
         img.src = withToken("/v1/jobs/" + id + "/stream?exposure=" + exposure);
@@ -427,8 +449,10 @@ async function viewJob(main, id) {
   zoom11.addEventListener("click", () => setZoom("1"));
 
   async function floatImage() {
-    if (floatImg && floatImg.version >= job.version) return floatImg;
-    if (!floatLoading) floatLoading = loadFloat(id).then((f) => { floatImg = f || floatImg; floatLoading = null; return floatImg; });
+    const want = selFrame === null ? job.version : (frameOf(selFrame) || {}).version;
+    if (floatImg && floatImg.frame === selFrame && floatImg.version >= want) return floatImg;
+    const fr = selFrame;
+    if (!floatLoading) floatLoading = loadFloat(id, fr).then((f) => { if (f) f.frame = fr; return f; }).then((f) => { floatImg = f || floatImg; floatLoading = null; return floatImg; });
     return floatLoading;
   }
   async function inspect(x, y) {
@@ -460,14 +484,51 @@ async function viewJob(main, id) {
 
   let downloadsShown = "";
   function renderDownloads() {
-    const done = job.version > 0;
-    const key = done + " " + exposure + " " + (FINISHED.includes(job.state) ? job.version : "");
+    const f = selFrame === null ? null : frameOf(selFrame);
+    const ver = f ? f.version : selFrame === null ? job.version : 0;
+    const done = ver > 0;
+    const key = done + " " + exposure + " " + selFrame + " " + (FINISHED.includes(job.state) ? ver : "");
     if (key === downloadsShown) return;
     downloadsShown = key;
+    const name = id + (selFrame === null ? "" : "_" + String(selFrame).padStart(4, "0"));
+    const png = selFrame === null ? jobImage(job, exposure) : withToken(frameBase() + "/image.png?v=" + ver + "&exposure=" + exposure);
     downloads.replaceChildren(h("span", { class: "muted", text: "Download:" }),
-      done ? h("a", { class: "button", id: "dl-exr", href: withToken("/v1/jobs/" + id + "/image.exr"), download: id + ".exr", text: "EXR" }) : null,
-      done ? h("a", { class: "button", id: "dl-png", href: jobImage(job, exposure), download: id + ".png", text: "PNG" }) : null,
+      done ? h("a", { class: "button", id: "dl-exr", href: withToken(frameBase() + "/image.exr"), download: name + ".exr", text: "EXR" }) : null,
+      done ? h("a", { class: "button", id: "dl-png", href: png, download: name + ".png", text: "PNG" }) : null,
       h("a", { class: "button", id: "dl-stats", href: withToken("/v1/jobs/" + id + "/stats.json"), download: id + "-stats.json", text: "stats JSON" }));
+  }
+
+  // a frames job's strip: "Latest" (the job's image) and a button per
+  // animation frame, its state in data-state; built once, updated in place
+  let frameBtns = null, latestBtn = null, framesText = null;
+  function pickFrame(n) {
+    selFrame = n;
+    floatImg = null;
+    renderFrames();
+    renderDownloads();
+    setSrc();
+  }
+  function renderFrames() {
+    if (!job.frames) return;
+    if (!frameBtns) {
+      framesText = h("span", { id: "frames-done" });
+      latestBtn = h("button", { type: "button", id: "frame-latest", title: "the job's image: the frame rendered last", text: "Latest", onclick: () => pickFrame(null) });
+      frameBtns = job.frames.map((f) => h("button", { type: "button", class: "frame", "data-frame": f.frame, text: String(f.frame), onclick: () => pickFrame(f.frame) }));
+      framesBox.replaceChildren(framesText, latestBtn, ...frameBtns);
+      framesBox.hidden = false;
+    }
+    job.frames.forEach((f, k) => {
+      const b = frameBtns[k];
+      if (!b) return;
+      b.dataset.state = f.state;
+      b.title = "frame " + f.frame + ": " + f.state + (f.version ? ", image v" + f.version : "") +
+        (f.estimated_error !== null && f.estimated_error !== undefined ? ", est. error " + (100 * f.estimated_error).toFixed(2) + " %" : "");
+      b.setAttribute("aria-pressed", String(selFrame === f.frame));
+    });
+    latestBtn.setAttribute("aria-pressed", String(selFrame === null));
+    const fin = FINISHED.includes(job.state);
+    framesText.textContent = "Frames " + job.frames_done + " of " + job.frames.length + " done" +
+      (!fin && job.frame_current !== null && job.frame_current !== undefined ? ", at frame " + job.frame_current : "") + ":";
   }
 
   // the head is built once and updated in place (its buttons stay put)
@@ -511,6 +572,7 @@ async function viewJob(main, id) {
     plotBox.replaceChildren(progressPlot(job));
     if (fin && job.version === 0 && !words) placeholder.textContent = "This job made no image.";
     else if (fin && job.version === 0) placeholder.textContent = "No image.";
+    renderFrames();
     renderDownloads();
     setSrc();
   }

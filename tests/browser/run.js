@@ -6,7 +6,7 @@
 // a reference job and an MRCS job from the form; the first image of a job
 // on a resident scene within 1 s of its first_image; exposure; the pixel
 // inspector; the compare view; "submit again with changes"; cancel; an
-// upload rendered from the scenes view.  No console errors allowed.
+// upload rendered from the scenes view; a frames job's strip of animation frames.  No console errors allowed.
 // Writes OUT_DIR/results.json (the inspected pixel, the shown error and
 // the EXRs they came from, which the C test checks against the EXR's
 // pixels and `lumatrix compare`) and a screenshot of each view.  Exit 0 on
@@ -256,6 +256,30 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     const dropped = await (await page.waitForFunction(() => [...document.querySelectorAll("#scene-list .scene h3")]
       .map((e) => e.textContent).find((t) => /^dropped \(u-[\w-]+\)$/.test(t)), null, { timeout: 30000 })).jsonValue();
     log("dropped a .glb: " + dropped);
+
+    // a frames job: the strip of animation frames, one frame shown, back to the latest
+    const fj = await page.evaluate(() => fetch("/v1/jobs", { method: "POST", body: JSON.stringify({
+      scene: "anim", method: "mrcs", width: 32, height: 24, vpls: 300, rows: 20, columns: 40,
+      visibility: "raytrace", frame_start: 2, frame_end: 4 }) }).then((r) => r.json()));
+    if (!fj.id) fail("frames job not accepted: " + JSON.stringify(fj));
+    await go("#/job/" + fj.id, "#frames button.frame");
+    await waitState("done");
+    await page.waitForFunction(() => document.querySelectorAll("#frames button.frame[data-state=done]").length === 3 &&
+      /^Frames 3 of 3 done/.test(document.getElementById("frames-done").textContent), null, { timeout: 15000 });
+    const nums = await page.evaluate(() => [...document.querySelectorAll("#frames button.frame")].map((b) => b.dataset.frame).join(","));
+    if (nums !== "2,3,4") fail("frame buttons " + nums);
+    await page.click("#frames button.frame[data-frame='3']");
+    await page.waitForFunction(() => { const i = document.getElementById("live");
+      return /\/frames\/3\/image\.png\?v=\d+/.test(i.getAttribute("src") || "") && i.complete && i.naturalWidth === 32 && !i.hidden; },
+      null, { timeout: 15000 });
+    const dl = await page.getAttribute("#dl-exr", "href");
+    if (!/\/v1\/jobs\/[\w-]+\/frames\/3\/image\.exr$/.test(dl)) fail("frame 3's EXR link: " + dl);
+    if (await page.getAttribute("#frames button.frame[data-frame='3']", "aria-pressed") !== "true") fail("frame 3 not pressed");
+    await shot("frames.png");
+    await page.click("#frame-latest");
+    await page.waitForFunction(() => /\/v1\/jobs\/[\w-]+\/image\.png/.test(document.getElementById("live").getAttribute("src") || ""),
+      null, { timeout: 15000 });
+    log(`frames job ${fj.id}: strip 2,3,4 done, frame 3 shown and its EXR linked, back to the latest`);
 
     if (errors.length) fail("console errors:\n  " + errors.join("\n  "));
   } catch (e) {
