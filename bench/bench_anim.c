@@ -10,7 +10,7 @@
  * one at 4x its columns, solved for the tensor's time: a secant on close
  * columns was ill-conditioned where per-frame work that does not scale
  * with columns dominates).  Prints, per method, the
- * time per frame, the mean and worst per-frame error (relative RMS
+ * time per frame (CPU seconds of the process, all threads), the mean and worst per-frame error (relative RMS
  * against the frame's reference) and the flicker (lm_frames_flicker),
  * medians over the seeds, and the ratios the issue's targets name.
  */
@@ -25,6 +25,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define MAXF 200
 
@@ -58,19 +59,29 @@ struct run {
 	size_t maps;
 };
 
+/* The process's CPU seconds (every thread's): on 2 cores shared by
+ * several sessions, wall time measures the neighbours' load as much as
+ * the work. */
+static double cpu_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
 static int run_one(const struct lm_scene *sc, struct lm_render_params p, const struct seq *ref,
 		   struct run *out, struct seq *keep_seq)
 {
 	char err[512] = "";
 	struct seq s = { 0 };
 	struct lm_render_stats st;
-	double t = lm_now();
+	double t = cpu_now();
 	if (lm_render_frames(sc, &p, keep, NULL, &s, &st, err, sizeof(err))) {
 		fprintf(stderr, "bench_anim: %s: %s\n", lm_method_name(p.method), err);
 		seq_free(&s);
 		return -1;
 	}
-	out->t_frame = (lm_now() - t) / s.n;
+	out->t_frame = (cpu_now() - t) / s.n;
 	out->maps = st.columns;
 	out->err = out->worst = 0;
 	for (int f = 0; ref && f < s.n; f++) {
@@ -106,7 +117,7 @@ static void report(const char *name, struct run *r, int n)
 	for (int i = 0; i < n; i++)
 		t[i] = r[i].t_frame, e[i] = r[i].err, w[i] = r[i].worst, f[i] = r[i].flicker,
 		m[i] = (double)r[i].maps;
-	printf("%-26s %8.3f s/frame  error %.4f (worst frame %.4f)  flicker %.4f  %6.0f shadow maps\n",
+	printf("%-26s %8.3f cpu s/frame  error %.4f (worst frame %.4f)  flicker %.4f  %6.0f shadow maps\n",
 	       name, med(t, n), med(e, n), med(w, n), med(f, n), med(m, n));
 }
 

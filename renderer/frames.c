@@ -71,6 +71,7 @@ struct frames {
 	size_t cache_bytes, cache_limit;
 	double t_open;
 	const struct lm_render_stats *cs; /* the tensor's: its clustering time */
+	double t_tensor[3];        /* the tensor's rows, clustering and columns times */
 };
 
 struct fslot {
@@ -572,6 +573,9 @@ static int frames_tensor(struct frames *f, struct lm_render_stats *total)
 	int rc = lm_tensor_run(&src);
 	total->clusters = cs.clusters;
 	total->cluster_cost = cs.cluster_cost;
+	f->t_tensor[0] = cs.t_rows;
+	f->t_tensor[1] = cs.t_clustering;
+	f->t_tensor[2] = cs.t_columns;
 	for (int i = 0; i < f->count; i++)
 		if (f->slots[i].open) /* a visit cut short */
 			slot_free(f, &f->slots[i]);
@@ -621,6 +625,11 @@ int lm_render_frames(const struct lm_scene *scene, const struct lm_render_params
 		rc = frames_each(&f);
 	for (int i = 0; i < f.count; i++)
 		stats_add(total, &f.fstats[i]);
+	if (f.p.method == LM_METHOD_TENSOR) { /* the frames' stats hold none of these */
+		total->t_rows = f.t_tensor[0];
+		total->t_clustering = f.t_tensor[1];
+		total->t_columns = f.t_tensor[2];
+	}
 	total->nvpls = f.nvpls;
 out:
 	total->t_total = lm_now() - t0;
