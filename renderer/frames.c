@@ -4,7 +4,10 @@
  * Owns the aligned VPL sets (one per frame of the range, all of the
  * union's size) for the length of a call, and, for the tensor method, the
  * per-frame jobs it opens and closes (frame_open / frame_close: posed
- * scene, BVH, G-buffer, oracle, job buffers), one at a time.
+ * scene, BVH, G-buffer, oracle, job buffers, in f->slots; kept from the
+ * rows visit to the columns visit within the cache's budget), the kept
+ * BVH (kbvh, shared while the geometry holds still) and the animation's
+ * particle start frame (anchor, dir).
  */
 #include "frames.h"
 #include "anim.h"

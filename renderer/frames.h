@@ -12,6 +12,20 @@
  * neighbours were rendered or not, and the reference of a frame is the
  * reference of lm_render on that frame with that set.
  *
+ * The particles of an animation start from a frame fixed over the range
+ * (vpl.h, lm_vpl_anchor; frames.c poses every frame once for it): the
+ * union of the frames' bounding spheres, and a directional light's disk
+ * in the floor's plane while the light stays above the horizon, so a
+ * light path's ground hits stay put as the sun moves.  A scene without
+ * an animation keeps lm_render's VPLs.
+ *
+ * Cache: frames whose posed positions equal those of the kept BVH share
+ * it (an animation that moves only lights and camera builds one); the
+ * tensor keeps each frame open (pose, BVH where its own, G-buffer,
+ * oracle) from its rows visit to its columns visit while the estimated
+ * bytes stay within p->frames_cache_mb (LM_FRAMES_CACHE_MB), else
+ * rebuilds it; the images are the same either way.
+ *
  * Frames: p->frame_start .. p->frame_end (inclusive; -1 or unset: the
  * last) of scene->anim's frames; a scene without an animation has one
  * frame, 0, the scene as loaded.

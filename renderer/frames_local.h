@@ -5,7 +5,9 @@
  * the rows and once for the columns, and holds one frame's job at a
  * time: the source opens a frame's job (posed scene, BVH, the frame's
  * aligned VPLs -- column j is one light path in every frame --, G-buffer,
- * oracle, buffers) and closes it.  After a frame's columns the method
+ * oracle, buffers) and closes it (frames.c may keep what it closed after
+ * the rows visit for the columns visit; a reopened job has fresh buffers
+ * and counters).  After a frame's columns the method
  * publishes its final image (stage "done") and calls done(), which hands
  * it to the host.  lm_render's one-frame case (method=tensor on a still
  * scene) is a source of one frame: its own job.

@@ -34,6 +34,13 @@
  *   depends only on the scene, the parameters and the seed, not on the
  *   thread count or the batch sizes.
  *
+ *   Animations (vpl.h, lm_vpl_anchor).  The sun and the sky start from
+ *   the animation's sphere, and an anchored directional light from its
+ *   disk fixed over the frames, so particle i draws the same emitter and
+ *   the same disk point in every frame and its hits move only as the
+ *   light's direction through that point does (none on the disk's plane).
+ *   Without an anchor, the disk faces the light (a still frame).
+ *
  *   emitted_power (vpl.h): sum over lights of mean-RGB pi L A (area, W),
  *   I (point/spot, W/sr), E (sun/directional, W/m^2) and pi L (sky: the
  *   irradiance it gives a horizontal surface, W/m^2).
