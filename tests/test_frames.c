@@ -25,6 +25,7 @@ struct seq {
 	int n;
 	struct lm_image *img[MAXF];
 	size_t maps[MAXF];
+	double t_total[MAXF];
 };
 
 static void seq_free(struct seq *s)
@@ -44,6 +45,7 @@ static int keep_frame(void *ud, const struct lm_frame_out *f)
 		return 1;
 	memcpy(c->rgb, f->image->rgb, (size_t)c->width * c->height * 3 * sizeof(float));
 	s->maps[s->n] = f->stats->columns;
+	s->t_total[s->n] = f->stats->t_total;
 	s->img[s->n++] = c;
 	return 0;
 }
@@ -474,6 +476,9 @@ LM_TEST(tensor_moving_sun_steadier)
 		et += mean_error(&s, &ref) / S;
 		ft += lm_frames_flicker((const struct lm_image *const *)s.img,
 					(const struct lm_image *const *)ref.img, F) / S;
+		for (int f = 0; f < F; f++)
+			LM_CHECK(s.t_total[f] > 0 && s.t_total[f] <= st.t_total,
+				 "frame %d's t_total %.4f (sequence %.4f)", f, s.t_total[f], st.t_total);
 		if (k == 0) { /* the same without the frames kept open */
 			struct lm_render_params p = { .method = LM_METHOD_TENSOR, .width = W, .height = H,
 						      .spp = 1, .vpls = V, .seed = 50, .vpl_seed = 7,
