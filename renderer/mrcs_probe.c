@@ -183,14 +183,34 @@ static float kth_smallest(float *a, size_t n, size_t k)
 	return a[t];
 }
 
-static void pass_probe(void *ctx, size_t v0, size_t v1)
+/* Where a serial run of the chain from chain0 would stand on reaching
+ * light v0 of the order: the neighbours of the last light before v0 that
+ * queried (not directional) in idx/d2, and its count (probe_knn's
+ * *prev_m; 0 when none queried).  The set is the one that light's own
+ * query found (bounded or not, the same k nearest), so v0's bound, and
+ * with it the order its neighbours come in and the sums probe_add forms,
+ * are the serial run's: the sketch and the weights do not depend on where
+ * lm_parallel_for cut the lights, that is on the thread count. */
+static size_t probe_chain_resume(const struct probe *pr, size_t chain0, size_t v0,
+				 uint32_t *idx, float *d2)
 {
-	struct probe *pr = ctx;
+	for (size_t o = v0; o-- > chain0;) {
+		const struct lm_vpl *l = &pr->vpls[pr->order[o]];
+		if ((int)l->type != LM_VPL_DIRECTIONAL)
+			return lm_kdtree_knn(pr->set->tree, l->pos, PROBE_NEIGHBOURS, idx, d2);
+	}
+	return 0;
+}
+
+/* Lights v0 .. v1 of the order, continuing the chain of bounds that
+ * starts at chain0 (probe_knn, probe_chain_resume). */
+static void pass_probe(struct probe *pr, size_t chain0, size_t v0, size_t v1)
+{
 	const struct probe_set *ps = pr->set;
 	const struct lm_gbuffer *g = pr->g;
 	uint32_t idx[PROBE_NEIGHBOURS];
 	float d2[PROBE_NEIGHBOURS], tmp[PROBE_NEIGHBOURS];
-	size_t prev_m = 0;
+	size_t prev_m = probe_chain_resume(pr, chain0, v0, idx, d2);
 	for (size_t o = v0; o < v1; o++) {
 		size_t v = pr->order[o];
 		const struct lm_vpl *l = &pr->vpls[v];
@@ -232,7 +252,8 @@ static void pass_probe(void *ctx, size_t v0, size_t v1)
 	}
 }
 
-/* pass_probe over lights off .. off + n of the Morton order. */
+/* pass_probe over lights off .. off + n of the Morton order, one chain
+ * of bounds from off on. */
 struct probe_chunk {
 	struct probe *pr;
 	size_t off;
@@ -241,7 +262,7 @@ struct probe_chunk {
 static void pass_probe_chunk(void *ctx, size_t b, size_t e)
 {
 	const struct probe_chunk *c = ctx;
-	pass_probe(c->pr, c->off + b, c->off + e);
+	pass_probe(c->pr, c->off, c->off + b, c->off + e);
 }
 
 /* The light probe, for what the rows cannot see: a light whose light is

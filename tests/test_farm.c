@@ -427,6 +427,37 @@ LM_TEST(farm_worker_killed_mid_job)
 	proc_kill(&redis, SIGTERM);
 }
 
+/* A job of 32 passes on a worker of one thread is the CLI's render on
+ * three, byte for byte: MRCS's light probe made the representatives'
+ * weights depend on the thread count (renderer/mrcs_probe.c), and this
+ * job's EXR differed from `lumatrix render --threads 3`'s in 12 of 3072
+ * values. */
+LM_TEST(farm_many_passes_equals_cli)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char id[32], state[32], path[128];
+	struct resp r;
+	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
+	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"passes\":32,\"seed\":1}", id, sizeof(id)) ==
+			 202,
+		 "POST");
+	wait_job(api.port, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s: %s", id, state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(api.port, "GET", path, NULL, 10, &r) == 0 && r.status == 200, "GET %s", path);
+	int passes = strstr(r.body, "\"passes\":32,\"progress_updates\"") != NULL;
+	resp_free(&r);
+	LM_CHECK(passes, "the job did not render 32 passes");
+	LM_CHECK(same_as_cli(api.port, id, FARM_SMALL_CLI " --passes 32 --seed 1 --threads 3",
+			     why_buf(), 512) == 0,
+		 "%s", why_buf());
+	proc_kill(&w, SIGTERM);
+	proc_kill(&api, SIGTERM);
+	proc_kill(&redis, SIGTERM);
+}
+
 /* Two api nodes and a worker: a job submitted to one is watched from the
  * other (long-poll, /events, /stream), and a DELETE on the other cancels
  * it where it runs. */

@@ -146,6 +146,40 @@ LM_TEST(golden_independent_of_thread_count)
 			 (unsigned long long)a[i], (unsigned long long)b[i]);
 }
 
+/* MRCS over several passes on 1, 2 and 3 threads: each pass draws
+ * representatives whose weights come from the light probe's sketch, and
+ * the probe's chain of nearest-neighbour bounds used to restart at every
+ * lm_parallel_for chunk, so the sketch's sums (and, a few passes in, a
+ * weight's float) depended on the thread count.  A farm worker with
+ * --threads 1 then rendered other floats than `lumatrix render` on 2
+ * cores. */
+LM_TEST(golden_mrcs_passes_independent_of_thread_count)
+{
+	char err[512] = "";
+	struct lm_scene *s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	struct lm_bvh *b = s ? lm_bvh_create(s, err, sizeof(err)) : NULL;
+	LM_CHECK(b, "%s", err);
+	uint64_t h[3] = { 0 };
+	for (int t = 1; t <= 3; t++) {
+		struct lm_render_params p = {
+			.method = LM_METHOD_MRCS, .width = 32, .height = 32, .seed = 1,
+			.visibility = LM_VIS_RAYTRACE, .vpls = 1000, .rows = 30, .columns = 60,
+			.passes = 8, .threads = t,
+		};
+		struct lm_image *img = NULL;
+		LM_CHECK(lm_render_params_resolve(&p, s, err, sizeof(err)) == 0, "%s", err);
+		LM_CHECK(lm_render(s, b, &p, &img, NULL, NULL, NULL, err, sizeof(err)) == 0, "%s",
+			 err);
+		h[t - 1] = golden_hash(img);
+		lm_image_free(img);
+	}
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
+	LM_CHECK(h[0] == h[1] && h[0] == h[2],
+		 "mrcs, 8 passes: 1 thread 0x%016llx, 2 threads 0x%016llx, 3 threads 0x%016llx",
+		 (unsigned long long)h[0], (unsigned long long)h[1], (unsigned long long)h[2]);
+}
+
 /* The CLI end to end: its float EXR read back hashes as recorded. */
 static const struct {
 	const char *args;
