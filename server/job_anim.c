@@ -225,7 +225,8 @@ static json_t *slot_json(const struct lmd_anim_slot *s, int n)
 		json_object_set_new(o, "dropped", json_true());
 	if (s->has_stats) {
 		const struct lm_render_stats *st = &s->stats;
-		json_object_set_new(o, "seconds", json_real(st->t_total));
+		if (st->t_total > 0) /* a tensor frame has none of its own: its work is shared */
+			json_object_set_new(o, "seconds", json_real(st->t_total));
 		json_object_set_new(o, "counts",
 				    json_pack("{s:I, s:I, s:I}", "columns", (json_int_t)st->columns,
 					      "shadow_maps", (json_int_t)st->shadow_maps, "passes",

@@ -385,3 +385,42 @@ LM_TEST(daemon_frames_tensor)
 		LM_CHECK(frame_is_cli(&d, id, n, dir, why, sizeof(why)) == 0, "%s", why);
 	daemon_stop(&d, 10);
 }
+
+/* Cancelled mid-range: the job ends cancelled, the frames it finished are
+ * still served, the rest answer "not rendered yet". */
+LM_TEST(daemon_frames_cancel_keeps_finished)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], path[200], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" FR_SIZE ",\"method\":\"mrcs\",\"vpls\":1500,\"frame_start\":0,"
+			      "\"frame_end\":15}", id, sizeof(id)) == 202, "POST");
+	int done = 0;
+	for (double t0 = now_s(); now_s() - t0 < 60 && done < 1; usleep(20000)) {
+		json_t *doc = get_job(&d, id);
+		done = (int)json_integer_value(json_object_get(doc, "frames_done"));
+		json_decref(doc);
+	}
+	LM_CHECK(done >= 1, "no frame finished");
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "DELETE");
+	resp_free(&r);
+	wait_job(&d, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "job %s", state);
+	json_t *doc = get_job(&d, id);
+	done = (int)json_integer_value(json_object_get(doc, "frames_done"));
+	json_decref(doc);
+	LM_NOTE("cancelled after %d of 16 frames", done);
+	LM_CHECK(done >= 1 && done < 16, "%d frames done", done);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/frames/0/image.exr", id);
+	LM_CHECK(get(&d, path, &r) == 200 && !strcmp(header(&r, "X-Image-Final"), "1"),
+		 "finished frame 0: %d", r.status);
+	resp_free(&r);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/frames/15/image.png", id);
+	LM_CHECK(get(&d, path, &r) == 404 && strstr(r.body, "not rendered yet") &&
+			 strstr(r.body, "cancelled"),
+		 "frame 15: %d %s", r.status, r.body);
+	resp_free(&r);
+	daemon_stop(&d, 10);
+}
