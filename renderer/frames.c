@@ -337,8 +337,16 @@ static int frames_vpls(struct frames *f)
 		}
 		frame_bvh_release(f, bvh);
 	}
-	if (!rc && (rc = vpls_align(f, traced)) != 0)
+	if (!rc && f->p.method != LM_METHOD_TENSOR) {
+		/* per-frame methods keep each frame's own set: frames.h */
+		for (int i = 0; i < f->count; i++) {
+			f->vsets[i] = traced[i];
+			f->nvpls = traced[i]->count > f->nvpls ? traced[i]->count : f->nvpls;
+			traced[i] = NULL;
+		}
+	} else if (!rc && (rc = vpls_align(f, traced)) != 0) {
 		lm_seterr(f->err, f->errlen, "out of memory aligning the frames' VPLs");
+	}
 	for (int i = 0; i < f->count; i++)
 		lm_vpl_set_free(traced[i]);
 	free(traced);

@@ -8,9 +8,18 @@
  * light moved" (vpl.h, ids).  The sets are then aligned on the union of
  * their path ids: column j is one light path in every frame, a zero-power
  * light in a frame where that path ended earlier (or the particle was not
- * needed).  A frame's image is therefore the same estimate whether its
- * neighbours were rendered or not, and the reference of a frame is the
- * reference of lm_render on that frame with that set.
+ * needed).  The tensor method needs that alignment (one representative
+ * is one light path in all its cluster's frames); the per-frame methods
+ * do not (a zero-power light adds nothing to a frame's estimate, but
+ * changes MRCS's draws and costs its clustering: the union of a moving
+ * scene's ids is up to twice one frame's set), so they render each frame
+ * with its own traced set: under a per-frame method, frame n's image
+ * depends on n and the parameters only, never on the range it was
+ * rendered in (--frames 3:3 gives --frames 0:39's frame 3 byte for byte).
+ * The farm's frame-range tasks rely on that (farm.h; checked by
+ * tests/test_farm_frames.c): anything else computed over the range (a
+ * particle start shared by the frames) must be range-independent for
+ * the per-frame methods too, or the farm's images depend on its split.
  *
  * The particles of an animation start from a frame fixed over the range
  * (vpl.h, lm_vpl_anchor; frames.c poses every frame once for it): the
