@@ -18,6 +18,7 @@
  * so a job ends done once even if a slow worker was presumed dead.
  */
 #include "farm.h"
+#include "farm_frames.h"
 #include "farm_split.h"
 #include "image.h"
 #include "jobs.h"
@@ -79,6 +80,7 @@ static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char
 	char key[96];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
+	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 }
 
@@ -178,6 +180,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	reply_free(r);
 	if (split)
 		lmd_farm_split_cleanup(&w->r, id, split->parts);
+	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 	ack(w, entry);
 	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
@@ -204,17 +207,70 @@ static void part_estimate(struct lmd_farm_worker *w, struct lmd_farm_split *spli
 #endif
 }
 
+/* A frames job's frames stored as they come (fr); in the test build, a
+ * frame task 1 of a job with seed 51966 kills its worker once its first
+ * frame is stored final, on its first delivery (a worker lost mid-task). */
+static void frames_push(struct lmd_farm_worker *w, struct lmd_farm_frames *fr,
+			struct lmd_job *j, long long deliveries)
+{
+	lmd_farm_frames_push(fr, &w->r, j);
+#ifdef LM_TEST_HOOKS
+	if (j->spec.params.seed == 51966 && fr->task == 1 && deliveries == 1 && fr->finals >= 1)
+		kill(getpid(), SIGKILL);
+#else
+	(void)deliveries;
+#endif
+}
+
+/* A frame task's end: done (the last task ends the job), or the job ends
+ * failed or cancelled with it.  Then XACKs. */
+static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_job *j,
+		     struct lmd_farm_frames *fr)
+{
+	pthread_mutex_lock(&j->mu);
+	enum lmd_job_state s = j->state;
+	char error[512];
+	snprintf(error, sizeof(error), "%s", j->error);
+	struct lm_render_stats st = j->stats;
+	pthread_mutex_unlock(&j->mu);
+	int rc = 0;
+	if (s == LMD_DONE) {
+		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0)
+			return; /* Redis refused: left pending */
+	} else {
+		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error);
+	}
+	ack(w, entry);
+	if (rc == 2) {
+		atomic_fetch_add(&w->done, 1);
+		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
+	} else if (s != LMD_DONE) {
+		atomic_fetch_add(&w->failed, 1);
+	}
+	lmd_log(LMD_LOG_INFO, "farm frame task ended", "job=%s task=%d frames=%d..%d state=%s "
+		"job_ended=%d", fr->id, fr->task, fr->t_first, fr->t_first + fr->t_count - 1,
+		lmd_job_state_name(s), rc == 2);
+}
+
 /* Renders job id of entry here (split: a plan call or a part of a split
- * job, else NULL); stores everything, then XACKs.  Returns with the entry
+ * job, else NULL; fr: a frames job's frames, a task of them or all, else
+ * NULL); stores everything, then XACKs.  Returns with the entry
  * unacknowledged when stopping. */
 static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		   const struct lm_jobspec *spec0, unsigned long long base,
-		   struct lmd_farm_split *split, long long deliveries)
+		   struct lmd_farm_split *split, struct lmd_farm_frames *fr, long long deliveries)
 {
 	struct lm_jobspec spec = *spec0;
 	spec.params.split = split ? &split->ls : NULL;
+	int task = fr && fr->task >= 0;
+	if (task) { /* the task's frames, as a frames job of its own */
+		spec.frames = 1;
+		spec.params.frame_start = fr->t_first;
+		spec.params.frame_end = fr->t_first + fr->t_count - 1;
+		spec.params.frame_end_set = 1;
+	}
 	struct lmd_job *j = lmd_jobs_add_as(w->c.jobs, &spec, id);
-	int part = split && split->part >= 0;
+	int part = split && split->part >= 0, sub = part || task;
 	if (!j)
 		return;
 	if (lmd_queue_push(w->c.queue, j)) {
@@ -225,21 +281,24 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	if (part)
 		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s part_worker:%d %s", id, split->part,
 					 w->me));
+	else if (task)
+		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s task_worker:%d %s", id, fr->task,
+					 w->me));
 	else
 		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s state running stage load progress 0 "
 						"worker %s error %s",
 					 id, w->me, ""));
-	if (split)
+	if (split || task)
 		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:job:%s %s 1", id,
-					 part ? "part_renders" : "plan_renders"));
+					 task ? "task_renders" : part ? "part_renders" : "plan_renders"));
 	publish(w, id);
-	lmd_log(LMD_LOG_INFO, "farm job taken", "job=%s entry=%s worker=%s part=%d", id, entry,
-		w->me, split ? split->part : -2);
+	lmd_log(LMD_LOG_INFO, "farm job taken", "job=%s entry=%s worker=%s part=%d task=%d", id,
+		entry, w->me, split ? split->part : -2, fr ? fr->task : -2);
 	double claim = w->c.claim_after > 0 ? w->c.claim_after : 30, last_claim = lm_now();
 	uint64_t seq = 0, last_v = 0;
 	char stage[16] = "";
 	double progress = -1;
-	int stopped = 0;
+	int stopped = 0, exposure_sent = 0;
 	for (;;) {
 		seq = lmd_job_wait_change(j, seq, 0.25);
 		if (atomic_load(&w->stop) && !stopped) {
@@ -260,23 +319,27 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		struct lmd_frame *f = lmd_job_frame(j);
 		/* a part's last estimate comes just before its end: kept */
 		int keep = !fin || (part && !split->reduced && j->state == LMD_DONE);
+		if (f && !exposure_sent && !isnan(f->exposure)) { /* before the image: see queue_redis.c */
+			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s exposure %.9g", id,
+						 (double)f->exposure));
+			exposure_sent = 1;
+		}
 		if (f && f->version > last_v && keep) {
-			if (!last_v && !isnan(f->exposure)) /* before the image: see queue_redis.c */
-				reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s exposure %.9g", id,
-							 (double)f->exposure));
 			if (part) /* the part's share done: its progress in "columns" */
 				part_estimate(w, split, j, f->img,
 					      fin ? 1.0 : strcmp(stage, "columns") ? 0 : progress,
 					      deliveries);
-			else
+			else if (!fr) /* a frames job's images go by frame */
 				store_image(w, id, f->img, base + f->version);
 			last_v = f->version;
 			changed = 1;
 		}
 		lmd_frame_put(f);
+		if (fr) /* after the exposure: the api node encodes with it */
+			frames_push(w, fr, j, deliveries);
 		if (fin)
 			break;
-		if (changed && !part) {
+		if (changed && !sub) {
 			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s stage %s progress %.6f", id,
 						 stage, progress));
 			publish(w, id);
@@ -286,9 +349,12 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			reply_free(lmd_redis_cmd(&w->r, "XCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
 							" %s 0 %s JUSTID",
 						 w->me, entry));
-			redisReply *c = lmd_redis_cmd(&w->r, "HGET lm:job:%s cancel", id);
-			if (str_of(c) && !strcmp(c->str, "1"))
-				lmd_job_cancel(j);
+			redisReply *c = lmd_redis_cmd(&w->r, "HMGET lm:job:%s cancel state", id);
+			if (c && c->type == REDIS_REPLY_ARRAY && c->elements == 2 &&
+			    ((str_of(c->element[0]) && !strcmp(c->element[0]->str, "1")) ||
+			     (task && str_of(c->element[1]) && (!strcmp(c->element[1]->str, "failed") ||
+			      !strcmp(c->element[1]->str, "cancelled")))))
+				lmd_job_cancel(j); /* a task of a job that ended: no use going on */
 			reply_free(c);
 			last_claim = lm_now();
 		}
@@ -308,6 +374,13 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		}
 		goto out;
 	}
+	if (task) {
+		frames_push(w, fr, j, deliveries); /* the last frames */
+		task_end(w, entry, j, fr);
+		goto out;
+	}
+	if (fr)
+		frames_push(w, fr, j, deliveries);
 	if (done && part && !split->reduced) { /* other parts still to come */
 		ack(w, entry);
 		lmd_log(LMD_LOG_INFO, "farm split part done", "job=%s part=%d", id, split->part);
@@ -352,30 +425,57 @@ out:
 	return rc;
 }
 
-/* A job entry (part < 0) or a split job's part entry: decides whether
- * to render it, and how. */
-static void handle(struct lmd_farm_worker *w, const char *entry, const char *id, int part)
+/* A frames job of a per-frame method whose range makes several tasks:
+ * its tasks queued (farm_frames.h), 1; 0 when it renders whole; -1 with
+ * err set when its range is not the scene's. */
+static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct lm_jobspec *js,
+			char *err, size_t errlen)
+{
+	int first, count, per, tasks;
+	if (!js->frames || js->params.method == LM_METHOD_TENSOR)
+		return 0;
+	struct lmd_scene_ref *ref = lmd_scenes_acquire(w->c.scenes, js->scene, err, errlen);
+	if (!ref)
+		return -1;
+	int rc = lmd_farm_frames_plan(js, lmd_scene_ref_scene(ref), &first, &count, &per, &tasks,
+				      err, errlen);
+	lmd_scenes_release(w->c.scenes, ref);
+	if (rc == 1 && lmd_farm_frames_queue(&w->r, id, first, count, per, tasks) >= 0) {
+		publish(w, id);
+		lmd_log(LMD_LOG_INFO, "farm frames job queued as tasks", "job=%s frames=%d..%d "
+			"tasks=%d frames_per_task=%d", id, first, first + count - 1, tasks, per);
+	}
+	return rc;
+}
+
+/* A job entry (part < 0, task < 0), a split job's part entry or a
+ * frames job's task entry: decides whether to render it, and how. */
+static void handle(struct lmd_farm_worker *w, const char *entry, const char *id, int part,
+		   int task)
 {
 	atomic_fetch_add(&w->taken, 1);
 	redisReply *r = lmd_redis_cmd(&w->r, "HMGET lm:job:%s state cancel spec version wire "
-					     "planned parts",
+					     "planned parts tasks",
 				      id);
 	if (!r)
 		return; /* stopping */
-	const char *state = r->type == REDIS_REPLY_ARRAY && r->elements == 7
+	const char *state = r->type == REDIS_REPLY_ARRAY && r->elements == 8
 				    ? str_of(r->element[0]) : NULL;
 	char wire[64];
 	lmd_farm_wire(wire, sizeof(wire));
 	if (!state || !strcmp(state, "done") || !strcmp(state, "failed") ||
-	    !strcmp(state, "cancelled") || (part < 0 && str_of(r->element[5]))) {
-		/* gone, finished already, or split already (its parts are on
-		 * the stream): never rendered twice */
+	    !strcmp(state, "cancelled") ||
+	    (part < 0 && task < 0 && (str_of(r->element[5]) || str_of(r->element[7])))) {
+		/* gone, finished already, or split already (its parts or
+		 * tasks are on the stream): never rendered twice */
 		ack(w, entry);
 		goto out;
 	}
 	char dfield[32] = "deliveries";
 	if (part >= 0)
 		snprintf(dfield, sizeof(dfield), "deliveries:%d", part);
+	else if (task >= 0)
+		snprintf(dfield, sizeof(dfield), "tdeliveries:%d", task);
 	redisReply *d = lmd_redis_cmd(&w->r, "HINCRBY lm:job:%s %s 1", id, dfield);
 	long long n = d && d->type == REDIS_REPLY_INTEGER ? d->integer : 0;
 	reply_free(d);
@@ -388,6 +488,8 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 		char why[200], what[32] = "";
 		if (part >= 0)
 			snprintf(what, sizeof(what), "split part %d ", part);
+		else if (task >= 0)
+			snprintf(what, sizeof(what), "frame task %d ", task);
 		snprintf(why, sizeof(why),
 			 "%sdelivered %lld times, over --max-deliveries %d (its workers kept dying)",
 			 what, n, max);
@@ -403,12 +505,16 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 			 "worker's %s): run the same build on every node",
 			 str_of(r->element[4]) ? r->element[4]->str : "none", wire);
 		end_unrendered(w, id, "failed", why);
+	} else if (task >= 0 && !str_of(r->element[7])) {
+		end_unrendered(w, id, "failed", "a frame task entry of a job that is not split into "
+			       "frame tasks");
 	} else if (part >= 0 && (parts < 2 || parts > LM_SPLIT_MAX || part >= parts)) {
 		end_unrendered(w, id, "failed", "a split part entry of a job that is not split");
 	} else {
 		struct lm_jobspec js;
 		struct lmd_farm_split split;
 		char err[600];
+		int rc;
 		memcpy(&js, spec, sizeof(js));
 		js.params.split = NULL; /* another process's pointer */
 #ifdef LM_TEST_HOOKS
@@ -423,21 +529,42 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 		}
 		const char *vs = str_of(r->element[3]);
 		unsigned long long base = vs ? strtoull(vs, NULL, 10) : 0;
-		if (part >= 0) {
+		long ttl = (long)(w->c.retention > 1 ? w->c.retention : 1);
+		struct lmd_farm_frames fr;
+		int frames = js.frames || js.params.method == LM_METHOD_TENSOR;
+		if (frames)
+			js.split = 0; /* a frames job's tasks are its frames (farm_frames.h) */
+		if (task >= 0) {
+			if (lmd_farm_frames_task_init(&fr, &w->r, id, task, ttl, err, sizeof(err))) {
+				lmd_farm_frames_release(&fr);
+				end_unrendered(w, id, "failed", err);
+				goto acked;
+			}
+			render(w, entry, id, &js, base, NULL, &fr, n);
+			lmd_farm_frames_release(&fr);
+		} else if (frames && (rc = frames_tasks(w, id, &js, err, sizeof(err))) != 0) {
+			if (rc < 0)
+				end_unrendered(w, id, "failed", err);
+			goto acked; /* its tasks render it */
+		} else if (frames) {
+			lmd_farm_frames_whole_init(&fr, id, ttl);
+			render(w, entry, id, &js, base, NULL, &fr, n);
+			lmd_farm_frames_release(&fr);
+		} else if (part >= 0) {
 			if (lmd_farm_split_part_init(&split, &w->r, id, parts, part, &w->url, &w->stop,
 						     err, sizeof(err))) {
 				lmd_farm_split_release(&split);
 				end_unrendered(w, id, "failed", err);
 				goto acked;
 			}
-			render(w, entry, id, &js, base, &split, n);
+			render(w, entry, id, &js, base, &split, NULL, n);
 			lmd_farm_split_release(&split);
 		} else if (js.split >= 2) {
 			lmd_farm_split_plan_init(&split, id, js.split);
-			render(w, entry, id, &js, base, &split, n);
+			render(w, entry, id, &js, base, &split, NULL, n);
 			lmd_farm_split_release(&split);
 		} else {
-			render(w, entry, id, &js, base, NULL, n);
+			render(w, entry, id, &js, base, NULL, NULL, n);
 		}
 		goto out;
 	}
@@ -450,11 +577,12 @@ out:
 }
 
 /* The first entry of a list [[id, [k, v, ...]], ...]: its stream id, its
- * field id and its field part (-1 when absent); 0 when the list is empty. */
+ * field id and its fields part and task (-1 when absent); 0 when the list
+ * is empty. */
 static int first_entry(const redisReply *list, char *entry, size_t elen, char *id, size_t idlen,
-		       int *part)
+		       int *part, int *task)
 {
-	*part = -1;
+	*part = *task = -1;
 	if (!list || list->type != REDIS_REPLY_ARRAY || !list->elements)
 		return 0;
 	const redisReply *e = list->element[0];
@@ -471,6 +599,8 @@ static int first_entry(const redisReply *list, char *entry, size_t elen, char *i
 				snprintf(id, idlen, "%s", kv->element[i + 1]->str);
 			else if (!strcmp(kv->element[i]->str, "part"))
 				*part = atoi(kv->element[i + 1]->str);
+			else if (!strcmp(kv->element[i]->str, "task"))
+				*task = atoi(kv->element[i + 1]->str);
 		}
 	return 1;
 }
@@ -480,7 +610,7 @@ static void *take_main(void *arg)
 	struct lmd_farm_worker *w = arg;
 	long long idle_ms = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
 	char entry[64], id[64];
-	int part = -1;
+	int part = -1, task = -1;
 	while (!atomic_load(&w->stop)) {
 		int got = 0;
 		redisReply *r = lmd_redis_cmd(&w->r, "XAUTOCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
@@ -489,7 +619,8 @@ static void *take_main(void *arg)
 		if (!r)
 			break;
 		if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 &&
-		    first_entry(r->element[1], entry, sizeof(entry), id, sizeof(id), &part)) {
+		    first_entry(r->element[1], entry, sizeof(entry), id, sizeof(id), &part,
+				&task)) {
 			got = 1;
 			atomic_fetch_add(&w->claims, 1);
 			lmd_log(LMD_LOG_INFO, "farm entry taken over", "entry=%s job=%s", entry, id);
@@ -507,13 +638,13 @@ static void *take_main(void *arg)
 			if (r->type == REDIS_REPLY_ARRAY && r->elements == 1 &&
 			    r->element[0]->type == REDIS_REPLY_ARRAY && r->element[0]->elements == 2)
 				got = first_entry(r->element[0]->element[1], entry, sizeof(entry), id,
-						  sizeof(id), &part);
+						  sizeof(id), &part, &task);
 			else if (r->type == REDIS_REPLY_ERROR)
 				lmd_redis_backoff(4); /* NOGROUP after a restart: made above */
 			reply_free(r);
 		}
 		if (got && id[0])
-			handle(w, entry, id, part);
+			handle(w, entry, id, part, task);
 		else if (got) /* an entry with no job id: nothing to render */
 			ack(w, entry);
 	}

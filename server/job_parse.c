@@ -134,7 +134,7 @@ static int set_word(struct lm_jobspec *out, const char *key, json_t *v, char *ms
 }
 
 /* One member of the body into out: a numeric field of the table,
- * split, default_light, or a word field.  0, or -1 with the message in
+ * split, frames_per_task, default_light, or a word field.  0, or -1 with the message in
  * msg. */
 static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *msg,
 		     size_t msglen)
@@ -158,6 +158,16 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 			return -1;
 		}
 		out->split = (int)json_integer_value(v);
+		return 0;
+	}
+	if (!strcmp(key, "frames_per_task")) {
+		if (!json_is_integer(v) || json_integer_value(v) < 1 ||
+		    json_integer_value(v) > 100000) {
+			snprintf(msg, msglen, "frames_per_task: expected an integer 1..100000 (frames "
+				 "in each of the farm's tasks of a frames job)");
+			return -1;
+		}
+		out->frames_per_task = (int)json_integer_value(v);
 		return 0;
 	}
 	if (!strcmp(key, "default_light")) {
@@ -293,6 +303,12 @@ json_t *lm_jobspec_describe(void)
 				      "the farm: render the columns in this many parts on any workers "
 				      "(mrcs, importance, reference with raytrace and one pass; the "
 				      "same image)"));
+	json_object_set_new(c, "frames_per_task",
+			    json_pack("{s:s, s:i, s:i, s:i, s:s}", "type", "int", "default", 1, "min", 1,
+				      "max", 100000, "help",
+				      "the farm: a frames job of a per-frame method goes to the "
+				      "workers as tasks of this many frames (the same images; a "
+				      "tensor job is one task)"));
 	json_object_set_new(c, "exposure", describe_field("exposure", NULL));
 	json_decref(d);
 	d = NULL;

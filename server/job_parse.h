@@ -39,6 +39,11 @@ struct lm_jobspec {
 					 * this many parts on any workers (split.h);
 					 * 0 or 1: whole.  Elsewhere it renders whole,
 					 * which is the same image. */
+	int frames_per_task;            /* "frames_per_task": the farm renders a frames
+					 * job of a per-frame method as tasks of this
+					 * many frames on any workers (farm_frames.h);
+					 * 0: the farm's default (1).  Elsewhere the
+					 * range renders as one job: the same images. */
 };
 
 /* Parses body[0..len).  Returns 0, or -EINVAL with field set to the

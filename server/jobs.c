@@ -488,6 +488,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 	}
 	if (j->spec.split > 1)
 		json_object_set_new(params, "split", json_integer(j->spec.split));
+	if (j->spec.frames_per_task > 0)
+		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
 	if (j->spec.default_light)
 		json_object_set_new(o, "default_light", json_true());
 	json_t *tl = json_array();

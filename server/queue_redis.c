@@ -10,6 +10,7 @@
  * disconnected are not missed.
  */
 #include "farm.h"
+#include "farm_frames.h"
 #include "image.h"
 #include "jobs.h"
 #include "log.h"
@@ -25,6 +26,7 @@
 struct seen {
 	char id[32];
 	unsigned long long version;
+	unsigned long long *fv;     /* a frames job's frame versions applied, or NULL */
 };
 
 struct rq {
@@ -56,6 +58,7 @@ static struct seen *seen_of(struct rq *q, const char *id)
 	struct seen *s = &q->seen[q->nseen++];
 	snprintf(s->id, sizeof(s->id), "%s", id);
 	s->version = 0;
+	s->fv = NULL;
 	return s;
 }
 
@@ -66,6 +69,7 @@ static void seen_drop(struct rq *q, const char *id)
 {
 	for (size_t i = 0; i < q->nseen; i++)
 		if (!strcmp(q->seen[i].id, id)) {
+			free(q->seen[i].fv);
 			q->seen[i] = q->seen[--q->nseen];
 			return;
 		}
@@ -92,9 +96,9 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 	lmd_farm_wire(wire, sizeof(wire));
 	redisReply *r = lmd_redis_cmd(c,
 				      "HMGET lm:job:%s spec state stage progress error version stats "
-				      "wire exposure",
+				      "wire exposure frames",
 				      id);
-	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 9)
+	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 10)
 		goto out;
 	redisReply **e = r->element;
 	const char *state_s = str_of(e[1]);
@@ -139,7 +143,10 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 	if (str_of(e[8])) /* the scene's, resolved by the worker */
 		lmd_job_exposure(j, strtof(e[8]->str, NULL));
 	struct seen *sn = seen_of(q, id);
-	if (sn && v > sn->version) {
+	const char *frames = str_of(e[9]);
+	if (sn && frames) /* a frames job: every frame (farm_frames.h); the main image follows */
+		lmd_farm_frames_mirror(c, id, j, frames, &sn->fv);
+	else if (sn && v > sn->version) {
 		redisReply *f = lmd_redis_cmd(c, "GET lm:job:%s:f32", id);
 		if (f && f->type == REDIS_REPLY_STRING && f->len >= 8) {
 			int32_t wh[2];
@@ -388,6 +395,8 @@ static void rq_destroy(void *impl)
 	lmd_redis_close(&q->rd);
 	pthread_mutex_destroy(&q->mu);
 	pthread_mutex_destroy(&q->sync_mu);
+	for (size_t i = 0; i < q->nseen; i++)
+		free(q->seen[i].fv);
 	free(q->seen);
 	free(q);
 }
