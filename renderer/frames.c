@@ -45,6 +45,7 @@ struct frames {
 	const struct lm_scene *rest;
 	struct lm_render_params p;  /* resolved */
 	int first, count;
+	int a_first, a_count;       /* the frames the particles' start is fixed over */
 	struct lm_vpl_set **vsets;  /* count, aligned */
 	size_t nvpls;
 	/* the particles' start frame over the animation (vpl.h) */
@@ -234,7 +235,7 @@ static void anchor_light(struct frames *f, const float *wk, float floor_y,
 {
 	float a[3] = { 0, 0, 0 }, up_min = 1;
 	memset(d, 0, sizeof(*d));
-	for (int i = 0; i < f->count; i++) {
+	for (int i = 0; i < f->a_count; i++) {
 		if (!(lm_dot(wk + 3 * i, wk + 3 * i) > 0))
 			return;
 		for (int q = 0; q < 3; q++)
@@ -251,7 +252,7 @@ static void anchor_light(struct frames *f, const float *wk, float floor_y,
 		h = f->anchor.centre[1] - floor_y;
 	}
 	float rad = 0, csum = 0;
-	for (int i = 0; i < f->count; i++) {
+	for (int i = 0; i < f->a_count; i++) {
 		float cw = lm_dot(a, wk + 3 * i);
 		if (!(cw >= ANCHOR_MIN_COS))
 			return;
@@ -261,7 +262,7 @@ static void anchor_light(struct frames *f, const float *wk, float floor_y,
 	memcpy(d->axis, a, sizeof(a));
 	d->offset = h;
 	d->radius = rad;
-	d->cos_sel = csum / f->count;
+	d->cos_sel = csum / f->a_count;
 }
 
 /* Poses every frame once for the union of their bounds and their
@@ -274,13 +275,18 @@ static int frames_anchor(struct frames *f)
 	float lo[3] = { INFINITY, INFINITY, INFINITY }, hi[3] = { -INFINITY, -INFINITY, -INFINITY };
 	if (!rest->anim)
 		return 0;
-	float *w = calloc(nd * (size_t)f->count * 3 + 1, sizeof(float));
+	/* the tensor's over its range; a per-frame method's over the whole
+	 * animation, so that a frame's VPLs do not depend on the range
+	 * (frames.h) */
+	f->a_first = f->p.method == LM_METHOD_TENSOR ? f->first : 0;
+	f->a_count = f->p.method == LM_METHOD_TENSOR ? f->count : rest->anim->frames;
+	float *w = calloc(nd * (size_t)f->a_count * 3 + 1, sizeof(float));
 	if (!w || !(f->dir = calloc(nd, sizeof(*f->dir)))) {
 		free(w);
 		return -ENOMEM;
 	}
-	for (int i = 0; i < f->count; i++) {
-		float t = lm_anim_frame_time(rest->anim, f->first + i);
+	for (int i = 0; i < f->a_count; i++) {
+		float t = lm_anim_frame_time(rest->anim, f->a_first + i);
 		if (lm_anim_pose(rest->anim, rest, t, &f->frame, f->err, f->errlen)) {
 			free(w);
 			return -EINVAL;
@@ -291,7 +297,7 @@ static int frames_anchor(struct frames *f)
 			hi[q] = fmaxf(hi[q], s->bounds_max[q]);
 		}
 		for (size_t k = 0; k < nd; k++)
-			light_towards(f, s, k, w + 3 * (k * (size_t)f->count + (size_t)i));
+			light_towards(f, s, k, w + 3 * (k * (size_t)f->a_count + (size_t)i));
 	}
 	float dg[3];
 	for (int q = 0; q < 3; q++) {
@@ -302,7 +308,7 @@ static int frames_anchor(struct frames *f)
 	if (!(f->anchor.radius > 0))
 		f->anchor.radius = 1;
 	for (size_t k = 0; k < nd; k++)
-		anchor_light(f, w + 3 * k * (size_t)f->count, lo[1], &f->dir[k]);
+		anchor_light(f, w + 3 * k * (size_t)f->a_count, lo[1], &f->dir[k]);
 	f->anchor.dir = f->dir;
 	f->anchor.ndir = nd;
 	free(w);
