@@ -61,7 +61,8 @@ int lmd_farm_frames_plan(const struct lm_jobspec *js, const struct lm_scene *sc,
 	if (lm_frames_range(sc, &js->params, first, &last, err, errlen))
 		return -1;
 	*count = last - *first + 1;
-	*per = js->frames_per_task > 0 ? js->frames_per_task : LMD_FARM_FRAMES_PER_TASK;
+	*per = js->frames_per_task > 0 ? js->frames_per_task
+				       : (*count + LMD_FARM_FRAMES_TASKS - 1) / LMD_FARM_FRAMES_TASKS;
 	*tasks = (*count + *per - 1) / *per;
 	return *tasks >= 2;
 }

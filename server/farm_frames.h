@@ -4,8 +4,8 @@
  *
  * A frames job (frame_start/frame_end named, or method tensor: jobs.h,
  * "animation frames") of a per-frame method (every method but tensor)
- * whose range holds more than frames_per_task frames (the job field; 0:
- * LMD_FARM_FRAMES_PER_TASK) becomes tasks: the worker that takes the job's
+ * whose range makes more than one task of frames_per_task frames (the job
+ * field; unset: LMD_FARM_FRAMES_TASKS tasks) becomes tasks: the worker that takes the job's
  * entry resolves the range on the scene and, in one script that runs
  * once per job (the hash's `tasks`), sets `frames` ("FIRST COUNT"),
  * `frames_per_task`, `tasks` and the state running, and XADDs one entry
@@ -58,11 +58,16 @@ struct lm_render_stats;
 struct lm_scene;
 struct lmd_job;
 
-/* frames_per_task when the job names none: a frame's task costs a stream
- * entry and a local job (milliseconds), far below any frame's render, and
- * one frame per task balances the workers best and loses least to a dead
- * worker. */
-#define LMD_FARM_FRAMES_PER_TASK 1
+/* frames_per_task when the job names none: the range in this many tasks
+ * (ceil(count / LMD_FARM_FRAMES_TASKS) frames each).  A task's own cost
+ * is a stream entry, a local job and, for the particles' start fixed
+ * over the whole animation (frames.c), one pose of every frame of the
+ * scene (anim: 0.2 s, temple_anim: about 2.5 s on this machine), so one
+ * frame a task would pay that per frame; 8 tasks keep that to a few
+ * poses a frame of the range while still spreading over several workers
+ * and re-rendering at most an eighth after a lost worker.  (The workers
+ * are not counted: a dead worker's consumer stays in the group.) */
+#define LMD_FARM_FRAMES_TASKS 8
 
 struct lmd_farm_frames {
 	char id[32];

@@ -304,8 +304,8 @@ json_t *lm_jobspec_describe(void)
 				      "(mrcs, importance, reference with raytrace and one pass; the "
 				      "same image)"));
 	json_object_set_new(c, "frames_per_task",
-			    json_pack("{s:s, s:i, s:i, s:i, s:s}", "type", "int", "default", 1, "min", 1,
-				      "max", 100000, "help",
+			    json_pack("{s:s, s:n, s:i, s:i, s:s, s:s}", "type", "int", "default", "min", 1,
+				      "max", 100000, "default_text", "the range in 8 tasks", "help",
 				      "the farm: a frames job of a per-frame method goes to the "
 				      "workers as tasks of this many frames (the same images; a "
 				      "tensor job is one task)"));

@@ -42,7 +42,7 @@ struct lm_jobspec {
 	int frames_per_task;            /* "frames_per_task": the farm renders a frames
 					 * job of a per-frame method as tasks of this
 					 * many frames on any workers (farm_frames.h);
-					 * 0: the farm's default (1).  Elsewhere the
+					 * 0: the range in 8 tasks.  Elsewhere the
 					 * range renders as one job: the same images. */
 };
 

@@ -7,6 +7,7 @@
  */
 #include "daemon_client.h"
 #include "frames.h"
+#include "../server/job_parse.h"
 #include "scene.h"
 
 #include <hiredis/hiredis.h>
@@ -420,4 +421,26 @@ LM_TEST(farm_frames_tensor_one_task)
 	LM_CHECK(xlen(&f) == 0, "the stream holds %lld entries", xlen(&f));
 	farm_stop(&f);
 	free(why);
+}
+
+/* "frames_per_task": an integer 1..100000, refused otherwise with the
+ * field named; kept in the spec. */
+LM_TEST(farm_frames_per_task_field)
+{
+	const char *bad[] = { "0", "-1", "100001", "2.5", "\"4\"", "true" };
+	char body[256], field[64], err[256];
+	struct lm_jobspec js;
+	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
+		snprintf(body, sizeof(body), "{\"scene\":\"anim\",\"frames_per_task\":%s}", bad[i]);
+		LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+					  sizeof(err)) == -EINVAL,
+			 "frames_per_task %s accepted", bad[i]);
+		LM_CHECK(!strcmp(field, "frames_per_task") &&
+				 strstr(err, "frames_per_task: expected an integer 1..100000"),
+			 "frames_per_task %s: field '%s', error '%s'", bad[i], field, err);
+	}
+	snprintf(body, sizeof(body), "{\"scene\":\"anim\",\"frame_end\":9,\"frames_per_task\":3}");
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+				  sizeof(err)) == 0 && js.frames_per_task == 3 && js.frames,
+		 "frames_per_task 3: %s", err);
 }
