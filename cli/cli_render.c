@@ -580,6 +580,11 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 							  : json_null());
 	if (st->stopped_by[0])
 		json_object_set_new(j, "stopped_by", json_string(st->stopped_by));
+	if (st->budget_clusterings > 0) /* the automatic budget's pilot (budget.h) */
+		json_object_set_new(j, "budget",
+				    json_pack("{s:f, s:i, s:I}", "pass_error", st->budget_pass_error,
+					      "clusterings", st->budget_clusterings, "columns",
+					      (json_int_t)st->clusters));
 	if (r->p.method == LM_METHOD_LIGHTCUTS)
 		json_object_set_new(j, "lightcuts",
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", st->cut_mean,

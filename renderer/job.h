@@ -195,5 +195,11 @@ int lm_job_error_init(struct lm_job *j);
 void lm_job_error_free(struct lm_job *j);
 void lm_job_error_pass(struct lm_job *j, float scale);
 int lm_job_error_reached(const struct lm_job *j);
+/* The stop rule's terms, for the budget that aims at it (budget.c): the
+ * passes before a target may stop a render, and the factor the estimate
+ * is multiplied by before it is compared with the target after `passes`
+ * (>= 2) passes. */
+#define LM_TARGET_MIN_PASSES 4
+double lm_job_error_margin(int passes);
 
 #endif

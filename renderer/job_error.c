@@ -11,10 +11,9 @@
 #include <errno.h>
 #include <math.h>
 
-/* Passes before target_error may stop a render: the estimate from 2 or 3
- * passes is itself too noisy to stop on (its spread: bench/TUNING.md,
- * "Error estimate"). */
-#define TARGET_MIN_PASSES 4
+/* LM_TARGET_MIN_PASSES (job.h), the passes before target_error may stop
+ * a render: the estimate from 2 or 3 passes is itself too noisy to stop on
+ * (its spread: bench/TUNING.md, "Error estimate"). */
 /* Stopping at the first pass whose estimate is under the target picks the
  * passes whose estimate happens to read low: the true error is then over
  * the target about half the time.  So the estimate must be under the
@@ -53,7 +52,12 @@ void lm_job_error_pass(struct lm_job *j, float scale)
 int lm_job_error_reached(const struct lm_job *j)
 {
 	double e = j->stats->estimated_error;
-	if (j->params->target_error <= 0 || j->est.passes < TARGET_MIN_PASSES || e < 0)
+	if (j->params->target_error <= 0 || j->est.passes < LM_TARGET_MIN_PASSES || e < 0)
 		return 0;
-	return e * (1 + TARGET_MARGIN / sqrt(j->est.passes - 1.0)) < j->params->target_error;
+	return e * lm_job_error_margin(j->est.passes) < j->params->target_error;
+}
+
+double lm_job_error_margin(int passes)
+{
+	return 1 + TARGET_MARGIN / sqrt(passes > 1 ? passes - 1.0 : 1.0);
 }

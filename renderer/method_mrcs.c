@@ -24,6 +24,7 @@
  *      clustering is what they buy; reusing it keeps every pass at the
  *      price of its columns.
  */
+#include "budget.h"
 #include "cluster.h"
 #include "method_local.h"
 #include "mrcs_probe.h"
@@ -86,6 +87,23 @@ out:
 	return rc;
 }
 
+/* The clustering call (budget.h's re-clustering too). */
+struct mrcs_cluster {
+	struct lm_job *j;
+	const float *reduced, *power;
+	size_t dim;
+};
+
+static int mrcs_cluster(void *ud, size_t columns, struct lm_clustering *out)
+{
+	const struct mrcs_cluster *m = ud;
+	struct lm_job *j = m->j;
+	struct lm_cluster_poll poll = { poll_clustering, j };
+	return lm_cluster_mrcs_poll(m->reduced, j->vset->count, m->dim, columns, m->power, NULL,
+				    j->params->seed, j->params->threads, j->progress ? &poll : NULL,
+				    out, j->err, j->errlen);
+}
+
 /* One pass: a representative per cluster, drawn from the pass's seed,
  * rendered as weighted columns. */
 struct mrcs_pass {
@@ -113,6 +131,7 @@ int lm_method_mrcs(struct lm_job *j)
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
+	struct lm_budget_holdout ho = LM_BUDGET_HOLDOUT_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
 	float *power = lm_job_vpl_powers(j), *reduced = NULL, *w = NULL;
 	uint32_t *rep = NULL;
@@ -143,6 +162,9 @@ int lm_method_mrcs(struct lm_job *j)
 		lm_mrcs_probe_zero_sketch(reduced, n, dim, 3 * R, p->threads);
 		if ((rc = lm_job_explore_stride(j, pix, R, reduced, dim)) != 0)
 			goto out;
+		if (p->budget_auto &&
+		    (rc = lm_budget_holdout(j, lm_budget_holdout_count(R), &ho)) != 0)
+			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
 	if ((rc = lm_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
@@ -158,10 +180,12 @@ int lm_method_mrcs(struct lm_job *j)
 	}
 	/* With no valid row pixel (a black image) every column is zero-norm
 	 * and the clustering falls back to power. */
-	struct lm_cluster_poll poll = { poll_clustering, j };
-	rc = lm_cluster_mrcs_poll(reduced, n, dim, (size_t)p->columns, power, NULL, p->seed,
-				  p->threads, j->progress ? &poll : NULL, &cl, j->err, j->errlen);
-	if (rc)
+	struct mrcs_cluster mc = { j, reduced, power, dim };
+	double tc = lm_now();
+	if ((rc = mrcs_cluster(&mc, (size_t)p->columns, &cl)) != 0)
+		goto out;
+	if (ho.h && (rc = lm_budget_pilot(j, &ho, reduced, dim, power, lm_now() - tc, mrcs_cluster,
+					  &mc, &cl)) != 0)
 		goto out;
 	j->stats->t_clustering = lm_now() - t;
 	j->stats->clusters = cl.nclusters;
@@ -178,6 +202,7 @@ oom:
 	rc = -ENOMEM;
 out:
 	lm_clustering_release(&cl);
+	lm_budget_holdout_free(&ho);
 	free(pix);
 	free(power);
 	lm_scratch_free(reduced);

@@ -102,6 +102,9 @@ struct lm_render_params {
 				    * only), not the default; lm_param_set sets it */
 	int cut_error_set;         /* non-zero: a cut_error of 0 is meant (every leaf),
 				    * not the default; lm_param_set sets it */
+	int budget_auto;           /* set by lm_budget_auto where it picked the
+				    * columns for target_error: mrcs then measures
+				    * the scene and may change them (budget.h) */
 	double target_error;       /* mrcs, importance, lightslice: add passes until
 				    * the estimated relative RMS error (estimate.h)
 				    * is below this, or time_limit or passes end
@@ -147,6 +150,10 @@ struct lm_render_stats {
 	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
 	size_t gather_points, edge_pixels; /* the G-buffer's samples and supersampled pixels */
 	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
+	double budget_pass_error;  /* mrcs, automatic budget: one pass's expected
+				    * relative RMS error at the hold-out rows (budget.h;
+				    * 0: no pilot) */
+	int budget_clusterings;    /* mrcs, automatic budget: clusterings it ran */
 	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
 	size_t cut_max;            /* lightcuts: largest cut */
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */

@@ -7,6 +7,7 @@
 #include "util.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -454,4 +455,121 @@ LM_TEST(estimate_job_with_only_scene_and_target)
 	}
 	json_decref(d);
 	LM_CHECK(with == 3, "%d methods list target_error", with);
+}
+
+/* The automatic budget's rule (budget.c, lm_budget_columns): the columns
+ * whose LM_TARGET_MIN_PASSES passes reach the target, from the pass
+ * error measured at the first guess's columns; kept where re-clustering
+ * would cost more than it saves, and within 4x of the first guess. */
+#include "budget.h"
+#include "job.h"
+
+LM_TEST(budget_columns_rule)
+{
+	const double P = LM_TARGET_MIN_PASSES;
+	/* the pass error whose P passes pass the stop rule, with the slack */
+	struct lm_budget_probe b = { .target = 0.02, .columns = 400, .alpha = 1.0,
+				     .t_cluster = 0.1, .t_column = 0.01 };
+	size_t c0 = lm_budget_columns(&b);
+	LM_CHECK(c0 == 400, "no measured error: %zu columns, not the first guess", c0);
+	b.pass_error = 0.02 * sqrt(P) / lm_job_error_margin(LM_TARGET_MIN_PASSES);
+	size_t at = lm_budget_columns(&b);
+	LM_CHECK(at > 400 && at < 520, "error at the stop rule's threshold: %zu columns", at);
+	/* twice the error: about twice the columns with alpha 1 */
+	b.pass_error *= 2;
+	size_t more = lm_budget_columns(&b);
+	LM_CHECK(more > 1.9 * at && more < 2.1 * at, "twice the error: %zu vs %zu", more, at);
+	/* alpha 2: the square root of that ratio */
+	b.alpha = 2.0;
+	size_t sq = lm_budget_columns(&b);
+	LM_CHECK(fabs((double)sq - sqrt(400.0 * more)) < 3, "alpha 2: %zu vs %.0f", sq,
+		 sqrt(400.0 * more));
+	/* a quarter of the error: fewer columns, when clustering is cheap */
+	b.alpha = 1.0;
+	b.pass_error /= 8;
+	size_t fewer = lm_budget_columns(&b);
+	LM_CHECK(fewer > 0.24 * at && fewer < 0.26 * at, "a quarter of the error: %zu vs %zu",
+		 fewer, at);
+	/* ... but not when the clustering costs more than the columns saved */
+	b.t_cluster = 4 * 400 * b.t_column; /* the columns of 4 first passes */
+	LM_CHECK(lm_budget_columns(&b) == 400, "expensive clustering: %zu", lm_budget_columns(&b));
+	/* far too much error: at most 4x the first guess */
+	b.t_cluster = 0;
+	b.pass_error = 1.0;
+	LM_CHECK(lm_budget_columns(&b) == 1600, "clamped: %zu", lm_budget_columns(&b));
+	/* the first guess marks itself, a given count does not */
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .target_error = 0.02 };
+	struct lm_render_params g = p;
+	g.columns = 300;
+	lm_budget_auto(&p);
+	lm_budget_auto(&g);
+	LM_CHECK(p.budget_auto && p.columns > 0 && !g.budget_auto && g.columns == 300,
+		 "budget_auto %d (%d columns), given %d (%d)", p.budget_auto, p.columns,
+		 g.budget_auto, g.columns);
+}
+
+/* The pilot's pass error (budget.c: the exact variance of one pass at
+ * hold-out rows) predicts the passes' true error: over 10 seeds, the
+ * true error of 4 passes against pass_error / 2, within 30 % in at least
+ * 8; and the pilot picked the columns (the clustering it ran is the
+ * one rendered). */
+static void pilot_predicts(const char *scene, int W, int H, size_t nvpl, double target)
+{
+	char err[512] = "";
+	struct calib_world w;
+	enum { SEEDS = 10 };
+	double ratio[SEEDS];
+	int within = 0;
+	size_t cmin = SIZE_MAX, cmax = 0;
+	LM_CHECK(calib_open(&w, scene, W, H, nvpl, 0, 0, err, sizeof(err)) == 0, "%s: %s", scene,
+		 err);
+	for (int s = 0; s < SEEDS; s++) {
+		struct lm_render_params p = w.p;
+		struct lm_render_stats st;
+		struct lm_image *img = NULL;
+		p.seed = 301 + (uint64_t)s;
+		p.target_error = target;
+		p.passes = LM_TARGET_MIN_PASSES;
+		LM_CHECK(lm_render(w.s, w.b, &p, &img, &st, NULL, NULL, err, sizeof(err)) == 0,
+			 "%s: %s", scene, err);
+		double t = lm_image_rel_rms(img, w.ref);
+		lm_image_free(img);
+		LM_CHECK(st.budget_clusterings >= 1 && st.budget_pass_error > 0 &&
+				 st.passes == LM_TARGET_MIN_PASSES,
+			 "%s seed %d: %d clusterings, pass error %g, %zu passes", scene, s,
+			 st.budget_clusterings, st.budget_pass_error, st.passes);
+		ratio[s] = t / (st.budget_pass_error / sqrt(LM_TARGET_MIN_PASSES));
+		within += fabs(ratio[s] - 1) <= 0.3;
+		cmin = st.clusters < cmin ? st.clusters : cmin;
+		cmax = st.clusters > cmax ? st.clusters : cmax;
+	}
+	qsort(ratio, SEEDS, sizeof(*ratio), cmp_double);
+	LM_NOTE("%s %dx%d, %zu VPLs, target %.3f: %zu..%zu columns; true / predicted (4 passes) min %.3f median %.3f max %.3f; %d of %d within 30 %%",
+		scene, W, H, nvpl, target, cmin, cmax, ratio[0], ratio[SEEDS / 2], ratio[SEEDS - 1],
+		within, SEEDS);
+	LM_CHECK(within >= 8, "%s: %d of %d within 30 %%", scene, within, SEEDS);
+	calib_close(&w);
+}
+
+LM_TEST(budget_pilot_predicts_cornell)
+{
+	pilot_predicts("cornell", 32, 32, 2000, 0.02);
+}
+
+LM_TEST(budget_pilot_predicts_temple)
+{
+	pilot_predicts("temple", 40, 30, 2000, 0.02);
+}
+
+/* target_error with the automatic budget (the pilot's columns): below
+ * the target in true error in at least 9 of 10 seeds, as with a given
+ * budget. */
+LM_TEST(budget_target_error_cornell)
+{
+	target_stops_below("cornell", 32, 32, 2000, 0, 0, 0.02);
+}
+
+LM_TEST(budget_target_error_temple)
+{
+	target_stops_below("temple", 40, 30, 2000, 0, 0, 0.02);
 }
