@@ -20,8 +20,10 @@
  * a joint of a skin that a mesh node uses (skins are not supported),
  * weights on a node without morph targets, a missing sampler, an unknown
  * interpolation, input times not finite and strictly increasing, an
- * output of the wrong type or count, non-finite values, and a bad sparse
- * accessor (sparse ones are read, gltf_mesh.cc).
+ * output of the wrong type or count, non-finite values, a bad sparse
+ * accessor (sparse ones are read, gltf_mesh.cc), and two channels of one
+ * animation on one node and path.  Channels without a sampler or node
+ * are refused before parsing (gltf_check.c).
  *
  * Memory: everything is allocated into s->anim as it is built, so a
  * failure (false with err, or std::bad_alloc) leaves it for lm_scene_free.
@@ -37,6 +39,8 @@ extern "C" {
 #include <cstdlib>
 #include <cstring>
 #include <new>
+#include <set>
+#include <utility>
 
 namespace lm_gltf {
 
@@ -221,6 +225,27 @@ bool loader::anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax)
 	lm_anim_channel &dst = a->channels[a->nchannels++];
 	dst = c; /* owned by a from here */
 	dst.s.values = c_floats(v);
+	return true;
+}
+
+/* Animation ai's channels; two of them on one node and path are refused
+ * (the spec forbids it).  Between animations a later channel overrides. */
+bool loader::anim_channels(size_t ai, lm_anim *a, float *tmax)
+{
+	std::set<std::pair<int, int>> seen;
+	for (size_t ci = 0; ci < m.animations[ai].channels.size(); ci++) {
+		if (!anim_channel(ai, ci, a, tmax))
+			return false;
+		const lm_anim_channel &c = a->channels[a->nchannels - 1];
+		if (!seen.insert({ c.node, (int)c.path }).second) {
+			const tinygltf::Animation &an = m.animations[ai];
+			err = fmt("animation %zu%s%.80s%s channel %zu: node %d's %s is animated by an "
+				  "earlier channel of this animation", ai, an.name.empty() ? "" : " (\"",
+				  an.name.c_str(), an.name.empty() ? "" : "\")", ci, c.node,
+				  an.channels[ci].target_path.c_str());
+			return false;
+		}
+	}
 	return true;
 }
 
@@ -412,9 +437,8 @@ bool loader::animation(const tinygltf::Value &extras, lm_scene *s)
 	a->channels = (lm_anim_channel *)c_zeroed(nch, sizeof(lm_anim_channel));
 	float tmax = 0;
 	for (size_t ai = 0; ai < m.animations.size(); ai++)
-		for (size_t ci = 0; ci < m.animations[ai].channels.size(); ci++)
-			if (!anim_channel(ai, ci, a, &tmax))
-				return false;
+		if (!anim_channels(ai, a, &tmax))
+			return false;
 	anim_meshes(a, s);
 	if (!anim_extras(extras, a, tmax))
 		return false;

@@ -139,6 +139,7 @@ struct loader {
 	bool animation(const tinygltf::Value &extras, lm_scene *s);
 	bool anim_floats(int ai, int comps, const char *what, const std::string &where,
 			 std::vector<float> *out);
+	bool anim_channels(size_t ai, lm_anim *a, float *tmax);
 	bool anim_channel(size_t ai, size_t ci, lm_anim *a, float *tmax);
 	bool anim_keys(const std::string &where, const tinygltf::AnimationSampler &sm, int nweights,
 		       lm_anim_channel *c, std::vector<float> *t, std::vector<float> *v);

@@ -543,6 +543,8 @@ LM_TEST(anim_morph_file_refusals)
 		{ "{\"sampler\": 2, \"target\"", "{\"target\"", NULL, NULL, "animation 0 (\"morph\") channel 2 has no sampler" },
 		{ "{\"sampler\": 2, \"target\": " CH2 "}", "{\"sampler\": 2}", NULL, NULL,
 		  "animation 0 (\"morph\") channel 2 has no target" },
+		{ CH2, "{\"node\": 1, \"path\": \"weights\"}", NULL, NULL,
+		  WHERE(2) "node 1's weights is animated by an earlier channel of this animation" },
 		{ CH3, "{\"node\": 5, \"path\": \"weights\"}", NULL, NULL,
 		  WHERE(3) "weights of node 5, which has no mesh with morph targets" },
 		{ CH3, "{\"node\": 4, \"path\": \"pointer\"}", NULL, NULL,
