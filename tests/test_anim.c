@@ -517,6 +517,31 @@ static struct lm_scene *morph_variant(const char *from, const char *to, const ch
 	return s;
 }
 
+/* A sparse sampler output: the step channel's values (0 0, 1 1) with
+ * element 1 replaced by the float at byte 368 (2): (0 2, 1 1), so before
+ * t = 1 the step node's v1 is lifted by 2 * 2. */
+LM_TEST(anim_morph_file_sparse_sampler)
+{
+	char err[512] = "";
+	struct lm_scene *s = morph_variant(
+		"\"byteOffset\": 332, \"componentType\": 5126, \"count\": 4, \"type\": \"SCALAR\"}",
+		"\"byteOffset\": 332, \"componentType\": 5126, \"count\": 4, \"type\": \"SCALAR\", "
+		"\"sparse\": {\"count\": 1, \"indices\": {\"bufferView\": 0, \"byteOffset\": 356, "
+		"\"componentType\": 5123}, \"values\": {\"bufferView\": 0, \"byteOffset\": 368}}}",
+		NULL, NULL, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_anim_frame f = { 0 };
+	LM_CHECK(lm_anim_pose(s->anim, s, lm_anim_frame_time(s->anim, 2), &f, err, sizeof(err)) == 0,
+		 "%s", err);
+	VERT_CHECK(&f.scene, 9, 0, -5, 0, "step, frame 2, sparse output");
+	VERT_CHECK(&f.scene, 10, 1, -5, 4, "step, frame 2, sparse output");
+	LM_CHECK(lm_anim_pose(s->anim, s, lm_anim_frame_time(s->anim, 4), &f, err, sizeof(err)) == 0,
+		 "%s", err);
+	VERT_CHECK(&f.scene, 10, 1, -5, 2, "step, frame 4, sparse output");
+	lm_anim_frame_release(&f);
+	lm_scene_free(s);
+}
+
 #define CH2 "{\"node\": 3, \"path\": \"weights\"}"
 #define CH3 "{\"node\": 4, \"path\": \"weights\"}"
 #define S0 "{\"input\": 8, \"output\": 9, \"interpolation\": \"LINEAR\"}"
