@@ -165,7 +165,8 @@ $(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SER
 	@mkdir -p $(dir $@)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
-$(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/server/auth.o $(LIB)
+$(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/server/auth.o \
+		$(BUILD)/cli/cli_http.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 # the benchmarks share the CLI's number parsing (cli/cli_args.c)

@@ -16,9 +16,10 @@
  *
  * HTTP: one request per connection (Connection: close) over a plain TCP
  * socket; the daemon speaks HTTP/1.1 with Content-Length or chunked
- * bodies, both read here.  Progress is the job document, asked for five
+ * bodies, both read by cli_http.c (which the tests' client shares).  Progress is the job document, asked for five
  * times a second.
  */
+#include "cli_http.h"
 #include "cli_local.h"
 #include "params.h"
 #include "render.h"
@@ -84,27 +85,6 @@ static int server_parse(const char *url, struct server *s)
 	return 0;
 }
 
-/* Removes chunked framing from body[0..*len) in place. */
-static void dechunk(char *body, size_t *len)
-{
-	char *p = body, *end = body + *len, *out = body;
-	while (p < end) {
-		char *e;
-		unsigned long n = strtoul(p, &e, 16);
-		char *crlf = strstr(e, "\r\n");
-		if (!crlf || n == 0)
-			break;
-		p = crlf + 2;
-		if (n > (size_t)(end - p))
-			n = (size_t)(end - p);
-		memmove(out, p, n);
-		out += n;
-		p += n + 2;
-	}
-	*len = (size_t)(out - body);
-	body[*len] = 0;
-}
-
 /* One request; 0 with *r filled (caller frees r->body), or -1 with a
  * message printed. */
 static int request(const struct server *s, const char *method, const char *path,
@@ -137,45 +117,25 @@ static int request(const struct server *s, const char *method, const char *path,
 			  "Content-Type: %s\r\nContent-Length: %zu\r\n\r\n",
 			  method, path, s->host, s->port, auth, ctype ? ctype : "application/json",
 			  blen);
-	size_t cap = 1 << 16, len = 0;
-	char *buf = malloc(cap);
-	if (!buf || send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||
+	struct lm_cli_http_reply hr;
+	if (send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||
 	    (blen && send(fd, body, blen, MSG_NOSIGNAL) != (ssize_t)blen))
 		goto io;
-	for (;;) {
-		if (len + 4096 > cap) {
-			char *nb = realloc(buf, cap *= 2);
-			if (!nb)
-				goto io;
-			buf = nb;
-		}
-		ssize_t n = recv(fd, buf + len, cap - len - 1, 0);
-		if (n < 0 && errno == EINTR)
-			continue;
-		if (n <= 0)
-			break;
-		len += (size_t)n;
-	}
-	close(fd);
-	buf[len] = 0;
-	char *sep = strstr(buf, "\r\n\r\n");
-	if (!sep || sscanf(buf, "HTTP/1.%*d %d", &r->status) != 1) {
+	if (lm_cli_http_read(fd, &hr)) {
+		if (errno != EPROTO)
+			goto io;
 		fprintf(stderr, "lumatrix: %s %s: not an HTTP reply\n", method, path);
-		free(buf);
+		close(fd);
 		return -1;
 	}
-	*sep = 0;
-	int chunked = strcasestr(buf, "\r\ntransfer-encoding: chunked") != NULL;
-	r->len = len - (size_t)(sep + 4 - buf);
-	memmove(buf, sep + 4, r->len);
-	buf[r->len] = 0;
-	if (chunked)
-		dechunk(buf, &r->len);
-	r->body = buf;
+	close(fd);
+	free(hr.head);
+	r->status = hr.status;
+	r->body = hr.body;
+	r->len = hr.len;
 	return 0;
 io:
 	fprintf(stderr, "lumatrix: %s %s: %s\n", method, path, strerror(errno));
-	free(buf);
 	close(fd);
 	return -1;
 }

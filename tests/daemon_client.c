@@ -1,6 +1,7 @@
 /* daemon_client.c -- the daemon tests' HTTP client and daemon control;
  * see daemon_client.h. */
 #include "daemon_client.h"
+#include "cli_http.h"
 
 #include <sys/prctl.h>
 
@@ -63,52 +64,15 @@ int http(int port, const char *method, const char *path, const void *body, size_
 	if (send_all(fd, head, (size_t)hn) || (blen && send_all(fd, body, blen))) {
 		/* a 413 may close while we send: read what came back */
 	}
-	size_t cap = 65536, len = 0;
-	char *buf = malloc(cap);
-	for (;;) {
-		if (len + 4096 > cap)
-			buf = realloc(buf, cap *= 2);
-		ssize_t n = recv(fd, buf + len, cap - len - 1, 0);
-		if (n <= 0)
-			break;
-		len += (size_t)n;
-	}
+	struct lm_cli_http_reply hr;
+	int rc = lm_cli_http_read(fd, &hr);
 	close(fd);
-	buf[len] = 0;
-	char *sep = strstr(buf, "\r\n\r\n");
-	if (!sep || sscanf(buf, "HTTP/1.%*d %d", &r->status) != 1) {
-		free(buf);
+	if (rc)
 		return -1;
-	}
-	size_t hl = (size_t)(sep - buf);
-	r->head = strndup(buf, hl);
-	/* de-chunk if needed */
-	char *b = sep + 4;
-	size_t bl = len - hl - 4;
-	if (strcasestr(r->head, "Transfer-Encoding: chunked")) {
-		char *out = malloc(bl + 1);
-		size_t ol = 0;
-		char *p = b;
-		while (p < b + bl) {
-			unsigned long n = strtoul(p, &p, 16);
-			p = strstr(p, "\r\n");
-			if (!p || n == 0)
-				break;
-			p += 2;
-			memcpy(out + ol, p, n);
-			ol += n;
-			p += n + 2;
-		}
-		r->body = out;
-		r->len = ol;
-		out[ol] = 0;
-	} else {
-		r->body = malloc(bl + 1);
-		memcpy(r->body, b, bl);
-		r->body[bl] = 0;
-		r->len = bl;
-	}
-	free(buf);
+	r->status = hr.status;
+	r->head = hr.head;
+	r->body = hr.body;
+	r->len = hr.len;
 	return 0;
 }
 

@@ -1,7 +1,9 @@
 /* test_farm.c -- the farm end to end: a real redis-server on a free
  * loopback port in a scratch folder (appendonly, no snapshots), real
  * lumatrixd processes in their roles, talked to over HTTP as clients
- * would, and Redis read directly to count deliveries and renders. */
+ * would (daemon_client.h's HTTP client), and Redis read directly to count
+ * deliveries and renders. */
+#include "daemon_client.h"
 #include "image.h"
 #include "test.h"
 #include "texture.h"
@@ -21,81 +23,12 @@
 #include <time.h>
 #include <unistd.h>
 
-static double now_s(void)
+/* One request with a NUL-terminated body (or none) through
+ * daemon_client.h's client. */
+static int farm_http(int port, const char *method, const char *path, const char *body,
+		     double timeout, struct resp *r)
 {
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
-struct resp {
-	int status;
-	char *body;     /* after the headers, NUL-terminated */
-	size_t len;
-	char head[4096];
-};
-
-/* One request (Connection: close) with a body of blen bytes; reads to
- * close.  0 or -1. */
-static int http_len(int port, const char *method, const char *path, const char *body,
-		    size_t blen, double timeout, struct resp *r)
-{
-	memset(r, 0, sizeof(*r));
-	int fd = socket(AF_INET, SOCK_STREAM, 0);
-	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
-	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-	struct timeval tv = { (time_t)timeout, (suseconds_t)((timeout - (time_t)timeout) * 1e6) };
-	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-	if (connect(fd, (struct sockaddr *)&sa, sizeof(sa))) {
-		close(fd);
-		return -1;
-	}
-	char head[1024];
-	int hn = snprintf(head, sizeof(head),
-			  "%s %s HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n"
-			  "Content-Length: %zu\r\n\r\n",
-			  method, path, blen);
-	if (send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||
-	    (blen && send(fd, body, blen, MSG_NOSIGNAL) != (ssize_t)blen)) {
-		close(fd);
-		return -1;
-	}
-	size_t cap = 1 << 16, len = 0;
-	char *buf = malloc(cap);
-	for (;;) {
-		if (len + 4096 > cap)
-			buf = realloc(buf, cap *= 2);
-		ssize_t n = recv(fd, buf + len, cap - len - 1, 0);
-		if (n <= 0)
-			break;
-		len += (size_t)n;
-	}
-	close(fd);
-	buf[len] = 0;
-	char *sep = strstr(buf, "\r\n\r\n");
-	if (!sep || sscanf(buf, "HTTP/1.%*d %d", &r->status) != 1) {
-		free(buf);
-		return -1;
-	}
-	snprintf(r->head, sizeof(r->head), "%.*s", (int)(sep - buf), buf);
-	r->len = len - (size_t)(sep + 4 - buf);
-	r->body = malloc(r->len + 1);
-	memcpy(r->body, sep + 4, r->len);
-	r->body[r->len] = 0;
-	free(buf);
-	return 0;
-}
-
-static int http(int port, const char *method, const char *path, const char *body, double timeout,
-		struct resp *r)
-{
-	return http_len(port, method, path, body, body ? strlen(body) : 0, timeout, r);
-}
-
-static void resp_free(struct resp *r)
-{
-	free(r->body);
-	r->body = NULL;
+	return http(port, method, path, body, body ? strlen(body) : 0, NULL, timeout, r);
 }
 
 struct proc {
@@ -208,7 +141,7 @@ static int node_start(struct proc *p, const struct proc *redis, const char *role
 	p->pid = spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(50000)) {
 		struct resp r;
-		if (http(p->port, "GET", "/healthz", NULL, 2, &r) == 0) {
+		if (farm_http(p->port, "GET", "/healthz", NULL, 2, &r) == 0) {
 			int ok = r.status == 200;
 			resp_free(&r);
 			if (ok)
@@ -220,10 +153,10 @@ static int node_start(struct proc *p, const struct proc *redis, const char *role
 	return -1;
 }
 
-static int post_job(int port, const char *json, char *id, size_t idlen)
+static int farm_post_job(int port, const char *json, char *id, size_t idlen)
 {
 	struct resp r;
-	if (http(port, "POST", "/v1/jobs", json, 10, &r))
+	if (farm_http(port, "POST", "/v1/jobs", json, 10, &r))
 		return -1;
 	const char *p = strstr(r.body, "\"id\":\"");
 	if (r.status == 202 && p)
@@ -235,14 +168,14 @@ static int post_job(int port, const char *json, char *id, size_t idlen)
 
 /* The job's state as one api node reports it, waiting up to timeout
  * seconds for it to finish. */
-static void wait_job(int port, const char *id, double timeout, char *state, size_t n)
+static void farm_wait_job(int port, const char *id, double timeout, char *state, size_t n)
 {
 	char path[128];
 	snprintf(path, sizeof(path), "/v1/jobs/%.100s", id);
 	snprintf(state, n, "timeout");
 	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(30000)) {
 		struct resp r;
-		if (http(port, "GET", path, NULL, 5, &r))
+		if (farm_http(port, "GET", path, NULL, 5, &r))
 			continue;
 		const char *p = strstr(r.body, "\"state\":\"");
 		int fin = p && (!strncmp(p + 9, "done", 4) || !strncmp(p + 9, "failed", 6) ||
@@ -295,7 +228,7 @@ static int same_png(int port, const char *id, const char *png, char *why, size_t
 	int rc = -1;
 	if (!cli)
 		snprintf(why, wl, "%s", err);
-	else if (http(port, "GET", path, NULL, 10, &r) || r.status != 200)
+	else if (farm_http(port, "GET", path, NULL, 10, &r) || r.status != 200)
 		snprintf(why, wl, "GET %s failed", path);
 	else if (lm_texture_decode(r.body, r.len, &a, err, sizeof(err)) ||
 		 lm_texture_decode(cli, n, &b, err, sizeof(err)))
@@ -334,7 +267,7 @@ static int same_as_cli(int port, const char *id, const char *cli_args, char *why
 	int rc = -1;
 	if (!cli)
 		snprintf(why, wl, "%s", err);
-	else if (http(port, "GET", path, NULL, 10, &r) || r.status != 200)
+	else if (farm_http(port, "GET", path, NULL, 10, &r) || r.status != 200)
 		snprintf(why, wl, "GET %s failed", path);
 	else if (r.len != n || memcmp(r.body, cli, n))
 		snprintf(why, wl, "job %s: its EXR (%zu bytes) differs from the CLI's (%zu)", id,
@@ -374,11 +307,11 @@ LM_TEST(farm_worker_killed_mid_job)
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
-	LM_CHECK(post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow job");
+	LM_CHECK(farm_post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow job");
 	for (int i = 1; i < 20; i++) {
 		char body[512];
 		snprintf(body, sizeof(body), "{" FARM_SMALL ",\"seed\":%d}", i);
-		LM_CHECK(post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST job %d", i);
+		LM_CHECK(farm_post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST job %d", i);
 	}
 	/* the slow job's worker, once it has published an image (mid-job) */
 	pid_t victim = 0;
@@ -395,7 +328,7 @@ LM_TEST(farm_worker_killed_mid_job)
 	struct proc *dead = victim == w[0].pid ? &w[0] : &w[1];
 	proc_kill(dead, SIGKILL);
 	for (int i = 0; i < 20; i++) {
-		wait_job(api.port, ids[i], 60, state, sizeof(state));
+		farm_wait_job(api.port, ids[i], 60, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "job %d (%s): %s", i, ids[i], state);
 		LM_CHECK(job_field(&redis, ids[i], "renders", NULL, 0) == 1,
 			 "job %s stored %lld final images", ids[i],
@@ -440,13 +373,13 @@ LM_TEST(farm_many_passes_equals_cli)
 	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
-	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"passes\":32,\"seed\":1}", id, sizeof(id)) ==
+	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL ",\"passes\":32,\"seed\":1}", id, sizeof(id)) ==
 			 202,
 		 "POST");
-	wait_job(api.port, id, 60, state, sizeof(state));
+	farm_wait_job(api.port, id, 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job %s: %s", id, state);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
-	LM_CHECK(http(api.port, "GET", path, NULL, 10, &r) == 0 && r.status == 200, "GET %s", path);
+	LM_CHECK(farm_http(api.port, "GET", path, NULL, 10, &r) == 0 && r.status == 200, "GET %s", path);
 	int passes = strstr(r.body, "\"passes\":32,\"progress_updates\"") != NULL;
 	resp_free(&r);
 	LM_CHECK(passes, "the job did not render 32 passes");
@@ -470,11 +403,11 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	LM_CHECK(node_start(&a, &redis, "api", "api-a", NULL) == 0, "api a did not start");
 	LM_CHECK(node_start(&b, &redis, "api", "api-b", NULL) == 0, "api b did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
-	LM_CHECK(post_job(a.port, FARM_SLOW, id, sizeof(id)) == 202, "POST on a");
+	LM_CHECK(farm_post_job(a.port, FARM_SLOW, id, sizeof(id)) == 202, "POST on a");
 	/* long-poll on b: answered by the first image, not the timeout */
 	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png?after=0&timeout=20", id);
 	double t0 = now_s();
-	LM_CHECK(http(b.port, "GET", path, NULL, 30, &r) == 0, "long-poll on b");
+	LM_CHECK(farm_http(b.port, "GET", path, NULL, 30, &r) == 0, "long-poll on b");
 	double waited = now_s() - t0;
 	LM_CHECK(r.status == 200 && r.len > 8 && !memcmp(r.body, "\x89PNG", 4),
 		 "long-poll on b: %d", r.status);
@@ -484,7 +417,7 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	LM_CHECK(waited < 15, "long-poll waited %.1f s", waited);
 	/* the event feed from b ends with the job's end */
 	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
-	LM_CHECK(http(b.port, "GET", path, NULL, 30, &r) == 0 && r.status == 200, "events on b");
+	LM_CHECK(farm_http(b.port, "GET", path, NULL, 30, &r) == 0 && r.status == 200, "events on b");
 	LM_CHECK(strstr(r.body, "event: progress") && strstr(r.body, "event: end") &&
 			 strstr(r.body, "\"done\""),
 		 "events on b: %.300s", r.body);
@@ -493,13 +426,13 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 		progress++;
 	resp_free(&r);
 	LM_NOTE("SSE feed from the other api node: %d progress events", progress);
-	wait_job(a.port, id, 30, state, sizeof(state));
+	farm_wait_job(a.port, id, 30, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job on a: %s", state);
-	wait_job(b.port, id, 30, state, sizeof(state));
+	farm_wait_job(b.port, id, 30, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job on b: %s", state);
 	LM_CHECK(same_as_cli(b.port, id, FARM_SLOW_CLI, why_buf(), 512) == 0, "%s", why_buf());
 	/* cancel across nodes: submitted on a, running on w, DELETE on b */
-	LM_CHECK(post_job(a.port, FARM_SLOW, id2, sizeof(id2)) == 202, "POST on a");
+	LM_CHECK(farm_post_job(a.port, FARM_SLOW, id2, sizeof(id2)) == 202, "POST on a");
 	for (t0 = now_s(); now_s() - t0 < 20; usleep(10000)) {
 		job_field(&redis, id2, "state", state, sizeof(state));
 		if (!strcmp(state, "running") && job_field(&redis, id2, "version", NULL, 0) >= 1)
@@ -507,17 +440,17 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	}
 	LM_CHECK(!strcmp(state, "running"), "second job never ran: %s", state);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id2);
-	LM_CHECK(http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "DELETE on b");
+	LM_CHECK(farm_http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "DELETE on b");
 	resp_free(&r);
 	t0 = now_s();
-	wait_job(a.port, id2, 20, state, sizeof(state));
+	farm_wait_job(a.port, id2, 20, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "cancelled"), "cancelled job on a: %s", state);
 	LM_NOTE("cancel from the other api node took %.2f s", now_s() - t0);
-	wait_job(b.port, id2, 20, state, sizeof(state));
+	farm_wait_job(b.port, id2, 20, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "cancelled"), "cancelled job on b: %s", state);
 	/* a finished job deleted on b is gone from a too (Redis keys removed) */
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id2);
-	LM_CHECK(http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "2nd DELETE");
+	LM_CHECK(farm_http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "2nd DELETE");
 	resp_free(&r);
 	LM_CHECK(job_field(&redis, id2, "state", NULL, 0) == -1, "keys of a deleted job remain");
 	proc_kill(&w, SIGTERM);
@@ -546,7 +479,7 @@ LM_TEST(farm_upload_rendered_by_worker)
 	LM_CHECK(glb, "%s", err);
 	for (int k = 0; k < 2; k++) {
 		char *out = k ? sid2 : sid;
-		LM_CHECK(http_len(api.port, "POST", "/v1/scenes?name=box", glb, len, 10, &r) == 0 &&
+		LM_CHECK(http(api.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
 				 r.status == 201,
 			 "upload %d: %d", k, r.status);
 		const char *p = strstr(r.body, "\"id\":\"");
@@ -569,11 +502,11 @@ LM_TEST(farm_upload_rendered_by_worker)
 		 "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":32,\"height\":32,"
 		 "\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\",\"seed\":4}",
 		 sid2);
-	LM_CHECK(post_job(api2.port, body, id, sizeof(id)) == 202,
+	LM_CHECK(farm_post_job(api2.port, body, id, sizeof(id)) == 202,
 		 "POST on the other api node naming the upload");
-	LM_CHECK(post_job(api2.port, "{\"scene\":\"no-such-upload\"}", body, sizeof(body)) == 400,
+	LM_CHECK(farm_post_job(api2.port, "{\"scene\":\"no-such-upload\"}", body, sizeof(body)) == 400,
 		 "an unknown scene was accepted");
-	wait_job(api.port, id, 30, state, sizeof(state));
+	farm_wait_job(api.port, id, 30, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job on the upload: %s", state);
 	LM_CHECK(same_as_cli(api.port, id, FARM_SMALL_CLI " --seed 4", why_buf(), 512) == 0, "%s",
 		 why_buf());
@@ -619,11 +552,11 @@ LM_TEST(farm_redis_restart_mid_run)
 	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
-	LM_CHECK(post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow");
+	LM_CHECK(farm_post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow");
 	for (int i = 1; i < 6; i++) {
 		char body[512];
 		snprintf(body, sizeof(body), "{" FARM_SMALL ",\"seed\":%d}", 20 + i);
-		LM_CHECK(post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST %d", i);
+		LM_CHECK(farm_post_job(api.port, body, ids[i], sizeof(ids[i])) == 202, "POST %d", i);
 	}
 	for (double t0 = now_s(); now_s() - t0 < 20; usleep(10000)) {
 		job_field(&redis, ids[0], "state", state, sizeof(state));
@@ -635,23 +568,23 @@ LM_TEST(farm_redis_restart_mid_run)
 	proc_kill(&redis, SIGKILL);
 	int down = 0;
 	for (double t0 = now_s(); !down && now_s() - t0 < 5; usleep(50000)) {
-		if (http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
+		if (farm_http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
 			down = r.status == 503 && strstr(r.body, "\"redis\":\"down\"");
 			resp_free(&r);
 		}
 	}
 	LM_CHECK(down, "api /healthz never said redis down");
 	char extra[32];
-	LM_CHECK(post_job(api.port, "{" FARM_SMALL "}", extra, sizeof(extra)) == 503,
+	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL "}", extra, sizeof(extra)) == 503,
 		 "a submission while Redis is down was not refused");
-	LM_CHECK(http(api.port, "POST", "/v1/jobs", "{" FARM_SMALL "}", 10, &r) == 0 &&
+	LM_CHECK(farm_http(api.port, "POST", "/v1/jobs", "{" FARM_SMALL "}", 10, &r) == 0 &&
 			 strstr(r.body, "Redis is unreachable"),
 		 "the refusal does not say why: %s", r.body ? r.body : "");
 	resp_free(&r);
 	usleep(500000);
 	LM_CHECK(redis_start(&redis, port) == 0, "redis-server did not restart");
 	for (int i = 0; i < 6; i++) {
-		wait_job(api.port, ids[i], 60, state, sizeof(state));
+		farm_wait_job(api.port, ids[i], 60, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "job %d (%s) after the restart: %s", i, ids[i], state);
 		LM_CHECK(job_field(&redis, ids[i], "renders", NULL, 0) == 1, "job %s stored %lld times",
 			 ids[i], job_field(&redis, ids[i], "renders", NULL, 0));
@@ -659,12 +592,12 @@ LM_TEST(farm_redis_restart_mid_run)
 	LM_CHECK(same_as_cli(api.port, ids[0], FARM_SLOW_CLI, why_buf(), 512) == 0, "%s", why_buf());
 	int up = 0;
 	for (double t0 = now_s(); !up && now_s() - t0 < 5; usleep(50000))
-		if (http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
+		if (farm_http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
 			up = r.status == 200 && strstr(r.body, "\"redis\":\"up\"");
 			resp_free(&r);
 		}
 	LM_CHECK(up, "api /healthz did not recover");
-	LM_CHECK(http(w.port, "GET", "/metrics", NULL, 5, &r) == 0 && r.status == 200, "metrics");
+	LM_CHECK(farm_http(w.port, "GET", "/metrics", NULL, 5, &r) == 0 && r.status == 200, "metrics");
 	const char *m = strstr(r.body, "\nlumatrix_farm_reconnects_total ");
 	LM_CHECK(m && atol(m + 32) >= 1, "worker reconnects: %.40s", m ? m : "absent");
 	LM_CHECK(strstr(r.body, "lumatrix_farm_pending 0") && strstr(r.body, "lumatrix_farm_stream_length") &&
@@ -689,9 +622,9 @@ LM_TEST(farm_poison_job_fails_after_max_deliveries)
 	node_bin = "tests/lumatrixd-hooks";
 	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
-	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"seed\":57005}", id, sizeof(id)) == 202,
+	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL ",\"seed\":57005}", id, sizeof(id)) == 202,
 		 "POST poison");
-	LM_CHECK(post_job(api.port, "{" FARM_SMALL ",\"seed\":8}", ok_id, sizeof(ok_id)) == 202,
+	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL ",\"seed\":8}", ok_id, sizeof(ok_id)) == 202,
 		 "POST healthy");
 	int crashes = 0;
 	double t0 = now_s();
@@ -713,13 +646,13 @@ LM_TEST(farm_poison_job_fails_after_max_deliveries)
 	LM_CHECK(!strcmp(state, "failed"), "poison job: %s after %d crashes", state, crashes);
 	LM_NOTE("poison job failed after %d worker crashes, %.1f s", crashes, now_s() - t0);
 	LM_CHECK(crashes == 2, "%d crashes with --max-deliveries 2", crashes);
-	wait_job(api.port, id, 10, state, sizeof(state));
+	farm_wait_job(api.port, id, 10, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "failed"), "poison job on the api node: %s", state);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
-	LM_CHECK(http(api.port, "GET", path, NULL, 5, &r) == 0 && strstr(r.body, "--max-deliveries 2"),
+	LM_CHECK(farm_http(api.port, "GET", path, NULL, 5, &r) == 0 && strstr(r.body, "--max-deliveries 2"),
 		 "its document does not say why: %s", r.body ? r.body : "");
 	resp_free(&r);
-	wait_job(api.port, ok_id, 30, state, sizeof(state));
+	farm_wait_job(api.port, ok_id, 30, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job after the poison one: %s", state);
 	node_bin = "lumatrixd";
 	proc_kill(&w, SIGTERM);
@@ -790,7 +723,7 @@ LM_TEST(farm_cli_submit_and_jobs)
 	int status = 0;
 	waitpid(pid, &status, 0);
 	LM_CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 130, "submit after SIGINT: %d", status);
-	wait_job(api.port, id, 20, state, sizeof(state));
+	farm_wait_job(api.port, id, 20, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "cancelled"), "the interrupted job: %s", state);
 	proc_kill(&w, SIGTERM);
 	proc_kill(&api, SIGTERM);
@@ -887,7 +820,7 @@ static int job_finished(int port, const char *id)
 	char path[128];
 	struct resp r;
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
-	if (http(port, "GET", path, NULL, 10, &r))
+	if (farm_http(port, "GET", path, NULL, 10, &r))
 		return -1;
 	int done = strstr(r.body, "\"state\":\"done\"") || strstr(r.body, "\"state\":\"failed\"") ||
 		   strstr(r.body, "\"state\":\"cancelled\"");
@@ -1002,7 +935,7 @@ LM_TEST(farm_behind_nginx)
 	ngx.pid = spawn(path, geteuid() == 0 ? as_root : as_root + 4);
 	int up = 0;
 	for (int i = 0; i < 100 && !up; i++, usleep(50000))
-		if (http(ngx.port, "GET", "/healthz", NULL, 2, &r) == 0) {
+		if (farm_http(ngx.port, "GET", "/healthz", NULL, 2, &r) == 0) {
 			up = r.status == 200;
 			resp_free(&r);
 		}
@@ -1011,7 +944,7 @@ LM_TEST(farm_behind_nginx)
 	/* the worker stopped: the job stays queued, its feed says so once
 	 * (the next write would be a keep-alive, SSE_KEEPALIVE = 15 s later) */
 	LM_CHECK(kill(w.pid, SIGSTOP) == 0, "SIGSTOP the worker");
-	LM_CHECK(post_job(ngx.port, FARM_STREAM, id, sizeof(id)) == 202, "POST through nginx");
+	LM_CHECK(farm_post_job(ngx.port, FARM_STREAM, id, sizeof(id)) == 202, "POST through nginx");
 	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
 	int fd = open_get(ngx.port, path);
 	LM_CHECK(fd >= 0, "no event feed");
@@ -1061,14 +994,14 @@ LM_TEST(farm_behind_nginx)
 		"with the worker stopped %.2f s after the stream opened, %d whole part(s) (the last "
 		"%zu bytes), as many as straight from the api node", t_event, t_direct, nn, part_bytes);
 	char state[32];
-	wait_job(ngx.port, id, 120, state, sizeof(state));
+	farm_wait_job(ngx.port, id, 120, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job %s through nginx ended %s", id, state);
 
 	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
 	size_t len = 0;
 	char *glb = lm_read_file(path, &len, err, sizeof(err));
 	LM_CHECK(glb, "%s", err);
-	int st = http_len(ngx.port, "POST", "/v1/scenes?name=viaproxy", glb, len, 20, &r) == 0
+	int st = http(ngx.port, "POST", "/v1/scenes?name=viaproxy", glb, len, NULL, 20, &r) == 0
 			 ? r.status : -1;
 	if (st >= 0)
 		resp_free(&r);
@@ -1130,13 +1063,13 @@ LM_TEST(farm_split_job_equals_unsplit)
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
 	snprintf(body, sizeof(body), FARM_SPLIT, 3);
-	LM_CHECK(post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
-	wait_job(api.port, id, 60, state, sizeof(state));
+	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
+	farm_wait_job(api.port, id, 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "split job: %s", state);
 	char path[128];
 	struct resp doc;
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
-	LM_CHECK(http(api.port, "GET", path, NULL, 5, &doc) == 0 && strstr(doc.body, "\"split\":4"),
+	LM_CHECK(farm_http(api.port, "GET", path, NULL, 5, &doc) == 0 && strstr(doc.body, "\"split\":4"),
 		 "the document does not show the split: %s", doc.body ? doc.body : "");
 	resp_free(&doc);
 	snprintf(cli, sizeof(cli), FARM_SPLIT_CLI, 3);
@@ -1203,7 +1136,7 @@ LM_TEST(farm_split_lost_part_rerendered)
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
 	snprintf(body, sizeof(body), FARM_SPLIT, 48879);
-	LM_CHECK(post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
+	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
 	/* the job's image and its parts in, read at one instant */
 	redisContext *c = redis_connect(redis.port);
 	double mean3 = -1;
@@ -1221,7 +1154,7 @@ LM_TEST(farm_split_lost_part_rerendered)
 		if (r)
 			freeReplyObject(r);
 	}
-	wait_job(api.port, id, 60, state, sizeof(state));
+	farm_wait_job(api.port, id, 60, state, sizeof(state));
 	for (int i = 0; i < 2; i++)
 		if (w[i].pid > 0 && waitpid(w[i].pid, NULL, WNOHANG) == w[i].pid)
 			w[i].pid = 0, dead++;
