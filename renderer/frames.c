@@ -222,16 +222,71 @@ static void light_towards(const struct frames *f, const struct lm_scene *s, size
 		lm_normalize(w);
 }
 
+#define ANCHOR_PROBE 48 /* rays a side of the floor probe's grid */
+
+static int cmp_f(const void *a, const void *b)
+{
+	float x = *(const float *)a, y = *(const float *)b;
+	return x < y ? -1 : x > y;
+}
+
+/* The height most of the light's first hits on level surfaces share, in
+ * scene s along its mean direction w (unit, towards the light): a grid
+ * of rays over the sphere's shadow, the hits whose triangle faces up,
+ * and the densest window of their heights (width 1e-3 R).  The bounds'
+ * lowest y where no ray lands on a level surface. */
+static float anchor_floor(const struct frames *f, const struct lm_scene *s,
+			  const struct lm_bvh *b, const float w[3])
+{
+	float *y = malloc(ANCHOR_PROBE * ANCHOR_PROBE * sizeof(float)), t1[3], t2[3], a[3] = { 1, 0, 0 };
+	float R = f->anchor.radius, best = s->bounds_min[1];
+	size_t n = 0;
+	if (!y)
+		return best;
+	if (fabsf(w[0]) > 0.7f)
+		a[0] = 0, a[1] = 1;
+	lm_cross(w, a, t1);
+	lm_normalize(t1);
+	lm_cross(w, t1, t2);
+	for (int i = 0; i < ANCHOR_PROBE; i++)
+		for (int k = 0; k < ANCHOR_PROBE; k++) {
+			float u = R * (2 * (i + 0.5f) / ANCHOR_PROBE - 1), v = R * (2 * (k + 0.5f) / ANCHOR_PROBE - 1);
+			float o[3], d[3], nrm[3];
+			struct lm_hit h;
+			for (int q = 0; q < 3; q++) {
+				o[q] = f->anchor.centre[q] + 2 * R * w[q] + u * t1[q] + v * t2[q];
+				d[q] = -w[q];
+			}
+			if (u * u + v * v > R * R || !lm_bvh_intersect(b, o, d, 0, INFINITY, &h))
+				continue;
+			lm_scene_tri_geometry(s, h.tri, nrm);
+			if (fabsf(nrm[1]) > 0.95f)
+				y[n++] = o[1] + h.t * d[1];
+		}
+	qsort(y, n, sizeof(*y), cmp_f);
+	size_t most = 0;
+	for (size_t i = 0, j = 0; j < n; j++) {
+		while (y[j] - y[i] > 1e-3f * R)
+			i++;
+		if (j - i + 1 > most) {
+			most = j - i + 1;
+			best = y[(i + j) / 2];
+		}
+	}
+	free(y);
+	return best;
+}
+
 /* Light k's disk from its directions over the frames (wk: count x 3).
  * Where the light stays above the horizon (+y, the sky's up) in every
- * frame: the plane of the scene's floor (the bounds' lowest y), so that
- * a path's hits on the ground stay put while the light moves (higher up
- * they move with the light's slope); else the plane through the
+ * frame: the level plane most of its first hits share (anchor_floor: the
+ * ground, a floor, a roof), so that a path's hits there stay put while
+ * the light moves (elsewhere they move with the light's slope); else the plane through the
  * sphere's centre perpendicular to the directions' mean.  The radius
  * covers the sphere's shadow along each direction (vpl.h); none where a
  * direction is missing or grazes the plane (cos < ANCHOR_MIN_COS). */
-static void anchor_light(struct frames *f, const float *wk, float floor_y,
-			 struct lm_vpl_dir_anchor *d)
+static void anchor_light(struct frames *f, const float *wk, const struct lm_scene *s,
+			 const struct lm_bvh *b, struct lm_vpl_dir_anchor *d)
 {
 	float a[3] = { 0, 0, 0 }, up_min = 1;
 	memset(d, 0, sizeof(*d));
@@ -247,16 +302,16 @@ static void anchor_light(struct frames *f, const float *wk, float floor_y,
 	lm_normalize(a);
 	float h = 0;
 	if (up_min >= ANCHOR_MIN_COS) {
+		h = f->anchor.centre[1] - (b ? anchor_floor(f, s, b, a) : s->bounds_min[1]);
 		a[0] = a[2] = 0;
 		a[1] = 1;
-		h = f->anchor.centre[1] - floor_y;
 	}
 	float rad = 0, csum = 0;
 	for (int i = 0; i < f->a_count; i++) {
 		float cw = lm_dot(a, wk + 3 * i);
 		if (!(cw >= ANCHOR_MIN_COS))
 			return;
-		rad = fmaxf(rad, f->anchor.radius / cw + h * sqrtf(fmaxf(0, 1 - cw * cw)) / cw);
+		rad = fmaxf(rad, f->anchor.radius / cw + fabsf(h) * sqrtf(fmaxf(0, 1 - cw * cw)) / cw);
 		csum += cw;
 	}
 	memcpy(d->axis, a, sizeof(a));
@@ -307,8 +362,11 @@ static int frames_anchor(struct frames *f)
 	f->anchor.radius = 0.5f * sqrtf(lm_dot(dg, dg));
 	if (!(f->anchor.radius > 0))
 		f->anchor.radius = 1;
+	/* the floor probe runs in the last frame posed, with its BVH (kept) */
+	struct lm_bvh *b = frame_bvh(f, &f->frame.scene);
 	for (size_t k = 0; k < nd; k++)
-		anchor_light(f, w + 3 * k * (size_t)f->a_count, lo[1], &f->dir[k]);
+		anchor_light(f, w + 3 * k * (size_t)f->a_count, &f->frame.scene, b, &f->dir[k]);
+	frame_bvh_release(f, b);
 	f->anchor.dir = f->dir;
 	f->anchor.ndir = nd;
 	free(w);

@@ -24,8 +24,9 @@
  * The particles of an animation start from a frame fixed over the range
  * (vpl.h, lm_vpl_anchor; frames.c poses every frame once for it): the
  * union of the frames' bounding spheres, and a directional light's disk
- * in the floor's plane while the light stays above the horizon, so a
- * light path's ground hits stay put as the sun moves.  A scene without
+ * in the level plane most of its first hits share (the ground, a roof)
+ * while the light stays above the horizon, so a light path's hits there
+ * stay put as the sun moves.  A scene without
  * an animation keeps lm_render's VPLs.
  *
  * Cache: frames whose posed positions equal those of the kept BVH share
