@@ -183,9 +183,10 @@ struct lmd_frame *lmd_job_anim_wait(struct lmd_job *j, int n, uint64_t after, do
 
 double lmd_job_estimate_frames(const struct lm_render_params *p, int count)
 {
-	/* a final frame kept: float RGB, its PNG (8-bit RGB at worst, 3 bytes
-	 * a pixel) and EXR (half RGB, 6 bytes a pixel, uncompressed at worst) */
-	double px = (double)p->width * p->height, kept = px * (12 + 3 + 6);
+	/* a final frame kept: float RGB, its PNG (8-bit RGB, 3 bytes a pixel
+	 * uncompressed) and EXR (float RGB, 12 bytes a pixel stored raw where
+	 * ZIP does not shrink it): at worst 27 bytes a pixel */
+	double px = (double)p->width * p->height, kept = px * (12 + 3 + 12);
 	return lmd_job_estimate(p) + (double)count * (kept + (double)p->vpls * sizeof(struct lm_vpl));
 }
 

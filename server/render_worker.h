@@ -15,6 +15,13 @@
  * encoder pool (pool.h), so neither the render nor the HTTP handlers wait
  * for it; a version replaced before its turn is skipped.
  *
+ * A frames job (frame_start/frame_end named, or method tensor) runs
+ * lm_render_frames (frames.h) instead, with visibility raytrace and no
+ * render context (each posed frame gets its own ray oracle; the contexts'
+ * resident oracles hold the scene at rest): its progressive and final
+ * images go to their animation frame in the job (jobs.h,
+ * lmd_job_anim_publish), which also makes each the job's latest image.
+ *
  * Metrics (counters since start) are kept here and read by /metrics
  * (metrics.h).
  */
