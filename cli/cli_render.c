@@ -562,6 +562,9 @@ static void render_report(const struct render_cmd *r, const struct lm_render_sta
 		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
 			p->time_limit, st->passes, fabs(st->time_overshoot),
 			st->time_overshoot > 0 ? "after" : "before");
+	if (p->alternate)
+		fprintf(stderr, "lumatrix: alternation: %zu row rounds, %zu rows in the end\n",
+			st->row_rounds, st->rows);
 	if (st->estimated_error >= 0)
 		fprintf(stderr, "lumatrix: estimated error %.3f%% after %zu passes (ended by %s)\n",
 			100.0 * st->estimated_error, st->passes,
@@ -585,6 +588,8 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 				    json_pack("{s:f, s:i, s:I}", "pass_error", st->budget_pass_error,
 					      "clusterings", st->budget_clusterings, "columns",
 					      (json_int_t)st->clusters));
+	if (r->p.alternate)
+		json_object_set_new(j, "alternate", lm_render_alternate_json(st));
 	if (r->p.method == LM_METHOD_LIGHTCUTS)
 		json_object_set_new(j, "lightcuts",
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", st->cut_mean,

@@ -303,18 +303,19 @@ int lm_job_shared_pass(struct lm_job *j, const uint32_t *offsets, const uint32_t
 
 /* What ends the passes after `done` of them, or NULL when another one
  * fits: the target error (job_error.c: the estimate under it), the pass
- * count, then the time limit, which counts from the job's origin (so rows
- * and clustering spend it too): a pass starts only if it ends by the
+ * count (with the passes alternation's rounds took the place of), then
+ * the time limit, which counts from the job's origin (so rows and
+ * clustering spend it too): a pass starts only if it ends by the
  * deadline at the average pace of the passes so far (t0: when they
- * began). */
+ * began; the rounds' time is not a pass's). */
 static const char *stop_reason(const struct lm_job *j, int done, double t0)
 {
 	if (lm_job_error_reached(j))
 		return "target_error";
-	if (done >= j->params->passes)
+	if (done + j->round_passes >= j->params->passes)
 		return "passes";
 	if (j->params->time_limit > 0) {
-		double now = lm_now(), per = (now - t0) / done;
+		double now = lm_now(), per = (now - t0 - j->t_rounds) / done;
 		if (now + per > j->t_origin + j->params->time_limit)
 			return "time_limit";
 	}
@@ -384,7 +385,7 @@ float *lm_job_vpl_powers(const struct lm_job *j)
 /* One of pixel i's samples, uniformly (its filter weights are equal):
  * the pixel's own point when it has one sample, drawing nothing, so an
  * spp-1 G-buffer picks the rows it always did. */
-static uint32_t pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
+uint32_t lm_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
 {
 	uint32_t e = g->extra[i + 1] - g->extra[i];
 	if (!e)
@@ -421,7 +422,7 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 			for (int t = 0; t < 16; t++) {
 				int x = x0 + (int)lm_rng_below(&rng, (uint32_t)(x1 - x0));
 				int y = y0 + (int)lm_rng_below(&rng, (uint32_t)(y1 - y0));
-				uint32_t i = pick_sample(g, (uint32_t)(y * W + x), &rng);
+				uint32_t i = lm_job_pick_sample(g, (uint32_t)(y * W + x), &rng);
 				if (g->valid[i]) {
 					pix[n++] = i;
 					break;
@@ -431,7 +432,7 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 	/* Blocks that see only sky give their rows to random valid pixels
 	 * elsewhere, so the budget is spent (a pixel may then repeat). */
 	for (size_t t = 0; n < (size_t)rows && t < 64 * (size_t)rows; t++) {
-		uint32_t i = pick_sample(g, lm_rng_below(&rng, (uint32_t)(W * H)), &rng);
+		uint32_t i = lm_job_pick_sample(g, lm_rng_below(&rng, (uint32_t)(W * H)), &rng);
 		if (g->valid[i])
 			pix[n++] = i;
 	}
@@ -466,6 +467,12 @@ static void pass_transpose(void *ctx, size_t c0, size_t c1)
 int lm_job_explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
 			  size_t dim)
 {
+	return lm_job_explore_range(j, pix, R, reduced, dim, 0.05, 0.3);
+}
+
+int lm_job_explore_range(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+			 size_t dim, double f0, double f1)
+{
 	size_t n = j->vset->count;
 	float *batch = malloc(ROW_BATCH * n * 3 * sizeof(float));
 	int rc = 0;
@@ -481,7 +488,7 @@ int lm_job_explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float
 		}
 		struct transpose tr = { batch, reduced, n, dim, r0, b };
 		lm_parallel_for(n, j->params->threads, pass_transpose, &tr);
-		if ((rc = lm_job_report(j, "rows", 0.05 + 0.25 * (double)(r0 + b) / R)) != 0)
+		if ((rc = lm_job_report(j, "rows", f0 + (f1 - f0) * (double)(r0 + b) / R)) != 0)
 			break;
 	}
 	free(batch);

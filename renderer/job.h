@@ -19,6 +19,7 @@
 #include "image.h"
 #include "oracle.h"
 #include "render.h"
+#include "util.h"
 #include "vpl.h"
 
 #include <stddef.h>
@@ -49,6 +50,11 @@ struct lm_job {
 	char *err;
 	size_t errlen;
 	double t_origin;          /* lm_now() from which params->time_limit counts */
+	/* Row/column alternation (alternate.c) between passes of the pass
+	 * loop: the passes its rounds took the place of (they count against
+	 * params->passes), and the seconds they took (not a pass's pace). */
+	int round_passes;
+	double t_rounds;
 };
 
 /* The job's pixel buffers (image, scratch, resolved, emission, pass_sum)
@@ -171,6 +177,9 @@ int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
 /* Each VPL's luminous weight (lm_vpl_luminous_weight); malloc'd, the
  * caller frees it; NULL when out of memory. */
 float *lm_job_vpl_powers(const struct lm_job *j);
+/* One of pixel i's gather points, uniformly (the pixel's own point when
+ * it has one sample: nothing drawn). */
+uint32_t lm_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng);
 /* Stratified row pixels, one random valid gather point per block of
  * pixels (a random pixel, then one of its samples); pix has room for
  * 2*rows.  Returns the count written. */
@@ -181,6 +190,9 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 int lm_job_explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
 			  size_t dim);
 int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced);
+/* lm_job_explore_stride with the "rows" progress from f0 to f1. */
+int lm_job_explore_range(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+			 size_t dim, double f0, double f1);
 
 /* The error estimate of the job's passes (job_error.c, estimate.h).
  * lm_job_error_init allocates it for the job's image (0 or -ENOMEM);

@@ -22,8 +22,11 @@
  *      image keeps converging for as long as passes or the time limit allow.
  *      New rows per pass would cost another exploration each time and the
  *      clustering is what they buy; reusing it keeps every pass at the
- *      price of its columns.
+ *      price of its columns.  With `alternate`, alternate.c decides
+ *      between passes whether a round of new rows and a new clustering
+ *      would lower the error sooner than more passes, and runs it.
  */
+#include "alternate.h"
 #include "budget.h"
 #include "cluster.h"
 #include "method_local.h"
@@ -184,12 +187,19 @@ int lm_method_mrcs(struct lm_job *j)
 	double tc = lm_now();
 	if ((rc = mrcs_cluster(&mc, (size_t)p->columns, &cl)) != 0)
 		goto out;
-	if (ho.h && (rc = lm_budget_pilot(j, &ho, reduced, dim, power, lm_now() - tc, mrcs_cluster,
+	tc = lm_now() - tc;
+	if (ho.h && (rc = lm_budget_pilot(j, &ho, reduced, dim, power, tc, mrcs_cluster,
 					  &mc, &cl)) != 0)
 		goto out;
 	j->stats->t_clustering = lm_now() - t;
 	j->stats->clusters = cl.nclusters;
 	j->stats->cluster_cost = cl.total_cost;
+	if (p->alternate) {
+		struct lm_alternate_mrcs am = { &cl, reduced, R, D, dim, power, j->stats->t_rows, tc };
+		rc = lm_alternate_passes(j, &am, CLUSTER_FRAC1);
+		reduced = am.reduced; /* the last round's */
+		goto out;
+	}
 	rep = malloc((cl.nclusters ? cl.nclusters : 1) * sizeof(*rep));
 	w = malloc((cl.nclusters ? cl.nclusters : 1) * sizeof(*w));
 	if (!rep || !w)

@@ -61,6 +61,10 @@ static const struct lm_param table[] = {
 	  offsetof(struct lm_render_params, target_error),
 	  "mrcs, importance, lightslice: add passes until the estimated relative RMS "
 	  "error is below this (0.02: 2 %)" },
+	{ "alternate", LM_PARAM_INT, 0, 1, 0, NULL, BOTH, AT(alternate),
+	  "mrcs: 1: between passes, spend time on new rows where the error is "
+	  "(and a new clustering) when that is expected to lower the error faster than "
+	  "passes" },
 	{ "cut_error", LM_PARAM_REAL, 0, 1, 0.02, NULL, BOTH, LM_STORE_FLOAT,
 	  offsetof(struct lm_render_params, cut_error),
 	  "lightcuts: refine a cut node while its error bound is at least this times "

@@ -109,6 +109,11 @@ struct lm_render_params {
 				    * the estimated relative RMS error (estimate.h)
 				    * is below this, or time_limit or passes end
 				    * them; 0: none */
+	int alternate;             /* mrcs: 1: between passes, spend the next
+				    * seconds on more rows and a new clustering
+				    * where that is expected to lower the error
+				    * more than more passes would (alternate.h);
+				    * 0: passes only */
 	double time_limit;         /* seconds; 0: none.  Counted from t_origin; a
 				    * pass starts only if, at the average pace
 				    * of the passes so far, it ends in time */
@@ -143,6 +148,28 @@ struct lm_render_params {
 	const struct lm_split *split;
 };
 
+/* One decision of row/column alternation (alternate.h), made after the
+ * second pass of each clustering: the figures it measured and what it
+ * predicted for the horizon it looked over. */
+#define LM_ALTERNATE_STEPS 8
+struct lm_alternate_step {
+	int pass;                  /* passes finished when it decided */
+	int rows, new_rows;        /* the clustering's rows; after the round
+				    * (== rows: it chose passes) */
+	double t_row, t_cluster;   /* measured seconds per row, and of the
+				    * clustering it replaces */
+	double t_pass;             /* measured seconds of one pass */
+	double var_pass;           /* the clustering's measured variance of one
+				    * pass (sum over pixels and channels) */
+	double gain;               /* the predicted variance ratio of a round
+				    * (new / old): measured by the last round,
+				    * or the prior before any (see prior) */
+	int prior;                 /* 1: gain is the prior (no round measured) */
+	double horizon;            /* seconds ahead it compared over */
+	double err_passes, err_rows; /* predicted error at the horizon: passes
+				    * only; a round first (-1: cannot fit) */
+};
+
 /* Wall time of each stage, in seconds, and what the method did. */
 struct lm_render_stats {
 	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
@@ -167,6 +194,9 @@ struct lm_render_stats {
 				    * pointer: the farm copies stats as bytes) */
 	size_t progress_updates;
 	double t_pass_max;         /* the longest pass of the pass loop, seconds */
+	size_t row_rounds;         /* alternate: rounds of new rows and clustering */
+	int alternate_steps;       /* alternate: decisions in alternate_step[] */
+	struct lm_alternate_step alternate_step[LM_ALTERNATE_STEPS];
 	double time_overshoot;     /* with a time limit: seconds past it at the
 				    * end (negative: finished early); else 0 */
 	int default_light;         /* 1: the scene had no light; lit by

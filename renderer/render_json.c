@@ -1,6 +1,7 @@
 /* render_json.c -- see render_json.h. */
 #include "render_json.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -29,6 +30,8 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 	case LM_METHOD_MRCS:
 		set_int(o, "rows", p->rows);
 		set_int(o, "columns", p->columns);
+		if (p->alternate)
+			set_int(o, "alternate", p->alternate);
 		break;
 	case LM_METHOD_IMPORTANCE:
 		set_int(o, "columns", p->columns);
@@ -63,4 +66,23 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "cube_size", p->cube_size);
 	json_object_set_new(o, "dmin", json_real(p->dmin));
 	return o;
+}
+
+json_t *lm_render_alternate_json(const struct lm_render_stats *st)
+{
+	json_t *d = json_array();
+	for (int i = 0; d && i < st->alternate_steps && i < LM_ALTERNATE_STEPS; i++) {
+		const struct lm_alternate_step *a = &st->alternate_step[i];
+		json_array_append_new(
+			d, json_pack("{s:i, s:i, s:i, s:s, s:f, s:f, s:f, s:f, s:f, s:b, s:f, s:f, s:f}",
+				     "pass", a->pass, "rows", a->rows, "new_rows", a->new_rows,
+				     "chose", a->new_rows > a->rows ? "rows" : "passes", "t_row",
+				     a->t_row, "t_cluster", a->t_cluster, "t_pass", a->t_pass,
+				     "var_pass", a->var_pass, "gain", a->gain, "gain_is_prior",
+				     a->prior, "horizon", isfinite(a->horizon) ? a->horizon : -1.0,
+				     "err_passes", a->err_passes, "err_rows", a->err_rows));
+	}
+	return d ? json_pack("{s:I, s:I, s:o}", "row_rounds", (json_int_t)st->row_rounds, "rows",
+			     (json_int_t)st->rows, "decisions", d)
+		 : NULL;
 }

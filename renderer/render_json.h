@@ -12,4 +12,10 @@
  * NULL when out of memory. */
 json_t *lm_render_params_json(const struct lm_render_params *p);
 
+/* What row/column alternation did (render.h, lm_alternate_step): a new
+ * object {"row_rounds": N, "rows": final rows, "decisions": [...]}, each
+ * decision with its measured figures and predictions.  NULL when out of
+ * memory. */
+json_t *lm_render_alternate_json(const struct lm_render_stats *st);
+
 #endif

@@ -78,6 +78,11 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  lm_method_name(p->method));
 		return -EINVAL;
 	}
+	if (p->alternate && p->method != LM_METHOD_MRCS) {
+		lm_seterr(err, errlen, "alternate: %s has no rows and columns to alternate (mrcs)",
+			  lm_method_name(p->method));
+		return -EINVAL;
+	}
 	if ((size_t)p->width * p->height > LM_MAX_PIXELS) {
 		lm_seterr(err, errlen, "width/height: %dx%d is over %u pixels", p->width, p->height,
 			  LM_MAX_PIXELS);
