@@ -4,6 +4,7 @@
  *   bench_error SCENE [--rows R] [--columns C] [--vpls N] [--width W]
  *               [--height H] [--seeds K] [--first S] [--ref PATH.exr]
  *               [--passes P | --limit T] [--target-error E]
+ *               [--alternate] [--min-rounds K]
  *
  * DESIGN
  * The VPLs are traced once (seed 1) and shared by every render, so the
@@ -20,6 +21,9 @@
  * time: on a machine shared with other jobs wall time moves with their
  * load, CPU time much less), the reference's too; the time spent
  * measuring the published images' error is not counted.
+ * --alternate: MRCS with row/column alternation (alternate.h); each seed's
+ * line then says how many row rounds ran and the rows it ended with;
+ * --min-rounds K forces K rounds whatever the figures say (experiments).
  * Rows and columns 0: the renderer's choice (with a target error, the
  * automatic budget; else 300 and 900).  Summary: medians over the seeds.
  * Ray visibility.  Exit 0, 1 on a failed render, 2 on bad arguments.
@@ -73,7 +77,8 @@ static int usage(void)
 {
 	fprintf(stderr, "usage: bench_error SCENE [--rows R] [--columns C] [--vpls N] [--width W]\n"
 			"       [--height H] [--seeds K] [--first S] [--ref PATH.exr]\n"
-			"       [--passes P | --limit T] [--target-error E]\n");
+			"       [--passes P | --limit T] [--target-error E]\n"
+			"       [--alternate] [--min-rounds K]\n");
 	return 2;
 }
 
@@ -120,6 +125,10 @@ int main(int argc, char **argv)
 			scene = a;
 			continue;
 		}
+		if (!strcmp(a, "--alternate")) {
+			p.alternate = 1;
+			continue;
+		}
 		if (!v)
 			return usage();
 		i++;
@@ -143,6 +152,8 @@ int main(int argc, char **argv)
 			passes = atoi(v);
 		else if (!strcmp(a, "--limit"))
 			limit = atof(v);
+		else if (!strcmp(a, "--min-rounds"))
+			p.alternate_min_rounds = atoi(v);
 		else if (!strcmp(a, "--target-error"))
 			p.target_error = atof(v);
 		else
@@ -171,6 +182,7 @@ int main(int argc, char **argv)
 		struct lm_render_params rp = p;
 		rp.method = LM_METHOD_REFERENCE;
 		rp.target_error = 0;
+		rp.alternate = 0;
 		double t = cpu_now();
 		if (lm_render(s, bvh, &rp, &ref, NULL, NULL, NULL, err, sizeof(err)))
 			goto fail;
@@ -204,9 +216,9 @@ int main(int argc, char **argv)
 		ratio[k] = rs.estimated_error >= 0 ? rs.estimated_error / t : -1;
 		np[k] = (double)rs.passes;
 		if (passes) {
-			printf("seed %d: %zu passes, true %.5f estimated %.5f ratio %.3f, %.2f CPU s\n",
+			printf("seed %d: %zu passes, true %.5f estimated %.5f ratio %.3f, %.2f CPU s, rows %zu (%zu rounds)\n",
 			       first + k, rs.passes, t, rs.estimated_error, ratio[k],
-			       cpu_now() - w.t0);
+			       cpu_now() - w.t0, rs.rows, rs.row_rounds);
 		} else {
 			printf("seed %d: rows %zu clusters %zu, to 5/2/1 %%:", first + k, rs.rows,
 			       rs.clusters);
@@ -214,8 +226,20 @@ int main(int argc, char **argv)
 				reached[l][k] = w.reached[l];
 				print_time(w.reached[l]);
 			}
-			printf("  (%zu passes, final true %.5f est %.5f, ended by %s)\n", rs.passes, t,
+			printf("  (%zu passes, final true %.5f est %.5f, ended by %s", rs.passes, t,
 			       rs.estimated_error, rs.stopped_by);
+			if (p.alternate) {
+				printf("; %zu rounds:", rs.row_rounds);
+				for (int d = 0; d < rs.alternate_steps; d++) {
+					const struct lm_alternate_step *st = &rs.alternate_step[d];
+					printf(" [pass %d %s, gain %.2f%s, c/t_pass %.1f, T/t_pass %.1f]",
+					       st->pass, st->new_rows > st->rows ? "rows" : "passes",
+					       st->gain, st->prior ? " prior" : "",
+					       (st->t_row * st->rows + st->t_cluster) / st->t_pass,
+					       st->horizon / st->t_pass);
+				}
+			}
+			printf(")\n");
 		}
 		fflush(stdout);
 	}

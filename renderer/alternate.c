@@ -151,7 +151,8 @@ static size_t round_rows(const struct alt *a)
 	return R < rmax - R ? R : rmax - R;
 }
 
-/* The decision after `done` passes: fills step and returns 1 for a round. */
+/* The decision after `done` passes: fills step and returns 1 for a round,
+ * 2 for a round alternate_min_rounds forces, 0 for passes. */
 static int decide(struct alt *a, int done, size_t dr, struct lm_alternate_step *st)
 {
 	const struct lm_job *j = a->j;
@@ -181,10 +182,11 @@ static int decide(struct alt *a, int done, size_t dr, struct lm_alternate_step *
 		return 0;
 	double c = dr * a->t_row +
 		   a->t_cluster * (double)(m->R + dr + m->D) / (double)(m->R + m->D);
+	int forced = a->round < p->alternate_min_rounds ? 2 : 0;
 	if (T - c < ALT_EPOCH_PASSES * tp)
-		return 0;
+		return forced;
 	st->err_rows = predict(n, vm, (T - c) / tp, st->gain * V, s);
-	return st->err_rows < st->err_passes;
+	return st->err_rows < st->err_passes ? 1 : forced;
 }
 
 /* dr new row gather points into pix, drawn from the epoch's per-pixel
@@ -352,7 +354,8 @@ static int between(struct alt *a, int pass, double frac)
 		return rc;
 	double c = lm_now() - t;
 	j->t_rounds += c;
-	j->round_passes += (int)lround(c / step.t_pass);
+	if (!j->params->alternate_min_rounds) /* forcing rounds: none takes a pass's place */
+		j->round_passes += (int)lround(c / step.t_pass);
 	a->decided = 0;
 	return 0;
 }

@@ -114,6 +114,10 @@ struct lm_render_params {
 				    * where that is expected to lower the error
 				    * more than more passes would (alternate.h);
 				    * 0: passes only */
+	int alternate_min_rounds;  /* alternate: at least this many rounds where
+				    * rows can grow, whatever the figures say
+				    * (tests that need rounds; not a table
+				    * parameter); 0: as the figures say */
 	double time_limit;         /* seconds; 0: none.  Counted from t_origin; a
 				    * pass starts only if, at the average pace
 				    * of the passes so far, it ends in time */
