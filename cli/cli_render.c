@@ -618,7 +618,7 @@ int lm_cli_render(int argc, char **argv)
 	for (int i = 0; i < argc; i++)
 		if (render_option(&r, argc, argv, &i))
 			return 2;
-	if (!r.method_given && r.p.target_error > 0)
+	if (!r.method_given && (r.p.target_error > 0 || r.p.alternate))
 		r.p.method = LM_METHOD_MRCS; /* a target error alone: MRCS with passes */
 	if (render_check(&r))
 		return 2;

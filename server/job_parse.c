@@ -239,8 +239,10 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			 "inclusive)", out->params.frame_end, out->params.frame_start);
 		rc = fail(field, fieldlen, "frame_end", err, errlen, msg);
 	}
-	/* A scene and a target error are a whole job: MRCS with passes. */
-	if (!rc && !json_object_get(root, "method") && out->params.target_error > 0)
+	/* A scene and a target error are a whole job: MRCS with passes (and
+	 * alternation is MRCS's). */
+	if (!rc && !json_object_get(root, "method") &&
+	    (out->params.target_error > 0 || out->params.alternate))
 		out->params.method = LM_METHOD_MRCS;
 	if (!rc)
 		rc = check_resolved(out, field, fieldlen, err, errlen);

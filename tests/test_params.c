@@ -35,11 +35,12 @@ LM_TEST(params_limits_agree)
 			fmt(v, val, sizeof(val));
 			/* the library */
 			if (q[i].store != LM_STORE_NONE) {
-				/* target_error is refused by name on a method without
-				 * passes (render_params.c): its range is checked on mrcs */
+				/* target_error and alternate are refused by name on a
+				 * method without passes or rows (render_params.c): their
+				 * ranges are checked on mrcs */
 				struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
 							      .visibility = LM_VIS_RAYTRACE };
-				if (!strcmp(q[i].name, "target_error"))
+				if (!strcmp(q[i].name, "target_error") || !strcmp(q[i].name, "alternate"))
 					p.method = LM_METHOD_MRCS;
 				lm_param_set(&p, &q[i], v);
 				err[0] = 0;
