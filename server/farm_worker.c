@@ -137,13 +137,12 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 		      struct lmd_job *j, unsigned long long base, double progress,
 		      const struct lmd_farm_split *split)
 {
-	pthread_mutex_lock(&j->mu);
-	enum lmd_job_state s = j->state;
-	char error[512];
-	snprintf(error, sizeof(error), "%s", j->error);
-	struct lm_render_stats st = j->stats;
-	int has_stats = j->has_stats;
-	pthread_mutex_unlock(&j->mu);
+	struct lmd_job_snapshot snap;
+	lmd_job_snapshot(j, &snap);
+	enum lmd_job_state s = snap.state;
+	const char *error = snap.error;
+	struct lm_render_stats st = snap.stats;
+	int has_stats = snap.has_stats;
 	struct lmd_frame *f = lmd_job_frame(j);
 	unsigned long long v = base + (f ? f->version : 0);
 	if (f && s == LMD_DONE) {
@@ -199,7 +198,7 @@ static void part_estimate(struct lmd_farm_worker *w, struct lmd_farm_split *spli
 {
 	lmd_farm_split_estimate(&w->r, split, img, fraction);
 #ifdef LM_TEST_HOOKS
-	if (j->spec.params.seed == 48879 && split->part == 1 && deliveries == 1)
+	if (lmd_job_spec(j)->params.seed == 48879 && split->part == 1 && deliveries == 1)
 		kill(getpid(), SIGKILL);
 #else
 	(void)j;
@@ -215,7 +214,7 @@ static void frames_push(struct lmd_farm_worker *w, struct lmd_farm_frames *fr,
 {
 	lmd_farm_frames_push(fr, &w->r, j);
 #ifdef LM_TEST_HOOKS
-	if (j->spec.params.seed == 51966 && fr->task == 1 && deliveries == 1 && fr->finals >= 1)
+	if (lmd_job_spec(j)->params.seed == 51966 && fr->task == 1 && deliveries == 1 && fr->finals >= 1)
 		kill(getpid(), SIGKILL);
 #else
 	(void)deliveries;
@@ -227,12 +226,11 @@ static void frames_push(struct lmd_farm_worker *w, struct lmd_farm_frames *fr,
 static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_job *j,
 		     struct lmd_farm_frames *fr)
 {
-	pthread_mutex_lock(&j->mu);
-	enum lmd_job_state s = j->state;
-	char error[512];
-	snprintf(error, sizeof(error), "%s", j->error);
-	struct lm_render_stats st = j->stats;
-	pthread_mutex_unlock(&j->mu);
+	struct lmd_job_snapshot snap;
+	lmd_job_snapshot(j, &snap);
+	enum lmd_job_state s = snap.state;
+	const char *error = snap.error;
+	struct lm_render_stats st = snap.stats;
 	int rc = 0;
 	if (s == LMD_DONE) {
 		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0)
@@ -297,6 +295,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	double claim = w->c.claim_after > 0 ? w->c.claim_after : 30, last_claim = lm_now();
 	uint64_t seq = 0, last_v = 0;
 	char stage[16] = "";
+	struct lmd_job_snapshot snap;
 	double progress = -1;
 	int stopped = 0, exposure_sent = 0;
 	for (;;) {
@@ -305,12 +304,11 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			stopped = 1;
 			lmd_job_cancel(j);
 		}
-		pthread_mutex_lock(&j->mu);
-		int fin = j->state >= LMD_DONE;
-		int changed = strcmp(stage, j->stage) || j->progress != progress;
-		snprintf(stage, sizeof(stage), "%s", j->stage);
-		progress = j->progress;
-		pthread_mutex_unlock(&j->mu);
+		lmd_job_snapshot(j, &snap);
+		int fin = snap.state >= LMD_DONE;
+		int changed = strcmp(stage, snap.stage) || snap.progress != progress;
+		snprintf(stage, sizeof(stage), "%s", snap.stage);
+		progress = snap.progress;
 		if (stopped) {
 			if (fin)
 				break;
@@ -318,7 +316,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		}
 		struct lmd_frame *f = lmd_job_frame(j);
 		/* a part's last estimate comes just before its end: kept */
-		int keep = !fin || (part && !split->reduced && j->state == LMD_DONE);
+		int keep = !fin || (part && !split->reduced && snap.state == LMD_DONE);
 		if (f && !exposure_sent && !isnan(f->exposure)) { /* before the image: see queue_redis.c */
 			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s exposure %.9g", id,
 						 (double)f->exposure));
@@ -363,14 +361,15 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		lmd_log(LMD_LOG_INFO, "farm job left for another worker", "job=%s", id);
 		goto out;
 	}
-	int done = lmd_job_finished(j) && j->state == LMD_DONE;
+	lmd_job_snapshot(j, &snap);
+	int done = snap.state == LMD_DONE;
 	if (done && split && !part && split->plan_buf) {
 		/* the plan: the parts go on the stream, the job's entry is done */
 		if (lmd_farm_split_queue(&w->r, split) >= 0) {
 			publish(w, id);
 			ack(w, entry);
 			lmd_log(LMD_LOG_INFO, "farm job split", "job=%s parts=%d columns=%zu", id,
-				split->parts, j->stats.columns);
+				split->parts, snap.stats.columns);
 		}
 		goto out;
 	}
@@ -664,7 +663,7 @@ static void *cancel_main(void *arg)
 				struct lmd_job *j = lmd_jobs_get(w->c.jobs, r->element[2]->str);
 				if (j) {
 					lmd_job_cancel(j);
-					lmd_log(LMD_LOG_INFO, "farm job cancelled", "job=%s", j->id);
+					lmd_log(LMD_LOG_INFO, "farm job cancelled", "job=%s", lmd_job_id(j));
 					lmd_job_put(j);
 				}
 			}

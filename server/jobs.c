@@ -291,9 +291,26 @@ enum lmd_job_state lmd_job_state(struct lmd_job *j, uint64_t *dropped)
 	return st;
 }
 
+void lmd_job_snapshot(struct lmd_job *j, struct lmd_job_snapshot *out)
+{
+	pthread_mutex_lock(&j->mu);
+	out->state = j->state;
+	snprintf(out->stage, sizeof(out->stage), "%s", j->stage);
+	out->progress = j->progress;
+	snprintf(out->error, sizeof(out->error), "%s", j->error);
+	out->stats = j->stats;
+	out->has_stats = j->has_stats;
+	pthread_mutex_unlock(&j->mu);
+}
+
 const char *lmd_job_id(const struct lmd_job *j)
 {
 	return j->id;
+}
+
+double lmd_job_created(const struct lmd_job *j)
+{
+	return j->created;
 }
 
 const struct lm_jobspec *lmd_job_spec(const struct lmd_job *j)

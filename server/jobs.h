@@ -208,8 +208,22 @@ int lmd_job_finished(struct lmd_job *j);
 /* The job's state and, when dropped is not NULL, the version whose image
  * the result budget dropped (0: none), read together. */
 enum lmd_job_state lmd_job_state(struct lmd_job *j, uint64_t *dropped);
+/* What a job's watcher (a farm worker storing it in Redis, an api node's
+ * mirror) reads of its mutable fields, read together under its lock:
+ * a copy, the caller's. */
+struct lmd_job_snapshot {
+	enum lmd_job_state state;
+	char stage[16];
+	double progress;
+	char error[512];
+	struct lm_render_stats stats;
+	int has_stats;
+};
+void lmd_job_snapshot(struct lmd_job *j, struct lmd_job_snapshot *out);
 /* The job's id (fixed at creation; valid while a reference is held). */
 const char *lmd_job_id(const struct lmd_job *j);
+/* When it was submitted: wall clock, seconds since the epoch (fixed). */
+double lmd_job_created(const struct lmd_job *j);
 /* The job's request.  Fixed at creation, except the fields that
  * lmd_job_resolve fills at the start, on the job's own thread: that
  * thread may read it without the lock, any other through lmd_job_json. */

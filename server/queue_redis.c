@@ -125,12 +125,11 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 			goto out;
 	}
 	enum lmd_job_state s = state_parse(state_s);
-	pthread_mutex_lock(&j->mu);
-	enum lmd_job_state mine = j->state;
-	double mine_progress = j->progress;
-	char mine_stage[16];
-	snprintf(mine_stage, sizeof(mine_stage), "%s", j->stage);
-	pthread_mutex_unlock(&j->mu);
+	struct lmd_job_snapshot snap;
+	lmd_job_snapshot(j, &snap);
+	enum lmd_job_state mine = snap.state;
+	double mine_progress = snap.progress;
+	const char *mine_stage = snap.stage;
 	if (mine >= LMD_DONE)
 		goto put; /* finished here already */
 	if (s != LMD_QUEUED && s != LMD_CANCELLED && mine == LMD_QUEUED)
@@ -250,27 +249,27 @@ static int rq_push(void *impl, struct lmd_job *j)
 	lmd_farm_wire(wire, sizeof(wire));
 	redisReply *r = lmd_redis_cmd_once(&q->cmd, "HSET lm:job:%s spec %b wire %s state queued "
 						    "stage queued created %.3f",
-					   j->id, (const char *)&j->spec, sizeof(j->spec), wire,
-					   j->created);
+					   lmd_job_id(j), (const char *)lmd_job_spec(j), sizeof(struct lm_jobspec), wire,
+					   lmd_job_created(j));
 	if (!r || r->type == REDIS_REPLY_ERROR)
 		goto out;
 	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "ZADD lm:jobs %.3f %s", j->created, j->id);
+	r = lmd_redis_cmd_once(&q->cmd, "ZADD lm:jobs %.3f %s", lmd_job_created(j), lmd_job_id(j));
 	if (!r)
 		goto out;
 	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "XADD " LMD_FARM_STREAM " * id %s", j->id);
+	r = lmd_redis_cmd_once(&q->cmd, "XADD " LMD_FARM_STREAM " * id %s", lmd_job_id(j));
 	if (!r || r->type == REDIS_REPLY_ERROR)
 		goto out;
 	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", j->id);
+	r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", lmd_job_id(j));
 	rc = 0;
 out:
 	if (r)
 		freeReplyObject(r);
 	pthread_mutex_unlock(&q->mu);
 	if (rc)
-		lmd_log(LMD_LOG_WARN, "cannot queue the job in redis", "job=%s", j->id);
+		lmd_log(LMD_LOG_WARN, "cannot queue the job in redis", "job=%s", lmd_job_id(j));
 	return rc;
 }
 
@@ -289,12 +288,12 @@ static void rq_deleted(void *impl, struct lmd_job *j, int removed)
 	pthread_mutex_lock(&q->mu);
 	redisReply *r = removed ? lmd_redis_cmd_once(&q->cmd, "DEL lm:job:%s lm:job:%s:f32 "
 							      "lm:job:%s:exr",
-						     j->id, j->id, j->id)
+						     lmd_job_id(j), lmd_job_id(j), lmd_job_id(j))
 				: lmd_redis_cmd_once(&q->cmd, "EVAL %s 1 lm:job:%s %s", cancel_lua,
-						     j->id, j->id);
+						     lmd_job_id(j), lmd_job_id(j));
 	if (r)
 		freeReplyObject(r);
-	if (removed && (r = lmd_redis_cmd_once(&q->cmd, "ZREM lm:jobs %s", j->id)) != NULL)
+	if (removed && (r = lmd_redis_cmd_once(&q->cmd, "ZREM lm:jobs %s", lmd_job_id(j))) != NULL)
 		freeReplyObject(r);
 	pthread_mutex_unlock(&q->mu);
 }
