@@ -287,13 +287,19 @@ bool loader::anim_nodes(lm_anim *a)
 		a->nodes[ln.second].light = ln.first;
 	if (camera_node >= 0)
 		a->nodes[camera_node].camera = 1;
-	joint_skin.assign(a->nnodes, -1);
+	anim_joints();
+	return true;
+}
+
+/* joint_skin: which nodes are joints of a skin that a mesh node uses. */
+void loader::anim_joints()
+{
+	joint_skin.assign(m.nodes.size(), -1);
 	for (const tinygltf::Node &n : m.nodes)
 		if (n.skin >= 0 && (size_t)n.skin < m.skins.size() && n.mesh >= 0)
 			for (int j : m.skins[n.skin].joints)
-				if (j >= 0 && (size_t)j < a->nnodes)
+				if (j >= 0 && (size_t)j < m.nodes.size())
 					joint_skin[j] = n.skin;
-	return true;
 }
 
 /* A run with morph targets: its rest mesh-space vertices and every

@@ -146,6 +146,7 @@ struct loader {
 	bool anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
 			 lm_anim *a, lm_anim_channel *c);
 	bool anim_nodes(lm_anim *a);
+	void anim_joints();
 	void anim_meshes(lm_anim *a, const lm_scene *s);
 	void anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d);
 	bool anim_extras(const tinygltf::Value &ex, lm_anim *a, float tmax);

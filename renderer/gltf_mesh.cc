@@ -259,6 +259,14 @@ bool loader::dense_view(int ai, const char *what, const std::string &where, view
 	return true;
 }
 
+/* v's elements into out (v.count * comps floats). */
+static void view_floats(const view &v, int comps, float *out)
+{
+	for (size_t i = 0; i < v.count; i++)
+		for (int c = 0; c < comps; c++)
+			out[i * comps + c] = view_get(v, i, c);
+}
+
 /* The accessor's elements as floats, comps components each (normalised
  * integers mapped); a sparse accessor is expanded: its bufferView (or
  * zeros without one), then the substituted elements. */
@@ -281,9 +289,7 @@ bool loader::read_floats(int ai, int comps, const char *what, const std::string 
 	if (!dense_view(ai, what, where, &v))
 		return false;
 	out->resize(v.count * (size_t)comps);
-	for (size_t i = 0; i < v.count; i++)
-		for (int c = 0; c < comps; c++)
-			(*out)[i * comps + c] = view_get(v, i, c);
+	view_floats(v, comps, out->data());
 	return true;
 }
 
@@ -330,14 +336,11 @@ bool loader::sparse_floats(int ai, int comps, const char *what, const std::strin
 		return false;
 	}
 	out->assign(a.count * (size_t)comps, 0.0f);
-	if (a.bufferView >= 0) {
-		view base;
-		if (!dense_view(ai, what, where, &base))
-			return false;
-		for (size_t i = 0; i < base.count; i++)
-			for (int c = 0; c < comps; c++)
-				(*out)[i * comps + c] = view_get(base, i, c);
-	}
+	view base;
+	if (a.bufferView >= 0 && !dense_view(ai, what, where, &base))
+		return false;
+	if (a.bufferView >= 0)
+		view_floats(base, comps, out->data());
 	const unsigned char *ip, *vp;
 	if (!sparse_part(a.sparse.indices.bufferView, (size_t)a.sparse.indices.byteOffset,
 			 n * (size_t)ics, "sparse indices", w, &ip) ||
