@@ -19,6 +19,9 @@
  *   lm:job:JOB:plan, :part:K, :est:K, :parts
  *                        a split job's plan, parts and estimates
  *                        (farm_split.h), deleted at its end
+ *   lm:job:JOB:frame:N:f32, :frame:N:exr, :tdone; stream entries
+ *                        {id: JOB, task: K}: a frames job's frames and
+ *                        frame-range tasks (farm_frames.h)
  *   lm:jobs              sorted set of job ids by creation time
  *   channel lm:job       JOB, published after every change of that job
  *   channel lm:cancel    JOB, published by DELETE of a running job
