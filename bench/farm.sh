@@ -12,12 +12,18 @@
 #   4. one large job (BIG_JSON), POST to done, median of 3 after a warm-up
 #      (scene and VPLs resident on every worker): whole on 1 worker, then
 #      "split": 4 on 1 worker and on 2 workers
-# usage: bench/farm.sh [BUILD_DIR] [JOB_JSON] [BIG_JSON]; ONLY_BIG=1 runs section 4 alone
+#   5. a frames job (FRAMES_JSON, a per-frame method over a range), POST to
+#      done, median of 3 after a warm-up: one task (frames_per_task = the
+#      range) on 1 worker, then tasks of 2 frames on 1 and 2 workers, 1 frame
+#      and the default (the range in 8 tasks) on 2 workers
+# usage: bench/farm.sh [BUILD_DIR] [JOB_JSON] [BIG_JSON]; ONLY_BIG=1 runs section 4 alone,
+# ONLY_FRAMES=1 section 5 alone
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${1:-build}
 JOB=${2:-'{"scene":"cornell","method":"mrcs","width":128,"height":128,"vpls":4000,"rows":100,"columns":200,"visibility":"raytrace"}'}
 BIG=${3:-'{"scene":"cornell","method":"mrcs","width":512,"height":512,"vpls":20000,"rows":300,"columns":900,"visibility":"raytrace","seed":7}'}
+FRAMES=${FRAMES_JSON:-'{"scene":"anim","method":"mrcs","width":64,"height":48,"spp":1,"vpls":2000,"rows":50,"columns":100,"visibility":"raytrace","frame_start":0,"frame_end":15}'}
 SCRATCH=$(mktemp -d)
 PIDS=()
 cleanup() { for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done; wait 2>/dev/null; rm -rf "$SCRATCH"; }
@@ -82,6 +88,26 @@ big() { # api-port split -> median POST-to-done of 3 (after one warm-up) of BIG 
 	done
 	printf '%s\n' "${t[@]}" | sort -n | sed -n 2p | cut -c1-6
 }
+frames() { # api-port frames_per_task (0: the default) -> median POST-to-done of 3 (after one warm-up)
+	local t=() id t0 body="$FRAMES"
+	[ "$2" = 0 ] || body="${FRAMES%\}},\"frames_per_task\":$2}"
+	for i in 0 1 2 3; do
+		t0=$(now)
+		id=$(curl -s -X POST "http://127.0.0.1:$1/v1/jobs" -d "$body" | id_of)
+		[ -n "$id" ] || { echo "POST refused: $body" >&2; exit 1; }
+		wait_done "$1" "$id"
+		[ "$i" = 0 ] || t+=($(echo "$(now) - $t0" | bc -l))
+	done
+	printf '%s\n' "${t[@]}" | sort -n | sed -n 2p | cut -c1-6
+}
+if [ -n "${ONLY_FRAMES:-}" ]; then
+	A=$(port); W1=$(port); node api "$A"; node worker "$W1"
+	F1=$(frames "$A" 100000); F21=$(frames "$A" 2)
+	W2=$(port); node worker "$W2"
+	F22=$(frames "$A" 2); F12=$(frames "$A" 1); FD2=$(frames "$A" 0)
+	echo "frames job $FRAMES (median of 3): one task on 1 worker $F1 s; tasks of 2 frames on 1 worker $F21 s, on 2 workers $F22 s; 1 frame a task on 2 workers $F12 s; default (8 tasks) on 2 workers $FD2 s"
+	exit 0
+fi
 if [ -n "${ONLY_BIG:-}" ]; then
 	A=$(port); W1=$(port); node api "$A"; node worker "$W1"
 	BIG1=$(big "$A" 1); BIG41=$(big "$A" 4)

@@ -248,15 +248,23 @@ int lmd_farm_frames_push(struct lmd_farm_frames *t, struct lmd_redis *r, struct 
 		}
 		lmd_frame_put(f);
 	}
+	int moved = 0;
 	if (t->task >= 0) {
 		pthread_mutex_lock(&j->mu);
 		double done = j->state == LMD_DONE ? n : j->progress * n;
 		char stage[16];
 		snprintf(stage, sizeof(stage), "%s", j->stage);
 		pthread_mutex_unlock(&j->mu);
-		task_progress(t, r, done, stage);
+		/* the job's progress moves in steps of 1/1000 of its frames */
+		if (fabs(done - t->last_done) * 1000 >= t->count || strcmp(stage, t->last_stage)) {
+			task_progress(t, r, done, stage);
+			t->last_done = done;
+			snprintf(t->last_stage, sizeof(t->last_stage), "%s", stage);
+			moved = 1;
+		}
 	}
-	reply_free(lmd_redis_cmd(r, "PUBLISH lm:job %s", t->id));
+	if (stored || moved)
+		reply_free(lmd_redis_cmd(r, "PUBLISH lm:job %s", t->id));
 	return stored;
 }
 

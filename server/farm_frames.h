@@ -78,6 +78,8 @@ struct lmd_farm_frames {
 	uint64_t *sent;             /* t_count: the latest local version stored */
 	int finals;                 /* final frames stored by this render */
 	int ranged;                 /* `frames` is in the hash */
+	double last_done;           /* a task's progress last stored (frames) */
+	char last_stage[16];
 	long ttl;
 };
 

@@ -444,3 +444,60 @@ LM_TEST(farm_frames_per_task_field)
 				  sizeof(err)) == 0 && js.frames_per_task == 3 && js.frames,
 		 "frames_per_task 3: %s", err);
 }
+
+/* DELETE of a frames job while its tasks run: the job ends cancelled on
+ * the api node, the frames it finished stay served, the tasks still on
+ * the stream are dropped, and its progress while it ran was over all its
+ * frames. */
+LM_TEST(farm_frames_cancel_mid_range)
+{
+	struct farm f;
+	char id[32], state[32], path[160];
+	LM_CHECK(farm_start(&f, "lumatrixd") == 0, "the farm did not start");
+	LM_CHECK(post_job(&f.apid, "{\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":64,"
+			  "\"height\":48,\"spp\":1,\"vpls\":2000,\"rows\":50,\"columns\":100,"
+			  "\"visibility\":\"raytrace\",\"frame_start\":0,\"frame_end\":19,"
+			  "\"frames_per_task\":2}", id, sizeof(id)) == 202, "POST frames job");
+	int done = 0, listed = 0;
+	double progress = -1;
+	for (double t0 = now_s(); now_s() - t0 < 60 && done < 2; usleep(20000)) {
+		struct daemon d = f.apid;
+		json_t *o = get_job(&d, id);
+		done = o ? (int)json_integer_value(json_object_get(o, "frames_done")) : 0;
+		if (done >= 2)
+			progress = json_number_value(json_object_get(o, "progress"));
+		json_decref(o);
+	}
+	LM_CHECK(done >= 2, "no two frames done within 60 s");
+	LM_NOTE("%d of 20 frames done: progress %.3f", done, progress);
+	LM_CHECK(progress >= 0.9 * done / 20 && progress < 0.9, "progress %.3f with %d of 20 frames "
+		 "done", progress, done);
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(f.api.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0, "DELETE");
+	resp_free(&r);
+	wait_job(&f.apid, id, 30, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "cancelled frames job: %s", state);
+	long long left = -1;
+	for (double t0 = now_s(); now_s() - t0 < 20 && left != 0; usleep(50000))
+		left = xlen(&f);
+	LM_CHECK(left == 0, "the stream still holds %lld entries", left);
+	long long stored = job_field(&f, id, "frames_done");
+	LM_CHECK(stored >= 2 && stored < 20, "%lld frames stored final", stored);
+	doc_frames(&f, id, &done, &listed);
+	struct daemon d = f.apid;
+	json_t *o = get_job(&d, id), *e;
+	size_t i;
+	int first_done = -1;
+	json_array_foreach(json_object_get(o, "frames"), i, e)
+		if (first_done < 0 &&
+		    !strcmp(json_string_value(json_object_get(e, "state")) ?: "", "done"))
+			first_done = (int)json_integer_value(json_object_get(e, "frame"));
+	json_decref(o);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/frames/%d/image.exr", id, first_done);
+	LM_CHECK(http(f.api.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "frame %d, finished, of the cancelled job: %d", first_done, r.status);
+	resp_free(&r);
+	LM_CHECK(listed >= 2 && listed < 20, "%d frames listed done", listed);
+	farm_stop(&f);
+}
