@@ -226,7 +226,7 @@ static json_t *slot_json(const struct lmd_anim_slot *s, int n)
 		json_object_set_new(o, "dropped", json_true());
 	if (s->has_stats) {
 		const struct lm_render_stats *st = &s->stats;
-		if (st->t_total > 0) /* a tensor frame has none of its own: its work is shared */
+		if (st->t_total > 0) /* 0: not timed */
 			json_object_set_new(o, "seconds", json_real(st->t_total));
 		json_object_set_new(o, "counts",
 				    json_pack("{s:I, s:I, s:I}", "columns", (json_int_t)st->columns,

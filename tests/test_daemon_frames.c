@@ -102,7 +102,8 @@ static int frames_list_done(json_t *doc, int first, int last, char *why, size_t 
 		const char *st = json_string_value(json_object_get(e, "state"));
 		if (json_integer_value(json_object_get(e, "frame")) != first + k || !st ||
 		    strcmp(st, "done") || json_integer_value(json_object_get(e, "version")) < 1 ||
-		    !json_is_object(json_object_get(e, "counts"))) {
+		    !json_is_object(json_object_get(e, "counts")) ||
+		    !(json_real_value(json_object_get(e, "seconds")) > 0)) {
 			char *s = json_dumps(e, 0);
 			snprintf(why, wl, "frames[%d]: %s", k, s ? s : "?");
 			free(s);
