@@ -7,7 +7,9 @@
  * at K clusters, per-frame MRCS with as many shadow maps (the tensor's
  * columns over the frames, per frame), and per-frame MRCS at equal time
  * (time per frame fitted as a + b columns through the equal-maps run and
- * one at 4x its columns, solved for the tensor's time: a secant on close
+ * one at 4x its columns (at most half the VPLs: MRCS near every light is
+ * another regime), solved for the tensor's time, one secant step more
+ * where that run is off by over 10 %: a secant on close
  * columns was ill-conditioned where per-frame work that does not scale
  * with columns dominates).  Prints, per method, the
  * time per frame (CPU seconds of the process, all threads), the mean and worst per-frame error (relative RMS
@@ -182,17 +184,28 @@ int main(int argc, char **argv)
 		 * equal-maps run and one at 4x its columns (a: the per-frame work
 		 * that does not scale with columns -- pose, BVH, G-buffer, rows),
 		 * solved for the tensor's time; clamped to 1 .. the VPLs */
-		double c0 = p.columns, t0 = rm[s].t_frame, c1 = fmin(4 * c0, (double)vpls);
+		double c0 = p.columns, t0 = rm[s].t_frame, c1 = fmax(c0 + 1, fmin(4 * c0, vpls / 2.0));
 		p.columns = (int)c1;
 		struct run r4;
 		if (run_one(sc, p, &ref, &r4, NULL))
 			return 1;
-		double b = c1 > c0 ? (r4.t_frame - t0) / (c1 - c0) : 0, a = t0 - b * c0;
+		double t1 = r4.t_frame, b = c1 > c0 ? (t1 - t0) / (c1 - c0) : 0, a = t0 - b * c0;
 		double ceq = b > 0 ? (rt[s].t_frame - a) / b : c1;
 		fit_a[s] = a, fit_b[s] = b;
-		p.columns = (int)fmax(1, fmin(ceq, (double)vpls));
+		p.columns = (int)fmax(1, fmin(ceq, vpls / 2.0));
 		if (run_one(sc, p, &ref, &rq[s], NULL))
 			return 1;
+		/* off by more than 10 %: one secant step through the nearer of
+		 * the fit's points */
+		double c2 = p.columns, t2 = rq[s].t_frame;
+		if (fabs(t2 - rt[s].t_frame) > 0.1 * rt[s].t_frame) {
+			double cn = fabs(t1 - rt[s].t_frame) < fabs(t0 - rt[s].t_frame) ? c1 : c0;
+			double tn = cn == c1 ? t1 : t0;
+			double c3 = t2 != tn ? c2 + (rt[s].t_frame - t2) * (c2 - cn) / (t2 - tn) : c2;
+			p.columns = (int)fmax(1, fmin(c3, vpls / 2.0));
+			if (p.columns != (int)c2 && run_one(sc, p, &ref, &rq[s], NULL))
+				return 1;
+		}
 		fprintf(stderr, "seed %d: mrcs time/frame = %.3f + %.5f columns (%g: %.3f s, %g: %.3f s); "
 				"tensor %.3f s -> %d columns, %.3f s\n", s + 1, a, b, c0, t0, c1, r4.t_frame,
 			rt[s].t_frame, p.columns, rq[s].t_frame);
