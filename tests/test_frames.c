@@ -291,9 +291,8 @@ LM_TEST(tensor_still_unbiased_and_no_worse_than_mrcs)
 
 /* With motion (the occluder slides under a still sun): each frame's error
  * against its own reference stays bounded, and the tensor flickers less
- * than per-frame MRCS given as many shadow maps.  (A moving sun moves
- * every one of its light paths, and the tensor loses its edge there:
- * bench/TUNING.md, "Animations".) */
+ * than per-frame MRCS given as many shadow maps.  (A moving sun:
+ * tensor_moving_sun_steadier, and bench/TUNING.md, "Animations".) */
 LM_TEST(tensor_motion_bounded_and_steadier)
 {
 	char err[256] = "";
