@@ -13,12 +13,32 @@
 #   bash bench/error_budget.sh [BUILD] [W H VPLS P] [SCENE...]
 # ROWS and COLS (environment) set the grid.  Figures: bench/TUNING.md,
 # "Automatic budget".
+# PILOT=E (environment): instead of the grid, the automatic budget's pilot
+# against its first guess at target E: bench_budget (the truth at random
+# pixels, the reference's time from 1 % of its columns; SEEDS seeds, 2)
+# with the budget automatic, then with the first guess's rows and columns
+# given (no pilot).  P is unused there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${1:-build}
 W=${2:-96}; H=${3:-72}; V=${4:-10000}; P=${5:-4}
 shift $(( $# < 5 ? $# : 5 )) || true
 SCENES=${*:-cornell glossy temple trees grandcentral}
+if [ -n "${PILOT:-}" ]; then
+  # the first guess (budget.c, lm_budget_auto)
+  read -r r0 c0 < <(python3 -c "
+t = $PILOT; c = round(min(4000, max(150, 900 * (0.01 / t) ** (2 / 3))))
+print(round(min(600, max(100, c / 3))), c)")
+  for s in $SCENES; do
+    echo "== $s ${W}x$H, $V VPLs, target $PILOT: automatic (pilot)"
+    $B/bench/bench_budget "$s" --width "$W" --height "$H" --vpls "$V" --target-error "$PILOT" \
+      --seeds "${SEEDS:-2}" --pixels "${PIXELS:-2048}"
+    echo "== $s ${W}x$H, $V VPLs, target $PILOT: first guess $r0+$c0 given"
+    $B/bench/bench_budget "$s" --width "$W" --height "$H" --vpls "$V" --target-error "$PILOT" \
+      --seeds "${SEEDS:-2}" --pixels "${PIXELS:-2048}" --rows "$r0" --columns "$c0"
+  done
+  exit 0
+fi
 ROWS=${ROWS:-"100 300 600"}
 COLS=${COLS:-"300 900 1800"}
 OUT=$B/bench-out/error_budget
