@@ -28,7 +28,8 @@
  *
  * The horizon: the time left by time_limit, the passes left by `passes`
  * at t_pass each, and with target_error the time passes alone would take
- * to reach it (without the stop rule's margin), whichever is least.
+ * until the stop rule ends the render (its margin and its least passes
+ * included, job_error.c), whichever is least.
  * Rounds count against `passes` by the passes their time would have paid
  * for (lm_job's round_passes), and their time is not a pass's pace for
  * time_limit (t_rounds).
@@ -116,19 +117,27 @@ static double predict(double n, double vm, double m, double vpass, double s)
 	return sqrt((n * n * vm + m * vpass) / ((n + m) * (n + m) * s));
 }
 
-/* Passes alone to reach the target error from n passes (no margin):
- * the least m with predict() under it, by bisection; HUGE_VAL if none
- * within 1e6. */
+/* Whether target_error's stop rule (job_error.c) would stop after n + m
+ * passes, had the estimate the predicted value. */
+static int would_stop(double n, double vm, double m, double vpass, double s, double target)
+{
+	return n + m >= LM_TARGET_MIN_PASSES &&
+	       predict(n, vm, m, vpass, s) * lm_job_error_margin((int)(n + m)) < target;
+}
+
+/* Passes alone until the stop rule would end the render from n passes:
+ * the least whole m, by doubling then bisection; HUGE_VAL past 1e6. */
 static double passes_to_target(double n, double vm, double vpass, double s, double target)
 {
-	double lo = 0, hi = 1e6;
-	if (predict(n, vm, 0, vpass, s) < target)
-		return 0;
-	if (predict(n, vm, hi, vpass, s) >= target)
-		return HUGE_VAL;
-	for (int it = 0; it < 60; it++) {
-		double mid = 0.5 * (lo + hi);
-		if (predict(n, vm, mid, vpass, s) < target)
+	double lo = n < LM_TARGET_MIN_PASSES ? LM_TARGET_MIN_PASSES - n : 0, hi = lo > 1 ? lo : 1;
+	if (would_stop(n, vm, lo, vpass, s, target))
+		return lo;
+	while (!would_stop(n, vm, hi, vpass, s, target))
+		if ((hi *= 2) > 1e6)
+			return HUGE_VAL;
+	while (hi - lo > 1) { /* lo fails, hi stops */
+		double mid = floor(0.5 * (lo + hi));
+		if (would_stop(n, vm, mid, vpass, s, target))
 			hi = mid;
 		else
 			lo = mid;
