@@ -38,6 +38,8 @@ static int on_finished(void *ud, const struct lm_split_partial *mine,
 		"return redis.call('SCARD', KEYS[2])";
 	struct lmd_farm_split *s = ud;
 	char key[96], set[96], ks[16], err[256];
+	if (s->before_store)
+		s->before_store(s);
 	size_t len = 0;
 	void *buf = lm_split_partial_pack(mine, &len);
 	if (!buf)

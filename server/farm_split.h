@@ -43,6 +43,9 @@ struct lmd_farm_split {
 	void *plan_buf;             /* after a plan call that split: the packed plan */
 	size_t plan_len;
 	int reduced;                /* finished had every part: the final image is the job's */
+	void (*before_store)(struct lmd_farm_split *s); /* or NULL: called by the render
+							 * thread before a part's partial is
+							 * stored (the test build's fault hook) */
 	struct lm_split_partial got[LM_SPLIT_MAX];
 };
 

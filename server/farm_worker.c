@@ -189,21 +189,39 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 		lmd_job_state_name(s), stored);
 }
 
-/* A split part's estimate of the whole image: stored and combined.  In
- * the test build, a part 1 of a job with seed 48879 kills its worker at
- * its first estimate on its first delivery (a worker lost mid-part). */
-static void part_estimate(struct lmd_farm_worker *w, struct lmd_farm_split *split,
-			  struct lmd_job *j, const struct lm_image *img, double fraction,
-			  long long deliveries)
-{
-	lmd_farm_split_estimate(&w->r, split, img, fraction);
 #ifdef LM_TEST_HOOKS
-	if (lmd_job_spec(j)->params.seed == 48879 && split->part == 1 && deliveries == 1)
-		kill(getpid(), SIGKILL);
+static void die_now(struct lmd_farm_split *s)
+{
+	(void)s;
+	kill(getpid(), SIGKILL);
+}
+#endif
+
+/* The test build's lost part: part 1 of a job with seed 48879, on its
+ * first delivery, kills its worker at its first estimate, or (where the
+ * part ends before it publishes one) just before its partial is stored,
+ * so that the hook fires on every run. */
+static void part_hook(struct lmd_farm_split *split, const struct lm_jobspec *js,
+		      long long deliveries)
+{
+#ifdef LM_TEST_HOOKS
+	if (js->params.seed == 48879 && split->part == 1 && deliveries == 1)
+		split->before_store = die_now;
 #else
-	(void)j;
+	(void)split;
+	(void)js;
 	(void)deliveries;
 #endif
+}
+
+/* A split part's estimate of the whole image: stored and combined (and
+ * the lost part's hook, above, at its first). */
+static void part_estimate(struct lmd_farm_worker *w, struct lmd_farm_split *split,
+			  const struct lm_image *img, double fraction)
+{
+	lmd_farm_split_estimate(&w->r, split, img, fraction);
+	if (split->before_store)
+		split->before_store(split);
 }
 
 /* A frames job's frames stored as they come (fr); in the test build, a
@@ -324,9 +342,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		}
 		if (f && f->version > last_v && keep) {
 			if (part) /* the part's share done: its progress in "columns" */
-				part_estimate(w, split, j, f->img,
-					      fin ? 1.0 : strcmp(stage, "columns") ? 0 : progress,
-					      deliveries);
+				part_estimate(w, split, f->img,
+					      fin ? 1.0 : strcmp(stage, "columns") ? 0 : progress);
 			else if (!fr) /* a frames job's images go by frame */
 				store_image(w, id, f->img, base + f->version);
 			last_v = f->version;
@@ -556,6 +573,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 				end_unrendered(w, id, "failed", err);
 				goto acked;
 			}
+			part_hook(&split, &js, n);
 			render(w, entry, id, &js, base, &split, NULL, n);
 			lmd_farm_split_release(&split);
 		} else if (js.split >= 2) {
