@@ -4,6 +4,7 @@
  * would (daemon_client.h's HTTP client), and Redis read directly to count
  * deliveries and renders. */
 #include "daemon_client.h"
+#include "farm_fixture.h"
 #include "image.h"
 #include "test.h"
 #include "texture.h"
@@ -31,126 +32,14 @@ static int farm_http(int port, const char *method, const char *path, const char 
 	return http(port, method, path, body, body ? strlen(body) : 0, NULL, timeout, r);
 }
 
-struct proc {
-	pid_t pid;
-	int port;
-};
-
-static pid_t spawn(const char *log, const char *const *argv)
-{
-	pid_t pid = fork();
-	if (pid == 0) {
-		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves nothing behind */
-		FILE *f = freopen(log, "w", stderr);
-		f = freopen(log, "a", stdout);
-		(void)f;
-		execvp(argv[0], (char *const *)argv);
-		_exit(127);
-	}
-	return pid;
-}
-
-static void proc_kill(struct proc *p, int sig)
-{
-	if (p->pid > 0) {
-		kill(p->pid, sig);
-		waitpid(p->pid, NULL, 0);
-	}
-	p->pid = 0;
-}
-
-/* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
-#define REDIS_USER "lumatrix"
-#define REDIS_PASSWORD "farm-test-password-0123456789"
-
-/* A connection to redis at port, signed in as the farm's user; NULL (or a
- * context with err set) when it cannot be. */
-static redisContext *redis_connect(int port)
-{
-	redisContext *c = redisConnect("127.0.0.1", port);
-	if (c && !c->err) {
-		redisReply *r = redisCommand(c, "AUTH " REDIS_USER " " REDIS_PASSWORD);
-		if (r)
-			freeReplyObject(r);
-	}
-	return c;
-}
-
-/* redis-server on a free port in the test's scratch folder, with
- * deploy/redis/lumatrix.conf (its port, dir and password replaced, and
- * fsync on every write so a killed server loses nothing); waits for PING
- * as the farm's user. */
-static int redis_start(struct proc *p, int port)
-{
-	char ports[16], log[512], conf[1024], cmd[4096];
-	p->port = port ? port : lm_test_free_port();
-	snprintf(ports, sizeof(ports), "%d", p->port);
-	static int runs;
-	snprintf(log, sizeof(log), "%s/redis-%d.log", lm_test_tmpdir(), runs++);
-	snprintf(conf, sizeof(conf), "%s/redis.conf", lm_test_tmpdir());
-	snprintf(cmd, sizeof(cmd),
-		 "sed -e 's|^port .*|port %d|' -e 's|^dir .*|dir %s|' "
-		 "-e 's|CHANGE-ME-redis-password|" REDIS_PASSWORD "|' "
-		 "-e 's|^appendfsync .*|appendfsync always|' %s/deploy/redis/lumatrix.conf > %s",
-		 p->port, lm_test_tmpdir(), lm_test_srcdir(), conf);
-	if (system(cmd) != 0)
-		return -1;
-	const char *argv[] = { "redis-server", conf, NULL };
-	p->pid = spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(25000)) {
-		redisContext *c = redis_connect(p->port);
-		redisReply *r = c && !c->err ? redisCommand(c, "PING") : NULL;
-		int ok = r && r->type == REDIS_REPLY_STATUS;
-		if (r)
-			freeReplyObject(r);
-		if (c)
-			redisFree(c);
-		if (ok)
-			return 0;
-	}
-	return -1;
-}
-
 /* The daemon binary node_start runs, under the build folder. */
 static const char *node_bin = "lumatrixd";
 
-/* lumatrixd --role ROLE against redis; waits for /healthz. */
+/* lumatrixd --role ROLE against redis (farm_fixture.h), node_bin's. */
 static int node_start(struct proc *p, const struct proc *redis, const char *role, const char *name,
 		      const char *extra)
 {
-	char bin[1024], listen[64], url[64], log[512], pw[512];
-	p->port = lm_test_free_port();
-	snprintf(pw, sizeof(pw), "%s/redis-password", lm_test_tmpdir());
-	FILE *pf = fopen(pw, "w");
-	if (!pf)
-		return -1;
-	fputs(REDIS_PASSWORD "\n", pf);
-	fclose(pf);
-	snprintf(bin, sizeof(bin), "%s/%s", lm_test_builddir(), node_bin);
-	snprintf(listen, sizeof(listen), "127.0.0.1:%d", p->port);
-	/* the user in the URL, the password from a file (not in ps) */
-	snprintf(url, sizeof(url), "redis://" REDIS_USER ":@127.0.0.1:%d", redis->port);
-	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
-	const char *argv[18] = { bin, "--listen", listen, "--redis", url, "--role", role,
-				 "--claim-after", "1", "--render-threads", "1", "--threads", "1",
-				 "--redis-password-file", pw };
-	int n = 15;
-	if (extra)
-		argv[n++] = "--max-deliveries", argv[n++] = extra;
-	argv[n] = NULL;
-	p->pid = spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(50000)) {
-		struct resp r;
-		if (farm_http(p->port, "GET", "/healthz", NULL, 2, &r) == 0) {
-			int ok = r.status == 200;
-			resp_free(&r);
-			if (ok)
-				return 0;
-		}
-		if (waitpid(p->pid, NULL, WNOHANG) == p->pid)
-			return -1;
-	}
-	return -1;
+	return farm_node_start(p, redis, node_bin, role, name, extra);
 }
 
 static int farm_post_job(int port, const char *json, char *id, size_t idlen)
@@ -195,7 +84,7 @@ static void farm_wait_job(int port, const char *id, double timeout, char *state,
 static long long job_field(const struct proc *redis, const char *id, const char *field,
 			   char *str, size_t slen)
 {
-	redisContext *c = redis_connect(redis->port);
+	redisContext *c = farm_redis_connect(redis->port);
 	redisReply *r = c && !c->err ? redisCommand(c, "HGET lm:job:%s %s", id, field) : NULL;
 	long long v = -1;
 	if (r && r->type == REDIS_REPLY_STRING) {
@@ -303,7 +192,7 @@ LM_TEST(farm_worker_killed_mid_job)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char why[512], ids[20][32], state[32], worker[300];
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
@@ -326,7 +215,7 @@ LM_TEST(farm_worker_killed_mid_job)
 		}
 	LM_CHECK(victim == w[0].pid || victim == w[1].pid, "no worker seen rendering the slow job");
 	struct proc *dead = victim == w[0].pid ? &w[0] : &w[1];
-	proc_kill(dead, SIGKILL);
+	farm_proc_kill(dead, SIGKILL);
 	for (int i = 0; i < 20; i++) {
 		farm_wait_job(api.port, ids[i], 60, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "job %d (%s): %s", i, ids[i], state);
@@ -342,7 +231,7 @@ LM_TEST(farm_worker_killed_mid_job)
 	snprintf(cli, sizeof(cli), FARM_SMALL_CLI " --seed %d", 7);
 	LM_CHECK(same_as_cli(api.port, ids[7], cli, why, sizeof(why)) == 0, "%s", why);
 	/* nothing left pending: every entry acknowledged */
-	redisContext *c = redis_connect(redis.port);
+	redisContext *c = farm_redis_connect(redis.port);
 	redisReply *r = redisCommand(c, "XPENDING lm:stream lm:workers");
 	LM_CHECK(r && r->type == REDIS_REPLY_ARRAY && r->element[0]->integer == 0,
 		 "entries still pending");
@@ -355,9 +244,9 @@ LM_TEST(farm_worker_killed_mid_job)
 	freeReplyObject(r);
 	redisFree(c);
 	for (int i = 0; i < 2; i++)
-		proc_kill(&w[i], SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* A job of 32 passes on a worker of one thread is the CLI's render on
@@ -370,7 +259,7 @@ LM_TEST(farm_many_passes_equals_cli)
 	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
 	char id[32], state[32], path[128];
 	struct resp r;
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
 	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL ",\"passes\":32,\"seed\":1}", id, sizeof(id)) ==
@@ -386,9 +275,9 @@ LM_TEST(farm_many_passes_equals_cli)
 	LM_CHECK(same_as_cli(api.port, id, FARM_SMALL_CLI " --passes 32 --seed 1 --threads 3",
 			     why_buf(), 512) == 0,
 		 "%s", why_buf());
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* Two api nodes and a worker: a job submitted to one is watched from the
@@ -399,7 +288,7 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	struct proc redis = { 0 }, a = { 0 }, b = { 0 }, w = { 0 };
 	char id[32], id2[32], path[160], state[32];
 	struct resp r;
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&a, &redis, "api", "api-a", NULL) == 0, "api a did not start");
 	LM_CHECK(node_start(&b, &redis, "api", "api-b", NULL) == 0, "api b did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
@@ -453,10 +342,10 @@ LM_TEST(farm_two_api_nodes_watch_and_cancel)
 	LM_CHECK(farm_http(b.port, "DELETE", path, NULL, 10, &r) == 0 && r.status == 200, "2nd DELETE");
 	resp_free(&r);
 	LM_CHECK(job_field(&redis, id2, "state", NULL, 0) == -1, "keys of a deleted job remain");
-	proc_kill(&w, SIGTERM);
-	proc_kill(&a, SIGTERM);
-	proc_kill(&b, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&a, SIGTERM);
+	farm_proc_kill(&b, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* An upload on one api node is stored once in Redis under its hash; a
@@ -469,7 +358,7 @@ LM_TEST(farm_upload_rendered_by_worker)
 	struct proc redis = { 0 }, api = { 0 }, api2 = { 0 }, w = { 0 };
 	char path[512], err[256], sid[64] = "", sid2[64] = "", id[32], state[32], body[512];
 	struct resp r;
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&api2, &redis, "api", "api2", NULL) == 0, "api node 2 did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
@@ -488,7 +377,7 @@ LM_TEST(farm_upload_rendered_by_worker)
 		resp_free(&r);
 	}
 	free(glb);
-	redisContext *c = redis_connect(redis.port);
+	redisContext *c = farm_redis_connect(redis.port);
 	/* SCAN, not KEYS: the farm's ACL user has no @dangerous commands */
 	redisReply *rep = redisCommand(c, "SCAN 0 MATCH lm:blob:* COUNT 100000");
 	LM_CHECK(rep && rep->type == REDIS_REPLY_ARRAY && rep->elements == 2 &&
@@ -515,7 +404,7 @@ LM_TEST(farm_upload_rendered_by_worker)
 	LM_CHECK(log && strstr(log, "farm scene loaded"), "the worker did not load it from Redis");
 	free(log);
 	/* a job another build queued: its spec copied, its wire another's */
-	c = redis_connect(redis.port);
+	c = farm_redis_connect(redis.port);
 	rep = redisCommand(c, "HGET lm:job:%s spec", id);
 	LM_CHECK(rep && rep->type == REDIS_REPLY_STRING, "no spec stored");
 	redisReply *h = redisCommand(c, "HSET lm:job:j-other spec %b wire lmwire/1/old state queued "
@@ -534,10 +423,10 @@ LM_TEST(farm_upload_rendered_by_worker)
 	LM_CHECK(!strcmp(state, "failed") && strstr(error, "another build of lumatrixd") &&
 			 strstr(error, "lmwire/1/old"),
 		 "a job from another build: %s (%s)", state, error);
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api2, SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api2, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* Redis SIGKILLed while a worker renders and started again on the same
@@ -549,7 +438,7 @@ LM_TEST(farm_redis_restart_mid_run)
 	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
 	char ids[6][32], state[32];
 	struct resp r;
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
 	LM_CHECK(farm_post_job(api.port, FARM_SLOW, ids[0], sizeof(ids[0])) == 202, "POST slow");
@@ -565,7 +454,7 @@ LM_TEST(farm_redis_restart_mid_run)
 	}
 	LM_CHECK(!strcmp(state, "running"), "slow job never ran: %s", state);
 	int port = redis.port;
-	proc_kill(&redis, SIGKILL);
+	farm_proc_kill(&redis, SIGKILL);
 	int down = 0;
 	for (double t0 = now_s(); !down && now_s() - t0 < 5; usleep(50000)) {
 		if (farm_http(api.port, "GET", "/healthz", NULL, 5, &r) == 0) {
@@ -582,7 +471,7 @@ LM_TEST(farm_redis_restart_mid_run)
 		 "the refusal does not say why: %s", r.body ? r.body : "");
 	resp_free(&r);
 	usleep(500000);
-	LM_CHECK(redis_start(&redis, port) == 0, "redis-server did not restart");
+	LM_CHECK(farm_redis_start(&redis, port) == 0, "redis-server did not restart");
 	for (int i = 0; i < 6; i++) {
 		farm_wait_job(api.port, ids[i], 60, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "job %d (%s) after the restart: %s", i, ids[i], state);
@@ -605,9 +494,9 @@ LM_TEST(farm_redis_restart_mid_run)
 		 "farm metrics missing");
 	LM_NOTE("worker reconnected %ld times", atol(m + 32));
 	resp_free(&r);
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* A poison job (the test build's fault hook: seed 57005 kills its worker
@@ -620,7 +509,7 @@ LM_TEST(farm_poison_job_fails_after_max_deliveries)
 	char id[32], ok_id[32], state[32], path[128];
 	struct resp r;
 	node_bin = "tests/lumatrixd-hooks";
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(farm_post_job(api.port, "{" FARM_SMALL ",\"seed\":57005}", id, sizeof(id)) == 202,
 		 "POST poison");
@@ -655,9 +544,9 @@ LM_TEST(farm_poison_job_fails_after_max_deliveries)
 	farm_wait_job(api.port, ok_id, 30, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job after the poison one: %s", state);
 	node_bin = "lumatrixd";
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* `lumatrix submit` against the farm writes the CLI's own image (a .glb
@@ -667,7 +556,7 @@ LM_TEST(farm_cli_submit_and_jobs)
 {
 	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
 	char cmd[2048], out[512], ref[512], err[256], url[64], state[32];
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
 	snprintf(url, sizeof(url), "http://127.0.0.1:%d", api.port);
@@ -703,10 +592,10 @@ LM_TEST(farm_cli_submit_and_jobs)
 			       "--columns", "100", "--passes", "8", "--seed", "5", "--visibility",
 			       "raytrace", "-o", out, "--quiet", NULL };
 	snprintf(err, sizeof(err), "%s/submit.log", lm_test_tmpdir());
-	pid_t pid = spawn(err, argv);
+	pid_t pid = farm_spawn(err, argv);
 	char id[64] = "";
 	for (double t0 = now_s(); now_s() - t0 < 20 && !id[0]; usleep(10000)) {
-		redisContext *c = redis_connect(redis.port);
+		redisContext *c = farm_redis_connect(redis.port);
 		redisReply *r = redisCommand(c, "ZRANGE lm:jobs -1 -1");
 		if (r && r->type == REDIS_REPLY_ARRAY && r->elements == 1) {
 			char st[32] = "";
@@ -725,9 +614,9 @@ LM_TEST(farm_cli_submit_and_jobs)
 	LM_CHECK(WIFEXITED(status) && WEXITSTATUS(status) == 130, "submit after SIGINT: %d", status);
 	farm_wait_job(api.port, id, 20, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "cancelled"), "the interrupted job: %s", state);
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* deploy/redis/lumatrix.conf as the farm tests run it: append-only, no
@@ -736,7 +625,7 @@ LM_TEST(farm_cli_submit_and_jobs)
 LM_TEST(farm_redis_conf_acl)
 {
 	struct proc redis = { 0 };
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start with the deploy conf");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start with the deploy conf");
 	redisContext *anon = redisConnect("127.0.0.1", redis.port);
 	redisReply *r = anon && !anon->err ? redisCommand(anon, "GET lm:jobs") : NULL;
 	int refused = r && r->type == REDIS_REPLY_ERROR;
@@ -744,7 +633,7 @@ LM_TEST(farm_redis_conf_acl)
 		freeReplyObject(r);
 	if (anon)
 		redisFree(anon);
-	redisContext *c = redis_connect(redis.port);
+	redisContext *c = farm_redis_connect(redis.port);
 	struct { const char *cmd; int ok; } tries[] = {
 		{ "SET lm:acl-test 1", 1 }, { "GET lm:acl-test", 1 },
 		{ "SET other:acl-test 1", 0 }, { "GET other", 0 },
@@ -768,7 +657,7 @@ LM_TEST(farm_redis_conf_acl)
 		freeReplyObject(r);
 	if (c)
 		redisFree(c);
-	proc_kill(&redis, SIGKILL);
+	farm_proc_kill(&redis, SIGKILL);
 	LM_CHECK(refused, "the default user was let in");
 	LM_CHECK(bad < 0, "as the farm's user, '%s' %s", bad >= 0 ? tries[bad].cmd : "",
 		 bad >= 0 && tries[bad].ok ? "was refused" : "was allowed");
@@ -902,7 +791,7 @@ LM_TEST(farm_behind_nginx)
 		LM_NOTE("no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light): skipped");
 		return;
 	}
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api[0], &redis, "api", "api0", NULL) == 0, "api node 0 did not start");
 	LM_CHECK(node_start(&api[1], &redis, "api", "api1", NULL) == 0, "api node 1 did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
@@ -932,7 +821,7 @@ LM_TEST(farm_behind_nginx)
 	snprintf(path, sizeof(path), "%s/nginx.out", lm_test_tmpdir());
 	const char *as_root[] = { "setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
 				  "/usr/sbin/nginx", "-p", dir, "-c", conf, "-e", elog, NULL };
-	ngx.pid = spawn(path, geteuid() == 0 ? as_root : as_root + 4);
+	ngx.pid = farm_spawn(path, geteuid() == 0 ? as_root : as_root + 4);
 	int up = 0;
 	for (int i = 0; i < 100 && !up; i++, usleep(50000))
 		if (farm_http(ngx.port, "GET", "/healthz", NULL, 2, &r) == 0) {
@@ -1007,11 +896,11 @@ LM_TEST(farm_behind_nginx)
 		resp_free(&r);
 	free(glb);
 	LM_CHECK(st == 201, "upload of %zu bytes through nginx: %d", len, st);
-	proc_kill(&ngx, SIGTERM);
-	proc_kill(&w, SIGTERM);
-	proc_kill(&api[0], SIGTERM);
-	proc_kill(&api[1], SIGTERM);
-	proc_kill(&redis, SIGKILL);
+	farm_proc_kill(&ngx, SIGTERM);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api[0], SIGTERM);
+	farm_proc_kill(&api[1], SIGTERM);
+	farm_proc_kill(&redis, SIGKILL);
 }
 
 /* --- split jobs --- */
@@ -1058,7 +947,7 @@ LM_TEST(farm_split_job_equals_unsplit)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char id[32], state[32], body[512], cli[256], who[4][300];
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
@@ -1108,16 +997,16 @@ LM_TEST(farm_split_job_equals_unsplit)
 	LM_CHECK(a && b && na == nb && !memcmp(a, b, na), "submit --split 4: not the CLI's EXR");
 	free(a);
 	free(b);
-	redisContext *c = redis_connect(redis.port);
+	redisContext *c = farm_redis_connect(redis.port);
 	LM_CHECK(split_keys_left(c, id) == 0, "split keys left after the job ended");
 	redisReply *r = redisCommand(c, "XLEN lm:stream");
 	LM_CHECK(r && r->integer == 0, "the stream holds %lld entries", r ? r->integer : -1);
 	freeReplyObject(r);
 	redisFree(c);
 	for (int i = 0; i < 2; i++)
-		proc_kill(&w[i], SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
 
 /* A worker killed while it renders a part of a split job (the test
@@ -1131,14 +1020,14 @@ LM_TEST(farm_split_lost_part_rerendered)
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char id[32], state[32], body[512], cli[256];
 	node_bin = "tests/lumatrixd-hooks";
-	LM_CHECK(redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(node_start(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
 	LM_CHECK(node_start(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
 	LM_CHECK(node_start(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
 	snprintf(body, sizeof(body), FARM_SPLIT, 48879);
 	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
 	/* the job's image and its parts in, read at one instant */
-	redisContext *c = redis_connect(redis.port);
+	redisContext *c = farm_redis_connect(redis.port);
 	double mean3 = -1;
 	int dead = 0;
 	for (double t0 = now_s(); now_s() - t0 < 30 && mean3 < 0; usleep(5000)) {
@@ -1189,7 +1078,7 @@ LM_TEST(farm_split_lost_part_rerendered)
 	redisFree(c);
 	node_bin = "lumatrixd";
 	for (int i = 0; i < 2; i++)
-		proc_kill(&w[i], SIGTERM);
-	proc_kill(&api, SIGTERM);
-	proc_kill(&redis, SIGTERM);
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }

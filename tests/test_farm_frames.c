@@ -6,6 +6,7 @@
  * nodes, as tests/test_farm.c starts them; HTTP through daemon_client.h.
  */
 #include "daemon_client.h"
+#include "farm_fixture.h"
 #include "frames.h"
 #include "../server/job_parse.h"
 #include "scene.h"
@@ -13,122 +14,19 @@
 #include <hiredis/hiredis.h>
 #include <sys/prctl.h>
 
-#define REDIS_USER "lumatrix"
-#define REDIS_PASSWORD "farm-test-password-0123456789"
-
-struct node {
-	pid_t pid;
-	int port;
-};
-
-static pid_t spawn(const char *log, const char *const *argv)
-{
-	pid_t pid = fork();
-	if (pid == 0) {
-		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves nothing behind */
-		FILE *f = freopen(log, "w", stderr);
-		f = freopen(log, "a", stdout);
-		(void)f;
-		execvp(argv[0], (char *const *)argv);
-		_exit(127);
-	}
-	return pid;
-}
-
-static void node_kill(struct node *p)
-{
-	if (p->pid > 0) {
-		kill(p->pid, SIGTERM);
-		waitpid(p->pid, NULL, 0);
-	}
-	p->pid = 0;
-}
-
-static redisContext *redis_connect(int port)
-{
-	redisContext *c = redisConnect("127.0.0.1", port);
-	if (c && !c->err) {
-		redisReply *r = redisCommand(c, "AUTH " REDIS_USER " " REDIS_PASSWORD);
-		if (r)
-			freeReplyObject(r);
-	}
-	return c;
-}
-
-/* redis-server with deploy/redis/lumatrix.conf (port, dir, password
- * replaced) in the scratch folder; waits for PING. */
-static int redis_start(struct node *p)
-{
-	char log[512], conf[1024], cmd[4096];
-	p->port = lm_test_free_port();
-	snprintf(log, sizeof(log), "%s/redis.log", lm_test_tmpdir());
-	snprintf(conf, sizeof(conf), "%s/redis.conf", lm_test_tmpdir());
-	snprintf(cmd, sizeof(cmd),
-		 "sed -e 's|^port .*|port %d|' -e 's|^dir .*|dir %s|' "
-		 "-e 's|CHANGE-ME-redis-password|" REDIS_PASSWORD "|' %s/deploy/redis/lumatrix.conf > %s",
-		 p->port, lm_test_tmpdir(), lm_test_srcdir(), conf);
-	if (system(cmd) != 0)
-		return -1;
-	const char *argv[] = { "redis-server", conf, NULL };
-	p->pid = spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(25000)) {
-		redisContext *c = redis_connect(p->port);
-		redisReply *r = c && !c->err ? redisCommand(c, "PING") : NULL;
-		int ok = r && r->type == REDIS_REPLY_STATUS;
-		if (r)
-			freeReplyObject(r);
-		if (c)
-			redisFree(c);
-		if (ok)
-			return 0;
-	}
-	return -1;
-}
-
-/* lumatrixd (bin under the build folder) --role role against redis, one
- * render thread of one CPU thread, --claim-after 1; waits for /healthz. */
-static int node_start(struct node *p, const struct node *redis, const char *bin,
-		      const char *role, const char *name)
-{
-	char path[1024], listen[64], url[64], log[512], pw[512];
-	p->port = lm_test_free_port();
-	snprintf(pw, sizeof(pw), "%s/redis-password", lm_test_tmpdir());
-	if (write_text(pw, REDIS_PASSWORD "\n"))
-		return -1;
-	snprintf(path, sizeof(path), "%s/%s", lm_test_builddir(), bin);
-	snprintf(listen, sizeof(listen), "127.0.0.1:%d", p->port);
-	snprintf(url, sizeof(url), "redis://" REDIS_USER ":@127.0.0.1:%d", redis->port);
-	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
-	const char *argv[] = { path, "--listen", listen, "--redis", url, "--role", role,
-			       "--claim-after", "1", "--render-threads", "1", "--threads", "1",
-			       "--redis-password-file", pw, NULL };
-	p->pid = spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(50000)) {
-		struct resp r;
-		if (http(p->port, "GET", "/healthz", NULL, 0, NULL, 2, &r) == 0) {
-			int ok = r.status == 200;
-			resp_free(&r);
-			if (ok)
-				return 0;
-		}
-		if (waitpid(p->pid, NULL, WNOHANG) == p->pid)
-			return -1;
-	}
-	return -1;
-}
-
 /* The farm of a test: redis, one api node, two workers of bin. */
 struct farm {
-	struct node redis, api, w[2];
+	struct proc redis, api, w[2];
 	struct daemon apid;   /* the api node, for daemon_client's job calls */
 };
 
 static int farm_start(struct farm *f, const char *worker_bin)
 {
 	memset(f, 0, sizeof(*f));
-	if (redis_start(&f->redis) || node_start(&f->api, &f->redis, "lumatrixd", "api", "api") ||
-	    node_start(&f->w[0], &f->redis, worker_bin, "worker", "w0") ||
-	    node_start(&f->w[1], &f->redis, worker_bin, "worker", "w1"))
+	if (farm_redis_start(&f->redis, 0) ||
+	    farm_node_start(&f->api, &f->redis, "lumatrixd", "api", "api", NULL) ||
+	    farm_node_start(&f->w[0], &f->redis, worker_bin, "worker", "w0", NULL) ||
+	    farm_node_start(&f->w[1], &f->redis, worker_bin, "worker", "w1", NULL))
 		return -1;
 	f->apid.pid = -1; /* not daemon_client's to stop */
 	f->apid.port = f->api.port;
@@ -138,15 +36,15 @@ static int farm_start(struct farm *f, const char *worker_bin)
 static void farm_stop(struct farm *f)
 {
 	for (int i = 0; i < 2; i++)
-		node_kill(&f->w[i]);
-	node_kill(&f->api);
-	node_kill(&f->redis);
+		farm_proc_kill(&f->w[i], SIGTERM);
+	farm_proc_kill(&f->api, SIGTERM);
+	farm_proc_kill(&f->redis, SIGTERM);
 }
 
 /* HGET lm:job:ID field as a number (-1 when absent). */
 static long long job_field(const struct farm *f, const char *id, const char *field)
 {
-	redisContext *c = redis_connect(f->redis.port);
+	redisContext *c = farm_redis_connect(f->redis.port);
 	redisReply *r = c && !c->err ? redisCommand(c, "HGET lm:job:%s %s", id, field) : NULL;
 	long long v = r && r->type == REDIS_REPLY_STRING ? atoll(r->str) : -1;
 	if (r)
@@ -161,7 +59,7 @@ static int distinct_fields(const struct farm *f, const char *id, const char *pre
 {
 	char seen[8][64];
 	int k = 0;
-	redisContext *c = redis_connect(f->redis.port);
+	redisContext *c = farm_redis_connect(f->redis.port);
 	for (int i = 0; i < n && c && !c->err; i++) {
 		redisReply *r = redisCommand(c, "HGET lm:job:%s %s%d", id, prefix, i);
 		if (r && r->type == REDIS_REPLY_STRING) {
@@ -239,7 +137,7 @@ static void doc_frames(const struct farm *f, const char *id, int *frames_done, i
 
 static long long xlen(const struct farm *f)
 {
-	redisContext *c = redis_connect(f->redis.port);
+	redisContext *c = farm_redis_connect(f->redis.port);
 	redisReply *r = c && !c->err ? redisCommand(c, "XLEN lm:stream") : NULL;
 	long long n = r && r->type == REDIS_REPLY_INTEGER ? r->integer : -1;
 	if (r)
