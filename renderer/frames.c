@@ -23,6 +23,7 @@
 #include <string.h>
 
 #define LM_FRAMES_MAX_REDUCED ((size_t)4 << 30) /* bytes of the tensor's rows x VPLs x frames */
+#define LM_FRAMES_VPL_SHARE 0.1 /* of the sequence's progress: the VPL tracing (frames.h) */
 
 int lm_frames_range(const struct lm_scene *scene, const struct lm_render_params *p, int *first,
 		    int *last, char *err, size_t errlen)
@@ -373,13 +374,25 @@ static int frames_anchor(struct frames *f)
 	return 0;
 }
 
+/* Stage "vpls" of the tracing phase, frame `index` of the range about to
+ * be traced: -ECANCELED where the callback asks to stop. */
+static int vpls_report(struct frames *f, int index)
+{
+	if (!f->progress)
+		return 0;
+	struct lm_progress pr = { .stage = "vpls", .estimated_error = -1,
+				  .fraction = LM_FRAMES_VPL_SHARE * index / f->count,
+				  .frame = f->first + index };
+	return f->progress(f->ud, &pr) ? -ECANCELED : 0;
+}
+
 static int frames_vpls(struct frames *f)
 {
 	struct lm_vpl_set **traced = calloc((size_t)f->count, sizeof(*traced));
 	int rc = 0;
 	if (!traced)
 		return -ENOMEM;
-	if ((rc = frames_anchor(f)) != 0) {
+	if ((rc = vpls_report(f, 0)) != 0 || (rc = frames_anchor(f)) != 0) {
 		if (rc == -ENOMEM)
 			lm_seterr(f->err, f->errlen, "out of memory for the frames' lights");
 		free(traced);
@@ -388,6 +401,8 @@ static int frames_vpls(struct frames *f)
 	for (int i = 0; i < f->count && !rc; i++) {
 		const struct lm_scene *s;
 		struct lm_bvh *bvh = NULL;
+		if (i > 0 && (rc = vpls_report(f, i)) != 0)
+			break;
 		if ((rc = frame_pose(f, i, &f->frame, &s, &bvh)) == 0) {
 			struct lm_vpl_params vp = { .count = f->p.vpls,
 						    .seed = f->p.vpl_seed ? f->p.vpl_seed : f->p.seed, .sky = f->p.sky,
@@ -425,7 +440,8 @@ static int frames_progress(void *ud, const struct lm_progress *pr)
 	if (!f->progress)
 		return 0;
 	struct lm_progress q = *pr;
-	q.fraction = f->lo + f->span * (f->index + pr->fraction) / f->count;
+	q.fraction = LM_FRAMES_VPL_SHARE +
+		     (1 - LM_FRAMES_VPL_SHARE) * (f->lo + f->span * (f->index + pr->fraction) / f->count);
 	q.frame = f->first + f->index;
 	return f->progress(f->ud, &q);
 }

@@ -542,3 +542,99 @@ LM_TEST(frames_cli_numbered_outputs)
 	rc = lm_test_run_cli(args, out, sizeof(out));
 	LM_CHECK(rc == 2 && strstr(out, "40 frames"), "38:45: %d %s", rc, out);
 }
+
+/* What lm_render_frames reported: each progress call's stage and frame,
+ * the frames handed over, and the calls after one that asked to stop. */
+#define MAXR 4096
+struct reports {
+	int n, frames_out, cancel_at, cancelled, late;
+	char stage[MAXR][16];
+	int frame[MAXR];
+	double fraction[MAXR];
+};
+
+static int rec_progress(void *ud, const struct lm_progress *p)
+{
+	struct reports *r = ud;
+	r->late += r->cancelled;
+	if (r->n < MAXR) {
+		snprintf(r->stage[r->n], sizeof(r->stage[0]), "%s", p->stage);
+		r->frame[r->n] = p->frame;
+		r->fraction[r->n] = p->fraction;
+	}
+	r->n++;
+	if (r->cancel_at >= 0 && !strcmp(p->stage, "vpls") && p->frame >= r->cancel_at)
+		r->cancelled = 1;
+	return r->cancelled;
+}
+
+static int rec_frame(void *ud, const struct lm_frame_out *f)
+{
+	struct reports *r = ud;
+	(void)f;
+	r->late += r->cancelled;
+	r->frames_out++;
+	return 0;
+}
+
+static int progress_run(enum lm_method m, int cancel_at, struct reports *r, char *err,
+			size_t errlen)
+{
+	char e2[256] = "";
+	struct lm_scene *sc = lm_scene_open("anim", NULL, e2, sizeof(e2));
+	if (!sc) {
+		snprintf(err, errlen, "anim: %s", e2);
+		return -EINVAL;
+	}
+	struct lm_render_params p = { .method = m, .width = 16, .height = 12, .spp = 1, .vpls = 60,
+				      .seed = 1, .rows = 8, .columns = 16,
+				      .visibility = LM_VIS_RAYTRACE, .preview_columns = -1,
+				      .frame_start = 2, .frame_end = 5, .frame_end_set = 1 };
+	memset(r, 0, sizeof(*r));
+	r->cancel_at = cancel_at;
+	int rc = lm_render_frames(sc, &p, rec_frame, rec_progress, r, NULL, err, errlen);
+	lm_scene_free(sc);
+	return rc;
+}
+
+/* The VPL tracing phase (every frame's, before any render) reports stage
+ * "vpls" for each frame, its fraction moving, and a cancel there stops
+ * before the next frame is traced. */
+LM_TEST(frames_vpls_progress_and_cancel)
+{
+	static struct reports r;
+	char err[256] = "";
+	enum lm_method ms[] = { LM_METHOD_MRCS, LM_METHOD_TENSOR };
+	for (int k = 0; k < 2; k++) {
+		int rc = progress_run(ms[k], -1, &r, err, sizeof(err));
+		LM_CHECK(rc == 0 && r.frames_out == 4, "%s: rc %d, %d frames: %s",
+			 lm_method_name(ms[k]), rc, r.frames_out, err);
+		int first_render = 0;
+		while (first_render < r.n && first_render < MAXR && !strcmp(r.stage[first_render], "vpls"))
+			first_render++;
+		LM_CHECK(first_render < r.n && first_render < MAXR, "%s: no render stage reported",
+			 lm_method_name(ms[k]));
+		for (int f = 2; f <= 5; f++) {
+			int seen = 0;
+			for (int i = 0; i < first_render; i++)
+				seen += r.frame[i] == f;
+			LM_CHECK(seen, "%s: no \"vpls\" report of frame %d before the first render stage "
+				       "(\"%s\", report %d of %d)",
+				 lm_method_name(ms[k]), f, r.stage[first_render], first_render, r.n);
+		}
+		for (int i = 1; i <= first_render; i++)
+			LM_CHECK(r.fraction[i] > r.fraction[i - 1] && r.fraction[i] <= 1,
+				 "%s: fraction %g after %g (report %d)", lm_method_name(ms[k]),
+				 r.fraction[i], r.fraction[i - 1], i);
+	}
+
+	/* cancel on the first "vpls" report of frame 3 (the range's second) */
+	int rc = progress_run(LM_METHOD_MRCS, 3, &r, err, sizeof(err));
+	LM_NOTE("cancel at frame 3's vpls: rc %d, %d reports, %d frames out", rc, r.n, r.frames_out);
+	LM_CHECK(rc == -ECANCELED, "cancelled run returned %d: %s", rc, err);
+	LM_CHECK(r.cancelled && r.late == 0 && r.frames_out == 0,
+		 "after the cancel: %d calls, %d frames delivered", r.late, r.frames_out);
+	for (int i = 0; i < r.n && i < MAXR; i++)
+		LM_CHECK(!strcmp(r.stage[i], "vpls") && r.frame[i] <= 3,
+			 "report %d: stage %s frame %d before the cancel took", i, r.stage[i], r.frame[i]);
+}
