@@ -111,7 +111,8 @@ static int on_progress(void *ud, const struct lm_progress *p)
 {
 	struct progress_ctx *c = ud;
 	lmd_job_error_estimate(c->job, p->estimated_error);
-	if (c->frames)
+	/* a frames job's "vpls" reports name a frame being traced, not rendered */
+	if (c->frames && strcmp(p->stage, "vpls") != 0)
 		lmd_job_anim_begin(c->job, p->frame);
 	lmd_job_stage(c->job, p->stage, p->fraction);
 	if (p->image) {
