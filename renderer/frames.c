@@ -203,6 +203,19 @@ static int ids_ascend(const struct lm_vpl_set *v)
 	return 1;
 }
 
+/* Stage "vpls" of the tracing phase: frame `index` of the range about to
+ * be traced, its own share done (done < 1: the poses of frames_anchor
+ * before frame 0's trace).  -ECANCELED where the callback asks to stop. */
+static int vpls_report(struct frames *f, int index, double done)
+{
+	if (!f->progress)
+		return 0;
+	struct lm_progress pr = { .stage = "vpls", .estimated_error = -1,
+				  .fraction = LM_FRAMES_VPL_SHARE * (index + done) / f->count,
+				  .frame = f->first + index };
+	return f->progress(f->ud, &pr) ? -ECANCELED : 0;
+}
+
 /* ---- the particles' start frame, fixed over the animation ---- */
 
 #define ANCHOR_MIN_COS 0.05f
@@ -343,6 +356,11 @@ static int frames_anchor(struct frames *f)
 	}
 	for (int i = 0; i < f->a_count; i++) {
 		float t = lm_anim_frame_time(rest->anim, f->a_first + i);
+		int rc = i ? vpls_report(f, 0, (double)i / f->a_count) : 0;
+		if (rc) {
+			free(w);
+			return rc;
+		}
 		if (lm_anim_pose(rest->anim, rest, t, &f->frame, f->err, f->errlen)) {
 			free(w);
 			return -EINVAL;
@@ -374,17 +392,6 @@ static int frames_anchor(struct frames *f)
 	return 0;
 }
 
-/* Stage "vpls" of the tracing phase, frame `index` of the range about to
- * be traced: -ECANCELED where the callback asks to stop. */
-static int vpls_report(struct frames *f, int index)
-{
-	if (!f->progress)
-		return 0;
-	struct lm_progress pr = { .stage = "vpls", .estimated_error = -1,
-				  .fraction = LM_FRAMES_VPL_SHARE * index / f->count,
-				  .frame = f->first + index };
-	return f->progress(f->ud, &pr) ? -ECANCELED : 0;
-}
 
 static int frames_vpls(struct frames *f)
 {
@@ -392,7 +399,7 @@ static int frames_vpls(struct frames *f)
 	int rc = 0;
 	if (!traced)
 		return -ENOMEM;
-	if ((rc = vpls_report(f, 0)) != 0 || (rc = frames_anchor(f)) != 0) {
+	if ((rc = vpls_report(f, 0, 0)) != 0 || (rc = frames_anchor(f)) != 0) {
 		if (rc == -ENOMEM)
 			lm_seterr(f->err, f->errlen, "out of memory for the frames' lights");
 		free(traced);
@@ -401,7 +408,7 @@ static int frames_vpls(struct frames *f)
 	for (int i = 0; i < f->count && !rc; i++) {
 		const struct lm_scene *s;
 		struct lm_bvh *bvh = NULL;
-		if (i > 0 && (rc = vpls_report(f, i)) != 0)
+		if (i > 0 && (rc = vpls_report(f, i, 0)) != 0)
 			break;
 		if ((rc = frame_pose(f, i, &f->frame, &s, &bvh)) == 0) {
 			struct lm_vpl_params vp = { .count = f->p.vpls,

@@ -75,8 +75,8 @@ int lm_frames_range(const struct lm_scene *scene, const struct lm_render_params 
  * progress (may be NULL) sees fractions of the whole sequence and each
  * progressive image with lm_progress.frame set: first stage "vpls" once
  * per frame of the range, before that frame's VPLs are traced (the first
- * also before the particles' start frame is posed), over 0 .. 0.1 of the
- * sequence, then the frames' renders over 0.1 .. 1; a non-zero return
+ * frame's also before each pose of the particles' start frame), over
+ * 0 .. 0.1 of the sequence, then the frames' renders over 0.1 .. 1; a non-zero return
  * stops either phase (-ECANCELED, before the next frame's tracing in the
  * first).  on_frame (may be NULL) each final image.  total (may be NULL) receives the sums of the frames'
  * times and counts (rows, columns, shadow maps) and the clustering's

@@ -547,7 +547,7 @@ LM_TEST(frames_cli_numbered_outputs)
  * the frames handed over, and the calls after one that asked to stop. */
 #define MAXR 4096
 struct reports {
-	int n, frames_out, cancel_at, cancelled, late;
+	int n, frames_out, cancel_at, cancel_n, cancelled, late;
 	char stage[MAXR][16];
 	int frame[MAXR];
 	double fraction[MAXR];
@@ -563,7 +563,8 @@ static int rec_progress(void *ud, const struct lm_progress *p)
 		r->fraction[r->n] = p->fraction;
 	}
 	r->n++;
-	if (r->cancel_at >= 0 && !strcmp(p->stage, "vpls") && p->frame >= r->cancel_at)
+	if ((r->cancel_at >= 0 && !strcmp(p->stage, "vpls") && p->frame >= r->cancel_at) ||
+	    r->n == r->cancel_n)
 		r->cancelled = 1;
 	return r->cancelled;
 }
@@ -577,8 +578,8 @@ static int rec_frame(void *ud, const struct lm_frame_out *f)
 	return 0;
 }
 
-static int progress_run(enum lm_method m, int cancel_at, struct reports *r, char *err,
-			size_t errlen)
+static int progress_run(enum lm_method m, int cancel_at, int cancel_n, struct reports *r,
+			char *err, size_t errlen)
 {
 	char e2[256] = "";
 	struct lm_scene *sc = lm_scene_open("anim", NULL, e2, sizeof(e2));
@@ -592,6 +593,7 @@ static int progress_run(enum lm_method m, int cancel_at, struct reports *r, char
 				      .frame_start = 2, .frame_end = 5, .frame_end_set = 1 };
 	memset(r, 0, sizeof(*r));
 	r->cancel_at = cancel_at;
+	r->cancel_n = cancel_n;
 	int rc = lm_render_frames(sc, &p, rec_frame, rec_progress, r, NULL, err, errlen);
 	lm_scene_free(sc);
 	return rc;
@@ -606,7 +608,7 @@ LM_TEST(frames_vpls_progress_and_cancel)
 	char err[256] = "";
 	enum lm_method ms[] = { LM_METHOD_MRCS, LM_METHOD_TENSOR };
 	for (int k = 0; k < 2; k++) {
-		int rc = progress_run(ms[k], -1, &r, err, sizeof(err));
+		int rc = progress_run(ms[k], -1, -1, &r, err, sizeof(err));
 		LM_CHECK(rc == 0 && r.frames_out == 4, "%s: rc %d, %d frames: %s",
 			 lm_method_name(ms[k]), rc, r.frames_out, err);
 		int first_render = 0;
@@ -629,7 +631,7 @@ LM_TEST(frames_vpls_progress_and_cancel)
 	}
 
 	/* cancel on the first "vpls" report of frame 3 (the range's second) */
-	int rc = progress_run(LM_METHOD_MRCS, 3, &r, err, sizeof(err));
+	int rc = progress_run(LM_METHOD_MRCS, 3, -1, &r, err, sizeof(err));
 	LM_NOTE("cancel at frame 3's vpls: rc %d, %d reports, %d frames out", rc, r.n, r.frames_out);
 	LM_CHECK(rc == -ECANCELED, "cancelled run returned %d: %s", rc, err);
 	LM_CHECK(r.cancelled && r.late == 0 && r.frames_out == 0,
@@ -637,4 +639,13 @@ LM_TEST(frames_vpls_progress_and_cancel)
 	for (int i = 0; i < r.n && i < MAXR; i++)
 		LM_CHECK(!strcmp(r.stage[i], "vpls") && r.frame[i] <= 3,
 			 "report %d: stage %s frame %d before the cancel took", i, r.stage[i], r.frame[i]);
+
+	/* cancel on the second report: still frame 2's, while the particles'
+	 * start frame is posed over the animation's 40 frames */
+	rc = progress_run(LM_METHOD_MRCS, -1, 2, &r, err, sizeof(err));
+	LM_CHECK(rc == -ECANCELED && r.n == 2 && r.late == 0 && r.frames_out == 0,
+		 "cancel at the second report: rc %d, %d reports, %d late, %d frames: %s", rc, r.n,
+		 r.late, r.frames_out, err);
+	LM_CHECK(r.frame[1] == 2, "the second report is frame %d's (stage %s), not the first frame's",
+		 r.frame[1], r.stage[1]);
 }
