@@ -232,8 +232,18 @@ json_t *get_job(struct daemon *d, const char *id)
 
 double metric(const char *body, const char *name)
 {
-	const char *p = strstr(body, name);
-	return p ? atof(p + strlen(name)) : -1;
+	while (*name == '\n')
+		name++;
+	size_t n = strlen(name);
+	for (const char *line = body; n && line && *line;
+	     line = strchr(line, '\n'), line = line ? line + 1 : NULL) {
+		if (*line == '#' || strncmp(line, name, n))
+			continue; /* # HELP and # TYPE name it too */
+		if (name[n - 1] != ' ' && line[n] != ' ')
+			continue; /* another metric whose name starts with this one */
+		return atof(line + n);
+	}
+	return -1;
 }
 
 int write_text(const char *path, const char *text)

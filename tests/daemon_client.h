@@ -57,7 +57,9 @@ int http(int port, const char *method, const char *path, const void *body, size_
 const char *header(const struct resp *r, const char *name);
 /* 1 if r's body is a PNG. */
 int is_png(const struct resp *r);
-/* The number after name in a /metrics body, or -1 when absent. */
+/* The value of the sample line that starts with name (a leading newline
+ * ignored; # HELP/# TYPE lines skipped; without a trailing space or
+ * labels, the name must be whole) in a /metrics body, or -1 when absent. */
 double metric(const char *body, const char *name);
 /* The bytes of build/scenes/NAME.glb (the caller frees), their count in
  * *len; NULL when it cannot be read. */

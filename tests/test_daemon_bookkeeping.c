@@ -282,3 +282,16 @@ LM_TEST(daemon_visibility_auto_and_default_light)
 	}
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
+
+/* The tests' metric(): the sample line, not the # HELP line that names
+ * the metric first, nor a longer metric's name that starts with it. */
+LM_TEST(daemon_client_metric_reads_samples)
+{
+	const char *body = "# HELP x_total Things x_total counted 9.\n# TYPE x_total counter\n"
+			   "x_total_bytes 7\nx_total 3\ny{a=\"b\"} 2.5\n";
+	LM_CHECK(metric(body, "x_total") == 3 && metric(body, "\nx_total") == 3,
+		 "x_total read as %g / %g", metric(body, "x_total"), metric(body, "\nx_total"));
+	LM_CHECK(metric(body, "x_total_bytes ") == 7, "x_total_bytes %g", metric(body, "x_total_bytes "));
+	LM_CHECK(metric(body, "y{a=\"b\"} ") == 2.5, "y %g", metric(body, "y{a=\"b\"} "));
+	LM_CHECK(metric(body, "z") == -1 && metric(body, "x_tot") == -1, "absent metrics found");
+}
