@@ -196,12 +196,13 @@ LM_TEST(daemon_clustering_progress_and_cancel)
 	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
 		 "DELETE");
 	resp_free(&r);
-	json_t *j = get_job(&d, id);
-	const char *stage_then = json_string_value(json_object_get(j, "stage"));
-	int still = stage_then && !strcmp(stage_then, "clustering");
-	json_decref(j);
 	wait_job(&d, id, 60, state, sizeof(state));
 	double dt = now_s() - t0;
+	/* where the cancel found it: the stages the job spent time in (a
+	 * stage read after the DELETE races the cancel itself) */
+	json_t *j = get_job(&d, id), *sec = json_object_get(j, "seconds");
+	int still = json_object_get(sec, "clustering") && !json_object_get(sec, "columns");
+	json_decref(j);
 	LM_NOTE("cancelled during clustering: ended %.3f s after DELETE", dt);
 	LM_CHECK(still, "the job had left the clustering when the DELETE came");
 	LM_CHECK(!strcmp(state, "cancelled"), "job ended %s", state);
