@@ -45,24 +45,45 @@ redisContext *farm_redis_connect(int port)
 	return c;
 }
 
-int farm_redis_start(struct proc *p, int port)
+redisContext *farm_redis_admin(int port)
 {
-	char log[512], conf[1024], cmd[4096];
+	redisContext *c = redisConnect("127.0.0.1", port);
+	if (c && !c->err) {
+		redisReply *r = redisCommand(c, "AUTH " REDIS_ADMIN " " REDIS_PASSWORD);
+		if (r)
+			freeReplyObject(r);
+	}
+	return c;
+}
+
+int farm_redis_start_conf(struct proc *p, int port, const char *src, int keep_fsync,
+			  const char *extra)
+{
+	char log[512], conf[1024], def[1024], cmd[8192];
 	p->port = port ? port : lm_test_free_port();
 	static int runs;
 	snprintf(log, sizeof(log), "%s/redis-%d.log", lm_test_tmpdir(), runs++);
 	snprintf(conf, sizeof(conf), "%s/redis.conf", lm_test_tmpdir());
+	snprintf(def, sizeof(def), "%s/deploy/redis/lumatrix.conf", lm_test_srcdir());
 	snprintf(cmd, sizeof(cmd),
 		 "sed -e 's|^port .*|port %d|' -e 's|^dir .*|dir %s|' "
-		 "-e 's|CHANGE-ME-redis-password|" REDIS_PASSWORD "|' "
-		 "-e 's|^appendfsync .*|appendfsync always|' %s/deploy/redis/lumatrix.conf > %s",
-		 p->port, lm_test_tmpdir(), lm_test_srcdir(), conf);
+		 "-e 's|CHANGE-ME-redis-password|" REDIS_PASSWORD "|' %s %s > %s && "
+		 "echo 'user " REDIS_ADMIN " on >" REDIS_PASSWORD " ~* &* +@all' >> %s",
+		 p->port, lm_test_tmpdir(), keep_fsync ? "" : "-e 's|^appendfsync .*|appendfsync always|'",
+		 src ? src : def, conf, conf);
 	if (system(cmd) != 0)
 		return -1;
+	if (extra) {
+		FILE *f = fopen(conf, "a");
+		if (!f)
+			return -1;
+		fprintf(f, "%s\n", extra);
+		fclose(f);
+	}
 	const char *argv[] = { "redis-server", conf, NULL };
 	p->pid = farm_spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(25000)) {
-		redisContext *c = farm_redis_connect(p->port);
+		redisContext *c = farm_redis_admin(p->port);
 		redisReply *r = c && !c->err ? redisCommand(c, "PING") : NULL;
 		int ok = r && r->type == REDIS_REPLY_STATUS;
 		if (r)
@@ -75,8 +96,20 @@ int farm_redis_start(struct proc *p, int port)
 	return -1;
 }
 
+int farm_redis_start(struct proc *p, int port)
+{
+	return farm_redis_start_conf(p, port, NULL, 0, NULL);
+}
+
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *extra)
+{
+	const char *args[] = { "--max-deliveries", extra, NULL };
+	return farm_node_start_args(p, redis, bin, role, name, extra ? args : NULL);
+}
+
+int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
+			 const char *role, const char *name, const char *const *args)
 {
 	char path[1024], listen[64], url[64], log[512], pw[512];
 	p->port = lm_test_free_port();
@@ -91,12 +124,12 @@ int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, c
 	/* the user in the URL, the password from a file (not in ps) */
 	snprintf(url, sizeof(url), "redis://" REDIS_USER ":@127.0.0.1:%d", redis->port);
 	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
-	const char *argv[18] = { path, "--listen", listen, "--redis", url, "--role", role,
+	const char *argv[24] = { path, "--listen", listen, "--redis", url, "--role", role,
 				 "--claim-after", "1", "--render-threads", "1", "--threads", "1",
 				 "--redis-password-file", pw };
 	int n = 15;
-	if (extra)
-		argv[n++] = "--max-deliveries", argv[n++] = extra;
+	for (int i = 0; args && args[i] && i < 8; i++)
+		argv[n++] = args[i];
 	argv[n] = NULL;
 	p->pid = farm_spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(50000)) {

@@ -15,6 +15,10 @@
 /* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
 #define REDIS_USER "lumatrix"
 #define REDIS_PASSWORD "farm-test-password-0123456789"
+/* The tests' own user, added to their copy of the config: every command
+ * on every key, so a test can list keys (SCAN), read TTLs and memory,
+ * which the farm's user may not.  Nothing of the farm signs in as it. */
+#define REDIS_ADMIN "lmtest"
 
 struct proc {
 	pid_t pid;
@@ -28,15 +32,25 @@ void farm_proc_kill(struct proc *p, int sig);
 /* A connection to redis at port, signed in as the farm's user; NULL (or
  * a context with err set) when it cannot be.  The caller redisFrees. */
 redisContext *farm_redis_connect(int port);
+/* The same, signed in as REDIS_ADMIN. */
+redisContext *farm_redis_admin(int port);
 /* redis-server on port (0: a free one) with deploy/redis/lumatrix.conf,
- * its port, dir and password replaced and fsync on every write (a killed
- * server loses nothing); waits for PING as the farm's user.  0, or -1. */
+ * its port, dir and password replaced, REDIS_ADMIN added and fsync on
+ * every write (a killed server loses nothing); waits for PING.  0, or -1. */
 int farm_redis_start(struct proc *p, int port);
+/* The same with the config file conf (NULL: the committed one), its
+ * appendfsync kept when keep_fsync, and the lines extra (or NULL)
+ * appended. */
+int farm_redis_start_conf(struct proc *p, int port, const char *conf, int keep_fsync,
+			  const char *extra);
 /* build/BIN --role ROLE against redis, one render thread of one CPU
  * thread, --claim-after 1, --max-deliveries max_deliveries where not
  * NULL; its log NAME.log in the scratch folder; waits for /healthz.
  * 0, or -1 (it did not start or exited). */
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *max_deliveries);
+/* The same with more arguments: args, NULL-terminated (at most 8). */
+int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
+			 const char *role, const char *name, const char *const *args);
 
 #endif
