@@ -70,7 +70,8 @@ static void publish(struct lmd_farm_worker *w, const char *id)
 static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char *state,
 			   const char *error)
 {
-	static const char lua[] =
+	static const char lua[] = /* stored even at maxmemory: a few bytes */
+		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
@@ -82,6 +83,39 @@ static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char
 	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
+}
+
+static void ack(struct lmd_farm_worker *w, const char *entry);
+
+/* Redis refused one of the job's writes (w->r.refused: at maxmemory, or
+ * an ACL without a command): the job ends failed with the reason in
+ * words, its image (incomplete) deleted, its split keys gone (parts >= 2)
+ * and the entry acknowledged.  Never left running, never done without
+ * its image. */
+static void fail_refused(struct lmd_farm_worker *w, const char *entry, const char *id, int parts)
+{
+	static const char lua[] =
+		"#!lua flags=allow-oom\n"
+		"local s = redis.call('HGET', KEYS[1], 'state') "
+		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"redis.call('DEL', KEYS[1] .. ':f32', KEYS[1] .. ':exr') "
+		"redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[1]) "
+		"redis.call('EXPIRE', KEYS[1], ARGV[2]) return 1";
+	char why[600], key[96], ttl[32];
+	lmd_redis_why(&w->r, why, sizeof(why));
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	redisReply *r = lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s", lua, key, why, ttl);
+	int stored = r && r->type == REDIS_REPLY_INTEGER && r->integer == 1;
+	reply_free(r);
+	if (parts >= 2)
+		lmd_farm_split_cleanup(&w->r, id, parts);
+	lmd_farm_frames_expire(&w->r, id, atol(ttl));
+	publish(w, id);
+	ack(w, entry);
+	atomic_fetch_add(&w->failed, 1);
+	lmd_log(LMD_LOG_ERROR, "farm job failed: redis refused a write", "job=%s stored=%d "
+		"error=\"%s\" refused=\"%s\"", id, stored, why, w->r.refused);
 }
 
 /* Acknowledges entry and deletes it from the stream: nothing reads an
@@ -156,7 +190,12 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 			reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:exr %b", id, exr, len));
 	}
 	lmd_frame_put(f);
-	static const char lua[] =
+	if (w->r.refused[0]) { /* its image is not (all) there: never done without it */
+		fail_refused(w, entry, id, split ? split->parts : 0);
+		return;
+	}
+	static const char lua[] = /* the image is stored: its end is, even at maxmemory */
+		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2], "
@@ -251,8 +290,11 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
 	struct lm_render_stats st = snap.stats;
 	int rc = 0;
 	if (s == LMD_DONE) {
-		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0)
-			return; /* Redis refused: left pending */
+		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0) {
+			if (w->r.refused[0]) /* an error reply: the job fails, saying why */
+				fail_refused(w, entry, fr->id, 0);
+			return; /* else unreachable: left pending */
+		}
 	} else {
 		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error);
 	}
@@ -322,6 +364,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			stopped = 1;
 			lmd_job_cancel(j);
 		}
+		if (w->r.refused[0] && !stopped && snap.state < LMD_DONE)
+			lmd_job_cancel(j); /* Redis refuses its writes: no use going on (below) */
 		lmd_job_snapshot(j, &snap);
 		int fin = snap.state >= LMD_DONE;
 		int changed = strcmp(stage, snap.stage) || snap.progress != progress;
@@ -378,6 +422,10 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		lmd_log(LMD_LOG_INFO, "farm job left for another worker", "job=%s", id);
 		goto out;
 	}
+	if (w->r.refused[0]) {
+		fail_refused(w, entry, id, split ? split->parts : 0);
+		goto out;
+	}
 	lmd_job_snapshot(j, &snap);
 	int done = snap.state == LMD_DONE;
 	if (done && split && !part && split->plan_buf) {
@@ -387,6 +435,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			ack(w, entry);
 			lmd_log(LMD_LOG_INFO, "farm job split", "job=%s parts=%d columns=%zu", id,
 				split->parts, snap.stats.columns);
+		} else if (w->r.refused[0]) {
+			fail_refused(w, entry, id, split->parts);
 		}
 		goto out;
 	}
@@ -460,6 +510,8 @@ static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct 
 		publish(w, id);
 		lmd_log(LMD_LOG_INFO, "farm frames job queued as tasks", "job=%s frames=%d..%d "
 			"tasks=%d frames_per_task=%d", id, first, first + count - 1, tasks, per);
+	} else if (rc == 1 && lmd_redis_why(&w->r, err, errlen)) {
+		return -1; /* its tasks could not be queued: it ends failed, saying why */
 	}
 	return rc;
 }
@@ -470,6 +522,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 		   int task)
 {
 	atomic_fetch_add(&w->taken, 1);
+	lmd_redis_clear(&w->r); /* what Redis refuses from here is this job's */
 	redisReply *r = lmd_redis_cmd(&w->r, "HMGET lm:job:%s state cancel spec version wire "
 					     "planned parts tasks",
 				      id);
@@ -713,6 +766,12 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
 		goto fail;
 	redisReply *r = redisCommand(w->r.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
 					     " 0 MKSTREAM");
+	if (lmd_redis_failed(r) && !(r && !strncmp(r->str, "BUSYGROUP", 9))) {
+		snprintf(err, errlen, "redis: XGROUP CREATE " LMD_FARM_STREAM ": %s",
+			 r ? r->str : "no reply");
+		reply_free(r);
+		goto fail;
+	}
 	reply_free(r);
 	if (pthread_create(&w->take, NULL, take_main, w))
 		goto fail_thread;

@@ -213,6 +213,13 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		return send_error(conn, rc == -EINVAL ? MHD_HTTP_UNPROCESSABLE_CONTENT
 						      : MHD_HTTP_INTERNAL_SERVER_ERROR,
 				  "body", "%s", err);
+	if (lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len)) {
+		/* the farm could not store it for its workers: refused, not half kept */
+		lmd_scenes_delete(h->c.scenes, id);
+		lmd_queue_refusal(h->c.queue, err, sizeof(err));
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s",
+				  err[0] ? err : "the farm could not store the upload; retry later");
+	}
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
@@ -222,7 +229,6 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
 	}
-	lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len);
 	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
 	return ret;
 }
@@ -336,7 +342,11 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 					  lmd_queue_length(h->c.queue));
 		if (rc == -ESHUTDOWN)
 			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
-		/* only the farm's backend fails otherwise */
+		/* only the farm's backend fails otherwise: Redis full, refusing, or away */
+		char why[600];
+		lmd_queue_refusal(h->c.queue, why, sizeof(why));
+		if (why[0])
+			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s", why);
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
 				  "Redis is unreachable (the farm's job queue, %s); retry later",
 				  lmd_queue_name(h->c.queue));

@@ -34,9 +34,10 @@ struct lmd_queue_ops {
 	 * other nodes. */
 	void (*deleted)(void *impl, struct lmd_job *j, int removed);
 	/* Optional: a scene was uploaded here as id (the farm stores it for
-	 * its workers). */
-	void (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
-			 size_t len);
+	 * its workers).  0, or a negative errno (-ENOSPC: the backend is
+	 * full) with refusal's words. */
+	int (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
+			size_t len);
 	/* Optional: a job id the table does not know; returns 1 if the
 	 * backend added it to the table (the farm: a job another api node
 	 * took, before this node's mirror heard of it). */
@@ -44,6 +45,10 @@ struct lmd_queue_ops {
 	/* Optional: 1 if scene id is known to the backend though not to this
 	 * node (the farm: an upload another api node took). */
 	int (*scene_known)(void *impl, const char *id);
+	/* Optional: why this thread's last push or upload failed, in words
+	 * for the client (the farm: "Redis is out of memory (maxmemory
+	 * ...)"); "" when it has none to say. */
+	void (*refusal)(void *impl, char *buf, size_t len);
 };
 
 struct lmd_queue {
@@ -85,11 +90,17 @@ static inline void lmd_queue_deleted(struct lmd_queue *q, struct lmd_job *j, int
 	if (q->ops->deleted)
 		q->ops->deleted(q->impl, j, removed);
 }
-static inline void lmd_queue_uploaded(struct lmd_queue *q, const char *id, const char *name,
-				      const void *glb, size_t len)
+static inline int lmd_queue_uploaded(struct lmd_queue *q, const char *id, const char *name,
+				     const void *glb, size_t len)
 {
-	if (q->ops->uploaded)
-		q->ops->uploaded(q->impl, id, name, glb, len);
+	return q->ops->uploaded ? q->ops->uploaded(q->impl, id, name, glb, len) : 0;
+}
+static inline void lmd_queue_refusal(struct lmd_queue *q, char *buf, size_t len)
+{
+	if (len)
+		buf[0] = 0;
+	if (q->ops->refusal)
+		q->ops->refusal(q->impl, buf, len);
 }
 static inline int lmd_queue_lookup(struct lmd_queue *q, const char *id)
 {

@@ -240,35 +240,69 @@ static void *sync_main(void *arg)
 	return NULL;
 }
 
+/* Why this thread's last push or upload failed, for the client. */
+static __thread char refusal[600];
+
+static void rq_refusal(void *impl, char *buf, size_t len)
+{
+	(void)impl;
+	snprintf(buf, len, "%s", refusal);
+}
+
+/* A refused push or upload: its errno, refusal[] in words, logged. */
+static int refused(struct rq *q, redisReply *r, const char *what, const char *id)
+{
+	int oom = lmd_redis_is_oom(r);
+	if (oom)
+		lmd_redis_oom_words(&q->cmd, refusal, sizeof(refusal));
+	else if (r)
+		snprintf(refusal, sizeof(refusal), "Redis refused the %s: %.400s", what, r->str);
+	else
+		refusal[0] = 0; /* unreachable: the caller says so */
+	lmd_log(LMD_LOG_WARN, oom ? "redis is out of memory: refused" : "redis refused",
+		"what=%s id=%s error=\"%s\"", what, id, r ? r->str : "unreachable");
+	return oom ? -ENOSPC : -EIO;
+}
+
+/* A submission, in one script: the job's hash, its place in lm:jobs, its
+ * stream entry and the message, all or none (Redis refuses the script at
+ * its first write when it is at maxmemory, and a crash replays it whole
+ * from the AOF). */
 static int rq_push(void *impl, struct lmd_job *j)
 {
 	struct rq *q = impl;
-	int rc = -EIO;
-	pthread_mutex_lock(&q->mu);
-	char wire[64];
+	static const char lua[] =
+		"redis.call('HSET', KEYS[1], 'spec', ARGV[1], 'wire', ARGV[2], 'state', 'queued', "
+		"  'stage', 'queued', 'created', ARGV[3]) "
+		"redis.call('ZADD', KEYS[2], ARGV[3], ARGV[4]) "
+		"redis.call('XADD', KEYS[3], '*', 'id', ARGV[4]) "
+		"redis.call('PUBLISH', 'lm:job', ARGV[4]) return 1";
+	char wire[64], key[96], created[32];
 	lmd_farm_wire(wire, sizeof(wire));
-	redisReply *r = lmd_redis_cmd_once(&q->cmd, "HSET lm:job:%s spec %b wire %s state queued "
-						    "stage queued created %.3f",
-					   lmd_job_id(j), (const char *)lmd_job_spec(j), sizeof(struct lm_jobspec), wire,
-					   lmd_job_created(j));
-	if (!r || r->type == REDIS_REPLY_ERROR)
-		goto out;
-	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "ZADD lm:jobs %.3f %s", lmd_job_created(j), lmd_job_id(j));
-	if (!r)
-		goto out;
-	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "XADD " LMD_FARM_STREAM " * id %s", lmd_job_id(j));
-	if (!r || r->type == REDIS_REPLY_ERROR)
-		goto out;
-	freeReplyObject(r);
-	r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", lmd_job_id(j));
-	rc = 0;
-out:
+	snprintf(key, sizeof(key), "lm:job:%s", lmd_job_id(j));
+	snprintf(created, sizeof(created), "%.3f", lmd_job_created(j));
+	const char *argv[] = { "EVAL", lua, "3", key, "lm:jobs", LMD_FARM_STREAM,
+			       (const char *)lmd_job_spec(j), wire, created, lmd_job_id(j) };
+	size_t lens[10];
+	for (int i = 0; i < 10; i++)
+		lens[i] = strlen(argv[i]);
+	lens[6] = sizeof(struct lm_jobspec);
+	refusal[0] = 0;
+	pthread_mutex_lock(&q->mu);
+	redisReply *r = NULL;
+	for (int i = 0; i < 2 && !r; i++) { /* one reconnect, as lmd_redis_cmd_once */
+		char err[256];
+		if (lmd_redis_connect(&q->cmd, err, sizeof(err)))
+			break;
+		r = lmd_redis_cmdv_once(&q->cmd, 10, argv, lens);
+	}
+	int rc = 0;
+	if (!r || r->type != REDIS_REPLY_INTEGER)
+		rc = r ? refused(q, r, "job", lmd_job_id(j)) : -EIO;
 	if (r)
 		freeReplyObject(r);
 	pthread_mutex_unlock(&q->mu);
-	if (rc)
+	if (rc == -EIO && !refusal[0])
 		lmd_log(LMD_LOG_WARN, "cannot queue the job in redis", "job=%s", lmd_job_id(j));
 	return rc;
 }
@@ -279,7 +313,8 @@ out:
 static void rq_deleted(void *impl, struct lmd_job *j, int removed)
 {
 	struct rq *q = impl;
-	static const char cancel_lua[] =
+	static const char cancel_lua[] = /* even at maxmemory: a few bytes */
+		"#!lua flags=allow-oom\n"
 		"redis.call('HSET', KEYS[1], 'cancel', '1') "
 		"if redis.call('HGET', KEYS[1], 'state') == 'queued' then "
 		"  redis.call('HSET', KEYS[1], 'state', 'cancelled', 'stage', 'cancelled') end "
@@ -291,6 +326,10 @@ static void rq_deleted(void *impl, struct lmd_job *j, int removed)
 						     lmd_job_id(j), lmd_job_id(j), lmd_job_id(j))
 				: lmd_redis_cmd_once(&q->cmd, "EVAL %s 1 lm:job:%s %s", cancel_lua,
 						     lmd_job_id(j), lmd_job_id(j));
+	if (lmd_redis_failed(r)) /* the job's end or its cancel is not in Redis */
+		lmd_log(LMD_LOG_WARN, removed ? "cannot delete the job in redis"
+					      : "cannot cancel the job in redis",
+			"job=%s error=\"%s\"", lmd_job_id(j), r ? r->str : "unreachable");
 	if (r)
 		freeReplyObject(r);
 	if (removed && (r = lmd_redis_cmd_once(&q->cmd, "ZREM lm:jobs %s", lmd_job_id(j))) != NULL)
@@ -299,8 +338,9 @@ static void rq_deleted(void *impl, struct lmd_job *j, int removed)
 }
 
 /* An upload: its bytes once under their SHA-1 (Redis computes it), and
- * the id naming them, for workers to load on first use. */
-static void rq_uploaded(void *impl, const char *id, const char *name, const void *glb, size_t len)
+ * the id naming them, for workers to load on first use.  0, or -ENOSPC
+ * (Redis at maxmemory) / -EIO with refusal[] set. */
+static int rq_uploaded(void *impl, const char *id, const char *name, const void *glb, size_t len)
 {
 	struct rq *q = impl;
 	static const char lua[] =
@@ -311,22 +351,28 @@ static void rq_uploaded(void *impl, const char *id, const char *name, const void
 	snprintf(key, sizeof(key), "lm:scene:%s", id);
 	const char *argv[] = { "EVAL", lua, "1", key, glb, name };
 	size_t lens[] = { 4, strlen(lua), 1, strlen(key), len, strlen(name) };
+	refusal[0] = 0;
 	pthread_mutex_lock(&q->mu);
 	redisReply *r = NULL;
 	for (int i = 0; i < 2 && !r; i++) { /* one reconnect, as for the other commands */
 		char err[256];
 		if (lmd_redis_connect(&q->cmd, err, sizeof(err)))
 			break;
-		r = redisCommandArgv(q->cmd.c, 6, argv, lens);
-		if (!r)
-			lmd_redis_close(&q->cmd);
+		r = lmd_redis_cmdv_once(&q->cmd, 6, argv, lens);
 	}
-	if (!r || r->type == REDIS_REPLY_ERROR)
+	int rc = 0;
+	if (!r || r->type == REDIS_REPLY_ERROR) {
+		rc = r ? refused(q, r, "upload", id) : -EIO;
+		if (!r)
+			snprintf(refusal, sizeof(refusal), "Redis is unreachable (the farm's store of "
+				 "uploads); retry later");
 		lmd_log(LMD_LOG_WARN, "cannot store the upload in redis", "scene=%s error=\"%s\"",
 			id, r ? r->str : "unreachable");
+	}
 	if (r)
 		freeReplyObject(r);
 	pthread_mutex_unlock(&q->mu);
+	return rc;
 }
 
 /* POST naming a scene this node never saw: one attempt to find an upload
@@ -404,6 +450,7 @@ static const struct lmd_queue_ops redis_ops = {
 	.name = "redis", .push = rq_push, .pop = rq_pop, .length = rq_length,
 	.close = rq_close, .drain = rq_drain, .destroy = rq_destroy, .deleted = rq_deleted,
 	.uploaded = rq_uploaded, .lookup = rq_lookup, .scene_known = rq_scene_known,
+	.refusal = rq_refusal,
 };
 
 int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
@@ -427,6 +474,14 @@ int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
 	/* the group exists before the first entry, so no worker misses one */
 	redisReply *r = redisCommand(q->cmd.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
 						" 0 MKSTREAM");
+	if (lmd_redis_failed(r) && !(r && !strncmp(r->str, "BUSYGROUP", 9))) {
+		snprintf(err, errlen, "redis: XGROUP CREATE " LMD_FARM_STREAM ": %s",
+			 r ? r->str : "no reply");
+		if (r)
+			freeReplyObject(r);
+		rq_destroy(q);
+		return -EIO;
+	}
 	if (r)
 		freeReplyObject(r);
 	if (pthread_create(&q->thread, NULL, sync_main, q)) {

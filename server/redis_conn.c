@@ -11,6 +11,8 @@
 
 atomic_long lmd_redis_reconnects;
 atomic_int lmd_redis_up = 1;
+atomic_long lmd_redis_errors, lmd_redis_oom_errors;
+static atomic_long logged_at_ms, unlogged;
 
 int lmd_redis_url_parse(const char *url, struct lmd_redis_url *out, char *err, size_t errlen)
 {
@@ -134,6 +136,87 @@ void lmd_redis_backoff(int attempt)
 	nanosleep(&ts, NULL);
 }
 
+int lmd_redis_failed(const redisReply *rep)
+{
+	return !rep || rep->type == REDIS_REPLY_ERROR;
+}
+
+int lmd_redis_is_oom(const redisReply *rep)
+{
+	return rep && rep->type == REDIS_REPLY_ERROR && !strncmp(rep->str, "OOM", 3);
+}
+
+void lmd_redis_clear(struct lmd_redis *r)
+{
+	r->refused[0] = 0;
+	r->refused_oom = 0;
+}
+
+/* An error reply to the command named cmd (its first word). */
+static void noted(struct lmd_redis *r, const char *cmd, size_t cmdlen, const redisReply *rep)
+{
+	if (!strncmp(rep->str, "BUSYGROUP", 9))
+		return;
+	if (cmdlen > 40)
+		cmdlen = 40;
+	atomic_fetch_add(&lmd_redis_errors, 1);
+	int oom = lmd_redis_is_oom(rep);
+	if (oom)
+		atomic_fetch_add(&lmd_redis_oom_errors, 1);
+	if (!r->refused[0]) {
+		snprintf(r->refused, sizeof(r->refused), "%.*s: %.200s", (int)cmdlen, cmd, rep->str);
+		r->refused_oom = oom;
+	}
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	long ms = ts.tv_sec * 1000L + ts.tv_nsec / 1000000, last = atomic_load(&logged_at_ms);
+	if (ms - last < 1000 || !atomic_compare_exchange_strong(&logged_at_ms, &last, ms)) {
+		atomic_fetch_add(&unlogged, 1);
+		return;
+	}
+	lmd_log(LMD_LOG_WARN, "redis refused a command", "command=%.*s error=\"%.200s\" "
+		"errors_not_logged=%ld", (int)cmdlen, cmd, rep->str, atomic_exchange(&unlogged, 0));
+}
+
+void lmd_redis_oom_words(struct lmd_redis *r, char *buf, size_t len)
+{
+	char max[32] = "?", used[32] = "?", pol[32] = "?";
+	redisReply *i = lmd_redis_cmd_once(r, "INFO memory");
+	if (i && i->type == REDIS_REPLY_STRING) {
+		const char *p;
+		if ((p = strstr(i->str, "\nmaxmemory_human:")))
+			sscanf(p + 17, "%31[^\r\n]", max);
+		if ((p = strstr(i->str, "\nused_memory_human:")))
+			sscanf(p + 19, "%31[^\r\n]", used);
+		if ((p = strstr(i->str, "\nmaxmemory_policy:")))
+			sscanf(p + 18, "%31[^\r\n]", pol);
+	}
+	if (i)
+		freeReplyObject(i);
+	snprintf(buf, len, "Redis is out of memory (maxmemory %s, used %s, policy %s): it refuses "
+		 "writes until finished jobs expire (--retention) or are deleted, or maxmemory "
+		 "grows", max, used, pol);
+}
+
+int lmd_redis_why(struct lmd_redis *r, char *buf, size_t len)
+{
+	if (!r->refused[0]) {
+		if (len)
+			buf[0] = 0;
+		return 0;
+	}
+	if (r->refused_oom) {
+		char saved[sizeof(r->refused)];
+		memcpy(saved, r->refused, sizeof(saved));
+		lmd_redis_oom_words(r, buf, len); /* its INFO must not count as the refusal */
+		memcpy(r->refused, saved, sizeof(saved));
+		r->refused_oom = 1;
+	} else {
+		snprintf(buf, len, "Redis refused a write (%s)", r->refused);
+	}
+	return 1;
+}
+
 /* One attempt: connect if needed, send, read.  NULL on I/O failure (the
  * connection is then closed). */
 static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int argc,
@@ -152,6 +235,9 @@ static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int
 		atomic_store(&lmd_redis_up, 0);
 		lmd_redis_close(r);
 		r->lost = 1;
+	} else if (rep->type == REDIS_REPLY_ERROR) {
+		const char *cmd = fmt ? fmt : argv[0];
+		noted(r, cmd, fmt ? strcspn(fmt, " ") : lens[0], rep);
 	}
 	return rep;
 }
@@ -206,6 +292,14 @@ redisReply *lmd_redis_cmd_once(struct lmd_redis *r, const char *fmt, ...)
 		va_end(ap);
 	}
 	return rep;
+}
+
+redisReply *lmd_redis_cmdv_once(struct lmd_redis *r, int argc, const char **argv,
+				const size_t *lens)
+{
+	va_list ap;
+	memset(&ap, 0, sizeof(ap));
+	return attempt(r, NULL, ap, argc, argv, lens);
 }
 
 redisReply *lmd_redis_read(struct lmd_redis *r)

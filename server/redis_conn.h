@@ -10,8 +10,16 @@
  * flag it was given is set; lmd_redis_cmd_once tries one reconnect at
  * most, for callers that must not wait (HTTP handlers).  Every reply is
  * the caller's, freed with freeReplyObject.  The process-wide counters
- * (reconnects, and whether the last attempt anywhere reached Redis) feed
- * /healthz and /metrics.
+ * (reconnects, error replies, and whether the last attempt anywhere
+ * reached Redis) feed /healthz and /metrics.
+ *
+ * Error replies: every one is counted and logged (at most one line a
+ * second, the rest counted in the next line), BUSYGROUP excepted (the
+ * answer to creating a group that exists), and the connection keeps the
+ * first since lmd_redis_clear (refused[]), so a caller that made many
+ * writes asks once whether Redis refused any.  An OOM error (a write
+ * refused at maxmemory under noeviction) is marked as such:
+ * lmd_redis_why words it "Redis is out of memory (maxmemory ...)".
  */
 #ifndef LMD_REDIS_CONN_H
 #define LMD_REDIS_CONN_H
@@ -34,12 +42,16 @@ struct lmd_redis {
 	redisContext *c;           /* NULL while disconnected */
 	const atomic_int *stop;    /* lmd_redis_cmd gives up once *stop (may be NULL) */
 	int lost;                  /* the last connection failed: the next one is a reconnection */
+	char refused[256];         /* "COMMAND: error" of the first error reply since lmd_redis_clear */
+	int refused_oom;           /* that error was OOM */
 };
 
 /* Process-wide: reconnections made, and 1 while the last connection
  * attempt or command anywhere reached Redis. */
 extern atomic_long lmd_redis_reconnects;
 extern atomic_int lmd_redis_up;
+/* Process-wide: error replies, and those that were OOM. */
+extern atomic_long lmd_redis_errors, lmd_redis_oom_errors;
 
 void lmd_redis_init(struct lmd_redis *r, const struct lmd_redis_url *url, const atomic_int *stop);
 /* Connects (AUTH, SELECT) if not connected.  0, or -EIO with err set. */
@@ -52,6 +64,21 @@ redisReply *lmd_redis_cmdv(struct lmd_redis *r, int argc, const char **argv, con
 redisReply *lmd_redis_cmd(struct lmd_redis *r, const char *fmt, ...);
 /* One attempt (reconnecting first if needed); NULL on failure. */
 redisReply *lmd_redis_cmd_once(struct lmd_redis *r, const char *fmt, ...);
+redisReply *lmd_redis_cmdv_once(struct lmd_redis *r, int argc, const char **argv,
+				const size_t *lens);
+/* Forgets r's refused error. */
+void lmd_redis_clear(struct lmd_redis *r);
+/* 1 if rep is an error reply, or no reply at all. */
+int lmd_redis_failed(const redisReply *rep);
+/* 1 if rep is an OOM error reply. */
+int lmd_redis_is_oom(const redisReply *rep);
+/* r's refused error in words, for a job's error and the log: "Redis is
+ * out of memory (maxmemory 2.00M, used 2.10M, policy noeviction): ..."
+ * (asked of Redis with INFO memory, one attempt) or "Redis refused a
+ * write (CMD: error)".  0 when nothing was refused (buf ""), else 1. */
+int lmd_redis_why(struct lmd_redis *r, char *buf, size_t len);
+/* The OOM wording for a refusal on r just now (as lmd_redis_why). */
+void lmd_redis_oom_words(struct lmd_redis *r, char *buf, size_t len);
 /* Waits for the next reply on a subscribed connection; NULL on I/O error
  * (the connection is then closed: subscribe again). */
 redisReply *lmd_redis_read(struct lmd_redis *r);

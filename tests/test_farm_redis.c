@@ -10,6 +10,7 @@
 
 #include <hiredis/hiredis.h>
 #include <signal.h>
+#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -300,7 +301,7 @@ static int redis_logs_mention(const char *needle)
 LM_TEST(farm_redis_aof_replays_every_write)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
-	char ids[8][64], state[32], why[1024], body[1024], path[256], err[256];
+	char ids[8][64], state[32], why[1024], body[1024], path[1024], err[256];
 	int n = 0;
 	struct resp r;
 	const char *ret[] = { "--retention", "600", NULL };
@@ -382,7 +383,7 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	LM_CHECK(snapshot(redis.port, &a, why, sizeof(why)) == 0, "%s", why);
 	/* what must be there: each job's hash and image with a TTL */
 	for (int i = 0; i < n; i++) {
-		char k[128];
+		char k[600];
 		snprintf(k, sizeof(k), "lm:job:%s", ids[i]);
 		const struct key *hk = find_key(&a, k);
 		LM_CHECK(hk && hk->pttl > 0, "%s: %s", k, hk ? "no TTL" : "missing");
@@ -448,4 +449,116 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	farm_proc_kill(&w[0], SIGTERM);
 	farm_proc_kill(&w[1], SIGTERM);
 	farm_proc_kill(&api, SIGTERM);
+}
+
+/* One admin command's reply as a string ("" when none). */
+static void admin_cmd(int port, char *out, size_t n, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+static void admin_cmd(int port, char *out, size_t n, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	redisContext *c = farm_redis_admin(port);
+	redisReply *r = c && !c->err ? redisvCommand(c, fmt, ap) : NULL;
+	va_end(ap);
+	snprintf(out, n, "%s", r && r->str ? r->str : "");
+	if (r && r->type == REDIS_REPLY_INTEGER)
+		snprintf(out, n, "%lld", r->integer);
+	if (r)
+		freeReplyObject(r);
+	if (c)
+		redisFree(c);
+}
+
+static long long used_memory(int port)
+{
+	char info[8192];
+	admin_cmd(port, info, sizeof(info), "INFO memory");
+	const char *p = strstr(info, "\nused_memory:");
+	return p ? atoll(p + 13) : -1;
+}
+
+static int file_has(const char *name, const char *needle)
+{
+	char path[512], err[256];
+	size_t n = 0;
+	snprintf(path, sizeof(path), "%s/%s", lm_test_tmpdir(), name);
+	char *s = lm_read_file(path, &n, err, sizeof(err));
+	int has = s && strstr(s, needle);
+	free(s);
+	return has;
+}
+
+/* Redis at maxmemory (noeviction) while a job renders: the worker's next
+ * image write is refused, and the job ends failed saying "Redis is out of
+ * memory (maxmemory ...)" (stored even at maxmemory), never done without
+ * its image; submissions and uploads get 503 with the same words while
+ * Redis refuses writes, and 202 again once it has room. */
+LM_TEST(farm_redis_full_memory)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char id[64], id2[64], state[32], buf[2048], path[1024], err[256];
+	struct resp r;
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start(&api, &redis, "lumatrixd", "api", "api", NULL) == 0, "api node");
+	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w", NULL) == 0, "worker");
+	LM_CHECK(post(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+				"\"vpls\":1000,\"rows\":30,\"columns\":60,\"passes\":400,\"seed\":7,"
+				"\"visibility\":\"raytrace\"}",
+		      id, sizeof(id)) == 202,
+		 "POST");
+	char v[32] = "";
+	for (double t0 = now_s(); now_s() - t0 < 60 && atoi(v) < 1; usleep(20000))
+		hget(redis.port, id, "version", v, sizeof(v));
+	LM_CHECK(atoi(v) >= 1, "the job stored no image");
+	long long used = used_memory(redis.port);
+	LM_CHECK(used > 0, "no used_memory");
+	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory %lld", used - 4096);
+	LM_CHECK(!strcmp(buf, "OK"), "CONFIG SET maxmemory: %s", buf);
+	fr_wait(api.port, id, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "failed"), "the job at maxmemory: %s", state);
+	hget(redis.port, id, "error", buf, sizeof(buf));
+	LM_CHECK(strstr(buf, "Redis is out of memory (maxmemory "), "its error: '%s'", buf);
+	LM_NOTE("the job's error: %s", buf);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(api.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 &&
+			 strstr(r.body, "Redis is out of memory (maxmemory "),
+		 "the api node's document: %s", r.body ? r.body : "");
+	resp_free(&r);
+	LM_CHECK(file_has("w.log", "farm job failed: redis refused a write") &&
+			 file_has("w.log", "OOM command not allowed"),
+		 "the worker's log does not say so");
+	/* submissions and uploads refused while Redis is full */
+	LM_CHECK(http(api.port, "POST", "/v1/jobs", "{\"scene\":\"cornell\"}", 19, NULL, 10, &r) == 0,
+		 "POST");
+	LM_CHECK(r.status == 503 && strstr(r.body, "Redis is out of memory (maxmemory "),
+		 "a submission at maxmemory: %d %s", r.status, r.body);
+	LM_NOTE("a submission at maxmemory: %d %s", r.status, r.body);
+	resp_free(&r);
+	size_t len = 0;
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	char *glb = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(glb, "%s", err);
+	LM_CHECK(http(api.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
+			 r.status == 503 && strstr(r.body, "Redis is out of memory"),
+		 "an upload at maxmemory: %d %s", r.status, r.body ? r.body : "");
+	free(glb);
+	resp_free(&r);
+	LM_CHECK(file_has("api.log", "redis is out of memory"), "the api node's log does not say so");
+	/* room again: accepted and rendered */
+	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory 0");
+	LM_CHECK(post(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":8}", id2, sizeof(id2)) == 202,
+		 "POST once Redis has room");
+	fr_wait(api.port, id2, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the job once Redis has room: %s", state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id2);
+	LM_CHECK(http(api.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "its image: %d", r.status);
+	resp_free(&r);
+	admin_cmd(redis.port, buf, sizeof(buf), "INFO stats");
+	const char *p = strstr(buf, "total_error_replies:");
+	LM_NOTE("redis %.*s", p ? (int)strcspn(p, "\r\n") : 0, p ? p : "");
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
 }
