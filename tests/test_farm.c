@@ -377,8 +377,8 @@ LM_TEST(farm_upload_rendered_by_worker)
 		resp_free(&r);
 	}
 	free(glb);
-	redisContext *c = farm_redis_connect(redis.port);
-	/* SCAN, not KEYS: the farm's ACL user has no @dangerous commands */
+	/* the tests' user: the farm's may not list key names */
+	redisContext *c = farm_redis_admin(redis.port);
 	redisReply *rep = redisCommand(c, "SCAN 0 MATCH lm:blob:* COUNT 100000");
 	LM_CHECK(rep && rep->type == REDIS_REPLY_ARRAY && rep->elements == 2 &&
 			 rep->element[1]->elements == 1,

@@ -562,3 +562,142 @@ LM_TEST(farm_redis_full_memory)
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
 }
+
+/* The committed ACL: user lumatrix runs the farm's commands (farm.h) on
+ * lm: keys and channels and is refused (NOPERM) everything else asked
+ * of it in issue 31 and its relatives, a script included; the default
+ * user lets nobody in.  The other farm tests show the farm works with
+ * it. */
+LM_TEST(farm_redis_acl_exact)
+{
+	struct proc redis = { 0 };
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	static const char *refused[] = {
+		"SCAN 0", "RANDOMKEY", "KEYS *", "DBSIZE", "FUNCTION FLUSH",
+		"FUNCTION LOAD #!lua name=x\nredis.register_function('f', function() return 1 end)",
+		"FUNCTION DELETE x", "FCALL f 0", "SCRIPT FLUSH", "SCRIPT LOAD \"return 1\"",
+		"EVALSHA e0e1f9fabfc9d4800c877a703b823ac0578ff8db 0", "SELECT 1", "MOVE lm:acl 1",
+		"SWAPDB 0 1", "SETRANGE lm:acl 536870000 x", "SETBIT lm:acl 4294967295 1",
+		"APPEND lm:acl x", "BITFIELD lm:acl SET u8 4294967288 1", "COPY lm:acl lm:acl2 DB 1",
+		"RENAME lm:acl lm:acl2", "DUMP lm:acl", "RESTORE lm:acl2 0 x", "OBJECT ENCODING lm:acl",
+		"SORT lm:acl", "MIGRATE 127.0.0.1 1 lm:acl 0 1", "CONFIG GET *",
+		"CONFIG SET maxmemory 0", "FLUSHALL", "FLUSHDB", "SHUTDOWN NOSAVE", "DEBUG SLEEP 0",
+		"ACL LIST", "ACL SETUSER lumatrix +@all", "CLIENT LIST", "CLIENT KILL ID 1",
+		"MONITOR", "SAVE", "BGREWRITEAOF", "REPLICAOF 127.0.0.1 1", "LPUSH lm:acl x",
+		"SET other:acl 1", "GET other:acl", "PUBLISH other 1", "SUBSCRIBE other",
+		"EVAL \"return redis.call('KEYS', '*')\" 0", "EVAL \"return redis.call('SET', 'other', 1)\" 0",
+		"EVAL \"return redis.call('SETRANGE', 'lm:acl', 536870000, 'x')\" 0", "XGROUP DESTROY lm:stream lm:workers",
+		"XGROUP SETID lm:stream lm:workers 0", "XTRIM lm:stream MAXLEN 0", "PING",
+	};
+	static const char *allowed[] = {
+		"SET lm:acl 1", "GET lm:acl", "EXISTS lm:acl", "EXPIRE lm:acl 100", "HSET lm:acl:h a 1",
+		"HGET lm:acl:h a", "HMGET lm:acl:h a b", "HGETALL lm:acl:h", "HSETNX lm:acl:h b 2",
+		"HINCRBY lm:acl:h c 1", "HDEL lm:acl:h c", "SADD lm:acl:s 1", "SCARD lm:acl:s",
+		"ZADD lm:acl:z 1 a", "ZRANGE lm:acl:z 0 -1", "ZRANGEBYSCORE lm:acl:z -inf +inf",
+		"ZREM lm:acl:z a", "XGROUP CREATE lm:acl:x g 0 MKSTREAM", "XADD lm:acl:x * id a",
+		"XLEN lm:acl:x", "XPENDING lm:acl:x g", "XREADGROUP GROUP g c COUNT 1 STREAMS lm:acl:x >",
+		"XAUTOCLAIM lm:acl:x g c 0 0-0 COUNT 1", "XCLAIM lm:acl:x g c 0 0-1 JUSTID",
+		"XACK lm:acl:x g 0-1", "XDEL lm:acl:x 0-1", "PUBLISH lm:job x", "INFO memory",
+		"EVAL \"return redis.call('HINCRBY', KEYS[1], 'n', 1)\" 1 lm:acl:h", "DEL lm:acl lm:acl:h",
+	};
+	redisContext *c = farm_redis_connect(redis.port);
+	LM_CHECK(c && !c->err, "cannot connect as %s", REDIS_USER);
+	int bad = 0;
+	for (size_t i = 0; i < sizeof(allowed) / sizeof(allowed[0]); i++) {
+		redisReply *r;
+		/* split on spaces, quotes kept together (the EVALs) */
+		char buf[512], *argv[16];
+		size_t lens[16];
+		int argc = 0;
+		snprintf(buf, sizeof(buf), "%s", allowed[i]);
+		for (char *p = buf; *p && argc < 16;) {
+			while (*p == ' ')
+				*p++ = 0;
+			if (!*p)
+				break;
+			char *end = *p == '"' ? strchr(p + 1, '"') : NULL;
+			if (end) {
+				argv[argc] = p + 1, lens[argc++] = (size_t)(end - p - 1);
+				*end = 0;
+				p = end + 1;
+			} else {
+				argv[argc] = p, lens[argc] = strcspn(p, " ");
+				p += lens[argc++];
+			}
+		}
+		r = redisCommandArgv(c, argc, (const char **)argv, lens);
+		if (!r || r->type == REDIS_REPLY_ERROR) {
+			LM_NOTE("allowed '%s' refused: %s", allowed[i], r ? r->str : "no reply");
+			bad++;
+		}
+		if (r)
+			freeReplyObject(r);
+	}
+	LM_CHECK(!bad, "%d of the farm's commands were refused", bad);
+	int let = 0;
+	for (size_t i = 0; i < sizeof(refused) / sizeof(refused[0]); i++) {
+		char buf[512], *argv[16];
+		size_t lens[16];
+		int argc = 0;
+		snprintf(buf, sizeof(buf), "%s", refused[i]);
+		for (char *p = buf; *p && argc < 16;) {
+			while (*p == ' ')
+				*p++ = 0;
+			if (!*p)
+				break;
+			char *end = *p == '"' ? strchr(p + 1, '"') : NULL;
+			if (end) {
+				argv[argc] = p + 1, lens[argc++] = (size_t)(end - p - 1);
+				*end = 0;
+				p = end + 1;
+			} else if (!strncmp(p, "#!lua", 5)) { /* the rest is one argument */
+				argv[argc] = p, lens[argc++] = strlen(p);
+				break;
+			} else {
+				argv[argc] = p, lens[argc] = strcspn(p, " ");
+				p += lens[argc++];
+			}
+		}
+		redisReply *r = redisCommandArgv(c, argc, (const char **)argv, lens);
+		/* NOPERM; in a script, its words for the ACL's refusal; DEBUG is
+		 * refused before the ACL is asked (enable-debug-command no) */
+		int no = r && r->type == REDIS_REPLY_ERROR &&
+			 (!strncmp(r->str, "NOPERM", 6) ||
+			  strstr(r->str, "The user executing the script can't") ||
+			  strstr(r->str, "DEBUG command not allowed"));
+		if (!no) {
+			LM_NOTE("'%s' was not refused: %s", refused[i],
+				r ? (r->type == REDIS_REPLY_ERROR ? r->str : "a reply") : "no reply");
+			let++;
+		}
+		if (r)
+			freeReplyObject(r);
+		if (!r) { /* reconnect: a refused command must not leave it broken */
+			redisFree(c);
+			c = farm_redis_connect(redis.port);
+		}
+	}
+	redisFree(c);
+	/* the default user: no way in */
+	redisContext *anon = redisConnect("127.0.0.1", redis.port);
+	redisReply *r = anon && !anon->err ? redisCommand(anon, "GET lm:acl") : NULL;
+	int anon_refused = r && r->type == REDIS_REPLY_ERROR && strstr(r->str, "NOAUTH");
+	if (r)
+		freeReplyObject(r);
+	r = anon && !anon->err ? redisCommand(anon, "AUTH default %s", REDIS_PASSWORD) : NULL;
+	int auth_refused = r && r->type == REDIS_REPLY_ERROR;
+	if (r)
+		freeReplyObject(r);
+	r = anon && !anon->err ? redisCommand(anon, "AUTH default \"\"") : NULL;
+	auth_refused &= r && r->type == REDIS_REPLY_ERROR;
+	if (r)
+		freeReplyObject(r);
+	if (anon)
+		redisFree(anon);
+	farm_proc_kill(&redis, SIGTERM);
+	LM_CHECK(!let, "%d commands the farm does not use were allowed", let);
+	LM_CHECK(anon_refused, "a client that did not sign in ran a command");
+	LM_CHECK(auth_refused, "a client signed in as the default user");
+	LM_NOTE("%zu commands refused, %zu of the farm's allowed", sizeof(refused) / sizeof(refused[0]),
+		sizeof(allowed) / sizeof(allowed[0]));
+}
