@@ -15,7 +15,6 @@
  *   lm:stream entries    {id: JOB} for a job, {id: JOB, part: K} for part
  *                        K of a split job
  *   lm:job:JOB:f32       the latest image: int32 width, height, then float RGB
- *   lm:job:JOB:exr       the final EXR
  *   lm:job:JOB:plan, :part:K, :est:K, :parts
  *                        a split job's plan, parts and estimates
  *                        (farm_split.h), deleted at its end
@@ -25,7 +24,23 @@
  *   lm:jobs              sorted set of job ids by creation time
  *   channel lm:job       JOB, published after every change of that job
  *   channel lm:cancel    JOB, published by DELETE of a running job
- * A finished job's keys expire after the retention time.
+ *   lm:worker-jobs       hash: jobs done per worker (consumer name);
+ *   lm:worker-last       sorted set: each worker by the time of its last
+ *                        job done (both: farm_worker.c count_done, prune)
+ * Retention (--retention, one setting for all of it): a finished job's
+ * keys expire after the retention time; lm:jobs drops ids whose keys are
+ * gone, lm:worker-jobs workers that ended no job for that long, and both
+ * worker keys expire when none did (farm_worker.c prune).  No EXR is
+ * stored: every api node encodes its own from the floats.
+ *
+ * The commands the farm sends, which deploy/redis/lumatrix.conf's ACL
+ * gives user lumatrix and nothing more (a new one must be added there;
+ * test farm_redis_acl_exact runs the refused ones): GET SET EXISTS DEL
+ * EXPIRE HGET HMGET HGETALL HSET HSETNX HINCRBY HDEL SADD SCARD ZADD ZRANGE
+ * ZRANGEBYSCORE ZREM XADD XACK XDEL XLEN XPENDING XCLAIM XAUTOCLAIM
+ * XREADGROUP XGROUP CREATE PUBLISH SUBSCRIBE EVAL (scripts call only
+ * these) INFO (memory, for the out-of-memory message), and AUTH.  No
+ * SELECT: the farm's keys are in database 0.
  *
  * The api half (queue_redis.c) is a queue backend (queue.h): push writes
  * the job's hash and XADDs it; a sync thread subscribed to lm:job keeps

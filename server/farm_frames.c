@@ -139,8 +139,8 @@ void lmd_farm_frames_release(struct lmd_farm_frames *t)
 	t->sent = NULL;
 }
 
-/* Frame n's version f stored (final: with its EXR and stats, once per
- * frame of the job).  1 stored, 0 refused (final already, or the job
+/* Frame n's version f stored (final: with its stats, once per frame of
+ * the job; no EXR: the api node encodes its own from the floats).  1 stored, 0 refused (final already, or the job
  * ended), -1 Redis. */
 static int store_frame(struct lmd_farm_frames *t, struct lmd_redis *r, int n,
 		       struct lmd_frame *f, const struct lm_render_stats *st)
@@ -151,33 +151,24 @@ static int store_frame(struct lmd_farm_frames *t, struct lmd_redis *r, int n,
 		"redis.call('SET', KEYS[2], ARGV[2]) "
 		"redis.call('HINCRBY', KEYS[1], 'fv:' .. ARGV[1], 1) "
 		"if ARGV[3] == '1' then "
-		"  redis.call('SET', KEYS[3], ARGV[4]) "
 		"  redis.call('HSET', KEYS[1], 'fdone:' .. ARGV[1], '1', 'fstats:' .. ARGV[1], ARGV[5]) "
 		"  redis.call('HINCRBY', KEYS[1], 'frames_done', 1) end "
 		"return 1";
 	const struct lm_image *img = f->img;
-	size_t n_px = (size_t)img->width * img->height * 3 * sizeof(float), exr_len = 0;
-	char *buf = malloc(8 + n_px), err[256];
+	size_t n_px = (size_t)img->width * img->height * 3 * sizeof(float);
+	char *buf = malloc(8 + n_px);
 	if (!buf)
 		return -1;
 	int32_t wh[2] = { img->width, img->height };
 	memcpy(buf, wh, 8);
 	memcpy(buf + 8, img->rgb, n_px);
-	const void *exr = f->final ? lmd_frame_exr(f, &exr_len, err, sizeof(err)) : NULL;
-	if (f->final && !exr) {
-		lmd_log(LMD_LOG_WARN, "farm frame not encoded", "job=%s frame=%d error=\"%s\"", t->id,
-			n, err);
-		free(buf);
-		return -1;
-	}
 	char key[96], f32[128], ex[128], ns[16];
 	snprintf(key, sizeof(key), "lm:job:%s", t->id);
 	snprintf(f32, sizeof(f32), "lm:job:%s:frame:%d:f32", t->id, n);
 	snprintf(ex, sizeof(ex), "lm:job:%s:frame:%d:exr", t->id, n);
 	snprintf(ns, sizeof(ns), "%d", n);
-	const char *args[] = { key, f32, ex, ns, buf, f->final ? "1" : "0",
-			       exr ? exr : "", (const char *)st };
-	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, (size_t)-1, 8 + n_px, 1, exr_len,
+	const char *args[] = { key, f32, ex, ns, buf, f->final ? "1" : "0", "", (const char *)st };
+	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, (size_t)-1, 8 + n_px, 1, 0,
 			  sizeof(*st) };
 	long long v = eval(r, lua, 8, args, lens, 3);
 	free(buf);
@@ -309,9 +300,7 @@ static int end_done(struct lmd_farm_frames *t, struct lmd_redis *r)
 	static const char lua[] =
 		FINAL_STATE
 		"local f = redis.call('GET', KEYS[1] .. ':frame:' .. ARGV[2] .. ':f32') "
-		"local e = redis.call('GET', KEYS[1] .. ':frame:' .. ARGV[2] .. ':exr') "
 		"if f then redis.call('SET', KEYS[2], f) end "
-		"if e then redis.call('SET', KEYS[3], e) end "
 		"redis.call('HINCRBY', KEYS[1], 'version', 1) "
 		"redis.call('HSET', KEYS[1], 'state', 'done', 'stage', 'done', 'error', '', "
 		"  'stats', ARGV[1], 'progress', '1') "
@@ -388,8 +377,7 @@ void lmd_farm_frames_expire(struct lmd_redis *r, const char *id, long ttl)
 		"local a, n = string.match(fr, '^(%d+) (%d+)$') "
 		"if not a then return 0 end "
 		"for i = tonumber(a), tonumber(a) + tonumber(n) - 1 do "
-		"  redis.call('EXPIRE', KEYS[1] .. ':frame:' .. i .. ':f32', ARGV[1]) "
-		"  redis.call('EXPIRE', KEYS[1] .. ':frame:' .. i .. ':exr', ARGV[1]) end "
+		"  redis.call('EXPIRE', KEYS[1] .. ':frame:' .. i .. ':f32', ARGV[1]) end "
 		"return 1";
 	char key[96], ts[32];
 	snprintf(key, sizeof(key), "lm:job:%s", id);

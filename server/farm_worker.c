@@ -98,7 +98,7 @@ static void fail_refused(struct lmd_farm_worker *w, const char *entry, const cha
 		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
-		"redis.call('DEL', KEYS[1] .. ':f32', KEYS[1] .. ':exr') "
+		"redis.call('DEL', KEYS[1] .. ':f32') "
 		"redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[1]) "
 		"redis.call('EXPIRE', KEYS[1], ARGV[2]) return 1";
 	char why[600], key[96], ttl[32];
@@ -116,6 +116,59 @@ static void fail_refused(struct lmd_farm_worker *w, const char *entry, const cha
 	atomic_fetch_add(&w->failed, 1);
 	lmd_log(LMD_LOG_ERROR, "farm job failed: redis refused a write", "job=%s stored=%d "
 		"error=\"%s\" refused=\"%s\"", id, stored, why, w->r.refused);
+}
+
+/* Seconds since the epoch, as lm:jobs's scores (jobs.c: created). */
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* This worker's job done counted in lm:worker-jobs (the metric
+ * lumatrix_farm_worker_jobs_total), its time in lm:worker-last: a
+ * worker that ended no job for the retention time drops out of both
+ * (prune), and both expire when the whole farm ended none. */
+static void count_done(struct lmd_farm_worker *w)
+{
+	static const char lua[] =
+		"redis.call('HINCRBY', KEYS[1], ARGV[1], 1) "
+		"redis.call('ZADD', KEYS[2], ARGV[2], ARGV[1]) "
+		"redis.call('EXPIRE', KEYS[1], ARGV[3]) redis.call('EXPIRE', KEYS[2], ARGV[3]) "
+		"return 1";
+	char now[32], ttl[32];
+	snprintf(now, sizeof(now), "%.3f", wall_now());
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 2 lm:worker-jobs lm:worker-last %s %s %s", lua,
+				 w->me, now, ttl));
+}
+
+/* The retention in lm:jobs and lm:worker-jobs (their members have no
+ * TTL of their own): ids whose job's keys expired or were deleted leave
+ * lm:jobs (only ids created a retention time ago can be gone, at most
+ * 500 checked a time), workers that ended no job for the retention time
+ * leave lm:worker-jobs.  Run by every worker every min(retention / 2,
+ * 60) s.  Its writes only shrink, so it runs at maxmemory too.  Returns
+ * the ids removed, or -1. */
+static long long prune(struct lmd_farm_worker *w)
+{
+	static const char lua[] =
+		"local cut = tonumber(ARGV[1]) - tonumber(ARGV[2]) local n = 0 "
+		"for _, id in ipairs(redis.call('ZRANGEBYSCORE', KEYS[1], '-inf', cut, 'LIMIT', 0, 500)) do "
+		"  if redis.call('EXISTS', 'lm:job:' .. id) == 0 then "
+		"    redis.call('ZREM', KEYS[1], id) n = n + 1 end end "
+		"for _, m in ipairs(redis.call('ZRANGEBYSCORE', KEYS[2], '-inf', cut)) do "
+		"  redis.call('HDEL', KEYS[3], m) redis.call('ZREM', KEYS[2], m) end "
+		"return n";
+	char now[32], ret[32];
+	snprintf(now, sizeof(now), "%.3f", wall_now());
+	snprintf(ret, sizeof(ret), "%.3f", w->c.retention > 0 ? w->c.retention : 0);
+	redisReply *r = lmd_redis_cmd(&w->r, "EVAL %s 3 lm:jobs lm:worker-last lm:worker-jobs %s %s",
+				      lua, now, ret);
+	long long n = r && r->type == REDIS_REPLY_INTEGER ? r->integer : -1;
+	reply_free(r);
+	return n;
 }
 
 /* Acknowledges entry and deletes it from the stream: nothing reads an
@@ -179,15 +232,10 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	int has_stats = snap.has_stats;
 	struct lmd_frame *f = lmd_job_frame(j);
 	unsigned long long v = base + (f ? f->version : 0);
-	if (f && s == LMD_DONE) {
-		char err[256];
-		size_t len = 0;
-		const void *exr = lmd_frame_exr(f, &len, err, sizeof(err));
+	if (f && s == LMD_DONE) { /* the floats only: every api node encodes its own EXR */
 		unsigned long long sv = store_image(w, id, f->img, split ? 0 : v);
 		if (sv)
 			v = sv;
-		if (exr)
-			reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:exr %b", id, exr, len));
 	}
 	lmd_frame_put(f);
 	if (w->r.refused[0]) { /* its image is not (all) there: never done without it */
@@ -202,8 +250,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 		"  'stats', ARGV[3], 'version', ARGV[4], 'progress', ARGV[5]) "
 		"if ARGV[1] == 'done' then redis.call('HINCRBY', KEYS[1], 'renders', 1) end "
 		"redis.call('EXPIRE', KEYS[1], ARGV[6]) "
-		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) "
-		"redis.call('EXPIRE', KEYS[1] .. ':exr', ARGV[6]) return 1";
+		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) return 1";
 	char key[96], vs[32], ttl[32], ps[32];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	snprintf(vs, sizeof(vs), "%llu", v);
@@ -223,7 +270,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	ack(w, entry);
 	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
 	if (s == LMD_DONE)
-		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
+		count_done(w);
 	lmd_log(LMD_LOG_INFO, "farm job ended", "job=%s state=%s stored=%d", id,
 		lmd_job_state_name(s), stored);
 }
@@ -301,7 +348,7 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
 	ack(w, entry);
 	if (rc == 2) {
 		atomic_fetch_add(&w->done, 1);
-		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
+		count_done(w);
 	} else if (s != LMD_DONE) {
 		atomic_fetch_add(&w->failed, 1);
 	}
@@ -681,8 +728,15 @@ static void *take_main(void *arg)
 	long long idle_ms = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
 	char entry[64], id[64];
 	int part = -1, task = -1;
+	double every = fmin(fmax(w->c.retention / 2, 1), 60), pruned = 0;
 	while (!atomic_load(&w->stop)) {
 		int got = 0;
+		if (lm_now() - pruned >= every) {
+			long long n = prune(w);
+			if (n > 0)
+				lmd_log(LMD_LOG_DEBUG, "farm jobs pruned", "ids=%lld", n);
+			pruned = lm_now();
+		}
 		redisReply *r = lmd_redis_cmd(&w->r, "XAUTOCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
 						     " %s %lld 0-0 COUNT 1",
 					      w->me, idle_ms);

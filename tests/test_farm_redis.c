@@ -701,3 +701,94 @@ LM_TEST(farm_redis_acl_exact)
 	LM_NOTE("%zu commands refused, %zu of the farm's allowed", sizeof(refused) / sizeof(refused[0]),
 		sizeof(allowed) / sizeof(allowed[0]));
 }
+
+static long long admin_int(int port, const char *fmt, const char *arg)
+{
+	char out[64];
+	admin_cmd(port, out, sizeof(out), fmt, arg);
+	return atoll(out);
+}
+
+/* used_memory without what passes (a client's buffer of an image just
+ * sent): the least of 10 samples over 2 s. */
+static long long settled_memory(int port)
+{
+	long long m = -1;
+	for (int i = 0; i < 10; i++, usleep(200000)) {
+		long long u = used_memory(port);
+		if (u > 0 && (m < 0 || u < m))
+			m = u;
+	}
+	return m;
+}
+
+/* Waits until Redis holds keys keys, lm:jobs none and lm:worker-jobs is
+ * gone: 0, or -1 after timeout seconds. */
+static int back_to(int port, long long keys, double timeout)
+{
+	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(100000))
+		if (admin_int(port, "DBSIZE", "") == keys && admin_int(port, "EXISTS %s", "lm:jobs") == 0 &&
+		    admin_int(port, "EXISTS %s", "lm:worker-jobs") == 0)
+			return 0;
+	return -1;
+}
+
+/* --retention 2 on every node: after a warm-up job and its retention the
+ * keys are the empty farm's (the stream and its group), and after six
+ * more jobs (each its hash and image, no EXR) and their retention, the
+ * key count is that again and Redis's used memory is back within 64 KB
+ * of what it was (the jobs added about 450 KB; clients' buffers move it
+ * by up to about 50 KB): lm:jobs and lm:worker-jobs emptied, nothing
+ * kept. */
+LM_TEST(farm_redis_retention)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char ids[6][64], state[32], buf[256];
+	const char *ret[] = { "--retention", "2", NULL };
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", ret) == 0, "api node");
+	LM_CHECK(farm_node_start_args(&w, &redis, "lumatrixd", "worker", "w", ret) == 0, "worker");
+	long long keys0 = admin_int(redis.port, "DBSIZE", "");
+	LM_CHECK(keys0 >= 1, "DBSIZE %lld: no stream", keys0);
+#define RET_JOB "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		"\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\",\"seed\":%d}"
+	snprintf(buf, sizeof(buf), RET_JOB, 100);
+	LM_CHECK(post(api.port, buf, ids[0], 64) == 202, "POST warm-up");
+	fr_wait(api.port, ids[0], 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "warm-up job: %s", state);
+	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
+		 "after the warm-up's retention: %lld keys (the empty farm's %lld), lm:jobs %lld ids, "
+		 "lm:worker-jobs %lld", admin_int(redis.port, "DBSIZE", ""), keys0,
+		 admin_int(redis.port, "ZCARD %s", "lm:jobs"),
+		 admin_int(redis.port, "EXISTS %s", "lm:worker-jobs"));
+	long long mem0 = settled_memory(redis.port);
+	for (int i = 0; i < 6; i++) {
+		snprintf(buf, sizeof(buf), RET_JOB, 101 + i);
+		LM_CHECK(post(api.port, buf, ids[i], 64) == 202, "POST %d", i);
+	}
+	for (int i = 0; i < 6; i++) {
+		fr_wait(api.port, ids[i], 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "job %d: %s", i, state);
+	}
+	/* retained meanwhile (the retention runs from each job's end) */
+	long long peak_keys = admin_int(redis.port, "DBSIZE", ""), peak = used_memory(redis.port);
+	char scan[256];
+	admin_cmd(redis.port, scan, sizeof(scan), "EVAL %s 0",
+		  "return #redis.call('SCAN', 0, 'MATCH', 'lm:*:exr', 'COUNT', 100000)[2]");
+	LM_CHECK(!strcmp(scan, "0"), "%s EXR keys stored", scan);
+	LM_NOTE("after 6 jobs: %lld keys, used_memory %lld (%+lld), no EXR keys", peak_keys, peak,
+		peak - mem0);
+	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
+		 "after the retention: %lld keys (the empty farm's %lld), lm:jobs %lld ids, "
+		 "lm:worker-jobs %lld", admin_int(redis.port, "DBSIZE", ""), keys0,
+		 admin_int(redis.port, "ZCARD %s", "lm:jobs"),
+		 admin_int(redis.port, "EXISTS %s", "lm:worker-jobs"));
+	long long mem1 = settled_memory(redis.port);
+	LM_NOTE("after their retention: %lld keys, used_memory %lld (%+lld from before the jobs)",
+		admin_int(redis.port, "DBSIZE", ""), mem1, mem1 - mem0);
+	LM_CHECK(mem1 <= mem0 + 65536, "used_memory %lld, %+lld from before the jobs", mem1,
+		 mem1 - mem0);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
