@@ -32,12 +32,13 @@ deps:
 PREFIX ?= /usr/local
 install:
 	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/lumatrix/web \
-		$(DESTDIR)$(PREFIX)/share/lumatrix/scenes $(DESTDIR)$(PREFIX)/share/doc/lumatrix
+		$(DESTDIR)$(PREFIX)/share/lumatrix/scenes $(DESTDIR)$(PREFIX)/share/doc/lumatrix/docs
 	install -m 755 $(BUILD)/lumatrixd $(BUILD)/lumatrix $(DESTDIR)$(PREFIX)/bin/
 	install -m 644 server/web/index.html server/web/app.js server/web/app.css \
 		$(DESTDIR)$(PREFIX)/share/lumatrix/web/
 	install -m 644 $(BUILD)/scenes/*.glb $(DESTDIR)$(PREFIX)/share/lumatrix/scenes/
 	install -m 644 README.md $(DESTDIR)$(PREFIX)/share/doc/lumatrix/
+	install -m 644 docs/*.md $(DESTDIR)$(PREFIX)/share/doc/lumatrix/docs/
 
 # Everything below runs after deps, in a sub-make, so pkg-config sees the
 # installed packages.
