@@ -231,6 +231,13 @@ static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int
 	r->lost = 0;
 	redisReply *rep = fmt ? redisvCommand(r->c, fmt, ap)
 			      : redisCommandArgv(r->c, argc, argv, lens);
+	if (rep && rep->type == REDIS_REPLY_ERROR &&
+	    (!strncmp(rep->str, "LOADING", 7) || !strncmp(rep->str, "BUSY ", 5))) {
+		/* Redis restarting (reading its AOF) or busy in a script: not a
+		 * refusal, as if unreachable (the caller retries or answers 503) */
+		freeReplyObject(rep);
+		rep = NULL;
+	}
 	if (!rep) {
 		atomic_store(&lmd_redis_up, 0);
 		lmd_redis_close(r);

@@ -13,6 +13,9 @@
  * (reconnects, error replies, and whether the last attempt anywhere
  * reached Redis) feed /healthz and /metrics.
  *
+ * LOADING (Redis reading its AOF after a restart) and BUSY (a long
+ * script) count as unreachable, not as replies.
+ *
  * Error replies: every one is counted and logged (at most one line a
  * second, the rest counted in the next line), BUSYGROUP excepted (the
  * answer to creating a group that exists), and the connection keeps the
