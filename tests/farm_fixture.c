@@ -4,10 +4,17 @@
 #include "daemon_client.h"
 #include "test.h"
 
+#include <arpa/inet.h>
+#include <grp.h>
+#include <netinet/in.h>
+#include <pwd.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <sys/prctl.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -111,4 +118,109 @@ int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, c
 			return -1;
 	}
 	return -1;
+}
+
+/* 1 once 127.0.0.1:port accepts a connection. */
+static int port_open(int port)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	int ok = fd >= 0 && connect(fd, (struct sockaddr *)&sa, sizeof(sa)) == 0;
+	if (fd >= 0)
+		close(fd);
+	return ok;
+}
+
+int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
+		     size_t errlen)
+{
+	char cmd[8192], var[300], tls[1200] = "", conf[300], out[300];
+	const char *top = lm_test_outside_tmpdir();
+	memset(n, 0, sizeof(*n));
+	if (access("/usr/sbin/nginx", X_OK)) {
+		snprintf(err, errlen, "no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light)");
+		return -1;
+	}
+	if (!top) {
+		snprintf(err, errlen, "cannot make a scratch folder under /tmp");
+		return -1;
+	}
+	snprintf(n->dir, sizeof(n->dir), "%s/nginx", top);
+	snprintf(var, sizeof(var), "%s/var", n->dir);
+	if (mkdir(n->dir, 0755) || mkdir(var, 0700)) {
+		snprintf(err, errlen, "cannot make %s", var);
+		return -1;
+	}
+	/* the folder nginx writes (logs, pid, temp files) is its user's */
+	struct passwd *pw = geteuid() == 0 ? getpwnam("nobody") : NULL;
+	struct group *gr = geteuid() == 0 ? getgrnam("nogroup") : NULL;
+	if (geteuid() == 0 && (!pw || !gr || chown(var, pw->pw_uid, gr->gr_gid))) {
+		snprintf(err, errlen, "cannot give %s to nobody:nogroup", var);
+		return -1;
+	}
+	n->p.port = lm_test_free_port();
+	n->redirect_port = lm_test_free_port();
+	snprintf(n->error_log, sizeof(n->error_log), "%s/error.log", var);
+	snprintf(n->access_log, sizeof(n->access_log), "%s/lumatrix.access.log", var);
+	if (flags & FARM_NGINX_TLS) {
+		snprintf(cmd, sizeof(cmd),
+			 "openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=127.0.0.1 "
+			 "-keyout %s/privkey.pem -out %s/fullchain.pem >%s/openssl.log 2>&1 && "
+			 "chmod 644 %s/privkey.pem",
+			 n->dir, n->dir, n->dir, n->dir);
+		if (system(cmd) != 0) {
+			snprintf(err, errlen, "openssl could not make a certificate (%s/openssl.log)",
+				 n->dir);
+			return -1;
+		}
+		snprintf(tls, sizeof(tls),
+			 "-e 's|/etc/ssl/lumatrix/|%s/|' "
+			 "-e 's|listen 443 ssl http2;|listen 127.0.0.1:%d ssl http2;|'",
+			 n->dir, n->p.port);
+	} else {
+		snprintf(tls, sizeof(tls),
+			 "-e '/ssl_/d' -e 's|listen 443 ssl http2;|listen 127.0.0.1:%d;|'", n->p.port);
+	}
+	snprintf(cmd, sizeof(cmd),
+		 "set -e; "
+		 "sed -e 's|server 127.0.0.1:8080;|server 127.0.0.1:%d;|' "
+		 "-e 's|server 127.0.0.1:8081;|server 127.0.0.1:%d;|' "
+		 "-e 's|/var/log/nginx|%s|' -e '/listen \\[::\\]/d' %s "
+		 "-e 's|listen 80;|listen 127.0.0.1:%d;|' %s/deploy/nginx/lumatrix.conf > %s/site.conf; "
+		 "grep -q 'listen 127.0.0.1:%d' %s/site.conf; "
+		 "printf '%%s\\n' 'daemon off;' 'master_process off;' 'pid %s/nginx.pid;' "
+		 "'worker_rlimit_nofile 8192;' 'error_log %s info;' "
+		 "'events { worker_connections 4096; }' 'http {' "
+		 "'client_body_temp_path %s/body;' "
+		 "'proxy_temp_path %s/proxy;' 'fastcgi_temp_path %s/fastcgi;' "
+		 "'uwsgi_temp_path %s/uwsgi;' 'scgi_temp_path %s/scgi;' 'include %s/site.conf;' '}' "
+		 "> %s/nginx.conf",
+		 up0, up1, var, tls, n->redirect_port, lm_test_srcdir(), n->dir, n->p.port, n->dir,
+		 var, n->error_log, var, var, var, var, var, n->dir, n->dir);
+	if (system(cmd) != 0) {
+		snprintf(err, errlen, "could not derive the nginx conf: %s", cmd);
+		return -1;
+	}
+	snprintf(conf, sizeof(conf), "%s/nginx.conf", n->dir);
+	snprintf(out, sizeof(out), "%s/nginx.out", lm_test_tmpdir());
+	const char *as_root[] = { "setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
+				  "/usr/sbin/nginx", "-p", var, "-c", conf, "-e", n->error_log,
+				  NULL };
+	n->p.pid = farm_spawn(out, geteuid() == 0 ? as_root : as_root + 4);
+	for (int i = 0; i < 200; i++, usleep(50000)) {
+		if (port_open(n->p.port))
+			return 0;
+		if (waitpid(n->p.pid, NULL, WNOHANG) == n->p.pid) {
+			n->p.pid = 0;
+			break;
+		}
+	}
+	snprintf(err, errlen, "nginx did not start (see %s, %s)", out, n->error_log);
+	return -1;
+}
+
+void farm_nginx_stop(struct farm_nginx *n)
+{
+	farm_proc_kill(&n->p, SIGTERM);
 }

@@ -39,4 +39,27 @@ int farm_redis_start(struct proc *p, int port);
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *max_deliveries);
 
+/* Debian's nginx with deploy/nginx/lumatrix.conf as committed in front of
+ * two upstream ports (they may be one, or have nothing listening): only
+ * the upstream's ports, the listen lines (127.0.0.1, free ports) and the
+ * log folder are replaced, and without FARM_NGINX_TLS the TLS lines
+ * (listen ssl, ssl_*) are dropped; with it the certificate lines point at
+ * a self-signed one made here.  Its configuration, logs and temp folders
+ * live in lm_test_outside_tmpdir()/nginx, which nginx can read wherever
+ * the checkout is (it runs as nobody when the tests run as root: a
+ * checkout under a 0700 home folder is out of its reach).  Its error log
+ * is at level info. */
+#define FARM_NGINX_TLS 1
+struct farm_nginx {
+	struct proc p;                /* p.port: the TLS server's (or plain) port */
+	int redirect_port;            /* the port-80 server's */
+	char dir[256];                /* the scratch folder */
+	char error_log[320], access_log[320];
+};
+/* Writes the configuration, starts nginx and waits until it accepts
+ * connections.  0, or -1 with why in err. */
+int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
+		     size_t errlen);
+void farm_nginx_stop(struct farm_nginx *n);
+
 #endif

@@ -27,6 +27,7 @@ static struct test tests[MAX_TESTS];
 static int ntests;
 int lm_test_failed;
 static char tmpdir[1024];
+static char outside[64]; /* lm_test_outside_tmpdir's, "" until asked for */
 
 void lm_test_register(const char *name, lm_test_fn fn, const char *file)
 {
@@ -88,6 +89,18 @@ int lm_test_run_cli(const char *args, char *out, size_t outlen)
 	return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
+const char *lm_test_outside_tmpdir(void)
+{
+	if (!outside[0]) {
+		snprintf(outside, sizeof(outside), "/tmp/lumatrix-test-XXXXXX");
+		if (!mkdtemp(outside) || chmod(outside, 0755)) {
+			outside[0] = 0;
+			return NULL;
+		}
+	}
+	return outside;
+}
+
 const char *lm_test_tmpdir(void)
 {
 	return tmpdir;
@@ -138,6 +151,13 @@ int main(int argc, char **argv)
 		if (pid == 0) {
 			lm_test_failed = 0;
 			t->fn();
+			if (outside[0] && lm_test_failed) {
+				fprintf(stderr, "  (scratch folder kept: %s)\n", outside);
+			} else if (outside[0]) {
+				snprintf(cmd, sizeof(cmd), "rm -rf '%s'", outside);
+				if (system(cmd) != 0)
+					fprintf(stderr, "warning: cannot remove %s\n", outside);
+			}
 			fflush(stdout);
 			fflush(stderr);
 			_exit(lm_test_failed ? 1 : 0);

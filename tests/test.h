@@ -29,6 +29,12 @@ const char *lm_test_srcdir(void);
 const char *lm_test_builddir(void);
 /* A fresh scratch folder for this test (under the build folder). */
 const char *lm_test_tmpdir(void);
+/* A second one outside the checkout, made on the first call: a mkdtemp
+ * folder under /tmp of mode 0755, for a process running as another user
+ * (nginx as nobody) that could not reach the build folder, wherever the
+ * checkout lives.  Removed when the test passes, kept (and named on
+ * stderr) when it fails.  NULL if it cannot be made. */
+const char *lm_test_outside_tmpdir(void);
 /* Runs the build's lumatrix with args (a shell word list); its stdout and
  * stderr, cut to outlen - 1 bytes, in out.  Returns the exit status, or -1
  * when it could not be started or did not exit. */

@@ -775,7 +775,8 @@ static int sink_count(const struct sink *s, const char *needle, size_t nlen)
 /* Debian's nginx, as a normal user (nobody, when the tests run as root),
  * with the committed conf in front of two api nodes: only the upstream's
  * ports, the log folder and the TLS lines (listen 443 ssl, certificates)
- * are replaced.  Nothing on /events and /stream may wait in nginx: with the
+ * are replaced (farm_nginx_start; its files live outside the checkout,
+ * so the test passes wherever the checkout is).  Nothing on /events and /stream may wait in nginx: with the
  * worker stopped (SIGSTOP) the api nodes write nothing more, so whatever
  * they wrote must already be through nginx -- the first SSE event of a
  * queued job, and every multipart part a direct connection to an api node
@@ -784,8 +785,10 @@ static int sink_count(const struct sink *s, const char *needle, size_t nlen)
  * event fits one buffer and goes on even then).  A .glb upload passes. */
 LM_TEST(farm_behind_nginx)
 {
-	struct proc redis = { 0 }, api[2] = { { 0 } }, w = { 0 }, ngx = { 0 };
-	char dir[1024], cmd[8192], id[32], path[1100], err[256];
+	struct proc redis = { 0 }, api[2] = { { 0 } }, w = { 0 };
+	struct farm_nginx nginx;
+	struct proc *const ngx = &nginx.p;
+	char id[32], path[1100], err[512];
 	struct resp r;
 	if (access("/usr/sbin/nginx", X_OK)) {
 		LM_NOTE("no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light): skipped");
@@ -795,47 +798,22 @@ LM_TEST(farm_behind_nginx)
 	LM_CHECK(node_start(&api[0], &redis, "api", "api0", NULL) == 0, "api node 0 did not start");
 	LM_CHECK(node_start(&api[1], &redis, "api", "api1", NULL) == 0, "api node 1 did not start");
 	LM_CHECK(node_start(&w, &redis, "worker", "w", NULL) == 0, "worker did not start");
-	ngx.port = lm_test_free_port();
-	int redirect_port = lm_test_free_port();
-	snprintf(dir, sizeof(dir), "%s/nginx", lm_test_tmpdir());
-	snprintf(cmd, sizeof(cmd),
-		 "set -e; mkdir -p %s; chmod 777 %s; "
-		 "sed -e 's|server 127.0.0.1:8080;|server 127.0.0.1:%d;|' "
-		 "-e 's|server 127.0.0.1:8081;|server 127.0.0.1:%d;|' "
-		 "-e 's|/var/log/nginx|%s|' -e '/ssl_/d' -e '/listen \\[::\\]/d' "
-		 "-e 's|listen 443 ssl http2;|listen 127.0.0.1:%d;|' "
-		 "-e 's|listen 80;|listen 127.0.0.1:%d;|' %s/deploy/nginx/lumatrix.conf > %s/site.conf; "
-		 "grep -q 'listen 127.0.0.1:%d;' %s/site.conf; "
-		 "printf '%%s\\n' 'daemon off;' 'master_process off;' 'pid %s/nginx.pid;' "
-		 "'error_log %s/error.log info;' 'events { worker_connections 256; }' 'http {' "
-		 "'access_log %s/access.log;' 'client_body_temp_path %s/body;' "
-		 "'proxy_temp_path %s/proxy;' 'fastcgi_temp_path %s/fastcgi;' "
-		 "'uwsgi_temp_path %s/uwsgi;' 'scgi_temp_path %s/scgi;' 'include %s/site.conf;' '}' "
-		 "> %s/nginx.conf",
-		 dir, dir, api[0].port, api[1].port, dir, ngx.port, redirect_port, lm_test_srcdir(),
-		 dir, ngx.port, dir, dir, dir, dir, dir, dir, dir, dir, dir, dir, dir);
-	LM_CHECK(system(cmd) == 0, "could not derive the nginx conf: %s", cmd);
-	char conf[1100], elog[1100];
-	snprintf(conf, sizeof(conf), "%s/nginx.conf", dir);
-	snprintf(elog, sizeof(elog), "%s/error.log", dir);
-	snprintf(path, sizeof(path), "%s/nginx.out", lm_test_tmpdir());
-	const char *as_root[] = { "setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
-				  "/usr/sbin/nginx", "-p", dir, "-c", conf, "-e", elog, NULL };
-	ngx.pid = farm_spawn(path, geteuid() == 0 ? as_root : as_root + 4);
+	LM_CHECK(farm_nginx_start(&nginx, api[0].port, api[1].port, 0, err, sizeof(err)) == 0,
+		 "%s", err);
 	int up = 0;
 	for (int i = 0; i < 100 && !up; i++, usleep(50000))
-		if (farm_http(ngx.port, "GET", "/healthz", NULL, 2, &r) == 0) {
+		if (farm_http(ngx->port, "GET", "/healthz", NULL, 2, &r) == 0) {
 			up = r.status == 200;
 			resp_free(&r);
 		}
-	LM_CHECK(up, "nginx did not answer /healthz (see %s, %s)", path, elog);
+	LM_CHECK(up, "nginx did not answer /healthz (see %s)", nginx.error_log);
 
 	/* the worker stopped: the job stays queued, its feed says so once
 	 * (the next write would be a keep-alive, SSE_KEEPALIVE = 15 s later) */
 	LM_CHECK(kill(w.pid, SIGSTOP) == 0, "SIGSTOP the worker");
-	LM_CHECK(farm_post_job(ngx.port, FARM_STREAM, id, sizeof(id)) == 202, "POST through nginx");
+	LM_CHECK(farm_post_job(ngx->port, FARM_STREAM, id, sizeof(id)) == 202, "POST through nginx");
 	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
-	int fd = open_get(ngx.port, path);
+	int fd = open_get(ngx->port, path);
 	LM_CHECK(fd >= 0, "no event feed");
 	double t0 = now_s();
 	int ev = read_until(fd, "event: progress", 15, 5);
@@ -848,7 +826,7 @@ LM_TEST(farm_behind_nginx)
 	 * direct one has a whole part of more than 8 KiB (the preview is
 	 * smaller); then the worker stops again */
 	snprintf(path, sizeof(path), "/v1/jobs/%s/stream", id);
-	int fdn = open_get(ngx.port, path), fdd = open_get(api[1].port, path);
+	int fdn = open_get(ngx->port, path), fdd = open_get(api[1].port, path);
 	LM_CHECK(fdn >= 0 && fdd >= 0, "no stream");
 	struct sink sn = { 0 }, sd = { 0 };
 	LM_CHECK(kill(w.pid, SIGCONT) == 0, "SIGCONT the worker");
@@ -883,20 +861,20 @@ LM_TEST(farm_behind_nginx)
 		"with the worker stopped %.2f s after the stream opened, %d whole part(s) (the last "
 		"%zu bytes), as many as straight from the api node", t_event, t_direct, nn, part_bytes);
 	char state[32];
-	farm_wait_job(ngx.port, id, 120, state, sizeof(state));
+	farm_wait_job(ngx->port, id, 120, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "job %s through nginx ended %s", id, state);
 
 	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
 	size_t len = 0;
 	char *glb = lm_read_file(path, &len, err, sizeof(err));
 	LM_CHECK(glb, "%s", err);
-	int st = http(ngx.port, "POST", "/v1/scenes?name=viaproxy", glb, len, NULL, 20, &r) == 0
+	int st = http(ngx->port, "POST", "/v1/scenes?name=viaproxy", glb, len, NULL, 20, &r) == 0
 			 ? r.status : -1;
 	if (st >= 0)
 		resp_free(&r);
 	free(glb);
 	LM_CHECK(st == 201, "upload of %zu bytes through nginx: %d", len, st);
-	farm_proc_kill(&ngx, SIGTERM);
+	farm_nginx_stop(&nginx);
 	farm_proc_kill(&w, SIGTERM);
 	farm_proc_kill(&api[0], SIGTERM);
 	farm_proc_kill(&api[1], SIGTERM);
