@@ -81,9 +81,10 @@ struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, s
 		memcpy(buf, p, ll);
 		buf[ll] = 0;
 		p = end ? end + 1 : NULL;
-		char *hash = strchr(buf, '#');
-		if (hash)
-			*hash = 0;
+		/* A comment is a whole line: a '#' anywhere else belongs to its
+		 * field (a token may hold one). */
+		if (buf[strspn(buf, " \t\r")] == '#')
+			continue;
 		char *f[4] = { 0 }, *save = NULL;
 		int nf = 0;
 		for (char *w = strtok_r(buf, " \t\r", &save); w; w = strtok_r(NULL, " \t\r", &save))
@@ -98,10 +99,12 @@ struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, s
 				  path, line, nf, nf == 1 ? "" : "s");
 			goto fail;
 		}
+		/* Errors name the line and the field, never a field's text: on
+		 * a malformed line any field could be a token. */
 		if (!name_ok(f[0], strlen(f[0]))) {
 			lm_seterr(err, errlen,
-				  "%s:%d: bad name '%s' (1..63 letters, digits, '_', '.', '-', '@')",
-				  path, line, f[0]);
+				  "%s:%d: the name (first field) is not 1..63 letters, digits, "
+				  "'_', '.', '-', '@'", path, line);
 			goto fail;
 		}
 		enum lmd_scope sc;
@@ -110,31 +113,34 @@ struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, s
 		else if (!strcmp(f[1], "read"))
 			sc = LMD_SCOPE_READ;
 		else {
-			lm_seterr(err, errlen, "%s:%d: scope of '%s' is '%s', expected submit or read",
-				  path, line, f[0], f[1]);
+			lm_seterr(err, errlen,
+				  "%s:%d: the scope (second field) is neither submit nor read",
+				  path, line);
 			goto fail;
 		}
 		size_t tl = strlen(f[2]);
 		if (tl < 16 || tl > LMD_TOKEN_MAX) {
-			lm_seterr(err, errlen, "%s:%d: token of '%s' has %zu characters, expected 16..%d",
-				  path, line, f[0], tl, LMD_TOKEN_MAX);
+			lm_seterr(err, errlen,
+				  "%s:%d: the token (third field) has %zu characters, expected 16..%d",
+				  path, line, tl, LMD_TOKEN_MAX);
 			goto fail;
 		}
 		for (size_t i = 0; i < tl; i++)
 			if ((unsigned char)f[2][i] < 0x21 || (unsigned char)f[2][i] > 0x7e) {
 				lm_seterr(err, errlen,
-					  "%s:%d: token of '%s' holds a byte that is not printable ASCII",
-					  path, line, f[0]);
+					  "%s:%d: the token (third field) holds a byte that is not "
+					  "printable ASCII", path, line);
 				goto fail;
 			}
 		for (size_t i = 0; i < a->n; i++) {
 			if (!strcmp(a->t[i].name, f[0])) {
-				lm_seterr(err, errlen, "%s:%d: name '%s' given twice", path, line, f[0]);
+				lm_seterr(err, errlen, "%s:%d: the name is the one of line %d", path,
+					  line, a->t[i].line);
 				goto fail;
 			}
 			if (lmd_ct_equal(f[2], tl, a->t[i].token, a->t[i].len, NULL)) {
-				lm_seterr(err, errlen, "%s:%d: '%s' has the same token as '%s'", path,
-					  line, f[0], a->t[i].name);
+				lm_seterr(err, errlen, "%s:%d: the token is the one of line %d", path,
+					  line, a->t[i].line);
 				goto fail;
 			}
 		}
@@ -152,6 +158,7 @@ struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, s
 		memset(t, 0, sizeof(*t));
 		snprintf(t->name, sizeof(t->name), "%s", f[0]);
 		t->scope = sc;
+		t->line = line;
 		t->len = tl;
 		memcpy(t->token, f[2], tl);
 	}

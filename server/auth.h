@@ -2,9 +2,11 @@
  *
  * The file holds one client per line, "NAME SCOPE TOKEN" separated by
  * blanks; SCOPE is "submit" (submit, upload, cancel, delete and read) or
- * "read" (GET and HEAD only); '#' starts a comment, blank lines are
- * skipped.  A token is 16..LMD_TOKEN_MAX printable characters without
- * blanks.  Tokens are compared in constant time (lmd_ct_equal) and never
+ * "read" (GET and HEAD only); a line whose first non-blank character
+ * is '#' is a comment, blank lines are skipped.  A '#' anywhere else is
+ * part of its field: a token is its whole third field, 16..LMD_TOKEN_MAX
+ * printable characters without blanks.  Errors never quote a field (on a
+ * malformed line any of them could be a token): they name the line.  Tokens are compared in constant time (lmd_ct_equal) and never
  * logged: callers log the token's NAME.  The table is read once at start
  * and never changes, so any thread may look tokens up without a lock.
  */
@@ -20,6 +22,7 @@ enum lmd_scope { LMD_SCOPE_READ = 1, LMD_SCOPE_SUBMIT = 2 };
 struct lmd_token {
 	char name[64];
 	enum lmd_scope scope;
+	int line;                           /* in the file */
 	size_t len;
 	unsigned char token[LMD_TOKEN_MAX]; /* zero past len */
 };

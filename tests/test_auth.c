@@ -9,12 +9,19 @@ LM_TEST(auth_parse_and_errors)
 {
 	char err[512];
 	struct lmd_auth *a = lmd_auth_parse("# clients\n\n"
-					    "alice submit 0123456789abcdef-alice  # the renderer\n"
-					    "  bob\tread 0123456789abcdef-bob\n",
+					    "alice submit 0123456789abcdef-alice\n"
+					    "  # the renderer's\n"
+					    "  bob\tread 0123456789abcdef-bob\n"
+					    "carol read 0123456789#bcdef-carol\n",
 					    "tokens", err, sizeof(err));
 	LM_CHECK(a, "good file refused: %s", err);
-	LM_CHECK(lmd_auth_count(a) == 2, "%zu tokens", lmd_auth_count(a));
-	const struct lmd_token *t = lmd_auth_find(a, "0123456789abcdef-bob", 20, NULL);
+	LM_CHECK(lmd_auth_count(a) == 3, "%zu tokens", lmd_auth_count(a));
+	/* a '#' inside a token is part of it: the whole field is the token */
+	const struct lmd_token *t = lmd_auth_find(a, "0123456789#bcdef-carol", 22, NULL);
+	LM_CHECK(t && !strcmp(t->name, "carol"), "carol's token with a '#' not found whole");
+	LM_CHECK(!lmd_auth_find(a, "0123456789", 10, NULL), "the part before '#' matched");
+	t = lmd_auth_find(a, "0123456789abcdef-bob", 20, NULL);
+	LM_CHECK(t && t->line == 5, "bob's line %d, expected 5", t ? t->line : -1);
 	LM_CHECK(t && !strcmp(t->name, "bob") && t->scope == LMD_SCOPE_READ, "bob not found");
 	t = lmd_auth_find(a, "0123456789abcdef-alice", 22, NULL);
 	LM_CHECK(t && !strcmp(t->name, "alice") && t->scope == LMD_SCOPE_SUBMIT, "alice not found");
@@ -23,14 +30,21 @@ LM_TEST(auth_parse_and_errors)
 	LM_CHECK(!lmd_auth_find(a, "", 0, NULL), "the empty token matched");
 	lmd_auth_destroy(a);
 
+	/* Errors name the line and the field, never a field's text: each
+	 * line below holds a would-be token, SECRET...,  in some field. */
 	static const struct { const char *text, *want; } bad[] = {
 		{ "a submit 0123456789abcdef\nb read\n", "tokens:2: expected NAME SCOPE TOKEN, got 2" },
-		{ "a write 0123456789abcdef\n", "tokens:1: scope of 'a' is 'write'" },
-		{ "#\na submit short\n", "tokens:2: token of 'a' has 5 characters" },
-		{ "a submit 0123456789abcdef x\n", "tokens:1: expected NAME SCOPE TOKEN, got 4" },
-		{ "a submit 0123456789abcdef\na read 0123456789abcdeg\n", "tokens:2: name 'a' given twice" },
-		{ "a submit 0123456789abcdef\nb read 0123456789abcdef\n", "tokens:2: 'b' has the same token as 'a'" },
-		{ "a/b submit 0123456789abcdef\n", "tokens:1: bad name 'a/b'" },
+		{ "a SECRET0123456789abcdef submit\n", "tokens:1: the scope (second field) is neither" },
+		{ "#\na submit SECRET\n", "tokens:2: the token (third field) has 6 characters" },
+		{ "a submit SECRET0123456789abcdef x\n", "tokens:1: expected NAME SCOPE TOKEN, got 4" },
+		{ "a submit SECRET0123456789abcdef # note\n", "tokens:1: expected NAME SCOPE TOKEN, got 5" },
+		{ "a submit 0123456789abcdef\na read SECRET0123456789abcdeg\n",
+		  "tokens:2: the name is the one of line 1" },
+		{ "a submit SECRET0123456789abcdef\nb read SECRET0123456789abcdef\n",
+		  "tokens:2: the token is the one of line 1" },
+		{ "SECRET/0123456789abcdef submit SECRET0123456789\n",
+		  "tokens:1: the name (first field) is not" },
+		{ "a submit SECRET0123456789abc\x01" "ef\n", "tokens:1: the token (third field) holds a byte" },
 		{ "# nothing\n", "tokens: no tokens" },
 	};
 	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
@@ -39,6 +53,7 @@ LM_TEST(auth_parse_and_errors)
 		LM_CHECK(!a, "bad file %zu accepted", i);
 		LM_CHECK(strstr(err, bad[i].want), "file %zu: error '%s', expected '%s'", i, err,
 			 bad[i].want);
+		LM_CHECK(!strstr(err, "SECRET"), "file %zu: the error quotes a field: %s", i, err);
 	}
 }
 
