@@ -23,16 +23,26 @@ static int is_page_file(const char *url)
 	return (n > 3 && !strcmp(url + n - 3, ".js")) || (n > 4 && !strcmp(url + n - 4, ".css"));
 }
 
+static int is_image(const char *s)
+{
+	return !strcmp(s, "/image.png") || !strcmp(s, "/image.exr") || !strcmp(s, "/image.f32");
+}
+
 /* 1 if url may carry ?access_token= (what an EventSource, an <img> or a
- * download link loads: they cannot send an Authorization header). */
+ * download link loads: they cannot send an Authorization header): a
+ * job's stream, events, stats.json and images, an animation frame's
+ * (frames/N/image.*) among them. */
 static int takes_query_token(const char *url)
 {
 	if (strncmp(url, "/v1/jobs/", 9))
 		return 0;
 	const char *sub = strchr(url + 9, '/');
-	return sub && (!strcmp(sub, "/stream") || !strcmp(sub, "/events") ||
-		       !strcmp(sub, "/image.png") || !strcmp(sub, "/image.exr") ||
-		       !strcmp(sub, "/image.f32") || !strcmp(sub, "/stats.json"));
+	if (sub && !strncmp(sub, "/frames/", 8)) {
+		size_t nd = strspn(sub + 8, "0123456789");
+		return nd > 0 && is_image(sub + 8 + nd);
+	}
+	return sub && (!strcmp(sub, "/stream") || !strcmp(sub, "/events") || is_image(sub) ||
+		       !strcmp(sub, "/stats.json"));
 }
 
 static int refuse(struct lmd_access_refusal *r, unsigned status, const char *challenge,

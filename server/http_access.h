@@ -6,7 +6,7 @@
  * "Authorization: Bearer TOKEN", else 401 with WWW-Authenticate; a read
  * token gets 403 for anything but GET and HEAD.  The URLs an EventSource,
  * <img> or download link loads (/v1/jobs/ID/stream, /events, /image.*,
- * /stats.json) also take ?access_token=TOKEN, since those cannot send
+ * /frames/N/image.*, /stats.json) also take ?access_token=TOKEN, since those cannot send
  * headers; only those, since a token in a URL can end up in a proxy's
  * access log or the browser's history.  The decision is logged with the
  * token's name, never the token.  Pure but for the log: any thread.

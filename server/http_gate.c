@@ -109,7 +109,7 @@ static int check_request_line(const char *p, size_t n, char *err, size_t errlen)
 
 int lmd_gate_check(const char *buf, size_t len, char *err, size_t errlen)
 {
-	int have_cl = 0, have_te = 0;
+	int have_cl = 0, have_te = 0, have_authz = 0;
 	uint64_t cl = 0;
 	/* Every line ends in CRLF; no CR or LF elsewhere. */
 	for (size_t i = 0; i < len; i++) {
@@ -157,6 +157,11 @@ int lmd_gate_check(const char *buf, size_t len, char *err, size_t errlen)
 				return fail(err, errlen, "two different Content-Length headers");
 			have_cl = 1;
 			cl = x;
+		} else if (k == 13 && !strncasecmp(p, "Authorization", 13)) {
+			/* which one counts is not defined: a proxy may check one
+			 * and pass both */
+			if (have_authz++)
+				return fail(err, errlen, "more than one Authorization header");
 		} else if (k == 17 && !strncasecmp(p, "Transfer-Encoding", 17)) {
 			if (have_te)
 				return fail(err, errlen, "more than one Transfer-Encoding header");

@@ -18,7 +18,8 @@
  *     a decimal number below 2^64 (MHD answers those itself, sending its
  *     error response's headers twice), two different Content-Lengths (MHD
  *     takes the first), Content-Length together with Transfer-Encoding,
- *     a Transfer-Encoding other than chunked, folded or malformed header
+ *     a Transfer-Encoding other than chunked, two Authorization headers
+ *     (which one a proxy checked is anyone's guess), folded or malformed header
  *     lines, bare CR or LF, control bytes, and NUL (%00) in the target.
  * Refusals are answered with a small JSON error (Connection: close) and
  * the socket is drained briefly before closing, so the reply is not lost

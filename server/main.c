@@ -300,6 +300,16 @@ static void serve(struct daemon *d)
 	if (d->auth)
 		lmd_log(LMD_LOG_INFO, "access control", "tokens=%zu file=%s",
 			lmd_auth_count(d->auth), d->o.token_file);
+	/* Each open door said once, at start, where an operator looks. */
+	if (d->o.insecure && !d->auth)
+		lmd_log(LMD_LOG_WARN, "serving without access control (--insecure)",
+			"address=%s:%d why=\"anyone who reaches it can submit jobs, upload "
+			"scenes and read every image; give --token-file\"", d->o.host, d->o.port);
+	if (d->o.metrics_port && !lmd_is_loopback(d->o.metrics_host))
+		lmd_log(LMD_LOG_WARN, "metrics on a public address without a token",
+			"address=%s:%d why=\"anyone who reaches it reads /metrics (job counts, "
+			"queue, workers) and /healthz; bind it to a private address or firewall "
+			"it\"", d->o.metrics_host, d->o.metrics_port);
 	lmd_log(LMD_LOG_INFO, "listening",
 		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
 		"result_budget=%zu queue=%s",

@@ -269,10 +269,14 @@ static int read_redis_password(struct lmd_options *o)
 
 /* Anyone who can reach a public address could submit jobs and read every
  * image: that takes tokens, or saying --insecure. */
+int lmd_is_loopback(const char *host)
+{
+	return !strncmp(host, "127.", 4) || !strcmp(host, "localhost");
+}
+
 static int check_public_listen(const struct lmd_options *o)
 {
-	int loopback = !strncmp(o->host, "127.", 4) || !strcmp(o->host, "localhost");
-	if (loopback || o->token_file || o->insecure)
+	if (lmd_is_loopback(o->host) || o->token_file || o->insecure)
 		return 0;
 	fprintf(stderr, "lumatrixd: --listen %s is not a loopback address and there is no "
 		"--token-file: anyone who reaches it could submit jobs and read images; give "

@@ -43,5 +43,7 @@ struct lmd_options {
  * sets o->help. */
 int lmd_options_parse(int argc, char **argv, struct lmd_options *o);
 void lmd_options_usage(FILE *f);
+/* 1 if host (numeric IPv4 or "localhost") is a loopback address. */
+int lmd_is_loopback(const char *host);
 
 #endif
