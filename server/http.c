@@ -285,6 +285,13 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	enum MHD_Result ret;
 	if (atomic_load(&h->draining))
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	/* JSON has no raw NUL (a string spells it \u0000); one in the body is
+	 * a client's bug, not whitespace to skip */
+	const char *nul = rq->body ? memchr(rq->body, 0, rq->len) : NULL;
+	if (nul)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body",
+				  "the body holds a NUL byte (at byte %zu): JSON spells it \\u0000 "
+				  "inside a string", (size_t)(nul - rq->body));
 	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
 			     sizeof(err)))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, field, "%s", err);
@@ -702,6 +709,19 @@ static int authorise(struct lmd_http *h, struct MHD_Connection *conn, const char
 	return 0;
 }
 
+/* The page's own files: they load nothing from elsewhere (index.html), run
+ * no inline script or style, and are never framed, so a browser is told
+ * to refuse anything else (an injected script or style, a clickjacking
+ * frame) and not to guess a type other than the one sent. */
+static const char *const page_headers[] = {
+	"Content-Security-Policy",
+	"default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+	"connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'",
+	"X-Content-Type-Options", "nosniff",
+	"X-Frame-Options", "DENY",
+	NULL
+};
+
 /* GET /NAME.js or /NAME.css: a file of the web folder, read per request
  * (NAME is letters, digits, '-' and '_' only, so nothing outside it). */
 static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *conn,
@@ -721,7 +741,7 @@ static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *
 	char *data = lm_read_file(path, &len, err, sizeof(err));
 	if (!data)
 		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no file %s", url);
-	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, NULL);
+	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, page_headers);
 }
 
 static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, const char *url,
@@ -734,7 +754,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 			return send_405(conn, method, "GET, HEAD");
 		return send_buf(conn, MHD_HTTP_OK, "text/html; charset=utf-8",
 				(void *)h->c.index_html, h->c.index_len, MHD_RESPMEM_PERSISTENT,
-				NULL);
+				page_headers);
 	}
 	if (!strcmp(url, "/healthz")) {
 		if (!get)

@@ -97,6 +97,24 @@ LM_TEST(daemon_console_endpoints)
 	LM_CHECK(http(d.port, "GET", "/app.js", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
 			 strstr(header(&r, "Content-Type"), "javascript"), "app.js: %d", r.status);
 	resp_free(&r);
+	/* the page's files: a CSP without inline script or style, no type
+	 * sniffing, no framing */
+	static const char *const page[] = { "/", "/index.html", "/app.js", "/app.css" };
+	for (int i = 0; i < 4; i++) {
+		LM_CHECK(http(d.port, "GET", page[i], NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+			 "%s: %d", page[i], r.status);
+		const char *csp = header(&r, "Content-Security-Policy");
+		LM_CHECK(csp && strstr(csp, "default-src 'none'") && strstr(csp, "script-src 'self'") &&
+				 strstr(csp, "frame-ancestors 'none'") && !strstr(csp, "unsafe-inline"),
+			 "%s: Content-Security-Policy %s", page[i], csp ? csp : "(none)");
+		const char *nosniff = header(&r, "X-Content-Type-Options");
+		LM_CHECK(nosniff && !strcmp(nosniff, "nosniff"), "%s: X-Content-Type-Options %s",
+			 page[i], nosniff ? nosniff : "(none)");
+		const char *xfo = header(&r, "X-Frame-Options");
+		LM_CHECK(xfo && !strcmp(xfo, "DENY"), "%s: X-Frame-Options %s", page[i],
+			 xfo ? xfo : "(none)");
+		resp_free(&r);
+	}
 	LM_CHECK(http(d.port, "GET", "/..%2fMakefile.js", NULL, 0, NULL, 10, &r) == 0 &&
 			 r.status == 404, "a name outside the web folder: %d", r.status);
 	resp_free(&r);
@@ -196,6 +214,16 @@ LM_TEST(daemon_bad_input)
 				 (!*bads[i].field || strstr(r.body, want)),
 			 "%s -> %d %s (want 400 naming '%s')", bads[i].body, r.status, r.body,
 			 bads[i].field);
+		resp_free(&r);
+	}
+	/* a raw NUL byte is not whitespace: 400 naming it, wherever it is */
+	static const char nuls[][40] = { "{\"scene\":\"cornell\"}\0", "\0{\"scene\":\"cornell\"}",
+					 "{\"scene\":\0\"cornell\"}", "{\"scene\":\"corn\0ell\"}" };
+	for (int i = 0; i < 4; i++) {
+		LM_CHECK(http(d.port, "POST", "/v1/jobs", nuls[i], 20, NULL, 10, &r) == 0, "no answer");
+		LM_CHECK(r.status == 400 && strstr(r.body, "NUL byte") &&
+				 strstr(r.body, "\"field\":\"body\""),
+			 "a body with a NUL byte (%d) -> %d %s", i, r.status, r.body);
 		resp_free(&r);
 	}
 	/* oversize bodies: 413, announced and chunked */
