@@ -905,6 +905,24 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
 	lmd_log(LMD_LOG_WARN, "http", "detail=\"%s\"", msg);
 }
 
+/* Each connection MHD serves holds its place in the gate's counts from
+ * start to close. */
+static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_context,
+			  enum MHD_ConnectionNotificationCode toe)
+{
+	struct lmd_http *h = cls;
+	if (toe == MHD_CONNECTION_NOTIFY_STARTED) {
+		const union MHD_ConnectionInfo *ci =
+			MHD_get_connection_info(conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+		*socket_context = NULL;
+		if (ci)
+			lmd_gate_started(h->gate, ci->connect_fd, socket_context);
+	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED) {
+		lmd_gate_closed(h->gate, *socket_context);
+		*socket_context = NULL;
+	}
+}
+
 static int hand_off(void *ud, int fd, const struct sockaddr *sa, socklen_t len)
 {
 	struct lmd_http *h = ud;
@@ -932,6 +950,10 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 		h->c.max_connections = 4096;
 	if (!h->c.max_per_ip)
 		h->c.max_per_ip = 256;
+	if (!h->c.max_watchers)
+		h->c.max_watchers = 1024;
+	if (!h->c.max_watchers_per_ip)
+		h->c.max_watchers_per_ip = 64;
 	if (!(h->c.body_timeout > 0))
 		h->c.body_timeout = 60;
 	if (!(h->c.idle_timeout > 0))
@@ -950,9 +972,12 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 				0, NULL, NULL, on_request, h,
 				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
 				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+				MHD_OPTION_NOTIFY_CONNECTION, on_connection, h,
 				MHD_OPTION_THREAD_POOL_SIZE, (unsigned)h->c.threads,
-				MHD_OPTION_CONNECTION_LIMIT, (unsigned)h->c.max_connections,
-				MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)h->c.max_per_ip,
+				/* the gate keeps the limits (and answers 503): MHD's
+				 * would close sockets without a reply */
+				MHD_OPTION_CONNECTION_LIMIT,
+				(unsigned)(h->c.max_connections + h->c.max_watchers + 64),
 				MHD_OPTION_CONNECTION_TIMEOUT,
 				(unsigned)(h->c.idle_timeout + 0.999),
 				MHD_OPTION_END);
@@ -965,6 +990,11 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	struct lmd_gate_config gc = { .host = c->host, .port = c->port,
 				      .max_pending = h->c.max_connections,
 				      .max_per_ip = h->c.max_per_ip,
+				      .max_served = h->c.max_connections,
+				      .max_watchers = h->c.max_watchers,
+				      .max_watchers_per_ip = h->c.max_watchers_per_ip,
+				      .trusted_proxies = h->c.trusted_proxies,
+				      .ntrusted = h->c.ntrusted,
 				      .header_timeout = h->c.header_timeout,
 				      .hand_off = hand_off, .ud = h };
 	if (!(h->gate = lmd_gate_start(&gc, err, errlen))) {

@@ -6,8 +6,9 @@
  * THREAD with MHD_OPTION_THREAD_POOL_SIZE), each thread many connections.
  * So no handler blocks: they read job state and the latest image version,
  * and a long-poll, a multipart stream or an SSE feed with nothing to send
- * suspends its connection until the job changes (http_park.h).  Limits:
- * connections in MHD in total and per client address, an idle timeout,
+ * suspends its connection until the job changes (http_park.h).  Limits
+ * (the gate's, http_gate.h): connections in total and per client, with
+ * watchers (feeds, streams, long-polls) counted apart, an idle timeout,
  * and a deadline for each request's body counted from its headers.
  * Per-request state is allocated on the first call of the access handler
  * and freed in the completion callback.  Every response closes its
@@ -33,8 +34,12 @@ struct lmd_http_config {
 	size_t max_upload;        /* .glb uploads (0: 64 MiB) */
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
 	int threads;              /* MHD pool threads (0: 4) */
-	size_t max_connections;   /* held by the gate plus served by MHD, each (0: 4096) */
-	size_t max_per_ip;        /* connections from one client address, each (0: 256) */
+	size_t max_connections;   /* held by the gate, and requests served, each (0: 4096) */
+	size_t max_per_ip;        /* of those, from one address / client, each (0: 256) */
+	size_t max_watchers;      /* feeds, streams, long-polls served (0: 1024) */
+	size_t max_watchers_per_ip; /* of those, for one client (0: 64) */
+	const char *const *trusted_proxies; /* whose X-Forwarded-For names the client */
+	size_t ntrusted;
 	double header_timeout;    /* seconds for a request's line and headers (0: 10) */
 	double body_timeout;      /* seconds for its body, from the headers' end (0: 60) */
 	double idle_timeout;      /* seconds of silence before MHD closes (0: 30) */

@@ -24,6 +24,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/epoll.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #define IP_BUCKETS 1024
@@ -35,13 +36,23 @@ struct held {
 	int closing;                /* answered; draining until EOF or deadline */
 	double deadline;
 	struct sockaddr_in sa;
-	struct ip_count *ip;
+	struct client *peer;        /* counts it in held; NULL once refused */
 };
 
-struct ip_count {
-	struct ip_count *next;
-	uint32_t addr;
-	size_t n;
+/* One client address (IPv4 as ::ffff:a.b.c.d): what it holds in the gate
+ * (as the peer) and in MHD (as the client, behind a trusted proxy the
+ * address it forwarded).  Freed when all three counts are 0.  g->cmu. */
+struct client {
+	struct client *next;
+	unsigned char addr[16];
+	size_t held;                /* sending headers */
+	size_t served[2];           /* in MHD: [0] requests, [1] watchers */
+};
+
+/* A connection handed to MHD: which client and class it counts in. */
+struct ticket {
+	struct client *c;
+	int watcher;
 };
 
 struct lmd_gate {
@@ -51,7 +62,14 @@ struct lmd_gate {
 	atomic_int stop;
 	struct held *head, *tail;   /* waiting for headers, in deadline order */
 	struct held *closing;       /* answered and draining (unordered) */
-	struct ip_count *ips[IP_BUCKETS];
+	size_t nclosing;
+	pthread_mutex_t cmu;        /* guards the clients, totals and tickets */
+	struct client *clients[IP_BUCKETS];
+	size_t total[2];            /* in MHD: requests, watchers */
+	struct ticket **tickets;    /* by fd: handed off, not yet started in MHD */
+	size_t ntickets;
+	unsigned char (*trusted)[16];
+	size_t ntrusted;
 	char *buf;                  /* peek buffer, max_header + 1 */
 	double accept_paused;       /* out of descriptors: accept again after this */
 	pthread_mutex_t mu;         /* guards st */
@@ -177,32 +195,97 @@ int lmd_gate_check(const char *buf, size_t len, char *err, size_t errlen)
 
 /* --- held connections --- */
 
-static struct ip_count *ip_get(struct lmd_gate *g, uint32_t addr, int create)
+static void v4_key(uint32_t net, unsigned char key[16])
 {
-	struct ip_count **l = &g->ips[(addr * 2654435761u) % IP_BUCKETS];
-	for (struct ip_count *c = *l; c; c = c->next)
-		if (c->addr == addr)
+	static const unsigned char mapped[12] = { 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff };
+	memcpy(key, mapped, 12);
+	memcpy(key + 12, &net, 4);
+}
+
+/* A numeric IPv4 or IPv6 address s[0..n) as a key; 0, or -1 if it is
+ * not one. */
+static int addr_key(const char *s, size_t n, unsigned char key[16])
+{
+	char buf[INET6_ADDRSTRLEN + 1];
+	struct in_addr a4;
+	if (!n || n >= sizeof(buf))
+		return -1;
+	memcpy(buf, s, n);
+	buf[n] = 0;
+	if (inet_pton(AF_INET, buf, &a4) == 1) {
+		v4_key(a4.s_addr, key);
+		return 0;
+	}
+	return inet_pton(AF_INET6, buf, key) == 1 ? 0 : -1;
+}
+
+static int trusted(const struct lmd_gate *g, const unsigned char key[16])
+{
+	for (size_t i = 0; i < g->ntrusted; i++)
+		if (!memcmp(g->trusted[i], key, 16))
+			return 1;
+	return 0;
+}
+
+static unsigned key_hash(const unsigned char key[16])
+{
+	unsigned h = 2166136261u;
+	for (int i = 0; i < 16; i++)
+		h = (h ^ key[i]) * 16777619u;
+	return h % IP_BUCKETS;
+}
+
+/* g->cmu held.  The client of key, made when create; NULL if absent
+ * (or out of memory). */
+static struct client *client_get(struct lmd_gate *g, const unsigned char key[16], int create)
+{
+	struct client **l = &g->clients[key_hash(key)];
+	for (struct client *c = *l; c; c = c->next)
+		if (!memcmp(c->addr, key, 16))
 			return c;
 	if (!create)
 		return NULL;
-	struct ip_count *c = calloc(1, sizeof(*c));
+	struct client *c = calloc(1, sizeof(*c));
 	if (c) {
-		c->addr = addr;
+		memcpy(c->addr, key, 16);
 		c->next = *l;
 		*l = c;
 	}
 	return c;
 }
 
-static void ip_put(struct lmd_gate *g, struct ip_count *c)
+/* g->cmu held.  Frees c once it counts nothing. */
+static void client_tidy(struct lmd_gate *g, struct client *c)
 {
-	if (!c || --c->n)
+	if (!c || c->held || c->served[0] || c->served[1])
 		return;
-	struct ip_count **l = &g->ips[(c->addr * 2654435761u) % IP_BUCKETS];
+	struct client **l = &g->clients[key_hash(c->addr)];
 	while (*l != c)
 		l = &(*l)->next;
 	*l = c->next;
 	free(c);
+}
+
+/* g->cmu held.  Gives t's place back and frees it. */
+static void ticket_release(struct lmd_gate *g, struct ticket *t)
+{
+	if (!t)
+		return;
+	t->c->served[t->watcher]--;
+	g->total[t->watcher]--;
+	client_tidy(g, t->c);
+	free(t);
+}
+
+static void peer_put(struct lmd_gate *g, struct held *h)
+{
+	if (!h->peer)
+		return;
+	pthread_mutex_lock(&g->cmu);
+	h->peer->held--;
+	client_tidy(g, h->peer);
+	pthread_mutex_unlock(&g->cmu);
+	h->peer = NULL;
 }
 
 static void unlink_held(struct lmd_gate *g, struct held *h)
@@ -226,7 +309,9 @@ static void drop(struct lmd_gate *g, struct held *h, int close_fd)
 	epoll_ctl(g->ep, EPOLL_CTL_DEL, h->fd, NULL);
 	if (close_fd)
 		close(h->fd);
-	ip_put(g, h->ip);
+	if (h->closing)
+		g->nclosing--;
+	peer_put(g, h);
 	pthread_mutex_lock(&g->mu);
 	g->st.pending--;
 	pthread_mutex_unlock(&g->mu);
@@ -255,7 +340,9 @@ static void refuse(struct lmd_gate *g, struct held *h, int status, const char *r
 {
 	reply(h->fd, status, reason, msg);
 	unlink_held(g, h);
+	peer_put(g, h); /* no longer sending headers */
 	h->closing = 1;
+	g->nclosing++;
 	h->deadline = lm_now() + LINGER_SECONDS;
 	h->next = g->closing;
 	if (g->closing)
@@ -282,6 +369,155 @@ static void drain(struct lmd_gate *g, struct held *h)
 		drop(g, h, 1);
 		return;
 	}
+}
+
+/* --- who the client is, and what it may hold --- */
+
+/* The value of the last header line named name (len n) in head, or NULL. */
+static const char *last_header(const char *head, size_t len, const char *name, size_t n,
+			       size_t *vlen)
+{
+	const char *found = NULL, *end = head + len;
+	for (const char *p = memchr(head, '\n', len); p && p + 1 < end;
+	     p = memchr(p + 1, '\n', (size_t)(end - p - 1))) {
+		const char *line = p + 1, *eol = memchr(line, '\r', (size_t)(end - line));
+		if (!eol || (size_t)(eol - line) <= n || line[n] != ':' || strncasecmp(line, name, n))
+			continue;
+		const char *v = line + n + 1;
+		size_t vn = (size_t)(eol - v);
+		trim(&v, &vn);
+		found = v;
+		*vlen = vn;
+	}
+	return found;
+}
+
+static void client_of(const struct lmd_gate *g, const char *head, size_t len, unsigned char key[16])
+{
+	size_t vn = 0;
+	const char *v;
+	unsigned char k[16];
+	if (!trusted(g, key))
+		return;
+	if ((v = last_header(head, len, "X-Forwarded-For", 15, &vn)) != NULL) {
+		/* right to left: the rightmost entry is what the proxy saw; a
+		 * trusted proxy before it forwarded for the one left of it */
+		for (size_t end = vn; end > 0;) {
+			size_t start = end;
+			while (start > 0 && v[start - 1] != ',')
+				start--;
+			const char *e = v + start;
+			size_t en = end - start;
+			trim(&e, &en);
+			if (addr_key(e, en, k))
+				return; /* not an address: counted as the proxy */
+			memcpy(key, k, 16);
+			if (!trusted(g, k))
+				return;
+			end = start ? start - 1 : 0;
+		}
+		return;
+	}
+	if ((v = last_header(head, len, "X-Real-IP", 9, &vn)) != NULL && !addr_key(v, vn, k))
+		memcpy(key, k, 16);
+}
+
+int lmd_gate_is_watcher(const char *head, size_t len)
+{
+	const char *sp = memchr(head, ' ', len);
+	if (!sp || sp - head != 3 || memcmp(head, "GET", 3))
+		return 0;
+	const char *t = sp + 1, *end = head + len;
+	const char *te = memchr(t, ' ', (size_t)(end - t));
+	if (!te || te - t < 10 || memcmp(t, "/v1/jobs/", 9))
+		return 0;
+	const char *q = memchr(t, '?', (size_t)(te - t));
+	const char *pe = q ? q : te;
+	const char *sub = memchr(t + 9, '/', (size_t)(pe - t - 9));
+	if (!sub)
+		return 0;
+	size_t sn = (size_t)(pe - sub);
+	if ((sn == 7 && !memcmp(sub, "/stream", 7)) || (sn == 7 && !memcmp(sub, "/events", 7)))
+		return 1;
+	/* ?after=V on an image: a long-poll */
+	int after = 0;
+	for (const char *a = q; a && a < te; a = memchr(a + 1, '&', (size_t)(te - a - 1)))
+		after |= te - a > 6 && !memcmp(a + 1, "after=", 6);
+	if (!after)
+		return 0;
+	const char *img = sub;
+	if (sn > 8 && !memcmp(sub, "/frames/", 8)) {
+		img = sub + 8;
+		while (img < pe && *img >= '0' && *img <= '9')
+			img++;
+	}
+	size_t in = (size_t)(pe - img);
+	return in == 10 && (!memcmp(img, "/image.png", 10) || !memcmp(img, "/image.exr", 10) ||
+			    !memcmp(img, "/image.f32", 10));
+}
+
+/* Counts h's request in its client's and the total's place of its class,
+ * with its ticket kept by fd for lmd_gate_started: 0.  Past a limit, h is
+ * answered 503 naming it: 1. */
+static int admit(struct lmd_gate *g, struct held *h, const unsigned char key[16], int watcher)
+{
+	static const char *const what[2] = { "requests", "watchers (event feeds, streams and "
+					     "long-polls)" };
+	static const char *const opt_ip[2] = { "--max-connections-per-ip", "--max-watchers-per-ip" };
+	static const char *const opt_all[2] = { "--max-connections", "--max-watchers" };
+	size_t lim_ip = watcher ? g->c.max_watchers_per_ip : g->c.max_per_ip;
+	size_t lim_all = watcher ? g->c.max_watchers : g->c.max_served;
+	char msg[256];
+	struct ticket *t = calloc(1, sizeof(*t));
+	pthread_mutex_lock(&g->cmu);
+	struct client *c = t ? client_get(g, key, 1) : NULL;
+	int over_ip = c && c->served[watcher] >= lim_ip;
+	int over_all = g->total[watcher] >= lim_all;
+	if (c && !over_ip && !over_all && (size_t)h->fd < g->ntickets) {
+		c->served[watcher]++;
+		g->total[watcher]++;
+		t->c = c;
+		t->watcher = watcher;
+		/* one left by a connection MHD never started: its place goes */
+		ticket_release(g, g->tickets[h->fd]);
+		g->tickets[h->fd] = t;
+		pthread_mutex_unlock(&g->cmu);
+		return 0;
+	}
+	client_tidy(g, c);
+	pthread_mutex_unlock(&g->cmu);
+	free(t);
+	if (over_ip)
+		snprintf(msg, sizeof(msg), "this client has %zu %s open, the most allowed (%s); "
+			 "close one or retry later", lim_ip, what[watcher], opt_ip[watcher]);
+	else if (over_all)
+		snprintf(msg, sizeof(msg), "the server has %zu %s open, the most allowed (%s); "
+			 "retry later", lim_all, what[watcher], opt_all[watcher]);
+	else
+		snprintf(msg, sizeof(msg), "out of memory; retry later");
+	count(g, &g->st.refused_limit);
+	char ip[INET6_ADDRSTRLEN];
+	inet_ntop(AF_INET6, key, ip, sizeof(ip));
+	lmd_log(LMD_LOG_INFO, "connection refused", "reason=\"%s\" client=%s", msg,
+		!memcmp(key, "\0\0\0\0\0\0\0\0\0\0\xff\xff", 12) ? ip + 7 : ip);
+	refuse(g, h, 503, "Service Unavailable", msg);
+	return 1;
+}
+
+void lmd_gate_started(struct lmd_gate *g, int fd, void **ctx)
+{
+	pthread_mutex_lock(&g->cmu);
+	*ctx = (size_t)fd < g->ntickets ? g->tickets[fd] : NULL;
+	if ((size_t)fd < g->ntickets)
+		g->tickets[fd] = NULL;
+	pthread_mutex_unlock(&g->cmu);
+}
+
+void lmd_gate_closed(struct lmd_gate *g, void *ctx)
+{
+	pthread_mutex_lock(&g->cmu);
+	ticket_release(g, ctx);
+	pthread_mutex_unlock(&g->cmu);
 }
 
 /* Peeks at h's bytes: hands it off once its head is complete and sound.
@@ -320,11 +556,55 @@ static void inspect(struct lmd_gate *g, struct held *h, int hup)
 		refuse(g, h, 400, "Bad Request", why);
 		return;
 	}
+	unsigned char key[16];
+	int watcher = lmd_gate_is_watcher(g->buf, hl);
+	v4_key(h->sa.sin_addr.s_addr, key);
+	client_of(g, g->buf, hl, key);
+	if (admit(g, h, key, watcher))
+		return;
 	int fd = h->fd;
 	struct sockaddr_in sa = h->sa;
 	drop(g, h, 0);
 	count(g, &g->st.handed);
-	g->c.hand_off(g->c.ud, fd, (const struct sockaddr *)&sa, sizeof(sa));
+	if (g->c.hand_off(g->c.ud, fd, (const struct sockaddr *)&sa, sizeof(sa))) {
+		/* MHD did not take it: its place goes back */
+		pthread_mutex_lock(&g->cmu);
+		if ((size_t)fd < g->ntickets) {
+			ticket_release(g, g->tickets[fd]);
+			g->tickets[fd] = NULL;
+		}
+		pthread_mutex_unlock(&g->cmu);
+	}
+}
+
+/* Answers a connection refused at accept and keeps it, draining, until
+ * the client has read the reply (a close with unread bytes would send a
+ * reset instead); closed at once when too many are draining already. */
+static void refuse_at_accept(struct lmd_gate *g, int fd, const struct sockaddr_in *sa,
+			     const char *msg)
+{
+	count(g, &g->st.refused_limit);
+	reply(fd, 503, "Service Unavailable", msg);
+	struct held *h = g->nclosing < g->c.max_pending ? calloc(1, sizeof(*h)) : NULL;
+	if (!h) {
+		close(fd);
+		return;
+	}
+	h->fd = fd;
+	h->sa = *sa;
+	h->closing = 1;
+	h->deadline = lm_now() + LINGER_SECONDS;
+	h->next = g->closing;
+	if (g->closing)
+		g->closing->prev = h;
+	g->closing = h;
+	g->nclosing++;
+	pthread_mutex_lock(&g->mu);
+	g->st.pending++;
+	pthread_mutex_unlock(&g->mu);
+	struct epoll_event ev = { .events = EPOLLIN | EPOLLRDHUP | EPOLLET, .data.ptr = h };
+	if (epoll_ctl(g->ep, EPOLL_CTL_ADD, fd, &ev))
+		drop(g, h, 1);
 }
 
 static void accept_all(struct lmd_gate *g)
@@ -347,43 +627,51 @@ static void accept_all(struct lmd_gate *g)
 			return;
 		}
 		count(g, &g->st.accepted);
-		struct ip_count *ip = ip_get(g, sa.sin_addr.s_addr, 1);
-		struct held *h = NULL;
-		if (ip && ip->n < g->c.max_per_ip) {
-			/* Full: the oldest held connection goes (408), not the new
-			 * one, so slow clients spread over many addresses cannot
-			 * lock out a client whose headers come at once. */
-			pthread_mutex_lock(&g->mu);
-			int full = g->st.pending >= g->c.max_pending;
-			pthread_mutex_unlock(&g->mu);
-			if (full && (g->closing || g->head)) {
-				struct held *old = g->closing ? g->closing : g->head;
-				if (!old->closing) {
-					count(g, &g->st.timed_out);
-					reply(old->fd, 408, "Request Timeout",
-					      "too many connections are sending headers; this one "
-					      "was the oldest");
-				}
-				drop(g, old, 1);
-				full = 0;
-			}
-			if (!full)
-				h = calloc(1, sizeof(*h));
-		}
-		if (!h) {
-			count(g, &g->st.refused_limit);
-			reply(fd, 503, "Service Unavailable", "too many connections; retry later");
-			close(fd);
-			if (ip && !ip->n) {
-				ip->n = 1;
-				ip_put(g, ip);
-			}
+		unsigned char key[16];
+		v4_key(sa.sin_addr.s_addr, key);
+		/* a trusted proxy is many clients: only the total bounds it here */
+		pthread_mutex_lock(&g->cmu);
+		struct client *peer = client_get(g, key, 1);
+		int over = !peer || (!trusted(g, key) && peer->held >= g->c.max_per_ip);
+		if (!over)
+			peer->held++;
+		else
+			client_tidy(g, peer);
+		pthread_mutex_unlock(&g->cmu);
+		if (over) {
+			refuse_at_accept(g, fd, &sa, "too many connections from this address are "
+				"sending their headers (--max-connections-per-ip); retry later");
 			continue;
 		}
-		ip->n++;
+		/* Full: the oldest held connection goes (408), not the new
+		 * one, so slow clients spread over many addresses cannot lock
+		 * out a client whose headers come at once. */
+		pthread_mutex_lock(&g->mu);
+		int full = g->st.pending >= g->c.max_pending;
+		pthread_mutex_unlock(&g->mu);
+		if (full && (g->closing || g->head)) {
+			struct held *old = g->closing ? g->closing : g->head;
+			if (!old->closing) {
+				count(g, &g->st.timed_out);
+				reply(old->fd, 408, "Request Timeout",
+				      "too many connections are sending headers; this one "
+				      "was the oldest");
+			}
+			drop(g, old, 1);
+			full = 0;
+		}
+		struct held *h = full ? NULL : calloc(1, sizeof(*h));
+		if (!h) {
+			pthread_mutex_lock(&g->cmu);
+			peer->held--;
+			client_tidy(g, peer);
+			pthread_mutex_unlock(&g->cmu);
+			refuse_at_accept(g, fd, &sa, "too many connections; retry later");
+			continue;
+		}
 		h->fd = fd;
 		h->sa = sa;
-		h->ip = ip;
+		h->peer = peer;
 		h->deadline = lm_now() + g->c.header_timeout;
 		h->prev = g->tail;
 		if (g->tail)
@@ -458,10 +746,33 @@ struct lmd_gate *lmd_gate_start(const struct lmd_gate_config *c, char *err, size
 		g->c.header_timeout = 10;
 	if (!g->c.max_header)
 		g->c.max_header = 16 * 1024;
+	if (!g->c.max_served)
+		g->c.max_served = 4096;
+	if (!g->c.max_watchers)
+		g->c.max_watchers = 1024;
+	if (!g->c.max_watchers_per_ip)
+		g->c.max_watchers_per_ip = 64;
 	g->lfd = g->ep = -1;
 	pthread_mutex_init(&g->mu, NULL);
+	pthread_mutex_init(&g->cmu, NULL);
 	if (inet_pton(AF_INET, c->host, &sa.sin_addr) != 1) {
 		lm_seterr(err, errlen, "--listen: '%s' is not an IPv4 address", c->host);
+		goto fail;
+	}
+	g->trusted = calloc(c->ntrusted ? c->ntrusted : 1, 16);
+	for (size_t i = 0; g->trusted && i < c->ntrusted; i++, g->ntrusted++)
+		if (addr_key(c->trusted_proxies[i], strlen(c->trusted_proxies[i]), g->trusted[i])) {
+			lm_seterr(err, errlen, "--trusted-proxy: '%s' is not an IP address",
+				  c->trusted_proxies[i]);
+			goto fail;
+		}
+	/* a ticket per descriptor the process may hold */
+	struct rlimit rl;
+	g->ntickets = getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY &&
+			      rl.rlim_cur < (1u << 22) ? (size_t)rl.rlim_cur : (1u << 22);
+	g->tickets = calloc(g->ntickets, sizeof(*g->tickets));
+	if (!g->trusted || !g->tickets) {
+		lm_seterr(err, errlen, "out of memory");
 		goto fail;
 	}
 	g->buf = malloc(g->c.max_header + 1);
@@ -488,7 +799,10 @@ fail:
 	if (g->ep >= 0)
 		close(g->ep);
 	free(g->buf);
+	free(g->trusted);
+	free(g->tickets);
 	pthread_mutex_destroy(&g->mu);
+	pthread_mutex_destroy(&g->cmu);
 	free(g);
 	return NULL;
 }
@@ -506,7 +820,20 @@ void lmd_gate_stop(struct lmd_gate *g)
 	close(g->lfd);
 	close(g->ep);
 	free(g->buf);
+	/* MHD has stopped (lmd_http_stop): every connection it started has
+	 * been closed and its ticket released; what is left was never
+	 * started */
+	for (size_t i = 0; i < g->ntickets; i++)
+		ticket_release(g, g->tickets[i]);
+	for (size_t i = 0; i < IP_BUCKETS; i++)
+		for (struct client *c = g->clients[i], *next; c; c = next) {
+			next = c->next;
+			free(c);
+		}
+	free(g->tickets);
+	free(g->trusted);
 	pthread_mutex_destroy(&g->mu);
+	pthread_mutex_destroy(&g->cmu);
 	free(g);
 }
 
@@ -515,4 +842,8 @@ void lmd_gate_stats(struct lmd_gate *g, struct lmd_gate_stats *s)
 	pthread_mutex_lock(&g->mu);
 	*s = g->st;
 	pthread_mutex_unlock(&g->mu);
+	pthread_mutex_lock(&g->cmu);
+	s->served = g->total[0];
+	s->watchers = g->total[1];
+	pthread_mutex_unlock(&g->cmu);
 }

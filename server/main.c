@@ -268,6 +268,10 @@ static int start_http(struct daemon *d)
 				      .threads = d->o.http_threads,
 				      .max_connections = d->o.max_connections,
 				      .max_per_ip = d->o.max_per_ip,
+				      .max_watchers = d->o.max_watchers,
+				      .max_watchers_per_ip = d->o.max_watchers_per_ip,
+				      .trusted_proxies = d->o.trusted_proxies,
+				      .ntrusted = (size_t)d->o.ntrusted_proxies,
 				      .header_timeout = d->o.header_timeout, .auth = d->auth };
 	d->fctx = (struct farm_ctx){ .url = &d->o.redis_url, .worker = d->farm };
 	if (d->o.redis) {

@@ -91,9 +91,14 @@ static void write_http(FILE *f, const struct lmd_metrics_sources *s)
 		   "lumatrix_http_connections_refused_total{reason=\"limit\"} %zu\n"
 		   "lumatrix_http_connections_refused_total{reason=\"framing\"} %zu\n"
 		   "lumatrix_http_connections_refused_total{reason=\"header_timeout\"} %zu\n"
-		   "# TYPE lumatrix_http_requests_waiting gauge\nlumatrix_http_requests_waiting %zu\n",
+		   "# TYPE lumatrix_http_requests_waiting gauge\nlumatrix_http_requests_waiting %zu\n"
+		   "# HELP lumatrix_http_connections_served Connections being served, by class "
+		   "(watchers: event feeds, streams, long-polls).\n"
+		   "# TYPE lumatrix_http_connections_served gauge\n"
+		   "lumatrix_http_connections_served{class=\"request\"} %zu\n"
+		   "lumatrix_http_connections_served{class=\"watcher\"} %zu\n",
 		gs->pending, gs->accepted, gs->refused_limit, gs->refused_framing, gs->timed_out,
-		s->requests_waiting);
+		s->requests_waiting, gs->served, gs->watchers);
 	fprintf(f, "# TYPE lumatrix_http_requests_total counter\nlumatrix_http_requests_total %lu\n"
 		   "# TYPE lumatrix_uptime_seconds gauge\nlumatrix_uptime_seconds %.3f\n",
 		s->requests, s->uptime);

@@ -9,6 +9,7 @@
 #include "log.h"
 #include "util.h"
 
+#include <arpa/inet.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
@@ -37,6 +38,11 @@ void lmd_options_usage(FILE *f)
 		"  --http-threads N       HTTP threads, each serving many connections (default 4)\n"
 		"  --max-connections N    connections sending headers, and connections served (default 4096 each)\n"
 		"  --max-connections-per-ip N  of those, from one client address (default 256 each)\n"
+		"  --max-watchers N       event feeds, streams and ?after= long-polls served, counted\n"
+		"                         apart from other requests (default 1024)\n"
+		"  --max-watchers-per-ip N  of those, for one client (default 64)\n"
+		"  --trusted-proxy ADDR   a proxy whose X-Forwarded-For (or X-Real-IP) names the client\n"
+		"                         for the per-client limits; repeat or comma-separate\n"
 		"  --header-timeout S     seconds a request's line and headers may take (default 10)\n"
 		"  --redis URL            join a farm: redis://[user:password@]host:port[/db] or a socket path\n"
 		"  --role api|worker|all  with --redis: serve the API, render, or both (default all)\n"
@@ -110,6 +116,28 @@ static int parse_log_level(const char *v, struct lmd_options *o, char *err, size
 	return -1;
 }
 
+/* --trusted-proxy ADDR[,ADDR...], given as often as needed */
+static int parse_trusted_proxy(const char *v, struct lmd_options *o, char *err, size_t errlen)
+{
+	char buf[512];
+	snprintf(buf, sizeof(buf), "%s", v);
+	for (char *save = NULL, *a = strtok_r(buf, ",", &save); a; a = strtok_r(NULL, ",", &save)) {
+		unsigned char bin[16];
+		if (inet_pton(AF_INET, a, bin) != 1 && inet_pton(AF_INET6, a, bin) != 1) {
+			snprintf(err, errlen, "expected numeric IP addresses, got '%s'", a);
+			return -1;
+		}
+		if (o->ntrusted_proxies >= LMD_MAX_TRUSTED_PROXIES) {
+			snprintf(err, errlen, "at most %d addresses", LMD_MAX_TRUSTED_PROXIES);
+			return -1;
+		}
+		snprintf(o->trusted_proxy[o->ntrusted_proxies], sizeof(o->trusted_proxy[0]), "%s", a);
+		o->trusted_proxies[o->ntrusted_proxies] = o->trusted_proxy[o->ntrusted_proxies];
+		o->ntrusted_proxies++;
+	}
+	return 0;
+}
+
 #define F(field) offsetof(struct lmd_options, field)
 static const struct opt opts[] = {
 	{ "--listen", K_ADDR, F(host), 0, 65535, 0, "expected HOST:PORT", NULL },
@@ -129,6 +157,10 @@ static const struct opt opts[] = {
 	  NULL },
 	{ "--max-connections-per-ip", K_COUNT, F(max_per_ip), 1, 1000000, 0,
 	  "expected 1..1000000", NULL },
+	{ "--max-watchers", K_COUNT, F(max_watchers), 1, 1000000, 0, "expected 1..1000000", NULL },
+	{ "--max-watchers-per-ip", K_COUNT, F(max_watchers_per_ip), 1, 1000000, 0,
+	  "expected 1..1000000", NULL },
+	{ "--trusted-proxy", K_WORD, 0, 0, 0, 0, NULL, parse_trusted_proxy },
 	{ "--header-timeout", K_SECONDS, F(header_timeout), 0, 3600, 1,
 	  "expected seconds in (0, 3600]", NULL },
 	{ "--retention", K_SECONDS, F(retention), 0, INFINITY, 0, "expected seconds", NULL },

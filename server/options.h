@@ -20,6 +20,11 @@ struct lmd_options {
 	size_t max_queued, memory_budget, max_upload, result_budget;
 	int http_threads;
 	size_t max_connections, max_per_ip;
+	size_t max_watchers, max_watchers_per_ip;
+#define LMD_MAX_TRUSTED_PROXIES 16
+	char trusted_proxy[LMD_MAX_TRUSTED_PROXIES][48];
+	const char *trusted_proxies[LMD_MAX_TRUSTED_PROXIES]; /* into trusted_proxy */
+	int ntrusted_proxies;
 	double header_timeout;
 	double retention;
 	int gl_api;

@@ -261,3 +261,62 @@ char *built_scene(const char *name, size_t *len)
 	snprintf(path, sizeof(path), "%s/scenes/%s.glb", lm_test_builddir(), name);
 	return lm_read_file(path, len, err, sizeof(err));
 }
+
+/* A connection to port from the loopback address src ("127.0.0.N": every
+ * 127/8 address is local, so one test can be many clients), or -1. */
+int dial_from(int port, const char *src)
+{
+	int fd = socket(AF_INET, SOCK_STREAM, 0);
+	struct sockaddr_in me = { .sin_family = AF_INET };
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
+	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+	inet_pton(AF_INET, src, &me.sin_addr);
+	if (fd < 0 || bind(fd, (struct sockaddr *)&me, sizeof(me)) ||
+	    connect(fd, (struct sockaddr *)&sa, sizeof(sa))) {
+		if (fd >= 0)
+			close(fd);
+		return -1;
+	}
+	return fd;
+}
+
+/* GET path from src with extra header lines (or NULL); the socket, or -1. */
+int get_from(int port, const char *src, const char *path, const char *extra)
+{
+	char req[1024];
+	int fd = dial_from(port, src);
+	int n = snprintf(req, sizeof(req), "GET %s HTTP/1.1\r\nHost: x\r\n%s\r\n", path,
+			 extra ? extra : "");
+	if (fd >= 0 && send_all(fd, req, (size_t)n)) {
+		close(fd);
+		fd = -1;
+	}
+	return fd;
+}
+
+/* The status of the reply on fd within wait seconds: the code; 0 when
+ * the connection was reset or closed before a status line; -1 when
+ * nothing came in time.  The first bytes go to got. */
+int reply_status(int fd, double wait, char *got, size_t gotlen)
+{
+	struct timeval tv = { (time_t)wait, (long)((wait - floor(wait)) * 1e6) };
+	setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+	size_t n = 0;
+	int st = -1;
+	while (n < 12 || !memchr(got, '\n', n)) {
+		ssize_t r = recv(fd, got + n, gotlen - 1 - n, 0);
+		if (r <= 0) {
+			if (r == 0 || errno == ECONNRESET)
+				st = 0;
+			break;
+		}
+		n += (size_t)r;
+		got[n] = 0;
+		if (n >= gotlen - 1)
+			break;
+	}
+	got[n] = 0;
+	if (n >= 12 && sscanf(got, "HTTP/1.%*d %d", &st) != 1)
+		st = 0;
+	return st;
+}

@@ -46,6 +46,16 @@ void resp_free(struct resp *r);
 double now_s(void);
 /* A connection to 127.0.0.1:port with send and receive timeouts, or -1. */
 int dial(int port, double timeout);
+/* A connection to port from the loopback address src ("127.0.0.N": every
+ * 127/8 address is local, so one test can be many clients), or -1. */
+int dial_from(int port, const char *src);
+/* GET path from src with extra header lines ("K: V\r\n...", or NULL),
+ * nothing read yet; the socket, or -1. */
+int get_from(int port, const char *src, const char *path, const char *extra);
+/* The status of the reply on fd within wait seconds: the code; 0 when
+ * the connection was reset or closed before a status line; -1 when
+ * nothing came in time.  The first bytes go to got. */
+int reply_status(int fd, double wait, char *got, size_t gotlen);
 /* All n bytes, or -1. */
 int send_all(int fd, const void *p, size_t n);
 /* Sends a request; extra is more header lines ("K: V\r\n..."), or NULL.

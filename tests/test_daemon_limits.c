@@ -4,24 +4,6 @@
  * daemon_client.h. */
 #include "daemon_client.h"
 
-/* A connection to port from the loopback address src ("127.0.0.N": every
- * 127/8 address is local, so one test can be many clients), or -1. */
-static int dial_from(int port, const char *src)
-{
-	int fd = socket(AF_INET, SOCK_STREAM, 0);
-	struct sockaddr_in me = { .sin_family = AF_INET };
-	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons((uint16_t)port) };
-	sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-	inet_pton(AF_INET, src, &me.sin_addr);
-	if (fd < 0 || bind(fd, (struct sockaddr *)&me, sizeof(me)) ||
-	    connect(fd, (struct sockaddr *)&sa, sizeof(sa))) {
-		if (fd >= 0)
-			close(fd);
-		return -1;
-	}
-	return fd;
-}
-
 /* 1 if the server has closed fd (EOF or reset) within wait seconds;
  * the first bytes it sent, if any, go to got. */
 static int closed_by_server(int fd, double wait, char *got, size_t gotlen)
@@ -286,4 +268,161 @@ LM_TEST(daemon_result_budget)
 	LM_CHECK(st[0] == 201 && st[1] == 201 && st[2] == 507, "uploads: %d %d %d", st[0], st[1],
 		 st[2]);
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* --- watchers and the client behind a proxy --- */
+
+/* Reads the rest of a refusal (until the server closes): its body. */
+static void read_rest(int fd, char *got, size_t gotlen)
+{
+	size_t n = strlen(got);
+	for (ssize_t r; n < gotlen - 1 && (r = recv(fd, got + n, gotlen - 1 - n, 0)) > 0;)
+		n += (size_t)r;
+	got[n] = 0;
+}
+
+static double served_watchers(int port)
+{
+	struct resp r;
+	if (http(port, "GET", "/metrics", NULL, 0, NULL, 10, &r))
+		return -1;
+	double v = metric(r.body, "lumatrix_http_connections_served{class=\"watcher\"}");
+	resp_free(&r);
+	return v;
+}
+
+/* 300 SSE watchers from one address: --max-watchers-per-ip (64) of them
+ * are served, every other one gets a 503 naming the limit (never a reset
+ * or silence), and while they are open the same address and another
+ * still get /healthz and a job POST: watchers have a cap of their own.
+ * When they close, their places are given back. */
+#define WATCHERS 300
+LM_TEST(daemon_watchers_capped)
+{
+	static int fds[WATCHERS];
+	struct daemon d;
+	struct resp r;
+	char id[32], path[128], got[2048], jid[32];
+	int st_of[3] = { 0 }; /* 200, 503, other */
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST the long job");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	int other = 0;
+	char other_got[256] = "";
+	for (int i = 0; i < WATCHERS; i++) {
+		fds[i] = get_from(d.port, "127.0.0.50", path, NULL);
+		LM_CHECK(fds[i] >= 0, "watcher %d: no connection", i);
+	}
+	for (int i = 0; i < WATCHERS; i++) {
+		int st = reply_status(fds[i], 10, got, sizeof(got));
+		if (st == 503) {
+			read_rest(fds[i], got, sizeof(got));
+			LM_CHECK(strstr(got, "--max-watchers-per-ip"), "a 503 not naming the limit: %s",
+				 got);
+		} else if (st != 200 && !other++) {
+			snprintf(other_got, sizeof(other_got), "%d: %.200s", st, got);
+		}
+		st_of[st == 200 ? 0 : st == 503 ? 1 : 2]++;
+	}
+	double t0 = now_s();
+	int h_same = get_from(d.port, "127.0.0.50", "/healthz", NULL);
+	int h_other = get_from(d.port, "127.0.0.51", "/healthz", NULL);
+	int s_same = reply_status(h_same, 10, got, sizeof(got));
+	int s_other = reply_status(h_other, 10, got, sizeof(got));
+	double t_health = now_s() - t0;
+	close(h_same);
+	close(h_other);
+	t0 = now_s();
+	int st_post = post_job(&d, "{" SMALL_RT "}", jid, sizeof(jid));
+	double t_post = now_s() - t0;
+	double counted = served_watchers(d.port);
+	LM_NOTE("%d watchers from one address: %d served, %d refused 503, %d otherwise; /healthz "
+		"%d (same address) %d (another) in %.3f s, job POST %d in %.3f s; %g watchers counted",
+		WATCHERS, st_of[0], st_of[1], st_of[2], s_same, s_other, t_health, st_post, t_post,
+		counted);
+	LM_CHECK(st_of[2] == 0, "%d watchers got neither 200 nor 503 (the first: %s)", st_of[2],
+		 other_got);
+	LM_CHECK(st_of[0] == 64 && st_of[1] == WATCHERS - 64, "%d served, %d refused (cap 64)",
+		 st_of[0], st_of[1]);
+	LM_CHECK(s_same == 200 && s_other == 200, "/healthz under 64 watchers: %d, %d", s_same,
+		 s_other);
+	LM_CHECK(st_post == 202, "job POST under 64 watchers: %d", st_post);
+	LM_CHECK(counted == 64, "the metrics count %g watchers, 64 are open", counted);
+	for (int i = 0; i < WATCHERS; i++)
+		close(fds[i]);
+	/* their places come back when MHD sees them closed (an SSE feed
+	 * notices at its next write: the job's next progress event) */
+	double left = -1;
+	for (double t1 = now_s(); now_s() - t1 < 60 && (left = served_watchers(d.port)) != 0;)
+		usleep(100000);
+	LM_CHECK(left == 0, "%g watchers still counted after all closed", left);
+	int again = get_from(d.port, "127.0.0.50", path, NULL);
+	LM_CHECK(reply_status(again, 10, got, sizeof(got)) == 200, "a new watcher after: %.80s", got);
+	close(again);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* --trusted-proxy: from that address, the client is the one its
+ * X-Forwarded-For ends with (right to left, past trusted proxies), else
+ * its X-Real-IP; from any other peer those headers change nothing, so a
+ * client cannot dodge its limit by naming others. */
+LM_TEST(daemon_trusted_proxy_clients)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], path[128], got[2048], hdr[256];
+	int fds[64], nf = 0;
+	LM_CHECK(daemon_start(&d, "--trusted-proxy", "127.0.0.60,127.0.0.62",
+			      "--max-watchers-per-ip", "4", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST the long job");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	static const struct {
+		const char *peer, *hdr;
+		int want; /* status */
+		const char *why;
+	} steps[] = {
+		/* 4 for 10.0.0.1 behind the proxy, in the forms a proxy sends */
+		{ "127.0.0.60", "X-Forwarded-For: 10.0.0.1", 200, "10.0.0.1's first" },
+		{ "127.0.0.60", "X-Forwarded-For: 6.6.6.6, 10.0.0.1", 200, "the rightmost entry" },
+		{ "127.0.0.60", "X-Forwarded-For: 10.0.0.1, 127.0.0.62", 200, "past a trusted proxy" },
+		{ "127.0.0.60", "X-Real-IP: 10.0.0.1", 200, "X-Real-IP" },
+		{ "127.0.0.60", "X-Forwarded-For: 10.0.0.1", 503, "10.0.0.1's fifth" },
+		{ "127.0.0.60", "X-Forwarded-For: 10.0.0.2", 200, "another client behind the proxy" },
+		{ "127.0.0.60", "X-Forwarded-For: 10.0.0.1, 10.0.0.3", 200, "10.0.0.3 (rightmost)" },
+		/* an untrusted peer is itself, whatever it says */
+		{ "127.0.0.61", "X-Forwarded-For: 10.0.0.4", 200, "untrusted 1" },
+		{ "127.0.0.61", "X-Forwarded-For: 10.0.0.5", 200, "untrusted 2" },
+		{ "127.0.0.61", "X-Real-IP: 10.0.0.6", 200, "untrusted 3" },
+		{ "127.0.0.61", NULL, 200, "untrusted 4" },
+		{ "127.0.0.61", "X-Forwarded-For: 10.0.0.7", 503, "untrusted 5: its own fifth" },
+	};
+	for (size_t i = 0; i < sizeof(steps) / sizeof(steps[0]); i++) {
+		snprintf(hdr, sizeof(hdr), "%s\r\n", steps[i].hdr ? steps[i].hdr : "");
+		int fd = get_from(d.port, steps[i].peer, path, steps[i].hdr ? hdr : NULL);
+		LM_CHECK(fd >= 0, "no connection");
+		int st = reply_status(fd, 10, got, sizeof(got));
+		LM_CHECK(st == steps[i].want, "%s (%s from %s): %d, expected %d: %.200s", steps[i].why,
+			 steps[i].hdr ? steps[i].hdr : "no header", steps[i].peer, st, steps[i].want,
+			 got);
+		if (st == 200)
+			fds[nf++] = fd;
+		else
+			close(fd);
+	}
+	/* the proxy's own short requests are not its clients' watchers */
+	LM_CHECK(http(d.port, "GET", "/healthz", NULL, 0, "X-Forwarded-For: 10.0.0.1\r\n", 10, &r) ==
+			 0 && r.status == 200, "/healthz for 10.0.0.1: %d", r.status);
+	resp_free(&r);
+	for (int i = 0; i < nf; i++)
+		close(fds[i]);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+	LM_NOTE("%d watchers served by client as named by the trusted proxy; forged headers from "
+		"an untrusted peer counted as the peer", nf);
 }
