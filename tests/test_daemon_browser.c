@@ -78,7 +78,8 @@ LM_TEST(daemon_browser_page)
 
 /* The web console behind --token-file (tests/browser/token.js): one prompt
  * on the first 401, the token kept in sessionStorage, the live image
- * loaded with ?access_token=. */
+ * loaded with ?access_token=, and a frames job's frame image and EXR link
+ * (frames/N/image.*?access_token=) too, with no 401 after the prompt. */
 LM_TEST(daemon_browser_token)
 {
 	struct daemon d;
