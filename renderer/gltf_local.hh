@@ -57,6 +57,14 @@ struct view {
  * gltf_mesh.cc. */
 float view_get(const view &v, size_t i, int c);
 
+/* The scene graph's bounds (gltf_nodes.cc, loader::check_cost): node
+ * instances, and the bytes one instanced triangle costs while loading
+ * (3 vertices of position, normal and uv, 96 bytes, its indices and
+ * material, 16) against the caller's max_bytes, 2 GB by default. */
+#define LM_SCENE_MAX_INSTANCES 10000000
+#define LM_SCENE_TRIANGLE_BYTES 112.0
+#define LM_SCENE_DEFAULT_MAX_BYTES 2147483648.0
+
 struct prim;   /* one primitive's checked inputs (gltf_mesh.cc) */
 struct xform;  /* a primitive's world transform (gltf_mesh.cc) */
 
@@ -73,6 +81,7 @@ struct loader {
 	bool has_camera = false;
 	int default_material = -1; /* appended after the glTF materials when used */
 	size_t skipped_prims = 0, triangle_prims = 0, visits = 0;
+	size_t max_bytes = 0; /* what the instanced geometry may take (0: the default) */
 	/* what the animation needs of the walk (gltf_anim.cc): each mesh
 	 * node's run of vertices and world matrix, each light's node and the
 	 * camera's */
@@ -98,6 +107,9 @@ struct loader {
 
 	/* gltf_nodes.cc: the scene graph */
 	bool walk(const std::vector<int> &roots);
+	bool check_cost(const std::vector<int> &roots);
+	bool subtree_cost(int ni, int depth, std::vector<signed char> &state,
+			  std::vector<double> &nodes, std::vector<double> &tris);
 	bool node(int ni, const mat4 &parent, int depth);
 	bool node_check(int ni, int depth);
 	bool node_mesh(int ni, const tinygltf::Node &n, const mat4 &world);

@@ -102,8 +102,100 @@ std::vector<int> scene_roots(const Model &model, const tinygltf::Scene **scene)
 	return roots;
 }
 
+/* Triangles one instance of mesh mi adds (from its accessors' counts,
+ * before anything is read): a list's count / 3, a strip's or fan's
+ * count - 2; points and lines none. */
+static double mesh_triangles(const Model &m, int mi)
+{
+	double t = 0;
+	if (mi < 0 || (size_t)mi >= m.meshes.size())
+		return 0;
+	for (const tinygltf::Primitive &p : m.meshes[mi].primitives) {
+		int ai = p.indices;
+		if (ai < 0) {
+			auto it = p.attributes.find("POSITION");
+			ai = it == p.attributes.end() ? -1 : it->second;
+		}
+		if (ai < 0 || (size_t)ai >= m.accessors.size())
+			continue;
+		double n = (double)m.accessors[ai].count;
+		if (p.mode == -1 || p.mode == TINYGLTF_MODE_TRIANGLES)
+			t += floor(n / 3);
+		else if ((p.mode == TINYGLTF_MODE_TRIANGLE_STRIP || p.mode == TINYGLTF_MODE_TRIANGLE_FAN) &&
+			 n >= 3)
+			t += n - 2;
+	}
+	return t;
+}
+
+/* What node ni's subtree instances, counted over the graph without
+ * expanding it (each node once, memoised): nodes (itself included) and
+ * triangles, in doubles (a graph of 40 nodes can instance 2^40).  false
+ * for a cycle or a child that does not exist (err set). */
+bool loader::subtree_cost(int ni, int depth, std::vector<signed char> &state,
+			  std::vector<double> &nodes, std::vector<double> &tris)
+{
+	if (!node_check(ni, depth))
+		return false;
+	if (state[ni] == 2)
+		return true;
+	if (state[ni] == 1) {
+		err = fmt("node %d is its own descendant (a cycle in the node hierarchy)", ni);
+		return false;
+	}
+	state[ni] = 1;
+	const tinygltf::Node &n = m.nodes[ni];
+	double nn = 1, nt = mesh_triangles(m, n.mesh);
+	for (int c : n.children) {
+		if (!subtree_cost(c, depth + 1, state, nodes, tris))
+			return false;
+		nn += nodes[c];
+		nt += tris[c];
+	}
+	nodes[ni] = nn;
+	tris[ni] = nt;
+	state[ni] = 2;
+	return true;
+}
+
+/* The graph's whole cost before anything is instanced: a node graph that
+ * reuses nodes (a DAG) multiplies what it instances with each level, so
+ * it is counted first and refused past the node limit or past the
+ * triangles that max_bytes holds (LM_SCENE_TRIANGLE_BYTES each while
+ * loading). */
+bool loader::check_cost(const std::vector<int> &roots)
+{
+	std::vector<signed char> state(m.nodes.size(), 0);
+	std::vector<double> nodes(m.nodes.size(), 0), tris(m.nodes.size(), 0);
+	double nn = 0, nt = 0;
+	for (int r : roots) {
+		if (!subtree_cost(r, 0, state, nodes, tris))
+			return false;
+		nn += nodes[r];
+		nt += tris[r];
+	}
+	visits = 0; /* node_check counted the memoised walk */
+	if (nn > LM_SCENE_MAX_INSTANCES) {
+		err = fmt("the node hierarchy instances %.4g nodes (nodes listed as children more "
+			  "than once are instanced again each time), over the limit of %d million",
+			  nn, LM_SCENE_MAX_INSTANCES / 1000000);
+		return false;
+	}
+	double budget = max_bytes ? (double)max_bytes : LM_SCENE_DEFAULT_MAX_BYTES;
+	if (nt * LM_SCENE_TRIANGLE_BYTES > budget) {
+		err = fmt("the node hierarchy instances %.4g triangles (%.4g nodes), about %.4g GB "
+			  "loaded, over the memory budget of %.4g GB%s", nt, nn,
+			  nt * LM_SCENE_TRIANGLE_BYTES / 1e9, budget / 1e9,
+			  max_bytes ? " (--memory-budget)" : "");
+		return false;
+	}
+	return true;
+}
+
 bool loader::walk(const std::vector<int> &roots)
 {
+	if (!check_cost(roots))
+		return false;
 	mat4 id = mat_identity();
 	for (int r : roots)
 		if (!node(r, id, 0))
@@ -121,7 +213,7 @@ bool loader::node_check(int ni, int depth)
 		err = fmt("node hierarchy deeper than 128 levels at node %d (a cycle?)", ni);
 		return false;
 	}
-	if (++visits > 10000000) {
+	if (++visits > LM_SCENE_MAX_INSTANCES) {
 		err = "more than 10 million node instances in the hierarchy";
 		return false;
 	}

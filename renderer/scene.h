@@ -94,6 +94,14 @@ struct lm_scene *lm_scene_load_file(const char *path, char *err, size_t errlen);
 /* The same from a .glb (or .gltf JSON with embedded buffers) in memory. */
 struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
 				      char *err, size_t errlen);
+/* The same with the geometry its node graph instances bounded before any
+ * is made: refused (NULL, err naming the limit) past 10 million node
+ * instances, or when the instanced triangles would take more than
+ * max_bytes while loading (0: 2 GB), as a graph that lists one node as a
+ * child more than once at each level can ask for (2^40 instances from 40
+ * nodes). */
+struct lm_scene *lm_scene_load_memory_max(const void *data, size_t len, const char *name,
+					  size_t max_bytes, char *err, size_t errlen);
 /* A built-in name (see lm_scene_library) or a file path.  libdir is the
  * folder holding the built-in .glb files (NULL: LM_SCENE_DIR, set at build). */
 struct lm_scene *lm_scene_open(const char *name_or_path, const char *libdir,

@@ -516,7 +516,7 @@ lm_scene *build_scene(loader &L, const Model &model, const tinygltf::Scene *scen
 
 /* base_dir NULL: loaded from memory, external files refused. */
 lm_scene *load(const unsigned char *data, size_t len, const char *name, const char *base_dir,
-	       std::string *err)
+	       size_t max_bytes, std::string *err)
 {
 	lm_gltf_frame f;
 	char e[512] = "";
@@ -532,6 +532,7 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 		return nullptr;
 	const tinygltf::Scene *scene = nullptr;
 	loader L(model);
+	L.max_bytes = max_bytes;
 	if (!L.walk(scene_roots(model, &scene))) {
 		*err = L.err;
 		return nullptr;
@@ -571,17 +572,24 @@ template <class F> lm_scene *guarded(const char *who, char *err, size_t errlen, 
 
 } /* namespace */
 
-extern "C" struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
-						  char *err, size_t errlen)
+extern "C" struct lm_scene *lm_scene_load_memory_max(const void *data, size_t len,
+						      const char *name, size_t max_bytes,
+						      char *err, size_t errlen)
 {
 	const char *who = name ? name : "(memory)";
 	return guarded(who, err, errlen, [&]() -> lm_scene * {
 		std::string e;
-		lm_scene *s = load((const unsigned char *)data, len, name, nullptr, &e);
+		lm_scene *s = load((const unsigned char *)data, len, name, nullptr, max_bytes, &e);
 		if (!s)
 			lm_seterr(err, errlen, "%s: %s", who, e.c_str());
 		return s;
 	});
+}
+
+extern "C" struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
+						  char *err, size_t errlen)
+{
+	return lm_scene_load_memory_max(data, len, name, 0, err, errlen);
 }
 
 extern "C" struct lm_scene *lm_scene_load_file(const char *path, char *err, size_t errlen)
@@ -601,7 +609,7 @@ extern "C" struct lm_scene *lm_scene_load_file(const char *path, char *err, size
 			dir = std::string(path, sl - path + (sl == path ? 1 : 0));
 		std::string e;
 		lm_scene *s = load((const unsigned char *)buf.get(), len, base_name(path).c_str(),
-				   dir.c_str(), &e);
+				   dir.c_str(), 0, &e);
 		if (!s)
 			lm_seterr(err, errlen, "%s: %s", path, e.c_str());
 		return s;

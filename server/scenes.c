@@ -258,7 +258,8 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 			  len, stored + len, s->budget);
 		return -ENOSPC;
 	}
-	sc = lm_scene_load_memory(glb, len, name, ebuf, sizeof(ebuf));
+	/* its node graph is costed before anything is instanced */
+	sc = lm_scene_load_memory_max(glb, len, name, s->budget, ebuf, sizeof(ebuf));
 	if (!sc) {
 		lm_seterr(err, errlen, "invalid glTF: %s", ebuf);
 		return -EINVAL;
@@ -371,7 +372,8 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 		return 0;
 	double t = lm_now();
 	struct lm_scene *sc =
-		e->upload ? lm_scene_load_memory(e->glb, e->glb_len, e->name, err, errlen)
+		e->upload ? lm_scene_load_memory_max(e->glb, e->glb_len, e->name, s->budget, err,
+						     errlen)
 			  : lm_scene_open(e->id, s->has_libdir ? s->libdir : NULL, err, errlen);
 	if (!sc)
 		return -EINVAL;

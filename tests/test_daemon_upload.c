@@ -53,3 +53,44 @@ LM_TEST(daemon_scenes_upload_evict)
 	LM_CHECK(post_job(&d, json, id, sizeof(id)) == 400, "a job on a deleted scene");
 	daemon_stop(&d, 10);
 }
+
+/* The 2^40-instance DAG of issue 31 (tests/fuzz/corpus_gltf/dag_2pow40.gltf,
+ * 1.2 KB: 40 nodes each listing the next twice) uploaded: 422 naming the
+ * node-instance limit, with the daemon's memory flat (it took 32 s and
+ * 2.6 GB before its 422), and the daemon still serving. */
+LM_TEST(daemon_upload_node_graph_bomb)
+{
+	struct daemon d;
+	struct resp r;
+	char path[1024], err[256];
+	size_t len;
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/dag_2pow40.gltf", lm_test_srcdir());
+	char *dag = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(dag, "%s", err);
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	double t0 = now_s();
+	int rc = http(d.port, "POST", "/v1/scenes?name=dag", dag, len, NULL, 60, &r);
+	double dt = now_s() - t0;
+	free(dag);
+	LM_CHECK(rc == 0, "no answer to the upload");
+	LM_CHECK(r.status == 422 && strstr(r.body, "instances 2.199e+12 nodes") &&
+			 strstr(r.body, "10 million"), "the DAG upload: %d %s", r.status, r.body);
+	resp_free(&r);
+	char statm[64];
+	snprintf(path, sizeof(path), "/proc/%d/status", (int)d.pid);
+	FILE *f = fopen(path, "r");
+	long hwm_kb = -1;
+	while (f && fgets(statm, sizeof(statm), f))
+		if (!strncmp(statm, "VmHWM:", 6))
+			hwm_kb = atol(statm + 6);
+	if (f)
+		fclose(f);
+	LM_CHECK(http(d.port, "GET", "/healthz", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "healthz after the DAG: %d", r.status);
+	resp_free(&r);
+	LM_CHECK(hwm_kb > 0 && hwm_kb < 1024 * 1024, "the daemon's peak resident memory %ld kB",
+		 hwm_kb);
+	LM_NOTE("2^40-instance DAG upload refused 422 in %.3f s; the daemon's peak resident memory "
+		"%ld kB", dt, hwm_kb);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}

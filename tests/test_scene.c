@@ -757,3 +757,69 @@ LM_TEST(scene_finish_by_hand)
 		 "emissive list");
 	lm_scene_free(s);
 }
+
+/* A node graph that lists one child twice at each of `levels` levels
+ * (fan times) over a one-triangle mesh: fan^levels instances from a file
+ * of a few hundred bytes.  The JSON in buf. */
+static void dag_gltf(char *buf, size_t cap, int levels, int fan)
+{
+	size_t n = (size_t)snprintf(buf, cap, "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,"
+				    "\"scenes\":[{\"nodes\":[0]}],\"nodes\":[");
+	for (int i = 0; i < levels && n < cap; i++) {
+		n += (size_t)snprintf(buf + n, cap - n, "{\"children\":[");
+		for (int k = 0; k < fan && n < cap; k++)
+			n += (size_t)snprintf(buf + n, cap - n, "%s%d", k ? "," : "", i + 1);
+		n += (size_t)snprintf(buf + n, cap - n, "]},");
+	}
+	snprintf(buf + n, cap - n,
+		 "{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+		 "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":3,"
+		 "\"type\":\"VEC3\",\"min\":[0,0,0],\"max\":[1,1,0]}],"
+		 "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}],\"buffers\":[{\"byteLength\":36,"
+		 "\"uri\":\"data:application/octet-stream;base64,"
+		 "AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}");
+}
+
+/* The node graph is costed before anything is instanced: the 2^40 DAG
+ * of issue 31 (40 nodes, each listing the next twice; 32 s and 2.6 GB
+ * before its 422) is refused naming the instance limit, as are 1000^3
+ * and 2^24; 2^10 one-triangle instances are refused against a memory
+ * budget of 100 kB (1024 x 112 bytes) naming it, and load under 1 MB; a
+ * cycle is named.  The corpus holds these graphs too
+ * (tests/fuzz/corpus_gltf/dag_*). */
+LM_TEST(scene_node_graph_bounded)
+{
+	static char buf[16384];
+	char err[512];
+	static const struct { int levels, fan; const char *want; } big[] = {
+		{ 40, 2, "instances 2.199e+12 nodes" },
+		{ 24, 2, "instances 3.355e+07 nodes" },
+		{ 3, 1000, "instances 1.001e+09 nodes" },
+	};
+	for (int i = 0; i < 3; i++) {
+		dag_gltf(buf, sizeof(buf), big[i].levels, big[i].fan);
+		double t0 = lm_now();
+		struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 0, err,
+							      sizeof(err));
+		double dt = lm_now() - t0;
+		LM_CHECK(!s, "the %d^%d DAG loaded", big[i].fan, big[i].levels);
+		LM_CHECK(strstr(err, big[i].want) && strstr(err, "over the limit of 10 million"),
+			 "%d^%d: %s", big[i].fan, big[i].levels, err);
+		LM_NOTE("%d^%d DAG (%zu bytes) refused in %.4f s: %s", big[i].fan, big[i].levels,
+			strlen(buf), dt, err);
+	}
+	dag_gltf(buf, sizeof(buf), 10, 2);
+	struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 100000, err,
+						      sizeof(err));
+	LM_CHECK(!s && strstr(err, "instances 1024 triangles") &&
+			 strstr(err, "over the memory budget") && strstr(err, "--memory-budget"),
+		 "2^10 under 100 kB: %s", s ? "loaded" : err);
+	s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 1000000, err, sizeof(err));
+	LM_CHECK(s && s->ntris == 1024, "2^10 under 1 MB: %s", s ? "wrong count" : err);
+	lm_scene_free(s);
+	/* the last node lists the first: a cycle */
+	snprintf(buf, sizeof(buf), "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":"
+		 "[0]}],\"nodes\":[{\"children\":[1]},{\"children\":[0]}]}");
+	s = lm_scene_load_memory_max(buf, strlen(buf), "cycle", 0, err, sizeof(err));
+	LM_CHECK(!s && strstr(err, "cycle"), "a cycle: %s", s ? "loaded" : err);
+}
