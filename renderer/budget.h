@@ -16,7 +16,7 @@
 #ifndef LM_BUDGET_H
 #define LM_BUDGET_H
 
-#include "render.h"
+#include "render_params.h"
 
 #include <stddef.h>
 

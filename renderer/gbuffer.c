@@ -10,7 +10,6 @@
  */
 #include "gbuffer.h"
 #include "bvh.h"
-#include "render.h"
 #include "scene.h"
 #include "util.h"
 

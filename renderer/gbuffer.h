@@ -50,6 +50,9 @@
 #include <stdint.h>
 #include "shade.h"
 
+/* The most samples a pixel may get (lm_render_params.spp). */
+#define LM_MAX_SPP 64
+
 struct lm_scene;
 struct lm_bvh;
 struct lm_camera;
@@ -70,7 +73,7 @@ struct lm_gbuffer {
 };
 
 /* camera NULL: the scene's camera; sky NULL: the scene's sky.  spp
- * 1..LM_MAX_SPP (render.h) samples in edge pixels (1: one per pixel
+ * 1..LM_MAX_SPP (above) samples in edge pixels (1: one per pixel
  * centre).  Returns NULL with err set on a bad size or spp, or when out of
  * memory. */
 struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,

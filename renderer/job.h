@@ -18,7 +18,7 @@
 #include "gbuffer.h"
 #include "image.h"
 #include "oracle.h"
-#include "render.h"
+#include "render_params.h"
 #include "util.h"
 #include "vpl.h"
 

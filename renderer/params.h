@@ -3,7 +3,7 @@
  * they cannot disagree:
  *   - the CLI's options (`--NAME`, with '-' for '_': `--cube-size`),
  *   - the daemon's job JSON (server/job_parse.c, the field NAME),
- *   - lm_render_params_resolve (render.h), which fills the defaults and
+ *   - lm_render_params_resolve (render_params.h), which fills the defaults and
  *     refuses what is out of range.
  * Checks beyond one value (pixel count, the reduced matrix's size) stay in
  * lm_render_params_resolve.  Names that take words (method, visibility,
@@ -21,7 +21,7 @@
 #define LM_PARAMS_H
 
 #include <stddef.h>
-#include "render.h"
+#include "render_params.h"
 
 enum lm_param_type {
 	LM_PARAM_INT,  /* whole numbers only: "1.5" and 1.5 are refused */

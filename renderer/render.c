@@ -5,7 +5,6 @@
 #include "frames_local.h"
 #include "bvh.h"
 #include "gl.h"
-#include "params.h"
 #include "scene.h"
 #include "split.h"
 #include "util.h"

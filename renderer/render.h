@@ -12,221 +12,20 @@
  * new progressive image is ready, that whole image: its expected value is
  * the final image (never a dark partial sum).  Returning non-zero from the
  * callback cancels the render (-ECANCELED) within one batch of columns.
+ *
+ * What a render is asked (struct lm_render_params), what it reports
+ * (struct lm_render_stats, struct lm_progress) and the resolve that fills
+ * a request's defaults are render_params.h's, the low header that modules
+ * below the entry point include.
  */
 #ifndef LM_RENDER_H
 #define LM_RENDER_H
 
 #include <stddef.h>
-#include <stdint.h>
-#include "oracle.h"
+#include "render_params.h"
 #include "scene.h"
 
-struct lm_gl;
 struct lm_bvh;
-struct lm_image;
-struct lm_vpl_set;
-struct lm_oracle;
-struct lm_split;
-
-/* The most samples a pixel may get (lm_render_params.spp). */
-#define LM_MAX_SPP 64
-
-enum lm_method {
-	LM_METHOD_REFERENCE = 0,
-	LM_METHOD_MRCS,
-	LM_METHOD_IMPORTANCE,
-	LM_METHOD_LIGHTSLICE,
-	LM_METHOD_VISCLUST,
-	LM_METHOD_CLUSTVIS,
-	LM_METHOD_LIGHTCUTS,
-	LM_METHOD_TENSOR,          /* frames only: lm_render_frames (frames.h) */
-	LM_METHOD_COUNT
-};
-
-/* A render device lent by the host (the daemon's render contexts): with
- * one, lm_render holds an oracle only for the stages that use it -- from
- * the oracle upload through the rows, and again for the columns -- and
- * gives it back for CPU-only stages (clustering), so another job can
- * render on that context meanwhile.
- *   acquire  blocks until a device is free, makes its GL context (if any)
- *            current on the calling thread and sets *oracle to its
- *            resident oracle for this job's scene and settings; *fresh is
- *            non-zero when that oracle may hold someone else's gather
- *            points and VPLs (lm_render uploads its own again).  Returns 0,
- *            -ECANCELED (the job was cancelled while it waited) or another
- *            negative errno with err set.
- *   release  gives it back, on the thread that acquired it.
- * The accumulation image is never carried across a release: methods give
- * the device back only between a published image and the next clear. */
-struct lm_device_lease {
-	int (*acquire)(void *ud, struct lm_oracle **oracle, int *fresh, char *err,
-		       size_t errlen);
-	void (*release)(void *ud);
-	void *ud;
-};
-
-/* The numeric fields' defaults and ranges are params.h's table (the CLI
- * and the daemon read it too); the defaults noted here are its. */
-struct lm_render_params {
-	enum lm_method method;
-	int width, height;         /* 0: 512 x 512 */
-	int spp;                   /* samples in edge pixels, 1..LM_MAX_SPP (0: 4;
-				    * gbuffer.h: every other pixel keeps one) */
-	size_t vpls;               /* 0: 100000 */
-	uint64_t seed;
-	uint64_t vpl_seed;         /* lm_render_frames: the VPLs' seed (0: seed), so
-				    * that seeds of the sampling can vary over one
-				    * set of lights (tests, benchmarks) */
-	long frames_cache_mb;      /* lm_render_frames, method tensor: MB of frames
-				    * (pose, G-buffer, oracle) kept open between
-				    * its rows and columns visits (0: frames.h's
-				    * LM_FRAMES_CACHE_MB; < 0: none, rebuilt) */
-	enum lm_visibility visibility;
-	float dmin;                /* 0: lm_scene_default_dmin */
-	int rows;                  /* mrcs (0: 300) */
-	int columns;               /* mrcs, importance (0: 900) */
-	int passes;                /* mrcs: independent passes averaged (0: 1) */
-	int slices;                /* lightslice: gather-point slices, one row each (0: 300) */
-	int neighbours;            /* lightslice: nearest slices whose rows refine a slice (0: 8) */
-	int shadowmaps;            /* visclust: visibility clusters (0: 300) */
-	int clusters;              /* clustvis: k-means clusters (0: 100) */
-	float cut_error;           /* lightcuts: a cut node is refined while its error
-				    * bound is at least this times the gather point's
-				    * total estimate (0: 0.02 unless cut_error_set;
-				    * then 0: every leaf, the reference) */
-	int max_cut;               /* lightcuts: most nodes in one cut (0: 1000) */
-	int frame_start, frame_end; /* frames of an animation, inclusive (frames.h;
-				    * lm_render renders the scene as given):
-				    * frame_end -1 or unset 0: the last frame */
-	int frame_end_set;         /* non-zero: a frame_end of 0 is meant (frame 0
-				    * only), not the default; lm_param_set sets it */
-	int cut_error_set;         /* non-zero: a cut_error of 0 is meant (every leaf),
-				    * not the default; lm_param_set sets it */
-	int budget_auto;           /* set by lm_budget_auto where it picked the
-				    * columns for target_error: mrcs then measures
-				    * the scene and may change them (budget.h) */
-	double target_error;       /* mrcs, importance, lightslice: add passes until
-				    * the estimated relative RMS error (estimate.h)
-				    * is below this, or time_limit or passes end
-				    * them; 0: none */
-	int alternate;             /* mrcs: 1: between passes, spend the next
-				    * seconds on more rows and a new clustering
-				    * where that is expected to lower the error
-				    * more than more passes would (alternate.h);
-				    * 0: passes only */
-	int alternate_min_rounds;  /* alternate: at least this many rounds where
-				    * rows can grow, whatever the figures say
-				    * (tests that need rounds; not a table
-				    * parameter); 0: as the figures say */
-	double time_limit;         /* seconds; 0: none.  Counted from t_origin; a
-				    * pass starts only if, at the average pace
-				    * of the passes so far, it ends in time */
-	double t_origin;           /* lm_now() when the host's clock for
-				    * time_limit started (the CLI: before loading
-				    * the scene; the daemon: the job's start);
-				    * 0: lm_render's own start */
-	int cube_size;             /* 0: 512 */
-	int threads;               /* 0: all cores */
-	const struct lm_camera *camera; /* NULL: the scene's */
-	const struct lm_sky *sky;       /* NULL: the scene's */
-	int no_default_light;      /* 0: a scene with no light is lit by
-				    * lm_scene_default_sky (stats.default_light);
-				    * 1: it fails with LM_NO_LIGHT_MESSAGE */
-	struct lm_gl *gl;          /* shadowmap: current on this thread */
-	const char *shader_dir;    /* NULL: built-in */
-	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
-	/* optional resident oracle for this scene (the daemon keeps one per
-	 * render thread and scene): created by the caller with this scene,
-	 * bvh, gl, visibility, shader_dir, cube_size, threads and the resolved
-	 * dmin; lm_render only sets its gather points and VPLs, and never
-	 * destroys it.  NULL: one is created and destroyed per call. */
-	struct lm_oracle *oracle;
-	/* optional device lease (above); when set, gl and oracle are unused. */
-	const struct lm_device_lease *lease;
-	int preview_columns;       /* mrcs: power-sampled columns shown as the first
-				    * image, before the rows (0: 16; < 0: none) */
-	double progress_interval;  /* seconds between progressive images (0: 0.5;
-				    * < 0: after every batch of columns) */
-	/* optional: this call renders the plan or one part of a column stage
-	 * split into parts (split.h: the farm's split jobs); NULL: whole */
-	const struct lm_split *split;
-};
-
-/* One decision of row/column alternation (alternate.h), made after the
- * second pass of each clustering: the figures it measured and what it
- * predicted for the horizon it looked over. */
-#define LM_ALTERNATE_STEPS 8
-struct lm_alternate_step {
-	int pass;                  /* passes finished when it decided */
-	int rows, new_rows;        /* the clustering's rows; after the round
-				    * (== rows: it chose passes) */
-	double t_row, t_cluster;   /* measured seconds per row, and of the
-				    * clustering it replaces */
-	double t_pass;             /* measured seconds of one pass */
-	double var_pass;           /* the clustering's measured variance of one
-				    * pass (sum over pixels and channels) */
-	double gain;               /* the predicted variance ratio of a round
-				    * (new / old): measured by the last round,
-				    * or the prior before any (see prior) */
-	int prior;                 /* 1: gain is the prior (no round measured) */
-	double horizon;            /* seconds ahead it compared over */
-	double err_passes, err_rows; /* predicted error at the horizon: passes
-				    * only; a round first (-1: cannot fit) */
-};
-
-/* Wall time of each stage, in seconds, and what the method did. */
-struct lm_render_stats {
-	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
-	double t_device_wait;      /* of those, waiting for a leased device */
-	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
-	size_t gather_points, edge_pixels; /* the G-buffer's samples and supersampled pixels */
-	double cluster_cost;       /* mrcs: final total cluster cost of the last pass */
-	double budget_pass_error;  /* mrcs, automatic budget: one pass's expected
-				    * relative RMS error at the hold-out rows (budget.h;
-				    * 0: no pilot) */
-	int budget_clusterings;    /* mrcs, automatic budget: clusterings it ran */
-	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
-	size_t cut_max;            /* lightcuts: largest cut */
-	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
-	float dmin;
-	double estimated_error;    /* the final image's estimated relative RMS error
-				    * from the spread of its passes (estimate.h);
-				    * -1: fewer than 2 passes */
-	char stopped_by[16];       /* what ended the passes: "passes",
-				    * "time_limit", "target_error"; empty for a
-				    * method without passes (an array, not a
-				    * pointer: the farm copies stats as bytes) */
-	size_t progress_updates;
-	double t_pass_max;         /* the longest pass of the pass loop, seconds */
-	size_t row_rounds;         /* alternate: rounds of new rows and clustering */
-	int alternate_steps;       /* alternate: decisions in alternate_step[] */
-	struct lm_alternate_step alternate_step[LM_ALTERNATE_STEPS];
-	double time_overshoot;     /* with a time limit: seconds past it at the
-				    * end (negative: finished early); else 0 */
-	int default_light;         /* 1: the scene had no light; lit by
-				    * lm_scene_default_sky */
-	enum lm_visibility visibility; /* the oracle used (LM_VIS_AUTO resolved) */
-	char visibility_why[160];  /* for LM_VIS_AUTO: lm_visibility_choose's
-				    * reason; else empty */
-};
-
-struct lm_progress {
-	const char *stage;         /* "vpls", "gbuffer", "oracle_setup", "preview",
-				    * "rows", "clustering", "columns", "done" */
-	double fraction;           /* of the whole render, 0..1 */
-	const struct lm_image *image; /* a new progressive image, or NULL */
-	int pass;                  /* 1-based; 0 for an mrcs preview */
-	double estimated_error;    /* the estimate (estimate.h) for the mean of the
-				    * passes finished so far, -1 before the second:
-				    * within a pass, the image shown is noisier */
-	const struct lm_image *error_image; /* with an image: the per-pixel
-				    * standard deviation of that mean (RGB), or
-				    * NULL before the second pass */
-	int frame;                 /* lm_render_frames: the animation frame being
-				    * rendered (image is that frame's); else 0 */
-};
-
-typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
 
 /* Renders into *out (allocated, caller frees with lm_image_free).  Returns
  * 0, -ECANCELED when the callback asked to stop, or another negative errno
@@ -235,20 +34,5 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	      const struct lm_render_params *params, struct lm_image **out,
 	      struct lm_render_stats *stats, lm_progress_fn progress, void *ud,
 	      char *err, size_t errlen);
-
-const char *lm_method_name(enum lm_method m);
-int lm_method_parse(const char *s); /* -1 if unknown */
-
-/* Fills the defaults of a params struct (0 -> default) without touching
- * the rest; lm_render applies it too.  Returns 0, or -EINVAL with err
- * naming the out-of-range field first ("vpls: 3000000 out of range
- * (1..2000000)", params.h). */
-int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
-			     char *err, size_t errlen);
-
-/* The rows of the reduced matrix the method keeps in memory (float RGB per
- * row and VPL): MRCS's rows and its light probe's sketch, visclust's rows,
- * lightslice's slices; 0 for the methods without one. */
-size_t lm_render_reduced_rows(const struct lm_render_params *p);
 
 #endif

@@ -4,7 +4,7 @@
 #define LM_RENDER_JSON_H
 
 #include <jansson.h>
-#include "render.h"
+#include "render_params.h"
 
 /* A new object (the caller owns the reference): method, visibility, size,
  * VPLs, seed, then the method's own budget (rows, columns, slices, ...)
