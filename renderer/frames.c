@@ -15,6 +15,7 @@
 #include "frames_local.h"
 #include "gl.h"
 #include "image.h"
+#include "render.h"
 #include "util.h"
 
 #include <errno.h>

@@ -47,7 +47,7 @@
 #ifndef LM_FRAMES_H
 #define LM_FRAMES_H
 
-#include "render.h"
+#include "render_params.h"
 
 /* The tensor's frames kept open between its two visits (MB), unless
  * p->frames_cache_mb says otherwise. */
