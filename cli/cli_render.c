@@ -491,21 +491,21 @@ static int render_check(struct render_cmd *r)
 	return 0;
 }
 
-/* The visibility the render uses, and the GL context for shadow maps:
- * lightcuts always traces rays; auto asks lm_visibility_choose.  *gl is
- * the caller's to destroy.  Returns 0, or -1 after printing why. */
+/* The visibility the render uses, and the GL context for shadow maps, by
+ * the renderer's rule (lm_render_visibility): first without GL, so that
+ * a job the rule puts on rays (lightcuts) makes none; then with the GL
+ * context's renderer for auto.  *gl is the caller's to destroy.  Returns
+ * 0, or -1 after printing why. */
 static int render_visibility(struct render_cmd *r, struct lm_gl **gl)
 {
 	char err[1024] = "";
-	if (r->p.method == LM_METHOD_LIGHTCUTS && r->p.visibility != LM_VIS_RAYTRACE) {
-		r->p.visibility = LM_VIS_RAYTRACE; /* as lm_render does */
-		snprintf(r->vis_why, sizeof(r->vis_why),
-			 "lightcuts traces one occlusion ray per cut node (Embree)");
-		if (!r->c.quiet)
-			fprintf(stderr, "lumatrix: visibility: %s\n", r->vis_why);
-	}
+	struct lm_visibility_host h = { .auto_later = 1 };
+	lm_render_visibility(&r->p, 0, &h, r->vis_why, sizeof(r->vis_why), err, sizeof(err));
+	if (r->vis_why[0] && !r->c.quiet)
+		fprintf(stderr, "lumatrix: visibility: %s\n", r->vis_why);
 	if (r->p.visibility == LM_VIS_RAYTRACE)
 		return 0;
+	int was_auto = r->p.visibility == LM_VIS_AUTO;
 	*gl = lm_gl_create(r->gl_api, err, sizeof(err));
 	if (!*gl && r->p.visibility == LM_VIS_SHADOWMAP) {
 		fprintf(stderr, "lumatrix: %s\n", err);
@@ -514,12 +514,14 @@ static int render_visibility(struct render_cmd *r, struct lm_gl **gl)
 	if (*gl && !r->c.quiet)
 		fprintf(stderr, "lumatrix: GL %s: %s, %s\n", lm_gl_platform(*gl),
 			lm_gl_renderer(*gl), lm_gl_version(*gl));
-	if (r->p.visibility == LM_VIS_AUTO) {
-		r->p.visibility = lm_visibility_choose(*gl ? lm_gl_renderer(*gl) : NULL, r->vis_why,
-						       sizeof(r->vis_why));
-		if (!r->c.quiet)
-			fprintf(stderr, "lumatrix: visibility auto: %s\n", r->vis_why);
+	h = (struct lm_visibility_host){ .gl_renderer = *gl ? lm_gl_renderer(*gl) : NULL,
+					 .has_gl = *gl != NULL };
+	if (lm_render_visibility(&r->p, 0, &h, r->vis_why, sizeof(r->vis_why), err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return -1;
 	}
+	if (was_auto && !r->c.quiet)
+		fprintf(stderr, "lumatrix: visibility auto: %s\n", r->vis_why);
 	r->p.gl = r->p.visibility == LM_VIS_SHADOWMAP ? *gl : NULL;
 	return 0;
 }

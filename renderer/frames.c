@@ -699,14 +699,11 @@ int lm_render_frames(const struct lm_scene *scene, const struct lm_render_params
 	    (rc = lm_frames_range(scene, &f.p, &f.first, &last, err, errlen)) != 0)
 		return rc;
 	f.count = last - f.first + 1;
-	if (f.p.visibility == LM_VIS_AUTO)
-		f.p.visibility = lm_visibility_choose(f.p.gl ? lm_gl_renderer(f.p.gl) : NULL,
-						      total->visibility_why,
-						      sizeof(total->visibility_why));
-	if (f.p.method == LM_METHOD_TENSOR && f.p.visibility == LM_VIS_SHADOWMAP && !f.p.gl) {
-		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
-		return -EINVAL;
-	}
+	struct lm_visibility_host h = { .gl_renderer = f.p.gl ? lm_gl_renderer(f.p.gl) : NULL,
+					.has_gl = f.p.gl || f.p.oracle || f.p.lease };
+	if ((rc = lm_render_visibility(&f.p, 1, &h, total->visibility_why,
+				       sizeof(total->visibility_why), err, errlen)) != 0)
+		return rc;
 	f.vsets = calloc((size_t)f.count, sizeof(*f.vsets));
 	f.fstats = calloc((size_t)f.count, sizeof(*f.fstats));
 	if (!f.vsets || !f.fstats) {

@@ -26,9 +26,9 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 
 /* What lm_render decides once the parameters are resolved, recorded in
  * stats: the default light (env) where the scene has none (resolve refused
- * that if it is not allowed), and the visibility -- auto chosen from the GL
- * renderer, lightcuts always on rays, since it traces one occlusion ray per
- * cut node and gather point and no shadow map serves that.  -EINVAL when
+ * that if it is not allowed), and the visibility by the one rule
+ * (lm_render_visibility: auto from the GL renderer, lightcuts on rays; a
+ * host that decided it already leaves nothing to decide).  -EINVAL when
  * shadow maps are asked for with no GL context. */
 static int render_choose(struct lm_render_params *p, const struct lm_scene *scene,
 			 struct lm_sky *env, struct lm_render_stats *stats, char *err,
@@ -39,20 +39,13 @@ static int render_choose(struct lm_render_params *p, const struct lm_scene *scen
 		p->sky = env;
 		stats->default_light = 1;
 	}
-	if (p->visibility == LM_VIS_AUTO)
-		p->visibility = lm_visibility_choose(p->gl ? lm_gl_renderer(p->gl) : NULL,
-						     stats->visibility_why,
-						     sizeof(stats->visibility_why));
-	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
-		p->visibility = LM_VIS_RAYTRACE;
-		lm_seterr(stats->visibility_why, sizeof(stats->visibility_why),
-			  "lightcuts traces one occlusion ray per cut node (Embree)");
-	}
+	struct lm_visibility_host h = { .gl_renderer = p->gl ? lm_gl_renderer(p->gl) : NULL,
+					.has_gl = p->gl || p->oracle || p->lease };
+	int rc = lm_render_visibility(p, 0, &h, stats->visibility_why,
+				      sizeof(stats->visibility_why), err, errlen);
 	stats->visibility = p->visibility;
-	if (p->visibility == LM_VIS_SHADOWMAP && !p->gl && !p->oracle && !p->lease) {
-		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
-		return -EINVAL;
-	}
+	if (rc)
+		return rc;
 	stats->dmin = p->dmin;
 	return 0;
 }

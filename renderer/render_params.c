@@ -111,6 +111,37 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	return 0;
 }
 
+int lm_render_visibility(struct lm_render_params *p, int frames,
+			 const struct lm_visibility_host *h, char *why, size_t whylen, char *err,
+			 size_t errlen)
+{
+	if (why && whylen)
+		why[0] = 0;
+	if (frames && h->frames_rays && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen, "visibility: shadowmap is not available for a frames job "
+			  "(frame_start/frame_end or method tensor): each frame is a posed scene "
+			  "with its own oracle, and the render contexts hold shadow maps of the "
+			  "scene at rest; use visibility raytrace or auto");
+		return -EINVAL;
+	}
+	if (frames && h->frames_rays && p->visibility == LM_VIS_AUTO) {
+		p->visibility = LM_VIS_RAYTRACE;
+		lm_seterr(why, whylen, "a frames job renders each posed frame with its own ray "
+			  "oracle (the render contexts hold oracles of the scene at rest)");
+	} else if (p->visibility == LM_VIS_AUTO && !h->auto_later) {
+		p->visibility = lm_visibility_choose(h->gl_renderer, why, whylen);
+	}
+	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE;
+		lm_seterr(why, whylen, "lightcuts traces one occlusion ray per cut node (Embree)");
+	}
+	if (p->visibility == LM_VIS_SHADOWMAP && !h->has_gl && !h->auto_later) {
+		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
+		return -EINVAL;
+	}
+	return 0;
+}
+
 size_t lm_render_reduced_rows(const struct lm_render_params *p)
 {
 	switch (p->method) {

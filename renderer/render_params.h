@@ -234,6 +234,35 @@ int lm_method_parse(const char *s); /* -1 if unknown */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
 			     char *err, size_t errlen);
 
+/* Where a render's visibility is decided, for lm_render_visibility. */
+struct lm_visibility_host {
+	const char *gl_renderer;   /* GL_RENDERER of the context "auto" decides
+				    * for (lm_visibility_choose); NULL: no GL */
+	int has_gl;                /* a GL context, resident oracle or lent device
+				    * can hold shadow maps */
+	int frames_rays;           /* frames render only with rays here (the
+				    * daemon: its contexts hold oracles of the
+				    * scene at rest, not of each posed frame) */
+	int auto_later;            /* leave "auto" (and the GL check) to a later
+				    * call: the CLI, before it makes a GL context
+				    * that a lightcuts job would not need */
+};
+
+/* The visibility rule, the one every host and lm_render use: what
+ * p->visibility becomes, in this order --
+ *   1. a frames job where h->frames_rays: shadowmap is refused, auto
+ *      becomes raytrace;
+ *   2. auto: lm_visibility_choose(h->gl_renderer) (unless h->auto_later);
+ *   3. lightcuts traces rays, whatever was asked: it traces one occlusion
+ *      ray per cut node and gather point, which no shadow map serves;
+ *   4. shadowmap without h->has_gl is refused (unless h->auto_later).
+ * A call on decided parameters decides nothing again.  why receives the
+ * reason of the last decision ("" when none); err the refusal.  Returns
+ * 0, or -EINVAL. */
+int lm_render_visibility(struct lm_render_params *p, int frames,
+			 const struct lm_visibility_host *h, char *why, size_t whylen, char *err,
+			 size_t errlen);
+
 /* The rows of the reduced matrix the method keeps in memory (float RGB per
  * row and VPL): MRCS's rows and its light probe's sketch, visclust's rows,
  * lightslice's slices; 0 for the methods without one. */

@@ -254,11 +254,12 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	*nframes = 0;
 	if (!spec->frames && p->method != LM_METHOD_TENSOR)
 		return 0;
-	if (p->visibility == LM_VIS_SHADOWMAP) {
-		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
-				  "visibility: shadowmap is not available for a frames job "
-				  "(frame_start/frame_end or method tensor): each frame is a posed "
-				  "scene with its own oracle; use raytrace or auto");
+	/* the renderer's rule on a copy, auto left to the job's start */
+	struct lm_render_params vis = *p;
+	struct lm_visibility_host vh = { .has_gl = 1, .frames_rays = 1, .auto_later = 1 };
+	char why[160], err[512];
+	if (lm_render_visibility(&vis, 1, &vh, why, sizeof(why), err, sizeof(err))) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility", "%s", err);
 		return 1;
 	}
 	int n = lmd_scenes_frames(h->c.scenes, spec->scene);

@@ -101,6 +101,11 @@ void lmd_contexts_destroy(struct lmd_contexts *c)
 	free(c);
 }
 
+const char *lmd_contexts_gl_renderer(const struct lmd_contexts *c)
+{
+	return c->ctx[0].gl ? lm_gl_renderer(c->ctx[0].gl) : NULL;
+}
+
 enum lm_visibility lmd_contexts_visibility_auto(const struct lmd_contexts *c, const char **why)
 {
 	*why = c->vis_why;

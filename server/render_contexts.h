@@ -52,6 +52,9 @@ void lmd_contexts_destroy(struct lmd_contexts *c);
  * the first context's GL renderer: lm_visibility_choose), and why
  * (*why: owned by c, valid until lmd_contexts_destroy). */
 enum lm_visibility lmd_contexts_visibility_auto(const struct lmd_contexts *c, const char **why);
+/* The first context's GL renderer, which "auto" is decided for
+ * (lm_render_visibility), or NULL when it has no GL; owned by c. */
+const char *lmd_contexts_gl_renderer(const struct lmd_contexts *c);
 void lmd_contexts_stats(struct lmd_contexts *c, struct lmd_contexts_stats *s);
 
 /* One job's claim on the contexts, on the job thread's stack.  Zero it

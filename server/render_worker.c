@@ -175,30 +175,15 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 		       double t_start, int frames, struct lm_render_params *p, char *err,
 		       size_t errlen)
 {
-	const char *why = NULL, *auto_why;
-	enum lm_visibility vis_auto = lmd_contexts_visibility_auto(w->contexts, &auto_why);
-	if (lm_render_params_resolve(p, scene, err, errlen))
+	char why[160];
+	/* the leased contexts decide shadow maps: every job may get one */
+	struct lm_visibility_host h = { .gl_renderer = lmd_contexts_gl_renderer(w->contexts),
+					.has_gl = 1, .frames_rays = 1 };
+	if (lm_render_params_resolve(p, scene, err, errlen) ||
+	    lm_render_visibility(p, frames, &h, why, sizeof(why), err, errlen))
 		return -EINVAL;
-	if (frames && p->visibility == LM_VIS_SHADOWMAP) {
-		lm_seterr(err, errlen, "visibility: shadowmap is not available for a frames job "
-			  "(frame_start/frame_end or method tensor): each frame is a posed scene "
-			  "with its own oracle, and the render contexts hold shadow maps of the "
-			  "scene at rest; use visibility raytrace or auto");
-		return -EINVAL;
-	}
-	if (frames && p->visibility == LM_VIS_AUTO) {
-		p->visibility = LM_VIS_RAYTRACE;
-		why = "a frames job renders each posed frame with its own ray oracle (the render "
-		      "contexts hold oracles of the scene at rest)";
-	} else if (p->visibility == LM_VIS_AUTO) {
-		p->visibility = vis_auto;
-		why = auto_why;
-	}
-	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
-		p->visibility = LM_VIS_RAYTRACE; /* as lm_render does: one ray per cut node */
-		why = "lightcuts traces one occlusion ray per cut node (Embree)";
-	}
-	lmd_job_resolve(j, p, why, !lm_scene_has_light(scene, p->sky), scene->exposure);
+	lmd_job_resolve(j, p, why[0] ? why : NULL, !lm_scene_has_light(scene, p->sky),
+			scene->exposure);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
 	p->t_origin = t_start; /* a time limit counts from the job's start, loading included */

@@ -149,3 +149,66 @@ LM_TEST(params_split_field)
 			 spec.split == 4,
 		 "split 4: %s (%d)", err, spec.split);
 }
+
+/* The visibility rule (lm_render_visibility) that lm_render,
+ * lm_render_frames, the daemon's job start and the CLI all call: each
+ * case is one caller's situation. */
+LM_TEST(params_visibility_rule)
+{
+	static const struct {
+		enum lm_visibility asked;
+		enum lm_method method;
+		int frames;
+		struct lm_visibility_host host;
+		int rc;
+		enum lm_visibility got;
+		const char *why, *err; /* substrings; "" for an empty why */
+	} cases[] = {
+		/* lm_render, auto on a software GL renderer */
+		{ LM_VIS_AUTO, LM_METHOD_MRCS, 0, { "llvmpipe (LLVM 15.0.6, 256 bits)", 1, 0, 0 }, 0,
+		  LM_VIS_RAYTRACE, "software", NULL },
+		/* lm_render, auto on a hardware renderer */
+		{ LM_VIS_AUTO, LM_METHOD_MRCS, 0, { "NVIDIA GeForce RTX 4090/PCIe/SSE2", 1, 0, 0 }, 0,
+		  LM_VIS_SHADOWMAP, NULL, NULL },
+		/* lightcuts asked for shadow maps: rays */
+		{ LM_VIS_SHADOWMAP, LM_METHOD_LIGHTCUTS, 0, { "NVIDIA", 1, 0, 0 }, 0, LM_VIS_RAYTRACE,
+		  "lightcuts traces", NULL },
+		/* the CLI's first call: lightcuts decided before any GL, auto left */
+		{ LM_VIS_AUTO, LM_METHOD_LIGHTCUTS, 0, { NULL, 0, 0, 1 }, 0, LM_VIS_RAYTRACE,
+		  "lightcuts traces", NULL },
+		{ LM_VIS_AUTO, LM_METHOD_MRCS, 0, { NULL, 0, 0, 1 }, 0, LM_VIS_AUTO, "", NULL },
+		{ LM_VIS_SHADOWMAP, LM_METHOD_MRCS, 0, { NULL, 0, 0, 1 }, 0, LM_VIS_SHADOWMAP, "", NULL },
+		/* the daemon: a frames job on rays */
+		{ LM_VIS_SHADOWMAP, LM_METHOD_MRCS, 1, { "NVIDIA", 1, 1, 0 }, -EINVAL, LM_VIS_SHADOWMAP,
+		  "", "not available for a frames job" },
+		{ LM_VIS_AUTO, LM_METHOD_TENSOR, 1, { "NVIDIA", 1, 1, 0 }, 0, LM_VIS_RAYTRACE,
+		  "posed frame", NULL },
+		/* the daemon, one image: its contexts' auto */
+		{ LM_VIS_AUTO, LM_METHOD_REFERENCE, 0, { NULL, 1, 1, 0 }, 0, LM_VIS_RAYTRACE,
+		  "no GL context", NULL },
+		/* lm_render_frames (the CLI's frames): shadow maps allowed */
+		{ LM_VIS_AUTO, LM_METHOD_TENSOR, 1, { "NVIDIA", 1, 0, 0 }, 0, LM_VIS_SHADOWMAP, NULL,
+		  NULL },
+		/* shadow maps with nothing to hold them */
+		{ LM_VIS_SHADOWMAP, LM_METHOD_MRCS, 0, { NULL, 0, 0, 0 }, -EINVAL, LM_VIS_SHADOWMAP, "",
+		  "needs a GL context" },
+		/* decided parameters: nothing decided again */
+		{ LM_VIS_RAYTRACE, LM_METHOD_LIGHTCUTS, 1, { "NVIDIA", 1, 1, 0 }, 0, LM_VIS_RAYTRACE, "",
+		  NULL },
+	};
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		struct lm_render_params p = { .method = cases[i].method,
+					      .visibility = cases[i].asked };
+		char why[160] = "stale", err[512] = "";
+		int rc = lm_render_visibility(&p, cases[i].frames, &cases[i].host, why, sizeof(why),
+					      err, sizeof(err));
+		LM_CHECK(rc == cases[i].rc, "case %zu: rc %d (%s)", i, rc, err);
+		LM_CHECK(rc || p.visibility == cases[i].got, "case %zu: %s, not %s", i,
+			 lm_visibility_name(p.visibility), lm_visibility_name(cases[i].got));
+		if (cases[i].why)
+			LM_CHECK(*cases[i].why ? strstr(why, cases[i].why) != NULL : !why[0],
+				 "case %zu: why '%s', expected '%s'", i, why, cases[i].why);
+		if (cases[i].err)
+			LM_CHECK(strstr(err, cases[i].err), "case %zu: err '%s'", i, err);
+	}
+}
