@@ -452,18 +452,19 @@ static int render_check(struct render_cmd *r)
 		fprintf(stderr, "lumatrix: render needs at least one -o OUT.exr|OUT.png\n");
 		return 2;
 	}
-	/* The renderer's own limits (pixels, reduced-matrix size), before any
-	 * loading: a copy, since defaults that depend on the scene come later. */
-	struct lm_render_params check = r->p;
-	if (lm_render_params_resolve(&check, NULL, err, sizeof(err)) != 0 ||
+	/* The one resolve (render_params.h), before any loading: the defaults
+	 * and the renderer's own limits (pixels, reduced-matrix size); the
+	 * scene's dmin is bound when the scene is there. */
+	const struct lm_render_params *check = &r->p;
+	if (lm_render_params_resolve(&r->p, NULL, err, sizeof(err)) != 0 ||
 	    check_scene_arg(r->scene_name, err, sizeof(err))) {
 		fprintf(stderr, "lumatrix: %s\n", err);
 		return 2;
 	}
-	int passes = check.method == LM_METHOD_MRCS || check.method == LM_METHOD_IMPORTANCE ||
-		     check.method == LM_METHOD_LIGHTSLICE;
+	int passes = check->method == LM_METHOD_MRCS || check->method == LM_METHOD_IMPORTANCE ||
+		     check->method == LM_METHOD_LIGHTSLICE;
 	for (int i = 0; i < r->c.noutputs; i++)
-		if (r->c.is_error[i] && (!passes || check.passes < 2)) {
+		if (r->c.is_error[i] && (!passes || check->passes < 2)) {
 			fprintf(stderr, "lumatrix: -o %s: the error image needs 2 passes or more of "
 					"mrcs, importance or lightslice (--passes, --time-limit or "
 					"--target-error)\n", r->c.outputs[i]);
@@ -681,7 +682,7 @@ int lm_cli_render(int argc, char **argv)
 	if (!frames && write_outputs(&r.c, img, 0))
 		goto out;
 	r.t_encode = lm_now() - t;
-	lm_render_params_resolve(&r.p, s, NULL, 0);
+	lm_render_params_resolve(&r.p, s, NULL, 0); /* resolved: binds the scene's dmin only */
 	render_report(&r, &st);
 	if (r.stats_path && render_write_stats(&r, s, &st, gl))
 		goto out;

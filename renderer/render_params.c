@@ -39,6 +39,25 @@ int lm_method_parse(const char *s)
 #define LM_MAX_PIXELS (16u << 20) /* ~300 bytes a pixel in flight: about 5 GB */
 #define LM_MAX_REDUCED ((size_t)4 << 30) /* bytes of rows x VPLs x RGB floats */
 
+/* The defaults of an unresolved request: the budget for a target error,
+ * the passes, and every 0 of the table that stands for its default. */
+static void params_fill(struct lm_render_params *p)
+{
+	size_t nq;
+	const struct lm_param *q = lm_params(&nq);
+	lm_budget_auto(p); /* rows and columns for a target error, if not given */
+	if (!p->passes)
+		/* a time limit or a target error alone: until it */
+		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;
+	for (size_t i = 0; i < nq; i++) {
+		if (q[i].store == LM_STORE_NONE)
+			continue;
+		double v = lm_param_get(p, &q[i]);
+		if (lm_param_unset_zero(p, &q[i]) || (v == 0 && q[i].min > 0 && q[i].def != 0))
+			lm_param_set(p, &q[i], q[i].def); /* 0: the default */
+	}
+}
+
 /* Defaults and per-value ranges come from params.h's table; what depends
  * on several values (pixels, the reduced matrix) is checked here. */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
@@ -47,27 +66,20 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	size_t nq;
 	const struct lm_param *q = lm_params(&nq);
 
-	lm_budget_auto(p); /* rows and columns for a target error, if not given */
-	if (!p->passes)
-		/* a time limit or a target error alone: until it */
-		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;
-	if (p->dmin <= 0 && s)
-		p->dmin = lm_scene_default_dmin(s);
 	if ((unsigned)p->method >= LM_METHOD_COUNT) {
 		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
 		return -EINVAL;
 	}
+	if (!p->resolved)
+		params_fill(p);
+	if (p->dmin <= 0 && s)
+		p->dmin = lm_scene_default_dmin(s);
 	for (size_t i = 0; i < nq; i++) {
 		if (q[i].store == LM_STORE_NONE)
 			continue;
 		double v = lm_param_get(p, &q[i]);
-		if (lm_param_unset_zero(p, &q[i])) {
-			lm_param_set(p, &q[i], v = q[i].def); /* 0 not stored: the default */
-		} else if (v == 0 && q[i].min > 0) { /* 0: the default */
-			if (q[i].def == 0)
-				continue; /* decided where it is used (threads: all cores) */
-			lm_param_set(p, &q[i], v = q[i].def);
-		}
+		if (v == 0 && q[i].min > 0 && q[i].def == 0)
+			continue; /* decided where it is used (threads: all cores) */
 		if (lm_param_check(&q[i], v, NULL, err, errlen))
 			return -EINVAL;
 	}
@@ -108,6 +120,7 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
 		return -EINVAL;
 	}
+	p->resolved = 1;
 	return 0;
 }
 

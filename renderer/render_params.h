@@ -101,6 +101,10 @@ struct lm_render_params {
 	int budget_auto;           /* set by lm_budget_auto where it picked the
 				    * columns for target_error: mrcs then measures
 				    * the scene and may change them (budget.h) */
+	int resolved;              /* set by lm_render_params_resolve: the defaults
+				    * are filled; a later resolve (lm_render's,
+				    * the daemon's job start) fills none again and
+				    * only binds the scene and checks */
 	double target_error;       /* mrcs, importance, lightslice: add passes until
 				    * the estimated relative RMS error (estimate.h)
 				    * is below this, or time_limit or passes end
@@ -227,10 +231,18 @@ typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
 const char *lm_method_name(enum lm_method m);
 int lm_method_parse(const char *s); /* -1 if unknown */
 
-/* Fills the defaults of a params struct (0 -> default) without touching
- * the rest; lm_render applies it too.  Returns 0, or -EINVAL with err
- * naming the out-of-range field first ("vpls: 3000000 out of range
- * (1..2000000)", params.h). */
+/* The one resolve, called once where a request is admitted (the CLI's
+ * argument step, the daemon's job parser; lm_render and
+ * lm_render_frames for a library caller that did not): fills the
+ * defaults of a params struct (0 -> default; lm_budget_auto's budget)
+ * without touching the rest, checks every value, and marks p->resolved.
+ * On parameters already resolved it fills nothing: it binds the scene
+ * (s: dmin 0 becomes the scene's) and checks again, which is what
+ * lm_render and the daemon's job start do with a resolved request; a
+ * value changed to 0 after the resolve is then refused, not defaulted.
+ * s may be NULL (no scene yet: dmin stays 0, the scene's).  Returns 0, or
+ * -EINVAL with err naming the out-of-range field first ("vpls: 3000000
+ * out of range (1..2000000)", params.h). */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
 			     char *err, size_t errlen);
 

@@ -95,7 +95,7 @@ void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_wor
  * from its own (the job ends failed, naming both), and an api node skips
  * it, so nodes of different builds fail with a clear error instead of
  * misreading each other's bytes.  Writes "lmwire/N/..." into buf. */
-#define LMD_FARM_WIRE_FORMAT 2
+#define LMD_FARM_WIRE_FORMAT 3
 void lmd_farm_wire(char *buf, size_t len);
 
 #define LMD_FARM_STREAM "lm:stream"

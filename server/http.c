@@ -293,10 +293,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	    !lmd_queue_scene_known(h->c.queue, spec.scene)) /* the farm: another node's upload */
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
-	/* The job shows what will run from its submission: lm_render's
-	 * defaults, and the scene's dmin once the scene has been loaded (the
-	 * job thread resolves the same way, so nothing changes at its start). */
-	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	/* The job shows what will run from its submission: the parser resolved
+	 * lm_render's defaults; the scene's dmin once the scene has been
+	 * loaded (the job thread binds the same, so nothing changes at its
+	 * start). */
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	const struct lm_render_params *rp = &spec.params;

@@ -188,15 +188,15 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 	return set_word(out, key, v, msg, msglen);
 }
 
-/* The renderer's own checks (pixel count, ...) on a copy: it fills
- * defaults, which the job keeps unresolved until the scene is known.
- * Its message names the field first ("rows: ..."). */
-static int check_resolved(const struct lm_jobspec *out, char *field, size_t fieldlen,
-			  char *err, size_t errlen)
+/* The one resolve of a daemon's job (render_params.h): the defaults
+ * filled and the renderer's own checks (pixel count, ...) made here, at
+ * admission; the job's start only binds the scene.  Its message names the
+ * field first ("rows: ..."). */
+static int resolve(struct lm_jobspec *out, char *field, size_t fieldlen, char *err,
+		   size_t errlen)
 {
-	struct lm_render_params r = out->params;
 	char rerr[256];
-	if (!lm_render_params_resolve(&r, NULL, rerr, sizeof(rerr)))
+	if (!lm_render_params_resolve(&out->params, NULL, rerr, sizeof(rerr)))
 		return 0;
 	const char *colon = strchr(rerr, ':');
 	char name[32] = "";
@@ -245,7 +245,7 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 	    (out->params.target_error > 0 || out->params.alternate))
 		out->params.method = LM_METHOD_MRCS;
 	if (!rc)
-		rc = check_resolved(out, field, fieldlen, err, errlen);
+		rc = resolve(out, field, fieldlen, err, errlen);
 	json_decref(root);
 	return rc;
 }

@@ -167,10 +167,13 @@ static void count_metrics(struct lmd_workers *w, struct lmd_job *j,
 	pthread_mutex_unlock(&w->mu);
 }
 
-/* What the job will run with on this daemon (the scene's defaults,
- * visibility "auto" decided), shown in its document from now on; the
- * render's own settings (shaders, threads, clock) added after.  0, or
- * -EINVAL with err set. */
+/* What the job will run with on this daemon, shown in its document from
+ * now on: its parameters were resolved at admission (job_parse.c, on
+ * whichever node took the request), so here the scene is bound (its
+ * dmin, the light check: lm_render_params_resolve fills nothing again)
+ * and visibility "auto" decided for these contexts; the render's own
+ * settings (shaders, threads, clock) added after.  0, or -EINVAL with err
+ * set. */
 static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm_scene *scene,
 		       double t_start, int frames, struct lm_render_params *p, char *err,
 		       size_t errlen)

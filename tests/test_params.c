@@ -212,3 +212,40 @@ LM_TEST(params_visibility_rule)
 			LM_CHECK(strstr(err, cases[i].err), "case %zu: err '%s'", i, err);
 	}
 }
+
+/* One resolve: the parser resolves a job at admission and marks it; a
+ * resolved request is not defaulted again by lm_render (a 0 put into it
+ * afterwards is refused, where an unresolved 0 is the default), and a
+ * second resolve changes nothing. */
+LM_TEST(params_resolved_once)
+{
+	struct lm_jobspec spec;
+	char field[64], err[512] = "";
+	const char *body = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"target_error\":0.05}";
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == 0, "%s", err);
+	LM_CHECK(spec.params.resolved && spec.params.width == 512 && spec.params.passes == 100000 &&
+			 spec.params.columns > 0 && spec.params.budget_auto,
+		 "parsed job not resolved: resolved %d width %d passes %d columns %d",
+		 spec.params.resolved, spec.params.width, spec.params.passes, spec.params.columns);
+	struct lm_render_params again = spec.params;
+	LM_CHECK(lm_render_params_resolve(&again, NULL, err, sizeof(err)) == 0 &&
+			 !memcmp(&again, &spec.params, sizeof(again)),
+		 "a second resolve changed the parameters (%s)", err);
+
+	struct lm_scene *s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_image *img = NULL;
+	struct lm_render_params p = spec.params;
+	p.visibility = LM_VIS_RAYTRACE;
+	p.width = 0; /* after the resolve: a value, not "the default" */
+	int rc = lm_render(s, NULL, &p, &img, NULL, NULL, NULL, err, sizeof(err));
+	LM_CHECK(rc == -EINVAL && strstr(err, "width: 0 out of range (1..8192)") && !img,
+		 "lm_render defaulted a resolved request: rc %d '%s'", rc, err);
+	/* a library caller's unresolved 0 is still the default */
+	struct lm_render_params u = { .method = LM_METHOD_MRCS, .seed = 1 };
+	LM_CHECK(lm_render_params_resolve(&u, s, err, sizeof(err)) == 0 && u.width == 512 &&
+			 u.resolved && u.dmin > 0,
+		 "unresolved: width %d resolved %d dmin %g (%s)", u.width, u.resolved, u.dmin, err);
+	lm_scene_free(s);
+}
