@@ -261,15 +261,12 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 				return 2;
 			}
 			json_object_set_new(job, "method", json_string(v));
-		} else if (!strcmp(a, "--split")) {
-			char *end;
-			long n = strtol(v, &end, 10);
-			if (*end || end == v || n < 1 || n > 64) {
-				fprintf(stderr, "lumatrix: --split: expected column parts 1..64, got '%s'\n",
-					v);
+		} else if (!strcmp(a, "--split")) { /* a job field of the table, not a render's */
+			if (lm_param_parse(lm_param_find("split"), v, a, &d, err, sizeof(err))) {
+				fprintf(stderr, "lumatrix: %s\n", err);
 				return 2;
 			}
-			json_object_set_new(job, "split", json_integer(n));
+			json_object_set_new(job, "split", json_integer((json_int_t)d));
 		} else if (!strcmp(a, "--visibility")) {
 			if (lm_visibility_parse(v) < 0) {
 				fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", v);

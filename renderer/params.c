@@ -7,6 +7,7 @@
  * size).  A side stops at 8192 (the pixel count has its own limit,
  * render_params.c). */
 #include "params.h"
+#include "split.h"
 #include "util.h"
 
 #include <errno.h>
@@ -77,6 +78,14 @@ static const struct lm_param table[] = {
 	  "animations: the last frame rendered (inclusive; -1: the last)" },
 	{ "exposure", LM_PARAM_REAL, -64, 64, 0, "the scene's", BOTH, LM_STORE_NONE, 0,
 	  "PNG exposure in stops" },
+	/* the farm's, fields of the job (job_parse.h), not of the render */
+	{ "split", LM_PARAM_INT, 1, LM_SPLIT_MAX, 1, NULL, LM_PARAM_JOB, LM_STORE_NONE, 0,
+	  "the farm: render the columns in this many parts on any workers (mrcs, importance, "
+	  "reference with raytrace and one pass; the same image)" },
+	{ "frames_per_task", LM_PARAM_INT, 1, 100000, 0, "the range in 8 tasks", LM_PARAM_JOB,
+	  LM_STORE_NONE, 0,
+	  "the farm: a frames job of a per-frame method goes to the workers as tasks of this many "
+	  "frames (the same images; a tensor job is one task)" },
 };
 
 const struct lm_param *lm_params(size_t *n)

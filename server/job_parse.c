@@ -5,7 +5,6 @@
 #include "oracle.h"
 #include "params.h"
 #include "render_json.h"
-#include "split.h"
 #include "util.h"
 
 #include <errno.h>
@@ -133,9 +132,9 @@ static int set_word(struct lm_jobspec *out, const char *key, json_t *v, char *ms
 	return 0;
 }
 
-/* One member of the body into out: a numeric field of the table,
- * split, frames_per_task, default_light, or a word field.  0, or -1 with the message in
- * msg. */
+/* One member of the body into out: a numeric field of the table (split
+ * and frames_per_task among them), default_light, or a word field.  0, or
+ * -1 with the message in msg. */
 static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *msg,
 		     size_t msglen)
 {
@@ -146,28 +145,12 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 			return -1;
 		if (!strcmp(key, "exposure"))
 			out->exposure = (float)num;
+		else if (!strcmp(key, "split"))
+			out->split = (int)num;
+		else if (!strcmp(key, "frames_per_task"))
+			out->frames_per_task = (int)num;
 		else
 			lm_param_set(&out->params, q, num);
-		return 0;
-	}
-	if (!strcmp(key, "split")) {
-		if (!json_is_integer(v) || json_integer_value(v) < 1 ||
-		    json_integer_value(v) > LM_SPLIT_MAX) {
-			snprintf(msg, msglen, "split: expected an integer 1..%d (column parts for the "
-				 "farm's workers)", LM_SPLIT_MAX);
-			return -1;
-		}
-		out->split = (int)json_integer_value(v);
-		return 0;
-	}
-	if (!strcmp(key, "frames_per_task")) {
-		if (!json_is_integer(v) || json_integer_value(v) < 1 ||
-		    json_integer_value(v) > 100000) {
-			snprintf(msg, msglen, "frames_per_task: expected an integer 1..100000 (frames "
-				 "in each of the farm's tasks of a frames job)");
-			return -1;
-		}
-		out->frames_per_task = (int)json_integer_value(v);
 		return 0;
 	}
 	if (!strcmp(key, "default_light")) {
@@ -299,18 +282,8 @@ json_t *lm_jobspec_describe(void)
 	json_object_set_new(json_object_get(c, "cube_size"), "visibility",
 			    json_string(lm_visibility_name(LM_VIS_SHADOWMAP)));
 	json_object_set_new(c, "dmin", describe_field("dmin", NULL));
-	json_object_set_new(c, "split",
-			    json_pack("{s:s, s:i, s:i, s:i, s:s}", "type", "int", "default", 1, "min", 1,
-				      "max", LM_SPLIT_MAX, "help",
-				      "the farm: render the columns in this many parts on any workers "
-				      "(mrcs, importance, reference with raytrace and one pass; the "
-				      "same image)"));
-	json_object_set_new(c, "frames_per_task",
-			    json_pack("{s:s, s:n, s:i, s:i, s:s, s:s}", "type", "int", "default", "min", 1,
-				      "max", 100000, "default_text", "the range in 8 tasks", "help",
-				      "the farm: a frames job of a per-frame method goes to the "
-				      "workers as tasks of this many frames (the same images; a "
-				      "tensor job is one task)"));
+	json_object_set_new(c, "split", describe_field("split", json_integer((json_int_t)job_param("split")->def)));
+	json_object_set_new(c, "frames_per_task", describe_field("frames_per_task", NULL));
 	json_object_set_new(c, "exposure", describe_field("exposure", NULL));
 	json_decref(d);
 	d = NULL;

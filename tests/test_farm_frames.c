@@ -334,7 +334,7 @@ LM_TEST(farm_frames_per_task_field)
 					  sizeof(err)) == -EINVAL,
 			 "frames_per_task %s accepted", bad[i]);
 		LM_CHECK(!strcmp(field, "frames_per_task") &&
-				 strstr(err, "frames_per_task: expected an integer 1..100000"),
+				 strstr(err, "frames_per_task: ") && strstr(err, "1..100000"),
 			 "frames_per_task %s: field '%s', error '%s'", bad[i], field, err);
 	}
 	snprintf(body, sizeof(body), "{\"scene\":\"anim\",\"frame_end\":9,\"frames_per_task\":3}");

@@ -141,7 +141,7 @@ LM_TEST(params_split_field)
 		LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 					  sizeof(err)) == -EINVAL,
 			 "split %s accepted", bad[i]);
-		LM_CHECK(!strcmp(field, "split") && strstr(err, "split: expected an integer 1..64"),
+		LM_CHECK(!strcmp(field, "split") && strstr(err, "split: ") && strstr(err, "1..64"),
 			 "split %s: field '%s', '%s'", bad[i], field, err);
 	}
 	const char *ok = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"split\":4}";
