@@ -260,11 +260,12 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	*nframes = 0;
 	if (!spec->frames && p->method != LM_METHOD_TENSOR)
 		return 0;
-	if (p->visibility == LM_VIS_SHADOWMAP) {
-		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
-				  "visibility: shadowmap is not available for a frames job "
-				  "(frame_start/frame_end or method tensor): each frame is a posed "
-				  "scene with its own oracle; use raytrace or auto");
+	/* the renderer's rule on a copy, auto left to the job's start */
+	struct lm_render_params vis = *p;
+	struct lm_visibility_host vh = { .has_gl = 1, .frames_rays = 1, .auto_later = 1 };
+	char why[160], err[512];
+	if (lm_render_visibility(&vis, 1, &vh, why, sizeof(why), err, sizeof(err))) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility", "%s", err);
 		return 1;
 	}
 	int n = lmd_scenes_frames(h->c.scenes, spec->scene);
@@ -305,10 +306,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	    !lmd_queue_scene_known(h->c.queue, spec.scene)) /* the farm: another node's upload */
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
-	/* The job shows what will run from its submission: lm_render's
-	 * defaults, and the scene's dmin once the scene has been loaded (the
-	 * job thread resolves the same way, so nothing changes at its start). */
-	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	/* The job shows what will run from its submission: the parser resolved
+	 * lm_render's defaults; the scene's dmin once the scene has been
+	 * loaded (the job thread binds the same, so nothing changes at its
+	 * start). */
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	const struct lm_render_params *rp = &spec.params;
