@@ -9,9 +9,10 @@
  * of LM_SCENE_DIR; lm_scene_open looks names up in the folder it is given.
  *
  * Rules fixed here:
- *  - default camera (no camera in the file): on the +Z side of the bounds,
- *    looking down -Z at their centre, up +Y, yfov 45 degrees, at the
- *    distance where the bounding sphere fits the vertical field of view;
+ *  - default camera (no camera in the file): lm_scene_default_camera, the
+ *    view a model viewer opens on: from above and to the front right
+ *    (+X +Y +Z of the bounds' centre), up +Y, yfov 45 degrees, as close
+ *    as the bounds' eight corners allow with a margin;
  *  - default clamping distance: the scene's dmin when > 0, else 1/100 of
  *    the bounds' diagonal;
  *  - base colour: material factor times the nearest texel (wrap: repeat) of
@@ -114,22 +115,56 @@ int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
 	}
 
 	if (!s->has_camera) {
-		float c[3], r = 0.5f * lm_scene_diagonal(s);
-		for (int i = 0; i < 3; i++)
-			c[i] = 0.5f * (lo[i] + hi[i]);
-		if (r <= 0)
-			r = 1;
-		struct lm_camera *cam = &s->camera;
-		cam->yfov = (float)(M_PI / 4);
-		float d = r / sinf(0.5f * cam->yfov);
-		cam->eye[0] = c[0];
-		cam->eye[1] = c[1];
-		cam->eye[2] = c[2] + d;
-		cam->forward[0] = 0, cam->forward[1] = 0, cam->forward[2] = -1;
-		cam->up[0] = 0, cam->up[1] = 1, cam->up[2] = 0;
+		lm_scene_default_camera(s, &s->camera);
 		s->has_camera = 1;
+		s->camera_default = 1;
 	}
 	return 0;
+}
+
+/* The default view's direction from the bounds' centre towards the eye:
+ * azimuth 35 degrees from +Z towards +X (the front stays the larger
+ * face), elevation 30 degrees; and the part of the half field of view the
+ * bounds may fill (0.85: a margin of about 15 % on each side). */
+#define LM_VIEW_AZIMUTH 35.0
+#define LM_VIEW_ELEVATION 30.0
+#define LM_VIEW_FILL 0.85
+
+void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *cam)
+{
+	const double az = LM_VIEW_AZIMUTH * M_PI / 180, el = LM_VIEW_ELEVATION * M_PI / 180;
+	float c[3], back[3] = { (float)(sin(az) * cos(el)), (float)sin(el),
+				(float)(cos(az) * cos(el)) };
+	float fwd[3], right[3], up[3], y[3] = { 0, 1, 0 };
+	for (int i = 0; i < 3; i++) {
+		c[i] = 0.5f * (s->bounds_min[i] + s->bounds_max[i]);
+		fwd[i] = -back[i];
+	}
+	lm_cross(fwd, y, right);
+	lm_normalize(right);
+	lm_cross(right, fwd, up);
+	cam->yfov = (float)(M_PI / 4);
+	/* Each corner p, relative to the centre, at depth D + z in front of
+	 * an eye D back from it, stays within the filled half-angle t
+	 * horizontally and vertically (an aspect of 1: wider images keep
+	 * more margin at the sides): |x|, |y| <= t (D + z), so
+	 * D >= max(|x|, |y|) / t - z. */
+	double t = tan(0.5 * cam->yfov) * LM_VIEW_FILL, d = 0, r = 0.5 * lm_scene_diagonal(s);
+	for (int k = 0; k < 8; k++) {
+		float p[3];
+		for (int i = 0; i < 3; i++)
+			p[i] = ((k >> i) & 1 ? s->bounds_max[i] : s->bounds_min[i]) - c[i];
+		double x = fabs(lm_dot(p, right)), yy = fabs(lm_dot(p, up)), z = lm_dot(p, fwd);
+		d = fmax(d, fmax(x, yy) / t - z);
+	}
+	if (!(d > 0) || !isfinite(d)) /* an empty or degenerate box: a unit distance */
+		d = r > 0 ? 2 * r : 1;
+	d = fmax(d, 1.05 * r); /* the eye outside the bounding sphere, so nothing is behind it */
+	for (int i = 0; i < 3; i++) {
+		cam->eye[i] = c[i] + (float)d * back[i];
+		cam->forward[i] = fwd[i];
+		cam->up[i] = up[i];
+	}
 }
 
 float lm_scene_diagonal(const struct lm_scene *s)

@@ -79,6 +79,7 @@ struct lm_scene {
 	struct lm_light *lights; size_t nlights;
 	uint32_t *emissive_tris; size_t nemissive; /* triangles whose material emits */
 	struct lm_camera camera; int has_camera;
+	int camera_default; /* the file had no camera: camera is lm_scene_default_camera's */
 	struct lm_sky sky;
 	float exposure;   /* stops */
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
@@ -113,6 +114,15 @@ void lm_scene_list_free(char **names);
  * Called by the loader; exposed for generators and tests building scenes
  * by hand.  Returns 0 or -EINVAL with err set (no triangles, NaN). */
 int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen);
+
+/* The view of a scene without a camera, as a model viewer opens on one: a
+ * three-quarter view from above (from the front right, +X +Y +Z of the
+ * bounds' centre, looking at it, up +Y, yfov 45 degrees), as close as
+ * fits the bounds' corners in a square image with a margin.  Needs the
+ * bounds (lm_scene_finish).  lm_scene_finish gives it to a scene with no
+ * camera, so every method, the CLI and the daemon render that view, and
+ * lm_scene_default_sky's sun follows it. */
+void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *out);
 
 /* Scene diagonal length. */
 float lm_scene_diagonal(const struct lm_scene *s);

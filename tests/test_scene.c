@@ -306,8 +306,12 @@ LM_TEST(scene_hierarchy)
 		found += near3(q, 11, 0, 0, 1e-5f);
 	}
 	LM_CHECK(found == 1, "vertex (1,0,0) under the matrix node is not at (11,0,0)");
-	LM_CHECK(s->has_camera && near3(s->camera.forward, 0, 0, -1, 1e-6f), "default camera forward");
-	LM_CHECK(s->camera.eye[2] > s->bounds_max[2], "default camera not on the +z side");
+	/* the default view (lm_scene_default_camera): from above, front right */
+	LM_CHECK(s->has_camera && s->camera_default && s->camera.forward[0] < 0 &&
+		 s->camera.forward[1] < 0 && s->camera.forward[2] < 0, "default camera forward %g %g %g",
+		 s->camera.forward[0], s->camera.forward[1], s->camera.forward[2]);
+	LM_CHECK(s->camera.eye[2] > s->bounds_max[2] && s->camera.eye[1] > s->bounds_max[1],
+		 "default camera not above and on the +z side");
 	lm_scene_free(s);
 }
 
@@ -746,11 +750,17 @@ LM_TEST(scene_finish_by_hand)
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0, "finish: %s", err);
 	float n[3];
 	LM_CHECK(near(lm_scene_tri_geometry(s, 0, n), 2, 1e-6f) && near3(n, 0, 0, 1, 1e-6f), "area/normal");
-	/* default camera: bounding sphere (radius sqrt(2)) inside 45 degrees */
-	float r = 0.5f * lm_scene_diagonal(s);
+	/* default camera (lm_scene_default_camera): 45 degrees, looking at the
+	 * bounds' centre (1, 1, 0) from outside the bounding sphere (radius
+	 * sqrt(2)), above and in front */
+	float r = 0.5f * lm_scene_diagonal(s), to_c[3], ctr[3] = { 1, 1, 0 };
+	for (int k = 0; k < 3; k++)
+		to_c[k] = ctr[k] - s->camera.eye[k];
+	float dist = sqrtf(lm_dot(to_c, to_c));
 	LM_CHECK(near(r, sqrtf(2), 1e-5f) && near(s->camera.yfov, (float)M_PI / 4, 1e-6f), "r %g", r);
-	LM_CHECK(near3(s->camera.eye, 1, 1, r / sinf((float)M_PI / 8), 1e-4f), "eye %g %g %g",
-		 s->camera.eye[0], s->camera.eye[1], s->camera.eye[2]);
+	LM_CHECK(dist > r && lm_dot(to_c, s->camera.forward) > 0.9999f * dist &&
+		 s->camera.eye[1] > 1 && s->camera.eye[2] > 0, "eye %g %g %g", s->camera.eye[0],
+		 s->camera.eye[1], s->camera.eye[2]);
 	LM_CHECK(s->nemissive == 0, "emissive");
 	s->materials[0].emissive[1] = 1;
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0 && s->nemissive == 1 && s->emissive_tris[0] == 0,
