@@ -149,7 +149,7 @@ static long long combine(struct lmd_redis *r, struct lmd_farm_split *s, double *
 {
 	static const char lua[] =
 		"local st = redis.call('HGET', KEYS[1], 'state') "
-		"if st == 'done' or st == 'failed' or st == 'cancelled' then return 0 end "
+		"if not st or st == 'done' or st == 'failed' or st == 'cancelled' then return 0 end "
 		"redis.call('SET', KEYS[2], ARGV[1]) return redis.call('HINCRBY', KEYS[1], 'version', 1)";
 	double *acc = NULL, wsum = 0;
 	int32_t wh[2] = { 0, 0 };
@@ -218,8 +218,21 @@ void lmd_farm_split_estimate(struct lmd_redis *r, struct lmd_farm_split *s,
 	memcpy(buf, wh, 8);
 	memcpy(buf + 8, img->rgb, n);
 	double done = fraction * (double)(s->c1 - s->c0);
-	reply_free(lmd_redis_cmd(r, "SET lm:job:%s:est:%d %b", s->id, s->part, buf, 8 + n));
-	reply_free(lmd_redis_cmd(r, "HSET lm:job:%s est:%d %.3f", s->id, s->part, done));
+	/* not once the job ended (its split keys are deleted then): a late
+	 * part's estimate would stay, without a TTL */
+	static const char lua[] =
+		"local st = redis.call('HGET', KEYS[1], 'state') "
+		"if not st or st == 'done' or st == 'failed' or st == 'cancelled' then return 0 end "
+		"redis.call('SET', KEYS[2], ARGV[1]) "
+		"redis.call('HSET', KEYS[1], 'est:' .. ARGV[2], ARGV[3]) return 1";
+	char key[96], est[96], ks[16], ds[32];
+	snprintf(key, sizeof(key), "lm:job:%s", s->id);
+	snprintf(est, sizeof(est), "lm:job:%s:est:%d", s->id, s->part);
+	snprintf(ks, sizeof(ks), "%d", s->part);
+	snprintf(ds, sizeof(ds), "%.3f", done);
+	const char *argv[] = { "EVAL", lua, "2", key, est, buf, ks, ds };
+	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(est), 8 + n, strlen(ks), strlen(ds) };
+	reply_free(lmd_redis_cmdv(r, 8, argv, lens));
 	free(buf);
 	double all = 0;
 	if (combine(r, s, &all) > 0) {

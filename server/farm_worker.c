@@ -14,8 +14,10 @@
  * takes it over after claim_after seconds of silence (the take thread
  * re-claims its own entry every claim_after / 3).  A job whose stored
  * state is already final is acknowledged and not rendered; the final
- * write is one script that stores only if no other worker stored first,
- * so a job ends done once even if a slow worker was presumed dead.
+ * write is one script that stores only if no other worker stored first
+ * and the job's keys are still there, so a job ends done once even if a
+ * slow worker was presumed dead; such a worker's images and progress
+ * are refused alike, so it never makes an expired job's keys again.
  */
 #include "farm.h"
 #include "farm_frames.h"
@@ -73,7 +75,7 @@ static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char
 	static const char lua[] = /* stored even at maxmemory: a few bytes */
 		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
-		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
 		"redis.call('EXPIRE', KEYS[1], ARGV[3]) return 1";
 	char ttl[32];
@@ -97,7 +99,7 @@ static void fail_refused(struct lmd_farm_worker *w, const char *entry, const cha
 	static const char lua[] =
 		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
-		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('DEL', KEYS[1] .. ':f32') "
 		"redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[1]) "
 		"redis.call('EXPIRE', KEYS[1], ARGV[2]) return 1";
@@ -188,8 +190,15 @@ static void ack(struct lmd_farm_worker *w, const char *entry)
 static unsigned long long store_image(struct lmd_farm_worker *w, const char *id,
 				      const struct lm_image *img, unsigned long long version)
 {
+	/* a worker presumed dead that goes on after another ended the job (or
+	 * after its keys expired) writes nothing: no stale image, and no key
+	 * made again without a TTL */
 	static const char lua[] =
-		"redis.call('SET', KEYS[2], ARGV[1]) return redis.call('HINCRBY', KEYS[1], 'version', 1)";
+		"local s = redis.call('HGET', KEYS[1], 'state') "
+		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"redis.call('SET', KEYS[2], ARGV[1]) "
+		"if ARGV[2] == '0' then return redis.call('HINCRBY', KEYS[1], 'version', 1) end "
+		"redis.call('HSET', KEYS[1], 'version', ARGV[2]) return tonumber(ARGV[2])";
 	size_t n = (size_t)img->width * img->height * 3 * sizeof(float);
 	char *buf = malloc(8 + n);
 	if (!buf)
@@ -197,22 +206,35 @@ static unsigned long long store_image(struct lmd_farm_worker *w, const char *id,
 	int32_t wh[2] = { img->width, img->height };
 	memcpy(buf, wh, 8);
 	memcpy(buf + 8, img->rgb, n);
-	if (version) {
-		reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:f32 %b", id, buf, 8 + n));
-		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s version %llu", id, version));
-	} else {
-		char key[96], f32[96];
-		snprintf(key, sizeof(key), "lm:job:%s", id);
-		snprintf(f32, sizeof(f32), "lm:job:%s:f32", id);
-		const char *argv[] = { "EVAL", lua, "2", key, f32, buf };
-		size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(f32), 8 + n };
-		redisReply *r = lmd_redis_cmdv(&w->r, 6, argv, lens);
-		if (r && r->type == REDIS_REPLY_INTEGER)
-			version = (unsigned long long)r->integer;
-		reply_free(r);
-	}
+	char key[96], f32[96], vs[32];
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	snprintf(f32, sizeof(f32), "lm:job:%s:f32", id);
+	snprintf(vs, sizeof(vs), "%llu", version);
+	const char *argv[] = { "EVAL", lua, "2", key, f32, buf, vs };
+	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(f32), 8 + n, strlen(vs) };
+	redisReply *r = lmd_redis_cmdv(&w->r, 7, argv, lens);
+	version = r && r->type == REDIS_REPLY_INTEGER && r->integer > 0
+			  ? (unsigned long long)r->integer : 0;
+	reply_free(r);
 	free(buf);
 	return version;
+}
+
+/* HSET lm:job:ID field value ... only while the job's hash is there (a
+ * late worker's progress must not make an expired job's hash again,
+ * without a TTL).  args: field, value pairs (n strings). */
+static void hset_live(struct lmd_farm_worker *w, const char *id, int n, const char **args)
+{
+	static const char lua[] =
+		"if redis.call('EXISTS', KEYS[1]) == 0 then return 0 end "
+		"return redis.call('HSET', KEYS[1], unpack(ARGV))";
+	char key[96];
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	const char *argv[12] = { "EVAL", lua, "1", key };
+	size_t lens[12] = { 4, strlen(lua), 1, strlen(key) };
+	for (int i = 0; i < n && i < 8; i++)
+		argv[4 + i] = args[i], lens[4 + i] = strlen(args[i]);
+	reply_free(lmd_redis_cmdv(&w->r, 4 + (n < 8 ? n : 8), argv, lens));
 }
 
 /* Stores a job's end (its final image, then its state in one script
@@ -245,7 +267,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	static const char lua[] = /* the image is stored: its end is, even at maxmemory */
 		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
-		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2], "
 		"  'stats', ARGV[3], 'version', ARGV[4], 'progress', ARGV[5]) "
 		"if ARGV[1] == 'done' then redis.call('HINCRBY', KEYS[1], 'renders', 1) end "
@@ -269,7 +291,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	publish(w, id);
 	ack(w, entry);
 	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
-	if (s == LMD_DONE)
+	if (s == LMD_DONE && stored) /* a worker presumed dead that finished late stored nothing */
 		count_done(w);
 	lmd_log(LMD_LOG_INFO, "farm job ended", "job=%s state=%s stored=%d", id,
 		lmd_job_state_name(s), stored);
@@ -427,8 +449,10 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		/* a part's last estimate comes just before its end: kept */
 		int keep = !fin || (part && !split->reduced && snap.state == LMD_DONE);
 		if (f && !exposure_sent && !isnan(f->exposure)) { /* before the image: see queue_redis.c */
-			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s exposure %.9g", id,
-						 (double)f->exposure));
+			char ex[32];
+			snprintf(ex, sizeof(ex), "%.9g", (double)f->exposure);
+			const char *kv[] = { "exposure", ex };
+			hset_live(w, id, 2, kv);
 			exposure_sent = 1;
 		}
 		if (f && f->version > last_v && keep) {
@@ -446,8 +470,10 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		if (fin)
 			break;
 		if (changed && !sub) {
-			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s stage %s progress %.6f", id,
-						 stage, progress));
+			char ps[32];
+			snprintf(ps, sizeof(ps), "%.6f", progress);
+			const char *kv[] = { "stage", stage, "progress", ps };
+			hset_live(w, id, 4, kv);
 			publish(w, id);
 		}
 		if (lm_now() - last_claim > claim / 3) {

@@ -792,3 +792,59 @@ LM_TEST(farm_redis_retention)
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
 }
+
+/* A worker SIGSTOPped mid-job (issue 31's fault run): the other takes
+ * the job over and ends it; the job's keys expire (--retention 2); then
+ * the stopped worker goes on, ends its render and stores nothing (its
+ * progress, images and end refused: the job ended, its keys gone), so
+ * Redis is back to the empty farm's keys.  Before, its image SET made
+ * lm:job:ID:f32 again without a TTL, and its progress the hash. */
+LM_TEST(farm_redis_late_worker_leaves_nothing)
+{
+	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
+	char id[64], state[32], who[300], log[64];
+	const char *ret[] = { "--retention", "2", NULL };
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", ret) == 0, "api node");
+	LM_CHECK(farm_node_start_args(&w[0], &redis, "lumatrixd", "worker", "w0", ret) == 0, "w0");
+	LM_CHECK(farm_node_start_args(&w[1], &redis, "lumatrixd", "worker", "w1", ret) == 0, "w1");
+	long long keys0 = admin_int(redis.port, "DBSIZE", "");
+	LM_CHECK(post(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+				"\"vpls\":2000,\"rows\":40,\"columns\":80,\"passes\":12,\"seed\":9,"
+				"\"visibility\":\"raytrace\"}",
+		      id, sizeof(id)) == 202,
+		 "POST");
+	char v[32] = "";
+	for (double t0 = now_s(); now_s() - t0 < 60 && atoi(v) < 1; usleep(10000))
+		hget(redis.port, id, "version", v, sizeof(v));
+	LM_CHECK(atoi(v) >= 1, "the job stored no image");
+	hget(redis.port, id, "worker", who, sizeof(who));
+	const char *colon = strrchr(who, ':');
+	int k = colon && atoi(colon + 1) == w[0].pid ? 0 : colon && atoi(colon + 1) == w[1].pid ? 1 : -1;
+	LM_CHECK(k >= 0, "the job's worker '%s' is neither node", who);
+	kill(w[k].pid, SIGSTOP);
+	fr_wait(api.port, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the job taken over: %s", state);
+	for (double t0 = now_s(); now_s() - t0 < 30; usleep(50000))
+		if (admin_int(redis.port, "EXISTS lm:job:%s", id) == 0)
+			break;
+	LM_CHECK(admin_int(redis.port, "EXISTS lm:job:%s", id) == 0, "the job's hash never expired");
+	kill(w[k].pid, SIGCONT);
+	snprintf(log, sizeof(log), "w%d.log", k);
+	char line[160];
+	snprintf(line, sizeof(line), "msg=\"farm job ended\" job=%s ", id);
+	int ended = 0;
+	for (double t0 = now_s(); !ended && now_s() - t0 < 120; usleep(100000))
+		ended = file_has(log, line);
+	LM_CHECK(ended, "the stopped worker never ended its render");
+	LM_CHECK(file_has(log, "state=done stored=0"), "the late worker stored the job's end again "
+		 "after its keys expired (%s)", log);
+	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
+		 "after the late worker: %lld keys (the empty farm's %lld); the job's f32 TTL %lld, "
+		 "hash TTL %lld", admin_int(redis.port, "DBSIZE", ""), keys0,
+		 admin_int(redis.port, "TTL lm:job:%s:f32", id), admin_int(redis.port, "TTL lm:job:%s", id));
+	farm_proc_kill(&w[0], SIGTERM);
+	farm_proc_kill(&w[1], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
