@@ -24,6 +24,7 @@
  * Owns: the MHD daemon and per-request state (struct req).  The stream
  * and SSE feed are http_stream.c's, the /metrics text metrics.c's.
  */
+#include "admission.h"
 #include "http.h"
 #include "http_access.h"
 #include "http_gate.h"
@@ -329,6 +330,20 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				  need >= 1e9 ? need / 1e9 : need / 1e6, need >= 1e9 ? "GB" : "MB",
 				  rp->width, rp->height, rp->vpls,
 				  budget >= 1e9 ? budget / 1e9 : budget / 1e6, budget >= 1e9 ? "GB" : "MB");
+	}
+	/* Admission: what it would take while it runs, part by part, against
+	 * the job memory budget (admission.h) */
+	struct lmd_job_cost cost;
+	lmd_job_cost(rp, nframes, &cost);
+	if (h->c.job_budget && cost.total > (double)h->c.job_budget) {
+		char est[400];
+		lmd_job_cost_text(&cost, est, sizeof(est));
+		return send_error(conn, 507, NULL,
+				  "this job (%dx%d pixels, %zu VPLs, %zu reduced rows%s) would need %s, "
+				  "over the job memory budget of %.3g GB (--job-memory-budget, by "
+				  "default --memory-budget); render fewer pixels, VPLs or rows",
+				  rp->width, rp->height, rp->vpls, lm_render_reduced_rows(rp),
+				  nframes ? ", frames" : "", est, (double)h->c.job_budget / 1e9);
 	}
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)

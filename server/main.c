@@ -261,6 +261,8 @@ static int start_http(struct daemon *d)
 	int own = d->o.redis && !d->o.role_api;
 	struct lmd_http_config hc = { .host = d->o.host, .port = d->o.port,
 				      .max_upload = d->o.max_upload, .index_html = d->index_html,
+				      .job_budget = d->o.job_memory_budget ? d->o.job_memory_budget
+									    : d->o.memory_budget,
 				      .index_len = d->index_len, .web_dir = web_dir(d),
 				      .jobs = own ? d->wjobs : d->jobs,
 				      .queue = own ? &d->wqueue : &d->queue,

@@ -30,6 +30,9 @@ void lmd_options_usage(FILE *f)
 		"  --retention SECONDS    how long finished jobs stay listed (default 3600)\n"
 		"  --result-budget B      bytes of job images kept (oldest finished dropped first); a job\n"
 		"                         needing more while it runs is refused 507 (default: 1/4 of RAM)\n"
+		"  --job-memory-budget B  a job whose estimated memory (G-buffer, oracle, reduced matrix,\n"
+		"                         clustering, result) is over this is refused 507 (default:\n"
+		"                         --memory-budget)\n"
 		"  --max-upload B         largest .glb upload (default 64M)\n"
 		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
 		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
@@ -150,6 +153,8 @@ static const struct opt opts[] = {
 	{ "--result-budget", K_BYTES, F(result_budget), 1, 0, 0,
 	  "expected bytes (k, M, G suffix)", NULL },
 	{ "--memory-budget", K_BYTES, F(memory_budget), 0, 0, 0,
+	  "expected bytes (k, M, G suffix)", NULL },
+	{ "--job-memory-budget", K_BYTES, F(job_memory_budget), 1, 0, 0,
 	  "expected bytes (k, M, G suffix)", NULL },
 	{ "--max-upload", K_BYTES, F(max_upload), 0, 0, 0, "expected bytes (k, M, G suffix)", NULL },
 	{ "--http-threads", K_INT, F(http_threads), 1, 256, 0, "expected 1..256", NULL },

@@ -192,7 +192,8 @@ LM_TEST(daemon_result_budget)
 	struct daemon d;
 	struct resp r;
 	char ids[16][64], json[256], path[192], state[32];
-	LM_CHECK(daemon_start(&d, "--result-budget", "1100k", "--memory-budget", "12k", NULL) == 0,
+	LM_CHECK(daemon_start(&d, "--result-budget", "1100k", "--memory-budget", "12k",
+			      "--job-memory-budget", "1G", NULL) == 0,
 		 "daemon did not start (see %s)", d.log);
 	const char *big = "{\"scene\":\"cornell\",\"method\":\"importance\",\"columns\":10,\"vpls\":100,"
 			  "\"width\":4096,\"height\":4096,\"visibility\":\"raytrace\"}";
@@ -425,4 +426,46 @@ LM_TEST(daemon_trusted_proxy_clients)
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 	LM_NOTE("%d watchers served by client as named by the trusted proxy; forged headers from "
 		"an untrusted peer counted as the peer", nf);
+}
+
+/* Admission (admission.h): a job is costed before it runs, part by part,
+ * against the job memory budget (by default --memory-budget, 2 GB): the
+ * two jobs of issue 31 (vpls 2,000,000 with rows 100 reached 5.5 GB; a
+ * 4096^2 job 3.8 GB in oracle_setup) get 507 with the estimate, a
+ * 1024^2 job is admitted, and --job-memory-budget moves the line. */
+LM_TEST(daemon_admission_memory)
+{
+	struct daemon d;
+	struct resp r;
+	char id[64], path[160];
+	static const struct { const char *json, *want; } over[] = {
+		{ "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"vpls\":2000000,\"rows\":100,"
+		  "\"width\":256,\"height\":256}", "reduced matrix 3.94 GB" },
+		{ "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":4096,\"height\":4096}",
+		  "G-buffer 1.61 GB" },
+	};
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	for (int i = 0; i < 2; i++) {
+		LM_CHECK(http(d.port, "POST", "/v1/jobs", over[i].json, strlen(over[i].json), NULL, 10,
+			      &r) == 0, "no answer");
+		LM_CHECK(r.status == 507 && strstr(r.body, over[i].want) &&
+				 strstr(r.body, "over the job memory budget of 2.15 GB") &&
+				 strstr(r.body, "--memory-budget"),
+			 "%s: %d %s", over[i].json, r.status, r.body);
+		LM_NOTE("%s: %d %s", over[i].json, r.status, r.body);
+		resp_free(&r);
+	}
+	const char *ok = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":1024,\"height\":1024,"
+			 "\"vpls\":2000,\"rows\":50,\"columns\":100}";
+	LM_CHECK(post_job(&d, ok, id, sizeof(id)) == 202, "a 1024^2 job was not admitted");
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+	LM_CHECK(daemon_start(&d, "--job-memory-budget", "200M", NULL) == 0, "daemon did not start");
+	LM_CHECK(http(d.port, "POST", "/v1/jobs", ok, strlen(ok), NULL, 10, &r) == 0 &&
+			 r.status == 507 && strstr(r.body, "over the job memory budget of 0.21 GB"),
+		 "the 1024^2 job under --job-memory-budget 200M: %d %s", r.status, r.body);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }

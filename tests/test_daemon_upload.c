@@ -13,7 +13,7 @@ LM_TEST(daemon_scenes_upload_evict)
 	LM_CHECK(glb, "no cornell.glb in the build");
 	/* an 8 KiB budget: room for the stored upload (5 KB), so every scene
 	 * is evicted as soon as no job uses it */
-	LM_CHECK(daemon_start(&d, "--memory-budget", "8k", NULL) == 0, "daemon did not start (see %s)",
+	LM_CHECK(daemon_start(&d, "--memory-budget", "8k", "--job-memory-budget", "1G", NULL) == 0, "daemon did not start (see %s)",
 		 d.log);
 	LM_CHECK(http(d.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
 			 r.status == 201, "upload: %d %s", r.status, r.body);
