@@ -214,6 +214,13 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		return send_error(conn, rc == -EINVAL ? MHD_HTTP_UNPROCESSABLE_CONTENT
 						      : MHD_HTTP_INTERNAL_SERVER_ERROR,
 				  "body", "%s", err);
+	if (lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len)) {
+		/* the farm could not store it for its workers: refused, not half kept */
+		lmd_scenes_delete(h->c.scenes, id);
+		lmd_queue_refusal(h->c.queue, err, sizeof(err));
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s",
+				  err[0] ? err : "the farm could not store the upload; retry later");
+	}
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
@@ -223,7 +230,6 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
 	}
-	lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len);
 	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
 	return ret;
 }
@@ -255,11 +261,12 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	*nframes = 0;
 	if (!spec->frames && p->method != LM_METHOD_TENSOR)
 		return 0;
-	if (p->visibility == LM_VIS_SHADOWMAP) {
-		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
-				  "visibility: shadowmap is not available for a frames job "
-				  "(frame_start/frame_end or method tensor): each frame is a posed "
-				  "scene with its own oracle; use raytrace or auto");
+	/* the renderer's rule on a copy, auto left to the job's start */
+	struct lm_render_params vis = *p;
+	struct lm_visibility_host vh = { .has_gl = 1, .frames_rays = 1, .auto_later = 1 };
+	char why[160], err[512];
+	if (lm_render_visibility(&vis, 1, &vh, why, sizeof(why), err, sizeof(err))) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility", "%s", err);
 		return 1;
 	}
 	int n = lmd_scenes_frames(h->c.scenes, spec->scene);
@@ -300,10 +307,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	    !lmd_queue_scene_known(h->c.queue, spec.scene)) /* the farm: another node's upload */
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
-	/* The job shows what will run from its submission: lm_render's
-	 * defaults, and the scene's dmin once the scene has been loaded (the
-	 * job thread resolves the same way, so nothing changes at its start). */
-	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	/* The job shows what will run from its submission: the parser resolved
+	 * lm_render's defaults; the scene's dmin once the scene has been
+	 * loaded (the job thread binds the same, so nothing changes at its
+	 * start). */
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	const struct lm_render_params *rp = &spec.params;
@@ -358,7 +365,11 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 					  lmd_queue_length(h->c.queue));
 		if (rc == -ESHUTDOWN)
 			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
-		/* only the farm's backend fails otherwise */
+		/* only the farm's backend fails otherwise: Redis full, refusing, or away */
+		char why[600];
+		lmd_queue_refusal(h->c.queue, why, sizeof(why));
+		if (why[0])
+			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s", why);
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
 				  "Redis is unreachable (the farm's job queue, %s); retry later",
 				  lmd_queue_name(h->c.queue));
