@@ -46,6 +46,10 @@ static void params_fill(struct lm_render_params *p)
 	size_t nq;
 	const struct lm_param *q = lm_params(&nq);
 	lm_budget_auto(p); /* rows and columns for a target error, if not given */
+	/* a target error alone would add passes until it is met, up to 100000
+	 * (1e-9 never is): it gets a time limit too (params.c's time_limit) */
+	if (p->target_error > 0 && !p->passes && !(p->time_limit > 0))
+		p->time_limit = LM_TARGET_ERROR_TIME_LIMIT;
 	if (!p->passes)
 		/* a time limit or a target error alone: until it */
 		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;

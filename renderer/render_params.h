@@ -61,6 +61,10 @@ struct lm_device_lease {
 	void *ud;
 };
 
+/* Seconds: the time limit a target_error given without passes or
+ * time_limit gets (a target it never meets would add passes up to 100000). */
+#define LM_TARGET_ERROR_TIME_LIMIT 600.0
+
 /* The numeric fields' defaults and ranges are params.h's table (the CLI
  * and the daemon read it too); the defaults noted here are its. */
 struct lm_render_params {

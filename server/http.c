@@ -352,6 +352,11 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				  rp->width, rp->height, rp->vpls, lm_render_reduced_rows(rp),
 				  nframes ? ", frames" : "", est, (double)h->c.job_budget / 1e9);
 	}
+	/* --max-job-seconds: the passes stop by then (the render's time_limit);
+	 * a stage that runs on is cancelled by the daemon's watchdog */
+	if (h->c.max_job_seconds > 0 &&
+	    (!(spec.params.time_limit > 0) || spec.params.time_limit > h->c.max_job_seconds))
+		spec.params.time_limit = h->c.max_job_seconds;
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");

@@ -33,6 +33,7 @@ struct lmd_http_config {
 	size_t max_body;          /* job request bodies (0: 64 KiB) */
 	size_t max_upload;        /* .glb uploads (0: 64 MiB) */
 	size_t job_budget;        /* a job's estimated memory (admission.h) above this: 507 (0: none) */
+	double max_job_seconds;   /* a job's time_limit is at most this (0: none) */
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
 	int threads;              /* MHD pool threads (0: 4) */
 	size_t max_connections;   /* held by the gate, and requests served, each (0: 4096) */

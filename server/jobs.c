@@ -454,6 +454,30 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 	notify_table(t);
 }
 
+int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds)
+{
+	double now = lm_now();
+	int n = 0;
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next) {
+		pthread_mutex_lock(&j->mu);
+		if (j->state == LMD_RUNNING && j->t_start && now - j->t_start > max_seconds &&
+		    !atomic_load(&j->cancel)) {
+			atomic_store(&j->cancel, 1);
+			j->seq++;
+			pthread_cond_broadcast(&j->cv);
+			lmd_log(LMD_LOG_WARN, "job cancelled: ran past --max-job-seconds",
+				"job=%s seconds=%.1f max=%g", j->id, now - j->t_start, max_seconds);
+			n++;
+		}
+		pthread_mutex_unlock(&j->mu);
+	}
+	pthread_mutex_unlock(&t->mu);
+	if (n)
+		notify_table(t);
+	return n;
+}
+
 static json_t *seconds_json(struct lmd_job *j)
 {
 	json_t *o = json_object();

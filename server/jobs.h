@@ -164,6 +164,9 @@ int lmd_jobs_reap(struct lmd_jobs *t);
 void lmd_jobs_counts(struct lmd_jobs *t, size_t counts[LMD_NSTATES]);
 /* Asks every running job to stop and wakes every waiter (shutdown). */
 void lmd_jobs_cancel_running(struct lmd_jobs *t);
+/* Asks every job running for more than max_seconds to stop (each logged
+ * once, naming --max-job-seconds); how many. */
+int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds);
 
 /* The job as JSON (id, state, stage, progress, seconds, error, exposure,
  * timeline [[t, progress, version], ...], ...). */

@@ -263,6 +263,7 @@ static int start_http(struct daemon *d)
 				      .max_upload = d->o.max_upload, .index_html = d->index_html,
 				      .job_budget = d->o.job_memory_budget ? d->o.job_memory_budget
 									    : d->o.memory_budget,
+				      .max_job_seconds = d->o.max_job_seconds,
 				      .index_len = d->index_len, .web_dir = web_dir(d),
 				      .jobs = own ? d->wjobs : d->jobs,
 				      .queue = own ? &d->wqueue : &d->queue,
@@ -331,6 +332,13 @@ static void serve(struct daemon *d)
 		}
 		lmd_jobs_reap(d->jobs);
 		lmd_jobs_enforce_budget(d->jobs); /* encodings made since count too */
+		if (d->o.max_job_seconds > 0) { /* the passes stop by then (http.c); a stage
+						 * that runs on is cancelled */
+			if (!d->o.redis || d->o.role_api == d->o.role_worker)
+				lmd_jobs_cancel_overdue(d->jobs, d->o.max_job_seconds);
+			if (d->wjobs)
+				lmd_jobs_cancel_overdue(d->wjobs, d->o.max_job_seconds);
+		}
 	}
 }
 

@@ -35,6 +35,8 @@ void lmd_options_usage(FILE *f)
 		"                         clustering, result) is over this is refused 507 (default:\n"
 		"                         --memory-budget)\n"
 		"  --max-upload B         largest .glb upload (default 64M)\n"
+		"  --max-job-seconds S    a job's passes stop by S (its time_limit at most S); one still\n"
+		"                         running S after its start is cancelled (default none)\n"
 		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
 		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
 		"  --web-dir DIR          folder holding index.html (default: the source's server/web)\n"
@@ -163,6 +165,8 @@ static const struct opt opts[] = {
 	  NULL },
 	{ "--max-connections-per-ip", K_COUNT, F(max_per_ip), 1, 1000000, 0,
 	  "expected 1..1000000", NULL },
+	{ "--max-job-seconds", K_SECONDS, F(max_job_seconds), 0, 1e7, 1,
+	  "expected seconds in (0, 1e7]", NULL },
 	{ "--max-watchers", K_COUNT, F(max_watchers), 1, 1000000, 0, "expected 1..1000000", NULL },
 	{ "--max-watchers-per-ip", K_COUNT, F(max_watchers_per_ip), 1, 1000000, 0,
 	  "expected 1..1000000", NULL },

@@ -19,6 +19,7 @@ struct lmd_options {
 	int render_threads, cpu_threads, job_threads, encode_threads;
 	size_t max_queued, memory_budget, max_upload, result_budget;
 	size_t job_memory_budget;   /* 0: memory_budget */
+	double max_job_seconds;     /* 0: none */
 	int http_threads;
 	size_t max_connections, max_per_ip;
 	size_t max_watchers, max_watchers_per_ip;

@@ -469,3 +469,35 @@ LM_TEST(daemon_admission_memory)
 	resp_free(&r);
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
+
+/* --max-job-seconds: a job's passes stop by then (its time_limit capped,
+ * shown in its parameters), and a job whose stage runs on (the reference
+ * method's one pass over 200,000 shadow-mapped VPLs) is cancelled by the
+ * daemon, logged naming the option.  States asserted, not timings. */
+LM_TEST(daemon_max_job_seconds)
+{
+	struct daemon d;
+	char id[64], id2[64], state[32];
+	LM_CHECK(daemon_start(&d, "--max-job-seconds", "2", NULL) == 0, "daemon did not start");
+	const char *many = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+			   "\"vpls\":2000,\"rows\":50,\"columns\":100,\"passes\":100000,"
+			   "\"visibility\":\"raytrace\"}";
+	LM_CHECK(post_job(&d, many, id, sizeof(id)) == 202, "POST the many-pass job");
+	json_t *doc = get_job(&d, id);
+	double tl = json_number_value(json_object_get(json_object_get(doc, "params"), "time_limit"));
+	json_decref(doc);
+	LM_CHECK(tl == 2, "the job's time_limit is %g, not --max-job-seconds 2", tl);
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the many-pass job ended %s", state);
+	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id2, sizeof(id2)) == 202, "POST the long job");
+	wait_job(&d, id2, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "the long job ended %s, not cancelled", state);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+	size_t ll;
+	char err[256];
+	char *log = lm_read_file(d.log, &ll, err, sizeof(err));
+	LM_CHECK(log, "%s", err);
+	int named = strstr(log, "ran past --max-job-seconds") && strstr(log, id2);
+	free(log);
+	LM_CHECK(named, "no log line names --max-job-seconds for %s (%s)", id2, d.log);
+}

@@ -249,3 +249,35 @@ LM_TEST(params_resolved_once)
 		 "unresolved: width %d resolved %d dmin %g (%s)", u.width, u.resolved, u.dmin, err);
 	lm_scene_free(s);
 }
+
+/* A target error alone gets a time limit (LM_TARGET_ERROR_TIME_LIMIT, the
+ * time_limit row's default text says so): target_error 1e-9 without
+ * passes meant up to 100000 passes.  Given passes or a time limit, it
+ * gets none and keeps its own. */
+LM_TEST(params_target_error_gets_a_time_limit)
+{
+	char err[256];
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .target_error = 1e-9 };
+	LM_CHECK(lm_render_params_resolve(&p, NULL, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(p.time_limit == LM_TARGET_ERROR_TIME_LIMIT && LM_TARGET_ERROR_TIME_LIMIT == 600,
+		 "target_error alone: time_limit %g", p.time_limit);
+	struct lm_render_params q = { .method = LM_METHOD_MRCS, .target_error = 0.02, .passes = 50 };
+	LM_CHECK(lm_render_params_resolve(&q, NULL, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(q.time_limit == 0 && q.passes == 50, "with passes: time_limit %g, passes %d",
+		 q.time_limit, q.passes);
+	struct lm_render_params t = { .method = LM_METHOD_MRCS, .target_error = 0.02,
+				      .time_limit = 5 };
+	LM_CHECK(lm_render_params_resolve(&t, NULL, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(t.time_limit == 5, "with a time limit: %g", t.time_limit);
+	struct lm_render_params n = { .method = LM_METHOD_MRCS };
+	LM_CHECK(lm_render_params_resolve(&n, NULL, err, sizeof(err)) == 0, "%s", err);
+	LM_CHECK(n.time_limit == 0, "no target error: time_limit %g", n.time_limit);
+	size_t nq;
+	const struct lm_param *tab = lm_params(&nq);
+	const char *def = NULL;
+	for (size_t i = 0; i < nq; i++)
+		if (!strcmp(tab[i].name, "time_limit"))
+			def = tab[i].def_text;
+	LM_CHECK(def && strstr(def, "600") && strstr(def, "target_error"),
+		 "the table's time_limit default does not say it: %s", def ? def : "(none)");
+}
