@@ -85,6 +85,9 @@ struct lm_scene {
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
 	float bounds_min[3], bounds_max[3];
 	struct lm_anim *anim; /* the glTF animation (anim.h), owned; NULL: static */
+	char warning[256];    /* what was loaded without being fatal (an image not
+			       * decoded, too large, ...: its material untextured),
+			       * one line; "" when nothing */
 };
 
 /* Loads a .gltf or .glb file.  Returns a scene the caller frees with

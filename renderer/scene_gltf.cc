@@ -137,6 +137,7 @@ struct textures {
 	std::vector<lm_texture> decoded;  /* per glTF image */
 	std::vector<int> image_to_tex;    /* scene texture per image; -2 not looked up */
 	std::vector<lm_texture> used;     /* the scene's textures */
+	std::vector<std::string> problems; /* images left without pixels, and why */
 
 	textures() = default;
 	textures(const textures &) = delete;
@@ -160,8 +161,11 @@ void textures::decode(size_t i, const unsigned char *bytes, size_t size, std::st
 	free(decoded[i].rgba);
 	decoded[i] = lm_texture{ 0, 0, nullptr };
 	char e[512] = "";
-	if (lm_texture_decode(bytes, size, &decoded[i], e, sizeof(e)) != 0 && warn)
-		*warn += fmt("image %zu not decoded: %s\n", i, e);
+	if (lm_texture_decode(bytes, size, &decoded[i], e, sizeof(e)) != 0) {
+		problems.push_back(fmt("image %zu not decoded: %s", i, e));
+		if (warn)
+			*warn += problems.back() + "\n";
+	}
 }
 
 /* The scene texture for a glTF texture index, moved from the decoded
@@ -210,18 +214,22 @@ void decode_buffer_images(const Model &m, textures *tex, std::string *warn)
 		if (im.bufferView < 0 || tex->decoded[i].rgba)
 			continue;
 		if ((size_t)im.bufferView >= m.bufferViews.size()) {
-			*warn += fmt("image %zu: bufferView %d does not exist\n", i, im.bufferView);
+			tex->problems.push_back(fmt("image %zu: bufferView %d does not exist", i,
+						    im.bufferView));
+			*warn += tex->problems.back() + "\n";
 			continue;
 		}
 		const tinygltf::BufferView &bv = m.bufferViews[(size_t)im.bufferView];
 		if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size()) {
-			*warn += fmt("image %zu: buffer %d does not exist\n", i, bv.buffer);
+			tex->problems.push_back(fmt("image %zu: buffer %d does not exist", i, bv.buffer));
+			*warn += tex->problems.back() + "\n";
 			continue;
 		}
 		const std::vector<unsigned char> &buf = m.buffers[(size_t)bv.buffer].data;
 		if (bv.byteOffset > buf.size() || bv.byteLength > buf.size() - bv.byteOffset) {
-			*warn += fmt("image %zu: bufferView %d runs past the end of its buffer\n", i,
-				     im.bufferView);
+			tex->problems.push_back(fmt("image %zu: bufferView %d runs past the end of "
+						    "its buffer", i, im.bufferView));
+			*warn += tex->problems.back() + "\n";
 			continue;
 		}
 		tex->decode(i, buf.data() + bv.byteOffset, bv.byteLength, warn);
@@ -492,6 +500,15 @@ lm_scene *build_scene(loader &L, const Model &model, const tinygltf::Scene *scen
 			return nullptr;
 		}
 		move_geometry(s, L, tex);
+		/* an image that could not be decoded leaves its material plain:
+		 * said, not dropped silently */
+		if (!tex->problems.empty())
+			snprintf(s->warning, sizeof(s->warning), "%s%s (its material renders "
+				 "untextured)", tex->problems[0].c_str(),
+				 tex->problems.size() > 1
+					 ? fmt(", and %zu more image%s", tex->problems.size() - 1,
+					       tex->problems.size() > 2 ? "s" : "").c_str()
+					 : "");
 		if (!parse_extras(ex, s, err)) {
 			lm_scene_free(s);
 			return nullptr;

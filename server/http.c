@@ -224,8 +224,10 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
-	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED,
-					json_pack("{s:s, s:s}", "id", id, "name", name), hdr);
+	json_t *reply = json_pack("{s:s, s:s}", "id", id, "name", name);
+	if (reply && err[0]) /* loaded with a problem: said (scenes.h) */
+		json_object_set_new(reply, "warning", text_json(err));
+	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED, reply, hdr);
 	if (ret != MHD_YES) { /* no reply queued: leave nothing behind */
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;

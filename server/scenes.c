@@ -291,6 +291,11 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 	e->dmin = lm_scene_default_dmin(sc);
 	e->frames = sc->anim ? sc->anim->frames : 1;
 	e->bytes = scene_bytes(sc);
+	/* loaded, but not all of it: the caller says so in its reply */
+	lm_seterr(err, errlen, "%s", sc->warning);
+	if (sc->warning[0])
+		lmd_log(LMD_LOG_WARN, "scene uploaded with a problem", "name=\"%s\" problem=\"%s\"",
+			name, sc->warning);
 
 	pthread_mutex_lock(&s->mu);
 	if (want_id)
@@ -396,6 +401,9 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 	pthread_mutex_unlock(&s->mu);
 	lmd_log(LMD_LOG_INFO, "scene loaded", "scene=%s triangles=%zu bytes=%zu seconds=%.3f",
 		e->id, sc->ntris, e->bytes, lm_now() - t);
+	if (sc->warning[0])
+		lmd_log(LMD_LOG_WARN, "scene loaded with a problem", "scene=%s problem=\"%s\"", e->id,
+			sc->warning);
 	return 0;
 }
 

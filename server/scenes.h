@@ -42,8 +42,10 @@ struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c);
 void lmd_scenes_destroy(struct lmd_scenes *s);
 
 /* Loads a .glb from memory.  On success writes the new id into id and
- * returns 0; on a bad file returns -EINVAL with the loader's message in
- * err; -ENOSPC when max_uploads are stored. */
+ * returns 0, with err holding what was loaded with a problem (an image
+ * not decoded: lm_scene's warning), "" when nothing, and logged; on a bad
+ * file returns -EINVAL with the loader's message in err; -ENOSPC when
+ * max_uploads are stored. */
 int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
 		      char *id, size_t idlen, char *err, size_t errlen);
 /* The same with a given id (the farm: an upload another node took). */

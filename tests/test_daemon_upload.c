@@ -94,3 +94,33 @@ LM_TEST(daemon_upload_node_graph_bomb)
 		"%ld kB", dt, hwm_kb);
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
+
+/* An upload whose texture cannot be decoded: 201 with the problem in a
+ * "warning" member, and one line in the log. */
+LM_TEST(daemon_upload_bad_texture_reported)
+{
+	struct daemon d;
+	struct resp r;
+	char path[1024], err[256];
+	size_t len;
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	unsigned char *glb = (unsigned char *)lm_read_file(path, &len, err, sizeof(err));
+	unsigned char *png = glb ? memmem(glb, len, "\x89PNG\r\n\x1a\n", 8) : NULL;
+	LM_CHECK(png, "no BoxTextured.glb with a PNG");
+	memset(png + 16, 0xff, 16);
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	int rc = http(d.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 20, &r);
+	free(glb);
+	LM_CHECK(rc == 0 && r.status == 201 && strstr(r.body, "\"warning\":\"image 0 not decoded"),
+		 "upload with a bad texture: %d %s", r.status, rc ? "" : r.body);
+	LM_NOTE("%s", r.body);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+	char *log = lm_read_file(d.log, &len, err, sizeof(err));
+	LM_CHECK(log, "%s", err);
+	int n = 0;
+	for (char *p = log; (p = strstr(p, "scene uploaded with a problem")) != NULL; p++)
+		n++;
+	free(log);
+	LM_CHECK(n == 1, "%d log lines about the problem (see %s)", n, d.log);
+}

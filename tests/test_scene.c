@@ -833,3 +833,41 @@ LM_TEST(scene_node_graph_bounded)
 	s = lm_scene_load_memory_max(buf, strlen(buf), "cycle", 0, err, sizeof(err));
 	LM_CHECK(!s && strstr(err, "cycle"), "a cycle: %s", s ? "loaded" : err);
 }
+
+/* tests/fuzz/corpus_gltf/BoxTextured.glb with its PNG's header damaged
+ * (the caller frees; *len its size), or NULL. */
+static unsigned char *box_bad_texture(size_t *len)
+{
+	char path[1024], err[256];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	unsigned char *b = (unsigned char *)lm_read_file(path, len, err, sizeof(err));
+	unsigned char *png = b ? memmem(b, *len, "\x89PNG\r\n\x1a\n", 8) : NULL;
+	if (!png || (size_t)(png - b) + 40 > *len) {
+		free(b);
+		return NULL;
+	}
+	memset(png + 16, 0xff, 16); /* IHDR: width, height, depth ... and its CRC */
+	return b;
+}
+
+/* An image that cannot be decoded is said, not dropped silently: the
+ * scene loads, untextured, with one line in its warning. */
+LM_TEST(scene_bad_texture_reported)
+{
+	size_t len;
+	char err[512];
+	unsigned char *glb = box_bad_texture(&len);
+	LM_CHECK(glb, "no BoxTextured.glb with a PNG");
+	struct lm_scene *s = lm_scene_load_memory(glb, len, "box", err, sizeof(err));
+	free(glb);
+	LM_CHECK(s, "the box with a bad texture did not load: %s", err);
+	LM_CHECK(strstr(s->warning, "image 0 not decoded") && strstr(s->warning, "untextured") &&
+			 !strchr(s->warning, '\n'), "warning: '%s'", s->warning);
+	LM_NOTE("warning: %s", s->warning);
+	lm_scene_free(s);
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s && !s->warning[0], "the sound box: %s", s ? s->warning : err);
+	lm_scene_free(s);
+}
