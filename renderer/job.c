@@ -44,8 +44,11 @@ int lm_job_buffers(struct lm_job *j)
 			  j->gbuf->height);
 		return -ENOMEM;
 	}
+	int rc = lm_job_poll(j);
+	if (rc)
+		return rc;
 	lm_gbuffer_resolve(j->gbuf, j->gbuf->emission, j->emission);
-	return 0;
+	return lm_job_poll(j);
 }
 
 void lm_job_buffers_free(struct lm_job *j)
@@ -61,13 +64,29 @@ void lm_job_buffers_free(struct lm_job *j)
 	j->pass_sum = NULL;
 }
 
+static int job_poll_cb(void *ud)
+{
+	return lm_job_poll(ud) != 0;
+}
+
 static int device_upload(struct lm_job *j)
 {
 	int rc;
+	/* each step touches the whole image's worth of memory: a cancel is
+	 * looked at between them */
+	if ((rc = lm_job_poll(j)) != 0)
+		return rc;
+	lm_oracle_set_poll(j->oracle, job_poll_cb, j);
 	if ((rc = lm_oracle_set_gbuffer(j->oracle, j->gbuf)) != 0 ||
+	    (rc = lm_job_poll(j)) != 0 ||
 	    (rc = lm_oracle_set_vpls(j->oracle, j->vset->vpls, j->vset->count)) != 0 ||
-	    (rc = lm_oracle_clear(j->oracle)) != 0)
-		lm_seterr(j->err, j->errlen, "uploading gather points and VPLs failed (%d)", rc);
+	    (rc = lm_job_poll(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0 ||
+	    (rc = lm_job_poll(j)) != 0) {
+		if (rc != -ECANCELED)
+			lm_seterr(j->err, j->errlen, "uploading gather points and VPLs failed (%d)",
+				  rc);
+	}
+	lm_oracle_set_poll(j->oracle, NULL, NULL); /* a leased oracle outlives the job */
 	return rc;
 }
 
@@ -117,11 +136,18 @@ int lm_job_cpu_stage(struct lm_job *j, const char *stage, double fraction)
 
 int lm_job_report(struct lm_job *j, const char *stage, double fraction)
 {
+	j->stage = stage;
+	j->fraction = fraction;
 	if (!j->progress)
 		return 0;
 	struct lm_progress pr = { .stage = stage, .fraction = fraction,
 				  .estimated_error = j->stats->estimated_error };
 	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
+}
+
+int lm_job_poll(struct lm_job *j)
+{
+	return j->stage ? lm_job_report(j, j->stage, j->fraction) : 0;
 }
 
 int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float scale,

@@ -55,7 +55,18 @@ struct lm_job {
 	 * params->passes), and the seconds they took (not a pass's pace). */
 	int round_passes;
 	double t_rounds;
+	/* the last lm_job_report's stage and fraction, for lm_job_poll */
+	const char *stage;
+	double fraction;
 };
+
+/* A cancel check inside a long step, with no change of stage: reports
+ * the last stage and fraction again (nothing before the first report).
+ * 0, or -ECANCELED when the host asked the job to stop.  The steps
+ * between reports that take seconds on a big image (the oracle's copy of
+ * the gather points and VPLs, its accumulation cleared, the job's pixel
+ * buffers) call it between them, so a cancel is taken within one step. */
+int lm_job_poll(struct lm_job *j);
 
 /* The job's pixel buffers (image, scratch, resolved, emission, pass_sum)
  * for its G-buffer, emission resolved; lm_job_buffers_free frees them

@@ -82,6 +82,25 @@ void lm_oracle_destroy(struct lm_oracle *o)
 	free(o);
 }
 
+void lm_oracle_set_poll(struct lm_oracle *o, int (*poll)(void *ud), void *ud)
+{
+	o->poll = poll;
+	o->poll_ud = ud;
+}
+
+/* memcpy in chunks of 16 MiB with o's poll between them: 0, or -1 when
+ * it asked to stop. */
+static int copy_polled(struct lm_oracle *o, void *dst, const void *src, size_t n)
+{
+	const size_t chunk = (size_t)16 << 20;
+	for (size_t off = 0; off < n; off += chunk) {
+		if (o->poll && o->poll(o->poll_ud))
+			return -1;
+		memcpy((char *)dst + off, (const char *)src + off, n - off < chunk ? n - off : chunk);
+	}
+	return 0;
+}
+
 int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 {
 	size_t n = (size_t)g->width * g->grid_height;
@@ -92,8 +111,11 @@ int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 		free(v);
 		return -ENOMEM;
 	}
-	memcpy(p, g->points, n * sizeof(*p));
-	memcpy(v, g->valid, n);
+	if (copy_polled(o, p, g->points, n * sizeof(*p)) || copy_polled(o, v, g->valid, n)) {
+		free(p);
+		free(v);
+		return -ECANCELED;
+	}
 	if ((size_t)o->width * o->height != n) { /* groups no longer fit */
 		free(o->group);
 		o->group = NULL;
@@ -113,7 +135,10 @@ int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n)
 	struct lm_vpl *c = malloc((n ? n : 1) * sizeof(*c));
 	if (!c)
 		return -ENOMEM;
-	memcpy(c, v, n * sizeof(*c));
+	if (copy_polled(o, c, v, n * sizeof(*c))) {
+		free(c);
+		return -ECANCELED;
+	}
 	free(o->vpls);
 	o->vpls = c;
 	o->nvpls = n;

@@ -62,6 +62,11 @@ void lm_oracle_destroy(struct lm_oracle *o);
 /* The gather points and lights every later call uses (copied or uploaded;
  * the caller keeps its own). */
 int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g);
+/* A check lm_oracle_set_gbuffer and lm_oracle_set_vpls call between the
+ * chunks of their copies (a 2048^2 G-buffer's took 3.5 s on a loaded
+ * 2-core VM): nonzero stops them with -ECANCELED, the oracle as it was.
+ * NULL: none.  The job that holds the oracle sets it and clears it. */
+void lm_oracle_set_poll(struct lm_oracle *o, int (*poll)(void *ud), void *ud);
 int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n);
 
 /* Zeroes the accumulated image. */

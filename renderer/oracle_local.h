@@ -45,6 +45,8 @@ struct lm_oracle {
 	size_t ngroups;
 	struct lm_oracle_stats stats;
 	void *impl;
+	int (*poll)(void *ud);    /* lm_oracle_set_poll's, or NULL */
+	void *poll_ud;
 };
 
 extern const struct lm_oracle_ops lm_oracle_raytrace_ops;

@@ -121,7 +121,8 @@ static int stage_oracle(struct lm_job *j, struct render_own *own)
 		if (!(j->oracle = own->oracle = lm_oracle_create(&od, j->err, j->errlen)))
 			return -EINVAL;
 	}
-	return lm_job_device_acquire(j);
+	int rc = lm_job_poll(j);
+	return rc ? rc : lm_job_device_acquire(j);
 }
 
 /* The method, or one part of a split job (split.h); a plan call's plan

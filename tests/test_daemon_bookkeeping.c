@@ -296,3 +296,48 @@ LM_TEST(daemon_client_metric_reads_samples)
 	LM_CHECK(metric(body, "y{a=\"b\"} ") == 2.5, "y %g", metric(body, "y{a=\"b\"} "));
 	LM_CHECK(metric(body, "z") == -1 && metric(body, "x_tot") == -1, "absent metrics found");
 }
+
+/* A cancel is taken inside oracle_setup (job.h's lm_job_poll between the
+ * oracle's steps and the pixel buffers, each touching the whole image's
+ * memory): a 2048x2048 job cancelled there ends cancelled without
+ * entering its rows (it used to finish the whole stage, allocate its
+ * buffers and only stop at the rows' first report: 12-24 s at 4096^2).
+ * Asserted on the stages it spent time in, not on timings. */
+LM_TEST(daemon_cancel_in_oracle_setup)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], path[96], state[32];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(post_job(&d, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":2048,"
+			      "\"height\":2048,\"spp\":1,\"vpls\":1000,\"rows\":20,\"columns\":40,"
+			      "\"visibility\":\"raytrace\"}", id, sizeof(id)) == 202, "POST");
+	int seen = 0;
+	for (double t0 = now_s(); now_s() - t0 < 120 && !seen; usleep(10000)) {
+		json_t *j = get_job(&d, id);
+		const char *st = json_string_value(json_object_get(j, "stage"));
+		const char *s = json_string_value(json_object_get(j, "state"));
+		seen = st && !strcmp(st, "oracle_setup");
+		int fin = s && strcmp(s, "running") && strcmp(s, "queued");
+		json_decref(j);
+		LM_CHECK(!fin, "the job ended (%s) before it was cancelled", s);
+	}
+	LM_CHECK(seen, "never saw the oracle_setup stage");
+	double t0 = now_s();
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "DELETE");
+	resp_free(&r);
+	wait_job(&d, id, 120, state, sizeof(state));
+	double dt = now_s() - t0;
+	json_t *j = get_job(&d, id), *sec = json_object_get(j, "seconds");
+	double t_or = json_number_value(json_object_get(sec, "oracle_setup"));
+	int rows = json_object_get(sec, "rows") != NULL;
+	json_decref(j);
+	LM_NOTE("cancelled in oracle_setup (%.3f s in it): ended %s %.3f s after the DELETE%s", t_or,
+		state, dt, rows ? ", after entering its rows" : "");
+	LM_CHECK(!strcmp(state, "cancelled"), "job ended %s", state);
+	LM_CHECK(t_or > 0 && !rows, "the cancel was not taken in oracle_setup: the job went on to "
+		 "its rows");
+	daemon_stop(&d, 10);
+}
