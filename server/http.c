@@ -24,6 +24,7 @@
  * Owns: the MHD daemon and per-request state (struct req).  The stream
  * and SSE feed are http_stream.c's, the /metrics text metrics.c's.
  */
+#include "admission.h"
 #include "http.h"
 #include "http_access.h"
 #include "http_gate.h"
@@ -223,8 +224,10 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
-	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED,
-					json_pack("{s:s, s:s}", "id", id, "name", name), hdr);
+	json_t *reply = json_pack("{s:s, s:s}", "id", id, "name", name);
+	if (reply && err[0]) /* loaded with a problem: said (scenes.h) */
+		json_object_set_new(reply, "warning", text_json(err));
+	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED, reply, hdr);
 	if (ret != MHD_YES) { /* no reply queued: leave nothing behind */
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
@@ -337,6 +340,25 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				  rp->width, rp->height, rp->vpls,
 				  budget >= 1e9 ? budget / 1e9 : budget / 1e6, budget >= 1e9 ? "GB" : "MB");
 	}
+	/* Admission: what it would take while it runs, part by part, against
+	 * the job memory budget (admission.h) */
+	struct lmd_job_cost cost;
+	lmd_job_cost(rp, nframes, &cost);
+	if (h->c.job_budget && cost.total > (double)h->c.job_budget) {
+		char est[400];
+		lmd_job_cost_text(&cost, est, sizeof(est));
+		return send_error(conn, 507, NULL,
+				  "this job (%dx%d pixels, %zu VPLs, %zu reduced rows%s) would need %s, "
+				  "over the job memory budget of %.3g GB (--job-memory-budget, by "
+				  "default --memory-budget); render fewer pixels, VPLs or rows",
+				  rp->width, rp->height, rp->vpls, lm_render_reduced_rows(rp),
+				  nframes ? ", frames" : "", est, (double)h->c.job_budget / 1e9);
+	}
+	/* --max-job-seconds: the passes stop by then (the render's time_limit);
+	 * a stage that runs on is cancelled by the daemon's watchdog */
+	if (h->c.max_job_seconds > 0 &&
+	    (!(spec.params.time_limit > 0) || spec.params.time_limit > h->c.max_job_seconds))
+		spec.params.time_limit = h->c.max_job_seconds;
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");

@@ -31,7 +31,12 @@ void lmd_options_usage(FILE *f)
 		"                         keys too (default 3600)\n"
 		"  --result-budget B      bytes of job images kept (oldest finished dropped first); a job\n"
 		"                         needing more while it runs is refused 507 (default: 1/4 of RAM)\n"
+		"  --job-memory-budget B  a job whose estimated memory (G-buffer, oracle, reduced matrix,\n"
+		"                         clustering, result) is over this is refused 507 (default:\n"
+		"                         --memory-budget)\n"
 		"  --max-upload B         largest .glb upload (default 64M)\n"
+		"  --max-job-seconds S    a job's passes stop by S (its time_limit at most S); one still\n"
+		"                         running S after its start is cancelled (default none)\n"
 		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
 		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
 		"  --web-dir DIR          folder holding index.html (default: the source's server/web)\n"
@@ -152,12 +157,16 @@ static const struct opt opts[] = {
 	  "expected bytes (k, M, G suffix)", NULL },
 	{ "--memory-budget", K_BYTES, F(memory_budget), 0, 0, 0,
 	  "expected bytes (k, M, G suffix)", NULL },
+	{ "--job-memory-budget", K_BYTES, F(job_memory_budget), 1, 0, 0,
+	  "expected bytes (k, M, G suffix)", NULL },
 	{ "--max-upload", K_BYTES, F(max_upload), 0, 0, 0, "expected bytes (k, M, G suffix)", NULL },
 	{ "--http-threads", K_INT, F(http_threads), 1, 256, 0, "expected 1..256", NULL },
 	{ "--max-connections", K_COUNT, F(max_connections), 1, 1000000, 0, "expected 1..1000000",
 	  NULL },
 	{ "--max-connections-per-ip", K_COUNT, F(max_per_ip), 1, 1000000, 0,
 	  "expected 1..1000000", NULL },
+	{ "--max-job-seconds", K_SECONDS, F(max_job_seconds), 0, 1e7, 1,
+	  "expected seconds in (0, 1e7]", NULL },
 	{ "--max-watchers", K_COUNT, F(max_watchers), 1, 1000000, 0, "expected 1..1000000", NULL },
 	{ "--max-watchers-per-ip", K_COUNT, F(max_watchers_per_ip), 1, 1000000, 0,
 	  "expected 1..1000000", NULL },
