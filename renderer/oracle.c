@@ -2,6 +2,7 @@
  * Owns the copies of the gather points and VPLs that backends read. */
 #include "oracle_local.h"
 #include "gbuffer.h"
+#include "params.h"
 #include "util.h"
 
 #include <errno.h>
@@ -53,7 +54,7 @@ struct lm_oracle *lm_oracle_create(const struct lm_oracle_desc *d, char *err, si
 	}
 	o->desc = *d;
 	if (!o->desc.cube_size)
-		o->desc.cube_size = 512;
+		o->desc.cube_size = (int)lm_param_default("cube_size");
 	if (!o->desc.threads)
 		o->desc.threads = lm_default_threads();
 	o->ops = d->visibility == LM_VIS_RAYTRACE ? &lm_oracle_raytrace_ops

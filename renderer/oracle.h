@@ -43,7 +43,7 @@ struct lm_oracle_desc {
 	const struct lm_bvh *bvh;    /* raytrace */
 	struct lm_gl *gl;            /* shadowmap: current on this thread */
 	const char *shader_dir;      /* NULL: LM_SHADER_DIR */
-	int cube_size;               /* shadow cube face size (0: 512) */
+	int cube_size;               /* shadow cube face size (0: the table's, params.h) */
 	int face_culling;            /* shadowmap: cull chunks per face (0: default on, -1: off) */
 	int threads;                 /* raytrace (0: lm_default_threads()) */
 	float dmin;                  /* clamping distance */

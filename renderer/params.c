@@ -10,6 +10,7 @@
 #include "split.h"
 #include "util.h"
 
+#include <assert.h>
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -100,6 +101,13 @@ const struct lm_param *lm_param_find(const char *name)
 		if (!strcmp(table[i].name, name))
 			return &table[i];
 	return NULL;
+}
+
+double lm_param_default(const char *name)
+{
+	const struct lm_param *q = lm_param_find(name);
+	assert(q); /* a programmer's error: every caller names a row */
+	return q ? q->def : 0;
 }
 
 void lm_param_option(const struct lm_param *q, char *buf, size_t len)

@@ -62,6 +62,11 @@ const struct lm_param *lm_param_find(const char *name);
 /* The parameter of a CLI option ("--cube-size"), or NULL. */
 const struct lm_param *lm_param_find_option(const char *opt);
 
+/* The table's default of the parameter named name (a module's 0 means
+ * it: lm_vpl_trace's count, lm_oracle_create's cube_size), so no module
+ * writes the number again.  name must be a row of the table. */
+double lm_param_default(const char *name);
+
 /* The range as text, "1..2000000" or "-64..64", into buf. */
 void lm_param_range(const struct lm_param *q, char *buf, size_t len);
 /* The CLI option, "--cube-size", into buf. */

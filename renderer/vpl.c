@@ -49,6 +49,7 @@
 #include "bvh.h"
 #include "gbuffer.h"
 #include "lighttree.h"
+#include "params.h"
 #include "scene.h"
 #include "util.h"
 
@@ -539,7 +540,7 @@ static int trace_params(const struct lm_scene *s, const struct lm_bvh *b,
 		lm_seterr(err, errlen, "vpl: no scene or BVH");
 		return -EINVAL;
 	}
-	*count = p->count ? p->count : 100000;
+	*count = p->count ? p->count : (size_t)lm_param_default("vpls");
 	*df = p->direct_fraction > 0.0f ? p->direct_fraction : 0.25;
 	c->max_bounces = p->max_bounces ? p->max_bounces : 8;
 	c->seed = p->seed;

@@ -45,7 +45,7 @@ struct lm_vpl_anchor {
 };
 
 struct lm_vpl_params {
-	size_t count;          /* total VPLs (0: 100000) */
+	size_t count;          /* total VPLs (0: the table's default, params.h) */
 	uint64_t seed;
 	float direct_fraction; /* share of count for area/sky samples (0: 0.25) */
 	int max_bounces;       /* 0: 8 */
