@@ -79,6 +79,7 @@ struct lm_scene {
 	struct lm_light *lights; size_t nlights;
 	uint32_t *emissive_tris; size_t nemissive; /* triangles whose material emits */
 	struct lm_camera camera; int has_camera;
+	int camera_default; /* the file had no camera: camera is lm_scene_default_camera's */
 	struct lm_sky sky;
 	float exposure;   /* stops */
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
@@ -94,6 +95,14 @@ struct lm_scene *lm_scene_load_file(const char *path, char *err, size_t errlen);
 /* The same from a .glb (or .gltf JSON with embedded buffers) in memory. */
 struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
 				      char *err, size_t errlen);
+/* The same with the geometry its node graph instances bounded before any
+ * is made: refused (NULL, err naming the limit) past 10 million node
+ * instances, or when the instanced triangles would take more than
+ * max_bytes while loading (0: 2 GB), as a graph that lists one node as a
+ * child more than once at each level can ask for (2^40 instances from 40
+ * nodes). */
+struct lm_scene *lm_scene_load_memory_max(const void *data, size_t len, const char *name,
+					  size_t max_bytes, char *err, size_t errlen);
 /* A built-in name (see lm_scene_library) or a file path.  libdir is the
  * folder holding the built-in .glb files (NULL: LM_SCENE_DIR, set at build). */
 struct lm_scene *lm_scene_open(const char *name_or_path, const char *libdir,
@@ -113,6 +122,15 @@ void lm_scene_list_free(char **names);
  * Called by the loader; exposed for generators and tests building scenes
  * by hand.  Returns 0 or -EINVAL with err set (no triangles, NaN). */
 int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen);
+
+/* The view of a scene without a camera, as a model viewer opens on one: a
+ * three-quarter view from above (from the front right, +X +Y +Z of the
+ * bounds' centre, looking at it, up +Y, yfov 45 degrees), as close as
+ * fits the bounds' corners in a square image with a margin.  Needs the
+ * bounds (lm_scene_finish).  lm_scene_finish gives it to a scene with no
+ * camera, so every method, the CLI and the daemon render that view, and
+ * lm_scene_default_sky's sun follows it. */
+void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *out);
 
 /* Scene diagonal length. */
 float lm_scene_diagonal(const struct lm_scene *s);
