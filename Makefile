@@ -167,6 +167,7 @@ $(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SER
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/server/auth.o \
+		$(BUILD)/server/options.o $(BUILD)/server/redis_conn.o $(BUILD)/server/log.o \
 		$(BUILD)/cli/cli_http.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 

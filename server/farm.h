@@ -77,8 +77,8 @@ struct lmd_farm_worker_config {
 	struct lmd_jobs *jobs;     /* this node's own table (not the mirror) */
 	struct lmd_queue *queue;   /* the local queue the render threads pop */
 	struct lmd_scenes *scenes; /* where uploads from Redis are loaded */
-	double claim_after;        /* seconds (0: 30) */
-	int max_deliveries;        /* (0: 3) */
+	double claim_after;        /* seconds (> 0; the default: options.c) */
+	int max_deliveries;        /* >= 1 (the default: options.c) */
 	double retention;          /* seconds a finished job's keys live */
 };
 

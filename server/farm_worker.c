@@ -399,7 +399,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	publish(w, id);
 	lmd_log(LMD_LOG_INFO, "farm job taken", "job=%s entry=%s worker=%s part=%d task=%d", id,
 		entry, w->me, split ? split->part : -2, fr ? fr->task : -2);
-	double claim = w->c.claim_after > 0 ? w->c.claim_after : 30, last_claim = lm_now();
+	double claim = w->c.claim_after, last_claim = lm_now(); /* options.c: > 0 */
 	uint64_t seq = 0, last_v = 0;
 	char stage[16] = "";
 	struct lmd_job_snapshot snap;
@@ -595,7 +595,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 	redisReply *d = lmd_redis_cmd(&w->r, "HINCRBY lm:job:%s %s 1", id, dfield);
 	long long n = d && d->type == REDIS_REPLY_INTEGER ? d->integer : 0;
 	reply_free(d);
-	int max = w->c.max_deliveries > 0 ? w->c.max_deliveries : 3;
+	int max = w->c.max_deliveries; /* options.c: >= 1 */
 	int parts = str_of(r->element[6]) ? atoi(r->element[6]->str) : 0;
 	const char *cancel = str_of(r->element[1]), *spec = str_of(r->element[2]);
 	if (cancel && !strcmp(cancel, "1")) {
@@ -725,7 +725,7 @@ static int first_entry(const redisReply *list, char *entry, size_t elen, char *i
 static void *take_main(void *arg)
 {
 	struct lmd_farm_worker *w = arg;
-	long long idle_ms = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
+	long long idle_ms = (long long)(w->c.claim_after * 1000);
 	char entry[64], id[64];
 	int part = -1, task = -1;
 	double every = fmin(fmax(w->c.retention / 2, 1), 60), pruned = 0;

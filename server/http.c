@@ -951,20 +951,10 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	h->c = *c;
 	if (!h->c.max_body)
 		h->c.max_body = 64 * 1024;
-	if (!h->c.max_upload)
-		h->c.max_upload = 64u << 20;
 	if (!(h->c.longpoll_max > 0))
 		h->c.longpoll_max = 30;
-	if (h->c.threads <= 0)
-		h->c.threads = 4;
-	if (!h->c.max_connections)
-		h->c.max_connections = 4096;
-	if (!h->c.max_per_ip)
-		h->c.max_per_ip = 256;
-	if (!h->c.max_watchers)
-		h->c.max_watchers = 1024;
-	if (!h->c.max_watchers_per_ip)
-		h->c.max_watchers_per_ip = 64;
+	/* threads, max_upload and the connection limits have no default here:
+	 * lumatrixd's options table (options.c) gives them */
 	if (!(h->c.body_timeout > 0))
 		h->c.body_timeout = 60;
 	if (!(h->c.idle_timeout > 0))

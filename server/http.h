@@ -31,16 +31,16 @@ struct lmd_http_config {
 	const char *host;         /* numeric IPv4 address to bind */
 	int port;
 	size_t max_body;          /* job request bodies (0: 64 KiB) */
-	size_t max_upload;        /* .glb uploads (0: 64 MiB) */
+	size_t max_upload;        /* .glb uploads (the default: options.c) */
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
-	int threads;              /* MHD pool threads (0: 4) */
-	size_t max_connections;   /* held by the gate, and requests served, each (0: 4096) */
-	size_t max_per_ip;        /* of those, from one address / client, each (0: 256) */
-	size_t max_watchers;      /* feeds, streams, long-polls served (0: 1024) */
-	size_t max_watchers_per_ip; /* of those, for one client (0: 64) */
+	int threads;              /* MHD pool threads (the default: options.c) */
+	size_t max_connections;   /* held by the gate, and requests served, each (the default: options.c) */
+	size_t max_per_ip;        /* of those, from one address / client, each (the default: options.c) */
+	size_t max_watchers;      /* feeds, streams, long-polls served (the default: options.c) */
+	size_t max_watchers_per_ip; /* of those, for one client (the default: options.c) */
 	const char *const *trusted_proxies; /* whose X-Forwarded-For names the client */
 	size_t ntrusted;
-	double header_timeout;    /* seconds for a request's line and headers (0: 10) */
+	double header_timeout;    /* seconds for a request's line and headers (the default: options.c) */
 	double body_timeout;      /* seconds for its body, from the headers' end (0: 60) */
 	double idle_timeout;      /* seconds of silence before MHD closes (0: 30) */
 	const char *index_html;   /* the page at / (caller keeps it alive) */

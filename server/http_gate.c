@@ -738,20 +738,10 @@ struct lmd_gate *lmd_gate_start(const struct lmd_gate_config *c, char *err, size
 		return NULL;
 	}
 	g->c = *c;
-	if (!g->c.max_pending)
-		g->c.max_pending = 4096;
-	if (!g->c.max_per_ip)
-		g->c.max_per_ip = 256;
-	if (!(g->c.header_timeout > 0))
-		g->c.header_timeout = 10;
+	/* the connection limits and header_timeout have no default here:
+	 * lumatrixd's options table (options.c) gives them, through http.c */
 	if (!g->c.max_header)
 		g->c.max_header = 16 * 1024;
-	if (!g->c.max_served)
-		g->c.max_served = 4096;
-	if (!g->c.max_watchers)
-		g->c.max_watchers = 1024;
-	if (!g->c.max_watchers_per_ip)
-		g->c.max_watchers_per_ip = 64;
 	g->lfd = g->ep = -1;
 	pthread_mutex_init(&g->mu, NULL);
 	pthread_mutex_init(&g->cmu, NULL);

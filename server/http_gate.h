@@ -53,14 +53,14 @@ struct lmd_gate;
 struct lmd_gate_config {
 	const char *host;        /* numeric IPv4 address */
 	int port;
-	size_t max_pending;      /* connections still sending headers (0: 4096) */
+	size_t max_pending;      /* connections still sending headers (the default: options.c) */
 	size_t max_per_ip;       /* of those, from one peer address; and requests served
-				  * for one client (0: 256 each) */
-	double header_timeout;   /* seconds from accept to the headers' end (0: 10) */
+				  * for one client, each (the default: options.c) */
+	double header_timeout;   /* seconds from accept to the headers' end (the default: options.c) */
 	size_t max_header;       /* bytes of request line and headers (0: 16 KiB) */
-	size_t max_served;       /* requests other than watchers served at once (0: 4096) */
-	size_t max_watchers;     /* watchers served at once (0: 1024) */
-	size_t max_watchers_per_ip; /* of those, for one client (0: 64); requests: max_per_ip */
+	size_t max_served;       /* requests other than watchers served at once (the default: options.c) */
+	size_t max_watchers;     /* watchers served at once (the default: options.c) */
+	size_t max_watchers_per_ip; /* of those, for one client (the default: options.c); requests: max_per_ip */
 	const char *const *trusted_proxies; /* numeric IPv4/IPv6 addresses */
 	size_t ntrusted;
 	/* Takes the socket (closing it on failure).  Returns 0 or -1. */

@@ -10,52 +10,11 @@
 #include "util.h"
 
 #include <arpa/inet.h>
+#include <assert.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-void lmd_options_usage(FILE *f)
-{
-	fprintf(f,
-		"usage: lumatrixd [options]\n"
-		"  --listen HOST:PORT     address to serve on (default 127.0.0.1:8080)\n"
-		"  --render-threads N     render contexts (GL), each lent to one job at a time (default 1)\n"
-		"  --job-threads N        jobs run at once; a job gives its context back while it\n"
-		"                         clusters (default: render threads + 1)\n"
-		"  --encode-threads N     threads encoding progressive PNG/EXR (default 1)\n"
-		"  --threads N            CPU threads per render (default: all cores)\n"
-		"  --max-queued N         queued jobs before 429 (default 64)\n"
-		"  --memory-budget B      resident scene memory, bytes, k/M/G suffix (default 2G)\n"
-		"  --retention SECONDS    how long finished jobs stay listed, on a farm their Redis\n"
-		"                         keys too (default 3600)\n"
-		"  --result-budget B      bytes of job images kept (oldest finished dropped first); a job\n"
-		"                         needing more while it runs is refused 507 (default: 1/4 of RAM)\n"
-		"  --max-upload B         largest .glb upload (default 64M)\n"
-		"  --gl auto|egl|osmesa   GL platform (default auto)\n"
-		"  --scene-dir DIR        built-in scene folder (default: the build's)\n"
-		"  --web-dir DIR          folder holding index.html (default: the source's server/web)\n"
-		"  --log-level debug|info|warn|error  (default info)\n"
-		"  --http-threads N       HTTP threads, each serving many connections (default 4)\n"
-		"  --max-connections N    connections sending headers, and connections served (default 4096 each)\n"
-		"  --max-connections-per-ip N  of those, from one client address (default 256 each)\n"
-		"  --max-watchers N       event feeds, streams and ?after= long-polls served, counted\n"
-		"                         apart from other requests (default 1024)\n"
-		"  --max-watchers-per-ip N  of those, for one client (default 64)\n"
-		"  --trusted-proxy ADDR   a proxy whose X-Forwarded-For (or X-Real-IP) names the client\n"
-		"                         for the per-client limits; repeat or comma-separate\n"
-		"  --header-timeout S     seconds a request's line and headers may take (default 10)\n"
-		"  --redis URL            join a farm: redis://[user:password@]host:port[/db] or a socket path\n"
-		"  --role api|worker|all  with --redis: serve the API, render, or both (default all)\n"
-		"  --claim-after S        with --redis: a silent worker's job is taken over after S (default 30)\n"
-		"  --max-deliveries N     with --redis: a job delivered more often ends failed (default 3)\n"
-		"  --redis-password-file F  with --redis: the Redis password (first line of F), kept off\n"
-		"                         the command line\n"
-		"  --token-file F         clients and their tokens, lines NAME submit|read TOKEN; requests\n"
-		"                         need Authorization: Bearer TOKEN (all but /healthz and the page)\n"
-		"  --metrics-listen HOST:PORT  also serve /healthz and /metrics here, without a token\n"
-		"  --insecure             allow a non-loopback --listen without --token-file\n");
-}
 
 enum kind {
 	K_INT,      /* int field, lo..hi */
@@ -76,6 +35,11 @@ struct opt {
 	const char *expect;       /* the error's words */
 	/* K_WORD: 0, or -1 with the error's words in err */
 	int (*parse)(const char *v, struct lmd_options *o, char *err, size_t errlen);
+	const char *arg;          /* the value in --help: "N", "HOST:PORT" */
+	const char *def;          /* the default, as the option's own text, set before
+				   * the arguments; NULL: def_text, or none */
+	const char *def_text;     /* a default decided elsewhere, in words, or NULL */
+	const char *help;         /* --help's words; '\n' starts a continuation line */
 };
 
 static int parse_gl(const char *v, struct lmd_options *o, char *err, size_t errlen)
@@ -140,43 +104,76 @@ static int parse_trusted_proxy(const char *v, struct lmd_options *o, char *err, 
 }
 
 #define F(field) offsetof(struct lmd_options, field)
+#define EXPECT_BYTES "expected bytes (k, M, G suffix)"
+/* In --help's order.  Every default is here once: the modules that take
+ * these values (http.c, http_gate.c, farm_worker.c, queue_local.c) get
+ * them from lumatrixd's main and have no number of their own. */
 static const struct opt opts[] = {
-	{ "--listen", K_ADDR, F(host), 0, 65535, 0, "expected HOST:PORT", NULL },
-	{ "--metrics-listen", K_ADDR, F(metrics_host), 1, 65535, 0, "expected HOST:PORT", NULL },
-	{ "--render-threads", K_INT, F(render_threads), 1, 64, 0, "expected 1..64", NULL },
-	{ "--threads", K_INT, F(cpu_threads), 0, 64, 0, "expected 1..64", NULL },
-	{ "--job-threads", K_INT, F(job_threads), 1, 64, 0, "expected 1..64", NULL },
-	{ "--encode-threads", K_INT, F(encode_threads), 1, 64, 0, "expected 1..64", NULL },
-	{ "--max-queued", K_COUNT, F(max_queued), 1, 1000000, 0, "expected 1..1000000", NULL },
-	{ "--result-budget", K_BYTES, F(result_budget), 1, 0, 0,
-	  "expected bytes (k, M, G suffix)", NULL },
-	{ "--memory-budget", K_BYTES, F(memory_budget), 0, 0, 0,
-	  "expected bytes (k, M, G suffix)", NULL },
-	{ "--max-upload", K_BYTES, F(max_upload), 0, 0, 0, "expected bytes (k, M, G suffix)", NULL },
-	{ "--http-threads", K_INT, F(http_threads), 1, 256, 0, "expected 1..256", NULL },
+	{ "--listen", K_ADDR, F(host), 0, 65535, 0, "expected HOST:PORT", NULL, "HOST:PORT",
+	  "127.0.0.1:8080", NULL, "address to serve on" },
+	{ "--render-threads", K_INT, F(render_threads), 1, 64, 0, "expected 1..64", NULL, "N", "1",
+	  NULL, "render contexts (GL), each lent to one job at a time" },
+	{ "--job-threads", K_INT, F(job_threads), 1, 64, 0, "expected 1..64", NULL, "N", NULL,
+	  "render threads + 1", "jobs run at once; a job gives its context back while it\nclusters" },
+	{ "--encode-threads", K_INT, F(encode_threads), 1, 64, 0, "expected 1..64", NULL, "N", "1",
+	  NULL, "threads encoding progressive PNG/EXR" },
+	{ "--threads", K_INT, F(cpu_threads), 0, 64, 0, "expected 1..64", NULL, "N", NULL,
+	  "all cores", "CPU threads per render" },
+	{ "--max-queued", K_COUNT, F(max_queued), 1, 1000000, 0, "expected 1..1000000", NULL, "N",
+	  "64", NULL, "queued jobs before 429" },
+	{ "--memory-budget", K_BYTES, F(memory_budget), 0, 0, 0, EXPECT_BYTES, NULL, "B", "2G",
+	  NULL, "resident scene memory, bytes, k/M/G suffix" },
+	{ "--retention", K_SECONDS, F(retention), 0, INFINITY, 0, "expected seconds", NULL,
+	  "SECONDS", "3600", NULL,
+	  "how long finished jobs stay listed, on a farm their Redis\nkeys too" },
+	{ "--result-budget", K_BYTES, F(result_budget), 1, 0, 0, EXPECT_BYTES, NULL, "B", NULL,
+	  "1/4 of RAM", "bytes of job images kept (oldest finished dropped first); a job\nneeding "
+	  "more while it runs is refused 507" },
+	{ "--max-upload", K_BYTES, F(max_upload), 0, 0, 0, EXPECT_BYTES, NULL, "B", "64M", NULL,
+	  "largest .glb upload" },
+	{ "--gl", K_WORD, 0, 0, 0, 0, NULL, parse_gl, "auto|egl|osmesa", "auto", NULL,
+	  "GL platform" },
+	{ "--scene-dir", K_TEXT, F(scene_dir), 0, 0, 0, NULL, NULL, "DIR", NULL, "the build's",
+	  "built-in scene folder" },
+	{ "--web-dir", K_TEXT, F(web_dir), 0, 0, 0, NULL, NULL, "DIR", NULL, "the source's server/web",
+	  "folder holding index.html" },
+	{ "--log-level", K_WORD, 0, 0, 0, 0, NULL, parse_log_level, "debug|info|warn|error", "info",
+	  NULL, "what the log keeps" },
+	{ "--http-threads", K_INT, F(http_threads), 1, 256, 0, "expected 1..256", NULL, "N", "4",
+	  NULL, "HTTP threads, each serving many connections" },
 	{ "--max-connections", K_COUNT, F(max_connections), 1, 1000000, 0, "expected 1..1000000",
-	  NULL },
-	{ "--max-connections-per-ip", K_COUNT, F(max_per_ip), 1, 1000000, 0,
-	  "expected 1..1000000", NULL },
-	{ "--max-watchers", K_COUNT, F(max_watchers), 1, 1000000, 0, "expected 1..1000000", NULL },
+	  NULL, "N", "4096", NULL, "connections sending headers, and connections served (each)" },
+	{ "--max-connections-per-ip", K_COUNT, F(max_per_ip), 1, 1000000, 0, "expected 1..1000000",
+	  NULL, "N", "256", NULL, "of those, from one client address (each)" },
+	{ "--max-watchers", K_COUNT, F(max_watchers), 1, 1000000, 0, "expected 1..1000000", NULL,
+	  "N", "1024", NULL,
+	  "event feeds, streams and ?after= long-polls served, counted\napart from other requests" },
 	{ "--max-watchers-per-ip", K_COUNT, F(max_watchers_per_ip), 1, 1000000, 0,
-	  "expected 1..1000000", NULL },
-	{ "--trusted-proxy", K_WORD, 0, 0, 0, 0, NULL, parse_trusted_proxy },
+	  "expected 1..1000000", NULL, "N", "64", NULL, "of those, for one client" },
+	{ "--trusted-proxy", K_WORD, 0, 0, 0, 0, NULL, parse_trusted_proxy, "ADDR", NULL, NULL,
+	  "a proxy whose X-Forwarded-For (or X-Real-IP) names the client\nfor the per-client "
+	  "limits; repeat or comma-separate" },
 	{ "--header-timeout", K_SECONDS, F(header_timeout), 0, 3600, 1,
-	  "expected seconds in (0, 3600]", NULL },
-	{ "--retention", K_SECONDS, F(retention), 0, INFINITY, 0, "expected seconds", NULL },
+	  "expected seconds in (0, 3600]", NULL, "S", "10", NULL,
+	  "seconds a request's line and headers may take" },
+	{ "--redis", K_WORD, 0, 0, 0, 0, NULL, parse_redis, "URL", NULL, NULL,
+	  "join a farm: redis://[user:password@]host:port[/db] or a socket path" },
+	{ "--role", K_WORD, 0, 0, 0, 0, NULL, parse_role, "api|worker|all", "all", NULL,
+	  "with --redis: serve the API, render, or both" },
 	{ "--claim-after", K_SECONDS, F(claim_after), 0, 86400, 1,
-	  "expected seconds in (0, 86400]", NULL },
-	{ "--max-deliveries", K_INT, F(max_deliveries), 1, 1000, 0, "expected 1..1000", NULL },
-	{ "--gl", K_WORD, 0, 0, 0, 0, NULL, parse_gl },
-	{ "--redis", K_WORD, 0, 0, 0, 0, NULL, parse_redis },
-	{ "--role", K_WORD, 0, 0, 0, 0, NULL, parse_role },
-	{ "--log-level", K_WORD, 0, 0, 0, 0, NULL, parse_log_level },
-	{ "--token-file", K_TEXT, F(token_file), 0, 0, 0, NULL, NULL },
-	{ "--redis-password-file", K_TEXT, F(redis_password_file), 0, 0, 0, NULL, NULL },
-	{ "--scene-dir", K_TEXT, F(scene_dir), 0, 0, 0, NULL, NULL },
-	{ "--web-dir", K_TEXT, F(web_dir), 0, 0, 0, NULL, NULL },
+	  "expected seconds in (0, 86400]", NULL, "S", "30", NULL,
+	  "with --redis: a silent worker's job is taken over after S" },
+	{ "--max-deliveries", K_INT, F(max_deliveries), 1, 1000, 0, "expected 1..1000", NULL, "N",
+	  "3", NULL, "with --redis: a job delivered more often ends failed" },
+	{ "--redis-password-file", K_TEXT, F(redis_password_file), 0, 0, 0, NULL, NULL, "F", NULL,
+	  NULL, "with --redis: the Redis password (first line of F), kept off\nthe command line" },
+	{ "--token-file", K_TEXT, F(token_file), 0, 0, 0, NULL, NULL, "F", NULL, NULL,
+	  "clients and their tokens, lines NAME submit|read TOKEN; requests\nneed Authorization: "
+	  "Bearer TOKEN (all but /healthz and the page)" },
+	{ "--metrics-listen", K_ADDR, F(metrics_host), 1, 65535, 0, "expected HOST:PORT", NULL,
+	  "HOST:PORT", NULL, NULL, "also serve /healthz and /metrics here, without a token" },
 };
+#undef EXPECT_BYTES
 #undef F
 
 static int parse_size(const char *s, size_t *out)
@@ -317,6 +314,51 @@ static int check_public_listen(const struct lmd_options *o)
 	return -1;
 }
 
+/* One option's lines of --help: "  --NAME ARG", its words padded to a
+ * column, continuation lines under them, and the default. */
+static void usage_option(FILE *f, const struct opt *q)
+{
+	char head[64];
+	const char *h = q->help;
+	snprintf(head, sizeof(head), "%s %s", q->name, q->arg);
+	fprintf(f, "  %-*s ", strlen(head) < 22 ? 22 : (int)strlen(head) + 1, head);
+	for (const char *nl; (nl = strchr(h, '\n')) != NULL; h = nl + 1)
+		fprintf(f, "%.*s\n%25s", (int)(nl - h), h, "");
+	fputs(h, f);
+	if (q->def)
+		fprintf(f, " (default %s)", q->def);
+	else if (q->def_text)
+		fprintf(f, " (default: %s)", q->def_text);
+	fputc('\n', f);
+}
+
+void lmd_options_usage(FILE *f)
+{
+	fprintf(f, "usage: lumatrixd [options]\n");
+	for (size_t k = 0; k < sizeof(opts) / sizeof(opts[0]); k++)
+		usage_option(f, &opts[k]);
+	fprintf(f, "  %-22s allow a non-loopback --listen without --token-file\n", "--insecure");
+}
+
+void lmd_options_each(void (*fn)(void *ud, const char *name, const char *def,
+				 const char *def_text, const char *help),
+		      void *ud)
+{
+	for (size_t k = 0; k < sizeof(opts) / sizeof(opts[0]); k++)
+		fn(ud, opts[k].name, opts[k].def, opts[k].def_text, opts[k].help);
+}
+
+/* The table's defaults into o, through the options' own parsers. */
+static void set_defaults(struct lmd_options *o)
+{
+	memset(o, 0, sizeof(*o));
+	for (size_t k = 0; k < sizeof(opts) / sizeof(opts[0]); k++) {
+		char err[256];
+		if (opts[k].def && set_option(&opts[k], opts[k].def, o, err, sizeof(err)))
+			assert(!"a default of the options table fails its own parser");
+	}
+}
+
 static const struct opt *find_option(const char *name)
 {
 	for (size_t k = 0; k < sizeof(opts) / sizeof(opts[0]); k++)
@@ -327,12 +369,7 @@ static const struct opt *find_option(const char *name)
 
 int lmd_options_parse(int argc, char **argv, struct lmd_options *o)
 {
-	*o = (struct lmd_options){ .host = "127.0.0.1", .port = 8080, .render_threads = 1,
-				   .max_queued = 64, .memory_budget = (size_t)2 << 30,
-				   .max_upload = 64u << 20, .retention = 3600,
-				   .gl_api = LM_GL_AUTO, .log_level = LMD_LOG_INFO,
-				   .role_api = 1, .role_worker = 1, .claim_after = 30,
-				   .max_deliveries = 3 };
+	set_defaults(o);
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		char err[512];

@@ -47,7 +47,14 @@ struct lmd_options {
  * printing the problem on stderr.  --help prints the usage on stdout and
  * sets o->help. */
 int lmd_options_parse(int argc, char **argv, struct lmd_options *o);
+/* --help, generated from the table: an option's default is written once. */
 void lmd_options_usage(FILE *f);
+/* Calls fn for each option of the table, in --help's order: its name
+ * ("--max-upload"), its default as text ("64M", or NULL), the default in
+ * words where it is decided elsewhere (or NULL), and its help. */
+void lmd_options_each(void (*fn)(void *ud, const char *name, const char *def,
+				 const char *def_text, const char *help),
+		      void *ud);
 /* 1 if host (numeric IPv4 or "localhost") is a loopback address. */
 int lmd_is_loopback(const char *host);
 

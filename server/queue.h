@@ -56,8 +56,9 @@ struct lmd_queue {
 	void *impl;
 };
 
-/* The in-process backend holding at most max_queued jobs (0: 1000).
- * Returns 0 and fills *q, or -ENOMEM. */
+/* The in-process backend holding at most max_queued jobs (at least 1:
+ * lumatrixd's --max-queued).  Returns 0 and fills *q, -EINVAL for 0, or
+ * -ENOMEM. */
 int lmd_queue_local_init(struct lmd_queue *q, size_t max_queued);
 
 static inline int lmd_queue_push(struct lmd_queue *q, struct lmd_job *j)

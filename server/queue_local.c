@@ -150,12 +150,14 @@ static const struct lmd_queue_ops local_ops = {
 
 int lmd_queue_local_init(struct lmd_queue *q, size_t max_queued)
 {
+	if (!max_queued) /* lumatrixd's --max-queued (options.c) is at least 1 */
+		return -EINVAL;
 	struct local *l = calloc(1, sizeof(*l));
 	if (!l)
 		return -ENOMEM;
 	pthread_mutex_init(&l->mu, NULL);
 	pthread_cond_init(&l->cv, NULL);
-	l->max = max_queued ? max_queued : 1000;
+	l->max = max_queued;
 	q->ops = &local_ops;
 	q->impl = l;
 	return 0;

@@ -74,6 +74,8 @@ static void start(void)
 						      .max_upload = 1u << 20, .longpoll_max = 0.05,
 						      .index_html = page, .index_len = sizeof(page) - 1,
 						      .threads = 2, .header_timeout = 0.5,
+						      .max_connections = 64, .max_per_ip = 64,
+						      .max_watchers = 16, .max_watchers_per_ip = 16,
 						      .body_timeout = 1, .idle_timeout = 1,
 						      .jobs = jobs, .queue = &queue, .scenes = scenes,
 						      .auth = k ? auth : NULL };

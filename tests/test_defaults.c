@@ -1,0 +1,186 @@
+/* test_defaults.c -- one default: every default and range is in one table
+ * (renderer/params.c for a job's and the CLI's parameters, server/options.c
+ * for the daemon's options), and what the programs say is read from it:
+ * `lumatrixd --help`, `lumatrix --help` and GET /v1/params are compared
+ * with the tables here, and the daemon's defaults as applied with the
+ * defaults as written. */
+#include "daemon_client.h"
+#include "params.h"
+#include "../server/options.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Runs cmd, its stdout into a new string (the caller frees it), or NULL. */
+static char *capture(const char *cmd)
+{
+	FILE *p = popen(cmd, "r");
+	if (!p)
+		return NULL;
+	size_t n = 0, cap = 1 << 16;
+	char *buf = malloc(cap);
+	size_t got;
+	while (buf && (got = fread(buf + n, 1, cap - 1 - n, p)) > 0)
+		n += got;
+	pclose(p);
+	if (buf)
+		buf[n] = 0;
+	return buf;
+}
+
+struct help_check {
+	const char *help;  /* lumatrixd --help */
+	char bad[512];     /* the first option whose line disagrees */
+	int n;
+};
+
+/* An option's --help line names it with its table default. */
+static void check_option(void *ud, const char *name, const char *def, const char *def_text,
+			 const char *help)
+{
+	struct help_check *c = ud;
+	char want[160];
+	const char *line = strstr(c->help, name);
+	while (line && line[strlen(name)] != ' ')
+		line = strstr(line + 1, name);
+	if (def)
+		snprintf(want, sizeof(want), "(default %s)", def);
+	else if (def_text)
+		snprintf(want, sizeof(want), "(default: %s)", def_text);
+	else
+		want[0] = 0;
+	const char *end = line ? strstr(line, "\n  --") : NULL;
+	size_t span = line ? (end ? (size_t)(end - line) : strlen(line)) : 0;
+	char first[64];
+	snprintf(first, sizeof(first), "%.*s", (int)strcspn(help, "\n"), help);
+	int ok = line && memmem(line, span, first, strlen(first)) &&
+		 (!want[0] || memmem(line, span, want, strlen(want)));
+	c->n++;
+	if (!ok && !c->bad[0])
+		snprintf(c->bad, sizeof(c->bad), "%s: wants '%s' and '%s'", name, first, want);
+}
+
+struct apply_check {
+	int n;
+	char bad[256];
+};
+
+/* Giving an option its written default changes nothing: the default
+ * applied (no argument) is the one --help writes. */
+static void check_applied(void *ud, const char *name, const char *def, const char *def_text,
+			  const char *help)
+{
+	struct apply_check *c = ud;
+	(void)def_text, (void)help;
+	if (!def)
+		return;
+	struct lmd_options a, b;
+	char *none[] = { "lumatrixd", NULL };
+	char *given[] = { "lumatrixd", (char *)name, (char *)def, NULL };
+	int ra = lmd_options_parse(1, none, &a), rb = lmd_options_parse(3, given, &b);
+	c->n++;
+	if ((ra || rb || memcmp(&a, &b, sizeof(a))) && !c->bad[0])
+		snprintf(c->bad, sizeof(c->bad), "%s %s: rc %d %d, or not the default applied",
+			 name, def, ra, rb);
+}
+
+LM_TEST(defaults_daemon_help_is_the_table)
+{
+	char cmd[1024];
+	snprintf(cmd, sizeof(cmd), "%s/lumatrixd --help", lm_test_builddir());
+	char *help = capture(cmd);
+	LM_CHECK(help && !strncmp(help, "usage: lumatrixd", 16), "lumatrixd --help: %s",
+		 help ? help : "(nothing)");
+	struct help_check hc = { .help = help };
+	lmd_options_each(check_option, &hc);
+	LM_CHECK(hc.n >= 25 && !hc.bad[0], "%d options; %s\n%s", hc.n, hc.bad, help);
+	/* the binary's help is the table's, generated, not a text of its own */
+	char *mine = NULL;
+	size_t len = 0;
+	FILE *f = open_memstream(&mine, &len);
+	lmd_options_usage(f);
+	fclose(f);
+	LM_CHECK(mine && !strcmp(mine, help), "lumatrixd --help differs from the table's usage");
+	free(mine);
+	free(help);
+	struct apply_check ac = { 0 };
+	lmd_options_each(check_applied, &ac);
+	LM_CHECK(ac.n >= 18 && !ac.bad[0], "%d defaults; %s", ac.n, ac.bad);
+}
+
+LM_TEST(defaults_cli_help_is_the_table)
+{
+	char cmd[1024];
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix --help", lm_test_builddir());
+	char *help = capture(cmd);
+	LM_CHECK(help && strstr(help, "render options:"), "lumatrix --help: %s",
+		 help ? help : "(nothing)");
+	size_t n;
+	const struct lm_param *q = lm_params(&n);
+	for (size_t i = 0; i < n; i++) {
+		char opt[64], range[72], want[256], def[32];
+		if (!(q[i].flags & LM_PARAM_CLI))
+			continue;
+		lm_param_option(&q[i], opt, sizeof(opt));
+		lm_param_range(&q[i], range, sizeof(range));
+		snprintf(def, sizeof(def), "%g", q[i].def);
+		snprintf(want, sizeof(want), "  %s %s  %s (%s; default %s)\n", opt,
+			 q[i].type == LM_PARAM_INT ? "N" : "X", q[i].help, range,
+			 q[i].def_text ? q[i].def_text : def);
+		LM_CHECK(strstr(help, want), "lumatrix --help lacks '%s'", want);
+	}
+	free(help);
+}
+
+/* GET /v1/params: every numeric field it describes has the table's
+ * range and help, and its default where the table gives one. */
+LM_TEST(defaults_v1_params_is_the_table)
+{
+	struct daemon d;
+	struct resp r;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "GET", "/v1/params", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "GET /v1/params");
+	json_t *pj = json_loadb(r.body, r.len, 0, NULL), *groups[LM_METHOD_COUNT + 1], *v;
+	size_t ng = 0, k, seen = 0;
+	groups[ng++] = json_object_get(pj, "common");
+	json_array_foreach(json_object_get(pj, "methods"), k, v)
+		if (ng < LM_METHOD_COUNT + 1)
+			groups[ng++] = json_object_get(v, "params");
+	for (size_t g = 0; g < ng; g++) {
+		const char *name;
+		json_t *f;
+		json_object_foreach(groups[g], name, f) {
+			const struct lm_param *q = lm_param_find(name);
+			if (!q) {
+				LM_CHECK(!strcmp(name, "visibility") || !strcmp(name, "default_light"),
+					 "/v1/params field %s is not in the table", name);
+				continue;
+			}
+			seen++;
+			LM_CHECK(q->flags & LM_PARAM_JOB, "%s: not a job field of the table", name);
+			LM_CHECK(json_number_value(json_object_get(f, "min")) == q->min &&
+					 json_number_value(json_object_get(f, "max")) == q->max,
+				 "%s: range %s differs from the table's", name, json_dumps(f, 0));
+			LM_CHECK(!strcmp(json_string_value(json_object_get(f, "help")), q->help),
+				 "%s: help differs from the table's", name);
+			json_t *def = json_object_get(f, "default");
+			const char *dt = json_string_value(json_object_get(f, "default_text"));
+			LM_CHECK(!q->def_text || (dt && !strcmp(dt, q->def_text)),
+				 "%s: default_text '%s', the table's '%s'", name, dt ? dt : "",
+				 q->def_text);
+			/* rows and columns: the method's own budget, resolved (budget.h) */
+			if (!q->def_text && json_is_number(def) && strcmp(name, "rows") &&
+			    strcmp(name, "columns") && strcmp(name, "passes"))
+				LM_CHECK(json_number_value(def) == q->def, "%s: default %g, the table's %g",
+					 name, json_number_value(def), q->def);
+		}
+	}
+	LM_CHECK(seen >= 20, "only %zu table fields in /v1/params", seen);
+	LM_CHECK(lm_param_find("split") && lm_param_find("frames_per_task"),
+		 "split and frames_per_task are not rows of the table");
+	json_decref(pj);
+	resp_free(&r);
+	LM_CHECK(daemon_stop(&d, 30) == 0, "daemon did not stop");
+}
