@@ -791,7 +791,13 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	if (!strcmp(url, "/v1/params")) {
 		if (!get)
 			return send_405(conn, method, "GET, HEAD");
-		json_t *d = lm_jobspec_describe();
+		json_t *d = lm_jobspec_describe(), *st = json_array();
+		for (int k = 0; d && st && lmd_job_stage_name(k); k++) /* the page's stage bar */
+			json_array_append_new(st, json_string(lmd_job_stage_name(k)));
+		if (d)
+			json_object_set_new(d, "stages", st);
+		else
+			json_decref(st);
 		return d ? send_json(conn, MHD_HTTP_OK, d, NULL)
 			 : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
 	}

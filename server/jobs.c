@@ -33,6 +33,11 @@ static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer",
 						     "preview", "rows", "clustering", "columns",
 						     "encode" };
 
+const char *lmd_job_stage_name(int k)
+{
+	return k >= 0 && k < LMD_NSTAGES ? stage_names[k] : NULL;
+}
+
 const char *lmd_job_state_name(enum lmd_job_state s)
 {
 	return (unsigned)s < LMD_NSTATES ? state_names[s] : "?";

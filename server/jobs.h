@@ -239,6 +239,10 @@ int lmd_job_cancel_requested(struct lmd_job *j);
  * stage clock -- the measure its document shows, running or finished --
  * or 0 for a stage it never entered. */
 double lmd_job_stage_seconds(struct lmd_job *j, const char *stage);
+/* The stage names, the one list (the renderer's progress stages between
+ * "load" and "encode"): stage k's name, k in 0..LMD_NSTAGES-1, or NULL.
+ * GET /v1/params serves them as "stages", for the page. */
+const char *lmd_job_stage_name(int k);
 
 /* --- animation frames of a frames job (job_anim.c) ---
  * A frames job renders the scene's frames first .. first + count - 1

@@ -52,7 +52,7 @@ static void write_stages(FILE *f, const struct lmd_worker_metrics *m)
 	for (int k = 0; k < LMD_METRIC_STAGES; k++)
 		fprintf(f, "lumatrix_stage_seconds_sum{stage=\"%s\"} %.6f\n"
 			   "lumatrix_stage_seconds_count{stage=\"%s\"} %zu\n",
-			lmd_metric_stage_names[k], m->stage_seconds[k], lmd_metric_stage_names[k],
+			lmd_metric_stage_name(k), m->stage_seconds[k], lmd_metric_stage_name(k),
 			m->stage_count);
 	fprintf(f, "# TYPE lumatrix_columns_rendered_total counter\nlumatrix_columns_rendered_total %zu\n"
 		   "# TYPE lumatrix_column_seconds_total counter\nlumatrix_column_seconds_total %.6f\n"

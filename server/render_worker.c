@@ -30,9 +30,20 @@
 #include <string.h>
 #include <time.h>
 
-const char *const lmd_metric_stage_names[LMD_METRIC_STAGES] = {
-	"vpls", "gbuffer", "oracle", "rows", "clustering", "columns", "total"
+/* The job stages (jobs.c's list) that /metrics sums, in its order; its
+ * label for oracle_setup is "oracle", and "total" follows them. */
+static const char *const metric_job_stage[LMD_METRIC_STAGES - 1] = {
+	"vpls", "gbuffer", "oracle_setup", "rows", "clustering", "columns"
 };
+
+const char *lmd_metric_stage_name(int k)
+{
+	if (k == LMD_METRIC_STAGES - 1)
+		return "total";
+	if (k < 0 || k >= LMD_METRIC_STAGES)
+		return NULL;
+	return strcmp(metric_job_stage[k], "oracle_setup") ? metric_job_stage[k] : "oracle";
+}
 
 struct runner {
 	struct lmd_workers *w;
@@ -150,12 +161,9 @@ static int on_anim_frame(void *ud, const struct lm_frame_out *f)
 static void count_metrics(struct lmd_workers *w, struct lmd_job *j,
 			  const struct lm_render_stats *st)
 {
-	static const char *const job_stage[LMD_METRIC_STAGES - 1] = {
-		"vpls", "gbuffer", "oracle_setup", "rows", "clustering", "columns"
-	};
 	double v[LMD_METRIC_STAGES];
 	for (int k = 0; k < LMD_METRIC_STAGES - 1; k++)
-		v[k] = lmd_job_stage_seconds(j, job_stage[k]);
+		v[k] = lmd_job_stage_seconds(j, metric_job_stage[k]);
 	v[LMD_METRIC_STAGES - 1] = st->t_total;
 	pthread_mutex_lock(&w->mu);
 	for (int k = 0; k < LMD_METRIC_STAGES; k++)

@@ -48,7 +48,8 @@ struct lmd_workers_config {
 };
 
 #define LMD_METRIC_STAGES 7   /* vpls gbuffer oracle rows clustering columns total */
-extern const char *const lmd_metric_stage_names[LMD_METRIC_STAGES];
+/* Stage k's label in /metrics (k in 0..LMD_METRIC_STAGES-1), or NULL. */
+const char *lmd_metric_stage_name(int k);
 
 struct lmd_worker_metrics {
 	double stage_seconds[LMD_METRIC_STAGES];

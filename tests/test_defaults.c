@@ -180,6 +180,37 @@ LM_TEST(defaults_v1_params_is_the_table)
 	LM_CHECK(seen >= 20, "only %zu table fields in /v1/params", seen);
 	LM_CHECK(lm_param_find("split") && lm_param_find("frames_per_task"),
 		 "split and frames_per_task are not rows of the table");
+	/* the stage names: one list (jobs.c), served for the page; /metrics
+	 * labels its stages from it ("oracle" for oracle_setup, and "total") */
+	json_t *stages = json_object_get(pj, "stages");
+	LM_CHECK(json_array_size(stages) == 9 &&
+			 !strcmp(json_string_value(json_array_get(stages, 0)), "load") &&
+			 !strcmp(json_string_value(json_array_get(stages, 8)), "encode"),
+		 "stages: %s", json_dumps(stages, 0));
+	struct resp m;
+	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &m) == 0 && m.status == 200,
+		 "GET /metrics");
+	int labels = 0;
+	for (const char *p = m.body; (p = strstr(p, "lumatrix_stage_seconds_sum{stage=\"")) != NULL;
+	     labels++) {
+		char name[32] = "";
+		p += strlen("lumatrix_stage_seconds_sum{stage=\"");
+		snprintf(name, sizeof(name), "%.*s", (int)strcspn(p, "\""), p);
+		int found = !strcmp(name, "total") || !strcmp(name, "oracle");
+		for (size_t s = 0; !found && s < json_array_size(stages); s++)
+			found = !strcmp(name, json_string_value(json_array_get(stages, s)));
+		LM_CHECK(found, "/metrics stage %s is not in /v1/params stages", name);
+	}
+	LM_CHECK(labels == 7, "%d stage labels in /metrics", labels);
+	resp_free(&m);
+	/* the page keeps no list of its own */
+	char path[1024];
+	size_t len;
+	snprintf(path, sizeof(path), "%s/server/web/app.js", lm_test_srcdir());
+	char *js = lm_read_file(path, &len, NULL, 0);
+	LM_CHECK(js && strstr(js, "paramsDesc.stages") && !strstr(js, "\"oracle_setup\", \"rows\""),
+		 "app.js does not read the stages from /v1/params");
+	free(js);
 	json_decref(pj);
 	resp_free(&r);
 	LM_CHECK(daemon_stop(&d, 30) == 0, "daemon did not stop");

@@ -17,7 +17,7 @@
 
 const $ = (sel, root) => (root || document).querySelector(sel);
 const FINISHED = ["done", "failed", "cancelled"];
-const STAGES = ["vpls", "gbuffer", "oracle_setup", "rows", "clustering", "columns"];
+// The stages come from GET /v1/params ("stages"); the bar draws those with a colour.
 const STAGE_COLOURS = { load: "#8c8c8c", vpls: "#b07aa1", gbuffer: "#9c755f", oracle_setup: "#bab0ac",
                         rows: "#f28e2b", clustering: "#e15759", columns: "#4e79a7" };
 const LABELS = {
@@ -297,8 +297,8 @@ async function viewJobs(main) {
 function stageBar(j) {
   const s = j.seconds || {};
   const parts = [];
-  if (s.load) parts.push(["load", s.load]);
-  for (const k of STAGES) if (s[k] > 0) parts.push([k, s[k]]);
+  for (const k of (paramsDesc && paramsDesc.stages) || [])
+    if (k in STAGE_COLOURS && s[k] > 0) parts.push([k, s[k]]);
   const total = parts.reduce((a, p) => a + p[1], 0);
   if (!total) return h("p", { class: "muted", text: "No stage has finished yet." });
   const bar = h("div", { class: "stagebar", role: "img",
@@ -344,6 +344,7 @@ function progressPlot(j) {
 }
 
 async function viewJob(main, id) {
+  await loadParams().catch(() => null); // the stage names of the stage bar
   let r = await getJSON("/v1/jobs/" + id);
   if (!r.ok) {
     main.append(h("h2", { text: "Job " + id }), h("p", { class: "error", text: r.body.error || "no such job" }),
