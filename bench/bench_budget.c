@@ -28,6 +28,7 @@
  * on a failed render, 2 on bad arguments.
  */
 #include "bvh.h"
+#include "cli_args.h"
 #include "budget.h"
 #include "gbuffer.h"
 #include "image.h"
@@ -206,7 +207,7 @@ int main(int argc, char **argv)
 	int seeds = 1, first = 1;
 	size_t K = 4096;
 	double frac = 0.01;
-	for (int i = 1; i < argc; i++) {
+	for (int i = 1, rc; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		if (a[0] != '-') {
 			scene = a;
@@ -215,17 +216,7 @@ int main(int argc, char **argv)
 		if (!v)
 			return usage();
 		i++;
-		if (!strcmp(a, "--rows"))
-			p.rows = atoi(v);
-		else if (!strcmp(a, "--columns"))
-			p.columns = atoi(v);
-		else if (!strcmp(a, "--vpls"))
-			p.vpls = (size_t)atol(v);
-		else if (!strcmp(a, "--width"))
-			p.width = atoi(v);
-		else if (!strcmp(a, "--height"))
-			p.height = atoi(v);
-		else if (!strcmp(a, "--seeds"))
+		if (!strcmp(a, "--seeds"))
 			seeds = atoi(v);
 		else if (!strcmp(a, "--first"))
 			first = atoi(v);
@@ -235,9 +226,9 @@ int main(int argc, char **argv)
 			frac = atof(v);
 		else if (!strcmp(a, "--ref"))
 			refpath = v;
-		else if (!strcmp(a, "--target-error"))
-			p.target_error = atof(v);
-		else
+		else if ((rc = lm_cli_parse_param("bench_budget", a, v, &p)) < 0)
+			return 2; /* the table's options, its ranges */
+		else if (rc > 0)
 			return usage();
 	}
 	if (!scene || seeds < 1 || K < 16 || !(frac > 0 && frac <= 1) || !(p.target_error > 0))

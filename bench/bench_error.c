@@ -29,6 +29,7 @@
  * Ray visibility.  Exit 0, 1 on a failed render, 2 on bad arguments.
  */
 #include "bvh.h"
+#include "cli_args.h"
 #include "image.h"
 #include "render.h"
 #include "scene.h"
@@ -119,7 +120,7 @@ int main(int argc, char **argv)
 				      .preview_columns = -1 };
 	int seeds = 8, first = 1, passes = 0;
 	double limit = 0;
-	for (int i = 1; i < argc; i++) {
+	for (int i = 1, rc; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		if (a[0] != '-') {
 			scene = a;
@@ -132,17 +133,7 @@ int main(int argc, char **argv)
 		if (!v)
 			return usage();
 		i++;
-		if (!strcmp(a, "--rows"))
-			p.rows = atoi(v);
-		else if (!strcmp(a, "--columns"))
-			p.columns = atoi(v);
-		else if (!strcmp(a, "--vpls"))
-			p.vpls = (size_t)atol(v);
-		else if (!strcmp(a, "--width"))
-			p.width = atoi(v);
-		else if (!strcmp(a, "--height"))
-			p.height = atoi(v);
-		else if (!strcmp(a, "--seeds"))
+		if (!strcmp(a, "--seeds"))
 			seeds = atoi(v);
 		else if (!strcmp(a, "--first"))
 			first = atoi(v);
@@ -154,10 +145,8 @@ int main(int argc, char **argv)
 			limit = atof(v);
 		else if (!strcmp(a, "--min-rounds"))
 			p.alternate_min_rounds = atoi(v);
-		else if (!strcmp(a, "--target-error"))
-			p.target_error = atof(v);
-		else
-			return usage();
+		else if ((rc = lm_cli_parse_param("bench_error", a, v, &p)) != 0)
+			return rc < 0 ? 2 : usage(); /* the table's options, its ranges */
 	}
 	if (!scene || seeds < 1 || seeds > 256 || (passes > 0) == (limit > 0))
 		return usage();

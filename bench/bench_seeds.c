@@ -22,6 +22,7 @@
  * 2 on bad arguments.
  */
 #include "bvh.h"
+#include "cli_args.h"
 #include "image.h"
 #include "render.h"
 #include "scene.h"
@@ -52,7 +53,7 @@ int main(int argc, char **argv)
 				      .vpls = 20000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
 				      .progress_interval = 1e9, .preview_columns = -1 };
 	int seeds = 8, first = 1;
-	for (int i = 1; i < argc; i++) {
+	for (int i = 1, rc; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		if (a[0] != '-') {
 			scene = a;
@@ -66,32 +67,16 @@ int main(int argc, char **argv)
 			if (m < 0)
 				return usage();
 			p.method = (enum lm_method)m;
-		} else if (!strcmp(a, "--rows")) {
-			p.rows = atoi(v);
-		} else if (!strcmp(a, "--columns")) {
-			p.columns = atoi(v);
-		} else if (!strcmp(a, "--slices")) {
-			p.slices = atoi(v);
-		} else if (!strcmp(a, "--neighbours")) {
-			p.neighbours = atoi(v);
-		} else if (!strcmp(a, "--vpls")) {
-			p.vpls = (size_t)atol(v);
-		} else if (!strcmp(a, "--width")) {
-			p.width = atoi(v);
-		} else if (!strcmp(a, "--height")) {
-			p.height = atoi(v);
 		} else if (!strcmp(a, "--seeds")) {
 			seeds = atoi(v);
 		} else if (!strcmp(a, "--first")) {
 			first = atoi(v);
-		} else if (!strcmp(a, "--dmin")) {
-			p.dmin = (float)atof(v);
 		} else if (!strcmp(a, "--ref")) {
 			refpath = v;
 		} else if (!strcmp(a, "--out")) {
 			outdir = v;
-		} else {
-			return usage();
+		} else if ((rc = lm_cli_parse_param("bench_seeds", a, v, &p)) != 0) {
+			return rc < 0 ? 2 : usage(); /* the table's options, its ranges */
 		}
 	}
 	if (!scene || seeds < 1)

@@ -4,6 +4,7 @@
  * stderr, so every program words a bad number the same way.
  */
 #include "cli_args.h"
+#include "params.h"
 
 #include <errno.h>
 #include <math.h>
@@ -37,5 +38,21 @@ int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double
 		return -1;
 	}
 	*out = v;
+	return 0;
+}
+
+int lm_cli_parse_param(const char *prog, const char *opt, const char *s,
+		       struct lm_render_params *p)
+{
+	const struct lm_param *q = lm_param_find_option(opt);
+	char err[256];
+	double v;
+	if (!q || q->store == LM_STORE_NONE)
+		return 1;
+	if (lm_param_parse(q, s, opt, &v, err, sizeof(err))) {
+		fprintf(stderr, "%s: %s\n", prog, err);
+		return -1;
+	}
+	lm_param_set(p, q, v);
 	return 0;
 }

@@ -16,4 +16,14 @@ int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo,
 int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double lo, double hi,
 			double *out);
 
+struct lm_render_params;
+
+/* A render parameter of the table (params.h) given as option opt
+ * ("--rows") with value s, parsed and range-checked by the table and
+ * stored into *p: the benchmarks take their render options this way, so
+ * their limits are the CLI's.  Returns 0; 1 when opt is no CLI option of
+ * the table (nothing printed); or -1 after printing "PROG: OPT: ..." */
+int lm_cli_parse_param(const char *prog, const char *opt, const char *s,
+		       struct lm_render_params *p);
+
 #endif

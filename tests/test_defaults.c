@@ -215,3 +215,26 @@ LM_TEST(defaults_v1_params_is_the_table)
 	resp_free(&r);
 	LM_CHECK(daemon_stop(&d, 30) == 0, "daemon did not stop");
 }
+
+/* The benchmarks take the render options through the table: a value out
+ * of the table's range is refused with its words, not read by atoi. */
+LM_TEST(defaults_bench_options_are_the_table)
+{
+	static const char *const benches[] = { "bench_error", "bench_budget", "bench_seeds" };
+	static const char *const opts[] = { "--rows", "--columns", "--vpls", "--width" };
+	for (size_t b = 0; b < sizeof(benches) / sizeof(benches[0]); b++)
+		for (size_t o = 0; o < sizeof(opts) / sizeof(opts[0]); o++) {
+			const struct lm_param *q = lm_param_find_option(opts[o]);
+			char cmd[1024], range[72], want[160];
+			LM_CHECK(q, "%s is no option of the table", opts[o]);
+			lm_param_range(q, range, sizeof(range));
+			snprintf(want, sizeof(want), "%s: %s: %.0f out of range (%s)", benches[b],
+				 opts[o], q->max + 1, range);
+			snprintf(cmd, sizeof(cmd), "%s/bench/%s cornell %s %.0f 2>&1; echo rc=$?",
+				 lm_test_builddir(), benches[b], opts[o], q->max + 1);
+			char *out = capture(cmd);
+			LM_CHECK(out && strstr(out, want) && strstr(out, "rc=2"), "%s: '%s', got '%s'",
+				 cmd, want, out ? out : "");
+			free(out);
+		}
+}
