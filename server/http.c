@@ -813,7 +813,13 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	if (!strcmp(url, "/v1/params")) {
 		if (!get)
 			return send_405(conn, method, "GET, HEAD");
-		json_t *d = lm_jobspec_describe();
+		json_t *d = lm_jobspec_describe(), *st = json_array();
+		for (int k = 0; d && st && lmd_job_stage_name(k); k++) /* the page's stage bar */
+			json_array_append_new(st, json_string(lmd_job_stage_name(k)));
+		if (d)
+			json_object_set_new(d, "stages", st);
+		else
+			json_decref(st);
 		return d ? send_json(conn, MHD_HTTP_OK, d, NULL)
 			 : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
 	}
@@ -973,20 +979,10 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	h->c = *c;
 	if (!h->c.max_body)
 		h->c.max_body = 64 * 1024;
-	if (!h->c.max_upload)
-		h->c.max_upload = 64u << 20;
 	if (!(h->c.longpoll_max > 0))
 		h->c.longpoll_max = 30;
-	if (h->c.threads <= 0)
-		h->c.threads = 4;
-	if (!h->c.max_connections)
-		h->c.max_connections = 4096;
-	if (!h->c.max_per_ip)
-		h->c.max_per_ip = 256;
-	if (!h->c.max_watchers)
-		h->c.max_watchers = 1024;
-	if (!h->c.max_watchers_per_ip)
-		h->c.max_watchers_per_ip = 64;
+	/* threads, max_upload and the connection limits have no default here:
+	 * lumatrixd's options table (options.c) gives them */
 	if (!(h->c.body_timeout > 0))
 		h->c.body_timeout = 60;
 	if (!(h->c.idle_timeout > 0))
