@@ -3,20 +3,33 @@
  * lm_image_rel_rms, the figure every test and benchmark quotes).
  *
  * DESIGN: reads both files, prints one number on stdout; exit 2 for a
- * wrong argument count, 1 for an unreadable file or different sizes.
+ * wrong argument count or a file that is not there (or not readable), 1
+ * for a file that is not an EXR or different sizes.
  */
 #include "cli_local.h"
 #include "image.h"
 
+#include <errno.h>
 #include <stdio.h>
+#include <string.h>
+#include <unistd.h>
 
 int lm_cli_compare(int argc, char **argv)
 {
 	char err[512];
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("compare", stdout);
+		return 0;
+	}
 	if (argc != 2) {
 		fprintf(stderr, "lumatrix: compare needs two EXR files: IMAGE REFERENCE\n");
 		return 2;
 	}
+	for (int i = 0; i < 2; i++) /* a missing input is a bad argument, as in render */
+		if (access(argv[i], R_OK) != 0) {
+			fprintf(stderr, "lumatrix: compare: %s: %s\n", argv[i], strerror(errno));
+			return 2;
+		}
 	struct lm_image *a = lm_image_read_exr(argv[0], err, sizeof(err));
 	if (!a) {
 		fprintf(stderr, "lumatrix: compare: %s\n", err);

@@ -10,6 +10,7 @@
  * lm_render's progress callback.  Owns every object it creates and frees
  * them at the one out: label of lm_cli_render.
  */
+#include "budget.h"
 #include "bvh.h"
 #include "cli_args.h"
 #include "anim.h"
@@ -50,6 +51,9 @@ struct cli {
 	long progress_every;
 	int quiet, isatty;
 	double last_print;
+	double t0;               /* the render's start, for elapsed and ETA */
+	double shown;            /* the largest fraction shown: progress never goes back */
+	char last_key[48];       /* a pipe's last line: its stage and whole percent */
 	long updates;
 	int write_failed;
 };
@@ -116,13 +120,25 @@ static int on_progress(void *ud, const struct lm_progress *p)
 		    write_outputs(c, p->image, p->frame) != 0)
 			c->write_failed = 1;
 	}
-	if (!c->quiet && (now - c->last_print > (c->isatty ? 0.2 : 2.0) || p->fraction >= 1.0)) {
+	/* the whole render's fraction, clamped to 0..1 and never going back
+	 * (a stage's own estimate can: the clustering's), so it also only
+	 * grows within each stage */
+	double f = p->fraction > 1 ? 1 : p->fraction;
+	if (!(f >= c->shown))
+		f = c->shown;
+	c->shown = f;
+	/* a terminal: the line rewritten every 0.2 s; a pipe: a line at each
+	 * new stage or whole percent */
+	char key[48];
+	snprintf(key, sizeof(key), "%.15s %d", p->stage ? p->stage : "?", (int)(100 * f));
+	int due = c->isatty ? now - c->last_print > 0.2 || f >= 1.0 : strcmp(key, c->last_key) != 0;
+	if (!c->quiet && due) {
 		c->last_print = now;
-		char est[48] = "";
-		if (p->estimated_error >= 0)
-			snprintf(est, sizeof(est), "  estimated error %.2f%%", 100.0 * p->estimated_error);
-		fprintf(stderr, c->isatty ? "\r%-10s %5.1f%%%s  " : "%-10s %5.1f%%%s\n", p->stage,
-			100.0 * p->fraction, est);
+		memcpy(c->last_key, key, sizeof(key));
+		char line[160];
+		lm_cli_progress_line(p->stage, f, now - c->t0, p->estimated_error, line,
+				     sizeof(line));
+		fprintf(stderr, c->isatty ? "\r%s  " : "%s\n", line);
 		fflush(stderr);
 	}
 	return c->write_failed;
@@ -228,6 +244,8 @@ struct render_cmd {
 	const char *scene_name, *stats_path;
 	int gl_api;
 	int method_given;        /* --method was given */
+	int target_given;        /* --target-error was given */
+	int frames;              /* the render is of frames (lm_render_frames) */
 	char vis_why[160];       /* why the visibility was chosen; empty if given */
 	double t_load, t_bvh, t_encode;
 };
@@ -245,7 +263,7 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 	} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
 		r->c.quiet = 1;
 	} else if (!strcmp(a, "--method") || !strcmp(a, "--visibility") || !strcmp(a, "--gl") ||
-		   !strcmp(a, "--compression")) {
+		   !strcmp(a, "--compression") || !strcmp(a, "--default-light")) {
 		if (!val) {
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			*status = 2;
@@ -267,6 +285,14 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 		} else if (!strcmp(a, "--gl") && (r->gl_api = lm_gl_api_parse(val)) < 0) {
 			fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
 			*status = 2;
+		} else if (!strcmp(a, "--default-light")) {
+			int mode = lm_default_light_parse(val);
+			if (mode < 0) {
+				fprintf(stderr, "lumatrix: --default-light: expected auto, on or off, got '%s'\n", val);
+				*status = 2;
+			}
+			r->p.no_default_light = mode == LM_DEFAULT_LIGHT_OFF;
+			r->p.default_light_on = mode == LM_DEFAULT_LIGHT_ON;
 		} else if (!strcmp(a, "--compression")) {
 			if (!strcmp(val, "zip"))
 				r->c.exr.compression = LM_EXR_ZIP;
@@ -299,9 +325,14 @@ static int on_frame(void *ud, const struct lm_frame_out *f)
 						(double)f->time, "seconds", f->stats->t_total,
 						"columns", (json_int_t)f->stats->columns, "rows",
 						(json_int_t)f->stats->rows));
-	if (!c->quiet)
-		fprintf(stderr, "%slumatrix: frame %d (%d of %d) written\n", c->isatty ? "\r" : "",
-			f->frame, f->index + 1, f->count);
+	if (!c->quiet) {
+		char est[64] = "";
+		if (f->stats->passes >= 2 && f->stats->estimated_error >= 0)
+			snprintf(est, sizeof(est), ", estimated error %.2f %%",
+				 100.0 * f->stats->estimated_error);
+		fprintf(stderr, "%slumatrix: frame %d (%d of %d) written%s\n", c->isatty ? "\r" : "",
+			f->frame, f->index + 1, f->count, est);
+	}
 	return 0;
 }
 
@@ -427,6 +458,7 @@ static int render_option(struct render_cmd *r, int argc, char **argv, int *i)
 			r->c.exposure = (float)d;
 		else
 			lm_param_set(&r->p, q, d);
+		r->target_given |= !strcmp(q->name, "target_error");
 	} else if (a[0] == '-' && a[1]) {
 		fprintf(stderr, "lumatrix: unknown option '%s' (lumatrix --help)\n", a);
 		return 2;
@@ -534,15 +566,48 @@ static int render_scene_lights(const struct render_cmd *r, const struct lm_scene
 			s->sky.has_sun ? " (sun" : s->sky.has_sky ? " (sky" : "",
 			s->sky.has_sun && s->sky.has_sky ? " and sky)" : s->sky.has_sun || s->sky.has_sky ? ")" : "",
 			s->nemissive);
-	if (!lm_scene_has_light(s, NULL)) {
-		if (r->p.no_default_light) {
-			fprintf(stderr, "lumatrix: %s\n", LM_NO_LIGHT_MESSAGE);
-			return -1;
-		}
-		fprintf(stderr, "lumatrix: the scene has no light: lit by a default sky and a sun over "
-				"the camera's shoulder (--no-default-light to refuse instead)\n");
+	if (!r->c.quiet && s->camera_default)
+		fprintf(stderr, "lumatrix: the scene has no camera: a three-quarter view from above, "
+				"fitted to its bounds\n");
+	const char *why = NULL;
+	if (!lm_scene_has_light(s, NULL) && r->p.no_default_light) {
+		fprintf(stderr, "lumatrix: %s\n", LM_NO_LIGHT_MESSAGE);
+		return -1;
+	}
+	if (lm_scene_default_light(s, NULL, lm_render_default_light(&r->p), &why)) {
+		if (!lm_scene_has_light(s, NULL)) /* said even with --quiet, as before */
+			fprintf(stderr, "lumatrix: the scene has no light: lit by a default sky and a sun "
+					"over the camera's shoulder (--default-light off to refuse "
+					"instead)\n");
+		else if (!r->c.quiet)
+			fprintf(stderr, "lumatrix: %s: a default sky and a sun over the camera's shoulder "
+					"light it too (--default-light off: its own light only)\n", why);
 	}
 	return 0;
+}
+
+/* Says what a render that names no method runs, and, before a long
+ * brute-force render, how long it will take and what is faster. */
+static void render_method_note(const struct render_cmd *r, const struct lm_scene *s)
+{
+	struct lm_render_params p = r->p;
+	if (r->c.quiet || lm_render_params_resolve(&p, s, NULL, 0))
+		return;
+	if (!r->method_given)
+		fprintf(stderr, "lumatrix: no --method: mrcs%s%.3g %% estimated error (rows and "
+				"columns %s; --method reference for brute force)\n",
+			p.target_error > 0 ? " until a " : "", 100 * p.target_error,
+			p.budget_auto ? "picked for it" : "as given");
+	int threads = p.threads > 0 ? p.threads : lm_default_threads();
+	double t = lm_budget_reference_seconds(&p, threads);
+	if (p.method == LM_METHOD_REFERENCE && p.visibility == LM_VIS_RAYTRACE && t > 30)
+		fprintf(stderr, "lumatrix: reference is brute force: %dx%d pixels x %zu VPLs = %.2g "
+				"shadow rays, about %.0f %s on %d threads here; mrcs (no --method: "
+				"to a %g %% estimated error) is typically 30x faster or more\n",
+			p.width, p.height, p.vpls, (double)p.width * p.height * p.vpls,
+			t > 5400 ? t / 3600 : t > 90 ? t / 60 : t,
+			t > 5400 ? "hours" : t > 90 ? "minutes" : "seconds", threads,
+			100 * lm_param_find("target_error")->def);
 }
 
 /* The closing lines on stderr: what ran and how long each stage took. */
@@ -565,7 +630,12 @@ static void render_report(const struct render_cmd *r, const struct lm_render_sta
 	if (p->alternate)
 		fprintf(stderr, "lumatrix: alternation: %zu row rounds, %zu rows in the end\n",
 			st->row_rounds, st->rows);
-	if (st->estimated_error >= 0)
+	if (st->vpls_short[0])
+		fprintf(stderr, "lumatrix: %s\n", st->vpls_short);
+	if (st->estimated_error >= 0 && r->frames)
+		fprintf(stderr, "lumatrix: estimated error of the worst frame %.3f%%\n",
+			100.0 * st->estimated_error);
+	else if (st->estimated_error >= 0)
 		fprintf(stderr, "lumatrix: estimated error %.3f%% after %zu passes (ended by %s)\n",
 			100.0 * st->estimated_error, st->passes,
 			st->stopped_by[0] ? st->stopped_by : "the method");
@@ -578,6 +648,9 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 {
 	json_t *j = stats_json(r->scene_name, s, &r->p, st, gl, r->t_load, r->t_bvh, r->t_encode);
 	json_object_set_new(j, "default_light", json_boolean(st->default_light));
+	json_object_set_new(j, "vpls_asked", json_integer((json_int_t)r->p.vpls));
+	if (st->vpls_short[0])
+		json_object_set_new(j, "vpls_short", json_string(st->vpls_short));
 	json_object_set_new(j, "estimated_error", st->estimated_error >= 0
 							  ? json_real(st->estimated_error)
 							  : json_null());
@@ -615,11 +688,15 @@ int lm_cli_render(int argc, char **argv)
 		.c = { .exposure = NAN, .isatty = isatty(2) },
 		.gl_api = LM_GL_AUTO,
 	};
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("render", stdout);
+		return 0;
+	}
 	for (int i = 0; i < argc; i++)
 		if (render_option(&r, argc, argv, &i))
 			return 2;
-	if (!r.method_given && (r.p.target_error > 0 || r.p.alternate))
-		r.p.method = LM_METHOD_MRCS; /* a target error alone: MRCS with passes */
+	if (!r.method_given) /* MRCS at the default target error (budget.h) */
+		lm_budget_default_method(&r.p, r.target_given);
 	if (render_check(&r))
 		return 2;
 
@@ -632,6 +709,7 @@ int lm_cli_render(int argc, char **argv)
 	char err[1024] = "";
 	double t = lm_now();
 	r.p.t_origin = t; /* --time-limit counts from here: loading is part of the wait */
+	r.c.t0 = t;
 	s = lm_scene_open(r.scene_name, NULL, err, sizeof(err));
 	if (!s) {
 		fprintf(stderr, "lumatrix: %s\n", err);
@@ -651,6 +729,7 @@ int lm_cli_render(int argc, char **argv)
 		r.c.exposure = s->exposure;
 	if (render_scene_lights(&r, s))
 		goto out;
+	render_method_note(&r, s);
 	int first = 0, last = 0, frames = render_frames_range(&r, s, &first, &last), ret;
 	if (frames < 0) {
 		rc = 2;
@@ -658,6 +737,7 @@ int lm_cli_render(int argc, char **argv)
 	}
 	if (frames && r.stats_path)
 		r.c.frames = json_array();
+	r.frames = frames;
 	if (frames)
 		ret = lm_render_frames(s, &r.p, on_frame, on_progress, &r.c, &st, err, sizeof(err));
 	else

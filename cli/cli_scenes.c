@@ -38,8 +38,17 @@ static void describe_lights(const struct lm_scene *s, char *buf, size_t len)
 
 /* The library with each scene's triangles and lights (each is loaded:
  * a second or two for the whole library). */
-int lm_cli_scenes(void)
+int lm_cli_scenes(int argc, char **argv)
 {
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("scenes", stdout);
+		return 0;
+	}
+	if (argc > 0) {
+		fprintf(stderr, "lumatrix: scenes: unexpected argument '%s' (lumatrix scenes --help)\n",
+			argv[0]);
+		return 2;
+	}
 	char err[512], lights[256];
 	int rc = 0;
 	printf("%-14s %10s  %s\n", "scene", "triangles", "lights");

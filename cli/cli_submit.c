@@ -23,6 +23,8 @@
 #include "cli_local.h"
 #include "params.h"
 #include "render.h"
+#include "scene.h"
+#include "util.h"
 
 #include <errno.h>
 #include <jansson.h>
@@ -227,7 +229,17 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 			continue;
 		}
 		if (!strcmp(a, "--no-default-light")) {
-			json_object_set_new(job, "default_light", json_false());
+			json_object_set_new(job, "default_light", json_string("off"));
+			continue;
+		}
+		if (!strcmp(a, "--default-light")) {
+			if (!v || lm_default_light_parse(v) < 0) {
+				fprintf(stderr, "lumatrix: --default-light: expected auto, on or off, got '%s'\n",
+					v ? v : "");
+				return 2;
+			}
+			json_object_set_new(job, "default_light", json_string(v));
+			i++;
 			continue;
 		}
 		if (!strcmp(a, "--gl") || !strcmp(a, "--half") || !strcmp(a, "--compression") ||
@@ -295,7 +307,13 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 		}
 	}
 	if (!*server || !*scene || !*noutputs) {
-		fprintf(stderr, "lumatrix: submit needs --server URL, a scene and -o OUT\n");
+		fprintf(stderr, "lumatrix: submit needs --server URL, a scene and -o OUT "
+				"(lumatrix submit --help)\n");
+		return 2;
+	}
+	struct stat sb;
+	if (is_file_scene(*scene) && (stat(*scene, &sb) != 0 || access(*scene, R_OK) != 0)) {
+		fprintf(stderr, "lumatrix: %s: %s\n", *scene, strerror(errno)); /* a missing input */
 		return 2;
 	}
 	return 0;
@@ -309,6 +327,11 @@ int lm_cli_submit(int argc, char **argv)
 	json_t *job = json_object(), *doc = NULL;
 	char id[64] = "", scene_id[128], path[256];
 	struct reply r = { 0 };
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("submit", stdout);
+		json_decref(job);
+		return 0;
+	}
 	int st = submit_args(argc, argv, &server_url, &scene, job, outputs, &noutputs, &quiet);
 	if (st)
 		goto out_status;
@@ -343,6 +366,9 @@ int lm_cli_submit(int argc, char **argv)
 	sigaction(SIGTERM, &sa, NULL);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
 	const char *state = "queued";
+	double t0 = lm_now(), shown = 0;
+	char last[160] = "";
+	int tty = isatty(2);
 	for (;;) {
 		if (interrupted) {
 			free(r.body);
@@ -362,14 +388,27 @@ int lm_cli_submit(int argc, char **argv)
 		state = json_string_value(json_object_get(doc, "state"));
 		const char *stage = json_string_value(json_object_get(doc, "stage"));
 		double progress = json_number_value(json_object_get(doc, "progress"));
-		if (!quiet)
-			fprintf(stderr, "\r%-10s %5.1f %%   ", stage ? stage : "?", 100 * progress);
+		/* monotonic and at most 100 %; a pipe gets one line for each
+		 * change of stage or of the tenth of a percent, a terminal one
+		 * line rewritten */
+		progress = progress > 1 ? 1 : progress;
+		if (!(progress >= shown))
+			progress = shown;
+		shown = progress;
+		json_t *ej = json_object_get(doc, "estimated_error");
+		char line[160], key[160];
+		lm_cli_progress_line(stage, progress, lm_now() - t0, json_is_number(ej) ? json_number_value(ej) : -1,
+				     line, sizeof(line));
+		snprintf(key, sizeof(key), "%s %.1f", stage ? stage : "?", 100 * progress);
+		if (!quiet && (tty || strcmp(key, last)))
+			fprintf(stderr, tty ? "\r%s  " : "%s\n", line);
+		snprintf(last, sizeof(last), "%s", key);
 		if (state && strcmp(state, "queued") && strcmp(state, "running"))
 			break;
 		struct timespec ts = { 0, 200000000 };
 		nanosleep(&ts, NULL);
 	}
-	if (!quiet)
+	if (!quiet && tty)
 		fputc('\n', stderr);
 	if (strcmp(state, "done")) {
 		const char *e = json_string_value(json_object_get(doc, "error"));
@@ -405,6 +444,10 @@ int lm_cli_jobs(int argc, char **argv)
 	const char *server_url = NULL;
 	struct server s;
 	struct reply r;
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("jobs", stdout);
+		return 0;
+	}
 	for (int i = 0; i < argc; i++)
 		if (!strcmp(argv[i], "--server") && i + 1 < argc)
 			server_url = argv[++i];

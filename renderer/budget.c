@@ -28,6 +28,7 @@
 #include "budget.h"
 #include "cluster.h"
 #include "job.h"
+#include "params.h"
 #include "util.h"
 
 #include <errno.h>
@@ -58,6 +59,25 @@ void lm_budget_auto(struct lm_render_params *p)
 	}
 	if (p->rows <= 0)
 		p->rows = (int)lround(fmin(600.0, fmax(100.0, p->columns / 3.0)));
+}
+
+void lm_budget_default_method(struct lm_render_params *p, int target_given)
+{
+	p->method = LM_METHOD_MRCS;
+	if (!target_given)
+		p->target_error = lm_param_find("target_error")->def;
+}
+
+/* LM_REFERENCE_RAY_NS: the reference at 512x512, spp 4, 100k VPLs, rays,
+ * on the 2-core VM (bench_budget's 1 % of the columns, December 2026):
+ * cornell 2.927e10 rays in 801-812 CPU s (27.4 ns), temple 3.546e10 in
+ * 1137 CPU s (32.1 ns). */
+double lm_budget_reference_seconds(const struct lm_render_params *p, int threads)
+{
+	if (threads < 1)
+		threads = 1;
+	return (double)p->width * p->height * (double)p->vpls * LM_REFERENCE_RAY_NS * 1e-9 /
+	       threads;
 }
 
 size_t lm_budget_holdout_count(size_t rows)

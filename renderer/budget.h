@@ -30,6 +30,21 @@ struct lm_clustering;
  * does). */
 void lm_budget_auto(struct lm_render_params *p);
 
+/* A render or job that names no method: MRCS, and, unless the target
+ * error was given (target_given; 0 then means none), the default target
+ * error of params.c's table ("target_error"'s def), so that
+ * lm_budget_auto picks the rows and columns not given.  Call before
+ * lm_render_params_resolve.  The CLI and the job parser both call it. */
+void lm_budget_default_method(struct lm_render_params *p, int target_given);
+
+/* The CPU time a reference (brute-force) render of p would take on
+ * `threads` threads with ray visibility: every pixel against every VPL,
+ * at LM_REFERENCE_RAY_NS CPU nanoseconds a shadow ray and its shading
+ * (measured: budget.c).  The supersampled edges' extra gather points are
+ * not counted, so it is a low estimate.  p resolved. */
+double lm_budget_reference_seconds(const struct lm_render_params *p, int threads);
+#define LM_REFERENCE_RAY_NS 30.0
+
 /* The hold-out rows: h gather points' rows (lm_oracle_rows' layout, h x n
  * x 3) and their emission, with the pixels they stand for (those whose
  * first point is valid) and the image's emission's squared norm. */

@@ -414,6 +414,7 @@ static int frames_vpls(struct frames *f)
 			struct lm_vpl_params vp = { .count = f->p.vpls,
 						    .seed = f->p.vpl_seed ? f->p.vpl_seed : f->p.seed, .sky = f->p.sky,
 						    .no_default_light = f->p.no_default_light,
+						    .default_light_on = f->p.default_light_on,
 						    .anchor = f->rest->anim ? &f->anchor : NULL };
 			traced[i] = lm_vpl_trace(s, bvh, &vp, f->err, f->errlen);
 			if (!traced[i])
@@ -473,6 +474,8 @@ static void stats_add(struct lm_render_stats *t, const struct lm_render_stats *s
 	t->dmin = s->dmin;
 	t->visibility = s->visibility;
 	t->default_light |= s->default_light;
+	if (s->passes >= 2 && s->estimated_error > t->estimated_error) /* the worst frame's */
+		t->estimated_error = s->estimated_error;
 	if (!t->visibility_why[0])
 		memcpy(t->visibility_why, s->visibility_why, sizeof(t->visibility_why));
 }
@@ -694,6 +697,7 @@ int lm_render_frames(const struct lm_scene *scene, const struct lm_render_params
 	if (!total)
 		total = &local;
 	memset(total, 0, sizeof(*total));
+	total->estimated_error = -1; /* none unless a frame has one (stats_add) */
 	if ((rc = lm_render_params_resolve(&f.p, scene, err, errlen)) != 0 ||
 	    (rc = lm_frames_range(scene, &f.p, &f.first, &last, err, errlen)) != 0)
 		return rc;

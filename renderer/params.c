@@ -57,7 +57,9 @@ static const struct lm_param table[] = {
 	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0, "none", BOTH, LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, time_limit),
 	  "seconds: add passes while the next one fits (at most passes if given)" },
-	{ "target_error", LM_PARAM_REAL, 0, 1, 0, "none", BOTH, LM_STORE_DOUBLE,
+	{ "target_error", LM_PARAM_REAL, 0, 1, 0.03,
+	  "0.03 when no method is named (the method is then mrcs, rows and columns "
+	  "automatic); none with a method", BOTH, LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, target_error),
 	  "mrcs, importance, lightslice: add passes until the estimated relative RMS "
 	  "error is below this (0.02: 2 %)" },

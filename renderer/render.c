@@ -25,6 +25,13 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_TENSOR] = lm_method_tensor,
 };
 
+int lm_render_default_light(const struct lm_render_params *p)
+{
+	return p->no_default_light ? LM_DEFAULT_LIGHT_OFF
+	       : p->default_light_on ? LM_DEFAULT_LIGHT_ON
+				     : LM_DEFAULT_LIGHT_AUTO;
+}
+
 /* What lm_render decides once the parameters are resolved, recorded in
  * stats: the default light (env) where the scene has none (resolve refused
  * that if it is not allowed), and the visibility -- auto chosen from the GL
@@ -35,7 +42,7 @@ static int render_choose(struct lm_render_params *p, const struct lm_scene *scen
 			 struct lm_sky *env, struct lm_render_stats *stats, char *err,
 			 size_t errlen)
 {
-	if (!lm_scene_has_light(scene, p->sky)) {
+	if (lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL)) {
 		lm_scene_default_sky(scene, env);
 		p->sky = env;
 		stats->default_light = 1;
@@ -96,6 +103,7 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 		j->vset = own->vpls;
 	}
 	j->stats->nvpls = j->vset->count;
+	lm_vpl_shortfall(j->vset, p->vpls, j->stats->vpls_short, sizeof(j->stats->vpls_short));
 	return 0;
 }
 

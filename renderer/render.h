@@ -131,7 +131,12 @@ struct lm_render_params {
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);
-				    * 1: it fails with LM_NO_LIGHT_MESSAGE */
+				    * 1: it fails with LM_NO_LIGHT_MESSAGE
+				    * (default_light off) */
+	int default_light_on;      /* 1: the default environment on top of the
+				    * scene's lights (default_light on); neither
+				    * this nor no_default_light: auto, the rule
+				    * of lm_scene_default_light */
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
@@ -206,6 +211,8 @@ struct lm_render_stats {
 	int default_light;         /* 1: the scene had no light; lit by
 				    * lm_scene_default_sky */
 	enum lm_visibility visibility; /* the oracle used (LM_VIS_AUTO resolved) */
+	char vpls_short[224];      /* fewer VPLs than asked: why (lm_vpl_shortfall);
+				    * else empty */
 	char visibility_why[160];  /* for LM_VIS_AUTO: lm_visibility_choose's
 				    * reason; else empty */
 };
@@ -237,6 +244,9 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	      char *err, size_t errlen);
 
 const char *lm_method_name(enum lm_method m);
+/* p's default-light mode (scene.h, enum lm_default_light) from
+ * no_default_light and default_light_on. */
+int lm_render_default_light(const struct lm_render_params *p);
 int lm_method_parse(const char *s); /* -1 if unknown */
 
 /* Fills the defaults of a params struct (0 -> default) without touching

@@ -219,6 +219,73 @@ void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out)
 	out->sky_radiance[0] = 0.3f, out->sky_radiance[1] = 0.35f, out->sky_radiance[2] = 0.45f;
 }
 
+const char *lm_default_light_name(int mode)
+{
+	return mode == LM_DEFAULT_LIGHT_ON ? "on" : mode == LM_DEFAULT_LIGHT_OFF ? "off" : "auto";
+}
+
+int lm_default_light_parse(const char *s)
+{
+	return !strcmp(s, "auto") ? LM_DEFAULT_LIGHT_AUTO
+	       : !strcmp(s, "on") ? LM_DEFAULT_LIGHT_ON
+	       : !strcmp(s, "off") ? LM_DEFAULT_LIGHT_OFF
+				   : -1;
+}
+
+double lm_scene_emissive_power(const struct lm_scene *s, double *area_out)
+{
+	double p = 0, a = 0;
+	for (size_t i = 0; i < s->nemissive; i++) {
+		uint32_t t = s->emissive_tris[i];
+		const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[t] : 0];
+		float n[3];
+		double area = lm_scene_tri_geometry(s, t, n);
+		p += M_PI * area * (m->emissive[0] + m->emissive[1] + m->emissive[2]) / 3.0;
+		a += area;
+	}
+	if (area_out)
+		*area_out = a;
+	return p;
+}
+
+double lm_scene_default_sun_power(const struct lm_scene *s)
+{
+	struct lm_sky d;
+	lm_scene_default_sky(s, &d);
+	double r = 0.5 * lm_scene_diagonal(s);
+	return (d.sun_irradiance[0] + d.sun_irradiance[1] + d.sun_irradiance[2]) / 3.0 * M_PI * r *
+	       r;
+}
+
+int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, int mode,
+			   const char **why)
+{
+	const char *w = NULL;
+	if (!sky)
+		sky = &s->sky;
+	int punctual = s->nlights > 0 || (sky->has_sun && positive3(sky->sun_irradiance)) ||
+		       (sky->has_sky && positive3(sky->sky_radiance));
+	if (mode == LM_DEFAULT_LIGHT_ON)
+		w = "asked for (default_light on)";
+	else if (mode == LM_DEFAULT_LIGHT_OFF || punctual)
+		w = NULL;
+	else if (!s->nemissive)
+		w = "the scene has no light";
+	else {
+		struct lm_sky d;
+		double area, p = lm_scene_emissive_power(s, &area);
+		lm_scene_default_sky(s, &d);
+		double white = (d.sun_irradiance[0] + d.sun_irradiance[1] + d.sun_irradiance[2]) /
+			       (3.0 * M_PI);
+		if (area > 0 && p / (M_PI * area) < LM_WEAK_EMISSIVE_RADIANCE * white &&
+		    p < LM_WEAK_EMISSIVE_POWER * lm_scene_default_sun_power(s))
+			w = "the scene's only light is weak emissive surfaces";
+	}
+	if (why)
+		*why = w;
+	return w != NULL;
+}
+
 /* ---- the built-in library ---- */
 
 static int cmp_str(const void *a, const void *b)

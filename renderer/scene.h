@@ -139,6 +139,34 @@ int lm_scene_has_light(const struct lm_scene *s, const struct lm_sky *sky);
  * and a white sun over the camera's shoulder (up, behind and to the left
  * of the scene's camera), the values of the README's extras example. */
 void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out);
+/* The default light's modes (lm_render_params: no_default_light is off,
+ * default_light_on is on, neither is auto). */
+enum lm_default_light { LM_DEFAULT_LIGHT_AUTO, LM_DEFAULT_LIGHT_ON, LM_DEFAULT_LIGHT_OFF };
+/* "auto", "on", "off"; parse: -1 for anything else. */
+const char *lm_default_light_name(int mode);
+int lm_default_light_parse(const char *s);
+/* The emissive surfaces' power, W (mean over RGB of pi L A, front faces),
+ * and their area in *area (may be NULL). */
+double lm_scene_emissive_power(const struct lm_scene *s, double *area);
+/* The power the default sun would bring through the scene's bounding
+ * sphere's cross-section, W (mean irradiance times pi R^2). */
+double lm_scene_default_sun_power(const struct lm_scene *s);
+/* Weak emissive surfaces (auto mode): their mean radiance under this
+ * many times that of a white surface in the default sun (E / pi), and
+ * their power under this share of the default sun's.  Glowing labels and
+ * indicators (glTF's unit emissiveFactor: ClearCoatTest's labels, 1.07
+ * times, 0.13 of the power) are weak; lamps are not (the Cornell box's
+ * light: 11.8 times, 0.22 of the power). */
+#define LM_WEAK_EMISSIVE_RADIANCE 3.0
+#define LM_WEAK_EMISSIVE_POWER 0.5
+/* The default-light rule: whether the scene, lit by sky (NULL: its own),
+ * gets lm_scene_default_sky's environment.  off: never (a scene with no
+ * light then fails); on: always, on top of its lights; auto: when it has
+ * no light, or when its only light is weak emissive surfaces (above:
+ * labels, indicator lamps), which then keep their glow.  *why (may be NULL) receives a static phrase. */
+int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, int mode,
+			   const char **why);
+
 /* What every method says when a scene has no light and the default
  * environment is turned off. */
 #define LM_NO_LIGHT_MESSAGE                                                    \

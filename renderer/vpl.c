@@ -54,12 +54,13 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define VPL_PI 3.14159265358979323846
 #define VPL_MAX_COUNT ((size_t)1 << 25)
-#define VPL_PARTICLE_CAP 50
+#define VPL_PARTICLE_CAP LM_VPL_PARTICLE_CAP
 #define VPL_STREAM_AREA 0xffffffffffff0001ull
 #define VPL_STREAM_SKY 0xffffffffffff0002ull
 
@@ -545,13 +546,15 @@ static int trace_params(const struct lm_scene *s, const struct lm_bvh *b,
 	c->seed = p->seed;
 	c->anchor = p->anchor;
 	*sky = p->sky ? p->sky : &s->sky;
-	if (!lm_scene_has_light(s, *sky)) {
-		if (p->no_default_light) {
-			lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
-			return -EINVAL;
-		}
+	int mode = p->no_default_light ? LM_DEFAULT_LIGHT_OFF
+		   : p->default_light_on ? LM_DEFAULT_LIGHT_ON
+					 : LM_DEFAULT_LIGHT_AUTO;
+	if (lm_scene_default_light(s, *sky, mode, NULL)) {
 		lm_scene_default_sky(s, dflt);
 		*sky = dflt;
+	} else if (!lm_scene_has_light(s, *sky)) {
+		lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
+		return -EINVAL;
 	}
 	if (*count > VPL_MAX_COUNT || !(p->direct_fraction >= 0.0f && p->direct_fraction <= 1.0f) ||
 	    c->max_bounces < 0 || c->max_bounces > 1024) {
@@ -724,6 +727,24 @@ out:
 	free(c.slots);
 	free(c.nslots);
 	return set;
+}
+
+int lm_vpl_shortfall(const struct lm_vpl_set *v, size_t asked, char *buf, size_t len)
+{
+	if (len)
+		buf[0] = 0;
+	if (!v || v->count >= asked || !len)
+		return 0;
+	size_t ind = v->count - v->ndirect;
+	if (v->particles)
+		snprintf(buf, len, "%zu VPLs of the %zu asked: the particle limit (%d per VPL asked) "
+			 "was reached: %zu particles left %zu bounce VPLs (1 per %.0f), the rest "
+			 "left the scene or hit black surfaces", v->count, asked, VPL_PARTICLE_CAP,
+			 v->particles, ind, ind ? (double)v->particles / (double)ind : 0.0);
+	else
+		snprintf(buf, len, "%zu VPLs of the %zu asked: no particles were traced", v->count,
+			 asked);
+	return 1;
 }
 
 void lm_vpl_set_free(struct lm_vpl_set *v)

@@ -52,6 +52,8 @@ struct lm_vpl_params {
 	const struct lm_sky *sky; /* NULL: the scene's sky */
 	int no_default_light;  /* 0: a scene with no light (lm_scene_has_light)
 				* is lit by lm_scene_default_sky; 1: it fails */
+	int default_light_on;  /* 1: lm_scene_default_sky always (neither: the
+				* auto rule of lm_scene_default_light) */
 	const struct lm_vpl_anchor *anchor; /* NULL: the frame's own sphere, disks facing the lights */
 };
 
@@ -79,6 +81,15 @@ struct lm_vpl_set {
 
 struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b,
 				const struct lm_vpl_params *p, char *err, size_t errlen);
+
+/* Particles launched at most per VPL asked: a scene whose particles
+ * mostly leave it or land on black surfaces ends with fewer VPLs. */
+#define LM_VPL_PARTICLE_CAP 50
+
+/* When set v has fewer VPLs than asked: writes why into buf ("25001 VPLs
+ * of the 100000 asked: ...", one line) and returns 1; else buf is empty
+ * and it returns 0. */
+int lm_vpl_shortfall(const struct lm_vpl_set *v, size_t asked, char *buf, size_t len);
 void lm_vpl_set_free(struct lm_vpl_set *v);
 
 /* Scalar power of one VPL, used to draw VPLs in proportion to power: the

@@ -2,9 +2,11 @@
  * The numeric fields, their types and ranges are params.h's table (the
  * CLI's and the renderer's too); the word-valued fields are listed here. */
 #include "job_parse.h"
+#include "budget.h"
 #include "oracle.h"
 #include "params.h"
 #include "render_json.h"
+#include "scene.h"
 #include "split.h"
 #include "util.h"
 
@@ -171,11 +173,18 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 		return 0;
 	}
 	if (!strcmp(key, "default_light")) {
-		if (!json_is_boolean(v)) {
-			snprintf(msg, msglen, "default_light: expected true or false");
+		/* auto, on, off (scene.h); true is auto, false off */
+		int mode = json_is_boolean(v) ? (json_is_true(v) ? LM_DEFAULT_LIGHT_AUTO
+								 : LM_DEFAULT_LIGHT_OFF)
+			   : json_is_string(v) ? lm_default_light_parse(json_string_value(v))
+					       : -1;
+		if (mode < 0) {
+			snprintf(msg, msglen, "default_light: expected \"auto\", \"on\" or \"off\" "
+				 "(true: auto, false: off)");
 			return -1;
 		}
-		out->params.no_default_light = !json_is_true(v);
+		out->params.no_default_light = mode == LM_DEFAULT_LIGHT_OFF;
+		out->params.default_light_on = mode == LM_DEFAULT_LIGHT_ON;
 		return 0;
 	}
 	if (!is_word_field(key)) {
@@ -239,11 +248,10 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			 "inclusive)", out->params.frame_end, out->params.frame_start);
 		rc = fail(field, fieldlen, "frame_end", err, errlen, msg);
 	}
-	/* A scene and a target error are a whole job: MRCS with passes (and
-	 * alternation is MRCS's). */
-	if (!rc && !json_object_get(root, "method") &&
-	    (out->params.target_error > 0 || out->params.alternate))
-		out->params.method = LM_METHOD_MRCS;
+	/* A scene is a whole job: no method is MRCS at the default target
+	 * error (budget.h; alternation is MRCS's too). */
+	if (!rc && !json_object_get(root, "method"))
+		lm_budget_default_method(&out->params, json_object_get(root, "target_error") != NULL);
 	if (!rc)
 		rc = check_resolved(out, field, fieldlen, err, errlen);
 	json_decref(root);
@@ -282,7 +290,17 @@ json_t *lm_jobspec_describe(void)
 	d = lm_render_params_json(&p);
 	if (!d)
 		goto fail;
-	json_object_set_new(out, "default_method", json_string(lm_method_name(p.method)));
+	/* A job that names no method (lm_budget_default_method): the form
+	 * opens on it and shows these fields' defaults for that method. */
+	struct lm_render_params nm = p;
+	lm_budget_default_method(&nm, 0);
+	json_object_set_new(out, "default_method", json_string(lm_method_name(nm.method)));
+	json_object_set_new(
+		out, "no_method",
+		json_pack("{s:s, s:f, s:n, s:n, s:n, s:s}", "method", lm_method_name(nm.method),
+			  "target_error", nm.target_error, "rows", "columns", "passes", "help",
+			  "a job that names no method: mrcs, passes until target_error, rows and "
+			  "columns picked for it on the scene (the automatic budget) unless given"));
 	json_object_set_new(c, "visibility",
 			    json_pack("{s:s, s:[s, s, s], s:s}", "type", "enum", "values",
 				      lm_visibility_name(LM_VIS_AUTO),
@@ -290,9 +308,12 @@ json_t *lm_jobspec_describe(void)
 				      lm_visibility_name(LM_VIS_RAYTRACE), "default",
 				      lm_visibility_name(p.visibility)));
 	json_object_set_new(c, "default_light",
-			    json_pack("{s:s, s:b, s:s}", "type", "bool", "default", 1, "help",
-				      "light a scene that has none with a sky and a sun over the "
-				      "camera's shoulder (false: such a scene fails)"));
+			    json_pack("{s:s, s:[s, s, s], s:s, s:s}", "type", "enum", "values",
+				      "auto", "on", "off", "default", "auto", "help",
+				      "a sky and a sun over the camera's shoulder: auto: for a scene "
+				      "with no light, or lit only by weak emissive surfaces (labels); "
+				      "on: always, with the scene's lights; off: never (a scene with "
+				      "no light fails); true is auto, false off"));
 	for (size_t i = 0; i < sizeof(common) / sizeof(common[0]); i++)
 		json_object_set_new(c, common[i],
 				    describe_field(common[i], json_incref(json_object_get(d, common[i]))));

@@ -499,6 +499,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
 	if (p->no_default_light)
 		json_object_set_new(params, "default_light", json_false());
+	else if (p->default_light_on)
+		json_object_set_new(params, "default_light", json_string("on"));
 	if (j->spec.frames && params) { /* as asked, until the job's range is known */
 		json_object_set_new(params, "frame_start", json_integer(p->frame_start));
 		json_object_set_new(params, "frame_end", json_integer(p->frame_end_set ? p->frame_end : -1));
@@ -540,6 +542,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 			    j->has_estimate ? json_real(j->estimated_error) : json_null());
 	if (j->has_stats && j->stats.stopped_by[0])
 		json_object_set_new(o, "stopped_by", json_string(j->stats.stopped_by));
+	if (j->has_stats && j->stats.vpls_short[0])
+		json_object_set_new(o, "vpls_short", json_string(j->stats.vpls_short));
 	if (j->has_stats && j->spec.params.alternate)
 		json_object_set_new(o, "alternate", lm_render_alternate_json(&j->stats));
 	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)

@@ -5,12 +5,15 @@
  * load is a failed render (exit 1).  And --time-limit: kept from the
  * start, with the overshoot in the stats. */
 #include "test.h"
+#include "params.h"
 
 #include <jansson.h>
 #include <math.h>
 
 #include <stdio.h>
 #include <string.h>
+#include <signal.h>
+#include <unistd.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -144,4 +147,163 @@ LM_TEST(cli_scenes_lists_triangles_and_lights)
 	};
 	for (size_t k = 0; k < sizeof(want) / sizeof(want[0]); k++)
 		LM_CHECK(strstr(out, want[k]), "'lumatrix scenes' lacks '%s':\n%s", want[k], out);
+}
+
+/* Every command answers --help with its usage and its exit codes, exit 0. */
+LM_TEST(cli_help_on_every_command)
+{
+	static const char *const cmds[] = { "render", "compare", "scenes", "submit", "jobs" };
+	char args[256], out[16384], want[64];
+	for (size_t k = 0; k < sizeof(cmds) / sizeof(cmds[0]); k++) {
+		snprintf(args, sizeof(args), "%s --help", cmds[k]);
+		int rc = lm_test_run_cli(args, out, sizeof(out));
+		snprintf(want, sizeof(want), "usage: lumatrix %s", cmds[k]);
+		LM_CHECK(rc == 0, "'lumatrix %s' exited %d: %s", args, rc, out);
+		LM_CHECK(strstr(out, want) && strstr(out, "exit status: 0 done; 1 ") &&
+				 strstr(out, "; 2 bad usage"),
+			 "'lumatrix %s' lacks its usage or exit codes:\n%s", args, out);
+	}
+	LM_CHECK(lm_test_run_cli("render --help", out, sizeof(out)) == 0 &&
+			 strstr(out, "--default-light auto|on|off") && strstr(out, "--target-error"),
+		 "render --help lacks options:\n%s", out);
+}
+
+/* The same kind of error exits the same everywhere: 2 for bad usage and
+ * missing inputs (compare exited 1 for a missing file, render 2), 1 for a
+ * failure while working. */
+LM_TEST(cli_exit_codes_agree)
+{
+	char args[1024], out[4096], junk[600];
+	const char *t = lm_test_tmpdir();
+	snprintf(junk, sizeof(junk), "%s/junk.exr", t);
+	FILE *f = fopen(junk, "wb");
+	LM_CHECK(f, "cannot write %s", junk);
+	fputs("not an exr", f);
+	fclose(f);
+	char a[9][700];
+	int want[9] = { 2, 2, 2, 2, 2, 2, 2, 1, 1 };
+	snprintf(a[0], sizeof(a[0]), "compare /nonexistent/a.exr %s", junk);
+	snprintf(a[1], sizeof(a[1]), "compare %s", junk); /* one file: usage */
+	snprintf(a[2], sizeof(a[2]), "render /nonexistent/a.glb -o %s.png", junk);
+	snprintf(a[3], sizeof(a[3]), "submit --server http://127.0.0.1:1 /nonexistent/a.glb -o %s.png",
+		 junk);
+	snprintf(a[4], sizeof(a[4]), "scenes --frobnicate");
+	snprintf(a[5], sizeof(a[5]), "jobs --frobnicate");
+	snprintf(a[6], sizeof(a[6]), "render cornell --frobnicate -o %s.png", junk);
+	snprintf(a[7], sizeof(a[7]), "compare %s %s", junk, junk); /* there, but not an EXR */
+	snprintf(a[8], sizeof(a[8]), "jobs --server http://127.0.0.1:1"); /* nothing listens */
+	for (size_t k = 0; k < 9; k++) {
+		int rc = lm_test_run_cli(a[k], out, sizeof(out));
+		LM_CHECK(rc == want[k], "'lumatrix %s' exited %d, want %d: %s", a[k], rc, want[k],
+			 out);
+		LM_CHECK(strstr(out, "lumatrix: ") && lines(out) >= 1, "'%s' said nothing", a[k]);
+	}
+	(void)args;
+}
+
+/* Progress in a pipe: one line at each new stage or whole percent (not a
+ * line every 2 s, not \r), the whole render's share only growing and at
+ * most 100 % (the clustering's own estimate went back and past 100 %),
+ * each line with the elapsed time, an ETA once it can; and a no-method
+ * render says what it runs. */
+LM_TEST(cli_progress_monotonic_in_a_pipe)
+{
+	char args[1024], out[65536];
+	snprintf(args, sizeof(args),
+		 "render cornell --method mrcs --width 8 --height 8 --vpls 2000 --visibility raytrace "
+		 "-o %s/x.png", lm_test_tmpdir());
+	int rc = lm_test_run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0, "exit %d: %s", rc, out);
+	LM_CHECK(!strchr(out, '\r'), "a \\r in a pipe's progress");
+	double last = -1;
+	int n = 0, eta = 0;
+	char stages[512] = "";
+	for (char *l = out; l && *l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
+		char stage[32];
+		double pct;
+		if (sscanf(l, "%31s %lf %%", stage, &pct) != 2 || !strncmp(stage, "lumatrix", 8))
+			continue;
+		char *nl = strchr(l, '\n');
+		size_t len = nl ? (size_t)(nl - l) : strlen(l);
+		LM_CHECK(memmem(l, len, " elapsed", 8), "no elapsed time: %.*s", (int)len, l);
+		eta += memmem(l, len, "ETA ", 4) != NULL;
+		LM_CHECK(pct >= last && pct <= 100.0, "progress %.1f after %.1f: %.*s", pct, last,
+			 (int)len, l);
+		last = pct;
+		n++;
+		if (!strstr(stages, stage) && strlen(stages) + strlen(stage) + 2 < sizeof(stages))
+			strcat(strcat(stages, stage), " ");
+	}
+	LM_NOTE("%d progress lines, stages: %s", n, stages);
+	LM_CHECK(n >= 20 && last == 100.0 && eta > 0, "%d lines, last %.1f %%, %d with an ETA", n,
+		 last, eta);
+	LM_CHECK(strstr(stages, "rows") && strstr(stages, "clustering") &&
+			 strstr(stages, "columns") && strstr(stages, "done"),
+		 "stages seen: %s", stages);
+	/* no method: the line that says what it runs */
+	snprintf(args, sizeof(args),
+		 "render cornell --width 8 --height 8 --vpls 500 --visibility raytrace -o %s/y.png",
+		 lm_test_tmpdir());
+	rc = lm_test_run_cli(args, out, sizeof(out));
+	char want[96];
+	snprintf(want, sizeof(want), "no --method: mrcs until a %g %% estimated error",
+		 100 * lm_param_find("target_error")->def);
+	LM_CHECK(rc == 0 && strstr(out, want), "exit %d, no '%s': %s", rc, want, out);
+}
+
+/* Runs lumatrix with args (a shell word list), reading its stderr and
+ * stdout until a line holding want appears or it exits; then kills it.
+ * Returns 1 when the line came (in out), 0 when it did not, -1 on a
+ * failure to start. */
+static int cli_until_line(const char *args, const char *want, char *out, size_t outlen)
+{
+	int fd[2];
+	if (pipe(fd))
+		return -1;
+	pid_t pid = fork();
+	if (pid < 0)
+		return -1;
+	if (pid == 0) {
+		char cmd[2048];
+		snprintf(cmd, sizeof(cmd), "exec %s/lumatrix %s 2>&1", lm_test_builddir(), args);
+		dup2(fd[1], 1);
+		close(fd[0]);
+		close(fd[1]);
+		execl("/bin/sh", "sh", "-c", cmd, (char *)NULL);
+		_exit(127);
+	}
+	close(fd[1]);
+	size_t n = 0;
+	int found = 0;
+	ssize_t r;
+	while (!found && n + 1 < outlen && (r = read(fd[0], out + n, outlen - 1 - n)) > 0) {
+		n += (size_t)r;
+		out[n] = 0;
+		found = strstr(out, want) != NULL;
+	}
+	out[n] = 0;
+	kill(pid, SIGKILL);
+	waitpid(pid, NULL, 0);
+	close(fd[0]);
+	return found;
+}
+
+/* A brute-force render that will take long says so in one line before it
+ * starts, with its estimate and the faster method. */
+LM_TEST(cli_reference_warns_when_long)
+{
+	char args[1024], out[8192];
+	snprintf(args, sizeof(args), "render cornell --method reference --visibility raytrace "
+		 "--threads 2 -o %s/ref.png", lm_test_tmpdir());
+	int got = cli_until_line(args, "typically 30x faster", out, sizeof(out));
+	LM_CHECK(got == 1, "no warning before the brute-force render:\n%s", out);
+	LM_CHECK(strstr(out, "reference is brute force: 512x512 pixels x 100000 VPLs = 2.6e+10 "
+			     "shadow rays, about 7 minutes on 2 threads") &&
+			 strstr(out, "mrcs (no --method"),
+		 "the warning lacks its figures:\n%s", out);
+	/* a small one says nothing */
+	snprintf(args, sizeof(args), "render cornell --method reference --visibility raytrace "
+		 "--width 8 --height 8 --vpls 100 -o %s/small.png", lm_test_tmpdir());
+	int rc = lm_test_run_cli(args, out, sizeof(out));
+	LM_CHECK(rc == 0 && !strstr(out, "brute force"), "small reference: exit %d: %s", rc, out);
 }

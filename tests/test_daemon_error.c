@@ -34,7 +34,8 @@ LM_TEST(daemon_job_with_a_target_error)
 		 (long long)passes, by ? by : "(none)");
 	json_decref(j);
 	/* a reference job: no passes, no estimate */
-	const char *rj = "{\"scene\": \"cornell\", \"width\": 8, \"height\": 8, \"vpls\": 100, "
+	const char *rj = "{\"scene\": \"cornell\", \"method\": \"reference\", \"width\": 8, "
+			 "\"height\": 8, \"vpls\": 100, "
 			 "\"visibility\": \"raytrace\"}";
 	LM_CHECK(post_job(&d, rj, ref, sizeof(ref)) == 202, "POST %s", rj);
 	wait_job(&d, ref, 60, state, sizeof(state));

@@ -4,11 +4,16 @@
 #include "test.h"
 #include "fixtures.h"
 
+#include "../server/job_parse.h"
 #include "bvh.h"
 #include "gbuffer.h"
+#include "image.h"
+#include "params.h"
+#include "render.h"
 #include "scene.h"
 #include "util.h"
 
+#include <jansson.h>
 #include <math.h>
 #include <string.h>
 
@@ -145,4 +150,185 @@ LM_TEST(first_default_view_fits_flat_box)
 	LM_CHECK(!s->camera_default && s->camera.eye[2] == 9 && s->camera.yfov == 0.5f,
 		 "a given camera was replaced");
 	lm_scene_free(s);
+}
+
+/* A job that names no method is MRCS at the table's default target error
+ * with the automatic budget; a given target (0 too) or a named method
+ * keeps what was given; reference by name still works.  GET /v1/params
+ * says so (default_method, no_method), so the form opens on it. */
+LM_TEST(first_default_method_is_mrcs_at_the_default_target)
+{
+	struct lm_jobspec js;
+	char field[64], err[256];
+	const double def = lm_param_find("target_error")->def;
+	LM_CHECK(def > 0 && def < 0.1, "the table's default target error is %g", def);
+	struct {
+		const char *body;
+		int method;
+		double target;
+	} cases[] = {
+		{ "{\"scene\":\"cornell\"}", LM_METHOD_MRCS, def },
+		{ "{\"scene\":\"cornell\",\"width\":64,\"rows\":50}", LM_METHOD_MRCS, def },
+		{ "{\"scene\":\"cornell\",\"target_error\":0.05}", LM_METHOD_MRCS, 0.05 },
+		{ "{\"scene\":\"cornell\",\"target_error\":0}", LM_METHOD_MRCS, 0 },
+		{ "{\"scene\":\"cornell\",\"method\":\"mrcs\"}", LM_METHOD_MRCS, 0 },
+		{ "{\"scene\":\"cornell\",\"method\":\"reference\"}", LM_METHOD_REFERENCE, 0 },
+		{ "{\"scene\":\"cornell\",\"method\":\"lightslice\"}", LM_METHOD_LIGHTSLICE, 0 },
+	};
+	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
+		const char *b = cases[k].body;
+		LM_CHECK(lm_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err,
+					  sizeof(err)) == 0, "%s: %s", b, err);
+		LM_CHECK((int)js.params.method == cases[k].method &&
+				 js.params.target_error == cases[k].target,
+			 "%s: method %s, target %g (want %s, %g)", b, lm_method_name(js.params.method),
+			 js.params.target_error, lm_method_name(cases[k].method), cases[k].target);
+	}
+	/* no method, nothing else: the automatic budget picks rows and columns */
+	const char *b = "{\"scene\":\"cornell\"}";
+	LM_CHECK(lm_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err, sizeof(err)) == 0,
+		 "%s", err);
+	struct lm_render_params r = js.params;
+	LM_CHECK(lm_render_params_resolve(&r, NULL, err, sizeof(err)) == 0, "resolve: %s", err);
+	LM_CHECK(r.budget_auto && r.passes > 1, "no method: budget_auto %d, passes %d",
+		 r.budget_auto, r.passes);
+	json_t *d = lm_jobspec_describe();
+	LM_CHECK(d, "describe");
+	const char *dm = json_string_value(json_object_get(d, "default_method"));
+	json_t *nm = json_object_get(d, "no_method");
+	double nt = json_number_value(json_object_get(nm, "target_error"));
+	int ok = dm && !strcmp(dm, "mrcs") && nt == def &&
+		 json_is_null(json_object_get(nm, "rows")) &&
+		 json_is_null(json_object_get(nm, "columns"));
+	json_decref(d);
+	LM_CHECK(ok, "GET /v1/params: default_method %s, no_method target %g", dm ? dm : "(none)",
+		 nt);
+}
+
+/* An emissive-label scene: a grey floor 4 x 4 with a small label on it
+ * glowing at glTF's unit emissive (radiance 1), no other light, no
+ * camera. */
+static struct lm_scene *label_scene(char *err, size_t errlen)
+{
+	struct lm_scene *s = lm_fix_scene_new("label");
+	float grey[3] = { 0.5f, 0.5f, 0.5f }, one[3] = { 1, 1, 1 };
+	float c[3] = { 0, 0, 0 }, u[3] = { 0, 0, 2 }, v[3] = { 2, 0, 0 };
+	float lc[3] = { 0, 0.01f, 1.2f }, lu[3] = { 0, 0, 0.1f }, lv[3] = { 0.6f, 0, 0 };
+	int floor_m = s ? lm_fix_material(s, grey, 0.0f, 1.0f, NULL) : -1;
+	int label_m = s ? lm_fix_material(s, grey, 0.0f, 1.0f, one) : -1;
+	if (floor_m < 0 || label_m < 0 || lm_fix_quad(s, c, u, v, floor_m) ||
+	    lm_fix_quad(s, lc, lu, lv, label_m)) {
+		lm_scene_free(s);
+		s = NULL;
+	}
+	return lm_fix_finish(s, err, errlen);
+}
+
+/* The mean of the image's pixels that are not the label itself (which
+ * glows the same whatever lights it): the floor's light. */
+static int render_mean(const struct lm_scene *s, int mode, double *mean, int *default_light,
+		       char *err, size_t errlen)
+{
+	struct lm_bvh *b = lm_bvh_create(s, err, errlen);
+	if (!b)
+		return -1;
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 24, .height = 24, .spp = 1,
+				      .vpls = 600, .seed = 1, .rows = 24, .columns = 48,
+				      .visibility = LM_VIS_RAYTRACE,
+				      .no_default_light = mode == LM_DEFAULT_LIGHT_OFF,
+				      .default_light_on = mode == LM_DEFAULT_LIGHT_ON };
+	struct lm_render_stats st;
+	struct lm_image *img = NULL;
+	int rc = lm_render(s, b, &p, &img, &st, NULL, NULL, err, errlen);
+	lm_bvh_destroy(b);
+	if (rc)
+		return -1;
+	double sum = 0;
+	size_t n = 0;
+	for (size_t i = 0; i < (size_t)img->width * img->height; i++) {
+		const float *c = img->rgb + 3 * i;
+		double v = (c[0] + c[1] + c[2]) / 3.0;
+		if (v < 0.9) { /* not the label (radiance 1) */
+			sum += v;
+			n++;
+		}
+	}
+	lm_image_free(img);
+	*mean = n ? sum / n : 0;
+	*default_light = st.default_light;
+	return 0;
+}
+
+/* default_light auto gives a scene lit only by a weak emissive label the
+ * default environment too (its floor is lit, as with on; with off it is
+ * lit by the label alone, under a third as bright); the Cornell box keeps its area light alone under auto,
+ * and gets the environment only when asked (on). */
+LM_TEST(first_default_light_auto_on_weak_emissive_only)
+{
+	char err[512];
+	struct lm_scene *s = label_scene(err, sizeof(err));
+	LM_CHECK(s, "label scene: %s", err);
+	const char *why = NULL;
+	LM_CHECK(lm_scene_has_light(s, NULL) && s->nemissive == 2, "the label is not a light");
+	double area, pw = lm_scene_emissive_power(s, &area);
+	LM_NOTE("label: %.3g W over %.3g m^2 (%.3g of the default sun's %.3g W)", pw, area,
+		pw / lm_scene_default_sun_power(s), lm_scene_default_sun_power(s));
+	LM_CHECK(lm_scene_default_light(s, NULL, LM_DEFAULT_LIGHT_AUTO, &why) && why &&
+			 strstr(why, "weak emissive"),
+		 "auto: the label scene gets no default light (%s)", why ? why : "no reason");
+	LM_CHECK(!lm_scene_default_light(s, NULL, LM_DEFAULT_LIGHT_OFF, NULL), "off lit it");
+	double m_auto, m_on, m_off;
+	int d_auto, d_on, d_off;
+	LM_CHECK(render_mean(s, LM_DEFAULT_LIGHT_AUTO, &m_auto, &d_auto, err, sizeof(err)) == 0 &&
+			 render_mean(s, LM_DEFAULT_LIGHT_ON, &m_on, &d_on, err, sizeof(err)) == 0 &&
+			 render_mean(s, LM_DEFAULT_LIGHT_OFF, &m_off, &d_off, err, sizeof(err)) == 0,
+		 "render: %s", err);
+	LM_NOTE("floor's mean radiance: auto %.4f, on %.4f, off %.4f", m_auto, m_on, m_off);
+	LM_CHECK(d_auto == 1 && d_on == 1 && d_off == 0, "stats.default_light auto %d on %d off %d",
+		 d_auto, d_on, d_off);
+	LM_CHECK(m_auto == m_on && m_auto > 2 * m_off && m_auto > 0.1,
+		 "floor: auto %g, on %g, off %g", m_auto, m_on, m_off);
+	lm_scene_free(s);
+
+	s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	LM_CHECK(s, "cornell: %s", err);
+	why = NULL;
+	int a = lm_scene_default_light(s, NULL, LM_DEFAULT_LIGHT_AUTO, &why);
+	int on = lm_scene_default_light(s, NULL, LM_DEFAULT_LIGHT_ON, NULL);
+	double c_auto, c_on;
+	int cd_auto, cd_on;
+	int rc = render_mean(s, LM_DEFAULT_LIGHT_AUTO, &c_auto, &cd_auto, err, sizeof(err));
+	if (!rc)
+		rc = render_mean(s, LM_DEFAULT_LIGHT_ON, &c_on, &cd_on, err, sizeof(err));
+	lm_scene_free(s);
+	LM_CHECK(!a && on, "cornell: auto %d (%s), on %d", a, why ? why : "-", on);
+	LM_CHECK(rc == 0 && cd_auto == 0 && cd_on == 1, "cornell renders: %d, default_light %d %d: %s",
+		 rc, cd_auto, cd_on, err);
+}
+
+/* The job field default_light takes auto, on, off (true: auto, false:
+ * off) and names anything else. */
+LM_TEST(first_default_light_job_field)
+{
+	struct {
+		const char *v;
+		int off, on;
+	} ok[] = { { "\"auto\"", 0, 0 }, { "\"on\"", 0, 1 }, { "\"off\"", 1, 0 },
+		   { "true", 0, 0 }, { "false", 1, 0 } };
+	char body[128], field[64], err[256];
+	struct lm_jobspec js;
+	for (size_t k = 0; k < sizeof(ok) / sizeof(ok[0]); k++) {
+		snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"default_light\":%s}", ok[k].v);
+		LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+					  sizeof(err)) == 0, "%s: %s", body, err);
+		LM_CHECK(js.params.no_default_light == ok[k].off &&
+				 js.params.default_light_on == ok[k].on,
+			 "%s: off %d on %d", body, js.params.no_default_light,
+			 js.params.default_light_on);
+	}
+	snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"default_light\":\"sometimes\"}");
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+				  sizeof(err)) != 0 && !strcmp(field, "default_light") &&
+			 strstr(err, "\"auto\", \"on\" or \"off\""),
+		 "sometimes: field '%s', '%s'", field, err);
 }

@@ -30,6 +30,7 @@ LM_TEST(params_limits_agree)
 		LM_CHECK(!strchr(range, 'e'), "%s: range '%s' not printed as integers", q[i].name,
 			 range);
 		snprintf(want, sizeof(want), "(%s)", range);
+		int passes_only = !strcmp(q[i].name, "target_error") || !strcmp(q[i].name, "alternate");
 		for (int over = 0; over < 2; over++) {
 			double v = q[i].max + over;
 			fmt(v, val, sizeof(val));
@@ -56,7 +57,12 @@ LM_TEST(params_limits_agree)
 			/* the job parser */
 			if (q[i].flags & LM_PARAM_JOB) {
 				struct lm_jobspec spec;
-				snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"%s\":%s}",
+				/* a method named, as for the library: with none, the
+				 * default (mrcs) refuses 2M VPLs by its reduced matrix */
+				snprintf(body, sizeof(body),
+					 "{\"scene\":\"cornell\",\"method\":\"%s\",\"%s\":%s}",
+					 lm_method_name(passes_only ? LM_METHOD_MRCS
+								    : LM_METHOD_REFERENCE),
 					 q[i].name, val);
 				err[0] = field[0] = 0;
 				int rc = lm_jobspec_parse(body, strlen(body), &spec, field,
@@ -79,8 +85,11 @@ LM_TEST(params_limits_agree)
 				char opt[64];
 				lm_param_option(&q[i], opt, sizeof(opt));
 				snprintf(args, sizeof(args),
-					 "render %s/no-such.glb %s %s --quiet -o %s/x.png",
-					 lm_test_tmpdir(), opt, val, lm_test_tmpdir());
+					 "render %s/no-such.glb --method %s %s %s --quiet -o %s/x.png",
+					 lm_test_tmpdir(),
+					 lm_method_name(passes_only ? LM_METHOD_MRCS
+								    : LM_METHOD_REFERENCE),
+					 opt, val, lm_test_tmpdir());
 				int rc = lm_test_run_cli(args, out, sizeof(out));
 				LM_CHECK(rc == 1 || rc == 2, "lumatrix %s: exit %d", args, rc);
 				if (over) {

@@ -683,7 +683,7 @@ function field(name, d, value, onInput) {
   } else {
     input = h("input", { id, name, type: "number", min: d.min, max: d.max, step: d.type === "int" ? 1 : "any",
                          value: value === null || value === undefined ? "" : value,
-                         placeholder: d.default === null ? "the scene's" : null, "aria-describedby": id + "-hint" });
+                         placeholder: d.default === null ? (d.placeholder || "the scene's") : null, "aria-describedby": id + "-hint" });
   }
   input.addEventListener("input", () => onInput(name, input.value));
   const def = d.default_text || (d.default !== null && d.default !== undefined ? String(d.default) : null);
@@ -705,6 +705,9 @@ async function viewNew(main, q) {
   if (from) {
     for (const [k, v] of Object.entries(from.params))
       if (k !== "method" && k !== "visibility" && v && !(k === "passes" && (from.params.time_limit > 0 || from.params.target_error > 0))) user[k] = String(v);
+    // a job of the default method without a target error keeps it without
+    // one (with no method sent, the daemon would apply the default target)
+    if (desc.no_method && from.params.method === desc.default_method && from.params.target_error === 0) user.target_error = "0";
     if (from.exposure !== undefined && q.get("keep_exposure")) user.exposure = String(from.exposure);
   }
   const methods = desc.methods.map((m) => m.name);
@@ -731,11 +734,26 @@ async function viewNew(main, q) {
                           "'s parameters; change what you like and render."));
   main.append(form);
 
+  // The default method's fields as a job that names no method gets them
+  // (GET /v1/params "no_method": a target error, rows and columns picked
+  // for it); the form then sends no method for it, so the daemon applies
+  // exactly that.
+  function paramsOf(m) {
+    if (!desc.no_method || m.name !== desc.default_method) return m.params;
+    const out = {};
+    for (const [k, d] of Object.entries(m.params)) {
+      if (!(k in desc.no_method)) { out[k] = d; continue; }
+      const v = desc.no_method[k];
+      out[k] = { ...d, default: v, default_text: v === null ? "automatic (" + desc.no_method.help + ")" : undefined,
+                 placeholder: v === null ? "automatic" : undefined };
+    }
+    return out;
+  }
   function showMethod() {
     const m = desc.methods.find((x) => x.name === methodSel.value);
     methodHint.textContent = HINTS[m.name] || "";
     const kids = [];
-    for (const [k, d] of Object.entries(m.params)) kids.push(...field(k, d, val(k, d), onInput));
+    for (const [k, d] of Object.entries(paramsOf(m))) kids.push(...field(k, d, val(k, d), onInput));
     if (!kids.length) kids.push(h("span"), h("span", { class: "hint", id: "no-method-params", text: "This method has no parameters of its own." }), h("span"));
     methodBox.replaceChildren(...kids);
   }
@@ -752,7 +770,8 @@ async function viewNew(main, q) {
     err.replaceChildren();
     for (const e of form.querySelectorAll("[aria-invalid]")) e.removeAttribute("aria-invalid");
     const m = desc.methods.find((x) => x.name === methodSel.value);
-    const body = { scene: sceneSel.value, method: m.name };
+    const body = { scene: sceneSel.value };
+    if (!desc.no_method || m.name !== desc.default_method) body.method = m.name;
     // a field goes out when typed or taken from a job, or when it differs
     // from the served default (which the daemon applies anyway: passes
     // must stay unset for a time limit to add passes)
@@ -763,10 +782,11 @@ async function viewNew(main, q) {
       if (d.type === "enum") { body[k] = e.value; return; }
       body[k] = d.type === "int" ? parseInt(e.value, 10) : parseFloat(e.value);
     };
-    for (const [k, d] of Object.entries(m.params)) add(k, d);
+    const mp = paramsOf(m);
+    for (const [k, d] of Object.entries(mp)) add(k, d);
     for (const k of commonOrder) if (common[k]) add(k, common[k]);
     // the served ranges, checked here first (the daemon checks them again)
-    const all = { ...common, ...m.params };
+    const all = { ...common, ...mp };
     for (const [k, v] of Object.entries(body)) {
       const d = all[k];
       if (!d || d.type === "enum") continue;
