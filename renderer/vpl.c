@@ -736,11 +736,14 @@ int lm_vpl_shortfall(const struct lm_vpl_set *v, size_t asked, char *buf, size_t
 	if (!v || v->count >= asked || !len)
 		return 0;
 	size_t ind = v->count - v->ndirect;
+	char per[48] = "";
+	if (ind)
+		snprintf(per, sizeof(per), " (1 per %.0f)", (double)v->particles / (double)ind);
 	if (v->particles)
 		snprintf(buf, len, "%zu VPLs of the %zu asked: the particle limit (%d per VPL asked) "
-			 "was reached: %zu particles left %zu bounce VPLs (1 per %.0f), the rest "
-			 "left the scene or hit black surfaces", v->count, asked, VPL_PARTICLE_CAP,
-			 v->particles, ind, ind ? (double)v->particles / (double)ind : 0.0);
+			 "was reached: %zu particles left %zu bounce VPLs%s; the rest left the "
+			 "scene or hit black surfaces", v->count, asked, VPL_PARTICLE_CAP,
+			 v->particles, ind, per);
 	else
 		snprintf(buf, len, "%zu VPLs of the %zu asked: no particles were traced", v->count,
 			 asked);

@@ -332,3 +332,38 @@ LM_TEST(first_default_light_job_field)
 			 strstr(err, "\"auto\", \"on\" or \"off\""),
 		 "sometimes: field '%s', '%s'", field, err);
 }
+
+/* Fewer VPLs than asked is said, with the reason: a black plane under a
+ * point light deposits no bounce VPL, so the particle limit ends the
+ * trace with the one light VPL; a grey plane gives the count asked and
+ * says nothing. */
+LM_TEST(first_vpl_shortfall_is_said)
+{
+	char err[512];
+	for (int grey = 0; grey < 2; grey++) {
+		struct lm_scene *s = lm_fix_plane_point(1.0f, grey ? 0.5f : 0.0f, 1.0f, 1.0f, 0, err,
+							sizeof(err));
+		LM_CHECK(s, "plane: %s", err);
+		struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
+		LM_CHECK(b, "bvh: %s", err);
+		struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 8, .height = 8,
+					      .spp = 1, .vpls = 200, .seed = 1, .rows = 8,
+					      .columns = 16, .visibility = LM_VIS_RAYTRACE };
+		struct lm_render_stats st;
+		struct lm_image *img = NULL;
+		int rc = lm_render(s, b, &p, &img, &st, NULL, NULL, err, sizeof(err));
+		lm_image_free(img);
+		lm_bvh_destroy(b);
+		lm_scene_free(s);
+		LM_CHECK(rc == 0, "render: %s", err);
+		if (grey) {
+			LM_CHECK(st.nvpls == 200 && !st.vpls_short[0], "grey: %zu VPLs, '%s'", st.nvpls,
+				 st.vpls_short);
+		} else {
+			LM_NOTE("black plane: %s", st.vpls_short);
+			LM_CHECK(st.nvpls < 200 && strstr(st.vpls_short, "of the 200 asked") &&
+					 strstr(st.vpls_short, "particle limit"),
+				 "black: %zu VPLs, '%s'", st.nvpls, st.vpls_short);
+		}
+	}
+}
