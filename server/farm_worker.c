@@ -70,7 +70,8 @@ static void publish(struct lmd_farm_worker *w, const char *id)
 static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char *state,
 			   const char *error)
 {
-	static const char lua[] =
+	static const char lua[] = /* stored even at maxmemory: a few bytes */
+		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
@@ -82,6 +83,92 @@ static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char
 	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
+}
+
+static void ack(struct lmd_farm_worker *w, const char *entry);
+
+/* Redis refused one of the job's writes (w->r.refused: at maxmemory, or
+ * an ACL without a command): the job ends failed with the reason in
+ * words, its image (incomplete) deleted, its split keys gone (parts >= 2)
+ * and the entry acknowledged.  Never left running, never done without
+ * its image. */
+static void fail_refused(struct lmd_farm_worker *w, const char *entry, const char *id, int parts)
+{
+	static const char lua[] =
+		"#!lua flags=allow-oom\n"
+		"local s = redis.call('HGET', KEYS[1], 'state') "
+		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+		"redis.call('DEL', KEYS[1] .. ':f32') "
+		"redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[1]) "
+		"redis.call('EXPIRE', KEYS[1], ARGV[2]) return 1";
+	char why[600], key[96], ttl[32];
+	lmd_redis_why(&w->r, why, sizeof(why));
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	redisReply *r = lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s", lua, key, why, ttl);
+	int stored = r && r->type == REDIS_REPLY_INTEGER && r->integer == 1;
+	reply_free(r);
+	if (parts >= 2)
+		lmd_farm_split_cleanup(&w->r, id, parts);
+	lmd_farm_frames_expire(&w->r, id, atol(ttl));
+	publish(w, id);
+	ack(w, entry);
+	atomic_fetch_add(&w->failed, 1);
+	lmd_log(LMD_LOG_ERROR, "farm job failed: redis refused a write", "job=%s stored=%d "
+		"error=\"%s\" refused=\"%s\"", id, stored, why, w->r.refused);
+}
+
+/* Seconds since the epoch, as lm:jobs's scores (jobs.c: created). */
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* This worker's job done counted in lm:worker-jobs (the metric
+ * lumatrix_farm_worker_jobs_total), its time in lm:worker-last: a
+ * worker that ended no job for the retention time drops out of both
+ * (prune), and both expire when the whole farm ended none. */
+static void count_done(struct lmd_farm_worker *w)
+{
+	static const char lua[] =
+		"redis.call('HINCRBY', KEYS[1], ARGV[1], 1) "
+		"redis.call('ZADD', KEYS[2], ARGV[2], ARGV[1]) "
+		"redis.call('EXPIRE', KEYS[1], ARGV[3]) redis.call('EXPIRE', KEYS[2], ARGV[3]) "
+		"return 1";
+	char now[32], ttl[32];
+	snprintf(now, sizeof(now), "%.3f", wall_now());
+	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 2 lm:worker-jobs lm:worker-last %s %s %s", lua,
+				 w->me, now, ttl));
+}
+
+/* The retention in lm:jobs and lm:worker-jobs (their members have no
+ * TTL of their own): ids whose job's keys expired or were deleted leave
+ * lm:jobs (only ids created a retention time ago can be gone, at most
+ * 500 checked a time), workers that ended no job for the retention time
+ * leave lm:worker-jobs.  Run by every worker every min(retention / 2,
+ * 60) s.  Its writes only shrink, so it runs at maxmemory too.  Returns
+ * the ids removed, or -1. */
+static long long prune(struct lmd_farm_worker *w)
+{
+	static const char lua[] =
+		"local cut = tonumber(ARGV[1]) - tonumber(ARGV[2]) local n = 0 "
+		"for _, id in ipairs(redis.call('ZRANGEBYSCORE', KEYS[1], '-inf', cut, 'LIMIT', 0, 500)) do "
+		"  if redis.call('EXISTS', 'lm:job:' .. id) == 0 then "
+		"    redis.call('ZREM', KEYS[1], id) n = n + 1 end end "
+		"for _, m in ipairs(redis.call('ZRANGEBYSCORE', KEYS[2], '-inf', cut)) do "
+		"  redis.call('HDEL', KEYS[3], m) redis.call('ZREM', KEYS[2], m) end "
+		"return n";
+	char now[32], ret[32];
+	snprintf(now, sizeof(now), "%.3f", wall_now());
+	snprintf(ret, sizeof(ret), "%.3f", w->c.retention > 0 ? w->c.retention : 0);
+	redisReply *r = lmd_redis_cmd(&w->r, "EVAL %s 3 lm:jobs lm:worker-last lm:worker-jobs %s %s",
+				      lua, now, ret);
+	long long n = r && r->type == REDIS_REPLY_INTEGER ? r->integer : -1;
+	reply_free(r);
+	return n;
 }
 
 /* Acknowledges entry and deletes it from the stream: nothing reads an
@@ -145,26 +232,25 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	int has_stats = snap.has_stats;
 	struct lmd_frame *f = lmd_job_frame(j);
 	unsigned long long v = base + (f ? f->version : 0);
-	if (f && s == LMD_DONE) {
-		char err[256];
-		size_t len = 0;
-		const void *exr = lmd_frame_exr(f, &len, err, sizeof(err));
+	if (f && s == LMD_DONE) { /* the floats only: every api node encodes its own EXR */
 		unsigned long long sv = store_image(w, id, f->img, split ? 0 : v);
 		if (sv)
 			v = sv;
-		if (exr)
-			reply_free(lmd_redis_cmd(&w->r, "SET lm:job:%s:exr %b", id, exr, len));
 	}
 	lmd_frame_put(f);
-	static const char lua[] =
+	if (w->r.refused[0]) { /* its image is not (all) there: never done without it */
+		fail_refused(w, entry, id, split ? split->parts : 0);
+		return;
+	}
+	static const char lua[] = /* the image is stored: its end is, even at maxmemory */
+		"#!lua flags=allow-oom\n"
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2], "
 		"  'stats', ARGV[3], 'version', ARGV[4], 'progress', ARGV[5]) "
 		"if ARGV[1] == 'done' then redis.call('HINCRBY', KEYS[1], 'renders', 1) end "
 		"redis.call('EXPIRE', KEYS[1], ARGV[6]) "
-		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) "
-		"redis.call('EXPIRE', KEYS[1] .. ':exr', ARGV[6]) return 1";
+		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) return 1";
 	char key[96], vs[32], ttl[32], ps[32];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	snprintf(vs, sizeof(vs), "%llu", v);
@@ -184,7 +270,7 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	ack(w, entry);
 	atomic_fetch_add(s == LMD_DONE ? &w->done : &w->failed, 1);
 	if (s == LMD_DONE)
-		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
+		count_done(w);
 	lmd_log(LMD_LOG_INFO, "farm job ended", "job=%s state=%s stored=%d", id,
 		lmd_job_state_name(s), stored);
 }
@@ -251,15 +337,18 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
 	struct lm_render_stats st = snap.stats;
 	int rc = 0;
 	if (s == LMD_DONE) {
-		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0)
-			return; /* Redis refused: left pending */
+		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0) {
+			if (w->r.refused[0]) /* an error reply: the job fails, saying why */
+				fail_refused(w, entry, fr->id, 0);
+			return; /* else unreachable: left pending */
+		}
 	} else {
 		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error);
 	}
 	ack(w, entry);
 	if (rc == 2) {
 		atomic_fetch_add(&w->done, 1);
-		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
+		count_done(w);
 	} else if (s != LMD_DONE) {
 		atomic_fetch_add(&w->failed, 1);
 	}
@@ -322,6 +411,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			stopped = 1;
 			lmd_job_cancel(j);
 		}
+		if (w->r.refused[0] && !stopped && snap.state < LMD_DONE)
+			lmd_job_cancel(j); /* Redis refuses its writes: no use going on (below) */
 		lmd_job_snapshot(j, &snap);
 		int fin = snap.state >= LMD_DONE;
 		int changed = strcmp(stage, snap.stage) || snap.progress != progress;
@@ -378,6 +469,10 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		lmd_log(LMD_LOG_INFO, "farm job left for another worker", "job=%s", id);
 		goto out;
 	}
+	if (w->r.refused[0]) {
+		fail_refused(w, entry, id, split ? split->parts : 0);
+		goto out;
+	}
 	lmd_job_snapshot(j, &snap);
 	int done = snap.state == LMD_DONE;
 	if (done && split && !part && split->plan_buf) {
@@ -387,6 +482,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			ack(w, entry);
 			lmd_log(LMD_LOG_INFO, "farm job split", "job=%s parts=%d columns=%zu", id,
 				split->parts, snap.stats.columns);
+		} else if (w->r.refused[0]) {
+			fail_refused(w, entry, id, split->parts);
 		}
 		goto out;
 	}
@@ -460,6 +557,8 @@ static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct 
 		publish(w, id);
 		lmd_log(LMD_LOG_INFO, "farm frames job queued as tasks", "job=%s frames=%d..%d "
 			"tasks=%d frames_per_task=%d", id, first, first + count - 1, tasks, per);
+	} else if (rc == 1 && lmd_redis_why(&w->r, err, errlen)) {
+		return -1; /* its tasks could not be queued: it ends failed, saying why */
 	}
 	return rc;
 }
@@ -470,6 +569,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 		   int task)
 {
 	atomic_fetch_add(&w->taken, 1);
+	lmd_redis_clear(&w->r); /* what Redis refuses from here is this job's */
 	redisReply *r = lmd_redis_cmd(&w->r, "HMGET lm:job:%s state cancel spec version wire "
 					     "planned parts tasks",
 				      id);
@@ -628,8 +728,15 @@ static void *take_main(void *arg)
 	long long idle_ms = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
 	char entry[64], id[64];
 	int part = -1, task = -1;
+	double every = fmin(fmax(w->c.retention / 2, 1), 60), pruned = 0;
 	while (!atomic_load(&w->stop)) {
 		int got = 0;
+		if (lm_now() - pruned >= every) {
+			long long n = prune(w);
+			if (n > 0)
+				lmd_log(LMD_LOG_DEBUG, "farm jobs pruned", "ids=%lld", n);
+			pruned = lm_now();
+		}
 		redisReply *r = lmd_redis_cmd(&w->r, "XAUTOCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
 						     " %s %lld 0-0 COUNT 1",
 					      w->me, idle_ms);
@@ -713,6 +820,12 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
 		goto fail;
 	redisReply *r = redisCommand(w->r.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
 					     " 0 MKSTREAM");
+	if (lmd_redis_failed(r) && !(r && !strncmp(r->str, "BUSYGROUP", 9))) {
+		snprintf(err, errlen, "redis: XGROUP CREATE " LMD_FARM_STREAM ": %s",
+			 r ? r->str : "no reply");
+		reply_free(r);
+		goto fail;
+	}
 	reply_free(r);
 	if (pthread_create(&w->take, NULL, take_main, w))
 		goto fail_thread;
