@@ -1,6 +1,7 @@
 # Lumatrix build.  `make` sets up (deploy/install-deps.sh, idempotent) and
-# builds; `make test` runs the test suite; `make run` starts the render
-# daemon on 127.0.0.1:8080 with the built-in scenes; `make bench` runs the benchmarks.  SANITIZE=address,undefined
+# builds; `make test` builds the tests and fuzzers too and runs the suite;
+# `make run` builds only the daemon and its scenes (-j from nproc) and
+# starts it on 127.0.0.1:8080; `make bench` runs the benchmarks.  SANITIZE=address,undefined
 # builds into build-san/ with the sanitizers.  `make compdb` writes
 # compile_commands.json.
 
@@ -16,7 +17,7 @@ CC  ?= cc
 CXX ?= c++
 PKGS := OpenEXR spng libturbojpeg jansson egl osmesa libmicrohttpd hiredis
 
-.PHONY: all deps build test run bench compdb clean scenes install test-container
+.PHONY: all deps build daemon test run bench compdb clean scenes install test-container
 .DEFAULT_GOAL := all
 
 all: deps
@@ -42,7 +43,7 @@ install:
 
 # Everything below runs after deps, in a sub-make, so pkg-config sees the
 # installed packages.
-ifneq ($(filter build test-only bench-only scenes $(BUILD)/%,$(MAKECMDGOALS)),)
+ifneq ($(filter build daemon test-only bench-only scenes $(BUILD)/%,$(MAKECMDGOALS)),)
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS))
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS))
 endif
@@ -136,6 +137,9 @@ $(BUILD)/fuzz/fuzz_gltf: $(FUZZ_GLTF_OBJ) $(LIB)
 
 build: $(BINS) $(SCENE_GLB)
 scenes: $(SCENE_GLB)
+# what `make run` needs: the daemon and the built-in scenes (no CLI,
+# tests, benchmarks or fuzzers; those build under `make` and `make test`)
+daemon: $(BUILD)/lumatrixd $(SCENE_GLB)
 
 $(BUILD)/%.o: %.c
 	@mkdir -p $(dir $@)
@@ -192,7 +196,10 @@ test-only: build
 test-container:
 	bash tests/container.sh
 
-run: all
+# the daemon and its scenes only, in parallel on every core
+NPROC := $(shell nproc 2>/dev/null || echo 2)
+run: deps
+	@$(MAKE) --no-print-directory -j$(NPROC) daemon
 	$(BUILD)/lumatrixd --listen 127.0.0.1:8080
 
 bench: all
