@@ -412,6 +412,8 @@ LM_TEST(estimate_job_with_only_scene_and_target)
 	given.rows = 50;
 	given.columns = 0;
 	none.target_error = 0;
+	/* requests again: a resolved struct is not filled a second time */
+	loose.resolved = tight.resolved = given.resolved = none.resolved = 0;
 	LM_CHECK(lm_render_params_resolve(&loose, NULL, err, sizeof(err)) == 0 &&
 			 lm_render_params_resolve(&tight, NULL, err, sizeof(err)) == 0 &&
 			 lm_render_params_resolve(&given, NULL, err, sizeof(err)) == 0 &&
