@@ -135,7 +135,12 @@ struct lm_render_params {
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);
-				    * 1: it fails with LM_NO_LIGHT_MESSAGE */
+				    * 1: it fails with LM_NO_LIGHT_MESSAGE
+				    * (default_light off) */
+	int default_light_on;      /* 1: the default environment on top of the
+				    * scene's lights (default_light on); neither
+				    * this nor no_default_light: auto, the rule
+				    * of lm_scene_default_light */
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
@@ -147,7 +152,8 @@ struct lm_render_params {
 	struct lm_oracle *oracle;
 	/* optional device lease (above); when set, gl and oracle are unused. */
 	const struct lm_device_lease *lease;
-	int preview_columns;       /* mrcs: power-sampled columns shown as the first
+	int preview_columns;       /* mrcs, lightslice, visclust, clustvis:
+				    * power-sampled columns shown as the first
 				    * image, before the rows (0: 16; < 0: none) */
 	double progress_interval;  /* seconds between progressive images (0: 0.5;
 				    * < 0: after every batch of columns) */
@@ -210,6 +216,8 @@ struct lm_render_stats {
 	int default_light;         /* 1: the scene had no light; lit by
 				    * lm_scene_default_sky */
 	enum lm_visibility visibility; /* the oracle used (LM_VIS_AUTO resolved) */
+	char vpls_short[224];      /* fewer VPLs than asked: why (lm_vpl_shortfall);
+				    * else empty */
 	char visibility_why[160];  /* for LM_VIS_AUTO: lm_visibility_choose's
 				    * reason; else empty */
 };
@@ -234,6 +242,9 @@ typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
 
 const char *lm_method_name(enum lm_method m);
 int lm_method_parse(const char *s); /* -1 if unknown */
+/* p's default-light mode (scene.h, enum lm_default_light) from
+ * no_default_light and default_light_on (render.c). */
+int lm_render_default_light(const struct lm_render_params *p);
 
 /* The one resolve, called once where a request is admitted (the CLI's
  * argument step, the daemon's job parser; lm_render and

@@ -193,7 +193,8 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 	if (lm_render_params_resolve(p, scene, err, errlen) ||
 	    lm_render_visibility(p, frames, &h, why, sizeof(why), err, errlen))
 		return -EINVAL;
-	lmd_job_resolve(j, p, why[0] ? why : NULL, !lm_scene_has_light(scene, p->sky),
+	lmd_job_resolve(j, p, why[0] ? why : NULL,
+			lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL),
 			scene->exposure);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
