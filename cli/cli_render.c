@@ -534,6 +534,8 @@ static int render_scene_lights(const struct render_cmd *r, const struct lm_scene
 			s->sky.has_sun ? " (sun" : s->sky.has_sky ? " (sky" : "",
 			s->sky.has_sun && s->sky.has_sky ? " and sky)" : s->sky.has_sun || s->sky.has_sky ? ")" : "",
 			s->nemissive);
+	if (!r->c.quiet && s->load_note[0])
+		fprintf(stderr, "lumatrix: %s: %s\n", r->scene_name, s->load_note);
 	if (!lm_scene_has_light(s, NULL)) {
 		if (r->p.no_default_light) {
 			fprintf(stderr, "lumatrix: %s\n", LM_NO_LIGHT_MESSAGE);
@@ -578,6 +580,7 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 {
 	json_t *j = stats_json(r->scene_name, s, &r->p, st, gl, r->t_load, r->t_bvh, r->t_encode);
 	json_object_set_new(j, "default_light", json_boolean(st->default_light));
+	json_object_set_new(j, "ignored_extensions", lm_ignored_extensions_json(s->ignored_extensions));
 	json_object_set_new(j, "estimated_error", st->estimated_error >= 0
 							  ? json_real(st->estimated_error)
 							  : json_null());

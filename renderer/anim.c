@@ -249,13 +249,30 @@ int lm_anim_check(const struct lm_anim *a, const struct lm_scene *rest, char *er
 		const struct lm_anim_mesh *m = &a->meshes[i];
 		if (m->node < 0 || (size_t)m->node >= a->nnodes || m->vfirst > rest->nverts ||
 		    m->vcount > rest->nverts - m->vfirst || !m->pos || !m->nrm ||
-		    (m->ntargets && (m->ntargets != a->nodes[m->node].nweights || !m->dpos))) {
+		    (m->ntargets && (m->ntargets != a->nodes[m->node].nweights || !m->dpos)) ||
+		    (m->njoints && (m->njoints < 0 || !m->joints || !m->ibm || !m->vjoint ||
+				    !m->vweight))) {
 			lm_seterr(err, errlen,
 				  "animation: mesh %zu (node %d, vertices %zu + %zu of %zu, %d targets) "
 				  "is inconsistent", i, m->node, m->vfirst, m->vcount, rest->nverts,
 				  m->ntargets);
 			return -EINVAL;
 		}
+		for (int j = 0; j < m->njoints; j++)
+			if (m->joints[j] < 0 || (size_t)m->joints[j] >= a->nnodes) {
+				lm_seterr(err, errlen, "animation: mesh %zu: joint %d is node %d, out of "
+					  "range (%zu nodes)", i, j, m->joints[j], a->nnodes);
+				return -EINVAL;
+			}
+		for (size_t k = 0; m->njoints && k < m->vcount * LM_ANIM_INFLUENCES; k++)
+			if (m->vjoint[k] >= (uint32_t)m->njoints || !(m->vweight[k] >= 0) ||
+			    !isfinite(m->vweight[k])) {
+				lm_seterr(err, errlen, "animation: mesh %zu: vertex %zu's influence %zu "
+					  "(joint %u of %d, weight %g) is out of range", i,
+					  k / LM_ANIM_INFLUENCES, k % LM_ANIM_INFLUENCES, m->vjoint[k],
+					  m->njoints, (double)m->vweight[k]);
+				return -EINVAL;
+			}
 	}
 	return 0;
 }
@@ -268,6 +285,7 @@ struct pose {
 	size_t *woff;
 	float *trs;     /* nnodes * 10: t, r, s */
 	unsigned char *done;
+	float *joints;  /* the largest skin's joint matrices */
 };
 
 /* Local TRS of every node at time t into world (as locals), weights. */
@@ -317,6 +335,26 @@ static void pose_world(const struct lm_anim *a, struct pose *p, size_t i)
 	p->done[i] = 1;
 }
 
+/* Vertex v of m in mesh space under morph weights w: lp, ln. */
+static void morph_vertex(const struct lm_anim_mesh *m, size_t v, const float *w, float lp[3],
+			 float ln[3])
+{
+	memcpy(lp, m->pos + 3 * v, 3 * sizeof(float));
+	memcpy(ln, m->nrm + 3 * v, 3 * sizeof(float));
+	for (int k = 0; k < m->ntargets; k++) {
+		if (w[k] == 0.0f)
+			continue;
+		const float *dp = m->dpos + ((size_t)k * m->vcount + v) * 3;
+		for (int c = 0; c < 3; c++)
+			lp[c] += w[k] * dp[c];
+		if (m->dnrm) {
+			const float *dn = m->dnrm + ((size_t)k * m->vcount + v) * 3;
+			for (int c = 0; c < 3; c++)
+				ln[c] += w[k] * dn[c];
+		}
+	}
+}
+
 static void pose_mesh(const struct lm_anim_mesh *m, const float *world, const float *w,
 		      struct lm_scene *s)
 {
@@ -324,22 +362,40 @@ static void pose_mesh(const struct lm_anim_mesh *m, const float *world, const fl
 	mat_normal(world, nm);
 	for (size_t v = 0; v < m->vcount; v++) {
 		float lp[3], ln[3];
-		memcpy(lp, m->pos + 3 * v, sizeof(lp));
-		memcpy(ln, m->nrm + 3 * v, sizeof(ln));
-		for (int k = 0; k < m->ntargets; k++) {
-			if (w[k] == 0.0f)
-				continue;
-			const float *dp = m->dpos + ((size_t)k * m->vcount + v) * 3;
-			for (int c = 0; c < 3; c++)
-				lp[c] += w[k] * dp[c];
-			if (m->dnrm) {
-				const float *dn = m->dnrm + ((size_t)k * m->vcount + v) * 3;
-				for (int c = 0; c < 3; c++)
-					ln[c] += w[k] * dn[c];
-			}
-		}
+		morph_vertex(m, v, w, lp, ln);
 		float *op = s->positions + 3 * (m->vfirst + v), *on = s->normals + 3 * (m->vfirst + v);
 		mat_point(world, lp, op);
+		for (int r = 0; r < 3; r++)
+			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
+		lm_normalize(on);
+	}
+}
+
+/* A skinned run: jm (njoints * 16) receives the joint matrices
+ * world(joint) * ibm, then every vertex its blend of them. */
+static void pose_skin(const struct lm_anim_mesh *m, const float *worlds, const float *w,
+		      float *jm, struct lm_scene *s)
+{
+	for (int j = 0; j < m->njoints; j++)
+		mat_mul(worlds + 16 * (size_t)m->joints[j], m->ibm + 16 * (size_t)j, jm + 16 * (size_t)j);
+	const float *node = worlds + 16 * (size_t)m->node;
+	for (size_t v = 0; v < m->vcount; v++) {
+		float lp[3], ln[3], sk[16] = { 0 }, nm[9], wsum = 0;
+		morph_vertex(m, v, w, lp, ln);
+		const uint32_t *vj = m->vjoint + v * LM_ANIM_INFLUENCES;
+		const float *vw = m->vweight + v * LM_ANIM_INFLUENCES;
+		for (int k = 0; k < LM_ANIM_INFLUENCES; k++) {
+			if (vw[k] == 0.0f)
+				continue;
+			const float *a = jm + 16 * (size_t)vj[k];
+			for (int e = 0; e < 16; e++)
+				sk[e] += vw[k] * a[e];
+			wsum += vw[k];
+		}
+		const float *mat = wsum > 0 ? sk : node;
+		float *op = s->positions + 3 * (m->vfirst + v), *on = s->normals + 3 * (m->vfirst + v);
+		mat_point(mat, lp, op);
+		mat_normal(mat, nm);
 		for (int r = 0; r < 3; r++)
 			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
 		lm_normalize(on);
@@ -459,7 +515,12 @@ int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 	p.weights = malloc((nw + 1) * sizeof(float));
 	p.trs = malloc((a->nnodes + 1) * 10 * sizeof(float));
 	p.done = calloc(a->nnodes + 1, 1);
-	if (!p.woff || !p.world || !p.weights || !p.trs || !p.done)
+	size_t maxj = 0;
+	for (size_t i = 0; i < a->nmeshes; i++)
+		if ((size_t)a->meshes[i].njoints > maxj)
+			maxj = (size_t)a->meshes[i].njoints;
+	p.joints = malloc((maxj + 1) * 16 * sizeof(float));
+	if (!p.woff || !p.world || !p.weights || !p.trs || !p.done || !p.joints)
 		goto oom;
 	memcpy(s->positions, rest->positions, rest->nverts * 3 * sizeof(float));
 	memcpy(s->normals, rest->normals, rest->nverts * 3 * sizeof(float));
@@ -472,7 +533,10 @@ int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 		pose_world(a, &p, i);
 	for (size_t i = 0; i < a->nmeshes; i++) {
 		const struct lm_anim_mesh *m = &a->meshes[i];
-		pose_mesh(m, p.world + 16 * m->node, p.weights + p.woff[m->node], s);
+		if (m->njoints)
+			pose_skin(m, p.world, p.weights + p.woff[m->node], p.joints, s);
+		else
+			pose_mesh(m, p.world + 16 * m->node, p.weights + p.woff[m->node], s);
 	}
 	for (size_t i = 0; i < a->nnodes; i++) {
 		if (a->nodes[i].light >= 0)
@@ -506,6 +570,7 @@ out:
 	free(p.woff);
 	free(p.trs);
 	free(p.done);
+	free(p.joints);
 	return rc;
 }
 
@@ -534,6 +599,10 @@ void lm_anim_free(struct lm_anim *a)
 		free(a->meshes[i].nrm);
 		free(a->meshes[i].dpos);
 		free(a->meshes[i].dnrm);
+		free(a->meshes[i].joints);
+		free(a->meshes[i].ibm);
+		free(a->meshes[i].vjoint);
+		free(a->meshes[i].vweight);
 	}
 	free(a->nodes);
 	free(a->channels);

@@ -10,6 +10,10 @@
  * textures and owns only what moves (positions, normals, lights).
  * Nothing here touches GL or Embree: a host builds the frame's BVH.
  *
+ * Skins: a skinned mesh's run is posed by linear blend skinning of its
+ * joints' world matrices (struct lm_anim_mesh); the loader poses a
+ * skinned file at time 0 for its still scene.
+ *
  * Frames: frame f of an animation is at time (f + frame_offset) / fps;
  * fps and frames come from extras.lumatrix ("fps", default 24; "frames",
  * default: the last key time, rounded up, times fps, plus one).
@@ -24,6 +28,7 @@
 #define LM_ANIM_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include "scene.h"
 
 enum lm_anim_path { LM_ANIM_TRANSLATION, LM_ANIM_ROTATION, LM_ANIM_SCALE, LM_ANIM_WEIGHTS };
@@ -68,7 +73,22 @@ struct lm_anim_mesh {
 	float *pos, *nrm;
 	int ntargets;
 	float *dpos, *dnrm;
+	/* Linear blend skinning (njoints > 0), after the morph targets: the
+	 * skin's joint nodes (joints, njoints node indices) and inverse bind
+	 * matrices (ibm, njoints * 16, column-major), and per vertex
+	 * LM_ANIM_INFLUENCES (vjoint: index into joints, vweight) pairs.  A
+	 * vertex's skin matrix is sum_k vweight_k * world(joint) * ibm; the
+	 * mesh node's own matrix is not used (the spec's rule), but for a
+	 * vertex whose weights are all 0.  Normals go by the skin matrix's
+	 * inverse transpose. */
+	int njoints;
+	int *joints;
+	float *ibm;
+	uint32_t *vjoint;
+	float *vweight;
 };
+
+#define LM_ANIM_INFLUENCES 8 /* JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1 */
 
 struct lm_anim {
 	struct lm_anim_node *nodes; size_t nnodes;

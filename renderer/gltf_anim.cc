@@ -145,11 +145,6 @@ bool loader::anim_target(const std::string &where, const tinygltf::AnimationChan
 			  "translation, rotation and scale)", where.c_str(), ch.target_path.c_str(), ni);
 		return false;
 	}
-	if ((size_t)ni < joint_skin.size() && joint_skin[ni] >= 0) {
-		err = fmt("%s: node %d is a joint of skin %d; skinned animation is not supported",
-			  where.c_str(), ni, joint_skin[ni]);
-		return false;
-	}
 	if (c->path == LM_ANIM_WEIGHTS && a->nodes[ni].nweights == 0) {
 		err = fmt("%s: weights of node %d, which has no mesh with morph targets", where.c_str(),
 			  ni);
@@ -287,19 +282,7 @@ bool loader::anim_nodes(lm_anim *a)
 		a->nodes[ln.second].light = ln.first;
 	if (camera_node >= 0)
 		a->nodes[camera_node].camera = 1;
-	anim_joints();
 	return true;
-}
-
-/* joint_skin: which nodes are joints of a skin that a mesh node uses. */
-void loader::anim_joints()
-{
-	joint_skin.assign(m.nodes.size(), -1);
-	for (const tinygltf::Node &n : m.nodes)
-		if (n.skin >= 0 && (size_t)n.skin < m.skins.size() && n.mesh >= 0)
-			for (int j : m.skins[n.skin].joints)
-				if (j >= 0 && (size_t)j < m.nodes.size())
-					joint_skin[j] = n.skin;
 }
 
 /* A run with morph targets: its rest mesh-space vertices and every
@@ -323,8 +306,78 @@ void loader::anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d)
 	}
 }
 
+/* A skinned run: its rest mesh-space vertices and deltas (as a morphed
+ * run's), the skin's joints and inverse bind matrices (identity without
+ * an accessor), the vertices' influences. */
+bool loader::anim_skin_mesh(const mesh_run &r, lm_anim_mesh *d)
+{
+	anim_morph_mesh(r, d);
+	const tinygltf::Skin &sk = m.skins[r.skin];
+	std::string where = fmt("skin %d%s%.80s%s", r.skin, sk.name.empty() ? "" : " (\"",
+				sk.name.c_str(), sk.name.empty() ? "" : "\")");
+	size_t nj = sk.joints.size();
+	d->joints = (int *)c_zeroed(nj, sizeof(int));
+	d->ibm = (float *)c_zeroed(nj * 16, sizeof(float));
+	d->njoints = (int)nj;
+	for (size_t j = 0; j < nj; j++) {
+		d->joints[j] = sk.joints[j];
+		if (sk.joints[j] < 0 || (size_t)sk.joints[j] >= m.nodes.size()) {
+			err = fmt("%s: joint %zu is node %d, which does not exist", where.c_str(), j,
+				  sk.joints[j]);
+			return false;
+		}
+	}
+	std::vector<float> ibm;
+	if (sk.inverseBindMatrices >= 0) {
+		if (!read_floats(sk.inverseBindMatrices, 16, "inverseBindMatrices", where, &ibm))
+			return false;
+		if (ibm.size() < nj * 16) {
+			err = fmt("%s: %zu inverse bind matrices for %zu joints", where.c_str(),
+				  ibm.size() / 16, nj);
+			return false;
+		}
+		for (size_t k = 0; k < nj * 16; k++)
+			if (!std::isfinite(ibm[k])) {
+				err = fmt("%s: inverse bind matrix %zu is not finite", where.c_str(), k / 16);
+				return false;
+			}
+		memcpy(d->ibm, ibm.data(), nj * 16 * sizeof(float));
+	} else {
+		for (size_t j = 0; j < nj; j++)
+			for (int k = 0; k < 4; k++)
+				d->ibm[16 * j + 5 * k] = 1;
+	}
+	size_t n = r.vcount * LM_ANIM_INFLUENCES;
+	d->vjoint = (uint32_t *)c_zeroed(n, sizeof(uint32_t));
+	d->vweight = (float *)c_zeroed(n, sizeof(float));
+	memcpy(d->vjoint, r.sj.data(), n * sizeof(uint32_t));
+	memcpy(d->vweight, r.sw.data(), n * sizeof(float));
+	return true;
+}
+
+/* The still scene of a skinned file: the pose at time 0 (positions,
+ * normals, lights, camera and sun), as a frames job's frame 0 has it.
+ * The skinned runs were emitted in mesh space; this places them. */
+bool loader::skin_pose(lm_scene *s)
+{
+	lm_anim_frame f{};
+	char e[256] = "";
+	if (lm_anim_pose(s->anim, s, 0.0f, &f, e, sizeof(e)) != 0) {
+		err = e;
+		return false;
+	}
+	memcpy(s->positions, f.scene.positions, s->nverts * 3 * sizeof(float));
+	memcpy(s->normals, f.scene.normals, s->nverts * 3 * sizeof(float));
+	if (s->nlights)
+		memcpy(s->lights, f.scene.lights, s->nlights * sizeof(*s->lights));
+	s->camera = f.scene.camera;
+	s->sky = f.scene.sky;
+	lm_anim_frame_release(&f);
+	return true;
+}
+
 /* Runs of vertices under an animated node, in mesh space. */
-void loader::anim_meshes(lm_anim *a, const lm_scene *s)
+bool loader::anim_meshes(lm_anim *a, const lm_scene *s)
 {
 	std::vector<char> moves(a->nnodes, 0);
 	for (size_t c = 0; c < a->nchannels; c++)
@@ -337,6 +390,11 @@ void loader::anim_meshes(lm_anim *a, const lm_scene *s)
 	a->meshes = (lm_anim_mesh *)c_zeroed(runs.size(), sizeof(lm_anim_mesh));
 	for (const mesh_run &r : runs) {
 		mat4 inv;
+		if (r.skin >= 0 && r.vcount) { /* its joints may move, whatever its node does */
+			if (!anim_skin_mesh(r, &a->meshes[a->nmeshes++]))
+				return false;
+			continue;
+		}
 		if (!moves[r.node] || !r.vcount)
 			continue;
 		if (r.ntargets) {
@@ -362,6 +420,7 @@ void loader::anim_meshes(lm_anim *a, const lm_scene *s)
 			lm_normalize(d.nrm + 3 * v);
 		}
 	}
+	return true;
 }
 
 /* extras.lumatrix's frames, fps and sun_path. */
@@ -431,7 +490,7 @@ bool loader::animation(const tinygltf::Value &extras, lm_scene *s)
 	const tinygltf::Value *lx =
 		extras.IsObject() && extras.Has("lumatrix") ? &extras.Get("lumatrix") : nullptr;
 	bool has_path = lx && lx->IsObject() && (lx->Has("sun_path") || lx->Has("frames"));
-	if (m.animations.empty() && !has_path)
+	if (m.animations.empty() && !has_path && !any_skin)
 		return true;
 	lm_anim *a = (lm_anim *)c_zeroed(1, sizeof(lm_anim));
 	s->anim = a; /* lm_scene_free frees what is built, whatever happens */
@@ -445,13 +504,18 @@ bool loader::animation(const tinygltf::Value &extras, lm_scene *s)
 	for (size_t ai = 0; ai < m.animations.size(); ai++)
 		if (!anim_channels(ai, a, &tmax))
 			return false;
-	anim_meshes(a, s);
-	if (!anim_extras(extras, a, tmax))
+	if (!anim_meshes(a, s) || !anim_extras(extras, a, tmax))
 		return false;
 	char e[256] = "";
 	if (lm_anim_check(a, s, e, sizeof(e)) != 0) {
 		err = e;
 		return false;
+	}
+	if (any_skin && !skin_pose(s))
+		return false;
+	if (any_skin && m.animations.empty() && !has_path) { /* posed once: a still scene */
+		lm_anim_free(a);
+		s->anim = nullptr;
 	}
 	return true;
 }

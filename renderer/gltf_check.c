@@ -229,3 +229,18 @@ int lm_gltf_check_version(const unsigned char *json, size_t len, const char *ver
 		  version, version);
 	return -ENOTSUP;
 }
+
+const char *const lm_gltf_extensions[] = {
+	"KHR_lights_punctual",
+	"KHR_materials_emissive_strength",
+	"KHR_mesh_quantization",
+	NULL,
+};
+
+int lm_gltf_extension_supported(const char *name)
+{
+	for (const char *const *e = lm_gltf_extensions; name && *e; e++)
+		if (!strcmp(*e, name))
+			return 1;
+	return 0;
+}

@@ -56,6 +56,13 @@ int lm_gltf_check_channels(const unsigned char *json, size_t len, char *err, siz
 int lm_gltf_check_version(const unsigned char *json, size_t len, const char *version,
 			  char *err, size_t errlen);
 
+/* The glTF extensions the loader implements, NULL-terminated (README:
+ * the glTF section lists them).  A file whose extensionsRequired names
+ * another is refused; one it only uses is ignored and reported
+ * (lm_scene.ignored_extensions). */
+extern const char *const lm_gltf_extensions[];
+int lm_gltf_extension_supported(const char *name);
+
 #ifdef __cplusplus
 }
 #endif

@@ -16,6 +16,7 @@
 #include <tiny_gltf.h>
 
 #include <cstdint>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -73,6 +74,7 @@ struct loader {
 	bool has_camera = false;
 	int default_material = -1; /* appended after the glTF materials when used */
 	size_t skipped_prims = 0, triangle_prims = 0, visits = 0;
+	std::set<int> skipped_modes; /* the modes of primitives skipped (POINTS, LINES...) */
 	/* what the animation needs of the walk (gltf_anim.cc): each mesh
 	 * node's run of vertices and world matrix, each light's node and the
 	 * camera's */
@@ -87,12 +89,19 @@ struct loader {
 		bool any_dnrm;
 		std::vector<float> mpos, mnrm;
 		std::vector<std::vector<float>> dpos, dnrm;
+		/* a skinned mesh (skin >= 0): emitted in mesh space; per vertex
+		 * LM_ANIM_INFLUENCES joint numbers (into the skin's joints) and
+		 * weights (summing to 1, or all 0) */
+		int skin = -1;
+		std::vector<uint32_t> sj;
+		std::vector<float> sw;
 	};
 	std::vector<mesh_run> runs;
 	std::vector<std::pair<int, int>> light_nodes; /* (index in lights, node) */
 	int camera_node = -1;
-	/* per node: the skin (used by a mesh node) it is a joint of, or -1 */
-	std::vector<int> joint_skin;
+	/* the skin of the mesh node being walked, or -1 */
+	int cur_skin = -1;
+	bool any_skin = false;
 
 	explicit loader(const Model &model) : m(model) {}
 
@@ -118,13 +127,16 @@ struct loader {
 	bool primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world,
 		       const std::vector<float> &weights);
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
+	bool prim_skin(const tinygltf::Primitive &p, prim &q);
 	bool prim_targets(const tinygltf::Primitive &p, prim &q);
 	bool prim_positions(const prim &q);
+	bool prim_listed(const tinygltf::Primitive &p, const prim &q, std::vector<uint32_t> *out);
 	bool prim_corners(const tinygltf::Primitive &p, prim &q);
 	int material_slot(int mat);
 	bool emit(const prim &q, const mat4 &world);
 	void put_vertex(const prim &q, const xform &x, size_t dst, size_t src);
 	void morph_record(const prim &q, size_t src);
+	void skin_record(const prim &q, size_t src);
 	void morph_flat_normals(size_t base, size_t nv, const mat4 &world);
 	/* morph targets (gltf_mesh.cc): the number of a mesh's targets (the
 	 * same in every primitive), a node's weights (node.weights, else
@@ -146,8 +158,9 @@ struct loader {
 	bool anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
 			 lm_anim *a, lm_anim_channel *c);
 	bool anim_nodes(lm_anim *a);
-	void anim_joints();
-	void anim_meshes(lm_anim *a, const lm_scene *s);
+	bool anim_skin_mesh(const mesh_run &r, lm_anim_mesh *d);
+	bool skin_pose(lm_scene *s);
+	bool anim_meshes(lm_anim *a, const lm_scene *s);
 	void anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d);
 	bool anim_extras(const tinygltf::Value &ex, lm_anim *a, float tmax);
 };

@@ -5,8 +5,11 @@
  * accessors are read (read_floats: the base view or zeros, then the
  * substitutions, their indices increasing and below the count) for
  * animation samplers and morph targets only; elsewhere they are refused.  Every index is below the vertex count and every position
- * finite.  TRIANGLES primitives (indexed with uint8/16/32 or not) are
- * taken; other modes are skipped (counted in skipped_prims).  Positions go
+ * finite.  TRIANGLES, TRIANGLE_STRIP and TRIANGLE_FAN primitives (indexed
+ * with uint8/16/32 or not) are taken, strips and fans expanded to the
+ * triangles the spec lists (expand_mode); POINTS and the line modes are
+ * skipped (counted in skipped_prims, their modes in skipped_modes, for
+ * the scene's note).  Positions go
  * to world space, normals by the inverse transpose; a mirroring transform
  * flips the winding so that the front face stays the front face.  Without
  * NORMAL every triangle gets its own three vertices, with flat normals.
@@ -39,6 +42,9 @@ struct prim {
 	std::string where; /* "mesh \"name\" primitive N", for messages */
 	view vp, vn, vt;
 	bool has_n = false, has_t = false;
+	/* skinned: JOINTS_n / WEIGHTS_n views, nsets of them (0: not skinned) */
+	view vj[2], vw[2];
+	int nsets = 0;
 	int mat = -1;
 	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
 	/* morph targets: the node's weights (one per target), each target's
@@ -362,25 +368,52 @@ bool loader::sparse_floats(int ai, int comps, const char *what, const std::strin
 	return true;
 }
 
-/* POSITION (float VEC3), NORMAL (float VEC3) and the texture coordinates
- * (VEC2) of the material's base colour texture, the last two optional and
- * with one element per vertex; the material must exist. */
+/* The component types an attribute may have, with KHR_mesh_quantization
+ * (its table; the core spec's float, and for TEXCOORD normalised unsigned
+ * byte and short, are among them):
+ *   POSITION  float; (unsigned) byte or short, normalised or not;
+ *   NORMAL    float; byte or short, normalised;
+ *   TEXCOORD  float; (unsigned) byte or short, normalised or not.
+ * view_get maps normalised integers to [0, 1] or [-1, 1] and reads the
+ * others as the integers they are (the node's transform scales them). */
+static bool quantized_ok(const view &v, bool signed_normalized_only)
+{
+	switch (v.ctype) {
+	case TINYGLTF_COMPONENT_TYPE_FLOAT:
+		return true;
+	case TINYGLTF_COMPONENT_TYPE_BYTE:
+	case TINYGLTF_COMPONENT_TYPE_SHORT:
+		return !signed_normalized_only || v.normalized;
+	case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+	case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT:
+		return !signed_normalized_only;
+	default:
+		return false;
+	}
+}
+
+/* POSITION (VEC3), NORMAL (VEC3) and the texture coordinates (VEC2) of
+ * the material's base colour texture, in the types quantized_ok allows,
+ * the last two optional and with one element per vertex; the material
+ * must exist.  A skinned node's primitive (skin >= 0) also reads
+ * JOINTS_0/WEIGHTS_0 and JOINTS_1/WEIGHTS_1 (prim_skin). */
 bool loader::prim_attributes(const tinygltf::Primitive &p, prim &q)
 {
 	const std::string &where = q.where;
 	if (!get_view(p.attributes.find("POSITION")->second, "POSITION", where, &q.vp))
 		return false;
-	if (q.vp.ncomp != 3 || q.vp.ctype != TINYGLTF_COMPONENT_TYPE_FLOAT) {
-		err = where + ": POSITION must be float VEC3";
+	if (q.vp.ncomp != 3 || !quantized_ok(q.vp, false)) {
+		err = where + ": POSITION must be VEC3 of float, or of (unsigned) byte or short "
+			      "(KHR_mesh_quantization)";
 		return false;
 	}
 	auto nit = p.attributes.find("NORMAL");
 	if (nit != p.attributes.end()) {
 		if (!get_view(nit->second, "NORMAL", where, &q.vn))
 			return false;
-		if (q.vn.ncomp != 3 || q.vn.ctype != TINYGLTF_COMPONENT_TYPE_FLOAT ||
-		    q.vn.count < q.vp.count) {
-			err = where + ": NORMAL must be float VEC3 with one element per vertex";
+		if (q.vn.ncomp != 3 || !quantized_ok(q.vn, true) || q.vn.count < q.vp.count) {
+			err = where + ": NORMAL must be VEC3 of float or of normalised byte or short "
+				      "(KHR_mesh_quantization), one element per vertex";
 			return false;
 		}
 		q.has_n = true;
@@ -397,11 +430,67 @@ bool loader::prim_attributes(const tinygltf::Primitive &p, prim &q)
 	if (tit != p.attributes.end()) {
 		if (!get_view(tit->second, "TEXCOORD", where, &q.vt))
 			return false;
-		if (q.vt.ncomp != 2 || q.vt.count < q.vp.count) {
-			err = where + ": TEXCOORD must be VEC2 with one element per vertex";
+		if (q.vt.ncomp != 2 || !quantized_ok(q.vt, false) || q.vt.count < q.vp.count) {
+			err = where + ": TEXCOORD must be VEC2 of float or of (unsigned) byte or short "
+				      "(KHR_mesh_quantization), one element per vertex";
 			return false;
 		}
 		q.has_t = true;
+	}
+	return prim_skin(p, q);
+}
+
+/* A skinned primitive's JOINTS_n (VEC4 unsigned byte or short, each below
+ * the skin's joint count) and WEIGHTS_n (VEC4 float or normalised
+ * unsigned byte or short), n = 0 and 1 where present; a set without its
+ * partner is refused.  A primitive of a skinned node without JOINTS_0 is
+ * not skinned (its vertices follow the node). */
+bool loader::prim_skin(const tinygltf::Primitive &p, prim &q)
+{
+	if (cur_skin < 0)
+		return true;
+	size_t nj = m.skins[cur_skin].joints.size();
+	for (int set = 0; set < 2; set++) {
+		auto jit = p.attributes.find(fmt("JOINTS_%d", set));
+		auto wit = p.attributes.find(fmt("WEIGHTS_%d", set));
+		if (jit == p.attributes.end() && wit == p.attributes.end())
+			break;
+		if (jit == p.attributes.end() || wit == p.attributes.end()) {
+			err = fmt("%s: JOINTS_%d and WEIGHTS_%d must come together", q.where.c_str(), set,
+				  set);
+			return false;
+		}
+		view &vj = q.vj[set], &vw = q.vw[set];
+		if (!get_view(jit->second, "JOINTS", q.where, &vj) ||
+		    !get_view(wit->second, "WEIGHTS", q.where, &vw))
+			return false;
+		bool jok = vj.ncomp == 4 && (vj.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+					     vj.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT);
+		bool wok = vw.ncomp == 4 && (vw.ctype == TINYGLTF_COMPONENT_TYPE_FLOAT ||
+					     ((vw.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+					       vw.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT) &&
+					      vw.normalized));
+		if (!jok || !wok || vj.count < q.vp.count || vw.count < q.vp.count) {
+			err = fmt("%s: JOINTS_%d must be VEC4 unsigned byte or short and WEIGHTS_%d VEC4 "
+				  "float or normalised unsigned byte or short, one element per vertex",
+				  q.where.c_str(), set, set);
+			return false;
+		}
+		for (size_t i = 0; i < q.vp.count; i++)
+			for (int c = 0; c < 4; c++) {
+				float j = view_get(vj, i, c), w = view_get(vw, i, c);
+				if (!std::isfinite(w) || w < 0) {
+					err = fmt("%s: WEIGHTS_%d of vertex %zu is negative or not finite",
+						  q.where.c_str(), set, i);
+					return false;
+				}
+				if (w > 0 && j >= (float)nj) {
+					err = fmt("%s: JOINTS_%d of vertex %zu names joint %g, but skin %d has "
+						  "%zu joints", q.where.c_str(), set, i, (double)j, cur_skin, nj);
+					return false;
+				}
+			}
+		q.nsets = set + 1;
 	}
 	return true;
 }
@@ -451,16 +540,15 @@ bool loader::prim_positions(const prim &q)
 	return true;
 }
 
-/* The triangles' vertex numbers: the index accessor (unsigned scalars, each
- * below the vertex count) or 0, 1, 2, ...; a trailing partial triangle is
- * dropped. */
-bool loader::prim_corners(const tinygltf::Primitive &p, prim &q)
+/* The primitive's vertex numbers as listed: the index accessor (unsigned
+ * scalars, each below the vertex count) or 0, 1, 2, ... */
+bool loader::prim_listed(const tinygltf::Primitive &p, const prim &q, std::vector<uint32_t> *out)
 {
 	size_t nv = q.vp.count;
 	if (p.indices < 0) {
-		q.corners.resize(nv / 3 * 3);
-		for (size_t i = 0; i < q.corners.size(); i++)
-			q.corners[i] = (uint32_t)i;
+		out->resize(nv);
+		for (size_t i = 0; i < nv; i++)
+			(*out)[i] = (uint32_t)i;
 		return true;
 	}
 	view vi;
@@ -472,16 +560,56 @@ bool loader::prim_corners(const tinygltf::Primitive &p, prim &q)
 		err = q.where + ": indices must be unsigned byte, short or int scalars";
 		return false;
 	}
-	q.corners.resize(vi.count / 3 * 3);
-	for (size_t i = 0; i < q.corners.size(); i++) {
+	out->resize(vi.count);
+	for (size_t i = 0; i < vi.count; i++) {
 		uint32_t k = view_index(vi, i);
 		if (k >= nv) {
 			err = fmt("%s: index %u out of range (vertex count %zu) at position %zu",
 				  q.where.c_str(), k, nv, i);
 			return false;
 		}
-		q.corners[i] = k;
+		(*out)[i] = k;
 	}
+	return true;
+}
+
+/* The triangles' vertex numbers from the listed ones, by the mode, with
+ * the spec's winding ("Meshes", primitive modes):
+ *   TRIANGLES       (v[3i], v[3i+1], v[3i+2]), a trailing partial
+ *                   triangle dropped;
+ *   TRIANGLE_STRIP  triangle i = (v[i], v[i + 1 + i%2], v[i + 2 - i%2]),
+ *                   i = 0 .. n-3 (every other one reversed, so all face
+ *                   one way);
+ *   TRIANGLE_FAN    triangle i = (v[i + 1], v[i + 2], v[0]), i = 0 .. n-3.
+ * A triangle of a strip or fan with two equal vertices (a strip's
+ * restart) has no area: it is kept, as any degenerate triangle is. */
+static void expand_mode(int mode, const std::vector<uint32_t> &v, std::vector<uint32_t> *out)
+{
+	size_t n = v.size();
+	out->clear();
+	if (mode == TINYGLTF_MODE_TRIANGLE_STRIP || mode == TINYGLTF_MODE_TRIANGLE_FAN) {
+		if (n < 3)
+			return;
+		out->reserve(3 * (n - 2));
+		for (size_t i = 0; i + 2 < n; i++) {
+			bool strip = mode == TINYGLTF_MODE_TRIANGLE_STRIP;
+			size_t a = strip ? i : i + 1, b = strip ? i + 1 + i % 2 : i + 2,
+			       c = strip ? i + 2 - i % 2 : 0;
+			out->push_back(v[a]);
+			out->push_back(v[b]);
+			out->push_back(v[c]);
+		}
+		return;
+	}
+	out->assign(v.begin(), v.begin() + (long)(n / 3 * 3));
+}
+
+bool loader::prim_corners(const tinygltf::Primitive &p, prim &q)
+{
+	std::vector<uint32_t> listed;
+	if (!prim_listed(p, q, &listed))
+		return false;
+	expand_mode(p.mode == -1 ? TINYGLTF_MODE_TRIANGLES : p.mode, listed, &q.corners);
 	return true;
 }
 
@@ -597,6 +725,31 @@ void loader::morph_record(const prim &q, size_t src)
 			r.dnrm[k].push_back(q.tnrm[k].empty() ? 0.0f : q.tnrm[k][3 * src + c]);
 			r.any_dnrm = r.any_dnrm || !q.tnrm[k].empty();
 		}
+	if (r.skin >= 0)
+		skin_record(q, src);
+}
+
+/* Vertex src's joints and weights onto the skinned run: the sets' four
+ * pairs each (zeros after the last set), the weights scaled to sum to 1
+ * (quantised weights sum to 1 only nearly), a zero weight's joint 0. */
+void loader::skin_record(const prim &q, size_t src)
+{
+	mesh_run &r = runs.back();
+	uint32_t j[LM_ANIM_INFLUENCES] = { 0 };
+	float w[LM_ANIM_INFLUENCES] = { 0 }, sum = 0;
+	for (int set = 0; set < q.nsets; set++)
+		for (int c = 0; c < 4; c++) {
+			float wt = view_get(q.vw[set], src, c);
+			if (wt > 0) {
+				j[4 * set + c] = (uint32_t)view_get(q.vj[set], src, c);
+				w[4 * set + c] = wt;
+				sum += wt;
+			}
+		}
+	for (int k = 0; k < LM_ANIM_INFLUENCES; k++) {
+		r.sj.push_back(j[k]);
+		r.sw.push_back(sum > 0 ? w[k] / sum : 0.0f);
+	}
 }
 
 /* A primitive without NORMAL: its flat world normals (of the shape under
@@ -713,21 +866,25 @@ void loader::flat_normals(size_t base, size_t nv, size_t ibase, size_t ntri, boo
 	}
 }
 
-/* A TRIANGLES primitive with positions is read, checked and appended; any
- * other (a mode other than triangles, no POSITION, no whole triangle) is
- * skipped. */
+/* A TRIANGLES, TRIANGLE_STRIP or TRIANGLE_FAN primitive with positions is
+ * read, checked and appended; any other (POINTS, LINES, LINE_LOOP,
+ * LINE_STRIP, no POSITION, no whole triangle) is skipped and counted. */
 bool loader::primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world,
 		       const std::vector<float> &weights)
 {
 	const tinygltf::Primitive &p = mesh.primitives[pi];
-	if ((p.mode != -1 && p.mode != TINYGLTF_MODE_TRIANGLES) || !p.attributes.count("POSITION")) {
+	bool tri_mode = p.mode == -1 || p.mode == TINYGLTF_MODE_TRIANGLES ||
+			p.mode == TINYGLTF_MODE_TRIANGLE_STRIP || p.mode == TINYGLTF_MODE_TRIANGLE_FAN;
+	if (!tri_mode || !p.attributes.count("POSITION")) {
 		skipped_prims++;
+		if (!tri_mode)
+			skipped_modes.insert(p.mode);
 		return true;
 	}
 	prim q;
 	q.where = fmt("mesh \"%s\" primitive %zu", mesh.name.c_str(), pi);
 	q.weights = &weights;
-	q.record = !weights.empty();
+	q.record = !weights.empty() || cur_skin >= 0;
 	if (!prim_attributes(p, q) || !prim_positions(q) || !prim_targets(p, q) ||
 	    !prim_corners(p, q))
 		return false;

@@ -157,18 +157,35 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 	std::vector<float> w;
 	if (!node_weights(ni, &w))
 		return false;
+	cur_skin = -1;
+	if (n.skin >= 0) {
+		if ((size_t)n.skin >= m.skins.size()) {
+			err = fmt("node %d names skin %d, which does not exist", ni, n.skin);
+			return false;
+		}
+		if (!m.skins[n.skin].joints.empty())
+			cur_skin = n.skin;
+	}
+	/* a skinned mesh is emitted in mesh space: its joints place it
+	 * (gltf_anim.cc poses it), not the node */
+	const mat4 place = cur_skin >= 0 ? mat_identity() : world;
 	mesh_run r{};
 	r.node = ni;
 	r.vfirst = pos.size() / 3;
-	r.world = world;
+	r.world = place;
 	r.ntargets = (int)w.size();
 	r.dpos.resize(w.size());
 	r.dnrm.resize(w.size());
+	r.skin = cur_skin;
+	any_skin = any_skin || cur_skin >= 0;
 	runs.push_back(std::move(r));
 	for (size_t pi = 0; pi < mesh.primitives.size(); pi++)
-		if (!primitive(mesh, pi, world, w))
+		if (!primitive(mesh, pi, place, w)) {
+			cur_skin = -1;
 			return false;
+		}
 	runs.back().vcount = pos.size() / 3 - runs.back().vfirst;
+	cur_skin = -1;
 	return true;
 }
 

@@ -4,6 +4,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 static const char *buf_g(float v, char b[32])
 {
@@ -85,4 +86,16 @@ json_t *lm_render_alternate_json(const struct lm_render_stats *st)
 	return d ? json_pack("{s:I, s:I, s:o}", "row_rounds", (json_int_t)st->row_rounds, "rows",
 			     (json_int_t)st->rows, "decisions", d)
 		 : NULL;
+}
+
+json_t *lm_ignored_extensions_json(const char *list)
+{
+	json_t *a = json_array();
+	while (a && list && *list) {
+		const char *e = strstr(list, ", ");
+		size_t n = e ? (size_t)(e - list) : strlen(list);
+		json_array_append_new(a, json_stringn(list, n));
+		list += n + (e ? 2 : 0);
+	}
+	return a;
 }

@@ -18,4 +18,8 @@ json_t *lm_render_params_json(const struct lm_render_params *p);
  * memory. */
 json_t *lm_render_alternate_json(const struct lm_render_stats *st);
 
+/* A scene's ignored glTF extensions (lm_scene.ignored_extensions, "A, B")
+ * as a new array ["A", "B"] (empty for none); NULL when out of memory. */
+json_t *lm_ignored_extensions_json(const char *list);
+
 #endif

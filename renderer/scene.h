@@ -84,6 +84,13 @@ struct lm_scene {
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
 	float bounds_min[3], bounds_max[3];
 	struct lm_anim *anim; /* the glTF animation (anim.h), owned; NULL: static */
+	/* What the loader left out, as one line for a host to print ("" for
+	 * nothing): skipped primitives (POINTS, LINES...) and the glTF
+	 * extensions the file uses that the renderer ignores. */
+	char load_note[512];
+	/* Those extensions alone, comma-separated ("" for none): the stats'
+	 * and the job document's "ignored_extensions". */
+	char ignored_extensions[384];
 };
 
 /* Loads a .gltf or .glb file.  Returns a scene the caller frees with

@@ -304,6 +304,48 @@ bool check_model(const Model &model, std::string *err)
 	return true;
 }
 
+/* extensionsRequired naming an extension the loader does not implement
+ * is refused, naming it; the used ones it does not implement go to
+ * *ignored (comma-separated), to be reported. */
+bool check_extensions(const Model &model, std::string *ignored, std::string *err)
+{
+	for (const std::string &e : model.extensionsRequired)
+		if (!lm_gltf_extension_supported(e.c_str())) {
+			std::string all;
+			for (const char *const *x = lm_gltf_extensions; *x; x++)
+				all += std::string(all.empty() ? "" : ", ") + *x;
+			*err = fmt("the file requires the glTF extension %.100s, which is not supported "
+				   "(supported: %.300s)", e.c_str(), all.c_str());
+			return false;
+		}
+	ignored->clear();
+	for (const std::string &e : model.extensionsUsed)
+		if (!lm_gltf_extension_supported(e.c_str()) &&
+		    ignored->find(e) == std::string::npos)
+			*ignored += (ignored->empty() ? "" : ", ") + e;
+	return true;
+}
+
+/* The scene's one-line note: skipped primitives with their modes, and
+ * the ignored extensions. */
+void load_note(const loader &L, const std::string &ignored, lm_scene *s)
+{
+	static const char *const modes[] = { "POINTS", "LINES", "LINE_LOOP", "LINE_STRIP" };
+	std::string note;
+	if (L.skipped_prims) {
+		std::string which;
+		for (int md : L.skipped_modes)
+			which += std::string(which.empty() ? "" : ", ") +
+				 (md >= 0 && md < 4 ? modes[md] : fmt("mode %d", md));
+		note = fmt("%zu primitive(s) skipped (%s)", L.skipped_prims,
+			   which.empty() ? "no positions or empty" : ("not triangles: " + which).c_str());
+	}
+	if (!ignored.empty())
+		note += std::string(note.empty() ? "" : "; ") + "glTF extensions ignored: " + ignored;
+	snprintf(s->load_note, sizeof(s->load_note), "%s", note.c_str());
+	snprintf(s->ignored_extensions, sizeof(s->ignored_extensions), "%s", ignored.c_str());
+}
+
 bool check_triangles(const loader &L, std::string *err)
 {
 	if (!L.idx.empty())
@@ -478,13 +520,14 @@ void move_geometry(lm_scene *s, loader &L, textures *tex)
 /* The lm_scene from a walked model: materials, geometry, extras (from the
  * glTF scene, else the asset), then lm_scene_finish.  NULL with err. */
 lm_scene *build_scene(loader &L, const Model &model, const tinygltf::Scene *scene, textures *tex,
-		      const char *name, std::string *err)
+		      const char *name, const std::string &ignored, std::string *err)
 {
 	lm_scene *s = (lm_scene *)calloc(1, sizeof(*s));
 	if (!s)
 		throw std::bad_alloc();
 	try {
 		snprintf(s->name, sizeof(s->name), "%s", name ? name : "");
+		load_note(L, ignored, s);
 		const tinygltf::Value &ex = scene && scene->extras.IsObject() && scene->extras.Has("lumatrix")
 						    ? scene->extras : model.asset.extras;
 		if (!build_materials(s, model, L.default_material >= 0, tex, err)) {
@@ -528,7 +571,9 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	}
 	Model model;
 	textures tex;
-	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, err))
+	std::string ignored;
+	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, err) ||
+	    !check_extensions(model, &ignored, err))
 		return nullptr;
 	const tinygltf::Scene *scene = nullptr;
 	loader L(model);
@@ -538,7 +583,7 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	}
 	if (!check_triangles(L, err))
 		return nullptr;
-	return build_scene(L, model, scene, &tex, name, err);
+	return build_scene(L, model, scene, &tex, name, ignored, err);
 }
 
 std::string base_name(const char *path)

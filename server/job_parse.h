@@ -35,6 +35,7 @@ struct lm_jobspec {
 	/* Set when the job starts: */
 	char visibility_why[160];       /* visibility "auto": what it chose, why */
 	int default_light;              /* the scene had no light: lm_scene_default_sky */
+	char ignored_extensions[384];   /* the scene's glTF extensions ignored ("A, B") */
 	int split;                      /* "split": the farm renders the column stage in
 					 * this many parts on any workers (split.h);
 					 * 0 or 1: whole.  Elsewhere it renders whole,

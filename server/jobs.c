@@ -509,6 +509,9 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
 	if (j->spec.default_light)
 		json_object_set_new(o, "default_light", json_true());
+	if (j->spec.ignored_extensions[0])
+		json_object_set_new(o, "ignored_extensions",
+				    lm_ignored_extensions_json(j->spec.ignored_extensions));
 	json_t *tl = json_array();
 	for (int k = 0; k < j->ntimeline; k++)
 		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,
@@ -610,6 +613,14 @@ void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const 
 	j->spec.params = *p;
 	if (isnan(j->spec.exposure))
 		j->spec.exposure = scene_exposure;
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list)
+{
+	pthread_mutex_lock(&j->mu);
+	snprintf(j->spec.ignored_extensions, sizeof(j->spec.ignored_extensions), "%s",
+		 list ? list : "");
 	pthread_mutex_unlock(&j->mu);
 }
 

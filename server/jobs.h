@@ -178,6 +178,10 @@ double lmd_job_start(struct lmd_job *j);
  * scene's exposure where the job named none. */
 void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const char *why,
 		     int default_light, float scene_exposure);
+/* The glTF extensions the job's scene uses and the renderer ignores
+ * (lm_scene.ignored_extensions), listed in its document from then on as
+ * "ignored_extensions". */
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list);
 /* The scene's exposure, for a job that named none and whose scene this
  * process never loads (a farm api node learns it from the worker that
  * resolved it): the frames published from then on use it.  A job that

@@ -199,6 +199,7 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 		why = "lightcuts traces one occlusion ray per cut node (Embree)";
 	}
 	lmd_job_resolve(j, p, why, !lm_scene_has_light(scene, p->sky), scene->exposure);
+	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
 	p->t_origin = t_start; /* a time limit counts from the job's start, loading included */
