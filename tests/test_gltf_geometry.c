@@ -302,3 +302,350 @@ LM_TEST(geom_points_and_lines_skipped_with_a_note)
 		 "note: '%s'", s->load_note);
 	lm_scene_free(s);
 }
+
+/* ---- skins ---- */
+
+/* The quad (with normals) as node 0, turned by theta about X: as a node
+ * rotation (skinned 0), or skinned to joint node 1 carrying that rotation
+ * (inverse bind matrix identity, every vertex weight 1 on it, given in
+ * WEIGHTS_0 or, split 0.5 + 0.5 over two copies of the joint in
+ * WEIGHTS_0 and WEIGHTS_1, when split).  anim: the joint (or node) turns
+ * from 0 at t = 0 to theta at t = 1 instead. */
+static const char *turned_quad(const char *name, int skinned, int split, int anim, float theta)
+{
+	struct glb g;
+	glb_init(&g);
+	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
+	int an = glb_acc(&g, up_nrm, sizeof(up_nrm), F, "VEC3", 4, 0);
+	static const uint8_t ind[6] = { 0, 1, 2, 1, 3, 2 };
+	int ai = glb_acc(&g, ind, 6, UB, "SCALAR", 6, 0);
+	json_t *att = json_pack("{s:i, s:i}", "POSITION", ap, "NORMAL", an);
+	if (skinned) {
+		uint8_t j0[4][4] = { { 0 } }, j1[4][4];
+		float w0[4][4] = { { 0 } }, w1[4][4] = { { 0 } };
+		for (int v = 0; v < 4; v++) {
+			w0[v][0] = split ? 0.5f : 1.0f;
+			w1[v][0] = split ? 0.5f : 0.0f;
+			j1[v][0] = 1, j1[v][1] = j1[v][2] = j1[v][3] = 0;
+		}
+		json_object_set_new(att, "JOINTS_0", json_integer(glb_acc(&g, j0, sizeof(j0), UB, "VEC4", 4, 0)));
+		json_object_set_new(att, "WEIGHTS_0", json_integer(glb_acc(&g, w0, sizeof(w0), F, "VEC4", 4, 0)));
+		if (split) {
+			json_object_set_new(att, "JOINTS_1", json_integer(glb_acc(&g, j1, sizeof(j1), UB, "VEC4", 4, 0)));
+			json_object_set_new(att, "WEIGHTS_1", json_integer(glb_acc(&g, w1, sizeof(w1), F, "VEC4", 4, 0)));
+		}
+	}
+	int mesh = glb_mesh(&g, att, ai, 4);
+	float q[4] = { sinf(theta / 2), 0, 0, cosf(theta / 2) };
+	json_t *rot = json_pack("[f, f, f, f]", q[0], q[1], q[2], q[3]);
+	json_t *node = json_pack("{s:i}", "mesh", mesh);
+	if (!skinned && !anim)
+		json_object_set_new(node, "rotation", json_incref(rot));
+	if (skinned) {
+		json_object_set_new(node, "skin", json_integer(0));
+		/* the mesh node's own transform is ignored for a skinned mesh */
+		json_object_set_new(node, "translation", json_pack("[f, f, f]", 5.0, 0.0, 0.0));
+	}
+	glb_node(&g, node, 1);
+	if (skinned) {
+		json_t *joint = json_object();
+		if (!anim)
+			json_object_set_new(joint, "rotation", json_incref(rot));
+		int jn = glb_node(&g, joint, 1);
+		json_t *joints = split ? json_pack("[i, i]", jn, jn) : json_pack("[i]", jn);
+		json_object_set_new(g.j, "skins", json_pack("[{s:o}]", "joints", joints));
+	}
+	if (anim) {
+		float t[2] = { 0, 1 }, r[2][4] = { { 0, 0, 0, 1 }, { q[0], q[1], q[2], q[3] } };
+		int in = glb_acc(&g, t, sizeof(t), F, "SCALAR", 2, 0);
+		int out = glb_acc(&g, r, sizeof(r), F, "VEC4", 2, 0);
+		json_object_set_new(g.j, "animations",
+				    json_pack("[{s:[{s:i, s:{s:i, s:s}}], s:[{s:i, s:i}]}]", "channels",
+					      "sampler", 0, "target", "node", skinned ? 1 : 0, "path",
+					      "rotation", "samplers", "input", in, "output", out));
+		/* min/max on the input accessor, as the spec asks */
+		json_t *acc = json_array_get(json_object_get(g.j, "accessors"), (size_t)in);
+		json_object_set_new(acc, "min", json_pack("[f]", 0.0));
+		json_object_set_new(acc, "max", json_pack("[f]", 1.0));
+	}
+	json_decref(rot);
+	return glb_write(&g, name);
+}
+
+/* Positions and normals of two scenes agree within tol. */
+static int same_geometry(const struct lm_scene *a, const struct lm_scene *b, float tol, char *why,
+			 size_t whylen)
+{
+	if (a->nverts != b->nverts || a->ntris != b->ntris) {
+		snprintf(why, whylen, "%zu/%zu vertices, %zu/%zu triangles", a->nverts, b->nverts,
+			 a->ntris, b->ntris);
+		return 0;
+	}
+	for (size_t i = 0; i < a->nverts * 3; i++)
+		if (fabsf(a->positions[i] - b->positions[i]) > tol ||
+		    fabsf(a->normals[i] - b->normals[i]) > tol) {
+			snprintf(why, whylen, "vertex %zu: position %g %g %g vs %g %g %g, normal %g %g %g "
+				 "vs %g %g %g", i / 3, a->positions[i / 3 * 3], a->positions[i / 3 * 3 + 1],
+				 a->positions[i / 3 * 3 + 2], b->positions[i / 3 * 3],
+				 b->positions[i / 3 * 3 + 1], b->positions[i / 3 * 3 + 2],
+				 a->normals[i / 3 * 3], a->normals[i / 3 * 3 + 1], a->normals[i / 3 * 3 + 2],
+				 b->normals[i / 3 * 3], b->normals[i / 3 * 3 + 1], b->normals[i / 3 * 3 + 2]);
+			return 0;
+		}
+	return 1;
+}
+
+/* A skinned quad turned by its joint is the quad turned as a node: the
+ * same vertices and normals (the mesh node's own translation ignored, as
+ * the spec says), the same image within float rounding; weights split
+ * over JOINTS_0 and JOINTS_1 give the same. */
+LM_TEST(geom_skinned_quad_shades_like_the_node_turned)
+{
+	const float theta = 0.6f;
+	const char *node = turned_quad("turned_node.glb", 0, 0, 0, theta);
+	const char *skin = turned_quad("turned_skin.glb", 1, 0, 0, theta);
+	const char *split = turned_quad("turned_split.glb", 1, 1, 0, theta);
+	char err[4096], why[512];
+	struct lm_scene *a = lm_scene_load_file(node, err, sizeof(err));
+	LM_CHECK(a, "%s", err);
+	struct lm_scene *b = lm_scene_load_file(skin, err, sizeof(err));
+	LM_CHECK(b, "%s", err);
+	struct lm_scene *c = lm_scene_load_file(split, err, sizeof(err));
+	LM_CHECK(c, "%s", err);
+	LM_CHECK(fabsf(a->normals[1] - cosf(theta)) < 1e-6f && fabsf(a->normals[2] - sinf(theta)) < 1e-6f,
+		 "the node-turned quad's normal %g %g %g", a->normals[0], a->normals[1], a->normals[2]);
+	LM_CHECK(same_geometry(a, b, 1e-6f, why, sizeof(why)), "skinned vs node: %s", why);
+	LM_CHECK(same_geometry(a, c, 1e-6f, why, sizeof(why)), "split weights vs node: %s", why);
+	LM_CHECK(!b->anim && !c->anim, "a still skinned file keeps an animation");
+	lm_scene_free(a);
+	lm_scene_free(b);
+	lm_scene_free(c);
+	struct lm_image *ia = render(node, NULL, err, sizeof(err));
+	LM_CHECK(ia, "%s", err);
+	struct lm_image *ib = render(skin, NULL, err, sizeof(err));
+	LM_CHECK(ib, "%s", err);
+	double d = image_rel_diff(ia, ib);
+	LM_NOTE("skinned vs node-turned quad: relative image difference %.2e", d);
+	LM_CHECK(image_sum(ia) > 0 && d < 1e-4, "the skinned quad shades differently: %g", d);
+	lm_image_free(ia);
+	lm_image_free(ib);
+}
+
+/* An animation turning the joint: the still scene is the pose at t = 0
+ * (unturned), a frame at t = 1 the node turned by theta; the file loads
+ * (it was refused: "skinned animation is not supported"). */
+LM_TEST(geom_skinned_animation_poses_every_frame)
+{
+	const float theta = 0.6f;
+	const char *anim = turned_quad("skin_anim.glb", 1, 0, 1, theta);
+	const char *node = turned_quad("skin_anim_node.glb", 0, 0, 0, theta);
+	const char *flat = turned_quad("skin_anim_flat.glb", 0, 0, 0, 0);
+	char err[4096], why[512];
+	struct lm_scene *s = lm_scene_load_file(anim, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_scene *a = lm_scene_load_file(node, err, sizeof(err));
+	LM_CHECK(a, "%s", err);
+	struct lm_scene *z = lm_scene_load_file(flat, err, sizeof(err));
+	LM_CHECK(z, "%s", err);
+	LM_CHECK(s->anim && s->anim->nmeshes == 1 && s->anim->meshes[0].njoints == 1,
+		 "no skinned mesh in the animation");
+	LM_CHECK(same_geometry(s, z, 1e-6f, why, sizeof(why)), "still scene vs t = 0: %s", why);
+	struct lm_anim_frame f = { 0 };
+	LM_CHECK(lm_anim_pose(s->anim, s, 1.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+	LM_CHECK(same_geometry(&f.scene, a, 1e-5f, why, sizeof(why)), "frame at t = 1: %s", why);
+	LM_CHECK(lm_anim_pose(s->anim, s, 0.5f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+	LM_CHECK(fabsf(f.scene.normals[1] - cosf(theta / 2)) < 1e-5f &&
+			 fabsf(f.scene.normals[2] - sinf(theta / 2)) < 1e-5f,
+		 "normal at t = 0.5: %g %g %g, want 0 %g %g", f.scene.normals[0], f.scene.normals[1],
+		 f.scene.normals[2], cosf(theta / 2), sinf(theta / 2));
+	lm_anim_frame_release(&f);
+	lm_scene_free(s);
+	lm_scene_free(a);
+	lm_scene_free(z);
+}
+
+/* Two joints, one translated by (0, 2, 0), weights 0.25 / 0.75 on them
+ * (as normalised unsigned bytes 64 / 192): every vertex rises 1.5. */
+LM_TEST(geom_skin_blends_joints_linearly)
+{
+	struct glb g;
+	glb_init(&g);
+	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
+	uint8_t j[4][4], w[4][4];
+	for (int v = 0; v < 4; v++) {
+		j[v][0] = 0, j[v][1] = 1, j[v][2] = j[v][3] = 0;
+		w[v][0] = 85, w[v][1] = 255 - 85, w[v][2] = w[v][3] = 0;
+	}
+	int aj = glb_acc(&g, j, sizeof(j), UB, "VEC4", 4, 0);
+	int aw = glb_acc(&g, w, sizeof(w), UB, "VEC4", 4, 1);
+	static const uint8_t ind[6] = { 0, 1, 2, 1, 3, 2 };
+	int ai = glb_acc(&g, ind, 6, UB, "SCALAR", 6, 0);
+	int mesh = glb_mesh(&g, json_pack("{s:i, s:i, s:i}", "POSITION", ap, "JOINTS_0", aj,
+					  "WEIGHTS_0", aw), ai, 4);
+	glb_node(&g, json_pack("{s:i, s:i}", "mesh", mesh, "skin", 0), 1);
+	int j0 = glb_node(&g, json_object(), 1);
+	int j1 = glb_node(&g, json_pack("{s:[f, f, f]}", "translation", 0.0, 2.0, 0.0), 1);
+	json_object_set_new(g.j, "skins", json_pack("[{s:[i, i]}]", "joints", j0, j1));
+	const char *path = glb_write(&g, "skin_blend.glb");
+	char err[512];
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	float want = 2.0f * (255 - 85) / 255.0f;
+	for (size_t v = 0; v < s->nverts; v++)
+		LM_CHECK(fabsf(s->positions[3 * v + 1] - want) < 1e-5f, "vertex %zu at y %g, want %g", v,
+			 s->positions[3 * v + 1], want);
+	lm_scene_free(s);
+}
+
+/* The assimp model that rendered before animations were read, refused
+ * since ("node 2 is a joint of skin 0"), loads and renders again. */
+LM_TEST(geom_simple_skin_renders)
+{
+	const char *path = "/usr/share/assimp/models/glTF2/simple_skin/simple_skin.gltf";
+	char err[4096];
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(s->anim && s->anim->nmeshes >= 1 && s->anim->meshes[0].njoints == 2,
+		 "simple_skin: no skinned mesh of 2 joints");
+	/* the animation bends the upper joint: a later frame moves vertices */
+	struct lm_anim_frame f = { 0 };
+	LM_CHECK(lm_anim_pose(s->anim, s, 1.5f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+	double moved = 0;
+	for (size_t i = 0; i < s->nverts * 3; i++)
+		moved = fmax(moved, fabs(f.scene.positions[i] - s->positions[i]));
+	LM_CHECK(moved > 0.05, "frame at t = 1.5 moves no vertex by more than %g", moved);
+	lm_anim_frame_release(&f);
+	lm_scene_free(s);
+	struct lm_image *img = render(path, NULL, err, sizeof(err));
+	LM_CHECK(img && image_sum(img) > 0, "simple_skin does not render: %s", err);
+	lm_image_free(img);
+}
+
+/* ---- KHR_mesh_quantization ---- */
+
+/* The quad's positions as shorts (x 1000, scaled back by the node),
+ * normals as normalised bytes, texture coordinates as normalised unsigned
+ * shorts: the same scene as the float quad. */
+LM_TEST(geom_quantized_attributes)
+{
+	struct glb g;
+	glb_init(&g);
+	int16_t p[4][4];
+	int8_t n[4][4];
+	uint16_t t[4][2];
+	for (int v = 0; v < 4; v++) {
+		for (int c = 0; c < 3; c++) {
+			p[v][c] = (int16_t)(quad_pos[v][c] * 1000);
+			n[v][c] = (int8_t)(up_nrm[v][c] * 127);
+		}
+		p[v][3] = 0, n[v][3] = 0; /* 4-byte aligned elements, as the spec requires */
+		t[v][0] = (uint16_t)(v & 1 ? 65535 : 0), t[v][1] = (uint16_t)(v & 2 ? 65535 : 0);
+	}
+	int ap = glb_acc(&g, p, sizeof(p), S, "VEC3", 4, 0);
+	int an = glb_acc(&g, n, sizeof(n), B, "VEC3", 4, 1);
+	int at = glb_acc(&g, t, sizeof(t), US, "VEC2", 4, 1);
+	json_t *views = json_object_get(g.j, "bufferViews");
+	json_object_set_new(json_array_get(views, 0), "byteStride", json_integer(8));
+	json_object_set_new(json_array_get(views, 1), "byteStride", json_integer(4));
+	int mesh = glb_mesh(&g, json_pack("{s:i, s:i, s:i}", "POSITION", ap, "NORMAL", an,
+					  "TEXCOORD_0", at), -1, 5);
+	glb_node(&g, json_pack("{s:i, s:[f, f, f]}", "mesh", mesh, "scale", 0.001, 0.001, 0.001), 1);
+	json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "KHR_mesh_quantization"));
+	json_object_set_new(g.j, "extensionsRequired", json_pack("[s]", "KHR_mesh_quantization"));
+	const char *path = glb_write(&g, "quantized.glb");
+	char err[512];
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(s->ntris == 2 && s->nverts == 4, "%zu triangles, %zu vertices", s->ntris, s->nverts);
+	for (size_t v = 0; v < 4; v++) {
+		for (int c = 0; c < 3; c++)
+			LM_CHECK(fabsf(s->positions[3 * v + c] - quad_pos[v][c]) < 1e-6f &&
+					 fabsf(s->normals[3 * v + c] - up_nrm[v][c]) < 1e-6f,
+				 "vertex %zu: %g %g %g, normal %g %g %g", v, s->positions[3 * v],
+				 s->positions[3 * v + 1], s->positions[3 * v + 2], s->normals[3 * v],
+				 s->normals[3 * v + 1], s->normals[3 * v + 2]);
+		LM_CHECK(s->uvs[2 * v] == (v & 1 ? 1.0f : 0.0f) && s->uvs[2 * v + 1] == (v & 2 ? 1.0f : 0.0f),
+			 "uv %zu: %g %g", v, s->uvs[2 * v], s->uvs[2 * v + 1]);
+	}
+	LM_CHECK(!s->ignored_extensions[0], "KHR_mesh_quantization reported ignored: %s",
+		 s->ignored_extensions);
+	lm_scene_free(s);
+}
+
+/* ---- extensions ---- */
+
+/* extensionsRequired naming what is not implemented: refused, naming it;
+ * only used: loaded, named in the note, the stats and ignored_extensions. */
+LM_TEST(geom_extensions_required_and_ignored)
+{
+	static const int id[4] = { 0, 1, 2, 3 };
+	const char *base = quad_file("ext_base.glb", id, 5, NULL, 0);
+	char err[4096];
+	size_t len;
+	char *bytes = lm_read_file(base, &len, err, sizeof(err));
+	LM_CHECK(bytes, "%s", err);
+	unsigned char *bin;
+	uint32_t h[5], c[2];
+	memcpy(h, bytes, 20);
+	json_t *j = json_loadb(bytes + 20, h[3], 0, NULL);
+	memcpy(c, bytes + 20 + h[3], 8);
+	bin = (unsigned char *)bytes + 28 + h[3];
+	json_object_set_new(j, "extensionsUsed",
+			    json_pack("[s, s, s]", "KHR_materials_clearcoat", "KHR_lights_punctual",
+				      "EXT_fancy_thing"));
+	json_object_set_new(j, "materials", json_pack("[{s:{s:{s:f}}}]", "extensions",
+						      "KHR_materials_clearcoat", "clearcoatFactor", 1.0));
+	json_object_set_new(json_array_get(json_object_get(json_array_get(json_object_get(j, "meshes"), 0),
+							   "primitives"), 0), "material", json_integer(0));
+	char used[1024], req[1024];
+	snprintf(used, sizeof(used), "%s/ext_used.glb", lm_test_tmpdir());
+	snprintf(req, sizeof(req), "%s/ext_required.glb", lm_test_tmpdir());
+	const char *paths[2] = { used, req };
+	for (int k = 0; k < 2; k++) {
+		if (k)
+			json_object_set_new(j, "extensionsRequired", json_pack("[s, s]", "KHR_lights_punctual",
+									   "KHR_materials_clearcoat"));
+		char *text = json_dumps(j, JSON_COMPACT);
+		void *out;
+		size_t outlen;
+		LM_CHECK(gltfw_pack_glb(text, strlen(text), bin, c[0], &out, &outlen) == 0, "pack");
+		FILE *f = fopen(paths[k], "wb");
+		LM_CHECK(f, "cannot write %s", paths[k]);
+		fwrite(out, 1, outlen, f);
+		fclose(f);
+		free(out);
+		free(text);
+	}
+	json_decref(j);
+	free(bytes);
+	struct lm_scene *s = lm_scene_load_file(used, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(!strcmp(s->ignored_extensions, "KHR_materials_clearcoat, EXT_fancy_thing"),
+		 "ignored: '%s'", s->ignored_extensions);
+	LM_CHECK(strstr(s->load_note, "glTF extensions ignored: KHR_materials_clearcoat, EXT_fancy_thing"),
+		 "note: '%s'", s->load_note);
+	lm_scene_free(s);
+	s = lm_scene_load_file(req, err, sizeof(err));
+	LM_CHECK(!s && strstr(err, "requires the glTF extension KHR_materials_clearcoat"),
+		 "a required unsupported extension: %s", s ? "loaded" : err);
+	/* the CLI: one line naming them, and the stats */
+	char args[3072], out[4096], stats[1024];
+	snprintf(stats, sizeof(stats), "%s/ext_stats.json", lm_test_tmpdir());
+	snprintf(args, sizeof(args),
+		 "render '%s' --method mrcs --vpls 200 --rows 10 --columns 20 --width 16 --height 16 "
+		 "--spp 1 --visibility raytrace --stats '%s' -o '%s.exr'", used, stats, used);
+	LM_CHECK(lm_test_run_cli(args, out, sizeof(out)) == 0, "render: %s", out);
+	LM_CHECK(strstr(out, "glTF extensions ignored: KHR_materials_clearcoat, EXT_fancy_thing\n"),
+		 "no line naming the ignored extensions: %s", out);
+	json_t *st = json_load_file(stats, 0, NULL);
+	json_t *ig = json_object_get(st, "ignored_extensions");
+	LM_CHECK(json_array_size(ig) == 2 &&
+			 !strcmp(json_string_value(json_array_get(ig, 0)), "KHR_materials_clearcoat") &&
+			 !strcmp(json_string_value(json_array_get(ig, 1)), "EXT_fancy_thing"),
+		 "stats ignored_extensions wrong");
+	json_decref(st);
+	snprintf(args, sizeof(args), "render '%s' --width 16 --height 16 -o '%s.exr'", req, req);
+	LM_CHECK(lm_test_run_cli(args, out, sizeof(out)) == 1 &&
+			 strstr(out, "requires the glTF extension KHR_materials_clearcoat"),
+		 "CLI on the required file: %s", out);
+}
