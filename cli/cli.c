@@ -40,7 +40,9 @@ void lm_cli_usage(FILE *f)
 		"                      (default reference; tensor: an animation's frames at once)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"
-		"  --gl auto|egl|osmesa  GL platform (default auto)\n");
+		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
+		"  --camera NAME|INDEX|auto  which of the file's cameras (default auto: its first,\n"
+		"                      else the default view)\n");
 	for (size_t i = 0; i < n; i++) {
 		char opt[64], range[72], def[32];
 		if (!(q[i].flags & LM_PARAM_CLI))

@@ -228,6 +228,7 @@ struct render_cmd {
 	const char *scene_name, *stats_path;
 	int gl_api;
 	int method_given;        /* --method was given */
+	const char *camera;      /* --camera NAME|INDEX|auto, or NULL (auto) */
 	char vis_why[160];       /* why the visibility was chosen; empty if given */
 	double t_load, t_bvh, t_encode;
 };
@@ -245,7 +246,7 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 	} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
 		r->c.quiet = 1;
 	} else if (!strcmp(a, "--method") || !strcmp(a, "--visibility") || !strcmp(a, "--gl") ||
-		   !strcmp(a, "--compression")) {
+		   !strcmp(a, "--compression") || !strcmp(a, "--camera")) {
 		if (!val) {
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			*status = 2;
@@ -267,6 +268,8 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 		} else if (!strcmp(a, "--gl") && (r->gl_api = lm_gl_api_parse(val)) < 0) {
 			fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
 			*status = 2;
+		} else if (!strcmp(a, "--camera")) {
+			r->camera = val; /* checked against the scene once it is loaded */
 		} else if (!strcmp(a, "--compression")) {
 			if (!strcmp(val, "zip"))
 				r->c.exr.compression = LM_EXR_ZIP;
@@ -641,6 +644,11 @@ int lm_cli_render(int argc, char **argv)
 		goto out;
 	}
 	r.t_load = lm_now() - t;
+	if (lm_scene_find_camera(s, r.camera, &r.p.camera_pick, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: --camera: %s: %s\n", r.scene_name, err);
+		rc = 2;
+		goto out;
+	}
 	t = lm_now();
 	bvh = lm_bvh_create(s, err, sizeof(err));
 	if (!bvh) {

@@ -237,7 +237,7 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 		}
 		int takes = !strcmp(a, "--server") || !strcmp(a, "-o") || !strcmp(a, "--output") ||
 			    !strcmp(a, "--method") || !strcmp(a, "--visibility") ||
-			    !strcmp(a, "--split") || (q = lm_param_find_option(a)) != NULL;
+			    !strcmp(a, "--camera") || !strcmp(a, "--split") || (q = lm_param_find_option(a)) != NULL;
 		if (takes && !v) {
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			return 2;
@@ -261,6 +261,8 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 				return 2;
 			}
 			json_object_set_new(job, "method", json_string(v));
+		} else if (!strcmp(a, "--camera")) {
+			json_object_set_new(job, "camera", json_string(v));
 		} else if (!strcmp(a, "--split")) {
 			char *end;
 			long n = strtol(v, &end, 10);

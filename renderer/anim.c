@@ -474,7 +474,9 @@ static int frame_alloc(const struct lm_scene *rest, struct lm_anim_frame *out)
 	s->positions = malloc(rest->nverts * 3 * sizeof(float));
 	s->normals = malloc(rest->nverts * 3 * sizeof(float));
 	s->lights = rest->nlights ? malloc(rest->nlights * sizeof(*rest->lights)) : NULL;
-	if (!s->positions || !s->normals || (rest->nlights && !s->lights)) {
+	s->cameras = rest->ncameras ? malloc(rest->ncameras * sizeof(*rest->cameras)) : NULL;
+	if (!s->positions || !s->normals || (rest->nlights && !s->lights) ||
+	    (rest->ncameras && !s->cameras)) {
 		lm_anim_frame_release(out);
 		return -ENOMEM;
 	}
@@ -527,6 +529,8 @@ int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 	if (rest->nlights)
 		memcpy(s->lights, rest->lights, rest->nlights * sizeof(*rest->lights));
 	s->camera = rest->camera;
+	if (rest->ncameras)
+		memcpy(s->cameras, rest->cameras, rest->ncameras * sizeof(*rest->cameras));
 	s->sky = rest->sky;
 	pose_locals(a, t, &p);
 	for (size_t i = 0; i < a->nnodes; i++)
@@ -541,8 +545,13 @@ int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 	for (size_t i = 0; i < a->nnodes; i++) {
 		if (a->nodes[i].light >= 0)
 			pose_light(p.world + 16 * i, &s->lights[a->nodes[i].light]);
-		if (a->nodes[i].camera)
+		int k = a->nodes[i].camera - 1;
+		if (k < 0)
+			continue;
+		if (!rest->ncameras || k == rest->camera_index)
 			pose_camera(p.world + 16 * i, &s->camera);
+		if ((size_t)k < rest->ncameras)
+			pose_camera(p.world + 16 * i, &s->cameras[k]);
 	}
 	int st = sun_target(a, rest);
 	if (st != -1) {
@@ -581,6 +590,7 @@ void lm_anim_frame_release(struct lm_anim_frame *f)
 	free(f->scene.positions);
 	free(f->scene.normals);
 	free(f->scene.lights);
+	free(f->scene.cameras);
 	memset(f, 0, sizeof(*f));
 }
 

@@ -60,7 +60,11 @@ struct lm_anim_node {
 	int nweights;               /* morph weights of the node's mesh (0: none) */
 	float *weights;             /* rest weights (node.weights, else mesh.weights) */
 	int light;                  /* index into scene->lights, or -1 */
-	int camera;                 /* non-zero: the scene's camera is this node */
+	int camera;                 /* 1 + the index in the scene's cameras of the
+				     * camera this node carries (the scene's
+				     * camera when it is camera_index; a scene
+				     * without a cameras list: any non-zero is
+				     * the scene's camera); 0: none */
 };
 
 /* A run of the flattened scene's vertices placed by one node: positions

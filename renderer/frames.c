@@ -594,7 +594,9 @@ static int frame_open(void *ud, int index, struct lm_job **out)
 	sl->open = 1;
 	if ((rc = frame_pose(f, index, &sl->frame, &s, &sl->bvh)) != 0)
 		goto fail;
-	sl->gbuf = lm_gbuffer_create_spp(s, sl->bvh, p->camera, p->sky, p->width, p->height,
+	sl->gbuf = lm_gbuffer_create_spp(s, sl->bvh,
+					 p->camera ? p->camera : lm_scene_pick_camera(s, p->camera_pick),
+					 p->sky, p->width, p->height,
 					 p->spp, f->err, f->errlen);
 	if (!sl->gbuf) {
 		rc = -EINVAL;

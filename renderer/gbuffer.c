@@ -114,9 +114,16 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 	const struct lm_camera *c = j->cam;
 	float sx = (2.0f * fx / g->width - 1.0f) * j->tx;
 	float sy = (1.0f - 2.0f * fy / g->height) * j->ty;
-	float dir[3];
-	for (int k = 0; k < 3; k++)
-		dir[k] = j->fwd[k] + sx * j->right[k] + sy * j->up[k];
+	float dir[3], org[3];
+	for (int k = 0; k < 3; k++) {
+		if (c->ortho) { /* parallel rays from the plane through the eye */
+			dir[k] = j->fwd[k];
+			org[k] = c->eye[k] + sx * j->right[k] + sy * j->up[k];
+		} else {
+			dir[k] = j->fwd[k] + sx * j->right[k] + sy * j->up[k];
+			org[k] = c->eye[k];
+		}
+	}
 	lm_normalize(dir);
 
 	struct lm_gather *p = &g->points[i];
@@ -125,7 +132,7 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 	memset(p, 0, sizeof(*p));
 	em[0] = em[1] = em[2] = 0.0f;
 	g->valid[i] = 0;
-	if (!lm_bvh_intersect(j->b, c->eye, dir, 0.0f, INFINITY, &h)) {
+	if (!lm_bvh_intersect(j->b, org, dir, 0.0f, INFINITY, &h)) {
 		if (j->sky->has_sky)
 			memcpy(em, j->sky->sky_radiance, 3 * sizeof(float));
 		return 0;
@@ -274,7 +281,12 @@ struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct 
 		return NULL;
 	}
 	const struct lm_camera *cam = camera ? camera : &s->camera;
-	if (!(cam->yfov > 0.0f && cam->yfov < 3.1f)) {
+	if (cam->ortho && !(cam->ymag > 0.0f && isfinite(cam->ymag))) {
+		lm_seterr(err, errlen, "gbuffer: orthographic camera ymag %g is not positive",
+			  (double)cam->ymag);
+		return NULL;
+	}
+	if (!cam->ortho && !(cam->yfov > 0.0f && cam->yfov < 3.1f)) {
 		lm_seterr(err, errlen, "gbuffer: camera yfov %g outside (0, pi)", (double)cam->yfov);
 		return NULL;
 	}
@@ -289,7 +301,8 @@ struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct 
 	}
 	lm_normalize(j.right);
 	lm_cross(j.right, j.fwd, j.up);
-	j.ty = tanf(0.5f * cam->yfov);
+	/* the vertical extent is kept, the horizontal follows the image */
+	j.ty = cam->ortho ? cam->ymag : tanf(0.5f * cam->yfov);
 	j.tx = j.ty * (float)width / (float)height;
 	j.eps = lm_surface_epsilon(s);
 

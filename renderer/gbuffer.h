@@ -31,7 +31,10 @@
  * that is exactly one point per pixel and grid_height = height.
  *
  * Camera: pinhole at camera->eye, right = forward x up, vertical field of
- * view yfov, aspect width/height; pixel (x, y) shoots through its centre,
+ * view yfov, aspect width/height; or orthographic (camera->ortho): rays
+ * along forward from the plane through eye, half height ymag, half width
+ * ymag * width/height (the vertical extent is kept whatever the file's
+ * aspectRatio or xmag).  Pixel (x, y) shoots through its centre,
  * row 0 at the top.  A gather point sits lm_surface_epsilon off the hit
  * along the geometric normal turned to the camera's side (less near
  * another surface: lm_surface_lift); its shading

@@ -280,8 +280,9 @@ bool loader::anim_nodes(lm_anim *a)
 				a->nodes[c].parent = (int)i;
 	for (const auto &ln : light_nodes)
 		a->nodes[ln.second].light = ln.first;
-	if (camera_node >= 0)
-		a->nodes[camera_node].camera = 1;
+	for (size_t k = 0; k < camera_nodes.size(); k++) /* a node met twice: its first camera */
+		if (!a->nodes[camera_nodes[k]].camera)
+			a->nodes[camera_nodes[k]].camera = (int)k + 1;
 	return true;
 }
 
@@ -371,6 +372,8 @@ bool loader::skin_pose(lm_scene *s)
 	if (s->nlights)
 		memcpy(s->lights, f.scene.lights, s->nlights * sizeof(*s->lights));
 	s->camera = f.scene.camera;
+	if (s->ncameras)
+		memcpy(s->cameras, f.scene.cameras, s->ncameras * sizeof(*s->cameras));
 	s->sky = f.scene.sky;
 	lm_anim_frame_release(&f);
 	return true;

@@ -72,6 +72,8 @@ struct loader {
 	std::vector<lm_light> lights;
 	lm_camera camera{};
 	bool has_camera = false;
+	std::vector<lm_camera> cameras;        /* every camera node met, in walk order */
+	std::vector<int> camera_nodes;         /* the node of each */
 	int default_material = -1; /* appended after the glTF materials when used */
 	size_t skipped_prims = 0, triangle_prims = 0, visits = 0;
 	std::set<int> skipped_modes; /* the modes of primitives skipped (POINTS, LINES...) */
@@ -111,7 +113,7 @@ struct loader {
 	bool node_check(int ni, int depth);
 	bool node_mesh(int ni, const tinygltf::Node &n, const mat4 &world);
 	bool node_light(int ni, const tinygltf::Node &n, const mat4 &world);
-	void node_camera(const tinygltf::Node &n, const mat4 &world);
+	void node_camera(int ni, const tinygltf::Node &n, const mat4 &world);
 
 	/* gltf_mesh.cc: accessors and primitives */
 	bool get_view(int ai, const char *what, const std::string &where, view *v);

@@ -2,7 +2,8 @@
  * are roots, each node's transform composed with its parent's, and what a
  * node carries besides a mesh: a KHR_lights_punctual light (position =
  * the node's world translation, direction = its world -Z axis, colour *
- * intensity) and the first perspective camera of the depth-first walk.
+ * intensity) and cameras (perspective and orthographic; the first of the
+ * depth-first walk is the scene's).
  *
  * Guarantees: a node index out of range, a hierarchy deeper than 128
  * levels (a cycle) or more than 10 million node instances is an error,
@@ -11,6 +12,7 @@
 #include "gltf_local.hh"
 
 #include <cmath>
+#include <cstdio>
 
 extern "C" {
 #include "util.h"
@@ -136,9 +138,7 @@ bool loader::node(int ni, const mat4 &parent, int depth)
 	mat4 world = mat_mul(parent, node_local(n));
 	if (!node_mesh(ni, n, world) || !node_light(ni, n, world))
 		return false;
-	node_camera(n, world);
-	if (has_camera && camera_node < 0)
-		camera_node = ni;
+	node_camera(ni, n, world);
 	for (int child : n.children)
 		if (!node(child, world, depth + 1))
 			return false;
@@ -243,15 +243,20 @@ bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
 	return true;
 }
 
-/* The first perspective camera: eye at the node's world translation,
- * looking down its world -Z with its world Y made orthogonal as up. */
-void loader::node_camera(const tinygltf::Node &n, const mat4 &world)
+/* A camera node: eye at the node's world translation, looking down its
+ * world -Z with its world Y made orthogonal as up; perspective (yfov, a
+ * bad one 45 degrees) or orthographic (ymag, xmag; a non-positive or
+ * non-finite ymag leaves the camera out).  The first one met is the
+ * scene's camera. */
+void loader::node_camera(int ni, const tinygltf::Node &n, const mat4 &world)
 {
-	if (n.camera < 0 || has_camera || (size_t)n.camera >= m.cameras.size() ||
-	    m.cameras[n.camera].type != "perspective")
+	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size())
+		return;
+	const tinygltf::Camera &gc = m.cameras[n.camera];
+	if (gc.type != "perspective" && gc.type != "orthographic")
 		return;
 	const double *w = world.m;
-	lm_camera &c = camera;
+	lm_camera c{};
 	for (int i = 0; i < 3; i++) {
 		c.eye[i] = (float)w[12 + i];
 		c.forward[i] = (float)-w[8 + i];
@@ -262,12 +267,30 @@ void loader::node_camera(const tinygltf::Node &n, const mat4 &world)
 	for (int i = 0; i < 3; i++)
 		c.up[i] -= d * c.forward[i];
 	lm_normalize(c.up);
-	c.yfov = (float)m.cameras[n.camera].perspective.yfov;
-	if (!(c.yfov > 0 && c.yfov < 3.1f))
+	if (gc.type == "orthographic") {
+		c.ortho = 1;
+		c.xmag = (float)std::fabs(gc.orthographic.xmag);
+		c.ymag = (float)std::fabs(gc.orthographic.ymag);
 		c.yfov = 0.785398f;
+		if (!(c.ymag > 0) || !std::isfinite(c.ymag))
+			return;
+	} else {
+		c.yfov = (float)gc.perspective.yfov;
+		if (!(c.yfov > 0 && c.yfov < 3.1f))
+			c.yfov = 0.785398f;
+	}
+	snprintf(c.name, sizeof(c.name), "%s", !gc.name.empty() ? gc.name.c_str() : n.name.c_str());
 	bool ok = std::isfinite(lm_dot(c.forward, c.forward)) && std::isfinite(lm_dot(c.up, c.up)) &&
 		  std::isfinite(lm_dot(c.eye, c.eye)) && lm_dot(c.up, c.up) > 0.5f;
-	has_camera = ok;
+	if (!ok)
+		return;
+	if (!has_camera) {
+		camera = c;
+		has_camera = true;
+		camera_node = ni;
+	}
+	cameras.push_back(c);
+	camera_nodes.push_back(ni);
 }
 
 } /* namespace lm_gltf */

@@ -102,7 +102,9 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 static int stage_gbuffer(struct lm_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
-	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh, p->camera, p->sky, p->width, p->height,
+	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
+					  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
+					  p->sky, p->width, p->height,
 					  p->spp, j->err, j->errlen);
 	if (!own->gbuf)
 		return -EINVAL;

@@ -127,7 +127,10 @@ struct lm_render_params {
 				    * 0: lm_render's own start */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
-	const struct lm_camera *camera; /* NULL: the scene's */
+	const struct lm_camera *camera; /* NULL: the scene's (camera_pick) */
+	int camera_pick;           /* with camera NULL: lm_scene_pick_camera's pick
+				    * (1 + index into the scene's cameras, posed
+				    * in each frame); 0: the scene's camera */
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);

@@ -50,6 +50,7 @@ void lm_scene_free(struct lm_scene *s)
 	free(s->textures);
 	free(s->lights);
 	free(s->emissive_tris);
+	free(s->cameras);
 	lm_anim_free(s->anim);
 	free(s);
 }
@@ -114,22 +115,72 @@ int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
 	}
 
 	if (!s->has_camera) {
-		float c[3], r = 0.5f * lm_scene_diagonal(s);
-		for (int i = 0; i < 3; i++)
-			c[i] = 0.5f * (lo[i] + hi[i]);
-		if (r <= 0)
-			r = 1;
-		struct lm_camera *cam = &s->camera;
-		cam->yfov = (float)(M_PI / 4);
-		float d = r / sinf(0.5f * cam->yfov);
-		cam->eye[0] = c[0];
-		cam->eye[1] = c[1];
-		cam->eye[2] = c[2] + d;
-		cam->forward[0] = 0, cam->forward[1] = 0, cam->forward[2] = -1;
-		cam->up[0] = 0, cam->up[1] = 1, cam->up[2] = 0;
+		lm_scene_default_view(s);
 		s->has_camera = 1;
+		s->camera_index = -1;
 	}
 	return 0;
+}
+
+void lm_scene_default_view(struct lm_scene *s)
+{
+	const float *lo = s->bounds_min, *hi = s->bounds_max;
+	float c[3], r = 0.5f * lm_scene_diagonal(s);
+	for (int i = 0; i < 3; i++)
+		c[i] = 0.5f * (lo[i] + hi[i]);
+	if (r <= 0)
+		r = 1;
+	struct lm_camera *cam = &s->camera;
+	memset(cam, 0, sizeof(*cam));
+	cam->yfov = (float)(M_PI / 4);
+	float d = r / sinf(0.5f * cam->yfov);
+	cam->eye[0] = c[0];
+	cam->eye[1] = c[1];
+	cam->eye[2] = c[2] + d;
+	cam->forward[0] = 0, cam->forward[1] = 0, cam->forward[2] = -1;
+	cam->up[0] = 0, cam->up[1] = 1, cam->up[2] = 0;
+}
+
+const struct lm_camera *lm_scene_pick_camera(const struct lm_scene *s, int pick)
+{
+	if (s->cameras && pick >= 1 && (size_t)pick <= s->ncameras)
+		return &s->cameras[pick - 1];
+	return &s->camera;
+}
+
+int lm_scene_find_camera(const struct lm_scene *s, const char *sel, int *pick, char *err,
+			 size_t errlen)
+{
+	*pick = 0;
+	if (!sel || !*sel || !strcmp(sel, "auto")) {
+		*pick = s->ncameras ? 1 : 0;
+		return 0;
+	}
+	char *end;
+	long k = strtol(sel, &end, 10);
+	if (end != sel && !*end) {
+		if (k >= 0 && (size_t)k < s->ncameras) {
+			*pick = (int)k + 1;
+			return 0;
+		}
+	} else {
+		for (size_t i = 0; i < s->ncameras; i++)
+			if (!strcmp(s->cameras[i].name, sel)) {
+				*pick = (int)i + 1;
+				return 0;
+			}
+	}
+	char list[256] = "";
+	size_t n = 0;
+	for (size_t i = 0; i < s->ncameras && n < sizeof(list) - 1; i++)
+		n += (size_t)snprintf(list + n, sizeof(list) - n, "%s%zu \"%.40s\"", i ? ", " : "", i,
+				      s->cameras[i].name);
+	if (n >= sizeof(list))
+		n = sizeof(list) - 1;
+	lm_seterr(err, errlen, "camera: no camera '%.64s' in the scene (%s%s)", sel,
+		  s->ncameras ? "its cameras: " : "it has none; auto takes the default view",
+		  list);
+	return -EINVAL;
 }
 
 float lm_scene_diagonal(const struct lm_scene *s)

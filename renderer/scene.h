@@ -54,9 +54,17 @@ struct lm_light {
 	float inner_cone, outer_cone; /* spot, radians */
 };
 
+/* A camera.  Perspective: a pinhole with vertical field of view yfov.
+ * Orthographic (ortho): parallel rays along forward from the plane
+ * through eye, ymag the half height of the view.  Either way the image's
+ * own aspect (width / height) sets the horizontal extent: the vertical
+ * one (yfov, ymag) is kept, the file's aspectRatio and xmag are not used. */
 struct lm_camera {
 	float eye[3], forward[3], up[3]; /* orthonormal forward/up */
-	float yfov;                      /* radians */
+	float yfov;                      /* radians (perspective) */
+	int ortho;                       /* 1: orthographic */
+	float xmag, ymag;                /* orthographic half extents (xmag kept, unused) */
+	char name[64];                   /* the glTF camera's name (else its node's), or "" */
 };
 
 struct lm_sky {
@@ -79,6 +87,11 @@ struct lm_scene {
 	struct lm_light *lights; size_t nlights;
 	uint32_t *emissive_tris; size_t nemissive; /* triangles whose material emits */
 	struct lm_camera camera; int has_camera;
+	/* Every camera of the file, in the walk's order (a camera node met
+	 * twice counts twice); camera_index: which of them camera is, or -1
+	 * (the default view: none in the file).  lm_scene_pick_camera. */
+	struct lm_camera *cameras; size_t ncameras;
+	int camera_index;
 	struct lm_sky sky;
 	float exposure;   /* stops */
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
@@ -120,6 +133,20 @@ void lm_scene_list_free(char **names);
  * Called by the loader; exposed for generators and tests building scenes
  * by hand.  Returns 0 or -EINVAL with err set (no triangles, NaN). */
 int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen);
+
+/* The camera a render uses: cameras[pick - 1] for pick in 1..ncameras,
+ * else the scene's camera. */
+const struct lm_camera *lm_scene_pick_camera(const struct lm_scene *s, int pick);
+/* The pick (as above) that sel names: "auto" (or NULL, ""): the file's
+ * first camera, else the default view (0); a whole number: that camera's
+ * index (0-based); anything else: the camera of that name.  Returns 0, or
+ * -EINVAL with err listing the file's cameras. */
+int lm_scene_find_camera(const struct lm_scene *s, const char *sel, int *pick, char *err,
+			 size_t errlen);
+/* Hook for the viewer-style default view of a file without a camera
+ * (lm_scene_finish's framing today); "auto" lands on it when the file has
+ * no camera. */
+void lm_scene_default_view(struct lm_scene *s);
 
 /* Scene diagonal length. */
 float lm_scene_diagonal(const struct lm_scene *s);

@@ -515,6 +515,11 @@ void move_geometry(lm_scene *s, loader &L, textures *tex)
 	s->nlights = L.lights.size();
 	s->camera = L.camera;
 	s->has_camera = L.has_camera;
+	s->camera_index = L.has_camera ? 0 : -1;
+	if (!L.cameras.empty()) {
+		s->cameras = to_c_array(L.cameras);
+		s->ncameras = L.cameras.size();
+	}
 }
 
 /* The lm_scene from a walked model: materials, geometry, extras (from the

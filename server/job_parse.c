@@ -170,6 +170,22 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 		out->frames_per_task = (int)json_integer_value(v);
 		return 0;
 	}
+	if (!strcmp(key, "camera")) { /* NAME, INDEX or "auto": checked against the scene */
+		if (json_is_integer(v) && json_integer_value(v) >= 0 &&
+		    json_integer_value(v) < 1000000) {
+			snprintf(out->camera, sizeof(out->camera), "%lld",
+				 (long long)json_integer_value(v));
+			return 0;
+		}
+		if (!json_is_string(v) || !json_string_length(v) ||
+		    json_string_length(v) >= sizeof(out->camera)) {
+			snprintf(msg, msglen, "camera: expected a camera's name (1..%zu bytes), its "
+				 "index or \"auto\"", sizeof(out->camera) - 1);
+			return -1;
+		}
+		snprintf(out->camera, sizeof(out->camera), "%s", json_string_value(v));
+		return 0;
+	}
 	if (!strcmp(key, "default_light")) {
 		if (!json_is_boolean(v)) {
 			snprintf(msg, msglen, "default_light: expected true or false");

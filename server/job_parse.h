@@ -29,6 +29,8 @@ struct lm_jobspec {
 	char scene[LM_JOBSPEC_NAME];
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
+	char camera[64];                /* "camera": NAME, INDEX or "auto" ("": auto),
+					 * resolved against the scene at the start */
 	int frames;                     /* "frame_start" or "frame_end" named: a frames
 					 * job (jobs.h, animation frames), as is any
 					 * job of method tensor */

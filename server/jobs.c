@@ -509,6 +509,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
 	if (j->spec.default_light)
 		json_object_set_new(o, "default_light", json_true());
+	if (j->spec.camera[0])
+		json_object_set_new(o, "camera", json_string(j->spec.camera));
 	if (j->spec.ignored_extensions[0])
 		json_object_set_new(o, "ignored_extensions",
 				    lm_ignored_extensions_json(j->spec.ignored_extensions));

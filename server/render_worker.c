@@ -179,6 +179,8 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 	enum lm_visibility vis_auto = lmd_contexts_visibility_auto(w->contexts, &auto_why);
 	if (lm_render_params_resolve(p, scene, err, errlen))
 		return -EINVAL;
+	if (lm_scene_find_camera(scene, j->spec.camera, &p->camera_pick, err, errlen))
+		return -EINVAL;
 	if (frames && p->visibility == LM_VIS_SHADOWMAP) {
 		lm_seterr(err, errlen, "visibility: shadowmap is not available for a frames job "
 			  "(frame_start/frame_end or method tensor): each frame is a posed scene "

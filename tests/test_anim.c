@@ -597,7 +597,7 @@ LM_TEST(anim_morph_file_refusals)
 			   "use translation, rotation and scale)" },
 		{ STEP_T, STEP_M, NULL, NULL, NULL /* weights of a node given by a matrix: fine */ },
 		{ SCENE, SCENE " \"skins\": [{\"joints\": [0]}],", QUAD, QUAD " \"skin\": 0,",
-		  WHERE(0) "node 0 is a joint of skin 0; skinned animation is not supported" },
+		  NULL /* an animated joint of a skin: skinned (it was refused before issue 34) */ },
 		{ SCENE, SCENE " \"skins\": [{\"joints\": [5]}],", QUAD, QUAD " \"skin\": 0,",
 		  NULL /* a skin whose joints nothing animates: the bind pose */ },
 		{ "\"weights\": [0, 1]}", "\"weights\": [0, 1, 0]}", NULL, NULL,

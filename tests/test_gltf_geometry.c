@@ -6,6 +6,8 @@
  * through the CLI and compared pixel for pixel. */
 #include "test.h"
 #include "anim.h"
+#include "bvh.h"
+#include "gbuffer.h"
 #include "image.h"
 #include "scene.h"
 #include "util.h"
@@ -648,4 +650,142 @@ LM_TEST(geom_extensions_required_and_ignored)
 	LM_CHECK(lm_test_run_cli(args, out, sizeof(out)) == 1 &&
 			 strstr(out, "requires the glTF extension KHR_materials_clearcoat"),
 		 "CLI on the required file: %s", out);
+}
+
+/* ---- cameras ---- */
+
+/* The quad (facing +Y) under three cameras: 0 "top" perspective above,
+ * 1 "ortho" orthographic above (ymag 0.5: the view is 1 high), 2 "side"
+ * looking along -Z at the quad's edge.  A point light above. */
+static const char *camera_file(void)
+{
+	struct glb g;
+	glb_init(&g);
+	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
+	int an = glb_acc(&g, up_nrm, sizeof(up_nrm), F, "VEC3", 4, 0);
+	int mesh = glb_mesh(&g, json_pack("{s:i, s:i}", "POSITION", ap, "NORMAL", an), -1, 5);
+	glb_node(&g, json_pack("{s:i}", "mesh", mesh), 1);
+	/* looking down: -Z onto -Y is a rotation of -90 degrees about X */
+	double s2 = sqrt(0.5);
+	glb_node(&g, json_pack("{s:i, s:[f, f, f], s:[f, f, f, f]}", "camera", 0, "translation", 0.0,
+			       3.0, 0.0, "rotation", -s2, 0.0, 0.0, s2), 1);
+	glb_node(&g, json_pack("{s:i, s:[f, f, f], s:[f, f, f, f]}", "camera", 1, "translation", 0.0,
+			       3.0, 0.0, "rotation", -s2, 0.0, 0.0, s2), 1);
+	glb_node(&g, json_pack("{s:i, s:[f, f, f]}", "camera", 2, "translation", 0.0, 0.5, 4.0), 1);
+	glb_node(&g, json_pack("{s:[f, f, f], s:{s:{s:i}}}", "translation", 0.0, 2.0, 0.0,
+			       "extensions", "KHR_lights_punctual", "light", 0), 1);
+	json_object_set_new(g.j, "cameras",
+			    json_pack("[{s:s, s:s, s:{s:f, s:f, s:f}}, {s:s, s:s, s:{s:f, s:f, s:f, "
+				      "s:f}}, {s:s, s:s, s:{s:f, s:f}}]",
+				      "name", "top", "type", "perspective", "perspective", "yfov", 0.5,
+				      "znear", 0.01, "aspectRatio", 1.0, "name", "ortho", "type",
+				      "orthographic", "orthographic", "xmag", 0.5, "ymag", 0.5, "znear",
+				      0.01, "zfar", 100.0, "name", "side", "type", "perspective",
+				      "perspective", "yfov", 0.7, "znear", 0.01));
+	json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "KHR_lights_punctual"));
+	json_object_set_new(g.j, "extensions",
+			    json_pack("{s:{s:[{s:s, s:f}]}}", "KHR_lights_punctual", "lights", "type",
+				      "point", "intensity", 5.0));
+	return glb_write(&g, "cameras.glb");
+}
+
+/* Lit pixels (any channel above 0) of an image. */
+static size_t lit_pixels(const struct lm_image *a)
+{
+	size_t n = 0;
+	for (size_t i = 0; i < (size_t)a->width * a->height; i++)
+		n += a->rgb[3 * i] > 0 || a->rgb[3 * i + 1] > 0 || a->rgb[3 * i + 2] > 0;
+	return n;
+}
+
+/* --camera picks by name and by index (the same image either way), auto
+ * is the first; an unknown one is refused naming the cameras; an
+ * orthographic camera of half height 0.5 inside the 2 x 2 quad sees the
+ * quad in every pixel, with every ray parallel (each pixel's gather
+ * point straight under it). */
+LM_TEST(geom_cameras_by_name_index_and_orthographic)
+{
+	const char *path = camera_file();
+	char err[4096];
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	LM_CHECK(s->ncameras == 3 && s->camera_index == 0 && !strcmp(s->cameras[1].name, "ortho") &&
+			 s->cameras[1].ortho && s->cameras[1].ymag == 0.5f && !s->cameras[0].ortho,
+		 "%zu cameras", s->ncameras);
+	int pick = -1;
+	LM_CHECK(lm_scene_find_camera(s, "side", &pick, err, sizeof(err)) == 0 && pick == 3, "side: %d",
+		 pick);
+	LM_CHECK(lm_scene_find_camera(s, "1", &pick, err, sizeof(err)) == 0 && pick == 2, "1: %d", pick);
+	LM_CHECK(lm_scene_find_camera(s, "auto", &pick, err, sizeof(err)) == 0 && pick == 1, "auto: %d",
+		 pick);
+	LM_CHECK(lm_scene_find_camera(s, "nope", &pick, err, sizeof(err)) != 0 &&
+			 strstr(err, "no camera 'nope'") && strstr(err, "2 \"side\""),
+		 "unknown camera: %s", err);
+	LM_CHECK(lm_scene_find_camera(s, "3", &pick, err, sizeof(err)) != 0, "index 3 accepted");
+	lm_scene_free(s);
+
+	struct lm_image *first = render(path, NULL, err, sizeof(err));
+	LM_CHECK(first, "%s", err);
+	struct lm_image *top = render(path, "--camera top", err, sizeof(err));
+	LM_CHECK(top, "%s", err);
+	struct lm_image *by_index = render(path, "--camera 2", err, sizeof(err));
+	LM_CHECK(by_index, "%s", err);
+	struct lm_image *side = render(path, "--camera side", err, sizeof(err));
+	LM_CHECK(side, "%s", err);
+	struct lm_image *ortho = render(path, "--camera ortho", err, sizeof(err));
+	LM_CHECK(ortho, "%s", err);
+	LM_CHECK(same_image(first, top), "auto is not the first camera");
+	LM_CHECK(same_image(side, by_index), "--camera 2 is not --camera side");
+	LM_CHECK(!same_image(top, side), "top and side render the same image");
+	size_t n = (size_t)ortho->width * ortho->height;
+	LM_CHECK(lit_pixels(ortho) == n, "orthographic: %zu of %zu pixels see the quad",
+		 lit_pixels(ortho), n);
+	/* perspective from 3 up with yfov 0.5 sees |z| < 0.77, the 2-wide
+	 * quad fills it too: the difference is in the shading (the point
+	 * light at height 2 seen at the same spots) -- the ortho view is
+	 * narrower (half height 0.5 < 3 tan 0.25 = 0.766), so its centre
+	 * pixels look at points nearer the light: brighter on average */
+	LM_CHECK(image_sum(ortho) > image_sum(top), "ortho sum %g, perspective %g", image_sum(ortho),
+		 image_sum(top));
+	char args[2048], out[4096];
+	snprintf(args, sizeof(args), "render '%s' --camera nope --width 8 --height 8 -o '%s.x.exr'",
+		 path, path);
+	LM_CHECK(lm_test_run_cli(args, out, sizeof(out)) == 2 && strstr(out, "no camera 'nope'"),
+		 "--camera nope: %s", out);
+	lm_image_free(first);
+	lm_image_free(top);
+	lm_image_free(by_index);
+	lm_image_free(side);
+	lm_image_free(ortho);
+}
+
+/* Orthographic rays are parallel: the gather points of an orthographic
+ * view straight down lie on a regular grid of the plane, pixel centres
+ * mapped by x = (2 (i + 0.5) / W - 1) ymag W / H, whatever the depth. */
+LM_TEST(geom_orthographic_gather_points_on_a_grid)
+{
+	const char *path = camera_file();
+	char err[1024];
+	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
+	LM_CHECK(b, "%s", err);
+	const int W = 8, H = 4;
+	struct lm_gbuffer *g = lm_gbuffer_create_spp(s, b, &s->cameras[1], NULL, W, H, 1, err,
+						     sizeof(err));
+	LM_CHECK(g, "%s", err);
+	for (int y = 0; y < H; y++)
+		for (int x = 0; x < W; x++) {
+			const struct lm_gather *p = &g->points[y * W + x];
+			float wx = (2.0f * (x + 0.5f) / W - 1.0f) * 0.5f * W / H;
+			/* up is the camera's world Y: rotated onto -Z; image top is -Z */
+			float wz = -(1.0f - 2.0f * (y + 0.5f) / H) * 0.5f;
+			LM_CHECK(g->valid[y * W + x] && fabsf(p->pos[0] - wx) < 1e-4f &&
+					 fabsf(p->pos[2] - wz) < 1e-4f && fabsf(p->wo[1] - 1) < 1e-5f,
+				 "pixel %d %d: point %g %g %g (want x %g z %g), wo %g %g %g", x, y,
+				 p->pos[0], p->pos[1], p->pos[2], wx, wz, p->wo[0], p->wo[1], p->wo[2]);
+		}
+	lm_gbuffer_free(g);
+	lm_bvh_destroy(b);
+	lm_scene_free(s);
 }
