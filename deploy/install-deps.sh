@@ -12,6 +12,7 @@ PKGS=(
   libclang-rt-14-dev       # the fuzz targets: libFuzzer and ASan runtimes (a recommends of clang)
   libembree-dev            # Embree 3: BVH, occlusion rays, VPL tracing
   libtinygltf-dev          # glTF 2.0 loader (C++ behind scene.h)
+  libdraco-dev             # KHR_draco_mesh_compression (renderer/gltf_draco.cc, -ldraco)
   nlohmann-json3-dev libstb-dev  # tinygltf's own code compiled into the glTF fuzz target
   libopenexr-dev openexr   # EXR through the C API; exrheader for tests
   libspng-dev              # PNG (images out, and glTF PNG textures in)
@@ -27,6 +28,7 @@ PKGS=(
 )
 TEST_PKGS=(
   assimp-testmodels        # real third-party glTF models for the loader tests
+  draco                    # draco_encoder: the Draco test compresses its own quad
   chromium                 # the daemon's browser test (headless, driven by playwright-core)
   bear                     # make compdb: compile_commands.json for editors
 )

@@ -122,33 +122,6 @@ int lm_gltf_check_frame(const unsigned char *data, size_t len, struct lm_gltf_fr
 	return rc ? rc : check_glb_chunks(data, f, err, errlen);
 }
 
-int lm_gltf_check_draco(const unsigned char *json, size_t len, char *err, size_t errlen)
-{
-	static const char ext[] = "KHR_draco_mesh_compression";
-	if (!memmem(json, len, ext, sizeof(ext) - 1))
-		return 0;
-	json_t *root = json_loadb((const char *)json, len, 0, NULL);
-	int rc = 0;
-	size_t i, k;
-	json_t *mesh, *prim;
-	json_array_foreach(json_object_get(root, "meshes"), i, mesh) {
-		json_array_foreach(json_object_get(mesh, "primitives"), k, prim) {
-			if (json_object_get(json_object_get(prim, "extensions"), ext)) {
-				const char *name = json_string_value(json_object_get(mesh, "name"));
-				lm_seterr(err, errlen,
-					  "Draco-compressed meshes are not supported (mesh \"%s\")",
-					  name ? name : "");
-				rc = -ENOTSUP;
-				break;
-			}
-		}
-		if (rc)
-			break;
-	}
-	json_decref(root);
-	return rc;
-}
-
 /* Channel k of animation an (number i): a sampler, a target node, a path. */
 static int check_channel(json_t *an, size_t i, size_t k, json_t *ch, char *err, size_t errlen)
 {
@@ -234,6 +207,7 @@ const char *const lm_gltf_extensions[] = {
 	"KHR_lights_punctual",
 	"KHR_materials_emissive_strength",
 	"KHR_mesh_quantization",
+	"KHR_draco_mesh_compression",
 	NULL,
 };
 

@@ -1,7 +1,6 @@
 /* gltf_check.h -- the checks on a glTF file's bytes before tinygltf parses
  * them: the size, the framing (a .glb container or a JSON object), the glTF
- * version, Draco-compressed meshes, and animation channels tinygltf would
- * drop.  Private to the glTF loader
+ * version and animation channels tinygltf would drop.  Private to the glTF loader
  * (scene_gltf.cc).
  *
  * Each check returns 0 when the file passes, or a negative errno-style
@@ -31,12 +30,6 @@ struct lm_gltf_frame {
  * (after an optional BOM and white space).  Fills *f; -EINVAL on error. */
 int lm_gltf_check_frame(const unsigned char *data, size_t len, struct lm_gltf_frame *f,
 			char *err, size_t errlen);
-
-/* tinygltf (built without Draco) rejects a Draco file's accessors before
- * the extension can be seen, so the JSON is searched first (and read with
- * jansson only when the text names the extension).  -ENOTSUP when a mesh
- * primitive uses KHR_draco_mesh_compression. */
-int lm_gltf_check_draco(const unsigned char *json, size_t len, char *err, size_t errlen);
 
 /* tinygltf drops an animation channel without a sampler or a target
  * node (KHR_animation_pointer's channels name none) without a word, and

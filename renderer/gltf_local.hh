@@ -22,6 +22,7 @@
 
 extern "C" {
 #include "anim.h"
+#include "gltf_check.h"
 #include "scene.h"
 }
 
@@ -60,6 +61,15 @@ float view_get(const view &v, size_t i, int c);
 
 struct prim;   /* one primitive's checked inputs (gltf_mesh.cc) */
 struct xform;  /* a primitive's world transform (gltf_mesh.cc) */
+
+/* KHR_draco_mesh_compression (gltf_draco.cc): the file rewritten so that
+ * tinygltf takes it (each Draco accessor given a view in an extra buffer
+ * of zeros, the last buffer; *out left empty when no accessor needs one),
+ * then, after the parse, every Draco primitive decoded into those views
+ * (placeholder: draco_prepare added that buffer). */
+bool draco_prepare(const unsigned char *data, const struct lm_gltf_frame &f,
+		   std::vector<unsigned char> *out, std::string *err);
+bool draco_decode(Model *model, bool placeholder, std::string *err);
 
 /* Walks the scene graph depth first and gathers world-space geometry,
  * lights and the camera.  On failure a method returns false with err set

@@ -285,15 +285,8 @@ bool parse(const unsigned char *data, const lm_gltf_frame &f, const char *base_d
 
 /* Draco once more on the parsed model (its accessors have no data, which
  * would be misreported), then every buffer loaded. */
-bool check_model(const Model &model, std::string *err)
+bool check_model(Model &model, bool draco_placeholder, std::string *err)
 {
-	for (const tinygltf::Mesh &mesh : model.meshes)
-		for (const tinygltf::Primitive &p : mesh.primitives)
-			if (p.extensions.count("KHR_draco_mesh_compression")) {
-				*err = fmt("Draco-compressed meshes are not supported (mesh \"%s\")",
-					   mesh.name.c_str());
-				return false;
-			}
 	for (const tinygltf::Buffer &b : model.buffers)
 		if (b.data.empty()) {
 			size_t bi = &b - model.buffers.data();
@@ -301,7 +294,7 @@ bool check_model(const Model &model, std::string *err)
 					     : fmt("buffer %zu (\"%.200s\") could not be loaded", bi, b.uri.c_str());
 			return false;
 		}
-	return true;
+	return draco_decode(&model, draco_placeholder, err);
 }
 
 /* extensionsRequired naming an extension the loader does not implement
@@ -569,15 +562,24 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	lm_gltf_frame f;
 	char e[512] = "";
 	if (lm_gltf_check_frame(data, len, &f, e, sizeof(e)) != 0 ||
-	    lm_gltf_check_draco(f.json, f.json_len, e, sizeof(e)) != 0 ||
 	    lm_gltf_check_channels(f.json, f.json_len, e, sizeof(e)) != 0) {
 		*err = e;
 		return nullptr;
 	}
+	std::vector<unsigned char> redone; /* a Draco file, rewritten for tinygltf */
+	if (!draco_prepare(data, f, &redone, err))
+		return nullptr;
+	if (!redone.empty() &&
+	    lm_gltf_check_frame(redone.data(), redone.size(), &f, e, sizeof(e)) != 0) {
+		*err = fmt("Draco: the rewritten file does not frame: %s", e);
+		return nullptr;
+	}
+	if (!redone.empty())
+		data = redone.data();
 	Model model;
 	textures tex;
 	std::string ignored;
-	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, err) ||
+	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, !redone.empty(), err) ||
 	    !check_extensions(model, &ignored, err))
 		return nullptr;
 	const tinygltf::Scene *scene = nullptr;

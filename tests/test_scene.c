@@ -20,7 +20,6 @@
 #include <unistd.h>
 
 #define ENGINE_GLB "/usr/share/assimp/models/glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb"
-#define DRACO_GLTF "/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf"
 #define ASSIMP_GLTF2 "/usr/share/assimp/models/glTF2"
 
 static int near(float a, float b, float eps)
@@ -579,16 +578,15 @@ LM_TEST(scene_broken_files)
 	FAIL_MEM(text, strlen(text), "a scene loaded from memory must embed its buffers");
 	free(text), free(bin), json_decref(j);
 
-	/* a Draco extension added to our own file, and a real Draco file */
+	/* a Draco extension added to our own file: its bufferView is no Draco
+	 * stream (the real Draco file loads: geom_draco_*) */
 	j = glb_split(glb, len, &bin, &binlen);
 	json_object_set_new(prim0(j), "extensions",
 			    json_pack("{s:{s:i, s:{s:i}}}", "KHR_draco_mesh_compression", "bufferView", 0,
 				      "attributes", "POSITION", 0));
 	out = glb_join(j, bin, binlen, &olen);
-	FAIL_MEM(out, olen, "Draco-compressed meshes are not supported (mesh \"white\")");
+	FAIL_MEM(out, olen, "mesh \"white\" primitive 0 (Draco): libdraco cannot decode it");
 	free(out), free(bin), json_decref(j);
-	FAIL_FILE(DRACO_GLTF, "Draco-compressed meshes are not supported (mesh \"Piston_123-844_0_Parts_1\")");
-	nm--; /* the same failure twice: count one */
 
 	/* cyclic node hierarchy: a real file */
 	j = glb_split(glb, len, &bin, &binlen);
