@@ -44,13 +44,21 @@ if [ "$RUNTIME_ONLY" -eq 0 ]; then
   command -v npm >/dev/null 2>&1 || PKGS+=(npm)
 fi
 
-# The browser test's one npm package (pinned in tests/browser/package-lock.json).
+# The tests' npm packages: the browser test's (pinned in tests/browser/package-lock.json)
+# and the glTF validator.
 browser_modules() {
   local dir
   [ "$RUNTIME_ONLY" -eq 0 ] || return 0
   dir="$(cd "$(dirname "$0")/.." && pwd)/tests/browser"
   if [ ! -d "$dir/node_modules/playwright-core" ]; then
     echo "install-deps: npm ci in tests/browser" >&2
+    npm ci --prefix "$dir" --no-audit --no-fund >&2
+  fi
+  # Khronos's glTF validator for tests/test_gltf_validator.c (pinned in
+  # tests/gltf-validator/package-lock.json)
+  dir="$(cd "$(dirname "$0")/.." && pwd)/tests/gltf-validator"
+  if [ ! -d "$dir/node_modules/gltf-validator" ]; then
+    echo "install-deps: npm ci in tests/gltf-validator" >&2
     npm ci --prefix "$dir" --no-audit --no-fund >&2
   fi
 }
