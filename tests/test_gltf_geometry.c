@@ -5,6 +5,7 @@
  * lm_scene_load_file and, where the claim is about the image, rendered
  * through the CLI and compared pixel for pixel. */
 #include "test.h"
+#include "daemon_client.h"
 #include "anim.h"
 #include "bvh.h"
 #include "gbuffer.h"
@@ -682,7 +683,8 @@ static const char *camera_file(void)
 				      "orthographic", "orthographic", "xmag", 0.5, "ymag", 0.5, "znear",
 				      0.01, "zfar", 100.0, "name", "side", "type", "perspective",
 				      "perspective", "yfov", 0.7, "znear", 0.01));
-	json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "KHR_lights_punctual"));
+	json_object_set_new(g.j, "extensionsUsed",
+			    json_pack("[s, s]", "KHR_lights_punctual", "KHR_materials_clearcoat"));
 	json_object_set_new(g.j, "extensions",
 			    json_pack("{s:{s:[{s:s, s:f}]}}", "KHR_lights_punctual", "lights", "type",
 				      "point", "intensity", 5.0));
@@ -892,4 +894,56 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
 	LM_NOTE("2CylinderEngine (Draco): %zu triangles, %zu vertices", s->ntris, s->nverts);
 	LM_CHECK(s->ntris > 100000, "the Draco engine has %zu triangles", s->ntris);
 	lm_scene_free(s);
+}
+
+/* The daemon: the job field camera picks the camera (shown in the job
+ * document), an unknown one fails the job naming it, and the document
+ * lists the scene's ignored extensions. */
+LM_TEST(geom_daemon_job_camera_and_ignored_extensions)
+{
+	const char *path = camera_file();
+	char err[512], id[32], state[32], json[1024], sid[32];
+	size_t len;
+	char *glb = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(glb, "%s", err);
+	struct daemon d;
+	struct resp r;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "POST", "/v1/scenes?name=cams", glb, len, NULL, 10, &r) == 0 &&
+			 r.status == 201, "upload: %d %s", r.status, r.body);
+	free(glb);
+	const char *p = strstr(r.body, "\"id\":\"");
+	LM_CHECK(p, "no id: %s", r.body);
+	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	const char *cams[3] = { "\"ortho\"", "1", "\"nope\"" };
+	for (int k = 0; k < 3; k++) {
+		snprintf(json, sizeof(json), "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":16,"
+			 "\"height\":16,\"vpls\":200,\"rows\":10,\"columns\":20,"
+			 "\"visibility\":\"raytrace\",\"camera\":%s}", sid, cams[k]);
+		LM_CHECK(post_job(&d, json, id, sizeof(id)) == 202, "POST with camera %s", cams[k]);
+		wait_job(&d, id, 60, state, sizeof(state));
+		json_t *doc = get_job(&d, id);
+		LM_CHECK(doc, "no job document");
+		const char *cam = json_string_value(json_object_get(doc, "camera"));
+		if (k < 2) {
+			json_t *ig = json_object_get(doc, "ignored_extensions");
+			LM_CHECK(!strcmp(state, "done"), "camera %s: job ended %s: %s", cams[k], state,
+				 json_string_value(json_object_get(doc, "error")));
+			LM_CHECK(cam && !strcmp(cam, k ? "1" : "ortho"), "document's camera: %s",
+				 cam ? cam : "(none)");
+			LM_CHECK(json_array_size(ig) == 1 &&
+					 !strcmp(json_string_value(json_array_get(ig, 0)),
+						 "KHR_materials_clearcoat"),
+				 "document's ignored_extensions wrong");
+		} else {
+			const char *e = json_string_value(json_object_get(doc, "error"));
+			LM_CHECK(!strcmp(state, "failed") && e && strstr(e, "no camera 'nope'"),
+				 "camera nope: %s: %s", state, e ? e : "(no error)");
+		}
+		json_decref(doc);
+	}
+	snprintf(json, sizeof(json), "{\"scene\":\"%s\",\"camera\":[1]}", sid);
+	LM_CHECK(post_job(&d, json, id, sizeof(id)) == 400, "a camera given as an array accepted");
+	daemon_stop(&d, 10);
 }
