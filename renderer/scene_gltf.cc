@@ -319,20 +319,26 @@ bool check_extensions(const Model &model, std::string *ignored, std::string *err
 	return true;
 }
 
+/* The skipped primitives, "N primitive(s) skipped (not triangles: POINTS,
+ * LINES)", or "" for none. */
+std::string skipped_note(const loader &L)
+{
+	static const char *const modes[] = { "POINTS", "LINES", "LINE_LOOP", "LINE_STRIP" };
+	if (!L.skipped_prims)
+		return "";
+	std::string which;
+	for (int md : L.skipped_modes)
+		which += std::string(which.empty() ? "" : ", ") +
+			 (md >= 0 && md < 4 ? modes[md] : fmt("mode %d", md));
+	return fmt("%zu primitive(s) skipped (%s)", L.skipped_prims,
+		   which.empty() ? "no positions or empty" : ("not triangles: " + which).c_str());
+}
+
 /* The scene's one-line note: skipped primitives with their modes, and
  * the ignored extensions. */
 void load_note(const loader &L, const std::string &ignored, lm_scene *s)
 {
-	static const char *const modes[] = { "POINTS", "LINES", "LINE_LOOP", "LINE_STRIP" };
-	std::string note;
-	if (L.skipped_prims) {
-		std::string which;
-		for (int md : L.skipped_modes)
-			which += std::string(which.empty() ? "" : ", ") +
-				 (md >= 0 && md < 4 ? modes[md] : fmt("mode %d", md));
-		note = fmt("%zu primitive(s) skipped (%s)", L.skipped_prims,
-			   which.empty() ? "no positions or empty" : ("not triangles: " + which).c_str());
-	}
+	std::string note = skipped_note(L);
 	if (!ignored.empty())
 		note += std::string(note.empty() ? "" : "; ") + "glTF extensions ignored: " + ignored;
 	snprintf(s->load_note, sizeof(s->load_note), "%s", note.c_str());
@@ -344,8 +350,7 @@ bool check_triangles(const loader &L, std::string *err)
 	if (!L.idx.empty())
 		return true;
 	if (L.skipped_prims)
-		*err = fmt("no triangles: %zu primitive(s) skipped (unsupported mode, no positions or empty)",
-			   L.skipped_prims);
+		*err = "no triangles: " + skipped_note(L);
 	else
 		*err = "no triangles: the scene has no mesh primitives";
 	return false;
