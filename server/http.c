@@ -213,6 +213,13 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		return send_error(conn, rc == -EINVAL ? MHD_HTTP_UNPROCESSABLE_CONTENT
 						      : MHD_HTTP_INTERNAL_SERVER_ERROR,
 				  "body", "%s", err);
+	if (lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len)) {
+		/* the farm could not store it for its workers: refused, not half kept */
+		lmd_scenes_delete(h->c.scenes, id);
+		lmd_queue_refusal(h->c.queue, err, sizeof(err));
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s",
+				  err[0] ? err : "the farm could not store the upload; retry later");
+	}
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
@@ -222,7 +229,6 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
 	}
-	lmd_queue_uploaded(h->c.queue, id, name, rq->body, rq->len);
 	lmd_log(LMD_LOG_INFO, "scene uploaded", "scene=%s bytes=%zu", id, rq->len);
 	return ret;
 }
@@ -254,11 +260,12 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	*nframes = 0;
 	if (!spec->frames && p->method != LM_METHOD_TENSOR)
 		return 0;
-	if (p->visibility == LM_VIS_SHADOWMAP) {
-		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
-				  "visibility: shadowmap is not available for a frames job "
-				  "(frame_start/frame_end or method tensor): each frame is a posed "
-				  "scene with its own oracle; use raytrace or auto");
+	/* the renderer's rule on a copy, auto left to the job's start */
+	struct lm_render_params vis = *p;
+	struct lm_visibility_host vh = { .has_gl = 1, .frames_rays = 1, .auto_later = 1 };
+	char why[160], err[512];
+	if (lm_render_visibility(&vis, 1, &vh, why, sizeof(why), err, sizeof(err))) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility", "%s", err);
 		return 1;
 	}
 	int n = lmd_scenes_frames(h->c.scenes, spec->scene);
@@ -285,6 +292,13 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	enum MHD_Result ret;
 	if (atomic_load(&h->draining))
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	/* JSON has no raw NUL (a string spells it \u0000); one in the body is
+	 * a client's bug, not whitespace to skip */
+	const char *nul = rq->body ? memchr(rq->body, 0, rq->len) : NULL;
+	if (nul)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body",
+				  "the body holds a NUL byte (at byte %zu): JSON spells it \\u0000 "
+				  "inside a string", (size_t)(nul - rq->body));
 	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
 			     sizeof(err)))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, field, "%s", err);
@@ -292,10 +306,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	    !lmd_queue_scene_known(h->c.queue, spec.scene)) /* the farm: another node's upload */
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
-	/* The job shows what will run from its submission: lm_render's
-	 * defaults, and the scene's dmin once the scene has been loaded (the
-	 * job thread resolves the same way, so nothing changes at its start). */
-	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	/* The job shows what will run from its submission: the parser resolved
+	 * lm_render's defaults; the scene's dmin once the scene has been
+	 * loaded (the job thread binds the same, so nothing changes at its
+	 * start). */
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	const struct lm_render_params *rp = &spec.params;
@@ -336,7 +350,11 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 					  lmd_queue_length(h->c.queue));
 		if (rc == -ESHUTDOWN)
 			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
-		/* only the farm's backend fails otherwise */
+		/* only the farm's backend fails otherwise: Redis full, refusing, or away */
+		char why[600];
+		lmd_queue_refusal(h->c.queue, why, sizeof(why));
+		if (why[0])
+			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "%s", why);
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
 				  "Redis is unreachable (the farm's job queue, %s); retry later",
 				  lmd_queue_name(h->c.queue));
@@ -702,6 +720,19 @@ static int authorise(struct lmd_http *h, struct MHD_Connection *conn, const char
 	return 0;
 }
 
+/* The page's own files: they load nothing from elsewhere (index.html), run
+ * no inline script or style, and are never framed, so a browser is told
+ * to refuse anything else (an injected script or style, a clickjacking
+ * frame) and not to guess a type other than the one sent. */
+static const char *const page_headers[] = {
+	"Content-Security-Policy",
+	"default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+	"connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'",
+	"X-Content-Type-Options", "nosniff",
+	"X-Frame-Options", "DENY",
+	NULL
+};
+
 /* GET /NAME.js or /NAME.css: a file of the web folder, read per request
  * (NAME is letters, digits, '-' and '_' only, so nothing outside it). */
 static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *conn,
@@ -721,7 +752,7 @@ static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *
 	char *data = lm_read_file(path, &len, err, sizeof(err));
 	if (!data)
 		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no file %s", url);
-	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, NULL);
+	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, page_headers);
 }
 
 static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, const char *url,
@@ -734,7 +765,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 			return send_405(conn, method, "GET, HEAD");
 		return send_buf(conn, MHD_HTTP_OK, "text/html; charset=utf-8",
 				(void *)h->c.index_html, h->c.index_len, MHD_RESPMEM_PERSISTENT,
-				NULL);
+				page_headers);
 	}
 	if (!strcmp(url, "/healthz")) {
 		if (!get)
@@ -885,6 +916,24 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
 	lmd_log(LMD_LOG_WARN, "http", "detail=\"%s\"", msg);
 }
 
+/* Each connection MHD serves holds its place in the gate's counts from
+ * start to close. */
+static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_context,
+			  enum MHD_ConnectionNotificationCode toe)
+{
+	struct lmd_http *h = cls;
+	if (toe == MHD_CONNECTION_NOTIFY_STARTED) {
+		const union MHD_ConnectionInfo *ci =
+			MHD_get_connection_info(conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+		*socket_context = NULL;
+		if (ci)
+			lmd_gate_started(h->gate, ci->connect_fd, socket_context);
+	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED) {
+		lmd_gate_closed(h->gate, *socket_context);
+		*socket_context = NULL;
+	}
+}
+
 static int hand_off(void *ud, int fd, const struct sockaddr *sa, socklen_t len)
 {
 	struct lmd_http *h = ud;
@@ -912,6 +961,10 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 		h->c.max_connections = 4096;
 	if (!h->c.max_per_ip)
 		h->c.max_per_ip = 256;
+	if (!h->c.max_watchers)
+		h->c.max_watchers = 1024;
+	if (!h->c.max_watchers_per_ip)
+		h->c.max_watchers_per_ip = 64;
 	if (!(h->c.body_timeout > 0))
 		h->c.body_timeout = 60;
 	if (!(h->c.idle_timeout > 0))
@@ -930,9 +983,12 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 				0, NULL, NULL, on_request, h,
 				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
 				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+				MHD_OPTION_NOTIFY_CONNECTION, on_connection, h,
 				MHD_OPTION_THREAD_POOL_SIZE, (unsigned)h->c.threads,
-				MHD_OPTION_CONNECTION_LIMIT, (unsigned)h->c.max_connections,
-				MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)h->c.max_per_ip,
+				/* the gate keeps the limits (and answers 503): MHD's
+				 * would close sockets without a reply */
+				MHD_OPTION_CONNECTION_LIMIT,
+				(unsigned)(h->c.max_connections + h->c.max_watchers + 64),
 				MHD_OPTION_CONNECTION_TIMEOUT,
 				(unsigned)(h->c.idle_timeout + 0.999),
 				MHD_OPTION_END);
@@ -945,6 +1001,11 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	struct lmd_gate_config gc = { .host = c->host, .port = c->port,
 				      .max_pending = h->c.max_connections,
 				      .max_per_ip = h->c.max_per_ip,
+				      .max_served = h->c.max_connections,
+				      .max_watchers = h->c.max_watchers,
+				      .max_watchers_per_ip = h->c.max_watchers_per_ip,
+				      .trusted_proxies = h->c.trusted_proxies,
+				      .ntrusted = h->c.ntrusted,
 				      .header_timeout = h->c.header_timeout,
 				      .hand_off = hand_off, .ud = h };
 	if (!(h->gate = lmd_gate_start(&gc, err, errlen))) {
