@@ -13,6 +13,7 @@ PKGS=(
   libembree-dev            # Embree 3: BVH, occlusion rays, VPL tracing
   libtinygltf-dev          # glTF 2.0 loader (C++ behind scene.h)
   libdraco-dev             # KHR_draco_mesh_compression (renderer/gltf_draco.cc, -ldraco)
+  libmeshoptimizer-dev     # EXT_meshopt_compression (renderer/gltf_meshopt.cc, -lmeshoptimizer)
   nlohmann-json3-dev libstb-dev  # tinygltf's own code compiled into the glTF fuzz target
   libopenexr-dev openexr   # EXR through the C API; exrheader for tests
   libspng-dev              # PNG (images out, and glTF PNG textures in)

@@ -208,6 +208,7 @@ const char *const lm_gltf_extensions[] = {
 	"KHR_materials_emissive_strength",
 	"KHR_mesh_quantization",
 	"KHR_draco_mesh_compression",
+	"EXT_meshopt_compression",
 	NULL,
 };
 

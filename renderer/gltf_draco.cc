@@ -187,21 +187,34 @@ bool draco_prepare(const unsigned char *data, const lm_gltf_frame &f,
 		json_decref(root);
 		return true;
 	}
-	std::string uri = "data:application/octet-stream;base64,";
-	uri.append(off / 3 * 4, 'A');
-	if (off % 3)
-		uri += off % 3 == 1 ? "AA==" : "AAA=";
+	std::string uri = zeros_uri(off);
 	json_array_append_new(buffers, json_pack("{s:I, s:s%}", "byteLength", (json_int_t)off, "uri",
 						 uri.data(), uri.size()));
-	char *text = json_dumps(root, JSON_COMPACT);
+	reframe(data, f, root, out);
 	json_decref(root);
+	return true;
+}
+
+std::string zeros_uri(size_t n)
+{
+	std::string uri = "data:application/octet-stream;base64,";
+	uri.append(n / 3 * 4, 'A');
+	if (n % 3)
+		uri += n % 3 == 1 ? "AA==" : "AAA=";
+	return uri;
+}
+
+void reframe(const unsigned char *data, const lm_gltf_frame &f, json_t *root,
+	     std::vector<unsigned char> *out)
+{
+	char *text = json_dumps(root, JSON_COMPACT);
 	if (!text)
 		throw std::bad_alloc();
 	size_t tl = strlen(text);
 	if (!f.binary) {
 		out->assign(text, text + tl);
 		free(text);
-		return true;
+		return;
 	}
 	/* the .glb: header, the new JSON chunk (padded with spaces), then the
 	 * old binary chunk as it was */
@@ -216,7 +229,6 @@ bool draco_prepare(const unsigned char *data, const lm_gltf_frame &f,
 	if (rest)
 		memcpy(out->data() + 20 + padded, data + 20 + old_json, rest);
 	free(text);
-	return true;
 }
 
 bool draco_decode(Model *model, bool placeholder, std::string *err)

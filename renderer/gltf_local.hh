@@ -15,6 +15,8 @@
 
 #include <tiny_gltf.h>
 
+#include <jansson.h>
+
 #include <cstdint>
 #include <set>
 #include <string>
@@ -78,6 +80,19 @@ struct xform;  /* a primitive's world transform (gltf_mesh.cc) */
 bool draco_prepare(const unsigned char *data, const struct lm_gltf_frame &f,
 		   std::vector<unsigned char> *out, std::string *err);
 bool draco_decode(Model *model, bool placeholder, std::string *err);
+/* EXT_meshopt_compression (gltf_meshopt.cc, libmeshoptimizer): the
+ * fallback buffers without data given zeros the same way (*out empty when
+ * there is none), then every compressed bufferView decoded into its own
+ * bytes, filters applied. */
+bool meshopt_prepare(const unsigned char *data, const struct lm_gltf_frame &f,
+		     std::vector<unsigned char> *out, std::string *err);
+bool meshopt_decode(Model *model, std::string *err);
+/* gltf_draco.cc's helpers for both: a data: URI of n zero bytes; root
+ * dumped into *out as a JSON text, or as a .glb around data's binary
+ * chunk when f is one. */
+std::string zeros_uri(size_t n);
+void reframe(const unsigned char *data, const struct lm_gltf_frame &f, json_t *root,
+	     std::vector<unsigned char> *out);
 
 /* Walks the scene graph depth first and gathers world-space geometry,
  * lights and the camera.  On failure a method returns false with err set

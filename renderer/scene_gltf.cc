@@ -294,7 +294,7 @@ bool check_model(Model &model, bool draco_placeholder, std::string *err)
 					     : fmt("buffer %zu (\"%.200s\") could not be loaded", bi, b.uri.c_str());
 			return false;
 		}
-	return draco_decode(&model, draco_placeholder, err);
+	return meshopt_decode(&model, err) && draco_decode(&model, draco_placeholder, err);
 }
 
 /* extensionsRequired naming an extension the loader does not implement
@@ -581,6 +581,16 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	}
 	if (!redone.empty())
 		data = redone.data();
+	std::vector<unsigned char> unpacked; /* a meshopt file's fallback buffers, given zeros */
+	if (!meshopt_prepare(data, f, &unpacked, err))
+		return nullptr;
+	if (!unpacked.empty() &&
+	    lm_gltf_check_frame(unpacked.data(), unpacked.size(), &f, e, sizeof(e)) != 0) {
+		*err = fmt("EXT_meshopt_compression: the rewritten file does not frame: %s", e);
+		return nullptr;
+	}
+	if (!unpacked.empty())
+		data = unpacked.data();
 	Model model;
 	textures tex;
 	std::string ignored;
