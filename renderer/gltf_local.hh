@@ -15,12 +15,16 @@
 
 #include <tiny_gltf.h>
 
+#include <jansson.h>
+
 #include <cstdint>
+#include <set>
 #include <string>
 #include <vector>
 
 extern "C" {
 #include "anim.h"
+#include "gltf_check.h"
 #include "scene.h"
 }
 
@@ -68,6 +72,28 @@ float view_get(const view &v, size_t i, int c);
 struct prim;   /* one primitive's checked inputs (gltf_mesh.cc) */
 struct xform;  /* a primitive's world transform (gltf_mesh.cc) */
 
+/* KHR_draco_mesh_compression (gltf_draco.cc): the file rewritten so that
+ * tinygltf takes it (each Draco accessor given a view in an extra buffer
+ * of zeros, the last buffer; *out left empty when no accessor needs one),
+ * then, after the parse, every Draco primitive decoded into those views
+ * (placeholder: draco_prepare added that buffer). */
+bool draco_prepare(const unsigned char *data, const struct lm_gltf_frame &f,
+		   std::vector<unsigned char> *out, std::string *err);
+bool draco_decode(Model *model, bool placeholder, std::string *err);
+/* EXT_meshopt_compression (gltf_meshopt.cc, libmeshoptimizer): the
+ * fallback buffers without data given zeros the same way (*out empty when
+ * there is none), then every compressed bufferView decoded into its own
+ * bytes, filters applied. */
+bool meshopt_prepare(const unsigned char *data, const struct lm_gltf_frame &f,
+		     std::vector<unsigned char> *out, std::string *err);
+bool meshopt_decode(Model *model, std::string *err);
+/* gltf_draco.cc's helpers for both: a data: URI of n zero bytes; root
+ * dumped into *out as a JSON text, or as a .glb around data's binary
+ * chunk when f is one. */
+std::string zeros_uri(size_t n);
+void reframe(const unsigned char *data, const struct lm_gltf_frame &f, json_t *root,
+	     std::vector<unsigned char> *out);
+
 /* Walks the scene graph depth first and gathers world-space geometry,
  * lights and the camera.  On failure a method returns false with err set
  * (one line naming the node, mesh or accessor). */
@@ -79,8 +105,11 @@ struct loader {
 	std::vector<lm_light> lights;
 	lm_camera camera{};
 	bool has_camera = false;
+	std::vector<lm_camera> cameras;        /* every camera node met, in walk order */
+	std::vector<int> camera_nodes;         /* the node of each */
 	int default_material = -1; /* appended after the glTF materials when used */
 	size_t skipped_prims = 0, triangle_prims = 0, visits = 0;
+	std::set<int> skipped_modes; /* the modes of primitives skipped (POINTS, LINES...) */
 	size_t max_bytes = 0; /* what the instanced geometry may take (0: the default) */
 	/* what the animation needs of the walk (gltf_anim.cc): each mesh
 	 * node's run of vertices and world matrix, each light's node and the
@@ -96,12 +125,19 @@ struct loader {
 		bool any_dnrm;
 		std::vector<float> mpos, mnrm;
 		std::vector<std::vector<float>> dpos, dnrm;
+		/* a skinned mesh (skin >= 0): emitted in mesh space; per vertex
+		 * LM_ANIM_INFLUENCES joint numbers (into the skin's joints) and
+		 * weights (summing to 1, or all 0) */
+		int skin = -1;
+		std::vector<uint32_t> sj;
+		std::vector<float> sw;
 	};
 	std::vector<mesh_run> runs;
 	std::vector<std::pair<int, int>> light_nodes; /* (index in lights, node) */
 	int camera_node = -1;
-	/* per node: the skin (used by a mesh node) it is a joint of, or -1 */
-	std::vector<int> joint_skin;
+	/* the skin of the mesh node being walked, or -1 */
+	int cur_skin = -1;
+	bool any_skin = false;
 
 	explicit loader(const Model &model) : m(model) {}
 
@@ -114,7 +150,7 @@ struct loader {
 	bool node_check(int ni, int depth);
 	bool node_mesh(int ni, const tinygltf::Node &n, const mat4 &world);
 	bool node_light(int ni, const tinygltf::Node &n, const mat4 &world);
-	void node_camera(const tinygltf::Node &n, const mat4 &world);
+	void node_camera(int ni, const tinygltf::Node &n, const mat4 &world);
 
 	/* gltf_mesh.cc: accessors and primitives */
 	bool get_view(int ai, const char *what, const std::string &where, view *v);
@@ -130,13 +166,16 @@ struct loader {
 	bool primitive(const tinygltf::Mesh &mesh, size_t pi, const mat4 &world,
 		       const std::vector<float> &weights);
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
+	bool prim_skin(const tinygltf::Primitive &p, prim &q);
 	bool prim_targets(const tinygltf::Primitive &p, prim &q);
 	bool prim_positions(const prim &q);
+	bool prim_listed(const tinygltf::Primitive &p, const prim &q, std::vector<uint32_t> *out);
 	bool prim_corners(const tinygltf::Primitive &p, prim &q);
 	int material_slot(int mat);
 	bool emit(const prim &q, const mat4 &world);
 	void put_vertex(const prim &q, const xform &x, size_t dst, size_t src);
 	void morph_record(const prim &q, size_t src);
+	void skin_record(const prim &q, size_t src);
 	void morph_flat_normals(size_t base, size_t nv, const mat4 &world);
 	/* morph targets (gltf_mesh.cc): the number of a mesh's targets (the
 	 * same in every primitive), a node's weights (node.weights, else
@@ -158,8 +197,9 @@ struct loader {
 	bool anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
 			 lm_anim *a, lm_anim_channel *c);
 	bool anim_nodes(lm_anim *a);
-	void anim_joints();
-	void anim_meshes(lm_anim *a, const lm_scene *s);
+	bool anim_skin_mesh(const mesh_run &r, lm_anim_mesh *d);
+	bool skin_pose(lm_scene *s);
+	bool anim_meshes(lm_anim *a, const lm_scene *s);
 	void anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d);
 	bool anim_extras(const tinygltf::Value &ex, lm_anim *a, float tmax);
 };
