@@ -36,7 +36,7 @@ void lm_cli_usage(FILE *f)
 		"                 --split N: the farm renders its columns in N parts)\n"
 		"       lumatrix jobs --server http://HOST:PORT\n"
 		"render options:\n"
-		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor\n"
+		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor|completion\n"
 		"                      (default reference; tensor: an animation's frames at once)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"

@@ -254,7 +254,7 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 		(*i)++;
 		int m = 0;
 		if (!strcmp(a, "--method") && (m = lm_method_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor)\n", val);
+			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor, completion)\n", val);
 			*status = 2;
 		} else if (!strcmp(a, "--method")) {
 			r->p.method = m;
@@ -558,6 +558,16 @@ static void render_report(const struct render_cmd *r, const struct lm_render_sta
 	if (p->method == LM_METHOD_LIGHTCUTS)
 		fprintf(stderr, "lumatrix: lightcuts: cut size mean %.1f, max %zu; %.1f rays per pixel\n",
 			st->cut_mean, st->cut_max, st->rays_per_pixel);
+	if (p->method == LM_METHOD_COMPLETION) {
+		size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
+		fprintf(stderr, "lumatrix: completion: %.1f%% of %zu lit entries traced (basis %zu, "
+				"random %zu, adaptive %zu), rank mean %.1f, max %zu; rays %.3f s, "
+				"recovery %.3f s, shading %.3f s\n",
+			st->mc_lit ? 100.0 * (double)tr / (double)st->mc_lit : 0.0, st->mc_lit,
+			st->mc_traced_basis, st->mc_traced_random, st->mc_traced_adaptive,
+			st->mc_rank_mean, st->mc_rank_max, st->t_mc_rays, st->t_mc_recover,
+			st->t_mc_shade);
+	}
 	if (p->time_limit > 0)
 		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
 			p->time_limit, st->passes, fabs(st->time_overshoot),
@@ -595,6 +605,8 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", st->cut_mean,
 					      "cut_max", (json_int_t)st->cut_max,
 					      "rays_per_pixel", st->rays_per_pixel));
+	if (r->p.method == LM_METHOD_COMPLETION)
+		json_object_set_new(j, "completion", lm_render_completion_json(st));
 	if (r->vis_why[0])
 		json_object_set_new(j, "visibility_why", json_string(r->vis_why));
 	if (r->c.frames)

@@ -55,6 +55,10 @@ struct lm_job {
 	 * params->passes), and the seconds they took (not a pass's pace). */
 	int round_passes;
 	double t_rounds;
+	/* Set by a method whose passes' spread is not its error (completion:
+	 * the recovery's bias is the same in every pass): no estimate, no
+	 * error image (stats->estimated_error stays -1). */
+	int no_estimate;
 };
 
 /* The job's pixel buffers (image, scratch, resolved, emission, pass_sum)

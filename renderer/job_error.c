@@ -43,6 +43,8 @@ void lm_job_error_free(struct lm_job *j)
 
 void lm_job_error_pass(struct lm_job *j, float scale)
 {
+	if (j->no_estimate)
+		return;
 	lm_estimate_add(&j->est, j->resolved, scale);
 	j->stats->estimated_error = lm_estimate_error(&j->est, j->emission);
 	if (j->est.passes >= 2)

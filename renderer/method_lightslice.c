@@ -67,8 +67,8 @@ static int cmp_by_dim(const void *a, const void *b, void *ctx)
 /* Cuts the valid pixels into at most S slices; group[i] the slice of pixel
  * i (0 for invalid ones), centroids (6 floats per slice).  Returns the
  * slice count, or -ENOMEM. */
-static long make_slices(const struct lm_job *j, int S, uint32_t *group, float **cent_out,
-			uint32_t **pix_out, uint32_t **start_out)
+long lm_lightslice_slices(const struct lm_job *j, int S, uint32_t *group, float **cent_out,
+			  uint32_t **pix_out, uint32_t **start_out)
 {
 	const struct lm_gbuffer *g = j->gbuf;
 	size_t npix = g->count, nv = 0; /* every gather point (gbuffer.h), not only pixels */
@@ -672,7 +672,7 @@ int lm_method_lightslice(struct lm_job *j)
 	int rc = 0;
 	if (!group || !power)
 		goto oom;
-	long ns = make_slices(j, p->slices, group, &cent, &spix, &start);
+	long ns = lm_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
 	if (ns < 0)
 		goto oom;
 	/* One random pixel per slice; the K nearest slices by centroid. */

@@ -20,6 +20,16 @@ int lm_method_lightslice(struct lm_job *j);
 int lm_method_visclust(struct lm_job *j);
 int lm_method_clustvis(struct lm_job *j);
 int lm_method_lightcuts(struct lm_job *j);
+int lm_method_completion(struct lm_job *j);
+
+/* LightSlice's slicing (method_lightslice.c), also completion's: the valid
+ * gather points cut by a kd-tree over (position / diagonal, 0.3 normal)
+ * into at most S slices; group[i] the slice of point i (0 for invalid
+ * ones), *cent 6 floats per slice, *pix the valid points slice by slice,
+ * slice s being pix[start[s] .. start[s+1]) (all three malloc'd).  Returns
+ * the slice count, or -ENOMEM. */
+long lm_lightslice_slices(const struct lm_job *j, int S, uint32_t *group, float **cent,
+			  uint32_t **pix, uint32_t **start);
 
 /* The importance baseline's sampler (method_importance.c), also the mrcs
  * preview's. */

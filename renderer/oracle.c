@@ -231,6 +231,33 @@ int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const 
 	return rc;
 }
 
+int lm_oracle_visibility(struct lm_oracle *o, const uint32_t *point, const uint32_t *vpl,
+			 size_t n, uint8_t *vis)
+{
+	size_t np = (size_t)o->width * o->height;
+	if (!o->points || !o->vpls)
+		return -EINVAL;
+	if (!o->ops->visibility)
+		return -ENOTSUP;
+	for (size_t k = 0; k < n; k++)
+		if (point[k] >= np || vpl[k] >= o->nvpls)
+			return -ERANGE;
+	return n ? o->ops->visibility(o, point, vpl, n, vis) : 0;
+}
+
+int lm_oracle_add_values(struct lm_oracle *o, const uint32_t *point, const float *rgb, size_t n)
+{
+	size_t np = (size_t)o->width * o->height;
+	if (!o->points)
+		return -EINVAL;
+	if (!o->ops->add_values)
+		return -ENOTSUP;
+	for (size_t k = 0; k < n; k++)
+		if (point[k] >= np)
+			return -ERANGE;
+	return n ? o->ops->add_values(o, point, rgb, n) : 0;
+}
+
 void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st)
 {
 	*st = o->stats;

@@ -103,6 +103,21 @@ int lm_oracle_set_pixel_groups(struct lm_oracle *o, const uint32_t *group, size_
 int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *vpl_index,
 				const float *weights, size_t count);
 
+/* Sparse visibility (completion): vis[k] = 1 where VPL vpl[k] lights
+ * gather point point[k] (lm_shade gives non-zero) and the shadow ray
+ * add_columns would trace for that entry is clear, else 0 -- entry
+ * (point[k], vpl[k]) of A is lm_shade times vis[k].  Rays go in packets of
+ * consecutive entries (sort by light, then point, for coherence).
+ * raytrace only: -ENOTSUP on shadow maps, where the cost is one map per
+ * light whatever entries are asked.  Counts no column.  0, -ERANGE (an
+ * index out of range), -EINVAL, -ENOTSUP. */
+int lm_oracle_visibility(struct lm_oracle *o, const uint32_t *point, const uint32_t *vpl,
+			 size_t n, uint8_t *vis);
+/* image(point[k]) += rgb[3k..3k+2]: values the caller shaded itself
+ * (completion).  raytrace only (-ENOTSUP).  0, -ERANGE, -EINVAL. */
+int lm_oracle_add_values(struct lm_oracle *o, const uint32_t *point, const float *rgb,
+			 size_t n);
+
 void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st);
 const char *lm_visibility_name(enum lm_visibility v);
 int lm_visibility_parse(const char *s); /* "shadowmap", "raytrace", "auto"; -1 if unknown */

@@ -31,6 +31,11 @@ struct lm_oracle_ops {
 	/* Called after o->group/ngroups changed. */
 	int (*groups_changed)(struct lm_oracle *o);
 	int (*add_group_columns)(struct lm_oracle *o, const uint32_t *idx, const float *w, size_t n);
+	/* Optional (NULL: -ENOTSUP): oracle.h's lm_oracle_visibility and
+	 * lm_oracle_add_values, indices checked. */
+	int (*visibility)(struct lm_oracle *o, const uint32_t *point, const uint32_t *vpl, size_t n,
+			  uint8_t *vis);
+	int (*add_values)(struct lm_oracle *o, const uint32_t *point, const float *rgb, size_t n);
 };
 
 struct lm_oracle {

@@ -334,6 +334,63 @@ static int rt_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const 
 	return rt_columns(o, idx, w, n, 1);
 }
 
+/* Sparse entries: runs of LM_BVH_PACKET consecutive entries as one
+ * packet, each ray as rt_entry traces it. */
+struct rt_vis {
+	const struct lm_oracle *o;
+	const uint32_t *point, *vpl;
+	uint8_t *vis;
+};
+
+static void rt_vis_chunk(void *ctx, size_t begin, size_t end)
+{
+	const struct rt_vis *c = ctx;
+	const struct lm_oracle *o = c->o;
+	for (size_t k0 = begin; k0 < end; k0 += LM_BVH_PACKET) {
+		size_t m = end - k0 < LM_BVH_PACKET ? end - k0 : LM_BVH_PACKET;
+		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
+		unsigned char blocked[LM_BVH_PACKET], lit[LM_BVH_PACKET];
+		int any = 0;
+		for (size_t q = 0; q < m; q++) {
+			uint32_t p = c->point[k0 + q];
+			float val[3], dist;
+			tfar[q] = 0;
+			lit[q] = o->valid[p] && lm_shade(&o->points[p], &o->vpls[c->vpl[k0 + q]],
+							 o->desc.dmin, val, dir[q], &dist);
+			if (!lit[q])
+				continue;
+			memcpy(org[q], o->points[p].pos, sizeof(org[q]));
+			tfar[q] = rt_tfar(dist);
+			any = 1;
+		}
+		if (any)
+			lm_bvh_occluded_packet(o->desc.bvh, m, (const float(*)[3])org,
+					       (const float(*)[3])dir, tfar, blocked);
+		for (size_t q = 0; q < m; q++)
+			c->vis[k0 + q] = lit[q] && !blocked[q];
+	}
+}
+
+static int rt_visibility(struct lm_oracle *o, const uint32_t *point, const uint32_t *vpl,
+			 size_t n, uint8_t *vis)
+{
+	struct rt_vis c = { o, point, vpl, vis };
+	lm_parallel_for(n, o->desc.threads, rt_vis_chunk, &c);
+	return 0;
+}
+
+static int rt_add_values(struct lm_oracle *o, const uint32_t *point, const float *rgb, size_t n)
+{
+	struct rt_impl *r = o->impl;
+	if (!r->accum)
+		return -EINVAL;
+	for (size_t k = 0; k < n; k++)
+		for (int ch = 0; ch < 3; ch++)
+			acc_add(&r->accum[3 * (size_t)point[k] + ch], &r->lo[3 * (size_t)point[k] + ch],
+				(double)rgb[3 * k + ch]);
+	return 0;
+}
+
 const struct lm_oracle_ops lm_oracle_raytrace_ops = {
 	.name = "raytrace",
 	.init = rt_init,
@@ -349,4 +406,6 @@ const struct lm_oracle_ops lm_oracle_raytrace_ops = {
 	.add_shared_columns = rt_add_shared_columns,
 	.groups_changed = rt_groups_changed,
 	.add_group_columns = rt_add_group_columns,
+	.visibility = rt_visibility,
+	.add_values = rt_add_values,
 };

@@ -23,6 +23,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = lm_method_clustvis,
 	[LM_METHOD_LIGHTCUTS] = lm_method_lightcuts,
 	[LM_METHOD_TENSOR] = lm_method_tensor,
+	[LM_METHOD_COMPLETION] = lm_method_completion,
 };
 
 /* What lm_render decides once the parameters are resolved, recorded in
@@ -48,6 +49,11 @@ static int render_choose(struct lm_render_params *p, const struct lm_scene *scen
 		p->visibility = LM_VIS_RAYTRACE;
 		lm_seterr(stats->visibility_why, sizeof(stats->visibility_why),
 			  "lightcuts traces one occlusion ray per cut node (Embree)");
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE;
+		lm_seterr(stats->visibility_why, sizeof(stats->visibility_why),
+			  "completion traces single (gather point, light) entries (Embree)");
 	}
 	stats->visibility = p->visibility;
 	if (p->visibility == LM_VIS_SHADOWMAP && !p->gl && !p->oracle && !p->lease) {

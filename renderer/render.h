@@ -40,6 +40,7 @@ enum lm_method {
 	LM_METHOD_CLUSTVIS,
 	LM_METHOD_LIGHTCUTS,
 	LM_METHOD_TENSOR,          /* frames only: lm_render_frames (frames.h) */
+	LM_METHOD_COMPLETION,      /* matrix completion (method_completion.c) */
 	LM_METHOD_COUNT
 };
 
@@ -95,6 +96,12 @@ struct lm_render_params {
 				    * total estimate (0: 0.02 unless cut_error_set;
 				    * then 0: every leaf, the reference) */
 	int max_cut;               /* lightcuts: most nodes in one cut (0: 1000) */
+	float sample_fraction;     /* completion: share of each gather point's lit
+				    * representative entries traced at random (0: 0.15) */
+	float adaptive_fraction;   /* completion: at most this share more, traced
+				    * where the recovery is uncertain (0: 0.1) */
+	int basis_rows;            /* completion: gather points per slice traced
+				    * whole, the low-rank basis (0: 16) */
 	int frame_start, frame_end; /* frames of an animation, inclusive (frames.h;
 				    * lm_render renders the scene as given):
 				    * frame_end -1 or unset 0: the last frame */
@@ -188,6 +195,14 @@ struct lm_render_stats {
 	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
 	size_t cut_max;            /* lightcuts: largest cut */
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
+	/* completion (method_completion.c), summed over its passes: entries
+	 * (gather point, representative) lit, traced (basis rows, random,
+	 * adaptive), and the recovered ranks' mean and largest; the seconds
+	 * of its column stage spent tracing, recovering and shading */
+	size_t mc_lit, mc_traced_basis, mc_traced_random, mc_traced_adaptive;
+	double mc_rank_mean;
+	size_t mc_rank_max;
+	double t_mc_rays, t_mc_recover, t_mc_shade;
 	float dmin;
 	double estimated_error;    /* the final image's estimated relative RMS error
 				    * from the spread of its passes (estimate.h);

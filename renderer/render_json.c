@@ -41,6 +41,18 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "columns", p->columns);
 		set_int(o, "neighbours", p->neighbours);
 		break;
+	case LM_METHOD_COMPLETION:
+		set_int(o, "rows", p->rows);
+		set_int(o, "columns", p->columns);
+		set_int(o, "slices", p->slices);
+		set_int(o, "basis_rows", p->basis_rows);
+		json_object_set_new(o, "sample_fraction",
+				    json_real(strtod(buf_g(p->sample_fraction, b), NULL)));
+		json_object_set_new(o, "adaptive_fraction",
+				    json_real(strtod(buf_g(p->adaptive_fraction, b), NULL)));
+		set_int(o, "passes", p->passes);
+		json_object_set_new(o, "time_limit", json_real(p->time_limit));
+		break;
 	case LM_METHOD_VISCLUST:
 		set_int(o, "rows", p->rows);
 		set_int(o, "shadowmaps", p->shadowmaps);
@@ -85,4 +97,16 @@ json_t *lm_render_alternate_json(const struct lm_render_stats *st)
 	return d ? json_pack("{s:I, s:I, s:o}", "row_rounds", (json_int_t)st->row_rounds, "rows",
 			     (json_int_t)st->rows, "decisions", d)
 		 : NULL;
+}
+
+json_t *lm_render_completion_json(const struct lm_render_stats *st)
+{
+	size_t traced = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
+	return json_pack("{s:I, s:{s:I, s:I, s:I}, s:f, s:f, s:I, s:{s:f, s:f, s:f}}", "lit",
+			 (json_int_t)st->mc_lit, "traced", "basis", (json_int_t)st->mc_traced_basis,
+			 "random", (json_int_t)st->mc_traced_random, "adaptive",
+			 (json_int_t)st->mc_traced_adaptive, "sampled_fraction",
+			 st->mc_lit ? (double)traced / (double)st->mc_lit : 0.0, "rank_mean",
+			 st->mc_rank_mean, "rank_max", (json_int_t)st->mc_rank_max, "seconds", "rays",
+			 st->t_mc_rays, "recovery", st->t_mc_recover, "shading", st->t_mc_shade);
 }

@@ -18,4 +18,10 @@ json_t *lm_render_params_json(const struct lm_render_params *p);
  * memory. */
 json_t *lm_render_alternate_json(const struct lm_render_stats *st);
 
+/* What completion sampled and recovered (render.h's mc_ fields): a new
+ * object {"lit": entries lit, "traced": {basis, random, adaptive},
+ * "sampled_fraction": traced / lit, "rank_mean", "rank_max", "seconds":
+ * {rays, recovery, shading}}.  NULL when out of memory. */
+json_t *lm_render_completion_json(const struct lm_render_stats *st);
+
 #endif

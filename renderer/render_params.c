@@ -21,6 +21,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = "clustvis",
 	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 	[LM_METHOD_TENSOR] = "tensor",
+	[LM_METHOD_COMPLETION] = "completion",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -78,6 +79,19 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  lm_method_name(p->method));
 		return -EINVAL;
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
+		lm_seterr(err, errlen,
+			  "target_error: completion's passes do not measure its bias (the "
+			  "recovery's), so no estimate can stop it: use passes or time_limit");
+		return -EINVAL;
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen,
+			  "visibility: completion traces single (gather point, light) entries, "
+			  "and a shadow map costs one whole map per light whatever entries it "
+			  "serves (no saving over mrcs): use raytrace or auto");
+		return -EINVAL;
+	}
 	if (p->alternate && p->method != LM_METHOD_MRCS) {
 		lm_seterr(err, errlen, "alternate: %s has no rows and columns to alternate (mrcs)",
 			  lm_method_name(p->method));
@@ -116,6 +130,8 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	switch (p->method) {
 	case LM_METHOD_MRCS:
 	case LM_METHOD_TENSOR: /* per frame; frames.c checks the whole tensor */
+		return lm_mrcs_reduced_rows((size_t)p->rows);
+	case LM_METHOD_COMPLETION: /* MRCS's clustering */
 		return lm_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_VISCLUST:
 		return (size_t)p->rows;

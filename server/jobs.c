@@ -542,6 +542,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "stopped_by", json_string(j->stats.stopped_by));
 	if (j->has_stats && j->spec.params.alternate)
 		json_object_set_new(o, "alternate", lm_render_alternate_json(&j->stats));
+	if (j->has_stats && j->spec.params.method == LM_METHOD_COMPLETION)
+		json_object_set_new(o, "completion", lm_render_completion_json(&j->stats));
 	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)
 		json_object_set_new(o, "lightcuts",
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", j->stats.cut_mean,

@@ -27,12 +27,15 @@ const LABELS = {
   columns: "Columns", passes: "Passes", time_limit: "Time limit (s)",
   target_error: "Target error (relative RMS)", slices: "Slices",
   neighbours: "Neighbour slices", shadowmaps: "Shadow maps", clusters: "Clusters",
+  sample_fraction: "Sampled fraction", adaptive_fraction: "Adaptive fraction",
+  basis_rows: "Basis rows per slice",
 };
 // what each method is (the fields' help and defaults come from the daemon)
 const HINTS = {
   reference: "every VPL, brute force", mrcs: "matrix row-column sampling",
   importance: "VPLs drawn in proportion to power", lightslice: "Ou and Pellacini 2011",
   visclust: "Davidovic et al. 2010", clustvis: "Dong et al. 2009",
+  completion: "sparse visibility, low-rank recovery (rays)",
 };
 const TRANSPARENT = "data:image/gif;base64,R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7";
 
