@@ -341,7 +341,8 @@ int lm_mrcs_probe_lights(struct lm_job *j, size_t R, float *power, float *sketch
 		lm_parallel_for(n - o0 < PROBE_CHUNK ? n - o0 : PROBE_CHUNK, j->params->threads,
 				pass_probe_chunk, &pc);
 		if ((rc = lm_job_report(j, "clustering",
-					frac0 + span * (double)(o0 + PROBE_CHUNK) / n)) != 0)
+					frac0 + span * (double)(n - o0 < PROBE_CHUNK ? n : o0 + PROBE_CHUNK) /
+							n)) != 0)
 			goto out;
 	}
 	double hs = 0, ps = 0;
