@@ -50,6 +50,7 @@
 
 #define CLUSTER_FRAC0 0.30
 #define CLUSTER_FRAC1 0.45
+#define PROBE_SPAN (0.25 * (CLUSTER_FRAC1 - CLUSTER_FRAC0))
 /* Slices per batch of progress (a progressive image at most every 0.5 s). */
 #define SLICE_BATCH 4
 /* The basis's rank: singular values above this share of the largest. */
@@ -450,8 +451,8 @@ static int add_slices(void *ud, struct lm_job *j, const uint32_t *items, size_t 
 
 static int poll_clustering(void *ud, double fraction)
 {
-	return lm_job_report(ud, "clustering",
-			     CLUSTER_FRAC0 + (CLUSTER_FRAC1 - CLUSTER_FRAC0) * fraction) != 0;
+	double lo = CLUSTER_FRAC0 + PROBE_SPAN;
+	return lm_job_report(ud, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
 }
 
 struct mc_pass {
@@ -517,7 +518,7 @@ int lm_method_completion(struct lm_job *j)
 		goto out;
 	t = lm_now();
 	if (R && (rc = lm_mrcs_probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D,
-					    CLUSTER_FRAC0, 0.25 * (CLUSTER_FRAC1 - CLUSTER_FRAC0))) !=
+					    CLUSTER_FRAC0, PROBE_SPAN)) !=
 			 0) {
 		if (rc == -ECANCELED)
 			goto out;

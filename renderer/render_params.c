@@ -72,17 +72,17 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		if (lm_param_check(&q[i], v, NULL, err, errlen))
 			return -EINVAL;
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
+		lm_seterr(err, errlen,
+			  "target_error: completion's passes do not measure its bias (the "
+			  "recovery's), so no estimate can stop it: use passes or time_limit");
+		return -EINVAL;
+	}
 	if (p->target_error > 0 && p->method != LM_METHOD_MRCS &&
 	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE) {
 		lm_seterr(err, errlen,
 			  "target_error: %s has no passes to add (mrcs, importance, lightslice)",
 			  lm_method_name(p->method));
-		return -EINVAL;
-	}
-	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
-		lm_seterr(err, errlen,
-			  "target_error: completion's passes do not measure its bias (the "
-			  "recovery's), so no estimate can stop it: use passes or time_limit");
 		return -EINVAL;
 	}
 	if (p->method == LM_METHOD_COMPLETION && p->visibility == LM_VIS_SHADOWMAP) {
