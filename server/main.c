@@ -268,6 +268,10 @@ static int start_http(struct daemon *d)
 				      .threads = d->o.http_threads,
 				      .max_connections = d->o.max_connections,
 				      .max_per_ip = d->o.max_per_ip,
+				      .max_watchers = d->o.max_watchers,
+				      .max_watchers_per_ip = d->o.max_watchers_per_ip,
+				      .trusted_proxies = d->o.trusted_proxies,
+				      .ntrusted = (size_t)d->o.ntrusted_proxies,
 				      .header_timeout = d->o.header_timeout, .auth = d->auth };
 	d->fctx = (struct farm_ctx){ .url = &d->o.redis_url, .worker = d->farm };
 	if (d->o.redis) {
@@ -300,6 +304,16 @@ static void serve(struct daemon *d)
 	if (d->auth)
 		lmd_log(LMD_LOG_INFO, "access control", "tokens=%zu file=%s",
 			lmd_auth_count(d->auth), d->o.token_file);
+	/* Each open door said once, at start, where an operator looks. */
+	if (d->o.insecure && !d->auth)
+		lmd_log(LMD_LOG_WARN, "serving without access control (--insecure)",
+			"address=%s:%d why=\"anyone who reaches it can submit jobs, upload "
+			"scenes and read every image; give --token-file\"", d->o.host, d->o.port);
+	if (d->o.metrics_port && !lmd_is_loopback(d->o.metrics_host))
+		lmd_log(LMD_LOG_WARN, "metrics on a public address without a token",
+			"address=%s:%d why=\"anyone who reaches it reads /metrics (job counts, "
+			"queue, workers) and /healthz; bind it to a private address or firewall "
+			"it\"", d->o.metrics_host, d->o.metrics_port);
 	lmd_log(LMD_LOG_INFO, "listening",
 		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
 		"result_budget=%zu queue=%s",

@@ -306,8 +306,12 @@ LM_TEST(scene_hierarchy)
 		found += near3(q, 11, 0, 0, 1e-5f);
 	}
 	LM_CHECK(found == 1, "vertex (1,0,0) under the matrix node is not at (11,0,0)");
-	LM_CHECK(s->has_camera && near3(s->camera.forward, 0, 0, -1, 1e-6f), "default camera forward");
-	LM_CHECK(s->camera.eye[2] > s->bounds_max[2], "default camera not on the +z side");
+	/* the default view (lm_scene_default_camera): from above, front right */
+	LM_CHECK(s->has_camera && s->camera_default && s->camera.forward[0] < 0 &&
+		 s->camera.forward[1] < 0 && s->camera.forward[2] < 0, "default camera forward %g %g %g",
+		 s->camera.forward[0], s->camera.forward[1], s->camera.forward[2]);
+	LM_CHECK(s->camera.eye[2] > s->bounds_max[2] && s->camera.eye[1] > s->bounds_max[1],
+		 "default camera not above and on the +z side");
 	lm_scene_free(s);
 }
 
@@ -746,14 +750,86 @@ LM_TEST(scene_finish_by_hand)
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0, "finish: %s", err);
 	float n[3];
 	LM_CHECK(near(lm_scene_tri_geometry(s, 0, n), 2, 1e-6f) && near3(n, 0, 0, 1, 1e-6f), "area/normal");
-	/* default camera: bounding sphere (radius sqrt(2)) inside 45 degrees */
-	float r = 0.5f * lm_scene_diagonal(s);
+	/* default camera (lm_scene_default_camera): 45 degrees, looking at the
+	 * bounds' centre (1, 1, 0) from outside the bounding sphere (radius
+	 * sqrt(2)), above and in front */
+	float r = 0.5f * lm_scene_diagonal(s), to_c[3], ctr[3] = { 1, 1, 0 };
+	for (int k = 0; k < 3; k++)
+		to_c[k] = ctr[k] - s->camera.eye[k];
+	float dist = sqrtf(lm_dot(to_c, to_c));
 	LM_CHECK(near(r, sqrtf(2), 1e-5f) && near(s->camera.yfov, (float)M_PI / 4, 1e-6f), "r %g", r);
-	LM_CHECK(near3(s->camera.eye, 1, 1, r / sinf((float)M_PI / 8), 1e-4f), "eye %g %g %g",
-		 s->camera.eye[0], s->camera.eye[1], s->camera.eye[2]);
+	LM_CHECK(dist > r && lm_dot(to_c, s->camera.forward) > 0.9999f * dist &&
+		 s->camera.eye[1] > 1 && s->camera.eye[2] > 0, "eye %g %g %g", s->camera.eye[0],
+		 s->camera.eye[1], s->camera.eye[2]);
 	LM_CHECK(s->nemissive == 0, "emissive");
 	s->materials[0].emissive[1] = 1;
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0 && s->nemissive == 1 && s->emissive_tris[0] == 0,
 		 "emissive list");
 	lm_scene_free(s);
+}
+
+/* A node graph that lists one child twice at each of `levels` levels
+ * (fan times) over a one-triangle mesh: fan^levels instances from a file
+ * of a few hundred bytes.  The JSON in buf. */
+static void dag_gltf(char *buf, size_t cap, int levels, int fan)
+{
+	size_t n = (size_t)snprintf(buf, cap, "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,"
+				    "\"scenes\":[{\"nodes\":[0]}],\"nodes\":[");
+	for (int i = 0; i < levels && n < cap; i++) {
+		n += (size_t)snprintf(buf + n, cap - n, "{\"children\":[");
+		for (int k = 0; k < fan && n < cap; k++)
+			n += (size_t)snprintf(buf + n, cap - n, "%s%d", k ? "," : "", i + 1);
+		n += (size_t)snprintf(buf + n, cap - n, "]},");
+	}
+	snprintf(buf + n, cap - n,
+		 "{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+		 "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":3,"
+		 "\"type\":\"VEC3\",\"min\":[0,0,0],\"max\":[1,1,0]}],"
+		 "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}],\"buffers\":[{\"byteLength\":36,"
+		 "\"uri\":\"data:application/octet-stream;base64,"
+		 "AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}");
+}
+
+/* The node graph is costed before anything is instanced: the 2^40 DAG
+ * of issue 31 (40 nodes, each listing the next twice; 32 s and 2.6 GB
+ * before its 422) is refused naming the instance limit, as are 1000^3
+ * and 2^24; 2^10 one-triangle instances are refused against a memory
+ * budget of 100 kB (1024 x 112 bytes) naming it, and load under 1 MB; a
+ * cycle is named.  The corpus holds these graphs too
+ * (tests/fuzz/corpus_gltf/dag_*). */
+LM_TEST(scene_node_graph_bounded)
+{
+	static char buf[16384];
+	char err[512];
+	static const struct { int levels, fan; const char *want; } big[] = {
+		{ 40, 2, "instances 2.199e+12 nodes" },
+		{ 24, 2, "instances 3.355e+07 nodes" },
+		{ 3, 1000, "instances 1.001e+09 nodes" },
+	};
+	for (int i = 0; i < 3; i++) {
+		dag_gltf(buf, sizeof(buf), big[i].levels, big[i].fan);
+		double t0 = lm_now();
+		struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 0, err,
+							      sizeof(err));
+		double dt = lm_now() - t0;
+		LM_CHECK(!s, "the %d^%d DAG loaded", big[i].fan, big[i].levels);
+		LM_CHECK(strstr(err, big[i].want) && strstr(err, "over the limit of 10 million"),
+			 "%d^%d: %s", big[i].fan, big[i].levels, err);
+		LM_NOTE("%d^%d DAG (%zu bytes) refused in %.4f s: %s", big[i].fan, big[i].levels,
+			strlen(buf), dt, err);
+	}
+	dag_gltf(buf, sizeof(buf), 10, 2);
+	struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 100000, err,
+						      sizeof(err));
+	LM_CHECK(!s && strstr(err, "instances 1024 triangles") &&
+			 strstr(err, "over the memory budget") && strstr(err, "--memory-budget"),
+		 "2^10 under 100 kB: %s", s ? "loaded" : err);
+	s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 1000000, err, sizeof(err));
+	LM_CHECK(s && s->ntris == 1024, "2^10 under 1 MB: %s", s ? "wrong count" : err);
+	lm_scene_free(s);
+	/* the last node lists the first: a cycle */
+	snprintf(buf, sizeof(buf), "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":"
+		 "[0]}],\"nodes\":[{\"children\":[1]},{\"children\":[0]}]}");
+	s = lm_scene_load_memory_max(buf, strlen(buf), "cycle", 0, err, sizeof(err));
+	LM_CHECK(!s && strstr(err, "cycle"), "a cycle: %s", s ? "loaded" : err);
 }
