@@ -190,3 +190,11 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 		return 0;
 	}
 }
+
+double lm_render_work_bytes(const struct lm_render_params *p)
+{
+	if (p->method != LM_METHOD_COMPLETION || p->slices <= 0)
+		return 0;
+	double pts = (double)p->width * p->height * (p->spp > 0 ? p->spp : 1) / p->slices + 1;
+	return pts * (double)p->columns * 17;
+}

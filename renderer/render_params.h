@@ -295,5 +295,11 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
  * row and VPL): MRCS's rows and its light probe's sketch, visclust's rows,
  * lightslice's slices; 0 for the methods without one. */
 size_t lm_render_reduced_rows(const struct lm_render_params *p);
+/* Bytes a method holds besides its reduced matrix and the per-pixel
+ * buffers: completion's one slice of entries (at most width * height *
+ * spp / slices gather points x columns, 17 bytes each: shading RGB,
+ * visibility, state; 0 for the others.  The daemon's memory estimate adds
+ * it. */
+double lm_render_work_bytes(const struct lm_render_params *p);
 
 #endif

@@ -400,9 +400,11 @@ double lmd_job_estimate(const struct lm_render_params *p)
 	 * a 64x64 one (the gather points and their copy in the oracle, the
 	 * accumulators, the progressive copies, the final image and both
 	 * encodings); the row-based methods add their reduced matrix (float
-	 * RGB per row and VPL, MRCS's probe sketch included). */
+	 * RGB per row and VPL, MRCS's probe sketch included), completion its
+	 * slice of entries (lm_render_work_bytes). */
 	double px = (double)p->width * p->height, rows = (double)lm_render_reduced_rows(p);
-	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl);
+	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl) +
+	       lm_render_work_bytes(p);
 }
 
 int lmd_jobs_reap(struct lmd_jobs *t)
