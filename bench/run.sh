@@ -35,6 +35,10 @@ if [ $QUICK = 0 ]; then
   done
   echo "reference: $(grep -m1 render_total $OUT/cornell-ref.json)"
 fi
+if [ $QUICK = 0 ]; then
+  echo "== matrix completion against mrcs, lightslice, lightcuts at equal CPU time (bench/completion.sh)"
+  bash bench/completion.sh "$B"
+fi
 echo "== lumatrixd: first image, overhead against the CLI, 8 concurrent clients (bench/daemon.sh)"
 bash bench/daemon.sh "$B"
 
