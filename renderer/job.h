@@ -58,6 +58,10 @@ struct lm_job {
 	/* the last lm_job_report's stage and fraction, for lm_job_poll */
 	const char *stage;
 	double fraction;
+	/* Set by a method whose passes' spread is not its error (completion:
+	 * the recovery's bias is the same in every pass): no estimate, no
+	 * error image (stats->estimated_error stays -1). */
+	int no_estimate;
 };
 
 /* A cancel check inside a long step, with no change of stage: reports

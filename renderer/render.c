@@ -22,6 +22,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = lm_method_clustvis,
 	[LM_METHOD_LIGHTCUTS] = lm_method_lightcuts,
 	[LM_METHOD_TENSOR] = lm_method_tensor,
+	[LM_METHOD_COMPLETION] = lm_method_completion,
 };
 
 int lm_render_default_light(const struct lm_render_params *p)

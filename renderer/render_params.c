@@ -21,6 +21,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = "clustvis",
 	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 	[LM_METHOD_TENSOR] = "tensor",
+	[LM_METHOD_COMPLETION] = "completion",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -87,11 +88,24 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		if (lm_param_check(&q[i], v, NULL, err, errlen))
 			return -EINVAL;
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
+		lm_seterr(err, errlen,
+			  "target_error: completion's passes do not measure its bias (the "
+			  "recovery's), so no estimate can stop it: use passes or time_limit");
+		return -EINVAL;
+	}
 	if (p->target_error > 0 && p->method != LM_METHOD_MRCS &&
 	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE) {
 		lm_seterr(err, errlen,
 			  "target_error: %s has no passes to add (mrcs, importance, lightslice)",
 			  lm_method_name(p->method));
+		return -EINVAL;
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen,
+			  "visibility: completion traces single (gather point, light) entries, "
+			  "and a shadow map costs one whole map per light whatever entries it "
+			  "serves (no saving over mrcs): use raytrace or auto");
 		return -EINVAL;
 	}
 	if (p->alternate && p->method != LM_METHOD_MRCS) {
@@ -152,6 +166,11 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
 		p->visibility = LM_VIS_RAYTRACE;
 		lm_seterr(why, whylen, "lightcuts traces one occlusion ray per cut node (Embree)");
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE; /* auto: an explicit shadowmap is refused */
+		lm_seterr(why, whylen,
+			  "completion traces single (gather point, light) entries (Embree)");
+	}
 	if (p->visibility == LM_VIS_SHADOWMAP && !h->has_gl && !h->auto_later) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
 		return -EINVAL;
@@ -165,6 +184,8 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	case LM_METHOD_MRCS:
 	case LM_METHOD_TENSOR: /* per frame; frames.c checks the whole tensor */
 		return lm_mrcs_reduced_rows((size_t)p->rows);
+	case LM_METHOD_COMPLETION: /* MRCS's clustering */
+		return lm_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_VISCLUST:
 		return (size_t)p->rows;
 	case LM_METHOD_LIGHTSLICE:
@@ -172,4 +193,12 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	default:
 		return 0;
 	}
+}
+
+double lm_render_work_bytes(const struct lm_render_params *p)
+{
+	if (p->method != LM_METHOD_COMPLETION || p->slices <= 0)
+		return 0;
+	double pts = (double)p->width * p->height * (p->spp > 0 ? p->spp : 1) / p->slices + 1;
+	return pts * (double)p->columns * 17;
 }

@@ -405,9 +405,11 @@ double lmd_job_estimate(const struct lm_render_params *p)
 	 * a 64x64 one (the gather points and their copy in the oracle, the
 	 * accumulators, the progressive copies, the final image and both
 	 * encodings); the row-based methods add their reduced matrix (float
-	 * RGB per row and VPL, MRCS's probe sketch included). */
+	 * RGB per row and VPL, MRCS's probe sketch included), completion its
+	 * slice of entries (lm_render_work_bytes). */
 	double px = (double)p->width * p->height, rows = (double)lm_render_reduced_rows(p);
-	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl);
+	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl) +
+	       lm_render_work_bytes(p);
 }
 
 int lmd_jobs_reap(struct lmd_jobs *t)
@@ -580,6 +582,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "vpls_short", json_string(j->stats.vpls_short));
 	if (j->has_stats && j->spec.params.alternate)
 		json_object_set_new(o, "alternate", lm_render_alternate_json(&j->stats));
+	if (j->has_stats && j->spec.params.method == LM_METHOD_COMPLETION)
+		json_object_set_new(o, "completion", lm_render_completion_json(&j->stats));
 	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)
 		json_object_set_new(o, "lightcuts",
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", j->stats.cut_mean,
