@@ -29,6 +29,7 @@
 
 #include <embree3/rtcore.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -216,4 +217,25 @@ void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
 		rtcOccluded8(valid, b->occlusion, &ctx, &r);
 	for (size_t k = 0; k < n; k++)
 		blocked[k] = valid[k] && r.tfar[k] == -INFINITY;
+}
+
+_Static_assert(sizeof(struct lm_shadow_ray) == sizeof(struct RTCRay) &&
+		       offsetof(struct lm_shadow_ray, tnear) == offsetof(struct RTCRay, tnear) &&
+		       offsetof(struct lm_shadow_ray, dir) == offsetof(struct RTCRay, dir_x) &&
+		       offsetof(struct lm_shadow_ray, time) == offsetof(struct RTCRay, time) &&
+		       offsetof(struct lm_shadow_ray, tfar) == offsetof(struct RTCRay, tfar) &&
+		       offsetof(struct lm_shadow_ray, flags) == offsetof(struct RTCRay, flags),
+	       "struct lm_shadow_ray is laid out as RTCRay");
+
+void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n)
+{
+	struct RTCIntersectContext ctx;
+	rtcInitIntersectContext(&ctx);
+	ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+	while (n) {
+		unsigned m = n > 65536 ? 65536 : (unsigned)n;
+		rtcOccluded1M(b->occlusion, &ctx, (struct RTCRay *)ray, m, sizeof(*ray));
+		ray += m;
+		n -= m;
+	}
 }

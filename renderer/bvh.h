@@ -42,4 +42,32 @@ void lm_bvh_occluded_packet(const struct lm_bvh *b, size_t n,
 			    const float org[][3], const float dir[][3], const float *tfar,
 			    unsigned char *blocked);
 
+/* A shadow ray laid out as Embree's RTCRay (bvh.c checks it), so callers
+ * fill arrays that lm_bvh_occluded_stream hands to Embree without a copy.
+ * The ray is org + t dir, t in (tnear, tfar); mask all ones, id and flags
+ * 0, time 0. */
+struct lm_shadow_ray {
+	float org[3], tnear;
+	float dir[3], time;
+	float tfar;
+	unsigned mask, id, flags;
+} __attribute__((aligned(16)));
+
+/* Traces n shadow rays as one Embree ray stream (rtcOccluded1M, the
+ * incoherent stream: the fastest way this CPU traces a column's or a
+ * row's rays, bench/bench_rays.c).  On return ray[k].tfar is -INFINITY
+ * where something blocks ray k, else unchanged: the same answers as
+ * lm_bvh_occluded. */
+void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n);
+
+/* Fills r for org + t dir, t in (0, tfar). */
+static inline void lm_shadow_ray_set(struct lm_shadow_ray *r, const float org[3],
+				     const float dir[3], float tfar)
+{
+	r->org[0] = org[0], r->org[1] = org[1], r->org[2] = org[2];
+	r->dir[0] = dir[0], r->dir[1] = dir[1], r->dir[2] = dir[2];
+	r->tnear = 0.0f, r->time = 0.0f, r->tfar = tfar;
+	r->mask = 0xffffffffu, r->id = 0, r->flags = 0;
+}
+
 #endif

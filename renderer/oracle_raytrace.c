@@ -106,20 +106,6 @@ static float rt_tfar(float dist)
 	return isinf(dist) ? INFINITY : dist * (1.0f - RT_SHORTEN);
 }
 
-/* One matrix entry with visibility; 0 if shade gives nothing or blocked. */
-static int rt_entry(const struct lm_oracle *o, const struct lm_gather *g,
-		    const struct lm_vpl *v, float out[3])
-{
-	float dir[3], dist;
-	if (!lm_shade(g, v, o->desc.dmin, out, dir, &dist))
-		return 0;
-	if (lm_bvh_occluded(o->desc.bvh, g->pos, dir, 0.0f, rt_tfar(dist))) {
-		out[0] = out[1] = out[2] = 0.0f;
-		return 0;
-	}
-	return 1;
-}
-
 struct rt_cols {
 	const struct lm_oracle *o;
 	const uint32_t *idx;
@@ -129,47 +115,45 @@ struct rt_cols {
 	int grouped; /* w is per (column, pixel group): w[k * ngroups + group[p]] */
 };
 
-/* Neighbouring pixels (a run of LM_BVH_PACKET in the chunk) towards one
- * light at a time, their rays as one packet: coherent rays, so Embree's
- * packet traversal pays (temple 640x480, random lights: 1.4x for point
- * lights, 1.7x for directional ones).  Plain columns weigh column k by
- * w[3k + ch]; group columns by w[k * ngroups + group[p]] (0: no ray). */
+/* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
+ * for each column in turn their lit rays towards its light go to Embree
+ * as one ray stream (lm_bvh_occluded_stream), and each pixel's sum adds
+ * the columns in order, so the image does not depend on the block size.
+ * Plain columns weigh column k by w[3k + ch]; group columns by
+ * w[k * ngroups + group[p]] (0: no ray). */
+#define RT_BLOCK 64
 static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_cols *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t ng = o->ngroups;
-	for (size_t p0 = begin; p0 < end; p0 += LM_BVH_PACKET) {
-		size_t m = end - p0 < LM_BVH_PACKET ? end - p0 : LM_BVH_PACKET;
-		double sum[LM_BVH_PACKET][3] = { { 0 } };
-		float org[LM_BVH_PACKET][3], dir[LM_BVH_PACKET][3], tfar[LM_BVH_PACKET];
-		float val[LM_BVH_PACKET][3], wg[LM_BVH_PACKET];
-		unsigned char blocked[LM_BVH_PACKET], lit[LM_BVH_PACKET];
+	struct lm_shadow_ray ray[RT_BLOCK];
+	double sum[RT_BLOCK][3];
+	float val[RT_BLOCK][3], wg[RT_BLOCK];
+	for (size_t p0 = begin; p0 < end; p0 += RT_BLOCK) {
+		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK;
+		memset(sum, 0, sizeof(sum));
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
-			int any = 0;
+			size_t nr = 0;
 			for (size_t q = 0; q < m; q++) {
 				size_t p = p0 + q;
-				const struct lm_gather *g = &o->points[p];
-				float dist;
-				tfar[q] = 0; /* inactive: no ray (rt_entry: nothing blocks it) */
-				lit[q] = 0;
+				float dir[3], dist;
 				if (!o->valid[p])
 					continue;
 				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p]]) == 0)
 					continue;
-				if (!(lit[q] = lm_shade(g, v, o->desc.dmin, val[q], dir[q], &dist)))
+				if (!lm_shade(&o->points[p], v, o->desc.dmin, val[q], dir, &dist))
 					continue;
-				memcpy(org[q], g->pos, sizeof(org[q]));
-				tfar[q] = rt_tfar(dist);
-				any = 1;
+				lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
+				ray[nr++].id = (unsigned)q;
 			}
-			if (!any)
+			if (!nr)
 				continue;
-			lm_bvh_occluded_packet(o->desc.bvh, m, (const float(*)[3])org,
-					       (const float(*)[3])dir, tfar, blocked);
-			for (size_t q = 0; q < m; q++) {
-				if (!lit[q] || blocked[q])
+			lm_bvh_occluded_stream(o->desc.bvh, ray, nr);
+			for (size_t i = 0; i < nr; i++) {
+				size_t q = ray[i].id;
+				if (ray[i].tfar == -INFINITY)
 					continue;
 				for (int ch = 0; ch < 3; ch++)
 					sum[q][ch] += (double)(c->grouped ? wg[q] : c->w[3 * k + ch]) *
@@ -239,20 +223,37 @@ struct rt_rows {
 	float *out;
 };
 
+/* Entries are taken RT_BLOCK at a time; the lit ones' rays go to Embree
+ * as one stream and the blocked ones are zeroed. */
 static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_rows *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t nv = o->nvpls;
-	for (size_t i = begin; i < end; i++) {
-		size_t k = i / nv, j = i % nv;
-		float *dst = c->out + 3 * i;
-		uint32_t p = c->pixel[k];
-		if (!o->valid[p]) {
-			dst[0] = dst[1] = dst[2] = 0.0f;
-			continue;
+	struct lm_shadow_ray ray[RT_BLOCK];
+	for (size_t i0 = begin; i0 < end; i0 += RT_BLOCK) {
+		size_t m = end - i0 < RT_BLOCK ? end - i0 : RT_BLOCK, nr = 0;
+		for (size_t i = i0; i < i0 + m; i++) {
+			size_t k = i / nv, j = i % nv;
+			float *dst = c->out + 3 * i, dir[3], dist;
+			uint32_t p = c->pixel[k];
+			if (!o->valid[p]) {
+				dst[0] = dst[1] = dst[2] = 0.0f;
+				continue;
+			}
+			if (!lm_shade(&o->points[p], &o->vpls[j], o->desc.dmin, dst, dir, &dist))
+				continue;
+			lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
+			ray[nr++].id = (unsigned)(i - i0);
 		}
-		rt_entry(o, &o->points[p], &o->vpls[j], dst);
+		if (!nr)
+			continue;
+		lm_bvh_occluded_stream(o->desc.bvh, ray, nr);
+		for (size_t r = 0; r < nr; r++)
+			if (ray[r].tfar == -INFINITY) {
+				float *dst = c->out + 3 * (i0 + ray[r].id);
+				dst[0] = dst[1] = dst[2] = 0.0f;
+			}
 	}
 }
 
