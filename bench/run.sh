@@ -19,6 +19,9 @@ echo "== oracles: time per column and per row (bench_oracle)"
 $B/bench/bench_oracle cornell 256 256 10000
 $B/bench/bench_oracle /usr/share/assimp/models/glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb 512 512 100000
 
+echo "== shadow rays: the oracle against Embree's best rate on the same rays (bench_rays)"
+$B/bench/bench_rays temple $([ $QUICK = 1 ] && echo --quick)
+
 echo "== clustering: 100k VPLs x 300 rows x 900 clusters (bench_cluster)"
 $B/bench/bench_cluster 100000 300 900
 
