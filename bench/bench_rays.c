@@ -17,8 +17,10 @@
  * the stream API (rtcOccluded1M, AoS, and rtcOccludedNp, SoA) with the
  * COHERENT and INCOHERENT context flags, and in three orders (as traced,
  * shuffled, and sorted by direction then origin).  Every replay counts the
- * blocked rays: the modes of one BVH must agree exactly (the bench exits
- * 1 if not), and robust against fast differs only by rays through edges.
+ * blocked rays: the modes of one BVH must agree but for rays through edges
+ * that packet and single-ray traversal round differently (a note names
+ * them; over 1 in 100,000 exits 1), and robust against fast differs only
+ * by such rays too.
  * Rates are rays per CPU second of the process (CLOCK_PROCESS_CPUTIME_ID,
  * all threads), medians over the runs: on a loaded shared machine the
  * wall time is not the cost.  Then the oracle itself (lm_oracle_add_columns,
@@ -379,9 +381,18 @@ static void measure_set(const char *label, const struct rays *traced, const stru
 				if (ref_blocked == (size_t)-1)
 					ref_blocked = blocked;
 				else if (blocked != ref_blocked) {
-					fprintf(stderr, "bench_rays: %s %s: %s blocked %zu rays, occluded1 %zu\n",
-						label, order_name[order], mode_name[m], blocked, ref_blocked);
-					exit(1);
+					/* packet and single-ray traversal may round a ray
+					 * through an edge differently: a few in millions */
+					size_t diff = blocked > ref_blocked ? blocked - ref_blocked
+									   : ref_blocked - blocked;
+					printf("note: %s %s %s: %s blocked %zu rays, occluded1 %zu (%zu differ)\n",
+					       label, order_name[order], quality_name[bi / 2], mode_name[m],
+					       blocked, ref_blocked, diff);
+					if (diff > 1 + r.n / 100000) {
+						fprintf(stderr, "bench_rays: %s %s: %s blocked %zu rays, occluded1 %zu\n",
+							label, order_name[order], mode_name[m], blocked, ref_blocked);
+						exit(1);
+					}
 				}
 				printf("%-7s %-9s %-6s %-6s %-20s %8.2f M rays/CPU s  blocked %5.1f %%\n",
 				       label, order_name[order], quality_name[bi / 2],
