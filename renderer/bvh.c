@@ -227,11 +227,13 @@ _Static_assert(sizeof(struct lm_shadow_ray) == sizeof(struct RTCRay) &&
 		       offsetof(struct lm_shadow_ray, flags) == offsetof(struct RTCRay, flags),
 	       "struct lm_shadow_ray is laid out as RTCRay");
 
-void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n)
+void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n,
+			    int coherent)
 {
 	struct RTCIntersectContext ctx;
 	rtcInitIntersectContext(&ctx);
-	ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+	ctx.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT
+			     : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
 	while (n) {
 		unsigned m = n > 65536 ? 65536 : (unsigned)n;
 		rtcOccluded1M(b->occlusion, &ctx, (struct RTCRay *)ray, m, sizeof(*ray));

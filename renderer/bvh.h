@@ -53,12 +53,14 @@ struct lm_shadow_ray {
 	unsigned mask, id, flags;
 } __attribute__((aligned(16)));
 
-/* Traces n shadow rays as one Embree ray stream (rtcOccluded1M, the
- * incoherent stream: the fastest way this CPU traces a column's or a
- * row's rays, bench/bench_rays.c).  On return ray[k].tfar is -INFINITY
- * where something blocks ray k, else unchanged: the same answers as
- * lm_bvh_occluded. */
-void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n);
+/* Traces n shadow rays as one Embree ray stream (rtcOccluded1M) with the
+ * coherent flag (neighbouring pixels towards one light: a column's rays)
+ * or the incoherent one (one point towards many lights: a row's rays),
+ * the fastest way each is traced here (bench/bench_rays.c, TUNING.md "Ray
+ * rate").  On return ray[k].tfar is -INFINITY where something blocks ray
+ * k, else unchanged: the same answers as lm_bvh_occluded. */
+void lm_bvh_occluded_stream(const struct lm_bvh *b, struct lm_shadow_ray *ray, size_t n,
+			    int coherent);
 
 /* Fills r for org + t dir, t in (0, tfar). */
 static inline void lm_shadow_ray_set(struct lm_shadow_ray *r, const float org[3],

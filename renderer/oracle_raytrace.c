@@ -117,11 +117,12 @@ struct rt_cols {
 
 /* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
  * for each column in turn their lit rays towards its light go to Embree
- * as one ray stream (lm_bvh_occluded_stream), and each pixel's sum adds
+ * as one coherent ray stream (lm_bvh_occluded_stream), and each pixel's sum adds
  * the columns in order, so the image does not depend on the block size.
  * Plain columns weigh column k by w[3k + ch]; group columns by
  * w[k * ngroups + group[p]] (0: no ray). */
 #define RT_BLOCK 64
+#define RT_ROW_BLOCK 256
 static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_cols *c = ctx;
@@ -150,7 +151,7 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 			}
 			if (!nr)
 				continue;
-			lm_bvh_occluded_stream(o->desc.bvh, ray, nr);
+			lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 1);
 			for (size_t i = 0; i < nr; i++) {
 				size_t q = ray[i].id;
 				if (ray[i].tfar == -INFINITY)
@@ -223,16 +224,16 @@ struct rt_rows {
 	float *out;
 };
 
-/* Entries are taken RT_BLOCK at a time; the lit ones' rays go to Embree
- * as one stream and the blocked ones are zeroed. */
+/* Entries are taken RT_ROW_BLOCK at a time; the lit ones' rays go to
+ * Embree as one incoherent stream and the blocked ones are zeroed. */
 static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_rows *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t nv = o->nvpls;
-	struct lm_shadow_ray ray[RT_BLOCK];
-	for (size_t i0 = begin; i0 < end; i0 += RT_BLOCK) {
-		size_t m = end - i0 < RT_BLOCK ? end - i0 : RT_BLOCK, nr = 0;
+	struct lm_shadow_ray ray[RT_ROW_BLOCK];
+	for (size_t i0 = begin; i0 < end; i0 += RT_ROW_BLOCK) {
+		size_t m = end - i0 < RT_ROW_BLOCK ? end - i0 : RT_ROW_BLOCK, nr = 0;
 		for (size_t i = i0; i < i0 + m; i++) {
 			size_t k = i / nv, j = i % nv;
 			float *dst = c->out + 3 * i, dir[3], dist;
@@ -248,7 +249,7 @@ static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 		}
 		if (!nr)
 			continue;
-		lm_bvh_occluded_stream(o->desc.bvh, ray, nr);
+		lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 0);
 		for (size_t r = 0; r < nr; r++)
 			if (ray[r].tfar == -INFINITY) {
 				float *dst = c->out + 3 * (i0 + ray[r].id);
