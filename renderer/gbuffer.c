@@ -79,18 +79,17 @@ int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const flo
 }
 
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
-			 float kd[3], float ks[3], float *exponent)
+			 float kd[3], float ks[3], float *alpha)
 {
 	const struct lm_material *m = tri_mat(s, tri);
 	float base[3];
 	lm_scene_base_color(s, tri, b1, b2, base);
 	float metal = m->metallic < 0.0f ? 0.0f : m->metallic > 1.0f ? 1.0f : m->metallic;
-	int lambert = m->roughness >= LM_LAMBERT_ROUGHNESS;
 	for (int c = 0; c < 3; c++) {
 		kd[c] = (1.0f - metal) * base[c];
-		ks[c] = lambert ? 0.0f : 0.04f * (1.0f - metal) + base[c] * metal;
+		ks[c] = m->lambert ? 0.0f : LM_DIELECTRIC_F0 * (1.0f - metal) + base[c] * metal;
 	}
-	*exponent = lm_roughness_exponent(m->roughness);
+	*alpha = lm_roughness_alpha(m->roughness);
 }
 
 struct gb_job {
@@ -139,7 +138,7 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 		p->nrm[k] = ns[k];
 		p->wo[k] = wo[k];
 	}
-	lm_surface_material(s, h.tri, h.b1, h.b2, p->kd, p->ks, &p->exponent);
+	lm_surface_material(s, h.tri, h.b1, h.b2, p->kd, p->ks, &p->alpha);
 	if (front)
 		memcpy(em, tri_mat(s, h.tri)->emissive, 3 * sizeof(float));
 	g->valid[i] = 1;

@@ -39,10 +39,10 @@
  * where the interpolated normal faces away from wo.
  *
  * Materials (lm_surface_material, also used for bounce VPLs):
- *   kd = (1 - metallic) * base, ks = mix(0.04, base, metallic),
- *   except ks = 0 when roughness >= LM_LAMBERT_ROUGHNESS: a fully rough
- *   material is pure Lambert (no 4 % glossy floor), so analytic
- *   diffuse scenes are exactly rho/pi. */
+ *   kd = (1 - metallic) * base, ks = mix(0.04, base, metallic), alpha =
+ *   lm_roughness_alpha(roughness): the glTF BRDF of shade.h.  A material
+ *   marked lambert (scenes built in code, e.g. the tests' analytic
+ *   fixtures) gets ks = 0, pure Lambert kd / pi. */
 #ifndef LM_GBUFFER_H
 #define LM_GBUFFER_H
 
@@ -91,8 +91,6 @@ void lm_gbuffer_resolve(const struct lm_gbuffer *g, const float *src, float *dst
  * 1e-4 times the scene diagonal (1e-4 for a degenerate scene). */
 float lm_surface_epsilon(const struct lm_scene *s);
 
-#define LM_LAMBERT_ROUGHNESS 0.99f
-
 struct lm_hit;
 /* The hit point of h and its normals turned to the side of `towards`
  * (unit): ng the geometric normal, ns the interpolated one, or ng where
@@ -114,6 +112,6 @@ void lm_surface_lift(const struct lm_bvh *b, const float pos[3], const float ng[
 /* The BRDF parameters of triangle tri at barycentrics (b1, b2), by the
  * rule above. */
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
-			 float kd[3], float ks[3], float *exponent);
+			 float kd[3], float ks[3], float *alpha);
 
 #endif

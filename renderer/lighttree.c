@@ -16,13 +16,34 @@
 /* Slack on a merged cone's half-angle (radians), for the same reason. */
 #define LT_CONE_SLACK 1e-4f
 
+/* An upper bound on the GGX specular term D V (shade.h) times n.l over
+ * every n.l <= cmax, divided by cmax, for a fixed n.v = nv: D <= D(nh),
+ * and V n.l <= 0.5 n.l / (n.l max(n.v, alpha) + n.v alpha), increasing in
+ * n.l (each square root is at least alpha and at least its cosine).  The
+ * Fresnel factor is bounded by 1 (grazing half vectors). */
+static float ggx_bound(float alpha, float nh, float nv, float cmax)
+{
+	float a2 = alpha * alpha;
+	float t = nh * nh * (a2 - 1.0f) + 1.0f;
+	float d = a2 / (LT_PI * t * t);
+	nv = nv < LM_BRDF_MIN_COS ? LM_BRDF_MIN_COS : nv;
+	float m = nv > alpha ? nv : alpha;
+	return d * 0.5f / (cmax * m + nv * alpha);
+}
+
+/* A VPL's intensity bound: power * max over w of f(wi, w) (n.w), so that
+ * times a node's cos bound cy it bounds I(w).  The lobe's part is taken at
+ * n.w -> 0 (ggx_bound with cmax -> 0: the largest per unit cosine). */
 static void vpl_imax(const struct lm_vpl *v, float out[3])
 {
 	int type = (int)v->type;
+	float lobe = 0.0f;
+	if (type == LM_VPL_ORIENTED && (v->ks[0] > 0.0f || v->ks[1] > 0.0f || v->ks[2] > 0.0f))
+		lobe = ggx_bound(v->alpha, 1.0f, lm_dot(v->nrm, v->wi), 0.0f);
 	for (int c = 0; c < 3; c++) {
 		out[c] = v->power[c];
 		if (type == LM_VPL_ORIENTED)
-			out[c] *= v->kd[c] / LT_PI + v->ks[c] * (v->exponent + 8.0f) / (8.0f * LT_PI);
+			out[c] *= v->kd[c] / LT_PI + lobe;
 		if (!(out[c] > 0.0f))
 			out[c] = 0.0f;
 	}
@@ -293,22 +314,28 @@ static float cos_bound_box(const float f[3][3], const float lo[3], const float h
 	return zhi / sqrtf(zhi * zhi + rmax2) + LT_SLACK;
 }
 
-/* The gather point's BRDF peak over incoming directions whose n.wi is at
- * most cx and wi.wo at least wiwo (per channel), into f. */
+/* The gather point's BRDF bound over incoming directions whose n.wi is
+ * at most cx and wi.wo at least wiwo (per channel), into f: f times cx
+ * bounds f(wi) n.wi (the caller multiplies by cx).  The diffuse part is at
+ * most kd / pi; the lobe is GGX's D at the largest n.h, V by ggx_bound,
+ * Fresnel by 1. */
 static void brdf_bound(const struct lm_gather *g, float cx, float wiwo, float f[3])
 {
 	float lobe = 0.0f;
-	if (g->ks[0] > 0.0f || g->ks[1] > 0.0f || g->ks[2] > 0.0f) {
+	int glossy = g->ks[0] > 0.0f || g->ks[1] > 0.0f || g->ks[2] > 0.0f;
+	if (glossy) {
 		/* n.h = (n.wi + n.wo) / |wi + wo|, |wi + wo|^2 = 2 + 2 wi.wo */
-		float num = cx + lm_dot(g->nrm, g->wo);
+		float nv = lm_dot(g->nrm, g->wo);
+		float num = cx + nv;
 		float den2 = 2.0f + 2.0f * wiwo;
 		float nh = num <= 0.0f ? 0.0f : den2 <= 1e-8f ? 1.0f : num / sqrtf(den2);
 		nh = nh > 1.0f ? 1.0f : nh;
+		/* D grows with n.h up to 1; with n.h <= 0 the lobe is 0 */
 		if (nh > 0.0f)
-			lobe = (g->exponent + 8.0f) / (8.0f * LT_PI) * powf(nh, g->exponent);
+			lobe = ggx_bound(g->alpha, nh, nv, cx);
 	}
 	for (int c = 0; c < 3; c++)
-		f[c] = g->kd[c] / LT_PI + g->ks[c] * lobe;
+		f[c] = g->kd[c] / LT_PI + (glossy ? lobe : 0.0f);
 }
 
 void lm_lighttree_query_init(struct lm_lt_query *q, const struct lm_gather *g, float dmin)

@@ -313,7 +313,7 @@ static void pack_gather(const struct lm_gather *g, int valid, float out[16])
 		return;
 	}
 	const float *src[4] = { g->pos, g->nrm, g->wo, g->kd };
-	float w[4] = { g->exponent, g->ks[0], g->ks[1], g->ks[2] };
+	float w[4] = { g->alpha, g->ks[0], g->ks[1], g->ks[2] };
 	for (int k = 0; k < 4; k++) {
 		out[4 * k] = src[k][0];
 		out[4 * k + 1] = src[k][1];

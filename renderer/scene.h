@@ -35,13 +35,16 @@ struct lm_texture {
 	unsigned char *rgba; /* width*height*4 bytes, as stored (sRGB for colour) */
 };
 
-/* Material model (shade.h evaluates it):
- *   f = (1 - metallic) * base / pi  +  glossy lobe (see shade.h) */
+/* Material model: the glTF metallic-roughness BRDF (shade.h evaluates
+ * it, lm_surface_material in gbuffer.h builds its parameters). */
 struct lm_material {
 	float base_color[4]; /* linear factor */
 	int base_texture;    /* index into scene->textures, or -1 */
 	float metallic, roughness;
 	float emissive[3];   /* factor * strength: radiance of emitted light */
+	/* Pure Lambert (kd / pi, no specular layer): for scenes built in code
+	 * (the tests' analytic fixtures); the glTF loader never sets it. */
+	int lambert;
 };
 
 enum lm_light_type { LM_LIGHT_POINT, LM_LIGHT_SPOT, LM_LIGHT_DIRECTIONAL };

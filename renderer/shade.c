@@ -1,4 +1,4 @@
-/* shade.c -- see shade.h; mirrored by shaders/shade.glsl. */
+/* shade.c -- see shade.h; mirrored line for line by shaders/shade.glsl. */
 #include "shade.h"
 #include "util.h"
 
@@ -6,35 +6,56 @@
 
 #define LM_PI 3.14159265358979323846f
 
-float lm_roughness_exponent(float roughness)
+float lm_roughness_alpha(float roughness)
 {
-	float r = roughness < LM_MIN_ROUGHNESS ? LM_MIN_ROUGHNESS : roughness;
-	float a = r * r;
-	float e = 2.0f / (a * a) - 2.0f;
-	return e < 0.0f ? 0.0f : e;
+	float r = roughness < LM_MIN_ROUGHNESS ? LM_MIN_ROUGHNESS : roughness > 1.0f ? 1.0f : roughness;
+	return r * r;
 }
 
-/* The BRDF, inlined into lm_shade (its hot path: every matrix entry
- * evaluates it twice for a bounce VPL). */
+/* The BRDF (shade.h), inlined into lm_shade (its hot path: every matrix
+ * entry evaluates it twice for a bounce VPL).  nl = n.wi and nv = n.wo are
+ * clamped to LM_BRDF_MIN_COS so that a grazing direction gives a finite
+ * visibility term. */
 static inline void brdf(const float n[3], const float wi[3], const float wo[3],
-			const float kd[3], const float ks[3], float exponent, float out[3])
+			const float kd[3], const float ks[3], float alpha, float out[3])
 {
-	float lobe = 0.0f;
-	if (ks[0] > 0.0f || ks[1] > 0.0f || ks[2] > 0.0f) {
-		float h[3] = { wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2] };
-		lm_normalize(h);
-		float nh = lm_dot(n, h);
-		if (nh > 0.0f)
-			lobe = (exponent + 8.0f) / (8.0f * LM_PI) * powf(nh, exponent);
+	if (!(ks[0] > 0.0f || ks[1] > 0.0f || ks[2] > 0.0f)) {
+		for (int c = 0; c < 3; c++)
+			out[c] = kd[c] * (1.0f / LM_PI);
+		return;
 	}
-	for (int c = 0; c < 3; c++)
-		out[c] = kd[c] / LM_PI + ks[c] * lobe;
+	float h[3] = { wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2] };
+	float hl = sqrtf(lm_dot(h, h));
+	float nh = 0.0f, vh = 1.0f;
+	if (hl > 0.0f) {
+		nh = lm_dot(n, h) / hl;
+		vh = lm_dot(wo, h) / hl;
+	}
+	vh = vh < 0.0f ? 0.0f : vh > 1.0f ? 1.0f : vh;
+	float nl = lm_dot(n, wi), nv = lm_dot(n, wo);
+	nl = nl < LM_BRDF_MIN_COS ? LM_BRDF_MIN_COS : nl;
+	nv = nv < LM_BRDF_MIN_COS ? LM_BRDF_MIN_COS : nv;
+	float a2 = alpha * alpha;
+	float spec = 0.0f;
+	if (nh > 0.0f) {
+		float t = nh * nh * (a2 - 1.0f) + 1.0f;
+		float d = a2 / (LM_PI * t * t);
+		float v = 0.5f / (nl * sqrtf(nv * nv * (1.0f - a2) + a2) +
+				  nv * sqrtf(nl * nl * (1.0f - a2) + a2));
+		spec = d * v;
+	}
+	float m = 1.0f - vh, m2 = m * m, fw = m2 * m2 * m;
+	float fd = 1.0f - (LM_DIELECTRIC_F0 + (1.0f - LM_DIELECTRIC_F0) * fw);
+	for (int c = 0; c < 3; c++) {
+		float f = ks[c] + (1.0f - ks[c]) * fw;
+		out[c] = kd[c] * fd * (1.0f / LM_PI) + f * spec;
+	}
 }
 
 void lm_brdf(const float n[3], const float wi[3], const float wo[3],
-	     const float kd[3], const float ks[3], float exponent, float out[3])
+	     const float kd[3], const float ks[3], float alpha, float out[3])
 {
-	brdf(n, wi, wo, kd, ks, exponent, out);
+	brdf(n, wi, wo, kd, ks, alpha, out);
 }
 
 int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
@@ -51,7 +72,7 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		float cx = lm_dot(g->nrm, dir);
 		if (cx <= 0.0f)
 			return 0;
-		brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
+		brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
 		for (int c = 0; c < 3; c++)
 			out[c] = f[c] * v->power[c] * cx;
 		return 1;
@@ -88,11 +109,11 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		if (cy <= 0.0f)
 			return 0;
 		float fy[3];
-		brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->exponent, fy);
+		brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->alpha, fy);
 		for (int c = 0; c < 3; c++)
 			inten[c] = v->power[c] * fy[c] * cy;
 	}
-	brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->exponent, f);
+	brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
 	float d2c = dmin * dmin; /* ternaries, not fmaxf: a libm call at -O2 */
 	geo = cx / (d2 > d2c ? d2 : d2c);
 	for (int c = 0; c < 3; c++)

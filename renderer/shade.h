@@ -2,14 +2,28 @@
  * gather point i (../shared/DESIGN.md section 2).  The same formulas live
  * in shaders/shade.glsl for the shadow-map oracle; tests check they agree.
  *
- * BRDF model (both at gather points and at glossy VPLs):
- *   kd = (1 - metallic) * base,  ks = mix(0.04, base, metallic)
- *   f(wi, wo) = kd / pi + ks * (e + 8) / (8 pi) * max(0, n.h)^e
- *   e = 2 / alpha^2 - 2, alpha = max(roughness, LM_MIN_ROUGHNESS)^2
- * a normalised Blinn-Phong lobe; roughness is clamped from below because a
- * mirror lobe cannot be sampled by point lights without fireflies.
- * Materials with roughness >= 0.99 get ks = 0 (pure Lambert; see
- * lm_surface_material in gbuffer.h).
+ * BRDF model (both at gather points and at glossy VPLs): the glTF 2.0
+ * metallic-roughness BRDF of the specification's Appendix B,
+ *   kd = (1 - metallic) * base,  ks = F0 = mix(0.04, base, metallic),
+ *   alpha = max(roughness, LM_MIN_ROUGHNESS)^2,  h = unit(wi + wo),
+ *   Fw = (1 - v.h)^5,  F = ks + (1 - ks) Fw  (Schlick),
+ *   D = alpha^2 / (pi ((n.h)^2 (alpha^2 - 1) + 1)^2)  (Trowbridge-Reitz/GGX),
+ *   V = 0.5 / (n.l sqrt((n.v)^2 (1 - alpha^2) + alpha^2)
+ *            + n.v sqrt((n.l)^2 (1 - alpha^2) + alpha^2))  (Smith, height-correlated),
+ *   f(wi, wo) = kd (1 - F_dielectric) / pi + F D V,
+ *   F_dielectric = 0.04 + 0.96 Fw.
+ * That is mix(dielectric, metal, metallic) exactly: the specular terms
+ * are linear in F0, and the diffuse layer under the dielectric coat is
+ * weighted by the dielectric's own Fresnel (1 - F with F0 = 0.04), as
+ * fresnel_mix(ior 1.5) in the specification.  n.l and n.v are clamped to
+ * LM_BRDF_MIN_COS.
+ * ks = 0 (all three channels) means pure Lambert, f = kd / pi: area-light
+ * samples (kd = 1) and materials marked lambert (struct lm_material) use
+ * it; no glTF metallic-roughness material has F0 = 0.
+ * Roughness floor: LM_MIN_ROUGHNESS.  A point light (a VPL) seen in a
+ * near-mirror lobe is a firefly: D's peak 1 / (pi alpha^2) grows as
+ * roughness^-4 (at roughness 0.2 it is 199 /sr).  The floor applies at
+ * gather points and VPLs alike (docs: the figure of what it changes).
  */
 #ifndef LM_SHADE_H
 #define LM_SHADE_H
@@ -17,12 +31,14 @@
 #include <stdint.h>
 
 #define LM_MIN_ROUGHNESS 0.2f
+#define LM_DIELECTRIC_F0 0.04f
+#define LM_BRDF_MIN_COS 1e-4f
 
 enum lm_vpl_type { LM_VPL_ORIENTED = 0, LM_VPL_OMNI = 1, LM_VPL_DIRECTIONAL = 2 };
 
 /* One virtual point light; 24 floats, laid out for a GPU buffer.
  *   ORIENTED (area-light sample, bounce): pos, nrm = surface normal on the
- *     lit side, power = flux arriving (W), kd/ks/exponent = the surface's
+ *     lit side, power = flux arriving (W), kd/ks/alpha = the surface's
  *     BRDF, wi = unit direction back towards where the light came from.
  *     I(w) = power * f(wi, w) * max(0, nrm.w).  An area-light sample has
  *     kd = 1, ks = 0, so I(w) = power / pi * cos.
@@ -34,7 +50,7 @@ enum lm_vpl_type { LM_VPL_ORIENTED = 0, LM_VPL_OMNI = 1, LM_VPL_DIRECTIONAL = 2 
  *     the scene cross-section for lm_vpl_luminous_weight (vpl.h). */
 struct lm_vpl {
 	float pos[3];   float type;
-	float nrm[3];   float exponent;
+	float nrm[3];   float alpha;
 	float power[3]; float cos_outer;
 	float kd[3];    float cos_inner;
 	float ks[3];    float pad0;
@@ -48,14 +64,15 @@ struct lm_gather {
 	float nrm[3];  /* shading normal, on the camera's side */
 	float wo[3];   /* unit, towards the camera */
 	float kd[3], ks[3];
-	float exponent;
+	float alpha;   /* GGX roughness, roughness^2 (floored) */
 };
 
-/* Blinn-Phong exponent from glTF roughness. */
-float lm_roughness_exponent(float roughness);
+/* GGX alpha from glTF roughness: max(roughness, LM_MIN_ROUGHNESS)^2,
+ * roughness above 1 taken as 1. */
+float lm_roughness_alpha(float roughness);
 /* f(wi, wo) with normal n, all unit; out = RGB. */
 void lm_brdf(const float n[3], const float wi[3], const float wo[3],
-	     const float kd[3], const float ks[3], float exponent, float out[3]);
+	     const float kd[3], const float ks[3], float alpha, float out[3]);
 
 /* Unshadowed contribution of v to g, into out (RGB).  Returns 0 when the
  * contribution is zero (back-facing, outside the cone), 1 otherwise; then

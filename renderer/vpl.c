@@ -447,7 +447,7 @@ static int trace_particle(const struct vpl_ctx *c, uint64_t i, struct lm_vpl *ou
 		struct lm_vpl *v = &out[n++];
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_ORIENTED;
-		v->exponent = e;
+		v->alpha = e;
 		lm_surface_lift(c->b, p, ng, c->eps, v->pos);
 		for (int k = 0; k < 3; k++) {
 			v->nrm[k] = ns[k];

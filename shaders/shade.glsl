@@ -29,19 +29,36 @@ Vpl unpack_vpl(vec4 a, vec4 b, vec4 c, vec4 d, vec4 e, vec4 f)
 	return v;
 }
 
+const float DIELECTRIC_F0 = 0.04;
+const float BRDF_MIN_COS = 1e-4;
+
+// The glTF metallic-roughness BRDF (shade.h); e is GGX alpha.
 vec3 brdf(vec3 n, vec3 wi, vec3 wo, vec3 kd, vec3 ks, float e)
 {
-	float lobe = 0.0;
-	if (ks.x > 0.0 || ks.y > 0.0 || ks.z > 0.0) {
-		vec3 h = wi + wo;
-		float l = length(h);
-		if (l > 0.0) {
-			float nh = dot(n, h / l);
-			if (nh > 0.0)
-				lobe = (e + 8.0) / (8.0 * PI) * pow(nh, e);
-		}
+	if (!(ks.x > 0.0 || ks.y > 0.0 || ks.z > 0.0))
+		return kd * (1.0 / PI);
+	vec3 h = wi + wo;
+	float hl = length(h);
+	float nh = 0.0, vh = 1.0;
+	if (hl > 0.0) {
+		nh = dot(n, h) / hl;
+		vh = dot(wo, h) / hl;
 	}
-	return kd / PI + ks * lobe;
+	vh = clamp(vh, 0.0, 1.0);
+	float nl = max(dot(n, wi), BRDF_MIN_COS), nv = max(dot(n, wo), BRDF_MIN_COS);
+	float a2 = e * e;
+	float spec = 0.0;
+	if (nh > 0.0) {
+		float t = nh * nh * (a2 - 1.0) + 1.0;
+		float d = a2 / (PI * t * t);
+		float v = 0.5 / (nl * sqrt(nv * nv * (1.0 - a2) + a2) +
+				 nv * sqrt(nl * nl * (1.0 - a2) + a2));
+		spec = d * v;
+	}
+	float m = 1.0 - vh, m2 = m * m, fw = m2 * m2 * m;
+	float fd = 1.0 - (DIELECTRIC_F0 + (1.0 - DIELECTRIC_F0) * fw);
+	vec3 f = ks + (vec3(1.0) - ks) * fw;
+	return kd * fd * (1.0 / PI) + f * spec;
 }
 
 bool shade(Gather g, Vpl v, float dmin, out vec3 val, out vec3 dir, out float dist)

@@ -39,6 +39,8 @@ int lm_fix_material(struct lm_scene *s, const float base[3], float metallic, flo
 	m->base_texture = -1;
 	m->metallic = metallic;
 	m->roughness = roughness;
+	/* analytic fixtures: a rough dielectric is pure Lambert, rho / pi */
+	m->lambert = metallic == 0.0f && roughness >= 0.99f;
 	if (emissive)
 		memcpy(m->emissive, emissive, sizeof(m->emissive));
 	return (int)s->nmaterials++;
@@ -228,7 +230,7 @@ void lm_fix_gather(struct lm_gather *g, const float pos[3], const float nrm[3],
 	lm_normalize(g->nrm);
 	lm_normalize(g->wo);
 	g->kd[0] = g->kd[1] = g->kd[2] = rho;
-	g->exponent = lm_roughness_exponent(1.0f);
+	g->alpha = lm_roughness_alpha(1.0f);
 }
 
 struct lm_gbuffer *lm_fix_gbuffer(const struct lm_gather *points, size_t n)

@@ -235,7 +235,7 @@ static void random_gather(lm_rng *r, struct lm_gather *g, float spread)
 		g->kd[k] = (1 - metal) * base;
 		g->ks[k] = lm_rng_float(r) < 0.2f ? 0.0f : 0.04f + (base - 0.04f) * metal;
 	}
-	g->exponent = lm_roughness_exponent(rough);
+	g->alpha = lm_roughness_alpha(rough);
 }
 
 /* Random lights of every type: oriented ones with glossy lobes, omni
@@ -270,7 +270,7 @@ static struct lm_vpl_set *random_lights(lm_rng *r, size_t n)
 				l->kd[k] = 0.5f * lm_rng_float(r);
 				l->ks[k] = lm_rng_float(r) < 0.5f ? 0.0f : 0.5f * lm_rng_float(r);
 			}
-			l->exponent = lm_roughness_exponent(rough);
+			l->alpha = lm_roughness_alpha(rough);
 		} else if (type == LM_VPL_OMNI && lm_rng_float(r) < 0.5f) {
 			l->cos_outer = 0.5f;
 			l->cos_inner = 0.8f;
