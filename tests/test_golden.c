@@ -43,20 +43,22 @@ struct golden_case {
 };
 
 /* Recorded at c3b7392 with golden_params below; lightslice's re-recorded
- * with the slice probe (issue 25), which changes its images on purpose. */
+ * with the slice probe (issue 25), which changes its images on purpose;
+ * all re-recorded with the glTF BRDF (issue 34: GGX in place of
+ * Blinn-Phong, rough dielectrics no longer pure Lambert). */
 static const struct golden_case golden_cases[] = {
-	{ "cornell", LM_METHOD_REFERENCE, 0x2c5da40c999ba72cull },
-	{ "cornell", LM_METHOD_MRCS, 0xef5609364f0b487aull },
-	{ "cornell", LM_METHOD_IMPORTANCE, 0xa2001007070c03d4ull },
-	{ "cornell", LM_METHOD_LIGHTSLICE, 0x3130e354da22c98full },
-	{ "cornell", LM_METHOD_VISCLUST, 0x02814a669b2d68bbull },
-	{ "cornell", LM_METHOD_CLUSTVIS, 0x498f36506000b5dbull },
-	{ "temple", LM_METHOD_REFERENCE, 0xc8fdbdd83393e40bull },
-	{ "temple", LM_METHOD_MRCS, 0xb0af42f40ad0b28aull },
-	{ "temple", LM_METHOD_IMPORTANCE, 0x76e2dbdc4a85f1afull },
-	{ "temple", LM_METHOD_LIGHTSLICE, 0x812d28f86d44a4cbull },
-	{ "temple", LM_METHOD_VISCLUST, 0x48ee991762ff3022ull },
-	{ "temple", LM_METHOD_CLUSTVIS, 0x1303c726c4867f84ull },
+	{ "cornell", LM_METHOD_REFERENCE, 0xfa066d68cca7b9f3ull },
+	{ "cornell", LM_METHOD_MRCS, 0xabb3d7092c482abaull },
+	{ "cornell", LM_METHOD_IMPORTANCE, 0x81c96d394292b4edull },
+	{ "cornell", LM_METHOD_LIGHTSLICE, 0x1cd49403d85a14abull },
+	{ "cornell", LM_METHOD_VISCLUST, 0x694a64123b413dd1ull },
+	{ "cornell", LM_METHOD_CLUSTVIS, 0xdd68311d89b127b3ull },
+	{ "temple", LM_METHOD_REFERENCE, 0x67d8ba15cce2042dull },
+	{ "temple", LM_METHOD_MRCS, 0xd52100ee44cc1f77ull },
+	{ "temple", LM_METHOD_IMPORTANCE, 0xe192e3368ee5d6f2ull },
+	{ "temple", LM_METHOD_LIGHTSLICE, 0x8a8e683941ba3222ull },
+	{ "temple", LM_METHOD_VISCLUST, 0x649a68a6a6fdafd2ull },
+	{ "temple", LM_METHOD_CLUSTVIS, 0x51e47351affd3ea9ull },
 };
 
 static struct lm_render_params golden_params(enum lm_method m, const struct lm_vpl_set *v,
@@ -185,8 +187,8 @@ static const struct {
 	const char *args;
 	uint64_t hash;
 } golden_cli[] = {
-	{ "cornell --method mrcs --rows 40 --columns 60 --passes 2", 0x97ad112e3096f468ull },
-	{ "temple --method lightslice --slices 24 --neighbours 4 --columns 60", 0x02530090b8bbf13bull },
+	{ "cornell --method mrcs --rows 40 --columns 60 --passes 2", 0xb32d6ff3fb5e564cull },
+	{ "temple --method lightslice --slices 24 --neighbours 4 --columns 60", 0x3cc67f21126104ecull },
 };
 
 LM_TEST(golden_cli_exr_bit_exact)
