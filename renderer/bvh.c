@@ -20,6 +20,11 @@
  *     traces about twice as fast, and a shadow ray that slips through an
  *     edge only lets one VPL through to one pixel, a speck among
  *     thousands of lights.
+ * Alpha (scene.h: MASK, and BLEND as a mask at 0.5): a scene with such a
+ * material gets an Embree filter function on its geometry, for both
+ * scenes, that rejects a hit where lm_scene_cut says the point is cut
+ * away: camera rays, particle paths and shadow rays all pass the holes.
+ * A scene without alpha installs none and pays nothing.
  * Build quality MEDIUM: measured on the 121k-triangle 2CylinderEngine (2
  * loaded cores), HIGH built 2-4x slower for no clear tracing gain.
  */
@@ -39,6 +44,24 @@ struct lm_bvh {
 	RTCScene occlusion; /* fast: lm_bvh_occluded, lm_bvh_occluded_packet */
 	char error[256]; /* first Embree error during the build */
 };
+
+/* Embree's filter for intersect and occluded queries (alpha cut-outs). */
+static void bvh_alpha_filter(const struct RTCFilterFunctionNArguments *a)
+{
+	const struct lm_scene *s = a->geometryUserPtr;
+	for (unsigned i = 0; i < a->N; i++) {
+		if (a->valid[i] != -1)
+			continue;
+		/* RTCHitN's SOA layout (rtcore_ray.h; its accessors are C++):
+		 * Ng x, y, z, u, v, primID, ... each N wide */
+		const float *hf = (const float *)a->hit;
+		const unsigned *hu = (const unsigned *)a->hit;
+		unsigned prim = hu[5 * a->N + i];
+		float u = hf[3 * a->N + i], v = hf[4 * a->N + i];
+		if (lm_scene_cut(s, prim, u, v))
+			a->valid[i] = 0;
+	}
+}
 
 static void bvh_error(void *user, enum RTCError code, const char *msg)
 {
@@ -91,6 +114,11 @@ struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
 		ix[i] = s->indices[i];
 	}
 	rtcSetGeometryBuildQuality(geom, RTC_BUILD_QUALITY_MEDIUM);
+	if (lm_scene_has_alpha(s)) {
+		rtcSetGeometryUserData(geom, (void *)s);
+		rtcSetGeometryIntersectFilterFunction(geom, bvh_alpha_filter);
+		rtcSetGeometryOccludedFilterFunction(geom, bvh_alpha_filter);
+	}
 	rtcCommitGeometry(geom);
 
 	b->closest = rtcNewScene(b->device);

@@ -70,6 +70,7 @@ int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const flo
 		for (int k = 0; k < 3; k++)
 			ng[k] = -ng[k];
 	lm_scene_normal(s, h->tri, h->b1, h->b2, ns);
+	lm_scene_normal_map(s, h->tri, h->b1, h->b2, ns);
 	if (lm_dot(ns, ng) < 0.0f)
 		for (int k = 0; k < 3; k++)
 			ns[k] = -ns[k];
@@ -78,18 +79,25 @@ int lm_surface_frame(const struct lm_scene *s, const struct lm_hit *h, const flo
 	return front;
 }
 
-void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
-			 float kd[3], float ks[3], float *alpha)
+void lm_surface_material_lod(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			     float foot, float kd[3], float ks[3], float *alpha)
 {
 	const struct lm_material *m = tri_mat(s, tri);
-	float base[3];
-	lm_scene_base_color(s, tri, b1, b2, base);
-	float metal = m->metallic < 0.0f ? 0.0f : m->metallic > 1.0f ? 1.0f : m->metallic;
+	float base[4], metal, rough;
+	lm_scene_base_color_lod(s, tri, b1, b2, foot, base);
+	lm_scene_metal_rough(s, tri, b1, b2, foot, &metal, &rough);
+	metal = metal < 0.0f ? 0.0f : metal > 1.0f ? 1.0f : metal;
 	for (int c = 0; c < 3; c++) {
 		kd[c] = (1.0f - metal) * base[c];
 		ks[c] = m->lambert ? 0.0f : LM_DIELECTRIC_F0 * (1.0f - metal) + base[c] * metal;
 	}
-	*alpha = lm_roughness_alpha(m->roughness);
+	*alpha = lm_roughness_alpha(rough);
+}
+
+void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			 float kd[3], float ks[3], float *alpha)
+{
+	lm_surface_material_lod(s, tri, b1, b2, 0.0f, kd, ks, alpha);
 }
 
 struct gb_job {
@@ -99,6 +107,7 @@ struct gb_job {
 	const struct lm_sky *sky;
 	struct lm_gbuffer *g;
 	float fwd[3], up[3], right[3], tx, ty, eps;
+	float foot; /* a pixel's width at unit distance */
 	int spp;
 	uint32_t *mat;  /* per pixel: 1 + the centre sample's material, 0 for a miss */
 	uint8_t *edge;  /* per pixel: the edge test's verdict */
@@ -138,9 +147,13 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 		p->nrm[k] = ns[k];
 		p->wo[k] = wo[k];
 	}
-	lm_surface_material(s, h.tri, h.b1, h.b2, p->kd, p->ks, &p->alpha);
+	/* the texture footprint: a pixel's width at distance t, over the
+	 * cosine at which the ray meets the surface */
+	float cosi = fabsf(lm_dot(ng, dir));
+	float foot = h.t * j->foot / (cosi > 0.05f ? cosi : 0.05f);
+	lm_surface_material_lod(s, h.tri, h.b1, h.b2, foot, p->kd, p->ks, &p->alpha);
 	if (front)
-		memcpy(em, tri_mat(s, h.tri)->emissive, 3 * sizeof(float));
+		lm_scene_emission(s, h.tri, h.b1, h.b2, foot, em);
 	g->valid[i] = 1;
 	return 1 + (s->tri_material ? s->tri_material[h.tri] : 0);
 }
@@ -290,6 +303,7 @@ struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct 
 	lm_cross(j.right, j.fwd, j.up);
 	j.ty = tanf(0.5f * cam->yfov);
 	j.tx = j.ty * (float)width / (float)height;
+	j.foot = 2.0f * j.ty / (float)height;
 	j.eps = lm_surface_epsilon(s);
 
 	size_t n = (size_t)width * height;

@@ -35,8 +35,9 @@
  * row 0 at the top.  A gather point sits lm_surface_epsilon off the hit
  * along the geometric normal turned to the camera's side (less near
  * another surface: lm_surface_lift); its shading
- * normal is the interpolated one turned to that side, or the geometric one
- * where the interpolated normal faces away from wo.
+ * normal is the interpolated one (bent by the material's normal map)
+ * turned to that side, or the geometric one where it faces away from wo.
+ * Textures are filtered over the pixel's footprint (mipmaps, scene.c).
  *
  * Materials (lm_surface_material, also used for bounce VPLs):
  *   kd = (1 - metallic) * base, ks = mix(0.04, base, metallic), alpha =
@@ -113,5 +114,9 @@ void lm_surface_lift(const struct lm_bvh *b, const float pos[3], const float ng[
  * rule above. */
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
 			 float kd[3], float ks[3], float *alpha);
+/* The same with textures filtered for a sample of world width foot (the
+ * camera's pixel footprint; 0: the finest level). */
+void lm_surface_material_lod(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			     float foot, float kd[3], float ks[3], float *alpha);
 
 #endif

@@ -67,6 +67,10 @@ struct loader {
 	const Model &m;
 	std::string err;
 	std::vector<float> pos, nrm, uv;
+	/* TEXCOORD_1, COLOR_0 (RGBA), TANGENT (xyz, sign) per vertex, and
+	 * whether any primitive had them (else they are not kept) */
+	std::vector<float> uv1, col, tan;
+	bool any_uv1 = false, any_color = false, any_tangent = false;
 	std::vector<uint32_t> idx, trimat;
 	std::vector<lm_light> lights;
 	lm_camera camera{};
@@ -119,6 +123,8 @@ struct loader {
 		       const std::vector<float> &weights);
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
 	bool prim_targets(const tinygltf::Primitive &p, prim &q);
+	bool prim_material_attributes(const tinygltf::Primitive &p, prim &q);
+	void put_material_vertex(const prim &q, const xform &x, size_t dst, size_t src);
 	bool prim_positions(const prim &q);
 	bool prim_corners(const tinygltf::Primitive &p, prim &q);
 	int material_slot(int mat);

@@ -10,8 +10,13 @@
  * to world space, normals by the inverse transpose; a mirroring transform
  * flips the winding so that the front face stays the front face.  Without
  * NORMAL every triangle gets its own three vertices, with flat normals.
- * The texture coordinates are the set the material's base colour texture
- * names (TEXCOORD_0 by default), float or normalised integers.
+ * Texture coordinates: TEXCOORD_0 and TEXCOORD_1 (float or normalised
+ * integers, VEC2), the two sets a material's textures may name; COLOR_0
+ * (VEC3 or VEC4, float or normalised unsigned byte/short) multiplies the
+ * base colour; TANGENT (float VEC4) goes to world space by the world
+ * matrix, its sign flipped by a mirroring one.  A primitive without them
+ * gets zeros (uv), white (colour) or a zero tangent (generated later from
+ * the uvs, scene.c).
  *
  * Morph targets: every primitive of a mesh has the same number (at most
  * 256); a target's POSITION and NORMAL deltas (VEC3, one per vertex) are
@@ -39,6 +44,10 @@ struct prim {
 	std::string where; /* "mesh \"name\" primitive N", for messages */
 	view vp, vn, vt;
 	bool has_n = false, has_t = false;
+	/* material attributes (prim_material_attributes): TEXCOORD_1, COLOR_0,
+	 * TANGENT */
+	view vt1, vc, vtan;
+	bool has_t1 = false, has_c = false, has_tan = false;
 	int mat = -1;
 	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
 	/* morph targets: the node's weights (one per target), each target's
@@ -385,15 +394,14 @@ bool loader::prim_attributes(const tinygltf::Primitive &p, prim &q)
 		}
 		q.has_n = true;
 	}
-	int texcoord = 0;
 	q.mat = p.material;
 	if (q.mat >= (int)m.materials.size()) {
 		err = fmt("%s: material %d does not exist", where.c_str(), q.mat);
 		return false;
 	}
-	if (q.mat >= 0)
-		texcoord = std::max(0, m.materials[q.mat].pbrMetallicRoughness.baseColorTexture.texCoord);
-	auto tit = p.attributes.find(fmt("TEXCOORD_%d", texcoord));
+	if (!prim_material_attributes(p, q))
+		return false;
+	auto tit = p.attributes.find("TEXCOORD_0");
 	if (tit != p.attributes.end()) {
 		if (!get_view(tit->second, "TEXCOORD", where, &q.vt))
 			return false;
@@ -404,6 +412,75 @@ bool loader::prim_attributes(const tinygltf::Primitive &p, prim &q)
 		q.has_t = true;
 	}
 	return true;
+}
+
+/* TEXCOORD_1, COLOR_0 and TANGENT, each optional, one element per vertex. */
+bool loader::prim_material_attributes(const tinygltf::Primitive &p, prim &q)
+{
+	const std::string &where = q.where;
+	auto it = p.attributes.find("TEXCOORD_1");
+	if (it != p.attributes.end()) {
+		if (!get_view(it->second, "TEXCOORD_1", where, &q.vt1))
+			return false;
+		if (q.vt1.ncomp != 2 || q.vt1.count < q.vp.count) {
+			err = where + ": TEXCOORD_1 must be VEC2 with one element per vertex";
+			return false;
+		}
+		q.has_t1 = any_uv1 = true;
+	}
+	it = p.attributes.find("COLOR_0");
+	if (it != p.attributes.end()) {
+		if (!get_view(it->second, "COLOR_0", where, &q.vc))
+			return false;
+		bool type_ok = q.vc.ctype == TINYGLTF_COMPONENT_TYPE_FLOAT ||
+			       (q.vc.normalized && (q.vc.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE ||
+						    q.vc.ctype == TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT));
+		if ((q.vc.ncomp != 3 && q.vc.ncomp != 4) || !type_ok || q.vc.count < q.vp.count) {
+			err = where + ": COLOR_0 must be VEC3 or VEC4, float or normalized unsigned "
+				      "byte/short, with one element per vertex";
+			return false;
+		}
+		q.has_c = any_color = true;
+	}
+	it = p.attributes.find("TANGENT");
+	if (it != p.attributes.end()) {
+		if (!get_view(it->second, "TANGENT", where, &q.vtan))
+			return false;
+		if (q.vtan.ncomp != 4 || q.vtan.ctype != TINYGLTF_COMPONENT_TYPE_FLOAT ||
+		    q.vtan.count < q.vp.count) {
+			err = where + ": TANGENT must be float VEC4 with one element per vertex";
+			return false;
+		}
+		q.has_tan = any_tangent = true;
+	}
+	return true;
+}
+
+/* Vertex src's TEXCOORD_1, COLOR_0 and TANGENT to scene vertex dst. */
+void loader::put_material_vertex(const prim &q, const xform &x, size_t dst, size_t src)
+{
+	for (int c = 0; c < 2; c++)
+		uv1[dst * 2 + c] = q.has_t1 ? view_get(q.vt1, src, c) : 0.0f;
+	for (int c = 0; c < 4; c++)
+		col[dst * 4 + c] = !q.has_c ? 1.0f : c < q.vc.ncomp ? view_get(q.vc, src, c) : 1.0f;
+	float *t = &tan[dst * 4];
+	t[0] = t[1] = t[2] = t[3] = 0.0f;
+	if (!q.has_tan)
+		return;
+	const double *w = x.w;
+	double a = view_get(q.vtan, src, 0), b = view_get(q.vtan, src, 1), c = view_get(q.vtan, src, 2);
+	double o[3], l2 = 0;
+	for (int r = 0; r < 3; r++) {
+		o[r] = w[r] * a + w[4 + r] * b + w[8 + r] * c;
+		l2 += o[r] * o[r];
+	}
+	double l = std::sqrt(l2);
+	if (!(l > 0) || !std::isfinite(l))
+		return; /* left zero: generated from the uvs */
+	for (int r = 0; r < 3; r++)
+		t[r] = (float)(o[r] / l);
+	float sg = view_get(q.vtan, src, 3) < 0 ? -1.0f : 1.0f;
+	t[3] = x.flip ? -sg : sg;
 }
 
 /* Each morph target's POSITION and NORMAL deltas (VEC3, one per vertex,
@@ -517,6 +594,7 @@ void loader::put_vertex(const prim &q, const xform &x, size_t dst, size_t src)
 		pos[dst * 3 + r] = (float)(w[r] * px + w[4 + r] * py + w[8 + r] * pz + w[12 + r]);
 	if (q.record)
 		morph_record(q, src);
+	put_material_vertex(q, x, dst, src);
 	if (q.has_t) {
 		uv[dst * 2] = view_get(q.vt, src, 0);
 		uv[dst * 2 + 1] = view_get(q.vt, src, 1);
@@ -553,6 +631,9 @@ bool loader::emit(const prim &q, const mat4 &world)
 	pos.resize((base + out_nv) * 3);
 	nrm.resize((base + out_nv) * 3);
 	uv.resize((base + out_nv) * 2);
+	uv1.resize((base + out_nv) * 2);
+	col.resize((base + out_nv) * 4);
+	tan.resize((base + out_nv) * 4);
 	size_t ntri = q.corners.size() / 3, ibase = idx.size();
 	idx.resize(ibase + q.corners.size());
 	trimat.resize(trimat.size() + ntri, (uint32_t)lm_mat);

@@ -14,11 +14,21 @@
  *    distance where the bounding sphere fits the vertical field of view;
  *  - default clamping distance: the scene's dmin when > 0, else 1/100 of
  *    the bounds' diagonal;
- *  - base colour: material factor times the nearest texel (wrap: repeat) of
- *    the base texture at the interpolated uv, sRGB decoded.
+ *  - base colour: material factor times the base texture (sampled as
+ *    struct lm_texref says, sRGB decoded) times COLOR_0;
+ *  - texture level of detail: a sample covering a world width `foot` on
+ *    a triangle covers foot * sqrt(texels / area) texels, texels the
+ *    triangle's area in texel units of the base level (its uv area times
+ *    width * height): lod = log2 of that (the triangle's mean density, no
+ *    anisotropy);
+ *  - generated tangents (a normal map on vertices without TANGENT): per
+ *    triangle dP/du from its uvs, summed over each vertex's triangles,
+ *    made orthogonal to the vertex normal, sign from dP/dv (not
+ *    MikkTSpace: equal on flat or uniformly mapped faces).
  */
 #include "scene.h"
 #include "anim.h"
+#include "texture.h"
 #include "util.h"
 
 #include <dirent.h>
@@ -41,17 +51,140 @@ void lm_scene_free(struct lm_scene *s)
 	free(s->positions);
 	free(s->normals);
 	free(s->uvs);
+	free(s->uvs1);
+	free(s->colors);
+	free(s->tangents);
 	free(s->indices);
 	free(s->tri_material);
 	free(s->materials);
 	if (s->textures)
 		for (size_t i = 0; i < s->ntextures; i++)
-			free(s->textures[i].rgba);
+			lm_texture_release(&s->textures[i]);
 	free(s->textures);
 	free(s->lights);
 	free(s->emissive_tris);
 	lm_anim_free(s->anim);
 	free(s);
+}
+
+void lm_texref_init(struct lm_texref *r)
+{
+	memset(r, 0, sizeof(*r));
+	r->index = -1;
+	r->mip = 2;
+	r->xf[0] = r->xf[4] = 1.0f;
+	r->scale = 1.0f;
+}
+
+/* A texref left zeroed (a material built by hand with memset) is none. */
+static void texref_fix(struct lm_texref *r, size_t ntex)
+{
+	static const float zero[6];
+	if (!memcmp(r->xf, zero, sizeof(zero)))
+		lm_texref_init(r);
+	if (r->index >= 0 && (size_t)r->index >= ntex)
+		r->index = -1;
+}
+
+static const float *tri_uvs(const struct lm_scene *s, int set)
+{
+	return set == 1 && s->uvs1 ? s->uvs1 : s->uvs;
+}
+
+/* Tangents for the vertices that have none (w == 0): see the rules above. */
+static void generate_tangents(struct lm_scene *s, int set)
+{
+	const float *uv = tri_uvs(s, set);
+	size_t nv = s->nverts;
+	float *acc = calloc(nv * 6, sizeof(float)); /* dP/du, dP/dv sums */
+	if (!acc || !uv) {
+		free(acc);
+		return;
+	}
+	for (size_t t = 0; t < s->ntris; t++) {
+		const uint32_t *ix = s->indices + 3 * t;
+		const float *p0 = s->positions + 3 * ix[0], *p1 = s->positions + 3 * ix[1],
+			    *p2 = s->positions + 3 * ix[2];
+		float du1 = uv[2 * ix[1]] - uv[2 * ix[0]], dv1 = uv[2 * ix[1] + 1] - uv[2 * ix[0] + 1];
+		float du2 = uv[2 * ix[2]] - uv[2 * ix[0]], dv2 = uv[2 * ix[2] + 1] - uv[2 * ix[0] + 1];
+		float det = du1 * dv2 - du2 * dv1;
+		if (!(fabsf(det) > 1e-20f))
+			continue;
+		float r = 1.0f / det;
+		for (int k = 0; k < 3; k++) {
+			float e1 = p1[k] - p0[k], e2 = p2[k] - p0[k];
+			float tu = (e1 * dv2 - e2 * dv1) * r, tv = (e2 * du1 - e1 * du2) * r;
+			for (int c = 0; c < 3; c++) {
+				acc[6 * ix[c] + k] += tu;
+				acc[6 * ix[c] + 3 + k] += tv;
+			}
+		}
+	}
+	for (size_t i = 0; i < nv; i++) {
+		float *tg = s->tangents + 4 * i;
+		if (tg[3] != 0.0f)
+			continue;
+		const float *n = s->normals ? s->normals + 3 * i : NULL;
+		float t[3] = { acc[6 * i], acc[6 * i + 1], acc[6 * i + 2] };
+		float b[3] = { acc[6 * i + 3], acc[6 * i + 4], acc[6 * i + 5] };
+		if (n) {
+			float d = lm_dot(n, t);
+			for (int k = 0; k < 3; k++)
+				t[k] -= d * n[k];
+		}
+		if (!(lm_dot(t, t) > 1e-24f)) {
+			/* no uv gradient: any tangent perpendicular to the normal */
+			float a[3] = { 1, 0, 0 };
+			if (n && fabsf(n[0]) > 0.9f)
+				a[0] = 0, a[1] = 1;
+			if (n)
+				lm_cross(a, n, t);
+			else
+				memcpy(t, a, sizeof(t));
+		}
+		lm_normalize(t);
+		float w = 1.0f;
+		if (n) {
+			float nt[3];
+			lm_cross(n, t, nt);
+			w = lm_dot(nt, b) < 0.0f ? -1.0f : 1.0f;
+		}
+		memcpy(tg, t, sizeof(t));
+		tg[3] = w;
+	}
+	free(acc);
+}
+
+/* Texture references checked, mipmaps built, tangents generated where a
+ * normal map needs them.  Returns 0 or -ENOMEM with err set. */
+static int finish_materials(struct lm_scene *s, char *err, size_t errlen)
+{
+	int normal_set = -1;
+	for (size_t i = 0; i < s->nmaterials; i++) {
+		struct lm_material *m = &s->materials[i];
+		texref_fix(&m->base, s->ntextures);
+		texref_fix(&m->mr, s->ntextures);
+		texref_fix(&m->normal, s->ntextures);
+		texref_fix(&m->emission, s->ntextures);
+		if (m->base.index < 0 && m->base_texture >= 0 && (size_t)m->base_texture < s->ntextures)
+			m->base.index = m->base_texture;
+		m->base_texture = m->base.index;
+		if (m->normal.index >= 0 && normal_set < 0)
+			normal_set = m->normal.texcoord;
+	}
+	for (size_t i = 0; i < s->ntextures; i++)
+		if (lm_texture_mipmaps(&s->textures[i]) != 0) {
+			lm_seterr(err, errlen, "out of memory (texture %zu mipmaps)", i);
+			return -ENOMEM;
+		}
+	if (normal_set >= 0) {
+		if (!s->tangents && !(s->tangents = calloc(s->nverts * 4, sizeof(float)))) {
+			lm_seterr(err, errlen, "out of memory (tangents)");
+			return -ENOMEM;
+		}
+		generate_tangents(s, normal_set);
+	}
+	return 0;
 }
 
 static int material_emits(const struct lm_material *m)
@@ -98,6 +231,8 @@ int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
 	}
 	memcpy(s->bounds_min, lo, sizeof(lo));
 	memcpy(s->bounds_max, hi, sizeof(hi));
+	if (finish_materials(s, err, errlen) != 0)
+		return -ENOMEM;
 
 	free(s->emissive_tris);
 	s->emissive_tris = NULL;
@@ -280,41 +415,143 @@ struct lm_scene *lm_scene_open(const char *name, const char *libdir, char *err, 
 
 /* ---- per-triangle queries ---- */
 
-static pthread_once_t srgb_once = PTHREAD_ONCE_INIT;
-static float srgb_table[256];
-
-static void srgb_init(void)
+static const struct lm_material *tri_mat(const struct lm_scene *s, uint32_t tri)
 {
-	for (int i = 0; i < 256; i++) {
-		float c = i / 255.0f;
-		srgb_table[i] = c <= 0.04045f ? c / 12.92f : powf((c + 0.055f) / 1.055f, 2.4f);
+	return &s->materials[s->tri_material ? s->tri_material[tri] : 0];
+}
+
+/* Samples texture reference r at the barycentric point: its uv set
+ * interpolated, the level from the footprint (see the rules above).
+ * Returns 0 (out untouched) when r has no texture. */
+static int tri_sample(const struct lm_scene *s, const struct lm_texref *r, uint32_t tri, float b1,
+		      float b2, float foot, int srgb, float out[4])
+{
+	if (r->index < 0 || (size_t)r->index >= s->ntextures)
+		return 0;
+	const struct lm_texture *t = &s->textures[r->index];
+	const float *uv = tri_uvs(s, r->texcoord);
+	if (!t->rgba || t->width <= 0 || t->height <= 0 || !uv)
+		return 0;
+	const uint32_t *v = s->indices + 3 * (size_t)tri;
+	float b0 = 1 - b1 - b2, u[2];
+	for (int k = 0; k < 2; k++)
+		u[k] = b0 * uv[2 * v[0] + k] + b1 * uv[2 * v[1] + k] + b2 * uv[2 * v[2] + k];
+	float lod = 0.0f;
+	if (foot > 0.0f) {
+		float du1 = uv[2 * v[1]] - uv[2 * v[0]], dv1 = uv[2 * v[1] + 1] - uv[2 * v[0] + 1];
+		float du2 = uv[2 * v[2]] - uv[2 * v[0]], dv2 = uv[2 * v[2] + 1] - uv[2 * v[0] + 1];
+		/* the transform's scale too: |det| of its 2x2 part */
+		float xdet = fabsf(r->xf[0] * r->xf[4] - r->xf[1] * r->xf[3]);
+		float tex_area = 0.5f * fabsf(du1 * dv2 - du2 * dv1) * xdet * t->width * t->height;
+		float n[3];
+		float area = lm_scene_tri_geometry(s, tri, n);
+		if (area > 0.0f && tex_area > 0.0f)
+			lod = log2f(foot * sqrtf(tex_area / area));
+	}
+	lm_texture_sample(t, r, u[0], u[1], lod, srgb, out);
+	return 1;
+}
+
+void lm_scene_base_color_lod(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			     float foot, float out[4])
+{
+	const struct lm_material *m = tri_mat(s, tri);
+	float t[4];
+	for (int c = 0; c < 4; c++)
+		out[c] = m->base_color[c];
+	if (tri_sample(s, &m->base, tri, b1, b2, foot, 1, t))
+		for (int c = 0; c < 4; c++)
+			out[c] *= t[c];
+	if (s->colors) {
+		const uint32_t *v = s->indices + 3 * (size_t)tri;
+		float b0 = 1 - b1 - b2;
+		for (int c = 0; c < 4; c++)
+			out[c] *= b0 * s->colors[4 * v[0] + c] + b1 * s->colors[4 * v[1] + c] +
+				  b2 * s->colors[4 * v[2] + c];
 	}
 }
 
 void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3])
 {
-	const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[tri] : 0];
-	for (int c = 0; c < 3; c++)
-		out[c] = m->base_color[c];
-	if (m->base_texture < 0 || (size_t)m->base_texture >= s->ntextures)
-		return;
-	const struct lm_texture *t = &s->textures[m->base_texture];
-	if (!t->rgba || t->width <= 0 || t->height <= 0 || !s->uvs)
+	float c[4];
+	lm_scene_base_color_lod(s, tri, b1, b2, 0.0f, c);
+	memcpy(out, c, 3 * sizeof(float));
+}
+
+void lm_scene_metal_rough(const struct lm_scene *s, uint32_t tri, float b1, float b2, float foot,
+			  float *metal, float *rough)
+{
+	const struct lm_material *m = tri_mat(s, tri);
+	float t[4];
+	*metal = m->metallic;
+	*rough = m->roughness;
+	if (tri_sample(s, &m->mr, tri, b1, b2, foot, 0, t)) {
+		*metal *= t[2];
+		*rough *= t[1];
+	}
+}
+
+void lm_scene_emission(const struct lm_scene *s, uint32_t tri, float b1, float b2, float foot,
+		       float out[3])
+{
+	const struct lm_material *m = tri_mat(s, tri);
+	float t[4];
+	memcpy(out, m->emissive, 3 * sizeof(float));
+	if ((out[0] > 0 || out[1] > 0 || out[2] > 0) &&
+	    tri_sample(s, &m->emission, tri, b1, b2, foot, 1, t))
+		for (int c = 0; c < 3; c++)
+			out[c] *= t[c];
+}
+
+int lm_scene_cut(const struct lm_scene *s, uint32_t tri, float b1, float b2)
+{
+	const struct lm_material *m = tri_mat(s, tri);
+	if (m->alpha_mode == LM_ALPHA_OPAQUE)
+		return 0;
+	float c[4];
+	lm_scene_base_color_lod(s, tri, b1, b2, 0.0f, c);
+	float cut = m->alpha_mode == LM_ALPHA_MASK ? m->alpha_cutoff : 0.5f;
+	return c[3] < cut;
+}
+
+int lm_scene_has_alpha(const struct lm_scene *s)
+{
+	for (size_t i = 0; i < s->nmaterials; i++)
+		if (s->materials[i].alpha_mode != LM_ALPHA_OPAQUE)
+			return 1;
+	return 0;
+}
+
+void lm_scene_normal_map(const struct lm_scene *s, uint32_t tri, float b1, float b2, float ns[3])
+{
+	const struct lm_material *m = tri_mat(s, tri);
+	float t[4];
+	if (!s->tangents || !tri_sample(s, &m->normal, tri, b1, b2, 0.0f, 0, t))
 		return;
 	const uint32_t *v = s->indices + 3 * (size_t)tri;
-	float b0 = 1 - b1 - b2, uv[2];
-	for (int k = 0; k < 2; k++)
-		uv[k] = b0 * s->uvs[2 * v[0] + k] + b1 * s->uvs[2 * v[1] + k] + b2 * s->uvs[2 * v[2] + k];
-	if (!isfinite(uv[0]) || !isfinite(uv[1]))
+	float b0 = 1 - b1 - b2, tg[3], w;
+	for (int k = 0; k < 3; k++)
+		tg[k] = b0 * s->tangents[4 * v[0] + k] + b1 * s->tangents[4 * v[1] + k] +
+			b2 * s->tangents[4 * v[2] + k];
+	w = s->tangents[4 * v[0] + 3] < 0.0f ? -1.0f : 1.0f;
+	float d = lm_dot(tg, ns);
+	for (int k = 0; k < 3; k++)
+		tg[k] -= d * ns[k];
+	if (!(lm_dot(tg, tg) > 1e-20f))
 		return;
-	float fu = uv[0] - floorf(uv[0]), fv = uv[1] - floorf(uv[1]);
-	int x = (int)(fu * t->width), y = (int)(fv * t->height);
-	x = x < 0 ? 0 : x >= t->width ? t->width - 1 : x;
-	y = y < 0 ? 0 : y >= t->height ? t->height - 1 : y;
-	const unsigned char *px = t->rgba + 4 * ((size_t)y * t->width + x);
-	pthread_once(&srgb_once, srgb_init);
-	for (int c = 0; c < 3; c++)
-		out[c] *= srgb_table[px[c]];
+	lm_normalize(tg);
+	float bt[3];
+	lm_cross(ns, tg, bt);
+	float x = (2.0f * t[0] - 1.0f) * m->normal.scale, y = (2.0f * t[1] - 1.0f) * m->normal.scale;
+	float z = 2.0f * t[2] - 1.0f;
+	float out[3];
+	for (int k = 0; k < 3; k++)
+		out[k] = x * tg[k] + y * w * bt[k] + z * ns[k];
+	float l2 = lm_dot(out, out);
+	if (!(l2 > 1e-20f) || !isfinite(l2))
+		return;
+	for (int k = 0; k < 3; k++)
+		ns[k] = out[k] / sqrtf(l2);
 }
 
 void lm_scene_normal(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3])

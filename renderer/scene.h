@@ -33,18 +33,51 @@ struct lm_anim;
 struct lm_texture {
 	int width, height;
 	unsigned char *rgba; /* width*height*4 bytes, as stored (sRGB for colour) */
+	/* The mip levels below the image (lm_texture_mipmaps, texture.h):
+	 * level k (1..nlevels) of max(1, w >> k) x max(1, h >> k) texels, one
+	 * after the other in mips; NULL/0: none yet. */
+	unsigned char *mips;
+	int nlevels;
 };
+
+/* A material's use of a texture (glTF textureInfo + sampler +
+ * KHR_texture_transform).  Sampling (lm_texture_sample): uv' = xf * (u, v,
+ * 1) in the texCoord set `texcoord`, wrapped per axis, bilinear (or
+ * nearest) on the level the footprint picks (mipmaps), trilinear between
+ * levels where the min filter asks for it. */
+enum lm_wrap { LM_WRAP_REPEAT = 0, LM_WRAP_CLAMP = 1, LM_WRAP_MIRROR = 2 };
+struct lm_texref {
+	int index;          /* into scene->textures, or -1: none */
+	int texcoord;       /* 0 or 1 (TEXCOORD_0 / TEXCOORD_1) */
+	int wrap_s, wrap_t; /* enum lm_wrap */
+	int mag_nearest;    /* magFilter NEAREST */
+	int min_nearest;    /* minFilter NEAREST or NEAREST_MIPMAP_* */
+	int mip;            /* 0 no mipmaps, 1 nearest level, 2 linear between levels */
+	float xf[6];        /* u' = xf[0] u + xf[1] v + xf[2], v' = xf[3] u + xf[4] v + xf[5] */
+	float scale;        /* normalTexture.scale (1 elsewhere) */
+};
+
+enum lm_alpha_mode { LM_ALPHA_OPAQUE = 0, LM_ALPHA_MASK = 1, LM_ALPHA_BLEND = 2 };
 
 /* Material model: the glTF metallic-roughness BRDF (shade.h evaluates
  * it, lm_surface_material in gbuffer.h builds its parameters). */
 struct lm_material {
 	float base_color[4]; /* linear factor */
-	int base_texture;    /* index into scene->textures, or -1 */
+	int base_texture;    /* index into scene->textures, or -1 (= base.index) */
 	float metallic, roughness;
 	float emissive[3];   /* factor * strength: radiance of emitted light */
 	/* Pure Lambert (kd / pi, no specular layer): for scenes built in code
 	 * (the tests' analytic fixtures); the glTF loader never sets it. */
 	int lambert;
+	/* textures (index -1: none): baseColorTexture (sRGB, alpha = coverage),
+	 * metallicRoughnessTexture (B metal, G rough, linear), normalTexture
+	 * (tangent space, scale), emissiveTexture (sRGB); occlusionTexture is
+	 * not read (the renderer computes occlusion) */
+	struct lm_texref base, mr, normal, emission;
+	/* alphaMode: MASK cuts where alpha < alpha_cutoff; BLEND is taken as
+	 * a mask at 0.5 (so every ray, map and VPL path agrees) */
+	int alpha_mode;
+	float alpha_cutoff;
 };
 
 enum lm_light_type { LM_LIGHT_POINT, LM_LIGHT_SPOT, LM_LIGHT_DIRECTIONAL };
@@ -74,7 +107,11 @@ struct lm_scene {
 	size_t nverts, ntris;
 	float *positions; /* nverts*3, world space */
 	float *normals;   /* nverts*3, world space, unit */
-	float *uvs;       /* nverts*2 (zeros where absent) */
+	float *uvs;       /* nverts*2 (zeros where absent): TEXCOORD_0 */
+	float *uvs1;      /* nverts*2 TEXCOORD_1, or NULL when no material uses set 1 */
+	float *colors;    /* nverts*4 linear COLOR_0 (1 where absent), or NULL: none */
+	float *tangents;  /* nverts*4 world-space unit tangent and sign (glTF TANGENT,
+			   * else generated from the uvs), or NULL: no normal map */
 	uint32_t *indices;   /* ntris*3 */
 	uint32_t *tri_material; /* ntris */
 	struct lm_material *materials; size_t nmaterials; /* at least one */
@@ -138,9 +175,32 @@ void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out);
 	"the scene has no light; add KHR_lights_punctual, an emissive material, " \
 	"or extras.lumatrix sun/sky"
 
-/* Linear base colour at a triangle's barycentric point (texture sampled
- * bilinear-free, nearest, sRGB decoded), alpha dropped. */
+/* Linear base colour at a triangle's barycentric point: factor times the
+ * base texture (sRGB decoded) times COLOR_0, alpha dropped. */
 void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);
+/* The same with the texture footprint: foot is the world-space width a
+ * sample covers on the surface (0: the finest level), for mipmapping;
+ * out[3] = alpha (factor, texture and COLOR_0). */
+void lm_scene_base_color_lod(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			     float foot, float out[4]);
+/* metallic and roughness: factors times the metallicRoughness texture. */
+void lm_scene_metal_rough(const struct lm_scene *s, uint32_t tri, float b1, float b2, float foot,
+			  float *metal, float *rough);
+/* Emitted radiance: emissive factor * strength * the emissive texture. */
+void lm_scene_emission(const struct lm_scene *s, uint32_t tri, float b1, float b2, float foot,
+		       float out[3]);
+/* Whether the point is cut away by its material's alpha (MASK below the
+ * cutoff, BLEND below 0.5); 0 for opaque materials. */
+int lm_scene_cut(const struct lm_scene *s, uint32_t tri, float b1, float b2);
+/* Whether any material of s is MASK or BLEND (the BVH installs its alpha
+ * filter only then). */
+int lm_scene_has_alpha(const struct lm_scene *s);
+/* The shading normal ns (unit, interpolated, any side) bent by the
+ * material's normal map, if any, in place. */
+void lm_scene_normal_map(const struct lm_scene *s, uint32_t tri, float b1, float b2, float ns[3]);
+/* The identity texture reference (no texture, texcoord 0, repeat,
+ * linear mipmapped, identity transform, scale 1). */
+void lm_texref_init(struct lm_texref *r);
 /* Interpolated shading normal (unit), world space. */
 void lm_scene_normal(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);
 /* Geometric normal (unit) and area of a triangle. */

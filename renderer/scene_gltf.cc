@@ -29,12 +29,19 @@
  *    hierarchy walked depth first with TRS / matrix transforms composed;
  *  - TRIANGLES primitives, their positions, normals and texture coordinates
  *    (see gltf_mesh.cc);
- *  - materials: baseColorFactor, baseColorTexture (decoded to RGBA8; an image
- *    that cannot be decoded leaves base_texture = -1 and loading goes on),
- *    metallic/roughness factors, emissiveFactor times
- *    KHR_materials_emissive_strength.  Primitives without a material get a
- *    default one: grey 0.8, metallic 0, roughness 1 (not the glTF default
- *    of a fully metallic surface, which would render black here);
+ *  - materials: baseColorFactor and baseColorTexture (its alpha too),
+ *    metallic/roughness factors and metallicRoughnessTexture (B metal, G
+ *    rough), normalTexture with its scale, emissiveFactor times
+ *    KHR_materials_emissive_strength and emissiveTexture, alphaMode and
+ *    alphaCutoff; each texture with its texCoord (sets 0 and 1), its
+ *    sampler (wrap modes, min/mag filters) and KHR_texture_transform
+ *    (offset, rotation, scale, texCoord).  Images are decoded to RGBA8; one
+ *    that cannot be decoded leaves its texture out (index -1) and loading
+ *    goes on.  occlusionTexture is not read: the renderer computes
+ *    occlusion.  A material without pbrMetallicRoughness takes the spec's
+ *    defaults (base 1, metallic 1, roughness 1: a rough white metal).
+ *    Primitives without a material get a default one: grey 0.8, metallic
+ *    0, roughness 1 (a neutral grey, not the spec's white metal);
  *  - KHR_lights_punctual lights and the first perspective camera (see
  *    gltf_nodes.cc);
  *  - "extras": {"lumatrix": {...}} (see scene.h), read from the glTF scene's
@@ -156,9 +163,9 @@ struct textures {
 void textures::decode(size_t i, const unsigned char *bytes, size_t size, std::string *warn)
 {
 	if (decoded.size() <= i)
-		decoded.resize(i + 1, lm_texture{ 0, 0, nullptr });
+		decoded.resize(i + 1, lm_texture{ 0, 0, nullptr, nullptr, 0 });
 	free(decoded[i].rgba);
-	decoded[i] = lm_texture{ 0, 0, nullptr };
+	decoded[i] = lm_texture{ 0, 0, nullptr, nullptr, 0 };
 	char e[512] = "";
 	if (lm_texture_decode(bytes, size, &decoded[i], e, sizeof(e)) != 0 && warn)
 		*warn += fmt("image %zu not decoded: %s\n", i, e);
@@ -203,7 +210,7 @@ bool load_image(tinygltf::Image *img, const int idx, std::string *, std::string 
  * inside its buffer. */
 void decode_buffer_images(const Model &m, textures *tex, std::string *warn)
 {
-	tex->decoded.resize(m.images.size(), lm_texture{ 0, 0, nullptr });
+	tex->decoded.resize(m.images.size(), lm_texture{ 0, 0, nullptr, nullptr, 0 });
 	tex->image_to_tex.assign(m.images.size(), -2);
 	for (size_t i = 0; i < m.images.size(); i++) {
 		const tinygltf::Image &im = m.images[i];
@@ -331,8 +338,74 @@ bool num_array(const tinygltf::Value &v, int n, float *out)
 	return true;
 }
 
+/* A glTF sampler's wrap mode. */
+int wrap_mode(int w)
+{
+	return w == TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE ? LM_WRAP_CLAMP
+	       : w == TINYGLTF_TEXTURE_WRAP_MIRRORED_REPEAT ? LM_WRAP_MIRROR : LM_WRAP_REPEAT;
+}
+
+/* A texture reference: the scene texture, the sampler's wrap modes and
+ * filters (no sampler or no filter: LINEAR / LINEAR_MIPMAP_LINEAR), the
+ * texCoord set and KHR_texture_transform (offset, rotation, scale,
+ * texCoord override), uv' = T R S uv as the extension defines. */
+void texref_from(const Model &m, textures *tex, int index, int texcoord,
+		 const tinygltf::ExtensionMap &ext, lm_texref *r)
+{
+	lm_texref_init(r);
+	r->index = tex->texture_for(m, index);
+	r->texcoord = texcoord == 1 ? 1 : 0;
+	if (r->index < 0)
+		return;
+	int si = m.textures[index].sampler;
+	if (si >= 0 && (size_t)si < m.samplers.size()) {
+		const tinygltf::Sampler &sm = m.samplers[si];
+		r->wrap_s = wrap_mode(sm.wrapS);
+		r->wrap_t = wrap_mode(sm.wrapT);
+		r->mag_nearest = sm.magFilter == TINYGLTF_TEXTURE_FILTER_NEAREST;
+		switch (sm.minFilter) {
+		case TINYGLTF_TEXTURE_FILTER_NEAREST:
+			r->min_nearest = 1, r->mip = 0;
+			break;
+		case TINYGLTF_TEXTURE_FILTER_LINEAR:
+			r->mip = 0;
+			break;
+		case TINYGLTF_TEXTURE_FILTER_NEAREST_MIPMAP_NEAREST:
+			r->min_nearest = 1, r->mip = 1;
+			break;
+		case TINYGLTF_TEXTURE_FILTER_LINEAR_MIPMAP_NEAREST:
+			r->mip = 1;
+			break;
+		case TINYGLTF_TEXTURE_FILTER_NEAREST_MIPMAP_LINEAR:
+			r->min_nearest = 1, r->mip = 2;
+			break;
+		default:
+			r->mip = 2;
+		}
+	}
+	auto it = ext.find("KHR_texture_transform");
+	if (it == ext.end() || !it->second.IsObject())
+		return;
+	const tinygltf::Value &x = it->second;
+	float off[2] = { 0, 0 }, sc[2] = { 1, 1 }, rot = 0;
+	num_array(x.Get("offset"), 2, off);
+	num_array(x.Get("scale"), 2, sc);
+	if (x.Has("rotation") && x.Get("rotation").IsNumber())
+		rot = (float)x.Get("rotation").GetNumberAsDouble();
+	if (x.Has("texCoord") && x.Get("texCoord").IsInt())
+		r->texcoord = x.Get("texCoord").GetNumberAsInt() == 1 ? 1 : 0;
+	float c = std::cos(rot), sn = std::sin(rot);
+	float xf[6] = { c * sc[0], sn * sc[1], off[0], -sn * sc[0], c * sc[1], off[1] };
+	bool ok = true;
+	for (float v : xf)
+		ok = ok && std::isfinite(v);
+	if (ok)
+		memcpy(r->xf, xf, sizeof(xf));
+}
+
 /* One glTF material; false when a factor is non-finite or an emission
- * negative. */
+ * negative.  A material without pbrMetallicRoughness has tinygltf's
+ * defaults, the specification's: base colour 1, metallic 1, roughness 1. */
 bool material_from(const tinygltf::Material &gm, const Model &m, textures *tex, lm_material *out)
 {
 	lm_material &o = *out;
@@ -341,7 +414,19 @@ bool material_from(const tinygltf::Material &gm, const Model &m, textures *tex, 
 		o.base_color[c] = pbr.baseColorFactor.size() == 4 ? (float)pbr.baseColorFactor[c] : 1.0f;
 	o.metallic = (float)pbr.metallicFactor;
 	o.roughness = (float)pbr.roughnessFactor;
-	o.base_texture = tex->texture_for(m, pbr.baseColorTexture.index);
+	texref_from(m, tex, pbr.baseColorTexture.index, pbr.baseColorTexture.texCoord,
+		    pbr.baseColorTexture.extensions, &o.base);
+	o.base_texture = o.base.index;
+	texref_from(m, tex, pbr.metallicRoughnessTexture.index, pbr.metallicRoughnessTexture.texCoord,
+		    pbr.metallicRoughnessTexture.extensions, &o.mr);
+	texref_from(m, tex, gm.normalTexture.index, gm.normalTexture.texCoord,
+		    gm.normalTexture.extensions, &o.normal);
+	o.normal.scale = std::isfinite(gm.normalTexture.scale) ? (float)gm.normalTexture.scale : 1.0f;
+	texref_from(m, tex, gm.emissiveTexture.index, gm.emissiveTexture.texCoord,
+		    gm.emissiveTexture.extensions, &o.emission);
+	o.alpha_mode = gm.alphaMode == "MASK" ? LM_ALPHA_MASK
+		       : gm.alphaMode == "BLEND" ? LM_ALPHA_BLEND : LM_ALPHA_OPAQUE;
+	o.alpha_cutoff = std::isfinite(gm.alphaCutoff) ? (float)gm.alphaCutoff : 0.5f;
 	double strength = 1.0;
 	auto it = gm.extensions.find("KHR_materials_emissive_strength");
 	if (it != gm.extensions.end() && it->second.IsObject() &&
@@ -371,7 +456,16 @@ bool build_materials(lm_scene *s, const Model &m, bool with_default, textures *t
 	s->nmaterials = nmat;
 	for (size_t i = 0; i < nmat; i++) {
 		lm_material &o = s->materials[i];
-		o = lm_material{ { 0.8f, 0.8f, 0.8f, 1 }, -1, 0, 1, { 0, 0, 0 } };
+		o = lm_material{};
+		o.base_color[0] = o.base_color[1] = o.base_color[2] = 0.8f;
+		o.base_color[3] = 1;
+		o.base_texture = -1;
+		o.roughness = 1;
+		lm_texref_init(&o.base);
+		lm_texref_init(&o.mr);
+		lm_texref_init(&o.normal);
+		lm_texref_init(&o.emission);
+		o.alpha_cutoff = 0.5f;
 		if (i < m.materials.size() && !material_from(m.materials[i], m, tex, &o)) {
 			*err = fmt("material %zu (\"%s\") has non-finite or negative factors", i,
 				   m.materials[i].name.c_str());
@@ -463,6 +557,15 @@ void move_geometry(lm_scene *s, loader &L, textures *tex)
 	std::vector<float>().swap(L.nrm);
 	s->uvs = to_c_array(L.uv);
 	std::vector<float>().swap(L.uv);
+	if (L.any_uv1)
+		s->uvs1 = to_c_array(L.uv1);
+	std::vector<float>().swap(L.uv1);
+	if (L.any_color)
+		s->colors = to_c_array(L.col);
+	std::vector<float>().swap(L.col);
+	if (L.any_tangent)
+		s->tangents = to_c_array(L.tan);
+	std::vector<float>().swap(L.tan);
 	s->indices = to_c_array(L.idx);
 	std::vector<uint32_t>().swap(L.idx);
 	s->tri_material = to_c_array(L.trimat);

@@ -4,7 +4,10 @@
  *
  * The glTF loader (scene_gltf.cc) hands over the image bytes it found; an
  * image that fails here is reported as a warning and leaves its material
- * with the factor alone (base_texture = -1), the rest of the file loads.
+ * with the factor alone (texture index -1), the rest of the file loads.
+ * Sampling (lm_texture_sample): wrap modes, nearest or bilinear, and
+ * mipmaps (box-filtered levels of the stored values) with nearest or
+ * linear blending between levels, as a glTF sampler asks.
  */
 #ifndef LM_TEXTURE_H
 #define LM_TEXTURE_H
@@ -28,6 +31,22 @@ extern "C" {
  * writes the reason to err, and leaves *out untouched. */
 int lm_texture_decode(const void *bytes, size_t size, struct lm_texture *out,
 		      char *err, size_t errlen);
+
+/* Builds t's mip levels (scene.h), each texel the mean of the 2x2 (or
+ * 2x1) texels above it, in the stored values.  Returns 0 or -ENOMEM (then
+ * t has none and samples its base level only). */
+int lm_texture_mipmaps(struct lm_texture *t);
+/* Frees the pixels and levels of t. */
+void lm_texture_release(struct lm_texture *t);
+
+/* The texel values at (u, v) (after r's transform, wrap and filters; see
+ * struct lm_texref) on level lod (log2 of the texels one sample covers on
+ * the base level; <= 0: magnified), RGBA in [0, 1]; srgb: RGB decoded from
+ * sRGB to linear before filtering. */
+void lm_texture_sample(const struct lm_texture *t, const struct lm_texref *r, float u, float v,
+		       float lod, int srgb, float out[4]);
+/* The sRGB decoding of one 8-bit value. */
+float lm_srgb_decode(unsigned char c);
 
 #ifdef __cplusplus
 }

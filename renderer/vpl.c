@@ -139,19 +139,44 @@ static void around(const float n[3], float cz, float phi, float out[3])
 	lm_normalize(out);
 }
 
-static void tri_point(const struct lm_scene *s, uint32_t tri, float u1, float u2, float p[3])
+static void tri_point(const struct lm_scene *s, uint32_t tri, float u1, float u2, float p[3],
+		      float bary[2])
 {
 	const uint32_t *ix = s->indices + 3 * (size_t)tri;
 	float su = sqrtf(u1);
 	float w0 = 1.0f - su, w1 = su * (1.0f - u2), w2 = su * u2;
+	bary[0] = w1;
+	bary[1] = w2;
 	for (int k = 0; k < 3; k++)
 		p[k] = w0 * s->positions[3 * ix[0] + k] + w1 * s->positions[3 * ix[1] + k] +
 		       w2 * s->positions[3 * ix[2] + k];
 }
 
-static const float *tri_emission(const struct lm_scene *s, uint32_t tri)
+/* The triangle's mean emitted radiance: its factor, or with an emissive
+ * texture the mean over VPL_EMIT_GRID^2 equal sub-triangles' centroids
+ * (a regular barycentric grid; exact for a nearest-sampled texture whose
+ * texel edges fall on the grid). */
+#define VPL_EMIT_GRID 16
+static void tri_mean_emission(const struct lm_scene *s, uint32_t tri, float out[3])
 {
-	return s->materials[s->tri_material ? s->tri_material[tri] : 0].emissive;
+	const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[tri] : 0];
+	memcpy(out, m->emissive, 3 * sizeof(float));
+	if (m->emission.index < 0 || !(m->emissive[0] > 0 || m->emissive[1] > 0 || m->emissive[2] > 0))
+		return;
+	const int n = VPL_EMIT_GRID;
+	double acc[3] = { 0, 0, 0 };
+	for (int i = 0; i < n; i++)
+		for (int j = 0; i + j < n; j++)
+			for (int up = 0; up < 2; up++) {
+				if (up && i + j >= n - 1)
+					continue;
+				float o = up ? 2.0f / 3.0f : 1.0f / 3.0f, e[3];
+				lm_scene_emission(s, tri, (i + o) / n, (j + o) / n, 0.0f, e);
+				for (int c = 0; c < 3; c++)
+					acc[c] += e[c];
+			}
+	for (int c = 0; c < 3; c++)
+		out[c] = (float)(acc[c] / ((double)n * n));
 }
 
 static float spot_falloff(const struct emitter *e, const float d[3])
@@ -240,7 +265,9 @@ static int build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 	for (size_t i = 0; i < s->nemissive; i++) {
 		uint32_t t = s->emissive_tris[i];
 		float n[3];
-		double w = VPL_PI * mean3(tri_emission(s, t)) * lm_scene_tri_geometry(s, t, n);
+		float L[3];
+		tri_mean_emission(s, t, L);
+		double w = VPL_PI * mean3(L) * lm_scene_tri_geometry(s, t, n);
 		if (!(w > 0.0) || !isfinite(w))
 			continue;
 		acc += w;
@@ -287,14 +314,18 @@ static void direct_area(const struct vpl_ctx *c, size_t K, struct lm_vpl *out)
 		double g = radical_inverse2((uint32_t)k) + shift;
 		g -= floor(g);
 		uint32_t t = c->atri[i];
-		const float *L = tri_emission(s, t);
-		float n[3], p[3];
+		float n[3], p[3], bary[2], L[3], Lm[3];
 		lm_scene_tri_geometry(s, t, n);
-		tri_point(s, t, (float)fmin(fmax(f, 0.0), 1.0), (float)g, p);
+		tri_point(s, t, (float)fmin(fmax(f, 0.0), 1.0), (float)g, p, bary);
+		/* the point's own radiance over the triangle's mean: a textured
+		 * emitter's black texels emit nothing, and the sum stays exact
+		 * on average */
+		lm_scene_emission(s, t, bary[0], bary[1], 0.0f, L);
+		tri_mean_emission(s, t, Lm);
 		struct lm_vpl *v = &out[k];
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_ORIENTED;
-		float scale = (float)(total / K) / mean3(L);
+		float scale = (float)(total / K) / mean3(Lm);
 		lm_surface_lift(c->b, p, n, c->eps, v->pos);
 		for (int q = 0; q < 3; q++) {
 			v->nrm[q] = n[q];
@@ -404,16 +435,16 @@ static int particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float 
 		size_t i = lm_cdf_find(c->acdf, c->natri, lm_rng_double(r) * at);
 		double w = c->acdf[i] - (i ? c->acdf[i - 1] : 0.0);
 		uint32_t t = c->atri[i];
-		const float *L = tri_emission(c->s, t);
-		float n[3];
+		float n[3], bary[2], L[3];
 		float area = lm_scene_tri_geometry(c->s, t, n);
-		tri_point(c->s, t, u1, u2, o);
+		tri_point(c->s, t, u1, u2, o, bary);
+		lm_scene_emission(c->s, t, bary[0], bary[1], 0.0f, L);
 		lm_surface_lift(c->b, o, n, c->eps, o);
 		around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
 		/* pi L A / (p_tri p_emitter) with p_tri = w / at */
 		for (int k = 0; k < 3; k++)
 			flux[k] = (float)(VPL_PI * L[k] * area * at / w / pe);
-		return 1;
+		return max3(flux) > 0.0f;
 	}
 	}
 	for (int k = 0; k < 3; k++)
