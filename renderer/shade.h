@@ -30,7 +30,10 @@
 
 #include <stdint.h>
 
+/* the floor (above); -DLM_MIN_ROUGHNESS=... builds the figure's variants */
+#ifndef LM_MIN_ROUGHNESS
 #define LM_MIN_ROUGHNESS 0.2f
+#endif
 #define LM_DIELECTRIC_F0 0.04f
 #define LM_BRDF_MIN_COS 1e-4f
 
