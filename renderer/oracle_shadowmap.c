@@ -2,7 +2,10 @@
  *
  * Owns, in the GL context current on the creating thread: the scene mesh
  * (one VBO, one EBO whose triangles are sorted along a Morton curve and
- * cut into chunks of CHUNK_TRIS with bounding boxes), a depth cube map
+ * cut into chunks of CHUNK_TRIS with bounding boxes; a scene with alpha
+ * materials also gets the alpha test's uv/material attribute, material
+ * records and alpha texels, and its depth pass discards the cut-away
+ * fragments, shaders/depth_alpha.frag), a depth cube map
  * with one FBO per face, an orthographic depth map for directional VPLs,
  * the accumulation image (RGBA32F) and the SSBOs of gather points, VPLs
  * and row results.
@@ -63,6 +66,11 @@ struct sm {
 	/* Shared and group columns (visclust, clustvis, lightslice). */
 	GLuint prog_shared, prog_group;
 	GLuint member_ssbo, weight_ssbo, group_ssbo;
+	/* Alpha (a scene with MASK or BLEND materials, else all 0): the depth
+	 * pass with the alpha test, its vertex attribute (u, v, material,
+	 * COLOR_0 alpha), the materials' records and alpha texels. */
+	int alpha;
+	GLuint prog_depth_alpha, alpha_vbo, alpha_mat_ssbo, alpha_tex_ssbo;
 };
 
 /* The standard cube-face frames (forward, up), in GL's face order. */
@@ -90,6 +98,95 @@ static int cmp_keyed(const void *a, const void *b)
 	if (x->key != y->key)
 		return x->key < y->key ? -1 : 1;
 	return x->tri < y->tri ? -1 : x->tri > y->tri;
+}
+
+/* The alpha test's inputs (shaders/depth_alpha.frag): per vertex its
+ * material's base-colour uv, the material and COLOR_0's alpha (attribute
+ * 1 of the bound VAO); per material a record of 16 floats; the alpha
+ * bytes of the textures those materials use, one uint per texel.
+ * Returns 0 or -ENOMEM. */
+static int alpha_upload(struct sm *m, const struct lm_scene *s)
+{
+	size_t nv = s->nverts, nm = s->nmaterials, ntex = 0;
+	float *va = calloc(nv * 4, sizeof(float)), *mat = calloc(nm * 16, sizeof(float));
+	uint32_t *toff = calloc(s->ntextures + 1, sizeof(uint32_t));
+	uint32_t *tex = NULL;
+	int rc = -ENOMEM;
+	if (!va || !mat || !toff)
+		goto out;
+	for (size_t t = 0; t < s->ntextures; t++) {
+		toff[t] = (uint32_t)ntex;
+		ntex += (size_t)s->textures[t].width * s->textures[t].height;
+	}
+	if (!(tex = malloc((ntex ? ntex : 1) * sizeof(uint32_t))))
+		goto out;
+	for (size_t t = 0; t < s->ntextures; t++) {
+		const struct lm_texture *x = &s->textures[t];
+		for (size_t i = 0; i < (size_t)x->width * x->height; i++)
+			tex[toff[t] + i] = x->rgba ? x->rgba[4 * i + 3] : 255u;
+	}
+	for (size_t i = 0; i < nm; i++) {
+		const struct lm_material *mt = &s->materials[i];
+		float *r = mat + 16 * i;
+		const struct lm_texref *b = &mt->base;
+		r[0] = mt->alpha_mode != LM_ALPHA_OPAQUE;
+		r[1] = mt->alpha_mode == LM_ALPHA_MASK ? mt->alpha_cutoff : 0.5f;
+		r[2] = mt->base_color[3];
+		if (b->index >= 0 && (size_t)b->index < s->ntextures && s->textures[b->index].rgba) {
+			memcpy(&r[3], &toff[b->index], sizeof(float));
+			r[4] = (float)s->textures[b->index].width;
+			r[5] = (float)s->textures[b->index].height;
+			r[6] = (float)b->wrap_s;
+			r[7] = (float)b->wrap_t;
+			r[8] = (float)b->mag_nearest;
+			memcpy(&r[9], b->xf, 6 * sizeof(float));
+			r[15] = 1;
+		}
+	}
+	for (size_t t = 0; t < s->ntris; t++) {
+		uint32_t mi = s->tri_material ? s->tri_material[t] : 0;
+		const struct lm_texref *b = &s->materials[mi].base;
+		const float *uv = b->texcoord == 1 && s->uvs1 ? s->uvs1 : s->uvs;
+		for (int k = 0; k < 3; k++) {
+			uint32_t v = s->indices[3 * t + k];
+			float *o = va + 4 * (size_t)v;
+			o[0] = uv ? uv[2 * v] : 0;
+			o[1] = uv ? uv[2 * v + 1] : 0;
+			o[2] = (float)mi;
+			o[3] = s->colors ? s->colors[4 * v + 3] : 1;
+		}
+	}
+	glGenBuffers(1, &m->alpha_vbo);
+	glBindBuffer(GL_ARRAY_BUFFER, m->alpha_vbo);
+	glBufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(nv * 4 * sizeof(float)), va, GL_STATIC_DRAW);
+	glEnableVertexAttribArray(1);
+	glVertexAttribPointer(1, 4, GL_FLOAT, GL_FALSE, 0, NULL);
+	glGenBuffers(1, &m->alpha_mat_ssbo);
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->alpha_mat_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)(nm * 16 * sizeof(float)), mat, GL_STATIC_DRAW);
+	glGenBuffers(1, &m->alpha_tex_ssbo);
+	glBindBuffer(GL_SHADER_STORAGE_BUFFER, m->alpha_tex_ssbo);
+	glBufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)((ntex ? ntex : 1) * sizeof(uint32_t)), tex,
+		     GL_STATIC_DRAW);
+	m->alpha = 1;
+	rc = 0;
+out:
+	free(va);
+	free(mat);
+	free(toff);
+	free(tex);
+	return rc;
+}
+
+/* The depth pass's program, with the alpha test's buffers bound when the
+ * scene has alpha; returns it. */
+static GLuint depth_program(struct sm *m)
+{
+	if (!m->alpha)
+		return m->prog_depth;
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 6, m->alpha_mat_ssbo);
+	glBindBufferBase(GL_SHADER_STORAGE_BUFFER, 7, m->alpha_tex_ssbo);
+	return m->prog_depth_alpha;
 }
 
 static int upload_mesh(struct sm *m, const struct lm_scene *s, char *err, size_t errlen)
@@ -158,6 +255,11 @@ static int upload_mesh(struct sm *m, const struct lm_scene *s, char *err, size_t
 	glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m->ebo);
 	glBufferData(GL_ELEMENT_ARRAY_BUFFER, (GLsizeiptr)(s->ntris * 3 * sizeof(uint32_t)), idx,
 		     GL_STATIC_DRAW);
+	if (lm_scene_has_alpha(s) && alpha_upload(m, s) != 0) {
+		glBindVertexArray(0);
+		lm_seterr(err, errlen, "shadowmap: out of memory for the alpha test");
+		goto out;
+	}
 	glBindVertexArray(0);
 	rc = 0;
 out:
@@ -207,8 +309,10 @@ static void sm_fini(struct lm_oracle *o)
 	glDeleteProgram(m->prog_row);
 	glDeleteProgram(m->prog_shared);
 	glDeleteProgram(m->prog_group);
-	GLuint extra[] = { m->member_ssbo, m->weight_ssbo, m->group_ssbo };
-	glDeleteBuffers(3, extra);
+	glDeleteProgram(m->prog_depth_alpha);
+	GLuint extra[] = { m->member_ssbo, m->weight_ssbo, m->group_ssbo, m->alpha_vbo,
+			   m->alpha_mat_ssbo, m->alpha_tex_ssbo };
+	glDeleteBuffers(6, extra);
 	glDeleteFramebuffers(6, m->cube_fbo);
 	glDeleteFramebuffers(1, &m->ortho_fbo);
 	glDeleteFramebuffers(1, &m->accum_fbo);
@@ -269,7 +373,10 @@ static int sm_init(struct lm_oracle *o, char *err, size_t errlen)
 		m->prog_shared = lm_gl_program(o->desc.shader_dir, shared, 2, err, errlen);
 	if (m->prog_shared)
 		m->prog_group = lm_gl_program(o->desc.shader_dir, group, 2, err, errlen);
-	if (!m->prog_group) {
+	const char *depth_alpha[] = { "depth_alpha.vert", "depth_alpha.frag" };
+	if (m->prog_group && m->alpha)
+		m->prog_depth_alpha = lm_gl_program(o->desc.shader_dir, depth_alpha, 2, err, errlen);
+	if (!m->prog_group || (m->alpha && !m->prog_depth_alpha)) {
 		rc = -EINVAL;
 		goto fail;
 	}
@@ -393,7 +500,8 @@ static void render_cube(struct lm_oracle *o, const float c[3], const float *plan
 {
 	struct sm *m = o->impl;
 	int cull = o->desc.face_culling >= 0;
-	glUseProgram(m->prog_depth);
+	GLuint prog = depth_program(m);
+	glUseProgram(prog);
 	glBindVertexArray(m->vao);
 	glViewport(0, 0, m->cube_size, m->cube_size);
 	glEnable(GL_DEPTH_TEST);
@@ -401,7 +509,7 @@ static void render_cube(struct lm_oracle *o, const float c[3], const float *plan
 	glDepthMask(GL_TRUE);
 	glDisable(GL_BLEND);
 	glClearDepth(0.0);
-	GLint loc = glGetUniformLocation(m->prog_depth, "mvp");
+	GLint loc = glGetUniformLocation(prog, "mvp");
 	for (int f = 0; f < 6; f++) {
 		glBindFramebuffer(GL_FRAMEBUFFER, m->cube_fbo[f]);
 		glClear(GL_DEPTH_BUFFER_BIT);
@@ -513,7 +621,8 @@ static void render_ortho(struct lm_oracle *o, const float w[3])
 	}
 	m->ortho_texel = 2 * R / ORTHO_SIZE;
 	m->ortho_bias = 1.5f * m->ortho_texel / depth;
-	glUseProgram(m->prog_depth);
+	GLuint prog = depth_program(m);
+	glUseProgram(prog);
 	glBindVertexArray(m->vao);
 	glBindFramebuffer(GL_FRAMEBUFFER, m->ortho_fbo);
 	glViewport(0, 0, ORTHO_SIZE, ORTHO_SIZE);
@@ -523,7 +632,7 @@ static void render_ortho(struct lm_oracle *o, const float w[3])
 	glDisable(GL_BLEND);
 	glClearDepth(1.0);
 	glClear(GL_DEPTH_BUFFER_BIT);
-	glUniformMatrix4fv(glGetUniformLocation(m->prog_depth, "mvp"), 1, GL_FALSE, mvp);
+	glUniformMatrix4fv(glGetUniformLocation(prog, "mvp"), 1, GL_FALSE, mvp);
 	glDrawElements(GL_TRIANGLES, (GLsizei)(o->desc.scene->ntris * 3), GL_UNSIGNED_INT, NULL);
 	o->stats.shadow_maps++;
 }

@@ -10,6 +10,8 @@
 
 #include "bvh.h"
 #include "gbuffer.h"
+#include "gl.h"
+#include "oracle.h"
 #include "scene.h"
 #include "shade.h"
 #include "texture.h"
@@ -464,9 +466,9 @@ LM_TEST(material_texture_transform_offset_swaps_halves)
  * down, through the holes to the floor), shadow rays (floor points under
  * the square lit), and particle paths (the sun's particles land on the
  * floor).  A BLEND material is a mask at 0.5, the same holes. */
-static void alpha_case(const char *mode)
+static struct lm_scene *alpha_scene(const char *mode, char *err, size_t errlen)
 {
-	char err[512] = "", a1[256], a2[256];
+	char a1[256], a2[256];
 	struct gb b = { 0 };
 	int i1 = gb_quad(&b, 0.0f, 2.0f, a1, sizeof(a1));
 	int i2 = gb_quad(&b, 0.5f, 1.0f, a2, sizeof(a2));
@@ -491,7 +493,13 @@ static void alpha_case(const char *mode)
 		 "\"baseColorTexture\":{\"index\":0}}}],"
 		 "\"textures\":[{\"source\":%d,\"sampler\":0}]",
 		 CAMERA_DOWN, a1, i1, a2, i2, mode, img);
-	struct lm_scene *s = gb_load(&b, body, err, sizeof(err));
+	return gb_load(&b, body, err, errlen);
+}
+
+static void alpha_case(const char *mode)
+{
+	char err[512] = "";
+	struct lm_scene *s = alpha_scene(mode, err, sizeof(err));
 	LM_CHECK(s, "load: %s", err);
 	LM_CHECK(lm_scene_has_alpha(s), "no alpha material");
 	struct lm_bvh *bv = lm_bvh_create(s, err, sizeof(err));
@@ -615,6 +623,92 @@ LM_TEST(material_emissive_texture_lights_the_scene)
 	LM_CHECK(n > 500 && fabs(sum / n - 2 * frac) < 0.05, "seen emission %.4f", sum / n);
 	lm_gbuffer_free(g);
 	lm_vpl_set_free(v);
+	lm_bvh_destroy(bv);
+	lm_scene_free(s);
+}
+
+/* The same screen through the shadow-map oracle (the depth pass's alpha
+ * test): an oblique sun (ortho map) and a point light above (cube map)
+ * light the floor through the holes as the ray oracle does, entry by
+ * entry but for the maps' texel-wide edges. */
+LM_TEST(material_alpha_mask_shadow_maps)
+{
+	char err[512] = "";
+	struct lm_scene *s = alpha_scene("MASK", err, sizeof(err));
+	LM_CHECK(s, "load: %s", err);
+	struct lm_bvh *bv = lm_bvh_create(s, err, sizeof(err));
+	struct lm_gbuffer *g = bv ? lm_gbuffer_create(s, bv, NULL, NULL, 64, 64, err, sizeof(err)) : NULL;
+	struct lm_gl *gl = g ? lm_gl_create(LM_GL_AUTO, err, sizeof(err)) : NULL;
+	LM_CHECK(gl, "setup: %s", err);
+	struct lm_oracle_desc d = { .visibility = LM_VIS_RAYTRACE, .scene = s, .bvh = bv,
+				    .dmin = 1e-3f, .cube_size = 512 };
+	struct lm_oracle *rt = lm_oracle_create(&d, err, sizeof(err));
+	d.visibility = LM_VIS_SHADOWMAP;
+	d.gl = gl;
+	struct lm_oracle *sm = rt ? lm_oracle_create(&d, err, sizeof(err)) : NULL;
+	LM_CHECK(sm && lm_oracle_set_gbuffer(rt, g) == 0 && lm_oracle_set_gbuffer(sm, g) == 0,
+		 "oracles: %s", err);
+	struct lm_vpl v[2];
+	memset(v, 0, sizeof(v));
+	v[0] = sun_up(1.0f);
+	v[0].nrm[0] = 0.3f;
+	v[0].nrm[2] = 0.2f;
+	lm_normalize(v[0].nrm);
+	v[1].type = LM_VPL_OMNI;
+	v[1].pos[0] = 0.2f;
+	v[1].pos[1] = 2.0f;
+	v[1].pos[2] = 0.1f;
+	v[1].nrm[1] = -1;
+	v[1].power[0] = v[1].power[1] = v[1].power[2] = 4.0f;
+	v[1].cos_outer = v[1].cos_inner = -2.0f;
+	lm_oracle_set_vpls(rt, v, 2);
+	lm_oracle_set_vpls(sm, v, 2);
+	float *a = malloc(64 * 64 * 3 * sizeof(float)), *b = malloc(64 * 64 * 3 * sizeof(float));
+	float one[3] = { 1, 1, 1 };
+	for (uint32_t j = 0; j < 2; j++) {
+		lm_oracle_clear(rt);
+		lm_oracle_clear(sm);
+		LM_CHECK(lm_oracle_add_columns(rt, &j, one, 1) == 0 && lm_oracle_add_columns(sm, &j, one, 1) == 0,
+			 "columns");
+		LM_CHECK(lm_oracle_read_image(rt, a) == 0 && lm_oracle_read_image(sm, b) == 0, "read");
+		int floor = 0, through = 0, agree = 0, lit_through = 0;
+		for (size_t i = 0; i < 64 * 64; i++) {
+			const struct lm_gather *p = &g->points[i];
+			if (!g->valid[i] || p->pos[1] > 0.25f)
+				continue;
+			floor++;
+			/* does the light's ray from this floor point cross the screen? */
+			float dir[3];
+			if (j == 0)
+				memcpy(dir, v[0].nrm, sizeof(dir));
+			else
+				for (int k = 0; k < 3; k++)
+					dir[k] = v[1].pos[k] - p->pos[k];
+			float t = (0.5f - p->pos[1]) / dir[1];
+			float x = p->pos[0] + t * dir[0], z = p->pos[2] + t * dir[2];
+			if (fabsf(x) >= 1 || fabsf(z) >= 1)
+				continue;
+			through++;
+			int lr = a[3 * i] > 0, ls = b[3 * i] > 0;
+			agree += lr == ls;
+			lit_through += ls;
+		}
+		LM_NOTE("%s: %d floor pixels, %d behind the screen: %d lit through its holes by the "
+			"shadow maps, %d agree with the rays",
+			j ? "point light (cube map)" : "sun (ortho map)", floor, through, lit_through, agree);
+		LM_CHECK(through > 200, "only %d floor pixels behind the screen", through);
+		LM_CHECK(agree >= 0.95 * through, "shadow maps agree with rays on %d of %d", agree, through);
+		/* the camera sees the floor through the holes, so most of these
+		 * are lit; a solid screen (no alpha test) would shadow them all */
+		LM_CHECK(lit_through > 0.3 * through, "%d of %d lit through the holes", lit_through,
+			 through);
+	}
+	free(a);
+	free(b);
+	lm_oracle_destroy(sm);
+	lm_oracle_destroy(rt);
+	lm_gl_destroy(gl);
+	lm_gbuffer_free(g);
 	lm_bvh_destroy(bv);
 	lm_scene_free(s);
 }
