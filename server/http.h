@@ -6,8 +6,9 @@
  * THREAD with MHD_OPTION_THREAD_POOL_SIZE), each thread many connections.
  * So no handler blocks: they read job state and the latest image version,
  * and a long-poll, a multipart stream or an SSE feed with nothing to send
- * suspends its connection until the job changes (http_park.h).  Limits:
- * connections in MHD in total and per client address, an idle timeout,
+ * suspends its connection until the job changes (http_park.h).  Limits
+ * (the gate's, http_gate.h): connections in total and per client, with
+ * watchers (feeds, streams, long-polls) counted apart, an idle timeout,
  * and a deadline for each request's body counted from its headers.
  * Per-request state is allocated on the first call of the access handler
  * and freed in the completion callback.  Every response closes its
@@ -30,12 +31,18 @@ struct lmd_http_config {
 	const char *host;         /* numeric IPv4 address to bind */
 	int port;
 	size_t max_body;          /* job request bodies (0: 64 KiB) */
-	size_t max_upload;        /* .glb uploads (0: 64 MiB) */
+	size_t max_upload;        /* .glb uploads (the default: options.c) */
+	size_t job_budget;        /* a job's estimated memory (admission.h) above this: 507 (0: none) */
+	double max_job_seconds;   /* a job's time_limit is at most this (0: none) */
 	double longpoll_max;      /* seconds a ?after= request may wait (0: 30) */
-	int threads;              /* MHD pool threads (0: 4) */
-	size_t max_connections;   /* held by the gate plus served by MHD, each (0: 4096) */
-	size_t max_per_ip;        /* connections from one client address, each (0: 256) */
-	double header_timeout;    /* seconds for a request's line and headers (0: 10) */
+	int threads;              /* MHD pool threads (the default: options.c) */
+	size_t max_connections;   /* held by the gate, and requests served, each (the default: options.c) */
+	size_t max_per_ip;        /* of those, from one address / client, each (the default: options.c) */
+	size_t max_watchers;      /* feeds, streams, long-polls served (the default: options.c) */
+	size_t max_watchers_per_ip; /* of those, for one client (the default: options.c) */
+	const char *const *trusted_proxies; /* whose X-Forwarded-For names the client */
+	size_t ntrusted;
+	double header_timeout;    /* seconds for a request's line and headers (the default: options.c) */
 	double body_timeout;      /* seconds for its body, from the headers' end (0: 60) */
 	double idle_timeout;      /* seconds of silence before MHD closes (0: 30) */
 	const char *index_html;   /* the page at / (caller keeps it alive) */

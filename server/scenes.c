@@ -258,7 +258,8 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 			  len, stored + len, s->budget);
 		return -ENOSPC;
 	}
-	sc = lm_scene_load_memory(glb, len, name, ebuf, sizeof(ebuf));
+	/* its node graph is costed before anything is instanced */
+	sc = lm_scene_load_memory_max(glb, len, name, s->budget, ebuf, sizeof(ebuf));
 	if (!sc) {
 		lm_seterr(err, errlen, "invalid glTF: %s", ebuf);
 		return -EINVAL;
@@ -290,6 +291,11 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 	e->dmin = lm_scene_default_dmin(sc);
 	e->frames = sc->anim ? sc->anim->frames : 1;
 	e->bytes = scene_bytes(sc);
+	/* loaded, but not all of it: the caller says so in its reply */
+	lm_seterr(err, errlen, "%s", sc->warning);
+	if (sc->warning[0])
+		lmd_log(LMD_LOG_WARN, "scene uploaded with a problem", "name=\"%s\" problem=\"%s\"",
+			name, sc->warning);
 
 	pthread_mutex_lock(&s->mu);
 	if (want_id)
@@ -371,7 +377,8 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 		return 0;
 	double t = lm_now();
 	struct lm_scene *sc =
-		e->upload ? lm_scene_load_memory(e->glb, e->glb_len, e->name, err, errlen)
+		e->upload ? lm_scene_load_memory_max(e->glb, e->glb_len, e->name, s->budget, err,
+						     errlen)
 			  : lm_scene_open(e->id, s->has_libdir ? s->libdir : NULL, err, errlen);
 	if (!sc)
 		return -EINVAL;
@@ -394,6 +401,9 @@ static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_
 	pthread_mutex_unlock(&s->mu);
 	lmd_log(LMD_LOG_INFO, "scene loaded", "scene=%s triangles=%zu bytes=%zu seconds=%.3f",
 		e->id, sc->ntris, e->bytes, lm_now() - t);
+	if (sc->warning[0])
+		lmd_log(LMD_LOG_WARN, "scene loaded with a problem", "scene=%s problem=\"%s\"", e->id,
+			sc->warning);
 	return 0;
 }
 

@@ -15,6 +15,10 @@
 /* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
 #define REDIS_USER "lumatrix"
 #define REDIS_PASSWORD "farm-test-password-0123456789"
+/* The tests' own user, added to their copy of the config: every command
+ * on every key, so a test can list keys (SCAN), read TTLs and memory,
+ * which the farm's user may not.  Nothing of the farm signs in as it. */
+#define REDIS_ADMIN "lmtest"
 
 struct proc {
 	pid_t pid;
@@ -28,15 +32,48 @@ void farm_proc_kill(struct proc *p, int sig);
 /* A connection to redis at port, signed in as the farm's user; NULL (or
  * a context with err set) when it cannot be.  The caller redisFrees. */
 redisContext *farm_redis_connect(int port);
+/* The same, signed in as REDIS_ADMIN. */
+redisContext *farm_redis_admin(int port);
 /* redis-server on port (0: a free one) with deploy/redis/lumatrix.conf,
- * its port, dir and password replaced and fsync on every write (a killed
- * server loses nothing); waits for PING as the farm's user.  0, or -1. */
+ * its port, dir and password replaced, REDIS_ADMIN added and fsync on
+ * every write (a killed server loses nothing); waits for PING.  0, or -1. */
 int farm_redis_start(struct proc *p, int port);
+/* The same with the config file conf (NULL: the committed one), its
+ * appendfsync kept when keep_fsync, and the lines extra (or NULL)
+ * appended. */
+int farm_redis_start_conf(struct proc *p, int port, const char *conf, int keep_fsync,
+			  const char *extra);
 /* build/BIN --role ROLE against redis, one render thread of one CPU
  * thread, --claim-after 1, --max-deliveries max_deliveries where not
  * NULL; its log NAME.log in the scratch folder; waits for /healthz.
  * 0, or -1 (it did not start or exited). */
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *max_deliveries);
+/* The same with more arguments: args, NULL-terminated (at most 8). */
+int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
+			 const char *role, const char *name, const char *const *args);
+
+/* Debian's nginx with deploy/nginx/lumatrix.conf as committed in front of
+ * two upstream ports (they may be one, or have nothing listening): only
+ * the upstream's ports, the listen lines (127.0.0.1, free ports) and the
+ * log folder are replaced, and without FARM_NGINX_TLS the TLS lines
+ * (listen ssl, ssl_*) are dropped; with it the certificate lines point at
+ * a self-signed one made here.  Its configuration, logs and temp folders
+ * live in lm_test_outside_tmpdir()/nginx, which nginx can read wherever
+ * the checkout is (it runs as nobody when the tests run as root: a
+ * checkout under a 0700 home folder is out of its reach).  Its error log
+ * is at level info. */
+#define FARM_NGINX_TLS 1
+struct farm_nginx {
+	struct proc p;                /* p.port: the TLS server's (or plain) port */
+	int redirect_port;            /* the port-80 server's */
+	char dir[256];                /* the scratch folder */
+	char error_log[320], access_log[320];
+};
+/* Writes the configuration, starts nginx and waits until it accepts
+ * connections.  0, or -1 with why in err. */
+int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
+		     size_t errlen);
+void farm_nginx_stop(struct farm_nginx *n);
 
 #endif
