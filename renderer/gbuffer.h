@@ -38,14 +38,15 @@
  * row 0 at the top.  A gather point sits lm_surface_epsilon off the hit
  * along the geometric normal turned to the camera's side (less near
  * another surface: lm_surface_lift); its shading
- * normal is the interpolated one turned to that side, or the geometric one
- * where the interpolated normal faces away from wo.
+ * normal is the interpolated one (bent by the material's normal map)
+ * turned to that side, or the geometric one where it faces away from wo.
+ * Textures are filtered over the pixel's footprint (mipmaps, scene.c).
  *
  * Materials (lm_surface_material, also used for bounce VPLs):
- *   kd = (1 - metallic) * base, ks = mix(0.04, base, metallic),
- *   except ks = 0 when roughness >= LM_LAMBERT_ROUGHNESS: a fully rough
- *   material is pure Lambert (no 4 % glossy floor), so analytic
- *   diffuse scenes are exactly rho/pi. */
+ *   kd = (1 - metallic) * base, ks = mix(0.04, base, metallic), alpha =
+ *   lm_roughness_alpha(roughness): the glTF BRDF of shade.h.  A material
+ *   marked lambert (scenes built in code, e.g. the tests' analytic
+ *   fixtures) gets ks = 0, pure Lambert kd / pi. */
 #ifndef LM_GBUFFER_H
 #define LM_GBUFFER_H
 
@@ -97,8 +98,6 @@ void lm_gbuffer_resolve(const struct lm_gbuffer *g, const float *src, float *dst
  * 1e-4 times the scene diagonal (1e-4 for a degenerate scene). */
 float lm_surface_epsilon(const struct lm_scene *s);
 
-#define LM_LAMBERT_ROUGHNESS 0.99f
-
 struct lm_hit;
 /* The hit point of h and its normals turned to the side of `towards`
  * (unit): ng the geometric normal, ns the interpolated one, or ng where
@@ -120,6 +119,10 @@ void lm_surface_lift(const struct lm_bvh *b, const float pos[3], const float ng[
 /* The BRDF parameters of triangle tri at barycentrics (b1, b2), by the
  * rule above. */
 void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float b2,
-			 float kd[3], float ks[3], float *exponent);
+			 float kd[3], float ks[3], float *alpha);
+/* The same with textures filtered for a sample of world width foot (the
+ * camera's pixel footprint; 0: the finest level). */
+void lm_surface_material_lod(const struct lm_scene *s, uint32_t tri, float b1, float b2,
+			     float foot, float kd[3], float ks[3], float *alpha);
 
 #endif

@@ -206,6 +206,7 @@ int lm_gltf_check_version(const unsigned char *json, size_t len, const char *ver
 const char *const lm_gltf_extensions[] = {
 	"KHR_lights_punctual",
 	"KHR_materials_emissive_strength",
+	"KHR_texture_transform",
 	"KHR_mesh_quantization",
 	"KHR_draco_mesh_compression",
 	"EXT_meshopt_compression",
