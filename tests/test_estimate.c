@@ -219,12 +219,13 @@ static int calibrate(struct calib_world *w, int passes, int seeds, double *ratio
 /* Issue 24's calibration: over 20 seeds on cornell and temple at small
  * size, at 4 passes, the estimate is within 25 % of the true
  * error in at least 90 % of the runs. */
-static void calibration(const char *scene, int W, int H, size_t nvpl, int rows, int columns)
+static void calibration(const char *scene, int W, int H, size_t nvpl, int rows, int columns,
+			const int SEEDS)
 {
 	char err[512] = "";
 	struct calib_world w;
-	enum { SEEDS = 20 };
-	double ratio[SEEDS], mt;
+	double ratio[64], mt;
+	LM_CHECK(SEEDS <= 64, "at most 64 seeds");
 	LM_CHECK(calib_open(&w, scene, W, H, nvpl, rows, columns, err, sizeof(err)) == 0, "%s: %s",
 		 scene, err);
 	{
@@ -242,12 +243,14 @@ static void calibration(const char *scene, int W, int H, size_t nvpl, int rows, 
 
 LM_TEST(estimate_calibrated_on_cornell)
 {
-	calibration("cornell", 32, 32, 2000, 40, 100);
+	calibration("cornell", 32, 32, 2000, 40, 100, 20);
 }
 
+/* 40 seeds on temple: since its walls have the glTF BRDF's glossy coat,
+ * 20 seeds are too few to tell 90 % within 25 % from 85 %. */
 LM_TEST(estimate_calibrated_on_temple)
 {
-	calibration("temple", 40, 30, 2000, 40, 100);
+	calibration("temple", 40, 30, 2000, 40, 100, 40);
 }
 
 /* The CLI: -o NAME.err.exr writes the error image, whose norm against the
