@@ -921,8 +921,14 @@ void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_wor
 	fprintf(f, "# HELP lumatrix_farm_redis_up 1 while Redis answers this node.\n"
 		   "# TYPE lumatrix_farm_redis_up gauge\nlumatrix_farm_redis_up %d\n"
 		   "# TYPE lumatrix_farm_reconnects_total counter\n"
-		   "lumatrix_farm_reconnects_total %ld\n",
-		atomic_load(&lmd_redis_up), atomic_load(&lmd_redis_reconnects));
+		   "lumatrix_farm_reconnects_total %ld\n"
+		   "# HELP lumatrix_farm_redis_errors_total Error replies from Redis to this node (BUSYGROUP excepted).\n"
+		   "# TYPE lumatrix_farm_redis_errors_total counter\nlumatrix_farm_redis_errors_total %ld\n"
+		   "# HELP lumatrix_farm_redis_oom_errors_total Writes Redis refused at maxmemory (noeviction).\n"
+		   "# TYPE lumatrix_farm_redis_oom_errors_total counter\n"
+		   "lumatrix_farm_redis_oom_errors_total %ld\n",
+		atomic_load(&lmd_redis_up), atomic_load(&lmd_redis_reconnects),
+		atomic_load(&lmd_redis_errors), atomic_load(&lmd_redis_oom_errors));
 	redisReply *x = lmd_redis_cmd_once(&r, "XLEN " LMD_FARM_STREAM);
 	redisReply *p = x ? lmd_redis_cmd_once(&r, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP)
 			  : NULL;

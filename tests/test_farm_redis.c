@@ -528,6 +528,11 @@ LM_TEST(farm_redis_full_memory)
 	LM_CHECK(file_has("w.log", "farm job failed: redis refused a write") &&
 			 file_has("w.log", "OOM command not allowed"),
 		 "the worker's log does not say so");
+	LM_CHECK(http(w.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "worker /metrics");
+	const char *oom = strstr(r.body, "\nlumatrix_farm_redis_oom_errors_total ");
+	LM_CHECK(oom && atol(oom + 38) >= 1, "the worker's OOM counter: %.60s", oom ? oom : "absent");
+	resp_free(&r);
 	/* submissions and uploads refused while Redis is full */
 	LM_CHECK(http(api.port, "POST", "/v1/jobs", "{\"scene\":\"cornell\"}", 19, NULL, 10, &r) == 0,
 		 "POST");
