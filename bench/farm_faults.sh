@@ -41,7 +41,10 @@ node() { # name role port
 		--render-threads 1 --threads 1 2>>"$S/$1.log" & PID[$1]=$!
 	up "$3"
 }
-mem() { admin info memory | sed -n 's/^used_memory:\([0-9]*\).*/\1/p'; }
+mem() { # used_memory, of it the dataset, and the clients' buffers
+	admin info memory | tr -d '\r' | awk -F: '$1 == "used_memory" {u = $2} $1 == "used_memory_dataset" {d = $2}
+		$1 == "mem_clients_normal" {c = $2} END {printf "%s (dataset %s, clients %s)", u, d, c}'
+}
 ARGS="--method mrcs --width 64 --height 64 --vpls 2000 --rows 50 --columns 100 --passes 4 --visibility raytrace"
 JOB='{"scene":"cornell","method":"mrcs","width":64,"height":64,"vpls":2000,"rows":50,"columns":100,"passes":4,"visibility":"raytrace"'
 redis_start
@@ -87,6 +90,6 @@ KEYS2=$(admin dbsize); MEM2=$(mem)
 echo "jobs done: $done_n/20, stored exactly once (renders=1): $once/20, EXR = CLI's: $same/20"
 echo "jobs counted in lm:worker-jobs: $per; all ended $(echo "$t1 - $t0" | bc | cut -c1-5) s after the submissions"
 echo "redis keys: $KEYS0 before, $KEYS1 after the jobs, $KEYS2 after the retention ($RETENTION s)"
-echo "used_memory: $MEM0 before, $MEM1 after, $MEM2 after the retention ($((MEM2 - MEM0)) from before)"
+echo "used_memory: $MEM0 before, $MEM1 after the jobs, $MEM2 after the retention"
 echo "redis log: $(grep -c -E 'CRITICAL|NOPERM' "$S/redis.log" || true) CRITICAL/NOPERM lines; worker take-overs: $(cat "$S"/w*.log | grep -c 'farm entry taken over' || true)"
 [ ${#bad[@]} -eq 0 ] || { echo "not right: ${bad[*]}"; exit 1; }

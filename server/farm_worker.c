@@ -808,6 +808,12 @@ static void *cancel_main(void *arg)
 		redisReply *r = lmd_redis_cmd(&w->sub, "SUBSCRIBE lm:cancel");
 		if (!r)
 			break;
+		if (r->type == REDIS_REPLY_ERROR) { /* refused (logged): never wait on it */
+			reply_free(r);
+			lmd_redis_close(&w->sub);
+			lmd_redis_backoff(6);
+			continue;
+		}
 		reply_free(r);
 		while ((r = lmd_redis_read(&w->sub)) != NULL) {
 			if (r->type == REDIS_REPLY_ARRAY && r->elements == 3 && str_of(r->element[2])) {

@@ -224,6 +224,12 @@ static void *sync_main(void *arg)
 		redisReply *r = lmd_redis_cmd(&q->sub, "SUBSCRIBE lm:job");
 		if (!r)
 			break; /* stopping */
+		if (r->type == REDIS_REPLY_ERROR) { /* refused (logged): never wait on it */
+			freeReplyObject(r);
+			lmd_redis_close(&q->sub);
+			lmd_redis_backoff(6);
+			continue;
+		}
 		freeReplyObject(r);
 		sync_all(q);
 		while ((r = lmd_redis_read(&q->sub)) != NULL) {
