@@ -31,7 +31,10 @@
  * that is exactly one point per pixel and grid_height = height.
  *
  * Camera: pinhole at camera->eye, right = forward x up, vertical field of
- * view yfov, aspect width/height; pixel (x, y) shoots through its centre,
+ * view yfov, aspect width/height; or orthographic (camera->ortho): rays
+ * along forward from the plane through eye, half height ymag, half width
+ * ymag * width/height (the vertical extent is kept whatever the file's
+ * aspectRatio or xmag).  Pixel (x, y) shoots through its centre,
  * row 0 at the top.  A gather point sits lm_surface_epsilon off the hit
  * along the geometric normal turned to the camera's side (less near
  * another surface: lm_surface_lift); its shading
@@ -49,6 +52,9 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "shade.h"
+
+/* The most samples a pixel may get (lm_render_params.spp). */
+#define LM_MAX_SPP 64
 
 struct lm_scene;
 struct lm_bvh;
@@ -70,7 +76,7 @@ struct lm_gbuffer {
 };
 
 /* camera NULL: the scene's camera; sky NULL: the scene's sky.  spp
- * 1..LM_MAX_SPP (render.h) samples in edge pixels (1: one per pixel
+ * 1..LM_MAX_SPP (above) samples in edge pixels (1: one per pixel
  * centre).  Returns NULL with err set on a bad size or spp, or when out of
  * memory. */
 struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,

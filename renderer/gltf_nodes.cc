@@ -2,7 +2,8 @@
  * are roots, each node's transform composed with its parent's, and what a
  * node carries besides a mesh: a KHR_lights_punctual light (position =
  * the node's world translation, direction = its world -Z axis, colour *
- * intensity) and the first perspective camera of the depth-first walk.
+ * intensity) and cameras (perspective and orthographic; the first of the
+ * depth-first walk is the scene's).
  *
  * Guarantees: a node index out of range, a hierarchy deeper than 128
  * levels (a cycle) or more than 10 million node instances is an error,
@@ -11,6 +12,7 @@
 #include "gltf_local.hh"
 
 #include <cmath>
+#include <cstdio>
 
 extern "C" {
 #include "util.h"
@@ -102,8 +104,100 @@ std::vector<int> scene_roots(const Model &model, const tinygltf::Scene **scene)
 	return roots;
 }
 
+/* Triangles one instance of mesh mi adds (from its accessors' counts,
+ * before anything is read): a list's count / 3, a strip's or fan's
+ * count - 2; points and lines none. */
+static double mesh_triangles(const Model &m, int mi)
+{
+	double t = 0;
+	if (mi < 0 || (size_t)mi >= m.meshes.size())
+		return 0;
+	for (const tinygltf::Primitive &p : m.meshes[mi].primitives) {
+		int ai = p.indices;
+		if (ai < 0) {
+			auto it = p.attributes.find("POSITION");
+			ai = it == p.attributes.end() ? -1 : it->second;
+		}
+		if (ai < 0 || (size_t)ai >= m.accessors.size())
+			continue;
+		double n = (double)m.accessors[ai].count;
+		if (p.mode == -1 || p.mode == TINYGLTF_MODE_TRIANGLES)
+			t += floor(n / 3);
+		else if ((p.mode == TINYGLTF_MODE_TRIANGLE_STRIP || p.mode == TINYGLTF_MODE_TRIANGLE_FAN) &&
+			 n >= 3)
+			t += n - 2;
+	}
+	return t;
+}
+
+/* What node ni's subtree instances, counted over the graph without
+ * expanding it (each node once, memoised): nodes (itself included) and
+ * triangles, in doubles (a graph of 40 nodes can instance 2^40).  false
+ * for a cycle or a child that does not exist (err set). */
+bool loader::subtree_cost(int ni, int depth, std::vector<signed char> &state,
+			  std::vector<double> &nodes, std::vector<double> &tris)
+{
+	if (!node_check(ni, depth))
+		return false;
+	if (state[ni] == 2)
+		return true;
+	if (state[ni] == 1) {
+		err = fmt("node %d is its own descendant (a cycle in the node hierarchy)", ni);
+		return false;
+	}
+	state[ni] = 1;
+	const tinygltf::Node &n = m.nodes[ni];
+	double nn = 1, nt = mesh_triangles(m, n.mesh);
+	for (int c : n.children) {
+		if (!subtree_cost(c, depth + 1, state, nodes, tris))
+			return false;
+		nn += nodes[c];
+		nt += tris[c];
+	}
+	nodes[ni] = nn;
+	tris[ni] = nt;
+	state[ni] = 2;
+	return true;
+}
+
+/* The graph's whole cost before anything is instanced: a node graph that
+ * reuses nodes (a DAG) multiplies what it instances with each level, so
+ * it is counted first and refused past the node limit or past the
+ * triangles that max_bytes holds (LM_SCENE_TRIANGLE_BYTES each while
+ * loading). */
+bool loader::check_cost(const std::vector<int> &roots)
+{
+	std::vector<signed char> state(m.nodes.size(), 0);
+	std::vector<double> nodes(m.nodes.size(), 0), tris(m.nodes.size(), 0);
+	double nn = 0, nt = 0;
+	for (int r : roots) {
+		if (!subtree_cost(r, 0, state, nodes, tris))
+			return false;
+		nn += nodes[r];
+		nt += tris[r];
+	}
+	visits = 0; /* node_check counted the memoised walk */
+	if (nn > LM_SCENE_MAX_INSTANCES) {
+		err = fmt("the node hierarchy instances %.4g nodes (nodes listed as children more "
+			  "than once are instanced again each time), over the limit of %d million",
+			  nn, LM_SCENE_MAX_INSTANCES / 1000000);
+		return false;
+	}
+	double budget = max_bytes ? (double)max_bytes : LM_SCENE_DEFAULT_MAX_BYTES;
+	if (nt * LM_SCENE_TRIANGLE_BYTES > budget) {
+		err = fmt("the node hierarchy instances %.4g triangles (%.4g nodes), about %.4g GB "
+			  "loaded, over the memory budget of %.4g GB%s", nt, nn,
+			  nt * LM_SCENE_TRIANGLE_BYTES / 1e9, budget / 1e9,
+			  max_bytes ? " (--memory-budget)" : "");
+		return false;
+	}
+	return true;
+}
+
 bool loader::walk(const std::vector<int> &roots)
 {
+	if (!check_cost(roots))
+		return false;
 	mat4 id = mat_identity();
 	for (int r : roots)
 		if (!node(r, id, 0))
@@ -121,7 +215,7 @@ bool loader::node_check(int ni, int depth)
 		err = fmt("node hierarchy deeper than 128 levels at node %d (a cycle?)", ni);
 		return false;
 	}
-	if (++visits > 10000000) {
+	if (++visits > LM_SCENE_MAX_INSTANCES) {
 		err = "more than 10 million node instances in the hierarchy";
 		return false;
 	}
@@ -136,9 +230,7 @@ bool loader::node(int ni, const mat4 &parent, int depth)
 	mat4 world = mat_mul(parent, node_local(n));
 	if (!node_mesh(ni, n, world) || !node_light(ni, n, world))
 		return false;
-	node_camera(n, world);
-	if (has_camera && camera_node < 0)
-		camera_node = ni;
+	node_camera(ni, n, world);
 	for (int child : n.children)
 		if (!node(child, world, depth + 1))
 			return false;
@@ -157,18 +249,35 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 	std::vector<float> w;
 	if (!node_weights(ni, &w))
 		return false;
+	cur_skin = -1;
+	if (n.skin >= 0) {
+		if ((size_t)n.skin >= m.skins.size()) {
+			err = fmt("node %d names skin %d, which does not exist", ni, n.skin);
+			return false;
+		}
+		if (!m.skins[n.skin].joints.empty())
+			cur_skin = n.skin;
+	}
+	/* a skinned mesh is emitted in mesh space: its joints place it
+	 * (gltf_anim.cc poses it), not the node */
+	const mat4 place = cur_skin >= 0 ? mat_identity() : world;
 	mesh_run r{};
 	r.node = ni;
 	r.vfirst = pos.size() / 3;
-	r.world = world;
+	r.world = place;
 	r.ntargets = (int)w.size();
 	r.dpos.resize(w.size());
 	r.dnrm.resize(w.size());
+	r.skin = cur_skin;
+	any_skin = any_skin || cur_skin >= 0;
 	runs.push_back(std::move(r));
 	for (size_t pi = 0; pi < mesh.primitives.size(); pi++)
-		if (!primitive(mesh, pi, world, w))
+		if (!primitive(mesh, pi, place, w)) {
+			cur_skin = -1;
 			return false;
+		}
 	runs.back().vcount = pos.size() / 3 - runs.back().vfirst;
+	cur_skin = -1;
 	return true;
 }
 
@@ -226,15 +335,20 @@ bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
 	return true;
 }
 
-/* The first perspective camera: eye at the node's world translation,
- * looking down its world -Z with its world Y made orthogonal as up. */
-void loader::node_camera(const tinygltf::Node &n, const mat4 &world)
+/* A camera node: eye at the node's world translation, looking down its
+ * world -Z with its world Y made orthogonal as up; perspective (yfov, a
+ * bad one 45 degrees) or orthographic (ymag, xmag; a non-positive or
+ * non-finite ymag leaves the camera out).  The first one met is the
+ * scene's camera. */
+void loader::node_camera(int ni, const tinygltf::Node &n, const mat4 &world)
 {
-	if (n.camera < 0 || has_camera || (size_t)n.camera >= m.cameras.size() ||
-	    m.cameras[n.camera].type != "perspective")
+	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size())
+		return;
+	const tinygltf::Camera &gc = m.cameras[n.camera];
+	if (gc.type != "perspective" && gc.type != "orthographic")
 		return;
 	const double *w = world.m;
-	lm_camera &c = camera;
+	lm_camera c{};
 	for (int i = 0; i < 3; i++) {
 		c.eye[i] = (float)w[12 + i];
 		c.forward[i] = (float)-w[8 + i];
@@ -245,12 +359,30 @@ void loader::node_camera(const tinygltf::Node &n, const mat4 &world)
 	for (int i = 0; i < 3; i++)
 		c.up[i] -= d * c.forward[i];
 	lm_normalize(c.up);
-	c.yfov = (float)m.cameras[n.camera].perspective.yfov;
-	if (!(c.yfov > 0 && c.yfov < 3.1f))
+	if (gc.type == "orthographic") {
+		c.ortho = 1;
+		c.xmag = (float)std::fabs(gc.orthographic.xmag);
+		c.ymag = (float)std::fabs(gc.orthographic.ymag);
 		c.yfov = 0.785398f;
+		if (!(c.ymag > 0) || !std::isfinite(c.ymag))
+			return;
+	} else {
+		c.yfov = (float)gc.perspective.yfov;
+		if (!(c.yfov > 0 && c.yfov < 3.1f))
+			c.yfov = 0.785398f;
+	}
+	snprintf(c.name, sizeof(c.name), "%s", !gc.name.empty() ? gc.name.c_str() : n.name.c_str());
 	bool ok = std::isfinite(lm_dot(c.forward, c.forward)) && std::isfinite(lm_dot(c.up, c.up)) &&
 		  std::isfinite(lm_dot(c.eye, c.eye)) && lm_dot(c.up, c.up) > 0.5f;
-	has_camera = ok;
+	if (!ok)
+		return;
+	if (!has_camera) {
+		camera = c;
+		has_camera = true;
+		camera_node = ni;
+	}
+	cameras.push_back(c);
+	camera_nodes.push_back(ni);
 }
 
 } /* namespace lm_gltf */

@@ -3,7 +3,7 @@
  * they cannot disagree:
  *   - the CLI's options (`--NAME`, with '-' for '_': `--cube-size`),
  *   - the daemon's job JSON (server/job_parse.c, the field NAME),
- *   - lm_render_params_resolve (render.h), which fills the defaults and
+ *   - lm_render_params_resolve (render_params.h), which fills the defaults and
  *     refuses what is out of range.
  * Checks beyond one value (pixel count, the reduced matrix's size) stay in
  * lm_render_params_resolve.  Names that take words (method, visibility,
@@ -21,7 +21,7 @@
 #define LM_PARAMS_H
 
 #include <stddef.h>
-#include "render.h"
+#include "render_params.h"
 
 enum lm_param_type {
 	LM_PARAM_INT,  /* whole numbers only: "1.5" and 1.5 are refused */
@@ -61,6 +61,11 @@ const struct lm_param *lm_params(size_t *n);
 const struct lm_param *lm_param_find(const char *name);
 /* The parameter of a CLI option ("--cube-size"), or NULL. */
 const struct lm_param *lm_param_find_option(const char *opt);
+
+/* The table's default of the parameter named name (a module's 0 means
+ * it: lm_vpl_trace's count, lm_oracle_create's cube_size), so no module
+ * writes the number again.  name must be a row of the table. */
+double lm_param_default(const char *name);
 
 /* The range as text, "1..2000000" or "-64..64", into buf. */
 void lm_param_range(const struct lm_param *q, char *buf, size_t len);

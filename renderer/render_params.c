@@ -21,6 +21,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = "clustvis",
 	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 	[LM_METHOD_TENSOR] = "tensor",
+	[LM_METHOD_COMPLETION] = "completion",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -39,6 +40,29 @@ int lm_method_parse(const char *s)
 #define LM_MAX_PIXELS (16u << 20) /* ~300 bytes a pixel in flight: about 5 GB */
 #define LM_MAX_REDUCED ((size_t)4 << 30) /* bytes of rows x VPLs x RGB floats */
 
+/* The defaults of an unresolved request: the budget for a target error,
+ * the passes, and every 0 of the table that stands for its default. */
+static void params_fill(struct lm_render_params *p)
+{
+	size_t nq;
+	const struct lm_param *q = lm_params(&nq);
+	lm_budget_auto(p); /* rows and columns for a target error, if not given */
+	/* a target error alone would add passes until it is met, up to 100000
+	 * (1e-9 never is): it gets a time limit too (params.c's time_limit) */
+	if (p->target_error > 0 && !p->passes && !(p->time_limit > 0))
+		p->time_limit = LM_TARGET_ERROR_TIME_LIMIT;
+	if (!p->passes)
+		/* a time limit or a target error alone: until it */
+		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;
+	for (size_t i = 0; i < nq; i++) {
+		if (q[i].store == LM_STORE_NONE)
+			continue;
+		double v = lm_param_get(p, &q[i]);
+		if (lm_param_unset_zero(p, &q[i]) || (v == 0 && q[i].min > 0 && q[i].def != 0))
+			lm_param_set(p, &q[i], q[i].def); /* 0: the default */
+	}
+}
+
 /* Defaults and per-value ranges come from params.h's table; what depends
  * on several values (pixels, the reduced matrix) is checked here. */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
@@ -47,35 +71,41 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 	size_t nq;
 	const struct lm_param *q = lm_params(&nq);
 
-	lm_budget_auto(p); /* rows and columns for a target error, if not given */
-	if (!p->passes)
-		/* a time limit or a target error alone: until it */
-		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;
-	if (p->dmin <= 0 && s)
-		p->dmin = lm_scene_default_dmin(s);
 	if ((unsigned)p->method >= LM_METHOD_COUNT) {
 		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
 		return -EINVAL;
 	}
+	if (!p->resolved)
+		params_fill(p);
+	if (p->dmin <= 0 && s)
+		p->dmin = lm_scene_default_dmin(s);
 	for (size_t i = 0; i < nq; i++) {
 		if (q[i].store == LM_STORE_NONE)
 			continue;
 		double v = lm_param_get(p, &q[i]);
-		if (lm_param_unset_zero(p, &q[i])) {
-			lm_param_set(p, &q[i], v = q[i].def); /* 0 not stored: the default */
-		} else if (v == 0 && q[i].min > 0) { /* 0: the default */
-			if (q[i].def == 0)
-				continue; /* decided where it is used (threads: all cores) */
-			lm_param_set(p, &q[i], v = q[i].def);
-		}
+		if (v == 0 && q[i].min > 0 && q[i].def == 0)
+			continue; /* decided where it is used (threads: all cores) */
 		if (lm_param_check(&q[i], v, NULL, err, errlen))
 			return -EINVAL;
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
+		lm_seterr(err, errlen,
+			  "target_error: completion's passes do not measure its bias (the "
+			  "recovery's), so no estimate can stop it: use passes or time_limit");
+		return -EINVAL;
 	}
 	if (p->target_error > 0 && p->method != LM_METHOD_MRCS &&
 	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE) {
 		lm_seterr(err, errlen,
 			  "target_error: %s has no passes to add (mrcs, importance, lightslice)",
 			  lm_method_name(p->method));
+		return -EINVAL;
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen,
+			  "visibility: completion traces single (gather point, light) entries, "
+			  "and a shadow map costs one whole map per light whatever entries it "
+			  "serves (no saving over mrcs): use raytrace or auto");
 		return -EINVAL;
 	}
 	if (p->alternate && p->method != LM_METHOD_MRCS) {
@@ -108,6 +138,43 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		lm_seterr(err, errlen, "%s", LM_NO_LIGHT_MESSAGE);
 		return -EINVAL;
 	}
+	p->resolved = 1;
+	return 0;
+}
+
+int lm_render_visibility(struct lm_render_params *p, int frames,
+			 const struct lm_visibility_host *h, char *why, size_t whylen, char *err,
+			 size_t errlen)
+{
+	if (why && whylen)
+		why[0] = 0;
+	if (frames && h->frames_rays && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen, "visibility: shadowmap is not available for a frames job "
+			  "(frame_start/frame_end or method tensor): each frame is a posed scene "
+			  "with its own oracle, and the render contexts hold shadow maps of the "
+			  "scene at rest; use visibility raytrace or auto");
+		return -EINVAL;
+	}
+	if (frames && h->frames_rays && p->visibility == LM_VIS_AUTO) {
+		p->visibility = LM_VIS_RAYTRACE;
+		lm_seterr(why, whylen, "a frames job renders each posed frame with its own ray "
+			  "oracle (the render contexts hold oracles of the scene at rest)");
+	} else if (p->visibility == LM_VIS_AUTO && !h->auto_later) {
+		p->visibility = lm_visibility_choose(h->gl_renderer, why, whylen);
+	}
+	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE;
+		lm_seterr(why, whylen, "lightcuts traces one occlusion ray per cut node (Embree)");
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE; /* auto: an explicit shadowmap is refused */
+		lm_seterr(why, whylen,
+			  "completion traces single (gather point, light) entries (Embree)");
+	}
+	if (p->visibility == LM_VIS_SHADOWMAP && !h->has_gl && !h->auto_later) {
+		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
+		return -EINVAL;
+	}
 	return 0;
 }
 
@@ -117,6 +184,8 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	case LM_METHOD_MRCS:
 	case LM_METHOD_TENSOR: /* per frame; frames.c checks the whole tensor */
 		return lm_mrcs_reduced_rows((size_t)p->rows);
+	case LM_METHOD_COMPLETION: /* MRCS's clustering */
+		return lm_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_VISCLUST:
 		return (size_t)p->rows;
 	case LM_METHOD_LIGHTSLICE:
@@ -124,4 +193,12 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	default:
 		return 0;
 	}
+}
+
+double lm_render_work_bytes(const struct lm_render_params *p)
+{
+	if (p->method != LM_METHOD_COMPLETION || p->slices <= 0)
+		return 0;
+	double pts = (double)p->width * p->height * (p->spp > 0 ? p->spp : 1) / p->slices + 1;
+	return pts * (double)p->columns * 17;
 }

@@ -54,9 +54,17 @@ struct lm_light {
 	float inner_cone, outer_cone; /* spot, radians */
 };
 
+/* A camera.  Perspective: a pinhole with vertical field of view yfov.
+ * Orthographic (ortho): parallel rays along forward from the plane
+ * through eye, ymag the half height of the view.  Either way the image's
+ * own aspect (width / height) sets the horizontal extent: the vertical
+ * one (yfov, ymag) is kept, the file's aspectRatio and xmag are not used. */
 struct lm_camera {
 	float eye[3], forward[3], up[3]; /* orthonormal forward/up */
-	float yfov;                      /* radians */
+	float yfov;                      /* radians (perspective) */
+	int ortho;                       /* 1: orthographic */
+	float xmag, ymag;                /* orthographic half extents (xmag kept, unused) */
+	char name[64];                   /* the glTF camera's name (else its node's), or "" */
 };
 
 struct lm_sky {
@@ -79,11 +87,27 @@ struct lm_scene {
 	struct lm_light *lights; size_t nlights;
 	uint32_t *emissive_tris; size_t nemissive; /* triangles whose material emits */
 	struct lm_camera camera; int has_camera;
+	int camera_default; /* the file had no camera: camera is lm_scene_default_camera's */
+	/* Every camera of the file, in the walk's order (a camera node met
+	 * twice counts twice); camera_index: which of them camera is, or -1
+	 * (the default view: none in the file).  lm_scene_pick_camera. */
+	struct lm_camera *cameras; size_t ncameras;
+	int camera_index;
 	struct lm_sky sky;
 	float exposure;   /* stops */
 	float dmin;       /* from extras, or 0: lm_scene_default_dmin() */
 	float bounds_min[3], bounds_max[3];
 	struct lm_anim *anim; /* the glTF animation (anim.h), owned; NULL: static */
+	char warning[256];    /* what was loaded without being fatal (an image not
+			       * decoded, too large, ...: its material untextured),
+			       * one line; "" when nothing */
+	/* What the loader left out, as one line for a host to print ("" for
+	 * nothing): skipped primitives (POINTS, LINES...) and the glTF
+	 * extensions the file uses that the renderer ignores. */
+	char load_note[512];
+	/* Those extensions alone, comma-separated ("" for none): the stats'
+	 * and the job document's "ignored_extensions". */
+	char ignored_extensions[384];
 };
 
 /* Loads a .gltf or .glb file.  Returns a scene the caller frees with
@@ -94,6 +118,14 @@ struct lm_scene *lm_scene_load_file(const char *path, char *err, size_t errlen);
 /* The same from a .glb (or .gltf JSON with embedded buffers) in memory. */
 struct lm_scene *lm_scene_load_memory(const void *data, size_t len, const char *name,
 				      char *err, size_t errlen);
+/* The same with the geometry its node graph instances bounded before any
+ * is made: refused (NULL, err naming the limit) past 10 million node
+ * instances, or when the instanced triangles would take more than
+ * max_bytes while loading (0: 2 GB), as a graph that lists one node as a
+ * child more than once at each level can ask for (2^40 instances from 40
+ * nodes). */
+struct lm_scene *lm_scene_load_memory_max(const void *data, size_t len, const char *name,
+					  size_t max_bytes, char *err, size_t errlen);
 /* A built-in name (see lm_scene_library) or a file path.  libdir is the
  * folder holding the built-in .glb files (NULL: LM_SCENE_DIR, set at build). */
 struct lm_scene *lm_scene_open(const char *name_or_path, const char *libdir,
@@ -114,6 +146,24 @@ void lm_scene_list_free(char **names);
  * by hand.  Returns 0 or -EINVAL with err set (no triangles, NaN). */
 int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen);
 
+/* The view of a scene without a camera, as a model viewer opens on one: a
+ * three-quarter view from above (from the front right, +X +Y +Z of the
+ * bounds' centre, looking at it, up +Y, yfov 45 degrees), as close as
+ * fits the bounds' corners in a square image with a margin.  Needs the
+ * bounds (lm_scene_finish).  lm_scene_finish gives it to a scene with no
+ * camera, so every method, the CLI and the daemon render that view, and
+ * lm_scene_default_sky's sun follows it. */
+void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *out);
+/* The camera a render uses: cameras[pick - 1] for pick in 1..ncameras,
+ * else the scene's camera. */
+const struct lm_camera *lm_scene_pick_camera(const struct lm_scene *s, int pick);
+/* The pick (as above) that sel names: "auto" (or NULL, ""): the file's
+ * first camera, else the default view (0); a whole number: that camera's
+ * index (0-based); anything else: the camera of that name.  Returns 0, or
+ * -EINVAL with err listing the file's cameras. */
+int lm_scene_find_camera(const struct lm_scene *s, const char *sel, int *pick, char *err,
+			 size_t errlen);
+
 /* Scene diagonal length. */
 float lm_scene_diagonal(const struct lm_scene *s);
 /* The clamping distance used when the job gives none: the scene's own, or
@@ -129,6 +179,34 @@ int lm_scene_has_light(const struct lm_scene *s, const struct lm_sky *sky);
  * and a white sun over the camera's shoulder (up, behind and to the left
  * of the scene's camera), the values of the README's extras example. */
 void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out);
+/* The default light's modes (lm_render_params: no_default_light is off,
+ * default_light_on is on, neither is auto). */
+enum lm_default_light { LM_DEFAULT_LIGHT_AUTO, LM_DEFAULT_LIGHT_ON, LM_DEFAULT_LIGHT_OFF };
+/* "auto", "on", "off"; parse: -1 for anything else. */
+const char *lm_default_light_name(int mode);
+int lm_default_light_parse(const char *s);
+/* The emissive surfaces' power, W (mean over RGB of pi L A, front faces),
+ * and their area in *area (may be NULL). */
+double lm_scene_emissive_power(const struct lm_scene *s, double *area);
+/* The power the default sun would bring through the scene's bounding
+ * sphere's cross-section, W (mean irradiance times pi R^2). */
+double lm_scene_default_sun_power(const struct lm_scene *s);
+/* Weak emissive surfaces (auto mode): their mean radiance under this
+ * many times that of a white surface in the default sun (E / pi), and
+ * their power under this share of the default sun's.  Glowing labels and
+ * indicators (glTF's unit emissiveFactor: ClearCoatTest's labels, 1.07
+ * times, 0.13 of the power) are weak; lamps are not (the Cornell box's
+ * light: 11.8 times, 0.22 of the power). */
+#define LM_WEAK_EMISSIVE_RADIANCE 3.0
+#define LM_WEAK_EMISSIVE_POWER 0.5
+/* The default-light rule: whether the scene, lit by sky (NULL: its own),
+ * gets lm_scene_default_sky's environment.  off: never (a scene with no
+ * light then fails); on: always, on top of its lights; auto: when it has
+ * no light, or when its only light is weak emissive surfaces (above:
+ * labels, indicator lamps), which then keep their glow.  *why (may be NULL) receives a static phrase. */
+int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, int mode,
+			   const char **why);
+
 /* What every method says when a scene has no light and the default
  * environment is turned off. */
 #define LM_NO_LIGHT_MESSAGE                                                    \

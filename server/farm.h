@@ -77,8 +77,8 @@ struct lmd_farm_worker_config {
 	struct lmd_jobs *jobs;     /* this node's own table (not the mirror) */
 	struct lmd_queue *queue;   /* the local queue the render threads pop */
 	struct lmd_scenes *scenes; /* where uploads from Redis are loaded */
-	double claim_after;        /* seconds (0: 30) */
-	int max_deliveries;        /* (0: 3) */
+	double claim_after;        /* seconds (> 0; the default: options.c) */
+	int max_deliveries;        /* >= 1 (the default: options.c) */
 	double retention;          /* seconds a finished job's keys live */
 };
 
@@ -110,7 +110,7 @@ void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_wor
  * from its own (the job ends failed, naming both), and an api node skips
  * it, so nodes of different builds fail with a clear error instead of
  * misreading each other's bytes.  Writes "lmwire/N/..." into buf. */
-#define LMD_FARM_WIRE_FORMAT 2
+#define LMD_FARM_WIRE_FORMAT 3
 void lmd_farm_wire(char *buf, size_t len);
 
 #define LMD_FARM_STREAM "lm:stream"

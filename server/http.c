@@ -24,6 +24,7 @@
  * Owns: the MHD daemon and per-request state (struct req).  The stream
  * and SSE feed are http_stream.c's, the /metrics text metrics.c's.
  */
+#include "admission.h"
 #include "http.h"
 #include "http_access.h"
 #include "http_gate.h"
@@ -223,8 +224,10 @@ static enum MHD_Result post_scene(struct lmd_http *h, struct MHD_Connection *con
 	char loc[128];
 	snprintf(loc, sizeof(loc), "/v1/scenes/%s", id);
 	const char *hdr[] = { "Location", loc, NULL };
-	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED,
-					json_pack("{s:s, s:s}", "id", id, "name", name), hdr);
+	json_t *reply = json_pack("{s:s, s:s}", "id", id, "name", name);
+	if (reply && err[0]) /* loaded with a problem: said (scenes.h) */
+		json_object_set_new(reply, "warning", text_json(err));
+	enum MHD_Result ret = send_json(conn, MHD_HTTP_CREATED, reply, hdr);
 	if (ret != MHD_YES) { /* no reply queued: leave nothing behind */
 		lmd_scenes_delete(h->c.scenes, id);
 		return ret;
@@ -260,11 +263,12 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	*nframes = 0;
 	if (!spec->frames && p->method != LM_METHOD_TENSOR)
 		return 0;
-	if (p->visibility == LM_VIS_SHADOWMAP) {
-		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility",
-				  "visibility: shadowmap is not available for a frames job "
-				  "(frame_start/frame_end or method tensor): each frame is a posed "
-				  "scene with its own oracle; use raytrace or auto");
+	/* the renderer's rule on a copy, auto left to the job's start */
+	struct lm_render_params vis = *p;
+	struct lm_visibility_host vh = { .has_gl = 1, .frames_rays = 1, .auto_later = 1 };
+	char why[160], err[512];
+	if (lm_render_visibility(&vis, 1, &vh, why, sizeof(why), err, sizeof(err))) {
+		*ret = send_error(conn, MHD_HTTP_BAD_REQUEST, "visibility", "%s", err);
 		return 1;
 	}
 	int n = lmd_scenes_frames(h->c.scenes, spec->scene);
@@ -291,6 +295,13 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	enum MHD_Result ret;
 	if (atomic_load(&h->draining))
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	/* JSON has no raw NUL (a string spells it \u0000); one in the body is
+	 * a client's bug, not whitespace to skip */
+	const char *nul = rq->body ? memchr(rq->body, 0, rq->len) : NULL;
+	if (nul)
+		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body",
+				  "the body holds a NUL byte (at byte %zu): JSON spells it \\u0000 "
+				  "inside a string", (size_t)(nul - rq->body));
 	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
 			     sizeof(err)))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, field, "%s", err);
@@ -298,10 +309,10 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	    !lmd_queue_scene_known(h->c.queue, spec.scene)) /* the farm: another node's upload */
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "scene",
 				  "scene: unknown scene '%s' (GET /v1/scenes lists them)", spec.scene);
-	/* The job shows what will run from its submission: lm_render's
-	 * defaults, and the scene's dmin once the scene has been loaded (the
-	 * job thread resolves the same way, so nothing changes at its start). */
-	lm_render_params_resolve(&spec.params, NULL, NULL, 0);
+	/* The job shows what will run from its submission: the parser resolved
+	 * lm_render's defaults; the scene's dmin once the scene has been
+	 * loaded (the job thread binds the same, so nothing changes at its
+	 * start). */
 	if (spec.params.dmin <= 0)
 		spec.params.dmin = lmd_scenes_default_dmin(h->c.scenes, spec.scene);
 	const struct lm_render_params *rp = &spec.params;
@@ -329,6 +340,25 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				  rp->width, rp->height, rp->vpls,
 				  budget >= 1e9 ? budget / 1e9 : budget / 1e6, budget >= 1e9 ? "GB" : "MB");
 	}
+	/* Admission: what it would take while it runs, part by part, against
+	 * the job memory budget (admission.h) */
+	struct lmd_job_cost cost;
+	lmd_job_cost(rp, nframes, &cost);
+	if (h->c.job_budget && cost.total > (double)h->c.job_budget) {
+		char est[400];
+		lmd_job_cost_text(&cost, est, sizeof(est));
+		return send_error(conn, 507, NULL,
+				  "this job (%dx%d pixels, %zu VPLs, %zu reduced rows%s) would need %s, "
+				  "over the job memory budget of %.3g GB (--job-memory-budget, by "
+				  "default --memory-budget); render fewer pixels, VPLs or rows",
+				  rp->width, rp->height, rp->vpls, lm_render_reduced_rows(rp),
+				  nframes ? ", frames" : "", est, (double)h->c.job_budget / 1e9);
+	}
+	/* --max-job-seconds: the passes stop by then (the render's time_limit);
+	 * a stage that runs on is cancelled by the daemon's watchdog */
+	if (h->c.max_job_seconds > 0 &&
+	    (!(spec.params.time_limit > 0) || spec.params.time_limit > h->c.max_job_seconds))
+		spec.params.time_limit = h->c.max_job_seconds;
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
@@ -712,6 +742,19 @@ static int authorise(struct lmd_http *h, struct MHD_Connection *conn, const char
 	return 0;
 }
 
+/* The page's own files: they load nothing from elsewhere (index.html), run
+ * no inline script or style, and are never framed, so a browser is told
+ * to refuse anything else (an injected script or style, a clickjacking
+ * frame) and not to guess a type other than the one sent. */
+static const char *const page_headers[] = {
+	"Content-Security-Policy",
+	"default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+	"connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'",
+	"X-Content-Type-Options", "nosniff",
+	"X-Frame-Options", "DENY",
+	NULL
+};
+
 /* GET /NAME.js or /NAME.css: a file of the web folder, read per request
  * (NAME is letters, digits, '-' and '_' only, so nothing outside it). */
 static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *conn,
@@ -731,7 +774,7 @@ static enum MHD_Result send_web_file(struct lmd_http *h, struct MHD_Connection *
 	char *data = lm_read_file(path, &len, err, sizeof(err));
 	if (!data)
 		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no file %s", url);
-	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, NULL);
+	return send_buf(conn, MHD_HTTP_OK, type, data, len, MHD_RESPMEM_MUST_FREE, page_headers);
 }
 
 static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, const char *url,
@@ -744,7 +787,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 			return send_405(conn, method, "GET, HEAD");
 		return send_buf(conn, MHD_HTTP_OK, "text/html; charset=utf-8",
 				(void *)h->c.index_html, h->c.index_len, MHD_RESPMEM_PERSISTENT,
-				NULL);
+				page_headers);
 	}
 	if (!strcmp(url, "/healthz")) {
 		if (!get)
@@ -770,7 +813,13 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	if (!strcmp(url, "/v1/params")) {
 		if (!get)
 			return send_405(conn, method, "GET, HEAD");
-		json_t *d = lm_jobspec_describe();
+		json_t *d = lm_jobspec_describe(), *st = json_array();
+		for (int k = 0; d && st && lmd_job_stage_name(k); k++) /* the page's stage bar */
+			json_array_append_new(st, json_string(lmd_job_stage_name(k)));
+		if (d)
+			json_object_set_new(d, "stages", st);
+		else
+			json_decref(st);
 		return d ? send_json(conn, MHD_HTTP_OK, d, NULL)
 			 : send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
 	}
@@ -895,6 +944,24 @@ static void on_mhd_log(void *cls, const char *fmt, va_list ap)
 	lmd_log(LMD_LOG_WARN, "http", "detail=\"%s\"", msg);
 }
 
+/* Each connection MHD serves holds its place in the gate's counts from
+ * start to close. */
+static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_context,
+			  enum MHD_ConnectionNotificationCode toe)
+{
+	struct lmd_http *h = cls;
+	if (toe == MHD_CONNECTION_NOTIFY_STARTED) {
+		const union MHD_ConnectionInfo *ci =
+			MHD_get_connection_info(conn, MHD_CONNECTION_INFO_CONNECTION_FD);
+		*socket_context = NULL;
+		if (ci)
+			lmd_gate_started(h->gate, ci->connect_fd, socket_context);
+	} else if (toe == MHD_CONNECTION_NOTIFY_CLOSED) {
+		lmd_gate_closed(h->gate, *socket_context);
+		*socket_context = NULL;
+	}
+}
+
 static int hand_off(void *ud, int fd, const struct sockaddr *sa, socklen_t len)
 {
 	struct lmd_http *h = ud;
@@ -912,16 +979,10 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	h->c = *c;
 	if (!h->c.max_body)
 		h->c.max_body = 64 * 1024;
-	if (!h->c.max_upload)
-		h->c.max_upload = 64u << 20;
 	if (!(h->c.longpoll_max > 0))
 		h->c.longpoll_max = 30;
-	if (h->c.threads <= 0)
-		h->c.threads = 4;
-	if (!h->c.max_connections)
-		h->c.max_connections = 4096;
-	if (!h->c.max_per_ip)
-		h->c.max_per_ip = 256;
+	/* threads, max_upload and the connection limits have no default here:
+	 * lumatrixd's options table (options.c) gives them */
 	if (!(h->c.body_timeout > 0))
 		h->c.body_timeout = 60;
 	if (!(h->c.idle_timeout > 0))
@@ -940,9 +1001,12 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 				0, NULL, NULL, on_request, h,
 				MHD_OPTION_EXTERNAL_LOGGER, on_mhd_log, h,
 				MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+				MHD_OPTION_NOTIFY_CONNECTION, on_connection, h,
 				MHD_OPTION_THREAD_POOL_SIZE, (unsigned)h->c.threads,
-				MHD_OPTION_CONNECTION_LIMIT, (unsigned)h->c.max_connections,
-				MHD_OPTION_PER_IP_CONNECTION_LIMIT, (unsigned)h->c.max_per_ip,
+				/* the gate keeps the limits (and answers 503): MHD's
+				 * would close sockets without a reply */
+				MHD_OPTION_CONNECTION_LIMIT,
+				(unsigned)(h->c.max_connections + h->c.max_watchers + 64),
 				MHD_OPTION_CONNECTION_TIMEOUT,
 				(unsigned)(h->c.idle_timeout + 0.999),
 				MHD_OPTION_END);
@@ -955,6 +1019,11 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 	struct lmd_gate_config gc = { .host = c->host, .port = c->port,
 				      .max_pending = h->c.max_connections,
 				      .max_per_ip = h->c.max_per_ip,
+				      .max_served = h->c.max_connections,
+				      .max_watchers = h->c.max_watchers,
+				      .max_watchers_per_ip = h->c.max_watchers_per_ip,
+				      .trusted_proxies = h->c.trusted_proxies,
+				      .ntrusted = h->c.ntrusted,
 				      .header_timeout = h->c.header_timeout,
 				      .hand_off = hand_off, .ud = h };
 	if (!(h->gate = lmd_gate_start(&gc, err, errlen))) {

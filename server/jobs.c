@@ -33,6 +33,11 @@ static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer",
 						     "preview", "rows", "clustering", "columns",
 						     "encode" };
 
+const char *lmd_job_stage_name(int k)
+{
+	return k >= 0 && k < LMD_NSTAGES ? stage_names[k] : NULL;
+}
+
 const char *lmd_job_state_name(enum lmd_job_state s)
 {
 	return (unsigned)s < LMD_NSTATES ? state_names[s] : "?";
@@ -400,9 +405,11 @@ double lmd_job_estimate(const struct lm_render_params *p)
 	 * a 64x64 one (the gather points and their copy in the oracle, the
 	 * accumulators, the progressive copies, the final image and both
 	 * encodings); the row-based methods add their reduced matrix (float
-	 * RGB per row and VPL, MRCS's probe sketch included). */
+	 * RGB per row and VPL, MRCS's probe sketch included), completion its
+	 * slice of entries (lm_render_work_bytes). */
 	double px = (double)p->width * p->height, rows = (double)lm_render_reduced_rows(p);
-	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl);
+	return px * 256 + rows * (double)p->vpls * 12 + (double)p->vpls * sizeof(struct lm_vpl) +
+	       lm_render_work_bytes(p);
 }
 
 int lmd_jobs_reap(struct lmd_jobs *t)
@@ -454,6 +461,30 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 	notify_table(t);
 }
 
+int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds)
+{
+	double now = lm_now();
+	int n = 0;
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next) {
+		pthread_mutex_lock(&j->mu);
+		if (j->state == LMD_RUNNING && j->t_start && now - j->t_start > max_seconds &&
+		    !atomic_load(&j->cancel)) {
+			atomic_store(&j->cancel, 1);
+			j->seq++;
+			pthread_cond_broadcast(&j->cv);
+			lmd_log(LMD_LOG_WARN, "job cancelled: ran past --max-job-seconds",
+				"job=%s seconds=%.1f max=%g", j->id, now - j->t_start, max_seconds);
+			n++;
+		}
+		pthread_mutex_unlock(&j->mu);
+	}
+	pthread_mutex_unlock(&t->mu);
+	if (n)
+		notify_table(t);
+	return n;
+}
+
 static json_t *seconds_json(struct lmd_job *j)
 {
 	json_t *o = json_object();
@@ -499,6 +530,8 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
 	if (p->no_default_light)
 		json_object_set_new(params, "default_light", json_false());
+	else if (p->default_light_on)
+		json_object_set_new(params, "default_light", json_string("on"));
 	if (j->spec.frames && params) { /* as asked, until the job's range is known */
 		json_object_set_new(params, "frame_start", json_integer(p->frame_start));
 		json_object_set_new(params, "frame_end", json_integer(p->frame_end_set ? p->frame_end : -1));
@@ -509,6 +542,11 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
 	if (j->spec.default_light)
 		json_object_set_new(o, "default_light", json_true());
+	if (j->spec.camera[0])
+		json_object_set_new(o, "camera", json_string(j->spec.camera));
+	if (j->spec.ignored_extensions[0])
+		json_object_set_new(o, "ignored_extensions",
+				    lm_ignored_extensions_json(j->spec.ignored_extensions));
 	json_t *tl = json_array();
 	for (int k = 0; k < j->ntimeline; k++)
 		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,
@@ -540,8 +578,12 @@ json_t *lmd_job_json(struct lmd_job *j)
 			    j->has_estimate ? json_real(j->estimated_error) : json_null());
 	if (j->has_stats && j->stats.stopped_by[0])
 		json_object_set_new(o, "stopped_by", json_string(j->stats.stopped_by));
+	if (j->has_stats && j->stats.vpls_short[0])
+		json_object_set_new(o, "vpls_short", json_string(j->stats.vpls_short));
 	if (j->has_stats && j->spec.params.alternate)
 		json_object_set_new(o, "alternate", lm_render_alternate_json(&j->stats));
+	if (j->has_stats && j->spec.params.method == LM_METHOD_COMPLETION)
+		json_object_set_new(o, "completion", lm_render_completion_json(&j->stats));
 	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)
 		json_object_set_new(o, "lightcuts",
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", j->stats.cut_mean,
@@ -610,6 +652,14 @@ void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const 
 	j->spec.params = *p;
 	if (isnan(j->spec.exposure))
 		j->spec.exposure = scene_exposure;
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list)
+{
+	pthread_mutex_lock(&j->mu);
+	snprintf(j->spec.ignored_extensions, sizeof(j->spec.ignored_extensions), "%s",
+		 list ? list : "");
 	pthread_mutex_unlock(&j->mu);
 }
 

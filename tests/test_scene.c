@@ -20,7 +20,6 @@
 #include <unistd.h>
 
 #define ENGINE_GLB "/usr/share/assimp/models/glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb"
-#define DRACO_GLTF "/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf"
 #define ASSIMP_GLTF2 "/usr/share/assimp/models/glTF2"
 
 static int near(float a, float b, float eps)
@@ -306,8 +305,12 @@ LM_TEST(scene_hierarchy)
 		found += near3(q, 11, 0, 0, 1e-5f);
 	}
 	LM_CHECK(found == 1, "vertex (1,0,0) under the matrix node is not at (11,0,0)");
-	LM_CHECK(s->has_camera && near3(s->camera.forward, 0, 0, -1, 1e-6f), "default camera forward");
-	LM_CHECK(s->camera.eye[2] > s->bounds_max[2], "default camera not on the +z side");
+	/* the default view (lm_scene_default_camera): from above, front right */
+	LM_CHECK(s->has_camera && s->camera_default && s->camera.forward[0] < 0 &&
+		 s->camera.forward[1] < 0 && s->camera.forward[2] < 0, "default camera forward %g %g %g",
+		 s->camera.forward[0], s->camera.forward[1], s->camera.forward[2]);
+	LM_CHECK(s->camera.eye[2] > s->bounds_max[2] && s->camera.eye[1] > s->bounds_max[1],
+		 "default camera not above and on the +z side");
 	lm_scene_free(s);
 }
 
@@ -579,16 +582,15 @@ LM_TEST(scene_broken_files)
 	FAIL_MEM(text, strlen(text), "a scene loaded from memory must embed its buffers");
 	free(text), free(bin), json_decref(j);
 
-	/* a Draco extension added to our own file, and a real Draco file */
+	/* a Draco extension added to our own file: its bufferView is no Draco
+	 * stream (the real Draco file loads: geom_draco_*) */
 	j = glb_split(glb, len, &bin, &binlen);
 	json_object_set_new(prim0(j), "extensions",
 			    json_pack("{s:{s:i, s:{s:i}}}", "KHR_draco_mesh_compression", "bufferView", 0,
 				      "attributes", "POSITION", 0));
 	out = glb_join(j, bin, binlen, &olen);
-	FAIL_MEM(out, olen, "Draco-compressed meshes are not supported (mesh \"white\")");
+	FAIL_MEM(out, olen, "mesh \"white\" primitive 0 (Draco): libdraco cannot decode it");
 	free(out), free(bin), json_decref(j);
-	FAIL_FILE(DRACO_GLTF, "Draco-compressed meshes are not supported (mesh \"Piston_123-844_0_Parts_1\")");
-	nm--; /* the same failure twice: count one */
 
 	/* cyclic node hierarchy: a real file */
 	j = glb_split(glb, len, &bin, &binlen);
@@ -746,14 +748,124 @@ LM_TEST(scene_finish_by_hand)
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0, "finish: %s", err);
 	float n[3];
 	LM_CHECK(near(lm_scene_tri_geometry(s, 0, n), 2, 1e-6f) && near3(n, 0, 0, 1, 1e-6f), "area/normal");
-	/* default camera: bounding sphere (radius sqrt(2)) inside 45 degrees */
-	float r = 0.5f * lm_scene_diagonal(s);
+	/* default camera (lm_scene_default_camera): 45 degrees, looking at the
+	 * bounds' centre (1, 1, 0) from outside the bounding sphere (radius
+	 * sqrt(2)), above and in front */
+	float r = 0.5f * lm_scene_diagonal(s), to_c[3], ctr[3] = { 1, 1, 0 };
+	for (int k = 0; k < 3; k++)
+		to_c[k] = ctr[k] - s->camera.eye[k];
+	float dist = sqrtf(lm_dot(to_c, to_c));
 	LM_CHECK(near(r, sqrtf(2), 1e-5f) && near(s->camera.yfov, (float)M_PI / 4, 1e-6f), "r %g", r);
-	LM_CHECK(near3(s->camera.eye, 1, 1, r / sinf((float)M_PI / 8), 1e-4f), "eye %g %g %g",
-		 s->camera.eye[0], s->camera.eye[1], s->camera.eye[2]);
+	LM_CHECK(dist > r && lm_dot(to_c, s->camera.forward) > 0.9999f * dist &&
+		 s->camera.eye[1] > 1 && s->camera.eye[2] > 0, "eye %g %g %g", s->camera.eye[0],
+		 s->camera.eye[1], s->camera.eye[2]);
 	LM_CHECK(s->nemissive == 0, "emissive");
 	s->materials[0].emissive[1] = 1;
 	LM_CHECK(lm_scene_finish(s, err, sizeof(err)) == 0 && s->nemissive == 1 && s->emissive_tris[0] == 0,
 		 "emissive list");
+	lm_scene_free(s);
+}
+
+/* A node graph that lists one child twice at each of `levels` levels
+ * (fan times) over a one-triangle mesh: fan^levels instances from a file
+ * of a few hundred bytes.  The JSON in buf. */
+static void dag_gltf(char *buf, size_t cap, int levels, int fan)
+{
+	size_t n = (size_t)snprintf(buf, cap, "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,"
+				    "\"scenes\":[{\"nodes\":[0]}],\"nodes\":[");
+	for (int i = 0; i < levels && n < cap; i++) {
+		n += (size_t)snprintf(buf + n, cap - n, "{\"children\":[");
+		for (int k = 0; k < fan && n < cap; k++)
+			n += (size_t)snprintf(buf + n, cap - n, "%s%d", k ? "," : "", i + 1);
+		n += (size_t)snprintf(buf + n, cap - n, "]},");
+	}
+	snprintf(buf + n, cap - n,
+		 "{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+		 "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":3,"
+		 "\"type\":\"VEC3\",\"min\":[0,0,0],\"max\":[1,1,0]}],"
+		 "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}],\"buffers\":[{\"byteLength\":36,"
+		 "\"uri\":\"data:application/octet-stream;base64,"
+		 "AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA\"}]}");
+}
+
+/* The node graph is costed before anything is instanced: the 2^40 DAG
+ * of issue 31 (40 nodes, each listing the next twice; 32 s and 2.6 GB
+ * before its 422) is refused naming the instance limit, as are 1000^3
+ * and 2^24; 2^10 one-triangle instances are refused against a memory
+ * budget of 100 kB (1024 x 112 bytes) naming it, and load under 1 MB; a
+ * cycle is named.  The corpus holds these graphs too
+ * (tests/fuzz/corpus_gltf/dag_*). */
+LM_TEST(scene_node_graph_bounded)
+{
+	static char buf[16384];
+	char err[512];
+	static const struct { int levels, fan; const char *want; } big[] = {
+		{ 40, 2, "instances 2.199e+12 nodes" },
+		{ 24, 2, "instances 3.355e+07 nodes" },
+		{ 3, 1000, "instances 1.001e+09 nodes" },
+	};
+	for (int i = 0; i < 3; i++) {
+		dag_gltf(buf, sizeof(buf), big[i].levels, big[i].fan);
+		double t0 = lm_now();
+		struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 0, err,
+							      sizeof(err));
+		double dt = lm_now() - t0;
+		LM_CHECK(!s, "the %d^%d DAG loaded", big[i].fan, big[i].levels);
+		LM_CHECK(strstr(err, big[i].want) && strstr(err, "over the limit of 10 million"),
+			 "%d^%d: %s", big[i].fan, big[i].levels, err);
+		LM_NOTE("%d^%d DAG (%zu bytes) refused in %.4f s: %s", big[i].fan, big[i].levels,
+			strlen(buf), dt, err);
+	}
+	dag_gltf(buf, sizeof(buf), 10, 2);
+	struct lm_scene *s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 100000, err,
+						      sizeof(err));
+	LM_CHECK(!s && strstr(err, "instances 1024 triangles") &&
+			 strstr(err, "over the memory budget") && strstr(err, "--memory-budget"),
+		 "2^10 under 100 kB: %s", s ? "loaded" : err);
+	s = lm_scene_load_memory_max(buf, strlen(buf), "dag", 1000000, err, sizeof(err));
+	LM_CHECK(s && s->ntris == 1024, "2^10 under 1 MB: %s", s ? "wrong count" : err);
+	lm_scene_free(s);
+	/* the last node lists the first: a cycle */
+	snprintf(buf, sizeof(buf), "{\"asset\":{\"version\":\"2.0\"},\"scene\":0,\"scenes\":[{\"nodes\":"
+		 "[0]}],\"nodes\":[{\"children\":[1]},{\"children\":[0]}]}");
+	s = lm_scene_load_memory_max(buf, strlen(buf), "cycle", 0, err, sizeof(err));
+	LM_CHECK(!s && strstr(err, "cycle"), "a cycle: %s", s ? "loaded" : err);
+}
+
+/* tests/fuzz/corpus_gltf/BoxTextured.glb with its PNG's header damaged
+ * (the caller frees; *len its size), or NULL. */
+static unsigned char *box_bad_texture(size_t *len)
+{
+	char path[1024], err[256];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	unsigned char *b = (unsigned char *)lm_read_file(path, len, err, sizeof(err));
+	unsigned char *png = b ? memmem(b, *len, "\x89PNG\r\n\x1a\n", 8) : NULL;
+	if (!png || (size_t)(png - b) + 40 > *len) {
+		free(b);
+		return NULL;
+	}
+	memset(png + 16, 0xff, 16); /* IHDR: width, height, depth ... and its CRC */
+	return b;
+}
+
+/* An image that cannot be decoded is said, not dropped silently: the
+ * scene loads, untextured, with one line in its warning. */
+LM_TEST(scene_bad_texture_reported)
+{
+	size_t len;
+	char err[512];
+	unsigned char *glb = box_bad_texture(&len);
+	LM_CHECK(glb, "no BoxTextured.glb with a PNG");
+	struct lm_scene *s = lm_scene_load_memory(glb, len, "box", err, sizeof(err));
+	free(glb);
+	LM_CHECK(s, "the box with a bad texture did not load: %s", err);
+	LM_CHECK(strstr(s->warning, "image 0 not decoded") && strstr(s->warning, "untextured") &&
+			 !strchr(s->warning, '\n'), "warning: '%s'", s->warning);
+	LM_NOTE("warning: %s", s->warning);
+	lm_scene_free(s);
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s && !s->warning[0], "the sound box: %s", s ? s->warning : err);
 	lm_scene_free(s);
 }
