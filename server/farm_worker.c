@@ -808,6 +808,12 @@ static void *cancel_main(void *arg)
 		redisReply *r = lmd_redis_cmd(&w->sub, "SUBSCRIBE lm:cancel");
 		if (!r)
 			break;
+		if (r->type == REDIS_REPLY_ERROR) { /* refused (logged): never wait on it */
+			reply_free(r);
+			lmd_redis_close(&w->sub);
+			lmd_redis_backoff(6);
+			continue;
+		}
 		reply_free(r);
 		while ((r = lmd_redis_read(&w->sub)) != NULL) {
 			if (r->type == REDIS_REPLY_ARRAY && r->elements == 3 && str_of(r->element[2])) {
@@ -921,8 +927,14 @@ void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_wor
 	fprintf(f, "# HELP lumatrix_farm_redis_up 1 while Redis answers this node.\n"
 		   "# TYPE lumatrix_farm_redis_up gauge\nlumatrix_farm_redis_up %d\n"
 		   "# TYPE lumatrix_farm_reconnects_total counter\n"
-		   "lumatrix_farm_reconnects_total %ld\n",
-		atomic_load(&lmd_redis_up), atomic_load(&lmd_redis_reconnects));
+		   "lumatrix_farm_reconnects_total %ld\n"
+		   "# HELP lumatrix_farm_redis_errors_total Error replies from Redis to this node (BUSYGROUP excepted).\n"
+		   "# TYPE lumatrix_farm_redis_errors_total counter\nlumatrix_farm_redis_errors_total %ld\n"
+		   "# HELP lumatrix_farm_redis_oom_errors_total Writes Redis refused at maxmemory (noeviction).\n"
+		   "# TYPE lumatrix_farm_redis_oom_errors_total counter\n"
+		   "lumatrix_farm_redis_oom_errors_total %ld\n",
+		atomic_load(&lmd_redis_up), atomic_load(&lmd_redis_reconnects),
+		atomic_load(&lmd_redis_errors), atomic_load(&lmd_redis_oom_errors));
 	redisReply *x = lmd_redis_cmd_once(&r, "XLEN " LMD_FARM_STREAM);
 	redisReply *p = x ? lmd_redis_cmd_once(&r, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP)
 			  : NULL;
