@@ -57,7 +57,7 @@ static const struct lm_param table[] = {
 	  LM_STORE_FLOAT, offsetof(struct lm_render_params, dmin),
 	  "clamping distance of 1/d^2" },
 	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0,
-	  "none; 600 for a target_error given without passes (LM_TARGET_ERROR_TIME_LIMIT)", BOTH,
+	  "none; 600 with a target_error and no passes", BOTH,
 	  LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, time_limit),
 	  "seconds: add passes while the next one fits (at most passes if given)" },
