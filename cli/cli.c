@@ -36,13 +36,15 @@ static void usage_render(FILE *f)
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"  SCENE: a built-in name (lumatrix scenes) or a .gltf/.glb file\n"
 		"options:\n"
-		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor\n"
+		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor|completion\n"
 		"                      (default: none named is mrcs until a %g %% estimated error,\n"
 		"                      rows and columns picked for it; reference: brute force;\n"
 		"                      tensor: an animation's frames at once)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"
-		"  --gl auto|egl|osmesa  GL platform (default auto)\n",
+		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
+		"  --camera NAME|INDEX|auto  which of the file's cameras (default auto: its first,\n"
+		"                      else the default view)\n",
 		100 * lm_param_find("target_error")->def);
 	for (size_t i = 0; i < n; i++) {
 		char opt[64], range[72], def[32];

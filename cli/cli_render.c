@@ -246,6 +246,7 @@ struct render_cmd {
 	int method_given;        /* --method was given */
 	int target_given;        /* --target-error was given */
 	int frames;              /* the render is of frames (lm_render_frames) */
+	const char *camera;      /* --camera NAME|INDEX|auto, or NULL (auto) */
 	char vis_why[160];       /* why the visibility was chosen; empty if given */
 	double t_load, t_bvh, t_encode;
 };
@@ -263,7 +264,8 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 	} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
 		r->c.quiet = 1;
 	} else if (!strcmp(a, "--method") || !strcmp(a, "--visibility") || !strcmp(a, "--gl") ||
-		   !strcmp(a, "--compression") || !strcmp(a, "--default-light")) {
+		   !strcmp(a, "--compression") || !strcmp(a, "--default-light") ||
+		   !strcmp(a, "--camera")) {
 		if (!val) {
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			*status = 2;
@@ -272,7 +274,7 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 		(*i)++;
 		int m = 0;
 		if (!strcmp(a, "--method") && (m = lm_method_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor)\n", val);
+			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor, completion)\n", val);
 			*status = 2;
 		} else if (!strcmp(a, "--method")) {
 			r->p.method = m;
@@ -293,6 +295,8 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 			}
 			r->p.no_default_light = mode == LM_DEFAULT_LIGHT_OFF;
 			r->p.default_light_on = mode == LM_DEFAULT_LIGHT_ON;
+		} else if (!strcmp(a, "--camera")) {
+			r->camera = val; /* checked against the scene once it is loaded */
 		} else if (!strcmp(a, "--compression")) {
 			if (!strcmp(val, "zip"))
 				r->c.exr.compression = LM_EXR_ZIP;
@@ -569,6 +573,8 @@ static int render_scene_lights(const struct render_cmd *r, const struct lm_scene
 			s->sky.has_sun ? " (sun" : s->sky.has_sky ? " (sky" : "",
 			s->sky.has_sun && s->sky.has_sky ? " and sky)" : s->sky.has_sun || s->sky.has_sky ? ")" : "",
 			s->nemissive);
+	if (!r->c.quiet && s->load_note[0])
+		fprintf(stderr, "lumatrix: %s: %s\n", r->scene_name, s->load_note);
 	if (!r->c.quiet && s->camera_default)
 		fprintf(stderr, "lumatrix: the scene has no camera: a three-quarter view from above, "
 				"fitted to its bounds\n");
@@ -626,6 +632,16 @@ static void render_report(const struct render_cmd *r, const struct lm_render_sta
 	if (p->method == LM_METHOD_LIGHTCUTS)
 		fprintf(stderr, "lumatrix: lightcuts: cut size mean %.1f, max %zu; %.1f rays per pixel\n",
 			st->cut_mean, st->cut_max, st->rays_per_pixel);
+	if (p->method == LM_METHOD_COMPLETION) {
+		size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
+		fprintf(stderr, "lumatrix: completion: %.1f%% of %zu lit entries traced (basis %zu, "
+				"random %zu, adaptive %zu), rank mean %.1f, max %zu; rays %.3f s, "
+				"recovery %.3f s, shading %.3f s\n",
+			st->mc_lit ? 100.0 * (double)tr / (double)st->mc_lit : 0.0, st->mc_lit,
+			st->mc_traced_basis, st->mc_traced_random, st->mc_traced_adaptive,
+			st->mc_rank_mean, st->mc_rank_max, st->t_mc_rays, st->t_mc_recover,
+			st->t_mc_shade);
+	}
 	if (p->time_limit > 0)
 		fprintf(stderr, "lumatrix: time limit %.3g s: %zu passes, ended %.3f s %s it\n",
 			p->time_limit, st->passes, fabs(st->time_overshoot),
@@ -654,6 +670,7 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 	json_object_set_new(j, "vpls_asked", json_integer((json_int_t)r->p.vpls));
 	if (st->vpls_short[0])
 		json_object_set_new(j, "vpls_short", json_string(st->vpls_short));
+	json_object_set_new(j, "ignored_extensions", lm_ignored_extensions_json(s->ignored_extensions));
 	json_object_set_new(j, "estimated_error", st->estimated_error >= 0
 							  ? json_real(st->estimated_error)
 							  : json_null());
@@ -671,6 +688,8 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 				    json_pack("{s:f, s:I, s:f}", "cut_mean", st->cut_mean,
 					      "cut_max", (json_int_t)st->cut_max,
 					      "rays_per_pixel", st->rays_per_pixel));
+	if (r->p.method == LM_METHOD_COMPLETION)
+		json_object_set_new(j, "completion", lm_render_completion_json(st));
 	if (r->vis_why[0])
 		json_object_set_new(j, "visibility_why", json_string(r->vis_why));
 	if (r->c.frames)
@@ -719,6 +738,11 @@ int lm_cli_render(int argc, char **argv)
 		goto out;
 	}
 	r.t_load = lm_now() - t;
+	if (lm_scene_find_camera(s, r.camera, &r.p.camera_pick, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: --camera: %s: %s\n", r.scene_name, err);
+		rc = 2;
+		goto out;
+	}
 	t = lm_now();
 	bvh = lm_bvh_create(s, err, sizeof(err));
 	if (!bvh) {

@@ -1,7 +1,6 @@
 /* gltf_check.h -- the checks on a glTF file's bytes before tinygltf parses
  * them: the size, the framing (a .glb container or a JSON object), the glTF
- * version, Draco-compressed meshes, and animation channels tinygltf would
- * drop.  Private to the glTF loader
+ * version and animation channels tinygltf would drop.  Private to the glTF loader
  * (scene_gltf.cc).
  *
  * Each check returns 0 when the file passes, or a negative errno-style
@@ -32,12 +31,6 @@ struct lm_gltf_frame {
 int lm_gltf_check_frame(const unsigned char *data, size_t len, struct lm_gltf_frame *f,
 			char *err, size_t errlen);
 
-/* tinygltf (built without Draco) rejects a Draco file's accessors before
- * the extension can be seen, so the JSON is searched first (and read with
- * jansson only when the text names the extension).  -ENOTSUP when a mesh
- * primitive uses KHR_draco_mesh_compression. */
-int lm_gltf_check_draco(const unsigned char *json, size_t len, char *err, size_t errlen);
-
 /* tinygltf drops an animation channel without a sampler or a target
  * node (KHR_animation_pointer's channels name none) without a word, and
  * numbers the rest as if it were not there; so the JSON's channels are
@@ -55,6 +48,13 @@ int lm_gltf_check_channels(const unsigned char *json, size_t len, char *err, siz
  * -ENOTSUP for a file that is not glTF 2.x. */
 int lm_gltf_check_version(const unsigned char *json, size_t len, const char *version,
 			  char *err, size_t errlen);
+
+/* The glTF extensions the loader implements, NULL-terminated (README:
+ * the glTF section lists them).  A file whose extensionsRequired names
+ * another is refused; one it only uses is ignored and reported
+ * (lm_scene.ignored_extensions). */
+extern const char *const lm_gltf_extensions[];
+int lm_gltf_extension_supported(const char *name);
 
 #ifdef __cplusplus
 }

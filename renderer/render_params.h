@@ -36,6 +36,7 @@ enum lm_method {
 	LM_METHOD_CLUSTVIS,
 	LM_METHOD_LIGHTCUTS,
 	LM_METHOD_TENSOR,          /* frames only: lm_render_frames (frames.h) */
+	LM_METHOD_COMPLETION,      /* matrix completion (method_completion.c) */
 	LM_METHOD_COUNT
 };
 
@@ -95,6 +96,13 @@ struct lm_render_params {
 				    * total estimate (0: 0.02 unless cut_error_set;
 				    * then 0: every leaf, the reference) */
 	int max_cut;               /* lightcuts: most nodes in one cut (0: 1000) */
+	float sample_fraction;     /* completion: share of each gather point's lit
+				    * representative entries traced, its brightest
+				    * (0: 0.15) */
+	float adaptive_fraction;   /* completion: at most this share more, traced
+				    * where the recovery is uncertain (0: 0.1) */
+	int basis_rows;            /* completion: gather points per slice traced
+				    * whole, the low-rank basis (0: 16) */
 	int frame_start, frame_end; /* frames of an animation, inclusive (frames.h;
 				    * lm_render renders the scene as given):
 				    * frame_end -1 or unset 0: the last frame */
@@ -131,7 +139,10 @@ struct lm_render_params {
 				    * 0: lm_render's own start */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
-	const struct lm_camera *camera; /* NULL: the scene's */
+	const struct lm_camera *camera; /* NULL: the scene's (camera_pick) */
+	int camera_pick;           /* with camera NULL: lm_scene_pick_camera's pick
+				    * (1 + index into the scene's cameras, posed
+				    * in each frame); 0: the scene's camera */
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);
@@ -198,6 +209,14 @@ struct lm_render_stats {
 	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
 	size_t cut_max;            /* lightcuts: largest cut */
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
+	/* completion (method_completion.c), summed over its passes: entries
+	 * (gather point, representative) lit, traced (basis rows, sampled,
+	 * adaptive), and the recovered ranks' mean and largest; the seconds
+	 * of its column stage spent tracing, recovering and shading */
+	size_t mc_lit, mc_traced_basis, mc_traced_random, mc_traced_adaptive;
+	double mc_rank_mean;
+	size_t mc_rank_max;
+	double t_mc_rays, t_mc_recover, t_mc_shade;
 	float dmin;
 	double estimated_error;    /* the final image's estimated relative RMS error
 				    * from the spread of its passes (estimate.h);
@@ -294,5 +313,11 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
  * row and VPL): MRCS's rows and its light probe's sketch, visclust's rows,
  * lightslice's slices; 0 for the methods without one. */
 size_t lm_render_reduced_rows(const struct lm_render_params *p);
+/* Bytes a method holds besides its reduced matrix and the per-pixel
+ * buffers: completion's one slice of entries (at most width * height *
+ * spp / slices gather points x columns, 17 bytes each: shading RGB,
+ * visibility, state; 0 for the others.  The daemon's memory estimate adds
+ * it. */
+double lm_render_work_bytes(const struct lm_render_params *p);
 
 #endif

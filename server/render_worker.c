@@ -193,9 +193,12 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 	if (lm_render_params_resolve(p, scene, err, errlen) ||
 	    lm_render_visibility(p, frames, &h, why, sizeof(why), err, errlen))
 		return -EINVAL;
+	if (lm_scene_find_camera(scene, j->spec.camera, &p->camera_pick, err, errlen))
+		return -EINVAL;
 	lmd_job_resolve(j, p, why[0] ? why : NULL,
 			lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL),
 			scene->exposure);
+	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
 	p->t_origin = t_start; /* a time limit counts from the job's start, loading included */
