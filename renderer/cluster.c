@@ -19,7 +19,7 @@ double lm_cluster_cost(const float *reduced, size_t dim, const uint32_t *members
 	double *S = malloc((dim ? dim : 1) * sizeof(*S));
 	if (!S)
 		return -1;
-	double c = cost_of(reduced, dim, members, m, NULL, NULL, S, NULL);
+	double c = lmi_cluster_cost_of(reduced, dim, members, m, NULL, NULL, S, NULL);
 	free(S);
 	return c;
 }
@@ -57,7 +57,7 @@ static void pass_norms(void *ctx, size_t b0, size_t b1)
 }
 
 
-void cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1)
+void lmi_cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1)
 {
 	struct seg_costs *p = ctx;
 	double *S = malloc((p->dim ? p->dim : 1) * sizeof(*S));
@@ -67,7 +67,7 @@ void cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1)
 		return;
 	}
 	for (size_t s = s0; s < s1; s++)
-		p->segs[s].cost = cost_of(p->reduced, p->dim, p->perm + p->segs[s].start,
+		p->segs[s].cost = lmi_cluster_cost_of(p->reduced, p->dim, p->perm + p->segs[s].start,
 					  p->segs[s].count, p->norm, p->pn, S, NULL);
 	free(S);
 }
@@ -133,7 +133,7 @@ static int run_norms(struct run *r)
 	}
 	struct pass p = { .reduced = r->reduced, .dim = dim, .n = n, .norm = r->c.norm,
 			  .partial = partial };
-	if (polled_for(nblocks, POLL_COLUMNS / BLOCK_COLS ? POLL_COLUMNS / BLOCK_COLS : 1,
+	if (lmi_cluster_polled_for(nblocks, POLL_COLUMNS / BLOCK_COLS ? POLL_COLUMNS / BLOCK_COLS : 1,
 		       r->threads, pass_norms, &p, &r->pl, 0, NORM_FRACTION)) {
 		free(partial);
 		return -ECANCELED;
@@ -142,7 +142,7 @@ static int run_norms(struct run *r)
 		for (size_t d = 0; d < dim; d++)
 			r->S[d] += partial[b * dim + d];
 	free(partial);
-	if (poll_now(&r->pl, NORM_FRACTION))
+	if (lmi_cluster_poll_now(&r->pl, NORM_FRACTION))
 		return -ECANCELED;
 	for (size_t j = 0; j < n; j++) {
 		if (!isfinite(r->c.norm[j])) {
@@ -220,13 +220,13 @@ static int run_zero_segment(struct run *r)
 	for (size_t j = 0; j < r->n; j++)
 		if (!(c->norm[j] > 0))
 			zk[i++] = (struct keyed){ -(r->power ? (double)r->power[j] : 1.0), (uint32_t)j };
-	qsort(zk, nz, sizeof(*zk), cmp_keyed);
+	qsort(zk, nz, sizeof(*zk), lmi_cluster_cmp_keyed);
 	for (i = 0; i < nz; i++)
 		zm[i] = zk[i].idx;
 	free(zk);
 	r->segs[r->nseg] = (struct seg){ .start = (uint32_t)nn, .count = (uint32_t)nz,
 					 .by_power = 1 };
-	r->segs[r->nseg].cost = cluster_zero_cost(zm, nz, c->prior);
+	r->segs[r->nseg].cost = lmi_cluster_zero_cost(zm, nz, c->prior);
 	r->nseg++;
 	return 0;
 }
@@ -255,7 +255,7 @@ static int run_seed(struct run *r)
 			}
 	} else {
 		size_t ks = (2 * kn + 2) / 3;
-		long s = cluster_sample_phase(r->reduced, r->n, r->dim, ks, r->S, r->Wa, r->seed,
+		long s = lmi_cluster_sample_phase(r->reduced, r->n, r->dim, ks, r->S, r->Wa, r->seed,
 					      r->threads, c->norm, r->anorm, c->prior, c->members,
 					      r->segs, &r->pl, r->err, r->errlen);
 		if (s < 0)
@@ -289,7 +289,7 @@ static int run_splitter(struct run *r)
 		return -ENOMEM;
 	}
 	for (size_t s = 0; s < r->nseg; s++)
-		heap_push(&r->hp, (uint32_t)s);
+		lmi_cluster_heap_push(&r->hp, (uint32_t)s);
 	return 0;
 }
 
@@ -303,27 +303,27 @@ static int run_split(struct run *r)
 	if (ret)
 		return ret;
 	while (r->nseg < k) {
-		if (poll_now(&r->pl, SPLIT_FRACTION + (MERGE_FRACTION - SPLIT_FRACTION) *
+		if (lmi_cluster_poll_now(&r->pl, SPLIT_FRACTION + (MERGE_FRACTION - SPLIT_FRACTION) *
 						      (double)(r->nseg - nseg0) / (k - nseg0)))
 			return -ECANCELED;
-		uint32_t s = heap_pop(&r->hp);
+		uint32_t s = lmi_cluster_heap_pop(&r->hp);
 		if (segs[s].count < 2)
 			break; /* every cluster is a single column */
 		double before = segs[s].cost;
 		if (segs[s].by_power)
-			cluster_split_zero_seg(&r->sp, &segs[s], &segs[r->nseg]);
+			lmi_cluster_split_zero_seg(&r->sp, &segs[s], &segs[r->nseg]);
 		else
-			cluster_split_seg(&r->sp, &segs[s], &segs[r->nseg]);
+			lmi_cluster_split_seg(&r->sp, &segs[s], &segs[r->nseg]);
 		r->total += segs[s].cost + segs[r->nseg].cost - before;
 		r->c.trace[r->c.ntrace++] = r->total;
-		heap_push(&r->hp, s);
-		heap_push(&r->hp, (uint32_t)r->nseg);
+		lmi_cluster_heap_push(&r->hp, s);
+		lmi_cluster_heap_push(&r->hp, (uint32_t)r->nseg);
 		r->nseg++;
 	}
 	r->c.nmedian = r->sp.nmedian;
-	if ((ret = cluster_merge_split(&r->sp, segs, r->nseg, &r->c, &r->total)) != 0)
+	if ((ret = lmi_cluster_merge_split(&r->sp, segs, r->nseg, &r->c, &r->total)) != 0)
 		return ret;
-	return cluster_local_moves(&r->sp, segs, r->nseg, r->n, &r->c, &r->total);
+	return lmi_cluster_local_moves(&r->sp, segs, r->nseg, r->n, &r->c, &r->total);
 }
 
 /* Hand out the segments in order of position; cost[] and total_cost
@@ -333,7 +333,7 @@ static int run_emit(struct run *r)
 	struct lm_clustering *c = &r->c;
 	size_t nseg = r->nseg;
 	struct seg *segs = r->segs;
-	qsort(segs, nseg, sizeof(*segs), cmp_seg_start);
+	qsort(segs, nseg, sizeof(*segs), lmi_cluster_cmp_seg_start);
 	c->nclusters = nseg;
 	c->offsets = malloc((nseg + 1) * sizeof(*c->offsets));
 	c->by_power = malloc(nseg ? nseg : 1);
@@ -341,7 +341,7 @@ static int run_emit(struct run *r)
 	if (!c->offsets || !c->by_power || !c->cost)
 		return -ENOMEM;
 	struct seg_costs sc = { r->reduced, c->norm, NULL, r->dim, c->members, segs };
-	if (polled_for(nseg, POLL_SEGS, r->threads, cluster_pass_seg_costs, &sc, &r->pl, 1, 1))
+	if (lmi_cluster_polled_for(nseg, POLL_SEGS, r->threads, lmi_cluster_pass_seg_costs, &sc, &r->pl, 1, 1))
 		return -ECANCELED;
 	c->total_cost = 0;
 	for (size_t s = 0; s < nseg; s++) {

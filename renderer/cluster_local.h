@@ -8,11 +8,11 @@
  * one group per file: cluster_sample.c (phase 1, centres drawn by alpha
  * and every column assigned), cluster_split.c (phase 2, one split along a
  * projection), cluster_refine.c (phases 3 and 4, merge-and-split and
- * single-column moves), cluster_draw.c (representatives).  The kernels
- * and helpers here are CLUSTER_SHARED: static in each file that includes
- * them, as when they shared one file (the compiler inlines them as it did
- * then), and not an error where a file leaves one unused.  None keeps
- * state.
+ * single-column moves), cluster_draw.c (representatives).  The dot
+ * kernels here are CLUSTER_SHARED (static in each file, inlined there:
+ * the inner loops of every phase); the other helpers (cost, heap,
+ * selection, poll) are cluster_local.c's.  None keeps state.  Names: what the files share has
+ * the private prefix lmi_cluster_ (STYLE.md), never lm_.
  *
  * Columns are kept as segments of one permutation array: a split reorders
  * its segment in place into left | right, so the final members array is the
@@ -147,25 +147,8 @@ CLUSTER_SHARED double col_norm(const float *x, size_t dim)
  * doubles of scratch and receives sum_C rho_j.  *Wout receives sum_C w_j.
  * With pn (the prior's private norms, cluster.h) norm[] must hold the
  * augmented norms sqrt(w_j^2 + pn_j^2) and the cost is cost'(C). */
-CLUSTER_SHARED double cost_of(const float *reduced, size_t dim, const uint32_t *members, size_t m,
-		      const double *norm, const double *pn, double *S, double *Wout)
-{
-	double W = 0, ss = 0, q = 0;
-	memset(S, 0, dim * sizeof(*S));
-	for (size_t i = 0; i < m; i++) {
-		const float *x = reduced + (size_t)members[i] * dim;
-		W += norm ? norm[members[i]] : col_norm(x, dim);
-		if (pn)
-			q += pn[members[i]] * pn[members[i]];
-		add_df(S, x, dim);
-	}
-	for (size_t d = 0; d < dim; d++)
-		ss += S[d] * S[d];
-	if (Wout)
-		*Wout = W;
-	double c = W * W - ss - q;
-	return c > 0 ? c : 0;
-}
+double lmi_cluster_cost_of(const float *reduced, size_t dim, const uint32_t *members, size_t m,
+		      const double *norm, const double *pn, double *S, double *Wout);
 
 /* ---- parallel passes over all columns ---- */
 
@@ -189,14 +172,7 @@ struct seg {
 };
 
 /* Heap order: higher cost first, then more members, then lower start. */
-CLUSTER_SHARED int seg_before(const struct seg *a, const struct seg *b)
-{
-	if (a->cost != b->cost)
-		return a->cost > b->cost;
-	if (a->count != b->count)
-		return a->count > b->count;
-	return a->start < b->start;
-}
+int lmi_cluster_seg_before(const struct seg *a, const struct seg *b);
 
 struct heap {
 	uint32_t *h; /* indices into segs */
@@ -204,90 +180,23 @@ struct heap {
 	const struct seg *segs;
 };
 
-CLUSTER_SHARED void heap_push(struct heap *hp, uint32_t s)
-{
-	size_t i = hp->n++;
-	hp->h[i] = s;
-	while (i > 0) {
-		size_t p = (i - 1) / 2;
-		if (!seg_before(&hp->segs[hp->h[i]], &hp->segs[hp->h[p]]))
-			break;
-		uint32_t t = hp->h[i];
-		hp->h[i] = hp->h[p];
-		hp->h[p] = t;
-		i = p;
-	}
-}
+void lmi_cluster_heap_push(struct heap *hp, uint32_t s);
 
-CLUSTER_SHARED uint32_t heap_pop(struct heap *hp)
-{
-	uint32_t top = hp->h[0];
-	hp->h[0] = hp->h[--hp->n];
-	size_t i = 0;
-	for (;;) {
-		size_t l = 2 * i + 1, r = l + 1, b = i;
-		if (l < hp->n && seg_before(&hp->segs[hp->h[l]], &hp->segs[hp->h[b]]))
-			b = l;
-		if (r < hp->n && seg_before(&hp->segs[hp->h[r]], &hp->segs[hp->h[b]]))
-			b = r;
-		if (b == i)
-			break;
-		uint32_t t = hp->h[i];
-		hp->h[i] = hp->h[b];
-		hp->h[b] = t;
-		i = b;
-	}
-	return top;
-}
+uint32_t lmi_cluster_heap_pop(struct heap *hp);
 
 struct keyed {
 	double key;
 	uint32_t idx;
 };
 
-CLUSTER_SHARED int cmp_keyed(const void *pa, const void *pb)
-{
-	const struct keyed *a = pa, *b = pb;
-	if (a->key != b->key)
-		return a->key < b->key ? -1 : 1;
-	return a->idx < b->idx ? -1 : a->idx > b->idx;
-}
+int lmi_cluster_cmp_keyed(const void *pa, const void *pb);
 
-CLUSTER_SHARED void swap_keyed(struct keyed *a, struct keyed *b)
-{
-	struct keyed t = *a;
-	*a = *b;
-	*b = t;
-}
 
-/* Moves the k smallest of v[0..n) (cmp_keyed order, a total order) to the
+/* Moves the k smallest of v[0..n) (lmi_cluster_cmp_keyed order, a total order) to the
  * front, in any order: quickselect (Lomuto partition, middle pivot). */
-CLUSTER_SHARED void select_smallest(struct keyed *v, size_t n, size_t k)
-{
-	if (k == 0 || k >= n)
-		return;
-	size_t lo = 0, hi = n, t = k - 1;
-	while (hi - lo > 1) {
-		swap_keyed(&v[lo + (hi - lo) / 2], &v[hi - 1]);
-		size_t store = lo;
-		for (size_t i = lo; i + 1 < hi; i++)
-			if (cmp_keyed(&v[i], &v[hi - 1]) < 0)
-				swap_keyed(&v[i], &v[store++]);
-		swap_keyed(&v[store], &v[hi - 1]);
-		if (store == t)
-			return;
-		if (t < store)
-			hi = store;
-		else
-			lo = store + 1;
-	}
-}
+void lmi_cluster_select_smallest(struct keyed *v, size_t n, size_t k);
 
-CLUSTER_SHARED int cmp_seg_start(const void *pa, const void *pb)
-{
-	const struct seg *a = pa, *b = pb;
-	return a->start < b->start ? -1 : a->start > b->start;
-}
+int lmi_cluster_cmp_seg_start(const void *pa, const void *pb);
 
 /* ---- the split ---- */
 
@@ -305,20 +214,7 @@ struct poller {
 };
 
 /* Non-zero when the clustering should stop (-ECANCELED). */
-CLUSTER_SHARED int poll_now(struct poller *pl, double fraction)
-{
-	if (!pl || !pl->p || !pl->p->fn)
-		return 0;
-	if (pl->stop)
-		return 1;
-	double now = lm_now();
-	if (now - pl->last < POLL_EVERY)
-		return 0;
-	pl->last = now;
-	if (pl->p->fn(pl->p->ud, fraction < 0 ? 0 : fraction > 1 ? 1 : fraction))
-		pl->stop = 1;
-	return pl->stop;
-}
+int lmi_cluster_poll_now(struct poller *pl, double fraction);
 
 /* lm_parallel_for over [0, n) in chunks of at most `chunk` items, polling
  * between them at fractions f0 .. f1: a pass over the whole reduced matrix
@@ -331,25 +227,11 @@ struct offset_for {
 	size_t off;
 };
 
-CLUSTER_SHARED void offset_pass(void *ctx, size_t b, size_t e)
-{
-	const struct offset_for *o = ctx;
-	o->fn(o->ctx, o->off + b, o->off + e);
-}
 
-CLUSTER_SHARED int polled_for(size_t n, size_t chunk, int threads, void (*fn)(void *, size_t, size_t),
-		      void *ctx, struct poller *pl, double f0, double f1)
-{
-	for (size_t b = 0; b < n; b += chunk) {
-		if (poll_now(pl, f0 + (f1 - f0) * (double)b / n))
-			return -ECANCELED;
-		struct offset_for o = { fn, ctx, b };
-		lm_parallel_for(n - b < chunk ? n - b : chunk, threads, offset_pass, &o);
-	}
-	return poll_now(pl, f1) ? -ECANCELED : 0;
-}
+int lmi_cluster_polled_for(size_t n, size_t chunk, int threads, void (*fn)(void *, size_t, size_t),
+		      void *ctx, struct poller *pl, double f0, double f1);
 
-/* Chunks for polled_for: columns, blocks of BLOCK_COLS columns, clusters
+/* Chunks for lmi_cluster_polled_for: columns, blocks of BLOCK_COLS columns, clusters
  * (a cluster pass touches every member column once). */
 #define POLL_COLUMNS 16384
 #define POLL_SEGS 128
@@ -384,27 +266,27 @@ struct seg_costs {
 	const uint32_t *perm;
 	struct seg *segs;
 };
-void cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1);
+void lmi_cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1);
 
 /* ---- phase 1 (cluster_sample.c) ---- */
 
-long cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
+long lmi_cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			 const double *S, double W, uint64_t seed, int threads, double *norm,
 			 const double *anorm, const double *pn, uint32_t *perm, struct seg *segs,
 			 struct poller *poll, char *err, size_t errlen);
 
 /* ---- phase 2 (cluster_split.c) ---- */
 
-void cluster_gaussian_dir(lm_rng *r, float *d, size_t dim);
-void cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right);
-double cluster_zero_cost(const uint32_t *mem, size_t m, const double *pn);
-void cluster_split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right);
+void lmi_cluster_gaussian_dir(lm_rng *r, float *d, size_t dim);
+void lmi_cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right);
+double lmi_cluster_zero_cost(const uint32_t *mem, size_t m, const double *pn);
+void lmi_cluster_split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right);
 
 /* ---- phases 3 and 4 (cluster_refine.c) ---- */
 
-int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
+int lmi_cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		       struct lm_clustering *c, double *total);
-int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
+int lmi_cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
 		       struct lm_clustering *c, double *total);
 
 #endif

@@ -72,7 +72,7 @@ static size_t costliest_splittable(const struct seg *segs, size_t nseg)
 	size_t s = nseg;
 	for (size_t t = 0; t < nseg; t++)
 		if (!segs[t].by_power && segs[t].count >= 2 &&
-		    (s == nseg || seg_before(&segs[t], &segs[s])))
+		    (s == nseg || lmi_cluster_seg_before(&segs[t], &segs[s])))
 			s = t;
 	return s;
 }
@@ -123,7 +123,7 @@ static void update_sums(struct splitter *sp, const struct seg *segs, size_t nseg
  * S_a . S_b for every pair, kept up to date for the three clusters each
  * round changes.  Appends the total cost' to c->trace after each round.
  * 0 or -ENOMEM. */
-int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
+int lmi_cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 		       struct lm_clustering *c, double *total)
 {
 	size_t dim = sp->dim, rounds = nseg / MERGE_SPLIT_SHARE, room = 0;
@@ -145,7 +145,7 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 	if (!S || !W || !G || !tmp || !keys)
 		goto out;
 	struct sums_pass ps = { sp, segs, S, W };
-	if (polled_for(nseg, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll,
+	if (lmi_cluster_polled_for(nseg, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll,
 		       MERGE_FRACTION, MERGE_FRACTION)) {
 		ret = -ECANCELED;
 		goto out;
@@ -154,7 +154,7 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 	 * 2000 clusters x 642 values took 1.8 s on a busy machine). */
 	for (size_t r0 = 0; r0 < nseg; r0 += POLL_SEGS) {
 		size_t m = nseg - r0 < POLL_SEGS ? nseg - r0 : POLL_SEGS;
-		if (poll_now(sp->poll, MERGE_FRACTION)) {
+		if (lmi_cluster_poll_now(sp->poll, MERGE_FRACTION)) {
 			ret = -ECANCELED;
 			goto out;
 		}
@@ -162,7 +162,7 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 			    S + r0 * dim, (int)dim, S, (int)dim, 0.0, G + r0 * nseg, (int)nseg);
 	}
 	for (size_t r = 0; r < rounds; r++) {
-		if (poll_now(sp->poll, MERGE_FRACTION + (MOVE_FRACTION - MERGE_FRACTION) * r / rounds)) {
+		if (lmi_cluster_poll_now(sp->poll, MERGE_FRACTION + (MOVE_FRACTION - MERGE_FRACTION) * r / rounds)) {
 			ret = -ECANCELED;
 			goto out;
 		}
@@ -171,7 +171,7 @@ int cluster_merge_split(struct splitter *sp, struct seg *segs, size_t nseg,
 			break;
 		double best = cheapest_merge(segs, nseg, s, W, G, &ma, &mb);
 		struct seg whole = segs[s], right;
-		cluster_split_seg(sp, &segs[s], &right);
+		lmi_cluster_split_seg(sp, &segs[s], &right);
 		double gain = whole.cost - segs[s].cost - right.cost;
 		/* A net gain below the rounding of the total is none. */
 		if (!(gain - best > 1e-9 * *total)) {
@@ -249,7 +249,7 @@ static void cluster_neighbours(const float *G, const double *W, size_t ne, uint3
 			double g = c >= a ? G[a * ne + c] : G[c * ne + a];
 			tmp[c] = (struct keyed){ c == a ? INFINITY : W[c] - g * inv, (uint32_t)c };
 		}
-		select_smallest(tmp, ne, L);
+		lmi_cluster_select_smallest(tmp, ne, L);
 		for (size_t k = 0; k < LOCAL_NBRS; k++)
 			nbr[a * LOCAL_NBRS + k] = k < L ? tmp[k].idx : (uint32_t)a;
 	}
@@ -348,7 +348,7 @@ static void retile(uint32_t *perm, struct seg *segs, const uint32_t *sid, size_t
  * cluster's members in column order.  Appends the total cost' to c->trace
  * after each sweep; the segments' cost fields are left stale (the caller
  * recomputes the costs it reports).  0 or -ENOMEM. */
-int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
+int lmi_cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size_t n,
 		       struct lm_clustering *c, double *total)
 {
 	size_t dim = sp->dim, ne = 0, nn = 0;
@@ -384,7 +384,7 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 		e++;
 	}
 	struct sums_pass ps = { sp, es, S, W };
-	if (polled_for(ne, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll, MOVE_FRACTION,
+	if (lmi_cluster_polled_for(ne, POLL_SEGS, sp->threads, pass_seg_sums, &ps, sp->poll, MOVE_FRACTION,
 		       MOVE_FRACTION)) {
 		ret = -ECANCELED;
 		goto out;
@@ -394,13 +394,13 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 		double fs = MOVE_FRACTION + (1 - MOVE_FRACTION) * sweep / LOCAL_SWEEPS;
 		for (size_t i = 0; i < ne * dim; i++)
 			Sf[i] = (float)S[i];
-		if (poll_now(sp->poll, fs)) {
+		if (lmi_cluster_poll_now(sp->poll, fs)) {
 			ret = -ECANCELED;
 			goto out;
 		}
 		cblas_ssyrk(CblasRowMajor, CblasUpper, CblasNoTrans, (int)ne, (int)dim, 1.0f, Sf,
 			    (int)dim, 0.0f, G, (int)ne);
-		if (poll_now(sp->poll, fs)) {
+		if (lmi_cluster_poll_now(sp->poll, fs)) {
 			ret = -ECANCELED;
 			goto out;
 		}
@@ -410,7 +410,7 @@ int cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, size
 		size_t moved = 0;
 		for (size_t i = 0; i < nn; i++) {
 			if ((i & 255) == 0 &&
-			    poll_now(sp->poll, MOVE_FRACTION + (1 - MOVE_FRACTION) *
+			    lmi_cluster_poll_now(sp->poll, MOVE_FRACTION + (1 - MOVE_FRACTION) *
 						  (sweep + (double)i / nn) / LOCAL_SWEEPS)) {
 				ret = -ECANCELED;
 				goto out;

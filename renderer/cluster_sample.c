@@ -61,9 +61,9 @@ static int centre_basis(const float *C, size_t k, size_t dim, size_t q, lm_rng *
 	if (!Y)
 		return -ENOMEM;
 	for (size_t i = 0; i < q; i++)
-		cluster_gaussian_dir(r, Q + i * dim, dim);
+		lmi_cluster_gaussian_dir(r, Q + i * dim, dim);
 	for (int it = 0; it < SAMPLE_BASIS_ITERS; it++) {
-		if (poll_now(poll, ASSIGN_FRACTION)) {
+		if (lmi_cluster_poll_now(poll, ASSIGN_FRACTION)) {
 			free(Y);
 			return -ECANCELED;
 		}
@@ -211,7 +211,7 @@ static int assign_centres(const float *reduced, size_t n, size_t dim, const floa
 	}
 	for (size_t j0 = 0; j0 < n; j0 += rows) {
 		size_t m = n - j0 < rows ? n - j0 : rows;
-		if (poll_now(poll, ASSIGN_FRACTION +
+		if (lmi_cluster_poll_now(poll, ASSIGN_FRACTION +
 					   (SPLIT_FRACTION - ASSIGN_FRACTION) * (double)j0 / n)) {
 			rc = -ECANCELED;
 			goto out;
@@ -263,7 +263,7 @@ int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *c
 /* Phase 1 for the non-zero columns: fills the start of perm and segs with
  * ks centres' clusters, returns the number of segments or a negative errno.
  * S, W: the sums of all columns and norms. */
-long cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
+long lmi_cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			 const double *S, double W, uint64_t seed, int threads, double *norm,
 			 const double *anorm, const double *pn, uint32_t *perm, struct seg *segs,
 			 struct poller *poll, char *err, size_t errlen)
@@ -282,7 +282,7 @@ long cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 	/* alpha_j = w'_j W' - rho_j . S = sum_k cost'({j, k}) / 2 (W' = sum w'). */
 	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
 			  .S = S, .W = W, .alpha = alpha };
-	if (polled_for(n, POLL_COLUMNS, threads, pass_alpha, &p, poll, NORM_FRACTION,
+	if (lmi_cluster_polled_for(n, POLL_COLUMNS, threads, pass_alpha, &p, poll, NORM_FRACTION,
 		       ASSIGN_FRACTION)) {
 		ret = -ECANCELED;
 		goto out;
@@ -298,8 +298,8 @@ long cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 			keys[ncand++] = (struct keyed){ -log1p(-u) / alpha[j], (uint32_t)j };
 	}
 	size_t k = ncand < ks ? ncand : ks;
-	select_smallest(keys, ncand, k);
-	qsort(keys, k, sizeof(*keys), cmp_keyed);
+	lmi_cluster_select_smallest(keys, ncand, k);
+	qsort(keys, k, sizeof(*keys), lmi_cluster_cmp_keyed);
 
 	if (k >= 2) {
 		centres = malloc(k * dim * sizeof(*centres));
@@ -343,7 +343,7 @@ long cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t ks,
 		if (norm[j] > 0)
 			perm[count[label[j]]++] = (uint32_t)j;
 	struct seg_costs sc = { reduced, anorm, pn, dim, perm, segs };
-	if (polled_for((size_t)nseg, POLL_SEGS, threads, cluster_pass_seg_costs, &sc, poll, SPLIT_FRACTION,
+	if (lmi_cluster_polled_for((size_t)nseg, POLL_SEGS, threads, lmi_cluster_pass_seg_costs, &sc, poll, SPLIT_FRACTION,
 		       SPLIT_FRACTION)) {
 		ret = -ECANCELED;
 		goto out;

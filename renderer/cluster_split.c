@@ -21,7 +21,7 @@ static void pass_project(void *ctx, size_t i0, size_t i1)
 	}
 }
 
-void cluster_gaussian_dir(lm_rng *r, float *d, size_t dim)
+void lmi_cluster_gaussian_dir(lm_rng *r, float *d, size_t dim)
 {
 	for (size_t i = 0; i < dim; i += 2) {
 		double u1 = 1.0 - lm_rng_double(r), u2 = lm_rng_double(r);
@@ -68,18 +68,18 @@ static void principal_dir(struct splitter *sp, const uint32_t *mem, size_t m, do
 
 /* Splits segment *s (count >= 2) in place into *s (left) and *right, with
  * their costs. */
-void cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right)
+void lmi_cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 {
 	size_t m = s->count, dim = sp->dim;
 	uint32_t *mem = sp->perm + s->start;
 	double W = 0, Ssq = 0, Q = 0;
-	cost_of(sp->reduced, dim, mem, m, sp->anorm, sp->pn, sp->S, &W);
+	lmi_cluster_cost_of(sp->reduced, dim, mem, m, sp->anorm, sp->pn, sp->S, &W);
 	for (size_t d = 0; d < dim; d++)
 		Ssq += sp->S[d] * sp->S[d];
 	for (size_t i = 0; i < m; i++)
 		Q += sp->pn[mem[i]] * sp->pn[mem[i]];
 
-	cluster_gaussian_dir(&sp->rng, sp->dir, dim);
+	lmi_cluster_gaussian_dir(&sp->rng, sp->dir, dim);
 	if (W > 0)
 		principal_dir(sp, mem, m, W, sp->SL);
 	struct proj pj = { sp, mem };
@@ -87,7 +87,7 @@ void cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 		lm_parallel_for(m, sp->threads, pass_project, &pj);
 	else
 		pass_project(&pj, 0, m);
-	qsort(sp->keys, m, sizeof(*sp->keys), cmp_keyed);
+	qsort(sp->keys, m, sizeof(*sp->keys), lmi_cluster_cmp_keyed);
 
 	/* The sweep: left = the first t sorted members. */
 	double WL = 0, SLsq = 0, SSL = 0, QL = 0, best = INFINITY;
@@ -117,12 +117,12 @@ void cluster_split_seg(struct splitter *sp, struct seg *s, struct seg *right)
 		mem[i] = sp->keys[i].idx;
 	*right = (struct seg){ .start = s->start + (uint32_t)bt, .count = (uint32_t)(m - bt) };
 	s->count = (uint32_t)bt;
-	s->cost = cost_of(sp->reduced, dim, mem, bt, sp->anorm, sp->pn, sp->S, NULL);
-	right->cost = cost_of(sp->reduced, dim, mem + bt, m - bt, sp->anorm, sp->pn, sp->S, NULL);
+	s->cost = lmi_cluster_cost_of(sp->reduced, dim, mem, bt, sp->anorm, sp->pn, sp->S, NULL);
+	right->cost = lmi_cluster_cost_of(sp->reduced, dim, mem + bt, m - bt, sp->anorm, sp->pn, sp->S, NULL);
 }
 
 /* cost' of a segment of zero-norm columns: (sum pn)^2 - sum pn^2. */
-double cluster_zero_cost(const uint32_t *mem, size_t m, const double *pn)
+double lmi_cluster_zero_cost(const uint32_t *mem, size_t m, const double *pn)
 {
 	double a = 0, q = 0;
 	for (size_t i = 0; i < m; i++) {
@@ -137,7 +137,7 @@ double cluster_zero_cost(const uint32_t *mem, size_t m, const double *pn)
  * decreasing power) into two contiguous strata at the position of least
  * cost'(left) + cost'(right); at the median of the count where the prior
  * is 0 throughout. */
-void cluster_split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right)
+void lmi_cluster_split_zero_seg(struct splitter *sp, struct seg *s, struct seg *right)
 {
 	size_t m = s->count, bt = 0;
 	uint32_t *mem = sp->perm + s->start;
@@ -163,6 +163,6 @@ void cluster_split_zero_seg(struct splitter *sp, struct seg *s, struct seg *righ
 	*right = (struct seg){ .start = s->start + (uint32_t)bt, .count = (uint32_t)(m - bt),
 			       .by_power = 1 };
 	s->count = (uint32_t)bt;
-	s->cost = cluster_zero_cost(mem, bt, sp->pn);
-	right->cost = cluster_zero_cost(mem + bt, m - bt, sp->pn);
+	s->cost = lmi_cluster_zero_cost(mem, bt, sp->pn);
+	right->cost = lmi_cluster_zero_cost(mem + bt, m - bt, sp->pn);
 }
