@@ -20,8 +20,8 @@
  *     traces about twice as fast, and a shadow ray that slips through an
  *     edge only lets one VPL through to one pixel, a speck among
  *     thousands of lights.
- * Build quality MEDIUM: measured on the 121k-triangle 2CylinderEngine (2
- * loaded cores), HIGH built 2-4x slower for no clear tracing gain.
+ * Build quality MEDIUM: HIGH builds slower for no clear tracing gain
+ * (bench/TUNING.md, "Embree build quality").
  */
 #include "bvh.h"
 #include "scene.h"

@@ -44,10 +44,8 @@ void lm_parallel_for(size_t n, int nthreads,
 
 /* Large scratch buffers that outlive a job.  A freed buffer of hundreds
  * of MB goes back to the kernel, and faulting it in again page by page is
- * dear: on this project's 2-core VM, 437 MB (MRCS's reduced matrix, 300
- * rows + the sketch's 64 x 100k VPLs) take 1.3 s of page faults on one
- * thread, 0.7-0.8 s of the 2.1 s of temple's rows on two.  So
- * lm_scratch_free keeps the last buffer freed (one, the larger of two, at
+ * dear (a large share of an MRCS job's rows: bench/TUNING.md, "Scratch
+ * buffers").  So lm_scratch_free keeps the last buffer freed (one, the larger of two, at
  * most LM_SCRATCH_KEEP bytes) for the next lm_scratch_alloc that fits in
  * it; the process holds that memory until lm_scratch_release.  Contents
  * are undefined: the caller initialises what it reads.  Thread-safe. */
