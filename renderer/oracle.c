@@ -83,6 +83,25 @@ void lm_oracle_destroy(struct lm_oracle *o)
 	free(o);
 }
 
+void lm_oracle_set_poll(struct lm_oracle *o, int (*poll)(void *ud), void *ud)
+{
+	o->poll = poll;
+	o->poll_ud = ud;
+}
+
+/* memcpy in chunks of 16 MiB with o's poll between them: 0, or -1 when
+ * it asked to stop. */
+static int copy_polled(struct lm_oracle *o, void *dst, const void *src, size_t n)
+{
+	const size_t chunk = (size_t)16 << 20;
+	for (size_t off = 0; off < n; off += chunk) {
+		if (o->poll && o->poll(o->poll_ud))
+			return -1;
+		memcpy((char *)dst + off, (const char *)src + off, n - off < chunk ? n - off : chunk);
+	}
+	return 0;
+}
+
 int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 {
 	size_t n = (size_t)g->width * g->grid_height;
@@ -93,8 +112,11 @@ int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g)
 		free(v);
 		return -ENOMEM;
 	}
-	memcpy(p, g->points, n * sizeof(*p));
-	memcpy(v, g->valid, n);
+	if (copy_polled(o, p, g->points, n * sizeof(*p)) || copy_polled(o, v, g->valid, n)) {
+		free(p);
+		free(v);
+		return -ECANCELED;
+	}
 	if ((size_t)o->width * o->height != n) { /* groups no longer fit */
 		free(o->group);
 		o->group = NULL;
@@ -114,7 +136,10 @@ int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n)
 	struct lm_vpl *c = malloc((n ? n : 1) * sizeof(*c));
 	if (!c)
 		return -ENOMEM;
-	memcpy(c, v, n * sizeof(*c));
+	if (copy_polled(o, c, v, n * sizeof(*c))) {
+		free(c);
+		return -ECANCELED;
+	}
 	free(o->vpls);
 	o->vpls = c;
 	o->nvpls = n;
@@ -230,6 +255,33 @@ int lm_oracle_add_group_columns(struct lm_oracle *o, const uint32_t *idx, const 
 	if (rc == 0)
 		o->stats.columns += n;
 	return rc;
+}
+
+int lm_oracle_visibility(struct lm_oracle *o, const uint32_t *point, const uint32_t *vpl,
+			 size_t n, uint8_t *vis)
+{
+	size_t np = (size_t)o->width * o->height;
+	if (!o->points || !o->vpls)
+		return -EINVAL;
+	if (!o->ops->visibility)
+		return -ENOTSUP;
+	for (size_t k = 0; k < n; k++)
+		if (point[k] >= np || vpl[k] >= o->nvpls)
+			return -ERANGE;
+	return n ? o->ops->visibility(o, point, vpl, n, vis) : 0;
+}
+
+int lm_oracle_add_values(struct lm_oracle *o, const uint32_t *point, const float *rgb, size_t n)
+{
+	size_t np = (size_t)o->width * o->height;
+	if (!o->points)
+		return -EINVAL;
+	if (!o->ops->add_values)
+		return -ENOTSUP;
+	for (size_t k = 0; k < n; k++)
+		if (point[k] >= np)
+			return -ERANGE;
+	return n ? o->ops->add_values(o, point, rgb, n) : 0;
 }
 
 void lm_oracle_get_stats(const struct lm_oracle *o, struct lm_oracle_stats *st)

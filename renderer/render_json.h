@@ -18,4 +18,14 @@ json_t *lm_render_params_json(const struct lm_render_params *p);
  * memory. */
 json_t *lm_render_alternate_json(const struct lm_render_stats *st);
 
+/* A scene's ignored glTF extensions (lm_scene.ignored_extensions, "A, B")
+ * as a new array ["A", "B"] (empty for none); NULL when out of memory. */
+json_t *lm_ignored_extensions_json(const char *list);
+
+/* What completion sampled and recovered (render.h's mc_ fields): a new
+ * object {"lit": entries lit, "traced": {basis, random, adaptive},
+ * "sampled_fraction": traced / lit, "rank_mean", "rank_max", "seconds":
+ * {rays, recovery, shading}}.  NULL when out of memory. */
+json_t *lm_render_completion_json(const struct lm_render_stats *st);
+
 #endif

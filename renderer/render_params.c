@@ -21,6 +21,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_CLUSTVIS] = "clustvis",
 	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 	[LM_METHOD_TENSOR] = "tensor",
+	[LM_METHOD_COMPLETION] = "completion",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -46,6 +47,10 @@ static void params_fill(struct lm_render_params *p)
 	size_t nq;
 	const struct lm_param *q = lm_params(&nq);
 	lm_budget_auto(p); /* rows and columns for a target error, if not given */
+	/* a target error alone would add passes until it is met, up to 100000
+	 * (1e-9 never is): it gets a time limit too (params.c's time_limit) */
+	if (p->target_error > 0 && !p->passes && !(p->time_limit > 0))
+		p->time_limit = LM_TARGET_ERROR_TIME_LIMIT;
 	if (!p->passes)
 		/* a time limit or a target error alone: until it */
 		p->passes = p->time_limit > 0 || p->target_error > 0 ? 100000 : 1;
@@ -83,11 +88,24 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 		if (lm_param_check(&q[i], v, NULL, err, errlen))
 			return -EINVAL;
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
+		lm_seterr(err, errlen,
+			  "target_error: completion's passes do not measure its bias (the "
+			  "recovery's), so no estimate can stop it: use passes or time_limit");
+		return -EINVAL;
+	}
 	if (p->target_error > 0 && p->method != LM_METHOD_MRCS &&
 	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE) {
 		lm_seterr(err, errlen,
 			  "target_error: %s has no passes to add (mrcs, importance, lightslice)",
 			  lm_method_name(p->method));
+		return -EINVAL;
+	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen,
+			  "visibility: completion traces single (gather point, light) entries, "
+			  "and a shadow map costs one whole map per light whatever entries it "
+			  "serves (no saving over mrcs): use raytrace or auto");
 		return -EINVAL;
 	}
 	if (p->alternate && p->method != LM_METHOD_MRCS) {
@@ -148,6 +166,11 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
 		p->visibility = LM_VIS_RAYTRACE;
 		lm_seterr(why, whylen, "lightcuts traces one occlusion ray per cut node (Embree)");
 	}
+	if (p->method == LM_METHOD_COMPLETION && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE; /* auto: an explicit shadowmap is refused */
+		lm_seterr(why, whylen,
+			  "completion traces single (gather point, light) entries (Embree)");
+	}
 	if (p->visibility == LM_VIS_SHADOWMAP && !h->has_gl && !h->auto_later) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
 		return -EINVAL;
@@ -161,6 +184,8 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	case LM_METHOD_MRCS:
 	case LM_METHOD_TENSOR: /* per frame; frames.c checks the whole tensor */
 		return lm_mrcs_reduced_rows((size_t)p->rows);
+	case LM_METHOD_COMPLETION: /* MRCS's clustering */
+		return lm_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_VISCLUST:
 		return (size_t)p->rows;
 	case LM_METHOD_LIGHTSLICE:
@@ -168,4 +193,12 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	default:
 		return 0;
 	}
+}
+
+double lm_render_work_bytes(const struct lm_render_params *p)
+{
+	if (p->method != LM_METHOD_COMPLETION || p->slices <= 0)
+		return 0;
+	double pts = (double)p->width * p->height * (p->spp > 0 ? p->spp : 1) / p->slices + 1;
+	return pts * (double)p->columns * 17;
 }

@@ -36,6 +36,7 @@ enum lm_method {
 	LM_METHOD_CLUSTVIS,
 	LM_METHOD_LIGHTCUTS,
 	LM_METHOD_TENSOR,          /* frames only: lm_render_frames (frames.h) */
+	LM_METHOD_COMPLETION,      /* matrix completion (method_completion.c) */
 	LM_METHOD_COUNT
 };
 
@@ -60,6 +61,10 @@ struct lm_device_lease {
 	void (*release)(void *ud);
 	void *ud;
 };
+
+/* Seconds: the time limit a target_error given without passes or
+ * time_limit gets (a target it never meets would add passes up to 100000). */
+#define LM_TARGET_ERROR_TIME_LIMIT 600.0
 
 /* The numeric fields' defaults and ranges are params.h's table (the CLI
  * and the daemon read it too); the defaults noted here are its. */
@@ -91,6 +96,13 @@ struct lm_render_params {
 				    * total estimate (0: 0.02 unless cut_error_set;
 				    * then 0: every leaf, the reference) */
 	int max_cut;               /* lightcuts: most nodes in one cut (0: 1000) */
+	float sample_fraction;     /* completion: share of each gather point's lit
+				    * representative entries traced, its brightest
+				    * (0: 0.15) */
+	float adaptive_fraction;   /* completion: at most this share more, traced
+				    * where the recovery is uncertain (0: 0.1) */
+	int basis_rows;            /* completion: gather points per slice traced
+				    * whole, the low-rank basis (0: 16) */
 	int frame_start, frame_end; /* frames of an animation, inclusive (frames.h;
 				    * lm_render renders the scene as given):
 				    * frame_end -1 or unset 0: the last frame */
@@ -127,11 +139,19 @@ struct lm_render_params {
 				    * 0: lm_render's own start */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
-	const struct lm_camera *camera; /* NULL: the scene's */
+	const struct lm_camera *camera; /* NULL: the scene's (camera_pick) */
+	int camera_pick;           /* with camera NULL: lm_scene_pick_camera's pick
+				    * (1 + index into the scene's cameras, posed
+				    * in each frame); 0: the scene's camera */
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);
-				    * 1: it fails with LM_NO_LIGHT_MESSAGE */
+				    * 1: it fails with LM_NO_LIGHT_MESSAGE
+				    * (default_light off) */
+	int default_light_on;      /* 1: the default environment on top of the
+				    * scene's lights (default_light on); neither
+				    * this nor no_default_light: auto, the rule
+				    * of lm_scene_default_light */
 	struct lm_gl *gl;          /* shadowmap: current on this thread */
 	const char *shader_dir;    /* NULL: built-in */
 	const struct lm_vpl_set *vpl_set; /* optional cached VPLs for these params */
@@ -143,7 +163,8 @@ struct lm_render_params {
 	struct lm_oracle *oracle;
 	/* optional device lease (above); when set, gl and oracle are unused. */
 	const struct lm_device_lease *lease;
-	int preview_columns;       /* mrcs: power-sampled columns shown as the first
+	int preview_columns;       /* mrcs, lightslice, visclust, clustvis:
+				    * power-sampled columns shown as the first
 				    * image, before the rows (0: 16; < 0: none) */
 	double progress_interval;  /* seconds between progressive images (0: 0.5;
 				    * < 0: after every batch of columns) */
@@ -188,6 +209,14 @@ struct lm_render_stats {
 	double cut_mean;           /* lightcuts: mean cut size over valid gather points */
 	size_t cut_max;            /* lightcuts: largest cut */
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
+	/* completion (method_completion.c), summed over its passes: entries
+	 * (gather point, representative) lit, traced (basis rows, sampled,
+	 * adaptive), and the recovered ranks' mean and largest; the seconds
+	 * of its column stage spent tracing, recovering and shading */
+	size_t mc_lit, mc_traced_basis, mc_traced_random, mc_traced_adaptive;
+	double mc_rank_mean;
+	size_t mc_rank_max;
+	double t_mc_rays, t_mc_recover, t_mc_shade;
 	float dmin;
 	double estimated_error;    /* the final image's estimated relative RMS error
 				    * from the spread of its passes (estimate.h);
@@ -206,6 +235,8 @@ struct lm_render_stats {
 	int default_light;         /* 1: the scene had no light; lit by
 				    * lm_scene_default_sky */
 	enum lm_visibility visibility; /* the oracle used (LM_VIS_AUTO resolved) */
+	char vpls_short[224];      /* fewer VPLs than asked: why (lm_vpl_shortfall);
+				    * else empty */
 	char visibility_why[160];  /* for LM_VIS_AUTO: lm_visibility_choose's
 				    * reason; else empty */
 };
@@ -230,6 +261,9 @@ typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
 
 const char *lm_method_name(enum lm_method m);
 int lm_method_parse(const char *s); /* -1 if unknown */
+/* p's default-light mode (scene.h, enum lm_default_light) from
+ * no_default_light and default_light_on (render.c). */
+int lm_render_default_light(const struct lm_render_params *p);
 
 /* The one resolve, called once where a request is admitted (the CLI's
  * argument step, the daemon's job parser; lm_render and
@@ -279,5 +313,11 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
  * row and VPL): MRCS's rows and its light probe's sketch, visclust's rows,
  * lightslice's slices; 0 for the methods without one. */
 size_t lm_render_reduced_rows(const struct lm_render_params *p);
+/* Bytes a method holds besides its reduced matrix and the per-pixel
+ * buffers: completion's one slice of entries (at most width * height *
+ * spp / slices gather points x columns, 17 bytes each: shading RGB,
+ * visibility, state; 0 for the others.  The daemon's memory estimate adds
+ * it. */
+double lm_render_work_bytes(const struct lm_render_params *p);
 
 #endif

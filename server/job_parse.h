@@ -29,12 +29,15 @@ struct lm_jobspec {
 	char scene[LM_JOBSPEC_NAME];
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
+	char camera[64];                /* "camera": NAME, INDEX or "auto" ("": auto),
+					 * resolved against the scene at the start */
 	int frames;                     /* "frame_start" or "frame_end" named: a frames
 					 * job (jobs.h, animation frames), as is any
 					 * job of method tensor */
 	/* Set when the job starts: */
 	char visibility_why[160];       /* visibility "auto": what it chose, why */
 	int default_light;              /* the scene had no light: lm_scene_default_sky */
+	char ignored_extensions[384];   /* the scene's glTF extensions ignored ("A, B") */
 	int split;                      /* "split": the farm renders the column stage in
 					 * this many parts on any workers (split.h);
 					 * 0 or 1: whole.  Elsewhere it renders whole,

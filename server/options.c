@@ -129,8 +129,16 @@ static const struct opt opts[] = {
 	{ "--result-budget", K_BYTES, F(result_budget), 1, 0, 0, EXPECT_BYTES, NULL, "B", NULL,
 	  "1/4 of RAM", "bytes of job images kept (oldest finished dropped first); a job\nneeding "
 	  "more while it runs is refused 507" },
+	{ "--job-memory-budget", K_BYTES, F(job_memory_budget), 1, 0, 0, EXPECT_BYTES, NULL, "B",
+	  NULL, "--memory-budget",
+	  "a job whose estimated memory (G-buffer, oracle, reduced matrix,\nclustering, result) is "
+	  "over this is refused 507" },
 	{ "--max-upload", K_BYTES, F(max_upload), 0, 0, 0, EXPECT_BYTES, NULL, "B", "64M", NULL,
 	  "largest .glb upload" },
+	{ "--max-job-seconds", K_SECONDS, F(max_job_seconds), 0, 1e7, 1,
+	  "expected seconds in (0, 1e7]", NULL, "S", NULL, "none",
+	  "a job's passes stop by S (its time_limit at most S); one still\nrunning S after its start "
+	  "is cancelled" },
 	{ "--gl", K_WORD, 0, 0, 0, 0, NULL, parse_gl, "auto|egl|osmesa", "auto", NULL,
 	  "GL platform" },
 	{ "--scene-dir", K_TEXT, F(scene_dir), 0, 0, 0, NULL, NULL, "DIR", NULL, "the build's",
