@@ -114,7 +114,7 @@ LM_TEST(defaults_cli_help_is_the_table)
 	char cmd[1024];
 	snprintf(cmd, sizeof(cmd), "%s/lumatrix --help", lm_test_builddir());
 	char *help = capture(cmd);
-	LM_CHECK(help && strstr(help, "render options:"), "lumatrix --help: %s",
+	LM_CHECK(help && strstr(help, "usage: lumatrix render"), "lumatrix --help: %s",
 		 help ? help : "(nothing)");
 	size_t n;
 	const struct lm_param *q = lm_params(&n);
