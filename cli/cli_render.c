@@ -706,10 +706,10 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 int lm_cli_render(int argc, char **argv)
 {
 	struct render_cmd r = {
-		.p = { .method = LM_METHOD_REFERENCE, .seed = 1, .visibility = LM_VIS_AUTO },
 		.c = { .exposure = NAN, .isatty = isatty(2) },
 		.gl_api = LM_GL_AUTO,
 	};
+	lm_render_params_init(&r.p); /* the defaults whose 0 is a value */
 	if (lm_cli_wants_help(argc, argv)) {
 		lm_cli_usage_command("render", stdout);
 		return 0;

@@ -40,6 +40,14 @@ int lm_method_parse(const char *s)
 #define LM_MAX_PIXELS (16u << 20) /* ~300 bytes a pixel in flight: about 5 GB */
 #define LM_MAX_REDUCED ((size_t)4 << 30) /* bytes of rows x VPLs x RGB floats */
 
+void lm_render_params_init(struct lm_render_params *p)
+{
+	memset(p, 0, sizeof(*p));
+	p->method = LM_METHOD_REFERENCE;
+	p->seed = (uint64_t)lm_param_default("seed");
+	p->visibility = LM_VIS_AUTO;
+}
+
 /* The defaults of an unresolved request: the budget for a target error,
  * the passes, and every 0 of the table that stands for its default. */
 static void params_fill(struct lm_render_params *p)

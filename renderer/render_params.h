@@ -265,6 +265,13 @@ int lm_method_parse(const char *s); /* -1 if unknown */
  * no_default_light and default_light_on (render.c). */
 int lm_render_default_light(const struct lm_render_params *p);
 
+/* A request with nothing given: every field 0 ("the default") but those
+ * whose 0 is a value of their own -- the seed (the table's default),
+ * visibility auto, and the method reference until a host's method rule
+ * (budget.h, lm_budget_default_method) picks one.  The CLI and the job
+ * parser start from it, so neither writes these defaults again. */
+void lm_render_params_init(struct lm_render_params *p);
+
 /* The one resolve, called once where a request is admitted (the CLI's
  * argument step, the daemon's job parser; lm_render and
  * lm_render_frames for a library caller that did not): fills the

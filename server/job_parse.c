@@ -224,9 +224,7 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 	int rc = 0;
 
 	memset(out, 0, sizeof(*out));
-	out->params.method = LM_METHOD_REFERENCE;
-	out->params.seed = 1;
-	out->params.visibility = LM_VIS_AUTO;
+	lm_render_params_init(&out->params);
 	out->exposure = NAN;
 	if (field && fieldlen)
 		field[0] = 0;
@@ -278,8 +276,8 @@ json_t *lm_jobspec_describe(void)
 {
 	static const char *const common[] = { "width", "height", "spp", "vpls", "seed",
 					      "cube_size" };
-	struct lm_render_params p = { .method = LM_METHOD_REFERENCE, .seed = 1,
-				      .visibility = LM_VIS_AUTO };
+	struct lm_render_params p;
+	lm_render_params_init(&p);
 	json_t *out = json_object(), *c = json_object(), *methods = json_array(), *d = NULL;
 	if (!out || !c || !methods || lm_render_params_resolve(&p, NULL, NULL, 0))
 		goto fail;
@@ -325,8 +323,10 @@ json_t *lm_jobspec_describe(void)
 	json_decref(d);
 	d = NULL;
 	for (int m = 0; m < LM_METHOD_COUNT; m++) {
-		struct lm_render_params q = { .method = m, .seed = 1,
-					      .visibility = LM_VIS_RAYTRACE };
+		struct lm_render_params q;
+		lm_render_params_init(&q);
+		q.method = m;
+		q.visibility = LM_VIS_RAYTRACE;
 		const char *key;
 		json_t *v, *mp = json_object();
 		if (!mp || lm_render_params_resolve(&q, NULL, NULL, 0) ||

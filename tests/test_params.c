@@ -290,3 +290,23 @@ LM_TEST(params_target_error_gets_a_time_limit)
 	LM_CHECK(def && strstr(def, "600") && strstr(def, "target_error"),
 		 "the table's time_limit default does not say it: %s", def ? def : "(none)");
 }
+
+/* One start for a request: lm_render_params_init gives the defaults whose
+ * 0 is a value (the seed from the table, visibility auto), and the job
+ * parser starts from it. */
+LM_TEST(params_init_is_the_table)
+{
+	struct lm_render_params p;
+	struct lm_jobspec spec;
+	char field[64], err[256] = "";
+	lm_render_params_init(&p);
+	LM_CHECK(p.seed == (uint64_t)lm_param_find("seed")->def && p.visibility == LM_VIS_AUTO &&
+			 !p.resolved && p.width == 0,
+		 "init: seed %llu visibility %d", (unsigned long long)p.seed, (int)p.visibility);
+	const char *body = "{\"scene\":\"cornell\",\"method\":\"reference\"}";
+	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == 0, "%s", err);
+	LM_CHECK(spec.params.seed == p.seed && spec.params.visibility == p.visibility,
+		 "the parser's seed %llu / visibility %d differ from lm_render_params_init's",
+		 (unsigned long long)spec.params.seed, (int)spec.params.visibility);
+}
