@@ -1,6 +1,7 @@
 /* render.c -- lm_render: VPLs, G-buffer, oracle, then the method; see
  * render.h.  Builds the job (job.h) that the method renders with; the
  * parameters it resolves first are render_params.c's. */
+#include "render.h"
 #include "method_local.h"
 #include "frames_local.h"
 #include "bvh.h"
