@@ -25,8 +25,8 @@
  * scenes, that rejects a hit where lm_scene_cut says the point is cut
  * away: camera rays, particle paths and shadow rays all pass the holes.
  * A scene without alpha installs none and pays nothing.
- * Build quality MEDIUM: measured on the 121k-triangle 2CylinderEngine (2
- * loaded cores), HIGH built 2-4x slower for no clear tracing gain.
+ * Build quality MEDIUM: HIGH builds slower for no clear tracing gain
+ * (bench/TUNING.md, "Embree build quality", and "Ray rate").
  */
 #include "bvh.h"
 #include "scene.h"
