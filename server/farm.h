@@ -22,6 +22,20 @@
  *   lm:job:JOB:frame:N:f32, :frame:N:exr, :tdone; stream entries
  *                        {id: JOB, task: K}: a frames job's frames and
  *                        frame-range tasks (farm_frames.h)
+ *   lm:job:JOB fields owner (the submitting token's name), events (the
+ *                        event log: lines "T\tEVENT\tDETAIL\n", appended by
+ *                        lmd_farm_event), rspec (the spec as the worker
+ *                        resolved it: visibility, dmin...), note, lost (the
+ *                        worker lost while it rendered the job, until a
+ *                        worker takes it over), evtag:TAG (events once)
+ *   lm:worker:NAME       a worker's heartbeat, a hash (name, host, pid,
+ *                        threads, render_threads, state idle|rendering|
+ *                        stopping|stopped, job, jobs_done, build, started,
+ *                        seen) rewritten every --heartbeat seconds with a
+ *                        TTL of 3 heartbeats: gone = the worker is lost
+ *   lm:workers           sorted set of worker names by last heartbeat (a
+ *                        name whose hash is gone is a lost worker; names
+ *                        older than the retention time are dropped)
  *   lm:jobs              sorted set of job ids by creation time
  *   channel lm:job       JOB, published after every change of that job
  *   channel lm:cancel    JOB, published by DELETE of a running job
@@ -40,7 +54,19 @@
  * and images to Redis as they come, keeps its entry claimed (XCLAIM of
  * its own entry every claim_after / 3), and XACKs only after the final
  * image and state are stored.  A finished job is never rendered again; an
- * entry delivered more than max_deliveries times ends failed.
+ * entry delivered more than max_deliveries times ends failed.  An idle
+ * worker also takes over, at once, the pending entries of a worker whose
+ * heartbeat is gone (or says stopped): a lost worker's job moves on as
+ * soon as the loss is known, not after claim_after (which stays the
+ * fallback for a worker that heartbeats but whose take thread is stuck).
+ *
+ * The api half also runs the reconciler (queue_redis.c), once a second:
+ * it marks the jobs of lost workers (event "lost", field lost), drops
+ * worker names past the retention time, and every claim_after finds jobs
+ * `running` with no stream entry and no live worker (a final write that
+ * Redis lost in a restart, say): seen so on two passes claim_after apart,
+ * a whole job is re-queued (event "requeued"), a split or tasked one
+ * fails naming why.
  */
 #ifndef LMD_FARM_H
 #define LMD_FARM_H
@@ -52,10 +78,14 @@
 struct lmd_jobs;
 struct lmd_queue;
 
-/* The api backend over table jobs (the mirror).  Returns 0 and fills *q,
- * or a negative errno with err set (Redis unreachable at start). */
+/* The api backend over table jobs (the mirror), and the reconciler
+ * (claim_after and retention as the workers').  Returns 0 and fills *q,
+ * or a negative errno with err set (out of memory, no threads); Redis
+ * unreachable at start is not an error: the threads retry, /healthz says
+ * why, submissions get 503. */
 int lmd_queue_redis_init(struct lmd_queue *q, const struct lmd_redis_url *url,
-			 struct lmd_jobs *jobs, char *err, size_t errlen);
+			 struct lmd_jobs *jobs, double claim_after, double retention, char *err,
+			 size_t errlen);
 
 struct lmd_farm_worker_config {
 	const struct lmd_redis_url *url;
@@ -65,6 +95,8 @@ struct lmd_farm_worker_config {
 	double claim_after;        /* seconds (0: 30) */
 	int max_deliveries;        /* (0: 3) */
 	double retention;          /* seconds a finished job's keys live */
+	double heartbeat;          /* seconds between heartbeats (0: 1) */
+	int threads, render_threads; /* shown in the heartbeat */
 };
 
 struct lmd_farm_metrics {
@@ -77,11 +109,29 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
 					      size_t errlen);
 /* Stops taking entries; a job still rendering is cancelled here and left
  * pending in the stream for another worker.  Joins the threads, frees. */
-void lmd_farm_worker_stop(struct lmd_farm_worker *w);
+/* Returns within about 1.2 s whatever Redis does: 0, or -1 when a thread
+ * was left waiting on Redis (w is then not freed; the caller exits
+ * without freeing what those threads use). */
+int lmd_farm_worker_stop(struct lmd_farm_worker *w);
 void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics *m);
+
+/* Appends an event to job id's log in Redis (never creating the hash of
+ * a job that is gone); with tag (not NULL), only once per tag.  A
+ * printf detail.  1 when appended, 0 when not (gone, tagged already,
+ * the log full, Redis down). */
+int lmd_farm_event(struct lmd_redis *r, const char *id, const char *tag, const char *kind,
+		   const char *fmt, ...) __attribute__((format(printf, 5, 6)));
+/* The heartbeat TTL for a heartbeat of hb seconds (0: 1): 3 heartbeats. */
+double lmd_farm_heartbeat_ttl(double hb);
+/* 1 if worker name has a live heartbeat (its hash exists and its state is
+ * not stopped), 0 if not, -1 when Redis did not answer. */
+int lmd_farm_worker_alive(struct lmd_redis *r, const char *name);
 
 /* 1 while Redis answers (process-wide: the last attempt of any thread). */
 int lmd_farm_up(void *unused);
+/* Why Redis does not answer (its own words: WRONGPASS..., NOAUTH...,
+ * Connection refused), "" while it does. */
+void lmd_farm_error(void *unused, char *buf, size_t len);
 /* Appends the farm's /metrics lines to f: stream length and pending
  * entries (asked of Redis, one attempt), reconnections, and, from Redis,
  * jobs done per worker; with w (a worker node) its own counters. */

@@ -30,6 +30,7 @@
 #include <errno.h>
 #include <math.h>
 #include <signal.h>
+#include <stdarg.h>
 #include <stddef.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -41,12 +42,15 @@
 struct lmd_farm_worker {
 	struct lmd_farm_worker_config c;
 	struct lmd_redis_url url;
-	struct lmd_redis r, sub;
-	char me[300];
-	atomic_int stop;
-	pthread_t take, cancel;
-	int take_started, cancel_started;
-	atomic_long taken, done, failed, claims, exceeded;
+	struct lmd_redis r, sub, hb;
+	char me[300], host[256];
+	atomic_int stop, hb_stop;
+	pthread_t take, cancel, hbt;
+	int take_started, cancel_started, hb_started;
+	atomic_long taken, done, failed, claims, exceeded, lost_taken;
+	pthread_mutex_t cur_mu;     /* guards cur_job */
+	char cur_job[96];           /* what the take thread renders ("" idle) */
+	double started;             /* wall clock */
 };
 
 static const char *str_of(const redisReply *r)
@@ -58,6 +62,125 @@ static void reply_free(redisReply *r)
 {
 	if (r)
 		freeReplyObject(r);
+}
+
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+int lmd_farm_event(struct lmd_redis *r, const char *id, const char *tag, const char *kind,
+		   const char *fmt, ...)
+{
+	static const char lua[] =
+		"if redis.call('EXISTS', KEYS[1]) == 0 then return 0 end "
+		"if ARGV[2] ~= '' then "
+		"  if redis.call('HSETNX', KEYS[1], 'evtag:' .. ARGV[2], '1') == 0 then return 0 end "
+		"end "
+		"local e = redis.call('HGET', KEYS[1], 'events') or '' "
+		"if #e + #ARGV[1] > tonumber(ARGV[3]) then return 0 end "
+		"redis.call('HSET', KEYS[1], 'events', e .. ARGV[1]) return 1";
+	char detail[600] = "", line[800], key[96], max[16];
+	if (fmt) {
+		va_list ap;
+		va_start(ap, fmt);
+		vsnprintf(detail, sizeof(detail), fmt, ap);
+		va_end(ap);
+	}
+	for (char *c = detail; *c; c++)
+		if (*c == '\n' || *c == '\t')
+			*c = ' ';
+	snprintf(line, sizeof(line), "%.3f\t%s\t%s\n", wall_now(), kind, detail);
+	snprintf(key, sizeof(key), "lm:job:%s", id);
+	snprintf(max, sizeof(max), "%d", LMD_EVENTS_MAX);
+	const char *argv[] = { "EVAL", lua, "1", key, line, tag ? tag : "", max };
+	size_t lens[7];
+	for (int i = 0; i < 7; i++)
+		lens[i] = strlen(argv[i]);
+	redisReply *rep = lmd_redis_cmdv(r, 7, argv, lens);
+	int added = rep && rep->type == REDIS_REPLY_INTEGER && rep->integer == 1;
+	if (rep)
+		freeReplyObject(rep);
+	return added;
+}
+
+double lmd_farm_heartbeat_ttl(double hb)
+{
+	return 3 * (hb > 0 ? hb : 1);
+}
+
+int lmd_farm_worker_alive(struct lmd_redis *r, const char *name)
+{
+	redisReply *s = lmd_redis_cmd(r, "HGET lm:worker:%s state", name);
+	if (!s || s->type == REDIS_REPLY_ERROR) {
+		if (s)
+			freeReplyObject(s);
+		return -1;
+	}
+	int alive = s->type == REDIS_REPLY_STRING && strcmp(s->str, "stopped");
+	freeReplyObject(s);
+	return alive;
+}
+
+/* What the take thread renders now (NULL: nothing), for the heartbeat. */
+static void set_current(struct lmd_farm_worker *w, const char *id, int part, int task)
+{
+	pthread_mutex_lock(&w->cur_mu);
+	if (!id)
+		w->cur_job[0] = 0;
+	else if (part >= 0)
+		snprintf(w->cur_job, sizeof(w->cur_job), "%s part %d", id, part);
+	else if (task >= 0)
+		snprintf(w->cur_job, sizeof(w->cur_job), "%s task %d", id, task);
+	else
+		snprintf(w->cur_job, sizeof(w->cur_job), "%s", id);
+	pthread_mutex_unlock(&w->cur_mu);
+}
+
+/* One heartbeat over c: the worker's hash (state: NULL for idle or
+ * rendering, as the take thread is), its TTL, its name in lm:workers. */
+static void heartbeat(struct lmd_farm_worker *w, struct lmd_redis *c, const char *state,
+		      double ttl, int once)
+{
+	char job[96], wire[128], build[200];
+	pthread_mutex_lock(&w->cur_mu);
+	snprintf(job, sizeof(job), "%s", w->cur_job);
+	pthread_mutex_unlock(&w->cur_mu);
+	if (!state)
+		state = job[0] ? "rendering" : "idle";
+	lmd_farm_wire(wire, sizeof(wire));
+	snprintf(build, sizeof(build), "%s built %s %s", wire, __DATE__, __TIME__);
+	double now = wall_now();
+	redisReply *(*cmd)(struct lmd_redis *, const char *, ...) = once ? lmd_redis_cmd_once
+									 : lmd_redis_cmd;
+	redisReply *r = cmd(c, "HSET lm:worker:%s name %s host %s pid %ld threads %d "
+			       "render_threads %d state %s job %s jobs_done %ld jobs_failed %ld "
+			       "takeovers %ld build %s started %.3f seen %.3f",
+			    w->me, w->me, w->host, (long)getpid(), w->c.threads, w->c.render_threads,
+			    state, job, atomic_load(&w->done), atomic_load(&w->failed),
+			    atomic_load(&w->claims), build, w->started, now);
+	if (!r)
+		return;
+	reply_free(r);
+	reply_free(cmd(c, "PEXPIRE lm:worker:%s %lld", w->me, (long long)(ttl * 1000)));
+	reply_free(cmd(c, "ZADD lm:workers %.3f %s", now, w->me));
+}
+
+static void *heartbeat_main(void *arg)
+{
+	struct lmd_farm_worker *w = arg;
+	double hb = w->c.heartbeat > 0 ? w->c.heartbeat : 1;
+	while (!atomic_load(&w->hb_stop)) {
+		heartbeat(w, &w->hb, atomic_load(&w->stop) ? "stopping" : NULL,
+			  lmd_farm_heartbeat_ttl(hb), 0);
+		for (double t0 = lm_now(); lm_now() - t0 < hb && !atomic_load(&w->hb_stop);) {
+			struct timespec ts = { 0, 50000000L };
+			nanosleep(&ts, NULL);
+		}
+	}
+	return NULL;
 }
 
 static void publish(struct lmd_farm_worker *w, const char *id)
@@ -80,6 +203,7 @@ static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char
 	char key[96];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
+	lmd_farm_event(&w->r, id, NULL, state, "%s%s%s", error, *error ? " " : "", "(not rendered)");
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 }
@@ -179,6 +303,9 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 	reply_free(r);
 	if (split)
 		lmd_farm_split_cleanup(&w->r, id, split->parts);
+	if (stored)
+		lmd_farm_event(&w->r, id, NULL, lmd_job_state_name(s), "by %s%s%s", w->me,
+			       *error ? ": " : "", error);
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 	ack(w, entry);
@@ -256,8 +383,11 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
 	} else {
 		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error);
 	}
+	lmd_farm_event(&w->r, fr->id, NULL, "task_end", "task %d (frames %d..%d) %s by %s", fr->task,
+		       fr->t_first, fr->t_first + fr->t_count - 1, lmd_job_state_name(s), w->me);
 	ack(w, entry);
 	if (rc == 2) {
+		lmd_farm_event(&w->r, fr->id, NULL, "done", "by %s (its last frame task)", w->me);
 		atomic_fetch_add(&w->done, 1);
 		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:worker-jobs %s 1", w->me));
 	} else if (s != LMD_DONE) {
@@ -294,16 +424,24 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		lmd_job_put(j);
 		return;
 	}
-	if (part)
+	set_current(w, id, part ? split->part : -1, task ? fr->task : -1);
+	if (part) {
 		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s part_worker:%d %s", id, split->part,
 					 w->me));
-	else if (task)
+		lmd_farm_event(&w->r, id, NULL, "taken", "part %d by %s (delivery %lld)", split->part,
+			       w->me, deliveries);
+	} else if (task) {
 		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s task_worker:%d %s", id, fr->task,
 					 w->me));
-	else
+		lmd_farm_event(&w->r, id, NULL, "taken", "task %d (frames %d..%d) by %s (delivery %lld)",
+			       fr->task, fr->t_first, fr->t_first + fr->t_count - 1, w->me, deliveries);
+	} else {
 		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s state running stage load progress 0 "
 						"worker %s error %s",
 					 id, w->me, ""));
+		lmd_farm_event(&w->r, id, NULL, "taken", "by %s (delivery %lld)", w->me, deliveries);
+	}
+	reply_free(lmd_redis_cmd(&w->r, "HDEL lm:job:%s lost", id));
 	if (split || task)
 		reply_free(lmd_redis_cmd(&w->r, "HINCRBY lm:job:%s %s 1", id,
 					 task ? "task_renders" : part ? "part_renders" : "plan_renders"));
@@ -315,7 +453,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	char stage[16] = "";
 	struct lmd_job_snapshot snap;
 	double progress = -1;
-	int stopped = 0, exposure_sent = 0;
+	int stopped = 0, exposure_sent = 0, rspec_sent = sub;
 	for (;;) {
 		seq = lmd_job_wait_change(j, seq, 0.25);
 		if (atomic_load(&w->stop) && !stopped) {
@@ -331,6 +469,23 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 			if (fin)
 				break;
 			continue;
+		}
+		struct lm_jobspec rs;
+		if (!rspec_sent && lmd_job_spec_copy(j, &rs)) {
+			/* what it runs with (visibility, dmin...), for the api nodes */
+			rs.params.split = NULL;
+			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s rspec %b", id, (const char *)&rs,
+						 sizeof(rs)));
+			char why[256];
+			if (spec0->split >= 2 && !lm_split_applies(&rs.params, why, sizeof(why))) {
+				char note[400];
+				snprintf(note, sizeof(note), "split %d: rendered whole (%s)", spec0->split,
+					 why);
+				reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s note %s", id, note));
+				lmd_farm_event(&w->r, id, NULL, "note", "%s", note);
+			}
+			rspec_sent = 1;
+			changed = 1;
 		}
 		struct lmd_frame *f = lmd_job_frame(j);
 		/* a part's last estimate comes just before its end: kept */
@@ -383,6 +538,8 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	if (done && split && !part && split->plan_buf) {
 		/* the plan: the parts go on the stream, the job's entry is done */
 		if (lmd_farm_split_queue(&w->r, split) >= 0) {
+			lmd_farm_event(&w->r, id, NULL, "split", "into %d parts (%zu columns) by %s",
+				       split->parts, snap.stats.columns, w->me);
 			publish(w, id);
 			ack(w, entry);
 			lmd_log(LMD_LOG_INFO, "farm job split", "job=%s parts=%d columns=%zu", id,
@@ -398,12 +555,15 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	if (fr)
 		frames_push(w, fr, j, deliveries);
 	if (done && part && !split->reduced) { /* other parts still to come */
+		lmd_farm_event(&w->r, id, NULL, "part_done", "part %d by %s", split->part, w->me);
+		publish(w, id);
 		ack(w, entry);
 		lmd_log(LMD_LOG_INFO, "farm split part done", "job=%s part=%d", id, split->part);
 		goto out;
 	}
 	store_end(w, entry, id, j, base, progress, split && (part || split->plan_buf) ? split : NULL);
 out:
+	set_current(w, NULL, -1, -1);
 	lmd_jobs_remove(w->c.jobs, j);
 	lmd_job_put(j);
 }
@@ -622,6 +782,51 @@ static int first_entry(const redisReply *list, char *entry, size_t elen, char *i
 	return 1;
 }
 
+/* An entry pending on a worker whose heartbeat is gone (or says
+ * stopped), claimed for this one: 1 with entry, id, part, task and the
+ * lost worker's name set; 0 when there is none.  The claim's min-idle
+ * (1 s, or claim_after if shorter) makes two idle workers' claims of
+ * one entry exclusive: the first resets its idle time. */
+static int take_lost(struct lmd_farm_worker *w, char *entry, size_t elen, char *id, size_t idlen,
+		     int *part, int *task, char *lost, size_t lostlen)
+{
+	long long min_idle = (long long)((w->c.claim_after > 0 ? w->c.claim_after : 30) * 1000);
+	if (min_idle > 1000)
+		min_idle = 1000;
+	redisReply *s = lmd_redis_cmd(&w->r, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP);
+	int got = 0;
+	if (!s || s->type != REDIS_REPLY_ARRAY || s->elements != 4 ||
+	    s->element[3]->type != REDIS_REPLY_ARRAY)
+		goto out;
+	for (size_t i = 0; i < s->element[3]->elements && !got && !atomic_load(&w->stop); i++) {
+		const redisReply *c = s->element[3]->element[i];
+		if (c->type != REDIS_REPLY_ARRAY || c->elements < 1 || !str_of(c->element[0]) ||
+		    !strcmp(c->element[0]->str, w->me))
+			continue;
+		const char *name = c->element[0]->str;
+		if (lmd_farm_worker_alive(&w->r, name) != 0)
+			continue;
+		redisReply *p = lmd_redis_cmd(&w->r, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP
+						     " IDLE %lld - + 1 %s",
+					      min_idle, name);
+		if (p && p->type == REDIS_REPLY_ARRAY && p->elements >= 1 &&
+		    p->element[0]->type == REDIS_REPLY_ARRAY && p->element[0]->elements >= 1 &&
+		    str_of(p->element[0]->element[0])) {
+			redisReply *cl = lmd_redis_cmd(&w->r, "XCLAIM " LMD_FARM_STREAM " "
+								LMD_FARM_GROUP " %s %lld %s",
+						       w->me, min_idle, p->element[0]->element[0]->str);
+			got = first_entry(cl, entry, elen, id, idlen, part, task);
+			if (got)
+				snprintf(lost, lostlen, "%s", name);
+			reply_free(cl);
+		}
+		reply_free(p);
+	}
+out:
+	reply_free(s);
+	return got;
+}
+
 static void *take_main(void *arg)
 {
 	struct lmd_farm_worker *w = arg;
@@ -630,6 +835,28 @@ static void *take_main(void *arg)
 	int part = -1, task = -1;
 	while (!atomic_load(&w->stop)) {
 		int got = 0;
+		char lost[300];
+		if (take_lost(w, entry, sizeof(entry), id, sizeof(id), &part, &task, lost,
+			      sizeof(lost))) {
+			atomic_fetch_add(&w->claims, 1);
+			atomic_fetch_add(&w->lost_taken, 1);
+			lmd_log(LMD_LOG_INFO, "farm entry of a lost worker taken over",
+				"entry=%s job=%s lost=%s", entry, id, lost);
+			if (id[0]) {
+				char tag[400];
+				snprintf(tag, sizeof(tag), "lost:%s:%s", entry, lost);
+				lmd_farm_event(&w->r, id, tag, "lost", "worker %s stopped heartbeating",
+					       lost);
+				char what[32] = "the job";
+				if (part >= 0 || task >= 0)
+					snprintf(what, sizeof(what), "%s %d", part >= 0 ? "part" : "task",
+						 part >= 0 ? part : task);
+				lmd_farm_event(&w->r, id, NULL, "taken_over",
+					       "%s by %s from lost worker %s", what, w->me, lost);
+			}
+			handle(w, entry, id, part, task);
+			continue;
+		}
 		redisReply *r = lmd_redis_cmd(&w->r, "XAUTOCLAIM " LMD_FARM_STREAM " " LMD_FARM_GROUP
 						     " %s %lld 0-0 COUNT 1",
 					      w->me, idle_ms);
@@ -641,6 +868,10 @@ static void *take_main(void *arg)
 			got = 1;
 			atomic_fetch_add(&w->claims, 1);
 			lmd_log(LMD_LOG_INFO, "farm entry taken over", "entry=%s job=%s", entry, id);
+			if (id[0])
+				lmd_farm_event(&w->r, id, NULL, "taken_over",
+					       "by %s after --claim-after %g s of silence", w->me,
+					       idle_ms / 1000.0);
 		} else if (r->type == REDIS_REPLY_ERROR && strstr(r->str, "NOGROUP")) {
 			reply_free(lmd_redis_cmd(&w->r, "XGROUP CREATE " LMD_FARM_STREAM
 							" " LMD_FARM_GROUP " 0 MKSTREAM"));
@@ -704,16 +935,26 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
 	w->c = *c;
 	w->url = *c->url;
 	w->c.url = &w->url;
-	char host[256] = "localhost";
-	gethostname(host, sizeof(host) - 1);
-	snprintf(w->me, sizeof(w->me), "%s:%ld", host, (long)getpid());
+	snprintf(w->host, sizeof(w->host), "localhost");
+	gethostname(w->host, sizeof(w->host) - 1);
+	snprintf(w->me, sizeof(w->me), "%s:%ld", w->host, (long)getpid());
+	w->started = wall_now();
+	pthread_mutex_init(&w->cur_mu, NULL);
 	lmd_redis_init(&w->r, &w->url, &w->stop);
 	lmd_redis_init(&w->sub, &w->url, &w->stop);
-	if (lmd_redis_connect(&w->r, err, errlen))
-		goto fail;
-	redisReply *r = redisCommand(w->r.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
-					     " 0 MKSTREAM");
-	reply_free(r);
+	lmd_redis_init(&w->hb, &w->url, &w->hb_stop);
+	w->sub.timeout_ms = -1; /* a subscriber waits for messages as long as they take */
+	/* Redis unreachable at start: the threads retry with backoff, and
+	 * /healthz says why meanwhile (redis_conn.h) */
+	char cerr[512];
+	if (lmd_redis_connect(&w->r, cerr, sizeof(cerr)) == 0) {
+		redisReply *r = redisCommand(w->r.c, "XGROUP CREATE " LMD_FARM_STREAM " "
+						     LMD_FARM_GROUP " 0 MKSTREAM");
+		reply_free(r);
+	}
+	if (pthread_create(&w->hbt, NULL, heartbeat_main, w))
+		goto fail_thread;
+	w->hb_started = 1;
 	if (pthread_create(&w->take, NULL, take_main, w))
 		goto fail_thread;
 	w->take_started = 1;
@@ -723,29 +964,64 @@ struct lmd_farm_worker *lmd_farm_worker_start(const struct lmd_farm_worker_confi
 	return w;
 fail_thread:
 	snprintf(err, errlen, "cannot start the farm threads");
-fail:
 	lmd_farm_worker_stop(w);
 	return NULL;
 }
 
-void lmd_farm_worker_stop(struct lmd_farm_worker *w)
+/* Joins t within the deadline (monotonic lm_now()); 0, or -1 when it is
+ * still running (Redis hung mid-command): the caller leaves it. */
+static int join_by(pthread_t t, double deadline)
+{
+	double left = deadline - lm_now();
+	if (left < 0.01)
+		left = 0.01;
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	ts.tv_sec += (time_t)left;
+	ts.tv_nsec += (long)((left - (double)(time_t)left) * 1e9);
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	return pthread_timedjoin_np(t, NULL, &ts) ? -1 : 0;
+}
+
+int lmd_farm_worker_stop(struct lmd_farm_worker *w)
 {
 	if (!w)
-		return;
+		return 0;
+	/* Whatever Redis does (down, hung, refusing), this returns within
+	 * about 1.2 s: every wait below is bounded, and a thread stuck in a
+	 * command past it is left to the process's exit. */
+	double deadline = lm_now() + 1.2;
 	atomic_store(&w->stop, 1);
-	if (w->cancel_started) { /* a message wakes the subscriber */
-		struct lmd_redis p;
-		lmd_redis_init(&p, &w->url, NULL);
+	int stuck = 0;
+	struct lmd_redis p;
+	lmd_redis_init(&p, &w->url, NULL);
+	p.timeout_ms = 200;
+	if (w->cancel_started) /* a message wakes the subscriber */
 		reply_free(lmd_redis_cmd_once(&p, "PUBLISH lm:cancel %s", ""));
-		lmd_redis_close(&p);
+	if (w->take_started && join_by(w->take, deadline))
+		stuck = 1;
+	atomic_store(&w->hb_stop, 1);
+	if (w->hb_started && join_by(w->hbt, deadline))
+		stuck = 1;
+	else if (w->hb_started) /* its job (if any) is left pending: taken over at once */
+		heartbeat(w, &p, "stopped", w->c.retention > 1 ? w->c.retention : 1, 1);
+	lmd_redis_close(&p);
+	if (w->cancel_started && join_by(w->cancel, deadline))
+		stuck = 1;
+	if (stuck) {
+		lmd_log(LMD_LOG_WARN, "farm threads still waiting on redis at shutdown; "
+			"leaving them", NULL);
+		return -1; /* w stays theirs until the process exits */
 	}
-	if (w->take_started)
-		pthread_join(w->take, NULL);
-	if (w->cancel_started)
-		pthread_join(w->cancel, NULL);
 	lmd_redis_close(&w->r);
 	lmd_redis_close(&w->sub);
+	lmd_redis_close(&w->hb);
+	pthread_mutex_destroy(&w->cur_mu);
 	free(w);
+	return 0;
 }
 
 void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics *m)
@@ -773,6 +1049,12 @@ int lmd_farm_up(void *unused)
 {
 	(void)unused;
 	return atomic_load(&lmd_redis_up);
+}
+
+void lmd_farm_error(void *unused, char *buf, size_t len)
+{
+	(void)unused;
+	lmd_redis_state(buf, len);
 }
 
 void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_worker *w, FILE *f)

@@ -19,12 +19,14 @@
  *   GET    /v1/jobs/{id}/stats.json   the job document as a download
  *   GET    /v1/jobs/{id}/stream       multipart/x-mixed-replace PNGs; ?exposure=E
  *   GET    /v1/jobs/{id}/events       Server-Sent Events
+ *   GET    /v1/workers                the farm's workers (heartbeats); "local" without one
  *
  * Errors are JSON {"error": "...", "field": "..."} with a 4xx status.
  * Owns: the MHD daemon and per-request state (struct req).  The stream
  * and SSE feed are http_stream.c's, the /metrics text metrics.c's.
  */
 #include "http.h"
+#include "auth.h"
 #include "http_access.h"
 #include "http_gate.h"
 #include "http_park.h"
@@ -35,6 +37,7 @@
 #include "queue.h"
 #include "render_worker.h"
 #include "scenes.h"
+#include "split.h"
 #include "log.h"
 #include "metrics.h"
 #include "util.h"
@@ -48,6 +51,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
+#include <unistd.h>
 #include <time.h>
 
 struct lmd_http {
@@ -277,6 +282,60 @@ static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
 	return 0;
 }
 
+/* The name of the token the request came with (access control let it
+ * in), or NULL without tokens. */
+static const char *token_name(struct lmd_http *h, struct MHD_Connection *conn)
+{
+	if (!h->c.auth)
+		return NULL;
+	const char *a = MHD_lookup_connection_value(conn, MHD_HEADER_KIND,
+						    MHD_HTTP_HEADER_AUTHORIZATION);
+	if (!a || strncasecmp(a, "Bearer ", 7))
+		return NULL;
+	a += 7;
+	while (*a == ' ')
+		a++;
+	size_t n = strcspn(a, " \t");
+	const struct lmd_token *t = lmd_auth_find(h->c.auth, a, n, NULL);
+	return t ? t->name : NULL;
+}
+
+/* GET /v1/workers: the farm's heartbeats, or this daemon as "local". */
+static enum MHD_Result get_workers(struct lmd_http *h, struct MHD_Connection *conn)
+{
+	json_t *a = NULL;
+	if (lmd_queue_workers(h->c.queue, &a)) {
+		if (!a) {
+			char why[512] = "";
+			if (h->c.farm_error)
+				h->c.farm_error(h->c.farm_ud, why, sizeof(why));
+			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
+					  "Redis did not answer (%s); retry later",
+					  why[0] ? why : "no reply");
+		}
+		return send_json(conn, MHD_HTTP_OK, json_pack("{s:o}", "workers", a), NULL);
+	}
+	size_t counts[LMD_NSTATES];
+	lmd_jobs_counts(h->c.jobs, counts);
+	char host[256] = "localhost";
+	gethostname(host, sizeof(host) - 1);
+	json_t *o = json_pack("{s:s, s:s, s:i, s:s, s:I, s:I, s:f}", "name", "local", "host", host,
+			      "pid", (int)getpid(), "state", counts[LMD_RUNNING] ? "rendering" : "idle",
+			      "jobs_done", (json_int_t)counts[LMD_DONE], "jobs_failed",
+			      (json_int_t)counts[LMD_FAILED], "seconds_since_heartbeat", 0.0);
+	return send_json(conn, MHD_HTTP_OK, json_pack("{s:[o]}", "workers", o), NULL);
+}
+
+/* Why the farm's Redis is down, for a 503 (a static buffer per thread). */
+static const char *farm_why(struct lmd_http *h)
+{
+	static __thread char why[512];
+	why[0] = 0;
+	if (h->c.farm_error)
+		h->c.farm_error(h->c.farm_ud, why, sizeof(why));
+	return why[0] ? why : "no reply";
+}
+
 static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				struct req *rq)
 {
@@ -302,6 +361,20 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	int nframes = 0;
 	if (frames_refused(h, conn, &spec, &nframes, &ret))
 		return ret;
+	if (spec.split >= 2) { /* refused where it could never split, whatever runs it */
+		char why[256];
+		struct lm_render_params sp = spec.params;
+		if (sp.visibility == LM_VIS_AUTO) /* decided at the start: a note then */
+			sp.visibility = LM_VIS_RAYTRACE;
+		if (spec.frames)
+			return send_error(conn, MHD_HTTP_BAD_REQUEST, "split",
+					  "split: a frames job does not split its columns; the farm "
+					  "renders its frames as tasks (frames_per_task)");
+		if (!lm_split_applies(&sp, why, sizeof(why)))
+			return send_error(conn, MHD_HTTP_BAD_REQUEST, "split",
+					  "split: method %s with these parameters renders whole: %s",
+					  lm_method_name(sp.method), why);
+	}
 	/* Admission: a job that would need more than the result budget on
 	 * its own is refused, with the estimate. */
 	size_t budget = lmd_jobs_result_budget(h->c.jobs);
@@ -326,6 +399,7 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
 	if (!j)
 		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
+	lmd_job_set_owner(j, token_name(h, conn));
 	int rc = lmd_queue_push(h->c.queue, j);
 	if (rc) {
 		lmd_jobs_remove(h->c.jobs, j);
@@ -338,8 +412,8 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
 		/* only the farm's backend fails otherwise */
 		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
-				  "Redis is unreachable (the farm's job queue, %s); retry later",
-				  lmd_queue_name(h->c.queue));
+				  "Redis is unreachable (the farm's job queue, %s: %s); retry later",
+				  lmd_queue_name(h->c.queue), farm_why(h));
 	}
 	lmd_log(LMD_LOG_INFO, "job queued", "job=%s scene=%s method=%s width=%d height=%d",
 		lmd_job_id(j), spec.scene, lm_method_name(spec.params.method), spec.params.width,
@@ -749,6 +823,11 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 				      "chosen", lm_visibility_name(vis), "why", why);
 		if (o && h->c.farm_up)
 			json_object_set_new(o, "redis", json_string(down ? "down" : "up"));
+		if (o && down && h->c.farm_error) {
+			char rwhy[512] = "";
+			h->c.farm_error(h->c.farm_ud, rwhy, sizeof(rwhy));
+			json_object_set_new(o, "redis_error", json_string(rwhy));
+		}
 		return send_json(conn, d || down ? MHD_HTTP_SERVICE_UNAVAILABLE : MHD_HTTP_OK, o,
 				 NULL);
 	}
@@ -792,6 +871,8 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	}
 	if (!strncmp(url, "/v1/jobs/", 9))
 		return job_route(h, conn, method, url + 9, rq);
+	if (!strcmp(url, "/v1/workers"))
+		return get ? get_workers(h, conn) : send_405(conn, method, "GET, HEAD");
 	return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "no route %s", url);
 }
 

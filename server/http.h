@@ -49,6 +49,7 @@ struct lmd_http_config {
 	 * answers (else /healthz says "redis": "down" with 503), and
 	 * farm_metrics(farm_ud, f) appends its /metrics lines. */
 	int (*farm_up)(void *ud);
+	void (*farm_error)(void *ud, char *buf, size_t len); /* why it is down ("" up) */
 	void (*farm_metrics)(void *ud, FILE *f);
 	void *farm_ud;
 	/* Access control: the token table (auth.h; NULL: every request is

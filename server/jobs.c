@@ -16,6 +16,7 @@
 
 #include <errno.h>
 #include <malloc.h>
+#include <stdarg.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -130,6 +131,8 @@ void lmd_frame_put(struct lmd_frame *f)
 
 /* --- jobs --- */
 
+static void event_locked(struct lmd_job *j, const char *kind, const char *detail);
+
 void lmd_job_get(struct lmd_job *j)
 {
 	atomic_fetch_add(&j->refs, 1);
@@ -141,6 +144,7 @@ void lmd_job_put(struct lmd_job *j)
 		return;
 	lmd_frame_put(j->frame);
 	lmd_job_anim_free(j);
+	free(j->events);
 	pthread_mutex_destroy(&j->mu);
 	pthread_cond_destroy(&j->cv);
 	free(j);
@@ -219,7 +223,9 @@ struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spe
 	pthread_condattr_destroy(&ca);
 	j->state = LMD_QUEUED;
 	snprintf(j->stage, sizeof(j->stage), "queued");
-	j->created = (double)time(NULL);
+	struct timespec wall;
+	clock_gettime(CLOCK_REALTIME, &wall);
+	j->created = (double)wall.tv_sec + wall.tv_nsec * 1e-9;
 	j->t_submit = lm_now();
 	pthread_mutex_lock(&t->mu);
 	if (id)
@@ -231,6 +237,7 @@ struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spe
 	j->next = t->head;
 	t->head = j;
 	pthread_mutex_unlock(&t->mu);
+	event_locked(j, "queued", NULL); /* not shared yet: no lock needed */
 	return j;
 }
 
@@ -480,6 +487,148 @@ static json_t *seconds_json(struct lmd_job *j)
 	return o;
 }
 
+/* Appends one event line (j->mu held); see lmd_job_event. */
+static void event_locked(struct lmd_job *j, const char *kind, const char *detail)
+{
+	if (j->events_remote)
+		return;
+	int end = !strcmp(kind, "done") || !strcmp(kind, "failed") || !strcmp(kind, "cancelled");
+	struct timespec wall;
+	clock_gettime(CLOCK_REALTIME, &wall);
+	char line[700], clean[600] = "";
+	if (detail)
+		lm_utf8_clean(clean, sizeof(clean), detail);
+	for (char *c = clean; *c; c++)
+		if (*c == '\n' || *c == '\t')
+			*c = ' ';
+	int n = snprintf(line, sizeof(line), "%.3f\t%s\t%s\n",
+			 (double)wall.tv_sec + wall.tv_nsec * 1e-9, kind, clean);
+	if (n < 0 || (size_t)n >= sizeof(line))
+		n = (int)strlen(line);
+	if (j->events_len + (size_t)n > LMD_EVENTS_MAX && !end)
+		return;
+	char *e = realloc(j->events, j->events_len + (size_t)n + 1);
+	if (!e)
+		return;
+	memcpy(e + j->events_len, line, (size_t)n + 1);
+	j->events = e;
+	j->events_len += (size_t)n;
+}
+
+void lmd_job_event(struct lmd_job *j, const char *kind, const char *fmt, ...)
+{
+	char detail[600] = "";
+	if (fmt) {
+		va_list ap;
+		va_start(ap, fmt);
+		vsnprintf(detail, sizeof(detail), fmt, ap);
+		va_end(ap);
+	}
+	pthread_mutex_lock(&j->mu);
+	event_locked(j, kind, detail);
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
+	pthread_mutex_unlock(&j->mu);
+	lmd_job_notify(j);
+}
+
+void lmd_job_set_owner(struct lmd_job *j, const char *owner)
+{
+	pthread_mutex_lock(&j->mu);
+	snprintf(j->owner, sizeof(j->owner), "%s", owner ? owner : "");
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_set_note(struct lmd_job *j, const char *note)
+{
+	pthread_mutex_lock(&j->mu);
+	lm_utf8_clean(j->note, sizeof(j->note), note ? note : "");
+	event_locked(j, "note", note);
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_farm_update(struct lmd_job *j, const char *worker, long deliveries,
+			 const char *owner, const char *events, const char *note,
+			 const char *lost, double created)
+{
+	pthread_mutex_lock(&j->mu);
+	int changed = 0;
+	if (lost && strcmp(lost, j->lost)) {
+		lm_utf8_clean(j->lost, sizeof(j->lost), lost);
+		changed = 1;
+	}
+	if (worker && strcmp(worker, j->worker)) {
+		lm_utf8_clean(j->worker, sizeof(j->worker), worker);
+		changed = 1;
+	}
+	if (deliveries >= 0 && deliveries != j->deliveries) {
+		j->deliveries = deliveries;
+		changed = 1;
+	}
+	if (owner)
+		lm_utf8_clean(j->owner, sizeof(j->owner), owner);
+	if (note)
+		lm_utf8_clean(j->note, sizeof(j->note), note);
+	if (created > 0)
+		j->created = created;
+	if (events) {
+		size_t n = strlen(events);
+		if (!j->events_remote || n != j->events_len || memcmp(events, j->events, n)) {
+			char *e = malloc(n + 1);
+			if (e) {
+				memcpy(e, events, n + 1);
+				free(j->events);
+				j->events = e;
+				j->events_len = n;
+				changed = 1;
+			}
+		}
+		j->events_remote = 1;
+	}
+	if (changed) {
+		j->seq++;
+		pthread_cond_broadcast(&j->cv);
+	}
+	pthread_mutex_unlock(&j->mu);
+	if (changed)
+		lmd_job_notify(j);
+}
+
+int lmd_job_spec_copy(struct lmd_job *j, struct lm_jobspec *out)
+{
+	pthread_mutex_lock(&j->mu);
+	*out = j->spec;
+	int r = j->resolved;
+	pthread_mutex_unlock(&j->mu);
+	return r;
+}
+
+/* The event log as [{"t", "event", "detail"}, ...] (j->mu held). */
+static json_t *events_json(const struct lmd_job *j)
+{
+	json_t *a = json_array();
+	const char *p = j->events, *end = j->events ? j->events + j->events_len : NULL;
+	while (p && p < end) {
+		const char *nl = memchr(p, '\n', (size_t)(end - p));
+		if (!nl)
+			nl = end;
+		const char *t1 = memchr(p, '\t', (size_t)(nl - p));
+		const char *t2 = t1 ? memchr(t1 + 1, '\t', (size_t)(nl - t1 - 1)) : NULL;
+		if (t1 && t2) {
+			char kind[64], detail[700];
+			snprintf(kind, sizeof(kind), "%.*s", (int)(t2 - t1 - 1), t1 + 1);
+			snprintf(detail, sizeof(detail), "%.*s", (int)(nl - t2 - 1), t2 + 1);
+			json_t *e = json_pack("{s:f, s:s}", "t", atof(p), "event", kind);
+			if (e && detail[0])
+				json_object_set_new(e, "detail", json_string(detail));
+			if (e)
+				json_array_append_new(a, e);
+		}
+		p = nl + 1;
+	}
+	return a;
+}
+
 json_t *lmd_job_json(struct lmd_job *j)
 {
 	const struct lm_render_params *p = &j->spec.params;
@@ -497,6 +646,20 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(o, "exposure", json_real(j->spec.exposure));
 	if (j->spec.visibility_why[0])
 		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
+	char when[40];
+	time_t cs = (time_t)j->created;
+	struct tm tm;
+	gmtime_r(&cs, &tm);
+	strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", &tm);
+	json_object_set_new(o, "submitted", json_string(when));
+	json_object_set_new(o, "owner", j->owner[0] ? json_string(j->owner) : json_null());
+	json_object_set_new(o, "worker", j->worker[0] ? json_string(j->worker) : json_null());
+	json_object_set_new(o, "deliveries", json_integer(j->deliveries));
+	if (j->lost[0] && j->state == LMD_RUNNING)
+		json_object_set_new(o, "worker_lost", json_string(j->lost));
+	if (j->note[0])
+		json_object_set_new(o, "params_note", json_string(j->note));
+	json_object_set_new(o, "events", events_json(j));
 	if (p->no_default_light)
 		json_object_set_new(params, "default_light", json_false());
 	if (j->spec.frames && params) { /* as asked, until the job's range is known */
@@ -593,6 +756,7 @@ double lmd_job_start(struct lmd_job *j)
 	double t = j->t_start = j->t_stage_start = lm_now();
 	snprintf(j->stage, sizeof(j->stage), "load");
 	timeline_note(j, 1);
+	event_locked(j, "started", NULL);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
@@ -610,6 +774,13 @@ void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const 
 	j->spec.params = *p;
 	if (isnan(j->spec.exposure))
 		j->spec.exposure = scene_exposure;
+	j->resolved = 1;
+	if (!j->worker[0]) { /* rendered in this process (a farm's mirror is told who) */
+		snprintf(j->worker, sizeof(j->worker), "local");
+		j->deliveries = 1;
+	}
+	j->seq++;
+	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
 }
 
@@ -696,6 +867,7 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 			j->progress = 1;
 		if (error) /* shown in JSON: must be UTF-8 whatever it quotes */
 			lm_utf8_clean(j->error, sizeof(j->error), error);
+		event_locked(j, lmd_job_state_name(s), error);
 		if (st) {
 			j->stats = *st;
 			j->has_stats = 1;

@@ -109,6 +109,20 @@ struct lmd_job {
 	int anim_current;           /* the frame last reported or published, or -1 */
 	int anim_done;              /* frames whose final version is in */
 	struct lmd_anim_slot *anim; /* anim_count slots, frame anim_first + k at k */
+	/* who and where (lmd_job_set_owner, lmd_job_farm_update): */
+	char owner[64];             /* the submitting token's name; "" without tokens */
+	char worker[128];           /* who renders it: "local", or a farm worker's name */
+	long deliveries;            /* times it was handed to a render (a farm: to a worker) */
+	char note[256];             /* a parameter it could not honour, or "" */
+	char lost[128];             /* a farm job: the lost worker it waits to be taken
+				     * from, or "" */
+	int resolved;               /* lmd_job_resolve ran (the spec holds what runs) */
+	/* the event log: lines "T\tEVENT\tDETAIL\n" (T: wall clock), appended
+	 * by lmd_job_event, or a farm job's copied from Redis (events_remote:
+	 * local appends are ignored from then on) */
+	char *events;
+	size_t events_len;
+	int events_remote;
 	uint64_t seq;               /* bumped on every change */
 	struct lmd_job *next;       /* table list, under the table's lock */
 	struct lmd_jobs *table;     /* told of every change (lmd_jobs_set_notify) */
@@ -178,6 +192,29 @@ double lmd_job_start(struct lmd_job *j);
  * scene's exposure where the job named none. */
 void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const char *why,
 		     int default_light, float scene_exposure);
+/* A copy of the job's spec, read under its lock; returns 1 once
+ * lmd_job_resolve ran (the copy holds what it runs with), else 0. */
+int lmd_job_spec_copy(struct lmd_job *j, struct lm_jobspec *out);
+/* The submitting token's name (NULL or "": none). */
+void lmd_job_set_owner(struct lmd_job *j, const char *owner);
+/* Appends an event (kind: queued, started, taken, lost, taken_over,
+ * split, part_done, requeued, done, failed, cancelled, note...) with a
+ * printf detail (may be NULL) to the job's log, at the wall clock now;
+ * ignored for a farm job whose log comes from Redis.  The log holds at
+ * most LMD_EVENTS_MAX bytes; past that only the job's end is added. */
+#define LMD_EVENTS_MAX 16384
+void lmd_job_event(struct lmd_job *j, const char *kind, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+/* A farm job's fields as Redis holds them (each may be NULL: unchanged):
+ * worker, deliveries (< 0: unchanged), owner, the event log's text
+ * (replacing the local one), a note, the lost worker it waits to be
+ * taken from ("" once taken over), and the submission time (> 0). */
+void lmd_job_farm_update(struct lmd_job *j, const char *worker, long deliveries,
+			 const char *owner, const char *events, const char *note,
+			 const char *lost, double created);
+/* A note on the job (a parameter it could not honour), shown as
+ * "params_note" and logged as an event. */
+void lmd_job_set_note(struct lmd_job *j, const char *note);
 /* The scene's exposure, for a job that named none and whose scene this
  * process never loads (a farm api node learns it from the worker that
  * resolved it): the frames published from then on use it.  A job that

@@ -80,6 +80,7 @@ struct daemon {
 	struct lmd_farm_worker *farm;
 	struct farm_ctx fctx;
 	struct lmd_http *http, *mhttp;  /* mhttp: --metrics-listen */
+	int farm_stuck;                 /* farm threads left waiting on Redis at shutdown */
 };
 
 static pthread_t main_thread;
@@ -207,7 +208,8 @@ static int start_embedded(struct daemon *d)
 static int start_api(struct daemon *d)
 {
 	char err[1024];
-	if (lmd_queue_redis_init(&d->queue, &d->o.redis_url, d->jobs, err, sizeof(err))) {
+	if (lmd_queue_redis_init(&d->queue, &d->o.redis_url, d->jobs, d->o.claim_after,
+				 d->o.retention, err, sizeof(err))) {
 		lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s:%d error=\"%s\"",
 			d->o.redis_url.host, d->o.redis_url.port, err);
 		return -1;
@@ -231,7 +233,10 @@ static int start_worker(struct daemon *d)
 					     .queue = &d->wqueue, .scenes = d->scenes,
 					     .claim_after = d->o.claim_after,
 					     .max_deliveries = d->o.max_deliveries,
-					     .retention = d->o.retention };
+					     .retention = d->o.retention,
+					     .heartbeat = d->o.heartbeat,
+					     .threads = d->o.cpu_threads,
+					     .render_threads = d->o.render_threads };
 	d->farm = lmd_farm_worker_start(&fc, err, sizeof(err));
 	if (!d->farm) {
 		lmd_log(LMD_LOG_ERROR, "cannot join the farm", "redis=%s:%d error=\"%s\"",
@@ -272,6 +277,7 @@ static int start_http(struct daemon *d)
 	d->fctx = (struct farm_ctx){ .url = &d->o.redis_url, .worker = d->farm };
 	if (d->o.redis) {
 		hc.farm_up = lmd_farm_up;
+		hc.farm_error = lmd_farm_error;
 		hc.farm_metrics = farm_metrics;
 		hc.farm_ud = &d->fctx;
 	}
@@ -338,7 +344,7 @@ static void close_queue(struct lmd_queue *q)
  * then HTTP (streams end once their job has ended). */
 static void stop_threads(struct daemon *d)
 {
-	lmd_farm_worker_stop(d->farm);
+	d->farm_stuck = lmd_farm_worker_stop(d->farm) < 0;
 	close_queue(&d->queue);
 	close_queue(&d->wqueue);
 	lmd_jobs_cancel_running(d->jobs);
@@ -386,6 +392,8 @@ int main(int argc, char **argv)
 			lmd_http_drain(d.mhttp);
 	}
 	stop_threads(&d);
+	if (d.farm_stuck) /* its threads still use the tables: exit as they are */
+		return rc;
 out:
 	release(&d);
 	return rc;

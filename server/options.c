@@ -42,6 +42,8 @@ void lmd_options_usage(FILE *f)
 		"  --role api|worker|all  with --redis: serve the API, render, or both (default all)\n"
 		"  --claim-after S        with --redis: a silent worker's job is taken over after S (default 30)\n"
 		"  --max-deliveries N     with --redis: a job delivered more often ends failed (default 3)\n"
+		"  --heartbeat S          with --redis: a worker's heartbeat period; one silent for 3 of\n"
+		"                         them is lost and its job taken over at once (default 1)\n"
 		"  --redis-password-file F  with --redis: the Redis password (first line of F), kept off\n"
 		"                         the command line\n"
 		"  --token-file F         clients and their tokens, lines NAME submit|read TOKEN; requests\n"
@@ -135,6 +137,8 @@ static const struct opt opts[] = {
 	{ "--claim-after", K_SECONDS, F(claim_after), 0, 86400, 1,
 	  "expected seconds in (0, 86400]", NULL },
 	{ "--max-deliveries", K_INT, F(max_deliveries), 1, 1000, 0, "expected 1..1000", NULL },
+	{ "--heartbeat", K_SECONDS, F(heartbeat), 0, 3600, 1, "expected seconds in (0, 3600]",
+	  NULL },
 	{ "--gl", K_WORD, 0, 0, 0, 0, NULL, parse_gl },
 	{ "--redis", K_WORD, 0, 0, 0, 0, NULL, parse_redis },
 	{ "--role", K_WORD, 0, 0, 0, 0, NULL, parse_role },

@@ -29,6 +29,7 @@ struct lmd_options {
 	struct lmd_redis_url redis_url;
 	int role_api, role_worker;
 	double claim_after;
+	double heartbeat;           /* a farm worker's heartbeat period (0: 1 s) */
 	int max_deliveries;
 	const char *token_file;     /* NULL: no access control */
 	int insecure;               /* serve a public address without tokens */

@@ -11,6 +11,7 @@
 #ifndef LMD_QUEUE_H
 #define LMD_QUEUE_H
 
+#include <jansson.h>
 #include <stddef.h>
 
 struct lmd_job;
@@ -44,6 +45,10 @@ struct lmd_queue_ops {
 	/* Optional: 1 if scene id is known to the backend though not to this
 	 * node (the farm: an upload another api node took). */
 	int (*scene_known)(void *impl, const char *id);
+	/* Optional: GET /v1/workers, the farm's workers as a JSON array (a
+	 * new reference), or NULL when the backend cannot say now (Redis
+	 * down).  NULL op: the daemon renders its jobs itself. */
+	json_t *(*workers)(void *impl);
 };
 
 struct lmd_queue {
@@ -98,6 +103,15 @@ static inline int lmd_queue_lookup(struct lmd_queue *q, const char *id)
 static inline int lmd_queue_scene_known(struct lmd_queue *q, const char *id)
 {
 	return q->ops->scene_known ? q->ops->scene_known(q->impl, id) : 0;
+}
+/* 1 with *out set (a new reference; NULL: the backend cannot say now)
+ * when the backend knows workers; 0 when it has none of its own. */
+static inline int lmd_queue_workers(struct lmd_queue *q, json_t **out)
+{
+	if (!q->ops->workers)
+		return 0;
+	*out = q->ops->workers(q->impl);
+	return 1;
 }
 static inline void lmd_queue_release(struct lmd_queue *q)
 {

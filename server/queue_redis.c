@@ -15,13 +15,16 @@
 #include "jobs.h"
 #include "log.h"
 #include "queue.h"
+#include "util.h"
 
 #include <errno.h>
 #include <pthread.h>
 #include <stdio.h>
+#include <sys/socket.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 struct seen {
 	char id[32];
@@ -29,8 +32,20 @@ struct seen {
 	unsigned long long *fv;     /* a frames job's frame versions applied, or NULL */
 };
 
+struct orphan {
+	char id[32];
+	int pass;                   /* the reconciler pass that last saw it orphaned */
+};
+
 struct rq {
 	struct lmd_jobs *jobs;
+	double claim_after, retention;
+	struct lmd_redis rec;       /* the reconciler's */
+	pthread_t rthread;
+	int rstarted;
+	struct orphan *orphans;     /* the reconciler's (its thread only) */
+	size_t norphans;
+	int pass;
 	pthread_mutex_t mu;         /* guards cmd */
 	struct lmd_redis cmd;
 	struct lmd_redis sub, rd;   /* the sync thread's */
@@ -96,9 +111,10 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 	lmd_farm_wire(wire, sizeof(wire));
 	redisReply *r = lmd_redis_cmd(c,
 				      "HMGET lm:job:%s spec state stage progress error version stats "
-				      "wire exposure frames",
+				      "wire exposure frames worker deliveries owner events rspec "
+				      "note lost created",
 				      id);
-	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 10)
+	if (!r || r->type != REDIS_REPLY_ARRAY || r->elements != 18)
 		goto out;
 	redisReply **e = r->element;
 	const char *state_s = str_of(e[1]);
@@ -123,6 +139,25 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 		j = lmd_jobs_add_as(q->jobs, &spec, id);
 		if (!j)
 			goto out;
+	}
+	/* who, how often, the log; then what it runs with, once resolved */
+	lmd_job_farm_update(j, str_of(e[10]), str_of(e[11]) ? atol(e[11]->str) : -1, str_of(e[12]),
+			    str_of(e[13]), str_of(e[15]), str_of(e[16]) ? e[16]->str : "",
+			    str_of(e[17]) ? atof(e[17]->str) : 0);
+	struct lm_jobspec rs;
+	if (str_of(e[14]) && e[14]->len == sizeof(rs) && !lmd_job_spec_copy(j, &rs)) {
+		memcpy(&rs, e[14]->str, sizeof(rs));
+		struct lm_render_params *rp = &rs.params; /* another process's pointers */
+		rp->camera = NULL;
+		rp->sky = NULL;
+		rp->gl = NULL;
+		rp->shader_dir = NULL;
+		rp->vpl_set = NULL;
+		rp->oracle = NULL;
+		rp->lease = NULL;
+		rp->split = NULL;
+		lmd_job_resolve(j, rp, rs.visibility_why[0] ? rs.visibility_why : NULL,
+				rs.default_light, rs.exposure);
 	}
 	enum lmd_job_state s = state_parse(state_s);
 	struct lmd_job_snapshot snap;
@@ -240,6 +275,271 @@ static void *sync_main(void *arg)
 	return NULL;
 }
 
+static double wall_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* The job id of stream entry eid ("" when it is gone). */
+static void entry_job(struct lmd_redis *c, const char *eid, char *id, size_t idlen)
+{
+	id[0] = 0;
+	redisReply *x = lmd_redis_cmd(c, "XRANGE " LMD_FARM_STREAM " %s %s", eid, eid);
+	if (x && x->type == REDIS_REPLY_ARRAY && x->elements == 1 &&
+	    x->element[0]->type == REDIS_REPLY_ARRAY && x->element[0]->elements == 2) {
+		const redisReply *kv = x->element[0]->element[1];
+		for (size_t i = 0; kv->type == REDIS_REPLY_ARRAY && i + 1 < kv->elements; i += 2)
+			if (str_of(kv->element[i]) && !strcmp(kv->element[i]->str, "id") &&
+			    str_of(kv->element[i + 1]))
+				snprintf(id, idlen, "%s", kv->element[i + 1]->str);
+	}
+	if (x)
+		freeReplyObject(x);
+}
+
+/* Marks the jobs of lost workers: every entry pending on a consumer whose
+ * heartbeat is gone gets its job the event "lost" (once) and the field
+ * lost, until a worker takes it over (farm_worker.c). */
+static void mark_lost(struct rq *q)
+{
+	struct lmd_redis *c = &q->rec;
+	redisReply *s = lmd_redis_cmd(c, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP);
+	if (!s || s->type != REDIS_REPLY_ARRAY || s->elements != 4 ||
+	    s->element[3]->type != REDIS_REPLY_ARRAY)
+		goto out;
+	for (size_t i = 0; i < s->element[3]->elements && !atomic_load(&q->stop); i++) {
+		const redisReply *cn = s->element[3]->element[i];
+		if (cn->type != REDIS_REPLY_ARRAY || cn->elements < 1 || !str_of(cn->element[0]))
+			continue;
+		const char *name = cn->element[0]->str;
+		if (lmd_farm_worker_alive(c, name) != 0)
+			continue;
+		redisReply *p = lmd_redis_cmd(c, "XPENDING " LMD_FARM_STREAM " " LMD_FARM_GROUP
+						 " - + 100 %s", name);
+		for (size_t k = 0; p && p->type == REDIS_REPLY_ARRAY && k < p->elements; k++) {
+			const redisReply *pe = p->element[k];
+			if (pe->type != REDIS_REPLY_ARRAY || pe->elements < 1 || !str_of(pe->element[0]))
+				continue;
+			char id[64], tag[400];
+			entry_job(c, pe->element[0]->str, id, sizeof(id));
+			if (!id[0])
+				continue;
+			snprintf(tag, sizeof(tag), "lost:%s:%s", pe->element[0]->str, name);
+			if (lmd_farm_event(c, id, tag, "lost", "worker %s stopped heartbeating",
+					   name)) {
+				redisReply *h = lmd_redis_cmd(c, "HSET lm:job:%s lost %s", id, name);
+				if (h)
+					freeReplyObject(h);
+				h = lmd_redis_cmd(c, "PUBLISH lm:job %s", id);
+				if (h)
+					freeReplyObject(h);
+				lmd_log(LMD_LOG_WARN, "farm worker lost", "worker=%s job=%s entry=%s",
+					name, id, pe->element[0]->str);
+			}
+		}
+		if (p)
+			freeReplyObject(p);
+	}
+out:
+	if (s)
+		freeReplyObject(s);
+}
+
+/* 1 if id was orphaned on the previous pass too (and still is). */
+static int orphan_seen(struct rq *q, const char *id)
+{
+	for (size_t i = 0; i < q->norphans; i++)
+		if (!strcmp(q->orphans[i].id, id)) {
+			int again = q->orphans[i].pass == q->pass - 1;
+			q->orphans[i].pass = q->pass;
+			return again;
+		}
+	struct orphan *o = realloc(q->orphans, (q->norphans + 1) * sizeof(*o));
+	if (!o)
+		return 0;
+	q->orphans = o;
+	snprintf(o[q->norphans].id, sizeof(o[q->norphans].id), "%s", id);
+	o[q->norphans++].pass = q->pass;
+	return 0;
+}
+
+/* Jobs `running` with no stream entry and no live worker, seen so on two
+ * passes claim_after apart: a whole job is queued again, a split or
+ * tasked one (its parts are gone with their entries) fails saying why. */
+static void reconcile_orphans(struct rq *q)
+{
+	static const char lua[] =
+		"if redis.call('HGET', KEYS[1], 'state') ~= 'running' then return 0 end "
+		"if ARGV[2] == 'fail' then "
+		"  redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[3]) "
+		"  redis.call('EXPIRE', KEYS[1], ARGV[4]) return 2 end "
+		"redis.call('HSET', KEYS[1], 'state', 'queued', 'stage', 'queued', 'progress', '0') "
+		"redis.call('HDEL', KEYS[1], 'worker') "
+		"redis.call('XADD', KEYS[2], '*', 'id', ARGV[1]) return 1";
+	struct lmd_redis *c = &q->rec;
+	q->pass++;
+	redisReply *x = lmd_redis_cmd(c, "XRANGE " LMD_FARM_STREAM " - + COUNT 100000");
+	redisReply *z = x ? lmd_redis_cmd(c, "ZRANGE lm:jobs 0 -1") : NULL;
+	if (!x || x->type != REDIS_REPLY_ARRAY || !z || z->type != REDIS_REPLY_ARRAY)
+		goto out;
+	for (size_t i = 0; i < z->elements && !atomic_load(&q->stop); i++) {
+		const char *id = str_of(z->element[i]);
+		if (!id)
+			continue;
+		int entry = 0;
+		for (size_t k = 0; k < x->elements && !entry; k++) {
+			const redisReply *kv = x->element[k]->type == REDIS_REPLY_ARRAY &&
+						       x->element[k]->elements == 2
+					       ? x->element[k]->element[1] : NULL;
+			for (size_t f = 0; kv && kv->type == REDIS_REPLY_ARRAY && f + 1 < kv->elements;
+			     f += 2)
+				if (str_of(kv->element[f]) && !strcmp(kv->element[f]->str, "id") &&
+				    str_of(kv->element[f + 1]) && !strcmp(kv->element[f + 1]->str, id))
+					entry = 1;
+		}
+		if (entry)
+			continue;
+		redisReply *h = lmd_redis_cmd(c, "HMGET lm:job:%s state worker planned tasks", id);
+		int orphan = h && h->type == REDIS_REPLY_ARRAY && h->elements == 4 &&
+			     str_of(h->element[0]) && !strcmp(h->element[0]->str, "running") &&
+			     (!str_of(h->element[1]) || lmd_farm_worker_alive(c, h->element[1]->str) == 0);
+		if (orphan && orphan_seen(q, id)) {
+			int split = str_of(h->element[2]) || str_of(h->element[3]);
+			char key[96], why[400], ttl[32];
+			const char *was = str_of(h->element[1]) ? h->element[1]->str : "none";
+			snprintf(key, sizeof(key), "lm:job:%s", id);
+			snprintf(ttl, sizeof(ttl), "%ld", (long)(q->retention > 1 ? q->retention : 1));
+			snprintf(why, sizeof(why),
+				 "the job was running with no stream entry and no live worker (last "
+				 "worker %s) for --claim-after %g s: its %s were lost (a Redis restart "
+				 "that lost writes?)",
+				 was, q->claim_after, split ? "parts or frame tasks" : "entry");
+			const char *argv[] = { "EVAL", lua, "2", key, LMD_FARM_STREAM, id,
+					       split ? "fail" : "requeue", why, ttl };
+			size_t lens[9];
+			for (int a = 0; a < 9; a++)
+				lens[a] = strlen(argv[a]);
+			redisReply *e = lmd_redis_cmdv(c, 9, argv, lens);
+			long long done = e && e->type == REDIS_REPLY_INTEGER ? e->integer : 0;
+			if (e)
+				freeReplyObject(e);
+			if (done) {
+				lmd_farm_event(c, id, NULL, done == 1 ? "requeued" : "failed",
+					       "by the reconciler: running with no stream entry and no "
+					       "live worker (last %s) for %g s", was, q->claim_after);
+				redisReply *pb = lmd_redis_cmd(c, "PUBLISH lm:job %s", id);
+				if (pb)
+					freeReplyObject(pb);
+				lmd_log(LMD_LOG_WARN, done == 1 ? "farm orphaned job re-queued"
+								: "farm orphaned job failed",
+					"job=%s last_worker=%s", id, was);
+			}
+		}
+		if (h)
+			freeReplyObject(h);
+	}
+	/* forget what was not seen this pass */
+	for (size_t i = 0; i < q->norphans;)
+		if (q->orphans[i].pass != q->pass)
+			q->orphans[i] = q->orphans[--q->norphans];
+		else
+			i++;
+out:
+	if (x)
+		freeReplyObject(x);
+	if (z)
+		freeReplyObject(z);
+}
+
+static void *reconcile_main(void *arg)
+{
+	struct rq *q = arg;
+	double last_orphans = lm_now();
+	int grouped = 0;
+	while (!atomic_load(&q->stop)) {
+		if (!grouped) { /* the group before the first entry, once Redis answers */
+			redisReply *g = lmd_redis_cmd(&q->rec, "XGROUP CREATE " LMD_FARM_STREAM " "
+							       LMD_FARM_GROUP " 0 MKSTREAM");
+			grouped = g != NULL;
+			if (g)
+				freeReplyObject(g);
+		}
+		mark_lost(q);
+		redisReply *z = lmd_redis_cmd(&q->rec, "ZREMRANGEBYSCORE lm:workers -inf %.3f",
+					      wall_now() - (q->retention > 1 ? q->retention : 1));
+		if (z)
+			freeReplyObject(z);
+		double every = q->claim_after > 0 ? q->claim_after : 30;
+		if (lm_now() - last_orphans >= every) {
+			reconcile_orphans(q);
+			last_orphans = lm_now();
+		}
+		for (double t0 = lm_now(); lm_now() - t0 < 1 && !atomic_load(&q->stop);) {
+			struct timespec ts = { 0, 50000000L };
+			nanosleep(&ts, NULL);
+		}
+	}
+	return NULL;
+}
+
+/* A heartbeat hash's field as JSON: numbers for the counts and times. */
+static json_t *worker_field(const char *k, const char *v)
+{
+	static const char *const ints[] = { "pid", "threads", "render_threads", "jobs_done",
+					    "jobs_failed", "takeovers" };
+	for (size_t i = 0; i < sizeof(ints) / sizeof(ints[0]); i++)
+		if (!strcmp(k, ints[i]))
+			return json_integer(atoll(v));
+	if (!strcmp(k, "started") || !strcmp(k, "seen"))
+		return json_real(atof(v));
+	return json_string(v);
+}
+
+/* GET /v1/workers: every worker seen within the retention time, its
+ * heartbeat's fields, "lost" for one whose heartbeat is gone. */
+static json_t *rq_workers(void *impl)
+{
+	struct rq *q = impl;
+	json_t *a = NULL;
+	pthread_mutex_lock(&q->mu);
+	redisReply *z = lmd_redis_cmd_once(&q->cmd, "ZRANGE lm:workers 0 -1 WITHSCORES");
+	if (!z || z->type != REDIS_REPLY_ARRAY)
+		goto out;
+	a = json_array();
+	double now = wall_now();
+	for (size_t i = 0; i + 1 < z->elements; i += 2) {
+		const char *name = str_of(z->element[i]), *score = str_of(z->element[i + 1]);
+		if (!name || !score)
+			continue;
+		redisReply *h = lmd_redis_cmd_once(&q->cmd, "HGETALL lm:worker:%s", name);
+		json_t *o = json_object();
+		json_object_set_new(o, "name", json_string(name));
+		if (h && h->type == REDIS_REPLY_ARRAY && h->elements >= 2) {
+			for (size_t k = 0; k + 1 < h->elements; k += 2)
+				if (str_of(h->element[k]) && str_of(h->element[k + 1]) &&
+				    strcmp(h->element[k]->str, "name"))
+					json_object_set_new(o, h->element[k]->str,
+							    worker_field(h->element[k]->str,
+									 h->element[k + 1]->str));
+		} else {
+			json_object_set_new(o, "state", json_string("lost"));
+			json_object_set_new(o, "seen", json_real(atof(score)));
+		}
+		json_object_set_new(o, "seconds_since_heartbeat",
+				    json_real(now - json_number_value(json_object_get(o, "seen"))));
+		json_array_append_new(a, o);
+		if (h)
+			freeReplyObject(h);
+	}
+out:
+	if (z)
+		freeReplyObject(z);
+	pthread_mutex_unlock(&q->mu);
+	return a;
+}
+
 static int rq_push(void *impl, struct lmd_job *j)
 {
 	struct rq *q = impl;
@@ -247,10 +547,14 @@ static int rq_push(void *impl, struct lmd_job *j)
 	pthread_mutex_lock(&q->mu);
 	char wire[64];
 	lmd_farm_wire(wire, sizeof(wire));
+	char ev[256], host[128] = "?";
+	gethostname(host, sizeof(host) - 1);
+	snprintf(ev, sizeof(ev), "%.3f\tqueued\t%s%s%son api node %s:%ld\n", lmd_job_created(j),
+		 j->owner[0] ? "by " : "", j->owner, j->owner[0] ? " " : "", host, (long)getpid());
 	redisReply *r = lmd_redis_cmd_once(&q->cmd, "HSET lm:job:%s spec %b wire %s state queued "
-						    "stage queued created %.3f",
+						    "stage queued created %.3f owner %s events %s",
 					   lmd_job_id(j), (const char *)lmd_job_spec(j), sizeof(struct lm_jobspec), wire,
-					   lmd_job_created(j));
+					   lmd_job_created(j), j->owner, ev);
 	if (!r || r->type == REDIS_REPLY_ERROR)
 		goto out;
 	freeReplyObject(r);
@@ -367,7 +671,10 @@ static void rq_close(void *impl)
 {
 	struct rq *q = impl;
 	atomic_store(&q->stop, 1);
-	pthread_mutex_lock(&q->mu); /* wakes the subscriber */
+	pthread_mutex_lock(&q->mu); /* wakes the subscriber; never long: shutdown is bounded */
+	q->cmd.timeout_ms = 300;
+	if (q->cmd.c)
+		redisSetTimeout(q->cmd.c, (struct timeval){ 0, 300000 });
 	redisReply *r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", "");
 	if (r)
 		freeReplyObject(r);
@@ -380,15 +687,43 @@ static struct lmd_job *rq_drain(void *impl)
 	return NULL;
 }
 
+/* Joins t within secs; 0, or -1 when it still runs (stuck on Redis). */
+static int join_within(pthread_t t, double secs)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	ts.tv_sec += (time_t)secs;
+	ts.tv_nsec += (long)((secs - (double)(time_t)secs) * 1e9);
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	return pthread_timedjoin_np(t, NULL, &ts) ? -1 : 0;
+}
+
 static void rq_destroy(void *impl)
 {
 	struct rq *q = impl;
 	if (q->started) {
 		rq_close(q);
-		if (q->sub.c) /* unblocks a read when Redis is unreachable */
-			redisFree(q->sub.c), q->sub.c = NULL;
-		pthread_join(q->thread, NULL);
+		/* a subscriber blocked on a hung Redis is woken by its socket's
+		 * shutdown (the fd stays open until the thread is done with it) */
+		if (q->sub.c && q->sub.c->fd >= 0)
+			shutdown(q->sub.c->fd, SHUT_RDWR);
+		int stuck = join_within(q->thread, 1.0);
+		if (q->rstarted && join_within(q->rthread, 1.0))
+			stuck = 1;
+		if (stuck) { /* left to the process's exit, with what they use */
+			lmd_log(LMD_LOG_WARN, "farm sync threads still waiting on redis at "
+				"shutdown; leaving them", NULL);
+			return;
+		}
+	} else if (q->rstarted) {
+		atomic_store(&q->stop, 1);
+		pthread_join(q->rthread, NULL);
 	}
+	lmd_redis_close(&q->rec);
+	free(q->orphans);
 	lmd_redis_close(&q->cmd);
 	lmd_redis_close(&q->sub);
 	lmd_redis_close(&q->rd);
@@ -404,10 +739,12 @@ static const struct lmd_queue_ops redis_ops = {
 	.name = "redis", .push = rq_push, .pop = rq_pop, .length = rq_length,
 	.close = rq_close, .drain = rq_drain, .destroy = rq_destroy, .deleted = rq_deleted,
 	.uploaded = rq_uploaded, .lookup = rq_lookup, .scene_known = rq_scene_known,
+	.workers = rq_workers,
 };
 
 int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
-			 struct lmd_jobs *jobs, char *err, size_t errlen)
+			 struct lmd_jobs *jobs, double claim_after, double retention, char *err,
+			 size_t errlen)
 {
 	struct rq *q = calloc(1, sizeof(*q));
 	if (!q) {
@@ -415,20 +752,31 @@ int lmd_queue_redis_init(struct lmd_queue *out, const struct lmd_redis_url *url,
 		return -ENOMEM;
 	}
 	q->jobs = jobs;
+	q->claim_after = claim_after > 0 ? claim_after : 30;
+	q->retention = retention;
 	pthread_mutex_init(&q->mu, NULL);
 	pthread_mutex_init(&q->sync_mu, NULL);
 	lmd_redis_init(&q->cmd, url, NULL);
 	lmd_redis_init(&q->sub, url, &q->stop);
 	lmd_redis_init(&q->rd, url, &q->stop);
-	if (lmd_redis_connect(&q->cmd, err, errlen)) {
-		rq_destroy(q);
-		return -EIO;
+	lmd_redis_init(&q->rec, url, &q->stop);
+	q->sub.timeout_ms = -1; /* a subscriber waits for messages as long as they take */
+	/* Redis unreachable now is no reason not to start: the threads
+	 * retry, /healthz says why (redis_conn.h), submissions get 503 */
+	char cerr[512];
+	if (lmd_redis_connect(&q->cmd, cerr, sizeof(cerr)) == 0) {
+		/* the group exists before the first entry, so no worker misses one */
+		redisReply *r = redisCommand(q->cmd.c, "XGROUP CREATE " LMD_FARM_STREAM " "
+						       LMD_FARM_GROUP " 0 MKSTREAM");
+		if (r)
+			freeReplyObject(r);
 	}
-	/* the group exists before the first entry, so no worker misses one */
-	redisReply *r = redisCommand(q->cmd.c, "XGROUP CREATE " LMD_FARM_STREAM " " LMD_FARM_GROUP
-						" 0 MKSTREAM");
-	if (r)
-		freeReplyObject(r);
+	if (pthread_create(&q->rthread, NULL, reconcile_main, q)) {
+		snprintf(err, errlen, "cannot start the reconciler thread");
+		rq_destroy(q);
+		return -EAGAIN;
+	}
+	q->rstarted = 1;
 	if (pthread_create(&q->thread, NULL, sync_main, q)) {
 		snprintf(err, errlen, "cannot start the sync thread");
 		rq_destroy(q);

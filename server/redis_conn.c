@@ -9,8 +9,53 @@
 #include <string.h>
 #include <time.h>
 
+#include <pthread.h>
+
 atomic_long lmd_redis_reconnects;
 atomic_int lmd_redis_up = 1;
+
+static pthread_mutex_t state_mu = PTHREAD_MUTEX_INITIALIZER;
+static char state_why[512];        /* under state_mu: the last failure's cause */
+static atomic_int state_logged = -1;    /* under state_mu: the state last logged (-1: none) */
+
+/* Records a success (why NULL) or a failure and its cause; logs changes. */
+static void set_state(const struct lmd_redis_url *u, const char *why)
+{
+	int up = why == NULL;
+	if (up && atomic_load(&lmd_redis_up) && state_logged != 0)
+		return; /* the usual case: no lock */
+	pthread_mutex_lock(&state_mu);
+	atomic_store(&lmd_redis_up, up);
+	if (up && state_logged == 0) {
+		lmd_log(LMD_LOG_INFO, "redis up", "redis=%s:%d after=\"%s\"", u->host, u->port,
+			state_why);
+		state_why[0] = 0;
+		state_logged = 1;
+	} else if (!up && (state_logged != 0 || strcmp(why, state_why))) {
+		snprintf(state_why, sizeof(state_why), "%s", why);
+		lmd_log(LMD_LOG_WARN, "redis down", "redis=%s:%d cause=\"%s\"", u->host, u->port,
+			state_why);
+		state_logged = 0;
+	}
+	pthread_mutex_unlock(&state_mu);
+}
+
+int lmd_redis_state(char *why, size_t whylen)
+{
+	pthread_mutex_lock(&state_mu);
+	int up = atomic_load(&lmd_redis_up);
+	snprintf(why, whylen, "%s", up ? "" : state_why);
+	pthread_mutex_unlock(&state_mu);
+	return up;
+}
+
+static struct timeval timeout_of(const struct lmd_redis *r, long cap_ms)
+{
+	long ms = r->timeout_ms > 0 ? r->timeout_ms : 15000;
+	if (cap_ms && ms > cap_ms)
+		ms = cap_ms;
+	return (struct timeval){ ms / 1000, (ms % 1000) * 1000 };
+}
 
 int lmd_redis_url_parse(const char *url, struct lmd_redis_url *out, char *err, size_t errlen)
 {
@@ -86,7 +131,7 @@ int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen)
 {
 	if (r->c)
 		return 0;
-	struct timeval tv = { 2, 0 };
+	struct timeval tv = timeout_of(r, 2000);
 	redisContext *c = r->url.unix_socket ? redisConnectUnixWithTimeout(r->url.host, tv)
 					     : redisConnectWithTimeout(r->url.host, r->url.port, tv);
 	if (!c || c->err) {
@@ -94,12 +139,16 @@ int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen)
 			 c ? c->errstr : "out of memory");
 		goto fail;
 	}
+	/* a hung server costs a command its timeout, never a thread forever */
+	redisSetTimeout(c, timeout_of(r, 0));
 	redisReply *rep = NULL;
 	if (r->url.password[0]) {
 		rep = r->url.user[0] ? redisCommand(c, "AUTH %s %s", r->url.user, r->url.password)
 				     : redisCommand(c, "AUTH %s", r->url.password);
 		if (!rep || rep->type == REDIS_REPLY_ERROR) {
-			snprintf(err, errlen, "redis AUTH: %s", rep ? rep->str : c->errstr);
+			snprintf(err, errlen, "redis AUTH as %s: %s", r->url.user[0] ? r->url.user
+										: "default",
+				 rep ? rep->str : c->errstr);
 			goto fail_reply;
 		}
 		freeReplyObject(rep);
@@ -112,8 +161,20 @@ int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen)
 		}
 		freeReplyObject(rep);
 	}
+	rep = redisCommand(c, "PING"); /* NOAUTH here, not on the first real command */
+	if (!rep || rep->type == REDIS_REPLY_ERROR) {
+		snprintf(err, errlen, "redis PING: %s%s", rep ? rep->str : c->errstr,
+			 rep && !strncmp(rep->str, "NOAUTH", 6)
+				 ? " (give the farm's user and password: redis://USER:@host:port "
+				   "with --redis-password-file)"
+				 : "");
+		goto fail_reply;
+	}
+	freeReplyObject(rep);
+	if (r->timeout_ms < 0)
+		redisSetTimeout(c, (struct timeval){ 0, 0 });
 	r->c = c;
-	atomic_store(&lmd_redis_up, 1);
+	set_state(&r->url, NULL);
 	return 0;
 fail_reply:
 	if (rep)
@@ -121,7 +182,7 @@ fail_reply:
 fail:
 	if (c)
 		redisFree(c);
-	atomic_store(&lmd_redis_up, 0);
+	set_state(&r->url, err);
 	return -EIO;
 }
 
@@ -139,7 +200,7 @@ void lmd_redis_backoff(int attempt)
 static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int argc,
 			   const char **argv, const size_t *lens)
 {
-	char err[256];
+	char err[700];
 	int was_down = !r->c;
 	if (lmd_redis_connect(r, err, sizeof(err)))
 		return NULL;
@@ -148,10 +209,25 @@ static redisReply *attempt(struct lmd_redis *r, const char *fmt, va_list ap, int
 	r->lost = 0;
 	redisReply *rep = fmt ? redisvCommand(r->c, fmt, ap)
 			      : redisCommandArgv(r->c, argc, argv, lens);
+	if (rep && rep->type == REDIS_REPLY_ERROR &&
+	    (!strncmp(rep->str, "NOAUTH", 6) || !strncmp(rep->str, "WRONGPASS", 9))) {
+		/* signed out under us (an ACL reload, a restart with another
+		 * password): down, and sign in again */
+		snprintf(err, sizeof(err), "%s", rep->str);
+		freeReplyObject(rep);
+		rep = NULL;
+	} else if (!rep) {
+		snprintf(err, sizeof(err), "redis at %s:%d: %s", r->url.host, r->url.port,
+			 r->c->err == REDIS_ERR_IO && (errno == EAGAIN || errno == EWOULDBLOCK)
+				 ? "no reply within the command timeout (server hung?)"
+				 : r->c->errstr[0] ? r->c->errstr : "connection lost");
+	}
 	if (!rep) {
-		atomic_store(&lmd_redis_up, 0);
+		set_state(&r->url, err);
 		lmd_redis_close(r);
 		r->lost = 1;
+	} else {
+		set_state(&r->url, NULL);
 	}
 	return rep;
 }
@@ -170,9 +246,13 @@ static redisReply *retrying(struct lmd_redis *r, const char *fmt, va_list ap, in
 			return rep;
 		if (r->stop && atomic_load(r->stop))
 			return NULL;
-		if (n == 0)
-			lmd_log(LMD_LOG_WARN, "redis unreachable; retrying with backoff", NULL);
-		lmd_redis_backoff(n);
+		/* the backoff in 50 ms slices, so that a stop is seen at once */
+		long ms = 50L << (n < 6 ? n : 6);
+		for (long slept = 0; slept < (ms > 2000 ? 2000 : ms); slept += 50) {
+			if (r->stop && atomic_load(r->stop))
+				return NULL;
+			lmd_redis_backoff(0);
+		}
 		if (r->stop && atomic_load(r->stop))
 			return NULL;
 	}
@@ -212,7 +292,10 @@ redisReply *lmd_redis_read(struct lmd_redis *r)
 {
 	void *rep = NULL;
 	if (!r->c || redisGetReply(r->c, &rep) != REDIS_OK) {
-		atomic_store(&lmd_redis_up, 0);
+		char err[700];
+		snprintf(err, sizeof(err), "redis at %s:%d: %s", r->url.host, r->url.port,
+			 r->c && r->c->errstr[0] ? r->c->errstr : "connection lost");
+		set_state(&r->url, err);
 		lmd_redis_close(r);
 		r->lost = 1;
 		return NULL;

@@ -34,6 +34,8 @@ struct lmd_redis {
 	redisContext *c;           /* NULL while disconnected */
 	const atomic_int *stop;    /* lmd_redis_cmd gives up once *stop (may be NULL) */
 	int lost;                  /* the last connection failed: the next one is a reconnection */
+	int timeout_ms;            /* a command's (and connect's) limit: 0: 15 s; < 0: none
+				    * (a subscriber, whose reads wait for messages) */
 };
 
 /* Process-wide: reconnections made, and 1 while the last connection
@@ -42,7 +44,10 @@ extern atomic_long lmd_redis_reconnects;
 extern atomic_int lmd_redis_up;
 
 void lmd_redis_init(struct lmd_redis *r, const struct lmd_redis_url *url, const atomic_int *stop);
-/* Connects (AUTH, SELECT) if not connected.  0, or -EIO with err set. */
+/* Connects (AUTH, SELECT, then a PING, so that a server wanting a
+ * password says NOAUTH here) if not connected.  0, or -EIO with err set
+ * to Redis's own words (WRONGPASS..., NOAUTH..., Connection refused).
+ * Every failure and recovery goes to the process-wide state below. */
 int lmd_redis_connect(struct lmd_redis *r, char *err, size_t errlen);
 void lmd_redis_close(struct lmd_redis *r);
 /* A reply (caller frees), retrying with backoff across reconnections
@@ -55,6 +60,10 @@ redisReply *lmd_redis_cmd_once(struct lmd_redis *r, const char *fmt, ...);
 /* Waits for the next reply on a subscribed connection; NULL on I/O error
  * (the connection is then closed: subscribe again). */
 redisReply *lmd_redis_read(struct lmd_redis *r);
+/* The process-wide state: 1 up, 0 down; the cause of the last failure
+ * ("" while up) into why.  Each change of state (or of the cause, while
+ * down) is logged once: "redis down" with its cause, "redis up". */
+int lmd_redis_state(char *why, size_t whylen);
 /* The backoff sleep before attempt n (0-based): 50 ms doubling, at most 2 s. */
 void lmd_redis_backoff(int attempt);
 

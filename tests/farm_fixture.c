@@ -4,6 +4,8 @@
 #include "daemon_client.h"
 #include "test.h"
 
+#include <jansson.h>
+
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -78,6 +80,27 @@ int farm_redis_start(struct proc *p, int port)
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *extra)
 {
+	const char *more[] = { "--max-deliveries", extra, NULL };
+	return farm_node_start_args(p, redis, bin, role, name, extra ? more : NULL);
+}
+
+json_t *farm_get_json(int port, const char *path, int *status)
+{
+	struct resp r;
+	if (status)
+		*status = 0;
+	if (http(port, "GET", path, NULL, 0, NULL, 10, &r))
+		return NULL;
+	if (status)
+		*status = r.status;
+	json_t *o = json_loadb(r.body, r.len, 0, NULL);
+	resp_free(&r);
+	return o;
+}
+
+int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
+			 const char *role, const char *name, const char *const *more)
+{
 	char path[1024], listen[64], url[64], log[512], pw[512];
 	p->port = lm_test_free_port();
 	snprintf(pw, sizeof(pw), "%s/redis-password", lm_test_tmpdir());
@@ -91,12 +114,12 @@ int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, c
 	/* the user in the URL, the password from a file (not in ps) */
 	snprintf(url, sizeof(url), "redis://" REDIS_USER ":@127.0.0.1:%d", redis->port);
 	snprintf(log, sizeof(log), "%s/%s.log", lm_test_tmpdir(), name);
-	const char *argv[18] = { path, "--listen", listen, "--redis", url, "--role", role,
+	const char *argv[32] = { path, "--listen", listen, "--redis", url, "--role", role,
 				 "--claim-after", "1", "--render-threads", "1", "--threads", "1",
 				 "--redis-password-file", pw };
 	int n = 15;
-	if (extra)
-		argv[n++] = "--max-deliveries", argv[n++] = extra;
+	for (int i = 0; more && more[i] && n < 31; i++)
+		argv[n++] = more[i];
 	argv[n] = NULL;
 	p->pid = farm_spawn(log, argv);
 	for (int i = 0; i < 200; i++, usleep(50000)) {

@@ -10,6 +10,7 @@
 #define LM_FARM_FIXTURE_H
 
 #include <hiredis/hiredis.h>
+#include <jansson.h>
 #include <sys/types.h>
 
 /* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
@@ -38,5 +39,12 @@ int farm_redis_start(struct proc *p, int port);
  * 0, or -1 (it did not start or exited). */
 int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, const char *role,
 		    const char *name, const char *max_deliveries);
+/* The same with more arguments (NULL-terminated, at most 16) after the
+ * fixture's own; a later option overrides an earlier one (--claim-after). */
+int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
+			 const char *role, const char *name, const char *const *more);
+/* GET path from 127.0.0.1:port (daemon_client.h) and its body parsed as
+ * JSON (a new reference), or NULL; *status (may be NULL) its status. */
+json_t *farm_get_json(int port, const char *path, int *status);
 
 #endif
