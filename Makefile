@@ -14,7 +14,7 @@ endif
 
 CC  ?= cc
 CXX ?= c++
-PKGS := OpenEXR spng libturbojpeg jansson egl osmesa libmicrohttpd hiredis
+PKGS := OpenEXR spng libturbojpeg jansson egl osmesa libmicrohttpd hiredis libcurl
 
 .PHONY: all deps build test run bench compdb clean scenes install test-container
 .DEFAULT_GOAL := all

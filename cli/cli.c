@@ -5,6 +5,7 @@
  *   lumatrix scenes
  *   lumatrix submit --server URL SCENE [options] -o OUT [-o ...]
  *   lumatrix jobs --server URL
+ *   lumatrix workers --server URL
  *
  * DESIGN: this file owns the command table and the usage text; each
  * command lives in its own file (cli_render.c, cli_compare.c,
@@ -31,10 +32,13 @@ void lm_cli_usage(FILE *f)
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
-		"       lumatrix submit --server http://HOST:PORT SCENE [render options] -o OUT [-o ...]\n"
+		"       lumatrix submit --server http[s]://HOST[:PORT] SCENE [render options] -o OUT [-o ...]\n"
 		"                (a daemon or farm renders it; Ctrl-C cancels the job;\n"
 		"                 --split N: the farm renders its columns in N parts)\n"
-		"       lumatrix jobs --server http://HOST:PORT\n"
+		"       lumatrix jobs --server http[s]://HOST[:PORT]\n"
+		"       lumatrix workers --server http[s]://HOST[:PORT]  (a farm's workers, their heartbeats)\n"
+		"                (submit, jobs, workers: --cacert FILE trusts that certificate, e.g.\n"
+		"                 deploy/farm-local.sh's; $LUMATRIX_TOKEN is the bearer token)\n"
 		"render options:\n"
 		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor\n"
 		"                      (default reference; tensor: an animation's frames at once)\n"
@@ -83,6 +87,9 @@ int main(int argc, char **argv)
 		return lm_cli_submit(argc - 2, argv + 2);
 	if (!strcmp(argv[1], "jobs"))
 		return lm_cli_jobs(argc - 2, argv + 2);
-	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes, submit, jobs)\n", argv[1]);
+	if (!strcmp(argv[1], "workers"))
+		return lm_cli_workers(argc - 2, argv + 2);
+	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes, submit, jobs, "
+		"workers)\n", argv[1]);
 	return 2;
 }

@@ -16,6 +16,7 @@ int lm_cli_compare(int argc, char **argv);  /* cli_compare.c */
 int lm_cli_scenes(void);                    /* cli_scenes.c */
 int lm_cli_submit(int argc, char **argv);   /* cli_submit.c: a daemon's or farm's client */
 int lm_cli_jobs(int argc, char **argv);     /* cli_submit.c */
+int lm_cli_workers(int argc, char **argv);  /* cli_submit.c */
 
 /* Numbered outputs (cli_frames.c).  Whether path holds a frame number:
  * 1 (one %d, %4d or %04d), 0 (none), or -1 with err naming the path

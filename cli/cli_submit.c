@@ -1,8 +1,9 @@
 /* cli_submit.c -- `lumatrix submit` and `lumatrix jobs`: the daemon's (or
  * farm's) client on the command line.
  *
- *   lumatrix submit --server http://HOST:PORT SCENE [render options] -o OUT [-o ...]
- *   lumatrix jobs --server http://HOST:PORT
+ *   lumatrix submit --server http[s]://HOST[:PORT] [--cacert F] SCENE [render options] -o OUT
+ *   lumatrix jobs --server http[s]://HOST[:PORT] [--cacert F]
+ *   lumatrix workers --server http[s]://HOST[:PORT] [--cacert F]   (the farm's heartbeats)
  *
  * submit sends the job (uploading SCENE first when it is a .glb file),
  * shows its progress on stderr as render does, writes each output (.exr
@@ -14,25 +15,24 @@
  * farm's column parts, the job field "split").  Exit: 0 done, 1 failed or
  * cancelled or the server unreachable, 2 bad arguments.
  *
- * HTTP: one request per connection (Connection: close) over a plain TCP
- * socket; the daemon speaks HTTP/1.1 with Content-Length or chunked
- * bodies, both read by cli_http.c (which the tests' client shares).  Progress is the job document, asked for five
- * times a second.
+ * HTTP: libcurl, so http:// and https:// (certificate checked; --cacert
+ * FILE for a private CA or the local farm's self-signed certificate),
+ * the environment's proxies (https_proxy, no_proxy), redirects and one
+ * kept-alive connection for the whole command.  Progress is the job
+ * document, asked for five times a second.
  */
-#include "cli_http.h"
 #include "cli_local.h"
 #include "params.h"
 #include "render.h"
 
+#include <curl/curl.h>
 #include <errno.h>
 #include <jansson.h>
-#include <netdb.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
-#include <sys/socket.h>
 #include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
@@ -40,8 +40,9 @@
 #define MAX_OUTPUTS 8
 
 struct server {
-	char host[256], port[16];
+	char base[512];  /* scheme://host[:port], no trailing slash */
 	char token[300]; /* "" or the bearer token, from $LUMATRIX_TOKEN */
+	const char *cacert; /* --cacert FILE: the CA (or self-signed certificate) to trust */
 };
 
 struct reply {
@@ -58,86 +59,141 @@ static void on_signal(int sig)
 	interrupted = 1;
 }
 
-/* Parses http://HOST[:PORT]; the token comes from $LUMATRIX_TOKEN (an
- * environment variable rather than an option, so that it is not in ps),
- * for a daemon started with --token-file. */
+/* Parses http[s]://HOST[:PORT] (no scheme: http); the token comes from
+ * $LUMATRIX_TOKEN (an environment variable rather than an option, so
+ * that it is not in ps), for a daemon started with --token-file. */
 static int server_parse(const char *url, struct server *s)
 {
 	const char *tok = getenv("LUMATRIX_TOKEN");
 	snprintf(s->token, sizeof(s->token), "%s", tok ? tok : "");
-	if (!strncmp(url, "http://", 7))
-		url += 7;
-	const char *colon = strrchr(url, ':'), *slash = strchr(url, '/');
-	size_t hl = colon ? (size_t)(colon - url) : slash ? (size_t)(slash - url) : strlen(url);
-	if (!hl || hl >= sizeof(s->host))
+	s->cacert = NULL;
+	const char *rest = url;
+	const char *scheme = "http";
+	if (!strncasecmp(url, "http://", 7))
+		rest = url + 7;
+	else if (!strncasecmp(url, "https://", 8))
+		rest = url + 8, scheme = "https";
+	else if (strstr(url, "://"))
 		return -1;
-	memcpy(s->host, url, hl);
-	s->host[hl] = 0;
-	if (colon) {
-		size_t pl = strcspn(colon + 1, "/");
-		if (!pl || pl >= sizeof(s->port))
-			return -1;
-		memcpy(s->port, colon + 1, pl);
-		s->port[pl] = 0;
-	} else {
-		snprintf(s->port, sizeof(s->port), "80");
-	}
+	size_t hl = strcspn(rest, "/");
+	if (!hl || hl + 16 >= sizeof(s->base) || strspn(rest + hl, "/") != strlen(rest + hl))
+		return -1;
+	snprintf(s->base, sizeof(s->base), "%s://%.*s", scheme, (int)hl, rest);
 	return 0;
 }
 
-/* One request; 0 with *r filled (caller frees r->body), or -1 with a
- * message printed. */
+/* --cacert FILE, checked: 0, or 2 after saying why. */
+static int cacert_arg(struct server *s, const char *file)
+{
+	if (file && access(file, R_OK)) {
+		fprintf(stderr, "lumatrix: --cacert %s: %s\n", file, strerror(errno));
+		return 2;
+	}
+	s->cacert = file;
+	return 0;
+}
+
+struct sink {
+	char *buf;
+	size_t len, cap;
+};
+
+static size_t on_body(char *p, size_t size, size_t n, void *ud)
+{
+	struct sink *k = ud;
+	size_t add = size * n;
+	if (k->len + add + 1 > k->cap) {
+		size_t cap = k->cap ? k->cap : 4096;
+		while (cap < k->len + add + 1)
+			cap *= 2;
+		char *b = realloc(k->buf, cap);
+		if (!b)
+			return 0; /* curl: write error */
+		k->buf = b;
+		k->cap = cap;
+	}
+	memcpy(k->buf + k->len, p, add);
+	k->len += add;
+	k->buf[k->len] = 0;
+	return add;
+}
+
+/* The process's one handle: its connections are kept alive between
+ * requests (the progress polls reuse one). */
+static CURL *handle(void)
+{
+	static CURL *c;
+	if (!c) {
+		curl_global_init(CURL_GLOBAL_DEFAULT);
+		c = curl_easy_init();
+	}
+	return c;
+}
+
+/* One request through libcurl (TLS with certificate checks, --cacert,
+ * the environment's proxies, redirects, keep-alive); 0 with *r filled
+ * (caller frees r->body), or -1 with a message printed. */
 static int request(const struct server *s, const char *method, const char *path,
 		   const void *body, size_t blen, const char *ctype, struct reply *r)
 {
-	struct addrinfo hints = { .ai_socktype = SOCK_STREAM }, *ai = NULL;
 	memset(r, 0, sizeof(*r));
-	int rc = getaddrinfo(s->host, s->port, &hints, &ai), fd = -1;
-	if (rc) {
-		fprintf(stderr, "lumatrix: %s: %s\n", s->host, gai_strerror(rc));
+	CURL *c = handle();
+	if (!c) {
+		fprintf(stderr, "lumatrix: cannot start libcurl\n");
 		return -1;
 	}
-	for (struct addrinfo *a = ai; a && fd < 0; a = a->ai_next) {
-		fd = socket(a->ai_family, a->ai_socktype, a->ai_protocol);
-		if (fd >= 0 && connect(fd, a->ai_addr, a->ai_addrlen)) {
-			close(fd);
-			fd = -1;
-		}
+	curl_easy_reset(c);
+	char url[1024], auth[340], type[128], err[CURL_ERROR_SIZE] = "";
+	snprintf(url, sizeof(url), "%s%s", s->base, path);
+	struct curl_slist *hdr = NULL;
+	if (s->token[0]) {
+		snprintf(auth, sizeof(auth), "Authorization: Bearer %s", s->token);
+		hdr = curl_slist_append(hdr, auth);
 	}
-	freeaddrinfo(ai);
-	if (fd < 0) {
-		fprintf(stderr, "lumatrix: cannot reach %s:%s: %s\n", s->host, s->port, strerror(errno));
+	if (body || !strcmp(method, "POST")) {
+		snprintf(type, sizeof(type), "Content-Type: %s", ctype ? ctype : "application/json");
+		hdr = curl_slist_append(hdr, type);
+		hdr = curl_slist_append(hdr, "Expect:"); /* no 100-continue round trip */
+	}
+	struct sink k = { 0 };
+	curl_easy_setopt(c, CURLOPT_URL, url);
+	curl_easy_setopt(c, CURLOPT_NOSIGNAL, 1L);
+	curl_easy_setopt(c, CURLOPT_ERRORBUFFER, err);
+	curl_easy_setopt(c, CURLOPT_HTTPHEADER, hdr);
+	curl_easy_setopt(c, CURLOPT_WRITEFUNCTION, on_body);
+	curl_easy_setopt(c, CURLOPT_WRITEDATA, &k);
+	curl_easy_setopt(c, CURLOPT_FOLLOWLOCATION, 1L);
+	curl_easy_setopt(c, CURLOPT_MAXREDIRS, 5L);
+	curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT, 10L);
+	curl_easy_setopt(c, CURLOPT_TIMEOUT, 600L);
+	curl_easy_setopt(c, CURLOPT_USERAGENT, "lumatrix");
+	if (s->cacert)
+		curl_easy_setopt(c, CURLOPT_CAINFO, s->cacert);
+	if (!strcmp(method, "POST")) {
+		curl_easy_setopt(c, CURLOPT_POST, 1L);
+		curl_easy_setopt(c, CURLOPT_POSTFIELDS, body ? body : "");
+		curl_easy_setopt(c, CURLOPT_POSTFIELDSIZE_LARGE, (curl_off_t)blen);
+		curl_easy_setopt(c, CURLOPT_POSTREDIR, (long)CURL_REDIR_POST_ALL);
+	} else if (strcmp(method, "GET")) {
+		curl_easy_setopt(c, CURLOPT_CUSTOMREQUEST, method);
+	}
+	CURLcode rc = curl_easy_perform(c);
+	curl_slist_free_all(hdr);
+	if (rc != CURLE_OK) {
+		fprintf(stderr, "lumatrix: %s %s: %s%s%s\n", method, url, curl_easy_strerror(rc),
+			err[0] ? ": " : "", err);
+		if (rc == CURLE_PEER_FAILED_VERIFICATION && !s->cacert)
+			fprintf(stderr, "lumatrix: (a self-signed server? give its certificate "
+					"with --cacert FILE)\n");
+		free(k.buf);
 		return -1;
 	}
-	char head[1536], auth[340] = "";
-	if (s->token[0])
-		snprintf(auth, sizeof(auth), "Authorization: Bearer %s\r\n", s->token);
-	int hn = snprintf(head, sizeof(head),
-			  "%s %s HTTP/1.1\r\nHost: %s:%s\r\nConnection: close\r\n%s"
-			  "Content-Type: %s\r\nContent-Length: %zu\r\n\r\n",
-			  method, path, s->host, s->port, auth, ctype ? ctype : "application/json",
-			  blen);
-	struct lm_cli_http_reply hr;
-	if (send(fd, head, (size_t)hn, MSG_NOSIGNAL) != hn ||
-	    (blen && send(fd, body, blen, MSG_NOSIGNAL) != (ssize_t)blen))
-		goto io;
-	if (lm_cli_http_read(fd, &hr)) {
-		if (errno != EPROTO)
-			goto io;
-		fprintf(stderr, "lumatrix: %s %s: not an HTTP reply\n", method, path);
-		close(fd);
-		return -1;
-	}
-	close(fd);
-	free(hr.head);
-	r->status = hr.status;
-	r->body = hr.body;
-	r->len = hr.len;
-	return 0;
-io:
-	fprintf(stderr, "lumatrix: %s %s: %s\n", method, path, strerror(errno));
-	close(fd);
-	return -1;
+	long status = 0;
+	curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &status);
+	r->status = (int)status;
+	r->body = k.buf ? k.buf : calloc(1, 1);
+	r->len = k.len;
+	return r->body ? 0 : -1;
 }
 
 /* The "error" of a JSON error reply, or the body itself. */
@@ -212,6 +268,8 @@ static int write_file(const char *path, const void *data, size_t len)
 	return 0;
 }
 
+static const char *submit_cacert; /* submit's --cacert */
+
 /* Parses submit's arguments into the job's JSON (*job, caller's) and the
  * outputs.  0, or 2 after printing why. */
 static int submit_args(int argc, char **argv, const char **server, const char **scene,
@@ -236,6 +294,7 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 			return 2;
 		}
 		int takes = !strcmp(a, "--server") || !strcmp(a, "-o") || !strcmp(a, "--output") ||
+			    !strcmp(a, "--cacert") ||
 			    !strcmp(a, "--method") || !strcmp(a, "--visibility") ||
 			    !strcmp(a, "--split") || (q = lm_param_find_option(a)) != NULL;
 		if (takes && !v) {
@@ -246,6 +305,8 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 			i++;
 		if (!strcmp(a, "--server")) {
 			*server = v;
+		} else if (!strcmp(a, "--cacert")) {
+			submit_cacert = v;
 		} else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
 			const char *dot = strrchr(v, '.');
 			if (*noutputs == MAX_OUTPUTS || !dot ||
@@ -313,10 +374,13 @@ int lm_cli_submit(int argc, char **argv)
 	if (st)
 		goto out_status;
 	if (server_parse(server_url, &s)) {
-		fprintf(stderr, "lumatrix: --server: expected http://HOST:PORT, got '%s'\n", server_url);
+		fprintf(stderr, "lumatrix: --server: expected http[s]://HOST[:PORT], got '%s'\n",
+			server_url);
 		st = 2;
 		goto out_status;
 	}
+	if ((st = cacert_arg(&s, submit_cacert)) != 0)
+		goto out_status;
 	if (is_file_scene(scene)) {
 		if (upload(&s, scene, scene_id, sizeof(scene_id)))
 			goto out;
@@ -402,20 +466,24 @@ out_status:
 
 int lm_cli_jobs(int argc, char **argv)
 {
-	const char *server_url = NULL;
+	const char *server_url = NULL, *cacert = NULL;
 	struct server s;
 	struct reply r;
 	for (int i = 0; i < argc; i++)
 		if (!strcmp(argv[i], "--server") && i + 1 < argc)
 			server_url = argv[++i];
+		else if (!strcmp(argv[i], "--cacert") && i + 1 < argc)
+			cacert = argv[++i];
 		else {
 			fprintf(stderr, "lumatrix: jobs: unexpected argument '%s'\n", argv[i]);
 			return 2;
 		}
 	if (!server_url || server_parse(server_url, &s)) {
-		fprintf(stderr, "lumatrix: jobs needs --server http://HOST:PORT\n");
+		fprintf(stderr, "lumatrix: jobs needs --server http[s]://HOST[:PORT]\n");
 		return 2;
 	}
+	if (cacert_arg(&s, cacert))
+		return 2;
 	if (request(&s, "GET", "/v1/jobs", NULL, 0, NULL, &r))
 		return 1;
 	json_t *o = json_loads(r.body, 0, NULL), *jobs = json_object_get(o, "jobs");
@@ -437,6 +505,56 @@ int lm_cli_jobs(int argc, char **argv)
 		       100 * json_number_value(json_object_get(j, "progress")),
 		       json_string_value(json_object_get(j, "scene")) ?: "?",
 		       json_string_value(json_object_get(p, "method")) ?: "?");
+	}
+	rc = 0;
+out:
+	json_decref(o);
+	free(r.body);
+	return rc;
+}
+
+int lm_cli_workers(int argc, char **argv)
+{
+	const char *server_url = NULL, *cacert = NULL;
+	struct server s;
+	struct reply r;
+	for (int i = 0; i < argc; i++)
+		if (!strcmp(argv[i], "--server") && i + 1 < argc)
+			server_url = argv[++i];
+		else if (!strcmp(argv[i], "--cacert") && i + 1 < argc)
+			cacert = argv[++i];
+		else {
+			fprintf(stderr, "lumatrix: workers: unexpected argument '%s'\n", argv[i]);
+			return 2;
+		}
+	if (!server_url || server_parse(server_url, &s)) {
+		fprintf(stderr, "lumatrix: workers needs --server http[s]://HOST[:PORT]\n");
+		return 2;
+	}
+	if (cacert_arg(&s, cacert))
+		return 2;
+	if (request(&s, "GET", "/v1/workers", NULL, 0, NULL, &r))
+		return 1;
+	json_t *o = json_loads(r.body, 0, NULL), *ws = json_object_get(o, "workers");
+	int rc = 1;
+	if (r.status != 200 || !json_is_array(ws)) {
+		print_error("workers", &r);
+		goto out;
+	}
+	printf("%-28s %-10s %7s %5s %6s  %-28s %s\n", "NAME", "STATE", "THREADS", "DONE",
+	       "SEEN", "JOB", "HOST");
+	size_t i;
+	json_t *w;
+	json_array_foreach(ws, i, w) {
+		const char *job = json_string_value(json_object_get(w, "job"));
+		printf("%-28s %-10s %7lld %5lld %5.1fs  %-28s %s\n",
+		       json_string_value(json_object_get(w, "name")) ?: "?",
+		       json_string_value(json_object_get(w, "state")) ?: "?",
+		       (long long)json_integer_value(json_object_get(w, "threads")),
+		       (long long)json_integer_value(json_object_get(w, "jobs_done")),
+		       json_number_value(json_object_get(w, "seconds_since_heartbeat")),
+		       job && *job ? job : "-",
+		       json_string_value(json_object_get(w, "host")) ?: "?");
 	}
 	rc = 0;
 out:

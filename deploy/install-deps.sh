@@ -19,6 +19,7 @@ PKGS=(
   libjansson-dev           # JSON (stats, jobs)
   libmicrohttpd-dev        # the daemon's HTTP
   libhiredis-dev           # the farm queue
+  libcurl4-openssl-dev     # lumatrix submit/jobs/workers: HTTPS, proxies, redirects, keep-alive
   redis-server             # the farm's engine; tests start their own on loopback
   nginx-light              # deploy/nginx/lumatrix.conf: a test runs it in front of two api nodes
   libegl-dev libgl-dev libopengl-dev libosmesa6-dev libegl-mesa0 libgl1-mesa-dri mesa-common-dev

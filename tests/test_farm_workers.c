@@ -136,6 +136,19 @@ LM_TEST(farm_worker_heartbeat_lost_taken_over)
 			 json_object_get(e0, "jobs_done") && json_object_get(e0, "seen"),
 		 "worker entry: %s", json_dumps(e0, JSON_COMPACT));
 	json_decref(e0);
+	/* lumatrix workers prints them */
+	char cmd[1024], out[4096] = "";
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix workers --server http://127.0.0.1:%d", lm_test_builddir(),
+		 api.port);
+	FILE *pf = popen(cmd, "r");
+	size_t got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
+	out[got] = 0;
+	int prc = pf ? pclose(pf) : -1;
+	char name1[300];
+	snprintf(name1, sizeof(name1), "%s:%d", host, (int)w[1].pid);
+	LM_CHECK(prc == 0 && strstr(out, "NAME") && strstr(out, "STATE") && strstr(out, name0) &&
+			 strstr(out, name1) && strstr(out, "idle"),
+		 "lumatrix workers (%d): %s", prc, out);
 
 	LM_CHECK(wpost(api.port, W_SLOW, NULL, id, sizeof(id), NULL, 0) == 202, "POST slow job");
 	pid_t victim = 0;
@@ -511,4 +524,135 @@ LM_TEST(farm_redis_errors_explained)
 	t = term_seconds(&api2, 10);
 	LM_NOTE("SIGTERM with Redis stopped: the api node exited after %.2f s", t);
 	LM_CHECK(t >= 0 && t < 2, "api with Redis stopped: SIGTERM took %.2f s", t);
+}
+
+/* The value of KEY=... in the env file at path (into buf), or "". */
+static void env_value(const char *path, const char *key, char *buf, size_t n)
+{
+	size_t len = 0;
+	char err[256];
+	char *s = lm_read_file(path, &len, err, sizeof(err));
+	buf[0] = 0;
+	size_t kl = strlen(key);
+	for (char *p = s; p && *p;) {
+		char *nl = strchr(p, '\n');
+		if (!strncmp(p, key, kl) && p[kl] == '=')
+			snprintf(buf, n, "%.*s", (int)((nl ? nl : p + strlen(p)) - p - kl - 1), p + kl + 1);
+		p = nl ? nl + 1 : p + strlen(p);
+	}
+	free(s);
+}
+
+/* deploy/farm-local.sh: the whole farm in one command (the committed
+ * Redis and nginx configs, an api node, two workers, a self-signed
+ * certificate, generated tokens); `lumatrix submit` renders through
+ * nginx over HTTPS with --cacert (and is refused the certificate
+ * without it), `lumatrix workers` lists both workers, and SIGINT (Ctrl-C)
+ * stops every process. */
+LM_TEST(farm_local_script_https_submit)
+{
+	if (access("/usr/sbin/nginx", X_OK)) {
+		LM_NOTE("no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light): skipped");
+		return;
+	}
+	char dir[] = "/tmp/lm-farm-local.XXXXXX", env[256], cmd[4096], log[512], script[1024];
+	LM_CHECK(mkdtemp(dir), "mkdtemp");
+	snprintf(env, sizeof(env), "%s/farm.env", dir);
+	snprintf(log, sizeof(log), "%s/farm-local.out", lm_test_tmpdir());
+	snprintf(script, sizeof(script), "%s/deploy/farm-local.sh", lm_test_srcdir());
+	struct proc farm = { 0 };
+	int base = 0;
+	for (int attempt = 0; attempt < 5 && !farm.pid; attempt++) {
+		base = 20000 + (int)((unsigned)getpid() * 7919u + (unsigned)attempt * 104729u) % 40000;
+		char ports[16], bd[1024];
+		snprintf(ports, sizeof(ports), "%d", base);
+		snprintf(bd, sizeof(bd), "%s", lm_test_builddir());
+		const char *argv[] = { "bash", script, "--port", ports, "--dir", dir, "--build", bd,
+				       NULL };
+		farm.pid = farm_spawn(log, argv);
+		/* farm.env appears once everything answers */
+		int ready = 0;
+		for (double t0 = now_s(); now_s() - t0 < 90 && !ready; usleep(100000)) {
+			ready = access(env, R_OK) == 0;
+			if (waitpid(farm.pid, NULL, WNOHANG) == farm.pid) {
+				farm.pid = 0; /* a taken port: another base */
+				break;
+			}
+		}
+		if (farm.pid && !ready)
+			farm_proc_kill(&farm, SIGINT);
+	}
+	LM_CHECK(farm.pid, "deploy/farm-local.sh did not come up (see %s)", log);
+	char token[128], cacert[512], server[128], out[8192] = "";
+	env_value(env, "LUMATRIX_TOKEN", token, sizeof(token));
+	env_value(env, "LUMATRIX_CACERT", cacert, sizeof(cacert));
+	env_value(env, "LUMATRIX_SERVER", server, sizeof(server));
+	LM_CHECK(token[0] && cacert[0] && !strncmp(server, "https://", 8), "farm.env: %s %s %s",
+		 token, cacert, server);
+	/* the printed summary names the URL and the token */
+	size_t n = 0;
+	char err[256];
+	char *printed = lm_read_file(log, &n, err, sizeof(err));
+	LM_CHECK(printed && strstr(printed, server) && strstr(printed, token),
+		 "farm-local.sh did not print the URL and token: %s", printed ? printed : err);
+	free(printed);
+	snprintf(cmd, sizeof(cmd),
+		 "LUMATRIX_TOKEN=%s %s/lumatrix submit --server %s --cacert %s cornell --method mrcs "
+		 "--width 32 --height 32 --vpls 1000 --rows 30 --columns 60 --quiet -o %s/out.png "
+		 "2>&1",
+		 token, lm_test_builddir(), server, cacert, dir);
+	FILE *pf = popen(cmd, "r");
+	size_t got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
+	out[got] = 0;
+	int rc = pf ? pclose(pf) : -1;
+	snprintf(cmd, sizeof(cmd), "%s/out.png", dir);
+	struct resp fake = { 0 };
+	fake.body = lm_read_file(cmd, &fake.len, err, sizeof(err));
+	int png = fake.body && is_png(&fake);
+	free(fake.body);
+	LM_CHECK(rc == 0 && png, "lumatrix submit through nginx (HTTPS): %d, png %d: %s", rc, png,
+		 out);
+	/* without --cacert: the self-signed certificate is refused */
+	snprintf(cmd, sizeof(cmd),
+		 "LUMATRIX_TOKEN=%s %s/lumatrix jobs --server %s 2>&1", token, lm_test_builddir(),
+		 server);
+	pf = popen(cmd, "r");
+	got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
+	out[got] = 0;
+	rc = pf ? pclose(pf) : -1;
+	LM_CHECK(rc != 0 && strstr(out, "certificate"), "no --cacert: %d %s", rc, out);
+	snprintf(cmd, sizeof(cmd),
+		 "LUMATRIX_TOKEN=%s %s/lumatrix workers --server %s --cacert %s 2>&1", token,
+		 lm_test_builddir(), server, cacert);
+	pf = popen(cmd, "r");
+	got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
+	out[got] = 0;
+	rc = pf ? pclose(pf) : -1;
+	int lines = 0; /* workers listed idle or rendering, after the header */
+	for (const char *p = strchr(out, '\n'); p && p[1]; p = strchr(p + 1, '\n')) {
+		const char *nl = strchr(p + 1, '\n');
+		size_t ll = nl ? (size_t)(nl - p) : strlen(p);
+		char line[512];
+		snprintf(line, sizeof(line), "%.*s", (int)(ll < sizeof(line) ? ll : sizeof(line) - 1), p);
+		if (strstr(line, " idle ") || strstr(line, " rendering "))
+			lines++;
+	}
+	LM_CHECK(rc == 0 && lines == 2, "lumatrix workers through nginx: %d (%d workers) %s", rc,
+		 lines, out);
+	LM_NOTE("lumatrix workers through the local farm's nginx:\n%s", out);
+	/* Ctrl-C stops everything: nothing answers on the api node's port */
+	double t0 = now_s();
+	kill(farm.pid, SIGINT);
+	int status = 0;
+	while (waitpid(farm.pid, &status, WNOHANG) == 0 && now_s() - t0 < 30)
+		usleep(50000);
+	farm.pid = 0;
+	struct resp r;
+	int gone = http(base + 2, "GET", "/healthz", NULL, 0, NULL, 2, &r) != 0;
+	if (!gone)
+		resp_free(&r);
+	LM_CHECK(gone, "the api node still answers after Ctrl-C");
+	LM_NOTE("Ctrl-C stopped the local farm in %.2f s", now_s() - t0);
+	snprintf(cmd, sizeof(cmd), "rm -rf %s", dir);
+	LM_CHECK(system(cmd) == 0, "rm %s", dir);
 }
