@@ -656,3 +656,37 @@ LM_TEST(farm_local_script_https_submit)
 	snprintf(cmd, sizeof(cmd), "rm -rf %s", dir);
 	LM_CHECK(system(cmd) == 0, "rm %s", dir);
 }
+
+/* The console's farm views in headless Chromium (tests/browser/farm.js)
+ * against Redis, an api node behind --token-file and two workers: the
+ * token form (missing, refused, dismissed), jobs with worker, owner,
+ * submitted and deliveries, the Workers page, a job's event log.
+ * Screenshots in the test's scratch folder. */
+LM_TEST(farm_console_views)
+{
+	char cmd[4096], tokens[512];
+	snprintf(cmd, sizeof(cmd), "%s/tests/browser/node_modules/playwright-core", lm_test_srcdir());
+	if (access("/usr/bin/chromium", X_OK) || access(cmd, R_OK)) {
+		LM_NOTE("no chromium or playwright-core (npm ci --prefix tests/browser): skipped");
+		return;
+	}
+	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
+	snprintf(tokens, sizeof(tokens), "%s/tokens", lm_test_tmpdir());
+	LM_CHECK(write_text(tokens, "alice submit " TOK_ALICE "\n") == 0, "token file");
+	const char *more[] = { "--token-file", tokens, NULL };
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
+	LM_CHECK(farm_node_start(&w[0], &redis, "lumatrixd", "worker", "w0", NULL) == 0, "w0");
+	LM_CHECK(farm_node_start(&w[1], &redis, "lumatrixd", "worker", "w1", NULL) == 0, "w1");
+	snprintf(cmd, sizeof(cmd), "node %s/tests/browser/farm.js http://127.0.0.1:%d/ %s %s >&2",
+		 lm_test_srcdir(), api.port, TOK_ALICE, lm_test_tmpdir());
+	int rc = system(cmd);
+	LM_CHECK(rc == 0, "tests/browser/farm.js failed (exit %d; screenshots in %s)", rc,
+		 lm_test_tmpdir());
+	LM_NOTE("screenshots: %s/{token-form,token-refused,token-missing,farm-jobs-running,farm-jobs,"
+		"farm-workers,farm-job}.png", lm_test_tmpdir());
+	for (int i = 0; i < 2; i++)
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}

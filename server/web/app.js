@@ -2,10 +2,11 @@
 //
 // One hash route per view: #/jobs (every job, live), #/job/ID (one job:
 // live image, exposure, zoom, pixel inspector, parameters, stage times,
-// progress plot, downloads), #/compare?a=ID&b=ID (two images, their scaled
-// difference and relative RMS error), #/new[?from=ID] (the submit form,
-// built from GET /v1/params: the daemon's defaults and ranges, none kept
-// here), #/scenes (library and uploads, previews, upload).
+// progress plot, downloads, who ran it, its event log), #/compare?a=ID&b=ID
+// (two images, their scaled difference and relative RMS error),
+// #/new[?from=ID] (the submit form, built from GET /v1/params: the
+// daemon's defaults and ranges, none kept here), #/scenes (library and
+// uploads, previews, upload), #/workers (the farm's heartbeats).
 //
 // A view owns its connections (EventSource feeds, the multipart <img>,
 // timers) and lists how to close them in `view.cleanups`; leaving the view
@@ -93,18 +94,58 @@ function elapsed(j) {
 // /stream, /events, /image.* and /stats.json).
 const TOKEN_KEY = "lumatrix-token";
 function token() { return sessionStorage.getItem(TOKEN_KEY) || ""; }
+// The token is asked in a form at the top of the page (#token-form), once
+// for every request that met the 401 at the same time; it says whether
+// the token was missing or refused.  Dismissed: those requests get their
+// 401, and the views say so.
+let tokenAsk = null;
+function askToken(refused) {
+  if (tokenAsk) return tokenAsk;
+  tokenAsk = new Promise((resolve) => {
+    const input = h("input", { type: "password", id: "token-input", autocomplete: "off", size: 40,
+                               "aria-label": "access token" });
+    const done = (t) => { box.remove(); tokenAsk = null; resolve(t); };
+    const box = h("form", { id: "token-form", class: "card token",
+                            onsubmit: (e) => { e.preventDefault(); done(input.value.trim() || null); } },
+      h("p", { id: "token-message", role: "alert",
+               text: refused ? "That token was refused (401). Enter another access token."
+                             : "This daemon needs an access token (its --token-file)." }),
+      h("label", { for: "token-input", text: "Token " }), input, " ",
+      h("button", { type: "submit", class: "primary", id: "token-ok", text: "Use token" }), " ",
+      h("button", { type: "button", id: "token-cancel", text: "Not now", onclick: () => done(null) }));
+    $("#main").prepend(box);
+    input.focus();
+  });
+  return tokenAsk;
+}
 async function api(url, opts) {
   for (let tries = 0; ; tries++) {
     const o = Object.assign({}, opts || {});
     o.headers = Object.assign({}, o.headers || {});
     if (token()) o.headers["Authorization"] = "Bearer " + token();
     const r = await fetch(url, o);
-    if (r.status !== 401 || tries > 1) return r;
-    const t = window.prompt(tries ? "That token was refused. Token:" :
-                            "This daemon needs an access token (its --token-file). Token:");
+    if (r.status !== 401 || tries > 2) return r;
+    const t = await askToken(!!token());
     if (!t) return r;
-    sessionStorage.setItem(TOKEN_KEY, t.trim());
+    sessionStorage.setItem(TOKEN_KEY, t);
   }
+}
+// What a refused or failed request means, for a view's message.
+function failWords(r, what) {
+  if (r.status === 401) return "Cannot " + what + ": no valid access token (401). " +
+    "Reload the page to enter one.";
+  if (r.status === 403) return "Cannot " + what + ": this token may only read (403).";
+  return "Cannot " + what + ": " + ((r.body && r.body.error) || "error " + r.status) + ".";
+}
+function clock(t) { // seconds since the epoch -> local HH:MM:SS
+  if (!t) return "-";
+  const d = new Date(t * 1000);
+  return d.toLocaleTimeString([], { hour12: false });
+}
+// Seconds left, from the progress so far at its rate, or null.
+function eta(j) {
+  if (j.state !== "running" || !(j.progress > 0.02) || !j.seconds || !j.seconds.running) return null;
+  return j.seconds.running * (1 - j.progress) / j.progress;
 }
 function withToken(u) {
   const t = token();
@@ -216,9 +257,16 @@ async function viewJobs(main) {
       h("td", {}, h("progress", { max: 1, value: j.progress, "aria-label": "progress of " + j.id }),
         h("span", { text: pctText(j) })),
       h("td", { class: "num", text: secs(elapsed(j)) }),
+      h("td", { class: "num eta", text: eta(j) === null ? "-" : secs(eta(j)) }),
+      h("td", { class: "worker", text: j.worker || "-" }),
+      h("td", { class: "owner", text: j.owner || "-" }),
+      h("td", { class: "submitted", text: clock(j.created) }),
+      h("td", { class: "num deliveries", text: j.deliveries || 0 }),
       h("td", {},
         fin ? null : h("button", { type: "button", class: "cancel", text: "Cancel", "aria-label": "cancel " + j.id,
-                                   onclick: () => cancelJob(j.id) }), " ",
+                                   onclick: () => cancelJob(j.id) }),
+        fin ? h("button", { type: "button", class: "delete", text: "Delete", "aria-label": "delete " + j.id,
+                            onclick: async () => { await cancelJob(j.id); refresh(); } }) : null, " ",
         h("a", { class: "button again", href: "#/new?from=" + j.id, text: "Again…",
                  "aria-label": "submit " + j.id + " again with changes" })));
   }
@@ -234,6 +282,9 @@ async function viewJobs(main) {
       c[6].firstChild.value = j.progress;
       c[6].lastChild.textContent = pctText(j);
       c[7].textContent = secs(elapsed(j));
+      c[8].textContent = eta(j) === null ? "-" : secs(eta(j));
+      c[9].textContent = j.worker || "-";
+      c[12].textContent = j.deliveries || 0;
       // a new thumbnail at most every 2 s while versions stream in
       const img = c[1].firstChild;
       if (j.version !== old.job.version && now - old.thumbAt >= 2000 && img.tagName === "IMG") {
@@ -258,7 +309,10 @@ async function viewJobs(main) {
 
   async function refresh() {
     const r = await getJSON("/v1/jobs");
-    if (!r.ok) return;
+    if (!r.ok) {
+      box.replaceChildren(h("p", { class: "error", id: "jobs-error", role: "alert", text: failWords(r, "list the jobs") }));
+      return;
+    }
     const jobs = r.body.jobs;
     if (!jobs.length) {
       box.replaceChildren(h("div", { class: "empty", id: "jobs-empty" },
@@ -272,7 +326,9 @@ async function viewJobs(main) {
       table = h("table", {}, h("thead", {}, h("tr", {},
         h("th", {}, h("span", { class: "sr-only", text: "select" })), h("th", { text: "image" }), h("th", { text: "job" }),
         h("th", { text: "scene" }), h("th", { text: "method" }), h("th", { text: "state" }),
-        h("th", { text: "progress" }), h("th", { class: "num", text: "elapsed" }), h("th", { text: "actions" }))),
+        h("th", { text: "progress" }), h("th", { class: "num", text: "elapsed" }), h("th", { class: "num", text: "ETA" }),
+        h("th", { text: "worker" }), h("th", { text: "owner" }), h("th", { text: "submitted" }),
+        h("th", { class: "num", text: "deliveries" }), h("th", { text: "actions" }))),
         h("tbody"));
       box.replaceChildren(table);
     }
@@ -373,8 +429,10 @@ async function viewJob(main, id) {
   const head = h("div", {});
   const endBox = h("div", { id: "job-error" });
   const paramsBox = h("div"), stagesBox = h("div"), plotBox = h("div");
-  const side = h("div", {}, h("h3", { text: "Parameters" }), paramsBox, h("h3", { text: "Stage times" }), stagesBox,
-                 h("h3", { text: "Progress over time" }), plotBox);
+  const whoBox = h("div"), eventsBox = h("div", { id: "events" });
+  const side = h("div", {}, h("h3", { text: "Who and where" }), whoBox,
+                 h("h3", { text: "Parameters" }), paramsBox, h("h3", { text: "Stage times" }), stagesBox,
+                 h("h3", { text: "Progress over time" }), plotBox, h("h3", { text: "Event log" }), eventsBox);
   const downloads = h("div", { class: "toolbar" });
   const framesBox = h("div", { class: "toolbar frames", id: "frames", role: "group", "aria-label": "animation frames", hidden: true });
   main.append(h("h2", {}, "Job ", h("span", { id: "job-id", text: id })), head, endBox,
@@ -568,6 +626,20 @@ async function viewJob(main, id) {
       paramsShown = key;
       paramsBox.replaceChildren(kv);
     }
+    const who = h("dl", { class: "kv", id: "who" },
+      h("dt", { text: "worker" }), h("dd", { id: "who-worker", text: (job.worker || "not taken yet") +
+                                             (job.worker_lost ? " (lost: " + job.worker_lost + ", waiting for another worker)" : "") }),
+      h("dt", { text: "deliveries" }), h("dd", { text: job.deliveries || 0 }),
+      h("dt", { text: "owner" }), h("dd", { text: job.owner || "-" }),
+      h("dt", { text: "submitted" }), h("dd", { text: job.submitted || "-" }),
+      h("dt", { text: "ETA" }), h("dd", { text: eta(job) === null ? "-" : secs(eta(job)) }));
+    if (job.params_note) who.append(h("dt", { text: "note" }), h("dd", { text: job.params_note }));
+    whoBox.replaceChildren(who);
+    const evs = job.events || [];
+    eventsBox.replaceChildren(h("table", { class: "events" },
+      h("thead", {}, h("tr", {}, h("th", { text: "time" }), h("th", { text: "event" }), h("th", { text: "detail" }))),
+      h("tbody", {}, evs.map((e) => h("tr", { "data-event": e.event },
+        h("td", { text: clock(e.t) }), h("td", { text: e.event }), h("td", { text: e.detail || "" }))))));
     stagesBox.replaceChildren(stageBar(job));
     plotBox.replaceChildren(progressPlot(job));
     if (fin && job.version === 0 && !words) placeholder.textContent = "This job made no image.";
@@ -876,6 +948,45 @@ async function viewScenes(main) {
   await refresh();
 }
 
+// --- the workers view ---
+
+async function viewWorkers(main) {
+  main.append(h("h2", { text: "Workers" }),
+    h("p", { class: "muted", text: "Each farm worker's heartbeat (GET /v1/workers); a worker silent for three heartbeats is lost, and its job goes to another at once." }));
+  const box = h("div", { class: "card", id: "workers" });
+  main.append(box);
+  async function refresh() {
+    const r = await getJSON("/v1/workers");
+    if (!r.ok) {
+      box.replaceChildren(h("p", { class: "error", id: "workers-error", role: "alert", text: failWords(r, "list the workers") }));
+      return;
+    }
+    const ws = r.body.workers || [];
+    if (!ws.length) {
+      box.replaceChildren(h("p", { class: "empty", text: "No worker has sent a heartbeat." }));
+      return;
+    }
+    box.replaceChildren(h("table", {},
+      h("thead", {}, h("tr", {}, ["name", "state", "job", "host", "threads", "done", "failed", "take-overs",
+                                  "last heartbeat", "build"].map((t) => h("th", { text: t })))),
+      h("tbody", {}, ws.map((w) => {
+        const job = (w.job || "").split(" ")[0];
+        return h("tr", { "data-worker": w.name, "data-state": w.state },
+          h("td", { text: w.name }), h("td", {}, h("span", { class: "state " + w.state, text: w.state })),
+          h("td", {}, job ? h("a", { href: "#/job/" + job, text: w.job }) : "-"),
+          h("td", { text: w.host || "-" }), h("td", { class: "num", text: w.threads === undefined ? "-" : w.threads }),
+          h("td", { class: "num", text: w.jobs_done === undefined ? "-" : w.jobs_done }),
+          h("td", { class: "num", text: w.jobs_failed === undefined ? "-" : w.jobs_failed }),
+          h("td", { class: "num", text: w.takeovers === undefined ? "-" : w.takeovers }),
+          h("td", { class: "num", text: secs(w.seconds_since_heartbeat) + " ago" }),
+          h("td", { class: "muted", text: w.build || "" }));
+      }))));
+  }
+  await refresh();
+  const t = setInterval(refresh, 2000);
+  view.cleanups.push(() => clearInterval(t));
+}
+
 // --- routing ---
 
 async function route() {
@@ -900,6 +1011,7 @@ async function route() {
     else if (name === "compare") await viewCompare(main, q);
     else if (name === "new") await viewNew(main, q);
     else if (name === "scenes") await viewScenes(main);
+    else if (name === "workers") await viewWorkers(main);
     else await viewJobs(main);
   } catch (e) {
     main.append(h("p", { class: "error", text: "This view failed: " + e.message }));

@@ -1,7 +1,7 @@
 // token.js -- the web console against a daemon started with --token-file,
 // in headless Chromium (tests/test_daemon_browser.c, daemon_browser_token):
 //   node token.js URL TOKEN SCRATCH_DIR
-// The page meets a 401, asks for the token (a prompt, answered here), keeps
+// The page meets a 401, asks for the token (its form, filled here), keeps
 // it in sessionStorage and lists the jobs; the job view's live image (an
 // <img> on the multipart stream, which cannot send headers) loads with the
 // token in ?access_token=.  Exit 0 on success, 1 with a message.
@@ -33,10 +33,16 @@ if (!url || !token || !scratch) {
   let rc = 0;
   try {
     const page = ctx.pages()[0] || await ctx.newPage();
-    let prompts = 0;
-    page.on("dialog", (d) => { prompts++; d.accept(token); });
+    let prompts = 0, dialogs = 0;
+    page.on("dialog", (d) => { dialogs++; d.dismiss(); });
     await page.goto(url, { waitUntil: "load", timeout: 30000 });
+    await page.waitForSelector("#token-form", { timeout: 20000 });
+    prompts++;
+    await page.fill("#token-input", token);
+    await page.click("#token-ok");
     await page.waitForSelector("a[href='#/job/" + id + "']", { timeout: 20000 });
+    if (dialogs) throw new Error(dialogs + " window dialogs (the token is asked in the page)");
+    if (await page.$("#token-form")) throw new Error("the token form is still shown");
     if (prompts !== 1) throw new Error("asked for the token " + prompts + " times");
     const kept = await page.evaluate(() => sessionStorage.getItem("lumatrix-token"));
     if (kept !== token) throw new Error("the token is not in sessionStorage");
