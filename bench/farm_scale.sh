@@ -9,9 +9,10 @@
 #   time and jobs/s; per job: Redis commands (INFO commandstats, minus the
 #   idle rate measured for IDLE seconds first: heartbeats, blocking reads,
 #   the reconciler), Redis network bytes in and out, Redis memory held per
-#   finished job (used_memory, kept until --retention), the api node's and
-#   the workers' CPU (utime + stime from /proc); and the commands that
-#   cost most.
+#   finished job (used_memory, kept until --retention), Redis's time in
+#   commands (commandstats usec) and its process CPU (INFO cpu), the api
+#   node's and the workers' CPU (utime + stime from /proc); and the
+#   commands that cost most.
 # usage: bench/farm_scale.sh [BUILD_DIR]; N=20 WORKERS="1 2" IDLE=10 JOB_JSON=...
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,7 +30,10 @@ port() { echo $((20000 + RANDOM % 20000)); }
 up() { for _ in $(seq 400); do curl -sf "http://127.0.0.1:$1/healthz" >/dev/null && return; sleep 0.05; done; echo "node on $1 did not start" >&2; exit 1; }
 cpu_ticks() { awk '{print $14 + $15}' "/proc/$1/stat"; }
 cmd_calls() { redis-cli -p "$RPORT" info commandstats | tr -d '\r' |
-	sed -n 's/^cmdstat_\([a-z|]*\):calls=\([0-9]*\).*/\1 \2/p' | sort; }
+	sed -n 's/^cmdstat_\([a-z|]*\):calls=\([0-9]*\),usec=\([0-9]*\).*/\1 \2 \3/p' | sort; }
+total_usec() { awk '{s += $3} END {print s + 0}' "$1"; }
+redis_cpu() { redis-cli -p "$RPORT" info cpu | tr -d '\r' |
+	awk -F: '/^used_cpu_(sys|user):/ {s += $2} END {printf "%.6f", s}'; }
 total_calls() { awk '{s += $2} END {print s + 0}' "$1"; }
 stat_of() { redis-cli -p "$RPORT" info "$1" | tr -d '\r' | sed -n "s/^$2:\([0-9]*\).*/\1/p"; }
 TICK=$(getconf CLK_TCK)
@@ -78,10 +82,15 @@ for W in $WORKERS; do
 	wait_all "${warm[@]}"
 	# the idle rate: what the farm asks of Redis with nothing to do
 	cmd_calls >"$SCRATCH/i0"
+	rc0=$(redis_cpu)
 	sleep "$IDLE"
 	cmd_calls >"$SCRATCH/i1"
+	rc1=$(redis_cpu)
 	idle_rate=$(echo "($(total_calls "$SCRATCH/i1") - $(total_calls "$SCRATCH/i0")) / $IDLE" | bc -l)
+	idle_usec=$(echo "($(total_usec "$SCRATCH/i1") - $(total_usec "$SCRATCH/i0")) / $IDLE" | bc -l)
+	idle_cpu=$(echo "($rc1 - $rc0) / $IDLE" | bc -l)
 	cmd_calls >"$SCRATCH/c0"
+	rc2=$(redis_cpu)
 	in0=$(stat_of stats total_net_input_bytes)
 	out0=$(stat_of stats total_net_output_bytes)
 	mem0=$(stat_of memory used_memory)
@@ -94,6 +103,7 @@ for W in $WORKERS; do
 	wait_all "${ids[@]}"
 	t1=$(now)
 	cmd_calls >"$SCRATCH/c1"
+	rc3=$(redis_cpu)
 	in1=$(stat_of stats total_net_input_bytes)
 	out1=$(stat_of stats total_net_output_bytes)
 	mem1=$(stat_of memory used_memory)
@@ -106,6 +116,10 @@ for W in $WORKERS; do
 	printf 'W=%d: %d jobs in %.2f s = %.3f jobs/s\n' "$W" "$N" "$wall" "$(echo "$N / $wall" | bc -l)"
 	printf '  Redis: %.1f commands/job (%d in the run, minus %.1f/s idle x %.1f s); idle rate %.1f commands/s\n' \
 		"$per_job" "$calls" "$idle_rate" "$wall" "$idle_rate"
+	usec=$(($(total_usec "$SCRATCH/c1") - $(total_usec "$SCRATCH/c0")))
+	printf '  Redis time in commands: %.0f us/job (commandstats, less %.0f us/s idle); Redis process CPU %.2f ms/job (less %.2f ms/s idle)\n' \
+		"$(echo "($usec - $idle_usec * $wall) / $N" | bc -l)" "$idle_usec" \
+		"$(echo "(($rc3 - $rc2) - $idle_cpu * $wall) * 1000 / $N" | bc -l)" "$(echo "$idle_cpu * 1000" | bc -l)"
 	printf '  Redis net: %.0f bytes in, %.0f bytes out per job; memory held %.0f bytes per finished job\n' \
 		"$(echo "($in1 - $in0) / $N" | bc -l)" "$(echo "($out1 - $out0) / $N" | bc -l)" \
 		"$(echo "($mem1 - $mem0) / $N" | bc -l)"
