@@ -672,10 +672,13 @@ static void rq_close(void *impl)
 	struct rq *q = impl;
 	atomic_store(&q->stop, 1);
 	pthread_mutex_lock(&q->mu); /* wakes the subscriber; never long: shutdown is bounded */
-	q->cmd.timeout_ms = 300;
-	if (q->cmd.c)
-		redisSetTimeout(q->cmd.c, (struct timeval){ 0, 300000 });
-	redisReply *r = lmd_redis_cmd_once(&q->cmd, "PUBLISH lm:job %s", "");
+	redisReply *r = NULL;
+	if (q->cmd.c) { /* one try on the open connection, 200 ms at most: no reconnecting */
+		redisSetTimeout(q->cmd.c, (struct timeval){ 0, 200000 });
+		r = redisCommand(q->cmd.c, "PUBLISH lm:job %s", "");
+		if (!r)
+			lmd_redis_close(&q->cmd);
+	}
 	if (r)
 		freeReplyObject(r);
 	pthread_mutex_unlock(&q->mu);
@@ -710,8 +713,10 @@ static void rq_destroy(void *impl)
 		 * shutdown (the fd stays open until the thread is done with it) */
 		if (q->sub.c && q->sub.c->fd >= 0)
 			shutdown(q->sub.c->fd, SHUT_RDWR);
-		int stuck = join_within(q->thread, 1.0);
-		if (q->rstarted && join_within(q->rthread, 1.0))
+		double t0 = lm_now(); /* both within 0.8 s together */
+		int stuck = join_within(q->thread, 0.8);
+		double left = 0.8 - (lm_now() - t0);
+		if (q->rstarted && join_within(q->rthread, left > 0.01 ? left : 0.01))
 			stuck = 1;
 		if (stuck) { /* left to the process's exit, with what they use */
 			lmd_log(LMD_LOG_WARN, "farm sync threads still waiting on redis at "

@@ -242,6 +242,72 @@ LM_TEST(farm_worker_heartbeat_lost_taken_over)
 	farm_proc_kill(&redis, SIGTERM);
 }
 
+/* The only worker SIGKILLed mid-job: no one can take the job over, and
+ * its document says so within a few seconds (worker_lost, event lost);
+ * a worker started later takes it over at once (not after
+ * --claim-after 120) and it ends done, delivered twice. */
+LM_TEST(farm_worker_lost_marked_then_taken_over)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 }, w2 = { 0 };
+	const char *more[] = { "--claim-after", "120", "--heartbeat", "0.5", NULL };
+	char id[64], worker[300] = "", path[128];
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
+	LM_CHECK(farm_node_start_args(&w, &redis, "lumatrixd", "worker", "w", more) == 0, "w");
+	LM_CHECK(wpost(api.port, W_SLOW, NULL, id, sizeof(id), NULL, 0) == 202, "POST");
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(20000)) {
+		char v[32];
+		rget(redis.port, id, "version", v, sizeof(v));
+		rget(redis.port, id, "worker", worker, sizeof(worker));
+		if (atoi(v) >= 1 && worker[0])
+			break;
+	}
+	LM_CHECK(worker[0], "the job never ran");
+	double t_kill = now_s();
+	farm_proc_kill(&w, SIGKILL);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	json_t *doc = NULL;
+	double t_marked = -1;
+	for (double t0 = now_s(); now_s() - t0 < 30; usleep(50000)) {
+		json_decref(doc);
+		doc = farm_get_json(api.port, path, NULL);
+		if (!strcmp(jstr(doc, "worker_lost"), worker) && event_at(doc, "lost", 0) >= 0) {
+			t_marked = now_s() - t_kill;
+			break;
+		}
+	}
+	LM_CHECK(t_marked >= 0, "the document never said the worker was lost: %s",
+		 doc ? json_dumps(doc, JSON_COMPACT) : "none");
+	LM_NOTE("SIGKILL of the only worker to the document saying so: %.2f s (heartbeat 0.5 s)",
+		t_marked);
+	LM_CHECK(!strcmp(jstr(doc, "state"), "running"), "state %s", jstr(doc, "state"));
+	json_decref(doc);
+	double t_start = now_s();
+	LM_CHECK(farm_node_start_args(&w2, &redis, "lumatrixd", "worker", "w2", more) == 0, "w2");
+	doc = wfinished(api.port, id, 100);
+	double t_done = now_s() - t_start;
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "job: %s",
+		 doc ? json_dumps(doc, JSON_COMPACT) : "timeout");
+	LM_NOTE("a new worker took it over and finished it %.2f s after it started", t_done);
+	LM_CHECK(json_integer_value(json_object_get(doc, "deliveries")) == 2, "deliveries %lld",
+		 (long long)json_integer_value(json_object_get(doc, "deliveries")));
+	LM_CHECK(!json_object_get(doc, "worker_lost"), "still says lost");
+	int l = event_at(doc, "lost", 0), o = event_at(doc, "taken_over", l);
+	LM_CHECK(l >= 0 && o > l && event_at(doc, "done", o) > o, "events: %s",
+		 json_dumps(json_object_get(doc, "events"), JSON_COMPACT));
+	int lost_events = 0;
+	json_t *e;
+	size_t i;
+	json_array_foreach(json_object_get(doc, "events"), i, e)
+		lost_events += !strcmp(jstr(e, "event"), "lost");
+	LM_CHECK(lost_events == 1, "%d lost events (the reconciler and the taker each once?)",
+		 lost_events);
+	json_decref(doc);
+	farm_proc_kill(&w2, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
+
 /* A job left `running` with no stream entry and no live worker (as after
  * a Redis restart that lost a worker's final write): the reconciler
  * queues it again and a worker renders it; a split one fails, saying
@@ -512,11 +578,16 @@ LM_TEST(farm_redis_errors_explained)
 	/* the right password, then Redis hung (SIGSTOP) and stopped */
 	LM_CHECK(farm_node_start(&api2, &redis, "lumatrixd", "api", "api-ok", NULL) == 0, "api ok");
 	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w-ok", NULL) == 0, "worker ok");
+	struct proc api3 = { 0 };
+	LM_CHECK(farm_node_start(&api3, &redis, "lumatrixd", "api", "api-hung", NULL) == 0, "api 3");
 	kill(redis.pid, SIGSTOP);
 	sleep(1);
 	t = term_seconds(&w, 10);
 	LM_NOTE("SIGTERM with Redis hung (SIGSTOP): the worker exited after %.2f s", t);
 	LM_CHECK(t >= 0 && t < 2, "worker with Redis hung: SIGTERM took %.2f s", t);
+	t = term_seconds(&api3, 10);
+	LM_NOTE("SIGTERM with Redis hung (SIGSTOP): the api node exited after %.2f s", t);
+	LM_CHECK(t >= 0 && t < 2, "api node with Redis hung: SIGTERM took %.2f s", t);
 	kill(redis.pid, SIGCONT);
 	farm_proc_kill(&redis, SIGKILL);
 	LM_CHECK(healthz_says(api2.port, "refused", 30, body, sizeof(body)), "stopped: %s", body);
