@@ -100,10 +100,14 @@ trap 'stop_all; exit 130' INT
 trap 'stop_all; exit 143' TERM
 trap 'stop_all' EXIT
 
+# each process dies with this script, even a SIGKILLed one (setpriv's
+# parent-death signal), so nothing is ever left running
+pdeath=()
+if setpriv --help 2>&1 | grep -q -- --pdeathsig; then pdeath=(setpriv --pdeathsig TERM); fi
 start() { # NAME LOG COMMAND...: in the background, remembered for stop_all
 	local name=$1 log=$2
 	shift 2
-	"$@" >"$log" 2>&1 &
+	"${pdeath[@]}" "$@" >"$log" 2>&1 &
 	pids+=($!)
 	names+=("$name")
 }
@@ -185,9 +189,12 @@ grep -q 'http2' "$dir/nginx/site.conf" || true
 ngx=("$nginx_bin" -p "$dir/nginx" -c "$dir/nginx/nginx.conf" -e "$dir/nginx/error.log")
 if [ "$(id -u)" = 0 ]; then # nginx as nobody, never as root
 	chown -R nobody:nogroup "$dir/nginx"
-	ngx=(setpriv --reuid=nobody --regid=nogroup --clear-groups "${ngx[@]}")
+	ngx=(setpriv --reuid=nobody --regid=nogroup --clear-groups --pdeathsig TERM "${ngx[@]}")
+	pdeath_saved=("${pdeath[@]}")
+	pdeath=()
 fi
 start nginx "$dir/nginx.log" "${ngx[@]}"
+if [ -n "${pdeath_saved+x}" ]; then pdeath=("${pdeath_saved[@]}"); fi
 for _ in $(seq 100); do
 	[ "$(http_status "$http_port" /healthz)" = 301 ] && break
 	kill -0 "${pids[-1]}" 2>/dev/null || { echo "farm-local.sh: nginx failed:" >&2; cat "$dir/nginx.log" "$dir/nginx/error.log" >&2 2>/dev/null; exit 1; }

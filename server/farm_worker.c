@@ -430,9 +430,9 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 					 w->me));
 		lmd_farm_event(&w->r, id, NULL, "taken", "part %d by %s (delivery %lld)", split->part,
 			       w->me, deliveries);
-	} else if (task) {
-		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s task_worker:%d %s", id, fr->task,
-					 w->me));
+	} else if (task) { /* a tasked job's worker: the one that took a task last */
+		reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s task_worker:%d %s worker %s", id,
+					 fr->task, w->me, w->me));
 		lmd_farm_event(&w->r, id, NULL, "taken", "task %d (frames %d..%d) by %s (delivery %lld)",
 			       fr->task, fr->t_first, fr->t_first + fr->t_count - 1, w->me, deliveries);
 	} else {
@@ -453,7 +453,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 	char stage[16] = "";
 	struct lmd_job_snapshot snap;
 	double progress = -1;
-	int stopped = 0, exposure_sent = 0, rspec_sent = sub;
+	int stopped = 0, exposure_sent = 0, rspec_sent = part;
 	for (;;) {
 		seq = lmd_job_wait_change(j, seq, 0.25);
 		if (atomic_load(&w->stop) && !stopped) {
@@ -474,8 +474,13 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 		if (!rspec_sent && lmd_job_spec_copy(j, &rs)) {
 			/* what it runs with (visibility, dmin...), for the api nodes */
 			rs.params.split = NULL;
-			reply_free(lmd_redis_cmd(&w->r, "HSET lm:job:%s rspec %b", id, (const char *)&rs,
-						 sizeof(rs)));
+			if (task) { /* the job's range, not this task's; the first task's stays */
+				rs.params.frame_start = spec0->params.frame_start;
+				rs.params.frame_end = spec0->params.frame_end;
+				rs.params.frame_end_set = spec0->params.frame_end_set;
+			}
+			reply_free(lmd_redis_cmd(&w->r, "%s lm:job:%s rspec %b", task ? "HSETNX" : "HSET",
+						 id, (const char *)&rs, sizeof(rs)));
 			char why[256];
 			if (spec0->split >= 2 && !lm_split_applies(&rs.params, why, sizeof(why))) {
 				char note[400];

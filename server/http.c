@@ -19,6 +19,8 @@
  *   GET    /v1/jobs/{id}/stats.json   the job document as a download
  *   GET    /v1/jobs/{id}/stream       multipart/x-mixed-replace PNGs; ?exposure=E
  *   GET    /v1/jobs/{id}/events       Server-Sent Events
+ *   POST   /v1/jobs/{id}/requeue      a finished job again, as it ran -> 202 {the new job}
+ *   GET    /v1/jobs/{id}/frames.tar   a frames job's finished frames (EXR and PNG)
  *   GET    /v1/workers                the farm's workers (heartbeats); "local" without one
  *
  * Errors are JSON {"error": "...", "field": "..."} with a 4xx status.
@@ -336,6 +338,52 @@ static const char *farm_why(struct lmd_http *h)
 	return why[0] ? why : "no reply";
 }
 
+/* Adds the job spec asks for, with the request's token as its owner,
+ * to the table and the queue, and answers 202 with its document (a
+ * requeue: requeue_of names the job it repeats). */
+static enum MHD_Result queue_job(struct lmd_http *h, struct MHD_Connection *conn,
+				 const struct lm_jobspec *spec, const char *requeue_of)
+{
+	enum MHD_Result ret;
+	struct lmd_job *j = lmd_jobs_add(h->c.jobs, spec);
+	if (!j)
+		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
+	lmd_job_set_owner(j, token_name(h, conn));
+	if (requeue_of) {
+		char note[96];
+		snprintf(note, sizeof(note), "requeue of %s", requeue_of);
+		lmd_job_set_note(j, note);
+	}
+	int rc = lmd_queue_push(h->c.queue, j);
+	if (rc) {
+		lmd_jobs_remove(h->c.jobs, j);
+		lmd_job_put(j);
+		if (rc == -EAGAIN)
+			return send_error(conn, MHD_HTTP_TOO_MANY_REQUESTS, NULL,
+					  "the queue is full (%zu jobs waiting); retry later",
+					  lmd_queue_length(h->c.queue));
+		if (rc == -ESHUTDOWN)
+			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+		/* only the farm's backend fails otherwise */
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
+				  "Redis is unreachable (the farm's job queue, %s: %s); retry later",
+				  lmd_queue_name(h->c.queue), farm_why(h));
+	}
+	lmd_log(LMD_LOG_INFO, "job queued", "job=%s scene=%s method=%s width=%d height=%d",
+		lmd_job_id(j), spec->scene, lm_method_name(spec->params.method), spec->params.width,
+		spec->params.height);
+	char loc[96];
+	snprintf(loc, sizeof(loc), "/v1/jobs/%s", lmd_job_id(j));
+	const char *hdr[] = { "Location", loc, NULL };
+	ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
+	if (ret != MHD_YES) { /* no reply queued: nobody knows the id, drop the job */
+		lmd_job_cancel(j);
+		lmd_jobs_remove(h->c.jobs, j);
+	}
+	lmd_job_put(j);
+	return ret;
+}
+
 static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				struct req *rq)
 {
@@ -396,38 +444,7 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				  rp->width, rp->height, rp->vpls,
 				  budget >= 1e9 ? budget / 1e9 : budget / 1e6, budget >= 1e9 ? "GB" : "MB");
 	}
-	struct lmd_job *j = lmd_jobs_add(h->c.jobs, &spec);
-	if (!j)
-		return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
-	lmd_job_set_owner(j, token_name(h, conn));
-	int rc = lmd_queue_push(h->c.queue, j);
-	if (rc) {
-		lmd_jobs_remove(h->c.jobs, j);
-		lmd_job_put(j);
-		if (rc == -EAGAIN)
-			return send_error(conn, MHD_HTTP_TOO_MANY_REQUESTS, NULL,
-					  "the queue is full (%zu jobs waiting); retry later",
-					  lmd_queue_length(h->c.queue));
-		if (rc == -ESHUTDOWN)
-			return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
-		/* only the farm's backend fails otherwise */
-		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL,
-				  "Redis is unreachable (the farm's job queue, %s: %s); retry later",
-				  lmd_queue_name(h->c.queue), farm_why(h));
-	}
-	lmd_log(LMD_LOG_INFO, "job queued", "job=%s scene=%s method=%s width=%d height=%d",
-		lmd_job_id(j), spec.scene, lm_method_name(spec.params.method), spec.params.width,
-		spec.params.height);
-	char loc[96];
-	snprintf(loc, sizeof(loc), "/v1/jobs/%s", lmd_job_id(j));
-	const char *hdr[] = { "Location", loc, NULL };
-	ret = send_json(conn, MHD_HTTP_ACCEPTED, lmd_job_json(j), hdr);
-	if (ret != MHD_YES) { /* no reply queued: nobody knows the id, drop the job */
-		lmd_job_cancel(j);
-		lmd_jobs_remove(h->c.jobs, j);
-	}
-	lmd_job_put(j);
-	return ret;
+	return queue_job(h, conn, &spec, NULL);
 }
 
 enum image_kind { IMAGE_PNG, IMAGE_EXR, IMAGE_F32 };
@@ -689,6 +706,116 @@ static enum MHD_Result start_reader(struct lmd_http *h, struct MHD_Connection *c
 	return lmd_stream_start(&h->streams, conn, j, sse, !has_e, expo);
 }
 
+/* One ustar entry (header, data, padding) appended to *buf. */
+static int tar_add(char **buf, size_t *len, const char *name, const void *data, size_t n,
+		   time_t mtime)
+{
+	size_t add = 512 + (n + 511) / 512 * 512;
+	char *b = realloc(*buf, *len + add + 1024);
+	if (!b)
+		return -1;
+	*buf = b;
+	char *hd = b + *len;
+	memset(hd, 0, add);
+	snprintf(hd, 100, "%s", name);
+	snprintf(hd + 100, 8, "%07o", 0644);
+	snprintf(hd + 108, 8, "%07o", 0);
+	snprintf(hd + 116, 8, "%07o", 0);
+	snprintf(hd + 124, 12, "%011llo", (unsigned long long)n);
+	snprintf(hd + 136, 12, "%011llo", (unsigned long long)mtime);
+	hd[156] = '0';
+	memcpy(hd + 257, "ustar", 6);
+	memcpy(hd + 263, "00", 2);
+	memset(hd + 148, ' ', 8);
+	unsigned sum = 0;
+	for (int i = 0; i < 512; i++)
+		sum += (unsigned char)hd[i];
+	snprintf(hd + 148, 8, "%06o", sum);
+	hd[155] = ' ';
+	memcpy(hd + 512, data, n);
+	*len += add;
+	return 0;
+}
+
+/* GET /v1/jobs/{id}/frames.tar: every finished animation frame's EXR and
+ * PNG in one archive (ID/frame_NNNN.exr, .png). */
+static enum MHD_Result send_frames_tar(struct MHD_Connection *conn, struct lmd_job *j)
+{
+	int first, count;
+	if (!lmd_job_anim_get_range(j, &first, &count))
+		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL,
+				  "job %s is not a frames job (frame_start/frame_end or method tensor)",
+				  lmd_job_id(j));
+	char *buf = NULL, name[128], err[256];
+	size_t len = 0;
+	int frames = 0;
+	time_t now = time(NULL);
+	for (int n = first; n < first + count; n++) {
+		enum lmd_anim_state st;
+		int rc;
+		struct lmd_frame *f = lmd_job_anim_image(j, n, &st, NULL, &rc);
+		if (!f || st != LMD_ANIM_DONE) {
+			lmd_frame_put(f);
+			continue;
+		}
+		size_t el = 0, pl = 0;
+		const void *exr = lmd_frame_exr(f, &el, err, sizeof(err));
+		const void *png = lmd_frame_png(f, &pl, err, sizeof(err));
+		int bad = 0;
+		snprintf(name, sizeof(name), "%s/frame_%04d.exr", lmd_job_id(j), n);
+		if (exr)
+			bad |= tar_add(&buf, &len, name, exr, el, now);
+		snprintf(name, sizeof(name), "%s/frame_%04d.png", lmd_job_id(j), n);
+		if (png)
+			bad |= tar_add(&buf, &len, name, png, pl, now);
+		lmd_frame_put(f);
+		if (bad) {
+			free(buf);
+			return send_error(conn, MHD_HTTP_INTERNAL_SERVER_ERROR, NULL, "out of memory");
+		}
+		frames += exr || png;
+	}
+	if (!frames) {
+		free(buf);
+		return send_error(conn, MHD_HTTP_NOT_FOUND, NULL, "job %s has no finished frame yet",
+				  lmd_job_id(j));
+	}
+	memset(buf + len, 0, 1024); /* the end: two zero blocks */
+	len += 1024;
+	char cd[128];
+	snprintf(cd, sizeof(cd), "attachment; filename=\"%s-frames.tar\"", lmd_job_id(j));
+	const char *hdr[] = { "Content-Disposition", cd, NULL };
+	return send_buf(conn, MHD_HTTP_OK, "application/x-tar", buf, len, MHD_RESPMEM_MUST_FREE,
+			hdr);
+}
+
+/* POST /v1/jobs/{id}/requeue: a finished job submitted again as it ran
+ * (its resolved parameters: the same image), a new job. */
+static enum MHD_Result requeue_job(struct lmd_http *h, struct MHD_Connection *conn,
+				   struct lmd_job *j)
+{
+	if (atomic_load(&h->draining))
+		return send_error(conn, MHD_HTTP_SERVICE_UNAVAILABLE, NULL, "shutting down");
+	if (!lmd_job_finished(j))
+		return send_error(conn, MHD_HTTP_CONFLICT, NULL,
+				  "job %s is still %s: cancel it first (DELETE), then requeue it",
+				  lmd_job_id(j), lmd_job_state_name(lmd_job_state(j, NULL)));
+	struct lm_jobspec sp;
+	lmd_job_spec_copy(j, &sp);
+	struct lm_render_params *p = &sp.params; /* what its render set: not the request's */
+	p->camera = NULL;
+	p->sky = NULL;
+	p->gl = NULL;
+	p->shader_dir = NULL;
+	p->vpl_set = NULL;
+	p->oracle = NULL;
+	p->lease = NULL;
+	p->split = NULL;
+	sp.visibility_why[0] = 0;
+	sp.default_light = 0;
+	return queue_job(h, conn, &sp, lmd_job_id(j));
+}
+
 static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn,
 				 const char *method, const char *rest, struct req *rq)
 {
@@ -744,6 +871,10 @@ static enum MHD_Result job_route(struct lmd_http *h, struct MHD_Connection *conn
 		ret = start_reader(h, conn, j, 0);
 	} else if (get && !strcmp(sub, "events")) {
 		ret = start_reader(h, conn, j, 1);
+	} else if (!strcmp(sub, "requeue")) {
+		ret = !strcmp(method, "POST") ? requeue_job(h, conn, j) : send_405(conn, method, "POST");
+	} else if (!strcmp(sub, "frames.tar")) {
+		ret = get ? send_frames_tar(conn, j) : send_405(conn, method, "GET, HEAD");
 	} else if (get && !strncmp(sub, "frames/", 7)) {
 		ret = get_anim_image(h, conn, rq, j, sub + 7);
 	} else if (!strncmp(sub, "frames/", 7)) {

@@ -18,6 +18,11 @@ pid_t farm_spawn(const char *log, const char *const *argv)
 	pid_t pid = fork();
 	if (pid == 0) {
 		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves nothing behind */
+		/* a runner started in the background ignores SIGINT, and an
+		 * ignored signal stays ignored across exec: bash could not trap
+		 * the Ctrl-C farm_local_script_https_submit sends */
+		signal(SIGINT, SIG_DFL);
+		signal(SIGTERM, SIG_DFL);
 		FILE *f = freopen(log, "w", stderr);
 		f = freopen(log, "a", stdout);
 		(void)f;

@@ -427,6 +427,33 @@ LM_TEST(farm_job_document_fields)
 	LM_CHECK(strstr(jstr(json_array_get(json_object_get(doc, "events"), 0), "detail"), "alice"),
 		 "the queued event names no owner");
 	json_decref(doc);
+	/* requeued on the farm: a new job, as it ran, rendered again */
+	char rq[160], rid[64] = "";
+	snprintf(rq, sizeof(rq), "/v1/jobs/%s/requeue", id);
+	struct resp rr;
+	LM_CHECK(http(api.port, "POST", rq, NULL, 0, auth, 10, &rr) == 0, "POST requeue");
+	const char *rp = strstr(rr.body, "\"id\":\"");
+	if (rr.status == 202 && rp)
+		snprintf(rid, sizeof(rid), "%.*s", (int)strcspn(rp + 6, "\""), rp + 6);
+	int rst = rr.status;
+	resp_free(&rr);
+	LM_CHECK(rst == 202 && rid[0], "requeue on the farm: %d", rst);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", rid);
+	doc = NULL;
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
+		struct resp r2;
+		if (http(api.port, "GET", path, NULL, 0, extra, 10, &r2))
+			continue;
+		json_decref(doc);
+		doc = json_loadb(r2.body, r2.len, 0, NULL);
+		resp_free(&r2);
+		if (!strcmp(jstr(doc, "state"), "done") || !strcmp(jstr(doc, "state"), "failed"))
+			break;
+	}
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done") && !strcmp(jstr(doc, "owner"), "alice") &&
+			 strstr(jstr(doc, "params_note"), id),
+		 "requeued job: %s", doc ? json_dumps(doc, JSON_COMPACT) : "none");
+	json_decref(doc);
 	farm_proc_kill(&w, SIGTERM);
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
@@ -715,9 +742,13 @@ LM_TEST(farm_local_script_https_submit)
 	double t0 = now_s();
 	kill(farm.pid, SIGINT);
 	int status = 0;
-	while (waitpid(farm.pid, &status, WNOHANG) == 0 && now_s() - t0 < 30)
+	int exited = 0;
+	while (!(exited = waitpid(farm.pid, &status, WNOHANG) == farm.pid) && now_s() - t0 < 30)
 		usleep(50000);
+	if (!exited) /* its processes die with it (setpriv --pdeathsig) */
+		farm_proc_kill(&farm, SIGKILL);
 	farm.pid = 0;
+	LM_CHECK(exited, "farm-local.sh did not exit within 30 s of SIGINT");
 	struct resp r;
 	int gone = http(base + 2, "GET", "/healthz", NULL, 0, NULL, 2, &r) != 0;
 	if (!gone)
@@ -755,9 +786,118 @@ LM_TEST(farm_console_views)
 	LM_CHECK(rc == 0, "tests/browser/farm.js failed (exit %d; screenshots in %s)", rc,
 		 lm_test_tmpdir());
 	LM_NOTE("screenshots: %s/{token-form,token-refused,token-missing,farm-jobs-running,farm-jobs,"
-		"farm-workers,farm-job}.png", lm_test_tmpdir());
+		"farm-workers,farm-job,farm-frames}.png", lm_test_tmpdir());
 	for (int i = 0; i < 2; i++)
 		farm_proc_kill(&w[i], SIGTERM);
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
+}
+
+/* The daemon's bytes at path (the caller frees), or NULL. */
+static char *get_bytes(int port, const char *path, size_t *len, int *status)
+{
+	struct resp r;
+	if (http(port, "GET", path, NULL, 0, NULL, 20, &r))
+		return NULL;
+	*status = r.status;
+	*len = r.len;
+	char *b = malloc(r.len + 1);
+	if (b)
+		memcpy(b, r.body, r.len + 1);
+	resp_free(&r);
+	return b;
+}
+
+/* Without a farm: GET /v1/jobs/ID/frames.tar holds every finished frame's
+ * EXR and PNG (ustar, each byte for byte frames/N/image.*); POST
+ * /v1/jobs/ID/requeue runs a finished job again as it ran (a new job,
+ * the same EXR) and refuses a running one with 409. */
+LM_TEST(daemon_frames_archive_and_requeue)
+{
+	struct daemon d;
+	char id[64], id2[64], state[32], path[160], body[1024];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon");
+	LM_CHECK(post_job(&d, "{\"scene\":\"anim\",\"width\":32,\"height\":24,\"rows\":20,"
+			  "\"columns\":40,\"vpls\":500,\"method\":\"mrcs\",\"visibility\":\"raytrace\","
+			  "\"frame_start\":1,\"frame_end\":3}",
+			  id, sizeof(id)) == 202,
+		 "POST frames job");
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "frames job %s", state);
+	size_t len = 0;
+	int st = 0;
+	snprintf(path, sizeof(path), "/v1/jobs/%s/frames.tar", id);
+	char *tar = get_bytes(d.port, path, &len, &st);
+	LM_CHECK(tar && st == 200 && len % 512 == 0 && len >= 1024, "frames.tar: %d, %zu bytes", st,
+		 len);
+	int entries = 0, same = 0;
+	for (size_t off = 0; off + 512 <= len && tar[off];) {
+		char name[101], size[13];
+		snprintf(name, sizeof(name), "%.100s", tar + off);
+		snprintf(size, sizeof(size), "%.12s", tar + off + 124);
+		size_t n = strtoull(size, NULL, 8);
+		LM_CHECK(!memcmp(tar + off + 257, "ustar", 5), "entry %s: no ustar magic", name);
+		int frame = -1;
+		char ext[8] = "";
+		const char *base = strrchr(name, '/');
+		LM_CHECK(base && sscanf(base, "/frame_%d.%3s", &frame, ext) == 2, "entry name %s", name);
+		char fpath[200];
+		snprintf(fpath, sizeof(fpath), "/v1/jobs/%s/frames/%d/image.%s", id, frame, ext);
+		size_t fl = 0;
+		int fs = 0;
+		char *fb = get_bytes(d.port, fpath, &fl, &fs);
+		same += fb && fs == 200 && fl == n && off + 512 + n <= len &&
+			!memcmp(fb, tar + off + 512, n);
+		free(fb);
+		entries++;
+		off += 512 + (n + 511) / 512 * 512;
+	}
+	free(tar);
+	LM_CHECK(entries == 6 && same == 6, "frames.tar: %d entries, %d equal to the frames' images",
+		 entries, same);
+	LM_NOTE("frames.tar: %d entries (3 frames, EXR and PNG), each byte for byte the frame's", entries);
+	/* a one-image job: not a frames job */
+	LM_CHECK(post_job(&d, "{" W_SMALL ",\"seed\":5}", id2, sizeof(id2)) == 202, "POST");
+	wait_job(&d, id2, 60, state, sizeof(state));
+	snprintf(path, sizeof(path), "/v1/jobs/%s/frames.tar", id2);
+	char *none = get_bytes(d.port, path, &len, &st);
+	LM_CHECK(st == 404 && none && strstr(none, "not a frames job"), "frames.tar of a one-image "
+		 "job: %d %s", st, none ? none : "");
+	free(none);
+	/* requeue: the same job again, the same EXR */
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s/requeue", id2);
+	LM_CHECK(http(d.port, "POST", path, NULL, 0, NULL, 10, &r) == 0, "POST requeue");
+	snprintf(body, sizeof(body), "%s", r.body);
+	st = r.status;
+	resp_free(&r);
+	const char *p = strstr(body, "\"id\":\"");
+	char id3[64] = "";
+	if (p)
+		snprintf(id3, sizeof(id3), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	LM_CHECK(st == 202 && id3[0] && strcmp(id3, id2) && strstr(body, "requeue of"),
+		 "requeue: %d %s", st, body);
+	wait_job(&d, id3, 60, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "requeued job %s", state);
+	char pa[128], pb[128];
+	snprintf(pa, sizeof(pa), "/v1/jobs/%s/image.exr", id2);
+	snprintf(pb, sizeof(pb), "/v1/jobs/%s/image.exr", id3);
+	size_t la = 0, lb = 0;
+	int sa = 0, sb = 0;
+	char *ea = get_bytes(d.port, pa, &la, &sa), *eb = get_bytes(d.port, pb, &lb, &sb);
+	LM_CHECK(ea && eb && sa == 200 && sb == 200 && la == lb && !memcmp(ea, eb, la),
+		 "the requeued job's EXR differs (%zu and %zu bytes)", la, lb);
+	free(ea);
+	free(eb);
+	/* a running job: 409 */
+	char slow[64];
+	LM_CHECK(post_job(&d, W_SLOW, slow, sizeof(slow)) == 202, "POST slow");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/requeue", slow);
+	LM_CHECK(http(d.port, "POST", path, NULL, 0, NULL, 10, &r) == 0, "POST requeue running");
+	st = r.status;
+	snprintf(body, sizeof(body), "%s", r.body);
+	resp_free(&r);
+	LM_CHECK(st == 409 && strstr(body, "cancel it first"), "requeue of a running job: %d %s", st,
+		 body);
+	daemon_stop(&d, 10);
 }

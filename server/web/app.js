@@ -217,6 +217,17 @@ function watchJob(id, onJob) {
 async function cancelJob(id) {
   await api("/v1/jobs/" + id, { method: "DELETE" });
 }
+// A finished job again, as it ran (POST .../requeue): opens the new job.
+async function requeueJob(id) {
+  const r = await getJSON("/v1/jobs/" + id + "/requeue", { method: "POST" });
+  if (r.ok) location.hash = "#/job/" + r.body.id;
+  else alertBox(failWords(r, "requeue " + id));
+}
+function alertBox(text) {
+  const p = h("p", { class: "error", role: "alert", id: "action-error", text });
+  $("#main").prepend(p);
+  setTimeout(() => p.remove(), 8000);
+}
 
 // --- the jobs view ---
 
@@ -266,7 +277,9 @@ async function viewJobs(main) {
         fin ? null : h("button", { type: "button", class: "cancel", text: "Cancel", "aria-label": "cancel " + j.id,
                                    onclick: () => cancelJob(j.id) }),
         fin ? h("button", { type: "button", class: "delete", text: "Delete", "aria-label": "delete " + j.id,
-                            onclick: async () => { await cancelJob(j.id); refresh(); } }) : null, " ",
+                            onclick: async () => { await cancelJob(j.id); refresh(); } }) : null,
+        fin ? h("button", { type: "button", class: "requeue", text: "Requeue", "aria-label": "requeue " + j.id,
+                            onclick: () => requeueJob(j.id) }) : null, " ",
         h("a", { class: "button again", href: "#/new?from=" + j.id, text: "Again…",
                  "aria-label": "submit " + j.id + " again with changes" })));
   }
@@ -566,8 +579,51 @@ async function viewJob(main, id) {
     renderDownloads();
     setSrc();
   }
+  // the frames table: state, version, estimate, time per frame; playback
+  // of the finished frames; every frame in one archive (frames.tar)
+  let framesTable = null, playTimer = null;
+  function playFrames(btn) {
+    if (playTimer) { clearInterval(playTimer); playTimer = null; btn.textContent = "Play"; return; }
+    btn.textContent = "Stop";
+    playTimer = setInterval(() => {
+      const done = (job.frames || []).filter((f) => f.state === "done").map((f) => f.frame);
+      if (!done.length) return;
+      const k = done.indexOf(selFrame);
+      pickFrame(done[(k + 1) % done.length]);
+    }, 250);
+    view.cleanups.push(() => clearInterval(playTimer));
+  }
+  async function downloadFrames() {
+    const r = await api("/v1/jobs/" + id + "/frames.tar");
+    if (!r.ok) { alertBox("Cannot download the frames: " + r.status); return; }
+    const url = URL.createObjectURL(await r.blob());
+    const a = h("a", { href: url, download: id + "-frames.tar" });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 10000);
+  }
+  function renderFramesTable() {
+    if (!framesTable) {
+      const play = h("button", { type: "button", id: "frames-play", text: "Play", onclick: (e) => playFrames(e.target) });
+      const all = h("button", { type: "button", id: "frames-download", text: "Download all frames (.tar)",
+                                onclick: downloadFrames });
+      framesTable = h("div", { id: "frames-table" }, h("div", { class: "toolbar" }, play, all), h("table", {},
+        h("thead", {}, h("tr", {}, ["frame", "state", "version", "estimated error", "render time"].map((t) => h("th", { text: t })))),
+        h("tbody")));
+      framesBox.after(framesTable);
+    }
+    $("tbody", framesTable).replaceChildren(...job.frames.map((f) => h("tr", { "data-frame": f.frame, "data-state": f.state },
+      h("td", {}, h("a", { href: "javascript:void 0", text: String(f.frame), onclick: () => pickFrame(f.frame) })),
+      h("td", { text: f.state }), h("td", { class: "num", text: f.version || 0 }),
+      h("td", { class: "num", text: f.estimated_error === null || f.estimated_error === undefined ? "-" :
+                (100 * f.estimated_error).toFixed(2) + " %" }),
+      h("td", { class: "num", text: f.seconds !== undefined ? secs(f.seconds) :
+                f.stats && f.stats.t_total !== undefined ? secs(f.stats.t_total) : "-" }))));
+  }
   function renderFrames() {
     if (!job.frames) return;
+    renderFramesTable();
     if (!frameBtns) {
       framesText = h("span", { id: "frames-done" });
       latestBtn = h("button", { type: "button", id: "frame-latest", title: "the job's image: the frame rendered last", text: "Latest", onclick: () => pickFrame(null) });
@@ -594,8 +650,10 @@ async function viewJob(main, id) {
   const pct = h("span", { id: "pct" }), times = h("span", { class: "muted" });
   const estBox = h("span", { id: "est-error", title: "the render's estimate of its relative RMS error against the reference, from the spread of its passes" });
   const cancelBtn = h("button", { type: "button", id: "cancel", text: "Cancel", onclick: () => cancelJob(id) });
+  const requeueBtn = h("button", { type: "button", id: "requeue", text: "Requeue", title: "run it again as it ran",
+                                   onclick: () => requeueJob(id) });
   const compareLink = h("a", { class: "button", href: "#/compare?a=" + id, text: "Compare…" });
-  head.append(h("div", { class: "toolbar" }, stateBox, progress, pct, estBox, times, cancelBtn,
+  head.append(h("div", { class: "toolbar" }, stateBox, progress, pct, estBox, times, cancelBtn, requeueBtn,
     h("a", { class: "button", id: "again", href: "#/new?from=" + id, text: "Submit again with changes" }), compareLink));
   let paramsShown = "";
 
@@ -608,6 +666,7 @@ async function viewJob(main, id) {
     estBox.textContent = estText(job);
     times.textContent = secs(elapsed(job)) + (job.seconds.first_image ? ", first image after " + secs(job.seconds.first_image) : "");
     cancelBtn.hidden = fin;
+    requeueBtn.hidden = !fin;
     compareLink.hidden = job.state !== "done";
     const words = endWords(job);
     if (endBox.textContent !== words)

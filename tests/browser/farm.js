@@ -7,8 +7,9 @@
 // a blank table, the right one lists the jobs.  A job submitted as a
 // client would shows its worker, owner, submission time and deliveries
 // in the jobs table; the Workers page lists both workers; the job view
-// shows who ran it and its event log (queued, taken, done).  Screenshots
-// of each in OUT_DIR.  Exit 0 on success, 1 with a message.
+// shows who ran it and its event log (queued, taken, done), and requeues
+// it; a frames job's table of frames plays and downloads as one archive.
+// Screenshots of each in OUT_DIR.  Exit 0 on success, 1 with a message.
 "use strict";
 const { chromium } = require("playwright-core");
 const fs = require("fs");
@@ -107,6 +108,40 @@ async function shot(name) { await page.screenshot({ path: path.join(out, name), 
     const who = await page.textContent("#who-worker");
     if (who !== cells.worker) fail("who: " + who + " vs " + cells.worker);
     await shot("farm-job.png");
+    // 8. requeue it from its view: a new job, the same parameters
+    await page.click("#requeue");
+    await page.waitForFunction((old) => /#\/job\//.test(location.hash) && !location.hash.endsWith(old), ids[0],
+                               { timeout: 15000 });
+    const rid = page.url().split("/").pop();
+    await page.waitForSelector("#events tr[data-event=done]", { timeout: 60000 });
+    const note = await page.textContent("#who");
+    if (!note.includes("requeue of " + ids[0])) fail("the requeued job's note: " + note);
+    log("requeued " + ids[0] + " as " + rid);
+    // 9. a frames job: the frames table, playback, every frame in one archive
+    const fr = await fetch(url + "v1/jobs", { method: "POST", headers: { "Authorization": "Bearer " + token },
+      body: JSON.stringify({ scene: "anim", method: "mrcs", width: 32, height: 24, vpls: 300, rows: 20, columns: 40,
+                             visibility: "raytrace", frame_start: 0, frame_end: 3 }) });
+    if (fr.status !== 202) fail("POST frames job: " + fr.status);
+    const fid = (await fr.json()).id;
+    await page.evaluate((h) => { location.hash = h; }, "#/job/" + fid);
+    await page.waitForFunction(() => document.querySelectorAll("#frames-table tr[data-state=done]").length === 4,
+                               null, { timeout: 120000 });
+    await page.click("#frames-play");
+    await page.waitForFunction(() => /\/frames\/\d+\//.test((document.getElementById("live") || {}).src || ""),
+                               null, { timeout: 10000 });
+    await shot("farm-frames.png");
+    await page.click("#frames-play");
+    const [dl] = await Promise.all([page.waitForEvent("download", { timeout: 20000 }), page.click("#frames-download")]);
+    const tarPath = path.join(out, "frames.tar");
+    await dl.saveAs(tarPath);
+    const tar = fs.readFileSync(tarPath);
+    if (tar.length < 4 * 1024 || tar.toString("latin1", 257, 262) !== "ustar")
+      fail("frames.tar: " + tar.length + " bytes");
+    let entries = 0;
+    for (let off = 0; off + 512 <= tar.length && tar[off]; entries++)
+      off += 512 + Math.ceil(parseInt(tar.toString("latin1", off + 124, off + 136), 8) / 512) * 512;
+    if (entries !== 8) fail("frames.tar holds " + entries + " entries, expected 8 (4 frames, EXR and PNG)");
+    log("frames job " + fid + ": 4 frames in the table, played, downloaded as one archive of " + entries + " files");
     if (errors.length) fail("page errors: " + errors.join("; "));
     log("token form (missing, refused, dismissed), jobs with worker/owner/submitted/deliveries, " +
         "2 workers listed, event log " + evs.join(" > "));
