@@ -7,8 +7,10 @@
  * size).  A side stops at 8192 (the pixel count has its own limit,
  * render_params.c). */
 #include "params.h"
+#include "split.h"
 #include "util.h"
 
+#include <assert.h>
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -54,10 +56,14 @@ static const struct lm_param table[] = {
 	{ "dmin", LM_PARAM_REAL, 0, 1e6, 0, "the scene's, else 1/100 of its diagonal", BOTH,
 	  LM_STORE_FLOAT, offsetof(struct lm_render_params, dmin),
 	  "clamping distance of 1/d^2" },
-	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0, "none", BOTH, LM_STORE_DOUBLE,
+	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0,
+	  "none; 600 for a target_error given without passes (LM_TARGET_ERROR_TIME_LIMIT)", BOTH,
+	  LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, time_limit),
 	  "seconds: add passes while the next one fits (at most passes if given)" },
-	{ "target_error", LM_PARAM_REAL, 0, 1, 0, "none", BOTH, LM_STORE_DOUBLE,
+	{ "target_error", LM_PARAM_REAL, 0, 1, 0.03,
+	  "0.03 when no method is named (the method is then mrcs, rows and columns "
+	  "automatic); none with a method", BOTH, LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, target_error),
 	  "mrcs, importance, lightslice: add passes until the estimated relative RMS "
 	  "error is below this (0.02: 2 %)" },
@@ -77,6 +83,14 @@ static const struct lm_param table[] = {
 	  "animations: the last frame rendered (inclusive; -1: the last)" },
 	{ "exposure", LM_PARAM_REAL, -64, 64, 0, "the scene's", BOTH, LM_STORE_NONE, 0,
 	  "PNG exposure in stops" },
+	/* the farm's, fields of the job (job_parse.h), not of the render */
+	{ "split", LM_PARAM_INT, 1, LM_SPLIT_MAX, 1, NULL, LM_PARAM_JOB, LM_STORE_NONE, 0,
+	  "the farm: render the columns in this many parts on any workers (mrcs, importance, "
+	  "reference with raytrace and one pass; the same image)" },
+	{ "frames_per_task", LM_PARAM_INT, 1, 100000, 0, "the range in 8 tasks", LM_PARAM_JOB,
+	  LM_STORE_NONE, 0,
+	  "the farm: a frames job of a per-frame method goes to the workers as tasks of this many "
+	  "frames (the same images; a tensor job is one task)" },
 };
 
 const struct lm_param *lm_params(size_t *n)
@@ -91,6 +105,13 @@ const struct lm_param *lm_param_find(const char *name)
 		if (!strcmp(table[i].name, name))
 			return &table[i];
 	return NULL;
+}
+
+double lm_param_default(const char *name)
+{
+	const struct lm_param *q = lm_param_find(name);
+	assert(q); /* a programmer's error: every caller names a row */
+	return q ? q->def : 0;
 }
 
 void lm_param_option(const struct lm_param *q, char *buf, size_t len)

@@ -5,7 +5,6 @@
 #include "frames_local.h"
 #include "bvh.h"
 #include "gl.h"
-#include "params.h"
 #include "scene.h"
 #include "split.h"
 #include "util.h"
@@ -25,35 +24,35 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_TENSOR] = lm_method_tensor,
 };
 
+int lm_render_default_light(const struct lm_render_params *p)
+{
+	return p->no_default_light ? LM_DEFAULT_LIGHT_OFF
+	       : p->default_light_on ? LM_DEFAULT_LIGHT_ON
+				     : LM_DEFAULT_LIGHT_AUTO;
+}
+
 /* What lm_render decides once the parameters are resolved, recorded in
  * stats: the default light (env) where the scene has none (resolve refused
- * that if it is not allowed), and the visibility -- auto chosen from the GL
- * renderer, lightcuts always on rays, since it traces one occlusion ray per
- * cut node and gather point and no shadow map serves that.  -EINVAL when
+ * that if it is not allowed), and the visibility by the one rule
+ * (lm_render_visibility: auto from the GL renderer, lightcuts on rays; a
+ * host that decided it already leaves nothing to decide).  -EINVAL when
  * shadow maps are asked for with no GL context. */
 static int render_choose(struct lm_render_params *p, const struct lm_scene *scene,
 			 struct lm_sky *env, struct lm_render_stats *stats, char *err,
 			 size_t errlen)
 {
-	if (!lm_scene_has_light(scene, p->sky)) {
+	if (lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL)) {
 		lm_scene_default_sky(scene, env);
 		p->sky = env;
 		stats->default_light = 1;
 	}
-	if (p->visibility == LM_VIS_AUTO)
-		p->visibility = lm_visibility_choose(p->gl ? lm_gl_renderer(p->gl) : NULL,
-						     stats->visibility_why,
-						     sizeof(stats->visibility_why));
-	if (p->method == LM_METHOD_LIGHTCUTS && p->visibility != LM_VIS_RAYTRACE) {
-		p->visibility = LM_VIS_RAYTRACE;
-		lm_seterr(stats->visibility_why, sizeof(stats->visibility_why),
-			  "lightcuts traces one occlusion ray per cut node (Embree)");
-	}
+	struct lm_visibility_host h = { .gl_renderer = p->gl ? lm_gl_renderer(p->gl) : NULL,
+					.has_gl = p->gl || p->oracle || p->lease };
+	int rc = lm_render_visibility(p, 0, &h, stats->visibility_why,
+				      sizeof(stats->visibility_why), err, errlen);
 	stats->visibility = p->visibility;
-	if (p->visibility == LM_VIS_SHADOWMAP && !p->gl && !p->oracle && !p->lease) {
-		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");
-		return -EINVAL;
-	}
+	if (rc)
+		return rc;
 	stats->dmin = p->dmin;
 	return 0;
 }
@@ -96,6 +95,7 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 		j->vset = own->vpls;
 	}
 	j->stats->nvpls = j->vset->count;
+	lm_vpl_shortfall(j->vset, p->vpls, j->stats->vpls_short, sizeof(j->stats->vpls_short));
 	return 0;
 }
 
@@ -129,7 +129,8 @@ static int stage_oracle(struct lm_job *j, struct render_own *own)
 		if (!(j->oracle = own->oracle = lm_oracle_create(&od, j->err, j->errlen)))
 			return -EINVAL;
 	}
-	return lm_job_device_acquire(j);
+	int rc = lm_job_poll(j);
+	return rc ? rc : lm_job_device_acquire(j);
 }
 
 /* The method, or one part of a split job (split.h); a plan call's plan

@@ -9,9 +9,10 @@
  * of LM_SCENE_DIR; lm_scene_open looks names up in the folder it is given.
  *
  * Rules fixed here:
- *  - default camera (no camera in the file): on the +Z side of the bounds,
- *    looking down -Z at their centre, up +Y, yfov 45 degrees, at the
- *    distance where the bounding sphere fits the vertical field of view;
+ *  - default camera (no camera in the file): lm_scene_default_camera, the
+ *    view a model viewer opens on: from above and to the front right
+ *    (+X +Y +Z of the bounds' centre), up +Y, yfov 45 degrees, as close
+ *    as the bounds' eight corners allow with a margin;
  *  - default clamping distance: the scene's dmin when > 0, else 1/100 of
  *    the bounds' diagonal;
  *  - base colour: material factor times the nearest texel (wrap: repeat) of
@@ -114,22 +115,56 @@ int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
 	}
 
 	if (!s->has_camera) {
-		float c[3], r = 0.5f * lm_scene_diagonal(s);
-		for (int i = 0; i < 3; i++)
-			c[i] = 0.5f * (lo[i] + hi[i]);
-		if (r <= 0)
-			r = 1;
-		struct lm_camera *cam = &s->camera;
-		cam->yfov = (float)(M_PI / 4);
-		float d = r / sinf(0.5f * cam->yfov);
-		cam->eye[0] = c[0];
-		cam->eye[1] = c[1];
-		cam->eye[2] = c[2] + d;
-		cam->forward[0] = 0, cam->forward[1] = 0, cam->forward[2] = -1;
-		cam->up[0] = 0, cam->up[1] = 1, cam->up[2] = 0;
+		lm_scene_default_camera(s, &s->camera);
 		s->has_camera = 1;
+		s->camera_default = 1;
 	}
 	return 0;
+}
+
+/* The default view's direction from the bounds' centre towards the eye:
+ * azimuth 35 degrees from +Z towards +X (the front stays the larger
+ * face), elevation 30 degrees; and the part of the half field of view the
+ * bounds may fill (0.85: a margin of about 15 % on each side). */
+#define LM_VIEW_AZIMUTH 35.0
+#define LM_VIEW_ELEVATION 30.0
+#define LM_VIEW_FILL 0.85
+
+void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *cam)
+{
+	const double az = LM_VIEW_AZIMUTH * M_PI / 180, el = LM_VIEW_ELEVATION * M_PI / 180;
+	float c[3], back[3] = { (float)(sin(az) * cos(el)), (float)sin(el),
+				(float)(cos(az) * cos(el)) };
+	float fwd[3], right[3], up[3], y[3] = { 0, 1, 0 };
+	for (int i = 0; i < 3; i++) {
+		c[i] = 0.5f * (s->bounds_min[i] + s->bounds_max[i]);
+		fwd[i] = -back[i];
+	}
+	lm_cross(fwd, y, right);
+	lm_normalize(right);
+	lm_cross(right, fwd, up);
+	cam->yfov = (float)(M_PI / 4);
+	/* Each corner p, relative to the centre, at depth D + z in front of
+	 * an eye D back from it, stays within the filled half-angle t
+	 * horizontally and vertically (an aspect of 1: wider images keep
+	 * more margin at the sides): |x|, |y| <= t (D + z), so
+	 * D >= max(|x|, |y|) / t - z. */
+	double t = tan(0.5 * cam->yfov) * LM_VIEW_FILL, d = 0, r = 0.5 * lm_scene_diagonal(s);
+	for (int k = 0; k < 8; k++) {
+		float p[3];
+		for (int i = 0; i < 3; i++)
+			p[i] = ((k >> i) & 1 ? s->bounds_max[i] : s->bounds_min[i]) - c[i];
+		double x = fabs(lm_dot(p, right)), yy = fabs(lm_dot(p, up)), z = lm_dot(p, fwd);
+		d = fmax(d, fmax(x, yy) / t - z);
+	}
+	if (!(d > 0) || !isfinite(d)) /* an empty or degenerate box: a unit distance */
+		d = r > 0 ? 2 * r : 1;
+	d = fmax(d, 1.05 * r); /* the eye outside the bounding sphere, so nothing is behind it */
+	for (int i = 0; i < 3; i++) {
+		cam->eye[i] = c[i] + (float)d * back[i];
+		cam->forward[i] = fwd[i];
+		cam->up[i] = up[i];
+	}
 }
 
 float lm_scene_diagonal(const struct lm_scene *s)
@@ -182,6 +217,73 @@ void lm_scene_default_sky(const struct lm_scene *s, struct lm_sky *out)
 	memcpy(out->sun_direction, d, sizeof(d));
 	out->sun_irradiance[0] = 3.0f, out->sun_irradiance[1] = 3.0f, out->sun_irradiance[2] = 2.8f;
 	out->sky_radiance[0] = 0.3f, out->sky_radiance[1] = 0.35f, out->sky_radiance[2] = 0.45f;
+}
+
+const char *lm_default_light_name(int mode)
+{
+	return mode == LM_DEFAULT_LIGHT_ON ? "on" : mode == LM_DEFAULT_LIGHT_OFF ? "off" : "auto";
+}
+
+int lm_default_light_parse(const char *s)
+{
+	return !strcmp(s, "auto") ? LM_DEFAULT_LIGHT_AUTO
+	       : !strcmp(s, "on") ? LM_DEFAULT_LIGHT_ON
+	       : !strcmp(s, "off") ? LM_DEFAULT_LIGHT_OFF
+				   : -1;
+}
+
+double lm_scene_emissive_power(const struct lm_scene *s, double *area_out)
+{
+	double p = 0, a = 0;
+	for (size_t i = 0; i < s->nemissive; i++) {
+		uint32_t t = s->emissive_tris[i];
+		const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[t] : 0];
+		float n[3];
+		double area = lm_scene_tri_geometry(s, t, n);
+		p += M_PI * area * (m->emissive[0] + m->emissive[1] + m->emissive[2]) / 3.0;
+		a += area;
+	}
+	if (area_out)
+		*area_out = a;
+	return p;
+}
+
+double lm_scene_default_sun_power(const struct lm_scene *s)
+{
+	struct lm_sky d;
+	lm_scene_default_sky(s, &d);
+	double r = 0.5 * lm_scene_diagonal(s);
+	return (d.sun_irradiance[0] + d.sun_irradiance[1] + d.sun_irradiance[2]) / 3.0 * M_PI * r *
+	       r;
+}
+
+int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, int mode,
+			   const char **why)
+{
+	const char *w = NULL;
+	if (!sky)
+		sky = &s->sky;
+	int punctual = s->nlights > 0 || (sky->has_sun && positive3(sky->sun_irradiance)) ||
+		       (sky->has_sky && positive3(sky->sky_radiance));
+	if (mode == LM_DEFAULT_LIGHT_ON)
+		w = "asked for (default_light on)";
+	else if (mode == LM_DEFAULT_LIGHT_OFF || punctual)
+		w = NULL;
+	else if (!s->nemissive)
+		w = "the scene has no light";
+	else {
+		struct lm_sky d;
+		double area, p = lm_scene_emissive_power(s, &area);
+		lm_scene_default_sky(s, &d);
+		double white = (d.sun_irradiance[0] + d.sun_irradiance[1] + d.sun_irradiance[2]) /
+			       (3.0 * M_PI);
+		if (area > 0 && p / (M_PI * area) < LM_WEAK_EMISSIVE_RADIANCE * white &&
+		    p < LM_WEAK_EMISSIVE_POWER * lm_scene_default_sun_power(s))
+			w = "the scene's only light is weak emissive surfaces";
+	}
+	if (why)
+		*why = w;
+	return w != NULL;
 }
 
 /* ---- the built-in library ---- */

@@ -2,10 +2,11 @@
  * The numeric fields, their types and ranges are params.h's table (the
  * CLI's and the renderer's too); the word-valued fields are listed here. */
 #include "job_parse.h"
+#include "budget.h"
 #include "oracle.h"
 #include "params.h"
 #include "render_json.h"
-#include "split.h"
+#include "scene.h"
 #include "util.h"
 
 #include <errno.h>
@@ -133,9 +134,9 @@ static int set_word(struct lm_jobspec *out, const char *key, json_t *v, char *ms
 	return 0;
 }
 
-/* One member of the body into out: a numeric field of the table,
- * split, frames_per_task, default_light, or a word field.  0, or -1 with the message in
- * msg. */
+/* One member of the body into out: a numeric field of the table (split
+ * and frames_per_task among them), default_light, or a word field.  0, or
+ * -1 with the message in msg. */
 static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *msg,
 		     size_t msglen)
 {
@@ -146,36 +147,27 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 			return -1;
 		if (!strcmp(key, "exposure"))
 			out->exposure = (float)num;
+		else if (!strcmp(key, "split"))
+			out->split = (int)num;
+		else if (!strcmp(key, "frames_per_task"))
+			out->frames_per_task = (int)num;
 		else
 			lm_param_set(&out->params, q, num);
 		return 0;
 	}
-	if (!strcmp(key, "split")) {
-		if (!json_is_integer(v) || json_integer_value(v) < 1 ||
-		    json_integer_value(v) > LM_SPLIT_MAX) {
-			snprintf(msg, msglen, "split: expected an integer 1..%d (column parts for the "
-				 "farm's workers)", LM_SPLIT_MAX);
-			return -1;
-		}
-		out->split = (int)json_integer_value(v);
-		return 0;
-	}
-	if (!strcmp(key, "frames_per_task")) {
-		if (!json_is_integer(v) || json_integer_value(v) < 1 ||
-		    json_integer_value(v) > 100000) {
-			snprintf(msg, msglen, "frames_per_task: expected an integer 1..100000 (frames "
-				 "in each of the farm's tasks of a frames job)");
-			return -1;
-		}
-		out->frames_per_task = (int)json_integer_value(v);
-		return 0;
-	}
 	if (!strcmp(key, "default_light")) {
-		if (!json_is_boolean(v)) {
-			snprintf(msg, msglen, "default_light: expected true or false");
+		/* auto, on, off (scene.h); true is auto, false off */
+		int mode = json_is_boolean(v) ? (json_is_true(v) ? LM_DEFAULT_LIGHT_AUTO
+								 : LM_DEFAULT_LIGHT_OFF)
+			   : json_is_string(v) ? lm_default_light_parse(json_string_value(v))
+					       : -1;
+		if (mode < 0) {
+			snprintf(msg, msglen, "default_light: expected \"auto\", \"on\" or \"off\" "
+				 "(true: auto, false: off)");
 			return -1;
 		}
-		out->params.no_default_light = !json_is_true(v);
+		out->params.no_default_light = mode == LM_DEFAULT_LIGHT_OFF;
+		out->params.default_light_on = mode == LM_DEFAULT_LIGHT_ON;
 		return 0;
 	}
 	if (!is_word_field(key)) {
@@ -188,15 +180,15 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
 	return set_word(out, key, v, msg, msglen);
 }
 
-/* The renderer's own checks (pixel count, ...) on a copy: it fills
- * defaults, which the job keeps unresolved until the scene is known.
- * Its message names the field first ("rows: ..."). */
-static int check_resolved(const struct lm_jobspec *out, char *field, size_t fieldlen,
-			  char *err, size_t errlen)
+/* The one resolve of a daemon's job (render_params.h): the defaults
+ * filled and the renderer's own checks (pixel count, ...) made here, at
+ * admission; the job's start only binds the scene.  Its message names the
+ * field first ("rows: ..."). */
+static int resolve(struct lm_jobspec *out, char *field, size_t fieldlen, char *err,
+		   size_t errlen)
 {
-	struct lm_render_params r = out->params;
 	char rerr[256];
-	if (!lm_render_params_resolve(&r, NULL, rerr, sizeof(rerr)))
+	if (!lm_render_params_resolve(&out->params, NULL, rerr, sizeof(rerr)))
 		return 0;
 	const char *colon = strchr(rerr, ':');
 	char name[32] = "";
@@ -239,13 +231,12 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
 			 "inclusive)", out->params.frame_end, out->params.frame_start);
 		rc = fail(field, fieldlen, "frame_end", err, errlen, msg);
 	}
-	/* A scene and a target error are a whole job: MRCS with passes (and
-	 * alternation is MRCS's). */
-	if (!rc && !json_object_get(root, "method") &&
-	    (out->params.target_error > 0 || out->params.alternate))
-		out->params.method = LM_METHOD_MRCS;
+	/* A scene is a whole job: no method is MRCS at the default target
+	 * error (budget.h; alternation is MRCS's too). */
+	if (!rc && !json_object_get(root, "method"))
+		lm_budget_default_method(&out->params, json_object_get(root, "target_error") != NULL);
 	if (!rc)
-		rc = check_resolved(out, field, fieldlen, err, errlen);
+		rc = resolve(out, field, fieldlen, err, errlen);
 	json_decref(root);
 	return rc;
 }
@@ -282,7 +273,17 @@ json_t *lm_jobspec_describe(void)
 	d = lm_render_params_json(&p);
 	if (!d)
 		goto fail;
-	json_object_set_new(out, "default_method", json_string(lm_method_name(p.method)));
+	/* A job that names no method (lm_budget_default_method): the form
+	 * opens on it and shows these fields' defaults for that method. */
+	struct lm_render_params nm = p;
+	lm_budget_default_method(&nm, 0);
+	json_object_set_new(out, "default_method", json_string(lm_method_name(nm.method)));
+	json_object_set_new(
+		out, "no_method",
+		json_pack("{s:s, s:f, s:n, s:n, s:n, s:s}", "method", lm_method_name(nm.method),
+			  "target_error", nm.target_error, "rows", "columns", "passes", "help",
+			  "a job that names no method: mrcs, passes until target_error, rows and "
+			  "columns picked for it on the scene (the automatic budget) unless given"));
 	json_object_set_new(c, "visibility",
 			    json_pack("{s:s, s:[s, s, s], s:s}", "type", "enum", "values",
 				      lm_visibility_name(LM_VIS_AUTO),
@@ -290,27 +291,20 @@ json_t *lm_jobspec_describe(void)
 				      lm_visibility_name(LM_VIS_RAYTRACE), "default",
 				      lm_visibility_name(p.visibility)));
 	json_object_set_new(c, "default_light",
-			    json_pack("{s:s, s:b, s:s}", "type", "bool", "default", 1, "help",
-				      "light a scene that has none with a sky and a sun over the "
-				      "camera's shoulder (false: such a scene fails)"));
+			    json_pack("{s:s, s:[s, s, s], s:s, s:s}", "type", "enum", "values",
+				      "auto", "on", "off", "default", "auto", "help",
+				      "a sky and a sun over the camera's shoulder: auto: for a scene "
+				      "with no light, or lit only by weak emissive surfaces (labels); "
+				      "on: always, with the scene's lights; off: never (a scene with "
+				      "no light fails); true is auto, false off"));
 	for (size_t i = 0; i < sizeof(common) / sizeof(common[0]); i++)
 		json_object_set_new(c, common[i],
 				    describe_field(common[i], json_incref(json_object_get(d, common[i]))));
 	json_object_set_new(json_object_get(c, "cube_size"), "visibility",
 			    json_string(lm_visibility_name(LM_VIS_SHADOWMAP)));
 	json_object_set_new(c, "dmin", describe_field("dmin", NULL));
-	json_object_set_new(c, "split",
-			    json_pack("{s:s, s:i, s:i, s:i, s:s}", "type", "int", "default", 1, "min", 1,
-				      "max", LM_SPLIT_MAX, "help",
-				      "the farm: render the columns in this many parts on any workers "
-				      "(mrcs, importance, reference with raytrace and one pass; the "
-				      "same image)"));
-	json_object_set_new(c, "frames_per_task",
-			    json_pack("{s:s, s:n, s:i, s:i, s:s, s:s}", "type", "int", "default", "min", 1,
-				      "max", 100000, "default_text", "the range in 8 tasks", "help",
-				      "the farm: a frames job of a per-frame method goes to the "
-				      "workers as tasks of this many frames (the same images; a "
-				      "tensor job is one task)"));
+	json_object_set_new(c, "split", describe_field("split", json_integer((json_int_t)job_param("split")->def)));
+	json_object_set_new(c, "frames_per_task", describe_field("frames_per_task", NULL));
 	json_object_set_new(c, "exposure", describe_field("exposure", NULL));
 	json_decref(d);
 	d = NULL;

@@ -266,6 +266,9 @@ static int start_http(struct daemon *d)
 	int own = d->o.redis && !d->o.role_api;
 	struct lmd_http_config hc = { .host = d->o.host, .port = d->o.port,
 				      .max_upload = d->o.max_upload, .index_html = d->index_html,
+				      .job_budget = d->o.job_memory_budget ? d->o.job_memory_budget
+									    : d->o.memory_budget,
+				      .max_job_seconds = d->o.max_job_seconds,
 				      .index_len = d->index_len, .web_dir = web_dir(d),
 				      .jobs = own ? d->wjobs : d->jobs,
 				      .queue = own ? &d->wqueue : &d->queue,
@@ -273,6 +276,10 @@ static int start_http(struct daemon *d)
 				      .threads = d->o.http_threads,
 				      .max_connections = d->o.max_connections,
 				      .max_per_ip = d->o.max_per_ip,
+				      .max_watchers = d->o.max_watchers,
+				      .max_watchers_per_ip = d->o.max_watchers_per_ip,
+				      .trusted_proxies = d->o.trusted_proxies,
+				      .ntrusted = (size_t)d->o.ntrusted_proxies,
 				      .header_timeout = d->o.header_timeout, .auth = d->auth };
 	d->fctx = (struct farm_ctx){ .url = &d->o.redis_url, .worker = d->farm };
 	if (d->o.redis) {
@@ -306,6 +313,16 @@ static void serve(struct daemon *d)
 	if (d->auth)
 		lmd_log(LMD_LOG_INFO, "access control", "tokens=%zu file=%s",
 			lmd_auth_count(d->auth), d->o.token_file);
+	/* Each open door said once, at start, where an operator looks. */
+	if (d->o.insecure && !d->auth)
+		lmd_log(LMD_LOG_WARN, "serving without access control (--insecure)",
+			"address=%s:%d why=\"anyone who reaches it can submit jobs, upload "
+			"scenes and read every image; give --token-file\"", d->o.host, d->o.port);
+	if (d->o.metrics_port && !lmd_is_loopback(d->o.metrics_host))
+		lmd_log(LMD_LOG_WARN, "metrics on a public address without a token",
+			"address=%s:%d why=\"anyone who reaches it reads /metrics (job counts, "
+			"queue, workers) and /healthz; bind it to a private address or firewall "
+			"it\"", d->o.metrics_host, d->o.metrics_port);
 	lmd_log(LMD_LOG_INFO, "listening",
 		"address=%s:%d render_threads=%d max_queued=%zu memory_budget=%zu "
 		"result_budget=%zu queue=%s",
@@ -321,6 +338,13 @@ static void serve(struct daemon *d)
 		}
 		lmd_jobs_reap(d->jobs);
 		lmd_jobs_enforce_budget(d->jobs); /* encodings made since count too */
+		if (d->o.max_job_seconds > 0) { /* the passes stop by then (http.c); a stage
+						 * that runs on is cancelled */
+			if (!d->o.redis || d->o.role_api == d->o.role_worker)
+				lmd_jobs_cancel_overdue(d->jobs, d->o.max_job_seconds);
+			if (d->wjobs)
+				lmd_jobs_cancel_overdue(d->wjobs, d->o.max_job_seconds);
+		}
 	}
 }
 

@@ -35,9 +35,10 @@ struct lmd_queue_ops {
 	 * other nodes. */
 	void (*deleted)(void *impl, struct lmd_job *j, int removed);
 	/* Optional: a scene was uploaded here as id (the farm stores it for
-	 * its workers). */
-	void (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
-			 size_t len);
+	 * its workers).  0, or a negative errno (-ENOSPC: the backend is
+	 * full) with refusal's words. */
+	int (*uploaded)(void *impl, const char *id, const char *name, const void *glb,
+			size_t len);
 	/* Optional: a job id the table does not know; returns 1 if the
 	 * backend added it to the table (the farm: a job another api node
 	 * took, before this node's mirror heard of it). */
@@ -49,6 +50,10 @@ struct lmd_queue_ops {
 	 * new reference), or NULL when the backend cannot say now (Redis
 	 * down).  NULL op: the daemon renders its jobs itself. */
 	json_t *(*workers)(void *impl);
+	/* Optional: why this thread's last push or upload failed, in words
+	 * for the client (the farm: "Redis is out of memory (maxmemory
+	 * ...)"); "" when it has none to say. */
+	void (*refusal)(void *impl, char *buf, size_t len);
 };
 
 struct lmd_queue {
@@ -56,8 +61,9 @@ struct lmd_queue {
 	void *impl;
 };
 
-/* The in-process backend holding at most max_queued jobs (0: 1000).
- * Returns 0 and fills *q, or -ENOMEM. */
+/* The in-process backend holding at most max_queued jobs (at least 1:
+ * lumatrixd's --max-queued).  Returns 0 and fills *q, -EINVAL for 0, or
+ * -ENOMEM. */
 int lmd_queue_local_init(struct lmd_queue *q, size_t max_queued);
 
 static inline int lmd_queue_push(struct lmd_queue *q, struct lmd_job *j)
@@ -90,11 +96,17 @@ static inline void lmd_queue_deleted(struct lmd_queue *q, struct lmd_job *j, int
 	if (q->ops->deleted)
 		q->ops->deleted(q->impl, j, removed);
 }
-static inline void lmd_queue_uploaded(struct lmd_queue *q, const char *id, const char *name,
-				      const void *glb, size_t len)
+static inline int lmd_queue_uploaded(struct lmd_queue *q, const char *id, const char *name,
+				     const void *glb, size_t len)
 {
-	if (q->ops->uploaded)
-		q->ops->uploaded(q->impl, id, name, glb, len);
+	return q->ops->uploaded ? q->ops->uploaded(q->impl, id, name, glb, len) : 0;
+}
+static inline void lmd_queue_refusal(struct lmd_queue *q, char *buf, size_t len)
+{
+	if (len)
+		buf[0] = 0;
+	if (q->ops->refusal)
+		q->ops->refusal(q->impl, buf, len);
 }
 static inline int lmd_queue_lookup(struct lmd_queue *q, const char *id)
 {
