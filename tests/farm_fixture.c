@@ -159,7 +159,8 @@ int farm_node_start_args(struct proc *p, const struct proc *redis, const char *b
 		argv[n++] = args[i];
 	argv[n] = NULL;
 	p->pid = farm_spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(50000)) {
+	/* a minute at most: under load 20-24 a worker was not up after 10 s */
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
 		struct resp r;
 		if (http(p->port, "GET", "/healthz", NULL, 0, NULL, 2, &r) == 0) {
 			int ok = r.status == 200;
