@@ -12,6 +12,8 @@ PKGS=(
   libclang-rt-14-dev       # the fuzz targets: libFuzzer and ASan runtimes (a recommends of clang)
   libembree-dev            # Embree 3: BVH, occlusion rays, VPL tracing
   libtinygltf-dev          # glTF 2.0 loader (C++ behind scene.h)
+  libdraco-dev             # KHR_draco_mesh_compression (renderer/gltf_draco.cc, -ldraco)
+  libmeshoptimizer-dev     # EXT_meshopt_compression (renderer/gltf_meshopt.cc, -lmeshoptimizer)
   nlohmann-json3-dev libstb-dev  # tinygltf's own code compiled into the glTF fuzz target
   libopenexr-dev openexr   # EXR through the C API; exrheader for tests
   libspng-dev              # PNG (images out, and glTF PNG textures in)
@@ -28,6 +30,7 @@ PKGS=(
 )
 TEST_PKGS=(
   assimp-testmodels        # real third-party glTF models for the loader tests
+  draco                    # draco_encoder: the Draco test compresses its own quad
   chromium                 # the daemon's browser test (headless, driven by playwright-core)
   bear                     # make compdb: compile_commands.json for editors
 )
@@ -43,13 +46,21 @@ if [ "$RUNTIME_ONLY" -eq 0 ]; then
   command -v npm >/dev/null 2>&1 || PKGS+=(npm)
 fi
 
-# The browser test's one npm package (pinned in tests/browser/package-lock.json).
+# The tests' npm packages: the browser test's (pinned in tests/browser/package-lock.json)
+# and the glTF validator.
 browser_modules() {
   local dir
   [ "$RUNTIME_ONLY" -eq 0 ] || return 0
   dir="$(cd "$(dirname "$0")/.." && pwd)/tests/browser"
   if [ ! -d "$dir/node_modules/playwright-core" ]; then
     echo "install-deps: npm ci in tests/browser" >&2
+    npm ci --prefix "$dir" --no-audit --no-fund >&2
+  fi
+  # Khronos's glTF validator for tests/test_gltf_validator.c (pinned in
+  # tests/gltf-validator/package-lock.json)
+  dir="$(cd "$(dirname "$0")/.." && pwd)/tests/gltf-validator"
+  if [ ! -d "$dir/node_modules/gltf-validator" ]; then
+    echo "install-deps: npm ci in tests/gltf-validator" >&2
     npm ci --prefix "$dir" --no-audit --no-fund >&2
   fi
 }

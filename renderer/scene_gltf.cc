@@ -293,15 +293,8 @@ bool parse(const unsigned char *data, const lm_gltf_frame &f, const char *base_d
 
 /* Draco once more on the parsed model (its accessors have no data, which
  * would be misreported), then every buffer loaded. */
-bool check_model(const Model &model, std::string *err)
+bool check_model(Model &model, bool draco_placeholder, std::string *err)
 {
-	for (const tinygltf::Mesh &mesh : model.meshes)
-		for (const tinygltf::Primitive &p : mesh.primitives)
-			if (p.extensions.count("KHR_draco_mesh_compression")) {
-				*err = fmt("Draco-compressed meshes are not supported (mesh \"%s\")",
-					   mesh.name.c_str());
-				return false;
-			}
 	for (const tinygltf::Buffer &b : model.buffers)
 		if (b.data.empty()) {
 			size_t bi = &b - model.buffers.data();
@@ -309,7 +302,55 @@ bool check_model(const Model &model, std::string *err)
 					     : fmt("buffer %zu (\"%.200s\") could not be loaded", bi, b.uri.c_str());
 			return false;
 		}
+	return meshopt_decode(&model, err) && draco_decode(&model, draco_placeholder, err);
+}
+
+/* extensionsRequired naming an extension the loader does not implement
+ * is refused, naming it; the used ones it does not implement go to
+ * *ignored (comma-separated), to be reported. */
+bool check_extensions(const Model &model, std::string *ignored, std::string *err)
+{
+	for (const std::string &e : model.extensionsRequired)
+		if (!lm_gltf_extension_supported(e.c_str())) {
+			std::string all;
+			for (const char *const *x = lm_gltf_extensions; *x; x++)
+				all += std::string(all.empty() ? "" : ", ") + *x;
+			*err = fmt("the file requires the glTF extension %.100s, which is not supported "
+				   "(supported: %.300s)", e.c_str(), all.c_str());
+			return false;
+		}
+	ignored->clear();
+	for (const std::string &e : model.extensionsUsed)
+		if (!lm_gltf_extension_supported(e.c_str()) &&
+		    ignored->find(e) == std::string::npos)
+			*ignored += (ignored->empty() ? "" : ", ") + e;
 	return true;
+}
+
+/* The skipped primitives, "N primitive(s) skipped (not triangles: POINTS,
+ * LINES)", or "" for none. */
+std::string skipped_note(const loader &L)
+{
+	static const char *const modes[] = { "POINTS", "LINES", "LINE_LOOP", "LINE_STRIP" };
+	if (!L.skipped_prims)
+		return "";
+	std::string which;
+	for (int md : L.skipped_modes)
+		which += std::string(which.empty() ? "" : ", ") +
+			 (md >= 0 && md < 4 ? modes[md] : fmt("mode %d", md));
+	return fmt("%zu primitive(s) skipped (%s)", L.skipped_prims,
+		   which.empty() ? "no positions or empty" : ("not triangles: " + which).c_str());
+}
+
+/* The scene's one-line note: skipped primitives with their modes, and
+ * the ignored extensions. */
+void load_note(const loader &L, const std::string &ignored, lm_scene *s)
+{
+	std::string note = skipped_note(L);
+	if (!ignored.empty())
+		note += std::string(note.empty() ? "" : "; ") + "glTF extensions ignored: " + ignored;
+	snprintf(s->load_note, sizeof(s->load_note), "%s", note.c_str());
+	snprintf(s->ignored_extensions, sizeof(s->ignored_extensions), "%s", ignored.c_str());
 }
 
 bool check_triangles(const loader &L, std::string *err)
@@ -317,8 +358,7 @@ bool check_triangles(const loader &L, std::string *err)
 	if (!L.idx.empty())
 		return true;
 	if (L.skipped_prims)
-		*err = fmt("no triangles: %zu primitive(s) skipped (unsupported mode, no positions or empty)",
-			   L.skipped_prims);
+		*err = "no triangles: " + skipped_note(L);
 	else
 		*err = "no triangles: the scene has no mesh primitives";
 	return false;
@@ -481,18 +521,24 @@ void move_geometry(lm_scene *s, loader &L, textures *tex)
 	s->nlights = L.lights.size();
 	s->camera = L.camera;
 	s->has_camera = L.has_camera;
+	s->camera_index = L.has_camera ? 0 : -1;
+	if (!L.cameras.empty()) {
+		s->cameras = to_c_array(L.cameras);
+		s->ncameras = L.cameras.size();
+	}
 }
 
 /* The lm_scene from a walked model: materials, geometry, extras (from the
  * glTF scene, else the asset), then lm_scene_finish.  NULL with err. */
 lm_scene *build_scene(loader &L, const Model &model, const tinygltf::Scene *scene, textures *tex,
-		      const char *name, std::string *err)
+		      const char *name, const std::string &ignored, std::string *err)
 {
 	lm_scene *s = (lm_scene *)calloc(1, sizeof(*s));
 	if (!s)
 		throw std::bad_alloc();
 	try {
 		snprintf(s->name, sizeof(s->name), "%s", name ? name : "");
+		load_note(L, ignored, s);
 		const tinygltf::Value &ex = scene && scene->extras.IsObject() && scene->extras.Has("lumatrix")
 						    ? scene->extras : model.asset.extras;
 		if (!build_materials(s, model, L.default_material >= 0, tex, err)) {
@@ -538,14 +584,35 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	lm_gltf_frame f;
 	char e[512] = "";
 	if (lm_gltf_check_frame(data, len, &f, e, sizeof(e)) != 0 ||
-	    lm_gltf_check_draco(f.json, f.json_len, e, sizeof(e)) != 0 ||
 	    lm_gltf_check_channels(f.json, f.json_len, e, sizeof(e)) != 0) {
 		*err = e;
 		return nullptr;
 	}
+	std::vector<unsigned char> redone; /* a Draco file, rewritten for tinygltf */
+	if (!draco_prepare(data, f, &redone, err))
+		return nullptr;
+	if (!redone.empty() &&
+	    lm_gltf_check_frame(redone.data(), redone.size(), &f, e, sizeof(e)) != 0) {
+		*err = fmt("Draco: the rewritten file does not frame: %s", e);
+		return nullptr;
+	}
+	if (!redone.empty())
+		data = redone.data();
+	std::vector<unsigned char> unpacked; /* a meshopt file's fallback buffers, given zeros */
+	if (!meshopt_prepare(data, f, &unpacked, err))
+		return nullptr;
+	if (!unpacked.empty() &&
+	    lm_gltf_check_frame(unpacked.data(), unpacked.size(), &f, e, sizeof(e)) != 0) {
+		*err = fmt("EXT_meshopt_compression: the rewritten file does not frame: %s", e);
+		return nullptr;
+	}
+	if (!unpacked.empty())
+		data = unpacked.data();
 	Model model;
 	textures tex;
-	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, err))
+	std::string ignored;
+	if (!parse(data, f, base_dir, &model, &tex, err) || !check_model(model, !redone.empty(), err) ||
+	    !check_extensions(model, &ignored, err))
 		return nullptr;
 	const tinygltf::Scene *scene = nullptr;
 	loader L(model);
@@ -556,7 +623,7 @@ lm_scene *load(const unsigned char *data, size_t len, const char *name, const ch
 	}
 	if (!check_triangles(L, err))
 		return nullptr;
-	return build_scene(L, model, scene, &tex, name, err);
+	return build_scene(L, model, scene, &tex, name, ignored, err);
 }
 
 std::string base_name(const char *path)

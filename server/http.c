@@ -49,6 +49,7 @@
 #include <arpa/inet.h>
 #include <errno.h>
 #include <microhttpd.h>
+#include <sched.h>
 #include <stdarg.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -1177,6 +1178,13 @@ static void on_connection(void *cls, struct MHD_Connection *conn, void **socket_
 static int hand_off(void *ud, int fd, const struct sockaddr *sa, socklen_t len)
 {
 	struct lmd_http *h = ud;
+	/* The gate's thread can accept its first connection before
+	 * lmd_gate_start has returned and h->gate is set; on_connection needs
+	 * it (it was NULL there: a SIGSEGV in pthread_mutex_lock, 8 times in
+	 * the farm tests' start-up polls under load).  It is set a moment
+	 * later. */
+	while (!__atomic_load_n(&h->gate, __ATOMIC_ACQUIRE))
+		sched_yield();
 	/* MHD closes fd itself when it cannot take it (its limits) */
 	return MHD_add_connection(h->d, fd, sa, len) == MHD_YES ? 0 : -1;
 }
@@ -1238,7 +1246,9 @@ struct lmd_http *lmd_http_start(const struct lmd_http_config *c, char *err, size
 				      .ntrusted = h->c.ntrusted,
 				      .header_timeout = h->c.header_timeout,
 				      .hand_off = hand_off, .ud = h };
-	if (!(h->gate = lmd_gate_start(&gc, err, errlen))) {
+	struct lmd_gate *gate = lmd_gate_start(&gc, err, errlen);
+	__atomic_store_n(&h->gate, gate, __ATOMIC_RELEASE); /* hand_off waits for it */
+	if (!gate) {
 		MHD_stop_daemon(h->d);
 		lmd_park_stop(h->park);
 		free(h);

@@ -218,6 +218,10 @@ void lmd_job_farm_update(struct lmd_job *j, const char *worker, long deliveries,
 /* A note on the job (a parameter it could not honour), shown as
  * "params_note" and logged as an event. */
 void lmd_job_set_note(struct lmd_job *j, const char *note);
+/* The glTF extensions the job's scene uses and the renderer ignores
+ * (lm_scene.ignored_extensions), listed in its document from then on as
+ * "ignored_extensions". */
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list);
 /* The scene's exposure, for a job that named none and whose scene this
  * process never loads (a farm api node learns it from the worker that
  * resolved it): the frames published from then on use it.  A job that
