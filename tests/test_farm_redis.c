@@ -513,7 +513,11 @@ LM_TEST(farm_redis_full_memory)
 	LM_CHECK(atoi(v) >= 1, "the job stored no image");
 	long long used = used_memory(redis.port);
 	LM_CHECK(used > 0, "no used_memory");
-	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory %lld", used - 4096);
+	/* 64 KB under what is used: with 4 KB, one full farm_ run of five
+	 * took the later submission (202), used_memory having dipped below
+	 * (since heartbeats: a worker hash rewritten every second, gone when
+	 * its rewrite is refused, and more connections' buffers) */
+	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory %lld", used - 65536);
 	LM_CHECK(!strcmp(buf, "OK"), "CONFIG SET maxmemory: %s", buf);
 	fr_wait(api.port, id, 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "failed"), "the job at maxmemory: %s", state);
