@@ -5,6 +5,7 @@
  *   lumatrix scenes
  *   lumatrix submit --server URL SCENE [options] -o OUT [-o ...]
  *   lumatrix jobs --server URL
+ *   lumatrix workers --server URL
  *
  * DESIGN: this file owns the command table and the usage text; each
  * command lives in its own file (cli_render.c, cli_compare.c,
@@ -91,17 +92,23 @@ void lm_cli_usage_command(const char *cmd, FILE *f)
 			   "  loads each built-in scene and prints its triangles and lights\n"
 			   "exit status: 0 done; 1 a scene did not load; 2 bad usage\n");
 	} else if (!strcmp(cmd, "submit")) {
-		fprintf(f, "usage: lumatrix submit --server http://HOST:PORT SCENE [options] -o OUT [-o ...]\n"
+		fprintf(f, "usage: lumatrix submit --server http[s]://HOST[:PORT] SCENE [options] -o OUT [-o ...]\n"
 			   "  a daemon or farm renders it (a .glb file is uploaded first); progress on\n"
 			   "  stderr as render's (a pipe gets one line a change); Ctrl-C cancels the job\n"
 			   "options: render's --method, --visibility, --default-light, --no-default-light,\n"
 			   "  the numeric options (lumatrix render --help), --split N (the farm renders the\n"
-			   "  columns in N parts), --quiet; the token: $LUMATRIX_TOKEN\n"
+			   "  columns in N parts), --quiet, --cacert FILE (trust that certificate: a\n"
+			   "  private CA's, or deploy/farm-local.sh's); the token: $LUMATRIX_TOKEN\n"
 			   EXIT_CODES);
 	} else if (!strcmp(cmd, "jobs")) {
-		fprintf(f, "usage: lumatrix jobs --server http://HOST:PORT\n"
+		fprintf(f, "usage: lumatrix jobs --server http[s]://HOST[:PORT] [--cacert FILE]\n"
 			   "  lists the server's jobs: id, scene, method, state, progress\n"
 			   "  (the token: $LUMATRIX_TOKEN)\n"
+			   EXIT_CODES);
+	} else if (!strcmp(cmd, "workers")) {
+		fprintf(f, "usage: lumatrix workers --server http[s]://HOST[:PORT] [--cacert FILE]\n"
+			   "  lists a farm's workers from their heartbeats: name, state, threads, jobs\n"
+			   "  done, seconds since the last heartbeat, job, host (the token: $LUMATRIX_TOKEN)\n"
 			   EXIT_CODES);
 	}
 }
@@ -115,8 +122,9 @@ void lm_cli_usage(FILE *f)
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"       lumatrix compare A.exr REFERENCE.exr\n"
 		"       lumatrix scenes\n"
-		"       lumatrix submit --server http://HOST:PORT SCENE [render options] -o OUT [-o ...]\n"
-		"       lumatrix jobs --server http://HOST:PORT\n"
+		"       lumatrix submit --server http[s]://HOST[:PORT] SCENE [render options] -o OUT [-o ...]\n"
+		"       lumatrix jobs --server http[s]://HOST[:PORT]\n"
+		"       lumatrix workers --server http[s]://HOST[:PORT]   (a farm's workers)\n"
 		"       lumatrix COMMAND --help   (one command's options)\n\n");
 	usage_render(f);
 }
@@ -173,6 +181,9 @@ int main(int argc, char **argv)
 		return lm_cli_submit(argc - 2, argv + 2);
 	if (!strcmp(argv[1], "jobs"))
 		return lm_cli_jobs(argc - 2, argv + 2);
-	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes, submit, jobs)\n", argv[1]);
+	if (!strcmp(argv[1], "workers"))
+		return lm_cli_workers(argc - 2, argv + 2);
+	fprintf(stderr, "lumatrix: unknown command '%s' (render, compare, scenes, submit, jobs, "
+		"workers)\n", argv[1]);
 	return 2;
 }

@@ -19,6 +19,7 @@ int lm_cli_compare(int argc, char **argv);  /* cli_compare.c */
 int lm_cli_scenes(int argc, char **argv);   /* cli_scenes.c */
 int lm_cli_submit(int argc, char **argv);   /* cli_submit.c: a daemon's or farm's client */
 int lm_cli_jobs(int argc, char **argv);     /* cli_submit.c */
+int lm_cli_workers(int argc, char **argv);  /* cli_submit.c */
 
 /* The progress line of render and submit (cli.c): stage, the whole
  * job's fraction (the caller keeps it monotonic and at most 1), the

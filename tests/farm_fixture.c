@@ -4,6 +4,7 @@
 #include "daemon_client.h"
 #include "test.h"
 
+#include <jansson.h>
 #include <arpa/inet.h>
 #include <grp.h>
 #include <netinet/in.h>
@@ -23,6 +24,11 @@ pid_t farm_spawn(const char *log, const char *const *argv)
 	pid_t pid = fork();
 	if (pid == 0) {
 		prctl(PR_SET_PDEATHSIG, SIGKILL); /* a failed test leaves nothing behind */
+		/* a runner started in the background ignores SIGINT, and an
+		 * ignored signal stays ignored across exec: bash could not trap
+		 * the Ctrl-C farm_local_script_https_submit sends */
+		signal(SIGINT, SIG_DFL);
+		signal(SIGTERM, SIG_DFL);
 		FILE *f = freopen(log, "w", stderr);
 		f = freopen(log, "a", stdout);
 		(void)f;
@@ -115,6 +121,20 @@ int farm_node_start(struct proc *p, const struct proc *redis, const char *bin, c
 	return farm_node_start_args(p, redis, bin, role, name, extra ? args : NULL);
 }
 
+json_t *farm_get_json(int port, const char *path, int *status)
+{
+	struct resp r;
+	if (status)
+		*status = 0;
+	if (http(port, "GET", path, NULL, 0, NULL, 10, &r))
+		return NULL;
+	if (status)
+		*status = r.status;
+	json_t *o = json_loadb(r.body, r.len, 0, NULL);
+	resp_free(&r);
+	return o;
+}
+
 int farm_node_start_args(struct proc *p, const struct proc *redis, const char *bin,
 			 const char *role, const char *name, const char *const *args)
 {
@@ -139,7 +159,8 @@ int farm_node_start_args(struct proc *p, const struct proc *redis, const char *b
 		argv[n++] = args[i];
 	argv[n] = NULL;
 	p->pid = farm_spawn(log, argv);
-	for (int i = 0; i < 200; i++, usleep(50000)) {
+	/* a minute at most: under load 20-24 a worker was not up after 10 s */
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
 		struct resp r;
 		if (http(p->port, "GET", "/healthz", NULL, 0, NULL, 2, &r) == 0) {
 			int ok = r.status == 200;
