@@ -30,6 +30,9 @@ extern "C" {
 
 namespace lm_gltf {
 
+/* The most camera instances a file lists (scene.cameras). */
+#define LM_MAX_CAMERAS 1024
+
 using tinygltf::Model;
 
 /* printf into a std::string (at most 511 characters). */

@@ -318,6 +318,8 @@ static bool light_from(const tinygltf::Light &gl, const double *w, lm_light *out
 
 bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
 {
+	if (n.extensions.empty()) /* the common case, without a string built per instance */
+		return true;
 	auto lit = n.extensions.find("KHR_lights_punctual");
 	if (lit == n.extensions.end() || !lit->second.IsObject() || !lit->second.Has("light"))
 		return true;
@@ -339,10 +341,11 @@ bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
  * world -Z with its world Y made orthogonal as up; perspective (yfov, a
  * bad one 45 degrees) or orthographic (ymag, xmag; a non-positive or
  * non-finite ymag leaves the camera out).  The first one met is the
- * scene's camera. */
+ * scene's camera; past LM_MAX_CAMERAS instances (a DAG that instances a
+ * camera node millions of times) the rest are left out. */
 void loader::node_camera(int ni, const tinygltf::Node &n, const mat4 &world)
 {
-	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size())
+	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size() || cameras.size() >= LM_MAX_CAMERAS)
 		return;
 	const tinygltf::Camera &gc = m.cameras[n.camera];
 	if (gc.type != "perspective" && gc.type != "orthographic")
