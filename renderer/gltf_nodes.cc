@@ -277,6 +277,8 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 			return false;
 		}
 	runs.back().vcount = pos.size() / 3 - runs.back().vfirst;
+	if (!runs.back().vcount) /* nothing to move: a DAG instancing an empty mesh */
+		runs.pop_back();  /* millions of times keeps no record of each */
 	cur_skin = -1;
 	return true;
 }
