@@ -10,14 +10,15 @@
  * without morph targets gets its mesh-space positions from the world ones
  * through the inverse of the world matrix the walk used, normals through
  * its transpose; a run with targets takes the rest vertices and deltas
- * the walk recorded (gltf_mesh.cc).  All animations play together from
- * time 0.
+ * the walk recorded (gltf_mesh.cc).  A skinned run (emitted in mesh
+ * space) always goes to the animation with its joints and inverse bind
+ * matrices, and the still scene is posed at time 0 (skin_pose).  All
+ * animations play together from time 0.
  *
  * Refused, each with the animation, its name, the channel and the
  * problem: a path other than translation/rotation/scale/weights, a
  * target node that does not exist, TRS channels on a node given by
- * "matrix" (the spec forbids them; weights there are fine), a channel on
- * a joint of a skin that a mesh node uses (skins are not supported),
+ * "matrix" (the spec forbids them; weights there are fine),
  * weights on a node without morph targets, a missing sampler, an unknown
  * interpolation, input times not finite and strictly increasing, an
  * output of the wrong type or count, non-finite values, a bad sparse
@@ -124,9 +125,8 @@ bool loader::anim_floats(int ai, int comps, const char *what, const std::string 
 
 /* The channel's path and node into *c, refusing what cannot play: a path
  * other than the four of the spec, a node that does not exist, TRS on a
- * node given by "matrix" (the spec forbids it), a joint of a skin (skins
- * are not supported: the skinned mesh would stay in its bind pose), and
- * weights on a node without morph targets. */
+ * node given by "matrix" (the spec forbids it), and weights on a node
+ * without morph targets.  Joints of skins animate as any node. */
 bool loader::anim_target(const std::string &where, const tinygltf::AnimationChannel &ch,
 			 lm_anim *a, lm_anim_channel *c)
 {

@@ -14,10 +14,12 @@
  * lm_scene_free (scene.c).
  *
  * tinygltf parses the JSON and resolves buffers and images; it is not
- * trusted with anything else.  The container, the glTF version and Draco
- * are checked before it parses (Draco once more on its model), every
- * buffer is loaded, and every accessor, index and position is checked
- * before use (gltf_mesh.cc).  Each failure is one line in err.
+ * trusted with anything else.  The container and the glTF version are
+ * checked before it parses; a Draco or meshopt file is rewritten first so
+ * that tinygltf takes it (gltf_draco.cc, gltf_meshopt.cc) and decoded on
+ * its model; extensionsRequired is checked, every buffer is loaded, and
+ * every accessor, index and position is checked before use
+ * (gltf_mesh.cc).  Each failure is one line in err.
  *
  * load's steps: check the bytes, parse, check the model, walk the scene
  * graph (gltf_nodes.cc, which reads each mesh through gltf_mesh.cc), then
@@ -27,7 +29,8 @@
  * What is taken from a file:
  *  - the default scene (or scene 0; with no scenes, every root node), its node
  *    hierarchy walked depth first with TRS / matrix transforms composed;
- *  - TRIANGLES primitives, their positions, normals and texture coordinates
+ *  - TRIANGLES, TRIANGLE_STRIP and TRIANGLE_FAN primitives, their positions,
+ *    normals and texture coordinates, KHR_mesh_quantization's types, skins
  *    (see gltf_mesh.cc);
  *  - materials: baseColorFactor, baseColorTexture (decoded to RGBA8; an image
  *    that cannot be decoded leaves base_texture = -1 and loading goes on),
@@ -35,18 +38,20 @@
  *    KHR_materials_emissive_strength.  Primitives without a material get a
  *    default one: grey 0.8, metallic 0, roughness 1 (not the glTF default
  *    of a fully metallic surface, which would render black here);
- *  - KHR_lights_punctual lights and the first perspective camera (see
- *    gltf_nodes.cc);
+ *  - KHR_lights_punctual lights and every perspective and orthographic
+ *    camera, the first the scene's (see gltf_nodes.cc);
  *  - "extras": {"lumatrix": {...}} (see scene.h), read from the glTF scene's
  *    extras, or, when the scene has none, from the asset's extras.
- * Not supported (refused with an error): Draco-compressed meshes, sparse
+ * Not supported (refused with an error): an extension in
+ * extensionsRequired outside lm_gltf_extensions (gltf_check.c), sparse
  * accessors (but in animation samplers and morph targets), accessors
  * without a bufferView (the same exception), and -- from memory, where
  * the data may be an upload -- any reference to an external file.  Morph
  * targets are applied with the node's default weights (gltf_mesh.cc);
  * animations, morph weights included, go to s->anim (gltf_anim.cc).
- * Skins are ignored (the mesh is loaded as written) unless an animation
- * moves a joint: that file is refused.
+ * Skins: linear blend skinning (anim.c); the still scene of a skinned
+ * file is its pose at time 0 (gltf_anim.cc).  Extensions the file uses
+ * but the loader does not implement are listed in s->ignored_extensions.
  */
 #include "gltf_local.hh"
 
@@ -283,8 +288,8 @@ bool parse(const unsigned char *data, const lm_gltf_frame &f, const char *base_d
 	return true;
 }
 
-/* Draco once more on the parsed model (its accessors have no data, which
- * would be misreported), then every buffer loaded. */
+/* Every buffer loaded, then the meshopt and Draco data decoded into the
+ * views the rewrite gave them. */
 bool check_model(Model &model, bool draco_placeholder, std::string *err)
 {
 	for (const tinygltf::Buffer &b : model.buffers)
