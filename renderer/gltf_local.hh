@@ -147,6 +147,9 @@ struct loader {
 	/* gltf_nodes.cc: the scene graph */
 	bool walk(const std::vector<int> &roots);
 	bool check_cost(const std::vector<int> &roots);
+	/* per node: whether its subtree holds a mesh, a camera or a node with
+	 * extensions (a light); the walk skips the others (check_cost) */
+	std::vector<char> has_content;
 	bool subtree_cost(int ni, int depth, std::vector<signed char> &state,
 			  std::vector<double> &nodes, std::vector<double> &tris);
 	bool node(int ni, const mat4 &parent, int depth);

@@ -148,12 +148,15 @@ bool loader::subtree_cost(int ni, int depth, std::vector<signed char> &state,
 	state[ni] = 1;
 	const tinygltf::Node &n = m.nodes[ni];
 	double nn = 1, nt = mesh_triangles(m, n.mesh);
+	char content = n.mesh >= 0 || n.camera >= 0 || !n.extensions.empty();
 	for (int c : n.children) {
 		if (!subtree_cost(c, depth + 1, state, nodes, tris))
 			return false;
 		nn += nodes[c];
 		nt += tris[c];
+		content |= has_content[c];
 	}
+	has_content[ni] = content;
 	nodes[ni] = nn;
 	tris[ni] = nt;
 	state[ni] = 2;
@@ -169,6 +172,7 @@ bool loader::check_cost(const std::vector<int> &roots)
 {
 	std::vector<signed char> state(m.nodes.size(), 0);
 	std::vector<double> nodes(m.nodes.size(), 0), tris(m.nodes.size(), 0);
+	has_content.assign(m.nodes.size(), 0);
 	double nn = 0, nt = 0;
 	for (int r : roots) {
 		if (!subtree_cost(r, 0, state, nodes, tris))
@@ -226,6 +230,8 @@ bool loader::node(int ni, const mat4 &parent, int depth)
 {
 	if (!node_check(ni, depth))
 		return false;
+	if ((size_t)ni < has_content.size() && !has_content[ni])
+		return true; /* nothing below (a DAG of empty nodes is not expanded) */
 	const tinygltf::Node &n = m.nodes[ni];
 	mat4 world = mat_mul(parent, node_local(n));
 	if (!node_mesh(ni, n, world) || !node_light(ni, n, world))
