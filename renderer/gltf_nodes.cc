@@ -148,12 +148,15 @@ bool loader::subtree_cost(int ni, int depth, std::vector<signed char> &state,
 	state[ni] = 1;
 	const tinygltf::Node &n = m.nodes[ni];
 	double nn = 1, nt = mesh_triangles(m, n.mesh);
+	char content = n.mesh >= 0 || n.camera >= 0 || !n.extensions.empty();
 	for (int c : n.children) {
 		if (!subtree_cost(c, depth + 1, state, nodes, tris))
 			return false;
 		nn += nodes[c];
 		nt += tris[c];
+		content |= has_content[c];
 	}
+	has_content[ni] = content;
 	nodes[ni] = nn;
 	tris[ni] = nt;
 	state[ni] = 2;
@@ -169,6 +172,7 @@ bool loader::check_cost(const std::vector<int> &roots)
 {
 	std::vector<signed char> state(m.nodes.size(), 0);
 	std::vector<double> nodes(m.nodes.size(), 0), tris(m.nodes.size(), 0);
+	has_content.assign(m.nodes.size(), 0);
 	double nn = 0, nt = 0;
 	for (int r : roots) {
 		if (!subtree_cost(r, 0, state, nodes, tris))
@@ -226,6 +230,8 @@ bool loader::node(int ni, const mat4 &parent, int depth)
 {
 	if (!node_check(ni, depth))
 		return false;
+	if ((size_t)ni < has_content.size() && !has_content[ni])
+		return true; /* nothing below (a DAG of empty nodes is not expanded) */
 	const tinygltf::Node &n = m.nodes[ni];
 	mat4 world = mat_mul(parent, node_local(n));
 	if (!node_mesh(ni, n, world) || !node_light(ni, n, world))
@@ -277,6 +283,8 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 			return false;
 		}
 	runs.back().vcount = pos.size() / 3 - runs.back().vfirst;
+	if (!runs.back().vcount) /* nothing to move: a DAG instancing an empty mesh */
+		runs.pop_back();  /* millions of times keeps no record of each */
 	cur_skin = -1;
 	return true;
 }
@@ -318,6 +326,8 @@ static bool light_from(const tinygltf::Light &gl, const double *w, lm_light *out
 
 bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
 {
+	if (n.extensions.empty()) /* the common case, without a string built per instance */
+		return true;
 	auto lit = n.extensions.find("KHR_lights_punctual");
 	if (lit == n.extensions.end() || !lit->second.IsObject() || !lit->second.Has("light"))
 		return true;
@@ -339,10 +349,11 @@ bool loader::node_light(int ni, const tinygltf::Node &n, const mat4 &world)
  * world -Z with its world Y made orthogonal as up; perspective (yfov, a
  * bad one 45 degrees) or orthographic (ymag, xmag; a non-positive or
  * non-finite ymag leaves the camera out).  The first one met is the
- * scene's camera. */
+ * scene's camera; past LM_MAX_CAMERAS instances (a DAG that instances a
+ * camera node millions of times) the rest are left out. */
 void loader::node_camera(int ni, const tinygltf::Node &n, const mat4 &world)
 {
-	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size())
+	if (n.camera < 0 || (size_t)n.camera >= m.cameras.size() || cameras.size() >= LM_MAX_CAMERAS)
 		return;
 	const tinygltf::Camera &gc = m.cameras[n.camera];
 	if (gc.type != "perspective" && gc.type != "orthographic")
