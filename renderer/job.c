@@ -147,7 +147,11 @@ int lm_job_report(struct lm_job *j, const char *stage, double fraction)
 
 int lm_job_poll(struct lm_job *j)
 {
-	return j->stage ? lm_job_report(j, j->stage, j->fraction) : 0;
+	if (!j->stage || !j->progress)
+		return 0;
+	struct lm_progress pr = { .stage = j->stage, .fraction = j->fraction,
+				  .estimated_error = j->stats->estimated_error, .poll = 1 };
+	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
 }
 
 int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float scale,

@@ -65,7 +65,8 @@ struct lm_job {
 };
 
 /* A cancel check inside a long step, with no change of stage: reports
- * the last stage and fraction again (nothing before the first report).
+ * the last stage and fraction again, marked poll (struct lm_progress;
+ * nothing before the first report).
  * 0, or -ECANCELED when the host asked the job to stop.  The steps
  * between reports that take seconds on a big image (the oracle's copy of
  * the gather points and VPLs, its accumulation cleared, the job's pixel

@@ -255,6 +255,10 @@ struct lm_progress {
 				    * NULL before the second pass */
 	int frame;                 /* lm_render_frames: the animation frame being
 				    * rendered (image is that frame's); else 0 */
+	int poll;                  /* 1: a cancel check inside a long step that
+				    * repeats the last report (lm_job_poll), not
+				    * a new one: the job may meanwhile hold the
+				    * device again after its clustering */
 };
 
 typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);

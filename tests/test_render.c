@@ -379,7 +379,7 @@ static void two_release(void *ud)
 static int watch_clustering(void *ud, const struct lm_progress *p)
 {
 	struct two_oracles *t = ud;
-	if (!strcmp(p->stage, "clustering")) {
+	if (!strcmp(p->stage, "clustering") && !p->poll) {
 		t->stages_clustering++;
 		t->held_in_clustering += t->held;
 	}
