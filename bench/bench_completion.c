@@ -350,7 +350,7 @@ int main(int argc, char **argv)
 		       q.sample_fraction, st.clusters, st.passes, w.t_at, w.err_at);
 		print_time("to mrcs's error", w.reached);
 		printf("; traced %.1f %% of %.3g lit entries (basis %.1f, sampled %.1f, adaptive "
-		       "%.1f %%), rank mean %.1f max %zu; column seconds (wall) rays %.0f %% recovery "
+		       "%.1f %%), rank mean %.1f max %zu; column CPU seconds: rays %.0f %% recovery "
 		       "%.0f %% shading %.0f %% of %.2f; rows %.2f clustering %.2f\n",
 		       100.0 * tr / (st.mc_lit ? st.mc_lit : 1), (double)st.mc_lit,
 		       100.0 * st.mc_traced_basis / (st.mc_lit ? st.mc_lit : 1),

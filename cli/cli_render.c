@@ -565,7 +565,7 @@ static void render_report(const struct render_cmd *r, const struct lm_render_sta
 		size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
 		fprintf(stderr, "lumatrix: completion: %.1f%% of %zu lit entries traced (basis %zu, "
 				"random %zu, adaptive %zu), rank mean %.1f, max %zu; rays %.3f s, "
-				"recovery %.3f s, shading %.3f s\n",
+				"recovery %.3f s, shading %.3f s (CPU)\n",
 			st->mc_lit ? 100.0 * (double)tr / (double)st->mc_lit : 0.0, st->mc_lit,
 			st->mc_traced_basis, st->mc_traced_random, st->mc_traced_adaptive,
 			st->mc_rank_mean, st->mc_rank_max, st->t_mc_rays, st->t_mc_recover,

@@ -47,6 +47,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define CLUSTER_FRAC0 0.30
 #define CLUSTER_FRAC1 0.45
@@ -57,6 +58,16 @@
 #define RANK_TOL 0.05
 /* Predictions in (UNSURE, 1 - UNSURE) are the recovery's unsure entries. */
 #define UNSURE 0.2
+
+/* Process CPU seconds: the column stage's split (t_mc_*) is measured in
+ * them, since on a loaded machine its wall seconds say little (all
+ * threads; in the daemon other jobs' threads count too). */
+static double cpu_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 /* Entry states (known[]). */
 enum { MC_UNKNOWN = 0, MC_TRACED = 1, MC_UNLIT = 2 };
@@ -147,7 +158,7 @@ static int q_reserve(struct mc *m, size_t q)
 static int trace(struct mc *m, size_t nq, size_t *count)
 {
 	struct lm_job *j = m->j;
-	double t = lm_now();
+	double t = cpu_now();
 	/* By light, then point (a counting sort; qpt holds the order
 	 * meanwhile): neighbouring points of the slice towards one light
 	 * fill a packet, as a column's pixels do. */
@@ -177,7 +188,7 @@ static int trace(struct mc *m, size_t nq, size_t *count)
 		m->known[m->qent[q]] = MC_TRACED;
 	}
 	*count += nq;
-	m->t_rays += lm_now() - t;
+	m->t_rays += cpu_now() - t;
 	return 0;
 }
 
@@ -337,7 +348,7 @@ static int do_slice(struct mc *m, uint32_t sl)
 	m->n = n;
 	if (!n || !K)
 		return 0;
-	double t = lm_now();
+	double t = cpu_now();
 	lm_parallel_for(n, threads, shade_chunk, m);
 	size_t lit = 0;
 	for (size_t i = 0; i < n; i++)
@@ -369,11 +380,11 @@ static int do_slice(struct mc *m, uint32_t sl)
 			for (size_t c = 0; c < K; c++)
 				if (m->known[i * K + c] == MC_UNKNOWN)
 					m->qent[nq++] = (uint32_t)(i * K + c);
-	m->t_shade += lm_now() - t;
+	m->t_shade += cpu_now() - t;
 	int rc = trace(m, nq, &m->tb);
 	if (rc)
 		return rc;
-	t = lm_now();
+	t = cpu_now();
 	double *rows = malloc(nb * K * sizeof(double));
 	if (!rows)
 		return -ENOMEM;
@@ -399,7 +410,7 @@ static int do_slice(struct mc *m, uint32_t sl)
 		m->qoff[i + 1] = m->qoff[i] + sample_count(m, i);
 	if (q_reserve(m, m->qoff[n]))
 		return -ENOMEM;
-	m->t_recover += lm_now() - t;
+	m->t_recover += cpu_now() - t;
 	if (m->qoff[n]) {
 		lm_parallel_for(n, threads, bright_chunk, m);
 		if (m->failed)
@@ -408,7 +419,7 @@ static int do_slice(struct mc *m, uint32_t sl)
 			return rc;
 	}
 	/* Recovery, and the unsure entries it leaves. */
-	t = lm_now();
+	t = cpu_now();
 	m->qoff[0] = 0;
 	for (size_t i = 0; i < n; i++) {
 		uint32_t cap = m->isbasis[i] ? 0 : (uint32_t)ceil(p->adaptive_fraction * m->nlit[i]);
@@ -423,13 +434,13 @@ static int do_slice(struct mc *m, uint32_t sl)
 	for (size_t q = 0; q < m->qoff[n]; q++)
 		if (m->qent[q] != UINT32_MAX)
 			m->qent[nq++] = m->qent[q];
-	m->t_recover += lm_now() - t;
+	m->t_recover += cpu_now() - t;
 	if (nq && (rc = trace(m, nq, &m->ta)) != 0)
 		return rc;
-	t = lm_now();
+	t = cpu_now();
 	lm_parallel_for(n, threads, sum_chunk, m);
 	rc = lm_oracle_add_values(j->oracle, m->pts, m->out, n);
-	m->t_shade += lm_now() - t;
+	m->t_shade += cpu_now() - t;
 	if (rc)
 		lm_seterr(j->err, j->errlen, "completion: adding the slice failed (%d)", rc);
 	return rc;

@@ -198,8 +198,9 @@ struct lm_render_stats {
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
 	/* completion (method_completion.c), summed over its passes: entries
 	 * (gather point, representative) lit, traced (basis rows, sampled,
-	 * adaptive), and the recovered ranks' mean and largest; the seconds
-	 * of its column stage spent tracing, recovering and shading */
+	 * adaptive), and the recovered ranks' mean and largest; the process
+	 * CPU seconds of its column stage spent tracing, recovering and
+	 * shading (CPU: on a loaded machine wall seconds say little) */
 	size_t mc_lit, mc_traced_basis, mc_traced_random, mc_traced_adaptive;
 	double mc_rank_mean;
 	size_t mc_rank_max;
