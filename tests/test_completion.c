@@ -5,7 +5,8 @@
  * representatives; the recovery's error (against that MRCS image, and
  * against the reference) falling as the sampled fraction grows;
  * progressive images and cancel; no estimate; the refusals (shadow maps,
- * target_error) and the method in /v1/params. */
+ * target_error) and the method in /v1/params; a daemon job (progressive
+ * images, its stats, cancel, the 400). */
 #include "test.h"
 
 #include "bvh.h"
@@ -385,4 +386,72 @@ LM_TEST(completion_refusals_and_params)
 			     "--width 8 --height 8 -o /dev/null.png",
 			     out, sizeof(out));
 	LM_CHECK(rc == 2 && strstr(out, "shadow map"), "cli: rc %d '%s'", rc, out);
+}
+
+#include "daemon_client.h"
+#include <unistd.h>
+
+/* lumatrixd: a completion job renders with progressive images and reports
+ * what it sampled, its estimated_error null; a long one is cancelled while
+ * it renders its columns; shadow maps are refused with 400 naming
+ * visibility; GET /v1/params lists the method. */
+LM_TEST(completion_daemon_job_progress_cancel)
+{
+	struct daemon d;
+	struct resp r;
+	char id[32], state[32], path[128];
+	LM_CHECK(daemon_start(&d, "--job-threads", "1", NULL) == 0, "daemon did not start (see %s)",
+		 d.log);
+	const char *job = "{\"scene\":\"cornell\",\"method\":\"completion\",\"width\":48,"
+			  "\"height\":48,\"vpls\":2000,\"rows\":40,\"columns\":100,\"slices\":20,"
+			  "\"passes\":2,\"seed\":3}";
+	LM_CHECK(post_job(&d, job, id, sizeof(id)) == 202, "POST");
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "job %s ended %s", id, state);
+	json_t *j = get_job(&d, id);
+	LM_CHECK(j, "GET job");
+	json_t *c = json_object_get(j, "completion"), *e = json_object_get(j, "estimated_error");
+	double sf = json_real_value(json_object_get(c, "sampled_fraction"));
+	LM_NOTE("sampled_fraction %.3f, rank_mean %.2f", sf,
+		json_real_value(json_object_get(c, "rank_mean")));
+	int ok = c && sf > 0 && sf <= 1 && e && json_is_null(e) &&
+		 !strcmp(json_string_value(json_object_get(json_object_get(j, "params"), "visibility")),
+			 "raytrace");
+	json_decref(j);
+	LM_CHECK(ok, "job document: completion, estimated_error null, visibility raytrace");
+	snprintf(path, sizeof(path), "/v1/jobs/%s/image.png", id);
+	LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 is_png(&r),
+		 "image.png: %d", r.status);
+	const char *ver = header(&r, "X-Image-Version");
+	int v = ver ? atoi(ver) : 0;
+	resp_free(&r);
+	LM_CHECK(v >= 3, "X-Image-Version %d: no progressive images", v);
+	const char *bad = "{\"scene\":\"cornell\",\"method\":\"completion\","
+			  "\"visibility\":\"shadowmap\"}";
+	LM_CHECK(http(d.port, "POST", "/v1/jobs", bad, strlen(bad), NULL, 10, &r) == 0 &&
+			 r.status == 400 && strstr(r.body, "visibility") && strstr(r.body, "shadow map"),
+		 "shadowmap: %d %s", r.status, r.body);
+	resp_free(&r);
+	LM_CHECK(http(d.port, "GET", "/v1/params", NULL, 0, NULL, 10, &r) == 0 && r.status == 200 &&
+			 strstr(r.body, "\"completion\"") && strstr(r.body, "sample_fraction"),
+		 "/v1/params: %d", r.status);
+	resp_free(&r);
+	const char *big = "{\"scene\":\"cornell\",\"method\":\"completion\",\"width\":192,"
+			  "\"height\":192,\"vpls\":20000,\"passes\":1000,\"seed\":4}";
+	LM_CHECK(post_job(&d, big, id, sizeof(id)) == 202, "POST big");
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	int cols = 0;
+	for (double t0 = now_s(); now_s() - t0 < 300 && !cols; usleep(50000)) {
+		LM_CHECK(http(d.port, "GET", path, NULL, 0, NULL, 10, &r) == 0, "GET");
+		cols = strstr(r.body, "\"stage\":\"columns\"") != NULL;
+		resp_free(&r);
+	}
+	LM_CHECK(cols, "the big job never reached its columns");
+	LM_CHECK(http(d.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "DELETE");
+	resp_free(&r);
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "cancelled"), "cancelled job ended %s", state);
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
