@@ -43,7 +43,7 @@ struct lm_oracle_desc {
 	const struct lm_bvh *bvh;    /* raytrace */
 	struct lm_gl *gl;            /* shadowmap: current on this thread */
 	const char *shader_dir;      /* NULL: LM_SHADER_DIR */
-	int cube_size;               /* shadow cube face size (0: 512) */
+	int cube_size;               /* shadow cube face size (0: the table's, params.h) */
 	int face_culling;            /* shadowmap: cull chunks per face (0: default on, -1: off) */
 	int threads;                 /* raytrace (0: lm_default_threads()) */
 	float dmin;                  /* clamping distance */
@@ -62,6 +62,11 @@ void lm_oracle_destroy(struct lm_oracle *o);
 /* The gather points and lights every later call uses (copied or uploaded;
  * the caller keeps its own). */
 int lm_oracle_set_gbuffer(struct lm_oracle *o, const struct lm_gbuffer *g);
+/* A check lm_oracle_set_gbuffer and lm_oracle_set_vpls call between the
+ * chunks of their copies (a 2048^2 G-buffer's took 3.5 s on a loaded
+ * 2-core VM): nonzero stops them with -ECANCELED, the oracle as it was.
+ * NULL: none.  The job that holds the oracle sets it and clears it. */
+void lm_oracle_set_poll(struct lm_oracle *o, int (*poll)(void *ud), void *ud);
 int lm_oracle_set_vpls(struct lm_oracle *o, const struct lm_vpl *v, size_t n);
 
 /* Zeroes the accumulated image. */

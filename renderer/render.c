@@ -25,6 +25,13 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_COMPLETION] = lm_method_completion,
 };
 
+int lm_render_default_light(const struct lm_render_params *p)
+{
+	return p->no_default_light ? LM_DEFAULT_LIGHT_OFF
+	       : p->default_light_on ? LM_DEFAULT_LIGHT_ON
+				     : LM_DEFAULT_LIGHT_AUTO;
+}
+
 /* What lm_render decides once the parameters are resolved, recorded in
  * stats: the default light (env) where the scene has none (resolve refused
  * that if it is not allowed), and the visibility by the one rule
@@ -35,7 +42,7 @@ static int render_choose(struct lm_render_params *p, const struct lm_scene *scen
 			 struct lm_sky *env, struct lm_render_stats *stats, char *err,
 			 size_t errlen)
 {
-	if (!lm_scene_has_light(scene, p->sky)) {
+	if (lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL)) {
 		lm_scene_default_sky(scene, env);
 		p->sky = env;
 		stats->default_light = 1;
@@ -89,13 +96,16 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 		j->vset = own->vpls;
 	}
 	j->stats->nvpls = j->vset->count;
+	lm_vpl_shortfall(j->vset, p->vpls, j->stats->vpls_short, sizeof(j->stats->vpls_short));
 	return 0;
 }
 
 static int stage_gbuffer(struct lm_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
-	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh, p->camera, p->sky, p->width, p->height,
+	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
+					  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
+					  p->sky, p->width, p->height,
 					  p->spp, j->err, j->errlen);
 	if (!own->gbuf)
 		return -EINVAL;
@@ -122,7 +132,8 @@ static int stage_oracle(struct lm_job *j, struct render_own *own)
 		if (!(j->oracle = own->oracle = lm_oracle_create(&od, j->err, j->errlen)))
 			return -EINVAL;
 	}
-	return lm_job_device_acquire(j);
+	int rc = lm_job_poll(j);
+	return rc ? rc : lm_job_device_acquire(j);
 }
 
 /* The method, or one part of a split job (split.h); a plan call's plan

@@ -164,6 +164,9 @@ int lmd_jobs_reap(struct lmd_jobs *t);
 void lmd_jobs_counts(struct lmd_jobs *t, size_t counts[LMD_NSTATES]);
 /* Asks every running job to stop and wakes every waiter (shutdown). */
 void lmd_jobs_cancel_running(struct lmd_jobs *t);
+/* Asks every job running for more than max_seconds to stop (each logged
+ * once, naming --max-job-seconds); how many. */
+int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds);
 
 /* The job as JSON (id, state, stage, progress, seconds, error, exposure,
  * timeline [[t, progress, version], ...], ...). */
@@ -178,6 +181,10 @@ double lmd_job_start(struct lmd_job *j);
  * scene's exposure where the job named none. */
 void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const char *why,
 		     int default_light, float scene_exposure);
+/* The glTF extensions the job's scene uses and the renderer ignores
+ * (lm_scene.ignored_extensions), listed in its document from then on as
+ * "ignored_extensions". */
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list);
 /* The scene's exposure, for a job that named none and whose scene this
  * process never loads (a farm api node learns it from the worker that
  * resolved it): the frames published from then on use it.  A job that
@@ -239,6 +246,10 @@ int lmd_job_cancel_requested(struct lmd_job *j);
  * stage clock -- the measure its document shows, running or finished --
  * or 0 for a stage it never entered. */
 double lmd_job_stage_seconds(struct lmd_job *j, const char *stage);
+/* The stage names, the one list (the renderer's progress stages between
+ * "load" and "encode"): stage k's name, k in 0..LMD_NSTAGES-1, or NULL.
+ * GET /v1/params serves them as "stages", for the page. */
+const char *lmd_job_stage_name(int k);
 
 /* --- animation frames of a frames job (job_anim.c) ---
  * A frames job renders the scene's frames first .. first + count - 1

@@ -20,7 +20,6 @@
 #include <unistd.h>
 
 #define ENGINE_GLB "/usr/share/assimp/models/glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb"
-#define DRACO_GLTF "/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf"
 #define ASSIMP_GLTF2 "/usr/share/assimp/models/glTF2"
 
 static int near(float a, float b, float eps)
@@ -583,16 +582,15 @@ LM_TEST(scene_broken_files)
 	FAIL_MEM(text, strlen(text), "a scene loaded from memory must embed its buffers");
 	free(text), free(bin), json_decref(j);
 
-	/* a Draco extension added to our own file, and a real Draco file */
+	/* a Draco extension added to our own file: its bufferView is no Draco
+	 * stream (the real Draco file loads: geom_draco_*) */
 	j = glb_split(glb, len, &bin, &binlen);
 	json_object_set_new(prim0(j), "extensions",
 			    json_pack("{s:{s:i, s:{s:i}}}", "KHR_draco_mesh_compression", "bufferView", 0,
 				      "attributes", "POSITION", 0));
 	out = glb_join(j, bin, binlen, &olen);
-	FAIL_MEM(out, olen, "Draco-compressed meshes are not supported (mesh \"white\")");
+	FAIL_MEM(out, olen, "mesh \"white\" primitive 0 (Draco): libdraco cannot decode it");
 	free(out), free(bin), json_decref(j);
-	FAIL_FILE(DRACO_GLTF, "Draco-compressed meshes are not supported (mesh \"Piston_123-844_0_Parts_1\")");
-	nm--; /* the same failure twice: count one */
 
 	/* cyclic node hierarchy: a real file */
 	j = glb_split(glb, len, &bin, &binlen);
@@ -832,4 +830,42 @@ LM_TEST(scene_node_graph_bounded)
 		 "[0]}],\"nodes\":[{\"children\":[1]},{\"children\":[0]}]}");
 	s = lm_scene_load_memory_max(buf, strlen(buf), "cycle", 0, err, sizeof(err));
 	LM_CHECK(!s && strstr(err, "cycle"), "a cycle: %s", s ? "loaded" : err);
+}
+
+/* tests/fuzz/corpus_gltf/BoxTextured.glb with its PNG's header damaged
+ * (the caller frees; *len its size), or NULL. */
+static unsigned char *box_bad_texture(size_t *len)
+{
+	char path[1024], err[256];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	unsigned char *b = (unsigned char *)lm_read_file(path, len, err, sizeof(err));
+	unsigned char *png = b ? memmem(b, *len, "\x89PNG\r\n\x1a\n", 8) : NULL;
+	if (!png || (size_t)(png - b) + 40 > *len) {
+		free(b);
+		return NULL;
+	}
+	memset(png + 16, 0xff, 16); /* IHDR: width, height, depth ... and its CRC */
+	return b;
+}
+
+/* An image that cannot be decoded is said, not dropped silently: the
+ * scene loads, untextured, with one line in its warning. */
+LM_TEST(scene_bad_texture_reported)
+{
+	size_t len;
+	char err[512];
+	unsigned char *glb = box_bad_texture(&len);
+	LM_CHECK(glb, "no BoxTextured.glb with a PNG");
+	struct lm_scene *s = lm_scene_load_memory(glb, len, "box", err, sizeof(err));
+	free(glb);
+	LM_CHECK(s, "the box with a bad texture did not load: %s", err);
+	LM_CHECK(strstr(s->warning, "image 0 not decoded") && strstr(s->warning, "untextured") &&
+			 !strchr(s->warning, '\n'), "warning: '%s'", s->warning);
+	LM_NOTE("warning: %s", s->warning);
+	lm_scene_free(s);
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/tests/fuzz/corpus_gltf/BoxTextured.glb", lm_test_srcdir());
+	s = lm_scene_load_file(path, err, sizeof(err));
+	LM_CHECK(s && !s->warning[0], "the sound box: %s", s ? s->warning : err);
+	lm_scene_free(s);
 }
