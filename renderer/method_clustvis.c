@@ -218,6 +218,9 @@ static size_t clustvis_spread(const float *x, const float *cen, const uint32_t *
 
 int lm_method_clustvis(struct lm_job *j)
 {
+	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	if (first)
+		return first;
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, k = (size_t)p->clusters < n ? (size_t)p->clusters : n;
 	float *x = malloc((n ? n : 1) * DIM * sizeof(float));

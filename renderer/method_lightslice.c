@@ -660,6 +660,9 @@ static int lightslice_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, 
 
 int lm_method_lightslice(struct lm_job *j)
 {
+	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	if (first)
+		return first;
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, npix = j->gbuf->count; /* gather points */
 	struct lm_clustering cl = LM_CLUSTERING_INIT;

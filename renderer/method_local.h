@@ -13,6 +13,14 @@
  * probe adds the pseudo-rows of its sketch (mrcs_probe.h). */
 size_t lm_mrcs_reduced_rows(size_t rows);
 
+/* The shared first image (method_mrcs.c): preview_columns (16) columns
+ * drawn in proportion to power, unbiased like every later image, only
+ * noisier, published as stage "preview" before any row or clustering.
+ * MRCS, LightSlice, visclust and clustvis show it; nothing without a
+ * progress callback or with preview_columns < 0.  Leaves the oracle's
+ * accumulation dirty: the methods' passes clear it (lm_job_batches). */
+int lm_method_preview(struct lm_job *j);
+
 int lm_method_reference(struct lm_job *j);
 int lm_method_mrcs(struct lm_job *j);
 int lm_method_importance(struct lm_job *j);

@@ -90,6 +90,22 @@ out:
 	return rc;
 }
 
+int lm_method_preview(struct lm_job *j)
+{
+	if (!j->progress || j->params->preview_columns < 0)
+		return 0;
+	float *power = lm_job_vpl_powers(j);
+	if (!power) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
+	int rc = lm_job_device_acquire(j);
+	if (!rc)
+		rc = preview(j, power);
+	free(power);
+	return rc;
+}
+
 /* The clustering call (budget.h's re-clustering too). */
 struct mrcs_cluster {
 	struct lm_job *j;

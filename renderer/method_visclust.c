@@ -296,6 +296,9 @@ static void visclust_flatten(struct lm_job *j, const struct vc *v, const struct 
 
 int lm_method_visclust(struct lm_job *j)
 {
+	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	if (first)
+		return first;
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, budget = (size_t)p->shadowmaps, nc = 0;
 	struct vc v = { .n = n, .vpls = j->vset->vpls };
