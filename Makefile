@@ -196,9 +196,11 @@ test-only: build
 test-container:
 	bash tests/container.sh
 
-# the daemon and its scenes only, in parallel on every core
+# the daemon and its scenes only, in parallel on every core, after the
+# runtime part of the set-up (make test sets up the test tools)
 NPROC := $(shell nproc 2>/dev/null || echo 2)
-run: deps
+run:
+	@LUMATRIX_DEPS=runtime bash deploy/install-deps.sh
 	@$(MAKE) --no-print-directory -j$(NPROC) daemon
 	$(BUILD)/lumatrixd --listen 127.0.0.1:8080
 

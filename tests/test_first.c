@@ -2,6 +2,7 @@
  * a scene without a camera, the default light of a scene lit only by weak
  * emissive surfaces, the default method. */
 #include "test.h"
+#include "daemon_client.h"
 #include "fixtures.h"
 
 #include "../server/job_parse.h"
@@ -16,6 +17,7 @@
 #include <jansson.h>
 #include <math.h>
 #include <string.h>
+#include <unistd.h>
 
 /* A unit cube [0, 1]^3 seen from outside, one material per face (front
  * faces outwards), no camera. */
@@ -366,4 +368,106 @@ LM_TEST(first_vpl_shortfall_is_said)
 				 "black: %zu VPLs, '%s'", st.nvpls, st.vpls_short);
 		}
 	}
+}
+
+/* `make run` builds the daemon and the built-in scenes only, with -j from
+ * nproc: no CLI, tests, benchmarks or fuzzers (make -n into a fresh
+ * build folder, so every step it would take is printed). */
+LM_TEST(first_make_run_builds_only_the_daemon)
+{
+	char cmd[2048], b[1024];
+	snprintf(b, sizeof(b), "%s/fresh", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd), "make -n -C %s run BUILD=%s 2>&1", lm_test_srcdir(), b);
+	FILE *f = popen(cmd, "r");
+	LM_CHECK(f, "popen");
+	static char out[1 << 20];
+	size_t n = fread(out, 1, sizeof(out) - 1, f);
+	out[n] = 0;
+	int st = pclose(f);
+	LM_CHECK(st == 0, "make -n run: status %d: %.2000s", st, out);
+	long nproc = sysconf(_SC_NPROCESSORS_ONLN);
+	char want[64], daemon[1100], cli[1100], hooks[1100];
+	snprintf(want, sizeof(want), "-j%ld daemon", nproc);
+	snprintf(daemon, sizeof(daemon), "-o %s/lumatrixd ", b);
+	snprintf(cli, sizeof(cli), "-o %s/lumatrix ", b);
+	snprintf(hooks, sizeof(hooks), "%s/tests/", b);
+	LM_CHECK(strstr(out, want), "make run does not build with %s:\n%.2000s", want, out);
+	LM_CHECK(strstr(out, daemon) && strstr(out, "gen_cornell") && strstr(out, "temple.glb"),
+		 "make run does not build the daemon and its scenes:\n%.3000s", out);
+	LM_CHECK(!strstr(out, cli) && !strstr(out, hooks) && !strstr(out, "/fuzz/") &&
+			 !strstr(out, "/bench/"),
+		 "make run builds more than the daemon (CLI %d, tests %d, fuzz %d, bench %d)",
+		 !!strstr(out, cli), !!strstr(out, hooks), !!strstr(out, "/fuzz/"),
+		 !!strstr(out, "/bench/"));
+	LM_CHECK(strstr(out, "lumatrixd --listen 127.0.0.1:8080"), "make run does not start it");
+}
+
+/* Every method with a row or clustering stage shows a first image before
+ * it (issue 32 item 8): in the daemon, a LightSlice, visclust, clustvis
+ * and MRCS job each publish a version in the preview, at progress 0.05,
+ * before any row, so the timeline holds a version long before the final
+ * one.  (Without it, LightSlice's first image came with its columns,
+ * after rows and clustering: 25.7 s at 256^2 in the issue.)  No timing
+ * asserted: the order of versions and stages. */
+LM_TEST(first_daemon_preview_from_every_clustering_method)
+{
+	static const char *const methods[] = { "lightslice", "visclust", "clustvis", "mrcs" };
+	struct daemon d;
+	char id[32], state[32], body[512];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	for (size_t k = 0; k < sizeof(methods) / sizeof(methods[0]); k++) {
+		snprintf(body, sizeof(body),
+			 "{\"scene\":\"cornell\",\"method\":\"%s\",\"width\":48,\"height\":48,"
+			 "\"vpls\":1500,\"rows\":40,\"columns\":80,\"slices\":40,\"shadowmaps\":40,"
+			 "\"clusters\":20,\"visibility\":\"raytrace\"}", methods[k]);
+		LM_CHECK(post_job(&d, body, id, sizeof(id)) == 202, "POST %s", body);
+		wait_job(&d, id, 120, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "done"), "%s job ended %s", methods[k], state);
+		json_t *j = get_job(&d, id);
+		json_t *tl = json_object_get(j, "timeline");
+		double first_p = -1, first_t = -1;
+		json_int_t last_v = 0;
+		size_t i;
+		json_t *pt;
+		json_array_foreach(tl, i, pt) {
+			json_int_t v = json_integer_value(json_array_get(pt, 2));
+			if (v >= 1 && first_p < 0) {
+				first_p = json_number_value(json_array_get(pt, 1));
+				first_t = json_number_value(json_array_get(pt, 0));
+			}
+			last_v = v > last_v ? v : last_v;
+		}
+		json_decref(j);
+		LM_NOTE("%s: first version at progress %.3f, %.3f s after the start, %lld versions",
+			methods[k], first_p, first_t, (long long)last_v);
+		LM_CHECK(first_p >= 0 && first_p <= 0.06 && last_v >= 2,
+			 "%s: first version at progress %.3f (want the preview's 0.05), %lld versions",
+			 methods[k], first_p, (long long)last_v);
+	}
+	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
+}
+
+/* The README's and docs/http-api.md's shell examples run as pasted
+ * (tests/readme.sh: a daemon started for them, ids captured by the
+ * commands themselves, every block under bash -e). */
+LM_TEST(first_readme_commands_run)
+{
+	char cmd[2048], log[1024];
+	snprintf(log, sizeof(log), "%s/readme.log", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd), "TMPDIR=%s bash %s/tests/readme.sh %s > %s 2>&1",
+		 lm_test_tmpdir(), lm_test_srcdir(), lm_test_builddir(), log);
+	int rc = system(cmd);
+	FILE *f = fopen(log, "r");
+	static char out[65536];
+	size_t n = f ? fread(out, 1, sizeof(out) - 1, f) : 0;
+	out[n] = 0;
+	if (f)
+		fclose(f);
+	int blocks = 0;
+	const char *r = strstr(out, "readme: ");
+	if (r)
+		sscanf(r, "readme: %d blocks ran", &blocks);
+	LM_NOTE("%d blocks ran", blocks);
+	LM_CHECK(rc == 0 && blocks >= 6, "tests/readme.sh: status %d, %d blocks:\n%s", rc, blocks,
+		 out);
 }
