@@ -42,7 +42,9 @@ static void usage_render(FILE *f)
 		"                      tensor: an animation's frames at once)\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"
-		"  --gl auto|egl|osmesa  GL platform (default auto)\n",
+		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
+		"  --camera NAME|INDEX|auto  which of the file's cameras (default auto: its first,\n"
+		"                      else the default view)\n",
 		100 * lm_param_find("target_error")->def);
 	for (size_t i = 0; i < n; i++) {
 		char opt[64], range[72], def[32];

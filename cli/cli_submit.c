@@ -249,7 +249,7 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 		}
 		int takes = !strcmp(a, "--server") || !strcmp(a, "-o") || !strcmp(a, "--output") ||
 			    !strcmp(a, "--method") || !strcmp(a, "--visibility") ||
-			    !strcmp(a, "--split") || (q = lm_param_find_option(a)) != NULL;
+			    !strcmp(a, "--camera") || !strcmp(a, "--split") || (q = lm_param_find_option(a)) != NULL;
 		if (takes && !v) {
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			return 2;
@@ -273,6 +273,8 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 				return 2;
 			}
 			json_object_set_new(job, "method", json_string(v));
+		} else if (!strcmp(a, "--camera")) {
+			json_object_set_new(job, "camera", json_string(v));
 		} else if (!strcmp(a, "--split")) { /* a job field of the table, not a render's */
 			if (lm_param_parse(lm_param_find("split"), v, a, &d, err, sizeof(err))) {
 				fprintf(stderr, "lumatrix: %s\n", err);

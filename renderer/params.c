@@ -10,6 +10,7 @@
 #include "split.h"
 #include "util.h"
 
+#include <assert.h>
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -55,7 +56,9 @@ static const struct lm_param table[] = {
 	{ "dmin", LM_PARAM_REAL, 0, 1e6, 0, "the scene's, else 1/100 of its diagonal", BOTH,
 	  LM_STORE_FLOAT, offsetof(struct lm_render_params, dmin),
 	  "clamping distance of 1/d^2" },
-	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0, "none", BOTH, LM_STORE_DOUBLE,
+	{ "time_limit", LM_PARAM_REAL, 0, 1e7, 0,
+	  "none; 600 for a target_error given without passes (LM_TARGET_ERROR_TIME_LIMIT)", BOTH,
+	  LM_STORE_DOUBLE,
 	  offsetof(struct lm_render_params, time_limit),
 	  "seconds: add passes while the next one fits (at most passes if given)" },
 	{ "target_error", LM_PARAM_REAL, 0, 1, 0.03,
@@ -102,6 +105,13 @@ const struct lm_param *lm_param_find(const char *name)
 		if (!strcmp(table[i].name, name))
 			return &table[i];
 	return NULL;
+}
+
+double lm_param_default(const char *name)
+{
+	const struct lm_param *q = lm_param_find(name);
+	assert(q); /* a programmer's error: every caller names a row */
+	return q ? q->def : 0;
 }
 
 void lm_param_option(const struct lm_param *q, char *buf, size_t len)

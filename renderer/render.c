@@ -102,7 +102,9 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 static int stage_gbuffer(struct lm_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
-	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh, p->camera, p->sky, p->width, p->height,
+	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
+					  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
+					  p->sky, p->width, p->height,
 					  p->spp, j->err, j->errlen);
 	if (!own->gbuf)
 		return -EINVAL;
@@ -129,7 +131,8 @@ static int stage_oracle(struct lm_job *j, struct render_own *own)
 		if (!(j->oracle = own->oracle = lm_oracle_create(&od, j->err, j->errlen)))
 			return -EINVAL;
 	}
-	return lm_job_device_acquire(j);
+	int rc = lm_job_poll(j);
+	return rc ? rc : lm_job_device_acquire(j);
 }
 
 /* The method, or one part of a split job (split.h); a plan call's plan

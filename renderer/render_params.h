@@ -61,6 +61,10 @@ struct lm_device_lease {
 	void *ud;
 };
 
+/* Seconds: the time limit a target_error given without passes or
+ * time_limit gets (a target it never meets would add passes up to 100000). */
+#define LM_TARGET_ERROR_TIME_LIMIT 600.0
+
 /* The numeric fields' defaults and ranges are params.h's table (the CLI
  * and the daemon read it too); the defaults noted here are its. */
 struct lm_render_params {
@@ -127,7 +131,10 @@ struct lm_render_params {
 				    * 0: lm_render's own start */
 	int cube_size;             /* 0: 512 */
 	int threads;               /* 0: all cores */
-	const struct lm_camera *camera; /* NULL: the scene's */
+	const struct lm_camera *camera; /* NULL: the scene's (camera_pick) */
+	int camera_pick;           /* with camera NULL: lm_scene_pick_camera's pick
+				    * (1 + index into the scene's cameras, posed
+				    * in each frame); 0: the scene's camera */
 	const struct lm_sky *sky;       /* NULL: the scene's */
 	int no_default_light;      /* 0: a scene with no light is lit by
 				    * lm_scene_default_sky (stats.default_light);

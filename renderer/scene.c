@@ -51,6 +51,7 @@ void lm_scene_free(struct lm_scene *s)
 	free(s->textures);
 	free(s->lights);
 	free(s->emissive_tris);
+	free(s->cameras);
 	lm_anim_free(s->anim);
 	free(s);
 }
@@ -118,6 +119,7 @@ int lm_scene_finish(struct lm_scene *s, char *err, size_t errlen)
 		lm_scene_default_camera(s, &s->camera);
 		s->has_camera = 1;
 		s->camera_default = 1;
+		s->camera_index = -1;
 	}
 	return 0;
 }
@@ -136,6 +138,7 @@ void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *cam)
 	float c[3], back[3] = { (float)(sin(az) * cos(el)), (float)sin(el),
 				(float)(cos(az) * cos(el)) };
 	float fwd[3], right[3], up[3], y[3] = { 0, 1, 0 };
+	memset(cam, 0, sizeof(*cam)); /* perspective, no name */
 	for (int i = 0; i < 3; i++) {
 		c[i] = 0.5f * (s->bounds_min[i] + s->bounds_max[i]);
 		fwd[i] = -back[i];
@@ -165,6 +168,48 @@ void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *cam)
 		cam->forward[i] = fwd[i];
 		cam->up[i] = up[i];
 	}
+}
+
+const struct lm_camera *lm_scene_pick_camera(const struct lm_scene *s, int pick)
+{
+	if (s->cameras && pick >= 1 && (size_t)pick <= s->ncameras)
+		return &s->cameras[pick - 1];
+	return &s->camera;
+}
+
+int lm_scene_find_camera(const struct lm_scene *s, const char *sel, int *pick, char *err,
+			 size_t errlen)
+{
+	*pick = 0;
+	if (!sel || !*sel || !strcmp(sel, "auto")) {
+		*pick = s->ncameras ? 1 : 0;
+		return 0;
+	}
+	char *end;
+	long k = strtol(sel, &end, 10);
+	if (end != sel && !*end) {
+		if (k >= 0 && (size_t)k < s->ncameras) {
+			*pick = (int)k + 1;
+			return 0;
+		}
+	} else {
+		for (size_t i = 0; i < s->ncameras; i++)
+			if (!strcmp(s->cameras[i].name, sel)) {
+				*pick = (int)i + 1;
+				return 0;
+			}
+	}
+	char list[256] = "";
+	size_t n = 0;
+	for (size_t i = 0; i < s->ncameras && n < sizeof(list) - 1; i++)
+		n += (size_t)snprintf(list + n, sizeof(list) - n, "%s%zu \"%.40s\"", i ? ", " : "", i,
+				      s->cameras[i].name);
+	if (n >= sizeof(list))
+		n = sizeof(list) - 1;
+	lm_seterr(err, errlen, "camera: no camera '%.64s' in the scene (%s%s)", sel,
+		  s->ncameras ? "its cameras: " : "it has none; auto takes the default view",
+		  list);
+	return -EINVAL;
 }
 
 float lm_scene_diagonal(const struct lm_scene *s)

@@ -33,6 +33,11 @@ static const char *const stage_names[LMD_NSTAGES] = { "load", "vpls", "gbuffer",
 						     "preview", "rows", "clustering", "columns",
 						     "encode" };
 
+const char *lmd_job_stage_name(int k)
+{
+	return k >= 0 && k < LMD_NSTAGES ? stage_names[k] : NULL;
+}
+
 const char *lmd_job_state_name(enum lmd_job_state s)
 {
 	return (unsigned)s < LMD_NSTATES ? state_names[s] : "?";
@@ -454,6 +459,30 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 	notify_table(t);
 }
 
+int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds)
+{
+	double now = lm_now();
+	int n = 0;
+	pthread_mutex_lock(&t->mu);
+	for (struct lmd_job *j = t->head; j; j = j->next) {
+		pthread_mutex_lock(&j->mu);
+		if (j->state == LMD_RUNNING && j->t_start && now - j->t_start > max_seconds &&
+		    !atomic_load(&j->cancel)) {
+			atomic_store(&j->cancel, 1);
+			j->seq++;
+			pthread_cond_broadcast(&j->cv);
+			lmd_log(LMD_LOG_WARN, "job cancelled: ran past --max-job-seconds",
+				"job=%s seconds=%.1f max=%g", j->id, now - j->t_start, max_seconds);
+			n++;
+		}
+		pthread_mutex_unlock(&j->mu);
+	}
+	pthread_mutex_unlock(&t->mu);
+	if (n)
+		notify_table(t);
+	return n;
+}
+
 static json_t *seconds_json(struct lmd_job *j)
 {
 	json_t *o = json_object();
@@ -511,6 +540,11 @@ json_t *lmd_job_json(struct lmd_job *j)
 		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
 	if (j->spec.default_light)
 		json_object_set_new(o, "default_light", json_true());
+	if (j->spec.camera[0])
+		json_object_set_new(o, "camera", json_string(j->spec.camera));
+	if (j->spec.ignored_extensions[0])
+		json_object_set_new(o, "ignored_extensions",
+				    lm_ignored_extensions_json(j->spec.ignored_extensions));
 	json_t *tl = json_array();
 	for (int k = 0; k < j->ntimeline; k++)
 		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,
@@ -614,6 +648,14 @@ void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const 
 	j->spec.params = *p;
 	if (isnan(j->spec.exposure))
 		j->spec.exposure = scene_exposure;
+	pthread_mutex_unlock(&j->mu);
+}
+
+void lmd_job_ignored_extensions(struct lmd_job *j, const char *list)
+{
+	pthread_mutex_lock(&j->mu);
+	snprintf(j->spec.ignored_extensions, sizeof(j->spec.ignored_extensions), "%s",
+		 list ? list : "");
 	pthread_mutex_unlock(&j->mu);
 }
 
