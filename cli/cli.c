@@ -35,7 +35,7 @@ static void usage_render(FILE *f)
 	fprintf(f,
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"  SCENE: a built-in name (lumatrix scenes) or a .gltf/.glb file\n"
-		"options:\n"
+		"render options:\n"
 		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor\n"
 		"                      (default: none named is mrcs until a %g %% estimated error,\n"
 		"                      rows and columns picked for it; reference: brute force;\n"
@@ -73,7 +73,8 @@ static void usage_render(FILE *f)
 		"  --stats FILE        write timings and parameters as JSON\n"
 		"  --quiet, -q         no progress on stderr\n"
 		"progress (stderr): stage, the whole render's share done (never going back),\n"
-		"  elapsed time and ETA; a line rewritten on a terminal, a line every 2 s in a pipe\n"
+		"  elapsed time and ETA; a line rewritten on a terminal, in a pipe a line at each\n"
+		"  new stage or whole percent\n"
 		EXIT_CODES);
 }
 
