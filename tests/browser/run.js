@@ -116,13 +116,18 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     const desc = await page.evaluate(() => fetch("/v1/params").then((r) => r.json()));
     const mdef = (m, k) => desc.methods.find((x) => x.name === m).params[k].default;
     if (await page.inputValue("#f-method") !== desc.default_method) fail("the form's method is not the served default");
+    // the default method as a job without one gets it: its target error,
+    // rows and columns left to the automatic budget
+    if (desc.default_method !== "mrcs" || +await page.inputValue("#f-target_error") !== desc.no_method.target_error ||
+        await page.inputValue("#f-rows") !== "" || await page.inputValue("#f-columns") !== "" ||
+        await page.getAttribute("#f-rows", "placeholder") !== "automatic") fail("the form does not open on the default method's budget");
+    await page.selectOption("#f-method", "reference");
     if (!await page.isVisible("#no-method-params")) fail("reference shows parameters of its own");
     if (+await page.inputValue("#f-width") !== desc.common.width.default ||
         +await page.inputValue("#f-cube_size") !== desc.common.cube_size.default ||
         +await page.inputValue("#f-vpls") !== desc.common.vpls.default) fail("the common defaults are not the served ones");
-    await page.selectOption("#f-method", "mrcs");
-    if (+await page.inputValue("#f-rows") !== mdef("mrcs", "rows") ||
-        +await page.inputValue("#f-columns") !== mdef("mrcs", "columns")) fail("mrcs's defaults are not the served ones");
+    await page.selectOption("#f-method", "importance");
+    if (+await page.inputValue("#f-columns") !== mdef("importance", "columns")) fail("importance's defaults are not the served ones");
     await page.selectOption("#f-method", "lightslice");
     if (await page.$("#f-rows") || !await page.isVisible("#f-slices")) fail("lightslice shows rows, or no slices");
     await page.selectOption("#f-method", "mrcs");
@@ -145,7 +150,7 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     // C: a non-default method on the resident scene, long enough to stream
     // (time_limit keeps adding passes); its first image must be on screen
     // within 1 s of the daemon's first_image
-    const c = await submit({ ...SMALL, vpls: 20000, rows: 300, columns: 64, time_limit: 30, seed: 9 }, "mrcs");
+    const c = await submit({ ...SMALL, vpls: 20000, rows: 300, columns: 64, time_limit: 30, target_error: 0, seed: 9 }, "mrcs");
     const seen = await (await page.waitForFunction(() => {
       const img = document.getElementById("live");
       return img && img.naturalWidth > 0 && img.getAttribute("src").includes("/stream") && performance.now();
@@ -174,7 +179,7 @@ const SMALL = { width: 64, height: 64, vpls: 2000, visibility: "raytrace" };
     log(`cancelled ${c.id} ${((Date.now() - tc) / 1000).toFixed(2)} s after the click: ${words.trim()}`);
 
     // B: MRCS against A
-    const b = await submit({ ...SMALL, rows: 32, columns: 64, seed: 2 }, "mrcs", true);
+    const b = await submit({ ...SMALL, rows: 32, columns: 64, target_error: 0, seed: 2 }, "mrcs", true);
     await waitState("done");
     await page.waitForFunction(() => { const i = document.getElementById("live"); return i && !i.hidden && i.complete && i.naturalWidth === 64 &&
                                        !i.getAttribute("src").includes("/stream"); }, null, { timeout: 15000 });
