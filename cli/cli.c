@@ -36,7 +36,7 @@ static void usage_render(FILE *f)
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"  SCENE: a built-in name (lumatrix scenes) or a .gltf/.glb file\n"
 		"render options:\n"
-		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor\n"
+		"  --method reference|mrcs|importance|lightslice|visclust|clustvis|lightcuts|tensor|completion\n"
 		"                      (default: none named is mrcs until a %g %% estimated error,\n"
 		"                      rows and columns picked for it; reference: brute force;\n"
 		"                      tensor: an animation's frames at once)\n"
