@@ -8,7 +8,7 @@
  * rho_j is that vector, w_j = |rho_j| its norm, x_j = rho_j / w_j its
  * direction.
  *
- * Cost of a cluster C (DESIGN.md section 4):
+ * Cost of a cluster C (docs/design.md, "The methods": MRCS):
  *     cost(C) = (sum_C w_j)^2 - |sum_C rho_j|^2
  *             = 1/2 sum_{i,j in C} w_i w_j |x_i - x_j|^2   (the notes' form / 2)
  * It needs two running sums, so the best split along a line is one sweep,

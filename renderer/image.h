@@ -1,5 +1,5 @@
 /* image.h -- float RGB images and their files: EXR through OpenEXR's C
- * API, PNG through libspng, and the relative RMS error of DESIGN.md 2.
+ * API, PNG through libspng, and the relative RMS error of docs/design.md ("The matrix").
  * Row 0 is the top of the image. */
 #ifndef LM_IMAGE_H
 #define LM_IMAGE_H

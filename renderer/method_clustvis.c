@@ -1,5 +1,5 @@
 /* method_clustvis.c -- clustered visibility (Dong et al. 2009; the course
- * notes; DESIGN.md section 4): no matrix, k-means on the VPLs.
+ * notes; docs/design.md, "The methods"): no matrix, k-means on the VPLs.
  *
  *   1. features: position / scene diagonal and NORMAL_SCALE * normal
  *      (directional VPLs: direction, plus a flag far from every point-like

@@ -1,5 +1,5 @@
 /* method_lightslice.c -- LightSlice (Ou and Pellacini 2011; the course
- * notes; DESIGN.md section 4): a global clustering of the lights, refined
+ * notes; docs/design.md, "The methods"): a global clustering of the lights, refined
  * differently in every slice of the gather points.
  *
  *   1. slices: the valid pixels are cut by a kd-tree over (position /

@@ -1,5 +1,5 @@
-/* method_mrcs.c -- matrix row-column sampling (the course notes; DESIGN.md
- * section 4).
+/* method_mrcs.c -- matrix row-column sampling (the course notes; docs/design.md,
+ * "The methods").
  *
  * MRCS, one job:
  *   1. rows: the image is cut into about `rows` blocks (a grid matching its

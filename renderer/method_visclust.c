@@ -1,5 +1,5 @@
 /* method_visclust.c -- visibility clustering (Davidovic et al. 2010; the
- * course notes; DESIGN.md section 4): shading from every VPL, visibility
+ * course notes; docs/design.md, "The methods"): shading from every VPL, visibility
  * from cluster representatives.
  *
  *   1. rows: `rows` stratified pixels (as MRCS); the oracle gives the

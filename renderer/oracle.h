@@ -1,4 +1,4 @@
-/* oracle.h -- the matrix oracle: columns and rows of A (DESIGN.md 2-3)
+/* oracle.h -- the matrix oracle: columns and rows of A (docs/design.md, "The matrix")
  * from one of two visibility backends behind one fixed set of functions.
  *
  *   shadowmap  GL depth cube maps (orthographic maps for directional

@@ -1,4 +1,4 @@
-/* oracle_shadowmap.c -- the GL visibility backend (DESIGN.md section 3).
+/* oracle_shadowmap.c -- the GL visibility backend (docs/design.md, "The matrix").
  *
  * Owns, in the GL context current on the creating thread: the scene mesh
  * (one VBO, one EBO whose triangles are sorted along a Morton curve and

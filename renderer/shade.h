@@ -1,5 +1,5 @@
 /* shade.h -- the matrix element without visibility: what VPL j sends to
- * gather point i (../shared/DESIGN.md section 2).  The same formulas live
+ * gather point i (docs/design.md, "The matrix").  The same formulas live
  * in shaders/shade.glsl for the shadow-map oracle; tests check they agree.
  *
  * BRDF model (both at gather points and at glossy VPLs):

@@ -233,9 +233,9 @@ LM_TEST(scene_engine_glb)
 		unique += json_mesh_tris(j, (json_int_t)i);
 	json_decref(j);
 	free(bin);
-	/* DESIGN.md's "75k" counts each mesh once; the scene instances some
+	/* The model's published "75k" triangles count each mesh once; the scene instances some
 	 * meshes several times, and the loader flattens every instance. */
-	LM_CHECK(unique > 70000 && unique < 80000, "mesh triangles %zu, DESIGN.md says ~75k", unique);
+	LM_CHECK(unique > 70000 && unique < 80000, "mesh triangles %zu, the model has ~75k", unique);
 	LM_CHECK(expect > unique, "instanced count %zu", expect);
 	double t0 = lm_now();
 	struct lm_scene *s = lm_scene_load_file(ENGINE_GLB, err, sizeof(err));
