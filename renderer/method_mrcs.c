@@ -1,5 +1,5 @@
-/* method_mrcs.c -- matrix row-column sampling (the course notes; DESIGN.md
- * section 4).
+/* method_mrcs.c -- matrix row-column sampling (the course notes; docs/design.md,
+ * "The methods").
  *
  * MRCS, one job:
  *   1. rows: the image is cut into about `rows` blocks (a grid matching its
@@ -87,6 +87,22 @@ out:
 	free(idx);
 	free(w);
 	free(w3);
+	return rc;
+}
+
+int lm_method_preview(struct lm_job *j)
+{
+	if (!j->progress || j->params->preview_columns < 0)
+		return 0;
+	float *power = lm_job_vpl_powers(j);
+	if (!power) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
+	int rc = lm_job_device_acquire(j);
+	if (!rc)
+		rc = preview(j, power);
+	free(power);
 	return rc;
 }
 

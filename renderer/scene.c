@@ -273,6 +273,7 @@ void lm_scene_default_camera(const struct lm_scene *s, struct lm_camera *cam)
 	float c[3], back[3] = { (float)(sin(az) * cos(el)), (float)sin(el),
 				(float)(cos(az) * cos(el)) };
 	float fwd[3], right[3], up[3], y[3] = { 0, 1, 0 };
+	memset(cam, 0, sizeof(*cam)); /* perspective, no name */
 	for (int i = 0; i < 3; i++) {
 		c[i] = 0.5f * (s->bounds_min[i] + s->bounds_max[i]);
 		fwd[i] = -back[i];
