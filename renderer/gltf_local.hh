@@ -30,6 +30,9 @@ extern "C" {
 
 namespace lm_gltf {
 
+/* The most camera instances a file lists (scene.cameras). */
+#define LM_MAX_CAMERAS 1024
+
 using tinygltf::Model;
 
 /* printf into a std::string (at most 511 characters). */
@@ -101,6 +104,10 @@ struct loader {
 	const Model &m;
 	std::string err;
 	std::vector<float> pos, nrm, uv;
+	/* TEXCOORD_1, COLOR_0 (RGBA), TANGENT (xyz, sign) per vertex, and
+	 * whether any primitive had them (else they are not kept) */
+	std::vector<float> uv1, col, tan;
+	bool any_uv1 = false, any_color = false, any_tangent = false;
 	std::vector<uint32_t> idx, trimat;
 	std::vector<lm_light> lights;
 	lm_camera camera{};
@@ -144,6 +151,9 @@ struct loader {
 	/* gltf_nodes.cc: the scene graph */
 	bool walk(const std::vector<int> &roots);
 	bool check_cost(const std::vector<int> &roots);
+	/* per node: whether its subtree holds a mesh, a camera or a node with
+	 * extensions (a light); the walk skips the others (check_cost) */
+	std::vector<char> has_content;
 	bool subtree_cost(int ni, int depth, std::vector<signed char> &state,
 			  std::vector<double> &nodes, std::vector<double> &tris);
 	bool node(int ni, const mat4 &parent, int depth);
@@ -168,6 +178,8 @@ struct loader {
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
 	bool prim_skin(const tinygltf::Primitive &p, prim &q);
 	bool prim_targets(const tinygltf::Primitive &p, prim &q);
+	bool prim_material_attributes(const tinygltf::Primitive &p, prim &q);
+	void put_material_vertex(const prim &q, const xform &x, size_t dst, size_t src);
 	bool prim_positions(const prim &q);
 	bool prim_listed(const tinygltf::Primitive &p, const prim &q, std::vector<uint32_t> *out);
 	bool prim_corners(const tinygltf::Primitive &p, prim &q);

@@ -211,8 +211,9 @@ struct lm_render_stats {
 	double rays_per_pixel;     /* lightcuts: occlusion rays / image pixels */
 	/* completion (method_completion.c), summed over its passes: entries
 	 * (gather point, representative) lit, traced (basis rows, sampled,
-	 * adaptive), and the recovered ranks' mean and largest; the seconds
-	 * of its column stage spent tracing, recovering and shading */
+	 * adaptive), and the recovered ranks' mean and largest; the process
+	 * CPU seconds of its column stage spent tracing, recovering and
+	 * shading (CPU: on a loaded machine wall seconds say little) */
 	size_t mc_lit, mc_traced_basis, mc_traced_random, mc_traced_adaptive;
 	double mc_rank_mean;
 	size_t mc_rank_max;
@@ -255,6 +256,10 @@ struct lm_progress {
 				    * NULL before the second pass */
 	int frame;                 /* lm_render_frames: the animation frame being
 				    * rendered (image is that frame's); else 0 */
+	int poll;                  /* 1: a cancel check inside a long step that
+				    * repeats the last report (lm_job_poll), not
+				    * a new one: the job may meanwhile hold the
+				    * device again after its clustering */
 };
 
 typedef int (*lm_progress_fn)(void *ud, const struct lm_progress *p);
@@ -264,6 +269,13 @@ int lm_method_parse(const char *s); /* -1 if unknown */
 /* p's default-light mode (scene.h, enum lm_default_light) from
  * no_default_light and default_light_on (render.c). */
 int lm_render_default_light(const struct lm_render_params *p);
+
+/* A request with nothing given: every field 0 ("the default") but those
+ * whose 0 is a value of their own -- the seed (the table's default),
+ * visibility auto, and the method reference until a host's method rule
+ * (budget.h, lm_budget_default_method) picks one.  The CLI and the job
+ * parser start from it, so neither writes these defaults again. */
+void lm_render_params_init(struct lm_render_params *p);
 
 /* The one resolve, called once where a request is admitted (the CLI's
  * argument step, the daemon's job parser; lm_render and

@@ -173,6 +173,10 @@ static const struct opt opts[] = {
 	  "with --redis: a silent worker's job is taken over after S" },
 	{ "--max-deliveries", K_INT, F(max_deliveries), 1, 1000, 0, "expected 1..1000", NULL, "N",
 	  "3", NULL, "with --redis: a job delivered more often ends failed" },
+	{ "--heartbeat", K_SECONDS, F(heartbeat), 0, 3600, 1, "expected seconds in (0, 3600]",
+	  NULL, "S", "1", NULL,
+	  "with --redis: a worker's heartbeat period; one silent for 3 of\nthem is lost and its job "
+	  "taken over at once" },
 	{ "--redis-password-file", K_TEXT, F(redis_password_file), 0, 0, 0, NULL, NULL, "F", NULL,
 	  NULL, "with --redis: the Redis password (first line of F), kept off\nthe command line" },
 	{ "--token-file", K_TEXT, F(token_file), 0, 0, 0, NULL, NULL, "F", NULL, NULL,

@@ -10,6 +10,7 @@
 #define LM_FARM_FIXTURE_H
 
 #include <hiredis/hiredis.h>
+#include <jansson.h>
 #include <sys/types.h>
 
 /* The farm's Redis user and its password (deploy/redis/lumatrix.conf). */
@@ -75,5 +76,8 @@ struct farm_nginx {
 int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
 		     size_t errlen);
 void farm_nginx_stop(struct farm_nginx *n);
+/* GET path from 127.0.0.1:port (daemon_client.h) and its body parsed as
+ * JSON (a new reference), or NULL; *status (may be NULL) its status. */
+json_t *farm_get_json(int port, const char *path, int *status);
 
 #endif
