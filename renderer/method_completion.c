@@ -503,9 +503,11 @@ int lm_method_completion(struct lm_job *j)
 	float *power = lm_job_vpl_powers(j), *reduced = NULL, *cent = NULL, *w = NULL;
 	uint32_t *rep = NULL;
 	struct mc m = { .j = j };
-	int rc = 0;
+	int rc = lm_method_preview(j); /* a first image before the rows (method_local.h) */
 	double t;
 	j->no_estimate = 1;
+	if (rc)
+		goto out;
 	if (!pix || !group || !power)
 		goto oom;
 	size_t R = lm_job_pick_rows(j, p->rows, p->seed, pix);

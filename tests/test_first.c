@@ -411,7 +411,8 @@ LM_TEST(first_make_run_builds_only_the_daemon)
  * asserted: the order of versions and stages. */
 LM_TEST(first_daemon_preview_from_every_clustering_method)
 {
-	static const char *const methods[] = { "lightslice", "visclust", "clustvis", "mrcs" };
+	static const char *const methods[] = { "lightslice", "visclust", "clustvis", "mrcs",
+						"completion" };
 	struct daemon d;
 	char id[32], state[32], body[512];
 	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
