@@ -67,7 +67,9 @@ float view_get(const view &v, size_t i, int c);
 /* The scene graph's bounds (gltf_nodes.cc, loader::check_cost): node
  * instances, and the bytes one instanced triangle costs while loading
  * (3 vertices of position, normal and uv, 96 bytes, its indices and
- * material, 16) against the caller's max_bytes, 2 GB by default. */
+ * material, 16) plus what one instanced mesh costs (its loader::mesh_run
+ * record, counted twice for the vector's growth) against the caller's
+ * max_bytes, 2 GB by default. */
 #define LM_SCENE_MAX_INSTANCES 10000000
 #define LM_SCENE_TRIANGLE_BYTES 112.0
 #define LM_SCENE_DEFAULT_MAX_BYTES 2147483648.0
@@ -154,6 +156,8 @@ struct loader {
 	/* per node: whether its subtree holds a mesh, a camera or a node with
 	 * extensions (a light); the walk skips the others (check_cost) */
 	std::vector<char> has_content;
+	/* per node: the mesh instances its subtree makes (check_cost) */
+	std::vector<double> mesh_instances;
 	bool subtree_cost(int ni, int depth, std::vector<signed char> &state,
 			  std::vector<double> &nodes, std::vector<double> &tris);
 	bool node(int ni, const mat4 &parent, int depth);

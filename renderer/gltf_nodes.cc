@@ -147,16 +147,18 @@ bool loader::subtree_cost(int ni, int depth, std::vector<signed char> &state,
 	}
 	state[ni] = 1;
 	const tinygltf::Node &n = m.nodes[ni];
-	double nn = 1, nt = mesh_triangles(m, n.mesh);
+	double nn = 1, nt = mesh_triangles(m, n.mesh), nm = n.mesh >= 0;
 	char content = n.mesh >= 0 || n.camera >= 0 || !n.extensions.empty();
 	for (int c : n.children) {
 		if (!subtree_cost(c, depth + 1, state, nodes, tris))
 			return false;
 		nn += nodes[c];
 		nt += tris[c];
+		nm += mesh_instances[c];
 		content |= has_content[c];
 	}
 	has_content[ni] = content;
+	mesh_instances[ni] = nm;
 	nodes[ni] = nn;
 	tris[ni] = nt;
 	state[ni] = 2;
@@ -173,12 +175,14 @@ bool loader::check_cost(const std::vector<int> &roots)
 	std::vector<signed char> state(m.nodes.size(), 0);
 	std::vector<double> nodes(m.nodes.size(), 0), tris(m.nodes.size(), 0);
 	has_content.assign(m.nodes.size(), 0);
-	double nn = 0, nt = 0;
+	mesh_instances.assign(m.nodes.size(), 0);
+	double nn = 0, nt = 0, nm = 0;
 	for (int r : roots) {
 		if (!subtree_cost(r, 0, state, nodes, tris))
 			return false;
 		nn += nodes[r];
 		nt += tris[r];
+		nm += mesh_instances[r];
 	}
 	visits = 0; /* node_check counted the memoised walk */
 	if (nn > LM_SCENE_MAX_INSTANCES) {
@@ -188,11 +192,11 @@ bool loader::check_cost(const std::vector<int> &roots)
 		return false;
 	}
 	double budget = max_bytes ? (double)max_bytes : LM_SCENE_DEFAULT_MAX_BYTES;
-	if (nt * LM_SCENE_TRIANGLE_BYTES > budget) {
-		err = fmt("the node hierarchy instances %.4g triangles (%.4g nodes), about %.4g GB "
-			  "loaded, over the memory budget of %.4g GB%s", nt, nn,
-			  nt * LM_SCENE_TRIANGLE_BYTES / 1e9, budget / 1e9,
-			  max_bytes ? " (--memory-budget)" : "");
+	double bytes = nt * LM_SCENE_TRIANGLE_BYTES + nm * 2.0 * sizeof(mesh_run);
+	if (bytes > budget) {
+		err = fmt("the node hierarchy instances %.4g triangles in %.4g meshes (%.4g nodes), "
+			  "about %.4g GB loaded, over the memory budget of %.4g GB%s", nt, nm, nn,
+			  bytes / 1e9, budget / 1e9, max_bytes ? " (--memory-budget)" : "");
 		return false;
 	}
 	return true;

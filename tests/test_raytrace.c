@@ -206,7 +206,10 @@ LM_TEST(rt_area_light_analytic)
 	LM_CHECK(s, "scene: %s", err);
 	struct lm_bvh *b = lm_bvh_create(s, err, sizeof(err));
 	LM_CHECK(b, "bvh: %s", err);
-	struct lm_vpl_params p = { .count = 4096, .seed = 3, .direct_fraction = 1.0f };
+	/* its own light only: a small dim lamp is one that the default-light
+	 * rule's auto lights with the default sun and sky too */
+	struct lm_vpl_params p = { .count = 4096, .seed = 3, .direct_fraction = 1.0f,
+				   .no_default_light = 1 };
 	struct lm_vpl_set *v = lm_vpl_trace(s, b, &p, err, sizeof(err));
 	LM_CHECK(v, "vpl: %s", err);
 	LM_CHECK(v->count == 4096 && v->ndirect == 4096, "expected 4096 direct VPLs, got %zu/%zu",
