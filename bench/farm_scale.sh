@@ -40,17 +40,18 @@ TICK=$(getconf CLK_TCK)
 post() { curl -s -X POST "http://127.0.0.1:$API/v1/jobs" -d "${JOB%\}},\"seed\":$1}" |
 	sed -n 's/.*"id":"\([^"]*\)".*/\1/p' | head -1; }
 wait_all() { # ids...: until every one is done (one GET /v1/jobs a poll: the mirror, no Redis)
-	local want=$#
+	# one jq a poll, not a grep per id: on 2 cores the 40 processes a poll
+	# that greps took with 20 jobs held most of the core a second worker needs
+	local want=$# ids
+	ids=$(printf '%s\n' "$@" | jq -R . | jq -cs .)
 	while :; do
-		local body done_n
-		body=$(curl -s "http://127.0.0.1:$API/v1/jobs")
-		done_n=0
-		for id in "$@"; do
-			if echo "$body" | grep -q "\"id\":\"$id\",\"state\":\"done\""; then done_n=$((done_n + 1)); fi
-			if echo "$body" | grep -Eq "\"id\":\"$id\",\"state\":\"(failed|cancelled)\""; then echo "job $id failed" >&2; exit 1; fi
-		done
-		[ "$done_n" = "$want" ] && return
-		sleep 0.1
+		local counts
+		counts=$(curl -s "http://127.0.0.1:$API/v1/jobs" | jq -r --argjson ids "$ids" \
+			'[.jobs[] | select(.id as $i | $ids | index($i))] |
+			 "\(map(select(.state == "done")) | length) \(map(select(.state == "failed" or .state == "cancelled")) | length)"')
+		[ "${counts#* }" = 0 ] || { echo "a job failed or was cancelled" >&2; exit 1; }
+		[ "${counts% *}" = "$want" ] && return
+		sleep 0.5
 	done
 }
 
