@@ -129,7 +129,15 @@ LM_TEST(daemon_metrics_health)
 	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
 	LM_CHECK(post_job(&d, "{" SMALL_RT "}", id, sizeof(id)) == 202, "POST");
 	wait_job(&d, id, 60, state, sizeof(state));
-	LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0 && r.status == 200, "metrics");
+	/* the job reads done before its runner thread has counted it out of
+	 * lumatrix_jobs_running (it trims the heap first): wait for the gauge */
+	for (double t0 = now_s();; usleep(20000)) {
+		LM_CHECK(http(d.port, "GET", "/metrics", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+			 "metrics");
+		if (strstr(r.body, "lumatrix_jobs_running 0") || now_s() - t0 > 10)
+			break;
+		resp_free(&r);
+	}
 	static const char *const names[] = {
 		"lumatrix_jobs{state=\"done\"} 1", "lumatrix_queue_length 0",
 		"lumatrix_stage_seconds_sum{stage=\"clustering\"}", "lumatrix_columns_per_second",
