@@ -213,7 +213,18 @@ function watchJob(id, onJob) {
   const es = new EventSource(withToken("/v1/jobs/" + id + "/events"));
   const on = (e) => onJob(JSON.parse(e.data));
   es.addEventListener("progress", on);
-  es.addEventListener("end", (e) => { on(e); es.close(); });
+  // The end carries the final state; on a farm the worker appends the
+  // final event just after storing that state, so the document is read
+  // once more a second later for the complete event log.
+  es.addEventListener("end", (e) => {
+    on(e);
+    es.close();
+    const t = setTimeout(async () => {
+      const r = await getJSON("/v1/jobs/" + id);
+      if (r.ok) onJob(r.body);
+    }, 1000);
+    view.cleanups.push(() => clearTimeout(t));
+  });
   view.cleanups.push(() => es.close());
   return es;
 }
