@@ -1,8 +1,8 @@
 /* alternate.c -- row/column alternation for MRCS (alternate.h).
  *
  * DESIGN
- * The pass loop is lm_job_passes's; each pass draws representatives from
- * the current clustering and renders them (lm_job_columns), and is also
+ * The pass loop is lmi_job_passes's; each pass draws representatives from
+ * the current clustering and renders them (lmi_job_columns), and is also
  * added to an estimator of its own clustering's passes (the epoch).
  * After the epoch's second pass, before the next one, one decision:
  *
@@ -31,7 +31,7 @@
  * until the stop rule ends the render (its margin and its least passes
  * included, job_error.c), whichever is least.
  * Rounds count against `passes` by the passes their time would have paid
- * for (lm_job's round_passes), and their time is not a pass's pace for
+ * for (lmi_job's round_passes), and their time is not a pass's pace for
  * time_limit (t_rounds).
  *
  * The new rows: pixels drawn by systematic sampling from the density
@@ -72,7 +72,7 @@
 #define ALT_EPOCH_PASSES 2
 
 struct alt {
-	struct lm_job *j;
+	struct lmi_job *j;
 	struct lm_alternate_mrcs *m;
 	struct lm_estimate epoch; /* the current clustering's passes */
 	uint32_t *rep;
@@ -99,7 +99,7 @@ static double epoch_var(const struct lm_estimate *e)
 }
 
 /* Vm and S of the job's mean (estimate.h's formula). */
-static void mean_var(const struct lm_job *j, double *vm, double *s)
+static void mean_var(const struct lmi_job *j, double *vm, double *s)
 {
 	const struct lm_estimate *e = &j->est;
 	double v = 0, ss = 0, nn = (double)e->passes * (e->passes - 1);
@@ -122,7 +122,7 @@ static double predict(double n, double vm, double m, double vpass, double s)
 static int would_stop(double n, double vm, double m, double vpass, double s, double target)
 {
 	return n + m >= LM_TARGET_MIN_PASSES &&
-	       predict(n, vm, m, vpass, s) * lm_job_error_margin((int)(n + m)) < target;
+	       predict(n, vm, m, vpass, s) * lmi_job_error_margin((int)(n + m)) < target;
 }
 
 /* Passes alone until the stop rule would end the render from n passes:
@@ -164,7 +164,7 @@ static size_t round_rows(const struct alt *a)
  * 2 for a round alternate_min_rounds forces, 0 for passes. */
 static int decide(struct alt *a, int done, size_t dr, struct lm_alternate_step *st)
 {
-	const struct lm_job *j = a->j;
+	const struct lmi_job *j = a->j;
 	const struct lm_render_params *p = j->params;
 	const struct lm_alternate_mrcs *m = a->m;
 	double vm, s, n = done, V = epoch_var(&a->epoch);
@@ -227,14 +227,14 @@ static int draw_rows(const struct alt *a, size_t dr, uint64_t seed, uint32_t *pi
 			double t = (k + u0) / dr * tot;
 			while (i + 1 < npix && cdf[i] <= t)
 				i++;
-			uint32_t pt = lm_job_pick_sample(g, (uint32_t)i, &rng);
+			uint32_t pt = lmi_job_pick_sample(g, (uint32_t)i, &rng);
 			pix[k] = g->valid[pt] ? pt : (uint32_t)i;
 		}
 	}
 	free(cdf);
 	/* A black image: stratified rows instead (pix has room for 2 dr). */
 	if (k < dr)
-		k += lm_job_pick_rows(a->j, (int)(dr - k), seed, pix + k);
+		k += lmi_job_pick_rows(a->j, (int)(dr - k), seed, pix + k);
 	return 0;
 }
 
@@ -261,7 +261,7 @@ static void pass_grow(void *ctx, size_t c0, size_t c1)
 /* The round's clustering reports the job's progress where it stands,
  * and hears a cancel. */
 struct round_poll {
-	struct lm_job *j;
+	struct lmi_job *j;
 	double frac;
 };
 
@@ -269,7 +269,7 @@ static int poll_round(void *ud, double fraction)
 {
 	const struct round_poll *rp = ud;
 	(void)fraction;
-	return lm_job_report(rp->j, "clustering", rp->frac) != 0;
+	return lmi_job_report(rp->j, "clustering", rp->frac) != 0;
 }
 
 /* A round: dr new rows, the grown matrix, a new clustering; measures
@@ -277,7 +277,7 @@ static int poll_round(void *ud, double fraction)
  * negative errno with err set (the current clustering kept). */
 static int do_round(struct alt *a, size_t dr, double frac)
 {
-	struct lm_job *j = a->j;
+	struct lmi_job *j = a->j;
 	struct lm_alternate_mrcs *m = a->m;
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, R1 = m->R + dr, dim1 = 3 * (R1 + m->D);
@@ -294,11 +294,11 @@ static int do_round(struct alt *a, size_t dr, double frac)
 	struct grow gr = { m->reduced, neu, m->dim, dim1, m->R, R1, m->D,
 			   (float)sqrt((double)R1 / m->R) };
 	lm_parallel_for(n, p->threads, pass_grow, &gr);
-	if ((rc = lm_job_device_acquire(j)) != 0 ||
-	    (rc = lm_job_explore_range(j, pix, dr, neu + 3 * m->R, dim1, frac, frac)) != 0)
+	if ((rc = lmi_job_device_acquire(j)) != 0 ||
+	    (rc = lmi_job_explore_range(j, pix, dr, neu + 3 * m->R, dim1, frac, frac)) != 0)
 		goto out;
 	double t1 = lm_now();
-	if ((rc = lm_job_cpu_stage(j, "clustering", frac)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", frac)) != 0)
 		goto out;
 	struct round_poll rp = { j, frac };
 	struct lm_cluster_poll poll = { poll_round, &rp };
@@ -339,7 +339,7 @@ out:
  * then the decision, then the round it chose. */
 static int between(struct alt *a, int pass, double frac)
 {
-	struct lm_job *j = a->j;
+	struct lmi_job *j = a->j;
 	struct lm_render_stats *st = j->stats;
 	if (a->final || a->decided || a->epoch.passes < ALT_EPOCH_PASSES)
 		return 0;
@@ -369,7 +369,7 @@ static int between(struct alt *a, int pass, double frac)
 	return 0;
 }
 
-static int alt_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0, double f1)
+static int alt_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0, double f1)
 {
 	struct alt *a = ud;
 	struct lm_alternate_mrcs *m = a->m;
@@ -382,7 +382,7 @@ static int alt_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double 
 		lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
 		return rc;
 	}
-	if ((rc = lm_job_columns(j, a->rep, a->w, m->cl->nclusters, pass, f0, f1, seed)) != 0)
+	if ((rc = lmi_job_columns(j, a->rep, a->w, m->cl->nclusters, pass, f0, f1, seed)) != 0)
 		return rc;
 	lm_estimate_add(&a->epoch, j->resolved, 1.0f); /* the pass just ended */
 	t = lm_now() - t;
@@ -391,7 +391,7 @@ static int alt_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double 
 	return 0;
 }
 
-int lm_alternate_passes(struct lm_job *j, struct lm_alternate_mrcs *m, double lo)
+int lm_alternate_passes(struct lmi_job *j, struct lm_alternate_mrcs *m, double lo)
 {
 	const struct lm_render_params *p = j->params;
 	size_t npix = (size_t)j->gbuf->width * j->gbuf->height;
@@ -405,7 +405,7 @@ int lm_alternate_passes(struct lm_job *j, struct lm_alternate_mrcs *m, double lo
 		lm_seterr(j->err, j->errlen, "out of memory");
 		goto out;
 	}
-	rc = lm_job_passes(j, lo, alt_pass, &a, &a.t_columns);
+	rc = lmi_job_passes(j, lo, alt_pass, &a, &a.t_columns);
 out:
 	lm_estimate_release(&a.epoch);
 	free(a.rep);

@@ -32,13 +32,13 @@ struct lm_alternate_mrcs {
 	double t_cluster;         /* seconds the clustering call took */
 };
 
-/* The pass loop of an MRCS render with alternation (lm_job_passes with
+/* The pass loop of an MRCS render with alternation (lmi_job_passes with
  * a decision after the second pass of each clustering, and a round of
  * rows and clustering where it says so); progress from lo to 1.  Fills
  * stats->row_rounds and stats->alternate_step[] besides what
- * lm_job_passes fills.  Returns 0, -ECANCELED, or a negative errno with
+ * lmi_job_passes fills.  Returns 0, -ECANCELED, or a negative errno with
  * the job's err set; *m holds the current clustering and matrix either
  * way. */
-int lm_alternate_passes(struct lm_job *j, struct lm_alternate_mrcs *m, double lo);
+int lm_alternate_passes(struct lmi_job *j, struct lm_alternate_mrcs *m, double lo);
 
 #endif

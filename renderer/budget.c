@@ -96,7 +96,7 @@ void lm_budget_holdout_free(struct lm_budget_holdout *ho)
 /* The image's pixels that rows stand for, and its emission's squared
  * norm, exactly (an emitter that no hold-out row sees can hold most of
  * the image's norm: cornell's light). */
-static void holdout_image(const struct lm_job *j, struct lm_budget_holdout *ho)
+static void holdout_image(const struct lmi_job *j, struct lm_budget_holdout *ho)
 {
 	const struct lm_gbuffer *g = j->gbuf;
 	size_t npix = (size_t)g->width * g->height;
@@ -109,7 +109,7 @@ static void holdout_image(const struct lm_job *j, struct lm_budget_holdout *ho)
 	}
 }
 
-int lm_budget_holdout(struct lm_job *j, size_t h, struct lm_budget_holdout *ho)
+int lm_budget_holdout(struct lmi_job *j, size_t h, struct lm_budget_holdout *ho)
 {
 	size_t n = j->vset->count;
 	uint32_t *pix = malloc(2 * (h ? h : 1) * sizeof(*pix));
@@ -118,7 +118,7 @@ int lm_budget_holdout(struct lm_job *j, size_t h, struct lm_budget_holdout *ho)
 	if (!pix)
 		goto oom;
 	/* another stream than the clustering's rows: held out of it */
-	ho->h = lm_job_pick_rows(j, (int)h, j->params->seed ^ 0x401d0u, pix);
+	ho->h = lmi_job_pick_rows(j, (int)h, j->params->seed ^ 0x401d0u, pix);
 	ho->n = n;
 	ho->rows = malloc((ho->h ? ho->h : 1) * n * 3 * sizeof(float));
 	ho->base = malloc((ho->h ? ho->h : 1) * 3 * sizeof(float));
@@ -205,7 +205,7 @@ out:
 size_t lm_budget_columns(const struct lm_budget_probe *b)
 {
 	double P = LM_TARGET_MIN_PASSES, c0 = b->columns;
-	double need = SLACK * b->target * sqrt(P) / lm_job_error_margin(LM_TARGET_MIN_PASSES);
+	double need = SLACK * b->target * sqrt(P) / lmi_job_error_margin(LM_TARGET_MIN_PASSES);
 	if (!(b->pass_error > 0) || !(need > 0) || !(c0 >= 1) || !(b->alpha > 0))
 		return (size_t)c0;
 	double c = c0 * pow(b->pass_error / need, 1.0 / b->alpha);
@@ -219,7 +219,7 @@ size_t lm_budget_columns(const struct lm_budget_probe *b)
 /* The time of one column over the image, from the rows' rays (the
  * clustering's and the hold-out's, in stats->t_rows; a row is one point
  * against every light, a column every point against one). */
-static double column_time(const struct lm_job *j, const struct lm_budget_holdout *ho)
+static double column_time(const struct lmi_job *j, const struct lm_budget_holdout *ho)
 {
 	double rays = (double)(j->stats->rows + ho->h) * (double)j->vset->count;
 	if (!(rays > 0) || !(j->stats->t_rows > 0))
@@ -227,7 +227,7 @@ static double column_time(const struct lm_job *j, const struct lm_budget_holdout
 	return j->stats->t_rows / rays * (double)j->gbuf->samples;
 }
 
-int lm_budget_pilot(struct lm_job *j, const struct lm_budget_holdout *ho, const float *reduced,
+int lm_budget_pilot(struct lmi_job *j, const struct lm_budget_holdout *ho, const float *reduced,
 		    size_t dim, const float *power, double t_cluster, lm_budget_cluster_fn cluster,
 		    void *ud, struct lm_clustering *cl)
 {

@@ -2,7 +2,7 @@
  * target error: a first guess from the target (lm_budget_auto), then the
  * scene's own figure (the pilot: budget.c has the rule and its figures).
  *
- * The pilot, inside lm_method_mrcs when the columns were not given:
+ * The pilot, inside lmi_method_mrcs when the columns were not given:
  *   1. lm_budget_holdout: h more rows (another seed's stratified pixels),
  *      kept out of the clustering;
  *   2. after the clustering at the first guess, lm_budget_pilot: the exact
@@ -20,7 +20,7 @@
 
 #include <stddef.h>
 
-struct lm_job;
+struct lmi_job;
 struct lm_clustering;
 
 /* For an MRCS job with target_error > 0: sets rows and columns that are
@@ -62,8 +62,8 @@ struct lm_budget_holdout {
 size_t lm_budget_holdout_count(size_t rows);
 
 /* Computes h hold-out rows of job j into *ho (the device must be held:
- * lm_job_device_acquire).  0, or a negative errno with j's err set. */
-int lm_budget_holdout(struct lm_job *j, size_t h, struct lm_budget_holdout *ho);
+ * lmi_job_device_acquire).  0, or a negative errno with j's err set. */
+int lm_budget_holdout(struct lmi_job *j, size_t h, struct lm_budget_holdout *ho);
 void lm_budget_holdout_free(struct lm_budget_holdout *ho);
 
 /* The expected relative RMS error of one pass of clustering cl (drawn as
@@ -99,7 +99,7 @@ typedef int (*lm_budget_cluster_fn)(void *ud, size_t columns, struct lm_clusteri
  * second time with the exponent the first two measured).  Sets
  * stats->budget_pass_error and stats->budget_clusterings.  0, or
  * cluster's error. */
-int lm_budget_pilot(struct lm_job *j, const struct lm_budget_holdout *ho, const float *reduced,
+int lm_budget_pilot(struct lmi_job *j, const struct lm_budget_holdout *ho, const float *reduced,
 		    size_t dim, const float *power, double t_cluster, lm_budget_cluster_fn cluster,
 		    void *ud, struct lm_clustering *cl);
 

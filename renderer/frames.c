@@ -87,7 +87,7 @@ struct fslot {
 	struct lm_bvh *bvh;
 	struct lm_gbuffer *gbuf;
 	struct lm_oracle *oracle;
-	struct lm_job job;
+	struct lmi_job job;
 };
 
 /* A BVH of s: the kept one where s's positions are those it was built
@@ -519,8 +519,8 @@ static int frames_each(struct frames *f)
 
 static void slot_free(struct frames *f, struct fslot *sl)
 {
-	lm_job_device_release(&sl->job);
-	lm_job_buffers_free(&sl->job);
+	lmi_job_device_release(&sl->job);
+	lmi_job_buffers_free(&sl->job);
 	if (sl->oracle && sl->oracle != f->p.oracle)
 		lm_oracle_destroy(sl->oracle);
 	lm_gbuffer_free(sl->gbuf);
@@ -548,18 +548,18 @@ static size_t slot_bytes(const struct frames *f, const struct fslot *sl)
  * buffers and counters every visit. */
 static int slot_job(struct frames *f, struct fslot *sl, int index, double t)
 {
-	lm_job_device_release(&sl->job);
-	lm_job_buffers_free(&sl->job);
+	lmi_job_device_release(&sl->job);
+	lmi_job_buffers_free(&sl->job);
 	const struct lm_scene *s = sl->job.scene;
-	sl->job = (struct lm_job){ .scene = s, .bvh = sl->bvh, .params = &f->p,
+	sl->job = (struct lmi_job){ .scene = s, .bvh = sl->bvh, .params = &f->p,
 				   .vset = f->vsets[index], .gbuf = sl->gbuf, .oracle = sl->oracle,
 				   .stats = &f->fstats[index], .progress = frames_progress, .ud = f,
 				   .err = f->err, .errlen = f->errlen,
 				   .t_origin = f->p.t_origin > 0 ? f->p.t_origin : t };
-	return lm_job_buffers(&sl->job);
+	return lmi_job_buffers(&sl->job);
 }
 
-static void frame_close(void *ud, int index, struct lm_job *j)
+static void frame_close(void *ud, int index, struct lmi_job *j)
 {
 	struct frames *f = ud;
 	struct fslot *sl = &f->slots[index];
@@ -569,13 +569,13 @@ static void frame_close(void *ud, int index, struct lm_job *j)
 		return;
 	/* kept for the columns' visit where the budget allows */
 	if (f->opens <= f->count && sl->bytes) {
-		lm_job_device_release(&sl->job);
+		lmi_job_device_release(&sl->job);
 		return;
 	}
 	slot_free(f, sl);
 }
 
-static int frame_open(void *ud, int index, struct lm_job **out)
+static int frame_open(void *ud, int index, struct lmi_job **out)
 {
 	struct frames *f = ud;
 	const struct lm_render_params *p = &f->p;
@@ -637,7 +637,7 @@ fail:
 	return rc;
 }
 
-static int frame_done(void *ud, int index, struct lm_job *j)
+static int frame_done(void *ud, int index, struct lmi_job *j)
 {
 	struct frames *f = ud;
 	/* the frame's time: both its visits and its share of the clustering */
@@ -674,7 +674,7 @@ static int frames_tensor(struct frames *f, struct lm_render_stats *total)
 				     .done = frame_done, .ud = f, .params = &f->p, .nvpls = f->nvpls,
 				     .err = f->err, .errlen = f->errlen, .stats = &cs };
 	f->cs = &cs;
-	int rc = lm_tensor_run(&src);
+	int rc = lmi_tensor_run(&src);
 	total->clusters = cs.clusters;
 	total->cluster_cost = cs.cluster_cost;
 	f->t_tensor[0] = cs.t_rows;

@@ -21,10 +21,10 @@ struct lm_tensor_src {
 	int count;            /* frames */
 	/* 0 with *j ready (device acquirable, buffers allocated), or a
 	 * negative errno with err set. */
-	int (*open)(void *ud, int index, struct lm_job **j);
-	void (*close)(void *ud, int index, struct lm_job *j);
+	int (*open)(void *ud, int index, struct lmi_job **j);
+	void (*close)(void *ud, int index, struct lmi_job *j);
 	/* The frame's image is in j->image: 0, or -ECANCELED to stop. */
-	int (*done)(void *ud, int index, struct lm_job *j);
+	int (*done)(void *ud, int index, struct lmi_job *j);
 	void *ud;
 	const struct lm_render_params *params; /* resolved: rows, columns, seed, threads */
 	size_t nvpls;         /* every frame's VPL count (aligned sets) */
@@ -34,9 +34,9 @@ struct lm_tensor_src {
 };
 
 /* The tensor method over src's frames (method_tensor.c). */
-int lm_tensor_run(const struct lm_tensor_src *src);
+int lmi_tensor_run(const struct lm_tensor_src *src);
 
 /* method=tensor through lm_render: one frame, this job. */
-int lm_method_tensor(struct lm_job *j);
+int lmi_method_tensor(struct lmi_job *j);
 
 #endif

@@ -6,7 +6,7 @@
  * device, reports progress, publishes images and stops at the pass count,
  * the time limit or the target error alike.  mrcs, importance and lightslice draw new
  * columns per pass from what they computed once and average the passes
- * (lm_job_passes over lm_job_columns); visclust and clustvis render one
+ * (lmi_job_passes over lmi_job_columns); visclust and clustvis render one
  * pass of shared columns.  Calls down only (oracle, G-buffer, util.h);
  * runs on the job's thread, with no state of its own.
  */
@@ -21,8 +21,8 @@
 
 #define COLUMN_BATCH LM_JOB_COLUMN_BATCH
 
-/* lm_job_columns' order: lm_job_batches' permutation with its stream. */
-void lm_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n)
+/* lmi_job_columns' order: lmi_job_batches' permutation with its stream. */
+void lmi_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n)
 {
 	lm_rng rng;
 	lm_rng_seed(&rng, seed, 0xc0105u + (uint64_t)pass);
@@ -30,7 +30,7 @@ void lm_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n)
 }
 #define ROW_BATCH 16
 
-int lm_job_buffers(struct lm_job *j)
+int lmi_job_buffers(struct lmi_job *j)
 {
 	size_t npix = (size_t)j->gbuf->width * j->gbuf->height;
 	j->image = lm_image_create(j->gbuf->width, j->gbuf->height);
@@ -39,26 +39,26 @@ int lm_job_buffers(struct lm_job *j)
 	j->emission = malloc(npix * 3 * sizeof(float));
 	j->pass_sum = calloc(npix * 3, sizeof(double));
 	if (!j->image || !j->scratch || !j->resolved || !j->emission || !j->pass_sum ||
-	    lm_job_error_init(j) != 0) {
+	    lmi_job_error_init(j) != 0) {
 		lm_seterr(j->err, j->errlen, "out of memory for a %dx%d image", j->gbuf->width,
 			  j->gbuf->height);
 		return -ENOMEM;
 	}
-	int rc = lm_job_poll(j);
+	int rc = lmi_job_poll(j);
 	if (rc)
 		return rc;
 	lm_gbuffer_resolve(j->gbuf, j->gbuf->emission, j->emission);
-	return lm_job_poll(j);
+	return lmi_job_poll(j);
 }
 
-void lm_job_buffers_free(struct lm_job *j)
+void lmi_job_buffers_free(struct lmi_job *j)
 {
 	lm_image_free(j->image);
 	free(j->scratch);
 	free(j->resolved);
 	free(j->emission);
 	free(j->pass_sum);
-	lm_job_error_free(j);
+	lmi_job_error_free(j);
 	j->image = NULL;
 	j->scratch = j->resolved = j->emission = NULL;
 	j->pass_sum = NULL;
@@ -66,22 +66,22 @@ void lm_job_buffers_free(struct lm_job *j)
 
 static int job_poll_cb(void *ud)
 {
-	return lm_job_poll(ud) != 0;
+	return lmi_job_poll(ud) != 0;
 }
 
-static int device_upload(struct lm_job *j)
+static int device_upload(struct lmi_job *j)
 {
 	int rc;
 	/* each step touches the whole image's worth of memory: a cancel is
 	 * looked at between them */
-	if ((rc = lm_job_poll(j)) != 0)
+	if ((rc = lmi_job_poll(j)) != 0)
 		return rc;
 	lm_oracle_set_poll(j->oracle, job_poll_cb, j);
 	if ((rc = lm_oracle_set_gbuffer(j->oracle, j->gbuf)) != 0 ||
-	    (rc = lm_job_poll(j)) != 0 ||
+	    (rc = lmi_job_poll(j)) != 0 ||
 	    (rc = lm_oracle_set_vpls(j->oracle, j->vset->vpls, j->vset->count)) != 0 ||
-	    (rc = lm_job_poll(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0 ||
-	    (rc = lm_job_poll(j)) != 0) {
+	    (rc = lmi_job_poll(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0 ||
+	    (rc = lmi_job_poll(j)) != 0) {
 		if (rc != -ECANCELED)
 			lm_seterr(j->err, j->errlen, "uploading gather points and VPLs failed (%d)",
 				  rc);
@@ -90,7 +90,7 @@ static int device_upload(struct lm_job *j)
 	return rc;
 }
 
-int lm_job_device_acquire(struct lm_job *j)
+int lmi_job_device_acquire(struct lmi_job *j)
 {
 	const struct lm_device_lease *l = j->params->lease;
 	int fresh = !j->uploaded, rc;
@@ -113,7 +113,7 @@ int lm_job_device_acquire(struct lm_job *j)
 	return 0;
 }
 
-void lm_job_device_release(struct lm_job *j)
+void lmi_job_device_release(struct lmi_job *j)
 {
 	struct lm_oracle_stats os;
 	if (!j->held)
@@ -127,14 +127,14 @@ void lm_job_device_release(struct lm_job *j)
 	}
 }
 
-int lm_job_cpu_stage(struct lm_job *j, const char *stage, double fraction)
+int lmi_job_cpu_stage(struct lmi_job *j, const char *stage, double fraction)
 {
 	if (j->params->lease)
-		lm_job_device_release(j);
-	return lm_job_report(j, stage, fraction);
+		lmi_job_device_release(j);
+	return lmi_job_report(j, stage, fraction);
 }
 
-int lm_job_report(struct lm_job *j, const char *stage, double fraction)
+int lmi_job_report(struct lmi_job *j, const char *stage, double fraction)
 {
 	j->stage = stage;
 	j->fraction = fraction;
@@ -145,7 +145,7 @@ int lm_job_report(struct lm_job *j, const char *stage, double fraction)
 	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
 }
 
-int lm_job_poll(struct lm_job *j)
+int lmi_job_poll(struct lmi_job *j)
 {
 	if (!j->stage || !j->progress)
 		return 0;
@@ -154,7 +154,7 @@ int lm_job_poll(struct lm_job *j)
 	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
 }
 
-int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float scale,
+int lmi_job_publish(struct lmi_job *j, const char *stage, double fraction, float scale,
 		   int passes_in_image, int pass)
 {
 	size_t n = (size_t)j->gbuf->width * j->gbuf->height * 3;
@@ -177,7 +177,7 @@ int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float s
 	return j->progress(j->ud, &pr) ? -ECANCELED : 0;
 }
 
-int lm_job_end_pass(struct lm_job *j, float scale)
+int lmi_job_end_pass(struct lmi_job *j, float scale)
 {
 	size_t n = (size_t)j->gbuf->width * j->gbuf->height * 3;
 	int rc = lm_oracle_read_image(j->oracle, j->scratch);
@@ -186,11 +186,11 @@ int lm_job_end_pass(struct lm_job *j, float scale)
 	lm_gbuffer_resolve(j->gbuf, j->scratch, j->resolved);
 	for (size_t k = 0; k < n; k++)
 		j->pass_sum[k] += (double)scale * j->resolved[k];
-	lm_job_error_pass(j, scale);
+	lmi_job_error_pass(j, scale);
 	return 0;
 }
 
-int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, double frac0,
+int lmi_job_column_progress(struct lmi_job *j, size_t done, size_t n, int pass, double frac0,
 			   double frac1, double *last)
 {
 	if (done >= n)
@@ -199,13 +199,13 @@ int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, do
 	double frac = frac0 + (frac1 - frac0) * (double)done / n;
 	if (every < 0 || now - *last > (every > 0 ? every : 0.5)) {
 		*last = now;
-		return lm_job_publish(j, "columns", frac, (float)n / done, pass, pass);
+		return lmi_job_publish(j, "columns", frac, (float)n / done, pass, pass);
 	}
-	return lm_job_report(j, "columns", frac);
+	return lmi_job_report(j, "columns", frac);
 }
 
-int lm_job_batches(struct lm_job *j, size_t n, size_t batch, uint64_t seed, uint64_t stream,
-		   int pass, double frac0, double frac1, lm_job_batch_fn add, void *ud)
+int lmi_job_batches(struct lmi_job *j, size_t n, size_t batch, uint64_t seed, uint64_t stream,
+		   int pass, double frac0, double frac1, lmi_job_batch_fn add, void *ud)
 {
 	uint32_t *order = malloc((n ? n : 1) * sizeof(*order));
 	int rc = 0;
@@ -217,29 +217,29 @@ int lm_job_batches(struct lm_job *j, size_t n, size_t batch, uint64_t seed, uint
 	}
 	lm_rng_seed(&rng, seed, stream);
 	lm_rng_permutation(&rng, order, n);
-	if ((rc = lm_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
+	if ((rc = lmi_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
 		goto out;
 	for (size_t done = 0; done < n;) {
 		size_t b = n - done < batch ? n - done : batch;
 		if ((rc = add(ud, j, order + done, b)) != 0)
 			goto out;
 		done += b;
-		if ((rc = lm_job_column_progress(j, done, n, pass, frac0, frac1, &last)) != 0)
+		if ((rc = lmi_job_column_progress(j, done, n, pass, frac0, frac1, &last)) != 0)
 			goto out;
 	}
-	rc = lm_job_end_pass(j, 1.0f);
+	rc = lmi_job_end_pass(j, 1.0f);
 out:
 	free(order);
 	return rc;
 }
 
-/* A batch of lm_job_columns: columns idx[c] with weights w[c] (RGB alike). */
+/* A batch of lmi_job_columns: columns idx[c] with weights w[c] (RGB alike). */
 struct columns {
 	const uint32_t *idx;
 	const float *w;
 };
 
-static int add_columns(void *ud, struct lm_job *j, const uint32_t *items, size_t b)
+static int add_columns(void *ud, struct lmi_job *j, const uint32_t *items, size_t b)
 {
 	const struct columns *c = ud;
 	uint32_t bi[COLUMN_BATCH];
@@ -257,24 +257,24 @@ static int add_columns(void *ud, struct lm_job *j, const uint32_t *items, size_t
 	return 0;
 }
 
-int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+int lmi_job_columns(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
 		   int pass, double frac0, double frac1, uint64_t seed)
 {
 	struct columns c = { idx, w };
-	if (lm_job_split_wanted(j, pass)) /* a split job's plan call: the host renders */
-		return lm_job_split_plan(j, idx, w, n, pass, seed);
-	return lm_job_batches(j, n, COLUMN_BATCH, seed, 0xc0105u + (uint64_t)pass, pass, frac0,
+	if (lmi_job_split_wanted(j, pass)) /* a split job's plan call: the host renders */
+		return lmi_job_split_plan(j, idx, w, n, pass, seed);
+	return lmi_job_batches(j, n, COLUMN_BATCH, seed, 0xc0105u + (uint64_t)pass, pass, frac0,
 			      frac1, add_columns, &c);
 }
 
-/* A batch (one cluster) of lm_job_shared_clusters. */
+/* A batch (one cluster) of lmi_job_shared_clusters. */
 struct shared {
 	const uint32_t *offsets, *members, *reps;
 	int nvis;
 	float *w; /* room for the largest cluster's 3 weights a member */
 };
 
-static int add_shared(void *ud, struct lm_job *j, const uint32_t *items, size_t b)
+static int add_shared(void *ud, struct lmi_job *j, const uint32_t *items, size_t b)
 {
 	const struct shared *sh = ud;
 	size_t c = items[0];
@@ -300,7 +300,7 @@ static int add_shared(void *ud, struct lm_job *j, const uint32_t *items, size_t 
 	return 0;
 }
 
-int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
+int lmi_job_shared_clusters(struct lmi_job *j, const uint32_t *offsets, const uint32_t *members,
 			   size_t nclusters, const uint32_t *reps, int nvis, double frac0,
 			   double frac1, uint64_t seed)
 {
@@ -313,22 +313,22 @@ int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint
 		lm_seterr(j->err, j->errlen, "out of memory");
 		return -ENOMEM;
 	}
-	int rc = lm_job_batches(j, nclusters, 1, seed, 0x5a4edu, 1, frac0, frac1, add_shared, &sh);
+	int rc = lmi_job_batches(j, nclusters, 1, seed, 0x5a4edu, 1, frac0, frac1, add_shared, &sh);
 	free(sh.w);
 	return rc;
 }
 
-int lm_job_shared_pass(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
+int lmi_job_shared_pass(struct lmi_job *j, const uint32_t *offsets, const uint32_t *members,
 		       size_t nclusters, const uint32_t *reps, int nvis, double frac0)
 {
 	double t = lm_now();
-	int rc = lm_job_shared_clusters(j, offsets, members, nclusters, reps, nvis, frac0, 1.0,
+	int rc = lmi_job_shared_clusters(j, offsets, members, nclusters, reps, nvis, frac0, 1.0,
 					j->params->seed * 0x9e3779b97f4a7c15ull + 1);
 	if (rc)
 		return rc;
 	j->stats->t_columns = lm_now() - t;
 	j->stats->passes = 1;
-	return lm_job_publish(j, "done", 1.0, 0.0f, 1, 1);
+	return lmi_job_publish(j, "done", 1.0, 0.0f, 1, 1);
 }
 
 /* What ends the passes after `done` of them, or NULL when another one
@@ -338,9 +338,9 @@ int lm_job_shared_pass(struct lm_job *j, const uint32_t *offsets, const uint32_t
  * clustering spend it too): a pass starts only if it ends by the
  * deadline at the average pace of the passes so far (t0: when they
  * began; the rounds' time is not a pass's). */
-static const char *stop_reason(const struct lm_job *j, int done, double t0)
+static const char *stop_reason(const struct lmi_job *j, int done, double t0)
 {
-	if (lm_job_error_reached(j))
+	if (lmi_job_error_reached(j))
 		return "target_error";
 	if (done + j->round_passes >= j->params->passes)
 		return "passes";
@@ -352,7 +352,7 @@ static const char *stop_reason(const struct lm_job *j, int done, double t0)
 	return NULL;
 }
 
-int lm_job_another_pass(const struct lm_job *j, int done, double t0)
+int lmi_job_another_pass(const struct lmi_job *j, int done, double t0)
 {
 	return stop_reason(j, done, t0) == NULL;
 }
@@ -361,7 +361,7 @@ int lm_job_another_pass(const struct lm_job *j, int done, double t0)
  * of the pass budget or of the time from t0 to the deadline; with a
  * target error, the share of the passes the estimate says it needs (its
  * variance falls as 1 / passes), if that is further along. */
-double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo)
+double lmi_job_pass_fraction(const struct lmi_job *j, int pass, double t0, double lo)
 {
 	const struct lm_render_params *p = j->params;
 	double f;
@@ -379,7 +379,7 @@ double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double 
 	return lo + (1.0 - lo) * f;
 }
 
-int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
+int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
 		  const double *t_columns)
 {
 	const struct lm_render_params *p = j->params;
@@ -389,8 +389,8 @@ int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
 	do {
 		pass++;
 		uint64_t seed = p->seed * 0x9e3779b97f4a7c15ull + (uint64_t)pass;
-		double f0 = lm_job_pass_fraction(j, pass, tp, lo);
-		double f1 = lm_job_pass_fraction(j, pass + 1, tp, lo);
+		double f0 = lmi_job_pass_fraction(j, pass, tp, lo);
+		double f1 = lmi_job_pass_fraction(j, pass + 1, tp, lo);
 		double t = lm_now();
 		if ((rc = fn(ud, j, pass, seed, f0, f1)) != 0)
 			return rc;
@@ -399,10 +399,10 @@ int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
 	snprintf(j->stats->stopped_by, sizeof(j->stats->stopped_by), "%s", stop);
 	j->stats->t_columns = t_columns ? *t_columns : lm_now() - tp;
 	j->stats->passes = (size_t)pass;
-	return lm_job_publish(j, "done", 1.0, 0.0f, pass, pass);
+	return lmi_job_publish(j, "done", 1.0, 0.0f, pass, pass);
 }
 
-float *lm_job_vpl_powers(const struct lm_job *j)
+float *lmi_job_vpl_powers(const struct lmi_job *j)
 {
 	const struct lm_vpl_set *vs = j->vset;
 	float *p = malloc((vs->count ? vs->count : 1) * sizeof(*p));
@@ -415,7 +415,7 @@ float *lm_job_vpl_powers(const struct lm_job *j)
 /* One of pixel i's samples, uniformly (its filter weights are equal):
  * the pixel's own point when it has one sample, drawing nothing, so an
  * spp-1 G-buffer picks the rows it always did. */
-uint32_t lm_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
+uint32_t lmi_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
 {
 	uint32_t e = g->extra[i + 1] - g->extra[i];
 	if (!e)
@@ -427,7 +427,7 @@ uint32_t lm_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng)
 /* Stratified rows: one random valid gather point per block of pixels (a
  * random pixel, then one of its samples).  Returns the count written to
  * pix (room for `rows` + the grid's rounding: 2*rows). */
-size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_t *pix)
+size_t lmi_job_pick_rows(const struct lmi_job *j, int rows, uint64_t seed, uint32_t *pix)
 {
 	const struct lm_gbuffer *g = j->gbuf;
 	int W = g->width, H = g->height;
@@ -452,7 +452,7 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 			for (int t = 0; t < 16; t++) {
 				int x = x0 + (int)lm_rng_below(&rng, (uint32_t)(x1 - x0));
 				int y = y0 + (int)lm_rng_below(&rng, (uint32_t)(y1 - y0));
-				uint32_t i = lm_job_pick_sample(g, (uint32_t)(y * W + x), &rng);
+				uint32_t i = lmi_job_pick_sample(g, (uint32_t)(y * W + x), &rng);
 				if (g->valid[i]) {
 					pix[n++] = i;
 					break;
@@ -462,7 +462,7 @@ size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_
 	/* Blocks that see only sky give their rows to random valid pixels
 	 * elsewhere, so the budget is spent (a pixel may then repeat). */
 	for (size_t t = 0; n < (size_t)rows && t < 64 * (size_t)rows; t++) {
-		uint32_t i = lm_job_pick_sample(g, lm_rng_below(&rng, (uint32_t)(W * H)), &rng);
+		uint32_t i = lmi_job_pick_sample(g, lm_rng_below(&rng, (uint32_t)(W * H)), &rng);
 		if (g->valid[i])
 			pix[n++] = i;
 	}
@@ -494,13 +494,13 @@ static void pass_transpose(void *ctx, size_t c0, size_t c1)
 
 /* The R rows into the first 3R values of each column of reduced, whose
  * columns are dim floats apart (MRCS: the probe's sketch follows). */
-int lm_job_explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+int lmi_job_explore_stride(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced,
 			  size_t dim)
 {
-	return lm_job_explore_range(j, pix, R, reduced, dim, 0.05, 0.3);
+	return lmi_job_explore_range(j, pix, R, reduced, dim, 0.05, 0.3);
 }
 
-int lm_job_explore_range(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+int lmi_job_explore_range(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced,
 			 size_t dim, double f0, double f1)
 {
 	size_t n = j->vset->count;
@@ -518,14 +518,14 @@ int lm_job_explore_range(struct lm_job *j, const uint32_t *pix, size_t R, float 
 		}
 		struct transpose tr = { batch, reduced, n, dim, r0, b };
 		lm_parallel_for(n, j->params->threads, pass_transpose, &tr);
-		if ((rc = lm_job_report(j, "rows", f0 + (f1 - f0) * (double)(r0 + b) / R)) != 0)
+		if ((rc = lmi_job_report(j, "rows", f0 + (f1 - f0) * (double)(r0 + b) / R)) != 0)
 			break;
 	}
 	free(batch);
 	return rc;
 }
 
-int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced)
+int lmi_job_explore(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced)
 {
-	return lm_job_explore_stride(j, pix, R, reduced, 3 * R);
+	return lmi_job_explore_stride(j, pix, R, reduced, 3 * R);
 }

@@ -1,5 +1,5 @@
 /* job.h -- the job toolkit (private to renderer/): one render job's state
- * (struct lm_job) and what every method does with it -- take and give back
+ * (struct lmi_job) and what every method does with it -- take and give back
  * the device, report progress, publish progressive images, render passes of
  * weighted or shared columns, run the pass loop, compute rows.
  *
@@ -27,7 +27,7 @@
 
 struct lm_bvh;
 
-struct lm_job {
+struct lmi_job {
 	const struct lm_scene *scene;
 	const struct lm_bvh *bvh;   /* the scene's (lightcuts traces its own rays) */
 	const struct lm_render_params *params; /* resolved */
@@ -55,7 +55,7 @@ struct lm_job {
 	 * params->passes), and the seconds they took (not a pass's pace). */
 	int round_passes;
 	double t_rounds;
-	/* the last lm_job_report's stage and fraction, for lm_job_poll */
+	/* the last lmi_job_report's stage and fraction, for lmi_job_poll */
 	const char *stage;
 	double fraction;
 	/* Set by a method whose passes' spread is not its error (completion:
@@ -71,56 +71,56 @@ struct lm_job {
  * between reports that take seconds on a big image (the oracle's copy of
  * the gather points and VPLs, its accumulation cleared, the job's pixel
  * buffers) call it between them, so a cancel is taken within one step. */
-int lm_job_poll(struct lm_job *j);
+int lmi_job_poll(struct lmi_job *j);
 
 /* The job's pixel buffers (image, scratch, resolved, emission, pass_sum)
- * for its G-buffer, emission resolved; lm_job_buffers_free frees them
- * (NULL-safe, also after a failed lm_job_buffers). */
-int lm_job_buffers(struct lm_job *j);
-void lm_job_buffers_free(struct lm_job *j);
+ * for its G-buffer, emission resolved; lmi_job_buffers_free frees them
+ * (NULL-safe, also after a failed lmi_job_buffers). */
+int lmi_job_buffers(struct lmi_job *j);
+void lmi_job_buffers_free(struct lmi_job *j);
 
-/* The device: lm_job_device_acquire (re)takes the oracle, uploading the
+/* The device: lmi_job_device_acquire (re)takes the oracle, uploading the
  * gather points and VPLs where it is fresh, and does nothing while it is
- * held; lm_job_cpu_stage reports a stage that needs no device and, with a
+ * held; lmi_job_cpu_stage reports a stage that needs no device and, with a
  * lease, gives it back meanwhile (call it only between a published image
- * and the next clear of the accumulation).  lm_job_device_release counts
+ * and the next clear of the accumulation).  lmi_job_device_release counts
  * the oracle's shadow maps since it was taken and, with a lease, gives it
  * back (nothing when not held): lm_render's end.  The column helpers below
  * acquire by themselves. */
-int lm_job_device_acquire(struct lm_job *j);
-int lm_job_cpu_stage(struct lm_job *j, const char *stage, double fraction);
-void lm_job_device_release(struct lm_job *j);
+int lmi_job_device_acquire(struct lmi_job *j);
+int lmi_job_cpu_stage(struct lmi_job *j, const char *stage, double fraction);
+void lmi_job_device_release(struct lmi_job *j);
 
 /* Reports progress without an image. */
-int lm_job_report(struct lm_job *j, const char *stage, double fraction);
+int lmi_job_report(struct lmi_job *j, const char *stage, double fraction);
 /* Reads the oracle's accumulation, forms
  *   image = emission + (pass_sum + scale * accumulation) / passes_in_image
  * into j->image and publishes it.  passes_in_image counts the current one. */
-int lm_job_publish(struct lm_job *j, const char *stage, double fraction, float scale,
+int lmi_job_publish(struct lmi_job *j, const char *stage, double fraction, float scale,
 		   int passes_in_image, int pass);
 /* Adds the current accumulation (times scale) to pass_sum. */
-int lm_job_end_pass(struct lm_job *j, float scale);
+int lmi_job_end_pass(struct lmi_job *j, float scale);
 
 /* After done of n columns of a pass (1-based) whose progress runs from
  * frac0 to frac1: publishes the partial sum scaled by n / done when the
  * progress interval has passed since *last (the first call always does),
  * else reports progress.  Nothing when done == n: the pass ends with
- * lm_job_end_pass. */
-int lm_job_column_progress(struct lm_job *j, size_t done, size_t n, int pass, double frac0,
+ * lmi_job_end_pass. */
+int lmi_job_column_progress(struct lmi_job *j, size_t done, size_t n, int pass, double frac0,
 			   double frac1, double *last);
 
 /* Adds one batch of a pass: the caller's items items[0 .. b), rendered
  * into the accumulation (columns counted in stats->columns).  0, or a
  * negative errno with err set. */
-typedef int (*lm_job_batch_fn)(void *ud, struct lm_job *j, const uint32_t *items, size_t b);
+typedef int (*lmi_job_batch_fn)(void *ud, struct lmi_job *j, const uint32_t *items, size_t b);
 /* One pass over n items: a random order of 0 .. n-1 (seed, stream), the
  * device taken and the accumulation cleared, the order handed to add in
- * batches of at most `batch`, progress after each (lm_job_column_progress,
+ * batches of at most `batch`, progress after each (lmi_job_column_progress,
  * pass `pass`, frac0 to frac1), and the pass added to pass_sum.  A method
  * that sets the oracle up for its columns takes the device first
- * (lm_job_device_acquire) and sets it up before calling this. */
-int lm_job_batches(struct lm_job *j, size_t n, size_t batch, uint64_t seed, uint64_t stream,
-		   int pass, double frac0, double frac1, lm_job_batch_fn add, void *ud);
+ * (lmi_job_device_acquire) and sets it up before calling this. */
+int lmi_job_batches(struct lmi_job *j, size_t n, size_t batch, uint64_t seed, uint64_t stream,
+		   int pass, double frac0, double frac1, lmi_job_batch_fn add, void *ud);
 
 /* One pass of weighted columns: clears the accumulation, renders
  * idx[0..n) with scalar weights w[0..n) in a random order (from seed), and
@@ -128,28 +128,28 @@ int lm_job_batches(struct lm_job *j, size_t n, size_t batch, uint64_t seed, uint
  * unbiased estimate -- at most every 0.5 s, averaged with the passes
  * already in pass_sum (pass is 1-based).  Progress runs from frac0 to
  * frac1.  Adds the finished pass to pass_sum. */
-int lm_job_columns(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+int lmi_job_columns(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
 		   int pass, double frac0, double frac1, uint64_t seed);
 
-/* Columns lm_job_columns renders per oracle call (a split part renders
+/* Columns lmi_job_columns renders per oracle call (a split part renders
  * whole batches of them, job_split.c). */
 #define LM_JOB_COLUMN_BATCH 16
-/* lm_job_columns' render order of n columns in pass (1-based) from seed:
+/* lmi_job_columns' render order of n columns in pass (1-based) from seed:
  * a random permutation into order. */
-void lm_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n);
+void lmi_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n);
 
-/* Split column stages (split.h, job_split.c).  lm_job_split_wanted: this
+/* Split column stages (split.h, job_split.c).  lmi_job_split_wanted: this
  * pass's columns go to the plan instead of the oracle (a plan call of a
- * job that splits, pass 1); lm_job_split_plan hands them over in render
+ * job that splits, pass 1); lmi_job_split_plan hands them over in render
  * order and returns LM_SPLIT_PLANNED (positive: the methods pass it up
- * as they would an error, and lm_render returns 0); lm_job_split_part
+ * as they would an error, and lm_render returns 0); lmi_job_split_part
  * renders the part (instead of the method) and, when the host has every
  * part, the final image. */
 #define LM_SPLIT_PLANNED 1
-int lm_job_split_wanted(const struct lm_job *j, int pass);
-int lm_job_split_plan(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+int lmi_job_split_wanted(const struct lmi_job *j, int pass);
+int lmi_job_split_plan(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
 		      int pass, uint64_t seed);
-int lm_job_split_part(struct lm_job *j);
+int lmi_job_split_part(struct lmi_job *j);
 
 /* One pass of clusters with shared visibility (visclust, clustvis):
  * cluster c is members[offsets[c] .. offsets[c+1]), rendered with the
@@ -157,77 +157,77 @@ int lm_job_split_part(struct lm_job *j);
  * the average of nvis shadow maps; nvis >= 1).  Clusters go in a random
  * order with progressive images (partial sum scaled by nclusters / done,
  * unbiased over the order).  Adds the pass to pass_sum. */
-int lm_job_shared_clusters(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
+int lmi_job_shared_clusters(struct lmi_job *j, const uint32_t *offsets, const uint32_t *members,
 			   size_t nclusters, const uint32_t *reps, int nvis, double frac0,
 			   double frac1, uint64_t seed);
-/* A job of that one pass: lm_job_shared_clusters from frac0 to 1 with the
+/* A job of that one pass: lmi_job_shared_clusters from frac0 to 1 with the
  * first pass's seed, then stats->t_columns and stats->passes and the final
  * image published ("done"). */
-int lm_job_shared_pass(struct lm_job *j, const uint32_t *offsets, const uint32_t *members,
+int lmi_job_shared_pass(struct lmi_job *j, const uint32_t *offsets, const uint32_t *members,
 		       size_t nclusters, const uint32_t *reps, int nvis, double frac0);
 
-/* Whether another pass fits (the target error met, lm_job_error_reached;
+/* Whether another pass fits (the target error met, lmi_job_error_reached;
  * the pass count; then the time limit counted from the job's origin: a
  * pass starts only if it ends by the deadline at the average pace of the
  * passes so far, which began at t0), and the progress at the start of pass
  * (1-based): lo + (1 - lo) times the share of the pass budget, of the time
  * from t0 to the deadline, or of the passes the estimate says a target
  * error needs, whichever is furthest along. */
-int lm_job_another_pass(const struct lm_job *j, int done, double t0);
-double lm_job_pass_fraction(const struct lm_job *j, int pass, double t0, double lo);
+int lmi_job_another_pass(const struct lmi_job *j, int done, double t0);
+double lmi_job_pass_fraction(const struct lmi_job *j, int pass, double t0, double lo);
 
 /* One pass of a method: render pass `pass` (1-based) with its seed,
  * its progress running from f0 to f1. */
-typedef int (*lm_job_pass_fn)(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+typedef int (*lmi_job_pass_fn)(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0,
 			      double f1);
-/* The pass loop: passes while lm_job_another_pass allows, progress from lo
+/* The pass loop: passes while lmi_job_another_pass allows, progress from lo
  * to 1, pass seeds seed * 0x9e3779b97f4a7c15 + pass; then stats->t_columns
  * (*t_columns if given, else the loop's wall time), stats->passes,
  * stats->t_pass_max and stats->stopped_by (what ended them), and the
  * final image published ("done").  Returns fn's first error, or
- * lm_job_publish's result. */
-int lm_job_passes(struct lm_job *j, double lo, lm_job_pass_fn fn, void *ud,
+ * lmi_job_publish's result. */
+int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
 		  const double *t_columns);
 
 /* Rows, for the row-based methods (mrcs, lightslice, visclust). */
 /* Each VPL's luminous weight (lm_vpl_luminous_weight); malloc'd, the
  * caller frees it; NULL when out of memory. */
-float *lm_job_vpl_powers(const struct lm_job *j);
+float *lmi_job_vpl_powers(const struct lmi_job *j);
 /* One of pixel i's gather points, uniformly (the pixel's own point when
  * it has one sample: nothing drawn). */
-uint32_t lm_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng);
+uint32_t lmi_job_pick_sample(const struct lm_gbuffer *g, uint32_t i, lm_rng *rng);
 /* Stratified row pixels, one random valid gather point per block of
  * pixels (a random pixel, then one of its samples); pix has room for
  * 2*rows.  Returns the count written. */
-size_t lm_job_pick_rows(const struct lm_job *j, int rows, uint64_t seed, uint32_t *pix);
+size_t lmi_job_pick_rows(const struct lmi_job *j, int rows, uint64_t seed, uint32_t *pix);
 /* The rows pix[0..R) into the first 3R values of each column of reduced
  * (cluster.h layout), whose columns are dim floats apart, reporting
- * progress "rows" from 0.05 to 0.3.  lm_job_explore: dim = 3R. */
-int lm_job_explore_stride(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+ * progress "rows" from 0.05 to 0.3.  lmi_job_explore: dim = 3R. */
+int lmi_job_explore_stride(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced,
 			  size_t dim);
-int lm_job_explore(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced);
-/* lm_job_explore_stride with the "rows" progress from f0 to f1. */
-int lm_job_explore_range(struct lm_job *j, const uint32_t *pix, size_t R, float *reduced,
+int lmi_job_explore(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced);
+/* lmi_job_explore_stride with the "rows" progress from f0 to f1. */
+int lmi_job_explore_range(struct lmi_job *j, const uint32_t *pix, size_t R, float *reduced,
 			 size_t dim, double f0, double f1);
 
 /* The error estimate of the job's passes (job_error.c, estimate.h).
- * lm_job_error_init allocates it for the job's image (0 or -ENOMEM);
- * lm_job_error_free frees it (NULL-safe; lm_job_buffers and
- * lm_job_buffers_free call both).  lm_job_error_pass adds the pass in
+ * lmi_job_error_init allocates it for the job's image (0 or -ENOMEM);
+ * lmi_job_error_free frees it (NULL-safe; lmi_job_buffers and
+ * lmi_job_buffers_free call both).  lmi_job_error_pass adds the pass in
  * j->resolved (times scale), just finished, and updates
- * stats->estimated_error and j->error_image (lm_job_end_pass calls it).
- * lm_job_error_reached says whether params->target_error is met (a
+ * stats->estimated_error and j->error_image (lmi_job_end_pass calls it).
+ * lmi_job_error_reached says whether params->target_error is met (a
  * target, enough passes for the estimate to be trusted, and an estimate
  * under it with a margin). */
-int lm_job_error_init(struct lm_job *j);
-void lm_job_error_free(struct lm_job *j);
-void lm_job_error_pass(struct lm_job *j, float scale);
-int lm_job_error_reached(const struct lm_job *j);
+int lmi_job_error_init(struct lmi_job *j);
+void lmi_job_error_free(struct lmi_job *j);
+void lmi_job_error_pass(struct lmi_job *j, float scale);
+int lmi_job_error_reached(const struct lmi_job *j);
 /* The stop rule's terms, for the budget that aims at it (budget.c): the
  * passes before a target may stop a render, and the factor the estimate
  * is multiplied by before it is compared with the target after `passes`
  * (>= 2) passes. */
 #define LM_TARGET_MIN_PASSES 4
-double lm_job_error_margin(int passes);
+double lmi_job_error_margin(int passes);
 
 #endif

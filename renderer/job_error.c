@@ -2,8 +2,8 @@
  * the estimator (estimate.h), whose figure reaches the stats, every
  * progressive update and the target_error test of the pass loop.
  *
- * DESIGN: the job toolkit calls lm_job_error_pass once per finished pass
- * (lm_job_end_pass), with the pass's own image in j->resolved; methods
+ * DESIGN: the job toolkit calls lmi_job_error_pass once per finished pass
+ * (lmi_job_end_pass), with the pass's own image in j->resolved; methods
  * with one pass leave the estimate at -1.  Runs on the job's thread.
  */
 #include "job.h"
@@ -22,26 +22,26 @@
  * target (the figures behind it: bench/TUNING.md). */
 #define TARGET_MARGIN 0.8
 
-int lm_job_error_init(struct lm_job *j)
+int lmi_job_error_init(struct lmi_job *j)
 {
 	size_t n = (size_t)j->gbuf->width * j->gbuf->height * 3;
 	j->error_image = lm_image_create(j->gbuf->width, j->gbuf->height);
 	if (!j->error_image || lm_estimate_init(&j->est, n) != 0) {
-		lm_job_error_free(j);
+		lmi_job_error_free(j);
 		return -ENOMEM;
 	}
 	j->stats->estimated_error = -1;
 	return 0;
 }
 
-void lm_job_error_free(struct lm_job *j)
+void lmi_job_error_free(struct lmi_job *j)
 {
 	lm_estimate_release(&j->est);
 	lm_image_free(j->error_image);
 	j->error_image = NULL;
 }
 
-void lm_job_error_pass(struct lm_job *j, float scale)
+void lmi_job_error_pass(struct lmi_job *j, float scale)
 {
 	if (j->no_estimate)
 		return;
@@ -51,15 +51,15 @@ void lm_job_error_pass(struct lm_job *j, float scale)
 		lm_estimate_error_image(&j->est, j->error_image->rgb);
 }
 
-int lm_job_error_reached(const struct lm_job *j)
+int lmi_job_error_reached(const struct lmi_job *j)
 {
 	double e = j->stats->estimated_error;
 	if (j->params->target_error <= 0 || j->est.passes < LM_TARGET_MIN_PASSES || e < 0)
 		return 0;
-	return e * lm_job_error_margin(j->est.passes) < j->params->target_error;
+	return e * lmi_job_error_margin(j->est.passes) < j->params->target_error;
 }
 
-double lm_job_error_margin(int passes)
+double lmi_job_error_margin(int passes)
 {
 	return 1 + TARGET_MARGIN / sqrt(passes > 1 ? passes - 1.0 : 1.0);
 }

@@ -1,11 +1,11 @@
 /* job_split.c -- a job's column stage in parts (split.h): the plan handed
- * over where lm_job_columns would begin, a part's columns rendered from a
+ * over where lmi_job_columns would begin, a part's columns rendered from a
  * plan, and the parts' sum turned into the final image.
  *
- * DESIGN: the plan is the render order lm_job_columns would use (the same
+ * DESIGN: the plan is the render order lmi_job_columns would use (the same
  * seeded permutation), so a part's batches are the unsplit pass's; the
- * final image goes through the toolkit's own lm_job_end_pass and
- * lm_job_publish once the oracle holds the parts' sum (lm_oracle_load_sum),
+ * final image goes through the toolkit's own lmi_job_end_pass and
+ * lmi_job_publish once the oracle holds the parts' sum (lm_oracle_load_sum),
  * so it is formed exactly as the unsplit one.  Runs on the job's thread.
  */
 #include "job.h"
@@ -43,13 +43,13 @@ void lm_split_range(uint32_t n, int parts, int k, uint32_t *c0, uint32_t *c1)
 		*c0 = *c1;
 }
 
-int lm_job_split_wanted(const struct lm_job *j, int pass)
+int lmi_job_split_wanted(const struct lmi_job *j, int pass)
 {
 	const struct lm_split *s = j->params->split;
 	return s && s->part == LM_SPLIT_PLAN && pass == 1 && lm_split_applies(j->params, NULL, 0);
 }
 
-int lm_job_split_plan(struct lm_job *j, const uint32_t *idx, const float *w, size_t n,
+int lmi_job_split_plan(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
 		      int pass, uint64_t seed)
 {
 	const struct lm_split *s = j->params->split;
@@ -68,7 +68,7 @@ int lm_job_split_plan(struct lm_job *j, const uint32_t *idx, const float *w, siz
 		lm_seterr(j->err, j->errlen, "out of memory for the split plan");
 		goto out;
 	}
-	lm_job_column_order(seed, pass, order, n);
+	lmi_job_column_order(seed, pass, order, n);
 	for (size_t k = 0; k < n; k++) {
 		pl.idx[k] = idx[order[k]];
 		pl.w[k] = w[order[k]];
@@ -94,8 +94,8 @@ static inline void sum_add(double *hi, double *lo, double x)
 }
 
 /* The parts' sum, in part order, into the oracle; then the final image as
- * the unsplit pass forms it (lm_job_end_pass, lm_job_publish "done"). */
-static int reduce(struct lm_job *j, const struct lm_split_partial **all, int parts, size_t count)
+ * the unsplit pass forms it (lmi_job_end_pass, lmi_job_publish "done"). */
+static int reduce(struct lmi_job *j, const struct lm_split_partial **all, int parts, size_t count)
 {
 	const struct lm_split_plan *pl = j->params->split->plan;
 	double *hi = calloc(count ? count : 1, sizeof(*hi)), *lo = calloc(count ? count : 1,
@@ -117,7 +117,7 @@ static int reduce(struct lm_job *j, const struct lm_split_partial **all, int par
 			lo[v] += all[k]->lo[v];
 		}
 	}
-	if ((rc = lm_oracle_load_sum(j->oracle, hi, lo)) != 0 || (rc = lm_job_end_pass(j, 1.0f))) {
+	if ((rc = lm_oracle_load_sum(j->oracle, hi, lo)) != 0 || (rc = lmi_job_end_pass(j, 1.0f))) {
 		lm_seterr(j->err, j->errlen, "loading the split sum failed (%d)", rc);
 		goto out;
 	}
@@ -128,7 +128,7 @@ static int reduce(struct lm_job *j, const struct lm_split_partial **all, int par
 	j->stats->cluster_cost = pl->cluster_cost;
 	j->stats->t_rows = pl->t_rows;
 	j->stats->t_clustering = pl->t_clustering;
-	rc = lm_job_publish(j, "done", 1.0, 0.0f, 1, 1);
+	rc = lmi_job_publish(j, "done", 1.0, 0.0f, 1, 1);
 out:
 	free(hi);
 	free(lo);
@@ -136,7 +136,7 @@ out:
 }
 
 /* Part k's columns, its estimates published; its partial handed over. */
-static int render_part(struct lm_job *j, uint32_t c0, uint32_t c1)
+static int render_part(struct lmi_job *j, uint32_t c0, uint32_t c1)
 {
 	const struct lm_split *s = j->params->split;
 	const struct lm_split_plan *pl = s->plan;
@@ -144,7 +144,7 @@ static int render_part(struct lm_job *j, uint32_t c0, uint32_t c1)
 	float bw[LM_JOB_COLUMN_BATCH * 3];
 	double last = -INFINITY, t0 = lm_now();
 	int rc;
-	if ((rc = lm_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
+	if ((rc = lmi_job_device_acquire(j)) != 0 || (rc = lm_oracle_clear(j->oracle)) != 0)
 		return rc;
 	for (uint32_t done = c0; done < c1;) {
 		uint32_t b = c1 - done < LM_JOB_COLUMN_BATCH ? c1 - done : LM_JOB_COLUMN_BATCH;
@@ -158,17 +158,17 @@ static int render_part(struct lm_job *j, uint32_t c0, uint32_t c1)
 		j->stats->columns += b;
 		/* the estimate of the whole image: scaled by n / done of this
 		 * part; its progress is this part's share done */
-		if (done < c1 && (rc = lm_job_column_progress(j, done - c0, pl->n, 1, 0.0,
+		if (done < c1 && (rc = lmi_job_column_progress(j, done - c0, pl->n, 1, 0.0,
 							      (double)pl->n / m, &last)) != 0)
 			return rc;
 	}
 	j->stats->t_columns = lm_now() - t0;
-	if (m && (rc = lm_job_publish(j, "columns", 1.0, (float)pl->n / m, 1, 1)) != 0)
+	if (m && (rc = lmi_job_publish(j, "columns", 1.0, (float)pl->n / m, 1, 1)) != 0)
 		return rc;
 	return 0;
 }
 
-int lm_job_split_part(struct lm_job *j)
+int lmi_job_split_part(struct lmi_job *j)
 {
 	const struct lm_split *s = j->params->split;
 	const struct lm_split_plan *pl = s->plan;

@@ -11,7 +11,7 @@
  *   3. each cluster is a virtual area light with a soft shadow: the
  *      average of up to SOFT_MAPS shadow maps at members spread over it
  *      (the member nearest the centroid, then farthest-point picks), each
- *      shared by every member (lm_job_shared_clusters); every VPL shades
+ *      shared by every member (lmi_job_shared_clusters); every VPL shades
  *      every pixel.  Biased (visibility approximation), one pass.
  */
 #include "method_local.h"
@@ -126,7 +126,7 @@ out:
 /* Each light's k-means features into x (DIM floats a light): position
  * over the scene's diagonal and scaled normal, or for a directional light
  * its direction, far from every point-like light. */
-static void clustvis_features(const struct lm_job *j, float *x)
+static void clustvis_features(const struct lmi_job *j, float *x)
 {
 	const struct lm_vpl *vp = j->vset->vpls;
 	float diag = lm_scene_diagonal(j->scene);
@@ -216,9 +216,9 @@ static size_t clustvis_spread(const float *x, const float *cen, const uint32_t *
 	return maps;
 }
 
-int lm_method_clustvis(struct lm_job *j)
+int lmi_method_clustvis(struct lmi_job *j)
 {
-	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	int first = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
 	if (first)
 		return first;
 	const struct lm_render_params *p = j->params;
@@ -238,7 +238,7 @@ int lm_method_clustvis(struct lm_job *j)
 		goto out;
 	}
 	clustvis_features(j, x);
-	if ((rc = lm_job_cpu_stage(j, "clustering", 0.05)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", 0.05)) != 0)
 		goto out;
 	long kk = n ? kmeans(x, n, k, p->seed, p->threads, label, cen) : 0;
 	if (kk < 0) {
@@ -253,7 +253,7 @@ int lm_method_clustvis(struct lm_job *j)
 					&reps[c * SOFT_MAPS], mind);
 	j->stats->t_clustering = lm_now() - t;
 	j->stats->clusters = maps; /* distinct shadow-map sources */
-	rc = lm_job_shared_pass(j, offsets, members, nc, reps, SOFT_MAPS, 0.1);
+	rc = lmi_job_shared_pass(j, offsets, members, nc, reps, SOFT_MAPS, 0.1);
 out:
 	free(x);
 	free(cen);

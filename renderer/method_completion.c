@@ -7,7 +7,7 @@
  *      representative per cluster with MRCS's unbiased weight, so that
  *      with every entry traced a pass IS an MRCS pass;
  *   2. slices: the valid gather points cut as LightSlice cuts them
- *      (lm_lightslice_slices: position and normal), `slices` of them;
+ *      (lmi_lightslice_slices: position and normal), `slices` of them;
  *   3. per slice, the visibility matrix M (points x representatives,
  *      entry 1 where the representative lights the point and its shadow
  *      ray is clear) is sampled sparsely:
@@ -73,7 +73,7 @@ static double cpu_now(void)
 enum { MC_UNKNOWN = 0, MC_TRACED = 1, MC_UNLIT = 2 };
 
 struct mc {
-	struct lm_job *j;
+	struct lmi_job *j;
 	const uint32_t *spix, *start; /* the slices' points */
 	size_t K;
 	const uint32_t *rep;
@@ -104,7 +104,7 @@ struct mc {
 static void shade_chunk(void *ctx, size_t b, size_t e)
 {
 	struct mc *m = ctx;
-	const struct lm_job *j = m->j;
+	const struct lmi_job *j = m->j;
 	const struct lm_vpl *v = j->vset->vpls;
 	float dmin = j->params->dmin;
 	for (size_t i = b; i < e; i++) {
@@ -157,7 +157,7 @@ static int q_reserve(struct mc *m, size_t q)
 /* Traces the entries qent[0..nq) and stores them in M. */
 static int trace(struct mc *m, size_t nq, size_t *count)
 {
-	struct lm_job *j = m->j;
+	struct lmi_job *j = m->j;
 	double t = cpu_now();
 	/* By light, then point (a counting sort; qpt holds the order
 	 * meanwhile): neighbouring points of the slice towards one light
@@ -340,7 +340,7 @@ static void sum_chunk(void *ctx, size_t b, size_t e)
  * sum. */
 static int do_slice(struct mc *m, uint32_t sl)
 {
-	struct lm_job *j = m->j;
+	struct lmi_job *j = m->j;
 	const struct lm_render_params *p = j->params;
 	size_t n = m->start[sl + 1] - m->start[sl], K = m->K;
 	int threads = p->threads;
@@ -446,7 +446,7 @@ static int do_slice(struct mc *m, uint32_t sl)
 	return rc;
 }
 
-static int add_slices(void *ud, struct lm_job *j, const uint32_t *items, size_t b)
+static int add_slices(void *ud, struct lmi_job *j, const uint32_t *items, size_t b)
 {
 	struct mc *m = ud;
 	(void)j;
@@ -463,7 +463,7 @@ static int add_slices(void *ud, struct lm_job *j, const uint32_t *items, size_t 
 static int poll_clustering(void *ud, double fraction)
 {
 	double lo = CLUSTER_FRAC0 + PROBE_SPAN;
-	return lm_job_report(ud, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
+	return lmi_job_report(ud, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
 }
 
 struct mc_pass {
@@ -475,7 +475,7 @@ struct mc_pass {
 	float *w;
 };
 
-static int completion_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+static int completion_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0,
 			   double f1)
 {
 	struct mc_pass *mp = ud;
@@ -486,31 +486,31 @@ static int completion_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, 
 		return rc;
 	}
 	mp->m->seed = seed;
-	rc = lm_job_batches(j, mp->nslices, SLICE_BATCH, seed, 0x5c0e7u, pass, f0, f1, add_slices,
+	rc = lmi_job_batches(j, mp->nslices, SLICE_BATCH, seed, 0x5c0e7u, pass, f0, f1, add_slices,
 			    mp->m);
 	if (rc == 0)
 		j->stats->columns += mp->cl->nclusters;
 	return rc;
 }
 
-int lm_method_completion(struct lm_job *j)
+int lmi_method_completion(struct lmi_job *j)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, npts = j->gbuf->count;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
 	uint32_t *group = malloc((npts ? npts : 1) * sizeof(uint32_t)), *spix = NULL, *start = NULL;
-	float *power = lm_job_vpl_powers(j), *reduced = NULL, *cent = NULL, *w = NULL;
+	float *power = lmi_job_vpl_powers(j), *reduced = NULL, *cent = NULL, *w = NULL;
 	uint32_t *rep = NULL;
 	struct mc m = { .j = j };
-	int rc = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	int rc = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
 	double t;
 	j->no_estimate = 1;
 	if (rc)
 		goto out;
 	if (!pix || !group || !power)
 		goto oom;
-	size_t R = lm_job_pick_rows(j, p->rows, p->seed, pix);
+	size_t R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
 	size_t D = R ? MRCS_SKETCH_ROWS : 0, dim = 3 * (R + D);
 	j->stats->rows = R;
 	if (R) {
@@ -523,11 +523,11 @@ int lm_method_completion(struct lm_job *j)
 		}
 		t = lm_now();
 		lm_mrcs_probe_zero_sketch(reduced, n, dim, 3 * R, p->threads);
-		if ((rc = lm_job_explore_stride(j, pix, R, reduced, dim)) != 0)
+		if ((rc = lmi_job_explore_stride(j, pix, R, reduced, dim)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
-	if ((rc = lm_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
 		goto out;
 	t = lm_now();
 	if (R && (rc = lm_mrcs_probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D,
@@ -542,7 +542,7 @@ int lm_method_completion(struct lm_job *j)
 				       p->threads, j->progress ? &poll : NULL, &cl, j->err,
 				       j->errlen)) != 0)
 		goto out;
-	long ns = lm_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
+	long ns = lmi_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
 	if (ns < 0)
 		goto oom;
 	j->stats->t_clustering = lm_now() - t;
@@ -579,7 +579,7 @@ int lm_method_completion(struct lm_job *j)
 	    !m.out)
 		goto oom;
 	struct mc_pass mp = { &m, &cl, reduced, power, dim, (size_t)ns, rep, w };
-	rc = lm_job_passes(j, CLUSTER_FRAC1, completion_pass, &mp, NULL);
+	rc = lmi_job_passes(j, CLUSTER_FRAC1, completion_pass, &mp, NULL);
 	/* The passes' spread misses the recovery's bias: no estimate. */
 	j->stats->estimated_error = -1;
 	j->stats->mc_lit = m.lit;

@@ -3,9 +3,9 @@
  * rendered as columns; passes are averaged while passes or the time limit
  * allow.
  *
- * DESIGN: lm_importance_sample (method_local.h) is stateless and owns only
+ * DESIGN: lmi_importance_sample (method_local.h) is stateless and owns only
  * its scratch; its draws use their own rng stream of the seed, so they do
- * not shift with the other methods' streams.  lm_method_importance sits on
+ * not shift with the other methods' streams.  lmi_method_importance sits on
  * the job toolkit (method_local.h) like every method.
  */
 #include "method_local.h"
@@ -20,7 +20,7 @@
  * values, hence the images, are those it had there). */
 #define STREAM_IMPORTANCE 3
 
-int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
+int lmi_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
 			 uint32_t *idx, float *weight, size_t *nout)
 {
 	*nout = 0;
@@ -84,25 +84,25 @@ struct importance_pass {
 	float *w;
 };
 
-static int importance_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+static int importance_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0,
 			   double f1)
 {
 	struct importance_pass *ip = ud;
 	size_t nout = 0;
-	int rc = lm_importance_sample(ip->power, ip->n, (size_t)j->params->columns, seed, ip->idx,
+	int rc = lmi_importance_sample(ip->power, ip->n, (size_t)j->params->columns, seed, ip->idx,
 				      ip->w, &nout);
 	if (rc != 0) {
 		lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
 		return rc;
 	}
-	return lm_job_columns(j, ip->idx, ip->w, nout, pass, f0, f1, seed);
+	return lmi_job_columns(j, ip->idx, ip->w, nout, pass, f0, f1, seed);
 }
 
-int lm_method_importance(struct lm_job *j)
+int lmi_method_importance(struct lmi_job *j)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count, m = (size_t)p->columns < n ? (size_t)p->columns : n;
-	float *power = lm_job_vpl_powers(j), *w = malloc((m ? m : 1) * sizeof(float));
+	float *power = lmi_job_vpl_powers(j), *w = malloc((m ? m : 1) * sizeof(float));
 	uint32_t *idx = malloc((m ? m : 1) * sizeof(uint32_t));
 	int rc;
 	if (!power || !w || !idx) {
@@ -110,7 +110,7 @@ int lm_method_importance(struct lm_job *j)
 		rc = -ENOMEM;
 	} else {
 		struct importance_pass ip = { power, n, idx, w };
-		rc = lm_job_passes(j, 0.05, importance_pass, &ip, NULL);
+		rc = lmi_job_passes(j, 0.05, importance_pass, &ip, NULL);
 	}
 	free(power);
 	free(w);

@@ -54,7 +54,7 @@ struct cut_entry {
 };
 
 struct lc_ctx {
-	const struct lm_job *j;
+	const struct lmi_job *j;
 	const struct lm_lighttree *tree;
 	const uint32_t *rep;    /* per node: this job's representative */
 	const uint32_t *points; /* gather point indices of this batch */
@@ -241,7 +241,7 @@ static void row_order(int height, int grid_height, uint32_t *order)
 
 /* A whole preview: each image row is the centre samples of the nearest
  * done row; the final image instead resolves every gather point. */
-static int publish_preview(struct lm_job *j, const float *value, const uint8_t *row_done,
+static int publish_preview(struct lmi_job *j, const float *value, const uint8_t *row_done,
 			   double frac)
 {
 	int w = j->gbuf->width, h = j->gbuf->height;
@@ -271,7 +271,7 @@ static int publish_preview(struct lm_job *j, const float *value, const uint8_t *
 /* The job's tree (the set's, or *own where the set's has another
  * diagonal) and its representatives (*rep, the job's to free) drawn with
  * the job's seed.  0 or -ENOMEM with the job's err set. */
-static int job_tree(struct lm_job *j, const struct lm_lighttree **tree, struct lm_lighttree **own,
+static int job_tree(struct lmi_job *j, const struct lm_lighttree **tree, struct lm_lighttree **own,
 		    uint32_t **rep)
 {
 	float diag = lm_scene_diagonal(j->scene);
@@ -288,7 +288,7 @@ static int job_tree(struct lm_job *j, const struct lm_lighttree **tree, struct l
 	return 0;
 }
 
-int lm_method_lightcuts(struct lm_job *j)
+int lmi_method_lightcuts(struct lmi_job *j)
 {
 	const struct lm_gbuffer *gb = j->gbuf;
 	const struct lm_render_params *p = j->params;
@@ -311,7 +311,7 @@ int lm_method_lightcuts(struct lm_job *j)
 		rc = -ENOMEM;
 		goto out;
 	}
-	if ((rc = lm_job_cpu_stage(j, "clustering", 0.05)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", 0.05)) != 0)
 		goto out;
 	if ((rc = job_tree(j, &tree, &own, &rep)) != 0)
 		goto out;
@@ -353,7 +353,7 @@ int lm_method_lightcuts(struct lm_job *j)
 			last = now;
 			rc = publish_preview(j, value, row_done, frac);
 		} else {
-			rc = lm_job_report(j, "columns", frac);
+			rc = lmi_job_report(j, "columns", frac);
 		}
 		if (rc)
 			goto out;
@@ -376,7 +376,7 @@ int lm_method_lightcuts(struct lm_job *j)
 	j->stats->rays_per_pixel = npix ? nrays / npix : 0;
 	j->stats->passes = 1;
 
-	/* The final image as lm_job_publish composes one pass. */
+	/* The final image as lmi_job_publish composes one pass. */
 	lm_gbuffer_resolve(gb, value, j->resolved);
 	for (size_t k = 0; k < npix * 3; k++) {
 		j->pass_sum[k] = j->resolved[k];

@@ -67,7 +67,7 @@ static int cmp_by_dim(const void *a, const void *b, void *ctx)
 /* Cuts the valid pixels into at most S slices; group[i] the slice of pixel
  * i (0 for invalid ones), centroids (6 floats per slice).  Returns the
  * slice count, or -ENOMEM. */
-long lm_lightslice_slices(const struct lm_job *j, int S, uint32_t *group, float **cent_out,
+long lmi_lightslice_slices(const struct lmi_job *j, int S, uint32_t *group, float **cent_out,
 			  uint32_t **pix_out, uint32_t **start_out)
 {
 	const struct lm_gbuffer *g = j->gbuf;
@@ -270,7 +270,7 @@ static int probe_gather(struct slice_probe *sp, const struct probe_eval *pe, siz
  * (group[point]), every sample: the extra samples of edge pixels are
  * where lights in corners sit closest; L rows per slice.  Returns 0 or -ENOMEM (then the
  * caller frees *sp). */
-static int slice_probe_build(const struct lm_job *j, const uint32_t *group, size_t S, size_t L,
+static int slice_probe_build(const struct lmi_job *j, const uint32_t *group, size_t S, size_t L,
 			     struct slice_probe *sp)
 {
 	const struct lm_gbuffer *g = j->gbuf;
@@ -545,7 +545,7 @@ struct pair_batch {
 	float *w; /* GROUP_BATCH * ns */
 };
 
-static int add_pairs(void *ud, struct lm_job *j, const uint32_t *items, size_t b)
+static int add_pairs(void *ud, struct lmi_job *j, const uint32_t *items, size_t b)
 {
 	const struct pair_batch *pb = ud;
 	uint32_t idx[GROUP_BATCH];
@@ -567,10 +567,10 @@ static int add_pairs(void *ud, struct lm_job *j, const uint32_t *items, size_t b
 
 /* Renders the pairs (sorted by rep) as distinct columns in a random
  * order, GROUP_BATCH at a time, publishing progressive images
- * (lm_job_batches).  The slices (group) are set on the oracle here, after
+ * (lmi_job_batches).  The slices (group) are set on the oracle here, after
  * taking the device: a leased one may have served another job since the
  * rows. */
-static int render_pairs(struct lm_job *j, const uint32_t *group, const struct pair *pr,
+static int render_pairs(struct lmi_job *j, const uint32_t *group, const struct pair *pr,
 			size_t np, size_t ns, int pass, double f0, double f1, uint64_t seed,
 			size_t *ndistinct)
 {
@@ -588,7 +588,7 @@ static int render_pairs(struct lm_job *j, const uint32_t *group, const struct pa
 			first[nd++] = (uint32_t)k;
 	first[nd] = (uint32_t)np;
 	*ndistinct = nd;
-	if ((rc = lm_job_device_acquire(j)) != 0)
+	if ((rc = lmi_job_device_acquire(j)) != 0)
 		goto out;
 	if ((rc = lm_oracle_set_pixel_groups(j->oracle, group, ns ? ns : 1)) != 0) {
 		lm_seterr(j->err, j->errlen, "setting the slices failed (%d)", rc);
@@ -596,7 +596,7 @@ static int render_pairs(struct lm_job *j, const uint32_t *group, const struct pa
 	}
 	/* The distinct columns shuffled (their run starts move together). */
 	struct pair_batch pb = { pr, first, ns, w };
-	rc = lm_job_batches(j, nd, GROUP_BATCH, seed, 0x0de5u, pass, f0, f1, add_pairs, &pb);
+	rc = lmi_job_batches(j, nd, GROUP_BATCH, seed, 0x0de5u, pass, f0, f1, add_pairs, &pb);
 out:
 	free(first);
 	free(w);
@@ -607,7 +607,7 @@ out:
  * the job, and its cancel. */
 static int poll_global(void *ud, double fraction)
 {
-	return lm_job_report(ud, "clustering", 0.30 + 0.05 * fraction) != 0;
+	return lmi_job_report(ud, "clustering", 0.30 + 0.05 * fraction) != 0;
 }
 
 /* One pass: a fresh race of the lights (the pass's seed), each slice's
@@ -622,7 +622,7 @@ struct ls_pass {
 	double tcol;
 };
 
-static int lightslice_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0,
+static int lightslice_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0,
 			   double f1)
 {
 	struct ls_pass *lp = ud;
@@ -658,9 +658,9 @@ static int lightslice_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, 
 	return 0;
 }
 
-int lm_method_lightslice(struct lm_job *j)
+int lmi_method_lightslice(struct lmi_job *j)
 {
-	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	int first = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
 	if (first)
 		return first;
 	const struct lm_render_params *p = j->params;
@@ -668,14 +668,14 @@ int lm_method_lightslice(struct lm_job *j)
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	uint32_t *group = malloc(npix * sizeof(uint32_t)), *spix = NULL, *start = NULL;
 	uint32_t *rowpix = NULL, *nbr = NULL, *orep = NULL;
-	float *cent = NULL, *reduced = NULL, *power = lm_job_vpl_powers(j), *race = NULL;
+	float *cent = NULL, *reduced = NULL, *power = lmi_job_vpl_powers(j), *race = NULL;
 	float *ow = NULL;
 	struct pair *pairs = NULL;
 	struct slice_probe sp = { 0 };
 	int rc = 0;
 	if (!group || !power)
 		goto oom;
-	long ns = lm_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
+	long ns = lmi_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
 	if (ns < 0)
 		goto oom;
 	/* One random pixel per slice; the K nearest slices by centroid. */
@@ -715,10 +715,10 @@ int lm_method_lightslice(struct lm_job *j)
 	if (!reduced)
 		goto oom;
 	double tr = lm_now();
-	if (S && (rc = lm_job_explore(j, rowpix, S, reduced)) != 0)
+	if (S && (rc = lmi_job_explore(j, rowpix, S, reduced)) != 0)
 		goto out;
 	j->stats->t_rows = lm_now() - tr;
-	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	double tc = lm_now();
 	if (slice_probe_build(j, group, S, L, &sp))
@@ -743,7 +743,7 @@ int lm_method_lightslice(struct lm_job *j)
 				     .nslices = S, .nbr = nbr, .L = L, .probe = &sp, .budget = budget,
 				     .power = power, .out_rep = orep, .out_w = ow },
 			      .group = group, .pairs = pairs, .race = race };
-	rc = lm_job_passes(j, 0.35, lightslice_pass, &lp, &lp.tcol);
+	rc = lmi_job_passes(j, 0.35, lightslice_pass, &lp, &lp.tcol);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");

@@ -11,24 +11,24 @@
 
 /* The rows of MRCS's reduced matrix for `rows` sampled rows: its light
  * probe adds the pseudo-rows of its sketch (mrcs_probe.h). */
-size_t lm_mrcs_reduced_rows(size_t rows);
+size_t lmi_mrcs_reduced_rows(size_t rows);
 
 /* The shared first image (method_mrcs.c): preview_columns (16) columns
  * drawn in proportion to power, unbiased like every later image, only
  * noisier, published as stage "preview" before any row or clustering.
  * MRCS, LightSlice, visclust and clustvis show it; nothing without a
  * progress callback or with preview_columns < 0.  Leaves the oracle's
- * accumulation dirty: the methods' passes clear it (lm_job_batches). */
-int lm_method_preview(struct lm_job *j);
+ * accumulation dirty: the methods' passes clear it (lmi_job_batches). */
+int lmi_method_preview(struct lmi_job *j);
 
-int lm_method_reference(struct lm_job *j);
-int lm_method_mrcs(struct lm_job *j);
-int lm_method_importance(struct lm_job *j);
-int lm_method_lightslice(struct lm_job *j);
-int lm_method_visclust(struct lm_job *j);
-int lm_method_clustvis(struct lm_job *j);
-int lm_method_lightcuts(struct lm_job *j);
-int lm_method_completion(struct lm_job *j);
+int lmi_method_reference(struct lmi_job *j);
+int lmi_method_mrcs(struct lmi_job *j);
+int lmi_method_importance(struct lmi_job *j);
+int lmi_method_lightslice(struct lmi_job *j);
+int lmi_method_visclust(struct lmi_job *j);
+int lmi_method_clustvis(struct lmi_job *j);
+int lmi_method_lightcuts(struct lmi_job *j);
+int lmi_method_completion(struct lmi_job *j);
 
 /* LightSlice's slicing (method_lightslice.c), also completion's: the valid
  * gather points cut by a kd-tree over (position / diagonal, 0.3 normal)
@@ -36,7 +36,7 @@ int lm_method_completion(struct lm_job *j);
  * ones), *cent 6 floats per slice, *pix the valid points slice by slice,
  * slice s being pix[start[s] .. start[s+1]) (all three malloc'd).  Returns
  * the slice count, or -ENOMEM. */
-long lm_lightslice_slices(const struct lm_job *j, int S, uint32_t *group, float **cent,
+long lmi_lightslice_slices(const struct lmi_job *j, int S, uint32_t *group, float **cent,
 			  uint32_t **pix, uint32_t **start);
 
 /* The importance baseline's sampler (method_importance.c), also the mrcs
@@ -48,7 +48,7 @@ long lm_lightslice_slices(const struct lm_job *j, int S, uint32_t *group, float 
  * and their weights to weight (caller-owned, room for min(count, n)).
  * Returns 0, -EINVAL (negative or non-finite power, n == 0 with count > 0,
  * n >= 2^32) or -ENOMEM. */
-int lm_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
+int lmi_importance_sample(const float *power, size_t n, size_t count, uint64_t seed,
 			 uint32_t *idx, float *weight, size_t *nout);
 
 #endif

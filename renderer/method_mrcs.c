@@ -17,7 +17,7 @@
  *      zero-norm columns drawn by them;
  *   3. per pass: one representative per cluster, weighted by
  *      sum_C|rho| / |rho_j| (unbiased), rendered in a random order with
- *      progressive images (lm_job_columns); passes 2.. draw new
+ *      progressive images (lmi_job_columns); passes 2.. draw new
  *      representatives from the same clustering and are averaged in, so the
  *      image keeps converging for as long as passes or the time limit allow.
  *      New rows per pass would cost another exploration each time and the
@@ -50,16 +50,16 @@
  * the clustering stage, and its cancel. */
 static int poll_clustering(void *ud, double fraction)
 {
-	struct lm_job *j = ud;
+	struct lmi_job *j = ud;
 	double lo = CLUSTER_FRAC0 + PROBE_SPAN;
-	return lm_job_report(j, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
+	return lmi_job_report(j, "clustering", lo + (CLUSTER_FRAC1 - lo) * fraction) != 0;
 }
 
 /* The first image, before exploration (which takes seconds with 100k VPLs
  * on a CPU): a few columns drawn in proportion to power, an unbiased
  * estimate of the reference like every later image, only noisier.  Its
  * shadow maps count in the stats; its columns do not. */
-static int preview(struct lm_job *j, const float *power)
+static int preview(struct lmi_job *j, const float *power)
 {
 	const struct lm_render_params *p = j->params;
 	size_t count = p->preview_columns > 0 ? (size_t)p->preview_columns : 16;
@@ -71,7 +71,7 @@ static int preview(struct lm_job *j, const float *power)
 		lm_seterr(j->err, j->errlen, "out of memory");
 		goto out;
 	}
-	if ((rc = lm_importance_sample(power, n, count, p->seed ^ 0x9e7ee5u, idx, w, &nout)) != 0) {
+	if ((rc = lmi_importance_sample(power, n, count, p->seed ^ 0x9e7ee5u, idx, w, &nout)) != 0) {
 		lm_seterr(j->err, j->errlen, "preview sampling failed (%d)", rc);
 		goto out;
 	}
@@ -82,7 +82,7 @@ static int preview(struct lm_job *j, const float *power)
 		lm_seterr(j->err, j->errlen, "rendering the preview failed (%d)", rc);
 		goto out;
 	}
-	rc = lm_job_publish(j, "preview", 0.05, 1.0f, 1, 0);
+	rc = lmi_job_publish(j, "preview", 0.05, 1.0f, 1, 0);
 out:
 	free(idx);
 	free(w);
@@ -90,16 +90,16 @@ out:
 	return rc;
 }
 
-int lm_method_preview(struct lm_job *j)
+int lmi_method_preview(struct lmi_job *j)
 {
 	if (!j->progress || j->params->preview_columns < 0)
 		return 0;
-	float *power = lm_job_vpl_powers(j);
+	float *power = lmi_job_vpl_powers(j);
 	if (!power) {
 		lm_seterr(j->err, j->errlen, "out of memory");
 		return -ENOMEM;
 	}
-	int rc = lm_job_device_acquire(j);
+	int rc = lmi_job_device_acquire(j);
 	if (!rc)
 		rc = preview(j, power);
 	free(power);
@@ -108,7 +108,7 @@ int lm_method_preview(struct lm_job *j)
 
 /* The clustering call (budget.h's re-clustering too). */
 struct mrcs_cluster {
-	struct lm_job *j;
+	struct lmi_job *j;
 	const float *reduced, *power;
 	size_t dim;
 };
@@ -116,7 +116,7 @@ struct mrcs_cluster {
 static int mrcs_cluster(void *ud, size_t columns, struct lm_clustering *out)
 {
 	const struct mrcs_cluster *m = ud;
-	struct lm_job *j = m->j;
+	struct lmi_job *j = m->j;
 	struct lm_cluster_poll poll = { poll_clustering, j };
 	return lm_cluster_mrcs_poll(m->reduced, j->vset->count, m->dim, columns, m->power, NULL,
 				    j->params->seed, j->params->threads, j->progress ? &poll : NULL,
@@ -134,7 +134,7 @@ struct mrcs_pass {
 	float *w;
 };
 
-static int mrcs_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double f0, double f1)
+static int mrcs_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, double f0, double f1)
 {
 	struct mrcs_pass *m = ud;
 	int rc = lm_cluster_representatives(m->cl, m->reduced, m->dim, m->power, seed, m->rep, m->w);
@@ -142,17 +142,17 @@ static int mrcs_pass(void *ud, struct lm_job *j, int pass, uint64_t seed, double
 		lm_seterr(j->err, j->errlen, "drawing representatives failed (%d)", rc);
 		return rc;
 	}
-	return lm_job_columns(j, m->rep, m->w, m->cl->nclusters, pass, f0, f1, seed);
+	return lmi_job_columns(j, m->rep, m->w, m->cl->nclusters, pass, f0, f1, seed);
 }
 
-int lm_method_mrcs(struct lm_job *j)
+int lmi_method_mrcs(struct lmi_job *j)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	struct lm_budget_holdout ho = LM_BUDGET_HOLDOUT_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
-	float *power = lm_job_vpl_powers(j), *reduced = NULL, *w = NULL;
+	float *power = lmi_job_vpl_powers(j), *reduced = NULL, *w = NULL;
 	uint32_t *rep = NULL;
 	int rc = 0;
 	double t;
@@ -162,7 +162,7 @@ int lm_method_mrcs(struct lm_job *j)
 	}
 	if (j->progress && p->preview_columns >= 0 && (rc = preview(j, power)) != 0)
 		goto out;
-	size_t R = lm_job_pick_rows(j, p->rows, p->seed, pix);
+	size_t R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
 	size_t D = R ? MRCS_SKETCH_ROWS : 0;
 	size_t dim = 3 * (R + D);
 	j->stats->rows = R;
@@ -179,14 +179,14 @@ int lm_method_mrcs(struct lm_job *j)
 		}
 		t = lm_now();
 		lm_mrcs_probe_zero_sketch(reduced, n, dim, 3 * R, p->threads);
-		if ((rc = lm_job_explore_stride(j, pix, R, reduced, dim)) != 0)
+		if ((rc = lmi_job_explore_stride(j, pix, R, reduced, dim)) != 0)
 			goto out;
 		if (p->budget_auto &&
 		    (rc = lm_budget_holdout(j, lm_budget_holdout_count(R), &ho)) != 0)
 			goto out;
 		j->stats->t_rows = lm_now() - t;
 	}
-	if ((rc = lm_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
 		goto out;
 	t = lm_now();
 	/* The probe needs no device: it runs with the clustering (and counts
@@ -221,7 +221,7 @@ int lm_method_mrcs(struct lm_job *j)
 	if (!rep || !w)
 		goto oom;
 	struct mrcs_pass mp = { &cl, reduced, dim, power, rep, w };
-	rc = lm_job_passes(j, CLUSTER_FRAC1, mrcs_pass, &mp, NULL);
+	rc = lmi_job_passes(j, CLUSTER_FRAC1, mrcs_pass, &mp, NULL);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
@@ -237,7 +237,7 @@ out:
 	return rc;
 }
 
-size_t lm_mrcs_reduced_rows(size_t rows)
+size_t lmi_mrcs_reduced_rows(size_t rows)
 {
 	return rows + MRCS_SKETCH_ROWS;
 }

@@ -4,10 +4,10 @@
  * tensor's light-frame columns clustered rectangularly.
  *
  *   1. rows: in every frame, about `rows` stratified gather points
- *      (lm_job_pick_rows, a seed per frame: other pixels in each frame,
+ *      (lmi_job_pick_rows, a seed per frame: other pixels in each frame,
  *      so that the clustering sees frames x rows of them) explored
  *      against that frame's
- *      VPLs (lm_job_explore): slice t holds rho_jt (3 R_t values) for every
+ *      VPLs (lmi_job_explore): slice t holds rho_jt (3 R_t values) for every
  *      light j.  The frames' VPL sets are aligned (frames.c), so j is one
  *      light path moved from frame to frame.
  *   2. clustering: a cluster is L x T, a light subset times an interval of
@@ -36,7 +36,7 @@
  *      whichever leaves the lower total cost (the notes' "pick better
  *      alternative").
  *   3. columns: per frame, every cluster whose interval holds the frame
- *      adds its representative's column with its weight (lm_job_columns),
+ *      adds its representative's column with its weight (lmi_job_columns),
  *      and the frame is published.  Shadow maps: sum over clusters of
  *      |T| -- a split in time costs none, one in lights costs |T|.
  *
@@ -107,7 +107,7 @@ static int tensor_rows(struct tensor *T)
 	if (!pix)
 		return -ENOMEM;
 	for (int t = 0; t < T->F && !rc; t++) {
-		struct lm_job *j = NULL;
+		struct lmi_job *j = NULL;
 		if ((rc = src->open(src->ud, t, &j)) != 0)
 			break;
 		if (j->vset->count != n) {
@@ -115,7 +115,7 @@ static int tensor_rows(struct tensor *T)
 				  j->vset->count, n);
 			rc = -EINVAL;
 		}
-		size_t R = rc ? 0 : lm_job_pick_rows(j, p->rows,
+		size_t R = rc ? 0 : lmi_job_pick_rows(j, p->rows,
 						     (p->seed ^ STREAM_TENSOR_ROWS) + 7919 * (uint64_t)t,
 						     pix);
 		size_t D = R ? MRCS_SKETCH_ROWS : 0, dim = 3 * (R + D);
@@ -124,8 +124,8 @@ static int tensor_rows(struct tensor *T)
 		T->dim[t] = dim;
 		if (!rc && !(T->red[t] = calloc(n * dim + 1, sizeof(float))))
 			rc = -ENOMEM;
-		if (!rc && (rc = lm_job_device_acquire(j)) == 0)
-			rc = lm_job_explore_stride(j, pix, R, T->red[t], dim);
+		if (!rc && (rc = lmi_job_device_acquire(j)) == 0)
+			rc = lmi_job_explore_stride(j, pix, R, T->red[t], dim);
 		for (size_t k = 0; !rc && k < n; k++)
 			power[k] = lm_vpl_luminous_weight(&j->vset->vpls[k]);
 		/* MRCS's light probe, frame by frame: each light's local light
@@ -535,12 +535,12 @@ static int tensor_columns(const struct tensor *T, const struct tclu *cl, size_t 
 				idx[m] = (uint32_t)cl[k].rep;
 				w[m++] = cl[k].weight;
 			}
-		struct lm_job *j = NULL;
+		struct lmi_job *j = NULL;
 		if ((rc = src->open(src->ud, t, &j)) != 0)
 			break;
-		rc = lm_job_columns(j, idx, w, m, 1, 0.45, 1.0, src->params->seed + (uint64_t)t);
+		rc = lmi_job_columns(j, idx, w, m, 1, 0.45, 1.0, src->params->seed + (uint64_t)t);
 		if (!rc)
-			rc = lm_job_publish(j, "done", 1.0, 0.0f, 1, 1);
+			rc = lmi_job_publish(j, "done", 1.0, 0.0f, 1, 1);
 		if (!rc) {
 			j->stats->rows = T->R[t];
 			j->stats->clusters = nc;
@@ -554,7 +554,7 @@ static int tensor_columns(const struct tensor *T, const struct tclu *cl, size_t 
 	return rc;
 }
 
-int lm_tensor_run(const struct lm_tensor_src *src)
+int lmi_tensor_run(const struct lm_tensor_src *src)
 {
 	struct tensor T = { .src = src, .n = src->nvpls, .F = src->count };
 	struct tclu *cl = NULL;
@@ -606,32 +606,32 @@ out:
 
 /* ---- lm_render's one frame ---- */
 
-static int one_open(void *ud, int index, struct lm_job **j)
+static int one_open(void *ud, int index, struct lmi_job **j)
 {
 	(void)index;
 	*j = ud;
 	return 0;
 }
 
-static void one_close(void *ud, int index, struct lm_job *j)
+static void one_close(void *ud, int index, struct lmi_job *j)
 {
 	(void)ud, (void)index, (void)j;
 }
 
-static int one_done(void *ud, int index, struct lm_job *j)
+static int one_done(void *ud, int index, struct lmi_job *j)
 {
 	(void)ud, (void)index, (void)j;
 	return 0;
 }
 
-int lm_method_tensor(struct lm_job *j)
+int lmi_method_tensor(struct lmi_job *j)
 {
 	struct lm_render_stats st = { 0 };
 	struct lm_tensor_src src = { .count = 1, .open = one_open, .close = one_close,
 				     .done = one_done, .ud = j, .params = j->params,
 				     .nvpls = j->vset->count, .err = j->err, .errlen = j->errlen,
 				     .stats = &st };
-	int rc = lm_tensor_run(&src);
+	int rc = lmi_tensor_run(&src);
 	j->stats->clusters = st.clusters;
 	j->stats->cluster_cost = st.cluster_cost;
 	j->stats->t_rows = st.t_rows;

@@ -18,7 +18,7 @@
  *      exhausted, so unseen lights still get nearby visibility.
  *      Directional VPLs never share a cluster with point-like ones.
  *   3. exploitation: every VPL shades every pixel with its cluster
- *      representative's shadow map (lm_job_shared_clusters): one shadow
+ *      representative's shadow map (lmi_job_shared_clusters): one shadow
  *      map per cluster.  Biased (visibility approximation), one pass.
  */
 #include "method_local.h"
@@ -196,7 +196,7 @@ static long pick(const struct vc_cluster *cl, size_t nc)
 /* Phase 1: R rows (v->R) at pix, split into visibility v->vis and
  * shading weight v->s2 (both malloc'd, [j * R + i]; the caller frees
  * them, also on error). */
-static int visclust_rows(struct lm_job *j, struct vc *v, const uint32_t *pix, size_t R)
+static int visclust_rows(struct lmi_job *j, struct vc *v, const uint32_t *pix, size_t R)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = v->n;
@@ -212,7 +212,7 @@ static int visclust_rows(struct lm_job *j, struct vc *v, const uint32_t *pix, si
 		rc = -ENOMEM;
 		goto out;
 	}
-	if (R && (rc = lm_job_explore(j, pix, R, reduced)) != 0)
+	if (R && (rc = lmi_job_explore(j, pix, R, reduced)) != 0)
 		goto out;
 	/* Split every entry into visibility and shading. */
 	for (size_t i = 0; i < R; i++) {
@@ -237,7 +237,7 @@ out:
 /* Phase 2: point-like lights and directional ones as two initial clusters
  * (v->perm: point-like first), then splits of the costliest until budget
  * clusters or none splits.  *nc: the clusters in cl. */
-static int visclust_cluster(struct lm_job *j, struct vc *v, struct vc_cluster *cl,
+static int visclust_cluster(struct lmi_job *j, struct vc *v, struct vc_cluster *cl,
 			    size_t budget, size_t *nc_out)
 {
 	size_t n = v->n, npt = 0, nc = 0;
@@ -269,7 +269,7 @@ static int visclust_cluster(struct lm_job *j, struct vc *v, struct vc_cluster *c
 			return -ENOMEM;
 		}
 		*nc_out = ++nc;
-		if ((nc & 63) == 0 && (rc = lm_job_report(j, "clustering", 0.3 + 0.05 * nc / budget)))
+		if ((nc & 63) == 0 && (rc = lmi_job_report(j, "clustering", 0.3 + 0.05 * nc / budget)))
 			return rc;
 	}
 	return 0;
@@ -277,7 +277,7 @@ static int visclust_cluster(struct lm_job *j, struct vc *v, struct vc_cluster *c
 
 /* The clusters as runs of members (offsets[0 .. nc]) with their
  * representatives; stats: the clusters and their total cost. */
-static void visclust_flatten(struct lm_job *j, const struct vc *v, const struct vc_cluster *cl,
+static void visclust_flatten(struct lmi_job *j, const struct vc *v, const struct vc_cluster *cl,
 			     size_t nc, uint32_t *offsets, uint32_t *members, uint32_t *reps)
 {
 	double total = 0;
@@ -294,9 +294,9 @@ static void visclust_flatten(struct lm_job *j, const struct vc *v, const struct 
 	}
 }
 
-int lm_method_visclust(struct lm_job *j)
+int lmi_method_visclust(struct lmi_job *j)
 {
-	int first = lm_method_preview(j); /* a first image before the rows (method_local.h) */
+	int first = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
 	if (first)
 		return first;
 	const struct lm_render_params *p = j->params;
@@ -313,13 +313,13 @@ int lm_method_visclust(struct lm_job *j)
 	cl = malloc((budget + 2) * sizeof(*cl));
 	if (!pix || !v.perm || !v.side || !cl)
 		goto oom;
-	size_t R = lm_job_pick_rows(j, p->rows, p->seed, pix);
+	size_t R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
 	j->stats->rows = R;
 	double t = lm_now();
 	if ((rc = visclust_rows(j, &v, pix, R)) != 0)
 		goto out;
 	j->stats->t_rows = lm_now() - t;
-	if ((rc = lm_job_cpu_stage(j, "clustering", 0.3)) != 0)
+	if ((rc = lmi_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	t = lm_now();
 	if ((rc = visclust_cluster(j, &v, cl, budget, &nc)) != 0)
@@ -331,7 +331,7 @@ int lm_method_visclust(struct lm_job *j)
 	if (!offsets || !reps || !members)
 		goto oom;
 	visclust_flatten(j, &v, cl, nc, offsets, members, reps);
-	rc = lm_job_shared_pass(j, offsets, members, nc, reps, 1, 0.35);
+	rc = lmi_job_shared_pass(j, offsets, members, nc, reps, 1, 0.35);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");

@@ -305,7 +305,7 @@ static void pass_probe_chunk(void *ctx, size_t b, size_t e)
  * clustering, the representatives and their weights see the sketch as
  * rows like any other, so the estimate stays unbiased (what the sketch
  * gained, and what it costs in memory: bench/TUNING.md). */
-int lm_mrcs_probe_lights(struct lm_job *j, size_t R, float *power, float *sketch, size_t stride,
+int lm_mrcs_probe_lights(struct lmi_job *j, size_t R, float *power, float *sketch, size_t stride,
 			 size_t D, double frac0, double span)
 {
 	const struct lm_gbuffer *g = j->gbuf;
@@ -340,7 +340,7 @@ int lm_mrcs_probe_lights(struct lm_job *j, size_t R, float *power, float *sketch
 		struct probe_chunk pc = { &pr, o0 };
 		lm_parallel_for(n - o0 < PROBE_CHUNK ? n - o0 : PROBE_CHUNK, j->params->threads,
 				pass_probe_chunk, &pc);
-		if ((rc = lm_job_report(j, "clustering",
+		if ((rc = lmi_job_report(j, "clustering",
 					frac0 + span * (double)(n - o0 < PROBE_CHUNK ? n : o0 + PROBE_CHUNK) /
 							n)) != 0)
 			goto out;

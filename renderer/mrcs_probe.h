@@ -23,7 +23,7 @@ void lm_mrcs_probe_zero_sketch(float *reduced, size_t n, size_t dim, size_t from
  * sketch[v * stride .. + 3 D).  Reports "clustering" progress from frac0
  * over span.  Returns 0, -ECANCELED or -ENOMEM (power unchanged; no
  * message set). */
-int lm_mrcs_probe_lights(struct lm_job *j, size_t R, float *power, float *sketch, size_t stride,
+int lm_mrcs_probe_lights(struct lmi_job *j, size_t R, float *power, float *sketch, size_t stride,
 			 size_t D, double frac0, double span);
 
 #endif

@@ -13,17 +13,17 @@
 #include <errno.h>
 #include <string.h>
 
-typedef int (*method_fn)(struct lm_job *);
+typedef int (*method_fn)(struct lmi_job *);
 static const method_fn methods[LM_METHOD_COUNT] = {
-	[LM_METHOD_REFERENCE] = lm_method_reference,
-	[LM_METHOD_MRCS] = lm_method_mrcs,
-	[LM_METHOD_IMPORTANCE] = lm_method_importance,
-	[LM_METHOD_LIGHTSLICE] = lm_method_lightslice,
-	[LM_METHOD_VISCLUST] = lm_method_visclust,
-	[LM_METHOD_CLUSTVIS] = lm_method_clustvis,
-	[LM_METHOD_LIGHTCUTS] = lm_method_lightcuts,
-	[LM_METHOD_TENSOR] = lm_method_tensor,
-	[LM_METHOD_COMPLETION] = lm_method_completion,
+	[LM_METHOD_REFERENCE] = lmi_method_reference,
+	[LM_METHOD_MRCS] = lmi_method_mrcs,
+	[LM_METHOD_IMPORTANCE] = lmi_method_importance,
+	[LM_METHOD_LIGHTSLICE] = lmi_method_lightslice,
+	[LM_METHOD_VISCLUST] = lmi_method_visclust,
+	[LM_METHOD_CLUSTVIS] = lmi_method_clustvis,
+	[LM_METHOD_LIGHTCUTS] = lmi_method_lightcuts,
+	[LM_METHOD_TENSOR] = lmi_method_tensor,
+	[LM_METHOD_COMPLETION] = lmi_method_completion,
 };
 
 int lm_render_default_light(const struct lm_render_params *p)
@@ -69,12 +69,12 @@ struct render_own {
 
 /* A stage of lm_render: run by run_stage after its progress report, and
  * timed.  0, or a negative errno with the job's err set. */
-typedef int (*stage_fn)(struct lm_job *j, struct render_own *own);
+typedef int (*stage_fn)(struct lmi_job *j, struct render_own *own);
 
-static int run_stage(struct lm_job *j, struct render_own *own, const char *name,
+static int run_stage(struct lmi_job *j, struct render_own *own, const char *name,
 		     double fraction, stage_fn fn, double *seconds)
 {
-	int rc = lm_job_report(j, name, fraction);
+	int rc = lmi_job_report(j, name, fraction);
 	if (rc)
 		return rc;
 	double t = lm_now();
@@ -84,7 +84,7 @@ static int run_stage(struct lm_job *j, struct render_own *own, const char *name,
 }
 
 /* The job's VPLs: the host's set, or traced from the parameters. */
-static int stage_vpls(struct lm_job *j, struct render_own *own)
+static int stage_vpls(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
 	if (p->vpl_set) {
@@ -101,7 +101,7 @@ static int stage_vpls(struct lm_job *j, struct render_own *own)
 	return 0;
 }
 
-static int stage_gbuffer(struct lm_job *j, struct render_own *own)
+static int stage_gbuffer(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
 	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
@@ -120,7 +120,7 @@ static int stage_gbuffer(struct lm_job *j, struct render_own *own)
  * (gather points and VPLs uploaded).  Its own stage, so a wait for a
  * leased device is not booked to the G-buffer by hosts that time stages
  * from these reports. */
-static int stage_oracle(struct lm_job *j, struct render_own *own)
+static int stage_oracle(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
 	if (!p->lease && p->oracle) {
@@ -133,16 +133,16 @@ static int stage_oracle(struct lm_job *j, struct render_own *own)
 		if (!(j->oracle = own->oracle = lm_oracle_create(&od, j->err, j->errlen)))
 			return -EINVAL;
 	}
-	int rc = lm_job_poll(j);
-	return rc ? rc : lm_job_device_acquire(j);
+	int rc = lmi_job_poll(j);
+	return rc ? rc : lmi_job_device_acquire(j);
 }
 
 /* The method, or one part of a split job (split.h); a plan call's plan
  * handed over is a success, its image the last published. */
-static int render_method(struct lm_job *j)
+static int render_method(struct lmi_job *j)
 {
 	const struct lm_split *s = j->params->split;
-	int rc = s && s->part >= 0 ? lm_job_split_part(j) : methods[j->params->method](j);
+	int rc = s && s->part >= 0 ? lmi_job_split_part(j) : methods[j->params->method](j);
 	return rc == LM_SPLIT_PLANNED ? 0 : rc;
 }
 
@@ -166,7 +166,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if ((rc = lm_render_params_resolve(&p, scene, err, errlen)) != 0 ||
 	    (rc = render_choose(&p, scene, &env, stats, err, errlen)) != 0)
 		return rc;
-	struct lm_job job = { .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
+	struct lmi_job job = { .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
 			      .progress = progress, .ud = ud, .err = err, .errlen = errlen,
 			      .t_origin = p.t_origin > 0 ? p.t_origin : t0 };
 	rc = run_stage(&job, &own, "vpls", 0.0, stage_vpls, &stats->t_vpls);
@@ -175,16 +175,16 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if (!rc)
 		rc = run_stage(&job, &own, "oracle_setup", 0.03, stage_oracle, &stats->t_oracle);
 	if (!rc)
-		rc = lm_job_buffers(&job);
+		rc = lmi_job_buffers(&job);
 	if (!rc && (rc = render_method(&job)) == 0) {
 		*out = job.image;
 		job.image = NULL;
 	}
-	lm_job_device_release(&job);
+	lmi_job_device_release(&job);
 	stats->t_total = lm_now() - t0;
 	if (p.time_limit > 0)
 		stats->time_overshoot = lm_now() - (job.t_origin + p.time_limit);
-	lm_job_buffers_free(&job);
+	lmi_job_buffers_free(&job);
 	lm_oracle_destroy(own.oracle);
 	lm_gbuffer_free(own.gbuf);
 	lm_vpl_set_free(own.vpls);

@@ -191,9 +191,9 @@ size_t lm_render_reduced_rows(const struct lm_render_params *p)
 	switch (p->method) {
 	case LM_METHOD_MRCS:
 	case LM_METHOD_TENSOR: /* per frame; frames.c checks the whole tensor */
-		return lm_mrcs_reduced_rows((size_t)p->rows);
+		return lmi_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_COMPLETION: /* MRCS's clustering */
-		return lm_mrcs_reduced_rows((size_t)p->rows);
+		return lmi_mrcs_reduced_rows((size_t)p->rows);
 	case LM_METHOD_VISCLUST:
 		return (size_t)p->rows;
 	case LM_METHOD_LIGHTSLICE:

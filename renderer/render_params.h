@@ -257,7 +257,7 @@ struct lm_progress {
 	int frame;                 /* lm_render_frames: the animation frame being
 				    * rendered (image is that frame's); else 0 */
 	int poll;                  /* 1: a cancel check inside a long step that
-				    * repeats the last report (lm_job_poll), not
+				    * repeats the last report (lmi_job_poll), not
 				    * a new one: the job may meanwhile hold the
 				    * device again after its clustering */
 };

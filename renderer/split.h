@@ -38,7 +38,7 @@
  * shadow-map visibility renders whole (planned is not called).
  *
  * Which jobs split: those whose column stage is one pass of weighted
- * columns (lm_job_columns): mrcs, importance and reference, with passes 1
+ * columns (lmi_job_columns): mrcs, importance and reference, with passes 1
  * and no time limit (further passes draw new representatives from the
  * previous ones' time, and a time limit makes the pass count depend on a
  * clock).  lightslice weighs every column per slice, visclust and

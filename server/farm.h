@@ -5,7 +5,7 @@
  *                        entry is {id: JOB}; acknowledged entries are
  *                        deleted (XDEL), so its length is the work
  *                        waiting or running
- *   lm:job:JOB           hash: spec (struct lm_jobspec, the same build on
+ *   lm:job:JOB           hash: spec (struct lmd_jobspec, the same build on
  *                        every node: wire, below), wire, state, stage, progress, error, stats
  *                        (struct lm_render_stats), worker, version (of the
  *                        latest image), deliveries, renders (final images
@@ -153,7 +153,7 @@ void lmd_farm_error(void *unused, char *buf, size_t len);
  * jobs done per worker; with w (a worker node) its own counters. */
 void lmd_farm_write_metrics(const struct lmd_redis_url *url, struct lmd_farm_worker *w, FILE *f);
 
-/* The wire format of the hash's binary fields (spec: struct lm_jobspec,
+/* The wire format of the hash's binary fields (spec: struct lmd_jobspec,
  * stats: struct lm_render_stats, which travel as this build's structs):
  * LMD_FARM_WIRE_FORMAT, bumped by hand whenever their meaning changes,
  * and the sizes and a few offsets this build sees.  Stored as the job's

@@ -54,7 +54,7 @@ static long long eval(struct lmd_redis *r, const char *lua, int n, const char **
 #define FINAL_STATE "local s = redis.call('HGET', KEYS[1], 'state') " \
 	"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 
-int lmd_farm_frames_plan(const struct lm_jobspec *js, const struct lm_scene *sc, int *first,
+int lmd_farm_frames_plan(const struct lmd_jobspec *js, const struct lm_scene *sc, int *first,
 			 int *count, int *per, int *tasks, char *err, size_t errlen)
 {
 	int last;

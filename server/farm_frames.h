@@ -53,7 +53,7 @@
 #include <stdint.h>
 #include "redis_conn.h"
 
-struct lm_jobspec;
+struct lmd_jobspec;
 struct lm_render_stats;
 struct lm_scene;
 struct lmd_job;
@@ -87,7 +87,7 @@ struct lmd_farm_frames {
  * *per and *tasks set; 0 when it renders whole (one image, a tensor job,
  * or one task's worth of frames); -1 with err set for a range the scene
  * does not have. */
-int lmd_farm_frames_plan(const struct lm_jobspec *js, const struct lm_scene *sc, int *first,
+int lmd_farm_frames_plan(const struct lmd_jobspec *js, const struct lm_scene *sc, int *first,
 			 int *count, int *per, int *tasks, char *err, size_t errlen);
 /* Queues the tasks of job id once.  1 when queued here, 0 when another
  * delivery had (or the job ended meanwhile), -1 when Redis refused. */

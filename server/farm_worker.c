@@ -430,7 +430,7 @@ static void die_now(struct lmd_farm_split *s)
  * first delivery, kills its worker at its first estimate, or (where the
  * part ends before it publishes one) just before its partial is stored,
  * so that the hook fires on every run. */
-static void part_hook(struct lmd_farm_split *split, const struct lm_jobspec *js,
+static void part_hook(struct lmd_farm_split *split, const struct lmd_jobspec *js,
 		      long long deliveries)
 {
 #ifdef LM_TEST_HOOKS
@@ -508,10 +508,10 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
  * NULL); stores everything, then XACKs.  Returns with the entry
  * unacknowledged when stopping. */
 static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
-		   const struct lm_jobspec *spec0, unsigned long long base,
+		   const struct lmd_jobspec *spec0, unsigned long long base,
 		   struct lmd_farm_split *split, struct lmd_farm_frames *fr, long long deliveries)
 {
-	struct lm_jobspec spec = *spec0;
+	struct lmd_jobspec spec = *spec0;
 	spec.params.split = split ? &split->ls : NULL;
 	int task = fr && fr->task >= 0;
 	if (task) { /* the task's frames, as a frames job of its own */
@@ -577,7 +577,7 @@ static void render(struct lmd_farm_worker *w, const char *entry, const char *id,
 				break;
 			continue;
 		}
-		struct lm_jobspec rs;
+		struct lmd_jobspec rs;
 		if (!rspec_sent && lmd_job_spec_copy(j, &rs)) {
 			/* what it runs with (visibility, dmin...), for the api nodes */
 			rs.params.split = NULL;
@@ -726,7 +726,7 @@ out:
 /* A frames job of a per-frame method whose range makes several tasks:
  * its tasks queued (farm_frames.h), 1; 0 when it renders whole; -1 with
  * err set when its range is not the scene's. */
-static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct lm_jobspec *js,
+static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct lmd_jobspec *js,
 			char *err, size_t errlen)
 {
 	int first, count, per, tasks;
@@ -798,7 +798,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 		end_unrendered(w, id, "failed", why);
 		lmd_log(LMD_LOG_WARN, "farm job over its deliveries", "job=%s part=%d deliveries=%lld",
 			id, part, n);
-	} else if (!spec || r->element[2]->len != sizeof(struct lm_jobspec) ||
+	} else if (!spec || r->element[2]->len != sizeof(struct lmd_jobspec) ||
 		   !str_of(r->element[4]) || strcmp(r->element[4]->str, wire)) {
 		char why[256];
 		snprintf(why, sizeof(why),
@@ -812,7 +812,7 @@ static void handle(struct lmd_farm_worker *w, const char *entry, const char *id,
 	} else if (part >= 0 && (parts < 2 || parts > LM_SPLIT_MAX || part >= parts)) {
 		end_unrendered(w, id, "failed", "a split part entry of a job that is not split");
 	} else {
-		struct lm_jobspec js;
+		struct lmd_jobspec js;
 		struct lmd_farm_split split;
 		char err[600];
 		int rc;
@@ -1185,8 +1185,8 @@ void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics 
 void lmd_farm_wire(char *buf, size_t len)
 {
 	snprintf(buf, len, "lmwire/%d/spec=%zu/params=%zu/stats=%zu/at=%zu,%zu,%zu",
-		 LMD_FARM_WIRE_FORMAT, sizeof(struct lm_jobspec), sizeof(struct lm_render_params),
-		 sizeof(struct lm_render_stats), offsetof(struct lm_jobspec, exposure),
+		 LMD_FARM_WIRE_FORMAT, sizeof(struct lmd_jobspec), sizeof(struct lm_render_params),
+		 sizeof(struct lm_render_stats), offsetof(struct lmd_jobspec, exposure),
 		 offsetof(struct lm_render_params, seed),
 		 offsetof(struct lm_render_params, preview_columns));
 }

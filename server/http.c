@@ -265,7 +265,7 @@ static enum MHD_Result delete_scene(struct lmd_http *h, struct MHD_Connection *c
  * Returns 1 with the 400 in *ret, else 0 with *nframes the range's length
  * (0: not a frames job, or not known yet). */
 static int frames_refused(struct lmd_http *h, struct MHD_Connection *conn,
-			  const struct lm_jobspec *spec, int *nframes, enum MHD_Result *ret)
+			  const struct lmd_jobspec *spec, int *nframes, enum MHD_Result *ret)
 {
 	const struct lm_render_params *p = &spec->params;
 	*nframes = 0;
@@ -353,7 +353,7 @@ static const char *farm_why(struct lmd_http *h)
  * to the table and the queue, and answers 202 with its document (a
  * requeue: requeue_of names the job it repeats). */
 static enum MHD_Result queue_job(struct lmd_http *h, struct MHD_Connection *conn,
-				 const struct lm_jobspec *spec, const char *requeue_of)
+				 const struct lmd_jobspec *spec, const char *requeue_of)
 {
 	enum MHD_Result ret;
 	struct lmd_job *j = lmd_jobs_add(h->c.jobs, spec);
@@ -402,7 +402,7 @@ static enum MHD_Result queue_job(struct lmd_http *h, struct MHD_Connection *conn
 static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 				struct req *rq)
 {
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64], err[512];
 	enum MHD_Result ret;
 	if (atomic_load(&h->draining))
@@ -414,7 +414,7 @@ static enum MHD_Result post_job(struct lmd_http *h, struct MHD_Connection *conn,
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, "body",
 				  "the body holds a NUL byte (at byte %zu): JSON spells it \\u0000 "
 				  "inside a string", (size_t)(nul - rq->body));
-	if (lm_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
+	if (lmd_jobspec_parse(rq->body ? rq->body : "", rq->len, &spec, field, sizeof(field), err,
 			     sizeof(err)))
 		return send_error(conn, MHD_HTTP_BAD_REQUEST, field, "%s", err);
 	if (!lmd_scenes_exists(h->c.scenes, spec.scene) &&
@@ -841,7 +841,7 @@ static enum MHD_Result requeue_job(struct lmd_http *h, struct MHD_Connection *co
 		return send_error(conn, MHD_HTTP_CONFLICT, NULL,
 				  "job %s is still %s: cancel it first (DELETE), then requeue it",
 				  lmd_job_id(j), lmd_job_state_name(lmd_job_state(j, NULL)));
-	struct lm_jobspec sp;
+	struct lmd_jobspec sp;
 	lmd_job_spec_copy(j, &sp);
 	struct lm_render_params *p = &sp.params; /* what its render set: not the request's */
 	p->camera = NULL;
@@ -1024,7 +1024,7 @@ static enum MHD_Result route(struct lmd_http *h, struct MHD_Connection *conn, co
 	if (!strcmp(url, "/v1/params")) {
 		if (!get)
 			return send_405(conn, method, "GET, HEAD");
-		json_t *d = lm_jobspec_describe(), *st = json_array();
+		json_t *d = lmd_jobspec_describe(), *st = json_array();
 		for (int k = 0; d && st && lmd_job_stage_name(k); k++) /* the page's stage bar */
 			json_array_append_new(st, json_string(lmd_job_stage_name(k)));
 		if (d)

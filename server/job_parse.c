@@ -102,7 +102,7 @@ static json_t *load_object(const char *body, size_t len, char *field, size_t fie
 
 /* A word-valued field (scene, method, visibility) into out; 0, or -1
  * with the message in msg. */
-static int set_word(struct lm_jobspec *out, const char *key, json_t *v, char *msg,
+static int set_word(struct lmd_jobspec *out, const char *key, json_t *v, char *msg,
 		    size_t msglen)
 {
 	const char *s = json_string_value(v);
@@ -137,7 +137,7 @@ static int set_word(struct lm_jobspec *out, const char *key, json_t *v, char *ms
 /* One member of the body into out: a numeric field of the table (split
  * and frames_per_task among them), default_light, or a word field.  0, or
  * -1 with the message in msg. */
-static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *msg,
+static int set_field(struct lmd_jobspec *out, const char *key, json_t *v, char *msg,
 		     size_t msglen)
 {
 	const struct lm_param *q = job_param(key);
@@ -200,7 +200,7 @@ static int set_field(struct lm_jobspec *out, const char *key, json_t *v, char *m
  * filled and the renderer's own checks (pixel count, ...) made here, at
  * admission; the job's start only binds the scene.  Its message names the
  * field first ("rows: ..."). */
-static int resolve(struct lm_jobspec *out, char *field, size_t fieldlen, char *err,
+static int resolve(struct lmd_jobspec *out, char *field, size_t fieldlen, char *err,
 		   size_t errlen)
 {
 	char rerr[256];
@@ -215,7 +215,7 @@ static int resolve(struct lm_jobspec *out, char *field, size_t fieldlen, char *e
 	return fail(field, fieldlen, name, err, errlen, rerr);
 }
 
-int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char *field,
+int lmd_jobspec_parse(const char *body, size_t len, struct lmd_jobspec *out, char *field,
 		     size_t fieldlen, char *err, size_t errlen)
 {
 	json_t *root, *v;
@@ -272,7 +272,7 @@ static json_t *describe_field(const char *name, json_t *def)
 	return o;
 }
 
-json_t *lm_jobspec_describe(void)
+json_t *lmd_jobspec_describe(void)
 {
 	static const char *const common[] = { "width", "height", "spp", "vpls", "seed",
 					      "cube_size" };

@@ -25,7 +25,7 @@
 
 #define LM_JOBSPEC_NAME 128
 
-struct lm_jobspec {
+struct lmd_jobspec {
 	char scene[LM_JOBSPEC_NAME];
 	struct lm_render_params params; /* gl, oracle, vpl_set left NULL */
 	float exposure;                 /* PNG stops; NAN: the scene's */
@@ -51,7 +51,7 @@ struct lm_jobspec {
 
 /* Parses body[0..len).  Returns 0, or -EINVAL with field set to the
  * offending field ("" for the body as a whole) and a message in err. */
-int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char *field,
+int lmd_jobspec_parse(const char *body, size_t len, struct lmd_jobspec *out, char *field,
 		     size_t fieldlen, char *err, size_t errlen);
 
 /* What a job may say, for forms (GET /v1/params): a new object the caller
@@ -65,6 +65,6 @@ int lm_jobspec_parse(const char *body, size_t len, struct lm_jobspec *out, char 
  * method, except that cube_size says "visibility": "shadowmap".  The
  * defaults are lm_render_params_resolve's and the ranges this parser's, so
  * a form built from it submits what the CLI would render. */
-json_t *lm_jobspec_describe(void);
+json_t *lmd_jobspec_describe(void);
 
 #endif

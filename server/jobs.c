@@ -206,12 +206,12 @@ const char *lmd_jobs_id_prefix(struct lmd_jobs *t)
 	return t->id_prefix;
 }
 
-struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec)
+struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lmd_jobspec *spec)
 {
 	return lmd_jobs_add_as(t, spec, NULL);
 }
 
-struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spec,
+struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lmd_jobspec *spec,
 				const char *id)
 {
 	struct lmd_job *j = calloc(1, sizeof(*j));
@@ -325,7 +325,7 @@ double lmd_job_created(const struct lmd_job *j)
 	return j->created;
 }
 
-const struct lm_jobspec *lmd_job_spec(const struct lmd_job *j)
+const struct lmd_jobspec *lmd_job_spec(const struct lmd_job *j)
 {
 	return &j->spec;
 }
@@ -625,7 +625,7 @@ void lmd_job_farm_update(struct lmd_job *j, const char *worker, long deliveries,
 		lmd_job_notify(j);
 }
 
-int lmd_job_spec_copy(struct lmd_job *j, struct lm_jobspec *out)
+int lmd_job_spec_copy(struct lmd_job *j, struct lmd_jobspec *out)
 {
 	pthread_mutex_lock(&j->mu);
 	*out = j->spec;

@@ -78,7 +78,7 @@ struct lmd_job {
 	atomic_int cancel;
 	atomic_int watched;         /* someone asked for its image or stream */
 	char id[32];
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	double created;             /* wall clock, seconds since the epoch */
 	/* under mu: */
 	pthread_mutex_t mu;
@@ -159,10 +159,10 @@ const char *lmd_jobs_id_prefix(struct lmd_jobs *t);
 
 /* A new queued job with a reference for the caller (and one for the
  * table); NULL when out of memory. */
-struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lm_jobspec *spec);
+struct lmd_job *lmd_jobs_add(struct lmd_jobs *t, const struct lmd_jobspec *spec);
 /* The same with a given id (the farm: a job another node created), at
  * most 31 bytes. */
-struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lm_jobspec *spec,
+struct lmd_job *lmd_jobs_add_as(struct lmd_jobs *t, const struct lmd_jobspec *spec,
 				const char *id);
 /* Takes j out of the table (a submission the queue refused). */
 void lmd_jobs_remove(struct lmd_jobs *t, struct lmd_job *j);
@@ -197,7 +197,7 @@ void lmd_job_resolve(struct lmd_job *j, const struct lm_render_params *p, const 
 		     int default_light, float scene_exposure);
 /* A copy of the job's spec, read under its lock; returns 1 once
  * lmd_job_resolve ran (the copy holds what it runs with), else 0. */
-int lmd_job_spec_copy(struct lmd_job *j, struct lm_jobspec *out);
+int lmd_job_spec_copy(struct lmd_job *j, struct lmd_jobspec *out);
 /* The submitting token's name (NULL or "": none). */
 void lmd_job_set_owner(struct lmd_job *j, const char *owner);
 /* Appends an event (kind: queued, started, taken, lost, taken_over,
@@ -271,7 +271,7 @@ double lmd_job_created(const struct lmd_job *j);
 /* The job's request.  Fixed at creation, except the fields that
  * lmd_job_resolve fills at the start, on the job's own thread: that
  * thread may read it without the lock, any other through lmd_job_json. */
-const struct lm_jobspec *lmd_job_spec(const struct lmd_job *j);
+const struct lmd_jobspec *lmd_job_spec(const struct lmd_job *j);
 /* Someone asked for the job's image or stream: from now on its PNGs are
  * encoded ahead (render_worker.h); lmd_job_watched says whether. */
 void lmd_job_watch(struct lmd_job *j);

@@ -126,7 +126,7 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 		goto out;
 	}
 	if (!str_of(e[7]) || strcmp(e[7]->str, wire) || !str_of(e[0]) ||
-	    e[0]->len != sizeof(struct lm_jobspec)) {
+	    e[0]->len != sizeof(struct lmd_jobspec)) {
 		lmd_log(LMD_LOG_WARN, "farm job from another build skipped",
 			"job=%s wire=\"%s\" mine=\"%s\"", id, str_of(e[7]) ? e[7]->str : "none",
 			wire);
@@ -134,7 +134,7 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 	}
 	struct lmd_job *j = lmd_jobs_get(q->jobs, id);
 	if (!j) {
-		struct lm_jobspec spec;
+		struct lmd_jobspec spec;
 		memcpy(&spec, e[0]->str, sizeof(spec));
 		j = lmd_jobs_add_as(q->jobs, &spec, id);
 		if (!j)
@@ -144,7 +144,7 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 	lmd_job_farm_update(j, str_of(e[10]), str_of(e[11]) ? atol(e[11]->str) : -1, str_of(e[12]),
 			    str_of(e[13]), str_of(e[15]), str_of(e[16]) ? e[16]->str : "",
 			    str_of(e[17]) ? atof(e[17]->str) : 0);
-	struct lm_jobspec rs;
+	struct lmd_jobspec rs;
 	if (str_of(e[14]) && e[14]->len == sizeof(rs) && !lmd_job_spec_copy(j, &rs)) {
 		memcpy(&rs, e[14]->str, sizeof(rs));
 		struct lm_render_params *rp = &rs.params; /* another process's pointers */
@@ -597,7 +597,7 @@ static int rq_push(void *impl, struct lmd_job *j)
 	size_t lens[12];
 	for (int i = 0; i < 12; i++)
 		lens[i] = strlen(argv[i]);
-	lens[6] = sizeof(struct lm_jobspec);
+	lens[6] = sizeof(struct lmd_jobspec);
 	refusal[0] = 0;
 	pthread_mutex_lock(&q->mu);
 	redisReply *r = NULL;

@@ -320,7 +320,7 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	struct lmd_workers *w = r->w;
 	struct lmd_scene_ref *ref = NULL;
 	struct lm_render_stats st;
-	const struct lm_jobspec *spec = lmd_job_spec(j);
+	const struct lmd_jobspec *spec = lmd_job_spec(j);
 	struct lm_render_params p = spec->params;
 	struct lmd_contexts_lease l = LMD_CONTEXTS_LEASE_INIT;
 	int frames = spec->frames || p.method == LM_METHOD_TENSOR;

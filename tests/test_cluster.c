@@ -5,7 +5,7 @@
 #include "test.h"
 
 #include "cluster.h"
-#include "method_local.h" /* lm_importance_sample */
+#include "method_local.h" /* lmi_importance_sample */
 #include "util.h"
 
 #include <cblas.h>
@@ -217,7 +217,7 @@ static int importance_estimate(const struct mat *m, size_t k, uint64_t seed, dou
 	uint32_t *idx = malloc(k * sizeof(*idx));
 	float *w = malloc(k * sizeof(*w));
 	size_t nout = 0;
-	int rc = lm_importance_sample(m->power, m->n, k, seed, idx, w, &nout);
+	int rc = lmi_importance_sample(m->power, m->n, k, seed, idx, w, &nout);
 	if (!rc)
 		estimate(m, idx, w, nout, est);
 	free(idx);
@@ -775,7 +775,7 @@ LM_TEST(cluster_importance_sample)
 	uint32_t idx[100];
 	float w[100];
 	size_t nout = 0;
-	LM_CHECK(lm_importance_sample(power, 5, 100, 1, idx, w, &nout) == 0, "sample");
+	LM_CHECK(lmi_importance_sample(power, 5, 100, 1, idx, w, &nout) == 0, "sample");
 	LM_CHECK(nout == 3, "expected the 3 powered lights, got %zu", nout);
 	double s = 0;
 	for (size_t i = 0; i < nout; i++) {
@@ -784,12 +784,12 @@ LM_TEST(cluster_importance_sample)
 		s += w[i] * power[idx[i]];
 	}
 	LM_CHECK(fabs(s - 8) < 1e-4, "sum of weight * power = %g, not the total power 8", s);
-	LM_CHECK(lm_importance_sample(power, 5, 0, 1, idx, w, &nout) == 0 && nout == 0, "count 0");
+	LM_CHECK(lmi_importance_sample(power, 5, 0, 1, idx, w, &nout) == 0 && nout == 0, "count 0");
 	float zero[3] = { 0 };
-	LM_CHECK(lm_importance_sample(zero, 3, 50, 1, idx, w, &nout) == 0 && nout == 3, "uniform");
+	LM_CHECK(lmi_importance_sample(zero, 3, 50, 1, idx, w, &nout) == 0 && nout == 3, "uniform");
 	float neg[2] = { 1, -1 };
-	LM_CHECK(lm_importance_sample(neg, 2, 5, 1, idx, w, &nout) == -EINVAL, "negative power");
-	LM_CHECK(lm_importance_sample(power, 0, 5, 1, idx, w, &nout) == -EINVAL, "n=0");
+	LM_CHECK(lmi_importance_sample(neg, 2, 5, 1, idx, w, &nout) == -EINVAL, "negative power");
+	LM_CHECK(lmi_importance_sample(power, 0, 5, 1, idx, w, &nout) == -EINVAL, "n=0");
 }
 
 /* lm_cluster_probabilities: a distribution per cluster, the one the

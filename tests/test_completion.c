@@ -350,24 +350,24 @@ LM_TEST(completion_refusals_and_params)
 	LM_CHECK(lm_render_params_resolve(&q, NULL, err, sizeof(err)) == -EINVAL &&
 			 strstr(err, "target_error:") && strstr(err, "bias"),
 		 "target_error: '%s'", err);
-	struct lm_jobspec js;
+	struct lmd_jobspec js;
 	const char *bad = "{\"scene\": \"cornell\", \"method\": \"completion\", "
 			  "\"visibility\": \"shadowmap\"}";
-	int rc = lm_jobspec_parse(bad, strlen(bad), &js, field, sizeof(field), err, sizeof(err));
+	int rc = lmd_jobspec_parse(bad, strlen(bad), &js, field, sizeof(field), err, sizeof(err));
 	LM_CHECK(rc != 0 && !strcmp(field, "visibility") && strstr(err, "shadow map"),
 		 "job: rc %d field '%s' '%s'", rc, field, err);
 	const char *ok = "{\"scene\": \"cornell\", \"method\": \"completion\", "
 			 "\"sample_fraction\": 0.3, \"basis_rows\": 8}";
-	rc = lm_jobspec_parse(ok, strlen(ok), &js, field, sizeof(field), err, sizeof(err));
+	rc = lmd_jobspec_parse(ok, strlen(ok), &js, field, sizeof(field), err, sizeof(err));
 	LM_CHECK(rc == 0 && js.params.method == LM_METHOD_COMPLETION &&
 			 fabsf(js.params.sample_fraction - 0.3f) < 1e-6 && js.params.basis_rows == 8,
 		 "job: rc %d '%s'", rc, err);
 	const char *range = "{\"scene\": \"cornell\", \"method\": \"completion\", "
 			    "\"sample_fraction\": 2}";
-	rc = lm_jobspec_parse(range, strlen(range), &js, field, sizeof(field), err, sizeof(err));
+	rc = lmd_jobspec_parse(range, strlen(range), &js, field, sizeof(field), err, sizeof(err));
 	LM_CHECK(rc != 0 && !strcmp(field, "sample_fraction"), "range: rc %d field '%s' '%s'", rc,
 		 field, err);
-	json_t *d = lm_jobspec_describe();
+	json_t *d = lmd_jobspec_describe();
 	size_t i;
 	json_t *m;
 	int found = 0;

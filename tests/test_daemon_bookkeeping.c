@@ -297,7 +297,7 @@ LM_TEST(daemon_client_metric_reads_samples)
 	LM_CHECK(metric(body, "z") == -1 && metric(body, "x_tot") == -1, "absent metrics found");
 }
 
-/* A cancel is taken inside oracle_setup (job.h's lm_job_poll between the
+/* A cancel is taken inside oracle_setup (job.h's lmi_job_poll between the
  * oracle's steps and the pixel buffers, each touching the whole image's
  * memory): a 2048x2048 job cancelled there ends cancelled without
  * entering its rows (it used to finish the whole stage, allocate its

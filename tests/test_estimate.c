@@ -396,10 +396,10 @@ LM_TEST(estimate_target_error_time_limit_ends_it)
 
 LM_TEST(estimate_job_with_only_scene_and_target)
 {
-	struct lm_jobspec js;
+	struct lmd_jobspec js;
 	char field[64], err[256];
 	const char *ok = "{\"scene\": \"cornell\", \"target_error\": 0.02}";
-	LM_CHECK(lm_jobspec_parse(ok, strlen(ok), &js, field, sizeof(field), err, sizeof(err)) == 0,
+	LM_CHECK(lmd_jobspec_parse(ok, strlen(ok), &js, field, sizeof(field), err, sizeof(err)) == 0,
 		 "%s", err);
 	LM_CHECK(js.params.method == LM_METHOD_MRCS && js.params.target_error == 0.02,
 		 "method %s, target %g", lm_method_name(js.params.method), js.params.target_error);
@@ -440,12 +440,12 @@ LM_TEST(estimate_job_with_only_scene_and_target)
 		{ "{\"scene\": \"cornell\", \"target_error\": -0.1}", "target_error: -0.1 out of range" },
 	};
 	for (size_t k = 0; k < sizeof(bad) / sizeof(bad[0]); k++) {
-		int rc = lm_jobspec_parse(bad[k][0], strlen(bad[k][0]), &js, field, sizeof(field), err,
+		int rc = lmd_jobspec_parse(bad[k][0], strlen(bad[k][0]), &js, field, sizeof(field), err,
 					  sizeof(err));
 		LM_CHECK(rc != 0 && !strcmp(field, "target_error") && strstr(err, bad[k][1]),
 			 "%s: rc %d, field '%s', '%s'", bad[k][0], rc, field, err);
 	}
-	json_t *d = lm_jobspec_describe();
+	json_t *d = lmd_jobspec_describe();
 	LM_CHECK(d, "describe");
 	size_t i;
 	json_t *m;
@@ -477,7 +477,7 @@ LM_TEST(budget_columns_rule)
 				     .t_cluster = 0.1, .t_column = 0.01 };
 	size_t c0 = lm_budget_columns(&b);
 	LM_CHECK(c0 == 400, "no measured error: %zu columns, not the first guess", c0);
-	b.pass_error = 0.02 * sqrt(P) / lm_job_error_margin(LM_TARGET_MIN_PASSES);
+	b.pass_error = 0.02 * sqrt(P) / lmi_job_error_margin(LM_TARGET_MIN_PASSES);
 	size_t at = lm_budget_columns(&b);
 	LM_CHECK(at > 400 && at < 520, "error at the stop rule's threshold: %zu columns", at);
 	/* twice the error: about twice the columns with alpha 1 */

@@ -327,10 +327,10 @@ LM_TEST(farm_frames_per_task_field)
 {
 	const char *bad[] = { "0", "-1", "100001", "2.5", "\"4\"", "true" };
 	char body[256], field[64], err[256];
-	struct lm_jobspec js;
+	struct lmd_jobspec js;
 	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
 		snprintf(body, sizeof(body), "{\"scene\":\"anim\",\"frames_per_task\":%s}", bad[i]);
-		LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+		LM_CHECK(lmd_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
 					  sizeof(err)) == -EINVAL,
 			 "frames_per_task %s accepted", bad[i]);
 		LM_CHECK(!strcmp(field, "frames_per_task") &&
@@ -338,7 +338,7 @@ LM_TEST(farm_frames_per_task_field)
 			 "frames_per_task %s: field '%s', error '%s'", bad[i], field, err);
 	}
 	snprintf(body, sizeof(body), "{\"scene\":\"anim\",\"frame_end\":9,\"frames_per_task\":3}");
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
 				  sizeof(err)) == 0 && js.frames_per_task == 3 && js.frames,
 		 "frames_per_task 3: %s", err);
 }

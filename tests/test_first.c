@@ -160,7 +160,7 @@ LM_TEST(first_default_view_fits_flat_box)
  * says so (default_method, no_method), so the form opens on it. */
 LM_TEST(first_default_method_is_mrcs_at_the_default_target)
 {
-	struct lm_jobspec js;
+	struct lmd_jobspec js;
 	char field[64], err[256];
 	const double def = lm_param_find("target_error")->def;
 	LM_CHECK(def > 0 && def < 0.1, "the table's default target error is %g", def);
@@ -179,7 +179,7 @@ LM_TEST(first_default_method_is_mrcs_at_the_default_target)
 	};
 	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
 		const char *b = cases[k].body;
-		LM_CHECK(lm_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err,
+		LM_CHECK(lmd_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err,
 					  sizeof(err)) == 0, "%s: %s", b, err);
 		LM_CHECK((int)js.params.method == cases[k].method &&
 				 js.params.target_error == cases[k].target,
@@ -188,13 +188,13 @@ LM_TEST(first_default_method_is_mrcs_at_the_default_target)
 	}
 	/* no method, nothing else: the automatic budget picks rows and columns */
 	const char *b = "{\"scene\":\"cornell\"}";
-	LM_CHECK(lm_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err, sizeof(err)) == 0,
+	LM_CHECK(lmd_jobspec_parse(b, strlen(b), &js, field, sizeof(field), err, sizeof(err)) == 0,
 		 "%s", err);
 	struct lm_render_params r = js.params;
 	LM_CHECK(lm_render_params_resolve(&r, NULL, err, sizeof(err)) == 0, "resolve: %s", err);
 	LM_CHECK(r.budget_auto && r.passes > 1, "no method: budget_auto %d, passes %d",
 		 r.budget_auto, r.passes);
-	json_t *d = lm_jobspec_describe();
+	json_t *d = lmd_jobspec_describe();
 	LM_CHECK(d, "describe");
 	const char *dm = json_string_value(json_object_get(d, "default_method"));
 	json_t *nm = json_object_get(d, "no_method");
@@ -318,10 +318,10 @@ LM_TEST(first_default_light_job_field)
 	} ok[] = { { "\"auto\"", 0, 0 }, { "\"on\"", 0, 1 }, { "\"off\"", 1, 0 },
 		   { "true", 0, 0 }, { "false", 1, 0 } };
 	char body[128], field[64], err[256];
-	struct lm_jobspec js;
+	struct lmd_jobspec js;
 	for (size_t k = 0; k < sizeof(ok) / sizeof(ok[0]); k++) {
 		snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"default_light\":%s}", ok[k].v);
-		LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+		LM_CHECK(lmd_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
 					  sizeof(err)) == 0, "%s: %s", body, err);
 		LM_CHECK(js.params.no_default_light == ok[k].off &&
 				 js.params.default_light_on == ok[k].on,
@@ -329,7 +329,7 @@ LM_TEST(first_default_light_job_field)
 			 js.params.default_light_on);
 	}
 	snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"default_light\":\"sometimes\"}");
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &js, field, sizeof(field), err,
 				  sizeof(err)) != 0 && !strcmp(field, "default_light") &&
 			 strstr(err, "\"auto\", \"on\" or \"off\""),
 		 "sometimes: field '%s', '%s'", field, err);

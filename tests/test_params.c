@@ -56,7 +56,7 @@ LM_TEST(params_limits_agree)
 			}
 			/* the job parser */
 			if (q[i].flags & LM_PARAM_JOB) {
-				struct lm_jobspec spec;
+				struct lmd_jobspec spec;
 				/* a method named, as for the library: with none, the
 				 * default (mrcs) refuses 2M VPLs by its reduced matrix */
 				snprintf(body, sizeof(body),
@@ -65,7 +65,7 @@ LM_TEST(params_limits_agree)
 								    : LM_METHOD_REFERENCE),
 					 q[i].name, val);
 				err[0] = field[0] = 0;
-				int rc = lm_jobspec_parse(body, strlen(body), &spec, field,
+				int rc = lmd_jobspec_parse(body, strlen(body), &spec, field,
 							  sizeof(field), err, sizeof(err));
 				LM_CHECK(over ? rc == -EINVAL : rc == 0, "job %s: rc %d (%s)", body,
 					 rc, err);
@@ -120,18 +120,18 @@ LM_TEST(params_error_text)
 	LM_CHECK(lm_param_parse(v, "12abc", "--vpls", &d, err, sizeof(err)) == -EINVAL &&
 			 !strcmp(err, "--vpls: expected an integer in 1..2000000, got '12abc'"),
 		 "'%s'", err);
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64];
 	const char *body = "{\"scene\":\"cornell\",\"vpls\":3000000}";
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 				  sizeof(err)) == -EINVAL, "accepted");
 	LM_CHECK(!strcmp(err, "vpls: 3000000 out of range (1..2000000)"), "job: '%s'", err);
 	body = "{\"scene\":\"cornell\",\"vpls\":2.5}";
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 				  sizeof(err)) == -EINVAL, "accepted");
 	LM_CHECK(!strcmp(err, "vpls: expected an integer in 1..2000000"), "job: '%s'", err);
 	body = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"rows\":20000,\"vpls\":1000000}";
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 				  sizeof(err)) == -EINVAL, "accepted");
 	LM_CHECK(!strcmp(field, "rows") && !strncmp(err, "rows: ", 6) && !strstr(err + 6, "rows:"),
 		 "job: field '%s', '%s'", field, err);
@@ -141,20 +141,20 @@ LM_TEST(params_error_text)
  * with the field named; kept in the spec. */
 LM_TEST(params_split_field)
 {
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64], err[256];
 	const char *bad[] = { "0", "65", "2.5", "\"4\"" };
 	for (size_t i = 0; i < sizeof(bad) / sizeof(bad[0]); i++) {
 		char body[128];
 		snprintf(body, sizeof(body), "{\"scene\":\"cornell\",\"split\":%s}", bad[i]);
-		LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+		LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 					  sizeof(err)) == -EINVAL,
 			 "split %s accepted", bad[i]);
 		LM_CHECK(!strcmp(field, "split") && strstr(err, "split: ") && strstr(err, "1..64"),
 			 "split %s: field '%s', '%s'", bad[i], field, err);
 	}
 	const char *ok = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"split\":4}";
-	LM_CHECK(lm_jobspec_parse(ok, strlen(ok), &spec, field, sizeof(field), err, sizeof(err)) == 0 &&
+	LM_CHECK(lmd_jobspec_parse(ok, strlen(ok), &spec, field, sizeof(field), err, sizeof(err)) == 0 &&
 			 spec.split == 4,
 		 "split 4: %s (%d)", err, spec.split);
 }
@@ -228,10 +228,10 @@ LM_TEST(params_visibility_rule)
  * second resolve changes nothing. */
 LM_TEST(params_resolved_once)
 {
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64], err[512] = "";
 	const char *body = "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"target_error\":0.05}";
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 				  sizeof(err)) == 0, "%s", err);
 	LM_CHECK(spec.params.resolved && spec.params.width == 512 && spec.params.passes == 100000 &&
 			 spec.params.columns > 0 && spec.params.budget_auto,
@@ -297,14 +297,14 @@ LM_TEST(params_target_error_gets_a_time_limit)
 LM_TEST(params_init_is_the_table)
 {
 	struct lm_render_params p;
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64], err[256] = "";
 	lm_render_params_init(&p);
 	LM_CHECK(p.seed == (uint64_t)lm_param_find("seed")->def && p.visibility == LM_VIS_AUTO &&
 			 !p.resolved && p.width == 0,
 		 "init: seed %llu visibility %d", (unsigned long long)p.seed, (int)p.visibility);
 	const char *body = "{\"scene\":\"cornell\",\"method\":\"reference\"}";
-	LM_CHECK(lm_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
 				  sizeof(err)) == 0, "%s", err);
 	LM_CHECK(spec.params.seed == p.seed && spec.params.visibility == p.visibility,
 		 "the parser's seed %llu / visibility %d differ from lm_render_params_init's",

@@ -12,9 +12,9 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-	struct lm_jobspec spec;
+	struct lmd_jobspec spec;
 	char field[64], err[512];
-	int rc = lm_jobspec_parse((const char *)data, size, &spec, field, sizeof(field), err,
+	int rc = lmd_jobspec_parse((const char *)data, size, &spec, field, sizeof(field), err,
 				  sizeof(err));
 	if (rc == 0) {
 		assert(spec.scene[0] && strlen(spec.scene) < sizeof(spec.scene));
