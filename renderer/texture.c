@@ -209,6 +209,16 @@ static void texel(const unsigned char *px, int w, int h, int x, int y, const str
 		out[c] = srgb && c < 3 ? lm_srgb_decode(p[c]) : p[c] * (1.0f / 255.0f);
 }
 
+void lm_texture_texel(const struct lm_texture *t, const struct lm_texref *r, int x, int y,
+		      int srgb, float out[4])
+{
+	if (!t->rgba || t->width <= 0 || t->height <= 0) {
+		out[0] = out[1] = out[2] = out[3] = 1.0f;
+		return;
+	}
+	texel(t->rgba, t->width, t->height, x, y, r, srgb, out);
+}
+
 /* One level, nearest or bilinear. */
 static void sample_level(const struct lm_texture *t, int k, const struct lm_texref *r, float u,
 			 float v, int nearest, int srgb, float out[4])

@@ -46,6 +46,11 @@ void lm_texture_release(struct lm_texture *t);
 void lm_texture_sample(const struct lm_texture *t, const struct lm_texref *r, float u, float v,
 		       float lod, int srgb, float out[4]);
 /* The sRGB decoding of one 8-bit value. */
+/* Texel (x, y) of t's base level under r's wrap modes (no transform, no
+ * filter), decoded from sRGB where srgb is set: what a nearest sample
+ * inside that texel returns (1s for a texture without pixels). */
+void lm_texture_texel(const struct lm_texture *t, const struct lm_texref *r, int x, int y,
+		      int srgb, float out[4]);
 float lm_srgb_decode(unsigned char c);
 
 #ifdef __cplusplus

@@ -359,10 +359,7 @@ oom:
 	lm_vpl_set_free(set);
 	set = NULL;
 out:
-	free(c.em);
-	free(c.em_cdf);
-	free(c.atri);
-	free(c.acdf);
+	lmi_vpl_emitters_free(&c);
 	free(c.slots);
 	free(c.nslots);
 	return set;

@@ -15,6 +15,7 @@
 #include "bvh.h"
 #include "gbuffer.h"
 #include "scene.h"
+#include "texture.h"
 #include "util.h"
 
 #include <errno.h>
@@ -75,6 +76,238 @@ static void tri_mean_emission(const struct lm_scene *s, uint32_t tri, float out[
 		out[c] = (float)(acc[c] / ((double)n * n));
 }
 
+/* ---- textured emitters: the point follows the texture ----
+ *
+ * A triangle with an emissive texture is cut by the texel grid of the
+ * texture's base level (the level emission is read at), in texture space
+ * (after KHR_texture_transform, wrap modes applied per texel).  Each cell
+ * (a texel for NEAREST magnification, else the square between four texel
+ * centres, over which the bilinear value is their blend) clipped to the
+ * triangle gets the weight M a: a its clipped area, M the mean-RGB
+ * radiance of its texel, or the largest of its four (a bound: bilinear
+ * light is nowhere brighter).  A point is drawn by choosing a cell by
+ * weight, a fan triangle of its clipped polygon by area and a uniform
+ * point in that; its density in texture space is M / W (W the
+ * triangle's summed weight), so its weight against a uniform point is
+ * (W / A_uv) / M, and a cell with M = 0 (black texels) is never chosen.
+ * With NEAREST the triangle's power is exact, pi A W / A_uv, and every
+ * sample carries the same power; with bilinear the weight L(p) / M <= 1
+ * keeps the sum right on average.  A triangle covering more than
+ * EMIT_CELLS_TRI cells (or all of them past EMIT_CELLS_MAX) keeps uniform
+ * points weighted by their radiance. */
+#define EMIT_CELLS_TRI (1u << 16)
+#define EMIT_CELLS_MAX ((size_t)1 << 21)
+
+struct emit_cell {
+	int32_t x, y; /* the cell's corner: texel (x, y), + 0.5 for bilinear */
+	double cdf;   /* cumulative M a within its triangle */
+};
+
+struct emit_tri {
+	float mean;   /* mean-RGB radiance over the triangle (acdf's weight) */
+	int linear;   /* cells between texel centres */
+	size_t first; /* cells[first, first + count); count 0: uniform points */
+	uint32_t count;
+	double W, auv; /* summed weight, texture-space area (texels^2) */
+};
+
+/* Tri's emission texture and its corners in texels; 0 without one. */
+static int tex_corners(const struct lm_scene *s, uint32_t tri, const struct lm_texref **rr,
+		       const struct lm_texture **tt, const float **fac, double T[3][2])
+{
+	const struct lm_material *m = &s->materials[s->tri_material ? s->tri_material[tri] : 0];
+	const struct lm_texref *r = &m->emission;
+	if (r->index < 0 || (size_t)r->index >= s->ntextures)
+		return 0;
+	const struct lm_texture *t = &s->textures[r->index];
+	const float *uv = r->texcoord == 1 && s->uvs1 ? s->uvs1 : s->uvs;
+	if (!t->rgba || t->width <= 0 || t->height <= 0 || !uv)
+		return 0;
+	const uint32_t *ix = s->indices + 3 * (size_t)tri;
+	for (int k = 0; k < 3; k++) {
+		float u = uv[2 * ix[k]], v = uv[2 * ix[k] + 1];
+		T[k][0] = ((double)r->xf[0] * u + (double)r->xf[1] * v + r->xf[2]) * t->width;
+		T[k][1] = ((double)r->xf[3] * u + (double)r->xf[4] * v + r->xf[5]) * t->height;
+		if (!isfinite(T[k][0]) || !isfinite(T[k][1]))
+			return 0;
+	}
+	*rr = r;
+	*tt = t;
+	*fac = m->emissive;
+	return 1;
+}
+
+static double orient2(const double a[2], const double b[2], const double c[2])
+{
+	return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+}
+
+/* The unit square at (x0, y0) clipped to triangle T into P (at most 7
+ * corners); returns their count. */
+static int clip_cell(const double T[3][2], double x0, double y0, double P[8][2])
+{
+	double Q[8][2] = { { x0, y0 }, { x0 + 1, y0 }, { x0 + 1, y0 + 1 }, { x0, y0 + 1 } };
+	double sg = orient2(T[0], T[1], T[2]) > 0 ? 1.0 : -1.0;
+	int n = 4;
+	double (*a)[2] = Q, (*b)[2] = P;
+	for (int e = 0; e < 3 && n; e++) {
+		const double *p = T[e], *q = T[(e + 1) % 3];
+		int m = 0;
+		for (int i = 0; i < n && m < 7; i++) {
+			const double *u = a[i], *v = a[(i + 1) % n];
+			double du = sg * orient2(p, q, u), dv = sg * orient2(p, q, v);
+			if (du >= 0) {
+				b[m][0] = u[0];
+				b[m++][1] = u[1];
+			}
+			if ((du >= 0) != (dv >= 0) && m < 7) {
+				double f = du / (du - dv);
+				b[m][0] = u[0] + f * (v[0] - u[0]);
+				b[m++][1] = u[1] + f * (v[1] - u[1]);
+			}
+		}
+		double (*t)[2] = a;
+		a = b;
+		b = t;
+		n = m;
+	}
+	if (a != P)
+		memcpy(P, a, (size_t)n * sizeof(P[0]));
+	return n;
+}
+
+/* The polygon's fan areas (from corner 0) into fan; returns their sum. */
+static double fan_areas(const double P[8][2], int n, double fan[8])
+{
+	double sum = 0.0;
+	for (int i = 1; i + 1 < n; i++)
+		sum += fan[i] = fabs(orient2(P[0], P[i], P[i + 1])) * 0.5;
+	return sum;
+}
+
+/* The cell's bound M (mean RGB of factor * texel, the largest of four
+ * for a bilinear cell). */
+static double cell_bound(const struct lm_texture *t, const struct lm_texref *r, const float *fac,
+			 int x, int y, int linear)
+{
+	double best = 0.0;
+	for (int k = 0; k < (linear ? 4 : 1); k++) {
+		float px[4];
+		lm_texture_texel(t, r, x + (k & 1), y + (k >> 1), 1, px);
+		double e = (fac[0] * px[0] + fac[1] * px[1] + fac[2] * px[2]) / 3.0;
+		best = e > best ? e : best;
+	}
+	return best;
+}
+
+/* Triangle tri's cells appended to c->cells, its record into et.
+ * Returns 0 (et->count 0 where it keeps uniform points) or -ENOMEM. */
+static int tri_cells(struct vpl_ctx *c, uint32_t tri, struct emit_tri *et)
+{
+	const struct lm_texref *r;
+	const struct lm_texture *t;
+	const float *fac;
+	double T[3][2];
+	et->count = 0;
+	if (!tex_corners(c->s, tri, &r, &t, &fac, T))
+		return 0;
+	et->linear = !r->mag_nearest;
+	et->auv = fabs(orient2(T[0], T[1], T[2])) * 0.5;
+	double off = et->linear ? 0.5 : 0.0, lo[2], hi[2];
+	for (int k = 0; k < 2; k++) {
+		lo[k] = floor(fmin(T[0][k], fmin(T[1][k], T[2][k])) - off);
+		hi[k] = ceil(fmax(T[0][k], fmax(T[1][k], T[2][k])) - off);
+	}
+	double nc = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+	if (!(et->auv > 1e-9) || !(nc <= EMIT_CELLS_TRI) || c->ncells + nc > EMIT_CELLS_MAX)
+		return 0;
+	if (c->ncells + (size_t)nc > c->capcells) {
+		size_t cap = 2 * c->capcells + (size_t)nc + 64;
+		struct emit_cell *n = realloc(c->cells, cap * sizeof(*n));
+		if (!n)
+			return -ENOMEM;
+		c->cells = n;
+		c->capcells = cap;
+	}
+	et->first = c->ncells;
+	double W = 0.0;
+	for (int y = (int)lo[1]; y < (int)hi[1]; y++)
+		for (int x = (int)lo[0]; x < (int)hi[0]; x++) {
+			double P[8][2], fan[8];
+			int n = clip_cell(T, x + off, y + off, P);
+			double a = n >= 3 ? fan_areas(P, n, fan) : 0.0;
+			double M = a > 0.0 ? cell_bound(t, r, fac, x, y, et->linear) : 0.0;
+			if (!(M * a > 0.0))
+				continue;
+			W += M * a;
+			c->cells[c->ncells++] = (struct emit_cell){ x, y, W };
+		}
+	et->count = (uint32_t)(c->ncells - et->first);
+	et->W = W;
+	return 0;
+}
+
+/* A point on area triangle i: a cell chosen by uc, its fan triangle by
+ * what is left of uc, the point by that and u2 (uniform points: tri_point
+ * (u1, u2)).  Writes the point, its barycentrics and radiance; returns
+ * its weight against a uniform point (1 for those). */
+static double emit_point(const struct vpl_ctx *c, size_t i, double uc, float u1, float u2,
+			 float p[3], float bary[2], float L[3])
+{
+	const struct lm_scene *s = c->s;
+	const struct emit_tri *et = &c->etri[i];
+	uint32_t tri = c->atri[i];
+	const struct lm_texref *r;
+	const struct lm_texture *t;
+	const float *fac;
+	double T[3][2];
+	if (!et->count || !tex_corners(s, tri, &r, &t, &fac, T)) {
+		tri_point(s, tri, u1, u2, p, bary);
+		lm_scene_emission(s, tri, bary[0], bary[1], 0.0f, L);
+		return 1.0;
+	}
+	const struct emit_cell *cl = c->cells + et->first;
+	double u = fmin(fmax(uc, 0.0), 1.0) * et->W;
+	size_t k = 0, n = et->count;
+	while (n > 1) { /* the first cell whose cdf exceeds u */
+		size_t h = n / 2;
+		if (cl[k + h - 1].cdf <= u) {
+			k += h;
+			n -= h;
+		} else {
+			n = h;
+		}
+	}
+	double lo = k ? cl[k - 1].cdf : 0.0, f = (u - lo) / (cl[k].cdf - lo);
+	double off = et->linear ? 0.5 : 0.0, P[8][2], fan[8];
+	int np = clip_cell(T, cl[k].x + off, cl[k].y + off, P);
+	double area = fan_areas(P, np, fan), acc = 0.0;
+	int j = 1;
+	f = fmin(fmax(f, 0.0), 1.0) * area;
+	while (j + 2 < np && acc + fan[j] < f)
+		acc += fan[j++];
+	double g = fan[j] > 0.0 ? fmin(fmax((f - acc) / fan[j], 0.0), 1.0) : 0.5;
+	double su = sqrt(g), w1 = su * (1.0 - u2), w2 = su * u2, q[2];
+	for (int d = 0; d < 2; d++)
+		q[d] = (1.0 - su) * P[0][d] + w1 * P[j][d] + w2 * P[j + 1][d];
+	/* texture space back to the triangle's barycentrics */
+	double e1[2] = { T[1][0] - T[0][0], T[1][1] - T[0][1] };
+	double e2[2] = { T[2][0] - T[0][0], T[2][1] - T[0][1] };
+	double dq[2] = { q[0] - T[0][0], q[1] - T[0][1] }, det = e1[0] * e2[1] - e1[1] * e2[0];
+	double b1 = (dq[0] * e2[1] - dq[1] * e2[0]) / det, b2 = (e1[0] * dq[1] - e1[1] * dq[0]) / det;
+	b1 = fmin(fmax(b1, 0.0), 1.0);
+	b2 = fmin(fmax(b2, 0.0), 1.0 - b1);
+	const uint32_t *ix = s->indices + 3 * (size_t)tri;
+	bary[0] = (float)b1;
+	bary[1] = (float)b2;
+	for (int d = 0; d < 3; d++)
+		p[d] = (float)((1.0 - b1 - b2) * s->positions[3 * ix[0] + d] +
+			       b1 * s->positions[3 * ix[1] + d] + b2 * s->positions[3 * ix[2] + d]);
+	lm_scene_emission(s, tri, bary[0], bary[1], 0.0f, L);
+	double M = cell_bound(t, r, fac, cl[k].x, cl[k].y, et->linear);
+	return M > 0.0 ? et->W / et->auv / M : 0.0;
+}
+
 static float spot_falloff(const struct emitter *e, const float d[3])
 {
 	float cd = lm_dot(e->axis, d);
@@ -107,7 +340,8 @@ int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 	c->em_cdf = calloc(s->nlights + 3, sizeof(double));
 	c->atri = malloc((s->nemissive ? s->nemissive : 1) * sizeof(uint32_t));
 	c->acdf = malloc((s->nemissive ? s->nemissive : 1) * sizeof(double));
-	if (!c->em || !c->em_cdf || !c->atri || !c->acdf)
+	c->etri = malloc((s->nemissive ? s->nemissive : 1) * sizeof(*c->etri));
+	if (!c->em || !c->em_cdf || !c->atri || !c->acdf || !c->etri)
 		return -ENOMEM;
 	for (size_t i = 0; i < s->nlights; i++) {
 		const struct lm_light *l = &s->lights[i];
@@ -162,10 +396,18 @@ int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 		uint32_t t = s->emissive_tris[i];
 		float n[3];
 		float L[3];
+		struct emit_tri *et = &c->etri[c->natri];
+		if (tri_cells(c, t, et) != 0)
+			return -ENOMEM;
 		tri_mean_emission(s, t, L);
-		double w = VPL_PI * mean3(L) * lm_scene_tri_geometry(s, t, n);
-		if (!(w > 0.0) || !isfinite(w))
+		et->mean = mean3(L);
+		if (et->count && !et->linear) /* exact: the cells' sum */
+			et->mean = (float)(et->W / et->auv);
+		double w = VPL_PI * et->mean * lm_scene_tri_geometry(s, t, n);
+		if (!(w > 0.0) || !isfinite(w)) {
+			c->ncells = et->count ? et->first : c->ncells;
 			continue;
+		}
 		acc += w;
 		c->atri[c->natri] = t;
 		c->acdf[c->natri++] = acc;
@@ -179,6 +421,21 @@ int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 	for (size_t i = 0; i < c->nem; i++)
 		c->em_cdf[i] = acc += c->em[i].power;
 	return 0;
+}
+
+void lmi_vpl_emitters_free(struct vpl_ctx *c)
+{
+	free(c->em);
+	free(c->em_cdf);
+	free(c->atri);
+	free(c->acdf);
+	free(c->etri);
+	free(c->cells);
+	c->em = NULL;
+	c->em_cdf = c->acdf = NULL;
+	c->atri = NULL;
+	c->etri = NULL;
+	c->cells = NULL;
 }
 
 double lmi_vpl_area_power(const struct vpl_ctx *c)
@@ -210,18 +467,18 @@ void lmi_vpl_direct_area(const struct vpl_ctx *c, size_t K, struct lm_vpl *out)
 		double g = radical_inverse2((uint32_t)k) + shift;
 		g -= floor(g);
 		uint32_t t = c->atri[i];
-		float n[3], p[3], bary[2], L[3], Lm[3];
+		float n[3], p[3], bary[2], L[3];
 		lm_scene_tri_geometry(s, t, n);
-		tri_point(s, t, (float)fmin(fmax(f, 0.0), 1.0), (float)g, p, bary);
-		/* the point's own radiance over the triangle's mean: a textured
-		 * emitter's black texels emit nothing, and the sum stays exact
-		 * on average */
-		lm_scene_emission(s, t, bary[0], bary[1], 0.0f, L);
-		tri_mean_emission(s, t, Lm);
+		/* the point's own radiance over the triangle's mean, times its
+		 * weight against a uniform point (emit_point): the sum stays
+		 * exact on average, exact per sample for a NEAREST texture */
+		double wt = emit_point(c, i, f, (float)fmin(fmax(f, 0.0), 1.0), (float)g, p, bary, L);
 		struct lm_vpl *v = &out[k];
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_ORIENTED;
-		float scale = (float)(total / K) / mean3(Lm);
+		float scale = (float)(total / K) / c->etri[i].mean;
+		if (wt != 1.0)
+			scale = (float)(total / K / c->etri[i].mean * wt);
 		lm_surface_lift(c->b, p, n, c->eps, v->pos);
 		for (int q = 0; q < 3; q++) {
 			v->nrm[q] = n[q];
@@ -333,13 +590,15 @@ int lmi_vpl_particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float
 		uint32_t t = c->atri[i];
 		float n[3], bary[2], L[3];
 		float area = lm_scene_tri_geometry(c->s, t, n);
-		tri_point(c->s, t, u1, u2, o, bary);
-		lm_scene_emission(c->s, t, bary[0], bary[1], 0.0f, L);
+		/* a textured triangle's cell from a number of its own */
+		double uc = c->etri[i].count ? lm_rng_double(r) : 0.0;
+		double wt = emit_point(c, i, uc, u1, u2, o, bary, L);
 		lm_surface_lift(c->b, o, n, c->eps, o);
 		around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
-		/* pi L A / (p_tri p_emitter) with p_tri = w / at */
+		/* pi L A / (p_tri p_emitter) with p_tri = w / at, times the
+		 * point's weight against a uniform one */
 		for (int k = 0; k < 3; k++)
-			flux[k] = (float)(VPL_PI * L[k] * area * at / w / pe);
+			flux[k] = (float)(VPL_PI * L[k] * area * at / w / pe * wt);
 		return max3(flux) > 0.0f;
 	}
 	}

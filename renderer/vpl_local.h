@@ -28,6 +28,10 @@ struct emitter {
 	const struct lm_vpl_dir_anchor *anchor; /* dir: a disk fixed over an animation, or NULL */
 };
 
+/* vpl_emit.c's texel cells of textured emissive triangles. */
+struct emit_tri;
+struct emit_cell;
+
 struct vpl_ctx {
 	const struct lm_scene *s;
 	const struct lm_bvh *b;
@@ -37,6 +41,11 @@ struct vpl_ctx {
 	uint32_t *atri; /* emissive triangles with power > 0 */
 	double *acdf;   /* cumulative pi * mean(L) * A */
 	size_t natri;
+	/* per area triangle (natri): its mean radiance (mean RGB) in acdf's
+	 * weight, and for a textured one its texel cells (vpl_emit.c) */
+	struct emit_tri *etri;
+	struct emit_cell *cells;
+	size_t ncells, capcells;
 	float centre[3], radius, eps;
 	int max_bounces;
 	uint64_t seed;
@@ -86,6 +95,8 @@ static inline void around(const float n[3], float cz, float phi, float out[3])
  * radius set).  Returns 0 or -ENOMEM (what was allocated stays in c for
  * the caller to free). */
 int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky);
+/* Frees what lmi_vpl_build_emitters allocated in c. */
+void lmi_vpl_emitters_free(struct vpl_ctx *c);
 /* The area emitter's power (0 without one). */
 double lmi_vpl_area_power(const struct vpl_ctx *c);
 /* The first emitter of kind k, or NULL. */
