@@ -355,9 +355,35 @@ static void morph_vertex(const struct lm_anim_mesh *m, size_t v, const float *w,
 	}
 }
 
-static void pose_mesh(const struct lm_anim_mesh *m, const float *world, const float *w,
-		      struct lm_scene *s)
+/* Vertex v's tangent under matrix mat into the frame s (which owns its
+ * tangents): the mesh-space one turned by mat (a tangent is a surface
+ * direction), its sign flipped by a mirroring mat; w 0 where the file
+ * had none, for lm_scene_generate_tangents to make from the posed uvs.
+ * Returns whether it left one to make. */
+static int pose_tangent(const struct lm_anim_mesh *m, size_t v, const float *mat,
+			struct lm_scene *s)
 {
+	if (!s->tangents)
+		return 0;
+	float *ot = s->tangents + 4 * (m->vfirst + v);
+	const float *lt = m->tan ? m->tan + 4 * v : NULL;
+	if (!lt || lt[3] == 0.0f) {
+		ot[0] = ot[1] = ot[2] = ot[3] = 0.0f;
+		return 1;
+	}
+	mat_dir(mat, lt, ot);
+	lm_normalize(ot);
+	float det = mat[0] * (mat[5] * mat[10] - mat[9] * mat[6]) -
+		    mat[4] * (mat[1] * mat[10] - mat[9] * mat[2]) +
+		    mat[8] * (mat[1] * mat[6] - mat[5] * mat[2]);
+	ot[3] = det < 0 ? -lt[3] : lt[3];
+	return 0;
+}
+
+static int pose_mesh(const struct lm_anim_mesh *m, const float *world, const float *w,
+		     struct lm_scene *s)
+{
+	int gen = 0;
 	float nm[9];
 	mat_normal(world, nm);
 	for (size_t v = 0; v < m->vcount; v++) {
@@ -368,14 +394,18 @@ static void pose_mesh(const struct lm_anim_mesh *m, const float *world, const fl
 		for (int r = 0; r < 3; r++)
 			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
 		lm_normalize(on);
+		gen |= pose_tangent(m, v, world, s);
 	}
+	return gen;
 }
 
 /* A skinned run: jm (njoints * 16) receives the joint matrices
- * world(joint) * ibm, then every vertex its blend of them. */
-static void pose_skin(const struct lm_anim_mesh *m, const float *worlds, const float *w,
-		      float *jm, struct lm_scene *s)
+ * world(joint) * ibm, then every vertex its blend of them.  Returns
+ * whether it left tangents to generate (pose_tangent). */
+static int pose_skin(const struct lm_anim_mesh *m, const float *worlds, const float *w,
+		     float *jm, struct lm_scene *s)
 {
+	int gen = 0;
 	for (int j = 0; j < m->njoints; j++)
 		mat_mul(worlds + 16 * (size_t)m->joints[j], m->ibm + 16 * (size_t)j, jm + 16 * (size_t)j);
 	const float *node = worlds + 16 * (size_t)m->node;
@@ -399,7 +429,9 @@ static void pose_skin(const struct lm_anim_mesh *m, const float *worlds, const f
 		for (int r = 0; r < 3; r++)
 			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
 		lm_normalize(on);
+		gen |= pose_tangent(m, v, mat, s);
 	}
+	return gen;
 }
 
 static void pose_light(const float *world, struct lm_light *l)
@@ -467,15 +499,17 @@ static int frame_alloc(const struct lm_scene *rest, struct lm_anim_frame *out)
 {
 	struct lm_scene *s = &out->scene;
 	if (s->positions && s->nverts == rest->nverts && s->nlights == rest->nlights &&
-	    s->indices == rest->indices)
+	    s->indices == rest->indices && !s->tangents == !rest->tangents)
 		return 0; /* a frame of this scene already: reuse its arrays */
 	lm_anim_frame_release(out);
 	*s = *rest;
 	s->positions = malloc(rest->nverts * 3 * sizeof(float));
 	s->normals = malloc(rest->nverts * 3 * sizeof(float));
+	s->tangents = rest->tangents ? malloc(rest->nverts * 4 * sizeof(float)) : NULL;
 	s->lights = rest->nlights ? malloc(rest->nlights * sizeof(*rest->lights)) : NULL;
 	s->cameras = rest->ncameras ? malloc(rest->ncameras * sizeof(*rest->cameras)) : NULL;
-	if (!s->positions || !s->normals || (rest->nlights && !s->lights) ||
+	if (!s->positions || !s->normals || (rest->tangents && !s->tangents) ||
+	    (rest->nlights && !s->lights) ||
 	    (rest->ncameras && !s->cameras)) {
 		lm_anim_frame_release(out);
 		return -ENOMEM;
@@ -497,6 +531,72 @@ static void frame_bounds(struct lm_scene *s)
 		}
 }
 
+/* p's arrays for a's nodes, weights and largest skin.  Returns 0 or
+ * -ENOMEM (what was allocated stays in p for the caller to free). */
+static int pose_alloc(const struct lm_anim *a, struct pose *p)
+{
+	size_t nw = 0;
+	p->woff = malloc((a->nnodes + 1) * sizeof(size_t));
+	for (size_t i = 0; p->woff && i < a->nnodes; i++) {
+		p->woff[i] = nw;
+		nw += (size_t)a->nodes[i].nweights;
+	}
+	p->world = malloc((a->nnodes + 1) * 16 * sizeof(float));
+	p->weights = malloc((nw + 1) * sizeof(float));
+	p->trs = malloc((a->nnodes + 1) * 10 * sizeof(float));
+	p->done = calloc(a->nnodes + 1, 1);
+	size_t maxj = 0;
+	for (size_t i = 0; i < a->nmeshes; i++)
+		if ((size_t)a->meshes[i].njoints > maxj)
+			maxj = (size_t)a->meshes[i].njoints;
+	p->joints = malloc((maxj + 1) * 16 * sizeof(float));
+	if (!p->woff || !p->world || !p->weights || !p->trs || !p->done || !p->joints)
+		return -ENOMEM;
+	return 0;
+}
+
+/* The frame starts as the rest scene: vertices, lights, cameras, sky. */
+static void frame_from_rest(const struct lm_scene *rest, struct lm_scene *s)
+{
+	memcpy(s->positions, rest->positions, rest->nverts * 3 * sizeof(float));
+	memcpy(s->normals, rest->normals, rest->nverts * 3 * sizeof(float));
+	if (rest->tangents)
+		memcpy(s->tangents, rest->tangents, rest->nverts * 4 * sizeof(float));
+	if (rest->nlights)
+		memcpy(s->lights, rest->lights, rest->nlights * sizeof(*rest->lights));
+	s->camera = rest->camera;
+	if (rest->ncameras)
+		memcpy(s->cameras, rest->cameras, rest->ncameras * sizeof(*rest->cameras));
+	s->sky = rest->sky;
+}
+
+/* Every mesh, light and camera of the frame under the posed nodes p. */
+static void frame_nodes(const struct lm_anim *a, const struct lm_scene *rest, struct pose *p,
+			struct lm_scene *s)
+{
+	int gen = 0;
+	for (size_t i = 0; i < a->nmeshes; i++) {
+		const struct lm_anim_mesh *m = &a->meshes[i];
+		if (m->njoints)
+			gen |= pose_skin(m, p->world, p->weights + p->woff[m->node], p->joints, s);
+		else
+			gen |= pose_mesh(m, p->world + 16 * m->node, p->weights + p->woff[m->node], s);
+	}
+	if (gen)
+		lm_scene_generate_tangents(s);
+	for (size_t i = 0; i < a->nnodes; i++) {
+		if (a->nodes[i].light >= 0)
+			pose_light(p->world + 16 * i, &s->lights[a->nodes[i].light]);
+		int k = a->nodes[i].camera - 1;
+		if (k < 0)
+			continue;
+		if (!rest->ncameras || k == rest->camera_index)
+			pose_camera(p->world + 16 * i, &s->camera);
+		if ((size_t)k < rest->ncameras)
+			pose_camera(p->world + 16 * i, &s->cameras[k]);
+	}
+}
+
 int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 		 struct lm_anim_frame *out, char *err, size_t errlen)
 {
@@ -504,55 +604,14 @@ int lm_anim_pose(const struct lm_anim *a, const struct lm_scene *rest, float t,
 	int rc = lm_anim_check(a, rest, err, errlen);
 	if (rc)
 		goto fail;
-	if ((rc = frame_alloc(rest, out)) != 0)
+	if ((rc = frame_alloc(rest, out)) != 0 || (rc = pose_alloc(a, &p)) != 0)
 		goto oom;
 	struct lm_scene *s = &out->scene;
-	size_t nw = 0;
-	p.woff = malloc((a->nnodes + 1) * sizeof(size_t));
-	for (size_t i = 0; p.woff && i < a->nnodes; i++) {
-		p.woff[i] = nw;
-		nw += (size_t)a->nodes[i].nweights;
-	}
-	p.world = malloc((a->nnodes + 1) * 16 * sizeof(float));
-	p.weights = malloc((nw + 1) * sizeof(float));
-	p.trs = malloc((a->nnodes + 1) * 10 * sizeof(float));
-	p.done = calloc(a->nnodes + 1, 1);
-	size_t maxj = 0;
-	for (size_t i = 0; i < a->nmeshes; i++)
-		if ((size_t)a->meshes[i].njoints > maxj)
-			maxj = (size_t)a->meshes[i].njoints;
-	p.joints = malloc((maxj + 1) * 16 * sizeof(float));
-	if (!p.woff || !p.world || !p.weights || !p.trs || !p.done || !p.joints)
-		goto oom;
-	memcpy(s->positions, rest->positions, rest->nverts * 3 * sizeof(float));
-	memcpy(s->normals, rest->normals, rest->nverts * 3 * sizeof(float));
-	if (rest->nlights)
-		memcpy(s->lights, rest->lights, rest->nlights * sizeof(*rest->lights));
-	s->camera = rest->camera;
-	if (rest->ncameras)
-		memcpy(s->cameras, rest->cameras, rest->ncameras * sizeof(*rest->cameras));
-	s->sky = rest->sky;
+	frame_from_rest(rest, s);
 	pose_locals(a, t, &p);
 	for (size_t i = 0; i < a->nnodes; i++)
 		pose_world(a, &p, i);
-	for (size_t i = 0; i < a->nmeshes; i++) {
-		const struct lm_anim_mesh *m = &a->meshes[i];
-		if (m->njoints)
-			pose_skin(m, p.world, p.weights + p.woff[m->node], p.joints, s);
-		else
-			pose_mesh(m, p.world + 16 * m->node, p.weights + p.woff[m->node], s);
-	}
-	for (size_t i = 0; i < a->nnodes; i++) {
-		if (a->nodes[i].light >= 0)
-			pose_light(p.world + 16 * i, &s->lights[a->nodes[i].light]);
-		int k = a->nodes[i].camera - 1;
-		if (k < 0)
-			continue;
-		if (!rest->ncameras || k == rest->camera_index)
-			pose_camera(p.world + 16 * i, &s->camera);
-		if ((size_t)k < rest->ncameras)
-			pose_camera(p.world + 16 * i, &s->cameras[k]);
-	}
+	frame_nodes(a, rest, &p, s);
 	int st = sun_target(a, rest);
 	if (st != -1) {
 		float d[3];
@@ -589,6 +648,7 @@ void lm_anim_frame_release(struct lm_anim_frame *f)
 		return;
 	free(f->scene.positions);
 	free(f->scene.normals);
+	free(f->scene.tangents);
 	free(f->scene.lights);
 	free(f->scene.cameras);
 	memset(f, 0, sizeof(*f));
@@ -607,6 +667,7 @@ void lm_anim_free(struct lm_anim *a)
 	for (size_t i = 0; i < a->nmeshes; i++) {
 		free(a->meshes[i].pos);
 		free(a->meshes[i].nrm);
+		free(a->meshes[i].tan);
 		free(a->meshes[i].dpos);
 		free(a->meshes[i].dnrm);
 		free(a->meshes[i].joints);

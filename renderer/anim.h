@@ -75,6 +75,10 @@ struct lm_anim_mesh {
 	int node;
 	size_t vfirst, vcount;
 	float *pos, *nrm;
+	/* mesh-space tangents and signs (vcount * 4) where the file has
+	 * TANGENT, or NULL; a w of 0: none, generated from the posed uvs
+	 * (lm_scene_generate_tangents) */
+	float *tan;
 	int ntargets;
 	float *dpos, *dnrm;
 	/* Linear blend skinning (njoints > 0), after the morph targets: the

@@ -295,6 +295,8 @@ void loader::anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d)
 	d->vcount = r.vcount;
 	d->pos = c_floats(r.mpos);
 	d->nrm = c_floats(r.mnrm);
+	if (r.any_mtan)
+		d->tan = c_floats(r.mtan);
 	d->ntargets = r.ntargets;
 	size_t n = r.vcount * 3;
 	d->dpos = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
@@ -369,6 +371,8 @@ bool loader::skin_pose(lm_scene *s)
 	}
 	memcpy(s->positions, f.scene.positions, s->nverts * 3 * sizeof(float));
 	memcpy(s->normals, f.scene.normals, s->nverts * 3 * sizeof(float));
+	if (s->tangents && f.scene.tangents)
+		memcpy(s->tangents, f.scene.tangents, s->nverts * 4 * sizeof(float));
 	if (s->nlights)
 		memcpy(s->lights, f.scene.lights, s->nlights * sizeof(*s->lights));
 	s->camera = f.scene.camera;
@@ -422,8 +426,31 @@ bool loader::anim_meshes(lm_anim *a, const lm_scene *s)
 			}
 			lm_normalize(d.nrm + 3 * v);
 		}
+		if (s->tangents)
+			anim_tangents(r, inv, s, &d);
 	}
 	return true;
+}
+
+/* A node-moved run's world TANGENTs (s->tangents, the loader's) back to
+ * mesh space: t_mesh ~ M^-1 t_world, the sign unflipped by a mirroring
+ * M; generated ones (w 0) stay 0. */
+void loader::anim_tangents(const mesh_run &r, const mat4 &inv, const lm_scene *s, lm_anim_mesh *d)
+{
+	const double *q = inv.m, *w = r.world.m;
+	double det = w[0] * (w[5] * w[10] - w[9] * w[6]) - w[4] * (w[1] * w[10] - w[9] * w[2]) +
+		     w[8] * (w[1] * w[6] - w[5] * w[2]);
+	d->tan = (float *)c_zeroed(r.vcount * 4, sizeof(float));
+	for (size_t v = 0; v < r.vcount; v++) {
+		const float *t = s->tangents + 4 * (r.vfirst + v);
+		float *o = d->tan + 4 * v;
+		if (t[3] == 0.0f)
+			continue;
+		for (int k = 0; k < 3; k++)
+			o[k] = (float)(q[k] * t[0] + q[4 + k] * t[1] + q[8 + k] * t[2]);
+		lm_normalize(o);
+		o[3] = det < 0 ? -t[3] : t[3];
+	}
 }
 
 /* extras.lumatrix's frames, fps and sun_path. */

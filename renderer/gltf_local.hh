@@ -133,6 +133,8 @@ struct loader {
 		int ntargets;
 		bool any_dnrm;
 		std::vector<float> mpos, mnrm;
+		std::vector<float> mtan; /* vcount * 4 where any has TANGENT */
+		bool any_mtan = false;
 		std::vector<std::vector<float>> dpos, dnrm;
 		/* a skinned mesh (skin >= 0): emitted in mesh space; per vertex
 		 * LM_ANIM_INFLUENCES joint numbers (into the skin's joints) and
@@ -217,6 +219,7 @@ struct loader {
 	bool skin_pose(lm_scene *s);
 	bool anim_meshes(lm_anim *a, const lm_scene *s);
 	void anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d);
+	void anim_tangents(const mesh_run &r, const mat4 &inv, const lm_scene *s, lm_anim_mesh *d);
 	bool anim_extras(const tinygltf::Value &ex, lm_anim *a, float tmax);
 };
 

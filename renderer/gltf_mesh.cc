@@ -800,6 +800,10 @@ void loader::morph_record(const prim &q, size_t src)
 		r.mpos.push_back(view_get(q.vp, src, c));
 		r.mnrm.push_back(q.has_n ? view_get(q.vn, src, c) : 0.0f);
 	}
+	for (int c = 0; c < 4; c++) /* TANGENT as the file has it, w 0 without */
+		r.mtan.push_back(!q.has_tan ? 0.0f : c < 3 ? view_get(q.vtan, src, c)
+					    : view_get(q.vtan, src, 3) < 0 ? -1.0f : 1.0f);
+	r.any_mtan = r.any_mtan || q.has_tan;
 	for (size_t k = 0; k < q.tpos.size(); k++)
 		for (int c = 0; c < 3; c++) {
 			r.dpos[k].push_back(q.tpos[k].empty() ? 0.0f : q.tpos[k][3 * src + c]);

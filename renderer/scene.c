@@ -157,6 +157,17 @@ static void generate_tangents(struct lm_scene *s, int set)
 	free(acc);
 }
 
+void lm_scene_generate_tangents(struct lm_scene *s)
+{
+	if (!s->tangents)
+		return;
+	for (size_t i = 0; i < s->nmaterials; i++)
+		if (s->materials[i].normal.index >= 0) {
+			generate_tangents(s, s->materials[i].normal.texcoord);
+			return;
+		}
+}
+
 /* Texture references checked, mipmaps built, tangents generated where a
  * normal map needs them.  Returns 0 or -ENOMEM with err set. */
 static int finish_materials(struct lm_scene *s, char *err, size_t errlen)

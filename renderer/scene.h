@@ -253,6 +253,12 @@ int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, i
 	"the scene has no light; add KHR_lights_punctual, an emissive material, " \
 	"or extras.lumatrix sun/sky"
 
+/* Tangents for s's vertices whose tangent has w == 0 (none), from the
+ * uvs the first normal map reads, as lm_scene_finish makes them; a posed
+ * frame (anim.c) calls it for the vertices it moved.  Nothing without
+ * s->tangents or a normal map. */
+void lm_scene_generate_tangents(struct lm_scene *s);
+
 /* Linear base colour at a triangle's barycentric point: factor times the
  * base texture (sRGB decoded) times COLOR_0, alpha dropped. */
 void lm_scene_base_color(const struct lm_scene *s, uint32_t tri, float b1, float b2, float out[3]);

@@ -315,7 +315,35 @@ LM_TEST(geom_points_and_lines_skipped_with_a_note)
  * WEIGHTS_0 or, split 0.5 + 0.5 over two copies of the joint in
  * WEIGHTS_0 and WEIGHTS_1, when split).  anim: the joint (or node) turns
  * from 0 at t = 0 to theta at t = 1 instead. */
+/* A 1x1 PNG of the tangent-space normal (0.48, 0, 0.88): tilted towards
+ * +tangent by about 29 degrees. */
+#define TILT_PNG "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAIAAACQd1PeAAAADElEQVR4nGPY2/AeAAQqAi3lfHcqAAAAAElFTkSuQmCC"
+
+/* mapped (turned_quad_mapped): 1 the quad gets uvs (u along -z, so that
+ * the turn about X turns the tangent) and the tilting normal map
+ * (tangents generated), 2 also TANGENT (0, 0, -1, 1). */
+static void map_quad(struct glb *g, json_t *att, int mapped)
+{
+	static const float uv[4][2] = { { 0, 0 }, { 0, 1 }, { 1, 0 }, { 1, 1 } };
+	static const float tg[4][4] = { { 0, 0, -1, 1 }, { 0, 0, -1, 1 }, { 0, 0, -1, 1 }, { 0, 0, -1, 1 } };
+	json_object_set_new(att, "TEXCOORD_0", json_integer(glb_acc(g, uv, sizeof(uv), F, "VEC2", 4, 0)));
+	if (mapped == 2)
+		json_object_set_new(att, "TANGENT", json_integer(glb_acc(g, tg, sizeof(tg), F, "VEC4", 4, 0)));
+	json_object_set_new(g->j, "images", json_pack("[{s:s}]", "uri", "data:image/png;base64," TILT_PNG));
+	json_object_set_new(g->j, "textures", json_pack("[{s:i}]", "source", 0));
+	json_object_set_new(g->j, "materials", json_pack("[{s:{s:i}}]", "normalTexture", "index", 0));
+}
+
+static const char *turned_quad_mapped(const char *name, int skinned, int split, int anim,
+				      float theta, int mapped);
+
 static const char *turned_quad(const char *name, int skinned, int split, int anim, float theta)
+{
+	return turned_quad_mapped(name, skinned, split, anim, theta, 0);
+}
+
+static const char *turned_quad_mapped(const char *name, int skinned, int split, int anim,
+				      float theta, int mapped)
 {
 	struct glb g;
 	glb_init(&g);
@@ -339,7 +367,12 @@ static const char *turned_quad(const char *name, int skinned, int split, int ani
 			json_object_set_new(att, "WEIGHTS_1", json_integer(glb_acc(&g, w1, sizeof(w1), F, "VEC4", 4, 0)));
 		}
 	}
+	if (mapped)
+		map_quad(&g, att, mapped);
 	int mesh = glb_mesh(&g, att, ai, 4);
+	if (mapped)
+		json_object_set_new(json_array_get(json_object_get(json_array_get(json_object_get(g.j,
+			"meshes"), (size_t)mesh), "primitives"), 0), "material", json_integer(0));
 	float q[4] = { sinf(theta / 2), 0, 0, cosf(theta / 2) };
 	json_t *rot = json_pack("[f, f, f, f]", q[0], q[1], q[2], q[3]);
 	json_t *node = json_pack("{s:i}", "mesh", mesh);
@@ -466,6 +499,89 @@ LM_TEST(geom_skinned_animation_poses_every_frame)
 	lm_scene_free(s);
 	lm_scene_free(a);
 	lm_scene_free(z);
+}
+
+/* Tangents of a frame agree with the node-turned quad's within tol (and
+ * so does the normal map's shading normal at three points). */
+static int same_tangents(const struct lm_scene *a, const struct lm_scene *b, float tol, char *why,
+			 size_t whylen)
+{
+	if (!a->tangents || !b->tangents || a->nverts != b->nverts) {
+		snprintf(why, whylen, "tangents %p / %p", (void *)a->tangents, (void *)b->tangents);
+		return 0;
+	}
+	for (size_t i = 0; i < a->nverts * 4; i++)
+		if (!(fabsf(a->tangents[i] - b->tangents[i]) <= tol)) {
+			const float *x = a->tangents + i / 4 * 4, *y = b->tangents + i / 4 * 4;
+			snprintf(why, whylen, "vertex %zu: tangent %g %g %g %g vs %g %g %g %g", i / 4, x[0],
+				 x[1], x[2], x[3], y[0], y[1], y[2], y[3]);
+			return 0;
+		}
+	static const float bc[3][2] = { { 0.2f, 0.3f }, { 0.6f, 0.1f }, { 0.1f, 0.8f } };
+	for (int k = 0; k < 3; k++) {
+		float na[3], nb[3];
+		lm_scene_normal(a, 0, bc[k][0], bc[k][1], na);
+		lm_scene_normal(b, 0, bc[k][0], bc[k][1], nb);
+		lm_scene_normal_map(a, 0, bc[k][0], bc[k][1], na);
+		lm_scene_normal_map(b, 0, bc[k][0], bc[k][1], nb);
+		for (int c = 0; c < 3; c++)
+			if (!(fabsf(na[c] - nb[c]) <= tol)) {
+				snprintf(why, whylen, "shading normal %g %g %g vs %g %g %g", na[0], na[1],
+					 na[2], nb[0], nb[1], nb[2]);
+				return 0;
+			}
+	}
+	return 1;
+}
+
+/* A normal-mapped skinned quad turned by its joint, in a still file and
+ * in an animation's frame at t = 1, has the tangents (and the mapped
+ * shading normal) of the same quad turned as a node: generated from the
+ * uvs (mapped 1) and from TANGENT (2).  Before, a frame kept the rest
+ * tangents and a still skinned TANGENT stayed unturned. */
+LM_TEST(geom_skinned_tangents_follow_the_joint)
+{
+	const float theta = 0.6f;
+	char err[4096], why[512];
+	for (int mapped = 1; mapped <= 2; mapped++) {
+		const char *node = turned_quad_mapped("tan_node.glb", 0, 0, 0, theta, mapped);
+		const char *still = turned_quad_mapped("tan_skin.glb", 1, 0, 0, theta, mapped);
+		const char *anim = turned_quad_mapped("tan_anim.glb", 1, 0, 1, theta, mapped);
+		const char *nanim = turned_quad_mapped("tan_nanim.glb", 0, 0, 1, theta, mapped);
+		struct lm_scene *a = lm_scene_load_file(node, err, sizeof(err));
+		LM_CHECK(a, "%s", err);
+		struct lm_scene *b = lm_scene_load_file(still, err, sizeof(err));
+		LM_CHECK(b, "%s", err);
+		struct lm_scene *c = lm_scene_load_file(anim, err, sizeof(err));
+		LM_CHECK(c && c->anim, "%s", c ? "no animation" : err);
+		struct lm_scene *d = lm_scene_load_file(nanim, err, sizeof(err));
+		LM_CHECK(d && d->anim, "%s", d ? "no animation" : err);
+		LM_CHECK(a->tangents && fabsf(a->tangents[1] - sinf(theta)) < 1e-5f &&
+				 fabsf(a->tangents[2] + cosf(theta)) < 1e-5f, "node quad's tangent %g %g %g",
+			 a->tangents ? a->tangents[0] : 0, a->tangents ? a->tangents[1] : 0,
+			 a->tangents ? a->tangents[2] : 0);
+		LM_CHECK(same_tangents(a, b, 1e-5f, why, sizeof(why)), "mapped %d: still skin vs node: %s",
+			 mapped, why);
+		struct lm_anim_frame f = { 0 }, g = { 0 };
+		LM_CHECK(lm_anim_pose(c->anim, c, 1.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK(same_tangents(&f.scene, a, 1e-5f, why, sizeof(why)),
+			 "mapped %d: skin frame at t = 1 vs node: %s", mapped, why);
+		LM_CHECK(lm_anim_pose(d->anim, d, 1.0f, &g, err, sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK(same_tangents(&g.scene, a, 1e-5f, why, sizeof(why)),
+			 "mapped %d: node frame at t = 1 vs node: %s", mapped, why);
+		LM_CHECK(lm_anim_pose(c->anim, c, 0.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK(fabsf(f.scene.tangents[2] + 1) < 1e-6f && fabsf(f.scene.tangents[1]) < 1e-6f,
+			 "frame at t = 0: tangent %g %g %g", f.scene.tangents[0], f.scene.tangents[1],
+			 f.scene.tangents[2]);
+		LM_NOTE("mapped %d: skinned and node-animated frames' tangents match the node-turned "
+			"quad's within 1e-5", mapped);
+		lm_anim_frame_release(&f);
+		lm_anim_frame_release(&g);
+		lm_scene_free(a);
+		lm_scene_free(b);
+		lm_scene_free(c);
+		lm_scene_free(d);
+	}
 }
 
 /* Two joints, one translated by (0, 2, 0), weights 0.25 / 0.75 on them
