@@ -61,8 +61,10 @@ struct view {
 };
 
 /* Component c of element i as a float (normalised integers mapped),
- * gltf_mesh.cc. */
+ * gltf_access.cc. */
 float view_get(const view &v, size_t i, int c);
+/* Element i of an index view (unsigned byte, short or int), gltf_access.cc. */
+uint32_t view_index(const view &v, size_t i);
 
 /* The scene graph's bounds (gltf_nodes.cc, loader::check_cost): node
  * instances, and the bytes one instanced triangle costs while loading
