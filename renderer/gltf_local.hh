@@ -52,6 +52,42 @@ mat4 node_local(const tinygltf::Node &n);
  * node that is nobody's child).  *scene: that glTF scene, or NULL. */
 std::vector<int> scene_roots(const Model &model, const tinygltf::Scene **scene);
 
+/* The file's images decoded to RGBA8 (texture.c), one per glTF image
+ * (rgba NULL where it could not be decoded), and the scene textures taken
+ * from them in the order materials use them.  Owns every pixel buffer
+ * until released to the scene. */
+struct textures {
+	std::vector<lm_texture> decoded;  /* per glTF image */
+	std::vector<int> image_to_tex;    /* scene texture per image; -2 not looked up */
+	std::vector<lm_texture> used;     /* the scene's textures */
+	std::vector<std::string> problems; /* images left without pixels, and why */
+
+	textures() = default;
+	textures(const textures &) = delete;
+	textures &operator=(const textures &) = delete;
+	~textures()
+	{
+		for (lm_texture &t : decoded)
+			free(t.rgba);
+		for (lm_texture &t : used)
+			free(t.rgba);
+	}
+	void decode(size_t i, const unsigned char *bytes, size_t size, std::string *warn);
+	int texture_for(const Model &m, int texture_index);
+};
+
+/* gltf_material.cc: tinygltf's image hook (PNG and JPEG decoded by
+ * texture.c; images in bufferViews left for decode_buffer_images), the
+ * images stored in bufferViews decoded after their views are checked,
+ * n finite numbers of a JSON array, and the scene's materials (the glTF
+ * ones, then the default one when a primitive had none). */
+bool load_image(tinygltf::Image *img, const int idx, std::string *, std::string *warn, int, int,
+		const unsigned char *bytes, int size, void *user);
+void decode_buffer_images(const Model &m, textures *tex, std::string *warn);
+bool num_array(const tinygltf::Value &v, int n, float *out);
+bool build_materials(lm_scene *s, const Model &m, bool with_default, textures *tex,
+		     std::string *err);
+
 /* A checked view of an accessor's elements. */
 struct view {
 	const unsigned char *base = nullptr;
