@@ -231,6 +231,129 @@ void reframe(const unsigned char *data, const lm_gltf_frame &f, json_t *root,
 	free(text);
 }
 
+/* Accessor ai as a placeholder the decoded data goes into: 1 with its
+ * bytes (dst) and component count (nc), 0 when it is not one (the file's
+ * own data: left alone), -1 with err when its count or layout does not
+ * fit the decoded mesh's want elements. */
+static int draco_target(Model &m, bool placeholder, int ai, size_t want, const char *what,
+			const std::string &where, unsigned char **dst, int *nc, std::string *err)
+{
+	if (ai < 0 || (size_t)ai >= m.accessors.size())
+		return 0;
+	const tinygltf::Accessor &a = m.accessors[ai];
+	if (a.bufferView < 0 || (size_t)a.bufferView >= m.bufferViews.size())
+		return 0;
+	const tinygltf::BufferView &v = m.bufferViews[a.bufferView];
+	size_t cb = comp_bytes(a.componentType);
+	int n = a.type == TINYGLTF_TYPE_SCALAR ? 1 : a.type == TINYGLTF_TYPE_VEC2 ? 2
+		: a.type == TINYGLTF_TYPE_VEC3 ? 3 : a.type == TINYGLTF_TYPE_VEC4 ? 4 : 0;
+	if (!placeholder || v.buffer != (int)m.buffers.size() - 1)
+		return 0; /* not a placeholder: the file's own data */
+	if (a.count != want || !cb || !n || v.byteStride || v.byteLength < cb * n * want ||
+	    a.byteOffset != 0) {
+		*err = where + fmt(": %s accessor %d has %zu elements, the decoded mesh %zu (or it is "
+				   "not a Draco accessor)", what, ai, a.count, want);
+		return -1;
+	}
+	*dst = m.buffers[v.buffer].data.data() + v.byteOffset;
+	*nc = n;
+	return 1;
+}
+
+/* The decoded faces into the index accessor's placeholder (if it is one). */
+static bool draco_indices(Model &m, const tinygltf::Primitive &p, const draco::Mesh &dm,
+			  bool placeholder, const std::string &where, std::string *err)
+{
+	unsigned char *dst;
+	int nc;
+	size_t nf = dm.num_faces();
+	int r = draco_target(m, placeholder, p.indices, nf * 3, "index", where, &dst, &nc, err);
+	if (r <= 0)
+		return r == 0;
+	int ct = m.accessors[p.indices].componentType;
+	for (size_t fi = 0; fi < nf; fi++)
+		for (int c = 0; c < 3; c++) {
+			uint32_t v = dm.face(draco::FaceIndex((uint32_t)fi))[c].value();
+			size_t at = fi * 3 + c;
+			if (ct == 5121)
+				dst[at] = (uint8_t)v;
+			else if (ct == 5123)
+				put(dst, at, (uint16_t)v);
+			else
+				put(dst, at, v);
+		}
+	return true;
+}
+
+/* Each attribute the extension maps to a Draco id into its accessor's
+ * placeholder, converted to the accessor's type. */
+static bool draco_attributes(Model &m, const tinygltf::Primitive &p, const tinygltf::Value &ext,
+			     const draco::Mesh &dm, bool placeholder, const std::string &where,
+			     std::string *err)
+{
+	if (!ext.Has("attributes") || !ext.Get("attributes").IsObject()) {
+		*err = where + ": no attributes";
+		return false;
+	}
+	const tinygltf::Value &atts = ext.Get("attributes");
+	size_t np = dm.num_points();
+	for (const std::string &name : atts.Keys()) {
+		auto ait = p.attributes.find(name);
+		if (ait == p.attributes.end())
+			continue;
+		const tinygltf::Value &id = atts.Get(name);
+		const draco::PointAttribute *att =
+			id.IsNumber() ? dm.GetAttributeByUniqueId((uint32_t)id.GetNumberAsInt()) : nullptr;
+		if (!att) {
+			*err = where + fmt(": attribute %s names Draco id %d, which the compressed mesh "
+					   "lacks", name.c_str(), id.IsNumber() ? id.GetNumberAsInt() : -1);
+			return false;
+		}
+		unsigned char *dst;
+		int nc;
+		int r = draco_target(m, placeholder, ait->second, np, name.c_str(), where, &dst, &nc, err);
+		if (r < 0)
+			return false;
+		if (r > 0 && !write_attribute(att, np, nc, m.accessors[ait->second].componentType, dst)) {
+			*err = where + fmt(": attribute %s cannot be converted to its accessor's type",
+					   name.c_str());
+			return false;
+		}
+	}
+	return true;
+}
+
+/* One Draco primitive: its bufferView checked and decoded by libdraco,
+ * then its indices and attributes written. */
+static bool draco_primitive(Model &m, const tinygltf::Primitive &p, const tinygltf::Value &ext,
+			    bool placeholder, const std::string &where, std::string *err)
+{
+	int bvi = ext.Has("bufferView") && ext.Get("bufferView").IsNumber()
+			  ? ext.Get("bufferView").GetNumberAsInt() : -1;
+	if (bvi < 0 || (size_t)bvi >= m.bufferViews.size()) {
+		*err = where + ": no valid bufferView";
+		return false;
+	}
+	const tinygltf::BufferView &bv = m.bufferViews[bvi];
+	if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size() ||
+	    bv.byteOffset > m.buffers[bv.buffer].data.size() ||
+	    bv.byteLength > m.buffers[bv.buffer].data.size() - bv.byteOffset) {
+		*err = where + fmt(": bufferView %d lies outside its buffer", bvi);
+		return false;
+	}
+	draco::DecoderBuffer buf;
+	buf.Init((const char *)m.buffers[bv.buffer].data.data() + bv.byteOffset, bv.byteLength);
+	draco::Decoder dec;
+	auto res = dec.DecodeMeshFromBuffer(&buf);
+	if (!res.ok()) {
+		*err = where + ": libdraco cannot decode it: " + res.status().error_msg_string();
+		return false;
+	}
+	std::unique_ptr<draco::Mesh> dm = std::move(res).value();
+	return draco_indices(m, p, *dm, placeholder, where, err) &&
+	       draco_attributes(m, p, ext, *dm, placeholder, where, err);
+}
+
 bool draco_decode(Model *model, bool placeholder, std::string *err)
 {
 	Model &m = *model;
@@ -242,103 +365,8 @@ bool draco_decode(Model *model, bool placeholder, std::string *err)
 				continue;
 			std::string where = fmt("mesh \"%s\" primitive %zu (Draco)",
 						m.meshes[mi].name.c_str(), pi);
-			const tinygltf::Value &ext = it->second;
-			int bvi = ext.Has("bufferView") && ext.Get("bufferView").IsNumber()
-					  ? ext.Get("bufferView").GetNumberAsInt() : -1;
-			if (bvi < 0 || (size_t)bvi >= m.bufferViews.size()) {
-				*err = where + ": no valid bufferView";
+			if (!draco_primitive(m, p, it->second, placeholder, where, err))
 				return false;
-			}
-			const tinygltf::BufferView &bv = m.bufferViews[bvi];
-			if (bv.buffer < 0 || (size_t)bv.buffer >= m.buffers.size() ||
-			    bv.byteOffset > m.buffers[bv.buffer].data.size() ||
-			    bv.byteLength > m.buffers[bv.buffer].data.size() - bv.byteOffset) {
-				*err = where + fmt(": bufferView %d lies outside its buffer", bvi);
-				return false;
-			}
-			draco::DecoderBuffer buf;
-			buf.Init((const char *)m.buffers[bv.buffer].data.data() + bv.byteOffset, bv.byteLength);
-			draco::Decoder dec;
-			auto res = dec.DecodeMeshFromBuffer(&buf);
-			if (!res.ok()) {
-				*err = where + ": libdraco cannot decode it: " + res.status().error_msg_string();
-				return false;
-			}
-			std::unique_ptr<draco::Mesh> dm = std::move(res).value();
-			/* the accessor's placeholder view, checked against the decoded count */
-			auto target = [&](int ai, size_t want, const char *what, unsigned char **dst,
-					  int *nc) -> int {
-				if (ai < 0 || (size_t)ai >= m.accessors.size())
-					return 0;
-				const tinygltf::Accessor &a = m.accessors[ai];
-				if (a.bufferView < 0 || (size_t)a.bufferView >= m.bufferViews.size())
-					return 0;
-				const tinygltf::BufferView &v = m.bufferViews[a.bufferView];
-				size_t cb = comp_bytes(a.componentType);
-				int n = a.type == TINYGLTF_TYPE_SCALAR ? 1 : a.type == TINYGLTF_TYPE_VEC2 ? 2
-						: a.type == TINYGLTF_TYPE_VEC3 ? 3 : a.type == TINYGLTF_TYPE_VEC4 ? 4 : 0;
-				if (!placeholder || v.buffer != (int)m.buffers.size() - 1)
-					return 0; /* not a placeholder: the file's own data */
-				if (a.count != want || !cb || !n || v.byteStride ||
-				    v.byteLength < cb * n * want || a.byteOffset != 0) {
-					*err = where + fmt(": %s accessor %d has %zu elements, the decoded mesh "
-							   "%zu (or it is not a Draco accessor)", what, ai,
-							   a.count, want);
-					return -1;
-				}
-				*dst = m.buffers[v.buffer].data.data() + v.byteOffset;
-				*nc = n;
-				return 1;
-			};
-			unsigned char *dst;
-			int nc;
-			size_t nf = dm->num_faces(), np = dm->num_points();
-			int r = target(p.indices, nf * 3, "index", &dst, &nc);
-			if (r < 0)
-				return false;
-			if (r > 0) {
-				int ct = m.accessors[p.indices].componentType;
-				for (size_t fi = 0; fi < nf; fi++)
-					for (int c = 0; c < 3; c++) {
-						uint32_t v = dm->face(draco::FaceIndex((uint32_t)fi))[c].value();
-						size_t at = fi * 3 + c;
-						if (ct == 5121)
-							dst[at] = (uint8_t)v;
-						else if (ct == 5123)
-							put(dst, at, (uint16_t)v);
-						else
-							put(dst, at, v);
-					}
-			}
-			if (!ext.Has("attributes") || !ext.Get("attributes").IsObject()) {
-				*err = where + ": no attributes";
-				return false;
-			}
-			const tinygltf::Value &atts = ext.Get("attributes");
-			for (const std::string &name : atts.Keys()) {
-				auto ait = p.attributes.find(name);
-				if (ait == p.attributes.end())
-					continue;
-				const tinygltf::Value &id = atts.Get(name);
-				const draco::PointAttribute *att =
-					id.IsNumber() ? dm->GetAttributeByUniqueId((uint32_t)id.GetNumberAsInt())
-						      : nullptr;
-				if (!att) {
-					*err = where + fmt(": attribute %s names Draco id %d, which the "
-							   "compressed mesh lacks", name.c_str(),
-							   id.IsNumber() ? id.GetNumberAsInt() : -1);
-					return false;
-				}
-				r = target(ait->second, np, name.c_str(), &dst, &nc);
-				if (r < 0)
-					return false;
-				if (r > 0 && !write_attribute(att, np, nc, m.accessors[ait->second].componentType,
-							      dst)) {
-					*err = where + fmt(": attribute %s cannot be converted to its "
-							   "accessor's type", name.c_str());
-					return false;
-				}
-			}
 		}
 	return true;
 }
