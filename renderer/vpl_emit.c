@@ -331,6 +331,41 @@ static void dir_anchor(const struct vpl_ctx *c, size_t index, struct emitter *e)
 	e->power = mean3(e->rgb) * VPL_PI * (double)d->radius * d->radius * d->cos_sel;
 }
 
+/* The emissive triangles with power (their CDF, their texel cells) and,
+ * if any, the area emitter after c's other emitters.  Returns 0 or
+ * -ENOMEM. */
+static int build_area(struct vpl_ctx *c)
+{
+	const struct lm_scene *s = c->s;
+	double acc = 0.0;
+	for (size_t i = 0; i < s->nemissive; i++) {
+		uint32_t t = s->emissive_tris[i];
+		float n[3];
+		float L[3];
+		struct emit_tri *et = &c->etri[c->natri];
+		if (tri_cells(c, t, et) != 0)
+			return -ENOMEM;
+		tri_mean_emission(s, t, L);
+		et->mean = mean3(L);
+		if (et->count && !et->linear) /* exact: the cells' sum */
+			et->mean = (float)(et->W / et->auv);
+		double w = VPL_PI * et->mean * lm_scene_tri_geometry(s, t, n);
+		if (!(w > 0.0) || !isfinite(w)) {
+			c->ncells = et->count ? et->first : c->ncells;
+			continue;
+		}
+		acc += w;
+		c->atri[c->natri] = t;
+		c->acdf[c->natri++] = acc;
+	}
+	if (c->natri) {
+		struct emitter *e = &c->em[c->nem++];
+		e->kind = EM_AREA;
+		e->power = acc;
+	}
+	return 0;
+}
+
 /* The emitters and the triangle CDF.  Returns 0 or -ENOMEM. */
 int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 {
@@ -391,33 +426,9 @@ int lmi_vpl_build_emitters(struct vpl_ctx *c, const struct lm_sky *sky)
 		if (e->power > 0.0)
 			c->nem++;
 	}
+	if (build_area(c) != 0)
+		return -ENOMEM;
 	double acc = 0.0;
-	for (size_t i = 0; i < s->nemissive; i++) {
-		uint32_t t = s->emissive_tris[i];
-		float n[3];
-		float L[3];
-		struct emit_tri *et = &c->etri[c->natri];
-		if (tri_cells(c, t, et) != 0)
-			return -ENOMEM;
-		tri_mean_emission(s, t, L);
-		et->mean = mean3(L);
-		if (et->count && !et->linear) /* exact: the cells' sum */
-			et->mean = (float)(et->W / et->auv);
-		double w = VPL_PI * et->mean * lm_scene_tri_geometry(s, t, n);
-		if (!(w > 0.0) || !isfinite(w)) {
-			c->ncells = et->count ? et->first : c->ncells;
-			continue;
-		}
-		acc += w;
-		c->atri[c->natri] = t;
-		c->acdf[c->natri++] = acc;
-	}
-	if (c->natri) {
-		struct emitter *e = &c->em[c->nem++];
-		e->kind = EM_AREA;
-		e->power = acc;
-	}
-	acc = 0.0;
 	for (size_t i = 0; i < c->nem; i++)
 		c->em_cdf[i] = acc += c->em[i].power;
 	return 0;
