@@ -261,8 +261,8 @@ int lmi_job_columns(struct lmi_job *j, const uint32_t *idx, const float *w, size
 		   int pass, double frac0, double frac1, uint64_t seed)
 {
 	struct columns c = { idx, w };
-	if (lmi_job_split_wanted(j, pass)) /* a split job's plan call: the host renders */
-		return lmi_job_split_plan(j, idx, w, n, pass, seed);
+	if (j->plan_columns && pass == 1) /* a split job's plan call: the host renders */
+		return j->plan_columns(j, idx, w, n, pass, seed);
 	return lmi_job_batches(j, n, COLUMN_BATCH, seed, 0xc0105u + (uint64_t)pass, pass, frac0,
 			      frac1, add_columns, &c);
 }

@@ -5,8 +5,9 @@
  *
  * Layering: lm_render (render.c) builds the job and calls one method
  * (method_*.c, method_local.h); the methods call this toolkit; the toolkit
- * (job.c) calls the oracle, the G-buffer and util.h, never a method or
- * lm_render.  Everything here runs on the job's thread (lm_parallel_for
+ * (job.c) calls the oracle, the G-buffer and util.h, never a method,
+ * lm_render or the split (job_split.c is built on the toolkit: a plan
+ * call reaches it through the job's plan_columns hook).  Everything here runs on the job's thread (lm_parallel_for
  * inside is joined before it returns).
  *
  * Errors: functions returning int return 0, -ECANCELED (the host's progress
@@ -62,6 +63,14 @@ struct lmi_job {
 	 * the recovery's bias is the same in every pass): no estimate, no
 	 * error image (stats->estimated_error stays -1). */
 	int no_estimate;
+	/* A split job's plan call (split.h; lm_render sets it from
+	 * lmi_job_split_planning): the first pass's columns go to it in
+	 * place of the oracle, and what it returns is lmi_job_columns'
+	 * (LM_SPLIT_PLANNED once they are handed over).  NULL: rendered.
+	 * A hook, so that the toolkit calls nothing of job_split.c, which
+	 * is built on it. */
+	int (*plan_columns)(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
+			    int pass, uint64_t seed);
 };
 
 /* A cancel check inside a long step, with no change of stage: reports
@@ -138,15 +147,17 @@ int lmi_job_columns(struct lmi_job *j, const uint32_t *idx, const float *w, size
  * a random permutation into order. */
 void lmi_job_column_order(uint64_t seed, int pass, uint32_t *order, size_t n);
 
-/* Split column stages (split.h, job_split.c).  lmi_job_split_wanted: this
- * pass's columns go to the plan instead of the oracle (a plan call of a
- * job that splits, pass 1); lmi_job_split_plan hands them over in render
- * order and returns LM_SPLIT_PLANNED (positive: the methods pass it up
- * as they would an error, and lm_render returns 0); lmi_job_split_part
- * renders the part (instead of the method) and, when the host has every
- * part, the final image. */
+/* Split column stages (split.h, job_split.c, over this toolkit).
+ * lmi_job_split_planning: whether a job of these (resolved) parameters is
+ * a split job's plan call, whose first pass's columns go to the plan
+ * instead of the oracle; lm_render then sets the job's plan_columns to
+ * lmi_job_split_plan, which hands them over in render order and returns
+ * LM_SPLIT_PLANNED (positive: the methods pass it up as they would an
+ * error, and lm_render returns 0); lmi_job_split_part renders the part
+ * (instead of the method) and, when the host has every part, the final
+ * image. */
 #define LM_SPLIT_PLANNED 1
-int lmi_job_split_wanted(const struct lmi_job *j, int pass);
+int lmi_job_split_planning(const struct lm_render_params *p);
 int lmi_job_split_plan(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
 		      int pass, uint64_t seed);
 int lmi_job_split_part(struct lmi_job *j);

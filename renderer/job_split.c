@@ -6,7 +6,10 @@
  * seeded permutation), so a part's batches are the unsplit pass's; the
  * final image goes through the toolkit's own lmi_job_end_pass and
  * lmi_job_publish once the oracle holds the parts' sum (lm_oracle_load_sum),
- * so it is formed exactly as the unsplit one.  Runs on the job's thread.
+ * so it is formed exactly as the unsplit one.  Above the toolkit (job.c):
+ * it calls the toolkit, and the toolkit reaches lmi_job_split_plan only
+ * through the job's plan_columns hook, which lm_render sets.  Runs on the
+ * job's thread.
  */
 #include "job.h"
 #include "split.h"
@@ -43,10 +46,10 @@ void lm_split_range(uint32_t n, int parts, int k, uint32_t *c0, uint32_t *c1)
 		*c0 = *c1;
 }
 
-int lmi_job_split_wanted(const struct lmi_job *j, int pass)
+int lmi_job_split_planning(const struct lm_render_params *p)
 {
-	const struct lm_split *s = j->params->split;
-	return s && s->part == LM_SPLIT_PLAN && pass == 1 && lm_split_applies(j->params, NULL, 0);
+	const struct lm_split *s = p->split;
+	return s && s->part == LM_SPLIT_PLAN && lm_split_applies(p, NULL, 0);
 }
 
 int lmi_job_split_plan(struct lmi_job *j, const uint32_t *idx, const float *w, size_t n,
