@@ -8,7 +8,7 @@
  *      leaves;
  *   2. rows: one random pixel per slice (the reduced matrix has one row
  *      per slice, cluster.h's layout);
- *   3. the slice probe (slice_probe_build): each light's unshadowed
+ *   3. the slice probe (lmi_slice_probe_build, lightslice_slices.c): each light's unshadowed
  *      entries at its nearest gather points, given to those points'
  *      slices as pseudo-rows -- the local light that rows miss (a lamp or
  *      bounce a few centimetres from a corner's samples);
@@ -35,10 +35,7 @@
  *   7. passes as in MRCS: new races over the same slices and rows.
  */
 #include "cluster.h"
-#include "kdtree.h"
-#include "method_local.h"
-#include "scene.h"
-#include "shade.h"
+#include "lightslice_local.h"
 #include "util.h"
 
 #include <errno.h>
@@ -47,271 +44,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define NORMAL_SCALE 0.3f
 #define GROUP_BATCH 16
-/* The slice probe (slice_probe_build): the pseudo-rows per slice, and the
- * nearest gather points each light is evaluated at.  What they buy:
- * bench/TUNING.md. */
-#define PROBE_BUCKETS 8
-#define PROBE_K 16
-
-/* ---- slicing ---------------------------------------------------------- */
-
-static int cmp_by_dim(const void *a, const void *b, void *ctx)
-{
-	const float *feat = ctx; /* pre-offset by the dimension */
-	float x = feat[6 * *(const uint32_t *)a], y = feat[6 * *(const uint32_t *)b];
-	return x < y ? -1 : x > y;
-}
-
-/* Cuts the valid pixels into at most S slices; group[i] the slice of pixel
- * i (0 for invalid ones), centroids (6 floats per slice).  Returns the
- * slice count, or -ENOMEM. */
-long lmi_lightslice_slices(const struct lmi_job *j, int S, uint32_t *group, float **cent_out,
-			  uint32_t **pix_out, uint32_t **start_out)
-{
-	const struct lm_gbuffer *g = j->gbuf;
-	size_t npix = g->count, nv = 0; /* every gather point (gbuffer.h), not only pixels */
-	float diag = lm_scene_diagonal(j->scene);
-	if (!(diag > 0))
-		diag = 1;
-	float *feat = malloc(npix * 6 * sizeof(float));
-	uint32_t *pix = malloc((npix ? npix : 1) * sizeof(uint32_t));
-	uint32_t *start = malloc(((size_t)S + 1) * sizeof(uint32_t));
-	float *cent = calloc((size_t)S * 6, sizeof(float));
-	if (!feat || !pix || !start || !cent) {
-		free(feat);
-		free(pix);
-		free(start);
-		free(cent);
-		return -ENOMEM;
-	}
-	for (size_t i = 0; i < npix; i++) {
-		group[i] = 0;
-		if (!g->valid[i])
-			continue;
-		for (int a = 0; a < 3; a++) {
-			feat[6 * i + a] = g->points[i].pos[a] / diag;
-			feat[6 * i + 3 + a] = NORMAL_SCALE * g->points[i].nrm[a];
-		}
-		pix[nv++] = (uint32_t)i;
-	}
-	/* Leaves are runs [start[s], start[s+1]) of pix. */
-	long ns = nv ? 1 : 0;
-	start[0] = 0;
-	start[1] = (uint32_t)nv;
-	while (ns < S) {
-		long best = -1;
-		for (long s = 0; s < ns; s++)
-			if (start[s + 1] - start[s] >= 2 &&
-			    (best < 0 || start[s + 1] - start[s] > start[best + 1] - start[best]))
-				best = s;
-		if (best < 0)
-			break;
-		uint32_t b = start[best], e = start[best + 1];
-		float lo[6], hi[6];
-		for (int d = 0; d < 6; d++)
-			lo[d] = FLT_MAX, hi[d] = -FLT_MAX;
-		for (uint32_t k = b; k < e; k++)
-			for (int d = 0; d < 6; d++) {
-				float x = feat[6 * pix[k] + d];
-				lo[d] = fminf(lo[d], x);
-				hi[d] = fmaxf(hi[d], x);
-			}
-		int dim = 0;
-		for (int d = 1; d < 6; d++)
-			if (hi[d] - lo[d] > hi[dim] - lo[dim])
-				dim = d;
-		qsort_r(&pix[b], e - b, sizeof(uint32_t), cmp_by_dim, feat + dim);
-		memmove(&start[best + 2], &start[best + 1], (size_t)(ns - best) * sizeof(uint32_t));
-		start[best + 1] = b + (e - b) / 2;
-		ns++;
-	}
-	for (long s = 0; s < ns; s++) {
-		for (uint32_t k = start[s]; k < start[s + 1]; k++) {
-			group[pix[k]] = (uint32_t)s;
-			for (int d = 0; d < 6; d++)
-				cent[6 * s + d] += feat[6 * pix[k] + d];
-		}
-		for (int d = 0; d < 6; d++)
-			cent[6 * s + d] /= (float)(start[s + 1] - start[s]);
-	}
-	free(feat);
-	*cent_out = cent;
-	*pix_out = pix;
-	*start_out = start;
-	return ns;
-}
-
-/* ---- the slice probe -------------------------------------------------- */
-
-/* What the rows miss of local light: a light next to a surface lights a
- * few pixels brightly (the 1/d^2 of its nearest points, clamped at dmin)
- * that none of a slice's rows is likely to be, and drawn through its
- * small row norm it is a splotch of a huge weight.  So each light is
- * evaluated, unshadowed (shade.h), at its PROBE_K nearest valid gather
- * points (kd-tree; every sample, not only pixel centres), and each value
- * goes to the slice of its point as a pseudo-row entry of that light:
- * one of PROBE_BUCKETS buckets by a hash of the point (lights that light
- * different points point different ways), in the units of the slice's
- * rows (a point is weight / npix of the slice, a row L / npix: times
- * weight L / npix).
- * Directional lights are not local and get none.  Stored per slice (CSR
- * over slices) for refine_slice. */
-struct slice_probe {
-	uint32_t *start;  /* S + 1: slice s's entries are [start[s], start[s+1]) */
-	uint32_t *light;  /* per entry, in light order within a slice */
-	uint8_t *slot;    /* per entry: its bucket */
-	float *val;       /* per entry */
-	float *norm;      /* n: the light's probe norm in the units of the reduced
-			   * matrix (one row per slice), lm_cluster_mrcs_local's */
-};
-
-static void slice_probe_free(struct slice_probe *sp)
-{
-	free(sp->start);
-	free(sp->light);
-	free(sp->slot);
-	free(sp->val);
-	free(sp->norm);
-}
-
-struct probe_eval {
-	const struct lm_vpl *vpls;
-	const struct lm_gather *pts; /* the probed gather points (compact) */
-	const uint32_t *pix;         /* their indices among the job's points */
-	struct lm_kdtree *tree;
-	size_t k;
-	float dmin;
-	uint32_t *hit;               /* n x k: a gather point, or UINT32_MAX */
-	float *val;                  /* n x k: |unshadowed RGB entry| */
-};
-
-static void probe_eval_chunk(void *ctx, size_t b, size_t e)
-{
-	const struct probe_eval *pe = ctx;
-	uint32_t idx[PROBE_K];
-	float d2[PROBE_K];
-	for (size_t v = b; v < e; v++) {
-		const struct lm_vpl *l = &pe->vpls[v];
-		size_t m = 0;
-		if ((int)l->type != LM_VPL_DIRECTIONAL)
-			m = lm_kdtree_knn(pe->tree, l->pos, pe->k, idx, d2);
-		for (size_t q = 0; q < pe->k; q++) {
-			float out[3], dir[3], dist;
-			pe->hit[v * pe->k + q] = UINT32_MAX;
-			if (q >= m || !lm_shade(&pe->pts[idx[q]], l, pe->dmin, out, dir, &dist))
-				continue;
-			float x = sqrtf(out[0] * out[0] + out[1] * out[1] + out[2] * out[2]);
-			if (x > 0 && isfinite(x)) {
-				pe->hit[v * pe->k + q] = pe->pix[idx[q]];
-				pe->val[v * pe->k + q] = x;
-			}
-		}
-	}
-}
-
-/* A gather point's bucket: splitmix64's finaliser, so neighbours scatter. */
-static uint8_t probe_bucket(uint32_t pixel)
-{
-	uint64_t z = (uint64_t)pixel * 0x9e3779b97f4a7c15ull;
-	z ^= z >> 31;
-	z *= 0xbf58476d1ce4e5b9ull;
-	z ^= z >> 29;
-	return (uint8_t)((z >> 32) % PROBE_BUCKETS);
-}
-
-/* The per-slice CSR of the evaluated entries (scaled to row units) and
- * each light's norm.  npix[s]: the slice's pixels (its points' filter
- * weights summed), weight[p] point p's share of its pixel. */
-static int probe_gather(struct slice_probe *sp, const struct probe_eval *pe, size_t n, size_t S,
-			const uint32_t *group, const float *weight, const double *npix, size_t L)
-{
-	size_t tot = 0, ne = n * pe->k;
-	if (!(sp->start = calloc(S + 1, sizeof(uint32_t))) ||
-	    !(sp->norm = calloc(n ? n : 1, sizeof(float))))
-		return -ENOMEM;
-	for (size_t e = 0; e < ne; e++)
-		if (pe->hit[e] != UINT32_MAX) {
-			sp->start[group[pe->hit[e]] + 1]++;
-			tot++;
-		}
-	for (size_t s = 0; s < S; s++)
-		sp->start[s + 1] += sp->start[s];
-	sp->light = malloc((tot ? tot : 1) * sizeof(uint32_t));
-	sp->slot = malloc((tot ? tot : 1) * sizeof(uint8_t));
-	sp->val = malloc((tot ? tot : 1) * sizeof(float));
-	uint32_t *fill = malloc((S ? S : 1) * sizeof(uint32_t));
-	if (!sp->light || !sp->slot || !sp->val || !fill) {
-		free(fill);
-		return -ENOMEM;
-	}
-	memcpy(fill, sp->start, S * sizeof(uint32_t));
-	for (size_t v = 0; v < n; v++) {
-		double sq = 0;
-		for (size_t q = 0; q < pe->k; q++) {
-			uint32_t p = pe->hit[v * pe->k + q];
-			if (p == UINT32_MAX)
-				continue;
-			uint32_t s = group[p], at = fill[s]++;
-			double share = weight[p] / (npix[s] > 0 ? npix[s] : 1);
-			sp->light[at] = (uint32_t)v;
-			sp->slot[at] = probe_bucket(p);
-			sp->val[at] = (float)(pe->val[v * pe->k + q] * share * (double)L);
-			sq += (pe->val[v * pe->k + q] * share) * (pe->val[v * pe->k + q] * share);
-		}
-		sp->norm[v] = (float)sqrt(sq);
-	}
-	free(fill);
-	return 0;
-}
-
-/* Builds *sp (zeroed first) over the valid gather points of the slices
- * (group[point]), every sample: the extra samples of edge pixels are
- * where lights in corners sit closest; L rows per slice.  Returns 0 or -ENOMEM (then the
- * caller frees *sp). */
-static int slice_probe_build(const struct lmi_job *j, const uint32_t *group, size_t S, size_t L,
-			     struct slice_probe *sp)
-{
-	const struct lm_gbuffer *g = j->gbuf;
-	size_t n = j->vset->count, np = 0, npx = g->count;
-	struct lm_gather *pts = malloc((npx ? npx : 1) * sizeof(*pts));
-	float *pos = malloc((npx ? npx : 1) * 3 * sizeof(float));
-	uint32_t *pix = malloc((npx ? npx : 1) * sizeof(uint32_t));
-	double *npix = calloc(S ? S : 1, sizeof(double));
-	struct probe_eval pe = { .vpls = j->vset->vpls, .pts = pts, .pix = pix,
-				 .dmin = j->params->dmin };
-	int rc = -ENOMEM;
-	memset(sp, 0, sizeof(*sp));
-	if (!pts || !pos || !pix || !npix)
-		goto out;
-	for (size_t i = 0; i < npx; i++) {
-		if (!g->valid[i])
-			continue;
-		npix[group[i]] += g->weight[i];
-		pts[np] = g->points[i];
-		memcpy(&pos[3 * np], g->points[i].pos, 3 * sizeof(float));
-		pix[np++] = (uint32_t)i;
-	}
-	pe.k = np < PROBE_K ? np : PROBE_K;
-	size_t ne = n && pe.k ? n * pe.k : 1;
-	pe.hit = malloc(ne * sizeof(uint32_t));
-	pe.val = malloc(ne * sizeof(float));
-	if (!pe.hit || !pe.val || (np && !(pe.tree = lm_kdtree_create(pos, np, 3))))
-		goto out;
-	if (pe.k)
-		lm_parallel_for(n, j->params->threads, probe_eval_chunk, &pe);
-	rc = probe_gather(sp, &pe, n, S, group, g->weight, npix, L);
-out:
-	lm_kdtree_destroy(pe.tree);
-	free(pts);
-	free(pos);
-	free(pix);
-	free(npix);
-	free(pe.hit);
-	free(pe.val);
-	return rc;
-}
 
 /* ---- per-slice refinement -------------------------------------------- */
 
@@ -321,7 +54,7 @@ struct ls {
 	size_t n, dim, nslices;
 	const uint32_t *nbr;   /* per slice: L row indices (itself first) */
 	size_t L;              /* rows per slice */
-	const struct slice_probe *probe; /* its pseudo-rows (PROBE_BUCKETS per slice) */
+	const struct lmi_slice_probe *probe; /* its pseudo-rows (LMI_PROBE_BUCKETS per slice) */
 	size_t budget;         /* clusters per slice */
 	const float *power;
 	const float *race;     /* n: E_j ~ Exp(1), this pass */
@@ -420,15 +153,15 @@ static void split_local(struct scratch *s, size_t D, struct lc *cls, size_t c, s
 static void refine_slice(const struct ls *x, struct scratch *s, size_t sl)
 {
 	const struct lm_clustering *cl = x->cl;
-	const struct slice_probe *sp = x->probe;
-	size_t R = 3 * x->L, D = R + PROBE_BUCKETS, n = x->n;
+	const struct lmi_slice_probe *sp = x->probe;
+	size_t R = 3 * x->L, D = R + LMI_PROBE_BUCKETS, n = x->n;
 	const uint32_t *rows = &x->nbr[sl * x->L];
 	for (size_t j = 0; j < n; j++) {
 		float *lj = &s->loc[j * D];
 		for (size_t l = 0; l < x->L; l++)
 			for (int ch = 0; ch < 3; ch++)
 				lj[3 * l + ch] = x->reduced[j * x->dim + 3 * rows[l] + ch];
-		memset(lj + R, 0, PROBE_BUCKETS * sizeof(float));
+		memset(lj + R, 0, LMI_PROBE_BUCKETS * sizeof(float));
 	}
 	for (uint32_t e = sp->start[sl]; e < sp->start[sl + 1]; e++) {
 		float *x0 = &s->loc[sp->light[e] * D + R + sp->slot[e]];
@@ -501,7 +234,7 @@ static void refine_slice(const struct ls *x, struct scratch *s, size_t sl)
 static void refine_chunk(void *ctx, size_t begin, size_t end)
 {
 	struct ls *x = ctx;
-	size_t n = x->n, D = 3 * x->L + PROBE_BUCKETS;
+	size_t n = x->n, D = 3 * x->L + LMI_PROBE_BUCKETS;
 	struct scratch s = { 0 };
 	s.perm = malloc(n * sizeof(uint32_t));
 	s.loc = malloc(n * D * sizeof(float));
@@ -658,42 +391,25 @@ static int lightslice_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed,
 	return 0;
 }
 
-int lmi_method_lightslice(struct lmi_job *j)
+/* The rows of S slices (one random pixel of each) into *rowpix (S), and
+ * each slice's L nearest slices by centroid, itself first, into *nbr
+ * (S x L); both malloc'd.  0, or -ENOMEM. */
+static int slice_rows(uint64_t seed, size_t S, size_t L, const uint32_t *spix,
+		      const uint32_t *start, const float *cent, uint32_t **rowpix, uint32_t **nbr)
 {
-	int first = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
-	if (first)
-		return first;
-	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count, npix = j->gbuf->count; /* gather points */
-	struct lm_clustering cl = LM_CLUSTERING_INIT;
-	uint32_t *group = malloc(npix * sizeof(uint32_t)), *spix = NULL, *start = NULL;
-	uint32_t *rowpix = NULL, *nbr = NULL, *orep = NULL;
-	float *cent = NULL, *reduced = NULL, *power = lmi_job_vpl_powers(j), *race = NULL;
-	float *ow = NULL;
-	struct pair *pairs = NULL;
-	struct slice_probe sp = { 0 };
-	int rc = 0;
-	if (!group || !power)
-		goto oom;
-	long ns = lmi_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
-	if (ns < 0)
-		goto oom;
-	/* One random pixel per slice; the K nearest slices by centroid. */
-	size_t S = (size_t)ns, K = (size_t)p->neighbours < S ? (size_t)p->neighbours : (S ? S - 1 : 0);
-	size_t L = K + 1, dim = 3 * S;
-	rowpix = malloc((S ? S : 1) * sizeof(uint32_t));
-	nbr = malloc((S ? S : 1) * L * sizeof(uint32_t));
-	if (!rowpix || !nbr)
-		goto oom;
+	uint32_t *rp = *rowpix = malloc((S ? S : 1) * sizeof(uint32_t));
+	uint32_t *nbrs = *nbr = malloc((S ? S : 1) * L * sizeof(uint32_t));
+	float *dist = malloc((S ? S : 1) * sizeof(float));
+	if (!rp || !nbrs || !dist) {
+		free(dist);
+		return -ENOMEM;
+	}
 	lm_rng rng;
-	lm_rng_seed(&rng, p->seed, 0x511c3u);
+	lm_rng_seed(&rng, seed, 0x511c3u);
 	for (size_t s = 0; s < S; s++)
-		rowpix[s] = spix[start[s] + lm_rng_below(&rng, start[s + 1] - start[s])];
+		rp[s] = spix[start[s] + lm_rng_below(&rng, start[s + 1] - start[s])];
 	for (size_t s = 0; s < S; s++) {
-		uint32_t *nb = &nbr[s * L];
-		float *dist = malloc(S * sizeof(float));
-		if (!dist)
-			goto oom;
+		uint32_t *nb = &nbrs[s * L];
 		for (size_t q = 0; q < S; q++) {
 			float d = 0;
 			for (int a = 0; a < 6; a++)
@@ -708,8 +424,36 @@ int lmi_method_lightslice(struct lmi_job *j)
 			nb[l] = (uint32_t)bi;
 			dist[bi] = FLT_MAX;
 		}
-		free(dist);
 	}
+	free(dist);
+	return 0;
+}
+
+int lmi_method_lightslice(struct lmi_job *j)
+{
+	int first = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
+	if (first)
+		return first;
+	const struct lm_render_params *p = j->params;
+	size_t n = j->vset->count, npix = j->gbuf->count; /* gather points */
+	struct lm_clustering cl = LM_CLUSTERING_INIT;
+	uint32_t *group = malloc(npix * sizeof(uint32_t)), *spix = NULL, *start = NULL;
+	uint32_t *rowpix = NULL, *nbr = NULL, *orep = NULL;
+	float *cent = NULL, *reduced = NULL, *power = lmi_job_vpl_powers(j), *race = NULL;
+	float *ow = NULL;
+	struct pair *pairs = NULL;
+	struct lmi_slice_probe sp = { 0 };
+	int rc = 0;
+	if (!group || !power)
+		goto oom;
+	long ns = lmi_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
+	if (ns < 0)
+		goto oom;
+	/* One random pixel per slice; the K nearest slices by centroid. */
+	size_t S = (size_t)ns, K = (size_t)p->neighbours < S ? (size_t)p->neighbours : (S ? S - 1 : 0);
+	size_t L = K + 1, dim = 3 * S;
+	if (slice_rows(p->seed, S, L, spix, start, cent, &rowpix, &nbr))
+		goto oom;
 	j->stats->rows = S;
 	reduced = malloc((n * dim > 0 ? n * dim : 1) * sizeof(float));
 	if (!reduced)
@@ -721,7 +465,7 @@ int lmi_method_lightslice(struct lmi_job *j)
 	if ((rc = lmi_job_cpu_stage(j, "clustering", 0.3)) != 0)
 		goto out;
 	double tc = lm_now();
-	if (slice_probe_build(j, group, S, L, &sp))
+	if (lmi_slice_probe_build(j, group, S, L, &sp))
 		goto oom;
 	size_t budget = (size_t)p->columns, gbudget = budget / 2 ? budget / 2 : 1;
 	struct lm_cluster_poll poll = { poll_global, j };
@@ -749,7 +493,7 @@ oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
 	rc = -ENOMEM;
 out:
-	slice_probe_free(&sp);
+	lmi_slice_probe_free(&sp);
 	lm_clustering_release(&cl);
 	free(group);
 	free(spix);
