@@ -33,6 +33,12 @@ static void usage_render(FILE *f)
 {
 	size_t n;
 	const struct lm_param *q = lm_params(&n);
+	char budget[512], *then;
+	lm_param_budget_describe(budget, sizeof(budget));
+	if ((then = strstr(budget, "; ")) != NULL) /* one clause a line */
+		*++then = 0, then++;
+	else
+		then = "";
 	fprintf(f,
 		"usage: lumatrix render SCENE [options] -o OUT.exr|OUT.png [-o ...]\n"
 		"  SCENE: a built-in name (lumatrix scenes) or a .gltf/.glb file\n"
@@ -41,12 +47,15 @@ static void usage_render(FILE *f)
 		"                      (default: none named is mrcs until a %g %% estimated error,\n"
 		"                      rows and columns picked for it; reference: brute force;\n"
 		"                      tensor: an animation's frames at once)\n"
+		"  the automatic budget (mrcs with a target error and no --columns):\n"
+		"                      %s\n"
+		"                      %s\n"
 		"  --visibility auto|shadowmap|raytrace  (default auto: shadow maps on a hardware GPU,\n"
 		"                      rays on a software GL renderer such as llvmpipe)\n"
 		"  --gl auto|egl|osmesa  GL platform (default auto)\n"
 		"  --camera NAME|INDEX|auto  which of the file's cameras (default auto: its first,\n"
 		"                      else the default view)\n",
-		100 * lm_param_find("target_error")->def);
+		100 * lm_param_find("target_error")->def, budget, then);
 	for (size_t i = 0; i < n; i++) {
 		char opt[64], range[72], def[32];
 		if (!(q[i].flags & LM_PARAM_CLI))

@@ -11,8 +11,11 @@
  * variance faster); the cheapest is the fewest columns whose first
  * passes reach the target.  Which count that is depends on the scene:
  * temple reaches 2 % with half the columns glossy needs.  Hence:
- *   - the first guess, from the target alone: columns = 900 (0.01 /
- *     target)^(2/3) in 150 .. 4000, rows = columns / 3 in 100 .. 600;
+ *   - the first guess, from the target alone: columns = columns_ref
+ *     (ref_error / target)^(2/3) in columns_min .. columns_max, rows =
+ *     columns / columns_per_row in rows_min .. rows_max (the table's
+ *     constants row, struct lm_param_budget in params.h: the numbers are
+ *     written there once, and GET /v1/params and --help show them);
  *   - the pilot (lm_budget_pilot): the first guess's clustering measured
  *     on hold-out rows, which gives this scene's and image's error of one
  *     pass e1 at C0 columns; the columns then follow from e1 ~ C^-alpha:
@@ -21,7 +24,8 @@
  *     P = LM_TARGET_MIN_PASSES (so that the P-th pass's estimate, about
  *     e1 / sqrt(P), passes the stop rule); re-clustered at C only when P
  *     passes of C columns plus the new clustering cost less than the
- *     passes C0 would need (a column's time from the rows' rays).
+ *     passes C0 would need (a column's time from the rows' rays), within
+ *     pilot_min .. columns_max and a factor 4 of C0.
  * The rows stay the first guess's (the reduced matrix is computed once).
  * The figures behind ALPHA and SLACK: bench/TUNING.md, "Automatic budget".
  */
@@ -36,8 +40,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define COLUMNS_MIN 50.0
-#define COLUMNS_MAX 4000.0
 /* The pass error's fall with columns before the pilot has measured it. */
 #define ALPHA 1.2
 /* Aim under the stop rule's threshold, so that the P-th pass stops the
@@ -50,15 +52,17 @@
 
 void lm_budget_auto(struct lm_render_params *p)
 {
+	const struct lm_param_budget *b = lm_param_budget();
 	if (p->method != LM_METHOD_MRCS || !(p->target_error > 0))
 		return;
 	if (p->columns <= 0) {
-		double c = 900.0 * pow(0.01 / p->target_error, 2.0 / 3.0);
-		p->columns = (int)lround(fmin(COLUMNS_MAX, fmax(150.0, c)));
+		double c = b->columns_ref * pow(b->ref_error / p->target_error, 2.0 / 3.0);
+		p->columns = (int)lround(fmin(b->columns_max, fmax(b->columns_min, c)));
 		p->budget_auto = 1;
 	}
 	if (p->rows <= 0)
-		p->rows = (int)lround(fmin(600.0, fmax(100.0, p->columns / 3.0)));
+		p->rows = (int)lround(
+			fmin(b->rows_max, fmax(b->rows_min, p->columns / b->columns_per_row)));
 }
 
 void lm_budget_default_method(struct lm_render_params *p, int target_given)
@@ -204,12 +208,13 @@ out:
 
 size_t lm_budget_columns(const struct lm_budget_probe *b)
 {
+	const struct lm_param_budget *t = lm_param_budget();
 	double P = LM_TARGET_MIN_PASSES, c0 = b->columns;
 	double need = SLACK * b->target * sqrt(P) / lmi_job_error_margin(LM_TARGET_MIN_PASSES);
 	if (!(b->pass_error > 0) || !(need > 0) || !(c0 >= 1) || !(b->alpha > 0))
 		return (size_t)c0;
 	double c = c0 * pow(b->pass_error / need, 1.0 / b->alpha);
-	c = fmin(fmin(COLUMNS_MAX, 4 * c0), fmax(fmax(COLUMNS_MIN, c0 / 4), c));
+	c = fmin(fmin(t->columns_max, 4 * c0), fmax(fmax(t->pilot_min, c0 / 4), c));
 	/* C0's passes: at least P, else as many as its error needs */
 	double r = b->pass_error / need, keep = c0 * P * fmax(1.0, r * r);
 	double again = c * P + b->t_cluster * fmax(1.0, c / c0) / fmax(b->t_column, 1e-12);

@@ -103,6 +103,34 @@ static const struct lm_param table[] = {
 	  "frames (the same images; a tensor job is one task)" },
 };
 
+/* The automatic budget's first guess and the pilot's floor (params.h).
+ * The figures behind them: bench/TUNING.md, "Automatic budget". */
+static const struct lm_param_budget budget = {
+	.ref_error = 0.01,
+	.columns_ref = 900,
+	.columns_min = 150,
+	.columns_max = 4000,
+	.columns_per_row = 3,
+	.rows_min = 100,
+	.rows_max = 600,
+	.pilot_min = 50,
+};
+
+const struct lm_param_budget *lm_param_budget(void)
+{
+	return &budget;
+}
+
+void lm_param_budget_describe(char *buf, size_t len)
+{
+	const struct lm_param_budget *b = &budget;
+	snprintf(buf, len,
+		 "columns %g (%g / target)^(2/3) in %g..%g, rows columns / %g in %g..%g; "
+		 "then a pilot measures one pass on the scene and may re-cluster at %g..%g columns",
+		 b->columns_ref, b->ref_error, b->columns_min, b->columns_max, b->columns_per_row,
+		 b->rows_min, b->rows_max, b->pilot_min, b->columns_max);
+}
+
 const struct lm_param *lm_params(size_t *n)
 {
 	*n = sizeof(table) / sizeof(table[0]);

@@ -67,6 +67,28 @@ const struct lm_param *lm_param_find_option(const char *opt);
  * writes the number again.  name must be a row of the table. */
 double lm_param_default(const char *name);
 
+/* The automatic budget's constants (budget.c, budget.h), a row of the
+ * table's own that the budget reads and GET /v1/params ("no_method"
+ * "budget") and `lumatrix render --help` show, so none of them writes a
+ * number again.  An MRCS job with a target error and no columns gets a
+ * first guess
+ *   columns = columns_ref (ref_error / target)^(2/3), in columns_min .. columns_max,
+ *   rows (when not given) = columns / columns_per_row, in rows_min .. rows_max;
+ * then the pilot (lm_budget_pilot) measures one pass on the scene and
+ * may move the columns within pilot_min .. columns_max. */
+struct lm_param_budget {
+	double ref_error;       /* the target at which the guess is columns_ref */
+	double columns_ref;
+	double columns_min, columns_max;
+	double columns_per_row;
+	double rows_min, rows_max;
+	double pilot_min;       /* the pilot's fewest columns */
+};
+const struct lm_param_budget *lm_param_budget(void);
+/* The rule in words, with the numbers, into buf (for --help and
+ * /v1/params: "columns 900 (0.01 / target)^(2/3) in 150..4000, ..."). */
+void lm_param_budget_describe(char *buf, size_t len);
+
 /* The range as text, "1..2000000" or "-64..64", into buf. */
 void lm_param_range(const struct lm_param *q, char *buf, size_t len);
 /* The CLI option, "--cube-size", into buf. */

@@ -1,5 +1,6 @@
 /* render_json.c -- see render_json.h. */
 #include "render_json.h"
+#include "params.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -15,6 +16,18 @@ static const char *buf_g(float v, char b[32])
 static void set_int(json_t *o, const char *k, long long v)
 {
 	json_object_set_new(o, k, json_integer(v));
+}
+
+json_t *lm_param_budget_json(void)
+{
+	const struct lm_param_budget *b = lm_param_budget();
+	char help[512];
+	lm_param_budget_describe(help, sizeof(help));
+	return json_pack("{s:f, s:{s:f, s:f, s:f}, s:f, s:{s:f, s:f}, s:f, s:s}", "ref_error",
+			 b->ref_error, "columns", "at_ref_error", b->columns_ref, "min",
+			 b->columns_min, "max", b->columns_max, "columns_per_row",
+			 b->columns_per_row, "rows", "min", b->rows_min, "max", b->rows_max,
+			 "pilot_min_columns", b->pilot_min, "help", help);
 }
 
 json_t *lm_render_params_json(const struct lm_render_params *p)

@@ -12,6 +12,12 @@
  * NULL when out of memory. */
 json_t *lm_render_params_json(const struct lm_render_params *p);
 
+/* The automatic budget's constants (params.h, struct lm_param_budget) as
+ * a new object: {"ref_error", "columns": {"at_ref_error", "min", "max"},
+ * "columns_per_row", "rows": {"min", "max"}, "pilot_min_columns", "help":
+ * lm_param_budget_describe's words}.  NULL when out of memory. */
+json_t *lm_param_budget_json(void);
+
 /* What row/column alternation did (render.h, lm_alternate_step): a new
  * object {"row_rounds": N, "rows": final rows, "decisions": [...]}, each
  * decision with its measured figures and predictions.  NULL when out of

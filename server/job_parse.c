@@ -294,10 +294,11 @@ json_t *lmd_jobspec_describe(void)
 	json_object_set_new(out, "default_method", json_string(lm_method_name(nm.method)));
 	json_object_set_new(
 		out, "no_method",
-		json_pack("{s:s, s:f, s:n, s:n, s:n, s:s}", "method", lm_method_name(nm.method),
+		json_pack("{s:s, s:f, s:n, s:n, s:n, s:s, s:o}", "method", lm_method_name(nm.method),
 			  "target_error", nm.target_error, "rows", "columns", "passes", "help",
 			  "a job that names no method: mrcs, passes until target_error, rows and "
-			  "columns picked for it on the scene (the automatic budget) unless given"));
+			  "columns picked for it on the scene (the automatic budget) unless given",
+			  "budget", lm_param_budget_json()));
 	json_object_set_new(c, "visibility",
 			    json_pack("{s:s, s:[s, s, s], s:s}", "type", "enum", "values",
 				      lm_visibility_name(LM_VIS_AUTO),

@@ -4,10 +4,14 @@
  * `lumatrixd --help`, `lumatrix --help` and GET /v1/params are compared
  * with the tables here, and the daemon's defaults as applied with the
  * defaults as written. */
+#include "budget.h"
 #include "daemon_client.h"
+#include "job.h"
 #include "params.h"
 #include "../server/options.h"
 
+#include <ctype.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -130,6 +134,13 @@ LM_TEST(defaults_cli_help_is_the_table)
 			 q[i].def_text ? q[i].def_text : def);
 		LM_CHECK(strstr(help, want), "lumatrix --help lacks '%s'", want);
 	}
+	/* the budget's rule, one clause a line */
+	char budget[512], *then;
+	lm_param_budget_describe(budget, sizeof(budget));
+	LM_CHECK((then = strstr(budget, "; ")) != NULL, "budget: '%s'", budget);
+	*++then = 0, then++;
+	LM_CHECK(strstr(help, budget) && strstr(help, then) && strstr(budget, "(0.01 / target)"),
+		 "lumatrix --help lacks the budget's '%s' '%s'", budget, then);
 	free(help);
 }
 
@@ -178,6 +189,22 @@ LM_TEST(defaults_v1_params_is_the_table)
 		}
 	}
 	LM_CHECK(seen >= 20, "only %zu table fields in /v1/params", seen);
+	/* the automatic budget's constants: the table's row, served */
+	const struct lm_param_budget *b = lm_param_budget();
+	json_t *bj = json_object_get(json_object_get(pj, "no_method"), "budget");
+	json_t *bc = json_object_get(bj, "columns"), *br = json_object_get(bj, "rows");
+	char words[512];
+	lm_param_budget_describe(words, sizeof(words));
+	LM_CHECK(json_number_value(json_object_get(bj, "ref_error")) == b->ref_error &&
+			 json_number_value(json_object_get(bc, "at_ref_error")) == b->columns_ref &&
+			 json_number_value(json_object_get(bc, "min")) == b->columns_min &&
+			 json_number_value(json_object_get(bc, "max")) == b->columns_max &&
+			 json_number_value(json_object_get(bj, "columns_per_row")) == b->columns_per_row &&
+			 json_number_value(json_object_get(br, "min")) == b->rows_min &&
+			 json_number_value(json_object_get(br, "max")) == b->rows_max &&
+			 json_number_value(json_object_get(bj, "pilot_min_columns")) == b->pilot_min &&
+			 !strcmp(json_string_value(json_object_get(bj, "help")), words),
+		 "/v1/params no_method.budget %s differs from the table's", json_dumps(bj, 0));
 	LM_CHECK(lm_param_find("split") && lm_param_find("frames_per_task"),
 		 "split and frames_per_task are not rows of the table");
 	/* the stage names: one list (jobs.c), served for the page; /metrics
@@ -237,4 +264,93 @@ LM_TEST(defaults_bench_options_are_the_table)
 				 cmd, want, out ? out : "");
 			free(out);
 		}
+}
+
+/* The numeric literals of a C file outside comments and strings, into v
+ * (at most cap); returns the count. */
+static size_t literals(const char *src, double *v, size_t cap)
+{
+	size_t n = 0;
+	for (const char *c = src; *c && n < cap;) {
+		if (c[0] == '/' && c[1] == '*') {
+			const char *e = strstr(c + 2, "*/");
+			c = e ? e + 2 : c + strlen(c);
+		} else if (c[0] == '/' && c[1] == '/') {
+			c += strcspn(c, "\n");
+		} else if (*c == '"' || *c == '\'') {
+			char q = *c++;
+			while (*c && *c != q)
+				c += c[0] == '\\' && c[1] ? 2 : 1;
+			c += *c != 0;
+		} else if (isdigit((unsigned char)*c) && (c == src || (!isalnum((unsigned char)c[-1]) &&
+								     c[-1] != '_' && c[-1] != '.'))) {
+			char *end;
+			v[n++] = strtod(c, &end);
+			c = end > c ? end : c + 1;
+			while (isalnum((unsigned char)*c) || *c == '_' || *c == '.')
+				c++;
+		} else {
+			c++;
+		}
+	}
+	return n;
+}
+
+/* The automatic budget reads its constants from the table's row
+ * (params.h, struct lm_param_budget): budget.c's first guess follows
+ * every one of them at their clamps, the pilot's rule its floor and
+ * ceiling, and neither budget.c nor budget.h writes one of the numbers
+ * again (a second copy fails here). */
+LM_TEST(defaults_budget_is_the_table)
+{
+	const struct lm_param_budget *b = lm_param_budget();
+	static const double targets[] = { 0.5, 0.05, 0.02, 0.01, 0.003, 1e-4 };
+	int low = 0, high = 0;
+	for (size_t k = 0; k < sizeof(targets) / sizeof(targets[0]); k++) {
+		struct lm_render_params p = { .method = LM_METHOD_MRCS, .target_error = targets[k] };
+		lm_budget_auto(&p);
+		double c = b->columns_ref * pow(b->ref_error / targets[k], 2.0 / 3.0);
+		long want_c = lround(fmin(b->columns_max, fmax(b->columns_min, c)));
+		long want_r = lround(fmin(b->rows_max, fmax(b->rows_min, want_c / b->columns_per_row)));
+		LM_CHECK(p.columns == want_c && p.rows == want_r && p.budget_auto,
+			 "target %g: %d rows %d columns, the table's rule gives %ld %ld", targets[k],
+			 p.rows, p.columns, want_r, want_c);
+		low += p.columns == (int)b->columns_min && p.rows == (int)b->rows_min;
+		high += p.columns == (int)b->columns_max && p.rows == (int)b->rows_max;
+	}
+	LM_CHECK(low && high, "the targets reach neither clamp (%d, %d)", low, high);
+	struct lm_render_params at = { .method = LM_METHOD_MRCS, .target_error = b->ref_error };
+	lm_budget_auto(&at);
+	LM_CHECK(at.columns == (int)b->columns_ref, "at the reference target: %d columns",
+		 at.columns);
+	/* the pilot: at most columns_max, at least pilot_min, where a
+	 * re-clustering costs nothing */
+	struct lm_budget_probe pr = { .target = 0.02, .columns = b->columns_max / 2, .alpha = 1.0,
+				      .pass_error = 1.0, .t_cluster = 0, .t_column = 0.01 };
+	LM_CHECK(lm_budget_columns(&pr) == (size_t)b->columns_max, "pilot ceiling: %zu",
+		 lm_budget_columns(&pr));
+	pr.columns = b->pilot_min * 2;
+	pr.pass_error = 1e-6;
+	LM_CHECK(lm_budget_columns(&pr) == (size_t)b->pilot_min, "pilot floor: %zu",
+		 lm_budget_columns(&pr));
+	/* no second copy */
+	static const char *const files[] = { "renderer/budget.c", "renderer/budget.h" };
+	const double consts[] = { b->ref_error, b->columns_ref, b->columns_min, b->columns_max,
+				  b->rows_min, b->rows_max, b->pilot_min };
+	for (size_t f = 0; f < sizeof(files) / sizeof(files[0]); f++) {
+		char path[1024];
+		size_t len;
+		snprintf(path, sizeof(path), "%s/%s", lm_test_srcdir(), files[f]);
+		char *src = lm_read_file(path, &len, NULL, 0);
+		LM_CHECK(src, "cannot read %s", path);
+		static double v[4096];
+		size_t n = literals(src, v, sizeof(v) / sizeof(v[0]));
+		free(src);
+		LM_CHECK(n >= 5 || f == 1, "%s: only %zu literals read", files[f], n);
+		for (size_t i = 0; i < n; i++)
+			for (size_t k = 0; k < sizeof(consts) / sizeof(consts[0]); k++)
+				LM_CHECK(v[i] != consts[k],
+					 "%s writes %g, a number of the table's budget row (params.c)",
+					 files[f], v[i]);
+	}
 }
