@@ -137,6 +137,23 @@ void lmd_farm_worker_metrics(struct lmd_farm_worker *w, struct lmd_farm_metrics 
  * the log full, Redis down). */
 int lmd_farm_event(struct lmd_redis *r, const char *id, const char *tag, const char *kind,
 		   const char *fmt, ...) __attribute__((format(printf, 5, 6)));
+/* The event line lmd_farm_event appends ("T\tKIND\tDETAIL\n", the
+ * detail's tabs and newlines made spaces; a printf detail), for a script
+ * that appends it in the same step as the change it records
+ * (LMD_FARM_LUA_EVENT): a job's end and the event that says so are one
+ * write, so whoever reads the job (an api node's mirror, a feed's end)
+ * sees both or neither. */
+void lmd_farm_event_line(char *buf, size_t len, const char *kind, const char *fmt, ...)
+	__attribute__((format(printf, 4, 5)));
+/* Lua defining event(line): appends line to KEYS[1]'s field events
+ * unless that makes it longer than LMD_EVENTS_MAX (jobs.h), as
+ * lmd_farm_event does.  After a script's "#!lua" line, if any. */
+#define LMD_FARM_STR_(x) #x
+#define LMD_FARM_STR(x) LMD_FARM_STR_(x)
+#define LMD_FARM_LUA_EVENT                                                                    \
+	"local function event(l) local e = redis.call('HGET', KEYS[1], 'events') or '' "      \
+	"if #e + #l <= " LMD_FARM_STR(LMD_EVENTS_MAX) " then "                                 \
+	"redis.call('HSET', KEYS[1], 'events', e .. l) end end "
 /* The heartbeat TTL for a heartbeat of hb seconds (0: 1): 3 heartbeats. */
 double lmd_farm_heartbeat_ttl(double hb);
 /* 1 if worker name has a live heartbeat (its hash exists and its state is

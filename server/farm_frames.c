@@ -297,10 +297,10 @@ static void stats_sum(struct lmd_redis *r, const char *id, int tasks, struct lm_
 
 /* The job's end after its last task: the range's last frame as the job's
  * image, the summed stats, state done. */
-static int end_done(struct lmd_farm_frames *t, struct lmd_redis *r)
+static int end_done(struct lmd_farm_frames *t, struct lmd_redis *r, const char *me)
 {
 	static const char lua[] =
-		FINAL_STATE
+		LMD_FARM_LUA_EVENT FINAL_STATE
 		"local f = redis.call('GET', KEYS[1] .. ':frame:' .. ARGV[2] .. ':f32') "
 		"if f then redis.call('SET', KEYS[2], f) end "
 		"redis.call('HINCRBY', KEYS[1], 'version', 1) "
@@ -309,40 +309,57 @@ static int end_done(struct lmd_farm_frames *t, struct lmd_redis *r)
 		"redis.call('HINCRBY', KEYS[1], 'renders', 1) "
 		"for _, k in ipairs({KEYS[1], KEYS[2], KEYS[3]}) do "
 		"  redis.call('EXPIRE', k, ARGV[3]) end "
-		"return 1";
+		"event(ARGV[4]) return 1";
 	struct lm_render_stats st;
 	stats_sum(r, t->id, t->tasks, &st);
-	char key[96], f32[96], exr[96], last[16], ttl[32];
+	char key[96], f32[96], exr[96], last[16], ttl[32], line[800];
 	snprintf(key, sizeof(key), "lm:job:%s", t->id);
 	snprintf(f32, sizeof(f32), "lm:job:%s:f32", t->id);
 	snprintf(exr, sizeof(exr), "lm:job:%s:exr", t->id);
 	snprintf(last, sizeof(last), "%d", t->first + t->count - 1);
 	snprintf(ttl, sizeof(ttl), "%ld", t->ttl > 1 ? t->ttl : 1);
-	const char *args[] = { key, f32, exr, (const char *)&st, last, ttl };
-	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, sizeof(st), (size_t)-1, (size_t)-1 };
-	int rc = (int)eval(r, lua, 6, args, lens, 3);
+	lmd_farm_event_line(line, sizeof(line), "done", "by %s (its last frame task)", me);
+	const char *args[] = { key, f32, exr, (const char *)&st, last, ttl, line };
+	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, sizeof(st), (size_t)-1, (size_t)-1,
+			  (size_t)-1 };
+	int rc = (int)eval(r, lua, 7, args, lens, 3);
 	lmd_farm_frames_expire(r, t->id, t->ttl);
 	return rc;
 }
 
+/* The event "task_end" of task t, ended state by worker me. */
+static void task_end_line(const struct lmd_farm_frames *t, const char *state, const char *me,
+			  char *line, size_t len)
+{
+	lmd_farm_event_line(line, len, "task_end", "task %d (frames %d..%d) %s by %s", t->task,
+			    t->t_first, t->t_first + t->t_count - 1, state, me);
+}
+
+/* (the task's event is appended even when the job has ended, while its
+ * keys are there) */
+#define TASK_EVENT(ARG) "local s = redis.call('HGET', KEYS[1], 'state') " \
+	"if not s then return 0 end event(" ARG ") " \
+	"if s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
+
 int lmd_farm_frames_task_done(struct lmd_farm_frames *t, struct lmd_redis *r,
-			      const struct lm_render_stats *st)
+			      const struct lm_render_stats *st, const char *me)
 {
 	static const char lua[] =
-		FINAL_STATE
+		LMD_FARM_LUA_EVENT TASK_EVENT("ARGV[4]")
 		"redis.call('SADD', KEYS[2], ARGV[1]) "
 		"redis.call('HSET', KEYS[1], 'tstats:' .. ARGV[1], ARGV[2]) "
 		"if redis.call('SCARD', KEYS[2]) < tonumber(ARGV[3]) then return 1 end "
 		"return 2";
-	char key[96], set[96], ks[16], ts[16];
+	char key[96], set[96], ks[16], ts[16], line[800];
 	snprintf(key, sizeof(key), "lm:job:%s", t->id);
 	snprintf(set, sizeof(set), "lm:job:%s:tdone", t->id);
 	snprintf(ks, sizeof(ks), "%d", t->task);
 	snprintf(ts, sizeof(ts), "%d", t->tasks);
-	const char *args[] = { key, set, ks, (const char *)st, ts };
-	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, sizeof(*st), (size_t)-1 };
-	long long rc = eval(r, lua, 5, args, lens, 2);
-	if (rc == 2 && end_done(t, r) != 1)
+	task_end_line(t, "done", me, line, sizeof(line));
+	const char *args[] = { key, set, ks, (const char *)st, ts, line };
+	size_t lens[] = { (size_t)-1, (size_t)-1, (size_t)-1, sizeof(*st), (size_t)-1, (size_t)-1 };
+	long long rc = eval(r, lua, 6, args, lens, 2);
+	if (rc == 2 && end_done(t, r, me) != 1)
 		rc = 0; /* another delivery of the last task ended it first */
 	if (rc >= 0)
 		reply_free(lmd_redis_cmd(r, "PUBLISH lm:job %s", t->id));
@@ -350,13 +367,13 @@ int lmd_farm_frames_task_done(struct lmd_farm_frames *t, struct lmd_redis *r,
 }
 
 void lmd_farm_frames_task_failed(struct lmd_farm_frames *t, struct lmd_redis *r,
-				 const char *state, const char *error)
+				 const char *state, const char *error, const char *me)
 {
 	static const char lua[] =
-		FINAL_STATE
+		LMD_FARM_LUA_EVENT TASK_EVENT("ARGV[4]")
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
 		"redis.call('EXPIRE', KEYS[1], ARGV[3]) return 1";
-	char key[96], why[700], ttl[32];
+	char key[96], why[700], ttl[32], line[800];
 	snprintf(key, sizeof(key), "lm:job:%s", t->id);
 	if (error && *error)
 		snprintf(why, sizeof(why), "frame task %d (frames %d..%d): %s", t->task, t->t_first,
@@ -364,8 +381,9 @@ void lmd_farm_frames_task_failed(struct lmd_farm_frames *t, struct lmd_redis *r,
 	else
 		why[0] = 0;
 	snprintf(ttl, sizeof(ttl), "%ld", t->ttl > 1 ? t->ttl : 1);
-	const char *args[] = { key, state, why, ttl };
-	eval(r, lua, 4, args, NULL, 1);
+	task_end_line(t, state, me, line, sizeof(line));
+	const char *args[] = { key, state, why, ttl, line };
+	eval(r, lua, 5, args, NULL, 1);
 	lmd_farm_frames_expire(r, t->id, t->ttl);
 	reply_free(lmd_redis_cmd(r, "PUBLISH lm:job %s", t->id));
 }

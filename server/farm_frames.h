@@ -106,15 +106,18 @@ void lmd_farm_frames_release(struct lmd_farm_frames *t);
  * frame of the job), a task's progress folded into the job's, and the
  * change published.  Returns the number of versions stored. */
 int lmd_farm_frames_push(struct lmd_farm_frames *t, struct lmd_redis *r, struct lmd_job *j);
-/* Task t ended done with stats st: 1 when other tasks are still to come,
- * 2 when this one completed the set and ended the job (done), 0 when the
- * job had ended already; -1 when Redis refused (the entry stays). */
+/* Task t ended done with stats st by worker me (its event task_end
+ * appended with it): 1 when other tasks are still to come, 2 when this
+ * one completed the set and ended the job (done, with the event done in
+ * the same step), 0 when the job had ended already; -1 when Redis
+ * refused (the entry stays). */
 int lmd_farm_frames_task_done(struct lmd_farm_frames *t, struct lmd_redis *r,
-			      const struct lm_render_stats *st);
+			      const struct lm_render_stats *st, const char *me);
 /* The job of task t ends failed or cancelled (state) with error, unless
- * it has ended already. */
+ * it has ended already; the event task_end (by worker me) in the same
+ * step, whichever. */
 void lmd_farm_frames_task_failed(struct lmd_farm_frames *t, struct lmd_redis *r,
-				 const char *state, const char *error);
+				 const char *state, const char *error, const char *me);
 /* Every frame key of job id gets the retention time ttl, and its task
  * set goes: the job has ended (any way).  Nothing for a one-image job. */
 void lmd_farm_frames_expire(struct lmd_redis *r, const char *id, long ttl);

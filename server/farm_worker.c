@@ -73,6 +73,25 @@ static double wall_now(void)
 	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
+static void event_vline(char *line, size_t len, const char *kind, const char *fmt, va_list ap)
+{
+	char detail[600] = "";
+	if (fmt)
+		vsnprintf(detail, sizeof(detail), fmt, ap);
+	for (char *c = detail; *c; c++)
+		if (*c == '\n' || *c == '\t')
+			*c = ' ';
+	snprintf(line, len, "%.3f\t%s\t%s\n", wall_now(), kind, detail);
+}
+
+void lmd_farm_event_line(char *buf, size_t len, const char *kind, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	event_vline(buf, len, kind, fmt, ap);
+	va_end(ap);
+}
+
 int lmd_farm_event(struct lmd_redis *r, const char *id, const char *tag, const char *kind,
 		   const char *fmt, ...)
 {
@@ -84,17 +103,11 @@ int lmd_farm_event(struct lmd_redis *r, const char *id, const char *tag, const c
 		"local e = redis.call('HGET', KEYS[1], 'events') or '' "
 		"if #e + #ARGV[1] > tonumber(ARGV[3]) then return 0 end "
 		"redis.call('HSET', KEYS[1], 'events', e .. ARGV[1]) return 1";
-	char detail[600] = "", line[800], key[96], max[16];
-	if (fmt) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(detail, sizeof(detail), fmt, ap);
-		va_end(ap);
-	}
-	for (char *c = detail; *c; c++)
-		if (*c == '\n' || *c == '\t')
-			*c = ' ';
-	snprintf(line, sizeof(line), "%.3f\t%s\t%s\n", wall_now(), kind, detail);
+	char line[800], key[96], max[16];
+	va_list ap;
+	va_start(ap, fmt);
+	event_vline(line, sizeof(line), kind, fmt, ap);
+	va_end(ap);
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	snprintf(max, sizeof(max), "%d", LMD_EVENTS_MAX);
 	const char *argv[] = { "EVAL", lua, "1", key, line, tag ? tag : "", max };
@@ -195,18 +208,27 @@ static void publish(struct lmd_farm_worker *w, const char *id)
 static void end_unrendered(struct lmd_farm_worker *w, const char *id, const char *state,
 			   const char *error)
 {
-	static const char lua[] = /* stored even at maxmemory: a few bytes */
-		"#!lua flags=allow-oom\n"
+	/* stored even at maxmemory: a few bytes; the end and its event in
+	 * one step (the event even when another end was stored first) */
+	static const char lua[] =
+		"#!lua flags=allow-oom\n" LMD_FARM_LUA_EVENT
 		"local s = redis.call('HGET', KEYS[1], 'state') "
-		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
-		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
-		"redis.call('EXPIRE', KEYS[1], ARGV[3]) return 1";
-	char ttl[32];
+		"if not s then return 0 end "
+		"local stored = 0 "
+		"if s ~= 'done' and s ~= 'failed' and s ~= 'cancelled' then "
+		"  redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2]) "
+		"  redis.call('EXPIRE', KEYS[1], ARGV[3]) stored = 1 end "
+		"event(ARGV[4]) return stored";
+	char ttl[32], key[96], line[800];
 	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
-	char key[96];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
-	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s %s", lua, key, state, error, ttl));
-	lmd_farm_event(&w->r, id, NULL, state, "%s%s%s", error, *error ? " " : "", "(not rendered)");
+	lmd_farm_event_line(line, sizeof(line), state, "%s%s%s", error, *error ? " " : "",
+			    "(not rendered)");
+	const char *argv[] = { "EVAL", lua, "1", key, state, error, ttl, line };
+	size_t lens[8];
+	for (int i = 0; i < 8; i++)
+		lens[i] = strlen(argv[i]);
+	reply_free(lmd_redis_cmdv(&w->r, 8, argv, lens));
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 }
@@ -382,32 +404,34 @@ static void store_end(struct lmd_farm_worker *w, const char *entry, const char *
 		fail_refused(w, entry, id, split ? split->parts : 0);
 		return;
 	}
-	static const char lua[] = /* the image is stored: its end is, even at maxmemory */
-		"#!lua flags=allow-oom\n"
+	/* the image is stored: its end is, even at maxmemory, with its event
+	 * in the same step (a reader never sees the end without it) */
+	static const char lua[] =
+		"#!lua flags=allow-oom\n" LMD_FARM_LUA_EVENT
 		"local s = redis.call('HGET', KEYS[1], 'state') "
 		"if not s or s == 'done' or s == 'failed' or s == 'cancelled' then return 0 end "
 		"redis.call('HSET', KEYS[1], 'state', ARGV[1], 'stage', ARGV[1], 'error', ARGV[2], "
 		"  'stats', ARGV[3], 'version', ARGV[4], 'progress', ARGV[5]) "
 		"if ARGV[1] == 'done' then redis.call('HINCRBY', KEYS[1], 'renders', 1) end "
 		"redis.call('EXPIRE', KEYS[1], ARGV[6]) "
-		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) return 1";
-	char key[96], vs[32], ttl[32], ps[32];
+		"redis.call('EXPIRE', KEYS[1] .. ':f32', ARGV[6]) event(ARGV[7]) return 1";
+	char key[96], vs[32], ttl[32], ps[32], line[800];
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	snprintf(vs, sizeof(vs), "%llu", v);
 	snprintf(ps, sizeof(ps), "%.6f", s == LMD_DONE ? 1.0 : progress);
 	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	lmd_farm_event_line(line, sizeof(line), lmd_job_state_name(s), "by %s%s%s", w->me,
+			    *error ? ": " : "", error);
 	const char *argv[] = { "EVAL", lua, "1", key, lmd_job_state_name(s), error,
-			       (const char *)&st, vs, ps, ttl };
+			       (const char *)&st, vs, ps, ttl, line };
 	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(argv[4]), strlen(error),
-			  has_stats ? sizeof(st) : 0, strlen(vs), strlen(ps), strlen(ttl) };
-	redisReply *r = lmd_redis_cmdv(&w->r, 10, argv, lens);
+			  has_stats ? sizeof(st) : 0, strlen(vs), strlen(ps), strlen(ttl),
+			  strlen(line) };
+	redisReply *r = lmd_redis_cmdv(&w->r, 11, argv, lens);
 	int stored = r && r->type == REDIS_REPLY_INTEGER && r->integer == 1;
 	reply_free(r);
 	if (split)
 		lmd_farm_split_cleanup(&w->r, id, split->parts);
-	if (stored)
-		lmd_farm_event(&w->r, id, NULL, lmd_job_state_name(s), "by %s%s%s", w->me,
-			       *error ? ": " : "", error);
 	lmd_farm_frames_expire(&w->r, id, atol(ttl));
 	publish(w, id);
 	ack(w, entry);
@@ -480,19 +504,16 @@ static void task_end(struct lmd_farm_worker *w, const char *entry, struct lmd_jo
 	struct lm_render_stats st = snap.stats;
 	int rc = 0;
 	if (s == LMD_DONE) {
-		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st)) < 0) {
+		if ((rc = lmd_farm_frames_task_done(fr, &w->r, &st, w->me)) < 0) {
 			if (w->r.refused[0]) /* an error reply: the job fails, saying why */
 				fail_refused(w, entry, fr->id, 0);
 			return; /* else unreachable: left pending */
 		}
 	} else {
-		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error);
+		lmd_farm_frames_task_failed(fr, &w->r, lmd_job_state_name(s), error, w->me);
 	}
-	lmd_farm_event(&w->r, fr->id, NULL, "task_end", "task %d (frames %d..%d) %s by %s", fr->task,
-		       fr->t_first, fr->t_first + fr->t_count - 1, lmd_job_state_name(s), w->me);
 	ack(w, entry);
 	if (rc == 2) {
-		lmd_farm_event(&w->r, fr->id, NULL, "done", "by %s (its last frame task)", w->me);
 		atomic_fetch_add(&w->done, 1);
 		count_done(w);
 	} else if (s != LMD_DONE) {

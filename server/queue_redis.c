@@ -376,13 +376,17 @@ static int orphan_seen(struct rq *q, const char *id)
  * tasked one (its parts are gone with their entries) fails saying why. */
 static void reconcile_orphans(struct rq *q)
 {
+	/* the change and its event (ARGV[5] or [6]) in one step: a feed's end
+	 * lists "failed", and a worker's "taken" never comes before
+	 * "requeued" */
 	static const char lua[] =
+		LMD_FARM_LUA_EVENT
 		"if redis.call('HGET', KEYS[1], 'state') ~= 'running' then return 0 end "
 		"if ARGV[2] == 'fail' then "
 		"  redis.call('HSET', KEYS[1], 'state', 'failed', 'stage', 'failed', 'error', ARGV[3]) "
-		"  redis.call('EXPIRE', KEYS[1], ARGV[4]) return 2 end "
+		"  redis.call('EXPIRE', KEYS[1], ARGV[4]) event(ARGV[6]) return 2 end "
 		"redis.call('HSET', KEYS[1], 'state', 'queued', 'stage', 'queued', 'progress', '0') "
-		"redis.call('HDEL', KEYS[1], 'worker') "
+		"redis.call('HDEL', KEYS[1], 'worker') event(ARGV[5]) "
 		"redis.call('XADD', KEYS[2], '*', 'id', ARGV[1]) return 1";
 	struct lmd_redis *c = &q->rec;
 	q->pass++;
@@ -422,19 +426,22 @@ static void reconcile_orphans(struct rq *q)
 				 "worker %s) for --claim-after %g s: its %s were lost (a Redis restart "
 				 "that lost writes?)",
 				 was, q->claim_after, split ? "parts or frame tasks" : "entry");
+			char ev[2][800];
+			for (int k = 0; k < 2; k++)
+				lmd_farm_event_line(ev[k], sizeof(ev[k]), k ? "failed" : "requeued",
+						    "by the reconciler: running with no stream entry "
+						    "and no live worker (last %s) for %g s", was,
+						    q->claim_after);
 			const char *argv[] = { "EVAL", lua, "2", key, LMD_FARM_STREAM, id,
-					       split ? "fail" : "requeue", why, ttl };
-			size_t lens[9];
-			for (int a = 0; a < 9; a++)
+					       split ? "fail" : "requeue", why, ttl, ev[0], ev[1] };
+			size_t lens[11];
+			for (int a = 0; a < 11; a++)
 				lens[a] = strlen(argv[a]);
-			redisReply *e = lmd_redis_cmdv(c, 9, argv, lens);
+			redisReply *e = lmd_redis_cmdv(c, 11, argv, lens);
 			long long done = e && e->type == REDIS_REPLY_INTEGER ? e->integer : 0;
 			if (e)
 				freeReplyObject(e);
 			if (done) {
-				lmd_farm_event(c, id, NULL, done == 1 ? "requeued" : "failed",
-					       "by the reconciler: running with no stream entry and no "
-					       "live worker (last %s) for %g s", was, q->claim_after);
 				redisReply *pb = lmd_redis_cmd(c, "PUBLISH lm:job %s", id);
 				if (pb)
 					freeReplyObject(pb);

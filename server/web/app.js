@@ -213,9 +213,10 @@ function watchJob(id, onJob) {
   const es = new EventSource(withToken("/v1/jobs/" + id + "/events"));
   const on = (e) => onJob(JSON.parse(e.data));
   es.addEventListener("progress", on);
-  // The end carries the final state; on a farm the worker appends the
-  // final event just after storing that state, so the document is read
-  // once more a second later for the complete event log.
+  // The end carries the final state with its final event (on a farm the
+  // worker stores both in one script: tests/test_farm_mirror.c); the
+  // document is read once more a second later all the same, belt and
+  // braces for whatever the mirror applies after the end.
   es.addEventListener("end", (e) => {
     on(e);
     es.close();

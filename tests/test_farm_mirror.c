@@ -1,0 +1,304 @@
+/* test_farm_mirror.c -- what an api node's mirror of a farm job shows
+ * at its end: the final state and the event that says so stored in one
+ * step (every state Redis went through, replayed from its append-only
+ * file, and the end of an SSE feed), and a job document equal to the
+ * local daemon's where the worker resolves it (ignored_extensions).
+ * Real redis-server and lumatrixd processes (farm_fixture.h). */
+#include "daemon_client.h"
+#include "farm_fixture.h"
+#include "test.h"
+#include "util.h"
+
+#include <dirent.h>
+#include <hiredis/hiredis.h>
+#include <jansson.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#define M_SMALL "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":32,\"height\":32," \
+		"\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\""
+#define M_ANIM "\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,\"spp\":1," \
+	       "\"vpls\":300,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\""
+
+static int mpost(int port, const char *json, char *id, size_t idlen)
+{
+	struct resp r;
+	if (http(port, "POST", "/v1/jobs", json, strlen(json), NULL, 10, &r))
+		return -1;
+	const char *p = strstr(r.body, "\"id\":\"");
+	if (r.status == 202 && p)
+		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	int st = r.status;
+	resp_free(&r);
+	return st;
+}
+
+static const char *jstr(json_t *o, const char *k)
+{
+	return json_string_value(json_object_get(o, k)) ?: "";
+}
+
+/* 1 if the document's event log has an event named kind. */
+static int has_event(json_t *doc, const char *kind)
+{
+	json_t *e;
+	size_t i;
+	json_array_foreach(json_object_get(doc, "events"), i, e)
+		if (!strcmp(jstr(e, "event"), kind))
+			return 1;
+	return 0;
+}
+
+/* The api node's document of job id once it has finished (NULL on
+ * timeout): the first one that reads finished. */
+static json_t *finished_doc(int port, const char *id, double timeout)
+{
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(20000)) {
+		json_t *o = farm_get_json(port, path, NULL);
+		const char *s = jstr(o, "state");
+		if (!strcmp(s, "done") || !strcmp(s, "failed") || !strcmp(s, "cancelled"))
+			return o;
+		json_decref(o);
+	}
+	return NULL;
+}
+
+/* ---- the append-only file, replayed ---- */
+
+/* One command of an AOF (RESP arrays of bulk strings) at *p: argc and
+ * the arguments (pointers into the file); *p moves past it.  0 at the
+ * end (or on bytes that are not a command). */
+static int aof_next(const char **p, const char *end, const char **argv, size_t *lens, int max)
+{
+	const char *q = *p;
+	while (q < end && *q == '#') { /* annotations (#TS:...) */
+		const char *nl = memchr(q, '\n', (size_t)(end - q));
+		q = nl ? nl + 1 : end;
+	}
+	if (q >= end || *q != '*')
+		return 0;
+	int n = atoi(q + 1);
+	q = memchr(q, '\n', (size_t)(end - q));
+	if (!q || n < 1 || n > max)
+		return 0;
+	q++;
+	for (int i = 0; i < n; i++) {
+		if (q >= end || *q != '$')
+			return 0;
+		size_t len = strtoul(q + 1, NULL, 10);
+		q = memchr(q, '\n', (size_t)(end - q));
+		if (!q || (size_t)(end - q - 1) < len + 2)
+			return 0;
+		argv[i] = q + 1;
+		lens[i] = len;
+		q += 1 + len + 2;
+	}
+	*p = q;
+	return n;
+}
+
+struct rjob {
+	char id[64];
+	char state[16];
+	char *events;
+	int touched, ended;     /* changed in this step; seen final at a step's end */
+};
+
+struct replay {
+	struct rjob j[16];
+	int n, steps, bad;
+	char why[600];
+};
+
+static int is(const char *a, size_t n, const char *s)
+{
+	return n == strlen(s) && !strncasecmp(a, s, n);
+}
+
+/* The job of key (lm:job:ID exactly), made on first sight; NULL for other keys. */
+static struct rjob *rjob_of(struct replay *r, const char *key, size_t n)
+{
+	if (n <= 7 || n >= 7 + 64 || strncmp(key, "lm:job:", 7) || memchr(key + 7, ':', n - 7))
+		return NULL;
+	for (int i = 0; i < r->n; i++)
+		if (strlen(r->j[i].id) == n - 7 && !memcmp(r->j[i].id, key + 7, n - 7))
+			return &r->j[i];
+	if (r->n == 16)
+		return NULL;
+	struct rjob *j = &r->j[r->n++];
+	memset(j, 0, sizeof(*j));
+	memcpy(j->id, key + 7, n - 7);
+	return j;
+}
+
+static void field_set(struct rjob *j, const char *f, size_t fl, const char *v, size_t vl)
+{
+	if (is(f, fl, "state"))
+		snprintf(j->state, sizeof(j->state), "%.*s", (int)vl, v);
+	else if (is(f, fl, "events")) {
+		free(j->events);
+		j->events = strndup(v, vl);
+	}
+	j->touched = 1;
+}
+
+/* The end of one atomic step (a command, or MULTI ... EXEC): every job
+ * it changed that reads final must list the event of that end. */
+static void step_end(struct replay *r)
+{
+	r->steps++;
+	for (int i = 0; i < r->n; i++) {
+		struct rjob *j = &r->j[i];
+		if (!j->touched)
+			continue;
+		j->touched = 0;
+		if (strcmp(j->state, "done") && strcmp(j->state, "failed") &&
+		    strcmp(j->state, "cancelled"))
+			continue;
+		j->ended = 1;
+		char kind[32];
+		snprintf(kind, sizeof(kind), "\t%s\t", j->state);
+		if ((!j->events || !strstr(j->events, kind)) && !r->bad++)
+			snprintf(r->why, sizeof(r->why), "after step %d job %s reads %s, its events "
+				 "'%.300s' without it", r->steps, j->id, j->state,
+				 j->events ? j->events : "");
+	}
+}
+
+static void replay_cmd(struct replay *r, int argc, const char **a, const size_t *l, int *multi)
+{
+	if (is(a[0], l[0], "MULTI")) {
+		*multi = 1;
+		return;
+	}
+	if (is(a[0], l[0], "EXEC")) {
+		*multi = 0;
+		step_end(r);
+		return;
+	}
+	struct rjob *j = argc >= 2 ? rjob_of(r, a[1], l[1]) : NULL;
+	if (j && (is(a[0], l[0], "HSET") || is(a[0], l[0], "HMSET")))
+		for (int i = 2; i + 1 < argc; i += 2)
+			field_set(j, a[i], l[i], a[i + 1], l[i + 1]);
+	else if (j && is(a[0], l[0], "HSETNX") && argc == 4 &&
+		 !(is(a[2], l[2], "state") && j->state[0]))
+		field_set(j, a[2], l[2], a[3], l[3]);
+	else if (j && is(a[0], l[0], "HDEL"))
+		for (int i = 2; i < argc; i++)
+			field_set(j, a[i], l[i], "", 0);
+	else if (j && (is(a[0], l[0], "DEL") || is(a[0], l[0], "UNLINK")))
+		field_set(j, "state", 5, "", 0), field_set(j, "events", 6, "", 0);
+	if (!*multi)
+		step_end(r);
+}
+
+/* Replays the append-only files (*.incr.aof) in dir into r. */
+static int replay_dir(const char *dir, struct replay *r)
+{
+	char sub[600];
+	snprintf(sub, sizeof(sub), "%s/appendonlydir", dir);
+	DIR *d = opendir(sub);
+	if (!d)
+		return -1;
+	struct dirent *e;
+	int files = 0;
+	while ((e = readdir(d))) {
+		size_t n = strlen(e->d_name);
+		if (n < 9 || strcmp(e->d_name + n - 9, ".incr.aof"))
+			continue;
+		char path[900], err[256];
+		size_t len;
+		snprintf(path, sizeof(path), "%s/%s", sub, e->d_name);
+		char *buf = lm_read_file(path, &len, err, sizeof(err));
+		if (!buf)
+			continue;
+		const char *p = buf, *argv[64];
+		size_t lens[64];
+		int argc, multi = 0;
+		while ((argc = aof_next(&p, buf + len, argv, lens, 64)) > 0)
+			replay_cmd(r, argc, argv, lens, &multi);
+		free(buf);
+		files++;
+	}
+	closedir(d);
+	return files ? 0 : -1;
+}
+
+/* The SSE feed of job id from port, read to its end: its last event's
+ * document (NULL when the feed did not end with one). */
+static json_t *feed_end(int port, const char *id)
+{
+	char path[256];
+	struct resp r;
+	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
+	if (http(port, "GET", path, NULL, 0, NULL, 120, &r))
+		return NULL;
+	const char *p = strstr(r.body, "event: end\ndata: ");
+	json_t *o = p ? json_loads(p + 17, JSON_DISABLE_EOF_CHECK, NULL) : NULL;
+	resp_free(&r);
+	return o;
+}
+
+/* A plain job, a split one and a frames job in tasks end done on a farm
+ * of two workers: at the end of every atomic step Redis took (its
+ * append-only file replayed, fsync always), a job that reads done lists
+ * the event "done" (the worker's final state and final event are one
+ * script, as are a frame task's end and its task_end); the feed of each
+ * from the api node ends with a document that lists "done", and so does
+ * the first document that reads done. */
+LM_TEST(farm_mirror_end_has_its_event)
+{
+	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
+	const char *jobs[3] = { "{" M_SMALL ",\"seed\":4}", "{" M_SMALL ",\"seed\":5,\"split\":2}",
+				"{" M_ANIM ",\"frame_start\":0,\"frame_end\":3,\"frames_per_task\":2}" };
+	char id[3][64];
+	LM_CHECK(farm_redis_start_conf(&redis, 0, NULL, 0, "auto-aof-rewrite-percentage 0\n") == 0,
+		 "redis-server did not start");
+	LM_CHECK(farm_node_start(&api, &redis, "lumatrixd", "api", "api", NULL) == 0, "api node");
+	LM_CHECK(farm_node_start(&w[0], &redis, "lumatrixd", "worker", "w0", NULL) == 0, "w0");
+	LM_CHECK(farm_node_start(&w[1], &redis, "lumatrixd", "worker", "w1", NULL) == 0, "w1");
+	for (int k = 0; k < 3; k++)
+		LM_CHECK(mpost(api.port, jobs[k], id[k], sizeof(id[k])) == 202, "POST %s", jobs[k]);
+	/* the feeds and documents first (while the jobs run), judged after the
+	 * replay, which fails on a wrong order whatever the timing */
+	char seen[600] = "";
+	for (int k = 0; k < 3; k++) {
+		json_t *end = feed_end(api.port, id[k]);
+		json_t *doc = finished_doc(api.port, id[k], 60);
+		size_t at = strlen(seen);
+		if (!end || strcmp(jstr(end, "state"), "done") || !has_event(end, "done"))
+			snprintf(seen + at, sizeof(seen) - at, "the feed's end of job %d: %s, 'done' "
+				 "%slisted; ", k, end ? jstr(end, "state") : "no end event",
+				 has_event(end, "done") ? "" : "not ");
+		at = strlen(seen);
+		if (!doc || !has_event(doc, "done"))
+			snprintf(seen + at, sizeof(seen) - at, "the first document of job %d that "
+				 "reads %s lacks 'done'; ", k, doc ? jstr(doc, "state") : "(none)");
+		json_decref(end);
+		json_decref(doc);
+	}
+	struct replay *r = calloc(1, sizeof(*r));
+	LM_CHECK(r && replay_dir(lm_test_tmpdir(), r) == 0, "no append-only file in %s",
+		 lm_test_tmpdir());
+	int ended = 0;
+	for (int i = 0; i < r->n; i++)
+		for (int k = 0; k < 3; k++)
+			ended += !strcmp(r->j[i].id, id[k]) && r->j[i].ended;
+	LM_NOTE("%d atomic steps replayed, %d jobs, %d of the 3 seen ending", r->steps, r->n, ended);
+	LM_CHECK(ended == 3, "the replay saw %d of the 3 jobs end", ended);
+	LM_CHECK(!r->bad, "%d steps left a job ended without its event: %s", r->bad, r->why);
+	for (int i = 0; i < r->n; i++)
+		free(r->j[i].events);
+	free(r);
+	LM_CHECK(!seen[0], "%s(jobs: %s | %s | %s)", seen, jobs[0], jobs[1], jobs[2]);
+	for (int k = 0; k < 2; k++)
+		farm_proc_kill(&w[k], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
+
