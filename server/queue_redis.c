@@ -156,6 +156,8 @@ static void sync_locked(struct rq *q, struct lmd_redis *c, const char *id)
 		rp->oracle = NULL;
 		rp->lease = NULL;
 		rp->split = NULL;
+		if (rs.ignored_extensions[0]) /* before: a resolved document lists them */
+			lmd_job_ignored_extensions(j, rs.ignored_extensions);
 		lmd_job_resolve(j, rp, rs.visibility_why[0] ? rs.visibility_why : NULL,
 				rs.default_light, rs.exposure);
 	}

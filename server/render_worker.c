@@ -195,10 +195,11 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 		return -EINVAL;
 	if (lm_scene_find_camera(scene, j->spec.camera, &p->camera_pick, err, errlen))
 		return -EINVAL;
+	/* before the resolve: a farm worker sends the spec once it reads resolved */
+	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	lmd_job_resolve(j, p, why[0] ? why : NULL,
 			lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL),
 			scene->exposure);
-	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
 	p->t_origin = t_start; /* a time limit counts from the job's start, loading included */

@@ -302,3 +302,113 @@ LM_TEST(farm_mirror_end_has_its_event)
 	farm_proc_kill(&redis, SIGTERM);
 }
 
+/* build/scenes/cornell.glb with KHR_materials_clearcoat added to its
+ * extensionsUsed (used, not supported: the loader ignores it and says
+ * so); the caller frees, *len its size. */
+static char *clearcoat_glb(size_t *len)
+{
+	size_t n;
+	char *glb = built_scene("cornell", &n), *out = NULL;
+	uint32_t jlen;
+	if (!glb || n < 20 || memcmp(glb, "glTF", 4) || memcmp(glb + 16, "JSON", 4))
+		goto out;
+	memcpy(&jlen, glb + 12, 4);
+	if (20 + (size_t)jlen > n)
+		goto out;
+	json_t *j = json_loadb(glb + 20, jlen, 0, NULL);
+	json_t *used = json_object_get(j, "extensionsUsed");
+	if (!used) {
+		used = json_array();
+		json_object_set_new(j, "extensionsUsed", used);
+	}
+	json_array_append_new(used, json_string("KHR_materials_clearcoat"));
+	char *s = json_dumps(j, JSON_COMPACT);
+	json_decref(j);
+	size_t sl = s ? strlen(s) : 0, padded = (sl + 3) & ~(size_t)3, rest = n - 20 - jlen;
+	out = s ? malloc(20 + padded + rest) : NULL;
+	if (out) {
+		uint32_t total = (uint32_t)(20 + padded + rest), pl = (uint32_t)padded;
+		memcpy(out, glb, 12);
+		memcpy(out + 8, &total, 4);
+		memcpy(out + 12, &pl, 4);
+		memcpy(out + 16, "JSON", 4);
+		memcpy(out + 20, s, sl);
+		memset(out + 20 + sl, ' ', padded - sl);
+		memcpy(out + 20 + padded, glb + 20 + jlen, rest);
+		*len = total;
+	}
+	free(s);
+out:
+	free(glb);
+	return out;
+}
+
+/* The scene's id from an upload on port, or -1. */
+static int upload(int port, const char *glb, size_t len, char *sid, size_t sidlen)
+{
+	struct resp r;
+	if (http(port, "POST", "/v1/scenes?name=clearcoat", glb, len, NULL, 30, &r))
+		return -1;
+	const char *p = strstr(r.body, "\"id\":\"");
+	int ok = r.status == 201 && p;
+	if (ok)
+		snprintf(sid, sidlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	return ok ? 0 : -1;
+}
+
+/* The document's ignored_extensions as text ("" when absent). */
+static void ignored_of(json_t *doc, char *buf, size_t n)
+{
+	json_t *a = json_object_get(doc, "ignored_extensions");
+	char *s = a ? json_dumps(a, JSON_COMPACT) : NULL;
+	snprintf(buf, n, "%s", s ? s : "");
+	free(s);
+}
+
+/* A job on a scene that uses KHR_materials_clearcoat (unsupported, so
+ * ignored): the farm's api node lists it in the job document's
+ * ignored_extensions as the local daemon does, the same array. */
+LM_TEST(farm_mirror_ignored_extensions)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	size_t len = 0;
+	char *glb = clearcoat_glb(&len), sid[64], sid2[64], json[512], id[64], farm[256], local[256];
+	LM_CHECK(glb, "cannot make the clearcoat scene from build/scenes/cornell.glb");
+	struct daemon d;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "the local daemon did not start (see %s)", d.log);
+	LM_CHECK(upload(d.port, glb, len, sid, sizeof(sid)) == 0, "upload to the local daemon");
+	snprintf(json, sizeof(json), "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":16,"
+		 "\"height\":16,\"vpls\":200,\"rows\":10,\"columns\":20,\"visibility\":\"raytrace\"}",
+		 sid);
+	LM_CHECK(mpost(d.port, json, id, sizeof(id)) == 202, "POST to the local daemon");
+	json_t *doc = finished_doc(d.port, id, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "the local job: %s",
+		 doc ? jstr(doc, "error") : "timeout");
+	ignored_of(doc, local, sizeof(local));
+	json_decref(doc);
+	daemon_stop(&d, 10);
+	LM_CHECK(strstr(local, "KHR_materials_clearcoat"), "the local daemon's document: '%s'",
+		 local);
+
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node_start(&api, &redis, "lumatrixd", "api", "api", NULL) == 0, "api node");
+	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w", NULL) == 0, "worker");
+	LM_CHECK(upload(api.port, glb, len, sid2, sizeof(sid2)) == 0, "upload to the api node");
+	free(glb);
+	snprintf(json, sizeof(json), "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":16,"
+		 "\"height\":16,\"vpls\":200,\"rows\":10,\"columns\":20,\"visibility\":\"raytrace\"}",
+		 sid2);
+	LM_CHECK(mpost(api.port, json, id, sizeof(id)) == 202, "POST to the api node");
+	doc = finished_doc(api.port, id, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "the farm job: %s",
+		 doc ? jstr(doc, "error") : "timeout");
+	ignored_of(doc, farm, sizeof(farm));
+	json_decref(doc);
+	LM_NOTE("ignored_extensions: local %s, farm %s", local, farm);
+	LM_CHECK(!strcmp(farm, local), "the farm's document lists '%s', the local daemon's '%s'", farm,
+		 local);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
