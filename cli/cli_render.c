@@ -3,7 +3,8 @@
  * DESIGN: one render on the calling thread, in four steps: parse the
  * options (params.h's table for the numeric ones), check everything that
  * can be checked before any work (the renderer's limits, the scene
- * argument, every output path), load the scene and pick the visibility,
+ * argument, every output path) -- these two in cli_render_args.c -- load
+ * the scene and pick the visibility,
  * then render and write the outputs and the --stats JSON.  A bad argument
  * exits 2 before loading anything; a failed render exits 1.  The outputs
  * are written again at every --progress-every'th progressive image, from
@@ -15,6 +16,7 @@
 #include "cli_args.h"
 #include "anim.h"
 #include "cli_local.h"
+#include "cli_render_local.h"
 #include "frames.h"
 #include "gl.h"
 #include "image.h"
@@ -35,40 +37,6 @@
 #include <strings.h>
 #include <sys/stat.h>
 #include <unistd.h>
-
-#define MAX_OUTPUTS 16
-
-struct cli {
-	const char *outputs[MAX_OUTPUTS];
-	int is_error[MAX_OUTPUTS]; /* an error-image output (is_error_output) */
-	int noutputs;
-	struct lm_image *error_image; /* the latest estimated error image, or NULL */
-	int numbered;            /* some output holds a frame number (cli_frames.c) */
-	int frames_given;        /* --frames was given */
-	json_t *frames;          /* frames mode: one entry per finished frame (--stats) */
-	float exposure;
-	struct lm_exr_options exr;
-	long progress_every;
-	int quiet, isatty;
-	double last_print;
-	double t0;               /* the render's start, for elapsed and ETA */
-	double shown;            /* the largest fraction shown: progress never goes back */
-	char last_key[48];       /* a pipe's last line: its stage and whole percent */
-	long updates;
-	int write_failed;
-};
-
-/* Whether an output is the error image: its file name is err.exr or
- * ends in .err.exr (or the same in PNG). */
-static int is_error_output(const char *path)
-{
-	const char *base = strrchr(path, '/');
-	base = base ? base + 1 : path;
-	size_t n = strlen(base);
-	return !strcasecmp(base, "err.exr") || !strcasecmp(base, "err.png") ||
-	       (n > 8 && (!strcasecmp(base + n - 8, ".err.exr") ||
-			  !strcasecmp(base + n - 8, ".err.png")));
-}
 
 /* Keeps a copy of the latest error image (the final one may come with
  * the last progressive image only).  Returns 0, or -1 out of memory. */
@@ -174,147 +142,6 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 			 (json_int_t)st->edge_pixels);
 }
 
-/* Whether path can be written, before any work: an existing file must be
- * writable and not a folder; a new one is created and removed again (so
- * every reason the system has -- no such folder, no permission, a
- * read-only file system -- is found).  Returns 0, or -1 with err naming
- * the path and the reason. */
-static int check_writable(const char *opt, const char *path, char *err, size_t errlen)
-{
-	struct stat st;
-	if (stat(path, &st) == 0) {
-		if (S_ISDIR(st.st_mode)) {
-			snprintf(err, errlen, "%s %s: is a folder, not a file", opt, path);
-			return -1;
-		}
-		if (access(path, W_OK) != 0) {
-			snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path,
-				 strerror(errno));
-			return -1;
-		}
-		return 0;
-	}
-	int fd = open(path, O_WRONLY | O_CREAT | O_EXCL, 0644);
-	if (fd < 0) {
-		snprintf(err, errlen, "%s %s: cannot write it: %s", opt, path, strerror(errno));
-		return -1;
-	}
-	close(fd);
-	unlink(path);
-	return 0;
-}
-
-/* A scene argument that names nothing is a bad argument (exit 2), found
- * before loading: a path that does not exist or cannot be read, or a name
- * not in the library.  A file that exists but does not load is a failed
- * render (exit 1).  Returns 0, or -1 with err set. */
-static int check_scene_arg(const char *name, char *err, size_t errlen)
-{
-	size_t n = strlen(name);
-	int path = strchr(name, '/') || (n > 5 && !strcasecmp(name + n - 5, ".gltf")) ||
-		   (n > 4 && !strcasecmp(name + n - 4, ".glb"));
-	if (path) {
-		struct stat st;
-		if (stat(name, &st) != 0 || access(name, R_OK) != 0) {
-			snprintf(err, errlen, "%s: %s", name, strerror(errno));
-			return -1;
-		}
-		if (!S_ISREG(st.st_mode)) {
-			snprintf(err, errlen, "%s: not a .gltf or .glb file", name);
-			return -1;
-		}
-		return 0;
-	}
-	for (const char *const *l = lm_scene_library(); l && *l; l++)
-		if (!strcmp(*l, name))
-			return 0;
-	/* lm_scene_open's own message lists the library; it loads nothing for
-	 * an unknown name. */
-	struct lm_scene *s = lm_scene_open(name, NULL, err, errlen);
-	if (!s)
-		return -1;
-	lm_scene_free(s);
-	return 0;
-}
-
-/* One render command: its options, and what the steps pass on. */
-struct render_cmd {
-	struct lm_render_params p;
-	struct cli c;
-	const char *scene_name, *stats_path;
-	int gl_api;
-	int method_given;        /* --method was given */
-	int target_given;        /* --target-error was given */
-	int frames;              /* the render is of frames (lm_render_frames) */
-	const char *camera;      /* --camera NAME|INDEX|auto, or NULL (auto) */
-	char vis_why[160];       /* why the visibility was chosen; empty if given */
-	double t_load, t_bvh, t_encode;
-};
-
-/* An option that takes no value, or a choice among words.  Returns 1 if
- * argv[*i] is one of them (0 done, 2 in *status for a bad value), else 0. */
-static int render_option_word(struct render_cmd *r, const char *a, const char *val, int *i,
-			      int *status)
-{
-	*status = 0;
-	if (!strcmp(a, "--no-default-light")) {
-		r->p.no_default_light = 1;
-	} else if (!strcmp(a, "--half")) {
-		r->c.exr.half = 1;
-	} else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-		r->c.quiet = 1;
-	} else if (!strcmp(a, "--method") || !strcmp(a, "--visibility") || !strcmp(a, "--gl") ||
-		   !strcmp(a, "--compression") || !strcmp(a, "--default-light") ||
-		   !strcmp(a, "--camera")) {
-		if (!val) {
-			fprintf(stderr, "lumatrix: %s needs a value\n", a);
-			*status = 2;
-			return 1;
-		}
-		(*i)++;
-		int m = 0;
-		if (!strcmp(a, "--method") && (m = lm_method_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor, completion)\n", val);
-			*status = 2;
-		} else if (!strcmp(a, "--method")) {
-			r->p.method = m;
-			r->method_given = 1;
-		} else if (!strcmp(a, "--visibility") && (m = lm_visibility_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", val);
-			*status = 2;
-		} else if (!strcmp(a, "--visibility")) {
-			r->p.visibility = m;
-		} else if (!strcmp(a, "--gl") && (r->gl_api = lm_gl_api_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --gl: expected auto, egl or osmesa, got '%s'\n", val);
-			*status = 2;
-		} else if (!strcmp(a, "--default-light")) {
-			int mode = lm_default_light_parse(val);
-			if (mode < 0) {
-				fprintf(stderr, "lumatrix: --default-light: expected auto, on or off, got '%s'\n", val);
-				*status = 2;
-			}
-			r->p.no_default_light = mode == LM_DEFAULT_LIGHT_OFF;
-			r->p.default_light_on = mode == LM_DEFAULT_LIGHT_ON;
-		} else if (!strcmp(a, "--camera")) {
-			r->camera = val; /* checked against the scene once it is loaded */
-		} else if (!strcmp(a, "--compression")) {
-			if (!strcmp(val, "zip"))
-				r->c.exr.compression = LM_EXR_ZIP;
-			else if (!strcmp(val, "piz"))
-				r->c.exr.compression = LM_EXR_PIZ;
-			else if (!strcmp(val, "none"))
-				r->c.exr.compression = LM_EXR_NONE;
-			else {
-				fprintf(stderr, "lumatrix: --compression: expected zip, piz or none, got '%s'\n", val);
-				*status = 2;
-			}
-		}
-	} else {
-		return 0;
-	}
-	return 1;
-}
-
 /* Frames mode: each finished frame to the outputs, numbered. */
 static int on_frame(void *ud, const struct lm_frame_out *f)
 {
@@ -368,165 +195,6 @@ static int render_frames_range(const struct render_cmd *r, const struct lm_scene
 	return 1;
 }
 
-/* --frames A:B (inclusive), A: (to the last), :B, or A (one frame), into
- * frame_start and frame_end.  Returns 0, or 2 after printing why. */
-static int render_frames_option(struct render_cmd *r, const char *val)
-{
-	const struct lm_param *qa = lm_param_find("frame_start"), *qb = lm_param_find("frame_end");
-	const char *colon = strchr(val, ':');
-	char a[32] = "", b[32] = "", err[256];
-	double va = 0, vb = -1;
-	size_t la = colon ? (size_t)(colon - val) : strlen(val);
-	if (la >= sizeof(a) || (colon && strlen(colon + 1) >= sizeof(b)) || (!colon && !la) ||
-	    (colon && !la && !colon[1])) {
-		fprintf(stderr, "lumatrix: --frames: expected A:B, A:, :B or A (frame numbers), got '%s'\n",
-			val);
-		return 2;
-	}
-	memcpy(a, val, la);
-	if (colon)
-		snprintf(b, sizeof(b), "%s", colon + 1);
-	else
-		memcpy(b, a, sizeof(b));
-	if ((a[0] && lm_param_parse(qa, a, "--frames", &va, err, sizeof(err))) ||
-	    (b[0] && lm_param_parse(qb, b, "--frames", &vb, err, sizeof(err)))) {
-		fprintf(stderr, "lumatrix: %s\n", err);
-		return 2;
-	}
-	if (vb >= 0 && vb < va) {
-		fprintf(stderr, "lumatrix: --frames %s: the last frame is before the first\n", val);
-		return 2;
-	}
-	lm_param_set(&r->p, qa, va);
-	lm_param_set(&r->p, qb, vb);
-	r->c.frames_given = 1;
-	return 0;
-}
-
-/* argv[*i] and, if it takes one, its value (then *i moves past it).
- * Returns 0, or 2 after printing why. */
-static int render_option(struct render_cmd *r, int argc, char **argv, int *i)
-{
-	const char *a = argv[*i];
-	const char *val = *i + 1 < argc ? argv[*i + 1] : NULL;
-	const struct lm_param *q = NULL;
-	char err[1024] = "";
-	int status;
-	long v;
-	double d;
-
-	if (render_option_word(r, a, val, i, &status))
-		return status;
-	int takes_value = !strcmp(a, "-o") || !strcmp(a, "--output") ||
-			  !strcmp(a, "--progress-every") || !strcmp(a, "--stats") ||
-			  !strcmp(a, "--frames") ||
-			  (q = lm_param_find_option(a)) != NULL;
-	if (takes_value && !val) {
-		fprintf(stderr, "lumatrix: %s needs a value\n", a);
-		return 2;
-	}
-	if (takes_value)
-		(*i)++;
-	if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
-		if (r->c.noutputs == MAX_OUTPUTS) {
-			fprintf(stderr, "lumatrix: at most %d outputs\n", MAX_OUTPUTS);
-			return 2;
-		}
-		const char *dot = strrchr(val, '.');
-		if (!dot || (strcasecmp(dot, ".exr") && strcasecmp(dot, ".png"))) {
-			fprintf(stderr, "lumatrix: -o %s: the output must end in .exr or .png\n", val);
-			return 2;
-		}
-		r->c.is_error[r->c.noutputs] = is_error_output(val);
-		int num = lm_cli_frame_pattern(val, err, sizeof(err));
-		if (num < 0) {
-			fprintf(stderr, "lumatrix: %s\n", err);
-			return 2;
-		}
-		r->c.numbered |= num;
-		r->c.outputs[r->c.noutputs++] = val;
-	} else if (!strcmp(a, "--frames")) {
-		return render_frames_option(r, val);
-	} else if (!strcmp(a, "--progress-every")) {
-		if (lm_cli_parse_long("lumatrix", a, val, 1, 1000000, &v))
-			return 2;
-		r->c.progress_every = v;
-	} else if (!strcmp(a, "--stats")) {
-		r->stats_path = val;
-	} else if (takes_value) {
-		if (lm_param_parse(q, val, a, &d, err, sizeof(err))) {
-			fprintf(stderr, "lumatrix: %s\n", err);
-			return 2;
-		}
-		if (!strcmp(q->name, "exposure"))
-			r->c.exposure = (float)d;
-		else
-			lm_param_set(&r->p, q, d);
-		r->target_given |= !strcmp(q->name, "target_error");
-	} else if (a[0] == '-' && a[1]) {
-		fprintf(stderr, "lumatrix: unknown option '%s' (lumatrix --help)\n", a);
-		return 2;
-	} else if (!r->scene_name) {
-		r->scene_name = a;
-	} else {
-		fprintf(stderr, "lumatrix: unexpected argument '%s' (one scene per render)\n", a);
-		return 2;
-	}
-	return 0;
-}
-
-/* Everything that can be refused before any work.  Returns 0, or 2 after
- * printing why. */
-static int render_check(struct render_cmd *r)
-{
-	char err[1024] = "";
-	if (!r->scene_name) {
-		fprintf(stderr, "lumatrix: render needs a scene (a built-in name or a .glb/.gltf file)\n");
-		return 2;
-	}
-	if (!r->c.noutputs) {
-		fprintf(stderr, "lumatrix: render needs at least one -o OUT.exr|OUT.png\n");
-		return 2;
-	}
-	/* The one resolve (render_params.h), before any loading: the defaults
-	 * and the renderer's own limits (pixels, reduced-matrix size); the
-	 * scene's dmin is bound when the scene is there. */
-	const struct lm_render_params *check = &r->p;
-	if (lm_render_params_resolve(&r->p, NULL, err, sizeof(err)) != 0 ||
-	    check_scene_arg(r->scene_name, err, sizeof(err))) {
-		fprintf(stderr, "lumatrix: %s\n", err);
-		return 2;
-	}
-	int passes = check->method == LM_METHOD_MRCS || check->method == LM_METHOD_IMPORTANCE ||
-		     check->method == LM_METHOD_LIGHTSLICE;
-	for (int i = 0; i < r->c.noutputs; i++)
-		if (r->c.is_error[i] && (!passes || check->passes < 2)) {
-			fprintf(stderr, "lumatrix: -o %s: the error image needs 2 passes or more of "
-					"mrcs, importance or lightslice (--passes, --time-limit or "
-					"--target-error)\n", r->c.outputs[i]);
-			return 2;
-		}
-	for (int i = 0; i < r->c.noutputs; i++) {
-		char first[4096];
-		const char *o = r->c.outputs[i];
-		if (lm_cli_frame_pattern(o, NULL, 0) == 1) { /* checked as its first frame's name */
-			if (lm_cli_frame_path(o, r->p.frame_start, first, sizeof(first))) {
-				fprintf(stderr, "lumatrix: -o %s: too long\n", o);
-				return 2;
-			}
-			o = first;
-		}
-		if (check_writable("-o", o, err, sizeof(err))) {
-			fprintf(stderr, "lumatrix: %s\n", err);
-			return 2;
-		}
-	}
-	if (r->stats_path && check_writable("--stats", r->stats_path, err, sizeof(err))) {
-		fprintf(stderr, "lumatrix: %s\n", err);
-		return 2;
-	}
-	return 0;
-}
 
 /* The visibility the render uses, and the GL context for shadow maps, by
  * the renderer's rule (lm_render_visibility): first without GL, so that
@@ -703,6 +371,45 @@ static int render_write_stats(const struct render_cmd *r, const struct lm_scene 
 	return 0;
 }
 
+/* Loads the scene (--time-limit counts from here: loading is part of the
+ * wait), picks its camera, builds the BVH, picks the visibility (*gl, the
+ * caller's) and says what runs.  *s and *bvh are the caller's to free,
+ * also on error.  Returns 0, 1 (failed: printed) or 2 (a --camera the
+ * scene lacks). */
+static int render_load(struct render_cmd *r, struct lm_scene **s, struct lm_bvh **bvh,
+		       struct lm_gl **gl)
+{
+	char err[1024] = "";
+	double t = lm_now();
+	r->p.t_origin = t;
+	r->c.t0 = t;
+	*s = lm_scene_open(r->scene_name, NULL, err, sizeof(err));
+	if (!*s) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 1;
+	}
+	r->t_load = lm_now() - t;
+	if (lm_scene_find_camera(*s, r->camera, &r->p.camera_pick, err, sizeof(err))) {
+		fprintf(stderr, "lumatrix: --camera: %s: %s\n", r->scene_name, err);
+		return 2;
+	}
+	t = lm_now();
+	*bvh = lm_bvh_create(*s, err, sizeof(err));
+	if (!*bvh) {
+		fprintf(stderr, "lumatrix: %s\n", err);
+		return 1;
+	}
+	r->t_bvh = lm_now() - t;
+	if (render_visibility(r, gl))
+		return 1;
+	if (isnan(r->c.exposure))
+		r->c.exposure = (*s)->exposure;
+	if (render_scene_lights(r, *s))
+		return 1;
+	render_method_note(r, *s);
+	return 0;
+}
+
 int lm_cli_render(int argc, char **argv)
 {
 	struct render_cmd r = {
@@ -715,48 +422,23 @@ int lm_cli_render(int argc, char **argv)
 		return 0;
 	}
 	for (int i = 0; i < argc; i++)
-		if (render_option(&r, argc, argv, &i))
+		if (lm_cli_render_option(&r, argc, argv, &i))
 			return 2;
 	if (!r.method_given) /* MRCS at the default target error (budget.h) */
 		lm_budget_default_method(&r.p, r.target_given);
-	if (render_check(&r))
+	if (lm_cli_render_check(&r))
 		return 2;
 
-	int rc = 1;
 	struct lm_scene *s = NULL;
 	struct lm_bvh *bvh = NULL;
 	struct lm_gl *gl = NULL;
 	struct lm_image *img = NULL;
 	struct lm_render_stats st;
 	char err[1024] = "";
-	double t = lm_now();
-	r.p.t_origin = t; /* --time-limit counts from here: loading is part of the wait */
-	r.c.t0 = t;
-	s = lm_scene_open(r.scene_name, NULL, err, sizeof(err));
-	if (!s) {
-		fprintf(stderr, "lumatrix: %s\n", err);
+	int rc = render_load(&r, &s, &bvh, &gl);
+	if (rc)
 		goto out;
-	}
-	r.t_load = lm_now() - t;
-	if (lm_scene_find_camera(s, r.camera, &r.p.camera_pick, err, sizeof(err))) {
-		fprintf(stderr, "lumatrix: --camera: %s: %s\n", r.scene_name, err);
-		rc = 2;
-		goto out;
-	}
-	t = lm_now();
-	bvh = lm_bvh_create(s, err, sizeof(err));
-	if (!bvh) {
-		fprintf(stderr, "lumatrix: %s\n", err);
-		goto out;
-	}
-	r.t_bvh = lm_now() - t;
-	if (render_visibility(&r, &gl))
-		goto out;
-	if (isnan(r.c.exposure))
-		r.c.exposure = s->exposure;
-	if (render_scene_lights(&r, s))
-		goto out;
-	render_method_note(&r, s);
+	rc = 1;
 	int first = 0, last = 0, frames = render_frames_range(&r, s, &first, &last), ret;
 	if (frames < 0) {
 		rc = 2;
@@ -782,7 +464,7 @@ int lm_cli_render(int argc, char **argv)
 				r.c.outputs[i], st.passes);
 			goto out;
 		}
-	t = lm_now();
+	double t = lm_now();
 	if (!frames && write_outputs(&r.c, img, 0))
 		goto out;
 	r.t_encode = lm_now() - t;
