@@ -270,40 +270,109 @@ static int write_file(const char *path, const void *data, size_t len)
 	return 0;
 }
 
-static const char *submit_cacert; /* submit's --cacert */
+/* One submit command: its arguments, and the job's JSON being built. */
+struct submit_cmd {
+	const char *server, *scene, *cacert; /* --server, the scene, --cacert */
+	json_t *job;                         /* the job's fields (the caller's) */
+	const char *outputs[MAX_OUTPUTS];
+	int noutputs, quiet;
+};
 
-/* Parses submit's arguments into the job's JSON (*job, caller's) and the
- * outputs.  0, or 2 after printing why. */
-static int submit_args(int argc, char **argv, const char **server, const char **scene,
-		       json_t *job, const char **outputs, int *noutputs, int *quiet)
+/* The options that take a word or no value: --quiet, the default light,
+ * and the local render's options, which submit refuses.  Returns 1 if a
+ * is one of them (0 in *status, or 2 after printing why; *i moves past a
+ * value), else 0. */
+static int submit_option_word(struct submit_cmd *c, const char *a, const char *v, int *i,
+			      int *status)
+{
+	*status = 0;
+	if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
+		c->quiet = 1;
+	} else if (!strcmp(a, "--no-default-light")) {
+		json_object_set_new(c->job, "default_light", json_string("off"));
+	} else if (!strcmp(a, "--default-light")) {
+		if (!v || lm_default_light_parse(v) < 0) {
+			fprintf(stderr, "lumatrix: --default-light: expected auto, on or off, got '%s'\n",
+				v ? v : "");
+			*status = 2;
+			return 1;
+		}
+		json_object_set_new(c->job, "default_light", json_string(v));
+		(*i)++;
+	} else if (!strcmp(a, "--gl") || !strcmp(a, "--half") || !strcmp(a, "--compression") ||
+		   !strcmp(a, "--progress-every") || !strcmp(a, "--stats")) {
+		fprintf(stderr, "lumatrix: submit: %s is for a local render only\n", a);
+		*status = 2;
+	} else {
+		return 0;
+	}
+	return 1;
+}
+
+/* An option with its value v (q: a parameter of the table, or NULL), or
+ * the scene.  Returns 0, or 2 after printing why. */
+static int submit_option_value(struct submit_cmd *c, const char *a, const char *v,
+			       const struct lm_param *q)
+{
+	char err[512];
+	double d;
+	if (!strcmp(a, "--server")) {
+		c->server = v;
+	} else if (!strcmp(a, "--cacert")) {
+		c->cacert = v;
+	} else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+		const char *dot = strrchr(v, '.');
+		if (c->noutputs == MAX_OUTPUTS || !dot ||
+		    (strcasecmp(dot, ".exr") && strcasecmp(dot, ".png"))) {
+			fprintf(stderr, "lumatrix: -o %s: at most %d outputs, each .exr or .png\n",
+				v, MAX_OUTPUTS);
+			return 2;
+		}
+		c->outputs[c->noutputs++] = v;
+	} else if (!strcmp(a, "--method")) {
+		if (lm_method_parse(v) < 0) {
+			fprintf(stderr, "lumatrix: --method: unknown method '%s'\n", v);
+			return 2;
+		}
+		json_object_set_new(c->job, "method", json_string(v));
+	} else if (!strcmp(a, "--camera")) {
+		json_object_set_new(c->job, "camera", json_string(v));
+	} else if (!strcmp(a, "--split")) { /* a job field of the table, not a render's */
+		if (lm_param_parse(lm_param_find("split"), v, a, &d, err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return 2;
+		}
+		json_object_set_new(c->job, "split", json_integer((json_int_t)d));
+	} else if (!strcmp(a, "--visibility")) {
+		if (lm_visibility_parse(v) < 0) {
+			fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", v);
+			return 2;
+		}
+		json_object_set_new(c->job, "visibility", json_string(v));
+	} else if (q) {
+		if (lm_param_parse(q, v, a, &d, err, sizeof(err))) {
+			fprintf(stderr, "lumatrix: %s\n", err);
+			return 2;
+		}
+		json_object_set_new(c->job, q->name, q->type == LM_PARAM_INT
+							  ? json_integer((json_int_t)d)
+							  : json_real(d));
+	}
+	return 0;
+}
+
+/* Parses submit's arguments into c (the job's JSON into c->job, the
+ * caller's).  0, or 2 after printing why. */
+static int submit_args(int argc, char **argv, struct submit_cmd *c)
 {
 	for (int i = 0; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		const struct lm_param *q = NULL;
-		char err[512];
-		double d;
-		if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) {
-			*quiet = 1;
+		int st;
+		if (submit_option_word(c, a, v, &i, &st)) {
+			if (st)
+				return st;
 			continue;
-		}
-		if (!strcmp(a, "--no-default-light")) {
-			json_object_set_new(job, "default_light", json_string("off"));
-			continue;
-		}
-		if (!strcmp(a, "--default-light")) {
-			if (!v || lm_default_light_parse(v) < 0) {
-				fprintf(stderr, "lumatrix: --default-light: expected auto, on or off, got '%s'\n",
-					v ? v : "");
-				return 2;
-			}
-			json_object_set_new(job, "default_light", json_string(v));
-			i++;
-			continue;
-		}
-		if (!strcmp(a, "--gl") || !strcmp(a, "--half") || !strcmp(a, "--compression") ||
-		    !strcmp(a, "--progress-every") || !strcmp(a, "--stats")) {
-			fprintf(stderr, "lumatrix: submit: %s is for a local render only\n", a);
-			return 2;
 		}
 		int takes = !strcmp(a, "--server") || !strcmp(a, "-o") || !strcmp(a, "--output") ||
 			    !strcmp(a, "--cacert") ||
@@ -313,152 +382,105 @@ static int submit_args(int argc, char **argv, const char **server, const char **
 			fprintf(stderr, "lumatrix: %s needs a value\n", a);
 			return 2;
 		}
-		if (takes)
+		if (takes) {
 			i++;
-		if (!strcmp(a, "--server")) {
-			*server = v;
-		} else if (!strcmp(a, "--cacert")) {
-			submit_cacert = v;
-		} else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
-			const char *dot = strrchr(v, '.');
-			if (*noutputs == MAX_OUTPUTS || !dot ||
-			    (strcasecmp(dot, ".exr") && strcasecmp(dot, ".png"))) {
-				fprintf(stderr, "lumatrix: -o %s: at most %d outputs, each .exr or .png\n",
-					v, MAX_OUTPUTS);
-				return 2;
-			}
-			outputs[(*noutputs)++] = v;
-		} else if (!strcmp(a, "--method")) {
-			if (lm_method_parse(v) < 0) {
-				fprintf(stderr, "lumatrix: --method: unknown method '%s'\n", v);
-				return 2;
-			}
-			json_object_set_new(job, "method", json_string(v));
-		} else if (!strcmp(a, "--camera")) {
-			json_object_set_new(job, "camera", json_string(v));
-		} else if (!strcmp(a, "--split")) { /* a job field of the table, not a render's */
-			if (lm_param_parse(lm_param_find("split"), v, a, &d, err, sizeof(err))) {
-				fprintf(stderr, "lumatrix: %s\n", err);
-				return 2;
-			}
-			json_object_set_new(job, "split", json_integer((json_int_t)d));
-		} else if (!strcmp(a, "--visibility")) {
-			if (lm_visibility_parse(v) < 0) {
-				fprintf(stderr, "lumatrix: --visibility: expected auto, shadowmap or raytrace, got '%s'\n", v);
-				return 2;
-			}
-			json_object_set_new(job, "visibility", json_string(v));
-		} else if (q) {
-			if (lm_param_parse(q, v, a, &d, err, sizeof(err))) {
-				fprintf(stderr, "lumatrix: %s\n", err);
-				return 2;
-			}
-			json_object_set_new(job, q->name, q->type == LM_PARAM_INT
-								  ? json_integer((json_int_t)d)
-								  : json_real(d));
+			if ((st = submit_option_value(c, a, v, q)) != 0)
+				return st;
 		} else if (a[0] == '-' && a[1]) {
 			fprintf(stderr, "lumatrix: unknown option '%s' (lumatrix --help)\n", a);
 			return 2;
-		} else if (!*scene) {
-			*scene = a;
+		} else if (!c->scene) {
+			c->scene = a;
 		} else {
 			fprintf(stderr, "lumatrix: unexpected argument '%s' (one scene per job)\n", a);
 			return 2;
 		}
 	}
-	if (!*server || !*scene || !*noutputs) {
+	if (!c->server || !c->scene || !c->noutputs) {
 		fprintf(stderr, "lumatrix: submit needs --server URL, a scene and -o OUT "
 				"(lumatrix submit --help)\n");
 		return 2;
 	}
 	struct stat sb;
-	if (is_file_scene(*scene) && (stat(*scene, &sb) != 0 || access(*scene, R_OK) != 0)) {
-		fprintf(stderr, "lumatrix: %s: %s\n", *scene, strerror(errno)); /* a missing input */
+	if (is_file_scene(c->scene) && (stat(c->scene, &sb) != 0 || access(c->scene, R_OK) != 0)) {
+		fprintf(stderr, "lumatrix: %s: %s\n", c->scene, strerror(errno)); /* a missing input */
 		return 2;
 	}
 	return 0;
 }
 
-int lm_cli_submit(int argc, char **argv)
+/* Uploads the scene when it is a file, then POSTs the job; the job's id
+ * into id.  Returns 0, or 1 after printing why. */
+static int submit_post(const struct server *s, struct submit_cmd *c, char *id, size_t idlen)
 {
-	const char *server_url = NULL, *scene = NULL, *outputs[MAX_OUTPUTS];
-	int noutputs = 0, quiet = 0, rc = 1;
-	struct server s;
-	json_t *job = json_object(), *doc = NULL;
-	char id[64] = "", scene_id[128], path[256];
+	char scene_id[128];
 	struct reply r = { 0 };
-	if (lm_cli_wants_help(argc, argv)) {
-		lm_cli_usage_command("submit", stdout);
-		json_decref(job);
-		return 0;
-	}
-	int st = submit_args(argc, argv, &server_url, &scene, job, outputs, &noutputs, &quiet);
-	if (st)
-		goto out_status;
-	if (server_parse(server_url, &s)) {
-		fprintf(stderr, "lumatrix: --server: expected http[s]://HOST[:PORT], got '%s'\n",
-			server_url);
-		st = 2;
-		goto out_status;
-	}
-	if ((st = cacert_arg(&s, submit_cacert)) != 0)
-		goto out_status;
-	if (is_file_scene(scene)) {
-		if (upload(&s, scene, scene_id, sizeof(scene_id)))
-			goto out;
+	if (is_file_scene(c->scene)) {
+		if (upload(s, c->scene, scene_id, sizeof(scene_id)))
+			return 1;
 	} else {
-		snprintf(scene_id, sizeof(scene_id), "%s", scene);
+		snprintf(scene_id, sizeof(scene_id), "%s", c->scene);
 	}
-	json_object_set_new(job, "scene", json_string(scene_id));
-	char *body = json_dumps(job, JSON_COMPACT);
-	int sent = body ? request(&s, "POST", "/v1/jobs", body, strlen(body), NULL, &r) : -1;
+	json_object_set_new(c->job, "scene", json_string(scene_id));
+	char *body = json_dumps(c->job, JSON_COMPACT);
+	int sent = body ? request(s, "POST", "/v1/jobs", body, strlen(body), NULL, &r) : -1;
 	free(body);
 	if (sent)
-		goto out;
-	doc = json_loads(r.body, 0, NULL);
+		return 1;
+	json_t *doc = json_loads(r.body, 0, NULL);
+	int rc = 1;
 	if (r.status != 202 || !json_string_value(json_object_get(doc, "id"))) {
 		print_error("submit", &r);
-		goto out;
+	} else {
+		snprintf(id, idlen, "%s", json_string_value(json_object_get(doc, "id")));
+		rc = 0;
 	}
-	snprintf(id, sizeof(id), "%s", json_string_value(json_object_get(doc, "id")));
-	if (!quiet)
-		fprintf(stderr, "job %s\n", id);
+	json_decref(doc);
+	free(r.body);
+	return rc;
+}
+
+/* Shows job id's progress until it ends (the progress line of render;
+ * monotonic and at most 100 %; a pipe gets one line for each change of
+ * stage or of the tenth of a percent, a terminal one line rewritten), or
+ * cancels it on SIGINT/SIGTERM.  Returns 0 with *doc its final document
+ * (the caller's), 1 when the server stopped answering, or 130 after the
+ * DELETE of an interrupted job. */
+static int submit_watch(const struct server *s, const char *id, int quiet, json_t **doc)
+{
+	char path[256], last[160] = "";
+	struct reply r = { 0 };
 	struct sigaction sa = { .sa_handler = on_signal };
 	sigemptyset(&sa.sa_mask);
 	sigaction(SIGINT, &sa, NULL);
 	sigaction(SIGTERM, &sa, NULL);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
-	const char *state = "queued";
 	double t0 = lm_now(), shown = 0;
-	char last[160] = "";
 	int tty = isatty(2);
 	for (;;) {
 		if (interrupted) {
-			free(r.body);
-			r.body = NULL;
-			if (request(&s, "DELETE", path, NULL, 0, NULL, &r) == 0)
+			if (request(s, "DELETE", path, NULL, 0, NULL, &r) == 0)
 				fprintf(stderr, "\nlumatrix: job %s cancelled\n", id);
-			rc = 130;
-			goto out;
+			free(r.body);
+			return 130;
 		}
+		json_decref(*doc);
+		*doc = NULL;
+		if (request(s, "GET", path, NULL, 0, NULL, &r) || r.status != 200) {
+			free(r.body);
+			return 1;
+		}
+		*doc = json_loads(r.body, 0, NULL);
 		free(r.body);
 		r.body = NULL;
-		json_decref(doc);
-		doc = NULL;
-		if (request(&s, "GET", path, NULL, 0, NULL, &r) || r.status != 200)
-			goto out;
-		doc = json_loads(r.body, 0, NULL);
-		state = json_string_value(json_object_get(doc, "state"));
-		const char *stage = json_string_value(json_object_get(doc, "stage"));
-		double progress = json_number_value(json_object_get(doc, "progress"));
-		/* monotonic and at most 100 %; a pipe gets one line for each
-		 * change of stage or of the tenth of a percent, a terminal one
-		 * line rewritten */
+		const char *state = json_string_value(json_object_get(*doc, "state"));
+		const char *stage = json_string_value(json_object_get(*doc, "stage"));
+		double progress = json_number_value(json_object_get(*doc, "progress"));
 		progress = progress > 1 ? 1 : progress;
 		if (!(progress >= shown))
 			progress = shown;
 		shown = progress;
-		json_t *ej = json_object_get(doc, "estimated_error");
+		json_t *ej = json_object_get(*doc, "estimated_error");
 		char line[160], key[160];
 		lm_cli_progress_line(stage, progress, lm_now() - t0, json_is_number(ej) ? json_number_value(ej) : -1,
 				     line, sizeof(line));
@@ -473,67 +495,124 @@ int lm_cli_submit(int argc, char **argv)
 	}
 	if (!quiet && tty)
 		fputc('\n', stderr);
-	if (strcmp(state, "done")) {
-		const char *e = json_string_value(json_object_get(doc, "error"));
-		fprintf(stderr, "lumatrix: job %s %s%s%s\n", id, state, e ? ": " : "", e ? e : "");
-		goto out;
-	}
-	rc = 0;
-	for (int k = 0; k < noutputs; k++) {
-		const char *dot = strrchr(outputs[k], '.');
+	return 0;
+}
+
+/* Each output: the finished job's image.exr or image.png.  0, or 1 when
+ * one could not be fetched or written (the others are still tried). */
+static int submit_outputs(const struct server *s, const struct submit_cmd *c, const char *id)
+{
+	int rc = 0;
+	for (int k = 0; k < c->noutputs; k++) {
+		const char *dot = strrchr(c->outputs[k], '.');
 		char ipath[300];
+		struct reply r = { 0 };
 		snprintf(ipath, sizeof(ipath), "/v1/jobs/%s/image.%s", id,
 			 strcasecmp(dot, ".exr") ? "png" : "exr");
-		free(r.body);
-		r.body = NULL;
-		if (request(&s, "GET", ipath, NULL, 0, NULL, &r) || r.status != 200 ||
-		    write_file(outputs[k], r.body, r.len)) {
+		if (request(s, "GET", ipath, NULL, 0, NULL, &r) || r.status != 200 ||
+		    write_file(c->outputs[k], r.body, r.len)) {
 			if (r.body && r.status != 200)
 				print_error(ipath, &r);
 			rc = 1;
 		}
+		free(r.body);
 	}
-out:
-	st = rc;
-out_status:
-	free(r.body);
-	json_decref(doc);
-	json_decref(job);
-	return st;
+	return rc;
 }
 
-int lm_cli_jobs(int argc, char **argv)
+int lm_cli_submit(int argc, char **argv)
+{
+	struct submit_cmd c = { .job = json_object() };
+	struct server s;
+	json_t *doc = NULL;
+	char id[64] = "";
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("submit", stdout);
+		json_decref(c.job);
+		return 0;
+	}
+	int rc = submit_args(argc, argv, &c);
+	if (rc)
+		goto out;
+	if (server_parse(c.server, &s)) {
+		fprintf(stderr, "lumatrix: --server: expected http[s]://HOST[:PORT], got '%s'\n",
+			c.server);
+		rc = 2;
+		goto out;
+	}
+	if ((rc = cacert_arg(&s, c.cacert)) != 0)
+		goto out;
+	if ((rc = submit_post(&s, &c, id, sizeof(id))) != 0)
+		goto out;
+	if (!c.quiet)
+		fprintf(stderr, "job %s\n", id);
+	if ((rc = submit_watch(&s, id, c.quiet, &doc)) != 0)
+		goto out;
+	const char *state = json_string_value(json_object_get(doc, "state"));
+	if (strcmp(state, "done")) {
+		const char *e = json_string_value(json_object_get(doc, "error"));
+		fprintf(stderr, "lumatrix: job %s %s%s%s\n", id, state, e ? ": " : "", e ? e : "");
+		rc = 1;
+		goto out;
+	}
+	rc = submit_outputs(&s, &c, id);
+out:
+	json_decref(doc);
+	json_decref(c.job);
+	return rc;
+}
+
+/* The listing commands' one request: --server and --cacert from the
+ * arguments, then GET path, whose reply must hold the array key.
+ * Returns 0 with *o the reply's JSON (the caller's) and *list its array,
+ * or the exit status after printing why: 2 bad arguments, 1 the request
+ * or the reply failed. */
+static int list_get(int argc, char **argv, const char *cmd, const char *path, const char *key,
+		    json_t **o, json_t **list)
 {
 	const char *server_url = NULL, *cacert = NULL;
 	struct server s;
 	struct reply r;
-	if (lm_cli_wants_help(argc, argv)) {
-		lm_cli_usage_command("jobs", stdout);
-		return 0;
-	}
 	for (int i = 0; i < argc; i++)
 		if (!strcmp(argv[i], "--server") && i + 1 < argc)
 			server_url = argv[++i];
 		else if (!strcmp(argv[i], "--cacert") && i + 1 < argc)
 			cacert = argv[++i];
 		else {
-			fprintf(stderr, "lumatrix: jobs: unexpected argument '%s'\n", argv[i]);
+			fprintf(stderr, "lumatrix: %s: unexpected argument '%s'\n", cmd, argv[i]);
 			return 2;
 		}
 	if (!server_url || server_parse(server_url, &s)) {
-		fprintf(stderr, "lumatrix: jobs needs --server http[s]://HOST[:PORT]\n");
+		fprintf(stderr, "lumatrix: %s needs --server http[s]://HOST[:PORT]\n", cmd);
 		return 2;
 	}
 	if (cacert_arg(&s, cacert))
 		return 2;
-	if (request(&s, "GET", "/v1/jobs", NULL, 0, NULL, &r))
+	if (request(&s, "GET", path, NULL, 0, NULL, &r))
 		return 1;
-	json_t *o = json_loads(r.body, 0, NULL), *jobs = json_object_get(o, "jobs");
-	int rc = 1;
-	if (r.status != 200 || !json_is_array(jobs)) {
-		print_error("jobs", &r);
-		goto out;
+	*o = json_loads(r.body, 0, NULL);
+	*list = json_object_get(*o, key);
+	int rc = 0;
+	if (r.status != 200 || !json_is_array(*list)) {
+		print_error(cmd, &r);
+		json_decref(*o);
+		*o = NULL;
+		rc = 1;
 	}
+	free(r.body);
+	return rc;
+}
+
+int lm_cli_jobs(int argc, char **argv)
+{
+	json_t *o = NULL, *jobs;
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("jobs", stdout);
+		return 0;
+	}
+	int rc = list_get(argc, argv, "jobs", "/v1/jobs", "jobs", &o, &jobs);
+	if (rc)
+		return rc;
 	printf("%-24s %-10s %-10s %7s  %-16s %s\n", "ID", "STATE", "STAGE", "PROGRESS", "SCENE",
 	       "METHOD");
 	size_t i;
@@ -548,41 +627,16 @@ int lm_cli_jobs(int argc, char **argv)
 		       json_string_value(json_object_get(j, "scene")) ?: "?",
 		       json_string_value(json_object_get(p, "method")) ?: "?");
 	}
-	rc = 0;
-out:
 	json_decref(o);
-	free(r.body);
-	return rc;
+	return 0;
 }
 
 int lm_cli_workers(int argc, char **argv)
 {
-	const char *server_url = NULL, *cacert = NULL;
-	struct server s;
-	struct reply r;
-	for (int i = 0; i < argc; i++)
-		if (!strcmp(argv[i], "--server") && i + 1 < argc)
-			server_url = argv[++i];
-		else if (!strcmp(argv[i], "--cacert") && i + 1 < argc)
-			cacert = argv[++i];
-		else {
-			fprintf(stderr, "lumatrix: workers: unexpected argument '%s'\n", argv[i]);
-			return 2;
-		}
-	if (!server_url || server_parse(server_url, &s)) {
-		fprintf(stderr, "lumatrix: workers needs --server http[s]://HOST[:PORT]\n");
-		return 2;
-	}
-	if (cacert_arg(&s, cacert))
-		return 2;
-	if (request(&s, "GET", "/v1/workers", NULL, 0, NULL, &r))
-		return 1;
-	json_t *o = json_loads(r.body, 0, NULL), *ws = json_object_get(o, "workers");
-	int rc = 1;
-	if (r.status != 200 || !json_is_array(ws)) {
-		print_error("workers", &r);
-		goto out;
-	}
+	json_t *o = NULL, *ws;
+	int rc = list_get(argc, argv, "workers", "/v1/workers", "workers", &o, &ws);
+	if (rc)
+		return rc;
 	printf("%-28s %-10s %7s %5s %6s  %-28s %s\n", "NAME", "STATE", "THREADS", "DONE",
 	       "SEEN", "JOB", "HOST");
 	size_t i;
@@ -598,9 +652,6 @@ int lm_cli_workers(int argc, char **argv)
 		       job && *job ? job : "-",
 		       json_string_value(json_object_get(w, "host")) ?: "?");
 	}
-	rc = 0;
-out:
 	json_decref(o);
-	free(r.body);
-	return rc;
+	return 0;
 }
