@@ -110,6 +110,7 @@ struct gb_job {
 	int spp;
 	uint32_t *mat;  /* per pixel: 1 + the centre sample's material, 0 for a miss */
 	uint8_t *edge;  /* per pixel: the edge test's verdict */
+	const struct lm_gbuffer_poll *poll; /* NULL: none */
 };
 
 /* Shoots the camera ray through image position (fx, fy) (pixels, (0, 0)
@@ -164,18 +165,23 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
 	return 1 + (s->tri_material ? s->tri_material[h.tri] : 0);
 }
 
+/* The passes run over pixel indices [begin, end) (pixel i is x = i %
+ * width, y = i / width), in bands of GB_BAND_SAMPLES camera rays: a
+ * cancel check on the calling thread between bands, each band spread over
+ * lm_parallel_for's threads.  Every pixel's result is the same however
+ * the pixels are split. */
+#define GB_BAND_SAMPLES ((size_t)1 << 17)
+
 /* Pass 1: the pixel centres. */
-static void gb_rows(void *ctx, size_t begin, size_t end)
+static void gb_centres(void *ctx, size_t begin, size_t end)
 {
 	const struct gb_job *j = ctx;
-	int W = j->g->width;
-	for (size_t y = begin; y < end; y++)
-		for (int x = 0; x < W; x++) {
-			size_t i = y * W + x;
-			uint32_t m = gb_sample(j, x + 0.5f, y + 0.5f, i);
-			if (j->mat)
-				j->mat[i] = m;
-		}
+	size_t W = (size_t)j->g->width;
+	for (size_t i = begin; i < end; i++) {
+		uint32_t m = gb_sample(j, (float)(i % W) + 0.5f, (float)(i / W) + 0.5f, i);
+		if (j->mat)
+			j->mat[i] = m;
+	}
 }
 
 /* Whether pixel a's centre sample and its neighbour b's differ (gbuffer.h). */
@@ -205,15 +211,14 @@ static int gb_differ(const struct gb_job *j, size_t a, size_t b)
 static void gb_edges(void *ctx, size_t begin, size_t end)
 {
 	const struct gb_job *j = ctx;
-	int W = j->g->width, H = j->g->height;
-	for (size_t y = begin; y < end; y++)
-		for (int x = 0; x < W; x++) {
-			size_t i = y * W + x;
-			j->edge[i] = (x > 0 && gb_differ(j, i, i - 1)) ||
-				     (x + 1 < W && gb_differ(j, i, i + 1)) ||
-				     (y > 0 && gb_differ(j, i, i - W)) ||
-				     (y + 1 < (size_t)H && gb_differ(j, i, i + W));
-		}
+	size_t W = (size_t)j->g->width, H = (size_t)j->g->height;
+	for (size_t i = begin; i < end; i++) {
+		size_t x = i % W, y = i / W;
+		j->edge[i] = (x > 0 && gb_differ(j, i, i - 1)) ||
+			     (x + 1 < W && gb_differ(j, i, i + 1)) ||
+			     (y > 0 && gb_differ(j, i, i - W)) ||
+			     (y + 1 < H && gb_differ(j, i, i + W));
+	}
 }
 
 /* Pass 3: an edge pixel's spp samples by N-rooks sampling, the first into
@@ -222,27 +227,57 @@ static void gb_supersample(void *ctx, size_t begin, size_t end)
 {
 	const struct gb_job *j = ctx;
 	struct lm_gbuffer *g = j->g;
-	int W = g->width, n = j->spp;
+	size_t W = (size_t)g->width;
+	int n = j->spp;
 	uint32_t perm[LM_MAX_SPP];
-	for (size_t y = begin; y < end; y++)
-		for (int x = 0; x < W; x++) {
-			size_t i = y * W + x;
-			if (!j->edge[i])
-				continue;
-			lm_rng rng;
-			lm_rng_seed(&rng, 0x5a3b1e, i); /* fixed jitter (gbuffer.h) */
-			lm_rng_permutation(&rng, perm, (size_t)n);
-			for (int k = 0; k < n; k++) {
-				size_t slot = k ? g->extra[i] + (size_t)(k - 1) : i;
-				float fx = x + (perm[k] + lm_rng_float(&rng)) / n;
-				float fy = y + (k + lm_rng_float(&rng)) / n;
-				gb_sample(j, fx, fy, slot);
-				g->pixel[slot] = (uint32_t)i;
-				g->weight[slot] = 1.0f / n;
-			}
+	for (size_t i = begin; i < end; i++) {
+		if (!j->edge[i])
+			continue;
+		float x = (float)(i % W), y = (float)(i / W);
+		lm_rng rng;
+		lm_rng_seed(&rng, 0x5a3b1e, i); /* fixed jitter (gbuffer.h) */
+		lm_rng_permutation(&rng, perm, (size_t)n);
+		for (int k = 0; k < n; k++) {
+			size_t slot = k ? g->extra[i] + (size_t)(k - 1) : i;
+			float fx = x + (perm[k] + lm_rng_float(&rng)) / n;
+			float fy = y + (k + lm_rng_float(&rng)) / n;
+			gb_sample(j, fx, fy, slot);
+			g->pixel[slot] = (uint32_t)i;
+			g->weight[slot] = 1.0f / n;
 		}
+	}
 }
 
+struct gb_band {
+	struct gb_job *j;
+	size_t first;
+	void (*fn)(void *, size_t, size_t);
+};
+
+static void gb_band_run(void *ctx, size_t begin, size_t end)
+{
+	const struct gb_band *b = ctx;
+	b->fn(b->j, b->first + begin, b->first + end);
+}
+
+/* One pass over every pixel in bands of about GB_BAND_SAMPLES / per_pixel
+ * pixels, the poll asked before each with the share f0 .. f1 of the
+ * G-buffer done.  0, or -ECANCELED when the poll said stop. */
+static int gb_pass(struct gb_job *j, void (*fn)(void *, size_t, size_t), size_t per_pixel,
+		   double f0, double f1)
+{
+	size_t n = (size_t)j->g->width * j->g->height;
+	size_t band = GB_BAND_SAMPLES / per_pixel;
+	if (band < 4096)
+		band = 4096;
+	for (size_t i = 0; i < n; i += band) {
+		if (j->poll && j->poll->fn && j->poll->fn(j->poll->ud, f0 + (f1 - f0) * i / n))
+			return -ECANCELED;
+		struct gb_band b = { j, i, fn };
+		lm_parallel_for(i + band < n ? band : n - i, 0, gb_band_run, &b);
+	}
+	return 0;
+}
 /* Grows the point arrays from width*height to count slots (the new ones
  * invalid padding until pass 3 fills them).  Returns 0 or -ENOMEM. */
 static int gb_grow(struct lm_gbuffer *g, size_t npix)
@@ -265,130 +300,172 @@ static int gb_grow(struct lm_gbuffer *g, size_t npix)
 	return 0;
 }
 
-struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_bvh *b,
-				     const struct lm_camera *camera, const struct lm_sky *sky,
-				     int width, int height, char *err, size_t errlen)
-{
-	return lm_gbuffer_create_spp(s, b, camera, sky, width, height, 1, err, errlen);
-}
-
-struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
-					 const struct lm_camera *camera, const struct lm_sky *sky,
-					 int width, int height, int spp, char *err, size_t errlen)
+/* The size, spp and camera checked, and the job's camera frame.  0, or
+ * -EINVAL with err set. */
+static int gb_setup(struct gb_job *j, const struct lm_scene *s, const struct lm_camera *camera,
+		    int width, int height, int spp, char *err, size_t errlen)
 {
 	if (width < 1 || height < 1 || width > GB_MAX_SIDE || height > GB_MAX_SIDE ||
 	    (size_t)width * (size_t)height > GB_MAX_PIXELS) {
 		lm_seterr(err, errlen,
 			  "gbuffer: bad image size %dx%d (each side 1..%d, at most %u pixels)",
 			  width, height, GB_MAX_SIDE, GB_MAX_PIXELS);
-		return NULL;
+		return -EINVAL;
 	}
 	if (spp < 1 || spp > LM_MAX_SPP) {
 		lm_seterr(err, errlen, "gbuffer: spp %d out of range (1..%d)", spp, LM_MAX_SPP);
-		return NULL;
+		return -EINVAL;
 	}
-	if (!s || !b) {
+	if (!s || !j->b) {
 		lm_seterr(err, errlen, "gbuffer: no scene or BVH");
-		return NULL;
+		return -EINVAL;
 	}
-	const struct lm_camera *cam = camera ? camera : &s->camera;
+	const struct lm_camera *cam = j->cam = camera ? camera : &s->camera;
 	if (cam->ortho && !(cam->ymag > 0.0f && isfinite(cam->ymag))) {
 		lm_seterr(err, errlen, "gbuffer: orthographic camera ymag %g is not positive",
 			  (double)cam->ymag);
-		return NULL;
+		return -EINVAL;
 	}
 	if (!cam->ortho && !(cam->yfov > 0.0f && cam->yfov < 3.1f)) {
 		lm_seterr(err, errlen, "gbuffer: camera yfov %g outside (0, pi)", (double)cam->yfov);
-		return NULL;
+		return -EINVAL;
 	}
-	struct gb_job j = { .s = s, .b = b, .cam = cam, .sky = sky ? sky : &s->sky, .spp = spp };
 	/* Re-orthonormalise: forward wins, up is made perpendicular to it. */
-	memcpy(j.fwd, cam->forward, sizeof(j.fwd));
-	lm_normalize(j.fwd);
-	lm_cross(j.fwd, cam->up, j.right);
-	if (!(lm_dot(j.right, j.right) > 1e-12f)) {
+	memcpy(j->fwd, cam->forward, sizeof(j->fwd));
+	lm_normalize(j->fwd);
+	lm_cross(j->fwd, cam->up, j->right);
+	if (!(lm_dot(j->right, j->right) > 1e-12f)) {
 		lm_seterr(err, errlen, "gbuffer: camera forward and up are parallel or zero");
-		return NULL;
+		return -EINVAL;
 	}
-	lm_normalize(j.right);
-	lm_cross(j.right, j.fwd, j.up);
+	lm_normalize(j->right);
+	lm_cross(j->right, j->fwd, j->up);
 	/* the vertical extent is kept, the horizontal follows the image */
-	j.ty = cam->ortho ? cam->ymag : tanf(0.5f * cam->yfov);
-	j.tx = j.ty * (float)width / (float)height;
-	j.foot = 2.0f * j.ty / (float)height;
-	j.eps = lm_surface_epsilon(s);
+	j->ty = cam->ortho ? cam->ymag : tanf(0.5f * cam->yfov);
+	j->tx = j->ty * (float)width / (float)height;
+	j->foot = 2.0f * j->ty / (float)height;
+	j->eps = lm_surface_epsilon(s);
+	return 0;
+}
 
+/* The G-buffer's pixel-sized arrays, and with spp > 1 the job's
+ * per-pixel material and edge arrays.  0 or -ENOMEM (g left for
+ * lm_gbuffer_free). */
+static int gb_alloc(struct gb_job *j, int width, int height)
+{
 	size_t n = (size_t)width * height;
-	struct lm_gbuffer *g = calloc(1, sizeof(*g));
-	if (g) {
-		g->width = width;
-		g->height = height;
-		g->grid_height = height;
-		g->count = n;
-		g->points = malloc(n * sizeof(*g->points));
-		g->valid = malloc(n);
-		g->emission = malloc(n * 3 * sizeof(float));
-		g->extra = malloc((n + 1) * sizeof(*g->extra));
+	struct lm_gbuffer *g = j->g = calloc(1, sizeof(*g));
+	if (!g)
+		return -ENOMEM;
+	g->width = width;
+	g->height = height;
+	g->grid_height = height;
+	g->count = n;
+	g->points = malloc(n * sizeof(*g->points));
+	g->valid = malloc(n);
+	g->emission = malloc(n * 3 * sizeof(float));
+	g->extra = malloc((n + 1) * sizeof(*g->extra));
+	if (j->spp > 1) {
+		j->mat = malloc(n * sizeof(*j->mat));
+		j->edge = malloc(n);
 	}
-	if (spp > 1) {
-		j.mat = malloc(n * sizeof(*j.mat));
-		j.edge = malloc(n);
-	}
-	if (!g || !g->points || !g->valid || !g->emission || !g->extra ||
-	    (spp > 1 && (!j.mat || !j.edge)))
-		goto oom;
-	j.g = g;
-	lm_parallel_for((size_t)height, 0, gb_rows, &j);
-	size_t total = n;
+	return !g->points || !g->valid || !g->emission || !g->extra ||
+			       (j->spp > 1 && (!j->mat || !j->edge))
+		       ? -ENOMEM
+		       : 0;
+}
+
+/* The extra slots of the edge pixels (g->extra, a prefix sum), and the
+ * point grid and its pixel and weight arrays for them (extra samples'
+ * slots filled by pass 3).  0, -EINVAL (too many points) or -ENOMEM,
+ * with err set. */
+static int gb_layout(struct gb_job *j, char *err, size_t errlen)
+{
+	struct lm_gbuffer *g = j->g;
+	size_t n = (size_t)g->width * g->height, total = n;
 	g->extra[0] = (uint32_t)n;
-	if (spp > 1) {
-		lm_parallel_for((size_t)height, 0, gb_edges, &j);
-		for (size_t i = 0; i < n; i++) {
-			if (j.edge[i]) {
-				g->edge_pixels++;
-				total += (size_t)spp - 1;
-			}
-			if (total > GB_MAX_POINTS) {
-				lm_seterr(err, errlen,
-					  "gbuffer: %dx%d at spp %d needs more than %u gather points",
-					  width, height, spp, GB_MAX_POINTS);
-				goto fail;
-			}
-			g->extra[i + 1] = (uint32_t)total;
+	for (size_t i = 0; i < n; i++) {
+		if (j->edge && j->edge[i]) {
+			g->edge_pixels++;
+			total += (size_t)j->spp - 1;
 		}
-	} else {
-		for (size_t i = 0; i < n; i++)
-			g->extra[i + 1] = (uint32_t)n;
+		if (j->edge && total > GB_MAX_POINTS) {
+			lm_seterr(err, errlen, "gbuffer: %dx%d at spp %d needs more than %u gather "
+				  "points", g->width, g->height, j->spp, GB_MAX_POINTS);
+			return -EINVAL;
+		}
+		g->extra[i + 1] = (uint32_t)total;
 	}
-	size_t gh = (total + width - 1) / width;
+	size_t gh = (total + g->width - 1) / g->width;
 	if (gh > GB_MAX_SIDE) {
 		lm_seterr(err, errlen, "gbuffer: %zu gather points do not fit a %dx%d grid", total,
-			  width, GB_MAX_SIDE);
-		goto fail;
+			  g->width, GB_MAX_SIDE);
+		return -EINVAL;
 	}
 	g->grid_height = (int)gh;
-	g->count = (size_t)width * gh;
+	g->count = (size_t)g->width * gh;
 	g->samples = total;
 	g->pixel = malloc(g->count * sizeof(*g->pixel));
 	g->weight = malloc(g->count * sizeof(*g->weight));
-	if (!g->pixel || !g->weight || (g->count > n && gb_grow(g, n) != 0))
-		goto oom;
+	if (!g->pixel || !g->weight || (g->count > n && gb_grow(g, n) != 0)) {
+		lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", g->width, g->height);
+		return -ENOMEM;
+	}
 	for (size_t i = 0; i < g->count; i++) {
 		g->pixel[i] = i < n ? (uint32_t)i : 0;
 		g->weight[i] = i < n ? 1.0f : 0.0f;
 	}
-	if (g->edge_pixels)
-		lm_parallel_for((size_t)height, 0, gb_supersample, &j);
+	return 0;
+}
+
+int lm_gbuffer_build(const struct lm_scene *s, const struct lm_bvh *b,
+		     const struct lm_camera *camera, const struct lm_sky *sky, int width,
+		     int height, int spp, const struct lm_gbuffer_poll *poll,
+		     struct lm_gbuffer **out, char *err, size_t errlen)
+{
+	struct gb_job j = { .s = s, .b = b, .sky = sky ? sky : s ? &s->sky : NULL, .spp = spp,
+			    .poll = poll };
+	*out = NULL;
+	int rc = gb_setup(&j, s, camera, width, height, spp, err, errlen);
+	if (rc)
+		return rc;
+	if ((rc = gb_alloc(&j, width, height)) != 0) {
+		lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", width, height);
+		goto out;
+	}
+	/* the share of the work: pass 1 first, then (spp > 1) the edge test
+	 * and the edge pixels' samples */
+	double f1 = spp > 1 ? 0.6 : 1.0, f2 = 0.7;
+	if ((rc = gb_pass(&j, gb_centres, 1, 0.0, f1)) != 0 ||
+	    (spp > 1 && (rc = gb_pass(&j, gb_edges, 1, f1, f2)) != 0) ||
+	    (rc = gb_layout(&j, err, errlen)) != 0 ||
+	    (j.g->edge_pixels && (rc = gb_pass(&j, gb_supersample, (size_t)spp, f2, 1.0)) != 0))
+		goto out;
+	*out = j.g;
+	j.g = NULL;
+out:
+	if (rc == -ECANCELED)
+		lm_seterr(err, errlen, "gbuffer: cancelled");
 	free(j.mat);
 	free(j.edge);
+	lm_gbuffer_free(j.g);
+	return rc;
+}
+
+struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
+					 const struct lm_camera *camera, const struct lm_sky *sky,
+					 int width, int height, int spp, char *err, size_t errlen)
+{
+	struct lm_gbuffer *g;
+	lm_gbuffer_build(s, b, camera, sky, width, height, spp, NULL, &g, err, errlen);
 	return g;
-oom:
-	lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", width, height);
-fail:
-	free(j.mat);
-	free(j.edge);
-	lm_gbuffer_free(g);
-	return NULL;
+}
+
+struct lm_gbuffer *lm_gbuffer_create(const struct lm_scene *s, const struct lm_bvh *b,
+				     const struct lm_camera *camera, const struct lm_sky *sky,
+				     int width, int height, char *err, size_t errlen)
+{
+	return lm_gbuffer_create_spp(s, b, camera, sky, width, height, 1, err, errlen);
 }
 
 void lm_gbuffer_resolve(const struct lm_gbuffer *g, const float *src, float *dst)

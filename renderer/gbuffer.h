@@ -76,10 +76,25 @@ struct lm_gbuffer {
 	size_t samples;           /* valid or not, padding excluded */
 };
 
+/* A cancel check for lm_gbuffer_build: fn(ud, fraction) on the calling
+ * thread before every band of about 128k camera rays (the rays are traced
+ * on lm_parallel_for's threads), fraction the share of the G-buffer done,
+ * 0..1 and non-decreasing.  Non-zero stops the build. */
+struct lm_gbuffer_poll {
+	int (*fn)(void *ud, double fraction);
+	void *ud;
+};
+
 /* camera NULL: the scene's camera; sky NULL: the scene's sky.  spp
  * 1..LM_MAX_SPP (above) samples in edge pixels (1: one per pixel
- * centre).  Returns NULL with err set on a bad size or spp, or when out of
- * memory. */
+ * centre); poll NULL: none.  Returns 0 with the G-buffer in *out, or
+ * -EINVAL (a bad size, spp or camera), -ENOMEM or -ECANCELED (the poll
+ * said stop) with *out NULL, err set and nothing left allocated. */
+int lm_gbuffer_build(const struct lm_scene *s, const struct lm_bvh *b,
+		     const struct lm_camera *camera, const struct lm_sky *sky, int width,
+		     int height, int spp, const struct lm_gbuffer_poll *poll,
+		     struct lm_gbuffer **out, char *err, size_t errlen);
+/* lm_gbuffer_build without a poll: the G-buffer, or NULL with err set. */
 struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
 					 const struct lm_camera *camera, const struct lm_sky *sky,
 					 int width, int height, int spp, char *err, size_t errlen);

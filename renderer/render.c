@@ -83,6 +83,23 @@ static int run_stage(struct lmi_job *j, struct render_own *own, const char *name
 	return rc;
 }
 
+/* The cancel check of a stage that runs from fraction f0 to f1 of the
+ * job (the VPL trace's batches, the G-buffer's bands): its progress
+ * reported, and the host's answer kept. */
+struct stage_poll {
+	struct lmi_job *j;
+	double f0, f1;
+	int rc;
+};
+
+static int stage_poll(void *ud, double fraction)
+{
+	struct stage_poll *sp = ud;
+	sp->j->fraction = sp->f0 + (sp->f1 - sp->f0) * fraction;
+	sp->rc = lmi_job_poll(sp->j);
+	return sp->rc != 0;
+}
+
 /* The job's VPLs: the host's set, or traced from the parameters. */
 static int stage_vpls(struct lmi_job *j, struct render_own *own)
 {
@@ -90,10 +107,12 @@ static int stage_vpls(struct lmi_job *j, struct render_own *own)
 	if (p->vpl_set) {
 		j->vset = p->vpl_set;
 	} else {
-		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky };
+		struct stage_poll sp = { j, 0.0, 0.02, 0 };
+		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky,
+					    .poll = stage_poll, .poll_ud = &sp };
 		own->vpls = lm_vpl_trace(j->scene, j->bvh, &vp, j->err, j->errlen);
 		if (!own->vpls)
-			return -EINVAL;
+			return sp.rc ? sp.rc : -EINVAL; /* the poll's -ECANCELED */
 		j->vset = own->vpls;
 	}
 	j->stats->nvpls = j->vset->count;
@@ -104,12 +123,14 @@ static int stage_vpls(struct lmi_job *j, struct render_own *own)
 static int stage_gbuffer(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
-	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
-					  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
-					  p->sky, p->width, p->height,
-					  p->spp, j->err, j->errlen);
-	if (!own->gbuf)
-		return -EINVAL;
+	struct stage_poll sp = { j, 0.02, 0.03, 0 };
+	struct lm_gbuffer_poll gp = { stage_poll, &sp };
+	int rc = lm_gbuffer_build(j->scene, j->bvh,
+				  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
+				  p->sky, p->width, p->height, p->spp, &gp, &own->gbuf, j->err,
+				  j->errlen);
+	if (rc)
+		return rc == -ECANCELED ? rc : -EINVAL;
 	j->gbuf = own->gbuf;
 	j->stats->gather_points = own->gbuf->samples;
 	j->stats->edge_pixels = own->gbuf->edge_pixels;

@@ -90,6 +90,8 @@ struct vpl_ctx {
 	int max_bounces;
 	uint64_t seed;
 	const struct lm_vpl_anchor *anchor;
+	int (*poll)(void *ud, double fraction); /* lm_vpl_params' */
+	void *poll_ud;
 	/* current batch */
 	uint64_t first;
 	struct lm_vpl *slots; /* max_bounces per particle */
@@ -541,6 +543,8 @@ static long trace_indirect(struct vpl_ctx *c, size_t want, size_t cap, struct lm
 			batch = 256;
 		if (batch > cap - n)
 			batch = cap - n;
+		if (c->poll && c->poll(c->poll_ud, (double)have / want))
+			return -ECANCELED;
 		c->first = n;
 		lm_parallel_for(batch, 0, trace_batch, c);
 		size_t i;
@@ -577,6 +581,8 @@ static int trace_params(const struct lm_scene *s, const struct lm_bvh *b,
 	c->max_bounces = p->max_bounces ? p->max_bounces : 8;
 	c->seed = p->seed;
 	c->anchor = p->anchor;
+	c->poll = p->poll;
+	c->poll_ud = p->poll_ud;
 	*sky = p->sky ? p->sky : &s->sky;
 	int mode = p->no_default_light ? LM_DEFAULT_LIGHT_OFF
 		   : p->default_light_on ? LM_DEFAULT_LIGHT_ON
@@ -739,7 +745,9 @@ struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b
 		direct_sky(&c, tb.esky, tb.ksky, v);
 	v += tb.ksky;
 	if (tb.nind && (got = trace_indirect_scaled(&c, tb.nind, count, v, set->ids + tb.ndirect,
-						    &launched)) < 0)
+						    &launched)) == -ECANCELED)
+		goto cancelled;
+	if (got < 0)
 		goto oom;
 	set->ndirect = tb.ndirect;
 	set->count = tb.ndirect + (size_t)got;
@@ -747,6 +755,12 @@ struct lm_vpl_set *lm_vpl_trace(const struct lm_scene *s, const struct lm_bvh *b
 	set->emitted_power = emitted;
 	goto out;
 
+cancelled:
+	lm_seterr(err, errlen, "vpl: cancelled");
+	lm_vpl_set_free(set);
+	set = NULL;
+	errno = ECANCELED;
+	goto out;
 oom:
 	lm_seterr(err, errlen, "vpl: out of memory");
 	lm_vpl_set_free(set);

@@ -55,6 +55,13 @@ struct lm_vpl_params {
 	int default_light_on;  /* 1: lm_scene_default_sky always (neither: the
 				* auto rule of lm_scene_default_light) */
 	const struct lm_vpl_anchor *anchor; /* NULL: the frame's own sphere, disks facing the lights */
+	/* A cancel check before every batch of particles (NULL: none), on
+	 * the calling thread: poll(poll_ud, fraction), fraction the share of
+	 * the indirect VPLs traced so far (0..1, non-decreasing).  Non-zero
+	 * stops the trace: lm_vpl_trace returns NULL with err "vpl:
+	 * cancelled" and errno ECANCELED, nothing left allocated. */
+	int (*poll)(void *ud, double fraction);
+	void *poll_ud;
 };
 
 struct lm_vpl_set {
