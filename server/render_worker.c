@@ -205,23 +205,36 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 	return 0;
 }
 
-/* The job's VPL set, from the scene's cache or traced now (counted in
- * the metrics); NULL with err set. */
-static const struct lm_vpl_set *job_vpls(struct lmd_workers *w, struct lmd_scene_ref *ref,
-					 const struct lm_render_params *p, int *cached,
-					 char *err, size_t errlen)
+static int vpls_cancelled(void *ud)
 {
-	const struct lm_vpl_set *v = lmd_scene_ref_vpls(w->c.scenes, ref, p->vpls, p->seed, cached,
-							err, errlen);
-	if (!v)
-		return NULL;
+	return lmd_job_cancel_requested(ud);
+}
+
+/* the share traced, in the job's progress: the "vpls" stage is lm_render's
+ * 0 .. 0.02 (render.c) */
+static void vpls_progress(void *ud, double fraction)
+{
+	lmd_job_stage(ud, "vpls", 0.02 * fraction);
+}
+
+/* The job's VPL set, from the scene's cache or traced now (counted in
+ * the metrics), waited for until the job is cancelled.  0, -ECANCELED,
+ * or a negative errno with err set. */
+static int job_vpls(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_ref *ref,
+		    struct lm_render_params *p, int *cached, char *err, size_t errlen)
+{
+	struct lmd_vpl_wait wait = { vpls_cancelled, vpls_progress, j };
+	int rc = lmd_scene_ref_vpls(w->c.scenes, ref, p->vpls, p->seed, &wait, &p->vpl_set, cached,
+				    err, errlen);
+	if (rc)
+		return rc;
 	pthread_mutex_lock(&w->mu);
 	if (*cached)
 		w->m.vpl_cache_hits++;
 	else
 		w->m.vpl_cache_misses++;
 	pthread_mutex_unlock(&w->mu);
-	return v;
+	return 0;
 }
 
 /* The job's end in its document, the metrics and the log. */
@@ -297,13 +310,14 @@ static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_
 {
 	struct lm_image *img = NULL;
 	lmd_job_stage(j, "vpls", 0);
-	if (!(p->vpl_set = job_vpls(w, ref, p, cached, err, errlen)))
-		return -EINVAL;
+	int rc = job_vpls(w, j, ref, p, cached, err, errlen);
+	if (rc)
+		return rc;
 	if (lmd_job_cancel_requested(j))
 		return -ECANCELED;
 	lmd_contexts_lease_begin(w->contexts, l, j, ref, p);
 	p->lease = &l->device;
-	int rc = lm_render(lmd_scene_ref_scene(ref), lmd_scene_ref_bvh(ref), p, &img, st,
+	rc = lm_render(lmd_scene_ref_scene(ref), lmd_scene_ref_bvh(ref), p, &img, st,
 			   on_progress, pc, err, errlen);
 	if (rc && rc != -ECANCELED)
 		lmd_contexts_lease_failed(l);

@@ -1,12 +1,12 @@
 /* scenes.c -- the resident scene registry; see scenes.h.
  *
  * Owns: the entry list (library names and uploads), each entry's lm_scene,
- * lm_bvh and VPL sets.  Locks: s->mu guards the list, refcounts, byte
- * totals and LRU stamps; e->load_mu serialises loading one entry and
- * tracing its VPL sets (never taken while holding s->mu, which is taken
- * inside it).  Eviction runs under s->mu and only frees unreferenced parts.
+ * lm_bvh and VPL sets (traced by scenes_vpls.c).  The structures and
+ * locks: scenes_local.h.  Eviction runs under s->mu and only frees
+ * unreferenced parts.
  */
 #include "scenes.h"
+#include "scenes_local.h"
 #include "anim.h"
 #include "bvh.h"
 #include "log.h"
@@ -19,54 +19,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-
-struct vpl_entry {
-	struct vpl_entry *next;
-	size_t count;
-	uint64_t seed;
-	struct lm_vpl_set *set;
-	int refs;
-	uint64_t last_used;
-	size_t bytes;
-};
-
-struct entry {
-	struct entry *next;
-	char id[64], name[128];
-	int upload, deleted;
-	void *glb;           /* uploads: the file, kept for reloads */
-	size_t glb_len;
-	pthread_mutex_t load_mu;
-	/* under s->mu: */
-	struct lm_scene *scene;
-	struct lm_bvh *bvh;
-	size_t bytes;        /* scene + BVH estimate */
-	size_t ntris;
-	json_t *lights;      /* what lights it, kept from its first load (NULL before) */
-	float dmin;          /* its default clamping distance, from its first load (0 before) */
-	int frames;          /* its animation's frames (1: none), from its first load (0 before) */
-	uint64_t generation;
-	int refs;            /* refs from lmd_scene_ref */
-	uint64_t last_used;
-	struct vpl_entry *vpls;
-};
-
-struct lmd_scene_ref {
-	struct entry *e;
-	struct vpl_entry *v;
-};
-
-struct lmd_scenes {
-	pthread_mutex_t mu;
-	struct entry *entries;
-	char libdir[1024];
-	int has_libdir;
-	size_t budget, max_uploads, nuploads;
-	size_t bytes, evictions;
-	size_t upload_bytes;    /* stored .glb files, counted in bytes too */
-	uint64_t clock, next_generation, next_upload;
-	char id_prefix[24];     /* "PREFIX-" or "" */
-};
 
 /* {"point", "spot", "directional", "emissive_triangles", "sun", "sky"}:
  * the counts a scenes list shows; NULL when out of memory. */
@@ -131,7 +83,7 @@ static void unload(struct lmd_scenes *s, struct entry *e)
 	e->generation = 0;
 }
 
-static void entry_free(struct lmd_scenes *s, struct entry *e)
+void lmd_scenes_entry_free_locked(struct lmd_scenes *s, struct entry *e)
 {
 	unload(s, e);
 	if (e->upload && e->glb) {
@@ -144,9 +96,7 @@ static void entry_free(struct lmd_scenes *s, struct entry *e)
 	free(e);
 }
 
-/* Frees least recently used unreferenced parts until the budget fits
- * (s->mu held). */
-static void evict(struct lmd_scenes *s)
+void lmd_scenes_evict_locked(struct lmd_scenes *s)
 {
 	while (s->budget && s->bytes > s->budget) {
 		struct entry *best_e = NULL;
@@ -161,7 +111,7 @@ static void evict(struct lmd_scenes *s)
 				best_v = NULL;
 			}
 			for (struct vpl_entry **l = &e->vpls; *l; l = &(*l)->next)
-				if ((*l)->refs == 0 && (*l)->last_used < best) {
+				if ((*l)->set && (*l)->refs == 0 && (*l)->last_used < best) {
 					best = (*l)->last_used;
 					best_e = NULL;
 					best_v = *l;
@@ -189,6 +139,10 @@ struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c)
 	struct lmd_scenes *s = calloc(1, sizeof(*s));
 	if (!s)
 		return NULL;
+	if (lmd_scenes_vpls_init(s) != 0) {
+		free(s);
+		return NULL;
+	}
 	pthread_mutex_init(&s->mu, NULL);
 	if (c->libdir) {
 		snprintf(s->libdir, sizeof(s->libdir), "%s", c->libdir);
@@ -215,11 +169,13 @@ void lmd_scenes_destroy(struct lmd_scenes *s)
 {
 	if (!s)
 		return;
+	lmd_scenes_vpls_stop(s);
 	while (s->entries) {
 		struct entry *e = s->entries;
 		s->entries = e->next;
-		entry_free(s, e);
+		lmd_scenes_entry_free_locked(s, e);
 	}
+	pthread_cond_destroy(&s->vpl_cv);
 	pthread_mutex_destroy(&s->mu);
 	free(s);
 }
@@ -238,14 +194,10 @@ int lmd_scenes_upload(struct lmd_scenes *s, const void *glb, size_t len, const c
 	return lmd_scenes_upload_as(s, glb, len, name, NULL, id, idlen, err, errlen);
 }
 
-int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
-			 const char *want_id, char *id, size_t idlen, char *err, size_t errlen)
+/* Whether one more upload of len bytes may be stored: 0, or -ENOSPC
+ * with err set. */
+static int upload_room(struct lmd_scenes *s, size_t len, char *err, size_t errlen)
 {
-	struct lm_scene *sc = NULL;
-	struct lm_bvh *bvh = NULL;
-	struct entry *e = NULL;
-	char ebuf[512];
-
 	pthread_mutex_lock(&s->mu);
 	int full = s->nuploads >= s->max_uploads;
 	size_t stored = s->upload_bytes;
@@ -262,28 +214,23 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 			  len, stored + len, s->budget);
 		return -ENOSPC;
 	}
-	/* its node graph is costed before anything is instanced */
-	sc = lm_scene_load_memory_max(glb, len, name, s->budget, ebuf, sizeof(ebuf));
-	if (!sc) {
-		lm_seterr(err, errlen, "invalid glTF: %s", ebuf);
-		return -EINVAL;
-	}
-	bvh = lm_bvh_create(sc, ebuf, sizeof(ebuf));
-	if (!bvh) {
-		lm_seterr(err, errlen, "BVH: %s", ebuf);
-		lm_scene_free(sc);
-		return -EINVAL;
-	}
-	e = entry_new("", name);
+	return 0;
+}
+
+/* A new upload entry (not listed yet) for the file and its loaded scene
+ * and BVH, which it takes; NULL when out of memory (both freed). */
+static struct entry *upload_entry(struct lmd_scenes *s, const void *glb, size_t len,
+				  const char *name, struct lm_scene *sc, struct lm_bvh *bvh)
+{
+	struct entry *e = entry_new("", name);
 	if (e)
 		e->glb = malloc(len ? len : 1);
 	if (!e || !e->glb) {
 		if (e)
-			entry_free(s, e);
+			lmd_scenes_entry_free_locked(s, e);
 		lm_bvh_destroy(bvh);
 		lm_scene_free(sc);
-		lm_seterr(err, errlen, "out of memory");
-		return -ENOMEM;
+		return NULL;
 	}
 	memcpy(e->glb, glb, len);
 	e->glb_len = len;
@@ -295,12 +242,39 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 	e->dmin = lm_scene_default_dmin(sc);
 	e->frames = sc->anim ? sc->anim->frames : 1;
 	e->bytes = scene_bytes(sc);
+	return e;
+}
+
+int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, const char *name,
+			 const char *want_id, char *id, size_t idlen, char *err, size_t errlen)
+{
+	char ebuf[512];
+	int rc = upload_room(s, len, err, errlen);
+	if (rc)
+		return rc;
+	/* its node graph is costed before anything is instanced */
+	struct lm_scene *sc = lm_scene_load_memory_max(glb, len, name, s->budget, ebuf,
+						       sizeof(ebuf));
+	if (!sc) {
+		lm_seterr(err, errlen, "invalid glTF: %s", ebuf);
+		return -EINVAL;
+	}
+	struct lm_bvh *bvh = lm_bvh_create(sc, ebuf, sizeof(ebuf));
+	if (!bvh) {
+		lm_seterr(err, errlen, "BVH: %s", ebuf);
+		lm_scene_free(sc);
+		return -EINVAL;
+	}
 	/* loaded, but not all of it: the caller says so in its reply */
-	lm_seterr(err, errlen, "%s", sc->warning);
 	if (sc->warning[0])
 		lmd_log(LMD_LOG_WARN, "scene uploaded with a problem", "name=\"%s\" problem=\"%s\"",
 			name, sc->warning);
-
+	lm_seterr(err, errlen, "%s", sc->warning);
+	struct entry *e = upload_entry(s, glb, len, name, sc, bvh);
+	if (!e) {
+		lm_seterr(err, errlen, "out of memory");
+		return -ENOMEM;
+	}
 	pthread_mutex_lock(&s->mu);
 	if (want_id)
 		snprintf(e->id, sizeof(e->id), "%s", want_id);
@@ -317,7 +291,7 @@ int lmd_scenes_upload_as(struct lmd_scenes *s, const void *glb, size_t len, cons
 		tail = &(*tail)->next;
 	*tail = e;
 	snprintf(id, idlen, "%s", e->id);
-	evict(s);
+	lmd_scenes_evict_locked(s);
 	pthread_mutex_unlock(&s->mu);
 	return 0;
 }
@@ -339,7 +313,7 @@ int lmd_scenes_delete(struct lmd_scenes *s, const char *id)
 		s->nuploads--;
 		e->deleted = 1;
 		if (e->refs == 0)
-			entry_free(s, e);
+			lmd_scenes_entry_free_locked(s, e);
 	}
 	pthread_mutex_unlock(&s->mu);
 	return rc;
@@ -440,7 +414,7 @@ struct lmd_scene_ref *lmd_scenes_acquire(struct lmd_scenes *s, const char *id, c
 		return NULL;
 	}
 	pthread_mutex_lock(&s->mu);
-	evict(s);
+	lmd_scenes_evict_locked(s);
 	pthread_mutex_unlock(&s->mu);
 	return r;
 }
@@ -460,56 +434,6 @@ uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r)
 	return r->e->generation;
 }
 
-const struct lm_vpl_set *lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r,
-					    size_t count, uint64_t seed, int *cached,
-					    char *err, size_t errlen)
-{
-	struct entry *e = r->e;
-	struct vpl_entry *v = NULL;
-	if (r->v)
-		return r->v->set;
-	*cached = 1;
-	pthread_mutex_lock(&e->load_mu);
-	pthread_mutex_lock(&s->mu);
-	for (v = e->vpls; v; v = v->next)
-		if (v->count == count && v->seed == seed)
-			break;
-	if (v) {
-		v->refs++;
-		v->last_used = ++s->clock;
-	}
-	pthread_mutex_unlock(&s->mu);
-	if (!v) {
-		*cached = 0;
-		struct lm_vpl_params vp = { .count = count, .seed = seed };
-		struct lm_vpl_set *set = lm_vpl_trace(e->scene, e->bvh, &vp, err, errlen);
-		if (set)
-			v = calloc(1, sizeof(*v));
-		if (!v) {
-			if (set)
-				lm_seterr(err, errlen, "out of memory");
-			lm_vpl_set_free(set);
-			pthread_mutex_unlock(&e->load_mu);
-			return NULL;
-		}
-		v->count = count;
-		v->seed = seed;
-		v->set = set;
-		v->refs = 1;
-		v->bytes = sizeof(*set) + set->count * sizeof(set->vpls[0]);
-		pthread_mutex_lock(&s->mu);
-		v->last_used = ++s->clock;
-		v->next = e->vpls;
-		e->vpls = v;
-		s->bytes += v->bytes;
-		evict(s);
-		pthread_mutex_unlock(&s->mu);
-	}
-	pthread_mutex_unlock(&e->load_mu);
-	r->v = v;
-	return v->set;
-}
-
 void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r)
 {
 	if (!r)
@@ -519,9 +443,9 @@ void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r)
 		r->v->refs--;
 	struct entry *e = r->e;
 	if (--e->refs == 0 && e->deleted)
-		entry_free(s, e);
+		lmd_scenes_entry_free_locked(s, e);
 	else
-		evict(s);
+		lmd_scenes_evict_locked(s);
 	pthread_mutex_unlock(&s->mu);
 	free(r);
 }
@@ -543,12 +467,14 @@ json_t *lmd_scenes_list(struct lmd_scenes *s)
 	for (struct entry *e = s->entries; e; e = e->next) {
 		size_t nv = 0, bytes = e->bytes;
 		for (struct vpl_entry *v = e->vpls; v; v = v->next)
-			nv++, bytes += v->bytes;
-		json_t *o = json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i}", "id", e->id,
-				      "name", e->name, "source", e->upload ? "upload" : "library",
-				      "resident", e->scene != NULL, "bytes", (json_int_t)bytes,
-				      "triangles", (json_int_t)e->ntris, "vpl_sets",
-				      (json_int_t)nv, "in_use", e->refs);
+			if (v->set)
+				nv++, bytes += v->bytes;
+		json_t *o = json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i, s:i}", "id",
+				      e->id, "name", e->name, "source",
+				      e->upload ? "upload" : "library", "resident", e->scene != NULL,
+				      "bytes", (json_int_t)bytes, "triangles", (json_int_t)e->ntris,
+				      "vpl_sets", (json_int_t)nv, "vpl_traces", e->traces,
+				      "in_use", e->refs - e->traces);
 		if (o && e->lights)
 			json_object_set(o, "lights", e->lights);
 		json_array_append_new(a, o);

@@ -14,7 +14,8 @@
  * exceed the budget while jobs hold more than it.
  *
  * Threads: every function is thread-safe.  Loads and VPL traces run with
- * the registry lock released (an entry's own lock serialises loads of it).
+ * the registry lock released (an entry's own lock serialises loads of it;
+ * each VPL trace runs on a thread of its own, scenes_vpls.c).
  */
 #ifndef LMD_SCENES_H
 #define LMD_SCENES_H
@@ -73,22 +74,37 @@ const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r);
 const struct lm_bvh *lmd_scene_ref_bvh(const struct lmd_scene_ref *r);
 /* A number unique to this load of the scene (changes when reloaded). */
 uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r);
-/* The VPL set for (count, seed) with the scene's own sky, traced on first
- * use and pinned by this ref (one set per ref).  NULL with err set on
- * failure.  *cached says whether it came from the cache. */
-const struct lm_vpl_set *lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r,
-					    size_t count, uint64_t seed, int *cached,
-					    char *err, size_t errlen);
+/* How a job waits for its VPL set: cancelled(ud) is asked every 50 ms
+ * and non-zero ends the wait; progress(ud, fraction) is told the share of
+ * the set traced meanwhile (0..1).  Either may be NULL. */
+struct lmd_vpl_wait {
+	int (*cancelled)(void *ud);
+	void (*progress)(void *ud, double fraction);
+	void *ud;
+};
+/* The VPL set for (count, seed) with the scene's own sky, pinned by this
+ * ref (one set per ref) into *out.  A set not cached is traced on a
+ * thread of its own, which every job asking for it meanwhile waits for:
+ * a job that stops waiting (cancelled) returns at once while the trace
+ * goes on for the others, and a trace no job waits for any more stops at
+ * its next batch and is dropped (the next job traces it again).  Returns
+ * 0, -ECANCELED (w said so; nothing pinned), or -EINVAL / -ENOMEM with
+ * err set.  *cached says whether the set was cached or being traced for
+ * another job already. */
+int lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r, size_t count,
+		       uint64_t seed, const struct lmd_vpl_wait *w, const struct lm_vpl_set **out,
+		       int *cached, char *err, size_t errlen);
 void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r);
 
 /* 1 while the scene load numbered generation is resident. */
 int lmd_scenes_current(struct lmd_scenes *s, uint64_t generation);
 
 /* [{"id", "name", "source": "library"|"upload", "resident", "bytes",
- *   "triangles", "vpl_sets", "in_use", "lights": {"point", "spot",
- *   "directional", "emissive_triangles", "sun", "sky"}}, ...]; a new
- * reference.  triangles is 0 and lights absent until the scene's first
- * load. */
+ *   "triangles", "vpl_sets", "vpl_traces", "in_use", "lights": {"point",
+ *   "spot", "directional", "emissive_triangles", "sun", "sky"}}, ...]; a
+ * new reference.  vpl_sets counts the traced sets cached, vpl_traces the
+ * traces running.  triangles is 0 and lights absent until the scene's
+ * first load. */
 json_t *lmd_scenes_list(struct lmd_scenes *s);
 /* Resident bytes, resident scene count, evictions so far. */
 void lmd_scenes_stats(struct lmd_scenes *s, size_t *bytes, size_t *resident,
