@@ -50,6 +50,8 @@ struct vpl_ctx {
 	int max_bounces;
 	uint64_t seed;
 	const struct lm_vpl_anchor *anchor;
+	int (*poll)(void *ud, double fraction); /* lm_vpl_params' */
+	void *poll_ud;
 	/* current batch */
 	uint64_t first;
 	struct lm_vpl *slots; /* max_bounces per particle */
