@@ -86,6 +86,8 @@ BENCH_C   := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_C:bench/%.c=$(BUILD)/bench/%)
 # bench_table's pieces (bench/table/: reference cache, equal time, report)
 BENCH_TABLE_OBJ := $(patsubst %.c,$(BUILD)/%.o,$(wildcard bench/table/*.c))
+# the truth, reference timing and set-up bench_budget and bench_completion share
+BENCH_HARNESS_OBJ := $(patsubst %.c,$(BUILD)/%.o,$(wildcard bench/harness/*.c))
 
 BINS := $(BUILD)/lumatrix $(BUILD)/tests/run $(BENCH_BIN)
 ifneq ($(SERVER_C),)
@@ -179,6 +181,7 @@ $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(BUILD)/cli/cli_args.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 $(BUILD)/bench/bench_table: $(BENCH_TABLE_OBJ)
+$(BUILD)/bench/bench_budget $(BUILD)/bench/bench_completion: $(BENCH_HARNESS_OBJ)
 
 $(BUILD)/scenes/gen_%: $(BUILD)/scenes/gen_%.o $(GEN_LIB) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
@@ -218,6 +221,6 @@ clean:
 	rm -rf build build-san compile_commands.json
 
 -include $(BUILD)/hooks/server/farm_worker.d $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
-	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
+	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) $(BENCH_HARNESS_OBJ:.o=.d) \
 	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

@@ -4,180 +4,109 @@
  *   bench_completion SCENE [--width W] [--height H] [--vpls N] [--pixels K]
  *                    [--target-error E] [--seed S] [--fractions F1,F2,..]
  *                    [--columns C | --col-factor X] [--skip-lightcuts]
- *                    [--ref-fraction F]
+ *                    [--skip-lightslice] [--ref-fraction F]
+ *                    [--mrcs-cap T | --mrcs-cap-share X]
+ *                    [--over X] [--ref PATH.exr] [--save DIR]
+ *                    [--bias F1,F2,..] [other render options of the table]
  *
  * DESIGN
- * The truth is bench_budget's: the reference at K random pixels (default
- * 2048), exact (every gather point of those pixels against every VPL),
- * and the reference's CPU time from its first F (1 %) of columns.  First
- * MRCS with target_error E (default 0.02) and the automatic budget runs to
- * its stop: its CPU seconds T and true error e_M.  Then each other method
- * runs with as many passes as fit, an image after every batch; the image
- * last published before T CPU seconds is its "equal time" image (the
- * render is cancelled there), and the first CPU second at which an image
- * is under e_M is its "time to MRCS's error".  Completion runs at each
- * sampled fraction of --fractions (default 0.05,0.1,0.2) with --columns
- * (or --col-factor X times MRCS's, default 2), and prints its sampled share, ranks and where its
- * column time went.  Lightcuts (one pass, no images to stop at) runs
- * whole.  CPU seconds are the process's, all threads, without the time
- * spent measuring.  Rays.  Exit 0, 1 on a failed render, 2 on bad
- * arguments. */
-#include "bvh.h"
-#include "gbuffer.h"
+ * The truth is the harness's (harness.h): the reference at K random
+ * pixels (default 2048), exact, and the reference's CPU time from its
+ * first F (1 %) of columns.  First MRCS with target_error E (default
+ * 0.02) and the automatic budget runs to its stop, or is cancelled at T
+ * CPU seconds (--mrcs-cap, or X times the reference's with
+ * --mrcs-cap-share; its last image stands): its CPU seconds T and true
+ * error e_M, and its time to E.  Then each other method runs with as many passes as
+ * fit, its images watched after every batch: the image last published
+ * before T CPU seconds is its "equal time" image, and the first CPU
+ * second at which an image is under e_M is its "time to MRCS's error";
+ * the render is cancelled at X T (--over, default 1) or at that time,
+ * whichever is first.  Completion runs with MRCS's rows, at each sampled
+ * fraction of --fractions (default 0.05,0.1,0.2), with --columns (or
+ * --col-factor X times MRCS's, default 2), and prints its sampled share,
+ * ranks and where its column time went.  Lightcuts (one pass of
+ * coarse-to-fine previews) is cut at T like the others and prints the
+ * share it had done.  With --ref (a full reference EXR of the same VPLs)
+ * each equal-time image's full-image error is printed beside, to check
+ * the estimator; with --save DIR the equal-time images are written as
+ * DIR/SCENE-METHOD.png (exposure 0).  --bias F1,..: instead, one pass of
+ * MRCS with --columns C and MRCS's rows, then one pass of completion at
+ * each fraction with the same rows, columns and seed (so the same
+ * representatives): the true error of each, and completion's difference
+ * from that MRCS pass (the recovery's own error).  CPU seconds are the
+ * process's, all threads, without the time spent measuring.  Rays.
+ * Exit 0, 1 on a failed render, 2 on bad arguments. */
+#include "harness/harness.h"
+#include "cli_args.h"
 #include "image.h"
-#include "oracle.h"
-#include "render.h"
-#include "scene.h"
 #include "util.h"
-#include "vpl.h"
 
 #include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
-static double cpu_now(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-	return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-/* The reference at K pixels: their indices and RGB values. */
-struct truth {
-	size_t k;
-	uint32_t *pix;
-	double *rgb; /* 3k */
+struct opts {
+	const char *scene, *refpath, *save;
+	char fractions[256], bias[256];
+	double target, frac, colf, cap, cap_share, over;
+	size_t K;
+	int columns, lightcuts, lightslice;
 };
-
-/* The true error at the truth's pixels, and its standard error. */
-static double truth_error(const struct truth *t, const struct lm_image *img, double *se)
-{
-	double sd = 0, sr = 0;
-	for (size_t i = 0; i < t->k; i++)
-		for (int c = 0; c < 3; c++) {
-			double r = t->rgb[3 * i + c], d = img->rgb[3 * (size_t)t->pix[i] + c] - r;
-			sd += d * d;
-			sr += r * r;
-		}
-	double q = sr > 0 ? sd / sr : 0, v = 0;
-	for (size_t i = 0; i < t->k && se; i++) {
-		double di = 0, ri = 0;
-		for (int c = 0; c < 3; c++) {
-			double r = t->rgb[3 * i + c], d = img->rgb[3 * (size_t)t->pix[i] + c] - r;
-			di += d * d;
-			ri += r * r;
-		}
-		v += (di - q * ri) * (di - q * ri);
-	}
-	if (se) {
-		double mr = sr / t->k, var_q = v / ((double)t->k * (t->k - 1)) / (mr * mr);
-		*se = q > 0 ? sqrt(var_q) / (2 * sqrt(q)) : 0;
-	}
-	return sqrt(q);
-}
-
-/* The pixels' gather points' rows summed over the VPLs, resolved. */
-static int truth_build(struct lm_oracle *o, const struct lm_gbuffer *g, size_t nvpl, size_t k,
-		       struct truth *t, char *err, size_t errlen)
-{
-	size_t npix = (size_t)g->width * g->height;
-	float *src = calloc(g->count * 3, sizeof(float)), *dst = malloc(npix * 3 * sizeof(float));
-	float *em = malloc(npix * 3 * sizeof(float));
-	uint32_t *pts = malloc(g->count * sizeof(uint32_t));
-	float *rows = malloc(64 * nvpl * 3 * sizeof(float));
-	size_t np = 0;
-	lm_rng rng;
-	t->k = k;
-	t->pix = malloc(k * sizeof(uint32_t));
-	t->rgb = malloc(3 * k * sizeof(double));
-	if (!src || !dst || !em || !pts || !rows || !t->pix || !t->rgb) {
-		snprintf(err, errlen, "out of memory");
-		return -1;
-	}
-	lm_rng_seed(&rng, 0x7e57u, 0x9u);
-	for (size_t i = 0; i < k; i++) {
-		uint32_t p = lm_rng_below(&rng, (uint32_t)npix);
-		t->pix[i] = p;
-		pts[np++] = p;
-		for (uint32_t e = g->extra[p]; e < g->extra[p + 1]; e++)
-			pts[np++] = e;
-	}
-	for (size_t b = 0; b < np; b += 64) {
-		size_t m = np - b < 64 ? np - b : 64;
-		int rc = lm_oracle_rows(o, pts + b, m, rows);
-		if (rc) {
-			snprintf(err, errlen, "rows failed (%d)", rc);
-			return -1;
-		}
-		for (size_t r = 0; r < m; r++)
-			for (int c = 0; c < 3; c++) {
-				double s = 0;
-				for (size_t j = 0; j < nvpl; j++)
-					s += rows[(r * nvpl + j) * 3 + c];
-				src[3 * (size_t)pts[b + r] + c] = (float)s;
-			}
-	}
-	lm_gbuffer_resolve(g, src, dst);
-	lm_gbuffer_resolve(g, g->emission, em);
-	for (size_t i = 0; i < k; i++)
-		for (int c = 0; c < 3; c++)
-			t->rgb[3 * i + c] = (double)em[3 * (size_t)t->pix[i] + c] +
-					    dst[3 * (size_t)t->pix[i] + c];
-	free(src);
-	free(dst);
-	free(em);
-	free(pts);
-	free(rows);
-	return 0;
-}
-
-/* CPU seconds of the reference, from its first share f of the columns. */
-static double reference_time(struct lm_oracle *o, size_t nvpl, double f)
-{
-	size_t m = (size_t)ceil(f * nvpl);
-	uint32_t idx[16];
-	float w[48];
-	for (int k = 0; k < 48; k++)
-		w[k] = 1.0f;
-	double t = cpu_now();
-	lm_oracle_clear(o);
-	for (size_t j = 0; j < m; j += 16) {
-		size_t b = m - j < 16 ? m - j : 16;
-		for (size_t k = 0; k < b; k++)
-			idx[k] = (uint32_t)(j + k);
-		lm_oracle_add_columns(o, idx, w, b);
-	}
-	return (cpu_now() - t) * (double)nvpl / (double)m;
-}
 
 struct watch {
 	const struct truth *t;
-	double t0, excluded, budget, target;
-	double reached;      /* CPU to the first image under target (-1: never) */
-	double err_at;       /* the last image's error within the budget */
-	double t_at;         /* and its CPU time */
+	double t0, excluded;
+	double budget;  /* equal time: the last image before it stands (0: none) */
+	double stop;    /* cancelled past it (0: never) */
+	double target;
+	double reached; /* CPU to the first image under target (-1: never) */
+	double err_at;  /* the equal-time image's error */
+	double t_at;    /* and its CPU time */
+	double frac_at; /* the render's share done at it */
 	int images;
+	struct lm_image *keep; /* a copy of the equal-time image */
 };
+
+static void keep_image(struct watch *w, const struct lm_image *img)
+{
+	if (!w->keep || w->keep->width != img->width || w->keep->height != img->height) {
+		lm_image_free(w->keep);
+		w->keep = lm_image_create(img->width, img->height);
+	}
+	if (w->keep)
+		memcpy(w->keep->rgb, img->rgb, (size_t)img->width * img->height * 3 * sizeof(float));
+}
+
+/* An image at CPU second t: its error, and whether it is the equal-time
+ * one.  Returns 1 when the render may stop. */
+static int watch_image(struct watch *w, const struct lm_image *img, double t, double frac)
+{
+	double e = truth_error(w->t, img, NULL);
+	if (w->reached < 0 && e < w->target)
+		w->reached = t;
+	if (w->budget <= 0 || t <= w->budget) {
+		w->err_at = e;
+		w->t_at = t;
+		w->frac_at = frac;
+		w->images++;
+		keep_image(w, img);
+	}
+	return w->budget > 0 && t > w->budget && w->reached >= 0;
+}
 
 static int on_progress(void *ud, const struct lm_progress *p)
 {
 	struct watch *w = ud;
+	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
+	if (w->stop > 0 && t > w->stop)
+		return 1;
 	if (!p->image || p->pass < 1)
 		return 0;
-	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
-	if (w->budget > 0 && t > w->budget)
-		return 1; /* past equal time: the last image stands */
-	double e = truth_error(w->t, p->image, NULL);
-	if (w->reached < 0 && e < w->target)
-		w->reached = t;
-	w->err_at = e;
-	w->t_at = t;
-	w->images++;
+	int done = watch_image(w, p->image, t, p->fraction);
 	w->excluded += cpu_now() - c0;
-	return 0;
+	return done;
 }
 
 static void print_time(const char *label, double t)
@@ -188,198 +117,305 @@ static void print_time(const char *label, double t)
 		printf(" %s %.2f", label, t);
 }
 
-/* Renders p watched; *w filled.  Returns 0 (cancelled at the budget
- * counts as done) or -1 with err set. */
-static int run(const struct lm_scene *s, const struct lm_bvh *b, struct lm_render_params p,
-	       struct watch *w, struct lm_render_stats *st, char *err, size_t errlen)
+/* Renders p watched; *w and *st filled.  Returns 0 (cancelled by the
+ * watch counts as done) or -1 with err set. */
+static int run(const struct bench_setup *b, struct lm_render_params p, struct watch *w,
+	       struct lm_render_stats *st, char *err, size_t errlen)
 {
 	struct lm_image *img = NULL;
 	w->t0 = cpu_now();
 	w->excluded = 0;
 	w->reached = -1;
 	w->err_at = -1;
+	w->t_at = -1;
+	w->frac_at = 0;
 	w->images = 0;
 	p.t_origin = lm_now();
 	memset(st, 0, sizeof(*st));
-	int rc = lm_render(s, b, &p, &img, st, on_progress, w, err, errlen);
-	if (rc == 0 && img) { /* finished within the budget: its final image */
-		double e = truth_error(w->t, img, NULL);
-		w->err_at = e;
-		w->t_at = cpu_now() - w->t0 - w->excluded;
-		if (w->reached < 0 && e < w->target)
-			w->reached = w->t_at;
-	}
+	int rc = lm_render(b->scene, b->bvh, &p, &img, st, on_progress, w, err, errlen);
+	if (rc == 0 && img) /* finished: its final image */
+		watch_image(w, img, cpu_now() - w->t0 - w->excluded, 1.0);
 	lm_image_free(img);
 	return rc == 0 || rc == -ECANCELED ? 0 : -1;
+}
+
+/* The equal-time image: its full-image error (with --ref) and its PNG
+ * (with --save). */
+static void report_kept(const struct opts *o, const struct lm_image *full, struct watch *w,
+			const char *label)
+{
+	if (!w->keep)
+		return;
+	if (full)
+		printf("  %s full-image true %.5f\n", label, lm_image_rel_rms(w->keep, full));
+	if (o->save) {
+		char path[4096], err[256];
+		snprintf(path, sizeof(path), "%s/%s-%s.png", o->save, o->scene, label);
+		if (lm_image_write_png(w->keep, path, 0.0f, err, sizeof(err)))
+			fprintf(stderr, "bench_completion: %s: %s\n", path, err);
+	}
+	lm_image_free(w->keep);
+	w->keep = NULL;
+}
+
+static void print_completion(const struct lm_render_params *q, const struct lm_render_stats *st,
+			     const struct watch *w)
+{
+	size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
+	double col = st->t_mc_rays + st->t_mc_recover + st->t_mc_shade;
+	double lit = st->mc_lit ? (double)st->mc_lit : 1;
+	printf("completion %.3f: %zu+%zu, %zu passes (%.3f of the render at equal time): at %.2f "
+	       "CPU s true %.5f;",
+	       q->sample_fraction, st->rows, st->clusters, st->passes, w->frac_at, w->t_at,
+	       w->err_at);
+	print_time("to mrcs's error", w->reached);
+	printf("; traced %.1f %% of %.3g lit entries (basis %.1f, sampled %.1f, adaptive "
+	       "%.1f %%), rank mean %.1f max %zu; column CPU seconds: rays %.0f %% recovery "
+	       "%.0f %% shading %.0f %% of %.2f; rows %.2f clustering %.2f s wall\n",
+	       100.0 * tr / lit, lit, 100.0 * st->mc_traced_basis / lit,
+	       100.0 * st->mc_traced_random / lit, 100.0 * st->mc_traced_adaptive / lit,
+	       st->mc_rank_mean, st->mc_rank_max, 100 * st->t_mc_rays / col,
+	       100 * st->t_mc_recover / col, 100 * st->t_mc_shade / col, col, st->t_rows,
+	       st->t_clustering);
+}
+
+/* MRCS with the automatic budget to its stop (or the cap): T, e_M. */
+static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm_render_params p,
+		    const struct lm_image *full, struct watch *w, struct lm_render_stats *st,
+		    char *err, size_t errlen)
+{
+	double cap = o->cap > 0 ? o->cap : o->cap_share * b->t_ref;
+	p.target_error = o->target;
+	w->budget = cap;
+	w->stop = cap;
+	w->target = o->target;
+	if (run(b, p, w, st, err, errlen))
+		return -1;
+	printf("mrcs target %.3f: %zu+%zu, %zu passes (%s): true %.5f in %.2f CPU s = 1/%.1f of "
+	       "the reference;",
+	       o->target, st->rows, st->clusters, st->passes,
+	       st->stopped_by[0] ? st->stopped_by : "the cap", w->err_at, w->t_at,
+	       b->t_ref / w->t_at);
+	print_time("to the target", w->reached);
+	if (w->reached > 0)
+		printf(" (1/%.1f)", b->t_ref / w->reached);
+	printf("; rows %.2f clustering %.2f columns %.2f s wall\n", st->t_rows, st->t_clustering,
+	       st->t_columns);
+	report_kept(o, full, w, "mrcs");
+	fflush(stdout);
+	return 0;
+}
+
+/* LightSlice, completion at each fraction and lightcuts at MRCS's T. */
+static int run_others(const struct opts *o, const struct bench_setup *b,
+		      const struct lm_render_params *p, const struct lm_image *full,
+		      struct watch *w, size_t mrows, size_t mcols, char *err, size_t errlen)
+{
+	struct lm_render_stats st;
+	double T = w->t_at;
+	w->target = w->err_at;
+	w->budget = T;
+	w->stop = o->over * T;
+	struct lm_render_params q = *p;
+	q.passes = 100000;
+	if (o->lightslice) {
+		q.method = LM_METHOD_LIGHTSLICE;
+		if (run(b, q, w, &st, err, errlen))
+			return -1;
+		printf("lightslice: %zu slices x %zu columns, %zu passes: at %.2f CPU s true %.5f;",
+		       (size_t)b->resolved.slices, st.clusters, st.passes, w->t_at, w->err_at);
+		print_time("to mrcs's error", w->reached);
+		printf("\n");
+		report_kept(o, full, w, "lightslice");
+		fflush(stdout);
+	}
+	char fr[256], *save = NULL;
+	snprintf(fr, sizeof(fr), "%s", o->fractions);
+	for (char *f = strtok_r(fr, ",", &save); f; f = strtok_r(NULL, ",", &save)) {
+		q = *p;
+		q.method = LM_METHOD_COMPLETION;
+		q.passes = 100000;
+		q.rows = (int)mrows;
+		q.columns = o->columns > 0 ? o->columns : (int)(o->colf * mcols);
+		q.sample_fraction = (float)atof(f);
+		if (run(b, q, w, &st, err, errlen))
+			return -1;
+		print_completion(&q, &st, w);
+		char label[64];
+		snprintf(label, sizeof(label), "completion-%s", f);
+		report_kept(o, full, w, label);
+		fflush(stdout);
+	}
+	if (o->lightcuts) {
+		q = *p;
+		q.method = LM_METHOD_LIGHTCUTS;
+		w->stop = T;
+		if (run(b, q, w, &st, err, errlen))
+			return -1;
+		printf("lightcuts (cut_error default): at %.2f CPU s true %.5f, %.3f of its rows "
+		       "done%s, cut mean %.1f\n",
+		       w->t_at, w->err_at, w->frac_at, w->frac_at >= 1 ? " (finished)" : "",
+		       st.cut_mean);
+		report_kept(o, full, w, "lightcuts");
+	}
+	return 0;
+}
+
+/* The difference of img from ref at the truth's pixels, relative to the
+ * truth's norm. */
+static double diff_at(const struct truth *t, const struct lm_image *img, const struct lm_image *ref)
+{
+	double sd = 0, sr = 0;
+	for (size_t i = 0; i < t->k; i++)
+		for (int c = 0; c < 3; c++) {
+			size_t x = 3 * (size_t)t->pix[i] + c;
+			double d = (double)img->rgb[x] - ref->rgb[x];
+			sd += d * d;
+			sr += t->rgb[3 * i + c] * t->rgb[3 * i + c];
+		}
+	return sr > 0 ? sqrt(sd / sr) : 0;
+}
+
+/* --bias: one pass each, the same rows, columns and representatives. */
+static int run_bias(const struct opts *o, const struct bench_setup *b, struct lm_render_params p,
+		    char *err, size_t errlen)
+{
+	struct lm_render_stats st;
+	struct watch w = { .t = &b->truth };
+	p.passes = 1;
+	p.rows = p.rows > 0 ? p.rows : 189;
+	p.columns = o->columns > 0 ? o->columns : 1000;
+	if (run(b, p, &w, &st, err, errlen))
+		return -1;
+	struct lm_image *mrcs = w.keep;
+	w.keep = NULL;
+	printf("bias: mrcs %zu+%zu, 1 pass: true %.5f in %.2f CPU s\n", st.rows, st.clusters,
+	       w.err_at, w.t_at);
+	fflush(stdout);
+	char fr[256], *save = NULL;
+	snprintf(fr, sizeof(fr), "%s", o->bias);
+	for (char *f = strtok_r(fr, ",", &save); f; f = strtok_r(NULL, ",", &save)) {
+		struct lm_render_params q = p;
+		q.method = LM_METHOD_COMPLETION;
+		q.sample_fraction = (float)atof(f);
+		if (run(b, q, &w, &st, err, errlen)) {
+			lm_image_free(mrcs);
+			return -1;
+		}
+		size_t tr = st.mc_traced_basis + st.mc_traced_random + st.mc_traced_adaptive;
+		printf("bias: completion %.3f: traced %.1f %% of lit entries, rank mean %.1f: true "
+		       "%.5f, from mrcs's pass %.5f, in %.2f CPU s\n",
+		       q.sample_fraction, 100.0 * tr / (st.mc_lit ? st.mc_lit : 1), st.mc_rank_mean,
+		       w.err_at, mrcs && w.keep ? diff_at(&b->truth, w.keep, mrcs) : -1, w.t_at);
+		fflush(stdout);
+		lm_image_free(w.keep);
+		w.keep = NULL;
+	}
+	lm_image_free(mrcs);
+	return 0;
 }
 
 static int usage(void)
 {
 	fprintf(stderr, "usage: bench_completion SCENE [--width W] [--height H] [--vpls N]\n"
 			"       [--pixels K] [--target-error E] [--seed S] [--fractions F1,F2,..]\n"
-			"       [--columns C] [--skip-lightcuts] [--ref-fraction F]\n");
+			"       [--columns C | --col-factor X] [--skip-lightcuts] [--skip-lightslice]\n"
+			"       [--ref-fraction F] [--mrcs-cap T | --mrcs-cap-share X] [--over X]\n"
+			"       [--ref PATH.exr]"
+			" [--save DIR] [--bias F1,F2,..]\n");
 	return 2;
 }
 
-int main(int argc, char **argv)
+/* Returns 0, or the exit status (2) after a message. */
+static int parse(int argc, char **argv, struct opts *o, struct lm_render_params *p)
 {
-	char err[1024] = "", fr[256] = "0.05,0.1,0.2";
-	const char *scene = NULL;
-	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 320, .height = 240,
-				      .vpls = 50000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
-				      .preview_columns = -1, .progress_interval = -1 };
-	double target = 0.02, frac = 0.01;
-	size_t K = 2048;
-	int columns = 0, lightcuts = 1;
-	double colf = 2;
-	for (int i = 1; i < argc; i++) {
+	for (int i = 1, rc; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		if (a[0] != '-') {
-			scene = a;
+			o->scene = a;
 			continue;
 		}
-		if (!strcmp(a, "--skip-lightcuts")) {
-			lightcuts = 0;
+		if (!strcmp(a, "--skip-lightcuts") || !strcmp(a, "--skip-lightslice")) {
+			*(strcmp(a, "--skip-lightcuts") ? &o->lightslice : &o->lightcuts) = 0;
 			continue;
 		}
 		if (!v)
 			return usage();
 		i++;
-		if (!strcmp(a, "--vpls"))
-			p.vpls = (size_t)atol(v);
-		else if (!strcmp(a, "--width"))
-			p.width = atoi(v);
-		else if (!strcmp(a, "--height"))
-			p.height = atoi(v);
-		else if (!strcmp(a, "--pixels"))
-			K = (size_t)atol(v);
+		if (!strcmp(a, "--pixels"))
+			o->K = (size_t)atol(v);
 		else if (!strcmp(a, "--target-error"))
-			target = atof(v);
-		else if (!strcmp(a, "--seed"))
-			p.seed = (uint64_t)atol(v);
+			o->target = atof(v);
 		else if (!strcmp(a, "--fractions"))
-			snprintf(fr, sizeof(fr), "%s", v);
+			snprintf(o->fractions, sizeof(o->fractions), "%s", v);
+		else if (!strcmp(a, "--bias"))
+			snprintf(o->bias, sizeof(o->bias), "%s", v);
 		else if (!strcmp(a, "--columns"))
-			columns = atoi(v);
+			o->columns = atoi(v);
 		else if (!strcmp(a, "--col-factor"))
-			colf = atof(v);
+			o->colf = atof(v);
 		else if (!strcmp(a, "--ref-fraction"))
-			frac = atof(v);
-		else
+			o->frac = atof(v);
+		else if (!strcmp(a, "--mrcs-cap"))
+			o->cap = atof(v);
+		else if (!strcmp(a, "--mrcs-cap-share"))
+			o->cap_share = atof(v);
+		else if (!strcmp(a, "--over"))
+			o->over = atof(v);
+		else if (!strcmp(a, "--ref"))
+			o->refpath = v;
+		else if (!strcmp(a, "--save"))
+			o->save = v;
+		else if ((rc = lm_cli_parse_param("bench_completion", a, v, p)) < 0)
+			return 2; /* the table's options, its ranges */
+		else if (rc > 0)
 			return usage();
 	}
-	if (!scene || K < 16 || !(target > 0) || !(frac > 0 && frac <= 1))
+	if (!o->scene || o->K < 16 || !(o->target > 0) || !(o->frac > 0 && o->frac <= 1) ||
+	    !(o->over >= 1) || o->cap < 0 || o->cap_share < 0)
 		return usage();
-	struct lm_scene *s = lm_scene_open(scene, NULL, err, sizeof(err));
-	struct lm_bvh *bvh = s ? lm_bvh_create(s, err, sizeof(err)) : NULL;
-	struct lm_vpl_set *vs = NULL;
-	struct lm_gbuffer *g = NULL;
-	struct lm_oracle *o = NULL;
-	struct truth t = { 0 };
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	char err[1024] = "";
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 320, .height = 240,
+				      .vpls = 50000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
+				      .preview_columns = -1, .progress_interval = -1 };
+	struct opts o = { .fractions = "0.05,0.1,0.2", .target = 0.02, .frac = 0.01, .colf = 2,
+			  .over = 1, .K = 2048, .lightcuts = 1, .lightslice = 1 };
+	int rc = parse(argc, argv, &o, &p);
+	if (rc)
+		return rc;
+	struct bench_setup b;
+	struct lm_image *full = NULL;
 	int status = 1;
-	if (!bvh)
+	if (bench_setup_open(&b, o.scene, &p, o.K, o.frac, err, sizeof(err)))
 		goto fail;
-	struct lm_vpl_params vp = { .count = p.vpls, .seed = 1 };
-	if (!(vs = lm_vpl_trace(s, bvh, &vp, err, sizeof(err))))
-		goto fail;
-	p.vpl_set = vs;
-	struct lm_render_params r = p;
-	if (lm_render_params_resolve(&r, s, err, sizeof(err)))
-		goto fail;
-	if (!(g = lm_gbuffer_create_spp(s, bvh, NULL, NULL, r.width, r.height, r.spp, err,
-					sizeof(err))))
-		goto fail;
-	struct lm_oracle_desc od = { .visibility = LM_VIS_RAYTRACE, .scene = s, .bvh = bvh,
-				     .dmin = r.dmin };
-	if (!(o = lm_oracle_create(&od, err, sizeof(err))) || lm_oracle_set_gbuffer(o, g) ||
-	    lm_oracle_set_vpls(o, vs->vpls, vs->count))
-		goto fail;
-	double tt = cpu_now();
-	if (truth_build(o, g, vs->count, K, &t, err, sizeof(err)))
-		goto fail;
-	double tref = reference_time(o, vs->count, frac);
 	printf("%s %dx%d spp %d, %zu VPLs, %zu gather points: truth at %zu pixels %.1f CPU s; "
 	       "reference %.1f CPU s (from %.1f %% of its columns)\n",
-	       scene, r.width, r.height, r.spp, vs->count, g->samples, K, cpu_now() - tt, tref,
-	       100 * frac);
-	lm_oracle_destroy(o);
-	o = NULL;
+	       o.scene, b.resolved.width, b.resolved.height, b.resolved.spp, b.vpls->count,
+	       b.gbuf->samples, o.K, b.t_truth, b.t_ref, 100 * o.frac);
 	fflush(stdout);
-
-	/* MRCS, automatic budget, to its stop. */
-	struct lm_render_stats st;
-	struct watch w = { .t = &t, .target = target };
-	struct lm_render_params m = p;
-	m.target_error = target;
-	if (run(s, bvh, m, &w, &st, err, sizeof(err)))
+	if (o.refpath && !(full = lm_image_read_exr(o.refpath, err, sizeof(err))))
 		goto fail;
-	double T = w.t_at, eM = w.err_at;
-	printf("mrcs target %.3f: %zu+%zu, %zu passes (%s): true %.5f in %.2f CPU s = 1/%.1f of "
-	       "the reference; rows %.2f clustering %.2f columns %.2f s wall\n",
-	       target, st.rows, st.clusters, st.passes, st.stopped_by, eM, T, tref / T, st.t_rows,
-	       st.t_clustering, st.t_columns);
-	size_t mcols = st.clusters;
-	fflush(stdout);
-
-	/* The others at equal CPU time, and their time to MRCS's error. */
-	struct lm_render_params q = p;
-	q.passes = 100000;
-	q.method = LM_METHOD_LIGHTSLICE;
-	w.budget = T;
-	w.target = eM;
-	q.columns = 0;
-	if (run(s, bvh, q, &w, &st, err, sizeof(err)))
-		goto fail;
-	printf("lightslice: %zu slices x %zu columns, %zu passes: at %.2f CPU s true %.5f;",
-	       (size_t)r.slices, st.clusters, st.passes, w.t_at, w.err_at);
-	print_time("to mrcs's error", w.reached);
-	printf("\n");
-	fflush(stdout);
-	char *save = NULL;
-	for (char *f = strtok_r(fr, ",", &save); f; f = strtok_r(NULL, ",", &save)) {
-		q = p;
-		q.method = LM_METHOD_COMPLETION;
-		q.passes = 100000;
-		q.columns = columns > 0 ? columns : (int)(colf * mcols);
-		q.sample_fraction = (float)atof(f);
-		if (run(s, bvh, q, &w, &st, err, sizeof(err)))
+	if (o.bias[0]) {
+		if (run_bias(&o, &b, p, err, sizeof(err)))
 			goto fail;
-		size_t tr = st.mc_traced_basis + st.mc_traced_random + st.mc_traced_adaptive;
-		double col = st.t_mc_rays + st.t_mc_recover + st.t_mc_shade;
-		printf("completion %.3f: %zu columns, %zu passes: at %.2f CPU s true %.5f;",
-		       q.sample_fraction, st.clusters, st.passes, w.t_at, w.err_at);
-		print_time("to mrcs's error", w.reached);
-		printf("; traced %.1f %% of %.3g lit entries (basis %.1f, sampled %.1f, adaptive "
-		       "%.1f %%), rank mean %.1f max %zu; column CPU seconds: rays %.0f %% recovery "
-		       "%.0f %% shading %.0f %% of %.2f; rows %.2f clustering %.2f\n",
-		       100.0 * tr / (st.mc_lit ? st.mc_lit : 1), (double)st.mc_lit,
-		       100.0 * st.mc_traced_basis / (st.mc_lit ? st.mc_lit : 1),
-		       100.0 * st.mc_traced_random / (st.mc_lit ? st.mc_lit : 1),
-		       100.0 * st.mc_traced_adaptive / (st.mc_lit ? st.mc_lit : 1), st.mc_rank_mean,
-		       st.mc_rank_max, 100 * st.t_mc_rays / col, 100 * st.t_mc_recover / col,
-		       100 * st.t_mc_shade / col, col, st.t_rows, st.t_clustering);
-		fflush(stdout);
-	}
-	if (lightcuts) {
-		q = p;
-		q.method = LM_METHOD_LIGHTCUTS;
-		w.budget = 0;
-		if (run(s, bvh, q, &w, &st, err, sizeof(err)))
+	} else {
+		struct lm_render_stats st;
+		struct watch w = { .t = &b.truth };
+		if (run_mrcs(&o, &b, p, full, &w, &st, err, sizeof(err)) ||
+		    run_others(&o, &b, &p, full, &w, st.rows, st.clusters, err, sizeof(err)))
 			goto fail;
-		printf("lightcuts (whole, cut_error default): %.2f CPU s true %.5f, cut mean %.1f\n",
-		       w.t_at, w.err_at, st.cut_mean);
 	}
 	status = 0;
 	goto out;
 fail:
 	fprintf(stderr, "bench_completion: %s\n", err);
 out:
-	free(t.pix);
-	free(t.rgb);
-	lm_oracle_destroy(o);
-	lm_gbuffer_free(g);
-	lm_vpl_set_free(vs);
-	lm_bvh_destroy(bvh);
-	lm_scene_free(s);
+	lm_image_free(full);
+	bench_setup_close(&b);
 	return status;
 }

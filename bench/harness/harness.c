@@ -1,0 +1,177 @@
+/* harness.c -- the measuring harness of bench_budget and bench_completion
+ * (harness.h: what is measured and how). */
+#include "harness.h"
+#include "oracle.h"
+#include "util.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+double cpu_now(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+double truth_error(const struct truth *t, const struct lm_image *img, double *se)
+{
+	double sd = 0, sr = 0;
+	for (size_t i = 0; i < t->k; i++)
+		for (int c = 0; c < 3; c++) {
+			double r = t->rgb[3 * i + c], d = img->rgb[3 * (size_t)t->pix[i] + c] - r;
+			sd += d * d;
+			sr += r * r;
+		}
+	double q = sr > 0 ? sd / sr : 0, v = 0;
+	for (size_t i = 0; i < t->k && se; i++) {
+		double di = 0, ri = 0;
+		for (int c = 0; c < 3; c++) {
+			double r = t->rgb[3 * i + c], d = img->rgb[3 * (size_t)t->pix[i] + c] - r;
+			di += d * d;
+			ri += r * r;
+		}
+		v += (di - q * ri) * (di - q * ri);
+	}
+	if (se) {
+		double mr = sr / t->k, var_q = v / ((double)t->k * (t->k - 1)) / (mr * mr);
+		*se = q > 0 ? sqrt(var_q) / (2 * sqrt(q)) : 0;
+	}
+	return sqrt(q);
+}
+
+/* The pixels' gather points' rows summed over the VPLs, resolved. */
+static int truth_build(struct lm_oracle *o, const struct lm_gbuffer *g, size_t nvpl, size_t k,
+		       struct truth *t, char *err, size_t errlen)
+{
+	size_t npix = (size_t)g->width * g->height;
+	float *src = calloc(g->count * 3, sizeof(float)), *dst = malloc(npix * 3 * sizeof(float));
+	float *em = malloc(npix * 3 * sizeof(float));
+	uint32_t *pts = NULL;
+	float *rows = malloc(64 * nvpl * 3 * sizeof(float));
+	size_t np = 0;
+	lm_rng rng;
+	t->k = k;
+	t->pix = malloc(k * sizeof(uint32_t));
+	t->rgb = malloc(3 * k * sizeof(double));
+	if (!src || !dst || !em || !rows || !t->pix || !t->rgb) {
+		snprintf(err, errlen, "out of memory");
+		return -1;
+	}
+	/* k draws with replacement (k may pass the pixel count): their gather
+	 * points, a pixel's as often as it is drawn */
+	lm_rng_seed(&rng, 0x7e57u, 0x9u);
+	for (size_t i = 0; i < k; i++) {
+		uint32_t p = lm_rng_below(&rng, (uint32_t)npix);
+		t->pix[i] = p;
+		np += 1 + g->extra[p + 1] - g->extra[p];
+	}
+	if (!(pts = malloc((np ? np : 1) * sizeof(uint32_t)))) {
+		snprintf(err, errlen, "out of memory");
+		return -1;
+	}
+	np = 0;
+	for (size_t i = 0; i < k; i++) {
+		uint32_t p = t->pix[i];
+		pts[np++] = p;
+		for (uint32_t e = g->extra[p]; e < g->extra[p + 1]; e++)
+			pts[np++] = e;
+	}
+	for (size_t b = 0; b < np; b += 64) {
+		size_t m = np - b < 64 ? np - b : 64;
+		int rc = lm_oracle_rows(o, pts + b, m, rows);
+		if (rc) {
+			snprintf(err, errlen, "rows failed (%d)", rc);
+			return -1;
+		}
+		for (size_t r = 0; r < m; r++)
+			for (int c = 0; c < 3; c++) {
+				double s = 0;
+				for (size_t j = 0; j < nvpl; j++)
+					s += rows[(r * nvpl + j) * 3 + c];
+				src[3 * (size_t)pts[b + r] + c] = (float)s;
+			}
+	}
+	lm_gbuffer_resolve(g, src, dst);
+	lm_gbuffer_resolve(g, g->emission, em);
+	for (size_t i = 0; i < k; i++)
+		for (int c = 0; c < 3; c++)
+			t->rgb[3 * i + c] = (double)em[3 * (size_t)t->pix[i] + c] +
+					    dst[3 * (size_t)t->pix[i] + c];
+	free(src);
+	free(dst);
+	free(em);
+	free(pts);
+	free(rows);
+	return 0;
+}
+
+/* CPU seconds of the reference, from its first share f of the columns. */
+static double reference_time(struct lm_oracle *o, size_t nvpl, double f)
+{
+	size_t m = (size_t)ceil(f * nvpl);
+	uint32_t idx[16];
+	float w[48];
+	for (int k = 0; k < 48; k++)
+		w[k] = 1.0f;
+	double t = cpu_now();
+	lm_oracle_clear(o);
+	for (size_t j = 0; j < m; j += 16) {
+		size_t b = m - j < 16 ? m - j : 16;
+		for (size_t k = 0; k < b; k++)
+			idx[k] = (uint32_t)(j + k);
+		lm_oracle_add_columns(o, idx, w, b);
+	}
+	return (cpu_now() - t) * (double)nvpl / (double)m;
+}
+
+int bench_setup_open(struct bench_setup *b, const char *scene, struct lm_render_params *p,
+		     size_t k, double ref_fraction, char *err, size_t errlen)
+{
+	memset(b, 0, sizeof(*b));
+	if (!(b->scene = lm_scene_open(scene, NULL, err, errlen)) ||
+	    !(b->bvh = lm_bvh_create(b->scene, err, errlen)))
+		return -1;
+	struct lm_vpl_params vp = { .count = p->vpls, .seed = 1 };
+	if (!(b->vpls = lm_vpl_trace(b->scene, b->bvh, &vp, err, errlen)))
+		return -1;
+	p->vpl_set = b->vpls;
+	b->resolved = *p;
+	struct lm_render_params *r = &b->resolved;
+	if (lm_render_params_resolve(r, b->scene, err, errlen))
+		return -1;
+	if (!(b->gbuf = lm_gbuffer_create_spp(b->scene, b->bvh, NULL, NULL, r->width, r->height,
+					      r->spp, err, errlen)))
+		return -1;
+	struct lm_oracle_desc od = { .visibility = LM_VIS_RAYTRACE, .scene = b->scene,
+				     .bvh = b->bvh, .dmin = r->dmin };
+	struct lm_oracle *o = lm_oracle_create(&od, err, errlen);
+	int rc = -1;
+	if (!o || lm_oracle_set_gbuffer(o, b->gbuf) ||
+	    lm_oracle_set_vpls(o, b->vpls->vpls, b->vpls->count))
+		goto out;
+	double t = cpu_now();
+	if (truth_build(o, b->gbuf, b->vpls->count, k, &b->truth, err, errlen))
+		goto out;
+	b->t_truth = cpu_now() - t;
+	b->t_ref = reference_time(o, b->vpls->count, ref_fraction);
+	b->rays_ref = (double)b->vpls->count * b->gbuf->samples;
+	rc = 0;
+out:
+	lm_oracle_destroy(o);
+	return rc;
+}
+
+void bench_setup_close(struct bench_setup *b)
+{
+	free(b->truth.pix);
+	free(b->truth.rgb);
+	lm_gbuffer_free(b->gbuf);
+	lm_vpl_set_free(b->vpls);
+	lm_bvh_destroy(b->bvh);
+	lm_scene_free(b->scene);
+	memset(b, 0, sizeof(*b));
+}

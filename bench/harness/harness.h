@@ -1,0 +1,67 @@
+/* harness.h -- the measuring harness bench_budget and bench_completion
+ * share: the scene's set-up with one VPL set, the exact truth at K random
+ * pixels, the reference's CPU time from a share of its columns, and the
+ * process's CPU clock.
+ *
+ * The truth is the reference at K random pixels, exactly: every gather
+ * point of those pixels against every VPL (the oracle's rows, summed over
+ * the VPLs, resolved with the G-buffer's weights as the renderer resolves,
+ * emission added), so the true relative RMS error of an image is
+ * estimated from those pixels' squared errors and norms (a ratio
+ * estimator; truth_error gives its standard error by the delta method).
+ * The reference's time is that of its first share f of the VPLs' columns,
+ * rendered as method_reference renders them, times 1 / f.  The VPLs are
+ * traced once, with seed 1, and every render of a bench uses that set.
+ * Ray visibility throughout.
+ *
+ * Layering: the library only; a bench's main drives.  struct bench_setup
+ * owns everything it points at (bench_setup_close frees it).
+ */
+#ifndef LM_BENCH_HARNESS_H
+#define LM_BENCH_HARNESS_H
+
+#include "bvh.h"
+#include "gbuffer.h"
+#include "image.h"
+#include "render.h"
+#include "scene.h"
+#include "vpl.h"
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* CPU seconds of the process, all threads. */
+double cpu_now(void);
+
+/* The reference at k pixels: their indices and RGB values. */
+struct truth {
+	size_t k;
+	uint32_t *pix;
+	double *rgb; /* 3k */
+};
+
+/* The relative RMS error of img at the truth's pixels; *se (if not NULL)
+ * its standard error. */
+double truth_error(const struct truth *t, const struct lm_image *img, double *se);
+
+struct bench_setup {
+	struct lm_scene *scene;
+	struct lm_bvh *bvh;
+	struct lm_vpl_set *vpls;
+	struct lm_gbuffer *gbuf;
+	struct lm_render_params resolved; /* the request's, resolved */
+	struct truth truth;
+	double t_truth;  /* CPU seconds the truth took */
+	double t_ref;    /* the reference's CPU seconds, extrapolated */
+	double rays_ref; /* its shadow rays: VPLs x gather points */
+};
+
+/* Opens the scene, traces p->vpls VPLs (seed 1; p->vpl_set is set to
+ * them), builds the G-buffer at p's size and the truth at k pixels, and
+ * times the reference from its first share ref_fraction of columns.
+ * Returns 0, or -1 with err set (*b then holds what was made: close it). */
+int bench_setup_open(struct bench_setup *b, const char *scene, struct lm_render_params *p,
+		     size_t k, double ref_fraction, char *err, size_t errlen);
+void bench_setup_close(struct bench_setup *b);
+
+#endif
