@@ -1,36 +1,50 @@
 #!/usr/bin/env bash
 # bench/completion.sh -- matrix completion (issue 36) at equal CPU time
 # against MRCS with the automatic budget, LightSlice and lightcuts
-# (bench_completion, exact truth at 2048 random pixels), and the pictures
-# of docs/img/ (completion-*.png): each scene's reference, MRCS with a
-# target error and completion given MRCS's wall seconds as its time limit.
-#   bash bench/completion.sh [BUILD] [pictures]
+# (bench_completion, exact truth at 2048 random pixels).
+#   bash bench/completion.sh [BUILD] [table|pictures|bias|all]
+# table:    temple, grandcentral, glossy, cornell at 640x480, 100k VPLs
+#           (grandcentral's MRCS cut at 1/25 of its reference's CPU time:
+#           it does not stop at 5 % within reach).
+# pictures: temple and grandcentral at 320x240, 30k VPLs: a full reference
+#           each (lumatrix render --method reference, the same VPLs), then
+#           bench_completion with --ref (the 2048-pixel truth cross-checked
+#           against the full image) and --save: the equal-time images.
+#           PNGs to docs/img/i36-SCENE-{ref,mrcs,completion}.png.
+# bias:     temple 640x480, 100k VPLs: one pass of MRCS (189 rows, 1000
+#           columns) and of completion at each sampled fraction, the same
+#           representatives.
 # Figures and the sizes used on the 2-core VM: bench/TUNING.md ("Matrix
 # completion").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${1:-build}
+WHAT=${2:-all}
 OUT=$B/bench-out/completion
 mkdir -p "$OUT"
-if [ "${2:-}" != pictures ]; then
-  for s in "temple 0.02" "grandcentral 0.05" "glossy 0.02" "cornell 0.02"; do
+BC=$B/bench/bench_completion
+if [ "$WHAT" = table ] || [ "$WHAT" = all ]; then
+  for s in "temple 0.02 0" "grandcentral 0.05 0.04" "glossy 0.02 0" "cornell 0.02 0"; do
     set -- $s
-    $B/bench/bench_completion $1 --width 320 --height 240 --vpls 30000 --target-error $2 \
-      --fractions 0.1,0.3 --col-factor 1
+    $BC $1 --width 640 --height 480 --vpls 100000 --target-error $2 --mrcs-cap-share $3 \
+      --fractions 0.05,0.15 --col-factor 1 --ref-fraction 0.005 | tee "$OUT/$1-640.txt"
   done
 fi
-# Pictures: 160x120, 10k VPLs (references of a few CPU minutes here).
-for s in "temple 0.02" "grandcentral 0.05"; do
-  set -- $s
-  L="$B/lumatrix render $1 --width 160 --height 120 --vpls 10000 --visibility raytrace --quiet"
-  [ -f "$OUT/$1-ref.exr" ] || $L -o "$OUT/$1-ref.exr" -o "$OUT/$1-ref.png"
-  $L --method mrcs --target-error $2 -o "$OUT/$1-mrcs.exr" -o "$OUT/$1-mrcs.png" \
-    --stats "$OUT/$1-mrcs.json"
-  t=$(python3 -c "import json; print(json.load(open('$OUT/$1-mrcs.json'))['seconds']['render_total'])" 2>/dev/null ||
-      grep -m1 render_total "$OUT/$1-mrcs.json" | tr -dc '0-9.')
-  $L --method completion --time-limit "$t" -o "$OUT/$1-completion.exr" \
-    -o "$OUT/$1-completion.png" --stats "$OUT/$1-completion.json"
-  for m in mrcs completion; do
-    echo "$1 $m (time limit ${t} s for completion): error $($B/lumatrix compare "$OUT/$1-$m.exr" "$OUT/$1-ref.exr")"
+if [ "$WHAT" = pictures ] || [ "$WHAT" = all ]; then
+  for s in "temple 0.02 0" "grandcentral 0.05 0.04"; do
+    set -- $s
+    ref=$OUT/$1-320-ref.exr
+    [ -f "$ref" ] || $B/lumatrix render $1 --width 320 --height 240 --vpls 30000 \
+      --method reference --visibility raytrace --quiet -o "$ref" -o "$OUT/$1-320-ref.png"
+    mkdir -p "$OUT/png"
+    $BC $1 --width 320 --height 240 --vpls 30000 --target-error $2 --mrcs-cap-share $3 \
+      --fractions 0.05 --col-factor 1 --ref "$ref" --save "$OUT/png" | tee "$OUT/$1-320.txt"
+    cp "$OUT/$1-320-ref.png" docs/img/i36-$1-ref.png
+    cp "$OUT/png/$1-mrcs.png" docs/img/i36-$1-mrcs.png
+    cp "$OUT/png/$1-completion-0.05.png" docs/img/i36-$1-completion.png
   done
-done
+fi
+if [ "$WHAT" = bias ] || [ "$WHAT" = all ]; then
+  $BC temple --width 640 --height 480 --vpls 100000 --rows 189 --columns 1000 \
+    --bias 0.02,0.05,0.15,0.4,1 --ref-fraction 0.005 | tee "$OUT/temple-bias.txt"
+fi

@@ -336,38 +336,32 @@ static void sum_chunk(void *ctx, size_t b, size_t e)
 	}
 }
 
-/* One slice: shade, basis, sampled entries, recovery, adaptive entries,
- * sum. */
-static int do_slice(struct mc *m, uint32_t sl)
+/* The slice's unshadowed entries, and the basis: B distinct random
+ * points (rejection: B << n, or all), whose lit entries are queued in
+ * qent[0..*nq).  Returns 0 or -ENOMEM. */
+static int shade_and_basis(struct mc *m, uint32_t sl, size_t *nb, size_t *nq)
 {
-	struct lmi_job *j = m->j;
-	const struct lm_render_params *p = j->params;
-	size_t n = m->start[sl + 1] - m->start[sl], K = m->K;
-	int threads = p->threads;
-	m->pts = m->spix + m->start[sl];
-	m->n = n;
-	if (!n || !K)
-		return 0;
-	double t = cpu_now();
-	lm_parallel_for(n, threads, shade_chunk, m);
+	const struct lm_render_params *p = m->j->params;
+	size_t n = m->n, K = m->K;
+	lm_parallel_for(n, p->threads, shade_chunk, m);
 	size_t lit = 0;
 	for (size_t i = 0; i < n; i++)
 		lit += m->nlit[i];
 	m->lit += lit;
-	/* Basis: random points traced whole. */
 	size_t B = (size_t)p->basis_rows < n ? (size_t)p->basis_rows : n;
 	memset(m->isbasis, 0, n);
 	lm_rng rng;
 	lm_rng_seed(&rng, m->seed, 0xba515ull + sl);
-	size_t nb = 0, nq = 0;
-	for (size_t s = 0; s < B; s++) { /* B distinct points (rejection: B << n, or all) */
+	*nb = 0;
+	*nq = 0;
+	for (size_t s = 0; s < B; s++) {
 		size_t i = B == n ? s : lm_rng_below(&rng, (uint32_t)n);
 		if (m->isbasis[i]) {
 			s--;
 			continue;
 		}
 		m->isbasis[i] = 1;
-		nb++;
+		(*nb)++;
 	}
 	size_t want = 0;
 	for (size_t i = 0; i < n; i++)
@@ -379,12 +373,15 @@ static int do_slice(struct mc *m, uint32_t sl)
 		if (m->isbasis[i])
 			for (size_t c = 0; c < K; c++)
 				if (m->known[i * K + c] == MC_UNKNOWN)
-					m->qent[nq++] = (uint32_t)(i * K + c);
-	m->t_shade += cpu_now() - t;
-	int rc = trace(m, nq, &m->tb);
-	if (rc)
-		return rc;
-	t = cpu_now();
+					m->qent[(*nq)++] = (uint32_t)(i * K + c);
+	return 0;
+}
+
+/* The traced basis rows' SVD: the slice's rank m->k and row space m->vt. */
+static int fit_basis(struct mc *m, size_t nb)
+{
+	struct lmi_job *j = m->j;
+	size_t n = m->n, K = m->K;
 	double *rows = malloc(nb * K * sizeof(double));
 	if (!rows)
 		return -ENOMEM;
@@ -394,7 +391,7 @@ static int do_slice(struct mc *m, uint32_t sl)
 				rows[r * K + c] = m->M[i * K + c];
 			r++;
 		}
-	rc = lm_completion_basis(rows, nb, K, RANK_TOL, m->vt, NULL, &m->k);
+	int rc = lm_completion_basis(rows, nb, K, RANK_TOL, m->vt, NULL, &m->k);
 	free(rows);
 	if (rc) {
 		lm_seterr(j->err, j->errlen, "completion: the basis's SVD failed (%d)", rc);
@@ -404,22 +401,34 @@ static int do_slice(struct mc *m, uint32_t sl)
 	m->nranks++;
 	if ((size_t)m->k > m->rank_max)
 		m->rank_max = (size_t)m->k;
-	/* Sampled entries: each point's brightest. */
+	return 0;
+}
+
+/* Sampled entries: each non-basis point's brightest, traced. */
+static int sampled_entries(struct mc *m)
+{
+	size_t n = m->n;
+	double t = cpu_now();
 	m->qoff[0] = 0;
 	for (size_t i = 0; i < n; i++)
 		m->qoff[i + 1] = m->qoff[i] + sample_count(m, i);
 	if (q_reserve(m, m->qoff[n]))
 		return -ENOMEM;
 	m->t_recover += cpu_now() - t;
-	if (m->qoff[n]) {
-		lm_parallel_for(n, threads, bright_chunk, m);
-		if (m->failed)
-			return -ENOMEM;
-		if ((rc = trace(m, m->qoff[n], &m->tr)) != 0)
-			return rc;
-	}
-	/* Recovery, and the unsure entries it leaves. */
-	t = cpu_now();
+	if (!m->qoff[n])
+		return 0;
+	lm_parallel_for(n, m->j->params->threads, bright_chunk, m);
+	if (m->failed)
+		return -ENOMEM;
+	return trace(m, m->qoff[n], &m->tr);
+}
+
+/* The recovery, and the unsure entries it leaves, traced. */
+static int adaptive_entries(struct mc *m)
+{
+	const struct lm_render_params *p = m->j->params;
+	size_t n = m->n, nq = 0;
+	double t = cpu_now();
 	m->qoff[0] = 0;
 	for (size_t i = 0; i < n; i++) {
 		uint32_t cap = m->isbasis[i] ? 0 : (uint32_t)ceil(p->adaptive_fraction * m->nlit[i]);
@@ -427,18 +436,38 @@ static int do_slice(struct mc *m, uint32_t sl)
 	}
 	if (q_reserve(m, m->qoff[n]))
 		return -ENOMEM;
-	lm_parallel_for(n, threads, recover_chunk, m);
+	lm_parallel_for(n, p->threads, recover_chunk, m);
 	if (m->failed)
 		return -ENOMEM;
-	nq = 0;
 	for (size_t q = 0; q < m->qoff[n]; q++)
 		if (m->qent[q] != UINT32_MAX)
 			m->qent[nq++] = m->qent[q];
 	m->t_recover += cpu_now() - t;
-	if (nq && (rc = trace(m, nq, &m->ta)) != 0)
+	return nq ? trace(m, nq, &m->ta) : 0;
+}
+
+/* One slice: shade, basis, sampled entries, recovery, adaptive entries,
+ * sum. */
+static int do_slice(struct mc *m, uint32_t sl)
+{
+	struct lmi_job *j = m->j;
+	size_t n = m->start[sl + 1] - m->start[sl], nb, nq;
+	m->pts = m->spix + m->start[sl];
+	m->n = n;
+	if (!n || !m->K)
+		return 0;
+	double t = cpu_now();
+	int rc = shade_and_basis(m, sl, &nb, &nq);
+	m->t_shade += cpu_now() - t;
+	if (rc || (rc = trace(m, nq, &m->tb)) != 0)
 		return rc;
 	t = cpu_now();
-	lm_parallel_for(n, threads, sum_chunk, m);
+	rc = fit_basis(m, nb);
+	m->t_recover += cpu_now() - t;
+	if (rc || (rc = sampled_entries(m)) != 0 || (rc = adaptive_entries(m)) != 0)
+		return rc;
+	t = cpu_now();
+	lm_parallel_for(n, j->params->threads, sum_chunk, m);
 	rc = lm_oracle_add_values(j->oracle, m->pts, m->out, n);
 	m->t_shade += cpu_now() - t;
 	if (rc)
@@ -493,104 +522,164 @@ static int completion_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed,
 	return rc;
 }
 
-int lmi_method_completion(struct lmi_job *j)
+/* Rows and the probe's sketch as MRCS's: *reduced holds R rows and D
+ * pseudo-rows of each VPL, dim floats (NULL when R is 0). */
+static int rows_stage(struct lmi_job *j, uint32_t *pix, float **reduced, size_t *R, size_t *D,
+		      size_t *dim)
 {
 	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count, npts = j->gbuf->count;
-	struct lm_clustering cl = LM_CLUSTERING_INIT;
-	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
-	uint32_t *group = malloc((npts ? npts : 1) * sizeof(uint32_t)), *spix = NULL, *start = NULL;
-	float *power = lmi_job_vpl_powers(j), *reduced = NULL, *cent = NULL, *w = NULL;
-	uint32_t *rep = NULL;
-	struct mc m = { .j = j };
-	int rc = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
-	double t;
-	j->no_estimate = 1;
-	if (rc)
-		goto out;
-	if (!pix || !group || !power)
-		goto oom;
-	size_t R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
-	size_t D = R ? MRCS_SKETCH_ROWS : 0, dim = 3 * (R + D);
-	j->stats->rows = R;
-	if (R) {
-		reduced = lm_scratch_alloc(n * dim * sizeof(float));
-		if (!reduced) {
-			lm_seterr(j->err, j->errlen,
-				  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", R, n);
-			rc = -ENOMEM;
-			goto out;
-		}
-		t = lm_now();
-		lm_mrcs_probe_zero_sketch(reduced, n, dim, 3 * R, p->threads);
-		if ((rc = lmi_job_explore_stride(j, pix, R, reduced, dim)) != 0)
-			goto out;
-		j->stats->t_rows = lm_now() - t;
+	size_t n = j->vset->count;
+	*R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
+	*D = *R ? MRCS_SKETCH_ROWS : 0;
+	*dim = 3 * (*R + *D);
+	j->stats->rows = *R;
+	if (!*R)
+		return 0;
+	*reduced = lm_scratch_alloc(n * *dim * sizeof(float));
+	if (!*reduced) {
+		lm_seterr(j->err, j->errlen,
+			  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", *R, n);
+		return -ENOMEM;
 	}
-	if ((rc = lmi_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
-		goto out;
-	t = lm_now();
+	double t = lm_now();
+	lm_mrcs_probe_zero_sketch(*reduced, n, *dim, 3 * *R, p->threads);
+	int rc = lmi_job_explore_stride(j, pix, *R, *reduced, *dim);
+	if (rc == 0)
+		j->stats->t_rows = lm_now() - t;
+	return rc;
+}
+
+/* The lights' clustering (probe, then MRCS's) and the points' slices
+ * (*ns of them: spix[start[s]..start[s+1]) is slice s). */
+static int cluster_stage(struct lmi_job *j, size_t R, size_t D, size_t dim, float *power,
+			 float *reduced, struct lm_clustering *cl, uint32_t *group, float **cent,
+			 uint32_t **spix, uint32_t **start, long *ns)
+{
+	const struct lm_render_params *p = j->params;
+	int rc = lmi_job_cpu_stage(j, "clustering", CLUSTER_FRAC0);
+	if (rc)
+		return rc;
+	double t = lm_now();
 	if (R && (rc = lm_mrcs_probe_lights(j, R, power, D ? reduced + 3 * R : NULL, dim, D,
-					    CLUSTER_FRAC0, PROBE_SPAN)) !=
-			 0) {
-		if (rc == -ECANCELED)
-			goto out;
-		goto oom;
+					    CLUSTER_FRAC0, PROBE_SPAN)) != 0) {
+		if (rc != -ECANCELED)
+			lm_seterr(j->err, j->errlen, "out of memory");
+		return rc == -ECANCELED ? rc : -ENOMEM;
 	}
 	struct lm_cluster_poll poll = { poll_clustering, j };
-	if ((rc = lm_cluster_mrcs_poll(reduced, n, dim, (size_t)p->columns, power, NULL, p->seed,
-				       p->threads, j->progress ? &poll : NULL, &cl, j->err,
-				       j->errlen)) != 0)
-		goto out;
-	long ns = lmi_lightslice_slices(j, p->slices, group, &cent, &spix, &start);
-	if (ns < 0)
-		goto oom;
+	if ((rc = lm_cluster_mrcs_poll(reduced, j->vset->count, dim, (size_t)p->columns, power,
+				       NULL, p->seed, p->threads, j->progress ? &poll : NULL, cl,
+				       j->err, j->errlen)) != 0)
+		return rc;
+	*ns = lmi_lightslice_slices(j, p->slices, group, cent, spix, start);
+	if (*ns < 0) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
 	j->stats->t_clustering = lm_now() - t;
-	j->stats->clusters = cl.nclusters;
-	j->stats->cluster_cost = cl.total_cost;
-	size_t K = cl.nclusters, nmax = 0, Bmax = (size_t)p->basis_rows;
+	j->stats->clusters = cl->nclusters;
+	j->stats->cluster_cost = cl->total_cost;
+	return 0;
+}
+
+/* The per-slice buffers: K columns, the largest of the ns slices. */
+static int mc_alloc(struct mc *m, long ns, size_t K)
+{
+	struct lmi_job *j = m->j;
+	size_t nmax = 0, Bmax = (size_t)j->params->basis_rows;
 	for (long s = 0; s < ns; s++)
-		if (start[s + 1] - start[s] > nmax)
-			nmax = start[s + 1] - start[s];
-	rep = malloc((K ? K : 1) * sizeof(*rep));
-	w = malloc((K ? K : 1) * sizeof(*w));
-	m.K = K;
-	m.spix = spix;
-	m.start = start;
-	m.rep = rep;
-	m.w = w;
+		if (m->start[s + 1] - m->start[s] > nmax)
+			nmax = m->start[s + 1] - m->start[s];
+	m->K = K;
 	size_t nk = (nmax ? nmax : 1) * (K ? K : 1);
 	if (nk > UINT32_MAX) {
 		lm_seterr(j->err, j->errlen,
 			  "completion: a slice of %zu gather points x %zu columns is over 2^32 "
 			  "entries: more slices", nmax, K);
-		rc = -EINVAL;
-		goto out;
+		return -EINVAL;
 	}
-	m.S = malloc(nk * 3 * sizeof(float));
-	m.M = malloc(nk * sizeof(float));
-	m.known = malloc(nk);
-	m.nlit = malloc((nmax + 1) * sizeof(uint32_t));
-	m.isbasis = malloc(nmax + 1);
-	m.vt = malloc((K ? K : 1) * (Bmax < K ? Bmax : K) * sizeof(double) + sizeof(double));
-	m.qoff = malloc((nmax + 2) * sizeof(uint32_t));
-	m.out = malloc((nmax + 1) * 3 * sizeof(float));
-	if (!rep || !w || !m.S || !m.M || !m.known || !m.nlit || !m.isbasis || !m.vt || !m.qoff ||
-	    !m.out)
+	m->S = malloc(nk * 3 * sizeof(float));
+	m->M = malloc(nk * sizeof(float));
+	m->known = malloc(nk);
+	m->nlit = malloc((nmax + 1) * sizeof(uint32_t));
+	m->isbasis = malloc(nmax + 1);
+	m->vt = malloc((K ? K : 1) * (Bmax < K ? Bmax : K) * sizeof(double) + sizeof(double));
+	m->qoff = malloc((nmax + 2) * sizeof(uint32_t));
+	m->out = malloc((nmax + 1) * 3 * sizeof(float));
+	if (!m->S || !m->M || !m->known || !m->nlit || !m->isbasis || !m->vt || !m->qoff ||
+	    !m->out) {
+		lm_seterr(j->err, j->errlen, "out of memory");
+		return -ENOMEM;
+	}
+	return 0;
+}
+
+static void mc_free(struct mc *m)
+{
+	free(m->S);
+	free(m->M);
+	free(m->known);
+	free(m->nlit);
+	free(m->isbasis);
+	free(m->vt);
+	free(m->qoff);
+	free(m->qent);
+	free(m->qpt);
+	free(m->qvpl);
+	free(m->qvis);
+	free(m->out);
+}
+
+/* The job's totals into its stats (the column stage's split). */
+static void mc_stats(struct lmi_job *j, const struct mc *m)
+{
+	/* The passes' spread misses the recovery's bias: no estimate. */
+	j->stats->estimated_error = -1;
+	j->stats->mc_lit = m->lit;
+	j->stats->mc_traced_basis = m->tb;
+	j->stats->mc_traced_random = m->tr;
+	j->stats->mc_traced_adaptive = m->ta;
+	j->stats->mc_rank_mean = m->nranks ? (double)m->ranks / (double)m->nranks : 0;
+	j->stats->mc_rank_max = m->rank_max;
+	j->stats->t_mc_rays = m->t_rays;
+	j->stats->t_mc_recover = m->t_recover;
+	j->stats->t_mc_shade = m->t_shade;
+}
+
+int lmi_method_completion(struct lmi_job *j)
+{
+	const struct lm_render_params *p = j->params;
+	size_t npts = j->gbuf->count, R = 0, D = 0, dim = 0;
+	struct lm_clustering cl = LM_CLUSTERING_INIT;
+	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix)), *rep = NULL;
+	uint32_t *group = malloc((npts ? npts : 1) * sizeof(uint32_t)), *spix = NULL, *start = NULL;
+	float *power = lmi_job_vpl_powers(j), *reduced = NULL, *cent = NULL, *w = NULL;
+	struct mc m = { .j = j };
+	long ns = 0;
+	int rc = lmi_method_preview(j); /* a first image before the rows (method_local.h) */
+	j->no_estimate = 1;
+	if (rc)
+		goto out;
+	if (!pix || !group || !power)
+		goto oom;
+	if ((rc = rows_stage(j, pix, &reduced, &R, &D, &dim)) != 0 ||
+	    (rc = cluster_stage(j, R, D, dim, power, reduced, &cl, group, &cent, &spix, &start,
+				&ns)) != 0)
+		goto out;
+	size_t K = cl.nclusters;
+	rep = malloc((K ? K : 1) * sizeof(*rep));
+	w = malloc((K ? K : 1) * sizeof(*w));
+	m.spix = spix;
+	m.start = start;
+	m.rep = rep;
+	m.w = w;
+	if ((rc = mc_alloc(&m, ns, K)) != 0)
+		goto out;
+	if (!rep || !w)
 		goto oom;
 	struct mc_pass mp = { &m, &cl, reduced, power, dim, (size_t)ns, rep, w };
 	rc = lmi_job_passes(j, CLUSTER_FRAC1, completion_pass, &mp, NULL);
-	/* The passes' spread misses the recovery's bias: no estimate. */
-	j->stats->estimated_error = -1;
-	j->stats->mc_lit = m.lit;
-	j->stats->mc_traced_basis = m.tb;
-	j->stats->mc_traced_random = m.tr;
-	j->stats->mc_traced_adaptive = m.ta;
-	j->stats->mc_rank_mean = m.nranks ? (double)m.ranks / (double)m.nranks : 0;
-	j->stats->mc_rank_max = m.rank_max;
-	j->stats->t_mc_rays = m.t_rays;
-	j->stats->t_mc_recover = m.t_recover;
-	j->stats->t_mc_shade = m.t_shade;
+	mc_stats(j, &m);
 	goto out;
 oom:
 	lm_seterr(j->err, j->errlen, "out of memory");
@@ -606,17 +695,6 @@ out:
 	free(start);
 	free(rep);
 	free(w);
-	free(m.S);
-	free(m.M);
-	free(m.known);
-	free(m.nlit);
-	free(m.isbasis);
-	free(m.vt);
-	free(m.qoff);
-	free(m.qent);
-	free(m.qpt);
-	free(m.qvpl);
-	free(m.qvis);
-	free(m.out);
+	mc_free(&m);
 	return rc;
 }
