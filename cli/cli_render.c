@@ -274,7 +274,7 @@ static int render_option_word(struct render_cmd *r, const char *a, const char *v
 		(*i)++;
 		int m = 0;
 		if (!strcmp(a, "--method") && (m = lm_method_parse(val)) < 0) {
-			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor, completion)\n", val);
+			fprintf(stderr, "lumatrix: --method: unknown method '%s' (reference, mrcs, importance, lightslice, visclust, clustvis, lightcuts, tensor, completion, pathtrace)\n", val);
 			*status = 2;
 		} else if (!strcmp(a, "--method")) {
 			r->p.method = m;

@@ -62,6 +62,12 @@ struct lmi_job {
 	 * the recovery's bias is the same in every pass): no estimate, no
 	 * error image (stats->estimated_error stays -1). */
 	int no_estimate;
+	/* job_truth.c: the pass's own VPL set (fresh_vpls; NULL: the first
+	 * set, lm_render's or the host's) and the clamp's residual, the sum
+	 * of its batches' pixels (compensate; NULL: none yet) */
+	struct lm_vpl_set *fresh;
+	double *residual_sum;
+	int residual_n;
 };
 
 /* A cancel check inside a long step, with no change of stage: reports
@@ -188,6 +194,17 @@ typedef int (*lmi_job_pass_fn)(void *ud, struct lmi_job *j, int pass, uint64_t s
  * lmi_job_publish's result. */
 int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
 		  const double *t_columns);
+
+/* Convergence to the path tracer (job_truth.c).  lmi_job_pass_start:
+ * what pass `pass` > 1 of lmi_job_passes starts with -- with fresh_vpls a
+ * new, independent VPL set traced and uploaded (j->vset), with
+ * compensate one more batch of the clamp's residual (nothing for pass 1).
+ * lmi_job_compensate: one batch of the residual (compensate bounce rays
+ * per gather point), its running mean added to j->emission (lm_render
+ * calls it once before the method).  lmi_job_truth_free frees both. */
+int lmi_job_pass_start(struct lmi_job *j, int pass);
+int lmi_job_compensate(struct lmi_job *j, int pass);
+void lmi_job_truth_free(struct lmi_job *j);
 
 /* Rows, for the row-based methods (mrcs, lightslice, visclust). */
 /* Each VPL's luminous weight (lm_vpl_luminous_weight); malloc'd, the

@@ -78,7 +78,7 @@ out:
 
 /* One pass: `columns` draws in proportion to power, from the pass's seed. */
 struct importance_pass {
-	const float *power;
+	float *power;
 	size_t n;
 	uint32_t *idx;
 	float *w;
@@ -89,7 +89,18 @@ static int importance_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed,
 {
 	struct importance_pass *ip = ud;
 	size_t nout = 0;
-	int rc = lmi_importance_sample(ip->power, ip->n, (size_t)j->params->columns, seed, ip->idx,
+	int rc;
+	if (j->vset->count != ip->n || j->fresh) { /* fresh_vpls: this pass's own set */
+		float *power = lmi_job_vpl_powers(j);
+		if (!power) {
+			lm_seterr(j->err, j->errlen, "out of memory");
+			return -ENOMEM;
+		}
+		free(ip->power);
+		ip->power = power;
+		ip->n = j->vset->count;
+	}
+	rc = lmi_importance_sample(ip->power, ip->n, (size_t)j->params->columns, seed, ip->idx,
 				      ip->w, &nout);
 	if (rc != 0) {
 		lm_seterr(j->err, j->errlen, "importance sampling failed (%d)", rc);
@@ -101,7 +112,8 @@ static int importance_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed,
 int lmi_method_importance(struct lmi_job *j)
 {
 	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count, m = (size_t)p->columns < n ? (size_t)p->columns : n;
+	size_t n = j->vset->count, most = p->fresh_vpls && p->vpls > n ? p->vpls : n;
+	size_t m = (size_t)p->columns < most ? (size_t)p->columns : most;
 	float *power = lmi_job_vpl_powers(j), *w = malloc((m ? m : 1) * sizeof(float));
 	uint32_t *idx = malloc((m ? m : 1) * sizeof(uint32_t));
 	int rc;
@@ -111,6 +123,7 @@ int lmi_method_importance(struct lmi_job *j)
 	} else {
 		struct importance_pass ip = { power, n, idx, w };
 		rc = lmi_job_passes(j, 0.05, importance_pass, &ip, NULL);
+		power = ip.power;
 	}
 	free(power);
 	free(w);

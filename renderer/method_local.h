@@ -29,6 +29,13 @@ int lmi_method_visclust(struct lmi_job *j);
 int lmi_method_clustvis(struct lmi_job *j);
 int lmi_method_lightcuts(struct lmi_job *j);
 int lmi_method_completion(struct lmi_job *j);
+/* method_pathtrace.c: the ground truth, no VPLs (the job's set is empty) */
+int lmi_method_pathtrace(struct lmi_job *j);
+/* The clamp's residual of the VPL methods at every gather point
+ * (method_pathtrace.c: rays bounce rays each, from seed) into out
+ * (gbuf->count * 3, per point, unresolved); nothing (zeros untouched)
+ * with dmin or rays 0.  0, -ECANCELED or -ENOMEM. */
+int lmi_pathtrace_residual(struct lmi_job *j, int rays, uint64_t seed, float *out);
 
 /* LightSlice's slicing (method_lightslice.c), also completion's: the valid
  * gather points cut by a kd-tree over (position / diagonal, 0.3 normal)

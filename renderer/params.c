@@ -87,6 +87,17 @@ static const struct lm_param table[] = {
 	  "uncertain (between 0.2 and 0.8)" },
 	{ "basis_rows", LM_PARAM_INT, 1, 1000, 16, NULL, BOTH, AT(basis_rows),
 	  "completion: gather points per slice traced whole, the low-rank basis" },
+	{ "paths", LM_PARAM_INT, 1, 4096, 4, NULL, BOTH, AT(paths),
+	  "pathtrace: paths from every gather point in each pass" },
+	{ "bounces", LM_PARAM_INT, 1, 1024, 8, NULL, BOTH, AT(bounces),
+	  "most surface hits of a VPL particle path (Russian roulette ends most paths "
+	  "sooner; 1024: roulette alone)" },
+	{ "fresh_vpls", LM_PARAM_INT, 0, 1, 0, NULL, BOTH, AT(fresh_vpls),
+	  "reference, importance: 1: every pass traces a new, independent VPL set, so that "
+	  "passes converge beyond one set's error" },
+	{ "compensate", LM_PARAM_INT, 0, 1024, 0, NULL, BOTH, AT(compensate),
+	  "bounce rays per gather point and pass re-estimating what the dmin clamp cuts "
+	  "(Kollig and Keller 2004; 0: none)" },
 	{ "frame_start", LM_PARAM_INT, 0, 100000, 0, NULL, BOTH, AT(frame_start),
 	  "animations: the first frame rendered" },
 	{ "frame_end", LM_PARAM_INT, -1, 100000, -1, "the last frame", BOTH, AT(frame_end),

@@ -24,6 +24,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTCUTS] = lmi_method_lightcuts,
 	[LM_METHOD_TENSOR] = lmi_method_tensor,
 	[LM_METHOD_COMPLETION] = lmi_method_completion,
+	[LM_METHOD_PATHTRACE] = lmi_method_pathtrace,
 };
 
 int lm_render_default_light(const struct lm_render_params *p)
@@ -87,10 +88,16 @@ static int run_stage(struct lmi_job *j, struct render_own *own, const char *name
 static int stage_vpls(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
+	static const struct lm_vpl_set none = { 0 }; /* pathtrace samples the lights itself */
+	if (p->method == LM_METHOD_PATHTRACE) {
+		j->vset = &none;
+		return 0;
+	}
 	if (p->vpl_set) {
 		j->vset = p->vpl_set;
 	} else {
-		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky };
+		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky,
+					    .max_bounces = p->bounces };
 		own->vpls = lm_vpl_trace(j->scene, j->bvh, &vp, j->err, j->errlen);
 		if (!own->vpls)
 			return -EINVAL;
@@ -176,6 +183,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		rc = run_stage(&job, &own, "oracle_setup", 0.03, stage_oracle, &stats->t_oracle);
 	if (!rc)
 		rc = lmi_job_buffers(&job);
+	if (!rc)
+		rc = lmi_job_compensate(&job, 1);
 	if (!rc && (rc = render_method(&job)) == 0) {
 		*out = job.image;
 		job.image = NULL;
@@ -185,6 +194,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if (p.time_limit > 0)
 		stats->time_overshoot = lm_now() - (job.t_origin + p.time_limit);
 	lmi_job_buffers_free(&job);
+	lmi_job_truth_free(&job);
 	lm_oracle_destroy(own.oracle);
 	lm_gbuffer_free(own.gbuf);
 	lm_vpl_set_free(own.vpls);

@@ -54,6 +54,11 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "passes", p->passes);
 		json_object_set_new(o, "time_limit", json_real(p->time_limit));
 		break;
+	case LM_METHOD_PATHTRACE:
+		set_int(o, "paths", p->paths);
+		set_int(o, "passes", p->passes);
+		json_object_set_new(o, "time_limit", json_real(p->time_limit));
+		break;
 	case LM_METHOD_VISCLUST:
 		set_int(o, "rows", p->rows);
 		set_int(o, "shadowmaps", p->shadowmaps);

@@ -22,6 +22,7 @@ static const char *const method_names[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTCUTS] = "lightcuts",
 	[LM_METHOD_TENSOR] = "tensor",
 	[LM_METHOD_COMPLETION] = "completion",
+	[LM_METHOD_PATHTRACE] = "pathtrace",
 };
 
 const char *lm_method_name(enum lm_method m)
@@ -71,6 +72,26 @@ static void params_fill(struct lm_render_params *p)
 	}
 }
 
+/* The path tracer's and the convergence options' rules (issue 37). */
+static int truth_check(const struct lm_render_params *p, char *err, size_t errlen)
+{
+	if (p->fresh_vpls && p->method != LM_METHOD_REFERENCE &&
+	    p->method != LM_METHOD_IMPORTANCE) {
+		lm_seterr(err, errlen,
+			  "fresh_vpls: %s's passes share what it computed from one VPL set "
+			  "(reference, importance)", lm_method_name(p->method));
+		return -EINVAL;
+	}
+	if (p->method == LM_METHOD_PATHTRACE && p->visibility == LM_VIS_SHADOWMAP) {
+		lm_seterr(err, errlen,
+			  "visibility: pathtrace traces rays from every path vertex in every "
+			  "direction, and a shadow map serves only rays towards its own light: use "
+			  "raytrace or auto");
+		return -EINVAL;
+	}
+	return 0;
+}
+
 /* Defaults and per-value ranges come from params.h's table; what depends
  * on several values (pixels, the reduced matrix) is checked here. */
 int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
@@ -102,10 +123,15 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  "recovery's), so no estimate can stop it: use passes or time_limit");
 		return -EINVAL;
 	}
+	if (truth_check(p, err, errlen))
+		return -EINVAL;
 	if (p->target_error > 0 && p->method != LM_METHOD_MRCS &&
-	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE) {
+	    p->method != LM_METHOD_IMPORTANCE && p->method != LM_METHOD_LIGHTSLICE &&
+	    p->method != LM_METHOD_PATHTRACE &&
+	    !(p->method == LM_METHOD_REFERENCE && p->fresh_vpls)) {
 		lm_seterr(err, errlen,
-			  "target_error: %s has no passes to add (mrcs, importance, lightslice)",
+			  "target_error: %s has no passes to add (mrcs, importance, lightslice, "
+			  "pathtrace, reference with fresh_vpls)",
 			  lm_method_name(p->method));
 		return -EINVAL;
 	}
@@ -178,6 +204,10 @@ int lm_render_visibility(struct lm_render_params *p, int frames,
 		p->visibility = LM_VIS_RAYTRACE; /* auto: an explicit shadowmap is refused */
 		lm_seterr(why, whylen,
 			  "completion traces single (gather point, light) entries (Embree)");
+	}
+	if (p->method == LM_METHOD_PATHTRACE && p->visibility != LM_VIS_RAYTRACE) {
+		p->visibility = LM_VIS_RAYTRACE; /* auto: an explicit shadowmap is refused */
+		lm_seterr(why, whylen, "pathtrace traces its paths' rays (Embree)");
 	}
 	if (p->visibility == LM_VIS_SHADOWMAP && !h->has_gl && !h->auto_later) {
 		lm_seterr(err, errlen, "visibility shadowmap needs a GL context");

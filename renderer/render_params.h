@@ -37,6 +37,7 @@ enum lm_method {
 	LM_METHOD_LIGHTCUTS,
 	LM_METHOD_TENSOR,          /* frames only: lm_render_frames (frames.h) */
 	LM_METHOD_COMPLETION,      /* matrix completion (method_completion.c) */
+	LM_METHOD_PATHTRACE,       /* the ground truth: a path tracer (method_pathtrace.c) */
 	LM_METHOD_COUNT
 };
 
@@ -103,6 +104,17 @@ struct lm_render_params {
 				    * where the recovery is uncertain (0: 0.1) */
 	int basis_rows;            /* completion: gather points per slice traced
 				    * whole, the low-rank basis (0: 16) */
+	int paths;                 /* pathtrace: paths from every gather point in
+				    * each pass (0: 4) */
+	int bounces;               /* most surface hits of a VPL particle path
+				    * (0: 8; Russian roulette ends most sooner;
+				    * 1024: roulette alone) */
+	int fresh_vpls;            /* reference, importance: 1: every pass after
+				    * the first traces a new, independent VPL
+				    * set (job_truth.c) */
+	int compensate;            /* bounce rays per gather point and pass that
+				    * re-estimate the clamp's residual (Kollig
+				    * and Keller 2004; job_truth.c); 0: none */
 	int frame_start, frame_end; /* frames of an animation, inclusive (frames.h;
 				    * lm_render renders the scene as given):
 				    * frame_end -1 or unset 0: the last frame */
@@ -198,6 +210,7 @@ struct lm_alternate_step {
 /* Wall time of each stage, in seconds, and what the method did. */
 struct lm_render_stats {
 	double t_vpls, t_gbuffer, t_oracle, t_rows, t_clustering, t_columns, t_total;
+	double t_compensate;       /* of t_total: the clamp's residual (job_truth.c) */
 	double t_device_wait;      /* of those, waiting for a leased device */
 	size_t nvpls, rows, columns, clusters, passes, shadow_maps;
 	size_t gather_points, edge_pixels; /* the G-buffer's samples and supersampled pixels */

@@ -12,6 +12,7 @@
 #include "jobs.h"
 #include "log.h"
 #include "oracle.h"
+#include "params.h"
 #include "pool.h"
 #include "render_contexts.h"
 #include "queue.h"
@@ -297,7 +298,10 @@ static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_
 {
 	struct lm_image *img = NULL;
 	lmd_job_stage(j, "vpls", 0);
-	if (!(p->vpl_set = job_vpls(w, ref, p, cached, err, errlen)))
+	/* the cache holds sets of the default bounce rule; pathtrace traces none */
+	if (p->method == LM_METHOD_PATHTRACE || p->bounces != (int)lm_param_default("bounces"))
+		p->vpl_set = NULL;
+	else if (!(p->vpl_set = job_vpls(w, ref, p, cached, err, errlen)))
 		return -EINVAL;
 	if (lmd_job_cancel_requested(j))
 		return -ECANCELED;

@@ -29,7 +29,7 @@ const LABELS = {
   target_error: "Target error (relative RMS)", slices: "Slices",
   neighbours: "Neighbour slices", shadowmaps: "Shadow maps", clusters: "Clusters",
   sample_fraction: "Sampled fraction", adaptive_fraction: "Adaptive fraction",
-  basis_rows: "Basis rows per slice",
+  basis_rows: "Basis rows per slice", paths: "Paths per gather point and pass",
 };
 // what each method is (the fields' help and defaults come from the daemon)
 const HINTS = {
@@ -37,6 +37,7 @@ const HINTS = {
   importance: "VPLs drawn in proportion to power", lightslice: "Ou and Pellacini 2011",
   visclust: "Davidovic et al. 2010", clustvis: "Dong et al. 2009",
   completion: "sparse visibility, low-rank recovery (rays)",
+  pathtrace: "the ground truth: a path tracer (rays)",
 };
 const TRANSPARENT = "data:image/gif;base64,R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7";
 
