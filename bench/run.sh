@@ -42,6 +42,12 @@ if [ $QUICK = 0 ]; then
   echo "== matrix completion against mrcs, lightslice, lightcuts at equal CPU time (bench/completion.sh)"
   bash bench/completion.sh "$B"
 fi
+if [ $QUICK = 0 ]; then
+  echo "== against the path tracer: each step's error (bench/truth.sh)"
+  bash bench/truth.sh "$B"
+fi
+echo "== against Cycles on the Cornell box (bench/cycles.sh; skips without Blender)"
+bash bench/cycles.sh "$B"
 echo "== lumatrixd: first image, overhead against the CLI, 8 concurrent clients (bench/daemon.sh)"
 bash bench/daemon.sh "$B"
 

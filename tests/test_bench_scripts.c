@@ -98,3 +98,21 @@ LM_TEST(bench_rays_modes_agree_quick)
 	for (size_t i = 0; i < sizeof(modes) / sizeof(modes[0]); i++)
 		LM_CHECK(strstr(out, modes[i]), "mode %s not measured:\n%.3000s", modes[i], out);
 }
+
+/* bench/cycles.sh (issue 37, item 5) without Blender: one skip line that
+ * says why, exit 0, nothing rendered (BLENDER names a program that is
+ * not there, so the test reads the same where Blender is installed). */
+LM_TEST(cycles_script_skips_without_blender)
+{
+	static char out[8192];
+	char cmd[2048];
+	snprintf(cmd, sizeof(cmd),
+		 "BLENDER=lm-no-such-blender bash %s/bench/cycles.sh %s 2>&1", lm_test_srcdir(),
+		 lm_test_builddir());
+	int rc = sh(cmd, out, sizeof(out));
+	LM_CHECK(rc == 0, "cycles.sh exited %d: %.2000s", rc, out);
+	LM_CHECK(!strncmp(out, "cycles: skipped: 'lm-no-such-blender' is not installed", 54),
+		 "no skip line: %.2000s", out);
+	LM_CHECK(strchr(out, '\n') == out + strlen(out) - 1, "more than the skip line: %.2000s",
+		 out);
+}
