@@ -614,6 +614,7 @@ LM_TEST(render_default_light_when_the_scene_has_none)
 		struct lm_render_params p = { .method = m, .width = 24, .height = 24, .spp = 1,
 					      .vpls = 500, .seed = 1, .rows = 20, .columns = 40,
 					      .slices = 20, .shadowmaps = 20, .clusters = 10,
+					      .paths = 32, /* pathtrace: no pixel black by chance */
 					      .visibility = LM_VIS_RAYTRACE };
 		struct lm_render_stats st;
 		struct lm_image *img = NULL;
