@@ -12,6 +12,7 @@
 #include "jobs.h"
 #include "log.h"
 #include "oracle.h"
+#include "params.h"
 #include "pool.h"
 #include "render_contexts.h"
 #include "queue.h"
@@ -311,9 +312,14 @@ static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_
 {
 	struct lm_image *img = NULL;
 	lmd_job_stage(j, "vpls", 0);
-	int rc = job_vpls(w, j, ref, p, cached, err, errlen);
-	if (rc)
-		return rc;
+	/* the cache holds sets of the default bounce rule; pathtrace traces none */
+	if (p->method == LM_METHOD_PATHTRACE || p->bounces != (int)lm_param_default("bounces")) {
+		p->vpl_set = NULL;
+	} else {
+		int rc = job_vpls(w, j, ref, p, cached, err, errlen);
+		if (rc)
+			return rc;
+	}
 	if (lmd_job_cancel_requested(j))
 		return -ECANCELED;
 	lmd_contexts_lease_begin(w->contexts, l, j, ref, p);
