@@ -116,9 +116,11 @@ struct rt_cols {
 };
 
 /* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
- * for each column in turn their lit rays towards its light go to Embree
- * as one coherent ray stream (lm_bvh_occluded_stream), and each pixel's sum adds
- * the columns in order, so the image does not depend on the block size.
+ * for each column in turn the rays of those its light can reach
+ * (lm_shade_test: the geometry) go to Embree as one coherent ray stream
+ * (lm_bvh_occluded_stream), the BRDFs are evaluated (lm_shade_value) only
+ * for the rays nothing blocks, and each pixel's sum adds the columns in
+ * order, so the image does not depend on the block size.
  * Plain columns weigh column k by w[3k + ch]; group columns by
  * w[k * ngroups + group[p]] (0: no ray). */
 #define RT_BLOCK 64
@@ -128,25 +130,26 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 	const struct rt_cols *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t ng = o->ngroups;
+	float dmin = o->desc.dmin;
 	struct lm_shadow_ray ray[RT_BLOCK];
+	struct lm_shade_geo geo[RT_BLOCK];
 	double sum[RT_BLOCK][3];
-	float val[RT_BLOCK][3], wg[RT_BLOCK];
+	float wg[RT_BLOCK];
 	for (size_t p0 = begin; p0 < end; p0 += RT_BLOCK) {
 		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK;
+		const struct lm_gather *pt = o->points + p0;
 		memset(sum, 0, sizeof(sum));
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
 			size_t nr = 0;
 			for (size_t q = 0; q < m; q++) {
-				size_t p = p0 + q;
-				float dir[3], dist;
-				if (!o->valid[p])
+				if (!o->valid[p0 + q])
 					continue;
-				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p]]) == 0)
+				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p0 + q]]) == 0)
 					continue;
-				if (!lm_shade(&o->points[p], v, o->desc.dmin, val[q], dir, &dist))
+				if (!lm_shade_test(&pt[q], v, &geo[nr]))
 					continue;
-				lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
+				lm_shadow_ray_set(&ray[nr], pt[q].pos, geo[nr].dir, rt_tfar(geo[nr].dist));
 				ray[nr++].id = (unsigned)q;
 			}
 			if (!nr)
@@ -154,11 +157,13 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 			lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 1);
 			for (size_t i = 0; i < nr; i++) {
 				size_t q = ray[i].id;
+				float val[3];
 				if (ray[i].tfar == -INFINITY)
 					continue;
+				lm_shade_value(&pt[q], v, dmin, &geo[i], val);
 				for (int ch = 0; ch < 3; ch++)
 					sum[q][ch] += (double)(c->grouped ? wg[q] : c->w[3 * k + ch]) *
-						      val[q][ch];
+						      val[ch];
 			}
 		}
 		for (size_t q = 0; q < m; q++)
@@ -224,37 +229,47 @@ struct rt_rows {
 	float *out;
 };
 
-/* Entries are taken RT_ROW_BLOCK at a time; the lit ones' rays go to
- * Embree as one incoherent stream and the blocked ones are zeroed. */
+/* Entries are taken RT_ROW_BLOCK at a time; the rays of the lit ones
+ * (lm_shade_test) go to Embree as one incoherent stream, the unblocked
+ * ones get their value (lm_shade_value) and the rest are zeroed. */
 static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_rows *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t nv = o->nvpls;
+	if (!nv)
+		return;
+	size_t k = begin / nv, j = begin % nv;
 	struct lm_shadow_ray ray[RT_ROW_BLOCK];
+	struct lm_shade_geo geo[RT_ROW_BLOCK];
+	uint32_t vj[RT_ROW_BLOCK];
 	for (size_t i0 = begin; i0 < end; i0 += RT_ROW_BLOCK) {
 		size_t m = end - i0 < RT_ROW_BLOCK ? end - i0 : RT_ROW_BLOCK, nr = 0;
-		for (size_t i = i0; i < i0 + m; i++) {
-			size_t k = i / nv, j = i % nv;
-			float *dst = c->out + 3 * i, dir[3], dist;
+		const struct lm_gather *pt[RT_ROW_BLOCK];
+		for (size_t i = i0; i < i0 + m; i++, j++) {
+			if (j == nv)
+				j = 0, k++;
+			float *dst = c->out + 3 * i;
 			uint32_t p = c->pixel[k];
-			if (!o->valid[p]) {
+			if (!o->valid[p] || !lm_shade_test(&o->points[p], &o->vpls[j], &geo[nr])) {
 				dst[0] = dst[1] = dst[2] = 0.0f;
 				continue;
 			}
-			if (!lm_shade(&o->points[p], &o->vpls[j], o->desc.dmin, dst, dir, &dist))
-				continue;
-			lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
+			pt[nr] = &o->points[p];
+			vj[nr] = (uint32_t)j;
+			lm_shadow_ray_set(&ray[nr], o->points[p].pos, geo[nr].dir, rt_tfar(geo[nr].dist));
 			ray[nr++].id = (unsigned)(i - i0);
 		}
 		if (!nr)
 			continue;
 		lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 0);
-		for (size_t r = 0; r < nr; r++)
-			if (ray[r].tfar == -INFINITY) {
-				float *dst = c->out + 3 * (i0 + ray[r].id);
+		for (size_t r = 0; r < nr; r++) {
+			float *dst = c->out + 3 * (i0 + ray[r].id);
+			if (ray[r].tfar == -INFINITY)
 				dst[0] = dst[1] = dst[2] = 0.0f;
-			}
+			else
+				lm_shade_value(pt[r], &o->vpls[vj[r]], o->desc.dmin, &geo[r], dst);
+		}
 	}
 }
 
@@ -355,14 +370,14 @@ static void rt_vis_chunk(void *ctx, size_t begin, size_t end)
 		int any = 0;
 		for (size_t q = 0; q < m; q++) {
 			uint32_t p = c->point[k0 + q];
-			float val[3], dist;
+			struct lm_shade_geo geo;
 			tfar[q] = 0;
-			lit[q] = o->valid[p] && lm_shade(&o->points[p], &o->vpls[c->vpl[k0 + q]],
-							 o->desc.dmin, val, dir[q], &dist);
+			lit[q] = o->valid[p] && lm_shade_test(&o->points[p], &o->vpls[c->vpl[k0 + q]], &geo);
 			if (!lit[q])
 				continue;
 			memcpy(org[q], o->points[p].pos, sizeof(org[q]));
-			tfar[q] = rt_tfar(dist);
+			memcpy(dir[q], geo.dir, sizeof(dir[q]));
+			tfar[q] = rt_tfar(geo.dist);
 			any = 1;
 		}
 		if (any)

@@ -58,35 +58,35 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
 	brdf(n, wi, wo, kd, ks, alpha, out);
 }
 
-int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
-	     float out[3], float dir[3], float *dist)
+/* The geometry of lm_shade: every test that can make the entry zero, and
+ * what the value needs of it.  lm_shade_value then does the same float
+ * operations lm_shade did in one piece, so the halves give its bits. */
+int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s)
 {
-	float f[3], inten[3], geo;
-	out[0] = out[1] = out[2] = 0.0f;
 	int type = (int)v->type;
 	if (type == LM_VPL_DIRECTIONAL) {
-		dir[0] = v->nrm[0];
-		dir[1] = v->nrm[1];
-		dir[2] = v->nrm[2];
-		*dist = INFINITY;
-		float cx = lm_dot(g->nrm, dir);
-		if (cx <= 0.0f)
-			return 0;
-		brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
-		for (int c = 0; c < 3; c++)
-			out[c] = f[c] * v->power[c] * cx;
-		return 1;
+		s->dir[0] = v->nrm[0];
+		s->dir[1] = v->nrm[1];
+		s->dir[2] = v->nrm[2];
+		s->dist = INFINITY;
+		s->cx = lm_dot(g->nrm, s->dir);
+		return s->cx > 0.0f;
 	}
 	float d[3] = { v->pos[0] - g->pos[0], v->pos[1] - g->pos[1], v->pos[2] - g->pos[2] };
 	float d2 = lm_dot(d, d);
 	float len = sqrtf(d2);
-	if (len <= 0.0f)
+	if (len <= 0.0f) {
+		s->dir[0] = s->dir[1] = s->dir[2] = s->dist = 0.0f;
 		return 0;
+	}
+	float *dir = s->dir;
 	dir[0] = d[0] / len;
 	dir[1] = d[1] / len;
 	dir[2] = d[2] / len;
-	*dist = len;
+	s->dist = len;
+	s->d2 = d2;
 	float cx = lm_dot(g->nrm, dir);
+	s->cx = cx;
 	if (cx <= 0.0f)
 		return 0;
 	float wl[3] = { -dir[0], -dir[1], -dir[2] }; /* from the light to the point */
@@ -100,23 +100,52 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 			t = t < 0.0f ? 0.0f : t > 1.0f ? 1.0f : t;
 			att = t * t;
 		}
-		if (att <= 0.0f)
-			return 0;
+		s->t = att;
+		return att > 0.0f;
+	}
+	s->t = lm_dot(v->nrm, wl);
+	return s->t > 0.0f;
+}
+
+void lm_shade_value(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
+		    const struct lm_shade_geo *s, float out[3])
+{
+	float f[3], inten[3], geo;
+	int type = (int)v->type;
+	if (type == LM_VPL_DIRECTIONAL) {
+		brdf(g->nrm, s->dir, g->wo, g->kd, g->ks, g->alpha, f);
 		for (int c = 0; c < 3; c++)
-			inten[c] = v->power[c] * att;
+			out[c] = f[c] * v->power[c] * s->cx;
+		return;
+	}
+	if (type == LM_VPL_OMNI) {
+		for (int c = 0; c < 3; c++)
+			inten[c] = v->power[c] * s->t;
 	} else {
-		float cy = lm_dot(v->nrm, wl);
-		if (cy <= 0.0f)
-			return 0;
-		float fy[3];
+		float fy[3], wl[3] = { -s->dir[0], -s->dir[1], -s->dir[2] };
 		brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->alpha, fy);
 		for (int c = 0; c < 3; c++)
-			inten[c] = v->power[c] * fy[c] * cy;
+			inten[c] = v->power[c] * fy[c] * s->t;
 	}
-	brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
+	brdf(g->nrm, s->dir, g->wo, g->kd, g->ks, g->alpha, f);
 	float d2c = dmin * dmin; /* ternaries, not fmaxf: a libm call at -O2 */
-	geo = cx / (d2 > d2c ? d2 : d2c);
+	geo = s->cx / (s->d2 > d2c ? s->d2 : d2c);
 	for (int c = 0; c < 3; c++)
 		out[c] = f[c] * inten[c] * geo;
-	return 1;
+}
+
+int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
+	     float out[3], float dir[3], float *dist)
+{
+	struct lm_shade_geo s;
+	int lit = lm_shade_test(g, v, &s);
+	if (lit)
+		lm_shade_value(g, v, dmin, &s, out);
+	else
+		out[0] = out[1] = out[2] = 0.0f;
+	dir[0] = s.dir[0];
+	dir[1] = s.dir[1];
+	dir[2] = s.dir[2];
+	*dist = s.dist;
+	return lit;
 }

@@ -84,4 +84,19 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
 int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 	     float out[3], float dir[3], float *dist);
 
+/* lm_shade in two halves, for a caller that traces the shadow ray in
+ * between and evaluates the BRDFs only where nothing blocks it (the ray
+ * oracle).  lm_shade_test does the geometry: it returns what lm_shade
+ * returns and fills s (dir and dist as lm_shade's); lm_shade_value, given
+ * a test that returned 1, writes lm_shade's out, bit for bit. */
+struct lm_shade_geo {
+	float dir[3], dist;
+	float d2;  /* squared distance (point-like VPLs) */
+	float cx;  /* n.dir at the gather point */
+	float t;   /* OMNI: the cone's attenuation; ORIENTED: the VPL's cosine */
+};
+int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s);
+void lm_shade_value(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
+		    const struct lm_shade_geo *s, float out[3]);
+
 #endif

@@ -422,3 +422,126 @@ LM_TEST(shade_glsl_matches_c)
 	free(v);
 	rig_free(&r);
 }
+
+/* lm_shade as one function, as it was before the ray oracle split it in
+ * two (shade.c): the reference the halves must match bit for bit. */
+static int shade_whole(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
+		       float out[3], float dir[3], float *dist)
+{
+	float f[3], inten[3];
+	out[0] = out[1] = out[2] = 0.0f;
+	int type = (int)v->type;
+	if (type == LM_VPL_DIRECTIONAL) {
+		memcpy(dir, v->nrm, 3 * sizeof(float));
+		*dist = INFINITY;
+		float cx = lm_dot(g->nrm, dir);
+		if (cx <= 0.0f)
+			return 0;
+		lm_brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
+		for (int c = 0; c < 3; c++)
+			out[c] = f[c] * v->power[c] * cx;
+		return 1;
+	}
+	float d[3] = { v->pos[0] - g->pos[0], v->pos[1] - g->pos[1], v->pos[2] - g->pos[2] };
+	float d2 = lm_dot(d, d), len = sqrtf(d2);
+	if (len <= 0.0f)
+		return 0;
+	for (int a = 0; a < 3; a++)
+		dir[a] = d[a] / len;
+	*dist = len;
+	float cx = lm_dot(g->nrm, dir);
+	if (cx <= 0.0f)
+		return 0;
+	float wl[3] = { -dir[0], -dir[1], -dir[2] };
+	if (type == LM_VPL_OMNI) {
+		float att = 1.0f;
+		if (v->cos_outer >= -1.0f) {
+			float cd = lm_dot(v->nrm, wl), span = v->cos_inner - v->cos_outer;
+			float t = (cd - v->cos_outer) * (1.0f / (span > 0.001f ? span : 0.001f));
+			t = t < 0.0f ? 0.0f : t > 1.0f ? 1.0f : t;
+			att = t * t;
+		}
+		if (att <= 0.0f)
+			return 0;
+		for (int c = 0; c < 3; c++)
+			inten[c] = v->power[c] * att;
+	} else {
+		float cy = lm_dot(v->nrm, wl), fy[3];
+		if (cy <= 0.0f)
+			return 0;
+		lm_brdf(v->nrm, v->wi, wl, v->kd, v->ks, v->alpha, fy);
+		for (int c = 0; c < 3; c++)
+			inten[c] = v->power[c] * fy[c] * cy;
+	}
+	lm_brdf(g->nrm, dir, g->wo, g->kd, g->ks, g->alpha, f);
+	float geo = cx / (d2 > dmin * dmin ? d2 : dmin * dmin);
+	for (int c = 0; c < 3; c++)
+		out[c] = f[c] * inten[c] * geo;
+	return 1;
+}
+
+/* lm_shade_test + lm_shade_value (the ray oracle's halves: the geometry,
+ * then the BRDFs for the unblocked rays only) and lm_shade against the
+ * one-piece shade_whole, bit for bit, on random pairs of every VPL type: glossy and Lambertian oriented
+ * VPLs, point and spot lights, directional lights, glossy and Lambertian
+ * gather points, facing towards and away from each other. */
+LM_TEST(shade_halves_match_whole)
+{
+	lm_rng rng;
+	lm_rng_seed(&rng, 37, 1);
+	size_t lit[3] = { 0 }, unlit[3] = { 0 }, differ = 0;
+	for (int it = 0; it < 200000; it++) {
+		struct lm_gather g = { 0 };
+		struct lm_vpl v = { 0 };
+		for (int a = 0; a < 3; a++) {
+			g.pos[a] = 2.0f * lm_rng_float(&rng) - 1.0f;
+			g.nrm[a] = lm_rng_float(&rng) - 0.5f;
+			g.wo[a] = lm_rng_float(&rng) - 0.5f;
+			v.pos[a] = 4.0f * lm_rng_float(&rng) - 2.0f;
+			v.nrm[a] = lm_rng_float(&rng) - 0.5f;
+			v.wi[a] = lm_rng_float(&rng) - 0.5f;
+			v.power[a] = lm_rng_float(&rng);
+			g.kd[a] = lm_rng_float(&rng);
+			v.kd[a] = lm_rng_float(&rng);
+			g.ks[a] = it % 3 ? 0.04f + 0.9f * lm_rng_float(&rng) : 0.0f;
+			v.ks[a] = it % 5 ? 0.04f + 0.9f * lm_rng_float(&rng) : 0.0f;
+		}
+		lm_normalize(g.nrm);
+		lm_normalize(g.wo);
+		lm_normalize(v.nrm);
+		lm_normalize(v.wi);
+		g.alpha = lm_roughness_alpha(lm_rng_float(&rng));
+		v.alpha = lm_roughness_alpha(lm_rng_float(&rng));
+		int type = it % 3;
+		v.type = (float)type;
+		if (type == LM_VPL_OMNI) {
+			int spot = it % 2;
+			v.cos_outer = spot ? 0.3f : -2.0f;
+			v.cos_inner = spot ? 0.7f : -2.0f;
+		}
+		if (it % 1000 == 7) /* a light on the point itself: no direction */
+			memcpy(v.pos, g.pos, sizeof(v.pos));
+		float dmin = it % 2 ? 0.5f : 1e-3f;
+		float out[3], dir[3], dist, half[3] = { 0, 0, 0 };
+		float o2[3], dir2[3], dist2;
+		int whole = shade_whole(&g, &v, dmin, out, dir, &dist);
+		int api = lm_shade(&g, &v, dmin, o2, dir2, &dist2);
+		struct lm_shade_geo s;
+		int test = lm_shade_test(&g, &v, &s);
+		if (test)
+			lm_shade_value(&g, &v, dmin, &s, half);
+		int same = test == whole && api == whole && !memcmp(out, half, sizeof(out)) &&
+			   !memcmp(out, o2, sizeof(out));
+		if (whole)
+			same = same && !memcmp(dir, s.dir, sizeof(dir)) && dist == s.dist &&
+			       !memcmp(dir, dir2, sizeof(dir)) && dist == dist2;
+		differ += !same;
+		(whole ? lit : unlit)[type]++;
+	}
+	LM_NOTE("lit/unlit: oriented %zu/%zu, omni %zu/%zu, directional %zu/%zu", lit[0],
+		unlit[0], lit[1], unlit[1], lit[2], unlit[2]);
+	for (int t = 0; t < 3; t++)
+		LM_CHECK(lit[t] > 1000 && unlit[t] > 1000, "type %d: %zu lit, %zu unlit", t, lit[t],
+			 unlit[t]);
+	LM_CHECK(differ == 0, "%zu of 200000 pairs differ from the one-piece lm_shade", differ);
+}
