@@ -264,6 +264,9 @@ struct moves {
 	float *Sf;
 	uint32_t *count, *label;
 	const uint32_t *nbr;
+	size_t ne, nn;        /* non-zero clusters, their columns */
+	float *G;             /* ne x ne: the float sums' Gram matrix */
+	struct keyed *tmp;    /* ne: cluster_neighbours' scratch */
 };
 
 /* Column perm[i] (of nn) to whichever candidate cluster lowers cost'
@@ -320,6 +323,34 @@ static size_t move_column(struct moves *mv, size_t i, size_t nn, double *total)
 	label[j] = B;
 	*total += 2 * (fB - aA);
 	return 1;
+}
+
+/* Sweep `sweep` (0-based) of phase 4: the float sums, their Gram matrix
+ * and the candidates anew, then every column of perm[0, nn) in order.
+ * nbr: mv->nbr, writable.  Returns the columns moved or -ECANCELED. */
+static long local_sweep(struct moves *mv, uint32_t *nbr, int sweep, double *total)
+{
+	struct splitter *sp = mv->sp;
+	size_t ne = mv->ne, nn = mv->nn, dim = sp->dim;
+	double fs = MOVE_FRACTION + (1 - MOVE_FRACTION) * sweep / LOCAL_SWEEPS;
+	for (size_t i = 0; i < ne * dim; i++)
+		mv->Sf[i] = (float)mv->S[i];
+	if (lmi_cluster_poll_now(sp->poll, fs))
+		return -ECANCELED;
+	cblas_ssyrk(CblasRowMajor, CblasUpper, CblasNoTrans, (int)ne, (int)dim, 1.0f, mv->Sf,
+		    (int)dim, 0.0f, mv->G, (int)ne);
+	if (lmi_cluster_poll_now(sp->poll, fs))
+		return -ECANCELED;
+	cluster_neighbours(mv->G, mv->W, ne, nbr, mv->tmp);
+	long moved = 0;
+	for (size_t i = 0; i < nn; i++) {
+		if ((i & 255) == 0 &&
+		    lmi_cluster_poll_now(sp->poll, MOVE_FRACTION + (1 - MOVE_FRACTION) *
+							  (sweep + (double)i / nn) / LOCAL_SWEEPS))
+			return -ECANCELED;
+		moved += (long)move_column(mv, i, nn, total);
+	}
+	return moved;
 }
 
 /* The new tiling after moves: clusters in their old order, members in
@@ -389,38 +420,19 @@ int lmi_cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, 
 		ret = -ECANCELED;
 		goto out;
 	}
+	struct moves mv = { .sp = sp, .S = S, .W = W, .Sf = Sf, .count = count, .label = label,
+			    .nbr = nbr, .ne = ne, .nn = nn, .G = G, .tmp = tmp };
 	size_t moved_total = 0;
 	for (int sweep = 0; sweep < LOCAL_SWEEPS; sweep++) {
-		double fs = MOVE_FRACTION + (1 - MOVE_FRACTION) * sweep / LOCAL_SWEEPS;
-		for (size_t i = 0; i < ne * dim; i++)
-			Sf[i] = (float)S[i];
-		if (lmi_cluster_poll_now(sp->poll, fs)) {
-			ret = -ECANCELED;
+		long moved = local_sweep(&mv, nbr, sweep, total);
+		if (moved < 0) {
+			ret = (int)moved;
 			goto out;
-		}
-		cblas_ssyrk(CblasRowMajor, CblasUpper, CblasNoTrans, (int)ne, (int)dim, 1.0f, Sf,
-			    (int)dim, 0.0f, G, (int)ne);
-		if (lmi_cluster_poll_now(sp->poll, fs)) {
-			ret = -ECANCELED;
-			goto out;
-		}
-		cluster_neighbours(G, W, ne, nbr, tmp);
-		struct moves mv = { .sp = sp, .S = S, .W = W, .Sf = Sf, .count = count,
-				    .label = label, .nbr = nbr };
-		size_t moved = 0;
-		for (size_t i = 0; i < nn; i++) {
-			if ((i & 255) == 0 &&
-			    lmi_cluster_poll_now(sp->poll, MOVE_FRACTION + (1 - MOVE_FRACTION) *
-						  (sweep + (double)i / nn) / LOCAL_SWEEPS)) {
-				ret = -ECANCELED;
-				goto out;
-			}
-			moved += move_column(&mv, i, nn, total);
 		}
 		c->trace[c->ntrace++] = *total;
 		c->nsweeps++;
-		moved_total += moved;
-		if (moved * LOCAL_STOP < nn)
+		moved_total += (size_t)moved;
+		if ((size_t)moved * LOCAL_STOP < nn)
 			break;
 	}
 	c->nmoved = moved_total;

@@ -260,6 +260,53 @@ int lm_cluster_assign(const float *reduced, size_t n, size_t dim, const float *c
 	return rc;
 }
 
+/* Phase 1's centres: alpha_j = w'_j W' - rho_j . S = sum_k cost'({j, k}) / 2
+ * (W' = sum w'), then the ks smallest exponential keys E_j / alpha_j, in
+ * key order, into keys.  Returns how many (at most ks) or -ECANCELED. */
+static long draw_centres(const float *reduced, size_t n, size_t dim, size_t ks, const double *S,
+			 double W, uint64_t seed, int threads, double *norm, const double *anorm,
+			 double *alpha, struct keyed *keys, struct poller *poll)
+{
+	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
+			  .S = S, .W = W, .alpha = alpha };
+	if (lmi_cluster_polled_for(n, POLL_COLUMNS, threads, pass_alpha, &p, poll, NORM_FRACTION,
+				   ASSIGN_FRACTION))
+		return -ECANCELED;
+	lm_rng r;
+	lm_rng_seed(&r, seed, STREAM_CENTRES);
+	size_t ncand = 0;
+	for (size_t j = 0; j < n; j++) {
+		double u = lm_rng_double(&r);
+		if (alpha[j] > 0)
+			keys[ncand++] = (struct keyed){ -log1p(-u) / alpha[j], (uint32_t)j };
+	}
+	size_t k = ncand < ks ? ncand : ks;
+	lmi_cluster_select_smallest(keys, ncand, k);
+	qsort(keys, k, sizeof(*keys), lmi_cluster_cmp_keyed);
+	return (long)k;
+}
+
+/* Counting sort of the non-zero columns by label (of k), in column order,
+ * into perm, and one segment per non-empty label; count: k + 1 zeros.
+ * Returns the number of segments. */
+static long tile_by_label(const uint32_t *label, const double *norm, size_t n, size_t k,
+			  uint32_t *count, uint32_t *perm, struct seg *segs)
+{
+	long nseg = 0;
+	for (size_t j = 0; j < n; j++)
+		if (norm[j] > 0)
+			count[label[j] + 1]++;
+	for (size_t c = 0; c < k; c++) {
+		if (count[c + 1])
+			segs[nseg++] = (struct seg){ .start = count[c], .count = count[c + 1] };
+		count[c + 1] += count[c];
+	}
+	for (size_t j = 0; j < n; j++)
+		if (norm[j] > 0)
+			perm[count[label[j]]++] = (uint32_t)j;
+	return nseg;
+}
+
 /* Phase 1 for the non-zero columns: fills the start of perm and segs with
  * ks centres' clusters, returns the number of segments or a negative errno.
  * S, W: the sums of all columns and norms. */
@@ -279,27 +326,13 @@ long lmi_cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t
 		goto out;
 	}
 
-	/* alpha_j = w'_j W' - rho_j . S = sum_k cost'({j, k}) / 2 (W' = sum w'). */
-	struct pass p = { .reduced = reduced, .dim = dim, .n = n, .norm = norm, .anorm = anorm,
-			  .S = S, .W = W, .alpha = alpha };
-	if (lmi_cluster_polled_for(n, POLL_COLUMNS, threads, pass_alpha, &p, poll, NORM_FRACTION,
-		       ASSIGN_FRACTION)) {
-		ret = -ECANCELED;
+	long nk = draw_centres(reduced, n, dim, ks, S, W, seed, threads, norm, anorm, alpha, keys,
+			       poll);
+	if (nk < 0) {
+		ret = nk;
 		goto out;
 	}
-
-	/* Centres: ks smallest exponential keys E_j / alpha_j. */
-	lm_rng r;
-	lm_rng_seed(&r, seed, STREAM_CENTRES);
-	size_t ncand = 0;
-	for (size_t j = 0; j < n; j++) {
-		double u = lm_rng_double(&r);
-		if (alpha[j] > 0)
-			keys[ncand++] = (struct keyed){ -log1p(-u) / alpha[j], (uint32_t)j };
-	}
-	size_t k = ncand < ks ? ncand : ks;
-	lmi_cluster_select_smallest(keys, ncand, k);
-	qsort(keys, k, sizeof(*keys), lmi_cluster_cmp_keyed);
+	size_t k = (size_t)nk;
 
 	if (k >= 2) {
 		centres = malloc(k * dim * sizeof(*centres));
@@ -327,21 +360,10 @@ long lmi_cluster_sample_phase(const float *reduced, size_t n, size_t dim, size_t
 		k = 1; /* every label stays 0 */
 	}
 
-	/* Counting sort of the non-zero columns by label, in column order. */
 	count = calloc(k + 1, sizeof(*count));
 	if (!count)
 		goto out;
-	for (size_t j = 0; j < n; j++)
-		if (norm[j] > 0)
-			count[label[j] + 1]++;
-	for (size_t c = 0; c < k; c++) {
-		if (count[c + 1])
-			segs[nseg++] = (struct seg){ .start = count[c], .count = count[c + 1] };
-		count[c + 1] += count[c];
-	}
-	for (size_t j = 0; j < n; j++)
-		if (norm[j] > 0)
-			perm[count[label[j]]++] = (uint32_t)j;
+	nseg = tile_by_label(label, norm, n, k, count, perm, segs);
 	struct seg_costs sc = { reduced, anorm, pn, dim, perm, segs };
 	if (lmi_cluster_polled_for((size_t)nseg, POLL_SEGS, threads, lmi_cluster_pass_seg_costs, &sc, poll, SPLIT_FRACTION,
 		       SPLIT_FRACTION)) {
