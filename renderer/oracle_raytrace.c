@@ -117,7 +117,7 @@ struct rt_cols {
 
 /* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
  * for each column in turn the rays of those its light can reach
- * (lm_shade_test: the geometry) go to Embree as one coherent ray stream
+ * (lm_shade_test_points: the geometry) go to Embree as one coherent ray stream
  * (lm_bvh_occluded_stream), the BRDFs are evaluated (lm_shade_value) only
  * for the rays nothing blocks, and each pixel's sum adds the columns in
  * order, so the image does not depend on the block size.
@@ -135,22 +135,31 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 	struct lm_shade_geo geo[RT_BLOCK];
 	double sum[RT_BLOCK][3];
 	float wg[RT_BLOCK];
+	uint32_t valid[RT_BLOCK], cand[RT_BLOCK], lit[RT_BLOCK];
 	for (size_t p0 = begin; p0 < end; p0 += RT_BLOCK) {
-		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK;
+		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK, nvalid = 0;
 		const struct lm_gather *pt = o->points + p0;
 		memset(sum, 0, sizeof(sum));
+		for (size_t q = 0; q < m; q++)
+			if (o->valid[p0 + q])
+				valid[nvalid++] = (uint32_t)q;
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
-			size_t nr = 0;
-			for (size_t q = 0; q < m; q++) {
-				if (!o->valid[p0 + q])
-					continue;
-				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p0 + q]]) == 0)
-					continue;
-				if (!lm_shade_test(&pt[q], v, &geo[nr]))
-					continue;
-				lm_shadow_ray_set(&ray[nr], pt[q].pos, geo[nr].dir, rt_tfar(geo[nr].dist));
-				ray[nr++].id = (unsigned)q;
+			const uint32_t *use = valid;
+			size_t nuse = nvalid;
+			if (c->grouped) {
+				nuse = 0;
+				for (size_t i = 0; i < nvalid; i++) {
+					size_t q = valid[i];
+					if ((wg[q] = c->w[k * ng + o->group[p0 + q]]) != 0)
+						cand[nuse++] = (uint32_t)q;
+				}
+				use = cand;
+			}
+			size_t nr = lm_shade_test_points(v, pt, use, nuse, geo, lit);
+			for (size_t i = 0; i < nr; i++) {
+				lm_shadow_ray_set(&ray[i], pt[lit[i]].pos, geo[i].dir, rt_tfar(geo[i].dist));
+				ray[i].id = lit[i];
 			}
 			if (!nr)
 				continue;
@@ -230,7 +239,7 @@ struct rt_rows {
 };
 
 /* Entries are taken RT_ROW_BLOCK at a time; the rays of the lit ones
- * (lm_shade_test) go to Embree as one incoherent stream, the unblocked
+ * (lm_shade_test_lights, over each run of one gather point) go to Embree as one incoherent stream, the unblocked
  * ones get their value (lm_shade_value) and the rest are zeroed. */
 static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 {
@@ -242,34 +251,37 @@ static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 	size_t k = begin / nv, j = begin % nv;
 	struct lm_shadow_ray ray[RT_ROW_BLOCK];
 	struct lm_shade_geo geo[RT_ROW_BLOCK];
-	uint32_t vj[RT_ROW_BLOCK];
+	uint32_t lit[RT_ROW_BLOCK], vj[RT_ROW_BLOCK];
+	const struct lm_gather *pt[RT_ROW_BLOCK];
 	for (size_t i0 = begin; i0 < end; i0 += RT_ROW_BLOCK) {
 		size_t m = end - i0 < RT_ROW_BLOCK ? end - i0 : RT_ROW_BLOCK, nr = 0;
-		const struct lm_gather *pt[RT_ROW_BLOCK];
-		for (size_t i = i0; i < i0 + m; i++, j++) {
+		memset(c->out + 3 * i0, 0, 3 * m * sizeof(float));
+		/* the block's runs of one gather point */
+		for (size_t i = i0; i < i0 + m;) {
 			if (j == nv)
 				j = 0, k++;
-			float *dst = c->out + 3 * i;
+			size_t run = nv - j < i0 + m - i ? nv - j : i0 + m - i;
 			uint32_t p = c->pixel[k];
-			if (!o->valid[p] || !lm_shade_test(&o->points[p], &o->vpls[j], &geo[nr])) {
-				dst[0] = dst[1] = dst[2] = 0.0f;
-				continue;
+			if (o->valid[p]) {
+				const struct lm_gather *g = &o->points[p];
+				size_t r = lm_shade_test_lights(g, o->vpls + j, run, geo + nr, lit);
+				for (size_t t = 0; t < r; t++, nr++) {
+					pt[nr] = g;
+					vj[nr] = (uint32_t)(j + lit[t]);
+					lm_shadow_ray_set(&ray[nr], g->pos, geo[nr].dir, rt_tfar(geo[nr].dist));
+					ray[nr].id = (unsigned)(i - i0 + lit[t]);
+				}
 			}
-			pt[nr] = &o->points[p];
-			vj[nr] = (uint32_t)j;
-			lm_shadow_ray_set(&ray[nr], o->points[p].pos, geo[nr].dir, rt_tfar(geo[nr].dist));
-			ray[nr++].id = (unsigned)(i - i0);
+			i += run;
+			j += run;
 		}
 		if (!nr)
 			continue;
 		lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 0);
-		for (size_t r = 0; r < nr; r++) {
-			float *dst = c->out + 3 * (i0 + ray[r].id);
-			if (ray[r].tfar == -INFINITY)
-				dst[0] = dst[1] = dst[2] = 0.0f;
-			else
-				lm_shade_value(pt[r], &o->vpls[vj[r]], o->desc.dmin, &geo[r], dst);
-		}
+		for (size_t r = 0; r < nr; r++)
+			if (ray[r].tfar != -INFINITY)
+				lm_shade_value(pt[r], &o->vpls[vj[r]], o->desc.dmin, &geo[r],
+					       c->out + 3 * (i0 + ray[r].id));
 	}
 }
 

@@ -61,7 +61,8 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
 /* The geometry of lm_shade: every test that can make the entry zero, and
  * what the value needs of it.  lm_shade_value then does the same float
  * operations lm_shade did in one piece, so the halves give its bits. */
-int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s)
+static inline int shade_test(const struct lm_gather *g, const struct lm_vpl *v,
+			     struct lm_shade_geo *s)
 {
 	int type = (int)v->type;
 	if (type == LM_VPL_DIRECTIONAL) {
@@ -107,6 +108,61 @@ int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_s
 	return s->t > 0.0f;
 }
 
+int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s)
+{
+	return shade_test(g, v, s);
+}
+
+/* Whether the point-like light v is surely behind the gather point g, or g
+ * surely behind v's surface (an oriented VPL), from d = v - g before it is
+ * normalised: n.d below -SURE_BEHIND sum |n_i d_i| puts shade_test's
+ * n.(d / len), whose rounding errors are a few 2^-24 of that sum, below 0
+ * too.  So rejecting here gives shade_test's answer without its square
+ * root and divisions; what is not surely behind goes to shade_test. */
+#define SURE_BEHIND 1e-5f
+static inline int surely_behind(const float n[3], const float d[3], float sign)
+{
+	float a = n[0] * d[0], b = n[1] * d[1], c = n[2] * d[2];
+	float e = sign * (a + b + c), m = fabsf(a) + fabsf(b) + fabsf(c);
+	return m > 1e-30f && e < -SURE_BEHIND * m; /* far above the denormals */
+}
+
+static inline int quick_reject(const struct lm_gather *g, const struct lm_vpl *v)
+{
+	int type = (int)v->type;
+	if (type == LM_VPL_DIRECTIONAL)
+		return 0;
+	float d[3] = { v->pos[0] - g->pos[0], v->pos[1] - g->pos[1], v->pos[2] - g->pos[2] };
+	return surely_behind(g->nrm, d, 1.0f) ||
+	       (type == LM_VPL_ORIENTED && surely_behind(v->nrm, d, -1.0f));
+}
+
+size_t lm_shade_test_points(const struct lm_vpl *v, const struct lm_gather *pts,
+			    const uint32_t *cand, size_t n, struct lm_shade_geo *geo,
+			    uint32_t *lit)
+{
+	size_t nr = 0;
+	for (size_t i = 0; i < n; i++) {
+		const struct lm_gather *g = &pts[cand[i]];
+		if (quick_reject(g, v) || !shade_test(g, v, &geo[nr]))
+			continue;
+		lit[nr++] = cand[i];
+	}
+	return nr;
+}
+
+size_t lm_shade_test_lights(const struct lm_gather *g, const struct lm_vpl *v, size_t n,
+			    struct lm_shade_geo *geo, uint32_t *lit)
+{
+	size_t nr = 0;
+	for (size_t j = 0; j < n; j++) {
+		if (quick_reject(g, &v[j]) || !shade_test(g, &v[j], &geo[nr]))
+			continue;
+		lit[nr++] = (uint32_t)j;
+	}
+	return nr;
+}
+
 void lm_shade_value(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		    const struct lm_shade_geo *s, float out[3])
 {
@@ -138,7 +194,12 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 	     float out[3], float dir[3], float *dist)
 {
 	struct lm_shade_geo s;
-	int lit = lm_shade_test(g, v, &s);
+	if (quick_reject(g, v)) {
+		out[0] = out[1] = out[2] = 0.0f;
+		dir[0] = dir[1] = dir[2] = *dist = 0.0f;
+		return 0;
+	}
+	int lit = shade_test(g, v, &s);
 	if (lit)
 		lm_shade_value(g, v, dmin, &s, out);
 	else

@@ -28,6 +28,7 @@
 #ifndef LM_SHADE_H
 #define LM_SHADE_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 /* the floor (above); -DLM_MIN_ROUGHNESS=... builds the figure's variants */
@@ -98,5 +99,15 @@ struct lm_shade_geo {
 int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s);
 void lm_shade_value(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 		    const struct lm_shade_geo *s, float out[3]);
+/* lm_shade_test in a loop, the same answers, with a cheaper rejection of
+ * the pairs that surely face away: light v against the gather points
+ * pts[cand[0 .. n)] (a column), or gather point g against the lights
+ * v[0 .. n) (a row).  The lit ones' tests go to geo[0 .. r) and their
+ * indices (cand[i], or j) to lit[0 .. r); returns r. */
+size_t lm_shade_test_points(const struct lm_vpl *v, const struct lm_gather *pts,
+			    const uint32_t *cand, size_t n, struct lm_shade_geo *geo,
+			    uint32_t *lit);
+size_t lm_shade_test_lights(const struct lm_gather *g, const struct lm_vpl *v, size_t n,
+			    struct lm_shade_geo *geo, uint32_t *lit);
 
 #endif

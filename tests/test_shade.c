@@ -480,6 +480,52 @@ static int shade_whole(const struct lm_gather *g, const struct lm_vpl *v, float 
 	return 1;
 }
 
+/* A random gather point and VPL of the given type; every fourth pair puts
+ * the light within a hair of the point's tangent plane (or the point of
+ * the VPL's), where the quick rejection of lm_shade_test_points/_lights
+ * must leave the decision to the full test. */
+static void random_pair(lm_rng *rng, int it, int type, struct lm_gather *g, struct lm_vpl *v)
+{
+	memset(g, 0, sizeof(*g));
+	memset(v, 0, sizeof(*v));
+	for (int a = 0; a < 3; a++) {
+		g->pos[a] = 2.0f * lm_rng_float(rng) - 1.0f;
+		g->nrm[a] = lm_rng_float(rng) - 0.5f;
+		g->wo[a] = lm_rng_float(rng) - 0.5f;
+		v->pos[a] = 4.0f * lm_rng_float(rng) - 2.0f;
+		v->nrm[a] = lm_rng_float(rng) - 0.5f;
+		v->wi[a] = lm_rng_float(rng) - 0.5f;
+		v->power[a] = lm_rng_float(rng);
+		g->kd[a] = lm_rng_float(rng);
+		v->kd[a] = lm_rng_float(rng);
+		g->ks[a] = it % 3 ? 0.04f + 0.9f * lm_rng_float(rng) : 0.0f;
+		v->ks[a] = it % 5 ? 0.04f + 0.9f * lm_rng_float(rng) : 0.0f;
+	}
+	lm_normalize(g->nrm);
+	lm_normalize(g->wo);
+	lm_normalize(v->nrm);
+	lm_normalize(v->wi);
+	g->alpha = lm_roughness_alpha(lm_rng_float(rng));
+	v->alpha = lm_roughness_alpha(lm_rng_float(rng));
+	v->type = (float)type;
+	if (type == LM_VPL_OMNI && it % 2) {
+		v->cos_outer = 0.3f;
+		v->cos_inner = 0.7f;
+	} else if (type == LM_VPL_OMNI) {
+		v->cos_outer = v->cos_inner = -2.0f;
+	}
+	if (it % 4 == 1 && type != LM_VPL_DIRECTIONAL) {
+		/* v in g's tangent plane, off by 1e-7 .. 1e-5 of the distance */
+		const float *n = it % 8 == 1 ? g->nrm : v->nrm;
+		float d[3] = { v->pos[0] - g->pos[0], v->pos[1] - g->pos[1], v->pos[2] - g->pos[2] };
+		float t = lm_dot(n, d), off = (lm_rng_float(rng) - 0.5f) * 2e-5f * sqrtf(lm_dot(d, d));
+		for (int a = 0; a < 3; a++)
+			v->pos[a] -= (t - off) * n[a];
+	}
+	if (it % 1000 == 7) /* a light on the point itself: no direction */
+		memcpy(v->pos, g->pos, sizeof(v->pos));
+}
+
 /* lm_shade_test + lm_shade_value (the ray oracle's halves: the geometry,
  * then the BRDFs for the unblocked rays only) and lm_shade against the
  * one-piece shade_whole, bit for bit, on random pairs of every VPL type: glossy and Lambertian oriented
@@ -544,4 +590,63 @@ LM_TEST(shade_halves_match_whole)
 		LM_CHECK(lit[t] > 1000 && unlit[t] > 1000, "type %d: %zu lit, %zu unlit", t, lit[t],
 			 unlit[t]);
 	LM_CHECK(differ == 0, "%zu of 200000 pairs differ from the one-piece lm_shade", differ);
+}
+
+/* lm_shade_test_points (one light, a column's points) and
+ * lm_shade_test_lights (one point, a row's lights) against shade_whole,
+ * pair by pair, bit for bit, on batches of 64 with a quarter of the pairs
+ * within a hair of a tangent plane. */
+LM_TEST(shade_batch_tests_match_whole)
+{
+	enum { B = 64, ITERS = 3000 };
+	lm_rng rng;
+	lm_rng_seed(&rng, 37, 2);
+	struct lm_gather g[B];
+	struct lm_vpl v[B];
+	struct lm_shade_geo geo[B];
+	uint32_t cand[B], lit[B];
+	size_t differ = 0, nlit = 0, total = 0, grazing_lit = 0, grazing_unlit = 0;
+	for (int it = 0; it < ITERS; it++) {
+		int type = it % 3, rows = it % 2;
+		for (int q = 0; q < B; q++) {
+			random_pair(&rng, it * B + q, type, &g[q], &v[q]);
+			if (rows)
+				g[q] = g[0]; /* one point, B lights */
+			else
+				v[q] = v[0]; /* one light, B points */
+			cand[q] = (uint32_t)(B - 1 - q); /* in reverse, to check the indices */
+		}
+		size_t r = rows ? lm_shade_test_lights(&g[0], v, B, geo, lit)
+				: lm_shade_test_points(&v[0], g, cand, B, geo, lit);
+		size_t t = 0;
+		for (int i = 0; i < B; i++) {
+			int q = rows ? i : (int)cand[i];
+			float out[3], dir[3], dist, val[3];
+			int whole = shade_whole(&g[q], &v[q], 0.01f, out, dir, &dist);
+			int grazing = ((it * B + q) % 4) == 1;
+			grazing_lit += grazing && whole;
+			grazing_unlit += grazing && !whole;
+			total++;
+			if (!whole) {
+				differ += t < r && lit[t] == (uint32_t)q;
+				continue;
+			}
+			nlit++;
+			if (t >= r || lit[t] != (uint32_t)q) {
+				differ++;
+				continue;
+			}
+			lm_shade_value(&g[q], &v[q], 0.01f, &geo[t], val);
+			differ += memcmp(val, out, sizeof(val)) || memcmp(dir, geo[t].dir, sizeof(dir)) ||
+				  dist != geo[t].dist;
+			t++;
+		}
+		differ += t != r;
+	}
+	LM_NOTE("%zu pairs, %zu lit; near a tangent plane %zu lit, %zu not", total, nlit,
+		grazing_lit, grazing_unlit);
+	LM_CHECK(nlit > total / 10 && grazing_lit > 1000 && grazing_unlit > 1000,
+		 "too few of a kind: %zu lit, grazing %zu lit / %zu not", nlit, grazing_lit,
+		 grazing_unlit);
+	LM_CHECK(differ == 0, "%zu answers differ from the one-piece lm_shade", differ);
 }
