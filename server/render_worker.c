@@ -311,14 +311,13 @@ static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_
 		     char *err, size_t errlen)
 {
 	struct lm_image *img = NULL;
+	int rc;
 	lmd_job_stage(j, "vpls", 0);
 	/* the cache holds sets of the default bounce rule; pathtrace traces none */
 	if (p->method == LM_METHOD_PATHTRACE || p->bounces != (int)lm_param_default("bounces")) {
 		p->vpl_set = NULL;
-	} else {
-		int rc = job_vpls(w, j, ref, p, cached, err, errlen);
-		if (rc)
-			return rc;
+	} else if ((rc = job_vpls(w, j, ref, p, cached, err, errlen))) {
+		return rc;
 	}
 	if (lmd_job_cancel_requested(j))
 		return -ECANCELED;
