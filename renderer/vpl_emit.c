@@ -92,20 +92,30 @@ static void tri_mean_emission(const struct lm_scene *s, uint32_t tri, float out[
  * (W / A_uv) / M, and a cell with M = 0 (black texels) is never chosen.
  * With NEAREST the triangle's power is exact, pi A W / A_uv, and every
  * sample carries the same power; with bilinear the weight L(p) / M <= 1
- * keeps the sum right on average.  A triangle covering more than
- * EMIT_CELLS_TRI cells (or all of them past EMIT_CELLS_MAX) keeps uniform
+ * keeps the sum right on average.  A triangle whose bounding box holds
+ * more than EMIT_CELLS_TRI cells is cut into blocks of B x B texels
+ * instead (B = 2, 4 ... 64, the smallest that fits; the footprint's mip
+ * level, with the block's largest texel as its bound, not the mip's
+ * mean): points then follow the texture at that resolution, and those
+ * falling on black texels of a mixed block carry no light (the sum stays
+ * right).  A triangle over EMIT_SCAN_TRI texels, or once the scene's
+ * cells pass EMIT_CELLS_MAX or their texels EMIT_SCAN_MAX, keeps uniform
  * points weighted by their radiance. */
 #define EMIT_CELLS_TRI (1u << 16)
 #define EMIT_CELLS_MAX ((size_t)1 << 21)
+#define EMIT_SCAN_TRI ((double)(1 << 22))
+#define EMIT_SCAN_MAX ((size_t)1 << 25)
 
 struct emit_cell {
-	int32_t x, y; /* the cell's corner: texel (x, y), + 0.5 for bilinear */
+	int32_t x, y; /* the cell's corner in blocks: texel (x B, y B), + 0.5 for bilinear */
+	float M;      /* its bound */
 	double cdf;   /* cumulative M a within its triangle */
 };
 
 struct emit_tri {
 	float mean;   /* mean-RGB radiance over the triangle (acdf's weight) */
 	int linear;   /* cells between texel centres */
+	int B;        /* block side in texels (1: single texels) */
 	size_t first; /* cells[first, first + count); count 0: uniform points */
 	uint32_t count;
 	double W, auv; /* summed weight, texture-space area (texels^2) */
@@ -142,11 +152,12 @@ static double orient2(const double a[2], const double b[2], const double c[2])
 	return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
 }
 
-/* The unit square at (x0, y0) clipped to triangle T into P (at most 7
- * corners); returns their count. */
-static int clip_cell(const double T[3][2], double x0, double y0, double P[8][2])
+/* The square of side side at (x0, y0) clipped to triangle T into P (at
+ * most 7 corners); returns their count. */
+static int clip_cell(const double T[3][2], double x0, double y0, double side, double P[8][2])
 {
-	double Q[8][2] = { { x0, y0 }, { x0 + 1, y0 }, { x0 + 1, y0 + 1 }, { x0, y0 + 1 } };
+	double x1 = x0 + side, y1 = y0 + side;
+	double Q[8][2] = { { x0, y0 }, { x1, y0 }, { x1, y1 }, { x0, y1 } };
 	double sg = orient2(T[0], T[1], T[2]) > 0 ? 1.0 : -1.0;
 	int n = 4;
 	double (*a)[2] = Q, (*b)[2] = P;
@@ -185,19 +196,43 @@ static double fan_areas(const double P[8][2], int n, double fan[8])
 	return sum;
 }
 
-/* The cell's bound M (mean RGB of factor * texel, the largest of four
- * for a bilinear cell). */
+/* The bound M of the cell whose first texel is (x, y): the largest mean
+ * RGB of factor * texel over its n x n texels (n = B, or B + 1 for a
+ * bilinear cell, which blends the texels at its corners). */
 static double cell_bound(const struct lm_texture *t, const struct lm_texref *r, const float *fac,
-			 int x, int y, int linear)
+			 int x, int y, int n)
 {
 	double best = 0.0;
-	for (int k = 0; k < (linear ? 4 : 1); k++) {
-		float px[4];
-		lm_texture_texel(t, r, x + (k & 1), y + (k >> 1), 1, px);
-		double e = (fac[0] * px[0] + fac[1] * px[1] + fac[2] * px[2]) / 3.0;
-		best = e > best ? e : best;
-	}
+	for (int j = 0; j < n; j++)
+		for (int i = 0; i < n; i++) {
+			float px[4];
+			lm_texture_texel(t, r, x + i, y + j, 1, px);
+			double e = (fac[0] * px[0] + fac[1] * px[1] + fac[2] * px[2]) / 3.0;
+			best = e > best ? e : best;
+		}
 	return best;
+}
+
+/* The block side for T's bounding box lo..hi (texels, offset applied):
+ * the smallest power of two up to 64 whose cells fit EMIT_CELLS_TRI, or
+ * 0 where none does or the box is over EMIT_SCAN_TRI texels. */
+static int block_side(const double T[3][2], double off, double lo[2], double hi[2])
+{
+	double tx = 1.0;
+	for (int k = 0; k < 2; k++)
+		tx *= ceil(fmax(T[0][k], fmax(T[1][k], T[2][k])) - off) -
+		      floor(fmin(T[0][k], fmin(T[1][k], T[2][k])) - off);
+	if (!(tx <= EMIT_SCAN_TRI))
+		return 0;
+	for (int B = 1; B <= 64; B *= 2) {
+		for (int k = 0; k < 2; k++) {
+			lo[k] = floor((fmin(T[0][k], fmin(T[1][k], T[2][k])) - off) / B);
+			hi[k] = ceil((fmax(T[0][k], fmax(T[1][k], T[2][k])) - off) / B);
+		}
+		if ((hi[0] - lo[0]) * (hi[1] - lo[1]) <= EMIT_CELLS_TRI)
+			return B;
+	}
+	return 0;
 }
 
 /* Triangle tri's cells appended to c->cells, its record into et.
@@ -214,13 +249,12 @@ static int tri_cells(struct vpl_ctx *c, uint32_t tri, struct emit_tri *et)
 	et->linear = !r->mag_nearest;
 	et->auv = fabs(orient2(T[0], T[1], T[2])) * 0.5;
 	double off = et->linear ? 0.5 : 0.0, lo[2], hi[2];
-	for (int k = 0; k < 2; k++) {
-		lo[k] = floor(fmin(T[0][k], fmin(T[1][k], T[2][k])) - off);
-		hi[k] = ceil(fmax(T[0][k], fmax(T[1][k], T[2][k])) - off);
-	}
-	double nc = (hi[0] - lo[0]) * (hi[1] - lo[1]);
-	if (!(et->auv > 1e-9) || !(nc <= EMIT_CELLS_TRI) || c->ncells + nc > EMIT_CELLS_MAX)
+	int B = et->B = block_side(T, off, lo, hi);
+	double nc = B ? (hi[0] - lo[0]) * (hi[1] - lo[1]) : 0.0;
+	if (!B || !(et->auv > 1e-9) || c->ncells + nc > EMIT_CELLS_MAX ||
+	    c->scanned + nc * B * B > EMIT_SCAN_MAX)
 		return 0;
+	c->scanned += (size_t)(nc * B * B);
 	if (c->ncells + (size_t)nc > c->capcells) {
 		size_t cap = 2 * c->capcells + (size_t)nc + 64;
 		struct emit_cell *n = realloc(c->cells, cap * sizeof(*n));
@@ -234,13 +268,13 @@ static int tri_cells(struct vpl_ctx *c, uint32_t tri, struct emit_tri *et)
 	for (int y = (int)lo[1]; y < (int)hi[1]; y++)
 		for (int x = (int)lo[0]; x < (int)hi[0]; x++) {
 			double P[8][2], fan[8];
-			int n = clip_cell(T, x + off, y + off, P);
+			int n = clip_cell(T, (double)x * B + off, (double)y * B + off, B, P);
 			double a = n >= 3 ? fan_areas(P, n, fan) : 0.0;
-			double M = a > 0.0 ? cell_bound(t, r, fac, x, y, et->linear) : 0.0;
+			double M = a > 0.0 ? cell_bound(t, r, fac, x * B, y * B, B + et->linear) : 0.0;
 			if (!(M * a > 0.0))
 				continue;
 			W += M * a;
-			c->cells[c->ncells++] = (struct emit_cell){ x, y, W };
+			c->cells[c->ncells++] = (struct emit_cell){ x, y, (float)M, W };
 		}
 	et->count = (uint32_t)(c->ncells - et->first);
 	et->W = W;
@@ -280,7 +314,8 @@ static double emit_point(const struct vpl_ctx *c, size_t i, double uc, float u1,
 	}
 	double lo = k ? cl[k - 1].cdf : 0.0, f = (u - lo) / (cl[k].cdf - lo);
 	double off = et->linear ? 0.5 : 0.0, P[8][2], fan[8];
-	int np = clip_cell(T, cl[k].x + off, cl[k].y + off, P);
+	int B = et->B;
+	int np = clip_cell(T, (double)cl[k].x * B + off, (double)cl[k].y * B + off, B, P);
 	double area = fan_areas(P, np, fan), acc = 0.0;
 	int j = 1;
 	f = fmin(fmax(f, 0.0), 1.0) * area;
@@ -304,7 +339,7 @@ static double emit_point(const struct vpl_ctx *c, size_t i, double uc, float u1,
 		p[d] = (float)((1.0 - b1 - b2) * s->positions[3 * ix[0] + d] +
 			       b1 * s->positions[3 * ix[1] + d] + b2 * s->positions[3 * ix[2] + d]);
 	lm_scene_emission(s, tri, bary[0], bary[1], 0.0f, L);
-	double M = cell_bound(t, r, fac, cl[k].x, cl[k].y, et->linear);
+	double M = cl[k].M;
 	return M > 0.0 ? et->W / et->auv / M : 0.0;
 }
 
@@ -347,7 +382,7 @@ static int build_area(struct vpl_ctx *c)
 			return -ENOMEM;
 		tri_mean_emission(s, t, L);
 		et->mean = mean3(L);
-		if (et->count && !et->linear) /* exact: the cells' sum */
+		if (et->count && !et->linear && et->B == 1) /* exact: the cells' sum */
 			et->mean = (float)(et->W / et->auv);
 		double w = VPL_PI * et->mean * lm_scene_tri_geometry(s, t, n);
 		if (!(w > 0.0) || !isfinite(w)) {

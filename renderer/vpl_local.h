@@ -45,7 +45,7 @@ struct vpl_ctx {
 	 * weight, and for a textured one its texel cells (vpl_emit.c) */
 	struct emit_tri *etri;
 	struct emit_cell *cells;
-	size_t ncells, capcells;
+	size_t ncells, capcells, scanned;
 	float centre[3], radius, eps;
 	int max_bounces;
 	uint64_t seed;

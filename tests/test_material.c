@@ -733,6 +733,77 @@ LM_TEST(material_emissive_texture_samples_bilinear)
 	checker_starts(9729);
 }
 
+/* A 512x512 emissive texture lit in its first 64 columns (u < 1/8),
+ * nearest sampled, on the square: each triangle's bounding box holds
+ * 262144 texels, over the 65536 cells a triangle lists, so it is cut into
+ * 2x2-texel blocks (vpl_emit.c), whose edges fall on the lit stripe's: no
+ * particle origin and no direct sample off the stripe, every sample the
+ * same power, the mean flux the emitted 1/8 (uniform points would put 7/8
+ * of them on black). */
+LM_TEST(material_emissive_texture_large_samples_by_blocks)
+{
+	char err[512] = "", attrs[256];
+	struct gb b = { 0 };
+	int idx = gb_quad(&b, 0, 1, attrs, sizeof(attrs));
+	enum { S = 512, LIT = 64 };
+	unsigned char *px = malloc((size_t)S * S * 4);
+	LM_CHECK(px, "out of memory");
+	for (int y = 0; y < S; y++)
+		for (int x = 0; x < S; x++) {
+			unsigned char *q = px + 4 * ((size_t)y * S + x);
+			q[0] = q[1] = q[2] = x < LIT ? 255 : 0;
+			q[3] = 255;
+		}
+	int img = gb_image(&b, S, S, px);
+	free(px);
+	char body[4096];
+	snprintf(body, sizeof(body),
+		 "\"scenes\":[{\"nodes\":[0,1]}],\"nodes\":[{\"mesh\":0}," CAMERA_NODE "],%s,"
+		 "\"meshes\":[{\"primitives\":[{\"attributes\":{%s},\"indices\":%d,\"material\":0}]}],"
+		 "\"samplers\":[{\"magFilter\":9728,\"minFilter\":9728}],"
+		 "\"materials\":[{\"emissiveFactor\":[2,2,2],\"emissiveTexture\":{\"index\":0}}],"
+		 "\"textures\":[{\"source\":%d,\"sampler\":0}]",
+		 CAMERA_DOWN, attrs, idx, img);
+	struct lm_scene *s = gb_load(&b, body, err, sizeof(err));
+	LM_CHECK(s, "load: %s", err);
+	struct lm_bvh *bv = lm_bvh_create(s, err, sizeof(err));
+	LM_CHECK(bv, "bvh: %s", err);
+	struct vpl_ctx c = { .s = s, .b = bv, .radius = 2.0f, .seed = 5 };
+	c.eps = lm_surface_epsilon(s);
+	struct lm_sky sky = { 0 };
+	LM_CHECK(lmi_vpl_build_emitters(&c, &sky) == 0 && c.nem == 1, "emitters");
+	double want = PI * 2.0 * 4.0 * LIT / S, P = lmi_vpl_area_power(&c);
+	enum { N = 12000 };
+	int off = 0, zero = 0;
+	double sum = 0, lo = 1e30, hi = 0;
+	lm_rng r;
+	for (int i = 0; i < N; i++) {
+		float o[3], d[3], flux[3];
+		lm_rng_seed(&r, 17, (uint64_t)i);
+		zero += !lmi_vpl_particle_start(&c, &r, o, d, flux);
+		off += (o[0] + 1) * 0.5f * S >= LIT + 1e-3f;
+		double f = (flux[0] + flux[1] + flux[2]) / 3;
+		sum += f;
+		lo = f < lo ? f : lo;
+		hi = f > hi ? f : hi;
+	}
+	struct lm_vpl dv[400];
+	lmi_vpl_direct_area(&c, 400, dv);
+	int doff = 0;
+	for (int k = 0; k < 400; k++)
+		doff += (dv[k].pos[0] + 1) * 0.5f * S >= LIT + 1e-3f;
+	LM_NOTE("512x512 stripe: area power %.4f (want %.4f), %d of %d origins off the stripe (%d "
+		"without flux), flux %.4f..%.4f mean %.4f; %d of 400 direct samples off it", P, want,
+		off, N, zero, lo, hi, sum / N, doff);
+	LM_CHECK(off == 0 && zero == 0 && doff == 0, "%d origins, %d direct samples off the stripe",
+		 off, doff);
+	LM_CHECK(fabs(sum / N / want - 1) < 0.02 && hi / lo - 1 < 0.01, "flux %g..%g, mean %g, want %g",
+		 lo, hi, sum / N, want);
+	lmi_vpl_emitters_free(&c);
+	lm_bvh_destroy(bv);
+	lm_scene_free(s);
+}
+
 /* The same screen through the shadow-map oracle (the depth pass's alpha
  * test): an oblique sun (ortho map) and a point light above (cube map)
  * light the floor through the holes as the ray oracle does, entry by
