@@ -7,6 +7,12 @@
  *   2 pi (1 - cos_outer) I (the cone it is sampled in), directional/sun
  *   E pi R^2 and sky L 2 pi pi R^2 through a disk of the bounding sphere's
  *   radius R, and all emissive triangles together as one emitter of power
+ *   sum pi L A (front faces only), with a CDF over its triangles.  Inside
+ *   a triangle with an emissive texture the point follows the texture
+ *   (texel cells, below); elsewhere it is uniform.  So an area sample's
+ *   power is P_area / K_area times its radiance over its bound: the same
+ *   for every sample of an untextured or NEAREST-textured emitter, equal
+ *   on average otherwise.
  *
  *   Area and sky direct samples, particle starts: see vpl.c's DESIGN
  *   (Direct budget, Indirect VPLs, Animations).
