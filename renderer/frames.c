@@ -144,14 +144,15 @@ static void slot_free(struct frames *f, struct fslot *sl)
 	memset(sl, 0, sizeof(*sl));
 }
 
-/* What an open frame holds, roughly: its pose (positions, normals), its
- * own BVH where the geometry moved (Embree's, about 64 bytes a triangle
- * with its vertex copy), the G-buffer and the job's buffers. */
+/* What an open frame holds, roughly: its pose (positions, normals and,
+ * where the scene has them, tangents), its own BVH where the geometry
+ * moved (Embree's, about 64 bytes a triangle with its vertex copy), the
+ * G-buffer and the job's buffers. */
 static size_t slot_bytes(const struct frames *f, const struct fslot *sl)
 {
 	const struct lm_scene *s = sl->job.scene;
 	size_t npix = (size_t)sl->gbuf->width * sl->gbuf->height, n = sl->gbuf->count;
-	size_t b = f->rest->anim ? s->nverts * 6 * sizeof(float) : 0;
+	size_t b = f->rest->anim ? s->nverts * (s->tangents ? 10 : 6) * sizeof(float) : 0;
 	if (sl->bvh != f->kbvh)
 		b += s->ntris * 64 + s->nverts * 12;
 	b += n * (sizeof(struct lm_gather) + 1 + 5 * sizeof(float)) + npix * 4;
