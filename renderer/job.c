@@ -392,7 +392,8 @@ int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
 		double f0 = lmi_job_pass_fraction(j, pass, tp, lo);
 		double f1 = lmi_job_pass_fraction(j, pass + 1, tp, lo);
 		double t = lm_now();
-		if ((rc = lmi_job_pass_start(j, pass)) != 0 || (rc = fn(ud, j, pass, seed, f0, f1)) != 0)
+		if ((j->pass_start && (rc = j->pass_start(j, pass)) != 0) ||
+		    (rc = fn(ud, j, pass, seed, f0, f1)) != 0)
 			return rc;
 		j->stats->t_pass_max = fmax(j->stats->t_pass_max, lm_now() - t);
 	} while (!(stop = stop_reason(j, pass, tp)));

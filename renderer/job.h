@@ -6,9 +6,11 @@
  * Layering: lm_render (render.c) builds the job and calls one method
  * (method_*.c, method_local.h); the methods call this toolkit; the toolkit
  * (job.c) calls the oracle, the G-buffer and util.h, never a method,
- * lm_render or the split (job_split.c is built on the toolkit: a plan
- * call reaches it through the job's plan_columns hook).  Everything here runs on the job's thread (lm_parallel_for
- * inside is joined before it returns).
+ * lm_render, the split or the path tracer's convergence terms (job_split.c
+ * and job_truth.c are built on the toolkit: they are reached through the
+ * job's plan_columns and pass_start hooks, which lm_render sets).
+ * Everything here runs on the job's thread (lm_parallel_for inside is
+ * joined before it returns).
  *
  * Errors: functions returning int return 0, -ECANCELED (the host's progress
  * callback asked to stop) or a negative errno with the job's err set. */
@@ -77,6 +79,10 @@ struct lmi_job {
 	struct lm_vpl_set *fresh;
 	double *residual_sum;
 	int residual_n;
+	/* What lmi_job_passes runs before each pass (lm_render sets it to
+	 * job_truth.c's lmi_job_pass_start; NULL: nothing).  A hook, so that
+	 * the toolkit calls nothing of job_truth.c, which is built on it. */
+	int (*pass_start)(struct lmi_job *j, int pass);
 };
 
 /* A cancel check inside a long step, with no change of stage: reports
@@ -210,6 +216,7 @@ int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
  * what pass `pass` > 1 of lmi_job_passes starts with -- with fresh_vpls a
  * new, independent VPL set traced and uploaded (j->vset), with
  * compensate one more batch of the clamp's residual (nothing for pass 1).
+ * lmi_job_passes reaches it through the job's pass_start hook.
  * lmi_job_compensate: one batch of the residual (compensate bounce rays
  * per gather point), its running mean added to j->emission (lm_render
  * calls it once before the method).  lmi_job_truth_free frees both. */

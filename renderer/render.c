@@ -196,7 +196,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	struct lmi_job job = { .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
 			      .progress = progress, .ud = ud, .err = err, .errlen = errlen,
 			      .t_origin = p.t_origin > 0 ? p.t_origin : t0,
-			      .plan_columns = lmi_job_split_planning(&p) ? lmi_job_split_plan : NULL };
+			      .plan_columns = lmi_job_split_planning(&p) ? lmi_job_split_plan : NULL,
+			      .pass_start = lmi_job_pass_start };
 	rc = run_stage(&job, &own, "vpls", 0.0, stage_vpls, &stats->t_vpls);
 	if (!rc)
 		rc = run_stage(&job, &own, "gbuffer", 0.02, stage_gbuffer, &stats->t_gbuffer);

@@ -86,6 +86,7 @@ static void free_objs(struct objs *o)
 static const char *const known[][2] = {
 	{ "cluster", "cluster_sample" },   /* i37-speed */
 	{ "scene", "scene_gltf" },         /* i34-finish: the glTF loader */
+	{ "anim", "scene" },               /* i34-finish: tangents, lm_anim_free */
 	{ "gltf_anim", "scene_gltf" },     /* lm_gltf::fmt and the steps */
 	{ "gltf_draco", "scene_gltf" },
 	{ "gltf_meshopt", "scene_gltf" },
