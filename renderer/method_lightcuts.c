@@ -288,11 +288,68 @@ static int job_tree(struct lmi_job *j, const struct lm_lighttree **tree, struct 
 	return 0;
 }
 
+/* The stats over valid points (cut sizes, rays per image pixel), then the
+ * final image as lmi_job_publish composes one pass, published "done". */
+static int finish(struct lmi_job *j, const float *value, const uint32_t *cut_size,
+		  const uint32_t *rays)
+{
+	const struct lm_gbuffer *gb = j->gbuf;
+	size_t count = gb->count, npix = (size_t)gb->width * gb->height;
+	int rc = 0;
+	double sum = 0, nrays = 0;
+	size_t nvalid = 0, mx = 0;
+	for (size_t i = 0; i < count; i++) {
+		if (!gb->valid[i])
+			continue;
+		nvalid++;
+		sum += cut_size[i];
+		nrays += rays[i];
+		mx = cut_size[i] > mx ? cut_size[i] : mx;
+	}
+	j->stats->cut_mean = nvalid ? sum / nvalid : 0;
+	j->stats->cut_max = mx;
+	j->stats->rays_per_pixel = npix ? nrays / npix : 0;
+	j->stats->passes = 1;
+
+	lm_gbuffer_resolve(gb, value, j->resolved);
+	for (size_t k = 0; k < npix * 3; k++) {
+		j->pass_sum[k] = j->resolved[k];
+		j->image->rgb[k] = j->emission[k] + (float)j->pass_sum[k];
+	}
+	j->stats->progress_updates++;
+	if (j->progress) {
+		struct lm_progress pr = { .stage = "done", .fraction = 1.0, .image = j->image,
+					  .pass = 1 };
+		rc = j->progress(j->ud, &pr) ? -ECANCELED : 0;
+	}
+	return rc;
+}
+
+/* The cuts of every gather point of image rows rows[0 .. nb) (grid rows
+ * w points wide), their indices listed in points.  0, or -ENOMEM with the
+ * job's err set. */
+static int cut_rows(struct lc_ctx *c, uint32_t *points, const uint32_t *rows, int nb, int w)
+{
+	const struct lmi_job *j = c->j;
+	size_t np = 0;
+	for (int r = 0; r < nb; r++)
+		for (int x = 0; x < w; x++)
+			points[np++] = rows[r] * (uint32_t)w + (uint32_t)x;
+	c->points = points;
+	lm_parallel_for(np, j->params->threads, lc_chunk, c);
+	for (size_t i = 0; i < np; i++)
+		if (c->cut_size[points[i]] == UINT32_MAX) {
+			lm_seterr(j->err, j->errlen, "lightcuts: out of memory for a cut");
+			return -ENOMEM;
+		}
+	return 0;
+}
+
 int lmi_method_lightcuts(struct lmi_job *j)
 {
 	const struct lm_gbuffer *gb = j->gbuf;
 	const struct lm_render_params *p = j->params;
-	size_t count = gb->count, npix = (size_t)gb->width * gb->height;
+	size_t count = gb->count;
 	int w = gb->width, gh = gb->grid_height;
 	const struct lm_lighttree *tree = NULL;
 	struct lm_lighttree *own = NULL; /* a tree of another diagonal than the set's */
@@ -329,19 +386,9 @@ int lmi_method_lightcuts(struct lmi_job *j)
 	int done = 0, batch = 1;
 	while (done < gh) {
 		int nb = gh - done < batch ? gh - done : batch;
-		size_t np = 0;
-		for (int r = 0; r < nb; r++)
-			for (int x = 0; x < w; x++)
-				points[np++] = order[done + r] * (uint32_t)w + (uint32_t)x;
 		double tb = lm_now();
-		c.points = points;
-		lm_parallel_for(np, p->threads, lc_chunk, &c);
-		for (size_t i = 0; i < np; i++)
-			if (cut_size[points[i]] == UINT32_MAX) {
-				lm_seterr(j->err, j->errlen, "lightcuts: out of memory for a cut");
-				rc = -ENOMEM;
-				goto out;
-			}
+		if ((rc = cut_rows(&c, points, order + done, nb, w)) != 0)
+			goto out;
 		for (int r = 0; r < nb; r++)
 			row_done[order[done + r]] = 1;
 		done += nb;
@@ -360,34 +407,7 @@ int lmi_method_lightcuts(struct lmi_job *j)
 	}
 	j->stats->t_columns = lm_now() - t1;
 
-	/* Stats over valid points: cut sizes; rays per image pixel. */
-	double sum = 0, nrays = 0;
-	size_t nvalid = 0, mx = 0;
-	for (size_t i = 0; i < count; i++) {
-		if (!gb->valid[i])
-			continue;
-		nvalid++;
-		sum += cut_size[i];
-		nrays += rays[i];
-		mx = cut_size[i] > mx ? cut_size[i] : mx;
-	}
-	j->stats->cut_mean = nvalid ? sum / nvalid : 0;
-	j->stats->cut_max = mx;
-	j->stats->rays_per_pixel = npix ? nrays / npix : 0;
-	j->stats->passes = 1;
-
-	/* The final image as lmi_job_publish composes one pass. */
-	lm_gbuffer_resolve(gb, value, j->resolved);
-	for (size_t k = 0; k < npix * 3; k++) {
-		j->pass_sum[k] = j->resolved[k];
-		j->image->rgb[k] = j->emission[k] + (float)j->pass_sum[k];
-	}
-	j->stats->progress_updates++;
-	if (j->progress) {
-		struct lm_progress pr = { .stage = "done", .fraction = 1.0, .image = j->image,
-					  .pass = 1 };
-		rc = j->progress(j->ud, &pr) ? -ECANCELED : 0;
-	}
+	rc = finish(j, value, cut_size, rays);
 out:
 	lm_lighttree_free(own);
 	free(rep);
