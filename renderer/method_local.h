@@ -13,6 +13,17 @@
  * probe adds the pseudo-rows of its sketch (mrcs_probe.h). */
 size_t lmi_mrcs_reduced_rows(size_t rows);
 
+/* MRCS's rows (method_mrcs.c), completion's too: *R stratified row
+ * pixels of the job's seed into pix (lmi_job_pick_rows: room for
+ * 2 * rows), and the reduced matrix *reduced (n VPLs x *dim floats,
+ * lm_scratch_alloc'd, the caller frees it with lm_scratch_free; NULL when
+ * *R is 0) with those rows in the first 3 *R values of each column and
+ * the light probe's *D sketch pseudo-rows after them zeroed
+ * (mrcs_probe.h adds into them).  Sets stats->rows and stats->t_rows.
+ * 0, or a negative errno with the job's err set. */
+int lmi_mrcs_rows(struct lmi_job *j, uint32_t *pix, float **reduced, size_t *R, size_t *D,
+		  size_t *dim);
+
 /* The shared first image (method_mrcs.c): preview_columns (16) columns
  * drawn in proportion to power, unbiased like every later image, only
  * noisier, published as stage "preview" before any row or clustering.

@@ -145,10 +145,37 @@ static int mrcs_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed, doubl
 	return lmi_job_columns(j, m->rep, m->w, m->cl->nclusters, pass, f0, f1, seed);
 }
 
-int lmi_method_mrcs(struct lmi_job *j)
+int lmi_mrcs_rows(struct lmi_job *j, uint32_t *pix, float **reduced, size_t *R, size_t *D,
+		  size_t *dim)
 {
 	const struct lm_render_params *p = j->params;
 	size_t n = j->vset->count;
+	*R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
+	*D = *R ? MRCS_SKETCH_ROWS : 0;
+	*dim = 3 * (*R + *D);
+	j->stats->rows = *R;
+	if (!*R)
+		return 0;
+	/* Kept between jobs (scratch.h, lm_scratch_alloc): the rows overwrite
+	 * their part; the sketch's pseudo-rows are zeroed, as the probe adds
+	 * into them. */
+	*reduced = lm_scratch_alloc(n * *dim * sizeof(float));
+	if (!*reduced) {
+		lm_seterr(j->err, j->errlen,
+			  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", *R, n);
+		return -ENOMEM;
+	}
+	double t = lm_now();
+	lm_mrcs_probe_zero_sketch(*reduced, n, *dim, 3 * *R, p->threads);
+	int rc = lmi_job_explore_stride(j, pix, *R, *reduced, *dim);
+	if (rc == 0)
+		j->stats->t_rows = lm_now() - t;
+	return rc;
+}
+
+int lmi_method_mrcs(struct lmi_job *j)
+{
+	const struct lm_render_params *p = j->params;
 	struct lm_clustering cl = LM_CLUSTERING_INIT;
 	struct lm_budget_holdout ho = LM_BUDGET_HOLDOUT_INIT;
 	uint32_t *pix = malloc(2 * (size_t)p->rows * sizeof(*pix));
@@ -162,29 +189,14 @@ int lmi_method_mrcs(struct lmi_job *j)
 	}
 	if (j->progress && p->preview_columns >= 0 && (rc = preview(j, power)) != 0)
 		goto out;
-	size_t R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
-	size_t D = R ? MRCS_SKETCH_ROWS : 0;
-	size_t dim = 3 * (R + D);
-	j->stats->rows = R;
-	if (R) {
-		/* Kept between jobs (util.h, lm_scratch_alloc): the rows
-		 * overwrite their part; the sketch's pseudo-rows are zeroed,
-		 * as the probe adds into them. */
-		reduced = lm_scratch_alloc(n * dim * sizeof(float));
-		if (!reduced) {
-			lm_seterr(j->err, j->errlen,
-				  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", R, n);
-			rc = -ENOMEM;
-			goto out;
-		}
+	size_t R, D, dim;
+	if ((rc = lmi_mrcs_rows(j, pix, &reduced, &R, &D, &dim)) != 0)
+		goto out;
+	if (R && p->budget_auto) { /* the budget's hold-out rows count as rows */
 		t = lm_now();
-		lm_mrcs_probe_zero_sketch(reduced, n, dim, 3 * R, p->threads);
-		if ((rc = lmi_job_explore_stride(j, pix, R, reduced, dim)) != 0)
+		if ((rc = lm_budget_holdout(j, lm_budget_holdout_count(R), &ho)) != 0)
 			goto out;
-		if (p->budget_auto &&
-		    (rc = lm_budget_holdout(j, lm_budget_holdout_count(R), &ho)) != 0)
-			goto out;
-		j->stats->t_rows = lm_now() - t;
+		j->stats->t_rows += lm_now() - t;
 	}
 	if ((rc = lmi_job_cpu_stage(j, "clustering", CLUSTER_FRAC0)) != 0)
 		goto out;
