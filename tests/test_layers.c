@@ -1,11 +1,15 @@
-/* test_layers.c -- the renderer's files by layer (issue 33): no two of
- * renderer/'s object files call each other.  Read from the build's own
+/* test_layers.c -- the renderer's files by layer and size (issue 33): no
+ * two of renderer/'s object files call each other, and none is over 700
+ * lines or holds a function over 80.  Read from the build's own
  * objects with nm: file A calls file B when A needs a symbol B defines.
  * A pair that calls both ways is one room in two files, or a lower file
  * reaching up; the pairs listed in `known` are other files' (their owners
  * split them), and a new pair fails. */
 #include "test.h"
+#include "util.h"
 
+#include <ctype.h>
+#include <dirent.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -143,4 +147,107 @@ LM_TEST(layers_renderer_files_do_not_call_each_other)
 	LM_CHECK(!calls[job][split], "job.o calls job_split.o (the toolkit reaches up to the split)");
 	LM_CHECK(calls[split][job], "job_split.o calls nothing of job.o: the check reads nothing");
 	LM_CHECK(!bad[0], "renderer files that call each other:%s", bad);
+}
+
+/* Over the limits (issue 33: 700 lines a file, 80 a function), others'
+ * files that their owners split (i34-finish: the scene and the glTF
+ * loader, the emitters of vpl.c). */
+static const char *const big_known[] = {
+	"scene.c", "gltf_mesh.cc", "scene_gltf.cc", "gltf_draco.cc:draco_decode",
+	"vpl_emit.c:lmi_vpl_build_emitters",
+};
+
+static int big_is_known(const char *what)
+{
+	for (size_t k = 0; k < sizeof(big_known) / sizeof(big_known[0]); k++)
+		if (!strcmp(what, big_known[k]))
+			return 1;
+	return 0;
+}
+
+/* The name of the function whose body opens at line i: the word before
+ * the '(' of the nearest line above that has one. */
+static void func_name(char **lines, int i, char *out, size_t len)
+{
+	out[0] = 0;
+	for (int k = i - 1; k >= 0 && k >= i - 6; k--) {
+		char *par = strchr(lines[k], '(');
+		if (!par)
+			continue;
+		char *e = par;
+		while (e > lines[k] && (e[-1] == ' ' || e[-1] == '\t'))
+			e--;
+		char *b = e;
+		while (b > lines[k] && (isalnum((unsigned char)b[-1]) || b[-1] == '_' || b[-1] == ':'))
+			b--;
+		snprintf(out, len, "%.*s", (int)(e - b), b);
+		return;
+	}
+}
+
+LM_TEST(layers_renderer_sizes)
+{
+	char dir[1024], bad[2048] = "";
+	snprintf(dir, sizeof(dir), "%s/renderer", lm_test_srcdir());
+	DIR *d = opendir(dir);
+	LM_CHECK(d, "cannot list %s", dir);
+	struct dirent *e;
+	int files = 0, funcs = 0, known = 0;
+	while ((e = readdir(d)) != NULL) {
+		size_t nl = strlen(e->d_name);
+		if (!((nl > 2 && !strcmp(e->d_name + nl - 2, ".c")) ||
+		      (nl > 3 && !strcmp(e->d_name + nl - 3, ".cc"))))
+			continue;
+		char path[1400], what[400];
+		size_t len;
+		snprintf(path, sizeof(path), "%s/%s", dir, e->d_name);
+		char *src = lm_read_file(path, &len, NULL, 0);
+		if (!src)
+			continue;
+		files++;
+		int n = 0, cap = 4096;
+		char **lines = malloc(cap * sizeof(*lines));
+		for (char *c = src, *nxt; lines && c && *c; c = nxt) {
+			nxt = strchr(c, '\n');
+			if (nxt)
+				*nxt++ = 0;
+			if (n == cap)
+				lines = realloc(lines, (cap *= 2) * sizeof(*lines));
+			if (lines)
+				lines[n++] = c;
+		}
+		if (n > 700) {
+			int k = big_is_known(e->d_name);
+			known += k;
+			size_t l = strlen(bad);
+			if (!k)
+				snprintf(bad + l, sizeof(bad) - l, " %s (%d lines)", e->d_name, n);
+		}
+		for (int i = 0, open = -1; lines && i < n; i++) {
+			if (lines[i][0] == '{' && open < 0) {
+				open = i;
+			} else if (lines[i][0] == '}' && open >= 0) {
+				funcs++;
+				if (i - open + 1 > 80) {
+					char name[128];
+					func_name(lines, open, name, sizeof(name));
+					snprintf(what, sizeof(what), "%s:%s", e->d_name, name);
+					int k = big_is_known(what);
+					known += k;
+					size_t l = strlen(bad);
+					if (!k)
+						snprintf(bad + l, sizeof(bad) - l, " %s (%d lines)", what,
+							 i - open + 1);
+				}
+				open = -1;
+			}
+		}
+		free(lines);
+		free(src);
+	}
+	closedir(d);
+	LM_NOTE("%d files, %d functions; %d over the limits, all others' (known)", files, funcs,
+		known);
+	LM_CHECK(files >= 40 && funcs >= 500, "read %d files, %d functions", files, funcs);
+	LM_CHECK(!bad[0], "renderer/ over 700 lines a file or 80 a function:%s", bad);
 }
