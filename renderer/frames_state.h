@@ -8,7 +8,6 @@
 #define LM_FRAMES_STATE_H
 
 #include "anim.h"
-#include "frames.h"
 #include "render_params.h"
 #include "vpl.h"
 
@@ -18,6 +17,7 @@
 #define LM_FRAMES_VPL_SHARE 0.1
 
 struct lm_bvh;
+struct lm_frame_out;
 struct fslot;
 
 struct frames {
@@ -30,7 +30,8 @@ struct frames {
 	/* the particles' start frame over the animation (vpl.h) */
 	struct lm_vpl_anchor anchor;
 	struct lm_vpl_dir_anchor *dir; /* nlights + 1 */
-	lm_frame_fn on_frame;
+	/* the host's lm_frame_fn (frames.h, not included: it is above) */
+	int (*on_frame)(void *ud, const struct lm_frame_out *out);
 	lm_progress_fn progress;
 	void *ud;
 	struct lm_render_stats *fstats; /* count: each frame's */

@@ -7,7 +7,6 @@
  * size).  A side stops at 8192 (the pixel count has its own limit,
  * render_params.c). */
 #include "params.h"
-#include "split.h"
 #include "util.h"
 
 #include <assert.h>

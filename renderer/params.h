@@ -39,6 +39,10 @@ enum lm_param_store {
 	LM_STORE_DOUBLE
 };
 
+/* The farm's split (split.h): the most parts a job's column stage is
+ * split into, the "split" row's maximum. */
+#define LM_SPLIT_MAX 64
+
 /* Who accepts it. */
 #define LM_PARAM_CLI 1u  /* lumatrix render --NAME */
 #define LM_PARAM_JOB 2u  /* a job field of lumatrixd */

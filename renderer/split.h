@@ -53,11 +53,13 @@
 #ifndef LM_SPLIT_H
 #define LM_SPLIT_H
 
+#include "params.h"
+
 #include <stddef.h>
 #include <stdint.h>
 
 #define LM_SPLIT_PLAN (-1)
-#define LM_SPLIT_MAX 64 /* parts */
+/* LM_SPLIT_MAX, the most parts: the table's limit of "split" (params.h) */
 
 struct lm_render_params;
 
