@@ -164,15 +164,6 @@ static int stage_oracle(struct lmi_job *j, struct render_own *own)
 	return rc ? rc : lmi_job_device_acquire(j);
 }
 
-/* The method, or one part of a split job (split.h); a plan call's plan
- * handed over is a success, its image the last published. */
-static int render_method(struct lmi_job *j)
-{
-	const struct lm_split *s = j->params->split;
-	int rc = s && s->part >= 0 ? lmi_job_split_part(j) : methods[j->params->method](j);
-	return rc == LM_SPLIT_PLANNED ? 0 : rc;
-}
-
 int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	      const struct lm_render_params *params, struct lm_image **out,
 	      struct lm_render_stats *stats, lm_progress_fn progress, void *ud,
@@ -207,7 +198,13 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		rc = lmi_job_buffers(&job);
 	if (!rc)
 		rc = lmi_job_compensate(&job, 1);
-	if (!rc && (rc = render_method(&job)) == 0) {
+	/* The method, or one part of a split job (split.h); a plan call's plan
+	 * handed over is a success, its image the last published. */
+	if (!rc)
+		rc = p.split && p.split->part >= 0 ? lmi_job_split_part(&job) : methods[p.method](&job);
+	if (rc == LM_SPLIT_PLANNED)
+		rc = 0;
+	if (!rc) {
 		*out = job.image;
 		job.image = NULL;
 	}
