@@ -251,3 +251,43 @@ LM_TEST(layers_renderer_sizes)
 	LM_CHECK(files >= 40 && funcs >= 500, "read %d files, %d functions", files, funcs);
 	LM_CHECK(!bad[0], "renderer/ over 700 lines a file or 80 a function:%s", bad);
 }
+
+/* util.c by subject: each helper file defines only its own subject's
+ * names (util.c errors, the clock and files; rng.c the generator and its
+ * draws; parallel.c the thread fan-out; scratch.c the kept buffers;
+ * vecmath.c vectors and numbers). */
+LM_TEST(layers_helpers_by_subject)
+{
+	static const struct {
+		const char *file, *prefixes[4];
+	} subjects[] = {
+		{ "util", { "lm_seterr", "lm_now", "lm_read_file" } },
+		{ "rng", { "lm_rng_", "lm_cdf_find" } },
+		{ "parallel", { "lm_parallel_for", "lm_default_threads" } },
+		{ "scratch", { "lm_scratch_" } },
+		{ "vecmath", { "lm_cross", "lm_morton3", "lm_sort_median" } },
+	};
+	struct objs o;
+	LM_CHECK(read_objs(&o) == 0, "no objects under %s/renderer (nm?)", lm_test_builddir());
+	char bad[512] = "";
+	int seen[5] = { 0 };
+	for (size_t i = 0; i < o.ndefs; i++) {
+		const char *f = o.files[o.defs[i].file];
+		for (size_t s = 0; s < sizeof(subjects) / sizeof(subjects[0]); s++) {
+			if (strcmp(f, subjects[s].file))
+				continue;
+			int ok = 0;
+			for (int k = 0; k < 4 && subjects[s].prefixes[k] && !ok; k++)
+				ok = !strncmp(o.defs[i].name, subjects[s].prefixes[k],
+					      strlen(subjects[s].prefixes[k]));
+			seen[s]++;
+			size_t l = strlen(bad);
+			if (!ok)
+				snprintf(bad + l, sizeof(bad) - l, " %s.o:%s", f, o.defs[i].name);
+		}
+	}
+	free_objs(&o);
+	for (size_t s = 0; s < sizeof(subjects) / sizeof(subjects[0]); s++)
+		LM_CHECK(seen[s] > 0, "%s.o defines nothing (not built?)", subjects[s].file);
+	LM_CHECK(!bad[0], "helpers off their file's subject:%s", bad);
+}
