@@ -1,11 +1,15 @@
-/* test_layers.c -- the renderer's files by layer (issue 33): no two of
- * renderer/'s object files call each other.  Read from the build's own
+/* test_layers.c -- the renderer's files by layer and size (issue 33): no
+ * two of renderer/'s object files call each other, and none is over 700
+ * lines or holds a function over 80.  Read from the build's own
  * objects with nm: file A calls file B when A needs a symbol B defines.
  * A pair that calls both ways is one room in two files, or a lower file
  * reaching up; the pairs listed in `known` are other files' (their owners
  * split them), and a new pair fails. */
 #include "test.h"
+#include "util.h"
 
+#include <ctype.h>
+#include <dirent.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -86,6 +90,7 @@ static void free_objs(struct objs *o)
 static const char *const known[][2] = {
 	{ "cluster", "cluster_sample" },   /* i37-speed */
 	{ "scene", "scene_gltf" },         /* i34-finish: the glTF loader */
+	{ "anim", "scene" },               /* i34-finish: tangents, lm_anim_free */
 	{ "gltf_anim", "scene_gltf" },     /* lm_gltf::fmt and the steps */
 	{ "gltf_draco", "scene_gltf" },
 	{ "gltf_meshopt", "scene_gltf" },
@@ -142,4 +147,147 @@ LM_TEST(layers_renderer_files_do_not_call_each_other)
 	LM_CHECK(!calls[job][split], "job.o calls job_split.o (the toolkit reaches up to the split)");
 	LM_CHECK(calls[split][job], "job_split.o calls nothing of job.o: the check reads nothing");
 	LM_CHECK(!bad[0], "renderer files that call each other:%s", bad);
+}
+
+/* Over the limits (issue 33: 700 lines a file, 80 a function), others'
+ * files that their owners split (i34-finish: the scene and the glTF
+ * loader, the emitters of vpl.c). */
+static const char *const big_known[] = {
+	"scene.c", "gltf_mesh.cc", "scene_gltf.cc", "gltf_draco.cc:draco_decode",
+	"vpl_emit.c:lmi_vpl_build_emitters",
+};
+
+static int big_is_known(const char *what)
+{
+	for (size_t k = 0; k < sizeof(big_known) / sizeof(big_known[0]); k++)
+		if (!strcmp(what, big_known[k]))
+			return 1;
+	return 0;
+}
+
+/* The name of the function whose body opens at line i: the word before
+ * the '(' of the nearest line above that has one. */
+static void func_name(char **lines, int i, char *out, size_t len)
+{
+	out[0] = 0;
+	for (int k = i - 1; k >= 0 && k >= i - 6; k--) {
+		char *par = strchr(lines[k], '(');
+		if (!par)
+			continue;
+		char *e = par;
+		while (e > lines[k] && (e[-1] == ' ' || e[-1] == '\t'))
+			e--;
+		char *b = e;
+		while (b > lines[k] && (isalnum((unsigned char)b[-1]) || b[-1] == '_' || b[-1] == ':'))
+			b--;
+		snprintf(out, len, "%.*s", (int)(e - b), b);
+		return;
+	}
+}
+
+LM_TEST(layers_renderer_sizes)
+{
+	char dir[1024], bad[2048] = "";
+	snprintf(dir, sizeof(dir), "%s/renderer", lm_test_srcdir());
+	DIR *d = opendir(dir);
+	LM_CHECK(d, "cannot list %s", dir);
+	struct dirent *e;
+	int files = 0, funcs = 0, known = 0;
+	while ((e = readdir(d)) != NULL) {
+		size_t nl = strlen(e->d_name);
+		if (!((nl > 2 && !strcmp(e->d_name + nl - 2, ".c")) ||
+		      (nl > 3 && !strcmp(e->d_name + nl - 3, ".cc"))))
+			continue;
+		char path[1400], what[400];
+		size_t len;
+		snprintf(path, sizeof(path), "%s/%s", dir, e->d_name);
+		char *src = lm_read_file(path, &len, NULL, 0);
+		if (!src)
+			continue;
+		files++;
+		int n = 0, cap = 4096;
+		char **lines = malloc(cap * sizeof(*lines));
+		for (char *c = src, *nxt; lines && c && *c; c = nxt) {
+			nxt = strchr(c, '\n');
+			if (nxt)
+				*nxt++ = 0;
+			if (n == cap)
+				lines = realloc(lines, (cap *= 2) * sizeof(*lines));
+			if (lines)
+				lines[n++] = c;
+		}
+		if (n > 700) {
+			int k = big_is_known(e->d_name);
+			known += k;
+			size_t l = strlen(bad);
+			if (!k)
+				snprintf(bad + l, sizeof(bad) - l, " %s (%d lines)", e->d_name, n);
+		}
+		for (int i = 0, open = -1; lines && i < n; i++) {
+			if (lines[i][0] == '{' && open < 0) {
+				open = i;
+			} else if (lines[i][0] == '}' && open >= 0) {
+				funcs++;
+				if (i - open + 1 > 80) {
+					char name[128];
+					func_name(lines, open, name, sizeof(name));
+					snprintf(what, sizeof(what), "%s:%s", e->d_name, name);
+					int k = big_is_known(what);
+					known += k;
+					size_t l = strlen(bad);
+					if (!k)
+						snprintf(bad + l, sizeof(bad) - l, " %s (%d lines)", what,
+							 i - open + 1);
+				}
+				open = -1;
+			}
+		}
+		free(lines);
+		free(src);
+	}
+	closedir(d);
+	LM_NOTE("%d files, %d functions; %d over the limits, all others' (known)", files, funcs,
+		known);
+	LM_CHECK(files >= 40 && funcs >= 500, "read %d files, %d functions", files, funcs);
+	LM_CHECK(!bad[0], "renderer/ over 700 lines a file or 80 a function:%s", bad);
+}
+
+/* util.c by subject: each helper file defines only its own subject's
+ * names (util.c errors, the clock and files; rng.c the generator and its
+ * draws; parallel.c the thread fan-out; scratch.c the kept buffers;
+ * vecmath.c vectors and numbers). */
+LM_TEST(layers_helpers_by_subject)
+{
+	static const struct {
+		const char *file, *prefixes[4];
+	} subjects[] = {
+		{ "util", { "lm_seterr", "lm_now", "lm_read_file" } },
+		{ "rng", { "lm_rng_", "lm_cdf_find" } },
+		{ "parallel", { "lm_parallel_for", "lm_default_threads" } },
+		{ "scratch", { "lm_scratch_" } },
+		{ "vecmath", { "lm_cross", "lm_morton3", "lm_sort_median" } },
+	};
+	struct objs o;
+	LM_CHECK(read_objs(&o) == 0, "no objects under %s/renderer (nm?)", lm_test_builddir());
+	char bad[512] = "";
+	int seen[5] = { 0 };
+	for (size_t i = 0; i < o.ndefs; i++) {
+		const char *f = o.files[o.defs[i].file];
+		for (size_t s = 0; s < sizeof(subjects) / sizeof(subjects[0]); s++) {
+			if (strcmp(f, subjects[s].file))
+				continue;
+			int ok = 0;
+			for (int k = 0; k < 4 && subjects[s].prefixes[k] && !ok; k++)
+				ok = !strncmp(o.defs[i].name, subjects[s].prefixes[k],
+					      strlen(subjects[s].prefixes[k]));
+			seen[s]++;
+			size_t l = strlen(bad);
+			if (!ok)
+				snprintf(bad + l, sizeof(bad) - l, " %s.o:%s", f, o.defs[i].name);
+		}
+	}
+	free_objs(&o);
+	for (size_t s = 0; s < sizeof(subjects) / sizeof(subjects[0]); s++)
+		LM_CHECK(seen[s] > 0, "%s.o defines nothing (not built?)", subjects[s].file);
+	LM_CHECK(!bad[0], "helpers off their file's subject:%s", bad);
 }
