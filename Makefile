@@ -165,8 +165,10 @@ $(BUILD)/hooks/server/%.o: server/%.c
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -DLM_TEST_HOOKS -c $< -o $@
 
-$(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SERVER_OBJ)) \
-		$(BUILD)/hooks/server/farm_worker.o $(LIB)
+# (the hooks are in the worker's intake and watch: server/farm_worker_local.h)
+FARM_HOOKED := $(BUILD)/server/farm_intake.o $(BUILD)/server/farm_watch.o
+$(BUILD)/tests/lumatrixd-hooks: $(filter-out $(FARM_HOOKED),$(SERVER_OBJ)) \
+		$(FARM_HOOKED:$(BUILD)/%=$(BUILD)/hooks/%) $(LIB)
 	@mkdir -p $(dir $@)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
@@ -217,7 +219,7 @@ compdb: deps
 clean:
 	rm -rf build build-san compile_commands.json
 
--include $(BUILD)/hooks/server/farm_worker.d $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
+-include $(FARM_HOOKED:$(BUILD)/%.o=$(BUILD)/hooks/%.d) $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
 	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) \
 	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

@@ -40,7 +40,8 @@
  *   channel lm:cancel    JOB, published by DELETE of a running job
  *   lm:worker-jobs       hash: jobs done per worker (consumer name);
  *   lm:worker-last       sorted set: each worker by the time of its last
- *                        job done (both: farm_worker.c count_done, prune)
+ *                        job done (both: farm_finish.c count_done,
+ *                        farm_worker.c prune)
  * Retention (--retention, one setting for all of it): a finished job's
  * keys expire after the retention time; lm:jobs drops ids whose keys are
  * gone, lm:worker-jobs workers that ended no job for that long, and both
@@ -64,7 +65,8 @@
  * layer serves every job, and its long-polls, streams and event feeds wake
  * on Redis pub/sub.  DELETE goes to Redis (lmd_queue_deleted).
  *
- * The worker half (farm_worker.c) takes entries with XAUTOCLAIM (entries
+ * The worker half (farm_worker.c, farm_intake.c, farm_watch.c,
+ * farm_finish.c: farm_worker_local.h) takes entries with XAUTOCLAIM (entries
  * idle longer than claim_after) or XREADGROUP, renders each through the
  * node's own job table, local queue and render threads, writes progress
  * and images to Redis as they come, keeps its entry claimed (XCLAIM of
