@@ -181,15 +181,6 @@ struct lmd_frame *lmd_job_anim_wait(struct lmd_job *j, int n, uint64_t after, do
 	return f;
 }
 
-double lmd_job_estimate_frames(const struct lm_render_params *p, int count)
-{
-	/* a final frame kept: float RGB, its PNG (8-bit RGB, 3 bytes a pixel
-	 * uncompressed) and EXR (float RGB, 12 bytes a pixel stored raw where
-	 * ZIP does not shrink it): at worst 27 bytes a pixel */
-	double px = (double)p->width * p->height, kept = px * (12 + 3 + 12);
-	return lmd_job_estimate(p) + (double)count * (kept + (double)p->vpls * sizeof(struct lm_vpl));
-}
-
 size_t lmd_job_anim_bytes_locked(struct lmd_job *j)
 {
 	size_t b = 0;

@@ -44,96 +44,6 @@ const char *lmd_job_state_name(enum lmd_job_state s)
 	return (unsigned)s < LMD_NSTATES ? state_names[s] : "?";
 }
 
-struct lmd_jobs {
-	pthread_mutex_t mu;
-	struct lmd_job *head;
-	uint64_t next_id;
-	char id_prefix[16];         /* this run's random part of every id */
-	double retention;
-	size_t result_budget;       /* 0: unlimited */
-	pthread_mutex_t notify_mu;  /* guards notify, notify_ud */
-	void (*notify)(void *);
-	void *notify_ud;
-};
-
-/* Tells the table's listener that a job changed (no job's mu held). */
-static void notify_table(struct lmd_jobs *t)
-{
-	pthread_mutex_lock(&t->notify_mu);
-	if (t->notify)
-		t->notify(t->notify_ud);
-	pthread_mutex_unlock(&t->notify_mu);
-}
-
-void lmd_job_notify(struct lmd_job *j)
-{
-	if (j->table)
-		notify_table(j->table);
-}
-
-/* --- frames --- */
-
-const void *lmd_frame_png(struct lmd_frame *f, size_t *len, char *err, size_t errlen)
-{
-	pthread_mutex_lock(&f->mu);
-	if (!f->png &&
-	    lm_image_encode_png(f->img, f->exposure, 1, &f->png, &f->png_len, err, errlen))
-		f->png = NULL;
-	*len = f->png_len;
-	const void *p = f->png;
-	pthread_mutex_unlock(&f->mu);
-	return p;
-}
-
-const void *lmd_frame_exr(struct lmd_frame *f, size_t *len, char *err, size_t errlen)
-{
-	pthread_mutex_lock(&f->mu);
-	if (!f->exr && lm_image_encode_exr(f->img, NULL, &f->exr, &f->exr_len, err, errlen))
-		f->exr = NULL;
-	*len = f->exr_len;
-	const void *p = f->exr;
-	pthread_mutex_unlock(&f->mu);
-	return p;
-}
-
-const void *lmd_frame_png_at(struct lmd_frame *f, int has_e, float e, size_t *len, int *owned,
-			     char *err, size_t errlen)
-{
-	void *data;
-	*owned = 0;
-	if (!has_e || e == f->exposure)
-		return lmd_frame_png(f, len, err, errlen);
-	if (lm_image_encode_png(f->img, e, 1, &data, len, err, errlen))
-		return NULL;
-	*owned = 1;
-	return data;
-}
-
-size_t lmd_frame_bytes(struct lmd_frame *f)
-{
-	pthread_mutex_lock(&f->mu);
-	size_t b = sizeof(*f) + (size_t)f->img->width * f->img->height * 3 * sizeof(float) +
-		   f->png_len + f->exr_len;
-	pthread_mutex_unlock(&f->mu);
-	return b;
-}
-
-void lmd_frame_put(struct lmd_frame *f)
-{
-	if (!f || atomic_fetch_sub(&f->refs, 1) != 1)
-		return;
-	/* a large image freed (a dropped or deleted result): hand the memory
-	 * back to the kernel, which glibc's arenas would keep */
-	int big = (size_t)f->img->width * f->img->height >= (size_t)1 << 20;
-	lm_image_free(f->img);
-	free(f->png);
-	free(f->exr);
-	pthread_mutex_destroy(&f->mu);
-	free(f);
-	if (big)
-		malloc_trim(0);
-}
-
 /* --- jobs --- */
 
 static void event_locked(struct lmd_job *j, const char *kind, const char *detail);
@@ -270,21 +180,6 @@ void lmd_jobs_remove(struct lmd_jobs *t, struct lmd_job *j)
 	pthread_mutex_unlock(&t->mu);
 }
 
-json_t *lmd_jobs_list(struct lmd_jobs *t)
-{
-	json_t *a = json_array();
-	pthread_mutex_lock(&t->mu);
-	for (struct lmd_job *j = t->head; j; j = j->next)
-		json_array_append_new(a, lmd_job_json(j));
-	pthread_mutex_unlock(&t->mu);
-	return a;
-}
-
-static int finished_locked(const struct lmd_job *j)
-{
-	return j->state >= LMD_DONE;
-}
-
 int lmd_job_finished(struct lmd_job *j)
 {
 	pthread_mutex_lock(&j->mu);
@@ -419,6 +314,15 @@ double lmd_job_estimate(const struct lm_render_params *p)
 	       lm_render_work_bytes(p);
 }
 
+double lmd_job_estimate_frames(const struct lm_render_params *p, int count)
+{
+	/* a final frame kept: float RGB, its PNG (8-bit RGB, 3 bytes a pixel
+	 * uncompressed) and EXR (float RGB, 12 bytes a pixel stored raw where
+	 * ZIP does not shrink it): at worst 27 bytes a pixel */
+	double px = (double)p->width * p->height, kept = px * (12 + 3 + 12);
+	return lmd_job_estimate(p) + (double)count * (kept + (double)p->vpls * sizeof(struct lm_vpl));
+}
+
 int lmd_jobs_reap(struct lmd_jobs *t)
 {
 	double now = lm_now();
@@ -465,7 +369,7 @@ void lmd_jobs_cancel_running(struct lmd_jobs *t)
 		pthread_mutex_unlock(&j->mu);
 	}
 	pthread_mutex_unlock(&t->mu);
-	notify_table(t);
+	lmd_jobs_notify_listener(t);
 }
 
 int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds)
@@ -488,34 +392,8 @@ int lmd_jobs_cancel_overdue(struct lmd_jobs *t, double max_seconds)
 	}
 	pthread_mutex_unlock(&t->mu);
 	if (n)
-		notify_table(t);
+		lmd_jobs_notify_listener(t);
 	return n;
-}
-
-static json_t *seconds_json(struct lmd_job *j)
-{
-	json_t *o = json_object();
-	for (int k = 0; k < LMD_NSTAGES; k++) {
-		double v = j->stage_seconds[k];
-		if (j->state == LMD_RUNNING && !strcmp(j->stage, stage_names[k]))
-			v += lm_now() - j->t_stage_start;
-		if (v > 0)
-			json_object_set_new(o, stage_names[k], json_real(v));
-	}
-	if (j->has_stats) {
-		const struct lm_render_stats *s = &j->stats;
-		json_object_set_new(o, "render_total", json_real(s->t_total));
-		json_object_set_new(o, "device_wait", json_real(s->t_device_wait));
-		if (j->spec.params.time_limit > 0)
-			json_object_set_new(o, "time_limit_overshoot", json_real(s->time_overshoot));
-	}
-	double end = j->t_end ? j->t_end : lm_now();
-	json_object_set_new(o, "queued", json_real((j->t_start ? j->t_start : end) - j->t_submit));
-	if (j->t_start)
-		json_object_set_new(o, "running", json_real(end - j->t_start));
-	if (j->first_image > 0)
-		json_object_set_new(o, "first_image", json_real(j->first_image));
-	return o;
 }
 
 /* Appends one event line (j->mu held); see lmd_job_event. */
@@ -634,150 +512,6 @@ int lmd_job_spec_copy(struct lmd_job *j, struct lmd_jobspec *out)
 	return r;
 }
 
-/* The event log as [{"t", "event", "detail"}, ...] (j->mu held). */
-static json_t *events_json(const struct lmd_job *j)
-{
-	json_t *a = json_array();
-	const char *p = j->events, *end = j->events ? j->events + j->events_len : NULL;
-	while (p && p < end) {
-		const char *nl = memchr(p, '\n', (size_t)(end - p));
-		if (!nl)
-			nl = end;
-		const char *t1 = memchr(p, '\t', (size_t)(nl - p));
-		const char *t2 = t1 ? memchr(t1 + 1, '\t', (size_t)(nl - t1 - 1)) : NULL;
-		if (t1 && t2) {
-			char kind[64], detail[700];
-			snprintf(kind, sizeof(kind), "%.*s", (int)(t2 - t1 - 1), t1 + 1);
-			snprintf(detail, sizeof(detail), "%.*s", (int)(nl - t2 - 1), t2 + 1);
-			json_t *e = json_pack("{s:f, s:s}", "t", atof(p), "event", kind);
-			if (e && detail[0])
-				json_object_set_new(e, "detail", json_string(detail));
-			if (e)
-				json_array_append_new(a, e);
-		}
-		p = nl + 1;
-	}
-	return a;
-}
-
-json_t *lmd_job_json(struct lmd_job *j)
-{
-	const struct lm_render_params *p = &j->spec.params;
-	pthread_mutex_lock(&j->mu);
-	json_t *o = json_pack("{s:s, s:s, s:s, s:s, s:f, s:I, s:o, s:f}", "id", j->id, "state",
-			      lmd_job_state_name(j->state), "stage", j->stage, "scene",
-			      j->spec.scene, "progress", j->progress, "version",
-			      (json_int_t)(j->frame ? j->frame->version : 0), "seconds",
-			      seconds_json(j), "created", j->created);
-	json_t *params = lm_render_params_json(p);
-	if (params && p->dmin <= 0) /* the scene's, not known before its first load */
-		json_object_set_new(params, "dmin", json_null());
-	json_object_set_new(o, "params", params);
-	if (!isnan(j->spec.exposure))
-		json_object_set_new(o, "exposure", json_real(j->spec.exposure));
-	if (j->spec.visibility_why[0])
-		json_object_set_new(o, "visibility_why", json_string(j->spec.visibility_why));
-	char when[40];
-	time_t cs = (time_t)j->created;
-	struct tm tm;
-	gmtime_r(&cs, &tm);
-	strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", &tm);
-	json_object_set_new(o, "submitted", json_string(when));
-	json_object_set_new(o, "owner", j->owner[0] ? json_string(j->owner) : json_null());
-	json_object_set_new(o, "worker", j->worker[0] ? json_string(j->worker) : json_null());
-	json_object_set_new(o, "deliveries", json_integer(j->deliveries));
-	if (j->lost[0] && j->state == LMD_RUNNING)
-		json_object_set_new(o, "worker_lost", json_string(j->lost));
-	if (j->note[0])
-		json_object_set_new(o, "params_note", json_string(j->note));
-	json_object_set_new(o, "events", events_json(j));
-	if (p->no_default_light)
-		json_object_set_new(params, "default_light", json_false());
-	else if (p->default_light_on)
-		json_object_set_new(params, "default_light", json_string("on"));
-	if (j->spec.frames && params) { /* as asked, until the job's range is known */
-		json_object_set_new(params, "frame_start", json_integer(p->frame_start));
-		json_object_set_new(params, "frame_end", json_integer(p->frame_end_set ? p->frame_end : -1));
-	}
-	if (j->spec.split > 1)
-		json_object_set_new(params, "split", json_integer(j->spec.split));
-	if (j->spec.frames_per_task > 0)
-		json_object_set_new(params, "frames_per_task", json_integer(j->spec.frames_per_task));
-	if (j->spec.default_light)
-		json_object_set_new(o, "default_light", json_true());
-	if (j->spec.camera[0])
-		json_object_set_new(o, "camera", json_string(j->spec.camera));
-	if (j->spec.ignored_extensions[0])
-		json_object_set_new(o, "ignored_extensions",
-				    lm_ignored_extensions_json(j->spec.ignored_extensions));
-	json_t *tl = json_array();
-	for (int k = 0; k < j->ntimeline; k++)
-		json_array_append_new(tl, json_pack("[f, f, I]", (double)j->timeline[k].t,
-						    (double)j->timeline[k].progress,
-						    (json_int_t)j->timeline[k].version));
-	json_object_set_new(o, "timeline", tl);
-	if (j->state == LMD_FAILED)
-		json_object_set_new(o, "error", json_string(j->error));
-	lmd_job_anim_json_locked(j, o);
-	if (j->dropped) {
-		json_object_set_new(o, "version", json_integer((json_int_t)j->dropped));
-		json_object_set_new(o, "note", json_string("image dropped: finished jobs' images "
-							   "are kept within --result-budget, "
-							   "oldest first out"));
-	}
-	if (atomic_load(&j->cancel) && j->state == LMD_RUNNING)
-		json_object_set_new(o, "cancel_requested", json_true());
-	if (j->has_stats)
-		json_object_set_new(o, "counts",
-				    json_pack("{s:I, s:I, s:I, s:I, s:I}", "vpls",
-					      (json_int_t)j->stats.nvpls, "columns",
-					      (json_int_t)j->stats.columns, "clusters",
-					      (json_int_t)j->stats.clusters, "passes",
-					      (json_int_t)j->stats.passes, "progress_updates",
-					      (json_int_t)j->stats.progress_updates));
-	/* The estimate of the passes so far (null before the second pass, and
-	 * for methods without passes); then what ended them. */
-	json_object_set_new(o, "estimated_error",
-			    j->has_estimate ? json_real(j->estimated_error) : json_null());
-	if (j->has_stats && j->stats.stopped_by[0])
-		json_object_set_new(o, "stopped_by", json_string(j->stats.stopped_by));
-	if (j->has_stats && j->stats.vpls_short[0])
-		json_object_set_new(o, "vpls_short", json_string(j->stats.vpls_short));
-	if (j->has_stats && j->spec.params.alternate)
-		json_object_set_new(o, "alternate", lm_render_alternate_json(&j->stats));
-	if (j->has_stats && j->spec.params.method == LM_METHOD_COMPLETION)
-		json_object_set_new(o, "completion", lm_render_completion_json(&j->stats));
-	if (j->has_stats && j->spec.params.method == LM_METHOD_LIGHTCUTS)
-		json_object_set_new(o, "lightcuts",
-				    json_pack("{s:f, s:I, s:f}", "cut_mean", j->stats.cut_mean,
-					      "cut_max", (json_int_t)j->stats.cut_max,
-					      "rays_per_pixel", j->stats.rays_per_pixel));
-	pthread_mutex_unlock(&j->mu);
-	return o;
-}
-
-/* Adds a timeline point unless the last is under the gap old (j->mu
- * held); force: the job's end, always kept as the last point. */
-static void timeline_note(struct lmd_job *j, int force)
-{
-	double t = lm_now() - j->t_submit;
-	uint32_t v = j->frame ? (uint32_t)j->frame->version : 0;
-	int n = j->ntimeline;
-	if (n && !force && t - j->timeline[n - 1].t < j->timeline_gap &&
-	    v == j->timeline[n - 1].version)
-		return;
-	if (n == LMD_TIMELINE) {
-		for (int k = 1; 2 * k < n; k++)
-			j->timeline[k] = j->timeline[2 * k];
-		n = j->ntimeline = n / 2;
-		j->timeline_gap = j->timeline_gap > 0 ? 2 * j->timeline_gap : 0.05;
-	}
-	j->timeline[n].t = (float)t;
-	j->timeline[n].progress = (float)j->progress;
-	j->timeline[n].version = v;
-	j->ntimeline = n + 1;
-}
-
 /* Closes the current stage's clock and opens stage (j->mu held). */
 static void enter_stage(struct lmd_job *j, const char *stage)
 {
@@ -797,7 +531,7 @@ double lmd_job_start(struct lmd_job *j)
 	j->state = LMD_RUNNING;
 	double t = j->t_start = j->t_stage_start = lm_now();
 	snprintf(j->stage, sizeof(j->stage), "load");
-	timeline_note(j, 1);
+	lmd_job_timeline_locked(j, 1);
 	event_locked(j, "started", NULL);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
@@ -856,53 +590,11 @@ void lmd_job_stage(struct lmd_job *j, const char *stage, double progress)
 	enter_stage(j, stage);
 	if (progress > j->progress)
 		j->progress = progress < 1 ? progress : 1;
-	timeline_note(j, 0);
+	lmd_job_timeline_locked(j, 0);
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
 	pthread_mutex_unlock(&j->mu);
 	lmd_job_notify(j);
-}
-
-struct lmd_frame *lmd_frame_new(const struct lm_image *img, int final)
-{
-	struct lmd_frame *f = calloc(1, sizeof(*f));
-	struct lm_image *copy = f ? lm_image_create(img->width, img->height) : NULL;
-	if (!copy) {
-		free(f);
-		return NULL;
-	}
-	memcpy(copy->rgb, img->rgb, (size_t)img->width * img->height * 3 * sizeof(float));
-	atomic_init(&f->refs, 1);
-	pthread_mutex_init(&f->mu, NULL);
-	f->img = copy;
-	f->final = final;
-	return f;
-}
-
-struct lmd_frame *lmd_job_set_main_locked(struct lmd_job *j, struct lmd_frame *f)
-{
-	f->version = j->frame ? j->frame->version + 1 : j->dropped + 1;
-	if (f->version == 1)
-		j->first_image = lm_now() - j->t_submit;
-	struct lmd_frame *old = j->frame;
-	j->frame = f;
-	timeline_note(j, 0);
-	j->seq++;
-	pthread_cond_broadcast(&j->cv);
-	return old;
-}
-
-void lmd_job_publish(struct lmd_job *j, const struct lm_image *img, int final)
-{
-	struct lmd_frame *f = lmd_frame_new(img, final);
-	if (!f)
-		return; /* a skipped progressive version is harmless */
-	pthread_mutex_lock(&j->mu);
-	f->exposure = j->spec.exposure;
-	struct lmd_frame *old = lmd_job_set_main_locked(j, f);
-	pthread_mutex_unlock(&j->mu);
-	lmd_job_notify(j);
-	lmd_frame_put(old);
 }
 
 void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
@@ -925,7 +617,7 @@ void lmd_job_finish(struct lmd_job *j, enum lmd_job_state s, const char *error,
 			j->has_estimate = st->estimated_error >= 0;
 			j->estimated_error = st->estimated_error;
 		}
-		timeline_note(j, 1);
+		lmd_job_timeline_locked(j, 1);
 	}
 	j->seq++;
 	pthread_cond_broadcast(&j->cv);
@@ -951,45 +643,6 @@ int lmd_job_cancel(struct lmd_job *j)
 	pthread_mutex_unlock(&j->mu);
 	lmd_job_notify(j);
 	return r;
-}
-
-struct lmd_frame *lmd_job_frame(struct lmd_job *j)
-{
-	pthread_mutex_lock(&j->mu);
-	struct lmd_frame *f = j->frame;
-	if (f)
-		atomic_fetch_add(&f->refs, 1);
-	pthread_mutex_unlock(&j->mu);
-	return f;
-}
-
-struct timespec lmd_job_deadline(double timeout)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	double s = floor(timeout);
-	ts.tv_sec += (time_t)s;
-	ts.tv_nsec += (long)((timeout - s) * 1e9);
-	if (ts.tv_nsec >= 1000000000L) {
-		ts.tv_sec++;
-		ts.tv_nsec -= 1000000000L;
-	}
-	return ts;
-}
-
-struct lmd_frame *lmd_job_wait_frame(struct lmd_job *j, uint64_t after, double timeout)
-{
-	struct timespec ts = lmd_job_deadline(timeout);
-	pthread_mutex_lock(&j->mu);
-	while (!finished_locked(j) &&
-	       (!j->frame || j->frame->version <= after))
-		if (pthread_cond_timedwait(&j->cv, &j->mu, &ts) == ETIMEDOUT)
-			break;
-	struct lmd_frame *f = j->frame;
-	if (f)
-		atomic_fetch_add(&f->refs, 1);
-	pthread_mutex_unlock(&j->mu);
-	return f;
 }
 
 uint64_t lmd_job_seq(struct lmd_job *j)
