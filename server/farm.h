@@ -78,7 +78,7 @@
  * soon as the loss is known, not after claim_after (which stays the
  * fallback for a worker that heartbeats but whose take thread is stuck).
  *
- * The api half also runs the reconciler (queue_redis.c), once a second:
+ * The api half also runs the reconciler (farm_reconcile.c), once a second:
  * it marks the jobs of lost workers (event "lost", field lost), drops
  * worker names past the retention time, and every claim_after finds jobs
  * `running` with no stream entry and no live worker (a final write that
