@@ -60,6 +60,58 @@ static int name_ok(const char *s, size_t n)
 	return 1;
 }
 
+/* The fields f (NAME SCOPE TOKEN) of line line checked against the
+ * tokens of a so far: 0 with *sc the scope, or -1 with err set. */
+static int check_fields(const struct lmd_auth *a, char *const f[3], const char *path, int line,
+			enum lmd_scope *sc, char *err, size_t errlen)
+{
+	/* Errors name the line and the field, never a field's text: on
+	 * a malformed line any field could be a token. */
+	if (!name_ok(f[0], strlen(f[0]))) {
+		lm_seterr(err, errlen,
+			  "%s:%d: the name (first field) is not 1..63 letters, digits, "
+			  "'_', '.', '-', '@'", path, line);
+		return -1;
+	}
+	if (!strcmp(f[1], "submit"))
+		*sc = LMD_SCOPE_SUBMIT;
+	else if (!strcmp(f[1], "read"))
+		*sc = LMD_SCOPE_READ;
+	else {
+		lm_seterr(err, errlen,
+			  "%s:%d: the scope (second field) is neither submit nor read",
+			  path, line);
+		return -1;
+	}
+	size_t tl = strlen(f[2]);
+	if (tl < 16 || tl > LMD_TOKEN_MAX) {
+		lm_seterr(err, errlen,
+			  "%s:%d: the token (third field) has %zu characters, expected 16..%d",
+			  path, line, tl, LMD_TOKEN_MAX);
+		return -1;
+	}
+	for (size_t i = 0; i < tl; i++)
+		if ((unsigned char)f[2][i] < 0x21 || (unsigned char)f[2][i] > 0x7e) {
+			lm_seterr(err, errlen,
+				  "%s:%d: the token (third field) holds a byte that is not "
+				  "printable ASCII", path, line);
+			return -1;
+		}
+	for (size_t i = 0; i < a->n; i++) {
+		if (!strcmp(a->t[i].name, f[0])) {
+			lm_seterr(err, errlen, "%s:%d: the name is the one of line %d", path,
+				  line, a->t[i].line);
+			return -1;
+		}
+		if (lmd_ct_equal(f[2], tl, a->t[i].token, a->t[i].len, NULL)) {
+			lm_seterr(err, errlen, "%s:%d: the token is the one of line %d", path,
+				  line, a->t[i].line);
+			return -1;
+		}
+	}
+	return 0;
+}
+
 struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, size_t errlen)
 {
 	struct lmd_auth *a = calloc(1, sizeof(*a));
@@ -99,51 +151,10 @@ struct lmd_auth *lmd_auth_parse(const char *text, const char *path, char *err, s
 				  path, line, nf, nf == 1 ? "" : "s");
 			goto fail;
 		}
-		/* Errors name the line and the field, never a field's text: on
-		 * a malformed line any field could be a token. */
-		if (!name_ok(f[0], strlen(f[0]))) {
-			lm_seterr(err, errlen,
-				  "%s:%d: the name (first field) is not 1..63 letters, digits, "
-				  "'_', '.', '-', '@'", path, line);
-			goto fail;
-		}
 		enum lmd_scope sc;
-		if (!strcmp(f[1], "submit"))
-			sc = LMD_SCOPE_SUBMIT;
-		else if (!strcmp(f[1], "read"))
-			sc = LMD_SCOPE_READ;
-		else {
-			lm_seterr(err, errlen,
-				  "%s:%d: the scope (second field) is neither submit nor read",
-				  path, line);
-			goto fail;
-		}
 		size_t tl = strlen(f[2]);
-		if (tl < 16 || tl > LMD_TOKEN_MAX) {
-			lm_seterr(err, errlen,
-				  "%s:%d: the token (third field) has %zu characters, expected 16..%d",
-				  path, line, tl, LMD_TOKEN_MAX);
+		if (check_fields(a, f, path, line, &sc, err, errlen))
 			goto fail;
-		}
-		for (size_t i = 0; i < tl; i++)
-			if ((unsigned char)f[2][i] < 0x21 || (unsigned char)f[2][i] > 0x7e) {
-				lm_seterr(err, errlen,
-					  "%s:%d: the token (third field) holds a byte that is not "
-					  "printable ASCII", path, line);
-				goto fail;
-			}
-		for (size_t i = 0; i < a->n; i++) {
-			if (!strcmp(a->t[i].name, f[0])) {
-				lm_seterr(err, errlen, "%s:%d: the name is the one of line %d", path,
-					  line, a->t[i].line);
-				goto fail;
-			}
-			if (lmd_ct_equal(f[2], tl, a->t[i].token, a->t[i].len, NULL)) {
-				lm_seterr(err, errlen, "%s:%d: the token is the one of line %d", path,
-					  line, a->t[i].line);
-				goto fail;
-			}
-		}
 		if (a->n == cap) {
 			size_t nc = cap ? cap * 2 : 8;
 			struct lmd_token *t = realloc(a->t, nc * sizeof(*t));
