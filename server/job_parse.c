@@ -272,6 +272,36 @@ static json_t *describe_field(const char *name, json_t *def)
 	return o;
 }
 
+/* Each method's own fields (what is not in c, the common ones) with
+ * their defaults for that method, appended to methods: 0, or -1. */
+static int describe_methods(json_t *c, json_t *methods)
+{
+	json_t *d = NULL;
+	for (int m = 0; m < LM_METHOD_COUNT; m++) {
+		struct lm_render_params q;
+		lm_render_params_init(&q);
+		q.method = m;
+		q.visibility = LM_VIS_RAYTRACE;
+		const char *key;
+		json_t *v, *mp = json_object();
+		if (!mp || lm_render_params_resolve(&q, NULL, NULL, 0) ||
+		    !(d = lm_render_params_json(&q))) {
+			json_decref(mp);
+			return -1;
+		}
+		json_object_foreach(d, key, v) {
+			if (!job_param(key) || json_object_get(c, key))
+				continue; /* method, visibility, the common fields */
+			json_object_set_new(mp, key, describe_field(key, json_incref(v)));
+		}
+		json_decref(d);
+		d = NULL;
+		json_array_append_new(methods, json_pack("{s:s, s:o}", "name", lm_method_name(m),
+							 "params", mp));
+	}
+	return 0;
+}
+
 json_t *lmd_jobspec_describe(void)
 {
 	static const char *const common[] = { "width", "height", "spp", "vpls", "seed",
@@ -322,28 +352,8 @@ json_t *lmd_jobspec_describe(void)
 	json_object_set_new(c, "exposure", describe_field("exposure", NULL));
 	json_decref(d);
 	d = NULL;
-	for (int m = 0; m < LM_METHOD_COUNT; m++) {
-		struct lm_render_params q;
-		lm_render_params_init(&q);
-		q.method = m;
-		q.visibility = LM_VIS_RAYTRACE;
-		const char *key;
-		json_t *v, *mp = json_object();
-		if (!mp || lm_render_params_resolve(&q, NULL, NULL, 0) ||
-		    !(d = lm_render_params_json(&q))) {
-			json_decref(mp);
-			goto fail;
-		}
-		json_object_foreach(d, key, v) {
-			if (!job_param(key) || json_object_get(c, key))
-				continue; /* method, visibility, the common fields */
-			json_object_set_new(mp, key, describe_field(key, json_incref(v)));
-		}
-		json_decref(d);
-		d = NULL;
-		json_array_append_new(methods, json_pack("{s:s, s:o}", "name", lm_method_name(m),
-							 "params", mp));
-	}
+	if (describe_methods(c, methods))
+		goto fail;
 	json_object_set_new(out, "common", c);
 	json_object_set_new(out, "methods", methods);
 	return out;
