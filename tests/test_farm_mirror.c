@@ -23,17 +23,11 @@
 #define M_ANIM "\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,\"spp\":1," \
 	       "\"vpls\":300,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\""
 
+/* POST /v1/jobs to port (daemon_client's post_job); the status. */
 static int mpost(int port, const char *json, char *id, size_t idlen)
 {
-	struct resp r;
-	if (http(port, "POST", "/v1/jobs", json, strlen(json), NULL, 10, &r))
-		return -1;
-	const char *p = strstr(r.body, "\"id\":\"");
-	if (r.status == 202 && p)
-		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
-	int st = r.status;
-	resp_free(&r);
-	return st;
+	struct daemon d = { .pid = -1, .port = port };
+	return post_job(&d, json, id, idlen);
 }
 
 static const char *jstr(json_t *o, const char *k)
