@@ -116,9 +116,11 @@ struct rt_cols {
 };
 
 /* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
- * for each column in turn their lit rays towards its light go to Embree
- * as one coherent ray stream (lm_bvh_occluded_stream), and each pixel's sum adds
- * the columns in order, so the image does not depend on the block size.
+ * for each column in turn the rays of those its light can reach
+ * (lm_shade_test_points: the geometry) go to Embree as one coherent ray stream
+ * (lm_bvh_occluded_stream), the BRDFs are evaluated (lm_shade_value) only
+ * for the rays nothing blocks, and each pixel's sum adds the columns in
+ * order, so the image does not depend on the block size.
  * Plain columns weigh column k by w[3k + ch]; group columns by
  * w[k * ngroups + group[p]] (0: no ray). */
 #define RT_BLOCK 64
@@ -128,37 +130,49 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 	const struct rt_cols *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t ng = o->ngroups;
+	float dmin = o->desc.dmin;
 	struct lm_shadow_ray ray[RT_BLOCK];
+	struct lm_shade_geo geo[RT_BLOCK];
 	double sum[RT_BLOCK][3];
-	float val[RT_BLOCK][3], wg[RT_BLOCK];
+	float wg[RT_BLOCK];
+	uint32_t valid[RT_BLOCK], cand[RT_BLOCK], lit[RT_BLOCK];
 	for (size_t p0 = begin; p0 < end; p0 += RT_BLOCK) {
-		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK;
+		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK, nvalid = 0;
+		const struct lm_gather *pt = o->points + p0;
 		memset(sum, 0, sizeof(sum));
+		for (size_t q = 0; q < m; q++)
+			if (o->valid[p0 + q])
+				valid[nvalid++] = (uint32_t)q;
 		for (size_t k = 0; k < c->n; k++) {
 			const struct lm_vpl *v = &o->vpls[c->idx[k]];
-			size_t nr = 0;
-			for (size_t q = 0; q < m; q++) {
-				size_t p = p0 + q;
-				float dir[3], dist;
-				if (!o->valid[p])
-					continue;
-				if (c->grouped && (wg[q] = c->w[k * ng + o->group[p]]) == 0)
-					continue;
-				if (!lm_shade(&o->points[p], v, o->desc.dmin, val[q], dir, &dist))
-					continue;
-				lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
-				ray[nr++].id = (unsigned)q;
+			const uint32_t *use = valid;
+			size_t nuse = nvalid;
+			if (c->grouped) {
+				nuse = 0;
+				for (size_t i = 0; i < nvalid; i++) {
+					size_t q = valid[i];
+					if ((wg[q] = c->w[k * ng + o->group[p0 + q]]) != 0)
+						cand[nuse++] = (uint32_t)q;
+				}
+				use = cand;
+			}
+			size_t nr = lm_shade_test_points(v, pt, use, nuse, geo, lit);
+			for (size_t i = 0; i < nr; i++) {
+				lm_shadow_ray_set(&ray[i], pt[lit[i]].pos, geo[i].dir, rt_tfar(geo[i].dist));
+				ray[i].id = lit[i];
 			}
 			if (!nr)
 				continue;
 			lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 1);
 			for (size_t i = 0; i < nr; i++) {
 				size_t q = ray[i].id;
+				float val[3];
 				if (ray[i].tfar == -INFINITY)
 					continue;
+				lm_shade_value(&pt[q], v, dmin, &geo[i], val);
 				for (int ch = 0; ch < 3; ch++)
 					sum[q][ch] += (double)(c->grouped ? wg[q] : c->w[3 * k + ch]) *
-						      val[q][ch];
+						      val[ch];
 			}
 		}
 		for (size_t q = 0; q < m; q++)
@@ -224,37 +238,50 @@ struct rt_rows {
 	float *out;
 };
 
-/* Entries are taken RT_ROW_BLOCK at a time; the lit ones' rays go to
- * Embree as one incoherent stream and the blocked ones are zeroed. */
+/* Entries are taken RT_ROW_BLOCK at a time; the rays of the lit ones
+ * (lm_shade_test_lights, over each run of one gather point) go to Embree as one incoherent stream, the unblocked
+ * ones get their value (lm_shade_value) and the rest are zeroed. */
 static void rt_rows_chunk(void *ctx, size_t begin, size_t end)
 {
 	const struct rt_rows *c = ctx;
 	const struct lm_oracle *o = c->o;
 	size_t nv = o->nvpls;
+	if (!nv)
+		return;
+	size_t k = begin / nv, j = begin % nv;
 	struct lm_shadow_ray ray[RT_ROW_BLOCK];
+	struct lm_shade_geo geo[RT_ROW_BLOCK];
+	uint32_t lit[RT_ROW_BLOCK], vj[RT_ROW_BLOCK];
+	const struct lm_gather *pt[RT_ROW_BLOCK];
 	for (size_t i0 = begin; i0 < end; i0 += RT_ROW_BLOCK) {
 		size_t m = end - i0 < RT_ROW_BLOCK ? end - i0 : RT_ROW_BLOCK, nr = 0;
-		for (size_t i = i0; i < i0 + m; i++) {
-			size_t k = i / nv, j = i % nv;
-			float *dst = c->out + 3 * i, dir[3], dist;
+		memset(c->out + 3 * i0, 0, 3 * m * sizeof(float));
+		/* the block's runs of one gather point */
+		for (size_t i = i0; i < i0 + m;) {
+			if (j == nv)
+				j = 0, k++;
+			size_t run = nv - j < i0 + m - i ? nv - j : i0 + m - i;
 			uint32_t p = c->pixel[k];
-			if (!o->valid[p]) {
-				dst[0] = dst[1] = dst[2] = 0.0f;
-				continue;
+			if (o->valid[p]) {
+				const struct lm_gather *g = &o->points[p];
+				size_t r = lm_shade_test_lights(g, o->vpls + j, run, geo + nr, lit);
+				for (size_t t = 0; t < r; t++, nr++) {
+					pt[nr] = g;
+					vj[nr] = (uint32_t)(j + lit[t]);
+					lm_shadow_ray_set(&ray[nr], g->pos, geo[nr].dir, rt_tfar(geo[nr].dist));
+					ray[nr].id = (unsigned)(i - i0 + lit[t]);
+				}
 			}
-			if (!lm_shade(&o->points[p], &o->vpls[j], o->desc.dmin, dst, dir, &dist))
-				continue;
-			lm_shadow_ray_set(&ray[nr], o->points[p].pos, dir, rt_tfar(dist));
-			ray[nr++].id = (unsigned)(i - i0);
+			i += run;
+			j += run;
 		}
 		if (!nr)
 			continue;
 		lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 0);
 		for (size_t r = 0; r < nr; r++)
-			if (ray[r].tfar == -INFINITY) {
-				float *dst = c->out + 3 * (i0 + ray[r].id);
-				dst[0] = dst[1] = dst[2] = 0.0f;
-			}
+			if (ray[r].tfar != -INFINITY)
+				lm_shade_value(pt[r], &o->vpls[vj[r]], o->desc.dmin, &geo[r],
+					       c->out + 3 * (i0 + ray[r].id));
 	}
 }
 
@@ -355,14 +382,14 @@ static void rt_vis_chunk(void *ctx, size_t begin, size_t end)
 		int any = 0;
 		for (size_t q = 0; q < m; q++) {
 			uint32_t p = c->point[k0 + q];
-			float val[3], dist;
+			struct lm_shade_geo geo;
 			tfar[q] = 0;
-			lit[q] = o->valid[p] && lm_shade(&o->points[p], &o->vpls[c->vpl[k0 + q]],
-							 o->desc.dmin, val, dir[q], &dist);
+			lit[q] = o->valid[p] && lm_shade_test(&o->points[p], &o->vpls[c->vpl[k0 + q]], &geo);
 			if (!lit[q])
 				continue;
 			memcpy(org[q], o->points[p].pos, sizeof(org[q]));
-			tfar[q] = rt_tfar(dist);
+			memcpy(dir[q], geo.dir, sizeof(dir[q]));
+			tfar[q] = rt_tfar(geo.dist);
 			any = 1;
 		}
 		if (any)
