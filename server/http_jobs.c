@@ -247,15 +247,7 @@ enum MHD_Result lmd_http_requeue_job(struct lmd_http *h, struct MHD_Connection *
 				       lmd_job_id(j), lmd_job_state_name(lmd_job_state(j, NULL)));
 	struct lmd_jobspec sp;
 	lmd_job_spec_copy(j, &sp);
-	struct lm_render_params *p = &sp.params; /* what its render set: not the request's */
-	p->camera = NULL;
-	p->sky = NULL;
-	p->gl = NULL;
-	p->shader_dir = NULL;
-	p->vpl_set = NULL;
-	p->oracle = NULL;
-	p->lease = NULL;
-	p->split = NULL;
+	lmd_jobspec_unbind(&sp); /* what its render set: not the request's */
 	sp.visibility_why[0] = 0;
 	sp.default_light = 0;
 	return queue_job(h, conn, &sp, lmd_job_id(j));

@@ -272,6 +272,19 @@ static json_t *describe_field(const char *name, json_t *def)
 	return o;
 }
 
+void lmd_jobspec_unbind(struct lmd_jobspec *s)
+{
+	struct lm_render_params *p = &s->params;
+	p->camera = NULL;
+	p->sky = NULL;
+	p->gl = NULL;
+	p->shader_dir = NULL;
+	p->vpl_set = NULL;
+	p->oracle = NULL;
+	p->lease = NULL;
+	p->split = NULL;
+}
+
 /* Each method's own fields (what is not in c, the common ones) with
  * their defaults for that method, appended to methods: 0, or -1. */
 static int describe_methods(json_t *c, json_t *methods)

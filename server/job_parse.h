@@ -54,6 +54,12 @@ struct lmd_jobspec {
 int lmd_jobspec_parse(const char *body, size_t len, struct lmd_jobspec *out, char *field,
 		     size_t fieldlen, char *err, size_t errlen);
 
+/* Clears the pointers a render sets in s->params (camera, sky, GL,
+ * shader folder, VPL set, oracle, lease, split): a spec copied from a job
+ * that ran, or read from another process, before it is queued or
+ * resolved again. */
+void lmd_jobspec_unbind(struct lmd_jobspec *s);
+
 /* What a job may say, for forms (GET /v1/params): a new object the caller
  * owns, or NULL when out of memory:
  *   {"default_method": "reference",

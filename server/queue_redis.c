@@ -75,15 +75,8 @@ static void apply_rspec(struct lmd_job *j, const redisReply *rspec)
 	struct lmd_jobspec rs;
 	if (str_of(rspec) && rspec->len == sizeof(rs) && !lmd_job_spec_copy(j, &rs)) {
 		memcpy(&rs, rspec->str, sizeof(rs));
-		struct lm_render_params *rp = &rs.params; /* another process's pointers */
-		rp->camera = NULL;
-		rp->sky = NULL;
-		rp->gl = NULL;
-		rp->shader_dir = NULL;
-		rp->vpl_set = NULL;
-		rp->oracle = NULL;
-		rp->lease = NULL;
-		rp->split = NULL;
+		lmd_jobspec_unbind(&rs); /* another process's pointers */
+		struct lm_render_params *rp = &rs.params;
 		if (rs.ignored_extensions[0])
 			lmd_job_ignored_extensions(j, rs.ignored_extensions);
 		lmd_job_resolve(j, rp, rs.visibility_why[0] ? rs.visibility_why : NULL,
