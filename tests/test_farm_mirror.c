@@ -191,33 +191,43 @@ static void replay_cmd(struct replay *r, int argc, const char **a, const size_t 
 		step_end(r);
 }
 
-/* Replays the append-only files (*.incr.aof) in dir into r. */
+/* Replays the append-only file at path into r: 0, or -1 when unread. */
+static int replay_file(const char *path, struct replay *r)
+{
+	char err[256];
+	size_t len;
+	char *buf = lm_read_file(path, &len, err, sizeof(err));
+	if (!buf)
+		return -1;
+	const char *p = buf, *argv[64];
+	size_t lens[64];
+	int argc, multi = 0;
+	while ((argc = aof_next(&p, buf + len, argv, lens, 64)) > 0)
+		replay_cmd(r, argc, argv, lens, &multi);
+	free(buf);
+	return 0;
+}
+
+/* Replays the append-only files in dir into r: Redis 7's
+ * .incr.aof files in appendonlydir (the test turns rewrites off, so the
+ * base holds nothing), or an older Redis's appendonly.aof. */
 static int replay_dir(const char *dir, struct replay *r)
 {
-	char sub[600];
+	char sub[600], path[900];
 	snprintf(sub, sizeof(sub), "%s/appendonlydir", dir);
 	DIR *d = opendir(sub);
-	if (!d)
-		return -1;
+	if (!d) {
+		snprintf(path, sizeof(path), "%s/appendonly.aof", dir);
+		return replay_file(path, r);
+	}
 	struct dirent *e;
 	int files = 0;
 	while ((e = readdir(d))) {
 		size_t n = strlen(e->d_name);
 		if (n < 9 || strcmp(e->d_name + n - 9, ".incr.aof"))
 			continue;
-		char path[900], err[256];
-		size_t len;
 		snprintf(path, sizeof(path), "%s/%s", sub, e->d_name);
-		char *buf = lm_read_file(path, &len, err, sizeof(err));
-		if (!buf)
-			continue;
-		const char *p = buf, *argv[64];
-		size_t lens[64];
-		int argc, multi = 0;
-		while ((argc = aof_next(&p, buf + len, argv, lens, 64)) > 0)
-			replay_cmd(r, argc, argv, lens, &multi);
-		free(buf);
-		files++;
+		files += replay_file(path, r) == 0;
 	}
 	closedir(d);
 	return files ? 0 : -1;
