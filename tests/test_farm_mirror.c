@@ -249,12 +249,13 @@ static json_t *feed_end(int port, const char *id)
 }
 
 /* A plain job, a split one and a frames job in tasks end done on a farm
- * of two workers: at the end of every atomic step Redis took (its
- * append-only file replayed, fsync always), a job that reads done lists
- * the event "done" (the worker's final state and final event are one
- * script, as are a frame task's end and its task_end); the feed of each
- * from the api node ends with a document that lists "done", and so does
- * the first document that reads done. */
+ * of two workers, and a job of another build ends failed unrendered: at
+ * the end of every atomic step Redis took (its append-only file
+ * replayed, fsync always), a job that reads done or failed lists that
+ * event (the worker's final state and final event are one script, as are
+ * a frame task's end and its task_end, and an unrendered end); the feed
+ * of each rendered job from the api node ends with a document that lists
+ * "done", and so does the first document that reads done. */
 LM_TEST(farm_mirror_end_has_its_event)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
@@ -286,15 +287,33 @@ LM_TEST(farm_mirror_end_has_its_event)
 		json_decref(end);
 		json_decref(doc);
 	}
+	/* a job of another build: ended failed unrendered (its own script) */
+	redisContext *c = farm_redis_connect(redis.port);
+	redisReply *h = c && !c->err ? redisCommand(c, "HSET lm:job:j-other spec x wire "
+						    "lmwire/1/old state queued stage queued") : NULL;
+	LM_CHECK(h && h->type == REDIS_REPLY_INTEGER, "HSET j-other");
+	freeReplyObject(h);
+	freeReplyObject(redisCommand(c, "XADD lm:stream * id j-other"));
+	char other[32] = "";
+	for (double t0 = now_s(); now_s() - t0 < 60 && strcmp(other, "failed"); usleep(20000)) {
+		h = redisCommand(c, "HGET lm:job:j-other state");
+		snprintf(other, sizeof(other), "%s", h && h->type == REDIS_REPLY_STRING ? h->str : "");
+		if (h)
+			freeReplyObject(h);
+	}
+	redisFree(c);
+	LM_CHECK(!strcmp(other, "failed"), "the other build's job: '%s'", other);
 	struct replay *r = calloc(1, sizeof(*r));
 	LM_CHECK(r && replay_dir(lm_test_tmpdir(), r) == 0, "no append-only file in %s",
 		 lm_test_tmpdir());
 	int ended = 0;
-	for (int i = 0; i < r->n; i++)
+	for (int i = 0; i < r->n; i++) {
 		for (int k = 0; k < 3; k++)
 			ended += !strcmp(r->j[i].id, id[k]) && r->j[i].ended;
-	LM_NOTE("%d atomic steps replayed, %d jobs, %d of the 3 seen ending", r->steps, r->n, ended);
-	LM_CHECK(ended == 3, "the replay saw %d of the 3 jobs end", ended);
+		ended += !strcmp(r->j[i].id, "j-other") && r->j[i].ended;
+	}
+	LM_NOTE("%d atomic steps replayed, %d jobs, %d of the 4 seen ending", r->steps, r->n, ended);
+	LM_CHECK(ended == 4, "the replay saw %d of the 4 jobs end", ended);
 	LM_CHECK(!r->bad, "%d steps left a job ended without its event: %s", r->bad, r->why);
 	for (int i = 0; i < r->n; i++)
 		free(r->j[i].events);
