@@ -101,6 +101,8 @@ struct rjob {
 	char state[16];
 	char *events;
 	int touched, ended;     /* changed in this step; seen final at a step's end */
+	int entries, readd;     /* whole-job stream entries seen; one added again this step */
+	int readds;             /* how many times */
 };
 
 struct replay {
@@ -151,6 +153,12 @@ static void step_end(struct replay *r)
 		if (!j->touched)
 			continue;
 		j->touched = 0;
+		/* a job queued again (the reconciler) says so with the entry */
+		if (j->readd && (!j->events || !strstr(j->events, "\trequeued\t")) && !r->bad++)
+			snprintf(r->why, sizeof(r->why), "after step %d job %s is on the stream again, "
+				 "its events '%.300s' without 'requeued'", r->steps, j->id,
+				 j->events ? j->events : "");
+		j->readd = 0;
 		if (strcmp(j->state, "done") && strcmp(j->state, "failed") &&
 		    strcmp(j->state, "cancelled"))
 			continue;
@@ -164,6 +172,27 @@ static void step_end(struct replay *r)
 	}
 }
 
+/* XADD lm:stream ID id JOB [part K | task K]: a whole job's entry
+ * counted, its second and later ones noted as re-queues. */
+static void stream_add(struct replay *r, int argc, const char **a, const size_t *l)
+{
+	const char *id = NULL;
+	size_t idl = 0;
+	int sub = 0;
+	for (int i = 2; i + 1 < argc; i++) {
+		if (!id && is(a[i], l[i], "id"))
+			id = a[i + 1], idl = l[i + 1];
+		sub |= is(a[i], l[i], "part") || is(a[i], l[i], "task");
+	}
+	char key[80];
+	if (!id || sub || idl > 64)
+		return;
+	snprintf(key, sizeof(key), "lm:job:%.*s", (int)idl, id);
+	struct rjob *j = rjob_of(r, key, strlen(key));
+	if (j && ++j->entries > 1)
+		j->readd = j->touched = 1, j->readds++;
+}
+
 static void replay_cmd(struct replay *r, int argc, const char **a, const size_t *l, int *multi)
 {
 	if (is(a[0], l[0], "MULTI")) {
@@ -175,6 +204,8 @@ static void replay_cmd(struct replay *r, int argc, const char **a, const size_t 
 		step_end(r);
 		return;
 	}
+	if (argc >= 4 && is(a[0], l[0], "XADD") && is(a[1], l[1], "lm:stream"))
+		stream_add(r, argc, a, l);
 	struct rjob *j = argc >= 2 ? rjob_of(r, a[1], l[1]) : NULL;
 	if (j && (is(a[0], l[0], "HSET") || is(a[0], l[0], "HMSET")))
 		for (int i = 2; i + 1 < argc; i += 2)
@@ -431,6 +462,75 @@ LM_TEST(farm_mirror_ignored_extensions)
 	LM_NOTE("ignored_extensions: local %s, farm %s", local, farm);
 	LM_CHECK(!strcmp(farm, local), "the farm's document lists '%s', the local daemon's '%s'", farm,
 		 local);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
+
+/* A job left running with no stream entry and no live worker (as after a
+ * Redis restart that lost a worker's final write), and a split one: the
+ * reconciler queues the first again with its event "requeued" in the
+ * same step as its new entry (a worker's "taken" can never come first),
+ * and fails the second with its event "failed" in the same step; a
+ * worker then renders the first to done (the AOF replayed as above). */
+LM_TEST(farm_mirror_reconciler_steps)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char id[64], id2[64];
+	const char *more[] = { "--claim-after", "1", NULL };
+	LM_CHECK(farm_redis_start_conf(&redis, 0, NULL, 0, "auto-aof-rewrite-percentage 0\n") == 0,
+		 "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
+	LM_CHECK(mpost(api.port, "{" M_SMALL ",\"seed\":3}", id, sizeof(id)) == 202, "POST");
+	LM_CHECK(mpost(api.port, "{" M_SMALL ",\"seed\":4}", id2, sizeof(id2)) == 202, "POST");
+	/* no worker yet: both made orphans as a lost final write leaves them */
+	redisContext *c = farm_redis_connect(redis.port);
+	LM_CHECK(c && !c->err, "no connection to redis");
+	redisReply *x = redisCommand(c, "XRANGE lm:stream - +");
+	for (size_t i = 0; x && x->type == REDIS_REPLY_ARRAY && i < x->elements; i++)
+		freeReplyObject(redisCommand(c, "XDEL lm:stream %s", x->element[i]->element[0]->str));
+	freeReplyObject(x);
+	freeReplyObject(redisCommand(c, "HSET lm:job:%s state running stage columns worker ghost:1",
+				     id));
+	freeReplyObject(redisCommand(c, "HSET lm:job:%s state running stage columns worker ghost:1 "
+				     "planned 1", id2));
+	redisFree(c);
+	json_t *doc = NULL;
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(100000)) {
+		json_decref(doc);
+		doc = farm_get_json(api.port, path, NULL);
+		if (has_event(doc, "requeued"))
+			break;
+	}
+	LM_CHECK(has_event(doc, "requeued"), "the orphan was not re-queued: %s", jstr(doc, "state"));
+	json_decref(doc);
+	LM_CHECK(farm_node_start_args(&w, &redis, "lumatrixd", "worker", "w", more) == 0, "worker");
+	doc = finished_doc(api.port, id, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "the re-queued job: %s",
+		 doc ? jstr(doc, "state") : "timeout");
+	json_decref(doc);
+	doc = finished_doc(api.port, id2, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "failed"), "the split orphan: %s",
+		 doc ? jstr(doc, "state") : "timeout");
+	json_decref(doc);
+	struct replay *r = calloc(1, sizeof(*r));
+	LM_CHECK(r && replay_dir(lm_test_tmpdir(), r) == 0, "no append-only file in %s",
+		 lm_test_tmpdir());
+	int readds = 0, ended = 0;
+	for (int i = 0; i < r->n; i++) {
+		readds += !strcmp(r->j[i].id, id) ? r->j[i].readds : 0;
+		ended += (!strcmp(r->j[i].id, id) || !strcmp(r->j[i].id, id2)) && r->j[i].ended;
+	}
+	LM_NOTE("%d atomic steps replayed; the orphan queued again %d time(s), %d of 2 ended",
+		r->steps, readds, ended);
+	LM_CHECK(readds >= 1 && ended == 2, "the replay saw %d re-queues and %d of 2 ends", readds,
+		 ended);
+	LM_CHECK(!r->bad, "%d steps went wrong: %s", r->bad, r->why);
+	for (int i = 0; i < r->n; i++)
+		free(r->j[i].events);
+	free(r);
 	farm_proc_kill(&w, SIGTERM);
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
