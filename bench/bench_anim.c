@@ -123,100 +123,98 @@ static void report(const char *name, struct run *r, int n)
 	       name, med(t, n), med(e, n), med(w, n), med(f, n), med(m, n));
 }
 
-int main(int argc, char **argv)
+/* The arguments, by the option table (cli_args.h): the render quantities
+ * with params.h's ranges.  Returns 0, 1 (--help: exit 0) or 2 (printed). */
+static int bench_args(int argc, char **argv, const char **scene, struct lm_render_params *p,
+		      int *seeds)
 {
-	const char *scene = NULL;
-	long w = 160, h = 120, vpls = 4000, rows = 64, cols = 200, seeds = 3, fa = 0, fb = -1;
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : "";
-		long *dst = !strcmp(a, "--width") ? &w : !strcmp(a, "--height") ? &h
-			  : !strcmp(a, "--vpls") ? &vpls : !strcmp(a, "--rows") ? &rows
-			  : !strcmp(a, "--columns") ? &cols : !strcmp(a, "--seeds") ? &seeds
-			  : !strcmp(a, "--first") ? &fa : !strcmp(a, "--last") ? &fb : NULL;
-		if (dst) {
-			if (lm_cli_parse_long("bench_anim", a, v, dst == &fb ? -1 : dst == &fa ? 0 : 1,
-					      dst == &seeds ? 64 : 10000000, dst))
-				return 2;
-			i++;
-		} else if (a[0] != '-' && !scene) {
-			scene = a;
-		} else {
-			fprintf(stderr, "usage: bench_anim SCENE [--width W] [--height H] [--vpls N] "
-					"[--rows R] [--columns K] [--seeds S] [--first A] [--last B]\n");
-			return 2;
-		}
-	}
-	if (!scene) {
+	const struct lm_cli_opt opts[] = {
+		{ "SCENE", LM_CLI_TEXT, 0, 0, scene, NULL, NULL, "anim, temple_anim or a file" },
+		{ "--width", LM_CLI_INT, 0, 0, &p->width, "width", NULL, NULL },
+		{ "--height", LM_CLI_INT, 0, 0, &p->height, "height", NULL, NULL },
+		{ "--vpls", LM_CLI_SIZE, 0, 0, &p->vpls, "vpls", NULL, NULL },
+		{ "--rows", LM_CLI_INT, 0, 0, &p->rows, "rows", NULL, NULL },
+		{ "--columns", LM_CLI_INT, 0, 0, &p->columns, "clusters", NULL,
+		  "the tensor's clusters" },
+		{ "--seeds", LM_CLI_INT, 1, 64, seeds, NULL, NULL, "method seeds" },
+		{ "--first", LM_CLI_INT, 0, 0, &p->frame_start, "frame_start", NULL, "first frame" },
+		{ "--last", LM_CLI_INT, 0, 0, &p->frame_end, "frame_end", NULL,
+		  "last frame (-1: the animation's)" },
+	};
+	const struct lm_cli_program pg = { "bench_anim", "SCENE [options]", opts,
+					   sizeof(opts) / sizeof(opts[0]), NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc)
+		return rc < 0 ? 2 : 1;
+	if (!*scene) {
 		fprintf(stderr, "bench_anim: a scene, please (anim, temple_anim)\n");
 		return 2;
 	}
-	char err[512] = "";
-	struct lm_scene *sc = lm_scene_open(scene, NULL, err, sizeof(err));
-	if (!sc) {
-		fprintf(stderr, "bench_anim: %s\n", err);
+	return 0;
+}
+
+/* Seed s's runs against the reference ref of F frames: the tensor at
+ * cols clusters, MRCS at its shadow maps, MRCS at equal time (fitted as
+ * a + b columns, *fa and *fb).  Returns 0, or 1 on a failed render. */
+static int seed_runs(const struct lm_scene *sc, struct lm_render_params p, const struct seq *ref,
+		     int s, int cols, struct run *rt, struct run *rm, struct run *rq, double *fa,
+		     double *fb)
+{
+	int F = ref->n;
+	double vpls = (double)p.vpls;
+	p.seed = (uint64_t)(1 + s);
+	p.method = LM_METHOD_TENSOR;
+	p.columns = cols;
+	if (run_one(sc, p, ref, rt, NULL))
 		return 1;
-	}
-	struct lm_render_params p = { .width = (int)w, .height = (int)h, .spp = 1,
-				      .vpls = (size_t)vpls, .vpl_seed = 1, .seed = 1,
-				      .rows = (int)rows, .visibility = LM_VIS_RAYTRACE,
-				      .preview_columns = -1, .frame_start = (int)fa,
-				      .frame_end = (int)fb, .frame_end_set = 1 };
-	struct seq ref = { 0 };
-	struct run rr, rt[64], rm[64], rq[64];
-	double fit_a[64], fit_b[64];
-	p.method = LM_METHOD_REFERENCE;
-	if (run_one(sc, p, NULL, &rr, &ref))
+	p.method = LM_METHOD_MRCS;
+	p.columns = (int)((rt->maps + F - 1) / F);
+	if (run_one(sc, p, ref, rm, NULL))
 		return 1;
-	int F = ref.n;
-	printf("%s: %d frames %ldx%ld, %ld VPLs (seed 1), rows %ld, tensor %ld clusters, %ld seeds\n",
-	       scene, F, w, h, vpls, rows, cols, seeds);
-	for (int s = 0; s < seeds; s++) {
-		p.seed = (uint64_t)(1 + s);
-		p.method = LM_METHOD_TENSOR;
-		p.columns = (int)cols;
-		if (run_one(sc, p, &ref, &rt[s], NULL))
+	/* equal time: time per frame = a + b columns, fitted through the
+	 * equal-maps run and one at 4x its columns (a: the per-frame work
+	 * that does not scale with columns -- pose, BVH, G-buffer, rows),
+	 * solved for the tensor's time; clamped to 1 .. the VPLs */
+	double c0 = p.columns, t0 = rm->t_frame, c1 = fmax(c0 + 1, fmin(4 * c0, vpls / 2.0));
+	p.columns = (int)c1;
+	struct run r4;
+	if (run_one(sc, p, ref, &r4, NULL))
+		return 1;
+	double t1 = r4.t_frame, b = c1 > c0 ? (t1 - t0) / (c1 - c0) : 0, a = t0 - b * c0;
+	double ceq = b > 0 ? (rt->t_frame - a) / b : c1;
+	*fa = a, *fb = b;
+	p.columns = (int)fmax(1, fmin(ceq, vpls / 2.0));
+	if (run_one(sc, p, ref, rq, NULL))
+		return 1;
+	/* off by more than 10 %: one secant step through the nearer of
+	 * the fit's points */
+	double c2 = p.columns, t2 = rq->t_frame;
+	if (fabs(t2 - rt->t_frame) > 0.1 * rt->t_frame) {
+		double cn = fabs(t1 - rt->t_frame) < fabs(t0 - rt->t_frame) ? c1 : c0;
+		double tn = cn == c1 ? t1 : t0;
+		double c3 = t2 != tn ? c2 + (rt->t_frame - t2) * (c2 - cn) / (t2 - tn) : c2;
+		p.columns = (int)fmax(1, fmin(c3, vpls / 2.0));
+		if (p.columns != (int)c2 && run_one(sc, p, ref, rq, NULL))
 			return 1;
-		p.method = LM_METHOD_MRCS;
-		p.columns = (int)((rt[s].maps + F - 1) / F);
-		if (run_one(sc, p, &ref, &rm[s], NULL))
-			return 1;
-		/* equal time: time per frame = a + b columns, fitted through the
-		 * equal-maps run and one at 4x its columns (a: the per-frame work
-		 * that does not scale with columns -- pose, BVH, G-buffer, rows),
-		 * solved for the tensor's time; clamped to 1 .. the VPLs */
-		double c0 = p.columns, t0 = rm[s].t_frame, c1 = fmax(c0 + 1, fmin(4 * c0, vpls / 2.0));
-		p.columns = (int)c1;
-		struct run r4;
-		if (run_one(sc, p, &ref, &r4, NULL))
-			return 1;
-		double t1 = r4.t_frame, b = c1 > c0 ? (t1 - t0) / (c1 - c0) : 0, a = t0 - b * c0;
-		double ceq = b > 0 ? (rt[s].t_frame - a) / b : c1;
-		fit_a[s] = a, fit_b[s] = b;
-		p.columns = (int)fmax(1, fmin(ceq, vpls / 2.0));
-		if (run_one(sc, p, &ref, &rq[s], NULL))
-			return 1;
-		/* off by more than 10 %: one secant step through the nearer of
-		 * the fit's points */
-		double c2 = p.columns, t2 = rq[s].t_frame;
-		if (fabs(t2 - rt[s].t_frame) > 0.1 * rt[s].t_frame) {
-			double cn = fabs(t1 - rt[s].t_frame) < fabs(t0 - rt[s].t_frame) ? c1 : c0;
-			double tn = cn == c1 ? t1 : t0;
-			double c3 = t2 != tn ? c2 + (rt[s].t_frame - t2) * (c2 - cn) / (t2 - tn) : c2;
-			p.columns = (int)fmax(1, fmin(c3, vpls / 2.0));
-			if (p.columns != (int)c2 && run_one(sc, p, &ref, &rq[s], NULL))
-				return 1;
-		}
-		fprintf(stderr, "seed %d: mrcs time/frame = %.3f + %.5f columns (%g: %.3f s, %g: %.3f s); "
-				"tensor %.3f s -> %d columns, %.3f s\n", s + 1, a, b, c0, t0, c1, r4.t_frame,
-			rt[s].t_frame, p.columns, rq[s].t_frame);
-		fprintf(stderr, "seed %d done\n", s + 1);
 	}
-	report("reference (brute force)", &rr, 1);
-	report("tensor", rt, (int)seeds);
-	report("mrcs, equal shadow maps", rm, (int)seeds);
-	report("mrcs, equal time", rq, (int)seeds);
+	fprintf(stderr, "seed %d: mrcs time/frame = %.3f + %.5f columns (%g: %.3f s, %g: %.3f s); "
+			"tensor %.3f s -> %d columns, %.3f s\n", s + 1, a, b, c0, t0, c1, r4.t_frame,
+		rt->t_frame, p.columns, rq->t_frame);
+	fprintf(stderr, "seed %d done\n", s + 1);
+	return 0;
+}
+
+/* The closing lines: each method's medians and the ratios the issue's
+ * targets name. */
+static void summary(const struct run *rr, struct run *rt, struct run *rm, struct run *rq,
+		    double *fit_a, double *fit_b, int seeds)
+{
+	report("reference (brute force)", (struct run *)rr, 1);
+	report("tensor", rt, seeds);
+	report("mrcs, equal shadow maps", rm, seeds);
+	report("mrcs, equal time", rq, seeds);
 	printf("mrcs time per frame fitted as a + b columns: a %.3f s, b %.3f ms a column (medians)\n",
-	       med(fit_a, (int)seeds), 1e3 * med(fit_b, (int)seeds));
+	       med(fit_a, seeds), 1e3 * med(fit_b, seeds));
 	double et[64], em[64], eq[64], ft[64], fm[64], fq[64];
 	for (int s = 0; s < seeds; s++)
 		et[s] = rt[s].err, em[s] = rm[s].err, eq[s] = rq[s].err, ft[s] = rt[s].flicker,
@@ -224,11 +222,44 @@ int main(int argc, char **argv)
 	double tt[64];
 	for (int s = 0; s < seeds; s++)
 		tt[s] = rt[s].t_frame;
-	printf("speed-up of tensor over brute force per frame: %.1fx\n", rr.t_frame / med(tt, (int)seeds));
+	printf("speed-up of tensor over brute force per frame: %.1fx\n", rr->t_frame / med(tt, seeds));
 	printf("mrcs / tensor at equal shadow maps: error %.2fx, flicker %.2fx\n",
-	       med(em, (int)seeds) / med(et, (int)seeds), med(fm, (int)seeds) / med(ft, (int)seeds));
+	       med(em, seeds) / med(et, seeds), med(fm, seeds) / med(ft, seeds));
 	printf("mrcs / tensor at equal time: error %.2fx, flicker %.2fx (targets: 1.5x, 3x)\n",
-	       med(eq, (int)seeds) / med(et, (int)seeds), med(fq, (int)seeds) / med(ft, (int)seeds));
+	       med(eq, seeds) / med(et, seeds), med(fq, seeds) / med(ft, seeds));
+}
+
+int main(int argc, char **argv)
+{
+	const char *scene = NULL;
+	int seeds = 3;
+	struct lm_render_params p = { .width = 160, .height = 120, .spp = 1, .vpls = 4000,
+				      .vpl_seed = 1, .seed = 1, .rows = 64, .columns = 200,
+				      .visibility = LM_VIS_RAYTRACE, .preview_columns = -1,
+				      .frame_start = 0, .frame_end = -1, .frame_end_set = 1 };
+	int rc = bench_args(argc, argv, &scene, &p, &seeds);
+	if (rc)
+		return rc == 1 ? 0 : rc;
+	char err[512] = "";
+	struct lm_scene *sc = lm_scene_open(scene, NULL, err, sizeof(err));
+	if (!sc) {
+		fprintf(stderr, "bench_anim: %s\n", err);
+		return 1;
+	}
+	int cols = p.columns;
+	p.columns = 0;
+	struct seq ref = { 0 };
+	struct run rr, rt[64], rm[64], rq[64];
+	double fit_a[64], fit_b[64];
+	p.method = LM_METHOD_REFERENCE;
+	if (run_one(sc, p, NULL, &rr, &ref))
+		return 1;
+	printf("%s: %d frames %dx%d, %zu VPLs (seed 1), rows %d, tensor %d clusters, %d seeds\n",
+	       scene, ref.n, p.width, p.height, p.vpls, p.rows, cols, seeds);
+	for (int s = 0; s < seeds; s++)
+		if (seed_runs(sc, p, &ref, s, cols, &rt[s], &rm[s], &rq[s], &fit_a[s], &fit_b[s]))
+			return 1;
+	summary(&rr, rt, rm, rq, fit_a, fit_b, seeds);
 	seq_free(&ref);
 	lm_scene_free(sc);
 	return 0;

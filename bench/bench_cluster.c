@@ -4,6 +4,7 @@
  *
  * Usage: bench_cluster [n [rows [clusters [threads]]]]   (100000 300 900 0)
  * OpenBLAS threads follow the environment, as in the renderer. */
+#include "cli_args.h"
 #include "cluster.h"
 #include "util.h"
 
@@ -14,25 +15,25 @@
 #define RUNS 3
 #define RANK 8
 
-int main(int argc, char **argv)
+/* [N [ROWS [CLUSTERS [THREADS]]]], by the option table (cli_args.h) with
+ * params.h's ranges.  Returns 0, 1 (--help: exit 0) or 2 (printed). */
+static int bench_args(int argc, char **argv, size_t *n, size_t *rows, size_t *k, int *threads)
 {
-	size_t n = argc > 1 ? strtoul(argv[1], NULL, 10) : 100000;
-	size_t rows = argc > 2 ? strtoul(argv[2], NULL, 10) : 300;
-	size_t k = argc > 3 ? strtoul(argv[3], NULL, 10) : 900;
-	int threads = argc > 4 ? atoi(argv[4]) : 0;
-	size_t dim = 3 * rows;
-	float *red = malloc(n * dim * sizeof(float));
-	float *U = malloc(dim * RANK * sizeof(float)), *V = malloc(n * RANK * sizeof(float));
-	float *power = malloc(n * sizeof(float));
-	uint32_t *rep = malloc(k * sizeof(uint32_t));
-	float *weight = malloc(k * sizeof(float));
-	if (!red || !U || !V || !power || !rep || !weight) {
-		fprintf(stderr, "bench_cluster: out of memory\n");
-		return 1;
-	}
+	const struct lm_cli_opt opts[] = {
+		{ "N", LM_CLI_SIZE, 0, 0, n, "vpls", NULL, "columns (VPLs)" },
+		{ "ROWS", LM_CLI_SIZE, 0, 0, rows, "rows", NULL, NULL },
+		{ "CLUSTERS", LM_CLI_SIZE, 0, 0, k, "clusters", NULL, NULL },
+		{ "THREADS", LM_CLI_INT, 0, 64, threads, NULL, NULL, "0: the default" },
+	};
+	const struct lm_cli_program pg = { "bench_cluster", "[N [ROWS [CLUSTERS [THREADS]]]]",
+					   opts, sizeof(opts) / sizeof(opts[0]), NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	return rc < 0 ? 2 : rc;
+}
 
-	/* Low rank plus noise: column j = s_j * U v_j + noise, 2% unseen. */
-	double t0 = lm_now();
+/* Low rank plus noise: column j = s_j * U v_j + noise, 2% unseen. */
+static void make_data(size_t n, size_t dim, float *red, float *U, float *V, float *power)
+{
 	lm_rng g;
 	lm_rng_seed(&g, 12345, 0);
 	for (size_t i = 0; i < dim * RANK; i++) {
@@ -57,6 +58,27 @@ int main(int argc, char **argv)
 		for (size_t d = 0; d < dim; d++)
 			x[d] += 0.05f * power[j] * lm_rng_float(&g);
 	}
+}
+
+int main(int argc, char **argv)
+{
+	size_t n = 100000, rows = 300, k = 900;
+	int threads = 0;
+	int arc = bench_args(argc, argv, &n, &rows, &k, &threads);
+	if (arc)
+		return arc == 1 ? 0 : arc;
+	size_t dim = 3 * rows;
+	float *red = malloc(n * dim * sizeof(float));
+	float *U = malloc(dim * RANK * sizeof(float)), *V = malloc(n * RANK * sizeof(float));
+	float *power = malloc(n * sizeof(float));
+	uint32_t *rep = malloc(k * sizeof(uint32_t));
+	float *weight = malloc(k * sizeof(float));
+	if (!red || !U || !V || !power || !rep || !weight) {
+		fprintf(stderr, "bench_cluster: out of memory\n");
+		return 1;
+	}
+	double t0 = lm_now();
+	make_data(n, dim, red, U, V, power);
 	printf("bench_cluster: n=%zu rows=%zu (dim %zu) clusters=%zu threads=%d (%d default); "
 	       "data made in %.2f s\n", n, rows, dim, k, threads, lm_default_threads(), lm_now() - t0);
 	printf("  %s, %d BLAS threads\n", openblas_get_config(), openblas_get_num_threads());

@@ -74,15 +74,6 @@ static int on_progress(void *ud, const struct lm_progress *p)
 	return 0;
 }
 
-static int usage(void)
-{
-	fprintf(stderr, "usage: bench_error SCENE [--rows R] [--columns C] [--vpls N] [--width W]\n"
-			"       [--height H] [--seeds K] [--first S] [--ref PATH.exr]\n"
-			"       [--passes P | --limit T] [--target-error E]\n"
-			"       [--alternate] [--min-rounds K]\n");
-	return 2;
-}
-
 static double median(double *v, int n)
 {
 	double s[256];
@@ -111,156 +102,193 @@ static void print_time(double t)
 		printf("%8.2f", t);
 }
 
-int main(int argc, char **argv)
-{
-	char err[1024] = "";
-	const char *scene = NULL, *refpath = NULL;
-	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120,
-				      .vpls = 20000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
-				      .preview_columns = -1 };
-	int seeds = 8, first = 1, passes = 0;
-	double limit = 0;
-	for (int i = 1, rc; i < argc; i++) {
-		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		if (a[0] != '-') {
-			scene = a;
-			continue;
-		}
-		if (!strcmp(a, "--alternate")) {
-			p.alternate = 1;
-			continue;
-		}
-		if (!v)
-			return usage();
-		i++;
-		if (!strcmp(a, "--seeds"))
-			seeds = atoi(v);
-		else if (!strcmp(a, "--first"))
-			first = atoi(v);
-		else if (!strcmp(a, "--ref"))
-			refpath = v;
-		else if (!strcmp(a, "--passes"))
-			passes = atoi(v);
-		else if (!strcmp(a, "--limit"))
-			limit = atof(v);
-		else if (!strcmp(a, "--min-rounds"))
-			p.alternate_min_rounds = atoi(v);
-		else if ((rc = lm_cli_parse_param("bench_error", a, v, &p)) != 0)
-			return rc < 0 ? 2 : usage(); /* the table's options, its ranges */
-	}
-	if (!scene || seeds < 1 || seeds > 256 || (passes > 0) == (limit > 0))
-		return usage();
-
-	struct lm_scene *s = lm_scene_open(scene, NULL, err, sizeof(err));
-	struct lm_bvh *bvh = s ? lm_bvh_create(s, err, sizeof(err)) : NULL;
-	struct lm_vpl_set *vs = NULL;
-	struct lm_image *ref = NULL;
+/* One run: the arguments, and what the steps share. */
+struct bench {
+	const char *scene, *refpath;
+	struct lm_render_params p;
+	int seeds, first, passes;
+	double limit;
+	struct lm_scene *s;
+	struct lm_bvh *bvh;
+	struct lm_vpl_set *vs;
+	struct lm_image *ref;
 	double ratio[256], reached[3][256], np[256];
-	int status = 1;
-	if (!bvh)
-		goto fail;
-	struct lm_vpl_params vp = { .count = p.vpls, .seed = 1 };
-	if (!(vs = lm_vpl_trace(s, bvh, &vp, err, sizeof(err))))
-		goto fail;
-	p.vpl_set = vs;
+	char err[1024];
+};
+
+/* The arguments, by the option table (cli_args.h) and params.h's for the
+ * render options.  Returns 0, 1 (--help: exit 0) or 2 (printed). */
+static int bench_args(struct bench *b, int argc, char **argv)
+{
+	const struct lm_cli_opt opts[] = {
+		{ "SCENE", LM_CLI_TEXT, 0, 0, &b->scene, NULL, NULL, "a built-in name or a file" },
+		{ "--seeds", LM_CLI_INT, 1, 256, &b->seeds, NULL, NULL, "method seeds" },
+		{ "--first", LM_CLI_INT, 0, 1000000, &b->first, NULL, NULL, "the first seed" },
+		{ "--ref", LM_CLI_TEXT, 0, 0, &b->refpath, NULL, NULL,
+		  "the reference EXR: read when it exists, else rendered and written" },
+		{ "--passes", LM_CLI_INT, 0, 0, &b->passes, "passes", NULL,
+		  "passes of each render (or --limit)" },
+		{ "--limit", LM_CLI_REAL, 0, 0, &b->limit, "time_limit", NULL,
+		  "CPU seconds of each render (or --passes)" },
+		{ "--alternate", LM_CLI_FLAG, 0, 0, &b->p.alternate, NULL, NULL,
+		  "row/column alternation" },
+		{ "--min-rounds", LM_CLI_INT, 0, 100000, &b->p.alternate_min_rounds, NULL, NULL,
+		  "alternation: at least this many row rounds" },
+	};
+	const struct lm_cli_program pg = {
+		"bench_error", "SCENE [--passes P | --limit T] [options]", opts,
+		sizeof(opts) / sizeof(opts[0]), &b->p
+	};
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc)
+		return rc < 0 ? 2 : 1;
+	if (!b->scene || (b->passes > 0) == (b->limit > 0)) {
+		fprintf(stderr, "bench_error: a scene and one of --passes and --limit, please "
+				"(bench_error --help)\n");
+		return 2;
+	}
+	return 0;
+}
+
+/* The VPLs (seed 1, shared by every render) and the reference: read from
+ * --ref when that file exists, else rendered (its CPU time printed) and
+ * written there.  Returns 0, or -1 with b->err set. */
+static int bench_reference(struct bench *b)
+{
+	b->s = lm_scene_open(b->scene, NULL, b->err, sizeof(b->err));
+	b->bvh = b->s ? lm_bvh_create(b->s, b->err, sizeof(b->err)) : NULL;
+	if (!b->bvh)
+		return -1;
+	struct lm_vpl_params vp = { .count = b->p.vpls, .seed = 1 };
+	if (!(b->vs = lm_vpl_trace(b->s, b->bvh, &vp, b->err, sizeof(b->err))))
+		return -1;
+	b->p.vpl_set = b->vs;
 	struct stat st;
-	if (refpath && stat(refpath, &st) == 0) {
-		if (!(ref = lm_image_read_exr(refpath, err, sizeof(err))))
-			goto fail;
-	} else {
-		struct lm_render_params rp = p;
-		rp.method = LM_METHOD_REFERENCE;
-		rp.target_error = 0;
-		rp.alternate = 0;
-		double t = cpu_now();
-		if (lm_render(s, bvh, &rp, &ref, NULL, NULL, NULL, err, sizeof(err)))
-			goto fail;
-		printf("reference: %.2f CPU s\n", cpu_now() - t);
-		/* uncompressed: a ZIP round trip of some images reads back NaNs
-		 * here (issue 24's closing note) */
-		struct lm_exr_options raw = { .compression = LM_EXR_NONE };
-		if (refpath && lm_image_write_exr(ref, refpath, &raw, err, sizeof(err)))
-			goto fail;
+	if (b->refpath && stat(b->refpath, &st) == 0)
+		return (b->ref = lm_image_read_exr(b->refpath, b->err, sizeof(b->err))) ? 0 : -1;
+	struct lm_render_params rp = b->p;
+	rp.method = LM_METHOD_REFERENCE;
+	rp.target_error = 0;
+	rp.alternate = 0;
+	double t = cpu_now();
+	if (lm_render(b->s, b->bvh, &rp, &b->ref, NULL, NULL, NULL, b->err, sizeof(b->err)))
+		return -1;
+	printf("reference: %.2f CPU s\n", cpu_now() - t);
+	/* uncompressed: a ZIP round trip of some images reads back NaNs
+	 * here (issue 24's closing note) */
+	struct lm_exr_options raw = { .compression = LM_EXR_NONE };
+	if (b->refpath && lm_image_write_exr(b->ref, b->refpath, &raw, b->err, sizeof(b->err)))
+		return -1;
+	return 0;
+}
+
+/* Method seed k: one render, its line.  Returns 0, or -1 with b->err. */
+static int bench_seed(struct bench *b, int k)
+{
+	struct lm_render_params *p = &b->p;
+	struct lm_image *img = NULL;
+	struct lm_render_stats rs;
+	struct watch w = { b->ref, cpu_now(), 0, { -1, -1, -1 } };
+	p->seed = (uint64_t)(b->first + k);
+	p->t_origin = lm_now();
+	if (lm_render(b->s, b->bvh, p, &img, &rs, b->passes ? NULL : on_progress, &w, b->err,
+		      sizeof(b->err)))
+		return -1;
+	double t = lm_image_rel_rms(img, b->ref);
+	lm_image_free(img);
+	b->ratio[k] = rs.estimated_error >= 0 ? rs.estimated_error / t : -1;
+	b->np[k] = (double)rs.passes;
+	if (b->passes) {
+		printf("seed %d: %zu passes, true %.5f estimated %.5f ratio %.3f, %.2f CPU s, rows %zu (%zu rounds)\n",
+		       b->first + k, rs.passes, t, rs.estimated_error, b->ratio[k],
+		       cpu_now() - w.t0, rs.rows, rs.row_rounds);
+		return 0;
 	}
-	if (passes > 0)
-		p.passes = passes;
-	else {
-		p.time_limit = limit;
-		p.progress_interval = -1; /* an image after every batch */
+	printf("seed %d: rows %zu clusters %zu, to 5/2/1 %%:", b->first + k, rs.rows, rs.clusters);
+	for (int l = 0; l < 3; l++) {
+		b->reached[l][k] = w.reached[l];
+		print_time(w.reached[l]);
 	}
-	struct lm_render_params shown = p;
-	if (lm_render_params_resolve(&shown, s, err, sizeof(err)))
-		goto fail;
-	for (int k = 0; k < seeds; k++) {
-		struct lm_image *img = NULL;
-		struct lm_render_stats rs;
-		struct watch w = { ref, cpu_now(), 0, { -1, -1, -1 } };
-		p.seed = (uint64_t)(first + k);
-		p.t_origin = lm_now();
-		if (lm_render(s, bvh, &p, &img, &rs, passes ? NULL : on_progress, &w, err,
-			      sizeof(err)))
-			goto fail;
-		double t = lm_image_rel_rms(img, ref);
-		lm_image_free(img);
-		ratio[k] = rs.estimated_error >= 0 ? rs.estimated_error / t : -1;
-		np[k] = (double)rs.passes;
-		if (passes) {
-			printf("seed %d: %zu passes, true %.5f estimated %.5f ratio %.3f, %.2f CPU s, rows %zu (%zu rounds)\n",
-			       first + k, rs.passes, t, rs.estimated_error, ratio[k],
-			       cpu_now() - w.t0, rs.rows, rs.row_rounds);
-		} else {
-			printf("seed %d: rows %zu clusters %zu, to 5/2/1 %%:", first + k, rs.rows,
-			       rs.clusters);
-			for (int l = 0; l < 3; l++) {
-				reached[l][k] = w.reached[l];
-				print_time(w.reached[l]);
-			}
-			printf("  (%zu passes, final true %.5f est %.5f, ended by %s", rs.passes, t,
-			       rs.estimated_error, rs.stopped_by);
-			if (p.alternate) {
-				printf("; %zu rounds:", rs.row_rounds);
-				for (int d = 0; d < rs.alternate_steps; d++) {
-					const struct lm_alternate_step *st = &rs.alternate_step[d];
-					printf(" [pass %d %s, gain %.2f%s, c/t_pass %.1f, T/t_pass %.1f]",
-					       st->pass, st->new_rows > st->rows ? "rows" : "passes",
-					       st->gain, st->prior ? " prior" : "",
-					       (st->t_row * st->rows + st->t_cluster) / st->t_pass,
-					       st->horizon / st->t_pass);
-				}
-			}
-			printf(")\n");
+	printf("  (%zu passes, final true %.5f est %.5f, ended by %s", rs.passes, t,
+	       rs.estimated_error, rs.stopped_by);
+	if (p->alternate) {
+		printf("; %zu rounds:", rs.row_rounds);
+		for (int d = 0; d < rs.alternate_steps; d++) {
+			const struct lm_alternate_step *st = &rs.alternate_step[d];
+			printf(" [pass %d %s, gain %.2f%s, c/t_pass %.1f, T/t_pass %.1f]",
+			       st->pass, st->new_rows > st->rows ? "rows" : "passes",
+			       st->gain, st->prior ? " prior" : "",
+			       (st->t_row * st->rows + st->t_cluster) / st->t_pass,
+			       st->horizon / st->t_pass);
 		}
-		fflush(stdout);
 	}
-	printf("%s %dx%d, %zu VPLs, rows %d columns %d, %d seeds: ", scene, p.width, p.height,
-	       vs->count, shown.rows, shown.columns, seeds);
-	if (passes) {
-		int within = 0;
-		for (int k = 0; k < seeds; k++)
-			within += fabs(ratio[k] - 1) <= 0.25;
-		double r[256];
-		memcpy(r, ratio, sizeof(double) * (size_t)seeds);
-		double mn = 1e30, mx = -1e30;
-		for (int k = 0; k < seeds; k++) {
-			mn = fmin(mn, r[k]);
-			mx = fmax(mx, r[k]);
-		}
-		printf("%d passes, estimated/true median %.3f min %.3f max %.3f, %d of %d within 25 %%\n",
-		       passes, median(r, seeds), mn, mx, within, seeds);
-	} else {
+	printf(")\n");
+	return 0;
+}
+
+/* The summary line: medians over the seeds. */
+static void bench_summary(struct bench *b, const struct lm_render_params *shown)
+{
+	int seeds = b->seeds;
+	printf("%s %dx%d, %zu VPLs, rows %d columns %d, %d seeds: ", b->scene, b->p.width,
+	       b->p.height, b->vs->count, shown->rows, shown->columns, seeds);
+	if (!b->passes) {
 		printf("median CPU seconds to 5/2/1 %%:");
 		for (int l = 0; l < 3; l++)
-			print_time(median(reached[l], seeds));
-		printf("  (limit %g s, median passes %.0f)\n", limit, median(np, seeds));
+			print_time(median(b->reached[l], seeds));
+		printf("  (limit %g s, median passes %.0f)\n", b->limit, median(b->np, seeds));
+		return;
 	}
+	int within = 0;
+	for (int k = 0; k < seeds; k++)
+		within += fabs(b->ratio[k] - 1) <= 0.25;
+	double r[256];
+	memcpy(r, b->ratio, sizeof(double) * (size_t)seeds);
+	double mn = 1e30, mx = -1e30;
+	for (int k = 0; k < seeds; k++) {
+		mn = fmin(mn, r[k]);
+		mx = fmax(mx, r[k]);
+	}
+	printf("%d passes, estimated/true median %.3f min %.3f max %.3f, %d of %d within 25 %%\n",
+	       b->passes, median(r, seeds), mn, mx, within, seeds);
+}
+
+int main(int argc, char **argv)
+{
+	static struct bench b = {
+		.p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120, .vpls = 20000,
+		       .seed = 1, .visibility = LM_VIS_RAYTRACE, .preview_columns = -1 },
+		.seeds = 8, .first = 1,
+	};
+	int status = bench_args(&b, argc, argv);
+	if (status)
+		return status == 1 ? 0 : status;
+	status = 1;
+	if (bench_reference(&b))
+		goto fail;
+	if (b.passes > 0)
+		b.p.passes = b.passes;
+	else {
+		b.p.time_limit = b.limit;
+		b.p.progress_interval = -1; /* an image after every batch */
+	}
+	struct lm_render_params shown = b.p;
+	if (lm_render_params_resolve(&shown, b.s, b.err, sizeof(b.err)))
+		goto fail;
+	for (int k = 0; k < b.seeds; k++) {
+		if (bench_seed(&b, k))
+			goto fail;
+		fflush(stdout);
+	}
+	bench_summary(&b, &shown);
 	status = 0;
 	goto out;
 fail:
-	fprintf(stderr, "bench_error: %s\n", err);
+	fprintf(stderr, "bench_error: %s\n", b.err);
 out:
-	lm_image_free(ref);
-	lm_vpl_set_free(vs);
-	lm_bvh_destroy(bvh);
-	lm_scene_free(s);
+	lm_image_free(b.ref);
+	lm_vpl_set_free(b.vs);
+	lm_bvh_destroy(b.bvh);
+	lm_scene_free(b.s);
 	return status;
 }

@@ -6,6 +6,7 @@
  * Usage: bench_gl      (exit 0 when a context was made, 1 when none was)
  * bench/gpu.sh starts its report with this.
  */
+#include "cli_args.h"
 #include "gl.h"
 
 #include <EGL/egl.h>
@@ -44,11 +45,10 @@ static void list_devices(void)
 
 int main(int argc, char **argv)
 {
-	(void)argv;
-	if (argc > 1) {
-		fprintf(stderr, "usage: bench_gl\n");
-		return 2;
-	}
+	const struct lm_cli_program pg = { "bench_gl", "(no arguments)", NULL, 0, NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc)
+		return rc < 0 ? 2 : 0;
 	char err[1024];
 	list_devices();
 	struct lm_gl *gl = lm_gl_create(LM_GL_AUTO, err, sizeof(err));

@@ -8,6 +8,7 @@
  * one at a time; culling is measured on 32x32 images so the cube map
  * dominates the column. */
 #include "bvh.h"
+#include "cli_args.h"
 #include "gbuffer.h"
 #include "gl.h"
 #include "oracle.h"
@@ -93,16 +94,38 @@ static double time_rows(struct lm_oracle *o, const struct lm_gbuffer *g,
 	return lm_sort_median(t, RUNS);
 }
 
+/* SCENE [WIDTH HEIGHT VPLS], by the option table (cli_args.h) with
+ * params.h's ranges.  Returns 0, 1 (--help: exit 0) or 2 (printed). */
+static int bench_args(int argc, char **argv, const char **scene, int *w, int *h, size_t *nv)
+{
+	const struct lm_cli_opt opts[] = {
+		{ "SCENE", LM_CLI_TEXT, 0, 0, scene, NULL, NULL, "a built-in name or a file" },
+		{ "WIDTH", LM_CLI_INT, 0, 0, w, "width", NULL, NULL },
+		{ "HEIGHT", LM_CLI_INT, 0, 0, h, "height", NULL, NULL },
+		{ "VPLS", LM_CLI_SIZE, 0, 0, nv, "vpls", NULL, NULL },
+	};
+	const struct lm_cli_program pg = { "bench_oracle", "SCENE [WIDTH HEIGHT VPLS]", opts,
+					   sizeof(opts) / sizeof(opts[0]), NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc)
+		return rc < 0 ? 2 : 1;
+	if (!*scene) {
+		lm_cli_opts_usage(&pg, stderr);
+		return 2;
+	}
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	char err[512];
-	if (argc < 2) {
-		fprintf(stderr, "usage: bench_oracle SCENE [width height vpls]\n");
-		return 2;
-	}
-	int W = argc > 2 ? atoi(argv[2]) : 256, H = argc > 3 ? atoi(argv[3]) : 256;
-	size_t nv = argc > 4 ? strtoul(argv[4], NULL, 10) : 10000;
-	struct lm_scene *s = lm_scene_open(argv[1], NULL, err, sizeof(err));
+	const char *scene = NULL;
+	int W = 256, H = 256;
+	size_t nv = 10000;
+	int rc = bench_args(argc, argv, &scene, &W, &H, &nv);
+	if (rc)
+		return rc == 1 ? 0 : rc;
+	struct lm_scene *s = lm_scene_open(scene, NULL, err, sizeof(err));
 	if (!s) {
 		fprintf(stderr, "bench_oracle: %s\n", err);
 		return 1;
@@ -128,7 +151,7 @@ int main(int argc, char **argv)
 		fprintf(stderr, "bench_oracle: %s\n", err);
 		return 1;
 	}
-	printf("scene %s: %zu triangles, %zu VPLs%s, %dx%d; GL %s: %s; %d threads\n", argv[1],
+	printf("scene %s: %zu triangles, %zu VPLs%s, %dx%d; GL %s: %s; %d threads\n", scene,
 	       s->ntris, v->count, unlit ? " (added sun and sky)" : "", W, H, lm_gl_platform(gl), lm_gl_renderer(gl),
 	       lm_default_threads());
 	printf("bvh build %.1f ms, vpl trace %.1f ms\n", 1e3 * t_bvh, 1e3 * t_vpl);

@@ -415,57 +415,146 @@ static void measure_set(const char *label, const struct rays *traced, const stru
 	}
 }
 
+/* bench_rays's arguments. */
+struct args {
+	const char *scene;
+	long W, H, spp, nv, ncol, nrow, runs;
+	int all, oracle_only;
+};
+
+/* --quick: a small run (what comes after it on the line still counts). */
+static int quick(const char *prog, const char *name, const char *value, void *dst)
+{
+	struct args *g = dst;
+	(void)prog, (void)name, (void)value;
+	g->W = 160, g->H = 120, g->nv = 10000, g->runs = 1, g->spp = 1;
+	return 0;
+}
+
+/* The arguments, by the option table (cli_args.h).  Returns 0, 1
+ * (--help: exit 0) or 2 (printed). */
+static int bench_args(int argc, char **argv, struct args *g)
+{
+	const struct lm_cli_opt opts[] = {
+		{ "SCENE", LM_CLI_TEXT, 0, 0, &g->scene, NULL, NULL, "a built-in name or a file" },
+		{ "--width", LM_CLI_LONG, 1, 8192, &g->W, NULL, NULL, NULL },
+		{ "--height", LM_CLI_LONG, 1, 8192, &g->H, NULL, NULL, NULL },
+		{ "--spp", LM_CLI_LONG, 1, 16, &g->spp, NULL, NULL, NULL },
+		{ "--vpls", LM_CLI_LONG, 1, 1000000, &g->nv, NULL, NULL, NULL },
+		{ "--columns", LM_CLI_LONG, 1, 4096, &g->ncol, NULL, NULL, "column rays' VPLs" },
+		{ "--rows", LM_CLI_LONG, 1, 4096, &g->nrow, NULL, NULL, "row rays' points" },
+		{ "--runs", LM_CLI_LONG, 1, 15, &g->runs, NULL, NULL, "medians of" },
+		{ "--quick", LM_CLI_FLAG, 0, 0, g, NULL, quick,
+		  "160x120, 10000 VPLs, spp 1, 1 run" },
+		{ "--all", LM_CLI_FLAG, 0, 0, &g->all, NULL, NULL,
+		  "every mode on every BVH and order (default: all modes on MEDIUM fast, and "
+		  "occluded1, packet8 and the coherent stream on the others, as traced)" },
+		{ "--oracle-only", LM_CLI_FLAG, 0, 0, &g->oracle_only, NULL, NULL,
+		  "only the oracle's own rate" },
+	};
+	const struct lm_cli_program pg = { "bench_rays", "[SCENE] [options]", opts,
+					   sizeof(opts) / sizeof(opts[0]), NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	return rc < 0 ? 2 : rc;
+}
+
+/* The column and row rays, as the ray oracle traces them: ncol VPLs
+ * (into cols) to every valid point, nrow points (into rows) to every
+ * VPL. */
+static void trace_rays(const struct lm_gbuffer *g, const struct lm_vpl_set *v, float dmin,
+		       long ncol, long nrow, uint32_t *cols, uint32_t *rows, struct rays *cr,
+		       struct rays *rr)
+{
+	lm_rng rng;
+	lm_rng_seed(&rng, 11, 0);
+	for (long k = 0; k < ncol; k++) {
+		const struct lm_vpl *l = &v->vpls[cols[k] = pick_vpl(v, &rng)];
+		for (size_t p = 0; p < g->count; p++) {
+			float val[3], dir[3], dist;
+			if (g->valid[p] && lm_shade(&g->points[p], l, dmin, val, dir, &dist))
+				rays_push(cr, g->points[p].pos, dir, dist);
+		}
+	}
+	for (long k = 0; k < nrow; k++) {
+		const struct lm_gather *pt = &g->points[rows[k] = pick_point(g, &rng)];
+		for (size_t j = 0; j < v->count; j++) {
+			float val[3], dir[3], dist;
+			if (lm_shade(pt, &v->vpls[j], dmin, val, dir, &dist))
+				rays_push(rr, pt->pos, dir, dist);
+		}
+	}
+}
+
+/* The BVHs: quality x robust, into bv[6], after the device's line.
+ * Returns 0, or 1 after printing why. */
+static int build_bvhs(RTCDevice dev, const struct lm_scene *s, struct bvh *bv)
+{
+	printf("embree %ld.%ld.%ld: native packets 4/8/16: %ld/%ld/%ld; stream API: %s\n",
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_MAJOR),
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_MINOR),
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_PATCH),
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY4_SUPPORTED),
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY8_SUPPORTED),
+	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED),
+	       rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_RAY_STREAM_SUPPORTED) ? "yes" : "no");
+	for (int q = 0; q < 3; q++)
+		for (int rob = 0; rob < 2; rob++) {
+			if (bvh_build(&bv[2 * q + rob], dev, s, q, rob)) {
+				fprintf(stderr, "bench_rays: Embree build failed (%d)\n",
+					(int)rtcGetDeviceError(dev));
+				return 1;
+			}
+			printf("bvh %-6s %-6s build %6.2f CPU s\n", quality_name[q], rob ? "robust" : "fast",
+			       bv[2 * q + rob].build_cpu);
+		}
+	return 0;
+}
+
+/* The oracle itself on the same VPLs and points: its column and row
+ * rates (rays a CPU second, shading included, medians of runs) into *rc
+ * and *rrw.  Returns 0, or 1 after printing why. */
+static int oracle_rates(const struct lm_scene *s, const struct lm_bvh *lb,
+			const struct lm_gbuffer *g, const struct lm_vpl_set *v, float dmin,
+			const uint32_t *cols, long ncol, const uint32_t *rows, long nrow, long runs,
+			const struct rays *cr, const struct rays *rr, double *rc, double *rrw)
+{
+	char err[512];
+	struct lm_oracle_desc d = { .visibility = LM_VIS_RAYTRACE, .scene = s, .bvh = lb, .dmin = dmin };
+	struct lm_oracle *o = lm_oracle_create(&d, err, sizeof(err));
+	if (!o || lm_oracle_set_gbuffer(o, g) || lm_oracle_set_vpls(o, v->vpls, v->count)) {
+		fprintf(stderr, "bench_rays: oracle: %s\n", err);
+		return 1;
+	}
+	float *w = malloc(ncol * 3 * sizeof(float)), *out = malloc((size_t)nrow * v->count * 3 * sizeof(float));
+	for (long k = 0; k < 3 * ncol; k++)
+		w[k] = 1.0f;
+	double tc[16], tr[16];
+	for (long k = 0; k < runs; k++) {
+		double t0 = cpu_now();
+		lm_oracle_add_columns(o, cols, w, (size_t)ncol);
+		tc[k] = cpu_now() - t0;
+		t0 = cpu_now();
+		lm_oracle_rows(o, rows, (size_t)nrow, out);
+		tr[k] = cpu_now() - t0;
+	}
+	*rc = cr->n / lm_sort_median(tc, (int)runs);
+	*rrw = rr->n / lm_sort_median(tr, (int)runs);
+	free(w), free(out);
+	lm_oracle_destroy(o);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
-	const char *scene = "temple";
-	long W = 640, H = 480, spp = 4, nv = 100000, ncol = 32, nrow = 16, runs = 3;
-	int all = 0, oracle_only = 0;
+	struct args ga = { .scene = "temple", .W = 640, .H = 480, .spp = 4, .nv = 100000,
+			   .ncol = 32, .nrow = 16, .runs = 3 };
+	int arc = bench_args(argc, argv, &ga);
+	if (arc)
+		return arc == 1 ? 0 : arc;
+	const char *scene = ga.scene;
+	long W = ga.W, H = ga.H, spp = ga.spp, nv = ga.nv, ncol = ga.ncol, nrow = ga.nrow,
+	     runs = ga.runs;
 	char err[512];
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i];
-		long *dst = NULL, lo = 1, hi = 0;
-		if (!strcmp(a, "--quick")) {
-			W = 160, H = 120, nv = 10000, runs = 1, spp = 1;
-			continue;
-		} else if (!strcmp(a, "--oracle-only")) {
-			oracle_only = 1;
-			continue;
-		} else if (!strcmp(a, "--all")) {
-			all = 1;
-			continue;
-		} else if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-			printf("usage: bench_rays [SCENE] [--width W] [--height H] [--spp S] [--vpls N]\n"
-			       "                  [--columns C] [--rows R] [--runs K] [--quick] [--all] [--oracle-only]\n"
-			       "--all: every mode on every BVH and order (default: all modes on MEDIUM fast,\n"
-			       "and occluded1, packet8 and the coherent stream on the others, as traced);\n"
-			       "--oracle-only: only the oracle's own rate\n");
-			return 0;
-		}
-		if (!strcmp(a, "--width"))
-			dst = &W, hi = 8192;
-		else if (!strcmp(a, "--height"))
-			dst = &H, hi = 8192;
-		else if (!strcmp(a, "--spp"))
-			dst = &spp, hi = 16;
-		else if (!strcmp(a, "--vpls"))
-			dst = &nv, hi = 1000000;
-		else if (!strcmp(a, "--columns"))
-			dst = &ncol, hi = 4096;
-		else if (!strcmp(a, "--rows"))
-			dst = &nrow, hi = 4096;
-		else if (!strcmp(a, "--runs"))
-			dst = &runs, hi = 15;
-		if (dst) {
-			if (i + 1 >= argc || lm_cli_parse_long("bench_rays", a, argv[i + 1], lo, hi, dst))
-				return 2;
-			i++;
-		} else if (a[0] == '-') {
-			fprintf(stderr, "bench_rays: unknown option '%s' (try --help)\n", a);
-			return 2;
-		} else
-			scene = a;
-	}
-
 	struct lm_scene *s = lm_scene_open(scene, NULL, err, sizeof(err));
 	if (!s) {
 		fprintf(stderr, "bench_rays: %s\n", err);
@@ -487,81 +576,27 @@ int main(int argc, char **argv)
 	printf("scene %s: %zu triangles, %zu VPLs, %ldx%ld spp %ld (%zu gather points), %d threads, %ld runs\n",
 	       scene, s->ntris, v->count, W, H, spp, nvalid, lm_default_threads(), runs);
 
-	/* The column and row rays, as the ray oracle traces them. */
-	lm_rng rng;
-	lm_rng_seed(&rng, 11, 0);
 	uint32_t *cols = malloc(ncol * sizeof(uint32_t)), *rows = malloc(nrow * sizeof(uint32_t));
 	struct rays cr, rr;
 	rays_alloc(&cr, (size_t)ncol * nvalid);
 	rays_alloc(&rr, (size_t)nrow * v->count);
-	for (long k = 0; k < ncol; k++) {
-		const struct lm_vpl *l = &v->vpls[cols[k] = pick_vpl(v, &rng)];
-		for (size_t p = 0; p < g->count; p++) {
-			float val[3], dir[3], dist;
-			if (g->valid[p] && lm_shade(&g->points[p], l, dmin, val, dir, &dist))
-				rays_push(&cr, g->points[p].pos, dir, dist);
-		}
-	}
-	for (long k = 0; k < nrow; k++) {
-		const struct lm_gather *pt = &g->points[rows[k] = pick_point(g, &rng)];
-		for (size_t j = 0; j < v->count; j++) {
-			float val[3], dir[3], dist;
-			if (lm_shade(pt, &v->vpls[j], dmin, val, dir, &dist))
-				rays_push(&rr, pt->pos, dir, dist);
-		}
-	}
+	trace_rays(g, v, dmin, ncol, nrow, cols, rows, &cr, &rr);
 	printf("rays: %zu column rays (%ld VPLs x %zu points, %.1f %% lit), %zu row rays (%ld points x %zu VPLs, %.1f %% lit)\n",
 	       cr.n, ncol, nvalid, 100.0 * cr.n / ((double)ncol * nvalid), rr.n, nrow, v->count,
 	       100.0 * rr.n / ((double)nrow * v->count));
 
-	/* The BVHs: quality x robust. */
 	RTCDevice dev = rtcNewDevice(NULL);
-	printf("embree %ld.%ld.%ld: native packets 4/8/16: %ld/%ld/%ld; stream API: %s\n",
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_MAJOR),
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_MINOR),
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_VERSION_PATCH),
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY4_SUPPORTED),
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY8_SUPPORTED),
-	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED),
-	       rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_RAY_STREAM_SUPPORTED) ? "yes" : "no");
 	struct bvh bv[6];
-	for (int q = 0; q < 3; q++)
-		for (int rob = 0; rob < 2; rob++) {
-			if (bvh_build(&bv[2 * q + rob], dev, s, q, rob)) {
-				fprintf(stderr, "bench_rays: Embree build failed (%d)\n",
-					(int)rtcGetDeviceError(dev));
-				return 1;
-			}
-			printf("bvh %-6s %-6s build %6.2f CPU s\n", quality_name[q], rob ? "robust" : "fast",
-			       bv[2 * q + rob].build_cpu);
-		}
-
-	struct best bc = { 0 }, br = { 0 };
-	if (!oracle_only) {
-		measure_set("columns", &cr, s, bv, 6, (int)runs, all, &bc);
-		measure_set("rows", &rr, s, bv, 6, (int)runs, all, &br);
-	}
-
-	/* The oracle itself on the same VPLs and points. */
-	struct lm_oracle_desc d = { .visibility = LM_VIS_RAYTRACE, .scene = s, .bvh = lb, .dmin = dmin };
-	struct lm_oracle *o = lm_oracle_create(&d, err, sizeof(err));
-	if (!o || lm_oracle_set_gbuffer(o, g) || lm_oracle_set_vpls(o, v->vpls, v->count)) {
-		fprintf(stderr, "bench_rays: oracle: %s\n", err);
+	if (build_bvhs(dev, s, bv))
 		return 1;
+	struct best bc = { 0 }, br = { 0 };
+	if (!ga.oracle_only) {
+		measure_set("columns", &cr, s, bv, 6, (int)runs, ga.all, &bc);
+		measure_set("rows", &rr, s, bv, 6, (int)runs, ga.all, &br);
 	}
-	float *w = malloc(ncol * 3 * sizeof(float)), *out = malloc((size_t)nrow * v->count * 3 * sizeof(float));
-	for (long k = 0; k < 3 * ncol; k++)
-		w[k] = 1.0f;
-	double tc[16], tr[16];
-	for (long k = 0; k < runs; k++) {
-		double t0 = cpu_now();
-		lm_oracle_add_columns(o, cols, w, (size_t)ncol);
-		tc[k] = cpu_now() - t0;
-		t0 = cpu_now();
-		lm_oracle_rows(o, rows, (size_t)nrow, out);
-		tr[k] = cpu_now() - t0;
-	}
-	double rc = cr.n / lm_sort_median(tc, (int)runs), rrw = rr.n / lm_sort_median(tr, (int)runs);
+	double rc, rrw;
+	if (oracle_rates(s, lb, g, v, dmin, cols, ncol, rows, nrow, runs, &cr, &rr, &rc, &rrw))
+		return 1;
 	printf("oracle  columns %8.2f M rays/CPU s (shading included)\n", rc / 1e6);
 	printf("oracle  rows    %8.2f M rays/CPU s (shading included)\n", rrw / 1e6);
 	printf("summary: columns best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
@@ -573,8 +608,7 @@ int main(int argc, char **argv)
 	printf("summary: rows    best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
 	       br.traced / 1e6, br.what_traced, 100.0 * rrw / br.traced);
 
-	free(w), free(out), free(cols), free(rows);
-	lm_oracle_destroy(o);
+	free(cols), free(rows);
 	for (int i = 0; i < 6; i++)
 		rtcReleaseScene(bv[i].scene);
 	rtcReleaseDevice(dev);

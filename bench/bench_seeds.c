@@ -36,132 +36,148 @@
 #include <sys/stat.h>
 
 
-static int usage(void)
+/* One run: the arguments, and what the steps share. */
+struct bench {
+	const char *scene, *refpath, *outdir;
+	struct lm_render_params p;
+	int seeds, first;
+	struct lm_scene *s;
+	struct lm_bvh *bvh;
+	struct lm_vpl_set *vs;
+	struct lm_image *ref, *sum; /* the reference; the sum of the seeds' images */
+	double *errs, tsum;
+	char err[1024];
+};
+
+/* The arguments, by the option table (cli_args.h) and params.h's for the
+ * render options.  Returns 0, 1 (--help: exit 0) or 2 (printed). */
+static int bench_args(struct bench *b, int argc, char **argv)
 {
-	fprintf(stderr, "usage: bench_seeds SCENE [--method M] [--rows R] [--columns C] [--vpls N]\n"
-			"       [--slices S --neighbours K]\n"
-			"       [--width W --height H] [--seeds K] [--first S] [--dmin D] [--ref PATH.exr]\n"
-			"       [--out DIR]\n");
-	return 2;
+	const struct lm_cli_opt opts[] = {
+		{ "SCENE", LM_CLI_TEXT, 0, 0, &b->scene, NULL, NULL, "a built-in name or a file" },
+		{ "--method", LM_CLI_WORD, 0, 0, &b->p.method, NULL, lm_cli_word_method,
+		  "mrcs, importance, lightslice, ..." },
+		{ "--seeds", LM_CLI_INT, 1, 10000, &b->seeds, NULL, NULL, "method seeds" },
+		{ "--first", LM_CLI_INT, 0, 1000000, &b->first, NULL, NULL, "the first seed" },
+		{ "--ref", LM_CLI_TEXT, 0, 0, &b->refpath, NULL, NULL,
+		  "the reference EXR: read when it exists, else rendered and written" },
+		{ "--out", LM_CLI_TEXT, 0, 0, &b->outdir, NULL, NULL,
+		  "a folder for each seed's image (seedN.exr)" },
+	};
+	const struct lm_cli_program pg = { "bench_seeds", "SCENE [options]", opts,
+					   sizeof(opts) / sizeof(opts[0]), &b->p };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc)
+		return rc < 0 ? 2 : 1;
+	if (!b->scene) {
+		fprintf(stderr, "bench_seeds: a scene, please (bench_seeds --help)\n");
+		return 2;
+	}
+	return 0;
+}
+
+/* The VPLs (seed 1, shared by every render) and the reference: read from
+ * --ref when that file exists, else rendered and written there.  Returns
+ * 0, or -1 with b->err set. */
+static int bench_reference(struct bench *b)
+{
+	b->s = lm_scene_open(b->scene, NULL, b->err, sizeof(b->err));
+	b->bvh = b->s ? lm_bvh_create(b->s, b->err, sizeof(b->err)) : NULL;
+	b->errs = calloc((size_t)b->seeds, sizeof(*b->errs));
+	if (!b->bvh || !b->errs)
+		return -1;
+	struct lm_vpl_params vp = { .count = b->p.vpls, .seed = 1 };
+	if (!(b->vs = lm_vpl_trace(b->s, b->bvh, &vp, b->err, sizeof(b->err))))
+		return -1;
+	b->p.vpl_set = b->vs;
+	struct stat st;
+	if (b->refpath && stat(b->refpath, &st) == 0)
+		return (b->ref = lm_image_read_exr(b->refpath, b->err, sizeof(b->err))) ? 0 : -1;
+	struct lm_render_params rp = b->p;
+	rp.method = LM_METHOD_REFERENCE;
+	double t = lm_now();
+	if (lm_render(b->s, b->bvh, &rp, &b->ref, NULL, NULL, NULL, b->err, sizeof(b->err)))
+		return -1;
+	fprintf(stderr, "bench_seeds: reference in %.1f s\n", lm_now() - t);
+	if (b->refpath && lm_image_write_exr(b->ref, b->refpath, NULL, b->err, sizeof(b->err)))
+		return -1;
+	return 0;
+}
+
+/* Method seed k: one render, its line, its image (--out) and its share of
+ * the average image.  Returns 0, or -1 with b->err set. */
+static int bench_seed(struct bench *b, int k)
+{
+	struct lm_image *img = NULL;
+	struct lm_render_stats rs;
+	b->p.seed = (uint64_t)(b->first + k);
+	if (lm_render(b->s, b->bvh, &b->p, &img, &rs, NULL, NULL, b->err, sizeof(b->err)))
+		return -1;
+	b->errs[k] = lm_image_rel_rms(img, b->ref);
+	b->tsum += rs.t_total;
+	printf("seed %d: %.4f  (%.2f s: rows %.2f, clustering %.2f, columns %.2f; "
+	       "%zu distinct columns)\n",
+	       b->first + k, b->errs[k], rs.t_total, rs.t_rows, rs.t_clustering, rs.t_columns,
+	       rs.clusters);
+	fflush(stdout);
+	if (b->outdir) {
+		char path[4096];
+		snprintf(path, sizeof(path), "%s/seed%d.exr", b->outdir, b->first + k);
+		if (lm_image_write_exr(img, path, NULL, b->err, sizeof(b->err)) != 0) {
+			lm_image_free(img);
+			return -1;
+		}
+	}
+	if (!b->sum) {
+		b->sum = img;
+	} else {
+		size_t np = (size_t)img->width * img->height * 3;
+		for (size_t i = 0; i < np; i++)
+			b->sum->rgb[i] += img->rgb[i];
+		lm_image_free(img);
+	}
+	return 0;
 }
 
 int main(int argc, char **argv)
 {
-	char err[1024] = "";
-	const char *scene = NULL, *refpath = NULL, *outdir = NULL;
-	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120,
-				      .vpls = 20000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
-				      .progress_interval = 1e9, .preview_columns = -1 };
-	int seeds = 8, first = 1;
-	for (int i = 1, rc; i < argc; i++) {
-		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		if (a[0] != '-') {
-			scene = a;
-			continue;
-		}
-		if (!v)
-			return usage();
-		i++;
-		if (!strcmp(a, "--method")) {
-			int m = lm_method_parse(v);
-			if (m < 0)
-				return usage();
-			p.method = (enum lm_method)m;
-		} else if (!strcmp(a, "--seeds")) {
-			seeds = atoi(v);
-		} else if (!strcmp(a, "--first")) {
-			first = atoi(v);
-		} else if (!strcmp(a, "--ref")) {
-			refpath = v;
-		} else if (!strcmp(a, "--out")) {
-			outdir = v;
-		} else if ((rc = lm_cli_parse_param("bench_seeds", a, v, &p)) != 0) {
-			return rc < 0 ? 2 : usage(); /* the table's options, its ranges */
-		}
-	}
-	if (!scene || seeds < 1)
-		return usage();
-
-	struct lm_scene *s = lm_scene_open(scene, NULL, err, sizeof(err));
-	struct lm_bvh *bvh = s ? lm_bvh_create(s, err, sizeof(err)) : NULL;
-	struct lm_vpl_set *vs = NULL;
-	struct lm_image *ref = NULL, *sum = NULL;
-	double *errs = calloc((size_t)seeds, sizeof(*errs));
-	int status = 1;
-	if (!bvh || !errs)
+	static struct bench b = {
+		.p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120, .vpls = 20000,
+		       .seed = 1, .visibility = LM_VIS_RAYTRACE, .progress_interval = 1e9,
+		       .preview_columns = -1 },
+		.seeds = 8, .first = 1,
+	};
+	int status = bench_args(&b, argc, argv), seeds = b.seeds;
+	if (status)
+		return status == 1 ? 0 : status;
+	status = 1;
+	if (bench_reference(&b))
 		goto fail;
-	struct lm_vpl_params vp = { .count = p.vpls, .seed = 1 };
-	if (!(vs = lm_vpl_trace(s, bvh, &vp, err, sizeof(err))))
-		goto fail;
-	p.vpl_set = vs;
-
-	struct stat st;
-	if (refpath && stat(refpath, &st) == 0) {
-		if (!(ref = lm_image_read_exr(refpath, err, sizeof(err))))
-			goto fail;
-	} else {
-		struct lm_render_params rp = p;
-		rp.method = LM_METHOD_REFERENCE;
-		double t = lm_now();
-		if (lm_render(s, bvh, &rp, &ref, NULL, NULL, NULL, err, sizeof(err)))
-			goto fail;
-		fprintf(stderr, "bench_seeds: reference in %.1f s\n", lm_now() - t);
-		if (refpath && lm_image_write_exr(ref, refpath, NULL, err, sizeof(err)))
-			goto fail;
-	}
-
-	double tsum = 0;
-	for (int k = 0; k < seeds; k++) {
-		struct lm_image *img = NULL;
-		struct lm_render_stats rs;
-		p.seed = (uint64_t)(first + k);
-		if (lm_render(s, bvh, &p, &img, &rs, NULL, NULL, err, sizeof(err)))
-			goto fail;
-		errs[k] = lm_image_rel_rms(img, ref);
-		tsum += rs.t_total;
-		printf("seed %d: %.4f  (%.2f s: rows %.2f, clustering %.2f, columns %.2f; "
-		       "%zu distinct columns)\n",
-		       first + k, errs[k], rs.t_total, rs.t_rows, rs.t_clustering, rs.t_columns,
-		       rs.clusters);
-		fflush(stdout);
-		if (outdir) {
-			char path[4096];
-			snprintf(path, sizeof(path), "%s/seed%d.exr", outdir, first + k);
-			if (lm_image_write_exr(img, path, NULL, err, sizeof(err)) != 0) {
-				lm_image_free(img);
-				goto fail;
-			}
-		}
-		if (!sum) {
-			sum = img;
-		} else {
-			size_t np = (size_t)img->width * img->height * 3;
-			for (size_t i = 0; i < np; i++)
-				sum->rgb[i] += img->rgb[i];
-			lm_image_free(img);
-		}
-	}
-	size_t np = (size_t)sum->width * sum->height * 3;
-	for (size_t i = 0; i < np; i++)
-		sum->rgb[i] /= (float)seeds;
-	double mean = 0, avg_err = lm_image_rel_rms(sum, ref);
 	for (int k = 0; k < seeds; k++)
-		mean += errs[k] / seeds;
-	double median = lm_sort_median(errs, (size_t)seeds);
+		if (bench_seed(&b, k))
+			goto fail;
+	size_t np = (size_t)b.sum->width * b.sum->height * 3;
+	for (size_t i = 0; i < np; i++)
+		b.sum->rgb[i] /= (float)seeds;
+	double mean = 0, avg_err = lm_image_rel_rms(b.sum, b.ref);
+	for (int k = 0; k < seeds; k++)
+		mean += b.errs[k] / seeds;
+	double median = lm_sort_median(b.errs, (size_t)seeds);
 	printf("%s %s rows %d columns %d, %zu VPLs, %dx%d, %d seeds: median %.4f mean %.4f "
 	       "min %.4f max %.4f; average image %.4f; %.2f s per render\n",
-	       scene, lm_method_name(p.method), p.rows, p.columns, vs->count, p.width, p.height, seeds,
-	       median, mean, errs[0], errs[seeds - 1], avg_err, tsum / seeds);
+	       b.scene, lm_method_name(b.p.method), b.p.rows, b.p.columns, b.vs->count, b.p.width,
+	       b.p.height, seeds, median, mean, b.errs[0], b.errs[seeds - 1], avg_err,
+	       b.tsum / seeds);
 	status = 0;
 	goto out;
 fail:
-	fprintf(stderr, "bench_seeds: %s\n", err);
+	fprintf(stderr, "bench_seeds: %s\n", b.err);
 out:
-	lm_image_free(sum);
-	lm_image_free(ref);
-	lm_vpl_set_free(vs);
-	lm_bvh_destroy(bvh);
-	lm_scene_free(s);
-	free(errs);
+	lm_image_free(b.sum);
+	lm_image_free(b.ref);
+	lm_vpl_set_free(b.vs);
+	lm_bvh_destroy(b.bvh);
+	lm_scene_free(b.s);
+	free(b.errs);
 	return status;
 }

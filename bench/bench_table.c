@@ -50,34 +50,16 @@
 
 /* ---- arguments ---- */
 
-static void usage(FILE *f)
-{
-	fprintf(f,
-		"usage: bench_table [--quick] [--out DIR] [--cache DIR] [--scenes a,b,c]\n"
-		"                   [--methods m1,m2] [--visibility shadowmap|raytrace]\n"
-		"                   [--max-reference-seconds S] [--width W --height H] [--vpls N]\n"
-		"                   [--cube-size N] [--seed S] [--scene-dir DIR]\n"
-		"                   [--method-seeds K]\n"
-		"Full mode: 640x480, 100000 VPLs, shadowmap, cube 512, no reference limit;\n"
-		"--quick: 160x120, 5000 VPLs, raytrace, cube 256, references estimated over\n"
-		"120 s skipped (with their scene).  Methods: mrcs, importance, lightslice,\n"
-		"visclust, clustvis, lightcuts (the reference always runs).\n");
-}
-
-static int parse_number(const char *opt, const char *s, double lo, double hi, double *out)
-{
-	return lm_cli_parse_number("bench_table", opt, s, lo, hi, out);
-}
-
-static int parse_methods(const char *list, unsigned *mask)
+static int parse_methods(const char *prog, const char *name, const char *list, void *dst)
 {
 	char buf[256];
+	unsigned *mask = dst;
 	snprintf(buf, sizeof(buf), "%s", list);
 	*mask = 0;
 	for (char *save = NULL, *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
 		int m = lm_method_parse(t);
 		if (m < 0) {
-			fprintf(stderr, "bench_table: --methods: unknown method '%s'\n", t);
+			fprintf(stderr, "%s: %s: unknown method '%s'\n", prog, name, t);
 			return -1;
 		}
 		*mask |= 1u << m;
@@ -85,77 +67,52 @@ static int parse_methods(const char *list, unsigned *mask)
 	return 0;
 }
 
-/* Fills *s from argv.  Returns 0, or 2 (bad arguments, message printed). */
+/* Fills *s from argv by the option table (cli_args.h), the render
+ * quantities with params.h's ranges; --help prints it and exits 0.
+ * Returns 0, or 2 (bad arguments, message printed). */
 static int parse_args(int argc, char **argv, struct settings *s)
 {
-	double v;
-	int w = 0, h = 0, cube = 0;
-	int vis = -1;
-	double vpls = 0, max_ref = NAN;
+	int w = 0, h = 0, cube = 0, vis = -1;
+	size_t vpls = 0;
+	long seed = 1;
+	double max_ref = NAN;
 	*s = (struct settings){ .seed = 1, .out = "build/bench-out", .method_seeds = 1 };
-	for (int i = 1; i < argc; i++) {
-		const char *a = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
-		if (!strcmp(a, "--quick")) {
-			s->quick = 1;
-			continue;
-		}
-		if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
-			usage(stdout);
-			exit(0);
-		}
-		if (!val) {
-			fprintf(stderr, "bench_table: %s: %s\n", a,
-				a[0] == '-' ? "unknown option or missing value" : "unexpected argument");
-			usage(stderr);
-			return 2;
-		}
-		i++;
-		if (!strcmp(a, "--out")) {
-			s->out = val;
-		} else if (!strcmp(a, "--cache")) {
-			s->cache = val;
-		} else if (!strcmp(a, "--scene-dir")) {
-			s->scene_dir = val;
-		} else if (!strcmp(a, "--scenes")) {
-			s->scene_list = val;
-		} else if (!strcmp(a, "--methods")) {
-			if (parse_methods(val, &s->method_mask))
-				return 2;
-		} else if (!strcmp(a, "--visibility")) {
-			vis = lm_visibility_parse(val);
-			if (vis < 0) {
-				fprintf(stderr, "bench_table: --visibility: expected shadowmap or raytrace, got '%s'\n", val);
-				return 2;
-			}
-		} else if (!strcmp(a, "--max-reference-seconds")) {
-			if (parse_number(a, val, 0, 1e9, &max_ref))
-				return 2;
-		} else if (!strcmp(a, "--width") || !strcmp(a, "--height") ||
-			   !strcmp(a, "--cube-size")) {
-			if (parse_number(a, val, 16, 16384, &v))
-				return 2;
-			*(a[2] == 'w' ? &w : a[2] == 'h' ? &h : &cube) = (int)v;
-		} else if (!strcmp(a, "--vpls")) {
-			if (parse_number(a, val, 1, 10000000, &vpls))
-				return 2;
-		} else if (!strcmp(a, "--method-seeds")) {
-			if (parse_number(a, val, 1, 1000, &v))
-				return 2;
-			s->method_seeds = (int)v;
-		} else if (!strcmp(a, "--seed")) {
-			if (parse_number(a, val, 0, 2147483647.0, &v))
-				return 2;
-			s->seed = (uint64_t)v;
-		} else {
-			fprintf(stderr, "bench_table: unknown option '%s'\n", a);
-			usage(stderr);
-			return 2;
-		}
-	}
+	const struct lm_cli_opt opts[] = {
+		{ "--quick", LM_CLI_FLAG, 0, 0, &s->quick, NULL, NULL,
+		  "160x120, 5000 VPLs, raytrace, cube 256, references estimated over 120 s "
+		  "skipped (with their scene); else 640x480, 100000 VPLs, shadowmap, cube 512, "
+		  "no reference limit" },
+		{ "--out", LM_CLI_TEXT, 0, 0, &s->out, NULL, NULL, "the outputs' folder" },
+		{ "--cache", LM_CLI_TEXT, 0, 0, &s->cache, NULL, NULL, "the references' folder (OUT/cache)" },
+		{ "--scene-dir", LM_CLI_TEXT, 0, 0, &s->scene_dir, NULL, NULL, "the scenes' folder" },
+		{ "--scenes", LM_CLI_TEXT, 0, 0, &s->scene_list, NULL, NULL, "a,b,c (default: all)" },
+		{ "--methods", LM_CLI_WORD, 0, 0, &s->method_mask, NULL, parse_methods,
+		  "m1,m2 of mrcs, importance, lightslice, visclust, clustvis, lightcuts (the "
+		  "reference always runs)" },
+		{ "--visibility", LM_CLI_WORD, 0, 0, &vis, NULL, lm_cli_word_visibility,
+		  "shadowmap or raytrace" },
+		{ "--max-reference-seconds", LM_CLI_REAL, 0, 1e9, &max_ref, NULL, NULL,
+		  "skip a scene whose reference is estimated longer" },
+		{ "--width", LM_CLI_INT, 0, 0, &w, "width", NULL, NULL },
+		{ "--height", LM_CLI_INT, 0, 0, &h, "height", NULL, NULL },
+		{ "--vpls", LM_CLI_SIZE, 0, 0, &vpls, "vpls", NULL, NULL },
+		{ "--cube-size", LM_CLI_INT, 0, 0, &cube, "cube_size", NULL, NULL },
+		{ "--seed", LM_CLI_LONG, 0, 0, &seed, "seed", NULL, NULL },
+		{ "--method-seeds", LM_CLI_INT, 1, 1000, &s->method_seeds, NULL, NULL,
+		  "renders per configuration" },
+	};
+	const struct lm_cli_program pg = { "bench_table", "[options]", opts,
+					   sizeof(opts) / sizeof(opts[0]), NULL };
+	int rc = lm_cli_opts_parse(&pg, argc, argv);
+	if (rc > 0)
+		exit(0);
+	if (rc < 0)
+		return 2;
+	s->seed = (uint64_t)seed;
 	s->width = w ? w : s->quick ? 160 : 640;
 	s->height = h ? h : s->quick ? 120 : 480;
 	s->cube_size = cube ? cube : s->quick ? 256 : 512;
-	s->vpls = vpls > 0 ? (size_t)vpls : s->quick ? 5000 : 100000;
+	s->vpls = vpls > 0 ? vpls : s->quick ? 5000 : 100000;
 	s->max_ref_s = !isnan(max_ref) ? max_ref : s->quick ? 120 : -1;
 	/* Quick: rays, several times faster than llvmpipe's shadow maps on
 	 * large scenes (28x on the 730k-triangle temple). */

@@ -6,8 +6,10 @@
  * defaults as written. */
 #include "daemon_client.h"
 #include "params.h"
+#include "util.h"
 #include "../server/options.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -237,4 +239,145 @@ LM_TEST(defaults_bench_options_are_the_table)
 				 cmd, want, out ? out : "");
 			free(out);
 		}
+}
+
+/* The benchmarks parse their own options through one option table each
+ * (cli/cli_args.h's lm_cli_opts_parse), whose ranges --help prints: no
+ * atoi, strtol or strcmp chain on an option's name left in their sources
+ * (bench_completion.c and bench_budget.c aside: another branch merges
+ * them), and every numeric row refuses its range's end + 1 and a word
+ * with the table's words and exit status 2. */
+static const char *const table_benches[] = { "bench_anim", "bench_cluster", "bench_error",
+					     "bench_gl", "bench_oracle", "bench_rays",
+					     "bench_seeds", "bench_table" };
+
+/* Whether src parses an argument by hand: a number converter, or an
+ * option's name compared. */
+static const char *hand_parsed(const char *src)
+{
+	static const char *const calls[] = { "atoi(", "atol(", "atof(", "strtol(", "strtoul(",
+					     "strtod(", "strtoll(", "sscanf(",
+					     "lm_cli_parse_long(", "lm_cli_parse_number(" };
+	for (size_t k = 0; k < sizeof(calls) / sizeof(calls[0]); k++)
+		if (strstr(src, calls[k]))
+			return calls[k];
+	for (const char *p = src; (p = strstr(p, "strcmp(")) != NULL; p++) {
+		size_t n = strcspn(p, ")");
+		if (memmem(p, n, "\"-", 2))
+			return "strcmp on an option";
+	}
+	return NULL;
+}
+
+LM_TEST(defaults_bench_sources_parse_through_the_table)
+{
+	for (size_t b = 0; b < sizeof(table_benches) / sizeof(table_benches[0]); b++) {
+		char path[1024];
+		size_t len;
+		snprintf(path, sizeof(path), "%s/bench/%s.c", lm_test_srcdir(), table_benches[b]);
+		char *src = lm_read_file(path, &len, NULL, 0);
+		LM_CHECK(src, "cannot read %s", path);
+		const char *how = hand_parsed(src);
+		LM_CHECK(!how, "%s parses an argument by hand (%s)", path, how);
+		LM_CHECK(strstr(src, "lm_cli_opts_parse("), "%s does not parse through its table", path);
+		free(src);
+	}
+	/* the checker itself: a hand-parsed option is caught */
+	LM_CHECK(hand_parsed("seeds = atoi(v);") && hand_parsed("if (!strcmp(a, \"--seeds\"))") &&
+			 !hand_parsed("strcmp(b->set.scene_dir, LM_SCENE_DIR)"),
+		 "hand_parsed misses a case");
+}
+
+/* One row of a --help listing: "  NAME[ N|X]  help (LO..HI; default D)". */
+struct help_row {
+	char name[64], lo[32], hi[32], def[64];
+	int real;
+};
+
+static int help_row(const char *line, struct help_row *r)
+{
+	memset(r, 0, sizeof(*r));
+	if (strncmp(line, "  ", 2) || line[2] == ' ' || !strncmp(line, "  and ", 6))
+		return -1;
+	snprintf(r->name, sizeof(r->name), "%.*s", (int)strcspn(line + 2, " \n"), line + 2);
+	const char *rest = line + 2 + strlen(r->name);
+	r->real = !strncmp(rest, " X ", 3);
+	const char *eol = line + strcspn(line, "\n"), *open = NULL;
+	for (const char *p = rest; p < eol; p++) /* the last parenthesis of the line */
+		if (*p == '(')
+			open = p;
+	const char *dots = open ? strstr(open, "..") : NULL;
+	if (open && dots && dots < eol) {
+		snprintf(r->lo, sizeof(r->lo), "%.*s", (int)(dots - open - 1), open + 1);
+		snprintf(r->hi, sizeof(r->hi), "%.*s", (int)strcspn(dots + 2, ";)"), dots + 2);
+	}
+	const char *d = open ? strstr(open, "default ") : NULL;
+	if (d && d < eol)
+		snprintf(r->def, sizeof(r->def), "%.*s", (int)strcspn(d + 8, ")"), d + 8);
+	return 0;
+}
+
+/* Runs "BENCH ARGS 2>&1; echo rc=$?" and checks the output holds want
+ * and rc=2. */
+static void refused(const char *bench, const char *args, const char *want)
+{
+	char cmd[2048];
+	snprintf(cmd, sizeof(cmd), "%s/bench/%s %s 2>&1; echo rc=$?", lm_test_builddir(), bench,
+		 args);
+	char *out = capture(cmd);
+	LM_CHECK(out && strstr(out, want) && strstr(out, "rc=2"), "%s: wants '%s', got '%s'", cmd,
+		 want, out ? out : "");
+	free(out);
+}
+
+LM_TEST(defaults_bench_own_options_refuse_out_of_range)
+{
+	int checked = 0;
+	for (size_t b = 0; b < sizeof(table_benches) / sizeof(table_benches[0]); b++) {
+		const char *bench = table_benches[b];
+		char cmd[1024], prefix[512] = "", args[1024], want[256];
+		int words = 0;
+		snprintf(cmd, sizeof(cmd), "%s/bench/%s --help; echo rc=$?", lm_test_builddir(), bench);
+		char *help = capture(cmd);
+		char usage[64];
+		snprintf(usage, sizeof(usage), "usage: %s ", bench);
+		LM_CHECK(help && !strncmp(help, usage, strlen(usage)) && strstr(help, "rc=0"),
+			 "%s --help: %s", bench, help ? help : "");
+		for (const char *line = strchr(help, '\n'); line && line[1]; line = strchr(line + 1, '\n')) {
+			struct help_row r;
+			if (help_row(line + 1, &r))
+				continue;
+			int positional = r.name[0] != '-';
+			if (r.hi[0]) { /* a number: its range's end + 1, and a word */
+				double hi = atof(r.hi), over = r.real ? hi + 1 : floor(hi) + 1;
+				snprintf(args, sizeof(args), "%s %s%s%.0f", prefix,
+					 positional ? "" : r.name, positional ? "" : " ", over);
+				snprintf(want, sizeof(want), "%s: %s: %.0f out of range (%s..%s)", bench,
+					 r.name, over, r.lo, r.hi);
+				refused(bench, args, want);
+				if (!words++) { /* a word for a number: once a bench */
+					snprintf(args, sizeof(args), "%s %s%swords", prefix,
+						 positional ? "" : r.name, positional ? "" : " ");
+					snprintf(want, sizeof(want),
+						 "%s: %s: expected %s in %s..%s, got 'words'", bench,
+						 r.name, r.real ? "a number" : "an integer", r.lo, r.hi);
+					refused(bench, args, want);
+				}
+				checked++;
+			}
+			if (positional) { /* the next positional rows come after this one */
+				size_t n = strlen(prefix);
+				snprintf(prefix + n, sizeof(prefix) - n, " %s",
+					 r.hi[0] ? r.def : "cornell");
+			}
+		}
+		free(help);
+		/* an option of no table */
+		snprintf(want, sizeof(want), "%s: unknown option '--no-such-option' (%s --help)", bench,
+			 bench);
+		refused(bench, "--no-such-option", want);
+	}
+	LM_NOTE("%d numeric options of %zu benchmarks refused their range's end + 1", checked,
+		sizeof(table_benches) / sizeof(table_benches[0]));
+	LM_CHECK(checked >= 35, "only %d numeric options checked", checked);
 }
