@@ -634,6 +634,10 @@ int lm_cli_jobs(int argc, char **argv)
 int lm_cli_workers(int argc, char **argv)
 {
 	json_t *o = NULL, *ws;
+	if (lm_cli_wants_help(argc, argv)) {
+		lm_cli_usage_command("workers", stdout);
+		return 0;
+	}
 	int rc = list_get(argc, argv, "workers", "/v1/workers", "workers", &o, &ws);
 	if (rc)
 		return rc;

@@ -152,7 +152,8 @@ LM_TEST(cli_scenes_lists_triangles_and_lights)
 /* Every command answers --help with its usage and its exit codes, exit 0. */
 LM_TEST(cli_help_on_every_command)
 {
-	static const char *const cmds[] = { "render", "compare", "scenes", "submit", "jobs" };
+	static const char *const cmds[] = { "render", "compare", "scenes", "submit", "jobs",
+					    "workers" };
 	char args[256], out[16384], want[64];
 	for (size_t k = 0; k < sizeof(cmds) / sizeof(cmds[0]); k++) {
 		snprintf(args, sizeof(args), "%s --help", cmds[k]);
