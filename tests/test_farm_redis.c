@@ -3,8 +3,7 @@
  * append-only file replays every write the farm makes, its ACL refuses
  * what the farm does not use, a full Redis fails jobs with a reason, and
  * a finished job's keys go after the retention time. */
-#include "daemon_client.h"
-#include "farm_fixture.h"
+#include "farm_jobs.h"
 #include "test.h"
 #include "util.h"
 
@@ -16,41 +15,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
-
-static int post(int port, const char *json, char *id, size_t idlen)
-{
-	struct resp r;
-	if (http(port, "POST", "/v1/jobs", json, strlen(json), NULL, 10, &r))
-		return -1;
-	const char *p = strstr(r.body, "\"id\":\"");
-	if (r.status == 202 && p)
-		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
-	int st = r.status;
-	resp_free(&r);
-	return st;
-}
-
-/* The job's state on the api node once finished ("timeout" if not
- * within timeout seconds). */
-static void fr_wait(int port, const char *id, double timeout, char *state, size_t n)
-{
-	char path[128];
-	snprintf(path, sizeof(path), "/v1/jobs/%.100s", id);
-	snprintf(state, n, "timeout");
-	for (double t0 = now_s(); now_s() - t0 < timeout; usleep(30000)) {
-		struct resp r;
-		if (http(port, "GET", path, NULL, 0, NULL, 5, &r))
-			continue;
-		const char *p = strstr(r.body, "\"state\":\"");
-		int fin = p && (!strncmp(p + 9, "done", 4) || !strncmp(p + 9, "failed", 6) ||
-				!strncmp(p + 9, "cancelled", 9));
-		if (fin)
-			snprintf(state, n, "%.*s", (int)strcspn(p + 9, "\""), p + 9);
-		resp_free(&r);
-		if (fin)
-			return;
-	}
-}
 
 /* HGET lm:job:ID field into out ("" when absent), as the admin user. */
 static void hget(int port, const char *id, const char *field, char *out, size_t n)
@@ -282,6 +246,17 @@ static int redis_logs_mention(const char *needle)
 	return system(cmd) == 0;
 }
 
+/* Stops (SIGSTOP) or resumes (SIGCONT) the api node and the two workers:
+ * from the flush before a snapshot to the snapshot after the restart
+ * nothing may write, or a heartbeat in between (lm:workers, lm:worker:*)
+ * reads as a difference of the replay. */
+static void nodes_signal(const struct proc *api, const struct proc *w, int sig)
+{
+	kill(api->pid, sig);
+	kill(w[0].pid, sig);
+	kill(w[1].pid, sig);
+}
+
 #define SMALL "\"method\":\"mrcs\",\"width\":32,\"height\":32,\"vpls\":1000,\"rows\":30," \
 	      "\"columns\":60,\"visibility\":\"raytrace\""
 #define SLOW "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":96,\"height\":96," \
@@ -327,18 +302,18 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
 	resp_free(&r);
 	snprintf(body, sizeof(body), "{\"scene\":\"%s\"," SMALL ",\"seed\":4}", sid);
-	LM_CHECK(post(api.port, body, ids[n], 64) == 202, "POST on the upload");
+	LM_CHECK(farm_post_job(api.port, body, ids[n], 64) == 202, "POST on the upload");
 	n++;
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":1}", ids[n], 64) == 202,
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":1}", ids[n], 64) == 202,
 		 "POST small");
 	n++;
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":48,"
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":48,"
 				"\"height\":48,\"vpls\":1000,\"rows\":30,\"columns\":120,"
 				"\"visibility\":\"raytrace\",\"split\":2,\"seed\":2}",
 		      ids[n], 64) == 202,
 		 "POST split");
 	n++;
-	LM_CHECK(post(api.port, "{\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,"
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,"
 				"\"spp\":1,\"vpls\":300,\"rows\":20,\"columns\":40,"
 				"\"visibility\":\"raytrace\",\"frame_start\":0,\"frame_end\":3,"
 				"\"frames_per_task\":2}",
@@ -346,7 +321,7 @@ LM_TEST(farm_redis_aof_replays_every_write)
 		 "POST frames");
 	n++;
 	int slow = n;
-	LM_CHECK(post(api.port, SLOW, ids[n], 64) == 202, "POST slow");
+	LM_CHECK(farm_post_job(api.port, SLOW, ids[n], 64) == 202, "POST slow");
 	n++;
 	/* the slow one cancelled while it runs */
 	for (double t0 = now_s(); now_s() - t0 < 60; usleep(20000)) {
@@ -369,7 +344,7 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	redisFree(c);
 	const char *want[] = { "done", "done", "done", "done", "cancelled" };
 	for (int i = 0; i < n; i++) {
-		fr_wait(api.port, ids[i], 120, state, sizeof(state));
+		farm_wait_job(api.port, ids[i], 120, state, sizeof(state));
 		LM_CHECK(!strcmp(state, want[i]), "job %d (%s): %s", i, ids[i], state);
 	}
 	for (double t0 = now_s(); now_s() - t0 < 30; usleep(20000)) {
@@ -378,6 +353,7 @@ LM_TEST(farm_redis_aof_replays_every_write)
 			break;
 	}
 	LM_CHECK(!strcmp(state, "failed"), "the other build's job: %s", state);
+	nodes_signal(&api, w, SIGSTOP);
 	LM_CHECK(aof_flushed(redis.port) == 0, "the AOF was never flushed");
 	struct snap a, b;
 	LM_CHECK(snapshot(redis.port, &a, why, sizeof(why)) == 0, "%s", why);
@@ -397,20 +373,23 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	farm_proc_kill(&redis, SIGTERM);
 	LM_CHECK(farm_redis_start_conf(&redis, port, NULL, 1, NULL) == 0, "no restart after SIGTERM");
 	LM_CHECK(snapshot(redis.port, &b, why, sizeof(why)) == 0, "%s", why);
+	nodes_signal(&api, w, SIGCONT);
 	LM_CHECK(same_keys(&a, &b, why, sizeof(why)) == 0, "after SIGTERM: %s", why);
 	snap_free(&a);
 	snap_free(&b);
 	/* one more job after the restart, then SIGKILL */
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":3}", ids[n], 64) == 202,
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":3}", ids[n], 64) == 202,
 		 "POST after the restart");
-	fr_wait(api.port, ids[n], 60, state, sizeof(state));
+	farm_wait_job(api.port, ids[n], 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job after the restart: %s", state);
 	n++;
+	nodes_signal(&api, w, SIGSTOP);
 	LM_CHECK(aof_flushed(redis.port) == 0, "the AOF was never flushed");
 	LM_CHECK(snapshot(redis.port, &a, why, sizeof(why)) == 0, "%s", why);
 	farm_proc_kill(&redis, SIGKILL);
 	LM_CHECK(farm_redis_start_conf(&redis, port, NULL, 1, NULL) == 0, "no restart after SIGKILL");
 	LM_CHECK(snapshot(redis.port, &b, why, sizeof(why)) == 0, "%s", why);
+	nodes_signal(&api, w, SIGCONT);
 	LM_CHECK(same_keys(&a, &b, why, sizeof(why)) == 0, "after SIGKILL: %s", why);
 	LM_CHECK(!redis_logs_mention("CRITICAL") && !redis_logs_mention("NOPERM"),
 		 "the AOF loader complained (redis-*.log in %s)", lm_test_tmpdir());
@@ -502,7 +481,7 @@ LM_TEST(farm_redis_full_memory)
 	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(farm_node_start(&api, &redis, "lumatrixd", "api", "api", NULL) == 0, "api node");
 	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w", NULL) == 0, "worker");
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
 				"\"vpls\":1000,\"rows\":30,\"columns\":60,\"passes\":400,\"seed\":7,"
 				"\"visibility\":\"raytrace\"}",
 		      id, sizeof(id)) == 202,
@@ -519,7 +498,7 @@ LM_TEST(farm_redis_full_memory)
 	 * its rewrite is refused, and more connections' buffers) */
 	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory %lld", used - 65536);
 	LM_CHECK(!strcmp(buf, "OK"), "CONFIG SET maxmemory: %s", buf);
-	fr_wait(api.port, id, 60, state, sizeof(state));
+	farm_wait_job(api.port, id, 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "failed"), "the job at maxmemory: %s", state);
 	hget(redis.port, id, "error", buf, sizeof(buf));
 	LM_CHECK(strstr(buf, "Redis is out of memory (maxmemory "), "its error: '%s'", buf);
@@ -556,9 +535,9 @@ LM_TEST(farm_redis_full_memory)
 	LM_CHECK(file_has("api.log", "redis is out of memory"), "the api node's log does not say so");
 	/* room again: accepted and rendered */
 	admin_cmd(redis.port, buf, sizeof(buf), "CONFIG SET maxmemory 0");
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":8}", id2, sizeof(id2)) == 202,
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":8}", id2, sizeof(id2)) == 202,
 		 "POST once Redis has room");
-	fr_wait(api.port, id2, 60, state, sizeof(state));
+	farm_wait_job(api.port, id2, 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job once Redis has room: %s", state);
 	snprintf(path, sizeof(path), "/v1/jobs/%s/image.exr", id2);
 	LM_CHECK(http(api.port, "GET", path, NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
@@ -763,8 +742,8 @@ LM_TEST(farm_redis_retention)
 #define RET_JOB "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
 		"\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\",\"seed\":%d}"
 	snprintf(buf, sizeof(buf), RET_JOB, 100);
-	LM_CHECK(post(api.port, buf, ids[0], 64) == 202, "POST warm-up");
-	fr_wait(api.port, ids[0], 60, state, sizeof(state));
+	LM_CHECK(farm_post_job(api.port, buf, ids[0], 64) == 202, "POST warm-up");
+	farm_wait_job(api.port, ids[0], 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "warm-up job: %s", state);
 	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
 		 "after the warm-up's retention: %lld keys (the empty farm's %lld), lm:jobs %lld ids, "
@@ -774,10 +753,10 @@ LM_TEST(farm_redis_retention)
 	long long mem0 = settled_memory(redis.port);
 	for (int i = 0; i < 6; i++) {
 		snprintf(buf, sizeof(buf), RET_JOB, 101 + i);
-		LM_CHECK(post(api.port, buf, ids[i], 64) == 202, "POST %d", i);
+		LM_CHECK(farm_post_job(api.port, buf, ids[i], 64) == 202, "POST %d", i);
 	}
 	for (int i = 0; i < 6; i++) {
-		fr_wait(api.port, ids[i], 60, state, sizeof(state));
+		farm_wait_job(api.port, ids[i], 60, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "job %d: %s", i, state);
 	}
 	/* retained meanwhile (the retention runs from each job's end) */
@@ -819,7 +798,7 @@ LM_TEST(farm_redis_late_worker_leaves_nothing)
 	LM_CHECK(farm_node_start_args(&w[0], &redis, "lumatrixd", "worker", "w0", ret) == 0, "w0");
 	LM_CHECK(farm_node_start_args(&w[1], &redis, "lumatrixd", "worker", "w1", ret) == 0, "w1");
 	long long keys0 = admin_int(redis.port, "DBSIZE", "");
-	LM_CHECK(post(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
+	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
 				"\"vpls\":2000,\"rows\":40,\"columns\":80,\"passes\":12,\"seed\":9,"
 				"\"visibility\":\"raytrace\"}",
 		      id, sizeof(id)) == 202,
@@ -833,7 +812,7 @@ LM_TEST(farm_redis_late_worker_leaves_nothing)
 	int k = colon && atoi(colon + 1) == w[0].pid ? 0 : colon && atoi(colon + 1) == w[1].pid ? 1 : -1;
 	LM_CHECK(k >= 0, "the job's worker '%s' is neither node", who);
 	kill(w[k].pid, SIGSTOP);
-	fr_wait(api.port, id, 120, state, sizeof(state));
+	farm_wait_job(api.port, id, 120, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job taken over: %s", state);
 	for (double t0 = now_s(); now_s() - t0 < 30; usleep(50000))
 		if (admin_int(redis.port, "EXISTS lm:job:%s", id) == 0)
