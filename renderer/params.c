@@ -87,6 +87,17 @@ static const struct lm_param table[] = {
 	  "uncertain (between 0.2 and 0.8)" },
 	{ "basis_rows", LM_PARAM_INT, 1, 1000, 16, NULL, BOTH, AT(basis_rows),
 	  "completion: gather points per slice traced whole, the low-rank basis" },
+	{ "paths", LM_PARAM_INT, 1, 4096, 4, NULL, BOTH, AT(paths),
+	  "pathtrace: paths from every gather point in each pass" },
+	{ "bounces", LM_PARAM_INT, 1, 1024, 8, NULL, BOTH, AT(bounces),
+	  "most surface hits of a VPL particle path (Russian roulette ends most paths "
+	  "sooner; 1024: roulette alone)" },
+	{ "fresh_vpls", LM_PARAM_INT, 0, 1, 0, NULL, BOTH, AT(fresh_vpls),
+	  "reference, importance: 1: every pass traces a new, independent VPL set, so that "
+	  "passes converge beyond one set's error" },
+	{ "compensate", LM_PARAM_INT, 0, 1024, 0, NULL, BOTH, AT(compensate),
+	  "bounce rays per gather point and pass re-estimating what the dmin clamp cuts "
+	  "(Kollig and Keller 2004; 0: none)" },
 	{ "frame_start", LM_PARAM_INT, 0, 100000, 0, NULL, BOTH, AT(frame_start),
 	  "animations: the first frame rendered" },
 	{ "frame_end", LM_PARAM_INT, -1, 100000, -1, "the last frame", BOTH, AT(frame_end),
@@ -102,6 +113,34 @@ static const struct lm_param table[] = {
 	  "the farm: a frames job of a per-frame method goes to the workers as tasks of this many "
 	  "frames (the same images; a tensor job is one task)" },
 };
+
+/* The automatic budget's first guess and the pilot's floor (params.h).
+ * The figures behind them: bench/TUNING.md, "Automatic budget". */
+static const struct lm_param_budget budget = {
+	.ref_error = 0.01,
+	.columns_ref = 900,
+	.columns_min = 150,
+	.columns_max = 4000,
+	.columns_per_row = 3,
+	.rows_min = 100,
+	.rows_max = 600,
+	.pilot_min = 50,
+};
+
+const struct lm_param_budget *lm_param_budget(void)
+{
+	return &budget;
+}
+
+void lm_param_budget_describe(char *buf, size_t len)
+{
+	const struct lm_param_budget *b = &budget;
+	snprintf(buf, len,
+		 "columns %g (%g / target)^(2/3) in %g..%g, rows columns / %g in %g..%g; "
+		 "then a pilot measures one pass on the scene and may re-cluster at %g..%g columns",
+		 b->columns_ref, b->ref_error, b->columns_min, b->columns_max, b->columns_per_row,
+		 b->rows_min, b->rows_max, b->pilot_min, b->columns_max);
+}
 
 const struct lm_param *lm_params(size_t *n)
 {

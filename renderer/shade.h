@@ -28,6 +28,7 @@
 #ifndef LM_SHADE_H
 #define LM_SHADE_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 /* the floor (above); -DLM_MIN_ROUGHNESS=... builds the figure's variants */
@@ -83,5 +84,30 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
  * for directional) describe the visibility query. */
 int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 	     float out[3], float dir[3], float *dist);
+
+/* lm_shade in two halves, for a caller that traces the shadow ray in
+ * between and evaluates the BRDFs only where nothing blocks it (the ray
+ * oracle).  lm_shade_test does the geometry: it returns what lm_shade
+ * returns and fills s (dir and dist as lm_shade's); lm_shade_value, given
+ * a test that returned 1, writes lm_shade's out, bit for bit. */
+struct lm_shade_geo {
+	float dir[3], dist;
+	float d2;  /* squared distance (point-like VPLs) */
+	float cx;  /* n.dir at the gather point */
+	float t;   /* OMNI: the cone's attenuation; ORIENTED: the VPL's cosine */
+};
+int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_shade_geo *s);
+void lm_shade_value(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
+		    const struct lm_shade_geo *s, float out[3]);
+/* lm_shade_test in a loop, the same answers, with a cheaper rejection of
+ * the pairs that surely face away: light v against the gather points
+ * pts[cand[0 .. n)] (a column), or gather point g against the lights
+ * v[0 .. n) (a row).  The lit ones' tests go to geo[0 .. r) and their
+ * indices (cand[i], or j) to lit[0 .. r); returns r. */
+size_t lm_shade_test_points(const struct lm_vpl *v, const struct lm_gather *pts,
+			    const uint32_t *cand, size_t n, struct lm_shade_geo *geo,
+			    uint32_t *lit);
+size_t lm_shade_test_lights(const struct lm_gather *g, const struct lm_vpl *v, size_t n,
+			    struct lm_shade_geo *geo, uint32_t *lit);
 
 #endif
