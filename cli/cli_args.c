@@ -32,21 +32,6 @@ int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo,
 	return 0;
 }
 
-int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double lo, double hi,
-			double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (errno || end == s || *end || !isfinite(v) || v < lo || v > hi) {
-		fprintf(stderr, "%s: %s: expected a number in %g..%g, got '%s'\n", prog, opt, lo, hi,
-			s);
-		return -1;
-	}
-	*out = v;
-	return 0;
-}
-
 int lm_cli_parse_param(const char *prog, const char *opt, const char *s,
 		       struct lm_render_params *p)
 {

@@ -1,6 +1,7 @@
-/* cli_args.h -- number parsing shared by the command-line programs
- * (`lumatrix` and the benchmarks): one definition of what an integer
- * option accepts and of the line that refuses it.
+/* cli_args.h -- argument parsing shared by the command-line programs
+ * (`lumatrix` and the benchmarks): one definition of what a number
+ * option accepts and of the line that refuses it, and the benchmarks'
+ * option tables (struct lm_cli_opt, lm_cli_opts_parse).
  */
 #ifndef LM_CLI_ARGS_H
 #define LM_CLI_ARGS_H
@@ -13,11 +14,6 @@
  * stderr (*out untouched). */
 int lm_cli_parse_long(const char *prog, const char *opt, const char *s, long lo, long hi,
 		      long *out);
-
-/* The same for a finite floating-point number in lo..hi: "PROG: OPT:
- * expected a number in LO..HI, got 'S'". */
-int lm_cli_parse_number(const char *prog, const char *opt, const char *s, double lo, double hi,
-			double *out);
 
 struct lm_render_params;
 
