@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# cancel_latency.sh -- how long a cancel takes in each long stage (issue 31,
+# 6): one lumatrixd, a job that spends seconds in STAGE, a DELETE once the
+# job's document first shows that stage (polled every 20 ms), and the time
+# until its document reads cancelled: wall seconds, and the daemon's CPU
+# seconds over that interval (utime+stime from /proc, every thread), the
+# median of RUNS runs (each its own seed, so no VPL set is cached).
+# usage: bench/cancel_latency.sh [BUILD_DIR] [STAGE...]   (RUNS=3)
+#   stages: vpls (2,000,000 VPLs), gbuffer (4096x4096 spp 4), oracle_setup
+#   (4096x4096 spp 1)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+B=${1:-build}
+shift || true
+STAGES=${*:-vpls gbuffer}
+RUNS=${RUNS:-3}
+S=$(mktemp -d)
+PORT=$((20000 + RANDOM % 20000))
+"$B/lumatrixd" --listen "127.0.0.1:$PORT" --memory-budget 12G --job-threads 1 \
+	2>"$S/daemon.log" & DPID=$!
+trap 'kill $DPID 2>/dev/null; wait 2>/dev/null; rm -rf "$S"' EXIT
+for _ in $(seq 400); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.05; done
+TCK=$(getconf CLK_TCK)
+job() { # stage seed
+	case $1 in
+	vpls) echo "{\"scene\":\"cornell\",\"method\":\"importance\",\"width\":32,\"height\":32,\"vpls\":2000000,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
+	gbuffer) echo "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":4096,\"height\":4096,\"spp\":4,\"vpls\":1000,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
+	oracle_setup) echo "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":4096,\"height\":4096,\"spp\":1,\"vpls\":1000,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
+	esac
+}
+median() { sort -g | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
+for st in $STAGES; do
+	: >"$S/wall"; : >"$S/cpu"; : >"$S/wall_stop"; : >"$S/cpu_stop"
+	for r in $(seq "$RUNS"); do
+		id=$(curl -s -X POST "http://127.0.0.1:$PORT/v1/jobs" -d "$(job "$st" $((1000 + r)))" |
+			jq -r .id)
+		[ -n "$id" ] && [ "$id" != null ] || { echo "$st: POST refused" >&2; exit 1; }
+		seen=0
+		for _ in $(seq 20000); do # until the job is in the stage
+			d=$(curl -s "http://127.0.0.1:$PORT/v1/jobs/$id")
+			s=$(jq -r .stage <<<"$d")
+			if [ "$s" = "$st" ]; then
+				seen=1; break
+			fi
+			case $(jq -r .state <<<"$d") in done|failed|cancelled) break;; esac
+			sleep 0.02
+		done
+		[ "$seen" = 1 ] || { echo "$st run $r: never seen in the stage ($s)" >&2; continue; }
+		# one client process for the DELETE and the polls after it (every
+		# 10 ms): a curl and a jq a poll cost tenths of a second on a loaded VM
+		read -r w c ws cs < <(python3 - "$PORT" "$id" "$DPID" "$TCK" <<'PY'
+import json, sys, time, urllib.request
+port, jid, pid, tck = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+def cpu():
+    f = open("/proc/%s/stat" % pid).read().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / tck
+url = "http://127.0.0.1:%s/v1/jobs/%s" % (port, jid)
+c0, t0 = cpu(), time.monotonic()
+urllib.request.urlopen(urllib.request.Request(url, method="DELETE")).read()
+while json.load(urllib.request.urlopen(url))["state"] != "cancelled":
+    time.sleep(0.01)
+t1, c1 = time.monotonic(), cpu()
+# and until no VPL trace runs (one nobody waits for stops at its next batch)
+while sum(e.get("vpl_traces", 0) for e in json.load(urllib.request.urlopen(
+        "http://127.0.0.1:%s/v1/scenes" % port))["scenes"]):
+    time.sleep(0.01)
+print("%.3f %.2f %.3f %.2f" % (t1 - t0, c1 - c0, time.monotonic() - t0, cpu() - c0))
+PY
+		)
+		p=$(curl -s "http://127.0.0.1:$PORT/v1/jobs/$id" | jq -r .progress)
+		echo "$st run $r: cancelled $w s wall, $c CPU s after the DELETE (progress $p);" \
+			"no trace running after $ws s, $cs CPU s"
+		echo "$w" >>"$S/wall"; echo "$c" >>"$S/cpu"; echo "$ws" >>"$S/wall_stop"; echo "$cs" >>"$S/cpu_stop"
+		sleep 1
+	done
+	echo "$st: median of $(wc -l <"$S/wall") runs: cancelled after $(median <"$S/wall") s wall," \
+		"$(median <"$S/cpu") CPU s; no trace running after $(median <"$S/wall_stop") s," \
+		"$(median <"$S/cpu_stop") CPU s"
+done
