@@ -118,7 +118,7 @@ static void *tracer_main(void *arg)
 	/* the scene and BVH stay resident: this thread holds a ref */
 	struct lm_vpl_set *set = lm_vpl_trace(t->e->scene, t->e->bvh, &vp, err, sizeof(err));
 	pthread_mutex_lock(&s->mu);
-	lmd_log(t->abandoned ? LMD_LOG_INFO : set ? LMD_LOG_DEBUG : LMD_LOG_WARN, "vpls traced",
+	lmd_log(t->abandoned || set ? LMD_LOG_INFO : LMD_LOG_WARN, "vpls traced",
 		"scene=%s count=%zu seed=%llu seconds=%.3f result=%s%s%s", t->e->id, t->v->count,
 		(unsigned long long)t->v->seed, lm_now() - t0,
 		t->abandoned ? "stopped: no job waits for it" : set ? "cached" : "failed",
