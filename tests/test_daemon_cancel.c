@@ -146,6 +146,22 @@ static int all_in_vpls(struct daemon *d, char ids[][32], int n)
 	return 0;
 }
 
+/* How the daemon's log says seed's trace ended: 1 stopped (no job waited
+ * for it any more), 2 cached, 0 no line (yet). */
+static int trace_end(struct daemon *d, int seed)
+{
+	char line[2048], key[48];
+	int r = 0;
+	snprintf(key, sizeof(key), " seed=%d ", seed);
+	FILE *f = fopen(d->log, "r");
+	while (f && fgets(line, sizeof(line), f))
+		if (strstr(line, "\"vpls traced\"") && strstr(line, key))
+			r = strstr(line, "result=stopped") ? 1 : strstr(line, "result=cached") ? 2 : r;
+	if (f)
+		fclose(f);
+	return r;
+}
+
 static double cache_misses(struct daemon *d)
 {
 	struct resp r;
@@ -176,7 +192,7 @@ LM_TEST(daemon_cancel_in_vpls)
 {
 	struct daemon d;
 	char id[1][32], why[512] = "", state[32], job[512];
-	int seen = 0, seed = 0;
+	int seen = 0, seed = 0, cached = 0;
 	LM_CHECK(daemon_start(&d, "--job-threads", "2", NULL) == 0, "daemon did not start (see %s)",
 		 d.log);
 	for (int attempt = 0; attempt < 3 && !seen; attempt++) {
@@ -189,16 +205,26 @@ LM_TEST(daemon_cancel_in_vpls)
 		LM_CHECK(!strcmp(state, "cancelled"), "job ended %s", state);
 		int gb, sets, traces;
 		double p = final_progress(&d, id[0], "gbuffer", &gb);
-		LM_NOTE("try %d: %s the vpls stage; cancelled at progress %.5f (vpls end 0.02)%s",
-			attempt, seen ? "seen in" : "missed", p, gb ? ", after entering gbuffer" : "");
-		if (!seen)
-			continue; /* the trace ended before the DELETE (an idle machine): again */
-		LM_CHECK(!gb && p > 0 && p < 0.02, "the cancel was not taken in vpls: progress "
-			 "%.5f%s", p, gb ? ", the job entered gbuffer" : "");
 		wait_no_trace(&d, 60, &sets, &traces);
-		LM_CHECK(traces == 0 && sets == attempt, "after the cancel cornell lists %d VPL "
+		int end = trace_end(&d, seed);
+		LM_NOTE("try %d: %s the vpls stage; cancelled at progress %.5f (vpls end 0.02)%s; "
+			"the trace %s", attempt, seen ? "seen in" : "missed", p,
+			gb ? ", after entering gbuffer" : "",
+			end == 1 ? "stopped" : end == 2 ? "ended and was cached" : "not logged");
+		if (seen)
+			LM_CHECK(!gb && p > 0 && p < 0.02, "the cancel was not taken in vpls: progress "
+				 "%.5f%s", p, gb ? ", the job entered gbuffer" : "");
+		/* Missed: the trace ended before the DELETE (an idle machine), or
+		 * the DELETE came during its last batch, which then ends and is
+		 * kept, whole: again with another seed. */
+		if (!seen || end != 1) {
+			cached += end == 2;
+			seen = 0;
+			continue;
+		}
+		LM_CHECK(traces == 0 && sets == cached, "after the cancel cornell lists %d VPL "
 			 "traces running and %d sets cached (want 0 and %d: the trace stopped, not "
-			 "kept)", traces, sets, attempt);
+			 "kept)", traces, sets, cached);
 	}
 	LM_CHECK(seen, "never saw the job in its vpls stage in 3 tries");
 	/* the next job asking for the set traces it again, in full */
