@@ -261,8 +261,8 @@ int lmi_job_columns(struct lmi_job *j, const uint32_t *idx, const float *w, size
 		   int pass, double frac0, double frac1, uint64_t seed)
 {
 	struct columns c = { idx, w };
-	if (lmi_job_split_wanted(j, pass)) /* a split job's plan call: the host renders */
-		return lmi_job_split_plan(j, idx, w, n, pass, seed);
+	if (j->plan_columns && pass == 1) /* a split job's plan call: the host renders */
+		return j->plan_columns(j, idx, w, n, pass, seed);
 	return lmi_job_batches(j, n, COLUMN_BATCH, seed, 0xc0105u + (uint64_t)pass, pass, frac0,
 			      frac1, add_columns, &c);
 }
@@ -392,7 +392,7 @@ int lmi_job_passes(struct lmi_job *j, double lo, lmi_job_pass_fn fn, void *ud,
 		double f0 = lmi_job_pass_fraction(j, pass, tp, lo);
 		double f1 = lmi_job_pass_fraction(j, pass + 1, tp, lo);
 		double t = lm_now();
-		if ((rc = fn(ud, j, pass, seed, f0, f1)) != 0)
+		if ((rc = lmi_job_pass_start(j, pass)) != 0 || (rc = fn(ud, j, pass, seed, f0, f1)) != 0)
 			return rc;
 		j->stats->t_pass_max = fmax(j->stats->t_pass_max, lm_now() - t);
 	} while (!(stop = stop_reason(j, pass, tp)));

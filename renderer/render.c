@@ -24,6 +24,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTCUTS] = lmi_method_lightcuts,
 	[LM_METHOD_TENSOR] = lmi_method_tensor,
 	[LM_METHOD_COMPLETION] = lmi_method_completion,
+	[LM_METHOD_PATHTRACE] = lmi_method_pathtrace,
 };
 
 int lm_render_default_light(const struct lm_render_params *p)
@@ -104,12 +105,17 @@ static int stage_poll(void *ud, double fraction)
 static int stage_vpls(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
+	static const struct lm_vpl_set none = { 0 }; /* pathtrace samples the lights itself */
+	if (p->method == LM_METHOD_PATHTRACE) {
+		j->vset = &none;
+		return 0;
+	}
 	if (p->vpl_set) {
 		j->vset = p->vpl_set;
 	} else {
 		struct stage_poll sp = { j, 0.0, 0.02, 0 };
 		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky,
-					    .poll = stage_poll, .poll_ud = &sp };
+					    .max_bounces = p->bounces, .poll = stage_poll, .poll_ud = &sp };
 		own->vpls = lm_vpl_trace(j->scene, j->bvh, &vp, j->err, j->errlen);
 		if (!own->vpls)
 			return sp.rc ? sp.rc : -EINVAL; /* the poll's -ECANCELED */
@@ -189,7 +195,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		return rc;
 	struct lmi_job job = { .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
 			      .progress = progress, .ud = ud, .err = err, .errlen = errlen,
-			      .t_origin = p.t_origin > 0 ? p.t_origin : t0 };
+			      .t_origin = p.t_origin > 0 ? p.t_origin : t0,
+			      .plan_columns = lmi_job_split_planning(&p) ? lmi_job_split_plan : NULL };
 	rc = run_stage(&job, &own, "vpls", 0.0, stage_vpls, &stats->t_vpls);
 	if (!rc)
 		rc = run_stage(&job, &own, "gbuffer", 0.02, stage_gbuffer, &stats->t_gbuffer);
@@ -197,6 +204,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		rc = run_stage(&job, &own, "oracle_setup", 0.03, stage_oracle, &stats->t_oracle);
 	if (!rc)
 		rc = lmi_job_buffers(&job);
+	if (!rc)
+		rc = lmi_job_compensate(&job, 1);
 	if (!rc && (rc = render_method(&job)) == 0) {
 		*out = job.image;
 		job.image = NULL;
@@ -206,6 +215,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if (p.time_limit > 0)
 		stats->time_overshoot = lm_now() - (job.t_origin + p.time_limit);
 	lmi_job_buffers_free(&job);
+	lmi_job_truth_free(&job);
 	lm_oracle_destroy(own.oracle);
 	lm_gbuffer_free(own.gbuf);
 	lm_vpl_set_free(own.vpls);

@@ -12,6 +12,7 @@
 #include "jobs.h"
 #include "log.h"
 #include "oracle.h"
+#include "params.h"
 #include "pool.h"
 #include "render_contexts.h"
 #include "queue.h"
@@ -195,10 +196,11 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 		return -EINVAL;
 	if (lm_scene_find_camera(scene, j->spec.camera, &p->camera_pick, err, errlen))
 		return -EINVAL;
+	/* before the resolve: a farm worker sends the spec once it reads resolved */
+	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	lmd_job_resolve(j, p, why[0] ? why : NULL,
 			lm_scene_default_light(scene, p->sky, lm_render_default_light(p), NULL),
 			scene->exposure);
-	lmd_job_ignored_extensions(j, scene->ignored_extensions);
 	p->shader_dir = w->c.shader_dir;
 	p->threads = w->c.cpu_threads;
 	p->t_origin = t_start; /* a time limit counts from the job's start, loading included */
@@ -310,9 +312,14 @@ static int run_image(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_
 {
 	struct lm_image *img = NULL;
 	lmd_job_stage(j, "vpls", 0);
-	int rc = job_vpls(w, j, ref, p, cached, err, errlen);
-	if (rc)
-		return rc;
+	/* the cache holds sets of the default bounce rule; pathtrace traces none */
+	if (p->method == LM_METHOD_PATHTRACE || p->bounces != (int)lm_param_default("bounces")) {
+		p->vpl_set = NULL;
+	} else {
+		int rc = job_vpls(w, j, ref, p, cached, err, errlen);
+		if (rc)
+			return rc;
+	}
 	if (lmd_job_cancel_requested(j))
 		return -ECANCELED;
 	lmd_contexts_lease_begin(w->contexts, l, j, ref, p);
