@@ -144,6 +144,26 @@ static int vpls_report(struct frames *f, int index, double done)
 	return f->progress(f->ud, &pr) ? -ECANCELED : 0;
 }
 
+/* The cancel check inside frame index's trace (lm_vpl_params.poll): the
+ * frame's share done moves from d0, where its last report left it (frame
+ * 0: past frames_anchor's poses), to 1 with the trace's fraction; a check
+ * that would not move it is skipped (the report before it just asked). */
+struct trace_poll {
+	struct frames *f;
+	int index, rc;
+	double done;
+};
+
+static int trace_poll(void *ud, double fraction)
+{
+	struct trace_poll *tp = ud;
+	double done = tp->done + (1 - tp->done) * fraction;
+	if (!(done > tp->done))
+		return 0;
+	tp->done = done;
+	return (tp->rc = vpls_report(tp->f, tp->index, done)) != 0;
+}
+
 /* ---- the particles' start frame, fixed over the animation ---- */
 
 #define ANCHOR_MIN_COS 0.05f
@@ -344,9 +364,14 @@ int lmi_frames_vpls(struct frames *f)
 						    .no_default_light = f->p.no_default_light,
 						    .default_light_on = f->p.default_light_on,
 						    .anchor = f->rest->anim ? &f->anchor : NULL };
+			struct trace_poll tp = { f, i, 0, 0 };
+			if (i == 0 && f->rest->anim && f->a_count > 1)
+				tp.done = (double)(f->a_count - 1) / f->a_count;
+			vp.poll = trace_poll;
+			vp.poll_ud = &tp;
 			traced[i] = lm_vpl_trace(s, bvh, &vp, f->err, f->errlen);
 			if (!traced[i])
-				rc = -EINVAL;
+				rc = tp.rc ? tp.rc : -EINVAL;
 			else if (!traced[i]->ids || !ids_ascend(traced[i]))
 				rc = -EINVAL, lm_seterr(f->err, f->errlen, "vpl: path ids out of order");
 		}

@@ -1,7 +1,7 @@
 /* test_stage_cancel.c -- the cancel checks inside the two stages that were
  * one library call each (issue 31, 6): the G-buffer's bands
  * (lm_gbuffer_build's poll) and the VPL trace's particle batches
- * (lm_vpl_params.poll), and lm_render's use of them.  A poll that says
+ * (lm_vpl_params.poll), and lm_render's and lm_render_frames' use of them.  A poll that says
  * stop at its n-th call ends the stage there: -ECANCELED (a NULL set),
  * no further call (so no further band or batch was traced), nothing left
  * allocated (run these under valgrind: see the report of i31-cancel), and
@@ -9,6 +9,7 @@
 #include "test.h"
 
 #include "bvh.h"
+#include "frames.h"
 #include "gbuffer.h"
 #include "image.h"
 #include "render.h"
@@ -198,5 +199,61 @@ LM_TEST(render_cancel_inside_vpls_and_gbuffer)
 			 cases[k].stage, t.fraction, cases[k].f0, cases[k].f1);
 	}
 	lm_bvh_destroy(b);
+	lm_scene_free(s);
+}
+
+/* A frames job traces its frames' VPLs first (stage "vpls",
+ * frames_vpls.c), reporting each frame's share as its trace goes: a stop
+ * asked at the second "vpls" report (the first inside the trace of the
+ * still scene's one frame) ends the job -ECANCELED there, with no report
+ * after it, no frame rendered and no other stage reached. */
+struct frames_stop {
+	int vpls_reports, after_stop, stopped, frames_out;
+	double fraction;
+	char last[32];
+};
+
+static int stop_in_frame_trace(void *ud, const struct lm_progress *p)
+{
+	struct frames_stop *t = ud;
+	if (t->stopped) {
+		t->after_stop++;
+		return 1;
+	}
+	snprintf(t->last, sizeof(t->last), "%s", p->stage);
+	if (!strcmp(p->stage, "vpls") && ++t->vpls_reports == 2) {
+		t->stopped = 1;
+		t->fraction = p->fraction;
+	}
+	return t->stopped;
+}
+
+static int count_frames(void *ud, const struct lm_frame_out *f)
+{
+	(void)f;
+	((struct frames_stop *)ud)->frames_out++;
+	return 0;
+}
+
+LM_TEST(frames_cancel_inside_a_frames_trace)
+{
+	char err[256] = "";
+	struct lm_scene *s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 16, .height = 12, .spp = 1,
+				      .vpls = 300000, .seed = 1, .rows = 8, .columns = 16,
+				      .visibility = LM_VIS_RAYTRACE, .preview_columns = -1,
+				      .frame_start = 0, .frame_end = 0, .frame_end_set = 1 };
+	struct frames_stop t = { 0 };
+	int rc = lm_render_frames(s, &p, count_frames, stop_in_frame_trace, &t, NULL, err,
+				  sizeof(err));
+	LM_NOTE("stopped inside the frame's trace at fraction %.5f: rc %d, %d reports after",
+		t.fraction, rc, t.after_stop);
+	LM_CHECK(rc == -ECANCELED && t.stopped, "rc %d (%s) after %d vpls reports: no check "
+		 "inside the trace", rc, err, t.vpls_reports);
+	LM_CHECK(t.fraction > 0 && !strcmp(t.last, "vpls") && t.after_stop == 0 &&
+			 t.frames_out == 0,
+		 "stopped at %.5f in %s, %d reports and %d frames after the stop", t.fraction,
+		 t.last, t.after_stop, t.frames_out);
 	lm_scene_free(s);
 }
