@@ -69,6 +69,15 @@ static int frames_progress(void *ud, const struct lm_progress *pr)
 	return f->progress(f->ud, &q);
 }
 
+/* The cancel check between the bands of a frame's G-buffer (gbuffer.h),
+ * as lm_render's: stage "gbuffer", 0.02 .. 0.03 of the frame's visit. */
+static int gbuffer_poll(void *ud, double fraction)
+{
+	struct lm_progress pr = { .stage = "gbuffer", .fraction = 0.02 + 0.01 * fraction,
+				  .estimated_error = -1, .poll = 1 };
+	return frames_progress(ud, &pr) != 0;
+}
+
 static void stats_add(struct lm_render_stats *t, const struct lm_render_stats *s)
 {
 	t->t_vpls += s->t_vpls;
@@ -212,12 +221,12 @@ static int frame_open(void *ud, int index, struct lmi_job **out)
 	sl->open = 1;
 	if ((rc = lmi_frames_pose(f, index, &sl->frame, &s, &sl->bvh)) != 0)
 		goto fail;
-	sl->gbuf = lm_gbuffer_create_spp(s, sl->bvh,
-					 p->camera ? p->camera : lm_scene_pick_camera(s, p->camera_pick),
-					 p->sky, p->width, p->height,
-					 p->spp, f->err, f->errlen);
-	if (!sl->gbuf) {
-		rc = -EINVAL;
+	struct lm_gbuffer_poll gp = { gbuffer_poll, f };
+	if ((rc = lm_gbuffer_build(s, sl->bvh,
+				   p->camera ? p->camera : lm_scene_pick_camera(s, p->camera_pick),
+				   p->sky, p->width, p->height, p->spp, &gp, &sl->gbuf, f->err,
+				   f->errlen)) != 0) {
+		rc = rc == -ECANCELED ? rc : -EINVAL;
 		goto fail;
 	}
 	st->t_gbuffer += lm_now() - t;

@@ -257,3 +257,24 @@ LM_TEST(frames_cancel_inside_a_frames_trace)
 		 t.last, t.after_stop, t.frames_out);
 	lm_scene_free(s);
 }
+
+/* ... and between the bands of each frame's G-buffer (frames.c), as
+ * lm_render does: stopped at the second "gbuffer" check of the one frame,
+ * the job ends -ECANCELED there without reaching its rows. */
+LM_TEST(frames_cancel_inside_a_frames_gbuffer)
+{
+	char err[256] = "";
+	struct lm_scene *s = lm_scene_open("cornell", NULL, err, sizeof(err));
+	LM_CHECK(s, "%s", err);
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 640, .height = 400,
+				      .spp = 4, .vpls = 1000, .seed = 1, .rows = 8, .columns = 16,
+				      .visibility = LM_VIS_RAYTRACE, .preview_columns = -1,
+				      .frame_start = 0, .frame_end = 0, .frame_end_set = 1 };
+	struct stage_stop t = { .stage = "gbuffer" };
+	int rc = lm_render_frames(s, &p, NULL, stop_in_stage, &t, NULL, err, sizeof(err));
+	LM_NOTE("stopped in the frame's gbuffer after %d polls: rc %d", t.polls, rc);
+	LM_CHECK(rc == -ECANCELED && t.stopped && t.after_stop == 0 && !strcmp(t.last, "gbuffer"),
+		 "rc %d (%s), stopped %d, %d reports after, last stage %s", rc, err, t.stopped,
+		 t.after_stop, t.last);
+	lm_scene_free(s);
+}
