@@ -65,6 +65,8 @@ struct watch {
 	double err_at;  /* the equal-time image's error */
 	double t_at;    /* and its CPU time */
 	double frac_at; /* the render's share done at it */
+	int pass_at;    /* the pass it was in (1-based) */
+	double t_cols;  /* CPU at the first report of the columns stage (-1: none) */
 	int images;
 	struct lm_image *keep; /* a copy of the equal-time image */
 };
@@ -81,7 +83,8 @@ static void keep_image(struct watch *w, const struct lm_image *img)
 
 /* An image at CPU second t: its error, and whether it is the equal-time
  * one.  Returns 1 when the render may stop. */
-static int watch_image(struct watch *w, const struct lm_image *img, double t, double frac)
+static int watch_image(struct watch *w, const struct lm_image *img, double t, double frac,
+		       int pass)
 {
 	double e = truth_error(w->t, img, NULL);
 	if (w->reached < 0 && e < w->target)
@@ -90,6 +93,7 @@ static int watch_image(struct watch *w, const struct lm_image *img, double t, do
 		w->err_at = e;
 		w->t_at = t;
 		w->frac_at = frac;
+		w->pass_at = pass;
 		w->images++;
 		keep_image(w, img);
 	}
@@ -102,9 +106,11 @@ static int on_progress(void *ud, const struct lm_progress *p)
 	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
 	if (w->stop > 0 && t > w->stop)
 		return 1;
+	if (w->t_cols < 0 && p->stage && !strcmp(p->stage, "columns"))
+		w->t_cols = t;
 	if (!p->image || p->pass < 1)
 		return 0;
-	int done = watch_image(w, p->image, t, p->fraction);
+	int done = watch_image(w, p->image, t, p->fraction, p->pass);
 	w->excluded += cpu_now() - c0;
 	return done;
 }
@@ -129,12 +135,14 @@ static int run(const struct bench_setup *b, struct lm_render_params p, struct wa
 	w->err_at = -1;
 	w->t_at = -1;
 	w->frac_at = 0;
+	w->pass_at = 0;
+	w->t_cols = -1;
 	w->images = 0;
 	p.t_origin = lm_now();
 	memset(st, 0, sizeof(*st));
 	int rc = lm_render(b->scene, b->bvh, &p, &img, st, on_progress, w, err, errlen);
 	if (rc == 0 && img) /* finished: its final image */
-		watch_image(w, img, cpu_now() - w->t0 - w->excluded, 1.0);
+		watch_image(w, img, cpu_now() - w->t0 - w->excluded, 1.0, (int)st->passes);
 	lm_image_free(img);
 	return rc == 0 || rc == -ECANCELED ? 0 : -1;
 }
@@ -164,10 +172,10 @@ static void print_completion(const struct lm_render_params *q, const struct lm_r
 	size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
 	double col = st->t_mc_rays + st->t_mc_recover + st->t_mc_shade;
 	double lit = st->mc_lit ? (double)st->mc_lit : 1;
-	printf("completion %.3f: %zu+%zu, %zu passes (%.3f of the render at equal time): at %.2f "
-	       "CPU s true %.5f;",
-	       q->sample_fraction, st->rows, st->clusters, st->passes, w->frac_at, w->t_at,
-	       w->err_at);
+	printf("completion %.3f: %zu+%zu, in pass %d at equal time: at %.2f CPU s true %.5f "
+	       "(columns from %.2f CPU s);",
+	       q->sample_fraction, st->rows, st->clusters, w->pass_at, w->t_at, w->err_at,
+	       w->t_cols);
 	print_time("to mrcs's error", w->reached);
 	printf("; traced %.1f %% of %.3g lit entries (basis %.1f, sampled %.1f, adaptive "
 	       "%.1f %%), rank mean %.1f max %zu; column CPU seconds: rays %.0f %% recovery "
@@ -199,8 +207,8 @@ static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm
 	print_time("to the target", w->reached);
 	if (w->reached > 0)
 		printf(" (1/%.1f)", b->t_ref / w->reached);
-	printf("; rows %.2f clustering %.2f columns %.2f s wall\n", st->t_rows, st->t_clustering,
-	       st->t_columns);
+	printf("; columns from %.2f CPU s; rows %.2f clustering %.2f columns %.2f s wall\n",
+	       w->t_cols, st->t_rows, st->t_clustering, st->t_columns);
 	report_kept(o, full, w, "mrcs");
 	fflush(stdout);
 	return 0;
@@ -222,8 +230,8 @@ static int run_others(const struct opts *o, const struct bench_setup *b,
 		q.method = LM_METHOD_LIGHTSLICE;
 		if (run(b, q, w, &st, err, errlen))
 			return -1;
-		printf("lightslice: %zu slices x %zu columns, %zu passes: at %.2f CPU s true %.5f;",
-		       (size_t)b->resolved.slices, st.clusters, st.passes, w->t_at, w->err_at);
+		printf("lightslice: %zu slices x %zu columns, in pass %d: at %.2f CPU s true %.5f;",
+		       (size_t)b->resolved.slices, st.clusters, w->pass_at, w->t_at, w->err_at);
 		print_time("to mrcs's error", w->reached);
 		printf("\n");
 		report_kept(o, full, w, "lightslice");
