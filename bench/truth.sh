@@ -10,7 +10,9 @@
 # seconds (user + sys of the render's process), and the path tracer's own
 # error after its first passes (the CPU time it needs for 5 %, 3 %, 2 %).
 #   bash bench/truth.sh [BUILD] [W H] [SCENE...]
-# STEPS="base bounces fresh comp mrcs pt" picks the rows (default all).
+# STEPS="base bounces fresh comp dmin mrcs pt" picks the rows (default all;
+# dmin only with DMIN_LOW=D: the fresh, compensated reference at dmin D);
+# VPLS=N the reference's VPLs (100000).
 # Figures: bench/TUNING.md, "Against the path tracer".
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,7 +20,7 @@ B=${1:-build}
 W=${2:-160}; H=${3:-120}
 shift $(( $# < 3 ? $# : 3 )) || true
 SCENES=${*:-cornell temple}
-STEPS=${STEPS:-base bounces fresh comp mrcs pt}
+STEPS=${STEPS:-base bounces fresh comp dmin mrcs pt}
 TRUTH_ERR=${TRUTH_ERR:-0.003}
 TRUTH_LIMIT=${TRUTH_LIMIT:-1200}
 OUT=$B/bench-out/truth
@@ -66,6 +68,13 @@ for s in $SCENES; do
       run "reference $((V / 4)) x 16 fresh, bounces 1024, compensate $c" --method reference \
         --vpls $((V / 4)) --bounces 1024 --fresh-vpls 1 --passes 16 --compensate $c
     done
+  fi
+  if has dmin && [[ -n ${DMIN_LOW:-} ]]; then
+    run "reference $((V / 4)) x 16 fresh, bounces 1024, dmin $DMIN_LOW" --method reference \
+      --vpls $((V / 4)) --bounces 1024 --fresh-vpls 1 --passes 16 --dmin "$DMIN_LOW"
+    run "reference $((V / 4)) x 16 fresh, bounces 1024, dmin $DMIN_LOW, compensate 16" \
+      --method reference --vpls $((V / 4)) --bounces 1024 --fresh-vpls 1 --passes 16 \
+      --dmin "$DMIN_LOW" --compensate 16
   fi
   if has mrcs; then
     run "mrcs target 0.02 (defaults)" --target-error 0.02

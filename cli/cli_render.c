@@ -157,6 +157,8 @@ static json_t *stats_json(const char *scene_name, const struct lm_scene *s,
 	json_object_set_new(times, "render_total", json_real(st->t_total));
 	if (p->time_limit > 0)
 		json_object_set_new(times, "time_limit_overshoot", json_real(st->time_overshoot));
+	if (p->compensate > 0)
+		json_object_set_new(times, "compensate", json_real(st->t_compensate));
 	json_t *glj = gl ? json_pack("{s:s, s:s, s:s}", "platform", lm_gl_platform(gl),
 				     "renderer", lm_gl_renderer(gl), "version", lm_gl_version(gl))
 			 : json_null();

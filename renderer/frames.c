@@ -416,6 +416,7 @@ static int frames_vpls(struct frames *f)
 						    .seed = f->p.vpl_seed ? f->p.vpl_seed : f->p.seed, .sky = f->p.sky,
 						    .no_default_light = f->p.no_default_light,
 						    .default_light_on = f->p.default_light_on,
+						    .max_bounces = f->p.bounces,
 						    .anchor = f->rest->anim ? &f->anchor : NULL };
 			traced[i] = lm_vpl_trace(s, bvh, &vp, f->err, f->errlen);
 			if (!traced[i])

@@ -1,5 +1,6 @@
 /* render_json.c -- see render_json.h. */
 #include "render_json.h"
+#include "params.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -27,6 +28,13 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 	if (!o)
 		return NULL;
 	set_int(o, "spp", p->spp);
+	/* issue 37's options, where they differ from the old behaviour */
+	if (p->bounces != (int)lm_param_default("bounces"))
+		set_int(o, "bounces", p->bounces);
+	if (p->fresh_vpls)
+		set_int(o, "fresh_vpls", p->fresh_vpls);
+	if (p->compensate)
+		set_int(o, "compensate", p->compensate);
 	switch (p->method) {
 	case LM_METHOD_MRCS:
 		set_int(o, "rows", p->rows);
