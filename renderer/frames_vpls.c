@@ -363,6 +363,7 @@ int lmi_frames_vpls(struct frames *f)
 						    .seed = f->p.vpl_seed ? f->p.vpl_seed : f->p.seed, .sky = f->p.sky,
 						    .no_default_light = f->p.no_default_light,
 						    .default_light_on = f->p.default_light_on,
+						    .max_bounces = f->p.bounces,
 						    .anchor = f->rest->anim ? &f->anchor : NULL };
 			struct trace_poll tp = { f, i, 0, 0 };
 			if (i == 0 && f->rest->anim && f->a_count > 1)
