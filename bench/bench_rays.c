@@ -525,7 +525,8 @@ int main(int argc, char **argv)
 	       (long)rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED),
 	       rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_RAY_STREAM_SUPPORTED) ? "yes" : "no");
 	struct bvh bv[6];
-	for (int q = 0; q < 3; q++)
+	int nbv = oracle_only ? 0 : 6; /* --oracle-only: no replays, no BVHs for them */
+	for (int q = 0; q < nbv / 2; q++)
 		for (int rob = 0; rob < 2; rob++) {
 			if (bvh_build(&bv[2 * q + rob], dev, s, q, rob)) {
 				fprintf(stderr, "bench_rays: Embree build failed (%d)\n",
@@ -564,18 +565,19 @@ int main(int argc, char **argv)
 	double rc = cr.n / lm_sort_median(tc, (int)runs), rrw = rr.n / lm_sort_median(tr, (int)runs);
 	printf("oracle  columns %8.2f M rays/CPU s (shading included)\n", rc / 1e6);
 	printf("oracle  rows    %8.2f M rays/CPU s (shading included)\n", rrw / 1e6);
-	printf("summary: columns best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
-	       bc.rate / 1e6, bc.what, rc / 1e6, 100.0 * rc / bc.rate);
-	printf("summary: columns best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
-	       bc.traced / 1e6, bc.what_traced, 100.0 * rc / bc.traced);
-	printf("summary: rows    best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
-	       br.rate / 1e6, br.what, rrw / 1e6, 100.0 * rrw / br.rate);
-	printf("summary: rows    best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
-	       br.traced / 1e6, br.what_traced, 100.0 * rrw / br.traced);
-
+	if (!oracle_only) {
+		printf("summary: columns best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
+		       bc.rate / 1e6, bc.what, rc / 1e6, 100.0 * rc / bc.rate);
+		printf("summary: columns best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
+		       bc.traced / 1e6, bc.what_traced, 100.0 * rc / bc.traced);
+		printf("summary: rows    best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
+		       br.rate / 1e6, br.what, rrw / 1e6, 100.0 * rrw / br.rate);
+		printf("summary: rows    best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
+		       br.traced / 1e6, br.what_traced, 100.0 * rrw / br.traced);
+	}
 	free(w), free(out), free(cols), free(rows);
 	lm_oracle_destroy(o);
-	for (int i = 0; i < 6; i++)
+	for (int i = 0; i < nbv; i++)
 		rtcReleaseScene(bv[i].scene);
 	rtcReleaseDevice(dev);
 	rays_free(&cr), rays_free(&rr);

@@ -61,8 +61,9 @@ void lm_brdf(const float n[3], const float wi[3], const float wo[3],
 /* The geometry of lm_shade: every test that can make the entry zero, and
  * what the value needs of it.  lm_shade_value then does the same float
  * operations lm_shade did in one piece, so the halves give its bits. */
-static inline int shade_test(const struct lm_gather *g, const struct lm_vpl *v,
-			     struct lm_shade_geo *s)
+#define SHADE_INLINE static inline __attribute__((always_inline))
+SHADE_INLINE int shade_test(const struct lm_gather *g, const struct lm_vpl *v,
+			    struct lm_shade_geo *s)
 {
 	int type = (int)v->type;
 	if (type == LM_VPL_DIRECTIONAL) {
@@ -120,14 +121,14 @@ int lm_shade_test(const struct lm_gather *g, const struct lm_vpl *v, struct lm_s
  * too.  So rejecting here gives shade_test's answer without its square
  * root and divisions; what is not surely behind goes to shade_test. */
 #define SURE_BEHIND 1e-5f
-static inline int surely_behind(const float n[3], const float d[3], float sign)
+SHADE_INLINE int surely_behind(const float n[3], const float d[3], float sign)
 {
 	float a = n[0] * d[0], b = n[1] * d[1], c = n[2] * d[2];
 	float e = sign * (a + b + c), m = fabsf(a) + fabsf(b) + fabsf(c);
 	return m > 1e-30f && e < -SURE_BEHIND * m; /* far above the denormals */
 }
 
-static inline int quick_reject(const struct lm_gather *g, const struct lm_vpl *v)
+SHADE_INLINE int quick_reject(const struct lm_gather *g, const struct lm_vpl *v)
 {
 	int type = (int)v->type;
 	if (type == LM_VPL_DIRECTIONAL)
