@@ -118,8 +118,8 @@ struct rt_cols {
 /* Pixels are taken RT_BLOCK at a time (a run of neighbours in the chunk);
  * for each column in turn the rays of those its light can reach
  * (lm_shade_test_points: the geometry) go to Embree as one coherent ray stream
- * (lm_bvh_occluded_stream), the BRDFs are evaluated (lm_shade_value) only
- * for the rays nothing blocks, and each pixel's sum adds the columns in
+ * (lm_bvh_occluded_stream), the BRDFs are evaluated (lm_shade_values_column)
+ * only for the rays nothing blocks, and each pixel's sum adds the columns in
  * order, so the image does not depend on the block size.
  * Plain columns weigh column k by w[3k + ch]; group columns by
  * w[k * ngroups + group[p]] (0: no ray). */
@@ -134,7 +134,7 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 	struct lm_shadow_ray ray[RT_BLOCK];
 	struct lm_shade_geo geo[RT_BLOCK];
 	double sum[RT_BLOCK][3];
-	float wg[RT_BLOCK];
+	float wg[RT_BLOCK], val[RT_BLOCK][3];
 	uint32_t valid[RT_BLOCK], cand[RT_BLOCK], lit[RT_BLOCK];
 	for (size_t p0 = begin; p0 < end; p0 += RT_BLOCK) {
 		size_t m = end - p0 < RT_BLOCK ? end - p0 : RT_BLOCK, nvalid = 0;
@@ -164,15 +164,18 @@ static void rt_cols_chunk(void *ctx, size_t begin, size_t end)
 			if (!nr)
 				continue;
 			lm_bvh_occluded_stream(o->desc.bvh, ray, nr, 1);
-			for (size_t i = 0; i < nr; i++) {
-				size_t q = ray[i].id;
-				float val[3];
-				if (ray[i].tfar == -INFINITY)
-					continue;
-				lm_shade_value(&pt[q], v, dmin, &geo[i], val);
+			size_t nu = 0; /* the unblocked, in place */
+			for (size_t i = 0; i < nr; i++)
+				if (ray[i].tfar != -INFINITY) {
+					geo[nu] = geo[i];
+					lit[nu++] = ray[i].id;
+				}
+			lm_shade_values_column(v, pt, lit, geo, nu, dmin, val);
+			for (size_t i = 0; i < nu; i++) {
+				size_t q = lit[i];
 				for (int ch = 0; ch < 3; ch++)
 					sum[q][ch] += (double)(c->grouped ? wg[q] : c->w[3 * k + ch]) *
-						      val[ch];
+						      val[i][ch];
 			}
 		}
 		for (size_t q = 0; q < m; q++)

@@ -71,6 +71,7 @@ SHADE_INLINE int shade_test(const struct lm_gather *g, const struct lm_vpl *v,
 		s->dir[1] = v->nrm[1];
 		s->dir[2] = v->nrm[2];
 		s->dist = INFINITY;
+		s->d2 = s->t = 0.0f; /* unused: defined for lm_shade_values_column's lanes */
 		s->cx = lm_dot(g->nrm, s->dir);
 		return s->cx > 0.0f;
 	}
@@ -210,4 +211,130 @@ int lm_shade(const struct lm_gather *g, const struct lm_vpl *v, float dmin,
 	dir[2] = s.dir[2];
 	*dist = s.dist;
 	return lit;
+}
+
+/* ---- lm_shade_values_column: lm_shade_value four pairs at a time ----
+ *
+ * The same float operations as brdf and lm_shade_value, in the same order,
+ * on four lanes of SSE (whose lanes round as the scalar SSE code does, and
+ * sqrtps as sqrtf); the scalar code's branches become selects between
+ * values computed in every lane.  So the lanes give lm_shade_value's bits
+ * (shade_values_column_match tests it). */
+#if defined(__SSE2__)
+typedef float v4f __attribute__((vector_size(16)));
+typedef int v4i __attribute__((vector_size(16)));
+
+static inline v4f v4(float x)
+{
+	return (v4f){ x, x, x, x };
+}
+
+static inline v4f sel(v4i m, v4f a, v4f b)
+{
+	return (v4f)(((v4i)a & m) | ((v4i)b & ~m));
+}
+
+static inline v4f dot4(const v4f a[3], const v4f b[3])
+{
+	return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static void brdf4(const v4f n[3], const v4f wi[3], const v4f wo[3], const v4f kd[3],
+		  const v4f ks[3], v4f alpha, v4i lambert, v4f out[3])
+{
+	const v4f one = v4(1.0f), zero = v4(0.0f), mincos = v4(LM_BRDF_MIN_COS);
+	v4f h[3] = { wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2] };
+	v4f hl = __builtin_ia32_sqrtps(dot4(h, h));
+	v4i hpos = hl > zero;
+	v4f hd = sel(hpos, hl, one);
+	v4f nh = sel(hpos, dot4(n, h) / hd, zero), vh = sel(hpos, dot4(wo, h) / hd, one);
+	vh = sel(vh < zero, zero, sel(vh > one, one, vh));
+	v4f nl = dot4(n, wi), nv = dot4(n, wo);
+	nl = sel(nl < mincos, mincos, nl);
+	nv = sel(nv < mincos, mincos, nv);
+	v4f a2 = alpha * alpha;
+	v4f t = nh * nh * (a2 - one) + one;
+	v4f d = a2 / (v4(LM_PI) * t * t);
+	v4f v = v4(0.5f) / (nl * __builtin_ia32_sqrtps(nv * nv * (one - a2) + a2) +
+			    nv * __builtin_ia32_sqrtps(nl * nl * (one - a2) + a2));
+	v4f spec = sel(nh > zero, d * v, zero);
+	v4f m = one - vh, m2 = m * m, fw = m2 * m2 * m;
+	v4f fd = one - (v4(LM_DIELECTRIC_F0) + (one - v4(LM_DIELECTRIC_F0)) * fw);
+	for (int c = 0; c < 3; c++) {
+		v4f f = ks[c] + (one - ks[c]) * fw;
+		out[c] = sel(lambert, kd[c] * v4(1.0f / LM_PI),
+			     kd[c] * fd * v4(1.0f / LM_PI) + f * spec);
+	}
+}
+
+static inline int lambert_of(const float ks[3])
+{
+	return !(ks[0] > 0.0f || ks[1] > 0.0f || ks[2] > 0.0f);
+}
+
+/* Lanes 0 .. 3 from pairs i0 .. i0 + 3 (the last repeated past n), the
+ * light's part and the point's BRDF, into out. */
+static void values4(const struct lm_vpl *v, const struct lm_gather *pts, const uint32_t *idx,
+		    const struct lm_shade_geo *geo, size_t i0, size_t n, float dmin,
+		    v4f out[3])
+{
+	v4f n3[3], wo[3], kd[3], ks[3], dir[3], alpha, cx, d2, t;
+	v4i lam;
+	for (int l = 0; l < 4; l++) {
+		size_t i = i0 + l < n ? i0 + l : n - 1;
+		const struct lm_gather *g = &pts[idx[i]];
+		const struct lm_shade_geo *s = &geo[i];
+		for (int a = 0; a < 3; a++) {
+			n3[a][l] = g->nrm[a], wo[a][l] = g->wo[a], kd[a][l] = g->kd[a];
+			ks[a][l] = g->ks[a], dir[a][l] = s->dir[a];
+		}
+		alpha[l] = g->alpha, cx[l] = s->cx, d2[l] = s->d2, t[l] = s->t;
+		lam[l] = -lambert_of(g->ks);
+	}
+	v4f f[3], inten[3];
+	int type = (int)v->type;
+	if (type == LM_VPL_DIRECTIONAL) {
+		brdf4(n3, dir, wo, kd, ks, alpha, lam, f);
+		for (int c = 0; c < 3; c++)
+			out[c] = f[c] * v4(v->power[c]) * cx;
+		return;
+	}
+	if (type == LM_VPL_OMNI) {
+		for (int c = 0; c < 3; c++)
+			inten[c] = v4(v->power[c]) * t;
+	} else {
+		v4f vn[3], vwi[3], vkd[3], vks[3], wl[3] = { -dir[0], -dir[1], -dir[2] }, fy[3];
+		for (int a = 0; a < 3; a++) {
+			vn[a] = v4(v->nrm[a]), vwi[a] = v4(v->wi[a]);
+			vkd[a] = v4(v->kd[a]), vks[a] = v4(v->ks[a]);
+		}
+		int vl = -lambert_of(v->ks);
+		brdf4(vn, vwi, wl, vkd, vks, v4(v->alpha), (v4i){ vl, vl, vl, vl }, fy);
+		for (int c = 0; c < 3; c++)
+			inten[c] = v4(v->power[c]) * fy[c] * t;
+	}
+	brdf4(n3, dir, wo, kd, ks, alpha, lam, f);
+	float d2c = dmin * dmin;
+	v4f geo4 = cx / sel(d2 > v4(d2c), d2, v4(d2c));
+	for (int c = 0; c < 3; c++)
+		out[c] = f[c] * inten[c] * geo4;
+}
+#endif
+
+void lm_shade_values_column(const struct lm_vpl *v, const struct lm_gather *pts,
+			    const uint32_t *idx, const struct lm_shade_geo *geo, size_t n,
+			    float dmin, float (*out)[3])
+{
+	size_t i = 0;
+#if defined(__SSE2__)
+	for (; i + 4 <= n; i += 4) {
+		v4f o[3];
+		values4(v, pts, idx, geo, i, n, dmin, o);
+		for (int l = 0; l < 4; l++)
+			for (int c = 0; c < 3; c++)
+				out[i + l][c] = o[c][l];
+	}
+#endif
+	for (; i < n; i++)
+		lm_shade_value(&pts[idx[i]], v, dmin, &geo[i], out[i]);
 }

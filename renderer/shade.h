@@ -109,5 +109,11 @@ size_t lm_shade_test_points(const struct lm_vpl *v, const struct lm_gather *pts,
 			    uint32_t *lit);
 size_t lm_shade_test_lights(const struct lm_gather *g, const struct lm_vpl *v, size_t n,
 			    struct lm_shade_geo *geo, uint32_t *lit);
+/* lm_shade_value for light v and the gather points pts[idx[0 .. n)] with
+ * their tests geo[0 .. n), into out[0 .. n): the same bits, four pairs at
+ * a time where the CPU has SSE2. */
+void lm_shade_values_column(const struct lm_vpl *v, const struct lm_gather *pts,
+			    const uint32_t *idx, const struct lm_shade_geo *geo, size_t n,
+			    float dmin, float (*out)[3]);
 
 #endif

@@ -650,3 +650,56 @@ LM_TEST(shade_batch_tests_match_whole)
 		 grazing_unlit);
 	LM_CHECK(differ == 0, "%zu answers differ from the one-piece lm_shade", differ);
 }
+
+/* lm_shade_values_column (four pairs at a time on SSE lanes) against
+ * lm_shade_value pair by pair, bit for bit: one light of each type (glossy
+ * and Lambertian oriented VPLs, point and spot lights, directional) against
+ * batches of 1 .. 64 lit points, glossy and Lambertian. */
+LM_TEST(shade_values_column_match)
+{
+	enum { B = 64 };
+	lm_rng rng;
+	lm_rng_seed(&rng, 37, 3);
+	struct lm_gather g[B];
+	struct lm_vpl v[B];
+	struct lm_shade_geo geo[B];
+	uint32_t idx[B];
+	float out[B][3];
+	size_t differ = 0, pairs = 0, types[3] = { 0 };
+	for (int it = 0; it < 4000; it++) {
+		int type = it % 3;
+		size_t n = 0, want = 1 + (size_t)(it % B);
+		struct lm_vpl light;
+		for (int tries = 0; n < want && tries < 40 * B; tries++) {
+			random_pair(&rng, it * 7 + tries, type, &g[n], &v[n]);
+			if (n == 0)
+				light = v[0];
+			if (lm_shade_test(&g[n], &light, &geo[n])) {
+				idx[n] = (uint32_t)n;
+				n++;
+			}
+		}
+		/* the points in another order, as the oracle's unblocked pixels */
+		for (size_t i = 0; i + 1 < n; i += 2) {
+			uint32_t t = idx[i];
+			idx[i] = idx[i + 1];
+			idx[i + 1] = t;
+			struct lm_shade_geo s = geo[i];
+			geo[i] = geo[i + 1];
+			geo[i + 1] = s;
+		}
+		lm_shade_values_column(&light, g, idx, geo, n, it % 2 ? 0.5f : 1e-3f, out);
+		for (size_t i = 0; i < n; i++) {
+			float one[3];
+			lm_shade_value(&g[idx[i]], &light, it % 2 ? 0.5f : 1e-3f, &geo[i], one);
+			differ += memcmp(one, out[i], sizeof(one)) != 0;
+		}
+		pairs += n;
+		types[type] += n;
+	}
+	LM_NOTE("%zu pairs: oriented %zu, omni %zu, directional %zu", pairs, types[0], types[1],
+		types[2]);
+	for (int t = 0; t < 3; t++)
+		LM_CHECK(types[t] > 10000, "type %d: only %zu pairs", t, types[t]);
+	LM_CHECK(differ == 0, "%zu of %zu values differ from lm_shade_value", differ, pairs);
+}
