@@ -267,12 +267,6 @@ struct moves {
 	size_t ne, nn;        /* non-zero clusters, their columns */
 	float *G;             /* ne x ne: the float sums' Gram matrix */
 	struct keyed *tmp;    /* ne: cluster_neighbours' scratch */
-	/* What lets a column that cannot move be skipped (move_column): a
-	 * clock that ticks at every change of a cluster's sums or candidates,
-	 * the tick of each cluster's last change and of each column's last
-	 * look that left it where it was (UINT32_MAX: none), and the
-	 * previous sweep's candidates. */
-	uint32_t clock, *cstamp, *jstamp, *prev_nbr;
 };
 
 /* Column perm[i] (of nn) to whichever candidate cluster lowers cost'
@@ -288,18 +282,6 @@ static size_t move_column(struct moves *mv, size_t i, size_t nn, double *total)
 	const uint32_t *nbr = mv->nbr;
 	size_t j = sp->perm[i];
 	uint32_t A = label[j];
-	/* Nothing move_column reads of j's cluster and candidates changed
-	 * since it last left j where it was: it would again. */
-	if (mv->jstamp[j] != UINT32_MAX) {
-		uint32_t last = mv->cstamp[A];
-		for (int k = 0; k < LOCAL_NBRS; k++) {
-			uint32_t t = mv->cstamp[nbr[(size_t)A * LOCAL_NBRS + k]];
-			last = t > last ? t : last;
-		}
-		if (last <= mv->jstamp[j])
-			return 0;
-	}
-	mv->jstamp[j] = mv->clock;
 	if (count[A] < 2)
 		return 0;
 	const float *x = sp->reduced + j * dim, *rows[LOCAL_CAND];
@@ -339,8 +321,6 @@ static size_t move_column(struct moves *mv, size_t i, size_t nn, double *total)
 	count[A]--;
 	count[B]++;
 	label[j] = B;
-	mv->cstamp[A] = mv->cstamp[B] = ++mv->clock;
-	mv->jstamp[j] = UINT32_MAX;
 	*total += 2 * (fB - aA);
 	return 1;
 }
@@ -362,11 +342,6 @@ static long local_sweep(struct moves *mv, uint32_t *nbr, int sweep, double *tota
 	if (lmi_cluster_poll_now(sp->poll, fs))
 		return -ECANCELED;
 	cluster_neighbours(mv->G, mv->W, ne, nbr, mv->tmp);
-	for (size_t a = 0; a < ne; a++)
-		if (sweep == 0 || memcmp(nbr + a * LOCAL_NBRS, mv->prev_nbr + a * LOCAL_NBRS,
-					 LOCAL_NBRS * sizeof(*nbr)))
-			mv->cstamp[a] = ++mv->clock;
-	memcpy(mv->prev_nbr, nbr, ne * LOCAL_NBRS * sizeof(*nbr));
 	long moved = 0;
 	for (size_t i = 0; i < nn; i++) {
 		if ((i & 255) == 0 &&
@@ -425,12 +400,8 @@ int lmi_cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, 
 	float *G = malloc(ne * ne * sizeof(*G)), *Sf = malloc(ne * dim * sizeof(*Sf));
 	struct keyed *tmp = malloc(ne * sizeof(*tmp));
 	struct seg *es = malloc(ne * sizeof(*es));
-	uint32_t *cstamp = calloc(ne, sizeof(*cstamp)), *jstamp = malloc(n * sizeof(*jstamp));
-	uint32_t *prev_nbr = malloc(ne * LOCAL_NBRS * sizeof(*prev_nbr));
-	if (!sid || !label || !count || !nbr || !S || !W || !G || !Sf || !tmp || !es || !cstamp ||
-	    !jstamp || !prev_nbr)
+	if (!sid || !label || !count || !nbr || !S || !W || !G || !Sf || !tmp || !es)
 		goto out;
-	memset(jstamp, 0xff, n * sizeof(*jstamp));
 	for (size_t j = 0; j < n; j++)
 		label[j] = UINT32_MAX;
 	for (size_t s = 0, e = 0; s < nseg; s++) {
@@ -450,8 +421,7 @@ int lmi_cluster_local_moves(struct splitter *sp, struct seg *segs, size_t nseg, 
 		goto out;
 	}
 	struct moves mv = { .sp = sp, .S = S, .W = W, .Sf = Sf, .count = count, .label = label,
-			    .nbr = nbr, .ne = ne, .nn = nn, .G = G, .tmp = tmp, .cstamp = cstamp,
-			    .jstamp = jstamp, .prev_nbr = prev_nbr };
+			    .nbr = nbr, .ne = ne, .nn = nn, .G = G, .tmp = tmp };
 	size_t moved_total = 0;
 	for (int sweep = 0; sweep < LOCAL_SWEEPS; sweep++) {
 		long moved = local_sweep(&mv, nbr, sweep, total);
@@ -480,8 +450,5 @@ out:
 	free(Sf);
 	free(tmp);
 	free(es);
-	free(cstamp);
-	free(jstamp);
-	free(prev_nbr);
 	return ret;
 }
