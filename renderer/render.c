@@ -24,6 +24,7 @@ static const method_fn methods[LM_METHOD_COUNT] = {
 	[LM_METHOD_LIGHTCUTS] = lmi_method_lightcuts,
 	[LM_METHOD_TENSOR] = lmi_method_tensor,
 	[LM_METHOD_COMPLETION] = lmi_method_completion,
+	[LM_METHOD_PATHTRACE] = lmi_method_pathtrace,
 };
 
 int lm_render_default_light(const struct lm_render_params *p)
@@ -83,17 +84,41 @@ static int run_stage(struct lmi_job *j, struct render_own *own, const char *name
 	return rc;
 }
 
+/* The cancel check of a stage that runs from fraction f0 to f1 of the
+ * job (the VPL trace's batches, the G-buffer's bands): its progress
+ * reported, and the host's answer kept. */
+struct stage_poll {
+	struct lmi_job *j;
+	double f0, f1;
+	int rc;
+};
+
+static int stage_poll(void *ud, double fraction)
+{
+	struct stage_poll *sp = ud;
+	sp->j->fraction = sp->f0 + (sp->f1 - sp->f0) * fraction;
+	sp->rc = lmi_job_poll(sp->j);
+	return sp->rc != 0;
+}
+
 /* The job's VPLs: the host's set, or traced from the parameters. */
 static int stage_vpls(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
+	static const struct lm_vpl_set none = { 0 }; /* pathtrace samples the lights itself */
+	if (p->method == LM_METHOD_PATHTRACE) {
+		j->vset = &none;
+		return 0;
+	}
 	if (p->vpl_set) {
 		j->vset = p->vpl_set;
 	} else {
-		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky };
+		struct stage_poll sp = { j, 0.0, 0.02, 0 };
+		struct lm_vpl_params vp = { .count = p->vpls, .seed = p->seed, .sky = p->sky,
+					    .max_bounces = p->bounces, .poll = stage_poll, .poll_ud = &sp };
 		own->vpls = lm_vpl_trace(j->scene, j->bvh, &vp, j->err, j->errlen);
 		if (!own->vpls)
-			return -EINVAL;
+			return sp.rc ? sp.rc : -EINVAL; /* the poll's -ECANCELED */
 		j->vset = own->vpls;
 	}
 	j->stats->nvpls = j->vset->count;
@@ -104,12 +129,14 @@ static int stage_vpls(struct lmi_job *j, struct render_own *own)
 static int stage_gbuffer(struct lmi_job *j, struct render_own *own)
 {
 	const struct lm_render_params *p = j->params;
-	own->gbuf = lm_gbuffer_create_spp(j->scene, j->bvh,
-					  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
-					  p->sky, p->width, p->height,
-					  p->spp, j->err, j->errlen);
-	if (!own->gbuf)
-		return -EINVAL;
+	struct stage_poll sp = { j, 0.02, 0.03, 0 };
+	struct lm_gbuffer_poll gp = { stage_poll, &sp };
+	int rc = lm_gbuffer_build(j->scene, j->bvh,
+				  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
+				  p->sky, p->width, p->height, p->spp, &gp, &own->gbuf, j->err,
+				  j->errlen);
+	if (rc)
+		return rc == -ECANCELED ? rc : -EINVAL;
 	j->gbuf = own->gbuf;
 	j->stats->gather_points = own->gbuf->samples;
 	j->stats->edge_pixels = own->gbuf->edge_pixels;
@@ -168,7 +195,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		return rc;
 	struct lmi_job job = { .scene = scene, .bvh = bvh, .params = &p, .stats = stats,
 			      .progress = progress, .ud = ud, .err = err, .errlen = errlen,
-			      .t_origin = p.t_origin > 0 ? p.t_origin : t0 };
+			      .t_origin = p.t_origin > 0 ? p.t_origin : t0,
+			      .plan_columns = lmi_job_split_planning(&p) ? lmi_job_split_plan : NULL };
 	rc = run_stage(&job, &own, "vpls", 0.0, stage_vpls, &stats->t_vpls);
 	if (!rc)
 		rc = run_stage(&job, &own, "gbuffer", 0.02, stage_gbuffer, &stats->t_gbuffer);
@@ -176,6 +204,8 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 		rc = run_stage(&job, &own, "oracle_setup", 0.03, stage_oracle, &stats->t_oracle);
 	if (!rc)
 		rc = lmi_job_buffers(&job);
+	if (!rc)
+		rc = lmi_job_compensate(&job, 1);
 	if (!rc && (rc = render_method(&job)) == 0) {
 		*out = job.image;
 		job.image = NULL;
@@ -185,6 +215,7 @@ int lm_render(const struct lm_scene *scene, const struct lm_bvh *bvh,
 	if (p.time_limit > 0)
 		stats->time_overshoot = lm_now() - (job.t_origin + p.time_limit);
 	lmi_job_buffers_free(&job);
+	lmi_job_truth_free(&job);
 	lm_oracle_destroy(own.oracle);
 	lm_gbuffer_free(own.gbuf);
 	lm_vpl_set_free(own.vpls);
