@@ -91,5 +91,6 @@ echo "jobs done: $done_n/20, stored exactly once (renders=1): $once/20, EXR = CL
 echo "jobs counted in lm:worker-jobs: $per; all ended $(echo "$t1 - $t0" | bc | cut -c1-5) s after the submissions"
 echo "redis keys: $KEYS0 before, $KEYS1 after the jobs, $KEYS2 after the retention ($RETENTION s)"
 echo "used_memory: $MEM0 before, $MEM1 after the jobs, $MEM2 after the retention"
+echo "kept after the retention: $(admin --scan | sort | while read -r k; do printf '%s %s B (%s); ' "$k" "$(admin memory usage "$k")" "$(admin type "$k")"; done)Lua scripts $(admin info memory | tr -d '\r' | awk -F: '$1 == "used_memory_scripts" {print $2}') B"
 echo "redis log: $(grep -c -E 'CRITICAL|NOPERM' "$S/redis.log" || true) CRITICAL/NOPERM lines; worker take-overs: $(cat "$S"/w*.log | grep -c 'farm entry taken over' || true)"
 [ ${#bad[@]} -eq 0 ] || { echo "not right: ${bad[*]}"; exit 1; }
