@@ -4,12 +4,13 @@
 # (bench_completion, exact truth at 2048 random pixels).
 #   bash bench/completion.sh [BUILD] [table|pictures|bias|all]
 # table:    temple, grandcentral, glossy, cornell at 640x480, 100k VPLs
-#           (grandcentral's MRCS cut at 1/25 of its reference's CPU time:
-#           it does not stop at 5 % within reach).
+#           (grandcentral's MRCS cut at 1/50 of its reference's CPU time,
+#           the budget there: it does not stop at 5 % within reach).
 # pictures: temple and grandcentral at 320x240, 30k VPLs: a full reference
 #           each (lumatrix render --method reference, the same VPLs), then
 #           bench_completion with --ref (the 2048-pixel truth cross-checked
-#           against the full image) and --save: the equal-time images.
+#           against the full image) and --save: the equal-time images
+#           (MRCS and completion only).
 #           PNGs to docs/img/i36-SCENE-{ref,mrcs,completion}.png.
 # bias:     temple 640x480, 100k VPLs: one pass of MRCS (189 rows, 1000
 #           columns) and of completion at each sampled fraction, the same
@@ -24,21 +25,22 @@ OUT=$B/bench-out/completion
 mkdir -p "$OUT"
 BC=$B/bench/bench_completion
 if [ "$WHAT" = table ] || [ "$WHAT" = all ]; then
-  for s in "temple 0.02 0" "grandcentral 0.05 0.04" "glossy 0.02 0" "cornell 0.02 0"; do
+  for s in "temple 0.02 0" "grandcentral 0.05 0.02" "glossy 0.02 0" "cornell 0.02 0"; do
     set -- $s
     $BC $1 --width 640 --height 480 --vpls 100000 --target-error $2 --mrcs-cap-share $3 \
-      --fractions 0.05,0.15 --col-factor 1 --ref-fraction 0.005 | tee "$OUT/$1-640.txt"
+      --fractions 0.05 --col-factor 1 --ref-fraction 0.005 | tee "$OUT/$1-640.txt"
   done
 fi
 if [ "$WHAT" = pictures ] || [ "$WHAT" = all ]; then
-  for s in "temple 0.02 0" "grandcentral 0.05 0.04"; do
+  for s in "temple 0.02 0" "grandcentral 0.05 0.02"; do
     set -- $s
     ref=$OUT/$1-320-ref.exr
     [ -f "$ref" ] || $B/lumatrix render $1 --width 320 --height 240 --vpls 30000 \
       --method reference --visibility raytrace --quiet -o "$ref" -o "$OUT/$1-320-ref.png"
     mkdir -p "$OUT/png"
     $BC $1 --width 320 --height 240 --vpls 30000 --target-error $2 --mrcs-cap-share $3 \
-      --fractions 0.05 --col-factor 1 --ref "$ref" --save "$OUT/png" | tee "$OUT/$1-320.txt"
+      --fractions 0.05 --col-factor 1 --skip-lightslice --skip-lightcuts \
+      --ref "$ref" --save "$OUT/png" | tee "$OUT/$1-320.txt"
     cp "$OUT/$1-320-ref.png" docs/img/i36-$1-ref.png
     cp "$OUT/png/$1-mrcs.png" docs/img/i36-$1-mrcs.png
     cp "$OUT/png/$1-completion-0.05.png" docs/img/i36-$1-completion.png
