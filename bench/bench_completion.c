@@ -221,6 +221,10 @@ static int run_others(const struct opts *o, const struct bench_setup *b,
 {
 	struct lm_render_stats st;
 	double T = w->t_at;
+	if (!(T > 0)) { /* no image to be equal to: the others would run unbounded */
+		snprintf(err, errlen, "mrcs published no image within its cap: a larger cap");
+		return -1;
+	}
 	w->target = w->err_at;
 	w->budget = T;
 	w->stop = o->over * T;

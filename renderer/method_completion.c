@@ -522,33 +522,6 @@ static int completion_pass(void *ud, struct lmi_job *j, int pass, uint64_t seed,
 	return rc;
 }
 
-/* Rows and the probe's sketch as MRCS's: *reduced holds R rows and D
- * pseudo-rows of each VPL, dim floats (NULL when R is 0). */
-static int rows_stage(struct lmi_job *j, uint32_t *pix, float **reduced, size_t *R, size_t *D,
-		      size_t *dim)
-{
-	const struct lm_render_params *p = j->params;
-	size_t n = j->vset->count;
-	*R = lmi_job_pick_rows(j, p->rows, p->seed, pix);
-	*D = *R ? MRCS_SKETCH_ROWS : 0;
-	*dim = 3 * (*R + *D);
-	j->stats->rows = *R;
-	if (!*R)
-		return 0;
-	*reduced = lm_scratch_alloc(n * *dim * sizeof(float));
-	if (!*reduced) {
-		lm_seterr(j->err, j->errlen,
-			  "out of memory for the reduced matrix (%zu rows x %zu VPLs)", *R, n);
-		return -ENOMEM;
-	}
-	double t = lm_now();
-	lm_mrcs_probe_zero_sketch(*reduced, n, *dim, 3 * *R, p->threads);
-	int rc = lmi_job_explore_stride(j, pix, *R, *reduced, *dim);
-	if (rc == 0)
-		j->stats->t_rows = lm_now() - t;
-	return rc;
-}
-
 /* The lights' clustering (probe, then MRCS's) and the points' slices
  * (*ns of them: spix[start[s]..start[s+1]) is slice s). */
 static int cluster_stage(struct lmi_job *j, size_t R, size_t D, size_t dim, float *power,
@@ -662,7 +635,7 @@ int lmi_method_completion(struct lmi_job *j)
 		goto out;
 	if (!pix || !group || !power)
 		goto oom;
-	if ((rc = rows_stage(j, pix, &reduced, &R, &D, &dim)) != 0 ||
+	if ((rc = lmi_mrcs_rows(j, pix, &reduced, &R, &D, &dim)) != 0 ||
 	    (rc = cluster_stage(j, R, D, dim, power, reduced, &cl, group, &cent, &spix, &start,
 				&ns)) != 0)
 		goto out;
