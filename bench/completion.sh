@@ -10,7 +10,8 @@
 #           each (lumatrix render --method reference, the same VPLs), then
 #           bench_completion with --ref (the 2048-pixel truth cross-checked
 #           against the full image) and --save: the equal-time images
-#           (MRCS and completion only).
+#           (MRCS and completion only; grandcentral's MRCS cut at 1/10 of
+#           its reference: at 1/50 it has no image yet at this size).
 #           PNGs to docs/img/i36-SCENE-{ref,mrcs,completion}.png.
 # bias:     temple 640x480, 100k VPLs: one pass of MRCS (189 rows, 1000
 #           columns) and of completion at each sampled fraction, the same
@@ -32,7 +33,7 @@ if [ "$WHAT" = table ] || [ "$WHAT" = all ]; then
   done
 fi
 if [ "$WHAT" = pictures ] || [ "$WHAT" = all ]; then
-  for s in "temple 0.02 0" "grandcentral 0.05 0.02"; do
+  for s in "temple 0.02 0" "grandcentral 0.05 0.1"; do
     set -- $s
     ref=$OUT/$1-320-ref.exr
     [ -f "$ref" ] || $B/lumatrix render $1 --width 320 --height 240 --vpls 30000 \
