@@ -29,16 +29,24 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The trace's cancel check between its batches (vpl.h): the job's poll. */
+static int trace_poll(void *ud, double fraction)
+{
+	(void)fraction;
+	return lmi_job_poll(ud) != 0;
+}
+
 static int fresh_set(struct lmi_job *j, int pass)
 {
 	const struct lm_render_params *p = j->params;
 	struct lm_vpl_params vp = { .count = p->vpls,
 				    .seed = p->seed ^ (uint64_t)pass * 0x9e3779b97f4a7c15ull,
-				    .sky = p->sky, .max_bounces = p->bounces };
+				    .sky = p->sky, .max_bounces = p->bounces, .poll = trace_poll,
+				    .poll_ud = j };
 	double t = lm_now();
 	struct lm_vpl_set *v = lm_vpl_trace(j->scene, j->bvh, &vp, j->err, j->errlen);
 	if (!v)
-		return -EINVAL;
+		return errno == ECANCELED ? -ECANCELED : -EINVAL; /* the poll stopped it */
 	lm_vpl_set_free(j->fresh);
 	j->fresh = v;
 	j->vset = v;
