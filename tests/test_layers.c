@@ -93,6 +93,7 @@ static const char *const known[][2] = {
 	{ "anim", "scene" },               /* i34-finish: tangents, lm_anim_free */
 	{ "gltf_anim", "scene_gltf" },     /* lm_gltf::fmt and the steps */
 	{ "gltf_draco", "scene_gltf" },
+	{ "gltf_material", "scene_gltf" },
 	{ "gltf_meshopt", "scene_gltf" },
 	{ "gltf_nodes", "scene_gltf" },
 };
@@ -149,18 +150,15 @@ LM_TEST(layers_renderer_files_do_not_call_each_other)
 	LM_CHECK(!bad[0], "renderer files that call each other:%s", bad);
 }
 
-/* Over the limits (issue 33: 700 lines a file, 80 a function), others'
- * files that their owners split (i34-finish: the scene and the glTF
- * loader, the emitters of vpl.c). */
-static const char *const big_known[] = {
-	"scene.c", "gltf_mesh.cc", "scene_gltf.cc", "gltf_draco.cc:draco_decode",
-	"vpl_emit.c:lmi_vpl_build_emitters",
-};
+/* Over the limits (issue 33: 700 lines a file, 80 a function) and left
+ * to their owners: none since main at 9c957b2 (scene.c, gltf_mesh.cc,
+ * scene_gltf.cc, draco_decode and lmi_vpl_build_emitters were split). */
+static const char *const big_known[] = { NULL };
 
 static int big_is_known(const char *what)
 {
 	for (size_t k = 0; k < sizeof(big_known) / sizeof(big_known[0]); k++)
-		if (!strcmp(what, big_known[k]))
+		if (big_known[k] && !strcmp(what, big_known[k]))
 			return 1;
 	return 0;
 }
@@ -246,8 +244,7 @@ LM_TEST(layers_renderer_sizes)
 		free(src);
 	}
 	closedir(d);
-	LM_NOTE("%d files, %d functions; %d over the limits, all others' (known)", files, funcs,
-		known);
+	LM_NOTE("%d files, %d functions; %d over the limits, known", files, funcs, known);
 	LM_CHECK(files >= 40 && funcs >= 500, "read %d files, %d functions", files, funcs);
 	LM_CHECK(!bad[0], "renderer/ over 700 lines a file or 80 a function:%s", bad);
 }
