@@ -93,7 +93,6 @@ static const char *const known[][2] = {
 	{ "anim", "scene" },               /* i34-finish: tangents, lm_anim_free */
 	{ "gltf_anim", "scene_gltf" },     /* lm_gltf::fmt and the steps */
 	{ "gltf_draco", "scene_gltf" },
-	{ "gltf_material", "scene_gltf" },
 	{ "gltf_meshopt", "scene_gltf" },
 	{ "gltf_material", "scene_gltf" }, /* i34-finish: materials and images out of scene_gltf.cc */
 	{ "gltf_nodes", "scene_gltf" },
