@@ -107,7 +107,7 @@ FUZZ_HTTP_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_http.fo \
 		renderer/utf8.c renderer/params.c)
 # the glTF target: the loader's own sources (C++ glue, byte checks, textures)
 FUZZ_GLTF_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo \
-	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_gltf gltf_nodes gltf_mesh gltf_anim gltf_draco gltf_meshopt gltf_check texture)
+	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_tri scene_gltf gltf_nodes gltf_mesh gltf_access gltf_material gltf_anim gltf_draco gltf_meshopt gltf_check texture)
 FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
 	$(BUILD)/fuzz/renderer/params.fo $(FUZZ_GLTF_OBJ) $(FUZZ_HTTP_OBJ)
 BINS += $(FUZZ_BIN)
@@ -167,8 +167,10 @@ $(BUILD)/hooks/server/%.o: server/%.c
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) -DLM_TEST_HOOKS -c $< -o $@
 
-$(BUILD)/tests/lumatrixd-hooks: $(filter-out $(BUILD)/server/farm_worker.o,$(SERVER_OBJ)) \
-		$(BUILD)/hooks/server/farm_worker.o $(LIB)
+# (the hooks are in the worker's intake and watch: server/farm_worker_local.h)
+FARM_HOOKED := $(BUILD)/server/farm_intake.o $(BUILD)/server/farm_watch.o
+$(BUILD)/tests/lumatrixd-hooks: $(filter-out $(FARM_HOOKED),$(SERVER_OBJ)) \
+		$(FARM_HOOKED:$(BUILD)/%=$(BUILD)/hooks/%) $(LIB)
 	@mkdir -p $(dir $@)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
@@ -220,7 +222,7 @@ compdb: deps
 clean:
 	rm -rf build build-san compile_commands.json
 
--include $(BUILD)/hooks/server/farm_worker.d $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
+-include $(FARM_HOOKED:$(BUILD)/%.o=$(BUILD)/hooks/%.d) $(LIB_OBJ:.o=.d) $(SERVER_OBJ:.o=.d) $(TEST_OBJ:.o=.d) $(GEN_LIB:.o=.d) \
 	$(CLI_OBJ:.o=.d) $(GEN_BIN:=.d) $(BENCH_BIN:=.d) $(BENCH_HARNESS_OBJ:.o=.d) \
 	$(FUZZ_OBJ:.fo=.d)
 .SECONDARY:

@@ -40,7 +40,8 @@
  *   channel lm:cancel    JOB, published by DELETE of a running job
  *   lm:worker-jobs       hash: jobs done per worker (consumer name);
  *   lm:worker-last       sorted set: each worker by the time of its last
- *                        job done (both: farm_worker.c count_done, prune)
+ *                        job done (both: farm_finish.c count_done,
+ *                        farm_worker.c prune)
  * Retention (--retention, one setting for all of it): a finished job's
  * keys expire after the retention time; lm:jobs drops ids whose keys are
  * gone, lm:worker-jobs workers that ended no job for that long, and both
@@ -64,7 +65,8 @@
  * layer serves every job, and its long-polls, streams and event feeds wake
  * on Redis pub/sub.  DELETE goes to Redis (lmd_queue_deleted).
  *
- * The worker half (farm_worker.c) takes entries with XAUTOCLAIM (entries
+ * The worker half (farm_worker.c, farm_intake.c, farm_watch.c,
+ * farm_finish.c: farm_worker_local.h) takes entries with XAUTOCLAIM (entries
  * idle longer than claim_after) or XREADGROUP, renders each through the
  * node's own job table, local queue and render threads, writes progress
  * and images to Redis as they come, keeps its entry claimed (XCLAIM of
@@ -76,7 +78,7 @@
  * soon as the loss is known, not after claim_after (which stays the
  * fallback for a worker that heartbeats but whose take thread is stuck).
  *
- * The api half also runs the reconciler (queue_redis.c), once a second:
+ * The api half also runs the reconciler (farm_reconcile.c), once a second:
  * it marks the jobs of lost workers (event "lost", field lost), drops
  * worker names past the retention time, and every claim_after finds jobs
  * `running` with no stream entry and no live worker (a final write that

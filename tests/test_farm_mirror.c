@@ -23,17 +23,11 @@
 #define M_ANIM "\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,\"spp\":1," \
 	       "\"vpls\":300,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\""
 
+/* POST /v1/jobs to port (daemon_client's post_job); the status. */
 static int mpost(int port, const char *json, char *id, size_t idlen)
 {
-	struct resp r;
-	if (http(port, "POST", "/v1/jobs", json, strlen(json), NULL, 10, &r))
-		return -1;
-	const char *p = strstr(r.body, "\"id\":\"");
-	if (r.status == 202 && p)
-		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
-	int st = r.status;
-	resp_free(&r);
-	return st;
+	struct daemon d = { .pid = -1, .port = port };
+	return post_job(&d, json, id, idlen);
 }
 
 static const char *jstr(json_t *o, const char *k)
@@ -107,6 +101,8 @@ struct rjob {
 	char state[16];
 	char *events;
 	int touched, ended;     /* changed in this step; seen final at a step's end */
+	int entries, readd;     /* whole-job stream entries seen; one added again this step */
+	int readds;             /* how many times */
 };
 
 struct replay {
@@ -157,6 +153,12 @@ static void step_end(struct replay *r)
 		if (!j->touched)
 			continue;
 		j->touched = 0;
+		/* a job queued again (the reconciler) says so with the entry */
+		if (j->readd && (!j->events || !strstr(j->events, "\trequeued\t")) && !r->bad++)
+			snprintf(r->why, sizeof(r->why), "after step %d job %s is on the stream again, "
+				 "its events '%.300s' without 'requeued'", r->steps, j->id,
+				 j->events ? j->events : "");
+		j->readd = 0;
 		if (strcmp(j->state, "done") && strcmp(j->state, "failed") &&
 		    strcmp(j->state, "cancelled"))
 			continue;
@@ -170,6 +172,27 @@ static void step_end(struct replay *r)
 	}
 }
 
+/* XADD lm:stream ID id JOB [part K | task K]: a whole job's entry
+ * counted, its second and later ones noted as re-queues. */
+static void stream_add(struct replay *r, int argc, const char **a, const size_t *l)
+{
+	const char *id = NULL;
+	size_t idl = 0;
+	int sub = 0;
+	for (int i = 2; i + 1 < argc; i++) {
+		if (!id && is(a[i], l[i], "id"))
+			id = a[i + 1], idl = l[i + 1];
+		sub |= is(a[i], l[i], "part") || is(a[i], l[i], "task");
+	}
+	char key[80];
+	if (!id || sub || idl > 64)
+		return;
+	snprintf(key, sizeof(key), "lm:job:%.*s", (int)idl, id);
+	struct rjob *j = rjob_of(r, key, strlen(key));
+	if (j && ++j->entries > 1)
+		j->readd = j->touched = 1, j->readds++;
+}
+
 static void replay_cmd(struct replay *r, int argc, const char **a, const size_t *l, int *multi)
 {
 	if (is(a[0], l[0], "MULTI")) {
@@ -181,6 +204,8 @@ static void replay_cmd(struct replay *r, int argc, const char **a, const size_t 
 		step_end(r);
 		return;
 	}
+	if (argc >= 4 && is(a[0], l[0], "XADD") && is(a[1], l[1], "lm:stream"))
+		stream_add(r, argc, a, l);
 	struct rjob *j = argc >= 2 ? rjob_of(r, a[1], l[1]) : NULL;
 	if (j && (is(a[0], l[0], "HSET") || is(a[0], l[0], "HMSET")))
 		for (int i = 2; i + 1 < argc; i += 2)
@@ -197,33 +222,43 @@ static void replay_cmd(struct replay *r, int argc, const char **a, const size_t 
 		step_end(r);
 }
 
-/* Replays the append-only files (*.incr.aof) in dir into r. */
+/* Replays the append-only file at path into r: 0, or -1 when unread. */
+static int replay_file(const char *path, struct replay *r)
+{
+	char err[256];
+	size_t len;
+	char *buf = lm_read_file(path, &len, err, sizeof(err));
+	if (!buf)
+		return -1;
+	const char *p = buf, *argv[64];
+	size_t lens[64];
+	int argc, multi = 0;
+	while ((argc = aof_next(&p, buf + len, argv, lens, 64)) > 0)
+		replay_cmd(r, argc, argv, lens, &multi);
+	free(buf);
+	return 0;
+}
+
+/* Replays the append-only files in dir into r: Redis 7's
+ * .incr.aof files in appendonlydir (the test turns rewrites off, so the
+ * base holds nothing), or an older Redis's appendonly.aof. */
 static int replay_dir(const char *dir, struct replay *r)
 {
-	char sub[600];
+	char sub[600], path[900];
 	snprintf(sub, sizeof(sub), "%s/appendonlydir", dir);
 	DIR *d = opendir(sub);
-	if (!d)
-		return -1;
+	if (!d) {
+		snprintf(path, sizeof(path), "%s/appendonly.aof", dir);
+		return replay_file(path, r);
+	}
 	struct dirent *e;
 	int files = 0;
 	while ((e = readdir(d))) {
 		size_t n = strlen(e->d_name);
 		if (n < 9 || strcmp(e->d_name + n - 9, ".incr.aof"))
 			continue;
-		char path[900], err[256];
-		size_t len;
 		snprintf(path, sizeof(path), "%s/%s", sub, e->d_name);
-		char *buf = lm_read_file(path, &len, err, sizeof(err));
-		if (!buf)
-			continue;
-		const char *p = buf, *argv[64];
-		size_t lens[64];
-		int argc, multi = 0;
-		while ((argc = aof_next(&p, buf + len, argv, lens, 64)) > 0)
-			replay_cmd(r, argc, argv, lens, &multi);
-		free(buf);
-		files++;
+		files += replay_file(path, r) == 0;
 	}
 	closedir(d);
 	return files ? 0 : -1;
@@ -245,12 +280,13 @@ static json_t *feed_end(int port, const char *id)
 }
 
 /* A plain job, a split one and a frames job in tasks end done on a farm
- * of two workers: at the end of every atomic step Redis took (its
- * append-only file replayed, fsync always), a job that reads done lists
- * the event "done" (the worker's final state and final event are one
- * script, as are a frame task's end and its task_end); the feed of each
- * from the api node ends with a document that lists "done", and so does
- * the first document that reads done. */
+ * of two workers, and a job of another build ends failed unrendered: at
+ * the end of every atomic step Redis took (its append-only file
+ * replayed, fsync always), a job that reads done or failed lists that
+ * event (the worker's final state and final event are one script, as are
+ * a frame task's end and its task_end, and an unrendered end); the feed
+ * of each rendered job from the api node ends with a document that lists
+ * "done", and so does the first document that reads done. */
 LM_TEST(farm_mirror_end_has_its_event)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
@@ -282,15 +318,33 @@ LM_TEST(farm_mirror_end_has_its_event)
 		json_decref(end);
 		json_decref(doc);
 	}
+	/* a job of another build: ended failed unrendered (its own script) */
+	redisContext *c = farm_redis_connect(redis.port);
+	redisReply *h = c && !c->err ? redisCommand(c, "HSET lm:job:j-other spec x wire "
+						    "lmwire/1/old state queued stage queued") : NULL;
+	LM_CHECK(h && h->type == REDIS_REPLY_INTEGER, "HSET j-other");
+	freeReplyObject(h);
+	freeReplyObject(redisCommand(c, "XADD lm:stream * id j-other"));
+	char other[32] = "";
+	for (double t0 = now_s(); now_s() - t0 < 60 && strcmp(other, "failed"); usleep(20000)) {
+		h = redisCommand(c, "HGET lm:job:j-other state");
+		snprintf(other, sizeof(other), "%s", h && h->type == REDIS_REPLY_STRING ? h->str : "");
+		if (h)
+			freeReplyObject(h);
+	}
+	redisFree(c);
+	LM_CHECK(!strcmp(other, "failed"), "the other build's job: '%s'", other);
 	struct replay *r = calloc(1, sizeof(*r));
 	LM_CHECK(r && replay_dir(lm_test_tmpdir(), r) == 0, "no append-only file in %s",
 		 lm_test_tmpdir());
 	int ended = 0;
-	for (int i = 0; i < r->n; i++)
+	for (int i = 0; i < r->n; i++) {
 		for (int k = 0; k < 3; k++)
 			ended += !strcmp(r->j[i].id, id[k]) && r->j[i].ended;
-	LM_NOTE("%d atomic steps replayed, %d jobs, %d of the 3 seen ending", r->steps, r->n, ended);
-	LM_CHECK(ended == 3, "the replay saw %d of the 3 jobs end", ended);
+		ended += !strcmp(r->j[i].id, "j-other") && r->j[i].ended;
+	}
+	LM_NOTE("%d atomic steps replayed, %d jobs, %d of the 4 seen ending", r->steps, r->n, ended);
+	LM_CHECK(ended == 4, "the replay saw %d of the 4 jobs end", ended);
 	LM_CHECK(!r->bad, "%d steps left a job ended without its event: %s", r->bad, r->why);
 	for (int i = 0; i < r->n; i++)
 		free(r->j[i].events);
@@ -408,6 +462,75 @@ LM_TEST(farm_mirror_ignored_extensions)
 	LM_NOTE("ignored_extensions: local %s, farm %s", local, farm);
 	LM_CHECK(!strcmp(farm, local), "the farm's document lists '%s', the local daemon's '%s'", farm,
 		 local);
+	farm_proc_kill(&w, SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
+
+/* A job left running with no stream entry and no live worker (as after a
+ * Redis restart that lost a worker's final write), and a split one: the
+ * reconciler queues the first again with its event "requeued" in the
+ * same step as its new entry (a worker's "taken" can never come first),
+ * and fails the second with its event "failed" in the same step; a
+ * worker then renders the first to done (the AOF replayed as above). */
+LM_TEST(farm_mirror_reconciler_steps)
+{
+	struct proc redis = { 0 }, api = { 0 }, w = { 0 };
+	char id[64], id2[64];
+	const char *more[] = { "--claim-after", "1", NULL };
+	LM_CHECK(farm_redis_start_conf(&redis, 0, NULL, 0, "auto-aof-rewrite-percentage 0\n") == 0,
+		 "redis-server did not start");
+	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
+	LM_CHECK(mpost(api.port, "{" M_SMALL ",\"seed\":3}", id, sizeof(id)) == 202, "POST");
+	LM_CHECK(mpost(api.port, "{" M_SMALL ",\"seed\":4}", id2, sizeof(id2)) == 202, "POST");
+	/* no worker yet: both made orphans as a lost final write leaves them */
+	redisContext *c = farm_redis_connect(redis.port);
+	LM_CHECK(c && !c->err, "no connection to redis");
+	redisReply *x = redisCommand(c, "XRANGE lm:stream - +");
+	for (size_t i = 0; x && x->type == REDIS_REPLY_ARRAY && i < x->elements; i++)
+		freeReplyObject(redisCommand(c, "XDEL lm:stream %s", x->element[i]->element[0]->str));
+	freeReplyObject(x);
+	freeReplyObject(redisCommand(c, "HSET lm:job:%s state running stage columns worker ghost:1",
+				     id));
+	freeReplyObject(redisCommand(c, "HSET lm:job:%s state running stage columns worker ghost:1 "
+				     "planned 1", id2));
+	redisFree(c);
+	json_t *doc = NULL;
+	char path[128];
+	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(100000)) {
+		json_decref(doc);
+		doc = farm_get_json(api.port, path, NULL);
+		if (has_event(doc, "requeued"))
+			break;
+	}
+	LM_CHECK(has_event(doc, "requeued"), "the orphan was not re-queued: %s", jstr(doc, "state"));
+	json_decref(doc);
+	LM_CHECK(farm_node_start_args(&w, &redis, "lumatrixd", "worker", "w", more) == 0, "worker");
+	doc = finished_doc(api.port, id, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "the re-queued job: %s",
+		 doc ? jstr(doc, "state") : "timeout");
+	json_decref(doc);
+	doc = finished_doc(api.port, id2, 60);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "failed"), "the split orphan: %s",
+		 doc ? jstr(doc, "state") : "timeout");
+	json_decref(doc);
+	struct replay *r = calloc(1, sizeof(*r));
+	LM_CHECK(r && replay_dir(lm_test_tmpdir(), r) == 0, "no append-only file in %s",
+		 lm_test_tmpdir());
+	int readds = 0, ended = 0;
+	for (int i = 0; i < r->n; i++) {
+		readds += !strcmp(r->j[i].id, id) ? r->j[i].readds : 0;
+		ended += (!strcmp(r->j[i].id, id) || !strcmp(r->j[i].id, id2)) && r->j[i].ended;
+	}
+	LM_NOTE("%d atomic steps replayed; the orphan queued again %d time(s), %d of 2 ended",
+		r->steps, readds, ended);
+	LM_CHECK(readds >= 1 && ended == 2, "the replay saw %d re-queues and %d of 2 ends", readds,
+		 ended);
+	LM_CHECK(!r->bad, "%d steps went wrong: %s", r->bad, r->why);
+	for (int i = 0; i < r->n; i++)
+		free(r->j[i].events);
+	free(r);
 	farm_proc_kill(&w, SIGTERM);
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
