@@ -587,7 +587,8 @@ int main(int argc, char **argv)
 
 	RTCDevice dev = rtcNewDevice(NULL);
 	struct bvh bv[6];
-	if (build_bvhs(dev, s, bv))
+	int nbv = ga.oracle_only ? 0 : 6; /* --oracle-only: no replays, no BVHs for them */
+	if (nbv && build_bvhs(dev, s, bv))
 		return 1;
 	struct best bc = { 0 }, br = { 0 };
 	if (!ga.oracle_only) {
@@ -599,17 +600,18 @@ int main(int argc, char **argv)
 		return 1;
 	printf("oracle  columns %8.2f M rays/CPU s (shading included)\n", rc / 1e6);
 	printf("oracle  rows    %8.2f M rays/CPU s (shading included)\n", rrw / 1e6);
-	printf("summary: columns best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
-	       bc.rate / 1e6, bc.what, rc / 1e6, 100.0 * rc / bc.rate);
-	printf("summary: columns best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
-	       bc.traced / 1e6, bc.what_traced, 100.0 * rc / bc.traced);
-	printf("summary: rows    best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
-	       br.rate / 1e6, br.what, rrw / 1e6, 100.0 * rrw / br.rate);
-	printf("summary: rows    best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
-	       br.traced / 1e6, br.what_traced, 100.0 * rrw / br.traced);
-
+	if (!ga.oracle_only) {
+		printf("summary: columns best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
+		       bc.rate / 1e6, bc.what, rc / 1e6, 100.0 * rc / bc.rate);
+		printf("summary: columns best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
+		       bc.traced / 1e6, bc.what_traced, 100.0 * rc / bc.traced);
+		printf("summary: rows    best %.2f M rays/CPU s (%s); oracle %.2f = %.0f %% of it\n",
+		       br.rate / 1e6, br.what, rrw / 1e6, 100.0 * rrw / br.rate);
+		printf("summary: rows    best in the oracle's order %.2f M rays/CPU s (%s); oracle = %.0f %% of it\n",
+		       br.traced / 1e6, br.what_traced, 100.0 * rrw / br.traced);
+	}
 	free(cols), free(rows);
-	for (int i = 0; i < 6; i++)
+	for (int i = 0; i < nbv; i++)
 		rtcReleaseScene(bv[i].scene);
 	rtcReleaseDevice(dev);
 	rays_free(&cr), rays_free(&rr);
