@@ -90,24 +90,6 @@ static float max3(const float v[3])
 	return m > v[2] ? m : v[2];
 }
 
-/* Direction with cosine cz about n and azimuth phi (unit). */
-static void around(const float n[3], float cz, float phi, float out[3])
-{
-	float a[3] = { 1, 0, 0 }, t1[3], t2[3];
-	if (fabsf(n[0]) > 0.7f) {
-		a[0] = 0;
-		a[1] = 1;
-	}
-	lm_cross(n, a, t1);
-	lm_normalize(t1);
-	lm_cross(n, t1, t2);
-	float sz = sqrtf(fmaxf(0.0f, 1.0f - cz * cz));
-	float cx = sz * cosf(phi), cy = sz * sinf(phi);
-	for (int k = 0; k < 3; k++)
-		out[k] = cx * t1[k] + cy * t2[k] + cz * n[k];
-	lm_normalize(out);
-}
-
 /* The emissive triangles' CDF for NEE.  Returns 0 or -ENOMEM. */
 static int pt_area_lights(struct pt_ctx *c)
 {
@@ -270,7 +252,7 @@ static void pt_nee(const struct pt_ctx *c, const struct pt_vertex *v, lm_rng *r,
 	pt_punctual(c, v, out);
 	if (c->sky->has_sky && max3(c->sky->sky_radiance) > 0.0f) {
 		float dir[3];
-		around(v->ns, sqrtf(lm_rng_float(r)), 2.0f * (float)PT_PI * lm_rng_float(r), dir);
+		lm_around(v->ns, sqrtf(lm_rng_float(r)), 2.0f * (float)PT_PI * lm_rng_float(r), dir);
 		if (dir[1] > 0.0f) {
 			/* L f cos / (cos / pi): pt_add_light multiplies by f cos */
 			float cx = lm_dot(v->ns, dir), sc[3];
@@ -293,13 +275,13 @@ static int pt_sample(const struct pt_vertex *v, lm_rng *r, float wi[3], float w[
 	if (u < spec) {
 		float a2 = v->alpha * v->alpha;
 		float cz = sqrtf((1.0f - u1) / (1.0f + (a2 - 1.0f) * u1)), h[3];
-		around(v->ns, cz, phi, h);
+		lm_around(v->ns, cz, phi, h);
 		float vh = lm_dot(v->wo, h);
 		for (int k = 0; k < 3; k++)
 			wi[k] = 2.0f * vh * h[k] - v->wo[k];
 		lm_normalize(wi);
 	} else {
-		around(v->ns, sqrtf(u1), phi, wi);
+		lm_around(v->ns, sqrtf(u1), phi, wi);
 	}
 	float cz = lm_dot(v->ns, wi);
 	if (!(cz > 0.0f) || !(lm_dot(v->ng, wi) > 0.0f))
@@ -400,9 +382,12 @@ static void pt_path(const struct pt_ctx *c, const struct lm_gather *g, lm_rng *r
 	pt_path_from(c, &v, r, out);
 }
 
-static void pt_chunk(void *ud, size_t begin, size_t end)
+/* The points first + [begin, end) of c->g: each valid one's c->paths
+ * samples of point(), averaged into c->acc (non-finite: 0). */
+static void pt_points(const struct pt_ctx *c, size_t begin, size_t end,
+		      void (*point)(const struct pt_ctx *, const struct lm_gather *, lm_rng *,
+				    float *))
 {
-	const struct pt_ctx *c = ud;
 	for (size_t n = begin; n < end; n++) {
 		size_t i = c->first + n;
 		float *dst = c->acc + 3 * i;
@@ -411,11 +396,22 @@ static void pt_chunk(void *ud, size_t begin, size_t end)
 			continue;
 		lm_rng r;
 		lm_rng_seed(&r, c->seed, i);
-		for (int k = 0; k < c->paths; k++)
-			pt_path(c, &c->g->points[i], &r, dst);
+		point(c, &c->g->points[i], &r, dst);
 		for (int k = 0; k < 3; k++)
 			dst[k] = isfinite(dst[k]) ? dst[k] / (float)c->paths : 0.0f;
 	}
+}
+
+static void pt_paths_point(const struct pt_ctx *c, const struct lm_gather *g, lm_rng *r,
+			   float out[3])
+{
+	for (int k = 0; k < c->paths; k++)
+		pt_path(c, g, r, out);
+}
+
+static void pt_chunk(void *ud, size_t begin, size_t end)
+{
+	pt_points(ud, begin, end, pt_paths_point);
 }
 
 /* The clamp's residual at gather point g (Kollig and Keller 2004): the
@@ -445,19 +441,7 @@ static void pt_residual_point(const struct pt_ctx *c, const struct lm_gather *g,
 
 static void pt_residual_chunk(void *ud, size_t begin, size_t end)
 {
-	const struct pt_ctx *c = ud;
-	for (size_t n = begin; n < end; n++) {
-		size_t i = c->first + n;
-		float *dst = c->acc + 3 * i;
-		dst[0] = dst[1] = dst[2] = 0.0f;
-		if (!c->g->valid[i])
-			continue;
-		lm_rng r;
-		lm_rng_seed(&r, c->seed, i);
-		pt_residual_point(c, &c->g->points[i], &r, dst);
-		for (int k = 0; k < 3; k++)
-			dst[k] = isfinite(dst[k]) ? dst[k] / (float)c->paths : 0.0f;
-	}
+	pt_points(ud, begin, end, pt_residual_point);
 }
 
 int lmi_pathtrace_residual(struct lmi_job *j, int rays, uint64_t seed, float *out)

@@ -31,4 +31,29 @@ static inline void lm_normalize(float *v)
 }
 void lm_cross(const float *a, const float *b, float *out);
 
+/* An orthonormal pair t1, t2 perpendicular to the unit n. */
+static inline void lm_onb(const float n[3], float t1[3], float t2[3])
+{
+	float a[3] = { 1, 0, 0 };
+	if (fabsf(n[0]) > 0.7f) {
+		a[0] = 0;
+		a[1] = 1;
+	}
+	lm_cross(n, a, t1);
+	lm_normalize(t1);
+	lm_cross(n, t1, t2);
+}
+
+/* The unit direction with cosine cz about the unit n and azimuth phi. */
+static inline void lm_around(const float n[3], float cz, float phi, float out[3])
+{
+	float t1[3], t2[3];
+	lm_onb(n, t1, t2);
+	float sz = sqrtf(fmaxf(0.0f, 1.0f - cz * cz));
+	float cx = sz * cosf(phi), cy = sz * sinf(phi);
+	for (int k = 0; k < 3; k++)
+		out[k] = cx * t1[k] + cy * t2[k] + cz * n[k];
+	lm_normalize(out);
+}
+
 #endif

@@ -100,7 +100,7 @@ static int trace_particle(const struct vpl_ctx *c, uint64_t i, struct lm_vpl *ou
 		if (lm_rng_float(&r) >= q)
 			break;
 		float nd[3], f[3];
-		around(ns, sqrtf(lm_rng_float(&r)), 2.0f * (float)VPL_PI * lm_rng_float(&r), nd);
+		lm_around(ns, sqrtf(lm_rng_float(&r)), 2.0f * (float)VPL_PI * lm_rng_float(&r), nd);
 		if (!(lm_dot(nd, ng) > 0.0f))
 			break;
 		lm_brdf(ns, wi, nd, kd, ks, e, f);

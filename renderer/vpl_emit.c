@@ -555,7 +555,7 @@ void lmi_vpl_direct_sky(const struct vpl_ctx *c, const struct emitter *e, size_t
 		struct lm_vpl *v = &out[k];
 		memset(v, 0, sizeof(*v));
 		v->type = LM_VPL_DIRECTIONAL;
-		around(up, cz, (float)(2.0 * VPL_PI * g), v->nrm);
+		lm_around(up, cz, (float)(2.0 * VPL_PI * g), v->nrm);
 		for (int q = 0; q < 3; q++)
 			v->power[q] = e->rgb[q] * (float)(2.0 * VPL_PI / K);
 		v->pad0 = (float)(VPL_PI * c->radius * c->radius);
@@ -575,7 +575,7 @@ static double dir_anchored(const struct vpl_ctx *c, const struct emitter *e, flo
 	float cw = lm_dot(an->axis, w), t1[3], t2[3];
 	if (!(cw > 1e-4f))
 		return 0.0;
-	onb(an->axis, t1, t2);
+	lm_onb(an->axis, t1, t2);
 	float rr = an->radius * sqrtf(u1), cx = rr * cosf(phi), cy = rr * sinf(phi);
 	float up = (c->radius + an->offset) / cw;
 	for (int k = 0; k < 3; k++) {
@@ -600,13 +600,13 @@ int lmi_vpl_particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float
 	switch (e->kind) {
 	case EM_POINT: {
 		static const float z[3] = { 0, 0, 1 };
-		around(z, 1.0f - 2.0f * u1, phi, d);
+		lm_around(z, 1.0f - 2.0f * u1, phi, d);
 		memcpy(o, e->pos, 3 * sizeof(float));
 		scale = 4.0 * VPL_PI / pe;
 		break;
 	}
 	case EM_SPOT:
-		around(e->axis, 1.0f - u1 * (1.0f - e->cos_outer), phi, d);
+		lm_around(e->axis, 1.0f - u1 * (1.0f - e->cos_outer), phi, d);
 		memcpy(o, e->pos, 3 * sizeof(float));
 		scale = 2.0 * VPL_PI * (1.0 - e->cos_outer) * spot_falloff(e, d) / pe;
 		break;
@@ -621,13 +621,13 @@ int lmi_vpl_particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float
 		double R = c->radius;
 		if (e->kind == EM_SKY) {
 			static const float up[3] = { 0, 1, 0 };
-			around(up, lm_rng_float(r), 2.0f * (float)VPL_PI * lm_rng_float(r), w);
+			lm_around(up, lm_rng_float(r), 2.0f * (float)VPL_PI * lm_rng_float(r), w);
 			scale = 2.0 * VPL_PI * VPL_PI * R * R / pe;
 		} else {
 			memcpy(w, e->axis, sizeof(w));
 			scale = VPL_PI * R * R / pe;
 		}
-		onb(w, t1, t2);
+		lm_onb(w, t1, t2);
 		float rr = (float)R * sqrtf(u1), cx = rr * cosf(phi), cy = rr * sinf(phi);
 		for (int k = 0; k < 3; k++) {
 			o[k] = c->centre[k] + 2.0f * (float)R * w[k] + cx * t1[k] + cy * t2[k];
@@ -646,7 +646,7 @@ int lmi_vpl_particle_start(const struct vpl_ctx *c, lm_rng *r, float o[3], float
 		double uc = c->etri[i].count ? lm_rng_double(r) : 0.0;
 		double wt = emit_point(c, i, uc, u1, u2, o, bary, L);
 		lm_surface_lift(c->b, o, n, c->eps, o);
-		around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
+		lm_around(n, sqrtf(lm_rng_float(r)), 2.0f * (float)VPL_PI * lm_rng_float(r), d);
 		/* pi L A / (p_tri p_emitter) with p_tri = w / at, times the
 		 * point's weight against a uniform one */
 		for (int k = 0; k < 3; k++)

@@ -69,30 +69,6 @@ static inline float max3(const float v[3])
 	return m > v[2] ? m : v[2];
 }
 
-static inline void onb(const float n[3], float t1[3], float t2[3])
-{
-	float a[3] = { 1, 0, 0 };
-	if (fabsf(n[0]) > 0.7f) {
-		a[0] = 0;
-		a[1] = 1;
-	}
-	lm_cross(n, a, t1);
-	lm_normalize(t1);
-	lm_cross(n, t1, t2);
-}
-
-/* Direction with cosine cz about n and azimuth phi. */
-static inline void around(const float n[3], float cz, float phi, float out[3])
-{
-	float t1[3], t2[3];
-	onb(n, t1, t2);
-	float sz = sqrtf(fmaxf(0.0f, 1.0f - cz * cz));
-	float cx = sz * cosf(phi), cy = sz * sinf(phi);
-	for (int k = 0; k < 3; k++)
-		out[k] = cx * t1[k] + cy * t2[k] + cz * n[k];
-	lm_normalize(out);
-}
-
 /* The emitters and the triangle CDF of c (its s, anchor, centre and
  * radius set).  Returns 0 or -ENOMEM (what was allocated stays in c for
  * the caller to free). */
