@@ -163,6 +163,8 @@ void lmd_farm_store_end(struct lmd_farm_worker *w, const char *entry, const char
 		unsigned long long sv = lmd_farm_store_image(w, id, f->img, split ? 0 : v);
 		if (sv)
 			v = sv;
+		if (split && split->final_stored)
+			split->final_stored(split, &w->r);
 	}
 	lmd_frame_put(f);
 	if (w->r.refused[0]) { /* its image is not (all) there: never done without it */

@@ -22,18 +22,67 @@ static void die_now(struct lmd_farm_split *s)
 	(void)s;
 	kill(getpid(), SIGKILL);
 }
+
+/* Waits up to 30 s until the job's hash has field: 1 when it came. */
+static int wait_field(struct lmd_redis *r, const char *id, const char *field)
+{
+	for (int i = 0; i < 3000; i++) {
+		redisReply *x = lmd_redis_cmd(r, "HGET lm:job:%s %s", id, field);
+		int have = str_of(x) != NULL; /* HGET: the farm's ACL has no HEXISTS */
+		reply_free(x);
+		if (have)
+			return 1;
+		usleep(10000);
+	}
+	return 0;
+}
+
+/* The late estimate: the part whose partial arrived last but one holds
+ * its last estimate (all its columns) until the part that completed the
+ * set has stored the final image, then stores it and says so
+ * (hook_late_estimate: 1, or 0 when the final image never came). */
+static void late_estimate(struct lmd_farm_split *s, struct lmd_redis *r, double fraction,
+			  int after)
+{
+	if (fraction < 1)
+		return;
+	for (int i = 0; i < 3000 && !atomic_load(&s->arrived); i++)
+		usleep(10000); /* the render thread stores the partial after this estimate */
+	if (atomic_load(&s->arrived) != s->parts - 1)
+		return;
+	if (!after) {
+		s->hook_waited = wait_field(r, s->id, "hook_final_stored");
+		return;
+	}
+	reply_free(lmd_redis_cmd(r, "HSET lm:job:%s hook_late_estimate %d", s->id, s->hook_waited));
+}
+
+/* ... while the part that completed the set waits, its final image
+ * stored, until that estimate is in before it stores the job's end. */
+static void final_stored(const struct lmd_farm_split *s, struct lmd_redis *r)
+{
+	if (s->part < 0 || !s->reduced)
+		return;
+	reply_free(lmd_redis_cmd(r, "HSET lm:job:%s hook_final_stored 1", s->id));
+	wait_field(r, s->id, "hook_late_estimate");
+}
 #endif
 
 /* The test build's lost part: part 1 of a job with seed 48879, on its
  * first delivery, kills its worker at its first estimate, or (where the
  * part ends before it publishes one) just before its partial is stored,
- * so that the hook fires on every run. */
+ * so that the hook fires on every run.  A job with seed 47806 has a part's
+ * last estimate come after the final image (late_estimate). */
 static void part_hook(struct lmd_farm_split *split, const struct lmd_jobspec *js,
 		      long long deliveries)
 {
 #ifdef LM_TEST_HOOKS
 	if (js->params.seed == 48879 && split->part == 1 && deliveries == 1)
 		split->before_store = die_now;
+	if (js->params.seed == 47806) {
+		split->around_estimate = late_estimate;
+		split->final_stored = final_stored;
+	}
 #else
 	(void)split;
 	(void)js;

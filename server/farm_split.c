@@ -55,6 +55,7 @@ static int on_finished(void *ud, const struct lm_split_partial *mine,
 	reply_free(r);
 	if (have < 0)
 		return -EIO; /* stopping, or refused: the entry stays pending */
+	atomic_store(&s->arrived, (int)have);
 	if (have < s->parts)
 		return 0;
 	for (int k = 0; k < s->parts; k++) {
@@ -144,12 +145,16 @@ int lmd_farm_split_queue(struct lmd_redis *r, struct lmd_farm_split *s)
 }
 
 /* The job's latest image from every part's latest estimate, weighted by
- * its columns done.  Returns the new version, or 0 (none stored). */
+ * its columns done; none once every part's partial is in (the part that
+ * completed the set stores the final image, and an estimate that comes
+ * late, from a part's take thread behind its render thread, must not
+ * replace it).  Returns the new version, or 0 (none stored). */
 static long long combine(struct lmd_redis *r, struct lmd_farm_split *s, double *done_all)
 {
 	static const char lua[] =
 		"local st = redis.call('HGET', KEYS[1], 'state') "
 		"if not st or st == 'done' or st == 'failed' or st == 'cancelled' then return 0 end "
+		"if redis.call('SCARD', KEYS[3]) >= tonumber(ARGV[2]) then return 0 end "
 		"redis.call('SET', KEYS[2], ARGV[1]) return redis.call('HINCRBY', KEYS[1], 'version', 1)";
 	double *acc = NULL, wsum = 0;
 	int32_t wh[2] = { 0, 0 };
@@ -192,12 +197,15 @@ static long long combine(struct lmd_redis *r, struct lmd_farm_split *s, double *
 	float *px = (float *)(void *)(buf + 8);
 	for (size_t i = 0; i < n; i++)
 		px[i] = (float)(acc[i] / wsum);
-	char key[96], f32[96];
+	char key[96], f32[96], set[96], ps[16];
 	snprintf(key, sizeof(key), "lm:job:%s", s->id);
 	snprintf(f32, sizeof(f32), "lm:job:%s:f32", s->id);
-	const char *argv[] = { "EVAL", lua, "2", key, f32, buf };
-	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(f32), 8 + n * sizeof(float) };
-	redisReply *rep = lmd_redis_cmdv(r, 6, argv, lens);
+	snprintf(set, sizeof(set), "lm:job:%s:parts", s->id);
+	snprintf(ps, sizeof(ps), "%d", s->parts);
+	const char *argv[] = { "EVAL", lua, "3", key, f32, set, buf, ps };
+	size_t lens[] = { 4, strlen(lua), 1, strlen(key), strlen(f32), strlen(set),
+			  8 + n * sizeof(float), strlen(ps) };
+	redisReply *rep = lmd_redis_cmdv(r, 8, argv, lens);
 	if (rep && rep->type == REDIS_REPLY_INTEGER)
 		v = rep->integer;
 	reply_free(rep);

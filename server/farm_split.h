@@ -11,7 +11,8 @@
  *                        lm:job:JOB:f32), with hash field est:K = columns
  *                        done; every store recombines the job's latest
  *                        image (split.h: sum_k d_k E_k / sum_k d_k) and
- *                        bumps its version (HINCRBY);
+ *                        bumps its version (HINCRBY), until every part's
+ *                        partial is in (then the final image is coming);
  *   lm:job:JOB:part:K    its partial sum when it ends (split.h's packing),
  *                        and K into the set lm:job:JOB:parts.
  * The part that completes the set reads every partial, and its render
@@ -46,6 +47,17 @@ struct lmd_farm_split {
 	void (*before_store)(struct lmd_farm_split *s); /* or NULL: called by the render
 							 * thread before a part's partial is
 							 * stored (the test build's fault hook) */
+	atomic_int arrived;         /* a part's: 0, then its partial's rank in the set
+				     * (1 .. parts) once stored */
+	/* the test build's interleaving hooks (NULL in lumatrixd), on the take
+	 * thread: before (after 0) and after (1) a part's estimate with
+	 * fraction of its columns done is stored and combined, and once the
+	 * final image of the part that completed the set is stored (before
+	 * the job's end) */
+	void (*around_estimate)(struct lmd_farm_split *s, struct lmd_redis *r, double fraction,
+				int after);
+	void (*final_stored)(const struct lmd_farm_split *s, struct lmd_redis *r);
+	int hook_waited;
 	struct lm_split_partial got[LM_SPLIT_MAX];
 };
 

@@ -49,11 +49,16 @@ static void hset_live(struct lmd_farm_worker *w, const char *id, int n, const ch
 }
 
 /* A split part's estimate of the whole image: stored and combined (and
- * the lost part's hook, above, at its first). */
+ * the test build's hooks, farm_intake.c: around it, and the lost part's
+ * at its first). */
 static void part_estimate(struct lmd_farm_worker *w, struct lmd_farm_split *split,
 			  const struct lm_image *img, double fraction)
 {
+	if (split->around_estimate)
+		split->around_estimate(split, &w->r, fraction, 0);
 	lmd_farm_split_estimate(&w->r, split, img, fraction);
+	if (split->around_estimate)
+		split->around_estimate(split, &w->r, fraction, 1);
 	if (split->before_store)
 		split->before_store(split);
 }

@@ -201,3 +201,56 @@ LM_TEST(farm_split_lost_part_rerendered)
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
 }
+
+/* The part whose partial arrived last but one stores its last estimate
+ * only after the part that completed the set stored the final image, and
+ * before that part stores the job's end (the test build's hook, seed
+ * 47806: the take thread of a part behind its render thread, as under
+ * load).  That estimate must not replace the final image: the job's image
+ * is still the unsplit CLI render, byte for byte. */
+LM_TEST(farm_split_late_estimate_keeps_final)
+{
+	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
+	char id[32], state[32], body[512], cli[256];
+	farm_node_bin = "tests/lumatrixd-hooks";
+	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
+	LM_CHECK(farm_node(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
+	LM_CHECK(farm_node(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
+	LM_CHECK(farm_node(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
+	snprintf(body, sizeof(body), FARM_SPLIT, 47806);
+	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
+	farm_wait_job(api.port, id, 90, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "split job with a late estimate: %s", state);
+	LM_CHECK(farm_job_field(&redis, id, "hook_late_estimate", NULL, 0) == 1,
+		 "the late estimate was not forced after the final image (hook_late_estimate %lld)",
+		 farm_job_field(&redis, id, "hook_late_estimate", NULL, 0));
+	snprintf(cli, sizeof(cli), FARM_SPLIT_CLI, 47806);
+	int same = farm_same_as_cli(api.port, id, cli, farm_why(), 512) == 0;
+	char exr[512], err[256];
+	snprintf(exr, sizeof(exr), "%s/cli-%s.exr", lm_test_tmpdir(), id);
+	struct lm_image *ref = lm_image_read_exr(exr, err, sizeof(err));
+	redisContext *c = farm_redis_connect(redis.port);
+	redisReply *r = redisCommand(c, "GET lm:job:%s:f32", id);
+	size_t n = ref ? (size_t)ref->width * ref->height * 3 : 0, differ = 0;
+	double worst = 0;
+	if (ref && r && r->type == REDIS_REPLY_STRING && r->len == 8 + n * sizeof(float)) {
+		const float *px = (const float *)(const void *)(r->str + 8);
+		for (size_t i = 0; i < n; i++) {
+			double d = fabs((double)px[i] - ref->rgb[i]) / fmax(fabs(ref->rgb[i]), 1e-30);
+			differ += px[i] != ref->rgb[i];
+			worst = fmax(worst, px[i] != ref->rgb[i] ? d : 0);
+		}
+	}
+	LM_NOTE("the stored image against the CLI's: %zu of %zu floats differ, at most %.3g relative",
+		differ, n, worst);
+	if (r)
+		freeReplyObject(r);
+	redisFree(c);
+	lm_image_free(ref);
+	LM_CHECK(same, "%s", farm_why());
+	farm_node_bin = "lumatrixd";
+	for (int i = 0; i < 2; i++)
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(&api, SIGTERM);
+	farm_proc_kill(&redis, SIGTERM);
+}
