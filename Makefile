@@ -107,7 +107,7 @@ FUZZ_HTTP_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_http.fo \
 		renderer/utf8.c renderer/params.c)
 # the glTF target: the loader's own sources (C++ glue, byte checks, textures)
 FUZZ_GLTF_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo \
-	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_tri scene_gltf gltf_nodes gltf_mesh gltf_access gltf_material gltf_anim gltf_draco gltf_meshopt gltf_check texture)
+	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_tri scene_tangents scene_gltf gltf_nodes gltf_mesh gltf_access gltf_material gltf_anim gltf_draco gltf_meshopt gltf_check texture)
 FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
 	$(BUILD)/fuzz/renderer/params.fo $(FUZZ_GLTF_OBJ) $(FUZZ_HTTP_OBJ)
 BINS += $(FUZZ_BIN)
@@ -179,9 +179,10 @@ $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/
 		$(BUILD)/cli/cli_http.o $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
-# the benchmarks share the CLI's number parsing (cli/cli_args.c)
+# the benchmarks share the CLI's number parsing (cli/cli_args.c); the
+# library goes last, after extra objects such as bench/harness/'s
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(BUILD)/cli/cli_args.o $(LIB)
-	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
+	$(CC) $(LDFLAGS) $(filter-out $(LIB),$^) $(LIB) -o $@ $(LDLIBS)
 $(BUILD)/bench/bench_table: $(BENCH_TABLE_OBJ)
 $(BUILD)/bench/bench_budget $(BUILD)/bench/bench_completion: $(BENCH_HARNESS_OBJ)
 

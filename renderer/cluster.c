@@ -57,21 +57,6 @@ static void pass_norms(void *ctx, size_t b0, size_t b1)
 }
 
 
-void lmi_cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1)
-{
-	struct seg_costs *p = ctx;
-	double *S = malloc((p->dim ? p->dim : 1) * sizeof(*S));
-	if (!S) {
-		for (size_t s = s0; s < s1; s++)
-			p->segs[s].cost = NAN; /* reported by the caller */
-		return;
-	}
-	for (size_t s = s0; s < s1; s++)
-		p->segs[s].cost = lmi_cluster_cost_of(p->reduced, p->dim, p->perm + p->segs[s].start,
-					  p->segs[s].count, p->norm, p->pn, S, NULL);
-	free(S);
-}
-
 static int finite_nonneg(const float *a, size_t n, const char *name, char *err, size_t errlen)
 {
 	for (size_t j = 0; a && j < n; j++)

@@ -1,6 +1,7 @@
 /* cluster_local.c -- the helpers the files of the MRCS clustering share
  * (cluster_local.h): the cost of a cluster, the segments' heap, the
- * keyed selection, the caller's poll and the polled parallel pass.  They
+ * keyed selection, the caller's poll, the polled parallel pass and the
+ * segments' costs pass that the sampling and the driver run.  They
  * keep no state.  The dot kernels stay static inline in the header: they
  * are the inner loops of every phase.
  */
@@ -144,4 +145,21 @@ int lmi_cluster_polled_for(size_t n, size_t chunk, int threads, void (*fn)(void 
 		lm_parallel_for(n - b < chunk ? n - b : chunk, threads, offset_pass, &o);
 	}
 	return lmi_cluster_poll_now(pl, f1) ? -ECANCELED : 0;
+}
+
+/* The cost of segments s0..s1 of p (a struct seg_costs), each with its
+ * own scratch; NAN where the scratch could not be had. */
+void lmi_cluster_pass_seg_costs(void *ctx, size_t s0, size_t s1)
+{
+	struct seg_costs *p = ctx;
+	double *S = malloc((p->dim ? p->dim : 1) * sizeof(*S));
+	if (!S) {
+		for (size_t s = s0; s < s1; s++)
+			p->segs[s].cost = NAN; /* reported by the caller */
+		return;
+	}
+	for (size_t s = s0; s < s1; s++)
+		p->segs[s].cost = lmi_cluster_cost_of(p->reduced, p->dim, p->perm + p->segs[s].start,
+					  p->segs[s].count, p->norm, p->pn, S, NULL);
+	free(S);
 }

@@ -1,6 +1,6 @@
 /* gltf_access.cc -- glTF accessors read and checked (see gltf_local.hh):
  * component types, views of a bufferView checked against its buffer,
- * dense and sparse float reads.
+ * dense and sparse float reads; and the loader's messages (fmt).
  *
  * Every accessor is checked before use: it exists, its bufferView lies
  * inside its buffer, count * stride lies inside the bufferView.  Sparse
@@ -11,6 +11,7 @@
 #include "gltf_local.hh"
 
 #include <algorithm>
+#include <cstdarg>
 #include <cmath>
 #include <cstring>
 
@@ -19,6 +20,18 @@ extern "C" {
 }
 
 namespace lm_gltf {
+
+/* The loader's messages (gltf_local.hh): here, in the leaf every step
+ * uses, so that no step calls back into scene_gltf.cc. */
+std::string fmt(const char *f, ...)
+{
+	char buf[512];
+	va_list ap;
+	va_start(ap, f);
+	vsnprintf(buf, sizeof(buf), f, ap);
+	va_end(ap);
+	return buf;
+}
 
 static int comp_size(int ctype)
 {

@@ -1,12 +1,12 @@
-/* scene.c -- the scene struct, its finishing step and the built-in scene
- * library of scene.h (the per-triangle queries: scene_tri.c).
+/* scene.c -- the scene struct and its finishing step, the default camera
+ * and lights of scene.h (per-triangle queries: scene_tri.c; generated
+ * tangents: scene_tangents.c; the built-in scene library and
+ * lm_scene_open: scene_library.c).
  *
  * DESIGN
- * The glTF loader (scene_gltf.cc) fills a struct lm_scene and calls lm_scene_finish; this file
- * owns everything else.  A scene is immutable once finished, so every query
- * here may be called from any number of threads.  The library list
- * (lm_scene_library) is built once, under pthread_once, from the *.glb files
- * of LM_SCENE_DIR; lm_scene_open looks names up in the folder it is given.
+ * The glTF loader (scene_gltf.cc) fills a struct lm_scene and calls lm_scene_finish.
+ * A scene is immutable once finished, so every query here may be called
+ * from any number of threads.
  *
  * Rules fixed here:
  *  - default camera (no camera in the file): lm_scene_default_camera, the
@@ -14,29 +14,18 @@
  *    (+X +Y +Z of the bounds' centre), up +Y, yfov 45 degrees, as close
  *    as the bounds' eight corners allow with a margin;
  *  - default clamping distance: the scene's dmin when > 0, else 1/100 of
- *    the bounds' diagonal;
- *  - generated tangents (a normal map on vertices without TANGENT): per
- *    triangle dP/du from its uvs, summed over each vertex's triangles,
- *    made orthogonal to the vertex normal, sign from dP/dv (not
- *    MikkTSpace: equal on flat or uniformly mapped faces).
+ *    the bounds' diagonal.
  */
 #include "scene.h"
 #include "anim.h"
 #include "texture.h"
 #include "util.h"
 
-#include <dirent.h>
 #include <errno.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-
-#ifndef LM_SCENE_DIR
-#define LM_SCENE_DIR "scenes"
-#endif
 
 void lm_scene_free(struct lm_scene *s)
 {
@@ -81,85 +70,6 @@ static void texref_fix(struct lm_texref *r, size_t ntex)
 		r->index = -1;
 }
 
-static const float *tri_uvs(const struct lm_scene *s, int set)
-{
-	return set == 1 && s->uvs1 ? s->uvs1 : s->uvs;
-}
-
-/* Tangents for the vertices that have none (w == 0): see the rules above. */
-static void generate_tangents(struct lm_scene *s, int set)
-{
-	const float *uv = tri_uvs(s, set);
-	size_t nv = s->nverts;
-	float *acc = calloc(nv * 6, sizeof(float)); /* dP/du, dP/dv sums */
-	if (!acc || !uv) {
-		free(acc);
-		return;
-	}
-	for (size_t t = 0; t < s->ntris; t++) {
-		const uint32_t *ix = s->indices + 3 * t;
-		const float *p0 = s->positions + 3 * ix[0], *p1 = s->positions + 3 * ix[1],
-			    *p2 = s->positions + 3 * ix[2];
-		float du1 = uv[2 * ix[1]] - uv[2 * ix[0]], dv1 = uv[2 * ix[1] + 1] - uv[2 * ix[0] + 1];
-		float du2 = uv[2 * ix[2]] - uv[2 * ix[0]], dv2 = uv[2 * ix[2] + 1] - uv[2 * ix[0] + 1];
-		float det = du1 * dv2 - du2 * dv1;
-		if (!(fabsf(det) > 1e-20f))
-			continue;
-		float r = 1.0f / det;
-		for (int k = 0; k < 3; k++) {
-			float e1 = p1[k] - p0[k], e2 = p2[k] - p0[k];
-			float tu = (e1 * dv2 - e2 * dv1) * r, tv = (e2 * du1 - e1 * du2) * r;
-			for (int c = 0; c < 3; c++) {
-				acc[6 * ix[c] + k] += tu;
-				acc[6 * ix[c] + 3 + k] += tv;
-			}
-		}
-	}
-	for (size_t i = 0; i < nv; i++) {
-		float *tg = s->tangents + 4 * i;
-		if (tg[3] != 0.0f)
-			continue;
-		const float *n = s->normals ? s->normals + 3 * i : NULL;
-		float t[3] = { acc[6 * i], acc[6 * i + 1], acc[6 * i + 2] };
-		float b[3] = { acc[6 * i + 3], acc[6 * i + 4], acc[6 * i + 5] };
-		if (n) {
-			float d = lm_dot(n, t);
-			for (int k = 0; k < 3; k++)
-				t[k] -= d * n[k];
-		}
-		if (!(lm_dot(t, t) > 1e-24f)) {
-			/* no uv gradient: any tangent perpendicular to the normal */
-			float a[3] = { 1, 0, 0 };
-			if (n && fabsf(n[0]) > 0.9f)
-				a[0] = 0, a[1] = 1;
-			if (n)
-				lm_cross(a, n, t);
-			else
-				memcpy(t, a, sizeof(t));
-		}
-		lm_normalize(t);
-		float w = 1.0f;
-		if (n) {
-			float nt[3];
-			lm_cross(n, t, nt);
-			w = lm_dot(nt, b) < 0.0f ? -1.0f : 1.0f;
-		}
-		memcpy(tg, t, sizeof(t));
-		tg[3] = w;
-	}
-	free(acc);
-}
-
-void lm_scene_generate_tangents(struct lm_scene *s)
-{
-	if (!s->tangents)
-		return;
-	for (size_t i = 0; i < s->nmaterials; i++)
-		if (s->materials[i].normal.index >= 0) {
-			generate_tangents(s, s->materials[i].normal.texcoord);
-			return;
-		}
-}
 
 /* Texture references checked, mipmaps built, tangents generated where a
  * normal map needs them.  Returns 0 or -ENOMEM with err set. */
@@ -188,7 +98,7 @@ static int finish_materials(struct lm_scene *s, char *err, size_t errlen)
 			lm_seterr(err, errlen, "out of memory (tangents)");
 			return -ENOMEM;
 		}
-		generate_tangents(s, normal_set);
+		lm_scene_generate_tangents_for(s, normal_set);
 	}
 	return 0;
 }
@@ -471,95 +381,3 @@ int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, i
 }
 
 /* ---- the built-in library ---- */
-
-static int cmp_str(const void *a, const void *b)
-{
-	return strcmp(*(const char *const *)a, *(const char *const *)b);
-}
-
-char **lm_scene_list(const char *dir)
-{
-	size_t n = 0, cap = 8;
-	char **names = malloc(cap * sizeof(char *));
-	if (!names)
-		return NULL;
-	DIR *d = opendir(dir);
-	struct dirent *e;
-	while (d && (e = readdir(d))) {
-		size_t len = strlen(e->d_name);
-		if (len <= 4 || strcmp(e->d_name + len - 4, ".glb") != 0 || e->d_name[0] == '.')
-			continue;
-		if (n + 2 > cap) {
-			char **nn = realloc(names, 2 * cap * sizeof(char *));
-			if (!nn)
-				break;
-			names = nn;
-			cap *= 2;
-		}
-		names[n] = strndup(e->d_name, len - 4);
-		if (names[n])
-			n++;
-	}
-	if (d)
-		closedir(d);
-	qsort(names, n, sizeof(char *), cmp_str);
-	names[n] = NULL;
-	return names;
-}
-
-void lm_scene_list_free(char **names)
-{
-	for (size_t i = 0; names && names[i]; i++)
-		free(names[i]);
-	free(names);
-}
-
-static pthread_once_t library_once = PTHREAD_ONCE_INIT;
-static char **library_names;
-static const char *const library_empty[1] = { NULL };
-
-static void library_init(void)
-{
-	library_names = lm_scene_list(LM_SCENE_DIR);
-}
-
-const char *const *lm_scene_library(void)
-{
-	pthread_once(&library_once, library_init);
-	return library_names ? (const char *const *)library_names : library_empty;
-}
-
-static int ends_with(const char *s, const char *suffix)
-{
-	size_t n = strlen(s), m = strlen(suffix);
-	return n >= m && strcmp(s + n - m, suffix) == 0;
-}
-
-struct lm_scene *lm_scene_open(const char *name, const char *libdir, char *err, size_t errlen)
-{
-	if (!name || !*name) {
-		lm_seterr(err, errlen, "no scene name given");
-		return NULL;
-	}
-	if (strchr(name, '/') || ends_with(name, ".gltf") || ends_with(name, ".glb"))
-		return lm_scene_load_file(name, err, errlen);
-	if (!libdir)
-		libdir = LM_SCENE_DIR;
-	char path[4096];
-	struct stat st;
-	snprintf(path, sizeof(path), "%s/%s.glb", libdir, name);
-	if (stat(path, &st) == 0 && S_ISREG(st.st_mode)) {
-		struct lm_scene *s = lm_scene_load_file(path, err, errlen);
-		if (s)
-			snprintf(s->name, sizeof(s->name), "%s", name);
-		return s;
-	}
-	char **names = lm_scene_list(libdir);
-	char list[1024] = "";
-	size_t used = 0;
-	for (size_t i = 0; names && names[i] && used < sizeof(list); i++)
-		used += (size_t)snprintf(list + used, sizeof(list) - used, "%s%s", i ? ", " : "", names[i]);
-	lm_seterr(err, errlen, "unknown scene \"%s\" (built-in: %s)", name, list[0] ? list : "none found");
-	lm_scene_list_free(names);
-	return NULL;
-}

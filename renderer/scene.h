@@ -258,6 +258,8 @@ int lm_scene_default_light(const struct lm_scene *s, const struct lm_sky *sky, i
  * frame (anim.c) calls it for the vertices it moved.  Nothing without
  * s->tangents or a normal map. */
 void lm_scene_generate_tangents(struct lm_scene *s);
+/* The same for the uv set `set` alone (lm_scene_finish's per material). */
+void lm_scene_generate_tangents_for(struct lm_scene *s, int set);
 
 /* Linear base colour at a triangle's barycentric point: factor times the
  * base texture (sRGB decoded) times COLOR_0, alpha dropped. */

@@ -77,20 +77,6 @@ extern "C" {
 #include "util.h"
 }
 
-namespace lm_gltf {
-
-std::string fmt(const char *f, ...)
-{
-	char buf[512];
-	va_list ap;
-	va_start(ap, f);
-	vsnprintf(buf, sizeof(buf), f, ap);
-	va_end(ap);
-	return buf;
-}
-
-} /* namespace lm_gltf */
-
 namespace {
 
 using namespace lm_gltf;

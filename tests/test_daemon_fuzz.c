@@ -14,13 +14,17 @@ static void run_fuzzer(const char *name, const char *corpus, int runs)
 	run_fuzzer_flags(name, corpus, runs, "");
 }
 
+/* -timeout=30: one input's wall-clock limit.  A legitimately large input
+ * (the node-graph corpus mutated to a million mesh instances, under the
+ * limit of 10 million) takes 4 CPU s under ASan, and up to 20 s of wall
+ * on a loaded 2-core machine; a real hang is still caught. */
 static void run_fuzzer_flags(const char *name, const char *corpus, int runs, const char *flags)
 {
 	char cmd[4096], bin[1024];
 	snprintf(bin, sizeof(bin), "%s/fuzz/%s", lm_test_builddir(), name);
 	LM_CHECK(access(bin, X_OK) == 0, "%s not built (make builds it with clang)", bin);
 	snprintf(cmd, sizeof(cmd),
-		 "mkdir -p %s/new && %s -seed=1 -runs=%d -max_total_time=300 -timeout=10 -rss_limit_mb=2048 -artifact_prefix=%s/ "
+		 "mkdir -p %s/new && %s -seed=1 -runs=%d -max_total_time=300 -timeout=30 -rss_limit_mb=2048 -artifact_prefix=%s/ "
 		 "-print_final_stats=1 %s %s/new %s/tests/fuzz/%s > %s/fuzz.log 2>&1",
 		 lm_test_tmpdir(), bin, runs, lm_test_tmpdir(), flags, lm_test_tmpdir(), lm_test_srcdir(),
 		 corpus, lm_test_tmpdir());
