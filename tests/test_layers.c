@@ -3,8 +3,7 @@
  * lines or holds a function over 80.  Read from the build's own
  * objects with nm: file A calls file B when A needs a symbol B defines.
  * A pair that calls both ways is one room in two files, or a lower file
- * reaching up; the pairs listed in `known` are other files' (their owners
- * split them), and a new pair fails. */
+ * reaching up: any such pair fails. */
 #include "test.h"
 #include "util.h"
 
@@ -86,27 +85,6 @@ static void free_objs(struct objs *o)
 	free(o->uses);
 }
 
-/* Pairs of other owners' files, split by them (issue 33). */
-static const char *const known[][2] = {
-	{ "cluster", "cluster_sample" },   /* i37-speed */
-	{ "scene", "scene_gltf" },         /* i34-finish: the glTF loader */
-	{ "anim", "scene" },               /* i34-finish: tangents, lm_anim_free */
-	{ "gltf_anim", "scene_gltf" },     /* lm_gltf::fmt and the steps */
-	{ "gltf_draco", "scene_gltf" },
-	{ "gltf_meshopt", "scene_gltf" },
-	{ "gltf_material", "scene_gltf" }, /* i34-finish: materials and images out of scene_gltf.cc */
-	{ "gltf_nodes", "scene_gltf" },
-};
-
-static int is_known(const char *a, const char *b)
-{
-	for (size_t k = 0; k < sizeof(known) / sizeof(known[0]); k++)
-		if ((!strcmp(a, known[k][0]) && !strcmp(b, known[k][1])) ||
-		    (!strcmp(a, known[k][1]) && !strcmp(b, known[k][0])))
-			return 1;
-	return 0;
-}
-
 LM_TEST(layers_renderer_files_do_not_call_each_other)
 {
 	struct objs o;
@@ -121,21 +99,16 @@ LM_TEST(layers_renderer_files_do_not_call_each_other)
 			calls[o.uses[i].file][d->file] = 1;
 	}
 	char bad[1024] = "";
-	int pairs = 0, known_left = 0;
+	int pairs = 0;
 	for (int a = 0; a < o.nfiles; a++)
 		for (int b = a + 1; b < o.nfiles; b++) {
 			if (!calls[a][b] || !calls[b][a])
 				continue;
 			pairs++;
-			if (is_known(o.files[a], o.files[b])) {
-				known_left++;
-				continue;
-			}
 			size_t l = strlen(bad);
 			snprintf(bad + l, sizeof(bad) - l, " %s<->%s", o.files[a], o.files[b]);
 		}
-	LM_NOTE("%d files, %d mutual pairs (%d of them known, others' files)", o.nfiles, pairs,
-		known_left);
+	LM_NOTE("%d files, %d mutual pairs", o.nfiles, pairs);
 	int job = -1, split = -1;
 	for (int f = 0; f < o.nfiles; f++) {
 		job = strcmp(o.files[f], "job") ? job : f;
