@@ -223,9 +223,9 @@ static int frame_open(void *ud, int index, struct lmi_job **out)
 	if ((rc = lmi_frames_pose(f, index, &sl->frame, &s, &sl->bvh)) != 0)
 		goto fail;
 	struct lm_gbuffer_poll gp = { gbuffer_poll, f };
-	if ((rc = lm_gbuffer_build(s, sl->bvh,
+	if ((rc = lm_gbuffer_build_opt(s, sl->bvh,
 				   p->camera ? p->camera : lm_scene_pick_camera(s, p->camera_pick),
-				   p->sky, p->width, p->height, p->spp, &gp, &sl->gbuf, f->err,
+				   p->sky, p->width, p->height, p->spp, p->shadow_edges, &gp, &sl->gbuf, f->err,
 				   f->errlen)) != 0) {
 		rc = rc == -ECANCELED ? rc : -EINVAL;
 		goto fail;

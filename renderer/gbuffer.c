@@ -99,6 +99,14 @@ void lm_surface_material(const struct lm_scene *s, uint32_t tri, float b1, float
 	lm_surface_material_lod(s, tri, b1, b2, 0.0f, kd, ks, alpha);
 }
 
+/* A probed light (gbuffer.h, shadow_edges): towards it along dir from
+ * anywhere (infinite: the sun, a directional light), or from pos with a
+ * spot cone (cos_outer > -1) around axis, the way its light travels. */
+struct gb_probe {
+	int infinite;
+	float dir[3], pos[3], axis[3], cos_outer;
+};
+
 struct gb_job {
 	const struct lm_scene *s;
 	const struct lm_bvh *b;
@@ -110,6 +118,11 @@ struct gb_job {
 	int spp;
 	uint32_t *mat;  /* per pixel: 1 + the centre sample's material, 0 for a miss */
 	uint8_t *edge;  /* per pixel: the edge test's verdict */
+	/* shadow_edges: the probed lights and each centre's visibility bits
+	 * (bit k: probe k lights it); vis NULL: no probe */
+	struct gb_probe probe[LM_GBUFFER_PROBES];
+	int nprobe;
+	uint8_t *vis;
 	const struct lm_gbuffer_poll *poll; /* NULL: none */
 };
 
@@ -172,7 +185,35 @@ static uint32_t gb_sample(const struct gb_job *j, float fx, float fy, size_t i)
  * the pixels are split. */
 #define GB_BAND_SAMPLES ((size_t)1 << 17)
 
-/* Pass 1: the pixel centres. */
+/* The visibility bits of point slot i (a valid one): bit k set when
+ * probe k's light reaches it, in front of its shading normal, inside a
+ * spot's cone and with no surface in between (one shadow ray). */
+static uint8_t gb_visibility(const struct gb_job *j, size_t i)
+{
+	const struct lm_gather *p = &j->g->points[i];
+	uint8_t bits = 0;
+	for (int k = 0; k < j->nprobe; k++) {
+		const struct gb_probe *q = &j->probe[k];
+		float l[3], dist = INFINITY;
+		for (int c = 0; c < 3; c++)
+			l[c] = q->infinite ? q->dir[c] : q->pos[c] - p->pos[c];
+		if (!q->infinite) {
+			dist = sqrtf(lm_dot(l, l));
+			if (!(dist > 0.0f))
+				continue;
+			for (int c = 0; c < 3; c++)
+				l[c] /= dist;
+			if (-lm_dot(l, q->axis) < q->cos_outer)
+				continue;
+			dist *= 1.0f - 1e-4f;
+		}
+		if (lm_dot(l, p->nrm) > 0.0f && !lm_bvh_occluded(j->b, p->pos, l, 0.0f, dist))
+			bits |= (uint8_t)(1u << k);
+	}
+	return bits;
+}
+
+/* Pass 1: the pixel centres (and with shadow_edges their probes). */
 static void gb_centres(void *ctx, size_t begin, size_t end)
 {
 	const struct gb_job *j = ctx;
@@ -181,6 +222,53 @@ static void gb_centres(void *ctx, size_t begin, size_t end)
 		uint32_t m = gb_sample(j, (float)(i % W) + 0.5f, (float)(i / W) + 0.5f, i);
 		if (j->mat)
 			j->mat[i] = m;
+		if (j->vis)
+			j->vis[i] = m ? gb_visibility(j, i) : 0;
+	}
+}
+
+/* The lights shadow_edges probes (gbuffer.h): the sun, then directional
+ * lights, then point and spot lights, strongest (largest colour channel)
+ * first within each kind, at most LM_GBUFFER_PROBES. */
+static void gb_probes(struct gb_job *j)
+{
+	const struct lm_sky *sky = j->sky;
+	const struct lm_scene *s = j->s;
+	if (sky && sky->has_sun) {
+		struct gb_probe *q = &j->probe[j->nprobe++];
+		q->infinite = 1;
+		memcpy(q->dir, sky->sun_direction, sizeof(q->dir));
+		lm_normalize(q->dir);
+	}
+	uint8_t used[256] = { 0 }; /* the first 256 lights are ranked */
+	size_t nl = s->nlights < 256 ? s->nlights : 256;
+	while (j->nprobe < LM_GBUFFER_PROBES) {
+		long best = -1;
+		float bkey = -1.0f;
+		for (size_t i = 0; i < nl; i++) {
+			const struct lm_light *L = &s->lights[i];
+			float m = fmaxf(L->color[0], fmaxf(L->color[1], L->color[2]));
+			float key = m > 0.0f ? (L->type == LM_LIGHT_DIRECTIONAL ? 2.0f : 1.0f) +
+						       m / (1.0f + m) : -1.0f;
+			if (!used[i] && key > bkey) {
+				bkey = key;
+				best = (long)i;
+			}
+		}
+		if (best < 0)
+			break;
+		used[best] = 1;
+		const struct lm_light *L = &s->lights[best];
+		struct gb_probe *q = &j->probe[j->nprobe++];
+		q->infinite = L->type == LM_LIGHT_DIRECTIONAL;
+		for (int c = 0; c < 3; c++) {
+			q->dir[c] = -L->direction[c];
+			q->pos[c] = L->position[c];
+			q->axis[c] = L->direction[c];
+		}
+		lm_normalize(q->dir);
+		lm_normalize(q->axis);
+		q->cos_outer = L->type == LM_LIGHT_SPOT ? cosf(L->outer_cone) : -2.0f;
 	}
 }
 
@@ -188,7 +276,7 @@ static void gb_centres(void *ctx, size_t begin, size_t end)
 static int gb_differ(const struct gb_job *j, size_t a, size_t b)
 {
 	const struct lm_gbuffer *g = j->g;
-	if (j->mat[a] != j->mat[b])
+	if (j->mat[a] != j->mat[b] || (j->vis && j->vis[a] != j->vis[b]))
 		return 1;
 	if (!j->mat[a])
 		return 0; /* both misses */
@@ -369,8 +457,10 @@ static int gb_alloc(struct gb_job *j, int width, int height)
 		j->mat = malloc(n * sizeof(*j->mat));
 		j->edge = malloc(n);
 	}
+	if (j->nprobe)
+		j->vis = malloc(n);
 	return !g->points || !g->valid || !g->emission || !g->extra ||
-			       (j->spp > 1 && (!j->mat || !j->edge))
+			       (j->spp > 1 && (!j->mat || !j->edge)) || (j->nprobe && !j->vis)
 		       ? -ENOMEM
 		       : 0;
 }
@@ -423,12 +513,23 @@ int lm_gbuffer_build(const struct lm_scene *s, const struct lm_bvh *b,
 		     int height, int spp, const struct lm_gbuffer_poll *poll,
 		     struct lm_gbuffer **out, char *err, size_t errlen)
 {
+	return lm_gbuffer_build_opt(s, b, camera, sky, width, height, spp, 0, poll, out, err,
+				    errlen);
+}
+
+int lm_gbuffer_build_opt(const struct lm_scene *s, const struct lm_bvh *b,
+			 const struct lm_camera *camera, const struct lm_sky *sky, int width,
+			 int height, int spp, int shadow_edges, const struct lm_gbuffer_poll *poll,
+			 struct lm_gbuffer **out, char *err, size_t errlen)
+{
 	struct gb_job j = { .s = s, .b = b, .sky = sky ? sky : s ? &s->sky : NULL, .spp = spp,
 			    .poll = poll };
 	*out = NULL;
 	int rc = gb_setup(&j, s, camera, width, height, spp, err, errlen);
 	if (rc)
 		return rc;
+	if (shadow_edges && spp > 1)
+		gb_probes(&j);
 	if ((rc = gb_alloc(&j, width, height)) != 0) {
 		lm_seterr(err, errlen, "gbuffer: out of memory for %dx%d", width, height);
 		goto out;
@@ -448,6 +549,7 @@ out:
 		lm_seterr(err, errlen, "gbuffer: cancelled");
 	free(j.mat);
 	free(j.edge);
+	free(j.vis);
 	lm_gbuffer_free(j.g);
 	return rc;
 }

@@ -15,7 +15,14 @@
  * pixel is an edge pixel when it differs from one of its 4 neighbours in
  * coverage (surface against miss), material, shading normal (more than
  * about 25 degrees) or depth (the neighbour lies more than two pixel
- * footprints off its tangent plane).  Edge pixels get spp samples placed
+ * footprints off its tangent plane), and with shadow_edges also in what a
+ * shadow probe sees: one shadow ray from each centre towards each probed
+ * light (the sun, then directional lights, then point and spot lights,
+ * strongest colour first, at most LM_GBUFFER_PROBES; emissive triangles
+ * are not probed), a light counting as seen when it is in front of the
+ * shading normal, inside a spot's cone and unblocked; neighbours differ
+ * when their sets of seen lights do (a shadow or terminator boundary on a
+ * flat floor, which the geometric test misses).  Edge pixels get spp samples placed
  * by N-rooks sampling (sample k in row stratum k and a permuted column
  * stratum, each jittered), the first replacing the centre sample; every
  * other pixel keeps one.  The jitter is fixed, the same for every render
@@ -56,6 +63,8 @@
 
 /* The most samples a pixel may get (lm_render_params.spp). */
 #define LM_MAX_SPP 64
+/* The most lights shadow_edges probes (one shadow ray each per pixel). */
+#define LM_GBUFFER_PROBES 4
 
 struct lm_scene;
 struct lm_bvh;
@@ -94,6 +103,12 @@ int lm_gbuffer_build(const struct lm_scene *s, const struct lm_bvh *b,
 		     const struct lm_camera *camera, const struct lm_sky *sky, int width,
 		     int height, int spp, const struct lm_gbuffer_poll *poll,
 		     struct lm_gbuffer **out, char *err, size_t errlen);
+/* lm_gbuffer_build with shadow_edges: non-zero adds the shadow probes'
+ * edges (above; only with spp > 1), 0 is lm_gbuffer_build exactly. */
+int lm_gbuffer_build_opt(const struct lm_scene *s, const struct lm_bvh *b,
+			 const struct lm_camera *camera, const struct lm_sky *sky, int width,
+			 int height, int spp, int shadow_edges, const struct lm_gbuffer_poll *poll,
+			 struct lm_gbuffer **out, char *err, size_t errlen);
 /* lm_gbuffer_build without a poll: the G-buffer, or NULL with err set. */
 struct lm_gbuffer *lm_gbuffer_create_spp(const struct lm_scene *s, const struct lm_bvh *b,
 					 const struct lm_camera *camera, const struct lm_sky *sky,

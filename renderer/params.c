@@ -29,6 +29,9 @@ static const struct lm_param table[] = {
 	  "image height in pixels" },
 	{ "spp", LM_PARAM_INT, 1, LM_MAX_SPP, 4, NULL, BOTH, AT(spp),
 	  "antialiasing: samples in each pixel at an edge (1: one per pixel)" },
+	{ "shadow_edges", LM_PARAM_INT, 0, 1, 0, NULL, BOTH, AT(shadow_edges),
+	  "antialiasing: also supersample where a shadow ray per pixel towards the sun and "
+	  "strongest lights disagrees with a neighbour's (0: geometry edges only)" },
 	{ "vpls", LM_PARAM_INT, 1, LM_VPL_LIMIT, 100000, NULL, BOTH, LM_STORE_SIZE,
 	  offsetof(struct lm_render_params, vpls), "virtual point lights" },
 	{ "seed", LM_PARAM_INT, 0, 2147483647, 1, NULL, BOTH, LM_STORE_U64,

@@ -131,9 +131,9 @@ static int stage_gbuffer(struct lmi_job *j, struct render_own *own)
 	const struct lm_render_params *p = j->params;
 	struct stage_poll sp = { j, 0.02, 0.03, 0 };
 	struct lm_gbuffer_poll gp = { stage_poll, &sp };
-	int rc = lm_gbuffer_build(j->scene, j->bvh,
+	int rc = lm_gbuffer_build_opt(j->scene, j->bvh,
 				  p->camera ? p->camera : lm_scene_pick_camera(j->scene, p->camera_pick),
-				  p->sky, p->width, p->height, p->spp, &gp, &own->gbuf, j->err,
+				  p->sky, p->width, p->height, p->spp, p->shadow_edges, &gp, &own->gbuf, j->err,
 				  j->errlen);
 	if (rc)
 		return rc == -ECANCELED ? rc : -EINVAL;

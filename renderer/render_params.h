@@ -74,6 +74,8 @@ struct lm_render_params {
 	int width, height;         /* 0: 512 x 512 */
 	int spp;                   /* samples in edge pixels, 1..LM_MAX_SPP (0: 4;
 				    * gbuffer.h: every other pixel keeps one) */
+	int shadow_edges;          /* 1: edge pixels also where the centres' shadow
+				    * probes differ (gbuffer.h); 0 (default): not */
 	size_t vpls;               /* 0: 100000 */
 	uint64_t seed;
 	uint64_t vpl_seed;         /* lm_render_frames: the VPLs' seed (0: seed), so
