@@ -47,6 +47,8 @@ json_t *lm_render_params_json(const struct lm_render_params *p)
 		set_int(o, "fresh_vpls", p->fresh_vpls);
 	if (p->compensate)
 		set_int(o, "compensate", p->compensate);
+	if (p->shadow_edges)
+		set_int(o, "shadow_edges", p->shadow_edges);
 	switch (p->method) {
 	case LM_METHOD_MRCS:
 		set_int(o, "rows", p->rows);

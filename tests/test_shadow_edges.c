@@ -13,7 +13,11 @@
 #include "gbuffer.h"
 #include "image.h"
 #include "render.h"
+#include "render_json.h"
 #include "scene.h"
+#include "../server/job_parse.h"
+
+#include <jansson.h>
 
 #include <math.h>
 #include <stdlib.h>
@@ -175,4 +179,27 @@ LM_TEST(shadow_edges_bring_the_image_closer_to_supersampled)
 	lm_image_free(on);
 	lm_bvh_destroy(b);
 	lm_scene_free(s);
+}
+
+/* The option reaches a render from a job document (the params table) and
+ * is reported in the render's parameters only when on. */
+LM_TEST(shadow_edges_job_field_and_params_json)
+{
+	struct lmd_jobspec spec;
+	char field[64] = "", err[256] = "";
+	const char *body = "{\"scene\":\"cornell\",\"method\":\"reference\",\"spp\":4,"
+			   "\"shadow_edges\":1}";
+	LM_CHECK(lmd_jobspec_parse(body, strlen(body), &spec, field, sizeof(field), err,
+				  sizeof(err)) == 0, "%s: %s", field, err);
+	LM_CHECK(spec.params.shadow_edges == 1 && spec.params.spp == 4, "shadow_edges %d spp %d",
+		 spec.params.shadow_edges, spec.params.spp);
+	json_t *on = lm_render_params_json(&spec.params);
+	spec.params.shadow_edges = 0;
+	json_t *off = lm_render_params_json(&spec.params);
+	LM_CHECK(on && off, "lm_render_params_json failed");
+	LM_CHECK(json_integer_value(json_object_get(on, "shadow_edges")) == 1 &&
+			 !json_object_get(off, "shadow_edges"),
+		 "params json: shadow_edges not reported as it should be");
+	json_decref(on);
+	json_decref(off);
 }
