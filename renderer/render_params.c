@@ -92,31 +92,10 @@ static int truth_check(const struct lm_render_params *p, char *err, size_t errle
 	return 0;
 }
 
-/* Defaults and per-value ranges come from params.h's table; what depends
- * on several values (pixels, the reduced matrix) is checked here. */
-int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
-			     char *err, size_t errlen)
+/* What a method refuses of the other values (target_error, visibility,
+ * alternate, the truth options): 0, or -EINVAL with err set. */
+static int method_check(const struct lm_render_params *p, char *err, size_t errlen)
 {
-	size_t nq;
-	const struct lm_param *q = lm_params(&nq);
-
-	if ((unsigned)p->method >= LM_METHOD_COUNT) {
-		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
-		return -EINVAL;
-	}
-	if (!p->resolved)
-		params_fill(p);
-	if (p->dmin <= 0 && s)
-		p->dmin = lm_scene_default_dmin(s);
-	for (size_t i = 0; i < nq; i++) {
-		if (q[i].store == LM_STORE_NONE)
-			continue;
-		double v = lm_param_get(p, &q[i]);
-		if (v == 0 && q[i].min > 0 && q[i].def == 0)
-			continue; /* decided where it is used (threads: all cores) */
-		if (lm_param_check(&q[i], v, NULL, err, errlen))
-			return -EINVAL;
-	}
 	if (p->method == LM_METHOD_COMPLETION && p->target_error > 0) {
 		lm_seterr(err, errlen,
 			  "target_error: completion's passes do not measure its bias (the "
@@ -147,6 +126,36 @@ int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *
 			  lm_method_name(p->method));
 		return -EINVAL;
 	}
+	return 0;
+}
+
+/* Defaults and per-value ranges come from params.h's table; what depends
+ * on several values (pixels, the reduced matrix) is checked here. */
+int lm_render_params_resolve(struct lm_render_params *p, const struct lm_scene *s,
+			     char *err, size_t errlen)
+{
+	size_t nq;
+	const struct lm_param *q = lm_params(&nq);
+
+	if ((unsigned)p->method >= LM_METHOD_COUNT) {
+		lm_seterr(err, errlen, "method: unknown (%d)", (int)p->method);
+		return -EINVAL;
+	}
+	if (!p->resolved)
+		params_fill(p);
+	if (p->dmin <= 0 && s)
+		p->dmin = lm_scene_default_dmin(s);
+	for (size_t i = 0; i < nq; i++) {
+		if (q[i].store == LM_STORE_NONE)
+			continue;
+		double v = lm_param_get(p, &q[i]);
+		if (v == 0 && q[i].min > 0 && q[i].def == 0)
+			continue; /* decided where it is used (threads: all cores) */
+		if (lm_param_check(&q[i], v, NULL, err, errlen))
+			return -EINVAL;
+	}
+	if (method_check(p, err, errlen))
+		return -EINVAL;
 	if ((size_t)p->width * p->height > LM_MAX_PIXELS) {
 		lm_seterr(err, errlen, "width/height: %dx%d is over %u pixels", p->width, p->height,
 			  LM_MAX_PIXELS);

@@ -439,6 +439,29 @@ static void refuse_at_accept(struct lmd_gate *g, int fd, const struct sockaddr_i
 		drop(g, h, 1);
 }
 
+/* Whether the held connections are at --max-pending; when they are and
+ * one is held, the oldest goes (408), not the new one, so slow clients
+ * spread over many addresses cannot lock out a client whose headers come
+ * at once.  Returns 1 when still full. */
+static int make_room(struct lmd_gate *g)
+{
+	pthread_mutex_lock(&g->mu);
+	int full = g->st.pending >= g->c.max_pending;
+	pthread_mutex_unlock(&g->mu);
+	if (full && (g->closing || g->head)) {
+		struct held *old = g->closing ? g->closing : g->head;
+		if (!old->closing) {
+			count(g, &g->st.timed_out);
+			reply(old->fd, 408, "Request Timeout",
+			      "too many connections are sending headers; this one "
+			      "was the oldest");
+		}
+		drop(g, old, 1);
+		full = 0;
+	}
+	return full;
+}
+
 static void accept_all(struct lmd_gate *g)
 {
 	for (;;) {
@@ -475,23 +498,7 @@ static void accept_all(struct lmd_gate *g)
 				"sending their headers (--max-connections-per-ip); retry later");
 			continue;
 		}
-		/* Full: the oldest held connection goes (408), not the new
-		 * one, so slow clients spread over many addresses cannot lock
-		 * out a client whose headers come at once. */
-		pthread_mutex_lock(&g->mu);
-		int full = g->st.pending >= g->c.max_pending;
-		pthread_mutex_unlock(&g->mu);
-		if (full && (g->closing || g->head)) {
-			struct held *old = g->closing ? g->closing : g->head;
-			if (!old->closing) {
-				count(g, &g->st.timed_out);
-				reply(old->fd, 408, "Request Timeout",
-				      "too many connections are sending headers; this one "
-				      "was the oldest");
-			}
-			drop(g, old, 1);
-			full = 0;
-		}
+		int full = make_room(g);
 		struct held *h = full ? NULL : calloc(1, sizeof(*h));
 		if (!h) {
 			pthread_mutex_lock(&g->cmu);
