@@ -59,6 +59,29 @@ static double f32_mean(const char *buf, size_t len)
 	return s / (double)n;
 }
 
+/* Redis, an api node and two workers of farm_node_bin: NULL, or which
+ * of them did not start. */
+static const char *split_farm_start(struct proc *redis, struct proc *api, struct proc w[2])
+{
+	if (farm_redis_start(redis, 0) != 0)
+		return "redis-server";
+	if (farm_node(api, redis, "api", "api", NULL) != 0)
+		return "api node";
+	if (farm_node(&w[0], redis, "worker", "w0", NULL) != 0)
+		return "worker 0";
+	if (farm_node(&w[1], redis, "worker", "w1", NULL) != 0)
+		return "worker 1";
+	return NULL;
+}
+
+static void split_farm_stop(struct proc *redis, struct proc *api, struct proc w[2])
+{
+	for (int i = 0; i < 2; i++)
+		farm_proc_kill(&w[i], SIGTERM);
+	farm_proc_kill(api, SIGTERM);
+	farm_proc_kill(redis, SIGTERM);
+}
+
 /* A job with "split": 4 on two workers: rows and clustering once (one
  * plan render), four part renders taken by any worker, and the image the
  * CLI renders unsplit, byte for byte; the split keys are gone after. */
@@ -66,10 +89,8 @@ LM_TEST(farm_split_job_equals_unsplit)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char id[32], state[32], body[512], cli[256], who[4][300];
-	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
-	LM_CHECK(farm_node(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
-	LM_CHECK(farm_node(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
-	LM_CHECK(farm_node(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
+	const char *why = split_farm_start(&redis, &api, w);
+	LM_CHECK(!why, "%s did not start", why);
 	snprintf(body, sizeof(body), FARM_SPLIT, 3);
 	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
 	farm_wait_job(api.port, id, 60, state, sizeof(state));
@@ -122,10 +143,7 @@ LM_TEST(farm_split_job_equals_unsplit)
 	LM_CHECK(r && r->integer == 0, "the stream holds %lld entries", r ? r->integer : -1);
 	freeReplyObject(r);
 	redisFree(c);
-	for (int i = 0; i < 2; i++)
-		farm_proc_kill(&w[i], SIGTERM);
-	farm_proc_kill(&api, SIGTERM);
-	farm_proc_kill(&redis, SIGTERM);
+	split_farm_stop(&redis, &api, w);
 }
 
 /* A worker killed while it renders a part of a split job (the test
@@ -139,10 +157,8 @@ LM_TEST(farm_split_lost_part_rerendered)
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char id[32], state[32], body[512], cli[256];
 	farm_node_bin = "tests/lumatrixd-hooks";
-	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
-	LM_CHECK(farm_node(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
-	LM_CHECK(farm_node(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
-	LM_CHECK(farm_node(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
+	const char *why = split_farm_start(&redis, &api, w);
+	LM_CHECK(!why, "%s did not start", why);
 	snprintf(body, sizeof(body), FARM_SPLIT, 48879);
 	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
 	/* the job's image and its parts in, read at one instant */
@@ -196,10 +212,7 @@ LM_TEST(farm_split_lost_part_rerendered)
 	freeReplyObject(r);
 	redisFree(c);
 	farm_node_bin = "lumatrixd";
-	for (int i = 0; i < 2; i++)
-		farm_proc_kill(&w[i], SIGTERM);
-	farm_proc_kill(&api, SIGTERM);
-	farm_proc_kill(&redis, SIGTERM);
+	split_farm_stop(&redis, &api, w);
 }
 
 /* The part whose partial arrived last but one stores its last estimate
@@ -213,10 +226,8 @@ LM_TEST(farm_split_late_estimate_keeps_final)
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
 	char id[32], state[32], body[512], cli[256];
 	farm_node_bin = "tests/lumatrixd-hooks";
-	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
-	LM_CHECK(farm_node(&api, &redis, "api", "api", NULL) == 0, "api node did not start");
-	LM_CHECK(farm_node(&w[0], &redis, "worker", "w0", NULL) == 0, "worker 0 did not start");
-	LM_CHECK(farm_node(&w[1], &redis, "worker", "w1", NULL) == 0, "worker 1 did not start");
+	const char *why = split_farm_start(&redis, &api, w);
+	LM_CHECK(!why, "%s did not start", why);
 	snprintf(body, sizeof(body), FARM_SPLIT, 47806);
 	LM_CHECK(farm_post_job(api.port, body, id, sizeof(id)) == 202, "POST split job");
 	farm_wait_job(api.port, id, 90, state, sizeof(state));
@@ -249,8 +260,5 @@ LM_TEST(farm_split_late_estimate_keeps_final)
 	lm_image_free(ref);
 	LM_CHECK(same, "%s", farm_why());
 	farm_node_bin = "lumatrixd";
-	for (int i = 0; i < 2; i++)
-		farm_proc_kill(&w[i], SIGTERM);
-	farm_proc_kill(&api, SIGTERM);
-	farm_proc_kill(&redis, SIGTERM);
+	split_farm_stop(&redis, &api, w);
 }
