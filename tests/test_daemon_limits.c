@@ -305,7 +305,12 @@ LM_TEST(daemon_watchers_capped)
 	struct resp r;
 	char id[32], path[128], got[2048], jid[32];
 	int st_of[3] = { 0 }; /* 200, 503, other */
-	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	/* The 300 are opened in one burst: the daemon may accept all of them
+	 * before it reads any request, and from the 257th on the header cap
+	 * (--max-connections-per-ip, 256) would answer its own 503. This test
+	 * is about the watcher cap, so the header cap is set above the burst. */
+	LM_CHECK(daemon_start(&d, "--max-connections-per-ip", "1000", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
 	LM_CHECK(post_job(&d, "{" HUGE_SM "}", id, sizeof(id)) == 202, "POST the long job");
 	snprintf(path, sizeof(path), "/v1/jobs/%s/events", id);
 	int other = 0;
