@@ -27,6 +27,9 @@
  * A scene without alpha installs none and pays nothing.
  * Build quality MEDIUM: HIGH builds slower for no clear tracing gain
  * (bench/TUNING.md, "Embree build quality", and "Ray rate").
+ * lm_bvh_create_poll hands its stop to Embree's progress monitor, asked
+ * from the build threads (over a thousand times for a 180k triangle
+ * build), so a daemon shutting down gives a scene's load up mid-build.
  */
 #include "bvh.h"
 #include "scene.h"
@@ -34,6 +37,7 @@
 
 #include <embree3/rtcore.h>
 #include <math.h>
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -72,8 +76,44 @@ static void bvh_error(void *user, enum RTCError code, const char *msg)
 			 msg ? msg : "(no message)");
 }
 
+struct bvh_poll {
+	int (*stop)(void *ud);
+	void *ud;
+	atomic_int stopped; /* set from Embree's build threads */
+};
+
+/* Embree's progress monitor: false gives the build up. */
+static bool bvh_progress(void *ptr, double n)
+{
+	struct bvh_poll *p = ptr;
+	(void)n;
+	if (!atomic_load(&p->stopped) && p->stop(p->ud))
+		atomic_store(&p->stopped, 1);
+	return !atomic_load(&p->stopped);
+}
+
+/* Builds both scenes, polling p if it has a stop; 1 when p gave up. */
+static int bvh_commit(struct lm_bvh *b, struct bvh_poll *p)
+{
+	if (p->stop) {
+		rtcSetSceneProgressMonitorFunction(b->closest, bvh_progress, p);
+		rtcSetSceneProgressMonitorFunction(b->occlusion, bvh_progress, p);
+	}
+	rtcCommitScene(b->closest);
+	if (!atomic_load(&p->stopped))
+		rtcCommitScene(b->occlusion);
+	return atomic_load(&p->stopped);
+}
+
 struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
 {
+	return lm_bvh_create_poll(s, NULL, NULL, err, errlen);
+}
+
+struct lm_bvh *lm_bvh_create_poll(const struct lm_scene *s, int (*stop)(void *ud), void *ud,
+				  char *err, size_t errlen)
+{
+	struct bvh_poll poll = { .stop = stop, .ud = ud };
 	struct lm_bvh *b = calloc(1, sizeof(*b));
 	RTCGeometry geom = NULL;
 	if (!b) {
@@ -133,8 +173,10 @@ struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen)
 	rtcAttachGeometryByID(b->occlusion, geom, 0);
 	rtcReleaseGeometry(geom);
 	geom = NULL;
-	rtcCommitScene(b->closest);
-	rtcCommitScene(b->occlusion);
+	if (bvh_commit(b, &poll)) {
+		lm_seterr(err, errlen, "bvh: build stopped");
+		goto fail;
+	}
 	if (b->error[0] || rtcGetDeviceError(b->device) != RTC_ERROR_NONE)
 		goto embree_fail;
 	return b;

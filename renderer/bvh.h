@@ -21,6 +21,11 @@ struct lm_hit {
 
 /* Builds the BVH.  Returns NULL with err set on failure. */
 struct lm_bvh *lm_bvh_create(const struct lm_scene *s, char *err, size_t errlen);
+/* The same, asking stop(ud) as the build goes (Embree's progress
+ * monitor, from its build threads): non-zero gives the build up (NULL,
+ * err "bvh: build stopped").  stop may be NULL. */
+struct lm_bvh *lm_bvh_create_poll(const struct lm_scene *s, int (*stop)(void *ud), void *ud,
+				  char *err, size_t errlen);
 void lm_bvh_destroy(struct lm_bvh *b);
 
 /* Closest hit along org + t*dir for t in (tnear, tfar).  Returns 1 on a hit

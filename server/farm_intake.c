@@ -132,8 +132,8 @@ static int frames_tasks(struct lmd_farm_worker *w, const char *id, const struct 
 	int first, count, per, tasks;
 	if (!js->frames || js->params.method == LM_METHOD_TENSOR)
 		return 0;
-	struct lmd_scene_ref *ref = lmd_scenes_acquire(w->c.scenes, js->scene, err, errlen);
-	if (!ref)
+	struct lmd_scene_ref *ref;
+	if (lmd_scenes_acquire(w->c.scenes, js->scene, NULL, &ref, err, errlen))
 		return -1;
 	int rc = lmd_farm_frames_plan(js, lmd_scene_ref_scene(ref), &first, &count, &per, &tasks,
 				      err, errlen);

@@ -207,7 +207,8 @@ static int resolve_job(struct lmd_workers *w, struct lmd_job *j, const struct lm
 	return 0;
 }
 
-static int vpls_cancelled(void *ud)
+/* a wait for the scene's load or VPL set ends once the job is cancelled */
+static int job_cancelled(void *ud)
 {
 	return lmd_job_cancel_requested(ud);
 }
@@ -225,7 +226,7 @@ static void vpls_progress(void *ud, double fraction)
 static int job_vpls(struct lmd_workers *w, struct lmd_job *j, struct lmd_scene_ref *ref,
 		    struct lm_render_params *p, int *cached, char *err, size_t errlen)
 {
-	struct lmd_vpl_wait wait = { vpls_cancelled, vpls_progress, j };
+	struct lmd_scene_wait wait = { job_cancelled, vpls_progress, j };
 	int rc = lmd_scene_ref_vpls(w->c.scenes, ref, p->vpls, p->seed, &wait, &p->vpl_set, cached,
 				    err, errlen);
 	if (rc)
@@ -353,8 +354,9 @@ static void run_job(struct runner *r, struct lmd_job *j)
 	double t_start = lmd_job_start(j);
 	lmd_log(LMD_LOG_INFO, "job started", "job=%s thread=%d scene=%s method=%s",
 		lmd_job_id(j), r->index, spec->scene, lm_method_name(p.method));
-	ref = lmd_scenes_acquire(w->c.scenes, spec->scene, err, sizeof(err));
-	if (!ref)
+	/* the "load" stage: the scene's load waited for until the job is cancelled */
+	struct lmd_scene_wait lw = { job_cancelled, NULL, j };
+	if ((rc = lmd_scenes_acquire(w->c.scenes, spec->scene, &lw, &ref, err, sizeof(err))) != 0)
 		goto out;
 	const struct lm_scene *scene = lmd_scene_ref_scene(ref);
 	if ((rc = resolve_job(w, j, scene, t_start, frames, &p, err, sizeof(err))) != 0)

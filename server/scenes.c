@@ -1,7 +1,7 @@
 /* scenes.c -- the resident scene registry; see scenes.h.
  *
  * Owns: the entry list (library names and uploads), each entry's lm_scene,
- * lm_bvh and VPL sets (traced by scenes_vpls.c).  The structures and
+ * lm_bvh (loaded by scenes_load.c) and VPL sets (traced by scenes_vpls.c).  The structures and
  * locks: scenes_local.h.  Eviction runs under s->mu and only frees
  * unreferenced parts.
  */
@@ -48,6 +48,18 @@ static size_t scene_bytes(const struct lm_scene *sc)
 	return b + sc->ntris * 64; /* Embree BVH: roughly 64 bytes a triangle */
 }
 
+void lmd_scenes_entry_fill(struct entry *e, struct lm_scene *sc, struct lm_bvh *bvh)
+{
+	e->scene = sc;
+	e->bvh = bvh;
+	e->ntris = sc->ntris;
+	if (!e->lights) /* kept from its first load */
+		e->lights = lights_json(sc);
+	e->dmin = lm_scene_default_dmin(sc);
+	e->frames = sc->anim ? sc->anim->frames : 1;
+	e->bytes = scene_bytes(sc);
+}
+
 static struct entry *entry_new(const char *id, const char *name)
 {
 	struct entry *e = calloc(1, sizeof(*e));
@@ -55,7 +67,6 @@ static struct entry *entry_new(const char *id, const char *name)
 		return NULL;
 	snprintf(e->id, sizeof(e->id), "%s", id);
 	snprintf(e->name, sizeof(e->name), "%s", name);
-	pthread_mutex_init(&e->load_mu, NULL);
 	return e;
 }
 
@@ -90,7 +101,6 @@ void lmd_scenes_entry_free_locked(struct lmd_scenes *s, struct entry *e)
 		s->bytes -= e->glb_len;
 		s->upload_bytes -= e->glb_len;
 	}
-	pthread_mutex_destroy(&e->load_mu);
 	json_decref(e->lights);
 	free(e->glb);
 	free(e);
@@ -143,6 +153,11 @@ struct lmd_scenes *lmd_scenes_create(const struct lmd_scenes_config *c)
 		free(s);
 		return NULL;
 	}
+	if (lmd_scenes_loads_init(s) != 0) {
+		pthread_cond_destroy(&s->vpl_cv);
+		free(s);
+		return NULL;
+	}
 	pthread_mutex_init(&s->mu, NULL);
 	if (c->libdir) {
 		snprintf(s->libdir, sizeof(s->libdir), "%s", c->libdir);
@@ -169,6 +184,7 @@ void lmd_scenes_destroy(struct lmd_scenes *s)
 {
 	if (!s)
 		return;
+	lmd_scenes_loads_stop(s);
 	lmd_scenes_vpls_stop(s);
 	while (s->entries) {
 		struct entry *e = s->entries;
@@ -176,6 +192,7 @@ void lmd_scenes_destroy(struct lmd_scenes *s)
 		lmd_scenes_entry_free_locked(s, e);
 	}
 	pthread_cond_destroy(&s->vpl_cv);
+	pthread_cond_destroy(&s->load_cv);
 	pthread_mutex_destroy(&s->mu);
 	free(s);
 }
@@ -235,13 +252,7 @@ static struct entry *upload_entry(struct lmd_scenes *s, const void *glb, size_t 
 	memcpy(e->glb, glb, len);
 	e->glb_len = len;
 	e->upload = 1;
-	e->scene = sc;
-	e->bvh = bvh;
-	e->ntris = sc->ntris;
-	e->lights = lights_json(sc);
-	e->dmin = lm_scene_default_dmin(sc);
-	e->frames = sc->anim ? sc->anim->frames : 1;
-	e->bytes = scene_bytes(sc);
+	lmd_scenes_entry_fill(e, sc, bvh);
 	return e;
 }
 
@@ -345,78 +356,34 @@ int lmd_scenes_frames(struct lmd_scenes *s, const char *id)
 	return n;
 }
 
-/* Loads e's scene and BVH if not resident (e->load_mu held). */
-static int ensure_loaded(struct lmd_scenes *s, struct entry *e, char *err, size_t errlen)
-{
-	pthread_mutex_lock(&s->mu);
-	int resident = e->scene != NULL;
-	pthread_mutex_unlock(&s->mu);
-	if (resident)
-		return 0;
-	double t = lm_now();
-	struct lm_scene *sc =
-		e->upload ? lm_scene_load_memory_max(e->glb, e->glb_len, e->name, s->budget, err,
-						     errlen)
-			  : lm_scene_open(e->id, s->has_libdir ? s->libdir : NULL, err, errlen);
-	if (!sc)
-		return -EINVAL;
-	struct lm_bvh *bvh = lm_bvh_create(sc, err, errlen);
-	if (!bvh) {
-		lm_scene_free(sc);
-		return -EINVAL;
-	}
-	pthread_mutex_lock(&s->mu);
-	e->scene = sc;
-	e->bvh = bvh;
-	e->ntris = sc->ntris;
-	if (!e->lights)
-		e->lights = lights_json(sc);
-	e->dmin = lm_scene_default_dmin(sc);
-	e->frames = sc->anim ? sc->anim->frames : 1;
-	e->bytes = scene_bytes(sc);
-	e->generation = s->next_generation++;
-	s->bytes += e->bytes;
-	pthread_mutex_unlock(&s->mu);
-	lmd_log(LMD_LOG_INFO, "scene loaded", "scene=%s triangles=%zu bytes=%zu seconds=%.3f",
-		e->id, sc->ntris, e->bytes, lm_now() - t);
-	if (sc->warning[0])
-		lmd_log(LMD_LOG_WARN, "scene loaded with a problem", "scene=%s problem=\"%s\"", e->id,
-			sc->warning);
-	return 0;
-}
-
-struct lmd_scene_ref *lmd_scenes_acquire(struct lmd_scenes *s, const char *id, char *err,
-					 size_t errlen)
+int lmd_scenes_acquire(struct lmd_scenes *s, const char *id, const struct lmd_scene_wait *w,
+		       struct lmd_scene_ref **out, char *err, size_t errlen)
 {
 	struct lmd_scene_ref *r = calloc(1, sizeof(*r));
+	*out = NULL;
 	if (!r) {
 		lm_seterr(err, errlen, "out of memory");
-		return NULL;
+		return -ENOMEM;
 	}
 	pthread_mutex_lock(&s->mu);
 	struct entry *e = find(s, id);
-	if (e) {
-		e->refs++; /* pins it: evict() and delete leave it alone */
-		e->last_used = ++s->clock;
-	}
-	pthread_mutex_unlock(&s->mu);
 	if (!e) {
+		pthread_mutex_unlock(&s->mu);
 		lm_seterr(err, errlen, "scene: unknown scene '%s'", id);
 		free(r);
-		return NULL;
+		return -ENOENT;
 	}
+	e->refs++; /* pins it: evict() and delete leave it alone */
+	e->last_used = ++s->clock;
 	r->e = e;
-	pthread_mutex_lock(&e->load_mu);
-	int rc = ensure_loaded(s, e, err, errlen);
-	pthread_mutex_unlock(&e->load_mu);
+	int rc = e->scene ? 0 : lmd_scenes_load_locked(s, e, w, err, errlen);
+	pthread_mutex_unlock(&s->mu);
 	if (rc) {
 		lmd_scenes_release(s, r);
-		return NULL;
+		return rc;
 	}
-	pthread_mutex_lock(&s->mu);
-	lmd_scenes_evict_locked(s);
-	pthread_mutex_unlock(&s->mu);
-	return r;
+	*out = r;
+	return 0;
 }
 
 const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r)
@@ -469,12 +436,13 @@ json_t *lmd_scenes_list(struct lmd_scenes *s)
 		for (struct vpl_entry *v = e->vpls; v; v = v->next)
 			if (v->set)
 				nv++, bytes += v->bytes;
-		json_t *o = json_pack("{s:s, s:s, s:s, s:b, s:I, s:I, s:I, s:i, s:i}", "id",
+		json_t *o = json_pack("{s:s, s:s, s:s, s:b, s:b, s:I, s:I, s:I, s:i, s:i}", "id",
 				      e->id, "name", e->name, "source",
 				      e->upload ? "upload" : "library", "resident", e->scene != NULL,
-				      "bytes", (json_int_t)bytes, "triangles", (json_int_t)e->ntris,
-				      "vpl_sets", (json_int_t)nv, "vpl_traces", e->traces,
-				      "in_use", e->refs - e->traces);
+				      "loading", e->load != NULL, "bytes", (json_int_t)bytes,
+				      "triangles", (json_int_t)e->ntris, "vpl_sets", (json_int_t)nv,
+				      "vpl_traces", e->traces,
+				      "in_use", e->refs - e->traces - (e->load != NULL));
 		if (o && e->lights)
 			json_object_set(o, "lights", e->lights);
 		json_array_append_new(a, o);

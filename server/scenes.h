@@ -14,8 +14,9 @@
  * exceed the budget while jobs hold more than it.
  *
  * Threads: every function is thread-safe.  Loads and VPL traces run with
- * the registry lock released (an entry's own lock serialises loads of it;
- * each VPL trace runs on a thread of its own, scenes_vpls.c).
+ * the registry lock released, each on a thread of its own (scenes_load.c,
+ * scenes_vpls.c): one load of an entry at a time, shared by every job
+ * asking for it meanwhile.
  */
 #ifndef LMD_SCENES_H
 #define LMD_SCENES_H
@@ -66,22 +67,30 @@ float lmd_scenes_default_dmin(struct lmd_scenes *s, const char *id);
  * unknown id. */
 int lmd_scenes_frames(struct lmd_scenes *s, const char *id);
 
-/* Pins the scene (loading it and building the BVH if needed).  Returns a
- * ref the caller ends with lmd_scenes_release, or NULL with err set. */
-struct lmd_scene_ref *lmd_scenes_acquire(struct lmd_scenes *s, const char *id, char *err,
-					 size_t errlen);
-const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r);
-const struct lm_bvh *lmd_scene_ref_bvh(const struct lmd_scene_ref *r);
-/* A number unique to this load of the scene (changes when reloaded). */
-uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r);
-/* How a job waits for its VPL set: cancelled(ud) is asked every 50 ms
- * and non-zero ends the wait; progress(ud, fraction) is told the share of
- * the set traced meanwhile (0..1).  Either may be NULL. */
-struct lmd_vpl_wait {
+/* How a job waits for its scene's load or its VPL set: cancelled(ud) is
+ * asked every 50 ms and non-zero ends the wait; progress(ud, fraction) is
+ * told the share of the VPL set traced meanwhile (0..1; a load tells
+ * none).  Either may be NULL. */
+struct lmd_scene_wait {
 	int (*cancelled)(void *ud);
 	void (*progress)(void *ud, double fraction);
 	void *ud;
 };
+/* Pins the scene into *out, loading it and building its BVH if it is not
+ * resident.  A load runs on a thread of its own (scenes_load.c), which
+ * every job asking for the scene meanwhile waits for: a job that stops
+ * waiting (w says cancelled) returns at once while the load goes on, and
+ * a load no job waits for any more still finishes and keeps the scene
+ * (resident, evictable as any).  Returns 0 with a ref the caller ends
+ * with lmd_scenes_release, -ECANCELED (nothing pinned), or -ENOENT /
+ * -EINVAL (the load's error, told to every job that waited for it) /
+ * -ENOMEM with err set.  w may be NULL: wait until the load ends. */
+int lmd_scenes_acquire(struct lmd_scenes *s, const char *id, const struct lmd_scene_wait *w,
+		       struct lmd_scene_ref **out, char *err, size_t errlen);
+const struct lm_scene *lmd_scene_ref_scene(const struct lmd_scene_ref *r);
+const struct lm_bvh *lmd_scene_ref_bvh(const struct lmd_scene_ref *r);
+/* A number unique to this load of the scene (changes when reloaded). */
+uint64_t lmd_scene_ref_generation(const struct lmd_scene_ref *r);
 /* The VPL set for (count, seed) with the scene's own sky, pinned by this
  * ref (one set per ref) into *out.  A set not cached is traced on a
  * thread of its own, which every job asking for it meanwhile waits for:
@@ -92,18 +101,18 @@ struct lmd_vpl_wait {
  * err set.  *cached says whether the set was cached or being traced for
  * another job already. */
 int lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r, size_t count,
-		       uint64_t seed, const struct lmd_vpl_wait *w, const struct lm_vpl_set **out,
+		       uint64_t seed, const struct lmd_scene_wait *w, const struct lm_vpl_set **out,
 		       int *cached, char *err, size_t errlen);
 void lmd_scenes_release(struct lmd_scenes *s, struct lmd_scene_ref *r);
 
 /* 1 while the scene load numbered generation is resident. */
 int lmd_scenes_current(struct lmd_scenes *s, uint64_t generation);
 
-/* [{"id", "name", "source": "library"|"upload", "resident", "bytes",
+/* [{"id", "name", "source": "library"|"upload", "resident", "loading", "bytes",
  *   "triangles", "vpl_sets", "vpl_traces", "in_use", "lights": {"point",
  *   "spot", "directional", "emissive_triangles", "sun", "sky"}}, ...]; a
- * new reference.  vpl_sets counts the traced sets cached, vpl_traces the
- * traces running.  triangles is 0 and lights absent until the scene's
+ * new reference.  loading: a load of it runs; vpl_sets counts the traced
+ * sets cached, vpl_traces the traces running.  triangles is 0 and lights absent until the scene's
  * first load. */
 json_t *lmd_scenes_list(struct lmd_scenes *s);
 /* Resident bytes, resident scene count, evictions so far. */

@@ -1,16 +1,18 @@
-/* scenes_local.h -- what scenes.c (the registry) and scenes_vpls.c (its
- * VPL-set cache and the threads that trace it) share about its insides;
- * other files go through scenes.h.
+/* scenes_local.h -- what scenes.c (the registry), scenes_load.c (the
+ * threads that load its scenes) and scenes_vpls.c (its VPL-set cache and
+ * the threads that trace it) share about its insides; other files go
+ * through scenes.h.
  *
- * Locks: s->mu guards the lists, refcounts, byte totals, LRU stamps and
- * every vpl_entry field; e->load_mu serialises loading one entry (never
- * taken while holding s->mu, which is taken inside it). */
+ * Locks: s->mu guards the lists, refcounts, byte totals, LRU stamps, every
+ * vpl_entry field and every scene_load field but the thread's own; no
+ * lock is held while a scene is loaded or a set traced. */
 #ifndef LMD_SCENES_LOCAL_H
 #define LMD_SCENES_LOCAL_H
 
 #include "scenes.h"
 
 #include <pthread.h>
+#include <stdatomic.h>
 
 /* One VPL set of an entry, keyed by (count, seed).  While it is traced
  * set is NULL and refs counts the jobs waiting for it; once traced, the
@@ -30,13 +32,17 @@ struct vpl_entry {
 	char err[256];
 };
 
+/* A thread loading one entry (scenes_load.c), listed in s->loads until
+ * joined: by the next load to start once it is done and no job waits on
+ * it any more, and by lmd_scenes_loads_stop. */
+struct scene_load;
+
 struct entry {
 	struct entry *next;
 	char id[64], name[128];
 	int upload, deleted;
 	void *glb;           /* uploads: the file, kept for reloads */
 	size_t glb_len;
-	pthread_mutex_t load_mu;
 	/* under s->mu: */
 	struct lm_scene *scene;
 	struct lm_bvh *bvh;
@@ -46,10 +52,12 @@ struct entry {
 	float dmin;          /* its default clamping distance, from its first load (0 before) */
 	int frames;          /* its animation's frames (1: none), from its first load (0 before) */
 	uint64_t generation;
-	int refs;            /* refs from lmd_scene_ref, and one per running trace */
+	int refs;            /* refs from lmd_scene_ref, one per running trace, one
+			      * while it is loaded */
 	uint64_t last_used;
 	struct vpl_entry *vpls;
 	int traces;          /* trace threads running for it */
+	struct scene_load *load; /* its load running, NULL when none */
 };
 
 struct lmd_scene_ref {
@@ -72,12 +80,29 @@ struct lmd_scenes {
 	char id_prefix[24];     /* "PREFIX-" or "" */
 	pthread_cond_t vpl_cv;  /* (CLOCK_MONOTONIC) a trace ended */
 	struct vpl_tracer *tracers;
+	pthread_cond_t load_cv; /* (CLOCK_MONOTONIC) a load ended */
+	struct scene_load *loads;
+	atomic_int stopping;    /* the registry ends: a load gives its BVH build up */
 };
 
 /* scenes.c, s->mu held: frees least recently used unreferenced parts
  * until the budget fits; frees an entry and everything it holds. */
 void lmd_scenes_evict_locked(struct lmd_scenes *s);
 void lmd_scenes_entry_free_locked(struct lmd_scenes *s, struct entry *e);
+/* scenes.c: e takes the loaded scene and BVH (its counts, lights, dmin,
+ * frames and bytes set; s's totals and e's generation left to the
+ * caller).  s->mu held, or e not listed yet. */
+void lmd_scenes_entry_fill(struct entry *e, struct lm_scene *sc, struct lm_bvh *bvh);
+
+/* scenes_load.c: the condition variable set up (0 or an errno); e made
+ * resident, waited for until w says cancelled (s->mu held, e pinned by
+ * the caller: 0, -ECANCELED, or -EINVAL / -ENOMEM with err set); and, at
+ * the registry's end, every load thread joined (a BVH build under way is
+ * given up: s->stopping). */
+int lmd_scenes_loads_init(struct lmd_scenes *s);
+int lmd_scenes_load_locked(struct lmd_scenes *s, struct entry *e,
+			   const struct lmd_scene_wait *w, char *err, size_t errlen);
+void lmd_scenes_loads_stop(struct lmd_scenes *s);
 
 /* scenes_vpls.c: the cache's condition variable set up (0 or an errno),
  * and, at the registry's end, every trace thread waited for and joined

@@ -177,7 +177,7 @@ static struct vpl_entry *trace_start(struct lmd_scenes *s, struct entry *e, size
 
 /* Waits (s->mu held) until v is traced or has failed, or w says stop:
  * 0, or -ECANCELED with the wait given up. */
-static int trace_wait(struct lmd_scenes *s, struct vpl_entry *v, const struct lmd_vpl_wait *w)
+static int trace_wait(struct lmd_scenes *s, struct vpl_entry *v, const struct lmd_scene_wait *w)
 {
 	while (!v->set && !v->failed) {
 		if (w && w->cancelled && w->cancelled(w->ud)) {
@@ -203,7 +203,7 @@ static int trace_wait(struct lmd_scenes *s, struct vpl_entry *v, const struct lm
 }
 
 int lmd_scene_ref_vpls(struct lmd_scenes *s, struct lmd_scene_ref *r, size_t count,
-		       uint64_t seed, const struct lmd_vpl_wait *w, const struct lm_vpl_set **out,
+		       uint64_t seed, const struct lmd_scene_wait *w, const struct lm_vpl_set **out,
 		       int *cached, char *err, size_t errlen)
 {
 	struct entry *e = r->e;

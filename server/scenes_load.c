@@ -1,0 +1,208 @@
+/* scenes_load.c -- the scene registry's loads; see scenes.h
+ * (lmd_scenes_acquire) and scenes_local.h.
+ *
+ * A scene not resident is loaded (its .glb parsed, its Embree BVH built)
+ * on a thread of its own, never on a job's thread, so that several jobs
+ * can wait for one load and any of them can stop waiting: a job's cancel
+ * ends its wait within a slice (50 ms), and the load goes on.  A load
+ * that no job waits for any more still finishes and keeps the scene,
+ * resident and evictable as any: it costs what the upload itself cost to
+ * check, and the job cancelled, or the next one, finds it loaded.  A
+ * failed load tells its message to every job that waited for it (each
+ * job asking later tries again).  The thread pins the entry (one e->refs)
+ * until it ends, so neither eviction nor a DELETE frees it underneath.
+ *
+ * At the registry's end (daemon shutdown) the threads are joined, not
+ * detached: s->stopping gives up a BVH build under way (Embree's progress
+ * monitor, lm_bvh_create_poll) and the BVH not yet started, so the join
+ * waits out at most the parse (about a third of a 2M triangle load).
+ *
+ * Owns: the load threads (s->loads), joined by the next load to start and
+ * by lmd_scenes_loads_stop.
+ */
+#include "scenes_local.h"
+#include "bvh.h"
+#include "log.h"
+#include "scene.h"
+#include "util.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+/* A waiting job looks at its cancel this often (seconds). */
+#define WAIT_SLICE 0.05
+
+struct scene_load {
+	struct scene_load *next;
+	pthread_t tid;
+	struct lmd_scenes *s;
+	struct entry *e;
+	/* under s->mu: */
+	int waiters;            /* jobs waiting for it */
+	int done;               /* the thread is past its last use of s and e */
+	int failed;             /* done without a scene: why in err */
+	char err[1024];
+};
+
+int lmd_scenes_loads_init(struct lmd_scenes *s)
+{
+	pthread_condattr_t a;
+	int rc = pthread_condattr_init(&a);
+	if (rc)
+		return rc;
+	pthread_condattr_setclock(&a, CLOCK_MONOTONIC);
+	rc = pthread_cond_init(&s->load_cv, &a);
+	pthread_condattr_destroy(&a);
+	return rc;
+}
+
+/* The BVH build's poll: the registry ends. */
+static int load_stopping(void *ud)
+{
+	struct lmd_scenes *s = ud;
+	return atomic_load(&s->stopping);
+}
+
+/* The load's end, s->mu held: the scene made resident, or why not kept
+ * for the jobs waiting; the thread's pin dropped. */
+static void load_end(struct scene_load *l, struct lm_scene *sc, struct lm_bvh *bvh, double t0)
+{
+	struct lmd_scenes *s = l->s;
+	struct entry *e = l->e;
+	if (bvh) {
+		lmd_scenes_entry_fill(e, sc, bvh);
+		e->generation = s->next_generation++;
+		s->bytes += e->bytes;
+		lmd_log(LMD_LOG_INFO, "scene loaded",
+			"scene=%s triangles=%zu bytes=%zu seconds=%.3f waiting=%d", e->id, sc->ntris,
+			e->bytes, lm_now() - t0, l->waiters);
+		if (sc->warning[0])
+			lmd_log(LMD_LOG_WARN, "scene loaded with a problem", "scene=%s problem=\"%s\"",
+				e->id, sc->warning);
+	} else {
+		lm_scene_free(sc);
+		l->failed = 1;
+		lmd_log(LMD_LOG_WARN, "scene load failed", "scene=%s seconds=%.3f waiting=%d "
+			"error=\"%s\"", e->id, lm_now() - t0, l->waiters, l->err);
+	}
+	e->load = NULL;
+	if (--e->refs == 0 && e->deleted)
+		lmd_scenes_entry_free_locked(s, e);
+	else
+		lmd_scenes_evict_locked(s);
+}
+
+static void *load_main(void *arg)
+{
+	struct scene_load *l = arg;
+	struct lmd_scenes *s = l->s;
+	struct entry *e = l->e;
+	char err[sizeof(l->err)] = "";
+	double t0 = lm_now();
+	/* e's id, name and file stay as they are while this thread pins it */
+	struct lm_scene *sc =
+		e->upload ? lm_scene_load_memory_max(e->glb, e->glb_len, e->name, s->budget, err,
+						     sizeof(err))
+			  : lm_scene_open(e->id, s->has_libdir ? s->libdir : NULL, err, sizeof(err));
+	struct lm_bvh *bvh = NULL;
+	if (sc && atomic_load(&s->stopping))
+		lm_seterr(err, sizeof(err), "the daemon shut down while the scene was loaded");
+	else if (sc)
+		bvh = lm_bvh_create_poll(sc, load_stopping, s, err, sizeof(err));
+	pthread_mutex_lock(&s->mu);
+	snprintf(l->err, sizeof(l->err), "%s", err);
+	load_end(l, sc, bvh, t0);
+	l->done = 1;
+	pthread_cond_broadcast(&s->load_cv);
+	pthread_mutex_unlock(&s->mu);
+	return NULL;
+}
+
+/* Joins and frees the loads that are done and that no job waits on any
+ * more (s->mu held: a done one no longer needs it). */
+static void loads_reap(struct lmd_scenes *s)
+{
+	for (struct scene_load **p = &s->loads; *p;) {
+		struct scene_load *l = *p;
+		if (!l->done || l->waiters) {
+			p = &l->next;
+			continue;
+		}
+		pthread_join(l->tid, NULL);
+		*p = l->next;
+		free(l);
+	}
+}
+
+/* e's load started (s->mu held), or NULL with err set. */
+static struct scene_load *load_start(struct lmd_scenes *s, struct entry *e, char *err,
+				     size_t errlen)
+{
+	loads_reap(s);
+	struct scene_load *l = calloc(1, sizeof(*l));
+	if (!l) {
+		lm_seterr(err, errlen, "out of memory");
+		return NULL;
+	}
+	*l = (struct scene_load){ .next = s->loads, .s = s, .e = e };
+	int rc = pthread_create(&l->tid, NULL, load_main, l);
+	if (rc) {
+		lm_seterr(err, errlen, "cannot start loading scene '%s': %s", e->id, strerror(rc));
+		free(l);
+		return NULL;
+	}
+	s->loads = l;
+	e->load = l;
+	e->refs++;
+	return l;
+}
+
+/* Waits (s->mu held) until l is done or w says stop: 0, or -ECANCELED. */
+static int load_wait(struct lmd_scenes *s, struct scene_load *l, const struct lmd_scene_wait *w)
+{
+	while (!l->done) {
+		if (w && w->cancelled && w->cancelled(w->ud))
+			return -ECANCELED;
+		struct timespec ts;
+		clock_gettime(CLOCK_MONOTONIC, &ts);
+		ts.tv_nsec += (long)(WAIT_SLICE * 1e9);
+		if (ts.tv_nsec >= 1000000000L) {
+			ts.tv_sec++;
+			ts.tv_nsec -= 1000000000L;
+		}
+		pthread_cond_timedwait(&s->load_cv, &s->mu, &ts);
+	}
+	return 0;
+}
+
+int lmd_scenes_load_locked(struct lmd_scenes *s, struct entry *e,
+			   const struct lmd_scene_wait *w, char *err, size_t errlen)
+{
+	struct scene_load *l = e->load ? e->load : load_start(s, e, err, errlen);
+	if (!l)
+		return -ENOMEM;
+	l->waiters++;
+	int rc = load_wait(s, l, w);
+	if (rc == 0 && l->failed) {
+		lm_seterr(err, errlen, "%s", l->err);
+		rc = -EINVAL;
+	}
+	l->waiters--; /* the next load to start joins it once done */
+	return rc;
+}
+
+void lmd_scenes_loads_stop(struct lmd_scenes *s)
+{
+	atomic_store(&s->stopping, 1);
+	pthread_mutex_lock(&s->mu);
+	for (;;) {
+		loads_reap(s);
+		if (!s->loads)
+			break;
+		pthread_cond_wait(&s->load_cv, &s->mu);
+	}
+	pthread_mutex_unlock(&s->mu);
+}
