@@ -4,10 +4,13 @@
 # job's document first shows that stage (polled every 20 ms), and the time
 # until its document reads cancelled: wall seconds, and the daemon's CPU
 # seconds over that interval (utime+stime from /proc, every thread), the
-# median of RUNS runs (each its own seed, so no VPL set is cached).
+# median of RUNS runs (each its own seed, so no VPL set is cached); then
+# until no VPL trace or scene load runs any more.
 # usage: bench/cancel_latency.sh [BUILD_DIR] [STAGE...]   (RUNS=3)
 #   stages: vpls (2,000,000 VPLs), gbuffer (4096x4096 spp 4), oracle_setup
-#   (4096x4096 spp 1)
+#   (4096x4096 spp 1), load (temple, 728k triangles, on a daemon started
+#   afresh for each run, so the scene is not resident yet: the job is
+#   cancelled while it is parsed and its BVH built)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${1:-build}
@@ -15,23 +18,30 @@ shift || true
 STAGES=${*:-vpls gbuffer}
 RUNS=${RUNS:-3}
 S=$(mktemp -d)
-PORT=$((20000 + RANDOM % 20000))
-"$B/lumatrixd" --listen "127.0.0.1:$PORT" --memory-budget 12G --job-threads 1 \
-	2>"$S/daemon.log" & DPID=$!
+DPID=
+start_daemon() {
+	if [ -n "$DPID" ]; then kill "$DPID" 2>/dev/null; wait "$DPID" 2>/dev/null || true; fi
+	PORT=$((20000 + RANDOM % 20000))
+	"$B/lumatrixd" --listen "127.0.0.1:$PORT" --memory-budget 12G --job-threads 1 \
+		2>>"$S/daemon.log" & DPID=$!
+	for _ in $(seq 400); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.05; done
+}
 trap 'kill $DPID 2>/dev/null; wait 2>/dev/null; rm -rf "$S"' EXIT
-for _ in $(seq 400); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.05; done
+start_daemon
 TCK=$(getconf CLK_TCK)
 job() { # stage seed
 	case $1 in
 	vpls) echo "{\"scene\":\"cornell\",\"method\":\"importance\",\"width\":32,\"height\":32,\"vpls\":2000000,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
 	gbuffer) echo "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":4096,\"height\":4096,\"spp\":4,\"vpls\":1000,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
 	oracle_setup) echo "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":4096,\"height\":4096,\"spp\":1,\"vpls\":1000,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
+	load) echo "{\"scene\":\"temple\",\"method\":\"mrcs\",\"width\":32,\"height\":32,\"vpls\":1000,\"rows\":20,\"columns\":40,\"visibility\":\"raytrace\",\"seed\":$2}";;
 	esac
 }
 median() { sort -g | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
 for st in $STAGES; do
 	: >"$S/wall"; : >"$S/cpu"; : >"$S/wall_stop"; : >"$S/cpu_stop"
 	for r in $(seq "$RUNS"); do
+		[ "$st" = load ] && start_daemon # temple not resident yet
 		id=$(curl -s -X POST "http://127.0.0.1:$PORT/v1/jobs" -d "$(job "$st" $((1000 + r)))" |
 			jq -r .id)
 		[ -n "$id" ] && [ "$id" != null ] || { echo "$st: POST refused" >&2; exit 1; }
@@ -60,20 +70,21 @@ urllib.request.urlopen(urllib.request.Request(url, method="DELETE")).read()
 while json.load(urllib.request.urlopen(url))["state"] != "cancelled":
     time.sleep(0.01)
 t1, c1 = time.monotonic(), cpu()
-# and until no VPL trace runs (one nobody waits for stops at its next batch)
-while sum(e.get("vpl_traces", 0) for e in json.load(urllib.request.urlopen(
-        "http://127.0.0.1:%s/v1/scenes" % port))["scenes"]):
+# and until no VPL trace runs (one nobody waits for stops at its next
+# batch) and no scene loads (one nobody waits for finishes and is kept)
+while sum(e.get("vpl_traces", 0) + e.get("loading", False) for e in json.load(
+        urllib.request.urlopen("http://127.0.0.1:%s/v1/scenes" % port))["scenes"]):
     time.sleep(0.01)
 print("%.3f %.2f %.3f %.2f" % (t1 - t0, c1 - c0, time.monotonic() - t0, cpu() - c0))
 PY
 		)
 		p=$(curl -s "http://127.0.0.1:$PORT/v1/jobs/$id" | jq -r .progress)
 		echo "$st run $r: cancelled $w s wall, $c CPU s after the DELETE (progress $p);" \
-			"no trace running after $ws s, $cs CPU s"
+			"no trace or load running after $ws s, $cs CPU s"
 		echo "$w" >>"$S/wall"; echo "$c" >>"$S/cpu"; echo "$ws" >>"$S/wall_stop"; echo "$cs" >>"$S/cpu_stop"
 		sleep 1
 	done
 	echo "$st: median of $(wc -l <"$S/wall") runs: cancelled after $(median <"$S/wall") s wall," \
-		"$(median <"$S/cpu") CPU s; no trace running after $(median <"$S/wall_stop") s," \
+		"$(median <"$S/cpu") CPU s; no trace or load running after $(median <"$S/wall_stop") s," \
 		"$(median <"$S/cpu_stop") CPU s"
 done
