@@ -5,9 +5,14 @@
  * on a thread of its own, never on a job's thread, so that several jobs
  * can wait for one load and any of them can stop waiting: a job's cancel
  * ends its wait within a slice (50 ms), and the load goes on.  A load
- * that no job waits for any more still finishes and keeps the scene,
- * resident and evictable as any: it costs what the upload itself cost to
- * check, and the job cancelled, or the next one, finds it loaded.  A
+ * that no job waits for any more (an orphan) still finishes and keeps the
+ * scene, resident and evictable as any: it costs what the upload itself
+ * cost to check, and the job cancelled, or the next one, finds it loaded.
+ * But only MAX_ORPHANS of them run on at once: past that, the load just
+ * left is given up (its BVH build stops, as at shutdown), so that
+ * submitting and cancelling jobs on many scenes cannot run more loads at
+ * once than the job threads and MAX_ORPHANS; a job asking for the scene
+ * meanwhile takes the load back, or loads anew once it has given up.  A
  * failed load tells its message to every job that waited for it (each
  * job asking later tries again).  The thread pins the entry (one e->refs)
  * until it ends, so neither eviction nor a DELETE frees it underneath.
@@ -34,6 +39,8 @@
 
 /* A waiting job looks at its cancel this often (seconds). */
 #define WAIT_SLICE 0.05
+/* Loads no job waits for that still run on. */
+#define MAX_ORPHANS 1
 
 struct scene_load {
 	struct scene_load *next;
@@ -42,9 +49,13 @@ struct scene_load {
 	struct entry *e;
 	/* under s->mu: */
 	int waiters;            /* jobs waiting for it */
+	int orphan;             /* none waits and it runs on: counted in s->orphan_loads */
 	int done;               /* the thread is past its last use of s and e */
 	int failed;             /* done without a scene: why in err */
+	int gave_up;            /* failed because no job waited (give_up) */
 	char err[1024];
+	atomic_int give_up;     /* set under s->mu, read by the BVH build's poll */
+	atomic_int abandoned;   /* the thread acted on give_up: no scene comes */
 };
 
 int lmd_scenes_loads_init(struct lmd_scenes *s)
@@ -59,11 +70,17 @@ int lmd_scenes_loads_init(struct lmd_scenes *s)
 	return rc;
 }
 
-/* The BVH build's poll: the registry ends. */
+/* The BVH build's poll: the registry ends, or the load is given up
+ * (then abandoned for good: a job taking it back later loads anew). */
 static int load_stopping(void *ud)
 {
-	struct lmd_scenes *s = ud;
-	return atomic_load(&s->stopping);
+	struct scene_load *l = ud;
+	if (atomic_load(&l->s->stopping))
+		return 1;
+	if (!atomic_load(&l->give_up))
+		return 0;
+	atomic_store(&l->abandoned, 1);
+	return 1;
 }
 
 /* The load's end, s->mu held: the scene made resident, or why not kept
@@ -75,6 +92,7 @@ static void load_end(struct scene_load *l, struct lm_scene *sc, struct lm_bvh *b
 	if (bvh) {
 		lmd_scenes_entry_fill(e, sc, bvh);
 		e->generation = s->next_generation++;
+		e->last_used = ++s->clock;
 		s->bytes += e->bytes;
 		lmd_log(LMD_LOG_INFO, "scene loaded",
 			"scene=%s triangles=%zu bytes=%zu seconds=%.3f waiting=%d", e->id, sc->ntris,
@@ -85,9 +103,16 @@ static void load_end(struct scene_load *l, struct lm_scene *sc, struct lm_bvh *b
 	} else {
 		lm_scene_free(sc);
 		l->failed = 1;
+		l->gave_up = atomic_load(&l->abandoned);
+		if (l->gave_up)
+			snprintf(l->err, sizeof(l->err), "given up: no job waited for it and %d "
+				 "other load%s ran for no job", MAX_ORPHANS, MAX_ORPHANS > 1 ? "s" : "");
 		lmd_log(LMD_LOG_WARN, "scene load failed", "scene=%s seconds=%.3f waiting=%d "
 			"error=\"%s\"", e->id, lm_now() - t0, l->waiters, l->err);
 	}
+	if (l->orphan)
+		s->orphan_loads--;
+	l->orphan = 0;
 	e->load = NULL;
 	if (--e->refs == 0 && e->deleted)
 		lmd_scenes_entry_free_locked(s, e);
@@ -110,8 +135,8 @@ static void *load_main(void *arg)
 	struct lm_bvh *bvh = NULL;
 	if (sc && atomic_load(&s->stopping))
 		lm_seterr(err, sizeof(err), "the daemon shut down while the scene was loaded");
-	else if (sc)
-		bvh = lm_bvh_create_poll(sc, load_stopping, s, err, sizeof(err));
+	else if (sc && !load_stopping(l))
+		bvh = lm_bvh_create_poll(sc, load_stopping, l, err, sizeof(err));
 	pthread_mutex_lock(&s->mu);
 	snprintf(l->err, sizeof(l->err), "%s", err);
 	load_end(l, sc, bvh, t0);
@@ -178,20 +203,48 @@ static int load_wait(struct lmd_scenes *s, struct scene_load *l, const struct lm
 	return 0;
 }
 
+/* A job waits on l (s->mu held): an orphan taken back. */
+static void load_join(struct lmd_scenes *s, struct scene_load *l)
+{
+	l->waiters++;
+	if (l->orphan)
+		s->orphan_loads--;
+	l->orphan = 0;
+	atomic_store(&l->give_up, 0); /* too late once abandoned: then loaded anew */
+}
+
+/* A job stops waiting on l (s->mu held): the last one leaves it an
+ * orphan, or gives it up past MAX_ORPHANS. */
+static void load_leave(struct lmd_scenes *s, struct scene_load *l)
+{
+	if (--l->waiters || l->done) /* a done one: the next load to start joins it */
+		return;
+	if (s->orphan_loads < MAX_ORPHANS) {
+		l->orphan = 1;
+		s->orphan_loads++;
+	} else {
+		atomic_store(&l->give_up, 1);
+	}
+}
+
 int lmd_scenes_load_locked(struct lmd_scenes *s, struct entry *e,
 			   const struct lmd_scene_wait *w, char *err, size_t errlen)
 {
-	struct scene_load *l = e->load ? e->load : load_start(s, e, err, errlen);
-	if (!l)
-		return -ENOMEM;
-	l->waiters++;
-	int rc = load_wait(s, l, w);
-	if (rc == 0 && l->failed) {
-		lm_seterr(err, errlen, "%s", l->err);
-		rc = -EINVAL;
+	for (;;) {
+		struct scene_load *l = e->load ? e->load : load_start(s, e, err, errlen);
+		if (!l)
+			return -ENOMEM;
+		load_join(s, l);
+		int rc = load_wait(s, l, w);
+		load_leave(s, l); /* l stays listed while s->mu is held */
+		if (rc == 0 && l->gave_up)
+			continue; /* given up before this job came: load it anew */
+		if (rc == 0 && l->failed) {
+			lm_seterr(err, errlen, "%s", l->err);
+			rc = -EINVAL;
+		}
+		return rc;
 	}
-	l->waiters--; /* the next load to start joins it once done */
-	return rc;
 }
 
 void lmd_scenes_loads_stop(struct lmd_scenes *s)

@@ -82,6 +82,7 @@ struct lmd_scenes {
 	struct vpl_tracer *tracers;
 	pthread_cond_t load_cv; /* (CLOCK_MONOTONIC) a load ended */
 	struct scene_load *loads;
+	int orphan_loads;       /* loads running that no job waits for */
 	atomic_int stopping;    /* the registry ends: a load gives its BVH build up */
 };
 

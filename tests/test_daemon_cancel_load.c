@@ -125,15 +125,16 @@ static int loaded_lines(struct daemon *d, const char *id, int *waiting)
 
 struct big {
 	struct daemon d;
-	char a[32];           /* the big upload */
-	void *small;          /* the upload that evicts it */
+	int copies;
+	char a[2][32];        /* the big uploads (copies of one file) */
+	void *small;          /* the upload that evicts them */
 	size_t small_len;
 };
 
-/* The daemon with the big scene uploaded, under a budget that holds the
- * big one, or its file and the small one's both, and not everything: 0,
- * or -1 with why set. */
-static int big_start(struct big *b, const char *threads, char *why, size_t whylen)
+/* The daemon with the big scene uploaded copies times (1 or 2), under a
+ * budget that holds the files and one big scene resident, and not with
+ * the small one's too (nor two big ones): 0, or -1 with why set. */
+static int big_start(struct big *b, int copies, const char *threads, char *why, size_t whylen)
 {
 	size_t len, nv, nt, snv, snt;
 	char budget[32];
@@ -144,23 +145,25 @@ static int big_start(struct big *b, const char *threads, char *why, size_t whyle
 		free(glb);
 		return -1;
 	}
-	/* half the small scene's resident bytes to spare: the estimate's
-	 * error is a few hundred bytes */
-	snprintf(budget, sizeof(budget), "%.0f", (double)len + scene_bytes(nv, nt) +
-		 (double)b->small_len + scene_bytes(snv, snt) / 2);
+	/* half the small scene's bytes to spare: the estimate's error is a
+	 * few hundred bytes */
+	snprintf(budget, sizeof(budget), "%.0f", (double)copies * len + scene_bytes(nv, nt) +
+		 ((double)b->small_len + scene_bytes(snv, snt)) / 2);
+	b->copies = copies;
 	int rc = daemon_start(&b->d, "--memory-budget", budget, "--job-memory-budget", "1G",
 			      "--job-threads", threads, NULL);
 	if (rc)
 		snprintf(why, whylen, "daemon did not start (see %.400s)", b->d.log);
-	else if ((rc = upload(&b->d, glb, len, b->a, sizeof(b->a))) != 0)
-		snprintf(why, whylen, "the big upload (%zu bytes) failed", len);
+	for (int k = 0; k < copies && !rc; k++)
+		if ((rc = upload(&b->d, glb, len, b->a[k], sizeof(b->a[k]))) != 0)
+			snprintf(why, whylen, "the big upload (%zu bytes) failed", len);
 	LM_NOTE("the big scene: %zu triangles, %zu bytes; budget %s bytes", nt, len, budget);
 	free(glb);
 	return rc;
 }
 
-/* The big scene out of memory: the small one uploaded (evicting it) and
- * deleted.  0, or -1 with why set. */
+/* The big scenes out of memory: the small one uploaded (evicting the
+ * one resident) and deleted.  0, or -1 with why set. */
 static int big_evict(struct big *b, char *why, size_t whylen)
 {
 	char sid[32];
@@ -169,11 +172,13 @@ static int big_evict(struct big *b, char *why, size_t whylen)
 		snprintf(why, whylen, "the small upload failed");
 		return -1;
 	}
-	if (scene_state(&b->d, b->a, &res, &loading) || res || loading) {
-		snprintf(why, whylen, "the big scene is still resident (%d) or loading (%d) after "
-			 "the small upload: the budget does not evict it", res, loading);
-		return -1;
-	}
+	for (int k = 0; k < b->copies; k++)
+		if (scene_state(&b->d, b->a[k], &res, &loading) || res || loading) {
+			snprintf(why, whylen, "big scene %d is still resident (%d) or loading (%d) "
+				 "after the small upload: the budget does not evict it", k, res,
+				 loading);
+			return -1;
+		}
 	if (delete_path(&b->d, "scenes", sid)) {
 		snprintf(why, whylen, "DELETE /v1/scenes/%s failed", sid);
 		return -1;
@@ -217,8 +222,8 @@ static int cancel_in_load(struct big *b, char ids[][32], int n, char *why, size_
 	int res, loading, w;
 	if (big_evict(b, why, whylen))
 		return -1;
-	int lines = loaded_lines(&b->d, b->a, &w);
-	snprintf(job, sizeof(job), BIG_JOB, b->a);
+	int lines = loaded_lines(&b->d, b->a[0], &w);
+	snprintf(job, sizeof(job), BIG_JOB, b->a[0]);
 	for (int k = 0; k < n; k++)
 		if (post_job(&b->d, job, ids[k], sizeof(ids[k])) != 202) {
 			snprintf(why, whylen, "POST %d refused", k);
@@ -230,8 +235,8 @@ static int cancel_in_load(struct big *b, char ids[][32], int n, char *why, size_
 		return -1;
 	}
 	wait_job(&b->d, ids[0], 60, state, sizeof(state));
-	int st = scene_state(&b->d, b->a, &res, &loading);
-	int after = loaded_lines(&b->d, b->a, &w);
+	int st = scene_state(&b->d, b->a[0], &res, &loading);
+	int after = loaded_lines(&b->d, b->a[0], &w);
 	LM_NOTE("%d job(s) %s in load; the cancelled one ended %s with the scene %s, %s, "
 		"%d \"scene loaded\" line(s) since the try began", n, seen ? "seen" : "not seen",
 		state, res ? "resident" : "not resident", loading ? "loading" : "not loading",
@@ -252,7 +257,7 @@ static void wait_loaded(struct big *b)
 {
 	int res, loading;
 	for (double t0 = now_s(); now_s() - t0 < 120; usleep(20000))
-		if (scene_state(&b->d, b->a, &res, &loading) == 0 && !loading)
+		if (scene_state(&b->d, b->a[0], &res, &loading) == 0 && !loading)
 			return;
 }
 
@@ -267,24 +272,24 @@ LM_TEST(daemon_cancel_in_load)
 	struct big b = { 0 };
 	char ids[1][32], why[512] = "", state[32];
 	int got = 0, res, loading, w;
-	LM_CHECK(big_start(&b, "1", why, sizeof(why)) == 0, "%s", why);
+	LM_CHECK(big_start(&b, 1, "1", why, sizeof(why)) == 0, "%s", why);
 	for (int attempt = 0; attempt < 3 && got != 1; attempt++) {
 		got = cancel_in_load(&b, ids, 1, why, sizeof(why));
 		LM_CHECK(got >= 0, "%s", why);
 		wait_loaded(&b);
 	}
 	LM_CHECK(got == 1, "the job was never cancelled while its scene loaded in 3 tries");
-	int lines = loaded_lines(&b.d, b.a, &w);
-	LM_CHECK(scene_state(&b.d, b.a, &res, &loading) == 0 && res == 1 && loading == 0,
+	int lines = loaded_lines(&b.d, b.a[0], &w);
+	LM_CHECK(scene_state(&b.d, b.a[0], &res, &loading) == 0 && res == 1 && loading == 0,
 		 "after the load nobody waited for, the scene is resident %d, loading %d (want "
 		 "1, 0: the load finished and was kept)", res, loading);
 	LM_CHECK(w == 0, "the load ended with waiting=%d (want 0: its only job was cancelled)", w);
 	char job[256];
-	snprintf(job, sizeof(job), BIG_JOB, b.a);
+	snprintf(job, sizeof(job), BIG_JOB, b.a[0]);
 	LM_CHECK(post_job(&b.d, job, ids[0], sizeof(ids[0])) == 202, "POST after the cancel");
 	wait_job(&b.d, ids[0], 120, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "the job after the cancel ended %s", state);
-	LM_CHECK(loaded_lines(&b.d, b.a, &w) == lines, "the job after the cancel loaded the "
+	LM_CHECK(loaded_lines(&b.d, b.a[0], &w) == lines, "the job after the cancel loaded the "
 		 "scene again: the cancelled job's load was not kept");
 	/* SIGTERM while the scene loads for no job: the load is given up (its
 	 * BVH build stops, or is not begun) and the daemon exits 0 */
@@ -301,7 +306,7 @@ LM_TEST(daemon_cancel_in_load)
 	int stopped = 0;
 	FILE *f = fopen(b.d.log, "r");
 	while (f && fgets(line, sizeof(line), f))
-		stopped += strstr(line, "\"scene load failed\"") && strstr(line, b.a) &&
+		stopped += strstr(line, "\"scene load failed\"") && strstr(line, b.a[0]) &&
 			   (strstr(line, "build stopped") || strstr(line, "shut down"));
 	if (f)
 		fclose(f);
@@ -318,18 +323,92 @@ LM_TEST(daemon_cancel_load_shared)
 	struct big b = { 0 };
 	char ids[2][32], why[512] = "", state[32];
 	int got = 0, w = -1, lines = 0;
-	LM_CHECK(big_start(&b, "2", why, sizeof(why)) == 0, "%s", why);
+	LM_CHECK(big_start(&b, 1, "2", why, sizeof(why)) == 0, "%s", why);
 	for (int attempt = 0; attempt < 3 && got != 1; attempt++) {
-		lines = loaded_lines(&b.d, b.a, &w);
+		lines = loaded_lines(&b.d, b.a[0], &w);
 		got = cancel_in_load(&b, ids, 2, why, sizeof(why));
 		LM_CHECK(got >= 0, "%s", why);
 		wait_job(&b.d, ids[1], 120, state, sizeof(state));
 		LM_CHECK(!strcmp(state, "done"), "the job still waiting ended %s", state);
 	}
 	LM_CHECK(got == 1, "the job was never cancelled while the scene loaded in 3 tries");
-	LM_CHECK(loaded_lines(&b.d, b.a, &w) == lines + 1 && w == 1, "the scene was loaded %d "
+	LM_CHECK(loaded_lines(&b.d, b.a[0], &w) == lines + 1 && w == 1, "the scene was loaded %d "
 		 "times for the two jobs, the last with waiting=%d (want once, waiting=1)",
-		 loaded_lines(&b.d, b.a, &w) - lines, w);
+		 loaded_lines(&b.d, b.a[0], &w) - lines, w);
+	LM_CHECK(daemon_stop(&b.d, 30) == 0, "the daemon did not stop cleanly");
+	free(b.small);
+}
+
+/* The daemon's "scene load failed" lines for scene id that say the load
+ * was given up. */
+static int given_up_lines(struct daemon *d, const char *id)
+{
+	char line[2048], key[96];
+	int n = 0;
+	snprintf(key, sizeof(key), " scene=%s ", id);
+	FILE *f = fopen(d->log, "r");
+	while (f && fgets(line, sizeof(line), f))
+		n += strstr(line, "\"scene load failed\"") && strstr(line, key) &&
+		     strstr(line, "given up");
+	if (f)
+		fclose(f);
+	return n;
+}
+
+/* Two loads, each left by its only job (cancelled in load): the first
+ * runs on for no job and keeps its scene, the second is given up (one
+ * load at most runs for no job, server/scenes_load.c MAX_ORPHANS), so
+ * cancelled jobs cannot pile up loads; a job on the second scene then
+ * loads it anew and ends done. */
+LM_TEST(daemon_cancel_load_orphans_capped)
+{
+	struct big b = { 0 };
+	char ids[2][32], why[512] = "", state[32], job[256];
+	int got = 0, w, l1 = 0;
+	LM_CHECK(big_start(&b, 2, "2", why, sizeof(why)) == 0, "%s", why);
+	for (int attempt = 0; attempt < 3 && !got; attempt++) {
+		LM_CHECK(big_evict(&b, why, sizeof(why)) == 0, "%s", why);
+		int l0 = loaded_lines(&b.d, b.a[0], &w), g1 = given_up_lines(&b.d, b.a[1]);
+		l1 = loaded_lines(&b.d, b.a[1], &w);
+		for (int k = 0; k < 2; k++) {
+			snprintf(job, sizeof(job), BIG_JOB, b.a[k]);
+			LM_CHECK(post_job(&b.d, job, ids[k], sizeof(ids[k])) == 202, "POST %d", k);
+		}
+		int seen = all_in_load(&b.d, ids, 2);
+		for (int k = 0; k < 2; k++) {
+			LM_CHECK(delete_path(&b.d, "jobs", ids[k]) == 0, "DELETE %d", k);
+			wait_job(&b.d, ids[k], 60, state, sizeof(state));
+			LM_CHECK(!strcmp(state, "cancelled"), "job %d ended %s", k, state);
+		}
+		int res, loading[2];
+		for (double t0 = now_s(); now_s() - t0 < 120; usleep(20000))
+			if (!scene_state(&b.d, b.a[0], &res, &loading[0]) &&
+			    !scene_state(&b.d, b.a[1], &res, &loading[1]) && !loading[0] &&
+			    !loading[1])
+				break;
+		int kept0 = loaded_lines(&b.d, b.a[0], &w) - l0, w0 = w;
+		int kept1 = loaded_lines(&b.d, b.a[1], &w) - l1;
+		int gave1 = given_up_lines(&b.d, b.a[1]) - g1;
+		LM_NOTE("try %d: both %s in load; the first scene loaded %d time(s) (waiting=%d), "
+			"the second loaded %d, given up %d", attempt, seen ? "seen" : "not seen",
+			kept0, w0, kept1, gave1);
+		/* missed: a load ended before its job's cancel, so at most one ran
+		 * for no job at a time */
+		if (!seen || (kept1 == 1 && gave1 == 0))
+			continue;
+		LM_CHECK(kept0 == 1 && w0 == 0 && kept1 == 0 && gave1 == 1, "with two loads left "
+			 "by their jobs, the first was loaded %d time(s) (waiting=%d), the second "
+			 "loaded %d and given up %d (want 1 with waiting=0; 0 and 1)", kept0, w0,
+			 kept1, gave1);
+		got = 1;
+	}
+	LM_CHECK(got, "never had two loads left by their jobs at once in 3 tries");
+	snprintf(job, sizeof(job), BIG_JOB, b.a[1]);
+	LM_CHECK(post_job(&b.d, job, ids[1], sizeof(ids[1])) == 202, "POST after the give-up");
+	wait_job(&b.d, ids[1], 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the job on the scene given up ended %s", state);
+	LM_CHECK(loaded_lines(&b.d, b.a[1], &w) == l1 + 1 && w == 1, "the scene given up was "
+		 "not loaded anew for the next job");
 	LM_CHECK(daemon_stop(&b.d, 30) == 0, "the daemon did not stop cleanly");
 	free(b.small);
 }
