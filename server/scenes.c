@@ -1,9 +1,9 @@
 /* scenes.c -- the resident scene registry; see scenes.h.
  *
  * Owns: the entry list (library names and uploads), each entry's lm_scene,
- * lm_bvh (loaded by scenes_load.c) and VPL sets (traced by scenes_vpls.c).  The structures and
- * locks: scenes_local.h.  Eviction runs under s->mu and only frees
- * unreferenced parts.
+ * lm_bvh (loaded by scenes_load.c) and VPL sets (traced by scenes_vpls.c).
+ * The structures and locks: scenes_local.h.  Eviction runs under s->mu
+ * and only frees unreferenced parts.
  */
 #include "scenes.h"
 #include "scenes_local.h"

@@ -82,9 +82,10 @@ struct lmd_scene_wait {
  * waiting (w says cancelled) returns at once while the load goes on, and
  * a load no job waits for any more still finishes and keeps the scene
  * (resident, evictable as any) -- one such load at a time: past that it
- * is given up, and the next job asking for the scene loads it anew.  Returns 0 with a ref the caller ends
- * with lmd_scenes_release, -ECANCELED (nothing pinned), or -ENOENT /
- * -EINVAL (the load's error, told to every job that waited for it) /
+ * is given up, and the next job asking for the scene loads it anew.
+ * Returns 0 with a ref the caller ends with lmd_scenes_release,
+ * -ECANCELED (nothing pinned), or -ENOENT / -EINVAL (the load's error,
+ * told to every job that waited for it) /
  * -ENOMEM with err set.  w may be NULL: wait until the load ends. */
 int lmd_scenes_acquire(struct lmd_scenes *s, const char *id, const struct lmd_scene_wait *w,
 		       struct lmd_scene_ref **out, char *err, size_t errlen);

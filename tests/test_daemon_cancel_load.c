@@ -315,9 +315,10 @@ LM_TEST(daemon_cancel_in_load)
 	free(b.small);
 }
 
-/* Two jobs wait for one load; the first submitted is cancelled: it ends cancelled while the load runs, and the other job
- * gets the scene from that same load (one "scene loaded" line, logged
- * with waiting=1) and ends done. */
+/* Two jobs wait for one load; the first submitted is cancelled: it ends
+ * cancelled while the load runs, and the other job gets the scene from
+ * that same load (one "scene loaded" line, logged with waiting=1) and
+ * ends done. */
 LM_TEST(daemon_cancel_load_shared)
 {
 	struct big b = { 0 };
@@ -460,4 +461,72 @@ LM_TEST(bvh_create_poll_stops)
 		 "build up: %s", c ? "a BVH was built" : err);
 	lm_bvh_destroy(c);
 	lm_scene_free(sc);
+}
+
+/* A scene whose load fails late (a library file, through --scene-dir:
+ * the big blob with its last index out of range, found after the whole
+ * file is parsed): every job asking for it ends failed with the loader's
+ * message, the failure logged with every job that waited for it counted
+ * (one load for both, or one each), and the daemon goes on serving (a
+ * job on a good upload ends done). */
+LM_TEST(daemon_load_error_fails_every_job)
+{
+	struct daemon d;
+	char dir[1024], path[1100], ids[3][32], state[32], line[2048];
+	snprintf(dir, sizeof(dir), "%s/lib", lm_test_tmpdir());
+	LM_CHECK(mkdir(dir, 0755) == 0, "mkdir %s", dir);
+	snprintf(path, sizeof(path), "%s/cornell.glb", dir);
+	size_t blen, nv, nt;
+	char *bad = blob_glb(700, &blen, &nv, &nt);
+	LM_CHECK(bad, "cannot make the scene");
+	uint32_t oob = 0x7ffffff0u; /* the index array is the buffer's last */
+	memcpy(bad + blen - 4, &oob, 4);
+	FILE *out = fopen(path, "wb");
+	int wrote = out && fwrite(bad, 1, blen, out) == blen;
+	if (out)
+		wrote &= fclose(out) == 0;
+	free(bad);
+	LM_CHECK(wrote, "write %s", path);
+	LM_CHECK(daemon_start(&d, "--scene-dir", dir, "--job-threads", "2", NULL) == 0,
+		 "daemon did not start (see %s)", d.log);
+	for (int k = 0; k < 2; k++)
+		LM_CHECK(post_job(&d, "{" SMALL_RT "}", ids[k], sizeof(ids[k])) == 202, "POST %d", k);
+	for (int k = 0; k < 2; k++) {
+		wait_job(&d, ids[k], 60, state, sizeof(state));
+		LM_CHECK(!strcmp(state, "failed"), "job %d on the bad scene ended %s", k, state);
+		json_t *j = get_job(&d, ids[k]);
+		const char *e = json_string_value(json_object_get(j, "error")) ?: "";
+		int named = strstr(e, "cornell.glb") && strstr(e, "out of range");
+		LM_NOTE("job %d: %s", k, e);
+		json_decref(j);
+		LM_CHECK(named, "job %d's error is not the loader's: %s", k, e);
+	}
+	int failed = 0, waited = 0;
+	FILE *f = fopen(d.log, "r");
+	while (f && fgets(line, sizeof(line), f)) {
+		const char *w = strstr(line, " waiting=");
+		if (strstr(line, "\"scene load failed\"") && strstr(line, "scene=cornell ") && w) {
+			failed++;
+			waited += atoi(w + 9);
+		}
+	}
+	if (f)
+		fclose(f);
+	LM_NOTE("%d failed load(s) for the 2 jobs", failed);
+	LM_CHECK(failed >= 1 && waited == 2, "%d \"scene load failed\" lines counting %d jobs "
+		 "waiting (want 2)", failed, waited);
+	/* and it goes on: the same scene's good bytes uploaded render */
+	size_t len;
+	char *glb = built_scene("cornell", &len), sid[32], job[512];
+	LM_CHECK(glb, "no cornell.glb in the build");
+	int up = upload(&d, glb, len, sid, sizeof(sid));
+	free(glb);
+	LM_CHECK(up == 0, "upload of the good cornell.glb failed");
+	snprintf(job, sizeof(job), "{\"scene\":\"%s\",\"method\":\"mrcs\",\"width\":64,"
+		 "\"height\":64,\"vpls\":2000,\"rows\":50,\"columns\":100,"
+		 "\"visibility\":\"raytrace\"}", sid);
+	LM_CHECK(post_job(&d, job, ids[2], sizeof(ids[2])) == 202, "POST on the upload");
+	wait_job(&d, ids[2], 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "the job on the good upload ended %s", state);
+	daemon_stop(&d, 30);
 }
