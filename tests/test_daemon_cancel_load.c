@@ -236,6 +236,10 @@ static int cancel_in_load(struct big *b, char ids[][32], int n, char *why, size_
 	}
 	wait_job(&b->d, ids[0], 60, state, sizeof(state));
 	int st = scene_state(&b->d, b->a[0], &res, &loading);
+	struct resp r; /* no lock held across the load keeps /healthz from answering */
+	int health = http(b->d.port, "GET", "/healthz", NULL, 0, NULL, 10, &r) == 0 ? r.status : -1;
+	if (health > 0)
+		resp_free(&r);
 	int after = loaded_lines(&b->d, b->a[0], &w);
 	LM_NOTE("%d job(s) %s in load; the cancelled one ended %s with the scene %s, %s, "
 		"%d \"scene loaded\" line(s) since the try began", n, seen ? "seen" : "not seen",
@@ -247,6 +251,10 @@ static int cancel_in_load(struct big *b, char ids[][32], int n, char *why, size_
 	}
 	if (st) {
 		snprintf(why, whylen, "the big scene is not listed");
+		return -1;
+	}
+	if (health != 200) {
+		snprintf(why, whylen, "/healthz answered %d while the scene loaded", health);
 		return -1;
 	}
 	return seen && loading == 1 && res == 0 && after == lines;
