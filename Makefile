@@ -86,7 +86,8 @@ BENCH_C   := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_C:bench/%.c=$(BUILD)/bench/%)
 # bench_table's pieces (bench/table/: reference cache, equal time, report)
 BENCH_TABLE_OBJ := $(patsubst %.c,$(BUILD)/%.o,$(wildcard bench/table/*.c))
-# the truth, reference timing and set-up bench_budget and bench_completion share
+# the benchmarks' shared harness (bench/harness/: the scene and its VPLs, the
+# reference, the truth at random pixels; tests/test_bench_harness.c calls it)
 BENCH_HARNESS_OBJ := $(patsubst %.c,$(BUILD)/%.o,$(wildcard bench/harness/*.c))
 
 BINS := $(BUILD)/lumatrix $(BUILD)/tests/run $(BENCH_BIN)
@@ -176,7 +177,7 @@ $(BUILD)/tests/lumatrixd-hooks: $(filter-out $(FARM_HOOKED),$(SERVER_OBJ)) \
 
 $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/server/auth.o \
 		$(BUILD)/server/options.o $(BUILD)/server/redis_conn.o $(BUILD)/server/log.o \
-		$(BUILD)/cli/cli_http.o $(LIB)
+		$(BUILD)/cli/cli_http.o $(BENCH_HARNESS_OBJ) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)
 
 # the benchmarks share the CLI's number parsing (cli/cli_args.c); the
@@ -184,7 +185,8 @@ $(BUILD)/tests/run: $(TEST_OBJ) $(GEN_LIB) $(BUILD)/server/job_parse.o $(BUILD)/
 $(BUILD)/bench/%: $(BUILD)/bench/%.o $(BUILD)/cli/cli_args.o $(LIB)
 	$(CC) $(LDFLAGS) $(filter-out $(LIB),$^) $(LIB) -o $@ $(LDLIBS)
 $(BUILD)/bench/bench_table: $(BENCH_TABLE_OBJ)
-$(BUILD)/bench/bench_budget $(BUILD)/bench/bench_completion: $(BENCH_HARNESS_OBJ)
+$(BUILD)/bench/bench_budget $(BUILD)/bench/bench_completion $(BUILD)/bench/bench_error \
+	$(BUILD)/bench/bench_seeds: $(BENCH_HARNESS_OBJ)
 
 $(BUILD)/scenes/gen_%: $(BUILD)/scenes/gen_%.o $(GEN_LIB) $(LIB)
 	$(CC) $(LDFLAGS) $^ -o $@ $(LDLIBS)

@@ -28,30 +28,16 @@
  * automatic budget; else 300 and 900).  Summary: medians over the seeds.
  * Ray visibility.  Exit 0, 1 on a failed render, 2 on bad arguments.
  */
-#include "bvh.h"
+#include "harness/harness.h"
 #include "cli_args.h"
-#include "image.h"
-#include "render.h"
-#include "scene.h"
 #include "util.h"
-#include "vpl.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <time.h>
 
 static const double levels[3] = { 0.05, 0.02, 0.01 };
-
-/* The process's CPU seconds, all threads. */
-static double cpu_now(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-	return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
 
 struct watch {
 	const struct lm_image *ref;
@@ -152,33 +138,17 @@ static int bench_args(struct bench *b, int argc, char **argv)
 
 /* The VPLs (seed 1, shared by every render) and the reference: read from
  * --ref when that file exists, else rendered (its CPU time printed) and
- * written there.  Returns 0, or -1 with b->err set. */
-static int bench_reference(struct bench *b)
+ * written there (bench_reference, harness.h).  Returns 0, or -1 with
+ * b->err set. */
+static int bench_reference_open(struct bench *b)
 {
-	b->s = lm_scene_open(b->scene, NULL, b->err, sizeof(b->err));
-	b->bvh = b->s ? lm_bvh_create(b->s, b->err, sizeof(b->err)) : NULL;
-	if (!b->bvh)
+	double cpu;
+	if (bench_scene_open(b->scene, &b->p, &b->s, &b->bvh, &b->vs, b->err, sizeof(b->err)) ||
+	    !(b->ref = bench_reference(b->s, b->bvh, &b->p, b->refpath, &cpu, NULL, b->err,
+				       sizeof(b->err))))
 		return -1;
-	struct lm_vpl_params vp = { .count = b->p.vpls, .seed = 1 };
-	if (!(b->vs = lm_vpl_trace(b->s, b->bvh, &vp, b->err, sizeof(b->err))))
-		return -1;
-	b->p.vpl_set = b->vs;
-	struct stat st;
-	if (b->refpath && stat(b->refpath, &st) == 0)
-		return (b->ref = lm_image_read_exr(b->refpath, b->err, sizeof(b->err))) ? 0 : -1;
-	struct lm_render_params rp = b->p;
-	rp.method = LM_METHOD_REFERENCE;
-	rp.target_error = 0;
-	rp.alternate = 0;
-	double t = cpu_now();
-	if (lm_render(b->s, b->bvh, &rp, &b->ref, NULL, NULL, NULL, b->err, sizeof(b->err)))
-		return -1;
-	printf("reference: %.2f CPU s\n", cpu_now() - t);
-	/* uncompressed: a ZIP round trip of some images reads back NaNs
-	 * here (issue 24's closing note) */
-	struct lm_exr_options raw = { .compression = LM_EXR_NONE };
-	if (b->refpath && lm_image_write_exr(b->ref, b->refpath, &raw, b->err, sizeof(b->err)))
-		return -1;
+	if (cpu >= 0)
+		printf("reference: %.2f CPU s\n", cpu);
 	return 0;
 }
 
@@ -264,7 +234,7 @@ int main(int argc, char **argv)
 	if (status)
 		return status == 1 ? 0 : status;
 	status = 1;
-	if (bench_reference(&b))
+	if (bench_reference_open(&b))
 		goto fail;
 	if (b.passes > 0)
 		b.p.passes = b.passes;

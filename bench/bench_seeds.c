@@ -21,19 +21,14 @@
  * needs one, so it is refused here).  Exit status 0, 1 on a failed render,
  * 2 on bad arguments.
  */
-#include "bvh.h"
+#include "harness/harness.h"
 #include "cli_args.h"
-#include "image.h"
-#include "render.h"
-#include "scene.h"
 #include "util.h"
-#include "vpl.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 
 
 /* One run: the arguments, and what the steps share. */
@@ -77,30 +72,21 @@ static int bench_args(struct bench *b, int argc, char **argv)
 }
 
 /* The VPLs (seed 1, shared by every render) and the reference: read from
- * --ref when that file exists, else rendered and written there.  Returns
- * 0, or -1 with b->err set. */
-static int bench_reference(struct bench *b)
+ * --ref when that file exists, else rendered and written there
+ * (bench_reference, harness.h).  Returns 0, or -1 with b->err set. */
+static int bench_reference_open(struct bench *b)
 {
-	b->s = lm_scene_open(b->scene, NULL, b->err, sizeof(b->err));
-	b->bvh = b->s ? lm_bvh_create(b->s, b->err, sizeof(b->err)) : NULL;
-	b->errs = calloc((size_t)b->seeds, sizeof(*b->errs));
-	if (!b->bvh || !b->errs)
+	double wall;
+	if (!(b->errs = calloc((size_t)b->seeds, sizeof(*b->errs)))) {
+		snprintf(b->err, sizeof(b->err), "out of memory");
 		return -1;
-	struct lm_vpl_params vp = { .count = b->p.vpls, .seed = 1 };
-	if (!(b->vs = lm_vpl_trace(b->s, b->bvh, &vp, b->err, sizeof(b->err))))
+	}
+	if (bench_scene_open(b->scene, &b->p, &b->s, &b->bvh, &b->vs, b->err, sizeof(b->err)) ||
+	    !(b->ref = bench_reference(b->s, b->bvh, &b->p, b->refpath, NULL, &wall, b->err,
+				       sizeof(b->err))))
 		return -1;
-	b->p.vpl_set = b->vs;
-	struct stat st;
-	if (b->refpath && stat(b->refpath, &st) == 0)
-		return (b->ref = lm_image_read_exr(b->refpath, b->err, sizeof(b->err))) ? 0 : -1;
-	struct lm_render_params rp = b->p;
-	rp.method = LM_METHOD_REFERENCE;
-	double t = lm_now();
-	if (lm_render(b->s, b->bvh, &rp, &b->ref, NULL, NULL, NULL, b->err, sizeof(b->err)))
-		return -1;
-	fprintf(stderr, "bench_seeds: reference in %.1f s\n", lm_now() - t);
-	if (b->refpath && lm_image_write_exr(b->ref, b->refpath, NULL, b->err, sizeof(b->err)))
-		return -1;
+	if (wall >= 0)
+		fprintf(stderr, "bench_seeds: reference in %.1f s\n", wall);
 	return 0;
 }
 
@@ -151,7 +137,7 @@ int main(int argc, char **argv)
 	if (status)
 		return status == 1 ? 0 : status;
 	status = 1;
-	if (bench_reference(&b))
+	if (bench_reference_open(&b))
 		goto fail;
 	for (int k = 0; k < seeds; k++)
 		if (bench_seed(&b, k))

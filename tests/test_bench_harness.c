@@ -1,17 +1,21 @@
-/* test_bench_harness.c -- the measuring harness bench_budget and
- * bench_completion share (bench/harness/): its truth at random pixels
- * agrees with a full reference of the CLI's (so the VPLs, the G-buffer
- * and the resolve are the renderer's), through both programs, and
+/* test_bench_harness.c -- the benchmarks' measuring harness
+ * (bench/harness/): its truth at random pixels agrees with a full
+ * reference of the CLI's (so the VPLs, the G-buffer and the resolve are
+ * the renderer's), through bench_budget and bench_completion, and
  * bench_completion's --bias mode compares completion with the MRCS pass of
- * the same representatives (fraction 1: no difference).  Cornell 48x36,
- * 1000 VPLs: seconds.
+ * the same representatives (fraction 1: no difference); called directly,
+ * the scene with its seed-1 VPLs and the reference rendered once and read
+ * back (bench_error's and bench_seeds').  Cornell 48x36, 1000 VPLs (32x24,
+ * 300 called directly): seconds.
  */
 #include "test.h"
+#include "../bench/harness/harness.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 static int sh(const char *cmd, char *out, size_t outlen)
 {
@@ -113,4 +117,69 @@ LM_TEST(bench_completion_bias_against_the_same_representatives)
 	LM_CHECK(dlo > 1e-4, "fraction 0.05 does not differ from mrcs (%.5f): not recovered?",
 		 dlo);
 	LM_NOTE("bias: mrcs %.5f; completion 0.05 %.5f from mrcs", em, dlo);
+}
+
+static int same_image(const struct lm_image *a, const struct lm_image *b)
+{
+	return a && b && a->width == b->width && a->height == b->height &&
+	       !memcmp(a->rgb, b->rgb, (size_t)a->width * a->height * 3 * sizeof(float));
+}
+
+/* bench_scene_open and bench_reference: the VPLs are seed 1's and go to
+ * p->vpl_set; the reference is the renderer's reference of that set
+ * (without the request's target error and alternation, which it refuses),
+ * rendered and written when the file is missing, read back bit for bit
+ * (uncompressed) when it is there, and a file that is no EXR is an error
+ * naming it. */
+LM_TEST(bench_harness_reference_rendered_then_read)
+{
+	char err[1024] = "", path[1024];
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 32, .height = 24,
+				      .vpls = 300, .seed = 5, .visibility = LM_VIS_RAYTRACE,
+				      .preview_columns = -1, .target_error = 0.05,
+				      .alternate = 1 };
+	struct lm_scene *s = NULL;
+	struct lm_bvh *bvh = NULL;
+	struct lm_vpl_set *vs = NULL, *v1 = NULL;
+	struct lm_image *ref = NULL, *again = NULL, *direct = NULL, *bad = NULL;
+	double cpu = -2, wall = -2;
+	int rc = bench_scene_open("cornell", &p, &s, &bvh, &vs, err, sizeof(err));
+	LM_CHECK(rc == 0 && s && bvh && vs, "bench_scene_open: %s", err);
+	LM_CHECK(p.vpl_set == vs && vs->count == 300, "vpl_set %p of %zu VPLs", (void *)p.vpl_set,
+		 vs->count);
+	struct lm_vpl_params vp = { .count = 300, .seed = 1 };
+	v1 = lm_vpl_trace(s, bvh, &vp, err, sizeof(err));
+	LM_CHECK(v1 && v1->count == vs->count &&
+			 !memcmp(v1->vpls, vs->vpls, vs->count * sizeof(*vs->vpls)),
+		 "not seed 1's VPLs: %s", err);
+
+	snprintf(path, sizeof(path), "%s/ref.exr", lm_test_tmpdir());
+	ref = bench_reference(s, bvh, &p, path, &cpu, &wall, err, sizeof(err));
+	LM_CHECK(ref && cpu > 0 && wall > 0, "rendered: %s (cpu %g, wall %g)", err, cpu, wall);
+	LM_CHECK(access(path, R_OK) == 0, "%s not written", path);
+	double cpu0 = cpu;
+	struct lm_render_params rp = p;
+	rp.method = LM_METHOD_REFERENCE;
+	rp.target_error = 0;
+	rp.alternate = 0;
+	rc = lm_render(s, bvh, &rp, &direct, NULL, NULL, NULL, err, sizeof(err));
+	LM_CHECK(rc == 0 && same_image(ref, direct), "not the renderer's reference: %s", err);
+	again = bench_reference(s, bvh, &p, path, &cpu, &wall, err, sizeof(err));
+	LM_CHECK(again && cpu == -1 && wall == -1, "read: %s (cpu %g, wall %g)", err, cpu, wall);
+	LM_CHECK(same_image(ref, again), "the file read back differs from the render");
+
+	snprintf(path, sizeof(path), "%s/not.exr", lm_test_tmpdir());
+	FILE *f = fopen(path, "w");
+	LM_CHECK(f && fputs("no exr\n", f) >= 0 && fclose(f) == 0, "cannot write %s", path);
+	err[0] = 0;
+	bad = bench_reference(s, bvh, &p, path, NULL, NULL, err, sizeof(err));
+	LM_CHECK(!bad && err[0], "a file that is no EXR was read (%s)", err);
+	LM_NOTE("reference 32x24, 300 VPLs: %.2f CPU s; no EXR: %s", cpu0, err);
+	lm_image_free(ref);
+	lm_image_free(again);
+	lm_image_free(direct);
+	lm_vpl_set_free(v1);
+	lm_vpl_set_free(vs);
+	lm_bvh_destroy(bvh);
+	lm_scene_free(s);
 }

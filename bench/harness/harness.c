@@ -1,5 +1,5 @@
-/* harness.c -- the measuring harness of bench_budget and bench_completion
- * (harness.h: what is measured and how). */
+/* harness.c -- the measuring harness of the benchmarks (harness.h: what
+ * is measured and how). */
 #include "harness.h"
 #include "oracle.h"
 #include "util.h"
@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 
 double cpu_now(void)
@@ -15,6 +16,52 @@ double cpu_now(void)
 	struct timespec ts;
 	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
 	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+int bench_scene_open(const char *name, struct lm_render_params *p, struct lm_scene **scene,
+		     struct lm_bvh **bvh, struct lm_vpl_set **vpls, char *err, size_t errlen)
+{
+	*bvh = NULL;
+	*vpls = NULL;
+	if (!(*scene = lm_scene_open(name, NULL, err, errlen)) ||
+	    !(*bvh = lm_bvh_create(*scene, err, errlen)))
+		return -1;
+	struct lm_vpl_params vp = { .count = p->vpls, .seed = 1 };
+	if (!(*vpls = lm_vpl_trace(*scene, *bvh, &vp, err, errlen)))
+		return -1;
+	p->vpl_set = *vpls;
+	return 0;
+}
+
+struct lm_image *bench_reference(const struct lm_scene *scene, const struct lm_bvh *bvh,
+				 const struct lm_render_params *p, const char *path,
+				 double *t_cpu, double *t_wall, char *err, size_t errlen)
+{
+	struct lm_image *ref = NULL;
+	struct stat st;
+	if (t_cpu)
+		*t_cpu = -1;
+	if (t_wall)
+		*t_wall = -1;
+	if (path && stat(path, &st) == 0)
+		return lm_image_read_exr(path, err, errlen);
+	double c0 = cpu_now(), w0 = lm_now();
+	struct lm_render_params rp = *p;
+	rp.method = LM_METHOD_REFERENCE;
+	rp.target_error = 0;
+	rp.alternate = 0;
+	if (lm_render(scene, bvh, &rp, &ref, NULL, NULL, NULL, err, errlen))
+		return NULL;
+	if (t_cpu)
+		*t_cpu = cpu_now() - c0;
+	if (t_wall)
+		*t_wall = lm_now() - w0;
+	struct lm_exr_options raw = { .compression = LM_EXR_NONE };
+	if (path && lm_image_write_exr(ref, path, &raw, err, errlen)) {
+		lm_image_free(ref);
+		return NULL;
+	}
+	return ref;
 }
 
 double truth_error(const struct truth *t, const struct lm_image *img, double *se)
@@ -132,13 +179,8 @@ int bench_setup_open(struct bench_setup *b, const char *scene, struct lm_render_
 		     size_t k, double ref_fraction, char *err, size_t errlen)
 {
 	memset(b, 0, sizeof(*b));
-	if (!(b->scene = lm_scene_open(scene, NULL, err, errlen)) ||
-	    !(b->bvh = lm_bvh_create(b->scene, err, errlen)))
+	if (bench_scene_open(scene, p, &b->scene, &b->bvh, &b->vpls, err, errlen))
 		return -1;
-	struct lm_vpl_params vp = { .count = p->vpls, .seed = 1 };
-	if (!(b->vpls = lm_vpl_trace(b->scene, b->bvh, &vp, err, errlen)))
-		return -1;
-	p->vpl_set = b->vpls;
 	b->resolved = *p;
 	struct lm_render_params *r = &b->resolved;
 	if (lm_render_params_resolve(r, b->scene, err, errlen))

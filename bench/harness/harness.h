@@ -1,7 +1,8 @@
-/* harness.h -- the measuring harness bench_budget and bench_completion
- * share: the scene's set-up with one VPL set, the exact truth at K random
- * pixels, the reference's CPU time from a share of its columns, and the
- * process's CPU clock.
+/* harness.h -- the measuring harness of the benchmarks: the scene with
+ * one VPL set (every bench), a full reference of that set read or
+ * rendered once (bench_error, bench_seeds), and for bench_budget and
+ * bench_completion the exact truth at K random pixels, the reference's
+ * CPU time from a share of its columns, and the process's CPU clock.
  *
  * The truth is the reference at K random pixels, exactly: every gather
  * point of those pixels against every VPL (the oracle's rows, summed over
@@ -32,6 +33,25 @@
 
 /* CPU seconds of the process, all threads. */
 double cpu_now(void);
+
+/* The scene (a built-in name or a file), its BVH and p->vpls VPLs traced
+ * with seed 1, which every render of a bench shares: p->vpl_set is set to
+ * them.  Returns 0, or -1 with err set (what was made is in the out
+ * pointers, NULL the rest: the caller frees them either way). */
+int bench_scene_open(const char *name, struct lm_render_params *p, struct lm_scene **scene,
+		     struct lm_bvh **bvh, struct lm_vpl_set **vpls, char *err, size_t errlen);
+
+/* The reference of p's VPL set (p->vpl_set, from bench_scene_open): read
+ * from path when that file exists, else rendered (method reference, p's
+ * size and oracle; p's target error and alternation off, which the
+ * reference has not) and, when path is not NULL, written there
+ * uncompressed (a ZIP round trip of some images read back NaNs: issue
+ * 24's closing note).  *t_cpu and *t_wall (either may be NULL): the
+ * render's CPU seconds (cpu_now) and wall seconds, -1 when it was read.
+ * Returns the image (lm_image_free), or NULL with err set. */
+struct lm_image *bench_reference(const struct lm_scene *scene, const struct lm_bvh *bvh,
+				 const struct lm_render_params *p, const char *path,
+				 double *t_cpu, double *t_wall, char *err, size_t errlen);
 
 /* The reference at k pixels: their indices and RGB values. */
 struct truth {
