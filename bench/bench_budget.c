@@ -39,41 +39,12 @@
 #include <string.h>
 #include <time.h>
 
-static const double levels[3] = { 0.05, 0.02, 0.01 };
-
-struct watch {
-	const struct truth *t;
-	double t0, excluded, reached[3];
-};
-
-static int on_progress(void *ud, const struct lm_progress *p)
-{
-	struct watch *w = ud;
-	if (!p->image || p->pass < 1)
-		return 0;
-	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
-	double e = truth_error(w->t, p->image, NULL);
-	for (int k = 0; k < 3; k++)
-		if (w->reached[k] < 0 && e < levels[k])
-			w->reached[k] = t;
-	w->excluded += cpu_now() - c0;
-	return 0;
-}
-
 static int usage(void)
 {
 	fprintf(stderr, "usage: bench_budget SCENE [--width W] [--height H] [--vpls N]\n"
 			"       [--target-error E] [--rows R] [--columns C] [--seeds K] [--first S]\n"
 			"       [--pixels K] [--ref-fraction F] [--ref PATH.exr]\n");
 	return 2;
-}
-
-static void print_time(double t)
-{
-	if (t < 0)
-		printf("%8s", "-");
-	else
-		printf("%8.2f", t);
 }
 
 int main(int argc, char **argv)
@@ -128,10 +99,10 @@ int main(int argc, char **argv)
 	for (int k = 0; k < seeds; k++) {
 		struct lm_image *img = NULL;
 		struct lm_render_stats st;
-		struct watch w = { &b.truth, cpu_now(), 0, { -1, -1, -1 } };
+		struct levels_watch w = { .t = &b.truth, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
 		p.seed = (uint64_t)(first + k);
 		p.t_origin = lm_now();
-		if (lm_render(b.scene, b.bvh, &p, &img, &st, on_progress, &w, err, sizeof(err)))
+		if (lm_render(b.scene, b.bvh, &p, &img, &st, bench_levels_progress, &w, err, sizeof(err)))
 			goto fail;
 		double cpu = cpu_now() - w.t0 - w.excluded, se;
 		double e = truth_error(&b.truth, img, &se);
@@ -142,7 +113,7 @@ int main(int argc, char **argv)
 		       st.clusters, st.budget_clusterings, st.budget_pass_error, st.passes,
 		       st.stopped_by, e, se, st.estimated_error);
 		for (int l = 0; l < 3; l++)
-			print_time(w.reached[l]);
+			bench_print_time(w.reached[l]);
 		printf("; stop %.2f CPU s = 1/%.1f of the reference; rays 1/%.1f",
 		       cpu, b.t_ref / cpu, b.rays_ref / rays);
 		if (full)

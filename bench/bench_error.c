@@ -37,29 +37,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const double levels[3] = { 0.05, 0.02, 0.01 };
-
-struct watch {
-	const struct lm_image *ref;
-	double t0;         /* CPU seconds at the start */
-	double excluded;   /* CPU seconds spent measuring, not rendering */
-	double reached[3]; /* CPU seconds from t0, or -1 */
-};
-
-static int on_progress(void *ud, const struct lm_progress *p)
-{
-	struct watch *w = ud;
-	if (!p->image || p->pass < 1)
-		return 0;
-	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
-	double e = lm_image_rel_rms(p->image, w->ref);
-	for (int k = 0; k < 3; k++)
-		if (w->reached[k] < 0 && e < levels[k])
-			w->reached[k] = t;
-	w->excluded += cpu_now() - c0;
-	return 0;
-}
-
 static double median(double *v, int n)
 {
 	double s[256];
@@ -78,14 +55,6 @@ static double median(double *v, int n)
 	/* the missing ones count as above every reached one */
 	int k = n / 2;
 	return k < m ? s[k] : -1;
-}
-
-static void print_time(double t)
-{
-	if (t < 0)
-		printf("%8s", "-");
-	else
-		printf("%8.2f", t);
 }
 
 /* One run: the arguments, and what the steps share. */
@@ -158,11 +127,11 @@ static int bench_seed(struct bench *b, int k)
 	struct lm_render_params *p = &b->p;
 	struct lm_image *img = NULL;
 	struct lm_render_stats rs;
-	struct watch w = { b->ref, cpu_now(), 0, { -1, -1, -1 } };
+	struct levels_watch w = { .ref = b->ref, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
 	p->seed = (uint64_t)(b->first + k);
 	p->t_origin = lm_now();
-	if (lm_render(b->s, b->bvh, p, &img, &rs, b->passes ? NULL : on_progress, &w, b->err,
-		      sizeof(b->err)))
+	lm_progress_fn watch = b->passes ? NULL : bench_levels_progress;
+	if (lm_render(b->s, b->bvh, p, &img, &rs, watch, &w, b->err, sizeof(b->err)))
 		return -1;
 	double t = lm_image_rel_rms(img, b->ref);
 	lm_image_free(img);
@@ -177,7 +146,7 @@ static int bench_seed(struct bench *b, int k)
 	printf("seed %d: rows %zu clusters %zu, to 5/2/1 %%:", b->first + k, rs.rows, rs.clusters);
 	for (int l = 0; l < 3; l++) {
 		b->reached[l][k] = w.reached[l];
-		print_time(w.reached[l]);
+		bench_print_time(w.reached[l]);
 	}
 	printf("  (%zu passes, final true %.5f est %.5f, ended by %s", rs.passes, t,
 	       rs.estimated_error, rs.stopped_by);
@@ -205,7 +174,7 @@ static void bench_summary(struct bench *b, const struct lm_render_params *shown)
 	if (!b->passes) {
 		printf("median CPU seconds to 5/2/1 %%:");
 		for (int l = 0; l < 3; l++)
-			print_time(median(b->reached[l], seeds));
+			bench_print_time(median(b->reached[l], seeds));
 		printf("  (limit %g s, median passes %.0f)\n", b->limit, median(b->np, seeds));
 		return;
 	}
@@ -257,8 +226,6 @@ fail:
 	fprintf(stderr, "bench_error: %s\n", b.err);
 out:
 	lm_image_free(b.ref);
-	lm_vpl_set_free(b.vs);
-	lm_bvh_destroy(b.bvh);
-	lm_scene_free(b.s);
+	bench_scene_close(b.s, b.bvh, b.vs);
 	return status;
 }

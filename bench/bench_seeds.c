@@ -161,9 +161,7 @@ fail:
 out:
 	lm_image_free(b.sum);
 	lm_image_free(b.ref);
-	lm_vpl_set_free(b.vs);
-	lm_bvh_destroy(b.bvh);
-	lm_scene_free(b.s);
+	bench_scene_close(b.s, b.bvh, b.vs);
 	free(b.errs);
 	return status;
 }

@@ -77,28 +77,24 @@ first_image() { # api-port -> median POST to first image of 5
 	done
 	printf '%s\n' "${t[@]}" | sort -n | sed -n 3p | cut -c1-6
 }
-big() { # api-port split -> median POST-to-done of 3 (after one warm-up) of BIG in split parts
-	local t=() id t0 body="${BIG%\}},\"split\":$2}"
+median_post() { # api-port body -> median POST-to-done of 3 (after one warm-up)
+	local t=() id t0
 	for i in 0 1 2 3; do
 		t0=$(now)
-		id=$(curl -s -X POST "http://127.0.0.1:$1/v1/jobs" -d "$body" | id_of)
-		[ -n "$id" ] || { echo "POST refused: $body" >&2; exit 1; }
+		id=$(curl -s -X POST "http://127.0.0.1:$1/v1/jobs" -d "$2" | id_of)
+		[ -n "$id" ] || { echo "POST refused: $2" >&2; exit 1; }
 		wait_done "$1" "$id"
 		[ "$i" = 0 ] || t+=($(echo "$(now) - $t0" | bc -l))
 	done
 	printf '%s\n' "${t[@]}" | sort -n | sed -n 2p | cut -c1-6
 }
+big() { # api-port split -> median POST-to-done of 3 (after one warm-up) of BIG in split parts
+	median_post "$1" "${BIG%\}},\"split\":$2}"
+}
 frames() { # api-port frames_per_task (0: the default) -> median POST-to-done of 3 (after one warm-up)
-	local t=() id t0 body="$FRAMES"
+	local body="$FRAMES"
 	[ "$2" = 0 ] || body="${FRAMES%\}},\"frames_per_task\":$2}"
-	for i in 0 1 2 3; do
-		t0=$(now)
-		id=$(curl -s -X POST "http://127.0.0.1:$1/v1/jobs" -d "$body" | id_of)
-		[ -n "$id" ] || { echo "POST refused: $body" >&2; exit 1; }
-		wait_done "$1" "$id"
-		[ "$i" = 0 ] || t+=($(echo "$(now) - $t0" | bc -l))
-	done
-	printf '%s\n' "${t[@]}" | sort -n | sed -n 2p | cut -c1-6
+	median_post "$1" "$body"
 }
 if [ -n "${ONLY_FRAMES:-}" ]; then
 	A=$(port); W1=$(port); node api "$A"; node worker "$W1"

@@ -37,6 +37,16 @@ redis_cpu() { redis-cli -p "$RPORT" info cpu | tr -d '\r' |
 total_calls() { awk '{s += $2} END {print s + 0}' "$1"; }
 stat_of() { redis-cli -p "$RPORT" info "$1" | tr -d '\r' | sed -n "s/^$2:\([0-9]*\).*/\1/p"; }
 TICK=$(getconf CLK_TCK)
+counters() { # K: the Redis commands into $SCRATCH/cK, and as rcK inK outK memK aK wK the
+	# Redis process CPU, its network bytes in and out, its memory, the api node's and the
+	# workers' CPU ticks
+	cmd_calls >"$SCRATCH/c$1"
+	local w=0 p
+	for p in "${WPIDS[@]}"; do w=$((w + $(cpu_ticks "$p"))); done
+	declare -g "rc$1=$(redis_cpu)" "in$1=$(stat_of stats total_net_input_bytes)" \
+		"out$1=$(stat_of stats total_net_output_bytes)" "mem$1=$(stat_of memory used_memory)" \
+		"a$1=$(cpu_ticks "$APID")" "w$1=$w"
+}
 post() { curl -s -X POST "http://127.0.0.1:$API/v1/jobs" -d "${JOB%\}},\"seed\":$1}" |
 	sed -n 's/.*"id":"\([^"]*\)".*/\1/p' | head -1; }
 wait_all() { # ids...: until every one is done (one GET /v1/jobs a poll: the mirror, no Redis)
@@ -83,34 +93,20 @@ for W in $WORKERS; do
 	wait_all "${warm[@]}"
 	# the idle rate: what the farm asks of Redis with nothing to do
 	cmd_calls >"$SCRATCH/i0"
-	rc0=$(redis_cpu)
+	ri0=$(redis_cpu)
 	sleep "$IDLE"
 	cmd_calls >"$SCRATCH/i1"
-	rc1=$(redis_cpu)
+	ri1=$(redis_cpu)
 	idle_rate=$(echo "($(total_calls "$SCRATCH/i1") - $(total_calls "$SCRATCH/i0")) / $IDLE" | bc -l)
 	idle_usec=$(echo "($(total_usec "$SCRATCH/i1") - $(total_usec "$SCRATCH/i0")) / $IDLE" | bc -l)
-	idle_cpu=$(echo "($rc1 - $rc0) / $IDLE" | bc -l)
-	cmd_calls >"$SCRATCH/c0"
-	rc2=$(redis_cpu)
-	in0=$(stat_of stats total_net_input_bytes)
-	out0=$(stat_of stats total_net_output_bytes)
-	mem0=$(stat_of memory used_memory)
-	a0=$(cpu_ticks "$APID")
-	w0=0
-	for p in "${WPIDS[@]}"; do w0=$((w0 + $(cpu_ticks "$p"))); done
+	idle_cpu=$(echo "($ri1 - $ri0) / $IDLE" | bc -l)
+	counters 0
 	t0=$(now)
 	ids=()
 	for i in $(seq "$N"); do ids+=($(post "$i")); done
 	wait_all "${ids[@]}"
 	t1=$(now)
-	cmd_calls >"$SCRATCH/c1"
-	rc3=$(redis_cpu)
-	in1=$(stat_of stats total_net_input_bytes)
-	out1=$(stat_of stats total_net_output_bytes)
-	mem1=$(stat_of memory used_memory)
-	a1=$(cpu_ticks "$APID")
-	w1=0
-	for p in "${WPIDS[@]}"; do w1=$((w1 + $(cpu_ticks "$p"))); done
+	counters 1
 	wall=$(echo "$t1 - $t0" | bc -l)
 	calls=$(($(total_calls "$SCRATCH/c1") - $(total_calls "$SCRATCH/c0")))
 	per_job=$(echo "($calls - $idle_rate * $wall) / $N" | bc -l)
@@ -120,7 +116,7 @@ for W in $WORKERS; do
 	usec=$(($(total_usec "$SCRATCH/c1") - $(total_usec "$SCRATCH/c0")))
 	printf '  Redis time in commands: %.0f us/job (commandstats, less %.0f us/s idle); Redis process CPU %.2f ms/job (less %.2f ms/s idle)\n' \
 		"$(echo "($usec - $idle_usec * $wall) / $N" | bc -l)" "$idle_usec" \
-		"$(echo "(($rc3 - $rc2) - $idle_cpu * $wall) * 1000 / $N" | bc -l)" "$(echo "$idle_cpu * 1000" | bc -l)"
+		"$(echo "(($rc1 - $rc0) - $idle_cpu * $wall) * 1000 / $N" | bc -l)" "$(echo "$idle_cpu * 1000" | bc -l)"
 	printf '  Redis net: %.0f bytes in, %.0f bytes out per job; memory held %.0f bytes per finished job\n' \
 		"$(echo "($in1 - $in0) / $N" | bc -l)" "$(echo "($out1 - $out0) / $N" | bc -l)" \
 		"$(echo "($mem1 - $mem0) / $N" | bc -l)"

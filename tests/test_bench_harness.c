@@ -183,3 +183,56 @@ LM_TEST(bench_harness_reference_rendered_then_read)
 	lm_bvh_destroy(bvh);
 	lm_scene_free(s);
 }
+
+/* An image whose every channel is value (the truth's pixels 0..k). */
+static struct lm_image *flat(int w, int h, float value)
+{
+	struct lm_image *img = lm_image_create(w, h);
+	for (size_t i = 0; img && i < (size_t)w * h * 3; i++)
+		img->rgb[i] = value;
+	return img;
+}
+
+/* bench_levels_progress (bench_budget's and bench_error's watch): an mrcs
+ * preview (pass 0) and a report without an image are not counted; a
+ * pass's image is, against the truth or, without one, the full
+ * reference; each level keeps the first time it was reached. */
+LM_TEST(bench_harness_levels_watch)
+{
+	uint32_t pix[4] = { 0, 1, 2, 3 };
+	double rgb[12];
+	for (int i = 0; i < 12; i++)
+		rgb[i] = 1.0;
+	struct truth t = { 4, pix, rgb };
+	struct lm_image *ref = flat(2, 2, 1.0f), *e10 = flat(2, 2, 1.10f), *e3 = flat(2, 2, 1.03f),
+			*e05 = flat(2, 2, 1.005f);
+	LM_CHECK(ref && e10 && e3 && e05, "out of memory");
+	for (int by_ref = 0; by_ref < 2; by_ref++) {
+		struct levels_watch w = { .t = by_ref ? NULL : &t, .ref = by_ref ? ref : NULL,
+					  .t0 = cpu_now(), .reached = { -1, -1, -1 } };
+		struct lm_progress p = { .stage = "preview", .image = e05, .pass = 0 };
+		LM_CHECK(bench_levels_progress(&w, &p) == 0 && w.reached[0] < 0,
+			 "a preview was counted");
+		p = (struct lm_progress){ .stage = "columns", .pass = 1 };
+		LM_CHECK(bench_levels_progress(&w, &p) == 0 && w.reached[0] < 0,
+			 "a report without an image was counted");
+		p.image = e10;
+		bench_levels_progress(&w, &p);
+		LM_CHECK(w.reached[0] < 0, "10 %% counted as under 5 %%");
+		p.image = e3;
+		bench_levels_progress(&w, &p);
+		double t5 = w.reached[0];
+		LM_CHECK(t5 >= 0 && w.reached[1] < 0, "3 %%: 5 %% at %g, 2 %% at %g", t5,
+			 w.reached[1]);
+		p.image = e05;
+		p.pass = 2;
+		bench_levels_progress(&w, &p);
+		LM_CHECK(w.reached[0] == t5 && w.reached[1] >= t5 && w.reached[2] >= w.reached[1],
+			 "0.5 %%: %g %g %g (5 %% first at %g)", w.reached[0], w.reached[1],
+			 w.reached[2], t5);
+	}
+	lm_image_free(ref);
+	lm_image_free(e10);
+	lm_image_free(e3);
+	lm_image_free(e05);
+}

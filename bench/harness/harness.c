@@ -33,6 +33,13 @@ int bench_scene_open(const char *name, struct lm_render_params *p, struct lm_sce
 	return 0;
 }
 
+void bench_scene_close(struct lm_scene *scene, struct lm_bvh *bvh, struct lm_vpl_set *vpls)
+{
+	lm_vpl_set_free(vpls);
+	lm_bvh_destroy(bvh);
+	lm_scene_free(scene);
+}
+
 struct lm_image *bench_reference(const struct lm_scene *scene, const struct lm_bvh *bvh,
 				 const struct lm_render_params *p, const char *path,
 				 double *t_cpu, double *t_wall, char *err, size_t errlen)
@@ -88,6 +95,30 @@ double truth_error(const struct truth *t, const struct lm_image *img, double *se
 		*se = q > 0 ? sqrt(var_q) / (2 * sqrt(q)) : 0;
 	}
 	return sqrt(q);
+}
+
+const double bench_levels[3] = { 0.05, 0.02, 0.01 };
+
+int bench_levels_progress(void *ud, const struct lm_progress *p)
+{
+	struct levels_watch *w = ud;
+	if (!p->image || p->pass < 1)
+		return 0;
+	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
+	double e = w->t ? truth_error(w->t, p->image, NULL) : lm_image_rel_rms(p->image, w->ref);
+	for (int k = 0; k < 3; k++)
+		if (w->reached[k] < 0 && e < bench_levels[k])
+			w->reached[k] = t;
+	w->excluded += cpu_now() - c0;
+	return 0;
+}
+
+void bench_print_time(double t)
+{
+	if (t < 0)
+		printf("%8s", "-");
+	else
+		printf("%8.2f", t);
 }
 
 /* The pixels' gather points' rows summed over the VPLs, resolved. */
@@ -212,8 +243,6 @@ void bench_setup_close(struct bench_setup *b)
 	free(b->truth.pix);
 	free(b->truth.rgb);
 	lm_gbuffer_free(b->gbuf);
-	lm_vpl_set_free(b->vpls);
-	lm_bvh_destroy(b->bvh);
-	lm_scene_free(b->scene);
+	bench_scene_close(b->scene, b->bvh, b->vpls);
 	memset(b, 0, sizeof(*b));
 }

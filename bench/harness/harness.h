@@ -41,6 +41,9 @@ double cpu_now(void);
 int bench_scene_open(const char *name, struct lm_render_params *p, struct lm_scene **scene,
 		     struct lm_bvh **bvh, struct lm_vpl_set **vpls, char *err, size_t errlen);
 
+/* Frees what bench_scene_open made (any may be NULL). */
+void bench_scene_close(struct lm_scene *scene, struct lm_bvh *bvh, struct lm_vpl_set *vpls);
+
 /* The reference of p's VPL set (p->vpl_set, from bench_scene_open): read
  * from path when that file exists, else rendered (method reference, p's
  * size and oracle; p's target error and alternation off, which the
@@ -63,6 +66,25 @@ struct truth {
 /* The relative RMS error of img at the truth's pixels; *se (if not NULL)
  * its standard error. */
 double truth_error(const struct truth *t, const struct lm_image *img, double *se);
+
+/* The first CPU second at which a published image of a pass (not an mrcs
+ * preview) is under each of bench_levels' true errors (5, 2 and 1 %):
+ * against the truth t, or with t NULL against the full reference ref.
+ * Counted from t0 (cpu_now at the render's start; reached -1 until then),
+ * without the CPU time the measuring took (excluded).  Every published
+ * image counts, a pass's unfinished ones too (the caller's
+ * progress_interval -1: one after every batch). */
+extern const double bench_levels[3];
+struct levels_watch {
+	const struct truth *t;
+	const struct lm_image *ref;
+	double t0, excluded, reached[3];
+};
+/* A progress callback (ud: a struct levels_watch); never cancels. */
+int bench_levels_progress(void *ud, const struct lm_progress *p);
+/* A CPU time as an 8-character column, "-" where it is negative (not
+ * reached). */
+void bench_print_time(double t);
 
 struct bench_setup {
 	struct lm_scene *scene;
