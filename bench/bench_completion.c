@@ -6,7 +6,7 @@
  *                    [--columns C | --col-factor X] [--skip-lightcuts]
  *                    [--skip-lightslice] [--ref-fraction F]
  *                    [--mrcs-cap T | --mrcs-cap-share X]
- *                    [--over X] [--ref PATH.exr] [--save DIR]
+ *                    [--over X] [--pass-wait X] [--ref PATH.exr] [--save DIR]
  *                    [--bias F1,F2,..] [other render options of the table]
  *
  * DESIGN
@@ -15,13 +15,25 @@
  * first F (1 %) of columns.  First MRCS with target_error E (default
  * 0.02) and the automatic budget runs to its stop, or is cancelled at T
  * CPU seconds (--mrcs-cap, or X times the reference's with
- * --mrcs-cap-share; its last image stands): its CPU seconds T and true
+ * --mrcs-cap-share; its finished passes stand, below): its CPU seconds T and true
  * error e_M, and its time to E.  Then each other method runs with as many passes as
  * fit, its images watched after every batch: the image last published
  * before T CPU seconds is its "equal time" image, and the first CPU
  * second at which an image is under e_M is its "time to MRCS's error";
  * the render is cancelled at X T (--over, default 1) or at that time,
- * whichever is first.  Completion runs with MRCS's rows, at each sampled
+ * whichever is first.  Only finished passes are scored (harness.h,
+ * struct equal_time): an equal-time image published inside pass k >= 2
+ * gives way to its k - 1 finished passes (the request rendered again with
+ * passes k - 1, at the watched run's CPU second where pass k - 1 ended),
+ * and one inside the first pass is reported as "no finished pass by the
+ * equal time" with the share of that pass done, by CPU time (the render
+ * then runs on to that pass's end, or to X T with --pass-wait, default 3)
+ * or for lightcuts by its rows -- no error figure: an unfinished pass's
+ * image is its done share scaled by n / done (141-506 % on grandcentral,
+ * bench/TUNING.md).  The times to an error count images of finished
+ * passes only (pass 2 on, or the final one); when MRCS has no finished
+ * pass by its cap, the others run to the cap with no error of MRCS's to
+ * reach.  Completion runs with MRCS's rows, at each sampled
  * fraction of --fractions (default 0.05,0.1,0.2), with --columns (or
  * --col-factor X times MRCS's, default 2), and prints its sampled share,
  * ranks and where its column time went.  Lightcuts (one pass of
@@ -29,7 +41,8 @@
  * share it had done.  With --ref (a full reference EXR of the same VPLs)
  * each equal-time image's full-image error is printed beside, to check
  * the estimator; with --save DIR the equal-time images are written as
- * DIR/SCENE-METHOD.png (exposure 0).  --bias F1,..: instead, one pass of
+ * DIR/SCENE-METHOD.png (exposure 0; one of no finished pass as
+ * SCENE-METHOD-unfinished.png).  --bias F1,..: instead, one pass of
  * MRCS with --columns C and MRCS's rows, then one pass of completion at
  * each fraction with the same rows, columns and seed (so the same
  * representatives): the true error of each, and completion's difference
@@ -50,7 +63,7 @@
 struct opts {
 	const char *scene, *refpath, *save;
 	char fractions[256], bias[256];
-	double target, frac, colf, cap, cap_share, over;
+	double target, frac, colf, cap, cap_share, over, wait;
 	size_t K;
 	int columns, lightcuts, lightslice;
 };
@@ -59,13 +72,16 @@ struct watch {
 	const struct truth *t;
 	double t0, excluded;
 	double budget;  /* equal time: the last image before it stands (0: none) */
-	double stop;    /* cancelled past it (0: never) */
+	double stop;    /* cancelled past it (0: never) ... */
+	double wait;    /* ... but with no finished pass by the equal time, not
+			 * before that pass ends or this (CPU s): its share done */
 	double target;
-	double reached; /* CPU to the first image under target (-1: never) */
-	double err_at;  /* the equal-time image's error */
-	double t_at;    /* and its CPU time */
+	double reached; /* CPU to the first image of finished passes under
+			 * target (pass 2 on, or the final one; -1: never) */
+	struct equal_time at; /* the equal-time image (harness.h) */
 	double frac_at; /* the render's share done at it */
-	int pass_at;    /* the pass it was in (1-based) */
+	int pass;       /* the pass of the last image, */
+	double t_pass;  /* and the CPU second of that pass's first image */
 	double t_cols;  /* CPU at the first report of the columns stage (-1: none) */
 	int images;
 	struct lm_image *keep; /* a copy of the equal-time image */
@@ -81,36 +97,50 @@ static void keep_image(struct watch *w, const struct lm_image *img)
 		memcpy(w->keep->rgb, img->rgb, (size_t)img->width * img->height * 3 * sizeof(float));
 }
 
-/* An image at CPU second t: its error, and whether it is the equal-time
- * one.  Returns 1 when the render may stop. */
-static int watch_image(struct watch *w, const struct lm_image *img, double t, double frac,
-		       int pass)
+/* Whether the render runs on past its stop: its equal-time image holds no
+ * finished pass and that pass has not ended yet. */
+static int waiting(const struct watch *w, double t)
 {
+	return w->at.pass == 1 && !w->at.final && w->at.t_end < 0 && t <= w->wait;
+}
+
+/* An image at CPU second t (final: the render's last): its error, the
+ * ends of passes, and whether it is the equal-time one.  Returns 1 when
+ * the render may stop. */
+static int watch_image(struct watch *w, const struct lm_image *img, double t, double frac,
+		       int pass, int final)
+{
+	if (final || pass != w->pass) { /* the last image's pass has ended */
+		if (w->at.pass == w->pass && !w->at.final && w->at.t_end < 0)
+			w->at.t_end = t;
+		w->pass = pass;
+		w->t_pass = t;
+	}
 	double e = truth_error(w->t, img, NULL);
-	if (w->reached < 0 && e < w->target)
+	if (w->reached < 0 && e < w->target && (final || pass >= 2))
 		w->reached = t;
 	if (w->budget <= 0 || t <= w->budget) {
-		w->err_at = e;
-		w->t_at = t;
+		w->at = (struct equal_time){ .pass = pass, .final = final, .t = t, .err = e,
+					     .budget = w->budget, .t_start = w->t_pass,
+					     .t_end = -1, .share = -1 };
 		w->frac_at = frac;
-		w->pass_at = pass;
 		w->images++;
 		keep_image(w, img);
 	}
-	return w->budget > 0 && t > w->budget && w->reached >= 0;
+	return w->budget > 0 && t > w->budget && w->reached >= 0 && !waiting(w, t);
 }
 
 static int on_progress(void *ud, const struct lm_progress *p)
 {
 	struct watch *w = ud;
 	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
-	if (w->stop > 0 && t > w->stop)
+	if (w->stop > 0 && t > w->stop && !waiting(w, t))
 		return 1;
 	if (w->t_cols < 0 && p->stage && !strcmp(p->stage, "columns"))
 		w->t_cols = t;
 	if (!p->image || p->pass < 1)
 		return 0;
-	int done = watch_image(w, p->image, t, p->fraction, p->pass);
+	int done = watch_image(w, p->image, t, p->fraction, p->pass, 0);
 	w->excluded += cpu_now() - c0;
 	return done;
 }
@@ -132,19 +162,49 @@ static int run(const struct bench_setup *b, struct lm_render_params p, struct wa
 	w->t0 = cpu_now();
 	w->excluded = 0;
 	w->reached = -1;
-	w->err_at = -1;
-	w->t_at = -1;
+	w->at = (struct equal_time){ .pass = -1, .t = -1, .err = -1, .budget = w->budget,
+				     .t_start = -1, .t_end = -1, .share = -1 };
 	w->frac_at = 0;
-	w->pass_at = 0;
+	w->pass = -1;
+	w->t_pass = -1;
 	w->t_cols = -1;
 	w->images = 0;
 	p.t_origin = lm_now();
 	memset(st, 0, sizeof(*st));
 	int rc = lm_render(b->scene, b->bvh, &p, &img, st, on_progress, w, err, errlen);
 	if (rc == 0 && img) /* finished: its final image */
-		watch_image(w, img, cpu_now() - w->t0 - w->excluded, 1.0, (int)st->passes);
+		watch_image(w, img, cpu_now() - w->t0 - w->excluded, 1.0, (int)st->passes, 1);
 	lm_image_free(img);
 	return rc == 0 || rc == -ECANCELED ? 0 : -1;
+}
+
+/* The equal-time image's line (bench_equal_time_text) into buf.  An image
+ * inside pass k >= 2 gives way to its k - 1 finished passes: p rendered
+ * again with passes k - 1 (the same seeds, so the same passes where the
+ * request is deterministic), scored, at the watched run's end of pass
+ * k - 1.  Returns the finished passes scored (0: none, not scored), or -1
+ * with err set. */
+static int score(const struct bench_setup *b, struct lm_render_params p, struct watch *w,
+		 char *buf, size_t len, char *err, size_t errlen)
+{
+	int n = bench_equal_time_text(&w->at, buf, len);
+	if (n < 1 || w->at.final)
+		return n;
+	struct lm_image *img = NULL;
+	p.passes = n;
+	p.target_error = 0;
+	p.time_limit = 0;
+	if (lm_render(b->scene, b->bvh, &p, &img, NULL, NULL, NULL, err, errlen))
+		return -1;
+	w->at.err = truth_error(w->t, img, NULL);
+	w->at.t = w->at.t_start;
+	w->at.pass = n;
+	w->at.final = 1;
+	keep_image(w, img);
+	lm_image_free(img);
+	size_t m = strlen(buf);
+	snprintf(buf + m, len - m, ": true %.5f (its %d passes rendered again)", w->at.err, n);
+	return n;
 }
 
 /* The equal-time image: its full-image error (with --ref) and its PNG
@@ -154,11 +214,14 @@ static void report_kept(const struct opts *o, const struct lm_image *full, struc
 {
 	if (!w->keep)
 		return;
-	if (full)
+	if (full && w->at.final)
 		printf("  %s full-image true %.5f\n", label, lm_image_rel_rms(w->keep, full));
-	if (o->save) {
+	else if (full)
+		printf("  %s full-image: no finished pass\n", label);
+	if (o->save) { /* an unfinished pass's image is not the method's */
 		char path[4096], err[256];
-		snprintf(path, sizeof(path), "%s/%s-%s.png", o->save, o->scene, label);
+		snprintf(path, sizeof(path), "%s/%s-%s%s.png", o->save, o->scene, label,
+			 w->at.final ? "" : "-unfinished");
 		if (lm_image_write_png(w->keep, path, 0.0f, err, sizeof(err)))
 			fprintf(stderr, "bench_completion: %s: %s\n", path, err);
 	}
@@ -167,43 +230,54 @@ static void report_kept(const struct opts *o, const struct lm_image *full, struc
 }
 
 static void print_completion(const struct lm_render_params *q, const struct lm_render_stats *st,
-			     const struct watch *w)
+			     const struct watch *w, const char *at)
 {
 	size_t tr = st->mc_traced_basis + st->mc_traced_random + st->mc_traced_adaptive;
-	double col = st->t_mc_rays + st->t_mc_recover + st->t_mc_shade;
+	double col = st->t_mc_rays + st->t_mc_recover + st->t_mc_shade, cd = col > 0 ? col : 1;
 	double lit = st->mc_lit ? (double)st->mc_lit : 1;
-	printf("completion %.3f: %zu+%zu, in pass %d at equal time: at %.2f CPU s true %.5f "
-	       "(columns from %.2f CPU s);",
-	       q->sample_fraction, st->rows, st->clusters, w->pass_at, w->t_at, w->err_at,
-	       w->t_cols);
+	printf("completion %.3f: %zu+%zu, at equal time: %s (columns from %.2f CPU s);",
+	       q->sample_fraction, st->rows, st->clusters, at, w->t_cols);
 	print_time("to mrcs's error", w->reached);
 	printf("; traced %.1f %% of %.3g lit entries (basis %.1f, sampled %.1f, adaptive "
 	       "%.1f %%), rank mean %.1f max %zu; column CPU seconds: rays %.0f %% recovery "
 	       "%.0f %% shading %.0f %% of %.2f; rows %.2f clustering %.2f s wall\n",
 	       100.0 * tr / lit, lit, 100.0 * st->mc_traced_basis / lit,
 	       100.0 * st->mc_traced_random / lit, 100.0 * st->mc_traced_adaptive / lit,
-	       st->mc_rank_mean, st->mc_rank_max, 100 * st->t_mc_rays / col,
-	       100 * st->t_mc_recover / col, 100 * st->t_mc_shade / col, col, st->t_rows,
+	       st->mc_rank_mean, st->mc_rank_max, 100 * st->t_mc_rays / cd,
+	       100 * st->t_mc_recover / cd, 100 * st->t_mc_shade / cd, col, st->t_rows,
 	       st->t_clustering);
 }
 
-/* MRCS with the automatic budget to its stop (or the cap): T, e_M. */
+/* MRCS with the automatic budget to its stop (or the cap): T, e_M (its
+ * finished passes only: score). */
 static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm_render_params p,
 		    const struct lm_image *full, struct watch *w, struct lm_render_stats *st,
 		    char *err, size_t errlen)
 {
 	double cap = o->cap > 0 ? o->cap : o->cap_share * b->t_ref;
+	char at[512];
 	p.target_error = o->target;
 	w->budget = cap;
 	w->stop = cap;
+	w->wait = o->wait * cap;
 	w->target = o->target;
 	if (run(b, p, w, st, err, errlen))
 		return -1;
-	printf("mrcs target %.3f: %zu+%zu, %zu passes (%s): true %.5f in %.2f CPU s = 1/%.1f of "
-	       "the reference;",
-	       o->target, st->rows, st->clusters, st->passes,
-	       st->stopped_by[0] ? st->stopped_by : "the cap", w->err_at, w->t_at,
-	       b->t_ref / w->t_at);
+	struct lm_render_params again = p; /* its budget, without the pilot */
+	again.rows = (int)st->rows;
+	again.columns = (int)st->clusters;
+	int n = score(b, again, w, at, sizeof(at), err, errlen);
+	if (n < 0)
+		return -1;
+	printf("mrcs target %.3f: %zu+%zu, %zu passes (%s): ", o->target, st->rows, st->clusters,
+	       st->passes, st->stopped_by[0] ? st->stopped_by : "the cap");
+	if (!strncmp(at, "at ", 3)) /* a final image: the line as before */
+		printf("true %.5f in %.2f CPU s", w->at.err, w->at.t);
+	else
+		printf("%s", at);
+	if (n > 0)
+		printf(" = 1/%.1f of the reference", b->t_ref / w->at.t);
+	printf(";");
 	print_time("to the target", w->reached);
 	if (w->reached > 0)
 		printf(" (1/%.1f)", b->t_ref / w->reached);
@@ -214,28 +288,45 @@ static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm
 	return 0;
 }
 
-/* LightSlice, completion at each fraction and lightcuts at MRCS's T. */
+/* One of the others at equal time, its line's "at" part into at (score).
+ * Returns -1 with err set on a failed render. */
+static int run_other(const struct bench_setup *b, const struct lm_render_params *q,
+		     struct watch *w, struct lm_render_stats *st, char *at, size_t len, char *err,
+		     size_t errlen)
+{
+	if (run(b, *q, w, st, err, errlen))
+		return -1;
+	if (q->method == LM_METHOD_LIGHTCUTS) /* one pass: its rows done */
+		w->at.share = w->frac_at;
+	return score(b, *q, w, at, len, err, errlen) < 0 ? -1 : 0;
+}
+
+/* LightSlice, completion at each fraction and lightcuts at MRCS's T (its
+ * finished passes' time, else the cap: then there is no error of MRCS's
+ * to reach). */
 static int run_others(const struct opts *o, const struct bench_setup *b,
 		      const struct lm_render_params *p, const struct lm_image *full,
 		      struct watch *w, size_t mrows, size_t mcols, char *err, size_t errlen)
 {
 	struct lm_render_stats st;
-	double T = w->t_at;
+	char at[512];
+	double T = w->at.final ? w->at.t : w->budget;
 	if (!(T > 0)) { /* no image to be equal to: the others would run unbounded */
 		snprintf(err, errlen, "mrcs published no image within its cap: a larger cap");
 		return -1;
 	}
-	w->target = w->err_at;
+	w->target = w->at.final ? w->at.err : 0;
 	w->budget = T;
 	w->stop = o->over * T;
+	w->wait = o->wait * T;
 	struct lm_render_params q = *p;
 	q.passes = 100000;
 	if (o->lightslice) {
 		q.method = LM_METHOD_LIGHTSLICE;
-		if (run(b, q, w, &st, err, errlen))
+		if (run_other(b, &q, w, &st, at, sizeof(at), err, errlen))
 			return -1;
-		printf("lightslice: %zu slices x %zu columns, in pass %d: at %.2f CPU s true %.5f;",
-		       (size_t)b->resolved.slices, st.clusters, w->pass_at, w->t_at, w->err_at);
+		printf("lightslice: %zu slices x %zu columns, at equal time: %s;",
+		       (size_t)b->resolved.slices, st.clusters, at);
 		print_time("to mrcs's error", w->reached);
 		printf("\n");
 		report_kept(o, full, w, "lightslice");
@@ -250,9 +341,9 @@ static int run_others(const struct opts *o, const struct bench_setup *b,
 		q.rows = (int)mrows;
 		q.columns = o->columns > 0 ? o->columns : (int)(o->colf * mcols);
 		q.sample_fraction = (float)atof(f);
-		if (run(b, q, w, &st, err, errlen))
+		if (run_other(b, &q, w, &st, at, sizeof(at), err, errlen))
 			return -1;
-		print_completion(&q, &st, w);
+		print_completion(&q, &st, w, at);
 		char label[64];
 		snprintf(label, sizeof(label), "completion-%s", f);
 		report_kept(o, full, w, label);
@@ -262,12 +353,10 @@ static int run_others(const struct opts *o, const struct bench_setup *b,
 		q = *p;
 		q.method = LM_METHOD_LIGHTCUTS;
 		w->stop = T;
-		if (run(b, q, w, &st, err, errlen))
+		w->wait = 0;
+		if (run_other(b, &q, w, &st, at, sizeof(at), err, errlen))
 			return -1;
-		printf("lightcuts (cut_error default): at %.2f CPU s true %.5f, %.3f of its rows "
-		       "done%s, cut mean %.1f\n",
-		       w->t_at, w->err_at, w->frac_at, w->frac_at >= 1 ? " (finished)" : "",
-		       st.cut_mean);
+		printf("lightcuts (cut_error default): %s, cut mean %.1f\n", at, st.cut_mean);
 		report_kept(o, full, w, "lightcuts");
 	}
 	return 0;
@@ -302,7 +391,7 @@ static int run_bias(const struct opts *o, const struct bench_setup *b, struct lm
 	struct lm_image *mrcs = w.keep;
 	w.keep = NULL;
 	printf("bias: mrcs %zu+%zu, 1 pass: true %.5f in %.2f CPU s\n", st.rows, st.clusters,
-	       w.err_at, w.t_at);
+	       w.at.err, w.at.t);
 	fflush(stdout);
 	char fr[256], *save = NULL;
 	snprintf(fr, sizeof(fr), "%s", o->bias);
@@ -318,7 +407,7 @@ static int run_bias(const struct opts *o, const struct bench_setup *b, struct lm
 		printf("bias: completion %.3f: traced %.1f %% of lit entries, rank mean %.1f: true "
 		       "%.5f, from mrcs's pass %.5f, in %.2f CPU s\n",
 		       q.sample_fraction, 100.0 * tr / (st.mc_lit ? st.mc_lit : 1), st.mc_rank_mean,
-		       w.err_at, mrcs && w.keep ? diff_at(&b->truth, w.keep, mrcs) : -1, w.t_at);
+		       w.at.err, mrcs && w.keep ? diff_at(&b->truth, w.keep, mrcs) : -1, w.at.t);
 		fflush(stdout);
 		lm_image_free(w.keep);
 		w.keep = NULL;
@@ -333,8 +422,7 @@ static int usage(void)
 			"       [--pixels K] [--target-error E] [--seed S] [--fractions F1,F2,..]\n"
 			"       [--columns C | --col-factor X] [--skip-lightcuts] [--skip-lightslice]\n"
 			"       [--ref-fraction F] [--mrcs-cap T | --mrcs-cap-share X] [--over X]\n"
-			"       [--ref PATH.exr]"
-			" [--save DIR] [--bias F1,F2,..]\n");
+			"       [--pass-wait X] [--ref PATH.exr] [--save DIR] [--bias F1,F2,..]\n");
 	return 2;
 }
 
@@ -374,6 +462,8 @@ static int parse(int argc, char **argv, struct opts *o, struct lm_render_params 
 			o->cap_share = atof(v);
 		else if (!strcmp(a, "--over"))
 			o->over = atof(v);
+		else if (!strcmp(a, "--pass-wait"))
+			o->wait = atof(v);
 		else if (!strcmp(a, "--ref"))
 			o->refpath = v;
 		else if (!strcmp(a, "--save"))
@@ -384,7 +474,7 @@ static int parse(int argc, char **argv, struct opts *o, struct lm_render_params 
 			return usage();
 	}
 	if (!o->scene || o->K < 16 || !(o->target > 0) || !(o->frac > 0 && o->frac <= 1) ||
-	    !(o->over >= 1) || o->cap < 0 || o->cap_share < 0)
+	    !(o->over >= 1) || !(o->wait >= 0) || o->cap < 0 || o->cap_share < 0)
 		return usage();
 	return 0;
 }
@@ -396,7 +486,7 @@ int main(int argc, char **argv)
 				      .vpls = 50000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
 				      .preview_columns = -1, .progress_interval = -1 };
 	struct opts o = { .fractions = "0.05,0.1,0.2", .target = 0.02, .frac = 0.01, .colf = 2,
-			  .over = 1, .K = 2048, .lightcuts = 1, .lightslice = 1 };
+			  .over = 1, .wait = 3, .K = 2048, .lightcuts = 1, .lightslice = 1 };
 	int rc = parse(argc, argv, &o, &p);
 	if (rc)
 		return rc;

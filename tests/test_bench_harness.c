@@ -236,3 +236,79 @@ LM_TEST(bench_harness_levels_watch)
 	lm_image_free(e3);
 	lm_image_free(e05);
 }
+
+/* bench_equal_time_text (bench_completion's equal-time images): an image
+ * inside an unfinished first pass is flagged with the share of that pass
+ * done and not scored (no error figure, 0 finished passes), grandcentral's
+ * 505.9 % at 45 % of a pass (bench/TUNING.md) among them; one inside pass
+ * k >= 2 stands for its k - 1 finished passes; a final image is scored. */
+LM_TEST(bench_harness_unfinished_pass_flagged)
+{
+	char buf[512];
+	/* pass 1 at 45 % by CPU time: begun at 1 s, ended at 21 s, equal time 10 s */
+	struct equal_time e = { .pass = 1, .final = 0, .t = 9.9, .err = 5.059, .budget = 10,
+				.t_start = 1, .t_end = 21, .share = -1 };
+	int n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 0, "an unfinished first pass scored as %d passes: %s", n, buf);
+	LM_CHECK(strstr(buf, "no finished pass by the equal time") && strstr(buf, "45 % done"),
+		 "not flagged with its share: %s", buf);
+	LM_CHECK(!strstr(buf, "true") && !strstr(buf, "5.059") && !strstr(buf, "505"),
+		 "an error figure for an unfinished pass: %s", buf);
+	/* not ended within the run: no share, still flagged */
+	e.t_end = -1;
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 0 && strstr(buf, "no finished pass") && strstr(buf, "not ended") &&
+			 !strstr(buf, "true"),
+		 "%d: %s", n, buf);
+	/* lightcuts: the share as the method counts it */
+	e.share = 0.43;
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 0 && strstr(buf, "43 % done") && !strstr(buf, "true"), "%d: %s", n, buf);
+	/* an mrcs preview, and no image at all */
+	e = (struct equal_time){ .pass = 0, .err = 1.4, .budget = 10, .t_start = -1, .t_end = -1,
+				 .share = -1 };
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 0 && strstr(buf, "no finished pass") && !strstr(buf, "true"), "%d: %s", n,
+		 buf);
+	e.pass = -1;
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 0 && strstr(buf, "no image") && !strstr(buf, "true"), "%d: %s", n, buf);
+	/* inside pass 3: its 2 finished passes, ended where pass 3 began */
+	e = (struct equal_time){ .pass = 3, .t = 9.9, .err = 0.4, .budget = 10, .t_start = 7.5,
+				 .t_end = -1, .share = -1 };
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 2 && strstr(buf, "last finished pass, 2") && strstr(buf, "7.50") &&
+			 !strstr(buf, "true"),
+		 "%d: %s", n, buf);
+	/* a final image of 4 passes: scored */
+	e = (struct equal_time){ .pass = 4, .final = 1, .t = 8.25, .err = 0.0312, .budget = 10 };
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 4 && !strcmp(buf, "at 8.25 CPU s true 0.03120"), "%d: %s", n, buf);
+}
+
+/* bench_completion with MRCS cut long before its first pass ends (a cap
+ * of 0.01 CPU s): its line and the others' say there was no finished
+ * pass (or no image) by the equal time instead of an error figure, and
+ * the run goes on to the end (exit 0). */
+LM_TEST(bench_completion_unfinished_pass_not_scored)
+{
+	static char out[65536];
+	char cmd[4096];
+	snprintf(cmd, sizeof(cmd),
+		 "%s/bench/bench_completion " SIZE " --pixels 256 --fractions 0.1 --col-factor 1 "
+		 "--mrcs-cap 0.01 --skip-lightslice --pass-wait 1 2>&1",
+		 lm_test_builddir());
+	int rc = sh(cmd, out, sizeof(out));
+	LM_CHECK(rc == 0, "bench_completion exited %d:\n%.3000s", rc, out);
+	const char *lines[] = { "mrcs target 0.020: ", "completion 0.100: ", "lightcuts (cut_error" };
+	for (size_t i = 0; i < sizeof(lines) / sizeof(lines[0]); i++) {
+		const char *l = strstr(out, lines[i]);
+		LM_CHECK(l, "no '%s' line:\n%.3000s", lines[i], out);
+		size_t n = strcspn(l, "\n");
+		char line[2048];
+		snprintf(line, sizeof(line), "%.*s", (int)(n < sizeof(line) ? n : sizeof(line) - 1), l);
+		LM_CHECK((strstr(line, "no finished pass by the equal time") ||
+			  strstr(line, "no image by the equal time")) && !strstr(line, " true "),
+			 "scored or not flagged: %s", line);
+	}
+}

@@ -121,6 +121,39 @@ void bench_print_time(double t)
 		printf("%8.2f", t);
 }
 
+int bench_equal_time_text(const struct equal_time *e, char *buf, size_t len)
+{
+	if (e->final) {
+		snprintf(buf, len, "at %.2f CPU s true %.5f", e->t, e->err);
+		return e->pass > 0 ? e->pass : 1;
+	}
+	if (e->pass >= 2) {
+		snprintf(buf, len, "pass %d unfinished at the equal time: its last finished pass, "
+			 "%d, ended at %.2f CPU s",
+			 e->pass, e->pass - 1, e->t_start);
+		return e->pass - 1;
+	}
+	const char *no = "no finished pass by the equal time";
+	if (e->pass < 0)
+		snprintf(buf, len, "no image by the equal time %.2f CPU s", e->budget);
+	else if (e->pass == 0)
+		snprintf(buf, len, "%s %.2f CPU s (a preview only)", no, e->budget);
+	else if (e->share >= 0)
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 %.0f %% done)", no, e->budget,
+			 100 * fmin(e->share, 1.0));
+	else if (e->t_start >= 0 && e->t_end > e->t_start)
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 %.0f %% done by CPU time: begun at %.2f, "
+			 "ended at %.2f CPU s)",
+			 no, e->budget,
+			 100 * fmin((e->budget - e->t_start) / (e->t_end - e->t_start), 1.0),
+			 e->t_start, e->t_end);
+	else
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 begun at %.2f CPU s, not ended within the "
+			 "run)",
+			 no, e->budget, e->t_start);
+	return 0;
+}
+
 /* The pixels' gather points' rows summed over the VPLs, resolved. */
 static int truth_build(struct lm_oracle *o, const struct lm_gbuffer *g, size_t nvpl, size_t k,
 		       struct truth *t, char *err, size_t errlen)

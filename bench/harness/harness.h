@@ -86,6 +86,37 @@ int bench_levels_progress(void *ud, const struct lm_progress *p);
  * reached). */
 void bench_print_time(double t);
 
+/* An equal-time image, as a watch saw it: a progressive method's image is
+ * scored only where it is made of finished passes.  Inside pass k the
+ * renderer publishes the k - 1 finished passes averaged with pass k's
+ * done share scaled by n / done, which on grandcentral (local lights, a
+ * cluster's spot in x n / done or out) read 141-506 % in an unfinished
+ * first pass (bench/TUNING.md, "Why grandcentral reads over 100 %"): that
+ * measures how far the pass had got, not the method.  A render's final
+ * image is all finished passes (lm_render_stats.passes of them). */
+struct equal_time {
+	int pass;       /* lm_progress.pass it was published in (0: an mrcs
+			 * preview; -1: no image by the equal time) */
+	int final;      /* 1: the render's final image */
+	double t, err;  /* its CPU seconds and true error */
+	double budget;  /* the equal time, CPU seconds */
+	double t_start; /* CPU seconds at its pass's first image (-1: unknown) */
+	double t_end;   /* CPU seconds at that pass's end: the next pass's first
+			 * image or the final one (-1: not within the run) */
+	double share;   /* the share of its pass done as the method counts
+			 * (lightcuts' rows), or -1: by CPU time from t_start
+			 * and t_end where both are known */
+};
+
+/* The finished passes e stands for: every pass of a final image, else
+ * pass - 1 (0: none, and the image must not be scored).  Writes to buf
+ * what the comparison says of it: "at T CPU s true E" for a final image;
+ * for an unfinished pass with passes finished before it, the last of them
+ * (the caller renders those passes again for their image); with none,
+ * "no finished pass by the equal time" and how much of the first pass was
+ * done -- no error figure. */
+int bench_equal_time_text(const struct equal_time *e, char *buf, size_t len);
+
 struct bench_setup {
 	struct lm_scene *scene;
 	struct lm_bvh *bvh;
