@@ -12,7 +12,9 @@
 #           against the full image) and --save: the equal-time images
 #           (MRCS and completion only; grandcentral's MRCS cut at 1/10 of
 #           its reference: at 1/50 it has no image yet at this size).
-#           PNGs to docs/img/i36-SCENE-{ref,mrcs,completion}.png.
+#           PNGs to docs/img/i36-SCENE-{ref,mrcs,completion}.png (where the
+#           equal-time image is of finished passes: bench_completion scores
+#           and saves no unfinished pass as the method's).
 # bias:     temple 640x480, 100k VPLs: one pass of MRCS (189 rows, 1000
 #           columns) and of completion at each sampled fraction, the same
 #           representatives.
@@ -43,8 +45,14 @@ if [ "$WHAT" = pictures ] || [ "$WHAT" = all ]; then
       --fractions 0.05 --col-factor 1 --skip-lightslice --skip-lightcuts \
       --ref "$ref" --save "$OUT/png" | tee "$OUT/$1-320.txt"
     cp "$OUT/$1-320-ref.png" docs/img/i36-$1-ref.png
-    cp "$OUT/png/$1-mrcs.png" docs/img/i36-$1-mrcs.png
-    cp "$OUT/png/$1-completion-0.05.png" docs/img/i36-$1-completion.png
+    # an image of no finished pass is saved as ...-unfinished.png: not copied
+    for m in mrcs:mrcs completion-0.05:completion; do
+      if [ -f "$OUT/png/$1-${m%%:*}.png" ]; then
+        cp "$OUT/png/$1-${m%%:*}.png" "docs/img/i36-$1-${m#*:}.png"
+      else
+        echo "completion.sh: $1 ${m%%:*}: no finished pass by the equal time, docs/img/i36-$1-${m#*:}.png left as it was"
+      fi
+    done
   done
 fi
 if [ "$WHAT" = bias ] || [ "$WHAT" = all ]; then
