@@ -47,83 +47,106 @@ static int usage(void)
 	return 2;
 }
 
-int main(int argc, char **argv)
+/* The arguments: the bench's own, and the render options of the table. */
+struct opts {
+	const char *scene, *refpath;
+	int seeds, first;
+	size_t K;
+	double frac;
+};
+
+/* Returns 0, or the exit status (2) after a message. */
+static int parse(int argc, char **argv, struct opts *o, struct lm_render_params *p)
 {
-	char err[1024] = "";
-	const char *scene = NULL, *refpath = NULL;
-	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120,
-				      .vpls = 20000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
-				      .preview_columns = -1, .target_error = 0.02,
-				      .progress_interval = -1 };
-	int seeds = 1, first = 1;
-	size_t K = 4096;
-	double frac = 0.01;
 	for (int i = 1, rc; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		if (a[0] != '-') {
-			scene = a;
+			o->scene = a;
 			continue;
 		}
 		if (!v)
 			return usage();
 		i++;
 		if (!strcmp(a, "--seeds"))
-			seeds = atoi(v);
+			o->seeds = atoi(v);
 		else if (!strcmp(a, "--first"))
-			first = atoi(v);
+			o->first = atoi(v);
 		else if (!strcmp(a, "--pixels"))
-			K = (size_t)atol(v);
+			o->K = (size_t)atol(v);
 		else if (!strcmp(a, "--ref-fraction"))
-			frac = atof(v);
+			o->frac = atof(v);
 		else if (!strcmp(a, "--ref"))
-			refpath = v;
-		else if ((rc = lm_cli_parse_param("bench_budget", a, v, &p)) < 0)
+			o->refpath = v;
+		else if ((rc = lm_cli_parse_param("bench_budget", a, v, p)) < 0)
 			return 2; /* the table's options, its ranges */
 		else if (rc > 0)
 			return usage();
 	}
-	if (!scene || seeds < 1 || K < 16 || !(frac > 0 && frac <= 1) || !(p.target_error > 0))
+	if (!o->scene || o->seeds < 1 || o->K < 16 || !(o->frac > 0 && o->frac <= 1) ||
+	    !(p->target_error > 0))
 		return usage();
+	return 0;
+}
 
+/* Method seed `seed`: one render watched, its two lines.  Returns 0, or -1
+ * with err set. */
+static int run_seed(const struct bench_setup *b, struct lm_render_params *p, int seed,
+		    const struct lm_image *full, char *err, size_t errlen)
+{
+	struct lm_image *img = NULL;
+	struct lm_render_stats st;
+	struct levels_watch w = { .t = &b->truth, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
+	p->seed = (uint64_t)seed;
+	p->t_origin = lm_now();
+	if (lm_render(b->scene, b->bvh, p, &img, &st, bench_levels_progress, &w, err, errlen))
+		return -1;
+	double cpu = cpu_now() - w.t0 - w.excluded, se;
+	double e = truth_error(&b->truth, img, &se);
+	size_t ho = st.budget_clusterings ? lm_budget_holdout_count(st.rows) : 0;
+	double rays = (double)(st.rows + ho) * b->vpls->count + (double)st.columns * b->gbuf->samples;
+	printf("seed %d: %zu+%zu (%d clusterings, pass error %.4f), %zu passes, ended by %s;"
+	       " true %.5f (+-%.5f) est %.5f; CPU to 5/2/1 %%:", seed, st.rows,
+	       st.clusters, st.budget_clusterings, st.budget_pass_error, st.passes,
+	       st.stopped_by, e, se, st.estimated_error);
+	for (int l = 0; l < 3; l++)
+		bench_print_time(w.reached[l]);
+	printf("; stop %.2f CPU s = 1/%.1f of the reference; rays 1/%.1f",
+	       cpu, b->t_ref / cpu, b->rays_ref / rays);
+	if (full)
+		printf("; full-image true %.5f", lm_image_rel_rms(img, full));
+	printf("\n");
+	printf("  seconds: rows %.2f clustering %.2f columns %.2f total %.2f (wall)\n",
+	       st.t_rows, st.t_clustering, st.t_columns, st.t_total);
+	fflush(stdout);
+	lm_image_free(img);
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	char err[1024] = "";
+	struct lm_render_params p = { .method = LM_METHOD_MRCS, .width = 160, .height = 120,
+				      .vpls = 20000, .seed = 1, .visibility = LM_VIS_RAYTRACE,
+				      .preview_columns = -1, .target_error = 0.02,
+				      .progress_interval = -1 };
+	struct opts o = { .seeds = 1, .first = 1, .K = 4096, .frac = 0.01 };
+	int rc = parse(argc, argv, &o, &p);
+	if (rc)
+		return rc;
 	struct bench_setup b;
 	struct lm_image *full = NULL;
 	int status = 1;
-	if (bench_setup_open(&b, scene, &p, K, frac, err, sizeof(err)))
+	if (bench_setup_open(&b, o.scene, &p, o.K, o.frac, err, sizeof(err)))
 		goto fail;
-	printf("truth: %zu pixels, %.1f CPU s\n", K, b.t_truth);
+	printf("truth: %zu pixels, %.1f CPU s\n", o.K, b.t_truth);
 	printf("reference: %.1f CPU s (from %.1f %% of its columns), %.4g shadow rays\n", b.t_ref,
-	       100 * frac, b.rays_ref);
-	if (refpath && !(full = lm_image_read_exr(refpath, err, sizeof(err))))
+	       100 * o.frac, b.rays_ref);
+	if (o.refpath && !(full = lm_image_read_exr(o.refpath, err, sizeof(err))))
 		goto fail;
 	fflush(stdout);
-	for (int k = 0; k < seeds; k++) {
-		struct lm_image *img = NULL;
-		struct lm_render_stats st;
-		struct levels_watch w = { .t = &b.truth, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
-		p.seed = (uint64_t)(first + k);
-		p.t_origin = lm_now();
-		if (lm_render(b.scene, b.bvh, &p, &img, &st, bench_levels_progress, &w, err, sizeof(err)))
+	for (int k = 0; k < o.seeds; k++)
+		if (run_seed(&b, &p, o.first + k, full, err, sizeof(err)))
 			goto fail;
-		double cpu = cpu_now() - w.t0 - w.excluded, se;
-		double e = truth_error(&b.truth, img, &se);
-		size_t ho = st.budget_clusterings ? lm_budget_holdout_count(st.rows) : 0;
-		double rays = (double)(st.rows + ho) * b.vpls->count + (double)st.columns * b.gbuf->samples;
-		printf("seed %d: %zu+%zu (%d clusterings, pass error %.4f), %zu passes, ended by %s;"
-		       " true %.5f (+-%.5f) est %.5f; CPU to 5/2/1 %%:", first + k, st.rows,
-		       st.clusters, st.budget_clusterings, st.budget_pass_error, st.passes,
-		       st.stopped_by, e, se, st.estimated_error);
-		for (int l = 0; l < 3; l++)
-			bench_print_time(w.reached[l]);
-		printf("; stop %.2f CPU s = 1/%.1f of the reference; rays 1/%.1f",
-		       cpu, b.t_ref / cpu, b.rays_ref / rays);
-		if (full)
-			printf("; full-image true %.5f", lm_image_rel_rms(img, full));
-		printf("\n");
-		printf("  seconds: rows %.2f clustering %.2f columns %.2f total %.2f (wall)\n",
-		       st.t_rows, st.t_clustering, st.t_columns, st.t_total);
-		fflush(stdout);
-		lm_image_free(img);
-	}
 	status = 0;
 	goto out;
 fail:

@@ -186,12 +186,12 @@ static int port_open(int port)
 	return ok;
 }
 
-int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
-		     size_t errlen)
+/* n's scratch folder and its var/ (nginx's logs, pid, temp files: its
+ * user's).  0, or -1 with why in err. */
+static int nginx_scratch(struct farm_nginx *n, char *var, size_t varlen, char *err,
+			 size_t errlen)
 {
-	char cmd[8192], var[300], tls[1200] = "", conf[300], out[300];
 	const char *top = lm_test_outside_tmpdir();
-	memset(n, 0, sizeof(*n));
 	if (access("/usr/sbin/nginx", X_OK)) {
 		snprintf(err, errlen, "no /usr/sbin/nginx (deploy/install-deps.sh installs nginx-light)");
 		return -1;
@@ -201,7 +201,7 @@ int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *er
 		return -1;
 	}
 	snprintf(n->dir, sizeof(n->dir), "%s/nginx", top);
-	snprintf(var, sizeof(var), "%s/var", n->dir);
+	snprintf(var, varlen, "%s/var", n->dir);
 	if (mkdir(n->dir, 0755) || mkdir(var, 0700)) {
 		snprintf(err, errlen, "cannot make %s", var);
 		return -1;
@@ -213,29 +213,44 @@ int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *er
 		snprintf(err, errlen, "cannot give %s to nobody:nogroup", var);
 		return -1;
 	}
-	n->p.port = lm_test_free_port();
-	n->redirect_port = lm_test_free_port();
-	snprintf(n->error_log, sizeof(n->error_log), "%s/error.log", var);
-	snprintf(n->access_log, sizeof(n->access_log), "%s/lumatrix.access.log", var);
-	if (flags & FARM_NGINX_TLS) {
-		snprintf(cmd, sizeof(cmd),
-			 "openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=127.0.0.1 "
-			 "-keyout %s/privkey.pem -out %s/fullchain.pem >%s/openssl.log 2>&1 && "
-			 "chmod 644 %s/privkey.pem",
-			 n->dir, n->dir, n->dir, n->dir);
-		if (system(cmd) != 0) {
-			snprintf(err, errlen, "openssl could not make a certificate (%s/openssl.log)",
-				 n->dir);
-			return -1;
-		}
-		snprintf(tls, sizeof(tls),
-			 "-e 's|/etc/ssl/lumatrix/|%s/|' "
-			 "-e 's|listen 443 ssl http2;|listen 127.0.0.1:%d ssl http2;|'",
-			 n->dir, n->p.port);
-	} else {
-		snprintf(tls, sizeof(tls),
+	return 0;
+}
+
+/* The sed arguments of the TLS server's lines into tls: with
+ * FARM_NGINX_TLS a self-signed certificate made in n->dir, else the ssl
+ * lines dropped and a plain listen.  0, or -1 with why in err. */
+static int nginx_tls(struct farm_nginx *n, int flags, char *tls, size_t tlslen, char *err,
+		     size_t errlen)
+{
+	char cmd[2048];
+	if (!(flags & FARM_NGINX_TLS)) {
+		snprintf(tls, tlslen,
 			 "-e '/ssl_/d' -e 's|listen 443 ssl http2;|listen 127.0.0.1:%d;|'", n->p.port);
+		return 0;
 	}
+	snprintf(cmd, sizeof(cmd),
+		 "openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=127.0.0.1 "
+		 "-keyout %s/privkey.pem -out %s/fullchain.pem >%s/openssl.log 2>&1 && "
+		 "chmod 644 %s/privkey.pem",
+		 n->dir, n->dir, n->dir, n->dir);
+	if (system(cmd) != 0) {
+		snprintf(err, errlen, "openssl could not make a certificate (%s/openssl.log)", n->dir);
+		return -1;
+	}
+	snprintf(tls, tlslen,
+		 "-e 's|/etc/ssl/lumatrix/|%s/|' "
+		 "-e 's|listen 443 ssl http2;|listen 127.0.0.1:%d ssl http2;|'",
+		 n->dir, n->p.port);
+	return 0;
+}
+
+/* n->dir/site.conf (deploy/nginx/lumatrix.conf with the ports, logs and
+ * tls lines replaced) and the nginx.conf that includes it.  0, or -1 with
+ * why in err. */
+static int nginx_conf(struct farm_nginx *n, int up0, int up1, const char *var, const char *tls,
+		      char *err, size_t errlen)
+{
+	char cmd[8192];
 	snprintf(cmd, sizeof(cmd),
 		 "set -e; "
 		 "sed -e 's|server 127.0.0.1:8080;|server 127.0.0.1:%d;|' "
@@ -256,6 +271,23 @@ int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *er
 		snprintf(err, errlen, "could not derive the nginx conf: %s", cmd);
 		return -1;
 	}
+	return 0;
+}
+
+int farm_nginx_start(struct farm_nginx *n, int up0, int up1, int flags, char *err,
+		     size_t errlen)
+{
+	char var[300], tls[1200] = "", conf[300], out[300];
+	memset(n, 0, sizeof(*n));
+	if (nginx_scratch(n, var, sizeof(var), err, errlen))
+		return -1;
+	n->p.port = lm_test_free_port();
+	n->redirect_port = lm_test_free_port();
+	snprintf(n->error_log, sizeof(n->error_log), "%s/error.log", var);
+	snprintf(n->access_log, sizeof(n->access_log), "%s/lumatrix.access.log", var);
+	if (nginx_tls(n, flags, tls, sizeof(tls), err, errlen) ||
+	    nginx_conf(n, up0, up1, var, tls, err, errlen))
+		return -1;
 	snprintf(conf, sizeof(conf), "%s/nginx.conf", n->dir);
 	snprintf(out, sizeof(out), "%s/nginx.out", lm_test_tmpdir());
 	const char *as_root[] = { "setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups",
