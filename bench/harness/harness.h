@@ -1,8 +1,11 @@
 /* harness.h -- the measuring harness of the benchmarks: the scene with
  * one VPL set (every bench), a full reference of that set read or
- * rendered once (bench_error, bench_seeds), and for bench_budget and
- * bench_completion the exact truth at K random pixels, the reference's
- * CPU time from a share of its columns, and the process's CPU clock.
+ * rendered once (bench_error, bench_seeds), the progress watch of the
+ * first CPU second under 5, 2 and 1 % true error (bench_budget,
+ * bench_error), for bench_budget and bench_completion the exact truth at
+ * K random pixels and the reference's CPU time from a share of its
+ * columns, the process's CPU clock, and bench_completion's verdict on an
+ * equal-time image (only finished passes are scored).
  *
  * The truth is the reference at K random pixels, exactly: every gather
  * point of those pixels against every VPL (the oracle's rows, summed over
