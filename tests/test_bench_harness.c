@@ -47,6 +47,16 @@ static double after(const char *from, const char *key)
 
 #define SIZE "cornell --width 48 --height 36 --vpls 1000"
 
+/* bench_completion at SIZE with args; its output (stdout and stderr) in
+ * out.  Returns its exit status. */
+static int completion(const char *args, char *out, size_t outlen)
+{
+	char cmd[8192];
+	snprintf(cmd, sizeof(cmd), "%s/bench/bench_completion " SIZE " %s 2>&1",
+		 lm_test_builddir(), args);
+	return sh(cmd, out, outlen);
+}
+
 static int make_reference(char *ref, size_t len, char *out, size_t outlen)
 {
 	char args[2048];
@@ -79,10 +89,8 @@ LM_TEST(bench_harness_truth_matches_full_reference)
 	LM_NOTE("bench_budget: truth at 8192 draws %.5f, full image %.5f", e, full);
 
 	snprintf(cmd, sizeof(cmd),
-		 "%s/bench/bench_completion " SIZE " --pixels 8192 --fractions 0.1 "
-		 "--col-factor 1 --skip-lightslice --ref %s 2>&1",
-		 lm_test_builddir(), ref);
-	rc = sh(cmd, out, sizeof(out));
+		 "--pixels 8192 --fractions 0.1 --col-factor 1 --skip-lightslice --ref %s", ref);
+	rc = completion(cmd, out, sizeof(out));
 	LM_CHECK(rc == 0, "bench_completion exited %d:\n%.3000s", rc, out);
 	const char *m = strstr(out, "mrcs target 0.020: ");
 	e = after(m, ": true ");
@@ -98,12 +106,8 @@ LM_TEST(bench_harness_truth_matches_full_reference)
 LM_TEST(bench_completion_bias_against_the_same_representatives)
 {
 	static char out[65536];
-	char cmd[4096];
-	snprintf(cmd, sizeof(cmd),
-		 "%s/bench/bench_completion " SIZE " --pixels 1024 --rows 60 --columns 120 --slices 8 "
-		 "--bias 0.05,1 2>&1",
-		 lm_test_builddir());
-	int rc = sh(cmd, out, sizeof(out));
+	int rc = completion("--pixels 1024 --rows 60 --columns 120 --slices 8 --bias 0.05,1", out,
+			    sizeof(out));
 	LM_CHECK(rc == 0, "bench_completion --bias exited %d:\n%.3000s", rc, out);
 	double em = after(strstr(out, "bias: mrcs 60+"), "1 pass: true ");
 	const char *lo = strstr(out, "bias: completion 0.050: "),
@@ -293,12 +297,9 @@ LM_TEST(bench_harness_unfinished_pass_flagged)
 LM_TEST(bench_completion_unfinished_pass_not_scored)
 {
 	static char out[65536];
-	char cmd[4096];
-	snprintf(cmd, sizeof(cmd),
-		 "%s/bench/bench_completion " SIZE " --pixels 256 --fractions 0.1 --col-factor 1 "
-		 "--mrcs-cap 0.01 --skip-lightslice --pass-wait 1 2>&1",
-		 lm_test_builddir());
-	int rc = sh(cmd, out, sizeof(out));
+	int rc = completion("--pixels 256 --fractions 0.1 --col-factor 1 --mrcs-cap 0.01 "
+			    "--skip-lightslice --pass-wait 1",
+			    out, sizeof(out));
 	LM_CHECK(rc == 0, "bench_completion exited %d:\n%.3000s", rc, out);
 	const char *lines[] = { "mrcs target 0.020: ", "completion 0.100: ", "lightcuts (cut_error" };
 	for (size_t i = 0; i < sizeof(lines) / sizeof(lines[0]); i++) {
