@@ -28,51 +28,14 @@
  * automatic budget; else 300 and 900).  Summary: medians over the seeds.
  * Ray visibility.  Exit 0, 1 on a failed render, 2 on bad arguments.
  */
-#include "bvh.h"
+#include "harness/harness.h"
 #include "cli_args.h"
-#include "image.h"
-#include "render.h"
-#include "scene.h"
 #include "util.h"
-#include "vpl.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <time.h>
-
-static const double levels[3] = { 0.05, 0.02, 0.01 };
-
-/* The process's CPU seconds, all threads. */
-static double cpu_now(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-	return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-struct watch {
-	const struct lm_image *ref;
-	double t0;         /* CPU seconds at the start */
-	double excluded;   /* CPU seconds spent measuring, not rendering */
-	double reached[3]; /* CPU seconds from t0, or -1 */
-};
-
-static int on_progress(void *ud, const struct lm_progress *p)
-{
-	struct watch *w = ud;
-	if (!p->image || p->pass < 1)
-		return 0;
-	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
-	double e = lm_image_rel_rms(p->image, w->ref);
-	for (int k = 0; k < 3; k++)
-		if (w->reached[k] < 0 && e < levels[k])
-			w->reached[k] = t;
-	w->excluded += cpu_now() - c0;
-	return 0;
-}
 
 static double median(double *v, int n)
 {
@@ -92,14 +55,6 @@ static double median(double *v, int n)
 	/* the missing ones count as above every reached one */
 	int k = n / 2;
 	return k < m ? s[k] : -1;
-}
-
-static void print_time(double t)
-{
-	if (t < 0)
-		printf("%8s", "-");
-	else
-		printf("%8.2f", t);
 }
 
 /* One run: the arguments, and what the steps share. */
@@ -152,33 +107,17 @@ static int bench_args(struct bench *b, int argc, char **argv)
 
 /* The VPLs (seed 1, shared by every render) and the reference: read from
  * --ref when that file exists, else rendered (its CPU time printed) and
- * written there.  Returns 0, or -1 with b->err set. */
-static int bench_reference(struct bench *b)
+ * written there (bench_reference, harness.h).  Returns 0, or -1 with
+ * b->err set. */
+static int bench_reference_open(struct bench *b)
 {
-	b->s = lm_scene_open(b->scene, NULL, b->err, sizeof(b->err));
-	b->bvh = b->s ? lm_bvh_create(b->s, b->err, sizeof(b->err)) : NULL;
-	if (!b->bvh)
+	double cpu;
+	if (bench_scene_open(b->scene, &b->p, &b->s, &b->bvh, &b->vs, b->err, sizeof(b->err)) ||
+	    !(b->ref = bench_reference(b->s, b->bvh, &b->p, b->refpath, &cpu, NULL, b->err,
+				       sizeof(b->err))))
 		return -1;
-	struct lm_vpl_params vp = { .count = b->p.vpls, .seed = 1 };
-	if (!(b->vs = lm_vpl_trace(b->s, b->bvh, &vp, b->err, sizeof(b->err))))
-		return -1;
-	b->p.vpl_set = b->vs;
-	struct stat st;
-	if (b->refpath && stat(b->refpath, &st) == 0)
-		return (b->ref = lm_image_read_exr(b->refpath, b->err, sizeof(b->err))) ? 0 : -1;
-	struct lm_render_params rp = b->p;
-	rp.method = LM_METHOD_REFERENCE;
-	rp.target_error = 0;
-	rp.alternate = 0;
-	double t = cpu_now();
-	if (lm_render(b->s, b->bvh, &rp, &b->ref, NULL, NULL, NULL, b->err, sizeof(b->err)))
-		return -1;
-	printf("reference: %.2f CPU s\n", cpu_now() - t);
-	/* uncompressed: a ZIP round trip of some images reads back NaNs
-	 * here (issue 24's closing note) */
-	struct lm_exr_options raw = { .compression = LM_EXR_NONE };
-	if (b->refpath && lm_image_write_exr(b->ref, b->refpath, &raw, b->err, sizeof(b->err)))
-		return -1;
+	if (cpu >= 0)
+		printf("reference: %.2f CPU s\n", cpu);
 	return 0;
 }
 
@@ -188,11 +127,11 @@ static int bench_seed(struct bench *b, int k)
 	struct lm_render_params *p = &b->p;
 	struct lm_image *img = NULL;
 	struct lm_render_stats rs;
-	struct watch w = { b->ref, cpu_now(), 0, { -1, -1, -1 } };
+	struct levels_watch w = { .ref = b->ref, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
 	p->seed = (uint64_t)(b->first + k);
 	p->t_origin = lm_now();
-	if (lm_render(b->s, b->bvh, p, &img, &rs, b->passes ? NULL : on_progress, &w, b->err,
-		      sizeof(b->err)))
+	lm_progress_fn watch = b->passes ? NULL : bench_levels_progress;
+	if (lm_render(b->s, b->bvh, p, &img, &rs, watch, &w, b->err, sizeof(b->err)))
 		return -1;
 	double t = lm_image_rel_rms(img, b->ref);
 	lm_image_free(img);
@@ -207,7 +146,7 @@ static int bench_seed(struct bench *b, int k)
 	printf("seed %d: rows %zu clusters %zu, to 5/2/1 %%:", b->first + k, rs.rows, rs.clusters);
 	for (int l = 0; l < 3; l++) {
 		b->reached[l][k] = w.reached[l];
-		print_time(w.reached[l]);
+		bench_print_time(w.reached[l]);
 	}
 	printf("  (%zu passes, final true %.5f est %.5f, ended by %s", rs.passes, t,
 	       rs.estimated_error, rs.stopped_by);
@@ -235,7 +174,7 @@ static void bench_summary(struct bench *b, const struct lm_render_params *shown)
 	if (!b->passes) {
 		printf("median CPU seconds to 5/2/1 %%:");
 		for (int l = 0; l < 3; l++)
-			print_time(median(b->reached[l], seeds));
+			bench_print_time(median(b->reached[l], seeds));
 		printf("  (limit %g s, median passes %.0f)\n", b->limit, median(b->np, seeds));
 		return;
 	}
@@ -264,7 +203,7 @@ int main(int argc, char **argv)
 	if (status)
 		return status == 1 ? 0 : status;
 	status = 1;
-	if (bench_reference(&b))
+	if (bench_reference_open(&b))
 		goto fail;
 	if (b.passes > 0)
 		b.p.passes = b.passes;
@@ -287,8 +226,6 @@ fail:
 	fprintf(stderr, "bench_error: %s\n", b.err);
 out:
 	lm_image_free(b.ref);
-	lm_vpl_set_free(b.vs);
-	lm_bvh_destroy(b.bvh);
-	lm_scene_free(b.s);
+	bench_scene_close(b.s, b.bvh, b.vs);
 	return status;
 }
