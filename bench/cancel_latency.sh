@@ -8,9 +8,10 @@
 # until no VPL trace or scene load runs any more.
 # usage: bench/cancel_latency.sh [BUILD_DIR] [STAGE...]   (RUNS=3)
 #   stages: vpls (2,000,000 VPLs), gbuffer (4096x4096 spp 4), oracle_setup
-#   (4096x4096 spp 1), load (temple, 728k triangles, on a daemon started
-#   afresh for each run, so the scene is not resident yet: the job is
-#   cancelled while it is parsed and its BVH built)
+#   (4096x4096 spp 1), load (a 2,000,000-triangle grid, written here in
+#   temple's place through --scene-dir, on a daemon started afresh for
+#   each run so that it is not resident yet: the job is cancelled while
+#   the scene is parsed and its BVH built, 3.5 s in all on the idle VM)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${1:-build}
@@ -19,14 +20,46 @@ STAGES=${*:-vpls gbuffer}
 RUNS=${RUNS:-3}
 S=$(mktemp -d)
 DPID=
+trap 'kill $DPID 2>/dev/null; wait 2>/dev/null; rm -rf "$S"' EXIT
+# the load stage's scene: the library with temple.glb a 2M-triangle grid
+mkdir "$S/lib"
+for f in "$B"/scenes/*.glb; do ln -s "$(realpath "$f")" "$S/lib/"; done
+case " $STAGES " in *" load "*)
+	rm "$S/lib/temple.glb"
+	python3 - "$S/lib/temple.glb" 1000 <<'PY'
+import array, json, struct, sys
+path, n = sys.argv[1], int(sys.argv[2])  # n x n quads: 2 n^2 triangles in y = 0
+pos, idx, w = array.array("f"), array.array("I"), n + 1
+for j in range(w):
+    pos.extend([c for i in range(w) for c in (i / n, 0.0, j / n)])
+for j in range(n):
+    idx.extend([k for a in range(j * w, j * w + n) for k in (a, a + w, a + 1, a + 1, a + w, a + w + 1)])
+nv, ni = len(pos) // 3, len(idx)
+doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+       "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+       "accessors": [{"bufferView": 0, "componentType": 5126, "count": nv, "type": "VEC3",
+                      "min": [0, 0, 0], "max": [1, 0, 1]},
+                     {"bufferView": 1, "componentType": 5125, "count": ni, "type": "SCALAR"}],
+       "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": nv * 12},
+                       {"buffer": 0, "byteOffset": nv * 12, "byteLength": ni * 4}],
+       "buffers": [{"byteLength": nv * 12 + ni * 4}]}
+js = json.dumps(doc).encode()
+js += b" " * (-len(js) % 4)
+binary = pos.tobytes() + idx.tobytes()
+with open(path, "wb") as f:
+    f.write(struct.pack("<4sII", b"glTF", 2, 28 + len(js) + len(binary)))
+    f.write(struct.pack("<I4s", len(js), b"JSON") + js + struct.pack("<I4s", len(binary), b"BIN\0"))
+    f.write(binary)
+PY
+	;;
+esac
 start_daemon() {
 	if [ -n "$DPID" ]; then kill "$DPID" 2>/dev/null; wait "$DPID" 2>/dev/null || true; fi
 	PORT=$((20000 + RANDOM % 20000))
 	"$B/lumatrixd" --listen "127.0.0.1:$PORT" --memory-budget 12G --job-threads 1 \
-		2>>"$S/daemon.log" & DPID=$!
+		--scene-dir "$S/lib" 2>>"$S/daemon.log" & DPID=$!
 	for _ in $(seq 400); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.05; done
 }
-trap 'kill $DPID 2>/dev/null; wait 2>/dev/null; rm -rf "$S"' EXIT
 start_daemon
 TCK=$(getconf CLK_TCK)
 job() { # stage seed
@@ -41,7 +74,7 @@ median() { sort -g | awk '{a[NR] = $1} END {print a[int((NR + 1) / 2)]}'; }
 for st in $STAGES; do
 	: >"$S/wall"; : >"$S/cpu"; : >"$S/wall_stop"; : >"$S/cpu_stop"
 	for r in $(seq "$RUNS"); do
-		[ "$st" = load ] && start_daemon # temple not resident yet
+		[ "$st" = load ] && start_daemon # the grid not resident yet
 		id=$(curl -s -X POST "http://127.0.0.1:$PORT/v1/jobs" -d "$(job "$st" $((1000 + r)))" |
 			jq -r .id)
 		[ -n "$id" ] && [ "$id" != null ] || { echo "$st: POST refused" >&2; exit 1; }
