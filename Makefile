@@ -107,7 +107,7 @@ FUZZ_HTTP_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_http.fo \
 		renderer/utf8.c renderer/params.c)
 # the glTF target: the loader's own sources (C++ glue, byte checks, textures)
 FUZZ_GLTF_OBJ := $(BUILD)/fuzz/tests/fuzz/fuzz_gltf.fo $(BUILD)/fuzz/tests/fuzz/tinygltf_impl.fo \
-	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_tri scene_tangents scene_gltf gltf_nodes gltf_mesh gltf_access gltf_material gltf_anim gltf_draco gltf_meshopt gltf_check texture)
+	$(patsubst %,$(BUILD)/fuzz/renderer/%.fo,scene scene_tri scene_tangents scene_gltf gltf_nodes gltf_mesh gltf_morph gltf_access gltf_material gltf_anim gltf_draco gltf_meshopt gltf_check texture)
 FUZZ_OBJ  := $(BUILD)/fuzz/tests/fuzz/fuzz_job.fo $(BUILD)/fuzz/server/job_parse.fo \
 	$(BUILD)/fuzz/renderer/params.fo $(FUZZ_GLTF_OBJ) $(FUZZ_HTTP_OBJ)
 BINS += $(FUZZ_BIN)

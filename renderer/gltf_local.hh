@@ -5,7 +5,9 @@
  *   scene_gltf.cc  the C entry points and load's steps: checks, parse,
  *                  images, materials, extras, the finished lm_scene;
  *   gltf_nodes.cc  the scene graph: roots, node transforms, lights, camera;
- *   gltf_mesh.cc   accessors and primitives: vertices, indices, normals;
+ *   gltf_mesh.cc   primitives: vertices, indices, normals;
+ *   gltf_morph.cc  morph targets, node weights, the runs' per-vertex
+ *                  records for the animation;
  *   gltf_anim.cc   animations, after the walk (anim.h).
  *
  * Nothing here crosses into C: every exception is caught in scene_gltf.cc.
@@ -112,7 +114,28 @@ uint32_t view_index(const view &v, size_t i);
 #define LM_SCENE_TRIANGLE_BYTES 112.0
 #define LM_SCENE_DEFAULT_MAX_BYTES 2147483648.0
 
-struct prim;   /* one primitive's checked inputs (gltf_mesh.cc) */
+/* One primitive's checked inputs (gltf_mesh.cc reads and emits them,
+ * gltf_morph.cc its morph targets). */
+struct prim {
+	std::string where; /* "mesh \"name\" primitive N", for messages */
+	view vp, vn, vt;
+	bool has_n = false, has_t = false;
+	/* skinned: JOINTS_n / WEIGHTS_n views, nsets of them (0: not skinned) */
+	view vj[2], vw[2];
+	int nsets = 0;
+	/* material attributes (prim_material_attributes): TEXCOORD_1, COLOR_0,
+	 * TANGENT */
+	view vt1, vc, vtan;
+	bool has_t1 = false, has_c = false, has_tan = false;
+	int mat = -1;
+	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
+	/* morph targets: the node's weights (one per target), each target's
+	 * POSITION and NORMAL deltas (vp.count * 3, empty where absent) */
+	const std::vector<float> *weights = nullptr;
+	std::vector<std::vector<float>> tpos, tnrm;
+	bool record = false; /* the node's run keeps them (a mesh with targets) */
+};
+
 struct xform;  /* a primitive's world transform (gltf_mesh.cc) */
 
 /* KHR_draco_mesh_compression (gltf_draco.cc): the file rewritten so that
@@ -206,7 +229,7 @@ struct loader {
 	bool node_light(int ni, const tinygltf::Node &n, const mat4 &world);
 	void node_camera(int ni, const tinygltf::Node &n, const mat4 &world);
 
-	/* gltf_mesh.cc: accessors and primitives */
+	/* gltf_access.cc: accessors; gltf_mesh.cc: primitives */
 	bool get_view(int ai, const char *what, const std::string &where, view *v);
 	bool view_bytes(int ai, const char *what, const std::string &where,
 			const unsigned char **bytes, size_t *len);
@@ -221,7 +244,6 @@ struct loader {
 		       const std::vector<float> &weights);
 	bool prim_attributes(const tinygltf::Primitive &p, prim &q);
 	bool prim_skin(const tinygltf::Primitive &p, prim &q);
-	bool prim_targets(const tinygltf::Primitive &p, prim &q);
 	bool prim_material_attributes(const tinygltf::Primitive &p, prim &q);
 	void put_material_vertex(const prim &q, const xform &x, size_t dst, size_t src);
 	bool prim_positions(const prim &q);
@@ -230,15 +252,18 @@ struct loader {
 	int material_slot(int mat);
 	bool emit(const prim &q, const mat4 &world);
 	void put_vertex(const prim &q, const xform &x, size_t dst, size_t src);
+	void flat_normals(size_t base, size_t nv, size_t ibase, size_t ntri, bool has_n);
+	/* gltf_morph.cc: a primitive's morph targets, the run's records of a
+	 * vertex (rest attributes and deltas, skin influences), flat normals
+	 * back to mesh space, the number of a mesh's targets (the same in
+	 * every primitive), a node's weights (node.weights, else
+	 * mesh.weights, else zeros; one per target) */
+	bool prim_targets(const tinygltf::Primitive &p, prim &q);
 	void morph_record(const prim &q, size_t src);
 	void skin_record(const prim &q, size_t src);
 	void morph_flat_normals(size_t base, size_t nv, const mat4 &world);
-	/* morph targets (gltf_mesh.cc): the number of a mesh's targets (the
-	 * same in every primitive), a node's weights (node.weights, else
-	 * mesh.weights, else zeros; one per target) */
 	bool mesh_targets(int mi, int *n);
 	bool node_weights(int ni, std::vector<float> *w);
-	void flat_normals(size_t base, size_t nv, size_t ibase, size_t ntri, bool has_n);
 
 	/* gltf_anim.cc: the animations into s->anim (none: left NULL), from
 	 * the walk and s's moved geometry; extras is the lumatrix extras'

@@ -18,14 +18,9 @@
  * gets zeros (uv), white (colour) or a zero tangent (generated later from
  * the uvs, scene.c).
  *
- * Morph targets: every primitive of a mesh has the same number (at most
- * 256); a target's POSITION and NORMAL deltas (VEC3, one per vertex) are
- * read, TANGENT and other attributes ignored.  The flattened scene is the
- * mesh under the node's weights (node.weights, else mesh.weights, else
- * zeros).  For the animation, the node's run keeps each vertex's
- * mesh-space rest position and normal and each target's deltas.  A
- * primitive without NORMAL gets flat normals of the shape under the
- * default weights; they do not follow animated weights.
+ * Morph targets (read in gltf_morph.cc, which also keeps what the
+ * animation needs of each vertex): the flattened scene is the mesh under
+ * the node's weights (node.weights, else mesh.weights, else zeros).
  */
 #include "gltf_local.hh"
 
@@ -38,27 +33,6 @@ extern "C" {
 }
 
 namespace lm_gltf {
-
-/* One primitive's checked inputs. */
-struct prim {
-	std::string where; /* "mesh \"name\" primitive N", for messages */
-	view vp, vn, vt;
-	bool has_n = false, has_t = false;
-	/* skinned: JOINTS_n / WEIGHTS_n views, nsets of them (0: not skinned) */
-	view vj[2], vw[2];
-	int nsets = 0;
-	/* material attributes (prim_material_attributes): TEXCOORD_1, COLOR_0,
-	 * TANGENT */
-	view vt1, vc, vtan;
-	bool has_t1 = false, has_c = false, has_tan = false;
-	int mat = -1;
-	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
-	/* morph targets: the node's weights (one per target), each target's
-	 * POSITION and NORMAL deltas (vp.count * 3, empty where absent) */
-	const std::vector<float> *weights = nullptr;
-	std::vector<std::vector<float>> tpos, tnrm;
-	bool record = false; /* the node's run keeps them (a mesh with targets) */
-};
 
 /* A primitive's world matrix w, its normal matrix nm, and whether it
  * mirrors (negative determinant). */
@@ -286,39 +260,6 @@ void loader::put_material_vertex(const prim &q, const xform &x, size_t dst, size
 	t[3] = x.flip ? -sg : sg;
 }
 
-/* Each morph target's POSITION and NORMAL deltas (VEC3, one per vertex,
- * finite; sparse accepted); TANGENT and the other attributes a target may
- * carry are not morphed here and are ignored. */
-bool loader::prim_targets(const tinygltf::Primitive &p, prim &q)
-{
-	q.tpos.assign(p.targets.size(), {});
-	q.tnrm.assign(p.targets.size(), {});
-	for (size_t k = 0; k < p.targets.size(); k++)
-		for (const auto &att : p.targets[k]) {
-			bool is_pos = att.first == "POSITION";
-			if (!is_pos && att.first != "NORMAL")
-				continue;
-			std::vector<float> &d = is_pos ? q.tpos[k] : q.tnrm[k];
-			std::string where = fmt("%s morph target %zu", q.where.c_str(), k);
-			if (!read_floats(att.second, 3, att.first.c_str(), where, &d))
-				return false;
-			if (d.size() != q.vp.count * 3) {
-				err = fmt("%s: %s has %zu elements, the primitive %zu vertices", where.c_str(),
-					  att.first.c_str(), d.size() / 3, q.vp.count);
-				return false;
-			}
-			for (size_t i = 0; i < d.size(); i++)
-				if (!std::isfinite(d[i])) {
-					err = fmt("%s: %s delta of vertex %zu is not finite", where.c_str(),
-						  att.first.c_str(), i / 3);
-					return false;
-				}
-			if (!q.has_n)
-				q.tnrm[k].clear(); /* no normals to morph: flat ones are made */
-		}
-	return true;
-}
-
 bool loader::prim_positions(const prim &q)
 {
 	for (size_t i = 0; i < q.vp.count; i++)
@@ -502,121 +443,6 @@ bool loader::emit(const prim &q, const mat4 &world)
 	flat_normals(base, out_nv, ibase, ntri, q.has_n);
 	if (q.record && !q.has_n)
 		morph_flat_normals(base, out_nv, world);
-	return true;
-}
-
-/* Vertex src's rest (unweighted) mesh-space position, normal and target
- * deltas onto the node's run (gltf_anim.cc hands them to anim.c). */
-void loader::morph_record(const prim &q, size_t src)
-{
-	mesh_run &r = runs.back();
-	for (int c = 0; c < 3; c++) {
-		r.mpos.push_back(view_get(q.vp, src, c));
-		r.mnrm.push_back(q.has_n ? view_get(q.vn, src, c) : 0.0f);
-	}
-	for (int c = 0; c < 4; c++) /* TANGENT as the file has it, w 0 without */
-		r.mtan.push_back(!q.has_tan ? 0.0f : c < 3 ? view_get(q.vtan, src, c)
-					    : view_get(q.vtan, src, 3) < 0 ? -1.0f : 1.0f);
-	r.any_mtan = r.any_mtan || q.has_tan;
-	for (size_t k = 0; k < q.tpos.size(); k++)
-		for (int c = 0; c < 3; c++) {
-			r.dpos[k].push_back(q.tpos[k].empty() ? 0.0f : q.tpos[k][3 * src + c]);
-			r.dnrm[k].push_back(q.tnrm[k].empty() ? 0.0f : q.tnrm[k][3 * src + c]);
-			r.any_dnrm = r.any_dnrm || !q.tnrm[k].empty();
-		}
-	if (r.skin >= 0)
-		skin_record(q, src);
-}
-
-/* Vertex src's joints and weights onto the skinned run: the sets' four
- * pairs each (zeros after the last set), the weights scaled to sum to 1
- * (quantised weights sum to 1 only nearly), a zero weight's joint 0. */
-void loader::skin_record(const prim &q, size_t src)
-{
-	mesh_run &r = runs.back();
-	uint32_t j[LM_ANIM_INFLUENCES] = { 0 };
-	float w[LM_ANIM_INFLUENCES] = { 0 }, sum = 0;
-	for (int set = 0; set < q.nsets; set++)
-		for (int c = 0; c < 4; c++) {
-			float wt = view_get(q.vw[set], src, c);
-			if (wt > 0) {
-				j[4 * set + c] = (uint32_t)view_get(q.vj[set], src, c);
-				w[4 * set + c] = wt;
-				sum += wt;
-			}
-		}
-	for (int k = 0; k < LM_ANIM_INFLUENCES; k++) {
-		r.sj.push_back(j[k]);
-		r.sw.push_back(sum > 0 ? w[k] / sum : 0.0f);
-	}
-}
-
-/* A primitive without NORMAL: its flat world normals (of the shape under
- * the default weights) back to mesh space (n_mesh ~ M^T n_world) as the
- * run's rest normals; they do not follow the weights. */
-void loader::morph_flat_normals(size_t base, size_t nv, const mat4 &world)
-{
-	mesh_run &r = runs.back();
-	const double *w = world.m;
-	for (size_t i = 0; i < nv; i++) {
-		const float *n = &nrm[(base + i) * 3];
-		float *o = &r.mnrm[(base - r.vfirst + i) * 3];
-		for (int k = 0; k < 3; k++)
-			o[k] = (float)(w[4 * k] * n[0] + w[4 * k + 1] * n[1] + w[4 * k + 2] * n[2]);
-		lm_normalize(o);
-	}
-}
-
-/* The number of morph targets of mesh mi: the same in every primitive
- * (the spec's rule), at most 256. */
-bool loader::mesh_targets(int mi, int *n)
-{
-	const tinygltf::Mesh &mesh = m.meshes[mi];
-	*n = 0;
-	for (size_t pi = 0; pi < mesh.primitives.size(); pi++) {
-		size_t t = mesh.primitives[pi].targets.size();
-		if (t > 256) {
-			err = fmt("mesh \"%s\" primitive %zu has %zu morph targets (at most 256 are supported)",
-				  mesh.name.c_str(), pi, t);
-			return false;
-		}
-		if (pi && t != (size_t)*n) {
-			err = fmt("mesh \"%s\": primitive %zu has %zu morph targets, primitive 0 has %d "
-				  "(all primitives must have the same number)", mesh.name.c_str(), pi, t, *n);
-			return false;
-		}
-		*n = (int)t;
-	}
-	return true;
-}
-
-bool loader::node_weights(int ni, std::vector<float> *w)
-{
-	const tinygltf::Node &n = m.nodes[ni];
-	w->clear();
-	int nt = 0;
-	if (n.mesh < 0 || (size_t)n.mesh >= m.meshes.size())
-		return true;
-	if (!mesh_targets(n.mesh, &nt))
-		return false;
-	const tinygltf::Mesh &mesh = m.meshes[n.mesh];
-	const std::vector<double> &src = n.weights.empty() ? mesh.weights : n.weights;
-	if (!src.empty() && src.size() != (size_t)nt) {
-		err = n.weights.empty()
-			      ? fmt("mesh \"%s\": \"weights\" holds %zu numbers but the mesh has %d morph "
-				    "targets", mesh.name.c_str(), src.size(), nt)
-			      : fmt("node %d: \"weights\" holds %zu numbers but its mesh \"%s\" has %d "
-				    "morph targets", ni, src.size(), mesh.name.c_str(), nt);
-		return false;
-	}
-	w->assign((size_t)nt, 0.0f);
-	for (size_t k = 0; k < src.size(); k++) {
-		(*w)[k] = (float)src[k];
-		if (!std::isfinite((*w)[k])) {
-			err = fmt("node %d: morph weight %zu is not finite", ni, k);
-			return false;
-		}
-	}
 	return true;
 }
 
