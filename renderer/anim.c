@@ -355,23 +355,31 @@ static void morph_vertex(const struct lm_anim_mesh *m, size_t v, const float *w,
 	}
 }
 
-/* Vertex v's tangent under matrix mat into the frame s (which owns its
- * tangents): the mesh-space one turned by mat (a tangent is a surface
- * direction), its sign flipped by a mirroring mat; w 0 where the file
- * had none, for lm_scene_generate_tangents to make from the posed uvs.
- * Returns whether it left one to make. */
-static int pose_tangent(const struct lm_anim_mesh *m, size_t v, const float *mat,
+/* Vertex v's tangent under morph weights w and matrix mat into the frame
+ * s (which owns its tangents): the mesh-space one plus the targets'
+ * weighted TANGENT deltas, turned by mat (a tangent is a surface
+ * direction) and normalised, its sign (never morphed) flipped by a
+ * mirroring mat; w 0 where the file had none (or the morph cancels it),
+ * for lm_scene_generate_tangents to make from the posed uvs.  Returns
+ * whether it left one to make. */
+static int pose_tangent(const struct lm_anim_mesh *m, size_t v, const float *w, const float *mat,
 			struct lm_scene *s)
 {
 	if (!s->tangents)
 		return 0;
 	float *ot = s->tangents + 4 * (m->vfirst + v);
 	const float *lt = m->tan ? m->tan + 4 * v : NULL;
-	if (!lt || lt[3] == 0.0f) {
+	float mt[3] = { 0, 0, 0 };
+	for (int c = 0; lt && c < 3; c++)
+		mt[c] = lt[c];
+	for (int k = 0; lt && m->dtan && k < m->ntargets; k++)
+		for (int c = 0; c < 3 && w[k] != 0.0f; c++)
+			mt[c] += w[k] * m->dtan[((size_t)k * m->vcount + v) * 3 + c];
+	mat_dir(mat, mt, ot);
+	if (!lt || lt[3] == 0.0f || !(lm_dot(ot, ot) > 0)) {
 		ot[0] = ot[1] = ot[2] = ot[3] = 0.0f;
 		return 1;
 	}
-	mat_dir(mat, lt, ot);
 	lm_normalize(ot);
 	float det = mat[0] * (mat[5] * mat[10] - mat[9] * mat[6]) -
 		    mat[4] * (mat[1] * mat[10] - mat[9] * mat[2]) +
@@ -394,7 +402,7 @@ static int pose_mesh(const struct lm_anim_mesh *m, const float *world, const flo
 		for (int r = 0; r < 3; r++)
 			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
 		lm_normalize(on);
-		gen |= pose_tangent(m, v, world, s);
+		gen |= pose_tangent(m, v, w, world, s);
 	}
 	return gen;
 }
@@ -429,7 +437,7 @@ static int pose_skin(const struct lm_anim_mesh *m, const float *worlds, const fl
 		for (int r = 0; r < 3; r++)
 			on[r] = nm[r] * ln[0] + nm[3 + r] * ln[1] + nm[6 + r] * ln[2];
 		lm_normalize(on);
-		gen |= pose_tangent(m, v, mat, s);
+		gen |= pose_tangent(m, v, w, mat, s);
 	}
 	return gen;
 }
@@ -670,6 +678,7 @@ void lm_anim_free(struct lm_anim *a)
 		free(a->meshes[i].tan);
 		free(a->meshes[i].dpos);
 		free(a->meshes[i].dnrm);
+		free(a->meshes[i].dtan);
 		free(a->meshes[i].joints);
 		free(a->meshes[i].ibm);
 		free(a->meshes[i].vjoint);

@@ -69,8 +69,9 @@ struct lm_anim_node {
 
 /* A run of the flattened scene's vertices placed by one node: positions
  * vfirst .. vfirst + vcount, with their mesh-space rest positions and
- * normals and, per morph target, position and normal offsets
- * (ntargets * vcount * 3 each; dnrm may be NULL). */
+ * normals and, per morph target, position, normal and tangent offsets
+ * (ntargets * vcount * 3 each; dnrm and dtan may be NULL; dtan moves the
+ * xyz of tan, whose w stays). */
 struct lm_anim_mesh {
 	int node;
 	size_t vfirst, vcount;
@@ -80,7 +81,7 @@ struct lm_anim_mesh {
 	 * (lm_scene_generate_tangents) */
 	float *tan;
 	int ntargets;
-	float *dpos, *dnrm;
+	float *dpos, *dnrm, *dtan;
 	/* Linear blend skinning (njoints > 0), after the morph targets: the
 	 * skin's joint nodes (joints, njoints node indices) and inverse bind
 	 * matrices (ibm, njoints * 16, column-major), and per vertex

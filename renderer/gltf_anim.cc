@@ -302,10 +302,14 @@ void loader::anim_morph_mesh(const mesh_run &r, lm_anim_mesh *d)
 	d->dpos = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
 	if (r.any_dnrm)
 		d->dnrm = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
+	if (r.any_dtan && d->tan)
+		d->dtan = (float *)c_zeroed(n * (size_t)r.ntargets, sizeof(float));
 	for (int k = 0; k < r.ntargets; k++) {
 		memcpy(d->dpos + k * n, r.dpos[k].data(), n * sizeof(float));
 		if (d->dnrm)
 			memcpy(d->dnrm + k * n, r.dnrm[k].data(), n * sizeof(float));
+		if (d->dtan)
+			memcpy(d->dtan + k * n, r.dtan[k].data(), n * sizeof(float));
 	}
 }
 

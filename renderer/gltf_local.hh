@@ -130,9 +130,10 @@ struct prim {
 	int mat = -1;
 	std::vector<uint32_t> corners; /* vertex numbers of the triangles */
 	/* morph targets: the node's weights (one per target), each target's
-	 * POSITION and NORMAL deltas (vp.count * 3, empty where absent) */
+	 * POSITION, NORMAL and TANGENT deltas (vp.count * 3, empty where
+	 * absent; TANGENT's are xyz, the sign is not morphed) */
 	const std::vector<float> *weights = nullptr;
-	std::vector<std::vector<float>> tpos, tnrm;
+	std::vector<std::vector<float>> tpos, tnrm, ttan;
 	bool record = false; /* the node's run keeps them (a mesh with targets) */
 };
 
@@ -190,13 +191,13 @@ struct loader {
 		mat4 world;
 		/* a mesh with morph targets: per vertex of the run, its
 		 * mesh-space rest position and normal (before any weight) and
-		 * each target's deltas (dpos[k], dnrm[k]: vcount * 3) */
+		 * each target's deltas (dpos[k], dnrm[k], dtan[k]: vcount * 3) */
 		int ntargets;
-		bool any_dnrm;
+		bool any_dnrm, any_dtan = false;
 		std::vector<float> mpos, mnrm;
 		std::vector<float> mtan; /* vcount * 4 where any has TANGENT */
 		bool any_mtan = false;
-		std::vector<std::vector<float>> dpos, dnrm;
+		std::vector<std::vector<float>> dpos, dnrm, dtan;
 		/* a skinned mesh (skin >= 0): emitted in mesh space; per vertex
 		 * LM_ANIM_INFLUENCES joint numbers (into the skin's joints) and
 		 * weights (summing to 1, or all 0) */
@@ -259,6 +260,8 @@ struct loader {
 	 * every primitive), a node's weights (node.weights, else
 	 * mesh.weights, else zeros; one per target) */
 	bool prim_targets(const tinygltf::Primitive &p, prim &q);
+	bool target_delta(int ai, const char *what, const std::string &where, size_t nv,
+			  std::vector<float> *d);
 	void morph_record(const prim &q, size_t src);
 	void skin_record(const prim &q, size_t src);
 	void morph_flat_normals(size_t base, size_t nv, const mat4 &world);

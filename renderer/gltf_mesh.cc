@@ -13,8 +13,9 @@
  * Texture coordinates: TEXCOORD_0 and TEXCOORD_1 (float or normalised
  * integers, VEC2), the two sets a material's textures may name; COLOR_0
  * (VEC3 or VEC4, float or normalised unsigned byte/short) multiplies the
- * base colour; TANGENT (float VEC4) goes to world space by the world
- * matrix, its sign flipped by a mirroring one.  A primitive without them
+ * base colour; TANGENT (float VEC4), morphed by its targets' deltas under
+ * the default weights, goes to world space by the world matrix, its sign
+ * flipped by a mirroring one.  A primitive without them
  * gets zeros (uv), white (colour) or a zero tangent (generated later from
  * the uvs, scene.c).
  *
@@ -233,7 +234,10 @@ bool loader::prim_material_attributes(const tinygltf::Primitive &p, prim &q)
 	return true;
 }
 
-/* Vertex src's TEXCOORD_1, COLOR_0 and TANGENT to scene vertex dst. */
+/* Vertex src's TEXCOORD_1, COLOR_0 and TANGENT to scene vertex dst: the
+ * tangent's xyz under the node's default weights (its targets' TANGENT
+ * deltas), turned by the world matrix and normalised, its w the file's
+ * sign (flipped by a mirroring matrix). */
 void loader::put_material_vertex(const prim &q, const xform &x, size_t dst, size_t src)
 {
 	for (int c = 0; c < 2; c++)
@@ -245,10 +249,14 @@ void loader::put_material_vertex(const prim &q, const xform &x, size_t dst, size
 	if (!q.has_tan)
 		return;
 	const double *w = x.w;
-	double a = view_get(q.vtan, src, 0), b = view_get(q.vtan, src, 1), c = view_get(q.vtan, src, 2);
-	double o[3], l2 = 0;
+	double mt[3], o[3], l2 = 0;
+	for (int c = 0; c < 3; c++)
+		mt[c] = view_get(q.vtan, src, c);
+	for (size_t k = 0; k < q.ttan.size(); k++)
+		for (int c = 0; c < 3 && !q.ttan[k].empty(); c++)
+			mt[c] += (*q.weights)[k] * q.ttan[k][3 * src + c];
 	for (int r = 0; r < 3; r++) {
-		o[r] = w[r] * a + w[4 + r] * b + w[8 + r] * c;
+		o[r] = w[r] * mt[0] + w[4 + r] * mt[1] + w[8 + r] * mt[2];
 		l2 += o[r] * o[r];
 	}
 	double l = std::sqrt(l2);

@@ -3,10 +3,10 @@
  * gltf_mesh.cc, which calls in here and is never called back).
  *
  * Morph targets: every primitive of a mesh has the same number (at most
- * 256); a target's POSITION and NORMAL deltas (VEC3, one per vertex) are
- * read, TANGENT and other attributes ignored.  A node's weights are
- * node.weights, else mesh.weights, else zeros.  For the animation, the
- * node's run keeps each vertex's mesh-space rest position, normal and
+ * 256); a target's POSITION, NORMAL and TANGENT deltas (VEC3, one per
+ * vertex; a tangent's w is not morphed) are read, other attributes
+ * ignored.  A node's weights are node.weights, else mesh.weights, else
+ * zeros.  For the animation, the node's run keeps each vertex's mesh-space rest position, normal and
  * tangent, each target's deltas and, for a skinned node, the vertex's
  * joints and weights.  A primitive without NORMAL gets flat normals of
  * the shape under the default weights; they do not follow animated
@@ -15,6 +15,7 @@
 #include "gltf_local.hh"
 
 #include <cmath>
+#include <cstring>
 
 extern "C" {
 #include "util.h"
@@ -22,41 +23,69 @@ extern "C" {
 
 namespace lm_gltf {
 
-/* Each morph target's POSITION and NORMAL deltas (VEC3, one per vertex,
- * finite; sparse accepted); TANGENT and the other attributes a target may
- * carry are not morphed here and are ignored. */
+/* Each morph target's POSITION, NORMAL and TANGENT deltas (target_delta);
+ * the other attributes a target may carry (TEXCOORD_n, COLOR_n) are
+ * ignored.  A primitive without NORMAL drops its NORMAL deltas (flat
+ * normals are made), one without TANGENT its TANGENT deltas (tangents
+ * are generated from the uvs, as the unmorphed ones are). */
 bool loader::prim_targets(const tinygltf::Primitive &p, prim &q)
 {
 	q.tpos.assign(p.targets.size(), {});
 	q.tnrm.assign(p.targets.size(), {});
-	for (size_t k = 0; k < p.targets.size(); k++)
+	q.ttan.assign(p.targets.size(), {});
+	for (size_t k = 0; k < p.targets.size(); k++) {
+		std::string where = fmt("%s morph target %zu", q.where.c_str(), k);
 		for (const auto &att : p.targets[k]) {
-			bool is_pos = att.first == "POSITION";
-			if (!is_pos && att.first != "NORMAL")
-				continue;
-			std::vector<float> &d = is_pos ? q.tpos[k] : q.tnrm[k];
-			std::string where = fmt("%s morph target %zu", q.where.c_str(), k);
-			if (!read_floats(att.second, 3, att.first.c_str(), where, &d))
+			const std::string &a = att.first;
+			std::vector<float> *d = a == "POSITION" ? &q.tpos[k] : a == "NORMAL" ? &q.tnrm[k]
+						: a == "TANGENT" ? &q.ttan[k] : nullptr;
+			if (d && !target_delta(att.second, a.c_str(), where, q.vp.count, d))
 				return false;
-			if (d.size() != q.vp.count * 3) {
-				err = fmt("%s: %s has %zu elements, the primitive %zu vertices", where.c_str(),
-					  att.first.c_str(), d.size() / 3, q.vp.count);
-				return false;
-			}
-			for (size_t i = 0; i < d.size(); i++)
-				if (!std::isfinite(d[i])) {
-					err = fmt("%s: %s delta of vertex %zu is not finite", where.c_str(),
-						  att.first.c_str(), i / 3);
-					return false;
-				}
-			if (!q.has_n)
-				q.tnrm[k].clear(); /* no normals to morph: flat ones are made */
+		}
+		if (!q.has_n)
+			q.tnrm[k].clear();
+		if (!q.has_tan)
+			q.ttan[k].clear();
+	}
+	return true;
+}
+
+/* One target's deltas of attribute what (POSITION, NORMAL, TANGENT): VEC3
+ * (TANGENT's w, the handedness, is not displaced: the spec's "Morph
+ * Targets"), nv of them (one per vertex), finite; sparse accepted.
+ * NORMAL and TANGENT deltas are float or, with KHR_mesh_quantization,
+ * normalised byte or short; POSITION deltas any type read_floats maps
+ * (KHR_mesh_quantization also allows integer ones). */
+bool loader::target_delta(int ai, const char *what, const std::string &where, size_t nv,
+			  std::vector<float> *d)
+{
+	if (!read_floats(ai, 3, what, where, d))
+		return false;
+	const tinygltf::Accessor &acc = m.accessors[ai];
+	int ct = acc.componentType;
+	bool quantized = acc.normalized && (ct == TINYGLTF_COMPONENT_TYPE_BYTE ||
+					    ct == TINYGLTF_COMPONENT_TYPE_SHORT);
+	if (strcmp(what, "POSITION") && ct != TINYGLTF_COMPONENT_TYPE_FLOAT && !quantized) {
+		err = fmt("%s: %s accessor %d has component type %d%s (a %s delta must be float, or "
+			  "normalised byte or short with KHR_mesh_quantization)", where.c_str(), what,
+			  ai, ct, acc.normalized ? ", normalised" : "", what);
+		return false;
+	}
+	if (d->size() != nv * 3) {
+		err = fmt("%s: %s has %zu elements, the primitive %zu vertices", where.c_str(), what,
+			  d->size() / 3, nv);
+		return false;
+	}
+	for (size_t i = 0; i < d->size(); i++)
+		if (!std::isfinite((*d)[i])) {
+			err = fmt("%s: %s delta of vertex %zu is not finite", where.c_str(), what, i / 3);
+			return false;
 		}
 	return true;
 }
 
-/* Vertex src's rest (unweighted) mesh-space position, normal and target
- * deltas onto the node's run (gltf_anim.cc hands them to anim.c). */
+/* Vertex src's rest (unweighted) mesh-space position, normal, tangent and
+ * target deltas onto the node's run (gltf_anim.cc hands them to anim.c). */
 void loader::morph_record(const prim &q, size_t src)
 {
 	mesh_run &r = runs.back();
@@ -68,12 +97,15 @@ void loader::morph_record(const prim &q, size_t src)
 		r.mtan.push_back(!q.has_tan ? 0.0f : c < 3 ? view_get(q.vtan, src, c)
 					    : view_get(q.vtan, src, 3) < 0 ? -1.0f : 1.0f);
 	r.any_mtan = r.any_mtan || q.has_tan;
-	for (size_t k = 0; k < q.tpos.size(); k++)
+	for (size_t k = 0; k < q.tpos.size(); k++) {
 		for (int c = 0; c < 3; c++) {
 			r.dpos[k].push_back(q.tpos[k].empty() ? 0.0f : q.tpos[k][3 * src + c]);
 			r.dnrm[k].push_back(q.tnrm[k].empty() ? 0.0f : q.tnrm[k][3 * src + c]);
-			r.any_dnrm = r.any_dnrm || !q.tnrm[k].empty();
+			r.dtan[k].push_back(q.ttan[k].empty() ? 0.0f : q.ttan[k][3 * src + c]);
 		}
+		r.any_dnrm = r.any_dnrm || !q.tnrm[k].empty();
+		r.any_dtan = r.any_dtan || !q.ttan[k].empty();
+	}
 	if (r.skin >= 0)
 		skin_record(q, src);
 }

@@ -278,6 +278,7 @@ bool loader::node_mesh(int ni, const tinygltf::Node &n, const mat4 &world)
 	r.ntargets = (int)w.size();
 	r.dpos.resize(w.size());
 	r.dnrm.resize(w.size());
+	r.dtan.resize(w.size());
 	r.skin = cur_skin;
 	any_skin = any_skin || cur_skin >= 0;
 	runs.push_back(std::move(r));
