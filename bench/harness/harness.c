@@ -1,5 +1,5 @@
-/* harness.c -- the measuring harness of bench_budget and bench_completion
- * (harness.h: what is measured and how). */
+/* harness.c -- the measuring harness of the benchmarks (harness.h: what
+ * is measured and how). */
 #include "harness.h"
 #include "oracle.h"
 #include "util.h"
@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 
 double cpu_now(void)
@@ -15,6 +16,59 @@ double cpu_now(void)
 	struct timespec ts;
 	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
 	return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+int bench_scene_open(const char *name, struct lm_render_params *p, struct lm_scene **scene,
+		     struct lm_bvh **bvh, struct lm_vpl_set **vpls, char *err, size_t errlen)
+{
+	*bvh = NULL;
+	*vpls = NULL;
+	if (!(*scene = lm_scene_open(name, NULL, err, errlen)) ||
+	    !(*bvh = lm_bvh_create(*scene, err, errlen)))
+		return -1;
+	struct lm_vpl_params vp = { .count = p->vpls, .seed = 1 };
+	if (!(*vpls = lm_vpl_trace(*scene, *bvh, &vp, err, errlen)))
+		return -1;
+	p->vpl_set = *vpls;
+	return 0;
+}
+
+void bench_scene_close(struct lm_scene *scene, struct lm_bvh *bvh, struct lm_vpl_set *vpls)
+{
+	lm_vpl_set_free(vpls);
+	lm_bvh_destroy(bvh);
+	lm_scene_free(scene);
+}
+
+struct lm_image *bench_reference(const struct lm_scene *scene, const struct lm_bvh *bvh,
+				 const struct lm_render_params *p, const char *path,
+				 double *t_cpu, double *t_wall, char *err, size_t errlen)
+{
+	struct lm_image *ref = NULL;
+	struct stat st;
+	if (t_cpu)
+		*t_cpu = -1;
+	if (t_wall)
+		*t_wall = -1;
+	if (path && stat(path, &st) == 0)
+		return lm_image_read_exr(path, err, errlen);
+	double c0 = cpu_now(), w0 = lm_now();
+	struct lm_render_params rp = *p;
+	rp.method = LM_METHOD_REFERENCE;
+	rp.target_error = 0;
+	rp.alternate = 0;
+	if (lm_render(scene, bvh, &rp, &ref, NULL, NULL, NULL, err, errlen))
+		return NULL;
+	if (t_cpu)
+		*t_cpu = cpu_now() - c0;
+	if (t_wall)
+		*t_wall = lm_now() - w0;
+	struct lm_exr_options raw = { .compression = LM_EXR_NONE };
+	if (path && lm_image_write_exr(ref, path, &raw, err, errlen)) {
+		lm_image_free(ref);
+		return NULL;
+	}
+	return ref;
 }
 
 double truth_error(const struct truth *t, const struct lm_image *img, double *se)
@@ -41,6 +95,63 @@ double truth_error(const struct truth *t, const struct lm_image *img, double *se
 		*se = q > 0 ? sqrt(var_q) / (2 * sqrt(q)) : 0;
 	}
 	return sqrt(q);
+}
+
+const double bench_levels[3] = { 0.05, 0.02, 0.01 };
+
+int bench_levels_progress(void *ud, const struct lm_progress *p)
+{
+	struct levels_watch *w = ud;
+	if (!p->image || p->pass < 1)
+		return 0;
+	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
+	double e = w->t ? truth_error(w->t, p->image, NULL) : lm_image_rel_rms(p->image, w->ref);
+	for (int k = 0; k < 3; k++)
+		if (w->reached[k] < 0 && e < bench_levels[k])
+			w->reached[k] = t;
+	w->excluded += cpu_now() - c0;
+	return 0;
+}
+
+void bench_print_time(double t)
+{
+	if (t < 0)
+		printf("%8s", "-");
+	else
+		printf("%8.2f", t);
+}
+
+int bench_equal_time_text(const struct equal_time *e, char *buf, size_t len)
+{
+	if (e->final) {
+		snprintf(buf, len, "at %.2f CPU s true %.5f", e->t, e->err);
+		return e->pass > 0 ? e->pass : 1;
+	}
+	if (e->pass >= 2) {
+		snprintf(buf, len, "pass %d unfinished at the equal time: its last finished pass, "
+			 "%d, ended at %.2f CPU s",
+			 e->pass, e->pass - 1, e->t_start);
+		return e->pass - 1;
+	}
+	const char *no = "no finished pass by the equal time";
+	if (e->pass < 0)
+		snprintf(buf, len, "no image by the equal time %.2f CPU s", e->budget);
+	else if (e->pass == 0)
+		snprintf(buf, len, "%s %.2f CPU s (a preview only)", no, e->budget);
+	else if (e->share >= 0)
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 %.0f %% done)", no, e->budget,
+			 100 * fmin(e->share, 1.0));
+	else if (e->t_start >= 0 && e->t_end > e->t_start)
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 %.0f %% done by CPU time: begun at %.2f, "
+			 "ended at %.2f CPU s)",
+			 no, e->budget,
+			 100 * fmin((e->budget - e->t_start) / (e->t_end - e->t_start), 1.0),
+			 e->t_start, e->t_end);
+	else
+		snprintf(buf, len, "%s %.2f CPU s (pass 1 begun at %.2f CPU s, not ended within the "
+			 "run)",
+			 no, e->budget, e->t_start);
+	return 0;
 }
 
 /* The pixels' gather points' rows summed over the VPLs, resolved. */
@@ -132,13 +243,8 @@ int bench_setup_open(struct bench_setup *b, const char *scene, struct lm_render_
 		     size_t k, double ref_fraction, char *err, size_t errlen)
 {
 	memset(b, 0, sizeof(*b));
-	if (!(b->scene = lm_scene_open(scene, NULL, err, errlen)) ||
-	    !(b->bvh = lm_bvh_create(b->scene, err, errlen)))
+	if (bench_scene_open(scene, p, &b->scene, &b->bvh, &b->vpls, err, errlen))
 		return -1;
-	struct lm_vpl_params vp = { .count = p->vpls, .seed = 1 };
-	if (!(b->vpls = lm_vpl_trace(b->scene, b->bvh, &vp, err, errlen)))
-		return -1;
-	p->vpl_set = b->vpls;
 	b->resolved = *p;
 	struct lm_render_params *r = &b->resolved;
 	if (lm_render_params_resolve(r, b->scene, err, errlen))
@@ -170,8 +276,6 @@ void bench_setup_close(struct bench_setup *b)
 	free(b->truth.pix);
 	free(b->truth.rgb);
 	lm_gbuffer_free(b->gbuf);
-	lm_vpl_set_free(b->vpls);
-	lm_bvh_destroy(b->bvh);
-	lm_scene_free(b->scene);
+	bench_scene_close(b->scene, b->bvh, b->vpls);
 	memset(b, 0, sizeof(*b));
 }
