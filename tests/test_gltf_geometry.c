@@ -594,11 +594,23 @@ LM_TEST(geom_skinned_tangents_follow_the_joint)
  * (KHR_mesh_quantization), and malformed: 2 float VEC4, 3 three
  * elements for four vertices, 4 unsigned byte, not normalised (5: the
  * TANGENT delta float, the NORMAL delta unsigned byte).  weight:
- * the mesh's weights; anim: a weights channel from 0 at t = 0 to 1 at
- * t = 1 instead. */
-static const char *morph_tangent_quad(const char *name, const float base[4], int delta,
-				      float weight, int anim)
+ * the mesh's weights; how & 1 (anim): a weights channel from 0 at t = 0
+ * to 1 at t = 1 instead; how & 2: skinned to one joint node that holds
+ * still (the skinned run poses the morph, anim.c's pose_skin). */
+static void skin_to_still_joint(struct glb *g, json_t *att, json_t *node)
 {
+	static const uint8_t j[4][4] = { { 0 } };
+	static const float w[4][4] = { { 1, 0, 0, 0 }, { 1, 0, 0, 0 }, { 1, 0, 0, 0 }, { 1, 0, 0, 0 } };
+	json_object_set_new(att, "JOINTS_0", json_integer(glb_acc(g, j, sizeof(j), UB, "VEC4", 4, 0)));
+	json_object_set_new(att, "WEIGHTS_0", json_integer(glb_acc(g, w, sizeof(w), F, "VEC4", 4, 0)));
+	json_object_set_new(node, "skin", json_integer(0));
+}
+
+static const char *morph_tangent_quad(const char *name, const float base[4], int delta,
+				      float weight, int how)
+{
+	int anim = how & 1;
+	json_t *node = json_object();
 	struct glb g;
 	glb_init(&g);
 	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
@@ -617,6 +629,8 @@ static const char *morph_tangent_quad(const char *name, const float base[4], int
 		du[v][0] = du[v][2] = 1, du[v][1] = du[v][3] = 0;
 	}
 	json_object_set_new(att, "TANGENT", json_integer(glb_acc(&g, tg, sizeof(tg), F, "VEC4", 4, 0)));
+	if (how & 2)
+		skin_to_still_joint(&g, att, node);
 	int mesh = glb_mesh(&g, att, ai, 4);
 	json_t *jm = json_array_get(json_object_get(g.j, "meshes"), (size_t)mesh);
 	json_t *prim = json_array_get(json_object_get(jm, "primitives"), 0);
@@ -643,7 +657,11 @@ static const char *morph_tangent_quad(const char *name, const float base[4], int
 		if (!anim)
 			json_object_set_new(jm, "weights", json_pack("[f]", (double)weight));
 	}
-	glb_node(&g, json_pack("{s:i}", "mesh", mesh), 1);
+	json_object_set_new(node, "mesh", json_integer(mesh));
+	glb_node(&g, node, 1);
+	if (how & 2)
+		json_object_set_new(g.j, "skins", json_pack("[{s:[i]}]", "joints",
+							    glb_node(&g, json_object(), 1)));
 	if (anim) {
 		float t[2] = { 0, 1 }, w[2] = { 0, 1 };
 		int in = glb_acc(&g, t, sizeof(t), F, "SCALAR", 2, 0);
@@ -679,40 +697,45 @@ LM_TEST(geom_morph_tangent_delta_turns_the_tangent)
 	LM_CHECK(r1, "%s", err);
 	LM_CHECK(!same_tangents(r0, r1, 1e-3f, why, sizeof(why)),
 		 "the turned and unturned quads shade alike: the test would show nothing");
-	static const struct { int delta; float weight; int turned; } still[] = {
-		{ 0, 1, 1 }, { 1, 1, 1 }, { 0, 0, 0 }, { 1, 0, 0 },
+	static const struct { int delta; float weight; int turned, skin; } still[] = {
+		{ 0, 1, 1, 0 }, { 1, 1, 1, 0 }, { 0, 0, 0, 0 }, { 1, 0, 0, 0 }, { 0, 1, 1, 2 },
 	};
 	for (size_t i = 0; i < sizeof(still) / sizeof(still[0]); i++) {
 		struct lm_scene *s = lm_scene_load_file(
-			morph_tangent_quad("mt_still.glb", tan_x, still[i].delta, still[i].weight, 0), err,
-			sizeof(err));
+			morph_tangent_quad("mt_still.glb", tan_x, still[i].delta, still[i].weight,
+					   still[i].skin), err, sizeof(err));
 		LM_CHECK(s, "%s", err);
 		LM_CHECK(same_tangents(s, still[i].turned ? r1 : r0, 1e-5f, why, sizeof(why)),
-			 "still, %s delta, weight %g vs the %s quad: %s",
+			 "still%s, %s delta, weight %g vs the %s quad: %s", still[i].skin ? " skinned" : "",
 			 still[i].delta ? "quantized" : "float", (double)still[i].weight,
 			 still[i].turned ? "turned" : "unturned", why);
 		lm_scene_free(s);
 	}
-	struct lm_scene *a = lm_scene_load_file(morph_tangent_quad("mt_anim.glb", tan_x, 0, 0, 1),
-						err, sizeof(err));
-	LM_CHECK(a && a->anim, "%s", a ? "no animation" : err);
-	LM_CHECK(same_tangents(a, r0, 1e-5f, why, sizeof(why)), "animated file's still: %s", why);
-	struct lm_anim_frame f = { 0 };
-	LM_CHECK(lm_anim_pose(a->anim, a, 1.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
-	LM_CHECK(same_tangents(&f.scene, r1, 1e-5f, why, sizeof(why)), "frame at t = 1: %s", why);
-	LM_CHECK(lm_anim_pose(a->anim, a, 0.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
-	LM_CHECK(same_tangents(&f.scene, r0, 1e-5f, why, sizeof(why)), "frame at t = 0: %s", why);
-	LM_CHECK(lm_anim_pose(a->anim, a, 0.5f, &f, err, sizeof(err)) == 0, "pose: %s", err);
-	for (size_t v = 0; v < f.scene.nverts; v++) {
-		const float *t = f.scene.tangents + 4 * v;
-		LM_CHECK(fabsf(t[0] - (float)M_SQRT1_2) < 1e-5f && fabsf(t[1]) < 1e-5f &&
-				 fabsf(t[2] + (float)M_SQRT1_2) < 1e-5f && t[3] == 1.0f,
-			 "frame at t = 0.5: vertex %zu tangent %g %g %g %g (want 0.7071 0 -0.7071 1)", v,
-			 t[0], t[1], t[2], t[3]);
+	for (int how = 1; how <= 3; how += 2) { /* animated weights; then skinned too */
+		struct lm_scene *a = lm_scene_load_file(
+			morph_tangent_quad("mt_anim.glb", tan_x, 0, 0, how), err, sizeof(err));
+		LM_CHECK(a && a->anim, "%s", a ? "no animation" : err);
+		LM_CHECK(same_tangents(a, r0, 1e-5f, why, sizeof(why)), "how %d: still: %s", how, why);
+		struct lm_anim_frame f = { 0 };
+		LM_CHECK(lm_anim_pose(a->anim, a, 1.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK(same_tangents(&f.scene, r1, 1e-5f, why, sizeof(why)), "how %d: frame at t = 1: "
+			 "%s", how, why);
+		LM_CHECK(lm_anim_pose(a->anim, a, 0.0f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+		LM_CHECK(same_tangents(&f.scene, r0, 1e-5f, why, sizeof(why)), "how %d: frame at t = 0: "
+			 "%s", how, why);
+		LM_CHECK(lm_anim_pose(a->anim, a, 0.5f, &f, err, sizeof(err)) == 0, "pose: %s", err);
+		for (size_t v = 0; v < f.scene.nverts; v++) {
+			const float *t = f.scene.tangents + 4 * v;
+			LM_CHECK(fabsf(t[0] - (float)M_SQRT1_2) < 1e-5f && fabsf(t[1]) < 1e-5f &&
+					 fabsf(t[2] + (float)M_SQRT1_2) < 1e-5f && t[3] == 1.0f,
+				 "how %d: frame at t = 0.5: vertex %zu tangent %g %g %g %g (want 0.7071 0 "
+				 "-0.7071 1)", how, v, t[0], t[1], t[2], t[3]);
+		}
+		lm_anim_frame_release(&f);
+		lm_scene_free(a);
 	}
-	LM_NOTE("TANGENT deltas: weight 1 shades as the turned quad, 0 as the unturned, within 1e-5");
-	lm_anim_frame_release(&f);
-	lm_scene_free(a);
+	LM_NOTE("TANGENT deltas: weight 1 shades as the turned quad, 0 as the unturned, within 1e-5 "
+		"(still, animated, skinned)");
 	lm_scene_free(r0);
 	lm_scene_free(r1);
 }
