@@ -19,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 /* {"point", "spot", "directional", "emissive_triangles", "sun", "sky"}:
  * the counts a scenes list shows; NULL when out of memory. */
@@ -460,4 +461,28 @@ void lmd_scenes_stats(struct lmd_scenes *s, size_t *bytes, size_t *resident, siz
 		*resident += e->scene != NULL;
 	*evictions = s->evictions;
 	pthread_mutex_unlock(&s->mu);
+}
+
+int lmd_scenes_cond_init(pthread_cond_t *cv)
+{
+	pthread_condattr_t a;
+	int rc = pthread_condattr_init(&a);
+	if (rc)
+		return rc;
+	pthread_condattr_setclock(&a, CLOCK_MONOTONIC);
+	rc = pthread_cond_init(cv, &a);
+	pthread_condattr_destroy(&a);
+	return rc;
+}
+
+void lmd_scenes_wait_slice(pthread_cond_t *cv, pthread_mutex_t *mu)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	ts.tv_nsec += (long)(LMD_SCENES_WAIT_SLICE * 1e9);
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	pthread_cond_timedwait(cv, mu, &ts);
 }

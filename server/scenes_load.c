@@ -37,8 +37,6 @@
 #include <string.h>
 #include <time.h>
 
-/* A waiting job looks at its cancel this often (seconds). */
-#define WAIT_SLICE 0.05
 /* Loads no job waits for that still run on. */
 #define MAX_ORPHANS 1
 
@@ -60,14 +58,7 @@ struct scene_load {
 
 int lmd_scenes_loads_init(struct lmd_scenes *s)
 {
-	pthread_condattr_t a;
-	int rc = pthread_condattr_init(&a);
-	if (rc)
-		return rc;
-	pthread_condattr_setclock(&a, CLOCK_MONOTONIC);
-	rc = pthread_cond_init(&s->load_cv, &a);
-	pthread_condattr_destroy(&a);
-	return rc;
+	return lmd_scenes_cond_init(&s->load_cv);
 }
 
 /* The BVH build's poll: the registry ends, or the load is given up
@@ -191,14 +182,7 @@ static int load_wait(struct lmd_scenes *s, struct scene_load *l, const struct lm
 	while (!l->done) {
 		if (w && w->cancelled && w->cancelled(w->ud))
 			return -ECANCELED;
-		struct timespec ts;
-		clock_gettime(CLOCK_MONOTONIC, &ts);
-		ts.tv_nsec += (long)(WAIT_SLICE * 1e9);
-		if (ts.tv_nsec >= 1000000000L) {
-			ts.tv_sec++;
-			ts.tv_nsec -= 1000000000L;
-		}
-		pthread_cond_timedwait(&s->load_cv, &s->mu, &ts);
+		lmd_scenes_wait_slice(&s->load_cv, &s->mu);
 	}
 	return 0;
 }

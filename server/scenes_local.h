@@ -105,6 +105,13 @@ int lmd_scenes_load_locked(struct lmd_scenes *s, struct entry *e,
 			   const struct lmd_scene_wait *w, char *err, size_t errlen);
 void lmd_scenes_loads_stop(struct lmd_scenes *s);
 
+/* scenes.c: a condition variable on the monotonic clock (0 or an
+ * errno), and one slice of a job's wait on one (mu held): a waiting job
+ * looks at its cancel this often, LMD_SCENES_WAIT_SLICE seconds. */
+#define LMD_SCENES_WAIT_SLICE 0.05
+int lmd_scenes_cond_init(pthread_cond_t *cv);
+void lmd_scenes_wait_slice(pthread_cond_t *cv, pthread_mutex_t *mu);
+
 /* scenes_vpls.c: the cache's condition variable set up (0 or an errno),
  * and, at the registry's end, every trace thread waited for and joined
  * (no job waits by then, so each stops at its next batch). */

@@ -25,8 +25,6 @@
 #include <string.h>
 #include <time.h>
 
-/* A waiting job looks at its cancel this often (seconds). */
-#define WAIT_SLICE 0.05
 
 struct vpl_tracer {
 	struct vpl_tracer *next;
@@ -40,14 +38,7 @@ struct vpl_tracer {
 
 int lmd_scenes_vpls_init(struct lmd_scenes *s)
 {
-	pthread_condattr_t a;
-	int rc = pthread_condattr_init(&a);
-	if (rc)
-		return rc;
-	pthread_condattr_setclock(&a, CLOCK_MONOTONIC);
-	rc = pthread_cond_init(&s->vpl_cv, &a);
-	pthread_condattr_destroy(&a);
-	return rc;
+	return lmd_scenes_cond_init(&s->vpl_cv);
 }
 
 /* Unlinks v from e's list (s->mu held). */
@@ -184,14 +175,7 @@ static int trace_wait(struct lmd_scenes *s, struct vpl_entry *v, const struct lm
 			v->refs--; /* the tracer's next poll sees whether anyone is left */
 			return -ECANCELED;
 		}
-		struct timespec ts;
-		clock_gettime(CLOCK_MONOTONIC, &ts);
-		ts.tv_nsec += (long)(WAIT_SLICE * 1e9);
-		if (ts.tv_nsec >= 1000000000L) {
-			ts.tv_sec++;
-			ts.tv_nsec -= 1000000000L;
-		}
-		pthread_cond_timedwait(&s->vpl_cv, &s->mu, &ts);
+		lmd_scenes_wait_slice(&s->vpl_cv, &s->mu);
 		if (w && w->progress && !v->set && !v->failed) {
 			double f = v->fraction;
 			pthread_mutex_unlock(&s->mu); /* the job's own lock is taken inside */

@@ -337,6 +337,18 @@ static void map_quad(struct glb *g, json_t *att, int mapped)
 static const char *turned_quad_mapped(const char *name, int skinned, int split, int anim,
 				      float theta, int mapped);
 
+/* g started with the up-facing quad's positions, normals and 6 indices
+ * (accessor *ai); its attributes object, for the caller's primitive. */
+static json_t *indexed_quad(struct glb *g, int *ai)
+{
+	glb_init(g);
+	int ap = glb_acc(g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
+	int an = glb_acc(g, up_nrm, sizeof(up_nrm), F, "VEC3", 4, 0);
+	static const uint8_t ind[6] = { 0, 1, 2, 1, 3, 2 };
+	*ai = glb_acc(g, ind, 6, UB, "SCALAR", 6, 0);
+	return json_pack("{s:i, s:i}", "POSITION", ap, "NORMAL", an);
+}
+
 static const char *turned_quad(const char *name, int skinned, int split, int anim, float theta)
 {
 	return turned_quad_mapped(name, skinned, split, anim, theta, 0);
@@ -346,12 +358,8 @@ static const char *turned_quad_mapped(const char *name, int skinned, int split, 
 				      float theta, int mapped)
 {
 	struct glb g;
-	glb_init(&g);
-	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
-	int an = glb_acc(&g, up_nrm, sizeof(up_nrm), F, "VEC3", 4, 0);
-	static const uint8_t ind[6] = { 0, 1, 2, 1, 3, 2 };
-	int ai = glb_acc(&g, ind, 6, UB, "SCALAR", 6, 0);
-	json_t *att = json_pack("{s:i, s:i}", "POSITION", ap, "NORMAL", an);
+	int ai;
+	json_t *att = indexed_quad(&g, &ai);
 	if (skinned) {
 		uint8_t j0[4][4] = { { 0 } }, j1[4][4];
 		float w0[4][4] = { { 0 } }, w1[4][4] = { { 0 } };
@@ -612,12 +620,8 @@ static const char *morph_tangent_quad(const char *name, const float base[4], int
 	int anim = how & 1;
 	json_t *node = json_object();
 	struct glb g;
-	glb_init(&g);
-	int ap = glb_acc(&g, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
-	int an = glb_acc(&g, up_nrm, sizeof(up_nrm), F, "VEC3", 4, 0);
-	static const uint8_t ind[6] = { 0, 1, 2, 1, 3, 2 };
-	int ai = glb_acc(&g, ind, 6, UB, "SCALAR", 6, 0);
-	json_t *att = json_pack("{s:i, s:i}", "POSITION", ap, "NORMAL", an);
+	int ai;
+	json_t *att = indexed_quad(&g, &ai);
 	map_quad(&g, att, 1);
 	float tg[4][4], zero[4][3] = { { 0 } }, dt[4][4];
 	int8_t db[4][4];
