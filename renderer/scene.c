@@ -269,6 +269,47 @@ float lm_scene_diagonal(const struct lm_scene *s)
 	return sqrtf(lm_dot(d, d));
 }
 
+/* What an animation keeps beside the rest scene (lm_anim_free's arrays). */
+static size_t anim_bytes(const struct lm_anim *a)
+{
+	size_t b = sizeof(*a) + a->nnodes * sizeof(*a->nodes) +
+		   a->nchannels * sizeof(*a->channels) + a->nmeshes * sizeof(*a->meshes);
+	for (size_t i = 0; i < a->nnodes; i++)
+		b += a->nodes[i].weights ? (size_t)(a->nodes[i].nweights + 1) * sizeof(float) : 0;
+	for (size_t i = 0; i < a->nchannels; i++) {
+		const struct lm_anim_sampler *sm = &a->channels[i].s;
+		b += sm->nkeys * sizeof(float) *
+		     (1 + (size_t)sm->ncomp * (sm->interp == LM_ANIM_CUBIC ? 3 : 1));
+	}
+	for (size_t i = 0; i < a->nmeshes; i++) {
+		const struct lm_anim_mesh *m = &a->meshes[i];
+		size_t per_target = (m->dpos ? 3 : 0) + (m->dnrm ? 3 : 0) + (m->dtan ? 3 : 0);
+		b += m->vcount * sizeof(float) *
+		     ((m->pos ? 3 : 0) + (m->nrm ? 3 : 0) + (m->tan ? 4 : 0) +
+		      (size_t)m->ntargets * per_target);
+		b += (size_t)m->njoints * (sizeof(int) + 16 * sizeof(float));
+		if (m->vjoint)
+			b += m->vcount * LM_ANIM_INFLUENCES * (sizeof(uint32_t) + sizeof(float));
+	}
+	return b + (a->sun_path ? (size_t)a->frames * 3 * sizeof(float) : 0);
+}
+
+size_t lm_scene_bytes(const struct lm_scene *sc)
+{
+	size_t b = sizeof(*sc) + sc->nverts * 8 * sizeof(float) + sc->ntris * 4 * sizeof(uint32_t) +
+		   sc->nmaterials * sizeof(struct lm_material) +
+		   sc->nlights * sizeof(struct lm_light) + sc->nemissive * sizeof(uint32_t);
+	/* the material attributes where present: TEXCOORD_1, COLOR_0, tangents */
+	b += sc->nverts * sizeof(float) * ((sc->uvs1 ? 2 : 0) + (sc->colors ? 4 : 0) +
+					   (sc->tangents ? 4 : 0));
+	/* each texture and its mip levels (a third more) */
+	for (size_t i = 0; i < sc->ntextures; i++)
+		b += (size_t)sc->textures[i].width * sc->textures[i].height * 4 * 4 / 3;
+	if (sc->anim)
+		b += anim_bytes(sc->anim);
+	return b + sc->ntris * 64; /* Embree BVH: roughly 64 bytes a triangle */
+}
+
 float lm_scene_default_dmin(const struct lm_scene *s)
 {
 	if (s->dmin > 0)

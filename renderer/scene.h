@@ -210,6 +210,12 @@ float lm_scene_diagonal(const struct lm_scene *s);
  * 1/100 of its diagonal... see scene.c for the rule. */
 float lm_scene_default_dmin(const struct lm_scene *s);
 
+/* About what s holds in memory, in bytes: geometry, the material
+ * attributes, textures with their mip levels, its animation (rest
+ * vertices, morph deltas, skins, channels) and Embree's BVH (roughly 64
+ * bytes a triangle); what the daemon counts against --memory-budget. */
+size_t lm_scene_bytes(const struct lm_scene *s);
+
 /* Whether anything lights the scene: a KHR_lights_punctual light, an
  * emissive triangle, or a sun or sky of non-zero power in sky (NULL: the
  * scene's own). */

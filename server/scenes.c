@@ -35,20 +35,6 @@ static json_t *lights_json(const struct lm_scene *sc)
 			 "sky", sc->sky.has_sky);
 }
 
-static size_t scene_bytes(const struct lm_scene *sc)
-{
-	size_t b = sizeof(*sc) + sc->nverts * 8 * sizeof(float) + sc->ntris * 4 * sizeof(uint32_t) +
-		   sc->nmaterials * sizeof(struct lm_material) +
-		   sc->nlights * sizeof(struct lm_light) + sc->nemissive * sizeof(uint32_t);
-	/* the material attributes where present: TEXCOORD_1, COLOR_0, tangents */
-	b += sc->nverts * sizeof(float) * ((sc->uvs1 ? 2 : 0) + (sc->colors ? 4 : 0) +
-					   (sc->tangents ? 4 : 0));
-	/* each texture and its mip levels (a third more) */
-	for (size_t i = 0; i < sc->ntextures; i++)
-		b += (size_t)sc->textures[i].width * sc->textures[i].height * 4 * 4 / 3;
-	return b + sc->ntris * 64; /* Embree BVH: roughly 64 bytes a triangle */
-}
-
 void lmd_scenes_entry_fill(struct entry *e, struct lm_scene *sc, struct lm_bvh *bvh)
 {
 	e->scene = sc;
@@ -58,7 +44,7 @@ void lmd_scenes_entry_fill(struct entry *e, struct lm_scene *sc, struct lm_bvh *
 		e->lights = lights_json(sc);
 	e->dmin = lm_scene_default_dmin(sc);
 	e->frames = sc->anim ? sc->anim->frames : 1;
-	e->bytes = scene_bytes(sc);
+	e->bytes = lm_scene_bytes(sc);
 }
 
 static struct entry *entry_new(const char *id, const char *name)

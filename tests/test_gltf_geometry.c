@@ -744,6 +744,36 @@ LM_TEST(geom_morph_tangent_delta_turns_the_tangent)
 	lm_scene_free(r1);
 }
 
+/* What the daemon counts for a scene against --memory-budget
+ * (lm_scene_bytes) includes its animation: the rest vertices and the
+ * morph deltas of an animated, skinned, morphing quad, its skin's
+ * influences, and its channels' keys. */
+LM_TEST(geom_scene_bytes_count_the_animation)
+{
+	char err[4096];
+	struct lm_scene *a = lm_scene_load_file(morph_tangent_quad("mt_bytes.glb", tan_x, 0, 0, 3),
+						err, sizeof(err));
+	LM_CHECK(a && a->anim && a->anim->nmeshes == 1, "%s", a ? "no animated mesh" : err);
+	const struct lm_anim_mesh *m = &a->anim->meshes[0];
+	LM_CHECK(m->ntargets >= 1 && m->dpos && m->dtan && m->vjoint, "targets %d, deltas %p %p, "
+		 "skin %p", m->ntargets, (void *)m->dpos, (void *)m->dtan, (void *)m->vjoint);
+	size_t with = lm_scene_bytes(a);
+	struct lm_anim *anim = a->anim;
+	a->anim = NULL;
+	size_t without = lm_scene_bytes(a);
+	a->anim = anim;
+	size_t keys = 0;
+	for (size_t i = 0; i < anim->nchannels; i++)
+		keys += anim->channels[i].s.nkeys * (1 + (size_t)anim->channels[i].s.ncomp);
+	size_t least = sizeof(float) * (m->vcount * (3 + 3 + 4 + (size_t)m->ntargets * 6) + keys) +
+		       m->vcount * LM_ANIM_INFLUENCES * 8;
+	LM_NOTE("animated quad: %zu bytes counted, %zu without its animation (%zu at least for "
+		"%zu vertices, %d targets, %zu channels)", with, without, least, m->vcount,
+		m->ntargets, anim->nchannels);
+	LM_CHECK(with >= without + least, "the animation counts %zu bytes, under the %zu it holds",
+		 with - without, least);
+	lm_scene_free(a);
+}
 /* A TANGENT delta accessor of the wrong type, count or component type is
  * refused naming the target and TANGENT, as a bad NORMAL delta is (a
  * NORMAL delta of unsigned bytes too). */
