@@ -19,13 +19,20 @@
 
 /* ---- KHR_draco_mesh_compression ---- */
 
-/* The quad A B C D, (A B C)(B D C), compressed by Debian's draco_encoder
- * (lossless positions: -qp 0) into a .glb whose accessors have no
- * bufferView, as the extension writes them: the same triangles (as sets
- * of corners: Draco may renumber the points) and the same image as the
- * uncompressed file.  The real Draco model of assimp-testmodels loads
- * with as many triangles as its accessors say. */
-LM_TEST(geom_draco_quad_equals_the_plain_quad)
+/* The plain quad A B C D, (A B C)(B D C), with unsigned short indices. */
+static const char *plain_quad(const char *name)
+{
+	struct glb h;
+	glb_init(&h);
+	static const uint16_t ind[6] = { 0, 1, 2, 1, 3, 2 };
+	int ap = glb_acc(&h, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
+	int ai = glb_acc(&h, ind, sizeof(ind), US, "SCALAR", 6, 0);
+	glb_node(&h, json_pack("{s:i}", "mesh", glb_mesh(&h, json_pack("{s:i}", "POSITION", ap), ai, 4)), 1);
+	return glb_write(&h, name);
+}
+
+/* The Draco quad's .glb in *path (left NULL when a step fails). */
+static void draco_quad_file(const char **path)
 {
 	char ply[1024], drc[1024], cmd[3072], err[4096];
 	snprintf(ply, sizeof(ply), "%s/quad.ply", lm_test_tmpdir());
@@ -67,16 +74,13 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
 	glb_node(&g, json_pack("{s:i}", "mesh", 0), 1);
 	json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "KHR_draco_mesh_compression"));
 	json_object_set_new(g.j, "extensionsRequired", json_pack("[s]", "KHR_draco_mesh_compression"));
-	const char *path = glb_write(&g, "quad_draco.glb");
+	*path = glb_write(&g, "quad_draco.glb");
+}
 
-	struct glb h;
-	glb_init(&h);
-	static const uint16_t ind[6] = { 0, 1, 2, 1, 3, 2 };
-	int ap = glb_acc(&h, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
-	int ai = glb_acc(&h, ind, sizeof(ind), US, "SCALAR", 6, 0);
-	glb_node(&h, json_pack("{s:i}", "mesh", glb_mesh(&h, json_pack("{s:i}", "POSITION", ap), ai, 4)), 1);
-	const char *plain = glb_write(&h, "quad_plain.glb");
-
+/* The Draco quad's triangles are the plain quad's (as sets of corners). */
+static void check_draco_triangles(const char *path, const char *plain)
+{
+	char err[4096];
 	struct lm_scene *s = lm_scene_load_file(path, err, sizeof(err));
 	LM_CHECK(s, "%s", err);
 	struct lm_scene *p = lm_scene_load_file(plain, err, sizeof(err));
@@ -103,6 +107,25 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
 	}
 	lm_scene_free(s);
 	lm_scene_free(p);
+}
+
+/* The quad A B C D, (A B C)(B D C), compressed by Debian's draco_encoder
+ * (lossless positions: -qp 0) into a .glb whose accessors have no
+ * bufferView, as the extension writes them: the same triangles (as sets
+ * of corners: Draco may renumber the points) and the same image as the
+ * uncompressed file.  The real Draco model of assimp-testmodels loads
+ * with as many triangles as its accessors say. */
+LM_TEST(geom_draco_quad_equals_the_plain_quad)
+{
+	char err[4096];
+	const char *path = NULL;
+	draco_quad_file(&path);
+	if (!path)
+		return;
+	const char *plain = plain_quad("quad_plain.glb");
+	check_draco_triangles(path, plain);
+	if (lm_test_failed)
+		return;
 	struct lm_image *a = render(path, NULL, err, sizeof(err));
 	LM_CHECK(a, "%s", err);
 	struct lm_image *b = render(plain, NULL, err, sizeof(err));
@@ -113,8 +136,8 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
 	lm_image_free(a);
 	lm_image_free(b);
 
-	s = lm_scene_load_file("/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf", err,
-			       sizeof(err));
+	struct lm_scene *s = lm_scene_load_file(
+		"/usr/share/assimp/models/glTF2/draco/2CylinderEngine.gltf", err, sizeof(err));
 	LM_CHECK(s, "the Draco engine: %s", err);
 	LM_NOTE("2CylinderEngine (Draco): %zu triangles, %zu vertices", s->ntris, s->nverts);
 	LM_CHECK(s->ntris > 100000, "the Draco engine has %zu triangles", s->ntris);
@@ -122,6 +145,66 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
 }
 
 /* ---- EXT_meshopt_compression ---- */
+
+/* The meshopt quad's .glb in *path, its vertex stream corrupted when
+ * corrupt (left NULL when a step fails). */
+static void meshopt_quad_file(int corrupt, const char **path)
+{
+	static const unsigned idx32[6] = { 0, 1, 2, 1, 3, 2 };
+	struct glb g;
+	glb_init(&g);
+	size_t vlen = meshopt_encodeVertexBuffer(g.bin, sizeof(g.bin), quad_pos, 4, 12);
+	size_t ioff = (vlen + 3) & ~(size_t)3;
+	size_t ilen = meshopt_encodeIndexBuffer(g.bin + ioff, sizeof(g.bin) - ioff, idx32, 6);
+	LM_CHECK(vlen > 0 && ilen > 0, "meshopt encoding failed");
+	g.len = ioff + ilen;
+	if (corrupt)
+		memset(g.bin, 0xff, vlen);
+	json_t *views = json_object_get(g.j, "bufferViews");
+	json_array_append_new(views, json_pack("{s:i, s:i, s:i, s:i, s:{s:{s:i, s:i, s:I, s:i, s:i, s:s}}}",
+					       "buffer", 1, "byteOffset", 0, "byteLength", 48,
+					       "byteStride", 12, "extensions", "EXT_meshopt_compression",
+					       "buffer", 0, "byteOffset", 0, "byteLength",
+					       (json_int_t)vlen, "byteStride", 12, "count", 4, "mode",
+					       "ATTRIBUTES"));
+	json_array_append_new(views, json_pack("{s:i, s:i, s:i, s:{s:{s:i, s:I, s:I, s:i, s:i, s:s}}}",
+					       "buffer", 1, "byteOffset", 48, "byteLength", 12,
+					       "extensions", "EXT_meshopt_compression", "buffer", 0,
+					       "byteOffset", (json_int_t)ioff, "byteLength",
+					       (json_int_t)ilen, "byteStride", 2, "count", 6, "mode",
+					       "TRIANGLES"));
+	json_t *accs = json_object_get(g.j, "accessors");
+	json_array_append_new(accs, json_pack("{s:i, s:i, s:i, s:s, s:[f, f, f], s:[f, f, f]}",
+					      "bufferView", 0, "componentType", F, "count", 4,
+					      "type", "VEC3", "min", -1.0, 0.0, -1.0, "max", 1.0, 0.0,
+					      1.0));
+	json_array_append_new(accs, json_pack("{s:i, s:i, s:i, s:s}", "bufferView", 1,
+					      "componentType", US, "count", 6, "type", "SCALAR"));
+	glb_node(&g, json_pack("{s:i}", "mesh", glb_mesh(&g, json_pack("{s:i}", "POSITION", 0), 1, 4)), 1);
+	json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "EXT_meshopt_compression"));
+	json_object_set_new(g.j, "extensionsRequired", json_pack("[s]", "EXT_meshopt_compression"));
+	/* glb_write adds buffer 0 (the BIN chunk); the fallback is buffer 1 */
+	char *text;
+	json_object_set_new(g.j, "buffers",
+			    json_pack("[{s:I}, {s:i, s:{s:{s:b}}}]", "byteLength", (json_int_t)g.len,
+				      "byteLength", 60, "extensions", "EXT_meshopt_compression",
+				      "fallback", 1));
+	text = json_dumps(g.j, JSON_COMPACT);
+	void *out;
+	size_t outlen;
+	LM_CHECK(gltfw_pack_glb(text, strlen(text), g.bin, g.len, &out, &outlen) == 0, "pack");
+	static char pth[2][1024];
+	snprintf(pth[corrupt], sizeof(pth[corrupt]), "%s/quad_meshopt%s.glb", lm_test_tmpdir(),
+		 corrupt ? "_bad" : "");
+	FILE *f = fopen(pth[corrupt], "wb");
+	LM_CHECK(f, "cannot write");
+	fwrite(out, 1, outlen, f);
+	fclose(f);
+	free(out);
+	free(text);
+	json_decref(g.j);
+	*path = pth[corrupt];
+}
 
 /* The quad's positions and indices encoded with libmeshoptimizer
  * (meshopt_encodeVertexBuffer, meshopt_encodeIndexBuffer) into buffer 0,
@@ -131,71 +214,14 @@ LM_TEST(geom_draco_quad_equals_the_plain_quad)
  * and the same image; a corrupt stream is refused naming the bufferView. */
 LM_TEST(geom_meshopt_quad_equals_the_plain_quad)
 {
-	static const unsigned idx32[6] = { 0, 1, 2, 1, 3, 2 };
-	static const uint16_t ind[6] = { 0, 1, 2, 1, 3, 2 };
 	char err[4096];
-	const char *paths[2];
+	const char *paths[2] = { NULL, NULL };
 	for (int corrupt = 0; corrupt < 2; corrupt++) {
-		struct glb g;
-		glb_init(&g);
-		size_t vlen = meshopt_encodeVertexBuffer(g.bin, sizeof(g.bin), quad_pos, 4, 12);
-		size_t ioff = (vlen + 3) & ~(size_t)3;
-		size_t ilen = meshopt_encodeIndexBuffer(g.bin + ioff, sizeof(g.bin) - ioff, idx32, 6);
-		LM_CHECK(vlen > 0 && ilen > 0, "meshopt encoding failed");
-		g.len = ioff + ilen;
-		if (corrupt)
-			memset(g.bin, 0xff, vlen);
-		json_t *views = json_object_get(g.j, "bufferViews");
-		json_array_append_new(views, json_pack("{s:i, s:i, s:i, s:i, s:{s:{s:i, s:i, s:I, s:i, s:i, s:s}}}",
-						       "buffer", 1, "byteOffset", 0, "byteLength", 48,
-						       "byteStride", 12, "extensions", "EXT_meshopt_compression",
-						       "buffer", 0, "byteOffset", 0, "byteLength",
-						       (json_int_t)vlen, "byteStride", 12, "count", 4, "mode",
-						       "ATTRIBUTES"));
-		json_array_append_new(views, json_pack("{s:i, s:i, s:i, s:{s:{s:i, s:I, s:I, s:i, s:i, s:s}}}",
-						       "buffer", 1, "byteOffset", 48, "byteLength", 12,
-						       "extensions", "EXT_meshopt_compression", "buffer", 0,
-						       "byteOffset", (json_int_t)ioff, "byteLength",
-						       (json_int_t)ilen, "byteStride", 2, "count", 6, "mode",
-						       "TRIANGLES"));
-		json_t *accs = json_object_get(g.j, "accessors");
-		json_array_append_new(accs, json_pack("{s:i, s:i, s:i, s:s, s:[f, f, f], s:[f, f, f]}",
-						      "bufferView", 0, "componentType", F, "count", 4,
-						      "type", "VEC3", "min", -1.0, 0.0, -1.0, "max", 1.0, 0.0,
-						      1.0));
-		json_array_append_new(accs, json_pack("{s:i, s:i, s:i, s:s}", "bufferView", 1,
-						      "componentType", US, "count", 6, "type", "SCALAR"));
-		glb_node(&g, json_pack("{s:i}", "mesh", glb_mesh(&g, json_pack("{s:i}", "POSITION", 0), 1, 4)), 1);
-		json_object_set_new(g.j, "extensionsUsed", json_pack("[s]", "EXT_meshopt_compression"));
-		json_object_set_new(g.j, "extensionsRequired", json_pack("[s]", "EXT_meshopt_compression"));
-		/* glb_write adds buffer 0 (the BIN chunk); the fallback is buffer 1 */
-		char *text;
-		json_object_set_new(g.j, "buffers",
-				    json_pack("[{s:I}, {s:i, s:{s:{s:b}}}]", "byteLength", (json_int_t)g.len,
-					      "byteLength", 60, "extensions", "EXT_meshopt_compression",
-					      "fallback", 1));
-		text = json_dumps(g.j, JSON_COMPACT);
-		void *out;
-		size_t outlen;
-		LM_CHECK(gltfw_pack_glb(text, strlen(text), g.bin, g.len, &out, &outlen) == 0, "pack");
-		static char pth[2][1024];
-		snprintf(pth[corrupt], sizeof(pth[corrupt]), "%s/quad_meshopt%s.glb", lm_test_tmpdir(),
-			 corrupt ? "_bad" : "");
-		FILE *f = fopen(pth[corrupt], "wb");
-		LM_CHECK(f, "cannot write");
-		fwrite(out, 1, outlen, f);
-		fclose(f);
-		free(out);
-		free(text);
-		json_decref(g.j);
-		paths[corrupt] = pth[corrupt];
+		meshopt_quad_file(corrupt, &paths[corrupt]);
+		if (!paths[corrupt])
+			return;
 	}
-	struct glb h;
-	glb_init(&h);
-	int ap = glb_acc(&h, quad_pos, sizeof(quad_pos), F, "VEC3", 4, 0);
-	int ai = glb_acc(&h, ind, sizeof(ind), US, "SCALAR", 6, 0);
-	glb_node(&h, json_pack("{s:i}", "mesh", glb_mesh(&h, json_pack("{s:i}", "POSITION", ap), ai, 4)), 1);
-	const char *plain = glb_write(&h, "quad_plain_mo.glb");
+	const char *plain = plain_quad("quad_plain_mo.glb");
 	struct lm_scene *s = lm_scene_load_file(paths[0], err, sizeof(err));
 	LM_CHECK(s, "%s", err);
 	struct lm_scene *p = lm_scene_load_file(plain, err, sizeof(err));
