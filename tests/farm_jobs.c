@@ -1,7 +1,8 @@
 /* farm_jobs.c -- a client's calls on a farm for the farm tests
- * (test_farm.c, test_farm_nginx.c, test_farm_split.c): start a node, post
- * a job and wait for it, read a job's Redis fields, and compare a job's
- * images with the CLI's render of the same parameters.
+ * (test_farm.c, test_farm_nginx.c, test_farm_split.c, test_farm_workers.c,
+ * test_farm_ops.c): start a node, post a job and wait for it, read a
+ * job's Redis fields, and compare a job's images with the CLI's render of
+ * the same parameters.
  */
 #include "farm_jobs.h"
 #include "test.h"
@@ -33,12 +34,22 @@ int farm_node(struct proc *p, const struct proc *redis, const char *role, const 
 
 int farm_post_job(int port, const char *json, char *id, size_t idlen)
 {
+	return farm_post_job_reply(port, json, NULL, id, idlen, NULL, 0);
+}
+
+/* The same with extra header lines (or NULL), id NULL or set on 202, and
+ * the reply's body into body when not NULL. */
+int farm_post_job_reply(int port, const char *json, const char *extra, char *id, size_t idlen,
+			char *body, size_t blen)
+{
 	struct resp r;
-	if (farm_http(port, "POST", "/v1/jobs", json, 10, &r))
+	if (http(port, "POST", "/v1/jobs", json, strlen(json), extra, 10, &r))
 		return -1;
 	const char *p = strstr(r.body, "\"id\":\"");
-	if (r.status == 202 && p)
+	if (r.status == 202 && p && id)
 		snprintf(id, idlen, "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	if (body)
+		snprintf(body, blen, "%s", r.body);
 	int st = r.status;
 	resp_free(&r);
 	return st;

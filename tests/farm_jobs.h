@@ -1,5 +1,5 @@
 /* farm_jobs.h -- what the farm tests (test_farm.c, test_farm_nginx.c,
- * test_farm_split.c) share besides farm_fixture.h: the job bodies they
+ * test_farm_split.c, test_farm_workers.c, test_farm_ops.c) share besides farm_fixture.h: the job bodies they
  * post and the client calls of farm_jobs.c.
  */
 #ifndef LM_FARM_JOBS_H
@@ -14,6 +14,9 @@
 		   "\"vpls\":1000,\"rows\":30,\"columns\":60,\"visibility\":\"raytrace\""
 #define FARM_SMALL_CLI "--method mrcs --width 32 --height 32 --vpls 1000 --rows 30 --columns 60 " \
 		       "--visibility raytrace"
+/* FARM_SMALL's fields with the daemon's default visibility */
+#define FARM_SMALL_AUTO "\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":32,\"height\":32," \
+			"\"vpls\":1000,\"rows\":30,\"columns\":60"
 #define FARM_SLOW "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":96,\"height\":96," \
 		  "\"vpls\":4000,\"rows\":50,\"columns\":100,\"passes\":8,\"seed\":5," \
 		  "\"visibility\":\"raytrace\"}"
@@ -33,6 +36,10 @@ int farm_node(struct proc *p, const struct proc *redis, const char *role, const 
 	      const char *extra);
 /* POST /v1/jobs json: the reply's status (id set on 202), or -1. */
 int farm_post_job(int port, const char *json, char *id, size_t idlen);
+/* The same with extra header lines (or NULL), id NULL or set on 202, and
+ * the reply's body into body when not NULL. */
+int farm_post_job_reply(int port, const char *json, const char *extra, char *id, size_t idlen,
+			char *body, size_t blen);
 /* The job's state as one api node reports it, waiting up to timeout
  * seconds for it to finish ("timeout" if it does not). */
 void farm_wait_job(int port, const char *id, double timeout, char *state, size_t n);
