@@ -43,29 +43,36 @@ static int expect_fail_file(const char *path, const char *want, char *msg, size_
 
 enum { NB = 32 };
 
-LM_TEST(scene_broken_files)
-{
+/* The failures' messages so far, and the Cornell .glb they corrupt. */
+struct broken {
 	char msgs[NB][256];
-	int nm = 0;
-	size_t len, binlen, olen;
-	unsigned char *glb = cornell_glb(&len), *bin;
+	int nm;
+	unsigned char *glb;
+	size_t len;
+};
+
+#define FAIL_MEM(data, n, want)                                                                 \
+	do {                                                                                    \
+		LM_CHECK(expect_fail_mem(data, n, want, b->msgs[b->nm], sizeof(b->msgs[b->nm])), \
+			 "want \"%s\", got \"%s\"", want, b->msgs[b->nm]);                      \
+		b->nm++;                                                                        \
+	} while (0)
+#define FAIL_FILE(path, want)                                                                   \
+	do {                                                                                    \
+		LM_CHECK(expect_fail_file(path, want, b->msgs[b->nm], sizeof(b->msgs[b->nm])),  \
+			 "%s: want \"%s\", got \"%s\"", path, want, b->msgs[b->nm]);            \
+		b->nm++;                                                                        \
+	} while (0)
+
+/* Files that are no glTF, and indices, positions, accessors and views
+ * out of their bounds. */
+static void broken_bytes(struct broken *b)
+{
+	const unsigned char *glb = b->glb;
+	size_t len = b->len, binlen, olen;
+	unsigned char *bin;
 	void *out;
-	LM_CHECK(glb, "writer");
 	json_t *j;
-
-#define FAIL_MEM(data, n, want)                                                           \
-	do {                                                                              \
-		LM_CHECK(expect_fail_mem(data, n, want, msgs[nm], sizeof(msgs[nm])),      \
-			 "want \"%s\", got \"%s\"", want, msgs[nm]);                       \
-		nm++;                                                                     \
-	} while (0)
-#define FAIL_FILE(path, want)                                                             \
-	do {                                                                              \
-		LM_CHECK(expect_fail_file(path, want, msgs[nm], sizeof(msgs[nm])),        \
-			 "%s: want \"%s\", got \"%s\"", path, want, msgs[nm]);             \
-		nm++;                                                                     \
-	} while (0)
-
 	FAIL_FILE(tmp_path("does-not-exist.glb"), "No such file");
 	FAIL_MEM("hello, world", 12, "not a glTF file");
 	FAIL_MEM("{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [", 40, "glTF parse error");
@@ -102,7 +109,16 @@ LM_TEST(scene_broken_files)
 	out = glb_join(j, bin, binlen, &olen);
 	FAIL_MEM(out, olen, "runs past the end of buffer");
 	free(out), free(bin), json_decref(j);
+}
 
+/* Primitives, buffers, extensions and nodes the loader refuses. */
+static void broken_meshes(struct broken *b)
+{
+	const unsigned char *glb = b->glb;
+	size_t len = b->len, binlen, olen;
+	unsigned char *bin;
+	void *out;
+	json_t *j;
 	/* no triangles: every primitive drawn as lines */
 	j = glb_split(glb, len, &bin, &binlen);
 	size_t mi;
@@ -162,8 +178,22 @@ LM_TEST(scene_broken_files)
 	out = glb_join(j, bin, binlen, &olen);
 	FAIL_MEM(out, olen, "a cycle");
 	free(out), free(bin), json_decref(j);
+}
 
-	free(glb);
+LM_TEST(scene_broken_files)
+{
+	struct broken br = { .nm = 0 };
+	br.glb = cornell_glb(&br.len);
+	LM_CHECK(br.glb, "writer");
+	broken_bytes(&br);
+	if (lm_test_failed)
+		return;
+	broken_meshes(&br);
+	if (lm_test_failed)
+		return;
+	free(br.glb);
+	char (*msgs)[256] = br.msgs;
+	int nm = br.nm;
 	for (int a = 0; a < nm; a++)
 		for (int b = a + 1; b < nm; b++)
 			LM_CHECK(strcmp(msgs[a], msgs[b]) != 0, "two failures share a message: %s", msgs[a]);
