@@ -99,6 +99,18 @@ long long farm_job_field(const struct proc *redis, const char *id, const char *f
 	return v;
 }
 
+/* HGET lm:job:ID field into out ("" when absent), as the admin user. */
+void farm_hget_admin(int port, const char *id, const char *field, char *out, size_t n)
+{
+	redisContext *c = farm_redis_admin(port);
+	redisReply *r = c && !c->err ? redisCommand(c, "HGET lm:job:%s %s", id, field) : NULL;
+	snprintf(out, n, "%s", r && r->type == REDIS_REPLY_STRING ? r->str : "");
+	if (r)
+		freeReplyObject(r);
+	if (c)
+		redisFree(c);
+}
+
 /* Fetches the job's EXR from an api node and compares it byte for byte
  * with the CLI's for cli_args.  0 equal, else -1 with why. */
 /* Whether the api node's image.png of job id shows the pixels of png

@@ -46,6 +46,8 @@ void farm_wait_job(int port, const char *id, double timeout, char *state, size_t
 /* HGET lm:job:ID field as a number (-1 when absent), the text into str. */
 long long farm_job_field(const struct proc *redis, const char *id, const char *field, char *str,
 			 size_t slen);
+/* HGET lm:job:ID field into out ("" when absent), as the admin user. */
+void farm_hget_admin(int port, const char *id, const char *field, char *out, size_t n);
 /* Whether the api node's image.png of job id shows the pixels of png. */
 int farm_same_png(int port, const char *id, const char *png, char *why, size_t wl);
 /* Whether job id's final EXR on the api node is the CLI's (cli_args)
