@@ -106,14 +106,18 @@ static void world_close(struct world *w)
 	lm_scene_free(w->s);
 }
 
+/* The scene, its BVH and nvpl VPLs; -1 with err (what was opened closed
+ * again) on failure. */
 static int world_open(struct world *w, const char *scene, size_t nvpl, char *err, size_t errlen)
 {
 	memset(w, 0, sizeof(*w));
-	if (!(w->s = lm_scene_open(scene, NULL, err, errlen)) ||
-	    !(w->b = lm_bvh_create(w->s, err, errlen)))
-		return -1;
 	struct lm_vpl_params vp = { .count = nvpl, .seed = 1 };
-	return (w->v = lm_vpl_trace(w->s, w->b, &vp, err, errlen)) ? 0 : -1;
+	if ((w->s = lm_scene_open(scene, NULL, err, errlen)) &&
+	    (w->b = lm_bvh_create(w->s, err, errlen)) &&
+	    (w->v = lm_vpl_trace(w->s, w->b, &vp, err, errlen)))
+		return 0;
+	world_close(w);
+	return -1;
 }
 
 #define SIZE 48
@@ -137,10 +141,7 @@ LM_TEST(completion_oracle_visibility_matches_rows)
 {
 	char err[512] = "";
 	struct world w;
-	if (world_open(&w, "cornell", 400, err, sizeof(err))) {
-		world_close(&w);
-		LM_CHECK(0, "%s", err);
-	}
+	LM_CHECK(world_open(&w, "cornell", 400, err, sizeof(err)) == 0, "%s", err);
 	struct lm_gbuffer *g = lm_gbuffer_create(w.s, w.b, NULL, NULL, 32, 32, err, sizeof(err));
 	struct lm_oracle_desc d = { .visibility = LM_VIS_RAYTRACE, .scene = w.s, .bvh = w.b,
 				    .dmin = lm_scene_default_dmin(w.s) };
@@ -191,10 +192,7 @@ LM_TEST(completion_full_sampling_is_mrcs)
 	char err[512] = "";
 	struct world w;
 	int rc;
-	if (world_open(&w, "cornell", 3000, err, sizeof(err))) {
-		world_close(&w);
-		LM_CHECK(0, "%s", err);
-	}
+	LM_CHECK(world_open(&w, "cornell", 3000, err, sizeof(err)) == 0, "%s", err);
 	struct lm_render_params p = { .method = LM_METHOD_MRCS, .seed = 3, .rows = 64,
 				      .columns = 200, .slices = 30, .passes = 2,
 				      .preview_columns = -1 };
@@ -226,10 +224,7 @@ LM_TEST(completion_bias_falls_with_sampled_fraction)
 	char err[512] = "";
 	struct world w;
 	int rc;
-	if (world_open(&w, "cornell", 3000, err, sizeof(err))) {
-		world_close(&w);
-		LM_CHECK(0, "%s", err);
-	}
+	LM_CHECK(world_open(&w, "cornell", 3000, err, sizeof(err)) == 0, "%s", err);
 	struct lm_render_params rp = { .method = LM_METHOD_REFERENCE };
 	struct lm_image *ref = render(&w, rp, NULL, NULL, NULL, &rc, err, sizeof(err));
 	LM_CHECK(ref && rc == 0, "reference: %s", err);
@@ -309,10 +304,7 @@ LM_TEST(completion_progress_and_cancel)
 	char err[512] = "";
 	struct world w;
 	int rc;
-	if (world_open(&w, "cornell", 2000, err, sizeof(err))) {
-		world_close(&w);
-		LM_CHECK(0, "%s", err);
-	}
+	LM_CHECK(world_open(&w, "cornell", 2000, err, sizeof(err)) == 0, "%s", err);
 	struct lm_render_params p = { .method = LM_METHOD_COMPLETION, .seed = 1, .rows = 32,
 				      .columns = 100, .slices = 40, .passes = 3,
 				      .progress_interval = -1 };
