@@ -113,6 +113,50 @@ LM_TEST(material_emissive_texture_lights_the_scene)
 	lm_scene_free(s);
 }
 
+/* c over s's BVH (*bv, the caller's to destroy) and its one emitter
+ * (the emissive square, no sky), radius 2, seed 5; -1 with why ("bvh:
+ * ..." or "emitters") on failure. */
+static int emitter_ctx(struct lm_scene *s, struct vpl_ctx *c, struct lm_bvh **bv, char *why,
+		       size_t n)
+{
+	char err[512] = "";
+	*c = (struct vpl_ctx){ .s = s, .radius = 2.0f, .seed = 5 };
+	if (!(c->b = *bv = lm_bvh_create(s, err, sizeof(err)))) {
+		snprintf(why, n, "bvh: %s", err);
+		return -1;
+	}
+	c->eps = lm_surface_epsilon(s);
+	struct lm_sky sky = { 0 };
+	if (lmi_vpl_build_emitters(c, &sky) == 0 && c->nem == 1)
+		return 0;
+	snprintf(why, n, "emitters");
+	return -1;
+}
+
+/* n particle starts from c's emitters (particle i from stream i of
+ * seed): their origins in o (3 n floats), how many had no flux, and the
+ * flux (each the mean of its channels) summed, least and most. */
+struct starts {
+	int zero;
+	double sum, lo, hi;
+};
+
+static struct starts particle_starts(const struct vpl_ctx *c, uint64_t seed, int n, float *o)
+{
+	struct starts st = { .lo = 1e30 };
+	lm_rng r;
+	for (int i = 0; i < n; i++) {
+		float d[3], flux[3];
+		lm_rng_seed(&r, seed, (uint64_t)i);
+		st.zero += !lmi_vpl_particle_start(c, &r, o + 3 * i, d, flux);
+		double f = (flux[0] + flux[1] + flux[2]) / 3;
+		st.sum += f;
+		st.lo = f < st.lo ? f : st.lo;
+		st.hi = f > st.hi ? f : st.hi;
+	}
+	return st;
+}
+
 /* Light sampling follows the checker inside each triangle (vpl_emit.c's
  * texel cells), nearest and bilinear: no direct sample and no particle
  * origin on a black texel (nearest: none where a black texel's whole
@@ -126,32 +170,24 @@ static void checker_starts(int mag)
 	int lit;
 	struct lm_scene *s = checker_emitter(mag, px, &lit, err, sizeof(err));
 	LM_CHECK(s, "load: %s", err);
-	struct lm_bvh *bv = lm_bvh_create(s, err, sizeof(err));
-	LM_CHECK(bv, "bvh: %s", err);
-	struct vpl_ctx c = { .s = s, .b = bv, .radius = 2.0f, .seed = 5 };
-	c.eps = lm_surface_epsilon(s);
-	struct lm_sky sky = { 0 };
-	LM_CHECK(lmi_vpl_build_emitters(&c, &sky) == 0 && c.nem == 1, "emitters");
+	struct vpl_ctx c;
+	struct lm_bvh *bv = NULL;
+	LM_CHECK(emitter_ctx(s, &c, &bv, err, sizeof(err)) == 0, "%s", err);
 	double full = PI * 2.0 * 4.0, frac = lit / 64.0, P = lmi_vpl_area_power(&c);
 	LM_CHECK(fabs(P / full - frac) < (mag == 9728 ? 1e-5 : 0.02), "area power %.5f of %.5f, want %.5f",
 		 P / full, full, frac);
 	enum { N = 24000 };
-	int hits[64] = { 0 }, black = 0, zero = 0;
-	double sum = 0, lo = 1e30, hi = 0;
-	lm_rng r;
+	static float org[3 * N];
+	struct starts st = particle_starts(&c, 11, N, org);
+	int hits[64] = { 0 }, black = 0, zero = st.zero;
+	double sum = st.sum, lo = st.lo, hi = st.hi;
 	for (int i = 0; i < N; i++) {
-		float o[3], d[3], flux[3];
-		lm_rng_seed(&r, 11, (uint64_t)i);
-		zero += !lmi_vpl_particle_start(&c, &r, o, d, flux);
+		const float *o = org + 3 * i;
 		int tx = (int)((o[0] + 1) * 4), ty = (int)((o[2] + 1) * 4);
 		tx = tx < 0 ? 0 : tx > 7 ? 7 : tx;
 		ty = ty < 0 ? 0 : ty > 7 ? 7 : ty;
 		hits[ty * 8 + tx]++;
 		black += px[4 * (ty * 8 + tx)] == 0;
-		double f = (flux[0] + flux[1] + flux[2]) / 3;
-		sum += f;
-		lo = f < lo ? f : lo;
-		hi = f > hi ? f : hi;
 	}
 	struct lm_vpl dv[500];
 	lmi_vpl_direct_area(&c, 500, dv);
@@ -235,27 +271,17 @@ LM_TEST(material_emissive_texture_large_samples_by_blocks)
 		 CAMERA_DOWN, attrs, idx, img);
 	struct lm_scene *s = gb_load(&b, body, err, sizeof(err));
 	LM_CHECK(s, "load: %s", err);
-	struct lm_bvh *bv = lm_bvh_create(s, err, sizeof(err));
-	LM_CHECK(bv, "bvh: %s", err);
-	struct vpl_ctx c = { .s = s, .b = bv, .radius = 2.0f, .seed = 5 };
-	c.eps = lm_surface_epsilon(s);
-	struct lm_sky sky = { 0 };
-	LM_CHECK(lmi_vpl_build_emitters(&c, &sky) == 0 && c.nem == 1, "emitters");
+	struct vpl_ctx c;
+	struct lm_bvh *bv = NULL;
+	LM_CHECK(emitter_ctx(s, &c, &bv, err, sizeof(err)) == 0, "%s", err);
 	double want = PI * 2.0 * 4.0 * LIT / S, P = lmi_vpl_area_power(&c);
 	enum { N = 12000 };
-	int off = 0, zero = 0;
-	double sum = 0, lo = 1e30, hi = 0;
-	lm_rng r;
-	for (int i = 0; i < N; i++) {
-		float o[3], d[3], flux[3];
-		lm_rng_seed(&r, 17, (uint64_t)i);
-		zero += !lmi_vpl_particle_start(&c, &r, o, d, flux);
-		off += (o[0] + 1) * 0.5f * S >= LIT + 1e-3f;
-		double f = (flux[0] + flux[1] + flux[2]) / 3;
-		sum += f;
-		lo = f < lo ? f : lo;
-		hi = f > hi ? f : hi;
-	}
+	static float org[3 * N];
+	struct starts st = particle_starts(&c, 17, N, org);
+	int off = 0, zero = st.zero;
+	double sum = st.sum, lo = st.lo, hi = st.hi;
+	for (int i = 0; i < N; i++)
+		off += (org[3 * i] + 1) * 0.5f * S >= LIT + 1e-3f;
 	struct lm_vpl dv[400];
 	lmi_vpl_direct_area(&c, 400, dv);
 	int doff = 0;
