@@ -43,12 +43,10 @@ static int expect_fail_file(const char *path, const char *want, char *msg, size_
 
 enum { NB = 32 };
 
-/* The failures' messages so far, and the Cornell .glb they corrupt. */
+/* The failures' messages so far. */
 struct broken {
 	char msgs[NB][256];
 	int nm;
-	unsigned char *glb;
-	size_t len;
 };
 
 #define FAIL_MEM(data, n, want)                                                                 \
@@ -66,17 +64,16 @@ struct broken {
 
 /* Files that are no glTF, and indices, positions, accessors and views
  * out of their bounds. */
-static void broken_bytes(struct broken *b)
+static void broken_bytes(struct broken *b, const unsigned char *glb, size_t len)
 {
-	const unsigned char *glb = b->glb;
-	size_t len = b->len, binlen, olen;
-	unsigned char *bin;
-	void *out;
-	json_t *j;
 	FAIL_FILE(tmp_path("does-not-exist.glb"), "No such file");
 	FAIL_MEM("hello, world", 12, "not a glTF file");
 	FAIL_MEM("{\"asset\": {\"version\": \"2.0\"}, \"nodes\": [", 40, "glTF parse error");
 	FAIL_MEM(glb, len - 100, "truncated .glb");
+	size_t binlen, olen;
+	unsigned char *bin;
+	void *out;
+	json_t *j;
 
 	/* index out of range: the first index of mesh 0 (uint16) */
 	j = glb_split(glb, len, &bin, &binlen);
@@ -112,10 +109,9 @@ static void broken_bytes(struct broken *b)
 }
 
 /* Primitives, buffers, extensions and nodes the loader refuses. */
-static void broken_meshes(struct broken *b)
+static void broken_meshes(struct broken *b, const unsigned char *glb, size_t len)
 {
-	const unsigned char *glb = b->glb;
-	size_t len = b->len, binlen, olen;
+	size_t binlen, olen;
 	unsigned char *bin;
 	void *out;
 	json_t *j;
@@ -183,15 +179,16 @@ static void broken_meshes(struct broken *b)
 LM_TEST(scene_broken_files)
 {
 	struct broken br = { .nm = 0 };
-	br.glb = cornell_glb(&br.len);
-	LM_CHECK(br.glb, "writer");
-	broken_bytes(&br);
+	size_t len;
+	unsigned char *glb = cornell_glb(&len);
+	LM_CHECK(glb, "writer");
+	broken_bytes(&br, glb, len);
 	if (lm_test_failed)
 		return;
-	broken_meshes(&br);
+	broken_meshes(&br, glb, len);
 	if (lm_test_failed)
 		return;
-	free(br.glb);
+	free(glb);
 	char (*msgs)[256] = br.msgs;
 	int nm = br.nm;
 	for (int a = 0; a < nm; a++)
