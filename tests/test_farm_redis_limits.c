@@ -137,6 +137,109 @@ LM_TEST(farm_redis_full_memory)
 	farm_proc_kill(&redis, SIGTERM);
 }
 
+/* cmd split into argv and lens on spaces, a quoted word kept together
+ * (the EVALs) and the rest of a "#!lua" word one argument (FUNCTION
+ * LOAD); buf holds the words.  Returns argc (16 at most). */
+static int split_cmd(const char *cmd, char buf[512], char *argv[16], size_t lens[16])
+{
+	int argc = 0;
+	snprintf(buf, 512, "%s", cmd);
+	for (char *p = buf; *p && argc < 16;) {
+		while (*p == ' ')
+			*p++ = 0;
+		if (!*p)
+			break;
+		char *end = *p == '"' ? strchr(p + 1, '"') : NULL;
+		if (end) {
+			argv[argc] = p + 1, lens[argc++] = (size_t)(end - p - 1);
+			*end = 0;
+			p = end + 1;
+		} else if (!strncmp(p, "#!lua", 5)) { /* the rest is one argument */
+			argv[argc] = p, lens[argc++] = strlen(p);
+			break;
+		} else {
+			argv[argc] = p, lens[argc] = strcspn(p, " ");
+			p += lens[argc++];
+		}
+	}
+	return argc;
+}
+
+/* How many of the n commands c is refused (each named in a note). */
+static int allowed_refused(redisContext *c, const char *const *allowed, size_t n)
+{
+	int bad = 0;
+	for (size_t i = 0; i < n; i++) {
+		redisReply *r;
+		char buf[512], *argv[16];
+		size_t lens[16];
+		int argc = split_cmd(allowed[i], buf, argv, lens);
+		r = redisCommandArgv(c, argc, (const char **)argv, lens);
+		if (!r || r->type == REDIS_REPLY_ERROR) {
+			LM_NOTE("allowed '%s' refused: %s", allowed[i], r ? r->str : "no reply");
+			bad++;
+		}
+		if (r)
+			freeReplyObject(r);
+	}
+	return bad;
+}
+
+/* How many of the n commands *c is not refused by the ACL (each named in
+ * a note); *c connected again to port after a command that left no
+ * reply. */
+static int refused_let(redisContext **cp, int port, const char *const *refused, size_t n)
+{
+	redisContext *c = *cp;
+	int let = 0;
+	for (size_t i = 0; i < n; i++) {
+		char buf[512], *argv[16];
+		size_t lens[16];
+		int argc = split_cmd(refused[i], buf, argv, lens);
+		redisReply *r = redisCommandArgv(c, argc, (const char **)argv, lens);
+		/* NOPERM; in a script, its words for the ACL's refusal; DEBUG is
+		 * refused before the ACL is asked (enable-debug-command no) */
+		int no = r && r->type == REDIS_REPLY_ERROR &&
+			 (!strncmp(r->str, "NOPERM", 6) ||
+			  strstr(r->str, "The user executing the script can't") ||
+			  strstr(r->str, "DEBUG command not allowed"));
+		if (!no) {
+			LM_NOTE("'%s' was not refused: %s", refused[i],
+				r ? (r->type == REDIS_REPLY_ERROR ? r->str : "a reply") : "no reply");
+			let++;
+		}
+		if (r)
+			freeReplyObject(r);
+		if (!r) { /* reconnect: a refused command must not leave it broken */
+			redisFree(c);
+			c = farm_redis_connect(port);
+		}
+	}
+	*cp = c;
+	return let;
+}
+
+/* The default user: no way in, without signing in or signed in as it
+ * (the farm's password, or none). */
+static void default_user(int port, int *anon_refused, int *auth_refused)
+{
+	redisContext *anon = redisConnect("127.0.0.1", port);
+	redisReply *r = anon && !anon->err ? redisCommand(anon, "GET lm:acl") : NULL;
+	*anon_refused = r && r->type == REDIS_REPLY_ERROR && strstr(r->str, "NOAUTH");
+	if (r)
+		freeReplyObject(r);
+	r = anon && !anon->err ? redisCommand(anon, "AUTH default %s", REDIS_PASSWORD) : NULL;
+	*auth_refused = r && r->type == REDIS_REPLY_ERROR;
+	if (r)
+		freeReplyObject(r);
+	r = anon && !anon->err ? redisCommand(anon, "AUTH default \"\"") : NULL;
+	*auth_refused &= r && r->type == REDIS_REPLY_ERROR;
+	if (r)
+		freeReplyObject(r);
+	if (anon)
+		redisFree(anon);
+}
+
 /* The committed ACL: user lumatrix runs the farm's commands (farm.h) on
  * lm: keys and channels and is refused (NOPERM) everything else asked
  * of it in issue 31 and its relatives, a script included; the default
@@ -177,98 +280,12 @@ LM_TEST(farm_redis_acl_exact)
 	};
 	redisContext *c = farm_redis_connect(redis.port);
 	LM_CHECK(c && !c->err, "cannot connect as %s", REDIS_USER);
-	int bad = 0;
-	for (size_t i = 0; i < sizeof(allowed) / sizeof(allowed[0]); i++) {
-		redisReply *r;
-		/* split on spaces, quotes kept together (the EVALs) */
-		char buf[512], *argv[16];
-		size_t lens[16];
-		int argc = 0;
-		snprintf(buf, sizeof(buf), "%s", allowed[i]);
-		for (char *p = buf; *p && argc < 16;) {
-			while (*p == ' ')
-				*p++ = 0;
-			if (!*p)
-				break;
-			char *end = *p == '"' ? strchr(p + 1, '"') : NULL;
-			if (end) {
-				argv[argc] = p + 1, lens[argc++] = (size_t)(end - p - 1);
-				*end = 0;
-				p = end + 1;
-			} else {
-				argv[argc] = p, lens[argc] = strcspn(p, " ");
-				p += lens[argc++];
-			}
-		}
-		r = redisCommandArgv(c, argc, (const char **)argv, lens);
-		if (!r || r->type == REDIS_REPLY_ERROR) {
-			LM_NOTE("allowed '%s' refused: %s", allowed[i], r ? r->str : "no reply");
-			bad++;
-		}
-		if (r)
-			freeReplyObject(r);
-	}
+	int bad = allowed_refused(c, allowed, sizeof(allowed) / sizeof(allowed[0]));
 	LM_CHECK(!bad, "%d of the farm's commands were refused", bad);
-	int let = 0;
-	for (size_t i = 0; i < sizeof(refused) / sizeof(refused[0]); i++) {
-		char buf[512], *argv[16];
-		size_t lens[16];
-		int argc = 0;
-		snprintf(buf, sizeof(buf), "%s", refused[i]);
-		for (char *p = buf; *p && argc < 16;) {
-			while (*p == ' ')
-				*p++ = 0;
-			if (!*p)
-				break;
-			char *end = *p == '"' ? strchr(p + 1, '"') : NULL;
-			if (end) {
-				argv[argc] = p + 1, lens[argc++] = (size_t)(end - p - 1);
-				*end = 0;
-				p = end + 1;
-			} else if (!strncmp(p, "#!lua", 5)) { /* the rest is one argument */
-				argv[argc] = p, lens[argc++] = strlen(p);
-				break;
-			} else {
-				argv[argc] = p, lens[argc] = strcspn(p, " ");
-				p += lens[argc++];
-			}
-		}
-		redisReply *r = redisCommandArgv(c, argc, (const char **)argv, lens);
-		/* NOPERM; in a script, its words for the ACL's refusal; DEBUG is
-		 * refused before the ACL is asked (enable-debug-command no) */
-		int no = r && r->type == REDIS_REPLY_ERROR &&
-			 (!strncmp(r->str, "NOPERM", 6) ||
-			  strstr(r->str, "The user executing the script can't") ||
-			  strstr(r->str, "DEBUG command not allowed"));
-		if (!no) {
-			LM_NOTE("'%s' was not refused: %s", refused[i],
-				r ? (r->type == REDIS_REPLY_ERROR ? r->str : "a reply") : "no reply");
-			let++;
-		}
-		if (r)
-			freeReplyObject(r);
-		if (!r) { /* reconnect: a refused command must not leave it broken */
-			redisFree(c);
-			c = farm_redis_connect(redis.port);
-		}
-	}
+	int let = refused_let(&c, redis.port, refused, sizeof(refused) / sizeof(refused[0]));
 	redisFree(c);
-	/* the default user: no way in */
-	redisContext *anon = redisConnect("127.0.0.1", redis.port);
-	redisReply *r = anon && !anon->err ? redisCommand(anon, "GET lm:acl") : NULL;
-	int anon_refused = r && r->type == REDIS_REPLY_ERROR && strstr(r->str, "NOAUTH");
-	if (r)
-		freeReplyObject(r);
-	r = anon && !anon->err ? redisCommand(anon, "AUTH default %s", REDIS_PASSWORD) : NULL;
-	int auth_refused = r && r->type == REDIS_REPLY_ERROR;
-	if (r)
-		freeReplyObject(r);
-	r = anon && !anon->err ? redisCommand(anon, "AUTH default \"\"") : NULL;
-	auth_refused &= r && r->type == REDIS_REPLY_ERROR;
-	if (r)
-		freeReplyObject(r);
-	if (anon)
-		redisFree(anon);
+	int anon_refused, auth_refused;
+	default_user(redis.port, &anon_refused, &auth_refused);
 	farm_proc_kill(&redis, SIGTERM);
 	LM_CHECK(!let, "%d commands the farm does not use were allowed", let);
 	LM_CHECK(anon_refused, "a client that did not sign in ran a command");
