@@ -16,6 +16,25 @@
 #include <string.h>
 #include <unistd.h>
 
+/* Job id's version once it has stored its first image (polled every us
+ * microseconds for up to 60 s; 0 if it stored none). */
+static int first_image(int port, const char *id, useconds_t us)
+{
+	char v[32] = "";
+	for (double t0 = now_s(); now_s() - t0 < 60 && atoi(v) < 1; usleep(us))
+		farm_hget_admin(port, id, "version", v, sizeof(v));
+	return atoi(v);
+}
+
+/* POSTs json to the api node (id set) and waits for the job's first
+ * image (first_image). */
+static void post_first_image(int api, int redis, const char *json, char *id, size_t idlen,
+			     useconds_t us)
+{
+	LM_CHECK(farm_post_job(api, json, id, idlen) == 202, "POST");
+	LM_CHECK(first_image(redis, id, us) >= 1, "the job stored no image");
+}
+
 /* One admin command's reply as a string ("" when none). */
 static void admin_cmd(int port, char *out, size_t n, const char *fmt, ...)
 	__attribute__((format(printf, 4, 5)));
@@ -54,6 +73,10 @@ static int file_has(const char *name, const char *needle)
 	return has;
 }
 
+#define FULL_JOB "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		 "\"vpls\":1000,\"rows\":30,\"columns\":60,\"passes\":400,\"seed\":7," \
+		 "\"visibility\":\"raytrace\"}"
+
 /* Redis at maxmemory (noeviction) while a job renders: the worker's next
  * image write is refused, and the job ends failed saying "Redis is out of
  * memory (maxmemory ...)" (stored even at maxmemory), never done without
@@ -67,15 +90,9 @@ LM_TEST(farm_redis_full_memory)
 	LM_CHECK(farm_redis_start(&redis, 0) == 0, "redis-server did not start");
 	LM_CHECK(farm_node_start(&api, &redis, "lumatrixd", "api", "api", NULL) == 0, "api node");
 	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w", NULL) == 0, "worker");
-	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
-				"\"vpls\":1000,\"rows\":30,\"columns\":60,\"passes\":400,\"seed\":7,"
-				"\"visibility\":\"raytrace\"}",
-		      id, sizeof(id)) == 202,
-		 "POST");
-	char v[32] = "";
-	for (double t0 = now_s(); now_s() - t0 < 60 && atoi(v) < 1; usleep(20000))
-		farm_hget_admin(redis.port, id, "version", v, sizeof(v));
-	LM_CHECK(atoi(v) >= 1, "the job stored no image");
+	post_first_image(api.port, redis.port, FULL_JOB, id, sizeof(id), 20000);
+	if (lm_test_failed)
+		return;
 	long long used = used_memory(redis.port);
 	LM_CHECK(used > 0, "no used_memory");
 	/* 64 KB under what is used: with 4 KB, one full farm_ run of five
@@ -325,6 +342,16 @@ static int back_to(int port, long long keys, double timeout)
 	return -1;
 }
 
+/* Redis back to the empty farm's keys0 keys within 30 s (when: the
+ * failure's first words). */
+static void check_empty_farm(int port, long long keys0, const char *when)
+{
+	LM_CHECK(back_to(port, keys0, 30) == 0,
+		 "%s: %lld keys (the empty farm's %lld), lm:jobs %lld ids, lm:worker-jobs %lld", when,
+		 admin_int(port, "DBSIZE", ""), keys0, admin_int(port, "ZCARD %s", "lm:jobs"),
+		 admin_int(port, "EXISTS %s", "lm:worker-jobs"));
+}
+
 /* --retention 2 on every node: after a warm-up job and its retention the
  * keys are the empty farm's (the stream and its group), and after six
  * more jobs (each its hash and image, no EXR) and their retention, the
@@ -348,11 +375,9 @@ LM_TEST(farm_redis_retention)
 	LM_CHECK(farm_post_job(api.port, buf, ids[0], 64) == 202, "POST warm-up");
 	farm_wait_job(api.port, ids[0], 60, state, sizeof(state));
 	LM_CHECK(!strcmp(state, "done"), "warm-up job: %s", state);
-	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
-		 "after the warm-up's retention: %lld keys (the empty farm's %lld), lm:jobs %lld ids, "
-		 "lm:worker-jobs %lld", admin_int(redis.port, "DBSIZE", ""), keys0,
-		 admin_int(redis.port, "ZCARD %s", "lm:jobs"),
-		 admin_int(redis.port, "EXISTS %s", "lm:worker-jobs"));
+	check_empty_farm(redis.port, keys0, "after the warm-up's retention");
+	if (lm_test_failed)
+		return;
 	long long mem0 = settled_memory(redis.port);
 	for (int i = 0; i < 6; i++) {
 		snprintf(buf, sizeof(buf), RET_JOB, 101 + i);
@@ -370,11 +395,9 @@ LM_TEST(farm_redis_retention)
 	LM_CHECK(!strcmp(scan, "0"), "%s EXR keys stored", scan);
 	LM_NOTE("after 6 jobs: %lld keys, used_memory %lld (%+lld), no EXR keys", peak_keys, peak,
 		peak - mem0);
-	LM_CHECK(back_to(redis.port, keys0, 30) == 0,
-		 "after the retention: %lld keys (the empty farm's %lld), lm:jobs %lld ids, "
-		 "lm:worker-jobs %lld", admin_int(redis.port, "DBSIZE", ""), keys0,
-		 admin_int(redis.port, "ZCARD %s", "lm:jobs"),
-		 admin_int(redis.port, "EXISTS %s", "lm:worker-jobs"));
+	check_empty_farm(redis.port, keys0, "after the retention");
+	if (lm_test_failed)
+		return;
 	long long mem1 = settled_memory(redis.port);
 	LM_NOTE("after their retention: %lld keys, used_memory %lld (%+lld from before the jobs)",
 		admin_int(redis.port, "DBSIZE", ""), mem1, mem1 - mem0);
@@ -384,6 +407,10 @@ LM_TEST(farm_redis_retention)
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
 }
+
+#define LATE_JOB "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64," \
+		 "\"vpls\":2000,\"rows\":40,\"columns\":80,\"passes\":12,\"seed\":9," \
+		 "\"visibility\":\"raytrace\"}"
 
 /* A worker SIGSTOPped mid-job (issue 31's fault run): the other takes
  * the job over and ends it; the job's keys expire (--retention 2); then
@@ -401,15 +428,9 @@ LM_TEST(farm_redis_late_worker_leaves_nothing)
 	LM_CHECK(farm_node_start_args(&w[0], &redis, "lumatrixd", "worker", "w0", ret) == 0, "w0");
 	LM_CHECK(farm_node_start_args(&w[1], &redis, "lumatrixd", "worker", "w1", ret) == 0, "w1");
 	long long keys0 = admin_int(redis.port, "DBSIZE", "");
-	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":64,\"height\":64,"
-				"\"vpls\":2000,\"rows\":40,\"columns\":80,\"passes\":12,\"seed\":9,"
-				"\"visibility\":\"raytrace\"}",
-		      id, sizeof(id)) == 202,
-		 "POST");
-	char v[32] = "";
-	for (double t0 = now_s(); now_s() - t0 < 60 && atoi(v) < 1; usleep(10000))
-		farm_hget_admin(redis.port, id, "version", v, sizeof(v));
-	LM_CHECK(atoi(v) >= 1, "the job stored no image");
+	post_first_image(api.port, redis.port, LATE_JOB, id, sizeof(id), 10000);
+	if (lm_test_failed)
+		return;
 	farm_hget_admin(redis.port, id, "worker", who, sizeof(who));
 	const char *colon = strrchr(who, ':');
 	int k = colon && atoi(colon + 1) == w[0].pid ? 0 : colon && atoi(colon + 1) == w[1].pid ? 1 : -1;
