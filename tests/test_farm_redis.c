@@ -250,6 +250,111 @@ static void nodes_signal(const struct proc *api, const struct proc *w, int sig)
 	     "\"vpls\":4000,\"rows\":50,\"columns\":100,\"passes\":40,\"seed\":5," \
 	     "\"visibility\":\"raytrace\"}"
 
+/* The farm's writes for the AOF test, on the api node at port api
+ * against Redis at port redis: an upload and a job on it, a small job, a
+ * split job, a frames job in tasks, and a slow one cancelled while it
+ * runs (ids[*slow]); all ended as they should (n of them in ids), and a
+ * job of another build ended failed without a render. */
+static void aof_writes(int api, int redis, char ids[8][64], int *np, int *slowp)
+{
+	char state[32], body[1024], path[1024], err[256];
+	int n = 0;
+	struct resp r;
+	/* an upload and a job on it */
+	size_t len = 0;
+	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
+	char *glb = lm_read_file(path, &len, err, sizeof(err));
+	LM_CHECK(glb, "%s", err);
+	LM_CHECK(http(api, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
+			 r.status == 201,
+		 "upload: %d", r.status);
+	free(glb);
+	char sid[64];
+	const char *p = strstr(r.body, "\"id\":\"");
+	LM_CHECK(p, "no id: %s", r.body);
+	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
+	resp_free(&r);
+	snprintf(body, sizeof(body), "{\"scene\":\"%s\"," SMALL ",\"seed\":4}", sid);
+	LM_CHECK(farm_post_job(api, body, ids[n], 64) == 202, "POST on the upload");
+	n++;
+	LM_CHECK(farm_post_job(api, "{\"scene\":\"cornell\"," SMALL ",\"seed\":1}", ids[n], 64) == 202,
+		 "POST small");
+	n++;
+	LM_CHECK(farm_post_job(api, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":48,"
+				"\"height\":48,\"vpls\":1000,\"rows\":30,\"columns\":120,"
+				"\"visibility\":\"raytrace\",\"split\":2,\"seed\":2}",
+		      ids[n], 64) == 202,
+		 "POST split");
+	n++;
+	LM_CHECK(farm_post_job(api, "{\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,"
+				"\"spp\":1,\"vpls\":300,\"rows\":20,\"columns\":40,"
+				"\"visibility\":\"raytrace\",\"frame_start\":0,\"frame_end\":3,"
+				"\"frames_per_task\":2}",
+		      ids[n], 64) == 202,
+		 "POST frames");
+	n++;
+	int slow = *slowp = n;
+	LM_CHECK(farm_post_job(api, SLOW, ids[n], 64) == 202, "POST slow");
+	n++;
+	/* the slow one cancelled while it runs */
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(20000)) {
+		farm_hget_admin(redis, ids[slow], "state", state, sizeof(state));
+		if (!strcmp(state, "running"))
+			break;
+	}
+	LM_CHECK(!strcmp(state, "running"), "the slow job never ran: %s", state);
+	snprintf(path, sizeof(path), "/v1/jobs/%s", ids[slow]);
+	LM_CHECK(http(api, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status < 300,
+		 "DELETE: %d", r.status);
+	resp_free(&r);
+	/* a job of another build: ends failed without a render */
+	redisContext *c = farm_redis_connect(redis);
+	redisReply *h = redisCommand(c, "HSET lm:job:j-other spec x wire lmwire/1/old state queued "
+				     "stage queued");
+	LM_CHECK(h && h->type == REDIS_REPLY_INTEGER, "HSET j-other: %s", h && h->str ? h->str : "");
+	freeReplyObject(h);
+	freeReplyObject(redisCommand(c, "XADD lm:stream * id j-other"));
+	redisFree(c);
+	const char *want[] = { "done", "done", "done", "done", "cancelled" };
+	for (int i = 0; i < n; i++) {
+		farm_wait_job(api, ids[i], 120, state, sizeof(state));
+		LM_CHECK(!strcmp(state, want[i]), "job %d (%s): %s", i, ids[i], state);
+	}
+	for (double t0 = now_s(); now_s() - t0 < 30; usleep(20000)) {
+		farm_hget_admin(redis, "j-other", "state", state, sizeof(state));
+		if (!strcmp(state, "failed"))
+			break;
+	}
+	LM_CHECK(!strcmp(state, "failed"), "the other build's job: %s", state);
+	*np = n;
+}
+
+/* The control: the AOF in the test's folder under the old config's "user
+ * default off", against b (what the committed config replayed): a note
+ * says how many keys it keeps. */
+static void old_config_control(const struct snap *b)
+{
+	char why[1024];
+	struct snap a;
+	char old[512], dir2[512], cmd[2048], extra[600];
+	snprintf(old, sizeof(old), "%s/old.conf", lm_test_tmpdir());
+	snprintf(dir2, sizeof(dir2), "%s/old-aof", lm_test_tmpdir());
+	snprintf(cmd, sizeof(cmd), "sed -e 's|^user default .*|user default off|' "
+		 "%s/deploy/redis/lumatrix.conf > %s && mkdir -p %s && cp -r %s/appendonlydir %s/",
+		 lm_test_srcdir(), old, dir2, lm_test_tmpdir(), dir2);
+	LM_CHECK(system(cmd) == 0, "%s", cmd);
+	snprintf(extra, sizeof(extra), "dir %s", dir2);
+	struct proc r2 = { 0 };
+	if (farm_redis_start_conf(&r2, 0, old, 1, extra) == 0 &&
+	    snapshot(r2.port, &a, why, sizeof(why)) == 0) {
+		same_keys(b, &a, why, sizeof(why));
+		LM_NOTE("the same AOF under the old 'user default off': %zu of %zu keys, %s", a.n, b->n,
+			why[0] ? why : "nothing lost");
+		snap_free(&a);
+	}
+	farm_proc_kill(&r2, SIGTERM);
+}
+
 /* The committed config (port, dir and password replaced, everysec kept)
  * restarted with SIGTERM and then SIGKILL after jobs went through every
  * script and stream command the farm uses: an upload (its blob script), a
@@ -263,7 +368,7 @@ static void nodes_signal(const struct proc *api, const struct proc *w, int sig)
 LM_TEST(farm_redis_aof_replays_every_write)
 {
 	struct proc redis = { 0 }, api = { 0 }, w[2] = { { 0 } };
-	char ids[8][64], state[32], why[1024], body[1024], path[1024], err[256];
+	char ids[8][64], state[32], why[1024], path[1024];
 	int n = 0;
 	struct resp r;
 	const char *ret[] = { "--retention", "600", NULL };
@@ -274,72 +379,10 @@ LM_TEST(farm_redis_aof_replays_every_write)
 		 "worker 0 did not start");
 	LM_CHECK(farm_node_start_args(&w[1], &redis, "lumatrixd", "worker", "w1", ret) == 0,
 		 "worker 1 did not start");
-	/* an upload and a job on it */
-	size_t len = 0;
-	snprintf(path, sizeof(path), "%s/scenes/cornell.glb", lm_test_builddir());
-	char *glb = lm_read_file(path, &len, err, sizeof(err));
-	LM_CHECK(glb, "%s", err);
-	LM_CHECK(http(api.port, "POST", "/v1/scenes?name=box", glb, len, NULL, 10, &r) == 0 &&
-			 r.status == 201,
-		 "upload: %d", r.status);
-	free(glb);
-	char sid[64];
-	const char *p = strstr(r.body, "\"id\":\"");
-	LM_CHECK(p, "no id: %s", r.body);
-	snprintf(sid, sizeof(sid), "%.*s", (int)strcspn(p + 6, "\""), p + 6);
-	resp_free(&r);
-	snprintf(body, sizeof(body), "{\"scene\":\"%s\"," SMALL ",\"seed\":4}", sid);
-	LM_CHECK(farm_post_job(api.port, body, ids[n], 64) == 202, "POST on the upload");
-	n++;
-	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\"," SMALL ",\"seed\":1}", ids[n], 64) == 202,
-		 "POST small");
-	n++;
-	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"cornell\",\"method\":\"mrcs\",\"width\":48,"
-				"\"height\":48,\"vpls\":1000,\"rows\":30,\"columns\":120,"
-				"\"visibility\":\"raytrace\",\"split\":2,\"seed\":2}",
-		      ids[n], 64) == 202,
-		 "POST split");
-	n++;
-	LM_CHECK(farm_post_job(api.port, "{\"scene\":\"anim\",\"method\":\"mrcs\",\"width\":32,\"height\":24,"
-				"\"spp\":1,\"vpls\":300,\"rows\":20,\"columns\":40,"
-				"\"visibility\":\"raytrace\",\"frame_start\":0,\"frame_end\":3,"
-				"\"frames_per_task\":2}",
-		      ids[n], 64) == 202,
-		 "POST frames");
-	n++;
-	int slow = n;
-	LM_CHECK(farm_post_job(api.port, SLOW, ids[n], 64) == 202, "POST slow");
-	n++;
-	/* the slow one cancelled while it runs */
-	for (double t0 = now_s(); now_s() - t0 < 60; usleep(20000)) {
-		farm_hget_admin(redis.port, ids[slow], "state", state, sizeof(state));
-		if (!strcmp(state, "running"))
-			break;
-	}
-	LM_CHECK(!strcmp(state, "running"), "the slow job never ran: %s", state);
-	snprintf(path, sizeof(path), "/v1/jobs/%s", ids[slow]);
-	LM_CHECK(http(api.port, "DELETE", path, NULL, 0, NULL, 10, &r) == 0 && r.status < 300,
-		 "DELETE: %d", r.status);
-	resp_free(&r);
-	/* a job of another build: ends failed without a render */
-	redisContext *c = farm_redis_connect(redis.port);
-	redisReply *h = redisCommand(c, "HSET lm:job:j-other spec x wire lmwire/1/old state queued "
-				     "stage queued");
-	LM_CHECK(h && h->type == REDIS_REPLY_INTEGER, "HSET j-other: %s", h && h->str ? h->str : "");
-	freeReplyObject(h);
-	freeReplyObject(redisCommand(c, "XADD lm:stream * id j-other"));
-	redisFree(c);
-	const char *want[] = { "done", "done", "done", "done", "cancelled" };
-	for (int i = 0; i < n; i++) {
-		farm_wait_job(api.port, ids[i], 120, state, sizeof(state));
-		LM_CHECK(!strcmp(state, want[i]), "job %d (%s): %s", i, ids[i], state);
-	}
-	for (double t0 = now_s(); now_s() - t0 < 30; usleep(20000)) {
-		farm_hget_admin(redis.port, "j-other", "state", state, sizeof(state));
-		if (!strcmp(state, "failed"))
-			break;
-	}
-	LM_CHECK(!strcmp(state, "failed"), "the other build's job: %s", state);
+	int slow = -1;
+	aof_writes(api.port, redis.port, ids, &n, &slow);
+	if (lm_test_failed)
+		return;
 	nodes_signal(&api, w, SIGSTOP);
 	LM_CHECK(aof_flushed(redis.port) == 0, "the AOF was never flushed");
 	struct snap a, b;
@@ -394,23 +437,7 @@ LM_TEST(farm_redis_aof_replays_every_write)
 	}
 	/* the control: the same AOF under the old "user default off" */
 	farm_proc_kill(&redis, SIGTERM);
-	char old[512], dir2[512], cmd[2048], extra[600];
-	snprintf(old, sizeof(old), "%s/old.conf", lm_test_tmpdir());
-	snprintf(dir2, sizeof(dir2), "%s/old-aof", lm_test_tmpdir());
-	snprintf(cmd, sizeof(cmd), "sed -e 's|^user default .*|user default off|' "
-		 "%s/deploy/redis/lumatrix.conf > %s && mkdir -p %s && cp -r %s/appendonlydir %s/",
-		 lm_test_srcdir(), old, dir2, lm_test_tmpdir(), dir2);
-	LM_CHECK(system(cmd) == 0, "%s", cmd);
-	snprintf(extra, sizeof(extra), "dir %s", dir2);
-	struct proc r2 = { 0 };
-	if (farm_redis_start_conf(&r2, 0, old, 1, extra) == 0 &&
-	    snapshot(r2.port, &a, why, sizeof(why)) == 0) {
-		same_keys(&b, &a, why, sizeof(why));
-		LM_NOTE("the same AOF under the old 'user default off': %zu of %zu keys, %s", a.n, b.n,
-			why[0] ? why : "nothing lost");
-		snap_free(&a);
-	}
-	farm_proc_kill(&r2, SIGTERM);
+	old_config_control(&b);
 	snap_free(&b);
 	farm_proc_kill(&w[0], SIGTERM);
 	farm_proc_kill(&w[1], SIGTERM);
