@@ -78,6 +78,96 @@ static const char *jstr(json_t *o, const char *k)
 	return json_string_value(json_object_get(o, k)) ?: "";
 }
 
+/* Both workers (w, on host) listed by GET /v1/workers at port, after
+ * their first heartbeats, with their fields, and by lumatrix workers. */
+static void check_workers_listed(int port, const struct proc w[2], const char *host)
+{
+	/* both heartbeat */
+	int listed = 0;
+	for (double t0 = now_s(); listed < 2 && now_s() - t0 < 20; usleep(100000)) {
+		json_t *o = farm_get_json(port, "/v1/workers", NULL);
+		listed = (int)json_array_size(json_object_get(o, "workers"));
+		json_decref(o);
+	}
+	LM_CHECK(listed == 2, "GET /v1/workers listed %d workers, expected 2", listed);
+	char name0[300];
+	snprintf(name0, sizeof(name0), "%s:%d", host, (int)w[0].pid);
+	json_t *e0 = worker_entry(port, name0);
+	LM_CHECK(e0, "worker %s not listed", name0);
+	LM_CHECK(!strcmp(jstr(e0, "state"), "idle") && !strcmp(jstr(e0, "host"), host) &&
+			 json_integer_value(json_object_get(e0, "threads")) == 1 &&
+			 json_integer_value(json_object_get(e0, "pid")) == w[0].pid &&
+			 strstr(jstr(e0, "build"), "lmwire/") &&
+			 json_object_get(e0, "jobs_done") && json_object_get(e0, "seen"),
+		 "worker entry: %s", json_dumps(e0, JSON_COMPACT));
+	json_decref(e0);
+	/* lumatrix workers prints them */
+	char cmd[1024], out[4096] = "";
+	snprintf(cmd, sizeof(cmd), "%s/lumatrix workers --server http://127.0.0.1:%d", lm_test_builddir(),
+		 port);
+	FILE *pf = popen(cmd, "r");
+	size_t got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
+	out[got] = 0;
+	int prc = pf ? pclose(pf) : -1;
+	char name1[300];
+	snprintf(name1, sizeof(name1), "%s:%d", host, (int)w[1].pid);
+	LM_CHECK(prc == 0 && strstr(out, "NAME") && strstr(out, "STATE") && strstr(out, name0) &&
+			 strstr(out, name1) && strstr(out, "idle"),
+		 "lumatrix workers (%d): %s", prc, out);
+}
+
+/* Job id ended done on the survivor alive_name after worker was lost:
+ * delivered twice, its log in order (queued, taken, lost naming worker,
+ * taken_over, taken, done). */
+static void check_taken_over_doc(int port, const char *id, const char *worker,
+				 const char *alive_name)
+{
+	json_t *doc = wfinished(port, id, 120);
+	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "job: %s",
+		 doc ? json_dumps(doc, JSON_COMPACT) : "timeout");
+	LM_CHECK(!strcmp(jstr(doc, "worker"), alive_name), "document's worker: %s",
+		 jstr(doc, "worker"));
+	LM_CHECK(json_integer_value(json_object_get(doc, "deliveries")) == 2,
+		 "deliveries %lld, expected 2",
+		 (long long)json_integer_value(json_object_get(doc, "deliveries")));
+	int q = event_at(doc, "queued", 0), t1 = event_at(doc, "taken", q),
+	    l = event_at(doc, "lost", t1), o = event_at(doc, "taken_over", l),
+	    t2 = event_at(doc, "taken", o), d = event_at(doc, "done", t2);
+	LM_CHECK(q >= 0 && t1 > q && l > t1 && o > l && t2 > o && d > t2,
+		 "event log out of order (queued %d taken %d lost %d taken_over %d taken %d done %d): "
+		 "%s", q, t1, l, o, t2, d, json_dumps(json_object_get(doc, "events"), JSON_COMPACT));
+	json_t *le = json_array_get(json_object_get(doc, "events"), (size_t)l);
+	LM_CHECK(strstr(jstr(le, "detail"), worker), "the lost event names no worker: %s",
+		 jstr(le, "detail"));
+	json_decref(doc);
+}
+
+/* The survivor alive (alive_name) counts its job at its next heartbeat
+ * and, stopped with SIGTERM, says so. */
+static void check_survivor(int port, struct proc *alive, const char *alive_name)
+{
+	/* the survivor counts its job (at its next heartbeat) */
+	json_t *sv = NULL;
+	for (double t0 = now_s(); now_s() - t0 < 20; usleep(100000)) {
+		json_decref(sv);
+		sv = worker_entry(port, alive_name);
+		if (sv && json_integer_value(json_object_get(sv, "jobs_done")) == 1 &&
+		    !strcmp(jstr(sv, "state"), "idle"))
+			break;
+	}
+	LM_CHECK(sv && json_integer_value(json_object_get(sv, "jobs_done")) == 1 &&
+			 !strcmp(jstr(sv, "state"), "idle") && !jstr(sv, "job")[0] &&
+			 json_integer_value(json_object_get(sv, "takeovers")) == 1,
+		 "survivor: %s", sv ? json_dumps(sv, JSON_COMPACT) : "none");
+	json_decref(sv);
+	/* a worker stopped with SIGTERM says so */
+	farm_proc_kill(alive, SIGTERM);
+	json_t *st = worker_entry(port, alive_name);
+	LM_CHECK(st && !strcmp(jstr(st, "state"), "stopped"), "stopped worker: %s",
+		 st ? json_dumps(st, JSON_COMPACT) : "none");
+	json_decref(st);
+}
+
 /* Two workers with heartbeats every 0.5 s and --claim-after 120: both
  * listed by GET /v1/workers (host, threads, state, build); the one that
  * renders the slow job says so; SIGKILLed, it is listed lost and its job
@@ -93,41 +183,11 @@ LM_TEST(farm_worker_heartbeat_lost_taken_over)
 	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
 	LM_CHECK(farm_node_start_args(&w[0], &redis, "lumatrixd", "worker", "w0", more) == 0, "w0");
 	LM_CHECK(farm_node_start_args(&w[1], &redis, "lumatrixd", "worker", "w1", more) == 0, "w1");
-	/* both heartbeat */
-	int listed = 0;
-	for (double t0 = now_s(); listed < 2 && now_s() - t0 < 20; usleep(100000)) {
-		json_t *o = farm_get_json(api.port, "/v1/workers", NULL);
-		listed = (int)json_array_size(json_object_get(o, "workers"));
-		json_decref(o);
-	}
-	LM_CHECK(listed == 2, "GET /v1/workers listed %d workers, expected 2", listed);
-	char name0[300];
 	char host[256] = "";
 	gethostname(host, sizeof(host) - 1);
-	snprintf(name0, sizeof(name0), "%s:%d", host, (int)w[0].pid);
-	json_t *e0 = worker_entry(api.port, name0);
-	LM_CHECK(e0, "worker %s not listed", name0);
-	LM_CHECK(!strcmp(jstr(e0, "state"), "idle") && !strcmp(jstr(e0, "host"), host) &&
-			 json_integer_value(json_object_get(e0, "threads")) == 1 &&
-			 json_integer_value(json_object_get(e0, "pid")) == w[0].pid &&
-			 strstr(jstr(e0, "build"), "lmwire/") &&
-			 json_object_get(e0, "jobs_done") && json_object_get(e0, "seen"),
-		 "worker entry: %s", json_dumps(e0, JSON_COMPACT));
-	json_decref(e0);
-	/* lumatrix workers prints them */
-	char cmd[1024], out[4096] = "";
-	snprintf(cmd, sizeof(cmd), "%s/lumatrix workers --server http://127.0.0.1:%d", lm_test_builddir(),
-		 api.port);
-	FILE *pf = popen(cmd, "r");
-	size_t got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
-	out[got] = 0;
-	int prc = pf ? pclose(pf) : -1;
-	char name1[300];
-	snprintf(name1, sizeof(name1), "%s:%d", host, (int)w[1].pid);
-	LM_CHECK(prc == 0 && strstr(out, "NAME") && strstr(out, "STATE") && strstr(out, name0) &&
-			 strstr(out, name1) && strstr(out, "idle"),
-		 "lumatrix workers (%d): %s", prc, out);
-
+	check_workers_listed(api.port, w, host);
+	if (lm_test_failed)
+		return;
 	LM_CHECK(farm_post_job_reply(api.port, FARM_SLOW, NULL, id, sizeof(id), NULL, 0) == 202, "POST slow job");
 	pid_t victim = 0;
 	for (double t0 = now_s(); !victim && now_s() - t0 < 60; usleep(20000)) {
@@ -175,47 +235,15 @@ LM_TEST(farm_worker_heartbeat_lost_taken_over)
 	LM_CHECK(lost && !strcmp(jstr(lost, "state"), "lost"), "the dead worker's entry: %s",
 		 lost ? json_dumps(lost, JSON_COMPACT) : "none (dropped)");
 	json_decref(lost);
-	json_t *doc = wfinished(api.port, id, 120);
-	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "job: %s",
-		 doc ? json_dumps(doc, JSON_COMPACT) : "timeout");
-	LM_CHECK(!strcmp(jstr(doc, "worker"), alive_name), "document's worker: %s",
-		 jstr(doc, "worker"));
-	LM_CHECK(json_integer_value(json_object_get(doc, "deliveries")) == 2,
-		 "deliveries %lld, expected 2",
-		 (long long)json_integer_value(json_object_get(doc, "deliveries")));
-	int q = event_at(doc, "queued", 0), t1 = event_at(doc, "taken", q),
-	    l = event_at(doc, "lost", t1), o = event_at(doc, "taken_over", l),
-	    t2 = event_at(doc, "taken", o), d = event_at(doc, "done", t2);
-	LM_CHECK(q >= 0 && t1 > q && l > t1 && o > l && t2 > o && d > t2,
-		 "event log out of order (queued %d taken %d lost %d taken_over %d taken %d done %d): "
-		 "%s", q, t1, l, o, t2, d, json_dumps(json_object_get(doc, "events"), JSON_COMPACT));
-	json_t *le = json_array_get(json_object_get(doc, "events"), (size_t)l);
-	LM_CHECK(strstr(jstr(le, "detail"), worker), "the lost event names no worker: %s",
-		 jstr(le, "detail"));
-	json_decref(doc);
+	check_taken_over_doc(api.port, id, worker, alive_name);
+	if (lm_test_failed)
+		return;
 	char renders[16];
 	rget(redis.port, id, "renders", renders, sizeof(renders));
 	LM_CHECK(!strcmp(renders, "1"), "stored %s final images", renders);
-	/* the survivor counts its job (at its next heartbeat) */
-	json_t *sv = NULL;
-	for (double t0 = now_s(); now_s() - t0 < 20; usleep(100000)) {
-		json_decref(sv);
-		sv = worker_entry(api.port, alive_name);
-		if (sv && json_integer_value(json_object_get(sv, "jobs_done")) == 1 &&
-		    !strcmp(jstr(sv, "state"), "idle"))
-			break;
-	}
-	LM_CHECK(sv && json_integer_value(json_object_get(sv, "jobs_done")) == 1 &&
-			 !strcmp(jstr(sv, "state"), "idle") && !jstr(sv, "job")[0] &&
-			 json_integer_value(json_object_get(sv, "takeovers")) == 1,
-		 "survivor: %s", sv ? json_dumps(sv, JSON_COMPACT) : "none");
-	json_decref(sv);
-	/* a worker stopped with SIGTERM says so */
-	farm_proc_kill(alive, SIGTERM);
-	json_t *st = worker_entry(api.port, alive_name);
-	LM_CHECK(st && !strcmp(jstr(st, "state"), "stopped"), "stopped worker: %s",
-		 st ? json_dumps(st, JSON_COMPACT) : "none");
-	json_decref(st);
+	check_survivor(api.port, alive, alive_name);
+	if (lm_test_failed)
+		return;
 	farm_proc_kill(&api, SIGTERM);
 	farm_proc_kill(&redis, SIGTERM);
 }
@@ -339,6 +367,88 @@ LM_TEST(farm_reconciler_requeues_orphan)
 	farm_proc_kill(&redis, SIGTERM);
 }
 
+/* GET path (with the extra header lines) until the job has ended done or
+ * failed, up to 60 s: its last document (a new reference; NULL if none
+ * came). */
+static json_t *polled_doc(int port, const char *path, const char *extra)
+{
+	json_t *doc = NULL;
+	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
+		struct resp r;
+		if (http(port, "GET", path, NULL, 0, extra, 10, &r))
+			continue;
+		json_decref(doc);
+		doc = json_loadb(r.body, r.len, 0, NULL);
+		resp_free(&r);
+		if (!strcmp(jstr(doc, "state"), "done") || !strcmp(jstr(doc, "state"), "failed"))
+			break;
+	}
+	return doc;
+}
+
+/* The finished farm job's document: resolved parameters, the worker (pid
+ * on this host) and its one delivery, alice as its owner, when it was
+ * submitted, its event log. */
+static void check_farm_doc(json_t *doc, pid_t pid)
+{
+	json_t *p = json_object_get(doc, "params");
+	LM_CHECK(strcmp(jstr(p, "visibility"), "auto") && jstr(p, "visibility")[0] &&
+			 jstr(doc, "visibility_why")[0],
+		 "visibility not resolved on the farm: %s / %s", jstr(p, "visibility"),
+		 jstr(doc, "visibility_why"));
+	LM_CHECK(json_is_number(json_object_get(p, "dmin")) &&
+			 json_number_value(json_object_get(p, "dmin")) > 0,
+		 "dmin not resolved: %s", json_dumps(p, JSON_COMPACT));
+	LM_CHECK(json_integer_value(json_object_get(p, "rows")) == 30 &&
+			 json_integer_value(json_object_get(p, "columns")) == 60,
+		 "rows/columns: %s", json_dumps(p, JSON_COMPACT));
+	char host[256] = "", wname[300];
+	gethostname(host, sizeof(host) - 1);
+	snprintf(wname, sizeof(wname), "%s:%d", host, (int)pid);
+	LM_CHECK(!strcmp(jstr(doc, "worker"), wname), "worker %s, expected %s", jstr(doc, "worker"),
+		 wname);
+	LM_CHECK(json_integer_value(json_object_get(doc, "deliveries")) == 1, "deliveries");
+	LM_CHECK(!strcmp(jstr(doc, "owner"), "alice"), "owner: %s", jstr(doc, "owner"));
+	const char *sub = jstr(doc, "submitted");
+	LM_CHECK(strlen(sub) == 20 && sub[4] == '-' && sub[10] == 'T' && sub[19] == 'Z',
+		 "submitted: '%s'", sub);
+	int q = event_at(doc, "queued", 0), t = event_at(doc, "taken", q), d = event_at(doc, "done", t);
+	LM_CHECK(q == 0 && t > q && d > t, "events: %s",
+		 json_dumps(json_object_get(doc, "events"), JSON_COMPACT));
+	LM_CHECK(strstr(jstr(json_array_get(json_object_get(doc, "events"), 0), "detail"), "alice"),
+		 "the queued event names no owner");
+}
+
+/* The same fields without the farm (worker "local"), and a split on a
+ * method that renders whole refused there too. */
+static void check_local_doc(void)
+{
+	struct daemon dm;
+	LM_CHECK(daemon_start(&dm, NULL) == 0, "daemon");
+	char lid[64];
+	LM_CHECK(post_job(&dm, "{" FARM_SMALL_AUTO ",\"seed\":9}", lid, sizeof(lid)) == 202, "POST local");
+	char state[32];
+	wait_job(&dm, lid, 60, state, sizeof(state));
+	json_t *ld = get_job(&dm, lid);
+	LM_CHECK(ld && !strcmp(jstr(ld, "state"), "done") && !strcmp(jstr(ld, "worker"), "local") &&
+			 json_integer_value(json_object_get(ld, "deliveries")) == 1 &&
+			 json_is_null(json_object_get(ld, "owner")) && strlen(jstr(ld, "submitted")) == 20,
+		 "local job: %s", ld ? json_dumps(ld, JSON_COMPACT) : "none");
+	int q = event_at(ld, "queued", 0), t = event_at(ld, "started", q), d = event_at(ld, "done", t);
+	LM_CHECK(q == 0 && t > 0 && d > t, "local events: %s",
+		 json_dumps(json_object_get(ld, "events"), JSON_COMPACT));
+	json_decref(ld);
+	json_t *lw = farm_get_json(dm.port, "/v1/workers", NULL);
+	json_t *l0 = json_array_get(json_object_get(lw, "workers"), 0);
+	LM_CHECK(l0 && !strcmp(jstr(l0, "name"), "local") &&
+			 json_integer_value(json_object_get(l0, "jobs_done")) == 1,
+		 "local /v1/workers: %s", lw ? json_dumps(lw, JSON_COMPACT) : "none");
+	json_decref(lw);
+	int st = post_job(&dm, "{\"scene\":\"cornell\",\"method\":\"lightcuts\",\"split\":2}", NULL, 0);
+	LM_CHECK(st == 400, "split on lightcuts without the farm: %d", st);
+	daemon_stop(&dm, 10);
+}
+
 /* What a finished farm job's document says: the resolved parameters
  * (visibility auto decided, dmin the scene's), the worker and its
  * deliveries, the token that submitted it, when, and its event log; a
@@ -355,55 +465,24 @@ LM_TEST(farm_job_document_fields)
 	LM_CHECK(farm_node_start_args(&api, &redis, "lumatrixd", "api", "api", more) == 0, "api");
 	LM_CHECK(farm_node_start(&w, &redis, "lumatrixd", "worker", "w", NULL) == 0, "worker");
 	const char *auth = "Authorization: Bearer " TOK_ALICE "\r\n";
-	LM_CHECK(farm_post_job_reply(api.port, "{" FARM_SMALL_AUTO ",\"seed\":9}", auth, id, sizeof(id), NULL, 0) == 202,
+	LM_CHECK(farm_post_job_reply(api.port, "{" FARM_SMALL_AUTO ",\"seed\":9}", auth, id,
+				     sizeof(id), NULL, 0) == 202,
 		 "POST");
 	/* the refusal: lightslice never splits */
-	int st = farm_post_job_reply(api.port, "{\"scene\":\"cornell\",\"method\":\"lightslice\",\"split\":4}", auth,
-		       NULL, 0, body, sizeof(body));
+	int st = farm_post_job_reply(api.port,
+				     "{\"scene\":\"cornell\",\"method\":\"lightslice\",\"split\":4}",
+				     auth, NULL, 0, body, sizeof(body));
 	LM_CHECK(st == 400 && strstr(body, "lightslice") && strstr(body, "\"field\":\"split\""),
 		 "split on lightslice: %d %s", st, body);
 	char path[128], extra[256];
 	snprintf(path, sizeof(path), "/v1/jobs/%s", id);
 	snprintf(extra, sizeof(extra), "%s", auth);
-	json_t *doc = NULL;
-	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
-		struct resp r;
-		if (http(api.port, "GET", path, NULL, 0, extra, 10, &r))
-			continue;
-		json_decref(doc);
-		doc = json_loadb(r.body, r.len, 0, NULL);
-		resp_free(&r);
-		if (!strcmp(jstr(doc, "state"), "done") || !strcmp(jstr(doc, "state"), "failed"))
-			break;
-	}
+	json_t *doc = polled_doc(api.port, path, extra);
 	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done"), "job: %s",
 		 doc ? json_dumps(doc, JSON_COMPACT) : "none");
-	json_t *p = json_object_get(doc, "params");
-	LM_CHECK(strcmp(jstr(p, "visibility"), "auto") && jstr(p, "visibility")[0] &&
-			 jstr(doc, "visibility_why")[0],
-		 "visibility not resolved on the farm: %s / %s", jstr(p, "visibility"),
-		 jstr(doc, "visibility_why"));
-	LM_CHECK(json_is_number(json_object_get(p, "dmin")) &&
-			 json_number_value(json_object_get(p, "dmin")) > 0,
-		 "dmin not resolved: %s", json_dumps(p, JSON_COMPACT));
-	LM_CHECK(json_integer_value(json_object_get(p, "rows")) == 30 &&
-			 json_integer_value(json_object_get(p, "columns")) == 60,
-		 "rows/columns: %s", json_dumps(p, JSON_COMPACT));
-	char host[256] = "", wname[300];
-	gethostname(host, sizeof(host) - 1);
-	snprintf(wname, sizeof(wname), "%s:%d", host, (int)w.pid);
-	LM_CHECK(!strcmp(jstr(doc, "worker"), wname), "worker %s, expected %s", jstr(doc, "worker"),
-		 wname);
-	LM_CHECK(json_integer_value(json_object_get(doc, "deliveries")) == 1, "deliveries");
-	LM_CHECK(!strcmp(jstr(doc, "owner"), "alice"), "owner: %s", jstr(doc, "owner"));
-	const char *sub = jstr(doc, "submitted");
-	LM_CHECK(strlen(sub) == 20 && sub[4] == '-' && sub[10] == 'T' && sub[19] == 'Z',
-		 "submitted: '%s'", sub);
-	int q = event_at(doc, "queued", 0), t = event_at(doc, "taken", q), d = event_at(doc, "done", t);
-	LM_CHECK(q == 0 && t > q && d > t, "events: %s",
-		 json_dumps(json_object_get(doc, "events"), JSON_COMPACT));
-	LM_CHECK(strstr(jstr(json_array_get(json_object_get(doc, "events"), 0), "detail"), "alice"),
-		 "the queued event names no owner");
+	check_farm_doc(doc, w.pid);
+	if (lm_test_failed)
+		return;
 	json_decref(doc);
 	/* requeued on the farm: a new job, as it ran, rendered again */
 	char rq[160], rid[64] = "";
@@ -417,17 +496,7 @@ LM_TEST(farm_job_document_fields)
 	resp_free(&rr);
 	LM_CHECK(rst == 202 && rid[0], "requeue on the farm: %d", rst);
 	snprintf(path, sizeof(path), "/v1/jobs/%s", rid);
-	doc = NULL;
-	for (double t0 = now_s(); now_s() - t0 < 60; usleep(50000)) {
-		struct resp r2;
-		if (http(api.port, "GET", path, NULL, 0, extra, 10, &r2))
-			continue;
-		json_decref(doc);
-		doc = json_loadb(r2.body, r2.len, 0, NULL);
-		resp_free(&r2);
-		if (!strcmp(jstr(doc, "state"), "done") || !strcmp(jstr(doc, "state"), "failed"))
-			break;
-	}
+	doc = polled_doc(api.port, path, extra);
 	LM_CHECK(doc && !strcmp(jstr(doc, "state"), "done") && !strcmp(jstr(doc, "owner"), "alice") &&
 			 strstr(jstr(doc, "params_note"), id),
 		 "requeued job: %s", doc ? json_dumps(doc, JSON_COMPACT) : "none");
@@ -437,30 +506,5 @@ LM_TEST(farm_job_document_fields)
 	farm_proc_kill(&redis, SIGTERM);
 
 	/* without the farm: the same fields, worker "local" */
-	struct daemon dm;
-	LM_CHECK(daemon_start(&dm, NULL) == 0, "daemon");
-	char lid[64];
-	LM_CHECK(post_job(&dm, "{" FARM_SMALL_AUTO ",\"seed\":9}", lid, sizeof(lid)) == 202, "POST local");
-	char state[32];
-	wait_job(&dm, lid, 60, state, sizeof(state));
-	json_t *ld = get_job(&dm, lid);
-	LM_CHECK(ld && !strcmp(jstr(ld, "state"), "done") && !strcmp(jstr(ld, "worker"), "local") &&
-			 json_integer_value(json_object_get(ld, "deliveries")) == 1 &&
-			 json_is_null(json_object_get(ld, "owner")) && strlen(jstr(ld, "submitted")) == 20,
-		 "local job: %s", ld ? json_dumps(ld, JSON_COMPACT) : "none");
-	q = event_at(ld, "queued", 0);
-	t = event_at(ld, "started", q);
-	d = event_at(ld, "done", t);
-	LM_CHECK(q == 0 && t > 0 && d > t, "local events: %s",
-		 json_dumps(json_object_get(ld, "events"), JSON_COMPACT));
-	json_decref(ld);
-	json_t *lw = farm_get_json(dm.port, "/v1/workers", NULL);
-	json_t *l0 = json_array_get(json_object_get(lw, "workers"), 0);
-	LM_CHECK(l0 && !strcmp(jstr(l0, "name"), "local") &&
-			 json_integer_value(json_object_get(l0, "jobs_done")) == 1,
-		 "local /v1/workers: %s", lw ? json_dumps(lw, JSON_COMPACT) : "none");
-	json_decref(lw);
-	st = post_job(&dm, "{\"scene\":\"cornell\",\"method\":\"lightcuts\",\"split\":2}", NULL, 0);
-	LM_CHECK(st == 400, "split on lightcuts without the farm: %d", st);
-	daemon_stop(&dm, 10);
+	check_local_doc();
 }
