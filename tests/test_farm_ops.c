@@ -170,6 +170,62 @@ static void env_value(const char *path, const char *key, char *buf, size_t n)
 	free(s);
 }
 
+/* cmd's stdout (cut to n - 1 bytes) into out; its exit status, or -1. */
+static int run_out(const char *cmd, char *out, size_t n)
+{
+	FILE *pf = popen(cmd, "r");
+	size_t got = pf ? fread(out, 1, n - 1, pf) : 0;
+	out[got] = 0;
+	return pf ? pclose(pf) : -1;
+}
+
+/* Workers listed idle or rendering in lumatrix workers' out, after the
+ * header. */
+static int worker_lines(const char *out)
+{
+	int lines = 0;
+	for (const char *p = strchr(out, '\n'); p && p[1]; p = strchr(p + 1, '\n')) {
+		const char *nl = strchr(p + 1, '\n');
+		size_t ll = nl ? (size_t)(nl - p) : strlen(p);
+		char line[512];
+		snprintf(line, sizeof(line), "%.*s", (int)(ll < sizeof(line) ? ll : sizeof(line) - 1), p);
+		if (strstr(line, " idle ") || strstr(line, " rendering "))
+			lines++;
+	}
+	return lines;
+}
+
+/* script (deploy/farm-local.sh) started on dir with its output in log,
+ * up to 5 bases tried (a taken port ends it early): farm->pid set once
+ * env (farm.env) appears, which it does once everything answers, else 0.
+ * Returns the last base port tried. */
+static int farm_local_start(struct proc *farm, const char *script, char *dir, const char *env,
+			    const char *log)
+{
+	int base = 0;
+	for (int attempt = 0; attempt < 5 && !farm->pid; attempt++) {
+		base = 20000 + (int)((unsigned)getpid() * 7919u + (unsigned)attempt * 104729u) % 40000;
+		char ports[16], bd[1024];
+		snprintf(ports, sizeof(ports), "%d", base);
+		snprintf(bd, sizeof(bd), "%s", lm_test_builddir());
+		const char *argv[] = { "bash", script, "--port", ports, "--dir", dir, "--build", bd,
+				       NULL };
+		farm->pid = farm_spawn(log, argv);
+		/* farm.env appears once everything answers */
+		int ready = 0;
+		for (double t0 = now_s(); now_s() - t0 < 90 && !ready; usleep(100000)) {
+			ready = access(env, R_OK) == 0;
+			if (waitpid(farm->pid, NULL, WNOHANG) == farm->pid) {
+				farm->pid = 0; /* a taken port: another base */
+				break;
+			}
+		}
+		if (farm->pid && !ready)
+			farm_proc_kill(farm, SIGINT);
+	}
+	return base;
+}
+
 /* deploy/farm-local.sh: the whole farm in one command (the committed
  * Redis and nginx configs, an api node, two workers, a self-signed
  * certificate, generated tokens); `lumatrix submit` renders through
@@ -188,27 +244,7 @@ LM_TEST(farm_local_script_https_submit)
 	snprintf(log, sizeof(log), "%s/farm-local.out", lm_test_tmpdir());
 	snprintf(script, sizeof(script), "%s/deploy/farm-local.sh", lm_test_srcdir());
 	struct proc farm = { 0 };
-	int base = 0;
-	for (int attempt = 0; attempt < 5 && !farm.pid; attempt++) {
-		base = 20000 + (int)((unsigned)getpid() * 7919u + (unsigned)attempt * 104729u) % 40000;
-		char ports[16], bd[1024];
-		snprintf(ports, sizeof(ports), "%d", base);
-		snprintf(bd, sizeof(bd), "%s", lm_test_builddir());
-		const char *argv[] = { "bash", script, "--port", ports, "--dir", dir, "--build", bd,
-				       NULL };
-		farm.pid = farm_spawn(log, argv);
-		/* farm.env appears once everything answers */
-		int ready = 0;
-		for (double t0 = now_s(); now_s() - t0 < 90 && !ready; usleep(100000)) {
-			ready = access(env, R_OK) == 0;
-			if (waitpid(farm.pid, NULL, WNOHANG) == farm.pid) {
-				farm.pid = 0; /* a taken port: another base */
-				break;
-			}
-		}
-		if (farm.pid && !ready)
-			farm_proc_kill(&farm, SIGINT);
-	}
+	int base = farm_local_start(&farm, script, dir, env, log);
 	LM_CHECK(farm.pid, "deploy/farm-local.sh did not come up (see %s)", log);
 	char token[128], cacert[512], server[128], out[8192] = "";
 	env_value(env, "LUMATRIX_TOKEN", token, sizeof(token));
@@ -228,10 +264,7 @@ LM_TEST(farm_local_script_https_submit)
 		 "--width 32 --height 32 --vpls 1000 --rows 30 --columns 60 --quiet -o %s/out.png "
 		 "2>&1",
 		 token, lm_test_builddir(), server, cacert, dir);
-	FILE *pf = popen(cmd, "r");
-	size_t got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
-	out[got] = 0;
-	int rc = pf ? pclose(pf) : -1;
+	int rc = run_out(cmd, out, sizeof(out));
 	snprintf(cmd, sizeof(cmd), "%s/out.png", dir);
 	struct resp fake = { 0 };
 	fake.body = lm_read_file(cmd, &fake.len, err, sizeof(err));
@@ -243,27 +276,13 @@ LM_TEST(farm_local_script_https_submit)
 	snprintf(cmd, sizeof(cmd),
 		 "LUMATRIX_TOKEN=%s %s/lumatrix jobs --server %s 2>&1", token, lm_test_builddir(),
 		 server);
-	pf = popen(cmd, "r");
-	got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
-	out[got] = 0;
-	rc = pf ? pclose(pf) : -1;
+	rc = run_out(cmd, out, sizeof(out));
 	LM_CHECK(rc != 0 && strstr(out, "certificate"), "no --cacert: %d %s", rc, out);
 	snprintf(cmd, sizeof(cmd),
 		 "LUMATRIX_TOKEN=%s %s/lumatrix workers --server %s --cacert %s 2>&1", token,
 		 lm_test_builddir(), server, cacert);
-	pf = popen(cmd, "r");
-	got = pf ? fread(out, 1, sizeof(out) - 1, pf) : 0;
-	out[got] = 0;
-	rc = pf ? pclose(pf) : -1;
-	int lines = 0; /* workers listed idle or rendering, after the header */
-	for (const char *p = strchr(out, '\n'); p && p[1]; p = strchr(p + 1, '\n')) {
-		const char *nl = strchr(p + 1, '\n');
-		size_t ll = nl ? (size_t)(nl - p) : strlen(p);
-		char line[512];
-		snprintf(line, sizeof(line), "%.*s", (int)(ll < sizeof(line) ? ll : sizeof(line) - 1), p);
-		if (strstr(line, " idle ") || strstr(line, " rendering "))
-			lines++;
-	}
+	rc = run_out(cmd, out, sizeof(out));
+	int lines = worker_lines(out);
 	LM_CHECK(rc == 0 && lines == 2, "lumatrix workers through nginx: %d (%d workers) %s", rc,
 		 lines, out);
 	LM_NOTE("lumatrix workers through the local farm's nginx:\n%s", out);
@@ -337,26 +356,15 @@ static char *get_bytes(int port, const char *path, size_t *len, int *status)
 	return b;
 }
 
-/* Without a farm: GET /v1/jobs/ID/frames.tar holds every finished frame's
- * EXR and PNG (ustar, each byte for byte frames/N/image.*); POST
- * /v1/jobs/ID/requeue runs a finished job again as it ran (a new job,
- * the same EXR) and refuses a running one with 409. */
-LM_TEST(daemon_frames_archive_and_requeue)
+/* Job id's frames.tar at port: ustar entries, the EXR and PNG of its 3
+ * frames, each byte for byte frames/N/image.*. */
+static void check_frames_tar(int port, const char *id)
 {
-	struct daemon d;
-	char id[64], id2[64], state[32], path[160], body[1024];
-	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon");
-	LM_CHECK(post_job(&d, "{\"scene\":\"anim\",\"width\":32,\"height\":24,\"rows\":20,"
-			  "\"columns\":40,\"vpls\":500,\"method\":\"mrcs\",\"visibility\":\"raytrace\","
-			  "\"frame_start\":1,\"frame_end\":3}",
-			  id, sizeof(id)) == 202,
-		 "POST frames job");
-	wait_job(&d, id, 120, state, sizeof(state));
-	LM_CHECK(!strcmp(state, "done"), "frames job %s", state);
+	char path[160];
 	size_t len = 0;
 	int st = 0;
 	snprintf(path, sizeof(path), "/v1/jobs/%s/frames.tar", id);
-	char *tar = get_bytes(d.port, path, &len, &st);
+	char *tar = get_bytes(port, path, &len, &st);
 	LM_CHECK(tar && st == 200 && len % 512 == 0 && len >= 1024, "frames.tar: %d, %zu bytes", st,
 		 len);
 	int entries = 0, same = 0;
@@ -374,7 +382,7 @@ LM_TEST(daemon_frames_archive_and_requeue)
 		snprintf(fpath, sizeof(fpath), "/v1/jobs/%s/frames/%d/image.%s", id, frame, ext);
 		size_t fl = 0;
 		int fs = 0;
-		char *fb = get_bytes(d.port, fpath, &fl, &fs);
+		char *fb = get_bytes(port, fpath, &fl, &fs);
 		same += fb && fs == 200 && fl == n && off + 512 + n <= len &&
 			!memcmp(fb, tar + off + 512, n);
 		free(fb);
@@ -385,6 +393,29 @@ LM_TEST(daemon_frames_archive_and_requeue)
 	LM_CHECK(entries == 6 && same == 6, "frames.tar: %d entries, %d equal to the frames' images",
 		 entries, same);
 	LM_NOTE("frames.tar: %d entries (3 frames, EXR and PNG), each byte for byte the frame's", entries);
+}
+
+/* Without a farm: GET /v1/jobs/ID/frames.tar holds every finished frame's
+ * EXR and PNG (ustar, each byte for byte frames/N/image.*); POST
+ * /v1/jobs/ID/requeue runs a finished job again as it ran (a new job,
+ * the same EXR) and refuses a running one with 409. */
+LM_TEST(daemon_frames_archive_and_requeue)
+{
+	struct daemon d;
+	char id[64], id2[64], state[32], path[160], body[1024];
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon");
+	LM_CHECK(post_job(&d, "{\"scene\":\"anim\",\"width\":32,\"height\":24,\"rows\":20,"
+			  "\"columns\":40,\"vpls\":500,\"method\":\"mrcs\",\"visibility\":\"raytrace\","
+			  "\"frame_start\":1,\"frame_end\":3}",
+			  id, sizeof(id)) == 202,
+		 "POST frames job");
+	wait_job(&d, id, 120, state, sizeof(state));
+	LM_CHECK(!strcmp(state, "done"), "frames job %s", state);
+	check_frames_tar(d.port, id);
+	if (lm_test_failed)
+		return;
+	size_t len = 0;
+	int st = 0;
 	/* a one-image job: not a frames job */
 	LM_CHECK(post_job(&d, "{" FARM_SMALL_AUTO ",\"seed\":5}", id2, sizeof(id2)) == 202, "POST");
 	wait_job(&d, id2, 60, state, sizeof(state));
