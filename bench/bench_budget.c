@@ -21,7 +21,8 @@
  * VPLs are traced once (seed 1), as in bench_error.  Per method seed: one
  * MRCS render (rows and columns 0: the automatic budget) with an image
  * after every batch; printed: the CPU seconds to the first image under
- * 5, 2 and 1 % ("-": never), at the stop, and the shadow rays (rows with
+ * 5, 2 and 1 % ("-": never) among those that hold a finished pass (pass 2
+ * on, or the final one: bench_levels_progress), at the stop, and the shadow rays (rows with
  * the pilot's hold-out, and columns x gather points) against the
  * reference's (VPLs x gather points).  CPU seconds are the process's, all
  * threads, without the time spent measuring.  Ray visibility.  Exit 0, 1

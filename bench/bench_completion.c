@@ -40,9 +40,12 @@
  * coarse-to-fine previews) is cut at T like the others and prints the
  * share it had done.  With --ref (a full reference EXR of the same VPLs)
  * each equal-time image's full-image error is printed beside, to check
- * the estimator; with --save DIR the equal-time images are written as
- * DIR/SCENE-METHOD.png (exposure 0; one of no finished pass as
- * SCENE-METHOD-unfinished.png).  --bias F1,..: instead, one pass of
+ * the estimator.  Beside each relative RMS error, the same error without
+ * the 1 % of pixels of largest squared error (bench_trimmed_error,
+ * harness.h; of the truth's K pixels, or of the full image's).  With
+ * --save DIR the equal-time images are written as DIR/SCENE-METHOD.png
+ * (exposure 0) and .exr (uncompressed, for bench/error_tail.py); one of no
+ * finished pass as SCENE-METHOD-unfinished.png and .exr.  --bias F1,..: instead, one pass of
  * MRCS with --columns C and MRCS's rows, then one pass of completion at
  * each fraction with the same rows, columns and seed (so the same
  * representatives): the true error of each, and completion's difference
@@ -117,10 +120,11 @@ static int watch_image(struct watch *w, const struct lm_image *img, double t, do
 		w->t_pass = t;
 	}
 	double e = truth_error(w->t, img, NULL);
-	if (w->reached < 0 && e < w->target && (final || pass >= 2))
+	if (w->reached < 0 && e < w->target && bench_finished_passes(pass, final) >= 1)
 		w->reached = t;
 	if (w->budget <= 0 || t <= w->budget) {
 		w->at = (struct equal_time){ .pass = pass, .final = final, .t = t, .err = e,
+					     .trim = truth_error_trimmed(w->t, img),
 					     .budget = w->budget, .t_start = w->t_pass,
 					     .t_end = -1, .share = -1 };
 		w->frac_at = frac;
@@ -162,8 +166,8 @@ static int run(const struct bench_setup *b, struct lm_render_params p, struct wa
 	w->t0 = cpu_now();
 	w->excluded = 0;
 	w->reached = -1;
-	w->at = (struct equal_time){ .pass = -1, .t = -1, .err = -1, .budget = w->budget,
-				     .t_start = -1, .t_end = -1, .share = -1 };
+	w->at = (struct equal_time){ .pass = -1, .t = -1, .err = -1, .trim = -1,
+				     .budget = w->budget, .t_start = -1, .t_end = -1, .share = -1 };
 	w->frac_at = 0;
 	w->pass = -1;
 	w->t_pass = -1;
@@ -197,13 +201,17 @@ static int score(const struct bench_setup *b, struct lm_render_params p, struct 
 	if (lm_render(b->scene, b->bvh, &p, &img, NULL, NULL, NULL, err, errlen))
 		return -1;
 	w->at.err = truth_error(w->t, img, NULL);
+	w->at.trim = truth_error_trimmed(w->t, img);
 	w->at.t = w->at.t_start;
 	w->at.pass = n;
 	w->at.final = 1;
 	keep_image(w, img);
 	lm_image_free(img);
 	size_t m = strlen(buf);
-	snprintf(buf + m, len - m, ": true %.5f (its %d passes rendered again)", w->at.err, n);
+	snprintf(buf + m, len - m, ": true %.5f", w->at.err);
+	bench_trim_text(w->at.trim, buf, len);
+	m = strlen(buf);
+	snprintf(buf + m, len - m, " (its %d passes rendered again)", n);
 	return n;
 }
 
@@ -214,15 +222,21 @@ static void report_kept(const struct opts *o, const struct lm_image *full, struc
 {
 	if (!w->keep)
 		return;
-	if (full && w->at.final)
-		printf("  %s full-image true %.5f\n", label, lm_image_rel_rms(w->keep, full));
-	else if (full)
+	if (full && w->at.final) {
+		char trim[128] = "";
+		bench_trim_text(image_error_trimmed(w->keep, full), trim, sizeof(trim));
+		printf("  %s full-image true %.5f%s\n", label, lm_image_rel_rms(w->keep, full), trim);
+	} else if (full)
 		printf("  %s full-image: no finished pass\n", label);
 	if (o->save) { /* an unfinished pass's image is not the method's */
 		char path[4096], err[256];
 		snprintf(path, sizeof(path), "%s/%s-%s%s.png", o->save, o->scene, label,
 			 w->at.final ? "" : "-unfinished");
 		if (lm_image_write_png(w->keep, path, 0.0f, err, sizeof(err)))
+			fprintf(stderr, "bench_completion: %s: %s\n", path, err);
+		struct lm_exr_options raw = { .compression = LM_EXR_NONE }; /* error_tail.py's */
+		snprintf(path + strlen(path) - 4, 5, ".exr");
+		if (lm_image_write_exr(w->keep, path, &raw, err, sizeof(err)))
 			fprintf(stderr, "bench_completion: %s: %s\n", path, err);
 	}
 	lm_image_free(w->keep);
@@ -271,8 +285,11 @@ static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm
 		return -1;
 	printf("mrcs target %.3f: %zu+%zu, %zu passes (%s): ", o->target, st->rows, st->clusters,
 	       st->passes, st->stopped_by[0] ? st->stopped_by : "the cap");
-	if (!strncmp(at, "at ", 3)) /* a final image: the line as before */
-		printf("true %.5f in %.2f CPU s", w->at.err, w->at.t);
+	if (!strncmp(at, "at ", 3)) { /* a final image: the line as before */
+		char trim[128] = "";
+		bench_trim_text(w->at.trim, trim, sizeof(trim));
+		printf("true %.5f%s in %.2f CPU s", w->at.err, trim, w->at.t);
+	}
 	else
 		printf("%s", at);
 	if (n > 0)

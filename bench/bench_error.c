@@ -16,7 +16,9 @@
  *   --limit T: passes until T seconds (or --target-error), an image
  *     published after every batch of columns; prints the first time the
  *     published image's true error is under 5 %, 2 % and 1 % ("-": not
- *     within T), counted from the render's start, and what ended it.
+ *     within T), counted from the render's start, and what ended it; only
+ *     images that hold a finished pass count (pass 2 on, or the final
+ *     one: bench_levels_progress), not a first pass's.
  * Times are the process's CPU seconds (every thread's user and system
  * time: on a machine shared with other jobs wall time moves with their
  * load, CPU time much less), the reference's too; the time spent

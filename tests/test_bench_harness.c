@@ -198,8 +198,10 @@ static struct lm_image *flat(int w, int h, float value)
 }
 
 /* bench_levels_progress (bench_budget's and bench_error's watch): an mrcs
- * preview (pass 0) and a report without an image are not counted; a
- * pass's image is, against the truth or, without one, the full
+ * preview (pass 0), a report without an image and an image inside the
+ * first pass (no finished pass: bench_finished_passes 0), however low its
+ * error, are not counted; an image of pass 2 on (one finished pass) and
+ * the "done" image are, against the truth or, without one, the full
  * reference; each level keeps the first time it was reached. */
 LM_TEST(bench_harness_levels_watch)
 {
@@ -220,6 +222,12 @@ LM_TEST(bench_harness_levels_watch)
 		p = (struct lm_progress){ .stage = "columns", .pass = 1 };
 		LM_CHECK(bench_levels_progress(&w, &p) == 0 && w.reached[0] < 0,
 			 "a report without an image was counted");
+		p.image = e05; /* a partial first pass: no level's time, whatever its error */
+		bench_levels_progress(&w, &p);
+		LM_CHECK(w.reached[0] < 0 && w.reached[1] < 0 && w.reached[2] < 0,
+			 "an image inside pass 1 (0.5 %%) set 5/2/1 %% at %g %g %g", w.reached[0],
+			 w.reached[1], w.reached[2]);
+		p.pass = 2;
 		p.image = e10;
 		bench_levels_progress(&w, &p);
 		LM_CHECK(w.reached[0] < 0, "10 %% counted as under 5 %%");
@@ -228,13 +236,22 @@ LM_TEST(bench_harness_levels_watch)
 		double t5 = w.reached[0];
 		LM_CHECK(t5 >= 0 && w.reached[1] < 0, "3 %%: 5 %% at %g, 2 %% at %g", t5,
 			 w.reached[1]);
-		p.image = e05;
-		p.pass = 2;
+		p = (struct lm_progress){ .stage = "done", .image = e05, .pass = 2 };
 		bench_levels_progress(&w, &p);
 		LM_CHECK(w.reached[0] == t5 && w.reached[1] >= t5 && w.reached[2] >= w.reached[1],
 			 "0.5 %%: %g %g %g (5 %% first at %g)", w.reached[0], w.reached[1],
 			 w.reached[2], t5);
 	}
+	/* a render of one pass: its "done" image is that finished pass */
+	struct levels_watch w1 = { .t = &t, .t0 = cpu_now(), .reached = { -1, -1, -1 } };
+	struct lm_progress d = { .stage = "done", .image = e3, .pass = 1 };
+	bench_levels_progress(&w1, &d);
+	LM_CHECK(w1.reached[0] >= 0 && w1.reached[1] < 0, "one pass's done image: %g %g",
+		 w1.reached[0], w1.reached[1]);
+	LM_CHECK(bench_finished_passes(0, 0) == 0 && bench_finished_passes(1, 0) == 0 &&
+			 bench_finished_passes(3, 0) == 2 && bench_finished_passes(3, 1) == 3 &&
+			 bench_finished_passes(0, 1) == 1,
+		 "bench_finished_passes");
 	lm_image_free(ref);
 	lm_image_free(e10);
 	lm_image_free(e3);
@@ -285,9 +302,66 @@ LM_TEST(bench_harness_unfinished_pass_flagged)
 			 !strstr(buf, "true"),
 		 "%d: %s", n, buf);
 	/* a final image of 4 passes: scored */
-	e = (struct equal_time){ .pass = 4, .final = 1, .t = 8.25, .err = 0.0312, .budget = 10 };
+	e = (struct equal_time){ .pass = 4, .final = 1, .t = 8.25, .err = 0.0312, .trim = -1,
+				 .budget = 10 };
 	n = bench_equal_time_text(&e, buf, sizeof(buf));
 	LM_CHECK(n == 4 && !strcmp(buf, "at 8.25 CPU s true 0.03120"), "%d: %s", n, buf);
+	/* with its error without the worst 1 % of pixels */
+	e.trim = 0.00421;
+	n = bench_equal_time_text(&e, buf, sizeof(buf));
+	LM_CHECK(n == 4 && !strcmp(buf, "at 8.25 CPU s true 0.03120 (0.00421 without the 1 % of "
+					 "pixels of largest squared error)"),
+		 "%d: %s", n, buf);
+}
+
+/* bench_trimmed_error, truth_error_trimmed and image_error_trimmed: 200
+ * pixels, the reference 1 in every channel, the image 1.01 (squared error
+ * 3e-4 a pixel) but pixel 57 at 11 (squared error 300, 99.99 % of the
+ * image's).  The RMS is sqrt((199 * 3e-4 + 300) / 600), the closed form
+ * with the outlier; 1 % of 200 is 2 pixels: the outlier and the
+ * lowest-index one of the ties (pixel 0), leaving 198 pixels of error
+ * 0.01 exactly; the truth at those 200 pixels says the same; one pixel's
+ * 1 % rounds up to 1 (nothing left: 0). */
+LM_TEST(bench_harness_trimmed_error_drops_the_outlier)
+{
+	enum { N = 200, OUT = 57 };
+	static double se[N], rn[N];
+	uint32_t pix[N];
+	static double rgb[3 * N];
+	struct lm_image *ref = flat(20, 10, 1.0f), *img = flat(20, 10, 1.01f);
+	LM_CHECK(ref && img, "out of memory");
+	for (int c = 0; c < 3; c++)
+		img->rgb[3 * OUT + c] = 11.0f;
+	for (int i = 0; i < N; i++) {
+		double d = (double)img->rgb[3 * i] - 1.0;
+		se[i] = 3 * d * d;
+		rn[i] = 3;
+		pix[i] = (uint32_t)i;
+		rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = 1.0;
+	}
+	double d = (double)1.01f - 1.0; /* the float image's error, exactly */
+	double rms_closed = sqrt(((N - 1) * 3 * d * d + 300) / (3.0 * N));
+	double rms = -1, trim = bench_trimmed_error(se, rn, N, &rms);
+	LM_CHECK(fabs(rms - rms_closed) < 1e-12 * rms_closed, "rms %.15g, closed form %.15g", rms,
+		 rms_closed);
+	LM_CHECK(fabs(trim - fabs(d)) < 1e-12, "trimmed %.15g, closed form %.15g", trim, fabs(d));
+	LM_CHECK(rms > 0.7 && trim < 0.0101, "the outlier does not dominate: %g %g", rms, trim);
+	struct truth t = { N, pix, rgb };
+	double tt = truth_error_trimmed(&t, img), ti = image_error_trimmed(img, ref);
+	LM_CHECK(fabs(tt - trim) < 1e-12 && fabs(ti - trim) < 1e-12,
+		 "truth %.15g, image %.15g, against %.15g", tt, ti, trim);
+	LM_CHECK(fabs(truth_error(&t, img, NULL) - rms_closed) < 1e-9 &&
+			 fabs(lm_image_rel_rms(img, ref) - rms_closed) < 1e-6,
+		 "truth_error %.15g, lm_image_rel_rms %.15g, closed form %.15g",
+		 truth_error(&t, img, NULL), lm_image_rel_rms(img, ref), rms_closed);
+	/* 150 pixels, the outlier among them: 1 % is 1.5, 2 dropped */
+	LM_CHECK(fabs(bench_trimmed_error(se, rn, 150, NULL) - fabs(d)) < 1e-12, "150 pixels");
+	LM_CHECK(bench_trimmed_error(se, rn, 1, &rms) == 0 && rms > 0, "one pixel");
+	struct lm_image *small = flat(2, 2, 1.0f);
+	LM_CHECK(small && image_error_trimmed(small, ref) == -1, "a size mismatch");
+	lm_image_free(small);
+	lm_image_free(ref);
+	lm_image_free(img);
 }
 
 /* bench_completion with MRCS cut long before its first pass ends (a cap

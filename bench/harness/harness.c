@@ -97,12 +97,99 @@ double truth_error(const struct truth *t, const struct lm_image *img, double *se
 	return sqrt(q);
 }
 
+/* A pixel's squared error and index, for the order of bench_trimmed_error. */
+struct sq_px {
+	double se;
+	size_t i;
+};
+
+static int by_error_desc(const void *a, const void *b)
+{
+	const struct sq_px *x = a, *y = b;
+	if (x->se != y->se)
+		return x->se > y->se ? -1 : 1;
+	return x->i < y->i ? -1 : x->i > y->i;
+}
+
+double bench_trimmed_error(const double *se, const double *rn, size_t n, double *rms)
+{
+	double sd = 0, sr = 0;
+	for (size_t i = 0; i < n; i++) {
+		sd += se[i];
+		sr += rn[i];
+	}
+	if (rms)
+		*rms = sr > 0 ? sqrt(sd / sr) : 0;
+	size_t drop = (size_t)floor((double)n / 100 + 0.5);
+	if (drop < 1)
+		drop = 1;
+	struct sq_px *o = n >= 2 ? malloc(n * sizeof(*o)) : NULL;
+	if (!o)
+		return n >= 2 ? -1 : 0;
+	for (size_t i = 0; i < n; i++)
+		o[i] = (struct sq_px){ se[i], i };
+	qsort(o, n, sizeof(*o), by_error_desc);
+	sd = sr = 0; /* summed again over the pixels left, not subtracted */
+	for (size_t k = drop; k < n; k++) {
+		sd += se[o[k].i];
+		sr += rn[o[k].i];
+	}
+	free(o);
+	return sr > 0 ? sqrt(sd / sr) : 0;
+}
+
+/* One pixel's squared error and squared norm: its RGB a against the
+ * reference's r. */
+static void pixel_sq(const float *a, const double *r, double *se, double *rn)
+{
+	*se = *rn = 0;
+	for (int c = 0; c < 3; c++) {
+		double d = (double)a[c] - r[c];
+		*se += d * d;
+		*rn += r[c] * r[c];
+	}
+}
+
+double truth_error_trimmed(const struct truth *t, const struct lm_image *img)
+{
+	double *se = malloc((t->k ? t->k : 1) * sizeof(double)),
+	       *rn = malloc((t->k ? t->k : 1) * sizeof(double)), e = -1;
+	if (se && rn) {
+		for (size_t i = 0; i < t->k; i++)
+			pixel_sq(img->rgb + 3 * (size_t)t->pix[i], t->rgb + 3 * i, se + i, rn + i);
+		e = bench_trimmed_error(se, rn, t->k, NULL);
+	}
+	free(se);
+	free(rn);
+	return e;
+}
+
+double image_error_trimmed(const struct lm_image *img, const struct lm_image *ref)
+{
+	if (!img || !ref || img->width != ref->width || img->height != ref->height)
+		return -1;
+	size_t n = (size_t)img->width * img->height;
+	double *se = malloc((n ? n : 1) * sizeof(double)), *rn = malloc((n ? n : 1) * sizeof(double));
+	double e = -1;
+	if (se && rn) {
+		for (size_t i = 0; i < n; i++) {
+			double r[3] = { ref->rgb[3 * i], ref->rgb[3 * i + 1], ref->rgb[3 * i + 2] };
+			pixel_sq(img->rgb + 3 * i, r, se + i, rn + i);
+		}
+		e = bench_trimmed_error(se, rn, n, NULL);
+	}
+	free(se);
+	free(rn);
+	return e;
+}
+
 const double bench_levels[3] = { 0.05, 0.02, 0.01 };
 
 int bench_levels_progress(void *ud, const struct lm_progress *p)
 {
 	struct levels_watch *w = ud;
-	if (!p->image || p->pass < 1)
+	int final = p->stage && !strcmp(p->stage, "done");
+	if (!p->image || bench_finished_passes(p->pass, final) < 1)
 		return 0;
 	double c0 = cpu_now(), t = c0 - w->t0 - w->excluded;
 	double e = w->t ? truth_error(w->t, p->image, NULL) : lm_image_rel_rms(p->image, w->ref);
@@ -113,6 +200,13 @@ int bench_levels_progress(void *ud, const struct lm_progress *p)
 	return 0;
 }
 
+void bench_trim_text(double trim, char *buf, size_t len)
+{
+	size_t m = strlen(buf);
+	if (trim >= 0 && m < len)
+		snprintf(buf + m, len - m, " (%.5f without the 1 %% of pixels of largest squared error)", trim);
+}
+
 void bench_print_time(double t)
 {
 	if (t < 0)
@@ -121,17 +215,26 @@ void bench_print_time(double t)
 		printf("%8.2f", t);
 }
 
+int bench_finished_passes(int pass, int final)
+{
+	if (final)
+		return pass > 0 ? pass : 1;
+	return pass >= 2 ? pass - 1 : 0;
+}
+
 int bench_equal_time_text(const struct equal_time *e, char *buf, size_t len)
 {
+	int n = bench_finished_passes(e->pass, e->final);
 	if (e->final) {
 		snprintf(buf, len, "at %.2f CPU s true %.5f", e->t, e->err);
-		return e->pass > 0 ? e->pass : 1;
+		bench_trim_text(e->trim, buf, len);
+		return n;
 	}
-	if (e->pass >= 2) {
+	if (n >= 1) {
 		snprintf(buf, len, "pass %d unfinished at the equal time: its last finished pass, "
 			 "%d, ended at %.2f CPU s",
-			 e->pass, e->pass - 1, e->t_start);
-		return e->pass - 1;
+			 e->pass, n, e->t_start);
+		return n;
 	}
 	const char *no = "no finished pass by the equal time";
 	if (e->pass < 0)

@@ -4,8 +4,10 @@
  * first CPU second under 5, 2 and 1 % true error (bench_budget,
  * bench_error), for bench_budget and bench_completion the exact truth at
  * K random pixels and the reference's CPU time from a share of its
- * columns, the process's CPU clock, and bench_completion's verdict on an
- * equal-time image (only finished passes are scored).
+ * columns, the error without the worst 1 % of pixels beside the relative
+ * RMS error, the process's CPU clock, and the one verdict on a published
+ * image's finished passes (bench_finished_passes: only those are scored,
+ * by bench_completion and by the levels watch).
  *
  * The truth is the reference at K random pixels, exactly: every gather
  * point of those pixels against every VPL (the oracle's rows, summed over
@@ -70,13 +72,42 @@ struct truth {
  * its standard error. */
 double truth_error(const struct truth *t, const struct lm_image *img, double *se);
 
-/* The first CPU second at which a published image of a pass (not an mrcs
- * preview) is under each of bench_levels' true errors (5, 2 and 1 %):
- * against the truth t, or with t NULL against the full reference ref.
- * Counted from t0 (cpu_now at the render's start; reached -1 until then),
- * without the CPU time the measuring took (excluded).  Every published
- * image counts, a pass's unfinished ones too (the caller's
- * progress_interval -1: one after every batch). */
+/* The error without the worst 1 % of pixels (issue 36: on grandcentral
+ * the brightest 0.1 % of the reference's pixels hold 52 % of its squared
+ * norm, so the relative RMS error swings between seeds where this does
+ * not).  Over n pixels with squared error se[i] = sum over RGB of
+ * (image - reference)^2 and squared norm rn[i] = sum over RGB of
+ * reference^2: drop the max(1, floor(n / 100 + 0.5)) pixels of largest
+ * se (ties: the lower index first, as bench/error_tail.py's stable sort;
+ * its Python round differs only where n / 100 ends in exactly .5), then
+ * sqrt(sum se / sum rn) over the pixels left (0 where that rn sum is 0;
+ * 0 for n < 2).  *rms (if not NULL): the same over all n pixels. */
+double bench_trimmed_error(const double *se, const double *rn, size_t n, double *rms);
+/* bench_trimmed_error at the truth's pixels (each draw a pixel, as
+ * truth_error counts them) and over the whole image against a full
+ * reference; -1 on a size mismatch or out of memory. */
+double truth_error_trimmed(const struct truth *t, const struct lm_image *img);
+double image_error_trimmed(const struct lm_image *img, const struct lm_image *ref);
+
+/* The finished passes a published image holds, the one verdict of the
+ * benches (bench_levels_progress, bench_equal_time_text, bench_completion's
+ * times to an error): an image published inside pass `pass`
+ * (lm_progress.pass, 0 for an mrcs preview) holds pass - 1 finished passes
+ * (averaged with pass's done share scaled by n / done); a final image
+ * (final 1: lm_render's image, or the progress report of stage "done"
+ * that lmi_job_passes publishes at the end with the pass count) all
+ * `pass` of them, at least 1.  0: none, the image must not be scored. */
+int bench_finished_passes(int pass, int final);
+
+/* The first CPU second at which a published image that holds a finished
+ * pass (bench_finished_passes >= 1: pass 2 on, or the "done" image; not a
+ * first pass's nor an mrcs preview) is under each of bench_levels' true
+ * errors (5, 2 and 1 %): against the truth t, or with t NULL against the
+ * full reference ref.  Counted from t0 (cpu_now at the render's start;
+ * reached -1 until then), without the CPU time the measuring took
+ * (excluded).  The caller's progress_interval -1: an image after every
+ * batch.  An image inside pass k >= 2 still holds pass k's done share at
+ * weight 1 / k. */
 extern const double bench_levels[3];
 struct levels_watch {
 	const struct truth *t;
@@ -85,6 +116,10 @@ struct levels_watch {
 };
 /* A progress callback (ud: a struct levels_watch); never cancels. */
 int bench_levels_progress(void *ud, const struct lm_progress *p);
+/* Appends to buf " (E without the 1 % of pixels of largest squared
+ * error)", E the trimmed
+ * error (bench_trimmed_error), or nothing where trim < 0. */
+void bench_trim_text(double trim, char *buf, size_t len);
 /* A CPU time as an 8-character column, "-" where it is negative (not
  * reached). */
 void bench_print_time(double t);
@@ -102,6 +137,8 @@ struct equal_time {
 			 * preview; -1: no image by the equal time) */
 	int final;      /* 1: the render's final image */
 	double t, err;  /* its CPU seconds and true error */
+	double trim;    /* its error without the worst 1 % of pixels
+			 * (truth_error_trimmed), -1: not printed */
 	double budget;  /* the equal time, CPU seconds */
 	double t_start; /* CPU seconds at its pass's first image (-1: unknown) */
 	double t_end;   /* CPU seconds at that pass's end: the next pass's first
@@ -113,7 +150,8 @@ struct equal_time {
 
 /* The finished passes e stands for: every pass of a final image, else
  * pass - 1 (0: none, and the image must not be scored).  Writes to buf
- * what the comparison says of it: "at T CPU s true E" for a final image;
+ * what the comparison says of it: "at T CPU s true E (E1 without the
+ * 1 % of pixels of largest squared error)" for a final image (the parenthesis where trim >= 0);
  * for an unfinished pass with passes finished before it, the last of them
  * (the caller renders those passes again for their image); with none,
  * "no finished pass by the equal time" and how much of the first pass was
