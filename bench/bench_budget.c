@@ -15,7 +15,9 @@
  * an image is estimated from those pixels' squared errors and norms (a
  * ratio estimator; its standard error, by the delta method, is printed).
  * With --ref (a full reference EXR of the same VPLs), the full image's
- * error is printed beside it at the end, to check the estimator.  The
+ * error is printed beside it at the end, to check the estimator.  Beside
+ * each relative RMS error, the same without the 1 % of pixels of largest
+ * squared error (bench_trimmed_error, harness.h).  The
  * reference's time is that of its first F (default 1 %) of the VPLs'
  * columns, rendered as method_reference renders them, times 1 / F.  The
  * VPLs are traced once (seed 1), as in bench_error.  Per method seed: one
@@ -105,16 +107,21 @@ static int run_seed(const struct bench_setup *b, struct lm_render_params *p, int
 	double e = truth_error(&b->truth, img, &se);
 	size_t ho = st.budget_clusterings ? lm_budget_holdout_count(st.rows) : 0;
 	double rays = (double)(st.rows + ho) * b->vpls->count + (double)st.columns * b->gbuf->samples;
+	char trim[128] = "";
+	bench_trim_text(truth_error_trimmed(&b->truth, img), trim, sizeof(trim));
 	printf("seed %d: %zu+%zu (%d clusterings, pass error %.4f), %zu passes, ended by %s;"
-	       " true %.5f (+-%.5f) est %.5f; CPU to 5/2/1 %%:", seed, st.rows,
+	       " true %.5f (+-%.5f)%s est %.5f; CPU to 5/2/1 %%:", seed, st.rows,
 	       st.clusters, st.budget_clusterings, st.budget_pass_error, st.passes,
-	       st.stopped_by, e, se, st.estimated_error);
+	       st.stopped_by, e, se, trim, st.estimated_error);
 	for (int l = 0; l < 3; l++)
 		bench_print_time(w.reached[l]);
 	printf("; stop %.2f CPU s = 1/%.1f of the reference; rays 1/%.1f",
 	       cpu, b->t_ref / cpu, b->rays_ref / rays);
-	if (full)
-		printf("; full-image true %.5f", lm_image_rel_rms(img, full));
+	if (full) {
+		trim[0] = 0;
+		bench_trim_text(image_error_trimmed(img, full), trim, sizeof(trim));
+		printf("; full-image true %.5f%s", lm_image_rel_rms(img, full), trim);
+	}
 	printf("\n");
 	printf("  seconds: rows %.2f clustering %.2f columns %.2f total %.2f (wall)\n",
 	       st.t_rows, st.t_clustering, st.t_columns, st.t_total);

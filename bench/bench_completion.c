@@ -225,7 +225,8 @@ static void report_kept(const struct opts *o, const struct lm_image *full, struc
 	if (full && w->at.final) {
 		char trim[128] = "";
 		bench_trim_text(image_error_trimmed(w->keep, full), trim, sizeof(trim));
-		printf("  %s full-image true %.5f%s\n", label, lm_image_rel_rms(w->keep, full), trim);
+		printf("  %s full-image true %.5f%s\n", label, lm_image_rel_rms(w->keep, full),
+		       trim);
 	} else if (full)
 		printf("  %s full-image: no finished pass\n", label);
 	if (o->save) { /* an unfinished pass's image is not the method's */

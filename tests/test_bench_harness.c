@@ -87,6 +87,11 @@ LM_TEST(bench_harness_truth_matches_full_reference)
 	LM_CHECK(fabs(e - full) <= 0.1 * full + 1e-3,
 		 "bench_budget: truth %.5f against the full image's %.5f", e, full);
 	LM_NOTE("bench_budget: truth at 8192 draws %.5f, full image %.5f", e, full);
+	/* "true E (+-SE) (E1 without ...", "full-image true F (F1 without ..." */
+	double et = after(strstr(seed, "(+-"), ") (");
+	double ft = after(strstr(seed, "full-image true "), "(");
+	LM_CHECK(et > 0 && ft > 0 && strstr(seed, "without the 1 % of pixels of largest squared"),
+		 "bench_budget: no error without the worst 1 %% (%g, %g):\n%.3000s", et, ft, out);
 
 	snprintf(cmd, sizeof(cmd),
 		 "--pixels 8192 --fractions 0.1 --col-factor 1 --skip-lightslice --ref %s", ref);
@@ -101,6 +106,13 @@ LM_TEST(bench_harness_truth_matches_full_reference)
 	LM_CHECK(strstr(out, "completion 0.100: ") && strstr(out, "lightcuts (cut_error"),
 		 "a method is missing:\n%.3000s", out);
 	LM_NOTE("bench_completion: mrcs truth %.5f, full image %.5f", e, full);
+	et = after(strstr(m, ": true "), "(");
+	ft = after(strstr(m, "mrcs full-image true "), "(");
+	LM_CHECK(et > 0 && ft > 0 && strstr(m, "without the 1 % of pixels of largest squared"),
+		 "bench_completion: no error without the worst 1 %% (%g, %g):\n%.3000s", et, ft,
+		 out);
+	LM_NOTE("without the worst 1 %% of pixels: bench_completion mrcs truth %.5f, full %.5f",
+		 et, ft);
 }
 
 LM_TEST(bench_completion_bias_against_the_same_representatives)

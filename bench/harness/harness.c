@@ -169,8 +169,8 @@ double image_error_trimmed(const struct lm_image *img, const struct lm_image *re
 	if (!img || !ref || img->width != ref->width || img->height != ref->height)
 		return -1;
 	size_t n = (size_t)img->width * img->height;
-	double *se = malloc((n ? n : 1) * sizeof(double)), *rn = malloc((n ? n : 1) * sizeof(double));
-	double e = -1;
+	double *se = malloc((n ? n : 1) * sizeof(double));
+	double *rn = malloc((n ? n : 1) * sizeof(double)), e = -1;
 	if (se && rn) {
 		for (size_t i = 0; i < n; i++) {
 			double r[3] = { ref->rgb[3 * i], ref->rgb[3 * i + 1], ref->rgb[3 * i + 2] };
@@ -204,7 +204,8 @@ void bench_trim_text(double trim, char *buf, size_t len)
 {
 	size_t m = strlen(buf);
 	if (trim >= 0 && m < len)
-		snprintf(buf + m, len - m, " (%.5f without the 1 %% of pixels of largest squared error)", trim);
+		snprintf(buf + m, len - m,
+			 " (%.5f without the 1 %% of pixels of largest squared error)", trim);
 }
 
 void bench_print_time(double t)
