@@ -45,13 +45,13 @@
  * harness.h; of the truth's K pixels, or of the full image's).  With
  * --save DIR the equal-time images are written as DIR/SCENE-METHOD.png
  * (exposure 0) and .exr (uncompressed, for bench/error_tail.py); one of no
- * finished pass as SCENE-METHOD-unfinished.png and .exr.  --bias F1,..: instead, one pass of
- * MRCS with --columns C and MRCS's rows, then one pass of completion at
- * each fraction with the same rows, columns and seed (so the same
- * representatives): the true error of each, and completion's difference
- * from that MRCS pass (the recovery's own error).  CPU seconds are the
- * process's, all threads, without the time spent measuring.  Rays.
- * Exit 0, 1 on a failed render, 2 on bad arguments. */
+ * finished pass as SCENE-METHOD-unfinished.png and .exr.  --bias F1,..:
+ * instead, one pass of MRCS with --columns C and MRCS's rows, then one
+ * pass of completion at each fraction with the same rows, columns and
+ * seed (so the same representatives): the true error of each, and
+ * completion's difference from that MRCS pass (the recovery's own error).
+ * CPU seconds are the process's, all threads, without the time spent
+ * measuring.  Rays.  Exit 0, 1 on a failed render, 2 on bad arguments. */
 #include "harness/harness.h"
 #include "cli_args.h"
 #include "image.h"
@@ -290,9 +290,9 @@ static int run_mrcs(const struct opts *o, const struct bench_setup *b, struct lm
 		char trim[128] = "";
 		bench_trim_text(w->at.trim, trim, sizeof(trim));
 		printf("true %.5f%s in %.2f CPU s", w->at.err, trim, w->at.t);
-	}
-	else
+	} else {
 		printf("%s", at);
+	}
 	if (n > 0)
 		printf(" = 1/%.1f of the reference", b->t_ref / w->at.t);
 	printf(";");

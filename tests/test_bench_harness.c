@@ -369,6 +369,12 @@ LM_TEST(bench_harness_trimmed_error_drops_the_outlier)
 	/* 150 pixels, the outlier among them: 1 % is 1.5, 2 dropped */
 	LM_CHECK(fabs(bench_trimmed_error(se, rn, 150, NULL) - fabs(d)) < 1e-12, "150 pixels");
 	LM_CHECK(bench_trimmed_error(se, rn, 1, &rms) == 0 && rms > 0, "one pixel");
+	/* a NaN pixel (issue 24's ZIP round trip) is the worst: dropped with the
+	 * outlier, the 198 left as before */
+	se[3] = NAN;
+	trim = bench_trimmed_error(se, rn, N, &rms);
+	LM_CHECK(isnan(rms) && fabs(trim - fabs(d)) < 1e-12, "with a NaN: rms %g, trimmed %.15g",
+		 rms, trim);
 	struct lm_image *small = flat(2, 2, 1.0f);
 	LM_CHECK(small && image_error_trimmed(small, ref) == -1, "a size mismatch");
 	lm_image_free(small);

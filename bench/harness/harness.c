@@ -106,7 +106,9 @@ struct sq_px {
 static int by_error_desc(const void *a, const void *b)
 {
 	const struct sq_px *x = a, *y = b;
-	if (x->se != y->se)
+	if (!isnan(x->se) != !isnan(y->se)) /* a NaN first: the worst */
+		return isnan(x->se) ? -1 : 1;
+	if (x->se != y->se && !isnan(x->se))
 		return x->se > y->se ? -1 : 1;
 	return x->i < y->i ? -1 : x->i > y->i;
 }

@@ -81,7 +81,8 @@ double truth_error(const struct truth *t, const struct lm_image *img, double *se
  * se (ties: the lower index first, as bench/error_tail.py's stable sort;
  * its Python round differs only where n / 100 ends in exactly .5), then
  * sqrt(sum se / sum rn) over the pixels left (0 where that rn sum is 0;
- * 0 for n < 2).  *rms (if not NULL): the same over all n pixels. */
+ * 0 for n < 2; a NaN se counts as the largest; -1 out of memory).  *rms
+ * (if not NULL): the same over all n pixels. */
 double bench_trimmed_error(const double *se, const double *rn, size_t n, double *rms);
 /* bench_trimmed_error at the truth's pixels (each draw a pixel, as
  * truth_error counts them) and over the whole image against a full
