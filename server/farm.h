@@ -86,6 +86,7 @@
  * a whole job is re-queued (event "requeued"), a split or tasked one
  * fails naming why.
  */
+
 #ifndef LMD_FARM_H
 #define LMD_FARM_H
 
@@ -185,5 +186,12 @@ void lmd_farm_wire(char *buf, size_t len);
 
 #define LMD_FARM_STREAM "lm:stream"
 #define LMD_FARM_GROUP "lm:workers"
+
+/* The time to live, in whole seconds, of a finished job's keys: the
+ * retention time, at least 1 (EXPIRE takes whole seconds above 0). */
+static inline long lmd_farm_ttl(double retention)
+{
+	return (long)(retention > 1 ? retention : 1);
+}
 
 #endif

@@ -33,7 +33,7 @@ void lmd_farm_end_unrendered(struct lmd_farm_worker *w, const char *id, const ch
 		"  redis.call('EXPIRE', KEYS[1], ARGV[3]) stored = 1 end "
 		"event(ARGV[4]) return stored";
 	char ttl[32], key[96], line[800];
-	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	snprintf(ttl, sizeof(ttl), "%ld", lmd_farm_ttl(w->c.retention));
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	lmd_farm_event_line(line, sizeof(line), state, "%s%s%s", error, *error ? " " : "",
 			    "(not rendered)");
@@ -63,7 +63,7 @@ void lmd_farm_fail_refused(struct lmd_farm_worker *w, const char *entry, const c
 	char why[600], key[96], ttl[32];
 	lmd_redis_why(&w->r, why, sizeof(why));
 	snprintf(key, sizeof(key), "lm:job:%s", id);
-	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	snprintf(ttl, sizeof(ttl), "%ld", lmd_farm_ttl(w->c.retention));
 	redisReply *r = lmd_redis_cmd(&w->r, "EVAL %s 1 %s %s %s", lua, key, why, ttl);
 	int stored = r && r->type == REDIS_REPLY_INTEGER && r->integer == 1;
 	reply_free(r);
@@ -90,7 +90,7 @@ static void count_done(struct lmd_farm_worker *w)
 		"return 1";
 	char now[32], ttl[32];
 	snprintf(now, sizeof(now), "%.3f", wall_now());
-	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	snprintf(ttl, sizeof(ttl), "%ld", lmd_farm_ttl(w->c.retention));
 	reply_free(lmd_redis_cmd(&w->r, "EVAL %s 2 lm:worker-jobs lm:worker-last %s %s %s", lua,
 				 w->me, now, ttl));
 }
@@ -186,7 +186,7 @@ void lmd_farm_store_end(struct lmd_farm_worker *w, const char *entry, const char
 	snprintf(key, sizeof(key), "lm:job:%s", id);
 	snprintf(vs, sizeof(vs), "%llu", v);
 	snprintf(ps, sizeof(ps), "%.6f", s == LMD_DONE ? 1.0 : progress);
-	snprintf(ttl, sizeof(ttl), "%ld", (long)(w->c.retention > 1 ? w->c.retention : 1));
+	snprintf(ttl, sizeof(ttl), "%ld", lmd_farm_ttl(w->c.retention));
 	lmd_farm_event_line(line, sizeof(line), lmd_job_state_name(s), "by %s%s%s", w->me,
 			    *error ? ": " : "", error);
 	const char *argv[] = { "EVAL", lua, "1", key, lmd_job_state_name(s), error,

@@ -218,7 +218,7 @@ static int render_entry(struct lmd_farm_worker *w, const char *entry, const char
 	}
 	const char *vs = str_of(r->element[3]);
 	unsigned long long base = vs ? strtoull(vs, NULL, 10) : 0;
-	long ttl = (long)(w->c.retention > 1 ? w->c.retention : 1);
+	long ttl = lmd_farm_ttl(w->c.retention);
 	struct lmd_farm_frames fr;
 	int frames = js.frames || js.params.method == LM_METHOD_TENSOR;
 	if (frames)

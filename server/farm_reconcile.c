@@ -151,7 +151,7 @@ static void reconcile_orphans(struct rq *q)
 			char key[96], why[400], ttl[32];
 			const char *was = str_of(h->element[1]) ? h->element[1]->str : "none";
 			snprintf(key, sizeof(key), "lm:job:%s", id);
-			snprintf(ttl, sizeof(ttl), "%ld", (long)(q->retention > 1 ? q->retention : 1));
+			snprintf(ttl, sizeof(ttl), "%ld", lmd_farm_ttl(q->retention));
 			snprintf(why, sizeof(why),
 				 "the job was running with no stream entry and no live worker (last "
 				 "worker %s) for --claim-after %g s: its %s were lost (a Redis restart "
