@@ -171,6 +171,69 @@ LM_TEST(cluster_deterministic)
 	mat_free(&m);
 }
 
+/* Identical columns: zero cost, median splits reach the budget, and the
+ * reduced estimate is exact. */
+static void identical_columns(void)
+{
+	char err[256];
+	struct lm_clustering c = LM_CLUSTERING_INIT;
+	enum { NI = 50 };
+	float same[NI * 4];
+	for (int j = 0; j < NI; j++)
+		for (int d = 0; d < 4; d++)
+			same[j * 4 + d] = 0.25f * (d + 1);
+	LM_CHECK(lm_cluster_mrcs(same, NI, 4, 7, NULL, 1, 1, &c, err, sizeof(err)) == 0, "same: %s", err);
+	LM_CHECK(c.nclusters == 7, "identical: %zu clusters", c.nclusters);
+	LM_CHECK(c.total_cost <= 1e-9, "identical: cost %g", c.total_cost);
+	LM_NOTE("identical columns: %zu clusters, %zu median splits, cost %.3g", c.nclusters, c.nmedian,
+		c.total_cost);
+	uint32_t r7[7];
+	float w7[7];
+	LM_CHECK(lm_cluster_representatives(&c, same, 4, NULL, 1, r7, w7) == 0, "same: reps");
+	double tot = 0;
+	for (int k = 0; k < 7; k++)
+		tot += w7[k];
+	LM_CHECK(fabs(tot - NI) < 1e-4, "identical: weights sum to %g, not %d", tot, NI);
+	lm_clustering_release(&c);
+}
+
+/* Parallel columns of different norms, many of them: alpha is 0 for all,
+ * so one cluster leaves the sampling phase and is split (in parallel);
+ * the estimate of the reduced sum is close (g goes on drawing). */
+static void parallel_columns(lm_rng *g)
+{
+	char err[256];
+	struct lm_clustering c = LM_CLUSTERING_INIT;
+	enum { NP = 4000, DP = 600 };
+	float *par = malloc(sizeof(float) * NP * DP);
+	double sum0 = 0;
+	for (int j = 0; j < NP; j++) {
+		float s = 0.1f + lm_rng_float(g);
+		for (int d = 0; d < DP; d++)
+			par[j * DP + d] = s * (1 + d % 7);
+		sum0 += s * (1 + 0 % 7);
+	}
+	LM_CHECK(lm_cluster_mrcs(par, NP, DP, 20, NULL, 1, 2, &c, err, sizeof(err)) == 0, "par: %s", err);
+	LM_CHECK(c.nclusters == 20 && c.nsampled == 1, "parallel: %zu clusters, %zu sampled", c.nclusters,
+		 c.nsampled);
+	const char *why = check_structure(&c, par, DP);
+	LM_CHECK(!why, "parallel: %s", why);
+	uint32_t r20[20];
+	float w20[20];
+	LM_CHECK(lm_cluster_representatives(&c, par, DP, NULL, 5, r20, w20) == 0, "par: reps");
+	double est0 = 0;
+	for (int k = 0; k < 20; k++)
+		est0 += (double)w20[k] * par[(size_t)r20[k] * DP];
+	/* Drawn by the augmented norm w' (the prior), not by w alone, the
+	 * estimate of parallel columns is no longer exact, only close: the
+	 * price of bounding the weights of weak columns. */
+	LM_CHECK(fabs(est0 - sum0) < 0.03 * sum0, "parallel: estimate %.7g, exact %.7g", est0, sum0);
+	LM_NOTE("parallel columns: cost %.3g of %.3g, %zu median splits", c.total_cost,
+		c.trace[0], c.nmedian);
+	lm_clustering_release(&c);
+	free(par);
+}
+
 LM_TEST(cluster_edge_cases)
 {
 	char err[256];
@@ -245,58 +308,10 @@ LM_TEST(cluster_edge_cases)
 		 "uniform weights %g %g", w[0], w[1]);
 	lm_clustering_release(&c);
 
-	/* Identical columns: zero cost, median splits reach the budget, and the
-	 * reduced estimate is exact. */
-	enum { NI = 50 };
-	float same[NI * 4];
-	for (int j = 0; j < NI; j++)
-		for (int d = 0; d < 4; d++)
-			same[j * 4 + d] = 0.25f * (d + 1);
-	LM_CHECK(lm_cluster_mrcs(same, NI, 4, 7, NULL, 1, 1, &c, err, sizeof(err)) == 0, "same: %s", err);
-	LM_CHECK(c.nclusters == 7, "identical: %zu clusters", c.nclusters);
-	LM_CHECK(c.total_cost <= 1e-9, "identical: cost %g", c.total_cost);
-	LM_NOTE("identical columns: %zu clusters, %zu median splits, cost %.3g", c.nclusters, c.nmedian,
-		c.total_cost);
-	uint32_t r7[7];
-	float w7[7];
-	LM_CHECK(lm_cluster_representatives(&c, same, 4, NULL, 1, r7, w7) == 0, "same: reps");
-	double tot = 0;
-	for (int k = 0; k < 7; k++)
-		tot += w7[k];
-	LM_CHECK(fabs(tot - NI) < 1e-4, "identical: weights sum to %g, not %d", tot, NI);
-	lm_clustering_release(&c);
-
-	/* Parallel columns of different norms, many of them: alpha is 0 for all,
-	 * so one cluster leaves the sampling phase and is split (in parallel);
-	 * the estimate of the reduced sum is close. */
-	enum { NP = 4000, DP = 600 };
-	float *par = malloc(sizeof(float) * NP * DP);
-	double sum0 = 0;
-	for (int j = 0; j < NP; j++) {
-		float s = 0.1f + lm_rng_float(&g);
-		for (int d = 0; d < DP; d++)
-			par[j * DP + d] = s * (1 + d % 7);
-		sum0 += s * (1 + 0 % 7);
-	}
-	LM_CHECK(lm_cluster_mrcs(par, NP, DP, 20, NULL, 1, 2, &c, err, sizeof(err)) == 0, "par: %s", err);
-	LM_CHECK(c.nclusters == 20 && c.nsampled == 1, "parallel: %zu clusters, %zu sampled", c.nclusters,
-		 c.nsampled);
-	const char *why = check_structure(&c, par, DP);
-	LM_CHECK(!why, "parallel: %s", why);
-	uint32_t r20[20];
-	float w20[20];
-	LM_CHECK(lm_cluster_representatives(&c, par, DP, NULL, 5, r20, w20) == 0, "par: reps");
-	double est0 = 0;
-	for (int k = 0; k < 20; k++)
-		est0 += (double)w20[k] * par[(size_t)r20[k] * DP];
-	/* Drawn by the augmented norm w' (the prior), not by w alone, the
-	 * estimate of parallel columns is no longer exact, only close: the
-	 * price of bounding the weights of weak columns. */
-	LM_CHECK(fabs(est0 - sum0) < 0.03 * sum0, "parallel: estimate %.7g, exact %.7g", est0, sum0);
-	LM_NOTE("parallel columns: cost %.3g of %.3g, %zu median splits", c.total_cost,
-		c.trace[0], c.nmedian);
-	lm_clustering_release(&c);
-	free(par);
+	identical_columns();
+	if (lm_test_failed)
+		return;
+	parallel_columns(&g);
 }
 
 /* Seeds g and draws `groups` base columns of dim positive values into

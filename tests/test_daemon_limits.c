@@ -31,6 +31,24 @@ static int closed_by_server(int fd, double wait, char *got, size_t gotlen)
 #define FLOOD_N 2000
 #define FLOOD_ADDRS 20
 
+/* Opens 310 slow connections from one address into fds, each sending
+ * slow's first byte: how many of the last 10, past the 300 of
+ * --max-connections-per-ip, were refused 503 (or not let in). */
+static int over_one_address(int port, int *fds, const char *slow)
+{
+	char got[512];
+	int refused = 0;
+	for (int i = 0; i < 310; i++) {
+		fds[i] = dial_from(port, "127.0.0.99");
+		if (fds[i] >= 0)
+			send(fds[i], slow, 1, MSG_NOSIGNAL);
+	}
+	for (int i = 300; i < 310; i++)
+		refused += fds[i] < 0 ||
+			   (closed_by_server(fds[i], 2, got, sizeof(got)) && strstr(got, " 503 "));
+	return refused;
+}
+
 LM_TEST(daemon_connection_flood)
 {
 	static int fds[FLOOD_N + 400];
@@ -84,16 +102,7 @@ LM_TEST(daemon_connection_flood)
 	LM_CHECK(st == 202 && t_job < 1.0, "job submission under the flood: %d in %.2f s", st, t_job);
 	LM_CHECK(pending >= FLOOD_N, "the daemon holds %d connections, not %d", pending, FLOOD_N);
 	/* the per-address limit: 300 held from one address, the rest refused */
-	int refused = 0;
-	for (int i = 0; i < 310; i++) {
-		fds[FLOOD_N + i] = dial_from(d.port, "127.0.0.99");
-		if (fds[FLOOD_N + i] >= 0)
-			send(fds[FLOOD_N + i], slow, 1, MSG_NOSIGNAL);
-	}
-	for (int i = 300; i < 310; i++)
-		refused += fds[FLOOD_N + i] < 0 ||
-			   (closed_by_server(fds[FLOOD_N + i], 2, got, sizeof(got)) &&
-			    strstr(got, " 503 "));
+	int refused = over_one_address(d.port, fds + FLOOD_N, slow);
 	LM_CHECK(refused == 10, "%d of the 10 connections over the per-address limit refused", refused);
 	/* the header deadline counts from accept: still sending, they are cut */
 	while (now_s() - t_open < 3.5) {
@@ -179,6 +188,31 @@ LM_TEST(daemon_http_framing)
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");
 }
 
+/* Uploads the built cornell.glb three times: their statuses in st, and
+ * NULL, or what went wrong. */
+static const char *three_uploads(int port, int st[3])
+{
+	struct resp r;
+	size_t glen;
+	char *glb = built_scene("cornell", &glen);
+	if (!glb)
+		return "no cornell.glb in the build";
+	for (int i = 0; i < 3; i++) {
+		if (http(port, "POST", "/v1/scenes", glb, glen, NULL, 10, &r)) {
+			static char why[32];
+			snprintf(why, sizeof(why), "upload %d", i);
+			free(glb);
+			return why;
+		}
+		st[i] = r.status;
+		if (i == 2)
+			LM_NOTE("a third upload of %zu bytes under a 12k memory budget: %d %s", glen,
+				r.status, r.body);
+		resp_free(&r);
+	}
+	free(glb);
+	return NULL;
+}
 /* Finished jobs' images stay within --result-budget (oldest dropped
  * first, their documents kept with a note, their images 410); a job that
  * would need more than the budget while it runs is refused 507 with the
@@ -252,20 +286,9 @@ LM_TEST(daemon_result_budget)
 	resp_free(&r);
 	LM_CHECK(after < held, "DELETE freed nothing (%.0f then %.0f bytes)", held, after);
 	/* uploads: two cornell.glb (5 KB each) fit 12k, a third does not */
-	size_t glen;
-	char *glb = built_scene("cornell", &glen);
-	LM_CHECK(glb, "no cornell.glb in the build");
 	int st[3];
-	for (int i = 0; i < 3; i++) {
-		int sent = http(d.port, "POST", "/v1/scenes", glb, glen, NULL, 10, &r);
-		LM_CHECK(sent == 0, "upload %d", i);
-		st[i] = r.status;
-		if (i == 2)
-			LM_NOTE("a third upload of %zu bytes under a 12k memory budget: %d %s", glen,
-				r.status, r.body);
-		resp_free(&r);
-	}
-	free(glb);
+	const char *why = three_uploads(d.port, st);
+	LM_CHECK(!why, "%s", why);
 	LM_CHECK(st[0] == 201 && st[1] == 201 && st[2] == 507, "uploads: %d %d %d", st[0], st[1],
 		 st[2]);
 	LM_CHECK(daemon_stop(&d, 10) == 0, "daemon did not exit cleanly");

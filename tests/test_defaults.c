@@ -145,16 +145,12 @@ LM_TEST(defaults_cli_help_is_the_table)
 	free(help);
 }
 
-/* GET /v1/params: every numeric field it describes has the table's
- * range and help, and its default where the table gives one. */
-LM_TEST(defaults_v1_params_is_the_table)
+/* Every field of /v1/params (pj: its common and per-method groups) is a
+ * job row of the parameter table, with the table's range, help and
+ * default. */
+static void params_fields_are_the_table(json_t *pj)
 {
-	struct daemon d;
-	struct resp r;
-	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
-	LM_CHECK(http(d.port, "GET", "/v1/params", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
-		 "GET /v1/params");
-	json_t *pj = json_loadb(r.body, r.len, 0, NULL), *groups[LM_METHOD_COUNT + 1], *v;
+	json_t *groups[LM_METHOD_COUNT + 1], *v;
 	size_t ng = 0, k, seen = 0;
 	groups[ng++] = json_object_get(pj, "common");
 	json_array_foreach(json_object_get(pj, "methods"), k, v)
@@ -190,6 +186,21 @@ LM_TEST(defaults_v1_params_is_the_table)
 		}
 	}
 	LM_CHECK(seen >= 20, "only %zu table fields in /v1/params", seen);
+}
+
+/* GET /v1/params: every numeric field it describes has the table's
+ * range and help, and its default where the table gives one. */
+LM_TEST(defaults_v1_params_is_the_table)
+{
+	struct daemon d;
+	struct resp r;
+	LM_CHECK(daemon_start(&d, NULL) == 0, "daemon did not start (see %s)", d.log);
+	LM_CHECK(http(d.port, "GET", "/v1/params", NULL, 0, NULL, 10, &r) == 0 && r.status == 200,
+		 "GET /v1/params");
+	json_t *pj = json_loadb(r.body, r.len, 0, NULL);
+	params_fields_are_the_table(pj);
+	if (lm_test_failed)
+		return;
 	/* the automatic budget's constants: the table's row, served */
 	const struct lm_param_budget *b = lm_param_budget();
 	json_t *bj = json_object_get(json_object_get(pj, "no_method"), "budget");
